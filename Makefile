@@ -1,0 +1,32 @@
+# jumpcli: every target creates the virtual environment and installs the project when needed.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+DEMO   ?= backflip
+
+.DEFAULT_GOAL := help
+.PHONY: help install demo test bench clean
+
+help: ## List the targets
+	@grep -E '^[a-z][a-zA-Z_-]*:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN{FS=":.*## "}{printf "  make %-10s %s\n", $$1, $$2}'
+
+$(STAMP): pyproject.toml
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	@touch $(STAMP)
+
+install: $(STAMP) ## Create .venv and install jumpcli with its test extras
+
+demo: $(STAMP) ## Plan the bundled backflip (DEMO=<motion> to choose another)
+	$(BIN)/jumpcli plan $(DEMO)
+
+test: $(STAMP) ## Run the test suite
+	$(BIN)/python -m pytest
+
+bench: $(STAMP) ## Measure planning speed on every bundled motion; writes BENCHMARKS.md and benchmarks/
+	$(BIN)/jumpcli bench
+
+clean: ## Remove the virtual environment and run outputs
+	rm -rf $(VENV) runs build *.egg-info

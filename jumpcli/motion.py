@@ -1,0 +1,450 @@
+"""The motion file: what the user wants, validated once into a frozen :class:`MotionSpec`.
+
+A motion file is YAML (read by :mod:`jumpcli.yamlio`). Every key, its unit and
+its default is listed in the README ("Motion file"). Validation happens here and
+only here: each error is one line naming the file, the dotted field and the
+problem, and unknown keys get a did-you-mean suggestion. Nothing downstream reads
+raw dicts.
+"""
+
+from __future__ import annotations
+
+import difflib
+import hashlib
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from jumpcli.constants import FEET, N_FEET
+from jumpcli.errors import InputError
+from jumpcli.terrain import Gap, Terrain, TerrainBox
+from jumpcli.yamlio import parse_yaml, read_yaml
+
+GAITS: tuple[str, ...] = ("stand", "pronk", "bound", "trot")
+AXES: dict[str, tuple[float, float, float]] = {
+    "roll": (1.0, 0.0, 0.0),
+    "pitch": (0.0, 1.0, 0.0),
+    "yaw": (0.0, 0.0, 1.0),
+}
+
+
+@dataclass(frozen=True)
+class Takeoff:
+    """Takeoff horizon: ``knots`` states, ``knots - 1`` intervals of ``dt_s`` seconds."""
+
+    knots: int = 13
+    dt_s: float = 0.02
+
+    @property
+    def intervals(self) -> int:
+        return self.knots - 1
+
+    @property
+    def duration_s(self) -> float:
+        return self.intervals * self.dt_s
+
+
+@dataclass(frozen=True)
+class Initial:
+    """Initial state. ``com_height_m`` None: the planner's default for the gait (a crouch for stand)."""
+
+    com_height_m: float | None = None
+    speed_mps: float = 0.0
+
+
+@dataclass(frozen=True)
+class Landing:
+    """Desired COM displacement at touchdown, world frame, metres.
+
+    ``target_m`` (3,): z None means "land at standing height over the terrain there".
+    """
+
+    target_xy_m: tuple[float, float] = (0.0, 0.0)
+    target_dz_m: float | None = None
+
+
+@dataclass(frozen=True)
+class Rotation:
+    """Total rotation over takeoff + flight: ``angle_deg`` about the body-frame unit ``axis_body``."""
+
+    axis_body: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    angle_deg: float = 0.0
+    axis_name: str = "yaw"
+
+
+@dataclass(frozen=True)
+class Physics:
+    """Friction coefficient and per-foot normal-force bound (N)."""
+
+    mu: float = 1.5
+    f_max_n: float = 140.0
+
+
+@dataclass(frozen=True)
+class ReferenceParams:
+    """Scalars of the vertical reference acceleration (see :mod:`jumpcli.reference`)."""
+
+    beta: float = -0.1
+    gamma: float = 0.45
+
+
+@dataclass(frozen=True)
+class CostWeights:
+    """Diagonal weights of the trajectory optimisation cost (method.md eq. 4).
+
+    State weights are per block of x = [p (m), Theta (rad), v (m/s), w (rad/s)];
+    ``force`` is per (N)^2, ``foot`` per m^2 of foothold deviation from under the hip;
+    ``landing_pos`` per m^2 of ballistic landing miss, ``landing_rot`` per rad^2 of rotation miss.
+    The same defaults serve every motion, as in the paper.
+    """
+
+    pos: float = 10.0
+    rot: float = 10.0
+    vel: float = 1.0
+    omega: float = 0.1
+    terminal_pos: float = 50.0
+    terminal_rot: float = 100.0
+    terminal_vel: float = 500.0
+    terminal_omega: float = 50.0
+    force: float = 1e-4
+    foot: float = 10.0
+    landing_pos: float = 5000.0
+    landing_rot: float = 2000.0
+
+
+@dataclass(frozen=True)
+class TrackingWeights:
+    """VBOC weights (method.md sec. 4-5) on s = [dp, eta, dv, dw, dp_feet] and du (N).
+
+    Chosen so the closed loop stays well below 1/ctrl_dt (method.md: the Riccati
+    equation goes stiff when P_f is large against R).
+    """
+
+    pos: float = 10.0
+    rot: float = 10.0
+    vel: float = 1.0
+    omega: float = 1e-3
+    feet: float = 0.01
+    force: float = 1e-3
+    final_pos: float = 2.0
+    final_rot: float = 2.0
+    final_vel: float = 2.0
+    final_omega: float = 1e-3
+
+
+@dataclass(frozen=True)
+class MotionSpec:
+    """A validated motion file. ``contacts`` (intervals, 4) bool is the resolved schedule."""
+
+    name: str
+    description: str
+    gait: str
+    contacts: np.ndarray
+    takeoff: Takeoff
+    initial: Initial
+    landing: Landing
+    rotation: Rotation
+    terrain: Terrain
+    physics: Physics
+    reference: ReferenceParams
+    weights: CostWeights
+    tracking: TrackingWeights
+    source: str = "<memory>"
+    text: str = ""
+    sha256: str = ""
+
+    def __post_init__(self) -> None:
+        c = np.array(self.contacts, dtype=bool)
+        c.setflags(write=False)
+        object.__setattr__(self, "contacts", c)
+
+
+# --- validation -------------------------------------------------------------------------------
+
+_Reader = Callable[[Any, str], Any]
+
+
+class _Checker:
+    """Reads one mapping of the motion file, naming the file and the dotted field in errors."""
+
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def fail(self, field_name: str, problem: str) -> InputError:
+        return InputError(f"{self.source}: {field_name}: {problem}")
+
+    def mapping(self, value: Any, field_name: str, allowed: tuple[str, ...]) -> dict[str, Any]:
+        if value is None:
+            return {}
+        if not isinstance(value, dict):
+            raise self.fail(field_name or "<top level>", f"expected a mapping, got {_kind(value)}")
+        for key in value:
+            if not isinstance(key, str) or key not in allowed:
+                near = difflib.get_close_matches(str(key), allowed, n=1, cutoff=0.6)
+                hint = f" (did you mean '{near[0]}'?)" if near else f" (known: {', '.join(allowed)})"
+                where = f"{field_name}.{key}" if field_name else str(key)
+                raise self.fail(where, f"unknown key{hint}")
+        return value
+
+    def number(self, value: Any, field_name: str, *, lo: float | None = None, hi: float | None = None,
+               lo_open: bool = False, unit: str = "") -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            hint = ""
+            if isinstance(value, str) and value.strip():
+                hint = f" (write the number alone{', in ' + unit if unit else ''})"
+            raise self.fail(field_name, f"expected a number, got {_kind(value)}{hint}")
+        x = float(value)
+        if not math.isfinite(x):
+            raise self.fail(field_name, f"must be finite, got {value}")
+        if lo is not None and (x <= lo if lo_open else x < lo):
+            raise self.fail(field_name, f"must be {'>' if lo_open else '>='} {lo:g}{' ' + unit if unit else ''}, got {x:g}")
+        if hi is not None and x > hi:
+            raise self.fail(field_name, f"must be <= {hi:g}{' ' + unit if unit else ''}, got {x:g}")
+        return x
+
+    def integer(self, value: Any, field_name: str, *, lo: int, hi: int) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.fail(field_name, f"expected an integer, got {_kind(value)}")
+        if not lo <= value <= hi:
+            raise self.fail(field_name, f"must be between {lo} and {hi}, got {value}")
+        return int(value)
+
+    def string(self, value: Any, field_name: str) -> str:
+        if not isinstance(value, str) or not value.strip():
+            raise self.fail(field_name, f"expected a non-empty string, got {_kind(value)}")
+        return value.strip()
+
+    def vector(self, value: Any, field_name: str, sizes: tuple[int, ...], unit: str = "") -> tuple[float, ...]:
+        if not isinstance(value, (list, tuple)) or len(value) not in sizes:
+            want = " or ".join(str(s) for s in sizes)
+            raise self.fail(field_name, f"expected a list of {want} numbers{' (' + unit + ')' if unit else ''}, got {_kind(value)}")
+        return tuple(self.number(v, f"{field_name}[{i}]", unit=unit) for i, v in enumerate(value))
+
+    def interval(self, value: Any, field_name: str) -> tuple[float, float]:
+        lo, hi = self.vector(value, field_name, (2,), "m")
+        if hi <= lo:
+            raise self.fail(field_name, f"upper end must exceed lower end, got [{lo:g}, {hi:g}]")
+        return lo, hi
+
+
+def _kind(value: Any) -> str:
+    if value is None:
+        return "nothing"
+    if isinstance(value, str):
+        return f"the string {value!r}"
+    if isinstance(value, bool):
+        return f"the boolean {value}"
+    if isinstance(value, (list, tuple)):
+        return f"a list of {len(value)}"
+    if isinstance(value, dict):
+        return "a mapping"
+    return f"{type(value).__name__} {value!r}"
+
+
+_TOP_KEYS = ("name", "description", "gait", "contacts", "takeoff", "initial", "landing", "rotation",
+             "terrain", "physics", "reference", "weights", "tracking")
+
+
+def gait_schedule(gait: str, intervals: int) -> np.ndarray:
+    """Contact schedule (intervals, 4) bool for one cycle of ``gait`` ending at liftoff.
+
+    stand: all feet down throughout. trot: FR+HL for the first half, FL+HR for the
+    second. bound: front pair first half, hind pair second. pronk: a short flight
+    (the first quarter) then all four feet down.
+    """
+    c = np.zeros((intervals, N_FEET), dtype=bool)
+    half = intervals // 2
+    idx = {name: i for i, name in enumerate(FEET)}
+    if gait == "stand":
+        c[:] = True
+    elif gait == "trot":
+        c[:half, [idx["FR"], idx["HL"]]] = True
+        c[half:, [idx["FL"], idx["HR"]]] = True
+    elif gait == "bound":
+        c[:half, [idx["FR"], idx["FL"]]] = True
+        c[half:, [idx["HR"], idx["HL"]]] = True
+    elif gait == "pronk":
+        c[intervals // 4:, :] = True
+    else:  # pragma: no cover - validated before
+        raise ValueError(gait)
+    return c
+
+
+def motion_from_dict(data: Any, source: str = "<memory>", text: str = "") -> MotionSpec:
+    """Validate a parsed motion file into a :class:`MotionSpec`.
+
+    Raises:
+        InputError: one line naming ``source``, the dotted field and the problem.
+    """
+    ck = _Checker(source)
+    top = ck.mapping(data, "", _TOP_KEYS)
+    if "name" not in top:
+        raise ck.fail("name", "missing (every motion needs a name)")
+    name = ck.string(top["name"], "name")
+    if not all(ch.isalnum() or ch in "-_." for ch in name):
+        raise ck.fail("name", f"use letters, digits, '-', '_' or '.', got {name!r}")
+    description = str(top.get("description") or "")
+
+    to = ck.mapping(top.get("takeoff"), "takeoff", ("knots", "dt"))
+    takeoff = Takeoff(
+        knots=ck.integer(to.get("knots", Takeoff.knots), "takeoff.knots", lo=3, hi=200),
+        dt_s=ck.number(to.get("dt", Takeoff.dt_s), "takeoff.dt", lo=0.0, lo_open=True, hi=0.2, unit="s"),
+    )
+
+    gait = top.get("gait", "stand")
+    if gait not in GAITS:
+        near = difflib.get_close_matches(str(gait), GAITS, n=1)
+        raise ck.fail("gait", f"unknown gait {gait!r}" + (f" (did you mean '{near[0]}'?)" if near else f" (known: {', '.join(GAITS)})"))
+    if "contacts" in top:
+        contacts = _contact_table(ck, top["contacts"], takeoff.intervals)
+        gait = "custom" if "gait" not in top else gait
+    else:
+        contacts = gait_schedule(gait, takeoff.intervals)
+    if not contacts[-1].any():
+        raise ck.fail("contacts", "the last takeoff interval has no foot down: takeoff must end at liftoff")
+
+    ini = ck.mapping(top.get("initial"), "initial", ("height", "speed"))
+    initial = Initial(
+        com_height_m=None if ini.get("height") is None else ck.number(ini["height"], "initial.height", lo=0.05, hi=0.6, unit="m"),
+        speed_mps=ck.number(ini.get("speed", 0.0), "initial.speed", lo=-3.0, hi=3.0, unit="m/s"),
+    )
+
+    la = ck.mapping(top.get("landing"), "landing", ("target",))
+    tgt = ck.vector(la.get("target", [0.0, 0.0]), "landing.target", (2, 3), "m")
+    landing = Landing(target_xy_m=(tgt[0], tgt[1]), target_dz_m=tgt[2] if len(tgt) == 3 else None)
+
+    ro = ck.mapping(top.get("rotation"), "rotation", ("axis", "angle_deg"))
+    axis_raw = ro.get("axis", "yaw")
+    if isinstance(axis_raw, str):
+        if axis_raw not in AXES:
+            near = difflib.get_close_matches(axis_raw, AXES, n=1)
+            raise ck.fail("rotation.axis", f"unknown axis {axis_raw!r}" + (f" (did you mean '{near[0]}'?)" if near else " (roll, pitch, yaw or a body-frame vector [x, y, z])"))
+        axis, axis_name = AXES[axis_raw], axis_raw
+    else:
+        vec = np.array(ck.vector(axis_raw, "rotation.axis", (3,)))
+        norm = float(np.linalg.norm(vec))
+        if norm < 1e-9:
+            raise ck.fail("rotation.axis", "the axis vector must not be zero")
+        axis, axis_name = tuple(float(v) for v in vec / norm), "vector"
+    rotation = Rotation(axis_body=axis, angle_deg=ck.number(ro.get("angle_deg", 0.0), "rotation.angle_deg", lo=-1080, hi=1080, unit="deg"), axis_name=axis_name)
+
+    terrain = _terrain(ck, top.get("terrain"))
+
+    ph = ck.mapping(top.get("physics"), "physics", ("mu", "f_max"))
+    physics = Physics(
+        mu=ck.number(ph.get("mu", Physics.mu), "physics.mu", lo=0.0, lo_open=True, hi=5.0),
+        f_max_n=ck.number(ph.get("f_max", Physics.f_max_n), "physics.f_max", lo=0.0, lo_open=True, hi=1000.0, unit="N"),
+    )
+
+    rp = ck.mapping(top.get("reference"), "reference", ("beta", "gamma"))
+    reference = ReferenceParams(
+        beta=ck.number(rp.get("beta", ReferenceParams.beta), "reference.beta", lo=-1.0, hi=1.0),
+        gamma=ck.number(rp.get("gamma", ReferenceParams.gamma), "reference.gamma", lo=0.0, hi=2.0),
+    )
+
+    weights = _weights(ck, top.get("weights"), "weights", CostWeights)
+    tracking = _weights(ck, top.get("tracking"), "tracking", TrackingWeights)
+
+    return MotionSpec(
+        name=name, description=description, gait=gait, contacts=contacts, takeoff=takeoff,
+        initial=initial, landing=landing, rotation=rotation, terrain=terrain, physics=physics,
+        reference=reference, weights=weights, tracking=tracking, source=source, text=text,
+        sha256=hashlib.sha256(text.encode("utf-8")).hexdigest() if text else "",
+    )
+
+
+def _contact_table(ck: _Checker, value: Any, intervals: int) -> np.ndarray:
+    table = ck.mapping(value, "contacts", FEET)
+    missing = [f for f in FEET if f not in table]
+    if missing:
+        raise ck.fail(f"contacts.{missing[0]}", "missing: the table needs a row for every foot (FR, FL, HR, HL)")
+    c = np.zeros((intervals, N_FEET), dtype=bool)
+    for i, foot in enumerate(FEET):
+        row = table[foot]
+        row = str(row) if isinstance(row, (str, int)) and not isinstance(row, bool) else row
+        if not isinstance(row, str) or set(row) - {"0", "1"}:
+            raise ck.fail(f"contacts.{foot}", "expected a string of 0 (swing) and 1 (stance), one per takeoff interval")
+        if len(row) != intervals:
+            raise ck.fail(f"contacts.{foot}", f"has {len(row)} entries, takeoff has {intervals} intervals (knots - 1)")
+        c[:, i] = [ch == "1" for ch in row]
+    return c
+
+
+def _terrain(ck: _Checker, value: Any) -> Terrain:
+    te = ck.mapping(value, "terrain", ("platforms", "hurdles", "gaps"))
+    boxes: list[TerrainBox] = []
+    gaps: list[Gap] = []
+    for kind_key, kind in (("platforms", "platform"), ("hurdles", "hurdle")):
+        items = te.get(kind_key) or []
+        if not isinstance(items, list):
+            raise ck.fail(f"terrain.{kind_key}", f"expected a list, got {_kind(items)}")
+        for j, item in enumerate(items):
+            where = f"terrain.{kind_key}[{j}]"
+            it = ck.mapping(item, where, ("name", "x", "y", "height"))
+            for req in ("x", "height"):
+                if req not in it:
+                    raise ck.fail(f"{where}.{req}", "missing")
+            x = ck.interval(it["x"], f"{where}.x")
+            y = ck.interval(it.get("y", [-2.0, 2.0]), f"{where}.y")
+            h = ck.number(it["height"], f"{where}.height", lo=0.0, lo_open=True, hi=2.0, unit="m")
+            nm = str(it.get("name", f"{kind}{j}"))
+            boxes.append(TerrainBox(name=nm, kind=kind, min_m=(x[0], y[0], -0.5 if kind == "platform" else 0.0), max_m=(x[1], y[1], h)))
+    items = te.get("gaps") or []
+    if not isinstance(items, list):
+        raise ck.fail("terrain.gaps", f"expected a list, got {_kind(items)}")
+    for j, item in enumerate(items):
+        where = f"terrain.gaps[{j}]"
+        it = ck.mapping(item, where, ("name", "x"))
+        if "x" not in it:
+            raise ck.fail(f"{where}.x", "missing")
+        x = ck.interval(it["x"], f"{where}.x")
+        gaps.append(Gap(name=str(it.get("name", f"gap{j}")), x_min_m=x[0], x_max_m=x[1]))
+    return Terrain(boxes=tuple(boxes), gaps=tuple(gaps))
+
+
+def _weights(ck: _Checker, value: Any, section: str, cls: type) -> Any:
+    names = tuple(f for f in cls.__dataclass_fields__)
+    w = ck.mapping(value, section, names)
+    return cls(**{k: ck.number(v, f"{section}.{k}", lo=0.0) for k, v in w.items()})
+
+
+# --- finding and loading ------------------------------------------------------------------------
+
+def bundled_motions_dir() -> Path:
+    """The folder of bundled motions (``motions/`` at the repository top, packaged as jumpcli/motions)."""
+    here = Path(__file__).resolve().parent
+    packaged = here / "motions"
+    return packaged if packaged.is_dir() else here.parent / "motions"
+
+
+def bundled_motions() -> dict[str, Path]:
+    """Bundled motion files by name (file stem), sorted."""
+    return {p.stem: p for p in sorted(bundled_motions_dir().glob("*.yaml"))}
+
+
+def resolve_motion_path(arg: str) -> Path:
+    """A path as given if it exists; else a bundled motion by name (with or without ``.yaml``)."""
+    path = Path(arg)
+    if path.is_file():
+        return path
+    stem = path.name[:-5] if path.name.endswith(".yaml") else path.name
+    bundled = bundled_motions()
+    if stem in bundled and path.parent == Path("."):
+        return bundled[stem]
+    near = difflib.get_close_matches(stem, bundled, n=1)
+    hint = f" (did you mean the bundled '{near[0]}'?)" if near else " (see `jumpcli motions`)"
+    raise InputError(f"{arg}: no such motion file and no bundled motion of that name{hint}")
+
+
+def load_motion(path: Path) -> MotionSpec:
+    """Read and validate a motion file."""
+    data, text = read_yaml(path)
+    return motion_from_dict(data, str(path), text)
+
+
+def motion_from_text(text: str, source: str = "<memory>") -> MotionSpec:
+    """Validate motion YAML given as text (used by batch sweeps and tests)."""
+    return motion_from_dict(parse_yaml(text, source), source, text)

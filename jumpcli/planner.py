@@ -1,0 +1,251 @@
+"""``plan``: motion spec -> reference -> trajectory optimisation -> 500 Hz plan with A, B, P.
+
+The stages, each a frozen value:
+
+    spec = load_motion(path)                      # MotionSpec
+    ref  = build_reference(spec, robot)           # Reference (method.md sec. 2)
+    sol  = solve_takeoff(spec, ref, robot)        # TrajOptSolution (sec. 1)
+    plan = make_plan(spec, ref, sol, robot)       # Plan: resampled at 500 Hz, A(t), B(t), P(t) (sec. 3-4)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from jumpcli import so3
+from jumpcli.constants import CTRL_DT_S, GRAVITY_MPS2, N_FEET
+from jumpcli.errors import InfeasibleError, SolverError
+from jumpcli.linearize import N_CONTROL, N_STATE, linearize_trajectory
+from jumpcli.motion import MotionSpec, TrackingWeights
+from jumpcli.reference import Reference, build_reference
+from jumpcli.riccati import integrate_riccati, piecewise_linear_ab, suggest_substeps
+from jumpcli.robot import RobotParams, mini_cheetah
+from jumpcli.srb import rotation_function
+from jumpcli.trajopt import DEFAULT_MAX_ITER, TrajOptSolution, is_finite_solution, solve_takeoff
+
+# A plan whose own liftoff misses the target by more than this is reported as
+# infeasible: the optimiser did its best within f_max, friction and reach.
+LANDING_MISS_TOL_M: float = 0.05
+LANDING_MISS_TOL_FRACTION: float = 0.15
+ROTATION_MISS_TOL_DEG: float = 20.0
+
+
+@dataclass(frozen=True, eq=False)
+class SolverStats:
+    """What the NLP solver reported for this plan."""
+
+    solver: str
+    status: str
+    success: bool
+    iterations: int
+    solve_time_ms: float
+    build_time_ms: float
+    objective: float
+
+
+@dataclass(frozen=True, eq=False)
+class Prediction:
+    """Liftoff state of the plan and the ballistic flight that follows (SRB, no air drag).
+
+    World frame, metres, seconds; ``omega_body_radps`` in the body frame.
+    """
+
+    liftoff_time_s: float
+    liftoff_com_pos_m: np.ndarray
+    liftoff_com_vel_mps: np.ndarray
+    liftoff_R: np.ndarray
+    liftoff_omega_body_radps: np.ndarray
+    flight_time_s: float
+    touchdown_time_s: float
+    touchdown_com_pos_m: np.ndarray
+    touchdown_com_vel_mps: np.ndarray
+    touchdown_R: np.ndarray
+    rotation_deg: float
+
+
+@dataclass(frozen=True, eq=False)
+class Tracking:
+    """The plan resampled at the control rate, with its linearisation and Riccati matrices.
+
+    M + 1 samples ``t_s`` = 0, ctrl_dt, ..., T (liftoff). Per sample: COM position and
+    velocity (world), rotation body-to-world, body angular velocity, foot positions
+    (4, 3) and ground forces (4, 3) in the world frame, stance flags; A (24, 24) and
+    B (24, 12) of the error dynamics (:mod:`jumpcli.linearize`); P (24, 24) from the
+    Riccati equation (:mod:`jumpcli.riccati`). Q, R, P_f are the weights used.
+    """
+
+    ctrl_dt_s: float
+    t_s: np.ndarray
+    com_pos_m: np.ndarray
+    R: np.ndarray
+    com_vel_mps: np.ndarray
+    omega_body_radps: np.ndarray
+    feet_m: np.ndarray
+    forces_n: np.ndarray
+    contact: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    P: np.ndarray
+    Q: np.ndarray
+    R_weight: np.ndarray
+    P_final: np.ndarray
+    riccati_substeps: int
+
+
+@dataclass(frozen=True, eq=False)
+class Plan:
+    """Everything ``jumpcli plan`` computes, as written to the plan file.
+
+    Attributes:
+        spec: the motion; reference: its reference trajectory.
+        t_knots_s (N,), X (N, 12), forces_n (K, 4, 3), feet_m (K, 4, 3): the NLP solution.
+        stats: solver statistics; prediction: liftoff and flight; tracking: the 500 Hz plan.
+    """
+
+    spec: MotionSpec
+    reference: Reference
+    t_knots_s: np.ndarray
+    X: np.ndarray
+    forces_n: np.ndarray
+    feet_m: np.ndarray
+    stats: SolverStats
+    prediction: Prediction
+    tracking: Tracking
+
+    @property
+    def target_landing_m(self) -> np.ndarray:
+        return self.reference.target_com_world_m
+
+
+def plan_motion(spec: MotionSpec, robot: RobotParams | None = None, solver: str = "ipopt",
+                max_iter: int = DEFAULT_MAX_ITER) -> Plan:
+    """Run the whole planning pipeline for ``spec``.
+
+    Raises:
+        InfeasibleError: the target cannot be reached; SolverError: IPOPT or the Riccati integration failed.
+    """
+    robot = robot or mini_cheetah()
+    ref = build_reference(spec, robot)
+    sol = solve_takeoff(spec, ref, robot, solver=solver, max_iter=max_iter)
+    if not sol.success or not is_finite_solution(sol):
+        raise SolverError(f"{spec.source}: takeoff optimisation failed: {solver} returned {sol.status} after {sol.iterations} iterations")
+    return make_plan(spec, ref, sol, robot)
+
+
+def make_plan(spec: MotionSpec, ref: Reference, sol: TrajOptSolution, robot: RobotParams) -> Plan:
+    """Predict the flight, check it reaches the target, resample at 500 Hz and integrate the Riccati equation."""
+    R_of = rotation_function(ref.euler_seq)
+    R_knots = np.array([np.asarray(R_of(x[3:6])) for x in sol.X])
+    prediction = predict_flight(spec, ref, sol, R_knots, robot)
+    _check_reaches_target(spec, ref, prediction)
+    tracking = resample_and_riccati(spec, ref, sol, R_knots, robot)
+    stats = SolverStats(solver=sol.solver, status=sol.status, success=sol.success, iterations=sol.iterations,
+                        solve_time_ms=sol.solve_time_ms, build_time_ms=sol.build_time_ms, objective=sol.objective)
+    return Plan(spec=spec, reference=ref, t_knots_s=ref.t_knots_s.copy(), X=sol.X, forces_n=sol.forces_world_n,
+                feet_m=sol.feet_world_m, stats=stats, prediction=prediction, tracking=tracking)
+
+
+def predict_flight(spec: MotionSpec, ref: Reference, sol: TrajOptSolution, R_knots: np.ndarray,
+                   robot: RobotParams, step_s: float = 1e-3) -> Prediction:
+    """Ballistic COM flight to the target's touchdown height and torque-free rotation (RK4)."""
+    x_lo = sol.X[-1]
+    p, v, w = x_lo[0:3], x_lo[6:9], x_lo[9:12]
+    z_td = float(ref.target_com_world_m[2])
+    disc = v[2] ** 2 + 2.0 * GRAVITY_MPS2 * (p[2] - z_td)
+    if disc < 0.0:
+        raise InfeasibleError(f"{spec.source}: landing.target: the optimised liftoff (v_z {v[2]:.2f} m/s) never reaches "
+                              f"the touchdown height {z_td:.3f} m")
+    dT = (v[2] + math.sqrt(disc)) / GRAVITY_MPS2
+    p_td = p + v * dT + 0.5 * np.array([0.0, 0.0, -GRAVITY_MPS2]) * dT ** 2
+    v_td = v + np.array([0.0, 0.0, -GRAVITY_MPS2]) * dT
+    I = robot.inertia_body_kgm2
+    I_inv = np.linalg.inv(I)
+    axis = ref.axis_body
+    # Rotation about the motion's axis: the takeoff's (Euler-integrated, as planned) then the flight's.
+    angle = float(np.sum(sol.X[:-1, 9:12] @ axis) * spec.takeoff.dt_s)
+    R = R_knots[-1].copy()
+    n = max(1, int(math.ceil(dT / step_s)))
+    h = dT / n
+
+    def wdot(wb: np.ndarray) -> np.ndarray:
+        return I_inv @ (-np.cross(wb, I @ wb))
+
+    wb = w.copy()
+    for _ in range(n):
+        k1 = wdot(wb)
+        k2 = wdot(wb + 0.5 * h * k1)
+        k3 = wdot(wb + 0.5 * h * k2)
+        k4 = wdot(wb + h * k3)
+        w_next = wb + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        w_mid = 0.5 * (wb + w_next)
+        R = R @ so3.exp(h * w_mid)
+        angle += h * float(w_mid @ axis)
+        wb = w_next
+    T = spec.takeoff.duration_s
+    return Prediction(liftoff_time_s=T, liftoff_com_pos_m=p.copy(), liftoff_com_vel_mps=v.copy(), liftoff_R=R_knots[-1],
+                      liftoff_omega_body_radps=w.copy(), flight_time_s=dT, touchdown_time_s=T + dT,
+                      touchdown_com_pos_m=p_td, touchdown_com_vel_mps=v_td, touchdown_R=R,
+                      rotation_deg=math.degrees(angle))
+
+
+def _check_reaches_target(spec: MotionSpec, ref: Reference, pred: Prediction) -> None:
+    target = ref.target_com_world_m
+    miss = float(np.linalg.norm(pred.touchdown_com_pos_m[:2] - target[:2]))
+    dist = float(np.linalg.norm(target[:2] - ref.x0[:2]))
+    tol = max(LANDING_MISS_TOL_M, LANDING_MISS_TOL_FRACTION * dist)
+    if miss > tol:
+        raise InfeasibleError(
+            f"{spec.source}: landing.target: the best takeoff within f_max, friction and leg reach lands at "
+            f"({pred.touchdown_com_pos_m[0]:.2f}, {pred.touchdown_com_pos_m[1]:.2f}) m, {miss:.2f} m from the target")
+    rot_miss = abs(pred.rotation_deg - spec.rotation.angle_deg)
+    if rot_miss > ROTATION_MISS_TOL_DEG:
+        raise InfeasibleError(
+            f"{spec.source}: rotation.angle_deg: the best takeoff rotates {pred.rotation_deg:.0f} deg of the "
+            f"{spec.rotation.angle_deg:.0f} deg asked for")
+
+
+def tracking_weights(w: TrackingWeights) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Q (24, 24), R (12, 12), P_f (24, 24) of the VBOC from the motion's tracking weights."""
+    q = np.concatenate([np.full(3, w.pos), np.full(3, w.rot), np.full(3, w.vel), np.full(3, w.omega),
+                        np.full(3 * N_FEET, w.feet)])
+    pf = np.concatenate([np.full(3, w.final_pos), np.full(3, w.final_rot), np.full(3, w.final_vel),
+                         np.full(3, w.final_omega), np.full(3 * N_FEET, w.feet)])
+    return np.diag(q), w.force * np.eye(N_CONTROL), np.diag(pf)
+
+
+def resample_and_riccati(spec: MotionSpec, ref: Reference, sol: TrajOptSolution, R_knots: np.ndarray,
+                         robot: RobotParams, ctrl_dt_s: float = CTRL_DT_S) -> Tracking:
+    """Linearly interpolate the plan at the control rate (rotations on SO(3)), then A, B and P."""
+    dt = spec.takeoff.dt_s
+    K = spec.takeoff.intervals
+    T = spec.takeoff.duration_s
+    M = int(round(T / ctrl_dt_s))
+    t = np.linspace(0.0, T, M + 1)
+    k = np.minimum((t / dt).astype(int), K - 1)
+    s = np.clip(t / dt - k, 0.0, 1.0)
+    X = sol.X
+    lerp = lambda a, b: (1.0 - s)[:, None] * a + s[:, None] * b  # noqa: E731
+    com_pos = lerp(X[k, 0:3], X[k + 1, 0:3])
+    com_vel = lerp(X[k, 6:9], X[k + 1, 6:9])
+    omega = lerp(X[k, 9:12], X[k + 1, 9:12])
+    R = np.array([so3.interpolate(R_knots[kk], R_knots[kk + 1], ss) for kk, ss in zip(k, s)])
+    contact = ref.contacts[k]
+    feet = sol.feet_world_m[k]
+    # Forces are per interval; interpolate between consecutive intervals while the foot stays down.
+    f_now = sol.forces_world_n[k]
+    f_next = sol.forces_world_n[np.minimum(k + 1, K - 1)]
+    stays = contact & ref.contacts[np.minimum(k + 1, K - 1)]
+    forces = np.where(stays[:, :, None], (1.0 - s)[:, None, None] * f_now + s[:, None, None] * f_next, f_now)
+    forces = np.where(contact[:, :, None], forces, 0.0)
+    A, B = linearize_trajectory(com_pos, R, com_vel, omega, feet, forces, contact, robot.mass_kg,
+                                robot.inertia_body_kgm2)
+    Q, R_w, P_f = tracking_weights(spec.tracking)
+    substeps = suggest_substeps(A[-1], B[-1], R_w, P_f, ctrl_dt_s)
+    # Foot states are uncontrollable (dp_i' = 0): P is only semidefinite there, allow rounding.
+    P = integrate_riccati(piecewise_linear_ab(t, A, B), t, Q, R_w, P_f, substeps=substeps, psd_tol=1e-6)
+    return Tracking(ctrl_dt_s=ctrl_dt_s, t_s=t, com_pos_m=com_pos, R=R, com_vel_mps=com_vel, omega_body_radps=omega,
+                    feet_m=feet, forces_n=forces, contact=contact, A=A, B=B, P=P, Q=Q, R_weight=R_w, P_final=P_f,
+                    riccati_substeps=substeps)

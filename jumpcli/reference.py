@@ -1,0 +1,221 @@
+"""Reference trajectory from a landing target (method.md sec. 2, paper Sec. III-A).
+
+Vertical reference acceleration (our concrete form of the paper's illegible eq. 15):
+
+    a_z(t_k) = (beta + gamma * t_k / T) * sum_i phi_i(t_k) f_max,i / m     if any foot is down
+    a_z(t_k) = -g                                                         in a flight interval
+
+the net COM acceleration (gravity included). With beta < 0 the robot first sinks
+a little, then pushes harder and harder until liftoff at T, as a jumping animal
+does; the push scales with how many feet are down and with their force bound. For
+the paper's beta = -0.1, gamma = 0.45, four feet at 140 N, 8.9 kg and T = 0.24 s
+this gives a liftoff vertical speed of about 1.9 m/s, about 9 cm of rise during
+takeoff and a flight of about 0.4 s.
+
+Everything is integrated with the same forward-Euler steps as the NLP, so the
+reference is dynamically consistent with the planner's discretisation and the
+flight parabola from the reference liftoff state lands exactly on the target:
+
+    flight time    z_TD = z_LO + v_z,LO dT - g dT^2 / 2     (positive root)
+    horizontal     p_xy,TD = p_xy,LO + v_xy,LO dT, with constant a_xy in takeoff
+    rotation       theta_total = theta_LO + w_LO dT, with constant alpha in takeoff
+
+Reference forces: f_i = phi_i / Phi * m (a - g). Reference feet: under the hips.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from jumpcli.constants import GRAVITY_MPS2, GRAVITY_WORLD_MPS2, N_FEET
+from jumpcli.errors import InfeasibleError
+from jumpcli.euler import euler_from_rotation, sequence_for_axis, unwrap_euler
+from jumpcli.motion import MotionSpec
+from jumpcli.robot import RobotParams
+from jumpcli.so3 import exp as so3_exp
+
+# A static jump starts crouched: the planner's leg-reach bound leaves only a few
+# centimetres of push from the standing height, and the reference needs ~10 cm.
+CROUCH_DEPTH_M: float = 0.08
+
+
+@dataclass(frozen=True, eq=False)
+class Reference:
+    """The reference trajectory over takeoff, at the NLP's knots (N = knots, K = N - 1 intervals).
+
+    Attributes:
+        t_knots_s: (N,) knot times, s, from 0 to T.
+        x_ref: (N, 12) reference SRB state [p world m, Theta rad (``euler_seq``), v world m/s, w body rad/s].
+        R_ref: (N, 3, 3) reference body-to-world rotations.
+        f_ref_world_n: (K, 4, 3) reference ground forces per interval, world, N.
+        feet_ref_world_m: (K, 4, 3) reference foot positions (under the hips), world, m.
+        contacts: (K, 4) bool stance schedule per interval.
+        euler_seq: Euler sequence of the planner's orientation coordinates.
+        x0: (12,) initial state; feet0_world_m (4, 3) initial foot positions (on the terrain).
+        target_com_world_m: (3,) desired COM position at touchdown.
+        flight_time_s: reference flight duration dT.
+        accel_xy_mps2: (2,) constant horizontal reference acceleration during takeoff.
+        alpha_radps2: constant angular acceleration about ``axis_body`` during takeoff.
+        axis_body: (3,) unit rotation axis, body frame; angle_total_rad the total rotation.
+    """
+
+    t_knots_s: np.ndarray
+    x_ref: np.ndarray
+    R_ref: np.ndarray
+    f_ref_world_n: np.ndarray
+    feet_ref_world_m: np.ndarray
+    contacts: np.ndarray
+    euler_seq: str
+    x0: np.ndarray
+    feet0_world_m: np.ndarray
+    target_com_world_m: np.ndarray
+    flight_time_s: float
+    accel_xy_mps2: np.ndarray
+    alpha_radps2: float
+    axis_body: np.ndarray
+    angle_total_rad: float
+
+    @property
+    def liftoff_pos_m(self) -> np.ndarray:
+        return self.x_ref[-1, 0:3]
+
+    @property
+    def liftoff_vel_mps(self) -> np.ndarray:
+        return self.x_ref[-1, 6:9]
+
+
+def initial_com_height_m(spec: MotionSpec, robot: RobotParams) -> float:
+    """COM height above the terrain at the start: the motion's, or a crouch (stand) / standing (running)."""
+    if spec.initial.com_height_m is not None:
+        return spec.initial.com_height_m
+    if spec.gait == "stand":
+        return robot.com_height_stand_m - CROUCH_DEPTH_M
+    return robot.com_height_stand_m
+
+
+def build_reference(spec: MotionSpec, robot: RobotParams) -> Reference:
+    """Reference state, forces and feet for ``spec`` (method.md sec. 2).
+
+    Raises:
+        InfeasibleError: the target cannot be reached by any liftoff within the
+            reference's vertical push, friction or f_max (the message names the field).
+    """
+    src = spec.source
+    K = spec.takeoff.intervals
+    dt = spec.takeoff.dt_s
+    T = spec.takeoff.duration_s
+    m = robot.mass_kg
+    contacts = spec.contacts
+    t = np.arange(K + 1) * dt
+    terrain = spec.terrain
+
+    z_ground0 = terrain.height_m(0.0, 0.0)
+    if not math.isfinite(z_ground0):
+        raise InfeasibleError(f"{src}: terrain: the robot starts over a gap at (0, 0)")
+    h0 = initial_com_height_m(spec, robot)
+    p0 = np.array([0.0, 0.0, z_ground0 + h0])
+    v0 = np.array([spec.initial.speed_mps, 0.0, 0.0])
+    # Crouching must leave the hips above the feet.
+    hip_height = h0 + float(np.mean(robot.hip_pos_body_m[:, 2]))
+    if hip_height < 0.10:
+        raise InfeasibleError(f"{src}: initial.height: {h0:.3f} m puts the hips {hip_height:.3f} m above the ground; the legs cannot fold that far")
+
+    # Vertical: the authored acceleration, integrated with forward Euler.
+    f_max_sum = contacts.sum(axis=1) * spec.physics.f_max_n
+    a_z = np.where(contacts.any(axis=1),
+                   (spec.reference.beta + spec.reference.gamma * t[:-1] / T) * f_max_sum / m,
+                   -GRAVITY_MPS2)
+    a_z = np.maximum(a_z, -GRAVITY_MPS2)  # the ground can only push
+    v_z = v0[2] + np.concatenate([[0.0], np.cumsum(a_z * dt)])
+    z = p0[2] + np.concatenate([[0.0], np.cumsum(v_z[:-1] * dt)])
+
+    dx, dy = spec.landing.target_xy_m
+    land_xy = p0[:2] + np.array([dx, dy])
+    z_ground_td = terrain.height_m(float(land_xy[0]), float(land_xy[1]))
+    if not math.isfinite(z_ground_td):
+        raise InfeasibleError(f"{src}: landing.target: ({dx:g}, {dy:g}) m lands over a gap")
+    if spec.landing.target_dz_m is not None:
+        z_td = p0[2] + spec.landing.target_dz_m
+    else:
+        z_td = z_ground_td + robot.com_height_stand_m
+    disc = v_z[-1] ** 2 + 2.0 * GRAVITY_MPS2 * (z[-1] - z_td)
+    if disc < 0.0 or v_z[-1] + math.sqrt(max(disc, 0.0)) <= 0.0:
+        apex = z[-1] + max(v_z[-1], 0.0) ** 2 / (2 * GRAVITY_MPS2)
+        raise InfeasibleError(
+            f"{src}: landing.target: touchdown COM height {z_td:.3f} m is above the reference apex {apex:.3f} m "
+            f"(liftoff v_z {v_z[-1]:.2f} m/s); raise reference.gamma or lower the target")
+    dT = (v_z[-1] + math.sqrt(disc)) / GRAVITY_MPS2
+
+    # Horizontal: constant a_xy; with Euler, v_N = v0 + a T, p_N = p0 + v0 T + a dt^2 K (K-1) / 2.
+    s_pos = dt * dt * K * (K - 1) / 2.0
+    a_xy = (land_xy - p0[:2] - v0[:2] * (T + dT)) / (s_pos + T * dT)
+    k = np.arange(K + 1)
+    v_xy = v0[:2] + np.outer(k * dt, a_xy)
+    p_xy = p0[:2] + np.outer(k * dt, v0[:2]) + np.outer(dt * dt * k * (k - 1) / 2.0, a_xy)
+    p_ref = np.column_stack([p_xy, z])
+    v_ref = np.column_stack([v_xy, v_z])
+
+    # Rotation about one body axis with constant alpha (w0 = 0 at the start of takeoff).
+    axis = np.asarray(spec.rotation.axis_body, dtype=float)
+    theta_total = math.radians(spec.rotation.angle_deg)
+    alpha = theta_total / (s_pos + T * dT)
+    omega = alpha * k * dt
+    theta = alpha * dt * dt * k * (k - 1) / 2.0
+    seq = sequence_for_axis(axis)
+    R_ref = np.array([so3_exp(th * axis) for th in theta])
+    euler = unwrap_euler(np.array([euler_from_rotation(R, seq) for R in R_ref]))
+    w_ref = np.outer(omega, axis)
+    x_ref = np.column_stack([p_ref, euler, v_ref, w_ref])
+
+    # Forces: the net force split evenly over the feet that are down.
+    a_ref = np.column_stack([np.repeat(a_xy[None, :], K, axis=0), a_z])
+    n_down = contacts.sum(axis=1)
+    share = np.where(contacts, 1.0 / np.maximum(n_down, 1)[:, None], 0.0)
+    f_net = m * (a_ref - GRAVITY_WORLD_MPS2[None, :])
+    f_ref = share[:, :, None] * np.where(n_down[:, None] > 0, f_net, 0.0)[:, None, :]
+    _check_force_feasible(spec, f_ref, contacts)
+
+    feet_ref = np.empty((K, N_FEET, 3))
+    for kk in range(K):
+        hips = p_ref[kk][:, None] + R_ref[kk] @ robot.hip_pos_body_m.T
+        for i in range(N_FEET):
+            x_h, y_h = float(hips[0, i]), float(hips[1, i])
+            zg = terrain.height_m(x_h, y_h)
+            feet_ref[kk, i] = (x_h, y_h, zg if math.isfinite(zg) else -1.0)
+    feet0 = np.empty((N_FEET, 3))
+    for i in range(N_FEET):
+        x_h, y_h = p0[:2] + robot.hip_pos_body_m[i, :2]
+        zg = terrain.height_m(float(x_h), float(y_h))
+        if contacts[0, i] and not math.isfinite(zg):
+            raise InfeasibleError(f"{src}: terrain: foot {i} starts over a gap")
+        feet0[i] = (x_h, y_h, zg if math.isfinite(zg) else 0.0)
+
+    return Reference(
+        t_knots_s=t, x_ref=x_ref, R_ref=R_ref, f_ref_world_n=f_ref, feet_ref_world_m=feet_ref,
+        contacts=contacts.copy(), euler_seq=seq, x0=x_ref[0].copy(), feet0_world_m=feet0,
+        target_com_world_m=np.array([land_xy[0], land_xy[1], z_td]), flight_time_s=dT,
+        accel_xy_mps2=a_xy, alpha_radps2=alpha, axis_body=axis, angle_total_rad=theta_total,
+    )
+
+
+def _check_force_feasible(spec: MotionSpec, f_ref: np.ndarray, contacts: np.ndarray) -> None:
+    """The reference push must fit friction and f_max over the takeoff.
+
+    Friction is checked on the takeoff's total impulse (horizontal against mu times
+    vertical): the optimiser may shape the push in time, but no shaping beats that.
+    """
+    mu, f_max = spec.physics.mu, spec.physics.f_max_n
+    impulse = f_ref.sum(axis=(0, 1)) * spec.takeoff.dt_s
+    ratio = float(np.max(np.abs(impulse[:2]))) / max(float(impulse[2]), 1e-9)
+    if ratio > mu:
+        raise InfeasibleError(
+            f"{spec.source}: landing.target: needs a horizontal push of {ratio:.2f} x the vertical one over "
+            f"takeoff, beyond physics.mu = {mu:g}; choose a nearer target or raise reference.gamma")
+    fz = f_ref[..., 2]
+    if (fz > f_max + 1e-9).any():
+        raise InfeasibleError(
+            f"{spec.source}: reference: the vertical push needs {float(fz.max()):.0f} N per foot, beyond "
+            f"physics.f_max = {f_max:g} N; lower reference.gamma")

@@ -1,0 +1,58 @@
+"""Single-rigid-body dynamics of the lumped robot (method.md sec. 1), written once.
+
+State ``x`` (12,) = [p (world, m), Theta (Euler angles in ``seq``, rad), v (world, m/s),
+w (body frame, rad/s)]. Inputs: foot positions (4, 3) and ground reaction forces
+(4, 3), world frame, the force the ground applies on the robot.
+
+    p' = v,  Theta' = E(Theta)^-1 w,  v' = sum f / m + g,
+    w' = I^-1 ( R^T sum (p_i - p) x f_i  -  w x I w )
+
+The expression is symbolic (CasADi) so the NLP differentiates it exactly;
+:func:`srb_function` wraps it for numeric evaluation.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from jumpcli.constants import GRAVITY_WORLD_MPS2, N_FEET
+from jumpcli.euler import rates_from_body_omega_sym, rotation_sym
+
+STATE_DIM: int = 12
+
+
+def srb_dynamics_sym(x: ca.SX, feet_world: ca.SX, forces_world: ca.SX, mass_kg: float,
+                     inertia_body: np.ndarray, seq: str) -> ca.SX:
+    """x' (12,) of the SRB; ``feet_world`` and ``forces_world`` are (12,) stacked per foot."""
+    p, theta, v, w = x[0:3], x[3:6], x[6:9], x[9:12]
+    R = rotation_sym(theta, seq)
+    I = ca.DM(np.asarray(inertia_body, dtype=float))
+    I_inv = ca.DM(np.linalg.inv(np.asarray(inertia_body, dtype=float)))
+    f_sum = ca.SX.zeros(3)
+    tau_world = ca.SX.zeros(3)
+    for i in range(N_FEET):
+        f_i = forces_world[3 * i: 3 * i + 3]
+        r_i = feet_world[3 * i: 3 * i + 3] - p
+        f_sum += f_i
+        tau_world += ca.cross(r_i, f_i)
+    p_dot = v
+    theta_dot = rates_from_body_omega_sym(theta, w, seq)
+    v_dot = f_sum / mass_kg + ca.DM(GRAVITY_WORLD_MPS2)
+    w_dot = I_inv @ (R.T @ tau_world - ca.cross(w, I @ w))
+    return ca.vertcat(p_dot, theta_dot, v_dot, w_dot)
+
+
+def srb_function(mass_kg: float, inertia_body: np.ndarray, seq: str) -> ca.Function:
+    """CasADi function ``(x (12,), feet (12,), forces (12,)) -> x' (12,)``."""
+    x = ca.SX.sym("x", STATE_DIM)
+    feet = ca.SX.sym("feet", 3 * N_FEET)
+    forces = ca.SX.sym("forces", 3 * N_FEET)
+    return ca.Function("srb", [x, feet, forces], [srb_dynamics_sym(x, feet, forces, mass_kg, inertia_body, seq)],
+                       ["x", "feet", "forces"], ["xdot"])
+
+
+def rotation_function(seq: str) -> ca.Function:
+    """CasADi function ``Theta (3,) -> R (3, 3)`` body-to-world."""
+    th = ca.SX.sym("theta", 3)
+    return ca.Function("R", [th], [rotation_sym(th, seq)])

@@ -1,0 +1,9 @@
+name: trot_gap
+description: Running jump out of a trot at 1.0 m/s over a 25 cm gap (the paper's Fig. 6)
+gait: trot
+takeoff: {knots: 17, dt: 0.025}
+initial: {speed: 1.0}
+landing: {target: [1.3, 0.0]}
+terrain:
+  gaps:
+    - {name: gap, x: [0.75, 1.0]}

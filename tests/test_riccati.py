@@ -1,0 +1,231 @@
+"""jumpcli.riccati: convergence to the algebraic Riccati solution, accuracy, stiffness and failure."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.linalg import solve_continuous_are
+
+from jumpcli.constants import CTRL_DT_S, GRAVITY_MPS2
+from jumpcli.errors import SolverError
+from jumpcli.linearize import IDX_OMEGA, linearize
+from jumpcli.riccati import (
+    integrate_riccati,
+    lqr_gain,
+    piecewise_linear_ab,
+    stiffness_rate,
+    suggest_substeps,
+)
+
+MASS_KG = 9.0
+INERTIA_KGM2 = np.diag([0.07, 0.26, 0.28])
+
+
+def _constant(A: np.ndarray, B: np.ndarray):
+    return lambda t: (A, B)
+
+
+def _grid(horizon_s: float, dt_s: float = CTRL_DT_S) -> np.ndarray:
+    return np.linspace(0.0, horizon_s, int(round(horizon_s / dt_s)) + 1)
+
+
+def _hover_ab() -> tuple[np.ndarray, np.ndarray]:
+    """SRB linearised at a level standing hover, all four feet down, weight shared equally."""
+    feet = np.array([[0.19, -0.11, 0.0], [0.19, 0.11, 0.0], [-0.19, -0.11, 0.0], [-0.19, 0.11, 0.0]])
+    forces = np.tile([0.0, 0.0, MASS_KG * GRAVITY_MPS2 / 4.0], (4, 1))
+    return linearize(np.array([0.0, 0.0, 0.29]), np.eye(3), np.zeros(3), np.zeros(3), feet, forces,
+                     np.ones(4, dtype=bool), MASS_KG, INERTIA_KGM2)
+
+
+def _assert_finite_symmetric_psd(P: np.ndarray) -> None:
+    assert np.all(np.isfinite(P))
+    np.testing.assert_array_equal(P, np.swapaxes(P, -1, -2))
+    eig_min = np.linalg.eigvalsh(P)[:, 0]
+    scale = np.maximum(1.0, np.abs(P).max(axis=(1, 2)))
+    assert np.all(eig_min >= -1e-10 * scale)
+
+
+def _random_controllable(rng: np.random.Generator, n: int, m: int) -> tuple[np.ndarray, np.ndarray]:
+    A = rng.normal(size=(n, n))
+    B = rng.normal(size=(n, m))
+    ctrb = np.hstack([np.linalg.matrix_power(A, k) @ B for k in range(n)])
+    assert np.linalg.matrix_rank(ctrb) == n
+    return A, B
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_long_horizon_converges_to_care_random_system(seed: int) -> None:
+    """Backward from P_f = 0 over a long horizon, P(t_0) equals scipy's CARE solution."""
+    rng = np.random.default_rng(seed)
+    n, m = 6, 2
+    A, B = _random_controllable(rng, n, m)
+    L = rng.normal(size=(n, n))
+    Q = L @ L.T + 0.1 * np.eye(n)
+    R = np.diag(rng.uniform(0.5, 2.0, size=m))
+    P_are = solve_continuous_are(A, B, Q, R)
+    closed_loop = np.linalg.eigvals(A - B @ np.linalg.solve(R, B.T) @ P_are)
+    horizon_s = 40.0 / (2.0 * np.abs(closed_loop.real).min())  # ~e^-40 of the initial error left
+    P = integrate_riccati(_constant(A, B), _grid(horizon_s, 0.005), Q, R, np.zeros((n, n)))
+    np.testing.assert_allclose(P[0], P_are, rtol=1e-8, atol=1e-8 * np.abs(P_are).max())
+    _assert_finite_symmetric_psd(P)
+
+
+def test_long_horizon_converges_to_care_srb_hover_body_states() -> None:
+    """The SRB at hover, body states only (feet states are uncontrollable): P(t_0) -> CARE."""
+    A, B = _hover_ab()
+    A, B = A[:12, :12], B[:12]
+    Q = np.diag([100.0, 100.0, 100.0, 50.0, 50.0, 50.0, 10.0, 10.0, 10.0, 1.0, 1.0, 1.0])
+    R = 1e-2 * np.eye(12)
+    P_f = np.diag(np.full(12, 0.01))  # small against R: not stiff (see the stiff tests below)
+    assert suggest_substeps(A, B, R, P_f, CTRL_DT_S) == 1
+    P = integrate_riccati(_constant(A, B), _grid(6.0), Q, R, P_f)
+    P_are = solve_continuous_are(A, B, Q, R)
+    np.testing.assert_allclose(P[0], P_are, rtol=1e-8, atol=1e-9 * np.abs(P_are).max())
+    np.testing.assert_array_equal(P[-1], P_f)
+    _assert_finite_symmetric_psd(P)
+
+
+def test_full_srb_state_over_a_takeoff_stays_finite_symmetric_psd() -> None:
+    """All 24 states (marginal, uncontrollable foot states included) over 0.24 s: P finite, symmetric, PSD."""
+    A, B = _hover_ab()
+    Q = np.eye(24)
+    R = 1e-2 * np.eye(12)
+    P_f = np.diag(np.concatenate([np.full(12, 0.01), np.full(12, 0.1)]))
+    assert suggest_substeps(A, B, R, P_f, CTRL_DT_S) == 1
+    P = integrate_riccati(_constant(A, B), _grid(0.24), Q, R, P_f)
+    assert P.shape == (121, 24, 24)
+    _assert_finite_symmetric_psd(P)
+
+
+def test_rk4_matches_tight_reference_on_time_varying_system() -> None:
+    """With A(t), B(t) varying, the RK4 grid solution matches solve_ivp (DOP853, tight tolerances)."""
+    rng = np.random.default_rng(3)
+    n, m = 5, 2
+    A0, A1 = rng.normal(size=(2, n, n))
+    B0, B1 = rng.normal(size=(2, n, m))
+
+    def ab_at(t: float) -> tuple[np.ndarray, np.ndarray]:
+        return A0 + np.sin(3.0 * t) * A1, B0 + np.cos(2.0 * t) * B1
+
+    Q, R = np.eye(n), np.diag([0.5, 2.0])
+    P_f = np.diag(rng.uniform(0.0, 3.0, size=n))
+    t_grid = _grid(1.0)
+
+    def rhs(t: float, y: np.ndarray) -> np.ndarray:
+        P = y.reshape(n, n)
+        A, B = ab_at(t)
+        return -(Q + P @ A + A.T @ P - P @ B @ np.linalg.solve(R, B.T) @ P).ravel()
+
+    ref = solve_ivp(rhs, (t_grid[-1], t_grid[0]), P_f.ravel(), method="DOP853", rtol=1e-12, atol=1e-12,
+                    t_eval=t_grid[::-1])
+    P_ref = ref.y.T[::-1].reshape(-1, n, n)
+    P = integrate_riccati(ab_at, t_grid, Q, R, P_f)
+    np.testing.assert_allclose(P, P_ref, rtol=1e-8, atol=1e-8 * np.abs(P_ref).max())
+
+
+def test_substeps_converge_at_fourth_order() -> None:
+    """RK4 substeps refine P with error ratio ~2^4 per halving of the step, and 2 ms is already close."""
+    A, B = _hover_ab()
+    Q, R = np.eye(24), 1e-2 * np.eye(12)
+    P_f = 0.01 * np.eye(24)
+    runs = {k: integrate_riccati(_constant(A, B), _grid(0.1), Q, R, P_f, substeps=k) for k in (1, 2, 32)}
+    scale = np.abs(runs[32]).max()
+    err1 = np.abs(runs[1] - runs[32]).max() / scale
+    err2 = np.abs(runs[2] - runs[32]).max() / scale
+    assert err1 < 1e-4
+    assert 12.0 < err1 / err2 < 20.0
+
+
+def _stiff_case() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """method.md's failing case: angular-velocity terminal weight 5 against R = 0.01 I (N)."""
+    A, B = _hover_ab()
+    Q, R = np.eye(24), 1e-2 * np.eye(12)
+    P_f = np.zeros((24, 24))
+    P_f[IDX_OMEGA, IDX_OMEGA] = 5.0 * np.eye(3)
+    return A, B, Q, R, P_f
+
+
+def test_stiff_terminal_weight_diverges_without_substeps() -> None:
+    """Plain RK4 at 2 ms on the stiff case raises SolverError naming substeps, not NaNs."""
+    A, B, Q, R, P_f = _stiff_case()
+    assert stiffness_rate(A, B, R, P_f) * CTRL_DT_S > 10.0  # far past RK4's limit of ~2.8
+    with pytest.raises(SolverError, match="substeps"):
+        integrate_riccati(_constant(A, B), _grid(0.05), Q, R, P_f, substeps=1)
+
+
+def test_stiff_terminal_weight_handled_with_suggested_substeps() -> None:
+    """With suggest_substeps the stiff case stays finite, symmetric, PSD and decays from P_f."""
+    A, B, Q, R, P_f = _stiff_case()
+    substeps = suggest_substeps(A, B, R, P_f, CTRL_DT_S)
+    assert substeps > 1
+    P = integrate_riccati(_constant(A, B), _grid(0.05), Q, R, P_f, substeps=substeps)
+    _assert_finite_symmetric_psd(P)
+    # The huge feedback gain drains the angular-velocity weight within a few steps.
+    assert np.abs(P[-5][IDX_OMEGA, IDX_OMEGA]).max() < 0.5 * np.abs(P_f).max()
+    # And the substepped solution is accurate, not merely finite.
+    P_fine = integrate_riccati(_constant(A, B), _grid(0.05), Q, R, P_f, substeps=4 * substeps)
+    np.testing.assert_allclose(P, P_fine, rtol=0, atol=1e-5 * np.abs(P_fine).max())
+
+
+def test_loss_of_psd_raises_solver_error() -> None:
+    """A step with h*s*p = 3 overshoots p' = -s p^2 below zero: SolverError, not a silent negative P."""
+    A, B = np.zeros((1, 1)), np.ones((1, 1))
+    Q, R = np.zeros((1, 1)), np.ones((1, 1))
+    P_f = np.full((1, 1), 3.0 / CTRL_DT_S)
+    with pytest.raises(SolverError, match="positive semidefinite"):
+        integrate_riccati(_constant(A, B), _grid(2 * CTRL_DT_S), Q, R, P_f)
+
+
+def test_non_finite_raises_solver_error() -> None:
+    """A wildly unstable step overflows within a grid step: SolverError, no NaNs returned."""
+    A, B = np.zeros((1, 1)), np.ones((1, 1))
+    Q, R = np.zeros((1, 1)), np.ones((1, 1))
+    P_f = np.full((1, 1), 100.0 * 4 / CTRL_DT_S)
+    with pytest.raises(SolverError, match="non-finite"):
+        integrate_riccati(_constant(A, B), _grid(CTRL_DT_S), Q, R, P_f, substeps=4)
+
+
+def test_bad_arguments_raise_value_error() -> None:
+    """Non-increasing grid, zero substeps, R not positive definite, P_f not PSD: ValueError."""
+    A, B = np.zeros((2, 2)), np.eye(2)
+    Q, R, P_f = np.eye(2), np.eye(2), np.eye(2)
+    ab = _constant(A, B)
+    with pytest.raises(ValueError):
+        integrate_riccati(ab, np.array([0.0, 0.0, 1.0]), Q, R, P_f)
+    with pytest.raises(ValueError):
+        integrate_riccati(ab, _grid(0.01), Q, R, P_f, substeps=0)
+    with pytest.raises(ValueError):
+        integrate_riccati(ab, _grid(0.01), Q, -R, P_f)
+    with pytest.raises(ValueError):
+        integrate_riccati(ab, _grid(0.01), Q, R, -P_f)
+
+
+def test_lqr_gain_is_care_gain_and_vectorised() -> None:
+    """lqr_gain(P, B, R) = R^-1 B^T P, per sample over a leading time axis."""
+    rng = np.random.default_rng(4)
+    P = rng.normal(size=(3, 4, 4))
+    P = P @ np.swapaxes(P, 1, 2)
+    B = rng.normal(size=(3, 4, 2))
+    R = np.diag([0.3, 2.0])
+    K = lqr_gain(P, B, R)
+    assert K.shape == (3, 2, 4)
+    for k in range(3):
+        np.testing.assert_allclose(K[k], np.linalg.inv(R) @ B[k].T @ P[k], atol=1e-12)
+    # Closed loop of the CARE gain is stable.
+    A, B1 = _random_controllable(rng, 4, 2)
+    P_are = solve_continuous_are(A, B1, np.eye(4), R)
+    assert np.all(np.linalg.eigvals(A - B1 @ lqr_gain(P_are, B1, R)).real < 0.0)
+
+
+def test_piecewise_linear_ab_interpolates_and_holds_ends() -> None:
+    """piecewise_linear_ab returns knot values at knots, the mean halfway, end values outside."""
+    t = np.array([0.0, 0.02, 0.04])
+    A = np.arange(3, dtype=float)[:, None, None] * np.ones((3, 2, 2))
+    B = 10.0 * A[:, :, :1]
+    ab = piecewise_linear_ab(t, A, B)
+    np.testing.assert_allclose(ab(0.02)[0], A[1])
+    np.testing.assert_allclose(ab(0.03)[0], 1.5 * np.ones((2, 2)))
+    np.testing.assert_allclose(ab(0.03)[1], 15.0 * np.ones((2, 1)))
+    np.testing.assert_allclose(ab(-1.0)[0], A[0])
+    np.testing.assert_allclose(ab(1.0)[1], B[-1])

@@ -1,0 +1,78 @@
+"""Every bundled motion plans, and its solution satisfies the NLP's physical constraints."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from jumpcli.motion import bundled_motions
+from jumpcli.srb import rotation_function, srb_function
+from jumpcli.trajopt import MIN_HIP_HEIGHT_M, stance_segments
+
+TOL_N = 1e-4   # force constraints, N
+TOL_M = 1e-5   # positions, m
+
+MOTIONS = sorted(bundled_motions())
+
+
+@pytest.mark.parametrize("name", MOTIONS)
+def test_bundled_motion_plans(name, bundled_plans):
+    """The motion plans: IPOPT converges and the predicted landing is near the target."""
+    plan = bundled_plans[name]
+    assert plan.stats.success, plan.stats.status
+    miss = np.linalg.norm(plan.prediction.touchdown_com_pos_m[:2] - plan.target_landing_m[:2])
+    assert miss < 0.05
+    assert abs(plan.prediction.rotation_deg - plan.spec.rotation.angle_deg) < 5.0
+
+
+@pytest.mark.parametrize("name", MOTIONS)
+def test_friction_and_force_bounds(name, bundled_plans):
+    """Every force is inside the friction pyramid and 0 <= f_z <= f_max; swing feet carry no force."""
+    plan = bundled_plans[name]
+    f = plan.forces_n
+    mu, f_max = plan.spec.physics.mu, plan.spec.physics.f_max_n
+    down = plan.reference.contacts
+    assert np.all(f[..., 2] >= -TOL_N) and np.all(f[..., 2] <= f_max + TOL_N)
+    assert np.all(np.abs(f[..., 0]) <= mu * f[..., 2] + TOL_N)
+    assert np.all(np.abs(f[..., 1]) <= mu * f[..., 2] + TOL_N)
+    assert np.all(f[~down] == 0.0)
+
+
+@pytest.mark.parametrize("name", MOTIONS)
+def test_reach_and_stationary_feet(name, bundled_plans, robot):
+    """Stance feet stay put on the terrain, within leg reach of their hips at both ends of each interval."""
+    plan = bundled_plans[name]
+    R_of = rotation_function(plan.reference.euler_seq)
+    down = plan.reference.contacts
+    for seg in stance_segments(down):
+        feet = plan.feet_m[seg.k_start:seg.k_end, seg.foot]
+        assert np.ptp(feet, axis=0).max() < TOL_M, "foot moved during its stance"
+        foot = feet[0]
+        assert abs(plan.spec.terrain.height_m(foot[0], foot[1]) - foot[2]) < TOL_M, "foot off the terrain"
+        for k in range(seg.k_start, seg.k_end + 1):
+            x = plan.X[k]
+            hip = x[0:3] + np.asarray(R_of(x[3:6])) @ robot.hip_pos_body_m[seg.foot]
+            assert np.linalg.norm(foot - hip) <= robot.leg_reach_max_m[seg.foot] + TOL_M
+
+
+@pytest.mark.parametrize("name", MOTIONS)
+def test_solution_obeys_euler_dynamics(name, bundled_plans, robot):
+    """Consecutive knots satisfy x_{k+1} = x_k + dt f(x_k, u_k) of the SRB model, and hips stay above the floor bound."""
+    plan = bundled_plans[name]
+    fn = srb_function(robot.mass_kg, robot.inertia_body_kgm2, plan.reference.euler_seq)
+    dt = plan.spec.takeoff.dt_s
+    for k in range(plan.spec.takeoff.intervals):
+        xdot = np.asarray(fn(plan.X[k], plan.feet_m[k].ravel(), plan.forces_n[k].ravel())).ravel()
+        np.testing.assert_allclose(plan.X[k + 1], plan.X[k] + dt * xdot, atol=1e-6)
+    z_floor = plan.reference.feet0_world_m[:, 2].min() + MIN_HIP_HEIGHT_M - robot.hip_pos_body_m[:, 2].mean()
+    assert plan.X[:, 2].min() >= z_floor - TOL_M
+
+
+@pytest.mark.parametrize("name", MOTIONS)
+def test_riccati_matrices_are_finite_symmetric_psd(name, bundled_plans):
+    """P(t) of every plan is finite, symmetric and positive semidefinite at every 500 Hz sample."""
+    P = bundled_plans[name].tracking.P
+    assert np.all(np.isfinite(P))
+    np.testing.assert_allclose(P, np.swapaxes(P, 1, 2), atol=1e-9)
+    eig_min = np.linalg.eigvalsh(P).min(axis=1)
+    assert np.all(eig_min >= -1e-6 * np.abs(P).max())
