@@ -64,7 +64,7 @@ def plan(
     motion: str = typer.Argument(..., help="A motion YAML file, or the name of a bundled motion (see `jumpcli motions`)."),
     output: Optional[Path] = typer.Option(None, "-o", "--output", help="Plan file to write (default runs/<motion>/plan.npz)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object on stdout instead of the summary."),
-    solver: str = typer.Option("ipopt", help="NLP solver for the takeoff optimisation (CasADi plugin)."),
+    solver: str = typer.Option("auto", help="NLP solver: auto (fatrop, IPOPT if it fails), fatrop or ipopt."),
     max_iter: int = typer.Option(300, min=1, help="Iteration cap of the NLP solver (bounds the solve time)."),
     debug: bool = typer.Option(False, "--debug", help="Show tracebacks."),
 ) -> None:

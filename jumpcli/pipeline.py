@@ -11,7 +11,7 @@ import numpy as np
 from jumpcli.motion import load_motion, resolve_motion_path
 from jumpcli.planfile import save_plan
 from jumpcli.planner import Plan, plan_motion
-from jumpcli.trajopt import DEFAULT_MAX_ITER
+from jumpcli.trajopt import DEFAULT_MAX_ITER, DEFAULT_SOLVER
 
 RUNS_DIR = Path("runs")
 
@@ -28,7 +28,7 @@ def default_plan_path(motion_name: str) -> Path:
     return RUNS_DIR / motion_name / "plan.npz"
 
 
-def plan_file(motion: str, output: Path | None = None, solver: str = "ipopt",
+def plan_file(motion: str, output: Path | None = None, solver: str = DEFAULT_SOLVER,
               max_iter: int = DEFAULT_MAX_ITER) -> PlanResult:
     """Plan the motion file or bundled motion ``motion``; write the plan file (atomically)."""
     spec = load_motion(resolve_motion_path(motion))

@@ -24,7 +24,7 @@ from jumpcli.reference import Reference, build_reference
 from jumpcli.riccati import integrate_riccati, piecewise_linear_ab, suggest_substeps
 from jumpcli.robot import RobotParams, mini_cheetah
 from jumpcli.srb import rotation_function
-from jumpcli.trajopt import DEFAULT_MAX_ITER, TrajOptSolution, is_finite_solution, solve_takeoff
+from jumpcli.trajopt import DEFAULT_MAX_ITER, DEFAULT_SOLVER, TrajOptSolution, is_finite_solution, solve_takeoff
 
 # A plan whose own liftoff misses the target by more than this is reported as
 # infeasible: the optimiser did its best within f_max, friction and reach.
@@ -120,7 +120,7 @@ class Plan:
         return self.reference.target_com_world_m
 
 
-def plan_motion(spec: MotionSpec, robot: RobotParams | None = None, solver: str = "ipopt",
+def plan_motion(spec: MotionSpec, robot: RobotParams | None = None, solver: str = DEFAULT_SOLVER,
                 max_iter: int = DEFAULT_MAX_ITER) -> Plan:
     """Run the whole planning pipeline for ``spec``.
 
@@ -131,7 +131,7 @@ def plan_motion(spec: MotionSpec, robot: RobotParams | None = None, solver: str 
     ref = build_reference(spec, robot)
     sol = solve_takeoff(spec, ref, robot, solver=solver, max_iter=max_iter)
     if not sol.success or not is_finite_solution(sol):
-        raise SolverError(f"{spec.source}: takeoff optimisation failed: {solver} returned {sol.status} after {sol.iterations} iterations")
+        raise SolverError(f"{spec.source}: takeoff optimisation failed: {sol.solver} returned {sol.status} after {sol.iterations} iterations")
     return make_plan(spec, ref, sol, robot)
 
 

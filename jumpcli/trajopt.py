@@ -19,6 +19,7 @@ pay only the solve. ``build_time_ms`` and ``solve_time_ms`` are reported apart.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -28,7 +29,7 @@ import casadi as ca
 import numpy as np
 
 from jumpcli.constants import GRAVITY_MPS2, N_FEET
-from jumpcli.errors import SolverError
+from jumpcli.errors import InputError, SolverError
 from jumpcli.euler import rotation_sym
 from jumpcli.motion import CostWeights, MotionSpec
 from jumpcli.reference import Reference
@@ -46,7 +47,8 @@ _IPOPT_OPTIONS: dict = {
     "ipopt.linear_solver": "mumps",
 }
 
-SOLVERS: tuple[str, ...] = ("ipopt",)
+SOLVERS: tuple[str, ...] = ("ipopt", "fatrop")
+DEFAULT_SOLVER: str = "auto"
 DEFAULT_MAX_ITER: int = 300
 
 # The SRB model has no lower bound on leg length, so a plan could fold the legs
@@ -111,7 +113,16 @@ def stance_segments(contacts: np.ndarray) -> tuple[StanceSegment, ...]:
 
 
 class _Problem:
-    """A built NLP for one structure, and the maps from its vector w to named quantities."""
+    """A built NLP for one structure, and the maps from its vector w to named quantities.
+
+    The NLP is laid out stage by stage, ``w = [z_0, u_0, z_1, u_1, ..., z_K]``, with each
+    stage's constraints after its gap-closing constraint ``z_{k+1} - F(z_k, u_k) = 0``.
+    That is the optimal-control structure fatrop exploits (IPOPT does not mind). The
+    stage state ``z`` (13 + 2 S) is the SRB state, the rotation accumulated about the
+    motion's axis (so the landing term needs only z_K) and the S free footholds
+    (carried unchanged from stage to stage); ``u_k`` holds the forces of the feet down
+    in interval k, in units of a quarter of the robot's weight.
+    """
 
     def __init__(self, K: int, dt: float, contacts_bytes: bytes, seq: str, weights: CostWeights,
                  robot: RobotParams, solver: str, max_iter: int) -> None:
@@ -119,13 +130,16 @@ class _Problem:
         contacts = np.frombuffer(contacts_bytes, dtype=bool).reshape(K, N_FEET)
         self.K, self.dt, self.contacts, self.seq = K, dt, contacts, seq
         self.segments = stance_segments(contacts)
-        N = K + 1
         self.f_scale = robot.weight_n / N_FEET
-        nx = STATE_DIM
+        self.hip_z_body = robot.hip_pos_body_m[:, 2].copy()
+        free = [s_idx for s_idx, seg in enumerate(self.segments) if not seg.fixed]
+        self.free_slot = {s_idx: j for j, s_idx in enumerate(free)}
+        nx = STATE_DIM + 1 + 2 * len(free)
+        self.nz = nx
 
         # Parameters.
-        x0 = ca.SX.sym("x0", nx)
-        x_ref = ca.SX.sym("x_ref", nx, N)
+        x0 = ca.SX.sym("x0", STATE_DIM)
+        x_ref = ca.SX.sym("x_ref", STATE_DIM, K + 1)
         f_ref = ca.SX.sym("f_ref", 3 * N_FEET, K)
         seg_pos = ca.SX.sym("seg_pos", 3, len(self.segments))  # fixed: full position; free: ref xy + patch z
         mu = ca.SX.sym("mu")
@@ -134,105 +148,112 @@ class _Problem:
         axis = ca.SX.sym("axis", 3)
         p = ca.vertcat(x0, ca.vec(x_ref), ca.vec(f_ref), ca.vec(seg_pos), mu, target, theta_total, axis)
 
-        # Variables, stage-ordered: [u_0, x_1, u_1, x_2, ...] with footholds first.
-        w: list[ca.SX] = []
-        self.var_index: dict[tuple, slice] = {}
-
-        def new(key: tuple, n: int) -> ca.SX:
-            v = ca.SX.sym("_".join(map(str, key)), n)
-            start = sum(int(x.numel()) for x in w)
-            self.var_index[key] = slice(start, start + n)
-            w.append(v)
-            return v
-
-        foot_pos: dict[int, ca.SX] = {}
-        for s_idx, seg in enumerate(self.segments):
-            if seg.fixed:
-                foot_pos[s_idx] = seg_pos[:, s_idx]
-            else:
-                xy = new(("foot", s_idx), 2)
-                foot_pos[s_idx] = ca.vertcat(xy, seg_pos[2, s_idx])
         seg_of = {}
         for s_idx, seg in enumerate(self.segments):
             for k in range(seg.k_start, seg.k_end):
                 seg_of[(k, seg.foot)] = s_idx
 
-        X = [x0]
-        F: list[list[ca.SX | None]] = []
+        w: list[ca.SX] = []
+        self.var_index: dict[tuple, slice] = {}
+        n_w = 0
+
+        def new(key: tuple, n: int) -> ca.SX:
+            nonlocal n_w
+            v = ca.SX.sym("_".join(map(str, key)), n)
+            self.var_index[key] = slice(n_w, n_w + n)
+            n_w += n
+            w.append(v)
+            return v
+
+        def foot_pos(z: ca.SX, s_idx: int) -> ca.SX:
+            if self.segments[s_idx].fixed:
+                return seg_pos[:, s_idx]
+            j = STATE_DIM + 1 + 2 * self.free_slot[s_idx]
+            return ca.vertcat(z[j:j + 2], seg_pos[2, s_idx])
+
         g: list[ca.SX] = []
-        self.g_kind: list[str] = []
-        J = 0
-        Wx = np.repeat([weights.pos, weights.rot, weights.vel, weights.omega], 3)
-        Wn = np.repeat([weights.terminal_pos, weights.terminal_rot, weights.terminal_vel, weights.terminal_omega], 3)
-        hips = [ca.DM(robot.hip_pos_body_m[i]) for i in range(N_FEET)]
-        self.hip_z_body = robot.hip_pos_body_m[:, 2].copy()
-        l_max_sq = [float(robot.leg_reach_max_m[i]) ** 2 for i in range(N_FEET)]
-        reach_done: set[tuple[int, int]] = set()
+        kinds: list[str] = []
 
         def add_g(expr: ca.SX, kind: str) -> None:
             g.append(expr)
-            self.g_kind.extend([kind] * int(expr.numel()))
+            kinds.extend([kind] * int(expr.numel()))
 
+        Wx = np.repeat([weights.pos, weights.rot, weights.vel, weights.omega], 3)
+        Wn = np.repeat([weights.terminal_pos, weights.terminal_rot, weights.terminal_vel, weights.terminal_omega], 3)
+        hips = [ca.DM(robot.hip_pos_body_m[i]) for i in range(N_FEET)]
+        l_max_sq = [float(robot.leg_reach_max_m[i]) ** 2 for i in range(N_FEET)]
+
+        def reach(z: ca.SX, k_interval: int) -> None:
+            """Leg reach at knot z for the feet down in interval ``k_interval``."""
+            R = rotation_sym(z[3:6], seq)
+            for i in range(N_FEET):
+                if contacts[k_interval, i]:
+                    d = foot_pos(z, seg_of[(k_interval, i)]) - z[0:3] - R @ hips[i]
+                    add_g(ca.sumsqr(d) - l_max_sq[i], "reach")
+
+        J = 0
+        z = new(("z", 0), nx)
+        for s_idx in free:
+            J += weights.foot * ca.sumsqr(foot_pos(z, s_idx)[0:2] - seg_pos[0:2, s_idx])
         for k in range(K):
+            u = new(("u", k), 3 * int(contacts[k].sum()))
             feet_k = ca.SX.zeros(3 * N_FEET)
             forces_k = ca.SX.zeros(3 * N_FEET)
-            row: list[ca.SX | None] = []
+            j = 0
             for i in range(N_FEET):
                 if contacts[k, i]:
-                    fv = new(("f", k, i), 3)
-                    forces_k[3 * i: 3 * i + 3] = self.f_scale * fv
-                    feet_k[3 * i: 3 * i + 3] = foot_pos[seg_of[(k, i)]]
-                    row.append(fv)
-                    # Friction pyramid, linear in the force.
+                    self.var_index[("f", k, i)] = slice(self.var_index[("u", k)].start + j, self.var_index[("u", k)].start + j + 3)
+                    forces_k[3 * i: 3 * i + 3] = self.f_scale * u[j:j + 3]
+                    feet_k[3 * i: 3 * i + 3] = foot_pos(z, seg_of[(k, i)])
+                    J += weights.force * ca.sumsqr(self.f_scale * u[j:j + 3] - f_ref[3 * i: 3 * i + 3, k])
+                    j += 3
+            xdot = srb_dynamics_sym(z[0:STATE_DIM], feet_k, forces_k, robot.mass_kg, robot.inertia_body_kgm2, seq)
+            z_next_expr = ca.vertcat(z[0:STATE_DIM] + dt * xdot, z[STATE_DIM] + dt * ca.dot(z[9:12], axis), z[STATE_DIM + 1:])
+            z_next = new(("z", k + 1), nx)
+            add_g(z_next - z_next_expr, "dynamics")
+            # Stage k's path constraints: friction on u_k, reach at z_k.
+            j = 0
+            for i in range(N_FEET):
+                if contacts[k, i]:
+                    fv = u[j:j + 3]
                     add_g(ca.vertcat(fv[0] - mu * fv[2], -fv[0] - mu * fv[2],
                                      fv[1] - mu * fv[2], -fv[1] - mu * fv[2]), "friction")
-                    du = self.f_scale * fv - f_ref[3 * i: 3 * i + 3, k]
-                    J += weights.force * ca.sumsqr(du)
-                else:
-                    row.append(None)
-            F.append(row)
-            xk1 = new(("x", k + 1), nx)
-            add_g(xk1 - X[k] - dt * srb_dynamics_sym(X[k], feet_k, forces_k, robot.mass_kg,
-                                                     robot.inertia_body_kgm2, seq), "dynamics")
-            X.append(xk1)
-            for i in range(N_FEET):
-                if not contacts[k, i]:
-                    continue
-                for kn in (k, k + 1):
-                    if (kn, i) in reach_done:
-                        continue
-                    reach_done.add((kn, i))
-                    R = rotation_sym(X[kn][3:6], seq)
-                    d = foot_pos[seg_of[(k, i)]] - X[kn][0:3] - R @ hips[i]
-                    add_g(ca.sumsqr(d) - l_max_sq[i], "reach")
-            dx = xk1 - x_ref[:, k + 1]
-            Wk = Wn if k + 1 == K else Wx
-            J += ca.sum1(ca.DM(Wk) * dx * dx)
-        for s_idx, seg in enumerate(self.segments):
-            if not seg.fixed:
-                J += weights.foot * ca.sumsqr(foot_pos[s_idx][0:2] - seg_pos[0:2, s_idx])
+                    j += 3
+            reach(z, k)
+            if k > 0:
+                # A stance that ended at interval k-1 is bounded at its end knot z_k too.
+                R = rotation_sym(z[3:6], seq)
+                for i in range(N_FEET):
+                    if contacts[k - 1, i] and not contacts[k, i]:
+                        d = foot_pos(z, seg_of[(k - 1, i)]) - z[0:3] - R @ hips[i]
+                        add_g(ca.sumsqr(d) - l_max_sq[i], "reach")
+            dx = z_next[0:STATE_DIM] - x_ref[:, k + 1]
+            J += ca.sum1(ca.DM(Wn if k + 1 == K else Wx) * dx * dx)
+            z = z_next
+        reach(z, K - 1)
         # Beyond the paper: also score where the liftoff state lands. The ballistic
-        # flight from X_N is closed-form, so the optimiser may trade liftoff height
+        # flight from z_K is closed-form, so the optimiser may trade liftoff height
         # against speed (the legs' reach rarely allows the reference's height) and
         # still land on the target with the asked-for rotation.
-        xN = X[K]
-        disc = xN[8] ** 2 + 2.0 * GRAVITY_MPS2 * (xN[2] - target[2])
+        disc = z[8] ** 2 + 2.0 * GRAVITY_MPS2 * (z[2] - target[2])
         add_g(_MIN_FLIGHT_DISC - disc, "flight")
-        flight_s = (xN[8] + ca.sqrt(disc)) / GRAVITY_MPS2
-        landing_xy = xN[0:2] + xN[6:8] * flight_s
-        angle = dt * sum(ca.dot(X[k][9:12], axis) for k in range(K)) + ca.dot(xN[9:12], axis) * flight_s
+        flight_s = (z[8] + ca.sqrt(disc)) / GRAVITY_MPS2
+        landing_xy = z[0:2] + z[6:8] * flight_s
+        angle = z[STATE_DIM] + ca.dot(z[9:12], axis) * flight_s
         J += weights.landing_pos * ca.sumsqr(landing_xy - target[0:2]) + weights.landing_rot * (angle - theta_total) ** 2
 
-        self.F = F
         wv = ca.vertcat(*w)
         gv = ca.vertcat(*g)
-        self.n_w = int(wv.numel())
-        self.g_kind_arr = np.array(self.g_kind)
-        nlp = {"x": wv, "p": p, "f": J, "g": gv}
-        self.solver_name = solver
-        self.solver = ca.nlpsol("takeoff", solver, nlp, solver_options(solver, max_iter))
+        self.n_w = n_w
+        self.g_kind_arr = np.array(kinds)
         self.lbg = np.where(self.g_kind_arr == "dynamics", 0.0, -np.inf)
-        self.ubg = np.zeros(len(self.g_kind))
+        self.ubg = np.zeros(len(kinds))
+        self.solver_name = solver
+        nlp = {"x": wv, "p": p, "f": J, "g": gv}
+        opts = solver_options(solver, max_iter)
+        if solver == "fatrop":
+            opts["equality"] = [bool(k == "dynamics") for k in kinds]
+        self.solver = ca.nlpsol("takeoff", solver, nlp, opts)
         self.build_time_ms = (time.perf_counter() - t0) * 1e3
         self.calls = 0
 
@@ -242,23 +263,35 @@ class _Problem:
         lbx = np.full(self.n_w, -np.inf)
         ubx = np.full(self.n_w, np.inf)
         w0 = np.zeros(self.n_w)
+        z_lo = np.full(self.nz, -np.inf)
+        z_hi = np.full(self.nz, np.inf)
+        z_guess = np.zeros(self.nz)
         for s_idx, seg in enumerate(self.segments):
             if seg.fixed:
                 seg_pos[:, s_idx] = ref.feet0_world_m[seg.foot]
             else:
                 mid = (seg.k_start + seg.k_end - 1) // 2
                 fx, fy, _ = ref.feet_ref_world_m[mid, seg.foot]
-                z, lo, hi = spec.terrain.foothold_region(float(fx), float(fy))
-                seg_pos[:, s_idx] = (fx, fy, z)
-                sl = self.var_index[("foot", s_idx)]
-                lbx[sl], ubx[sl] = lo, hi
-                w0[sl] = (fx, fy)
-        fz_max = spec.physics.f_max_n / self.f_scale
+                zg, lo, hi = spec.terrain.foothold_region(float(fx), float(fy))
+                seg_pos[:, s_idx] = (fx, fy, zg)
+                j = STATE_DIM + 1 + 2 * self.free_slot[s_idx]
+                z_lo[j:j + 2], z_hi[j:j + 2] = lo, hi
+                z_guess[j:j + 2] = (fx, fy)
         z_floor = float(np.min(ref.feet0_world_m[:, 2])) + MIN_HIP_HEIGHT_M - float(np.mean(self.hip_z_body))
+        omega_axis = ref.x_ref[:, 9:12] @ ref.axis_body
+        theta_acc = np.concatenate([[0.0], np.cumsum(omega_axis[:-1] * self.dt)])
+        for k in range(N):
+            sl = self.var_index[("z", k)]
+            lo, hi, guess = z_lo.copy(), z_hi.copy(), z_guess.copy()
+            guess[:STATE_DIM] = ref.x_ref[k]
+            guess[STATE_DIM] = theta_acc[k]
+            if k == 0:
+                lo[:STATE_DIM + 1] = hi[:STATE_DIM + 1] = np.concatenate([ref.x0, [0.0]])
+            else:
+                lo[2] = z_floor
+            lbx[sl], ubx[sl], w0[sl] = lo, hi, guess
+        fz_max = spec.physics.f_max_n / self.f_scale
         for k in range(K):
-            sl = self.var_index[("x", k + 1)]
-            w0[sl] = ref.x_ref[k + 1]
-            lbx[sl.start + 2] = z_floor
             for i in range(N_FEET):
                 key = ("f", k, i)
                 if key in self.var_index:
@@ -274,25 +307,28 @@ class _Problem:
         solve_ms = (time.perf_counter() - t0) * 1e3
         stats = self.solver.stats()
         wopt = np.asarray(sol["x"]).ravel()
-        X = np.empty((N, STATE_DIM))
-        X[0] = ref.x0
+        X = np.array([wopt[self.var_index[("z", k)]][:STATE_DIM] for k in range(N)])
         forces = np.zeros((K, N_FEET, 3))
         feet = ref.feet_ref_world_m.copy()
         for k in range(K):
-            X[k + 1] = wopt[self.var_index[("x", k + 1)]]
             for i in range(N_FEET):
                 key = ("f", k, i)
                 if key in self.var_index:
                     forces[k, i] = self.f_scale * wopt[self.var_index[key]]
+        z0 = wopt[self.var_index[("z", 0)]]
         for s_idx, seg in enumerate(self.segments):
             pos = seg_pos[:, s_idx].copy()
             if not seg.fixed:
-                pos[0:2] = wopt[self.var_index[("foot", s_idx)]]
+                j = STATE_DIM + 1 + 2 * self.free_slot[s_idx]
+                pos[0:2] = z0[j:j + 2]
             feet[seg.k_start:seg.k_end, seg.foot] = pos
         build_ms = self.build_time_ms if self.calls == 0 else 0.0
         self.calls += 1
+        status = str(stats.get("return_status", ""))
+        if self.solver_name == "fatrop":
+            status = "Solve_Succeeded" if stats.get("success", False) else f"fatrop return code {status}"
         return TrajOptSolution(
-            X=X, forces_world_n=forces, feet_world_m=feet, status=str(stats.get("return_status", "")),
+            X=X, forces_world_n=forces, feet_world_m=feet, status=status,
             success=bool(stats.get("success", False)), iterations=int(stats.get("iter_count", -1)),
             solve_time_ms=solve_ms, build_time_ms=build_ms, objective=float(sol["f"]), solver=self.solver_name,
         )
@@ -304,6 +340,11 @@ def solver_options(solver: str, max_iter: int) -> dict:
         opts = dict(_IPOPT_OPTIONS)
         opts["ipopt.max_iter"] = max_iter
         return opts
+    if solver == "fatrop":
+        return {"structure_detection": "auto", "print_time": False, "debug": False,
+                # tol 1e-4 on fatrop's unscaled residuals lands within 0.1 % (objective) of IPOPT's
+                # optimum on every bundled motion; mu_init 1e-3 suits the good initial guess.
+                "fatrop": {"print_level": 0, "max_iter": max_iter, "tol": 1e-4, "mu_init": 1e-3}}
     raise SolverError(f"solver: unknown NLP solver {solver!r} (available: {', '.join(SOLVERS)})")
 
 
@@ -313,12 +354,37 @@ def _problem(K: int, dt: float, contacts_bytes: bytes, seq: str, weights: CostWe
     return _Problem(K, dt, contacts_bytes, seq, weights, robot, solver, max_iter)
 
 
-def solve_takeoff(spec: MotionSpec, ref: Reference, robot: RobotParams, solver: str = "ipopt",
+def solve_takeoff(spec: MotionSpec, ref: Reference, robot: RobotParams, solver: str = DEFAULT_SOLVER,
                   max_iter: int = DEFAULT_MAX_ITER) -> TrajOptSolution:
-    """Optimise the takeoff of ``spec`` about ``ref``; reuses the built NLP for the same structure."""
+    """Optimise the takeoff of ``spec`` about ``ref``; reuses the built NLP for the same structure.
+
+    ``solver`` is "fatrop", "ipopt" or "auto" (fatrop, then IPOPT if fatrop does not
+    converge; the times of both attempts are added).
+    """
+    if solver not in SOLVERS + ("auto",):
+        raise InputError(f"--solver: unknown NLP solver {solver!r} (choose auto, {', '.join(SOLVERS)})")
+    if solver == "auto":
+        first = _solve_with(spec, ref, robot, "fatrop", max_iter)
+        if first.success:
+            return first
+        second = _solve_with(spec, ref, robot, "ipopt", max_iter)
+        return dataclasses.replace(second, solver=f"ipopt (after fatrop: {first.status})",
+                                   solve_time_ms=first.solve_time_ms + second.solve_time_ms,
+                                   build_time_ms=first.build_time_ms + second.build_time_ms)
+    return _solve_with(spec, ref, robot, solver, max_iter)
+
+
+def _solve_with(spec: MotionSpec, ref: Reference, robot: RobotParams, solver: str, max_iter: int) -> TrajOptSolution:
     prob = _problem(spec.takeoff.intervals, spec.takeoff.dt_s, ref.contacts.astype(bool).tobytes(),
                     ref.euler_seq, spec.weights, robot, solver, max_iter)
-    return prob.solve(ref, spec)
+    try:
+        return prob.solve(ref, spec)
+    except RuntimeError as exc:  # CasADi raises when a plugin aborts (e.g. fatrop's own errors)
+        n = (ref.x0.size, ref.contacts.shape[0] + 1)
+        return TrajOptSolution(X=np.full((n[1], STATE_DIM), np.nan), forces_world_n=np.zeros((n[1] - 1, N_FEET, 3)),
+                               feet_world_m=ref.feet_ref_world_m.copy(), status=f"error: {str(exc).splitlines()[0][:120]}",
+                               success=False, iterations=-1, solve_time_ms=0.0, build_time_ms=0.0,
+                               objective=float("nan"), solver=solver)
 
 
 def clear_cache() -> None:

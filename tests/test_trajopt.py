@@ -63,7 +63,8 @@ def test_solution_obeys_euler_dynamics(name, bundled_plans, robot):
     dt = plan.spec.takeoff.dt_s
     for k in range(plan.spec.takeoff.intervals):
         xdot = np.asarray(fn(plan.X[k], plan.feet_m[k].ravel(), plan.forces_n[k].ravel())).ravel()
-        np.testing.assert_allclose(plan.X[k + 1], plan.X[k] + dt * xdot, atol=1e-6)
+        # fatrop stops at a primal residual of ~1e-6 (tol 1e-4 on its unscaled KKT error).
+        np.testing.assert_allclose(plan.X[k + 1], plan.X[k] + dt * xdot, atol=1e-5)
     z_floor = plan.reference.feet0_world_m[:, 2].min() + MIN_HIP_HEIGHT_M - robot.hip_pos_body_m[:, 2].mean()
     assert plan.X[:, 2].min() >= z_floor - TOL_M
 
@@ -76,3 +77,19 @@ def test_riccati_matrices_are_finite_symmetric_psd(name, bundled_plans):
     np.testing.assert_allclose(P, np.swapaxes(P, 1, 2), atol=1e-9)
     eig_min = np.linalg.eigvalsh(P).min(axis=1)
     assert np.all(eig_min >= -1e-6 * np.abs(P).max())
+
+
+@pytest.mark.parametrize("name", MOTIONS)
+def test_fatrop_and_ipopt_agree(name, robot):
+    """The structure-exploiting solver (fatrop) and IPOPT reach the same optimum on every bundled motion."""
+    from jumpcli.motion import load_motion
+    from jumpcli.reference import build_reference
+    from jumpcli.trajopt import solve_takeoff
+
+    spec = load_motion(bundled_motions()[name])
+    ref = build_reference(spec, robot)
+    a = solve_takeoff(spec, ref, robot, solver="fatrop")
+    b = solve_takeoff(spec, ref, robot, solver="ipopt")
+    assert a.success and b.success, (a.status, b.status)
+    assert abs(a.objective - b.objective) <= 1e-3 * max(1.0, abs(b.objective))
+    np.testing.assert_allclose(a.X[-1], b.X[-1], atol=5e-3)

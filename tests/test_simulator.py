@@ -1,0 +1,286 @@
+"""Simulation primitives: scenes, standing, contact forces, Jacobians, inverse dynamics."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from jumpcli.constants import CTRL_DT_S, FEET, GRAVITY_MPS2, JOINT_NAMES, N_JOINTS
+from jumpcli.errors import SimulationError
+from jumpcli.robot import RobotParams
+from jumpcli.simulator import Simulation, build_scene_xml, load_model, load_scene, robot_params_from_mjcf
+from jumpcli.terrain import GAP_DEPTH_M, Gap, Terrain, TerrainBox
+
+KP_NM_PER_RAD = 60.0
+KD_NMS_PER_RAD = 1.5
+ALL_FEET = np.ones(4, dtype=bool)
+
+
+@pytest.fixture(scope="module")
+def params() -> RobotParams:
+    return robot_params_from_mjcf()
+
+
+def _hold_stand(sim: Simulation, params: RobotParams, duration_s: float) -> None:
+    for _ in range(round(duration_s / sim.ctrl_dt_s)):
+        sim.step(sim.joint_pd(params.stand_joint_pos_rad, KP_NM_PER_RAD, KD_NMS_PER_RAD))
+
+
+def _equilibrium_forces(params: RobotParams, sim: Simulation) -> np.ndarray:
+    """(4, 3) vertical foot forces, N, that carry the weight with no moment about the COM."""
+    state = sim.state()
+    rel = state.foot_pos_world_m - state.com_pos_world_m
+    rows = np.vstack([np.ones(4), rel[:, 1], rel[:, 0]])
+    fz = np.linalg.lstsq(rows, [params.weight_n, 0.0, 0.0], rcond=None)[0]
+    forces = np.zeros((4, 3))
+    forces[:, 2] = fz
+    return forces
+
+
+def _jt_torques(sim: Simulation, forces: np.ndarray) -> np.ndarray:
+    """Leg gravity compensation plus -J^T f for every foot."""
+    return sim.gravity_coriolis_torques() - np.einsum("kij,ki->j", sim.foot_jacobians_world(), forces)
+
+
+def test_time_steps() -> None:
+    """Four 0.5 ms physics steps make one 2 ms control period; other ratios are refused."""
+    sim = Simulation()
+    assert sim.sim_dt_s == pytest.approx(0.0005)
+    assert sim.ctrl_dt_s == pytest.approx(CTRL_DT_S)
+    assert sim.n_substeps == 4
+    with pytest.raises(SimulationError):
+        Simulation(ctrl_dt_s=0.0013)
+
+
+def test_flat_scene_friction_reaches_contacts() -> None:
+    """The scene's friction_mu and condim 3 are those of the foot contacts (terrain geoms win)."""
+    sim = Simulation(friction_mu=0.45)
+    sim.reset_to_stand()
+    sim.step(np.zeros(N_JOINTS))
+    contacts = sim.data.contact
+    assert sim.data.ncon >= 4
+    np.testing.assert_allclose(contacts.friction[:sim.data.ncon, 0], 0.45)
+    assert np.all(contacts.dim[:sim.data.ncon] == 3)
+    assert load_model().ngeom == sim.model.ngeom
+
+
+def test_stands_under_joint_pd(params: RobotParams) -> None:
+    """Joint PD to the stand pose holds the robot upright for 2 s: it settles and does not drift."""
+    sim = Simulation()
+    start = sim.reset_to_stand()
+    _hold_stand(sim, params, 1.0)
+    settled = sim.state()
+    _hold_stand(sim, params, 1.0)
+    end = sim.state()
+    assert np.linalg.norm(end.com_pos_world_m - start.com_pos_world_m) < 0.02
+    assert np.linalg.norm(end.com_pos_world_m - settled.com_pos_world_m) < 0.001
+    assert np.linalg.norm(end.com_vel_world_mps) < 1e-3
+    assert end.R_world_body[2, 2] > 0.999
+    assert end.foot_contact.all() and not end.trunk_contact
+    forces = sim.contact_forces_world()
+    assert forces[:, 2].sum() == pytest.approx(params.weight_n, rel=0.01)
+
+
+def test_state_at_stand_matches_params(params: RobotParams) -> None:
+    """At reset the state agrees with the MJCF-derived stand: COM height, feet, level trunk, at rest."""
+    sim = Simulation()
+    state = sim.reset_to_stand(base_xy=(0.3, -0.2))
+    assert state.com_pos_world_m[2] == pytest.approx(params.com_height_stand_m, abs=1e-9)
+    np.testing.assert_allclose(state.foot_pos_world_m - state.com_pos_world_m, params.foot_pos_stand_body_m,
+                               atol=1e-9)
+    np.testing.assert_allclose(state.R_world_body, np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(state.joint_pos_rad, params.stand_joint_pos_rad)
+    assert not state.com_vel_world_mps.any() and not state.omega_body_radps.any()
+
+
+def test_jt_torques_produce_commanded_forces(params: RobotParams) -> None:
+    """In a static stance, tau = g_legs - J^T f yields ground forces f (within 5 % of the weight share)."""
+    sim = Simulation()
+    sim.reset_to_stand()
+    forces = _equilibrium_forces(params, sim)
+    measured = []
+    for k in range(250):
+        sim.step(_jt_torques(sim, forces))
+        if k >= 200:
+            measured.append(sim.contact_forces_world())
+    error = np.linalg.norm(np.mean(measured, axis=0) - forces, axis=1)
+    assert np.all(error < 0.05 * forces[:, 2])
+    assert np.linalg.norm(sim.state().com_vel_world_mps) < 0.01
+
+
+def test_inverse_dynamics_equals_jt_in_static_equilibrium(params: RobotParams) -> None:
+    """At rest with forces balancing gravity, inverse dynamics reduces to g_legs - J^T f."""
+    sim = Simulation()
+    sim.reset_to_stand()
+    forces = _equilibrium_forces(params, sim)
+    np.testing.assert_allclose(sim.inverse_dynamics_torques(forces, ALL_FEET), _jt_torques(sim, forces),
+                               atol=1e-8)
+
+
+def test_inverse_dynamics_beats_jt_when_accelerating(params: RobotParams) -> None:
+    """With forces that accelerate the robot, inverse-dynamics torques deliver them better than J^T f."""
+    forces = np.tile([8.0, 0.0, 40.0], (4, 1))          # 1.8 g up, 0.4 g forward
+    errors = {}
+    for method in ("inverse_dynamics", "jt"):
+        sim = Simulation()
+        sim.reset_to_stand()
+        _hold_stand(sim, params, 0.2)
+        measured = []
+        for _ in range(10):
+            tau = (sim.inverse_dynamics_torques(forces, ALL_FEET) if method == "inverse_dynamics"
+                   else _jt_torques(sim, forces))
+            sim.step(tau)
+            measured.append(sim.contact_forces_world())
+        assert sim.state().foot_contact.all()
+        errors[method] = np.linalg.norm(np.array(measured) - forces, axis=2).mean()
+    assert errors["inverse_dynamics"] < 0.1 * np.linalg.norm(forces[0])
+    assert errors["inverse_dynamics"] < 0.7 * errors["jt"]
+
+
+def test_inverse_dynamics_in_flight_gives_desired_joint_accelerations() -> None:
+    """Airborne, the inverse-dynamics torques make MuJoCo's joint accelerations the desired ones."""
+    rng = np.random.default_rng(7)
+    sim = Simulation(Terrain(gaps=(Gap("pit", -2.0, 2.0),)))
+    sim.reset_to_stand(com_height_m=1.0)
+    sim.data.qvel[6:] = rng.uniform(-5.0, 5.0, N_JOINTS)
+    sim.data.qvel[3:6] = rng.uniform(-2.0, 2.0, 3)
+    mujoco.mj_forward(sim.model, sim.data)
+    qdd_des = rng.uniform(-300.0, 300.0, N_JOINTS)
+    tau = sim.inverse_dynamics_torques(np.zeros((4, 3)), np.zeros(4, dtype=bool), qdd_des)
+    # Dry joint friction is outside the inverse dynamics; switch it off to compare exactly.
+    sim.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS
+    for name, torque in zip(JOINT_NAMES, tau):
+        sim.data.ctrl[sim.model.actuator(name).id] = torque
+    mujoco.mj_forward(sim.model, sim.data)
+    np.testing.assert_allclose(sim.data.qacc[6:], qdd_des, rtol=1e-6, atol=1e-6)
+
+
+def test_foot_jacobians_match_finite_differences() -> None:
+    """foot_jacobians_world() equals finite differences of the feet's contact points over joint angles."""
+    rng = np.random.default_rng(3)
+    sim = Simulation()
+    m, d = sim.model, sim.data
+    qpos_adr = np.array([m.jnt_qposadr[m.joint(j).id] for j in range(1, m.njnt)])
+    eps = 1e-6
+    for _ in range(5):
+        d.qpos[:3] = rng.uniform(-1.0, 1.0, 3)
+        quat = rng.normal(size=4)
+        d.qpos[3:7] = quat / np.linalg.norm(quat)
+        d.qpos[qpos_adr] = rng.uniform(m.jnt_range[1:, 0], m.jnt_range[1:, 1])
+        mujoco.mj_forward(m, d)
+        jac = sim.foot_jacobians_world()
+        # The Jacobian is of the shank point under the foot at this instant: track it rigidly.
+        shanks = [m.body(f"{leg}_shank").id for leg in FEET]
+        points = sim.state().foot_pos_world_m
+        local = [d.xmat[b].reshape(3, 3).T @ (p - d.xpos[b]) for b, p in zip(shanks, points)]
+        base = d.qpos.copy()
+        fd = np.zeros_like(jac)
+        for j, adr in enumerate(qpos_adr):
+            cols = []
+            for sign in (1.0, -1.0):
+                d.qpos[:] = base
+                d.qpos[adr] += sign * eps
+                mujoco.mj_kinematics(m, d)
+                cols.append(np.array([d.xpos[b] + d.xmat[b].reshape(3, 3) @ q
+                                      for b, q in zip(shanks, local)]))
+            fd[:, :, j] = (cols[0] - cols[1]) / (2 * eps)
+        d.qpos[:] = base
+        mujoco.mj_forward(m, d)
+        np.testing.assert_allclose(jac, fd, atol=1e-7)
+
+
+def test_com_velocity_is_momentum_over_mass_in_free_fall(params: RobotParams) -> None:
+    """Falling while the legs swing, the COM velocity is g t: internal motion leaves momentum alone."""
+    sim = Simulation(Terrain(gaps=(Gap("pit", -2.0, 2.0),)))
+    sim.reset_to_stand(com_height_m=1.0)
+    for k in range(100):
+        swing = 0.4 * np.sin(2 * np.pi * 5.0 * k * sim.ctrl_dt_s)
+        sim.step(sim.joint_pd(params.stand_joint_pos_rad + swing, 40.0, 1.0))
+    state = sim.state()
+    np.testing.assert_allclose(state.com_vel_world_mps, [0.0, 0.0, -GRAVITY_MPS2 * state.time_s], atol=1e-3)
+    assert not state.foot_contact.any()
+
+
+def test_gap_scene_has_no_ground_in_the_gap(params: RobotParams) -> None:
+    """Over a gap the feet fall through z = 0; beside it the robot stands on the slab at z = 0."""
+    terrain = Terrain(gaps=(Gap("gap", -0.5, 0.5),))
+    xml = build_scene_xml(terrain, 0.8)
+    assert xml.count("ground_slab_") == 2 and f'pos="0 0 {-GAP_DEPTH_M:g}"' in xml
+    sim = Simulation(terrain, friction_mu=0.8)
+    with pytest.raises(SimulationError):
+        sim.reset_to_stand()                              # no ground under any foot
+    sim.reset_to_stand(com_height_m=params.com_height_stand_m)
+    _hold_stand(sim, params, 0.3)
+    falling = sim.state()
+    assert np.all(falling.foot_pos_world_m[:, 2] < -0.2)
+    assert not falling.foot_contact.any()
+    sim.reset_to_stand(base_xy=(-1.0, 0.0))
+    _hold_stand(sim, params, 0.5)
+    beside = sim.state()
+    assert beside.foot_contact.all()
+    np.testing.assert_allclose(beside.foot_pos_world_m[:, 2], 0.0, atol=0.003)
+
+
+def test_platform_scene_supports_the_feet(params: RobotParams) -> None:
+    """On a 15 cm platform the robot is placed on its top and stays there, feet at the platform height."""
+    top_m = 0.15
+    terrain = Terrain(boxes=(TerrainBox("table", "platform", (-0.5, -0.4, 0.0), (0.5, 0.4, top_m)),))
+    sim = Simulation(terrain)
+    start = sim.reset_to_stand()
+    assert start.com_pos_world_m[2] == pytest.approx(top_m + params.com_height_stand_m, abs=1e-9)
+    _hold_stand(sim, params, 0.5)
+    state = sim.state()
+    assert state.foot_contact.all() and not state.trunk_contact
+    np.testing.assert_allclose(state.foot_pos_world_m[:, 2], top_m, atol=0.003)
+    assert sim.contact_forces_world()[:, 2].sum() == pytest.approx(params.weight_n, rel=0.02)
+
+
+def test_trunk_contact_is_detected() -> None:
+    """Dropped upside down, the trunk touches the ground and trunk_contact reports it."""
+    sim = Simulation()
+    sim.reset_to_stand(com_height_m=0.3)
+    sim.data.qpos[3:7] = (0.0, 1.0, 0.0, 0.0)             # rolled by pi about x
+    mujoco.mj_forward(sim.model, sim.data)
+    for _ in range(150):
+        sim.step(np.zeros(N_JOINTS))
+    assert sim.state().trunk_contact
+
+
+def test_torques_are_clamped_to_motor_limits() -> None:
+    """Commands beyond 17 / 17 / 26 N m are clipped to the limit and counted."""
+    sim = Simulation()
+    sim.reset_to_stand()
+    command = np.tile([20.0, -5.0, -30.0], 4)
+    assert sim.step(command, n_substeps=1) == 8
+    applied = np.array([sim.data.actuator_force[sim.model.actuator(name).id] for name in JOINT_NAMES])
+    np.testing.assert_allclose(applied, np.tile([17.0, -5.0, -26.0], 4))
+
+
+def test_divergence_raises(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A NaN state or torque raises SimulationError instead of continuing silently."""
+    monkeypatch.chdir(tmp_path)                           # MuJoCo logs the warning to MUJOCO_LOG.TXT
+    sim = Simulation()
+    sim.reset_to_stand()
+    with pytest.raises(SimulationError):
+        sim.step(np.full(N_JOINTS, np.nan))
+    sim.data.qvel[0] = np.nan
+    with pytest.raises(SimulationError):
+        sim.step(np.zeros(N_JOINTS))
+
+
+def test_load_scene_builds_boxes_with_friction() -> None:
+    """Every terrain box becomes a static box geom with the scene's friction."""
+    terrain = Terrain(boxes=(TerrainBox("a", "platform", (1.0, -0.5, 0.0), (2.0, 0.5, 0.2)),
+                             TerrainBox("b", "hurdle", (0.5, -0.5, 0.0), (0.55, 0.5, 0.14))))
+    model = load_scene(terrain, 0.6)
+    boxes = [g for g in range(model.ngeom) if model.geom(g).name.startswith("terrain_box_")]
+    assert len(boxes) == 2
+    for g in boxes:
+        assert model.geom_bodyid[g] == 0 and model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX
+        assert model.geom_friction[g, 0] == pytest.approx(0.6) and model.geom_condim[g] == 3
+    hurdle = model.geom("terrain_box_1_b").id
+    np.testing.assert_allclose(model.geom_pos[hurdle], [0.525, 0.0, 0.07])
+    np.testing.assert_allclose(model.geom_size[hurdle], [0.025, 0.5, 0.07])
