@@ -101,7 +101,7 @@ def bench(
     repeats: int = typer.Option(10, min=1, help="Solves per motion after the warm-up."),
     output: Path = typer.Option(Path("BENCHMARKS.md"), "-o", "--output", help="Markdown report to write."),
     data_dir: Path = typer.Option(Path("benchmarks"), help="Folder for the CSV/JSON data."),
-    solver: str = typer.Option("ipopt", help="NLP solver to time (the baseline, IPOPT, is always timed too)."),
+    solver: str = typer.Option("auto", help="NLP solver to time (the baseline, IPOPT, is always timed too)."),
     debug: bool = typer.Option(False, "--debug", help="Show tracebacks."),
 ) -> None:
     """Time planning on every bundled motion (the paper's Table I) and write BENCHMARKS.md."""

@@ -1,0 +1,470 @@
+"""Takeoff tracking controllers: ground forces to realise at every control tick (method.md section 5).
+
+Both controllers read the 500 Hz plan (:class:`jumpcli.planner.Tracking`) and answer
+``command(t_s, state) -> ForceCommand`` with the ground forces ON the robot, world frame,
+per foot (order :data:`jumpcli.constants.FEET`). Mapping them to joint torques (the leg
+pushes on the ground with ``-f_i``) is the caller's job.
+
+- :class:`OpenLoopController`: the planned forces, linearly interpolated in time; no
+  feedback (paper Sec. IV-A).
+- :class:`VBOCController`: the variational-based optimal controller, eq. (13): every
+  tick the QP
+
+      minimise   du^T H du + 2 s^T P(t) B(t) du
+      subject to f_d + du in U(f_d)
+
+  with ``H = R_weight`` (the Riccati control weight), so that the unconstrained
+  minimiser is the LQR law ``du = -R^-1 B^T P s``. ``U(f_d)`` is, per foot in stance,
+  the friction pyramid ``|f_x|, |f_y| <= mu f_z`` (flat ground, normal +z) and the
+  normal-force band ``max(f_z_min, f_z,d - delta) <= f_z <= min(f_max, f_z,d + delta)``;
+  a foot not in stance gets ``f = 0`` (``du = -f_d``).
+
+Plan sampling: the VBOC uses the plan sample ``k = round(t_s / ctrl_dt)`` clipped to
+``[0, M]`` (at 500 Hz ticks ``t_s = k ctrl_dt`` this is exactly the sample; after the
+plan's end it holds the last sample). The open-loop forces are interpolated linearly
+between samples; its error state (reported for logging only) is about the nearest sample.
+
+OSQP is imported here and nowhere else. The QP is built once per controller with a
+constant sparsity pattern (12 variables, 7 rows per foot); each tick only ``q``, ``l``,
+``u`` change, and the solver warm-starts from the previous tick's primal-dual solution
+(with one cold retry if that fails, see :class:`VBOCController`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+import osqp
+import scipy.sparse as sparse
+
+from jumpcli import so3
+from jumpcli.constants import N_FEET
+from jumpcli.errors import SolverError
+from jumpcli.linearize import N_CONTROL, error_state
+from jumpcli.planner import Plan, Tracking
+
+__all__ = [
+    "TrackingState",
+    "ForceCommand",
+    "Controller",
+    "OpenLoopController",
+    "QPSettings",
+    "VBOCController",
+    "TickTiming",
+    "time_ticks",
+    "DEFAULT_NORMAL_BAND_FRACTION",
+    "ROWS_PER_FOOT",
+]
+
+# Default half-width of the normal-force band around the planned f_z, as a fraction of f_max.
+DEFAULT_NORMAL_BAND_FRACTION: float = 0.5
+
+# Constraint rows per foot, on du_i = (dx, dy, dz) with f = f_d + du:
+#   0: f_x - mu f_z in [-inf, 0]      2: f_y - mu f_z in [-inf, 0]     4: f_x (box / swing equality)
+#   1: f_x + mu f_z in [0, inf]       3: f_y + mu f_z in [0, inf]      5: f_y (box / swing equality)
+#                                                                       6: f_z in the normal band (swing: 0)
+ROWS_PER_FOOT: int = 7
+_N_ROWS: int = ROWS_PER_FOOT * N_FEET
+_SOLVED_STATUSES = frozenset({"solved", "solved inaccurate"})
+
+
+def _frozen_array(value: object, name: str, shape: tuple[int, ...], dtype: type = float) -> np.ndarray:
+    arr = np.array(value, dtype=dtype)
+    if arr.shape != shape:
+        raise ValueError(f"{name}: expected shape {shape}, got {arr.shape}")
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class TrackingState:
+    """The robot's measured state at one control tick, as the tracking controllers read it.
+
+    Attributes:
+        com_pos_world_m: (3,) whole-robot COM position, world frame [m].
+        R_world_body: (3, 3) body-to-world rotation of the trunk (body frame: x forward, y left, z up).
+        com_vel_world_mps: (3,) COM velocity, world frame [m/s].
+        omega_body_radps: (3,) trunk angular velocity, body frame [rad/s].
+        foot_pos_world_m: (4, 3) foot contact points, world frame [m], order :data:`jumpcli.constants.FEET`.
+        foot_contact: (4,) bool, foot measured in contact with the ground.
+    """
+
+    com_pos_world_m: np.ndarray
+    R_world_body: np.ndarray
+    com_vel_world_mps: np.ndarray
+    omega_body_radps: np.ndarray
+    foot_pos_world_m: np.ndarray
+    foot_contact: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name, shape in (("com_pos_world_m", (3,)), ("R_world_body", (3, 3)), ("com_vel_world_mps", (3,)),
+                            ("omega_body_radps", (3,)), ("foot_pos_world_m", (N_FEET, 3))):
+            object.__setattr__(self, name, _frozen_array(getattr(self, name), name, shape))
+        object.__setattr__(self, "foot_contact", _frozen_array(self.foot_contact, "foot_contact", (N_FEET,), bool))
+
+    @classmethod
+    def from_plan(cls, tracking: Tracking, k: int, contact: np.ndarray | None = None) -> TrackingState:
+        """The state exactly on plan sample ``k`` (measured contact = planned contact unless given)."""
+        return cls(com_pos_world_m=tracking.com_pos_m[k], R_world_body=tracking.R[k],
+                   com_vel_world_mps=tracking.com_vel_mps[k], omega_body_radps=tracking.omega_body_radps[k],
+                   foot_pos_world_m=tracking.feet_m[k],
+                   foot_contact=tracking.contact[k] if contact is None else contact)
+
+
+@dataclass(frozen=True, eq=False)
+class ForceCommand:
+    """What a tracking controller asks for at one tick.
+
+    Attributes:
+        forces_world_n: (4, 3) ground forces ON the robot to realise, world frame [N]; zero for
+            feet not in stance.
+        planned_forces_world_n: (4, 3) the plan's forces at this tick, world frame [N].
+        qp_status: OSQP's status string ("solved", "maximum iterations reached", ...), or
+            "none" for a controller without a QP, or "nonfinite error state".
+        qp_failed: True when the QP gave no usable answer and the planned forces were used.
+        qp_iterations: ADMM iterations of this tick's solve, a cold retry included (0 without a QP).
+        error_state: (24,) ``s`` about the plan sample (:func:`jumpcli.linearize.error_state`).
+    """
+
+    forces_world_n: np.ndarray
+    planned_forces_world_n: np.ndarray
+    qp_status: str
+    qp_failed: bool
+    qp_iterations: int
+    error_state: np.ndarray
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """A takeoff tracking controller: ``t_s`` is the time since takeoff start [s]."""
+
+    name: str
+
+    def reset(self) -> None:
+        """Forget any state carried between ticks (warm starts); call before each rollout."""
+        ...
+
+    def command(self, t_s: float, state: TrackingState) -> ForceCommand:
+        """Ground forces to realise at time ``t_s`` given the measured ``state``."""
+        ...
+
+
+def _nearest_sample(t_s: float, ctrl_dt_s: float, last: int) -> int:
+    return min(max(int(math.floor(t_s / ctrl_dt_s + 0.5)), 0), last)
+
+
+def _error_state_at(tr: Tracking, k: int, state: TrackingState) -> np.ndarray:
+    return error_state(state.com_pos_world_m, state.R_world_body, state.com_vel_world_mps, state.omega_body_radps,
+                       state.foot_pos_world_m, tr.com_pos_m[k], tr.R[k], tr.com_vel_mps[k], tr.omega_body_radps[k],
+                       tr.feet_m[k])
+
+
+class OpenLoopController:
+    """The planned forces, linearly interpolated between 500 Hz samples, no feedback.
+
+    At ``t_s`` between samples ``k`` and ``k + 1`` (weight ``w``): a foot in planned contact
+    at both gets ``(1 - w) f_k + w f_k+1``; a foot in contact at ``k`` only keeps ``f_k``
+    (the planner's own convention within an interval); a foot not in contact at ``k`` gets
+    zero. Before 0 and after the plan's end the first / last sample is held. Measured
+    contact is ignored.
+    """
+
+    name: str = "open_loop"
+
+    def __init__(self, plan: Plan) -> None:
+        self.plan = plan
+        self.tracking = plan.tracking
+        self._last = len(self.tracking.t_s) - 1
+
+    def reset(self) -> None:
+        """Nothing to forget."""
+
+    def planned_forces(self, t_s: float) -> np.ndarray:
+        """(4, 3) interpolated planned forces at ``t_s`` [N], world frame."""
+        tr = self.tracking
+        x = min(max(t_s / tr.ctrl_dt_s, 0.0), float(self._last))
+        k0 = int(math.floor(x))
+        if x - k0 > 1.0 - 1e-9:  # t_s on a knot up to rounding
+            k0 += 1
+        k0 = min(k0, self._last)
+        w = min(max(x - k0, 0.0), 1.0)
+        k1 = min(k0 + 1, self._last)
+        f0, f1 = tr.forces_n[k0], tr.forces_n[k1]
+        c0, c1 = tr.contact[k0], tr.contact[k1]
+        f = np.where((c0 & c1)[:, None], (1.0 - w) * f0 + w * f1, f0)
+        return np.where(c0[:, None], f, 0.0)
+
+    def command(self, t_s: float, state: TrackingState) -> ForceCommand:
+        """The planned forces at ``t_s``; the error state is about the nearest sample."""
+        f = self.planned_forces(t_s)
+        k = _nearest_sample(t_s, self.tracking.ctrl_dt_s, self._last)
+        return ForceCommand(forces_world_n=f, planned_forces_world_n=f.copy(), qp_status="none", qp_failed=False,
+                            qp_iterations=0, error_state=_error_state_at(self.tracking, k, state))
+
+
+@dataclass(frozen=True)
+class QPSettings:
+    """OSQP settings of the VBOC QP (see https://osqp.org/docs/interfaces/solver_settings.html).
+
+    The QP is scaled so that forces are in newtons in both residuals (see
+    :class:`VBOCController`), so ``eps_abs`` is in N. Measured on a forward-jump plan with
+    errors of 2 cm / 0.1 rad / 0.2 m/s / 1 rad/s: 30-45 ADMM iterations a tick, up to
+    ~260 for errors five to ten times larger, hence ``max_iter = 400`` (a tick that needs
+    the cold retry may run up to twice that). Termination is checked every 5 iterations:
+    checking every one saved no iterations worth its cost. Polishing is off: it changed
+    nothing measurable but time (+5 us a tick), and osqp 1.1.3 prints "Polishing not
+    needed ..." to stdout, ignoring ``verbose=False``, whenever no constraint is active.
+    A fixed rho (``adaptive_rho=False``) needed 3-5 times more iterations at p99.
+    """
+
+    eps_abs: float = 1e-5
+    eps_rel: float = 1e-5
+    max_iter: int = 400
+    polishing: bool = False
+    check_termination: int = 5
+    adaptive_rho: bool = True
+    rho: float = 0.1
+
+    def osqp_kwargs(self) -> dict:
+        """Keyword arguments of ``osqp.OSQP.setup``."""
+        return dict(eps_abs=self.eps_abs, eps_rel=self.eps_rel, max_iter=self.max_iter, polishing=self.polishing,
+                    check_termination=self.check_termination, adaptive_rho=self.adaptive_rho, rho=self.rho,
+                    verbose=False, warm_starting=True)
+
+
+class VBOCController:
+    """Variational-based optimal control (method.md section 5): the LQR law projected on ``U(f_d)``.
+
+    Each tick, at plan sample ``k = round(t_s / ctrl_dt)`` (held after the plan's end):
+
+    1. ``s = error_state(state, plan[k])`` (24,);
+    2. solve ``min du^T H du + 2 s^T P_k B_k du`` s.t. ``f_d,k + du in U(f_d,k)``, with
+       ``H = R_weight`` so that the unconstrained answer is ``-R^-1 B^T P s``;
+    3. return ``f = f_d,k + du`` for feet in stance (clipped into ``U``, which removes
+       OSQP's residual violation of about its tolerance), zero for the others.
+
+    A foot is in stance when it is in planned contact at ``k`` and (if
+    ``use_measured_contact``) measured in contact. ``U`` per stance foot: friction pyramid
+    with the plan's ``mu``, ``max(f_z_min, f_z,d - delta) <= f_z <= min(f_max, f_z,d + delta)``
+    with ``delta = normal_band_n`` (default ``DEFAULT_NORMAL_BAND_FRACTION * f_max``; pass
+    ``math.inf`` for the plain ``[f_z_min, f_max]``), and ``|f_x|, |f_y| <= mu f_max`` (implied,
+    kept as box rows so the pattern stays constant).
+
+    OSQP form (``1/2 x^T P x + q^T x``): ``P = H / h``, ``q = B^T P s / h`` with ``h`` the
+    mean of ``diag(H)``; the minimiser is unchanged and the dual residual is in newtons.
+    ``B_k^T P_k / h`` is precomputed for every sample, and so are the bounds of every
+    row for both the stance and the swing case; a tick selects them, so no Python loop
+    runs over feet or rows.
+
+    Warm start: OSQP starts each tick from the previous tick's primal-dual solution and
+    rho. If that solve fails (status other than solved / solved inaccurate), it is retried
+    once cold (x = y = 0, initial rho): rare ticks with a large error near the friction
+    pyramid's apex stall from a distant warm start but solve cold. If the retry fails too,
+    or the error state is not finite, the tick falls back to the planned forces (zero for
+    feet not in stance) and sets ``qp_failed``; the next tick starts cold.
+
+    Raises:
+        SolverError: OSQP could not be set up.
+    """
+
+    name: str = "vboc"
+
+    def __init__(self, plan: Plan, *, settings: QPSettings = QPSettings(), normal_band_n: float | None = None,
+                 f_z_min_n: float = 0.0, use_measured_contact: bool = True) -> None:
+        self.plan = plan
+        self.tracking = tr = plan.tracking
+        self.settings = settings
+        self.use_measured_contact = use_measured_contact
+        mu = float(plan.spec.physics.mu)
+        f_max = float(plan.spec.physics.f_max_n)
+        self.mu = mu
+        self.f_max_n = f_max
+        self.f_z_min_n = float(f_z_min_n)
+        self.normal_band_n = DEFAULT_NORMAL_BAND_FRACTION * f_max if normal_band_n is None else float(normal_band_n)
+        if not self.normal_band_n >= 0.0:
+            raise ValueError(f"normal_band_n must be >= 0, got {normal_band_n}")
+        if not 0.0 <= self.f_z_min_n <= f_max:
+            raise ValueError(f"f_z_min_n must lie in [0, f_max = {f_max}], got {f_z_min_n}")
+        self._last = len(tr.t_s) - 1
+
+        H = np.asarray(tr.R_weight, dtype=float)
+        if H.shape != (N_CONTROL, N_CONTROL) or not np.allclose(H, H.T) or np.linalg.eigvalsh(H)[0] <= 0.0:
+            raise ValueError("tracking.R_weight must be a symmetric positive definite (12, 12) matrix")
+        self.H = H
+        self._h_scale = float(np.mean(np.diag(H)))
+        # (M+1, 12, 24): B_k^T P_k / h, contiguous so q = self._BtP[k] @ s is one matvec.
+        self._BtP = np.ascontiguousarray(np.einsum("nji,njk->nik", tr.B, tr.P) / self._h_scale)
+        self._f_d = np.ascontiguousarray(np.where(tr.contact[:, :, None], tr.forces_n, 0.0))  # (M+1, 4, 3)
+        self._contact = np.ascontiguousarray(tr.contact, dtype=bool)
+        (self._l_stance, self._u_stance, self._l_swing, self._u_swing,
+         self._lo_z, self._hi_z) = self._bounds_table()
+        self._row_foot = np.repeat(np.arange(N_FEET), ROWS_PER_FOOT)
+
+        P_qp = sparse.csc_matrix(np.triu(H / self._h_scale))
+        self._A_qp = sparse.csc_matrix(self._constraint_matrix(mu))
+        self._solver = osqp.OSQP()
+        self._rho0 = settings.rho
+        try:
+            self._solver.setup(P_qp, np.zeros(N_CONTROL), self._A_qp, self._l_stance[0], self._u_stance[0],
+                               **settings.osqp_kwargs())
+        except (osqp.OSQPException, ValueError) as exc:  # pragma: no cover - defensive
+            raise SolverError(f"{plan.spec.source}: VBOC: OSQP setup failed: {exc}") from exc
+        self.reset()
+
+    @staticmethod
+    def _constraint_matrix(mu: float) -> np.ndarray:
+        """(28, 12) constant constraint matrix on du (block-diagonal per foot, see ROWS_PER_FOOT)."""
+        block = np.array([[1.0, 0.0, -mu], [1.0, 0.0, mu], [0.0, 1.0, -mu], [0.0, 1.0, mu],
+                          [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+        return np.kron(np.eye(N_FEET), block)
+
+    def _bounds_table(self) -> tuple[np.ndarray, ...]:
+        """Row bounds for every sample, (M+1, 28) each: l, u if every foot were in stance, l, u if in swing;
+        then the normal-force band lo_z, hi_z (M+1, 4) [N]."""
+        mu, f_max, inf = self.mu, self.f_max_n, np.inf
+        fd = self._f_d  # (M+1, 4, 3)
+        fx, fy, fz = fd[..., 0], fd[..., 1], fd[..., 2]
+        hi_z = np.minimum(f_max, fz + self.normal_band_n)
+        lo_z = np.minimum(np.maximum(self.f_z_min_n, fz - self.normal_band_n), hi_z)
+        box = mu * f_max
+        n = fd.shape[0]
+        ninf = np.full((n, N_FEET), -inf)
+        pinf = np.full((n, N_FEET), inf)
+        # Rows in terms of du: row value = A_row @ du, constraint on f = row value + A_row @ f_d.
+        l_st = np.stack([ninf, -(fx + mu * fz), ninf, -(fy + mu * fz), -box - fx, -box - fy, lo_z - fz], axis=-1)
+        u_st = np.stack([-(fx - mu * fz), pinf, -(fy - mu * fz), pinf, box - fx, box - fy, hi_z - fz], axis=-1)
+        # Swing: f = 0 exactly by the three identity rows; the pyramid rows are left free (redundant).
+        l_sw = np.stack([ninf, ninf, ninf, ninf, -fx, -fy, -fz], axis=-1)
+        u_sw = np.stack([pinf, pinf, pinf, pinf, -fx, -fy, -fz], axis=-1)
+        shape = (n, _N_ROWS)
+        rows = tuple(np.ascontiguousarray(b.reshape(shape)) for b in (l_st, u_st, l_sw, u_sw))
+        return rows + (lo_z, hi_z)
+
+    def reset(self) -> None:
+        """Warm start from zero (du = 0, no active constraint) and OSQP's initial rho on the next tick.
+
+        After a reset the same tick sequence gives bit-identical commands.
+        """
+        self._solver.update_settings(rho=self._rho0)
+        self._solver.warm_start(x=np.zeros(N_CONTROL), y=np.zeros(_N_ROWS))
+
+    def stance(self, t_s: float, state: TrackingState) -> np.ndarray:
+        """(4,) bool: the feet the QP may push with at ``t_s``."""
+        k = _nearest_sample(t_s, self.tracking.ctrl_dt_s, self._last)
+        return self._stance(k, state)
+
+    def _stance(self, k: int, state: TrackingState) -> np.ndarray:
+        if self.use_measured_contact:
+            return self._contact[k] & state.foot_contact
+        return self._contact[k]
+
+    def lqr_du(self, t_s: float, s: np.ndarray) -> np.ndarray:
+        """(12,) the unconstrained minimiser ``-R^-1 B^T P s`` at ``t_s`` [N]."""
+        k = _nearest_sample(t_s, self.tracking.ctrl_dt_s, self._last)
+        return -np.linalg.solve(self.H / self._h_scale, self._BtP[k] @ np.asarray(s, dtype=float))
+
+    def command(self, t_s: float, state: TrackingState) -> ForceCommand:
+        """Error state, QP, forces (see the class docstring)."""
+        k = _nearest_sample(t_s, self.tracking.ctrl_dt_s, self._last)
+        s = _error_state_at(self.tracking, k, state)
+        return self.command_error_state(k, s, self._stance(k, state))
+
+    def command_error_state(self, k: int, s: np.ndarray, stance: np.ndarray) -> ForceCommand:
+        """The QP at plan sample ``k`` for a given error state ``s`` (24,) and stance mask (4,)."""
+        f_d = self._f_d[k]
+        rows = stance[self._row_foot]
+        q = self._BtP[k] @ s
+        if not np.all(np.isfinite(q)):
+            return self._fallback(f_d, stance, s, "nonfinite error state", 0)
+        l = np.where(rows, self._l_stance[k], self._l_swing[k])
+        u = np.where(rows, self._u_stance[k], self._u_swing[k])
+        self._solver.update(q=q, l=l, u=u)
+        res = self._solver.solve(raise_error=False)
+        status, iters = res.info.status, int(res.info.iter)
+        if status not in _SOLVED_STATUSES:
+            # A warm start far from the new answer (with rho adapted to the old one) can stall
+            # ADMM near the pyramid's apex; one cold retry solves those.
+            self.reset()
+            res = self._solver.solve(raise_error=False)
+            status, iters = res.info.status, iters + int(res.info.iter)
+            if status not in _SOLVED_STATUSES:
+                return self._fallback(f_d, stance, s, status, iters)
+        f = self._clip_to_cone(k, f_d + res.x.reshape(N_FEET, 3))
+        f = np.where(stance[:, None], f, 0.0)
+        return ForceCommand(forces_world_n=f, planned_forces_world_n=f_d.copy(), qp_status=status, qp_failed=False,
+                            qp_iterations=iters, error_state=s)
+
+    def _clip_to_cone(self, k: int, f: np.ndarray) -> np.ndarray:
+        """Clip an (approximately feasible) stance answer into ``U``: f_z into its band, then |f_x|, |f_y| <= mu f_z.
+
+        OSQP meets the constraints only to its tolerance (about ``eps_abs + eps_rel |f|``);
+        this removes that residue so the command is exactly in ``U``.
+        """
+        fz = np.clip(f[:, 2], self._lo_z[k], self._hi_z[k])
+        lim = self.mu * fz
+        return np.stack([np.clip(f[:, 0], -lim, lim), np.clip(f[:, 1], -lim, lim), fz], axis=-1)
+
+    def _fallback(self, f_d: np.ndarray, stance: np.ndarray, s: np.ndarray, status: str, iters: int) -> ForceCommand:
+        self.reset()
+        f = np.where(stance[:, None], f_d, 0.0)
+        return ForceCommand(forces_world_n=f, planned_forces_world_n=f_d.copy(), qp_status=status, qp_failed=True,
+                            qp_iterations=iters, error_state=s)
+
+
+@dataclass(frozen=True)
+class TickTiming:
+    """Wall-clock time of ``command()`` over ``n`` ticks [us]."""
+
+    controller: str
+    n: int
+    median_us: float
+    p99_us: float
+    max_us: float
+    mean_iterations: float
+    failures: int
+
+
+def _perturbed_state(tr: Tracking, k: int, rng: np.random.Generator, scale: float) -> TrackingState:
+    return TrackingState(
+        com_pos_world_m=tr.com_pos_m[k] + scale * 0.02 * rng.normal(size=3),
+        R_world_body=tr.R[k] @ so3.exp(scale * 0.1 * rng.normal(size=3)),
+        com_vel_world_mps=tr.com_vel_mps[k] + scale * 0.2 * rng.normal(size=3),
+        omega_body_radps=tr.omega_body_radps[k] + scale * 1.0 * rng.normal(size=3),
+        foot_pos_world_m=tr.feet_m[k] + scale * 0.005 * rng.normal(size=(N_FEET, 3)),
+        foot_contact=tr.contact[k],
+    )
+
+
+def time_ticks(controller: Controller, n: int = 2000, *, scale: float = 1.0, seed: int = 0) -> TickTiming:
+    """Micro-benchmark: time ``n`` calls of ``controller.command`` along its plan.
+
+    The states are the plan's samples with seeded Gaussian errors (``scale = 1``: 2 cm,
+    0.1 rad, 0.2 m/s, 1 rad/s, 5 mm per foot, 1 sigma), built before timing; ticks sweep
+    the plan in order, as in a rollout, restarting (and resetting) at its end. The
+    controller needs a ``tracking`` attribute (both controllers here have one).
+    """
+    tr: Tracking = controller.tracking  # type: ignore[attr-defined]
+    rng = np.random.default_rng(seed)
+    m = len(tr.t_s)
+    ks = np.arange(n) % m
+    states = [_perturbed_state(tr, int(k), rng, scale) for k in ks]
+    times = np.empty(n)
+    iters = np.empty(n)
+    failures = 0
+    for j, (k, st) in enumerate(zip(ks, states)):
+        if k == 0:
+            controller.reset()
+        t = float(tr.t_s[k])
+        t0 = time.perf_counter_ns()
+        cmd = controller.command(t, st)
+        times[j] = (time.perf_counter_ns() - t0) * 1e-3
+        iters[j] = cmd.qp_iterations
+        failures += cmd.qp_failed
+    return TickTiming(controller=controller.name, n=n, median_us=float(np.median(times)),
+                      p99_us=float(np.percentile(times, 99)), max_us=float(times.max()),
+                      mean_iterations=float(iters.mean()), failures=failures)
+

@@ -1,0 +1,314 @@
+"""jumpcli.controllers: open-loop interpolation, the VBOC QP's constraints, optimality and fallback."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+
+import numpy as np
+import pytest
+
+from jumpcli import so3
+from jumpcli.constants import N_FEET
+from jumpcli.controllers import (
+    Controller,
+    ForceCommand,
+    OpenLoopController,
+    QPSettings,
+    TrackingState,
+    VBOCController,
+    time_ticks,
+)
+from jumpcli.linearize import N_STATE
+from jumpcli.motion import motion_from_text
+from jumpcli.planner import Plan, plan_motion
+from jumpcli.robot import RobotParams
+
+# Tolerances of the constraint checks [N]: the command is clipped into U, so only rounding remains.
+CONSTRAINT_TOL_N = 1e-9
+
+
+def _robot() -> RobotParams:
+    """A Mini-Cheetah-like SRB built by hand, so these tests do not need the MJCF."""
+    hips = np.array([[0.19, -0.111, 0.0], [0.19, 0.111, 0.0], [-0.19, -0.111, 0.0], [-0.19, 0.111, 0.0]])
+    feet = hips.copy()
+    feet[:, 2] = -0.30
+    return RobotParams(mass_kg=8.912, inertia_body_kgm2=np.diag([0.074, 0.258, 0.298]), com_in_trunk_m=np.zeros(3),
+                       hip_pos_body_m=hips, foot_pos_stand_body_m=feet, com_height_stand_m=0.30,
+                       leg_reach_max_m=np.full(4, 0.32), foot_radius_m=0.019,
+                       torque_limit_nm=np.array([17.0, 17.0, 26.0]), stand_joint_pos_rad=np.tile([0.0, -0.8, 1.6], 4))
+
+
+@pytest.fixture(scope="module")
+def plan() -> Plan:
+    return plan_motion(motion_from_text("name: fwd\nlanding: {target: [0.5, 0]}"), _robot())
+
+
+@pytest.fixture(scope="module")
+def plan_with_swing(plan: Plan) -> Plan:
+    """The same plan with the front-right foot lifted over the middle third of the takeoff (planned swing)."""
+    tr = plan.tracking
+    m = len(tr.t_s)
+    contact = tr.contact.copy()
+    contact[m // 3: 2 * m // 3, 0] = False
+    forces = np.where(contact[:, :, None], tr.forces_n, 0.0)
+    return dataclasses.replace(plan, tracking=dataclasses.replace(tr, contact=contact, forces_n=forces))
+
+
+def _random_error_state(rng: np.random.Generator, scale: float) -> np.ndarray:
+    """s with 1-sigma errors of scale * (2 cm, 0.1 rad, 0.2 m/s, 1 rad/s, 5 mm per foot)."""
+    sigma = np.concatenate([np.full(3, 0.02), np.full(3, 0.1), np.full(3, 0.2), np.full(3, 1.0), np.full(12, 0.005)])
+    return scale * sigma * rng.normal(size=N_STATE)
+
+
+def _check_in_U(ctrl: VBOCController, k: int, f: np.ndarray, stance: np.ndarray) -> None:
+    f_d = ctrl.tracking.forces_n[k]
+    mu, band, f_max = ctrl.mu, ctrl.normal_band_n, ctrl.f_max_n
+    for i in range(N_FEET):
+        if not stance[i]:
+            np.testing.assert_array_equal(f[i], 0.0)
+            continue
+        fx, fy, fz = f[i]
+        assert abs(fx) <= mu * fz + CONSTRAINT_TOL_N
+        assert abs(fy) <= mu * fz + CONSTRAINT_TOL_N
+        hi = min(f_max, f_d[i, 2] + band)
+        lo = min(max(ctrl.f_z_min_n, f_d[i, 2] - band), hi)
+        assert lo - CONSTRAINT_TOL_N <= fz <= hi + CONSTRAINT_TOL_N
+
+
+def _project_onto_U(p: np.ndarray, mu: float, lo: float, hi: float) -> np.ndarray:
+    """Euclidean projection of a force (3,) onto {|f_x|, |f_y| <= mu f_z, lo <= f_z <= hi}, enumerating active sets."""
+    A = np.array([[1.0, 0.0, -mu], [-1.0, 0.0, -mu], [0.0, 1.0, -mu], [0.0, -1.0, -mu],
+                  [0.0, 0.0, 1.0], [0.0, 0.0, -1.0]])
+    b = np.array([0.0, 0.0, 0.0, 0.0, hi, -lo])
+    best, best_d = None, np.inf
+    for n_active in range(4):
+        for S in itertools.combinations(range(len(b)), n_active):
+            A_S = A[list(S)]
+            G = A_S @ A_S.T
+            if n_active and np.linalg.matrix_rank(G) < n_active:
+                continue
+            f = p - A_S.T @ np.linalg.solve(G, A_S @ p - b[list(S)]) if n_active else p.copy()
+            if np.all(A @ f <= b + 1e-9) and np.linalg.norm(f - p) < best_d:
+                best, best_d = f, np.linalg.norm(f - p)
+    assert best is not None
+    return best
+
+
+def _reference_qp(ctrl: VBOCController, k: int, s: np.ndarray, stance: np.ndarray) -> np.ndarray:
+    """The QP in closed form for H = r I: per stance foot, the LQR force projected onto U; zero in swing."""
+    tr = ctrl.tracking
+    H = tr.R_weight
+    assert np.allclose(H, H[0, 0] * np.eye(12))  # the planner's R is a multiple of I; the QP then splits per foot
+    f_lqr = tr.forces_n[k] - (np.linalg.solve(H, tr.B[k].T @ tr.P[k] @ s)).reshape(N_FEET, 3)
+    out = np.zeros((N_FEET, 3))
+    for i in np.flatnonzero(stance):
+        f_dz = tr.forces_n[k, i, 2]
+        hi = min(ctrl.f_max_n, f_dz + ctrl.normal_band_n)
+        lo = min(max(ctrl.f_z_min_n, f_dz - ctrl.normal_band_n), hi)
+        out[i] = _project_onto_U(f_lqr[i], ctrl.mu, lo, hi)
+    return out
+
+
+def _perturbed(tr, k: int, rng: np.random.Generator, contact: np.ndarray | None = None) -> TrackingState:
+    return TrackingState(com_pos_world_m=tr.com_pos_m[k] + 0.03 * rng.normal(size=3),
+                         R_world_body=tr.R[k] @ so3.exp(0.2 * rng.normal(size=3)),
+                         com_vel_world_mps=tr.com_vel_mps[k] + 0.3 * rng.normal(size=3),
+                         omega_body_radps=tr.omega_body_radps[k] + 2.0 * rng.normal(size=3),
+                         foot_pos_world_m=tr.feet_m[k] + 0.01 * rng.normal(size=(N_FEET, 3)),
+                         foot_contact=tr.contact[k] if contact is None else contact)
+
+
+def test_controllers_implement_the_protocol(plan: Plan) -> None:
+    """Both controllers are Controllers with distinct names and return ForceCommands of the right shapes."""
+    ctrls = [OpenLoopController(plan), VBOCController(plan)]
+    assert all(isinstance(c, Controller) for c in ctrls)
+    assert len({c.name for c in ctrls}) == 2
+    st = TrackingState.from_plan(plan.tracking, 10)
+    for c in ctrls:
+        c.reset()
+        cmd = c.command(float(plan.tracking.t_s[10]), st)
+        assert isinstance(cmd, ForceCommand)
+        assert cmd.forces_world_n.shape == cmd.planned_forces_world_n.shape == (N_FEET, 3)
+        assert cmd.error_state.shape == (N_STATE,)
+
+
+def test_tracking_state_rejects_wrong_shapes(plan: Plan) -> None:
+    """TrackingState names the field whose shape is wrong."""
+    st = TrackingState.from_plan(plan.tracking, 0)
+    with pytest.raises(ValueError, match="foot_pos_world_m"):
+        dataclasses.replace(st, foot_pos_world_m=np.zeros((3, 3)))
+
+
+def test_open_loop_returns_planned_forces_at_knots(plan: Plan) -> None:
+    """At every sample time the open-loop command is the plan's force, zero for feet not in planned contact."""
+    tr = plan.tracking
+    ctrl = OpenLoopController(plan)
+    for k, t in enumerate(tr.t_s):
+        cmd = ctrl.command(float(t), TrackingState.from_plan(tr, k))
+        np.testing.assert_allclose(cmd.forces_world_n, np.where(tr.contact[k][:, None], tr.forces_n[k], 0.0),
+                                   rtol=0, atol=1e-9)
+        np.testing.assert_allclose(cmd.error_state, 0.0, atol=1e-12)
+        assert not cmd.qp_failed and cmd.qp_iterations == 0
+
+
+def test_open_loop_interpolates_linearly_and_holds_ends(plan_with_swing: Plan) -> None:
+    """Between samples the force is the linear blend (held if the foot lifts next, zero if lifted); ends are held."""
+    tr = plan_with_swing.tracking
+    ctrl = OpenLoopController(plan_with_swing)
+    dt = tr.ctrl_dt_s
+    rng = np.random.default_rng(3)
+    for k in range(len(tr.t_s) - 1):
+        w = float(rng.uniform(0.05, 0.95))
+        f = ctrl.planned_forces((k + w) * dt)
+        c0, c1 = tr.contact[k], tr.contact[k + 1]
+        for i in range(N_FEET):
+            if c0[i] and c1[i]:
+                expected = (1 - w) * tr.forces_n[k, i] + w * tr.forces_n[k + 1, i]
+            elif c0[i]:
+                expected = tr.forces_n[k, i]
+            else:
+                expected = np.zeros(3)
+            np.testing.assert_allclose(f[i], expected, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(ctrl.planned_forces(tr.t_s[-1] + 0.1), ctrl.planned_forces(tr.t_s[-1]))
+    np.testing.assert_array_equal(ctrl.planned_forces(-0.01), ctrl.planned_forces(0.0))
+
+
+def test_vboc_on_the_plan_returns_planned_forces(plan: Plan) -> None:
+    """With the robot exactly on the plan (s = 0) the VBOC commands the planned forces at every sample."""
+    tr = plan.tracking
+    ctrl = VBOCController(plan)
+    for k, t in enumerate(tr.t_s):
+        cmd = ctrl.command(float(t), TrackingState.from_plan(tr, k))
+        assert not cmd.qp_failed, cmd.qp_status
+        np.testing.assert_allclose(cmd.error_state, 0.0, atol=1e-12)
+        np.testing.assert_allclose(cmd.forces_world_n, tr.forces_n[k], rtol=0, atol=1e-4)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_vboc_answer_satisfies_its_constraints(plan_with_swing: Plan, seed: int) -> None:
+    """For random large errors and measured contacts: forces in the friction pyramid and f_z band, zero in swing."""
+    tr = plan_with_swing.tracking
+    ctrl = VBOCController(plan_with_swing)
+    rng = np.random.default_rng(seed)
+    n_active = 0
+    for _ in range(60):
+        k = int(rng.integers(len(tr.t_s)))
+        measured = rng.uniform(size=N_FEET) > 0.2
+        s = _random_error_state(rng, scale=float(rng.choice([1.0, 5.0, 20.0])))
+        stance = tr.contact[k] & measured
+        cmd = ctrl.command_error_state(k, s, stance)
+        assert not cmd.qp_failed, cmd.qp_status
+        _check_in_U(ctrl, k, cmd.forces_world_n, stance)
+        lqr = np.where(stance[:, None], tr.forces_n[k] + ctrl.lqr_du(float(tr.t_s[k]), s).reshape(N_FEET, 3), 0.0)
+        n_active += not np.allclose(cmd.forces_world_n, lqr, atol=1e-2)
+    assert n_active > 10  # the draws do exercise the constraints
+
+
+def test_vboc_command_zeroes_feet_out_of_contact(plan_with_swing: Plan) -> None:
+    """Through command(): feet in planned swing or measured off the ground get exactly zero force."""
+    tr = plan_with_swing.tracking
+    ctrl = VBOCController(plan_with_swing)
+    rng = np.random.default_rng(7)
+    for k in range(0, len(tr.t_s), 3):
+        measured = rng.uniform(size=N_FEET) > 0.3
+        cmd = ctrl.command(float(tr.t_s[k]), _perturbed(tr, k, rng, contact=measured))
+        assert not cmd.qp_failed, cmd.qp_status
+        _check_in_U(ctrl, k, cmd.forces_world_n, tr.contact[k] & measured)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_vboc_matches_a_reference_qp_solver(plan_with_swing: Plan, seed: int) -> None:
+    """With constraints active, the OSQP answer equals the LQR force projected onto U, to OSQP's tolerance."""
+    tr = plan_with_swing.tracking
+    ctrl = VBOCController(plan_with_swing)
+    rng = np.random.default_rng(seed)
+    for _ in range(15):
+        k = int(rng.integers(len(tr.t_s)))
+        stance = tr.contact[k] & (rng.uniform(size=N_FEET) > 0.2)
+        s = _random_error_state(rng, scale=5.0)
+        cmd = ctrl.command_error_state(k, s, stance)
+        np.testing.assert_allclose(cmd.forces_world_n, _reference_qp(ctrl, k, s, stance), rtol=5e-5, atol=1e-3)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_vboc_equals_lqr_law_when_unconstrained(plan: Plan, seed: int) -> None:
+    """With a small error and no normal-force band, du = -R^-1 B^T P s to 1e-4 relative."""
+    tr = plan.tracking
+    ctrl = VBOCController(plan, normal_band_n=math.inf)
+    rng = np.random.default_rng(seed)
+    # Samples where every planned normal force is well inside (0, f_max), so nothing is active.
+    ok = np.flatnonzero(np.all((tr.forces_n[:, :, 2] > 15.0) & (tr.forces_n[:, :, 2] < ctrl.f_max_n - 15.0), axis=1)
+                        & np.all(tr.contact, axis=1))
+    assert len(ok) > 10
+    for k in rng.choice(ok, size=10, replace=False):
+        s = _random_error_state(rng, scale=0.2)
+        t = float(tr.t_s[k])
+        du_lqr = -np.linalg.solve(tr.R_weight, tr.B[k].T @ tr.P[k] @ s)
+        np.testing.assert_allclose(ctrl.lqr_du(t, s), du_lqr, rtol=1e-10, atol=1e-10)
+        cmd = ctrl.command_error_state(int(k), s, tr.contact[k])
+        du = (cmd.forces_world_n - tr.forces_n[k]).reshape(-1)
+        assert np.abs(du_lqr).max() > 0.1  # a non-trivial correction
+        assert np.linalg.norm(du - du_lqr) <= 1e-4 * np.linalg.norm(du_lqr)
+
+
+def test_vboc_holds_the_last_sample_after_the_plan(plan: Plan) -> None:
+    """After liftoff time T the VBOC uses the last plan sample."""
+    tr = plan.tracking
+    ctrl = VBOCController(plan)
+    st = _perturbed(tr, len(tr.t_s) - 1, np.random.default_rng(0))
+    a = ctrl.command(float(tr.t_s[-1]), st)
+    ctrl.reset()
+    b = ctrl.command(float(tr.t_s[-1]) + 0.05, st)
+    np.testing.assert_array_equal(a.error_state, b.error_state)
+    np.testing.assert_allclose(a.forces_world_n, b.forces_world_n, atol=1e-9)
+
+
+def test_vboc_is_reproducible_after_reset(plan: Plan) -> None:
+    """The same tick sequence after reset() gives bit-identical commands (warm starts do not leak)."""
+    tr = plan.tracking
+    ctrl = VBOCController(plan)
+    rng = np.random.default_rng(4)
+    states = [_perturbed(tr, k, rng) for k in range(len(tr.t_s))]
+
+    def run() -> np.ndarray:
+        ctrl.reset()
+        return np.array([ctrl.command(float(t), st).forces_world_n for t, st in zip(tr.t_s, states)])
+
+    np.testing.assert_array_equal(run(), run())
+
+
+def test_vboc_falls_back_to_the_plan_when_osqp_fails(plan: Plan) -> None:
+    """With max_iter = 1 OSQP cannot converge: the tick reports qp_failed and commands the planned forces."""
+    tr = plan.tracking
+    ctrl = VBOCController(plan, settings=QPSettings(max_iter=1))
+    rng = np.random.default_rng(5)
+    k = len(tr.t_s) // 2
+    measured = np.array([True, True, False, True])
+    cmd = ctrl.command(float(tr.t_s[k]), _perturbed(tr, k, rng, contact=measured))
+    assert cmd.qp_failed
+    assert cmd.qp_status not in ("solved", "solved inaccurate")
+    np.testing.assert_array_equal(cmd.forces_world_n, np.where(measured[:, None], tr.forces_n[k], 0.0))
+    np.testing.assert_array_equal(cmd.planned_forces_world_n, tr.forces_n[k])
+
+
+def test_vboc_falls_back_on_a_nonfinite_state(plan: Plan) -> None:
+    """A NaN in the measured state gives the planned forces and qp_failed, and the next good tick solves again."""
+    tr = plan.tracking
+    ctrl = VBOCController(plan)
+    k = 20
+    good = TrackingState.from_plan(tr, k)
+    bad = dataclasses.replace(good, com_vel_world_mps=np.array([np.nan, 0.0, 0.0]))
+    cmd = ctrl.command(float(tr.t_s[k]), bad)
+    assert cmd.qp_failed
+    np.testing.assert_array_equal(cmd.forces_world_n, tr.forces_n[k])
+    assert not ctrl.command(float(tr.t_s[k]), good).qp_failed
+
+
+def test_time_ticks_reports_finite_timings(plan: Plan) -> None:
+    """The micro-benchmark runs and reports finite numbers (no assertion on their size)."""
+    for ctrl in (OpenLoopController(plan), VBOCController(plan)):
+        timing = time_ticks(ctrl, 50)
+        assert timing.n == 50 and timing.failures == 0
+        assert np.isfinite([timing.median_us, timing.p99_us, timing.max_us]).all()
