@@ -27,12 +27,14 @@ between samples; its error state (reported for logging only) is about the neares
 OSQP is imported here and nowhere else. The QP is built once per controller with a
 constant sparsity pattern (12 variables, 7 rows per foot); each tick only ``q``, ``l``,
 ``u`` change, and the solver warm-starts from the previous tick's primal-dual solution
-(with one cold retry if that fails, see :class:`VBOCController`).
+(with one cold retry if that fails, see :class:`VBOCController`). Nothing OSQP prints
+reaches stdout (the CLI's JSON channel): it goes to stderr.
 """
 
 from __future__ import annotations
 
 import math
+import sys
 import time
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
@@ -44,7 +46,7 @@ import scipy.sparse as sparse
 from jumpcli import so3
 from jumpcli.constants import N_FEET
 from jumpcli.errors import SolverError
-from jumpcli.linearize import N_CONTROL, error_state
+from jumpcli.linearize import N_CONTROL, _error_state_single, _plan_error_offset, error_state
 from jumpcli.planner import Plan, Tracking
 
 __all__ = [
@@ -70,6 +72,8 @@ DEFAULT_NORMAL_BAND_FRACTION: float = 0.5
 ROWS_PER_FOOT: int = 7
 _N_ROWS: int = ROWS_PER_FOOT * N_FEET
 _SOLVED_STATUSES = frozenset({"solved", "solved inaccurate"})
+# OSQP's infinity: its wrapper clips bounds to +-this on every update; the tables are stored clipped.
+_OSQP_INFTY = float(osqp.constant("OSQP_INFTY"))
 
 
 def _frozen_array(value: object, name: str, shape: tuple[int, ...], dtype: type = float) -> np.ndarray:
@@ -78,6 +82,40 @@ def _frozen_array(value: object, name: str, shape: tuple[int, ...], dtype: type 
         raise ValueError(f"{name}: expected shape {shape}, got {arr.shape}")
     arr.setflags(write=False)
     return arr
+
+
+class _StderrSink:
+    """Forwards writes to the current ``sys.stderr`` (dropped if there is none)."""
+
+    def write(self, text: str) -> int:
+        err = sys.stderr
+        if err is not None:
+            err.write(text)
+        return len(text)
+
+    def flush(self) -> None:
+        err = sys.stderr
+        if err is not None:
+            err.flush()
+
+
+_STDERR_SINK = _StderrSink()
+
+
+class _OsqpOutputToStderr:
+    """``with _OsqpOutputToStderr():`` around every OSQP call. osqp 1.1.3 writes through
+    ``PySys_WriteStdout``, i.e. to ``sys.stdout`` ("Polishing not needed ..." despite
+    ``verbose=False``, data-validation errors), and the CLI's stdout carries JSON only.
+    One instance per ``with`` (nesting is fine); costs about 0.3 us. Other threads' writes to
+    ``sys.stdout`` inside the window (one solve) go to stderr too."""
+
+    __slots__ = ("_stdout",)
+
+    def __enter__(self) -> None:
+        self._stdout, sys.stdout = sys.stdout, _STDERR_SINK
+
+    def __exit__(self, *exc_info: object) -> None:
+        sys.stdout = self._stdout
 
 
 @dataclass(frozen=True, eq=False)
@@ -101,10 +139,14 @@ class TrackingState:
     foot_contact: np.ndarray
 
     def __post_init__(self) -> None:
-        for name, shape in (("com_pos_world_m", (3,)), ("R_world_body", (3, 3)), ("com_vel_world_mps", (3,)),
-                            ("omega_body_radps", (3,)), ("foot_pos_world_m", (N_FEET, 3))):
-            object.__setattr__(self, name, _frozen_array(getattr(self, name), name, shape))
-        object.__setattr__(self, "foot_contact", _frozen_array(self.foot_contact, "foot_contact", (N_FEET,), bool))
+        # Called every control tick: each field is copied once into a read-only float (bool) array.
+        put = object.__setattr__
+        put(self, "com_pos_world_m", _frozen_array(self.com_pos_world_m, "com_pos_world_m", (3,)))
+        put(self, "R_world_body", _frozen_array(self.R_world_body, "R_world_body", (3, 3)))
+        put(self, "com_vel_world_mps", _frozen_array(self.com_vel_world_mps, "com_vel_world_mps", (3,)))
+        put(self, "omega_body_radps", _frozen_array(self.omega_body_radps, "omega_body_radps", (3,)))
+        put(self, "foot_pos_world_m", _frozen_array(self.foot_pos_world_m, "foot_pos_world_m", (N_FEET, 3)))
+        put(self, "foot_contact", _frozen_array(self.foot_contact, "foot_contact", (N_FEET,), bool))
 
     @classmethod
     def from_plan(cls, tracking: Tracking, k: int, contact: np.ndarray | None = None) -> TrackingState:
@@ -257,8 +299,10 @@ class VBOCController:
     OSQP form (``1/2 x^T P x + q^T x``): ``P = H / h``, ``q = B^T P s / h`` with ``h`` the
     mean of ``diag(H)``; the minimiser is unchanged and the dual residual is in newtons.
     ``B_k^T P_k / h`` is precomputed for every sample, and so are the bounds of every
-    row for both the stance and the swing case; a tick selects them, so no Python loop
-    runs over feet or rows.
+    row for both the stance and the swing case, and the plan's part of the error state;
+    a tick selects them. The tick talks to OSQP's extension object directly: the
+    ``osqp.OSQP`` wrapper's ``update`` and ``solve`` cost about 12 us a tick more (they
+    re-clip the bounds, cache the data for derivatives and copy the info into a namespace).
 
     Warm start: OSQP starts each tick from the previous tick's primal-dual solution and
     rho. If that solve fails (status other than solved / solved inaccurate), it is retried
@@ -302,17 +346,32 @@ class VBOCController:
         self._contact = np.ascontiguousarray(tr.contact, dtype=bool)
         (self._l_stance, self._u_stance, self._l_swing, self._u_swing,
          self._lo_z, self._hi_z) = self._bounds_table()
-        self._row_foot = np.repeat(np.arange(N_FEET), ROWS_PER_FOOT)
+        # (M+1, 2, 4, 7): [l; u] per foot and row, clipped to OSQP's infinity as its wrapper would.
+        shape = (len(tr.t_s), 2, N_FEET, ROWS_PER_FOOT)
+        self._lu_stance = np.clip(np.stack([self._l_stance, self._u_stance], axis=1), -_OSQP_INFTY,
+                                  _OSQP_INFTY).reshape(shape)
+        self._lu_swing = np.clip(np.stack([self._l_swing, self._u_swing], axis=1), -_OSQP_INFTY,
+                                 _OSQP_INFTY).reshape(shape)
+        # Per-sample tables of the tick, as arrays (error state) and as nested lists of floats (clipping).
+        self._offset = _plan_error_offset(tr.com_pos_m, tr.com_vel_mps, tr.omega_body_radps, tr.feet_m)
+        self._R_d_T = np.swapaxes(np.asarray(tr.R, dtype=float), -1, -2)
+        self._f_d_rows = self._f_d.tolist()
+        self._lo_z_rows = self._lo_z.tolist()
+        self._hi_z_rows = self._hi_z.tolist()
+        self._x0 = np.zeros(N_CONTROL)
+        self._y0 = np.zeros(_N_ROWS)
 
         P_qp = sparse.csc_matrix(np.triu(H / self._h_scale))
         self._A_qp = sparse.csc_matrix(self._constraint_matrix(mu))
         self._solver = osqp.OSQP()
         self._rho0 = settings.rho
         try:
-            self._solver.setup(P_qp, np.zeros(N_CONTROL), self._A_qp, self._l_stance[0], self._u_stance[0],
-                               **settings.osqp_kwargs())
+            with _OsqpOutputToStderr():
+                self._solver.setup(P_qp, np.zeros(N_CONTROL), self._A_qp, self._lu_stance[0, 0].ravel(),
+                                   self._lu_stance[0, 1].ravel(), **settings.osqp_kwargs())
         except (osqp.OSQPException, ValueError) as exc:  # pragma: no cover - defensive
             raise SolverError(f"{plan.spec.source}: VBOC: OSQP setup failed: {exc}") from exc
+        self._osqp = _osqp_calls(self._solver)
         self.reset()
 
     @staticmethod
@@ -349,8 +408,9 @@ class VBOCController:
 
         After a reset the same tick sequence gives bit-identical commands.
         """
-        self._solver.update_settings(rho=self._rho0)
-        self._solver.warm_start(x=np.zeros(N_CONTROL), y=np.zeros(_N_ROWS))
+        with _OsqpOutputToStderr():
+            self._osqp.update_rho(self._rho0)
+            self._osqp.warm_start(self._x0, self._y0)
 
     def stance(self, t_s: float, state: TrackingState) -> np.ndarray:
         """(4,) bool: the feet the QP may push with at ``t_s``."""
@@ -370,49 +430,102 @@ class VBOCController:
     def command(self, t_s: float, state: TrackingState) -> ForceCommand:
         """Error state, QP, forces (see the class docstring)."""
         k = _nearest_sample(t_s, self.tracking.ctrl_dt_s, self._last)
-        s = _error_state_at(self.tracking, k, state)
+        # TrackingState holds validated float arrays of the right shapes: straight to the unbatched
+        # error state, with the plan's part precomputed (equal to _error_state_at).
+        s = _error_state_single(state.com_pos_world_m, state.R_world_body, state.com_vel_world_mps,
+                                state.omega_body_radps, state.foot_pos_world_m, self._offset[k], self._R_d_T[k])
         return self.command_error_state(k, s, self._stance(k, state))
 
     def command_error_state(self, k: int, s: np.ndarray, stance: np.ndarray) -> ForceCommand:
         """The QP at plan sample ``k`` for a given error state ``s`` (24,) and stance mask (4,)."""
         f_d = self._f_d[k]
-        rows = stance[self._row_foot]
         q = self._BtP[k] @ s
-        if not np.all(np.isfinite(q)):
+        # A finite sum means every entry is finite; only a non-finite sum needs the entrywise check.
+        if not math.isfinite(q.sum()) and not np.isfinite(q).all():
             return self._fallback(f_d, stance, s, "nonfinite error state", 0)
-        l = np.where(rows, self._l_stance[k], self._l_swing[k])
-        u = np.where(rows, self._u_stance[k], self._u_swing[k])
-        self._solver.update(q=q, l=l, u=u)
-        res = self._solver.solve(raise_error=False)
-        status, iters = res.info.status, int(res.info.iter)
-        if status not in _SOLVED_STATUSES:
-            # A warm start far from the new answer (with rho adapted to the old one) can stall
-            # ADMM near the pyramid's apex; one cold retry solves those.
-            self.reset()
-            res = self._solver.solve(raise_error=False)
-            status, iters = res.info.status, iters + int(res.info.iter)
+        lu = np.where(stance[:, None], self._lu_stance[k], self._lu_swing[k]).reshape(2, _N_ROWS)
+        solver = self._osqp
+        with _OsqpOutputToStderr():
+            solver.update_data_vec(q, lu[0], lu[1])
+            solver.solve()
+            info = solver.info
+            status, iters = info.status, int(info.iter)
             if status not in _SOLVED_STATUSES:
-                return self._fallback(f_d, stance, s, status, iters)
-        f = self._clip_to_cone(k, f_d + res.x.reshape(N_FEET, 3))
-        f = np.where(stance[:, None], f, 0.0)
+                # A warm start far from the new answer (with rho adapted to the old one) can stall
+                # ADMM near the pyramid's apex; one cold retry solves those.
+                self.reset()
+                solver.solve()
+                info = solver.info
+                status, iters = info.status, iters + int(info.iter)
+        if status not in _SOLVED_STATUSES:
+            return self._fallback(f_d, stance, s, status, iters)
+        f = self._clip_to_cone(k, solver.solution.x.tolist(), stance.tolist())
         return ForceCommand(forces_world_n=f, planned_forces_world_n=f_d.copy(), qp_status=status, qp_failed=False,
                             qp_iterations=iters, error_state=s)
 
-    def _clip_to_cone(self, k: int, f: np.ndarray) -> np.ndarray:
-        """Clip an (approximately feasible) stance answer into ``U``: f_z into its band, then |f_x|, |f_y| <= mu f_z.
+    def _clip_to_cone(self, k: int, du: list[float], stance: list[bool]) -> np.ndarray:
+        """(4, 3) ``f = f_d + du`` clipped into ``U``: f_z into its band, then |f_x|, |f_y| <= mu f_z; 0 in swing.
 
         OSQP meets the constraints only to its tolerance (about ``eps_abs + eps_rel |f|``);
-        this removes that residue so the command is exactly in ``U``.
+        this removes that residue so the command is exactly in ``U``. Plain float arithmetic
+        on 12 numbers (``min(max(x, lo), hi)`` is ``np.clip`` to the bit, signed zeros included).
         """
-        fz = np.clip(f[:, 2], self._lo_z[k], self._hi_z[k])
-        lim = self.mu * fz
-        return np.stack([np.clip(f[:, 0], -lim, lim), np.clip(f[:, 1], -lim, lim), fz], axis=-1)
+        mu, f_d, lo_z, hi_z = self.mu, self._f_d_rows[k], self._lo_z_rows[k], self._hi_z_rows[k]
+        rows = []
+        for i in range(N_FEET):
+            if not stance[i]:
+                rows.append((0.0, 0.0, 0.0))
+                continue
+            fx, fy, fz = f_d[i]
+            fz = min(max(fz + du[3 * i + 2], lo_z[i]), hi_z[i])
+            lim = mu * fz
+            rows.append((min(max(fx + du[3 * i], -lim), lim), min(max(fy + du[3 * i + 1], -lim), lim), fz))
+        return np.array(rows)
 
     def _fallback(self, f_d: np.ndarray, stance: np.ndarray, s: np.ndarray, status: str, iters: int) -> ForceCommand:
         self.reset()
         f = np.where(stance[:, None], f_d, 0.0)
         return ForceCommand(forces_world_n=f, planned_forces_world_n=f_d.copy(), qp_status=status, qp_failed=True,
                             qp_iterations=iters, error_state=s)
+
+
+class _WrapperCalls:
+    """The extension calls the tick makes, through osqp's public ``osqp.OSQP`` wrapper instead.
+
+    Used only if the installed osqp has no extension object where 1.1.3 keeps it.
+    """
+
+    def __init__(self, solver: osqp.OSQP) -> None:
+        self._solver = solver
+        self.info = None
+        self.solution = None
+
+    def update_data_vec(self, q: np.ndarray, l: np.ndarray, u: np.ndarray) -> int:
+        self._solver.update(q=q, l=l, u=u)
+        return 0
+
+    def solve(self) -> int:
+        self.solution = self._solver.solve(raise_error=False)
+        self.info = self.solution.info
+        return 0
+
+    def update_rho(self, rho: float) -> int:
+        self._solver.update_settings(rho=rho)
+        return 0
+
+    def warm_start(self, x: np.ndarray, y: np.ndarray) -> int:
+        self._solver.warm_start(x=x, y=y)
+        return 0
+
+
+def _osqp_calls(solver: osqp.OSQP) -> object:
+    """The object the tick calls: osqp's extension solver (``osqp.OSQP._solver`` in osqp 1.x) if it has
+    the methods used, else :class:`_WrapperCalls` around the public wrapper."""
+    ext = getattr(solver, "_solver", None)
+    needed = ("update_data_vec", "solve", "info", "solution", "update_rho", "warm_start")
+    if ext is not None and all(hasattr(ext, name) for name in needed):
+        return ext
+    return _WrapperCalls(solver)  # pragma: no cover - depends on the installed osqp
 
 
 @dataclass(frozen=True)

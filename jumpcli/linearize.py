@@ -90,6 +90,41 @@ def _check_shape(name: str, arr: np.ndarray, tail: tuple[int, ...]) -> None:
         raise ValueError(f"{name}: expected shape (..., {', '.join(map(str, tail))}), got {arr.shape}")
 
 
+# Argument shapes of an unbatched error_state call, which takes the fast path.
+_UNBATCHED_SHAPES = ((3,), (3, 3), (3,), (3,), (N_FEET, 3), (3,), (3, 3), (3,), (3,), (N_FEET, 3))
+_ZERO3 = np.zeros(3)
+_ZERO3.setflags(write=False)
+
+
+def _plan_error_offset(p_d: np.ndarray, v_d: np.ndarray, w_d_body: np.ndarray, feet_d: np.ndarray) -> np.ndarray:
+    """(..., 24) the plan's part of the error state, ``[p_d, 0, v_d, w_d, feet_d]``: ``s = x - offset``
+    in every block but ``eta``, for a robot state packed the same way.
+
+    Args:
+        p_d: (..., 3) planned COM position, world [m].
+        v_d: (..., 3) planned COM velocity, world [m/s].
+        w_d_body: (..., 3) planned angular velocity, plan body frame [rad/s].
+        feet_d: (..., 4, 3) planned foot positions, world [m].
+    """
+    p_d, v_d, w_d, feet_d = (np.asarray(a, dtype=float) for a in (p_d, v_d, w_d_body, feet_d))
+    flat_feet = feet_d.reshape(feet_d.shape[:-2] + (3 * N_FEET,))
+    return np.concatenate([p_d, np.zeros_like(p_d), v_d, w_d, flat_feet], axis=-1)
+
+
+def _error_state_single(p: np.ndarray, R: np.ndarray, v: np.ndarray, w_body: np.ndarray, feet: np.ndarray,
+                        offset: np.ndarray, R_d_T: np.ndarray) -> np.ndarray:
+    """:func:`error_state` of one robot state, all arguments float arrays of the unbatched shapes.
+
+    ``offset`` is the plan's :func:`_plan_error_offset` (24,) and ``R_d_T`` its ``R_d^T``; a
+    controller precomputes both per plan sample. Bit-identical to the batched path but for
+    ``eta``, which :func:`jumpcli.so3.log` computes on its scalar path.
+    """
+    s = np.concatenate((p, _ZERO3, v, w_body, feet.ravel()))
+    s -= offset
+    s[IDX_ETA] = so3.log(R_d_T @ R)
+    return s
+
+
 def error_state(
     p: np.ndarray,
     R: np.ndarray,
@@ -120,6 +155,9 @@ def error_state(
     """
     arrays = [np.asarray(a, dtype=float) for a in (p, R, v, w_body, feet, p_d, R_d, v_d, w_d_body, feet_d)]
     p, R, v, w_body, feet, p_d, R_d, v_d, w_d_body, feet_d = arrays
+    if all(arr.shape == shape for arr, shape in zip(arrays, _UNBATCHED_SHAPES)):
+        return _error_state_single(p, R, v, w_body, feet, np.concatenate((p_d, _ZERO3, v_d, w_d_body, feet_d.ravel())),
+                                   R_d.T)
     for name, arr, tail in (
         ("p", p, (3,)), ("R", R, (3, 3)), ("v", v, (3,)), ("w_body", w_body, (3,)),
         ("feet", feet, (N_FEET, 3)), ("p_d", p_d, (3,)), ("R_d", R_d, (3, 3)), ("v_d", v_d, (3,)),

@@ -167,7 +167,7 @@ class MotionSpec:
 _Reader = Callable[[Any, str], Any]
 
 
-class _Checker:
+class FieldChecker:
     """Reads one mapping of the motion file, naming the file and the dotted field in errors."""
 
     def __init__(self, source: str) -> None:
@@ -279,7 +279,7 @@ def motion_from_dict(data: Any, source: str = "<memory>", text: str = "") -> Mot
     Raises:
         InputError: one line naming ``source``, the dotted field and the problem.
     """
-    ck = _Checker(source)
+    ck = FieldChecker(source)
     top = ck.mapping(data, "", _TOP_KEYS)
     if "name" not in top:
         raise ck.fail("name", "missing (every motion needs a name)")
@@ -356,7 +356,7 @@ def motion_from_dict(data: Any, source: str = "<memory>", text: str = "") -> Mot
     )
 
 
-def _contact_table(ck: _Checker, value: Any, intervals: int) -> np.ndarray:
+def _contact_table(ck: FieldChecker, value: Any, intervals: int) -> np.ndarray:
     table = ck.mapping(value, "contacts", FEET)
     missing = [f for f in FEET if f not in table]
     if missing:
@@ -373,7 +373,7 @@ def _contact_table(ck: _Checker, value: Any, intervals: int) -> np.ndarray:
     return c
 
 
-def _terrain(ck: _Checker, value: Any) -> Terrain:
+def _terrain(ck: FieldChecker, value: Any) -> Terrain:
     te = ck.mapping(value, "terrain", ("platforms", "hurdles", "gaps"))
     boxes: list[TerrainBox] = []
     gaps: list[Gap] = []
@@ -405,7 +405,7 @@ def _terrain(ck: _Checker, value: Any) -> Terrain:
     return Terrain(boxes=tuple(boxes), gaps=tuple(gaps))
 
 
-def _weights(ck: _Checker, value: Any, section: str, cls: type) -> Any:
+def _weights(ck: FieldChecker, value: Any, section: str, cls: type) -> Any:
     names = tuple(f for f in cls.__dataclass_fields__)
     w = ck.mapping(value, section, names)
     return cls(**{k: ck.number(v, f"{section}.{k}", lo=0.0) for k, v in w.items()})

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import html
 import math
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -36,13 +37,19 @@ from jumpcli.terrain import GAP_DEPTH_M, Terrain
 __all__ = [
     "DEFAULT_FRICTION_MU",
     "MJCF_PATH",
+    "NOMINAL_ROBOT",
+    "RobotVariant",
     "PLANNER_KNEE_MIN_RAD",
     "MeasuredState",
     "Simulation",
     "build_scene_xml",
+    "compile_scene_xml",
     "load_model",
     "load_scene",
     "robot_params_from_mjcf",
+    "GeomSpec",
+    "body_poses",
+    "robot_geoms",
 ]
 
 MJCF_PATH: Path = Path(__file__).resolve().parent / "model" / "mini_cheetah.xml"
@@ -127,8 +134,80 @@ def _ground_geoms_xml(terrain: Terrain, friction: str) -> list[str]:
     return geoms
 
 
-def build_scene_xml(terrain: Terrain, friction_mu: float) -> str:
-    """A complete MJCF scene: the robot (``<include>`` of :data:`MJCF_PATH`) plus the terrain.
+@dataclass(frozen=True)
+class RobotVariant:
+    """How the simulated robot differs from the authored MJCF (the planner keeps the nominal model).
+
+    Attributes:
+        mass_scale: every body's mass times this (> 0); inertias scale with it.
+        inertia_scale: every body's rotational inertia times this, on top of ``mass_scale`` (> 0).
+        payload_kg: a point-like extra mass (>= 0) welded to the trunk at its origin, with the
+            inertia of a uniform box :data:`PAYLOAD_BOX_M` (a load strapped along the back).
+    """
+
+    mass_scale: float = 1.0
+    inertia_scale: float = 1.0
+    payload_kg: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("mass_scale", "inertia_scale"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise InputError(f"{name} must be a positive number, got {value!r}")
+        if not (isinstance(self.payload_kg, (int, float)) and math.isfinite(self.payload_kg)
+                and self.payload_kg >= 0):
+            raise InputError(f"payload_kg must be a number >= 0, got {self.payload_kg!r}")
+
+    @property
+    def is_nominal(self) -> bool:
+        return self.mass_scale == 1.0 and self.inertia_scale == 1.0 and self.payload_kg == 0.0
+
+
+NOMINAL_ROBOT = RobotVariant()
+# Full side lengths (x, y, z) of the payload's inertia box, m: about the trunk's footprint.
+PAYLOAD_BOX_M: tuple[float, float, float] = (0.3, 0.09, 0.05)
+PAYLOAD_BODY: str = "payload"
+
+
+def _exact(x: float) -> str:
+    """A float written so that it reads back bit-identical."""
+    return repr(float(x))
+
+
+def _scaled_numbers(text: str, factor: float) -> str:
+    return " ".join(_exact(float(v) * factor) for v in text.split())
+
+
+def _apply_variant(root: ET.Element, variant: RobotVariant) -> None:
+    """Scale the robot's inertials and add the payload body, in place (see :class:`RobotVariant`)."""
+    if variant.mass_scale != 1.0 or variant.inertia_scale != 1.0:
+        for inertial in root.iter("inertial"):
+            inertial.set("mass", _exact(float(inertial.get("mass", "0")) * variant.mass_scale))
+            for key in ("diaginertia", "fullinertia"):
+                if key in inertial.attrib:
+                    inertial.set(key, _scaled_numbers(inertial.attrib[key],
+                                                      variant.mass_scale * variant.inertia_scale))
+    if variant.payload_kg > 0.0:
+        trunk = next((b for b in root.iter("body") if b.get("name") == TRUNK_BODY), None)
+        if trunk is None:
+            raise SimulationError(f"{MJCF_PATH}: no body named {TRUNK_BODY!r}")
+        a, b, c = PAYLOAD_BOX_M
+        m = variant.payload_kg
+        inertia = (m * (b * b + c * c) / 12.0, m * (a * a + c * c) / 12.0, m * (a * a + b * b) / 12.0)
+        payload = ET.Element("body", {"name": PAYLOAD_BODY, "pos": "0 0 0"})
+        ET.SubElement(payload, "inertial", {"pos": "0 0 0", "mass": _exact(m),
+                                            "diaginertia": " ".join(_exact(v) for v in inertia)})
+        # After the freejoint and the trunk's own inertial: a child body may come anywhere.
+        trunk.append(payload)
+
+
+def build_scene_xml(terrain: Terrain, friction_mu: float, robot: RobotVariant = NOMINAL_ROBOT) -> str:
+    """A complete, self-contained MJCF scene: the robot of :data:`MJCF_PATH` plus the terrain.
+
+    The robot's file is read and the terrain geoms are added to its ``<worldbody>``, so the
+    string alone (no include, no other file) compiles to the simulated model, with every
+    number of the authored file kept verbatim: the tracking rollout stores it for replay.
+    ``robot`` scales masses and inertias or adds a payload (:class:`RobotVariant`).
 
     The ground is a plane at z = 0 when there are no gaps; with gaps it is a plane at
     ``z = -GAP_DEPTH_M`` under slabs whose tops are at z = 0 everywhere except the gap
@@ -138,11 +217,13 @@ def build_scene_xml(terrain: Terrain, friction_mu: float) -> str:
     Args:
         terrain: ground, gaps and boxes, world frame.
         friction_mu: ground friction coefficient, > 0.
+        robot: how the simulated robot departs from the authored one (default: not at all).
 
     Raises:
         InputError: ``friction_mu`` is not a positive finite number.
+        SimulationError: the robot file cannot be read.
     """
-    if not (math.isfinite(friction_mu) and friction_mu > 0):
+    if not (isinstance(friction_mu, (int, float)) and math.isfinite(friction_mu) and friction_mu > 0):
         raise InputError(f"friction_mu must be a positive number, got {friction_mu!r}")
     friction = f"{_fmt(friction_mu)} {_TORSION_ROLL_FRICTION}"
     geoms = _ground_geoms_xml(terrain, friction)
@@ -152,24 +233,35 @@ def build_scene_xml(terrain: Terrain, friction_mu: float) -> str:
         geoms.append(f'<geom name="{name}" type="box" pos="{_vec(0.5 * (lo + hi))}" '
                      f'size="{_vec(0.5 * (hi - lo))}" {_TERRAIN_GEOM_ATTRS} friction="{friction}" '
                      f'rgba="0.6 0.45 0.3 1"/>')
-    body = "\n    ".join(geoms)
-    return f"""<mujoco model="mini_cheetah_scene">
-  <include file="{html.escape(str(MJCF_PATH), quote=True)}"/>
-  <worldbody>
-    <light name="sun" pos="0 0 4" dir="0 0 -1" directional="true"/>
-    {body}
-  </worldbody>
-</mujoco>
-"""
+    try:
+        # Keep the robot file's comments: the stored scene documents itself.
+        parser = ET.XMLParser(target=ET.TreeBuilder(insert_comments=True))
+        root = ET.fromstring(MJCF_PATH.read_text(encoding="utf-8"), parser=parser)
+    except (OSError, ET.ParseError) as exc:
+        raise SimulationError(f"{MJCF_PATH}: cannot read the robot MJCF: {exc}") from exc
+    root.set("model", "mini_cheetah_scene")
+    _apply_variant(root, robot)
+    worldbody = root.find("worldbody")
+    if worldbody is None:
+        raise SimulationError(f"{MJCF_PATH}: no <worldbody>")
+    scene = ['<light name="sun" pos="0 0 4" dir="0 0 -1" directional="true"/>'] + geoms
+    for k, text in enumerate(scene):
+        worldbody.insert(k, ET.fromstring(text))
+    ET.indent(root, space="  ")
+    return ET.tostring(root, encoding="unicode") + "\n"
 
 
-def load_scene(terrain: Terrain, friction_mu: float) -> mujoco.MjModel:
-    """Compile :func:`build_scene_xml` into a model. Raises SimulationError if MuJoCo rejects it."""
-    xml = build_scene_xml(terrain, friction_mu)
+def compile_scene_xml(xml: str) -> mujoco.MjModel:
+    """Compile an MJCF string. Raises SimulationError if MuJoCo rejects it."""
     try:
         return mujoco.MjModel.from_xml_string(xml)
     except ValueError as exc:
-        raise SimulationError(f"{MJCF_PATH}: MuJoCo could not compile the scene: {exc}") from exc
+        raise SimulationError(f"MuJoCo could not compile the scene: {exc}") from exc
+
+
+def load_scene(terrain: Terrain, friction_mu: float, robot: RobotVariant = NOMINAL_ROBOT) -> mujoco.MjModel:
+    """Compile :func:`build_scene_xml` into a model. Raises SimulationError if MuJoCo rejects it."""
+    return compile_scene_xml(build_scene_xml(terrain, friction_mu, robot))
 
 
 def load_model(friction_mu: float = DEFAULT_FRICTION_MU) -> mujoco.MjModel:
@@ -266,6 +358,106 @@ def _composite_inertia_world(model: mujoco.MjModel, data: mujoco.MjData, root_bo
     in_tree = model.body_rootid == root_body
     xx, yy, zz, xy, xz, yz = data.cinert[in_tree, :6].sum(axis=0)
     return np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+
+
+@dataclass(frozen=True, eq=False)
+class _LegGeometry:
+    """The legs' kinematic parameters, read from the model, for closed-form inverse kinematics.
+
+    Per leg (FEET order), trunk frame: ``abad_pos`` (4, 3) the abad axis origin, ``lateral``
+    (4,) the signed y offset of the leg's plane from it (abad link + knee offset), ``l1`` (4,)
+    hip to knee, ``l2`` (4,) knee to the foot sphere's centre. Joint ranges (12, 2), rad.
+    The model must have the structure of :data:`MJCF_PATH`: abad about x, hip and knee
+    about -y, the thigh at the abad body's y offset, the knee straight below the hip, the foot
+    straight below the knee.
+    """
+
+    abad_pos: np.ndarray
+    lateral: np.ndarray
+    l1: np.ndarray
+    l2: np.ndarray
+    joint_range: np.ndarray
+
+    @staticmethod
+    def from_model(model: mujoco.MjModel, ids: _RobotIds) -> "_LegGeometry":
+        abad_pos, lateral, l1, l2 = [], [], [], []
+        axes = model.jnt_axis[ids.joint].reshape(N_FEET, 3, 3)
+        for k in range(N_FEET):
+            j_abad, j_hip, j_knee = ids.joint[3 * k:3 * k + 3]
+            abad_b, thigh_b, shank_b = (int(model.jnt_bodyid[j]) for j in (j_abad, j_hip, j_knee))
+            thigh = model.body_pos[thigh_b]
+            shank = model.body_pos[shank_b]
+            foot = model.site_pos[ids.foot_site[k]]
+            ok = (np.allclose(axes[k], [[1, 0, 0], [0, -1, 0], [0, -1, 0]])
+                  and int(model.body_parentid[thigh_b]) == abad_b and int(model.body_parentid[shank_b]) == thigh_b
+                  and int(model.site_bodyid[ids.foot_site[k]]) == shank_b
+                  and np.allclose(model.jnt_pos[[j_abad, j_hip, j_knee]], 0.0)
+                  and np.allclose(thigh[[0, 2]], 0.0) and abs(shank[0]) < 1e-12 and np.allclose(foot[:2], 0.0)
+                  and np.allclose(model.body_quat[[abad_b, thigh_b, shank_b]], [1, 0, 0, 0])
+                  and int(model.body_parentid[abad_b]) == ids.trunk_body)
+            if not ok:
+                raise SimulationError(f"{MJCF_PATH}: leg {FEET[k]} does not have the abad-hip-knee "
+                                      "structure the inverse kinematics assumes")
+            abad_pos.append(model.body_pos[abad_b].copy())
+            lateral.append(float(thigh[1] + shank[1]))
+            l1.append(float(-shank[2]))
+            l2.append(float(-foot[2]))
+        return _LegGeometry(abad_pos=np.array(abad_pos), lateral=np.array(lateral), l1=np.array(l1),
+                            l2=np.array(l2), joint_range=model.jnt_range[ids.joint].copy())
+
+    def forward(self, q: np.ndarray) -> np.ndarray:
+        """(4, 3) foot sphere centres in the trunk frame for joint angles ``q`` (12,)."""
+        q = np.asarray(q, dtype=float).reshape(N_FEET, 3)
+        q0, q1, q2 = q[:, 0], q[:, 1], q[:, 2]
+        x = self.l1 * np.sin(q1) + self.l2 * np.sin(q1 + q2)
+        z = -self.l1 * np.cos(q1) - self.l2 * np.cos(q1 + q2)
+        c, s = np.cos(q0), np.sin(q0)
+        return self.abad_pos + np.stack([x, self.lateral * c - z * s, self.lateral * s + z * c], axis=-1)
+
+    def retract(self, q: np.ndarray, length_m: float) -> np.ndarray:
+        """Joint angles (12,) with each leg shortened to at most ``length_m`` along its own line.
+
+        The length is the hip-to-foot-centre distance in the leg's plane; the abad angle and
+        the line's direction (hip to foot) are kept, so the foot moves straight towards the
+        hip: off the ground, without sweeping along it.
+        """
+        q = np.asarray(q, dtype=float).reshape(N_FEET, 3)
+        l1, l2 = self.l1, self.l2
+        x = l1 * np.sin(q[:, 1]) + l2 * np.sin(q[:, 1] + q[:, 2])
+        z = -l1 * np.cos(q[:, 1]) - l2 * np.cos(q[:, 1] + q[:, 2])
+        length = np.minimum(np.hypot(x, z), max(float(length_m), float(np.max(np.abs(l1 - l2))) + 1e-6))
+        q2 = np.arccos(np.clip((length ** 2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2), -1.0, 1.0))
+        q1 = np.arctan2(x, -z) - np.arctan2(l2 * np.sin(q2), l1 + l2 * np.cos(q2))
+        out = np.stack([q[:, 0], q1, q2], axis=-1).reshape(N_JOINTS)
+        return np.clip(out, self.joint_range[:, 0], self.joint_range[:, 1])
+
+    def inverse(self, centres_trunk: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Joint angles (12,) that put the foot sphere centres at ``centres_trunk`` (4, 3), trunk frame.
+
+        Closed form, knee flexed (positive), the leg below its abad axis. A target out of
+        reach is pulled onto the reachable shell along the hip-to-target line and the
+        angles are clipped into the joint ranges; the second value (4,) bool says which legs
+        reached their target exactly.
+        """
+        p = np.asarray(centres_trunk, dtype=float).reshape(N_FEET, 3) - self.abad_pos
+        d, l1, l2 = self.lateral, self.l1, self.l2
+        r2 = p[:, 1] ** 2 + p[:, 2] ** 2
+        z_plane = -np.sqrt(np.maximum(r2 - d * d, 0.0))
+        q0 = np.arctan2(p[:, 2], p[:, 1]) - np.arctan2(z_plane, d)
+        q0 = (q0 + np.pi) % (2.0 * np.pi) - np.pi
+        x_plane = p[:, 0]
+        length = np.hypot(x_plane, z_plane)
+        lo, hi = np.abs(l1 - l2) + 1e-9, l1 + l2 - 1e-9
+        length_ok = np.clip(length, lo, hi)
+        cos_knee = (length_ok ** 2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+        q2 = np.arccos(np.clip(cos_knee, -1.0, 1.0))
+        phi = np.arctan2(x_plane, -z_plane)
+        q1 = phi - np.arctan2(l2 * np.sin(q2), l1 + l2 * np.cos(q2))
+        q = np.stack([q0, q1, q2], axis=-1).reshape(N_JOINTS)
+        clipped = np.clip(q, self.joint_range[:, 0], self.joint_range[:, 1])
+        exact = (np.abs(length - length_ok) < 1e-9) & (r2 >= d * d) & np.all(
+            (clipped == q).reshape(N_FEET, 3), axis=1)
+        return clipped, exact
 
 
 # --------------------------------------------------------------------------- robot params
@@ -395,9 +587,17 @@ class Simulation:
     """
 
     def __init__(self, terrain: Terrain | None = None, friction_mu: float = DEFAULT_FRICTION_MU,
-                 ctrl_dt_s: float = CTRL_DT_S) -> None:
+                 ctrl_dt_s: float = CTRL_DT_S, *, robot: RobotVariant = NOMINAL_ROBOT,
+                 scene_xml: str | None = None) -> None:
+        """Build the scene from ``terrain``, ``friction_mu`` and ``robot``, or compile ``scene_xml``.
+
+        With ``scene_xml`` (a string from :func:`build_scene_xml`, e.g. stored in a rollout)
+        ``friction_mu`` and ``robot`` are ignored and ``terrain`` only serves
+        :meth:`reset_to_stand`.
+        """
         self.terrain = terrain if terrain is not None else Terrain()
-        self.model = load_scene(self.terrain, friction_mu)
+        self.scene_xml = scene_xml if scene_xml is not None else build_scene_xml(self.terrain, friction_mu, robot)
+        self.model = compile_scene_xml(self.scene_xml)
         self.data = mujoco.MjData(self.model)
         self._ids = _RobotIds.resolve(self.model)
         self.sim_dt_s = float(self.model.opt.timestep)
@@ -408,7 +608,9 @@ class Simulation:
                                   f"({self.sim_dt_s} s)")
         self.torque_limit_nm = self.model.actuator_ctrlrange[self._ids.actuator, 1].copy()
         self.torque_limit_nm.setflags(write=False)
+        self.mass_kg = float(self.model.body_mass[self.model.body_rootid == self._ids.trunk_body].sum())
         self._jac_scratch = np.zeros((3, self.model.nv))
+        self._legs = _LegGeometry.from_model(self.model, self._ids)
         # The authored stand keyframe (feet on z = 0 at the origin); reset_to_stand() places
         # the robot on the terrain.
         mujoco.mj_resetDataKeyframe(self.model, self.data, self._ids.stand_key)
@@ -452,6 +654,115 @@ class Simulation:
         d.qpos[root + 2] += lift_m
         mujoco.mj_forward(m, d)
         return self.state()
+
+    def place(self, com_pos_world_m: np.ndarray, R_world_body: np.ndarray, feet_world_m: np.ndarray,
+              iterations: int = 8) -> tuple[MeasuredState, np.ndarray]:
+        """Put the robot at rest with its whole-body COM, trunk rotation and foot contact points given.
+
+        The legs are solved by :meth:`leg_inverse_kinematics`; as the legs carry mass, the
+        trunk position is corrected until the COM is where asked (a few iterations).
+        Velocities and warm starts are zeroed (``mj_resetData``). Returns the state and the
+        joint angles (12,).
+
+        Raises:
+            SimulationError: a foot cannot be reached (out of reach or beyond a joint limit).
+        """
+        m, d, ids = self.model, self.data, self._ids
+        com_des = np.asarray(com_pos_world_m, dtype=float).reshape(3)
+        R = np.asarray(R_world_body, dtype=float).reshape(3, 3)
+        feet = np.asarray(feet_world_m, dtype=float).reshape(N_FEET, 3)
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, R.reshape(9))
+        mujoco.mj_resetData(m, d)
+        root = ids.root_qpos_adr
+        d.qpos[root + 3:root + 7] = quat
+        trunk_pos = com_des.copy()
+        q = self.stand_joint_pos_rad
+        for _ in range(iterations):
+            d.qpos[root:root + 3] = trunk_pos
+            q, exact = self.leg_inverse_kinematics(feet, trunk_pos, R)
+            if not exact.all():
+                bad = ", ".join(FEET[k] for k in np.flatnonzero(~exact))
+                raise SimulationError(f"place: foot {bad} cannot reach its position "
+                                      f"(COM {np.round(com_des, 3).tolist()})")
+            d.qpos[ids.joint_qpos_adr] = q
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            trunk_pos = trunk_pos + (com_des - d.subtree_com[ids.trunk_body])
+        d.qpos[root:root + 3] = trunk_pos
+        q, _ = self.leg_inverse_kinematics(feet, trunk_pos, R)
+        d.qpos[ids.joint_qpos_adr] = q
+        mujoco.mj_forward(m, d)
+        return self.state(), q
+
+    @property
+    def trunk_body_id(self) -> int:
+        """MuJoCo id of the trunk body (``data.xpos[id]`` is the trunk origin)."""
+        return self._ids.trunk_body
+
+    @property
+    def stand_joint_pos_rad(self) -> np.ndarray:
+        """(12,) joint angles of the MJCF's stand keyframe, rad."""
+        return self.model.key_qpos[self._ids.stand_key, self._ids.joint_qpos_adr].copy()
+
+    def leg_inverse_kinematics(self, feet_world_m: np.ndarray, trunk_pos_world_m: np.ndarray | None = None,
+                               R_world_body: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Joint angles (12,) putting the foot contact points at ``feet_world_m`` (4, 3), world, m.
+
+        For the trunk pose given (default: the current one). The contact point is the sphere's
+        bottom (world z), so the sphere centre goes ``foot_radius_m`` above it. Closed form
+        (see :class:`_LegGeometry`); also returns (4,) bool, True where the foot is reached
+        exactly (else the nearest reachable angles within the joint ranges).
+        """
+        d, ids = self.data, self._ids
+        pos = d.xpos[ids.trunk_body] if trunk_pos_world_m is None else np.asarray(trunk_pos_world_m, float)
+        R = d.xmat[ids.trunk_body].reshape(3, 3) if R_world_body is None else np.asarray(R_world_body, float)
+        centres = np.asarray(feet_world_m, dtype=float).reshape(N_FEET, 3) + np.array([0.0, 0.0, ids.foot_radius_m])
+        return self._legs.inverse((centres - pos) @ R)
+
+    def leg_inverse_kinematics_body(self, centres_trunk_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Joint angles (12,) putting the foot sphere centres at ``centres_trunk_m`` (4, 3), trunk frame."""
+        return self._legs.inverse(centres_trunk_m)
+
+    def leg_retracted(self, joint_pos_rad: np.ndarray, length_m: float) -> np.ndarray:
+        """(12,) joint angles with every leg pulled in along its hip-to-foot line to at most ``length_m``."""
+        return self._legs.retract(joint_pos_rad, length_m)
+
+    def leg_forward_kinematics_body(self, joint_pos_rad: np.ndarray) -> np.ndarray:
+        """(4, 3) foot sphere centres in the trunk frame for joint angles (12,), closed form."""
+        return self._legs.forward(joint_pos_rad)
+
+    def set_state(self, qpos: np.ndarray, qvel: np.ndarray, time_s: float = 0.0) -> MeasuredState:
+        """Reset MuJoCo's data (warm starts included) and set the generalised state; for replay."""
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        d.qpos[:] = np.asarray(qpos, dtype=float).reshape(m.nq)
+        d.qvel[:] = np.asarray(qvel, dtype=float).reshape(m.nv)
+        d.time = float(time_s)
+        mujoco.mj_forward(m, d)
+        return self.state()
+
+    @property
+    def qpos(self) -> np.ndarray:
+        """(nq,) copy of the generalised positions (free joint: position, quaternion w x y z; then joints)."""
+        return self.data.qpos.copy()
+
+    @property
+    def qvel(self) -> np.ndarray:
+        """(nv,) copy of the generalised velocities (free joint: linear world, angular body; then joints)."""
+        return self.data.qvel.copy()
+
+    def set_trunk_force(self, force_world_n: np.ndarray) -> None:
+        """Apply an external force, world frame, N, at the trunk's centre of mass until changed.
+
+        A disturbance (a push), never part of a controller: held through every physics step
+        of the following :meth:`step` calls. Pass zeros to remove it.
+        """
+        f = np.asarray(force_world_n, dtype=float).reshape(3)
+        if not np.all(np.isfinite(f)):
+            raise SimulationError(f"non-finite trunk force {f}")
+        self.data.xfrc_applied[self._ids.trunk_body, :3] = f
+        self.data.xfrc_applied[self._ids.trunk_body, 3:] = 0.0
 
     def clamp_torques(self, torques_nm: np.ndarray) -> tuple[np.ndarray, int]:
         """Clip (12,) joint torques, N m, to the motor limits; also return how many were clipped."""
@@ -642,3 +953,108 @@ class Simulation:
         # Least squares so that a straight (singular) stance leg still yields an answer.
         qdd = np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)[0]
         return (mass_matrix @ qdd - rhs_dyn)[ids.joint_dof_adr]
+
+
+# --- geometry for recordings ---
+# What jumpcli.recording needs to draw the robot without importing mujoco: each geom of the
+# MJCF in its body's frame, and the world poses of those bodies along a qpos trajectory.
+
+_GEOM_KINDS: dict[int, str] = {
+    int(mujoco.mjtGeom.mjGEOM_BOX): "box",
+    int(mujoco.mjtGeom.mjGEOM_SPHERE): "sphere",
+    int(mujoco.mjtGeom.mjGEOM_CAPSULE): "capsule",
+    int(mujoco.mjtGeom.mjGEOM_CYLINDER): "cylinder",
+    int(mujoco.mjtGeom.mjGEOM_ELLIPSOID): "ellipsoid",
+}
+
+
+@dataclass(frozen=True)
+class GeomSpec:
+    """One geom of the robot's MJCF, expressed in the frame of the body that carries it.
+
+    Attributes:
+        name: the geom's MJCF name, or ``"<body>_geom<i>"`` when it has none.
+        body: name of the body carrying it.
+        kind: ``"box"``, ``"sphere"``, ``"capsule"``, ``"cylinder"`` or ``"ellipsoid"``.
+        size: MuJoCo's size, m: box half-sides; sphere radius first; capsule and cylinder
+            (radius, half-length along the geom's local z); ellipsoid semi-axes.
+        pos_m: (3,) geom centre in the body frame, m.
+        quat_wxyz: (4,) geom orientation in the body frame, MuJoCo's (w, x, y, z) order.
+        rgba: (4,) colour, each in [0, 1].
+    """
+
+    name: str
+    body: str
+    kind: str
+    size: tuple[float, float, float]
+    pos_m: tuple[float, float, float]
+    quat_wxyz: tuple[float, float, float, float]
+    rgba: tuple[float, float, float, float]
+
+
+def _robot_model() -> mujoco.MjModel:
+    try:
+        return mujoco.MjModel.from_xml_path(str(MJCF_PATH))
+    except ValueError as exc:
+        raise SimulationError(f"{MJCF_PATH}: MuJoCo could not compile the robot: {exc}") from exc
+
+
+def robot_geoms() -> tuple[GeomSpec, ...]:
+    """Every geom of the robot MJCF (:data:`MJCF_PATH`), in model order, body frame.
+
+    Raises:
+        SimulationError: the MJCF does not compile or has a geom type other than box,
+            sphere, capsule, cylinder or ellipsoid (a mesh or plane).
+    """
+    model = _robot_model()
+    specs = []
+    for g in range(model.ngeom):
+        kind = _GEOM_KINDS.get(int(model.geom_type[g]))
+        if kind is None:
+            raise SimulationError(f"{MJCF_PATH}: geom {g} has type {int(model.geom_type[g])}, "
+                                  f"which recordings cannot draw")
+        body = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, int(model.geom_bodyid[g]))
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"{body}_geom{g}"
+        specs.append(GeomSpec(
+            name=name, body=body, kind=kind,
+            size=tuple(float(v) for v in model.geom_size[g]),
+            pos_m=tuple(float(v) for v in model.geom_pos[g]),
+            quat_wxyz=tuple(float(v) for v in model.geom_quat[g]),
+            rgba=tuple(float(v) for v in model.geom_rgba[g]),
+        ))
+    return tuple(specs)
+
+
+def body_poses(qpos_traj: np.ndarray, body_names: "tuple[str, ...] | list[str]") -> np.ndarray:
+    """World poses of the named robot bodies along a qpos trajectory (forward kinematics).
+
+    Args:
+        qpos_traj: (T, nq) generalised positions of the robot model (free joint: position m
+            and quaternion w, x, y, z; then the 12 joint angles, rad), e.g. a rollout's qpos.
+        body_names: bodies of :data:`MJCF_PATH`, e.g. the ``body`` of :func:`robot_geoms`.
+
+    Returns:
+        (T, len(body_names), 7): body-frame origin in the world, m, then the body-to-world
+        quaternion (w, x, y, z).
+
+    Raises:
+        InputError: ``qpos_traj`` is not (T, nq) or a body name is unknown.
+    """
+    model = _robot_model()
+    qpos = np.asarray(qpos_traj, dtype=float)
+    if qpos.ndim != 2 or qpos.shape[1] != model.nq:
+        raise InputError(f"qpos trajectory must be (T, {model.nq}), got {qpos.shape}")
+    ids = []
+    for name in body_names:
+        body_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
+        if body_id < 0:
+            raise InputError(f"{MJCF_PATH}: no body named {name!r}")
+        ids.append(body_id)
+    data = mujoco.MjData(model)
+    poses = np.empty((qpos.shape[0], len(ids), 7))
+    for t in range(qpos.shape[0]):
+        data.qpos[:] = qpos[t]
+        mujoco.mj_kinematics(model, data)
+        poses[t, :, :3] = data.xpos[ids]
+        poses[t, :, 3:] = data.xquat[ids]
+    return poses

@@ -10,9 +10,16 @@ Conventions:
 
 Every function is vectorised over leading axes: vectors are ``(..., 3)``, matrices
 ``(..., 3, 3)``. Angles are in rad.
+
+:func:`exp` of a single ``(3,)`` vector and :func:`log` of a single ``(3, 3)`` matrix
+take a scalar path (plain float arithmetic, the same formulas and branches): numpy's
+fixed cost per call dominates on arrays this small, and a control tick calls ``log``
+once. The two paths agree to rounding (tests/test_so3.py).
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -95,6 +102,10 @@ def exp(phi: np.ndarray) -> np.ndarray:
         (..., 3, 3) rotation matrix.
     """
     phi = np.asarray(phi, dtype=float)
+    if phi.shape == (3,):
+        R = _exp_single(phi)
+        if R is not None:
+            return R
     theta2 = np.sum(phi * phi, axis=-1)
     theta = np.sqrt(theta2)
     small = theta < _SMALL_ANGLE_RAD
@@ -105,6 +116,27 @@ def exp(phi: np.ndarray) -> np.ndarray:
     k = hat(phi)
     eye = np.broadcast_to(np.eye(3), k.shape)
     return eye + a[..., None, None] * k + b[..., None, None] * (k @ k)
+
+
+def _exp_single(phi: np.ndarray) -> np.ndarray | None:
+    """:func:`exp` of one (3,) vector in float arithmetic; None if it is not finite (left to numpy)."""
+    x, y, z = phi.tolist()
+    theta2 = x * x + y * y + z * z
+    if not math.isfinite(theta2):
+        return None
+    theta = math.sqrt(theta2)
+    if theta < _SMALL_ANGLE_RAD:
+        a, b = 1.0 - theta2 / 6.0, 0.5 - theta2 / 24.0
+    else:
+        half_sin = math.sin(0.5 * theta)
+        a, b = math.sin(theta) / theta, 2.0 * (half_sin * half_sin) / (theta * theta)
+    # I + a phi^ + b phi^2, with phi^2 = phi phi^T - theta^2 I written out entry by entry.
+    xx, yy, zz, xy, xz, yz = x * x, y * y, z * z, x * y, x * z, y * z
+    return np.array([
+        [1.0 + b * (-zz - yy), a * -z + b * xy, a * y + b * xz],
+        [a * z + b * xy, 1.0 + b * (-zz - xx), a * -x + b * yz],
+        [a * -y + b * xz, a * x + b * yz, 1.0 + b * (-yy - xx)],
+    ])
 
 
 def angle(R: np.ndarray) -> np.ndarray:
@@ -142,6 +174,10 @@ def log(R: np.ndarray) -> np.ndarray:
         (..., 3) rotation vector ``phi`` with ``exp(phi) == R``.
     """
     R = np.asarray(R, dtype=float)
+    if R.shape == (3, 3):
+        phi = _log_single(R)
+        if phi is not None:
+            return phi
     if R.shape[-2:] != (3, 3):
         raise ValueError(f"log: expected (..., 3, 3), got {R.shape}")
     skew = vee(R)  # = sin(theta) a
@@ -166,6 +202,42 @@ def log(R: np.ndarray) -> np.ndarray:
         sign = np.where(np.sum(axis * skew[near_pi], axis=-1) < 0.0, -1.0, 1.0)
         phi[near_pi] = (sign * theta[near_pi])[:, None] * axis
     return phi
+
+
+def _log_single(R: np.ndarray) -> np.ndarray | None:
+    """:func:`log` of one (3, 3) matrix in float arithmetic, step by step as the vectorised code.
+
+    Returns None (the caller then takes the vectorised path) for a non-finite matrix or
+    one so far from a rotation that the near-pi axis is undefined.
+    """
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+    if not math.isfinite(r00 + r01 + r02 + r10 + r11 + r12 + r20 + r21 + r22):
+        return None
+    sx, sy, sz = 0.5 * (r21 - r12), 0.5 * (r02 - r20), 0.5 * (r10 - r01)  # vee(R) = sin(theta) a
+    # angle(R). numpy's arctan2 on floats (0.5 us) rather than math.atan2: numpy may use its own SIMD
+    # arctan2 (it does with AVX-512), 1 ulp off libm's in some 8 % of cases, and a 1-ulp change in
+    # eta moves the VBOC's QP answer by up to ~1e-5 N; this keeps both paths' angle identical.
+    theta = float(np.arctan2(math.sqrt(sx * sx + sy * sy + sz * sz), 0.5 * (r00 + r11 + r22 - 1.0)))
+    if theta > _NEAR_PI_SWITCH_RAD:
+        cos_t = math.cos(theta)
+        d = 1.0 - cos_t
+        # Diagonal of a a^T; the column k with the largest a_k^2 (the first on ties, as argmax).
+        diag = ((r00 - cos_t) / d, (r11 - cos_t) / d, (r22 - cos_t) / d)
+        k = diag.index(max(diag))
+        if k == 0:
+            col = (diag[0], 0.5 * (r10 + r01) / d, 0.5 * (r20 + r02) / d)
+        elif k == 1:
+            col = (0.5 * (r01 + r10) / d, diag[1], 0.5 * (r21 + r12) / d)
+        else:
+            col = (0.5 * (r02 + r20) / d, 0.5 * (r12 + r21) / d, diag[2])
+        norm = math.sqrt(col[0] * col[0] + col[1] * col[1] + col[2] * col[2])
+        if not norm > 0.0:
+            return None
+        ax, ay, az = col[0] / norm, col[1] / norm, col[2] / norm
+        signed = -theta if ax * sx + ay * sy + az * sz < 0.0 else theta
+        return np.array([signed * ax, signed * ay, signed * az])
+    factor = 1.0 + theta * theta / 6.0 if theta < _SMALL_ANGLE_RAD else theta / math.sin(theta)
+    return np.array([factor * sx, factor * sy, factor * sz])
 
 
 def rotation_about_axis(axis: np.ndarray, angle_rad: np.ndarray | float) -> np.ndarray:

@@ -35,3 +35,8 @@ def parse_yaml(text: str, source: str) -> Any:
         raise InputError(f"{source}:{where} malformed YAML: {exc.problem}") from None
     except yaml.YAMLError as exc:
         raise InputError(f"{source}: malformed YAML: {exc}") from None
+
+
+def dump_yaml(data: Any) -> str:
+    """YAML text of plain data (used to write modified motion files for sweeps)."""
+    return yaml.safe_dump(data, sort_keys=False, default_flow_style=None)

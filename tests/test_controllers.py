@@ -18,9 +18,10 @@ from jumpcli.controllers import (
     QPSettings,
     TrackingState,
     VBOCController,
+    _WrapperCalls,
     time_ticks,
 )
-from jumpcli.linearize import N_STATE
+from jumpcli.linearize import N_STATE, error_state
 from jumpcli.motion import motion_from_text
 from jumpcli.planner import Plan, plan_motion
 from jumpcli.robot import RobotParams
@@ -312,3 +313,68 @@ def test_time_ticks_reports_finite_timings(plan: Plan) -> None:
         timing = time_ticks(ctrl, 50)
         assert timing.n == 50 and timing.failures == 0
         assert np.isfinite([timing.median_us, timing.p99_us, timing.max_us]).all()
+
+
+def test_vboc_error_state_is_the_linearize_one(plan: Plan) -> None:
+    """command()'s error state (precomputed plan part) equals linearize.error_state to the bit."""
+    tr = plan.tracking
+    ctrl = VBOCController(plan)
+    rng = np.random.default_rng(8)
+    for k in range(0, len(tr.t_s), 5):
+        st = _perturbed(tr, k, rng)
+        cmd = ctrl.command(float(tr.t_s[k]), st)
+        expected = error_state(st.com_pos_world_m, st.R_world_body, st.com_vel_world_mps, st.omega_body_radps,
+                               st.foot_pos_world_m, tr.com_pos_m[k], tr.R[k], tr.com_vel_mps[k],
+                               tr.omega_body_radps[k], tr.feet_m[k])
+        np.testing.assert_array_equal(cmd.error_state, expected)
+
+
+def test_vboc_clipping_equals_numpy_clip(plan_with_swing: Plan) -> None:
+    """The float-arithmetic clip into U equals the np.clip formula to the bit, swing feet zero."""
+    tr = plan_with_swing.tracking
+    ctrl = VBOCController(plan_with_swing)
+    rng = np.random.default_rng(9)
+    for _ in range(200):
+        k = int(rng.integers(len(tr.t_s)))
+        stance = tr.contact[k] & (rng.uniform(size=N_FEET) > 0.2)
+        du = rng.normal(size=12) * rng.choice([1e-6, 10.0, 200.0])
+        f = tr.forces_n[k] + du.reshape(N_FEET, 3)
+        fz = np.clip(f[:, 2], ctrl._lo_z[k], ctrl._hi_z[k])
+        lim = ctrl.mu * fz
+        expected = np.stack([np.clip(f[:, 0], -lim, lim), np.clip(f[:, 1], -lim, lim), fz], axis=-1)
+        expected = np.where(stance[:, None], expected, 0.0)
+        np.testing.assert_array_equal(ctrl._clip_to_cone(k, du.tolist(), stance.tolist()), expected)
+
+
+def test_vboc_extension_calls_equal_the_osqp_wrapper(plan_with_swing: Plan) -> None:
+    """Talking to OSQP's extension object gives bit-identical commands to going through osqp.OSQP."""
+    tr = plan_with_swing.tracking
+    fast, slow = VBOCController(plan_with_swing), VBOCController(plan_with_swing)
+    assert not isinstance(fast._osqp, _WrapperCalls)
+    slow._osqp = _WrapperCalls(slow._solver)
+    rng = np.random.default_rng(10)
+    for ctrl in (fast, slow):
+        ctrl.reset()
+    for k in range(len(tr.t_s)):
+        st = _perturbed(tr, k, rng, contact=rng.uniform(size=N_FEET) > 0.2)
+        a, b = fast.command(float(tr.t_s[k]), st), slow.command(float(tr.t_s[k]), st)
+        np.testing.assert_array_equal(a.forces_world_n, b.forces_world_n)
+        assert (a.qp_status, a.qp_iterations, a.qp_failed) == (b.qp_status, b.qp_iterations, b.qp_failed)
+
+
+def test_vboc_never_writes_to_stdout(plan: Plan, capfd: pytest.CaptureFixture[str]) -> None:
+    """OSQP's own output (polishing notices, failures) goes to stderr: stdout stays empty, as the CLI needs."""
+    tr = plan.tracking
+    # Polishing on a tick with no active constraint makes osqp 1.1.3 print "Polishing not needed".
+    for settings in (QPSettings(polishing=True), QPSettings(max_iter=1), QPSettings()):
+        ctrl = VBOCController(plan, settings=settings, normal_band_n=math.inf)
+        rng = np.random.default_rng(11)
+        for k in range(0, len(tr.t_s), 10):
+            ctrl.command(float(tr.t_s[k]), TrackingState.from_plan(tr, k))
+            ctrl.command(float(tr.t_s[k]), _perturbed(tr, k, rng))
+        bad = dataclasses.replace(TrackingState.from_plan(tr, 0), com_vel_world_mps=np.array([np.nan, 0.0, 0.0]))
+        assert ctrl.command(0.0, bad).qp_failed
+        ctrl.reset()
+    out, err = capfd.readouterr()
+    assert out == ""
+    assert "Polishing not needed" in err  # the test does exercise OSQP's printing

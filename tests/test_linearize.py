@@ -197,3 +197,34 @@ def test_linearize_rejects_bad_inputs() -> None:
         args[index] = bad
         with pytest.raises(ValueError):
             linearize(*args)
+
+
+def test_error_state_unbatched_path_equals_batched() -> None:
+    """One unbatched error_state call (its fast path) equals the batched one, attitude errors near 0 and near pi."""
+    rng = np.random.default_rng(11)
+    T = 60
+    p, v, w, p_d, v_d, w_d = rng.normal(size=(6, T, 3))
+    feet, feet_d = rng.normal(size=(2, T, 4, 3))
+    R_d = Rotation.random(T, random_state=12).as_matrix()
+    axis = rng.normal(size=(T, 3))
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    angles = np.concatenate([10.0 ** rng.uniform(-12, -3, T // 3), rng.uniform(0.0, np.pi, T // 3),
+                             np.pi - 10.0 ** rng.uniform(-12, -3, T - 2 * (T // 3))])
+    R = R_d @ _rotvec_exp(axis * angles[:, None])
+    batch = error_state(p, R, v, w, feet, p_d, R_d, v_d, w_d, feet_d)
+    for k in range(T):
+        one = error_state(p[k], R[k], v[k], w[k], feet[k], p_d[k], R_d[k], v_d[k], w_d[k], feet_d[k])
+        np.testing.assert_array_equal(np.delete(one, IDX_ETA), np.delete(batch[k], IDX_ETA))
+        np.testing.assert_allclose(one[IDX_ETA], batch[k, IDX_ETA], rtol=0, atol=1e-13)
+    # Plain sequences are accepted on the unbatched path too.
+    as_lists = [a.tolist() for a in (p[0], R[0], v[0], w[0], feet[0], p_d[0], R_d[0], v_d[0], w_d[0], feet_d[0])]
+    np.testing.assert_array_equal(error_state(*as_lists), error_state(p[0], R[0], v[0], w[0], feet[0], p_d[0],
+                                                                      R_d[0], v_d[0], w_d[0], feet_d[0]))
+
+
+def test_error_state_rejects_bad_shapes() -> None:
+    """A wrong trailing shape raises ValueError naming the argument, batched or not."""
+    args = [np.zeros(3), np.eye(3), np.zeros(3), np.zeros(3), np.zeros((4, 3))] * 2
+    for bad_feet in (np.zeros((3, 3)), np.zeros((2, 3, 3))):
+        with pytest.raises(ValueError, match="feet_d"):
+            error_state(*args[:9], bad_feet)

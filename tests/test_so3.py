@@ -130,3 +130,52 @@ def test_rotation_about_axis_matches_elementary_rotations() -> None:
         for ang in (-2.0, 0.3, np.pi):
             np.testing.assert_allclose(fn(ang), Rotation.from_euler(axis, ang).as_matrix(), atol=1e-15)
     np.testing.assert_allclose(so3.rotation_about_axis([0.0, 0.0, 2.0], 0.5), so3.rot_z(0.5), atol=1e-15)
+
+
+def _one_by_one(fn, batch: np.ndarray) -> np.ndarray:
+    """fn applied to each leading entry of batch separately (the single-input scalar paths)."""
+    return np.array([fn(x) for x in batch])
+
+
+def test_exp_scalar_path_equals_vectorised() -> None:
+    """exp of one (3,) vector (scalar path) equals the batched exp, at 0, around the series switch, near and past pi."""
+    rng = np.random.default_rng(11)
+    scales = [0.0, 1e-12, 1e-6, 0.99e-4, 1.01e-4, 1e-2, 1.0, np.pi - 1e-9, np.pi, 5.0, 20.0]
+    phi = _random_unit(rng, 40 * len(scales)) * np.repeat(scales, 40)[:, None]
+    phi[:3] = np.eye(3) * 1e-5
+    np.testing.assert_allclose(_one_by_one(so3.exp, phi), so3.exp(phi), rtol=0, atol=1e-14)
+    # Lists and integer input take the same path.
+    np.testing.assert_allclose(so3.exp([0, 0, 1]), so3.rot_z(1.0), rtol=0, atol=1e-15)
+
+
+def test_log_scalar_path_equals_vectorised() -> None:
+    """log of one (3, 3) matrix (scalar path) equals the batched log, near 0, around both switches, near pi."""
+    rng = np.random.default_rng(12)
+    angles = np.concatenate([
+        rng.uniform(0.0, np.pi, 200),
+        10.0 ** rng.uniform(-12, -3, 100),  # across the series switch at 1e-4
+        2.0 + rng.uniform(-1e-6, 1e-6, 50),  # the near-pi switch
+        np.pi - 10.0 ** rng.uniform(-15, -2, 150),
+    ])
+    axis = _random_unit(rng, len(angles))
+    axis[:3] = np.eye(3)
+    axis[-3:] = np.eye(3)  # axis-aligned near pi: zero off-diagonal entries
+    R = so3.exp(axis * angles[:, None])
+    # Products of measured and planned attitudes are orthonormal only to rounding.
+    R[::2] += 1e-12 * rng.normal(size=R[::2].shape)
+    np.testing.assert_allclose(_one_by_one(so3.log, R), so3.log(R), rtol=0, atol=1e-13)
+
+
+def test_log_scalar_path_at_pi_and_non_finite() -> None:
+    """At exactly pi both paths give the same rotation; a non-finite matrix gives what the batched log gives."""
+    rng = np.random.default_rng(13)
+    axis = np.concatenate([np.eye(3), -np.eye(3), _random_unit(rng, 30)])
+    R = so3.exp(axis * np.pi)
+    phi = _one_by_one(so3.log, R)
+    _assert_same_rotation_vector(phi, so3.log(R), atol=1e-13)
+    np.testing.assert_allclose(np.linalg.norm(phi, axis=1), np.pi, atol=1e-13)
+    bad = np.eye(3)
+    bad[0, 1] = np.nan
+    with np.errstate(invalid="ignore"):
+        np.testing.assert_array_equal(so3.log(bad), so3.log(bad[None])[0])
+        np.testing.assert_array_equal(so3.exp(np.array([np.inf, 0.0, 0.0])), so3.exp(np.array([[np.inf, 0.0, 0.0]]))[0])

@@ -1,0 +1,317 @@
+"""``batch``: many jumps at once — a sweep file expands into cases, an executor runs them.
+
+A sweep file (YAML) names a base motion and the values to vary, or a list of motion
+files; every combination of the varied values is one motion, and each motion runs
+under each controller. Cases are plain, picklable values with a stable id (a hash of
+what they run), so results can be streamed to a JSON Lines file as they finish and an
+interrupted batch resumes where it stopped.
+
+The runner takes any ``concurrent.futures.Executor``-like object (``submit`` returning
+futures): the default is a process pool on this machine's cores; a Dask
+``distributed.Client`` or a Ray-backed executor works the same way from Python::
+
+    from jumpcli.batch import load_sweep, expand_cases, run_batch
+    cases = expand_cases(load_sweep(Path("sweeps/paper_study.yaml")))
+    run_batch(cases, Path("runs/batch.jsonl"), executor=client)   # client: dask.distributed.Client
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import itertools
+import json
+import math
+import os
+import time
+from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any, Callable, Iterable, Sequence
+
+import numpy as np
+
+from jumpcli.errors import InputError, JumpError
+from jumpcli.motion import FieldChecker, motion_from_text, resolve_motion_path
+from jumpcli.yamlio import dump_yaml, parse_yaml, read_yaml
+
+CONTROLLER_NAMES: tuple[str, ...] = ("vboc", "open-loop")
+_SWEEP_KEYS = ("name", "description", "base", "motions", "controllers", "vary", "targets", "track")
+# Keys a sweep may vary: dotted motion-file keys, and the track options.
+_MOTION_VARY_PREFIXES = ("landing.", "rotation.", "initial.", "physics.", "reference.", "takeoff.", "terrain")
+_TRACK_KEYS = ("friction", "mass_scale", "inertia_scale", "payload_kg", "push", "delay_ticks", "seed")
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A validated sweep file: the motions (as YAML data) and the controllers to run them with."""
+
+    name: str
+    source: str
+    motions: tuple[tuple[str, str, dict], ...]  # (label, source, motion data)
+    controllers: tuple[str, ...]
+    track_variants: tuple[dict, ...]             # one dict of track options per variant
+
+
+@dataclass(frozen=True)
+class Case:
+    """One motion under one controller with one set of track options."""
+
+    case_id: str
+    label: str
+    controller: str
+    motion_text: str
+    motion_source: str
+    track: tuple[tuple[str, Any], ...] = field(default_factory=tuple)
+
+    @property
+    def track_options(self) -> dict[str, Any]:
+        return dict(self.track)
+
+
+def _set_dotted(data: dict, dotted: str, value: Any) -> None:
+    keys = dotted.split(".")
+    node = data
+    for key in keys[:-1]:
+        node = node.setdefault(key, {})
+        if not isinstance(node, dict):
+            raise InputError(f"cannot set {dotted}: {key} is not a mapping in the base motion")
+    node[keys[-1]] = value
+
+
+def load_sweep(path: Path, controllers: Sequence[str] | None = None) -> Sweep:
+    """Read and validate a sweep file (unknown keys, empty ranges and bad motions are refused)."""
+    data, _ = read_yaml(path)
+    src = str(path)
+    ck = FieldChecker(src)
+    top = ck.mapping(data, "", _SWEEP_KEYS)
+    name = ck.string(top.get("name", path.stem), "name")
+    if ("base" in top) == ("motions" in top):
+        raise ck.fail("base", "give either `base` (a motion to vary) or `motions` (a list of motion files)")
+    here = path.parent
+
+    def motion_data(arg: Any, where: str) -> tuple[str, dict]:
+        ref = ck.string(arg, where)
+        cand = here / ref
+        mpath = cand if cand.is_file() else resolve_motion_path(ref)
+        mdata, text = read_yaml(mpath)
+        motion_from_text(text, str(mpath))  # validate the base as it is
+        return str(mpath), mdata
+
+    motions: list[tuple[str, str, dict]] = []
+    track_variants: list[dict] = [{}]
+    if "motions" in top:
+        items = top["motions"]
+        if not isinstance(items, list) or not items:
+            raise ck.fail("motions", "expected a non-empty list of motion files")
+        for j, item in enumerate(items):
+            msrc, mdata = motion_data(item, f"motions[{j}]")
+            motions.append((str(mdata.get("name", Path(msrc).stem)), msrc, mdata))
+    else:
+        msrc, base = motion_data(top["base"], "base")
+        vary = ck.mapping(top.get("vary"), "vary", tuple(top.get("vary", {}) or {}))
+        axes: list[tuple[str, list]] = []
+        for key, values in vary.items():
+            if not isinstance(values, list) or not values:
+                raise ck.fail(f"vary.{key}", "expected a non-empty list of values")
+            if key.startswith("track."):
+                opt = key[len("track."):]
+                if opt not in _TRACK_KEYS:
+                    raise ck.fail(f"vary.{key}", f"unknown track option (known: {', '.join(_TRACK_KEYS)})")
+            elif not key.startswith(_MOTION_VARY_PREFIXES):
+                raise ck.fail(f"vary.{key}", "unknown key: vary motion keys (landing.target, rotation.angle_deg, "
+                                             "physics.mu, ...) or track.<option>")
+            axes.append((key, values))
+        tg = ck.mapping(top.get("targets"), "targets", ("distances", "directions_deg"))
+        if tg:
+            dists = tg.get("distances")
+            dirs = tg.get("directions_deg")
+            for key, vals in (("distances", dists), ("directions_deg", dirs)):
+                if not isinstance(vals, list) or not vals:
+                    raise ck.fail(f"targets.{key}", "expected a non-empty list of numbers")
+            targets = [[round(d * math.cos(math.radians(a)), 6), round(d * math.sin(math.radians(a)), 6)]
+                       for d in (ck.number(v, "targets.distances", lo=0.0) for v in dists)
+                       for a in (ck.number(v, "targets.directions_deg") for v in dirs)]
+            axes.append(("landing.target", targets))
+        motion_axes = [(k, v) for k, v in axes if not k.startswith("track.")]
+        track_axes = [(k[len("track."):], v) for k, v in axes if k.startswith("track.")]
+        for combo in itertools.product(*[v for _, v in motion_axes]) if motion_axes else [()]:
+            mdata = copy.deepcopy(base)
+            parts = []
+            for (key, _), value in zip(motion_axes, combo):
+                _set_dotted(mdata, key, value)
+                parts.append(f"{key}={json.dumps(value)}")
+            label = f"{base.get('name', 'motion')}[{', '.join(parts)}]" if parts else str(base.get("name", "motion"))
+            motions.append((label, f"{src} ({label})", mdata))
+        if track_axes:
+            track_variants = [dict(zip([k for k, _ in track_axes], combo))
+                              for combo in itertools.product(*[v for _, v in track_axes])]
+    base_track = ck.mapping(top.get("track"), "track", _TRACK_KEYS)
+    track_variants = [{**base_track, **tv} for tv in track_variants]
+
+    ctrl = list(controllers) if controllers else top.get("controllers", list(CONTROLLER_NAMES))
+    if not isinstance(ctrl, list) or not ctrl:
+        raise ck.fail("controllers", "expected a non-empty list")
+    for c in ctrl:
+        if c not in CONTROLLER_NAMES:
+            raise ck.fail("controllers", f"unknown controller {c!r} (known: {', '.join(CONTROLLER_NAMES)})")
+    return Sweep(name=name, source=src, motions=tuple(motions), controllers=tuple(ctrl),
+                 track_variants=tuple(track_variants))
+
+
+def expand_cases(sweep: Sweep) -> list[Case]:
+    """Every (motion, track variant, controller) of ``sweep`` as a :class:`Case`, in a stable order."""
+    cases = []
+    for label, msrc, mdata in sweep.motions:
+        text = dump_yaml(mdata)
+        for tv in sweep.track_variants:
+            track = tuple(sorted((k, _freeze(v)) for k, v in tv.items()))
+            tlabel = label + (f" {{{', '.join(f'{k}={v}' for k, v in track)}}}" if track else "")
+            for controller in sweep.controllers:
+                digest = hashlib.sha256(json.dumps([text, track, controller], default=str).encode()).hexdigest()[:16]
+                cases.append(Case(case_id=digest, label=tlabel, controller=controller, motion_text=text,
+                                  motion_source=msrc, track=track))
+    return cases
+
+
+def _freeze(value: Any) -> Any:
+    if isinstance(value, dict):
+        return tuple(sorted((k, _freeze(v)) for k, v in value.items()))
+    if isinstance(value, list):
+        return tuple(_freeze(v) for v in value)
+    return value
+
+
+def _thaw(value: Any) -> Any:
+    if isinstance(value, tuple) and value and all(isinstance(v, tuple) and len(v) == 2 and isinstance(v[0], str) for v in value):
+        return {k: _thaw(v) for k, v in value}
+    if isinstance(value, tuple):
+        return [_thaw(v) for v in value]
+    return value
+
+
+def run_case(case: Case) -> dict[str, Any]:
+    """Plan and track one case; failures are recorded as rows, never raised."""
+    from jumpcli.pipeline import evaluate_motion  # late: workers import only what they run
+
+    row: dict[str, Any] = {"case_id": case.case_id, "label": case.label, "controller": case.controller}
+    t0 = time.perf_counter()
+    try:
+        spec = motion_from_text(case.motion_text, case.motion_source)
+        row["motion"] = spec.name
+        row.update(evaluate_motion(spec, case.controller, {k: _thaw(v) for k, v in case.track}))
+    except JumpError as exc:
+        row.update(status=type(exc).__name__, error=str(exc), success=False)
+    except Exception as exc:  # noqa: BLE001 - one broken case must not stop the batch
+        row.update(status="error", error=f"{type(exc).__name__}: {exc}", success=False)
+    row["wall_time_s"] = round(time.perf_counter() - t0, 3)
+    return row
+
+
+def read_results(path: Path) -> list[dict[str, Any]]:
+    """Rows of a JSON Lines results file (a torn last line from an interrupted run is skipped)."""
+    if not path.exists():
+        return []
+    rows = []
+    for line in path.read_text().splitlines():
+        if not line.strip():
+            continue
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:
+            continue
+    return rows
+
+
+def run_batch(cases: Sequence[Case], results_path: Path, *, executor: Executor | None = None,
+              workers: int | None = None, resume: bool = False,
+              on_result: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
+    """Run ``cases``, appending one JSON line per finished case to ``results_path``.
+
+    With ``resume`` the cases already in the file are skipped (and kept); without it the
+    file must not exist yet, so earlier results are never overwritten. Returns every row
+    of this batch, previous ones included, in case order.
+    """
+    results_path.parent.mkdir(parents=True, exist_ok=True)
+    done = {r["case_id"]: r for r in read_results(results_path)} if resume else {}
+    if results_path.exists() and not resume:
+        raise InputError(f"{results_path}: results file exists; pass --resume to continue it or choose another --output")
+    todo = [c for c in cases if c.case_id not in done]
+    own = executor is None
+    if own:
+        executor = ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1, mp_context=get_context("spawn"))
+    new: dict[str, dict[str, Any]] = {}
+    try:
+        with results_path.open("a", encoding="utf-8") as fh:
+            futures: dict[Future, Case] = {executor.submit(run_case, c): c for c in todo}
+            for fut in as_completed(futures):
+                row = fut.result()
+                fh.write(json.dumps(row, default=_json_default) + "\n")
+                fh.flush()
+                os.fsync(fh.fileno())
+                new[row["case_id"]] = row
+                if on_result:
+                    on_result(row)
+    finally:
+        if own:
+            executor.shutdown(wait=True, cancel_futures=True)
+    merged = {**done, **new}
+    return [merged[c.case_id] for c in cases if c.case_id in merged]
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+@dataclass(frozen=True)
+class ControllerSummary:
+    """Per-controller aggregate of a batch."""
+
+    controller: str
+    count: int
+    succeeded: int
+    success_rate: float
+    mean_error_pct: float | None
+    median_error_pct: float | None
+    max_error_pct: float | None
+    mean_solve_time_ms: float | None
+    failures: int
+
+
+def summarise(rows: Iterable[dict[str, Any]]) -> list[ControllerSummary]:
+    """Count, success rate and landing-error statistics per controller."""
+    by: dict[str, list[dict]] = {}
+    for r in rows:
+        by.setdefault(r["controller"], []).append(r)
+    out = []
+    for controller, rs in by.items():
+        errs = [r["landing_error_pct"] for r in rs if r.get("landing_error_pct") is not None]
+        solves = [r["solve_time_ms"] for r in rs if r.get("solve_time_ms") is not None]
+        ok = sum(bool(r.get("success")) for r in rs)
+        out.append(ControllerSummary(
+            controller=controller, count=len(rs), succeeded=ok, success_rate=ok / len(rs),
+            mean_error_pct=float(np.mean(errs)) if errs else None,
+            median_error_pct=float(np.median(errs)) if errs else None,
+            max_error_pct=float(np.max(errs)) if errs else None,
+            mean_solve_time_ms=float(np.mean(solves)) if solves else None,
+            failures=sum(1 for r in rs if r.get("status") not in (None, "ok")),
+        ))
+    return out
+
+
+def shortfalls(summary: Sequence[ControllerSummary], max_error_pct: float | None,
+               min_success: float | None) -> list[str]:
+    """Reasons the batch falls short of the CI thresholds (empty when it meets them)."""
+    out = []
+    for s in summary:
+        if max_error_pct is not None and (s.mean_error_pct is None or s.mean_error_pct > max_error_pct):
+            got = "no landing" if s.mean_error_pct is None else f"{s.mean_error_pct:.2f} %"
+            out.append(f"{s.controller}: mean landing error {got} > --max-error-pct {max_error_pct:g}")
+        if min_success is not None and s.success_rate < min_success:
+            out.append(f"{s.controller}: success rate {s.success_rate:.2f} < --min-success {min_success:g}")
+    return out

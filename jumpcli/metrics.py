@@ -1,0 +1,302 @@
+"""Landing metrics and success of a tracking rollout, from its per-tick record alone.
+
+Everything here is plain numpy on the arrays a rollout stores (:class:`jumpcli.rollout.Rollout`),
+so a saved or replayed rollout is scored exactly like a fresh one. Events come from
+contact, never from the clock:
+
+- liftoff: the first control tick at or after the start of takeoff with no foot in contact;
+- touchdown: the first tick after liftoff with a foot in contact while the COM descends
+  (a foot brushing the ground on the way up is not a landing).
+
+Times are measured from the start of takeoff (the plan's t = 0), as the plan's own
+liftoff time is. World frame, SI units.
+
+Success (issue 3): the robot left the ground, touched down, no part of it other than the
+feet touched the terrain, and :data:`SETTLED_AFTER_S` after touchdown it is upright (the
+trunk's z axis within :data:`UPRIGHT_TILT_MAX_DEG` of the world's, i.e. gravity within that
+angle of the trunk's -z) with its COM above the support polygon of the feet in contact
+(its xy inside their convex hull, or within :data:`SUPPORT_MARGIN_M` of it).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "JUMP_DISTANCE_MIN_M",
+    "SETTLED_AFTER_S",
+    "SUPPORT_MARGIN_M",
+    "UPRIGHT_TILT_MAX_DEG",
+    "Events",
+    "TrackMetrics",
+    "compute_metrics",
+    "find_events",
+    "support_distance_m",
+]
+
+# landing_error_pct is left out (None) below this planned horizontal jump distance.
+JUMP_DISTANCE_MIN_M: float = 0.05
+# Success is judged this long after touchdown.
+SETTLED_AFTER_S: float = 1.0
+UPRIGHT_TILT_MAX_DEG: float = 30.0
+# "Above the support": inside the feet's convex hull or at most this far outside it.
+SUPPORT_MARGIN_M: float = 0.02
+
+
+@dataclass(frozen=True)
+class Events:
+    """Tick indices (into the rollout's arrays) of the phase events; None if it did not happen."""
+
+    takeoff_start: int
+    liftoff: int | None
+    touchdown: int | None
+    settled: int | None   # touchdown + SETTLED_AFTER_S, if the record reaches it
+
+
+def find_events(foot_contact: np.ndarray, com_vel_z_mps: np.ndarray, takeoff_start: int,
+                ctrl_dt_s: float) -> Events:
+    """Liftoff, touchdown and judgement ticks from the (n, 4) contact flags and the (n,) COM vertical speed.
+
+    Touchdown is the first foot contact after liftoff while the COM is coming down: a foot
+    that brushes the ground on the way up (a flip's feet swinging past it) is not a landing.
+    """
+    contact_any = np.asarray(foot_contact, dtype=bool).any(axis=1)
+    n = len(contact_any)
+    airborne = np.flatnonzero(~contact_any[takeoff_start:])
+    liftoff = int(airborne[0]) + takeoff_start if airborne.size else None
+    touchdown = None
+    if liftoff is not None:
+        falling = np.asarray(com_vel_z_mps, dtype=float)[liftoff:] < 0.0
+        down = np.flatnonzero(contact_any[liftoff:] & falling)
+        touchdown = int(down[0]) + liftoff if down.size else None
+    settled = None
+    if touchdown is not None:
+        k = touchdown + int(round(SETTLED_AFTER_S / ctrl_dt_s))
+        settled = k if k < n else None
+    return Events(takeoff_start=takeoff_start, liftoff=liftoff, touchdown=touchdown, settled=settled)
+
+
+def _convex_hull(points: np.ndarray) -> np.ndarray:
+    """Counter-clockwise convex hull (monotone chain) of (k, 2) points; collinear points dropped."""
+    pts = sorted(map(tuple, np.asarray(points, dtype=float)))
+    if len(pts) <= 2:
+        return np.array(pts)
+
+    def cross(o: tuple, a: tuple, b: tuple) -> float:
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    lower: list[tuple] = []
+    for p in pts:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 1e-15:
+            lower.pop()
+        lower.append(p)
+    upper: list[tuple] = []
+    for p in reversed(pts):
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 1e-15:
+            upper.pop()
+        upper.append(p)
+    return np.array(lower[:-1] + upper[:-1])
+
+
+def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    ab = b - a
+    denom = float(ab @ ab)
+    s = 0.0 if denom == 0.0 else min(max(float((p - a) @ ab) / denom, 0.0), 1.0)
+    return float(np.linalg.norm(p - (a + s * ab)))
+
+
+def support_distance_m(com_xy: np.ndarray, feet_xy: np.ndarray) -> float:
+    """Distance, m, of ``com_xy`` (2,) outside the convex hull of ``feet_xy`` (k, 2); 0 inside, inf if k = 0."""
+    p = np.asarray(com_xy, dtype=float).reshape(2)
+    hull = _convex_hull(np.asarray(feet_xy, dtype=float).reshape(-1, 2))
+    if len(hull) == 0:
+        return math.inf
+    if len(hull) == 1:
+        return float(np.linalg.norm(p - hull[0]))
+    if len(hull) == 2:
+        return _segment_distance(p, hull[0], hull[1])
+    edges = np.roll(hull, -1, axis=0) - hull
+    rel = p - hull
+    inside = np.all(edges[:, 0] * rel[:, 1] - edges[:, 1] * rel[:, 0] >= 0.0)
+    if inside:
+        return 0.0
+    return min(_segment_distance(p, hull[i], hull[(i + 1) % len(hull)]) for i in range(len(hull)))
+
+
+def _vec(a: np.ndarray | None) -> tuple[float, ...] | None:
+    return None if a is None else tuple(float(x) for x in np.ravel(a))
+
+
+@dataclass(frozen=True)
+class TrackMetrics:
+    """How a rollout went. Vectors are tuples (world frame); None where the event never happened.
+
+    Attributes:
+        status: "ok", or "diverged" when the simulation blew up (the run ended there).
+        success: see the module docstring; ``failures`` lists what was missing (empty on success).
+        left_ground, touched_down: the events happened.
+        body_contact: some robot geom other than a foot touched the terrain during the run.
+        upright: trunk tilt within UPRIGHT_TILT_MAX_DEG at touchdown + SETTLED_AFTER_S;
+            ``tilt_deg`` the tilt then.
+        com_over_support: COM xy within SUPPORT_MARGIN_M of the contact feet's hull then;
+            ``support_distance_m`` its distance outside the hull (0 inside).
+        liftoff_time_s, touchdown_time_s: since the start of takeoff.
+        touchdown_com_m: COM at the touchdown tick; target_landing_m the plan's landing COM.
+        landing_error_m: touchdown_com_m - target_landing_m; landing_error_horizontal_m its xy norm.
+        jump_distance_m: planned horizontal distance (target - start COM).
+        landing_error_pct: 100 * horizontal error / jump distance, None below JUMP_DISTANCE_MIN_M.
+        liftoff_velocity_mps: COM velocity at the liftoff tick; liftoff_velocity_error_mps minus the plan's.
+        max_orientation_error_deg: largest geodesic angle between the trunk and the plan over takeoff.
+        torque_saturation_ticks: takeoff ticks with at least one motor command clipped;
+            torque_saturation_ticks_total over the whole run.
+        qp_failures: takeoff ticks whose QP failed (planned forces used instead).
+        tick_time_us_median, tick_time_us_p99: wall time of a takeoff tick (state in, torques
+            out: observation, controller, QP, force-to-torque mapping), microseconds.
+        sim_time_s, wall_time_s: simulated and wall-clock duration of the rollout;
+            real_time_factor = sim_time_s / wall_time_s (> 1 is faster than real time).
+    """
+
+    status: str
+    success: bool
+    failures: tuple[str, ...]
+    left_ground: bool
+    touched_down: bool
+    body_contact: bool
+    upright: bool | None
+    tilt_deg: float | None
+    com_over_support: bool | None
+    support_distance_m: float | None
+    liftoff_time_s: float | None
+    touchdown_time_s: float | None
+    touchdown_com_m: tuple[float, ...] | None
+    target_landing_m: tuple[float, ...]
+    landing_error_m: tuple[float, ...] | None
+    landing_error_horizontal_m: float | None
+    jump_distance_m: float
+    landing_error_pct: float | None
+    liftoff_velocity_mps: tuple[float, ...] | None
+    liftoff_velocity_error_mps: tuple[float, ...] | None
+    max_orientation_error_deg: float | None
+    torque_saturation_ticks: int
+    torque_saturation_ticks_total: int
+    qp_failures: int
+    tick_time_us_median: float | None
+    tick_time_us_p99: float | None
+    sim_time_s: float
+    wall_time_s: float
+    real_time_factor: float | None
+
+    def as_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict (tuples become lists, non-finite floats None)."""
+        def clean(v: Any) -> Any:
+            if isinstance(v, tuple):
+                return [clean(x) for x in v]
+            if isinstance(v, float) and not math.isfinite(v):
+                return None
+            return v
+        return {k: clean(v) for k, v in asdict(self).items()}
+
+
+def compute_metrics(*, status: str, ctrl_dt_s: float, takeoff_start: int, foot_contact: np.ndarray,
+                    body_contact: np.ndarray, com_pos_m: np.ndarray, com_vel_mps: np.ndarray,
+                    R_world_body: np.ndarray, feet_m: np.ndarray, orientation_error_deg: np.ndarray,
+                    saturated_joints: np.ndarray, qp_failed: np.ndarray, tick_time_us: np.ndarray,
+                    target_landing_m: np.ndarray, start_com_m: np.ndarray, planned_liftoff_vel_mps: np.ndarray,
+                    wall_time_s: float) -> TrackMetrics:
+    """Score a rollout from its per-tick arrays (n ticks; shapes as in :class:`jumpcli.rollout.Rollout`)."""
+    foot_contact = np.asarray(foot_contact, dtype=bool)
+    n = len(foot_contact)
+    ev = find_events(foot_contact, np.asarray(com_vel_mps)[:, 2], takeoff_start, ctrl_dt_s)
+    target = np.asarray(target_landing_m, dtype=float)
+    start = np.asarray(start_com_m, dtype=float)
+    distance = float(np.linalg.norm(target[:2] - start[:2]))
+    failures: list[str] = []
+    if status != "ok":
+        failures.append(f"simulation {status}")
+
+    def since_takeoff(k: int) -> float:
+        return (k - takeoff_start) * ctrl_dt_s
+
+    liftoff_time = liftoff_vel = liftoff_vel_err = None
+    if ev.liftoff is not None:
+        liftoff_time = since_takeoff(ev.liftoff)
+        liftoff_vel = com_vel_mps[ev.liftoff]
+        liftoff_vel_err = liftoff_vel - np.asarray(planned_liftoff_vel_mps, dtype=float)
+    else:
+        failures.append("never left the ground")
+
+    touchdown_time = td_com = err = err_h = pct = None
+    if ev.touchdown is not None:
+        touchdown_time = since_takeoff(ev.touchdown)
+        td_com = com_pos_m[ev.touchdown]
+        err = td_com - target
+        err_h = float(np.linalg.norm(err[:2]))
+        pct = 100.0 * err_h / distance if distance >= JUMP_DISTANCE_MIN_M else None
+    elif ev.liftoff is not None:
+        failures.append("never touched down")
+
+    last = ev.settled if ev.settled is not None else n - 1
+    touched_body = bool(np.any(np.asarray(body_contact, dtype=bool)[:last + 1]))
+    if touched_body:
+        first = int(np.flatnonzero(body_contact)[0])
+        failures.append(f"body touched the terrain at t = {since_takeoff(first):.3f} s")
+
+    upright = tilt = over = support = None
+    if ev.settled is not None:
+        zb = np.asarray(R_world_body[ev.settled])[:, 2]
+        tilt = math.degrees(math.acos(min(max(float(zb[2]), -1.0), 1.0)))
+        upright = tilt <= UPRIGHT_TILT_MAX_DEG
+        down = foot_contact[ev.settled]
+        support = support_distance_m(com_pos_m[ev.settled, :2], np.asarray(feet_m[ev.settled])[down, :2])
+        over = support <= SUPPORT_MARGIN_M
+        if not upright:
+            failures.append(f"not upright {SETTLED_AFTER_S:g} s after touchdown (tilt {tilt:.0f} deg)")
+        if not over:
+            failures.append(f"COM not above the feet {SETTLED_AFTER_S:g} s after touchdown "
+                            f"({support:.3f} m outside)")
+    elif ev.touchdown is not None:
+        failures.append(f"the run ended before touchdown + {SETTLED_AFTER_S:g} s")
+
+    takeoff_end = ev.liftoff if ev.liftoff is not None else n
+    window = slice(takeoff_start, takeoff_end)
+    ori = np.asarray(orientation_error_deg, dtype=float)[window]
+    ori = ori[np.isfinite(ori)]
+    times = np.asarray(tick_time_us, dtype=float)
+    times = times[np.isfinite(times)]
+    sat = np.asarray(saturated_joints) > 0
+    sim_time = n * ctrl_dt_s
+    return TrackMetrics(
+        status=status,
+        success=not failures,
+        failures=tuple(failures),
+        left_ground=ev.liftoff is not None,
+        touched_down=ev.touchdown is not None,
+        body_contact=touched_body,
+        upright=upright,
+        tilt_deg=tilt,
+        com_over_support=over,
+        support_distance_m=support,
+        liftoff_time_s=liftoff_time,
+        touchdown_time_s=touchdown_time,
+        touchdown_com_m=_vec(td_com),
+        target_landing_m=_vec(target),
+        landing_error_m=_vec(err),
+        landing_error_horizontal_m=err_h,
+        jump_distance_m=distance,
+        landing_error_pct=pct,
+        liftoff_velocity_mps=_vec(liftoff_vel),
+        liftoff_velocity_error_mps=_vec(liftoff_vel_err),
+        max_orientation_error_deg=float(ori.max()) if ori.size else None,
+        torque_saturation_ticks=int(np.count_nonzero(sat[window])),
+        torque_saturation_ticks_total=int(np.count_nonzero(sat)),
+        qp_failures=int(np.count_nonzero(np.asarray(qp_failed, dtype=bool)[window])),
+        tick_time_us_median=float(np.median(times)) if times.size else None,
+        tick_time_us_p99=float(np.percentile(times, 99)) if times.size else None,
+        sim_time_s=sim_time,
+        wall_time_s=float(wall_time_s),
+        real_time_factor=sim_time / wall_time_s if wall_time_s > 0 else None,
+    )

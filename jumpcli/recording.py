@@ -1,0 +1,568 @@
+"""Rerun recordings of a plan and its tracking rollouts (``jumpcli report``).
+
+This is the only module of jumpcli that imports :mod:`rerun`. :func:`write_recording` writes
+one ``.rrd`` file (atomically) and can also stream the same data to a viewer.
+
+Everything lives on one timeline, :data:`TIMELINE` (``"sim_time"``, seconds since the start of
+takeoff, the plan's t = 0; a rollout's stand before takeoff has negative times). Offline arrays
+are sent as columns (``send_columns``), one call per entity, never one log call per sample.
+Entity layout (``<src>`` is ``reference`` for the plan, else the rollout's controller name with
+``-`` written ``_``, e.g. ``vboc``, ``open_loop``):
+
+- ``world/terrain/ground``, ``world/terrain/boxes``: ground slabs (cut at gaps) and the
+  terrain's boxes, static.
+- ``world/target``: the landing target (the plan's desired touchdown COM), static point.
+- ``world/reference/com_path``: the planned COM path over takeoff, static line strip;
+  ``world/reference/flight_path``: its predicted ballistic flight to touchdown;
+  ``world/reference/touchdown``: the predicted touchdown COM.
+- ``world/reference/body``: the planned single rigid body (the trunk box at the planned COM
+  pose), ``world/reference/feet`` and ``world/reference/forces/planned`` (planned ground
+  forces as arrows at the feet, :data:`FORCE_ARROW_M_PER_N`), per sample.
+- ``world/<src>/robot/<body>/<geom>``: the robot, each geom of the MJCF in its body frame
+  (static), each body posed per sample by a ``Transform3D`` column on ``world/<src>/robot/<body>``.
+- ``world/<src>/com_path`` (static), ``world/<src>/com`` (per sample), ``world/<src>/touchdown``.
+- ``world/<src>/forces/applied``: the contact forces the simulator measured, at the feet;
+  ``world/<src>/forces/commanded``: the forces the controller asked for (zero outside takeoff).
+- ``plots/<quantity>/<src>``: scalar time series, one per source on the same plot, for the
+  quantities of :data:`PLOT_QUANTITIES`: COM position and velocity, body angular velocity,
+  Euler angles in the plan's sequence (unwrapped, deg), the orientation error on SO(3) (the
+  rollout's geodesic angle to the plan, deg; rollouts only, takeoff only, where it is
+  defined) and the ground force on each foot (planned for the reference, measured for a rollout).
+- ``phase/<src>``: the phase (:data:`PHASES`; a rollout's ``settle`` is shown as ``stand``) as
+  a state (``StateChange``); ``events``: the same transitions as a text log.
+
+A default blueprint lays this out as a 3D view, a phase timeline and tabs of plots.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import tempfile
+import uuid
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from jumpcli import so3
+from jumpcli.constants import FEET, GRAVITY_WORLD_MPS2
+from jumpcli.errors import InputError
+from jumpcli.euler import euler_from_rotation, unwrap_euler
+from jumpcli.planner import Plan
+from jumpcli.simulator import GeomSpec, body_poses, robot_geoms
+from jumpcli.terrain import Terrain
+
+if TYPE_CHECKING:
+    from jumpcli.rollout import Rollout
+
+__all__ = [
+    "APPLICATION_ID",
+    "FORCE_ARROW_M_PER_N",
+    "PHASES",
+    "PLOT_QUANTITIES",
+    "REFERENCE_SOURCE",
+    "TIMELINE",
+    "VIEWER_TIMEOUT_S",
+    "source_name",
+    "write_recording",
+]
+
+APPLICATION_ID: str = "jumpcli"
+TIMELINE: str = "sim_time"
+REFERENCE_SOURCE: str = "reference"
+PHASES: tuple[str, ...] = ("stand", "takeoff", "flight", "landing")
+# Arrow length per newton of ground force: 100 N is drawn 0.2 m long.
+FORCE_ARROW_M_PER_N: float = 0.002
+# Ground slabs extend this far beyond every drawn point, m; they are this thick.
+GROUND_MARGIN_M: float = 0.6
+GROUND_THICKNESS_M: float = 0.01
+# Viewer streaming: the port a spawned viewer listens on, and how long to wait for a viewer, s.
+VIEWER_PORT: int = 9876
+VIEWER_TIMEOUT_S: float = 10.0
+
+_AXES = "xyz"
+PLOT_QUANTITIES: tuple[str, ...] = (
+    *(f"com_{a}" for a in _AXES),                       # COM position, world, m
+    *(f"vel_{a}" for a in _AXES),                       # COM velocity, world, m/s
+    *(f"omega_{a}" for a in _AXES),                     # angular velocity, body frame, rad/s
+    *(f"euler_{a}_deg" for a in _AXES),                 # Euler angles, plan's sequence, deg
+    "rot_err_deg",                                      # geodesic angle to the plan, deg
+    *(f"force_{foot}_{a}" for foot in FEET for a in _AXES),  # ground force on each foot, world, N
+)
+"""Names under ``plots/``, described in the module docstring."""
+
+_REFERENCE_COLOR = (110, 110, 110, 255)
+_KNOWN_COLORS = {"vboc": (31, 119, 180, 255), "open_loop": (255, 127, 14, 255)}
+_PALETTE = ((44, 160, 44, 255), (214, 39, 40, 255), (148, 103, 189, 255), (140, 86, 75, 255),
+            (227, 119, 194, 255), (188, 189, 34, 255), (23, 190, 207, 255))
+_PHASE_COLORS = ((150, 150, 150, 255), (44, 160, 44, 255), (31, 119, 180, 255), (214, 39, 40, 255))
+_TERRAIN_COLOR = (153, 115, 77, 255)
+_GROUND_COLOR = (200, 200, 190, 255)
+_TARGET_COLOR = (230, 30, 30, 255)
+
+
+@dataclass(frozen=True, eq=False)
+class _Track:
+    """One source's trajectory in a common form: the plan or a rollout, n samples.
+
+    World frame, SI units; ``t_s`` on :data:`TIMELINE`. ``forces_n`` maps an arrow name
+    (``planned``, ``applied``, ``commanded``) to (n, 4, 3) forces at ``feet_m``; ``plot_force``
+    names the one plotted. ``phase_t_s``/``phase_names`` are the phase transitions. A rollout
+    also has ``qpos`` (n, nq) and ``rot_err_deg`` (n,), NaN where it has no plan to follow.
+    """
+
+    source: str
+    t_s: np.ndarray
+    com_pos_m: np.ndarray
+    com_vel_mps: np.ndarray
+    R: np.ndarray
+    omega_body_radps: np.ndarray
+    feet_m: np.ndarray
+    forces_n: dict[str, np.ndarray]
+    plot_force: str
+    phase_t_s: np.ndarray
+    phase_names: tuple[str, ...]
+    touchdown_com_m: np.ndarray | None = None
+    qpos: np.ndarray | None = None
+    rot_err_deg: np.ndarray | None = None
+    extra_paths: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+def source_name(controller: str) -> str:
+    """The entity-path name of a controller: lower case, runs of other characters as ``_``."""
+    name = re.sub(r"[^0-9a-zA-Z]+", "_", controller.strip()).strip("_").lower()
+    if not name:
+        raise InputError(f"controller name {controller!r} has no letters or digits")
+    return name
+
+
+# --------------------------------------------------------------------------- sources
+
+
+def _plan_track(plan: Plan) -> _Track:
+    """The plan's takeoff at the control rate, with its predicted flight as an extra path."""
+    tr, pred = plan.tracking, plan.prediction
+    t_flight = np.arange(0.0, float(pred.flight_time_s), tr.ctrl_dt_s)
+    t_flight = np.append(t_flight, float(pred.flight_time_s))
+    flight = (pred.liftoff_com_pos_m + np.outer(t_flight, pred.liftoff_com_vel_mps)
+              + 0.5 * np.outer(t_flight**2, GRAVITY_WORLD_MPS2))
+    return _Track(
+        source=REFERENCE_SOURCE,
+        t_s=np.asarray(tr.t_s, dtype=float),
+        com_pos_m=np.asarray(tr.com_pos_m, dtype=float),
+        com_vel_mps=np.asarray(tr.com_vel_mps, dtype=float),
+        R=np.asarray(tr.R, dtype=float),
+        omega_body_radps=np.asarray(tr.omega_body_radps, dtype=float),
+        feet_m=np.asarray(tr.feet_m, dtype=float),
+        forces_n={"planned": np.asarray(tr.forces_n, dtype=float)},
+        plot_force="planned",
+        phase_t_s=np.array([float(tr.t_s[0]), float(pred.liftoff_time_s), float(pred.touchdown_time_s)]),
+        phase_names=("takeoff", "flight", "landing"),
+        touchdown_com_m=np.asarray(pred.touchdown_com_pos_m, dtype=float),
+        extra_paths={"flight_path": flight},
+    )
+
+
+# Rollout phase codes (jumpcli.rollout.PHASES) as the names drawn: its "settle" is the stand.
+_ROLLOUT_PHASE_NAMES: dict[str, str] = {"settle": "stand"}
+
+
+def _rollout_track(rollout: Rollout, source: str) -> _Track:
+    """A rollout on the plan's clock (``t_takeoff_s``), its phase changes and its touchdown."""
+    from jumpcli.rollout import PHASES as ROLLOUT_PHASES
+
+    t = np.asarray(rollout.t_takeoff_s, dtype=float)
+    if len(t) == 0:
+        raise InputError(f"{rollout.controller} rollout of {rollout.motion}: no ticks to draw")
+    phase = np.asarray(rollout.phase)
+    change = np.flatnonzero(np.r_[True, phase[1:] != phase[:-1]])
+    names = []
+    for code in phase[change]:
+        name = ROLLOUT_PHASES.get(int(code))
+        if name is None:
+            raise InputError(f"{rollout.controller} rollout of {rollout.motion}: unknown phase code {int(code)}")
+        names.append(_ROLLOUT_PHASE_NAMES.get(name, name))
+    td = rollout.metrics.touchdown_com_m
+    return _Track(
+        source=source,
+        t_s=t,
+        com_pos_m=np.asarray(rollout.com_pos_m, dtype=float),
+        com_vel_mps=np.asarray(rollout.com_vel_mps, dtype=float),
+        R=np.asarray(rollout.R_world_body, dtype=float),
+        omega_body_radps=np.asarray(rollout.omega_body_radps, dtype=float),
+        feet_m=np.asarray(rollout.feet_m, dtype=float),
+        forces_n={"applied": np.asarray(rollout.forces_measured_n, dtype=float),
+                  "commanded": np.asarray(rollout.forces_cmd_n, dtype=float)},
+        plot_force="applied",
+        phase_t_s=t[change],
+        phase_names=tuple(names),
+        touchdown_com_m=None if td is None else np.asarray(td, dtype=float),
+        qpos=np.asarray(rollout.qpos, dtype=float),
+        rot_err_deg=np.asarray(rollout.orientation_error_deg, dtype=float),
+    )
+
+
+def _unique_sources(rollouts: Sequence[Rollout]) -> list[str]:
+    names: list[str] = []
+    for r in rollouts:
+        base = source_name(r.controller)
+        if base == REFERENCE_SOURCE:
+            base = f"{base}_controller"
+        name, k = base, 2
+        while name in names:
+            name, k = f"{base}_{k}", k + 1
+        names.append(name)
+    return names
+
+
+# --------------------------------------------------------------------------- logging helpers
+
+
+def _color(source: str, index: int) -> tuple[int, int, int, int]:
+    if source == REFERENCE_SOURCE:
+        return _REFERENCE_COLOR
+    return _KNOWN_COLORS.get(source, _PALETTE[index % len(_PALETTE)])
+
+
+def _xyzw(quat_wxyz: np.ndarray) -> np.ndarray:
+    """MuJoCo's (w, x, y, z) quaternions as Rerun's (x, y, z, w)."""
+    q = np.asarray(quat_wxyz, dtype=float)
+    return np.concatenate([q[..., 1:], q[..., :1]], axis=-1)
+
+
+def _quat_xyzw_from_R(R: np.ndarray) -> np.ndarray:
+    """(n, 3, 3) rotations as (n, 4) unit quaternions (x, y, z, w), via the rotation vector."""
+    phi = so3.log(R)
+    theta = np.linalg.norm(phi, axis=-1)
+    safe = np.where(theta > 0.0, theta, 1.0)
+    axis = np.where((theta > 0.0)[..., None], phi / safe[..., None], np.array([0.0, 0.0, 1.0]))
+    return np.concatenate([axis * np.sin(0.5 * theta)[..., None], np.cos(0.5 * theta)[..., None]], axis=-1)
+
+
+def _time(t_s: np.ndarray) -> list[rr.TimeColumn]:
+    return [rr.TimeColumn(TIMELINE, duration=np.asarray(t_s, dtype=float))]
+
+
+def _rotate(quat_wxyz: np.ndarray, v: np.ndarray) -> np.ndarray:
+    w, xyz = quat_wxyz[0], np.asarray(quat_wxyz[1:])
+    return v + 2.0 * np.cross(xyz, np.cross(xyz, v) + w * v)
+
+
+def _log_geom(rec: rr.RecordingStream, path: str, g: GeomSpec, color: tuple[int, ...]) -> None:
+    """One MJCF geom as a static Rerun primitive, placed at its pose in the body frame."""
+    pos, quat = np.asarray(g.pos_m), np.asarray(g.quat_wxyz)
+    q = _xyzw(quat)
+    fill = rr.components.FillMode.Solid
+    if g.kind == "box":
+        shape = rr.Boxes3D(half_sizes=[g.size], centers=[pos], quaternions=[q], colors=[color], fill_mode=fill)
+    elif g.kind in ("sphere", "ellipsoid"):
+        half = [g.size[0]] * 3 if g.kind == "sphere" else list(g.size)
+        shape = rr.Ellipsoids3D(half_sizes=[half], centers=[pos], quaternions=[q], colors=[color], fill_mode=fill)
+    elif g.kind == "capsule":
+        # MuJoCo: centred, half-length size[1] along local z. Rerun: from the origin to +z * length.
+        start = pos + _rotate(quat, np.array([0.0, 0.0, -g.size[1]]))
+        shape = rr.Capsules3D(lengths=[2.0 * g.size[1]], radii=[g.size[0]], translations=[start],
+                              quaternions=[q], colors=[color], fill_mode=fill)
+    elif g.kind == "cylinder":
+        shape = rr.Cylinders3D(lengths=[2.0 * g.size[1]], radii=[g.size[0]], centers=[pos],
+                               quaternions=[q], colors=[color], fill_mode=fill)
+    else:
+        raise InputError(f"geom {g.name!r}: cannot draw a {g.kind}")
+    rec.log(path, shape, static=True)
+
+
+def _log_arrows(rec: rr.RecordingStream, path: str, t_s: np.ndarray, feet_m: np.ndarray,
+                forces_n: np.ndarray, color: tuple[int, ...]) -> None:
+    """Ground forces as arrows at the feet, one batch of 4 per sample."""
+    n = len(t_s)
+    rec.log(path, rr.Arrows3D.from_fields(colors=[color], radii=[0.006]), static=True)
+    cols = rr.Arrows3D.columns(origins=feet_m.reshape(-1, 3), vectors=(forces_n * FORCE_ARROW_M_PER_N).reshape(-1, 3))
+    rec.send_columns(path, indexes=_time(t_s), columns=cols.partition(np.full(n, len(FEET))))
+
+
+def _scalars(rec: rr.RecordingStream, path: str, t_s: np.ndarray, values: np.ndarray) -> None:
+    rec.send_columns(path, indexes=_time(t_s), columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=float)))
+
+
+def _plot_values(track: _Track, euler_seq: str) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Every plotted quantity of a track as (times (k,), values (k,)), keyed by :data:`PLOT_QUANTITIES` names.
+
+    Euler angles are in the plan's sequence ``euler_seq``, unwrapped, in degrees. The
+    orientation error is the rollout's own (the controller's geodesic error about the plan),
+    sent only where it is defined.
+    """
+    t = track.t_s
+    out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    for i, a in enumerate(_AXES):
+        out[f"com_{a}"] = (t, track.com_pos_m[:, i])
+        out[f"vel_{a}"] = (t, track.com_vel_mps[:, i])
+        out[f"omega_{a}"] = (t, track.omega_body_radps[:, i])
+    euler = np.degrees(unwrap_euler(np.array([euler_from_rotation(R, euler_seq) for R in track.R])))
+    for j, a in enumerate(euler_seq):
+        out[f"euler_{a}_deg"] = (t, euler[:, j])
+    if track.rot_err_deg is not None:
+        ok = np.isfinite(track.rot_err_deg)
+        if ok.any():
+            out["rot_err_deg"] = (t[ok], track.rot_err_deg[ok])
+    force = track.forces_n[track.plot_force]
+    for k, foot in enumerate(FEET):
+        for i, a in enumerate(_AXES):
+            out[f"force_{foot}_{a}"] = (t, force[:, k, i])
+    return out
+
+
+# --------------------------------------------------------------------------- content
+
+
+def _log_terrain(rec: rr.RecordingStream, terrain: Terrain, points_m: np.ndarray) -> None:
+    lo = points_m[:, :2].min(axis=0) - GROUND_MARGIN_M
+    hi = points_m[:, :2].max(axis=0) + GROUND_MARGIN_M
+    # Ground: the strip [lo_x, hi_x] minus the gaps, as thin slabs with their tops at z = 0.
+    cuts = sorted((g.x_min_m, g.x_max_m) for g in terrain.gaps)
+    pieces, x = [], float(lo[0])
+    for g_lo, g_hi in cuts:
+        if g_lo > x:
+            pieces.append((x, min(g_lo, float(hi[0]))))
+        x = max(x, g_hi)
+    if x < hi[0]:
+        pieces.append((x, float(hi[0])))
+    pieces = [(a, b) for a, b in pieces if b > a]
+    if pieces:
+        mins = [[a, lo[1], -GROUND_THICKNESS_M] for a, _ in pieces]
+        sizes = [[b - a, hi[1] - lo[1], GROUND_THICKNESS_M] for a, b in pieces]
+        rec.log("world/terrain/ground", rr.Boxes3D(mins=mins, sizes=sizes, colors=[_GROUND_COLOR],
+                                                   fill_mode=rr.components.FillMode.Solid), static=True)
+    if terrain.boxes:
+        rec.log("world/terrain/boxes", rr.Boxes3D(
+            mins=[b.min_m for b in terrain.boxes],
+            sizes=[np.subtract(b.max_m, b.min_m) for b in terrain.boxes],
+            labels=[b.name for b in terrain.boxes], colors=[_TERRAIN_COLOR],
+            fill_mode=rr.components.FillMode.Solid), static=True)
+
+
+def _log_track(rec: rr.RecordingStream, track: _Track, color: tuple[int, ...],
+               plots: dict[str, tuple[np.ndarray, np.ndarray]]) -> None:
+    """What every source has: paths, COM marker, forces, touchdown, plots and phases."""
+    src, t = track.source, track.t_s
+    root = f"world/{src}"
+    rec.log(f"{root}/com_path", rr.LineStrips3D([track.com_pos_m], colors=[color], radii=[0.004],
+                                                labels=[f"{src} COM"]), static=True)
+    for name, path in track.extra_paths.items():
+        faded = (*color[:3], 140)
+        rec.log(f"{root}/{name}", rr.LineStrips3D([path], colors=[faded], radii=[0.003]), static=True)
+    rec.log(f"{root}/com", rr.Points3D.from_fields(colors=[color], radii=[0.015]), static=True)
+    rec.send_columns(f"{root}/com", indexes=_time(t), columns=rr.Points3D.columns(positions=track.com_pos_m))
+    for name, forces in track.forces_n.items():
+        _log_arrows(rec, f"{root}/forces/{name}", t, track.feet_m, forces, color)
+    if track.touchdown_com_m is not None:
+        rec.log(f"{root}/touchdown", rr.Points3D([track.touchdown_com_m], colors=[color], radii=[0.02],
+                                                 labels=[f"{src} touchdown"]), static=True)
+    for quantity, (times, values) in plots.items():
+        path = f"plots/{quantity}/{src}"
+        rec.log(path, rr.SeriesLines(colors=[color], names=[src], widths=[2.0 if src == REFERENCE_SOURCE else 1.5]),
+                static=True)
+        _scalars(rec, path, times, values)
+    rec.log(f"phase/{src}", rr.StateConfiguration(values=list(PHASES), colors=list(_PHASE_COLORS)), static=True)
+    rec.send_columns(f"phase/{src}", indexes=_time(track.phase_t_s),
+                     columns=rr.StateChange.columns(state=list(track.phase_names)))
+
+
+def _log_events(rec: rr.RecordingStream, tracks: Sequence[_Track]) -> None:
+    t = np.concatenate([tr.phase_t_s for tr in tracks])
+    text = [f"{tr.source}: {name}" for tr in tracks for name in tr.phase_names]
+    order = np.argsort(t, kind="stable")
+    rec.send_columns("events", indexes=_time(t[order]),
+                     columns=rr.TextLog.columns(text=[text[i] for i in order], level=["INFO"] * len(text)))
+
+
+def _log_reference_body(rec: rr.RecordingStream, track: _Track, geoms: Sequence[GeomSpec]) -> None:
+    """The planner's single rigid body: the trunk box at the planned COM pose, and the feet."""
+    root = f"world/{REFERENCE_SOURCE}"
+    trunk = [g for g in geoms if g.body == geoms[0].body and g.kind == "box"][:1]    # the root body's box
+    if trunk:
+        rec.log(f"{root}/body/trunk", rr.Boxes3D(half_sizes=[trunk[0].size], colors=[(*_REFERENCE_COLOR[:3], 90)],
+                                                 fill_mode=rr.components.FillMode.TransparentFillMajorWireframe),
+                static=True)
+    rec.send_columns(f"{root}/body", indexes=_time(track.t_s),
+                     columns=rr.Transform3D.columns(translation=track.com_pos_m,
+                                                    quaternion=_quat_xyzw_from_R(track.R)))
+    n = len(track.t_s)
+    rec.log(f"{root}/feet", rr.Points3D.from_fields(colors=[_REFERENCE_COLOR], radii=[0.012]), static=True)
+    rec.send_columns(f"{root}/feet", indexes=_time(track.t_s),
+                     columns=rr.Points3D.columns(positions=track.feet_m.reshape(-1, 3)).partition(np.full(n, len(FEET))))
+
+
+def _log_robot(rec: rr.RecordingStream, source: str, t_s: np.ndarray, geoms: Sequence[GeomSpec],
+               bodies: Sequence[str], poses: np.ndarray, color: tuple[int, ...]) -> None:
+    """The MJCF robot of one rollout: static geoms under per-sample body transforms."""
+    root = f"world/{source}/robot"
+    for g in geoms:
+        tint = color if g.body == bodies[0] else tuple(int(round(255 * c)) for c in g.rgba)
+        _log_geom(rec, f"{root}/{g.body}/{g.name}", g, tint)
+    for i, body in enumerate(bodies):
+        rec.send_columns(f"{root}/{body}", indexes=_time(t_s),
+                         columns=rr.Transform3D.columns(translation=poses[:, i, :3], quaternion=_xyzw(poses[:, i, 3:])))
+
+
+def _blueprint(euler_seq: str) -> rrb.Blueprint:
+    """The default layout: 3D view, phase timeline and events on the left, tabs of plots on the right."""
+    def plots(names: Sequence[str]) -> list[rrb.TimeSeriesView]:
+        return [rrb.TimeSeriesView(origin=f"plots/{q}", name=q) for q in names]
+
+    tabs = rrb.Tabs(
+        rrb.Grid(*plots([f"com_{a}" for a in _AXES]), name="position", grid_columns=1),
+        rrb.Grid(*plots([f"vel_{a}" for a in _AXES]), name="velocity", grid_columns=1),
+        rrb.Grid(*plots([f"omega_{a}" for a in _AXES]), name="angular velocity", grid_columns=1),
+        rrb.Grid(*plots([f"euler_{a}_deg" for a in euler_seq] + ["rot_err_deg"]), name="orientation",
+                 grid_columns=1),
+        rrb.Grid(*plots([f"force_{foot}_z" for foot in FEET]), name="foot forces z", grid_columns=2),
+        rrb.Grid(*plots([f"force_{foot}_{a}" for foot in FEET for a in "xy"]), name="foot forces xy",
+                 grid_columns=2),
+    )
+    left = rrb.Vertical(
+        rrb.Spatial3DView(origin="world", name="3D"),
+        rrb.StateTimelineView(origin="phase", name="phase"),
+        rrb.TextLogView(origin="events", name="events"),
+        row_shares=[6, 1.5, 1],
+    )
+    return rrb.Blueprint(rrb.Horizontal(left, tabs, column_shares=[3, 2]), collapse_panels=False)
+
+
+@dataclass(frozen=True, eq=False)
+class _Content:
+    """Everything a recording shows, computed before any of it is sent (errors come first).
+
+    ``tracks[0]`` is the plan; ``poses[source]`` (n, len(bodies), 7) are a rollout's body poses.
+    """
+
+    plan: Plan
+    tracks: tuple[_Track, ...]
+    geoms: tuple[GeomSpec, ...]
+    bodies: tuple[str, ...]
+    poses: dict[str, np.ndarray]
+    plots: dict[str, dict[str, tuple[np.ndarray, np.ndarray]]]
+
+
+def _content(plan: Plan, rollouts: Sequence[Rollout]) -> _Content:
+    tracks = (_plan_track(plan),) + tuple(_rollout_track(r, s) for r, s in zip(rollouts, _unique_sources(rollouts)))
+    geoms = robot_geoms()
+    bodies = tuple(dict.fromkeys(g.body for g in geoms))
+    poses = {tr.source: body_poses(tr.qpos, bodies) for tr in tracks if tr.qpos is not None}
+    plots = {tr.source: _plot_values(tr, plan.reference.euler_seq) for tr in tracks}
+    return _Content(plan=plan, tracks=tracks, geoms=geoms, bodies=bodies, poses=poses, plots=plots)
+
+
+def _log_content(rec: rr.RecordingStream, c: _Content) -> None:
+    plan, ref = c.plan, c.tracks[0]
+    rec.send_recording_name(f"{plan.spec.name}: " + ", ".join(tr.source for tr in c.tracks))
+    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    target = np.asarray(plan.reference.target_com_world_m, dtype=float).reshape(1, 3)
+    points = np.vstack([np.vstack([tr.com_pos_m, *tr.extra_paths.values(), tr.feet_m.reshape(-1, 3)])
+                        for tr in c.tracks] + [target])
+    _log_terrain(rec, plan.spec.terrain, points)
+    rec.log("world/target", rr.Points3D(target, colors=[_TARGET_COLOR], radii=[0.025], labels=["target"]),
+            static=True)
+    for i, tr in enumerate(c.tracks):
+        color = _color(tr.source, i - 1)
+        _log_track(rec, tr, color, c.plots[tr.source])
+        if tr is ref:
+            _log_reference_body(rec, tr, c.geoms)
+        else:
+            _log_robot(rec, tr.source, tr.t_s, c.geoms, c.bodies, c.poses[tr.source], color)
+    _log_events(rec, c.tracks)
+
+
+# --------------------------------------------------------------------------- public
+
+
+def write_recording(path: Path, plan: Plan, rollouts: Sequence[Rollout] = (), *, spawn: bool = False,
+                    connect: str | None = None) -> Path:
+    """Write the plan and its rollouts as a Rerun recording (``.rrd``) at ``path``; returns ``path``.
+
+    The file is written to a temporary file next to ``path`` and renamed over it only once
+    complete, so an error leaves any previous file untouched and no partial file behind.
+    With ``spawn`` or ``connect`` the same recording (same recording id) is then streamed to
+    a viewer too; the file is written either way.
+
+    Args:
+        path: the ``.rrd`` file to write; its parent folders are created.
+        plan: the plan (its 500 Hz tracking plan, reference, terrain and prediction).
+        rollouts: tracking rollouts of this plan, drawn and plotted beside it (may be empty).
+        spawn: also start a Rerun viewer (the ``rerun`` executable) and stream to it.
+        connect: also stream to a running viewer or proxy at this gRPC URL, e.g.
+            ``rerun+http://127.0.0.1:9876/proxy``.
+
+    Raises:
+        InputError: ``path`` does not end in ``.rrd``; ``connect`` is not a Rerun gRPC URL; a
+            rollout cannot be drawn; or the viewer could not be reached within
+            :data:`VIEWER_TIMEOUT_S` (the file has been written by then).
+    """
+    path = Path(path)
+    if path.suffix != ".rrd":
+        raise InputError(f"{path}: a recording must end in .rrd")
+    if connect is not None:
+        _grpc_sink(connect)                         # a bad URL fails before anything is written
+    content = _content(plan, rollouts)
+    blueprint = _blueprint(plan.reference.euler_seq)
+    recording_id = uuid.uuid4().hex
+    _write_file(path, content, blueprint, recording_id)
+    if spawn or connect is not None:
+        _stream_to_viewer(content, blueprint, recording_id, spawn=spawn, connect=connect, written=path)
+    return path
+
+
+def _grpc_sink(url: str | None) -> rr.GrpcSink:
+    try:
+        return rr.GrpcSink(url)
+    except (RuntimeError, ValueError) as exc:
+        raise InputError(f"--connect {url!r}: not a Rerun gRPC URL ({exc}); "
+                         f"expected e.g. rerun+http://127.0.0.1:9876/proxy") from None
+
+
+def _write_file(path: Path, content: _Content, blueprint: rrb.Blueprint, recording_id: str) -> None:
+    """Log ``content`` into a temporary ``.rrd`` next to ``path``, then rename it to ``path``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    tmp = Path(tmp_name)
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
+    try:
+        rec.set_sinks(rr.FileSink(str(tmp)), default_blueprint=blueprint)
+        _log_content(rec, content)
+        rec.flush()
+        rec.disconnect()                            # closes the file and writes its footer
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)               # mkstemp's 0600 -> what open() would give
+        os.replace(tmp, path)
+    except BaseException:
+        rec.disconnect()
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def _stream_to_viewer(content: _Content, blueprint: rrb.Blueprint, recording_id: str, *, spawn: bool,
+                      connect: str | None, written: Path) -> None:
+    """Send ``content`` to a spawned and/or a running viewer, waiting at most VIEWER_TIMEOUT_S."""
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
+    where = " and ".join(([f"the spawned viewer (port {VIEWER_PORT})"] if spawn else [])
+                         + ([connect] if connect is not None else []))
+    try:
+        sinks = []
+        if spawn:
+            rr.spawn(port=VIEWER_PORT, connect=False, recording=rec)
+            sinks.append(_grpc_sink(f"rerun+http://127.0.0.1:{VIEWER_PORT}/proxy"))
+        if connect is not None:
+            sinks.append(_grpc_sink(connect))
+        rec.set_sinks(*sinks, default_blueprint=blueprint)
+        _log_content(rec, content)
+        rec.flush(timeout_sec=VIEWER_TIMEOUT_S)
+    except RuntimeError as exc:
+        raise InputError(f"could not stream the recording to {where}: {exc} (the file {written} was written)") from None
+    finally:
+        rec.disconnect()

@@ -1,0 +1,331 @@
+"""A tracking rollout: the per-tick record, its file, and its replay.
+
+The rollout file is an ``.npz`` like the plan file (:mod:`jumpcli.planfile`), of kind
+:data:`ROLLOUT_KIND` and schema :data:`ROLLOUT_SCHEMA_VERSION`:
+
+* ``header``: a 0-d unicode array holding a JSON object: ``kind``, ``schema_version``,
+  ``jumpcli_version``, ``dependencies``, ``created_utc``, ``motion`` (name, source, sha256,
+  full text of the motion file), ``plan_path`` (or null), ``controller``, ``options`` (every
+  :class:`jumpcli.tracking.TrackOptions` field), ``tuning`` (the gains and phase limits
+  used), ``status``, ``status_message``, ``metrics`` (:class:`jumpcli.metrics.TrackMetrics`),
+  ``phases`` (code -> name), the scalars of :class:`Rollout` below;
+* ``scene_mjcf``: a 0-d unicode array, the complete MJCF the run simulated (robot, terrain,
+  friction, mass changes), self-contained: ``mujoco.MjModel.from_xml_string`` loads it;
+* one array per per-tick field of :class:`Rollout`, named ``tick.<field>``.
+
+Tick ``i`` covers simulated time ``[t_s[i], t_s[i] + ctrl_dt_s)``: the state arrays are
+measured at its start, the torques and the push are held through it. Replaying is thus:
+set ``qpos[0], qvel[0]``, then for every tick apply ``push_force_n[i]`` and
+``tau_applied_nm[i]`` for ``n_substeps`` physics steps (:func:`replay`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from jumpcli import __version__
+from jumpcli.errors import InputError, PlanFileError
+from jumpcli.metrics import TrackMetrics, compute_metrics, find_events
+from jumpcli.planfile import dependency_versions, write_atomic
+
+__all__ = [
+    "PHASES",
+    "PHASE_SETTLE",
+    "PHASE_TAKEOFF",
+    "PHASE_FLIGHT",
+    "PHASE_LANDING",
+    "ROLLOUT_KIND",
+    "ROLLOUT_SCHEMA_VERSION",
+    "ReplayResult",
+    "Rollout",
+    "load_rollout",
+    "replay",
+    "rollout_summary",
+    "save_rollout",
+]
+
+ROLLOUT_KIND: str = "jumpcli-rollout"
+ROLLOUT_SCHEMA_VERSION: int = 1
+
+PHASE_SETTLE: int = 0
+PHASE_TAKEOFF: int = 1
+PHASE_FLIGHT: int = 2
+PHASE_LANDING: int = 3
+PHASES: dict[int, str] = {PHASE_SETTLE: "settle", PHASE_TAKEOFF: "takeoff", PHASE_FLIGHT: "flight",
+                          PHASE_LANDING: "landing"}
+
+# Per-tick fields of Rollout, in file order (n = number of control ticks).
+TICK_FIELDS: tuple[str, ...] = (
+    "t_s", "phase", "qpos", "qvel", "tau_cmd_nm", "tau_applied_nm", "saturated_joints",
+    "forces_planned_n", "forces_cmd_n", "forces_measured_n", "foot_contact", "body_contact",
+    "com_pos_m", "com_vel_mps", "R_world_body", "omega_body_radps", "feet_m", "push_force_n",
+    "error_state", "orientation_error_deg", "qp_failed", "qp_iterations", "tick_time_us",
+)
+
+
+@dataclass(frozen=True, eq=False)
+class Rollout:
+    """One closed-loop run of a plan in MuJoCo, tick by tick.
+
+    Scalars:
+        motion: the motion's name; motion_source, motion_sha256, motion_text: its file.
+        plan_path: the plan file tracked, if it came from one (else None).
+        controller: registry name ("vboc", "open-loop").
+        options: the validated :class:`jumpcli.tracking.TrackOptions` as a dict.
+        tuning: the gains and phase limits used, as a dict.
+        status: "ok" or "diverged"; status_message: why it ended early ("" if it did not).
+        metrics: :class:`jumpcli.metrics.TrackMetrics`.
+        scene_mjcf: the self-contained MJCF simulated.
+        ctrl_dt_s: control period, s; n_substeps: physics steps per tick.
+        takeoff_start: index of the first takeoff tick (the plan's t = 0).
+        target_landing_m (3,), start_com_m (3,): the plan's landing target and initial COM.
+        planned_liftoff_vel_mps (3,), planned_liftoff_time_s: the plan's liftoff prediction.
+        final_qpos, final_qvel: the state after the last tick.
+        wall_time_s: wall-clock duration of the simulation loop.
+
+    Per tick (n rows; world frame unless said, forces are the ground's ON the robot):
+        t_s: simulated time at the tick's start, s (0 at the start of settle).
+        phase: PHASES code. qpos (n, nq), qvel (n, nv): MuJoCo's state at the tick's start.
+        tau_cmd_nm (n, 12): torques asked for; tau_applied_nm (n, 12): after clipping to the
+            motor limits; saturated_joints (n,): how many were clipped.
+        forces_planned_n, forces_cmd_n (n, 4, 3): the plan's and the controller's (QP) forces,
+            zero outside takeoff; forces_measured_n (n, 4, 3): MuJoCo's contact forces.
+        foot_contact (n, 4), body_contact (n,): terrain contact of the feet / of anything else.
+        com_pos_m, com_vel_mps (n, 3): whole-robot COM; R_world_body (n, 3, 3) trunk rotation;
+            omega_body_radps (n, 3) body-frame angular velocity; feet_m (n, 4, 3) contact points.
+        push_force_n (n, 3): external disturbance force on the trunk during the tick.
+        error_state (n, 24), orientation_error_deg (n,): the controller's error state and
+            geodesic orientation error about the plan (NaN outside takeoff).
+        qp_failed (n,), qp_iterations (n,): the QP's outcome (False / 0 outside takeoff).
+        tick_time_us (n,): wall time of state-in-to-torques-out at takeoff ticks (NaN elsewhere).
+    """
+
+    motion: str
+    motion_source: str
+    motion_sha256: str
+    motion_text: str
+    plan_path: str | None
+    controller: str
+    options: dict[str, Any]
+    tuning: dict[str, Any]
+    status: str
+    status_message: str
+    metrics: TrackMetrics
+    scene_mjcf: str
+    ctrl_dt_s: float
+    n_substeps: int
+    takeoff_start: int
+    target_landing_m: np.ndarray
+    start_com_m: np.ndarray
+    planned_liftoff_vel_mps: np.ndarray
+    planned_liftoff_time_s: float
+    final_qpos: np.ndarray
+    final_qvel: np.ndarray
+    wall_time_s: float
+    t_s: np.ndarray
+    phase: np.ndarray
+    qpos: np.ndarray
+    qvel: np.ndarray
+    tau_cmd_nm: np.ndarray
+    tau_applied_nm: np.ndarray
+    saturated_joints: np.ndarray
+    forces_planned_n: np.ndarray
+    forces_cmd_n: np.ndarray
+    forces_measured_n: np.ndarray
+    foot_contact: np.ndarray
+    body_contact: np.ndarray
+    com_pos_m: np.ndarray
+    com_vel_mps: np.ndarray
+    R_world_body: np.ndarray
+    omega_body_radps: np.ndarray
+    feet_m: np.ndarray
+    push_force_n: np.ndarray
+    error_state: np.ndarray
+    orientation_error_deg: np.ndarray
+    qp_failed: np.ndarray
+    qp_iterations: np.ndarray
+    tick_time_us: np.ndarray
+
+    @property
+    def n_ticks(self) -> int:
+        return len(self.t_s)
+
+    @property
+    def t_takeoff_s(self) -> np.ndarray:
+        """(n,) time since the start of takeoff, s (negative while settling)."""
+        return (np.arange(self.n_ticks) - self.takeoff_start) * self.ctrl_dt_s
+
+
+def score(rollout_fields: dict[str, Any], status: str, wall_time_s: float) -> TrackMetrics:
+    """Metrics of a rollout given as a dict of its fields (used by the tracker and by :func:`load_rollout`)."""
+    f = rollout_fields
+    return compute_metrics(
+        status=status, ctrl_dt_s=f["ctrl_dt_s"], takeoff_start=f["takeoff_start"], foot_contact=f["foot_contact"],
+        body_contact=f["body_contact"], com_pos_m=f["com_pos_m"], com_vel_mps=f["com_vel_mps"],
+        R_world_body=f["R_world_body"], feet_m=f["feet_m"], orientation_error_deg=f["orientation_error_deg"],
+        saturated_joints=f["saturated_joints"], qp_failed=f["qp_failed"], tick_time_us=f["tick_time_us"],
+        target_landing_m=f["target_landing_m"], start_com_m=f["start_com_m"],
+        planned_liftoff_vel_mps=f["planned_liftoff_vel_mps"], wall_time_s=wall_time_s)
+
+
+# --------------------------------------------------------------------------- file
+
+_HEADER_SCALARS: tuple[str, ...] = (
+    "motion", "motion_source", "motion_sha256", "motion_text", "plan_path", "controller", "options", "tuning",
+    "status", "status_message", "ctrl_dt_s", "n_substeps", "takeoff_start", "planned_liftoff_time_s", "wall_time_s",
+)
+_HEADER_ARRAYS: tuple[str, ...] = ("target_landing_m", "start_com_m", "planned_liftoff_vel_mps", "final_qpos",
+                                   "final_qvel")
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _jsonable(value.tolist())
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def save_rollout(rollout: Rollout, path: Path) -> Path:
+    """Write ``rollout`` to ``path`` (``.npz``) atomically; returns the path."""
+    path = Path(path)
+    if path.suffix != ".npz":
+        raise InputError(f"{path}: a rollout file must end in .npz")
+    header: dict[str, Any] = {
+        "kind": ROLLOUT_KIND,
+        "schema_version": ROLLOUT_SCHEMA_VERSION,
+        "jumpcli_version": __version__,
+        "dependencies": dependency_versions(),
+        "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "phases": {str(k): v for k, v in PHASES.items()},
+        "metrics": rollout.metrics.as_dict(),
+    }
+    for name in _HEADER_SCALARS + _HEADER_ARRAYS:
+        header[name] = _jsonable(getattr(rollout, name))
+    arrays = {f"tick.{name}": np.asarray(getattr(rollout, name)) for name in TICK_FIELDS}
+    arrays["scene_mjcf"] = np.array(rollout.scene_mjcf)
+    arrays["header"] = np.array(json.dumps(header, allow_nan=True))
+    write_atomic(path, arrays)
+    return path
+
+
+def _read_header(path: Path) -> tuple[dict[str, Any], Any]:
+    if not path.is_file():
+        raise PlanFileError(f"{path}: no such file")
+    try:
+        npz = np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as exc:
+        raise PlanFileError(f"{path}: not a jumpcli file (cannot read as .npz: {exc})") from None
+    if "header" not in npz.files:
+        raise PlanFileError(f"{path}: not a jumpcli file (no header)")
+    try:
+        header = json.loads(str(npz["header"]))
+    except (ValueError, TypeError) as exc:
+        raise PlanFileError(f"{path}: header: not valid JSON ({exc})") from None
+    kind = header.get("kind") if isinstance(header, dict) else header
+    if kind != ROLLOUT_KIND:
+        raise PlanFileError(f"{path}: header.kind: expected {ROLLOUT_KIND!r}, got {kind!r}")
+    if header.get("schema_version") != ROLLOUT_SCHEMA_VERSION:
+        raise PlanFileError(f"{path}: header.schema_version: file has {header.get('schema_version')!r}, this "
+                            f"jumpcli reads {ROLLOUT_SCHEMA_VERSION}; re-run it with `jumpcli track`")
+    return header, npz
+
+
+def load_rollout(path: Path) -> Rollout:
+    """Read a rollout file written by :func:`save_rollout`; its metrics are recomputed from the ticks.
+
+    Raises:
+        PlanFileError: missing, foreign, corrupt, or of another schema version.
+    """
+    path = Path(path)
+    header, npz = _read_header(path)
+    try:
+        fields: dict[str, Any] = {name: header[name] for name in _HEADER_SCALARS}
+        for name in _HEADER_ARRAYS:
+            fields[name] = np.asarray(header[name], dtype=float)
+        for name in TICK_FIELDS:
+            fields[name] = npz[f"tick.{name}"]
+        fields["scene_mjcf"] = str(npz["scene_mjcf"])
+    except KeyError as exc:
+        raise PlanFileError(f"{path}: corrupt rollout file (missing {exc})") from None
+    fields["metrics"] = score(fields, fields["status"], fields["wall_time_s"])
+    return Rollout(**fields)
+
+
+def rollout_summary(rollout: Rollout, path: Path | None = None) -> dict[str, Any]:
+    """The ``track --json`` object: controller, motion, status, file and every metric."""
+    out: dict[str, Any] = {"status": rollout.status, "motion": rollout.motion, "controller": rollout.controller,
+                           "rollout_path": None if path is None else str(path),
+                           "status_message": rollout.status_message}
+    m = rollout.metrics.as_dict()
+    out.update(m)
+    out["tick_time_us"] = {"median": m["tick_time_us_median"], "p99": m["tick_time_us_p99"]}
+    out["options"] = rollout.options
+    return out
+
+
+# --------------------------------------------------------------------------- replay
+
+
+@dataclass(frozen=True, eq=False)
+class ReplayResult:
+    """What re-simulating a rollout's applied torques gave.
+
+    Attributes:
+        com_pos_m (n, 3), foot_contact (n, 4): per tick, at the tick's start, as recorded.
+        touchdown_tick: first foot contact after liftoff while falling (None if none).
+        touchdown_com_m: (3,) COM at that tick (None if none).
+        max_qpos_deviation: largest |qpos - recorded qpos| over the ticks replayed.
+    """
+
+    com_pos_m: np.ndarray
+    foot_contact: np.ndarray
+    touchdown_tick: int | None
+    touchdown_com_m: np.ndarray | None
+    max_qpos_deviation: float
+
+
+def replay(rollout: Rollout) -> ReplayResult:
+    """Re-simulate ``rollout`` from its scene, initial state, applied torques and push.
+
+    No controller runs: MuJoCo is fed the recorded ``tau_applied_nm`` and ``push_force_n``
+    tick by tick from ``qpos[0], qvel[0]``. With the same MuJoCo build the result is
+    bit-identical to the recording.
+    """
+    from jumpcli.simulator import Simulation
+
+    sim = Simulation(scene_xml=rollout.scene_mjcf, ctrl_dt_s=rollout.ctrl_dt_s)
+    sim.set_state(rollout.qpos[0], rollout.qvel[0], time_s=float(rollout.t_s[0]))
+    n = rollout.n_ticks
+    com = np.empty((n, 3))
+    com_vel_z = np.empty(n)
+    contact = np.empty((n, 4), dtype=bool)
+    deviation = 0.0
+    for i in range(n):
+        state = sim.state()
+        com[i] = state.com_pos_world_m
+        com_vel_z[i] = state.com_vel_world_mps[2]
+        contact[i] = state.foot_contact
+        deviation = max(deviation, float(np.max(np.abs(sim.data.qpos - rollout.qpos[i]))))
+        sim.set_trunk_force(rollout.push_force_n[i])
+        sim.step(rollout.tau_applied_nm[i])
+    ev = find_events(contact, com_vel_z, rollout.takeoff_start, rollout.ctrl_dt_s)
+    td = ev.touchdown
+    return ReplayResult(com_pos_m=com, foot_contact=contact, touchdown_tick=td,
+                        touchdown_com_m=None if td is None else com[td].copy(), max_qpos_deviation=deviation)
+
+
+def replace_metrics(rollout: Rollout, metrics: TrackMetrics) -> Rollout:
+    """The same rollout with other metrics (e.g. after rescoring)."""
+    return dataclasses.replace(rollout, metrics=metrics)

@@ -1,0 +1,204 @@
+"""The Rerun recording reads back with rerun's own reader, holds what it should, and is written atomically."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pytest
+from rerun.chunk import RrdReader
+
+from jumpcli import recording
+from jumpcli.constants import FEET
+from jumpcli.errors import InputError
+from jumpcli.recording import PLOT_QUANTITIES, write_recording
+from jumpcli.rollout import Rollout
+from jumpcli.simulator import robot_geoms
+from jumpcli.tracking import TrackOptions, run_track
+
+
+class Readback:
+    """An ``.rrd`` read back through ``rerun.chunk.RrdReader``: rows per entity, static apart."""
+
+    def __init__(self, path: Path) -> None:
+        reader = RrdReader(path)
+        self.recordings = reader.recordings()
+        self.blueprints = reader.blueprints()
+        self.static: dict[str, list[pa.RecordBatch]] = defaultdict(list)
+        self.temporal: dict[str, list[pa.RecordBatch]] = defaultdict(list)
+        for chunk in reader.stream():
+            side = self.static if chunk.is_static else self.temporal
+            side[chunk.entity_path.lstrip("/")].append(chunk.to_record_batch())
+
+    @property
+    def entities(self) -> set[str]:
+        return set(self.static) | set(self.temporal)
+
+    def times_s(self, entity: str) -> np.ndarray:
+        """The sim_time of every row of ``entity``, s, in time order."""
+        t = np.concatenate([b.column("sim_time").cast(pa.int64()).to_numpy() for b in self.temporal[entity]])
+        return np.sort(t) * 1e-9
+
+    def column(self, entity: str, component: str, *, static: bool = False) -> list:
+        """``component`` of every row of ``entity`` (time-ordered), as Python lists."""
+        batches = (self.static if static else self.temporal)[entity]
+        rows: list[tuple[int, object]] = []
+        for b in batches:
+            values = b.column(component).to_pylist()
+            t = b.column("sim_time").cast(pa.int64()).to_pylist() if not static else [0] * len(values)
+            rows.extend(zip(t, values))
+        rows.sort(key=lambda r: r[0])
+        return [v for _, v in rows]
+
+
+@pytest.fixture(scope="module")
+def spin_rollouts(bundled_plans) -> list[Rollout]:
+    """Real rollouts of the spin, both controllers (about a quarter second each)."""
+    plan = bundled_plans["spin180"]
+    return [run_track(plan, TrackOptions(controller=c)) for c in ("vboc", "open-loop")]
+
+
+def test_plan_only_reads_back_over_the_plan_time_range(tmp_path, bundled_plans):
+    """A plan alone: every reference plot has M + 1 rows spanning t_s[0]..t_s[-1] with the plan's values."""
+    plan = bundled_plans["spin180"]
+    tr = plan.tracking
+    path = write_recording(tmp_path / "spin.rrd", plan)
+    rb = Readback(path)
+    assert len(rb.recordings) == 1 and rb.recordings[0].application_id == "jumpcli"
+    assert len(rb.blueprints) == 1
+    for q in PLOT_QUANTITIES:
+        if q == "rot_err_deg":
+            continue
+        t = rb.times_s(f"plots/{q}/reference")
+        assert len(t) == len(tr.t_s), q
+        np.testing.assert_allclose(t[[0, -1]], tr.t_s[[0, -1]], atol=1e-9)
+    com_z = [v[0] for v in rb.column("plots/com_z/reference", "Scalars:scalars")]
+    np.testing.assert_allclose(com_z, tr.com_pos_m[:, 2], atol=1e-12)
+    fz = [v[0] for v in rb.column("plots/force_HL_z/reference", "Scalars:scalars")]
+    np.testing.assert_allclose(fz, tr.forces_n[:, FEET.index("HL"), 2], atol=1e-9)
+    assert "plots/rot_err_deg/reference" not in rb.entities
+    assert not any(e.startswith("world/reference/robot") for e in rb.entities)
+    assert {"world/terrain/ground", "world/target", "world/reference/com_path", "world/reference/flight_path",
+            "world/reference/touchdown", "world/reference/body", "world/reference/body/trunk",
+            "world/reference/feet", "world/reference/forces/planned", "phase/reference", "events"} <= rb.entities
+    strip = rb.column("world/reference/com_path", "LineStrips3D:strips", static=True)[0][0]
+    np.testing.assert_allclose(strip, tr.com_pos_m, atol=1e-6)
+    target = rb.column("world/target", "Points3D:positions", static=True)[0][0]
+    np.testing.assert_allclose(target, plan.reference.target_com_world_m, atol=1e-6)
+    arrows = rb.column("world/reference/forces/planned", "Arrows3D:vectors")
+    assert len(arrows) == len(tr.t_s) and all(len(a) == len(FEET) for a in arrows)
+    np.testing.assert_allclose(arrows[0], tr.forces_n[0] * recording.FORCE_ARROW_M_PER_N, rtol=1e-6, atol=1e-7)
+    states = [s[0] for s in rb.column("phase/reference", "StateChange:state")]
+    assert states == ["takeoff", "flight", "landing"]
+    np.testing.assert_allclose(rb.times_s("phase/reference"),
+                               [0.0, plan.prediction.liftoff_time_s, plan.prediction.touchdown_time_s], atol=1e-9)
+
+
+@pytest.mark.parametrize("motion", ["gap_jump", "platform_jump"])
+def test_terrain_is_drawn(tmp_path, bundled_plans, motion):
+    """Terrain boxes are drawn at their corners and the ground slabs leave every gap open."""
+    plan = bundled_plans[motion]
+    rb = Readback(write_recording(tmp_path / f"{motion}.rrd", plan))
+    centers = np.array(rb.column("world/terrain/ground", "Boxes3D:centers", static=True)[0])
+    halves = np.array(rb.column("world/terrain/ground", "Boxes3D:half_sizes", static=True)[0])
+    lo, hi = centers - halves, centers + halves
+    np.testing.assert_allclose(hi[:, 2], 0.0, atol=1e-6)
+    for gap in plan.spec.terrain.gaps:
+        assert np.all((hi[:, 0] <= gap.x_min_m + 1e-6) | (lo[:, 0] >= gap.x_max_m - 1e-6))
+    assert len(centers) == len(plan.spec.terrain.gaps) + 1
+    boxes = plan.spec.terrain.boxes
+    if boxes:
+        c = np.array(rb.column("world/terrain/boxes", "Boxes3D:centers", static=True)[0])
+        h = np.array(rb.column("world/terrain/boxes", "Boxes3D:half_sizes", static=True)[0])
+        np.testing.assert_allclose(c - h, [b.min_m for b in boxes], atol=1e-6)
+        np.testing.assert_allclose(c + h, [b.max_m for b in boxes], atol=1e-6)
+    else:
+        assert "world/terrain/boxes" not in rb.entities
+
+
+def test_rollouts_read_back_beside_the_plan(tmp_path, bundled_plans, spin_rollouts):
+    """Each rollout has its plots, robot, forces, phases and touchdown over its own ticks, on the plan's clock."""
+    plan = bundled_plans["spin180"]
+    path = write_recording(tmp_path / "spin_track.rrd", plan, spin_rollouts)
+    rb = Readback(path)
+    geoms = robot_geoms()
+    bodies = list(dict.fromkeys(g.body for g in geoms))
+    for src, r in zip(("vboc", "open_loop"), spin_rollouts):
+        t = r.t_takeoff_s
+        for q in PLOT_QUANTITIES:
+            if q != "rot_err_deg":
+                assert len(rb.times_s(f"plots/{q}/{src}")) == r.n_ticks, (src, q)
+        np.testing.assert_allclose(rb.times_s(f"plots/com_z/{src}")[[0, -1]], t[[0, -1]], atol=1e-9)
+        assert t[0] < 0.0 < t[-1]
+        com_z = [v[0] for v in rb.column(f"plots/com_z/{src}", "Scalars:scalars")]
+        np.testing.assert_allclose(com_z, r.com_pos_m[:, 2], atol=1e-12)
+        err = np.array([v[0] for v in rb.column(f"plots/rot_err_deg/{src}", "Scalars:scalars")])
+        finite = r.orientation_error_deg[np.isfinite(r.orientation_error_deg)]
+        np.testing.assert_allclose(err, finite, atol=1e-12)
+        # The robot: every geom static under its body, every body posed at every tick.
+        for g in geoms:
+            assert f"world/{src}/robot/{g.body}/{g.name}" in rb.static
+        for body in bodies:
+            assert len(rb.times_s(f"world/{src}/robot/{body}")) == r.n_ticks
+        trunk = np.array([v[0] for v in rb.column(f"world/{src}/robot/trunk", "Transform3D:translation")])
+        np.testing.assert_allclose(trunk, r.qpos[:, :3], atol=1e-6)
+        quat = np.array([v[0] for v in rb.column(f"world/{src}/robot/trunk", "Transform3D:quaternion")])
+        np.testing.assert_allclose(quat, r.qpos[:, [4, 5, 6, 3]], atol=1e-6)    # Rerun's x, y, z, w
+        applied = rb.column(f"world/{src}/forces/applied", "Arrows3D:vectors")
+        assert len(applied) == r.n_ticks
+        k = r.takeoff_start + 10
+        np.testing.assert_allclose(applied[k], r.forces_measured_n[k] * recording.FORCE_ARROW_M_PER_N,
+                                   rtol=1e-6, atol=1e-7)
+        assert f"world/{src}/forces/commanded" in rb.temporal
+        states = [s[0] for s in rb.column(f"phase/{src}", "StateChange:state")]
+        assert states == ["stand", "takeoff", "flight", "landing"]
+        assert rb.times_s(f"phase/{src}")[1] == pytest.approx(0.0, abs=1e-9)
+        td = rb.column(f"world/{src}/touchdown", "Points3D:positions", static=True)[0][0]
+        np.testing.assert_allclose(td, r.metrics.touchdown_com_m, atol=1e-6)
+    assert len(rb.times_s("plots/com_z/reference")) == len(plan.tracking.t_s)
+    assert len(rb.column("events", "TextLog:text")) == 3 + 4 + 4
+
+
+def test_duplicate_controllers_get_their_own_entities(tmp_path, bundled_plans, spin_rollouts):
+    """Two rollouts of the same controller are drawn side by side, not on top of each other's rows."""
+    vboc = spin_rollouts[0]
+    rb = Readback(write_recording(tmp_path / "twice.rrd", bundled_plans["spin180"], [vboc, vboc]))
+    assert len(rb.times_s("plots/com_z/vboc")) == vboc.n_ticks
+    assert len(rb.times_s("plots/com_z/vboc_2")) == vboc.n_ticks
+
+
+def test_error_while_writing_leaves_no_partial_file(tmp_path, bundled_plans, spin_rollouts, monkeypatch):
+    """An error in the middle of logging keeps the old file as it was and leaves no temporary file."""
+    path = tmp_path / "run.rrd"
+    path.write_bytes(b"previous recording")
+    calls = {"n": 0}
+    real = recording._log_track
+
+    def fail_on_second_track(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise RuntimeError("disk full")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(recording, "_log_track", fail_on_second_track)
+    with pytest.raises(RuntimeError, match="disk full"):
+        write_recording(path, bundled_plans["spin180"], spin_rollouts)
+    assert calls["n"] == 2
+    assert path.read_bytes() == b"previous recording"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.rrd"]
+
+
+def test_bad_input_writes_nothing(tmp_path, bundled_plans, spin_rollouts):
+    """A wrong suffix, a malformed viewer URL or an undrawable rollout fail with InputError and write nothing."""
+    plan = bundled_plans["spin180"]
+    with pytest.raises(InputError, match=r"\.rrd"):
+        write_recording(tmp_path / "run.npz", plan)
+    with pytest.raises(InputError, match="gRPC URL"):
+        write_recording(tmp_path / "run.rrd", plan, connect="localhost:9876")
+    bad = dataclasses.replace(spin_rollouts[0], phase=np.full(spin_rollouts[0].n_ticks, 9, dtype=np.int8))
+    with pytest.raises(InputError, match="phase code 9"):
+        write_recording(tmp_path / "run.rrd", plan, [bad])
+    assert list(tmp_path.iterdir()) == []
