@@ -6,21 +6,28 @@ STAMP  := $(VENV)/.installed
 DEMO   ?= backflip
 
 .DEFAULT_GOAL := help
-.PHONY: help install demo test bench clean
+.PHONY: help install demo eval test bench clean
 
 help: ## List the targets
 	@grep -E '^[a-z][a-zA-Z_-]*:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN{FS=":.*## "}{printf "  make %-10s %s\n", $$1, $$2}'
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml Makefile
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/python -m pip install --quiet -e '.[test,plot]'
 	@touch $(STAMP)
 
 install: $(STAMP) ## Create .venv and install jumpcli with its test extras
 
-demo: $(STAMP) ## Plan the bundled backflip (DEMO=<motion> to choose another)
+demo: $(STAMP) ## Plan the bundled backflip, track it (VBOC and open loop), write runs/<motion>/report.rrd (DEMO=<motion>)
 	$(BIN)/jumpcli plan $(DEMO)
+	$(BIN)/jumpcli track runs/$(DEMO) --controller vboc
+	$(BIN)/jumpcli track runs/$(DEMO) --controller open-loop
+	$(BIN)/jumpcli report runs/$(DEMO)
+
+eval: $(STAMP) ## The paper's 40-jump study, both controllers: summary beside the paper's, docs/paper_study.png
+	rm -f runs/eval/paper_study.jsonl
+	$(BIN)/jumpcli batch paper_study -o runs/eval/paper_study.jsonl --figure docs/paper_study.png --compare-paper
 
 test: $(STAMP) ## Run the test suite
 	$(BIN)/python -m pytest

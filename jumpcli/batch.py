@@ -18,6 +18,7 @@ futures): the default is a process pool on this machine's cores; a Dask
 from __future__ import annotations
 
 import copy
+import csv
 import hashlib
 import itertools
 import json
@@ -80,8 +81,29 @@ def _set_dotted(data: dict, dotted: str, value: Any) -> None:
     node[keys[-1]] = value
 
 
+def bundled_sweeps() -> dict[str, Path]:
+    """Bundled sweep files (``motions/sweeps/*.yaml``) by name."""
+    from jumpcli.motion import bundled_motions_dir
+
+    return {p.stem: p for p in sorted((bundled_motions_dir() / "sweeps").glob("*.yaml"))}
+
+
+def resolve_sweep_path(arg: Path) -> Path:
+    """A sweep file as given if it exists, else a bundled sweep by name (e.g. ``paper_study``)."""
+    arg = Path(arg)
+    if arg.is_file():
+        return arg
+    stem = arg.name[:-5] if arg.name.endswith(".yaml") else arg.name
+    bundled = bundled_sweeps()
+    if arg.parent == Path(".") and stem in bundled:
+        return bundled[stem]
+    raise InputError(f"{arg}: no such sweep file and no bundled sweep of that name "
+                     f"(bundled: {', '.join(bundled) or 'none'})")
+
+
 def load_sweep(path: Path, controllers: Sequence[str] | None = None) -> Sweep:
     """Read and validate a sweep file (unknown keys, empty ranges and bad motions are refused)."""
+    path = resolve_sweep_path(path)
     data, _ = read_yaml(path)
     src = str(path)
     ck = FieldChecker(src)
@@ -149,6 +171,10 @@ def load_sweep(path: Path, controllers: Sequence[str] | None = None) -> Sweep:
                               for combo in itertools.product(*[v for _, v in track_axes])]
     base_track = ck.mapping(top.get("track"), "track", _TRACK_KEYS)
     track_variants = [{**base_track, **tv} for tv in track_variants]
+    from jumpcli.pipeline import track_options  # late: it imports the simulator
+
+    for tv in track_variants:     # refuse bad option values now, not case by case
+        track_options("vboc", tv, source=src)
 
     ctrl = list(controllers) if controllers else top.get("controllers", list(CONTROLLER_NAMES))
     if not isinstance(ctrl, list) or not ctrl:
@@ -209,10 +235,41 @@ def run_case(case: Case) -> dict[str, Any]:
     return row
 
 
+# Columns of a CSV results file (JSON Lines rows may hold more); lists and mappings are JSON-encoded.
+CSV_COLUMNS: tuple[str, ...] = (
+    "case_id", "label", "controller", "motion", "status", "error", "success", "failures", "target_landing",
+    "start_com", "touchdown_com", "landing_error_m", "landing_error_horizontal_m", "jump_distance_m",
+    "landing_error_pct", "liftoff_velocity_error", "max_orientation_error_deg", "torque_saturation_ticks",
+    "qp_failures", "solve_time_ms", "solver_iterations", "tick_time_us_median", "real_time_factor",
+    "track_options", "wall_time_s",
+)
+
+
+def _is_csv(path: Path) -> bool:
+    return path.suffix.lower() == ".csv"
+
+
+def check_results_path(path: Path) -> None:
+    """Refuse a results file that is neither ``.jsonl`` nor ``.csv``."""
+    if path.suffix.lower() not in (".jsonl", ".csv"):
+        raise InputError(f"{path}: a results file must end in .jsonl (JSON Lines) or .csv")
+
+
 def read_results(path: Path) -> list[dict[str, Any]]:
-    """Rows of a JSON Lines results file (a torn last line from an interrupted run is skipped)."""
+    """Rows of a JSON Lines or CSV results file (a torn last line from an interrupted run is skipped)."""
     if not path.exists():
         return []
+    if _is_csv(path):
+        with path.open(newline="", encoding="utf-8") as fh:
+            rows = []
+            for raw in csv.DictReader(fh):
+                if None in raw or any(v is None for v in raw.values()):
+                    continue                     # a torn last line
+                try:
+                    rows.append({k: json.loads(v) if v != "" else None for k, v in raw.items()})
+                except json.JSONDecodeError:
+                    continue
+            return rows
     rows = []
     for line in path.read_text().splitlines():
         if not line.strip():
@@ -224,15 +281,42 @@ def read_results(path: Path) -> list[dict[str, Any]]:
     return rows
 
 
+class _ResultsWriter:
+    """Appends rows to a JSON Lines or CSV file, each one flushed and fsynced as it comes."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        fresh = not path.exists() or path.stat().st_size == 0
+        torn = not fresh and not path.read_bytes().endswith(b"\n")
+        self.fh = path.open("a", encoding="utf-8", newline="")
+        if torn:                                 # an interrupted write: end its line, readers skip it
+            self.fh.write("\n")
+        self.csv = csv.DictWriter(self.fh, fieldnames=CSV_COLUMNS, extrasaction="ignore") if _is_csv(path) else None
+        if self.csv is not None and fresh:
+            self.csv.writeheader()
+
+    def write(self, row: dict[str, Any]) -> None:
+        if self.csv is not None:
+            self.csv.writerow({k: json.dumps(row.get(k), default=_json_default) for k in CSV_COLUMNS})
+        else:
+            self.fh.write(json.dumps(row, default=_json_default) + "\n")
+        self.fh.flush()
+        os.fsync(self.fh.fileno())
+
+    def close(self) -> None:
+        self.fh.close()
+
+
 def run_batch(cases: Sequence[Case], results_path: Path, *, executor: Executor | None = None,
               workers: int | None = None, resume: bool = False,
               on_result: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
-    """Run ``cases``, appending one JSON line per finished case to ``results_path``.
+    """Run ``cases``, appending one row per finished case to ``results_path`` (``.jsonl`` or ``.csv``).
 
     With ``resume`` the cases already in the file are skipped (and kept); without it the
     file must not exist yet, so earlier results are never overwritten. Returns every row
     of this batch, previous ones included, in case order.
     """
+    check_results_path(results_path)
     results_path.parent.mkdir(parents=True, exist_ok=True)
     done = {r["case_id"]: r for r in read_results(results_path)} if resume else {}
     if results_path.exists() and not resume:
@@ -242,18 +326,17 @@ def run_batch(cases: Sequence[Case], results_path: Path, *, executor: Executor |
     if own:
         executor = ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1, mp_context=get_context("spawn"))
     new: dict[str, dict[str, Any]] = {}
+    writer = _ResultsWriter(results_path)
     try:
-        with results_path.open("a", encoding="utf-8") as fh:
-            futures: dict[Future, Case] = {executor.submit(run_case, c): c for c in todo}
-            for fut in as_completed(futures):
-                row = fut.result()
-                fh.write(json.dumps(row, default=_json_default) + "\n")
-                fh.flush()
-                os.fsync(fh.fileno())
-                new[row["case_id"]] = row
-                if on_result:
-                    on_result(row)
+        futures: dict[Future, Case] = {executor.submit(run_case, c): c for c in todo}
+        for fut in as_completed(futures):
+            row = fut.result()
+            writer.write(row)
+            new[row["case_id"]] = row
+            if on_result:
+                on_result(row)
     finally:
+        writer.close()
         if own:
             executor.shutdown(wait=True, cancel_futures=True)
     merged = {**done, **new}

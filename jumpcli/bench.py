@@ -87,14 +87,8 @@ def run_planning_bench(repeats: int, output: Path, data_dir: Path, solver: str =
             "ipopt_converged": base["converged"], "plan_total_median_ms": float(np.median(plan_ms)),
             "paper_ms": paper[0] if paper else None, "paper_iterations": paper[1] if paper else None,
         })
-    data_dir.mkdir(parents=True, exist_ok=True)
-    meta = {"date_utc": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "machine": machine_description(),
-            "repeats": repeats, "solver": solver}
-    (data_dir / "planning.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=2) + "\n")
-    with (data_dir / "planning.csv").open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    meta = {**_meta(), "repeats": repeats, "solver": solver}
+    _write_data(data_dir, "planning", rows, meta)
     write_section(output, "planning", _planning_markdown(rows, meta))
     return rows
 
@@ -141,3 +135,171 @@ def write_section(path: Path, key: str, body: str) -> None:
     tmp = path.with_suffix(path.suffix + ".tmp")
     tmp.write_text(text)
     tmp.replace(path)
+
+
+# --------------------------------------------------------------------------- tracking
+
+STATIC_MOTIONS: tuple[str, ...] = ("forward_jump", "spin180", "backflip", "barrel_roll", "platform_jump",
+                                   "platform_spin_off", "gap_jump")
+# The paper's 40-jump study (Fig. 5): mean landing error, % of the jump distance.
+PAPER_STUDY_PCT: dict[str, float] = {"vboc": 11.78, "open-loop": 19.2}
+
+
+def run_tracking_bench(output: Path, data_dir: Path) -> list[dict[str, Any]]:
+    """Tick time, rollout speed and landing error of every bundled static motion, both controllers.
+
+    Per motion: the controller alone (``time_ticks``, 2000 perturbed states, open loop as the
+    baseline), then one MuJoCo rollout per controller whose own tick timer covers state in to
+    torques out (observation, controller, QP, force-to-torque mapping, swing PD).
+    """
+    from jumpcli.controllers import OpenLoopController, VBOCController, time_ticks
+    from jumpcli.tracking import TrackOptions, run_track
+
+    robot = mini_cheetah()
+    rows = []
+    for name in STATIC_MOTIONS:
+        plan = plan_motion(load_motion(bundled_motions()[name]), robot)
+        micro = {c: time_ticks(cls(plan)) for c, cls in (("vboc", VBOCController), ("open-loop", OpenLoopController))}
+        for controller in ("vboc", "open-loop"):
+            r = run_track(plan, TrackOptions(controller=controller))
+            m = r.metrics
+            rows.append({
+                "motion": name, "controller": controller, "success": m.success, "failures": "; ".join(m.failures),
+                "jump_distance_m": m.jump_distance_m, "landing_error_horizontal_m": m.landing_error_horizontal_m,
+                "landing_error_pct": m.landing_error_pct,
+                "tick_median_us": m.tick_time_us_median, "tick_p99_us": m.tick_time_us_p99,
+                "controller_median_us": micro[controller].median_us, "controller_p99_us": micro[controller].p99_us,
+                "real_time_factor": m.real_time_factor, "torque_saturation_ticks": m.torque_saturation_ticks,
+                "qp_failures": m.qp_failures,
+            })
+    meta = _meta()
+    _write_data(data_dir, "tracking", rows, meta)
+    write_section(output, "tracking", _tracking_markdown(rows, meta))
+    return rows
+
+
+def _meta() -> dict[str, Any]:
+    return {"date_utc": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "machine": machine_description()}
+
+
+def _write_data(data_dir: Path, name: str, rows: list[dict[str, Any]], meta: dict[str, Any]) -> None:
+    data_dir.mkdir(parents=True, exist_ok=True)
+    (data_dir / f"{name}.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=2) + "\n")
+    with (data_dir / f"{name}.csv").open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def _f(v: Any, spec: str) -> str:
+    return "-" if v is None else format(v, spec)
+
+
+def _tracking_markdown(rows: list[dict[str, Any]], meta: dict[str, Any]) -> str:
+    lines = [
+        "## Tracking: controller tick, rollout speed, landing error (static motions)",
+        "",
+        f"Measured {meta['date_utc']} on {meta['machine']} by `make bench` (`jumpcli bench --suite tracking`). "
+        "*tick* is the rollout's own timer over each takeoff tick, state in to torques out (observation, "
+        "controller incl. the OSQP solve, force-to-torque mapping, swing PD); *controller* is `command()` alone "
+        "on 2000 perturbed plan states. Open loop (interpolating the planned forces) is the baseline in the same "
+        "run. *RTF*: simulated seconds per wall second of the whole rollout (settle, takeoff, flight, 1.2 s of "
+        "landing), MuJoCo 0.5 ms steps, one core. Error: horizontal touchdown COM error, % of the planned jump "
+        "distance (m for motions in place).",
+        "",
+        "| motion | controller | success | error | tick median / p99 (us) | controller median / p99 (us) | RTF | saturated ticks |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        err = (f"{r['landing_error_pct']:.2f} %" if r["landing_error_pct"] is not None
+               else _f(r["landing_error_horizontal_m"], ".3f") + " m")
+        ok = "yes" if r["success"] else f"no ({r['failures']})"
+        lines.append(f"| {r['motion']} | {r['controller']} | {ok} | {err} | {_f(r['tick_median_us'], '.0f')} / "
+                     f"{_f(r['tick_p99_us'], '.0f')} | {_f(r['controller_median_us'], '.0f')} / "
+                     f"{_f(r['controller_p99_us'], '.0f')} | {_f(r['real_time_factor'], '.1f')} | "
+                     f"{r['torque_saturation_ticks']} |")
+    for c in ("vboc", "open-loop"):
+        rs = [r for r in rows if r["controller"] == c]
+        pct = [r["landing_error_pct"] for r in rs if r["landing_error_pct"] is not None]
+        inplace = [r["landing_error_horizontal_m"] for r in rs
+                   if r["landing_error_pct"] is None and r["landing_error_horizontal_m"] is not None]
+        ticks = [r["tick_median_us"] for r in rs if r["tick_median_us"] is not None]
+        lines += ["", f"**{c}**: {sum(r['success'] for r in rs)}/{len(rs)} succeed; mean error "
+                      f"{_f(float(np.mean(pct)) if pct else None, '.2f')} % on the jumps that travel, "
+                      f"{_f(float(np.mean(inplace)) if inplace else None, '.3f')} m in place; median of tick "
+                      f"medians {_f(float(np.median(ticks)) if ticks else None, '.0f')} us; RTF median "
+                      f"{float(np.median([r['real_time_factor'] for r in rs])):.1f}."]
+    lines += ["", "Targets (issue 3): tick median < 100 us, p99 < 300 us; RTF > 10; VBOC mean < 5 % (travel), "
+                  "< 3 cm (in place). Data: `benchmarks/tracking.csv`, `benchmarks/tracking.json`.", ""]
+    return "\n".join(lines)
+
+
+def run_study_bench(output: Path, data_dir: Path, workers: int | None = None,
+                    figure: Path | None = Path("docs/paper_study.png")) -> dict[str, Any]:
+    """The paper's 40-jump study (bundled ``paper_study`` sweep), both controllers, planning included, timed."""
+    import tempfile
+
+    from jumpcli.batch import expand_cases, load_sweep, run_batch, summarise
+
+    cases = expand_cases(load_sweep(Path("paper_study")))
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        rows = run_batch(cases, Path(tmp) / "study.jsonl", workers=workers)
+        wall = time.perf_counter() - t0
+    agg = summarise(rows)
+    pairs: dict[str, dict[str, Any]] = {}
+    for r in rows:
+        pairs.setdefault(r["label"], {})[r["controller"]] = r
+    both = [p for p in pairs.values() if all(p.get(c, {}).get("landing_error_pct") is not None
+                                             for c in ("vboc", "open-loop"))]
+    better = sum(p["vboc"]["landing_error_pct"] < p["open-loop"]["landing_error_pct"] for p in both)
+    short = {c: sum(1 for r in rows if r["controller"] == c and r.get("landing_error_m") is not None
+                    and _along(r) < 0) for c in ("vboc", "open-loop")}
+    if figure is not None:
+        try:
+            from jumpcli.figures import plot_landing_study
+
+            plot_landing_study(rows, figure, title="40-jump study: landing error per desired landing position")
+        except Exception:  # noqa: BLE001 - the figure is optional (matplotlib extra)
+            figure = None
+    result = {"meta": {**_meta(), "workers": workers or os.cpu_count(), "cases": len(cases)},
+              "wall_s": wall, "vboc_better": better, "pairs": len(both), "short": short,
+              "summary": [s.__dict__ for s in agg], "figure": None if figure is None else str(figure)}
+    data_dir.mkdir(parents=True, exist_ok=True)
+    (data_dir / "study.json").write_text(json.dumps({**result, "rows": rows}, indent=2, default=str) + "\n")
+    write_section(output, "study", _study_markdown(result))
+    return result
+
+
+def _along(row: dict[str, Any]) -> float:
+    """Signed error along the jump direction, m (< 0: landed short)."""
+    d = np.asarray(row["target_landing"][:2]) - np.asarray(row["start_com"][:2])
+    n = float(np.linalg.norm(d))
+    return float(np.asarray(row["landing_error_m"][:2]) @ d / n) if n > 0 else 0.0
+
+
+def _study_markdown(res: dict[str, Any]) -> str:
+    meta = res["meta"]
+    lines = [
+        "## The paper's 40-jump study (Fig. 5)",
+        "",
+        f"Measured {meta['date_utc']} on {meta['machine']} by `make bench` (`jumpcli bench --suite study`; "
+        "`make eval` runs the same sweep and prints it). 40 static jumps to targets at 0.15-0.5 m forward, "
+        "lateral and diagonal (`motions/sweeps/paper_study.yaml`, beta -0.1, gamma 0.45), each planned and "
+        f"tracked in MuJoCo with both controllers: {meta['cases']} cases on {meta['workers']} worker processes.",
+        "",
+        "| controller | cases | success | mean error % | median % | max % | mean solve (ms) | landed short | paper mean % |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for s in res["summary"]:
+        c = s["controller"]
+        lines.append(f"| {c} | {s['count']} | {s['succeeded']}/{s['count']} | {_f(s['mean_error_pct'], '.2f')} | "
+                     f"{_f(s['median_error_pct'], '.2f')} | {_f(s['max_error_pct'], '.2f')} | "
+                     f"{_f(s['mean_solve_time_ms'], '.1f')} | {res['short'].get(c, 0)} | "
+                     f"{_f(PAPER_STUDY_PCT.get(c), '.2f')} |")
+    lines += ["", f"Wall time, planning included: **{res['wall_s']:.1f} s** (target < 60 s). VBOC lands closer "
+                  f"than open loop on {res['vboc_better']}/{res['pairs']} targets (target >= 90 %)."]
+    if res["figure"]:
+        lines += ["", f"![landing error per desired landing position]({res['figure']})"]
+    lines += ["", "Data: `benchmarks/study.json`.", ""]
+    return "\n".join(lines)

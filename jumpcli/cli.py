@@ -1,7 +1,8 @@
 """The command line (the only module that imports typer). ``jumpcli --help`` lists the commands.
 
 Exit codes: 0 success; 2 bad input (motion file, option, path); 3 infeasible motion;
-4 solver failure; 5 unreadable or foreign plan/run file; 6 simulation failure; 1 anything else.
+4 solver failure; 5 unreadable or foreign plan/run file; 6 simulation failure; 7 a batch fell
+short of its thresholds; 1 anything else.
 """
 
 from __future__ import annotations
@@ -102,12 +103,185 @@ def bench(
     output: Path = typer.Option(Path("BENCHMARKS.md"), "-o", "--output", help="Markdown report to write."),
     data_dir: Path = typer.Option(Path("benchmarks"), help="Folder for the CSV/JSON data."),
     solver: str = typer.Option("auto", help="NLP solver to time (the baseline, IPOPT, is always timed too)."),
+    suite: str = typer.Option("all", help="planning, tracking, study or all."),
     debug: bool = typer.Option(False, "--debug", help="Show tracebacks."),
 ) -> None:
-    """Time planning on every bundled motion (the paper's Table I) and write BENCHMARKS.md."""
+    """Measure planning (Table I), tracking (tick, speed, landing) and the 40-jump study; write BENCHMARKS.md."""
     from jumpcli import bench as bench_mod
+    from jumpcli.errors import InputError
 
-    _guard(lambda: bench_mod.run_planning_bench(repeats, output, data_dir, solver), debug, False)
+    suites = ("planning", "tracking", "study")
+
+    def run() -> None:
+        if suite not in (*suites, "all"):
+            raise InputError(f"--suite: expected one of {', '.join(suites)}, all; got {suite!r}")
+        chosen = suites if suite == "all" else (suite,)
+        if "planning" in chosen:
+            bench_mod.run_planning_bench(repeats, output, data_dir, solver)
+        if "tracking" in chosen:
+            bench_mod.run_tracking_bench(output, data_dir)
+        if "study" in chosen:
+            bench_mod.run_study_bench(output, data_dir)
+        typer.echo(f"wrote {output} and {data_dir}/", err=True)
+
+    _guard(run, debug, False)
+
+
+def _vector3(text: str, option: str) -> tuple[float, float, float]:
+    from jumpcli.errors import InputError
+
+    try:
+        parts = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        parts = ()
+    if len(parts) != 3:
+        raise InputError(f"{option}: expected three comma-separated numbers like 0,1,0, got {text!r}")
+    return parts  # type: ignore[return-value]
+
+
+@app.command()
+def track(
+    target: Optional[str] = typer.Argument(None, help="A plan file, a run folder, or a motion file / bundled motion "
+                                                      "(planned first). Default: the most recent plan."),
+    controller: str = typer.Option("vboc", "--controller", "-c", help="vboc (feedback) or open-loop."),
+    push_force: float = typer.Option(0.0, help="Push on the trunk, N (0: none)."),
+    push_direction: str = typer.Option("0,1,0", help="Its direction, world frame, x,y,z."),
+    push_start: float = typer.Option(0.1, help="When it starts, s after the start of takeoff."),
+    push_duration: float = typer.Option(0.05, help="How long it lasts, s."),
+    payload_kg: float = typer.Option(0.0, help="Extra mass on the trunk of the simulated robot, kg."),
+    mass_scale: float = typer.Option(1.0, help="Scale every simulated body's mass (the plan keeps the nominal model)."),
+    inertia_scale: float = typer.Option(1.0, help="Scale every simulated body's inertia."),
+    friction: Optional[float] = typer.Option(None, help="Ground friction (default: the motion's physics.mu)."),
+    delay_ticks: int = typer.Option(0, help="The controller sees the state this many 2 ms ticks late."),
+    seed: int = typer.Option(0, help="Seed of every random draw of the run."),
+    output: Optional[Path] = typer.Option(None, "-o", "--output",
+                                          help="Rollout file (default <run folder>/track-<controller>.npz)."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object on stdout instead of the table."),
+    debug: bool = typer.Option(False, "--debug", help="Show tracebacks."),
+) -> None:
+    """Run a plan on the simulated Mini Cheetah (MuJoCo, 500 Hz control) and measure the landing."""
+    from jumpcli import pipeline
+
+    def run() -> Any:
+        opts = {"friction": friction, "mass_scale": mass_scale, "inertia_scale": inertia_scale,
+                "payload_kg": payload_kg, "delay_ticks": delay_ticks, "seed": seed,
+                "push": {"force_n": push_force, "direction": _vector3(push_direction, "--push-direction"),
+                         "start_s": push_start, "duration_s": push_duration}}
+        options = pipeline.track_options(controller, opts)   # bad options fail before planning
+        return pipeline.track_file(target, options, output)
+
+    result = _guard(run, debug, as_json)
+    out = pipeline.track_summary(result)
+    if as_json:
+        typer.echo(json.dumps(out))
+    else:
+        from jumpcli import summary
+
+        summary.print_track(out)
+    if result.rollout.status != "ok":
+        typer.echo(f"error: {result.path}: simulation {result.rollout.status}: {result.rollout.status_message}",
+                   err=True)
+        raise typer.Exit(6)
+
+
+@app.command()
+def report(
+    run: list[Path] = typer.Argument(None, help="Run folders, plan or rollout files (default: the latest run)."),
+    output: Optional[Path] = typer.Option(None, "-o", "--output", help="Recording to write, for one run "
+                                                                          "(default <run folder>/report.rrd)."),
+    spawn: bool = typer.Option(False, "--spawn", help="Also open the Rerun viewer."),
+    connect: Optional[str] = typer.Option(None, "--connect", help="Also stream to a running viewer at this gRPC URL."),
+    no_recording: bool = typer.Option(False, "--no-recording", help="Only print the table."),
+    as_json: bool = typer.Option(False, "--json", help="Print the landing rows as a JSON list."),
+    markdown: bool = typer.Option(False, "--markdown", help="Print the landing rows as a Markdown table."),
+    debug: bool = typer.Option(False, "--debug", help="Show tracebacks."),
+) -> None:
+    """Write a Rerun recording of each run and print its landing results."""
+    from jumpcli import pipeline, summary
+
+    results = _guard(lambda: pipeline.report_runs(run or [], record=not no_recording, output=output,
+                                                  spawn=spawn, connect=connect), debug, as_json)
+    rows = [r for res in results for r in res.rows]
+    if as_json:
+        typer.echo(json.dumps(rows))
+    elif markdown:
+        typer.echo(summary.landing_markdown(rows))
+    else:
+        summary.print_landings(rows)
+    for res in results:
+        if res.recording_path is not None:
+            typer.echo(f"recording: {res.recording_path}", err=True)
+
+
+@app.command()
+def batch(
+    sweep: Path = typer.Argument(..., help="A sweep YAML file (a base motion and values to vary, or motion files), or a bundled sweep name (paper_study)."),
+    controllers: Optional[str] = typer.Option(None, "--controllers", help="Comma-separated, e.g. vboc,open-loop "
+                                                                           "(default: the sweep's)."),
+    workers: int = typer.Option(0, "--workers", "-j", min=0, help="Worker processes (0: one per core)."),
+    output: Optional[Path] = typer.Option(None, "-o", "--output",
+                                          help="Results file, .jsonl or .csv (default runs/batch/<sweep>.jsonl)."),
+    resume: bool = typer.Option(False, "--resume", help="Continue an existing results file, skipping finished cases."),
+    max_error_pct: Optional[float] = typer.Option(None, help="Exit 7 if a controller's mean landing error % is above."),
+    min_success: Optional[float] = typer.Option(None, help="Exit 7 if a controller's success rate (0-1) is below."),
+    figure: Optional[Path] = typer.Option(None, help="Also draw error against desired landing position (PNG)."),
+    compare_paper: bool = typer.Option(False, "--compare-paper", help="Show the paper's 40-jump figures beside."),
+    as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON instead of the table."),
+    debug: bool = typer.Option(False, "--debug", help="Show tracebacks."),
+) -> None:
+    """Plan and track many jumps (a sweep), stream results, summarise per controller."""
+    import os
+
+    from jumpcli import batch as batch_mod
+    from jumpcli import summary
+    from jumpcli.errors import InputError, ShortfallError
+
+    def prepare() -> Any:
+        if min_success is not None and not 0.0 <= min_success <= 1.0:
+            raise InputError(f"--min-success: expected a fraction from 0 to 1, got {min_success}")
+        ctrl = [c.strip() for c in controllers.split(",") if c.strip()] if controllers else None
+        sw = batch_mod.load_sweep(sweep, ctrl)
+        path = output or Path("runs") / "batch" / f"{sw.name}.jsonl"
+        batch_mod.check_results_path(path)
+        if path.exists() and not resume:
+            raise InputError(f"{path}: results file exists; pass --resume to continue it or choose another --output")
+        if figure is not None:
+            if figure.suffix.lower() != ".png":
+                raise InputError(f"{figure}: --figure must end in .png")
+            from jumpcli.figures import require_matplotlib
+
+            require_matplotlib()
+        return sw, batch_mod.expand_cases(sw), path
+
+    sw, cases, path = _guard(prepare, debug, as_json)
+    n_workers = workers or os.cpu_count() or 1
+
+    def run() -> Any:
+        done = {r["case_id"] for r in batch_mod.read_results(path)} if resume else set()
+        todo = sum(c.case_id not in done for c in cases)
+        with summary.BatchProgress(todo, f"{sw.name}: {todo} cases, {n_workers} workers") as bar:
+            return batch_mod.run_batch(cases, path, workers=n_workers, resume=resume, on_result=bar)
+
+    rows = _guard(run, debug, as_json)
+    agg = batch_mod.summarise(rows)
+    if figure is not None:
+        from jumpcli import figures
+
+        _guard(lambda: figures.plot_landing_study(rows, figure, title=sw.name), debug, as_json)
+    short = batch_mod.shortfalls(agg, max_error_pct, min_success)
+    if as_json:
+        import dataclasses
+
+        typer.echo(json.dumps({"status": "ok" if not short else "short", "results_path": str(path),
+                               "summary": [dataclasses.asdict(s) for s in agg], "shortfalls": short}))
+    else:
+        summary.print_batch_summary(agg, title=f"{sw.name} ({len(rows)} cases) -> {path}", paper=compare_paper)
+        if figure is not None:
+            typer.echo(f"figure: {figure}", err=True)
+    if short:
+        for line in short:
+            typer.echo(f"error: {sw.source}: {line}", err=True)
+        raise typer.Exit(ShortfallError.exit_code)
 
 
 def main() -> None:

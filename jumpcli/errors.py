@@ -41,3 +41,9 @@ class SimulationError(JumpError):
     """The simulation diverged or could not be set up."""
 
     exit_code = 6
+
+
+class ShortfallError(JumpError):
+    """A batch ran but fell short of its ``--max-error-pct`` / ``--min-success`` thresholds."""
+
+    exit_code = 7

@@ -10,19 +10,25 @@ import numpy as np
 from jumpcli.errors import InputError
 
 
-def plot_landing_study(rows: Sequence[dict[str, Any]], path: Path, title: str = "Landing error") -> Path:
-    """The paper's Fig. 5: landing error (% of jump distance) against the desired landing position.
-
-    Left: desired landing points in the plane, coloured by error, one panel per controller.
-    Right: error against jump distance for every controller. Written atomically.
-    """
+def require_matplotlib() -> Any:
+    """``matplotlib.pyplot`` on the Agg backend; InputError (before any work) when it is not installed."""
     try:
         import matplotlib
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError:
-        raise InputError("the figure needs matplotlib: pip install 'jumpcli[plot]'") from None
+        raise InputError("--figure needs matplotlib: pip install 'jumpcli[plot]'") from None
+    return plt
+
+
+def plot_landing_study(rows: Sequence[dict[str, Any]], path: Path, title: str = "Landing error") -> Path:
+    """The paper's Fig. 5: landing error (% of jump distance) against the desired landing position.
+
+    Left: desired landing points in the plane, coloured by error, one panel per controller.
+    Right: error against jump distance for every controller. Written atomically.
+    """
+    plt = require_matplotlib()
     ok = [r for r in rows if r.get("landing_error_pct") is not None and r.get("target_landing") is not None]
     if not ok:
         raise InputError("no landed jump to plot")

@@ -1,19 +1,39 @@
-"""The commands' work, free of any CLI: resolve inputs, run the stages, write the files."""
+"""The commands' work, free of any CLI: resolve inputs, run the stages, write the files.
+
+plan: motion file -> :class:`jumpcli.planner.Plan` -> ``runs/<motion>/plan.npz``;
+track: plan -> :class:`jumpcli.rollout.Rollout` -> ``runs/<motion>/track-<controller>.npz``;
+report: run folders -> Rerun recording + landing rows; batch rows come from :func:`evaluate_motion`.
+"""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from jumpcli.motion import load_motion, resolve_motion_path
-from jumpcli.planfile import save_plan
+from jumpcli import runs
+from jumpcli.errors import InputError, PlanFileError
+from jumpcli.motion import MotionSpec, load_motion, resolve_motion_path
+from jumpcli.planfile import PLAN_KIND, load_plan, read_header, save_plan
 from jumpcli.planner import Plan, plan_motion
 from jumpcli.trajopt import DEFAULT_MAX_ITER, DEFAULT_SOLVER
 
-RUNS_DIR = Path("runs")
+__all__ = [
+    "PlanResult",
+    "ReportResult",
+    "TrackResult",
+    "evaluate_motion",
+    "landing_row",
+    "plan_file",
+    "plan_summary",
+    "report_runs",
+    "resolve_plan",
+    "track_file",
+    "track_options",
+]
 
 
 @dataclass(frozen=True)
@@ -25,7 +45,7 @@ class PlanResult:
 
 
 def default_plan_path(motion_name: str) -> Path:
-    return RUNS_DIR / motion_name / "plan.npz"
+    return runs.plan_path_for(motion_name)
 
 
 def plan_file(motion: str, output: Path | None = None, solver: str = DEFAULT_SOLVER,
@@ -65,3 +85,238 @@ def plan_summary(plan: Plan, path: Path) -> dict[str, Any]:
         "target_rotation_deg": plan.spec.rotation.angle_deg,
         "riccati_substeps": plan.tracking.riccati_substeps,
     }
+
+
+# --------------------------------------------------------------------------- track
+
+
+def resolve_plan(target: str | None, solver: str = DEFAULT_SOLVER) -> PlanResult:
+    """The plan ``track`` runs: a plan file, a run folder, a motion file or bundled motion name
+    (planned first, written to its default plan path), or with None the latest run's plan.
+
+    Raises:
+        InputError: nothing of that name, or a rollout file given where a plan is expected;
+        PlanFileError: a foreign or corrupt ``.npz`` or one of another schema version.
+    """
+    if target is None:
+        path = runs.latest_run() / runs.PLAN_NAME
+        return PlanResult(load_plan(path), path)
+    p = Path(target)
+    if p.is_dir():
+        path = runs.run_files(p).plan_path
+        return PlanResult(load_plan(path), path)
+    if p.suffix == ".npz":
+        if not p.is_file():
+            raise InputError(f"{p}: no such plan file")
+        try:
+            read_header(p, PLAN_KIND)
+        except PlanFileError as exc:
+            if p.name.startswith(runs.TRACK_PREFIX):
+                raise InputError(f"{p}: a rollout file, not a plan; give its run folder {p.parent}") from None
+            raise exc
+        return PlanResult(load_plan(p), p)
+    return plan_file(target, solver=solver)
+
+
+_SWEEP_PUSH_KEYS = ("force_n", "direction", "start_s", "duration_s")
+# TrackOptions field -> (its name in a sweep's track section, its `jumpcli track` option).
+_OPTION_NAMES: dict[str, tuple[str, str]] = {
+    "controller": ("controller", "--controller"), "friction_mu": ("friction", "--friction"),
+    "mass_scale": ("mass_scale", "--mass-scale"), "inertia_scale": ("inertia_scale", "--inertia-scale"),
+    "payload_kg": ("payload_kg", "--payload-kg"), "state_delay_ticks": ("delay_ticks", "--delay-ticks"),
+    "seed": ("seed", "--seed"), "push_force_n": ("push.force_n", "--push-force"),
+    "push_direction": ("push.direction", "--push-direction"), "push_start_s": ("push.start_s", "--push-start"),
+    "push_duration_s": ("push.duration_s", "--push-duration"),
+}
+
+
+def track_options(controller: str, opts: Mapping[str, Any] | None = None, source: str | None = None) -> Any:
+    """:class:`jumpcli.tracking.TrackOptions` from the short option names of the CLI and sweep files.
+
+    Keys: ``friction`` (ground mu), ``mass_scale``, ``inertia_scale``, ``payload_kg``,
+    ``push`` (a mapping with ``force_n``, ``direction`` (3,), ``start_s``, ``duration_s``;
+    start measured from the start of takeoff), ``delay_ticks`` (control ticks), ``seed``.
+    ``source`` (a sweep file) prefixes the error messages.
+
+    Raises:
+        InputError: an unknown key or a bad value, one line naming it.
+    """
+    from jumpcli.tracking import TrackOptions
+
+    where = f"{source}: track" if source else "track"
+    opts = dict(opts or {})
+    kwargs: dict[str, Any] = {"controller": controller}
+    rename = {"friction": "friction_mu", "mass_scale": "mass_scale", "inertia_scale": "inertia_scale",
+              "payload_kg": "payload_kg", "delay_ticks": "state_delay_ticks", "seed": "seed"}
+    for key, value in opts.items():
+        if key == "push":
+            if not isinstance(value, Mapping):
+                raise InputError(f"{where}.push: expected a mapping with {', '.join(_SWEEP_PUSH_KEYS)}, got {value!r}")
+            unknown = sorted(set(value) - set(_SWEEP_PUSH_KEYS))
+            if unknown:
+                raise InputError(f"{where}.push.{unknown[0]}: unknown key (known: {', '.join(_SWEEP_PUSH_KEYS)})")
+            for k in _SWEEP_PUSH_KEYS:
+                if k in value:
+                    kwargs[f"push_{k}"] = tuple(value[k]) if k == "direction" and isinstance(value[k], list) else value[k]
+        elif key in rename:
+            if value is not None:
+                kwargs[rename[key]] = value
+        else:
+            raise InputError(f"{where}.{key}: unknown track option (known: {', '.join([*rename, 'push'])})")
+    try:
+        return TrackOptions(**kwargs)
+    except InputError as exc:
+        # Name the option as the user wrote it: --push-force on the command line, track.push.force_n in a sweep.
+        msg = str(exc)
+        for field, (short, cli) in _OPTION_NAMES.items():
+            prefix = f"track option {field}:"
+            if msg.startswith(prefix):
+                msg = (f"{where}.{short}:" if source else f"{cli}:") + msg[len(prefix):]
+                break
+        raise InputError(f"{source}: {msg}" if source and not msg.startswith(where) else msg) from None
+
+
+@dataclass(frozen=True)
+class TrackResult:
+    """A rollout, the file it was written to and the plan it tracked."""
+
+    rollout: Any            # jumpcli.rollout.Rollout
+    path: Path
+    plan: Plan
+    plan_path: Path
+
+
+def track_file(target: str | None, options: Any, output: Path | None = None,
+               solver: str = DEFAULT_SOLVER) -> TrackResult:
+    """Resolve the plan (see :func:`resolve_plan`), simulate it with ``options``, write the rollout.
+
+    The rollout goes to ``output`` or ``track-<controller>.npz`` beside the plan, atomically.
+    """
+    from jumpcli.rollout import save_rollout
+    from jumpcli.tracking import run_track
+
+    if output is not None and output.suffix != ".npz":
+        raise InputError(f"{output}: a rollout file must end in .npz")
+    resolved = resolve_plan(target, solver=solver)
+    rollout = run_track(resolved.plan, options, plan_path=str(resolved.path))
+    path = output if output is not None else runs.track_path_for(resolved.path.parent, options.controller)
+    save_rollout(rollout, path)
+    return TrackResult(rollout=rollout, path=path, plan=resolved.plan, plan_path=resolved.path)
+
+
+def _finite_or_none(x: float | None) -> float | None:
+    return None if x is None or not math.isfinite(x) else float(x)
+
+
+def landing_row(plan: Plan, rollout: Any, path: Path | None = None) -> dict[str, Any]:
+    """One landing result (a report table row, a batch result): what the plan asked, what the robot did."""
+    m = rollout.metrics
+    return {
+        "motion": rollout.motion,
+        "controller": rollout.controller,
+        "status": rollout.status,
+        "success": bool(m.success),
+        "failures": list(m.failures),
+        "target_landing": [float(v) for v in rollout.target_landing_m],
+        "start_com": [float(v) for v in rollout.start_com_m],
+        "touchdown_com": None if m.touchdown_com_m is None else list(m.touchdown_com_m),
+        "landing_error_m": None if m.landing_error_m is None else list(m.landing_error_m),
+        "landing_error_horizontal_m": _finite_or_none(m.landing_error_horizontal_m),
+        "jump_distance_m": float(m.jump_distance_m),
+        "landing_error_pct": _finite_or_none(m.landing_error_pct),
+        "liftoff_velocity_error": None if m.liftoff_velocity_error_mps is None else list(m.liftoff_velocity_error_mps),
+        "max_orientation_error_deg": _finite_or_none(m.max_orientation_error_deg),
+        "torque_saturation_ticks": int(m.torque_saturation_ticks),
+        "qp_failures": int(m.qp_failures),
+        "solve_time_ms": float(plan.stats.solve_time_ms),
+        "solver_iterations": int(plan.stats.iterations),
+        "tick_time_us_median": _finite_or_none(m.tick_time_us_median),
+        "real_time_factor": _finite_or_none(m.real_time_factor),
+        "rollout_path": None if path is None else str(path),
+    }
+
+
+def evaluate_motion(spec: MotionSpec, controller: str, track_opts: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """Plan ``spec`` and track it with ``controller``; the batch's result row (nothing written).
+
+    Raises what planning raises (InputError, InfeasibleError, SolverError); the batch
+    records those as failed cases.
+    """
+    from jumpcli.tracking import run_track
+
+    options = track_options(controller, track_opts)
+    plan = plan_motion(spec)
+    rollout = run_track(plan, options)
+    row = landing_row(plan, rollout)
+    row["track_options"] = {k: v for k, v in (track_opts or {}).items()}
+    return row
+
+
+# --------------------------------------------------------------------------- report
+
+
+@dataclass(frozen=True)
+class ReportResult:
+    """One run folder reported: its recording (None if not written) and one row per rollout."""
+
+    run_dir: Path
+    recording_path: Path | None
+    rows: tuple[dict[str, Any], ...]
+
+
+def _load_run(files: runs.RunFiles) -> tuple[Plan, list[Any]]:
+    from jumpcli.rollout import load_rollout
+
+    plan = load_plan(files.plan_path)
+    rollouts = []
+    for p in files.track_paths:
+        r = load_rollout(p)
+        if plan.spec.sha256 and r.motion_sha256 != plan.spec.sha256:
+            raise InputError(f"{p}: tracked another motion file than {files.plan_path} "
+                             f"(motion sha256 differs); re-run `jumpcli track {files.run_dir}`")
+        rollouts.append(r)
+    return plan, rollouts
+
+
+def report_runs(args: Sequence[Path], *, record: bool = True, output: Path | None = None,
+                spawn: bool = False, connect: str | None = None) -> list[ReportResult]:
+    """Read the runs (default: the latest), write one Rerun recording per run, return the rows.
+
+    Every run is read and checked before anything is written, so a bad argument writes
+    nothing. ``output`` names the recording when there is exactly one run (default
+    ``<run>/report.rrd``).
+    """
+    files = [runs.run_files(a) for a in args] if args else [runs.run_files(runs.latest_run())]
+    if output is not None and len(files) != 1:
+        raise InputError(f"{output}: -o/--output takes one run, got {len(files)}")
+    if output is not None and output.suffix != ".rrd":
+        raise InputError(f"{output}: a recording must end in .rrd")
+    loaded = [(f, *_load_run(f)) for f in files]
+    results = []
+    for f, plan, rollouts in loaded:
+        rec_path = None
+        if record:
+            from jumpcli.recording import write_recording
+
+            rec_path = write_recording(output or f.run_dir / runs.REPORT_NAME, plan, rollouts,
+                                       spawn=spawn, connect=connect)
+        rows = tuple(landing_row(plan, r, p) for r, p in zip(rollouts, f.track_paths))
+        results.append(ReportResult(run_dir=f.run_dir, recording_path=rec_path, rows=rows))
+    return results
+
+
+def track_summary(result: TrackResult) -> dict[str, Any]:
+    """The ``track --json`` object: every metric under the names of issue 3, plus the file paths."""
+    from jumpcli.rollout import rollout_summary
+
+    out = rollout_summary(result.rollout, result.path)
+    out.update({
+        "plan_path": str(result.plan_path),
+        "liftoff_time": out["liftoff_time_s"],
+        "touchdown_time": out["touchdown_time_s"],
+        "touchdown_com": out["touchdown_com_m"],
+        "target_landing": out["target_landing_m"],
+        "liftoff_velocity_error": out["liftoff_velocity_error_mps"],
+        "solve_time_ms": float(result.plan.stats.solve_time_ms),
+    })
+    return out

@@ -83,6 +83,13 @@ def plan_to_arrays(plan: Plan) -> dict[str, np.ndarray]:
     return arrays
 
 
+def set_default_mode(path: Path) -> None:
+    """Give a ``mkstemp`` file (mode 0600) the mode a plain ``open()`` would have given it."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(path, 0o666 & ~umask)
+
+
 def write_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
     """Write ``arrays`` as an ``.npz`` at ``path`` atomically (temp file + fsync + rename)."""
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -92,6 +99,7 @@ def write_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
             np.savez_compressed(fh, **arrays)
             fh.flush()
             os.fsync(fh.fileno())
+        set_default_mode(Path(tmp))
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

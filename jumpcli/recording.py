@@ -53,6 +53,7 @@ from jumpcli import so3
 from jumpcli.constants import FEET, GRAVITY_WORLD_MPS2
 from jumpcli.errors import InputError
 from jumpcli.euler import euler_from_rotation, unwrap_euler
+from jumpcli.planfile import set_default_mode
 from jumpcli.planner import Plan
 from jumpcli.simulator import GeomSpec, body_poses, robot_geoms
 from jumpcli.terrain import Terrain
@@ -536,9 +537,7 @@ def _write_file(path: Path, content: _Content, blueprint: rrb.Blueprint, recordi
         _log_content(rec, content)
         rec.flush()
         rec.disconnect()                            # closes the file and writes its footer
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)               # mkstemp's 0600 -> what open() would give
+        set_default_mode(tmp)
         os.replace(tmp, path)
     except BaseException:
         rec.disconnect()

@@ -1,0 +1,86 @@
+"""Where runs live on disk: ``runs/<motion>/plan.npz``, ``track-<controller>.npz``, ``report.rrd``.
+
+This module only finds and names files; :mod:`jumpcli.pipeline` runs the stages. A *run
+folder* is a folder holding a ``plan.npz`` and, once tracked, one ``track-*.npz`` per
+controller. "The latest run" is the run folder whose newest file is the most recent.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from jumpcli.errors import InputError
+
+RUNS_DIR = Path("runs")
+PLAN_NAME = "plan.npz"
+REPORT_NAME = "report.rrd"
+TRACK_PREFIX = "track-"
+
+
+def plan_path_for(motion_name: str, runs_dir: Path = RUNS_DIR) -> Path:
+    """The default plan file of a motion: ``runs/<motion>/plan.npz``."""
+    return runs_dir / motion_name / PLAN_NAME
+
+
+def track_path_for(run_dir: Path, controller: str) -> Path:
+    """The rollout file of ``controller`` in ``run_dir``: ``track-<controller>.npz``."""
+    return run_dir / f"{TRACK_PREFIX}{controller}.npz"
+
+
+def track_files(run_dir: Path) -> list[Path]:
+    """The rollout files of a run folder, sorted by name."""
+    return sorted(p for p in run_dir.glob(f"{TRACK_PREFIX}*.npz") if p.is_file())
+
+
+def run_folders(runs_dir: Path = RUNS_DIR) -> list[Path]:
+    """Every run folder under ``runs_dir`` (folders holding a plan file)."""
+    if not runs_dir.is_dir():
+        return []
+    return sorted(p.parent for p in runs_dir.glob(f"*/{PLAN_NAME}") if p.is_file())
+
+
+def _newest_mtime(run_dir: Path) -> float:
+    return max(p.stat().st_mtime for p in [run_dir / PLAN_NAME, *track_files(run_dir)] if p.exists())
+
+
+def latest_run(runs_dir: Path = RUNS_DIR) -> Path:
+    """The run folder changed most recently. Raises InputError when there is none."""
+    folders = run_folders(runs_dir)
+    if not folders:
+        raise InputError(f"{runs_dir}: no runs yet (no {runs_dir}/<motion>/{PLAN_NAME}); "
+                         f"run `jumpcli plan <motion>` first")
+    return max(folders, key=_newest_mtime)
+
+
+@dataclass(frozen=True)
+class RunFiles:
+    """The files of one run to report on: a plan and the rollouts tracked from it."""
+
+    run_dir: Path
+    plan_path: Path
+    track_paths: tuple[Path, ...]
+
+
+def run_files(arg: Path) -> RunFiles:
+    """A run folder, a plan file or a rollout file, as the run it belongs to.
+
+    A plan file brings every rollout of its folder; a rollout file only itself (with the
+    plan of its folder). Raises InputError when the path holds no run.
+    """
+    arg = Path(arg)
+    if arg.is_dir():
+        plan = arg / PLAN_NAME
+        if not plan.is_file():
+            raise InputError(f"{arg}: not a run folder (no {PLAN_NAME} in it)")
+        return RunFiles(arg, plan, tuple(track_files(arg)))
+    if not arg.exists():
+        raise InputError(f"{arg}: no such run folder or file")
+    if arg.suffix != ".npz":
+        raise InputError(f"{arg}: not a run (expected a run folder, a {PLAN_NAME} or a {TRACK_PREFIX}*.npz)")
+    plan = arg.parent / PLAN_NAME
+    if arg.name.startswith(TRACK_PREFIX):
+        if not plan.is_file():
+            raise InputError(f"{arg}: its plan {plan} is missing")
+        return RunFiles(arg.parent, plan, (arg,))
+    return RunFiles(arg.parent, arg, tuple(track_files(arg.parent)) if arg.name == PLAN_NAME else ())
