@@ -111,3 +111,29 @@ def test_bad_sweep_is_one_line_and_writes_nothing(tmp_path: Path, text: str, pat
     assert result.exit_code == 2, result.output
     assert pattern in result.stderr and len(result.stderr.strip().splitlines()) == 1
     assert not out.exists()
+
+
+def test_runner_takes_any_executor(tmp_path: Path) -> None:
+    """run_batch with a user's concurrent.futures executor (what a Dask or Ray adapter provides)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from jumpcli.batch import expand_cases, load_sweep, run_batch
+
+    sweep = tmp_path / "one.yaml"
+    sweep.write_text("name: one\nbase: spin180\ncontrollers: [open-loop]\n")
+    cases = expand_cases(load_sweep(sweep))
+    with ThreadPoolExecutor(1) as pool:
+        rows = run_batch(cases, tmp_path / "one.jsonl", executor=pool)
+    assert len(rows) == 1 and rows[0]["status"] == "ok" and rows[0]["controller"] == "open-loop"
+    assert read_results(tmp_path / "one.jsonl") == json.loads(json.dumps(rows))
+
+
+def test_figure_is_a_png(batch_run, tmp_path: Path) -> None:
+    """--figure draws the landed cases (error against desired landing position) into a PNG."""
+    sweep, out, _ = batch_run
+    fig = tmp_path / "fig.png"
+    result = runner.invoke(app, ["batch", str(sweep), "-o", str(out), "--resume", "--figure", str(fig)])
+    assert result.exit_code == 0, result.output
+    assert fig.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and fig.stat().st_size > 10_000
+    result = runner.invoke(app, ["batch", str(sweep), "-o", str(out), "--resume", "--figure", str(tmp_path / "f.svg")])
+    assert result.exit_code == 2 and "--figure must end in .png" in result.stderr
