@@ -24,6 +24,11 @@ Plan sampling: the VBOC uses the plan sample ``k = round(t_s / ctrl_dt)`` clippe
 plan's end it holds the last sample). The open-loop forces are interpolated linearly
 between samples; its error state (reported for logging only) is about the nearest sample.
 
+With the planner's weight ``H = c I`` the QP splits per foot into the Euclidean projection
+of the LQR force onto ``U``, which the VBOC computes in closed form (exact, no iterations;
+:class:`QPSettings` ``solver = "auto"``, the default). For any other ``H``, or with
+``solver = "osqp"``, OSQP solves it.
+
 OSQP is imported here and nowhere else. The QP is built once per controller with a
 constant sparsity pattern (12 variables, 7 rows per foot); each tick only ``q``, ``l``,
 ``u`` change, and the solver warm-starts from the previous tick's primal-dual solution
@@ -72,6 +77,7 @@ DEFAULT_NORMAL_BAND_FRACTION: float = 0.5
 ROWS_PER_FOOT: int = 7
 _N_ROWS: int = ROWS_PER_FOOT * N_FEET
 _SOLVED_STATUSES = frozenset({"solved", "solved inaccurate"})
+_QP_SOLVERS = ("auto", "osqp")
 # OSQP's infinity: its wrapper clips bounds to +-this on every update; the tables are stored clipped.
 _OSQP_INFTY = float(osqp.constant("OSQP_INFTY"))
 
@@ -118,6 +124,15 @@ class _OsqpOutputToStderr:
         sys.stdout = self._stdout
 
 
+_FLOAT = np.dtype(float)
+_BOOL = np.dtype(bool)
+# TrackingState's array fields: name, shape, dtype.
+_TRACKING_STATE_ARRAYS: tuple[tuple[str, tuple[int, ...], np.dtype], ...] = (
+    ("com_pos_world_m", (3,), _FLOAT), ("R_world_body", (3, 3), _FLOAT), ("com_vel_world_mps", (3,), _FLOAT),
+    ("omega_body_radps", (3,), _FLOAT), ("foot_pos_world_m", (N_FEET, 3), _FLOAT),
+    ("foot_contact", (N_FEET,), _BOOL))
+
+
 @dataclass(frozen=True, eq=False)
 class TrackingState:
     """The robot's measured state at one control tick, as the tracking controllers read it.
@@ -139,14 +154,15 @@ class TrackingState:
     foot_contact: np.ndarray
 
     def __post_init__(self) -> None:
-        # Called every control tick: each field is copied once into a read-only float (bool) array.
-        put = object.__setattr__
-        put(self, "com_pos_world_m", _frozen_array(self.com_pos_world_m, "com_pos_world_m", (3,)))
-        put(self, "R_world_body", _frozen_array(self.R_world_body, "R_world_body", (3, 3)))
-        put(self, "com_vel_world_mps", _frozen_array(self.com_vel_world_mps, "com_vel_world_mps", (3,)))
-        put(self, "omega_body_radps", _frozen_array(self.omega_body_radps, "omega_body_radps", (3,)))
-        put(self, "foot_pos_world_m", _frozen_array(self.foot_pos_world_m, "foot_pos_world_m", (N_FEET, 3)))
-        put(self, "foot_contact", _frozen_array(self.foot_contact, "foot_contact", (N_FEET,), bool))
+        # Called every control tick: each field becomes a read-only float (bool) array of its shape. An
+        # array that already is one and owns its data (a MeasuredState's fields are) cannot change
+        # under us and is shared; anything else is copied. (Written to __dict__: the class is frozen.)
+        fields = self.__dict__
+        for name, shape, dtype in _TRACKING_STATE_ARRAYS:
+            value = fields[name]
+            if not (type(value) is np.ndarray and value.dtype is dtype and value.shape == shape
+                    and value.base is None and not value.flags.writeable):
+                fields[name] = _frozen_array(value, name, shape, dtype)
 
     @classmethod
     def from_plan(cls, tracking: Tracking, k: int, contact: np.ndarray | None = None) -> TrackingState:
@@ -165,10 +181,11 @@ class ForceCommand:
         forces_world_n: (4, 3) ground forces ON the robot to realise, world frame [N]; zero for
             feet not in stance.
         planned_forces_world_n: (4, 3) the plan's forces at this tick, world frame [N].
-        qp_status: OSQP's status string ("solved", "maximum iterations reached", ...), or
-            "none" for a controller without a QP, or "nonfinite error state".
+        qp_status: OSQP's status string ("solved", "maximum iterations reached", ...; "solved" for the
+            VBOC's closed form), or "none" for a controller without a QP, or "nonfinite error state".
         qp_failed: True when the QP gave no usable answer and the planned forces were used.
-        qp_iterations: ADMM iterations of this tick's solve, a cold retry included (0 without a QP).
+        qp_iterations: ADMM iterations of this tick's solve, a cold retry included (0 without a QP and
+            for the VBOC's closed-form solve).
         error_state: (24,) ``s`` about the plan sample (:func:`jumpcli.linearize.error_state`).
     """
 
@@ -178,6 +195,15 @@ class ForceCommand:
     qp_failed: bool
     qp_iterations: int
     error_state: np.ndarray
+
+    @classmethod
+    def _solved(cls, forces_world_n: np.ndarray, planned_forces_world_n: np.ndarray,
+                error_state: np.ndarray) -> "ForceCommand":
+        """The closed-form VBOC's command, built without the frozen ``__init__``'s per-field setattr (per tick)."""
+        self = object.__new__(cls)
+        self.__dict__.update(forces_world_n=forces_world_n, planned_forces_world_n=planned_forces_world_n,
+                             qp_status="solved", qp_failed=False, qp_iterations=0, error_state=error_state)
+        return self
 
 
 @runtime_checkable
@@ -250,7 +276,15 @@ class OpenLoopController:
 
 @dataclass(frozen=True)
 class QPSettings:
-    """OSQP settings of the VBOC QP (see https://osqp.org/docs/interfaces/solver_settings.html).
+    """How the VBOC solves its QP, and OSQP's settings (https://osqp.org/docs/interfaces/solver_settings.html).
+
+    ``solver``: ``"auto"`` (default) solves the QP in closed form when its weight ``H`` is a
+    multiple of the identity (the planner's ``R_weight`` always is), else with OSQP;
+    ``"osqp"`` always uses OSQP. With ``H = h I`` the QP splits per foot into the Euclidean
+    projection of the LQR force onto ``U`` (see :func:`_project_onto_U`): exact, no
+    iterations, and the whole ``command()`` about 2.5 times faster than with OSQP (37 vs
+    88 us median in :func:`time_ticks` on the forward jump). The other fields configure
+    OSQP only.
 
     The QP is scaled so that forces are in newtons in both residuals (see
     :class:`VBOCController`), so ``eps_abs`` is in N. Measured on a forward-jump plan with
@@ -270,6 +304,11 @@ class QPSettings:
     check_termination: int = 5
     adaptive_rho: bool = True
     rho: float = 0.1
+    solver: str = "auto"
+
+    def __post_init__(self) -> None:
+        if self.solver not in _QP_SOLVERS:
+            raise ValueError(f"QPSettings.solver must be one of {', '.join(_QP_SOLVERS)}, got {self.solver!r}")
 
     def osqp_kwargs(self) -> dict:
         """Keyword arguments of ``osqp.OSQP.setup``."""
@@ -295,6 +334,13 @@ class VBOCController:
     with ``delta = normal_band_n`` (default ``DEFAULT_NORMAL_BAND_FRACTION * f_max``; pass
     ``math.inf`` for the plain ``[f_z_min, f_max]``), and ``|f_x|, |f_y| <= mu f_max`` (implied,
     kept as box rows so the pattern stays constant).
+
+    Closed form (``settings.solver = "auto"`` and ``H = c I``, as the planner makes it;
+    attribute ``closed_form``): the objective is then ``c |du - du_lqr|^2`` up to a constant
+    and ``U`` is a product over feet, so the QP's answer is, per stance foot, the Euclidean
+    projection of the LQR force ``f_d + du_lqr`` onto ``U`` (:func:`_project_onto_U`), computed
+    exactly without OSQP: ``qp_status`` "solved", ``qp_iterations`` 0, never a failure but
+    for a non-finite error state. Otherwise OSQP solves the QP, as follows.
 
     OSQP form (``1/2 x^T P x + q^T x``): ``P = H / h``, ``q = B^T P s / h`` with ``h`` the
     mean of ``diag(H)``; the minimiser is unchanged and the dual residual is in newtons.
@@ -340,8 +386,12 @@ class VBOCController:
             raise ValueError("tracking.R_weight must be a symmetric positive definite (12, 12) matrix")
         self.H = H
         self._h_scale = float(np.mean(np.diag(H)))
+        BtP = np.einsum("nji,njk->nik", tr.B, tr.P)
         # (M+1, 12, 24): B_k^T P_k / h, contiguous so q = self._BtP[k] @ s is one matvec.
-        self._BtP = np.ascontiguousarray(np.einsum("nji,njk->nik", tr.B, tr.P) / self._h_scale)
+        self._BtP = np.ascontiguousarray(BtP / self._h_scale)
+        self.closed_form = settings.solver == "auto" and bool(np.array_equal(H, H[0, 0] * np.eye(N_CONTROL)))
+        # (M+1, 12, 24): -B_k^T P_k / c for H = c I, so du_lqr = self._lqr_gain[k] @ s.
+        self._lqr_gain = np.ascontiguousarray(-BtP / H[0, 0]) if self.closed_form else None
         self._f_d = np.ascontiguousarray(np.where(tr.contact[:, :, None], tr.forces_n, 0.0))  # (M+1, 4, 3)
         self._contact = np.ascontiguousarray(tr.contact, dtype=bool)
         (self._l_stance, self._u_stance, self._l_swing, self._u_swing,
@@ -358,6 +408,9 @@ class VBOCController:
         self._f_d_rows = self._f_d.tolist()
         self._lo_z_rows = self._lo_z.tolist()
         self._hi_z_rows = self._hi_z.tolist()
+        # The closed form's tables: f_d flat (M+1, 12) and per sample and foot the band (lo_z, hi_z).
+        self._f_d_flat = np.ascontiguousarray(self._f_d.reshape(len(tr.t_s), N_CONTROL))
+        self._bands = [list(zip(lo, hi)) for lo, hi in zip(self._lo_z_rows, self._hi_z_rows)]
         self._x0 = np.zeros(N_CONTROL)
         self._y0 = np.zeros(_N_ROWS)
 
@@ -439,6 +492,12 @@ class VBOCController:
     def command_error_state(self, k: int, s: np.ndarray, stance: np.ndarray) -> ForceCommand:
         """The QP at plan sample ``k`` for a given error state ``s`` (24,) and stance mask (4,)."""
         f_d = self._f_d[k]
+        if self.closed_form:
+            du = self._lqr_gain[k] @ s
+            # du @ du is finite when every entry is (an overflow, |du| > 1e154, goes to the entrywise check).
+            if not math.isfinite(du @ du) and not np.isfinite(du).all():
+                return self._fallback(f_d, stance, s, "nonfinite error state", 0)
+            return ForceCommand._solved(self._project(k, du, stance.tolist()), f_d.copy(), s)
         q = self._BtP[k] @ s
         # A finite sum means every entry is finite; only a non-finite sum needs the entrywise check.
         if not math.isfinite(q.sum()) and not np.isfinite(q).all():
@@ -462,6 +521,11 @@ class VBOCController:
         f = self._clip_to_cone(k, solver.solution.x.tolist(), stance.tolist())
         return ForceCommand(forces_world_n=f, planned_forces_world_n=f_d.copy(), qp_status=status, qp_failed=False,
                             qp_iterations=iters, error_state=s)
+
+    def _project(self, k: int, du_lqr: np.ndarray, stance: list[bool]) -> np.ndarray:
+        """(4, 3) the closed-form answer: ``f_d + du_lqr`` projected onto ``U`` per stance foot, 0 in swing."""
+        f_lqr = (self._f_d_flat[k] + du_lqr).tolist()
+        return np.array(_project_feet_onto_U(f_lqr, self._bands[k], stance, self.mu)).reshape(N_FEET, 3)
 
     def _clip_to_cone(self, k: int, du: list[float], stance: list[bool]) -> np.ndarray:
         """(4, 3) ``f = f_d + du`` clipped into ``U``: f_z into its band, then |f_x|, |f_y| <= mu f_z; 0 in swing.
@@ -487,6 +551,52 @@ class VBOCController:
         f = np.where(stance[:, None], f_d, 0.0)
         return ForceCommand(forces_world_n=f, planned_forces_world_n=f_d.copy(), qp_status=status, qp_failed=True,
                             qp_iterations=iters, error_state=s)
+
+
+def _project_onto_U(a: float, b: float, c: float, mu: float, lo: float, hi: float) -> tuple[float, float, float]:
+    """Euclidean projection of the force ``(a, b, c)`` [N] onto ``{|x|, |y| <= mu z, lo <= z <= hi}``.
+
+    Needs ``mu >= 0`` and ``0 <= lo <= hi``. Exact, in float arithmetic: for a fixed ``z``
+    the nearest ``x, y`` are ``a, b`` clipped into ``[-mu z, mu z]``, which leaves the 1-d
+    convex piecewise quadratic ``g(z) = (z - c)^2 + max(|a| - mu z, 0)^2 + max(|b| - mu z, 0)^2``.
+    Its slope increases, so its minimiser over the reals is found piece by piece (neither,
+    the larger, or both of ``|a|``, ``|b|`` beyond the pyramid); clipped into ``[lo, hi]``
+    it is the minimiser over the band (``g`` is convex), and then ``x, y`` follow. The box
+    ``|x|, |y| <= mu f_max`` of the QP is implied by ``z <= hi <= f_max``.
+    """
+    x, y, z = _project_feet_onto_U([a, b, c], [(lo, hi)], [True], mu)
+    return x, y, z
+
+
+def _project_feet_onto_U(f: list[float], bands: list[tuple[float, float]], stance: list[bool],
+                         mu: float) -> list[float]:
+    """:func:`_project_onto_U` of each foot's force ``f[3 i:3 i + 3]`` in its band ``bands[i]``; 0 where not ``stance[i]``.
+
+    One loop over the feet (no call per foot: this runs every control tick). Returns the
+    forces flat, like ``f``.
+    """
+    out: list[float] = []
+    for i, ((lo, hi), on) in enumerate(zip(bands, stance)):
+        if not on:
+            out += (0.0, 0.0, 0.0)
+            continue
+        a, b, c = f[3 * i], f[3 * i + 1], f[3 * i + 2]
+        if mu > 0.0:
+            big, small = abs(a), abs(b)
+            if small > big:
+                big, small = small, big
+            if c * mu >= big:                                       # z = c: inside the pyramid
+                z = c
+            else:
+                z = (c + mu * big) / (1.0 + mu * mu)                # only the larger side clipped
+                if z * mu < small:
+                    z = (c + mu * (big + small)) / (1.0 + 2.0 * mu * mu)  # both sides clipped
+        else:
+            z = c
+        z = min(max(z, lo), hi)
+        lim = mu * z
+        out += (min(max(a, -lim), lim), min(max(b, -lim), lim), z)
+    return out
 
 
 class _WrapperCalls:

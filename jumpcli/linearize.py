@@ -119,9 +119,9 @@ def _error_state_single(p: np.ndarray, R: np.ndarray, v: np.ndarray, w_body: np.
     controller precomputes both per plan sample. Bit-identical to the batched path but for
     ``eta``, which :func:`jumpcli.so3.log` computes on its scalar path.
     """
-    s = np.concatenate((p, _ZERO3, v, w_body, feet.ravel()))
+    # offset is zero in the eta block, so s there is exactly log(R_d^T R).
+    s = np.concatenate((p, so3.log(R_d_T @ R), v, w_body, feet.ravel()))
     s -= offset
-    s[IDX_ETA] = so3.log(R_d_T @ R)
     return s
 
 

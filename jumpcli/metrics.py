@@ -11,11 +11,17 @@ contact, never from the clock:
 Times are measured from the start of takeoff (the plan's t = 0), as the plan's own
 liftoff time is. World frame, SI units.
 
-Success (issue 3): the robot left the ground, touched down, no part of it other than the
-feet touched the terrain, and :data:`SETTLED_AFTER_S` after touchdown it is upright (the
-trunk's z axis within :data:`UPRIGHT_TILT_MAX_DEG` of the world's, i.e. gravity within that
-angle of the trunk's -z) with its COM above the support polygon of the feet in contact
-(its xy inside their convex hull, or within :data:`SUPPORT_MARGIN_M` of it).
+Success (issue 3): the robot left the ground, touched down, its trunk touched nothing, and
+:data:`SETTLED_AFTER_S` after touchdown it is upright (the trunk's z axis within
+:data:`UPRIGHT_TILT_MAX_DEG` of the world's, i.e. gravity within that angle of the trunk's
+-z) with its COM above the support polygon of the feet in contact (its xy inside their
+convex hull, or within :data:`SUPPORT_MARGIN_M` of it).
+
+Leg contact (a thigh or shank touching the terrain) does not fail a run, as the issue's
+criterion names the trunk, but it is scored apart (``leg_contact``, ``leg_contact_time_s``)
+and listed in ``warnings``. The usual case is the tip of a shank: the shank's capsule ends
+3 cm above the foot sphere's centre, and on a hard touchdown (2-3 m/s, flips) the foot sinks
+about that far into MuJoCo's soft ground contact (solref 0.02 s) before the contact holds.
 """
 
 from __future__ import annotations
@@ -139,7 +145,11 @@ class TrackMetrics:
         status: "ok", or "diverged" when the simulation blew up (the run ended there).
         success: see the module docstring; ``failures`` lists what was missing (empty on success).
         left_ground, touched_down: the events happened.
-        body_contact: some robot geom other than a foot touched the terrain during the run.
+        warnings: what was not right but does not fail the run (leg contact).
+        body_contact: some robot geom other than a foot touched the terrain during the run
+            (up to the judgement tick); trunk_contact: the trunk did (a failure);
+            leg_contact: a thigh or shank did (a warning). *_time_s: the first such tick,
+            since the start of takeoff (None if none).
         upright: trunk tilt within UPRIGHT_TILT_MAX_DEG at touchdown + SETTLED_AFTER_S;
             ``tilt_deg`` the tilt then.
         com_over_support: COM xy within SUPPORT_MARGIN_M of the contact feet's hull then;
@@ -163,9 +173,14 @@ class TrackMetrics:
     status: str
     success: bool
     failures: tuple[str, ...]
+    warnings: tuple[str, ...]
     left_ground: bool
     touched_down: bool
     body_contact: bool
+    trunk_contact: bool
+    leg_contact: bool
+    trunk_contact_time_s: float | None
+    leg_contact_time_s: float | None
     upright: bool | None
     tilt_deg: float | None
     com_over_support: bool | None
@@ -203,11 +218,15 @@ class TrackMetrics:
 
 def compute_metrics(*, status: str, ctrl_dt_s: float, takeoff_start: int, foot_contact: np.ndarray,
                     body_contact: np.ndarray, com_pos_m: np.ndarray, com_vel_mps: np.ndarray,
+                    trunk_contact: np.ndarray | None = None,
                     R_world_body: np.ndarray, feet_m: np.ndarray, orientation_error_deg: np.ndarray,
                     saturated_joints: np.ndarray, qp_failed: np.ndarray, tick_time_us: np.ndarray,
                     target_landing_m: np.ndarray, start_com_m: np.ndarray, planned_liftoff_vel_mps: np.ndarray,
                     wall_time_s: float) -> TrackMetrics:
-    """Score a rollout from its per-tick arrays (n ticks; shapes as in :class:`jumpcli.rollout.Rollout`)."""
+    """Score a rollout from its per-tick arrays (n ticks; shapes as in :class:`jumpcli.rollout.Rollout`).
+
+    ``trunk_contact`` None (a record without it): every non-foot contact counts as the trunk's.
+    """
     foot_contact = np.asarray(foot_contact, dtype=bool)
     n = len(foot_contact)
     ev = find_events(foot_contact, np.asarray(com_vel_mps)[:, 2], takeoff_start, ctrl_dt_s)
@@ -240,10 +259,18 @@ def compute_metrics(*, status: str, ctrl_dt_s: float, takeoff_start: int, foot_c
         failures.append("never touched down")
 
     last = ev.settled if ev.settled is not None else n - 1
-    touched_body = bool(np.any(np.asarray(body_contact, dtype=bool)[:last + 1]))
-    if touched_body:
-        first = int(np.flatnonzero(body_contact)[0])
-        failures.append(f"body touched the terrain at t = {since_takeoff(first):.3f} s")
+    body = np.asarray(body_contact, dtype=bool)[:last + 1]
+    trunk = body if trunk_contact is None else np.asarray(trunk_contact, dtype=bool)[:last + 1]
+    leg = body & ~trunk
+    warnings: list[str] = []
+    touched_body = bool(body.any())
+    trunk_time = leg_time = None
+    if trunk.any():
+        trunk_time = since_takeoff(int(np.flatnonzero(trunk)[0]))
+        failures.append(f"trunk touched the terrain at t = {trunk_time:.3f} s")
+    if leg.any():
+        leg_time = since_takeoff(int(np.flatnonzero(leg)[0]))
+        warnings.append(f"a leg (thigh or shank) touched the terrain at t = {leg_time:.3f} s")
 
     upright = tilt = over = support = None
     if ev.settled is not None:
@@ -273,9 +300,14 @@ def compute_metrics(*, status: str, ctrl_dt_s: float, takeoff_start: int, foot_c
         status=status,
         success=not failures,
         failures=tuple(failures),
+        warnings=tuple(warnings),
         left_ground=ev.liftoff is not None,
         touched_down=ev.touchdown is not None,
         body_contact=touched_body,
+        trunk_contact=trunk_time is not None,
+        leg_contact=leg_time is not None,
+        trunk_contact_time_s=trunk_time,
+        leg_contact_time_s=leg_time,
         upright=upright,
         tilt_deg=tilt,
         com_over_support=over,

@@ -24,6 +24,17 @@ from jumpcli.terrain import Gap, Terrain, TerrainBox
 from jumpcli.yamlio import parse_yaml, read_yaml
 
 GAITS: tuple[str, ...] = ("stand", "pronk", "bound", "trot")
+RUNNING_GAITS: tuple[str, ...] = ("pronk", "bound", "trot")
+# The fastest steady run-up the locomotion controller holds (jumpcli.locomotion.SPEED_MAX_MPS, the
+# paper's 1.3 m/s); kept here so that validating a motion file does not import MuJoCo.
+RUN_SPEED_MAX_MPS: float = 1.3
+OBSTACLE_KINDS: tuple[str, ...] = ("gap", "hurdle", "platform", "none")
+# Per obstacle kind: default x extent (m) and how far past the obstacle the COM lands (m): past the
+# far edge of a gap, a hurdle or a mark ("none"), past the near edge of a platform (landing on it).
+_OBSTACLE_DEFAULT_WIDTH_M: dict[str, float | None] = {"gap": None, "hurdle": 0.04, "platform": 1.6, "none": 0.0}
+_OBSTACLE_DEFAULT_LAND_PAST_M: dict[str, float] = {"gap": 0.30, "hurdle": 0.45, "platform": 0.30, "none": 0.30}
+# Lateral half-extent of generated hurdles and platforms, m.
+_OBSTACLE_HALF_SPAN_M: float = 1.0
 AXES: dict[str, tuple[float, float, float]] = {
     "roll": (1.0, 0.0, 0.0),
     "pitch": (0.0, 1.0, 0.0),
@@ -68,11 +79,84 @@ class Landing:
 
 @dataclass(frozen=True)
 class Rotation:
-    """Total rotation over takeoff + flight: ``angle_deg`` about the body-frame unit ``axis_body``."""
+    """Total rotation over takeoff + flight: ``angle_deg`` about the body-frame unit ``axis_body``.
+
+    ``onset``: fraction of the takeoff that passes before the reference's constant angular
+    acceleration starts (0, the default: the paper's eq. 16 over the whole takeoff). A later
+    onset asks for the same liftoff spin with less rotation on the ground.
+    """
 
     axis_body: tuple[float, float, float] = (0.0, 0.0, 1.0)
     angle_deg: float = 0.0
     axis_name: str = "yaw"
+    onset: float = 0.0
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """The obstacle of a running jump, on the robot's path along world +x.
+
+    World frame: the origin is the robot's standing COM at the start of the run-up.
+    ``distance_m`` is from there to the obstacle's near edge; ``width_m`` its extent
+    along x (a gap's width, a hurdle's thickness, a platform's length; 0 for "none",
+    a mark on flat ground); ``height_m`` a hurdle's or platform's height (0 otherwise).
+    The COM lands ``land_past_m`` past the far edge (a platform: past its near edge).
+    """
+
+    kind: str
+    distance_m: float
+    width_m: float
+    height_m: float
+    land_past_m: float
+
+    @property
+    def near_edge_m(self) -> float:
+        return self.distance_m
+
+    @property
+    def far_edge_m(self) -> float:
+        return self.distance_m + self.width_m
+
+    @property
+    def landing_x_m(self) -> float:
+        """World x of the COM at touchdown."""
+        base = self.near_edge_m if self.kind == "platform" else self.far_edge_m
+        return base + self.land_past_m
+
+    def terrain_parts(self) -> tuple[tuple[TerrainBox, ...], tuple[Gap, ...]]:
+        """The boxes and gaps this obstacle adds to the terrain."""
+        lo, hi, h, span = self.near_edge_m, self.far_edge_m, self.height_m, _OBSTACLE_HALF_SPAN_M
+        if self.kind == "gap":
+            return (), (Gap(name="obstacle", x_min_m=lo, x_max_m=hi),)
+        if self.kind == "hurdle":
+            return (TerrainBox(name="obstacle", kind="hurdle", min_m=(lo, -span, 0.0), max_m=(hi, span, h)),), ()
+        if self.kind == "platform":
+            return (TerrainBox(name="obstacle", kind="platform", min_m=(lo, -span, -0.5), max_m=(hi, span, h)),), ()
+        return (), ()
+
+
+@dataclass(frozen=True)
+class RunUp:
+    """How a running jump's run-up goes (the ``run`` section; see :mod:`jumpcli.running`).
+
+    Attributes:
+        stand_s: standing before the gait starts, s.
+        ramp_s: the speed ramp from 0 to ``initial.speed`` after the gait starts, s.
+        steady_cycles: whole gait cycles at full speed before the trigger may fire.
+        plan_lead_s: the trigger fires this long before the takeoff cycle starts, s: the
+            time the planner has (planning times are charged against it); None: one gait
+            cycle.
+        plan_latency_s: added to every measured planning time, s (a slower computer, a
+            radio link); 0 charges the planning time alone.
+        after_landing_s: the gait continues this long after touchdown, s.
+    """
+
+    stand_s: float = 0.3
+    ramp_s: float = 1.0
+    steady_cycles: int = 2
+    plan_lead_s: float | None = None
+    plan_latency_s: float = 0.0
+    after_landing_s: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -120,7 +204,12 @@ class TrackingWeights:
     """VBOC weights (method.md sec. 4-5) on s = [dp, eta, dv, dw, dp_feet] and du (N).
 
     Chosen so the closed loop stays well below 1/ctrl_dt (method.md: the Riccati
-    equation goes stiff when P_f is large against R).
+    equation goes stiff when P_f is large against R). The bundled static motions raise
+    ``omega`` to 10 and ``final_omega`` to 0.02 in their files: the tracker measures the
+    whole robot's average angular velocity (angular momentum over composite inertia),
+    what the flight keeps, and at 1e-3 the legs' share of the momentum stayed
+    uncorrected (a lateral jump lifted off rolling at 0.8 rad/s). ``final_omega`` is what
+    makes the Riccati flow stiff: 0.02 needs about 5 RK4 substeps, 1 about 190.
     """
 
     pos: float = 10.0
@@ -155,11 +244,35 @@ class MotionSpec:
     source: str = "<memory>"
     text: str = ""
     sha256: str = ""
+    obstacle: Obstacle | None = None
+    run: RunUp = field(default_factory=RunUp)
 
     def __post_init__(self) -> None:
         c = np.array(self.contacts, dtype=bool)
         c.setflags(write=False)
         object.__setattr__(self, "contacts", c)
+
+    @property
+    def is_running(self) -> bool:
+        """A running jump: a gait run-up in the simulator, the takeoff planned from the measured state."""
+        return self.obstacle is not None
+
+    @property
+    def landing_xy_world_m(self) -> tuple[float, float] | None:
+        """Running jumps: the world xy of the COM at touchdown (fixed by the obstacle); else None."""
+        if self.obstacle is None:
+            return None
+        return (self.obstacle.landing_x_m, self.landing.target_xy_m[1])
+
+    @property
+    def nominal_start_xy_m(self) -> tuple[float, float]:
+        """Where the takeoff starts when planned without a measured state (``jumpcli plan``), world xy.
+
+        (0, 0) for a static jump; for a running jump, ``landing.target`` short of the touchdown point.
+        """
+        if self.obstacle is None:
+            return (0.0, 0.0)
+        return (self.obstacle.landing_x_m - self.landing.target_xy_m[0], 0.0)
 
 
 # --- validation -------------------------------------------------------------------------------
@@ -245,7 +358,7 @@ def _kind(value: Any) -> str:
 
 
 _TOP_KEYS = ("name", "description", "gait", "contacts", "takeoff", "initial", "landing", "rotation",
-             "terrain", "physics", "reference", "weights", "tracking")
+             "terrain", "obstacle", "run", "physics", "reference", "weights", "tracking")
 
 
 def gait_schedule(gait: str, intervals: int) -> np.ndarray:
@@ -316,7 +429,7 @@ def motion_from_dict(data: Any, source: str = "<memory>", text: str = "") -> Mot
     tgt = ck.vector(la.get("target", [0.0, 0.0]), "landing.target", (2, 3), "m")
     landing = Landing(target_xy_m=(tgt[0], tgt[1]), target_dz_m=tgt[2] if len(tgt) == 3 else None)
 
-    ro = ck.mapping(top.get("rotation"), "rotation", ("axis", "angle_deg"))
+    ro = ck.mapping(top.get("rotation"), "rotation", ("axis", "angle_deg", "onset"))
     axis_raw = ro.get("axis", "yaw")
     if isinstance(axis_raw, str):
         if axis_raw not in AXES:
@@ -329,9 +442,30 @@ def motion_from_dict(data: Any, source: str = "<memory>", text: str = "") -> Mot
         if norm < 1e-9:
             raise ck.fail("rotation.axis", "the axis vector must not be zero")
         axis, axis_name = tuple(float(v) for v in vec / norm), "vector"
-    rotation = Rotation(axis_body=axis, angle_deg=ck.number(ro.get("angle_deg", 0.0), "rotation.angle_deg", lo=-1080, hi=1080, unit="deg"), axis_name=axis_name)
+    rotation = Rotation(axis_body=axis, angle_deg=ck.number(ro.get("angle_deg", 0.0), "rotation.angle_deg", lo=-1080, hi=1080, unit="deg"), axis_name=axis_name,
+                        onset=ck.number(ro.get("onset", 0.0), "rotation.onset", lo=0.0, hi=0.8))
 
     terrain = _terrain(ck, top.get("terrain"))
+    obstacle = _obstacle(ck, top.get("obstacle"))
+    if obstacle is None:
+        if "run" in top:
+            raise ck.fail("run", "only a running jump (one with an obstacle section) has a run-up")
+        run = RunUp()
+    else:
+        if gait not in RUNNING_GAITS:
+            raise ck.fail("gait", f"a running jump needs a running gait ({', '.join(RUNNING_GAITS)}), got {gait!r}")
+        if "contacts" in top:
+            raise ck.fail("contacts", "a running jump continues its gait for the takeoff; leave contacts out")
+        speed = initial.speed_mps
+        if not 0.0 < speed <= RUN_SPEED_MAX_MPS:
+            raise ck.fail("initial.speed", f"the {gait} runs at more than 0 and at most {RUN_SPEED_MAX_MPS:g} m/s, "
+                                           f"got {speed:g} m/s")
+        if "target" not in la or landing.target_xy_m[0] <= 0.0:
+            raise ck.fail("landing.target", "a running jump needs its length: the COM's forward displacement "
+                                            "[dx, dy] from the start of takeoff to touchdown, dx > 0")
+        run = _run_up(ck, top.get("run"))
+        boxes, gaps = obstacle.terrain_parts()
+        terrain = Terrain(boxes=terrain.boxes + boxes, gaps=terrain.gaps + gaps)
 
     ph = ck.mapping(top.get("physics"), "physics", ("mu", "f_max"))
     physics = Physics(
@@ -352,7 +486,66 @@ def motion_from_dict(data: Any, source: str = "<memory>", text: str = "") -> Mot
         name=name, description=description, gait=gait, contacts=contacts, takeoff=takeoff,
         initial=initial, landing=landing, rotation=rotation, terrain=terrain, physics=physics,
         reference=reference, weights=weights, tracking=tracking, source=source, text=text,
-        sha256=hashlib.sha256(text.encode("utf-8")).hexdigest() if text else "",
+        sha256=hashlib.sha256(text.encode("utf-8")).hexdigest() if text else "", obstacle=obstacle, run=run,
+    )
+
+
+def _obstacle(ck: FieldChecker, value: Any) -> Obstacle | None:
+    if value is None:
+        return None
+    ob = ck.mapping(value, "obstacle", ("kind", "distance", "width", "height", "land_past"))
+    if "kind" not in ob:
+        raise ck.fail("obstacle.kind", f"missing ({', '.join(OBSTACLE_KINDS)})")
+    kind = ob["kind"]
+    if kind not in OBSTACLE_KINDS:
+        near = difflib.get_close_matches(str(kind), OBSTACLE_KINDS, n=1)
+        raise ck.fail("obstacle.kind", f"unknown obstacle {kind!r}" + (f" (did you mean '{near[0]}'?)" if near
+                                                                       else f" (known: {', '.join(OBSTACLE_KINDS)})"))
+    if "distance" not in ob:
+        raise ck.fail("obstacle.distance", "missing: metres from the robot's start to the obstacle's near edge")
+    distance = ck.number(ob["distance"], "obstacle.distance", lo=0.0, lo_open=True, hi=40.0, unit="m")
+    default_width = _OBSTACLE_DEFAULT_WIDTH_M[kind]
+    if kind == "none":
+        if ob.get("width", 0.0) != 0.0 or ob.get("height", 0.0) != 0.0:
+            raise ck.fail("obstacle", "kind none is a mark on flat ground: it has no width or height")
+        width, height = 0.0, 0.0
+    else:
+        if "width" not in ob and default_width is None:
+            raise ck.fail("obstacle.width", f"missing: the {kind}'s extent along the run, m")
+        width = ck.number(ob.get("width", default_width), "obstacle.width", lo=0.0, lo_open=True, hi=5.0, unit="m")
+        if kind == "gap":
+            if "height" in ob:
+                raise ck.fail("obstacle.height", "a gap has no height")
+            height = 0.0
+        else:
+            if "height" not in ob:
+                raise ck.fail("obstacle.height", f"missing: the {kind}'s height, m")
+            height = ck.number(ob["height"], "obstacle.height", lo=0.0, lo_open=True, hi=0.5, unit="m")
+    land_past = ck.number(ob.get("land_past", _OBSTACLE_DEFAULT_LAND_PAST_M[kind]), "obstacle.land_past",
+                          lo=0.0, hi=5.0, unit="m")
+    if kind == "platform" and land_past > width - 0.2:
+        raise ck.fail("obstacle.land_past", f"{land_past:g} m lands within 0.2 m of the platform's far end "
+                                            f"(width {width:g} m)")
+    return Obstacle(kind=kind, distance_m=distance, width_m=width, height_m=height, land_past_m=land_past)
+
+
+def _run_up(ck: FieldChecker, value: Any) -> RunUp:
+    names = tuple(RunUp.__dataclass_fields__)
+    keys = {"stand": "stand_s", "ramp": "ramp_s", "steady_cycles": "steady_cycles", "plan_lead": "plan_lead_s",
+            "plan_latency": "plan_latency_s", "after_landing": "after_landing_s"}
+    assert set(keys.values()) == set(names)
+    ru = ck.mapping(value, "run", tuple(keys))
+    d = RunUp()
+    return RunUp(
+        stand_s=ck.number(ru.get("stand", d.stand_s), "run.stand", lo=0.0, hi=10.0, unit="s"),
+        ramp_s=ck.number(ru.get("ramp", d.ramp_s), "run.ramp", lo=0.0, hi=10.0, unit="s"),
+        steady_cycles=ck.integer(ru.get("steady_cycles", d.steady_cycles), "run.steady_cycles", lo=1, hi=100),
+        plan_lead_s=None if ru.get("plan_lead") is None else ck.number(ru["plan_lead"], "run.plan_lead", lo=0.0,
+                                                                      lo_open=True, hi=1.0, unit="s"),
+        plan_latency_s=ck.number(ru.get("plan_latency", d.plan_latency_s), "run.plan_latency", lo=0.0, hi=5.0,
+                                 unit="s"),
+        after_landing_s=ck.number(ru.get("after_landing", d.after_landing_s), "run.after_landing", lo=0.0, hi=10.0,
+                                  unit="s"),
     )
 
 

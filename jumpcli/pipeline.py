@@ -178,12 +178,31 @@ def track_options(controller: str, opts: Mapping[str, Any] | None = None, source
 
 @dataclass(frozen=True)
 class TrackResult:
-    """A rollout, the file it was written to and the plan it tracked."""
+    """A rollout, the file it was written to and the plan it tracked.
+
+    A running jump (:mod:`jumpcli.running`) plans its takeoff during the run; ``plan`` is then
+    the nominal plan (the plan file's) and ``run`` the :class:`jumpcli.running.RunResult`.
+    """
 
     rollout: Any            # jumpcli.rollout.Rollout
     path: Path
     plan: Plan
     plan_path: Path
+    run: Any = None         # jumpcli.running.RunResult for a running jump
+
+
+def _running_motion(target: str | None) -> MotionSpec | None:
+    """The motion ``target`` names if it is a running motion file or bundled running motion, else None."""
+    if target is None:
+        return None
+    p = Path(target)
+    if p.is_dir() or p.suffix == ".npz":
+        return None
+    try:
+        spec = load_motion(resolve_motion_path(target))
+    except InputError:
+        return None          # resolve_plan reports it
+    return spec if spec.is_running else None
 
 
 def track_file(target: str | None, options: Any, output: Path | None = None,
@@ -191,17 +210,33 @@ def track_file(target: str | None, options: Any, output: Path | None = None,
     """Resolve the plan (see :func:`resolve_plan`), simulate it with ``options``, write the rollout.
 
     The rollout goes to ``output`` or ``track-<controller>.npz`` beside the plan, atomically.
+    A running motion (an ``obstacle`` section) runs the whole sequence instead
+    (:func:`jumpcli.running.run_running`: stand, run-up, trigger, takeoff planned from the
+    measured state, flight, landing, gait); it is checked (:func:`jumpcli.running.check_running`)
+    before anything is planned, simulated or written.
     """
     from jumpcli.rollout import save_rollout
     from jumpcli.tracking import run_track
 
     if output is not None and output.suffix != ".npz":
         raise InputError(f"{output}: a rollout file must end in .npz")
+    running = _running_motion(target)
+    if running is not None:
+        from jumpcli.running import check_running
+
+        check_running(running)
     resolved = resolve_plan(target, solver=solver)
-    rollout = run_track(resolved.plan, options, plan_path=str(resolved.path))
+    run = None
+    if resolved.plan.spec.is_running:
+        from jumpcli.running import run_running
+
+        run = run_running(resolved.plan.spec, options, plan_path=str(resolved.path))
+        rollout = run.rollout
+    else:
+        rollout = run_track(resolved.plan, options, plan_path=str(resolved.path))
     path = output if output is not None else runs.track_path_for(resolved.path.parent, options.controller)
     save_rollout(rollout, path)
-    return TrackResult(rollout=rollout, path=path, plan=resolved.plan, plan_path=resolved.path)
+    return TrackResult(rollout=rollout, path=path, plan=resolved.plan, plan_path=resolved.path, run=run)
 
 
 def _finite_or_none(x: float | None) -> float | None:
@@ -246,7 +281,14 @@ def evaluate_motion(spec: MotionSpec, controller: str, track_opts: Mapping[str, 
 
     options = track_options(controller, track_opts)
     plan = plan_motion(spec)
-    rollout = run_track(plan, options)
+    if spec.is_running:
+        from jumpcli.running import run_running
+
+        result = run_running(spec, options)
+        rollout = result.rollout
+        plan = result.plan or plan
+    else:
+        rollout = run_track(plan, options)
     row = landing_row(plan, rollout)
     row["track_options"] = {k: v for k, v in (track_opts or {}).items()}
     return row
@@ -319,4 +361,10 @@ def track_summary(result: TrackResult) -> dict[str, Any]:
         "liftoff_velocity_error": out["liftoff_velocity_error_mps"],
         "solve_time_ms": float(result.plan.stats.solve_time_ms),
     })
+    if result.run is not None:
+        r = result.run
+        out["run"] = r.rollout.run
+        out["jump"] = r.jump
+        if r.plan is not None:
+            out["solve_time_ms"] = float(r.plan.stats.solve_time_ms)
     return out

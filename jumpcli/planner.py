@@ -20,7 +20,7 @@ from jumpcli.constants import CTRL_DT_S, GRAVITY_MPS2, N_FEET
 from jumpcli.errors import InfeasibleError, SolverError
 from jumpcli.linearize import N_CONTROL, N_STATE, linearize_trajectory
 from jumpcli.motion import MotionSpec, TrackingWeights
-from jumpcli.reference import Reference, build_reference
+from jumpcli.reference import Reference, StartState, build_reference
 from jumpcli.riccati import integrate_riccati, piecewise_linear_ab, suggest_substeps
 from jumpcli.robot import RobotParams, mini_cheetah
 from jumpcli.srb import rotation_function
@@ -121,14 +121,18 @@ class Plan:
 
 
 def plan_motion(spec: MotionSpec, robot: RobotParams | None = None, solver: str = DEFAULT_SOLVER,
-                max_iter: int = DEFAULT_MAX_ITER) -> Plan:
-    """Run the whole planning pipeline for ``spec``.
+                max_iter: int = DEFAULT_MAX_ITER, start: StartState | None = None) -> Plan:
+    """Run the whole planning pipeline for ``spec``, from ``start`` (world frame) if given.
+
+    Without ``start`` the takeoff starts from the motion's nominal initial state (see
+    :func:`jumpcli.reference.build_reference`); a running jump's trigger passes the state
+    predicted at the start of the takeoff cycle.
 
     Raises:
         InfeasibleError: the target cannot be reached; SolverError: IPOPT or the Riccati integration failed.
     """
     robot = robot or mini_cheetah()
-    ref = build_reference(spec, robot)
+    ref = build_reference(spec, robot, start)
     sol = solve_takeoff(spec, ref, robot, solver=solver, max_iter=max_iter)
     if not sol.success or not is_finite_solution(sol):
         raise SolverError(f"{spec.source}: takeoff optimisation failed: {sol.solver} returned {sol.status} after {sol.iterations} iterations")
@@ -149,7 +153,7 @@ def make_plan(spec: MotionSpec, ref: Reference, sol: TrajOptSolution, robot: Rob
 
 
 def predict_flight(spec: MotionSpec, ref: Reference, sol: TrajOptSolution, R_knots: np.ndarray,
-                   robot: RobotParams, step_s: float = 1e-3) -> Prediction:
+                   robot: RobotParams, step_s: float = 2e-3) -> Prediction:
     """Ballistic COM flight to the target's touchdown height and torque-free rotation (RK4)."""
     x_lo = sol.X[-1]
     p, v, w = x_lo[0:3], x_lo[6:9], x_lo[9:12]
@@ -161,34 +165,68 @@ def predict_flight(spec: MotionSpec, ref: Reference, sol: TrajOptSolution, R_kno
     dT = (v[2] + math.sqrt(disc)) / GRAVITY_MPS2
     p_td = p + v * dT + 0.5 * np.array([0.0, 0.0, -GRAVITY_MPS2]) * dT ** 2
     v_td = v + np.array([0.0, 0.0, -GRAVITY_MPS2]) * dT
-    I = robot.inertia_body_kgm2
-    I_inv = np.linalg.inv(I)
     axis = ref.axis_body
     # Rotation about the motion's axis: the takeoff's (Euler-integrated, as planned) then the flight's.
-    angle = float(np.sum(sol.X[:-1, 9:12] @ axis) * spec.takeoff.dt_s)
-    R = R_knots[-1].copy()
-    n = max(1, int(math.ceil(dT / step_s)))
-    h = dT / n
-
-    def wdot(wb: np.ndarray) -> np.ndarray:
-        return I_inv @ (-np.cross(wb, I @ wb))
-
-    wb = w.copy()
-    for _ in range(n):
-        k1 = wdot(wb)
-        k2 = wdot(wb + 0.5 * h * k1)
-        k3 = wdot(wb + 0.5 * h * k2)
-        k4 = wdot(wb + h * k3)
-        w_next = wb + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-        w_mid = 0.5 * (wb + w_next)
-        R = R @ so3.exp(h * w_mid)
-        angle += h * float(w_mid @ axis)
-        wb = w_next
+    angle0 = float(np.sum(sol.X[:-1, 9:12] @ axis) * spec.takeoff.dt_s)
+    R, angle = _torque_free_rotation(R_knots[-1], w, robot.inertia_body_kgm2, axis, dT, step_s)
+    angle += angle0
     T = spec.takeoff.duration_s
     return Prediction(liftoff_time_s=T, liftoff_com_pos_m=p.copy(), liftoff_com_vel_mps=v.copy(), liftoff_R=R_knots[-1],
                       liftoff_omega_body_radps=w.copy(), flight_time_s=dT, touchdown_time_s=T + dT,
                       touchdown_com_pos_m=p_td, touchdown_com_vel_mps=v_td, touchdown_R=R,
                       rotation_deg=math.degrees(angle))
+
+
+def _torque_free_rotation(R0: np.ndarray, w0: np.ndarray, inertia: np.ndarray, axis: np.ndarray, duration_s: float,
+                          step_s: float) -> tuple[np.ndarray, float]:
+    """Torque-free rigid-body rotation over ``duration_s``: the final rotation and the angle turned about ``axis``.
+
+    Euler's equation ``I w' = -w x (I w)`` by RK4 (steps of at most ``step_s``), the rotation
+    advanced by ``exp(h w_mid)`` per step. Plain float arithmetic, unrolled: a few hundred
+    steps of 3-vectors cost far more in numpy's per-call overhead than in arithmetic.
+    """
+    n = max(1, int(math.ceil(duration_s / step_s)))
+    h = duration_s / n
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = np.asarray(inertia, dtype=float).tolist()
+    (b00, b01, b02), (b10, b11, b12), (b20, b21, b22) = np.linalg.inv(np.asarray(inertia, dtype=float)).tolist()
+    ax, ay, az = (float(v) for v in axis)
+
+    def wdot(x: float, y: float, z: float) -> tuple[float, float, float]:
+        ix, iy, iz = a00 * x + a01 * y + a02 * z, a10 * x + a11 * y + a12 * z, a20 * x + a21 * y + a22 * z
+        cx, cy, cz = z * iy - y * iz, x * iz - z * ix, y * ix - x * iy          # -(w x I w)
+        return b00 * cx + b01 * cy + b02 * cz, b10 * cx + b11 * cy + b12 * cz, b20 * cx + b21 * cy + b22 * cz
+
+    R = np.asarray(R0, dtype=float).tolist()
+    x, y, z = (float(v) for v in w0)
+    angle = 0.0
+    hh, h6 = 0.5 * h, h / 6.0
+    for _ in range(n):
+        k1x, k1y, k1z = wdot(x, y, z)
+        k2x, k2y, k2z = wdot(x + hh * k1x, y + hh * k1y, z + hh * k1z)
+        k3x, k3y, k3z = wdot(x + hh * k2x, y + hh * k2y, z + hh * k2z)
+        k4x, k4y, k4z = wdot(x + h * k3x, y + h * k3y, z + h * k3z)
+        nx = x + h6 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
+        ny = y + h6 * (k1y + 2.0 * k2y + 2.0 * k3y + k4y)
+        nz = z + h6 * (k1z + 2.0 * k2z + 2.0 * k3z + k4z)
+        px, py, pz = hh * (x + nx), hh * (y + ny), hh * (z + nz)
+        angle += px * ax + py * ay + pz * az
+        E = _exp3(px, py, pz)
+        R = [[r[0] * E[0][j] + r[1] * E[1][j] + r[2] * E[2][j] for j in range(3)] for r in R]
+        x, y, z = nx, ny, nz
+    return np.array(R), angle
+
+
+def _exp3(x: float, y: float, z: float) -> list[list[float]]:
+    """Rodrigues' formula for the rotation vector (x, y, z), plain floats (series near zero)."""
+    th2 = x * x + y * y + z * z
+    if th2 < 1e-12:
+        a, b = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0
+    else:
+        th = math.sqrt(th2)
+        a, b = math.sin(th) / th, (1.0 - math.cos(th)) / th2
+    return [[1.0 - b * (y * y + z * z), -a * z + b * x * y, a * y + b * x * z],
+            [a * z + b * x * y, 1.0 - b * (x * x + z * z), -a * x + b * y * z],
+            [-a * y + b * x * z, a * x + b * y * z, 1.0 - b * (x * x + y * y)]]
 
 
 def _check_reaches_target(spec: MotionSpec, ref: Reference, pred: Prediction) -> None:

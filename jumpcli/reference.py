@@ -19,8 +19,20 @@ flight parabola from the reference liftoff state lands exactly on the target:
     flight time    z_TD = z_LO + v_z,LO dT - g dT^2 / 2     (positive root)
     horizontal     p_xy,TD = p_xy,LO + v_xy,LO dT, with constant a_xy in takeoff
     rotation       theta_total = theta_LO + w_LO dT, with constant alpha in takeoff
+                   from ``rotation.onset`` x T on (0: the whole takeoff, eq. 16)
 
 Reference forces: f_i = phi_i / Phi * m (a - g). Reference feet: under the hips.
+
+Start state. Without one the takeoff starts at rest (or at ``initial.speed``), level,
+at the motion's nominal start with the feet under the hips. A running jump plans from a
+:class:`StartState` instead: COM position and velocity, trunk rotation and body angular
+velocity and the stance feet's footholds, all in the world frame (the simulator's). The
+reference then integrates from that COM position and velocity; its rotation stays the
+level one about the motion's axis (the cost pulls the measured attitude back to it), and
+the NLP's fixed initial state is the measured one. A running jump's touchdown point is
+fixed in the world by its obstacle, not relative to the start, and the reference
+footholds of its later stance phases are kept on the run-up's side of the obstacle
+(:data:`RUN_UP_EDGE_MARGIN_M` short of its near edge).
 """
 
 from __future__ import annotations
@@ -30,7 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from jumpcli.constants import GRAVITY_MPS2, GRAVITY_WORLD_MPS2, N_FEET
+from jumpcli.constants import FEET, GRAVITY_MPS2, GRAVITY_WORLD_MPS2, N_FEET
 from jumpcli.errors import InfeasibleError
 from jumpcli.euler import euler_from_rotation, sequence_for_axis, unwrap_euler
 from jumpcli.motion import MotionSpec
@@ -40,6 +52,37 @@ from jumpcli.so3 import exp as so3_exp
 # A static jump starts crouched: the planner's leg-reach bound leaves only a few
 # centimetres of push from the standing height, and the reference needs ~10 cm.
 CROUCH_DEPTH_M: float = 0.08
+# A running takeoff's footholds stay this far short of the obstacle's near edge (foot sphere radius + slack).
+RUN_UP_EDGE_MARGIN_M: float = 0.04
+
+
+@dataclass(frozen=True, eq=False)
+class StartState:
+    """The state a takeoff starts from, world frame (measured, or predicted from measurements).
+
+    Attributes:
+        com_pos_m: (3,) whole-robot COM, m.
+        R_world_body: (3, 3) trunk rotation, body to world.
+        com_vel_mps: (3,) COM velocity, m/s.
+        omega_body_radps: (3,) trunk angular velocity, body frame, rad/s.
+        feet_m: (4, 3) foot contact points, m; the planner reads those of the feet in stance
+            at the start of takeoff (their z is taken from the terrain under them).
+    """
+
+    com_pos_m: np.ndarray
+    R_world_body: np.ndarray
+    com_vel_mps: np.ndarray
+    omega_body_radps: np.ndarray
+    feet_m: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name, shape in (("com_pos_m", (3,)), ("R_world_body", (3, 3)), ("com_vel_mps", (3,)),
+                            ("omega_body_radps", (3,)), ("feet_m", (N_FEET, 3))):
+            arr = np.array(getattr(self, name), dtype=float)
+            if arr.shape != shape or not np.all(np.isfinite(arr)):
+                raise ValueError(f"StartState.{name}: expected finite {shape}, got {arr.shape}")
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
 
 
 @dataclass(frozen=True, eq=False)
@@ -96,12 +139,13 @@ def initial_com_height_m(spec: MotionSpec, robot: RobotParams) -> float:
     return robot.com_height_stand_m
 
 
-def build_reference(spec: MotionSpec, robot: RobotParams) -> Reference:
-    """Reference state, forces and feet for ``spec`` (method.md sec. 2).
+def build_reference(spec: MotionSpec, robot: RobotParams, start: StartState | None = None) -> Reference:
+    """Reference state, forces and feet for ``spec`` (method.md sec. 2), from ``start`` if given.
 
     Raises:
         InfeasibleError: the target cannot be reached by any liftoff within the
-            reference's vertical push, friction or f_max (the message names the field).
+            reference's vertical push, friction or f_max (the message names the field),
+            or a stance foot of ``start`` has no ground under it.
     """
     src = spec.source
     K = spec.takeoff.intervals
@@ -112,16 +156,21 @@ def build_reference(spec: MotionSpec, robot: RobotParams) -> Reference:
     t = np.arange(K + 1) * dt
     terrain = spec.terrain
 
-    z_ground0 = terrain.height_m(0.0, 0.0)
-    if not math.isfinite(z_ground0):
-        raise InfeasibleError(f"{src}: terrain: the robot starts over a gap at (0, 0)")
-    h0 = initial_com_height_m(spec, robot)
-    p0 = np.array([0.0, 0.0, z_ground0 + h0])
-    v0 = np.array([spec.initial.speed_mps, 0.0, 0.0])
-    # Crouching must leave the hips above the feet.
-    hip_height = h0 + float(np.mean(robot.hip_pos_body_m[:, 2]))
-    if hip_height < 0.10:
-        raise InfeasibleError(f"{src}: initial.height: {h0:.3f} m puts the hips {hip_height:.3f} m above the ground; the legs cannot fold that far")
+    if start is None:
+        x_s, y_s = spec.nominal_start_xy_m
+        z_ground0 = terrain.height_m(x_s, y_s)
+        if not math.isfinite(z_ground0):
+            raise InfeasibleError(f"{src}: terrain: the robot starts over a gap at ({x_s:g}, {y_s:g})")
+        h0 = initial_com_height_m(spec, robot)
+        p0 = np.array([x_s, y_s, z_ground0 + h0])
+        v0 = np.array([spec.initial.speed_mps, 0.0, 0.0])
+        # Crouching must leave the hips above the feet.
+        hip_height = h0 + float(np.mean(robot.hip_pos_body_m[:, 2]))
+        if hip_height < 0.10:
+            raise InfeasibleError(f"{src}: initial.height: {h0:.3f} m puts the hips {hip_height:.3f} m above the ground; the legs cannot fold that far")
+    else:
+        p0 = start.com_pos_m.copy()
+        v0 = start.com_vel_mps.copy()
 
     # Vertical: the authored acceleration, integrated with forward Euler.
     f_max_sum = contacts.sum(axis=1) * spec.physics.f_max_n
@@ -133,7 +182,8 @@ def build_reference(spec: MotionSpec, robot: RobotParams) -> Reference:
     z = p0[2] + np.concatenate([[0.0], np.cumsum(v_z[:-1] * dt)])
 
     dx, dy = spec.landing.target_xy_m
-    land_xy = p0[:2] + np.array([dx, dy])
+    world_xy = spec.landing_xy_world_m
+    land_xy = p0[:2] + np.array([dx, dy]) if world_xy is None else np.array(world_xy, dtype=float)
     z_ground_td = terrain.height_m(float(land_xy[0]), float(land_xy[1]))
     if not math.isfinite(z_ground_td):
         raise InfeasibleError(f"{src}: landing.target: ({dx:g}, {dy:g}) m lands over a gap")
@@ -158,17 +208,31 @@ def build_reference(spec: MotionSpec, robot: RobotParams) -> Reference:
     p_ref = np.column_stack([p_xy, z])
     v_ref = np.column_stack([v_xy, v_z])
 
-    # Rotation about one body axis with constant alpha (w0 = 0 at the start of takeoff).
+    # Rotation about one body axis with constant alpha from the onset knot k0 on (w = 0 up
+    # to it; k0 = 0 is eq. 16). With n = K - k0 Euler steps theta_LO = alpha dt^2 n (n - 1) / 2
+    # and w_LO = alpha n dt.
     axis = np.asarray(spec.rotation.axis_body, dtype=float)
     theta_total = math.radians(spec.rotation.angle_deg)
-    alpha = theta_total / (s_pos + T * dT)
-    omega = alpha * k * dt
-    theta = alpha * dt * dt * k * (k - 1) / 2.0
+    k0 = min(int(round(spec.rotation.onset * K)), K - 1)
+    n_rot = K - k0
+    alpha = theta_total / (dt * dt * n_rot * (n_rot - 1) / 2.0 + n_rot * dt * dT)
+    j = np.maximum(k - k0, 0)
+    omega = alpha * j * dt
+    theta = alpha * dt * dt * j * np.maximum(j - 1, 0) / 2.0
     seq = sequence_for_axis(axis)
     R_ref = np.array([so3_exp(th * axis) for th in theta])
     euler = unwrap_euler(np.array([euler_from_rotation(R, seq) for R in R_ref]))
     w_ref = np.outer(omega, axis)
     x_ref = np.column_stack([p_ref, euler, v_ref, w_ref])
+    if start is None:
+        x0 = x_ref[0].copy()
+        R0 = R_ref[0]
+    else:
+        # The measured attitude in the planner's coordinates, on the branch nearest the reference's.
+        R0 = start.R_world_body
+        theta0 = np.asarray(euler_from_rotation(R0, seq), dtype=float)
+        theta0 = euler[0] + (theta0 - euler[0] + math.pi) % (2.0 * math.pi) - math.pi
+        x0 = np.concatenate([p0, theta0, v0, start.omega_body_radps])
 
     # Forces: the net force split evenly over the feet that are down.
     a_ref = np.column_stack([np.repeat(a_xy[None, :], K, axis=0), a_z])
@@ -178,24 +242,31 @@ def build_reference(spec: MotionSpec, robot: RobotParams) -> Reference:
     f_ref = share[:, :, None] * np.where(n_down[:, None] > 0, f_net, 0.0)[:, None, :]
     _check_force_feasible(spec, f_ref, contacts)
 
+    # A running takeoff keeps its footholds on the run-up's side of the obstacle.
+    x_foot_max = math.inf
+    if spec.obstacle is not None and spec.obstacle.kind != "none":
+        x_foot_max = spec.obstacle.near_edge_m - RUN_UP_EDGE_MARGIN_M
     feet_ref = np.empty((K, N_FEET, 3))
     for kk in range(K):
         hips = p_ref[kk][:, None] + R_ref[kk] @ robot.hip_pos_body_m.T
         for i in range(N_FEET):
-            x_h, y_h = float(hips[0, i]), float(hips[1, i])
+            x_h, y_h = min(float(hips[0, i]), x_foot_max), float(hips[1, i])
             zg = terrain.height_m(x_h, y_h)
             feet_ref[kk, i] = (x_h, y_h, zg if math.isfinite(zg) else -1.0)
     feet0 = np.empty((N_FEET, 3))
+    hips0 = p0[:2] + (R0 @ robot.hip_pos_body_m.T).T[:, :2]
     for i in range(N_FEET):
-        x_h, y_h = p0[:2] + robot.hip_pos_body_m[i, :2]
+        x_h, y_h = hips0[i]
+        if start is not None and contacts[0, i]:
+            x_h, y_h = start.feet_m[i, :2]
         zg = terrain.height_m(float(x_h), float(y_h))
         if contacts[0, i] and not math.isfinite(zg):
-            raise InfeasibleError(f"{src}: terrain: foot {i} starts over a gap")
+            raise InfeasibleError(f"{src}: terrain: foot {FEET[i]} starts over a gap at x = {float(x_h):.3f} m")
         feet0[i] = (x_h, y_h, zg if math.isfinite(zg) else 0.0)
 
     return Reference(
         t_knots_s=t, x_ref=x_ref, R_ref=R_ref, f_ref_world_n=f_ref, feet_ref_world_m=feet_ref,
-        contacts=contacts.copy(), euler_seq=seq, x0=x_ref[0].copy(), feet0_world_m=feet0,
+        contacts=contacts.copy(), euler_seq=seq, x0=x0, feet0_world_m=feet0,
         target_com_world_m=np.array([land_xy[0], land_xy[1], z_td]), flight_time_s=dT,
         accel_xy_mps2=a_xy, alpha_radps2=alpha, axis_body=axis, angle_total_rad=theta_total,
     )

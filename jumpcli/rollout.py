@@ -41,6 +41,8 @@ __all__ = [
     "PHASE_TAKEOFF",
     "PHASE_FLIGHT",
     "PHASE_LANDING",
+    "PHASE_RUNUP",
+    "PHASE_GAIT",
     "ROLLOUT_KIND",
     "ROLLOUT_SCHEMA_VERSION",
     "ReplayResult",
@@ -58,13 +60,16 @@ PHASE_SETTLE: int = 0
 PHASE_TAKEOFF: int = 1
 PHASE_FLIGHT: int = 2
 PHASE_LANDING: int = 3
+# Running jumps (jumpcli.running): the gait before the takeoff cycle, and the gait resumed after landing.
+PHASE_RUNUP: int = 4
+PHASE_GAIT: int = 5
 PHASES: dict[int, str] = {PHASE_SETTLE: "settle", PHASE_TAKEOFF: "takeoff", PHASE_FLIGHT: "flight",
-                          PHASE_LANDING: "landing"}
+                          PHASE_LANDING: "landing", PHASE_RUNUP: "run-up", PHASE_GAIT: "gait"}
 
 # Per-tick fields of Rollout, in file order (n = number of control ticks).
 TICK_FIELDS: tuple[str, ...] = (
     "t_s", "phase", "qpos", "qvel", "tau_cmd_nm", "tau_applied_nm", "saturated_joints",
-    "forces_planned_n", "forces_cmd_n", "forces_measured_n", "foot_contact", "body_contact",
+    "forces_planned_n", "forces_cmd_n", "forces_measured_n", "foot_contact", "body_contact", "trunk_contact",
     "com_pos_m", "com_vel_mps", "R_world_body", "omega_body_radps", "feet_m", "push_force_n",
     "error_state", "orientation_error_deg", "qp_failed", "qp_iterations", "tick_time_us",
 )
@@ -97,7 +102,8 @@ class Rollout:
             motor limits; saturated_joints (n,): how many were clipped.
         forces_planned_n, forces_cmd_n (n, 4, 3): the plan's and the controller's (QP) forces,
             zero outside takeoff; forces_measured_n (n, 4, 3): MuJoCo's contact forces.
-        foot_contact (n, 4), body_contact (n,): terrain contact of the feet / of anything else.
+        foot_contact (n, 4), body_contact (n,): terrain contact of the feet / of any other robot geom
+            (trunk, thighs, shanks); trunk_contact (n,): of the trunk itself.
         com_pos_m, com_vel_mps (n, 3): whole-robot COM; R_world_body (n, 3, 3) trunk rotation;
             omega_body_radps (n, 3) body-frame angular velocity; feet_m (n, 4, 3) contact points.
         push_force_n (n, 3): external disturbance force on the trunk during the tick.
@@ -141,6 +147,7 @@ class Rollout:
     forces_measured_n: np.ndarray
     foot_contact: np.ndarray
     body_contact: np.ndarray
+    trunk_contact: np.ndarray
     com_pos_m: np.ndarray
     com_vel_mps: np.ndarray
     R_world_body: np.ndarray
@@ -168,7 +175,8 @@ def score(rollout_fields: dict[str, Any], status: str, wall_time_s: float) -> Tr
     f = rollout_fields
     return compute_metrics(
         status=status, ctrl_dt_s=f["ctrl_dt_s"], takeoff_start=f["takeoff_start"], foot_contact=f["foot_contact"],
-        body_contact=f["body_contact"], com_pos_m=f["com_pos_m"], com_vel_mps=f["com_vel_mps"],
+        body_contact=f["body_contact"], trunk_contact=f["trunk_contact"], com_pos_m=f["com_pos_m"],
+        com_vel_mps=f["com_vel_mps"],
         R_world_body=f["R_world_body"], feet_m=f["feet_m"], orientation_error_deg=f["orientation_error_deg"],
         saturated_joints=f["saturated_joints"], qp_failed=f["qp_failed"], tick_time_us=f["tick_time_us"],
         target_landing_m=f["target_landing_m"], start_com_m=f["start_com_m"],
@@ -255,6 +263,10 @@ def load_rollout(path: Path) -> Rollout:
         for name in _HEADER_ARRAYS:
             fields[name] = np.asarray(header[name], dtype=float)
         for name in TICK_FIELDS:
+            if name == "trunk_contact" and f"tick.{name}" not in npz.files:
+                # Written before trunk contact was recorded apart: any non-foot contact counts.
+                fields[name] = npz["tick.body_contact"]
+                continue
             fields[name] = npz[f"tick.{name}"]
         fields["scene_mjcf"] = str(npz["scene_mjcf"])
     except KeyError as exc:

@@ -28,6 +28,7 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+from scipy.linalg.lapack import dgesv as _dgesv
 
 from jumpcli.constants import CTRL_DT_S, FEET, JOINT_NAMES, JOINTS_PER_LEG, N_FEET, N_JOINTS
 from jumpcli.errors import InputError, SimulationError
@@ -77,6 +78,7 @@ GROUND_HALF_EXTENT_M: float = 50.0
 _TERRAIN_GEOM_ATTRS: str = 'contype="0" conaffinity="1" condim="3" priority="1"'
 # MuJoCo's default torsional and rolling friction (condim 3 uses neither).
 _TORSION_ROLL_FRICTION: str = "0.005 0.0001"
+_ELLIPTIC = int(mujoco.mjtCone.mjCONE_ELLIPTIC)
 _DIVERGENCE_WARNINGS: tuple[mujoco.mjtWarning, ...] = (
     mujoco.mjtWarning.mjWARN_BADQPOS,
     mujoco.mjtWarning.mjWARN_BADQVEL,
@@ -272,6 +274,12 @@ def load_model(friction_mu: float = DEFAULT_FRICTION_MU) -> mujoco.MjModel:
 # --------------------------------------------------------------------------- model ids
 
 
+# Contact roles of geoms (_RobotIds.contact_role); a foot geom's role is its index in FEET.
+CONTACT_TERRAIN: int = -3
+CONTACT_NONE: int = -2
+CONTACT_ROBOT: int = -1
+
+
 @dataclass(frozen=True, eq=False)
 class _RobotIds:
     """MuJoCo ids and addresses of the robot's named elements, resolved once per model.
@@ -294,6 +302,14 @@ class _RobotIds:
     robot_geom: np.ndarray      # (ngeom,) bool: geom belongs to the robot
     terrain_geom: np.ndarray    # (ngeom,) bool: geom belongs to the world body
     stand_key: int
+    # Per geom, as plain ints for the per-tick contact scan: CONTACT_TERRAIN, CONTACT_NONE,
+    # CONTACT_ROBOT (a robot geom other than a foot) or the foot's index k in FEET.
+    contact_role: tuple[int, ...]
+    # The same runs as slices (checked contiguous): the per-tick code takes views through them.
+    joint_qpos_slice: slice
+    joint_dof_slice: slice
+    actuator_slice: slice
+    foot_site_slice: slice
 
     @staticmethod
     def resolve(model: mujoco.MjModel) -> "_RobotIds":
@@ -322,13 +338,18 @@ class _RobotIds:
                 or not np.allclose(model.site_pos[foot_site], model.geom_pos[foot_geom])):
             raise SimulationError(f"{MJCF_PATH}: feet must be equal spheres centred on their sites")
         robot_geom = model.body_rootid[model.geom_bodyid] == trunk
+        terrain_geom = model.geom_bodyid == 0
+        role = np.where(terrain_geom, CONTACT_TERRAIN, np.where(robot_geom, CONTACT_ROBOT, CONTACT_NONE))
+        role[foot_geom] = np.arange(N_FEET)
+        joint_qpos_adr = model.jnt_qposadr[joints].copy()
+        joint_dof_adr = model.jnt_dofadr[joints].copy()
         return _RobotIds(
             trunk_body=trunk,
             root_qpos_adr=int(model.jnt_qposadr[root]),
             root_dof_adr=int(model.jnt_dofadr[root]),
             joint=joints,
-            joint_qpos_adr=model.jnt_qposadr[joints].copy(),
-            joint_dof_adr=model.jnt_dofadr[joints].copy(),
+            joint_qpos_adr=joint_qpos_adr,
+            joint_dof_adr=joint_dof_adr,
             actuator=actuators,
             hip_joint=np.array([ident(mujoco.mjtObj.mjOBJ_JOINT, n) for n in HIP_JOINTS]),
             foot_site=foot_site,
@@ -336,14 +357,36 @@ class _RobotIds:
             foot_body=model.site_bodyid[foot_site].copy(),
             foot_radius_m=float(radii[0]),
             robot_geom=robot_geom,
-            terrain_geom=model.geom_bodyid == 0,
+            terrain_geom=terrain_geom,
             stand_key=ident(mujoco.mjtObj.mjOBJ_KEY, STAND_KEYFRAME),
+            contact_role=tuple(int(r) for r in role),
+            joint_qpos_slice=_as_slice(joint_qpos_adr, "joint qpos addresses"),
+            joint_dof_slice=_as_slice(joint_dof_adr, "joint dof addresses"),
+            actuator_slice=_as_slice(actuators, "motors"),
+            foot_site_slice=_as_slice(foot_site, "foot sites"),
         )
+
+
+def _all_finite(x: np.ndarray) -> bool:
+    """Whether every entry of the float vector ``x`` is finite.
+
+    ``x @ x`` is finite when every entry is (unless squares overflow, |x| > 1e154, which the
+    entrywise check then settles): one C call instead of numpy's Python-level reductions.
+    """
+    return math.isfinite(x @ x) or bool(np.isfinite(x).all())
+
+
+def _as_slice(index: np.ndarray, what: str) -> slice:
+    """``index`` (1-d int array) as the equivalent slice; SimulationError unless a contiguous ascending run."""
+    if not (len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index)))):
+        raise SimulationError(f"{MJCF_PATH}: the {what} must be consecutive in JOINT_NAMES / FEET order, "
+                              f"got {index.tolist()}")
+    return slice(int(index[0]), int(index[0]) + len(index))
 
 
 def _contact_points_world(data: mujoco.MjData, ids: _RobotIds) -> np.ndarray:
     """(4, 3) foot contact points, world frame, m: sphere centres lowered by the radius."""
-    points = data.site_xpos[ids.foot_site].copy()
+    points = data.site_xpos[ids.foot_site]      # integer-array indexing: a copy
     points[:, 2] -= ids.foot_radius_m
     return points
 
@@ -377,6 +420,16 @@ class _LegGeometry:
     l1: np.ndarray
     l2: np.ndarray
     joint_range: np.ndarray
+
+    def __post_init__(self) -> None:
+        # Per leg, as plain floats for inverse(): abad origin (3), lateral, l1, l2, then the
+        # three joints' (lo, hi) ranges.
+        legs = []
+        for k in range(N_FEET):
+            rng = self.joint_range[3 * k:3 * k + 3].tolist()
+            legs.append((*self.abad_pos[k].tolist(), float(self.lateral[k]), float(self.l1[k]), float(self.l2[k]),
+                         *rng[0], *rng[1], *rng[2]))
+        object.__setattr__(self, "_scalar_legs", tuple(legs))
 
     @staticmethod
     def from_model(model: mujoco.MjModel, ids: _RobotIds) -> "_LegGeometry":
@@ -437,27 +490,26 @@ class _LegGeometry:
         Closed form, knee flexed (positive), the leg below its abad axis. A target out of
         reach is pulled onto the reachable shell along the hip-to-target line and the
         angles are clipped into the joint ranges; the second value (4,) bool says which legs
-        reached their target exactly.
+        reached their target exactly. Plain float arithmetic, leg by leg: on 4 legs it is
+        several times faster than numpy's per-call cost.
         """
-        p = np.asarray(centres_trunk, dtype=float).reshape(N_FEET, 3) - self.abad_pos
-        d, l1, l2 = self.lateral, self.l1, self.l2
-        r2 = p[:, 1] ** 2 + p[:, 2] ** 2
-        z_plane = -np.sqrt(np.maximum(r2 - d * d, 0.0))
-        q0 = np.arctan2(p[:, 2], p[:, 1]) - np.arctan2(z_plane, d)
-        q0 = (q0 + np.pi) % (2.0 * np.pi) - np.pi
-        x_plane = p[:, 0]
-        length = np.hypot(x_plane, z_plane)
-        lo, hi = np.abs(l1 - l2) + 1e-9, l1 + l2 - 1e-9
-        length_ok = np.clip(length, lo, hi)
-        cos_knee = (length_ok ** 2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
-        q2 = np.arccos(np.clip(cos_knee, -1.0, 1.0))
-        phi = np.arctan2(x_plane, -z_plane)
-        q1 = phi - np.arctan2(l2 * np.sin(q2), l1 + l2 * np.cos(q2))
-        q = np.stack([q0, q1, q2], axis=-1).reshape(N_JOINTS)
-        clipped = np.clip(q, self.joint_range[:, 0], self.joint_range[:, 1])
-        exact = (np.abs(length - length_ok) < 1e-9) & (r2 >= d * d) & np.all(
-            (clipped == q).reshape(N_FEET, 3), axis=1)
-        return clipped, exact
+        q_out: list[float] = []
+        exact: list[bool] = []
+        for (ax, ay, az, d, l1, l2, lo0, hi0, lo1, hi1, lo2, hi2), (px, py, pz) in zip(
+                self._scalar_legs, np.asarray(centres_trunk, dtype=float).reshape(N_FEET, 3).tolist()):
+            px, py, pz = px - ax, py - ay, pz - az
+            r2 = py * py + pz * pz
+            z_plane = -math.sqrt(max(r2 - d * d, 0.0))
+            q0 = (math.atan2(pz, py) - math.atan2(z_plane, d) + math.pi) % (2.0 * math.pi) - math.pi
+            length = math.hypot(px, z_plane)
+            length_ok = min(max(length, abs(l1 - l2) + 1e-9), l1 + l2 - 1e-9)
+            cos_knee = (length_ok * length_ok - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+            q2 = math.acos(min(max(cos_knee, -1.0), 1.0))
+            q1 = math.atan2(px, -z_plane) - math.atan2(l2 * math.sin(q2), l1 + l2 * math.cos(q2))
+            c0, c1, c2 = min(max(q0, lo0), hi0), min(max(q1, lo1), hi1), min(max(q2, lo2), hi2)
+            q_out += (c0, c1, c2)
+            exact.append(abs(length - length_ok) < 1e-9 and r2 >= d * d and c0 == q0 and c1 == q1 and c2 == q2)
+        return np.array(q_out), np.array(exact)
 
 
 # --------------------------------------------------------------------------- robot params
@@ -563,11 +615,27 @@ class MeasuredState:
     trunk_contact: bool
 
     def __post_init__(self) -> None:
-        for name in ("com_pos_world_m", "com_vel_world_mps", "R_world_body", "omega_body_radps",
-                     "foot_pos_world_m", "joint_pos_rad", "joint_vel_radps", "foot_contact"):
+        for name in _MEASURED_ARRAYS:
             arr = np.array(getattr(self, name))
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
+
+    @classmethod
+    def _from_fresh_arrays(cls, time_s: float, trunk_contact: bool, **arrays: np.ndarray) -> "MeasuredState":
+        """Build from arrays nothing else references (made for this state): frozen in place, not copied.
+
+        ``arrays`` are the array fields by name, of the right shapes and dtypes. The per-tick
+        path of :meth:`Simulation.state`; :meth:`__post_init__` would copy each once more.
+        """
+        for arr in arrays.values():
+            arr.setflags(write=False)
+        self = object.__new__(cls)
+        self.__dict__.update(arrays, time_s=time_s, trunk_contact=trunk_contact)
+        return self
+
+
+_MEASURED_ARRAYS: tuple[str, ...] = ("com_pos_world_m", "com_vel_world_mps", "R_world_body", "omega_body_radps",
+                                     "foot_pos_world_m", "joint_pos_rad", "joint_vel_radps", "foot_contact")
 
 
 class Simulation:
@@ -584,6 +652,9 @@ class Simulation:
     The robot starts at the MJCF's stand keyframe; :meth:`reset_to_stand` places it on the
     terrain. After construction, :meth:`reset_to_stand` and :meth:`step`, every derived
     quantity (kinematics, contacts, contact forces) matches the current state.
+
+    The per-tick methods read and write ``data`` through views made at construction (its
+    arrays never move): keep ``data`` the object created here.
     """
 
     def __init__(self, terrain: Terrain | None = None, friction_mu: float = DEFAULT_FRICTION_MU,
@@ -609,12 +680,76 @@ class Simulation:
         self.torque_limit_nm = self.model.actuator_ctrlrange[self._ids.actuator, 1].copy()
         self.torque_limit_nm.setflags(write=False)
         self.mass_kg = float(self.model.body_mass[self.model.body_rootid == self._ids.trunk_body].sum())
-        self._jac_scratch = np.zeros((3, self.model.nv))
         self._legs = _LegGeometry.from_model(self.model, self._ids)
+        self._init_buffers()
         # The authored stand keyframe (feet on z = 0 at the origin); reset_to_stand() places
         # the robot on the terrain.
         mujoco.mj_resetDataKeyframe(self.model, self.data, self._ids.stand_key)
+        self._forward()
+
+    def _init_buffers(self) -> None:
+        """Views into MuJoCo's arrays, index tables and scratch arrays of the per-tick methods, made once.
+
+        MjData's arrays never move, so a view taken now always shows the current values; each
+        ``data.<name>`` access, by contrast, builds a new numpy array (about as costly as a small op).
+        """
+        m, d, ids = self.model, self.data, self._ids
+        nv = m.nv
+        trunk = ids.trunk_body
+        self._neg_torque_limit = -self.torque_limit_nm
+        self._foot_body = tuple(int(b) for b in ids.foot_body)
+        self._root_dofs = slice(ids.root_dof_adr, ids.root_dof_adr + 6)
+        self._qpos, self._qvel, self._qacc = d.qpos, d.qvel, d.qacc
+        self._qfrc_bias, self._qfrc_passive = d.qfrc_bias, d.qfrc_passive
+        self._warning_counts = d.warning.number                # (mjNWARNING,) a view as well
+        self._ctrl_joints = d.ctrl[ids.actuator_slice]
+        self._trunk_force, self._trunk_torque = d.xfrc_applied[trunk, :3], d.xfrc_applied[trunk, 3:]
+        self._com = d.subtree_com[trunk]
+        self._com_vel = d.subtree_linvel[trunk]
+        self._R_trunk = d.xmat[trunk].reshape(3, 3)
+        self._omega = d.qvel[ids.root_dof_adr + 3:ids.root_dof_adr + 6]
+        self._joint_pos = d.qpos[ids.joint_qpos_slice]
+        self._joint_vel = d.qvel[ids.joint_dof_slice]
+        self._joint_bias = d.qfrc_bias[ids.joint_dof_slice]
+        self._foot_centres = d.site_xpos[ids.foot_site_slice]
+        # Scratch buffers, and views into them.
+        self._foot_offset = np.array([0.0, 0.0, ids.foot_radius_m])
+        self._points = np.zeros((N_FEET, 3))           # foot contact points, world
+        self._point_rows = tuple(self._points)
+        self._jac = np.zeros((N_FEET, 3, nv))          # their Jacobians
+        self._jac_blocks = tuple(self._jac)
+        self._jac_rows = self._jac.reshape(3 * N_FEET, nv)
+        self._jac_dot = np.zeros((N_FEET, 3, nv))      # and time derivatives (stance feet only)
+        self._jac_dot_blocks = tuple(self._jac_dot)
+        self._jac_dot_rows = self._jac_dot.reshape(3 * N_FEET, nv)
+        self._mass_matrix = np.zeros((nv, nv))
+        self._mass_base_rows = self._mass_matrix[self._root_dofs]
+        self._mass_joint_rows = self._mass_matrix[ids.joint_dof_slice]
+        self._contact_wrench = np.zeros(6)
+        # Every robot-terrain contact has 3 or more dimensions (normal and two tangents in efc_force):
+        # no explicit contact pairs, and condim >= 3 on both sides.
+        colliding = ids.robot_geom | ids.terrain_geom
+        self._contacts_3d = m.npair == 0 and bool(np.all(m.geom_condim[colliding] >= 3))
+        # Inverse dynamics: the rows of its linear system are the base's 6 equations of motion and
+        # 3 per leg (stance: the foot's acceleration is zero; swing: the leg's joint accelerations).
+        # Square when nv = 6 + 12 (always for this robot), then solved by LAPACK's dgesv (kept in
+        # Fortran order, LAPACK's: no transposition on the way in); numpy's solve costs twice the call.
+        n_rows = 6 + 3 * N_FEET
+        self._id_square = n_rows == nv
+        self._id_matrix = np.zeros((n_rows, nv), order="F")
+        self._id_rhs = np.zeros(n_rows)
+        self._id_matrix_base, self._id_matrix_legs = self._id_matrix[:6], self._id_matrix[6:]
+        self._id_rhs_base, self._id_rhs_legs = self._id_rhs[:6], self._id_rhs[6:]
+        self._id_select = np.zeros((N_FEET, 3, nv))
+        for k in range(N_FEET):
+            self._id_select[k, np.arange(3), ids.joint_dof_adr[3 * k:3 * k + 3]] = 1.0
+        # qpos, qvel of the last mj_forward this class made (see step()).
+        self._forwarded: tuple[bytes, bytes] | None = None
+
+    def _forward(self) -> None:
+        """``mj_forward``, remembering the (qpos, qvel) it was made at for :meth:`step`."""
         mujoco.mj_forward(self.model, self.data)
+        self._forwarded = (self._qpos.tobytes(), self._qvel.tobytes())
 
     # ---------------------------------------------------------------- reset and step
 
@@ -652,7 +787,7 @@ class Simulation:
         else:
             lift_m = float(com_height_m) - float(d.subtree_com[ids.trunk_body, 2])
         d.qpos[root + 2] += lift_m
-        mujoco.mj_forward(m, d)
+        self._forward()
         return self.state()
 
     def place(self, com_pos_world_m: np.ndarray, R_world_body: np.ndarray, feet_world_m: np.ndarray,
@@ -692,7 +827,7 @@ class Simulation:
         d.qpos[root:root + 3] = trunk_pos
         q, _ = self.leg_inverse_kinematics(feet, trunk_pos, R)
         d.qpos[ids.joint_qpos_adr] = q
-        mujoco.mj_forward(m, d)
+        self._forward()
         return self.state(), q
 
     @property
@@ -739,7 +874,7 @@ class Simulation:
         d.qpos[:] = np.asarray(qpos, dtype=float).reshape(m.nq)
         d.qvel[:] = np.asarray(qvel, dtype=float).reshape(m.nv)
         d.time = float(time_s)
-        mujoco.mj_forward(m, d)
+        self._forward()
         return self.state()
 
     @property
@@ -759,119 +894,154 @@ class Simulation:
         of the following :meth:`step` calls. Pass zeros to remove it.
         """
         f = np.asarray(force_world_n, dtype=float).reshape(3)
-        if not np.all(np.isfinite(f)):
+        if not _all_finite(f):
             raise SimulationError(f"non-finite trunk force {f}")
-        self.data.xfrc_applied[self._ids.trunk_body, :3] = f
-        self.data.xfrc_applied[self._ids.trunk_body, 3:] = 0.0
+        self._trunk_force[...] = f
+        self._trunk_torque[...] = 0.0
 
     def clamp_torques(self, torques_nm: np.ndarray) -> tuple[np.ndarray, int]:
         """Clip (12,) joint torques, N m, to the motor limits; also return how many were clipped."""
         tau = np.asarray(torques_nm, dtype=float).reshape(N_JOINTS)
-        if not np.all(np.isfinite(tau)):
+        if not _all_finite(tau):
             raise SimulationError(f"non-finite joint torque command at t = {self.data.time:.4f} s: {tau}")
-        clipped = np.clip(tau, -self.torque_limit_nm, self.torque_limit_nm)
-        return clipped, int(np.count_nonzero(np.abs(tau) > self.torque_limit_nm))
+        clipped = np.minimum(np.maximum(tau, self._neg_torque_limit), self.torque_limit_nm)  # np.clip's formula
+        return clipped, int(np.count_nonzero(clipped != tau))
 
     def step(self, torques_nm: np.ndarray, n_substeps: int | None = None) -> int:
         """Hold (12,) joint torques, N m, for ``n_substeps`` physics steps (default: one control period).
 
         Torques beyond the motor limits are clipped. Returns the number of clipped joints.
+        Afterwards the data is forwarded (``mj_forward``) at the new state, so kinematics,
+        contacts and contact forces describe it (``mj_step`` alone leaves them one physics
+        step behind).
+
+        The first physics step reuses that forward pass when qpos and qvel are still the
+        ones it was made at: ``mj_step2`` (actuation, constraint solve with the new torques
+        and pushes, integration) instead of ``mj_step``, bit-identical to it. Edit the model
+        between steps only with a ``mujoco.mj_forward`` after the edit.
 
         Raises:
             SimulationError: the torques are not finite or the simulation diverged.
         """
         m, d = self.model, self.data
         clipped, n_saturated = self.clamp_torques(torques_nm)
-        d.ctrl[self._ids.actuator] = clipped
-        for _ in range(self.n_substeps if n_substeps is None else n_substeps):
+        self._ctrl_joints[...] = clipped
+        n = self.n_substeps if n_substeps is None else n_substeps
+        if n > 0 and self._forwarded == (self._qpos.tobytes(), self._qvel.tobytes()):
+            mujoco.mj_step2(m, d)
+            n -= 1
+        for _ in range(n):
             mujoco.mj_step(m, d)
-        # mj_step leaves positions, contacts and forces one physics step behind qpos/qvel;
-        # recompute so every query below describes the current state.
-        mujoco.mj_forward(m, d)
+        self._forward()
         self._check_divergence()
         return n_saturated
 
     def _check_divergence(self) -> None:
         d = self.data
-        warned = [w.name for w in _DIVERGENCE_WARNINGS if d.warning[w].number > 0]
-        if warned or not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))
-                          and np.all(np.isfinite(d.qacc))):
-            cause = f"MuJoCo warnings: {', '.join(warned)}" if warned else "NaN state"
-            raise SimulationError(f"simulation diverged at t = {d.time:.4f} s ({cause})")
+        if any(self._warning_counts.tolist()):             # any warning at all: look at the ones that matter
+            warned = [w.name for w in _DIVERGENCE_WARNINGS if d.warning[w].number > 0]
+            if warned:
+                raise SimulationError(f"simulation diverged at t = {d.time:.4f} s "
+                                      f"(MuJoCo warnings: {', '.join(warned)})")
+        qpos, qvel, qacc = self._qpos, self._qvel, self._qacc
+        # Finite when every entry is (squares overflowing, |x| > 1e154, go to the entrywise check).
+        if not math.isfinite(qpos @ qpos + qvel @ qvel + qacc @ qacc) and not (
+                np.isfinite(qpos).all() and np.isfinite(qvel).all() and np.isfinite(qacc).all()):
+            raise SimulationError(f"simulation diverged at t = {d.time:.4f} s (NaN state)")
 
     # ---------------------------------------------------------------- measurements
 
     def state(self) -> MeasuredState:
         """The measured state now (see :class:`MeasuredState` for frames and units)."""
-        m, d, ids = self.model, self.data, self._ids
-        mujoco.mj_subtreeVel(m, d)
-        trunk, dof = ids.trunk_body, ids.root_dof_adr
-        foot_contact, trunk_contact = self._terrain_contacts()
-        return MeasuredState(
-            time_s=float(d.time),
-            com_pos_world_m=d.subtree_com[trunk].copy(),
-            com_vel_world_mps=d.subtree_linvel[trunk].copy(),
-            R_world_body=d.xmat[trunk].reshape(3, 3).copy(),
+        mujoco.mj_subtreeVel(self.model, self.data)
+        feet = [False] * N_FEET
+        trunk_contact = False
+        for _, role, _, _ in self._active_terrain_contacts():
+            if role >= 0:
+                feet[role] = True
+            else:
+                trunk_contact = True
+        return MeasuredState._from_fresh_arrays(
+            time_s=self.data.time,
+            com_pos_world_m=self._com.copy(),
+            com_vel_world_mps=self._com_vel.copy(),
+            R_world_body=self._R_trunk.copy(),
             # A free joint's angular velocity is expressed in its body's frame.
-            omega_body_radps=d.qvel[dof + 3:dof + 6].copy(),
-            foot_pos_world_m=_contact_points_world(d, ids),
-            joint_pos_rad=d.qpos[ids.joint_qpos_adr].copy(),
-            joint_vel_radps=d.qvel[ids.joint_dof_adr].copy(),
-            foot_contact=foot_contact,
+            omega_body_radps=self._omega.copy(),
+            foot_pos_world_m=self._foot_centres - self._foot_offset,
+            joint_pos_rad=self._joint_pos.copy(),
+            joint_vel_radps=self._joint_vel.copy(),
+            foot_contact=np.array(feet),
             trunk_contact=trunk_contact,
         )
 
-    def _active_terrain_contacts(self) -> list[tuple[int, int, float]]:
-        """(contact index, robot geom id, sign) for each robot-terrain contact in the solver.
+    def _active_terrain_contacts(self) -> list[tuple[int, int, float, int]]:
+        """(contact index, role, sign, efc address) for each robot-terrain contact in the solver.
 
+        ``role`` is the foot's index in FEET, or CONTACT_ROBOT for any other robot geom.
         ``sign`` is +1 when the robot geom is the contact's geom2: MuJoCo's contact force,
-        rotated to the world frame, is the force geom1 applies on geom2.
+        rotated to the world frame, is the force geom1 applies on geom2. One pass over
+        plain lists (a handful of contacts: cheaper than numpy's per-call cost).
         """
-        d, ids = self.data, self._ids
+        d = self.data
+        if d.ncon == 0:
+            return []
+        con = d.contact
+        role = self._ids.contact_role
         found = []
-        for i in range(d.ncon):
-            if d.contact.efc_address[i] < 0:
+        for i, ((g1, g2), adr) in enumerate(zip(con.geom.tolist(), con.efc_address.tolist())):
+            if adr < 0:
                 continue
-            g1, g2 = (int(g) for g in d.contact.geom[i])
-            if ids.terrain_geom[g1] and ids.robot_geom[g2]:
-                found.append((i, g2, 1.0))
-            elif ids.terrain_geom[g2] and ids.robot_geom[g1]:
-                found.append((i, g1, -1.0))
+            r1, r2 = role[g1], role[g2]
+            if r1 == CONTACT_TERRAIN and r2 >= CONTACT_ROBOT:
+                found.append((i, r2, 1.0, adr))
+            elif r2 == CONTACT_TERRAIN and r1 >= CONTACT_ROBOT:
+                found.append((i, r1, -1.0, adr))
         return found
 
-    def _terrain_contacts(self) -> tuple[np.ndarray, bool]:
-        foot_contact = np.zeros(N_FEET, dtype=bool)
-        trunk_contact = False
-        for _, geom, _ in self._active_terrain_contacts():
-            hit = np.flatnonzero(self._ids.foot_geom == geom)
-            if hit.size:
-                foot_contact[hit[0]] = True
-            else:
-                trunk_contact = True
-        return foot_contact, trunk_contact
-
     def contact_forces_world(self) -> np.ndarray:
-        """(4, 3) force the terrain applies on each foot, world frame, N (zero when airborne)."""
-        forces = np.zeros((N_FEET, 3))
-        wrench = np.zeros(6)
-        for i, geom, sign in self._active_terrain_contacts():
-            hit = np.flatnonzero(self._ids.foot_geom == geom)
-            if not hit.size:
-                continue
-            mujoco.mj_contactForce(self.model, self.data, i, wrench)
-            # frame rows are the contact axes (normal, tangent 1, tangent 2) in world coordinates.
-            forces[hit[0]] += sign * self.data.contact.frame[i].reshape(3, 3).T @ wrench[:3]
-        return forces
+        """(4, 3) force the terrain applies on each foot, world frame, N (zero when airborne).
 
-    def _foot_jacobians_full(self) -> np.ndarray:
-        """(4, 3, nv) translational Jacobians of the foot contact points, world frame."""
-        ids = self._ids
-        points = _contact_points_world(self.data, ids)
-        jac = np.zeros((N_FEET, 3, self.model.nv))
-        for k in range(N_FEET):
-            mujoco.mj_jac(self.model, self.data, self._jac_scratch, None, points[k], int(ids.foot_body[k]))
-            jac[k] = self._jac_scratch
-        return jac
+        The sum over each foot's terrain contacts of MuJoCo's contact force (``mj_contactForce``:
+        with the elliptic cone, the contact's constraint forces ``efc_force`` in its frame,
+        normal then the two tangents), rotated to the world frame.
+        """
+        found = [c for c in self._active_terrain_contacts() if c[1] >= 0]
+        if not found:
+            return np.zeros((N_FEET, 3))
+        d = self.data
+        con = d.contact
+        if not (self._contacts_3d and self.model.opt.cone == _ELLIPTIC):
+            forces = np.zeros((N_FEET, 3))
+            wrench = self._contact_wrench
+            for i, k, sign, _ in found:
+                mujoco.mj_contactForce(self.model, d, i, wrench)
+                forces[k] += sign * con.frame[i].reshape(3, 3).T @ wrench[:3]
+            return forces
+        # Elliptic cone: mj_contactForce is efc_force[adr:adr + 3], read here in one pass. Plain
+        # float arithmetic on a handful of contacts beats numpy's per-call cost.
+        frames, efc = con.frame.tolist(), d.efc_force.tolist()
+        rows = [[0.0, 0.0, 0.0] for _ in range(N_FEET)]
+        for i, k, sign, adr in found:
+            fn, f1, f2 = sign * efc[adr], sign * efc[adr + 1], sign * efc[adr + 2]
+            # frame rows are the contact axes (normal, tangent 1, tangent 2) in world coordinates.
+            n0, n1, n2, a0, a1, a2, b0, b1, b2 = frames[i]
+            row = rows[k]
+            row[0] += n0 * fn + a0 * f1 + b0 * f2
+            row[1] += n1 * fn + a1 * f1 + b1 * f2
+            row[2] += n2 * fn + a2 * f1 + b2 * f2
+        return np.array(rows)
+
+    def _foot_jacobians_full(self) -> tuple[np.ndarray, np.ndarray]:
+        """(4, 3, nv) translational Jacobians of the foot contact points, world frame, and the points (4, 3).
+
+        Both are this object's scratch buffers, overwritten by the next call: copy to keep.
+        """
+        m, d = self.model, self.data
+        np.subtract(self._foot_centres, self._foot_offset, out=self._points)
+        for jac, point, body in zip(self._jac_blocks, self._point_rows, self._foot_body):
+            mujoco.mj_jac(m, d, jac, None, point, body)
+        return self._jac, self._points
 
     def foot_jacobians_world(self) -> np.ndarray:
         """(4, 3, 12) translational Jacobians of the feet, world frame, m/rad; trunk held still.
@@ -884,7 +1054,8 @@ class Simulation:
         the robot with ``f`` (plus the legs' own gravity and inertia, see
         :meth:`inverse_dynamics_torques`).
         """
-        return self._foot_jacobians_full()[:, :, self._ids.joint_dof_adr]
+        jac, _ = self._foot_jacobians_full()
+        return jac[:, :, self._ids.joint_dof_slice].copy()
 
     # ---------------------------------------------------------------- control helpers
 
@@ -894,10 +1065,12 @@ class Simulation:
 
         Units: kp in N m/rad, kd in N m s/rad; ``qd_des`` defaults to zero. Not clamped.
         """
-        ids, d = self._ids, self.data
-        qd_des = np.zeros(N_JOINTS) if qd_des_radps is None else np.asarray(qd_des_radps, dtype=float)
-        return (np.asarray(kp) * (np.asarray(q_des_rad, dtype=float) - d.qpos[ids.joint_qpos_adr])
-                + np.asarray(kd) * (qd_des - d.qvel[ids.joint_dof_adr]))
+        tau = np.asarray(kp) * (np.asarray(q_des_rad, dtype=float) - self._joint_pos)
+        if qd_des_radps is None:
+            tau -= np.asarray(kd) * self._joint_vel
+        else:
+            tau += np.asarray(kd) * (np.asarray(qd_des_radps, dtype=float) - self._joint_vel)
+        return tau
 
     def gravity_coriolis_torques(self) -> np.ndarray:
         """(12,) joint part of MuJoCo's bias force (gravity + Coriolis/centrifugal), N m.
@@ -905,7 +1078,7 @@ class Simulation:
         At rest it is the torque each joint needs to hold its own leg's weight when the
         trunk is held; add ``-J.T f`` for the ground forces.
         """
-        return self.data.qfrc_bias[self._ids.joint_dof_adr].copy()
+        return self._joint_bias.copy()
 
     def inverse_dynamics_torques(self, foot_forces_world_n: np.ndarray, contact_mask: np.ndarray,
                                  qdd_joints_des_radps2: np.ndarray | None = None) -> np.ndarray:
@@ -918,41 +1091,90 @@ class Simulation:
         the legs' gravity and for accelerating the legs along with the body. Joint dry
         friction is not included; torques are not clamped.
 
+        The accelerations solve a square system (the base's 6 unactuated rows of the equations
+        of motion, 3 rows per leg: its stance constraint or its swing accelerations) by LU;
+        were it singular (a stance leg fully straight, which the knee's range prevents),
+        by least squares. Then ``tau = (M qdd + h - passive - sum_k J_k^T f_k)`` on the joints.
+
         Args:
             foot_forces_world_n: (4, 3) planned forces of the ground on each foot, world, N.
             contact_mask: (4,) bool, feet in stance; other feet get no force.
-            qdd_joints_des_radps2: (12,) desired joint accelerations, used for swing legs only.
+            qdd_joints_des_radps2: (12,) desired joint accelerations, rad/s^2, used for swing legs only.
         """
-        m, d, ids = self.model, self.data, self._ids
-        forces = np.asarray(foot_forces_world_n, dtype=float).reshape(N_FEET, 3)
-        stance = np.asarray(contact_mask, dtype=bool).reshape(N_FEET)
-        qdd_des = (np.zeros(N_JOINTS) if qdd_joints_des_radps2 is None
+        m, d = self.model, self.data
+        forces = np.asarray(foot_forces_world_n, dtype=float).reshape(3 * N_FEET)
+        stance = np.asarray(contact_mask, dtype=bool).reshape(N_FEET).tolist()
+        qdd_des = (None if qdd_joints_des_radps2 is None
                    else np.asarray(qdd_joints_des_radps2, dtype=float).reshape(N_JOINTS))
-        nv = m.nv
-        mass_matrix = np.zeros((nv, nv))
-        mujoco.mj_fullM(m, d, mass_matrix)
-        jac = self._foot_jacobians_full()
-        points = _contact_points_world(d, ids)
-        contact_frc = sum((jac[k].T @ forces[k] for k in range(N_FEET) if stance[k]), np.zeros(nv))
-        rhs_dyn = contact_frc + d.qfrc_passive - d.qfrc_bias     # = M qdd - S^T tau
+        mujoco.mj_fullM(m, d, self._mass_matrix)
+        self._foot_jacobians_full()
+        if not all(stance):
+            forces = forces.copy()
+            for k in range(N_FEET):
+                if not stance[k]:
+                    forces[3 * k:3 * k + 3] = 0.0
+        rhs_dyn = self._qfrc_passive - self._qfrc_bias
+        rhs_dyn += forces @ self._jac_rows                       # = M qdd - S^T tau, with sum_k J_k^T f_k
 
-        base = slice(ids.root_dof_adr, ids.root_dof_adr + 6)
-        rows, rhs = [mass_matrix[base]], [rhs_dyn[base]]             # unactuated rows: no torque
-        jac_dot = np.zeros((3, nv))
+        rows, rhs = self._id_matrix, self._id_rhs
+        self._id_matrix_base[...] = self._mass_base_rows          # unactuated rows: no torque
+        self._id_rhs_base[...] = rhs_dyn[self._root_dofs]
+        self._id_matrix_legs[...] = self._jac_rows                # stance: J_k qdd = -dJ_k qd
         for k in range(N_FEET):
-            leg_dofs = ids.joint_dof_adr[3 * k:3 * k + 3]
             if stance[k]:
-                mujoco.mj_jacDot(m, d, jac_dot, None, points[k], int(ids.foot_body[k]))
-                rows.append(jac[k])
-                rhs.append(-jac_dot @ d.qvel)
-            else:
-                select = np.zeros((3, nv))
-                select[np.arange(3), leg_dofs] = 1.0
-                rows.append(select)
-                rhs.append(qdd_des[3 * k:3 * k + 3])
-        # Least squares so that a straight (singular) stance leg still yields an answer.
-        qdd = np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)[0]
-        return (mass_matrix @ qdd - rhs_dyn)[ids.joint_dof_adr]
+                mujoco.mj_jacDot(m, d, self._jac_dot_blocks[k], None, self._point_rows[k], self._foot_body[k])
+        np.negative(self._jac_dot_rows @ self._qvel, out=self._id_rhs_legs)
+        for k in range(N_FEET):
+            if not stance[k]:                                     # swing: qdd_leg = qdd_des
+                r = slice(6 + 3 * k, 9 + 3 * k)
+                rows[r] = self._id_select[k]
+                rhs[r] = 0.0 if qdd_des is None else qdd_des[3 * k:3 * k + 3]
+        qdd = None
+        if self._id_square:
+            _, _, qdd, info = _dgesv(rows, rhs)
+            if info != 0 or not _all_finite(qdd):
+                qdd = None
+        if qdd is None:
+            # Least squares so that a straight (singular) stance leg still yields an answer.
+            qdd = np.linalg.lstsq(rows, rhs, rcond=None)[0]
+        return self._mass_joint_rows @ qdd - rhs_dyn[self._ids.joint_dof_slice]
+
+    # ---------------------------------------------------------------- whole-body contact and momentum (tracking)
+
+    def centroidal_angular_velocity_body(self) -> np.ndarray:
+        """(3,) the whole robot's average angular velocity in the trunk frame, rad/s: ``R^T I_c^-1 L_c``.
+
+        ``L_c`` is the angular momentum of every body about the whole-robot COM and ``I_c``
+        their composite inertia about it (world axes), ``R`` the trunk's rotation. This is
+        the angular velocity of the single rigid body the planner models, the one the flight
+        keeps (with ``L_c``); while the legs move relative to the trunk (feet planted, the
+        trunk rolling over them) it differs from the trunk's own rate,
+        :attr:`MeasuredState.omega_body_radps`.
+        """
+        m, d, trunk = self.model, self.data, self.trunk_body_id
+        mujoco.mj_subtreeVel(m, d)
+        inertia = _composite_inertia_world(m, d, trunk)
+        omega_world = np.linalg.solve(inertia, d.subtree_angmom[trunk])
+        return d.xmat[trunk].reshape(3, 3).T @ omega_world
+
+    def terrain_contact_bodies(self) -> tuple[str, ...]:
+        """Names of the robot bodies touching the terrain now through a geom other than a foot (sorted, unique).
+
+        ``MeasuredState.trunk_contact`` says whether there is any; this says which (``"trunk"``,
+        ``"FR_shank"``, ``"HL_thigh"``, ...). A contact counts once the solver holds it.
+        """
+        m, d, trunk = self.model, self.data, self.trunk_body_id
+        feet = set(int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)) for name in FOOT_GEOMS)
+        names: set[str] = set()
+        for i in range(d.ncon):
+            if d.contact.efc_address[i] < 0:
+                continue
+            g1, g2 = (int(g) for g in d.contact.geom[i])
+            for g, other in ((g1, g2), (g2, g1)):
+                body = int(m.geom_bodyid[g])
+                if (g not in feet and int(m.body_rootid[body]) == trunk and int(m.geom_bodyid[other]) == 0):
+                    names.add(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, body) or f"body{body}")
+        return tuple(sorted(names))
 
 
 # --- geometry for recordings ---

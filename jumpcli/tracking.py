@@ -12,14 +12,21 @@ a maximum duration guards each phase.
    the state through :class:`StateChannel` (the one place where delay and noise enter) and
    returns ground forces; :data:`TORQUE_MAPPINGS` turns them into joint torques for the feet
    both planned and measured in stance; any other leg follows joint PD toward its planned
-   foothold (after the plan's end: toward the flight pose). Torques are clipped at the motor
-   limits and counted. Ends at **liftoff**: the first tick with no foot in contact (or, as a
-   guard, :attr:`TrackTuning.takeoff_overrun_s` after the plan's end).
-3. **flight**: joint PD to the flight pose (see :func:`_flight_pose`), until **touchdown**:
-   the first foot contact after liftoff while the COM comes down.
-4. **landing**: stiffer, better damped joint PD to the stand pose, for
-   :attr:`TrackTuning.landing_s` (at least :data:`jumpcli.metrics.SETTLED_AFTER_S`, so a
-   fall is seen).
+   foothold. The angular velocity the controller sees is the whole robot's (angular
+   momentum over composite inertia, :meth:`Simulation.centroidal_angular_velocity_body`):
+   the single rigid body's, the one the flight keeps; the trunk alone spins about twice as
+   fast as the whole robot while the feet are planted and the legs lag. After the plan's end
+   a leg still down goes limp; the others pull their feet in. Torques are clipped at the
+   motor limits and counted. Ends at **liftoff**: the first tick with no foot in contact (or,
+   as a guard, :attr:`TrackTuning.takeoff_overrun_s` after the plan's end).
+3. **flight**: joint PD to the flight pose (see :func:`_flight_pose`: tucked mid-flip, then
+   feet under the hips for the attitude predicted at touchdown, with a Raibert step), until
+   **touchdown**: the first foot contact after liftoff while the COM comes down.
+4. **landing**, for :attr:`TrackTuning.landing_s` (at least
+   :data:`jumpcli.metrics.SETTLED_AFTER_S`, so a fall is seen): the feet in contact carry a
+   balance wrench (:class:`_LandingBalance`: a soft spring-damper on the COM height, braking
+   of the horizontal velocity, the trunk levelled), the others reach down for the ground
+   (:func:`_reach_ground_pose`). Both controllers share flight and landing.
 
 The only external force ever applied is the optional push (:class:`TrackOptions`), a
 disturbance on the trunk. Mass and friction changes act on the simulated robot and scene
@@ -39,6 +46,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
+from scipy.optimize import nnls
 
 from jumpcli import so3
 from jumpcli.constants import CTRL_DT_S, GRAVITY_MPS2, N_FEET, N_JOINTS
@@ -47,6 +55,7 @@ from jumpcli.errors import InputError, SimulationError
 from jumpcli.linearize import N_STATE
 from jumpcli.metrics import SETTLED_AFTER_S
 from jumpcli.planner import Plan
+from jumpcli.robot import RobotParams, mini_cheetah
 from jumpcli.rollout import PHASE_FLIGHT, PHASE_LANDING, PHASE_SETTLE, PHASE_TAKEOFF, Rollout, score
 from jumpcli.simulator import MeasuredState, RobotVariant, Simulation
 from jumpcli.terrain import Terrain
@@ -221,14 +230,53 @@ class TrackTuning:
             ends once the COM speed is under ``still_speed_mps`` and the trunk's rate under
             ``still_omega_radps``.
         swing_kp, swing_kd: a takeoff leg not in stance, toward its planned foothold.
-        flight_kp, flight_kd: toward the flight pose.
-        flight_leg_extension_m: the flight pose is the stand pose with each foot this much
-            further from the trunk along its -z (longer legs to absorb the touchdown).
-        landing_kp, landing_kd: toward the stand pose after touchdown.
+        flight_kp, flight_kd: joint PD of the legs in the air (flight, and landing legs not
+            yet down).
+        retract_length_m, retract_s: after the plan's end the legs in the air pull their
+            feet in to this hip-to-foot length, and hold that for ``retract_s`` of flight.
+        flight_tuck_length_m: mid-flip (trunk tilted more than ``flight_level_tilt_deg``)
+            the legs hold the stand pose pulled in to this length: a compact robot spins
+            faster (roll inertia 0.068 against 0.074 kg m^2 at stand, and the legs' reach
+            comes back in the landing pose).
+        flight_tuck_height_m: while rising (and not mid-flip), the feet this far below the COM.
+        flight_edge_tuck_height_m: a falling foot over ground higher than the landing spot
+            (the platform a jump leaves) is held this far below the COM.
+        flight_lookahead_s: the flight pose is computed for the trunk's attitude this far
+            ahead (at most; less when touchdown comes sooner), at its current rate.
+        flight_level_fraction: how much of the trunk's tilt the legs take out (0: legs
+            perpendicular to the trunk, 1: along world vertical). Moving the legs against
+            the tilt rotates the trunk further the other way (the legs carry half the roll
+            inertia), so full levelling chases itself; half of it places the feet where
+            they support the robot.
+        landing_step_s, landing_step_max_m: Raibert step: the feet land ahead of their stand
+            spot by this time times the horizontal COM velocity, clipped per axis (x, y) of
+            the legs' frame (forward less: a hind foot far ahead of its hip folds the knee
+            under it).
+        landing_com_height_m: the feet reach this far below the COM while falling; None:
+            the plan's standing height, so that touchdown comes at the plan's touchdown COM
+            height and the landing error compares like with like.
+        landing_leg_length_m: no leg reaches further than this (hip to foot) at touchdown:
+            a straight leg meets the ground stiffly.
+        landing_reach_depth_m: after touchdown a leg not yet down reaches this far below
+            the terrain under its stand spot.
+        landing_kp_z, landing_kd_z, landing_accel_max_mps2: the COM height spring-damper
+            after touchdown (1/s^2, 1/s) and the largest upward acceleration it asks.
+        landing_kp_xy, landing_kd_xy: the horizontal COM: drawn to the feet's centroid once
+            three feet are down, its velocity braked (1/s^2, 1/s).
+        landing_kp_rot, landing_kd_rot: the trunk levelled at its heading, its rate damped.
+        landing_torque_weight: weight of the torque rows against the force rows (1/m) when
+            the wrench is shared among the feet.
+        landing_force_reg: regularisation of the feet's forces in that fit.
+        landing_force_max_n: cap on each foot's normal force.
+        landing_friction_fraction: the fit's friction pyramid is this fraction of the
+            motion's mu (inscribed in MuJoCo's friction cone, with margin).
+        landing_stance_kd: joint damping added to the stance legs' torques, N m s/rad.
         takeoff_overrun_s: the takeoff phase gives up this long after the plan's end (the
             plan's last sample is held meanwhile).
         flight_max_s: the longest flight before the rollout stops waiting for touchdown.
         landing_s: how long the landing phase runs (>= SETTLED_AFTER_S).
+        centroidal_omega: the controller sees the whole robot's average angular velocity
+            (True) or the trunk's (False).
     """
 
     settle_kp: tuple[float, float, float] = (80.0, 80.0, 80.0)
@@ -241,27 +289,42 @@ class TrackTuning:
     swing_kd: tuple[float, float, float] = (1.0, 1.0, 1.0)
     flight_kp: tuple[float, float, float] = (40.0, 40.0, 40.0)
     flight_kd: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    flight_leg_extension_m: float = 0.02
     retract_length_m: float = 0.2
     retract_s: float = 0.06
+    flight_tuck_length_m: float = 0.2
     flight_level_tilt_deg: float = 45.0
     flight_tuck_height_m: float = 0.22
-    flight_edge_tuck_height_m: float = 0.16
+    flight_edge_tuck_height_m: float = 0.12
+    flight_lookahead_s: float = 0.05
+    flight_level_fraction: float = 0.5
     landing_step_s: float = 0.08
-    landing_com_height_m: float = 0.31
-    landing_blend_s: float = 0.3
-    landing_kp: tuple[float, float, float] = (80.0, 80.0, 80.0)
-    landing_kd: tuple[float, float, float] = (3.0, 3.0, 3.0)
+    landing_step_max_m: tuple[float, float] = (0.06, 0.10)
+    landing_com_height_m: float | None = None
+    landing_leg_length_m: float = 0.33
+    landing_reach_depth_m: float = 0.02
+    landing_kp_z: float = 80.0
+    landing_kd_z: float = 14.0
+    landing_accel_max_mps2: float = 30.0
+    landing_kp_xy: float = 20.0
+    landing_kd_xy: float = 8.0
+    landing_kp_rot: float = 150.0
+    landing_kd_rot: float = 20.0
+    landing_torque_weight: float = 5.0
+    landing_force_reg: float = 1e-3
+    landing_force_max_n: float = 160.0
+    landing_friction_fraction: float = 0.7
+    landing_stance_kd: float = 0.3
     takeoff_overrun_s: float = 0.06
     flight_max_s: float = 1.5
     landing_s: float = 1.2
+    centroidal_omega: bool = True
 
     def __post_init__(self) -> None:
         if self.landing_s < SETTLED_AFTER_S:
             raise ValueError(f"landing_s must be >= {SETTLED_AFTER_S} s")
 
     def gains(self, name: str) -> tuple[np.ndarray, np.ndarray]:
-        """(12,) kp and kd of ``name`` ("settle", "swing", "flight", "landing"), leg-major."""
+        """(12,) kp and kd of ``name`` ("settle", "swing", "flight"), leg-major."""
         kp = np.tile(np.asarray(getattr(self, f"{name}_kp"), dtype=float), N_FEET)
         kd = np.tile(np.asarray(getattr(self, f"{name}_kd"), dtype=float), N_FEET)
         return kp, kd
@@ -285,21 +348,23 @@ class StateNoise:
 
     @property
     def is_zero(self) -> bool:
-        return not any(dataclasses.astuple(self))
+        return not (self.com_pos_m or self.rot_rad or self.com_vel_mps or self.omega_radps or self.foot_pos_m)
 
 
 def observe(measured: MeasuredState, noise: StateNoise | None = None,
-            rng: np.random.Generator | None = None) -> TrackingState:
+            rng: np.random.Generator | None = None, omega_body_radps: np.ndarray | None = None) -> TrackingState:
     """What the controller sees of the simulator's state: the one function between the two.
 
-    The whole-robot COM position and velocity, the trunk rotation and body-frame angular
-    velocity, the foot contact points and contact flags, optionally with white Gaussian
+    The whole-robot COM position and velocity, the trunk rotation and a body-frame angular
+    velocity (``omega_body_radps`` if given, e.g. the whole robot's average one, else the
+    trunk's), the foot contact points and contact flags, optionally with white Gaussian
     noise (``noise`` with ``rng``; the rotation noise is ``R exp(n)``). An estimator would
     go here.
     """
+    omega = measured.omega_body_radps if omega_body_radps is None else np.asarray(omega_body_radps, dtype=float)
     if noise is None or noise.is_zero:
         return TrackingState(com_pos_world_m=measured.com_pos_world_m, R_world_body=measured.R_world_body,
-                             com_vel_world_mps=measured.com_vel_world_mps, omega_body_radps=measured.omega_body_radps,
+                             com_vel_world_mps=measured.com_vel_world_mps, omega_body_radps=omega,
                              foot_pos_world_m=measured.foot_pos_world_m, foot_contact=measured.foot_contact)
     if rng is None:
         raise ValueError("observe: noise needs a random generator")
@@ -307,7 +372,7 @@ def observe(measured: MeasuredState, noise: StateNoise | None = None,
         com_pos_world_m=measured.com_pos_world_m + noise.com_pos_m * rng.normal(size=3),
         R_world_body=measured.R_world_body @ so3.exp(noise.rot_rad * rng.normal(size=3)),
         com_vel_world_mps=measured.com_vel_world_mps + noise.com_vel_mps * rng.normal(size=3),
-        omega_body_radps=measured.omega_body_radps + noise.omega_radps * rng.normal(size=3),
+        omega_body_radps=omega + noise.omega_radps * rng.normal(size=3),
         foot_pos_world_m=measured.foot_pos_world_m + noise.foot_pos_m * rng.normal(size=(N_FEET, 3)),
         foot_contact=measured.foot_contact)
 
@@ -326,8 +391,8 @@ class StateChannel:
         self.rng = rng
         self._buffer: deque[TrackingState] = deque(maxlen=self.delay_ticks + 1)
 
-    def __call__(self, measured: MeasuredState) -> TrackingState:
-        self._buffer.append(observe(measured, self.noise, self.rng))
+    def __call__(self, measured: MeasuredState, omega_body_radps: np.ndarray | None = None) -> TrackingState:
+        self._buffer.append(observe(measured, self.noise, self.rng, omega_body_radps))
         return self._buffer[0]
 
 
@@ -353,37 +418,145 @@ def _retracted(sim: Simulation, ms: MeasuredState, ph: "_Phases", i: int, q_end_
     return q_end_ref[0]
 
 
-def _flight_pose(sim: Simulation, ms: MeasuredState, q_flight: np.ndarray, stand_centres: np.ndarray,
-                 tuning: TrackTuning, terrain: Terrain, landing_ground_z: float) -> np.ndarray:
-    """(12,) joint targets in flight: legs tucked on the way up, reaching for the ground on the way down.
+def _predict_touchdown_s(ms: MeasuredState, drop_m: float) -> float:
+    """Time, s, until the COM has fallen ``drop_m`` below where it is now (ballistic; 0 if never or past)."""
+    vz = float(ms.com_vel_world_mps[2])
+    disc = vz * vz + 2.0 * GRAVITY_MPS2 * drop_m
+    if drop_m <= 0.0 or disc < 0.0:
+        return 0.0
+    return max((vz + math.sqrt(disc)) / GRAVITY_MPS2, 0.0)
+
+
+def _flight_pose(sim: Simulation, ms: MeasuredState, q_tuck: np.ndarray, robot: RobotParams,
+                 tuning: TrackTuning, terrain: Terrain, landing_ground_z: float, landing_height: float) -> np.ndarray:
+    """(12,) joint targets in flight: tucked mid-flip, clear of the ground rising, reaching for it falling.
 
     While the trunk is tilted more than ``flight_level_tilt_deg`` (mid-flip) the legs hold the
-    body-frame flight pose ``q_flight``. Closer to upright each foot aims at a world point
-    under its hip (the stand pose's xy), levelled below the COM whatever the trunk's residual
-    pitch and roll, so that all feet meet the ground together: ``flight_tuck_height_m`` below
-    the COM while rising (clear of the ground and of edges), ``landing_com_height_m`` below it
-    while falling, then also ahead of the hip by ``landing_step_s`` times the COM's horizontal
-    velocity (Raibert's foot placement: the stance that follows brakes the robot). A foot over
-    ground higher than the landing spot (``landing_ground_z``, e.g. the platform a spin
-    leaves) stays tucked.
+    compact body-frame pose ``q_tuck``. Closer to upright the feet are placed in the legs'
+    frame F: the trunk's attitude predicted for touchdown (its current rate held for the
+    predicted time to touchdown, at most ``flight_lookahead_s``) with the fraction
+    ``flight_level_fraction`` of its tilt taken out. Each foot goes under its hip (the stand
+    pose's xy) at one common depth below the COM along F's -z: ``flight_tuck_height_m``
+    while rising (clear of the ground and of edges), ``landing_height`` while falling, then
+    also ahead by ``landing_step_s`` times the COM's horizontal velocity, clipped to
+    ``landing_step_max_m`` (Raibert's foot placement: the stance that follows brakes the
+    robot). A leg longer than ``landing_leg_length_m`` is shortened to it, so no leg meets
+    the ground straight. A falling foot over ground higher than the landing spot
+    (``landing_ground_z``, e.g. the platform a jump leaves) is held ``flight_edge_tuck_height_m``
+    below the COM.
     """
     R = ms.R_world_body
     if R[2, 2] < math.cos(math.radians(tuning.flight_level_tilt_deg)):
-        return q_flight
-    trunk = sim.data.xpos[sim.trunk_body_id]
-    feet = trunk + (stand_centres * [1.0, 1.0, 0.0]) @ R.T
+        return q_tuck
     v = ms.com_vel_world_mps
-    if v[2] > 0.0:
-        feet[:, 2] = ms.com_pos_world_m[2] - tuning.flight_tuck_height_m
-    else:
-        feet[:, :2] += tuning.landing_step_s * v[:2]
-        feet[:, 2] = ms.com_pos_world_m[2] - tuning.landing_com_height_m
-        # Over higher ground than the landing spot (the platform a jump leaves): stay tucked.
+    com = ms.com_pos_world_m
+    falling = v[2] <= 0.0
+    t_td = _predict_touchdown_s(ms, float(com[2] - landing_ground_z - landing_height))
+    R_td = R @ so3.exp(ms.omega_body_radps * min(t_td, tuning.flight_lookahead_s))
+    yaw = math.atan2(R_td[1, 0], R_td[0, 0])
+    R_yaw = so3.exp(np.array([0.0, 0.0, yaw]))
+    F = R_yaw @ so3.exp((1.0 - tuning.flight_level_fraction) * so3.log(R_yaw.T @ R_td))
+    M = F.T @ R_td                                   # trunk-frame coordinates -> F coordinates
+    hips = robot.hip_pos_body_m @ M.T
+    feet = (robot.foot_pos_stand_body_m * [1.0, 1.0, 0.0]) @ M.T
+    feet[:, 2] = -(landing_height if falling else tuning.flight_tuck_height_m)
+    if falling:
+        step = tuning.landing_step_s * (F.T @ v)[:2]
+        limit = np.asarray(tuning.landing_step_max_m, dtype=float)
+        feet[:, :2] += np.clip(step, -limit, limit)
+    horiz2 = np.sum((feet - hips)[:, :2] ** 2, axis=1)
+    cap = tuning.landing_leg_length_m
+    feet[:, 2] = np.maximum(feet[:, 2], hips[:, 2] - np.sqrt(np.maximum(cap * cap - horiz2, 0.0)))
+    if falling:
+        world = com + feet @ F.T
         for k in range(N_FEET):
-            if terrain.height_m(float(feet[k, 0]), float(feet[k, 1])) > landing_ground_z + 0.01:
-                feet[k, 2] = ms.com_pos_world_m[2] - tuning.flight_edge_tuck_height_m
+            if terrain.height_m(float(world[k, 0]), float(world[k, 1])) > landing_ground_z + 0.01:
+                feet[k, 2] = -tuning.flight_edge_tuck_height_m
+    centres = (feet + [0.0, 0.0, robot.foot_radius_m]) @ M + robot.com_in_trunk_m
+    q, _ = sim.leg_inverse_kinematics_body(centres)
+    return q
+
+
+def _reach_ground_pose(sim: Simulation, ms: MeasuredState, robot: RobotParams, tuning: TrackTuning,
+                       terrain: Terrain, landing_ground_z: float) -> np.ndarray:
+    """(12,) joint targets after touchdown for the legs not in contact: each foot reaches for the ground.
+
+    The target is the world point under the foot's stand position at the trunk's heading
+    (the trunk's pitch and roll taken out), ``landing_reach_depth_m`` below the terrain there
+    (``landing_ground_z`` over a gap), so that the foot comes down and finds support.
+    """
+    R = ms.R_world_body
+    R_yaw = so3.exp(np.array([0.0, 0.0, math.atan2(R[1, 0], R[0, 0])]))
+    hips = ms.com_pos_world_m + robot.hip_pos_body_m @ R.T
+    feet = hips + ((robot.foot_pos_stand_body_m - robot.hip_pos_body_m) * [1.0, 1.0, 0.0]) @ R_yaw.T
+    for k in range(N_FEET):
+        z = terrain.height_m(float(feet[k, 0]), float(feet[k, 1]))
+        feet[k, 2] = (z if math.isfinite(z) else landing_ground_z) - tuning.landing_reach_depth_m
     q, _ = sim.leg_inverse_kinematics(feet)
     return q
+
+
+def _pyramid_basis(mu: float) -> np.ndarray:
+    """(3, 4) edges of the friction pyramid |f_x| + |f_y| <= mu f_z (columns); non-negative mixes stay inside."""
+    return np.array([[mu, -mu, 0.0, 0.0], [0.0, 0.0, mu, -mu], [1.0, 1.0, 1.0, 1.0]])
+
+
+class _LandingBalance:
+    """Landing and standing: a COM and trunk acceleration asked of the ground forces of the stance feet.
+
+    Every tick a PD law gives the COM acceleration (its height ``com_height`` above the
+    stance feet, the horizontal velocity braked, the COM drawn to the feet's centroid once
+    three are down) and the trunk's angular acceleration (level at its current heading, its
+    rate damped). The wrench ``m (a - g)``, ``I alpha`` (nominal SRB model) is shared among
+    the stance feet by non-negative least squares over the edges of each foot's friction
+    pyramid (regularised: the forces spread; inside friction by construction), each foot's
+    normal force capped at ``landing_force_max_n``. The stance legs realise their forces by
+    ``-J^T f`` plus their own gravity and Coriolis torques: a virtual spring-damper between
+    the trunk and the ground, soft enough that a hard touchdown is taken over the legs'
+    stroke, not by a stiff leg (a straight leg at 2.6 m/s put 500 N on one foot).
+    """
+
+    def __init__(self, robot: RobotParams, tuning: TrackTuning, mu: float) -> None:
+        self.m = robot.mass_kg
+        self.inertia = robot.inertia_body_kgm2
+        self.com_height = robot.com_height_stand_m
+        self.t = tuning
+        self.basis = _pyramid_basis(tuning.landing_friction_fraction * mu)
+
+    def forces(self, ms: MeasuredState, stance: np.ndarray) -> np.ndarray:
+        """(4, 3) ground forces on the robot, world frame, N (zero for feet not in stance)."""
+        t = self.t
+        idx = np.flatnonzero(stance)
+        out = np.zeros((N_FEET, 3))
+        if idx.size == 0:
+            return out
+        c, v = ms.com_pos_world_m, ms.com_vel_world_mps
+        feet = ms.foot_pos_world_m[idx]
+        a = np.empty(3)
+        gain_xy = t.landing_kp_xy if idx.size >= 3 else 0.0
+        a[:2] = gain_xy * (feet[:, :2].mean(axis=0) - c[:2]) - t.landing_kd_xy * v[:2]
+        z_des = float(feet[:, 2].mean()) + self.com_height
+        a[2] = min(t.landing_kp_z * (z_des - c[2]) - t.landing_kd_z * v[2], t.landing_accel_max_mps2)
+        R = ms.R_world_body
+        R_des = so3.exp(np.array([0.0, 0.0, math.atan2(R[1, 0], R[0, 0])]))
+        alpha_body = t.landing_kp_rot * so3.log(R.T @ R_des) - t.landing_kd_rot * ms.omega_body_radps
+        force = self.m * (a + [0.0, 0.0, GRAVITY_MPS2])
+        torque = R @ (self.inertia @ alpha_body)
+        n = idx.size
+        edges = np.zeros((6, 4 * n))
+        for j, k in enumerate(idx):
+            rx, ry, rz = (ms.foot_pos_world_m[k] - c).tolist()
+            edges[:3, 4 * j:4 * j + 4] = self.basis
+            edges[3:, 4 * j:4 * j + 4] = np.array([[0.0, -rz, ry], [rz, 0.0, -rx], [-ry, rx, 0.0]]) @ self.basis
+        w = t.landing_torque_weight
+        A = np.vstack([edges[:3], w * edges[3:], math.sqrt(t.landing_force_reg) * np.eye(4 * n)])
+        b = np.concatenate([force, w * torque, np.zeros(4 * n)])
+        lam, _ = nnls(A, b, maxiter=50 * 4 * n)
+        f = (self.basis @ lam.reshape(n, 4).T).T
+        fz = f[:, 2]
+        f *= np.where(fz > t.landing_force_max_n, t.landing_force_max_n / np.maximum(fz, 1e-9), 1.0)[:, None]
+        out[idx] = f
+        return out
 
 
 def plan_com_height_stand_m(plan: Plan) -> float:
@@ -407,6 +580,7 @@ class _Recorder:
             "forces_planned_n": np.zeros((capacity, N_FEET, 3)), "forces_cmd_n": np.zeros((capacity, N_FEET, 3)),
             "forces_measured_n": np.zeros((capacity, N_FEET, 3)),
             "foot_contact": np.zeros((capacity, N_FEET), dtype=bool), "body_contact": np.zeros(capacity, dtype=bool),
+            "trunk_contact": np.zeros(capacity, dtype=bool),
             "com_pos_m": np.zeros((capacity, 3)), "com_vel_mps": np.zeros((capacity, 3)),
             "R_world_body": np.zeros((capacity, 3, 3)), "omega_body_radps": np.zeros((capacity, 3)),
             "feet_m": np.zeros((capacity, N_FEET, 3)), "push_force_n": np.zeros((capacity, 3)),
@@ -426,7 +600,8 @@ class _Recorder:
         a["qvel"][i] = sim.data.qvel
         a["forces_measured_n"][i] = sim.contact_forces_world()
         a["foot_contact"][i] = ms.foot_contact
-        a["body_contact"][i] = ms.trunk_contact
+        a["body_contact"][i] = ms.trunk_contact      # any robot geom but a foot (simulator's name)
+        a["trunk_contact"][i] = ms.trunk_contact and "trunk" in sim.terrain_contact_bodies()
         a["com_pos_m"][i] = ms.com_pos_world_m
         a["com_vel_mps"][i] = ms.com_vel_world_mps
         a["R_world_body"][i] = ms.R_world_body
@@ -498,11 +673,12 @@ def run_track(plan: Plan, options: TrackOptions = TrackOptions(), *, tuning: Tra
     kp_settle, kd_settle = tuning.gains("settle")
     kp_swing, kd_swing = tuning.gains("swing")
     kp_flight, kd_flight = tuning.gains("flight")
-    kp_land, kd_land = tuning.gains("landing")
-    q_stand = sim.stand_joint_pos_rad
-    stand_centres = sim.leg_forward_kinematics_body(q_stand)
-    q_flight, _ = sim.leg_inverse_kinematics_body(stand_centres - [0.0, 0.0, tuning.flight_leg_extension_m])
+    robot = mini_cheetah()      # the controller's nominal model, whatever options.robot_variant does
+    balance = _LandingBalance(robot, tuning, spec.physics.mu)
+    q_tuck = sim.leg_retracted(sim.stand_joint_pos_rad, tuning.flight_tuck_length_m)
     landing_ground_z = float(ref.target_com_world_m[2]) - plan_com_height_stand_m(plan)
+    landing_height = (plan_com_height_stand_m(plan) if tuning.landing_com_height_m is None
+                      else tuning.landing_com_height_m)
     push = options.push_vector_n
     push_on = int(round(options.push_start_s / dt))
     push_off = push_on + int(round(options.push_duration_s / dt))
@@ -512,13 +688,13 @@ def run_track(plan: Plan, options: TrackOptions = TrackOptions(), *, tuning: Tra
     tau_hold = sim.inverse_dynamics_torques(_equilibrium_forces(placed, sim.mass_kg * GRAVITY_MPS2),
                                             np.ones(N_FEET, dtype=bool))
     ph = _Phases()
-    q_touchdown: np.ndarray | None = None
     q_end_ref: list[np.ndarray] = []     # joint angles at the plan's end, set once
     status, message = "ok", ""
     wall0 = time.perf_counter()
     try:
         while True:
             ms = sim.state()
+            omega_seen = sim.centroidal_angular_velocity_body() if tuning.centroidal_omega else None
             i = rec.n
             # ---- phase transitions, from contact (the durations only guard)
             if ph.phase == PHASE_SETTLE and i >= settle_min:
@@ -550,13 +726,13 @@ def run_track(plan: Plan, options: TrackOptions = TrackOptions(), *, tuning: Tra
             a = rec.a
             # ---- torques of this tick
             if ph.phase == PHASE_SETTLE:
-                channel(ms)
+                channel(ms, omega_seen)
                 tau = tau_hold + sim.joint_pd(q_placed, kp_settle, kd_settle)
             elif ph.phase == PHASE_TAKEOFF:
                 t_plan = (i - ph.takeoff_start) * dt
                 k = min(max(int(math.floor(t_plan / dt + 0.5)), 0), last_k)
                 t0 = time.perf_counter()
-                seen = channel(ms)
+                seen = channel(ms, omega_seen)
                 cmd: ForceCommand = controller.command(t_plan, seen)
                 if k < last_k:
                     stance = tr.contact[k] & seen.foot_contact
@@ -580,18 +756,25 @@ def run_track(plan: Plan, options: TrackOptions = TrackOptions(), *, tuning: Tra
                 a["qp_iterations"][i] = cmd.qp_iterations
                 a["orientation_error_deg"][i] = math.degrees(float(so3.angle(tr.R[k].T @ ms.R_world_body)))
             elif ph.phase == PHASE_FLIGHT:
-                channel(ms)
+                channel(ms, omega_seen)
                 if i - ph.plan_end < retract_ticks:
                     q_air = _retracted(sim, ms, ph, i, q_end_ref, tuning)
                 else:
-                    q_air = _flight_pose(sim, ms, q_flight, stand_centres, tuning, spec.terrain, landing_ground_z)
+                    q_air = _flight_pose(sim, ms, q_tuck, robot, tuning, spec.terrain, landing_ground_z,
+                                         landing_height)
                 tau = sim.joint_pd(q_air, kp_flight, kd_flight)
             else:
-                channel(ms)
-                if q_touchdown is None:
-                    q_touchdown = ms.joint_pos_rad.copy()
-                w = min((i - ph.touchdown) * dt / tuning.landing_blend_s, 1.0) if tuning.landing_blend_s > 0 else 1.0
-                tau = sim.joint_pd((1.0 - w) * q_touchdown + w * q_stand, kp_land, kd_land)
+                channel(ms, omega_seen)
+                # Feet still in the air reach for the ground; feet down carry the balance wrench.
+                q_reach = _reach_ground_pose(sim, ms, robot, tuning, spec.terrain, landing_ground_z)
+                tau = sim.joint_pd(q_reach, kp_flight, kd_flight)
+                stance = ms.foot_contact
+                if stance.any():
+                    f = balance.forces(ms, stance)
+                    tau_stance = (sim.gravity_coriolis_torques()
+                                  - np.einsum("kij,ki->j", sim.foot_jacobians_world(), f)
+                                  - tuning.landing_stance_kd * ms.joint_vel_radps)
+                    tau = np.where(np.repeat(stance, 3), tau_stance, tau)
 
             # ---- the push (a disturbance) and the step
             t_rel = i - ph.takeoff_start if ph.takeoff_start >= 0 else -1

@@ -34,7 +34,7 @@ from jumpcli.euler import rotation_sym
 from jumpcli.motion import CostWeights, MotionSpec
 from jumpcli.reference import Reference
 from jumpcli.robot import RobotParams
-from jumpcli.srb import STATE_DIM, srb_dynamics_sym
+from jumpcli.srb import STATE_DIM, rotation_function, srb_dynamics_sym
 
 # Forces are optimised in units of a quarter of the robot's weight, so every
 # variable is O(1) and IPOPT's scaling is sane.
@@ -55,6 +55,9 @@ DEFAULT_MAX_ITER: int = 300
 # flat to gain stroke. A folded Mini Cheetah leg (knee at its limit) is ~9 cm
 # hip-to-foot and cannot push from there; keep the hips at least this high.
 MIN_HIP_HEIGHT_M: float = 0.15
+# A foot already down at t = 0 with its leg beyond the reach bound (a running state) gets a bound
+# this much above its initial length.
+REACH_SLACK_M: float = 0.005
 # The liftoff state must reach the touchdown height: keeps sqrt() in the landing term smooth.
 _MIN_FLIGHT_DISC: float = 0.05
 
@@ -142,11 +145,12 @@ class _Problem:
         x_ref = ca.SX.sym("x_ref", STATE_DIM, K + 1)
         f_ref = ca.SX.sym("f_ref", 3 * N_FEET, K)
         seg_pos = ca.SX.sym("seg_pos", 3, len(self.segments))  # fixed: full position; free: ref xy + patch z
+        seg_reach_sq = ca.SX.sym("seg_reach_sq", len(self.segments))  # squared reach bound per stance phase
         mu = ca.SX.sym("mu")
         target = ca.SX.sym("target", 3)
         theta_total = ca.SX.sym("theta_total")
         axis = ca.SX.sym("axis", 3)
-        p = ca.vertcat(x0, ca.vec(x_ref), ca.vec(f_ref), ca.vec(seg_pos), mu, target, theta_total, axis)
+        p = ca.vertcat(x0, ca.vec(x_ref), ca.vec(f_ref), ca.vec(seg_pos), mu, target, theta_total, axis, seg_reach_sq)
 
         seg_of = {}
         for s_idx, seg in enumerate(self.segments):
@@ -181,7 +185,8 @@ class _Problem:
         Wx = np.repeat([weights.pos, weights.rot, weights.vel, weights.omega], 3)
         Wn = np.repeat([weights.terminal_pos, weights.terminal_rot, weights.terminal_vel, weights.terminal_omega], 3)
         hips = [ca.DM(robot.hip_pos_body_m[i]) for i in range(N_FEET)]
-        l_max_sq = [float(robot.leg_reach_max_m[i]) ** 2 for i in range(N_FEET)]
+        self.l_max_sq = [float(robot.leg_reach_max_m[i]) ** 2 for i in range(N_FEET)]
+        self.hip_body = robot.hip_pos_body_m.copy()
 
         def reach(z: ca.SX, k_interval: int) -> None:
             """Leg reach at knot z for the feet down in interval ``k_interval``."""
@@ -189,7 +194,7 @@ class _Problem:
             for i in range(N_FEET):
                 if contacts[k_interval, i]:
                     d = foot_pos(z, seg_of[(k_interval, i)]) - z[0:3] - R @ hips[i]
-                    add_g(ca.sumsqr(d) - l_max_sq[i], "reach")
+                    add_g(ca.sumsqr(d) - seg_reach_sq[seg_of[(k_interval, i)]], "reach")
 
         J = 0
         z = new(("z", 0), nx)
@@ -226,7 +231,7 @@ class _Problem:
                 for i in range(N_FEET):
                     if contacts[k - 1, i] and not contacts[k, i]:
                         d = foot_pos(z, seg_of[(k - 1, i)]) - z[0:3] - R @ hips[i]
-                        add_g(ca.sumsqr(d) - l_max_sq[i], "reach")
+                        add_g(ca.sumsqr(d) - seg_reach_sq[seg_of[(k - 1, i)]], "reach")
             dx = z_next[0:STATE_DIM] - x_ref[:, k + 1]
             J += ca.sum1(ca.DM(Wn if k + 1 == K else Wx) * dx * dx)
             z = z_next
@@ -256,6 +261,21 @@ class _Problem:
         self.solver = ca.nlpsol("takeoff", solver, nlp, opts)
         self.build_time_ms = (time.perf_counter() - t0) * 1e3
         self.calls = 0
+
+    def _reach_bounds_sq(self, ref: Reference, seg_pos: np.ndarray) -> np.ndarray:
+        """Squared reach bound of each stance phase: ``l_max^2``, or for a foot already down at t = 0
+        a leg already longer than that (a measured running state), its length then plus
+        :data:`REACH_SLACK_M`: the initial state is fixed, so a bound it breaks would leave no
+        feasible point at all; the leg may not get longer than it starts."""
+        out = np.empty(len(self.segments))
+        R0 = np.asarray(_rotation_fn(self.seq)(ref.x0[3:6]))
+        for s_idx, seg in enumerate(self.segments):
+            l_sq = self.l_max_sq[seg.foot]
+            if seg.fixed:
+                d = seg_pos[:, s_idx] - ref.x0[0:3] - R0 @ self.hip_body[seg.foot]
+                l_sq = max(l_sq, (math.sqrt(float(d @ d)) + REACH_SLACK_M) ** 2)
+            out[s_idx] = l_sq
+        return out
 
     def solve(self, ref: Reference, spec: MotionSpec) -> TrajOptSolution:
         K, N = self.K, self.K + 1
@@ -301,7 +321,7 @@ class _Problem:
         # CasADi's vec() stacks columns: a (12, N) parameter is the (N, 12) array row by row.
         p = np.concatenate([ref.x0, ref.x_ref.reshape(-1), ref.f_ref_world_n.reshape(-1),
                             seg_pos.reshape(-1, order="F"), [spec.physics.mu], ref.target_com_world_m,
-                            [ref.angle_total_rad], ref.axis_body])
+                            [ref.angle_total_rad], ref.axis_body, self._reach_bounds_sq(ref, seg_pos)])
         t0 = time.perf_counter()
         sol = self.solver(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
         solve_ms = (time.perf_counter() - t0) * 1e3
@@ -332,6 +352,11 @@ class _Problem:
             success=bool(stats.get("success", False)), iterations=int(stats.get("iter_count", -1)),
             solve_time_ms=solve_ms, build_time_ms=build_ms, objective=float(sol["f"]), solver=self.solver_name,
         )
+
+
+@lru_cache(maxsize=8)
+def _rotation_fn(seq: str):  # noqa: ANN202 - a CasADi Function
+    return rotation_function(seq)
 
 
 def solver_options(solver: str, max_iter: int) -> dict:

@@ -7,3 +7,4 @@ terrain:
   gaps:
     - {name: gap, x: [0.28, 0.70]}
 reference: {gamma: 0.5}
+tracking: {omega: 10, final_omega: 0.02}

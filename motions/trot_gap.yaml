@@ -3,7 +3,5 @@ description: Running jump out of a trot at 1.0 m/s over a 25 cm gap (the paper's
 gait: trot
 takeoff: {knots: 17, dt: 0.025}
 initial: {speed: 1.0}
+obstacle: {kind: gap, distance: 2.8, width: 0.25, land_past: 0.30}
 landing: {target: [1.3, 0.0]}
-terrain:
-  gaps:
-    - {name: gap, x: [0.75, 1.0]}

@@ -11,6 +11,7 @@ import pytest
 
 from jumpcli import so3
 from jumpcli.constants import N_FEET
+from jumpcli.controllers import _project_onto_U as closed_form_projection
 from jumpcli.controllers import (
     Controller,
     ForceCommand,
@@ -28,6 +29,9 @@ from jumpcli.robot import RobotParams
 
 # Tolerances of the constraint checks [N]: the command is clipped into U, so only rounding remains.
 CONSTRAINT_TOL_N = 1e-9
+# The VBOC's two ways of solving its QP: closed form (the default for H = c I) and OSQP.
+SOLVERS = ("auto", "osqp")
+OSQP = QPSettings(solver="osqp")
 
 
 def _robot() -> RobotParams:
@@ -176,10 +180,11 @@ def test_open_loop_interpolates_linearly_and_holds_ends(plan_with_swing: Plan) -
     np.testing.assert_array_equal(ctrl.planned_forces(-0.01), ctrl.planned_forces(0.0))
 
 
-def test_vboc_on_the_plan_returns_planned_forces(plan: Plan) -> None:
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_vboc_on_the_plan_returns_planned_forces(plan: Plan, solver: str) -> None:
     """With the robot exactly on the plan (s = 0) the VBOC commands the planned forces at every sample."""
     tr = plan.tracking
-    ctrl = VBOCController(plan)
+    ctrl = VBOCController(plan, settings=QPSettings(solver=solver))
     for k, t in enumerate(tr.t_s):
         cmd = ctrl.command(float(t), TrackingState.from_plan(tr, k))
         assert not cmd.qp_failed, cmd.qp_status
@@ -187,11 +192,12 @@ def test_vboc_on_the_plan_returns_planned_forces(plan: Plan) -> None:
         np.testing.assert_allclose(cmd.forces_world_n, tr.forces_n[k], rtol=0, atol=1e-4)
 
 
+@pytest.mark.parametrize("solver", SOLVERS)
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_vboc_answer_satisfies_its_constraints(plan_with_swing: Plan, seed: int) -> None:
+def test_vboc_answer_satisfies_its_constraints(plan_with_swing: Plan, seed: int, solver: str) -> None:
     """For random large errors and measured contacts: forces in the friction pyramid and f_z band, zero in swing."""
     tr = plan_with_swing.tracking
-    ctrl = VBOCController(plan_with_swing)
+    ctrl = VBOCController(plan_with_swing, settings=QPSettings(solver=solver))
     rng = np.random.default_rng(seed)
     n_active = 0
     for _ in range(60):
@@ -207,10 +213,11 @@ def test_vboc_answer_satisfies_its_constraints(plan_with_swing: Plan, seed: int)
     assert n_active > 10  # the draws do exercise the constraints
 
 
-def test_vboc_command_zeroes_feet_out_of_contact(plan_with_swing: Plan) -> None:
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_vboc_command_zeroes_feet_out_of_contact(plan_with_swing: Plan, solver: str) -> None:
     """Through command(): feet in planned swing or measured off the ground get exactly zero force."""
     tr = plan_with_swing.tracking
-    ctrl = VBOCController(plan_with_swing)
+    ctrl = VBOCController(plan_with_swing, settings=QPSettings(solver=solver))
     rng = np.random.default_rng(7)
     for k in range(0, len(tr.t_s), 3):
         measured = rng.uniform(size=N_FEET) > 0.3
@@ -219,25 +226,30 @@ def test_vboc_command_zeroes_feet_out_of_contact(plan_with_swing: Plan) -> None:
         _check_in_U(ctrl, k, cmd.forces_world_n, tr.contact[k] & measured)
 
 
+@pytest.mark.parametrize("solver", SOLVERS)
 @pytest.mark.parametrize("seed", [0, 1])
-def test_vboc_matches_a_reference_qp_solver(plan_with_swing: Plan, seed: int) -> None:
-    """With constraints active, the OSQP answer equals the LQR force projected onto U, to OSQP's tolerance."""
+def test_vboc_matches_a_reference_qp_solver(plan_with_swing: Plan, seed: int, solver: str) -> None:
+    """With constraints active, the VBOC's answer equals the LQR force projected onto U: to OSQP's tolerance
+    with OSQP, to rounding in closed form."""
     tr = plan_with_swing.tracking
-    ctrl = VBOCController(plan_with_swing)
+    ctrl = VBOCController(plan_with_swing, settings=QPSettings(solver=solver))
+    assert ctrl.closed_form == (solver == "auto")
+    rtol, atol = (5e-5, 1e-3) if solver == "osqp" else (1e-9, 1e-9)
     rng = np.random.default_rng(seed)
     for _ in range(15):
         k = int(rng.integers(len(tr.t_s)))
         stance = tr.contact[k] & (rng.uniform(size=N_FEET) > 0.2)
         s = _random_error_state(rng, scale=5.0)
         cmd = ctrl.command_error_state(k, s, stance)
-        np.testing.assert_allclose(cmd.forces_world_n, _reference_qp(ctrl, k, s, stance), rtol=5e-5, atol=1e-3)
+        np.testing.assert_allclose(cmd.forces_world_n, _reference_qp(ctrl, k, s, stance), rtol=rtol, atol=atol)
 
 
+@pytest.mark.parametrize("solver", SOLVERS)
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_vboc_equals_lqr_law_when_unconstrained(plan: Plan, seed: int) -> None:
+def test_vboc_equals_lqr_law_when_unconstrained(plan: Plan, seed: int, solver: str) -> None:
     """With a small error and no normal-force band, du = -R^-1 B^T P s to 1e-4 relative."""
     tr = plan.tracking
-    ctrl = VBOCController(plan, normal_band_n=math.inf)
+    ctrl = VBOCController(plan, normal_band_n=math.inf, settings=QPSettings(solver=solver))
     rng = np.random.default_rng(seed)
     # Samples where every planned normal force is well inside (0, f_max), so nothing is active.
     ok = np.flatnonzero(np.all((tr.forces_n[:, :, 2] > 15.0) & (tr.forces_n[:, :, 2] < ctrl.f_max_n - 15.0), axis=1)
@@ -266,10 +278,11 @@ def test_vboc_holds_the_last_sample_after_the_plan(plan: Plan) -> None:
     np.testing.assert_allclose(a.forces_world_n, b.forces_world_n, atol=1e-9)
 
 
-def test_vboc_is_reproducible_after_reset(plan: Plan) -> None:
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_vboc_is_reproducible_after_reset(plan: Plan, solver: str) -> None:
     """The same tick sequence after reset() gives bit-identical commands (warm starts do not leak)."""
     tr = plan.tracking
-    ctrl = VBOCController(plan)
+    ctrl = VBOCController(plan, settings=QPSettings(solver=solver))
     rng = np.random.default_rng(4)
     states = [_perturbed(tr, k, rng) for k in range(len(tr.t_s))]
 
@@ -283,7 +296,7 @@ def test_vboc_is_reproducible_after_reset(plan: Plan) -> None:
 def test_vboc_falls_back_to_the_plan_when_osqp_fails(plan: Plan) -> None:
     """With max_iter = 1 OSQP cannot converge: the tick reports qp_failed and commands the planned forces."""
     tr = plan.tracking
-    ctrl = VBOCController(plan, settings=QPSettings(max_iter=1))
+    ctrl = VBOCController(plan, settings=QPSettings(max_iter=1, solver="osqp"))
     rng = np.random.default_rng(5)
     k = len(tr.t_s) // 2
     measured = np.array([True, True, False, True])
@@ -294,10 +307,11 @@ def test_vboc_falls_back_to_the_plan_when_osqp_fails(plan: Plan) -> None:
     np.testing.assert_array_equal(cmd.planned_forces_world_n, tr.forces_n[k])
 
 
-def test_vboc_falls_back_on_a_nonfinite_state(plan: Plan) -> None:
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_vboc_falls_back_on_a_nonfinite_state(plan: Plan, solver: str) -> None:
     """A NaN in the measured state gives the planned forces and qp_failed, and the next good tick solves again."""
     tr = plan.tracking
-    ctrl = VBOCController(plan)
+    ctrl = VBOCController(plan, settings=QPSettings(solver=solver))
     k = 20
     good = TrackingState.from_plan(tr, k)
     bad = dataclasses.replace(good, com_vel_world_mps=np.array([np.nan, 0.0, 0.0]))
@@ -309,7 +323,7 @@ def test_vboc_falls_back_on_a_nonfinite_state(plan: Plan) -> None:
 
 def test_time_ticks_reports_finite_timings(plan: Plan) -> None:
     """The micro-benchmark runs and reports finite numbers (no assertion on their size)."""
-    for ctrl in (OpenLoopController(plan), VBOCController(plan)):
+    for ctrl in (OpenLoopController(plan), VBOCController(plan), VBOCController(plan, settings=OSQP)):
         timing = time_ticks(ctrl, 50)
         assert timing.n == 50 and timing.failures == 0
         assert np.isfinite([timing.median_us, timing.p99_us, timing.max_us]).all()
@@ -332,7 +346,7 @@ def test_vboc_error_state_is_the_linearize_one(plan: Plan) -> None:
 def test_vboc_clipping_equals_numpy_clip(plan_with_swing: Plan) -> None:
     """The float-arithmetic clip into U equals the np.clip formula to the bit, swing feet zero."""
     tr = plan_with_swing.tracking
-    ctrl = VBOCController(plan_with_swing)
+    ctrl = VBOCController(plan_with_swing, settings=OSQP)
     rng = np.random.default_rng(9)
     for _ in range(200):
         k = int(rng.integers(len(tr.t_s)))
@@ -349,7 +363,7 @@ def test_vboc_clipping_equals_numpy_clip(plan_with_swing: Plan) -> None:
 def test_vboc_extension_calls_equal_the_osqp_wrapper(plan_with_swing: Plan) -> None:
     """Talking to OSQP's extension object gives bit-identical commands to going through osqp.OSQP."""
     tr = plan_with_swing.tracking
-    fast, slow = VBOCController(plan_with_swing), VBOCController(plan_with_swing)
+    fast, slow = VBOCController(plan_with_swing, settings=OSQP), VBOCController(plan_with_swing, settings=OSQP)
     assert not isinstance(fast._osqp, _WrapperCalls)
     slow._osqp = _WrapperCalls(slow._solver)
     rng = np.random.default_rng(10)
@@ -366,7 +380,8 @@ def test_vboc_never_writes_to_stdout(plan: Plan, capfd: pytest.CaptureFixture[st
     """OSQP's own output (polishing notices, failures) goes to stderr: stdout stays empty, as the CLI needs."""
     tr = plan.tracking
     # Polishing on a tick with no active constraint makes osqp 1.1.3 print "Polishing not needed".
-    for settings in (QPSettings(polishing=True), QPSettings(max_iter=1), QPSettings()):
+    for settings in (QPSettings(polishing=True, solver="osqp"), QPSettings(max_iter=1, solver="osqp"), OSQP,
+                     QPSettings()):
         ctrl = VBOCController(plan, settings=settings, normal_band_n=math.inf)
         rng = np.random.default_rng(11)
         for k in range(0, len(tr.t_s), 10):
@@ -378,3 +393,65 @@ def test_vboc_never_writes_to_stdout(plan: Plan, capfd: pytest.CaptureFixture[st
     out, err = capfd.readouterr()
     assert out == ""
     assert "Polishing not needed" in err  # the test does exercise OSQP's printing
+
+
+def test_projection_onto_U_is_the_nearest_point() -> None:
+    """The closed-form projection equals the one by active-set enumeration, on points all around the pyramid."""
+    rng = np.random.default_rng(12)
+    for _ in range(150):
+        mu = float(rng.choice([0.0, 0.3, 0.6, 1.0, 1.5]))
+        lo, hi = sorted(float(x) for x in rng.choice([0.0, 5.0, 20.0, 60.0], size=2))
+        if rng.uniform() < 0.1:
+            lo = hi                                         # a band of width zero
+        p = rng.normal(size=3) * rng.choice([1.0, 10.0, 50.0]) + [0.0, 0.0, float(rng.uniform(-10.0, 80.0))]
+        got = np.array(closed_form_projection(float(p[0]), float(p[1]), float(p[2]), mu, lo, hi))
+        np.testing.assert_allclose(got, _project_onto_U(p, mu, lo, hi), rtol=0, atol=1e-9)
+        assert abs(got[0]) <= mu * got[2] and abs(got[1]) <= mu * got[2] and lo <= got[2] <= hi
+
+
+def test_vboc_closed_form_equals_osqp_along_a_rollout_like_sequence(plan_with_swing: Plan) -> None:
+    """On perturbed states along the plan the closed form and OSQP agree to OSQP's tolerance."""
+    tr = plan_with_swing.tracking
+    exact, iterative = VBOCController(plan_with_swing), VBOCController(plan_with_swing, settings=OSQP)
+    assert exact.closed_form and not iterative.closed_form
+    rng = np.random.default_rng(13)
+    for k in range(len(tr.t_s)):
+        st = _perturbed(tr, k, rng, contact=rng.uniform(size=N_FEET) > 0.1)
+        a, b = exact.command(float(tr.t_s[k]), st), iterative.command(float(tr.t_s[k]), st)
+        assert a.qp_status == "solved" and a.qp_iterations == 0 and not a.qp_failed
+        np.testing.assert_array_equal(a.error_state, b.error_state)
+        np.testing.assert_allclose(a.forces_world_n, b.forces_world_n, rtol=5e-5, atol=1e-3)
+
+
+def test_vboc_uses_osqp_when_H_is_not_a_multiple_of_the_identity(plan: Plan) -> None:
+    """A weight other than c I keeps the QP coupled across axes: OSQP solves it, and its answer is optimal."""
+    tr = plan.tracking
+    weights = np.tile([1.0, 2.0, 0.5], N_FEET) * tr.R_weight[0, 0]
+    skewed = dataclasses.replace(plan, tracking=dataclasses.replace(tr, R_weight=np.diag(weights)))
+    ctrl = VBOCController(skewed)
+    assert not ctrl.closed_form
+    rng = np.random.default_rng(14)
+    k = len(tr.t_s) // 2
+    s = _random_error_state(rng, scale=0.2)
+    cmd = ctrl.command_error_state(k, s, np.ones(N_FEET, dtype=bool))
+    assert cmd.qp_iterations > 0 and not cmd.qp_failed
+    with pytest.raises(ValueError, match="solver"):
+        QPSettings(solver="qpoases")
+
+
+def test_tracking_state_shares_frozen_arrays_and_copies_the_rest(plan: Plan) -> None:
+    """Read-only arrays owning their data are shared (nothing can change them); writable ones and views are copied."""
+    tr = plan.tracking
+    frozen = np.array(tr.com_pos_m[3])
+    frozen.setflags(write=False)
+    writable = np.array(tr.com_vel_mps[3])
+    st = TrackingState(com_pos_world_m=frozen, R_world_body=tr.R[3], com_vel_world_mps=writable,
+                       omega_body_radps=[0.0, 0.0, 0.0], foot_pos_world_m=tr.feet_m[3], foot_contact=tr.contact[3])
+    assert st.com_pos_world_m is frozen
+    assert st.com_vel_world_mps is not writable and st.R_world_body.base is None
+    writable[0] += 1.0
+    assert st.com_vel_world_mps[0] == tr.com_vel_mps[3, 0]
+    for name in ("com_pos_world_m", "R_world_body", "com_vel_world_mps", "omega_body_radps", "foot_pos_world_m",
+                 "foot_contact"):
+        assert not getattr(st, name).flags.writeable
+    assert st.omega_body_radps.dtype == np.float64 and st.foot_contact.dtype == bool

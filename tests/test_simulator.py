@@ -46,11 +46,11 @@ def _jt_torques(sim: Simulation, forces: np.ndarray) -> np.ndarray:
 
 
 def test_time_steps() -> None:
-    """Four 0.5 ms physics steps make one 2 ms control period; other ratios are refused."""
+    """Two 1 ms physics steps make one 2 ms control period; other ratios are refused."""
     sim = Simulation()
-    assert sim.sim_dt_s == pytest.approx(0.0005)
+    assert sim.sim_dt_s == pytest.approx(0.001)
     assert sim.ctrl_dt_s == pytest.approx(CTRL_DT_S)
-    assert sim.n_substeps == 4
+    assert sim.n_substeps == 2
     with pytest.raises(SimulationError):
         Simulation(ctrl_dt_s=0.0013)
 
@@ -284,3 +284,222 @@ def test_load_scene_builds_boxes_with_friction() -> None:
     hurdle = model.geom("terrain_box_1_b").id
     np.testing.assert_allclose(model.geom_pos[hurdle], [0.525, 0.0, 0.07])
     np.testing.assert_allclose(model.geom_size[hurdle], [0.025, 0.5, 0.07])
+
+
+# --------------------------------------------------------------------------- fast paths vs references
+# The per-tick methods take shortcuts (one pass over plain lists, efc_force read directly, a square
+# LU solve, scalar IK, mj_step2 after the class's own forward pass); these compare each with the
+# straightforward formulation it replaced.
+
+
+def _random_contact_states(sim: Simulation, rng: np.random.Generator, n: int):
+    """Yield after mj_forward at ``n`` random poses close to the ground: feet, legs and trunk touching in turn."""
+    m, d = sim.model, sim.data
+    joints = [m.joint(name).id for name in JOINT_NAMES]
+    qpos_adr = m.jnt_qposadr[joints]
+    for _ in range(n):
+        mujoco.mj_resetData(m, d)
+        d.qpos[:2] = rng.uniform(-1.5, 1.5, 2)
+        d.qpos[2] = rng.uniform(0.05, 0.4)
+        axis = rng.normal(size=3)
+        angle = rng.choice([0.0, rng.uniform(0.0, 0.5), rng.uniform(0.0, np.pi)])
+        d.qpos[3:7] = np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * axis / np.linalg.norm(axis)])
+        d.qpos[qpos_adr] = rng.uniform(m.jnt_range[joints, 0], m.jnt_range[joints, 1])
+        d.qvel[:] = rng.normal(size=m.nv)
+        d.ctrl[:] = rng.uniform(-10.0, 10.0, m.nu)
+        mujoco.mj_forward(m, d)
+        yield
+
+
+def _reference_contacts(sim: Simulation) -> tuple[np.ndarray, bool, np.ndarray]:
+    """Foot flags, trunk flag and foot forces the way the loop over d.contact computed them."""
+    m, d = sim.model, sim.data
+    foot_geoms = [m.geom(f"{leg}_foot").id for leg in FEET]
+    robot = m.body_rootid[m.geom_bodyid] == m.body("trunk").id
+    terrain = m.geom_bodyid == 0
+    feet, trunk, forces = np.zeros(4, dtype=bool), False, np.zeros((4, 3))
+    wrench = np.zeros(6)
+    for i in range(d.ncon):
+        if d.contact.efc_address[i] < 0:
+            continue
+        g1, g2 = (int(g) for g in d.contact.geom[i])
+        if terrain[g1] and robot[g2]:
+            geom, sign = g2, 1.0
+        elif terrain[g2] and robot[g1]:
+            geom, sign = g1, -1.0
+        else:
+            continue
+        if geom not in foot_geoms:
+            trunk = True
+            continue
+        k = foot_geoms.index(geom)
+        feet[k] = True
+        mujoco.mj_contactForce(m, d, i, wrench)
+        forces[k] += sign * d.contact.frame[i].reshape(3, 3).T @ wrench[:3]
+    return feet, trunk, forces
+
+
+@pytest.mark.parametrize("cone", ["elliptic", "pyramidal"])
+def test_contact_flags_and_forces_equal_the_contact_loop(cone: str) -> None:
+    """On random poses over boxes, gaps and flat ground: the flags and foot forces equal the reference loop."""
+    terrain = Terrain(gaps=(Gap("gap", 0.3, 0.6),),
+                      boxes=(TerrainBox("box", "platform", (-1.0, -0.5, 0.0), (-0.2, 0.5, 0.1)),))
+    sim = Simulation(terrain)
+    if cone == "pyramidal":
+        sim.model.opt.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
+    rng = np.random.default_rng(21)
+    seen = {"foot": 0, "trunk": 0, "several on a foot": 0}
+    for _ in _random_contact_states(sim, rng, 300):
+        feet, trunk, forces = _reference_contacts(sim)
+        state = sim.state()
+        np.testing.assert_array_equal(state.foot_contact, feet)
+        assert state.trunk_contact == trunk
+        np.testing.assert_allclose(sim.contact_forces_world(), forces, rtol=1e-12, atol=1e-9)
+        seen["foot"] += feet.any()
+        seen["trunk"] += trunk
+        found = [c[1] for c in sim._active_terrain_contacts() if c[1] >= 0]
+        seen["several on a foot"] += len(found) != len(set(found))
+    assert seen["foot"] > 50 and seen["trunk"] > 50, seen
+
+
+def _reference_inverse_dynamics(sim: Simulation, forces: np.ndarray, stance: np.ndarray,
+                                qdd_des: np.ndarray) -> np.ndarray:
+    """The whole-body inverse dynamics stacked row by row and solved by least squares."""
+    m, d = sim.model, sim.data
+    nv = m.nv
+    joint_dofs = np.array([m.jnt_dofadr[m.joint(name).id] for name in JOINT_NAMES])
+    feet = sim.state().foot_pos_world_m
+    bodies = [m.body(f"{leg}_shank").id for leg in FEET]
+    M = np.zeros((nv, nv))
+    mujoco.mj_fullM(m, d, M)
+    jacs = []
+    for k in range(4):
+        jac = np.zeros((3, nv))
+        mujoco.mj_jac(m, d, jac, None, feet[k], bodies[k])
+        jacs.append(jac)
+    rhs_dyn = d.qfrc_passive - d.qfrc_bias + sum(jacs[k].T @ forces[k] for k in range(4) if stance[k])
+    rows, rhs = [M[:6]], [rhs_dyn[:6]]
+    for k in range(4):
+        if stance[k]:
+            jac_dot = np.zeros((3, nv))
+            mujoco.mj_jacDot(m, d, jac_dot, None, feet[k], bodies[k])
+            rows.append(jacs[k])
+            rhs.append(-jac_dot @ d.qvel)
+        else:
+            select = np.zeros((3, nv))
+            select[np.arange(3), joint_dofs[3 * k:3 * k + 3]] = 1.0
+            rows.append(select)
+            rhs.append(qdd_des[3 * k:3 * k + 3])
+    qdd = np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)[0]
+    return (M @ qdd - rhs_dyn)[joint_dofs]
+
+
+def test_inverse_dynamics_equals_the_least_squares_formulation() -> None:
+    """On random states, forces, stance masks and swing accelerations the LU solve equals least squares."""
+    sim = Simulation()
+    rng = np.random.default_rng(22)
+    for _ in _random_contact_states(sim, rng, 60):
+        forces = rng.normal(size=(4, 3)) * [10.0, 10.0, 40.0]
+        stance = rng.uniform(size=4) > 0.4
+        qdd_des = rng.normal(size=N_JOINTS) * 100.0
+        tau = sim.inverse_dynamics_torques(forces, stance, qdd_des)
+        expected = _reference_inverse_dynamics(sim, forces, stance, qdd_des)
+        np.testing.assert_allclose(tau, expected, rtol=1e-7, atol=1e-7)
+        # Forces on swing feet are ignored, even non-finite ones.
+        forces[~stance] = np.nan
+        np.testing.assert_allclose(sim.inverse_dynamics_torques(forces, stance, qdd_des), tau, rtol=1e-12,
+                                   atol=1e-10)
+
+
+def test_step_reusing_the_forward_pass_is_bit_identical_to_mj_step(params: RobotParams) -> None:
+    """step() starts with mj_step2 on its own forward pass: the trajectory equals plain mj_step, bit for bit."""
+    sim = Simulation()
+    sim.reset_to_stand()
+    m = sim.model
+    d = mujoco.MjData(m)
+    d.qpos[:], d.qvel[:], d.time = sim.data.qpos, sim.data.qvel, sim.data.time
+    d.qacc_warmstart[:] = sim.data.qacc_warmstart
+    rng = np.random.default_rng(23)
+    in_contact = 0
+    for k in range(300):
+        tau = sim.joint_pd(params.stand_joint_pos_rad + 0.15 * np.sin(0.05 * k), 60.0, 1.5) + rng.normal(size=12)
+        push = np.array([0.0, 20.0 * np.sin(0.1 * k), 0.0])
+        sim.set_trunk_force(push)
+        sim.step(tau)
+        d.ctrl[:] = np.clip(tau, -sim.torque_limit_nm, sim.torque_limit_nm)   # actuator i drives joint i here
+        d.xfrc_applied[sim.trunk_body_id, :3] = push
+        for _ in range(sim.n_substeps):
+            mujoco.mj_step(m, d)
+        mujoco.mj_forward(m, d)
+        assert np.array_equal(sim.data.qpos, d.qpos) and np.array_equal(sim.data.qvel, d.qvel), k
+        assert np.array_equal(sim.data.efc_force, d.efc_force), k
+        in_contact += sim.state().foot_contact.any()
+    assert in_contact > 200                               # the contact solver was part of it
+
+
+def test_step_after_outside_changes_takes_full_steps() -> None:
+    """qpos changed behind the class's back (no forward pass): step() takes full mj_steps, as plain MuJoCo does."""
+    sim = Simulation()
+    sim.reset_to_stand()
+    m = sim.model
+    d = mujoco.MjData(m)
+    sim.data.qpos[2] += 0.01
+    d.qpos[:], d.qvel[:], d.time = sim.data.qpos, sim.data.qvel, sim.data.time
+    d.qacc_warmstart[:] = sim.data.qacc_warmstart
+    sim.step(np.zeros(N_JOINTS))
+    for _ in range(sim.n_substeps):
+        mujoco.mj_step(m, d)
+    assert np.array_equal(sim.data.qpos, d.qpos) and np.array_equal(sim.data.qvel, d.qvel)
+
+
+def _reference_leg_inverse(legs, centres: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The vectorised closed-form leg IK (numpy over the four legs)."""
+    p = np.asarray(centres, dtype=float).reshape(4, 3) - legs.abad_pos
+    d, l1, l2 = legs.lateral, legs.l1, legs.l2
+    r2 = p[:, 1] ** 2 + p[:, 2] ** 2
+    z_plane = -np.sqrt(np.maximum(r2 - d * d, 0.0))
+    q0 = np.arctan2(p[:, 2], p[:, 1]) - np.arctan2(z_plane, d)
+    q0 = (q0 + np.pi) % (2.0 * np.pi) - np.pi
+    length = np.hypot(p[:, 0], z_plane)
+    length_ok = np.clip(length, np.abs(l1 - l2) + 1e-9, l1 + l2 - 1e-9)
+    q2 = np.arccos(np.clip((length_ok ** 2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2), -1.0, 1.0))
+    q1 = np.arctan2(p[:, 0], -z_plane) - np.arctan2(l2 * np.sin(q2), l1 + l2 * np.cos(q2))
+    q = np.stack([q0, q1, q2], axis=-1).reshape(N_JOINTS)
+    clipped = np.clip(q, legs.joint_range[:, 0], legs.joint_range[:, 1])
+    exact = (np.abs(length - length_ok) < 1e-9) & (r2 >= d * d) & np.all((clipped == q).reshape(4, 3), axis=1)
+    return clipped, exact
+
+
+def test_leg_inverse_kinematics_equals_the_vectorised_formula_and_inverts_forward() -> None:
+    """Scalar IK equals the numpy formula on targets in and out of reach; reachable ones round-trip."""
+    sim = Simulation()
+    legs = sim._legs
+    rng = np.random.default_rng(24)
+    stand = sim.leg_forward_kinematics_body(sim.stand_joint_pos_rad)
+    n_exact = n_inexact = 0
+    for _ in range(300):
+        centres = stand + rng.normal(size=(4, 3)) * rng.choice([0.01, 0.05, 0.2])
+        q, exact = sim.leg_inverse_kinematics_body(centres)
+        q_ref, exact_ref = _reference_leg_inverse(legs, centres)
+        np.testing.assert_allclose(q, q_ref, rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(exact, exact_ref)
+        np.testing.assert_allclose(sim.leg_forward_kinematics_body(q)[exact], centres[exact], atol=1e-9)
+        n_exact += exact.sum()
+        n_inexact += (~exact).sum()
+    assert n_exact > 100 and n_inexact > 100
+
+
+def test_measured_state_is_read_only_and_independent_of_the_data() -> None:
+    """state()'s arrays are read-only copies: stepping on does not change a state taken before."""
+    sim = Simulation()
+    state = sim.reset_to_stand()
+    before = {name: np.array(getattr(state, name)) for name in ("com_pos_world_m", "joint_pos_rad",
+                                                                "foot_pos_world_m", "foot_contact")}
+    for _ in range(20):
+        sim.step(np.full(N_JOINTS, 2.0))
+    for name, value in before.items():
+        arr = getattr(state, name)
+        assert not arr.flags.writeable
+        np.testing.assert_array_equal(arr, value)
+    with pytest.raises(ValueError):
+        state.com_pos_world_m[0] = 1.0

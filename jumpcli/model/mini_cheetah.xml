@@ -26,14 +26,17 @@
   <compiler angle="radian" autolimits="true"/>
 
   <!--
-    0.5 ms step: 4 substeps per 2 ms control tick, and well under half the default contact
-    time constant (20 ms), so landings are resolved. implicitfast integrates the velocity-
-    dependent forces (joint damping) implicitly, stable at the cost of one Euler step; RK4 costs
-    four evaluations per step and buys no accuracy across contact events, which are not smooth.
+    1 ms step: 2 substeps per 2 ms control tick, a twentieth of the default contact time
+    constant (20 ms; MuJoCo wants at least two steps per time constant), so landings are
+    resolved. On the bundled jumps the landing points stayed within 4 mm (VBOC; open loop 1 cm)
+    of a 0.25 ms step's, about as close as a 0.5 ms step's, at a half and a quarter of their
+    cost. implicitfast integrates the velocity-dependent forces (joint damping) implicitly,
+    stable at the cost of one Euler step; RK4 costs four evaluations per step and buys no
+    accuracy across contact events, which are not smooth.
     Elliptic cone: Coulomb's friction circle. MuJoCo's pyramidal cone with condim 3 allows only
     the diamond |fx| + |fy| <= mu fz, smaller than the planner's square |fx|, |fy| <= mu fz.
   -->
-  <option timestep="0.0005" integrator="implicitfast" cone="elliptic"/>
+  <option timestep="0.001" integrator="implicitfast" cone="elliptic"/>
 
   <default>
     <joint damping="0.01" frictionloss="0.2"/>

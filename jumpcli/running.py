@@ -1,0 +1,546 @@
+"""Running jumps (issue 5): a run-up gait in MuJoCo, the takeoff planned from the measured state.
+
+One rollout of a running motion (:attr:`jumpcli.motion.MotionSpec.is_running`), at the 500 Hz
+control rate, runs these phases (rollout phase codes in brackets):
+
+1. **stand** [settle]: the robot stands at the origin (its COM above x = y = 0), balanced by the
+   gait controller (:class:`jumpcli.locomotion.LocomotionController`) for ``run.stand`` s;
+2. **run-up** [run-up]: the gait starts and its speed ramps to ``initial.speed`` over
+   ``run.ramp`` s, then holds;
+3. **trigger**: once the gait has run ``run.steady_cycles`` whole cycles at full speed, at
+   ``run.plan_lead`` s before each takeoff cycle the runner predicts the state at the start
+   of that cycle from the measured run-up (:func:`predict_cycle_start`) and asks whether the
+   touchdown point is within reach of it (:func:`jump_reach_m`). The first cycle in reach is
+   planned (:func:`jumpcli.planner.plan_motion` from that predicted state, world frame:
+   COM position and velocity, trunk rotation, body angular velocity, the footholds of the
+   feet in stance when the cycle starts). The planning time is charged to the run: the plan
+   is usable ``planning time + run.plan_latency`` after the trigger. If that is after the
+   cycle's start, the jump starts **late**: the planner, once free, plans the next cycle.
+   A cycle whose stance footholds would already lie past the obstacle's near edge cannot
+   take off, and the jump is **refused** (the rollout ends there);
+4. **takeoff** [takeoff] from the start of the takeoff cycle, with whatever state the run-up
+   really produced: the tracking controller (VBOC or open loop) takes over from the gait
+   controller; then **flight** and **landing** exactly as for a static jump
+   (:func:`jumpcli.tracking.track_from`);
+5. **gait** [gait]: shortly after touchdown, if the robot is upright on its feet, the gait
+   controller takes over again and runs the gait on for ``run.after_landing`` s (else the
+   landing's joint PD holds a stand).
+
+Takeoff cycle. The takeoff continues the gait for one cycle (method.md sec. 2), with the
+motion's own contact schedule (:func:`jumpcli.motion.gait_schedule`) over ``takeoff.knots - 1``
+intervals. Trot and bound: the cycle starts at the gait clock's cycle start (the touchdown of
+FR+HL, of the front pair). Pronk: at the start of its flight (phase ``duty``), since the
+motion's pronk schedule opens with a quarter of flight.
+
+Prediction (:func:`predict_cycle_start`). A steady gait is periodic, so the state at the
+start of cycle c is predicted from the state at the same phase one period earlier (measured,
+or at ``run.plan_lead`` = one period, the state now), moved forward by the distance the COM
+covered over the last measured period: COM velocity, rotation and angular velocity of the
+same phase one period back, COM height then, footholds where the same feet touched down then.
+
+Frames: everything (plan, terrain, controller state) is in the simulator's world frame, the
+origin at the robot's standing COM, the run along +x. No transform is involved.
+
+Entry points: :func:`check_running` (validation, before anything is simulated),
+:func:`run_running`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from jumpcli.constants import CTRL_DT_S, FEET, N_FEET
+from jumpcli.errors import InfeasibleError, InputError, SimulationError, SolverError
+from jumpcli.locomotion import SPEED_MAX_MPS, GaitParams, LocomotionController, speed_ramp
+from jumpcli.motion import RUN_SPEED_MAX_MPS, MotionSpec
+from jumpcli.planner import Plan, plan_motion
+from jumpcli.reference import RUN_UP_EDGE_MARGIN_M, StartState, build_reference
+from jumpcli.robot import RobotParams, mini_cheetah
+from jumpcli.simulator import Simulation
+
+__all__ = [
+    "JUMP_ON_TIME",
+    "JUMP_LATE",
+    "JUMP_REFUSED",
+    "PlanAttempt",
+    "RunOptions",
+    "RunResult",
+    "check_running",
+    "jump_reach_m",
+    "predict_cycle_start",
+    "run_running",
+    "takeoff_phase_fraction",
+]
+
+assert RUN_SPEED_MAX_MPS == SPEED_MAX_MPS, "motion.py and locomotion.py disagree on the top running speed"
+
+JUMP_ON_TIME: str = "on time"
+JUMP_LATE: str = "late"
+JUMP_REFUSED: str = "refused"
+CHARGE_CLOCKS: tuple[str, ...] = ("cpu", "wall")
+
+
+# --------------------------------------------------------------------------- options
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """What a user may vary in a running jump beyond :class:`jumpcli.tracking.TrackOptions`.
+
+    Attributes:
+        speed_mps: run-up speed, m/s; None: the motion's ``initial.speed``.
+        plan_latency_s: added to every measured planning time, s; None: the motion's ``run.plan_latency``.
+        charge_clock: which time of the planning is charged against the lead: "cpu" (the
+            process's CPU time: what the planner needs on a computer of its own, unaffected by
+            other loads on the machine that simulates) or "wall" (elapsed time).
+        runup_push_force_n, runup_push_direction, runup_push_start_s, runup_push_duration_s:
+            a push on the trunk during the run-up (N, world direction, s since the start of
+            the run, s); 0 N: none. (TrackOptions' push is timed from the start of takeoff.)
+    """
+
+    speed_mps: float | None = None
+    plan_latency_s: float | None = None
+    charge_clock: str = "cpu"
+    runup_push_force_n: float = 0.0
+    runup_push_direction: tuple[float, float, float] = (0.0, 1.0, 0.0)
+    runup_push_start_s: float = 0.0
+    runup_push_duration_s: float = 0.1
+
+    def __post_init__(self) -> None:
+        if self.speed_mps is not None:
+            v = self.speed_mps
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                    or not 0.0 < v <= RUN_SPEED_MAX_MPS:
+                raise InputError(f"run option speed: the gaits run at more than 0 and at most "
+                                 f"{RUN_SPEED_MAX_MPS:g} m/s, got {v!r}")
+        for name in ("plan_latency_s", "runup_push_force_n", "runup_push_start_s", "runup_push_duration_s"):
+            v = getattr(self, name)
+            if v is None:
+                continue
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0.0:
+                raise InputError(f"run option {name}: expected a finite number >= 0, got {v!r}")
+        if self.charge_clock not in CHARGE_CLOCKS:
+            raise InputError(f"run option charge_clock: expected one of {', '.join(CHARGE_CLOCKS)}, "
+                             f"got {self.charge_clock!r}")
+        d = np.asarray(self.runup_push_direction, dtype=float).reshape(3)
+        if not (np.all(np.isfinite(d)) and np.linalg.norm(d) > 1e-9):
+            raise InputError(f"run option runup_push_direction: expected a non-zero vector, got {self.runup_push_direction!r}")
+        object.__setattr__(self, "runup_push_direction", tuple(float(x) for x in d / np.linalg.norm(d)))
+
+    def as_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["runup_push_direction"] = list(self.runup_push_direction)
+        return d
+
+
+def _with_speed(spec: MotionSpec, speed_mps: float | None) -> MotionSpec:
+    if speed_mps is None or speed_mps == spec.initial.speed_mps:
+        return spec
+    return dataclasses.replace(spec, initial=dataclasses.replace(spec.initial, speed_mps=float(speed_mps)))
+
+
+# --------------------------------------------------------------------------- geometry of the trigger
+
+
+def takeoff_phase_fraction(gait: GaitParams) -> float:
+    """Gait-clock phase (fraction of the period) at which a takeoff cycle starts (see the module docstring)."""
+    return gait.duty if gait.gait == "pronk" else 0.0
+
+
+def _nominal_flight_time_s(spec: MotionSpec, robot: RobotParams) -> float:
+    return float(build_reference(spec, robot).flight_time_s)
+
+
+def jump_reach_m(spec: MotionSpec, speed_mps: float, flight_time_s: float) -> float:
+    """How far (COM, along x, from the start of takeoff to touchdown) the robot jumps from ``speed_mps``.
+
+    ``landing.target`` x is the jump from ``initial.speed``; each m/s more adds the distance
+    it carries over takeoff and the nominal flight: ``dx + (v - v_nominal) (T + dT)``.
+    """
+    return spec.landing.target_xy_m[0] + (speed_mps - spec.initial.speed_mps) * (
+        spec.takeoff.duration_s + flight_time_s)
+
+
+def _edge_x_m(spec: MotionSpec) -> float:
+    """The x every stance foot of the takeoff must stay short of (world, m)."""
+    assert spec.obstacle is not None
+    return spec.obstacle.near_edge_m - RUN_UP_EDGE_MARGIN_M
+
+
+@dataclass(frozen=True)
+class RunUpGeometry:
+    """Where things happen along x on a nominal run (world, m) and the clock of the gait (s)."""
+
+    gait: GaitParams
+    period_s: float
+    plan_lead_s: float
+    gait_start_s: float
+    steady_from_s: float
+    landing_x_m: float
+    nominal_start_x_m: float
+    earliest_start_x_m: float
+    latest_start_x_m: float
+    flight_time_s: float
+
+
+def check_running(spec: MotionSpec, robot: RobotParams | None = None, run: RunOptions = RunOptions()) -> RunUpGeometry:
+    """Check that the run-up can reach ``initial.speed`` and plan the jump before the obstacle.
+
+    Raises:
+        InputError: not a running motion, a speed the gait does not reach, a planning lead
+            longer than a gait cycle, an obstacle too close to run up to speed and plan
+            before it, or a jump whose nominal takeoff would put a foot past the obstacle.
+            One line naming the field.
+    """
+    if not spec.is_running:
+        raise InputError(f"{spec.source}: obstacle: not a running jump (no obstacle section)")
+    robot = robot or mini_cheetah()
+    spec = _with_speed(spec, run.speed_mps)
+    src = spec.source
+    v = spec.initial.speed_mps
+    if not 0.0 < v <= RUN_SPEED_MAX_MPS:
+        raise InputError(f"{src}: initial.speed: the {spec.gait} runs at more than 0 and at most "
+                         f"{RUN_SPEED_MAX_MPS:g} m/s, got {v:g} m/s")
+    gait = GaitParams(gait=spec.gait)
+    P = gait.period_s
+    ru = spec.run
+    lead = P if ru.plan_lead_s is None else ru.plan_lead_s
+    if lead > P + 1e-9:
+        raise InputError(f"{src}: run.plan_lead: at most one {spec.gait} cycle ({P:g} s), got {lead:g} s")
+    gait_start = _tick_round(ru.stand_s)
+    steady_from = gait_start + ru.ramp_s + ru.steady_cycles * P
+    ob = spec.obstacle
+    assert ob is not None
+    x_land = ob.landing_x_m
+    x_nominal = spec.nominal_start_xy_m[0]
+    # Earliest takeoff start: the ramp's distance (a smoothstep averages half the speed), the
+    # steady cycles, then the planning lead and up to a cycle until the next takeoff phase.
+    x_earliest = v * ru.ramp_s / 2.0 + v * (ru.steady_cycles * P + lead + P)
+    # Latest: the feet down when the takeoff cycle starts (and those landing early in it) short of the edge.
+    ref = build_reference(spec, robot)
+    first = [(k, i) for i in range(N_FEET) for k in range(spec.takeoff.intervals) if ref.contacts[k, i]]
+    k0 = min(k for k, _ in first)
+    ahead = max(float(ref.feet0_world_m[i, 0]) - x_nominal if k0 == 0 else
+                float(ref.feet_ref_world_m[k0, i, 0]) - x_nominal for k, i in first if k == k0)
+    x_latest = _edge_x_m(spec) - ahead
+    if x_nominal > x_latest + 1e-9:
+        raise InputError(f"{src}: landing.target: a jump of {spec.landing.target_xy_m[0]:g} m to x = {x_land:.2f} m "
+                         f"starts at x = {x_nominal:.2f} m with a foot past the obstacle (the takeoff must start by "
+                         f"x = {x_latest:.2f} m); lengthen the jump or land further past the obstacle")
+    if x_earliest > x_nominal:
+        need = ob.distance_m + (x_earliest - x_nominal)
+        raise InputError(
+            f"{src}: obstacle.distance: {ob.distance_m:g} m is too close to plan the jump before it: the run-up to "
+            f"{v:g} m/s (run.ramp {ru.ramp_s:g} s, run.steady_cycles {ru.steady_cycles}, run.plan_lead "
+            f"{lead:g} s) needs {x_earliest:.2f} m before its first takeoff, but this jump takes off at "
+            f"x = {x_nominal:.2f} m; put the obstacle at least {need:.2f} m ahead")
+    return RunUpGeometry(gait=gait, period_s=P, plan_lead_s=lead, gait_start_s=gait_start, steady_from_s=steady_from,
+                         landing_x_m=x_land, nominal_start_x_m=x_nominal, earliest_start_x_m=x_earliest,
+                         latest_start_x_m=x_latest, flight_time_s=float(ref.flight_time_s))
+
+
+def _tick_round(t_s: float) -> float:
+    return round(t_s / CTRL_DT_S) * CTRL_DT_S
+
+
+# --------------------------------------------------------------------------- prediction
+
+
+def predict_cycle_start(t_s: np.ndarray, com_pos_m: np.ndarray, com_vel_mps: np.ndarray, R_world_body: np.ndarray,
+                        omega_body_radps: np.ndarray, feet_m: np.ndarray, foot_contact: np.ndarray, now: int,
+                        cycle_start_s: float, period_s: float, stance_feet: np.ndarray,
+                        terrain_height: Any = None) -> StartState:
+    """The state at ``cycle_start_s`` predicted from the run-up measured up to tick ``now`` (see the module docstring).
+
+    Args:
+        t_s, com_pos_m, ...: the per-tick record (at least one period of it up to ``now``), world frame.
+        now: index of the latest measured tick.
+        cycle_start_s: the start of the takeoff cycle, s (after ``t_s[now]``, at most one period).
+        period_s: the gait's period, s.
+        stance_feet: (4,) bool, feet in stance when the cycle starts.
+        terrain_height: ``(x, y) -> z`` of the ground (footholds are put on it); None: keep z.
+
+    Raises:
+        ValueError: less than one period of record.
+    """
+    dt = float(t_s[1] - t_s[0]) if len(t_s) > 1 else CTRL_DT_S
+    n_period = int(round(period_s / dt))
+    same = now - n_period + int(round((cycle_start_s - float(t_s[now])) / dt))   # same phase, one period back
+    back = now - n_period
+    if back < 0 or same < 0 or same > now:
+        raise ValueError("predict_cycle_start: needs one gait period of record before the prediction")
+    shift = np.asarray(com_pos_m[now], dtype=float) - np.asarray(com_pos_m[back], dtype=float)
+    shift[2] = 0.0
+    p = np.asarray(com_pos_m[same], dtype=float) + shift
+    feet = np.array(feet_m[same], dtype=float)
+    for i in np.flatnonzero(stance_feet):
+        # Where the foot came down then: its first contact from that tick on (within the stance).
+        down = np.flatnonzero(np.asarray(foot_contact[same:now + 1, i], dtype=bool))
+        if down.size:
+            feet[i] = feet_m[same + int(down[0]), i]
+    feet[:, :2] += shift[:2]
+    if terrain_height is not None:
+        for i in range(N_FEET):
+            z = terrain_height(float(feet[i, 0]), float(feet[i, 1]))
+            if math.isfinite(z):
+                feet[i, 2] = z
+    return StartState(com_pos_m=p, R_world_body=R_world_body[same], com_vel_mps=com_vel_mps[same],
+                      omega_body_radps=omega_body_radps[same], feet_m=feet)
+
+
+# --------------------------------------------------------------------------- the result
+
+
+@dataclass(frozen=True, eq=False)
+class PlanAttempt:
+    """One planning of a takeoff cycle.
+
+    Attributes:
+        cycle_start_s: when the takeoff cycle starts (simulation time), s.
+        trigger_s: when planning started, s; trigger_com_m (3,) the measured COM then.
+        start: the predicted state at the cycle's start (what was planned from).
+        planning_ms: the time charged for the whole planning (reference, NLP, flight prediction,
+            linearisation, Riccati), ms: its CPU time or wall time (:attr:`RunOptions.charge_clock`);
+            planning_wall_ms and planning_cpu_ms are both.
+        nlp_ms: the NLP solver's own (wall) time, ms (the paper's Table I measure); None if it failed before.
+        charged_s: planning_ms plus the latency, s; ready_s = trigger_s + charged_s.
+        outcome: "on time" (ready by the cycle start), "late" (not), "infeasible" (no plan: ``message``).
+    """
+
+    cycle_start_s: float
+    trigger_s: float
+    trigger_com_m: np.ndarray
+    start: StartState
+    planning_ms: float
+    planning_wall_ms: float
+    planning_cpu_ms: float
+    nlp_ms: float | None
+    charged_s: float
+    ready_s: float
+    outcome: str
+    message: str = ""
+    plan: Plan | None = None
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"cycle_start_s": self.cycle_start_s, "trigger_s": self.trigger_s,
+                "trigger_com_m": [float(x) for x in self.trigger_com_m],
+                "predicted_com_m": [float(x) for x in self.start.com_pos_m],
+                "predicted_com_vel_mps": [float(x) for x in self.start.com_vel_mps],
+                "planning_ms": self.planning_ms, "planning_wall_ms": self.planning_wall_ms,
+                "planning_cpu_ms": self.planning_cpu_ms, "nlp_ms": self.nlp_ms, "charged_s": self.charged_s,
+                "ready_s": self.ready_s, "outcome": self.outcome, "message": self.message}
+
+
+@dataclass(frozen=True, eq=False)
+class RunResult:
+    """A running jump: the rollout (with its ``run`` record) and what the trigger did.
+
+    Attributes:
+        rollout: the :class:`jumpcli.rollout.Rollout` (its ``run`` dict is the JSON form of the rest).
+        jump: "on time", "late" or "refused".
+        attempts: every planning, in order.
+        plan: the plan that was tracked (None if refused).
+        predicted: the state it was planned from; actual: the measured state at its start (None if refused).
+        trigger_distance_m: obstacle's near edge minus the COM x when the used plan was triggered.
+    """
+
+    rollout: Any
+    jump: str
+    attempts: tuple[PlanAttempt, ...]
+    plan: Plan | None
+    predicted: StartState | None
+    actual: StartState | None
+    trigger_distance_m: float | None
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+# --------------------------------------------------------------------------- the run
+
+
+def _start_state(ms: Any) -> StartState:
+    return StartState(com_pos_m=ms.com_pos_world_m, R_world_body=ms.R_world_body, com_vel_mps=ms.com_vel_world_mps,
+                      omega_body_radps=ms.omega_body_radps, feet_m=ms.foot_pos_world_m)
+
+
+def _plan_timed(spec: MotionSpec, robot: RobotParams,
+                start: StartState) -> tuple[Plan | None, float, float, float | None, str]:
+    """Plan from ``start``; returns (plan or None, wall ms, CPU ms of this process, NLP solver ms, error)."""
+    w0, c0 = time.perf_counter(), time.process_time()
+    try:
+        plan = plan_motion(spec, robot, start=start)
+    except (InfeasibleError, SolverError, ValueError) as exc:
+        return None, (time.perf_counter() - w0) * 1e3, (time.process_time() - c0) * 1e3, None, str(exc)
+    return (plan, (time.perf_counter() - w0) * 1e3, (time.process_time() - c0) * 1e3,
+            float(plan.stats.solve_time_ms), "")
+
+
+def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunOptions(), tuning: Any = None,
+                robot: RobotParams | None = None, plan_path: str | None = None, until: str = "end") -> RunResult:
+    """Simulate a running jump of ``spec`` with ``options.controller`` (see the module docstring).
+
+    Args:
+        spec: a running motion (``obstacle`` section).
+        options: :class:`jumpcli.tracking.TrackOptions` (controller, model changes, a push timed
+            from the start of takeoff, delay, noise); default: VBOC.
+        run: :class:`RunOptions` (speed override, planning latency, a push during the run-up).
+        tuning: :class:`jumpcli.tracking.TrackTuning` (takeoff, flight and landing gains).
+        robot: SRB parameters of the planner (default :func:`jumpcli.robot.mini_cheetah`).
+        plan_path: recorded in the rollout (the nominal plan file of ``jumpcli track``), optional.
+        until: "end" (the whole sequence) or "handover" (stop at the start of the takeoff cycle:
+            the run-up and the trigger alone, e.g. to study the planning from the measured state).
+
+    Raises:
+        InputError: see :func:`check_running`; bad options.
+    """
+    from jumpcli import tracking as trk
+    from jumpcli.rollout import PHASE_RUNUP, PHASE_SETTLE
+
+    if until not in ("end", "handover"):
+        raise ValueError(f"until: 'end' or 'handover', got {until!r}")
+
+    options = trk.TrackOptions() if options is None else options
+    tuning = trk.TrackTuning() if tuning is None else tuning
+    if not isinstance(options, trk.TrackOptions):
+        raise InputError(f"track options must be TrackOptions, got {type(options).__name__}")
+    robot = robot or mini_cheetah()
+    geo = check_running(spec, robot, run)
+    spec = _with_speed(spec, run.speed_mps)
+    if run.plan_latency_s is not None:
+        spec = dataclasses.replace(spec, run=dataclasses.replace(spec.run, plan_latency_s=float(run.plan_latency_s)))
+    ru, ob = spec.run, spec.obstacle
+    assert ob is not None
+    # The NLP is built (CasADi, fatrop) once per structure and cached: build it now, as a robot
+    # would before it sets off, so that no trigger pays for it. The nominal plan also proves the
+    # jump feasible at all.
+    try:
+        plan_motion(spec, robot)
+    except (InfeasibleError, SolverError) as exc:
+        raise type(exc)(f"{exc} (the nominal running jump)") from None
+    v_run = spec.initial.speed_mps
+    dt = CTRL_DT_S
+    P = geo.period_s
+    n_period = int(round(P / dt))
+    phi = takeoff_phase_fraction(geo.gait)
+    stance0 = spec.contacts[0].copy()
+
+    friction = spec.physics.mu if options.friction_mu is None else options.friction_mu
+    sim = Simulation(spec.terrain, friction_mu=friction, ctrl_dt_s=dt, robot=options.robot_variant)
+    ms = sim.reset_to_stand()
+    off = ms.com_pos_world_m[:2] - sim.data.xpos[sim.trunk_body_id][:2]
+    ms = sim.reset_to_stand(base_xy=(float(-off[0]), float(-off[1])))
+    t0 = ms.time_s
+    gait_start = t0 + geo.gait_start_s
+    ctl = LocomotionController(robot, geo.gait, sim)
+    ctl.reset(gait_start_s=gait_start)
+
+    # Capacity: the run-up to the obstacle at the slowest it may go, then the jump and what follows.
+    runup_max_s = geo.gait_start_s + ru.ramp_s + (ob.distance_m + 1.0) / max(0.5 * v_run, 0.2) + 2 * P
+    after = tuning.settle_max_s + spec.takeoff.duration_s + tuning.takeoff_overrun_s + tuning.flight_max_s \
+        + max(tuning.landing_s, ru.after_landing_s + 0.5)
+    capacity = int(round((runup_max_s + after) / dt)) + 16
+    rec = trk._Recorder(capacity, sim.model.nq, sim.model.nv)
+    a = rec.a
+
+    push_vec = run.runup_push_force_n * np.asarray(run.runup_push_direction)
+    push_on = int(round(run.runup_push_start_s / dt))
+    push_off = push_on + int(round(run.runup_push_duration_s / dt))
+
+    attempts: list[PlanAttempt] = []
+    pending: PlanAttempt | None = None         # the attempt whose cycle is coming
+    busy_until = -math.inf                     # the planner is busy (its last plan not ready) until then
+    tried_cycles: set[int] = set()
+    handover: int | None = None
+    status, message = "ok", ""
+    notes: list[str] = []
+    wall0 = time.perf_counter()
+    n_max_runup = int(round(runup_max_s / dt))
+    try:
+        for i in range(n_max_runup):
+            ms = sim.state()
+            t = ms.time_s
+            if pending is not None and t >= pending.cycle_start_s - 0.5 * dt:
+                if pending.outcome == JUMP_ON_TIME:
+                    handover = i
+                    break
+                pending = None
+            phase = PHASE_SETTLE if t < gait_start - 0.5 * dt else PHASE_RUNUP
+            rec.state(sim, ms, phase)
+            # ---- the trigger: at plan_lead before each takeoff cycle, once the gait is steady
+            if pending is None and i >= n_period and t >= t0 + geo.steady_from_s - 0.5 * dt:
+                j = int(math.floor((t - gait_start) / P - phi + 1e-6)) + 1     # the next takeoff cycle
+                t_c = gait_start + (j + phi) * P
+                if j not in tried_cycles and t >= t_c - geo.plan_lead_s - 0.5 * dt:
+                    tried_cycles.add(j)
+                    start = predict_cycle_start(a["t_s"], a["com_pos_m"], a["com_vel_mps"], a["R_world_body"],
+                                                a["omega_body_radps"], a["feet_m"], a["foot_contact"], i, t_c, P,
+                                                stance0, spec.terrain.height_m)
+                    x_c = float(start.com_pos_m[0])
+                    foot_x = float(start.feet_m[stance0, 0].max()) if stance0.any() else -math.inf
+                    if foot_x > _edge_x_m(spec) + 1e-9 or x_c > geo.latest_start_x_m + 1e-9:
+                        notes.append(f"jump refused: no plan was ready for a takeoff before the obstacle (the cycle "
+                                     f"at t = {t_c:.3f} s would start at x = {x_c:.3f} m, past the latest takeoff "
+                                     f"start {geo.latest_start_x_m:.3f} m, or with a foot past {_edge_x_m(spec):.3f} m)")
+                        break
+                    reach = jump_reach_m(spec, float(start.com_vel_mps[0]), geo.flight_time_s)
+                    in_reach = geo.landing_x_m - float(start.com_pos_m[0]) <= reach
+                    if in_reach and t < busy_until:
+                        notes.append(f"cycle at t = {t_c:.3f} s missed: the planner was busy until "
+                                     f"t = {busy_until:.3f} s")
+                    elif in_reach:
+                        plan, wall_ms, cpu_ms, nlp_ms, err = _plan_timed(spec, robot, start)
+                        planning_ms = cpu_ms if run.charge_clock == "cpu" else wall_ms
+                        charged = planning_ms / 1e3 + ru.plan_latency_s
+                        ready = t + charged
+                        busy_until = ready
+                        outcome = "infeasible" if plan is None else (
+                            JUMP_ON_TIME if ready <= t_c + 1e-9 else JUMP_LATE)
+                        att = PlanAttempt(cycle_start_s=t_c, trigger_s=t, trigger_com_m=ms.com_pos_world_m.copy(),
+                                          start=start, planning_ms=planning_ms, planning_wall_ms=wall_ms,
+                                          planning_cpu_ms=cpu_ms, nlp_ms=nlp_ms, charged_s=charged,
+                                          ready_s=ready, outcome=outcome, message=err, plan=plan)
+                        attempts.append(att)
+                        if plan is not None:
+                            pending = att
+            # ---- the gait
+            v_cmd = speed_ramp(t, gait_start, ru.ramp_s, v_run)
+            tau = ctl.command(t, ms, v_cmd)
+            a["forces_cmd_n"][i] = ctl.last.forces_world_n
+            f_push = push_vec if (push_vec.any() and push_on <= i < push_off) else np.zeros(3)
+            a["push_force_n"][i] = f_push
+            a["tau_cmd_nm"][i] = tau
+            applied, n_sat = sim.clamp_torques(tau)
+            a["tau_applied_nm"][i] = applied
+            a["saturated_joints"][i] = n_sat
+            if ms.trunk_contact or ms.R_world_body[2, 2] < math.cos(math.radians(60.0)):
+                notes.append(f"fell during the run-up at t = {t:.3f} s")
+                break
+            sim.set_trunk_force(f_push)
+            sim.step(applied)
+        else:
+            notes.append("the run-up reached no takeoff cycle")
+    except SimulationError as exc:
+        status, message = "diverged", str(exc)
+        rec.n = max(rec.n - 1, 0)
+    used = pending if handover is not None else None
+    if used is None:
+        jump = JUMP_REFUSED
+    else:
+        jump = JUMP_ON_TIME if used is attempts[0] else JUMP_LATE
+    wall = time.perf_counter() - wall0
+    return _finish(spec, options, tuning, sim, rec, status, message, notes, jump, attempts, used, handover, wall,
+                   geo, run, plan_path, robot, until)
+
+
+def _finish(spec, options, tuning, sim, rec, status, message, notes, jump, attempts, used, handover, wall, geo, run,
+            plan_path, robot, until) -> RunResult:
+    actual = _start_state(sim.state()) if handover is not None else None
+    trig = None if used is None else float(spec.obstacle.near_edge_m - used.trigger_com_m[0])
+    return RunResult(rollout=None, jump=jump, attempts=tuple(attempts), plan=None if used is None else used.plan,
+                     predicted=None if used is None else used.start, actual=actual, trigger_distance_m=trig,
+                     info={"notes": notes, "status": status, "message": message, "wall": wall, "rec": rec})
