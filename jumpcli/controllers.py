@@ -570,10 +570,10 @@ def _project_onto_U(a: float, b: float, c: float, mu: float, lo: float, hi: floa
 
 def _project_feet_onto_U(f: list[float], bands: list[tuple[float, float]], stance: list[bool],
                          mu: float) -> list[float]:
-    """:func:`_project_onto_U` of each foot's force ``f[3 i:3 i + 3]`` in its band ``bands[i]``; 0 where not ``stance[i]``.
+    """:func:`_project_onto_U` of each foot's force ``f[3 i:3 i + 3]`` in its band ``bands[i]``.
 
-    One loop over the feet (no call per foot: this runs every control tick). Returns the
-    forces flat, like ``f``.
+    Zero for a foot not in ``stance``. One loop over the feet (no call per foot: this runs
+    every control tick). Returns the forces flat, like ``f``.
     """
     out: list[float] = []
     for i, ((lo, hi), on) in enumerate(zip(bands, stance)):

@@ -64,16 +64,20 @@ class Events:
 
 
 def find_events(foot_contact: np.ndarray, com_vel_z_mps: np.ndarray, takeoff_start: int,
-                ctrl_dt_s: float) -> Events:
+                ctrl_dt_s: float, liftoff_after: int | None = None) -> Events:
     """Liftoff, touchdown and judgement ticks from the (n, 4) contact flags and the (n,) COM vertical speed.
 
     Touchdown is the first foot contact after liftoff while the COM is coming down: a foot
     that brushes the ground on the way up (a flip's feet swinging past it) is not a landing.
+    ``liftoff_after`` (default ``takeoff_start``): the first tick a liftoff may be seen at; a
+    running takeoff passes through instants with no foot down (a trot's diagonals changing
+    over) before its last planned touchdown.
     """
     contact_any = np.asarray(foot_contact, dtype=bool).any(axis=1)
     n = len(contact_any)
-    airborne = np.flatnonzero(~contact_any[takeoff_start:])
-    liftoff = int(airborne[0]) + takeoff_start if airborne.size else None
+    first = takeoff_start if liftoff_after is None else max(int(liftoff_after), takeoff_start)
+    airborne = np.flatnonzero(~contact_any[first:])
+    liftoff = int(airborne[0]) + first if airborne.size else None
     touchdown = None
     if liftoff is not None:
         falling = np.asarray(com_vel_z_mps, dtype=float)[liftoff:] < 0.0
@@ -222,14 +226,19 @@ def compute_metrics(*, status: str, ctrl_dt_s: float, takeoff_start: int, foot_c
                     R_world_body: np.ndarray, feet_m: np.ndarray, orientation_error_deg: np.ndarray,
                     saturated_joints: np.ndarray, qp_failed: np.ndarray, tick_time_us: np.ndarray,
                     target_landing_m: np.ndarray, start_com_m: np.ndarray, planned_liftoff_vel_mps: np.ndarray,
-                    wall_time_s: float) -> TrackMetrics:
+                    wall_time_s: float, liftoff_after: int | None = None,
+                    support_window_ticks: int = 0) -> TrackMetrics:
     """Score a rollout from its per-tick arrays (n ticks; shapes as in :class:`jumpcli.rollout.Rollout`).
 
     ``trunk_contact`` None (a record without it): every non-foot contact counts as the trunk's.
+    ``liftoff_after``: see :func:`find_events`. ``support_window_ticks`` > 0 (a running jump
+    whose gait runs on after landing): the support judged 1 s after touchdown is that of the
+    feet down at any tick of the last ``support_window_ticks`` (a gait cycle: a trot or a
+    bound has two feet down at a time), not only at the judgement tick.
     """
     foot_contact = np.asarray(foot_contact, dtype=bool)
     n = len(foot_contact)
-    ev = find_events(foot_contact, np.asarray(com_vel_mps)[:, 2], takeoff_start, ctrl_dt_s)
+    ev = find_events(foot_contact, np.asarray(com_vel_mps)[:, 2], takeoff_start, ctrl_dt_s, liftoff_after)
     target = np.asarray(target_landing_m, dtype=float)
     start = np.asarray(start_com_m, dtype=float)
     distance = float(np.linalg.norm(target[:2] - start[:2]))
@@ -277,8 +286,9 @@ def compute_metrics(*, status: str, ctrl_dt_s: float, takeoff_start: int, foot_c
         zb = np.asarray(R_world_body[ev.settled])[:, 2]
         tilt = math.degrees(math.acos(min(max(float(zb[2]), -1.0), 1.0)))
         upright = tilt <= UPRIGHT_TILT_MAX_DEG
-        down = foot_contact[ev.settled]
-        support = support_distance_m(com_pos_m[ev.settled, :2], np.asarray(feet_m[ev.settled])[down, :2])
+        lo = max(ev.settled - int(support_window_ticks), 0)
+        window_feet = np.asarray(feet_m[lo:ev.settled + 1])[foot_contact[lo:ev.settled + 1]]
+        support = support_distance_m(com_pos_m[ev.settled, :2], window_feet[:, :2])
         over = support <= SUPPORT_MARGIN_M
         if not upright:
             failures.append(f"not upright {SETTLED_AFTER_S:g} s after touchdown (tilt {tilt:.0f} deg)")

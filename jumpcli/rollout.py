@@ -94,6 +94,12 @@ class Rollout:
         planned_liftoff_vel_mps (3,), planned_liftoff_time_s: the plan's liftoff prediction.
         final_qpos, final_qvel: the state after the last tick.
         wall_time_s: wall-clock duration of the simulation loop.
+        run: a running jump's record (:mod:`jumpcli.running`: gait, speed, trigger, planning
+            times, on time / late / refused, the planning attempts), None for a static jump.
+        liftoff_after: the first tick a liftoff may be seen at (a running takeoff's last
+            planned touchdown); None: ``takeoff_start``.
+        support_window_s: the support judged 1 s after touchdown is that of the feet down
+            over this window (a gait running on after landing); 0: at that tick only.
 
     Per tick (n rows; world frame unless said, forces are the ground's ON the robot):
         t_s: simulated time at the tick's start, s (0 at the start of settle).
@@ -159,6 +165,9 @@ class Rollout:
     qp_failed: np.ndarray
     qp_iterations: np.ndarray
     tick_time_us: np.ndarray
+    run: dict[str, Any] | None = None
+    liftoff_after: int | None = None
+    support_window_s: float = 0.0
 
     @property
     def n_ticks(self) -> int:
@@ -180,7 +189,9 @@ def score(rollout_fields: dict[str, Any], status: str, wall_time_s: float) -> Tr
         R_world_body=f["R_world_body"], feet_m=f["feet_m"], orientation_error_deg=f["orientation_error_deg"],
         saturated_joints=f["saturated_joints"], qp_failed=f["qp_failed"], tick_time_us=f["tick_time_us"],
         target_landing_m=f["target_landing_m"], start_com_m=f["start_com_m"],
-        planned_liftoff_vel_mps=f["planned_liftoff_vel_mps"], wall_time_s=wall_time_s)
+        planned_liftoff_vel_mps=f["planned_liftoff_vel_mps"], wall_time_s=wall_time_s,
+        liftoff_after=f.get("liftoff_after"),
+        support_window_ticks=int(round(float(f.get("support_window_s") or 0.0) / f["ctrl_dt_s"])))
 
 
 # --------------------------------------------------------------------------- file
@@ -191,6 +202,8 @@ _HEADER_SCALARS: tuple[str, ...] = (
 )
 _HEADER_ARRAYS: tuple[str, ...] = ("target_landing_m", "start_com_m", "planned_liftoff_vel_mps", "final_qpos",
                                    "final_qvel")
+# Header scalars with a default (absent from files written before running jumps).
+_HEADER_OPTIONAL: dict[str, Any] = {"run": None, "liftoff_after": None, "support_window_s": 0.0}
 
 
 def _jsonable(value: Any) -> Any:
@@ -219,7 +232,7 @@ def save_rollout(rollout: Rollout, path: Path) -> Path:
         "phases": {str(k): v for k, v in PHASES.items()},
         "metrics": rollout.metrics.as_dict(),
     }
-    for name in _HEADER_SCALARS + _HEADER_ARRAYS:
+    for name in _HEADER_SCALARS + _HEADER_ARRAYS + tuple(_HEADER_OPTIONAL):
         header[name] = _jsonable(getattr(rollout, name))
     arrays = {f"tick.{name}": np.asarray(getattr(rollout, name)) for name in TICK_FIELDS}
     arrays["scene_mjcf"] = np.array(rollout.scene_mjcf)
@@ -260,6 +273,7 @@ def load_rollout(path: Path) -> Rollout:
     header, npz = _read_header(path)
     try:
         fields: dict[str, Any] = {name: header[name] for name in _HEADER_SCALARS}
+        fields.update({name: header.get(name, default) for name, default in _HEADER_OPTIONAL.items()})
         for name in _HEADER_ARRAYS:
             fields[name] = np.asarray(header[name], dtype=float)
         for name in TICK_FIELDS:
@@ -332,7 +346,7 @@ def replay(rollout: Rollout) -> ReplayResult:
         deviation = max(deviation, float(np.max(np.abs(sim.data.qpos - rollout.qpos[i]))))
         sim.set_trunk_force(rollout.push_force_n[i])
         sim.step(rollout.tau_applied_nm[i])
-    ev = find_events(contact, com_vel_z, rollout.takeoff_start, rollout.ctrl_dt_s)
+    ev = find_events(contact, com_vel_z, rollout.takeoff_start, rollout.ctrl_dt_s, rollout.liftoff_after)
     td = ev.touchdown
     return ReplayResult(com_pos_m=com, foot_contact=contact, touchdown_tick=td,
                         touchdown_com_m=None if td is None else com[td].copy(), max_qpos_deviation=deviation)

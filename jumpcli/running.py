@@ -63,6 +63,7 @@ from jumpcli.planner import Plan, plan_motion
 from jumpcli.reference import RUN_UP_EDGE_MARGIN_M, StartState, build_reference
 from jumpcli.robot import RobotParams, mini_cheetah
 from jumpcli.simulator import Simulation
+from jumpcli.so3 import angle as so3_angle
 
 __all__ = [
     "JUMP_ON_TIME",
@@ -326,6 +327,7 @@ class PlanAttempt:
     outcome: str
     message: str = ""
     plan: Plan | None = None
+    controller: Any = None
 
     def as_dict(self) -> dict[str, Any]:
         return {"cycle_start_s": self.cycle_start_s, "trigger_s": self.trigger_s,
@@ -447,6 +449,8 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
     rec = trk._Recorder(capacity, sim.model.nq, sim.model.nv)
     a = rec.a
 
+    channel = trk.StateChannel(options.state_delay_ticks, options.noise, np.random.default_rng(options.seed))
+    omega_srb = np.zeros((capacity, 3))        # the single rigid body's angular velocity (what VBOC sees)
     push_vec = run.runup_push_force_n * np.asarray(run.runup_push_direction)
     push_on = int(round(run.runup_push_start_s / dt))
     push_off = push_on + int(round(run.runup_push_duration_s / dt))
@@ -471,6 +475,8 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
                 pending = None
             phase = PHASE_SETTLE if t < gait_start - 0.5 * dt else PHASE_RUNUP
             rec.state(sim, ms, phase)
+            omega_srb[i] = sim.centroidal_angular_velocity_body() if tuning.centroidal_omega else ms.omega_body_radps
+            channel(ms, omega_srb[i] if tuning.centroidal_omega else None)
             # ---- the trigger: at plan_lead before each takeoff cycle, once the gait is steady
             if pending is None and i >= n_period and t >= t0 + geo.steady_from_s - 0.5 * dt:
                 j = int(math.floor((t - gait_start) / P - phi + 1e-6)) + 1     # the next takeoff cycle
@@ -478,7 +484,7 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
                 if j not in tried_cycles and t >= t_c - geo.plan_lead_s - 0.5 * dt:
                     tried_cycles.add(j)
                     start = predict_cycle_start(a["t_s"], a["com_pos_m"], a["com_vel_mps"], a["R_world_body"],
-                                                a["omega_body_radps"], a["feet_m"], a["foot_contact"], i, t_c, P,
+                                                omega_srb, a["feet_m"], a["foot_contact"], i, t_c, P,
                                                 stance0, spec.terrain.height_m)
                     x_c = float(start.com_pos_m[0])
                     foot_x = float(start.feet_m[stance0, 0].max()) if stance0.any() else -math.inf
@@ -494,6 +500,14 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
                                      f"t = {busy_until:.3f} s")
                     elif in_reach:
                         plan, wall_ms, cpu_ms, nlp_ms, err = _plan_timed(spec, robot, start)
+                        controller = None
+                        if plan is not None:
+                            # The controller's tables (B^T P per sample, bounds, OSQP set-up) are
+                            # part of getting ready: charged with the plan.
+                            w0, c0 = time.perf_counter(), time.process_time()
+                            controller = trk.CONTROLLERS[options.controller](plan)
+                            wall_ms += (time.perf_counter() - w0) * 1e3
+                            cpu_ms += (time.process_time() - c0) * 1e3
                         planning_ms = cpu_ms if run.charge_clock == "cpu" else wall_ms
                         charged = planning_ms / 1e3 + ru.plan_latency_s
                         ready = t + charged
@@ -503,7 +517,8 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
                         att = PlanAttempt(cycle_start_s=t_c, trigger_s=t, trigger_com_m=ms.com_pos_world_m.copy(),
                                           start=start, planning_ms=planning_ms, planning_wall_ms=wall_ms,
                                           planning_cpu_ms=cpu_ms, nlp_ms=nlp_ms, charged_s=charged,
-                                          ready_s=ready, outcome=outcome, message=err, plan=plan)
+                                          ready_s=ready, outcome=outcome, message=err, plan=plan,
+                                          controller=controller)
                         attempts.append(att)
                         if plan is not None:
                             pending = att
@@ -532,15 +547,175 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
         jump = JUMP_REFUSED
     else:
         jump = JUMP_ON_TIME if used is attempts[0] else JUMP_LATE
+    return _finish(spec, options, tuning, sim, rec, channel, status, message, notes, jump, attempts, used, handover,
+                   wall0, geo, run, plan_path, robot, until, ctl)
+
+
+def _can_run(ms: Any, tilt_max_deg: float = 35.0) -> bool:
+    """Upright, nothing but feet on the ground, at least two feet down: the gait may take over."""
+    return (not ms.trunk_contact and int(ms.foot_contact.sum()) >= 2
+            and ms.R_world_body[2, 2] >= math.cos(math.radians(tilt_max_deg)))
+
+
+def _finish(spec: MotionSpec, options: Any, tuning: Any, sim: Simulation, rec: Any, channel: Any, status: str,
+            message: str, notes: list[str], jump: str, attempts: list[PlanAttempt], used: PlanAttempt | None,
+            handover: int | None, wall0: float, geo: RunUpGeometry, run: RunOptions, plan_path: str | None,
+            robot: RobotParams, until: str, runup_ctl: LocomotionController) -> RunResult:
+    """Hand over (takeoff, flight, landing by :func:`jumpcli.tracking.track_from`), resume the gait, record."""
+    from jumpcli import tracking as trk
+    from jumpcli.metrics import SETTLED_AFTER_S
+    from jumpcli.rollout import PHASE_GAIT, Rollout, score
+
+    dt = CTRL_DT_S
+    ob = spec.obstacle
+    assert ob is not None
+    ph = trk._Phases()
+    actual = None
+    gait_resumed = False
+    plan = None if used is None else used.plan
+    if jump == JUMP_REFUSED and not any("refused" in n for n in notes):
+        notes.append("jump refused: no plan was ready for a takeoff cycle before the obstacle")
+    if plan is not None and status == "ok":
+        ms0 = sim.state()
+        omega0 = sim.centroidal_angular_velocity_body() if tuning.centroidal_omega else ms0.omega_body_radps
+        actual = StartState(com_pos_m=ms0.com_pos_world_m, R_world_body=ms0.R_world_body,
+                            com_vel_mps=ms0.com_vel_world_mps, omega_body_radps=omega0, feet_m=ms0.foot_pos_world_m)
+    if plan is not None and status == "ok" and until == "end":
+        hold = int(round(_LANDING_HOLD_S / dt))
+
+        def end_landing(i: int, ms: Any) -> bool:
+            return i - ph.touchdown >= hold and _can_run(ms)
+
+        status, message = trk.track_from(sim, plan, used.controller, options, tuning, rec, ph, channel,
+                                         robot=robot, end_landing=end_landing)
+        landing_ticks = int(round(tuning.landing_s / dt))
+        gait_resumed = (status == "ok" and ph.touchdown is not None and rec.n - ph.touchdown < landing_ticks)
+        if gait_resumed:
+            status, message = _resume_gait(spec, sim, rec, ph, geo, robot, channel, tuning)
+        elif status == "ok" and ph.touchdown is not None:
+            notes.append("the gait did not resume after landing (not upright on its feet): it stood")
+    elif plan is not None and until == "handover":
+        ph.takeoff_start = rec.n
     wall = time.perf_counter() - wall0
-    return _finish(spec, options, tuning, sim, rec, status, message, notes, jump, attempts, used, handover, wall,
-                   geo, run, plan_path, robot, until)
+    notes = notes + ph.notes
+    if not message and notes:
+        message = "; ".join(notes)
+    takeoff_start = ph.takeoff_start if ph.takeoff_start >= 0 else rec.n
 
-
-def _finish(spec, options, tuning, sim, rec, status, message, notes, jump, attempts, used, handover, wall, geo, run,
-            plan_path, robot, until) -> RunResult:
-    actual = _start_state(sim.state()) if handover is not None else None
-    trig = None if used is None else float(spec.obstacle.near_edge_m - used.trigger_com_m[0])
-    return RunResult(rollout=None, jump=jump, attempts=tuple(attempts), plan=None if used is None else used.plan,
+    if plan is not None:
+        target = np.asarray(plan.reference.target_com_world_m, dtype=float).copy()
+        start_com = np.asarray(plan.tracking.com_pos_m[0], dtype=float).copy()
+        lo_vel = np.asarray(plan.prediction.liftoff_com_vel_mps, dtype=float).copy()
+        lo_time = float(plan.prediction.liftoff_time_s)
+        liftoff_after = ph.liftoff_after
+    else:
+        x_land, y_land = spec.landing_xy_world_m
+        z_land = spec.terrain.height_m(x_land, y_land) + robot.com_height_stand_m
+        target = np.array([x_land, y_land, z_land])
+        start_com = np.array([geo.nominal_start_x_m, 0.0, robot.com_height_stand_m])
+        lo_vel, lo_time, liftoff_after = np.zeros(3), 0.0, None
+    run_record = _run_record(spec, geo, run, jump, attempts, used, actual, rec, takeoff_start, notes,
+                             gait_resumed, ph)
+    fields: dict[str, Any] = dict(
+        motion=spec.name, motion_source=spec.source, motion_sha256=spec.sha256, motion_text=spec.text,
+        plan_path=None if plan_path is None else str(plan_path), controller=options.controller,
+        options=options.as_dict(), tuning=tuning.as_dict(), status=status, status_message=message,
+        scene_mjcf=sim.scene_xml, ctrl_dt_s=dt, n_substeps=sim.n_substeps, takeoff_start=takeoff_start,
+        target_landing_m=target, start_com_m=start_com, planned_liftoff_vel_mps=lo_vel,
+        planned_liftoff_time_s=lo_time, final_qpos=sim.qpos, final_qvel=sim.qvel, wall_time_s=wall,
+        run=run_record, liftoff_after=liftoff_after, support_window_s=geo.period_s if gait_resumed else 0.0,
+        **rec.arrays())
+    fields["metrics"] = score(fields, status, wall)
+    rollout = Rollout(**fields)
+    trig = None if used is None else float(ob.near_edge_m - used.trigger_com_m[0])
+    return RunResult(rollout=rollout, jump=jump, attempts=tuple(attempts), plan=plan,
                      predicted=None if used is None else used.start, actual=actual, trigger_distance_m=trig,
-                     info={"notes": notes, "status": status, "message": message, "wall": wall, "rec": rec})
+                     info={"gait_resumed": gait_resumed, "notes": notes})
+
+
+# After touchdown the landing controller holds at least this long before the gait takes over.
+_LANDING_HOLD_S: float = 0.0
+
+
+def _resume_gait(spec: MotionSpec, sim: Simulation, rec: Any, ph: Any, geo: RunUpGeometry, robot: RobotParams,
+                 channel: Any, tuning: Any) -> tuple[str, str]:
+    """The gait controller from the landing on, at ``initial.speed``, until ``run.after_landing`` after touchdown.
+
+    It runs at least until :data:`jumpcli.metrics.SETTLED_AFTER_S` after touchdown (plus a tick),
+    when success is judged. The speed command ramps from the measured forward speed to
+    ``initial.speed`` over :data:`_RESUME_RAMP_S`.
+    """
+    from jumpcli.metrics import SETTLED_AFTER_S
+    from jumpcli.rollout import PHASE_GAIT
+
+    dt = CTRL_DT_S
+    end = ph.touchdown + int(round(max(spec.run.after_landing_s, SETTLED_AFTER_S) / dt)) + 2
+    ctl = LocomotionController(robot, geo.gait, sim)
+    ms = sim.state()
+    t_start = ms.time_s
+    ctl.reset(gait_start_s=t_start)
+    v_run = spec.initial.speed_mps
+    v0 = min(max(float(ms.com_vel_world_mps[0]), 0.0), v_run)
+    a = rec.a
+    try:
+        while rec.n < end:
+            ms = sim.state()
+            i = rec.state(sim, ms, PHASE_GAIT)
+            channel(ms, sim.centroidal_angular_velocity_body() if tuning.centroidal_omega else None)
+            s = min(max((ms.time_s - t_start) / _RESUME_RAMP_S, 0.0), 1.0)
+            v_cmd = min(v0 + (v_run - v0) * s * s * (3.0 - 2.0 * s), SPEED_MAX_MPS)
+            tau = ctl.command(ms.time_s, ms, v_cmd)
+            a["forces_cmd_n"][i] = ctl.last.forces_world_n
+            a["push_force_n"][i] = 0.0
+            a["tau_cmd_nm"][i] = tau
+            applied, n_sat = sim.clamp_torques(tau)
+            a["tau_applied_nm"][i] = applied
+            a["saturated_joints"][i] = n_sat
+            if ms.trunk_contact and "trunk" in sim.terrain_contact_bodies():
+                return "ok", f"the trunk touched the terrain in the gait after landing at t = {ms.time_s:.3f} s"
+            sim.set_trunk_force(np.zeros(3))
+            sim.step(applied)
+    except SimulationError as exc:
+        rec.n = max(rec.n - 1, 0)
+        return "diverged", str(exc)
+    return "ok", ""
+
+
+_RESUME_RAMP_S: float = 0.5
+
+
+def _run_record(spec: MotionSpec, geo: RunUpGeometry, run: RunOptions, jump: str, attempts: list[PlanAttempt],
+                used: PlanAttempt | None, actual: StartState | None, rec: Any, takeoff_start: int, notes: list[str],
+                gait_resumed: bool, ph: Any) -> dict[str, Any]:
+    """The rollout file's ``run`` object (JSON-ready)."""
+    ob = spec.obstacle
+    assert ob is not None
+    out: dict[str, Any] = {
+        "gait": spec.gait, "speed_mps": spec.initial.speed_mps, "period_s": geo.period_s,
+        "obstacle": dataclasses.asdict(ob), "landing_x_m": geo.landing_x_m,
+        "plan_lead_s": geo.plan_lead_s, "plan_latency_s": spec.run.plan_latency_s, "charge_clock": run.charge_clock,
+        "options": run.as_dict(),
+        "jump": jump, "gait_resumed": gait_resumed,
+        "attempts": [x.as_dict() for x in attempts], "notes": list(notes),
+        "trigger_time_s": None, "trigger_com_m": None, "trigger_distance_m": None, "takeoff_start_time_s": None,
+        "planning_ms": None, "planning_wall_ms": None, "planning_cpu_ms": None, "nlp_ms": None,
+        "prediction_error": None,
+    }
+    if used is not None:
+        out.update({
+            "trigger_time_s": used.trigger_s, "trigger_com_m": [float(x) for x in used.trigger_com_m],
+            "trigger_distance_m": float(ob.near_edge_m - used.trigger_com_m[0]),
+            "takeoff_start_time_s": used.cycle_start_s, "planning_ms": used.planning_ms,
+            "planning_wall_ms": used.planning_wall_ms, "planning_cpu_ms": used.planning_cpu_ms, "nlp_ms": used.nlp_ms,
+        })
+    if used is not None and actual is not None:
+        p = used.start
+        out["prediction_error"] = {
+            "com_pos_m": [float(x) for x in actual.com_pos_m - p.com_pos_m],
+            "com_vel_mps": [float(x) for x in actual.com_vel_mps - p.com_vel_mps],
+            "rotation_deg": float(np.degrees(so3_angle(p.R_world_body.T @ actual.R_world_body))),
+            "omega_body_radps": [float(x) for x in actual.omega_body_radps - p.omega_body_radps],
+            "stance_feet_xy_m": [[float(v) for v in (actual.feet_m[i, :2] - p.feet_m[i, :2])]
+                                 for i in np.flatnonzero(spec.contacts[0])],
+        }
+    return out

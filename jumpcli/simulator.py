@@ -379,8 +379,8 @@ def _all_finite(x: np.ndarray) -> bool:
 def _as_slice(index: np.ndarray, what: str) -> slice:
     """``index`` (1-d int array) as the equivalent slice; SimulationError unless a contiguous ascending run."""
     if not (len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index)))):
-        raise SimulationError(f"{MJCF_PATH}: the {what} must be consecutive in JOINT_NAMES / FEET order, "
-                              f"got {index.tolist()}")
+        raise SimulationError(f"{MJCF_PATH}: the {what} must have consecutive ids in JOINT_NAMES / FEET / "
+                              f"model order, got {index.tolist()}")
     return slice(int(index[0]), int(index[0]) + len(index))
 
 
@@ -712,6 +712,13 @@ class Simulation:
         self._joint_vel = d.qvel[ids.joint_dof_slice]
         self._joint_bias = d.qfrc_bias[ids.joint_dof_slice]
         self._foot_centres = d.site_xpos[ids.foot_site_slice]
+        self._angmom = d.subtree_angmom[trunk]
+        # The robot's bodies (its tree under the trunk) are one run of body ids; their cinert rows.
+        tree = _as_slice(np.flatnonzero(m.body_rootid == trunk), "robot's bodies")
+        self._cinert_tree = d.cinert[tree]
+        self._ones_tree = np.ones(tree.stop - tree.start)
+        self._geom_body_name = tuple(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, int(b)) or f"body{int(b)}"
+                                     for b in m.geom_bodyid)
         # Scratch buffers, and views into them.
         self._foot_offset = np.array([0.0, 0.0, ids.foot_radius_m])
         self._points = np.zeros((N_FEET, 3))           # foot contact points, world
@@ -1151,11 +1158,21 @@ class Simulation:
         trunk rolling over them) it differs from the trunk's own rate,
         :attr:`MeasuredState.omega_body_radps`.
         """
-        m, d, trunk = self.model, self.data, self.trunk_body_id
-        mujoco.mj_subtreeVel(m, d)
-        inertia = _composite_inertia_world(m, d, trunk)
-        omega_world = np.linalg.solve(inertia, d.subtree_angmom[trunk])
-        return d.xmat[trunk].reshape(3, 3).T @ omega_world
+        mujoco.mj_subtreeVel(self.model, self.data)
+        # _composite_inertia_world's sum, as one matrix-vector product over the tree's cinert rows;
+        # then the 3 x 3 solve by cofactors and R^T, in float arithmetic (numpy's solve alone
+        # costs more than all of it).
+        xx, yy, zz, xy, xz, yz = (self._ones_tree @ self._cinert_tree)[:6].tolist()
+        lx, ly, lz = self._angmom.tolist()
+        c00, c01, c02 = yy * zz - yz * yz, xz * yz - xy * zz, xy * yz - xz * yy
+        c11, c12, c22 = xx * zz - xz * xz, xy * xz - xx * yz, xx * yy - xy * xy
+        det = xx * c00 + xy * c01 + xz * c02
+        wx = (c00 * lx + c01 * ly + c02 * lz) / det
+        wy = (c01 * lx + c11 * ly + c12 * lz) / det
+        wz = (c02 * lx + c12 * ly + c22 * lz) / det
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = self._R_trunk.tolist()
+        return np.array([r00 * wx + r10 * wy + r20 * wz, r01 * wx + r11 * wy + r21 * wz,
+                         r02 * wx + r12 * wy + r22 * wz])
 
     def terrain_contact_bodies(self) -> tuple[str, ...]:
         """Names of the robot bodies touching the terrain now through a geom other than a foot (sorted, unique).
@@ -1163,17 +1180,20 @@ class Simulation:
         ``MeasuredState.trunk_contact`` says whether there is any; this says which (``"trunk"``,
         ``"FR_shank"``, ``"HL_thigh"``, ...). A contact counts once the solver holds it.
         """
-        m, d, trunk = self.model, self.data, self.trunk_body_id
-        feet = set(int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)) for name in FOOT_GEOMS)
+        d = self.data
+        if d.ncon == 0:
+            return ()
+        con = d.contact
+        role, body_name = self._ids.contact_role, self._geom_body_name
         names: set[str] = set()
-        for i in range(d.ncon):
-            if d.contact.efc_address[i] < 0:
+        for (g1, g2), adr in zip(con.geom.tolist(), con.efc_address.tolist()):
+            if adr < 0:
                 continue
-            g1, g2 = (int(g) for g in d.contact.geom[i])
-            for g, other in ((g1, g2), (g2, g1)):
-                body = int(m.geom_bodyid[g])
-                if (g not in feet and int(m.body_rootid[body]) == trunk and int(m.geom_bodyid[other]) == 0):
-                    names.add(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, body) or f"body{body}")
+            r1, r2 = role[g1], role[g2]
+            if r1 == CONTACT_TERRAIN and r2 == CONTACT_ROBOT:
+                names.add(body_name[g2])
+            elif r2 == CONTACT_TERRAIN and r1 == CONTACT_ROBOT:
+                names.add(body_name[g1])
         return tuple(sorted(names))
 
 

@@ -33,7 +33,12 @@ disturbance on the trunk. Mass and friction changes act on the simulated robot a
 only; the plan and the controller keep the nominal model. A simulation that diverges ends
 the rollout with status "diverged" instead of raising.
 
-Entry point: :func:`run_track`.
+Entry points: :func:`run_track` (settle, then the jump); :func:`track_from` (phases 2-4 on a
+simulation already running, from its current tick: the running jumps of :mod:`jumpcli.running`
+hand over to it at the start of the takeoff cycle). A plan with feet in swing during
+takeoff (a running takeoff: trot, bound, pronk) moves them along arcs to their planned
+footholds and lifts off only after its last planned touchdown; a static plan has none, and
+for it the two entry points are one code path.
 """
 
 from __future__ import annotations
@@ -67,8 +72,10 @@ __all__ = [
     "StateNoise",
     "TrackOptions",
     "TrackTuning",
+    "jump_ticks",
     "observe",
     "run_track",
+    "track_from",
 ]
 
 # Controller registry: CLI name -> factory taking the plan. A new controller is one entry here.
@@ -271,6 +278,11 @@ class TrackTuning:
         landing_friction_fraction: the fit's friction pyramid is this fraction of the
             motion's mu (inscribed in MuJoCo's friction cone, with margin).
         landing_stance_kd: joint damping added to the stance legs' torques, N m s/rad.
+        takeoff_swing_height_m, takeoff_swing_probe_m: a foot the plan has in swing during
+            takeoff (a running takeoff) clears the ground by this bump on its way to its
+            planned foothold, then reaches this far below it until it touches.
+        takeoff_swing_kp, takeoff_swing_kd: world x, y, z spring-damper of such a foot, N/m
+            and N s/m (the locomotion controller's swing gains).
         takeoff_overrun_s: the takeoff phase gives up this long after the plan's end (the
             plan's last sample is held meanwhile).
         flight_max_s: the longest flight before the rollout stops waiting for touchdown.
@@ -314,6 +326,10 @@ class TrackTuning:
     landing_force_max_n: float = 160.0
     landing_friction_fraction: float = 0.7
     landing_stance_kd: float = 0.3
+    takeoff_swing_height_m: float = 0.06
+    takeoff_swing_probe_m: float = 0.02
+    takeoff_swing_kp: tuple[float, float, float] = (2000.0, 2000.0, 2000.0)
+    takeoff_swing_kd: tuple[float, float, float] = (40.0, 40.0, 40.0)
     takeoff_overrun_s: float = 0.06
     flight_max_s: float = 1.5
     landing_s: float = 1.2
@@ -624,56 +640,164 @@ class _Phases:
     touchdown: int | None = None
     flight_start: int = -1
     plan_end: int = 1 << 30     # first tick at or after the plan's liftoff time
+    liftoff_after: int | None = None   # first tick a liftoff may be seen (a running takeoff's last touchdown)
     notes: list[str] = field(default_factory=list)
 
 
-def run_track(plan: Plan, options: TrackOptions = TrackOptions(), *, tuning: TrackTuning = TrackTuning(),
-              plan_path: str | None = None) -> Rollout:
-    """Simulate ``plan`` closed-loop in MuJoCo with ``options.controller`` and score it.
+def jump_ticks(plan: Plan, tuning: TrackTuning, landing_s: float | None = None) -> int:
+    """The most control ticks :func:`track_from` records (takeoff with its overrun, flight, landing)."""
+    dt = plan.tracking.ctrl_dt_s
+    plan_T = float(plan.tracking.t_s[-1])
+    landing = tuning.landing_s if landing_s is None else landing_s
+    return (int(round((plan_T + tuning.takeoff_overrun_s) / dt)) + int(round(tuning.flight_max_s / dt))
+            + int(round(landing / dt)) + 4)
 
-    Args:
-        plan: the plan to track (its spec gives the terrain and the friction).
-        options: controller, disturbances, model changes, delay, noise, seed.
-        tuning: gains and phase limits (defaults are the tuned ones).
-        plan_path: the plan file's path, recorded in the rollout (optional).
+
+def _smoothstep(s: float) -> float:
+    s = min(max(s, 0.0), 1.0)
+    return s * s * (3.0 - 2.0 * s)
+
+
+class _TakeoffSwing:
+    """The takeoff legs that are not pushing, in a plan with feet in swing (a running takeoff; a static one has none).
+
+    A foot planned in swing that the plan puts down again later follows an arc from where
+    it lifted (measured at the first tick of its swing) to its planned foothold, arriving at
+    the planned touchdown: smoothstep in x and y, a ``takeoff_swing_height_m`` bump in z.
+    A foot planned down but not in contact yet (late) reaches ``takeoff_swing_probe_m``
+    below its foothold. Both by a world-frame spring-damper on the foot (``J^T`` of
+    ``takeoff_swing_kp``, ``takeoff_swing_kd``, the arc's velocity fed forward) plus the
+    leg's own gravity and Coriolis torques: a leg has 0.2 s to swing ~0.3 m, which joint PD
+    at the static swing gains does not follow. A foot the plan does not put down again pulls
+    its leg in (``retract_length_m``) under joint PD and holds it.
+    """
+
+    def __init__(self, plan: Plan, tuning: TrackTuning) -> None:
+        tr = plan.tracking
+        c = np.asarray(tr.contact, dtype=bool)
+        self.tr, self.tuning = tr, tuning
+        self.any = bool((~c).any())
+        M = len(tr.t_s)
+        # Per sample and foot in swing: the sample of its next planned touchdown (-1: none).
+        nxt = np.full((M, N_FEET), -1, dtype=np.int64)
+        for i in range(N_FEET):
+            upcoming = -1
+            for k in range(M - 1, -1, -1):
+                if c[k, i] and (k == 0 or not c[k - 1, i]):
+                    upcoming = k
+                nxt[k, i] = upcoming if not c[k, i] else -1
+        self.next_td = nxt
+        self.kp = np.asarray(tuning.takeoff_swing_kp, dtype=float)
+        self.kd = np.asarray(tuning.takeoff_swing_kd, dtype=float)
+        self._start: dict[int, tuple[int, np.ndarray]] = {}     # foot -> (lift sample, lift point)
+        self._retract: dict[int, np.ndarray] = {}
+
+    def reset(self) -> None:
+        self._start.clear()
+        self._retract.clear()
+
+    def torques(self, sim: Simulation, ms: MeasuredState, k: int, swing: np.ndarray, kp_joint: np.ndarray,
+                kd_joint: np.ndarray) -> np.ndarray:
+        """(12,) torques for the legs in ``swing`` (4,) at plan sample ``k`` (the other legs' entries are 0)."""
+        t = self.tuning
+        tr = self.tr
+        dt = tr.ctrl_dt_s
+        bias = sim.gravity_coriolis_torques()
+        tau = np.zeros(N_JOINTS)
+        jac = sim.foot_jacobians_world()
+        qvel = sim.qvel
+        R = ms.R_world_body
+        w_world = R @ qvel[3:6]
+        trunk = sim.data.xpos[sim.trunk_body_id]
+        q_joint = ms.joint_pos_rad
+        for i in np.flatnonzero(swing):
+            cols = slice(3 * i, 3 * i + 3)
+            if tr.contact[k, i]:
+                # Planned down, not in contact yet: reach for the foothold.
+                target = tr.feet_m[k, i] - [0.0, 0.0, t.takeoff_swing_probe_m]
+                vel = np.zeros(3)
+            else:
+                k_td = int(self.next_td[k, i])
+                if i not in self._start or self._start[i][0] > k:
+                    self._start[i] = (k, ms.foot_pos_world_m[i].copy())
+                k0, p0 = self._start[i]
+                if k_td < 0:
+                    if i not in self._retract:
+                        self._retract[i] = sim.leg_retracted(q_joint, t.retract_length_m)[cols]
+                    tau[cols] = bias[cols] + (kp_joint[cols] * (self._retract[i] - q_joint[cols])
+                                              - kd_joint[cols] * ms.joint_vel_radps[cols])
+                    continue
+                p1 = tr.feet_m[k_td, i]
+                span = max(k_td - k0, 1) * dt
+                s = min((k - k0) * dt / span, 1.0)
+                b, db = _smoothstep(s), 6.0 * s * (1.0 - s) / span
+                bump, dbump = math.sin(math.pi * s), math.pi * math.cos(math.pi * s) / span
+                target = p0 + (p1 - p0) * b + np.array([0.0, 0.0, t.takeoff_swing_height_m * bump])
+                vel = (p1 - p0) * db + np.array([0.0, 0.0, t.takeoff_swing_height_m * dbump])
+                if s >= 1.0:
+                    target = p1 - [0.0, 0.0, t.takeoff_swing_probe_m]
+                    vel = np.zeros(3)
+            J = jac[i][:, cols]
+            p = ms.foot_pos_world_m[i]
+            v_foot = qvel[0:3] + np.cross(w_world, p - trunk) + J @ ms.joint_vel_radps[cols]
+            force = self.kp * (target - p) + self.kd * (vel - v_foot)
+            tau[cols] = bias[cols] + J.T @ force
+        return tau
+
+
+# A running takeoff's last stance group may touch down this much before its planned time.
+_EARLY_TOUCHDOWN_S: float = 0.05
+
+
+def _last_touchdown_sample(plan: Plan) -> int:
+    """The plan sample of its last planned touchdown (0 when every stance starts at t = 0, a static takeoff)."""
+    c = np.asarray(plan.tracking.contact, dtype=bool)
+    starts = c[1:] & ~c[:-1]
+    rows = np.flatnonzero(starts.any(axis=1))
+    return int(rows[-1]) + 1 if rows.size else 0
+
+
+def track_from(sim: Simulation, plan: Plan, controller: Controller, options: TrackOptions, tuning: TrackTuning,
+               rec: "_Recorder", ph: "_Phases", channel: StateChannel, *, landing_s: float | None = None,
+               robot: RobotParams | None = None,
+               end_landing: Callable[[int, MeasuredState], bool] | None = None) -> tuple[str, str]:
+    """Phases 2-4 (takeoff, flight, landing) of ``plan`` on ``sim`` as it is now.
+
+    The current tick is the plan's t = 0, whatever state the robot is in: at rest after
+    :func:`run_track`'s settle, or moving, at the start of a running jump's takeoff cycle
+    (:mod:`jumpcli.running`). Records every tick into ``rec`` and the phase events into
+    ``ph`` (``ph.takeoff_start`` is set here); the push of ``options`` is timed from the
+    start of takeoff. A plan with feet in swing during takeoff (a running takeoff) moves
+    them by :class:`_TakeoffSwing` and lifts off only after its last planned touchdown.
+    The landing lasts ``landing_s`` (default ``tuning.landing_s``), or until
+    ``end_landing(i, state)`` (asked at every landing tick ``i`` before it is recorded)
+    says so: a running jump's gait takes over from there.
 
     Returns:
-        The :class:`jumpcli.rollout.Rollout`, with ``status`` "diverged" if MuJoCo blew up.
-
-    Raises:
-        InputError: bad options; SimulationError: the scene cannot be built or the robot
-        cannot be placed in the plan's initial pose.
+        (status, message): "ok" and "", or "diverged" and MuJoCo's complaint.
     """
-    if not isinstance(options, TrackOptions):
-        raise InputError(f"track options must be TrackOptions, got {type(options).__name__}")
     spec = plan.spec
     tr = plan.tracking
     ref = plan.reference
     dt = tr.ctrl_dt_s
-    if abs(dt - CTRL_DT_S) > 1e-12:
-        raise InputError(f"{spec.source}: the plan's control period {dt} s is not {CTRL_DT_S} s")
-    friction = spec.physics.mu if options.friction_mu is None else options.friction_mu
-    sim = Simulation(spec.terrain, friction_mu=friction, ctrl_dt_s=dt, robot=options.robot_variant)
-    controller = CONTROLLERS[options.controller](plan)
     to_torques = TORQUE_MAPPINGS[options.torque_mapping]
-    rng = np.random.default_rng(options.seed)
-    channel = StateChannel(options.state_delay_ticks, options.noise, rng)
-
     plan_T = float(tr.t_s[-1])
     last_k = len(tr.t_s) - 1
-    settle_min = int(round(tuning.settle_min_s / dt))
-    settle_max = int(round(tuning.settle_max_s / dt))
     takeoff_max = int(round((plan_T + tuning.takeoff_overrun_s) / dt))
     flight_max = int(round(tuning.flight_max_s / dt))
-    landing_ticks = int(round(tuning.landing_s / dt))
+    landing_ticks = int(round((tuning.landing_s if landing_s is None else landing_s) / dt))
     retract_ticks = int(round(tuning.retract_s / dt))
-    capacity = settle_max + takeoff_max + flight_max + landing_ticks + 8
-    rec = _Recorder(capacity, sim.model.nq, sim.model.nv)
+    k_liftoff_from = _last_touchdown_sample(plan)
+    # The feet of the plan's last touchdown: liftoff is looked for once one of them is down
+    # (or the plan has ended): before, a running takeoff may be between two stance groups.
+    last_group = (np.asarray(tr.contact[k_liftoff_from], dtype=bool)
+                  & ~np.asarray(tr.contact[max(k_liftoff_from - 1, 0)], dtype=bool)) if k_liftoff_from > 0 else None
+    swing_plan = _TakeoffSwing(plan, tuning)
+    early_ticks = int(round(_EARLY_TOUCHDOWN_S / dt))
 
-    kp_settle, kd_settle = tuning.gains("settle")
     kp_swing, kd_swing = tuning.gains("swing")
     kp_flight, kd_flight = tuning.gains("flight")
-    robot = mini_cheetah()      # the controller's nominal model, whatever options.robot_variant does
+    robot = robot or mini_cheetah()      # the controller's nominal model, whatever options.robot_variant does
     balance = _LandingBalance(robot, tuning, spec.physics.mu)
     q_tuck = sim.leg_retracted(sim.stand_joint_pos_rad, tuning.flight_tuck_length_m)
     landing_ground_z = float(ref.target_com_world_m[2]) - plan_com_height_stand_m(plan)
@@ -683,32 +807,24 @@ def run_track(plan: Plan, options: TrackOptions = TrackOptions(), *, tuning: Tra
     push_on = int(round(options.push_start_s / dt))
     push_off = push_on + int(round(options.push_duration_s / dt))
 
-    # Settle: the plan's initial pose, held by PD around it plus the weight-carrying torques.
-    placed, q_placed = sim.place(tr.com_pos_m[0], tr.R[0], ref.feet0_world_m)
-    tau_hold = sim.inverse_dynamics_torques(_equilibrium_forces(placed, sim.mass_kg * GRAVITY_MPS2),
-                                            np.ones(N_FEET, dtype=bool))
-    ph = _Phases()
+    ph.phase, ph.takeoff_start = PHASE_TAKEOFF, rec.n
+    controller.reset()
+    swing_plan.reset()
     q_end_ref: list[np.ndarray] = []     # joint angles at the plan's end, set once
-    status, message = "ok", ""
-    wall0 = time.perf_counter()
     try:
         while True:
             ms = sim.state()
             omega_seen = sim.centroidal_angular_velocity_body() if tuning.centroidal_omega else None
             i = rec.n
             # ---- phase transitions, from contact (the durations only guard)
-            if ph.phase == PHASE_SETTLE and i >= settle_min:
-                still = (np.linalg.norm(ms.com_vel_world_mps) < tuning.still_speed_mps
-                         and np.linalg.norm(ms.omega_body_radps) < tuning.still_omega_radps)
-                if still or i >= settle_max:
-                    if not still:
-                        ph.notes.append("settle: not still at settle_max_s")
-                    ph.phase, ph.takeoff_start = PHASE_TAKEOFF, i
-                    controller.reset()
             if ph.phase == PHASE_TAKEOFF:
-                if not ms.foot_contact.any():
+                k_now = i - ph.takeoff_start
+                if ph.liftoff_after is None and (last_group is None or k_now > last_k or (
+                        k_now >= k_liftoff_from - early_ticks and (ms.foot_contact & last_group).any())):
+                    ph.liftoff_after = i
+                if not ms.foot_contact.any() and ph.liftoff_after is not None:
                     ph.phase, ph.liftoff, ph.flight_start = PHASE_FLIGHT, i, i
-                elif i - ph.takeoff_start > takeoff_max:
+                elif k_now > takeoff_max:
                     ph.phase, ph.flight_start = PHASE_FLIGHT, i
                     ph.notes.append("takeoff: no liftoff by the end of the plan + takeoff_overrun_s")
             if ph.phase == PHASE_FLIGHT:
@@ -719,28 +835,38 @@ def run_track(plan: Plan, options: TrackOptions = TrackOptions(), *, tuning: Tra
                 elif i - ph.flight_start > flight_max:
                     ph.notes.append("flight: no touchdown within flight_max_s")
                     break
-            if ph.phase == PHASE_LANDING and i - ph.touchdown >= landing_ticks:
+            if ph.phase == PHASE_LANDING and (i - ph.touchdown >= landing_ticks
+                                              or (end_landing is not None and end_landing(i, ms))):
                 break
 
             rec.state(sim, ms, ph.phase)
             a = rec.a
             # ---- torques of this tick
-            if ph.phase == PHASE_SETTLE:
-                channel(ms, omega_seen)
-                tau = tau_hold + sim.joint_pd(q_placed, kp_settle, kd_settle)
-            elif ph.phase == PHASE_TAKEOFF:
+            if ph.phase == PHASE_TAKEOFF:
                 t_plan = (i - ph.takeoff_start) * dt
                 k = min(max(int(math.floor(t_plan / dt + 0.5)), 0), last_k)
                 t0 = time.perf_counter()
                 seen = channel(ms, omega_seen)
+                if swing_plan.any:
+                    # A running takeoff: a foot not pushing (planned in swing, or not down yet)
+                    # is on its way to its planned foothold; the controller's error model keeps
+                    # feet put (dp_i' = 0), so it sees the foot there rather than a foothold
+                    # error it cannot act on.
+                    down = tr.contact[k] & seen.foot_contact
+                    if not down.all():
+                        seen = dataclasses.replace(seen, foot_pos_world_m=np.where(
+                            down[:, None], seen.foot_pos_world_m, tr.feet_m[k]))
                 cmd: ForceCommand = controller.command(t_plan, seen)
                 if k < last_k:
                     stance = tr.contact[k] & seen.foot_contact
                     tau = to_torques(sim, cmd.forces_world_n, stance)
                     if not stance.all():
-                        q_swing, _ = sim.leg_inverse_kinematics(tr.feet_m[k])
                         swing = np.repeat(~stance, 3)
-                        pd = sim.gravity_coriolis_torques() + sim.joint_pd(q_swing, kp_swing, kd_swing)
+                        if swing_plan.any:
+                            pd = swing_plan.torques(sim, ms, k, ~stance, kp_flight, kd_flight)
+                        else:
+                            q_swing, _ = sim.leg_inverse_kinematics(tr.feet_m[k])
+                            pd = sim.gravity_coriolis_torques() + sim.joint_pd(q_swing, kp_swing, kd_swing)
                         tau = np.where(swing, pd, tau)
                 else:
                     # The plan has lifted off: stop pushing. A leg still down goes limp (only its
@@ -777,7 +903,7 @@ def run_track(plan: Plan, options: TrackOptions = TrackOptions(), *, tuning: Tra
                     tau = np.where(np.repeat(stance, 3), tau_stance, tau)
 
             # ---- the push (a disturbance) and the step
-            t_rel = i - ph.takeoff_start if ph.takeoff_start >= 0 else -1
+            t_rel = i - ph.takeoff_start
             f_push = push if (push.any() and push_on <= t_rel < push_off) else np.zeros(3)
             a["push_force_n"][i] = f_push
             a["tau_cmd_nm"][i] = tau
@@ -787,8 +913,84 @@ def run_track(plan: Plan, options: TrackOptions = TrackOptions(), *, tuning: Tra
             sim.set_trunk_force(f_push)
             sim.step(applied)
     except SimulationError as exc:
+        rec.n = max(rec.n - 1, 0)   # the tick that blew up did not complete
+        return "diverged", str(exc)
+    return "ok", ""
+
+
+def run_track(plan: Plan, options: TrackOptions = TrackOptions(), *, tuning: TrackTuning = TrackTuning(),
+              plan_path: str | None = None) -> Rollout:
+    """Simulate ``plan`` closed-loop in MuJoCo with ``options.controller`` and score it.
+
+    Args:
+        plan: the plan to track (its spec gives the terrain and the friction).
+        options: controller, disturbances, model changes, delay, noise, seed.
+        tuning: gains and phase limits (defaults are the tuned ones).
+        plan_path: the plan file's path, recorded in the rollout (optional).
+
+    Returns:
+        The :class:`jumpcli.rollout.Rollout`, with ``status`` "diverged" if MuJoCo blew up.
+
+    Raises:
+        InputError: bad options; SimulationError: the scene cannot be built or the robot
+        cannot be placed in the plan's initial pose.
+    """
+    if not isinstance(options, TrackOptions):
+        raise InputError(f"track options must be TrackOptions, got {type(options).__name__}")
+    spec = plan.spec
+    tr = plan.tracking
+    ref = plan.reference
+    dt = tr.ctrl_dt_s
+    if abs(dt - CTRL_DT_S) > 1e-12:
+        raise InputError(f"{spec.source}: the plan's control period {dt} s is not {CTRL_DT_S} s")
+    friction = spec.physics.mu if options.friction_mu is None else options.friction_mu
+    sim = Simulation(spec.terrain, friction_mu=friction, ctrl_dt_s=dt, robot=options.robot_variant)
+    controller = CONTROLLERS[options.controller](plan)
+    rng = np.random.default_rng(options.seed)
+    channel = StateChannel(options.state_delay_ticks, options.noise, rng)
+
+    settle_min = int(round(tuning.settle_min_s / dt))
+    settle_max = int(round(tuning.settle_max_s / dt))
+    capacity = settle_max + jump_ticks(plan, tuning) + 8
+    rec = _Recorder(capacity, sim.model.nq, sim.model.nv)
+    kp_settle, kd_settle = tuning.gains("settle")
+
+    # Settle: the plan's initial pose, held by PD around it plus the weight-carrying torques.
+    placed, q_placed = sim.place(tr.com_pos_m[0], tr.R[0], ref.feet0_world_m)
+    tau_hold = sim.inverse_dynamics_torques(_equilibrium_forces(placed, sim.mass_kg * GRAVITY_MPS2),
+                                            np.ones(N_FEET, dtype=bool))
+    ph = _Phases()
+    status, message = "ok", ""
+    no_push = np.zeros(3)
+    wall0 = time.perf_counter()
+    try:
+        while True:
+            ms = sim.state()
+            omega_seen = sim.centroidal_angular_velocity_body() if tuning.centroidal_omega else None
+            i = rec.n
+            if i >= settle_min:
+                still = (np.linalg.norm(ms.com_vel_world_mps) < tuning.still_speed_mps
+                         and np.linalg.norm(ms.omega_body_radps) < tuning.still_omega_radps)
+                if still or i >= settle_max:
+                    if not still:
+                        ph.notes.append("settle: not still at settle_max_s")
+                    break
+            rec.state(sim, ms, PHASE_SETTLE)
+            a = rec.a
+            channel(ms, omega_seen)
+            tau = tau_hold + sim.joint_pd(q_placed, kp_settle, kd_settle)
+            a["push_force_n"][i] = no_push
+            a["tau_cmd_nm"][i] = tau
+            applied, _ = sim.clamp_torques(tau)
+            a["tau_applied_nm"][i] = applied
+            a["saturated_joints"][i] = int(np.count_nonzero(applied != tau))
+            sim.set_trunk_force(no_push)
+            sim.step(applied)
+    except SimulationError as exc:
         status, message = "diverged", str(exc)
         rec.n = max(rec.n - 1, 0)   # the tick that blew up did not complete
+    if status == "ok":
+        status, message = track_from(sim, plan, controller, options, tuning, rec, ph, channel)
     wall = time.perf_counter() - wall0
     if ph.takeoff_start < 0:
         ph.takeoff_start = rec.n

@@ -79,8 +79,8 @@ class TrajOptSolution:
     Attributes:
         X: (N, 12) SRB states at the knots (world p, v; Euler Theta; body w).
         forces_world_n: (K, 4, 3) ground forces per interval, zero in swing.
-        feet_world_m: (K, 4, 3) foot positions per interval (the stance foothold; the
-            reference under-hip point while in swing).
+        feet_world_m: (K, 4, 3) foot positions per interval: the stance foothold; in swing,
+            the foothold of the foot's next stance (after its last one: that one's).
         status: IPOPT's return status; success: whether it converged.
         iterations, solve_time_ms (the solver call alone), build_time_ms (building the
         NLP and solver in this process; 0 when the cached one was reused), objective.
@@ -342,6 +342,16 @@ class _Problem:
                 j = STATE_DIM + 1 + 2 * self.free_slot[s_idx]
                 pos[0:2] = z0[j:j + 2]
             feet[seg.k_start:seg.k_end, seg.foot] = pos
+        # A foot in swing is planned where it comes down next (else where it last stood): the
+        # plan's foot positions then stay put across each touchdown, as the tracking
+        # controller's error model (dp_i' = 0) has them.
+        for i in range(N_FEET):
+            down = np.flatnonzero(self.contacts[:, i])
+            if down.size == 0:
+                continue
+            for k in np.flatnonzero(~self.contacts[:, i]):
+                later = down[down > k]
+                feet[k, i] = feet[later[0], i] if later.size else feet[down[down < k][-1], i]
         build_ms = self.build_time_ms if self.calls == 0 else 0.0
         self.calls += 1
         status = str(stats.get("return_status", ""))

@@ -11,7 +11,7 @@ import pytest
 from jumpcli.constants import CTRL_DT_S, FEET, GRAVITY_MPS2, JOINT_NAMES, N_JOINTS
 from jumpcli.errors import SimulationError
 from jumpcli.robot import RobotParams
-from jumpcli.simulator import Simulation, build_scene_xml, load_model, load_scene, robot_params_from_mjcf
+from jumpcli.simulator import RobotVariant, Simulation, build_scene_xml, load_model, load_scene, robot_params_from_mjcf
 from jumpcli.terrain import GAP_DEPTH_M, Gap, Terrain, TerrainBox
 
 KP_NM_PER_RAD = 60.0
@@ -503,3 +503,46 @@ def test_measured_state_is_read_only_and_independent_of_the_data() -> None:
         np.testing.assert_array_equal(arr, value)
     with pytest.raises(ValueError):
         state.com_pos_world_m[0] = 1.0
+
+
+def test_centroidal_angular_velocity_equals_the_composite_inertia_solve() -> None:
+    """R^T I_c^-1 L_c by cofactors equals numpy's solve; with the legs locked it is the trunk's own rate."""
+    from jumpcli.simulator import _composite_inertia_world
+
+    for robot in (RobotVariant(), RobotVariant(payload_kg=3.0, mass_scale=1.2)):
+        sim = Simulation(Terrain(gaps=(Gap("pit", -3.0, 3.0),)), robot=robot)
+        m, d = sim.model, sim.data
+        trunk = sim.trunk_body_id
+        rng = np.random.default_rng(25)
+        for _ in _random_contact_states(sim, rng, 40):
+            mujoco.mj_subtreeVel(m, d)
+            omega_world = np.linalg.solve(_composite_inertia_world(m, d, trunk), d.subtree_angmom[trunk])
+            expected = d.xmat[trunk].reshape(3, 3).T @ omega_world
+            np.testing.assert_allclose(sim.centroidal_angular_velocity_body(), expected, rtol=1e-10, atol=1e-12)
+        d.qvel[6:] = 0.0                                  # a rigid body: every part turns with the trunk
+        mujoco.mj_forward(m, d)
+        np.testing.assert_allclose(sim.centroidal_angular_velocity_body(), d.qvel[3:6], rtol=1e-10, atol=1e-12)
+
+
+def test_terrain_contact_bodies_names_the_non_foot_bodies_touching() -> None:
+    """The bodies named are those of the robot's non-foot geoms in a solver contact with the terrain."""
+    sim = Simulation(Terrain(boxes=(TerrainBox("box", "platform", (-1.0, -0.5, 0.0), (-0.2, 0.5, 0.1)),)))
+    m, d = sim.model, sim.data
+    rng = np.random.default_rng(26)
+    feet = {m.geom(f"{leg}_foot").id for leg in FEET}
+    seen = set()
+    for _ in _random_contact_states(sim, rng, 200):
+        expected = set()
+        for i in range(d.ncon):
+            if d.contact.efc_address[i] < 0:
+                continue
+            g1, g2 = d.contact.geom[i]
+            for g, other in ((g1, g2), (g2, g1)):
+                body = m.geom_bodyid[g]
+                if g not in feet and m.body_rootid[body] == sim.trunk_body_id and m.geom_bodyid[other] == 0:
+                    expected.add(m.body(body).name)
+        names = sim.terrain_contact_bodies()
+        assert names == tuple(sorted(expected))
+        assert bool(names) == sim.state().trunk_contact
+        seen.update(names)
+    assert "trunk" in seen and any(name.endswith("_shank") for name in seen)
