@@ -278,9 +278,10 @@ class OpenLoopController:
 class QPSettings:
     """How the VBOC solves its QP, and OSQP's settings (https://osqp.org/docs/interfaces/solver_settings.html).
 
-    ``solver``: ``"auto"`` (default) solves the QP in closed form when its weight ``H`` is a
-    multiple of the identity (the planner's ``R_weight`` always is), else with OSQP;
-    ``"osqp"`` always uses OSQP. With ``H = h I`` the QP splits per foot into the Euclidean
+    ``solver``: ``"osqp"`` (default, the paper's method) always solves the QP with OSQP, set
+    up once and warm-started every tick; ``"auto"`` solves it in closed form when its weight
+    ``H`` is a multiple of the identity (the planner's ``R_weight`` always is), else with
+    OSQP (the ``vboc-projection`` controller). With ``H = h I`` the QP splits per foot into the Euclidean
     projection of the LQR force onto ``U`` (see :func:`_project_onto_U`): exact, no
     iterations, and the whole ``command()`` about 2.5 times faster than with OSQP (37 vs
     88 us median in :func:`time_ticks` on the forward jump). The other fields configure
@@ -304,7 +305,7 @@ class QPSettings:
     check_termination: int = 5
     adaptive_rho: bool = True
     rho: float = 0.1
-    solver: str = "auto"
+    solver: str = "osqp"
 
     def __post_init__(self) -> None:
         if self.solver not in _QP_SOLVERS:

@@ -412,7 +412,8 @@ def test_projection_onto_U_is_the_nearest_point() -> None:
 def test_vboc_closed_form_equals_osqp_along_a_rollout_like_sequence(plan_with_swing: Plan) -> None:
     """On perturbed states along the plan the closed form and OSQP agree to OSQP's tolerance."""
     tr = plan_with_swing.tracking
-    exact, iterative = VBOCController(plan_with_swing), VBOCController(plan_with_swing, settings=OSQP)
+    exact = VBOCController(plan_with_swing, settings=QPSettings(solver="auto"))
+    iterative = VBOCController(plan_with_swing)           # the default: OSQP, as in the paper
     assert exact.closed_form and not iterative.closed_form
     rng = np.random.default_rng(13)
     for k in range(len(tr.t_s)):
