@@ -246,7 +246,7 @@ def _finite_or_none(x: float | None) -> float | None:
 def landing_row(plan: Plan, rollout: Any, path: Path | None = None) -> dict[str, Any]:
     """One landing result (a report table row, a batch result): what the plan asked, what the robot did."""
     m = rollout.metrics
-    return {
+    row = {
         "motion": rollout.motion,
         "controller": rollout.controller,
         "status": rollout.status,
@@ -269,6 +269,13 @@ def landing_row(plan: Plan, rollout: Any, path: Path | None = None) -> dict[str,
         "real_time_factor": _finite_or_none(m.real_time_factor),
         "rollout_path": None if path is None else str(path),
     }
+    run = getattr(rollout, "run", None)
+    if run:
+        # A running jump planned its takeoff during the run: that plan's NLP time, and how the jump went.
+        row["jump"] = run["jump"]
+        if run.get("nlp_ms") is not None:
+            row["solve_time_ms"] = float(run["nlp_ms"])
+    return row
 
 
 def evaluate_motion(spec: MotionSpec, controller: str, track_opts: Mapping[str, Any] | None = None) -> dict[str, Any]:

@@ -13,18 +13,23 @@ control rate, runs these phases (rollout phase codes in brackets):
    touchdown point is within reach of it (:func:`jump_reach_m`). The first cycle in reach is
    planned (:func:`jumpcli.planner.plan_motion` from that predicted state, world frame:
    COM position and velocity, trunk rotation, body angular velocity, the footholds of the
-   feet in stance when the cycle starts). The planning time is charged to the run: the plan
-   is usable ``planning time + run.plan_latency`` after the trigger. If that is after the
-   cycle's start, the jump starts **late**: the planner, once free, plans the next cycle.
-   A cycle whose stance footholds would already lie past the obstacle's near edge cannot
-   take off, and the jump is **refused** (the rollout ends there);
+   feet in stance when the cycle starts). The planning time (reference, NLP, flight
+   prediction, linearisation, Riccati and the tracking controller's set-up; CPU time by
+   default, :attr:`RunOptions.charge_clock`) is charged to the run: the plan is usable
+   ``planning time + run.plan_latency`` after the trigger. If that is after the cycle's
+   start, the jump starts **late**: the planner, once free, plans the next cycle at once.
+   A cycle that would start past the latest takeoff start (a stance foot past the
+   obstacle's near edge, or for a hurdle or platform the trunk reaching it before liftoff)
+   cannot take off, and the jump is **refused** (the rollout ends there);
 4. **takeoff** [takeoff] from the start of the takeoff cycle, with whatever state the run-up
    really produced: the tracking controller (VBOC or open loop) takes over from the gait
    controller; then **flight** and **landing** exactly as for a static jump
    (:func:`jumpcli.tracking.track_from`);
-5. **gait** [gait]: shortly after touchdown, if the robot is upright on its feet, the gait
-   controller takes over again and runs the gait on for ``run.after_landing`` s (else the
-   landing's joint PD holds a stand).
+5. **gait** [gait]: from the touchdown on, as soon as the robot is upright (tilt under 35 deg)
+   with two feet down and nothing else touching, the gait controller takes over again (a
+   fresh clock, the speed command ramping from the measured forward speed to
+   ``initial.speed``) and runs the gait on for ``run.after_landing`` s, at least until
+   success is judged 1 s after touchdown; else the landing controller holds a stand.
 
 Takeoff cycle. The takeoff continues the gait for one cycle (method.md sec. 2), with the
 motion's own contact schedule (:func:`jumpcli.motion.gait_schedule`) over ``takeoff.knots - 1``
@@ -37,6 +42,8 @@ start of cycle c is predicted from the state at the same phase one period earlie
 or at ``run.plan_lead`` = one period, the state now), moved forward by the distance the COM
 covered over the last measured period: COM velocity, rotation and angular velocity of the
 same phase one period back, COM height then, footholds where the same feet touched down then.
+The angular velocity is the whole robot's (:meth:`jumpcli.simulator.Simulation.centroidal_angular_velocity_body`,
+the single rigid body's), as the tracking controller sees it.
 
 Frames: everything (plan, terrain, controller state) is in the simulator's world frame, the
 origin at the robot's standing COM, the run along +x. No transform is involved.
@@ -55,7 +62,7 @@ from typing import Any
 
 import numpy as np
 
-from jumpcli.constants import CTRL_DT_S, FEET, N_FEET
+from jumpcli.constants import CTRL_DT_S, N_FEET
 from jumpcli.errors import InfeasibleError, InputError, SimulationError, SolverError
 from jumpcli.locomotion import SPEED_MAX_MPS, GaitParams, LocomotionController, speed_ramp
 from jumpcli.motion import RUN_SPEED_MAX_MPS, MotionSpec
@@ -84,7 +91,9 @@ assert RUN_SPEED_MAX_MPS == SPEED_MAX_MPS, "motion.py and locomotion.py disagree
 JUMP_ON_TIME: str = "on time"
 JUMP_LATE: str = "late"
 JUMP_REFUSED: str = "refused"
-CHARGE_CLOCKS: tuple[str, ...] = ("cpu", "wall")
+CHARGE_CLOCKS: tuple[str, ...] = ("cpu", "wall", "none")
+# How far the trunk reaches ahead of the COM (front hips 0.2 m, the trunk's front end beyond them), m.
+TRUNK_FRONT_M: float = 0.26
 
 
 # --------------------------------------------------------------------------- options
@@ -99,7 +108,8 @@ class RunOptions:
         plan_latency_s: added to every measured planning time, s; None: the motion's ``run.plan_latency``.
         charge_clock: which time of the planning is charged against the lead: "cpu" (the
             process's CPU time: what the planner needs on a computer of its own, unaffected by
-            other loads on the machine that simulates) or "wall" (elapsed time).
+            other loads on the machine that simulates), "wall" (elapsed time) or "none" (only
+            ``plan_latency``: a reproducible planner delay, for experiments and tests).
         runup_push_force_n, runup_push_direction, runup_push_start_s, runup_push_duration_s:
             a push on the trunk during the run-up (N, world direction, s since the start of
             the run, s); 0 N: none. (TrackOptions' push is timed from the start of takeoff.)
@@ -154,18 +164,16 @@ def takeoff_phase_fraction(gait: GaitParams) -> float:
     return gait.duty if gait.gait == "pronk" else 0.0
 
 
-def _nominal_flight_time_s(spec: MotionSpec, robot: RobotParams) -> float:
-    return float(build_reference(spec, robot).flight_time_s)
-
-
-def jump_reach_m(spec: MotionSpec, speed_mps: float, flight_time_s: float) -> float:
+def jump_reach_m(spec: MotionSpec, speed_mps: float, flight_time_s: float,
+                 nominal_speed_mps: float | None = None) -> float:
     """How far (COM, along x, from the start of takeoff to touchdown) the robot jumps from ``speed_mps``.
 
-    ``landing.target`` x is the jump from ``initial.speed``; each m/s more adds the distance
-    it carries over takeoff and the nominal flight: ``dx + (v - v_nominal) (T + dT)``.
+    ``landing.target`` x is the jump from the motion file's ``initial.speed`` (``nominal_speed_mps``
+    when a run overrides the speed); each m/s more adds the distance it carries over takeoff and
+    the nominal flight: ``dx + (v - v_nominal) (T + dT)``.
     """
-    return spec.landing.target_xy_m[0] + (speed_mps - spec.initial.speed_mps) * (
-        spec.takeoff.duration_s + flight_time_s)
+    v_nom = spec.initial.speed_mps if nominal_speed_mps is None else nominal_speed_mps
+    return spec.landing.target_xy_m[0] + (speed_mps - v_nom) * (spec.takeoff.duration_s + flight_time_s)
 
 
 def _edge_x_m(spec: MotionSpec) -> float:
@@ -230,9 +238,14 @@ def check_running(spec: MotionSpec, robot: RobotParams | None = None, run: RunOp
     ahead = max(float(ref.feet0_world_m[i, 0]) - x_nominal if k0 == 0 else
                 float(ref.feet_ref_world_m[k0, i, 0]) - x_nominal for k, i in first if k == k0)
     x_latest = _edge_x_m(spec) - ahead
+    if ob.kind in ("hurdle", "platform"):
+        # The trunk (its front TRUNK_FRONT_M ahead of the COM) must not reach a box standing in
+        # the way before liftoff: crouched mid-takeoff it is lower than a hurdle.
+        travel = float(ref.x_ref[-1, 0]) - x_nominal
+        x_latest = min(x_latest, ob.near_edge_m - TRUNK_FRONT_M - travel)
     if x_nominal > x_latest + 1e-9:
         raise InputError(f"{src}: landing.target: a jump of {spec.landing.target_xy_m[0]:g} m to x = {x_land:.2f} m "
-                         f"starts at x = {x_nominal:.2f} m with a foot past the obstacle (the takeoff must start by "
+                         f"starts at x = {x_nominal:.2f} m, too close to the obstacle for its feet or trunk (the takeoff must start by "
                          f"x = {x_latest:.2f} m); lengthen the jump or land further past the obstacle")
     if x_earliest > x_nominal:
         need = ob.distance_m + (x_earliest - x_nominal)
@@ -365,11 +378,6 @@ class RunResult:
 # --------------------------------------------------------------------------- the run
 
 
-def _start_state(ms: Any) -> StartState:
-    return StartState(com_pos_m=ms.com_pos_world_m, R_world_body=ms.R_world_body, com_vel_mps=ms.com_vel_world_mps,
-                      omega_body_radps=ms.omega_body_radps, feet_m=ms.foot_pos_world_m)
-
-
 def _plan_timed(spec: MotionSpec, robot: RobotParams,
                 start: StartState) -> tuple[Plan | None, float, float, float | None, str]:
     """Plan from ``start``; returns (plan or None, wall ms, CPU ms of this process, NLP solver ms, error)."""
@@ -412,6 +420,7 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
         raise InputError(f"track options must be TrackOptions, got {type(options).__name__}")
     robot = robot or mini_cheetah()
     geo = check_running(spec, robot, run)
+    file_speed = spec.initial.speed_mps
     spec = _with_speed(spec, run.speed_mps)
     if run.plan_latency_s is not None:
         spec = dataclasses.replace(spec, run=dataclasses.replace(spec.run, plan_latency_s=float(run.plan_latency_s)))
@@ -478,10 +487,13 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
             omega_srb[i] = sim.centroidal_angular_velocity_body() if tuning.centroidal_omega else ms.omega_body_radps
             channel(ms, omega_srb[i] if tuning.centroidal_omega else None)
             # ---- the trigger: at plan_lead before each takeoff cycle, once the gait is steady
-            if pending is None and i >= n_period and t >= t0 + geo.steady_from_s - 0.5 * dt:
+            if pending is None and i >= n_period and t >= t0 + geo.steady_from_s - 0.5 * dt and t >= busy_until:
                 j = int(math.floor((t - gait_start) / P - phi + 1e-6)) + 1     # the next takeoff cycle
                 t_c = gait_start + (j + phi) * P
-                if j not in tried_cycles and t >= t_c - geo.plan_lead_s - 0.5 * dt:
+                # After a late (or failed) planning the jump is triggered already: the next cycle is
+                # planned as soon as the planner is free, not a lead before it.
+                urgent = bool(attempts) and attempts[-1].outcome != JUMP_ON_TIME
+                if j not in tried_cycles and (urgent or t >= t_c - geo.plan_lead_s - 0.5 * dt):
                     tried_cycles.add(j)
                     start = predict_cycle_start(a["t_s"], a["com_pos_m"], a["com_vel_mps"], a["R_world_body"],
                                                 omega_srb, a["feet_m"], a["foot_contact"], i, t_c, P,
@@ -493,12 +505,8 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
                                      f"at t = {t_c:.3f} s would start at x = {x_c:.3f} m, past the latest takeoff "
                                      f"start {geo.latest_start_x_m:.3f} m, or with a foot past {_edge_x_m(spec):.3f} m)")
                         break
-                    reach = jump_reach_m(spec, float(start.com_vel_mps[0]), geo.flight_time_s)
-                    in_reach = geo.landing_x_m - float(start.com_pos_m[0]) <= reach
-                    if in_reach and t < busy_until:
-                        notes.append(f"cycle at t = {t_c:.3f} s missed: the planner was busy until "
-                                     f"t = {busy_until:.3f} s")
-                    elif in_reach:
+                    reach = jump_reach_m(spec, float(start.com_vel_mps[0]), geo.flight_time_s, file_speed)
+                    if geo.landing_x_m - float(start.com_pos_m[0]) <= reach:
                         plan, wall_ms, cpu_ms, nlp_ms, err = _plan_timed(spec, robot, start)
                         controller = None
                         if plan is not None:
@@ -508,7 +516,7 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
                             controller = trk.CONTROLLERS[options.controller](plan)
                             wall_ms += (time.perf_counter() - w0) * 1e3
                             cpu_ms += (time.process_time() - c0) * 1e3
-                        planning_ms = cpu_ms if run.charge_clock == "cpu" else wall_ms
+                        planning_ms = {"cpu": cpu_ms, "wall": wall_ms, "none": 0.0}[run.charge_clock]
                         charged = planning_ms / 1e3 + ru.plan_latency_s
                         ready = t + charged
                         busy_until = ready
@@ -520,7 +528,7 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
                                           ready_s=ready, outcome=outcome, message=err, plan=plan,
                                           controller=controller)
                         attempts.append(att)
-                        if plan is not None:
+                        if outcome == JUMP_ON_TIME:
                             pending = att
             # ---- the gait
             v_cmd = speed_ramp(t, gait_start, ru.ramp_s, v_run)
@@ -563,8 +571,7 @@ def _finish(spec: MotionSpec, options: Any, tuning: Any, sim: Simulation, rec: A
             robot: RobotParams, until: str, runup_ctl: LocomotionController) -> RunResult:
     """Hand over (takeoff, flight, landing by :func:`jumpcli.tracking.track_from`), resume the gait, record."""
     from jumpcli import tracking as trk
-    from jumpcli.metrics import SETTLED_AFTER_S
-    from jumpcli.rollout import PHASE_GAIT, Rollout, score
+    from jumpcli.rollout import Rollout, score
 
     dt = CTRL_DT_S
     ob = spec.obstacle

@@ -1,0 +1,346 @@
+"""Running jumps (jumpcli.running): run-up gait, jump trigger planning from the measured state, handover.
+
+The expensive runs (a full sequence costs a few seconds of wall time: about 3 s of run-up,
+the jump and 1 s of gait) are made once per module and shared. Numbers worth reading
+(planning time, landing errors, open loop) are printed; run with ``-s`` to see them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from jumpcli import so3
+from jumpcli.cli import app
+from jumpcli.errors import InputError
+from jumpcli.motion import RUN_SPEED_MAX_MPS, bundled_motions, load_motion, motion_from_text
+from jumpcli.planner import plan_motion
+from jumpcli.reference import StartState, build_reference
+from jumpcli.robot import RobotParams
+from jumpcli.rollout import PHASE_GAIT, PHASE_RUNUP, PHASE_TAKEOFF, load_rollout, save_rollout
+from jumpcli.running import (
+    JUMP_LATE,
+    JUMP_ON_TIME,
+    JUMP_REFUSED,
+    RunOptions,
+    RunResult,
+    check_running,
+    predict_cycle_start,
+    run_running,
+)
+from jumpcli.tracking import TrackOptions
+from jumpcli.trajopt import solve_takeoff
+
+runner = CliRunner()
+RUNNING = ("pronk_jump", "bound_platform", "trot_gap", "trot_hurdle")
+# A lateral shove during the run-up, a cycle before the trigger of trot_gap: 40 N for 0.1 s.
+PUSH = RunOptions(runup_push_force_n=40.0, runup_push_direction=(0.0, 1.0, 0.0), runup_push_start_s=2.45,
+                  runup_push_duration_s=0.1)
+
+
+def _spec(name: str):
+    return load_motion(bundled_motions()[name])
+
+
+@pytest.fixture(scope="module")
+def full_runs() -> dict[tuple[str, str], RunResult]:
+    """trot_gap and bound_platform, the whole sequence, with VBOC and open loop."""
+    return {(name, c): run_running(_spec(name), TrackOptions(controller=c))
+            for name in ("trot_gap", "bound_platform") for c in ("vboc", "open-loop")}
+
+
+@pytest.fixture(scope="module")
+def pushed() -> RunResult:
+    """trot_gap's run-up with a lateral push before the trigger, up to the handover."""
+    return run_running(_spec("trot_gap"), run=PUSH, until="handover")
+
+
+# --------------------------------------------------------------------------- the motion files
+
+
+def test_bundled_running_motions_state_gait_speed_and_obstacle() -> None:
+    """The four running motions are running jumps: a gait, a speed the gait reaches, an obstacle ahead."""
+    for name in RUNNING:
+        spec = _spec(name)
+        assert spec.is_running and spec.gait in ("pronk", "bound", "trot"), name
+        assert 0.0 < spec.initial.speed_mps <= RUN_SPEED_MAX_MPS
+        ob = spec.obstacle
+        assert ob.distance_m > 2.0
+        # The terrain has the obstacle where the file says.
+        x = ob.near_edge_m + 0.5 * ob.width_m
+        z = spec.terrain.height_m(x, 0.0)
+        expected = {"gap": -math.inf, "hurdle": ob.height_m, "platform": ob.height_m, "none": 0.0}[ob.kind]
+        assert z == expected, name
+        assert spec.terrain.height_m(ob.near_edge_m - 0.05, 0.0) == 0.0
+        check_running(spec)   # runs up to speed and plans before the obstacle
+    assert _spec("trot_gap").obstacle.width_m == pytest.approx(0.25)
+    assert _spec("bound_platform").obstacle.height_m == pytest.approx(0.16)
+    assert _spec("trot_hurdle").obstacle.height_m == pytest.approx(0.14)
+
+
+def test_nominal_running_plan_lands_past_the_obstacle() -> None:
+    """`jumpcli plan` of a running motion: the nominal takeoff lands where the obstacle says."""
+    spec = _spec("trot_gap")
+    plan = plan_motion(spec)
+    ob = spec.obstacle
+    assert plan.target_landing_m[0] == pytest.approx(ob.far_edge_m + ob.land_past_m)
+    assert plan.reference.x0[0] == pytest.approx(plan.target_landing_m[0] - spec.landing.target_xy_m[0])
+    # Every stance foothold is short of the gap.
+    assert plan.feet_m[plan.reference.contacts][:, 0].max() < ob.near_edge_m
+
+
+BAD_RUNNING = [
+    ("speed beyond the gait", "initial: {speed: 1.5}", r"initial\.speed: the trot runs at more than 0 and at most 1\.3 m/s"),
+    ("no speed", "initial: {speed: 0.0}", r"initial\.speed"),
+    ("unknown gait", "gait: gallop", r"gait: unknown gait 'gallop'"),
+    ("stand gait", "gait: stand", r"gait: a running jump needs a running gait"),
+    ("unknown obstacle", "obstacle: {kind: wall, distance: 2.8}", r"obstacle\.kind: unknown obstacle 'wall'"),
+    ("gap without width", "obstacle: {kind: gap, distance: 2.8}", r"obstacle\.width: missing"),
+    ("hurdle without height", "obstacle: {kind: hurdle, distance: 2.8}", r"obstacle\.height: missing"),
+    ("run without obstacle", "obstacle: null\nrun: {ramp: 1.0}", r"run: only a running jump"),
+]
+
+
+def _trot_gap_text(change: str) -> str:
+    base = {"name": "name: tg", "gait": "gait: trot", "takeoff": "takeoff: {knots: 17, dt: 0.025}",
+            "initial": "initial: {speed: 1.0}",
+            "obstacle": "obstacle: {kind: gap, distance: 2.8, width: 0.25, land_past: 0.30}",
+            "landing": "landing: {target: [1.3, 0.0]}"}
+    for line in change.splitlines():
+        key = line.split(":")[0]
+        base[key] = line
+    return "\n".join(v for v in base.values() if not v.endswith(": null")) + "\n"
+
+
+@pytest.mark.parametrize("change,pattern", [b[1:] for b in BAD_RUNNING], ids=[b[0] for b in BAD_RUNNING])
+def test_bad_running_motion_is_one_input_error(change: str, pattern: str) -> None:
+    """Each bad running motion: one InputError line naming the field."""
+    with pytest.raises(InputError, match=pattern) as exc:
+        spec = motion_from_text(_trot_gap_text(change), "m.yaml")
+        check_running(spec)
+    assert "\n" not in str(exc.value)
+
+
+def test_obstacle_too_close_is_refused_before_simulating() -> None:
+    """An obstacle nearer than the run-up to speed plus a planned takeoff: InputError naming the distance."""
+    spec = motion_from_text(_trot_gap_text("obstacle: {kind: gap, distance: 1.2, width: 0.25}"), "m.yaml")
+    with pytest.raises(InputError, match=r"obstacle\.distance: 1\.2 m is too close .* at least \d\.\d\d m ahead"):
+        check_running(spec)
+    # The suggested distance is enough.
+    msg = ""
+    try:
+        check_running(spec)
+    except InputError as exc:
+        msg = str(exc)
+    need = float(msg.split("at least ")[1].split(" m")[0])
+    check_running(motion_from_text(_trot_gap_text(f"obstacle: {{kind: gap, distance: {need + 0.01}, width: 0.25}}")))
+    with pytest.raises(InputError, match=r"run option speed"):
+        RunOptions(speed_mps=1.4)
+
+
+@pytest.mark.parametrize("change,pattern", [
+    ("initial: {speed: 1.6}", r"initial\.speed"),
+    ("obstacle: {kind: gap, distance: 1.0, width: 0.25}", r"obstacle\.distance: 1 m is too close"),
+    ("gait: gallop", r"gait: unknown gait"),
+], ids=["speed", "too close", "gait"])
+def test_cli_track_bad_running_input_exit_2_writes_nothing(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                           change: str, pattern: str) -> None:
+    """`jumpcli track` on a bad running motion: one line, exit code 2, no runs/ folder (nothing simulated)."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "m.yaml").write_text(_trot_gap_text(change))
+    result = runner.invoke(app, ["track", "m.yaml"])
+    assert result.exit_code == 2, result.output
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), result.stderr
+    assert __import__("re").search(pattern, lines[0]), lines[0]
+    assert not (tmp_path / "runs").exists()
+
+
+# --------------------------------------------------------------------------- prediction and trigger
+
+
+def test_prediction_is_the_periodic_gait() -> None:
+    """On a synthetic periodic record the predictor returns the same phase one period later, moved on."""
+    dt, P = 0.002, 0.25
+    n = 400
+    t = np.arange(n) * dt
+    pos = np.column_stack([1.1 * t, 0.01 * np.sin(2 * np.pi * t / P), 0.29 + 0.01 * np.cos(2 * np.pi * t / P)])
+    vel = np.column_stack([np.full(n, 1.1), 0.01 * 2 * np.pi / P * np.cos(2 * np.pi * t / P), np.zeros(n)])
+    R = np.array([so3.exp([0.0, 0.02 * np.sin(2 * np.pi * tt / P), 0.0]) for tt in t])
+    w = np.zeros((n, 3))
+    feet = np.repeat(pos[:, None, :], 4, axis=1) + [0.2, 0.1, -0.29]
+    contact = np.ones((n, 4), dtype=bool)
+    now = 300
+    t_c = t[now] + 0.1
+    s = predict_cycle_start(t, pos, vel, R, w, feet, contact, now, t_c, P, np.ones(4, dtype=bool))
+    k = now + int(round(0.1 / dt)) - int(round(P / dt))
+    np.testing.assert_allclose(s.com_pos_m, pos[k] + [1.1 * P, 0.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(s.com_vel_mps, vel[k])
+    # The exact continuation of the signal at t_c.
+    np.testing.assert_allclose(s.com_pos_m, [1.1 * t_c, 0.01 * np.sin(2 * np.pi * t_c / P),
+                                            0.29 + 0.01 * np.cos(2 * np.pi * t_c / P)], atol=1e-9)
+
+
+def test_trigger_plans_from_the_measured_state(full_runs: dict, pushed: RunResult) -> None:
+    """The plan starts from the state predicted from the recorded run-up, and a push changes it."""
+    nominal = full_runs[("trot_gap", "vboc")]
+    for r in (nominal, pushed):
+        assert r.jump == JUMP_ON_TIME and r.plan is not None
+        ro = r.rollout
+        # The trigger's prediction, recomputed from the rollout's own record of the run-up.
+        att = r.attempts[-1]
+        now = int(np.flatnonzero(np.isclose(ro.t_s, att.trigger_s))[0])
+        s = predict_cycle_start(ro.t_s, ro.com_pos_m, ro.com_vel_mps, ro.R_world_body, ro.omega_body_radps,
+                                ro.feet_m, ro.foot_contact, now, att.cycle_start_s, 0.25,
+                                r.plan.spec.contacts[0], r.plan.spec.terrain.height_m)
+        np.testing.assert_allclose(r.plan.reference.x0[0:3], s.com_pos_m)
+        np.testing.assert_allclose(r.plan.reference.x0[6:9], s.com_vel_mps)
+        # (The angular velocity planned from is the whole robot's, not the trunk's the rollout records.)
+        np.testing.assert_allclose(r.plan.reference.x0[9:12], att.start.omega_body_radps)
+        np.testing.assert_allclose(att.start.R_world_body, s.R_world_body)
+        stance = r.plan.spec.contacts[0]
+        np.testing.assert_allclose(r.plan.reference.feet0_world_m[stance, :2], s.feet_m[stance, :2])
+        # Handed over at the cycle start, planned before it, the prediction close to what happened.
+        assert ro.run["takeoff_start_time_s"] == pytest.approx(att.cycle_start_s)
+        assert ro.t_s[ro.takeoff_start - 1] == pytest.approx(att.cycle_start_s - ro.ctrl_dt_s)
+        assert att.ready_s <= att.cycle_start_s
+        err = np.linalg.norm(r.actual.com_pos_m - r.predicted.com_pos_m)
+        assert err < 0.06
+    a, b = nominal.plan, pushed.plan
+    # The push moved the robot sideways: the plan starts there and steers back to the target.
+    assert abs(b.reference.x0[1] - a.reference.x0[1]) > 0.02
+    assert abs(b.prediction.liftoff_com_vel_mps[1] - a.prediction.liftoff_com_vel_mps[1]) > 0.05
+    assert b.target_landing_m == pytest.approx(a.target_landing_m)
+    assert not np.allclose(a.forces_n, b.forces_n, atol=1.0)
+
+
+def test_late_and_refused_jumps() -> None:
+    """Planning slower than the lead: the jump starts a cycle late; slower than a cycle: it is refused.
+
+    The planner's delay is made reproducible (``charge_clock="none"``: only ``plan_latency`` is
+    charged): 0.15 s against a lead of 0.1 s is late, and the next cycle, planned at once, is
+    ready 0.2 s before it starts; 0.3 s is longer than a cycle (0.25 s): every plan is late
+    until the takeoff would start too close to the gap.
+    """
+    spec = _spec("trot_gap")
+    lead = dataclasses.replace(spec, run=dataclasses.replace(spec.run, plan_lead_s=0.1))
+    late = run_running(lead, run=RunOptions(plan_latency_s=0.15, charge_clock="none"), until="handover")
+    assert late.jump == JUMP_LATE
+    assert [a.outcome for a in late.attempts] == [JUMP_LATE, JUMP_ON_TIME]
+    first, used = late.attempts
+    assert used.cycle_start_s == pytest.approx(first.cycle_start_s + 0.25)
+    assert first.ready_s == pytest.approx(first.trigger_s + 0.15) and first.ready_s > first.cycle_start_s
+    assert used.trigger_s == pytest.approx(first.ready_s, abs=0.0021) and used.ready_s <= used.cycle_start_s
+    assert late.rollout.run["jump"] == JUMP_LATE
+    assert late.rollout.run["takeoff_start_time_s"] == pytest.approx(used.cycle_start_s)
+    refused = run_running(spec, run=RunOptions(plan_latency_s=0.3, charge_clock="none"), until="handover")
+    assert refused.jump == JUMP_REFUSED and refused.plan is None
+    assert refused.attempts and all(a.outcome == JUMP_LATE for a in refused.attempts)
+    assert refused.rollout.run["jump"] == JUMP_REFUSED and "refused" in refused.rollout.status_message
+    # The run ends there, short of the gap, and is no success.
+    assert refused.rollout.com_pos_m[:, 0].max() < spec.obstacle.near_edge_m
+    assert not refused.rollout.metrics.success
+
+
+# --------------------------------------------------------------------------- planning time
+
+
+def test_planning_time_from_the_measured_state(full_runs: dict, robot: RobotParams,
+                                               capsys: pytest.CaptureFixture) -> None:
+    """17 knots from states around the measured takeoff state: the NLP's time (target < 15 ms median)."""
+    spec = _spec("trot_gap")
+    base = full_runs[("trot_gap", "vboc")].predicted
+    rng = np.random.default_rng(0)
+    solve_takeoff(spec, build_reference(spec, robot, base), robot)      # built once per process
+    nlp_wall, nlp_cpu, full_cpu, iters = [], [], [], []
+    for _ in range(25):
+        start = StartState(com_pos_m=base.com_pos_m + rng.normal(size=3) * [0.01, 0.01, 0.003],
+                           R_world_body=base.R_world_body @ so3.exp(rng.normal(size=3) * 0.01),
+                           com_vel_mps=base.com_vel_mps + rng.normal(size=3) * 0.03,
+                           omega_body_radps=base.omega_body_radps + rng.normal(size=3) * 0.1, feet_m=base.feet_m)
+        ref = build_reference(spec, robot, start)
+        c0 = time.process_time()
+        sol = solve_takeoff(spec, ref, robot)
+        nlp_cpu.append((time.process_time() - c0) * 1e3)
+        assert sol.success, sol.status
+        nlp_wall.append(sol.solve_time_ms)
+        iters.append(sol.iterations)
+        c0 = time.process_time()
+        plan_motion(spec, robot, start=start)
+        full_cpu.append((time.process_time() - c0) * 1e3)
+    stats = {name: (float(np.median(v)), float(np.percentile(v, 99)))
+             for name, v in (("nlp_wall_ms", nlp_wall), ("nlp_cpu_ms", nlp_cpu), ("plan_cpu_ms", full_cpu),
+                             ("iterations", iters))}
+    with capsys.disabled():
+        print("\nplanning from the measured state (17 knots), median / p99:",
+              {k: (round(a, 1), round(b, 1)) for k, (a, b) in stats.items()})
+    # Measured, not a benchmark: a loose bound that a loaded machine still meets.
+    assert stats["nlp_cpu_ms"][0] < 45.0
+    assert stats["plan_cpu_ms"][0] < 250.0
+
+
+# --------------------------------------------------------------------------- the whole sequence
+
+
+def test_trot_jump_clears_the_gap_with_vboc(full_runs: dict) -> None:
+    r = full_runs[("trot_gap", "vboc")]
+    m = r.rollout.metrics
+    assert m.success, m.failures
+    ob = r.plan.spec.obstacle
+    # Touched down beyond the gap, every foot on ground past it.
+    td = r.rollout.metrics.touchdown_com_m
+    assert td[0] > ob.far_edge_m
+    assert r.rollout.feet_m[r.rollout.takeoff_start:, :, 2].min() > -0.05
+
+
+def test_bound_jump_lands_on_the_platform_with_vboc(full_runs: dict) -> None:
+    r = full_runs[("bound_platform", "vboc")]
+    m = r.rollout.metrics
+    assert m.success, m.failures
+    ob = r.plan.spec.obstacle
+    ro = r.rollout
+    settled = ro.takeoff_start + int(round((m.touchdown_time_s + 1.0) / ro.ctrl_dt_s))
+    # 1 s after touchdown it is on the platform, its feet on top.
+    assert ro.com_pos_m[settled, 0] > ob.near_edge_m + 0.2
+    down = ro.foot_contact[settled]
+    assert np.all(np.abs(ro.feet_m[settled, down, 2] - ob.height_m) < 0.03)
+
+
+def test_running_rollout_records_the_whole_sequence(full_runs: dict, tmp_path: Path) -> None:
+    """Stand, run-up, takeoff, flight, landing, gait in the phases; the trigger and timing in the file."""
+    r = full_runs[("trot_gap", "vboc")]
+    ro = r.rollout
+    phases = list(dict.fromkeys(ro.phase.tolist()))
+    assert phases[:3] == [0, PHASE_RUNUP, PHASE_TAKEOFF]
+    assert PHASE_GAIT in phases
+    run = ro.run
+    for key in ("gait", "speed_mps", "jump", "trigger_time_s", "trigger_distance_m", "takeoff_start_time_s",
+                "planning_ms", "nlp_ms", "attempts", "prediction_error"):
+        assert key in run, key
+    assert run["jump"] == JUMP_ON_TIME
+    # The gait ran on after the landing for about run.after_landing.
+    gait = np.flatnonzero(ro.phase == PHASE_GAIT)
+    assert gait.size * ro.ctrl_dt_s > 0.8
+    path = save_rollout(ro, tmp_path / "track-vboc.npz")
+    back = load_rollout(path)
+    assert back.run == json.loads(json.dumps(run))
+    assert back.metrics.success == ro.metrics.success
+
+
+def test_open_loop_runs_the_same_jumps(full_runs: dict, capsys: pytest.CaptureFixture) -> None:
+    """Open loop on the same runs (measured, printed; only that it ran is asserted)."""
+    rows = []
+    for (name, c), r in sorted(full_runs.items()):
+        m = r.rollout.metrics
+        assert r.rollout.status == "ok" and r.jump == JUMP_ON_TIME
+        rows.append((name, c, m.success, None if m.landing_error_pct is None else round(m.landing_error_pct, 1),
+                     None if m.landing_error_horizontal_m is None else round(m.landing_error_horizontal_m, 3)))
+    with capsys.disabled():
+        print("\nrunning jumps (motion, controller, success, landing error %, m):", rows)
