@@ -538,6 +538,17 @@ class _LandingBalance:
         self.com_height = robot.com_height_stand_m
         self.t = tuning
         self.basis = _pyramid_basis(tuning.landing_friction_fraction * mu)
+        self._systems: dict[int, np.ndarray] = {}
+
+    def _system(self, n: int) -> np.ndarray:
+        """The (6 + 4n, 4n) least-squares matrix for n stance feet; its force and regulariser rows are constant."""
+        A = self._systems.get(n)
+        if A is None:
+            A = np.zeros((6 + 4 * n, 4 * n))
+            A[:3] = np.tile(self.basis, n)
+            A[6:] = math.sqrt(self.t.landing_force_reg) * np.eye(4 * n)
+            self._systems[n] = A
+        return A
 
     def forces(self, ms: MeasuredState, stance: np.ndarray) -> np.ndarray:
         """(4, 3) ground forces on the robot, world frame, N (zero for feet not in stance)."""
@@ -559,14 +570,20 @@ class _LandingBalance:
         force = self.m * (a + [0.0, 0.0, GRAVITY_MPS2])
         torque = R @ (self.inertia @ alpha_body)
         n = idx.size
-        edges = np.zeros((6, 4 * n))
-        for j, k in enumerate(idx):
-            rx, ry, rz = (ms.foot_pos_world_m[k] - c).tolist()
-            edges[:3, 4 * j:4 * j + 4] = self.basis
-            edges[3:, 4 * j:4 * j + 4] = np.array([[0.0, -rz, ry], [rz, 0.0, -rx], [-ry, rx, 0.0]]) @ self.basis
+        # Rows: the force (3), the weighted moment about the COM (3), the regulariser (4n).
+        A = self._system(n)
+        # Moment of each pyramid edge e of foot k, (p_k - c) x e, all feet and edges at once
+        # (written out: np.cross costs more than the whole NNLS at this size).
+        r = feet - c
+        rx, ry, rz = r[:, 0:1], r[:, 1:2], r[:, 2:3]                               # (n, 1)
+        ex, ey, ez = self.basis                                                    # (4,) each
         w = t.landing_torque_weight
-        A = np.vstack([edges[:3], w * edges[3:], math.sqrt(t.landing_force_reg) * np.eye(4 * n)])
-        b = np.concatenate([force, w * torque, np.zeros(4 * n)])
+        A[3] = (w * (ry * ez - rz * ey)).ravel()
+        A[4] = (w * (rz * ex - rx * ez)).ravel()
+        A[5] = (w * (rx * ey - ry * ex)).ravel()
+        b = np.zeros(6 + 4 * n)
+        b[:3] = force
+        b[3:6] = t.landing_torque_weight * torque
         lam, _ = nnls(A, b, maxiter=50 * 4 * n)
         f = (self.basis @ lam.reshape(n, 4).T).T
         fz = f[:, 2]
