@@ -204,7 +204,7 @@ def _tracking_markdown(rows: list[dict[str, Any]], meta: dict[str, Any]) -> str:
         "controller incl. the OSQP solve, force-to-torque mapping, swing PD); *controller* is `command()` alone "
         "on 2000 perturbed plan states. Open loop (interpolating the planned forces) is the baseline in the same "
         "run. *RTF*: simulated seconds per wall second of the whole rollout (settle, takeoff, flight, 1.2 s of "
-        "landing), MuJoCo 0.5 ms steps, one core. Error: horizontal touchdown COM error, % of the planned jump "
+        "landing), MuJoCo 1 ms steps, one core. Error: horizontal touchdown COM error, % of the planned jump "
         "distance (m for motions in place).",
         "",
         "| motion | controller | success | error | tick median / p99 (us) | controller median / p99 (us) | RTF | saturated ticks |",
