@@ -114,8 +114,12 @@ def save_plan(plan: Plan, path: Path) -> Path:
     return path
 
 
-def read_header(path: Path, kind: str = PLAN_KIND) -> tuple[dict[str, Any], Any]:
-    """Open a jumpcli ``.npz`` and check its kind and schema version; returns (header, npz)."""
+def read_header(path: Path, kind: str = PLAN_KIND, schema_version: int = SCHEMA_VERSION,
+                remedy: str = "re-plan it with `jumpcli plan`") -> tuple[dict[str, Any], Any]:
+    """Open a jumpcli ``.npz`` and check its kind and schema version; returns (header, npz).
+
+    ``remedy`` ends the message for a file of another schema version (what to re-run).
+    """
     if not path.is_file():
         raise PlanFileError(f"{path}: no such file")
     try:
@@ -130,9 +134,9 @@ def read_header(path: Path, kind: str = PLAN_KIND) -> tuple[dict[str, Any], Any]
         raise PlanFileError(f"{path}: header: not valid JSON ({exc})") from None
     if not isinstance(header, dict) or header.get("kind") != kind:
         raise PlanFileError(f"{path}: header.kind: expected {kind!r}, got {header.get('kind') if isinstance(header, dict) else header!r}")
-    if header.get("schema_version") != SCHEMA_VERSION:
+    if header.get("schema_version") != schema_version:
         raise PlanFileError(f"{path}: header.schema_version: file has {header.get('schema_version')!r}, this jumpcli reads "
-                            f"{SCHEMA_VERSION}; re-plan it with `jumpcli plan`")
+                            f"{schema_version}; {remedy}")
     return header, npz
 
 

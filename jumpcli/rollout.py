@@ -33,7 +33,7 @@ import numpy as np
 from jumpcli import __version__
 from jumpcli.errors import InputError, PlanFileError
 from jumpcli.metrics import TrackMetrics, compute_metrics, find_events
-from jumpcli.planfile import dependency_versions, write_atomic
+from jumpcli.planfile import dependency_versions, read_header, write_atomic
 
 __all__ = [
     "PHASES",
@@ -242,25 +242,7 @@ def save_rollout(rollout: Rollout, path: Path) -> Path:
 
 
 def _read_header(path: Path) -> tuple[dict[str, Any], Any]:
-    if not path.is_file():
-        raise PlanFileError(f"{path}: no such file")
-    try:
-        npz = np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as exc:
-        raise PlanFileError(f"{path}: not a jumpcli file (cannot read as .npz: {exc})") from None
-    if "header" not in npz.files:
-        raise PlanFileError(f"{path}: not a jumpcli file (no header)")
-    try:
-        header = json.loads(str(npz["header"]))
-    except (ValueError, TypeError) as exc:
-        raise PlanFileError(f"{path}: header: not valid JSON ({exc})") from None
-    kind = header.get("kind") if isinstance(header, dict) else header
-    if kind != ROLLOUT_KIND:
-        raise PlanFileError(f"{path}: header.kind: expected {ROLLOUT_KIND!r}, got {kind!r}")
-    if header.get("schema_version") != ROLLOUT_SCHEMA_VERSION:
-        raise PlanFileError(f"{path}: header.schema_version: file has {header.get('schema_version')!r}, this "
-                            f"jumpcli reads {ROLLOUT_SCHEMA_VERSION}; re-run it with `jumpcli track`")
-    return header, npz
+    return read_header(path, ROLLOUT_KIND, ROLLOUT_SCHEMA_VERSION, "re-run it with `jumpcli track`")
 
 
 def load_rollout(path: Path) -> Rollout:
