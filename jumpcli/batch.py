@@ -40,7 +40,8 @@ from jumpcli.yamlio import dump_yaml, parse_yaml, read_yaml
 CONTROLLER_NAMES: tuple[str, ...] = ("vboc", "open-loop")
 _SWEEP_KEYS = ("name", "description", "base", "motions", "controllers", "vary", "targets", "track")
 # Keys a sweep may vary: dotted motion-file keys, and the track options.
-_MOTION_VARY_PREFIXES = ("landing.", "rotation.", "initial.", "physics.", "reference.", "takeoff.", "terrain")
+_MOTION_VARY_PREFIXES = ("landing.", "rotation.", "initial.", "physics.", "reference.", "takeoff.", "terrain",
+                         "obstacle.", "run.", "weights.", "tracking.")
 _TRACK_KEYS = ("friction", "mass_scale", "inertia_scale", "payload_kg", "push", "delay_ticks", "seed")
 
 

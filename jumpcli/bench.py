@@ -303,3 +303,110 @@ def _study_markdown(res: dict[str, Any]) -> str:
         lines += ["", f"![landing error per desired landing position]({res['figure']})"]
     lines += ["", "Data: `benchmarks/study.json`.", ""]
     return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- running jumps
+
+RUNNING_MOTIONS: tuple[str, ...] = ("pronk_jump", "bound_platform", "trot_gap", "trot_hurdle")
+RUNNING_SPEEDS_MPS: tuple[float, ...] = (1.0, 1.3)
+
+
+def run_running_bench(output: Path, data_dir: Path) -> list[dict[str, Any]]:
+    """Every bundled running jump at 1.0 and 1.3 m/s, both controllers: the whole sequence in MuJoCo."""
+    from jumpcli.running import RunOptions, run_running
+    from jumpcli.tracking import TrackOptions
+
+    rows = []
+    for name in RUNNING_MOTIONS:
+        spec = load_motion(bundled_motions()[name])
+        for speed in RUNNING_SPEEDS_MPS:
+            for controller in ("vboc", "open-loop"):
+                res = run_running(spec, TrackOptions(controller=controller), run=RunOptions(speed_mps=speed))
+                m = res.rollout.metrics
+                nlp = [a.nlp_ms for a in res.attempts]
+                rows.append({
+                    "motion": name, "speed_mps": speed, "controller": controller, "jump": res.jump,
+                    "success": m.success, "failures": "; ".join(m.failures),
+                    "landing_error_horizontal_m": m.landing_error_horizontal_m,
+                    "landing_error_pct": m.landing_error_pct, "trigger_distance_m": res.trigger_distance_m,
+                    "nlp_ms": [v for v in nlp if v is not None], "attempts": len(res.attempts),
+                    "real_time_factor": m.real_time_factor,
+                })
+    meta = _meta()
+    _write_data(data_dir, "running", rows, meta)
+    sweep_rows, wall = _running_sweep()
+    (data_dir / "running_study.json").write_text(json.dumps({"meta": meta, "wall_s": wall, "rows": sweep_rows},
+                                                            indent=2, default=str) + "\n")
+    write_section(output, "running", _running_markdown(rows, meta) + _running_sweep_markdown(sweep_rows, wall))
+    return rows
+
+
+def _running_sweep() -> tuple[list[dict[str, Any]], float]:
+    """The bundled ``running_study`` sweep (trot gap jumps over speeds and gap widths), both controllers."""
+    import tempfile
+
+    from jumpcli.batch import expand_cases, load_sweep, run_batch
+
+    cases = expand_cases(load_sweep(Path("running_study")))
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        rows = run_batch(cases, Path(tmp) / "running.jsonl")
+        return rows, time.perf_counter() - t0
+
+
+def _running_sweep_markdown(rows: list[dict[str, Any]], wall_s: float) -> str:
+    from jumpcli.batch import summarise
+
+    lines = ["### Batch: trot gap jumps over speed and gap width", "",
+             f"`motions/sweeps/running_study.yaml` (`jumpcli batch running_study`): {len(rows)} cases in "
+             f"{wall_s:.0f} s wall on {os.cpu_count()} workers. A case refused before simulating (the obstacle too "
+             "close to plan before it at that speed) counts as failed.", "",
+             "| speed (m/s) | gap (m) | VBOC | open loop |", "|---|---|---|---|"]
+    cells: dict[tuple[str, str], dict[str, str]] = {}
+    for r in rows:
+        label = r["label"]
+        speed = label.split("initial.speed=")[1].split(",")[0]
+        width = label.split("obstacle.width=")[1].split("]")[0]
+        if r.get("status") != "ok":
+            cell = f"refused: {r.get('status')}"
+        else:
+            err = r.get("landing_error_pct")
+            cell = ("yes" if r.get("success") else "no") + (f", {err:.1f} %" if err is not None else ", no landing")
+        cells.setdefault((speed, width), {})[r["controller"]] = cell
+    for (speed, width), c in cells.items():
+        lines.append(f"| {speed} | {width} | {c.get('vboc', '-')} | {c.get('open-loop', '-')} |")
+    lines += ["", "| controller | cases | success | mean error % | max % |", "|---|---|---|---|---|"]
+    for sm in summarise(rows):
+        lines.append(f"| {sm.controller} | {sm.count} | {sm.succeeded}/{sm.count} | {_f(sm.mean_error_pct, '.2f')} | "
+                     f"{_f(sm.max_error_pct, '.2f')} |")
+    return "\n".join(lines) + "\n"
+
+
+def _running_markdown(rows: list[dict[str, Any]], meta: dict[str, Any]) -> str:
+    lines = [
+        "## Running jumps (issue 5)",
+        "",
+        f"Measured {meta['date_utc']} on {meta['machine']} by `make bench` (`jumpcli bench --suite running`). "
+        "Each run is the whole sequence in MuJoCo: stand, run-up with our locomotion controller, trigger, "
+        "takeoff planned from the measured state (its CPU time charged to the run), flight, landing, 1 s of "
+        "gait. *NLP* lists the solve times of the plans the trigger made (17 knots); *trigger* the distance "
+        "from the COM to the obstacle's near edge when the used plan was triggered.",
+        "",
+        "| motion | speed (m/s) | controller | jump | success | error | NLP (ms) | trigger (m) | RTF |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        err = (f"{r['landing_error_pct']:.1f} % ({r['landing_error_horizontal_m']:.3f} m)"
+               if r["landing_error_pct"] is not None else "-")
+        ok = "yes" if r["success"] else f"no ({r['failures']})"
+        nlp = ", ".join(f"{v:.1f}" for v in r["nlp_ms"]) or "-"
+        lines.append(f"| {r['motion']} | {r['speed_mps']:.1f} | {r['controller']} | {r['jump']} | {ok} | {err} | "
+                     f"{nlp} | {_f(r['trigger_distance_m'], '.2f')} | {_f(r['real_time_factor'], '.1f')} |")
+    all_nlp = [v for r in rows for v in r["nlp_ms"]]
+    if all_nlp:
+        lines += ["", f"Planning from the measured state: NLP median {float(np.median(all_nlp)):.1f} ms, "
+                      f"p99 {float(np.percentile(all_nlp, 99)):.1f} ms over {len(all_nlp)} solves (target < 15 ms "
+                      f"median); at 1.3 m/s that is {1.3 * float(np.median(all_nlp)) / 10:.1f} cm travelled while "
+                      "the NLP solves (the paper: 12-24 cm)."]
+    lines += ["", "Data: `benchmarks/running.csv`, `benchmarks/running.json`.", ""]
+    return "\n".join(lines)

@@ -103,14 +103,14 @@ def bench(
     output: Path = typer.Option(Path("BENCHMARKS.md"), "-o", "--output", help="Markdown report to write."),
     data_dir: Path = typer.Option(Path("benchmarks"), help="Folder for the CSV/JSON data."),
     solver: str = typer.Option("auto", help="NLP solver to time (the baseline, IPOPT, is always timed too)."),
-    suite: str = typer.Option("all", help="planning, tracking, study or all."),
+    suite: str = typer.Option("all", help="planning, tracking, study, running or all."),
     debug: bool = typer.Option(False, "--debug", help="Show tracebacks."),
 ) -> None:
-    """Measure planning (Table I), tracking (tick, speed, landing) and the 40-jump study; write BENCHMARKS.md."""
+    """Measure planning (Table I), tracking (tick, speed, landing), the 40-jump study and running jumps; write BENCHMARKS.md."""
     from jumpcli import bench as bench_mod
     from jumpcli.errors import InputError
 
-    suites = ("planning", "tracking", "study")
+    suites = ("planning", "tracking", "study", "running")
 
     def run() -> None:
         if suite not in (*suites, "all"):
@@ -122,6 +122,8 @@ def bench(
             bench_mod.run_tracking_bench(output, data_dir)
         if "study" in chosen:
             bench_mod.run_study_bench(output, data_dir)
+        if "running" in chosen:
+            bench_mod.run_running_bench(output, data_dir)
         typer.echo(f"wrote {output} and {data_dir}/", err=True)
 
     _guard(run, debug, False)

@@ -265,6 +265,7 @@ def landing_row(plan: Plan, rollout: Any, path: Path | None = None) -> dict[str,
         "qp_failures": int(m.qp_failures),
         "solve_time_ms": float(plan.stats.solve_time_ms),
         "solver_iterations": int(plan.stats.iterations),
+        "jump": (getattr(rollout, "run", None) or {}).get("jump"),     # running jumps: on time / late / refused
         "tick_time_us_median": _finite_or_none(m.tick_time_us_median),
         "real_time_factor": _finite_or_none(m.real_time_factor),
         "rollout_path": None if path is None else str(path),
