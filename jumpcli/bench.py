@@ -237,15 +237,9 @@ def _tracking_markdown(rows: list[dict[str, Any]], meta: dict[str, Any]) -> str:
 def run_study_bench(output: Path, data_dir: Path, workers: int | None = None,
                     figure: Path | None = Path("docs/paper_study.png")) -> dict[str, Any]:
     """The paper's 40-jump study (bundled ``paper_study`` sweep), both controllers, planning included, timed."""
-    import tempfile
+    from jumpcli.batch import summarise
 
-    from jumpcli.batch import expand_cases, load_sweep, run_batch, summarise
-
-    cases = expand_cases(load_sweep(Path("paper_study")))
-    with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        rows = run_batch(cases, Path(tmp) / "study.jsonl", workers=workers)
-        wall = time.perf_counter() - t0
+    rows, wall = _timed_sweep("paper_study", workers)
     agg = summarise(rows)
     pairs: dict[str, dict[str, Any]] = {}
     for r in rows:
@@ -262,7 +256,7 @@ def run_study_bench(output: Path, data_dir: Path, workers: int | None = None,
             plot_landing_study(rows, figure, title="40-jump study: landing error per desired landing position")
         except Exception:  # noqa: BLE001 - the figure is optional (matplotlib extra)
             figure = None
-    result = {"meta": {**_meta(), "workers": workers or os.cpu_count(), "cases": len(cases)},
+    result = {"meta": {**_meta(), "workers": workers or os.cpu_count(), "cases": len(rows)},
               "wall_s": wall, "vboc_better": better, "pairs": len(both), "short": short,
               "summary": [s.__dict__ for s in agg], "figure": None if figure is None else str(figure)}
     data_dir.mkdir(parents=True, exist_ok=True)
@@ -334,23 +328,23 @@ def run_running_bench(output: Path, data_dir: Path) -> list[dict[str, Any]]:
                 })
     meta = _meta()
     _write_data(data_dir, "running", rows, meta)
-    sweep_rows, wall = _running_sweep()
+    sweep_rows, wall = _timed_sweep("running_study")
     (data_dir / "running_study.json").write_text(json.dumps({"meta": meta, "wall_s": wall, "rows": sweep_rows},
                                                             indent=2, default=str) + "\n")
     write_section(output, "running", _running_markdown(rows, meta) + _running_sweep_markdown(sweep_rows, wall))
     return rows
 
 
-def _running_sweep() -> tuple[list[dict[str, Any]], float]:
-    """The bundled ``running_study`` sweep (trot gap jumps over speeds and gap widths), both controllers."""
+def _timed_sweep(name: str, workers: int | None = None) -> tuple[list[dict[str, Any]], float]:
+    """Run the bundled sweep ``name`` (every case, a fresh results file); its rows and wall time, s."""
     import tempfile
 
     from jumpcli.batch import expand_cases, load_sweep, run_batch
 
-    cases = expand_cases(load_sweep(Path("running_study")))
+    cases = expand_cases(load_sweep(Path(name)))
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        rows = run_batch(cases, Path(tmp) / "running.jsonl")
+        rows = run_batch(cases, Path(tmp) / f"{name}.jsonl", workers=workers)
         return rows, time.perf_counter() - t0
 
 
