@@ -6,6 +6,9 @@ problem; the CLI prints it and exits with ``exit_code``.
 
 from __future__ import annotations
 
+import math
+from typing import Any, Callable
+
 
 class JumpError(Exception):
     """Base of all jumpcli errors; ``exit_code`` is what the CLI returns."""
@@ -47,3 +50,18 @@ class ShortfallError(JumpError):
     """A batch ran but fell short of its ``--max-error-pct`` / ``--min-success`` thresholds."""
 
     exit_code = 7
+
+
+def check_range(name: str, value: Any, lo: float, hi: float, fail: Callable[[str, str, Any], InputError], *,
+                lo_open: bool = False, unit: str = "") -> float:
+    """``value`` as a float if it is a finite number in ``[lo, hi]`` (``(lo, hi]`` with ``lo_open``).
+
+    Otherwise raises ``fail(name, problem, value)``: each caller words its own prefix (a track
+    option, a gait parameter) around the same problem text.
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise fail(name, "expected a finite number", value)
+    if value < lo or (lo_open and value == lo) or value > hi:
+        lo_s = f"> {lo:g}" if lo_open else f">= {lo:g}"
+        raise fail(name, f"must be {lo_s} and <= {hi:g}{' ' + unit if unit else ''}", value)
+    return float(value)

@@ -70,7 +70,7 @@ import osqp
 import scipy.sparse as sparse
 
 from jumpcli.constants import CTRL_DT_S, FEET, GRAVITY_MPS2, N_FEET, N_JOINTS
-from jumpcli.errors import InputError, SimulationError, SolverError
+from jumpcli.errors import InputError, SimulationError, SolverError, check_range
 from jumpcli.robot import RobotParams
 from jumpcli.simulator import MeasuredState, Simulation
 
@@ -145,12 +145,7 @@ def _fail(name: str, problem: str, value: Any) -> InputError:
 
 
 def _check_number(name: str, value: Any, lo: float, hi: float, *, lo_open: bool = False, unit: str = "") -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise _fail(name, "expected a finite number", value)
-    if value < lo or (lo_open and value == lo) or value > hi:
-        lo_s = f"> {lo:g}" if lo_open else f">= {lo:g}"
-        raise _fail(name, f"must be {lo_s} and <= {hi:g}{' ' + unit if unit else ''}", value)
-    return float(value)
+    return check_range(name, value, lo, hi, _fail, lo_open=lo_open, unit=unit)
 
 
 def _check_speed(speed_mps: Any, name: str = "speed_mps") -> float:

@@ -535,11 +535,7 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
             tau = ctl.command(t, ms, v_cmd)
             a["forces_cmd_n"][i] = ctl.last.forces_world_n
             f_push = push_vec if (push_vec.any() and push_on <= i < push_off) else np.zeros(3)
-            a["push_force_n"][i] = f_push
-            a["tau_cmd_nm"][i] = tau
-            applied, n_sat = sim.clamp_torques(tau)
-            a["tau_applied_nm"][i] = applied
-            a["saturated_joints"][i] = n_sat
+            applied = rec.record_torques(sim, i, tau, f_push)
             if ms.trunk_contact or ms.R_world_body[2, 2] < math.cos(math.radians(60.0)):
                 notes.append(f"fell during the run-up at t = {t:.3f} s")
                 break
@@ -673,11 +669,7 @@ def _resume_gait(spec: MotionSpec, sim: Simulation, rec: Any, ph: Any, geo: RunU
             v_cmd = min(v0 + (v_run - v0) * s * s * (3.0 - 2.0 * s), SPEED_MAX_MPS)
             tau = ctl.command(ms.time_s, ms, v_cmd)
             a["forces_cmd_n"][i] = ctl.last.forces_world_n
-            a["push_force_n"][i] = 0.0
-            a["tau_cmd_nm"][i] = tau
-            applied, n_sat = sim.clamp_torques(tau)
-            a["tau_applied_nm"][i] = applied
-            a["saturated_joints"][i] = n_sat
+            applied = rec.record_torques(sim, i, tau, np.zeros(3))
             if ms.trunk_contact and "trunk" in sim.terrain_contact_bodies():
                 return "ok", f"the trunk touched the terrain in the gait after landing at t = {ms.time_s:.3f} s"
             sim.set_trunk_force(np.zeros(3))

@@ -56,7 +56,7 @@ from scipy.optimize import nnls
 from jumpcli import so3
 from jumpcli.constants import CTRL_DT_S, GRAVITY_MPS2, N_FEET, N_JOINTS
 from jumpcli.controllers import Controller, ForceCommand, OpenLoopController, TrackingState, VBOCController
-from jumpcli.errors import InputError, SimulationError
+from jumpcli.errors import InputError, SimulationError, check_range
 from jumpcli.linearize import N_STATE
 from jumpcli.metrics import SETTLED_AFTER_S
 from jumpcli.planner import Plan
@@ -114,12 +114,7 @@ def _bad(option: str, problem: str, value: Any) -> InputError:
 
 
 def _number(name: str, value: Any, lo: float, hi: float, *, lo_open: bool = False, unit: str = "") -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise _bad(name, "expected a finite number", value)
-    if value < lo or (lo_open and value == lo) or value > hi:
-        lo_s = f"> {lo:g}" if lo_open else f">= {lo:g}"
-        raise _bad(name, f"must be {lo_s} and <= {hi:g}{' ' + unit if unit else ''}", value)
-    return float(value)
+    return check_range(name, value, lo, hi, _bad, lo_open=lo_open, unit=unit)
 
 
 @dataclass(frozen=True)
@@ -643,6 +638,16 @@ class _Recorder:
         self.n += 1
         return i
 
+    def record_torques(self, sim: Simulation, i: int, tau_cmd_nm: np.ndarray, push_force_n: np.ndarray) -> np.ndarray:
+        """Record tick ``i``'s push and commanded torques; return them clipped to the motor limits (recorded too)."""
+        a = self.a
+        a["push_force_n"][i] = push_force_n
+        a["tau_cmd_nm"][i] = tau_cmd_nm
+        applied, n_saturated = sim.clamp_torques(tau_cmd_nm)
+        a["tau_applied_nm"][i] = applied
+        a["saturated_joints"][i] = n_saturated
+        return applied
+
     def arrays(self) -> dict[str, np.ndarray]:
         return {k: v[:self.n].copy() for k, v in self.a.items()}
 
@@ -922,11 +927,7 @@ def track_from(sim: Simulation, plan: Plan, controller: Controller, options: Tra
             # ---- the push (a disturbance) and the step
             t_rel = i - ph.takeoff_start
             f_push = push if (push.any() and push_on <= t_rel < push_off) else np.zeros(3)
-            a["push_force_n"][i] = f_push
-            a["tau_cmd_nm"][i] = tau
-            applied, _ = sim.clamp_torques(tau)
-            a["tau_applied_nm"][i] = applied
-            a["saturated_joints"][i] = int(np.count_nonzero(applied != tau))
+            applied = rec.record_torques(sim, i, tau, f_push)
             sim.set_trunk_force(f_push)
             sim.step(applied)
     except SimulationError as exc:
@@ -996,11 +997,7 @@ def run_track(plan: Plan, options: TrackOptions = TrackOptions(), *, tuning: Tra
             a = rec.a
             channel(ms, omega_seen)
             tau = tau_hold + sim.joint_pd(q_placed, kp_settle, kd_settle)
-            a["push_force_n"][i] = no_push
-            a["tau_cmd_nm"][i] = tau
-            applied, _ = sim.clamp_torques(tau)
-            a["tau_applied_nm"][i] = applied
-            a["saturated_joints"][i] = int(np.count_nonzero(applied != tau))
+            applied = rec.record_torques(sim, i, tau, no_push)
             sim.set_trunk_force(no_push)
             sim.step(applied)
     except SimulationError as exc:
