@@ -34,7 +34,7 @@ from typing import Any, Callable, Iterable, Sequence
 import numpy as np
 
 from jumpcli.errors import InputError, JumpError
-from jumpcli.motion import FieldChecker, motion_from_text, resolve_motion_path
+from jumpcli.motion import FieldChecker, find_file_or_bundled, motion_from_text, resolve_motion_path
 from jumpcli.yamlio import dump_yaml, parse_yaml, read_yaml
 
 CONTROLLER_NAMES: tuple[str, ...] = ("vboc", "open-loop")
@@ -91,13 +91,10 @@ def bundled_sweeps() -> dict[str, Path]:
 
 def resolve_sweep_path(arg: Path) -> Path:
     """A sweep file as given if it exists, else a bundled sweep by name (e.g. ``paper_study``)."""
-    arg = Path(arg)
-    if arg.is_file():
-        return arg
-    stem = arg.name[:-5] if arg.name.endswith(".yaml") else arg.name
     bundled = bundled_sweeps()
-    if arg.parent == Path(".") and stem in bundled:
-        return bundled[stem]
+    found, _ = find_file_or_bundled(arg, bundled)
+    if found is not None:
+        return found
     raise InputError(f"{arg}: no such sweep file and no bundled sweep of that name "
                      f"(bundled: {', '.join(bundled) or 'none'})")
 

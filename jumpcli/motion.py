@@ -618,15 +618,24 @@ def bundled_motions() -> dict[str, Path]:
     return {p.stem: p for p in sorted(bundled_motions_dir().glob("*.yaml"))}
 
 
+def find_file_or_bundled(arg: str | Path, bundled: dict[str, Path]) -> tuple[Path | None, str]:
+    """``arg`` if it is a file, else the bundled file of that bare name (with or without ``.yaml``).
+
+    Returns (path or None, the name looked up), so that the caller can word its own error.
+    """
+    path = Path(arg)
+    stem = path.name[:-5] if path.name.endswith(".yaml") else path.name
+    if path.is_file():
+        return path, stem
+    return (bundled[stem] if stem in bundled and path.parent == Path(".") else None), stem
+
+
 def resolve_motion_path(arg: str) -> Path:
     """A path as given if it exists; else a bundled motion by name (with or without ``.yaml``)."""
-    path = Path(arg)
-    if path.is_file():
-        return path
-    stem = path.name[:-5] if path.name.endswith(".yaml") else path.name
     bundled = bundled_motions()
-    if stem in bundled and path.parent == Path("."):
-        return bundled[stem]
+    found, stem = find_file_or_bundled(arg, bundled)
+    if found is not None:
+        return found
     near = difflib.get_close_matches(stem, bundled, n=1)
     hint = f" (did you mean the bundled '{near[0]}'?)" if near else " (see `jumpcli motions`)"
     raise InputError(f"{arg}: no such motion file and no bundled motion of that name{hint}")
