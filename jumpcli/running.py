@@ -10,7 +10,10 @@ control rate, runs these phases (rollout phase codes in brackets):
 3. **trigger**: once the gait has run ``run.steady_cycles`` whole cycles at full speed, at
    ``run.plan_lead`` s before each takeoff cycle the runner predicts the state at the start
    of that cycle from the measured run-up (:func:`predict_cycle_start`) and asks whether the
-   touchdown point is within reach of it (:func:`jump_reach_m`). The first cycle in reach is
+   touchdown point is within reach of it (:func:`jump_reach_m`, at the speed averaged over
+   the last cycle): the first cycle whose jump to the target is at most half a stride longer
+   than the reach, or, if the next cycle could no longer take off before the obstacle, at
+   most a stride longer (the jump stretches rather than being refused). That cycle is
    planned (:func:`jumpcli.planner.plan_motion` from that predicted state, world frame:
    COM position and velocity, trunk rotation, body angular velocity, the footholds of the
    feet in stance when the cycle starts). The planning time (reference, NLP, flight
@@ -468,6 +471,7 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
     pending: PlanAttempt | None = None         # the attempt whose cycle is coming
     busy_until = -math.inf                     # the planner is busy (its last plan not ready) until then
     tried_cycles: set[int] = set()
+    out_of_reach: tuple[float, float, float] | None = None   # the last cycle not planned: (jump needed m, speed m/s, reach m)
     handover: int | None = None
     status, message = "ok", ""
     notes: list[str] = []
@@ -503,10 +507,22 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
                     if foot_x > _edge_x_m(spec) + 1e-9 or x_c > geo.latest_start_x_m + 1e-9:
                         notes.append(f"jump refused: no plan was ready for a takeoff before the obstacle (the cycle "
                                      f"at t = {t_c:.3f} s would start at x = {x_c:.3f} m, past the latest takeoff "
-                                     f"start {geo.latest_start_x_m:.3f} m, or with a foot past {_edge_x_m(spec):.3f} m)")
+                                     f"start {geo.latest_start_x_m:.3f} m, or with a foot past {_edge_x_m(spec):.3f} m)"
+                                     + (f"; no earlier cycle was in reach: from {out_of_reach[1]:.2f} m/s the jump reaches "
+                                        f"{out_of_reach[2]:.2f} m, the last cycle before it needed {out_of_reach[0]:.2f} m"
+                                        if out_of_reach and not attempts else ""))
                         break
-                    reach = jump_reach_m(spec, float(start.com_vel_mps[0]), geo.flight_time_s, file_speed)
-                    if geo.landing_x_m - float(start.com_pos_m[0]) <= reach:
+                    # Reach at the current speed: the last cycle's average (a gait's speed swings within a cycle).
+                    stride = float(a["com_pos_m"][i, 0] - a["com_pos_m"][i - n_period, 0])
+                    reach = jump_reach_m(spec, stride / P, geo.flight_time_s, file_speed)
+                    # The cycle planned is the one whose jump is within half a stride of the reach;
+                    # the last cycle that can take off before the obstacle is planned even if the target
+                    # is up to a stride beyond the reach: the jump stretches (the NLP decides whether
+                    # it can), rather than being refused at the next cycle.
+                    last_chance = (foot_x + stride > _edge_x_m(spec) + 1e-9
+                                   or x_c + stride > geo.latest_start_x_m + 1e-9)
+                    out_of_reach = (geo.landing_x_m - x_c, stride / P, reach)
+                    if geo.landing_x_m - x_c <= reach + stride * (1.0 if last_chance else 0.5):
                         plan, wall_ms, cpu_ms, nlp_ms, err = _plan_timed(spec, robot, start)
                         controller = None
                         if plan is not None:

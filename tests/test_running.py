@@ -163,6 +163,36 @@ def test_cli_track_bad_running_input_exit_2_writes_nothing(tmp_path: Path, monke
     assert not (tmp_path / "runs").exists()
 
 
+@pytest.mark.parametrize("motion,flags,pattern", [
+    ("trot_gap", ["--speed", "1.6"], r"^error: --speed: the gaits run at more than 0 and at most 1\.3 m/s"),
+    ("trot_gap", ["--plan-latency", "-0.1"], r"^error: --plan-latency: expected a finite number >= 0"),
+    ("trot_gap", ["--charge-clock", "sundial"], r"^error: --charge-clock: expected one of cpu, wall, none"),
+    ("backflip", ["--speed", "1.0"], r"^error: --speed: only for running jumps .* backflip is a static jump"),
+], ids=["speed", "latency", "clock", "static"])
+def test_cli_track_bad_run_flags_exit_2_write_nothing(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, motion: str,
+                                                      flags: list[str], pattern: str) -> None:
+    """The run-up flags of `jumpcli track`: a bad value, or any on a static jump, is one line naming the flag."""
+    monkeypatch.chdir(tmp_path)
+    result = runner.invoke(app, ["track", motion, *flags])
+    assert result.exit_code == 2, result.output
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and __import__("re").search(pattern, lines[0]), result.stderr
+    assert not (tmp_path / "runs").exists()
+
+
+def test_cli_track_speed_flag_sets_the_run_up(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """`--speed 0.7` runs trot_gap's run-up at 0.7 m/s (the file says 1.0) and the rollout records it."""
+    monkeypatch.chdir(tmp_path)
+    result = runner.invoke(app, ["track", "trot_gap", "--speed", "0.7", "--charge-clock", "none", "--json"])
+    assert result.exit_code == 0, result.output
+    rollout = load_rollout(Path(json.loads(result.stdout)["rollout_path"]))
+    assert rollout.run["speed_mps"] == pytest.approx(0.7)
+    assert rollout.run["options"]["speed_mps"] == pytest.approx(0.7)
+    assert rollout.run["charge_clock"] == "none"
+    runup = (rollout.phase == PHASE_RUNUP) & (rollout.t_s > rollout.t_s[rollout.phase == PHASE_RUNUP][0] + 1.5)
+    assert float(np.mean(rollout.com_vel_mps[runup, 0])) == pytest.approx(0.7, rel=0.1)
+
+
 # --------------------------------------------------------------------------- prediction and trigger
 
 
@@ -247,6 +277,35 @@ def test_late_and_refused_jumps() -> None:
     # The run ends there, short of the gap, and is no success.
     assert refused.rollout.com_pos_m[:, 0].max() < spec.obstacle.near_edge_m
     assert not refused.rollout.metrics.success
+
+
+def test_last_cycle_before_the_hurdle_stretches_the_jump() -> None:
+    """trot_hurdle at 1.0 m/s: the window of takeoff starts from which the reach lands on the target and
+    the trunk still clears the hurdle is shorter than a stride; the last cycle before the hurdle is
+    planned with a jump longer than the reach (by less than a stride), and VBOC clears the hurdle."""
+    spec = _spec("trot_hurdle")
+    run = RunOptions(speed_mps=1.0)
+    geo = check_running(spec, run=run)
+    r = run_running(spec, TrackOptions(controller="vboc"), run=run)
+    assert r.jump == JUMP_ON_TIME and len(r.attempts) == 1
+    x_c = float(r.predicted.com_pos_m[0])
+    stride = 1.0 * geo.period_s
+    reach = geo.landing_x_m - geo.nominal_start_x_m - (spec.initial.speed_mps - 1.0) * (
+        spec.takeoff.duration_s + geo.flight_time_s)
+    assert geo.latest_start_x_m - (geo.landing_x_m - reach) < stride
+    assert reach < geo.landing_x_m - x_c < reach + stride
+    assert x_c + 0.9 * stride > geo.latest_start_x_m >= x_c
+    m = r.rollout.metrics
+    assert m.success, m.failures
+
+
+def test_jump_out_of_reach_is_refused_with_the_reach() -> None:
+    """At 0.5 m/s the trot jump reaches about 1.0 m, the hurdle needs more than 1.3 m: refused, and the
+    run's notes say by how much."""
+    r = run_running(_spec("trot_hurdle"), run=RunOptions(speed_mps=0.5), until="handover")
+    assert r.jump == JUMP_REFUSED and not r.attempts
+    assert "no earlier cycle was in reach: from 0.5" in r.rollout.status_message
+    assert "jump reaches 1.0" in r.rollout.status_message
 
 
 # --------------------------------------------------------------------------- planning time
