@@ -156,6 +156,12 @@ def track(
     friction: Optional[float] = typer.Option(None, help="Ground friction (default: the motion's physics.mu)."),
     delay_ticks: int = typer.Option(0, help="The controller sees the state this many 2 ms ticks late."),
     seed: int = typer.Option(0, help="Seed of every random draw of the run."),
+    speed: Optional[float] = typer.Option(None, help="Running jumps: run-up speed, m/s (default: the motion's "
+                                                     "initial.speed)."),
+    plan_latency: Optional[float] = typer.Option(None, help="Running jumps: added to the planning time charged "
+                                                            "to the run, s (default: the motion's run.plan_latency)."),
+    charge_clock: str = typer.Option("cpu", help="Running jumps: the planning time charged to the run: cpu, wall "
+                                                 "or none (only --plan-latency)."),
     output: Optional[Path] = typer.Option(None, "-o", "--output",
                                           help="Rollout file (default <run folder>/track-<controller>.npz)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object on stdout instead of the table."),
@@ -170,7 +176,8 @@ def track(
                 "push": {"force_n": push_force, "direction": _vector3(push_direction, "--push-direction"),
                          "start_s": push_start, "duration_s": push_duration}}
         options = pipeline.track_options(controller, opts)   # bad options fail before planning
-        return pipeline.track_file(target, options, output)
+        run_opts = pipeline.run_options(speed, plan_latency, charge_clock)
+        return pipeline.track_file(target, options, output, run_opts=run_opts)
 
     result = _guard(run, debug, as_json)
     out = pipeline.track_summary(result)

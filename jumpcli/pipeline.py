@@ -205,32 +205,80 @@ def _running_motion(target: str | None) -> MotionSpec | None:
     return spec if spec.is_running else None
 
 
+# RunOptions field -> (the name its errors use, the flag of jumpcli track).
+_RUN_OPTION_FLAGS: dict[str, tuple[str, str]] = {"speed_mps": ("speed", "--speed"),
+                                                 "plan_latency_s": ("plan_latency_s", "--plan-latency"),
+                                                 "charge_clock": ("charge_clock", "--charge-clock")}
+
+
+def run_options(speed_mps: float | None = None, plan_latency_s: float | None = None,
+                charge_clock: str = "cpu") -> Any:
+    """:class:`jumpcli.running.RunOptions` from ``jumpcli track``'s run-up flags; errors name the flag.
+
+    Raises:
+        InputError: a bad value, one line naming ``--speed``, ``--plan-latency`` or ``--charge-clock``.
+    """
+    from jumpcli.running import RunOptions
+
+    try:
+        return RunOptions(speed_mps=speed_mps, plan_latency_s=plan_latency_s, charge_clock=charge_clock)
+    except InputError as exc:
+        msg = str(exc)
+        for name, flag in _RUN_OPTION_FLAGS.values():
+            prefix = f"run option {name}:"
+            if msg.startswith(prefix):
+                raise InputError(f"{flag}:{msg[len(prefix):]}") from None
+        raise
+
+
+def _static_run_flags(run_opts: Any, spec: MotionSpec) -> None:
+    """Raise if run-up flags were given for the static jump ``spec``."""
+    from jumpcli.running import RunOptions
+
+    flags = [flag for field, (_, flag) in _RUN_OPTION_FLAGS.items()
+             if getattr(run_opts, field) != getattr(RunOptions(), field)]
+    if flags:
+        raise InputError(f"{flags[0]}: only for running jumps (a motion with an obstacle section); "
+                         f"{spec.name} is a static jump")
+
+
 def track_file(target: str | None, options: Any, output: Path | None = None,
-               solver: str = DEFAULT_SOLVER) -> TrackResult:
+               solver: str = DEFAULT_SOLVER, run_opts: Any = None) -> TrackResult:
     """Resolve the plan (see :func:`resolve_plan`), simulate it with ``options``, write the rollout.
 
     The rollout goes to ``output`` or ``track-<controller>.npz`` beside the plan, atomically.
     A running motion (an ``obstacle`` section) runs the whole sequence instead
     (:func:`jumpcli.running.run_running`: stand, run-up, trigger, takeoff planned from the
     measured state, flight, landing, gait); it is checked (:func:`jumpcli.running.check_running`)
-    before anything is planned, simulated or written.
+    before anything is planned, simulated or written. ``run_opts`` (:func:`run_options`: a
+    run-up speed, a planning latency, the clock charged) applies to running jumps only.
     """
     from jumpcli.rollout import save_rollout
+    from jumpcli.running import RunOptions
     from jumpcli.tracking import run_track
 
     if output is not None and output.suffix != ".npz":
         raise InputError(f"{output}: a rollout file must end in .npz")
+    run_opts = RunOptions() if run_opts is None else run_opts
     running = _running_motion(target)
     if running is not None:
         from jumpcli.running import check_running
 
-        check_running(running)
+        check_running(running, run=run_opts)
+    elif run_opts != RunOptions():
+        # Before planning: a static motion given run-up flags writes nothing.
+        p = Path(target) if target is not None else None
+        if p is not None and not p.is_dir() and p.suffix != ".npz":
+            _static_run_flags(run_opts, load_motion(resolve_motion_path(target)))
     resolved = resolve_plan(target, solver=solver)
+    if not resolved.plan.spec.is_running:
+        _static_run_flags(run_opts, resolved.plan.spec)
     run = None
     if resolved.plan.spec.is_running:
-        from jumpcli.running import run_running
+        from jumpcli.running import check_running, run_running
 
-        run = run_running(resolved.plan.spec, options, plan_path=str(resolved.path))
+        check_running(resolved.plan.spec, run=run_opts)
+        run = run_running(resolved.plan.spec, options, run=run_opts, plan_path=str(resolved.path))
         rollout = run.rollout
     else:
         rollout = run_track(resolved.plan, options, plan_path=str(resolved.path))
