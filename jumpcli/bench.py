@@ -353,22 +353,30 @@ def _running_sweep_markdown(rows: list[dict[str, Any]], wall_s: float) -> str:
 
     lines = ["### Batch: trot gap jumps over speed and gap width", "",
              f"`motions/sweeps/running_study.yaml` (`jumpcli batch running_study`): {len(rows)} cases in "
-             f"{wall_s:.0f} s wall on {os.cpu_count()} workers. A case refused before simulating (the obstacle too "
-             "close to plan before it at that speed) counts as failed.", "",
+             f"{wall_s:.0f} s wall on {os.cpu_count()} workers. A case refused (before simulating, or by the "
+             "trigger when no cycle could take off in reach of the target) counts as failed.", "",
              "| speed (m/s) | gap (m) | VBOC | open loop |", "|---|---|---|---|"]
     cells: dict[tuple[str, str], dict[str, str]] = {}
+    widest: dict[str, float] = {}
     for r in rows:
         label = r["label"]
-        speed = label.split("initial.speed=")[1].split(",")[0]
-        width = label.split("obstacle.width=")[1].split("]")[0]
+        speed = label.split("initial.speed=")[1].split(",")[0].rstrip("]")
+        width = label.split("obstacle.width=")[1].split(",")[0].rstrip("]")
         if r.get("status") != "ok":
             cell = f"refused: {r.get('status')}"
+        elif r.get("jump") == "refused":
+            cell = "refused by the trigger"
         else:
             err = r.get("landing_error_pct")
             cell = ("yes" if r.get("success") else "no") + (f", {err:.1f} %" if err is not None else ", no landing")
         cells.setdefault((speed, width), {})[r["controller"]] = cell
-    for (speed, width), c in cells.items():
+        if r["controller"] == "vboc" and r.get("success"):
+            widest[speed] = max(widest.get(speed, 0.0), float(width))
+    for (speed, width), c in sorted(cells.items(), key=lambda kv: (float(kv[0][0]), float(kv[0][1]))):
         lines.append(f"| {speed} | {width} | {c.get('vboc', '-')} | {c.get('open-loop', '-')} |")
+    if widest:
+        lines += ["", "Widest gap cleared with VBOC: " + ", ".join(
+            f"{w:.2f} m at {sp} m/s" for sp, w in sorted(widest.items(), key=lambda kv: float(kv[0]))) + "."]
     lines += ["", "| controller | cases | success | mean error % | max % |", "|---|---|---|---|---|"]
     for sm in summarise(rows):
         lines.append(f"| {sm.controller} | {sm.count} | {sm.succeeded}/{sm.count} | {_f(sm.mean_error_pct, '.2f')} | "
