@@ -203,13 +203,15 @@ def report(
     no_recording: bool = typer.Option(False, "--no-recording", help="Only print the table."),
     as_json: bool = typer.Option(False, "--json", help="Print the landing rows as a JSON list."),
     markdown: bool = typer.Option(False, "--markdown", help="Print the landing rows as a Markdown table."),
+    figure: Optional[Path] = typer.Option(None, "--figure", help="Also draw the paper's Fig. 6 (PNG): the running "
+                                                                 "jump's takeoff, reference vs VBOC vs open loop."),
     debug: bool = typer.Option(False, "--debug", help="Show tracebacks."),
 ) -> None:
     """Write a Rerun recording of each run and print its landing results."""
     from jumpcli import pipeline, summary
 
     results = _guard(lambda: pipeline.report_runs(run or [], record=not no_recording, output=output,
-                                                  spawn=spawn, connect=connect), debug, as_json)
+                                                  spawn=spawn, connect=connect, figure=figure), debug, as_json)
     rows = [r for res in results for r in res.rows]
     if as_json:
         typer.echo(json.dumps(rows))
@@ -220,6 +222,8 @@ def report(
     for res in results:
         if res.recording_path is not None:
             typer.echo(f"recording: {res.recording_path}", err=True)
+    if figure is not None:
+        typer.echo(f"figure: {figure}", err=True)
 
 
 @app.command()

@@ -1,13 +1,21 @@
-"""Static figures (PNG) of batch results. matplotlib is an optional extra: ``pip install jumpcli[plot]``."""
+"""Static figures (PNG): the paper's Fig. 5 of a batch, Fig. 6 of a running jump's takeoff.
+
+The only module of jumpcli that imports matplotlib, an optional extra (``pip install jumpcli[plot]``):
+:func:`require_matplotlib` fails with an InputError before any work when it is missing. Every
+figure is written atomically (a temporary file next to it, renamed over it once complete).
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Sequence
+from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
 from jumpcli.errors import InputError
+
+if TYPE_CHECKING:
+    from jumpcli.comparison import TakeoffComparison
 
 
 def require_matplotlib() -> Any:
@@ -64,9 +72,76 @@ def plot_landing_study(rows: Sequence[dict[str, Any]], path: Path, title: str = 
     ax.legend()
     fig.suptitle(title)
     fig.tight_layout()
+    return _save(plt, fig, path)
+
+
+def _save(plt: Any, fig: Any, path: Path, dpi: int = 110) -> Path:
+    """Write ``fig`` to ``path`` (PNG) through a temporary file next to it; no partial file on error."""
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(path)
+    try:
+        fig.savefig(tmp, dpi=dpi)
+        tmp.replace(path)
+    finally:
+        plt.close(fig)
+        tmp.unlink(missing_ok=True)
     return path
+
+
+# Fig. 6 panels, as in the paper: positions and pitch on top, their rates below.
+_FIG6_PANELS: tuple[tuple[str, ...], ...] = (("com_x_m", "com_z_m", "pitch_deg"),
+                                             ("vel_x_mps", "vel_z_mps", "pitch_rate_radps"))
+_FIG6_ROLLOUT_COLORS = {"vboc": "#1f77b4", "open-loop": "#ff7f0e"}
+_FIG6_OTHER_COLORS = ("#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2")
+
+
+def plot_takeoff_comparison(comparison: TakeoffComparison, path: Path, title: str | None = None) -> Path:
+    """The paper's Fig. 6: a running jump's takeoff, reference vs VBOC vs open loop vs the optimisation.
+
+    Six panels over ``comparison.window_s`` from the start of each run's takeoff (s): COM x,
+    COM z (m), pitch (deg) on top; COM velocity x, z (m/s) and pitch rate (rad/s) below; world
+    frame, body-frame rate (:mod:`jumpcli.comparison`). The reference is dashed, the
+    optimisation's knots are dots, each rollout a solid line; a dotted line marks the plan's
+    liftoff. Notes (a plan that could not be recovered) go under the panels. Written atomically.
+
+    Raises:
+        InputError: matplotlib is not installed, or the comparison holds no rollout.
+    """
+    from jumpcli.comparison import KIND_OPTIMIZATION, KIND_REFERENCE, KIND_ROLLOUT, QUANTITY_LABELS
+
+    plt = require_matplotlib()
+    rollouts = comparison.of_kind(KIND_ROLLOUT)
+    if not rollouts:
+        raise InputError(f"{comparison.motion}: no rollout to draw in the takeoff comparison")
+    fig, axes = plt.subplots(len(_FIG6_PANELS), len(_FIG6_PANELS[0]), figsize=(13, 7), sharex=True)
+    colors: dict[str, str] = {}
+    spare = list(_FIG6_OTHER_COLORS)
+    for s in rollouts:
+        known = _FIG6_ROLLOUT_COLORS.get(s.controller)
+        colors[s.source] = known if known and known not in colors.values() else spare.pop(0) if spare else "0.5"
+    liftoffs = sorted({float(s.t_s[-1]) for s in comparison.of_kind(KIND_OPTIMIZATION)})
+    for row, quantities in zip(axes, _FIG6_PANELS):
+        for ax, q in zip(row, quantities):
+            for s in comparison.of_kind(KIND_REFERENCE):
+                ax.plot(s.t_s, s.values[q], color="0.35", ls="--", lw=1.6, label=s.label)
+            for s in rollouts:
+                ax.plot(s.t_s, s.values[q], color=colors[s.source], lw=1.4, label=s.label)
+            for s in comparison.of_kind(KIND_OPTIMIZATION):
+                ax.plot(s.t_s, s.values[q], color="k", lw=0.6, marker="o", ms=3.5, label=s.label)
+            for t in liftoffs:
+                ax.axvline(t, color="0.6", ls=":", lw=1.0)
+            ax.set_ylabel(QUANTITY_LABELS[q])
+            ax.set_xlim(0.0, comparison.window_s)
+            ax.grid(True, alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("time since the start of takeoff (s)")
+    axes[0][-1].legend(loc="best", fontsize=8)
+    fig.suptitle(title or f"{comparison.motion}: takeoff tracking, reference vs VBOC vs open loop (Fig. 6); "
+                          f"dotted: planned liftoff")
+    if comparison.notes:
+        fig.text(0.01, 0.005, "\n".join(comparison.notes), fontsize=7, va="bottom", ha="left", color="0.3")
+        fig.tight_layout(rect=(0, 0.03 * len(comparison.notes) + 0.01, 1, 1))
+    else:
+        fig.tight_layout()
+    return _save(plt, fig, path)

@@ -377,30 +377,74 @@ def _load_run(files: runs.RunFiles) -> tuple[Plan, list[Any]]:
 
 
 def report_runs(args: Sequence[Path], *, record: bool = True, output: Path | None = None,
-                spawn: bool = False, connect: str | None = None) -> list[ReportResult]:
+                spawn: bool = False, connect: str | None = None, figure: Path | None = None) -> list[ReportResult]:
     """Read the runs (default: the latest), write one Rerun recording per run, return the rows.
 
     Every run is read and checked before anything is written, so a bad argument writes
-    nothing. ``output`` names the recording when there is exactly one run (default
-    ``<run>/report.rrd``).
+    nothing. Files of one run folder (its plan, rollout files) are one run: one recording.
+    ``output`` names the recording when there is exactly one run (default ``<run>/report.rrd``).
+    A running jump's recording also shows, in its Fig. 6 view, the running rollouts of the same
+    motion from the other runs given.
+
+    ``figure``: also draw the paper's Fig. 6 of the running jumps among the runs (one motion)
+    as a PNG there (:func:`jumpcli.figures.plot_takeoff_comparison`), computed before anything
+    is written.
+
+    Raises:
+        InputError: a bad path or option; ``figure`` not a ``.png``, matplotlib missing, no
+            running jump that took off among the runs, or running jumps of several motions.
+        PlanFileError: an unreadable or foreign run file.
     """
-    files = [runs.run_files(a) for a in args] if args else [runs.run_files(runs.latest_run())]
-    if output is not None and len(files) != 1:
-        raise InputError(f"{output}: -o/--output takes one run, got {len(files)}")
     if output is not None and output.suffix != ".rrd":
         raise InputError(f"{output}: a recording must end in .rrd")
+    if figure is not None:
+        if figure.suffix.lower() != ".png":
+            raise InputError(f"{figure}: --figure must end in .png")
+        from jumpcli.figures import require_matplotlib
+
+        require_matplotlib()
+    files = _merge_runs([runs.run_files(a) for a in args] if args else [runs.run_files(runs.latest_run())])
+    if output is not None and len(files) != 1:
+        raise InputError(f"{output}: -o/--output takes one run, got {len(files)}")
     loaded = [(f, *_load_run(f)) for f in files]
+    comparison = None
+    if figure is not None:
+        from jumpcli.comparison import takeoff_comparison
+
+        comparison = takeoff_comparison([r for _, _, rollouts in loaded for r in rollouts])
     results = []
     for f, plan, rollouts in loaded:
         rec_path = None
         if record:
+            from jumpcli.comparison import is_running
             from jumpcli.recording import write_recording
 
+            shas = {r.motion_sha256 for r in rollouts if is_running(r)}
+            others = [r for g, _, rs in loaded if g is not f for r in rs if is_running(r) and r.motion_sha256 in shas]
             rec_path = write_recording(output or f.run_dir / runs.REPORT_NAME, plan, rollouts,
-                                       spawn=spawn, connect=connect)
+                                       spawn=spawn, connect=connect, comparison_rollouts=others)
         rows = tuple(landing_row(plan, r, p) for r, p in zip(rollouts, f.track_paths))
         results.append(ReportResult(run_dir=f.run_dir, recording_path=rec_path, rows=rows))
+    if figure is not None:
+        from jumpcli.figures import plot_takeoff_comparison
+
+        plot_takeoff_comparison(comparison, figure)
     return results
+
+
+def _merge_runs(files: Sequence[runs.RunFiles]) -> list[runs.RunFiles]:
+    """One :class:`jumpcli.runs.RunFiles` per plan file: the rollout files given of one run folder
+    are reported together (one recording), in the order first given, each once."""
+    merged: dict[Path, runs.RunFiles] = {}
+    for f in files:
+        key = f.plan_path.resolve()
+        if key in merged:
+            known = merged[key]
+            extra = tuple(p for p in f.track_paths if p.resolve() not in {q.resolve() for q in known.track_paths})
+            merged[key] = runs.RunFiles(known.run_dir, known.plan_path, known.track_paths + extra)
+        else:
+            merged[key] = f
+    return list(merged.values())
 
 
 def track_summary(result: TrackResult) -> dict[str, Any]:

@@ -147,6 +147,18 @@ def load_plan(path: Path) -> Plan:
         PlanFileError: missing, foreign, corrupt, or of another schema version.
     """
     header, npz = read_header(path)
+    return plan_from_arrays(header, npz, str(path))
+
+
+def plan_from_arrays(header: dict[str, Any], arrays: Any, where: str) -> Plan:
+    """The :class:`~jumpcli.planner.Plan` of :func:`plan_to_arrays`' output: its parsed ``header`` and
+    ``arrays`` (a mapping of the rest, e.g. an open ``.npz``); ``where`` names the file in errors.
+
+    Raises:
+        PlanFileError: something missing or malformed.
+    """
+    names = set(arrays.files if hasattr(arrays, "files") else arrays)
+    npz = arrays
     try:
         motion = header["motion"]
         spec = motion_from_text(motion["text"], motion["source"])
@@ -155,10 +167,10 @@ def load_plan(path: Path) -> Plan:
             kwargs = dict(header[group])
             for f in dataclasses.fields(cls):
                 key = f"{group}.{f.name}"
-                if key in npz.files:
+                if key in names:
                     kwargs[f.name] = npz[key]
             groups[group] = cls(**kwargs)
         plan_arrays = {name: npz[f"plan.{name}"] for name in _PLAN_ARRAYS}
     except (KeyError, TypeError, InputError) as exc:
-        raise PlanFileError(f"{path}: corrupt plan file ({type(exc).__name__}: {exc})") from None
+        raise PlanFileError(f"{where}: corrupt plan ({type(exc).__name__}: {exc})") from None
     return Plan(spec=spec, **groups, **plan_arrays)

@@ -3,9 +3,14 @@
 This is the only module of jumpcli that imports :mod:`rerun`. :func:`write_recording` writes
 one ``.rrd`` file (atomically) and can also stream the same data to a viewer.
 
-Everything lives on one timeline, :data:`TIMELINE` (``"sim_time"``, seconds since the start of
-takeoff, the plan's t = 0; a rollout's stand before takeoff has negative times). Offline arrays
-are sent as columns (``send_columns``), one call per entity, never one log call per sample.
+Timelines. A static jump lives on one timeline, :data:`TIMELINE` (``"sim_time"``, seconds since
+the start of takeoff, the plan's t = 0; a rollout's stand before takeoff has negative times).
+A running jump (a rollout with a ``run`` record, :mod:`jumpcli.running`) puts the run-up and the
+jump on one time line too, the simulation time: ``sim_time`` is then seconds since the start of
+the run's stand (``Rollout.t_s``), the reference drawn from the start of its run's takeoff; a
+second timeline, :data:`TAKEOFF_TIMELINE` (``"takeoff_time"``, seconds since the start of each
+source's own takeoff), lines the sources up at their takeoffs. Offline arrays are sent as columns
+(``send_columns``), one call per entity, never one log call per sample.
 Entity layout (``<src>`` is ``reference`` for the plan, else the rollout's controller name with
 ``-`` written ``_``, e.g. ``vboc``, ``open_loop``):
 
@@ -28,10 +33,28 @@ Entity layout (``<src>`` is ``reference`` for the plan, else the rollout's contr
   Euler angles in the plan's sequence (unwrapped, deg), the orientation error on SO(3) (the
   rollout's geodesic angle to the plan, deg; rollouts only, takeoff only, where it is
   defined) and the ground force on each foot (planned for the reference, measured for a rollout).
-- ``phase/<src>``: the phase (:data:`PHASES`; a rollout's ``settle`` is shown as ``stand``) as
-  a state (``StateChange``); ``events``: the same transitions as a text log.
+- ``phase/<src>``: the phase (:data:`PHASES`: stand, run-up, takeoff, flight, landing, gait; a
+  rollout's ``settle`` is shown as ``stand``) as a state (``StateChange``), styled by a static
+  ``StateConfiguration``; ``events``: the same transitions, the marks and any notes as a text log.
+- ``marks/<src>/<mark>`` (:data:`MARKS`: ``trigger``, a running jump's planning of its takeoff;
+  ``takeoff_start``, the plan's t = 0; the measured ``liftoff`` and ``touchdown``): one text-log
+  row at the mark's time each (a dot in the time panel); ``world/<src>/marks``: the COM at each
+  mark, labelled points (static).
+- ``fig6/<quantity>/<series>`` (running jumps that took off; :mod:`jumpcli.comparison`): the
+  paper's Fig. 6, over :data:`jumpcli.comparison.COMPARISON_WINDOW_S` from the start of each
+  run's takeoff, for the quantities of :data:`jumpcli.comparison.QUANTITIES` (COM x and z, COM
+  velocity x and z, pitch in deg, pitch rate in rad/s): ``reference`` (the sec. 2 reference and
+  its flight, a line), ``optimization`` (the NLP's knots, points) of the plan the run tracked,
+  and one line per rollout (``vboc``, ``open_loop``). On ``takeoff_time`` they start at 0, on
+  ``sim_time`` at their run's takeoff. A rollout of another run folder of the same motion (see
+  :func:`write_recording`'s ``comparison_rollouts``) appears here only.
 
-A default blueprint lays this out as a 3D view, a phase timeline and tabs of plots.
+For a running jump the reference (``world/reference``, ``plots/*/reference``) is the plan the
+run tracked, planned during the run and kept in the rollout (:func:`jumpcli.comparison.tracked_plan`;
+the plan file holds only the nominal plan, drawn instead, with a note, for an older rollout).
+
+A default blueprint lays this out as a 3D view, a phase timeline and tabs of plots (Fig. 6 first
+for a running jump, its views showing the window on either timeline).
 """
 
 from __future__ import annotations
@@ -50,6 +73,8 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from jumpcli import so3
+from jumpcli.comparison import (KIND_OPTIMIZATION, KIND_REFERENCE, QUANTITIES, QUANTITY_LABELS, TakeoffComparison,
+                                is_running, takeoff_comparison, takeoff_start_sim_s, took_off)
 from jumpcli.constants import FEET, GRAVITY_WORLD_MPS2
 from jumpcli.errors import InputError
 from jumpcli.euler import euler_from_rotation, unwrap_euler
@@ -64,9 +89,11 @@ if TYPE_CHECKING:
 __all__ = [
     "APPLICATION_ID",
     "FORCE_ARROW_M_PER_N",
+    "MARKS",
     "PHASES",
     "PLOT_QUANTITIES",
     "REFERENCE_SOURCE",
+    "TAKEOFF_TIMELINE",
     "TIMELINE",
     "VIEWER_TIMEOUT_S",
     "source_name",
@@ -75,8 +102,10 @@ __all__ = [
 
 APPLICATION_ID: str = "jumpcli"
 TIMELINE: str = "sim_time"
+TAKEOFF_TIMELINE: str = "takeoff_time"
 REFERENCE_SOURCE: str = "reference"
-PHASES: tuple[str, ...] = ("stand", "takeoff", "flight", "landing")
+PHASES: tuple[str, ...] = ("stand", "run-up", "takeoff", "flight", "landing", "gait")
+MARKS: tuple[str, ...] = ("trigger", "takeoff_start", "liftoff", "touchdown")
 # Arrow length per newton of ground force: 100 N is drawn 0.2 m long.
 FORCE_ARROW_M_PER_N: float = 0.002
 # Ground slabs extend this far beyond every drawn point, m; they are this thick.
@@ -101,7 +130,10 @@ _REFERENCE_COLOR = (110, 110, 110, 255)
 _KNOWN_COLORS = {"vboc": (31, 119, 180, 255), "open_loop": (255, 127, 14, 255)}
 _PALETTE = ((44, 160, 44, 255), (214, 39, 40, 255), (148, 103, 189, 255), (140, 86, 75, 255),
             (227, 119, 194, 255), (188, 189, 34, 255), (23, 190, 207, 255))
-_PHASE_COLORS = ((150, 150, 150, 255), (44, 160, 44, 255), (31, 119, 180, 255), (214, 39, 40, 255))
+# stand grey, run-up violet, takeoff green, flight blue, landing red, gait teal.
+_PHASE_COLORS = ((150, 150, 150, 255), (148, 103, 189, 255), (44, 160, 44, 255), (31, 119, 180, 255),
+                 (214, 39, 40, 255), (23, 190, 207, 255))
+_OPTIMIZATION_COLOR = (20, 20, 20, 255)
 _TERRAIN_COLOR = (153, 115, 77, 255)
 _GROUND_COLOR = (200, 200, 190, 255)
 _TARGET_COLOR = (230, 30, 30, 255)
@@ -115,6 +147,9 @@ class _Track:
     (``planned``, ``applied``, ``commanded``) to (n, 4, 3) forces at ``feet_m``; ``plot_force``
     names the one plotted. ``phase_t_s``/``phase_names`` are the phase transitions. A rollout
     also has ``qpos`` (n, nq) and ``rot_err_deg`` (n,), NaN where it has no plan to follow.
+    ``takeoff_offset_s``: in a running jump's recording, the ``t_s`` of this source's takeoff
+    start (its :data:`TAKEOFF_TIMELINE` is ``t_s`` minus it); None: one timeline only.
+    ``marks``: :class:`_Mark` s on ``t_s``'s clock.
     """
 
     source: str
@@ -132,6 +167,19 @@ class _Track:
     qpos: np.ndarray | None = None
     rot_err_deg: np.ndarray | None = None
     extra_paths: dict[str, np.ndarray] = field(default_factory=dict)
+    takeoff_offset_s: float | None = None
+    marks: tuple[_Mark, ...] = ()
+
+
+@dataclass(frozen=True)
+class _Mark:
+    """A moment of a rollout: ``name`` (of :data:`MARKS`) at ``t_s`` (its track's clock), the
+    text logged, and the COM then, world, m (None if unknown)."""
+
+    name: str
+    t_s: float
+    text: str
+    com_m: np.ndarray | None
 
 
 def source_name(controller: str) -> str:
@@ -145,8 +193,12 @@ def source_name(controller: str) -> str:
 # --------------------------------------------------------------------------- sources
 
 
-def _plan_track(plan: Plan) -> _Track:
-    """The plan's takeoff at the control rate, with its predicted flight as an extra path."""
+def _plan_track(plan: Plan, start_s: float = 0.0, running: bool = False) -> _Track:
+    """The plan's takeoff at the control rate, with its predicted flight as an extra path.
+
+    ``start_s``: the ``sim_time`` of the plan's t = 0 (a running jump's takeoff start, s);
+    ``running``: also on :data:`TAKEOFF_TIMELINE`.
+    """
     tr, pred = plan.tracking, plan.prediction
     t_flight = np.arange(0.0, float(pred.flight_time_s), tr.ctrl_dt_s)
     t_flight = np.append(t_flight, float(pred.flight_time_s))
@@ -154,7 +206,7 @@ def _plan_track(plan: Plan) -> _Track:
               + 0.5 * np.outer(t_flight**2, GRAVITY_WORLD_MPS2))
     return _Track(
         source=REFERENCE_SOURCE,
-        t_s=np.asarray(tr.t_s, dtype=float),
+        t_s=np.asarray(tr.t_s, dtype=float) + start_s,
         com_pos_m=np.asarray(tr.com_pos_m, dtype=float),
         com_vel_mps=np.asarray(tr.com_vel_mps, dtype=float),
         R=np.asarray(tr.R, dtype=float),
@@ -162,10 +214,11 @@ def _plan_track(plan: Plan) -> _Track:
         feet_m=np.asarray(tr.feet_m, dtype=float),
         forces_n={"planned": np.asarray(tr.forces_n, dtype=float)},
         plot_force="planned",
-        phase_t_s=np.array([float(tr.t_s[0]), float(pred.liftoff_time_s), float(pred.touchdown_time_s)]),
+        phase_t_s=np.array([float(tr.t_s[0]), float(pred.liftoff_time_s), float(pred.touchdown_time_s)]) + start_s,
         phase_names=("takeoff", "flight", "landing"),
         touchdown_com_m=np.asarray(pred.touchdown_com_pos_m, dtype=float),
         extra_paths={"flight_path": flight},
+        takeoff_offset_s=start_s if running else None,
     )
 
 
@@ -173,11 +226,13 @@ def _plan_track(plan: Plan) -> _Track:
 _ROLLOUT_PHASE_NAMES: dict[str, str] = {"settle": "stand"}
 
 
-def _rollout_track(rollout: Rollout, source: str) -> _Track:
-    """A rollout on the plan's clock (``t_takeoff_s``), its phase changes and its touchdown."""
+def _rollout_track(rollout: Rollout, source: str, running: bool = False) -> _Track:
+    """A rollout, its phase changes, marks and touchdown: on the plan's clock (``t_takeoff_s``), or
+    with ``running`` on the simulation time (``t_s``) with its takeoff start as the offset."""
     from jumpcli.rollout import PHASES as ROLLOUT_PHASES
 
-    t = np.asarray(rollout.t_takeoff_s, dtype=float)
+    t = np.asarray(rollout.t_s if running else rollout.t_takeoff_s, dtype=float)
+    offset = takeoff_start_sim_s(rollout) if running else None
     if len(t) == 0:
         raise InputError(f"{rollout.controller} rollout of {rollout.motion}: no ticks to draw")
     phase = np.asarray(rollout.phase)
@@ -205,14 +260,57 @@ def _rollout_track(rollout: Rollout, source: str) -> _Track:
         touchdown_com_m=None if td is None else np.asarray(td, dtype=float),
         qpos=np.asarray(rollout.qpos, dtype=float),
         rot_err_deg=np.asarray(rollout.orientation_error_deg, dtype=float),
+        takeoff_offset_s=offset,
+        marks=_rollout_marks(rollout, source, 0.0 if offset is None else offset),
     )
+
+
+def _rollout_marks(rollout: Rollout, source: str, takeoff_s: float) -> tuple[_Mark, ...]:
+    """The trigger (running jumps), the takeoff start, the measured liftoff and touchdown.
+
+    ``takeoff_s`` is the takeoff start on the track's clock (0 on the plan's). The trigger and the
+    takeoff start come from the ``run`` record and the takeoff tick, liftoff and touchdown from the
+    rollout's metrics (times since the start of takeoff).
+    """
+    m = rollout.metrics
+    com = np.asarray(rollout.com_pos_m, dtype=float)
+    n, dt = len(com), float(rollout.ctrl_dt_s)
+
+    def com_at(t_from_takeoff_s: float) -> np.ndarray | None:
+        i = int(round(rollout.takeoff_start + t_from_takeoff_s / dt))
+        return com[i].copy() if 0 <= i < n else None
+
+    marks: list[_Mark] = []
+    run = rollout.run or {}
+    if run.get("trigger_time_s") is not None:
+        t_trig = float(run["trigger_time_s"]) - (takeoff_start_sim_s(rollout) - takeoff_s)
+        dist = run.get("trigger_distance_m")
+        planning = run.get("planning_ms")
+        text = (f"{source}: trigger: plans the takeoff cycle at t = {float(run['takeoff_start_time_s']):.3f} s "
+                f"from the predicted state" + (f", {float(dist):.3f} m before the obstacle" if dist is not None else "")
+                + (f"; planning charged {float(planning):.0f} ms" if planning is not None else "")
+                + f"; jump {run.get('jump')}")
+        trig_com = run.get("trigger_com_m")
+        marks.append(_Mark("trigger", t_trig, text, None if trig_com is None else np.asarray(trig_com, dtype=float)))
+    if 0 <= rollout.takeoff_start < n:
+        marks.append(_Mark("takeoff_start", takeoff_s, f"{source}: takeoff start (the plan's t = 0)", com_at(0.0)))
+    if m.liftoff_time_s is not None:
+        marks.append(_Mark("liftoff", takeoff_s + float(m.liftoff_time_s),
+                           f"{source}: liftoff {float(m.liftoff_time_s):.3f} s after the takeoff start",
+                           com_at(float(m.liftoff_time_s))))
+    if m.touchdown_time_s is not None:
+        td = m.touchdown_com_m
+        marks.append(_Mark("touchdown", takeoff_s + float(m.touchdown_time_s),
+                           f"{source}: touchdown {float(m.touchdown_time_s):.3f} s after the takeoff start",
+                           None if td is None else np.asarray(td, dtype=float)))
+    return tuple(marks)
 
 
 def _unique_sources(rollouts: Sequence[Rollout]) -> list[str]:
     names: list[str] = []
     for r in rollouts:
         base = source_name(r.controller)
-        if base == REFERENCE_SOURCE:
+        if base in (REFERENCE_SOURCE, KIND_OPTIMIZATION):
             base = f"{base}_controller"
         name, k = base, 2
         while name in names:
@@ -245,8 +343,14 @@ def _quat_xyzw_from_R(R: np.ndarray) -> np.ndarray:
     return np.concatenate([axis * np.sin(0.5 * theta)[..., None], np.cos(0.5 * theta)[..., None]], axis=-1)
 
 
-def _time(t_s: np.ndarray) -> list[rr.TimeColumn]:
-    return [rr.TimeColumn(TIMELINE, duration=np.asarray(t_s, dtype=float))]
+def _time(t_s: np.ndarray, takeoff_offset_s: float | np.ndarray | None = None) -> list[rr.TimeColumn]:
+    """Index columns of samples at ``t_s`` on :data:`TIMELINE`, s; with an offset also on
+    :data:`TAKEOFF_TIMELINE` at ``t_s - takeoff_offset_s`` (one offset, or one per sample)."""
+    t = np.asarray(t_s, dtype=float)
+    cols = [rr.TimeColumn(TIMELINE, duration=t)]
+    if takeoff_offset_s is not None:
+        cols.append(rr.TimeColumn(TAKEOFF_TIMELINE, duration=t - np.asarray(takeoff_offset_s, dtype=float)))
+    return cols
 
 
 def _rotate(quat_wxyz: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -278,16 +382,18 @@ def _log_geom(rec: rr.RecordingStream, path: str, g: GeomSpec, color: tuple[int,
 
 
 def _log_arrows(rec: rr.RecordingStream, path: str, t_s: np.ndarray, feet_m: np.ndarray,
-                forces_n: np.ndarray, color: tuple[int, ...]) -> None:
+                forces_n: np.ndarray, color: tuple[int, ...], offset: float | None = None) -> None:
     """Ground forces as arrows at the feet, one batch of 4 per sample."""
     n = len(t_s)
     rec.log(path, rr.Arrows3D.from_fields(colors=[color], radii=[0.006]), static=True)
     cols = rr.Arrows3D.columns(origins=feet_m.reshape(-1, 3), vectors=(forces_n * FORCE_ARROW_M_PER_N).reshape(-1, 3))
-    rec.send_columns(path, indexes=_time(t_s), columns=cols.partition(np.full(n, len(FEET))))
+    rec.send_columns(path, indexes=_time(t_s, offset), columns=cols.partition(np.full(n, len(FEET))))
 
 
-def _scalars(rec: rr.RecordingStream, path: str, t_s: np.ndarray, values: np.ndarray) -> None:
-    rec.send_columns(path, indexes=_time(t_s), columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=float)))
+def _scalars(rec: rr.RecordingStream, path: str, t_s: np.ndarray, values: np.ndarray,
+             offset: float | None = None) -> None:
+    rec.send_columns(path, indexes=_time(t_s, offset),
+                     columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=float)))
 
 
 def _plot_values(track: _Track, euler_seq: str) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -348,8 +454,8 @@ def _log_terrain(rec: rr.RecordingStream, terrain: Terrain, points_m: np.ndarray
 
 def _log_track(rec: rr.RecordingStream, track: _Track, color: tuple[int, ...],
                plots: dict[str, tuple[np.ndarray, np.ndarray]]) -> None:
-    """What every source has: paths, COM marker, forces, touchdown, plots and phases."""
-    src, t = track.source, track.t_s
+    """What every source has: paths, COM marker, forces, touchdown, plots, phases and marks."""
+    src, t, off = track.source, track.t_s, track.takeoff_offset_s
     root = f"world/{src}"
     rec.log(f"{root}/com_path", rr.LineStrips3D([track.com_pos_m], colors=[color], radii=[0.004],
                                                 labels=[f"{src} COM"]), static=True)
@@ -357,9 +463,9 @@ def _log_track(rec: rr.RecordingStream, track: _Track, color: tuple[int, ...],
         faded = (*color[:3], 140)
         rec.log(f"{root}/{name}", rr.LineStrips3D([path], colors=[faded], radii=[0.003]), static=True)
     rec.log(f"{root}/com", rr.Points3D.from_fields(colors=[color], radii=[0.015]), static=True)
-    rec.send_columns(f"{root}/com", indexes=_time(t), columns=rr.Points3D.columns(positions=track.com_pos_m))
+    rec.send_columns(f"{root}/com", indexes=_time(t, off), columns=rr.Points3D.columns(positions=track.com_pos_m))
     for name, forces in track.forces_n.items():
-        _log_arrows(rec, f"{root}/forces/{name}", t, track.feet_m, forces, color)
+        _log_arrows(rec, f"{root}/forces/{name}", t, track.feet_m, forces, color, off)
     if track.touchdown_com_m is not None:
         rec.log(f"{root}/touchdown", rr.Points3D([track.touchdown_com_m], colors=[color], radii=[0.02],
                                                  labels=[f"{src} touchdown"]), static=True)
@@ -367,18 +473,33 @@ def _log_track(rec: rr.RecordingStream, track: _Track, color: tuple[int, ...],
         path = f"plots/{quantity}/{src}"
         rec.log(path, rr.SeriesLines(colors=[color], names=[src], widths=[2.0 if src == REFERENCE_SOURCE else 1.5]),
                 static=True)
-        _scalars(rec, path, times, values)
+        _scalars(rec, path, times, values, off)
     rec.log(f"phase/{src}", rr.StateConfiguration(values=list(PHASES), colors=list(_PHASE_COLORS)), static=True)
-    rec.send_columns(f"phase/{src}", indexes=_time(track.phase_t_s),
+    rec.send_columns(f"phase/{src}", indexes=_time(track.phase_t_s, off),
                      columns=rr.StateChange.columns(state=list(track.phase_names)))
+    for mark in track.marks:
+        rec.send_columns(f"marks/{src}/{mark.name}", indexes=_time([mark.t_s], off),
+                         columns=rr.TextLog.columns(text=[mark.text], level=["INFO"]))
+    placed = [mk for mk in track.marks if mk.com_m is not None]
+    if placed:
+        rec.log(f"{root}/marks", rr.Points3D([mk.com_m for mk in placed], labels=[mk.name for mk in placed],
+                                             colors=[color], radii=[0.012]), static=True)
 
 
-def _log_events(rec: rr.RecordingStream, tracks: Sequence[_Track]) -> None:
-    t = np.concatenate([tr.phase_t_s for tr in tracks])
-    text = [f"{tr.source}: {name}" for tr in tracks for name in tr.phase_names]
-    order = np.argsort(t, kind="stable")
-    rec.send_columns("events", indexes=_time(t[order]),
-                     columns=rr.TextLog.columns(text=[text[i] for i in order], level=["INFO"] * len(text)))
+def _log_events(rec: rr.RecordingStream, tracks: Sequence[_Track], notes: Sequence[str] = ()) -> None:
+    """Every source's phase changes and marks, then the notes (at t = 0, as warnings), as one text log."""
+    rows: list[tuple[float, float | None, str, str]] = []
+    for tr in tracks:
+        rows += [(float(t), tr.takeoff_offset_s, f"{tr.source}: {name}", "INFO")
+                 for t, name in zip(tr.phase_t_s, tr.phase_names)]
+        rows += [(mk.t_s, tr.takeoff_offset_s, mk.text, "INFO") for mk in tr.marks]
+    two = any(tr.takeoff_offset_s is not None for tr in tracks)
+    rows += [(0.0, 0.0 if two else None, note, "WARN") for note in notes]
+    rows.sort(key=lambda r: r[0])
+    t = np.array([r[0] for r in rows])
+    offsets = np.array([0.0 if r[1] is None else r[1] for r in rows]) if two else None
+    rec.send_columns("events", indexes=_time(t, offsets),
+                     columns=rr.TextLog.columns(text=[r[2] for r in rows], level=[r[3] for r in rows]))
 
 
 def _log_reference_body(rec: rr.RecordingStream, track: _Track, geoms: Sequence[GeomSpec]) -> None:
@@ -389,33 +510,37 @@ def _log_reference_body(rec: rr.RecordingStream, track: _Track, geoms: Sequence[
         rec.log(f"{root}/body/trunk", rr.Boxes3D(half_sizes=[trunk[0].size], colors=[(*_REFERENCE_COLOR[:3], 90)],
                                                  fill_mode=rr.components.FillMode.TransparentFillMajorWireframe),
                 static=True)
-    rec.send_columns(f"{root}/body", indexes=_time(track.t_s),
+    rec.send_columns(f"{root}/body", indexes=_time(track.t_s, track.takeoff_offset_s),
                      columns=rr.Transform3D.columns(translation=track.com_pos_m,
                                                     quaternion=_quat_xyzw_from_R(track.R)))
     n = len(track.t_s)
     rec.log(f"{root}/feet", rr.Points3D.from_fields(colors=[_REFERENCE_COLOR], radii=[0.012]), static=True)
-    rec.send_columns(f"{root}/feet", indexes=_time(track.t_s),
+    rec.send_columns(f"{root}/feet", indexes=_time(track.t_s, track.takeoff_offset_s),
                      columns=rr.Points3D.columns(positions=track.feet_m.reshape(-1, 3)).partition(np.full(n, len(FEET))))
 
 
 def _log_robot(rec: rr.RecordingStream, source: str, t_s: np.ndarray, geoms: Sequence[GeomSpec],
-               bodies: Sequence[str], poses: np.ndarray, color: tuple[int, ...]) -> None:
+               bodies: Sequence[str], poses: np.ndarray, color: tuple[int, ...], offset: float | None = None) -> None:
     """The MJCF robot of one rollout: static geoms under per-sample body transforms."""
     root = f"world/{source}/robot"
     for g in geoms:
         tint = color if g.body == bodies[0] else tuple(int(round(255 * c)) for c in g.rgba)
         _log_geom(rec, f"{root}/{g.body}/{g.name}", g, tint)
     for i, body in enumerate(bodies):
-        rec.send_columns(f"{root}/{body}", indexes=_time(t_s),
+        rec.send_columns(f"{root}/{body}", indexes=_time(t_s, offset),
                          columns=rr.Transform3D.columns(translation=poses[:, i, :3], quaternion=_xyzw(poses[:, i, 3:])))
 
 
-def _blueprint(euler_seq: str) -> rrb.Blueprint:
-    """The default layout: 3D view, phase timeline and events on the left, tabs of plots on the right."""
+def _blueprint(euler_seq: str, comparison: TakeoffComparison | None = None) -> rrb.Blueprint:
+    """The default layout: 3D view, phase timeline and events on the left, tabs of plots on the right.
+
+    With a takeoff comparison (a running jump) its tab comes first: six plots, each showing
+    only the comparison's window on either timeline, and the time panel opens on :data:`TIMELINE`.
+    """
     def plots(names: Sequence[str]) -> list[rrb.TimeSeriesView]:
         return [rrb.TimeSeriesView(origin=f"plots/{q}", name=q) for q in names]
 
-    tabs = rrb.Tabs(
+    tabs = [
         rrb.Grid(*plots([f"com_{a}" for a in _AXES]), name="position", grid_columns=1),
         rrb.Grid(*plots([f"vel_{a}" for a in _AXES]), name="velocity", grid_columns=1),
         rrb.Grid(*plots([f"omega_{a}" for a in _AXES]), name="angular velocity", grid_columns=1),
@@ -424,21 +549,56 @@ def _blueprint(euler_seq: str) -> rrb.Blueprint:
         rrb.Grid(*plots([f"force_{foot}_z" for foot in FEET]), name="foot forces z", grid_columns=2),
         rrb.Grid(*plots([f"force_{foot}_{a}" for foot in FEET for a in "xy"]), name="foot forces xy",
                  grid_columns=2),
-    )
+    ]
+    parts: list[rrb.BlueprintPart] = []
+    if comparison is not None:
+        starts = [s.takeoff_start_sim_s for s in comparison.series]
+        w = comparison.window_s
+        ranges = [rrb.VisibleTimeRange(TAKEOFF_TIMELINE, start=rrb.TimeRangeBoundary.absolute(seconds=0.0),
+                                       end=rrb.TimeRangeBoundary.absolute(seconds=w)),
+                  rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.absolute(seconds=min(starts)),
+                                       end=rrb.TimeRangeBoundary.absolute(seconds=max(starts) + w))]
+        # The paper's layout: positions and pitch on top, their rates below.
+        order = ("com_x_m", "com_z_m", "pitch_deg", "vel_x_mps", "vel_z_mps", "pitch_rate_radps")
+        views = [rrb.TimeSeriesView(origin=f"fig6/{q}", name=QUANTITY_LABELS[q], time_ranges=ranges)
+                 for q in order if q in QUANTITIES]
+        tabs.insert(0, rrb.Grid(*views, name="Fig. 6 takeoff", grid_columns=3))
+        parts.append(rrb.TimePanel(timeline=TIMELINE))
     left = rrb.Vertical(
         rrb.Spatial3DView(origin="world", name="3D"),
         rrb.StateTimelineView(origin="phase", name="phase"),
         rrb.TextLogView(origin="events", name="events"),
         row_shares=[6, 1.5, 1],
     )
-    return rrb.Blueprint(rrb.Horizontal(left, tabs, column_shares=[3, 2]), collapse_panels=False)
+    return rrb.Blueprint(rrb.Horizontal(left, rrb.Tabs(*tabs), column_shares=[3, 2]), *parts,
+                         collapse_panels=False)
+
+
+def _log_comparison(rec: rr.RecordingStream, comparison: TakeoffComparison,
+                    colors: dict[str, tuple[int, ...]]) -> None:
+    """The Fig. 6 series under ``fig6/<quantity>/<series>``, on both timelines (module docstring)."""
+    for s in comparison.series:
+        if s.kind == KIND_REFERENCE:
+            style: object = rr.SeriesLines(colors=[_REFERENCE_COLOR], names=[s.label], widths=[2.0])
+        elif s.kind == KIND_OPTIMIZATION:
+            style = rr.SeriesPoints(colors=[_OPTIMIZATION_COLOR], names=[s.label], markers=["circle"],
+                                    marker_sizes=[3.0])
+        else:
+            style = rr.SeriesLines(colors=[colors[s.source]], names=[s.label], widths=[1.5])
+        t_sim = s.takeoff_start_sim_s + s.t_s
+        for q in QUANTITIES:
+            path = f"fig6/{q}/{s.source}"
+            rec.log(path, style, static=True)
+            _scalars(rec, path, t_sim, s.values[q], s.takeoff_start_sim_s)
 
 
 @dataclass(frozen=True, eq=False)
 class _Content:
     """Everything a recording shows, computed before any of it is sent (errors come first).
 
-    ``tracks[0]`` is the plan; ``poses[source]`` (n, len(bodies), 7) are a rollout's body poses.
+    ``tracks[0]`` is the plan (a running jump's: the plan its run tracked); ``poses[source]``
+    (n, len(bodies), 7) are a rollout's body poses; ``comparison`` the Fig. 6 data (running jumps
+    that took off, else None); ``notes`` what could not be drawn and why.
     """
 
     plan: Plan
@@ -447,15 +607,41 @@ class _Content:
     bodies: tuple[str, ...]
     poses: dict[str, np.ndarray]
     plots: dict[str, dict[str, tuple[np.ndarray, np.ndarray]]]
+    comparison: TakeoffComparison | None = None
+    colors: dict[str, tuple[int, ...]] = field(default_factory=dict)
+    notes: tuple[str, ...] = ()
 
 
-def _content(plan: Plan, rollouts: Sequence[Rollout]) -> _Content:
-    tracks = (_plan_track(plan),) + tuple(_rollout_track(r, s) for r, s in zip(rollouts, _unique_sources(rollouts)))
+def _content(plan: Plan, rollouts: Sequence[Rollout], comparison_rollouts: Sequence[Rollout] = ()) -> _Content:
+    rollouts, extra = list(rollouts), list(comparison_rollouts)
+    names = _unique_sources(rollouts + extra)
+    running = any(is_running(r) for r in rollouts)
+    comparison, notes = None, []
+    ref_track = None
+    if running:
+        try:
+            comparison = takeoff_comparison(rollouts + extra, names)
+        except InputError as exc:
+            notes.append(f"no takeoff comparison (Fig. 6): {exc}")
+        else:
+            notes += comparison.notes
+        owners = dict(zip(names, rollouts + extra))
+        ref = next((s for s in comparison.series if s.source == KIND_REFERENCE), None) if comparison else None
+        if ref is not None:
+            ref_track = _plan_track(comparison.plans[KIND_REFERENCE], takeoff_start_sim_s(owners[ref.rollout]), True)
+        else:
+            # Drawn from the first takeoff there was (none: from the start of the run).
+            first = next((r for r in rollouts + extra if took_off(r)), None)
+            notes.append("reference: the plan file's nominal plan (the rollout does not hold the plan it tracked)")
+            ref_track = _plan_track(plan, 0.0 if first is None else takeoff_start_sim_s(first), True)
+    tracks = (ref_track or _plan_track(plan),) + tuple(_rollout_track(r, n, running) for r, n in zip(rollouts, names))
+    colors = {n: _color(n, i) for i, n in enumerate(names)}
     geoms = robot_geoms()
     bodies = tuple(dict.fromkeys(g.body for g in geoms))
     poses = {tr.source: body_poses(tr.qpos, bodies) for tr in tracks if tr.qpos is not None}
     plots = {tr.source: _plot_values(tr, plan.reference.euler_seq) for tr in tracks}
-    return _Content(plan=plan, tracks=tracks, geoms=geoms, bodies=bodies, poses=poses, plots=plots)
+    return _Content(plan=plan, tracks=tracks, geoms=geoms, bodies=bodies, poses=poses, plots=plots,
+                    comparison=comparison, colors=colors, notes=tuple(notes))
 
 
 def _log_content(rec: rr.RecordingStream, c: _Content) -> None:
@@ -468,21 +654,23 @@ def _log_content(rec: rr.RecordingStream, c: _Content) -> None:
     _log_terrain(rec, plan.spec.terrain, points)
     rec.log("world/target", rr.Points3D(target, colors=[_TARGET_COLOR], radii=[0.025], labels=["target"]),
             static=True)
-    for i, tr in enumerate(c.tracks):
-        color = _color(tr.source, i - 1)
+    for tr in c.tracks:
+        color = _REFERENCE_COLOR if tr is ref else c.colors[tr.source]
         _log_track(rec, tr, color, c.plots[tr.source])
         if tr is ref:
             _log_reference_body(rec, tr, c.geoms)
         else:
-            _log_robot(rec, tr.source, tr.t_s, c.geoms, c.bodies, c.poses[tr.source], color)
-    _log_events(rec, c.tracks)
+            _log_robot(rec, tr.source, tr.t_s, c.geoms, c.bodies, c.poses[tr.source], color, tr.takeoff_offset_s)
+    if c.comparison is not None:
+        _log_comparison(rec, c.comparison, c.colors)
+    _log_events(rec, c.tracks, c.notes)
 
 
 # --------------------------------------------------------------------------- public
 
 
 def write_recording(path: Path, plan: Plan, rollouts: Sequence[Rollout] = (), *, spawn: bool = False,
-                    connect: str | None = None) -> Path:
+                    connect: str | None = None, comparison_rollouts: Sequence[Rollout] = ()) -> Path:
     """Write the plan and its rollouts as a Rerun recording (``.rrd``) at ``path``; returns ``path``.
 
     The file is written to a temporary file next to ``path`` and renamed over it only once
@@ -494,9 +682,12 @@ def write_recording(path: Path, plan: Plan, rollouts: Sequence[Rollout] = (), *,
         path: the ``.rrd`` file to write; its parent folders are created.
         plan: the plan (its 500 Hz tracking plan, reference, terrain and prediction).
         rollouts: tracking rollouts of this plan, drawn and plotted beside it (may be empty).
+            Running jumps' are drawn on the simulation time, with the Fig. 6 view.
         spawn: also start a Rerun viewer (the ``rerun`` executable) and stream to it.
         connect: also stream to a running viewer or proxy at this gRPC URL, e.g.
             ``rerun+http://127.0.0.1:9876/proxy``.
+        comparison_rollouts: running rollouts of the same motion from other runs, drawn in the
+            Fig. 6 view only (e.g. the open-loop run of another run folder).
 
     Raises:
         InputError: ``path`` does not end in ``.rrd``; ``connect`` is not a Rerun gRPC URL; a
@@ -508,8 +699,8 @@ def write_recording(path: Path, plan: Plan, rollouts: Sequence[Rollout] = (), *,
         raise InputError(f"{path}: a recording must end in .rrd")
     if connect is not None:
         _grpc_sink(connect)                         # a bad URL fails before anything is written
-    content = _content(plan, rollouts)
-    blueprint = _blueprint(plan.reference.euler_seq)
+    content = _content(plan, rollouts, comparison_rollouts)
+    blueprint = _blueprint(plan.reference.euler_seq, content.comparison)
     recording_id = uuid.uuid4().hex
     _write_file(path, content, blueprint, recording_id)
     if spawn or connect is not None:

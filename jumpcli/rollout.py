@@ -33,7 +33,7 @@ import numpy as np
 from jumpcli import __version__
 from jumpcli.errors import InputError, PlanFileError
 from jumpcli.metrics import TrackMetrics, compute_metrics, find_events
-from jumpcli.planfile import dependency_versions, read_header, write_atomic
+from jumpcli.planfile import dependency_versions, plan_from_arrays, plan_to_arrays, read_header, write_atomic
 
 __all__ = [
     "PHASES",
@@ -100,6 +100,9 @@ class Rollout:
             planned touchdown); None: ``takeoff_start``.
         support_window_s: the support judged 1 s after touchdown is that of the feet down
             over this window (a gait running on after landing); 0: at that tick only.
+        tracked_plan: the :class:`jumpcli.planner.Plan` the takeoff tracked when it is not the
+            plan file's (a running jump plans it during the run), else None. Stored in the file
+            (``tracked.*`` arrays, the plan file's layout).
 
     Per tick (n rows; world frame unless said, forces are the ground's ON the robot):
         t_s: simulated time at the tick's start, s (0 at the start of settle).
@@ -168,6 +171,7 @@ class Rollout:
     run: dict[str, Any] | None = None
     liftoff_after: int | None = None
     support_window_s: float = 0.0
+    tracked_plan: Any = None
 
     @property
     def n_ticks(self) -> int:
@@ -202,6 +206,8 @@ _HEADER_SCALARS: tuple[str, ...] = (
 )
 _HEADER_ARRAYS: tuple[str, ...] = ("target_landing_m", "start_com_m", "planned_liftoff_vel_mps", "final_qpos",
                                    "final_qvel")
+# Key prefix of the tracked plan's arrays in a rollout file.
+_TRACKED: str = "tracked."
 # Header scalars with a default (absent from files written before running jumps).
 _HEADER_OPTIONAL: dict[str, Any] = {"run": None, "liftoff_after": None, "support_window_s": 0.0}
 
@@ -237,6 +243,8 @@ def save_rollout(rollout: Rollout, path: Path) -> Path:
     arrays = {f"tick.{name}": np.asarray(getattr(rollout, name)) for name in TICK_FIELDS}
     arrays["scene_mjcf"] = np.array(rollout.scene_mjcf)
     arrays["header"] = np.array(json.dumps(header, allow_nan=True))
+    if rollout.tracked_plan is not None:
+        arrays.update({f"{_TRACKED}{k}": v for k, v in plan_to_arrays(rollout.tracked_plan).items()})
     write_atomic(path, arrays)
     return path
 
@@ -265,8 +273,15 @@ def load_rollout(path: Path) -> Rollout:
                 continue
             fields[name] = npz[f"tick.{name}"]
         fields["scene_mjcf"] = str(npz["scene_mjcf"])
+        tracked = {k[len(_TRACKED):]: npz[k] for k in npz.files if k.startswith(_TRACKED)}
     except KeyError as exc:
         raise PlanFileError(f"{path}: corrupt rollout file (missing {exc})") from None
+    if tracked:
+        try:
+            plan_header = json.loads(str(tracked.pop("header")))
+        except (KeyError, ValueError) as exc:
+            raise PlanFileError(f"{path}: corrupt rollout file (its tracked plan's header: {exc})") from None
+        fields["tracked_plan"] = plan_from_arrays(plan_header, tracked, f"{path} (its tracked plan)")
     fields["metrics"] = score(fields, fields["status"], fields["wall_time_s"])
     return Rollout(**fields)
 

@@ -643,6 +643,7 @@ def _finish(spec: MotionSpec, options: Any, tuning: Any, sim: Simulation, rec: A
         target_landing_m=target, start_com_m=start_com, planned_liftoff_vel_mps=lo_vel,
         planned_liftoff_time_s=lo_time, final_qpos=sim.qpos, final_qvel=sim.qvel, wall_time_s=wall,
         run=run_record, liftoff_after=liftoff_after, support_window_s=geo.period_s if gait_resumed else 0.0,
+        tracked_plan=plan,
         **rec.arrays())
     fields["metrics"] = score(fields, status, wall)
     rollout = Rollout(**fields)

@@ -1,4 +1,4 @@
-"""Shared fixtures: the robot's parameters and every bundled motion planned once per session."""
+"""Shared fixtures: the robot's parameters, every bundled motion planned and trot_gap's running jump, once per session."""
 
 from __future__ import annotations
 
@@ -7,6 +7,8 @@ import pytest
 from jumpcli.motion import bundled_motions, load_motion
 from jumpcli.planner import Plan, plan_motion
 from jumpcli.robot import RobotParams, mini_cheetah
+from jumpcli.running import RunResult, run_running
+from jumpcli.tracking import TrackOptions
 
 
 @pytest.fixture(scope="session")
@@ -17,3 +19,11 @@ def robot() -> RobotParams:
 @pytest.fixture(scope="session")
 def bundled_plans(robot: RobotParams) -> dict[str, Plan]:
     return {name: plan_motion(load_motion(path), robot) for name, path in bundled_motions().items()}
+
+
+@pytest.fixture(scope="session")
+def trot_gap_runs() -> dict[str, RunResult]:
+    """trot_gap's whole running jump (stand, run-up, trigger, takeoff, flight, landing, gait), keyed by
+    controller (``vboc``, ``open-loop``): a few seconds each, shared by the running, recording and report tests."""
+    spec = load_motion(bundled_motions()["trot_gap"])
+    return {c: run_running(spec, TrackOptions(controller=c)) for c in ("vboc", "open-loop")}

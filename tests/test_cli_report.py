@@ -1,4 +1,4 @@
-"""`jumpcli report`: the table's numbers are the run files' metrics; the recording reads back; bad runs."""
+"""`jumpcli report`: the table's numbers are the run files' metrics; the recording reads back; bad runs; --figure."""
 
 from __future__ import annotations
 
@@ -10,7 +10,8 @@ from rerun.chunk import RrdReader
 from typer.testing import CliRunner
 
 from jumpcli.cli import app
-from jumpcli.rollout import load_rollout
+from jumpcli.planfile import save_plan
+from jumpcli.rollout import load_rollout, save_rollout
 
 runner = CliRunner()
 
@@ -88,3 +89,58 @@ def test_bad_report_input_writes_nothing(run_dir: Path, monkeypatch: pytest.Monk
     monkeypatch.chdir(tmp_path)
     result = runner.invoke(app, ["report"])
     assert result.exit_code == 2 and "no runs yet" in result.stderr
+
+
+@pytest.fixture(scope="module")
+def running_dir(tmp_path_factory: pytest.TempPathFactory, trot_gap_runs, bundled_plans) -> Path:
+    """A working directory with runs/trot_gap: its nominal plan file and the session's VBOC and open-loop runs."""
+    work = tmp_path_factory.mktemp("report_running")
+    run = work / "runs" / "trot_gap"
+    save_plan(bundled_plans["trot_gap"], run / "plan.npz")
+    for controller, result in trot_gap_runs.items():
+        save_rollout(result.rollout, run / f"track-{controller}.npz")
+    return work
+
+
+def test_report_figure_writes_fig6(running_dir: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """--figure draws Fig. 6 of the running jump as a PNG beside the recording, which holds the Fig. 6 view."""
+    monkeypatch.chdir(running_dir)
+    result = runner.invoke(app, ["report", "runs/trot_gap", "--figure", "figs/fig6.png", "--json"])
+    assert result.exit_code == 0, result.output
+    assert (running_dir / "figs/fig6.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "figure: figs/fig6.png" in result.stderr
+    assert [r["controller"] for r in json.loads(result.stdout)] == ["open-loop", "vboc"]
+    entities = {chunk.entity_path.lstrip("/") for chunk in RrdReader(running_dir / "runs/trot_gap/report.rrd").stream()}
+    assert {"fig6/com_z_m/reference", "fig6/com_z_m/optimization", "fig6/com_z_m/vboc",
+            "fig6/pitch_deg/open_loop", "marks/vboc/trigger", "marks/open_loop/takeoff_start"} <= entities
+
+
+def test_report_rollout_files_of_one_run_are_one_recording(running_dir: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Two rollout files of one run folder are one run: -o takes them, one recording holds both."""
+    monkeypatch.chdir(running_dir)
+    out = running_dir / "both.rrd"
+    result = runner.invoke(app, ["report", "runs/trot_gap/track-vboc.npz", "runs/trot_gap/track-open-loop.npz",
+                                 "-o", str(out), "--json"])
+    assert result.exit_code == 0, result.output
+    assert [r["controller"] for r in json.loads(result.stdout)] == ["vboc", "open-loop"]
+    entities = {chunk.entity_path.lstrip("/") for chunk in RrdReader(out).stream()}
+    assert {"world/vboc/com", "world/open_loop/com", "fig6/vel_x_mps/open_loop"} <= entities
+
+
+def test_bad_figure_input_writes_nothing(run_dir: Path, running_dir: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """No running jump among the runs, or a figure path not .png: one line, exit 2, no figure, no recording."""
+    monkeypatch.chdir(run_dir)
+    rrd = run_dir / "runs/forward_jump/report.rrd"
+    runner.invoke(app, ["report", "runs/forward_jump"])
+    before = rrd.stat().st_mtime_ns
+    running_rrd = running_dir / "runs/trot_gap/report.rrd"
+    running_before = running_rrd.stat().st_mtime_ns if running_rrd.exists() else None
+    for args, pattern in ((["runs/forward_jump", "--figure", "fig.png"], "no running jump among the given runs"),
+                          ([str(running_dir / "runs/trot_gap"), "--figure", "fig.svg"], "--figure must end in .png"),
+                          (["runs/forward_jump", "--figure", "fig.png", "--no-recording"], "no running jump")):
+        result = runner.invoke(app, ["report", *args])
+        assert result.exit_code == 2, result.output
+        assert pattern in result.stderr and len(result.stderr.strip().splitlines()) == 1
+    assert not (run_dir / "fig.png").exists() and not (run_dir / "fig.svg").exists()
+    assert rrd.stat().st_mtime_ns == before
+    assert (running_rrd.stat().st_mtime_ns if running_rrd.exists() else None) == running_before

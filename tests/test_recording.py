@@ -12,9 +12,11 @@ import pytest
 from rerun.chunk import RrdReader
 
 from jumpcli import recording
+from jumpcli.comparison import QUANTITIES, takeoff_comparison, tracked_plan
 from jumpcli.constants import FEET
 from jumpcli.errors import InputError
-from jumpcli.recording import PLOT_QUANTITIES, write_recording
+from jumpcli.recording import PHASES, PLOT_QUANTITIES, write_recording
+from jumpcli.rollout import PHASES as ROLLOUT_PHASES
 from jumpcli.rollout import Rollout
 from jumpcli.simulator import robot_geoms
 from jumpcli.tracking import TrackOptions, run_track
@@ -37,9 +39,9 @@ class Readback:
     def entities(self) -> set[str]:
         return set(self.static) | set(self.temporal)
 
-    def times_s(self, entity: str) -> np.ndarray:
-        """The sim_time of every row of ``entity``, s, in time order."""
-        t = np.concatenate([b.column("sim_time").cast(pa.int64()).to_numpy() for b in self.temporal[entity]])
+    def times_s(self, entity: str, timeline: str = "sim_time") -> np.ndarray:
+        """The ``timeline`` time of every row of ``entity``, s, in time order."""
+        t = np.concatenate([b.column(timeline).cast(pa.int64()).to_numpy() for b in self.temporal[entity]])
         return np.sort(t) * 1e-9
 
     def column(self, entity: str, component: str, *, static: bool = False) -> list:
@@ -159,7 +161,14 @@ def test_rollouts_read_back_beside_the_plan(tmp_path, bundled_plans, spin_rollou
         td = rb.column(f"world/{src}/touchdown", "Points3D:positions", static=True)[0][0]
         np.testing.assert_allclose(td, r.metrics.touchdown_com_m, atol=1e-6)
     assert len(rb.times_s("plots/com_z/reference")) == len(plan.tracking.t_s)
-    assert len(rb.column("events", "TextLog:text")) == 3 + 4 + 4
+    # Marks on the plan's clock: takeoff start at 0, the measured liftoff and touchdown; no trigger.
+    for src, r in zip(("vboc", "open_loop"), spin_rollouts):
+        assert f"marks/{src}/trigger" not in rb.entities
+        np.testing.assert_allclose(rb.times_s(f"marks/{src}/takeoff_start"), [0.0], atol=1e-9)
+        np.testing.assert_allclose(rb.times_s(f"marks/{src}/liftoff"), [r.metrics.liftoff_time_s], atol=1e-9)
+        np.testing.assert_allclose(rb.times_s(f"marks/{src}/touchdown"), [r.metrics.touchdown_time_s], atol=1e-9)
+    assert len(rb.column("events", "TextLog:text")) == 3 + 2 * (4 + 3)
+    assert not any(e.startswith("fig6/") for e in rb.entities)
 
 
 def test_duplicate_controllers_get_their_own_entities(tmp_path, bundled_plans, spin_rollouts):
@@ -202,3 +211,96 @@ def test_bad_input_writes_nothing(tmp_path, bundled_plans, spin_rollouts):
     with pytest.raises(InputError, match="phase code 9"):
         write_recording(tmp_path / "run.rrd", plan, [bad])
     assert list(tmp_path.iterdir()) == []
+
+
+# --------------------------------------------------------------------------- running jumps
+
+
+@pytest.fixture(scope="module")
+def running(trot_gap_runs, bundled_plans, tmp_path_factory) -> tuple[Readback, list[Rollout]]:
+    """trot_gap's recording (the nominal plan file's plan, VBOC and open loop), read back."""
+    rollouts = [trot_gap_runs[c].rollout for c in ("vboc", "open-loop")]
+    path = write_recording(tmp_path_factory.mktemp("running") / "trot_gap.rrd", bundled_plans["trot_gap"], rollouts)
+    return Readback(path), rollouts
+
+
+def test_running_jump_is_on_the_simulation_time(running):
+    """Run-up and jump on one time line, sim_time = Rollout.t_s; takeoff_time counts from each takeoff start."""
+    rb, rollouts = running
+    for src, r in zip(("vboc", "open_loop"), rollouts):
+        t0 = float(r.t_s[r.takeoff_start])
+        t = rb.times_s(f"plots/com_z/{src}")
+        np.testing.assert_allclose(t, r.t_s, atol=1e-9)
+        np.testing.assert_allclose(rb.times_s(f"plots/com_z/{src}", "takeoff_time"), r.t_s - t0, atol=1e-9)
+        com_z = [v[0] for v in rb.column(f"plots/com_z/{src}", "Scalars:scalars")]
+        np.testing.assert_allclose(com_z, r.com_pos_m[:, 2], atol=1e-12)
+        assert len(rb.times_s(f"world/{src}/robot/trunk")) == r.n_ticks
+    # The reference is the plan the run tracked, drawn from the takeoff start.
+    r = rollouts[0]
+    plan = tracked_plan(r)
+    t0 = float(r.t_s[r.takeoff_start])
+    np.testing.assert_allclose(rb.times_s("plots/com_x/reference"), plan.tracking.t_s + t0, atol=1e-9)
+    com_x = [v[0] for v in rb.column("plots/com_x/reference", "Scalars:scalars")]
+    np.testing.assert_allclose(com_x, plan.tracking.com_pos_m[:, 0], atol=1e-12)
+    np.testing.assert_allclose(rb.times_s("phase/reference"),
+                               t0 + np.array([0.0, plan.prediction.liftoff_time_s, plan.prediction.touchdown_time_s]),
+                               atol=1e-9)
+
+
+def test_running_jump_phases_and_marks(running):
+    """Every phase (run-up and gait styled too) as a state; the trigger, takeoff start, liftoff and touchdown marked."""
+    rb, rollouts = running
+    config = rb.column("phase/vboc", "StateConfiguration:values", static=True)[0]
+    assert list(config) == list(PHASES) and {"run-up", "gait"} <= set(config)
+    for src, r in zip(("vboc", "open_loop"), rollouts):
+        change = np.flatnonzero(np.r_[True, r.phase[1:] != r.phase[:-1]])
+        expected = [{"settle": "stand"}.get(ROLLOUT_PHASES[int(c)], ROLLOUT_PHASES[int(c)]) for c in r.phase[change]]
+        assert [s[0] for s in rb.column(f"phase/{src}", "StateChange:state")] == expected
+        assert expected[:3] == ["stand", "run-up", "takeoff"]
+        np.testing.assert_allclose(rb.times_s(f"phase/{src}"), r.t_s[change], atol=1e-9)
+        run, m = r.run, r.metrics
+        t0 = float(r.t_s[r.takeoff_start])
+        assert t0 == pytest.approx(run["takeoff_start_time_s"], abs=0.5 * r.ctrl_dt_s)
+        np.testing.assert_allclose(rb.times_s(f"marks/{src}/trigger"), [run["trigger_time_s"]], atol=1e-9)
+        np.testing.assert_allclose(rb.times_s(f"marks/{src}/takeoff_start"), [t0], atol=1e-9)
+        np.testing.assert_allclose(rb.times_s(f"marks/{src}/takeoff_start", "takeoff_time"), [0.0], atol=1e-9)
+        np.testing.assert_allclose(rb.times_s(f"marks/{src}/liftoff"), [t0 + m.liftoff_time_s], atol=1e-9)
+        if m.touchdown_time_s is not None:
+            np.testing.assert_allclose(rb.times_s(f"marks/{src}/touchdown"), [t0 + m.touchdown_time_s], atol=1e-9)
+        text = rb.column(f"marks/{src}/trigger", "TextLog:text")[0][0]
+        assert "trigger" in text and run["jump"] in text
+        labels = rb.column(f"world/{src}/marks", "Points3D:labels", static=True)[0]
+        assert labels[:3] == ["trigger", "takeoff_start", "liftoff"]
+        points = rb.column(f"world/{src}/marks", "Points3D:positions", static=True)[0]
+        np.testing.assert_allclose(points[0], run["trigger_com_m"], atol=1e-6)
+    assert rb.times_s("marks/vboc/trigger")[0] < rb.times_s("marks/vboc/takeoff_start")[0]
+
+
+def test_running_jump_fig6_series_match_the_runs(running):
+    """fig6/<quantity>/<series>: the reference, the knots and both rollouts over 0..1 s from the takeoff start."""
+    rb, rollouts = running
+    comparison = takeoff_comparison(rollouts)
+    for s in comparison.series:
+        for q in QUANTITIES:
+            path = f"fig6/{q}/{s.source}"
+            np.testing.assert_allclose(rb.times_s(path, "takeoff_time"), s.t_s, atol=1e-9)
+            np.testing.assert_allclose(rb.times_s(path), s.takeoff_start_sim_s + s.t_s, atol=1e-9)
+            values = [v[0] for v in rb.column(path, "Scalars:scalars")]
+            np.testing.assert_allclose(values, s.values[q], atol=1e-12)
+    r = rollouts[1]
+    sel = (r.t_takeoff_s > -1e-9) & (r.t_takeoff_s < 1.0 + 1e-9)
+    vel_z = [v[0] for v in rb.column("fig6/vel_z_mps/open_loop", "Scalars:scalars")]
+    np.testing.assert_allclose(vel_z, r.com_vel_mps[sel, 2], atol=1e-12)
+    knots = rb.column("fig6/com_z_m/optimization", "Scalars:scalars")
+    assert len(knots) == len(comparison.plans["reference"].X)
+    assert "SeriesPoints:markers" in rb.static["fig6/com_z_m/optimization"][0].schema.names
+    assert len(rb.blueprints) == 1
+
+
+def test_other_runs_appear_in_fig6_only(tmp_path, trot_gap_runs, bundled_plans):
+    """comparison_rollouts (another run folder's open loop) are drawn in the Fig. 6 view, not as a robot."""
+    vboc, open_loop = (trot_gap_runs[c].rollout for c in ("vboc", "open-loop"))
+    rb = Readback(write_recording(tmp_path / "one.rrd", bundled_plans["trot_gap"], [vboc],
+                                  comparison_rollouts=[open_loop]))
+    assert "fig6/com_x_m/open_loop" in rb.entities and "fig6/com_x_m/vboc" in rb.entities
+    assert not any(e.startswith("world/open_loop") or e.startswith("plots/com_x/open_loop") for e in rb.entities)

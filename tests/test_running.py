@@ -50,10 +50,12 @@ def _spec(name: str):
 
 
 @pytest.fixture(scope="module")
-def full_runs() -> dict[tuple[str, str], RunResult]:
-    """trot_gap and bound_platform, the whole sequence, with VBOC and open loop."""
-    return {(name, c): run_running(_spec(name), TrackOptions(controller=c))
-            for name in ("trot_gap", "bound_platform") for c in ("vboc", "open-loop")}
+def full_runs(trot_gap_runs: dict[str, RunResult]) -> dict[tuple[str, str], RunResult]:
+    """trot_gap (the session's, tests/conftest.py) and bound_platform, the whole sequence, with VBOC and open loop."""
+    runs = {("trot_gap", c): r for c, r in trot_gap_runs.items()}
+    runs.update({("bound_platform", c): run_running(_spec("bound_platform"), TrackOptions(controller=c))
+                 for c in ("vboc", "open-loop")})
+    return runs
 
 
 @pytest.fixture(scope="module")

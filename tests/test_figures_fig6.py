@@ -1,0 +1,143 @@
+"""The Fig. 6 comparison (jumpcli.comparison) holds the runs' own numbers; its PNG (jumpcli.figures) is written or nothing is.
+
+Uses the session's trot_gap running jumps (tests/conftest.py), VBOC and open loop.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from jumpcli import so3
+from jumpcli.comparison import (
+    COMPARISON_WINDOW_S,
+    KIND_OPTIMIZATION,
+    KIND_REFERENCE,
+    KIND_ROLLOUT,
+    QUANTITIES,
+    TakeoffComparison,
+    takeoff_comparison,
+    takeoff_start_sim_s,
+    tracked_plan,
+)
+from jumpcli.errors import InputError
+from jumpcli.euler import euler_from_rotation
+from jumpcli.figures import plot_takeoff_comparison
+from jumpcli.rollout import PHASE_RUNUP, PHASE_TAKEOFF, Rollout, load_rollout, save_rollout
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def rollouts(trot_gap_runs) -> list[Rollout]:
+    return [trot_gap_runs[c].rollout for c in ("vboc", "open-loop")]
+
+
+@pytest.fixture(scope="module")
+def comparison(rollouts) -> TakeoffComparison:
+    return takeoff_comparison(rollouts)
+
+
+def test_tracked_plan_is_the_plan_the_run_tracked(trot_gap_runs, rollouts, tmp_path: Path) -> None:
+    """The rollout keeps the run's own plan (its start is the trigger's prediction) through its file, and that
+    plan reproduces every takeoff tick's recorded error state."""
+    for controller, ro in zip(("vboc", "open-loop"), rollouts):
+        run = trot_gap_runs[controller]
+        assert run.plan is not None
+        plan = tracked_plan(load_rollout(save_rollout(ro, tmp_path / f"{controller}.npz")))
+        np.testing.assert_array_equal(plan.X, run.plan.X)
+        np.testing.assert_array_equal(plan.reference.x_ref, run.plan.reference.x_ref)
+        np.testing.assert_array_equal(plan.tracking.com_pos_m, run.plan.tracking.com_pos_m)
+        used = [a for a in ro.run["attempts"] if a["cycle_start_s"] == ro.run["takeoff_start_time_s"]][-1]
+        np.testing.assert_allclose(plan.X[0, 0:3], used["predicted_com_m"], atol=1e-12)
+        np.testing.assert_allclose(plan.X[0, 6:9], used["predicted_com_vel_mps"], atol=1e-12)
+        i0, tr = ro.takeoff_start, plan.tracking
+        k = np.flatnonzero(np.isfinite(ro.error_state[i0:i0 + len(tr.t_s), 0]))    # the takeoff's ticks
+        assert len(k) > 150
+        np.testing.assert_allclose(ro.com_pos_m[i0 + k] - tr.com_pos_m[k], ro.error_state[i0 + k, 0:3], atol=1e-9)
+        eta = so3.log(np.swapaxes(tr.R[k], -1, -2) @ ro.R_world_body[i0 + k])
+        np.testing.assert_allclose(eta, ro.error_state[i0 + k, 3:6], atol=1e-9)
+
+
+def test_comparison_series_are_the_runs_numbers(comparison, rollouts) -> None:
+    """One plan (both runs share the run-up): its reference and knots, then each rollout over 0..1 s from its takeoff."""
+    assert [(s.source, s.kind) for s in comparison.series] == [
+        ("reference", KIND_REFERENCE), ("optimization", KIND_OPTIMIZATION),
+        ("vboc", KIND_ROLLOUT), ("open_loop", KIND_ROLLOUT)]
+    assert [s.label for s in comparison.series] == ["Reference", "Optimization", "VBOC", "Open loop"]
+    assert comparison.notes == () and comparison.window_s == COMPARISON_WINDOW_S
+    seq = comparison.euler_seq
+    for s, ro in zip(comparison.of_kind(KIND_ROLLOUT), rollouts):
+        assert set(s.values) == set(QUANTITIES)
+        assert s.takeoff_start_sim_s == pytest.approx(float(ro.t_s[ro.takeoff_start]), abs=1e-12)
+        sel = np.flatnonzero((ro.t_takeoff_s > -1e-9) & (ro.t_takeoff_s < COMPARISON_WINDOW_S + 1e-9))
+        np.testing.assert_allclose(s.t_s, ro.t_takeoff_s[sel], atol=1e-12)
+        assert s.t_s[0] == pytest.approx(0.0, abs=1e-12) and s.t_s[-1] == pytest.approx(COMPARISON_WINDOW_S)
+        np.testing.assert_array_equal(s.values["com_x_m"], ro.com_pos_m[sel, 0])
+        np.testing.assert_array_equal(s.values["com_z_m"], ro.com_pos_m[sel, 2])
+        np.testing.assert_array_equal(s.values["vel_x_mps"], ro.com_vel_mps[sel, 0])
+        np.testing.assert_array_equal(s.values["vel_z_mps"], ro.com_vel_mps[sel, 2])
+        np.testing.assert_array_equal(s.values["pitch_rate_radps"], ro.omega_body_radps[sel, 1])
+        pitch = [np.degrees(euler_from_rotation(R, seq)[seq.index("y")]) for R in ro.R_world_body[sel]]
+        np.testing.assert_allclose(s.values["pitch_deg"], pitch, atol=1e-9)     # small angles: no unwrapping
+    plan = comparison.plans["reference"]
+    opt = comparison.of_kind(KIND_OPTIMIZATION)[0]
+    np.testing.assert_allclose(opt.t_s, plan.t_knots_s)
+    np.testing.assert_array_equal(opt.values["com_z_m"], plan.X[:, 2])
+    np.testing.assert_array_equal(opt.values["vel_x_mps"], plan.X[:, 6])
+    np.testing.assert_array_equal(opt.values["pitch_rate_radps"], plan.X[:, 10])
+    # The reference: its knots over takeoff, then its ballistic flight, which lands on the target.
+    ref_series, ref = comparison.of_kind(KIND_REFERENCE)[0], plan.reference
+    n = len(ref.t_knots_s)
+    np.testing.assert_array_equal(ref_series.values["com_x_m"][:n], ref.x_ref[:, 0])
+    np.testing.assert_array_equal(ref_series.values["vel_z_mps"][:n], ref.x_ref[:, 8])
+    assert ref_series.t_s[-1] == pytest.approx(ref.t_knots_s[-1] + ref.flight_time_s)
+    assert ref_series.values["com_x_m"][-1] == pytest.approx(ref.target_com_world_m[0], abs=1e-9)
+    assert ref_series.values["com_z_m"][-1] == pytest.approx(ref.target_com_world_m[2], abs=1e-9)
+    assert np.all(np.diff(ref_series.t_s) > 0)
+
+
+def test_no_running_jump_or_several_motions_is_an_input_error(rollouts) -> None:
+    """Static rollouts only, running ones that never took off, or two motions: one InputError naming it."""
+    ro = rollouts[0]
+    static = dataclasses.replace(ro, run=None)
+    with pytest.raises(InputError, match="no running jump among the given runs"):
+        takeoff_comparison([static])
+    refused = dataclasses.replace(ro, phase=np.where(ro.phase == PHASE_TAKEOFF, PHASE_RUNUP, ro.phase).astype(np.int8),
+                                  run={**ro.run, "jump": "refused"})
+    with pytest.raises(InputError, match="no running jump took off.*refused"):
+        takeoff_comparison([refused, static])
+    other = dataclasses.replace(rollouts[1], motion="trot_hurdle", motion_sha256="0" * 64)
+    with pytest.raises(InputError, match="2 motions"):
+        takeoff_comparison([ro, other])
+
+
+def test_rollout_without_its_plan_is_a_note_not_a_failure(rollouts) -> None:
+    """A rollout that does not hold its tracked plan (an older file) keeps its own curves; the note says why."""
+    old = dataclasses.replace(rollouts[0], tracked_plan=None)
+    with pytest.raises(InputError, match="does not hold the plan it tracked"):
+        tracked_plan(old)
+    c = takeoff_comparison([old])
+    assert [s.kind for s in c.series] == [KIND_ROLLOUT]
+    assert len(c.notes) == 1 and "re-run it" in c.notes[0]
+    assert c.series[0].takeoff_start_sim_s == pytest.approx(takeoff_start_sim_s(old))
+
+
+def test_figure_is_a_png_written_atomically(comparison, tmp_path: Path) -> None:
+    """plot_takeoff_comparison writes a PNG at the path (parents created) and leaves no temporary file."""
+    path = tmp_path / "figs" / "fig6.png"
+    assert plot_takeoff_comparison(comparison, path) == path
+    assert path.read_bytes()[:8] == PNG_MAGIC
+    assert [p.name for p in path.parent.iterdir()] == ["fig6.png"]
+
+
+def test_figure_without_matplotlib_writes_nothing(comparison, tmp_path: Path, monkeypatch) -> None:
+    """Without matplotlib the figure is an InputError naming the extra to install; nothing is written."""
+    monkeypatch.setitem(sys.modules, "matplotlib", None)
+    with pytest.raises(InputError, match=r"jumpcli\[plot\]"):
+        plot_takeoff_comparison(comparison, tmp_path / "fig6.png")
+    assert list(tmp_path.iterdir()) == []
