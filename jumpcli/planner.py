@@ -269,7 +269,7 @@ def resample_and_riccati(spec: MotionSpec, ref: Reference, sol: TrajOptSolution,
     com_pos = lerp(X[k, 0:3], X[k + 1, 0:3])
     com_vel = lerp(X[k, 6:9], X[k + 1, 6:9])
     omega = lerp(X[k, 9:12], X[k + 1, 9:12])
-    R = np.array([so3.interpolate(R_knots[kk], R_knots[kk + 1], ss) for kk, ss in zip(k, s)])
+    R = so3.interpolate(R_knots[k], R_knots[k + 1], s)
     contact = ref.contacts[k]
     feet = sol.feet_world_m[k]
     # Forces are per interval; interpolate between consecutive intervals while the foot stays down.

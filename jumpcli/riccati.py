@@ -28,6 +28,30 @@ diverges at both. Two remedies:
 The estimate is taken at ``P_f``. If ``P`` grows backward from a small ``P_f`` the rate
 can rise later; the divergence check then raises :class:`~jumpcli.errors.SolverError`
 naming the rate at the last good ``P`` and the substeps it would need.
+
+How it is computed
+------------------
+The integration is a sequential loop of small (24 x 24) matrix products, so its cost is
+numpy's per-call overhead more than arithmetic. Everything that does not depend on ``P``
+is computed before the loop, in batches over the grid:
+
+- ``A`` and ``S = B R^-1 B^T`` at every RK4 node and midpoint, packed as ``[A | S]``.
+  ``S`` is ``G G^T`` with ``G = B L^-T``, ``R = L L^T``. For :func:`piecewise_linear_ab`
+  the knots' ``[A | G]`` are interpolated in one vectorised operation (``G`` is linear in
+  ``B``), and rows that are zero at every knot are left out of the products (for the SRB:
+  the foot rows, ``dp_i' = 0``, and in ``S`` all but the velocity and angular-velocity rows).
+- In the loop (:class:`_RK4Stepper`) an RK4 stage is one product ``P [A | S]``, one
+  addition for ``P A + A^T P`` and one product for ``P S P``, written into a preallocated
+  stack that also holds ``P`` and ``Q``; every stage input, and the step's result, is then
+  one weighted sum over that stack (one matrix-vector product), and ``P`` is symmetrised
+  once per step, as before.
+- The finiteness and positive-semidefiniteness tests run on blocks of grid points at once
+  (a batched Cholesky factorisation certifies the usual, passing case; only if it fails
+  are eigenvalues computed). A failure is still reported at the first grid step (backward
+  in time) where it occurs, with the message a check after every step gives. (Two
+  rounding-level exceptions: within a factor ~10 of the float range's end an overflow can
+  show one substep later, the stage sums being formed already scaled by ``h``; and once RK4
+  has gone unstable the reported eigenvalue is as sensitive to rounding as the run itself.)
 """
 
 from __future__ import annotations
@@ -45,6 +69,7 @@ __all__ = [
     "stiffness_rate",
     "suggest_substeps",
     "piecewise_linear_ab",
+    "PiecewiseLinearAB",
 ]
 
 ABFunction = Callable[[float], tuple[np.ndarray, np.ndarray]]
@@ -55,6 +80,11 @@ _RK4_STABILITY_LIMIT = 2.785
 _DEFAULT_SAFETY = 0.5
 # PSD check: smallest eigenvalue may be this far below zero, relative to max(1, |P|_2).
 _DEFAULT_PSD_TOL = 1e-8
+# The Cholesky certificate of the PSD check is used only for tolerances well above its own
+# rounding error (~n^3 eps relative to max|P_ii|, see _psd_failures); smaller ones use eigenvalues.
+_CHOLESKY_CERTIFICATE_MARGIN = 4.0
+# RK4 nodes and midpoints whose [A | G] are precomputed at once (bounds the memory).
+_NODES_PER_BLOCK = 2048
 
 
 def _validate_weights(Q: np.ndarray, R: np.ndarray, P_f: np.ndarray, n: int, m: int) -> None:
@@ -70,6 +100,33 @@ def _validate_weights(Q: np.ndarray, R: np.ndarray, P_f: np.ndarray, n: int, m: 
 def _is_psd(P: np.ndarray, tol: float) -> tuple[bool, float]:
     eig = np.linalg.eigvalsh(P)
     return bool(eig[0] >= -tol * max(1.0, float(np.abs(eig).max()))), float(eig[0])
+
+
+def _psd_failures(Ps: np.ndarray, tol: float) -> np.ndarray:
+    """Indices ``i`` where ``Ps[i]`` (finite, symmetric) fails :func:`_is_psd`'s test, in increasing order.
+
+    Same verdict as calling :func:`_is_psd` on each matrix, cheaper in the usual case where
+    all pass. A Cholesky factorisation of ``P + c I``, ``c = tol/2 * max(1, d)`` with
+    ``d = max|P_ii| <= |P|_2``, that runs to completion proves (backward error of Cholesky,
+    Higham, Thm 10.5) ``eig_min(P) >= -c - ~n^2 eps |P|_2 >= -c - ~n^3 eps d``, which is
+    within ``tol * max(1, |P|_2) >= 2 c`` as long as ``tol >= 4 n^3 eps`` (1.2e-11 for
+    n = 24); below that, and whenever the batch does not factorise, every matrix is decided
+    by its eigenvalues.
+    """
+    if Ps.shape[0] == 0:
+        return np.zeros(0, dtype=int)
+    n = Ps.shape[-1]
+    if tol >= _CHOLESKY_CERTIFICATE_MARGIN * n ** 3 * np.finfo(float).eps:
+        diag = np.abs(np.diagonal(Ps, axis1=-2, axis2=-1)).max(axis=-1)
+        shift = 0.5 * tol * np.maximum(1.0, diag)
+        try:
+            np.linalg.cholesky(Ps + shift[:, None, None] * np.eye(n))
+            return np.zeros(0, dtype=int)
+        except np.linalg.LinAlgError:
+            pass
+    eig = np.linalg.eigvalsh(Ps)
+    bound = -tol * np.maximum(1.0, np.abs(eig).max(axis=-1))
+    return np.flatnonzero(~(eig[:, 0] >= bound))
 
 
 def stiffness_rate(A: np.ndarray, B: np.ndarray, R: np.ndarray, P: np.ndarray) -> float:
@@ -122,7 +179,8 @@ def integrate_riccati(
     """Integrate ``-P' = Q + P A + A^T P - P B R^-1 B^T P`` backward from ``P(t_grid[-1]) = P_f``.
 
     Classical RK4 with ``substeps`` equal steps per grid interval; ``P`` is symmetrised
-    after every step. See the module docstring for choosing ``substeps``.
+    after every step. See the module docstring for choosing ``substeps`` and for how the
+    work is organised.
 
     Args:
         ab_at: ``t -> (A(t) (n, n), B(t) (n, m))``, called at grid points and midpoints
@@ -160,52 +218,225 @@ def integrate_riccati(
     if not _is_psd(Q, psd_tol)[0] or not _is_psd(P_f, psd_tol)[0]:
         raise ValueError("Riccati: Q and P_f must be positive semidefinite")
 
-    def terms(t: float) -> tuple[np.ndarray, np.ndarray]:
-        """``A(t)`` and ``S(t) = B R^-1 B^T``, checked once per evaluation."""
-        A, B = (np.asarray(x, dtype=float) for x in ab_at(t))
-        if A.shape != (n, n) or B.shape != (n, m):
-            raise ValueError(f"ab_at({t}): expected A ({n}, {n}), B ({n}, {m}); got {A.shape}, {B.shape}")
-        return A, B @ np.linalg.solve(R, B.T)
-
-    def minus_pdot(P: np.ndarray, A: np.ndarray, S: np.ndarray) -> np.ndarray:
-        """``-dP/dt`` = the derivative in backward time ``tau = t_f - t``."""
-        PA = P @ A
-        return Q + PA + PA.T - P @ S @ P
+    coef = _Coefficients(ab_at, R, n, m)
+    # The plain symmetric part of Q: P is symmetrised after every step anyway.
+    stepper = _RK4Stepper(0.5 * (Q + Q.T), coef.rows, coef.cols, coef.width)
 
     P_out = np.empty((t_grid.size, n, n))
-    P = 0.5 * (P_f + P_f.T)
-    P_out[-1] = P
-    A_end, S_end = terms(float(t_grid[-1]))
+    P_out[-1] = 0.5 * (P_f + P_f.T)
+    stepper.load(P_out[-1])
+    step, P = stepper.step, stepper.P
+    AS_end = coef.at(t_grid[-1:])[0]
+    # Grid intervals per block: their RK4 nodes and midpoints are evaluated together.
+    per_block = max(1, _NODES_PER_BLOCK // (2 * substeps))
+    j_sub = np.arange(substeps, dtype=float)
     # Overflow is expected when RK4 is unstable; it is detected below and reported as SolverError.
     with np.errstate(over="ignore", invalid="ignore"):
-        for k in range(t_grid.size - 2, -1, -1):
-            t_hi, t_lo = float(t_grid[k + 1]), float(t_grid[k])
-            h = (t_hi - t_lo) / substeps
-            # Last accepted P and its A, S: the stiffness at the failure is estimated there,
-            # since a diverged P says nothing about the problem.
-            P_ok, A_ok, S_ok = P, A_end, S_end
-            for j in range(substeps):
-                t = t_hi - j * h
-                A_mid, S_mid = terms(t - 0.5 * h)
-                A_next, S_next = terms(t_lo if j == substeps - 1 else t - h)
-                k1 = minus_pdot(P, A_end, S_end)
-                k2 = minus_pdot(P + 0.5 * h * k1, A_mid, S_mid)
-                k3 = minus_pdot(P + 0.5 * h * k2, A_mid, S_mid)
-                k4 = minus_pdot(P + h * k3, A_next, S_next)
-                P_new = P + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-                P_new = 0.5 * (P_new + P_new.T)
-                if not np.all(np.isfinite(P_new)):
-                    raise SolverError(_divergence_message("became non-finite", t_hi, t - h, h, A_ok, S_ok, P_ok,
-                                                          substeps))
-                P, A_end, S_end = P_new, A_next, S_next
-            ok, eig_min = _is_psd(P, psd_tol)
-            if not ok:
-                raise SolverError(
-                    _divergence_message(f"lost positive semidefiniteness (min eigenvalue {eig_min:.3g})",
-                                        t_hi, t_lo, h, A_ok, S_ok, P_ok, substeps)
-                )
-            P_out[k] = P
+        k_hi = t_grid.size - 1  # the block is grid intervals k_lo .. k_hi - 1, integrated downwards
+        while k_hi > 0:
+            k_lo = max(0, k_hi - per_block)
+            t_hi, t_lo = t_grid[k_lo + 1:k_hi + 1], t_grid[k_lo:k_hi]
+            h_all = (t_hi - t_lo) / substeps
+            t_sub = t_hi[:, None] - j_sub * h_all[:, None]  # where each substep starts
+            t_mid = t_sub - 0.5 * h_all[:, None]
+            t_next = t_sub - h_all[:, None]
+            t_next[:, -1] = t_lo  # the last substep ends on the grid point
+            # Per grid interval k and substep j: the midpoint's, then the far end's coefficients.
+            nodes = list(coef.at(np.stack([t_mid, t_next], axis=-1).ravel()))
+            AS_start = AS_end
+            for k, h in zip(range(k_hi - 1, k_lo - 1, -1), h_all[::-1].tolist()):
+                first = 2 * substeps * (k - k_lo)
+                for i in range(first, first + 2 * substeps, 2):
+                    AS_next = nodes[i + 1]
+                    step(AS_end, nodes[i], AS_next, h)
+                    AS_end = AS_next
+                P_out[k] = P
+            finite = np.isfinite(P_out[k_lo:k_hi]).all(axis=(1, 2))
+            if not finite.all():
+                # Non-finite stays non-finite: the first (latest-time) bad grid point is the failure.
+                k = k_lo + int(np.flatnonzero(~finite)[-1])
+                # A loss of PSD at a later grid time (an earlier step) is reported first.
+                _raise_if_not_psd(P_out, k + 1, k_hi, psd_tol, t_grid, substeps, coef)
+                # Replay the step to name the substep where it began.
+                # Coefficients at t_grid[k + 1]: where interval k + 1 ended, or where this block began.
+                AS_ok = nodes[2 * substeps * (k + 2 - k_lo) - 1] if k + 1 < k_hi else AS_start
+                h = float(h_all[k - k_lo])
+                stepper.load(P_out[k + 1])
+                AS_bad = AS_ok
+                for j in range(substeps):
+                    i = 2 * (substeps * (k - k_lo) + j)
+                    step(AS_bad, nodes[i], nodes[i + 1], h)
+                    AS_bad = nodes[i + 1]
+                    if not np.isfinite(P).all():
+                        break
+                t = float(t_sub[k - k_lo, j])
+                A_ok, S_ok = coef.full(AS_ok)
+                raise SolverError(_divergence_message("became non-finite", float(t_grid[k + 1]), t - h, h,
+                                                      A_ok, S_ok, P_out[k + 1], substeps))
+            _raise_if_not_psd(P_out, k_lo, k_hi, psd_tol, t_grid, substeps, coef)
+            k_hi = k_lo
     return P_out
+
+
+class _RK4Stepper:
+    """Classical RK4 steps backward in time of a symmetric ``P``, held in :attr:`P`, in preallocated arrays.
+
+    The right-hand side (backward time) is ``Q + P A + A^T P - P S P``, with the
+    coefficients as :meth:`_Coefficients.at` packs them (``width`` columns): per stage one
+    product ``Y = P[:, rows] [A | S]``, then ``M = P A + A^T P`` from ``Y`` and
+    ``X = P S P = Y_S P[cols]``. ``P``, ``Q`` and every stage's ``M`` and ``X`` sit in one
+    stack, so each RK4 stage input, and the step's result, is one weighted sum over it (a
+    single matrix-vector product) instead of a handful of small array operations each:
+    a stage costs four numpy calls.
+    """
+
+    def __init__(self, Q: np.ndarray, rows: slice, cols: slice, width: int) -> None:
+        n = Q.shape[0]
+        # Slots: 0 P, 1 Q, then M_i, X_i of the stages i = 1..4 (slots 2i, 2i + 1).
+        stack = np.zeros((10, n, n))
+        stack[1] = Q
+        flat = stack.reshape(10, n * n)
+        P = stack[0]
+        self.P = P
+        """The current ``P`` (n, n), a view: copy it to keep it."""
+        P_rows, P_cols = P[:, rows], P[cols]
+        stage = np.empty((n, n))  # P at the RK4 stages 2-4
+        stage_flat, stage_rows, stage_cols = stage.reshape(n * n), stage[:, rows], stage[cols]
+        half = np.empty((n, n))  # half the new P before symmetrising
+        half_flat, half_T = half.reshape(n * n), half.T
+        Y = np.empty((n, width))
+        Y_A, Y_AT, Y_S = Y[:, :n], Y[:, :n].T, Y[:, n:]
+        M1, X1, M2, X2, M3, X3, M4, X4 = stack[2:]
+        flat4, flat6, flat8 = flat[:4], flat[:6], flat[:8]
+        matmul, add, dot, array = np.matmul, np.add, np.dot, np.array
+        weights: dict[float, tuple[np.ndarray, ...]] = {}
+
+        def step(AS_end: np.ndarray, AS_mid: np.ndarray, AS_next: np.ndarray, h: float) -> None:
+            """One step of length ``h`` from :attr:`P`, coefficients at its start, midpoint and end."""
+            w = weights.get(h)
+            if w is None:
+                # Stage inputs P + c k_i with k_i = Q + M_i - X_i, and half of
+                # P + h/6 (k1 + 2 k2 + 2 k3 + k4), whose symmetric part doubled is the new P.
+                hh, h6, h12 = 0.5 * h, h / 6.0, h / 12.0
+                w = weights[h] = (array([1.0, hh, hh, -hh]), array([1.0, hh, 0.0, 0.0, hh, -hh]),
+                                  array([1.0, h, 0.0, 0.0, 0.0, 0.0, h, -h]),
+                                  array([0.5, 0.5 * h, h12, -h12, h6, -h6, h6, -h6, h12, -h12]))
+            w2, w3, w4, w_end = w
+            matmul(P_rows, AS_end, out=Y)
+            add(Y_A, Y_AT, out=M1)
+            matmul(Y_S, P_cols, out=X1)
+            dot(w2, flat4, out=stage_flat)
+            matmul(stage_rows, AS_mid, out=Y)
+            add(Y_A, Y_AT, out=M2)
+            matmul(Y_S, stage_cols, out=X2)
+            dot(w3, flat6, out=stage_flat)
+            matmul(stage_rows, AS_mid, out=Y)
+            add(Y_A, Y_AT, out=M3)
+            matmul(Y_S, stage_cols, out=X3)
+            dot(w4, flat8, out=stage_flat)
+            matmul(stage_rows, AS_next, out=Y)
+            add(Y_A, Y_AT, out=M4)
+            matmul(Y_S, stage_cols, out=X4)
+            dot(w_end, flat, out=half_flat)
+            add(half, half_T, out=P)  # exactly symmetric
+
+        self.step = step
+
+    def load(self, P: np.ndarray) -> None:
+        """Start from ``P`` (n, n), symmetric."""
+        self.P[...] = P
+
+
+class _Coefficients:
+    """``A`` and ``S = B R^-1 B^T`` of the Riccati right-hand side, packed for :class:`_RK4Stepper`.
+
+    A sample is ``[A[rows] | S[rows, cols]]`` (r, n + c), where ``rows`` holds every row in
+    which ``A`` or ``B`` is not zero and ``cols`` those where ``B`` is not (``S`` is zero
+    outside ``cols x cols``): a zero row adds nothing to ``P A`` or ``P S P``. The rows are
+    found from the knots of a :class:`PiecewiseLinearAB`; for any other ``ab_at`` all are kept.
+
+    ``S`` is formed from ``G = B L^-T`` (``R = L L^T``) as ``G G^T``. For a
+    :class:`PiecewiseLinearAB` the knots' ``[A | G]`` are interpolated (``G`` is linear in
+    ``B``), one vectorised operation for all the times asked for.
+    """
+
+    def __init__(self, ab_at: ABFunction, R: np.ndarray, n: int, m: int) -> None:
+        self.n, self.m = n, m
+        # G = B (L^-1)^T. numpy's LAPACK throughout: small calls into a second BLAS (scipy's)
+        # can stall for milliseconds on its thread pool when the cores are busy.
+        self._LinvT = np.linalg.inv(np.linalg.cholesky(R)).T
+        self._ab_at = ab_at
+        self._knots: np.ndarray | None = None
+        self.rows: slice = slice(0, n)
+        self.cols: slice = slice(0, n)
+        self.width = 2 * n  # columns of a sample: n + |cols|
+        if isinstance(ab_at, PiecewiseLinearAB):
+            A_k, B_k = ab_at.A_knots, ab_at.B_knots
+            if A_k.shape[1:] != (n, n) or B_k.shape[1:] != (n, m):
+                raise ValueError(f"ab_at: expected A ({n}, {n}), B ({n}, {m}); got {A_k.shape[1:]}, {B_k.shape[1:]}")
+            G_k = B_k @ self._LinvT
+            used_b = np.any(G_k != 0.0, axis=(0, 2))
+            used = used_b | np.any(A_k != 0.0, axis=(0, 2))
+            # Zero rows in between are kept: slices of P are views, index arrays would copy.
+            self.rows, self.cols = _covering_slice(used), _covering_slice(used_b)
+            self._knots = np.concatenate([A_k[:, self.rows], G_k[:, self.rows]], axis=2)
+            self._g_cols = _covering_slice(used_b[self.rows])  # cols, counted within rows
+            self.width = n + self._g_cols.stop - self._g_cols.start
+
+    def at(self, times: np.ndarray) -> np.ndarray:
+        """(N, r, n + c) samples ``[A[rows] | S[rows, cols]]`` at ``times`` (N,)."""
+        n = self.n
+        if self._knots is not None:
+            AG = self._ab_at.interpolate(self._knots, times)
+            G = AG[:, :, n:]
+            S = G @ np.swapaxes(G[:, self._g_cols], -1, -2)
+            return np.concatenate([AG[:, :, :n], S], axis=2)
+        m = self.m
+        A = np.empty((times.size, n, n))
+        B = np.empty((times.size, n, m))
+        for i, t in enumerate(times.tolist()):
+            A_t, B_t = (np.asarray(x, dtype=float) for x in self._ab_at(t))
+            if A_t.shape != (n, n) or B_t.shape != (n, m):
+                raise ValueError(f"ab_at({t}): expected A ({n}, {n}), B ({n}, {m}); got {A_t.shape}, {B_t.shape}")
+            A[i], B[i] = A_t, B_t
+        G = B @ self._LinvT
+        return np.concatenate([A, G @ np.swapaxes(G, -1, -2)], axis=2)
+
+    def full(self, AS: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``A`` (n, n) and ``S`` (n, n) from one sample of :meth:`at`."""
+        n = self.n
+        A = np.zeros((n, n))
+        S = np.zeros((n, n))
+        A[self.rows] = AS[:, :n]
+        S[self.rows, self.cols] = AS[:, n:]
+        return A, S
+
+
+def _covering_slice(mask: np.ndarray) -> slice:
+    """The shortest slice holding every ``True`` of ``mask`` (a view of ``P``, never a copy)."""
+    idx = np.flatnonzero(mask)
+    return slice(int(idx[0]), int(idx[-1]) + 1) if idx.size else slice(0, 0)
+
+
+def _raise_if_not_psd(P_out: np.ndarray, k_lo: int, k_hi: int, psd_tol: float, t_grid: np.ndarray, substeps: int,
+                      coef: _Coefficients) -> None:
+    """SolverError for the latest grid index in ``[k_lo, k_hi)`` whose ``P_out`` is not PSD, if any.
+
+    ``P_out[k]`` comes from the step ``t_grid[k + 1] -> t_grid[k]``, which started from the
+    accepted ``P_out[k + 1]``: the message is the one a check right after that step gives.
+    """
+    bad = _psd_failures(P_out[k_lo:k_hi], psd_tol)
+    if bad.size == 0:
+        return
+    k = k_lo + int(bad[-1])
+    eig_min = float(np.linalg.eigvalsh(P_out[k])[0])
+    t_hi, t_lo = float(t_grid[k + 1]), float(t_grid[k])
+    h = (t_hi - t_lo) / substeps
+    A_ok, S_ok = coef.full(coef.at(t_grid[k + 1:k + 2])[0])
+    raise SolverError(
+        _divergence_message(f"lost positive semidefiniteness (min eigenvalue {eig_min:.3g})",
+                            t_hi, t_lo, h, A_ok, S_ok, P_out[k + 1], substeps)
+    )
 
 
 def _divergence_message(what: str, t_ok: float, t_bad: float, h: float, A: np.ndarray, S: np.ndarray,
@@ -238,11 +469,59 @@ def lqr_gain(P: np.ndarray, B: np.ndarray, R: np.ndarray) -> np.ndarray:
     return np.linalg.solve(np.broadcast_to(R, BtP.shape[:-2] + R.shape), BtP)
 
 
-def piecewise_linear_ab(t_knots_s: np.ndarray, A_knots: np.ndarray, B_knots: np.ndarray) -> ABFunction:
+class PiecewiseLinearAB:
+    """``A(t)``, ``B(t)`` interpolated linearly between knots; see :func:`piecewise_linear_ab`."""
+
+    def __init__(self, t_knots_s: np.ndarray, A_knots: np.ndarray, B_knots: np.ndarray) -> None:
+        t_knots = np.asarray(t_knots_s, dtype=float)
+        A_knots = np.asarray(A_knots, dtype=float)
+        B_knots = np.asarray(B_knots, dtype=float)
+        if t_knots.ndim != 1 or A_knots.shape[0] != t_knots.size or B_knots.shape[0] != t_knots.size:
+            raise ValueError("piecewise_linear_ab: knots, A and B must share their first axis")
+        if t_knots.size > 1 and np.any(np.diff(t_knots) <= 0.0):
+            raise ValueError("piecewise_linear_ab: knot times must be strictly increasing")
+        self.t_knots_s, self.A_knots, self.B_knots = t_knots, A_knots, B_knots
+
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        t_knots, A_knots, B_knots = self.t_knots_s, self.A_knots, self.B_knots
+        if t_knots.size == 1 or t <= t_knots[0]:
+            return A_knots[0], B_knots[0]
+        if t >= t_knots[-1]:
+            return A_knots[-1], B_knots[-1]
+        k = int(np.searchsorted(t_knots, t, side="right")) - 1
+        w = (t - t_knots[k]) / (t_knots[k + 1] - t_knots[k])
+        return (1.0 - w) * A_knots[k] + w * A_knots[k + 1], (1.0 - w) * B_knots[k] + w * B_knots[k + 1]
+
+    def interpolate(self, values_knots: np.ndarray, t_s: np.ndarray) -> np.ndarray:
+        """Any per-knot values (K, ...) interpolated at the times ``t_s`` (N,) as ``A`` is: (N, ...).
+
+        Vectorised; at each time the same arithmetic as :meth:`__call__`, so
+        ``interpolate(A_knots, t)[i]`` equals ``self(t[i])[0]`` bit for bit.
+        """
+        t = np.asarray(t_s, dtype=float).ravel()
+        t_knots = self.t_knots_s
+        if t_knots.size == 1:
+            return np.repeat(values_knots[:1], t.size, axis=0)
+        k = np.clip(np.searchsorted(t_knots, t, side="right") - 1, 0, t_knots.size - 2)
+        w = ((t - t_knots[k]) / (t_knots[k + 1] - t_knots[k])).reshape((-1,) + (1,) * (values_knots.ndim - 1))
+        out = values_knots[k]
+        out *= 1.0 - w
+        after = values_knots[k + 1]
+        after *= w
+        out += after
+        # Outside the knots the end values are held (in the scalar path's order: the start wins).
+        out[t >= t_knots[-1]] = values_knots[-1]
+        out[t <= t_knots[0]] = values_knots[0]
+        return out
+
+
+def piecewise_linear_ab(t_knots_s: np.ndarray, A_knots: np.ndarray, B_knots: np.ndarray) -> PiecewiseLinearAB:
     """``ab_at`` for :func:`integrate_riccati` that interpolates ``A``, ``B`` linearly between knots.
 
     Outside ``[t_knots[0], t_knots[-1]]`` the end values are held (RK4 midpoints never
-    leave the grid, but rounding might).
+    leave the grid, but rounding might). :func:`integrate_riccati` recognises the result
+    and interpolates the knots' ``[A | B L^-T]`` (``R = L L^T``) in one vectorised operation
+    (:meth:`PiecewiseLinearAB.interpolate`) instead of calling it per time.
 
     Args:
         t_knots_s: (K,) strictly increasing knot times [s].
@@ -252,21 +531,4 @@ def piecewise_linear_ab(t_knots_s: np.ndarray, A_knots: np.ndarray, B_knots: np.
     Returns:
         ``t -> (A(t), B(t))``.
     """
-    t_knots = np.asarray(t_knots_s, dtype=float)
-    A_knots = np.asarray(A_knots, dtype=float)
-    B_knots = np.asarray(B_knots, dtype=float)
-    if t_knots.ndim != 1 or A_knots.shape[0] != t_knots.size or B_knots.shape[0] != t_knots.size:
-        raise ValueError("piecewise_linear_ab: knots, A and B must share their first axis")
-    if t_knots.size > 1 and np.any(np.diff(t_knots) <= 0.0):
-        raise ValueError("piecewise_linear_ab: knot times must be strictly increasing")
-
-    def ab_at(t: float) -> tuple[np.ndarray, np.ndarray]:
-        if t_knots.size == 1 or t <= t_knots[0]:
-            return A_knots[0], B_knots[0]
-        if t >= t_knots[-1]:
-            return A_knots[-1], B_knots[-1]
-        k = int(np.searchsorted(t_knots, t, side="right")) - 1
-        w = (t - t_knots[k]) / (t_knots[k + 1] - t_knots[k])
-        return (1.0 - w) * A_knots[k] + w * A_knots[k + 1], (1.0 - w) * B_knots[k] + w * B_knots[k + 1]
-
-    return ab_at
+    return PiecewiseLinearAB(t_knots_s, A_knots, B_knots)

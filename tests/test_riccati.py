@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -229,3 +231,155 @@ def test_piecewise_linear_ab_interpolates_and_holds_ends() -> None:
     np.testing.assert_allclose(ab(0.03)[1], 15.0 * np.ones((2, 1)))
     np.testing.assert_allclose(ab(-1.0)[0], A[0])
     np.testing.assert_allclose(ab(1.0)[1], B[-1])
+
+
+def test_piecewise_linear_interpolate_matches_calls_and_np_interp() -> None:
+    """The vectorised interpolation equals the scalar calls bit for bit, and np.interp entry by entry."""
+    rng = np.random.default_rng(5)
+    t_knots = np.cumsum(rng.uniform(0.005, 0.03, size=9))
+    A = rng.normal(size=(9, 3, 3))
+    B = rng.normal(size=(9, 3, 2))
+    ab = piecewise_linear_ab(t_knots, A, B)
+    t = np.concatenate([rng.uniform(t_knots[0] - 0.01, t_knots[-1] + 0.01, size=200), t_knots, [-1.0, 1.0]])
+    A_t = ab.interpolate(A, t)
+    B_t = ab.interpolate(B, t)
+    for i, ti in enumerate(t):
+        A_i, B_i = ab(float(ti))
+        np.testing.assert_array_equal(A_t[i], A_i)
+        np.testing.assert_array_equal(B_t[i], B_i)
+    ref = np.stack([np.interp(t, t_knots, A[:, r, c]) for r in range(3) for c in range(3)], axis=-1).reshape(-1, 3, 3)
+    np.testing.assert_allclose(A_t, ref, rtol=0, atol=1e-14)
+
+
+def _structured_time_varying(rng: np.random.Generator, n: int = 8, m: int = 3):
+    """A(t), B(t) at knots with structural zeros like the SRB's: zero rows (not one run) in A and B."""
+    A = rng.normal(size=(n, n))
+    B = rng.normal(size=(n, m))
+    A[[2, 6, 7]] = 0.0  # rows 2, 6, 7 of A: a "velocity" row driven by B only, and two "feet" rows
+    B[[0, 1, 4, 6, 7]] = 0.0  # B reaches rows 2, 3, 5 only
+    return A, B
+
+
+@pytest.mark.parametrize("nodes_per_block", [None, 5])
+def test_piecewise_linear_path_matches_tight_reference(monkeypatch: pytest.MonkeyPatch,
+                                                       nodes_per_block: int | None) -> None:
+    """Through piecewise_linear_ab (its vectorised path, zero rows left out), with time-varying knots and
+    substeps, also cut into many small blocks: P equals solve_ivp (DOP853) on the same interpolated plan."""
+    if nodes_per_block is not None:
+        monkeypatch.setattr("jumpcli.riccati._NODES_PER_BLOCK", nodes_per_block)
+    rng = np.random.default_rng(8)
+    A0, B0 = _structured_time_varying(rng)
+    n, m = B0.shape
+    t_grid = _grid(0.2)
+    t_knots = t_grid[::5]  # knots on grid points, as the planner's (its knots are the grid itself)
+    wobble = 1.0 + 0.5 * np.sin(np.arange(t_knots.size))[:, None, None]
+    A_k = A0 * wobble + np.where(A0 != 0.0, 0.3 * rng.normal(size=(t_knots.size, n, n)), 0.0)
+    B_k = B0 * wobble[::-1] + np.where(B0 != 0.0, 0.3 * rng.normal(size=(t_knots.size, n, m)), 0.0)
+    Q = np.diag(rng.uniform(0.5, 2.0, size=n))
+    R = np.array([[1.0, 0.2, 0.0], [0.2, 0.5, 0.1], [0.0, 0.1, 2.0]])  # not diagonal
+    P_f = np.diag(rng.uniform(0.0, 1.0, size=n))
+
+    def interp(values: np.ndarray, t: float) -> np.ndarray:  # independent of jumpcli: np.interp per entry
+        flat = values.reshape(values.shape[0], -1)
+        return np.array([np.interp(t, t_knots, flat[:, i]) for i in range(flat.shape[1])]).reshape(values.shape[1:])
+
+    def rhs(t: float, y: np.ndarray) -> np.ndarray:
+        P = y.reshape(n, n)
+        A, B = interp(A_k, t), interp(B_k, t)
+        return -(Q + P @ A + A.T @ P - P @ B @ np.linalg.solve(R, B.T) @ P).ravel()
+
+    ref = solve_ivp(rhs, (t_grid[-1], t_grid[0]), P_f.ravel(), method="DOP853", rtol=1e-12, atol=1e-12,
+                    t_eval=t_grid[::-1])
+    P_ref = ref.y.T[::-1].reshape(-1, n, n)
+    P = integrate_riccati(piecewise_linear_ab(t_knots, A_k, B_k), t_grid, Q, R, P_f, substeps=2)
+    np.testing.assert_allclose(P, P_ref, rtol=1e-8, atol=1e-8 * np.abs(P_ref).max())
+    _assert_finite_symmetric_psd(P)
+
+
+def test_psd_check_agrees_with_eigenvalues() -> None:
+    """The batched PSD test (Cholesky certificate, eigenvalues when that fails) gives the eigenvalue verdict."""
+    from jumpcli.riccati import _psd_failures
+
+    rng = np.random.default_rng(12)
+    n = 24
+    for tol in (1e-6, 1e-8, 1e-13):  # the last is below the certificate's reach: eigenvalues only
+        mats, expect = [], []
+        for scale in (1e-3, 1.0, 1e4):
+            for rel in (0.0, 0.3, 0.9, 1.1, 3.0, -1.0):  # smallest eigenvalue = -rel * tol * max(1, |P|_2)
+                q, _ = np.linalg.qr(rng.normal(size=(n, n)))
+                eig = scale * rng.uniform(0.1, 1.0, size=n)
+                eig[0] = scale
+                eig[-1] = -rel * tol * max(1.0, scale)
+                mats.append((q * eig) @ q.T)
+                mats[-1] = 0.5 * (mats[-1] + mats[-1].T)
+                e = np.linalg.eigvalsh(mats[-1])
+                expect.append(not e[0] >= -tol * max(1.0, np.abs(e).max()))
+        assert any(expect) and not all(expect)
+        np.testing.assert_array_equal(_psd_failures(np.array(mats), tol), np.flatnonzero(expect))
+        # One at a time, so that a passing Cholesky certificate alone decides where it can.
+        for M, bad in zip(mats, expect):
+            assert _psd_failures(M[None], tol).size == int(bad)
+
+
+def _scalar_rk4(f, p: float, t_grid: np.ndarray, substeps: int):
+    """Plain-float reference RK4 backward on a scalar ODE dp/dtau = f(p, t).
+
+    Yields, after each substep, (grid step k, whether it ends on the grid, the time ``t - h`` it ends at, p).
+    """
+    for k in range(t_grid.size - 2, -1, -1):
+        t_hi, t_lo = float(t_grid[k + 1]), float(t_grid[k])
+        h = (t_hi - t_lo) / substeps
+        for j in range(substeps):
+            t = t_hi - j * h
+            k1 = f(p, t)
+            k2 = f(p + 0.5 * h * k1, t - 0.5 * h)
+            k3 = f(p + 0.5 * h * k2, t - 0.5 * h)
+            k4 = f(p + h * k3, t - h)
+            p = p + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            yield k, j == substeps - 1, t - h, p
+
+
+@pytest.mark.parametrize("nodes_per_block", [None, 4])
+@pytest.mark.parametrize("piecewise", [False, True])
+def test_late_failures_named_at_the_right_step(monkeypatch: pytest.MonkeyPatch, nodes_per_block: int | None,
+                                               piecewise: bool) -> None:
+    """A loss of PSD, and an overflow, many steps (and blocks) into the integration are reported at the time a
+    plain scalar RK4 first shows them."""
+    if nodes_per_block is not None:
+        monkeypatch.setattr("jumpcli.riccati._NODES_PER_BLOCK", nodes_per_block)
+    t_grid = _grid(0.8)
+    substeps = 2
+
+    def ab(a: float, t_knots: np.ndarray, b_knots: np.ndarray):
+        plan = piecewise_linear_ab(t_knots, np.full((t_knots.size, 1, 1), a), b_knots.reshape(-1, 1, 1))
+        return plan if piecewise else (lambda t: plan(t))  # the vectorised path, or one call per time
+
+    # dP/dtau = q - b(t)^2 P^2 settles at P* = sqrt(q) / b = 1000 while b = 0.1; going back past
+    # t = 0.32 s b rises to 30, h * 2 b P is far past RK4's limit and P overshoots below zero.
+    q = 1e4
+    t_knots, b_knots = np.array([0.0, 0.3, 0.32, 0.8]), np.array([30.0, 30.0, 0.1, 0.1])
+    Q, R, P_f = np.full((1, 1), q), np.ones((1, 1)), np.ones((1, 1))
+    # PSD is checked on the grid (a substep may dip below zero and recover).
+    k_bad, p_bad = next((k, p) for k, on_grid, _, p in _scalar_rk4(
+        lambda p, t: q - np.interp(t, t_knots, b_knots) ** 2 * p * p, 1.0, t_grid, substeps)
+        if on_grid and not p >= -1e-8 * max(1.0, abs(p)))
+    assert t_grid.size - 1 - k_bad > 100  # not in the first steps, nor the first blocks
+    with pytest.raises(SolverError, match=rf"semidefiniteness \(min eigenvalue {re.escape(f'{p_bad:.3g}')}\) "
+                                          rf"at t = {t_grid[k_bad]:.4f} s"):
+        integrate_riccati(ab(0.0, t_knots, b_knots), t_grid, Q, R, P_f, substeps=substeps)
+
+    # dP/dtau = 2 a(t) P (B = 0): slow growth, then, going back past t = 0.3 s, a rate rising so fast
+    # that P overflows within a few substeps, well inside a grid step.
+    t_knots, a_knots = np.array([0.0, 0.3, 0.8]), np.array([3e6, 10.0, 10.0])
+    Q, P_f = np.zeros((1, 1)), np.full((1, 1), 1e140)
+    with np.errstate(over="ignore", invalid="ignore"):
+        k_inf, t_inf = next((k, t) for k, _, t, p in _scalar_rk4(
+            lambda p, t: 2 * np.interp(t, t_knots, a_knots) * p, 1e140, t_grid, substeps) if not np.isfinite(p))
+    assert 0.2 < t_inf < 0.3
+    # The message also gives the stiffness 2 |a| where the grid step began, at the last finite P.
+    t_ok = t_grid[k_inf + 1]
+    rate = 2.0 * np.interp(t_ok, t_knots, a_knots)
+    plan = piecewise_linear_ab(t_knots, a_knots.reshape(-1, 1, 1), np.zeros((3, 1, 1)))
+    with pytest.raises(SolverError, match=rf"non-finite at t = {t_inf:.4f} s .* at t = {t_ok:.4f} s the stiffness "
+                                          rf"rate was {re.escape(f'{rate:.3g}')} 1/s"):
+        integrate_riccati(plan if piecewise else (lambda t: plan(t)), t_grid, Q, R, P_f, substeps=substeps)
