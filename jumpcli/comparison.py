@@ -157,7 +157,7 @@ def controller_label(controller: str) -> str:
 def rollout_names(rollouts: Sequence[Rollout]) -> list[str]:
     """Entity-path names of rollouts: the controller, lower case, other characters as ``_``; repeats ``_2``, ``_3``.
 
-    (The same rule as :func:`jumpcli.recording.source_name`, which uses these names.)
+    (The rule of :func:`jumpcli.recording.source_name`; the recording names its sources by this.)
     """
     import re
 

@@ -74,7 +74,7 @@ import rerun.blueprint as rrb
 
 from jumpcli import so3
 from jumpcli.comparison import (KIND_OPTIMIZATION, KIND_REFERENCE, QUANTITIES, QUANTITY_LABELS, TakeoffComparison,
-                                is_running, takeoff_comparison, takeoff_start_sim_s, took_off)
+                                is_running, rollout_names, takeoff_comparison, takeoff_start_sim_s, took_off)
 from jumpcli.constants import FEET, GRAVITY_WORLD_MPS2
 from jumpcli.errors import InputError
 from jumpcli.euler import euler_from_rotation, unwrap_euler
@@ -304,19 +304,6 @@ def _rollout_marks(rollout: Rollout, source: str, takeoff_s: float) -> tuple[_Ma
                            f"{source}: touchdown {float(m.touchdown_time_s):.3f} s after the takeoff start",
                            None if td is None else np.asarray(td, dtype=float)))
     return tuple(marks)
-
-
-def _unique_sources(rollouts: Sequence[Rollout]) -> list[str]:
-    names: list[str] = []
-    for r in rollouts:
-        base = source_name(r.controller)
-        if base in (REFERENCE_SOURCE, KIND_OPTIMIZATION):
-            base = f"{base}_controller"
-        name, k = base, 2
-        while name in names:
-            name, k = f"{base}_{k}", k + 1
-        names.append(name)
-    return names
 
 
 # --------------------------------------------------------------------------- logging helpers
@@ -614,7 +601,7 @@ class _Content:
 
 def _content(plan: Plan, rollouts: Sequence[Rollout], comparison_rollouts: Sequence[Rollout] = ()) -> _Content:
     rollouts, extra = list(rollouts), list(comparison_rollouts)
-    names = _unique_sources(rollouts + extra)
+    names = rollout_names(rollouts + extra)
     running = any(is_running(r) for r in rollouts)
     comparison, notes = None, []
     ref_track = None
