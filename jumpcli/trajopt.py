@@ -1,11 +1,12 @@
-"""The takeoff trajectory optimisation (method.md sec. 1, paper eq. 4-9), CasADi + IPOPT.
+"""The takeoff trajectory optimisation (method.md sec. 1, paper eq. 4-9), CasADi + fatrop (or IPOPT).
 
-Decision variables: the SRB states X_1..X_{N-1} (X_0 is the measured initial
-state), the ground forces of the feet that are down in each interval, and the
-foothold (x, y) of every stance phase that starts after t = 0 (a foot already
-down at t = 0 stays where it is). Each foothold lies on one flat patch of the
-terrain (:meth:`jumpcli.terrain.Terrain.foothold_region`), so its height is a
-constant and the NLP stays smooth.
+Decision variables: the SRB states X_1..X_N (X_0 is the measured initial state),
+the ground forces of the feet that are down in each interval, and the foothold
+(x, y) of every stance phase that starts after t = 0 (a foot already down at t = 0
+stays where it is). Each foothold lies on one flat patch of the terrain
+(:meth:`jumpcli.terrain.Terrain.foothold_region`), so its height is a constant and
+the NLP stays smooth. States before the first touchdown (a running jump that starts
+in flight) follow from X_0 alone and are not variables.
 
 Constraints: forward-Euler SRB dynamics; leg reach ``|p_i - p_hip,i(x)| <= l_max``
 at both ends of each stance interval; the friction pyramid ``|f_x|, |f_y| <= mu f_z``
@@ -118,27 +119,33 @@ def stance_segments(contacts: np.ndarray) -> tuple[StanceSegment, ...]:
 class _Problem:
     """A built NLP for one structure, and the maps from its vector w to named quantities.
 
-    The NLP is laid out stage by stage, ``w = [z_0, u_0, z_1, u_1, ..., z_K]``, with each
-    stage's constraints after its gap-closing constraint ``z_{k+1} - F(z_k, u_k) = 0``.
-    That is the optimal-control structure fatrop exploits (IPOPT does not mind). The
-    stage state ``z`` (13 + 2 S) is the SRB state, the rotation accumulated about the
-    motion's axis (so the landing term needs only z_K) and the S free footholds
-    (carried unchanged from stage to stage); ``u_k`` holds the forces of the feet down
-    in interval k, in units of a quarter of the robot's weight.
+    The knots before the first touchdown are not variables: X_0 is the measured state and
+    a flight from it is ballistic, so the states up to the first interval with a foot down
+    (``k_s``) are expressions of the parameters. The NLP is then laid out stage by stage,
+    ``w = [u_ks, z_ks+1, u_ks+1, ..., z_K]``, with each stage's constraints after its
+    gap-closing constraint ``z_{k+1} - F(z_k, u_k) = 0``: the optimal-control structure
+    fatrop exploits (IPOPT does not mind). ``u_k`` holds the forces of the feet down in
+    interval k, in units of a quarter of the robot's weight, and the (x, y) of each free
+    foothold whose stance starts at k. The stage state ``z_j`` (13 + 2 S_j) is the SRB
+    state, the rotation accumulated about the motion's axis (so the landing term needs
+    only z_K) and the S_j free footholds still needed at knot j (a foothold is carried
+    from the knot after its stance starts to the knot its stance ends, where its leg
+    reach is bounded last). Keeping the stages this small is what makes fatrop fast.
     """
 
     def __init__(self, K: int, dt: float, contacts_bytes: bytes, seq: str, weights: CostWeights,
                  robot: RobotParams, solver: str, max_iter: int) -> None:
         t0 = time.perf_counter()
         contacts = np.frombuffer(contacts_bytes, dtype=bool).reshape(K, N_FEET)
+        if not contacts.any():
+            raise InputError("contacts: the takeoff has no interval with a foot down")
         self.K, self.dt, self.contacts, self.seq = K, dt, contacts, seq
         self.segments = stance_segments(contacts)
         self.f_scale = robot.weight_n / N_FEET
         self.hip_z_body = robot.hip_pos_body_m[:, 2].copy()
         free = [s_idx for s_idx, seg in enumerate(self.segments) if not seg.fixed]
-        self.free_slot = {s_idx: j for j, s_idx in enumerate(free)}
-        nx = STATE_DIM + 1 + 2 * len(free)
-        self.nz = nx
+        # The first interval with a foot down: knots 0..k_s are fixed by X_0 (a ballistic flight).
+        self.k_s = k_s = int(np.flatnonzero(contacts.any(axis=1))[0])
 
         # Parameters.
         x0 = ca.SX.sym("x0", STATE_DIM)
@@ -156,6 +163,10 @@ class _Problem:
         for s_idx, seg in enumerate(self.segments):
             for k in range(seg.k_start, seg.k_end):
                 seg_of[(k, seg.foot)] = s_idx
+        # Free footholds carried in the state at knot j: stance started before j, ends at j or later.
+        carried = [[s for s in free if self.segments[s].k_start < j <= self.segments[s].k_end] for j in range(K + 1)]
+        self.carried = carried
+        self._seg_of = seg_of
 
         w: list[ca.SX] = []
         self.var_index: dict[tuple, slice] = {}
@@ -169,12 +180,6 @@ class _Problem:
             w.append(v)
             return v
 
-        def foot_pos(z: ca.SX, s_idx: int) -> ca.SX:
-            if self.segments[s_idx].fixed:
-                return seg_pos[:, s_idx]
-            j = STATE_DIM + 1 + 2 * self.free_slot[s_idx]
-            return ca.vertcat(z[j:j + 2], seg_pos[2, s_idx])
-
         g: list[ca.SX] = []
         kinds: list[str] = []
 
@@ -187,55 +192,83 @@ class _Problem:
         hips = [ca.DM(robot.hip_pos_body_m[i]) for i in range(N_FEET)]
         self.l_max_sq = [float(robot.leg_reach_max_m[i]) ** 2 for i in range(N_FEET)]
         self.hip_body = robot.hip_pos_body_m.copy()
+        self.inertia = np.asarray(robot.inertia_body_kgm2, dtype=float).copy()
 
-        def reach(z: ca.SX, k_interval: int) -> None:
-            """Leg reach at knot z for the feet down in interval ``k_interval``."""
+        # Where each free foothold is found at knot j: in u_j where its stance starts, else in z_j.
+        foot_at: dict[tuple[int, int], ca.SX] = {}
+
+        def foot_pos(j: int, s_idx: int) -> ca.SX:
+            if self.segments[s_idx].fixed:
+                return seg_pos[:, s_idx]
+            return ca.vertcat(foot_at[(j, s_idx)], seg_pos[2, s_idx])
+
+        def reach(z: ca.SX, j: int, feet_segs: list[tuple[int, int]]) -> None:
+            """Leg reach at knot j (state z) for the (foot, stance phase) pairs given."""
+            if not feet_segs:
+                return
             R = rotation_sym(z[3:6], seq)
-            for i in range(N_FEET):
-                if contacts[k_interval, i]:
-                    d = foot_pos(z, seg_of[(k_interval, i)]) - z[0:3] - R @ hips[i]
-                    add_g(ca.sumsqr(d) - seg_reach_sq[seg_of[(k_interval, i)]], "reach")
+            for i, s_idx in feet_segs:
+                d = foot_pos(j, s_idx) - z[0:3] - R @ hips[i]
+                add_g(ca.sumsqr(d) - seg_reach_sq[s_idx], "reach")
 
+        def step(z: ca.SX, k: int, feet_k: ca.SX, forces_k: ca.SX) -> ca.SX:
+            """The SRB state and accumulated rotation at knot k + 1 (forward Euler)."""
+            xdot = srb_dynamics_sym(z[0:STATE_DIM], feet_k, forces_k, robot.mass_kg, robot.inertia_body_kgm2, seq)
+            return ca.vertcat(z[0:STATE_DIM] + dt * xdot, z[STATE_DIM] + dt * ca.dot(z[9:12], axis))
+
+        # Knots 0..k_s: the measured state and the flight from it (no variables).
         J = 0
-        z = new(("z", 0), nx)
-        for s_idx in free:
-            J += weights.foot * ca.sumsqr(foot_pos(z, s_idx)[0:2] - seg_pos[0:2, s_idx])
-        for k in range(K):
-            u = new(("u", k), 3 * int(contacts[k].sum()))
+        z = ca.vertcat(x0, 0.0)
+        fixed_knots = [z[0:STATE_DIM]]
+        for k in range(k_s):
+            z = step(z, k, ca.SX.zeros(3 * N_FEET), ca.SX.zeros(3 * N_FEET))
+            fixed_knots.append(z[0:STATE_DIM])
+            dx = z[0:STATE_DIM] - x_ref[:, k + 1]
+            J += ca.sum1(ca.DM(Wx) * dx * dx)  # a constant: kept so the objective is the whole cost
+        self.fixed_fn = ca.Function("fixed_knots", [p], [ca.horzcat(*fixed_knots)])
+
+        for k in range(k_s, K):
+            down = [i for i in range(N_FEET) if contacts[k, i]]
+            starting = [s for s in free if self.segments[s].k_start == k]
+            u = new(("u", k), 3 * len(down) + 2 * len(starting))
+            u0 = self.var_index[("u", k)].start
+            j = 3 * len(down)
+            for s_idx in starting:
+                self.var_index[("foot", s_idx)] = slice(u0 + j, u0 + j + 2)
+                foot_at[(k, s_idx)] = u[j:j + 2]
+                J += weights.foot * ca.sumsqr(u[j:j + 2] - seg_pos[0:2, s_idx])
+                j += 2
             feet_k = ca.SX.zeros(3 * N_FEET)
             forces_k = ca.SX.zeros(3 * N_FEET)
-            j = 0
-            for i in range(N_FEET):
-                if contacts[k, i]:
-                    self.var_index[("f", k, i)] = slice(self.var_index[("u", k)].start + j, self.var_index[("u", k)].start + j + 3)
-                    forces_k[3 * i: 3 * i + 3] = self.f_scale * u[j:j + 3]
-                    feet_k[3 * i: 3 * i + 3] = foot_pos(z, seg_of[(k, i)])
-                    J += weights.force * ca.sumsqr(self.f_scale * u[j:j + 3] - f_ref[3 * i: 3 * i + 3, k])
-                    j += 3
-            xdot = srb_dynamics_sym(z[0:STATE_DIM], feet_k, forces_k, robot.mass_kg, robot.inertia_body_kgm2, seq)
-            z_next_expr = ca.vertcat(z[0:STATE_DIM] + dt * xdot, z[STATE_DIM] + dt * ca.dot(z[9:12], axis), z[STATE_DIM + 1:])
-            z_next = new(("z", k + 1), nx)
+            for j, i in enumerate(down):
+                self.var_index[("f", k, i)] = slice(u0 + 3 * j, u0 + 3 * j + 3)
+                fu = u[3 * j:3 * j + 3]
+                forces_k[3 * i: 3 * i + 3] = self.f_scale * fu
+                feet_k[3 * i: 3 * i + 3] = foot_pos(k, seg_of[(k, i)])
+                J += weights.force * ca.sumsqr(self.f_scale * fu - f_ref[3 * i: 3 * i + 3, k])
+            z_next_expr = ca.vertcat(step(z, k, feet_k, forces_k), *[foot_at[(k, s)] for s in carried[k + 1]])
+            z_next = new(("z", k + 1), STATE_DIM + 1 + 2 * len(carried[k + 1]))
+            for c, s_idx in enumerate(carried[k + 1]):
+                foot_at[(k + 1, s_idx)] = z_next[STATE_DIM + 1 + 2 * c: STATE_DIM + 3 + 2 * c]
             add_g(z_next - z_next_expr, "dynamics")
-            # Stage k's path constraints: friction on u_k, reach at z_k.
-            j = 0
-            for i in range(N_FEET):
-                if contacts[k, i]:
-                    fv = u[j:j + 3]
-                    add_g(ca.vertcat(fv[0] - mu * fv[2], -fv[0] - mu * fv[2],
-                                     fv[1] - mu * fv[2], -fv[1] - mu * fv[2]), "friction")
-                    j += 3
-            reach(z, k)
+            # Stage k's path constraints: friction on u_k, reach at z_k (for the feet down in
+            # interval k, and for the stances that ended at interval k-1: bounded at their end
+            # knot z_k too). At the fixed knot z_ks only the reach of the footholds that are variables
+            # is bounded: a foot already down at t = 0 is within its bound there by construction.
+            for j, i in enumerate(down):
+                fv = u[3 * j:3 * j + 3]
+                add_g(ca.vertcat(fv[0] - mu * fv[2], -fv[0] - mu * fv[2],
+                                 fv[1] - mu * fv[2], -fv[1] - mu * fv[2]), "friction")
+            at_k = [(i, seg_of[(k, i)]) for i in down]
             if k > 0:
-                # A stance that ended at interval k-1 is bounded at its end knot z_k too.
-                R = rotation_sym(z[3:6], seq)
-                for i in range(N_FEET):
-                    if contacts[k - 1, i] and not contacts[k, i]:
-                        d = foot_pos(z, seg_of[(k - 1, i)]) - z[0:3] - R @ hips[i]
-                        add_g(ca.sumsqr(d) - seg_reach_sq[seg_of[(k - 1, i)]], "reach")
+                at_k += [(i, seg_of[(k - 1, i)]) for i in range(N_FEET) if contacts[k - 1, i] and not contacts[k, i]]
+            if k == k_s:
+                at_k = [(i, s) for i, s in at_k if not self.segments[s].fixed]
+            reach(z, k, at_k)
             dx = z_next[0:STATE_DIM] - x_ref[:, k + 1]
             J += ca.sum1(ca.DM(Wn if k + 1 == K else Wx) * dx * dx)
             z = z_next
-        reach(z, K - 1)
+        reach(z, K, [(i, seg_of[(K - 1, i)]) for i in range(N_FEET) if contacts[K - 1, i]])
         # Beyond the paper: also score where the liftoff state lands. The ballistic
         # flight from z_K is closed-form, so the optimiser may trade liftoff height
         # against speed (the legs' reach rarely allows the reference's height) and
@@ -254,7 +287,9 @@ class _Problem:
         self.lbg = np.where(self.g_kind_arr == "dynamics", 0.0, -np.inf)
         self.ubg = np.zeros(len(kinds))
         self.solver_name = solver
-        nlp = {"x": wv, "p": p, "f": J, "g": gv}
+        # Common subexpressions (each knot's rotation serves its dynamics and every leg's reach)
+        # are evaluated once, in the NLP functions and in their derivatives.
+        nlp = {"x": wv, "p": p, "f": ca.cse(J), "g": ca.cse(gv)}
         opts = solver_options(solver, max_iter)
         if solver == "fatrop":
             opts["equality"] = [bool(k == "dynamics") for k in kinds]
@@ -277,15 +312,55 @@ class _Problem:
             out[s_idx] = l_sq
         return out
 
+    def _force_guess(self, ref: Reference, spec: MotionSpec, seg_pos: np.ndarray,
+                     foot_xy: dict[int, tuple[float, float]]) -> np.ndarray:
+        """The forces' initial guess (K, 4, 3), N: the reference's, each interval's spread over its feet
+        so that they also give the torque the reference's rotation needs (Euler-consistent, about the
+        reference's COM and the guessed footholds): the least change of the reference's even split
+        that does. The even split pitches the body whenever the COM is not centred over the feet, and a
+        guess that far from the dynamics costs the solver iterations. Two feet cannot torque about the
+        line through them: with fewer than three feet down (or three in a line) the even split stays.
+        The result is kept inside the force bounds and the friction pyramid."""
+        F = ref.f_ref_world_n.copy()
+        f_max, mu = spec.physics.f_max_n, spec.physics.mu
+        I = self.inertia
+        for k in range(self.K):
+            down = np.flatnonzero(self.contacts[k])
+            if down.size < 3:
+                continue
+            x, R = ref.x_ref[k], ref.R_ref[k]
+            w = x[9:12]
+            w_dot = (ref.x_ref[k + 1, 9:12] - w) / self.dt
+            b = np.zeros(6)
+            b[3:] = R @ (I @ w_dot + np.cross(w, I @ w))
+            A = np.zeros((6, 3 * down.size))
+            for j, i in enumerate(down):
+                s_idx = self._seg_of[(k, int(i))]
+                foot = seg_pos[:, s_idx].copy()
+                if not self.segments[s_idx].fixed:
+                    foot[0:2] = foot_xy[s_idx]
+                r = foot - x[0:3]
+                A[0:3, 3 * j:3 * j + 3] = np.eye(3)
+                A[3:6, 3 * j:3 * j + 3] = [[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]]
+                b[3:] -= np.cross(r, F[k, i])
+            if np.linalg.matrix_rank(A) < 6:
+                continue
+            d = np.linalg.lstsq(A, b, rcond=None)[0]
+            for j, i in enumerate(down):
+                f = F[k, i] + d[3 * j:3 * j + 3]
+                f[2] = min(max(f[2], 0.05 * f_max), 0.95 * f_max)
+                lim = 0.9 * mu * f[2]
+                f[0:2] = np.clip(f[0:2], -lim, lim)
+                F[k, i] = f
+        return F
+
     def solve(self, ref: Reference, spec: MotionSpec) -> TrajOptSolution:
         K, N = self.K, self.K + 1
         seg_pos = np.zeros((3, len(self.segments)))
         lbx = np.full(self.n_w, -np.inf)
         ubx = np.full(self.n_w, np.inf)
         w0 = np.zeros(self.n_w)
-        z_lo = np.full(self.nz, -np.inf)
-        z_hi = np.full(self.nz, np.inf)
-        z_guess = np.zeros(self.nz)
+        foot_guess: dict[int, tuple[float, float]] = {}
         for s_idx, seg in enumerate(self.segments):
             if seg.fixed:
                 seg_pos[:, s_idx] = ref.feet0_world_m[seg.foot]
@@ -294,40 +369,47 @@ class _Problem:
                 fx, fy, _ = ref.feet_ref_world_m[mid, seg.foot]
                 zg, lo, hi = spec.terrain.foothold_region(float(fx), float(fy))
                 seg_pos[:, s_idx] = (fx, fy, zg)
-                j = STATE_DIM + 1 + 2 * self.free_slot[s_idx]
-                z_lo[j:j + 2], z_hi[j:j + 2] = lo, hi
-                z_guess[j:j + 2] = (fx, fy)
+                sl = self.var_index[("foot", s_idx)]
+                lbx[sl], ubx[sl], w0[sl] = lo, hi, (fx, fy)
+                foot_guess[s_idx] = (float(fx), float(fy))
         z_floor = float(np.min(ref.feet0_world_m[:, 2])) + MIN_HIP_HEIGHT_M - float(np.mean(self.hip_z_body))
         omega_axis = ref.x_ref[:, 9:12] @ ref.axis_body
         theta_acc = np.concatenate([[0.0], np.cumsum(omega_axis[:-1] * self.dt)])
-        for k in range(N):
+        for k in range(self.k_s + 1, N):
             sl = self.var_index[("z", k)]
-            lo, hi, guess = z_lo.copy(), z_hi.copy(), z_guess.copy()
-            guess[:STATE_DIM] = ref.x_ref[k]
-            guess[STATE_DIM] = theta_acc[k]
-            if k == 0:
-                lo[:STATE_DIM + 1] = hi[:STATE_DIM + 1] = np.concatenate([ref.x0, [0.0]])
-            else:
-                lo[2] = z_floor
-            lbx[sl], ubx[sl], w0[sl] = lo, hi, guess
+            guess = np.concatenate([ref.x_ref[k], [theta_acc[k]], *[foot_guess[s] for s in self.carried[k]]])
+            lo = np.full(sl.stop - sl.start, -np.inf)
+            lo[2] = z_floor
+            lbx[sl], w0[sl] = lo, guess
         fz_max = spec.physics.f_max_n / self.f_scale
+        f_guess = self._force_guess(ref, spec, seg_pos, foot_guess)
         for k in range(K):
             for i in range(N_FEET):
                 key = ("f", k, i)
                 if key in self.var_index:
                     sl = self.var_index[key]
-                    w0[sl] = ref.f_ref_world_n[k, i] / self.f_scale
+                    w0[sl] = f_guess[k, i] / self.f_scale
                     lbx[sl.start + 2], ubx[sl.start + 2] = 0.0, fz_max
         # CasADi's vec() stacks columns: a (12, N) parameter is the (N, 12) array row by row.
         p = np.concatenate([ref.x0, ref.x_ref.reshape(-1), ref.f_ref_world_n.reshape(-1),
                             seg_pos.reshape(-1, order="F"), [spec.physics.mu], ref.target_com_world_m,
                             [ref.angle_total_rad], ref.axis_body, self._reach_bounds_sq(ref, seg_pos)])
+        X_fixed = np.asarray(self.fixed_fn(p)).T
+        build_ms = self.build_time_ms if self.calls == 0 else 0.0
+        self.calls += 1
+        if np.any(X_fixed[1:, 2] < z_floor):
+            # The flight before the first touchdown dips below the hips' floor: no feasible point.
+            return TrajOptSolution(
+                X=np.full((N, STATE_DIM), np.nan), forces_world_n=np.zeros((K, N_FEET, 3)),
+                feet_world_m=ref.feet_ref_world_m.copy(), status="infeasible: the flight before the first touchdown "
+                "takes the hips below their floor", success=False, iterations=0, solve_time_ms=0.0,
+                build_time_ms=build_ms, objective=float("nan"), solver=self.solver_name)
         t0 = time.perf_counter()
         sol = self.solver(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
         solve_ms = (time.perf_counter() - t0) * 1e3
         stats = self.solver.stats()
         wopt = np.asarray(sol["x"]).ravel()
-        X = np.array([wopt[self.var_index[("z", k)]][:STATE_DIM] for k in range(N)])
+        X = np.concatenate([X_fixed, [wopt[self.var_index[("z", k)]][:STATE_DIM] for k in range(self.k_s + 1, N)]])
         forces = np.zeros((K, N_FEET, 3))
         feet = ref.feet_ref_world_m.copy()
         for k in range(K):
@@ -335,12 +417,10 @@ class _Problem:
                 key = ("f", k, i)
                 if key in self.var_index:
                     forces[k, i] = self.f_scale * wopt[self.var_index[key]]
-        z0 = wopt[self.var_index[("z", 0)]]
         for s_idx, seg in enumerate(self.segments):
             pos = seg_pos[:, s_idx].copy()
             if not seg.fixed:
-                j = STATE_DIM + 1 + 2 * self.free_slot[s_idx]
-                pos[0:2] = z0[j:j + 2]
+                pos[0:2] = wopt[self.var_index[("foot", s_idx)]]
             feet[seg.k_start:seg.k_end, seg.foot] = pos
         # A foot in swing is planned where it comes down next (else where it last stood): the
         # plan's foot positions then stay put across each touchdown, as the tracking
@@ -352,8 +432,6 @@ class _Problem:
             for k in np.flatnonzero(~self.contacts[:, i]):
                 later = down[down > k]
                 feet[k, i] = feet[later[0], i] if later.size else feet[down[down < k][-1], i]
-        build_ms = self.build_time_ms if self.calls == 0 else 0.0
-        self.calls += 1
         status = str(stats.get("return_status", ""))
         if self.solver_name == "fatrop":
             status = "Solve_Succeeded" if stats.get("success", False) else f"fatrop return code {status}"
@@ -378,8 +456,11 @@ def solver_options(solver: str, max_iter: int) -> dict:
     if solver == "fatrop":
         return {"structure_detection": "auto", "print_time": False, "debug": False,
                 # tol 1e-4 on fatrop's unscaled residuals lands within 0.1 % (objective) of IPOPT's
-                # optimum on every bundled motion; mu_init 1e-3 suits the good initial guess.
-                "fatrop": {"print_level": 0, "max_iter": max_iter, "tol": 1e-4, "mu_init": 1e-3}}
+                # optimum on every bundled motion; mu_init 1e-3 suits the good initial guess; a
+                # bound_push of 0.05 (start that far inside the force and height bounds) saves an
+                # iteration or two on many motions and running states (none of the bundled needs more).
+                "fatrop": {"print_level": 0, "max_iter": max_iter, "tol": 1e-4, "mu_init": 1e-3,
+                           "bound_push": 0.05}}
     raise SolverError(f"solver: unknown NLP solver {solver!r} (available: {', '.join(SOLVERS)})")
 
 

@@ -93,3 +93,57 @@ def test_fatrop_and_ipopt_agree(name, robot):
     assert a.success and b.success, (a.status, b.status)
     assert abs(a.objective - b.objective) <= 1e-3 * max(1.0, abs(b.objective))
     np.testing.assert_allclose(a.X[-1], b.X[-1], atol=5e-3)
+
+
+def _built(name, robot):
+    """The built NLP of bundled motion ``name``, its spec and nominal reference."""
+    from jumpcli.motion import load_motion
+    from jumpcli.reference import build_reference
+    from jumpcli.trajopt import DEFAULT_MAX_ITER, _problem
+
+    spec = load_motion(bundled_motions()[name])
+    ref = build_reference(spec, robot)
+    prob = _problem(spec.takeoff.intervals, spec.takeoff.dt_s, ref.contacts.astype(bool).tobytes(), ref.euler_seq,
+                    spec.weights, robot, "fatrop", DEFAULT_MAX_ITER)
+    return prob, spec, ref
+
+
+def test_stages_carry_a_foothold_only_while_its_stance_needs_it(robot):
+    """fatrop's cost grows with the stage size: a free foothold is a control where its stance starts and
+    a state only up to the knot its stance ends; the flight before the first touchdown has no variables."""
+    from jumpcli.trajopt import solve_takeoff
+
+    prob, spec, ref = _built("trot_gap", robot)   # FR, HL down from t = 0; FL, HR land at interval 8
+    assert prob.k_s == 0
+    assert solve_takeoff(spec, ref, robot, solver="fatrop").success
+    nx = prob.solver.stats()["nx"]
+    assert nx[1:9] == [13] * 8 and nx[9:] == [17] * 8, nx
+    prob, spec, ref = _built("pronk_jump", robot)  # four intervals of flight, then all four feet land
+    assert prob.k_s == 4 and ("z", 4) not in prob.var_index and ("z", 5) in prob.var_index
+
+
+@pytest.mark.parametrize("name", ["spin180", "pronk_jump"])
+def test_force_guess_gives_the_reference_wrench(name, robot):
+    """The initial forces keep the reference's net force and add the torque its rotation needs."""
+    prob, spec, ref = _built(name, robot)
+    seg_pos, foot_xy = np.zeros((3, len(prob.segments))), {}
+    for s_idx, seg in enumerate(prob.segments):
+        if seg.fixed:
+            seg_pos[:, s_idx] = ref.feet0_world_m[seg.foot]
+        else:
+            fx, fy, _ = ref.feet_ref_world_m[(seg.k_start + seg.k_end - 1) // 2, seg.foot]
+            seg_pos[:, s_idx] = (fx, fy, spec.terrain.foothold_region(float(fx), float(fy))[0])
+            foot_xy[s_idx] = (float(fx), float(fy))
+    F = prob._force_guess(ref, spec, seg_pos, foot_xy)
+    I = robot.inertia_body_kgm2
+    for k in np.flatnonzero(ref.contacts.sum(axis=1) >= 3):
+        down = np.flatnonzero(ref.contacts[k])
+        x, w = ref.x_ref[k], ref.x_ref[k, 9:12]
+        tau = ref.R_ref[k] @ (I @ ((ref.x_ref[k + 1, 9:12] - w) / spec.takeoff.dt_s) + np.cross(w, I @ w))
+        feet = [seg_pos[:, prob._seg_of[(k, int(i))]].copy() for i in down]
+        for foot, i in zip(feet, down):
+            if not prob.segments[prob._seg_of[(k, int(i))]].fixed:
+                foot[:2] = foot_xy[prob._seg_of[(k, int(i))]]
+        np.testing.assert_allclose(F[k, down].sum(axis=0), ref.f_ref_world_n[k].sum(axis=0), atol=1e-9)
+        np.testing.assert_allclose(sum(np.cross(f - x[:3], F[k, i]) for f, i in zip(feet, down)), tau, atol=1e-9)
+    assert np.all(F[..., 2] >= 0.0) and np.all(F[..., 2] <= spec.physics.f_max_n)
