@@ -324,6 +324,7 @@ def run_running_bench(output: Path, data_dir: Path) -> list[dict[str, Any]]:
                     "landing_error_horizontal_m": m.landing_error_horizontal_m,
                     "landing_error_pct": m.landing_error_pct, "trigger_distance_m": res.trigger_distance_m,
                     "nlp_ms": [v for v in nlp if v is not None], "attempts": len(res.attempts),
+                    "planning_ms": [a.planning_ms for a in res.attempts if a.plan is not None],
                     "real_time_factor": m.real_time_factor,
                 })
     meta = _meta()
@@ -410,5 +411,12 @@ def _running_markdown(rows: list[dict[str, Any]], meta: dict[str, Any]) -> str:
                       f"p99 {float(np.percentile(all_nlp, 99)):.1f} ms over {len(all_nlp)} solves (target < 15 ms "
                       f"median); at 1.3 m/s that is {1.3 * float(np.median(all_nlp)) / 10:.1f} cm travelled while "
                       "the NLP solves (the paper: 12-24 cm)."]
+    all_plan = [v for r in rows for v in r["planning_ms"]]
+    if all_plan:
+        lines += ["", f"The whole planning charged to the run (reference, NLP, flight prediction, linearisation, "
+                      f"Riccati, the controller's set-up; CPU time): median {float(np.median(all_plan)):.0f} ms, "
+                      f"max {max(all_plan):.0f} ms over {len(all_plan)} plans, {1.3 * float(np.median(all_plan)) / 10:.1f} cm "
+                      "at 1.3 m/s; the trigger plans a whole gait cycle (0.25 s) ahead, so every plan was ready "
+                      "before its takeoff cycle unless the table says late."]
     lines += ["", "Data: `benchmarks/running.csv`, `benchmarks/running.json`.", ""]
     return "\n".join(lines)
