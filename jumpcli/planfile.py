@@ -64,17 +64,18 @@ def _split(obj: Any, group: str, arrays: dict[str, np.ndarray]) -> dict[str, Any
     return scalars
 
 
+def file_header(kind: str, schema_version: int) -> dict[str, Any]:
+    """The header every jumpcli ``.npz`` opens with: its kind and schema, who wrote it, when (UTC)."""
+    return {"kind": kind, "schema_version": schema_version, "jumpcli_version": __version__,
+            "dependencies": dependency_versions(), "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+
+
 def plan_to_arrays(plan: Plan) -> dict[str, np.ndarray]:
     """Every array of ``plan`` plus the JSON ``header``, ready for ``np.savez``."""
     arrays: dict[str, np.ndarray] = {}
-    header: dict[str, Any] = {
-        "kind": PLAN_KIND,
-        "schema_version": SCHEMA_VERSION,
-        "jumpcli_version": __version__,
-        "dependencies": dependency_versions(),
-        "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        "motion": {"name": plan.spec.name, "source": plan.spec.source, "sha256": plan.spec.sha256, "text": plan.spec.text},
-    }
+    header = file_header(PLAN_KIND, SCHEMA_VERSION)
+    header["motion"] = {"name": plan.spec.name, "source": plan.spec.source, "sha256": plan.spec.sha256,
+                        "text": plan.spec.text}
     for group in _GROUPS:
         header[group] = _split(getattr(plan, group), group, arrays)
     for name in _PLAN_ARRAYS:

@@ -23,17 +23,15 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from jumpcli import __version__
 from jumpcli.errors import InputError, PlanFileError
 from jumpcli.metrics import TrackMetrics, compute_metrics, find_events
-from jumpcli.planfile import dependency_versions, plan_from_arrays, plan_to_arrays, read_header, write_atomic
+from jumpcli.planfile import file_header, plan_from_arrays, plan_to_arrays, read_header, write_atomic
 
 __all__ = [
     "PHASES",
@@ -229,15 +227,9 @@ def save_rollout(rollout: Rollout, path: Path) -> Path:
     path = Path(path)
     if path.suffix != ".npz":
         raise InputError(f"{path}: a rollout file must end in .npz")
-    header: dict[str, Any] = {
-        "kind": ROLLOUT_KIND,
-        "schema_version": ROLLOUT_SCHEMA_VERSION,
-        "jumpcli_version": __version__,
-        "dependencies": dependency_versions(),
-        "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        "phases": {str(k): v for k, v in PHASES.items()},
-        "metrics": rollout.metrics.as_dict(),
-    }
+    header = file_header(ROLLOUT_KIND, ROLLOUT_SCHEMA_VERSION)
+    header["phases"] = {str(k): v for k, v in PHASES.items()}
+    header["metrics"] = rollout.metrics.as_dict()
     for name in _HEADER_SCALARS + _HEADER_ARRAYS + tuple(_HEADER_OPTIONAL):
         header[name] = _jsonable(getattr(rollout, name))
     arrays = {f"tick.{name}": np.asarray(getattr(rollout, name)) for name in TICK_FIELDS}
