@@ -277,7 +277,8 @@ def track_file(target: str | None, options: Any, output: Path | None = None,
     if resolved.plan.spec.is_running:
         from jumpcli.running import check_running, run_running
 
-        check_running(resolved.plan.spec, run=run_opts)
+        if running is None:          # a plan file or run folder: not checked above
+            check_running(resolved.plan.spec, run=run_opts)
         run = run_running(resolved.plan.spec, options, run=run_opts, plan_path=str(resolved.path))
         rollout = run.rollout
     else:
