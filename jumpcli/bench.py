@@ -305,18 +305,29 @@ RUNNING_MOTIONS: tuple[str, ...] = ("pronk_jump", "bound_platform", "trot_gap", 
 RUNNING_SPEEDS_MPS: tuple[float, ...] = (1.0, 1.3)
 
 
-def run_running_bench(output: Path, data_dir: Path) -> list[dict[str, Any]]:
-    """Every bundled running jump at 1.0 and 1.3 m/s, both controllers: the whole sequence in MuJoCo."""
+FIG6_MOTION: tuple[str, float] = ("trot_gap", 1.0)      # the paper's Fig. 6: the trot jump over a 25 cm gap
+
+
+def run_running_bench(output: Path, data_dir: Path,
+                      figure: Path | None = Path("docs/fig6_trot_gap.png")) -> list[dict[str, Any]]:
+    """Every bundled running jump at 1.0 and 1.3 m/s, both controllers: the whole sequence in MuJoCo.
+
+    ``figure``: the paper's Fig. 6 of trot_gap at 1.0 m/s (VBOC and open loop) drawn there (PNG;
+    skipped without matplotlib).
+    """
     from jumpcli.running import RunOptions, run_running
     from jumpcli.tracking import TrackOptions
 
     rows = []
+    fig6_rollouts = []
     for name in RUNNING_MOTIONS:
         spec = load_motion(bundled_motions()[name])
         for speed in RUNNING_SPEEDS_MPS:
             for controller in ("vboc", "open-loop"):
                 res = run_running(spec, TrackOptions(controller=controller), run=RunOptions(speed_mps=speed))
                 m = res.rollout.metrics
+                if (name, speed) == FIG6_MOTION:
+                    fig6_rollouts.append(res.rollout)
                 nlp = [a.nlp_ms for a in res.attempts]
                 rows.append({
                     "motion": name, "speed_mps": speed, "controller": controller, "jump": res.jump,
@@ -332,7 +343,19 @@ def run_running_bench(output: Path, data_dir: Path) -> list[dict[str, Any]]:
     sweep_rows, wall = _timed_sweep("running_study")
     (data_dir / "running_study.json").write_text(json.dumps({"meta": meta, "wall_s": wall, "rows": sweep_rows},
                                                             indent=2, default=str) + "\n")
-    write_section(output, "running", _running_markdown(rows, meta) + _running_sweep_markdown(sweep_rows, wall))
+    if figure is not None:
+        try:
+            from jumpcli.comparison import takeoff_comparison
+            from jumpcli.figures import plot_takeoff_comparison
+
+            plot_takeoff_comparison(takeoff_comparison(fig6_rollouts), figure)
+        except Exception:  # noqa: BLE001 - the figure is optional (matplotlib extra)
+            figure = None
+    fig6 = "" if figure is None else (
+        f"\n### Fig. 6: {FIG6_MOTION[0]} at {FIG6_MOTION[1]:g} m/s, reference vs VBOC vs open loop over the takeoff\n\n"
+        f"![takeoff tracking of the trot jump over the gap]({figure})\n")
+    write_section(output, "running",
+                  _running_markdown(rows, meta) + _running_sweep_markdown(sweep_rows, wall) + fig6)
     return rows
 
 
