@@ -14,6 +14,7 @@ import os
 import platform
 import time
 from pathlib import Path
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -195,6 +196,18 @@ def _f(v: Any, spec: str) -> str:
     return "-" if v is None else format(v, spec)
 
 
+def _optional_figure(figure: Path | None, draw: Callable[[Path], None]) -> Path | None:
+    """``draw(figure)`` unless ``figure`` is None; the path, or None if it could not be drawn
+    (the figures are optional: matplotlib is an extra)."""
+    if figure is None:
+        return None
+    try:
+        draw(figure)
+    except Exception:  # noqa: BLE001 - the figure is optional (matplotlib extra)
+        return None
+    return figure
+
+
 def _tracking_markdown(rows: list[dict[str, Any]], meta: dict[str, Any]) -> str:
     lines = [
         "## Tracking: controller tick, rollout speed, landing error (static motions)",
@@ -249,13 +262,12 @@ def run_study_bench(output: Path, data_dir: Path, workers: int | None = None,
     better = sum(p["vboc"]["landing_error_pct"] < p["open-loop"]["landing_error_pct"] for p in both)
     short = {c: sum(1 for r in rows if r["controller"] == c and r.get("landing_error_m") is not None
                     and _along(r) < 0) for c in ("vboc", "open-loop")}
-    if figure is not None:
-        try:
-            from jumpcli.figures import plot_landing_study
+    def draw_study(path: Path) -> None:
+        from jumpcli.figures import plot_landing_study
 
-            plot_landing_study(rows, figure, title="40-jump study: landing error per desired landing position")
-        except Exception:  # noqa: BLE001 - the figure is optional (matplotlib extra)
-            figure = None
+        plot_landing_study(rows, path, title="40-jump study: landing error per desired landing position")
+
+    figure = _optional_figure(figure, draw_study)
     result = {"meta": {**_meta(), "workers": workers or os.cpu_count(), "cases": len(rows)},
               "wall_s": wall, "vboc_better": better, "pairs": len(both), "short": short,
               "summary": [s.__dict__ for s in agg], "figure": None if figure is None else str(figure)}
@@ -343,14 +355,13 @@ def run_running_bench(output: Path, data_dir: Path,
     sweep_rows, wall = _timed_sweep("running_study")
     (data_dir / "running_study.json").write_text(json.dumps({"meta": meta, "wall_s": wall, "rows": sweep_rows},
                                                             indent=2, default=str) + "\n")
-    if figure is not None:
-        try:
-            from jumpcli.comparison import takeoff_comparison
-            from jumpcli.figures import plot_takeoff_comparison
+    def draw_fig6(path: Path) -> None:
+        from jumpcli.comparison import takeoff_comparison
+        from jumpcli.figures import plot_takeoff_comparison
 
-            plot_takeoff_comparison(takeoff_comparison(fig6_rollouts), figure)
-        except Exception:  # noqa: BLE001 - the figure is optional (matplotlib extra)
-            figure = None
+        plot_takeoff_comparison(takeoff_comparison(fig6_rollouts), path)
+
+    figure = _optional_figure(figure, draw_fig6)
     fig6 = "" if figure is None else (
         f"\n### Fig. 6: {FIG6_MOTION[0]} at {FIG6_MOTION[1]:g} m/s, reference vs VBOC vs open loop over the takeoff\n\n"
         f"![takeoff tracking of the trot jump over the gap]({figure})\n")
