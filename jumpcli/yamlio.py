@@ -1,17 +1,108 @@
-"""The one module that reads YAML. Safe loading only; errors name the file and the line."""
+"""The one module that reads YAML. Safe loading only; errors name the file and the line.
+
+The loader is PyYAML's safe loader with four changes, each against a way a small file
+could do harm or be misread:
+
+* **Size budget.** Aliases let a few hundred bytes describe a document of a billion
+  nodes (the "billion laughs"): PyYAML builds it shared, but anything that walks it
+  (``str()``, a dump) expands it. The composer counts every node as if aliases were
+  expanded and refuses a document above :data:`MAX_EXPANDED_NODES`; an alias to an
+  enclosing node (a recursive document) is refused too.
+* **Depth limit.** The composer recurses per nesting level; 5000 levels of ``[[[...]]]``
+  would end in a ``RecursionError``. Nesting deeper than :data:`MAX_DEPTH` is refused.
+* **Duplicate keys** are refused, naming the key and both lines (PyYAML keeps the last).
+* **Floats without a dot.** YAML 1.1 reads ``1e5``, ``1e-4`` and ``-2E3`` as strings;
+  YAML 1.2, and this loader, read them as numbers.
+"""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Any
 
 import yaml
+from yaml.composer import ComposerError
+from yaml.constructor import ConstructorError
+from yaml.events import AliasEvent
+from yaml.nodes import MappingNode, Node, SequenceNode
 
 from jumpcli.errors import InputError
 
+# A motion or sweep file has a few hundred nodes; the budget leaves a hundredfold margin.
+MAX_EXPANDED_NODES: int = 50_000
+# The deepest bundled file nests 4 levels (terrain.platforms[].x).
+MAX_DEPTH: int = 64
+
+# Numbers with an exponent and no dot (YAML 1.2's core schema reads them as floats).
+_FLOAT_NO_DOT = re.compile(r"^[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+$")
+
+
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader with a size budget, a depth limit, no duplicate keys, YAML 1.2 floats."""
+
+    # A copy of the class-level table, so that adding a resolver leaves yaml.SafeLoader alone.
+    yaml_implicit_resolvers = {k: list(v) for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self._expanded: dict[int, int] = {}   # id(node) -> its node count with aliases expanded
+        self._open_anchors: set[str] = set()  # anchors of the nodes being composed (enclosing ones)
+        self._depth = 0
+
+    def compose_node(self, parent: Node | None, index: Any) -> Node:
+        event = self.peek_event()
+        if isinstance(event, AliasEvent):
+            if event.anchor in self._open_anchors:
+                raise ComposerError(None, None, f"*{event.anchor} refers to an enclosing node (a recursive "
+                                                f"document)", event.start_mark)
+            return super().compose_node(parent, index)
+        self._depth += 1
+        if self._depth > MAX_DEPTH:
+            raise ComposerError(None, None, f"nested deeper than {MAX_DEPTH} levels", event.start_mark)
+        anchor = event.anchor
+        if anchor is not None:
+            self._open_anchors.add(anchor)
+        node = super().compose_node(parent, index)
+        self._open_anchors.discard(anchor)
+        self._depth -= 1
+        if isinstance(node, SequenceNode):
+            children: list[Node] = list(node.value)
+        elif isinstance(node, MappingNode):
+            children = [n for pair in node.value for n in pair]
+        else:
+            children = []
+        # An alias child counts with the whole size of the node it repeats.
+        size = 1 + sum(self._expanded.get(id(c), 1) for c in children)
+        if size > MAX_EXPANDED_NODES:
+            raise ComposerError(None, None, f"expands to more than {MAX_EXPANDED_NODES} nodes (aliases repeat "
+                                            f"too much)", node.start_mark)
+        self._expanded[id(node)] = size
+        return node
+
+    def construct_mapping(self, node: Node, deep: bool = False) -> dict:
+        if isinstance(node, MappingNode):
+            first: dict[Any, int] = {}
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue          # `<<: *base` overrides by design
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    line = first.get(key)
+                except TypeError:     # an unhashable key: the base constructor words the error
+                    break
+                if line is not None:
+                    raise ConstructorError(None, None, f"duplicate key {key!r} (first on line {line}, again on "
+                                                       f"line {key_node.start_mark.line + 1})", key_node.start_mark)
+                first[key] = key_node.start_mark.line + 1
+        return super().construct_mapping(node, deep=deep)
+
+
+_Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_NO_DOT, list("-+0123456789"))
+
 
 def read_yaml(path: Path) -> tuple[Any, str]:
-    """Read ``path`` with ``yaml.safe_load``; return (data, raw text).
+    """Read ``path`` with :func:`parse_yaml`; return (data, raw text).
 
     Raises:
         InputError: the file is missing, unreadable, not UTF-8, or not valid YAML.
@@ -20,21 +111,28 @@ def read_yaml(path: Path) -> tuple[Any, str]:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise InputError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise InputError(f"{path}: a folder, not a file") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"{path}: cannot read: {exc}") from None
     return parse_yaml(text, str(path)), text
 
 
 def parse_yaml(text: str, source: str) -> Any:
-    """Parse YAML ``text`` safely; ``source`` names it in error messages."""
+    """Parse YAML ``text`` safely (see the module docstring); ``source`` names it in error messages."""
+    loader = _Loader(text)
     try:
-        return yaml.safe_load(text)
+        return loader.get_single_data()
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark
         where = f" line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
         raise InputError(f"{source}:{where} malformed YAML: {exc.problem}") from None
     except yaml.YAMLError as exc:
         raise InputError(f"{source}: malformed YAML: {exc}") from None
+    except RecursionError:    # a safety net: MAX_DEPTH stops nesting well before this
+        raise InputError(f"{source}: malformed YAML: nested too deeply") from None
+    finally:
+        loader.dispose()
 
 
 def dump_yaml(data: Any) -> str:
