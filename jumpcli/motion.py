@@ -35,6 +35,17 @@ _OBSTACLE_DEFAULT_WIDTH_M: dict[str, float | None] = {"gap": None, "hurdle": 0.0
 _OBSTACLE_DEFAULT_LAND_PAST_M: dict[str, float] = {"gap": 0.30, "hurdle": 0.45, "platform": 0.30, "none": 0.30}
 # Lateral half-extent of generated hurdles and platforms, m.
 _OBSTACLE_HALF_SPAN_M: float = 1.0
+# Limits of the takeoff horizon: every motion they accept plans in a few seconds. A takeoff is one
+# push (the paper's: 0.24 s static, 0.4 s running), at most TAKEOFF_MAX_S; the NLP stays small (at
+# most TAKEOFF_KNOTS_MAX - 1 intervals); its forward-Euler step lies between a couple of 2 ms control
+# ticks and twice the paper's running step. Outside them (60 knots at 0.1 s) planning ran for minutes.
+TAKEOFF_KNOTS_MIN: int = 3
+TAKEOFF_KNOTS_MAX: int = 51
+TAKEOFF_DT_MIN_S: float = 0.005
+TAKEOFF_DT_MAX_S: float = 0.05
+TAKEOFF_MAX_S: float = 1.0
+# A name names the run folder runs/<name>/: it must be a short, plain file name.
+NAME_MAX_BYTES: int = 100
 AXES: dict[str, tuple[float, float, float]] = {
     "roll": (1.0, 0.0, 0.0),
     "pitch": (0.0, 1.0, 0.0),
@@ -177,7 +188,7 @@ class ReferenceParams:
 
 @dataclass(frozen=True)
 class CostWeights:
-    """Diagonal weights of the trajectory optimisation cost (method.md eq. 4).
+    """Diagonal weights of the trajectory optimisation cost (docs/method.md eq. 4).
 
     State weights are per block of x = [p (m), Theta (rad), v (m/s), w (rad/s)];
     ``force`` is per (N)^2, ``foot`` per m^2 of foothold deviation from under the hip;
@@ -201,9 +212,9 @@ class CostWeights:
 
 @dataclass(frozen=True)
 class TrackingWeights:
-    """VBOC weights (method.md sec. 4-5) on s = [dp, eta, dv, dw, dp_feet] and du (N).
+    """VBOC weights (docs/method.md sec. 4-5) on s = [dp, eta, dv, dw, dp_feet] and du (N).
 
-    Chosen so the closed loop stays well below 1/ctrl_dt (method.md: the Riccati
+    Chosen so the closed loop stays well below 1/ctrl_dt (docs/method.md: the Riccati
     equation goes stiff when P_f is large against R). The bundled static motions raise
     ``omega`` to 10 and ``final_omega`` to 0.02 in their files: the tracker measures the
     whole robot's average angular velocity (angular momentum over composite inertia),
@@ -361,6 +372,20 @@ _TOP_KEYS = ("name", "description", "gait", "contacts", "takeoff", "initial", "l
              "terrain", "obstacle", "run", "physics", "reference", "weights", "tracking")
 
 
+def check_name(ck: FieldChecker, value: Any, field_name: str) -> str:
+    """``value`` as a run name: letters, digits, ``-``, ``_``, ``.``; not starting with ``.`` or ``-``
+    (so never ``.`` or ``..``, a hidden folder or an option); at most :data:`NAME_MAX_BYTES` bytes."""
+    name = ck.string(value, field_name)
+    if not all(ch.isalnum() or ch in "-_." for ch in name):
+        raise ck.fail(field_name, f"use letters, digits, '-', '_' or '.', got {name!r}")
+    if name[0] in ".-":
+        raise ck.fail(field_name, f"must start with a letter, a digit or '_' (it names a folder), got {name!r}")
+    size = len(name.encode("utf-8"))
+    if size > NAME_MAX_BYTES:
+        raise ck.fail(field_name, f"too long: {size} characters, at most {NAME_MAX_BYTES} (it names a folder)")
+    return name
+
+
 def gait_schedule(gait: str, intervals: int) -> np.ndarray:
     """Contact schedule (intervals, 4) bool for one cycle of ``gait`` ending at liftoff.
 
@@ -396,16 +421,24 @@ def motion_from_dict(data: Any, source: str = "<memory>", text: str = "") -> Mot
     top = ck.mapping(data, "", _TOP_KEYS)
     if "name" not in top:
         raise ck.fail("name", "missing (every motion needs a name)")
-    name = ck.string(top["name"], "name")
-    if not all(ch.isalnum() or ch in "-_." for ch in name):
-        raise ck.fail("name", f"use letters, digits, '-', '_' or '.', got {name!r}")
-    description = str(top.get("description") or "")
+    name = check_name(ck, top["name"], "name")
+    description = top.get("description")
+    if description is None:
+        description = ""
+    elif isinstance(description, (str, int, float)) and not isinstance(description, bool):
+        description = str(description)
+    else:
+        raise ck.fail("description", f"expected text, got {_kind(description)}")
 
     to = ck.mapping(top.get("takeoff"), "takeoff", ("knots", "dt"))
     takeoff = Takeoff(
-        knots=ck.integer(to.get("knots", Takeoff.knots), "takeoff.knots", lo=3, hi=200),
-        dt_s=ck.number(to.get("dt", Takeoff.dt_s), "takeoff.dt", lo=0.0, lo_open=True, hi=0.2, unit="s"),
+        knots=ck.integer(to.get("knots", Takeoff.knots), "takeoff.knots", lo=TAKEOFF_KNOTS_MIN, hi=TAKEOFF_KNOTS_MAX),
+        dt_s=ck.number(to.get("dt", Takeoff.dt_s), "takeoff.dt", lo=TAKEOFF_DT_MIN_S, hi=TAKEOFF_DT_MAX_S, unit="s"),
     )
+    if takeoff.duration_s > TAKEOFF_MAX_S + 1e-9:
+        raise ck.fail("takeoff", f"(knots - 1) x dt = {takeoff.intervals} x {takeoff.dt_s:g} s = "
+                                 f"{takeoff.duration_s:g} s; a takeoff is one push of at most {TAKEOFF_MAX_S:g} s "
+                                 f"(fewer knots or a shorter dt)")
 
     gait = top.get("gait", "stand")
     if gait not in GAITS:
@@ -598,10 +631,16 @@ def _terrain(ck: FieldChecker, value: Any) -> Terrain:
     return Terrain(boxes=tuple(boxes), gaps=tuple(gaps))
 
 
+# Weights that must be positive, not merely >= 0: tracking.force is VBOC's R, inverted by the
+# Riccati equation and the QP (R = 0 is singular).
+_POSITIVE_WEIGHTS: dict[str, tuple[str, ...]] = {"tracking": ("force",)}
+
+
 def _weights(ck: FieldChecker, value: Any, section: str, cls: type) -> Any:
     names = tuple(f for f in cls.__dataclass_fields__)
     w = ck.mapping(value, section, names)
-    return cls(**{k: ck.number(v, f"{section}.{k}", lo=0.0) for k, v in w.items()})
+    positive = _POSITIVE_WEIGHTS.get(section, ())
+    return cls(**{k: ck.number(v, f"{section}.{k}", lo=0.0, lo_open=k in positive) for k, v in w.items()})
 
 
 # --- finding and loading ------------------------------------------------------------------------

@@ -56,7 +56,7 @@ BAD = [
     ("unknown key", "name: x\nlandng: {target: [0.3, 0.0]}\n", InputError, r"m\.yaml: landng: unknown key \(did you mean 'landing'\?\)"),
     ("unknown nested key", "name: x\nphysics: {muu: 1.0}\n", InputError, r"physics\.muu: unknown key \(did you mean 'mu'\?\)"),
     ("wrong type", "name: x\ntakeoff: {dt: '20 ms'}\n", InputError, r"takeoff\.dt: expected a number"),
-    ("negative dt", "name: x\ntakeoff: {dt: -0.02}\n", InputError, r"takeoff\.dt: must be > 0"),
+    ("negative dt", "name: x\ntakeoff: {dt: -0.02}\n", InputError, r"takeoff\.dt: must be >= 0\.005 s"),
     ("NaN", "name: x\nphysics: {mu: .nan}\n", InputError, r"physics\.mu: must be finite"),
     ("bad axis", "name: x\nrotation: {axis: pich, angle_deg: 90}\n", InputError, r"rotation\.axis: unknown axis 'pich' \(did you mean 'pitch'\?\)"),
     ("missing name", "landing: {target: [0.3, 0.0]}\n", InputError, r"name: missing"),
