@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from jumpcli.atomic import atomic_path, write_text_atomic
 from jumpcli.motion import bundled_motions, load_motion
 from jumpcli.planner import plan_motion
 from jumpcli.reference import build_reference
@@ -133,9 +134,7 @@ def write_section(path: Path, key: str, body: str) -> None:
         text = text[: text.index(start)] + block + text[text.index(end) + len(end):]
     else:
         text = text.rstrip("\n") + "\n\n" + block + "\n"
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
+    write_text_atomic(path, text)
 
 
 # --------------------------------------------------------------------------- tracking
@@ -184,9 +183,8 @@ def _meta() -> dict[str, Any]:
 
 
 def _write_data(data_dir: Path, name: str, rows: list[dict[str, Any]], meta: dict[str, Any]) -> None:
-    data_dir.mkdir(parents=True, exist_ok=True)
-    (data_dir / f"{name}.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=2) + "\n")
-    with (data_dir / f"{name}.csv").open("w", newline="") as fh:
+    write_text_atomic(data_dir / f"{name}.json", json.dumps({"meta": meta, "rows": rows}, indent=2) + "\n")
+    with atomic_path(data_dir / f"{name}.csv") as tmp, tmp.open("w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
@@ -271,8 +269,7 @@ def run_study_bench(output: Path, data_dir: Path, workers: int | None = None,
     result = {"meta": {**_meta(), "workers": workers or os.cpu_count(), "cases": len(rows)},
               "wall_s": wall, "vboc_better": better, "pairs": len(both), "short": short,
               "summary": [s.__dict__ for s in agg], "figure": None if figure is None else str(figure)}
-    data_dir.mkdir(parents=True, exist_ok=True)
-    (data_dir / "study.json").write_text(json.dumps({**result, "rows": rows}, indent=2, default=str) + "\n")
+    write_text_atomic(data_dir / "study.json", json.dumps({**result, "rows": rows}, indent=2, default=str) + "\n")
     write_section(output, "study", _study_markdown(result))
     return result
 
@@ -353,8 +350,8 @@ def run_running_bench(output: Path, data_dir: Path,
     meta = _meta()
     _write_data(data_dir, "running", rows, meta)
     sweep_rows, wall = _timed_sweep("running_study")
-    (data_dir / "running_study.json").write_text(json.dumps({"meta": meta, "wall_s": wall, "rows": sweep_rows},
-                                                            indent=2, default=str) + "\n")
+    write_text_atomic(data_dir / "running_study.json", json.dumps({"meta": meta, "wall_s": wall, "rows": sweep_rows},
+                                                                   indent=2, default=str) + "\n")
     def draw_fig6(path: Path) -> None:
         from jumpcli.comparison import takeoff_comparison
         from jumpcli.figures import plot_takeoff_comparison

@@ -76,16 +76,15 @@ def plot_landing_study(rows: Sequence[dict[str, Any]], path: Path, title: str = 
 
 
 def _save(plt: Any, fig: Any, path: Path, dpi: int = 110) -> Path:
-    """Write ``fig`` to ``path`` (PNG) through a temporary file next to it; no partial file on error."""
+    """Write ``fig`` to ``path`` (PNG) atomically (:func:`jumpcli.atomic.atomic_path`); no partial file on error."""
+    from jumpcli.atomic import atomic_path
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp.png")
     try:
-        fig.savefig(tmp, dpi=dpi)
-        tmp.replace(path)
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=dpi, format="png")
     finally:
         plt.close(fig)
-        tmp.unlink(missing_ok=True)
     return path
 
 

@@ -59,9 +59,7 @@ for a running jump, its views showing the window on either timeline).
 
 from __future__ import annotations
 
-import os
 import re
-import tempfile
 import uuid
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -73,12 +71,12 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from jumpcli import so3
+from jumpcli.atomic import atomic_path
 from jumpcli.comparison import (KIND_OPTIMIZATION, KIND_REFERENCE, QUANTITIES, QUANTITY_LABELS, TakeoffComparison,
                                 is_running, rollout_names, takeoff_comparison, takeoff_start_sim_s, took_off)
 from jumpcli.constants import FEET, GRAVITY_WORLD_MPS2
 from jumpcli.errors import InputError
 from jumpcli.euler import euler_from_rotation, unwrap_euler
-from jumpcli.planfile import set_default_mode
 from jumpcli.planner import Plan
 from jumpcli.simulator import GeomSpec, body_poses, robot_geoms
 from jumpcli.terrain import Terrain
@@ -704,23 +702,15 @@ def _grpc_sink(url: str | None) -> rr.GrpcSink:
 
 
 def _write_file(path: Path, content: _Content, blueprint: rrb.Blueprint, recording_id: str) -> None:
-    """Log ``content`` into a temporary ``.rrd`` next to ``path``, then rename it to ``path``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    tmp = Path(tmp_name)
-    rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
-    try:
-        rec.set_sinks(rr.FileSink(str(tmp)), default_blueprint=blueprint)
-        _log_content(rec, content)
-        rec.flush()
-        rec.disconnect()                            # closes the file and writes its footer
-        set_default_mode(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        rec.disconnect()
-        tmp.unlink(missing_ok=True)
-        raise
+    """Log ``content`` into ``path`` atomically (:func:`jumpcli.atomic.atomic_path`)."""
+    with atomic_path(path) as tmp:
+        rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
+        try:
+            rec.set_sinks(rr.FileSink(str(tmp)), default_blueprint=blueprint)
+            _log_content(rec, content)
+            rec.flush()
+        finally:
+            rec.disconnect()                        # closes the file and writes its footer
 
 
 def _stream_to_viewer(content: _Content, blueprint: rrb.Blueprint, recording_id: str, *, spawn: bool,
