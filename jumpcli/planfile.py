@@ -11,18 +11,21 @@ Layout (schema version :data:`SCHEMA_VERSION`, documented in the README):
   ``reference``, ``prediction``, ``tracking``), in SI units and the frames named in
   :mod:`jumpcli.planner`.
 
-Everything loads with ``numpy.load(path, allow_pickle=False)``. Writes are atomic:
-a temporary file in the same folder, flushed and fsynced, then renamed over the
-target, so an interrupted or failed plan never leaves a partial file.
+Everything loads with ``numpy.load(path, allow_pickle=False)``; :func:`load_plan` reads
+every array at once and checks each one's shape, dtype and finiteness and each header
+field's type, so a corrupt or tampered file fails at load (exit 5), not in the tracker.
+Writes are atomic (:mod:`jumpcli.atomic`), so an interrupted or failed plan never leaves
+a partial file.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
-import os
-import tempfile
+import math
 import time
+import zipfile
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -30,7 +33,10 @@ from typing import Any
 import numpy as np
 
 from jumpcli import __version__
+from jumpcli.atomic import atomic_path, check_writable
+from jumpcli.constants import N_FEET
 from jumpcli.errors import InputError, PlanFileError
+from jumpcli.linearize import N_CONTROL, N_STATE
 from jumpcli.motion import motion_from_text
 from jumpcli.planner import Plan, Prediction, SolverStats, Tracking
 from jumpcli.reference import Reference
@@ -84,94 +90,253 @@ def plan_to_arrays(plan: Plan) -> dict[str, np.ndarray]:
     return arrays
 
 
-def set_default_mode(path: Path) -> None:
-    """Give a ``mkstemp`` file (mode 0600) the mode a plain ``open()`` would have given it."""
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(path, 0o666 & ~umask)
-
-
 def write_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """Write ``arrays`` as an ``.npz`` at ``path`` atomically (temp file + fsync + rename)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez_compressed(fh, **arrays)
-            fh.flush()
-            os.fsync(fh.fileno())
-        set_default_mode(Path(tmp))
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """Write ``arrays`` as a compressed ``.npz`` at ``path`` atomically (:func:`jumpcli.atomic.atomic_path`)."""
+    with atomic_path(path) as tmp, tmp.open("wb") as fh:
+        np.savez_compressed(fh, **arrays)
+
+
+def check_plan_path(path: Path) -> Path:
+    """Refuse, before planning, a plan path that does not end in ``.npz`` or cannot be written."""
+    return check_writable(path, "a plan file", (".npz",))
 
 
 def save_plan(plan: Plan, path: Path) -> Path:
     """Write ``plan`` to ``path`` (an ``.npz``), atomically; returns the path."""
-    if path.suffix != ".npz":
-        raise InputError(f"{path}: a plan file must end in .npz")
+    check_plan_path(path)
     write_atomic(path, plan_to_arrays(plan))
     return path
 
 
-def read_header(path: Path, kind: str = PLAN_KIND, schema_version: int = SCHEMA_VERSION,
-                remedy: str = "re-plan it with `jumpcli plan`") -> tuple[dict[str, Any], Any]:
-    """Open a jumpcli ``.npz`` and check its kind and schema version; returns (header, npz).
+# --------------------------------------------------------------------------- reading and checking
 
-    ``remedy`` ends the message for a file of another schema version (what to re-run).
+def _read_npz(path: Path) -> dict[str, np.ndarray]:
+    """Every array of the ``.npz`` at ``path``, read now (numpy reads members lazily: a corrupt
+    member would otherwise fail wherever it is first used).
+
+    Raises:
+        PlanFileError: not a zip archive, or any member unreadable.
     """
     if not path.is_file():
         raise PlanFileError(f"{path}: no such file")
+    if path.stat().st_size == 0:
+        raise PlanFileError(f"{path}: not a jumpcli file (empty)")
+    if not zipfile.is_zipfile(path):
+        raise PlanFileError(f"{path}: not a jumpcli file (not an .npz archive)")
     try:
-        npz = np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as exc:
-        raise PlanFileError(f"{path}: not a jumpcli file (cannot read as .npz: {exc})") from None
-    if "header" not in npz.files:
-        raise PlanFileError(f"{path}: not a jumpcli file (no header)")
-    try:
-        header = json.loads(str(npz["header"]))
-    except (ValueError, TypeError) as exc:
-        raise PlanFileError(f"{path}: header: not valid JSON ({exc})") from None
-    if not isinstance(header, dict) or header.get("kind") != kind:
-        raise PlanFileError(f"{path}: header.kind: expected {kind!r}, got {header.get('kind') if isinstance(header, dict) else header!r}")
-    if header.get("schema_version") != schema_version:
-        raise PlanFileError(f"{path}: header.schema_version: file has {header.get('schema_version')!r}, this jumpcli reads "
-                            f"{schema_version}; {remedy}")
-    return header, npz
+        with np.load(path, allow_pickle=False) as npz:
+            return {name: npz[name] for name in npz.files}
+    except ValueError as exc:
+        if "pickle" in str(exc):       # numpy's own words suggest allow_pickle=True: never for a jumpcli file
+            raise PlanFileError(f"{path}: corrupt file (it holds a Python object array)") from None
+        raise PlanFileError(f"{path}: corrupt file ({exc})") from None
+    except Exception as exc:  # noqa: BLE001 - zipfile, zlib and numpy raise many types; all mean a corrupt file
+        raise PlanFileError(f"{path}: corrupt file ({type(exc).__name__}: {exc})") from None
 
 
-def load_plan(path: Path) -> Plan:
-    """Read a plan file written by :func:`save_plan`.
+def json_header(arrays: dict[str, np.ndarray], where: str) -> dict[str, Any]:
+    """The parsed JSON ``header`` of a jumpcli file's arrays; ``where`` names it in errors."""
+    if "header" not in arrays:
+        raise PlanFileError(f"{where}: not a jumpcli file (no header)")
+    raw = arrays["header"]
+    if raw.shape != () or raw.dtype.kind != "U":
+        raise PlanFileError(f"{where}: header: expected one JSON string, got an array of shape {raw.shape}")
+    try:
+        header = json.loads(str(raw))
+    except ValueError as exc:
+        raise PlanFileError(f"{where}: header: not valid JSON ({exc})") from None
+    if not isinstance(header, dict):
+        raise PlanFileError(f"{where}: header: expected a JSON object, got {type(header).__name__}")
+    return header
+
+
+def read_header(path: Path, kind: str = PLAN_KIND, schema_version: int = SCHEMA_VERSION,
+                remedy: str = "re-plan it with `jumpcli plan`") -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """Open a jumpcli ``.npz``, read every array and check its kind and schema version.
+
+    Returns (header, arrays). ``remedy`` ends the message for a file of another schema
+    version (what to re-run).
 
     Raises:
-        PlanFileError: missing, foreign, corrupt, or of another schema version.
+        PlanFileError: missing, not an archive, corrupt, another kind or schema version.
     """
-    header, npz = read_header(path)
-    return plan_from_arrays(header, npz, str(path))
+    arrays = _read_npz(path)
+    return checked_header(arrays, str(path), kind, schema_version, remedy), arrays
+
+
+def checked_header(arrays: dict[str, np.ndarray], where: str, kind: str = PLAN_KIND,
+                   schema_version: int = SCHEMA_VERSION, remedy: str = "re-plan it with `jumpcli plan`") -> dict[str, Any]:
+    """The JSON ``header`` of ``arrays`` (see :func:`json_header`), its kind, schema version and
+    provenance fields checked; ``where`` names the file in errors."""
+    header = json_header(arrays, where)
+    if header.get("kind") != kind:
+        raise PlanFileError(f"{where}: header.kind: expected {kind!r}, got {header.get('kind')!r}")
+    version = header.get("schema_version")
+    if isinstance(version, bool) or not isinstance(version, int):
+        raise PlanFileError(f"{where}: header.schema_version: expected an integer, got {version!r}")
+    if version != schema_version:
+        raise PlanFileError(f"{where}: header.schema_version: file has {version!r}, this jumpcli reads "
+                            f"{schema_version}; {remedy}")
+    for key, typ in (("jumpcli_version", str), ("created_utc", str), ("dependencies", dict)):
+        if key in header and not isinstance(header[key], typ):
+            raise PlanFileError(f"{where}: header.{key}: expected {typ.__name__}, got {header[key]!r}"[:200])
+    return header
+
+
+def annotation(f: dataclasses.Field) -> str:
+    """A dataclass field's type as written ("float", "int | None"), with or without postponed annotations."""
+    return f.type.__name__ if isinstance(f.type, type) else str(f.type)
+
+
+def check_scalar(value: Any, annotation: str, where: str) -> Any:
+    """``value`` (from a JSON header) checked against a dataclass field's ``annotation`` string.
+
+    ``float``: a finite number (an int is one); ``int``: an integer, not a boolean; ``str``,
+    ``bool``, ``dict``: that type; ``X | None`` also None; any other annotation: as it is.
+
+    Raises:
+        PlanFileError: naming ``where`` and what was found.
+    """
+    options = [a.strip() for a in annotation.split("|")]
+    if value is None:
+        if "None" in options:
+            return None
+        raise PlanFileError(f"{where}: missing (null)")
+    for ann in options:
+        if ann == "float" and isinstance(value, (int, float)) and not isinstance(value, bool):
+            if not math.isfinite(value):
+                raise PlanFileError(f"{where}: expected a finite number, got {value!r}")
+            return float(value)
+        if ann == "int" and isinstance(value, int) and not isinstance(value, bool):
+            return value
+        if ann in _JSON_TYPES and isinstance(value, _JSON_TYPES[ann]):
+            return value
+        if ann not in ("float", "int", "None", *_JSON_TYPES):
+            return value
+    raise PlanFileError(f"{where}: expected {annotation}, got {type(value).__name__} {value!r}"[:200])
+
+
+_JSON_TYPES: dict[str, type] = {"str": str, "bool": bool, "dict": dict, "dict[str, Any]": dict, "list": list}
+
+
+def check_array(value: np.ndarray, shape: tuple[int | None, ...], where: str, *, kind: str = "f",
+                finite: bool = True) -> np.ndarray:
+    """``value`` if it has ``shape`` (None: any length there), a dtype of ``kind`` and (floats) finite entries.
+
+    ``kind``: "f" a real number array (integers and booleans are accepted and widened by the
+    arithmetic that uses them), "b" booleans, "i" integers.
+
+    Raises:
+        PlanFileError: naming ``where``, the shape or dtype found, or the first non-finite entry.
+    """
+    arr = np.asarray(value)
+    if arr.ndim != len(shape) or any(s is not None and s != n for s, n in zip(shape, arr.shape)):
+        want = "(" + ", ".join("n" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
+        raise PlanFileError(f"{where}: shape {arr.shape}, expected {want}")
+    allowed = {"f": "fiub", "b": "b", "i": "iu"}[kind]
+    if arr.dtype.kind not in allowed:
+        raise PlanFileError(f"{where}: dtype {arr.dtype}, expected {'booleans' if kind == 'b' else 'numbers'}")
+    if finite and arr.dtype.kind == "f" and not np.isfinite(arr).all():
+        bad = int(np.flatnonzero(~np.isfinite(arr.ravel()))[0])
+        raise PlanFileError(f"{where}: not finite (entry {np.unravel_index(bad, arr.shape)} is "
+                            f"{arr.ravel()[bad]}, {int((~np.isfinite(arr)).sum())} of {arr.size})")
+    return arr
+
+
+def _plan_shapes(knots: int, samples: int) -> dict[str, tuple[tuple[int, ...], str]]:
+    """Expected shape and dtype kind of every array of a plan of ``knots`` knots and ``samples`` 500 Hz samples."""
+    n, k, m, f, s, c = knots, knots - 1, samples, N_FEET, N_STATE, N_CONTROL
+    return {
+        "plan.t_knots_s": ((n,), "f"), "plan.X": ((n, 12), "f"), "plan.forces_n": ((k, f, 3), "f"),
+        "plan.feet_m": ((k, f, 3), "f"),
+        "reference.t_knots_s": ((n,), "f"), "reference.x_ref": ((n, 12), "f"), "reference.R_ref": ((n, 3, 3), "f"),
+        "reference.f_ref_world_n": ((k, f, 3), "f"), "reference.feet_ref_world_m": ((k, f, 3), "f"),
+        "reference.contacts": ((k, f), "b"), "reference.x0": ((12,), "f"), "reference.feet0_world_m": ((f, 3), "f"),
+        "reference.target_com_world_m": ((3,), "f"), "reference.accel_xy_mps2": ((2,), "f"),
+        "reference.axis_body": ((3,), "f"),
+        "prediction.liftoff_com_pos_m": ((3,), "f"), "prediction.liftoff_com_vel_mps": ((3,), "f"),
+        "prediction.liftoff_R": ((3, 3), "f"), "prediction.liftoff_omega_body_radps": ((3,), "f"),
+        "prediction.touchdown_com_pos_m": ((3,), "f"), "prediction.touchdown_com_vel_mps": ((3,), "f"),
+        "prediction.touchdown_R": ((3, 3), "f"),
+        "tracking.t_s": ((m,), "f"), "tracking.com_pos_m": ((m, 3), "f"), "tracking.R": ((m, 3, 3), "f"),
+        "tracking.com_vel_mps": ((m, 3), "f"), "tracking.omega_body_radps": ((m, 3), "f"),
+        "tracking.feet_m": ((m, f, 3), "f"), "tracking.forces_n": ((m, f, 3), "f"), "tracking.contact": ((m, f), "b"),
+        "tracking.A": ((m, s, s), "f"), "tracking.B": ((m, s, c), "f"), "tracking.P": ((m, s, s), "f"),
+        "tracking.Q": ((s, s), "f"), "tracking.R_weight": ((c, c), "f"), "tracking.P_final": ((s, s), "f"),
+    }
 
 
 def plan_from_arrays(header: dict[str, Any], arrays: Any, where: str) -> Plan:
     """The :class:`~jumpcli.planner.Plan` of :func:`plan_to_arrays`' output: its parsed ``header`` and
-    ``arrays`` (a mapping of the rest, e.g. an open ``.npz``); ``where`` names the file in errors.
+    ``arrays`` (a mapping of the rest); ``where`` names the file in errors.
+
+    Every part is checked: the motion text validates (and matches its hash), each header scalar
+    has its field's type (floats finite), and each array its shape (from the motion's knots and
+    the number of 500 Hz samples), dtype and finite entries. An array field this table does not
+    know (a newer writer's) is checked finite.
 
     Raises:
-        PlanFileError: something missing or malformed.
+        PlanFileError: something missing or malformed, one line naming the field.
     """
-    names = set(arrays.files if hasattr(arrays, "files") else arrays)
-    npz = arrays
+    motion = header.get("motion")
+    if not isinstance(motion, dict):
+        raise PlanFileError(f"{where}: header.motion: expected an object, got {motion!r}"[:200])
+    for key in ("name", "source", "sha256", "text"):
+        if not isinstance(motion.get(key), str):
+            raise PlanFileError(f"{where}: header.motion.{key}: expected a string, got {motion.get(key)!r}"[:200])
+    if motion["text"] and hashlib.sha256(motion["text"].encode("utf-8")).hexdigest() != motion["sha256"]:
+        raise PlanFileError(f"{where}: header.motion: the text does not match its sha256")
     try:
-        motion = header["motion"]
         spec = motion_from_text(motion["text"], motion["source"])
-        groups = {}
-        for group, cls in _GROUPS.items():
-            kwargs = dict(header[group])
-            for f in dataclasses.fields(cls):
-                key = f"{group}.{f.name}"
-                if key in names:
-                    kwargs[f.name] = npz[key]
-            groups[group] = cls(**kwargs)
-        plan_arrays = {name: npz[f"plan.{name}"] for name in _PLAN_ARRAYS}
-    except (KeyError, TypeError, InputError) as exc:
-        raise PlanFileError(f"{where}: corrupt plan ({type(exc).__name__}: {exc})") from None
+    except InputError as exc:
+        raise PlanFileError(f"{where}: header.motion.text: {exc}") from None
+    t_s = arrays.get("tracking.t_s")
+    samples = int(t_s.shape[0]) if isinstance(t_s, np.ndarray) and t_s.ndim == 1 and t_s.shape[0] >= 2 else -1
+    if samples < 0:
+        raise PlanFileError(f"{where}: tracking.t_s: missing or not a list of at least 2 times")
+    shapes = _plan_shapes(spec.takeoff.knots, samples)
+    groups = {}
+    for group, cls in _GROUPS.items():
+        scalars = header.get(group)
+        if not isinstance(scalars, dict):
+            raise PlanFileError(f"{where}: header.{group}: expected an object, got {scalars!r}"[:200])
+        kwargs: dict[str, Any] = {}
+        for f in dataclasses.fields(cls):
+            key = f"{group}.{f.name}"
+            if key in arrays:
+                shape, kind = shapes.get(key, (None, "f"))
+                arr = arrays[key]
+                kwargs[f.name] = check_array(arr, shape if shape is not None else (None,) * arr.ndim, f"{where}: {key}",
+                                             kind=kind)
+            elif "ndarray" in annotation(f):
+                raise PlanFileError(f"{where}: {key}: missing")
+            elif f.name in scalars:
+                kwargs[f.name] = check_scalar(scalars[f.name], annotation(f), f"{where}: header.{key}")
+            elif f.default is not dataclasses.MISSING:
+                kwargs[f.name] = f.default
+            else:
+                raise PlanFileError(f"{where}: {key}: missing")
+        groups[group] = cls(**kwargs)
+    plan_arrays = {}
+    for name in _PLAN_ARRAYS:
+        key = f"plan.{name}"
+        if key not in arrays:
+            raise PlanFileError(f"{where}: {key}: missing")
+        shape, kind = shapes[key]
+        plan_arrays[name] = check_array(arrays[key], shape, f"{where}: {key}", kind=kind)
+    ref, tr = groups["reference"], groups["tracking"]
+    if sorted(ref.euler_seq) != ["x", "y", "z"]:
+        raise PlanFileError(f"{where}: header.reference.euler_seq: expected a sequence of x, y, z, got {ref.euler_seq!r}")
+    if tr.ctrl_dt_s <= 0.0:
+        raise PlanFileError(f"{where}: header.tracking.ctrl_dt_s: must be > 0, got {tr.ctrl_dt_s!r}")
     return Plan(spec=spec, **groups, **plan_arrays)
+
+
+def load_plan(path: Path) -> Plan:
+    """Read and check a plan file written by :func:`save_plan` (see :func:`plan_from_arrays`).
+
+    Raises:
+        PlanFileError: missing, foreign, corrupt, or of another schema version.
+    """
+    header, arrays = read_header(path)
+    return plan_from_arrays(header, arrays, str(path))

@@ -29,9 +29,11 @@ from typing import Any
 
 import numpy as np
 
-from jumpcli.errors import InputError, PlanFileError
+from jumpcli.atomic import check_writable
+from jumpcli.errors import PlanFileError
 from jumpcli.metrics import TrackMetrics, compute_metrics, find_events
-from jumpcli.planfile import file_header, plan_from_arrays, plan_to_arrays, read_header, write_atomic
+from jumpcli.planfile import (check_array, check_scalar, checked_header, file_header, plan_from_arrays, plan_to_arrays,
+                              read_header, write_atomic)
 
 __all__ = [
     "PHASES",
@@ -222,11 +224,14 @@ def _jsonable(value: Any) -> Any:
     return value
 
 
+def check_rollout_path(path: Path) -> Path:
+    """Refuse, before simulating, a rollout path that does not end in ``.npz`` or cannot be written."""
+    return check_writable(path, "a rollout file", (".npz",))
+
+
 def save_rollout(rollout: Rollout, path: Path) -> Path:
     """Write ``rollout`` to ``path`` (``.npz``) atomically; returns the path."""
-    path = Path(path)
-    if path.suffix != ".npz":
-        raise InputError(f"{path}: a rollout file must end in .npz")
+    path = check_rollout_path(Path(path))
     header = file_header(ROLLOUT_KIND, ROLLOUT_SCHEMA_VERSION)
     header["phases"] = {str(k): v for k, v in PHASES.items()}
     header["metrics"] = rollout.metrics.as_dict()
@@ -241,39 +246,115 @@ def save_rollout(rollout: Rollout, path: Path) -> Path:
     return path
 
 
-def _read_header(path: Path) -> tuple[dict[str, Any], Any]:
+def _read_header(path: Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     return read_header(path, ROLLOUT_KIND, ROLLOUT_SCHEMA_VERSION, "re-run it with `jumpcli track`")
+
+
+# Header scalars: their types (as check_scalar reads them).
+_HEADER_TYPES: dict[str, str] = {
+    "motion": "str", "motion_source": "str", "motion_sha256": "str", "motion_text": "str", "plan_path": "str | None",
+    "controller": "str", "options": "dict", "tuning": "dict", "status": "str", "status_message": "str",
+    "ctrl_dt_s": "float", "n_substeps": "int", "takeoff_start": "int", "planned_liftoff_time_s": "float",
+    "wall_time_s": "float", "run": "dict | None", "liftoff_after": "int | None", "support_window_s": "float",
+}
+_STATUSES: tuple[str, ...] = ("ok", "diverged")
+# Tick fields that are NaN by design outside takeoff (no error state, no controller tick).
+_TICK_NAN_OK: frozenset[str] = frozenset({"error_state", "orientation_error_deg", "tick_time_us"})
+
+
+def _tick_shapes(n: int, nq: int, nv: int) -> dict[str, tuple[tuple[int, ...], str]]:
+    """Expected shape and dtype kind of each tick field of a rollout of ``n`` ticks."""
+    from jumpcli.constants import N_FEET
+    from jumpcli.linearize import N_STATE
+
+    f, j = N_FEET, 3 * N_FEET
+    return {
+        "t_s": ((n,), "f"), "phase": ((n,), "i"), "qpos": ((n, nq), "f"), "qvel": ((n, nv), "f"),
+        "tau_cmd_nm": ((n, j), "f"), "tau_applied_nm": ((n, j), "f"), "saturated_joints": ((n,), "i"),
+        "forces_planned_n": ((n, f, 3), "f"), "forces_cmd_n": ((n, f, 3), "f"), "forces_measured_n": ((n, f, 3), "f"),
+        "foot_contact": ((n, f), "b"), "body_contact": ((n,), "b"), "trunk_contact": ((n,), "b"),
+        "com_pos_m": ((n, 3), "f"), "com_vel_mps": ((n, 3), "f"), "R_world_body": ((n, 3, 3), "f"),
+        "omega_body_radps": ((n, 3), "f"), "feet_m": ((n, f, 3), "f"), "push_force_n": ((n, 3), "f"),
+        "error_state": ((n, N_STATE), "f"), "orientation_error_deg": ((n,), "f"), "qp_failed": ((n,), "b"),
+        "qp_iterations": ((n,), "i"), "tick_time_us": ((n,), "f"),
+    }
+
+
+def _check_rollout_fields(path: Path, header: dict[str, Any], arrays: dict[str, np.ndarray]) -> dict[str, Any]:
+    """The :class:`Rollout` fields of a read file, every one checked (type, shape, dtype, finite)."""
+    where = str(path)
+    fields: dict[str, Any] = {}
+    for name, typ in _HEADER_TYPES.items():
+        if name not in header and name in _HEADER_OPTIONAL:
+            fields[name] = _HEADER_OPTIONAL[name]
+            continue
+        if name not in header:
+            raise PlanFileError(f"{where}: header.{name}: missing")
+        fields[name] = check_scalar(header[name], typ, f"{where}: header.{name}")
+    if fields["status"] not in _STATUSES:
+        raise PlanFileError(f"{where}: header.status: expected one of {', '.join(_STATUSES)}, got {fields['status']!r}")
+    if fields["ctrl_dt_s"] <= 0.0 or fields["n_substeps"] < 1 or fields["support_window_s"] < 0.0:
+        raise PlanFileError(f"{where}: header: ctrl_dt_s and support_window_s must be > 0 and >= 0, n_substeps >= 1")
+    if "tick.qpos" not in arrays or "tick.qvel" not in arrays or "tick.t_s" not in arrays:
+        raise PlanFileError(f"{where}: corrupt rollout file (missing tick.t_s, tick.qpos or tick.qvel)")
+    n = arrays["tick.t_s"].shape[0] if arrays["tick.t_s"].ndim == 1 else -1
+    qpos, qvel = arrays["tick.qpos"], arrays["tick.qvel"]
+    nq = qpos.shape[1] if qpos.ndim == 2 else -1
+    nv = qvel.shape[1] if qvel.ndim == 2 else -1
+    if n < 1 or nq < 7 or nv < 6:
+        raise PlanFileError(f"{where}: tick.t_s, tick.qpos, tick.qvel: shapes {arrays['tick.t_s'].shape}, "
+                            f"{qpos.shape}, {qvel.shape}, expected (n,), (n, nq >= 7), (n, nv >= 6)")
+    diverged = fields["status"] != "ok"
+    for name, size in (("target_landing_m", 3), ("start_com_m", 3), ("planned_liftoff_vel_mps", 3),
+                       ("final_qpos", nq), ("final_qvel", nv)):
+        if name not in header:
+            raise PlanFileError(f"{where}: header.{name}: missing")
+        raw = header[name]
+        if not isinstance(raw, list) or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in raw):
+            raise PlanFileError(f"{where}: header.{name}: expected a list of {size} numbers, got {raw!r}"[:200])
+        # A diverged run ends in the state that blew up.
+        fields[name] = check_array(np.asarray(raw, dtype=float), (size,), f"{where}: header.{name}",
+                                   finite=not (diverged and name.startswith("final_")))
+    shapes = _tick_shapes(n, nq, nv)
+    for name in TICK_FIELDS:
+        key = f"tick.{name}"
+        if name == "trunk_contact" and key not in arrays:
+            key = "tick.body_contact"     # written before trunk contact was recorded apart: any non-foot contact
+        if key not in arrays:
+            raise PlanFileError(f"{where}: corrupt rollout file (missing {key})")
+        shape, kind = shapes[name]
+        fields[name] = check_array(arrays[key], shape, f"{where}: tick.{name}", kind=kind,
+                                   finite=name not in _TICK_NAN_OK)
+    if not np.isin(fields["phase"], list(PHASES)).all():
+        raise PlanFileError(f"{where}: tick.phase: codes outside {sorted(PHASES)}")
+    if not 0 <= fields["takeoff_start"] < n or (fields["liftoff_after"] is not None
+                                                 and not 0 <= fields["liftoff_after"] < n):
+        raise PlanFileError(f"{where}: header.takeoff_start / liftoff_after: outside the {n} ticks")
+    scene = arrays.get("scene_mjcf")
+    if scene is None or scene.shape != () or scene.dtype.kind != "U":
+        raise PlanFileError(f"{where}: scene_mjcf: missing or not one string")
+    fields["scene_mjcf"] = str(scene)
+    return fields
 
 
 def load_rollout(path: Path) -> Rollout:
     """Read a rollout file written by :func:`save_rollout`; its metrics are recomputed from the ticks.
 
+    Every field is checked at load: header types, each tick array's shape (n ticks, the
+    model's nq and nv), dtype and finite entries (NaN only where it means "not in takeoff"),
+    phase codes, and the tracked plan as :func:`jumpcli.planfile.plan_from_arrays` checks one.
+
     Raises:
         PlanFileError: missing, foreign, corrupt, or of another schema version.
     """
     path = Path(path)
-    header, npz = _read_header(path)
-    try:
-        fields: dict[str, Any] = {name: header[name] for name in _HEADER_SCALARS}
-        fields.update({name: header.get(name, default) for name, default in _HEADER_OPTIONAL.items()})
-        for name in _HEADER_ARRAYS:
-            fields[name] = np.asarray(header[name], dtype=float)
-        for name in TICK_FIELDS:
-            if name == "trunk_contact" and f"tick.{name}" not in npz.files:
-                # Written before trunk contact was recorded apart: any non-foot contact counts.
-                fields[name] = npz["tick.body_contact"]
-                continue
-            fields[name] = npz[f"tick.{name}"]
-        fields["scene_mjcf"] = str(npz["scene_mjcf"])
-        tracked = {k[len(_TRACKED):]: npz[k] for k in npz.files if k.startswith(_TRACKED)}
-    except KeyError as exc:
-        raise PlanFileError(f"{path}: corrupt rollout file (missing {exc})") from None
+    header, arrays = _read_header(path)
+    fields = _check_rollout_fields(path, header, arrays)
+    tracked = {k[len(_TRACKED):]: v for k, v in arrays.items() if k.startswith(_TRACKED)}
     if tracked:
-        try:
-            plan_header = json.loads(str(tracked.pop("header")))
-        except (KeyError, ValueError) as exc:
-            raise PlanFileError(f"{path}: corrupt rollout file (its tracked plan's header: {exc})") from None
-        fields["tracked_plan"] = plan_from_arrays(plan_header, tracked, f"{path} (its tracked plan)")
+        where = f"{path} (its tracked plan)"
+        tracked_header = checked_header(tracked, where, remedy="re-run it with `jumpcli track`")
+        fields["tracked_plan"] = plan_from_arrays(tracked_header, tracked, where)
     fields["metrics"] = score(fields, fields["status"], fields["wall_time_s"])
     return Rollout(**fields)
 
