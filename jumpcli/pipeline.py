@@ -17,7 +17,8 @@ import numpy as np
 from jumpcli import runs
 from jumpcli.errors import InputError, PlanFileError
 from jumpcli.motion import MotionSpec, load_motion, resolve_motion_path
-from jumpcli.planfile import PLAN_KIND, load_plan, read_header, save_plan
+from jumpcli.atomic import check_writable
+from jumpcli.planfile import PLAN_KIND, check_plan_path, load_plan, read_header, save_plan
 from jumpcli.planner import Plan, plan_motion
 from jumpcli.trajopt import DEFAULT_MAX_ITER, DEFAULT_SOLVER
 
@@ -52,8 +53,8 @@ def plan_file(motion: str, output: Path | None = None, solver: str = DEFAULT_SOL
               max_iter: int = DEFAULT_MAX_ITER) -> PlanResult:
     """Plan the motion file or bundled motion ``motion``; write the plan file (atomically)."""
     spec = load_motion(resolve_motion_path(motion))
+    path = check_plan_path(output if output is not None else default_plan_path(spec.name))   # before the work
     plan = plan_motion(spec, solver=solver, max_iter=max_iter)
-    path = output if output is not None else default_plan_path(spec.name)
     save_plan(plan, path)
     return PlanResult(plan=plan, path=path)
 
@@ -253,12 +254,12 @@ def track_file(target: str | None, options: Any, output: Path | None = None,
     before anything is planned, simulated or written. ``run_opts`` (:func:`run_options`: a
     run-up speed, a planning latency, the clock charged) applies to running jumps only.
     """
-    from jumpcli.rollout import save_rollout
+    from jumpcli.rollout import check_rollout_path, save_rollout
     from jumpcli.running import RunOptions
     from jumpcli.tracking import run_track
 
-    if output is not None and output.suffix != ".npz":
-        raise InputError(f"{output}: a rollout file must end in .npz")
+    if output is not None:
+        check_rollout_path(output)
     run_opts = RunOptions() if run_opts is None else run_opts
     running = _running_motion(target)
     if running is not None:
@@ -273,6 +274,7 @@ def track_file(target: str | None, options: Any, output: Path | None = None,
     resolved = resolve_plan(target, solver=solver)
     if not resolved.plan.spec.is_running:
         _static_run_flags(run_opts, resolved.plan.spec)
+    check_rollout_path(output if output is not None else runs.track_path_for(resolved.path.parent, options.controller))
     run = None
     if resolved.plan.spec.is_running:
         from jumpcli.running import check_running, run_running
@@ -396,11 +398,10 @@ def report_runs(args: Sequence[Path], *, record: bool = True, output: Path | Non
             running jump that took off among the runs, or running jumps of several motions.
         PlanFileError: an unreadable or foreign run file.
     """
-    if output is not None and output.suffix != ".rrd":
-        raise InputError(f"{output}: a recording must end in .rrd")
+    if output is not None:
+        check_writable(output, "a recording", (".rrd",))
     if figure is not None:
-        if figure.suffix.lower() != ".png":
-            raise InputError(f"{figure}: --figure must end in .png")
+        check_writable(figure, "--figure", (".png",))
         from jumpcli.figures import require_matplotlib
 
         require_matplotlib()
@@ -408,6 +409,9 @@ def report_runs(args: Sequence[Path], *, record: bool = True, output: Path | Non
     if output is not None and len(files) != 1:
         raise InputError(f"{output}: -o/--output takes one run, got {len(files)}")
     loaded = [(f, *_load_run(f)) for f in files]
+    if record:
+        for f in files:
+            check_writable(output or f.run_dir / runs.REPORT_NAME, "a recording", (".rrd",))
     comparison = None
     if figure is not None:
         from jumpcli.comparison import takeoff_comparison
