@@ -17,6 +17,7 @@ futures): the default is a process pool on this machine's cores; a Dask
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import csv
 import hashlib
@@ -24,6 +25,8 @@ import itertools
 import json
 import math
 import os
+import sys
+import threading
 import time
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
@@ -33,8 +36,9 @@ from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 
+from jumpcli.atomic import check_writable
 from jumpcli.errors import InputError, JumpError
-from jumpcli.motion import FieldChecker, find_file_or_bundled, motion_from_text, resolve_motion_path
+from jumpcli.motion import FieldChecker, check_name, find_file_or_bundled, motion_from_text, resolve_motion_path
 from jumpcli.yamlio import dump_yaml, parse_yaml, read_yaml
 
 CONTROLLER_NAMES: tuple[str, ...] = ("vboc", "open-loop")
@@ -72,13 +76,13 @@ class Case:
         return dict(self.track)
 
 
-def _set_dotted(data: dict, dotted: str, value: Any) -> None:
+def _set_dotted(data: dict, dotted: str, value: Any, source: str) -> None:
     keys = dotted.split(".")
     node = data
     for key in keys[:-1]:
         node = node.setdefault(key, {})
         if not isinstance(node, dict):
-            raise InputError(f"cannot set {dotted}: {key} is not a mapping in the base motion")
+            raise InputError(f"{source}: vary.{dotted}: {key} is not a mapping in the base motion")
     node[keys[-1]] = value
 
 
@@ -106,7 +110,7 @@ def load_sweep(path: Path, controllers: Sequence[str] | None = None) -> Sweep:
     src = str(path)
     ck = FieldChecker(src)
     top = ck.mapping(data, "", _SWEEP_KEYS)
-    name = ck.string(top.get("name", path.stem), "name")
+    name = check_name(ck, top.get("name", path.stem), "name")   # it names the results file
     if ("base" in top) == ("motions" in top):
         raise ck.fail("base", "give either `base` (a motion to vary) or `motions` (a list of motion files)")
     here = path.parent
@@ -160,13 +164,15 @@ def load_sweep(path: Path, controllers: Sequence[str] | None = None) -> Sweep:
             mdata = copy.deepcopy(base)
             parts = []
             for (key, _), value in zip(motion_axes, combo):
-                _set_dotted(mdata, key, value)
+                _set_dotted(mdata, key, value, src)
                 parts.append(f"{key}={json.dumps(value)}")
             label = f"{base.get('name', 'motion')}[{', '.join(parts)}]" if parts else str(base.get("name", "motion"))
             motions.append((label, f"{src} ({label})", mdata))
         if track_axes:
             track_variants = [dict(zip([k for k, _ in track_axes], combo))
                               for combo in itertools.product(*[v for _, v in track_axes])]
+    for label, msrc, mdata in motions:   # every case's motion, as it will run: refused now, not case by case
+        motion_from_text(dump_yaml(mdata), msrc)
     base_track = ck.mapping(top.get("track"), "track", _TRACK_KEYS)
     track_variants = [{**base_track, **tv} for tv in track_variants]
     from jumpcli.pipeline import track_options  # late: it imports the simulator
@@ -215,8 +221,24 @@ def _thaw(value: Any) -> Any:
     return value
 
 
-def run_case(case: Case) -> dict[str, Any]:
-    """Plan and track one case; failures are recorded as rows, never raised."""
+def case_folder(case: Case, motion_name: str) -> str:
+    """The run folder name of a case's kept files: its motion and track options (shared by its controllers)."""
+    digest = hashlib.sha256(json.dumps([case.motion_text, case.track], default=str).encode()).hexdigest()[:12]
+    return f"{motion_name}-{digest}"
+
+
+def rollouts_dir_for(results_path: Path) -> Path:
+    """Where ``--keep-rollouts`` keeps the run folders of a results file: ``<results stem>-rollouts/`` beside it."""
+    return results_path.with_name(f"{results_path.stem}-rollouts")
+
+
+def run_case(case: Case, keep_dir: str | None = None) -> dict[str, Any]:
+    """Plan and track one case; failures are recorded as rows, never raised.
+
+    ``keep_dir``: also write the case's plan and rollout into a run folder there
+    (:func:`case_folder`: the controllers of one motion share it, as ``jumpcli track`` does), which
+    ``jumpcli report`` opens; the row's ``rollout_path`` names the rollout.
+    """
     from jumpcli.pipeline import evaluate_motion  # late: workers import only what they run
 
     row: dict[str, Any] = {"case_id": case.case_id, "label": case.label, "controller": case.controller}
@@ -224,7 +246,8 @@ def run_case(case: Case) -> dict[str, Any]:
     try:
         spec = motion_from_text(case.motion_text, case.motion_source)
         row["motion"] = spec.name
-        row.update(evaluate_motion(spec, case.controller, {k: _thaw(v) for k, v in case.track}))
+        run_dir = None if keep_dir is None else Path(keep_dir) / case_folder(case, spec.name)
+        row.update(evaluate_motion(spec, case.controller, {k: _thaw(v) for k, v in case.track}, keep_dir=run_dir))
     except JumpError as exc:
         row.update(status=type(exc).__name__, error=str(exc), success=False)
     except Exception as exc:  # noqa: BLE001 - one broken case must not stop the batch
@@ -239,7 +262,7 @@ CSV_COLUMNS: tuple[str, ...] = (
     "start_com", "touchdown_com", "landing_error_m", "landing_error_horizontal_m", "jump_distance_m",
     "landing_error_pct", "liftoff_velocity_error", "max_orientation_error_deg", "torque_saturation_ticks",
     "qp_failures", "solve_time_ms", "solver_iterations", "tick_time_us_median", "real_time_factor",
-    "track_options", "wall_time_s",
+    "track_options", "rollout_path", "wall_time_s",
 )
 
 
@@ -247,10 +270,31 @@ def _is_csv(path: Path) -> bool:
     return path.suffix.lower() == ".csv"
 
 
-def check_results_path(path: Path) -> None:
-    """Refuse a results file that is neither ``.jsonl`` nor ``.csv``."""
-    if path.suffix.lower() not in (".jsonl", ".csv"):
-        raise InputError(f"{path}: a results file must end in .jsonl (JSON Lines) or .csv")
+RESULTS_SUFFIXES: tuple[str, ...] = (".jsonl", ".csv")
+
+
+def check_results_path(path: Path, resume: bool = False, overwrite: bool = False) -> Path:
+    """Refuse, before any case runs, a results file that is neither ``.jsonl`` nor ``.csv``, cannot be
+    written, exists (holding rows) without ``resume`` or ``overwrite``, or is locked by a running batch
+    (:func:`run_batch` takes the lock itself; this only reports it before anything starts)."""
+    check_writable(path, "a results file (JSON Lines or CSV)", RESULTS_SUFFIXES)
+    if resume and overwrite:
+        raise InputError(f"{path}: --resume continues the results file, --overwrite starts it afresh: give one")
+    if path.is_file() and path.stat().st_size > 0 and not (resume or overwrite):
+        raise InputError(f"{path}: results file exists; pass --resume to continue it, --overwrite to start afresh, "
+                         f"or choose another --output")
+    if path.is_file():
+        with path.open("rb") as probe:
+            _lock(probe, path)
+    return path
+
+
+def check_thresholds(max_error_pct: float | None, min_success: float | None) -> None:
+    """Refuse a NaN, infinite or negative ``--max-error-pct`` and a ``--min-success`` outside [0, 1]."""
+    if max_error_pct is not None and not (math.isfinite(max_error_pct) and max_error_pct >= 0.0):
+        raise InputError(f"--max-error-pct: expected a finite percentage >= 0, got {max_error_pct}")
+    if min_success is not None and not (math.isfinite(min_success) and 0.0 <= min_success <= 1.0):
+        raise InputError(f"--min-success: expected a fraction from 0 to 1, got {min_success}")
 
 
 def read_results(path: Path) -> list[dict[str, Any]]:
@@ -269,7 +313,7 @@ def read_results(path: Path) -> list[dict[str, Any]]:
                     continue
             return rows
     rows = []
-    for line in path.read_text().splitlines():
+    for line in path.read_text(encoding="utf-8").splitlines():
         if not line.strip():
             continue
         try:
@@ -279,54 +323,127 @@ def read_results(path: Path) -> list[dict[str, Any]]:
     return rows
 
 
-class _ResultsWriter:
-    """Appends rows to a JSON Lines or CSV file, each one flushed and fsynced as it comes."""
+def _lock(fh: Any, path: Path) -> None:
+    """Hold an exclusive lock on the open results file ``fh`` (released when it is closed), or refuse."""
+    try:
+        import fcntl
+    except ImportError:          # not POSIX: no lock, as before
+        return
+    try:
+        fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        raise InputError(f"{path}: another batch is writing this results file (it is locked); wait for it to "
+                         f"finish or choose another --output") from None
 
-    def __init__(self, path: Path) -> None:
+
+class _ResultsWriter:
+    """The results file of one batch: locked against a second batch, each row flushed and fsynced.
+
+    Opening it drops a torn last line (an interrupted write: everything after the last newline),
+    or with ``overwrite`` every row, before anything is read or appended.
+    """
+
+    def __init__(self, path: Path, overwrite: bool = False) -> None:
         self.path = path
-        fresh = not path.exists() or path.stat().st_size == 0
-        torn = not fresh and not path.read_bytes().endswith(b"\n")
-        self.fh = path.open("a", encoding="utf-8", newline="")
-        if torn:                                 # an interrupted write: end its line, readers skip it
-            self.fh.write("\n")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.fh = path.open("a+", encoding="utf-8", newline="")
+        try:
+            _lock(self.fh, path)
+            if overwrite:
+                self.fh.truncate(0)
+            else:
+                self._drop_torn_line()
+            fresh = path.stat().st_size == 0
+        except BaseException:
+            self.fh.close()
+            raise
         self.csv = csv.DictWriter(self.fh, fieldnames=CSV_COLUMNS, extrasaction="ignore") if _is_csv(path) else None
         if self.csv is not None and fresh:
             self.csv.writeheader()
+            self._sync()
+
+    def _drop_torn_line(self) -> None:
+        with self.path.open("rb") as raw:
+            data = raw.read()
+        if data and not data.endswith(b"\n"):
+            self.fh.truncate(data.rfind(b"\n") + 1)
+            self._sync()
+
+    def _sync(self) -> None:
+        self.fh.flush()
+        os.fsync(self.fh.fileno())
 
     def write(self, row: dict[str, Any]) -> None:
         if self.csv is not None:
             self.csv.writerow({k: json.dumps(row.get(k), default=_json_default) for k in CSV_COLUMNS})
         else:
             self.fh.write(json.dumps(row, default=_json_default) + "\n")
-        self.fh.flush()
-        os.fsync(self.fh.fileno())
+        self._sync()
 
     def close(self) -> None:
         self.fh.close()
 
 
+def _worker_init(parent_pid: int, death_signal: bool) -> None:
+    """Make a pool worker end with the batch that started it, even when that one is killed (kill -9).
+
+    On Linux the kernel sends SIGKILL when the parent dies (``PR_SET_PDEATHSIG``; ``death_signal``
+    only when the pool was started from the main thread, since the signal follows the thread that
+    forked); everywhere, a daemon thread checks once a second that the parent is still there.
+    """
+    if death_signal and sys.platform.startswith("linux"):
+        import ctypes
+        import signal
+
+        pr_set_pdeathsig = 1
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, int(signal.SIGKILL), 0, 0, 0)
+    if os.getppid() != parent_pid:        # the parent died before the signal was armed
+        os._exit(1)
+
+    def watch() -> None:
+        while True:
+            time.sleep(_WATCHDOG_PERIOD_S)
+            if os.getppid() != parent_pid:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="jumpcli-parent-watchdog", daemon=True).start()
+
+
+_WATCHDOG_PERIOD_S: float = 1.0
+
+
+def process_pool(workers: int | None = None) -> ProcessPoolExecutor:
+    """A pool of ``workers`` processes (default one per core) that end with this process."""
+    return ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1, mp_context=get_context("spawn"),
+                               initializer=_worker_init,
+                               initargs=(os.getpid(), threading.current_thread() is threading.main_thread()))
+
+
 def run_batch(cases: Sequence[Case], results_path: Path, *, executor: Executor | None = None,
-              workers: int | None = None, resume: bool = False,
+              workers: int | None = None, resume: bool = False, overwrite: bool = False,
+              keep_rollouts: bool = False,
               on_result: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
     """Run ``cases``, appending one row per finished case to ``results_path`` (``.jsonl`` or ``.csv``).
 
-    With ``resume`` the cases already in the file are skipped (and kept); without it the
-    file must not exist yet, so earlier results are never overwritten. Returns every row
-    of this batch, previous ones included, in case order.
+    The results file is locked while the batch runs: a second batch on it is refused. With
+    ``resume`` the cases already in the file are skipped (and kept; a torn last line is dropped);
+    with ``overwrite`` the file starts afresh; with neither it must not hold rows yet, so earlier
+    results are never overwritten by accident. ``keep_rollouts``: each case's plan and rollout are
+    kept in a run folder under :func:`rollouts_dir_for` (the row's ``rollout_path``). Returns every
+    row of this batch, previous ones included, in case order.
     """
-    check_results_path(results_path)
-    results_path.parent.mkdir(parents=True, exist_ok=True)
-    done = {r["case_id"]: r for r in read_results(results_path)} if resume else {}
-    if results_path.exists() and not resume:
-        raise InputError(f"{results_path}: results file exists; pass --resume to continue it or choose another --output")
-    todo = [c for c in cases if c.case_id not in done]
+    check_results_path(results_path, resume, overwrite)
+    writer = _ResultsWriter(results_path, overwrite=overwrite)
     own = executor is None
-    if own:
-        executor = ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1, mp_context=get_context("spawn"))
-    new: dict[str, dict[str, Any]] = {}
-    writer = _ResultsWriter(results_path)
     try:
-        futures: dict[Future, Case] = {executor.submit(run_case, c): c for c in todo}
+        done = {r["case_id"]: r for r in read_results(results_path)} if resume else {}
+        todo = [c for c in cases if c.case_id not in done]
+        keep_dir = str(rollouts_dir_for(results_path)) if keep_rollouts else None
+        if own:
+            executor = process_pool(workers)
+        new: dict[str, dict[str, Any]] = {}
+        futures: dict[Future, Case] = {executor.submit(run_case, c, keep_dir): c for c in todo}
         for fut in as_completed(futures):
             row = fut.result()
             writer.write(row)
@@ -335,7 +452,7 @@ def run_batch(cases: Sequence[Case], results_path: Path, *, executor: Executor |
                 on_result(row)
     finally:
         writer.close()
-        if own:
+        if own and executor is not None:
             executor.shutdown(wait=True, cancel_futures=True)
     merged = {**done, **new}
     return [merged[c.case_id] for c in cases if c.case_id in merged]
@@ -351,7 +468,14 @@ def _json_default(obj: Any) -> Any:
 
 @dataclass(frozen=True)
 class ControllerSummary:
-    """Per-controller aggregate of a batch."""
+    """Per-controller aggregate of a batch.
+
+    The error statistics are over the cases that touched down with a landing error % (jumps of
+    5 cm or more); ``not_landed`` counts the cases that never touched down (planning failed, the
+    motion was infeasible, the simulation failed, or the robot never landed): they have no
+    error to average, and ``--max-error-pct`` counts them as infinitely far off. ``failures``
+    counts the cases whose status is not "ok" (they did not plan or simulate).
+    """
 
     controller: str
     count: int
@@ -362,6 +486,7 @@ class ControllerSummary:
     max_error_pct: float | None
     mean_solve_time_ms: float | None
     failures: int
+    not_landed: int = 0
 
 
 def summarise(rows: Iterable[dict[str, Any]]) -> list[ControllerSummary]:
@@ -381,18 +506,31 @@ def summarise(rows: Iterable[dict[str, Any]]) -> list[ControllerSummary]:
             max_error_pct=float(np.max(errs)) if errs else None,
             mean_solve_time_ms=float(np.mean(solves)) if solves else None,
             failures=sum(1 for r in rs if r.get("status") not in (None, "ok")),
+            not_landed=sum(1 for r in rs if r.get("status") != "ok" or r.get("touchdown_com") is None),
         ))
     return out
 
 
 def shortfalls(summary: Sequence[ControllerSummary], max_error_pct: float | None,
                min_success: float | None) -> list[str]:
-    """Reasons the batch falls short of the CI thresholds (empty when it meets them)."""
+    """Reasons the batch falls short of the CI thresholds (empty when it meets them).
+
+    ``max_error_pct``: every case must have landed (a case that did not counts as an infinite
+    error, so a batch of failed cases never passes) and the mean landing error % of those with
+    one must not exceed it. ``min_success``: the share of successful cases must reach it.
+    """
     out = []
     for s in summary:
-        if max_error_pct is not None and (s.mean_error_pct is None or s.mean_error_pct > max_error_pct):
-            got = "no landing" if s.mean_error_pct is None else f"{s.mean_error_pct:.2f} %"
-            out.append(f"{s.controller}: mean landing error {got} > --max-error-pct {max_error_pct:g}")
+        if max_error_pct is not None:
+            if s.not_landed:
+                out.append(f"{s.controller}: {s.not_landed} of {s.count} cases did not land (their error counts as "
+                           f"infinite) > --max-error-pct {max_error_pct:g}")
+            elif s.mean_error_pct is None:
+                out.append(f"{s.controller}: no case has a landing error % (all jumps in place, under 5 cm) for "
+                           f"--max-error-pct {max_error_pct:g}")
+            elif s.mean_error_pct > max_error_pct:
+                out.append(f"{s.controller}: mean landing error {s.mean_error_pct:.2f} % > --max-error-pct "
+                           f"{max_error_pct:g}")
         if min_success is not None and s.success_rate < min_success:
             out.append(f"{s.controller}: success rate {s.success_rate:.2f} < --min-success {min_success:g}")
     return out

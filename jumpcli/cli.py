@@ -235,6 +235,10 @@ def batch(
     output: Optional[Path] = typer.Option(None, "-o", "--output",
                                           help="Results file, .jsonl or .csv (default runs/batch/<sweep>.jsonl)."),
     resume: bool = typer.Option(False, "--resume", help="Continue an existing results file, skipping finished cases."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Start an existing results file afresh."),
+    keep_rollouts: bool = typer.Option(False, "--keep-rollouts", help="Keep each case's plan and rollout in a run "
+                                                                      "folder under <results>-rollouts/ (for "
+                                                                      "`jumpcli report`)."),
     max_error_pct: Optional[float] = typer.Option(None, help="Exit 7 if a controller's mean landing error % is above."),
     min_success: Optional[float] = typer.Option(None, help="Exit 7 if a controller's success rate (0-1) is below."),
     figure: Optional[Path] = typer.Option(None, help="Also draw error against desired landing position (PNG)."),
@@ -247,20 +251,17 @@ def batch(
 
     from jumpcli import batch as batch_mod
     from jumpcli import summary
-    from jumpcli.errors import InputError, ShortfallError
+    from jumpcli.atomic import check_writable
+    from jumpcli.errors import ShortfallError
 
     def prepare() -> Any:
-        if min_success is not None and not 0.0 <= min_success <= 1.0:
-            raise InputError(f"--min-success: expected a fraction from 0 to 1, got {min_success}")
+        batch_mod.check_thresholds(max_error_pct, min_success)
         ctrl = [c.strip() for c in controllers.split(",") if c.strip()] if controllers else None
         sw = batch_mod.load_sweep(sweep, ctrl)
         path = output or Path("runs") / "batch" / f"{sw.name}.jsonl"
-        batch_mod.check_results_path(path)
-        if path.exists() and not resume:
-            raise InputError(f"{path}: results file exists; pass --resume to continue it or choose another --output")
+        batch_mod.check_results_path(path, resume, overwrite)
         if figure is not None:
-            if figure.suffix.lower() != ".png":
-                raise InputError(f"{figure}: --figure must end in .png")
+            check_writable(figure, "--figure", (".png",))
             from jumpcli.figures import require_matplotlib
 
             require_matplotlib()
@@ -273,7 +274,8 @@ def batch(
         done = {r["case_id"] for r in batch_mod.read_results(path)} if resume else set()
         todo = sum(c.case_id not in done for c in cases)
         with summary.BatchProgress(todo, f"{sw.name}: {todo} cases, {n_workers} workers") as bar:
-            return batch_mod.run_batch(cases, path, workers=n_workers, resume=resume, on_result=bar)
+            return batch_mod.run_batch(cases, path, workers=n_workers, resume=resume, overwrite=overwrite,
+                                       keep_rollouts=keep_rollouts, on_result=bar)
 
     rows = _guard(run, debug, as_json)
     agg = batch_mod.summarise(rows)

@@ -330,8 +330,12 @@ def landing_row(plan: Plan, rollout: Any, path: Path | None = None) -> dict[str,
     return row
 
 
-def evaluate_motion(spec: MotionSpec, controller: str, track_opts: Mapping[str, Any] | None = None) -> dict[str, Any]:
-    """Plan ``spec`` and track it with ``controller``; the batch's result row (nothing written).
+def evaluate_motion(spec: MotionSpec, controller: str, track_opts: Mapping[str, Any] | None = None,
+                    keep_dir: Path | None = None) -> dict[str, Any]:
+    """Plan ``spec`` and track it with ``controller``; the batch's result row.
+
+    Nothing is written unless ``keep_dir`` is given: then the plan and the rollout go into that
+    run folder (``plan.npz``, ``track-<controller>.npz``) as ``jumpcli track`` would write them.
 
     Raises what planning raises (InputError, InfeasibleError, SolverError); the batch
     records those as failed cases.
@@ -339,7 +343,7 @@ def evaluate_motion(spec: MotionSpec, controller: str, track_opts: Mapping[str, 
     from jumpcli.tracking import run_track
 
     options = track_options(controller, track_opts)
-    plan = plan_motion(spec)
+    plan = nominal = plan_motion(spec)
     if spec.is_running:
         from jumpcli.running import run_running
 
@@ -348,7 +352,13 @@ def evaluate_motion(spec: MotionSpec, controller: str, track_opts: Mapping[str, 
         plan = result.plan or plan
     else:
         rollout = run_track(plan, options)
-    row = landing_row(plan, rollout)
+    path = None
+    if keep_dir is not None:
+        from jumpcli.rollout import save_rollout
+
+        save_plan(nominal, keep_dir / runs.PLAN_NAME)
+        path = save_rollout(rollout, runs.track_path_for(keep_dir, controller))
+    row = landing_row(plan, rollout, path)
     row["track_options"] = {k: v for k, v in (track_opts or {}).items()}
     return row
 

@@ -159,19 +159,25 @@ def test_plan_output_that_cannot_be_written_is_refused_before_planning(tmp_path:
         _one_line(runner.invoke(app, ["plan", str(motion), "-o", str(out)]), 2, re.escape(problem))
 
 
-def test_track_and_report_outputs_are_checked_before_work(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                                                          no_work, bundled_plans: dict) -> None:
-    """`track -o`, `report -o` and `--figure` refuse unwritable paths before simulating."""
+def test_track_report_and_batch_outputs_are_checked_before_work(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                                no_work, bundled_plans: dict) -> None:
+    """`track -o`, `report -o`/`--figure` and `batch -o`/`--figure` refuse unwritable paths before simulating."""
     monkeypatch.chdir(tmp_path)
     plan_path = save_plan(bundled_plans["forward_jump"], tmp_path / "runs" / "forward_jump" / "plan.npz")
+    sweep = tmp_path / "s.yaml"
+    sweep.write_text("name: s\nbase: forward_jump\ncontrollers: [vboc]\n")
     for problem, out in _unwritable(tmp_path):
         _one_line(runner.invoke(app, ["track", str(plan_path), "-o", str(out)]), 2, re.escape(problem))
-        rrd, png = out.with_suffix(".rrd"), out.with_suffix(".png")
+        rrd, png, jsonl = out.with_suffix(".rrd"), out.with_suffix(".png"), out.with_suffix(".jsonl")
         if problem == "is a folder":
-            for p in (rrd, png):
+            for p in (rrd, png, jsonl):
                 p.mkdir()
         _one_line(runner.invoke(app, ["report", str(plan_path.parent), "-o", str(rrd)]), 2, re.escape(problem))
         _one_line(runner.invoke(app, ["report", str(plan_path.parent), "--figure", str(png)]), 2, re.escape(problem))
+        _one_line(runner.invoke(app, ["batch", str(sweep), "-o", str(jsonl)]), 2, re.escape(problem))
+        _one_line(runner.invoke(app, ["batch", str(sweep), "-o", str(tmp_path / "r.jsonl"), "--figure", str(png)]), 2,
+                  re.escape(problem))
+    assert not (tmp_path / "r.jsonl").exists()
     assert sorted(p.name for p in plan_path.parent.iterdir()) == ["plan.npz"]
 
 

@@ -52,10 +52,11 @@ def test_failed_case_is_recorded_and_the_batch_goes_on(batch_run) -> None:
 
 @pytest.mark.parametrize("args,code", [
     (["--min-success", "0.6"], 0), (["--min-success", "0.9"], 7),
-    (["--max-error-pct", "50"], 0), (["--max-error-pct", "0.01"], 7),
+    (["--max-error-pct", "1000"], 7), (["--max-error-pct", "0.01"], 7),
 ])
 def test_thresholds_set_the_exit_code(batch_run, args: list[str], code: int) -> None:
-    """With every case done, --resume only re-judges: 2/3 succeeded, errors a few %."""
+    """With every case done, --resume only re-judges: 2/3 succeeded; the infeasible case never landed, so
+    no --max-error-pct is met (its error counts as infinite)."""
     sweep, out, _ = batch_run
     before = out.read_text()
     result = runner.invoke(app, ["batch", str(sweep), "-o", str(out), "--resume", *args])
