@@ -10,7 +10,7 @@ the pitch in degrees) are COM position x and z, COM velocity x and z, the pitch 
 angle about the body y axis in the plan's Euler sequence, unwrapped) and the pitch rate (the
 body-frame angular velocity about y). Kinds of curve (:class:`Series`):
 
-- ``reference``: the reference trajectory the optimisation starts from (method.md sec. 2,
+- ``reference``: the reference trajectory the optimisation starts from (docs/method.md sec. 2,
   :class:`jumpcli.reference.Reference`) at its knots over the takeoff, then its ballistic
   flight to its touchdown on the target (the flight the reference was built for);
 - ``optimization``: the NLP's solution at its knots over the takeoff (the 500 Hz plan the

@@ -1,4 +1,4 @@
-"""Takeoff tracking controllers: ground forces to realise at every control tick (method.md section 5).
+"""Takeoff tracking controllers: ground forces to realise at every control tick (docs/method.md section 5).
 
 Both controllers read the 500 Hz plan (:class:`jumpcli.planner.Tracking`) and answer
 ``command(t_s, state) -> ForceCommand`` with the ground forces ON the robot, world frame,
@@ -319,7 +319,7 @@ class QPSettings:
 
 
 class VBOCController:
-    """Variational-based optimal control (method.md section 5): the LQR law projected on ``U(f_d)``.
+    """Variational-based optimal control (docs/method.md section 5): the LQR law projected on ``U(f_d)``.
 
     Each tick, at plan sample ``k = round(t_s / ctrl_dt)`` (held after the plan's end):
 

@@ -1,6 +1,6 @@
 """Euler-angle sequences for the planner's orientation coordinates.
 
-The planner's SRB state uses Euler angles (method.md sec. 1). They are singular
+The planner's SRB state uses Euler angles (docs/method.md sec. 1). They are singular
 where the middle angle is +-90 deg, so the sequence is chosen per motion with the
 motion's rotation axis FIRST: a yaw spin uses "zyx", a pitch flip "yxz", a
 barrel roll "xyz". The middle angle then stays near zero through takeoff.

@@ -1,4 +1,4 @@
-"""Variational-based linearisation of the SRB dynamics on SO(3) (method.md section 3).
+"""Variational-based linearisation of the SRB dynamics on SO(3) (docs/method.md section 3).
 
 The tracking controller regulates the error between the robot and the plan in
 these coordinates (the error state ``s``, 24 entries, and the control ``du``, 12):
@@ -183,7 +183,7 @@ def linearize(
     mass_kg: float,
     inertia_body: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """``A``, ``B`` of ``s' = A s + B du`` at one plan sample (method.md section 3).
+    """``A``, ``B`` of ``s' = A s + B du`` at one plan sample (docs/method.md section 3).
 
     Args:
         p_d: (3,) planned COM position, world [m].

@@ -11,7 +11,7 @@ control rate (:data:`jumpcli.constants.CTRL_DT_S`, torques held in between):
   pronk, the fronts for the bound, FR+HL for the trot). A jump trigger plans "the gait's
   next cycle" from :attr:`GaitPhase.time_to_next_cycle_s`.
 - **Stance forces** (:class:`ConvexMPC`): a short-horizon QP on the single-rigid-body
-  model (method.md sec. 1) with the linearisation of Di Carlo et al., "Dynamic Locomotion
+  model (docs/method.md sec. 1) with the linearisation of Di Carlo et al., "Dynamic Locomotion
   in the MIT Cheetah 3 Through Convex Model-Predictive Control" (IROS 2018): roll and pitch
   small, so the Euler rates are ``Rz(yaw)^T w`` and the inertia is taken at the current
   attitude; lever arms from the feet (current footholds, planned touchdowns) to the

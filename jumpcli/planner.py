@@ -3,7 +3,7 @@
 The stages, each a frozen value:
 
     spec = load_motion(path)                      # MotionSpec
-    ref  = build_reference(spec, robot)           # Reference (method.md sec. 2)
+    ref  = build_reference(spec, robot)           # Reference (docs/method.md sec. 2)
     sol  = solve_takeoff(spec, ref, robot)        # TrajOptSolution (sec. 1)
     plan = make_plan(spec, ref, sol, robot)       # Plan: resampled at 500 Hz, A(t), B(t), P(t) (sec. 3-4)
 """

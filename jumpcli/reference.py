@@ -1,4 +1,4 @@
-"""Reference trajectory from a landing target (method.md sec. 2, paper Sec. III-A).
+"""Reference trajectory from a landing target (docs/method.md sec. 2, paper Sec. III-A).
 
 Vertical reference acceleration (our concrete form of the paper's illegible eq. 15):
 
@@ -140,7 +140,7 @@ def initial_com_height_m(spec: MotionSpec, robot: RobotParams) -> float:
 
 
 def build_reference(spec: MotionSpec, robot: RobotParams, start: StartState | None = None) -> Reference:
-    """Reference state, forces and feet for ``spec`` (method.md sec. 2), from ``start`` if given.
+    """Reference state, forces and feet for ``spec`` (docs/method.md sec. 2), from ``start`` if given.
 
     Raises:
         InfeasibleError: the target cannot be reached by any liftoff within the

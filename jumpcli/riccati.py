@@ -1,4 +1,4 @@
-"""Finite-horizon continuous Riccati equation, integrated backward (method.md section 4).
+"""Finite-horizon continuous Riccati equation, integrated backward (docs/method.md section 4).
 
     -P' = Q + P A + A^T P - P B R^-1 B^T P,    P(t_f) = P_f
 
@@ -13,7 +13,7 @@ Explicit RK4 is stable on a linear mode ``x' = -lam x`` only while ``h lam <~ 2.
 Linearised about ``P``, the Riccati flow (in backward time) has the rates
 ``lam_i + lam_j`` of the closed loop ``A_cl = A - B R^-1 B^T P``, so its stiffness is
 about ``2 max|eig(A_cl)|``. Near ``t_f`` that is set by ``P_f``: a terminal weight large
-against ``R`` makes it huge. method.md's case, an angular-velocity weight of 5 with
+against ``R`` makes it huge. docs/method.md's case, an angular-velocity weight of 5 with
 ``R = 0.01 I`` (forces in N), gives 7.9e4 1/s for the SRB at hover (m = 9 kg,
 I = diag(0.07, 0.26, 0.28) kg m^2): ``h * rate`` = 157 at 2 ms and 16 at 0.2 ms, so RK4
 diverges at both. Two remedies:

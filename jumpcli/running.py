@@ -34,7 +34,7 @@ control rate, runs these phases (rollout phase codes in brackets):
    ``initial.speed``) and runs the gait on for ``run.after_landing`` s, at least until
    success is judged 1 s after touchdown; else the landing controller holds a stand.
 
-Takeoff cycle. The takeoff continues the gait for one cycle (method.md sec. 2), with the
+Takeoff cycle. The takeoff continues the gait for one cycle (docs/method.md sec. 2), with the
 motion's own contact schedule (:func:`jumpcli.motion.gait_schedule`) over ``takeoff.knots - 1``
 intervals. Trot and bound: the cycle starts at the gait clock's cycle start (the touchdown of
 FR+HL, of the front pair). Pronk: at the start of its flight (phase ``duty``), since the

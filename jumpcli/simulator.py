@@ -63,8 +63,8 @@ HIP_JOINTS: tuple[str, ...] = tuple(f"{leg}_hip" for leg in FEET)
 
 # Planner knee bound. A nearly straight leg cannot deliver force: as the leg extends the
 # knee's lever arm vanishes, the joint accelerates into its 0.3 rad stop and the push ends
-# early (method.md: l_max 0.36 m leaned on a straight leg; 0.30 m halved the landing error).
-# 1.45 rad (83 deg) is the knee flexion that method.md's 0.30 m means for a point foot
+# early (docs/model.md: l_max 0.36 m leaned on a straight leg; 0.30 m halved the landing error).
+# 1.45 rad (83 deg) is the knee flexion that docs/model.md's 0.30 m means for a point foot
 # 0.195 m below the knee (about 1.47 rad), rounded towards straighter. With this model's
 # sphere foot it gives leg_reach_max_m = 0.322 m, 2.1 cm longer than the stand leg.
 PLANNER_KNEE_MIN_RAD: float = 1.45

@@ -1,4 +1,4 @@
-"""Single-rigid-body dynamics of the lumped robot (method.md sec. 1), written once.
+"""Single-rigid-body dynamics of the lumped robot (docs/method.md sec. 1), written once.
 
 State ``x`` (12,) = [p (world, m), Theta (Euler angles in ``seq``, rad), v (world, m/s),
 w (body frame, rad/s)]. Inputs: foot positions (4, 3) and ground reaction forces

@@ -1,4 +1,4 @@
-"""Closed-loop tracking of a plan on the simulated Mini Cheetah (issue 3, method.md sections 3-5).
+"""Closed-loop tracking of a plan on the simulated Mini Cheetah (issue 3, docs/method.md sections 3-5).
 
 One rollout, at the 500 Hz control rate (torques held for the physics substeps in between),
 runs four phases. Every transition after settling is read from contact, not the clock;

@@ -1,4 +1,4 @@
-"""The takeoff trajectory optimisation (method.md sec. 1, paper eq. 4-9), CasADi + fatrop (or IPOPT).
+"""The takeoff trajectory optimisation (docs/method.md sec. 1, paper eq. 4-9), CasADi + fatrop (or IPOPT).
 
 Decision variables: the SRB states X_1..X_N (X_0 is the measured initial state),
 the ground forces of the feet that are down in each interval, and the foothold

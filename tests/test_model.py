@@ -1,4 +1,4 @@
-"""The Mini Cheetah MJCF against mini-cheetah.md, and the parameters computed from it."""
+"""The Mini Cheetah MJCF against docs/model.md, and the parameters computed from it."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from jumpcli.constants import FEET, JOINT_NAMES, LEG_SIDE_SIGN
 from jumpcli.robot import RobotParams
 from jumpcli.simulator import MJCF_PATH, PLANNER_KNEE_MIN_RAD, robot_params_from_mjcf
 
-# mini-cheetah.md values, typed here on purpose: the tests check the model against the doc.
+# docs/model.md values, typed here on purpose: the tests check the model against the doc.
 DOC_TOTAL_MASS_KG = 8.912
 DOC_TRUNK_INERTIA_KGM2 = (0.011253, 0.036203, 0.042673)
 DOC_WHOLE_INERTIA_KGM2 = (0.074, 0.258, 0.298)

@@ -1,4 +1,4 @@
-"""Properties of the reference trajectory (method.md sec. 2)."""
+"""Properties of the reference trajectory (docs/method.md sec. 2)."""
 
 from __future__ import annotations
 

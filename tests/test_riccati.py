@@ -140,7 +140,7 @@ def test_substeps_converge_at_fourth_order() -> None:
 
 
 def _stiff_case() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """method.md's failing case: angular-velocity terminal weight 5 against R = 0.01 I (N)."""
+    """docs/method.md's failing case: angular-velocity terminal weight 5 against R = 0.01 I (N)."""
     A, B = _hover_ab()
     Q, R = np.eye(24), 1e-2 * np.eye(12)
     P_f = np.zeros((24, 24))

@@ -1,6 +1,6 @@
 <!--
   MIT Mini Cheetah (original robot: 0.19 / 0.062 / 0.209 m), authored for jumpcli from
-  /work/shared/mini-cheetah.md; MH = Cheetah-Software common/include/Dynamics/MiniCheetah.h.
+  docs/model.md (its values and sources); MH = Cheetah-Software common/include/Dynamics/MiniCheetah.h.
   Robot only: no floor. jumpcli/simulator.py builds the scene (ground, gaps, boxes, friction).
 
   Frames: trunk x forward, y left, z up. Leg order FR, FL, HR, HL (jumpcli.constants.FEET).
@@ -12,7 +12,7 @@
   Rotors (0.055 kg each) are welded bodies where MH puts them: abad rotor on the trunk at
   (+-0.125, +-0.049, 0), hip rotor on the abad link at y 0.04, knee rotor on the thigh at the
   hip axis (the knee motor sits coaxial with the hip motor and drives the knee by a linkage).
-  With these the whole-robot inertia at stand is mini-cheetah.md's diag(0.074, 0.258, 0.298).
+  With these the whole-robot inertia at stand is docs/model.md's diag(0.074, 0.258, 0.298).
   Their reflected inertia through the gearbox is each joint's armature (N^2 x 63e-6).
   Thigh inertia: MH's [1983 245 13; 245 2103 1.5; 13 1.5 408]e-6 (un-rotated: Ixz -13, Iyz -1.5)
   has principal moments (408, 1791, 2295)e-6, which break the triangle inequality A + B >= C
