@@ -6,10 +6,10 @@ STAMP  := $(VENV)/.installed
 DEMO   ?= backflip
 
 .DEFAULT_GOAL := help
-.PHONY: help install demo eval test bench clean
+.PHONY: help install demo eval test wheel-check bench clean
 
 help: ## List the targets
-	@grep -E '^[a-z][a-zA-Z_-]*:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN{FS=":.*## "}{printf "  make %-10s %s\n", $$1, $$2}'
+	@grep -E '^[a-z][a-zA-Z_-]*:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN{FS=":.*## "}{printf "  make %-12s %s\n", $$1, $$2}'
 
 $(STAMP): pyproject.toml Makefile
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -31,6 +31,9 @@ eval: $(STAMP) ## The paper's 40-jump study, both controllers: summary beside th
 
 test: $(STAMP) ## Run the test suite
 	$(BIN)/python -m pytest
+
+wheel-check: $(STAMP) ## Build the wheel, install it in a fresh venv, run it from an empty folder (CI runs this after test)
+	.ci/wheel-check
 
 bench: $(STAMP) ## Measure planning speed on every bundled motion; writes BENCHMARKS.md and benchmarks/
 	$(BIN)/jumpcli bench

@@ -6,7 +6,10 @@ import json
 from pathlib import Path
 
 import pytest
-from rerun.chunk import RrdReader
+try:
+    from rerun.chunk import RrdReader
+except ImportError:           # rerun-sdk 0.32, the oldest supported, keeps it in rerun.experimental
+    from rerun.experimental import RrdReader
 from typer.testing import CliRunner
 
 from jumpcli.cli import app

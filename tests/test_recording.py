@@ -9,7 +9,10 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import pytest
-from rerun.chunk import RrdReader
+try:
+    from rerun.chunk import RrdReader
+except ImportError:           # rerun-sdk 0.32, the oldest supported, keeps it in rerun.experimental
+    from rerun.experimental import RrdReader
 
 from jumpcli import recording
 from jumpcli.comparison import QUANTITIES, takeoff_comparison, tracked_plan
