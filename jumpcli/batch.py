@@ -357,10 +357,18 @@ class _ResultsWriter:
         except BaseException:
             self.fh.close()
             raise
-        self.csv = csv.DictWriter(self.fh, fieldnames=CSV_COLUMNS, extrasaction="ignore") if _is_csv(path) else None
-        if self.csv is not None and fresh:
-            self.csv.writeheader()
-            self._sync()
+        self.csv = None
+        if _is_csv(path):
+            # A resumed file keeps its own columns (one written by an older jumpcli may lack some).
+            columns = CSV_COLUMNS if fresh else self._header()
+            self.csv = csv.DictWriter(self.fh, fieldnames=columns, extrasaction="ignore")
+            if fresh:
+                self.csv.writeheader()
+                self._sync()
+
+    def _header(self) -> tuple[str, ...]:
+        with self.path.open(newline="", encoding="utf-8") as fh:
+            return tuple(next(csv.reader(fh), CSV_COLUMNS))
 
     def _drop_torn_line(self) -> None:
         with self.path.open("rb") as raw:
@@ -375,7 +383,7 @@ class _ResultsWriter:
 
     def write(self, row: dict[str, Any]) -> None:
         if self.csv is not None:
-            self.csv.writerow({k: json.dumps(row.get(k), default=_json_default) for k in CSV_COLUMNS})
+            self.csv.writerow({k: json.dumps(row.get(k), default=_json_default) for k in self.csv.fieldnames})
         else:
             self.fh.write(json.dumps(row, default=_json_default) + "\n")
         self._sync()

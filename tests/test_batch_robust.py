@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import fcntl
 import json
 import os
@@ -134,6 +135,17 @@ def test_a_torn_csv_line_is_dropped_on_resume(tmp_path: Path) -> None:
     run_batch(cases, out, executor=ThreadPoolExecutor(1), resume=True)
     rows = read_results(out)
     assert len(rows) == 3 and len(out.read_text().splitlines()) == 4
+    # A file written with fewer columns (an older jumpcli) is continued in its own columns.
+    with out.open(newline="") as fh:
+        reader = csv.DictReader(fh)
+        old_columns = [c for c in reader.fieldnames if c != "rollout_path"]
+        first = next(reader)
+    with out.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=old_columns, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerow(first)
+    run_batch(cases, out, executor=ThreadPoolExecutor(1), resume=True)
+    assert len(read_results(out)) == 3 and out.read_text().splitlines()[0] == ",".join(old_columns)
 
 
 def _children(pid: int) -> list[int]:
@@ -160,7 +172,7 @@ def _alive(pid: int) -> bool:
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_kill_9_of_a_batch_ends_its_workers(tmp_path: Path) -> None:
-    """SIGKILL of `jumpcli batch` leaves no worker behind: each ends with its parent."""
+    """SIGKILL of `jumpcli batch` leaves no process behind: the workers end with it (and then the resource tracker)."""
     sweep = _sweep(tmp_path, "name: k\nbase: forward_jump\ncontrollers: [vboc, open-loop]\nvary:\n"
                              "  landing.target: [[0.2, 0.0], [0.3, 0.0], [0.4, 0.0]]\n")
     cli = Path(sys.executable).with_name("jumpcli")
@@ -177,15 +189,48 @@ def test_kill_9_of_a_batch_ends_its_workers(tmp_path: Path) -> None:
             time.sleep(0.2)
         assert len(workers) == 2, "the batch did not start its two workers"
         time.sleep(1.0)                    # let them start work (their initializer has run)
+        children = _children(proc.pid)     # the workers and multiprocessing's resource tracker
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait()
         deadline = time.monotonic() + 15
-        while time.monotonic() < deadline and any(_alive(p) for p in workers):
+        while time.monotonic() < deadline and any(_alive(p) for p in children):
             time.sleep(0.2)
-        assert not [p for p in workers if _alive(p)], "workers outlived their batch"
+        assert not [p for p in children if _alive(p)], "processes outlived their batch"
     finally:
         if proc.poll() is None:
             proc.kill()
+        for pid in [p for p in workers if _alive(p)]:     # a failed run must not leave them to others
+            os.kill(pid, signal.SIGKILL)
+
+
+# A pool whose workers have only the watchdog (no PR_SET_PDEATHSIG, as on macOS), then its parent killed.
+_WATCHDOG_ONLY = """
+import os, signal, sys, time
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+from jumpcli.batch import _worker_init
+pool = ProcessPoolExecutor(2, mp_context=get_context("spawn"), initializer=_worker_init, initargs=(os.getpid(), False))
+futures = [pool.submit(time.sleep, 60) for _ in range(2)]
+time.sleep(3)
+print(" ".join(str(p) for p in pool._processes), flush=True)
+os.kill(os.getpid(), signal.SIGKILL)
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_the_watchdog_alone_ends_orphaned_workers() -> None:
+    """Without the kernel's death signal, the workers' watchdog thread still ends them within seconds."""
+    proc = subprocess.run([sys.executable, "-c", _WATCHDOG_ONLY], capture_output=True, text=True, timeout=60)
+    workers = [int(p) for p in proc.stdout.split()]
+    assert len(workers) == 2, proc.stderr
+    try:
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and any(_alive(p) for p in workers):
+            time.sleep(0.2)
+        assert not [p for p in workers if _alive(p)], "orphaned workers kept running"
+    finally:
+        for pid in [p for p in workers if _alive(p)]:
+            os.kill(pid, signal.SIGKILL)
 
 
 def test_keep_rollouts_makes_a_run_folder_report_opens(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
