@@ -461,8 +461,13 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
     rec = trk._Recorder(capacity, sim.model.nq, sim.model.nv)
     a = rec.a
 
+    # The one channel of the run: the gait, the trigger and the jump all read the state through it.
     channel = trk.StateChannel(options.state_delay_ticks, options.noise, np.random.default_rng(options.seed))
-    omega_srb = np.zeros((capacity, 3))        # the single rigid body's angular velocity (what VBOC sees)
+    # The run-up as the robot saw it (the trigger predicts from it); angular velocity: the single
+    # rigid body's (what VBOC sees) with tuning.centroidal_omega.
+    seen_rec = {"com_pos_m": np.zeros((capacity, 3)), "com_vel_mps": np.zeros((capacity, 3)),
+                "R_world_body": np.zeros((capacity, 3, 3)), "omega_body_radps": np.zeros((capacity, 3)),
+                "feet_m": np.zeros((capacity, N_FEET, 3)), "foot_contact": np.zeros((capacity, N_FEET), dtype=bool)}
     push_vec = run.runup_push_force_n * np.asarray(run.runup_push_direction)
     push_on = int(round(run.runup_push_start_s / dt))
     push_off = push_on + int(round(run.runup_push_duration_s / dt))
@@ -488,8 +493,11 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
                 pending = None
             phase = PHASE_SETTLE if t < gait_start - 0.5 * dt else PHASE_RUNUP
             rec.state(sim, ms, phase)
-            omega_srb[i] = sim.centroidal_angular_velocity_body() if tuning.centroidal_omega else ms.omega_body_radps
-            channel(ms, omega_srb[i] if tuning.centroidal_omega else None)
+            obs = channel(ms, sim.centroidal_angular_velocity_body() if tuning.centroidal_omega else None)
+            seen, view = obs.state, obs.tracking
+            seen_rec["com_pos_m"][i], seen_rec["com_vel_mps"][i] = view.com_pos_world_m, view.com_vel_world_mps
+            seen_rec["R_world_body"][i], seen_rec["omega_body_radps"][i] = view.R_world_body, view.omega_body_radps
+            seen_rec["feet_m"][i], seen_rec["foot_contact"][i] = view.foot_pos_world_m, view.foot_contact
             # ---- the trigger: at plan_lead before each takeoff cycle, once the gait is steady
             if pending is None and i >= n_period and t >= t0 + geo.steady_from_s - 0.5 * dt and t >= busy_until:
                 j = int(math.floor((t - gait_start) / P - phi + 1e-6)) + 1     # the next takeoff cycle
@@ -499,8 +507,9 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
                 urgent = bool(attempts) and attempts[-1].outcome != JUMP_ON_TIME
                 if j not in tried_cycles and (urgent or t >= t_c - geo.plan_lead_s - 0.5 * dt):
                     tried_cycles.add(j)
-                    start = predict_cycle_start(a["t_s"], a["com_pos_m"], a["com_vel_mps"], a["R_world_body"],
-                                                omega_srb, a["feet_m"], a["foot_contact"], i, t_c, P,
+                    start = predict_cycle_start(a["t_s"], seen_rec["com_pos_m"], seen_rec["com_vel_mps"],
+                                                seen_rec["R_world_body"], seen_rec["omega_body_radps"],
+                                                seen_rec["feet_m"], seen_rec["foot_contact"], i, t_c, P,
                                                 stance0, spec.terrain.height_m)
                     x_c = float(start.com_pos_m[0])
                     foot_x = float(start.feet_m[stance0, 0].max()) if stance0.any() else -math.inf
@@ -513,7 +522,7 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
                                         if out_of_reach and not attempts else ""))
                         break
                     # Reach at the current speed: the last cycle's average (a gait's speed swings within a cycle).
-                    stride = float(a["com_pos_m"][i, 0] - a["com_pos_m"][i - n_period, 0])
+                    stride = float(seen_rec["com_pos_m"][i, 0] - seen_rec["com_pos_m"][i - n_period, 0])
                     reach = jump_reach_m(spec, stride / P, geo.flight_time_s, file_speed)
                     # The cycle planned is the one whose jump is within half a stride of the reach;
                     # the last cycle that can take off before the obstacle is planned even if the target
@@ -548,7 +557,7 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
                             pending = att
             # ---- the gait
             v_cmd = speed_ramp(t, gait_start, ru.ramp_s, v_run)
-            tau = ctl.command(t, ms, v_cmd)
+            tau = ctl.command(t, seen, v_cmd)
             a["forces_cmd_n"][i] = ctl.last.forces_world_n
             f_push = push_vec if (push_vec.any() and push_on <= i < push_off) else np.zeros(3)
             applied = rec.record_torques(sim, i, tau, f_push)
@@ -675,16 +684,18 @@ def _resume_gait(spec: MotionSpec, sim: Simulation, rec: Any, ph: Any, geo: RunU
     t_start = ms.time_s
     ctl.reset(gait_start_s=t_start)
     v_run = spec.initial.speed_mps
-    v0 = min(max(float(ms.com_vel_world_mps[0]), 0.0), v_run)
+    v0: float | None = None
     a = rec.a
     try:
         while rec.n < end:
             ms = sim.state()
             i = rec.state(sim, ms, PHASE_GAIT)
-            channel(ms, sim.centroidal_angular_velocity_body() if tuning.centroidal_omega else None)
+            seen = channel(ms, sim.centroidal_angular_velocity_body() if tuning.centroidal_omega else None).state
+            if v0 is None:               # the ramp starts from the forward speed the robot sees
+                v0 = min(max(float(seen.com_vel_world_mps[0]), 0.0), v_run)
             s = min(max((ms.time_s - t_start) / _RESUME_RAMP_S, 0.0), 1.0)
             v_cmd = min(v0 + (v_run - v0) * s * s * (3.0 - 2.0 * s), SPEED_MAX_MPS)
-            tau = ctl.command(ms.time_s, ms, v_cmd)
+            tau = ctl.command(ms.time_s, seen, v_cmd)
             a["forces_cmd_n"][i] = ctl.last.forces_world_n
             applied = rec.record_torques(sim, i, tau, np.zeros(3))
             if ms.trunk_contact and "trunk" in sim.terrain_contact_bodies():

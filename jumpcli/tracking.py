@@ -2,7 +2,11 @@
 
 One rollout, at the 500 Hz control rate (torques held for the physics substeps in between),
 runs four phases. Every transition after settling is read from contact, not the clock;
-a maximum duration guards each phase.
+a maximum duration guards each phase. Every phase after settling controls from, and
+switches on, the state seen through one :class:`StateChannel` per rollout (delay and noise
+enter there); the rollout records the simulator's true state, which the metrics score.
+Joint-space terms (joint PD, Jacobians, bias and inverse-dynamics torques) read the joint
+encoders and the simulator's configuration directly, as motor loops do.
 
 1. **settle**: the robot is placed in the plan's initial pose (whole-body COM at the plan's
    initial COM, trunk at its initial rotation, feet on their planned footholds: closed-form
@@ -362,37 +366,65 @@ class StateNoise:
         return not (self.com_pos_m or self.rot_rad or self.com_vel_mps or self.omega_radps or self.foot_pos_m)
 
 
-def observe(measured: MeasuredState, noise: StateNoise | None = None,
-            rng: np.random.Generator | None = None, omega_body_radps: np.ndarray | None = None) -> TrackingState:
-    """What the controller sees of the simulator's state: the one function between the two.
+@dataclass(frozen=True, eq=False)
+class Observation:
+    """What the controllers see of the robot at one control tick (:func:`observe`, :class:`StateChannel`).
 
-    The whole-robot COM position and velocity, the trunk rotation and a body-frame angular
-    velocity (``omega_body_radps`` if given, e.g. the whole robot's average one, else the
-    trunk's), the foot contact points and contact flags, optionally with white Gaussian
-    noise (``noise`` with ``rng``; the rotation noise is ``R exp(n)``). An estimator would
-    go here.
+    Attributes:
+        state: the :class:`jumpcli.simulator.MeasuredState` as the flight, landing and gait
+            controllers and the phase logic read it: the estimated part (COM position and
+            velocity, trunk rotation and body angular velocity, foot contact points, foot and
+            trunk contact flags, and its ``time_s``) delayed and noisy; the joint angles and
+            velocities current (the joint encoders feed the motor loops directly, no
+            estimator in between).
+        tracking: the takeoff controller's :class:`jumpcli.controllers.TrackingState` of the
+            same estimate, its angular velocity the whole robot's when one was given
+            (``omega_body_radps`` of :func:`observe`), else the trunk's.
+    """
+
+    state: MeasuredState
+    tracking: TrackingState
+
+
+def observe(measured: MeasuredState, noise: StateNoise | None = None,
+            rng: np.random.Generator | None = None, omega_body_radps: np.ndarray | None = None) -> Observation:
+    """What the controllers see of the simulator's state: the one function between the two.
+
+    The whole-robot COM position and velocity, the trunk rotation and angular velocity (and
+    for the takeoff controller ``omega_body_radps`` if given, e.g. the whole robot's average
+    one), the foot contact points and contact flags, optionally with white Gaussian noise
+    (``noise`` with ``rng``; the rotation noise is ``R exp(n)``; one draw per quantity, the
+    same in both views). An estimator would go here.
     """
     omega = measured.omega_body_radps if omega_body_radps is None else np.asarray(omega_body_radps, dtype=float)
     if noise is None or noise.is_zero:
-        return TrackingState(com_pos_world_m=measured.com_pos_world_m, R_world_body=measured.R_world_body,
-                             com_vel_world_mps=measured.com_vel_world_mps, omega_body_radps=omega,
-                             foot_pos_world_m=measured.foot_pos_world_m, foot_contact=measured.foot_contact)
+        return Observation(state=measured, tracking=TrackingState(
+            com_pos_world_m=measured.com_pos_world_m, R_world_body=measured.R_world_body,
+            com_vel_world_mps=measured.com_vel_world_mps, omega_body_radps=omega,
+            foot_pos_world_m=measured.foot_pos_world_m, foot_contact=measured.foot_contact))
     if rng is None:
         raise ValueError("observe: noise needs a random generator")
-    return TrackingState(
-        com_pos_world_m=measured.com_pos_world_m + noise.com_pos_m * rng.normal(size=3),
-        R_world_body=measured.R_world_body @ so3.exp(noise.rot_rad * rng.normal(size=3)),
-        com_vel_world_mps=measured.com_vel_world_mps + noise.com_vel_mps * rng.normal(size=3),
-        omega_body_radps=omega + noise.omega_radps * rng.normal(size=3),
-        foot_pos_world_m=measured.foot_pos_world_m + noise.foot_pos_m * rng.normal(size=(N_FEET, 3)),
-        foot_contact=measured.foot_contact)
+    com = measured.com_pos_world_m + noise.com_pos_m * rng.normal(size=3)
+    R = measured.R_world_body @ so3.exp(noise.rot_rad * rng.normal(size=3))
+    vel = measured.com_vel_world_mps + noise.com_vel_mps * rng.normal(size=3)
+    d_omega = noise.omega_radps * rng.normal(size=3)
+    feet = measured.foot_pos_world_m + noise.foot_pos_m * rng.normal(size=(N_FEET, 3))
+    state = dataclasses.replace(measured, com_pos_world_m=com, R_world_body=R, com_vel_world_mps=vel,
+                                omega_body_radps=measured.omega_body_radps + d_omega, foot_pos_world_m=feet)
+    return Observation(state=state, tracking=TrackingState(
+        com_pos_world_m=com, R_world_body=R, com_vel_world_mps=vel, omega_body_radps=omega + d_omega,
+        foot_pos_world_m=feet, foot_contact=measured.foot_contact))
 
 
 class StateChannel:
-    """The controller's view of the state: :func:`observe` behind a delay of ``delay_ticks`` ticks.
+    """The controllers' view of the state: :func:`observe` behind a delay of ``delay_ticks`` ticks.
 
-    Call it once per control tick with the state measured then; it answers the observation
-    of ``delay_ticks`` ticks earlier (the oldest one while fewer have been seen).
+    One channel per rollout, created once and read by every phase (settle, run-up, takeoff,
+    flight, landing, gait): call it with the state measured at each control tick; it answers
+    the :class:`Observation` of ``delay_ticks`` ticks earlier (the oldest one while fewer have
+    been seen), with the joint angles and velocities of now. Asked again at the same
+    simulation time (a phase handing over to the next within one tick) it answers the same,
+    drawing no new noise.
     """
 
     def __init__(self, delay_ticks: int = 0, noise: StateNoise | None = None,
@@ -400,11 +432,20 @@ class StateChannel:
         self.delay_ticks = int(delay_ticks)
         self.noise = noise
         self.rng = rng
-        self._buffer: deque[TrackingState] = deque(maxlen=self.delay_ticks + 1)
+        self._buffer: deque[Observation] = deque(maxlen=self.delay_ticks + 1)
+        self._last: tuple[float, Observation] | None = None
 
-    def __call__(self, measured: MeasuredState, omega_body_radps: np.ndarray | None = None) -> TrackingState:
+    def __call__(self, measured: MeasuredState, omega_body_radps: np.ndarray | None = None) -> Observation:
+        if self._last is not None and self._last[0] == measured.time_s:
+            return self._last[1]
         self._buffer.append(observe(measured, self.noise, self.rng, omega_body_radps))
-        return self._buffer[0]
+        seen = self._buffer[0]
+        if self.delay_ticks > 0:
+            seen = Observation(state=dataclasses.replace(seen.state, joint_pos_rad=measured.joint_pos_rad,
+                                                         joint_vel_radps=measured.joint_vel_radps),
+                               tracking=seen.tracking)
+        self._last = (measured.time_s, seen)
+        return seen
 
 
 # --------------------------------------------------------------------------- the rollout
@@ -833,32 +874,38 @@ def track_from(sim: Simulation, plan: Plan, controller: Controller, options: Tra
     controller.reset()
     swing_plan.reset()
     q_end_ref: list[np.ndarray] = []     # joint angles at the plan's end, set once
+    seen_last_down: int | None = None    # the controller saw the plan's last touchdown (it may lift off)
     try:
         while True:
             ms = sim.state()
-            omega_seen = sim.centroidal_angular_velocity_body() if tuning.centroidal_omega else None
+            t0 = time.perf_counter()
+            obs = channel(ms, sim.centroidal_angular_velocity_body() if tuning.centroidal_omega else None)
+            seen = obs.state                 # what every phase's control and transitions read
             i = rec.n
-            # ---- phase transitions, from contact (the durations only guard)
+            # ---- phase transitions, from contact as the controller sees it (the durations only guard)
             if ph.phase == PHASE_TAKEOFF:
                 k_now = i - ph.takeoff_start
                 if ph.liftoff_after is None and (last_group is None or k_now > last_k or (
                         k_now >= k_liftoff_from - early_ticks and (ms.foot_contact & last_group).any())):
-                    ph.liftoff_after = i
-                if not ms.foot_contact.any() and ph.liftoff_after is not None:
+                    ph.liftoff_after = i     # the scoring's window (the record's own contacts)
+                if seen_last_down is None and (last_group is None or k_now > last_k or (
+                        k_now >= k_liftoff_from - early_ticks and (seen.foot_contact & last_group).any())):
+                    seen_last_down = i
+                if not seen.foot_contact.any() and seen_last_down is not None:
                     ph.phase, ph.liftoff, ph.flight_start = PHASE_FLIGHT, i, i
                 elif k_now > takeoff_max:
                     ph.phase, ph.flight_start = PHASE_FLIGHT, i
                     ph.notes.append("takeoff: no liftoff by the end of the plan + takeoff_overrun_s")
             if ph.phase == PHASE_FLIGHT:
-                if ph.liftoff is None and not ms.foot_contact.any():
+                if ph.liftoff is None and not seen.foot_contact.any():
                     ph.liftoff = i
-                elif ph.liftoff is not None and ms.foot_contact.any() and ms.com_vel_world_mps[2] < 0.0:
+                elif ph.liftoff is not None and seen.foot_contact.any() and seen.com_vel_world_mps[2] < 0.0:
                     ph.phase, ph.touchdown = PHASE_LANDING, i
                 elif i - ph.flight_start > flight_max:
                     ph.notes.append("flight: no touchdown within flight_max_s")
                     break
             if ph.phase == PHASE_LANDING and (i - ph.touchdown >= landing_ticks
-                                              or (end_landing is not None and end_landing(i, ms))):
+                                              or (end_landing is not None and end_landing(i, seen))):
                 break
 
             rec.state(sim, ms, ph.phase)
@@ -867,25 +914,24 @@ def track_from(sim: Simulation, plan: Plan, controller: Controller, options: Tra
             if ph.phase == PHASE_TAKEOFF:
                 t_plan = (i - ph.takeoff_start) * dt
                 k = min(max(int(math.floor(t_plan / dt + 0.5)), 0), last_k)
-                t0 = time.perf_counter()
-                seen = channel(ms, omega_seen)
+                view = obs.tracking
                 if swing_plan.any:
                     # A running takeoff: a foot not pushing (planned in swing, or not down yet)
                     # is on its way to its planned foothold; the controller's error model keeps
                     # feet put (dp_i' = 0), so it sees the foot there rather than a foothold
                     # error it cannot act on.
-                    down = tr.contact[k] & seen.foot_contact
+                    down = tr.contact[k] & view.foot_contact
                     if not down.all():
-                        seen = dataclasses.replace(seen, foot_pos_world_m=np.where(
-                            down[:, None], seen.foot_pos_world_m, tr.feet_m[k]))
-                cmd: ForceCommand = controller.command(t_plan, seen)
+                        view = dataclasses.replace(view, foot_pos_world_m=np.where(
+                            down[:, None], view.foot_pos_world_m, tr.feet_m[k]))
+                cmd: ForceCommand = controller.command(t_plan, view)
                 if k < last_k:
                     stance = tr.contact[k] & seen.foot_contact
                     tau = to_torques(sim, cmd.forces_world_n, stance)
                     if not stance.all():
                         swing = np.repeat(~stance, 3)
                         if swing_plan.any:
-                            pd = swing_plan.torques(sim, ms, k, ~stance, kp_flight, kd_flight)
+                            pd = swing_plan.torques(sim, seen, k, ~stance, kp_flight, kd_flight)
                         else:
                             q_swing, _ = sim.leg_inverse_kinematics(tr.feet_m[k])
                             pd = sim.gravity_coriolis_torques() + sim.joint_pd(q_swing, kp_swing, kd_swing)
@@ -894,8 +940,8 @@ def track_from(sim: Simulation, plan: Plan, controller: Controller, options: Tra
                     # The plan has lifted off: stop pushing. A leg still down goes limp (only its
                     # own weight and inertia compensated) so that the ground neither pushes nor
                     # drags it; a leg that is up pulls its foot in along its line.
-                    pd = sim.joint_pd(_retracted(sim, ms, ph, i, q_end_ref, tuning), kp_flight, kd_flight)
-                    tau = np.where(np.repeat(ms.foot_contact, 3), sim.gravity_coriolis_torques(), pd)
+                    pd = sim.joint_pd(_retracted(sim, seen, ph, i, q_end_ref, tuning), kp_flight, kd_flight)
+                    tau = np.where(np.repeat(seen.foot_contact, 3), sim.gravity_coriolis_torques(), pd)
                 a["tick_time_us"][i] = (time.perf_counter() - t0) * 1e6
                 a["forces_planned_n"][i] = cmd.planned_forces_world_n
                 a["forces_cmd_n"][i] = cmd.forces_world_n
@@ -904,24 +950,22 @@ def track_from(sim: Simulation, plan: Plan, controller: Controller, options: Tra
                 a["qp_iterations"][i] = cmd.qp_iterations
                 a["orientation_error_deg"][i] = math.degrees(float(so3.angle(tr.R[k].T @ ms.R_world_body)))
             elif ph.phase == PHASE_FLIGHT:
-                channel(ms, omega_seen)
                 if i - ph.plan_end < retract_ticks:
-                    q_air = _retracted(sim, ms, ph, i, q_end_ref, tuning)
+                    q_air = _retracted(sim, seen, ph, i, q_end_ref, tuning)
                 else:
-                    q_air = _flight_pose(sim, ms, q_tuck, robot, tuning, spec.terrain, landing_ground_z,
+                    q_air = _flight_pose(sim, seen, q_tuck, robot, tuning, spec.terrain, landing_ground_z,
                                          landing_height)
                 tau = sim.joint_pd(q_air, kp_flight, kd_flight)
             else:
-                channel(ms, omega_seen)
                 # Feet still in the air reach for the ground; feet down carry the balance wrench.
-                q_reach = _reach_ground_pose(sim, ms, robot, tuning, spec.terrain, landing_ground_z)
+                q_reach = _reach_ground_pose(sim, seen, robot, tuning, spec.terrain, landing_ground_z)
                 tau = sim.joint_pd(q_reach, kp_flight, kd_flight)
-                stance = ms.foot_contact
+                stance = seen.foot_contact
                 if stance.any():
-                    f = balance.forces(ms, stance)
+                    f = balance.forces(seen, stance)
                     tau_stance = (sim.gravity_coriolis_torques()
                                   - np.einsum("kij,ki->j", sim.foot_jacobians_world(), f)
-                                  - tuning.landing_stance_kd * ms.joint_vel_radps)
+                                  - tuning.landing_stance_kd * seen.joint_vel_radps)
                     tau = np.where(np.repeat(stance, 3), tau_stance, tau)
 
             # ---- the push (a disturbance) and the step
@@ -986,6 +1030,8 @@ def run_track(plan: Plan, options: TrackOptions = TrackOptions(), *, tuning: Tra
             ms = sim.state()
             omega_seen = sim.centroidal_angular_velocity_body() if tuning.centroidal_omega else None
             i = rec.n
+            # Settling is the experiment's set-up, not the robot's control: it ends when the
+            # simulated robot is still. The channel still sees every tick (its delay line fills).
             if i >= settle_min:
                 still = (np.linalg.norm(ms.com_vel_world_mps) < tuning.still_speed_mps
                          and np.linalg.norm(ms.omega_body_radps) < tuning.still_omega_radps)

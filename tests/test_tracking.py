@@ -140,3 +140,42 @@ def test_trunk_contact_fails_leg_contact_warns() -> None:
     assert any("trunk" in f for f in trunk.failures)
     # A record without the trunk flag (older files): every non-foot contact counts as the trunk's.
     assert not compute_metrics(**common).success
+
+
+def test_delay_reaches_every_phase_not_only_takeoff(plans: dict[str, Plan]) -> None:
+    """Open loop ignores the state during takeoff, so a delay can only act through flight and landing:
+    delays of 0, 1 and 2 ticks give three different touchdowns, and delay 0 is the undelayed run."""
+    plan = plans["forward_jump"]
+    runs = {d: run_track(plan, TrackOptions(controller="open-loop", state_delay_ticks=d)) for d in (0, 1, 2)}
+    touchdowns = {d: r.metrics.touchdown_com_m for d, r in runs.items()}
+    assert len(set(touchdowns.values())) == 3, touchdowns
+    np.testing.assert_array_equal(runs[0].qpos, run_track(plan, TrackOptions(controller="open-loop")).qpos)
+    # The takeoff itself (open loop, feet down) is the same whatever the delay: the difference comes later.
+    lo = runs[0].takeoff_start + int(round(runs[0].metrics.liftoff_time_s / runs[0].ctrl_dt_s)) - 5
+    np.testing.assert_array_equal(runs[1].qpos[:lo], runs[0].qpos[:lo])
+
+
+def test_state_channel_delays_the_estimate_and_passes_the_joints_through() -> None:
+    """The channel answers the estimate of delay_ticks ticks ago with the joint readings of now, and the
+    same answer (no new noise) when asked twice in one tick."""
+    from jumpcli.simulator import Simulation
+    from jumpcli.tracking import StateChannel, StateNoise
+
+    sim = Simulation()
+    sim.reset_to_stand()
+    channel = StateChannel(2, StateNoise(com_vel_mps=0.01), np.random.default_rng(0))
+    measured = []
+    for _ in range(5):
+        ms = sim.state()
+        measured.append(ms)
+        seen = channel(ms)
+        assert channel(ms) is seen
+        sim.step(np.full(12, 1.0))
+    old, now = measured[-3], measured[-1]
+    np.testing.assert_array_equal(seen.state.com_pos_world_m, old.com_pos_world_m)
+    np.testing.assert_array_equal(seen.tracking.R_world_body, old.R_world_body)
+    assert seen.state.time_s == old.time_s
+    assert 0.0 < np.abs(seen.state.com_vel_world_mps - old.com_vel_world_mps).max() < 0.1     # noisy
+    np.testing.assert_array_equal(seen.state.com_vel_world_mps, seen.tracking.com_vel_world_mps)
+    np.testing.assert_array_equal(seen.state.joint_pos_rad, now.joint_pos_rad)
+    assert not np.array_equal(now.joint_pos_rad, old.joint_pos_rad)
