@@ -11,17 +11,26 @@ contact, never from the clock:
 Times are measured from the start of takeoff (the plan's t = 0), as the plan's own
 liftoff time is. World frame, SI units.
 
-Success (issue 3): the robot left the ground, touched down, its trunk touched nothing, and
-:data:`SETTLED_AFTER_S` after touchdown it is upright (the trunk's z axis within
-:data:`UPRIGHT_TILT_MAX_DEG` of the world's, i.e. gravity within that angle of the trunk's
--z) with its COM above the support polygon of the feet in contact (its xy inside their
-convex hull, or within :data:`SUPPORT_MARGIN_M` of it).
+Success (issue 3): the robot left the ground, touched down, its trunk touched nothing, no
+part of it struck an obstacle during takeoff or flight (a hurdle, a platform's edge, a gap's
+wall or floor: :meth:`jumpcli.simulator.Simulation.obstacle_strikes`), it touched down on
+the landing surface (the flat patch of terrain holding the target, ``landing_region``: past
+a gap's or a hurdle's far side, on a platform's top), and :data:`SETTLED_AFTER_S` after
+touchdown it is upright (the trunk's z axis within :data:`UPRIGHT_TILT_MAX_DEG` of the
+world's, i.e. gravity within that angle of the trunk's -z) with its COM above the support
+polygon of the feet in contact (its xy inside their convex hull, or within
+:data:`SUPPORT_MARGIN_M` of it).
 
-Leg contact (a thigh or shank touching the terrain) does not fail a run, as the issue's
-criterion names the trunk, but it is scored apart (``leg_contact``, ``leg_contact_time_s``)
-and listed in ``warnings``. The usual case is the tip of a shank: the shank's capsule ends
-3 cm above the foot sphere's centre, and on a hard touchdown (2-3 m/s, flips) the foot sinks
-about that far into MuJoCo's soft ground contact (solref 0.02 s) before the contact holds.
+``failures`` are in the order they happened (the tick each was seen at: a contact when it
+began, a missed landing surface at touchdown, the posture at the judgement, what never
+happened at the end of the record); ``failure_reason`` is the first, one line.
+
+Leg contact with the ground (a thigh or shank touching it) does not fail a run, as the
+issue's criterion names the trunk, but it is scored apart (``leg_contact``,
+``leg_contact_time_s``) and listed in ``warnings``; so is an obstacle touched after
+touchdown. The usual case is the tip of a shank: the shank's capsule ends 3 cm above the
+foot sphere's centre, and on a hard touchdown (2-3 m/s, flips) the foot sinks about that far
+into MuJoCo's soft ground contact (solref 0.02 s) before the contact holds.
 """
 
 from __future__ import annotations
@@ -147,9 +156,11 @@ class TrackMetrics:
 
     Attributes:
         status: "ok", or "diverged" when the simulation blew up (the run ended there).
-        success: see the module docstring; ``failures`` lists what was missing (empty on success).
+        success: see the module docstring; ``failures`` lists what went wrong, in the order it
+            happened (empty on success); ``failure_reason`` the first of them (None on success).
         left_ground, touched_down: the events happened.
-        warnings: what was not right but does not fail the run (leg contact).
+        warnings: what was not right but does not fail the run (leg contact with the ground,
+            an obstacle touched after touchdown).
         body_contact: some robot geom other than a foot touched the terrain during the run
             (up to the judgement tick); trunk_contact: the trunk did (a failure);
             leg_contact: a thigh or shank did (a warning). *_time_s: the first such tick,
@@ -157,7 +168,10 @@ class TrackMetrics:
         upright: trunk tilt within UPRIGHT_TILT_MAX_DEG at touchdown + SETTLED_AFTER_S;
             ``tilt_deg`` the tilt then.
         com_over_support: COM xy within SUPPORT_MARGIN_M of the contact feet's hull then;
-            ``support_distance_m`` its distance outside the hull (0 inside).
+            ``support_distance_m`` its distance outside the hull (0 inside; None with no foot down).
+        obstacle_strikes: each obstacle struck during takeoff or flight, once: what, where, when.
+        landing_surface_miss_m: how far the touchdown COM was outside the landing surface
+            (0 on it; None without touchdown or when the target's patch is unbounded).
         liftoff_time_s, touchdown_time_s: since the start of takeoff.
         touchdown_com_m: COM at the touchdown tick; target_landing_m the plan's landing COM.
         landing_error_m: touchdown_com_m - target_landing_m; landing_error_horizontal_m its xy norm.
@@ -177,6 +191,7 @@ class TrackMetrics:
     status: str
     success: bool
     failures: tuple[str, ...]
+    failure_reason: str | None
     warnings: tuple[str, ...]
     left_ground: bool
     touched_down: bool
@@ -189,6 +204,8 @@ class TrackMetrics:
     tilt_deg: float | None
     com_over_support: bool | None
     support_distance_m: float | None
+    obstacle_strikes: tuple[str, ...]
+    landing_surface_miss_m: float | None
     liftoff_time_s: float | None
     touchdown_time_s: float | None
     touchdown_com_m: tuple[float, ...] | None
@@ -227,14 +244,21 @@ def compute_metrics(*, status: str, ctrl_dt_s: float, takeoff_start: int, foot_c
                     saturated_joints: np.ndarray, qp_failed: np.ndarray, tick_time_us: np.ndarray,
                     target_landing_m: np.ndarray, start_com_m: np.ndarray, planned_liftoff_vel_mps: np.ndarray,
                     wall_time_s: float, liftoff_after: int | None = None,
-                    support_window_ticks: int = 0) -> TrackMetrics:
+                    support_window_ticks: int = 0, strike: np.ndarray | None = None,
+                    strike_pos_m: np.ndarray | None = None, strike_labels: tuple[str, ...] = (),
+                    landing_region: dict[str, Any] | None = None, no_jump_reason: str | None = None) -> TrackMetrics:
     """Score a rollout from its per-tick arrays (n ticks; shapes as in :class:`jumpcli.rollout.Rollout`).
 
     ``trunk_contact`` None (a record without it): every non-foot contact counts as the trunk's.
     ``liftoff_after``: see :func:`find_events`. ``support_window_ticks`` > 0 (a running jump
     whose gait runs on after landing): the support judged 1 s after touchdown is that of the
     feet down at any tick of the last ``support_window_ticks`` (a gait cycle: a trot or a
-    bound has two feet down at a time), not only at the judgement tick.
+    bound has two feet down at a time), not only at the judgement tick. ``strike`` (n,),
+    ``strike_pos_m`` (n, 3), ``strike_labels``: the obstacle strikes per tick (None: none
+    recorded). ``landing_region``: the landing surface
+    (:meth:`jumpcli.terrain.SupportPatch.as_dict`); None: anywhere. ``no_jump_reason``: why
+    the run ended before a jump was tried (a running jump the trigger refused), named instead
+    of "never left the ground".
     """
     foot_contact = np.asarray(foot_contact, dtype=bool)
     n = len(foot_contact)
@@ -242,9 +266,11 @@ def compute_metrics(*, status: str, ctrl_dt_s: float, takeoff_start: int, foot_c
     target = np.asarray(target_landing_m, dtype=float)
     start = np.asarray(start_com_m, dtype=float)
     distance = float(np.linalg.norm(target[:2] - start[:2]))
-    failures: list[str] = []
+    # (tick it was seen at, message): sorted into the order things went wrong.
+    failed: list[tuple[int, str]] = []
+    end = max(n - 1, 0)
     if status != "ok":
-        failures.append(f"simulation {status}")
+        failed.append((end, f"simulation {status}"))
 
     def since_takeoff(k: int) -> float:
         return (k - takeoff_start) * ctrl_dt_s
@@ -254,32 +280,69 @@ def compute_metrics(*, status: str, ctrl_dt_s: float, takeoff_start: int, foot_c
         liftoff_time = since_takeoff(ev.liftoff)
         liftoff_vel = com_vel_mps[ev.liftoff]
         liftoff_vel_err = liftoff_vel - np.asarray(planned_liftoff_vel_mps, dtype=float)
+    elif no_jump_reason:
+        failed.append((end, f"no jump: {no_jump_reason}"))
     else:
-        failures.append("never left the ground")
+        failed.append((end, "never left the ground"))
 
-    touchdown_time = td_com = err = err_h = pct = None
+    touchdown_time = td_com = err = err_h = pct = miss = None
     if ev.touchdown is not None:
         touchdown_time = since_takeoff(ev.touchdown)
         td_com = com_pos_m[ev.touchdown]
         err = td_com - target
         err_h = float(np.linalg.norm(err[:2]))
         pct = 100.0 * err_h / distance if distance >= JUMP_DISTANCE_MIN_M else None
+        if landing_region is not None:
+            miss, where = _landing_miss(td_com[:2], landing_region)
+            if miss > 0.0:
+                failed.append((ev.touchdown, f"touched down {where} at t = {touchdown_time:.3f} s "
+                                             f"(COM at x = {td_com[0]:.2f}, y = {td_com[1]:.2f} m)"))
     elif ev.liftoff is not None:
-        failures.append("never touched down")
+        failed.append((end, f"never touched down: no foot came down in the "
+                            f"{(end - ev.liftoff) * ctrl_dt_s:.2f} s after liftoff"))
 
     last = ev.settled if ev.settled is not None else n - 1
     body = np.asarray(body_contact, dtype=bool)[:last + 1]
     trunk = body if trunk_contact is None else np.asarray(trunk_contact, dtype=bool)[:last + 1]
     leg = body & ~trunk
-    warnings: list[str] = []
+    warnings: list[tuple[int, str]] = []
     touched_body = bool(body.any())
     trunk_time = leg_time = None
     if trunk.any():
-        trunk_time = since_takeoff(int(np.flatnonzero(trunk)[0]))
-        failures.append(f"trunk touched the terrain at t = {trunk_time:.3f} s")
+        k = int(np.flatnonzero(trunk)[0])
+        trunk_time = since_takeoff(k)
+        landed_on_it = ev.liftoff is not None and k > ev.liftoff and (ev.touchdown is None or k < ev.touchdown)
+        failed.append((k, f"the trunk touched the terrain at t = {trunk_time:.3f} s"
+                          + (" before any foot (it landed on its trunk)" if landed_on_it else "")))
     if leg.any():
-        leg_time = since_takeoff(int(np.flatnonzero(leg)[0]))
-        warnings.append(f"a leg (thigh or shank) touched the terrain at t = {leg_time:.3f} s")
+        k = int(np.flatnonzero(leg)[0])
+        leg_time = since_takeoff(k)
+        warnings.append((k, f"a leg (thigh or shank) touched the terrain at t = {leg_time:.3f} s"))
+
+    strikes: list[str] = []
+    if strike is not None and len(strike):
+        struck = np.asarray(strike)[:last + 1]
+        pos = np.asarray(strike_pos_m)
+        # During takeoff and flight, and at the touchdown tick itself (landing on an obstacle), a
+        # strike fails the run; after touchdown it is a warning.
+        air_end = ev.touchdown + 1 if ev.touchdown is not None else last + 1
+        for label_index in dict.fromkeys(struck[struck >= 0].tolist()):
+            ticks = np.flatnonzero(struck == label_index)
+            label = strike_labels[label_index] if label_index < len(strike_labels) else "an obstacle was struck"
+            in_air = ticks[(ticks >= takeoff_start) & (ticks < air_end)]
+            if in_air.size:
+                k = int(in_air[0])
+                phase = ("takeoff" if ev.liftoff is None or k < ev.liftoff
+                         else "at touchdown" if k == ev.touchdown else "flight")
+                msg = (f"{label} at x = {pos[k, 0]:.2f} m, t = {since_takeoff(k):.3f} s ({phase}, "
+                       f"{in_air.size * ctrl_dt_s * 1e3:.0f} ms in contact)")
+                strikes.append(msg)
+                failed.append((k, msg))
+            after = ticks[ticks >= air_end]
+            if after.size and not in_air.size:
+                k = int(after[0])
+                warnings.append((k, f"after touchdown: {label} at x = {pos[k, 0]:.2f} m, "
+                                    f"t = {since_takeoff(k):.3f} s"))
 
     upright = tilt = over = support = None
     if ev.settled is not None:
@@ -288,16 +351,24 @@ def compute_metrics(*, status: str, ctrl_dt_s: float, takeoff_start: int, foot_c
         upright = tilt <= UPRIGHT_TILT_MAX_DEG
         lo = max(ev.settled - int(support_window_ticks), 0)
         window_feet = np.asarray(feet_m[lo:ev.settled + 1])[foot_contact[lo:ev.settled + 1]]
-        support = support_distance_m(com_pos_m[ev.settled, :2], window_feet[:, :2])
-        over = support <= SUPPORT_MARGIN_M
+        if len(window_feet):
+            support = support_distance_m(com_pos_m[ev.settled, :2], window_feet[:, :2])
+            over = support <= SUPPORT_MARGIN_M
+        else:
+            over = False
         if not upright:
-            failures.append(f"not upright {SETTLED_AFTER_S:g} s after touchdown (tilt {tilt:.0f} deg)")
-        if not over:
-            failures.append(f"COM not above the feet {SETTLED_AFTER_S:g} s after touchdown "
-                            f"({support:.3f} m outside)")
+            failed.append((ev.settled, f"not upright {SETTLED_AFTER_S:g} s after touchdown (tilt {tilt:.0f} deg)"))
+        if support is None:
+            failed.append((ev.settled, f"no foot on the ground {SETTLED_AFTER_S:g} s after touchdown"))
+        elif not over:
+            failed.append((ev.settled, f"COM not above the feet {SETTLED_AFTER_S:g} s after touchdown "
+                                       f"({support:.3f} m outside)"))
     elif ev.touchdown is not None:
-        failures.append(f"the run ended before touchdown + {SETTLED_AFTER_S:g} s")
+        failed.append((end, f"the run ended before touchdown + {SETTLED_AFTER_S:g} s"))
 
+    failed.sort(key=lambda item: item[0])          # stable: what was found first at one tick stays first
+    warnings.sort(key=lambda item: item[0])
+    failures = tuple(msg for _, msg in failed)
     takeoff_end = ev.liftoff if ev.liftoff is not None else n
     window = slice(takeoff_start, takeoff_end)
     ori = np.asarray(orientation_error_deg, dtype=float)[window]
@@ -309,8 +380,9 @@ def compute_metrics(*, status: str, ctrl_dt_s: float, takeoff_start: int, foot_c
     return TrackMetrics(
         status=status,
         success=not failures,
-        failures=tuple(failures),
-        warnings=tuple(warnings),
+        failures=failures,
+        failure_reason=failures[0] if failures else None,
+        warnings=tuple(msg for _, msg in warnings),
         left_ground=ev.liftoff is not None,
         touched_down=ev.touchdown is not None,
         body_contact=touched_body,
@@ -322,6 +394,8 @@ def compute_metrics(*, status: str, ctrl_dt_s: float, takeoff_start: int, foot_c
         tilt_deg=tilt,
         com_over_support=over,
         support_distance_m=support,
+        obstacle_strikes=tuple(strikes),
+        landing_surface_miss_m=miss,
         liftoff_time_s=liftoff_time,
         touchdown_time_s=touchdown_time,
         touchdown_com_m=_vec(td_com),
@@ -342,3 +416,22 @@ def compute_metrics(*, status: str, ctrl_dt_s: float, takeoff_start: int, foot_c
         wall_time_s=float(wall_time_s),
         real_time_factor=sim_time / wall_time_s if wall_time_s > 0 else None,
     )
+
+
+def _landing_miss(com_xy: np.ndarray, region: dict[str, Any]) -> tuple[float, str]:
+    """How far, m, ``com_xy`` (2,) is outside the landing region (0 inside), and a phrase naming where.
+
+    ``region``: :meth:`jumpcli.terrain.SupportPatch.as_dict` (None for an unbounded side).
+    """
+    worst, where = 0.0, "on the landing surface"
+    for axis, name in enumerate("xy"):
+        lo, hi = region["lo_m"][axis], region["hi_m"][axis]
+        v = float(com_xy[axis])
+        short, past = ("short of", "past") if axis == 0 else ("beside", "beside")
+        if lo is not None and lo - v > worst:
+            worst = lo - v
+            where = f"{worst:.2f} m {short} {region['lo_edges'][axis]} ({name} = {lo:.2f} m)"
+        if hi is not None and v - hi > worst:
+            worst = v - hi
+            where = f"{worst:.2f} m {past} {region['hi_edges'][axis]} ({name} = {hi:.2f} m)"
+    return worst, where

@@ -70,7 +70,11 @@ TICK_FIELDS: tuple[str, ...] = (
     "forces_planned_n", "forces_cmd_n", "forces_measured_n", "foot_contact", "body_contact", "trunk_contact",
     "com_pos_m", "com_vel_mps", "R_world_body", "omega_body_radps", "feet_m", "push_force_n",
     "error_state", "orientation_error_deg", "qp_failed", "qp_iterations", "tick_time_us",
+    "strike", "strike_pos_m",
 )
+# Tick fields absent from older files, and their value then: (fill value, dtype, shape per tick).
+_TICK_OPTIONAL: dict[str, tuple[Any, Any, tuple[int, ...]]] = {"strike": (-1, np.int16, ()),
+                                                               "strike_pos_m": (0.0, float, (3,))}
 
 
 @dataclass(frozen=True, eq=False)
@@ -98,6 +102,13 @@ class Rollout:
             planned touchdown); None: ``takeoff_start``.
         support_window_s: the support judged 1 s after touchdown is that of the feet down
             over this window (a gait running on after landing); 0: at that tick only.
+        strike_labels: what each ``strike`` index means ("HR_shank struck hurdle 'h'").
+        landing_region: the landing surface the touchdown must be on (the flat patch of the
+            terrain holding the target, :meth:`jumpcli.terrain.SupportPatch.as_dict`); None:
+            anywhere (flat ground).
+        effective: the values the simulation really used where the options leave them open:
+            ``friction_mu`` and its ``friction_source`` (``"motion physics.mu"`` when
+            ``options.friction_mu`` is None), ``robot_mass_kg`` (:func:`jumpcli.tracking.simulation_for`).
         tracked_plan: the :class:`jumpcli.planner.Plan` the takeoff tracked when it is not the
             plan file's (a running jump plans it during the run), else None. Stored in the file
             (``tracked.*`` arrays, the plan file's layout).
@@ -118,6 +129,10 @@ class Rollout:
             geodesic orientation error about the plan (NaN outside takeoff).
         qp_failed (n,), qp_iterations (n,): the QP's outcome (False / 0 outside takeoff).
         tick_time_us (n,): wall time of state-in-to-torques-out at takeoff ticks (NaN elsewhere).
+        strike (n,): the robot's first contact with an obstacle at the tick
+            (:meth:`jumpcli.simulator.Simulation.obstacle_strikes`), an index into
+            ``strike_labels`` ("HR_shank struck hurdle 'h'"), -1 for none; strike_pos_m (n, 3)
+            its contact point.
     """
 
     motion: str
@@ -166,6 +181,11 @@ class Rollout:
     qp_failed: np.ndarray
     qp_iterations: np.ndarray
     tick_time_us: np.ndarray
+    strike: np.ndarray
+    strike_pos_m: np.ndarray
+    strike_labels: tuple[str, ...] = ()
+    landing_region: dict[str, Any] | None = None
+    effective: dict[str, Any] | None = None
     run: dict[str, Any] | None = None
     liftoff_after: int | None = None
     support_window_s: float = 0.0
@@ -192,8 +212,18 @@ def score(rollout_fields: dict[str, Any], status: str, wall_time_s: float) -> Tr
         saturated_joints=f["saturated_joints"], qp_failed=f["qp_failed"], tick_time_us=f["tick_time_us"],
         target_landing_m=f["target_landing_m"], start_com_m=f["start_com_m"],
         planned_liftoff_vel_mps=f["planned_liftoff_vel_mps"], wall_time_s=wall_time_s,
-        liftoff_after=f.get("liftoff_after"),
+        liftoff_after=f.get("liftoff_after"), strike=f["strike"], strike_pos_m=f["strike_pos_m"],
+        strike_labels=tuple(f.get("strike_labels") or ()), landing_region=f.get("landing_region"),
+        no_jump_reason=_no_jump_reason(f.get("run")),
         support_window_ticks=int(round(float(f.get("support_window_s") or 0.0) / f["ctrl_dt_s"])))
+
+
+def _no_jump_reason(run: dict[str, Any] | None) -> str | None:
+    """A running jump the trigger refused: the first of its notes (what stopped it), else None."""
+    if not run or run.get("jump") != "refused":
+        return None
+    notes = run.get("notes") or []
+    return str(notes[0]) if notes else "the jump was refused"
 
 
 # --------------------------------------------------------------------------- file
@@ -207,7 +237,8 @@ _HEADER_ARRAYS: tuple[str, ...] = ("target_landing_m", "start_com_m", "planned_l
 # Key prefix of the tracked plan's arrays in a rollout file.
 _TRACKED: str = "tracked."
 # Header scalars with a default (absent from files written before running jumps).
-_HEADER_OPTIONAL: dict[str, Any] = {"run": None, "liftoff_after": None, "support_window_s": 0.0}
+_HEADER_OPTIONAL: dict[str, Any] = {"run": None, "liftoff_after": None, "support_window_s": 0.0,
+                                    "strike_labels": (), "landing_region": None, "effective": None}
 
 
 def _jsonable(value: Any) -> Any:
@@ -256,12 +287,18 @@ def load_rollout(path: Path) -> Rollout:
     try:
         fields: dict[str, Any] = {name: header[name] for name in _HEADER_SCALARS}
         fields.update({name: header.get(name, default) for name, default in _HEADER_OPTIONAL.items()})
+        fields["strike_labels"] = tuple(fields["strike_labels"] or ())
         for name in _HEADER_ARRAYS:
             fields[name] = np.asarray(header[name], dtype=float)
         for name in TICK_FIELDS:
             if name == "trunk_contact" and f"tick.{name}" not in npz.files:
                 # Written before trunk contact was recorded apart: any non-foot contact counts.
                 fields[name] = npz["tick.body_contact"]
+                continue
+            if name in _TICK_OPTIONAL and f"tick.{name}" not in npz.files:
+                # Written before obstacle strikes were recorded: none.
+                fill, dtype, shape = _TICK_OPTIONAL[name]
+                fields[name] = np.full((len(npz["tick.t_s"]), *shape), fill, dtype=dtype)
                 continue
             fields[name] = npz[f"tick.{name}"]
         fields["scene_mjcf"] = str(npz["scene_mjcf"])

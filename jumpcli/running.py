@@ -443,8 +443,7 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
     phi = takeoff_phase_fraction(geo.gait)
     stance0 = spec.contacts[0].copy()
 
-    friction = spec.physics.mu if options.friction_mu is None else options.friction_mu
-    sim = Simulation(spec.terrain, friction_mu=friction, ctrl_dt_s=dt, robot=options.robot_variant)
+    sim, effective = trk.simulation_for(spec, options, dt)
     ms = sim.reset_to_stand()
     off = ms.com_pos_world_m[:2] - sim.data.xpos[sim.trunk_body_id][:2]
     ms = sim.reset_to_stand(base_xy=(float(-off[0]), float(-off[1])))
@@ -577,7 +576,7 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
     else:
         jump = JUMP_ON_TIME if used is attempts[0] else JUMP_LATE
     return _finish(spec, options, tuning, sim, rec, channel, status, message, notes, jump, attempts, used, handover,
-                   wall0, geo, run, plan_path, robot, until, ctl)
+                   wall0, geo, run, plan_path, robot, until, ctl, effective)
 
 
 def _can_run(ms: Any, tilt_max_deg: float = 35.0) -> bool:
@@ -589,7 +588,8 @@ def _can_run(ms: Any, tilt_max_deg: float = 35.0) -> bool:
 def _finish(spec: MotionSpec, options: Any, tuning: Any, sim: Simulation, rec: Any, channel: Any, status: str,
             message: str, notes: list[str], jump: str, attempts: list[PlanAttempt], used: PlanAttempt | None,
             handover: int | None, wall0: float, geo: RunUpGeometry, run: RunOptions, plan_path: str | None,
-            robot: RobotParams, until: str, runup_ctl: LocomotionController) -> RunResult:
+            robot: RobotParams, until: str, runup_ctl: LocomotionController,
+            effective: dict[str, Any]) -> RunResult:
     """Hand over (takeoff, flight, landing by :func:`jumpcli.tracking.track_from`), resume the gait, record."""
     from jumpcli import tracking as trk
     from jumpcli.rollout import Rollout, score
@@ -652,7 +652,7 @@ def _finish(spec: MotionSpec, options: Any, tuning: Any, sim: Simulation, rec: A
         target_landing_m=target, start_com_m=start_com, planned_liftoff_vel_mps=lo_vel,
         planned_liftoff_time_s=lo_time, final_qpos=sim.qpos, final_qvel=sim.qvel, wall_time_s=wall,
         run=run_record, liftoff_after=liftoff_after, support_window_s=geo.period_s if gait_resumed else 0.0,
-        tracked_plan=plan,
+        tracked_plan=plan, effective=effective, landing_region=trk.landing_region(spec.terrain, target),
         **rec.arrays())
     fields["metrics"] = score(fields, status, wall)
     rollout = Rollout(**fields)

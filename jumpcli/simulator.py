@@ -33,7 +33,7 @@ from scipy.linalg.lapack import dgesv as _dgesv
 from jumpcli.constants import CTRL_DT_S, FEET, JOINT_NAMES, JOINTS_PER_LEG, N_FEET, N_JOINTS
 from jumpcli.errors import InputError, SimulationError
 from jumpcli.robot import RobotParams
-from jumpcli.terrain import GAP_DEPTH_M, Terrain
+from jumpcli.terrain import GAP_DEPTH_M, Gap, Terrain
 
 __all__ = [
     "DEFAULT_FRICTION_MU",
@@ -42,6 +42,7 @@ __all__ = [
     "RobotVariant",
     "PLANNER_KNEE_MIN_RAD",
     "MeasuredState",
+    "ObstacleStrike",
     "Simulation",
     "build_scene_xml",
     "compile_scene_xml",
@@ -86,6 +87,10 @@ _DIVERGENCE_WARNINGS: tuple[mujoco.mjtWarning, ...] = (
     mujoco.mjtWarning.mjWARN_CONTACTFULL,
     mujoco.mjtWarning.mjWARN_CNSTRFULL,
 )
+# A terrain contact whose normal is further than this from vertical (|n_z| below the cosine)
+# touches a box's or a ground slab's side or rim, not its top: a platform's edge, a gap's wall.
+# On a face MuJoCo's box contacts have exactly vertical normals; 10 deg leaves rounding room.
+EDGE_NORMAL_TILT_MIN_DEG: float = 10.0
 
 
 # --------------------------------------------------------------------------- scene
@@ -638,6 +643,24 @@ _MEASURED_ARRAYS: tuple[str, ...] = ("com_pos_world_m", "com_vel_world_mps", "R_
                                      "foot_pos_world_m", "joint_pos_rad", "joint_vel_radps", "foot_contact")
 
 
+@dataclass(frozen=True)
+class ObstacleStrike:
+    """A robot geom touching an obstacle of the terrain rather than standing on the ground.
+
+    Attributes:
+        part: the robot's part: ``"trunk"``, a body such as ``"HR_shank"`` or ``"FL_thigh"``,
+            or a foot, ``"HR_foot"``.
+        obstacle: what it touched: ``"hurdle 'name'"`` (any contact), ``"the edge of platform
+            'name'"`` (its side or rim, not its top), ``"the wall of gap 'name'"`` (the side of the
+            ground at the gap), ``"the floor of gap 'name'"``.
+        pos_world_m: (3,) the contact point, world frame, m.
+    """
+
+    part: str
+    obstacle: str
+    pos_world_m: tuple[float, float, float]
+
+
 class Simulation:
     """The robot on a terrain in MuJoCo, stepped at the control rate with joint torques.
 
@@ -719,6 +742,22 @@ class Simulation:
         self._ones_tree = np.ones(tree.stop - tree.start)
         self._geom_body_name = tuple(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, int(b)) or f"body{int(b)}"
                                      for b in m.geom_bodyid)
+        # obstacle_strikes(): per robot geom its part's name, per terrain geom that can be struck its
+        # kind ("hurdle", "platform", "slab": ground beside a gap, "floor": the gap's bottom) and name.
+        self._part_name = tuple(f"{FEET[role]}_foot" if role >= 0 else self._geom_body_name[g]
+                                for g, role in enumerate(ids.contact_role))
+        self._obstacle_geom: dict[int, tuple[str, str]] = {}
+        for g in np.flatnonzero(ids.terrain_geom).tolist():
+            name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or ""
+            if name.startswith("terrain_box_"):
+                index = int(name.split("_")[2])
+                box = self.terrain.boxes[index] if index < len(self.terrain.boxes) else None
+                self._obstacle_geom[g] = (box.kind, box.name) if box is not None else ("platform", name)
+            elif name.startswith("ground_slab_"):
+                self._obstacle_geom[g] = ("slab", name)
+            elif name == "ground" and self.terrain.gaps:
+                self._obstacle_geom[g] = ("floor", name)
+        self._edge_normal_z_max = math.cos(math.radians(EDGE_NORMAL_TILT_MIN_DEG))
         # Scratch buffers, and views into them.
         self._foot_offset = np.array([0.0, 0.0, ids.foot_radius_m])
         self._points = np.zeros((N_FEET, 3))           # foot contact points, world
@@ -1195,6 +1234,64 @@ class Simulation:
             elif r2 == CONTACT_TERRAIN and r1 == CONTACT_ROBOT:
                 names.add(body_name[g1])
         return tuple(sorted(names))
+
+    def obstacle_strikes(self) -> tuple[ObstacleStrike, ...]:
+        """The robot's contacts with obstacles now (see :class:`ObstacleStrike`), in MuJoCo's contact order.
+
+        Standing on the ground, on a box's top or on the ground beside a gap is no strike. A
+        contact strikes when it is with a hurdle (any contact), with a platform's side or rim
+        or the side of the ground at a gap (its normal tilted more than
+        :data:`EDGE_NORMAL_TILT_MIN_DEG` from vertical), or with the floor of a gap. Gaps are
+        named by the nearest gap edge (a wall) or the gap containing the point (the floor).
+        A contact counts once the solver holds it.
+        """
+        d = self.data
+        if d.ncon == 0 or not self._obstacle_geom:
+            return ()
+        con = d.contact
+        role, obstacle = self._ids.contact_role, self._obstacle_geom
+        found: list[ObstacleStrike] = []
+        for i, ((g1, g2), adr) in enumerate(zip(con.geom.tolist(), con.efc_address.tolist())):
+            if adr < 0:
+                continue
+            if role[g1] == CONTACT_TERRAIN and role[g2] >= CONTACT_ROBOT:
+                terrain_geom, robot_geom = g1, g2
+            elif role[g2] == CONTACT_TERRAIN and role[g1] >= CONTACT_ROBOT:
+                terrain_geom, robot_geom = g2, g1
+            else:
+                continue
+            what = obstacle.get(terrain_geom)
+            if what is None:
+                continue
+            kind, name = what
+            pos = con.pos[i]
+            on_side = abs(float(con.frame[i][2])) < self._edge_normal_z_max
+            if kind == "hurdle":
+                label = f"hurdle '{name}'"
+            elif kind == "platform" and on_side:
+                label = f"the edge of platform '{name}'"
+            elif kind == "slab" and on_side:
+                label = f"the wall of gap {self._gap_name(float(pos[0]), wall=True)}"
+            elif kind == "floor":
+                label = f"the floor of gap {self._gap_name(float(pos[0]), wall=False)}"
+            else:
+                continue
+            found.append(ObstacleStrike(part=self._part_name[robot_geom], obstacle=label,
+                                        pos_world_m=(float(pos[0]), float(pos[1]), float(pos[2]))))
+        return tuple(found)
+
+    def _gap_name(self, x_m: float, wall: bool) -> str:
+        """The quoted name of the terrain's gap nearest ``x_m`` (by its nearest edge for a wall, else
+        the gap holding ``x_m`` first); ``''`` when the terrain lists no gap."""
+        gaps = self.terrain.gaps
+        if not gaps:
+            return "''"
+
+        def distance(g: Gap) -> float:
+            edge = min(abs(x_m - g.x_min_m), abs(x_m - g.x_max_m))
+            return 0.0 if not wall and g.x_min_m <= x_m <= g.x_max_m else edge
+
+        return f"'{min(gaps, key=distance).name}'"
 
 
 # --- geometry for recordings ---

@@ -77,33 +77,82 @@ class Terrain:
         """The flat patch holding (x, y): its height and its xy bounds (lo (2,), hi (2,)), metres.
 
         The planner keeps a stance foot inside this patch so that z_g is constant
-        there: the terrain is piecewise flat and the NLP stays smooth.
+        there: the terrain is piecewise flat and the NLP stays smooth. See :meth:`support_patch`.
+        """
+        patch = self.support_patch(x_m, y_m)
+        return patch.z_m, np.array(patch.lo_m), np.array(patch.hi_m)
+
+    def support_patch(self, x_m: float, y_m: float) -> "SupportPatch":
+        """The flat patch holding (x, y), with what bounds it on each side (see :class:`SupportPatch`).
+
+        On a box's top: the box's own sides. On the ground: unbounded in y and along x cut by
+        the nearest gap on either side and by any box standing higher across this y (a hurdle,
+        a platform: the patch is the ground up to its foot).
+
+        Raises:
+            ValueError: no ground at (x, y) (over a gap).
         """
         z = self.height_m(x_m, y_m)
         if not math.isfinite(z):
             raise ValueError(f"no ground at ({x_m:.3f}, {y_m:.3f})")
-        lo = np.array([-math.inf, -math.inf])
-        hi = np.array([math.inf, math.inf])
-        owner = None
-        for b in self.boxes:
-            if b.contains_xy(x_m, y_m) and b.top_z_m == z:
-                owner = b
-                break
+        lo, hi = [-math.inf, -math.inf], [math.inf, math.inf]
+        lo_edges, hi_edges = ["", ""], ["", ""]
+
+        def cut(axis: int, side: str, value: float, what: str) -> None:
+            bound, edges = (lo, lo_edges) if side == "lo" else (hi, hi_edges)
+            if (value > bound[axis]) if side == "lo" else (value < bound[axis]):
+                bound[axis] = value
+                edges[axis] = what
+
+        owner = next((b for b in self.boxes if b.contains_xy(x_m, y_m) and b.top_z_m == z), None)
         if owner is not None:
-            lo[:] = owner.min_m[:2]
-            hi[:] = owner.max_m[:2]
+            what = f"the edge of {owner.kind} '{owner.name}'"
+            for axis in (0, 1):
+                cut(axis, "lo", owner.min_m[axis], what)
+                cut(axis, "hi", owner.max_m[axis], what)
         # Anything standing higher or missing ground cuts the patch along x.
         for b in self.boxes:
             if b is owner or b.top_z_m <= z or not (b.min_m[1] <= y_m <= b.max_m[1]):
                 continue
             if b.max_m[0] <= x_m:
-                lo[0] = max(lo[0], b.max_m[0])
+                cut(0, "lo", b.max_m[0], f"the far side of {b.kind} '{b.name}'")
             elif b.min_m[0] >= x_m:
-                hi[0] = min(hi[0], b.min_m[0])
+                cut(0, "hi", b.min_m[0], f"the near side of {b.kind} '{b.name}'")
         if owner is None:
             for g in self.gaps:
                 if g.x_max_m <= x_m:
-                    lo[0] = max(lo[0], g.x_max_m)
+                    cut(0, "lo", g.x_max_m, f"the far edge of gap '{g.name}'")
                 elif g.x_min_m >= x_m:
-                    hi[0] = min(hi[0], g.x_min_m)
-        return z, lo, hi
+                    cut(0, "hi", g.x_min_m, f"the near edge of gap '{g.name}'")
+        return SupportPatch(z_m=z, lo_m=(lo[0], lo[1]), hi_m=(hi[0], hi[1]), lo_edges=(lo_edges[0], lo_edges[1]),
+                            hi_edges=(hi_edges[0], hi_edges[1]))
+
+
+@dataclass(frozen=True)
+class SupportPatch:
+    """A flat patch of terrain (:meth:`Terrain.support_patch`): height and xy bounds, world frame, m.
+
+    Attributes:
+        z_m: its height.
+        lo_m, hi_m: (x, y) lower and upper bounds; -inf / inf where unbounded.
+        lo_edges, hi_edges: (x, y) what sets each bound ("the far edge of gap 'g'", "the near
+            side of hurdle 'h'", "the edge of platform 'p'"); "" where unbounded.
+    """
+
+    z_m: float
+    lo_m: tuple[float, float]
+    hi_m: tuple[float, float]
+    lo_edges: tuple[str, str]
+    hi_edges: tuple[str, str]
+
+    @property
+    def bounded(self) -> bool:
+        """Some side is bounded (a patch of flat ground without obstacles is not)."""
+        return any(map(math.isfinite, self.lo_m + self.hi_m))
+
+    def as_dict(self) -> dict:
+        """JSON-ready: unbounded sides as None."""
+        def num(v: float) -> float | None:
+            return float(v) if math.isfinite(v) else None
+        return {"z_m": self.z_m, "lo_m": [num(v) for v in self.lo_m], "hi_m": [num(v) for v in self.hi_m],
+                "lo_edges": list(self.lo_edges), "hi_edges": list(self.hi_edges)}

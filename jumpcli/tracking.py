@@ -77,8 +77,10 @@ __all__ = [
     "TrackOptions",
     "TrackTuning",
     "jump_ticks",
+    "landing_region",
     "observe",
     "run_track",
+    "simulation_for",
     "track_from",
 ]
 
@@ -656,7 +658,9 @@ class _Recorder:
             "error_state": np.full((capacity, N_STATE), nan), "orientation_error_deg": np.full(capacity, nan),
             "qp_failed": np.zeros(capacity, dtype=bool), "qp_iterations": np.zeros(capacity, dtype=np.int32),
             "tick_time_us": np.full(capacity, nan),
+            "strike": np.full(capacity, -1, dtype=np.int16), "strike_pos_m": np.zeros((capacity, 3)),
         }
+        self.strike_labels: list[str] = []      # "<part> struck <obstacle>", indexed by a["strike"]
 
     def state(self, sim: Simulation, ms: MeasuredState, phase: int) -> int:
         i = self.n
@@ -676,6 +680,14 @@ class _Recorder:
         a["R_world_body"][i] = ms.R_world_body
         a["omega_body_radps"][i] = ms.omega_body_radps
         a["feet_m"][i] = ms.foot_pos_world_m
+        strikes = sim.obstacle_strikes()
+        if strikes:
+            first = strikes[0]
+            label = f"{first.part} struck {first.obstacle}"
+            if label not in self.strike_labels:
+                self.strike_labels.append(label)
+            a["strike"][i] = self.strike_labels.index(label)
+            a["strike_pos_m"][i] = first.pos_world_m
         self.n += 1
         return i
 
@@ -689,8 +701,11 @@ class _Recorder:
         a["saturated_joints"][i] = n_saturated
         return applied
 
-    def arrays(self) -> dict[str, np.ndarray]:
-        return {k: v[:self.n].copy() for k, v in self.a.items()}
+    def arrays(self) -> dict[str, Any]:
+        """The per-tick arrays recorded so far, and ``strike_labels``."""
+        out: dict[str, Any] = {k: v[:self.n].copy() for k, v in self.a.items()}
+        out["strike_labels"] = tuple(self.strike_labels)
+        return out
 
 
 @dataclass
@@ -1005,8 +1020,7 @@ def run_track(plan: Plan, options: TrackOptions = TrackOptions(), *, tuning: Tra
     dt = tr.ctrl_dt_s
     if abs(dt - CTRL_DT_S) > 1e-12:
         raise InputError(f"{spec.source}: the plan's control period {dt} s is not {CTRL_DT_S} s")
-    friction = spec.physics.mu if options.friction_mu is None else options.friction_mu
-    sim = Simulation(spec.terrain, friction_mu=friction, ctrl_dt_s=dt, robot=options.robot_variant)
+    sim, effective = simulation_for(spec, options, dt)
     controller = CONTROLLERS[options.controller](plan)
     rng = np.random.default_rng(options.seed)
     channel = StateChannel(options.state_delay_ticks, options.noise, rng)
@@ -1066,7 +1080,38 @@ def run_track(plan: Plan, options: TrackOptions = TrackOptions(), *, tuning: Tra
         start_com_m=np.asarray(tr.com_pos_m[0], dtype=float).copy(),
         planned_liftoff_vel_mps=np.asarray(plan.prediction.liftoff_com_vel_mps, dtype=float).copy(),
         planned_liftoff_time_s=float(plan.prediction.liftoff_time_s),
-        final_qpos=sim.qpos, final_qvel=sim.qvel, wall_time_s=wall,
+        final_qpos=sim.qpos, final_qvel=sim.qvel, wall_time_s=wall, effective=effective,
+        landing_region=landing_region(spec.terrain, ref.target_com_world_m),
         **rec.arrays())
     fields["metrics"] = score(fields, status, wall)
     return Rollout(**fields)
+
+
+def simulation_for(spec: Any, options: TrackOptions, ctrl_dt_s: float) -> tuple[Simulation, dict[str, Any]]:
+    """The simulated scene of the motion ``spec`` under ``options``, and the values it really uses.
+
+    Returns:
+        (simulation, effective): ``effective`` is the rollout file's record of them:
+        ``friction_mu`` (the ground's), ``friction_source`` (``"motion physics.mu"`` or
+        ``"track option friction_mu"``), ``robot_mass_kg`` (the simulated robot's, payload and
+        mass scale included).
+    """
+    from_options = options.friction_mu is not None
+    friction = float(options.friction_mu if from_options else spec.physics.mu)
+    sim = Simulation(spec.terrain, friction_mu=friction, ctrl_dt_s=ctrl_dt_s, robot=options.robot_variant)
+    return sim, {"friction_mu": friction,
+                 "friction_source": "track option friction_mu" if from_options else "motion physics.mu",
+                 "robot_mass_kg": sim.mass_kg}
+
+
+def landing_region(terrain: Terrain, target_com_world_m: np.ndarray) -> dict[str, Any] | None:
+    """The landing surface a rollout must touch down on: the flat patch holding the target's xy.
+
+    :meth:`jumpcli.terrain.SupportPatch.as_dict`, or None when that patch is unbounded (flat
+    ground: anywhere will do) or there is no ground under the target.
+    """
+    try:
+        patch = terrain.support_patch(float(target_com_world_m[0]), float(target_com_world_m[1]))
+    except ValueError:
+        return None
+    return patch.as_dict() if patch.bounded else None

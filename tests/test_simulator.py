@@ -546,3 +546,34 @@ def test_terrain_contact_bodies_names_the_non_foot_bodies_touching() -> None:
         assert bool(names) == sim.state().trunk_contact
         seen.update(names)
     assert "trunk" in seen and any(name.endswith("_shank") for name in seen)
+
+
+PLATFORM = Terrain(boxes=(TerrainBox("p", "platform", (0.4, -1.0, 0.0), (1.2, 1.0, 0.1)),))
+HURDLE = Terrain(boxes=(TerrainBox("h", "hurdle", (-0.02, -1.0, 0.0), (0.02, 1.0, 0.26)),))
+GAP = Terrain(gaps=(Gap("g", 0.2, 0.6),))
+
+
+@pytest.mark.parametrize("terrain,base_xy,com_z,expected", [
+    (PLATFORM, (0.8, 0.0), None, set()),                                  # standing on its top
+    (PLATFORM, (0.22, 0.0), 0.29, {("FR_foot", "the edge of platform 'p'"), ("FL_foot", "the edge of platform 'p'")}),
+    (HURDLE, (0.0, 0.0), 0.29, {("trunk", "hurdle 'h'")}),                # the trunk across a hurdle
+    (GAP, (0.01, 0.0), 0.29, set()),                                      # front feet on the gap's rim, on top
+    (GAP, (0.03, 0.0), 0.25, {("FR_foot", "the wall of gap 'g'"), ("FL_foot", "the wall of gap 'g'")}),
+], ids=["platform top", "platform side", "hurdle", "gap rim top", "gap wall"])
+def test_obstacle_strikes_name_the_part_and_the_obstacle(terrain: Terrain, base_xy: tuple[float, float],
+                                                         com_z: float | None, expected: set) -> None:
+    """A box's or the ground's top is support; a hurdle, a platform's side and a gap's wall are strikes,
+    each named with the robot part, and the contact point is on the obstacle's face."""
+    sim = Simulation(terrain)
+    sim.reset_to_stand(com_height_m=com_z, base_xy=base_xy)
+    strikes = sim.obstacle_strikes()
+    assert {(s.part, s.obstacle) for s in strikes} == expected
+    for s in strikes:
+        if "platform" in s.obstacle:
+            assert s.pos_world_m[0] == pytest.approx(0.4, abs=0.02) and s.pos_world_m[2] < 0.1
+        if "gap" in s.obstacle:
+            assert s.pos_world_m[0] == pytest.approx(0.2, abs=0.02) and s.pos_world_m[2] < 0.0
+    # Flat ground has no obstacle at all.
+    flat = Simulation(Terrain())
+    flat.reset_to_stand(com_height_m=0.25)
+    assert flat.state().foot_contact.all() and flat.obstacle_strikes() == ()

@@ -6,13 +6,15 @@ module and shared.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from jumpcli.metrics import compute_metrics
-from jumpcli.motion import bundled_motions, load_motion
+from jumpcli.motion import bundled_motions, load_motion, motion_from_text
 from jumpcli.planner import Plan, plan_motion
-from jumpcli.rollout import PHASE_TAKEOFF, Rollout, load_rollout, replay, save_rollout
+from jumpcli.rollout import PHASE_TAKEOFF, Rollout, load_rollout, replay, save_rollout, score
 from jumpcli.tracking import TrackOptions, run_track
 
 # The bundled static motions (gait "stand"): what the issue asks to land with VBOC.
@@ -179,3 +181,56 @@ def test_state_channel_delays_the_estimate_and_passes_the_joints_through() -> No
     np.testing.assert_array_equal(seen.state.com_vel_world_mps, seen.tracking.com_vel_world_mps)
     np.testing.assert_array_equal(seen.state.joint_pos_rad, now.joint_pos_rad)
     assert not np.array_equal(now.joint_pos_rad, old.joint_pos_rad)
+
+
+def test_a_foot_striking_a_hurdle_fails_the_jump_and_survives_the_file(tmp_path) -> None:
+    """A forward jump with a 15 cm hurdle just ahead of the front feet: the strike is the failure's
+    headline (what, where, when), before anything at touchdown, and a saved rollout scores the same."""
+    text = bundled_motions()["forward_jump"].read_text() + (
+        "terrain:\n  hurdles:\n    - {name: h, x: [0.3, 0.34], y: [-1, 1], height: 0.15}\n")
+    r = run_track(plan_motion(motion_from_text(text, "hurdle.yaml")), TrackOptions(controller="vboc"))
+    m = r.metrics
+    assert not m.success
+    assert m.obstacle_strikes and m.failure_reason == m.obstacle_strikes[0]
+    assert m.failure_reason.startswith("FR_foot struck hurdle 'h' at x = 0.30 m, t = ")
+    assert "(takeoff," in m.failure_reason or "(flight," in m.failure_reason
+    loaded = load_rollout(save_rollout(r, tmp_path / "hurdle.npz"))
+    assert loaded.metrics.failures == m.failures and loaded.strike_labels == r.strike_labels
+
+
+def test_the_landing_surface_is_the_targets_patch(vboc_rollouts: dict[str, Rollout]) -> None:
+    """gap_jump must touch down past the gap's far edge (and does); the same touchdown judged against a
+    surface starting 5 cm beyond it fails, by the distance between them."""
+    gap = vboc_rollouts["gap_jump"]
+    spec = load_motion(bundled_motions()["gap_jump"])
+    far_edge = spec.terrain.gaps[0].x_max_m
+    assert gap.landing_region["lo_m"][0] == pytest.approx(far_edge)
+    assert gap.metrics.landing_surface_miss_m == 0.0 and gap.metrics.touchdown_com_m[0] > far_edge
+    assert vboc_rollouts["forward_jump"].landing_region is None          # flat ground: anywhere
+    x_td = gap.metrics.touchdown_com_m[0]
+    region = dict(gap.landing_region, lo_m=[x_td + 0.05, None])
+    fields = {f.name: getattr(gap, f.name) for f in dataclasses.fields(gap)}
+    rescored = score(dict(fields, landing_region=region), gap.status, gap.wall_time_s)
+    assert not rescored.success and rescored.landing_surface_miss_m == pytest.approx(0.05)
+    assert rescored.failure_reason.startswith("touched down 0.05 m short of the far edge of gap")
+
+
+def test_the_header_records_the_friction_actually_simulated(plans: dict[str, Plan], tmp_path) -> None:
+    """friction_mu None means the motion's physics.mu: the header says which value and where it came from,
+    and the scene the rollout stored has that friction on its ground."""
+    import mujoco
+
+    plan = plans["forward_jump"]
+    spec = plan.spec
+    r = run_track(plan, TrackOptions(controller="open-loop"))
+    loaded = load_rollout(save_rollout(r, tmp_path / "fwd.npz"))
+    assert loaded.options["friction_mu"] is None
+    assert loaded.effective["friction_mu"] == spec.physics.mu
+    assert loaded.effective["friction_source"] == "motion physics.mu"
+    model = mujoco.MjModel.from_xml_string(loaded.scene_mjcf)
+    ground = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "ground")
+    assert model.geom_friction[ground, 0] == pytest.approx(spec.physics.mu)
+    bodies = model.body_rootid == mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "trunk")
+    assert loaded.effective["robot_mass_kg"] == pytest.approx(float(model.body_mass[bodies].sum()))
+    other = run_track(plan, TrackOptions(controller="open-loop", friction_mu=0.7))
+    assert other.effective == dict(r.effective, friction_mu=0.7, friction_source="track option friction_mu")
