@@ -7,8 +7,12 @@ import pytest
 from jumpcli.motion import bundled_motions, load_motion
 from jumpcli.planner import Plan, plan_motion
 from jumpcli.robot import RobotParams, mini_cheetah
-from jumpcli.running import RunResult, run_running
+from jumpcli.running import RunOptions, RunResult, run_running
 from jumpcli.tracking import TrackOptions
+
+# Tests charge the trigger's planning a fixed latency, never the CPU time it took (which depends on
+# the machine and its load): a running jump's outcome must not depend on how busy the machine is.
+FIXED_PLANNING = RunOptions(charge_clock="none", plan_latency_s=0.05)
 
 
 @pytest.fixture(scope="session")
@@ -22,8 +26,15 @@ def bundled_plans(robot: RobotParams) -> dict[str, Plan]:
 
 
 @pytest.fixture(scope="session")
+def fixed_planning() -> RunOptions:
+    """Run options charging every planning a fixed 50 ms (``charge_clock="none"``), whatever it took."""
+    return FIXED_PLANNING
+
+
+@pytest.fixture(scope="session")
 def trot_gap_runs() -> dict[str, RunResult]:
     """trot_gap's whole running jump (stand, run-up, trigger, takeoff, flight, landing, gait), keyed by
-    controller (``vboc``, ``open-loop``): a few seconds each, shared by the running, recording and report tests."""
+    controller (``vboc``, ``open-loop``): a few seconds each, shared by the running, recording and report tests;
+    planning charged a fixed latency."""
     spec = load_motion(bundled_motions()["trot_gap"])
-    return {c: run_running(spec, TrackOptions(controller=c)) for c in ("vboc", "open-loop")}
+    return {c: run_running(spec, TrackOptions(controller=c), run=FIXED_PLANNING) for c in ("vboc", "open-loop")}

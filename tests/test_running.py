@@ -1,8 +1,10 @@
 """Running jumps (jumpcli.running): run-up gait, jump trigger planning from the measured state, handover.
 
 The expensive runs (a full sequence costs a few seconds of wall time: about 3 s of run-up,
-the jump and 1 s of gait) are made once per module and shared. Numbers worth reading
-(planning time, landing errors, open loop) are printed; run with ``-s`` to see them.
+the jump and 1 s of gait) are made once per module and shared. Every run charges its
+planning a fixed latency (``fixed_planning``, tests/conftest.py), never the CPU time it took:
+outcomes do not depend on the machine's load, and no test asserts on time. Landing errors
+are printed; run with ``-s`` to see them.
 """
 
 from __future__ import annotations
@@ -10,7 +12,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import time
 from pathlib import Path
 
 import numpy as np
@@ -50,18 +51,21 @@ def _spec(name: str):
 
 
 @pytest.fixture(scope="module")
-def full_runs(trot_gap_runs: dict[str, RunResult]) -> dict[tuple[str, str], RunResult]:
+def full_runs(trot_gap_runs: dict[str, RunResult], fixed_planning: RunOptions) -> dict[tuple[str, str], RunResult]:
     """trot_gap (the session's, tests/conftest.py) and bound_platform, the whole sequence, with VBOC and open loop."""
     runs = {("trot_gap", c): r for c, r in trot_gap_runs.items()}
-    runs.update({("bound_platform", c): run_running(_spec("bound_platform"), TrackOptions(controller=c))
+    runs.update({("bound_platform", c): run_running(_spec("bound_platform"), TrackOptions(controller=c),
+                                                    run=fixed_planning)
                  for c in ("vboc", "open-loop")})
     return runs
 
 
 @pytest.fixture(scope="module")
-def pushed() -> RunResult:
+def pushed(fixed_planning: RunOptions) -> RunResult:
     """trot_gap's run-up with a lateral push before the trigger, up to the handover."""
-    return run_running(_spec("trot_gap"), run=PUSH, until="handover")
+    push = dataclasses.replace(PUSH, charge_clock=fixed_planning.charge_clock,
+                               plan_latency_s=fixed_planning.plan_latency_s)
+    return run_running(_spec("trot_gap"), run=push, until="handover")
 
 
 # --------------------------------------------------------------------------- the motion files
@@ -281,12 +285,12 @@ def test_late_and_refused_jumps() -> None:
     assert not refused.rollout.metrics.success
 
 
-def test_last_cycle_before_the_hurdle_stretches_the_jump() -> None:
+def test_last_cycle_before_the_hurdle_stretches_the_jump(fixed_planning: RunOptions) -> None:
     """trot_hurdle at 1.0 m/s: the window of takeoff starts from which the reach lands on the target and
     the trunk still clears the hurdle is shorter than a stride; the last cycle before the hurdle is
     planned with a jump longer than the reach (by less than a stride), and VBOC clears the hurdle."""
     spec = _spec("trot_hurdle")
-    run = RunOptions(speed_mps=1.0)
+    run = dataclasses.replace(fixed_planning, speed_mps=1.0)
     geo = check_running(spec, run=run)
     r = run_running(spec, TrackOptions(controller="vboc"), run=run)
     assert r.jump == JUMP_ON_TIME and len(r.attempts) == 1
@@ -313,38 +317,22 @@ def test_jump_out_of_reach_is_refused_with_the_reach() -> None:
 # --------------------------------------------------------------------------- planning time
 
 
-def test_planning_time_from_the_measured_state(full_runs: dict, robot: RobotParams,
-                                               capsys: pytest.CaptureFixture) -> None:
-    """17 knots from states around the measured takeoff state: the NLP's time (target < 15 ms median)."""
+def test_planning_from_states_around_the_measured_one_converges(full_runs: dict, robot: RobotParams) -> None:
+    """17 knots from states scattered around the measured takeoff state: every NLP converges and the plan
+    starts where it was asked to. (How long it takes is measured by `jumpcli bench --suite running`.)"""
     spec = _spec("trot_gap")
     base = full_runs[("trot_gap", "vboc")].predicted
     rng = np.random.default_rng(0)
-    solve_takeoff(spec, build_reference(spec, robot, base), robot)      # built once per process
-    nlp_wall, nlp_cpu, full_cpu, iters = [], [], [], []
-    for _ in range(25):
+    for _ in range(8):
         start = StartState(com_pos_m=base.com_pos_m + rng.normal(size=3) * [0.01, 0.01, 0.003],
                            R_world_body=base.R_world_body @ so3.exp(rng.normal(size=3) * 0.01),
                            com_vel_mps=base.com_vel_mps + rng.normal(size=3) * 0.03,
                            omega_body_radps=base.omega_body_radps + rng.normal(size=3) * 0.1, feet_m=base.feet_m)
-        ref = build_reference(spec, robot, start)
-        c0 = time.process_time()
-        sol = solve_takeoff(spec, ref, robot)
-        nlp_cpu.append((time.process_time() - c0) * 1e3)
+        sol = solve_takeoff(spec, build_reference(spec, robot, start), robot)
         assert sol.success, sol.status
-        nlp_wall.append(sol.solve_time_ms)
-        iters.append(sol.iterations)
-        c0 = time.process_time()
-        plan_motion(spec, robot, start=start)
-        full_cpu.append((time.process_time() - c0) * 1e3)
-    stats = {name: (float(np.median(v)), float(np.percentile(v, 99)))
-             for name, v in (("nlp_wall_ms", nlp_wall), ("nlp_cpu_ms", nlp_cpu), ("plan_cpu_ms", full_cpu),
-                             ("iterations", iters))}
-    with capsys.disabled():
-        print("\nplanning from the measured state (17 knots), median / p99:",
-              {k: (round(a, 1), round(b, 1)) for k, (a, b) in stats.items()})
-    # Measured, not a benchmark: a loose bound that a loaded machine still meets.
-    assert stats["nlp_cpu_ms"][0] < 45.0
-    assert stats["plan_cpu_ms"][0] < 250.0
+        plan = plan_motion(spec, robot, start=start)
+        np.testing.assert_allclose(plan.reference.x0[0:3], start.com_pos_m)
+        np.testing.assert_allclose(plan.reference.x0[6:9], start.com_vel_mps)
 
 
 # --------------------------------------------------------------------------- the whole sequence
