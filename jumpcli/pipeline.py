@@ -52,6 +52,10 @@ def plan_file(motion: str, output: Path | None = None, solver: str = DEFAULT_SOL
               max_iter: int = DEFAULT_MAX_ITER) -> PlanResult:
     """Plan the motion file or bundled motion ``motion``; write the plan file (atomically)."""
     spec = load_motion(resolve_motion_path(motion))
+    if spec.is_running:
+        from jumpcli.running import check_running
+
+        check_running(spec)      # the run-up and obstacle geometry `track` checks: refused alike, before planning
     plan = plan_motion(spec, solver=solver, max_iter=max_iter)
     path = output if output is not None else default_plan_path(spec.name)
     save_plan(plan, path)

@@ -234,7 +234,26 @@ def check_running(spec: MotionSpec, robot: RobotParams | None = None, run: RunOp
     # Earliest takeoff start: the ramp's distance (a smoothstep averages half the speed), the
     # steady cycles, then the planning lead and up to a cycle until the next takeoff phase.
     x_earliest = v * ru.ramp_s / 2.0 + v * (ru.steady_cycles * P + lead + P)
-    # Latest: the feet down when the takeoff cycle starts (and those landing early in it) short of the edge.
+    x_latest, flight_time = _latest_start_x_m(spec, robot)
+    too_close = x_nominal > x_latest + 1e-9
+    if too_close or x_earliest > x_nominal + 1e-9:
+        raise InputError(_geometry_refusal(spec, robot, x_earliest, x_latest, too_close, lead))
+    return RunUpGeometry(gait=gait, period_s=P, plan_lead_s=lead, gait_start_s=gait_start, steady_from_s=steady_from,
+                         landing_x_m=x_land, nominal_start_x_m=x_nominal, earliest_start_x_m=x_earliest,
+                         latest_start_x_m=x_latest, flight_time_s=flight_time)
+
+
+def _latest_start_x_m(spec: MotionSpec, robot: RobotParams) -> tuple[float, float]:
+    """The latest x (world, m) the nominal takeoff of ``spec`` may start at, and its reference flight time, s.
+
+    The feet down when the takeoff cycle starts (and those landing early in it) stay short of the
+    obstacle's edge; for a hurdle or platform the trunk (its front :data:`TRUNK_FRONT_M` ahead of
+    the COM) must not reach the box before liftoff: crouched mid-takeoff it is lower than a
+    hurdle. Both depend on the jump's length (the reference's travel during takeoff).
+    """
+    ob = spec.obstacle
+    assert ob is not None
+    x_nominal = spec.nominal_start_xy_m[0]
     ref = build_reference(spec, robot)
     first = [(k, i) for i in range(N_FEET) for k in range(spec.takeoff.intervals) if ref.contacts[k, i]]
     k0 = min(k for k, _ in first)
@@ -242,24 +261,98 @@ def check_running(spec: MotionSpec, robot: RobotParams | None = None, run: RunOp
                 float(ref.feet_ref_world_m[k0, i, 0]) - x_nominal for k, i in first if k == k0)
     x_latest = _edge_x_m(spec) - ahead
     if ob.kind in ("hurdle", "platform"):
-        # The trunk (its front TRUNK_FRONT_M ahead of the COM) must not reach a box standing in
-        # the way before liftoff: crouched mid-takeoff it is lower than a hurdle.
         travel = float(ref.x_ref[-1, 0]) - x_nominal
         x_latest = min(x_latest, ob.near_edge_m - TRUNK_FRONT_M - travel)
-    if x_nominal > x_latest + 1e-9:
-        raise InputError(f"{src}: landing.target: a jump of {spec.landing.target_xy_m[0]:g} m to x = {x_land:.2f} m "
-                         f"starts at x = {x_nominal:.2f} m, too close to the obstacle for its feet or trunk (the takeoff must start by "
-                         f"x = {x_latest:.2f} m); lengthen the jump or land further past the obstacle")
-    if x_earliest > x_nominal:
-        need = ob.distance_m + (x_earliest - x_nominal)
-        raise InputError(
-            f"{src}: obstacle.distance: {ob.distance_m:g} m is too close to plan the jump before it: the run-up to "
+    return x_latest, float(ref.flight_time_s)
+
+
+def _with_jump_m(spec: MotionSpec, dx_m: float) -> MotionSpec:
+    """``spec`` with the running jump's length (``landing.target`` dx) set to ``dx_m``."""
+    landing = dataclasses.replace(spec.landing, target_xy_m=(float(dx_m), spec.landing.target_xy_m[1]))
+    return dataclasses.replace(spec, landing=landing)
+
+
+def _fits_before_obstacle(spec: MotionSpec, robot: RobotParams, dx_m: float) -> bool | None:
+    """A jump of ``dx_m`` to the same touchdown starts early enough for its feet and trunk; None when
+    its reference is infeasible (a jump that long needs more push than friction allows)."""
+    jump = _with_jump_m(spec, round(dx_m, 6))
+    try:
+        x_latest = _latest_start_x_m(jump, robot)[0]
+    except InfeasibleError:
+        return None
+    return jump.nominal_start_xy_m[0] <= x_latest + 1e-9
+
+
+# The longest jump the advice of a refusal looks for beyond the one asked, m.
+_ADVICE_REACH_M: float = 3.0
+
+
+def _shortest_fitting_jump_m(spec: MotionSpec, robot: RobotParams) -> float | None:
+    """The shortest ``landing.target`` dx, to the centimetre, whose takeoff starts early enough for the obstacle.
+
+    Lengthening the jump moves its start back by the same amount but its takeoff travels
+    further, so the latest start moves back too (more slowly): the bound is searched on the
+    length itself (5 cm steps from the jump asked, then 1 cm), not read off one evaluation.
+    None if no feasible jump up to :data:`_ADVICE_REACH_M` longer fits.
+    """
+    dx0 = _ceil_cm(spec.landing.target_xy_m[0])
+    d = dx0
+    if _fits_before_obstacle(spec, robot, d):
+        while d - 0.05 >= 0.01 and _fits_before_obstacle(spec, robot, d - 0.05):
+            d = round(d - 0.05, 2)
+    else:
+        while True:
+            d = round(d + 0.05, 2)
+            fits = _fits_before_obstacle(spec, robot, d)
+            if fits is None or d > dx0 + _ADVICE_REACH_M:
+                return None
+            if fits:
+                break
+    while d - 0.01 >= 0.01 and _fits_before_obstacle(spec, robot, d - 0.01):
+        d = round(d - 0.01, 2)
+    return d
+
+
+def _ceil_cm(x_m: float) -> float:
+    return math.ceil(x_m * 100.0 - 1e-6) / 100.0
+
+
+def _geometry_refusal(spec: MotionSpec, robot: RobotParams, x_earliest: float, x_latest: float, too_close: bool,
+                      lead: float) -> str:
+    """The one-line refusal of a running jump that cannot take off between the run-up and the obstacle.
+
+    The advice is checked to work as given: a jump length (``landing.target`` dx) that fits between
+    the earliest takeoff the run-up allows and the latest the obstacle allows, or, when no length
+    fits both, the shortest length that clears the obstacle with the obstacle distance it needs.
+    """
+    ob = spec.obstacle
+    assert ob is not None
+    src, ru, v = spec.source, spec.run, spec.initial.speed_mps
+    dx, dy = spec.landing.target_xy_m
+    x_land, x_nominal = ob.landing_x_m, spec.nominal_start_xy_m[0]
+    dx_min = _shortest_fitting_jump_m(spec, robot)
+    dx_max = math.floor((x_land - x_earliest) * 100.0 + 1e-6) / 100.0      # starts no earlier than the run-up allows
+    if dx_min is not None and dx_min <= dx_max:
+        fix = (f"a jump of {dx_min:.2f} m fits (landing.target [{dx_min:.2f}, {dy:g}])" if dx_min == dx_max else
+               f"a jump of {dx_min:.2f} to {dx_max:.2f} m fits (landing.target [{dx_min:.2f}, {dy:g}] to "
+               f"[{dx_max:.2f}, {dy:g}])")
+    elif dx_min is not None:
+        need = _ceil_cm(ob.distance_m + x_earliest - (x_land - dx_min))
+        fix = (f"no jump length fits the run-up before this obstacle: lengthen the jump to landing.target "
+               f"[{dx_min:.2f}, {dy:g}] and put the obstacle at least {need:.2f} m ahead (obstacle.distance)")
+    else:
+        fix = (f"no feasible jump up to {_ADVICE_REACH_M:g} m longer takes off short of this obstacle "
+               f"at {v:g} m/s")
+    if too_close:
+        return (f"{src}: landing.target: a jump of {dx:g} m to x = {x_land:.2f} m starts at x = {x_nominal:.2f} m, "
+                f"too close to the obstacle for its feet or trunk (this jump's takeoff must start by "
+                f"x = {x_latest:.2f} m); {fix}")
+    need = _ceil_cm(ob.distance_m + (x_earliest - x_nominal))
+    also = f"; or: {fix}" if dx_min is not None and dx_min <= dx_max else ""
+    return (f"{src}: obstacle.distance: {ob.distance_m:g} m is too close to plan the jump before it: the run-up to "
             f"{v:g} m/s (run.ramp {ru.ramp_s:g} s, run.steady_cycles {ru.steady_cycles}, run.plan_lead "
             f"{lead:g} s) needs {x_earliest:.2f} m before its first takeoff, but this jump takes off at "
-            f"x = {x_nominal:.2f} m; put the obstacle at least {need:.2f} m ahead")
-    return RunUpGeometry(gait=gait, period_s=P, plan_lead_s=lead, gait_start_s=gait_start, steady_from_s=steady_from,
-                         landing_x_m=x_land, nominal_start_x_m=x_nominal, earliest_start_x_m=x_earliest,
-                         latest_start_x_m=x_latest, flight_time_s=float(ref.flight_time_s))
+            f"x = {x_nominal:.2f} m; put the obstacle at least {need:.2f} m ahead{also}")
 
 
 def _tick_round(t_s: float) -> float:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -149,6 +150,54 @@ def test_obstacle_too_close_is_refused_before_simulating() -> None:
     check_running(motion_from_text(_trot_gap_text(f"obstacle: {{kind: gap, distance: {need + 0.01}, width: 0.25}}")))
     with pytest.raises(InputError, match=r"run option speed"):
         RunOptions(speed_mps=1.4)
+
+
+def _pronk_hurdle(dx: float, distance: float = 2.8) -> str:
+    """pronk_jump's file over a 12 cm hurdle instead of a mark, with the jump length and obstacle distance given."""
+    text = bundled_motions()["pronk_jump"].read_text()
+    text = text.replace("obstacle: {kind: none, distance: 2.8, land_past: 0.30}",
+                        f"obstacle: {{kind: hurdle, distance: {distance}, width: 0.04, height: 0.12, land_past: 0.30}}")
+    return text.replace("landing: {target: [1.0, 0.0]}", f"landing: {{target: [{dx}, 0.0]}}")
+
+
+def _refusal(text: str) -> str:
+    with pytest.raises(InputError) as exc:
+        check_running(motion_from_text(text, "m.yaml"))
+    return str(exc.value)
+
+
+def test_the_geometry_refusal_advice_works_the_first_time() -> None:
+    """A pronk over a hurdle too close for a 1.0 m jump, a 1.2 m one whose run-up is too short, and an
+    obstacle no length fits: each refusal's advice, followed as written, is accepted (and the window it
+    gives is tight to the centimetre)."""
+    msg = _refusal(_pronk_hurdle(1.0))
+    lo, hi = (float(v) for v in re.search(r"a jump of (\d\.\d\d) to (\d\.\d\d) m fits", msg).groups())
+    for dx in (lo, hi):
+        check_running(motion_from_text(_pronk_hurdle(dx)))
+    for dx in (lo - 0.01, hi + 0.01):
+        _refusal(_pronk_hurdle(round(dx, 2)))
+    msg = _refusal(_pronk_hurdle(1.2))
+    assert msg.startswith("m.yaml: obstacle.distance: 2.8 m is too close")
+    need = float(re.search(r"at least (\d\.\d\d) m ahead", msg).group(1))
+    check_running(motion_from_text(_pronk_hurdle(1.2, need)))
+    assert f"a jump of {lo:.2f} to {hi:.2f} m fits" in msg          # or a length that fits
+    msg = _refusal(_pronk_hurdle(1.0, 2.2))
+    dx, need = (float(v) for v in re.search(
+        r"lengthen the jump to landing.target \[(\d\.\d\d), 0\] and put the obstacle at least (\d\.\d\d) m", msg).groups())
+    check_running(motion_from_text(_pronk_hurdle(dx, need)))
+
+
+def test_plan_refuses_what_track_refuses(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """`jumpcli plan` checks a running jump's geometry as `track` does: the same line, exit 2, nothing written."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "m.yaml").write_text(_pronk_hurdle(1.0))
+    lines = []
+    for command in ("plan", "track"):
+        result = runner.invoke(app, [command, "m.yaml"])
+        assert result.exit_code == 2, result.output
+        lines.append(result.stderr.strip())
+    assert lines[0] == lines[1] and "too close to the obstacle" in lines[0] and "\n" not in lines[0]
+    assert not (tmp_path / "runs").exists()
 
 
 @pytest.mark.parametrize("change,pattern", [
