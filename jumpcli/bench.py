@@ -14,7 +14,7 @@ import os
 import platform
 import time
 from pathlib import Path
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -65,11 +65,37 @@ def _time_solver(spec, ref, robot, solver: str, repeats: int) -> dict[str, Any]:
     }
 
 
-def run_planning_bench(repeats: int, output: Path, data_dir: Path, solver: str = "auto") -> list[dict[str, Any]]:
-    """Time every bundled motion with ``solver`` and the IPOPT baseline; write the CSV, JSON and markdown."""
+def _chosen(names: Sequence[str], only: Sequence[str] | None) -> list[str]:
+    """``names`` in their order, restricted to ``only`` (None: all)."""
+    return [n for n in names if only is None or n in only]
+
+
+def bench_motions(motion: str | None, suites: Sequence[str]) -> list[str] | None:
+    """The motions ``jumpcli bench --motion`` restricts the suites to (None: every one).
+
+    Raises:
+        InputError: not a bundled motion, or ``--motion`` with the study suite alone (a fixed sweep).
+    """
+    from jumpcli.errors import InputError
+
+    if motion is None:
+        return None
+    if motion not in bundled_motions():
+        raise InputError(f"--motion: not a bundled motion: {motion!r} (bundled: {', '.join(bundled_motions())})")
+    if tuple(suites) == ("study",):
+        raise InputError("--motion: the study suite is a fixed sweep of the forward jump; give another --suite")
+    return [motion]
+
+
+def run_planning_bench(repeats: int, output: Path, data_dir: Path, solver: str = "auto",
+                       motions: Sequence[str] | None = None) -> list[dict[str, Any]]:
+    """Time every bundled motion (or those in ``motions``) with ``solver`` and the IPOPT baseline; write
+    the CSV, JSON and markdown."""
     robot = mini_cheetah()
     rows = []
-    for name, path in bundled_motions().items():
+    bundled = bundled_motions()
+    for name in _chosen(list(bundled), motions):
+        path = bundled[name]
         spec = load_motion(path)
         ref = build_reference(spec, robot)
         ours = _time_solver(spec, ref, robot, solver, repeats)
@@ -118,9 +144,9 @@ def _planning_markdown(rows: list[dict[str, Any]], meta: dict[str, Any]) -> str:
     static = [r["median_ms"] for r in rows if r["knots"] == 13]
     running = [r["median_ms"] for r in rows if r["knots"] == 17]
     lines += ["",
-              f"Worst median: {max(static):.1f} ms over the 13-knot static motions (target < 10 ms), "
-              f"{max(running):.1f} ms over the 17-knot running jumps (target < 15 ms). "
-              "Data: `benchmarks/planning.csv`, `benchmarks/planning.json`.", ""]
+              f"Worst median: {_f(max(static, default=None), '.1f')} ms over the 13-knot static motions "
+              f"(target < 10 ms), {_f(max(running, default=None), '.1f')} ms over the 17-knot running jumps "
+              "(target < 15 ms). Data: `benchmarks/planning.csv`, `benchmarks/planning.json`.", ""]
     return "\n".join(lines)
 
 
@@ -146,8 +172,9 @@ STATIC_MOTIONS: tuple[str, ...] = ("forward_jump", "spin180", "backflip", "barre
 PAPER_STUDY_PCT: dict[str, float] = {"vboc": 11.78, "open-loop": 19.2}
 
 
-def run_tracking_bench(output: Path, data_dir: Path) -> list[dict[str, Any]]:
-    """Tick time, rollout speed and landing error of every bundled static motion, both controllers.
+def run_tracking_bench(output: Path, data_dir: Path, motions: Sequence[str] | None = None) -> list[dict[str, Any]]:
+    """Tick time, rollout speed and landing error of every bundled static motion (or those of ``motions``),
+    both controllers.
 
     Per motion: the controller alone (``time_ticks``, 2000 perturbed states, open loop as the
     baseline), then one MuJoCo rollout per controller whose own tick timer covers state in to
@@ -158,7 +185,7 @@ def run_tracking_bench(output: Path, data_dir: Path) -> list[dict[str, Any]]:
 
     robot = mini_cheetah()
     rows = []
-    for name in STATIC_MOTIONS:
+    for name in _chosen(STATIC_MOTIONS, motions):
         plan = plan_motion(load_motion(bundled_motions()[name]), robot)
         micro = {c: time_ticks(cls(plan)) for c, cls in (("vboc", VBOCController), ("open-loop", OpenLoopController))}
         for controller in ("vboc", "open-loop"):
@@ -320,19 +347,19 @@ RUNNING_SPEEDS_MPS: tuple[float, ...] = (1.0, 1.3)
 FIG6_MOTION: tuple[str, float] = ("trot_gap", 1.0)      # the paper's Fig. 6: the trot jump over a 25 cm gap
 
 
-def run_running_bench(output: Path, data_dir: Path,
-                      figure: Path | None = Path("docs/fig6_trot_gap.png")) -> list[dict[str, Any]]:
+def run_running_bench(output: Path, data_dir: Path, figure: Path | None = Path("docs/fig6_trot_gap.png"),
+                      motions: Sequence[str] | None = None) -> list[dict[str, Any]]:
     """Every bundled running jump at 1.0 and 1.3 m/s, both controllers: the whole sequence in MuJoCo.
 
     ``figure``: the paper's Fig. 6 of trot_gap at 1.0 m/s (VBOC and open loop) drawn there (PNG;
-    skipped without matplotlib).
+    skipped without matplotlib). ``motions``: only these running jumps, and no batch sweep.
     """
     from jumpcli.running import RunOptions, run_running
     from jumpcli.tracking import TrackOptions
 
     rows = []
     fig6_rollouts = []
-    for name in RUNNING_MOTIONS:
+    for name in _chosen(RUNNING_MOTIONS, motions):
         spec = load_motion(bundled_motions()[name])
         for speed in RUNNING_SPEEDS_MPS:
             for controller in ("vboc", "open-loop"):
@@ -352,21 +379,25 @@ def run_running_bench(output: Path, data_dir: Path,
                 })
     meta = _meta()
     _write_data(data_dir, "running", rows, meta)
-    sweep_rows, wall = _timed_sweep("running_study")
-    (data_dir / "running_study.json").write_text(json.dumps({"meta": meta, "wall_s": wall, "rows": sweep_rows},
-                                                            indent=2, default=str) + "\n")
+    sweep = ""
+    if motions is None:
+        sweep_rows, wall = _timed_sweep("running_study")
+        (data_dir / "running_study.json").write_text(json.dumps({"meta": meta, "wall_s": wall, "rows": sweep_rows},
+                                                                indent=2, default=str) + "\n")
+        sweep = _running_sweep_markdown(sweep_rows, wall)
+
     def draw_fig6(path: Path) -> None:
         from jumpcli.comparison import takeoff_comparison
         from jumpcli.figures import plot_takeoff_comparison
 
         plot_takeoff_comparison(takeoff_comparison(fig6_rollouts), path)
 
-    figure = _optional_figure(figure, draw_fig6)
+    figure = _optional_figure(figure if fig6_rollouts else None, draw_fig6)
     fig6 = "" if figure is None else (
         f"\n### Fig. 6: {FIG6_MOTION[0]} at {FIG6_MOTION[1]:g} m/s, reference vs VBOC vs open loop over the takeoff\n\n"
         f"![takeoff tracking of the trot jump over the gap]({figure})\n")
     write_section(output, "running",
-                  _running_markdown(rows, meta) + _running_sweep_markdown(sweep_rows, wall) + fig6)
+                  _running_markdown(rows, meta) + sweep + fig6)
     return rows
 
 

@@ -104,6 +104,8 @@ def bench(
     data_dir: Path = typer.Option(Path("benchmarks"), help="Folder for the CSV/JSON data."),
     solver: str = typer.Option("auto", help="NLP solver to time (the baseline, IPOPT, is always timed too)."),
     suite: str = typer.Option("all", help="planning, tracking, study, running or all."),
+    motion: Optional[str] = typer.Option(None, "--motion", help="Only this bundled motion (planning, tracking and "
+                                                                  "running suites; a quick check)."),
     debug: bool = typer.Option(False, "--debug", help="Show tracebacks."),
 ) -> None:
     """Measure planning (Table I), tracking (tick, speed, landing), the 40-jump study and running jumps; write BENCHMARKS.md."""
@@ -116,14 +118,15 @@ def bench(
         if suite not in (*suites, "all"):
             raise InputError(f"--suite: expected one of {', '.join(suites)}, all; got {suite!r}")
         chosen = suites if suite == "all" else (suite,)
+        only = bench_mod.bench_motions(motion, chosen)
         if "planning" in chosen:
-            bench_mod.run_planning_bench(repeats, output, data_dir, solver)
-        if "tracking" in chosen:
-            bench_mod.run_tracking_bench(output, data_dir)
-        if "study" in chosen:
+            bench_mod.run_planning_bench(repeats, output, data_dir, solver, motions=only)
+        if "tracking" in chosen and (only is None or set(only) & set(bench_mod.STATIC_MOTIONS)):
+            bench_mod.run_tracking_bench(output, data_dir, motions=only)
+        if "study" in chosen and only is None:
             bench_mod.run_study_bench(output, data_dir)
-        if "running" in chosen:
-            bench_mod.run_running_bench(output, data_dir)
+        if "running" in chosen and (only is None or set(only) & set(bench_mod.RUNNING_MOTIONS)):
+            bench_mod.run_running_bench(output, data_dir, motions=only)
         typer.echo(f"wrote {output} and {data_dir}/", err=True)
 
     _guard(run, debug, False)

@@ -67,19 +67,20 @@ def _random_error_state(rng: np.random.Generator, scale: float) -> np.ndarray:
     return scale * sigma * rng.normal(size=N_STATE)
 
 
-def _check_in_U(ctrl: VBOCController, k: int, f: np.ndarray, stance: np.ndarray) -> None:
+def _check_in_U(ctrl: VBOCController, k: int, f: np.ndarray, stance: np.ndarray,
+                tol_n: float = CONSTRAINT_TOL_N) -> None:
     f_d = ctrl.tracking.forces_n[k]
     mu, band, f_max = ctrl.mu, ctrl.normal_band_n, ctrl.f_max_n
     for i in range(N_FEET):
         if not stance[i]:
-            np.testing.assert_array_equal(f[i], 0.0)
+            np.testing.assert_allclose(f[i], 0.0, rtol=0, atol=tol_n if tol_n > CONSTRAINT_TOL_N else 0.0)
             continue
         fx, fy, fz = f[i]
-        assert abs(fx) <= mu * fz + CONSTRAINT_TOL_N
-        assert abs(fy) <= mu * fz + CONSTRAINT_TOL_N
+        assert abs(fx) <= mu * fz + tol_n
+        assert abs(fy) <= mu * fz + tol_n
         hi = min(f_max, f_d[i, 2] + band)
         lo = min(max(ctrl.f_z_min_n, f_d[i, 2] - band), hi)
-        assert lo - CONSTRAINT_TOL_N <= fz <= hi + CONSTRAINT_TOL_N
+        assert lo - tol_n <= fz <= hi + tol_n
 
 
 def _project_onto_U(p: np.ndarray, mu: float, lo: float, hi: float) -> np.ndarray:
@@ -376,10 +377,26 @@ def test_vboc_extension_calls_equal_the_osqp_wrapper(plan_with_swing: Plan) -> N
         assert (a.qp_status, a.qp_iterations, a.qp_failed) == (b.qp_status, b.qp_iterations, b.qp_failed)
 
 
+def _bare_osqp_stdout(capfd: pytest.CaptureFixture[str]) -> str:
+    """What OSQP itself prints to stdout, whatever its wording, solving with polishing and no active constraint."""
+    import osqp
+    import scipy.sparse as sparse
+
+    solver = osqp.OSQP()
+    solver.setup(sparse.csc_matrix(np.eye(2)), np.array([1.0, -1.0]), sparse.csc_matrix(np.eye(2)),
+                 np.full(2, -10.0), np.full(2, 10.0), polishing=True, verbose=False)
+    solver.solve(raise_error=False)
+    out, _ = capfd.readouterr()
+    return out
+
+
 def test_vboc_never_writes_to_stdout(plan: Plan, capfd: pytest.CaptureFixture[str]) -> None:
     """OSQP's own output (polishing notices, failures) goes to stderr: stdout stays empty, as the CLI needs."""
+    printed = _bare_osqp_stdout(capfd)
+    if not printed.strip():
+        pytest.skip("this osqp prints nothing on a polished solve: nothing to redirect")
     tr = plan.tracking
-    # Polishing on a tick with no active constraint makes osqp 1.1.3 print "Polishing not needed".
+    # Polishing on a tick with no active constraint makes OSQP print (osqp 1.1.3: "Polishing not needed").
     for settings in (QPSettings(polishing=True, solver="osqp"), QPSettings(max_iter=1, solver="osqp"), OSQP,
                      QPSettings()):
         ctrl = VBOCController(plan, settings=settings, normal_band_n=math.inf)
@@ -392,7 +409,8 @@ def test_vboc_never_writes_to_stdout(plan: Plan, capfd: pytest.CaptureFixture[st
         ctrl.reset()
     out, err = capfd.readouterr()
     assert out == ""
-    assert "Polishing not needed" in err  # the test does exercise OSQP's printing
+    # The test does exercise OSQP's printing: what the bare solver printed, in its own words, went to stderr.
+    assert printed.strip().splitlines()[0] in err
 
 
 def test_projection_onto_U_is_the_nearest_point() -> None:
@@ -456,3 +474,99 @@ def test_tracking_state_shares_frozen_arrays_and_copies_the_rest(plan: Plan) -> 
                  "foot_contact"):
         assert not getattr(st, name).flags.writeable
     assert st.omega_body_radps.dtype == np.float64 and st.foot_contact.dtype == bool
+
+
+def _qp_cost(plan: Plan, k: int, s: np.ndarray, forces: np.ndarray) -> float:
+    """The VBOC's QP objective du^T H du + 2 s^T P B du of the forces (4, 3), du = f - f_d, in N^2 (over H's scale)."""
+    tr = plan.tracking
+    du = (forces - np.where(tr.contact[k][:, None], tr.forces_n[k], 0.0)).reshape(-1)
+    return float(du @ tr.R_weight @ du + 2.0 * s @ tr.P[k] @ tr.B[k] @ du) / float(tr.R_weight[0, 0])
+
+
+def _scipy_qp(plan: Plan, k: int, s: np.ndarray, stance: np.ndarray, band_n: float) -> np.ndarray:
+    """The VBOC's QP at sample k written from its definition and solved by scipy's SLSQP: (4, 3) forces.
+
+    min du^T H du + 2 s^T P B du over the stance feet's du (a swing foot's force is zero), subject to
+    |f_x|, |f_y| <= mu f_z and max(0, f_dz - band) <= f_z <= min(f_max, f_dz + band), f = f_d + du,
+    with H, P, B, f_d, mu and f_max taken from the plan, nothing from the controller.
+    """
+    from scipy.optimize import minimize
+
+    tr = plan.tracking
+    mu, f_max = plan.spec.physics.mu, plan.spec.physics.f_max_n
+    f_d = np.where(tr.contact[k][:, None], tr.forces_n[k], 0.0)
+    H = tr.R_weight / tr.R_weight[0, 0]                        # scaled to N^2: the same minimiser
+    g = tr.B[k].T @ tr.P[k] @ s / tr.R_weight[0, 0]
+    feet = np.flatnonzero(stance)
+    base = -f_d.reshape(-1)                                    # swing feet: f = 0
+
+    def du_of(x: np.ndarray) -> np.ndarray:
+        du = base.copy()
+        for j, i in enumerate(feet):
+            du[3 * i:3 * i + 3] = x[3 * j:3 * j + 3]
+        return du
+
+    def forces(x: np.ndarray) -> np.ndarray:
+        return f_d + du_of(x).reshape(4, 3)
+
+    def cons(x: np.ndarray) -> np.ndarray:
+        f = forces(x)[feet]
+        hi = np.minimum(f_max, f_d[feet, 2] + band_n)
+        lo = np.minimum(np.maximum(0.0, f_d[feet, 2] - band_n), hi)
+        return np.concatenate([mu * f[:, 2] - f[:, 0], mu * f[:, 2] + f[:, 0], mu * f[:, 2] - f[:, 1],
+                               mu * f[:, 2] + f[:, 1], f[:, 2] - lo, hi - f[:, 2]])
+
+    # The same objective up to a constant, centred on its unconstrained minimiser (SLSQP's tolerance is
+    # on the objective's value: keep it near zero at the answer).
+    du_free = -np.linalg.solve(H, g)
+
+    x0 = np.zeros(3 * len(feet))
+    if not len(feet):
+        return forces(x0)
+    e0 = du_of(x0) - du_free
+    scale = max(float(e0 @ H @ e0), 1.0)          # SLSQP wants an objective of order one
+
+    def cost(x: np.ndarray) -> float:
+        e = du_of(x) - du_free
+        return float(e @ H @ e) / scale
+
+    def grad(x: np.ndarray) -> np.ndarray:
+        full = 2.0 * H @ (du_of(x) - du_free) / scale
+        return np.concatenate([full[3 * i:3 * i + 3] for i in feet])
+
+    res = minimize(cost, x0, jac=grad, constraints=[{"type": "ineq", "fun": cons}], method="SLSQP",
+                   options={"ftol": 1e-12, "maxiter": 500})
+    assert res.success, res.message
+    return forces(res.x)
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+@pytest.mark.parametrize("seed", [0, 1])
+def test_vboc_qp_solution_before_clipping_equals_scipys(plan_with_swing: Plan, seed: int, solver: str) -> None:
+    """The QP's own answer (OSQP's iterate before the final clip into U; the closed form's projection) equals
+    SLSQP's solution of the QP as defined, on seeded random error states and contacts: a wrong pyramid row or
+    band would show here, where the clip cannot hide it."""
+    tr = plan_with_swing.tracking
+    ctrl = VBOCController(plan_with_swing, settings=QPSettings(solver=solver))
+    assert ctrl.mu == plan_with_swing.spec.physics.mu and ctrl.f_max_n == plan_with_swing.spec.physics.f_max_n
+    rng = np.random.default_rng(100 + seed)
+    n_active = 0
+    for _ in range(12):
+        k = int(rng.integers(len(tr.t_s)))
+        stance = tr.contact[k] & (rng.uniform(size=N_FEET) > 0.2)
+        s = _random_error_state(rng, scale=float(rng.choice([2.0, 5.0, 20.0])))
+        cmd = ctrl.command_error_state(k, s, stance)
+        assert not cmd.qp_failed, cmd.qp_status
+        f_d = np.where(tr.contact[k][:, None], tr.forces_n[k], 0.0)
+        own = cmd.forces_world_n if ctrl.closed_form else f_d + np.asarray(ctrl._osqp.solution.x).reshape(N_FEET, 3)
+        expected = _scipy_qp(plan_with_swing, k, s, stance, ctrl.normal_band_n)
+        # Equal to both solvers' tolerance (SLSQP stops within a few mN of a vertex of U) ...
+        np.testing.assert_allclose(own, expected, rtol=1e-4, atol=1e-3)
+        # ... inside U (OSQP's iterate up to its tolerance, the closed form exactly) and, exact, no costlier.
+        _check_in_U(ctrl, k, own, stance, tol_n=CONSTRAINT_TOL_N if ctrl.closed_form else 2e-3)
+        if ctrl.closed_form:
+            best = _qp_cost(plan_with_swing, k, s, expected)
+            assert _qp_cost(plan_with_swing, k, s, own) <= best + 1e-9 * abs(best) + 1e-9
+        lqr = np.where(stance[:, None], tr.forces_n[k] + ctrl.lqr_du(float(tr.t_s[k]), s).reshape(N_FEET, 3), 0.0)
+        n_active += not np.allclose(expected, lqr, atol=1e-2)
+    assert n_active >= 4  # the draws do exercise the constraints

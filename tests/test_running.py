@@ -396,6 +396,9 @@ def test_trot_jump_clears_the_gap_with_vboc(full_runs: dict) -> None:
     td = r.rollout.metrics.touchdown_com_m
     assert td[0] > ob.far_edge_m
     assert r.rollout.feet_m[r.rollout.takeoff_start:, :, 2].min() > -0.05
+    # Success needs it: the landing surface starts at the gap's far edge, and nothing struck the gap's walls.
+    assert r.rollout.landing_region["lo_m"][0] == pytest.approx(ob.far_edge_m)
+    assert m.landing_surface_miss_m == 0.0 and m.obstacle_strikes == ()
 
 
 def test_bound_jump_lands_on_the_platform_with_vboc(full_runs: dict) -> None:
@@ -409,6 +412,10 @@ def test_bound_jump_lands_on_the_platform_with_vboc(full_runs: dict) -> None:
     assert ro.com_pos_m[settled, 0] > ob.near_edge_m + 0.2
     down = ro.foot_contact[settled]
     assert np.all(np.abs(ro.feet_m[settled, down, 2] - ob.height_m) < 0.03)
+    # The landing surface is the platform's top: from its near edge to its far edge.
+    assert ro.landing_region["lo_m"][0] == pytest.approx(ob.near_edge_m)
+    assert ro.landing_region["hi_m"][0] == pytest.approx(ob.far_edge_m)
+    assert m.landing_surface_miss_m == 0.0
 
 
 def test_running_rollout_records_the_whole_sequence(full_runs: dict, tmp_path: Path) -> None:

@@ -158,38 +158,71 @@ def test_inverse_dynamics_in_flight_gives_desired_joint_accelerations() -> None:
     np.testing.assert_allclose(sim.data.qacc[6:], qdd_des, rtol=1e-6, atol=1e-6)
 
 
+def _fd_foot_jacobians(sim: Simulation, eps: float = 1e-6) -> np.ndarray:
+    """(4, 3, 12) Jacobians of the feet by central finite differences over the 12 joint angles (MuJoCo
+    kinematics only): of the point fixed to each shank that is at its foot's contact point now (the
+    sphere's bottom), in the world frame, the trunk held."""
+    m, d = sim.model, sim.data
+    qpos_adr = np.array([m.jnt_qposadr[m.joint(name).id] for name in JOINT_NAMES])
+    shanks = [m.body(f"{leg}_shank").id for leg in FEET]
+    radius = float(m.geom_size[m.geom(f"{FEET[0]}_foot").id, 0])
+    points = np.array([d.geom_xpos[m.geom(f"{leg}_foot").id] - [0.0, 0.0, radius] for leg in FEET])
+    local = [d.xmat[b].reshape(3, 3).T @ (p - d.xpos[b]) for b, p in zip(shanks, points)]
+    base = d.qpos.copy()
+    fd = np.zeros((4, 3, N_JOINTS))
+    for j, adr in enumerate(qpos_adr):
+        sides = []
+        for sign in (1.0, -1.0):
+            d.qpos[:] = base
+            d.qpos[adr] += sign * eps
+            mujoco.mj_kinematics(m, d)
+            sides.append(np.array([d.xpos[b] + d.xmat[b].reshape(3, 3) @ q for b, q in zip(shanks, local)]))
+        fd[:, :, j] = (sides[0] - sides[1]) / (2 * eps)
+    d.qpos[:] = base
+    mujoco.mj_forward(m, d)
+    return fd
+
+
 def test_foot_jacobians_match_finite_differences() -> None:
     """foot_jacobians_world() equals finite differences of the feet's contact points over joint angles."""
     rng = np.random.default_rng(3)
     sim = Simulation()
     m, d = sim.model, sim.data
     qpos_adr = np.array([m.jnt_qposadr[m.joint(j).id] for j in range(1, m.njnt)])
-    eps = 1e-6
     for _ in range(5):
         d.qpos[:3] = rng.uniform(-1.0, 1.0, 3)
         quat = rng.normal(size=4)
         d.qpos[3:7] = quat / np.linalg.norm(quat)
         d.qpos[qpos_adr] = rng.uniform(m.jnt_range[1:, 0], m.jnt_range[1:, 1])
         mujoco.mj_forward(m, d)
-        jac = sim.foot_jacobians_world()
-        # The Jacobian is of the shank point under the foot at this instant: track it rigidly.
-        shanks = [m.body(f"{leg}_shank").id for leg in FEET]
-        points = sim.state().foot_pos_world_m
-        local = [d.xmat[b].reshape(3, 3).T @ (p - d.xpos[b]) for b, p in zip(shanks, points)]
-        base = d.qpos.copy()
-        fd = np.zeros_like(jac)
-        for j, adr in enumerate(qpos_adr):
-            cols = []
-            for sign in (1.0, -1.0):
-                d.qpos[:] = base
-                d.qpos[adr] += sign * eps
-                mujoco.mj_kinematics(m, d)
-                cols.append(np.array([d.xpos[b] + d.xmat[b].reshape(3, 3) @ q
-                                      for b, q in zip(shanks, local)]))
-            fd[:, :, j] = (cols[0] - cols[1]) / (2 * eps)
-        d.qpos[:] = base
+        # The Jacobian is of the shank point under the foot at this instant: tracked rigidly.
+        np.testing.assert_allclose(sim.foot_jacobians_world(), _fd_foot_jacobians(sim), atol=1e-7)
+
+
+def test_jacobian_transpose_mapping_gives_bias_minus_jt_f() -> None:
+    """tracking's jacobian-transpose mapping gives the legs' bias torques (MuJoCo's qfrc_bias) minus
+    sum J_i^T f_i over the stance feet, J_i by finite differences, on seeded random moving configurations,
+    forces and stance masks."""
+    from jumpcli.tracking import TORQUE_MAPPINGS
+
+    rng = np.random.default_rng(21)
+    sim = Simulation()
+    m, d = sim.model, sim.data
+    qpos_adr = np.array([m.jnt_qposadr[m.joint(name).id] for name in JOINT_NAMES])
+    dof_adr = np.array([m.jnt_dofadr[m.joint(name).id] for name in JOINT_NAMES])
+    for _ in range(4):
+        sim.reset_to_stand(com_height_m=0.3)
+        quat = np.array([1.0, 0.0, 0.0, 0.0]) + 0.2 * rng.normal(size=4)
+        d.qpos[3:7] = quat / np.linalg.norm(quat)
+        d.qpos[qpos_adr] += 0.2 * rng.normal(size=N_JOINTS)
+        d.qvel[:] = 0.5 * rng.normal(size=m.nv)
         mujoco.mj_forward(m, d)
-        np.testing.assert_allclose(jac, fd, atol=1e-7)
+        forces = rng.normal(size=(4, 3)) * [10.0, 10.0, 30.0] + [0.0, 0.0, 40.0]
+        stance = rng.uniform(size=4) > 0.3
+        tau = TORQUE_MAPPINGS["jacobian-transpose"](sim, forces, stance)
+        jac = _fd_foot_jacobians(sim)
+        expected = d.qfrc_bias[dof_adr] - sum((jac[i].T @ forces[i] for i in range(4) if stance[i]), np.zeros(N_JOINTS))
+        np.testing.assert_allclose(tau, expected, rtol=0, atol=1e-6)
 
 
 def test_com_velocity_is_momentum_over_mass_in_free_fall(params: RobotParams) -> None:

@@ -234,3 +234,48 @@ def test_the_header_records_the_friction_actually_simulated(plans: dict[str, Pla
     assert loaded.effective["robot_mass_kg"] == pytest.approx(float(model.body_mass[bodies].sum()))
     other = run_track(plan, TrackOptions(controller="open-loop", friction_mu=0.7))
     assert other.effective == dict(r.effective, friction_mu=0.7, friction_source="track option friction_mu")
+
+
+def test_touchdown_and_landing_error_recomputed_from_the_file_with_mujoco(vboc_rollouts: dict[str, Rollout],
+                                                                          tmp_path) -> None:
+    """The headline figure checked independently: the saved rollout's qpos replayed through its own scene
+    MJCF in MuJoCo (no jumpcli code) gives the header's touchdown tick, COM, horizontal error and %."""
+    import json
+
+    import mujoco
+
+    path = save_rollout(vboc_rollouts["forward_jump"], tmp_path / "fwd.npz")
+    with np.load(path, allow_pickle=False) as npz:
+        header = json.loads(str(npz["header"]))
+        scene = str(npz["scene_mjcf"])
+        qpos, qvel = npz["tick.qpos"], npz["tick.qvel"]
+    model = mujoco.MjModel.from_xml_string(scene)
+    data = mujoco.MjData(model)
+    trunk = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "trunk")
+    feet = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{leg}_foot") for leg in ("FR", "FL", "HR", "HL")}
+    world_geoms = set(np.flatnonzero(model.geom_bodyid == 0).tolist())
+
+    def foot_down_and_vz(i: int) -> tuple[bool, float, np.ndarray]:
+        data.qpos[:], data.qvel[:] = qpos[i], qvel[i]
+        mujoco.mj_forward(model, data)
+        mujoco.mj_subtreeVel(model, data)
+        down = any(data.contact.efc_address[c] >= 0 and {int(g) for g in data.contact.geom[c]} & feet
+                   and {int(g) for g in data.contact.geom[c]} & world_geoms for c in range(data.ncon))
+        return down, float(data.subtree_linvel[trunk, 2]), data.subtree_com[trunk].copy()
+
+    i = header["takeoff_start"]
+    while foot_down_and_vz(i)[0]:                                   # liftoff: the first tick with no foot down
+        i += 1
+    while True:                                                     # touchdown: a foot down while coming down
+        i += 1
+        down, vz, com = foot_down_and_vz(i)
+        if down and vz < 0.0:
+            break
+    metrics = header["metrics"]
+    assert (i - header["takeoff_start"]) * header["ctrl_dt_s"] == pytest.approx(metrics["touchdown_time_s"], abs=1e-12)
+    np.testing.assert_allclose(com, metrics["touchdown_com_m"], rtol=0, atol=1e-12)
+    target, start = np.array(header["target_landing_m"]), np.array(header["start_com_m"])
+    error_m = float(np.hypot(*(com - target)[:2]))
+    assert error_m == pytest.approx(metrics["landing_error_horizontal_m"], rel=1e-12)
+    assert 100.0 * error_m / float(np.hypot(*(target - start)[:2])) == pytest.approx(metrics["landing_error_pct"],
+                                                                                     rel=1e-12)
