@@ -46,7 +46,9 @@ or at ``run.plan_lead`` = one period, the state now), moved forward by the dista
 covered over the last measured period: COM velocity, rotation and angular velocity of the
 same phase one period back, COM height then, footholds where the same feet touched down then.
 The angular velocity is the whole robot's (:meth:`jumpcli.simulator.Simulation.centroidal_angular_velocity_body`,
-the single rigid body's), as the tracking controller sees it.
+the single rigid body's), as the tracking controller sees it. "Measured" is as the robot sees
+it: the run's one :class:`jumpcli.tracking.StateChannel` (delay, noise) feeds the gait
+controllers, the trigger's prediction and the jump alike; the rollout records the true state.
 
 Frames: everything (plan, terrain, controller state) is in the simulator's world frame, the
 origin at the robot's standing COM, the run along +x. No transform is involved.
