@@ -279,3 +279,24 @@ def test_touchdown_and_landing_error_recomputed_from_the_file_with_mujoco(vboc_r
     assert error_m == pytest.approx(metrics["landing_error_horizontal_m"], rel=1e-12)
     assert 100.0 * error_m / float(np.hypot(*(target - start)[:2])) == pytest.approx(metrics["landing_error_pct"],
                                                                                      rel=1e-12)
+
+
+def test_a_rollout_file_from_before_strikes_loads_with_none(vboc_rollouts: dict[str, Rollout], tmp_path) -> None:
+    """A file written before obstacle strikes, landing regions and effective values were recorded loads,
+    with no strike, no landing region, and the same success."""
+    import json
+
+    r = vboc_rollouts["gap_jump"]
+    path = save_rollout(r, tmp_path / "new.npz")
+    with np.load(path, allow_pickle=False) as npz:
+        arrays = {k: npz[k] for k in npz.files if k not in ("tick.strike", "tick.strike_pos_m")}
+    header = json.loads(str(arrays["header"]))
+    for key in ("strike_labels", "landing_region", "effective"):
+        del header[key]
+    arrays["header"] = np.array(json.dumps(header))
+    old = tmp_path / "old.npz"
+    np.savez(old, **arrays)
+    loaded = load_rollout(old)
+    assert (loaded.strike == -1).all() and loaded.strike.shape == (r.n_ticks,) and loaded.strike_labels == ()
+    assert loaded.landing_region is None and loaded.effective is None
+    assert loaded.metrics.success == r.metrics.success and loaded.metrics.landing_surface_miss_m is None
