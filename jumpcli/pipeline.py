@@ -54,6 +54,10 @@ def plan_file(motion: str, output: Path | None = None, solver: str = DEFAULT_SOL
     """Plan the motion file or bundled motion ``motion``; write the plan file (atomically)."""
     spec = load_motion(resolve_motion_path(motion))
     path = check_plan_path(output if output is not None else default_plan_path(spec.name))   # before the work
+    if spec.is_running:
+        from jumpcli.running import check_running
+
+        check_running(spec)      # the run-up and obstacle geometry `track` checks: refused alike, before planning
     plan = plan_motion(spec, solver=solver, max_iter=max_iter)
     save_plan(plan, path)
     return PlanResult(plan=plan, path=path)

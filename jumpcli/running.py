@@ -46,7 +46,9 @@ or at ``run.plan_lead`` = one period, the state now), moved forward by the dista
 covered over the last measured period: COM velocity, rotation and angular velocity of the
 same phase one period back, COM height then, footholds where the same feet touched down then.
 The angular velocity is the whole robot's (:meth:`jumpcli.simulator.Simulation.centroidal_angular_velocity_body`,
-the single rigid body's), as the tracking controller sees it.
+the single rigid body's), as the tracking controller sees it. "Measured" is as the robot sees
+it: the run's one :class:`jumpcli.tracking.StateChannel` (delay, noise) feeds the gait
+controllers, the trigger's prediction and the jump alike; the rollout records the true state.
 
 Frames: everything (plan, terrain, controller state) is in the simulator's world frame, the
 origin at the robot's standing COM, the run along +x. No transform is involved.
@@ -234,7 +236,26 @@ def check_running(spec: MotionSpec, robot: RobotParams | None = None, run: RunOp
     # Earliest takeoff start: the ramp's distance (a smoothstep averages half the speed), the
     # steady cycles, then the planning lead and up to a cycle until the next takeoff phase.
     x_earliest = v * ru.ramp_s / 2.0 + v * (ru.steady_cycles * P + lead + P)
-    # Latest: the feet down when the takeoff cycle starts (and those landing early in it) short of the edge.
+    x_latest, flight_time = _latest_start_x_m(spec, robot)
+    too_close = x_nominal > x_latest + 1e-9
+    if too_close or x_earliest > x_nominal + 1e-9:
+        raise InputError(_geometry_refusal(spec, robot, x_earliest, x_latest, too_close, lead))
+    return RunUpGeometry(gait=gait, period_s=P, plan_lead_s=lead, gait_start_s=gait_start, steady_from_s=steady_from,
+                         landing_x_m=x_land, nominal_start_x_m=x_nominal, earliest_start_x_m=x_earliest,
+                         latest_start_x_m=x_latest, flight_time_s=flight_time)
+
+
+def _latest_start_x_m(spec: MotionSpec, robot: RobotParams) -> tuple[float, float]:
+    """The latest x (world, m) the nominal takeoff of ``spec`` may start at, and its reference flight time, s.
+
+    The feet down when the takeoff cycle starts (and those landing early in it) stay short of the
+    obstacle's edge; for a hurdle or platform the trunk (its front :data:`TRUNK_FRONT_M` ahead of
+    the COM) must not reach the box before liftoff: crouched mid-takeoff it is lower than a
+    hurdle. Both depend on the jump's length (the reference's travel during takeoff).
+    """
+    ob = spec.obstacle
+    assert ob is not None
+    x_nominal = spec.nominal_start_xy_m[0]
     ref = build_reference(spec, robot)
     first = [(k, i) for i in range(N_FEET) for k in range(spec.takeoff.intervals) if ref.contacts[k, i]]
     k0 = min(k for k, _ in first)
@@ -242,24 +263,98 @@ def check_running(spec: MotionSpec, robot: RobotParams | None = None, run: RunOp
                 float(ref.feet_ref_world_m[k0, i, 0]) - x_nominal for k, i in first if k == k0)
     x_latest = _edge_x_m(spec) - ahead
     if ob.kind in ("hurdle", "platform"):
-        # The trunk (its front TRUNK_FRONT_M ahead of the COM) must not reach a box standing in
-        # the way before liftoff: crouched mid-takeoff it is lower than a hurdle.
         travel = float(ref.x_ref[-1, 0]) - x_nominal
         x_latest = min(x_latest, ob.near_edge_m - TRUNK_FRONT_M - travel)
-    if x_nominal > x_latest + 1e-9:
-        raise InputError(f"{src}: landing.target: a jump of {spec.landing.target_xy_m[0]:g} m to x = {x_land:.2f} m "
-                         f"starts at x = {x_nominal:.2f} m, too close to the obstacle for its feet or trunk (the takeoff must start by "
-                         f"x = {x_latest:.2f} m); lengthen the jump or land further past the obstacle")
-    if x_earliest > x_nominal:
-        need = ob.distance_m + (x_earliest - x_nominal)
-        raise InputError(
-            f"{src}: obstacle.distance: {ob.distance_m:g} m is too close to plan the jump before it: the run-up to "
+    return x_latest, float(ref.flight_time_s)
+
+
+def _with_jump_m(spec: MotionSpec, dx_m: float) -> MotionSpec:
+    """``spec`` with the running jump's length (``landing.target`` dx) set to ``dx_m``."""
+    landing = dataclasses.replace(spec.landing, target_xy_m=(float(dx_m), spec.landing.target_xy_m[1]))
+    return dataclasses.replace(spec, landing=landing)
+
+
+def _fits_before_obstacle(spec: MotionSpec, robot: RobotParams, dx_m: float) -> bool | None:
+    """A jump of ``dx_m`` to the same touchdown starts early enough for its feet and trunk; None when
+    its reference is infeasible (a jump that long needs more push than friction allows)."""
+    jump = _with_jump_m(spec, round(dx_m, 6))
+    try:
+        x_latest = _latest_start_x_m(jump, robot)[0]
+    except InfeasibleError:
+        return None
+    return jump.nominal_start_xy_m[0] <= x_latest + 1e-9
+
+
+# The longest jump the advice of a refusal looks for beyond the one asked, m.
+_ADVICE_REACH_M: float = 3.0
+
+
+def _shortest_fitting_jump_m(spec: MotionSpec, robot: RobotParams) -> float | None:
+    """The shortest ``landing.target`` dx, to the centimetre, whose takeoff starts early enough for the obstacle.
+
+    Lengthening the jump moves its start back by the same amount but its takeoff travels
+    further, so the latest start moves back too (more slowly): the bound is searched on the
+    length itself (5 cm steps from the jump asked, then 1 cm), not read off one evaluation.
+    None if no feasible jump up to :data:`_ADVICE_REACH_M` longer fits.
+    """
+    dx0 = _ceil_cm(spec.landing.target_xy_m[0])
+    d = dx0
+    if _fits_before_obstacle(spec, robot, d):
+        while d - 0.05 >= 0.01 and _fits_before_obstacle(spec, robot, d - 0.05):
+            d = round(d - 0.05, 2)
+    else:
+        while True:
+            d = round(d + 0.05, 2)
+            fits = _fits_before_obstacle(spec, robot, d)
+            if fits is None or d > dx0 + _ADVICE_REACH_M:
+                return None
+            if fits:
+                break
+    while d - 0.01 >= 0.01 and _fits_before_obstacle(spec, robot, d - 0.01):
+        d = round(d - 0.01, 2)
+    return d
+
+
+def _ceil_cm(x_m: float) -> float:
+    return math.ceil(x_m * 100.0 - 1e-6) / 100.0
+
+
+def _geometry_refusal(spec: MotionSpec, robot: RobotParams, x_earliest: float, x_latest: float, too_close: bool,
+                      lead: float) -> str:
+    """The one-line refusal of a running jump that cannot take off between the run-up and the obstacle.
+
+    The advice is checked to work as given: a jump length (``landing.target`` dx) that fits between
+    the earliest takeoff the run-up allows and the latest the obstacle allows, or, when no length
+    fits both, the shortest length that clears the obstacle with the obstacle distance it needs.
+    """
+    ob = spec.obstacle
+    assert ob is not None
+    src, ru, v = spec.source, spec.run, spec.initial.speed_mps
+    dx, dy = spec.landing.target_xy_m
+    x_land, x_nominal = ob.landing_x_m, spec.nominal_start_xy_m[0]
+    dx_min = _shortest_fitting_jump_m(spec, robot)
+    dx_max = math.floor((x_land - x_earliest) * 100.0 + 1e-6) / 100.0      # starts no earlier than the run-up allows
+    if dx_min is not None and dx_min <= dx_max:
+        fix = (f"a jump of {dx_min:.2f} m fits (landing.target [{dx_min:.2f}, {dy:g}])" if dx_min == dx_max else
+               f"a jump of {dx_min:.2f} to {dx_max:.2f} m fits (landing.target [{dx_min:.2f}, {dy:g}] to "
+               f"[{dx_max:.2f}, {dy:g}])")
+    elif dx_min is not None:
+        need = _ceil_cm(ob.distance_m + x_earliest - (x_land - dx_min))
+        fix = (f"no jump length fits the run-up before this obstacle: lengthen the jump to landing.target "
+               f"[{dx_min:.2f}, {dy:g}] and put the obstacle at least {need:.2f} m ahead (obstacle.distance)")
+    else:
+        fix = (f"no feasible jump up to {_ADVICE_REACH_M:g} m longer takes off short of this obstacle "
+               f"at {v:g} m/s")
+    if too_close:
+        return (f"{src}: landing.target: a jump of {dx:g} m to x = {x_land:.2f} m starts at x = {x_nominal:.2f} m, "
+                f"too close to the obstacle for its feet or trunk (this jump's takeoff must start by "
+                f"x = {x_latest:.2f} m); {fix}")
+    need = _ceil_cm(ob.distance_m + (x_earliest - x_nominal))
+    also = f"; or: {fix}" if dx_min is not None and dx_min <= dx_max else ""
+    return (f"{src}: obstacle.distance: {ob.distance_m:g} m is too close to plan the jump before it: the run-up to "
             f"{v:g} m/s (run.ramp {ru.ramp_s:g} s, run.steady_cycles {ru.steady_cycles}, run.plan_lead "
             f"{lead:g} s) needs {x_earliest:.2f} m before its first takeoff, but this jump takes off at "
-            f"x = {x_nominal:.2f} m; put the obstacle at least {need:.2f} m ahead")
-    return RunUpGeometry(gait=gait, period_s=P, plan_lead_s=lead, gait_start_s=gait_start, steady_from_s=steady_from,
-                         landing_x_m=x_land, nominal_start_x_m=x_nominal, earliest_start_x_m=x_earliest,
-                         latest_start_x_m=x_latest, flight_time_s=float(ref.flight_time_s))
+            f"x = {x_nominal:.2f} m; put the obstacle at least {need:.2f} m ahead{also}")
 
 
 def _tick_round(t_s: float) -> float:
@@ -443,8 +538,7 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
     phi = takeoff_phase_fraction(geo.gait)
     stance0 = spec.contacts[0].copy()
 
-    friction = spec.physics.mu if options.friction_mu is None else options.friction_mu
-    sim = Simulation(spec.terrain, friction_mu=friction, ctrl_dt_s=dt, robot=options.robot_variant)
+    sim, effective = trk.simulation_for(spec, options, dt)
     ms = sim.reset_to_stand()
     off = ms.com_pos_world_m[:2] - sim.data.xpos[sim.trunk_body_id][:2]
     ms = sim.reset_to_stand(base_xy=(float(-off[0]), float(-off[1])))
@@ -461,8 +555,13 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
     rec = trk._Recorder(capacity, sim.model.nq, sim.model.nv)
     a = rec.a
 
+    # The one channel of the run: the gait, the trigger and the jump all read the state through it.
     channel = trk.StateChannel(options.state_delay_ticks, options.noise, np.random.default_rng(options.seed))
-    omega_srb = np.zeros((capacity, 3))        # the single rigid body's angular velocity (what VBOC sees)
+    # The run-up as the robot saw it (the trigger predicts from it); angular velocity: the single
+    # rigid body's (what VBOC sees) with tuning.centroidal_omega.
+    seen_rec = {"com_pos_m": np.zeros((capacity, 3)), "com_vel_mps": np.zeros((capacity, 3)),
+                "R_world_body": np.zeros((capacity, 3, 3)), "omega_body_radps": np.zeros((capacity, 3)),
+                "feet_m": np.zeros((capacity, N_FEET, 3)), "foot_contact": np.zeros((capacity, N_FEET), dtype=bool)}
     push_vec = run.runup_push_force_n * np.asarray(run.runup_push_direction)
     push_on = int(round(run.runup_push_start_s / dt))
     push_off = push_on + int(round(run.runup_push_duration_s / dt))
@@ -488,8 +587,11 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
                 pending = None
             phase = PHASE_SETTLE if t < gait_start - 0.5 * dt else PHASE_RUNUP
             rec.state(sim, ms, phase)
-            omega_srb[i] = sim.centroidal_angular_velocity_body() if tuning.centroidal_omega else ms.omega_body_radps
-            channel(ms, omega_srb[i] if tuning.centroidal_omega else None)
+            obs = channel(ms, sim.centroidal_angular_velocity_body() if tuning.centroidal_omega else None)
+            seen, view = obs.state, obs.tracking
+            seen_rec["com_pos_m"][i], seen_rec["com_vel_mps"][i] = view.com_pos_world_m, view.com_vel_world_mps
+            seen_rec["R_world_body"][i], seen_rec["omega_body_radps"][i] = view.R_world_body, view.omega_body_radps
+            seen_rec["feet_m"][i], seen_rec["foot_contact"][i] = view.foot_pos_world_m, view.foot_contact
             # ---- the trigger: at plan_lead before each takeoff cycle, once the gait is steady
             if pending is None and i >= n_period and t >= t0 + geo.steady_from_s - 0.5 * dt and t >= busy_until:
                 j = int(math.floor((t - gait_start) / P - phi + 1e-6)) + 1     # the next takeoff cycle
@@ -499,8 +601,9 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
                 urgent = bool(attempts) and attempts[-1].outcome != JUMP_ON_TIME
                 if j not in tried_cycles and (urgent or t >= t_c - geo.plan_lead_s - 0.5 * dt):
                     tried_cycles.add(j)
-                    start = predict_cycle_start(a["t_s"], a["com_pos_m"], a["com_vel_mps"], a["R_world_body"],
-                                                omega_srb, a["feet_m"], a["foot_contact"], i, t_c, P,
+                    start = predict_cycle_start(a["t_s"], seen_rec["com_pos_m"], seen_rec["com_vel_mps"],
+                                                seen_rec["R_world_body"], seen_rec["omega_body_radps"],
+                                                seen_rec["feet_m"], seen_rec["foot_contact"], i, t_c, P,
                                                 stance0, spec.terrain.height_m)
                     x_c = float(start.com_pos_m[0])
                     foot_x = float(start.feet_m[stance0, 0].max()) if stance0.any() else -math.inf
@@ -513,7 +616,7 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
                                         if out_of_reach and not attempts else ""))
                         break
                     # Reach at the current speed: the last cycle's average (a gait's speed swings within a cycle).
-                    stride = float(a["com_pos_m"][i, 0] - a["com_pos_m"][i - n_period, 0])
+                    stride = float(seen_rec["com_pos_m"][i, 0] - seen_rec["com_pos_m"][i - n_period, 0])
                     reach = jump_reach_m(spec, stride / P, geo.flight_time_s, file_speed)
                     # The cycle planned is the one whose jump is within half a stride of the reach;
                     # the last cycle that can take off before the obstacle is planned even if the target
@@ -548,7 +651,7 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
                             pending = att
             # ---- the gait
             v_cmd = speed_ramp(t, gait_start, ru.ramp_s, v_run)
-            tau = ctl.command(t, ms, v_cmd)
+            tau = ctl.command(t, seen, v_cmd)
             a["forces_cmd_n"][i] = ctl.last.forces_world_n
             f_push = push_vec if (push_vec.any() and push_on <= i < push_off) else np.zeros(3)
             applied = rec.record_torques(sim, i, tau, f_push)
@@ -568,7 +671,7 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
     else:
         jump = JUMP_ON_TIME if used is attempts[0] else JUMP_LATE
     return _finish(spec, options, tuning, sim, rec, channel, status, message, notes, jump, attempts, used, handover,
-                   wall0, geo, run, plan_path, robot, until, ctl)
+                   wall0, geo, run, plan_path, robot, until, ctl, effective)
 
 
 def _can_run(ms: Any, tilt_max_deg: float = 35.0) -> bool:
@@ -580,7 +683,8 @@ def _can_run(ms: Any, tilt_max_deg: float = 35.0) -> bool:
 def _finish(spec: MotionSpec, options: Any, tuning: Any, sim: Simulation, rec: Any, channel: Any, status: str,
             message: str, notes: list[str], jump: str, attempts: list[PlanAttempt], used: PlanAttempt | None,
             handover: int | None, wall0: float, geo: RunUpGeometry, run: RunOptions, plan_path: str | None,
-            robot: RobotParams, until: str, runup_ctl: LocomotionController) -> RunResult:
+            robot: RobotParams, until: str, runup_ctl: LocomotionController,
+            effective: dict[str, Any]) -> RunResult:
     """Hand over (takeoff, flight, landing by :func:`jumpcli.tracking.track_from`), resume the gait, record."""
     from jumpcli import tracking as trk
     from jumpcli.rollout import Rollout, score
@@ -643,7 +747,7 @@ def _finish(spec: MotionSpec, options: Any, tuning: Any, sim: Simulation, rec: A
         target_landing_m=target, start_com_m=start_com, planned_liftoff_vel_mps=lo_vel,
         planned_liftoff_time_s=lo_time, final_qpos=sim.qpos, final_qvel=sim.qvel, wall_time_s=wall,
         run=run_record, liftoff_after=liftoff_after, support_window_s=geo.period_s if gait_resumed else 0.0,
-        tracked_plan=plan,
+        tracked_plan=plan, effective=effective, landing_region=trk.landing_region(spec.terrain, target),
         **rec.arrays())
     fields["metrics"] = score(fields, status, wall)
     rollout = Rollout(**fields)
@@ -675,16 +779,18 @@ def _resume_gait(spec: MotionSpec, sim: Simulation, rec: Any, ph: Any, geo: RunU
     t_start = ms.time_s
     ctl.reset(gait_start_s=t_start)
     v_run = spec.initial.speed_mps
-    v0 = min(max(float(ms.com_vel_world_mps[0]), 0.0), v_run)
+    v0: float | None = None
     a = rec.a
     try:
         while rec.n < end:
             ms = sim.state()
             i = rec.state(sim, ms, PHASE_GAIT)
-            channel(ms, sim.centroidal_angular_velocity_body() if tuning.centroidal_omega else None)
+            seen = channel(ms, sim.centroidal_angular_velocity_body() if tuning.centroidal_omega else None).state
+            if v0 is None:               # the ramp starts from the forward speed the robot sees
+                v0 = min(max(float(seen.com_vel_world_mps[0]), 0.0), v_run)
             s = min(max((ms.time_s - t_start) / _RESUME_RAMP_S, 0.0), 1.0)
             v_cmd = min(v0 + (v_run - v0) * s * s * (3.0 - 2.0 * s), SPEED_MAX_MPS)
-            tau = ctl.command(ms.time_s, ms, v_cmd)
+            tau = ctl.command(ms.time_s, seen, v_cmd)
             a["forces_cmd_n"][i] = ctl.last.forces_world_n
             applied = rec.record_torques(sim, i, tau, np.zeros(3))
             if ms.trunk_contact and "trunk" in sim.terrain_contact_bodies():

@@ -1,8 +1,10 @@
 """Running jumps (jumpcli.running): run-up gait, jump trigger planning from the measured state, handover.
 
 The expensive runs (a full sequence costs a few seconds of wall time: about 3 s of run-up,
-the jump and 1 s of gait) are made once per module and shared. Numbers worth reading
-(planning time, landing errors, open loop) are printed; run with ``-s`` to see them.
+the jump and 1 s of gait) are made once per module and shared. Every run charges its
+planning a fixed latency (``fixed_planning``, tests/conftest.py), never the CPU time it took:
+outcomes do not depend on the machine's load, and no test asserts on time. Landing errors
+are printed; run with ``-s`` to see them.
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import time
+import re
 from pathlib import Path
 
 import numpy as np
@@ -50,18 +52,21 @@ def _spec(name: str):
 
 
 @pytest.fixture(scope="module")
-def full_runs(trot_gap_runs: dict[str, RunResult]) -> dict[tuple[str, str], RunResult]:
+def full_runs(trot_gap_runs: dict[str, RunResult], fixed_planning: RunOptions) -> dict[tuple[str, str], RunResult]:
     """trot_gap (the session's, tests/conftest.py) and bound_platform, the whole sequence, with VBOC and open loop."""
     runs = {("trot_gap", c): r for c, r in trot_gap_runs.items()}
-    runs.update({("bound_platform", c): run_running(_spec("bound_platform"), TrackOptions(controller=c))
+    runs.update({("bound_platform", c): run_running(_spec("bound_platform"), TrackOptions(controller=c),
+                                                    run=fixed_planning)
                  for c in ("vboc", "open-loop")})
     return runs
 
 
 @pytest.fixture(scope="module")
-def pushed() -> RunResult:
+def pushed(fixed_planning: RunOptions) -> RunResult:
     """trot_gap's run-up with a lateral push before the trigger, up to the handover."""
-    return run_running(_spec("trot_gap"), run=PUSH, until="handover")
+    push = dataclasses.replace(PUSH, charge_clock=fixed_planning.charge_clock,
+                               plan_latency_s=fixed_planning.plan_latency_s)
+    return run_running(_spec("trot_gap"), run=push, until="handover")
 
 
 # --------------------------------------------------------------------------- the motion files
@@ -145,6 +150,54 @@ def test_obstacle_too_close_is_refused_before_simulating() -> None:
     check_running(motion_from_text(_trot_gap_text(f"obstacle: {{kind: gap, distance: {need + 0.01}, width: 0.25}}")))
     with pytest.raises(InputError, match=r"run option speed"):
         RunOptions(speed_mps=1.4)
+
+
+def _pronk_hurdle(dx: float, distance: float = 2.8) -> str:
+    """pronk_jump's file over a 12 cm hurdle instead of a mark, with the jump length and obstacle distance given."""
+    text = bundled_motions()["pronk_jump"].read_text()
+    text = text.replace("obstacle: {kind: none, distance: 2.8, land_past: 0.30}",
+                        f"obstacle: {{kind: hurdle, distance: {distance}, width: 0.04, height: 0.12, land_past: 0.30}}")
+    return text.replace("landing: {target: [1.0, 0.0]}", f"landing: {{target: [{dx}, 0.0]}}")
+
+
+def _refusal(text: str) -> str:
+    with pytest.raises(InputError) as exc:
+        check_running(motion_from_text(text, "m.yaml"))
+    return str(exc.value)
+
+
+def test_the_geometry_refusal_advice_works_the_first_time() -> None:
+    """A pronk over a hurdle too close for a 1.0 m jump, a 1.2 m one whose run-up is too short, and an
+    obstacle no length fits: each refusal's advice, followed as written, is accepted (and the window it
+    gives is tight to the centimetre)."""
+    msg = _refusal(_pronk_hurdle(1.0))
+    lo, hi = (float(v) for v in re.search(r"a jump of (\d\.\d\d) to (\d\.\d\d) m fits", msg).groups())
+    for dx in (lo, hi):
+        check_running(motion_from_text(_pronk_hurdle(dx)))
+    for dx in (lo - 0.01, hi + 0.01):
+        _refusal(_pronk_hurdle(round(dx, 2)))
+    msg = _refusal(_pronk_hurdle(1.2))
+    assert msg.startswith("m.yaml: obstacle.distance: 2.8 m is too close")
+    need = float(re.search(r"at least (\d\.\d\d) m ahead", msg).group(1))
+    check_running(motion_from_text(_pronk_hurdle(1.2, need)))
+    assert f"a jump of {lo:.2f} to {hi:.2f} m fits" in msg          # or a length that fits
+    msg = _refusal(_pronk_hurdle(1.0, 2.2))
+    dx, need = (float(v) for v in re.search(
+        r"lengthen the jump to landing.target \[(\d\.\d\d), 0\] and put the obstacle at least (\d\.\d\d) m", msg).groups())
+    check_running(motion_from_text(_pronk_hurdle(dx, need)))
+
+
+def test_plan_refuses_what_track_refuses(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """`jumpcli plan` checks a running jump's geometry as `track` does: the same line, exit 2, nothing written."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "m.yaml").write_text(_pronk_hurdle(1.0))
+    lines = []
+    for command in ("plan", "track"):
+        result = runner.invoke(app, [command, "m.yaml"])
+        assert result.exit_code == 2, result.output
+        lines.append(result.stderr.strip())
+    assert lines[0] == lines[1] and "too close to the obstacle" in lines[0] and "\n" not in lines[0]
+    assert not (tmp_path / "runs").exists()
 
 
 @pytest.mark.parametrize("change,pattern", [
@@ -281,12 +334,12 @@ def test_late_and_refused_jumps() -> None:
     assert not refused.rollout.metrics.success
 
 
-def test_last_cycle_before_the_hurdle_stretches_the_jump() -> None:
+def test_last_cycle_before_the_hurdle_stretches_the_jump(fixed_planning: RunOptions) -> None:
     """trot_hurdle at 1.0 m/s: the window of takeoff starts from which the reach lands on the target and
     the trunk still clears the hurdle is shorter than a stride; the last cycle before the hurdle is
     planned with a jump longer than the reach (by less than a stride), and VBOC clears the hurdle."""
     spec = _spec("trot_hurdle")
-    run = RunOptions(speed_mps=1.0)
+    run = dataclasses.replace(fixed_planning, speed_mps=1.0)
     geo = check_running(spec, run=run)
     r = run_running(spec, TrackOptions(controller="vboc"), run=run)
     assert r.jump == JUMP_ON_TIME and len(r.attempts) == 1
@@ -313,38 +366,22 @@ def test_jump_out_of_reach_is_refused_with_the_reach() -> None:
 # --------------------------------------------------------------------------- planning time
 
 
-def test_planning_time_from_the_measured_state(full_runs: dict, robot: RobotParams,
-                                               capsys: pytest.CaptureFixture) -> None:
-    """17 knots from states around the measured takeoff state: the NLP's time (target < 15 ms median)."""
+def test_planning_from_states_around_the_measured_one_converges(full_runs: dict, robot: RobotParams) -> None:
+    """17 knots from states scattered around the measured takeoff state: every NLP converges and the plan
+    starts where it was asked to. (How long it takes is measured by `jumpcli bench --suite running`.)"""
     spec = _spec("trot_gap")
     base = full_runs[("trot_gap", "vboc")].predicted
     rng = np.random.default_rng(0)
-    solve_takeoff(spec, build_reference(spec, robot, base), robot)      # built once per process
-    nlp_wall, nlp_cpu, full_cpu, iters = [], [], [], []
-    for _ in range(25):
+    for _ in range(8):
         start = StartState(com_pos_m=base.com_pos_m + rng.normal(size=3) * [0.01, 0.01, 0.003],
                            R_world_body=base.R_world_body @ so3.exp(rng.normal(size=3) * 0.01),
                            com_vel_mps=base.com_vel_mps + rng.normal(size=3) * 0.03,
                            omega_body_radps=base.omega_body_radps + rng.normal(size=3) * 0.1, feet_m=base.feet_m)
-        ref = build_reference(spec, robot, start)
-        c0 = time.process_time()
-        sol = solve_takeoff(spec, ref, robot)
-        nlp_cpu.append((time.process_time() - c0) * 1e3)
+        sol = solve_takeoff(spec, build_reference(spec, robot, start), robot)
         assert sol.success, sol.status
-        nlp_wall.append(sol.solve_time_ms)
-        iters.append(sol.iterations)
-        c0 = time.process_time()
-        plan_motion(spec, robot, start=start)
-        full_cpu.append((time.process_time() - c0) * 1e3)
-    stats = {name: (float(np.median(v)), float(np.percentile(v, 99)))
-             for name, v in (("nlp_wall_ms", nlp_wall), ("nlp_cpu_ms", nlp_cpu), ("plan_cpu_ms", full_cpu),
-                             ("iterations", iters))}
-    with capsys.disabled():
-        print("\nplanning from the measured state (17 knots), median / p99:",
-              {k: (round(a, 1), round(b, 1)) for k, (a, b) in stats.items()})
-    # Measured, not a benchmark: a loose bound that a loaded machine still meets.
-    assert stats["nlp_cpu_ms"][0] < 45.0
-    assert stats["plan_cpu_ms"][0] < 250.0
+        plan = plan_motion(spec, robot, start=start)
+        np.testing.assert_allclose(plan.reference.x0[0:3], start.com_pos_m)
+        np.testing.assert_allclose(plan.reference.x0[6:9], start.com_vel_mps)
 
 
 # --------------------------------------------------------------------------- the whole sequence
@@ -359,6 +396,9 @@ def test_trot_jump_clears_the_gap_with_vboc(full_runs: dict) -> None:
     td = r.rollout.metrics.touchdown_com_m
     assert td[0] > ob.far_edge_m
     assert r.rollout.feet_m[r.rollout.takeoff_start:, :, 2].min() > -0.05
+    # Success needs it: the landing surface starts at the gap's far edge, and nothing struck the gap's walls.
+    assert r.rollout.landing_region["lo_m"][0] == pytest.approx(ob.far_edge_m)
+    assert m.landing_surface_miss_m == 0.0 and m.obstacle_strikes == ()
 
 
 def test_bound_jump_lands_on_the_platform_with_vboc(full_runs: dict) -> None:
@@ -372,6 +412,10 @@ def test_bound_jump_lands_on_the_platform_with_vboc(full_runs: dict) -> None:
     assert ro.com_pos_m[settled, 0] > ob.near_edge_m + 0.2
     down = ro.foot_contact[settled]
     assert np.all(np.abs(ro.feet_m[settled, down, 2] - ob.height_m) < 0.03)
+    # The landing surface is the platform's top: from its near edge to its far edge.
+    assert ro.landing_region["lo_m"][0] == pytest.approx(ob.near_edge_m)
+    assert ro.landing_region["hi_m"][0] == pytest.approx(ob.far_edge_m)
+    assert m.landing_surface_miss_m == 0.0
 
 
 def test_running_rollout_records_the_whole_sequence(full_runs: dict, tmp_path: Path) -> None:

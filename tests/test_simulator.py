@@ -158,38 +158,71 @@ def test_inverse_dynamics_in_flight_gives_desired_joint_accelerations() -> None:
     np.testing.assert_allclose(sim.data.qacc[6:], qdd_des, rtol=1e-6, atol=1e-6)
 
 
+def _fd_foot_jacobians(sim: Simulation, eps: float = 1e-6) -> np.ndarray:
+    """(4, 3, 12) Jacobians of the feet by central finite differences over the 12 joint angles (MuJoCo
+    kinematics only): of the point fixed to each shank that is at its foot's contact point now (the
+    sphere's bottom), in the world frame, the trunk held."""
+    m, d = sim.model, sim.data
+    qpos_adr = np.array([m.jnt_qposadr[m.joint(name).id] for name in JOINT_NAMES])
+    shanks = [m.body(f"{leg}_shank").id for leg in FEET]
+    radius = float(m.geom_size[m.geom(f"{FEET[0]}_foot").id, 0])
+    points = np.array([d.geom_xpos[m.geom(f"{leg}_foot").id] - [0.0, 0.0, radius] for leg in FEET])
+    local = [d.xmat[b].reshape(3, 3).T @ (p - d.xpos[b]) for b, p in zip(shanks, points)]
+    base = d.qpos.copy()
+    fd = np.zeros((4, 3, N_JOINTS))
+    for j, adr in enumerate(qpos_adr):
+        sides = []
+        for sign in (1.0, -1.0):
+            d.qpos[:] = base
+            d.qpos[adr] += sign * eps
+            mujoco.mj_kinematics(m, d)
+            sides.append(np.array([d.xpos[b] + d.xmat[b].reshape(3, 3) @ q for b, q in zip(shanks, local)]))
+        fd[:, :, j] = (sides[0] - sides[1]) / (2 * eps)
+    d.qpos[:] = base
+    mujoco.mj_forward(m, d)
+    return fd
+
+
 def test_foot_jacobians_match_finite_differences() -> None:
     """foot_jacobians_world() equals finite differences of the feet's contact points over joint angles."""
     rng = np.random.default_rng(3)
     sim = Simulation()
     m, d = sim.model, sim.data
     qpos_adr = np.array([m.jnt_qposadr[m.joint(j).id] for j in range(1, m.njnt)])
-    eps = 1e-6
     for _ in range(5):
         d.qpos[:3] = rng.uniform(-1.0, 1.0, 3)
         quat = rng.normal(size=4)
         d.qpos[3:7] = quat / np.linalg.norm(quat)
         d.qpos[qpos_adr] = rng.uniform(m.jnt_range[1:, 0], m.jnt_range[1:, 1])
         mujoco.mj_forward(m, d)
-        jac = sim.foot_jacobians_world()
-        # The Jacobian is of the shank point under the foot at this instant: track it rigidly.
-        shanks = [m.body(f"{leg}_shank").id for leg in FEET]
-        points = sim.state().foot_pos_world_m
-        local = [d.xmat[b].reshape(3, 3).T @ (p - d.xpos[b]) for b, p in zip(shanks, points)]
-        base = d.qpos.copy()
-        fd = np.zeros_like(jac)
-        for j, adr in enumerate(qpos_adr):
-            cols = []
-            for sign in (1.0, -1.0):
-                d.qpos[:] = base
-                d.qpos[adr] += sign * eps
-                mujoco.mj_kinematics(m, d)
-                cols.append(np.array([d.xpos[b] + d.xmat[b].reshape(3, 3) @ q
-                                      for b, q in zip(shanks, local)]))
-            fd[:, :, j] = (cols[0] - cols[1]) / (2 * eps)
-        d.qpos[:] = base
+        # The Jacobian is of the shank point under the foot at this instant: tracked rigidly.
+        np.testing.assert_allclose(sim.foot_jacobians_world(), _fd_foot_jacobians(sim), atol=1e-7)
+
+
+def test_jacobian_transpose_mapping_gives_bias_minus_jt_f() -> None:
+    """tracking's jacobian-transpose mapping gives the legs' bias torques (MuJoCo's qfrc_bias) minus
+    sum J_i^T f_i over the stance feet, J_i by finite differences, on seeded random moving configurations,
+    forces and stance masks."""
+    from jumpcli.tracking import TORQUE_MAPPINGS
+
+    rng = np.random.default_rng(21)
+    sim = Simulation()
+    m, d = sim.model, sim.data
+    qpos_adr = np.array([m.jnt_qposadr[m.joint(name).id] for name in JOINT_NAMES])
+    dof_adr = np.array([m.jnt_dofadr[m.joint(name).id] for name in JOINT_NAMES])
+    for _ in range(4):
+        sim.reset_to_stand(com_height_m=0.3)
+        quat = np.array([1.0, 0.0, 0.0, 0.0]) + 0.2 * rng.normal(size=4)
+        d.qpos[3:7] = quat / np.linalg.norm(quat)
+        d.qpos[qpos_adr] += 0.2 * rng.normal(size=N_JOINTS)
+        d.qvel[:] = 0.5 * rng.normal(size=m.nv)
         mujoco.mj_forward(m, d)
-        np.testing.assert_allclose(jac, fd, atol=1e-7)
+        forces = rng.normal(size=(4, 3)) * [10.0, 10.0, 30.0] + [0.0, 0.0, 40.0]
+        stance = rng.uniform(size=4) > 0.3
+        tau = TORQUE_MAPPINGS["jacobian-transpose"](sim, forces, stance)
+        jac = _fd_foot_jacobians(sim)
+        expected = d.qfrc_bias[dof_adr] - sum((jac[i].T @ forces[i] for i in range(4) if stance[i]), np.zeros(N_JOINTS))
+        np.testing.assert_allclose(tau, expected, rtol=0, atol=1e-6)
 
 
 def test_com_velocity_is_momentum_over_mass_in_free_fall(params: RobotParams) -> None:
@@ -546,3 +579,34 @@ def test_terrain_contact_bodies_names_the_non_foot_bodies_touching() -> None:
         assert bool(names) == sim.state().trunk_contact
         seen.update(names)
     assert "trunk" in seen and any(name.endswith("_shank") for name in seen)
+
+
+PLATFORM = Terrain(boxes=(TerrainBox("p", "platform", (0.4, -1.0, 0.0), (1.2, 1.0, 0.1)),))
+HURDLE = Terrain(boxes=(TerrainBox("h", "hurdle", (-0.02, -1.0, 0.0), (0.02, 1.0, 0.26)),))
+GAP = Terrain(gaps=(Gap("g", 0.2, 0.6),))
+
+
+@pytest.mark.parametrize("terrain,base_xy,com_z,expected", [
+    (PLATFORM, (0.8, 0.0), None, set()),                                  # standing on its top
+    (PLATFORM, (0.22, 0.0), 0.29, {("FR_foot", "the edge of platform 'p'"), ("FL_foot", "the edge of platform 'p'")}),
+    (HURDLE, (0.0, 0.0), 0.29, {("trunk", "hurdle 'h'")}),                # the trunk across a hurdle
+    (GAP, (0.01, 0.0), 0.29, set()),                                      # front feet on the gap's rim, on top
+    (GAP, (0.03, 0.0), 0.25, {("FR_foot", "the wall of gap 'g'"), ("FL_foot", "the wall of gap 'g'")}),
+], ids=["platform top", "platform side", "hurdle", "gap rim top", "gap wall"])
+def test_obstacle_strikes_name_the_part_and_the_obstacle(terrain: Terrain, base_xy: tuple[float, float],
+                                                         com_z: float | None, expected: set) -> None:
+    """A box's or the ground's top is support; a hurdle, a platform's side and a gap's wall are strikes,
+    each named with the robot part, and the contact point is on the obstacle's face."""
+    sim = Simulation(terrain)
+    sim.reset_to_stand(com_height_m=com_z, base_xy=base_xy)
+    strikes = sim.obstacle_strikes()
+    assert {(s.part, s.obstacle) for s in strikes} == expected
+    for s in strikes:
+        if "platform" in s.obstacle:
+            assert s.pos_world_m[0] == pytest.approx(0.4, abs=0.02) and s.pos_world_m[2] < 0.1
+        if "gap" in s.obstacle:
+            assert s.pos_world_m[0] == pytest.approx(0.2, abs=0.02) and s.pos_world_m[2] < 0.0
+    # Flat ground has no obstacle at all.
+    flat = Simulation(Terrain())
+    flat.reset_to_stand(com_height_m=0.25)
+    assert flat.state().foot_contact.all() and flat.obstacle_strikes() == ()

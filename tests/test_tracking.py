@@ -6,13 +6,15 @@ module and shared.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from jumpcli.metrics import compute_metrics
-from jumpcli.motion import bundled_motions, load_motion
+from jumpcli.motion import bundled_motions, load_motion, motion_from_text
 from jumpcli.planner import Plan, plan_motion
-from jumpcli.rollout import PHASE_TAKEOFF, Rollout, load_rollout, replay, save_rollout
+from jumpcli.rollout import PHASE_TAKEOFF, Rollout, load_rollout, replay, save_rollout, score
 from jumpcli.tracking import TrackOptions, run_track
 
 # The bundled static motions (gait "stand"): what the issue asks to land with VBOC.
@@ -140,3 +142,161 @@ def test_trunk_contact_fails_leg_contact_warns() -> None:
     assert any("trunk" in f for f in trunk.failures)
     # A record without the trunk flag (older files): every non-foot contact counts as the trunk's.
     assert not compute_metrics(**common).success
+
+
+def test_delay_reaches_every_phase_not_only_takeoff(plans: dict[str, Plan]) -> None:
+    """Open loop ignores the state during takeoff, so a delay can only act through flight and landing:
+    delays of 0, 1 and 2 ticks give three different touchdowns, and delay 0 is the undelayed run."""
+    plan = plans["forward_jump"]
+    runs = {d: run_track(plan, TrackOptions(controller="open-loop", state_delay_ticks=d)) for d in (0, 1, 2)}
+    touchdowns = {d: r.metrics.touchdown_com_m for d, r in runs.items()}
+    assert len(set(touchdowns.values())) == 3, touchdowns
+    np.testing.assert_array_equal(runs[0].qpos, run_track(plan, TrackOptions(controller="open-loop")).qpos)
+    # The takeoff itself (open loop, feet down) is the same whatever the delay: the difference comes later.
+    lo = runs[0].takeoff_start + int(round(runs[0].metrics.liftoff_time_s / runs[0].ctrl_dt_s)) - 5
+    np.testing.assert_array_equal(runs[1].qpos[:lo], runs[0].qpos[:lo])
+
+
+def test_state_channel_delays_the_estimate_and_passes_the_joints_through() -> None:
+    """The channel answers the estimate of delay_ticks ticks ago with the joint readings of now, and the
+    same answer (no new noise) when asked twice in one tick."""
+    from jumpcli.simulator import Simulation
+    from jumpcli.tracking import StateChannel, StateNoise
+
+    sim = Simulation()
+    sim.reset_to_stand()
+    channel = StateChannel(2, StateNoise(com_vel_mps=0.01), np.random.default_rng(0))
+    measured = []
+    for _ in range(5):
+        ms = sim.state()
+        measured.append(ms)
+        seen = channel(ms)
+        assert channel(ms) is seen
+        sim.step(np.full(12, 1.0))
+    old, now = measured[-3], measured[-1]
+    np.testing.assert_array_equal(seen.state.com_pos_world_m, old.com_pos_world_m)
+    np.testing.assert_array_equal(seen.tracking.R_world_body, old.R_world_body)
+    assert seen.state.time_s == old.time_s
+    assert 0.0 < np.abs(seen.state.com_vel_world_mps - old.com_vel_world_mps).max() < 0.1     # noisy
+    np.testing.assert_array_equal(seen.state.com_vel_world_mps, seen.tracking.com_vel_world_mps)
+    np.testing.assert_array_equal(seen.state.joint_pos_rad, now.joint_pos_rad)
+    assert not np.array_equal(now.joint_pos_rad, old.joint_pos_rad)
+
+
+def test_a_foot_striking_a_hurdle_fails_the_jump_and_survives_the_file(tmp_path) -> None:
+    """A forward jump with a 15 cm hurdle just ahead of the front feet: the strike is the failure's
+    headline (what, where, when), before anything at touchdown, and a saved rollout scores the same."""
+    text = bundled_motions()["forward_jump"].read_text() + (
+        "terrain:\n  hurdles:\n    - {name: h, x: [0.3, 0.34], y: [-1, 1], height: 0.15}\n")
+    r = run_track(plan_motion(motion_from_text(text, "hurdle.yaml")), TrackOptions(controller="vboc"))
+    m = r.metrics
+    assert not m.success
+    assert m.obstacle_strikes and m.failure_reason == m.obstacle_strikes[0]
+    assert m.failure_reason.startswith("FR_foot struck hurdle 'h' at x = 0.30 m, t = ")
+    assert "(takeoff," in m.failure_reason or "(flight," in m.failure_reason
+    loaded = load_rollout(save_rollout(r, tmp_path / "hurdle.npz"))
+    assert loaded.metrics.failures == m.failures and loaded.strike_labels == r.strike_labels
+
+
+def test_the_landing_surface_is_the_targets_patch(vboc_rollouts: dict[str, Rollout]) -> None:
+    """gap_jump must touch down past the gap's far edge (and does); the same touchdown judged against a
+    surface starting 5 cm beyond it fails, by the distance between them."""
+    gap = vboc_rollouts["gap_jump"]
+    spec = load_motion(bundled_motions()["gap_jump"])
+    far_edge = spec.terrain.gaps[0].x_max_m
+    assert gap.landing_region["lo_m"][0] == pytest.approx(far_edge)
+    assert gap.metrics.landing_surface_miss_m == 0.0 and gap.metrics.touchdown_com_m[0] > far_edge
+    assert vboc_rollouts["forward_jump"].landing_region is None          # flat ground: anywhere
+    x_td = gap.metrics.touchdown_com_m[0]
+    region = dict(gap.landing_region, lo_m=[x_td + 0.05, None])
+    fields = {f.name: getattr(gap, f.name) for f in dataclasses.fields(gap)}
+    rescored = score(dict(fields, landing_region=region), gap.status, gap.wall_time_s)
+    assert not rescored.success and rescored.landing_surface_miss_m == pytest.approx(0.05)
+    assert rescored.failure_reason.startswith("touched down 0.05 m short of the far edge of gap")
+
+
+def test_the_header_records_the_friction_actually_simulated(plans: dict[str, Plan], tmp_path) -> None:
+    """friction_mu None means the motion's physics.mu: the header says which value and where it came from,
+    and the scene the rollout stored has that friction on its ground."""
+    import mujoco
+
+    plan = plans["forward_jump"]
+    spec = plan.spec
+    r = run_track(plan, TrackOptions(controller="open-loop"))
+    loaded = load_rollout(save_rollout(r, tmp_path / "fwd.npz"))
+    assert loaded.options["friction_mu"] is None
+    assert loaded.effective["friction_mu"] == spec.physics.mu
+    assert loaded.effective["friction_source"] == "motion physics.mu"
+    model = mujoco.MjModel.from_xml_string(loaded.scene_mjcf)
+    ground = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "ground")
+    assert model.geom_friction[ground, 0] == pytest.approx(spec.physics.mu)
+    bodies = model.body_rootid == mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "trunk")
+    assert loaded.effective["robot_mass_kg"] == pytest.approx(float(model.body_mass[bodies].sum()))
+    other = run_track(plan, TrackOptions(controller="open-loop", friction_mu=0.7))
+    assert other.effective == dict(r.effective, friction_mu=0.7, friction_source="track option friction_mu")
+
+
+def test_touchdown_and_landing_error_recomputed_from_the_file_with_mujoco(vboc_rollouts: dict[str, Rollout],
+                                                                          tmp_path) -> None:
+    """The headline figure checked independently: the saved rollout's qpos replayed through its own scene
+    MJCF in MuJoCo (no jumpcli code) gives the header's touchdown tick, COM, horizontal error and %."""
+    import json
+
+    import mujoco
+
+    path = save_rollout(vboc_rollouts["forward_jump"], tmp_path / "fwd.npz")
+    with np.load(path, allow_pickle=False) as npz:
+        header = json.loads(str(npz["header"]))
+        scene = str(npz["scene_mjcf"])
+        qpos, qvel = npz["tick.qpos"], npz["tick.qvel"]
+    model = mujoco.MjModel.from_xml_string(scene)
+    data = mujoco.MjData(model)
+    trunk = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "trunk")
+    feet = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{leg}_foot") for leg in ("FR", "FL", "HR", "HL")}
+    world_geoms = set(np.flatnonzero(model.geom_bodyid == 0).tolist())
+
+    def foot_down_and_vz(i: int) -> tuple[bool, float, np.ndarray]:
+        data.qpos[:], data.qvel[:] = qpos[i], qvel[i]
+        mujoco.mj_forward(model, data)
+        mujoco.mj_subtreeVel(model, data)
+        down = any(data.contact.efc_address[c] >= 0 and {int(g) for g in data.contact.geom[c]} & feet
+                   and {int(g) for g in data.contact.geom[c]} & world_geoms for c in range(data.ncon))
+        return down, float(data.subtree_linvel[trunk, 2]), data.subtree_com[trunk].copy()
+
+    i = header["takeoff_start"]
+    while foot_down_and_vz(i)[0]:                                   # liftoff: the first tick with no foot down
+        i += 1
+    while True:                                                     # touchdown: a foot down while coming down
+        i += 1
+        down, vz, com = foot_down_and_vz(i)
+        if down and vz < 0.0:
+            break
+    metrics = header["metrics"]
+    assert (i - header["takeoff_start"]) * header["ctrl_dt_s"] == pytest.approx(metrics["touchdown_time_s"], abs=1e-12)
+    np.testing.assert_allclose(com, metrics["touchdown_com_m"], rtol=0, atol=1e-12)
+    target, start = np.array(header["target_landing_m"]), np.array(header["start_com_m"])
+    error_m = float(np.hypot(*(com - target)[:2]))
+    assert error_m == pytest.approx(metrics["landing_error_horizontal_m"], rel=1e-12)
+    assert 100.0 * error_m / float(np.hypot(*(target - start)[:2])) == pytest.approx(metrics["landing_error_pct"],
+                                                                                     rel=1e-12)
+
+
+def test_a_rollout_file_from_before_strikes_loads_with_none(vboc_rollouts: dict[str, Rollout], tmp_path) -> None:
+    """A file written before obstacle strikes, landing regions and effective values were recorded loads,
+    with no strike, no landing region, and the same success."""
+    import json
+
+    r = vboc_rollouts["gap_jump"]
+    path = save_rollout(r, tmp_path / "new.npz")
+    with np.load(path, allow_pickle=False) as npz:
+        arrays = {k: npz[k] for k in npz.files if k not in ("tick.strike", "tick.strike_pos_m")}
+    header = json.loads(str(arrays["header"]))
+    for key in ("strike_labels", "landing_region", "effective"):
+        del header[key]
+    arrays["header"] = np.array(json.dumps(header))
+    old = tmp_path / "old.npz"
+    np.savez(old, **arrays)
+    loaded = load_rollout(old)
+    assert (loaded.strike == -1).all() and loaded.strike.shape == (r.n_ticks,) and loaded.strike_labels == ()
+    assert loaded.landing_region is None and loaded.effective is None
+    assert loaded.metrics.success == r.metrics.success and loaded.metrics.landing_surface_miss_m is None
