@@ -29,8 +29,10 @@ __all__ = [
     "landing_row",
     "plan_file",
     "plan_summary",
+    "planning_options",
     "report_runs",
     "resolve_plan",
+    "stale_reason",
     "track_file",
     "track_options",
 ]
@@ -38,24 +40,66 @@ __all__ = [
 
 @dataclass(frozen=True)
 class PlanResult:
-    """A computed plan and where it was written."""
+    """A plan and its file: computed and written now, or (``reused``) an up-to-date one read back.
+
+    ``stale``: why an existing plan file at that path was planned again (None if there was none
+    or it was reused).
+    """
 
     plan: Plan
     path: Path
+    reused: bool = False
+    stale: str | None = None
 
 
 def default_plan_path(motion_name: str) -> Path:
     return runs.plan_path_for(motion_name)
 
 
+def planning_options(solver: str = DEFAULT_SOLVER, max_iter: int = DEFAULT_MAX_ITER) -> dict[str, Any]:
+    """The options a plan is planned with, as the plan file's header records them (``planning``)."""
+    return {"solver": solver, "max_iter": int(max_iter)}
+
+
 def plan_file(motion: str, output: Path | None = None, solver: str = DEFAULT_SOLVER,
               max_iter: int = DEFAULT_MAX_ITER) -> PlanResult:
     """Plan the motion file or bundled motion ``motion``; write the plan file (atomically)."""
-    spec = load_motion(resolve_motion_path(motion))
+    return _plan_spec(load_motion(resolve_motion_path(motion)), output, solver, max_iter)
+
+
+def _plan_spec(spec: MotionSpec, output: Path | None, solver: str, max_iter: int, stale: str | None = None
+               ) -> PlanResult:
     plan = plan_motion(spec, solver=solver, max_iter=max_iter)
     path = output if output is not None else default_plan_path(spec.name)
-    save_plan(plan, path)
-    return PlanResult(plan=plan, path=path)
+    save_plan(plan, path, planning_options(solver, max_iter))
+    return PlanResult(plan=plan, path=path, stale=stale)
+
+
+def stale_reason(path: Path, spec: MotionSpec, solver: str | None = None, max_iter: int | None = None) -> str | None:
+    """Why the plan file at ``path`` is not an up-to-date plan of ``spec``, or None if it is.
+
+    Up to date: written by this jumpcli version from the same motion text, with the planning
+    options asked for (``solver``, ``max_iter``; None: whichever it was planned with). What is
+    compared is the header's ``jumpcli_version``, ``motion.text`` and ``planning``.
+    """
+    from jumpcli import __version__
+
+    try:
+        header, _ = read_header(path)
+    except PlanFileError as exc:
+        return f"unreadable ({exc})"
+    if header.get("jumpcli_version") != __version__:
+        return f"written by jumpcli {header.get('jumpcli_version')}, this is {__version__}"
+    motion = header.get("motion")
+    if not isinstance(motion, dict) or motion.get("text") != spec.text:
+        return f"planned from another text of {spec.name} than {spec.source}"
+    planning = header.get("planning")
+    if not isinstance(planning, dict):
+        return "its header records no planning options"
+    for key, asked in (("solver", solver), ("max_iter", max_iter)):
+        if asked is not None and planning.get(key) != asked:
+            return f"planned with --{key.replace('_', '-')} {planning.get(key)}, asked for {asked}"
+    return None
 
 
 def _list(a: np.ndarray) -> list[float]:
@@ -90,21 +134,34 @@ def plan_summary(plan: Plan, path: Path) -> dict[str, Any]:
 # --------------------------------------------------------------------------- track
 
 
-def resolve_plan(target: str | None, solver: str = DEFAULT_SOLVER) -> PlanResult:
-    """The plan ``track`` runs: a plan file, a run folder, a motion file or bundled motion name
-    (planned first, written to its default plan path), or with None the latest run's plan.
+def resolve_plan(target: str | None, solver: str | None = None, max_iter: int | None = None,
+                 replan: bool = False) -> PlanResult:
+    """The plan ``track`` runs: a plan file, a run folder, or with None the latest run's plan; or a
+    motion file or bundled motion name, whose up-to-date plan in its default plan path is reused
+    (:func:`stale_reason`) and otherwise planned and written there (``replan``: always).
+
+    ``solver`` and ``max_iter`` (None: the defaults when planning, anything when reusing) apply to a
+    motion only.
 
     Raises:
-        InputError: nothing of that name, or a rollout file given where a plan is expected;
+        InputError: nothing of that name, a rollout file given where a plan is expected, or planning
+            options given with a plan file or run folder;
         PlanFileError: a foreign or corrupt ``.npz`` or one of another schema version.
     """
-    if target is None:
+    p = None if target is None else Path(target)
+    if p is None or p.is_dir() or p.suffix == ".npz":
+        asked = [flag for flag, v in (("--replan", replan or None), ("--solver", solver), ("--max-iter", max_iter))
+                 if v is not None]
+        if asked:
+            what = "the latest plan" if p is None else str(p)
+            raise InputError(f"{asked[0]}: only when track plans a motion (a motion file or bundled name); "
+                             f"{what} is already a plan")
+    if p is None:
         path = runs.latest_run() / runs.PLAN_NAME
-        return PlanResult(load_plan(path), path)
-    p = Path(target)
+        return PlanResult(load_plan(path), path, reused=True)
     if p.is_dir():
         path = runs.run_files(p).plan_path
-        return PlanResult(load_plan(path), path)
+        return PlanResult(load_plan(path), path, reused=True)
     if p.suffix == ".npz":
         if not p.is_file():
             raise InputError(f"{p}: no such plan file")
@@ -114,8 +171,16 @@ def resolve_plan(target: str | None, solver: str = DEFAULT_SOLVER) -> PlanResult
             if p.name.startswith(runs.TRACK_PREFIX):
                 raise InputError(f"{p}: a rollout file, not a plan; give its run folder {p.parent}") from None
             raise exc
-        return PlanResult(load_plan(p), p)
-    return plan_file(target, solver=solver)
+        return PlanResult(load_plan(p), p, reused=True)
+    spec = load_motion(resolve_motion_path(target))
+    path = default_plan_path(spec.name)
+    stale = None
+    if path.is_file():
+        stale = "--replan" if replan else stale_reason(path, spec, solver, max_iter)
+        if stale is None:
+            return PlanResult(load_plan(path), path, reused=True)
+    return _plan_spec(spec, None, DEFAULT_SOLVER if solver is None else solver,
+                      DEFAULT_MAX_ITER if max_iter is None else max_iter, stale)
 
 
 _SWEEP_PUSH_KEYS = ("force_n", "direction", "start_s", "duration_s")
@@ -189,6 +254,8 @@ class TrackResult:
     plan: Plan
     plan_path: Path
     run: Any = None         # jumpcli.running.RunResult for a running jump
+    plan_reused: bool = False   # the plan was read from its file, not planned now
+    plan_stale: str | None = None   # why an existing plan file was planned again
 
 
 def _running_motion(target: str | None) -> MotionSpec | None:
@@ -243,8 +310,10 @@ def _static_run_flags(run_opts: Any, spec: MotionSpec) -> None:
 
 
 def track_file(target: str | None, options: Any, output: Path | None = None,
-               solver: str = DEFAULT_SOLVER, run_opts: Any = None) -> TrackResult:
-    """Resolve the plan (see :func:`resolve_plan`), simulate it with ``options``, write the rollout.
+               solver: str | None = None, run_opts: Any = None, *, max_iter: int | None = None,
+               replan: bool = False) -> TrackResult:
+    """Resolve the plan (see :func:`resolve_plan`: ``solver``, ``max_iter``, ``replan``), simulate it
+    with ``options``, write the rollout.
 
     The rollout goes to ``output`` or ``track-<controller>.npz`` beside the plan, atomically.
     A running motion (an ``obstacle`` section) runs the whole sequence instead
@@ -270,7 +339,7 @@ def track_file(target: str | None, options: Any, output: Path | None = None,
         p = Path(target) if target is not None else None
         if p is not None and not p.is_dir() and p.suffix != ".npz":
             _static_run_flags(run_opts, load_motion(resolve_motion_path(target)))
-    resolved = resolve_plan(target, solver=solver)
+    resolved = resolve_plan(target, solver=solver, max_iter=max_iter, replan=replan)
     if not resolved.plan.spec.is_running:
         _static_run_flags(run_opts, resolved.plan.spec)
     run = None
@@ -285,7 +354,8 @@ def track_file(target: str | None, options: Any, output: Path | None = None,
         rollout = run_track(resolved.plan, options, plan_path=str(resolved.path))
     path = output if output is not None else runs.track_path_for(resolved.path.parent, options.controller)
     save_rollout(rollout, path)
-    return TrackResult(rollout=rollout, path=path, plan=resolved.plan, plan_path=resolved.path, run=run)
+    return TrackResult(rollout=rollout, path=path, plan=resolved.plan, plan_path=resolved.path, run=run,
+                       plan_reused=resolved.reused, plan_stale=resolved.stale)
 
 
 def _finite_or_none(x: float | None) -> float | None:
@@ -461,6 +531,7 @@ def track_summary(result: TrackResult) -> dict[str, Any]:
         "target_landing": out["target_landing_m"],
         "liftoff_velocity_error": out["liftoff_velocity_error_mps"],
         "solve_time_ms": float(result.plan.stats.solve_time_ms),
+        "plan_reused": bool(result.plan_reused),
     })
     if result.run is not None:
         r = result.run

@@ -4,7 +4,8 @@ Layout (schema version :data:`SCHEMA_VERSION`, documented in the README):
 
 * ``header``: a 0-d unicode array with a JSON object: ``kind`` ("jumpcli-plan"),
   ``schema_version``, ``jumpcli_version``, ``dependencies`` (package versions),
-  ``created_utc``, ``motion`` (name, source, sha256 and the motion file's full text)
+  ``created_utc``, ``motion`` (name, source, sha256 and the motion file's full text),
+  ``planning`` (the options it was planned with: ``solver`` as asked, ``max_iter``)
   and the scalar fields of each group (``reference``, ``stats``, ``prediction``,
   ``tracking``).
 * one array per array field, named ``<group>.<field>`` (groups: ``plan``,
@@ -70,12 +71,18 @@ def file_header(kind: str, schema_version: int) -> dict[str, Any]:
             "dependencies": dependency_versions(), "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
 
 
-def plan_to_arrays(plan: Plan) -> dict[str, np.ndarray]:
-    """Every array of ``plan`` plus the JSON ``header``, ready for ``np.savez``."""
+def plan_to_arrays(plan: Plan, planning: dict[str, Any] | None = None) -> dict[str, np.ndarray]:
+    """Every array of ``plan`` plus the JSON ``header``, ready for ``np.savez``.
+
+    ``planning``: the options it was planned with (``solver`` as asked, ``max_iter``), kept in the
+    header so that ``track`` can tell an up-to-date plan (:func:`jumpcli.pipeline.resolve_plan`).
+    """
     arrays: dict[str, np.ndarray] = {}
     header = file_header(PLAN_KIND, SCHEMA_VERSION)
     header["motion"] = {"name": plan.spec.name, "source": plan.spec.source, "sha256": plan.spec.sha256,
                         "text": plan.spec.text}
+    if planning is not None:
+        header["planning"] = dict(planning)
     for group in _GROUPS:
         header[group] = _split(getattr(plan, group), group, arrays)
     for name in _PLAN_ARRAYS:
@@ -107,11 +114,11 @@ def write_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
         raise
 
 
-def save_plan(plan: Plan, path: Path) -> Path:
-    """Write ``plan`` to ``path`` (an ``.npz``), atomically; returns the path."""
+def save_plan(plan: Plan, path: Path, planning: dict[str, Any] | None = None) -> Path:
+    """Write ``plan`` to ``path`` (an ``.npz``), atomically; returns the path. ``planning``: see :func:`plan_to_arrays`."""
     if path.suffix != ".npz":
         raise InputError(f"{path}: a plan file must end in .npz")
-    write_atomic(path, plan_to_arrays(plan))
+    write_atomic(path, plan_to_arrays(plan, planning))
     return path
 
 
