@@ -1,27 +1,85 @@
-"""The command line (the only module that imports typer). ``jumpcli --help`` lists the commands.
+"""The command line (the only module that imports typer). ``jumpcli --help`` lists the commands in
+the order of the workflow: motions, plan, track, report, batch, bench.
 
-Exit codes: 0 success; 2 bad input (motion file, option, path); 3 infeasible motion;
-4 solver failure; 5 unreadable or foreign plan/run file; 6 simulation failure; 7 a batch fell
-short of its thresholds; 1 anything else.
+Exit codes (the README's table, "Exit codes and errors"):
+
+- 0 success;
+- 2 bad input (motion file, option, path; a mistyped choice gets a did-you-mean);
+- 3 infeasible motion;
+- 4 solver failure;
+- 5 unreadable, foreign or other-schema plan, rollout or run file;
+- 6 simulation failure (the scene cannot be built, or ``track`` diverged: the rollout is still written);
+- 7 ``batch`` fell short of ``--max-error-pct`` / ``--min-success``;
+- 8 ``track``'s jump failed (success false): the rollout is written and the table or JSON printed first;
+- 1 anything else (an internal error).
 """
 
 from __future__ import annotations
 
+import difflib
 import json
-import sys
 import traceback
 from pathlib import Path
-from typing import Any, Callable, Optional
+from typing import Any, Callable, Optional, Sequence
 
 import typer
+from typer.core import TyperCommand, TyperGroup
 
 from jumpcli import __version__
-from jumpcli.errors import InfeasibleError, JumpError, SolverError
+from jumpcli.batch import bundled_sweeps
+from jumpcli.errors import (InfeasibleError, InputError, JumpError, JumpFailedError, PlanFileError, ShortfallError,
+                            SimulationError, SolverError)
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+# The choices of the options that take one, in the help and checked here (one line, a did-you-mean).
+# Their owners are jumpcli.tracking.CONTROLLERS, jumpcli.trajopt (SOLVERS and DEFAULT_SOLVER),
+# jumpcli.running.CHARGE_CLOCKS and jumpcli.bench; they are kept here so that `jumpcli --help` does
+# not import CasADi and MuJoCo, and a test checks they agree.
+CONTROLLERS: tuple[str, ...] = ("vboc", "open-loop")
+SOLVERS: tuple[str, ...] = ("auto", "fatrop", "ipopt")
+CHARGE_CLOCKS: tuple[str, ...] = ("cpu", "wall", "none")
+BENCH_SUITES: tuple[str, ...] = ("planning", "tracking", "study", "running")
+
+# The --json error object's status, per error class (the first that matches); anything else is internal.
+_STATUS_OF: tuple[tuple[type, str], ...] = (
+    (InputError, "bad_input"), (InfeasibleError, "infeasible"), (SolverError, "solver_failed"),
+    (PlanFileError, "unreadable_file"), (SimulationError, "simulation_failed"), (ShortfallError, "short"),
+    (JumpError, "error"),
+)
+
+
+def _flags_without_type(params: list[Any]) -> list[Any]:
+    """A flag takes no value: typer would show ``<bool>`` after it in the help."""
+    for p in params:
+        if getattr(p, "is_flag", False) and p.metavar is None:
+            p.metavar = ""
+    return params
+
+
+class _Command(TyperCommand):
+    def get_params(self, ctx: Any) -> list[Any]:
+        return _flags_without_type(super().get_params(ctx))
+
+
+class _Group(TyperGroup):
+    def get_params(self, ctx: Any) -> list[Any]:
+        return _flags_without_type(super().get_params(ctx))
+
+
+app = typer.Typer(cls=_Group, add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Plan, track and measure dynamic aerial motions for the MIT Mini Cheetah.")
 
-_STATUS_OF = {InfeasibleError: "infeasible", SolverError: "solver_failed"}
+
+def _metavar(choices: Sequence[str]) -> str:
+    return "<" + "|".join(choices) + ">"
+
+
+def _choice(flag: str, value: str, choices: Sequence[str], what: str) -> str:
+    """``value`` if it is one of ``choices``; else InputError naming the flag, with a did-you-mean."""
+    if value in choices:
+        return value
+    near = difflib.get_close_matches(value, choices, n=1)
+    hint = f"did you mean '{near[0]}'?" if near else f"known: {', '.join(choices)}"
+    raise InputError(f"{flag}: unknown {what} {value!r} ({hint})")
 
 
 def _fail(exc: BaseException, debug: bool, as_json: bool) -> None:
@@ -32,7 +90,7 @@ def _fail(exc: BaseException, debug: bool, as_json: bool) -> None:
         traceback.print_exc()
     typer.echo(f"error: {msg}", err=True)
     if as_json:
-        status = next((s for cls, s in _STATUS_OF.items() if isinstance(exc, cls)), "error")
+        status = next((s for cls, s in _STATUS_OF if isinstance(exc, cls)), "internal_error")
         typer.echo(json.dumps({"status": status, "error": msg, "exit_code": code}))
     raise typer.Exit(code)
 
@@ -60,19 +118,55 @@ def _main(version: bool = typer.Option(False, "--version", callback=_version, is
     """Plan, track and measure dynamic aerial motions for the MIT Mini Cheetah."""
 
 
-@app.command()
+_DEBUG_HELP = "Show tracebacks."
+
+
+@app.command(cls=_Command)
+def motions(as_json: bool = typer.Option(False, "--json", help="Print one JSON object: motions and sweeps.")) -> None:
+    """List the bundled motions (static jumps and running jumps) and the bundled sweeps."""
+    from jumpcli import summary
+    from jumpcli.batch import expand_cases, load_sweep
+    from jumpcli.motion import bundled_motions, load_motion
+    from jumpcli.yamlio import read_yaml
+
+    def run() -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+        rows = []
+        for name, path in bundled_motions().items():
+            spec = load_motion(path)
+            rows.append({"name": name, "kind": "running" if spec.is_running else "static", "gait": spec.gait,
+                         "description": spec.description, "path": str(path)})
+        sweeps = []
+        for name, path in bundled_sweeps().items():
+            data, _ = read_yaml(path)
+            sweeps.append({"name": name, "cases": len(expand_cases(load_sweep(path))),
+                           "description": " ".join(str(data.get("description", "")).split()), "path": str(path)})
+        return rows, sweeps
+
+    rows, sweeps = _guard(run, False, as_json)
+    if as_json:
+        typer.echo(json.dumps({"motions": rows, "sweeps": sweeps}))
+    else:
+        summary.print_motions(rows, sweeps)
+
+
+@app.command(cls=_Command)
 def plan(
     motion: str = typer.Argument(..., help="A motion YAML file, or the name of a bundled motion (see `jumpcli motions`)."),
     output: Optional[Path] = typer.Option(None, "-o", "--output", help="Plan file to write (default runs/<motion>/plan.npz)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object on stdout instead of the summary."),
-    solver: str = typer.Option("auto", help="NLP solver: auto (fatrop, IPOPT if it fails), fatrop or ipopt."),
+    solver: str = typer.Option("auto", metavar=_metavar(SOLVERS),
+                               help="NLP solver: auto (fatrop, IPOPT if it fails), fatrop or ipopt."),
     max_iter: int = typer.Option(300, min=1, help="Iteration cap of the NLP solver (bounds the solve time)."),
-    debug: bool = typer.Option(False, "--debug", help="Show tracebacks."),
+    debug: bool = typer.Option(False, "--debug", help=_DEBUG_HELP),
 ) -> None:
     """Plan a motion: reference, takeoff optimisation, SO(3) linearisation and Riccati matrices."""
     from jumpcli import pipeline
 
-    result = _guard(lambda: pipeline.plan_file(motion, output, solver=solver, max_iter=max_iter), debug, as_json)
+    def run() -> Any:
+        return pipeline.plan_file(motion, output, solver=_choice("--solver", solver, SOLVERS, "solver"),
+                                  max_iter=max_iter)
+
+    result = _guard(run, debug, as_json)
     if as_json:
         typer.echo(json.dumps(pipeline.plan_summary(result.plan, result.path)))
     else:
@@ -81,57 +175,7 @@ def plan(
         summary.print_plan(result.plan, result.path)
 
 
-@app.command()
-def motions(as_json: bool = typer.Option(False, "--json", help="Print a JSON list.")) -> None:
-    """List the bundled motions."""
-    from jumpcli import summary
-    from jumpcli.motion import bundled_motions, load_motion
-
-    rows = []
-    for name, path in bundled_motions().items():
-        spec = load_motion(path)
-        rows.append({"name": name, "gait": spec.gait, "description": spec.description, "path": str(path)})
-    if as_json:
-        typer.echo(json.dumps(rows))
-    else:
-        summary.print_motions(rows)
-
-
-@app.command()
-def bench(
-    repeats: int = typer.Option(10, min=1, help="Solves per motion after the warm-up."),
-    output: Path = typer.Option(Path("BENCHMARKS.md"), "-o", "--output", help="Markdown report to write."),
-    data_dir: Path = typer.Option(Path("benchmarks"), help="Folder for the CSV/JSON data."),
-    solver: str = typer.Option("auto", help="NLP solver to time (the baseline, IPOPT, is always timed too)."),
-    suite: str = typer.Option("all", help="planning, tracking, study, running or all."),
-    debug: bool = typer.Option(False, "--debug", help="Show tracebacks."),
-) -> None:
-    """Measure planning (Table I), tracking (tick, speed, landing), the 40-jump study and running jumps; write BENCHMARKS.md."""
-    from jumpcli import bench as bench_mod
-    from jumpcli.errors import InputError
-
-    suites = ("planning", "tracking", "study", "running")
-
-    def run() -> None:
-        if suite not in (*suites, "all"):
-            raise InputError(f"--suite: expected one of {', '.join(suites)}, all; got {suite!r}")
-        chosen = suites if suite == "all" else (suite,)
-        if "planning" in chosen:
-            bench_mod.run_planning_bench(repeats, output, data_dir, solver)
-        if "tracking" in chosen:
-            bench_mod.run_tracking_bench(output, data_dir)
-        if "study" in chosen:
-            bench_mod.run_study_bench(output, data_dir)
-        if "running" in chosen:
-            bench_mod.run_running_bench(output, data_dir)
-        typer.echo(f"wrote {output} and {data_dir}/", err=True)
-
-    _guard(run, debug, False)
-
-
 def _vector3(text: str, option: str) -> tuple[float, float, float]:
-    from jumpcli.errors import InputError
-
     try:
         parts = tuple(float(x) for x in text.split(","))
     except ValueError:
@@ -141,11 +185,13 @@ def _vector3(text: str, option: str) -> tuple[float, float, float]:
     return parts  # type: ignore[return-value]
 
 
-@app.command()
+@app.command(cls=_Command)
 def track(
     target: Optional[str] = typer.Argument(None, help="A plan file, a run folder, or a motion file / bundled motion "
-                                                      "(planned first). Default: the most recent plan."),
-    controller: str = typer.Option("vboc", "--controller", "-c", help="vboc (feedback) or open-loop."),
+                                                      "(its up-to-date plan in runs/<motion>/ reused, else planned "
+                                                      "there first). Default: the most recent plan."),
+    controller: str = typer.Option("vboc", "--controller", "-c", metavar=_metavar(CONTROLLERS),
+                                   help="vboc (feedback) or open-loop."),
     push_force: float = typer.Option(0.0, help="Push on the trunk, N (0: none)."),
     push_direction: str = typer.Option("0,1,0", help="Its direction, world frame, x,y,z."),
     push_start: float = typer.Option(0.1, help="When it starts, s after the start of takeoff."),
@@ -160,26 +206,41 @@ def track(
                                                      "initial.speed)."),
     plan_latency: Optional[float] = typer.Option(None, help="Running jumps: added to the planning time charged "
                                                             "to the run, s (default: the motion's run.plan_latency)."),
-    charge_clock: str = typer.Option("cpu", help="Running jumps: the planning time charged to the run: cpu, wall "
-                                                 "or none (only --plan-latency)."),
+    charge_clock: str = typer.Option("cpu", metavar=_metavar(CHARGE_CLOCKS),
+                                     help="Running jumps: the planning time charged to the run: cpu, wall "
+                                          "or none (only --plan-latency)."),
+    replan: bool = typer.Option(False, "--replan", help="A motion: plan it again even if runs/<motion>/plan.npz "
+                                                        "is up to date."),
+    solver: Optional[str] = typer.Option(None, metavar=_metavar(SOLVERS),
+                                         help="A motion: the NLP solver when it is planned (default auto); "
+                                              "given, a plan made with another is not reused."),
+    max_iter: Optional[int] = typer.Option(None, min=1, help="A motion: the solver's iteration cap when it is "
+                                                             "planned (default 300); given, as --solver."),
     output: Optional[Path] = typer.Option(None, "-o", "--output",
                                           help="Rollout file (default <run folder>/track-<controller>.npz)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object on stdout instead of the table."),
-    debug: bool = typer.Option(False, "--debug", help="Show tracebacks."),
+    debug: bool = typer.Option(False, "--debug", help=_DEBUG_HELP),
 ) -> None:
-    """Run a plan on the simulated Mini Cheetah (MuJoCo, 500 Hz control) and measure the landing."""
+    """Run a plan on the simulated Mini Cheetah (MuJoCo, 500 Hz control) and measure the landing; exit 8 if the jump fails."""
     from jumpcli import pipeline
 
     def run() -> Any:
+        ctrl = _choice("--controller", controller, CONTROLLERS, "controller")
+        clock = _choice("--charge-clock", charge_clock, CHARGE_CLOCKS, "clock")
+        if solver is not None:
+            _choice("--solver", solver, SOLVERS, "solver")
         opts = {"friction": friction, "mass_scale": mass_scale, "inertia_scale": inertia_scale,
                 "payload_kg": payload_kg, "delay_ticks": delay_ticks, "seed": seed,
                 "push": {"force_n": push_force, "direction": _vector3(push_direction, "--push-direction"),
                          "start_s": push_start, "duration_s": push_duration}}
-        options = pipeline.track_options(controller, opts)   # bad options fail before planning
-        run_opts = pipeline.run_options(speed, plan_latency, charge_clock)
-        return pipeline.track_file(target, options, output, run_opts=run_opts)
+        options = pipeline.track_options(ctrl, opts)   # bad options fail before planning
+        run_opts = pipeline.run_options(speed, plan_latency, clock)
+        return pipeline.track_file(target, options, output, solver=solver, max_iter=max_iter, replan=replan,
+                                   run_opts=run_opts)
 
     result = _guard(run, debug, as_json)
+    if result.plan_stale is not None:
+        typer.echo(f"note: {result.plan_path} planned again ({result.plan_stale})", err=True)
     out = pipeline.track_summary(result)
     if as_json:
         typer.echo(json.dumps(out))
@@ -190,10 +251,15 @@ def track(
     if result.rollout.status != "ok":
         typer.echo(f"error: {result.path}: simulation {result.rollout.status}: {result.rollout.status_message}",
                    err=True)
-        raise typer.Exit(6)
+        raise typer.Exit(SimulationError.exit_code)
+    if not result.rollout.metrics.success:
+        from jumpcli.summary import failure_headline
+
+        typer.echo(f"error: {result.path}: the jump failed: {failure_headline(out)}", err=True)
+        raise typer.Exit(JumpFailedError.exit_code)
 
 
-@app.command()
+@app.command(cls=_Command)
 def report(
     run: list[Path] = typer.Argument(None, help="Run folders, plan or rollout files (default: the latest run)."),
     output: Optional[Path] = typer.Option(None, "-o", "--output", help="Recording to write, for one run "
@@ -205,7 +271,7 @@ def report(
     markdown: bool = typer.Option(False, "--markdown", help="Print the landing rows as a Markdown table."),
     figure: Optional[Path] = typer.Option(None, "--figure", help="Also draw the paper's Fig. 6 (PNG): the running "
                                                                  "jump's takeoff, reference vs VBOC vs open loop."),
-    debug: bool = typer.Option(False, "--debug", help="Show tracebacks."),
+    debug: bool = typer.Option(False, "--debug", help=_DEBUG_HELP),
 ) -> None:
     """Write a Rerun recording of each run and print its landing results."""
     from jumpcli import pipeline, summary
@@ -226,9 +292,11 @@ def report(
         typer.echo(f"figure: {figure}", err=True)
 
 
-@app.command()
+@app.command(cls=_Command)
 def batch(
-    sweep: Path = typer.Argument(..., help="A sweep YAML file (a base motion and values to vary, or motion files), or a bundled sweep name (paper_study)."),
+    sweep: Path = typer.Argument(..., help="A sweep YAML file (a base motion and values to vary, or motion files), "
+                                           f"or a bundled sweep: {', '.join(bundled_sweeps()) or 'none'} "
+                                           "(see `jumpcli motions`)."),
     controllers: Optional[str] = typer.Option(None, "--controllers", help="Comma-separated, e.g. vboc,open-loop "
                                                                            "(default: the sweep's)."),
     workers: int = typer.Option(0, "--workers", "-j", min=0, help="Worker processes (0: one per core)."),
@@ -240,19 +308,20 @@ def batch(
     figure: Optional[Path] = typer.Option(None, help="Also draw error against desired landing position (PNG)."),
     compare_paper: bool = typer.Option(False, "--compare-paper", help="Show the paper's 40-jump figures beside."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON instead of the table."),
-    debug: bool = typer.Option(False, "--debug", help="Show tracebacks."),
+    debug: bool = typer.Option(False, "--debug", help=_DEBUG_HELP),
 ) -> None:
     """Plan and track many jumps (a sweep), stream results, summarise per controller."""
     import os
 
     from jumpcli import batch as batch_mod
     from jumpcli import summary
-    from jumpcli.errors import InputError, ShortfallError
 
     def prepare() -> Any:
         if min_success is not None and not 0.0 <= min_success <= 1.0:
             raise InputError(f"--min-success: expected a fraction from 0 to 1, got {min_success}")
         ctrl = [c.strip() for c in controllers.split(",") if c.strip()] if controllers else None
+        for c in ctrl or ():
+            _choice("--controllers", c, CONTROLLERS, "controller")
         sw = batch_mod.load_sweep(sweep, ctrl)
         path = output or Path("runs") / "batch" / f"{sw.name}.jsonl"
         batch_mod.check_results_path(path)
@@ -297,13 +366,40 @@ def batch(
         raise typer.Exit(ShortfallError.exit_code)
 
 
+@app.command(cls=_Command)
+def bench(
+    repeats: int = typer.Option(10, min=1, help="Solves per motion after the warm-up."),
+    output: Path = typer.Option(Path("BENCHMARKS.md"), "-o", "--output", help="Markdown report to write."),
+    data_dir: Path = typer.Option(Path("benchmarks"), help="Folder for the CSV/JSON data."),
+    solver: str = typer.Option("auto", metavar=_metavar(SOLVERS),
+                               help="NLP solver to time (the baseline, IPOPT, is always timed too)."),
+    suite: str = typer.Option("all", metavar=_metavar((*BENCH_SUITES, "all")),
+                              help="planning, tracking, study, running or all."),
+    debug: bool = typer.Option(False, "--debug", help=_DEBUG_HELP),
+) -> None:
+    """Measure planning (Table I), tracking (tick, speed, landing), the 40-jump study and running jumps; write BENCHMARKS.md."""
+    from jumpcli import bench as bench_mod
+
+    def run() -> None:
+        chosen_suite = _choice("--suite", suite, (*BENCH_SUITES, "all"), "suite")
+        chosen_solver = _choice("--solver", solver, SOLVERS, "solver")
+        chosen = BENCH_SUITES if chosen_suite == "all" else (chosen_suite,)
+        if "planning" in chosen:
+            bench_mod.run_planning_bench(repeats, output, data_dir, chosen_solver)
+        if "tracking" in chosen:
+            bench_mod.run_tracking_bench(output, data_dir)
+        if "study" in chosen:
+            bench_mod.run_study_bench(output, data_dir)
+        if "running" in chosen:
+            bench_mod.run_running_bench(output, data_dir)
+        typer.echo(f"wrote {output} and {data_dir}/", err=True)
+
+    _guard(run, debug, False)
+
+
 def main() -> None:
-    """Console-script entry point."""
-    try:
-        app()
-    except SystemExit:
-        raise
-    sys.exit(0)
+    """Console-script entry point (also ``python -m jumpcli``)."""
+    app(prog_name="jumpcli")
 
 
 if __name__ == "__main__":

@@ -52,6 +52,12 @@ class ShortfallError(JumpError):
     exit_code = 7
 
 
+class JumpFailedError(JumpError):
+    """``track`` simulated the jump and wrote its rollout, but the jump failed (``success`` false)."""
+
+    exit_code = 8
+
+
 def check_range(name: str, value: Any, lo: float, hi: float, fail: Callable[[str, str, Any], InputError], *,
                 lo_open: bool = False, unit: str = "") -> float:
     """``value`` as a float if it is a finite number in ``[lo, hi]`` (``(lo, hi]`` with ``lo_open``).

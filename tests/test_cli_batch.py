@@ -84,11 +84,14 @@ def test_resume_runs_only_what_is_missing_and_one_worker_agrees(batch_run, tmp_p
 
 
 def test_csv_results_and_no_overwrite(batch_run, tmp_path: Path) -> None:
-    """Results stream to CSV too and read back; an existing file is never overwritten without --resume."""
+    """Results stream to CSV too and read back (the summary uncut at 80 columns); an existing file is never
+    overwritten without --resume."""
     sweep, out, _ = batch_run
     csv_out = tmp_path / "r.csv"
-    result = runner.invoke(app, ["batch", str(sweep), "-o", str(csv_out), "--workers", "1", "--controllers", "open-loop"])
+    result = runner.invoke(app, ["batch", str(sweep), "-o", str(csv_out), "--workers", "1", "--controllers", "open-loop"],
+                           env={"COLUMNS": "80"})
     assert result.exit_code == 0, result.output
+    assert "open-loop" in result.stdout and "2/3" in result.stdout and "…" not in result.stdout   # 80 columns, uncut
     rows = read_results(csv_out)
     assert len(rows) == 3 and {r["controller"] for r in rows} == {"open-loop"}
     assert sum(r["status"] == "ok" for r in rows) == 2

@@ -72,6 +72,43 @@ def test_report_markdown_table(run_dir: Path, monkeypatch: pytest.MonkeyPatch) -
     assert len(lines) == 4 and all("forward_jump" in line for line in lines[2:])
 
 
+def _result_cells(table: str) -> list[str]:
+    """The landing table's result column, one string per row (its wrapped lines joined with spaces)."""
+    lines = table.splitlines()
+    head = next(i for i, line in enumerate(lines) if line.rstrip().endswith("result"))
+    col = lines[head].rindex("result")
+    rows: list[list[str]] = []
+    for line in lines[head + 2:]:
+        if not line.strip():
+            continue
+        if line[:col].split() and line[:col].split()[0] in ("forward_jump", "trot_gap"):
+            rows.append([])
+        rows[-1].append(line[col:].strip())
+    return [" ".join(" ".join(r).split()) for r in rows]
+
+
+def _table_at_80_columns(args: list[str]) -> str:
+    result = runner.invoke(app, ["report", *args, "--no-recording"], env={"COLUMNS": "80"})
+    assert result.exit_code == 0, result.output
+    out = result.stdout
+    assert "…" not in out and max(len(line) for line in out.splitlines()) <= 80
+    return out
+
+
+def test_landing_table_fits_80_columns_uncut(run_dir: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """At 80 columns (not a terminal) no landing-table cell is cut: every number is whole, as in --json."""
+    monkeypatch.chdir(run_dir)
+    rows = json.loads(runner.invoke(app, ["report", "--json", "--no-recording"]).stdout)
+    out = _table_at_80_columns([])
+    for row in rows:
+        for text in (f"{row['target_landing'][0]:.3f}, {row['target_landing'][1]:.3f}",
+                     f"{row['touchdown_com'][0]:.3f}, {row['touchdown_com'][1]:.3f}",
+                     f"{row['landing_error_horizontal_m']:.3f}", f"{row['landing_error_pct']:.2f} %",
+                     f"{row['solve_time_ms']:.1f}", row["controller"], row["motion"]):
+            assert text in out, text
+    assert _result_cells(out) == ["success" if r["success"] else f"failed: {r['failures'][0]}" for r in rows]
+
+
 def test_bad_report_input_writes_nothing(run_dir: Path, monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     """An empty folder, a missing path or a foreign file: one line, non-zero exit, no recording touched."""
     monkeypatch.chdir(run_dir)
@@ -113,6 +150,16 @@ def test_report_figure_writes_fig6(running_dir: Path, monkeypatch: pytest.Monkey
     entities = {chunk.entity_path.lstrip("/") for chunk in RrdReader(running_dir / "runs/trot_gap/report.rrd").stream()}
     assert {"fig6/com_z_m/reference", "fig6/com_z_m/optimization", "fig6/com_z_m/vboc",
             "fig6/pitch_deg/open_loop", "marks/vboc/trigger", "marks/open_loop/takeoff_start"} <= entities
+
+
+def test_landing_table_names_the_failure(running_dir: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A failed run's row says what went wrong first (the metrics' first failure), whole, at 80 columns."""
+    monkeypatch.chdir(running_dir)
+    rows = json.loads(runner.invoke(app, ["report", "runs/trot_gap", "--json", "--no-recording"]).stdout)
+    failed = [r for r in rows if not r["success"]]
+    assert failed, "the open-loop trot_gap jump is expected to fail"
+    out = _table_at_80_columns(["runs/trot_gap"])
+    assert _result_cells(out) == ["success" if r["success"] else f"failed: {r['failures'][0]}" for r in rows]
 
 
 def test_report_rollout_files_of_one_run_are_one_recording(running_dir: Path, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -1,4 +1,6 @@
-"""`jumpcli track` end to end: the rollout file, its JSON, the plan it picks, and bad input."""
+"""`jumpcli track` end to end: the rollout file, its JSON, the plan it picks or reuses, bad input, and the
+documented exit codes (asserted as the README's numbers: 2 bad input, 5 unreadable file, 6 simulation
+failure, 8 failed jump, 1 internal error)."""
 
 from __future__ import annotations
 
@@ -78,7 +80,10 @@ def test_track_without_argument_uses_the_latest_plan(tmp_path: Path, monkeypatch
 
 
 BAD = [
-    ("unknown controller", ["spin180", "--controller", "lqr"], 2, r"--controller: unknown controller 'lqr'|--controller: unknown controller"),
+    ("unknown controller", ["spin180", "--controller", "lqr"], 2, r"--controller: unknown controller 'lqr' \(known: vboc, open-loop\)"),
+    ("mistyped controller", ["spin180", "-c", "vbco"], 2, r"--controller: unknown controller 'vbco' \(did you mean 'vboc'\?\)"),
+    ("mistyped clock", ["spin180", "--charge-clock", "wal"], 2, r"--charge-clock: unknown clock 'wal' \(did you mean 'wall'\?\)"),
+    ("mistyped solver", ["spin180", "--solver", "fatorp"], 2, r"--solver: unknown solver 'fatorp' \(did you mean 'fatrop'\?\)"),
     ("negative mass scale", ["spin180", "--mass-scale", "-1"], 2, r"--mass-scale: must be >= 0.1"),
     ("NaN friction", ["spin180", "--friction", "nan"], 2, r"--friction: expected a finite number"),
     ("zero push direction", ["spin180", "--push-force", "10", "--push-direction", "0,0,0"], 2, r"--push-direction"),
@@ -88,13 +93,16 @@ BAD = [
     ("missing plan file", ["nope.npz"], 2, r"nope\.npz: no such plan file"),
     ("unknown motion", ["spin18O"], 2, r"no bundled motion of that name"),
     ("no plan yet", [], 2, r"no runs yet"),
+    ("--replan without a motion", ["--replan"], 2, r"--replan: only when track plans a motion"),
+    ("--solver with a plan file", ["nope.npz", "--solver", "ipopt"], 2, r"--solver: only when track plans a motion"),
 ]
 
 
 @pytest.mark.parametrize("args,code,pattern", [b[1:] for b in BAD], ids=[b[0] for b in BAD])
 def test_bad_track_input_is_one_line_and_writes_nothing(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                                        args: list[str], code: int, pattern: str) -> None:
-    """Each bad input: one line on stderr naming the option, its exit code, no runs/ folder."""
+    """Each bad input: one line on stderr naming the option (a did-you-mean for a mistyped choice), exit 2,
+    no runs/ folder; with --json the error object says the same."""
     monkeypatch.chdir(tmp_path)
     result = runner.invoke(app, ["track", *args])
     assert result.exit_code == code, result.output
@@ -102,11 +110,13 @@ def test_bad_track_input_is_one_line_and_writes_nothing(tmp_path: Path, monkeypa
     assert len(lines) == 1 and lines[0].startswith("error: ")
     assert __import__("re").search(pattern, lines[0]), lines[0]
     assert not (tmp_path / "runs").exists()
+    result = runner.invoke(app, ["track", *args, "--json"])
+    assert json.loads(result.stdout) == {"status": "bad_input", "error": lines[0][len("error: "):], "exit_code": 2}
 
 
 def test_foreign_and_other_schema_files_are_refused(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                                     bundled_plans: dict) -> None:
-    """A foreign .npz, a plan of another schema version and a rollout file: exit 5 / 2, nothing written."""
+    """A foreign .npz and a plan of another schema version: exit 5 and its JSON error object, nothing written."""
     from jumpcli.planfile import plan_to_arrays
 
     monkeypatch.chdir(tmp_path)
@@ -120,4 +130,132 @@ def test_foreign_and_other_schema_files_are_refused(tmp_path: Path, monkeypatch:
         result = runner.invoke(app, ["track", name])
         assert result.exit_code == code, result.output
         assert pattern in result.stderr and len(result.stderr.strip().splitlines()) == 1
+        error = json.loads(runner.invoke(app, ["track", name, "--json"]).stdout)
+        assert error["status"] == "unreadable_file" and error["exit_code"] == 5 and pattern in error["error"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["foreign.npz", "old.npz"]
+
+
+# --------------------------------------------------------------------------- reusing the plan
+
+
+def _plan_bytes(workdir: Path) -> bytes:
+    return (workdir / "runs/spin180/plan.npz").read_bytes()
+
+
+def test_track_reuses_a_plan_made_on_purpose_and_replans_when_asked(tmp_path: Path,
+                                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    """An IPOPT plan made with `plan --solver ipopt` is reused by `track MOTION` (not overwritten); `--solver
+    fatrop` and `--replan` plan again, and say why on stderr."""
+    from jumpcli.planfile import read_header
+
+    monkeypatch.chdir(tmp_path)
+    assert runner.invoke(app, ["plan", "spin180", "--solver", "ipopt"]).exit_code == 0
+    made = _plan_bytes(tmp_path)
+    result = runner.invoke(app, ["track", "spin180", "-c", "open-loop", "--json"])
+    assert result.exit_code == 0, result.output
+    out = json.loads(result.stdout)
+    assert out["plan_reused"] is True and out["plan_path"] == "runs/spin180/plan.npz"
+    assert _plan_bytes(tmp_path) == made and result.stderr == ""
+    assert load_rollout(tmp_path / out["rollout_path"]).plan_path == "runs/spin180/plan.npz"
+
+    result = runner.invoke(app, ["track", "spin180", "-c", "open-loop", "--solver", "fatrop", "--json"])
+    assert result.exit_code == 0, result.output
+    assert json.loads(result.stdout)["plan_reused"] is False
+    assert result.stderr.strip() == ("note: runs/spin180/plan.npz planned again "
+                                     "(planned with --solver ipopt, asked for fatrop)")
+    header, _ = read_header(tmp_path / "runs/spin180/plan.npz")
+    assert header["planning"] == {"solver": "fatrop", "max_iter": 300} and header["stats"]["solver"] == "fatrop"
+
+    replanned = _plan_bytes(tmp_path)
+    result = runner.invoke(app, ["track", "spin180", "-c", "open-loop", "--replan", "--json"])
+    assert result.exit_code == 0, result.output
+    assert json.loads(result.stdout)["plan_reused"] is False and "(--replan)" in result.stderr
+    assert _plan_bytes(tmp_path) != replanned          # written again (a new creation time at least)
+
+
+def test_stale_reason_compares_text_options_and_version(tmp_path: Path, bundled_plans: dict,
+                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A plan file is up to date only for the same motion text, the planning options asked for and this
+    jumpcli version; each difference is named."""
+    import jumpcli
+    from jumpcli.motion import motion_from_text
+    from jumpcli.pipeline import planning_options, stale_reason
+    from jumpcli.planfile import save_plan
+
+    plan = bundled_plans["spin180"]
+    spec = plan.spec
+    path = save_plan(plan, tmp_path / "plan.npz", planning_options("auto", 300))
+    assert stale_reason(path, spec) is None
+    assert stale_reason(path, spec, solver="auto", max_iter=300) is None
+    assert stale_reason(path, spec, solver="ipopt") == "planned with --solver auto, asked for ipopt"
+    assert stale_reason(path, spec, max_iter=50) == "planned with --max-iter 300, asked for 50"
+    edited = motion_from_text(spec.text + "\n# edited\n", "spin180.yaml")
+    assert stale_reason(path, edited).startswith("planned from another text of spin180")
+    written_by = jumpcli.__version__
+    monkeypatch.setattr(jumpcli, "__version__", "9.9.9")
+    assert stale_reason(path, spec) == f"written by jumpcli {written_by}, this is 9.9.9"
+    monkeypatch.undo()
+    bare = save_plan(plan, tmp_path / "bare.npz")
+    assert stale_reason(bare, spec) == "its header records no planning options"
+    (tmp_path / "junk.npz").write_bytes(b"junk")
+    assert stale_reason(tmp_path / "junk.npz", spec).startswith("unreadable (")
+
+
+# --------------------------------------------------------------------------- exit codes 8, 6 and 1
+
+
+def test_failed_jump_exits_8_after_writing_and_printing(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A jump that fails (30 kg on the trunk: it never leaves the ground) exits 8, after the rollout is written
+    and the table or the JSON printed; the error line names the failure."""
+    monkeypatch.chdir(tmp_path)
+    result = runner.invoke(app, ["track", "spin180", "-c", "open-loop", "--payload-kg", "30", "--json"])
+    assert result.exit_code == 8, result.output
+    out = json.loads(result.stdout)
+    assert out["success"] is False and out["failures"][0] == "never left the ground"
+    assert load_rollout(tmp_path / out["rollout_path"]).metrics.success is False
+    assert result.stderr.strip() == ("error: runs/spin180/track-open-loop.npz: the jump failed: "
+                                     "never left the ground")
+    result = runner.invoke(app, ["track", "runs/spin180", "-c", "open-loop", "--payload-kg", "30"],
+                           env={"COLUMNS": "80"})
+    assert result.exit_code == 8
+    assert "failed: never left the ground" in result.stdout and "payload 30 kg" in result.stdout
+
+
+def test_scene_that_cannot_be_built_exits_6_and_writes_nothing(workdir: Path, tracked: dict, tmp_path: Path,
+                                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    """A plan whose scene MuJoCo cannot build (the robot's MJCF is damaged) is a simulation failure: exit 6,
+    one line, its JSON error object, no rollout file."""
+    from jumpcli import simulator
+
+    broken = tmp_path / "mini_cheetah.xml"
+    broken.write_text(simulator.MJCF_PATH.read_text()[:2000])            # cut off mid-file
+    monkeypatch.setattr(simulator, "MJCF_PATH", broken)
+    out = tmp_path / "rollout.npz"
+    result = runner.invoke(app, ["track", str(workdir / "runs/spin180"), "-o", str(out), "--json"])
+    assert result.exit_code == 6, result.output
+    line = result.stderr.strip()
+    assert len(line.splitlines()) == 1 and line.startswith("error: ") and "cannot read the robot MJCF" in line
+    assert json.loads(result.stdout) == {"status": "simulation_failed", "error": line[len("error: "):],
+                                         "exit_code": 6}
+    assert not out.exists()
+
+
+def test_internal_error_while_tracking_exits_1(workdir: Path, tracked: dict, tmp_path: Path,
+                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    """A bug while simulating (the tracking loop raising a RuntimeError inside the CLI process) is exit 1,
+    "internal error" and its JSON error object; --debug adds the traceback."""
+    from jumpcli import tracking
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("index out of range in the controller")
+
+    monkeypatch.setattr(tracking, "run_track", broken)
+    out = tmp_path / "rollout.npz"
+    result = runner.invoke(app, ["track", str(workdir / "runs/spin180"), "-o", str(out), "--json"])
+    assert result.exit_code == 1, result.output
+    msg = "internal error: RuntimeError: index out of range in the controller"
+    assert result.stderr.strip() == f"error: {msg}"
+    assert json.loads(result.stdout) == {"status": "internal_error", "error": msg, "exit_code": 1}
+    result = runner.invoke(app, ["track", str(workdir / "runs/spin180"), "-o", str(out), "--debug"])
+    assert result.exit_code == 1 and "Traceback" in result.stderr
+    assert not out.exists()
