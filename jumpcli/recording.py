@@ -23,16 +23,31 @@ Entity layout (``<src>`` is ``reference`` for the plan, else the rollout's contr
 - ``world/reference/body``: the planned single rigid body (the trunk box at the planned COM
   pose), ``world/reference/feet`` and ``world/reference/forces/planned`` (planned ground
   forces as arrows at the feet, :data:`FORCE_ARROW_M_PER_N`), per sample.
-- ``world/<src>/robot/<body>/<geom>``: the robot, each geom of the MJCF in its body frame
-  (static), each body posed per sample by a ``Transform3D`` column on ``world/<src>/robot/<body>``.
+- ``world/<src>/robot/<body>/<geom>``: the robot as simulated, each geom of the rollout's own scene
+  MJCF (``scene_mjcf``: a payload's box included) in its body frame (static), each body posed per
+  sample by a ``Transform3D`` column on ``world/<src>/robot/<body>``. Each rollout has its own 3D
+  view (the terrain, the target, the reference and that rollout), so robots are not drawn over
+  each other.
 - ``world/<src>/com_path`` (static), ``world/<src>/com`` (per sample), ``world/<src>/touchdown``.
 - ``world/<src>/forces/applied``: the contact forces the simulator measured, at the feet;
   ``world/<src>/forces/commanded``: the forces the controller asked for (zero outside takeoff).
-- ``plots/<quantity>/<src>``: scalar time series, one per source on the same plot, for the
-  quantities of :data:`PLOT_QUANTITIES`: COM position and velocity, body angular velocity,
-  Euler angles in the plan's sequence (unwrapped, deg), the orientation error on SO(3) (the
-  rollout's geodesic angle to the plan, deg; rollouts only, takeoff only, where it is
-  defined) and the ground force on each foot (planned for the reference, measured for a rollout).
+- ``plots/<quantity>/<src>``: scalar time series, one per source on the same plot, the unit in the
+  quantity's name (:data:`PLOT_QUANTITIES`): COM position ``com_pos_m/<axis>`` and velocity
+  ``com_vel_mps/<axis>``, body angular velocity ``omega_body_radps/<axis>``, the Euler angles in
+  the plan's sequence ``euler_deg/<axis>`` (unwrapped), the orientation error on SO(3)
+  ``rot_err_deg`` (the rollout's geodesic angle to the plan; rollouts only, takeoff only, where it
+  is defined) and the ground force on each foot ``force_n/<foot>/<axis>`` (planned for the
+  reference, measured for a rollout).
+- rollouts only (:data:`ROLLOUT_PLOT_QUANTITIES`): joint angles ``joint_pos_rad/<joint>``,
+  velocities ``joint_vel_radps/<joint>`` and applied torques ``torque_nm/<joint>``, and at takeoff
+  ticks the controller's ``tick_time_us`` and the QP's ``qp_iterations``. Beside each angle and
+  torque, ``plots/<quantity>/<joint>/limits`` draws the model's limits (two lines: the scene's
+  ``jnt_range`` and motor torque range, :func:`jumpcli.simulator.joint_limits`; it states no
+  velocity limit).
+- ``contact/<src>/<foot>``: each foot's contact as a state lane (``down``/``up``; planned for the
+  reference, up to its predicted touchdown; measured for a rollout); ``contact/<src>/legs``: a
+  rollout's trunk, thigh or shank on the terrain (``touching``/``clear``); ``qp/<src>``: a
+  rollout's QP outcome over the takeoff ticks (``solved``; ``failed``: the planned forces used).
 - ``phase/<src>``: the phase (:data:`PHASES`: stand, run-up, takeoff, flight, landing, gait; a
   rollout's ``settle`` is shown as ``stand``) as a state (``StateChange``), styled by a static
   ``StateConfiguration``; ``events``: the same transitions, the marks and any notes as a text log.
@@ -43,7 +58,7 @@ Entity layout (``<src>`` is ``reference`` for the plan, else the rollout's contr
 - ``fig6/<quantity>/<series>`` (running jumps that took off; :mod:`jumpcli.comparison`): the
   paper's Fig. 6, over :data:`jumpcli.comparison.COMPARISON_WINDOW_S` from the start of each
   run's takeoff, for the quantities of :data:`jumpcli.comparison.QUANTITIES` (COM x and z, COM
-  velocity x and z, pitch in deg, pitch rate in rad/s): ``reference`` (the sec. 2 reference and
+  velocity x and z, pitch in deg, pitch rate in deg/s): ``reference`` (the sec. 2 reference and
   its flight, a line), ``optimization`` (the NLP's knots, points) of the plan the run tracked,
   and one line per rollout (``vboc``, ``open_loop``). On ``takeoff_time`` they start at 0, on
   ``sim_time`` at their run's takeoff. A rollout of another run folder of the same motion (see
@@ -53,8 +68,9 @@ For a running jump the reference (``world/reference``, ``plots/*/reference``) is
 run tracked, planned during the run and kept in the rollout (:func:`jumpcli.comparison.tracked_plan`;
 the plan file holds only the nominal plan, drawn instead, with a note, for an older rollout).
 
-A default blueprint lays this out as a 3D view, a phase timeline and tabs of plots (Fig. 6 first
-for a running jump, its views showing the window on either timeline).
+A default blueprint lays this out as one 3D view per rollout (one for a plan alone), the phase,
+contact and QP lanes, the events, and tabs of plots (Fig. 6 first for a running jump, its views
+showing the window on either timeline).
 """
 
 from __future__ import annotations
@@ -73,14 +89,15 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from jumpcli import so3
-from jumpcli.comparison import (KIND_OPTIMIZATION, KIND_REFERENCE, QUANTITIES, QUANTITY_LABELS, TakeoffComparison,
-                                is_running, rollout_names, takeoff_comparison, takeoff_start_sim_s, took_off)
-from jumpcli.constants import FEET, GRAVITY_WORLD_MPS2
+from jumpcli.comparison import (FIG6_LAYOUT, KIND_OPTIMIZATION, KIND_REFERENCE, QUANTITIES, QUANTITY_LABELS,
+                                TakeoffComparison, is_running, rollout_names, takeoff_comparison, takeoff_start_sim_s,
+                                took_off)
+from jumpcli.constants import FEET, GRAVITY_WORLD_MPS2, JOINT_NAMES
 from jumpcli.errors import InputError
 from jumpcli.euler import euler_from_rotation, unwrap_euler
 from jumpcli.planfile import set_default_mode
 from jumpcli.planner import Plan
-from jumpcli.simulator import GeomSpec, body_poses, robot_geoms
+from jumpcli.simulator import PAYLOAD_BODY, GeomSpec, JointLimits, body_poses, joint_limits, robot_geoms
 from jumpcli.terrain import Terrain
 
 if TYPE_CHECKING:
@@ -93,6 +110,7 @@ __all__ = [
     "PHASES",
     "PLOT_QUANTITIES",
     "REFERENCE_SOURCE",
+    "ROLLOUT_PLOT_QUANTITIES",
     "TAKEOFF_TIMELINE",
     "TIMELINE",
     "VIEWER_TIMEOUT_S",
@@ -117,14 +135,28 @@ VIEWER_TIMEOUT_S: float = 10.0
 
 _AXES = "xyz"
 PLOT_QUANTITIES: tuple[str, ...] = (
-    *(f"com_{a}" for a in _AXES),                       # COM position, world, m
-    *(f"vel_{a}" for a in _AXES),                       # COM velocity, world, m/s
-    *(f"omega_{a}" for a in _AXES),                     # angular velocity, body frame, rad/s
-    *(f"euler_{a}_deg" for a in _AXES),                 # Euler angles, plan's sequence, deg
+    *(f"com_pos_m/{a}" for a in _AXES),                 # COM position, world, m
+    *(f"com_vel_mps/{a}" for a in _AXES),               # COM velocity, world, m/s
+    *(f"omega_body_radps/{a}" for a in _AXES),          # angular velocity, body frame, rad/s
+    *(f"euler_deg/{a}" for a in _AXES),                 # Euler angles, plan's sequence, deg
     "rot_err_deg",                                      # geodesic angle to the plan, deg
-    *(f"force_{foot}_{a}" for foot in FEET for a in _AXES),  # ground force on each foot, world, N
+    *(f"force_n/{foot}/{a}" for foot in FEET for a in _AXES),  # ground force on each foot, world, N
 )
-"""Names under ``plots/``, described in the module docstring."""
+"""Names under ``plots/`` of the plan and the rollouts, described in the module docstring."""
+# Joint quantities with the model's limits drawn beside them.
+_LIMITED: tuple[str, ...] = ("joint_pos_rad", "torque_nm")
+ROLLOUT_PLOT_QUANTITIES: tuple[str, ...] = (
+    *(f"joint_pos_rad/{j}" for j in JOINT_NAMES),       # joint angle, rad
+    *(f"joint_vel_radps/{j}" for j in JOINT_NAMES),     # joint velocity, rad/s
+    *(f"torque_nm/{j}" for j in JOINT_NAMES),           # applied motor torque, N m
+    "tick_time_us",                                     # controller wall time per takeoff tick, us
+    "qp_iterations",                                    # the QP's iterations per takeoff tick
+)
+"""Names under ``plots/`` of the rollouts only."""
+LIMITS_SERIES: str = "limits"
+CONTACT_STATES: tuple[str, ...] = ("down", "up")
+LEG_CONTACT_STATES: tuple[str, ...] = ("touching", "clear")
+QP_STATES: tuple[str, ...] = ("solved", "failed", "off")
 
 _REFERENCE_COLOR = (110, 110, 110, 255)
 _KNOWN_COLORS = {"vboc": (31, 119, 180, 255), "open_loop": (255, 127, 14, 255)}
@@ -134,6 +166,11 @@ _PALETTE = ((44, 160, 44, 255), (214, 39, 40, 255), (148, 103, 189, 255), (140, 
 _PHASE_COLORS = ((150, 150, 150, 255), (148, 103, 189, 255), (44, 160, 44, 255), (31, 119, 180, 255),
                  (214, 39, 40, 255), (23, 190, 207, 255))
 _OPTIMIZATION_COLOR = (20, 20, 20, 255)
+_STATE_COLORS: dict[str, tuple[int, int, int, int]] = {
+    "down": (44, 160, 44, 255), "up": (220, 220, 220, 255), "touching": (214, 39, 40, 255),
+    "clear": (220, 220, 220, 255), "solved": (44, 160, 44, 255), "failed": (214, 39, 40, 255),
+    "off": (220, 220, 220, 255)}
+_LIMIT_COLOR = (214, 39, 40, 255)
 _TERRAIN_COLOR = (153, 115, 77, 255)
 _GROUND_COLOR = (200, 200, 190, 255)
 _TARGET_COLOR = (230, 30, 30, 255)
@@ -149,7 +186,10 @@ class _Track:
     also has ``qpos`` (n, nq) and ``rot_err_deg`` (n,), NaN where it has no plan to follow.
     ``takeoff_offset_s``: in a running jump's recording, the ``t_s`` of this source's takeoff
     start (its :data:`TAKEOFF_TIMELINE` is ``t_s`` minus it); None: one timeline only.
-    ``marks``: :class:`_Mark` s on ``t_s``'s clock.
+    ``marks``: :class:`_Mark` s on ``t_s``'s clock. ``contact_t_s`` (k,) and ``contact`` (k, 4): the
+    feet's contact (planned or measured) for the lanes. A rollout also has ``leg_contact`` (n,), the
+    joint angles, velocities and applied torques (n, 12), ``tick_time_us``, ``qp_iterations`` and
+    ``qp_failed`` (n,), and ``limits``, its scene's :class:`jumpcli.simulator.JointLimits`.
     """
 
     source: str
@@ -169,6 +209,16 @@ class _Track:
     extra_paths: dict[str, np.ndarray] = field(default_factory=dict)
     takeoff_offset_s: float | None = None
     marks: tuple[_Mark, ...] = ()
+    contact_t_s: np.ndarray | None = None
+    contact: np.ndarray | None = None
+    leg_contact: np.ndarray | None = None
+    joint_pos_rad: np.ndarray | None = None
+    joint_vel_radps: np.ndarray | None = None
+    torque_nm: np.ndarray | None = None
+    tick_time_us: np.ndarray | None = None
+    qp_iterations: np.ndarray | None = None
+    qp_failed: np.ndarray | None = None
+    limits: JointLimits | None = None
 
 
 @dataclass(frozen=True)
@@ -204,6 +254,13 @@ def _plan_track(plan: Plan, start_s: float = 0.0, running: bool = False) -> _Tra
     t_flight = np.append(t_flight, float(pred.flight_time_s))
     flight = (pred.liftoff_com_pos_m + np.outer(t_flight, pred.liftoff_com_vel_mps)
               + 0.5 * np.outer(t_flight**2, GRAVITY_WORLD_MPS2))
+    # Planned stance over the takeoff, every foot up at the planned liftoff and down at the predicted touchdown.
+    t_plan = np.asarray(tr.t_s, dtype=float)
+    before = t_plan < float(pred.liftoff_time_s) - 1e-9
+    n_feet = len(FEET)
+    contact_t = np.concatenate([t_plan[before], [float(pred.liftoff_time_s), float(pred.touchdown_time_s)]]) + start_s
+    contact = np.vstack([np.asarray(tr.contact, dtype=bool)[before], np.zeros((1, n_feet), bool),
+                         np.ones((1, n_feet), bool)])
     return _Track(
         source=REFERENCE_SOURCE,
         t_s=np.asarray(tr.t_s, dtype=float) + start_s,
@@ -219,6 +276,8 @@ def _plan_track(plan: Plan, start_s: float = 0.0, running: bool = False) -> _Tra
         touchdown_com_m=np.asarray(pred.touchdown_com_pos_m, dtype=float),
         extra_paths={"flight_path": flight},
         takeoff_offset_s=start_s if running else None,
+        contact_t_s=contact_t,
+        contact=contact,
     )
 
 
@@ -244,6 +303,8 @@ def _rollout_track(rollout: Rollout, source: str, running: bool = False) -> _Tra
             raise InputError(f"{rollout.controller} rollout of {rollout.motion}: unknown phase code {int(code)}")
         names.append(_ROLLOUT_PHASE_NAMES.get(name, name))
     td = rollout.metrics.touchdown_com_m
+    limits = joint_limits(rollout.scene_mjcf)
+    qpos, qvel = np.asarray(rollout.qpos, dtype=float), np.asarray(rollout.qvel, dtype=float)
     return _Track(
         source=source,
         t_s=t,
@@ -258,10 +319,20 @@ def _rollout_track(rollout: Rollout, source: str, running: bool = False) -> _Tra
         phase_t_s=t[change],
         phase_names=tuple(names),
         touchdown_com_m=None if td is None else np.asarray(td, dtype=float),
-        qpos=np.asarray(rollout.qpos, dtype=float),
+        qpos=qpos,
         rot_err_deg=np.asarray(rollout.orientation_error_deg, dtype=float),
         takeoff_offset_s=offset,
         marks=_rollout_marks(rollout, source, 0.0 if offset is None else offset),
+        contact_t_s=t,
+        contact=np.asarray(rollout.foot_contact, dtype=bool),
+        leg_contact=np.asarray(rollout.body_contact, dtype=bool),
+        joint_pos_rad=qpos[:, limits.qpos_adr],
+        joint_vel_radps=qvel[:, limits.dof_adr],
+        torque_nm=np.asarray(rollout.tau_applied_nm, dtype=float),
+        tick_time_us=np.asarray(rollout.tick_time_us, dtype=float),
+        qp_iterations=np.asarray(rollout.qp_iterations, dtype=float),
+        qp_failed=np.asarray(rollout.qp_failed, dtype=bool),
+        limits=limits,
     )
 
 
@@ -345,11 +416,11 @@ def _rotate(quat_wxyz: np.ndarray, v: np.ndarray) -> np.ndarray:
     return v + 2.0 * np.cross(xyz, np.cross(xyz, v) + w * v)
 
 
-def _log_geom(rec: rr.RecordingStream, path: str, g: GeomSpec, color: tuple[int, ...]) -> None:
+def _log_geom(rec: rr.RecordingStream, path: str, g: GeomSpec, color: tuple[int, ...],
+              fill: rr.components.FillMode = rr.components.FillMode.Solid) -> None:
     """One MJCF geom as a static Rerun primitive, placed at its pose in the body frame."""
     pos, quat = np.asarray(g.pos_m), np.asarray(g.quat_wxyz)
     q = _xyzw(quat)
-    fill = rr.components.FillMode.Solid
     if g.kind == "box":
         shape = rr.Boxes3D(half_sizes=[g.size], centers=[pos], quaternions=[q], colors=[color], fill_mode=fill)
     elif g.kind in ("sphere", "ellipsoid"):
@@ -384,21 +455,23 @@ def _scalars(rec: rr.RecordingStream, path: str, t_s: np.ndarray, values: np.nda
 
 
 def _plot_values(track: _Track, euler_seq: str) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Every plotted quantity of a track as (times (k,), values (k,)), keyed by :data:`PLOT_QUANTITIES` names.
+    """Every plotted quantity of a track as (times (k,), values (k,)), keyed by the names of
+    :data:`PLOT_QUANTITIES` (and, for a rollout, :data:`ROLLOUT_PLOT_QUANTITIES`).
 
     Euler angles are in the plan's sequence ``euler_seq``, unwrapped, in degrees. The
     orientation error is the rollout's own (the controller's geodesic error about the plan),
-    sent only where it is defined.
+    sent only where it is defined; the tick time and the QP's iterations only at the ticks the
+    takeoff controller ran (the iterations only if it runs a QP).
     """
     t = track.t_s
     out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for i, a in enumerate(_AXES):
-        out[f"com_{a}"] = (t, track.com_pos_m[:, i])
-        out[f"vel_{a}"] = (t, track.com_vel_mps[:, i])
-        out[f"omega_{a}"] = (t, track.omega_body_radps[:, i])
+        out[f"com_pos_m/{a}"] = (t, track.com_pos_m[:, i])
+        out[f"com_vel_mps/{a}"] = (t, track.com_vel_mps[:, i])
+        out[f"omega_body_radps/{a}"] = (t, track.omega_body_radps[:, i])
     euler = np.degrees(unwrap_euler(np.array([euler_from_rotation(R, euler_seq) for R in track.R])))
     for j, a in enumerate(euler_seq):
-        out[f"euler_{a}_deg"] = (t, euler[:, j])
+        out[f"euler_deg/{a}"] = (t, euler[:, j])
     if track.rot_err_deg is not None:
         ok = np.isfinite(track.rot_err_deg)
         if ok.any():
@@ -406,8 +479,53 @@ def _plot_values(track: _Track, euler_seq: str) -> dict[str, tuple[np.ndarray, n
     force = track.forces_n[track.plot_force]
     for k, foot in enumerate(FEET):
         for i, a in enumerate(_AXES):
-            out[f"force_{foot}_{a}"] = (t, force[:, k, i])
+            out[f"force_n/{foot}/{a}"] = (t, force[:, k, i])
+    if track.joint_pos_rad is not None:
+        for j, name in enumerate(JOINT_NAMES):
+            out[f"joint_pos_rad/{name}"] = (t, track.joint_pos_rad[:, j])
+            out[f"joint_vel_radps/{name}"] = (t, track.joint_vel_radps[:, j])
+            out[f"torque_nm/{name}"] = (t, track.torque_nm[:, j])
+    if track.tick_time_us is not None:
+        ticked = np.isfinite(track.tick_time_us)
+        if ticked.any():
+            out["tick_time_us"] = (t[ticked], track.tick_time_us[ticked])
+            if np.any(track.qp_iterations[ticked] > 0) or np.any(track.qp_failed[ticked]):
+                out["qp_iterations"] = (t[ticked], track.qp_iterations[ticked])
     return out
+
+
+def _changes(values: np.ndarray) -> np.ndarray:
+    """Indices where a (k,) sequence takes a new value (the first sample included)."""
+    v = np.asarray(values)
+    return np.flatnonzero(np.r_[True, v[1:] != v[:-1]]) if len(v) else np.zeros(0, dtype=int)
+
+
+def _lanes(track: _Track) -> dict[str, tuple[np.ndarray, list[str], tuple[str, ...]]]:
+    """The track's state lanes: entity path -> (times of the changes, the states then, the states' names).
+
+    Each foot's contact, a rollout's leg contact, and its QP outcome over the takeoff ticks (then ``off``).
+    """
+    src = track.source
+    lanes: dict[str, tuple[np.ndarray, list[str], tuple[str, ...]]] = {}
+    if track.contact is not None and track.contact_t_s is not None:
+        for k, foot in enumerate(FEET):
+            idx = _changes(track.contact[:, k])
+            lanes[f"contact/{src}/{foot}"] = (track.contact_t_s[idx],
+                                              [CONTACT_STATES[0] if c else CONTACT_STATES[1]
+                                               for c in track.contact[idx, k]], CONTACT_STATES)
+    if track.leg_contact is not None:
+        idx = _changes(track.leg_contact)
+        lanes[f"contact/{src}/legs"] = (track.t_s[idx], [LEG_CONTACT_STATES[0] if c else LEG_CONTACT_STATES[1]
+                                                          for c in track.leg_contact[idx]], LEG_CONTACT_STATES)
+    if track.tick_time_us is not None:
+        ticked = np.isfinite(track.tick_time_us)
+        qp = ticked & ((track.qp_iterations > 0) | track.qp_failed)
+        if qp.any():
+            state = np.where(~qp, 2, np.where(track.qp_failed, 1, 0))
+            first = int(np.flatnonzero(qp)[0])
+            idx = first + _changes(state[first:])
+            lanes[f"qp/{src}"] = (track.t_s[idx], [QP_STATES[int(c)] for c in state[idx]], QP_STATES)
+    return lanes
 
 
 # --------------------------------------------------------------------------- content
@@ -464,6 +582,10 @@ def _log_track(rec: rr.RecordingStream, track: _Track, color: tuple[int, ...],
     rec.log(f"phase/{src}", rr.StateConfiguration(values=list(PHASES), colors=list(_PHASE_COLORS)), static=True)
     rec.send_columns(f"phase/{src}", indexes=_time(track.phase_t_s, off),
                      columns=rr.StateChange.columns(state=list(track.phase_names)))
+    for path, (times, states, names) in _lanes(track).items():
+        rec.log(path, rr.StateConfiguration(values=list(names), colors=[_STATE_COLORS[n] for n in names]),
+                static=True)
+        rec.send_columns(path, indexes=_time(times, off), columns=rr.StateChange.columns(state=states))
     for mark in track.marks:
         rec.send_columns(f"marks/{src}/{mark.name}", indexes=_time([mark.t_s], off),
                          columns=rr.TextLog.columns(text=[mark.text], level=["INFO"]))
@@ -506,37 +628,88 @@ def _log_reference_body(rec: rr.RecordingStream, track: _Track, geoms: Sequence[
                      columns=rr.Points3D.columns(positions=track.feet_m.reshape(-1, 3)).partition(np.full(n, len(FEET))))
 
 
-def _log_robot(rec: rr.RecordingStream, source: str, t_s: np.ndarray, geoms: Sequence[GeomSpec],
-               bodies: Sequence[str], poses: np.ndarray, color: tuple[int, ...], offset: float | None = None) -> None:
-    """The MJCF robot of one rollout: static geoms under per-sample body transforms."""
+@dataclass(frozen=True, eq=False)
+class _Robot:
+    """A rollout's robot as drawn: the geoms of its own scene, its bodies and their poses (n, bodies, 7)."""
+
+    geoms: tuple[GeomSpec, ...]
+    bodies: tuple[str, ...]
+    poses: np.ndarray
+
+
+def _robot(track: _Track, scene_xml: str) -> _Robot:
+    geoms = robot_geoms(scene_xml)
+    bodies = tuple(dict.fromkeys(g.body for g in geoms))
+    return _Robot(geoms=geoms, bodies=bodies, poses=body_poses(track.qpos, bodies, scene_xml))
+
+
+def _log_robot(rec: rr.RecordingStream, source: str, t_s: np.ndarray, robot: _Robot, color: tuple[int, ...],
+               offset: float | None = None) -> None:
+    """The MJCF robot of one rollout: static geoms under per-sample body transforms.
+
+    The trunk carries the source's colour; with a payload welded inside it, the trunk is drawn
+    see-through so that the payload shows.
+    """
     root = f"world/{source}/robot"
-    for g in geoms:
-        tint = color if g.body == bodies[0] else tuple(int(round(255 * c)) for c in g.rgba)
-        _log_geom(rec, f"{root}/{g.body}/{g.name}", g, tint)
-    for i, body in enumerate(bodies):
+    trunk = robot.bodies[0]
+    see_through = PAYLOAD_BODY in robot.bodies
+    for g in robot.geoms:
+        tint = color if g.body == trunk else tuple(int(round(255 * c)) for c in g.rgba)
+        fill = (rr.components.FillMode.TransparentFillMajorWireframe if see_through and g.body == trunk
+                else rr.components.FillMode.Solid)
+        _log_geom(rec, f"{root}/{g.body}/{g.name}", g, tint, fill)
+    for i, body in enumerate(robot.bodies):
         rec.send_columns(f"{root}/{body}", indexes=_time(t_s, offset),
-                         columns=rr.Transform3D.columns(translation=poses[:, i, :3], quaternion=_xyzw(poses[:, i, 3:])))
+                         columns=rr.Transform3D.columns(translation=robot.poses[:, i, :3],
+                                                        quaternion=_xyzw(robot.poses[:, i, 3:])))
 
 
-def _blueprint(euler_seq: str, comparison: TakeoffComparison | None = None) -> rrb.Blueprint:
-    """The default layout: 3D view, phase timeline and events on the left, tabs of plots on the right.
+def _log_limits(rec: rr.RecordingStream, limits: JointLimits, tracks: Sequence[_Track]) -> None:
+    """The model's joint-angle and torque limits beside each joint's plot: two lines over every track's span."""
+    lo = min(float(tr.t_s[0]) for tr in tracks)
+    hi = max(float(tr.t_s[-1]) for tr in tracks)
+    # On the takeoff timeline too (a running jump): from the earliest to the latest any source reaches.
+    offsets = [tr.takeoff_offset_s for tr in tracks if tr.takeoff_offset_s is not None]
+    offset = None if not offsets else np.array([max(offsets), min(offsets)])
+    for quantity, table in (("joint_pos_rad", limits.angle_rad), ("torque_nm", limits.torque_nm)):
+        for j, name in enumerate(JOINT_NAMES):
+            path = f"plots/{quantity}/{name}/{LIMITS_SERIES}"
+            rec.log(path, rr.SeriesLines(colors=[_LIMIT_COLOR] * 2, names=["min", "max"], widths=[1.0, 1.0]),
+                    static=True)
+            rec.send_columns(path, indexes=_time(np.array([lo, hi]), offset),
+                             columns=rr.Scalars.columns(scalars=np.tile(table[j], (2, 1))))
 
-    With a takeoff comparison (a running jump) its tab comes first: six plots, each showing
-    only the comparison's window on either timeline, and the time panel opens on :data:`TIMELINE`.
+
+def _blueprint(euler_seq: str, comparison: TakeoffComparison | None = None,
+               rollout_sources: Sequence[str] = ()) -> rrb.Blueprint:
+    """The default layout: the 3D views, the phase, contact and QP lanes and the events on the left,
+    tabs of plots on the right.
+
+    One 3D view per rollout (``rollout_sources``), each showing everything under ``world`` but the
+    other rollouts (one view with everything for a plan alone). With a takeoff comparison (a
+    running jump) its tab comes first: six plots, each showing only the comparison's window on
+    either timeline, and the time panel opens on :data:`TIMELINE`.
     """
     def plots(names: Sequence[str]) -> list[rrb.TimeSeriesView]:
         return [rrb.TimeSeriesView(origin=f"plots/{q}", name=q) for q in names]
 
+    def joints(quantity: str, name: str) -> rrb.Grid:
+        return rrb.Grid(*plots([f"{quantity}/{j}" for j in JOINT_NAMES]), name=name, grid_columns=3)
+
     tabs = [
-        rrb.Grid(*plots([f"com_{a}" for a in _AXES]), name="position", grid_columns=1),
-        rrb.Grid(*plots([f"vel_{a}" for a in _AXES]), name="velocity", grid_columns=1),
-        rrb.Grid(*plots([f"omega_{a}" for a in _AXES]), name="angular velocity", grid_columns=1),
-        rrb.Grid(*plots([f"euler_{a}_deg" for a in euler_seq] + ["rot_err_deg"]), name="orientation",
+        rrb.Grid(*plots([f"com_pos_m/{a}" for a in _AXES]), name="position", grid_columns=1),
+        rrb.Grid(*plots([f"com_vel_mps/{a}" for a in _AXES]), name="velocity", grid_columns=1),
+        rrb.Grid(*plots([f"omega_body_radps/{a}" for a in _AXES]), name="angular velocity", grid_columns=1),
+        rrb.Grid(*plots([f"euler_deg/{a}" for a in euler_seq] + ["rot_err_deg"]), name="orientation",
                  grid_columns=1),
-        rrb.Grid(*plots([f"force_{foot}_z" for foot in FEET]), name="foot forces z", grid_columns=2),
-        rrb.Grid(*plots([f"force_{foot}_{a}" for foot in FEET for a in "xy"]), name="foot forces xy",
+        rrb.Grid(*plots([f"force_n/{foot}/z" for foot in FEET]), name="foot forces z", grid_columns=2),
+        rrb.Grid(*plots([f"force_n/{foot}/{a}" for foot in FEET for a in "xy"]), name="foot forces xy",
                  grid_columns=2),
     ]
+    if rollout_sources:
+        tabs += [joints("joint_pos_rad", "joint angles"), joints("joint_vel_radps", "joint velocities"),
+                 joints("torque_nm", "joint torques"),
+                 rrb.Grid(*plots(["tick_time_us", "qp_iterations"]), name="controller", grid_columns=1)]
     parts: list[rrb.BlueprintPart] = []
     if comparison is not None:
         starts = [s.takeoff_start_sim_s for s in comparison.series]
@@ -545,17 +718,24 @@ def _blueprint(euler_seq: str, comparison: TakeoffComparison | None = None) -> r
                                        end=rrb.TimeRangeBoundary.absolute(seconds=w)),
                   rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.absolute(seconds=min(starts)),
                                        end=rrb.TimeRangeBoundary.absolute(seconds=max(starts) + w))]
-        # The paper's layout: positions and pitch on top, their rates below.
-        order = ("com_x_m", "com_z_m", "pitch_deg", "vel_x_mps", "vel_z_mps", "pitch_rate_radps")
         views = [rrb.TimeSeriesView(origin=f"fig6/{q}", name=QUANTITY_LABELS[q], time_ranges=ranges)
-                 for q in order if q in QUANTITIES]
-        tabs.insert(0, rrb.Grid(*views, name="Fig. 6 takeoff", grid_columns=3))
+                 for row in FIG6_LAYOUT for q in row]
+        tabs.insert(0, rrb.Grid(*views, name="Fig. 6 takeoff", grid_columns=len(FIG6_LAYOUT[0])))
         parts.append(rrb.TimePanel(timeline=TIMELINE))
+    if rollout_sources:
+        spaces = [rrb.Spatial3DView(origin="world", name=f"3D {src}",
+                                    contents=["+ $origin/**", *(f"- /world/{other}/**" for other in rollout_sources
+                                                                if other != src)])
+                  for src in rollout_sources]
+    else:
+        spaces = [rrb.Spatial3DView(origin="world", name="3D")]
     left = rrb.Vertical(
-        rrb.Spatial3DView(origin="world", name="3D"),
+        rrb.Horizontal(*spaces) if len(spaces) > 1 else spaces[0],
         rrb.StateTimelineView(origin="phase", name="phase"),
+        rrb.StateTimelineView(origin="contact", name="foot contact"),
+        rrb.StateTimelineView(origin="qp", name="QP"),
         rrb.TextLogView(origin="events", name="events"),
-        row_shares=[6, 1.5, 1],
+        row_shares=[6, 1.2, 2, 0.8, 1],
     )
     return rrb.Blueprint(rrb.Horizontal(left, rrb.Tabs(*tabs), column_shares=[3, 2]), *parts,
                          collapse_panels=False)
@@ -583,20 +763,24 @@ def _log_comparison(rec: rr.RecordingStream, comparison: TakeoffComparison,
 class _Content:
     """Everything a recording shows, computed before any of it is sent (errors come first).
 
-    ``tracks[0]`` is the plan (a running jump's: the plan its run tracked); ``poses[source]``
-    (n, len(bodies), 7) are a rollout's body poses; ``comparison`` the Fig. 6 data (running jumps
-    that took off, else None); ``notes`` what could not be drawn and why.
+    ``tracks[0]`` is the plan (a running jump's: the plan its run tracked); ``trunk`` the nominal
+    robot's geoms (the reference's body is its trunk box); ``robots[source]`` a rollout's robot from
+    its own scene; ``comparison`` the Fig. 6 data (running jumps that took off, else None);
+    ``notes`` what could not be drawn and why.
     """
 
     plan: Plan
     tracks: tuple[_Track, ...]
-    geoms: tuple[GeomSpec, ...]
-    bodies: tuple[str, ...]
-    poses: dict[str, np.ndarray]
+    trunk: tuple[GeomSpec, ...]
+    robots: dict[str, _Robot]
     plots: dict[str, dict[str, tuple[np.ndarray, np.ndarray]]]
     comparison: TakeoffComparison | None = None
     colors: dict[str, tuple[int, ...]] = field(default_factory=dict)
     notes: tuple[str, ...] = ()
+
+    @property
+    def rollout_sources(self) -> tuple[str, ...]:
+        return tuple(tr.source for tr in self.tracks[1:])
 
 
 def _content(plan: Plan, rollouts: Sequence[Rollout], comparison_rollouts: Sequence[Rollout] = ()) -> _Content:
@@ -621,13 +805,12 @@ def _content(plan: Plan, rollouts: Sequence[Rollout], comparison_rollouts: Seque
             first = next((r for r in rollouts + extra if took_off(r)), None)
             notes.append("reference: the plan file's nominal plan (the rollout does not hold the plan it tracked)")
             ref_track = _plan_track(plan, 0.0 if first is None else takeoff_start_sim_s(first), True)
-    tracks = (ref_track or _plan_track(plan),) + tuple(_rollout_track(r, n, running) for r, n in zip(rollouts, names))
+    rollout_tracks = tuple(_rollout_track(r, n, running) for r, n in zip(rollouts, names))
+    tracks = (ref_track or _plan_track(plan),) + rollout_tracks
     colors = {n: _color(n, i) for i, n in enumerate(names)}
-    geoms = robot_geoms()
-    bodies = tuple(dict.fromkeys(g.body for g in geoms))
-    poses = {tr.source: body_poses(tr.qpos, bodies) for tr in tracks if tr.qpos is not None}
+    robots = {tr.source: _robot(tr, r.scene_mjcf) for tr, r in zip(rollout_tracks, rollouts)}
     plots = {tr.source: _plot_values(tr, plan.reference.euler_seq) for tr in tracks}
-    return _Content(plan=plan, tracks=tracks, geoms=geoms, bodies=bodies, poses=poses, plots=plots,
+    return _Content(plan=plan, tracks=tracks, trunk=robot_geoms(), robots=robots, plots=plots,
                     comparison=comparison, colors=colors, notes=tuple(notes))
 
 
@@ -645,9 +828,11 @@ def _log_content(rec: rr.RecordingStream, c: _Content) -> None:
         color = _REFERENCE_COLOR if tr is ref else c.colors[tr.source]
         _log_track(rec, tr, color, c.plots[tr.source])
         if tr is ref:
-            _log_reference_body(rec, tr, c.geoms)
+            _log_reference_body(rec, tr, c.trunk)
         else:
-            _log_robot(rec, tr.source, tr.t_s, c.geoms, c.bodies, c.poses[tr.source], color, tr.takeoff_offset_s)
+            _log_robot(rec, tr.source, tr.t_s, c.robots[tr.source], color, tr.takeoff_offset_s)
+    if len(c.tracks) > 1 and c.tracks[1].limits is not None:
+        _log_limits(rec, c.tracks[1].limits, c.tracks[1:])
     if c.comparison is not None:
         _log_comparison(rec, c.comparison, c.colors)
     _log_events(rec, c.tracks, c.notes)
@@ -687,7 +872,7 @@ def write_recording(path: Path, plan: Plan, rollouts: Sequence[Rollout] = (), *,
     if connect is not None:
         _grpc_sink(connect)                         # a bad URL fails before anything is written
     content = _content(plan, rollouts, comparison_rollouts)
-    blueprint = _blueprint(plan.reference.euler_seq, content.comparison)
+    blueprint = _blueprint(plan.reference.euler_seq, content.comparison, content.rollout_sources)
     recording_id = uuid.uuid4().hex
     _write_file(path, content, blueprint, recording_id)
     if spawn or connect is not None:

@@ -49,7 +49,9 @@ __all__ = [
     "load_scene",
     "robot_params_from_mjcf",
     "GeomSpec",
+    "JointLimits",
     "body_poses",
+    "joint_limits",
     "robot_geoms",
 ]
 
@@ -199,6 +201,10 @@ def _apply_variant(root: ET.Element, variant: RobotVariant) -> None:
         payload = ET.Element("body", {"name": PAYLOAD_BODY, "pos": "0 0 0"})
         ET.SubElement(payload, "inertial", {"pos": "0 0 0", "mass": _exact(m),
                                             "diaginertia": " ".join(_exact(v) for v in inertia)})
+        # Its box, to be seen (recordings draw the scene's geoms): no contact, and no mass, since the
+        # body's <inertial> is explicit.
+        ET.SubElement(payload, "geom", {"name": PAYLOAD_BODY, "type": "box", "size": _vec(0.5 * np.asarray(PAYLOAD_BOX_M)),
+                                        "contype": "0", "conaffinity": "0", "rgba": "0.9 0.55 0.1 1"})
         # After the freejoint and the trunk's own inertial: a child body may come anywhere.
         trunk.append(payload)
 
@@ -1215,7 +1221,7 @@ class GeomSpec:
     """One geom of the robot's MJCF, expressed in the frame of the body that carries it.
 
     Attributes:
-        name: the geom's MJCF name, or ``"<body>_geom<i>"`` when it has none.
+        name: the geom's MJCF name, or ``"<body>_geom<i>"`` (its i-th geom) when it has none.
         body: name of the body carrying it.
         kind: ``"box"``, ``"sphere"``, ``"capsule"``, ``"cylinder"`` or ``"ellipsoid"``.
         size: MuJoCo's size, m: box half-sides; sphere radius first; capsule and cylinder
@@ -1234,29 +1240,39 @@ class GeomSpec:
     rgba: tuple[float, float, float, float]
 
 
-def _robot_model() -> mujoco.MjModel:
+def _robot_model(scene_xml: str | None = None) -> mujoco.MjModel:
+    """The robot MJCF (:data:`MJCF_PATH`), or a complete scene given as MJCF text (a rollout's ``scene_mjcf``)."""
+    if scene_xml is not None:
+        return compile_scene_xml(scene_xml)
     try:
         return mujoco.MjModel.from_xml_path(str(MJCF_PATH))
     except ValueError as exc:
         raise SimulationError(f"{MJCF_PATH}: MuJoCo could not compile the robot: {exc}") from exc
 
 
-def robot_geoms() -> tuple[GeomSpec, ...]:
-    """Every geom of the robot MJCF (:data:`MJCF_PATH`), in model order, body frame.
+def robot_geoms(scene_xml: str | None = None) -> tuple[GeomSpec, ...]:
+    """Every geom of the robot, in model order, body frame: of :data:`MJCF_PATH`, or of the scene
+    ``scene_xml`` (e.g. a rollout's ``scene_mjcf``: its robot as simulated, a payload's box included;
+    the terrain, the world body's geoms, left out).
 
     Raises:
         SimulationError: the MJCF does not compile or has a geom type other than box,
             sphere, capsule, cylinder or ellipsoid (a mesh or plane).
     """
-    model = _robot_model()
+    model = _robot_model(scene_xml)
     specs = []
     for g in range(model.ngeom):
+        if model.geom_bodyid[g] == 0:
+            continue
         kind = _GEOM_KINDS.get(int(model.geom_type[g]))
         if kind is None:
             raise SimulationError(f"{MJCF_PATH}: geom {g} has type {int(model.geom_type[g])}, "
                                   f"which recordings cannot draw")
-        body = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, int(model.geom_bodyid[g]))
-        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"{body}_geom{g}"
+        body_id = int(model.geom_bodyid[g])
+        body = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, body_id)
+        # An unnamed geom: by its place in its body, the same in the robot MJCF and in any scene.
+        name = (mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g)
+                or f"{body}_geom{g - int(model.body_geomadr[body_id])}")
         specs.append(GeomSpec(
             name=name, body=body, kind=kind,
             size=tuple(float(v) for v in model.geom_size[g]),
@@ -1267,13 +1283,16 @@ def robot_geoms() -> tuple[GeomSpec, ...]:
     return tuple(specs)
 
 
-def body_poses(qpos_traj: np.ndarray, body_names: "tuple[str, ...] | list[str]") -> np.ndarray:
+def body_poses(qpos_traj: np.ndarray, body_names: "tuple[str, ...] | list[str]",
+               scene_xml: str | None = None) -> np.ndarray:
     """World poses of the named robot bodies along a qpos trajectory (forward kinematics).
 
     Args:
         qpos_traj: (T, nq) generalised positions of the robot model (free joint: position m
             and quaternion w, x, y, z; then the 12 joint angles, rad), e.g. a rollout's qpos.
-        body_names: bodies of :data:`MJCF_PATH`, e.g. the ``body`` of :func:`robot_geoms`.
+        body_names: bodies of :data:`MJCF_PATH` (or of ``scene_xml``), e.g. the ``body`` of
+            :func:`robot_geoms`.
+        scene_xml: the scene the trajectory ran in (a rollout's ``scene_mjcf``); None: the robot MJCF.
 
     Returns:
         (T, len(body_names), 7): body-frame origin in the world, m, then the body-to-world
@@ -1282,7 +1301,7 @@ def body_poses(qpos_traj: np.ndarray, body_names: "tuple[str, ...] | list[str]")
     Raises:
         InputError: ``qpos_traj`` is not (T, nq) or a body name is unknown.
     """
-    model = _robot_model()
+    model = _robot_model(scene_xml)
     qpos = np.asarray(qpos_traj, dtype=float)
     if qpos.ndim != 2 or qpos.shape[1] != model.nq:
         raise InputError(f"qpos trajectory must be (T, {model.nq}), got {qpos.shape}")
@@ -1300,3 +1319,41 @@ def body_poses(qpos_traj: np.ndarray, body_names: "tuple[str, ...] | list[str]")
         poses[t, :, :3] = data.xpos[ids]
         poses[t, :, 3:] = data.xquat[ids]
     return poses
+
+
+@dataclass(frozen=True, eq=False)
+class JointLimits:
+    """The robot's joint limits as its MJCF states them, per joint in :data:`JOINT_NAMES` order.
+
+    Attributes:
+        angle_rad: (12, 2) lower and upper joint angle (``jnt_range``), rad.
+        torque_nm: (12, 2) lower and upper motor torque (``actuator_ctrlrange`` within
+            ``actuator_forcerange``; gear 1), N m.
+        qpos_adr, dof_adr: (12,) each joint's index in ``qpos`` and in ``qvel``.
+
+    The MJCF states no joint velocity limit.
+    """
+
+    angle_rad: np.ndarray
+    torque_nm: np.ndarray
+    qpos_adr: np.ndarray
+    dof_adr: np.ndarray
+
+
+def joint_limits(scene_xml: str | None = None) -> JointLimits:
+    """The :class:`JointLimits` of :data:`MJCF_PATH`, or of the scene ``scene_xml`` (a rollout's ``scene_mjcf``).
+
+    Raises:
+        SimulationError: the MJCF does not compile, or a joint or motor is missing or unlimited.
+    """
+    model = _robot_model(scene_xml)
+    ids = _RobotIds.resolve(model)
+    if not np.all(model.jnt_limited[ids.joint]) or not np.all(model.actuator_ctrllimited[ids.actuator]):
+        raise SimulationError(f"{MJCF_PATH}: every joint and motor must be limited")
+    torque = model.actuator_ctrlrange[ids.actuator].copy()
+    forced = model.actuator_forcelimited[ids.actuator].astype(bool)
+    force = model.actuator_forcerange[ids.actuator]
+    torque[forced, 0] = np.maximum(torque[forced, 0], force[forced, 0])
+    torque[forced, 1] = np.minimum(torque[forced, 1], force[forced, 1])
+    return JointLimits(angle_rad=model.jnt_range[ids.joint].copy(), torque_nm=torque,
+                       qpos_adr=ids.joint_qpos_adr.copy(), dof_adr=ids.joint_dof_adr.copy())

@@ -57,7 +57,7 @@ def test_report_recording_holds_both_controllers(run_dir: Path, monkeypatch: pyt
     for source in ("vboc", "open_loop"):
         assert f"world/{source}/com_path" in entities
         assert f"phase/{source}" in entities
-        assert f"plots/com_x/{source}" in entities
+        assert f"plots/com_pos_m/x/{source}" in entities
         assert any(e.startswith(f"world/{source}/robot/") for e in entities)
     assert "world/reference/com_path" in entities and "world/target" in entities
 

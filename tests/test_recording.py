@@ -13,7 +13,7 @@ from rerun.chunk import RrdReader
 
 from jumpcli import recording
 from jumpcli.comparison import QUANTITIES, takeoff_comparison, tracked_plan
-from jumpcli.constants import FEET
+from jumpcli.constants import FEET, JOINT_NAMES
 from jumpcli.errors import InputError
 from jumpcli.recording import PHASES, PLOT_QUANTITIES, write_recording
 from jumpcli.rollout import PHASES as ROLLOUT_PHASES
@@ -77,9 +77,9 @@ def test_plan_only_reads_back_over_the_plan_time_range(tmp_path, bundled_plans):
         t = rb.times_s(f"plots/{q}/reference")
         assert len(t) == len(tr.t_s), q
         np.testing.assert_allclose(t[[0, -1]], tr.t_s[[0, -1]], atol=1e-9)
-    com_z = [v[0] for v in rb.column("plots/com_z/reference", "Scalars:scalars")]
+    com_z = [v[0] for v in rb.column("plots/com_pos_m/z/reference", "Scalars:scalars")]
     np.testing.assert_allclose(com_z, tr.com_pos_m[:, 2], atol=1e-12)
-    fz = [v[0] for v in rb.column("plots/force_HL_z/reference", "Scalars:scalars")]
+    fz = [v[0] for v in rb.column("plots/force_n/HL/z/reference", "Scalars:scalars")]
     np.testing.assert_allclose(fz, tr.forces_n[:, FEET.index("HL"), 2], atol=1e-9)
     assert "plots/rot_err_deg/reference" not in rb.entities
     assert not any(e.startswith("world/reference/robot") for e in rb.entities)
@@ -133,9 +133,9 @@ def test_rollouts_read_back_beside_the_plan(tmp_path, bundled_plans, spin_rollou
         for q in PLOT_QUANTITIES:
             if q != "rot_err_deg":
                 assert len(rb.times_s(f"plots/{q}/{src}")) == r.n_ticks, (src, q)
-        np.testing.assert_allclose(rb.times_s(f"plots/com_z/{src}")[[0, -1]], t[[0, -1]], atol=1e-9)
+        np.testing.assert_allclose(rb.times_s(f"plots/com_pos_m/z/{src}")[[0, -1]], t[[0, -1]], atol=1e-9)
         assert t[0] < 0.0 < t[-1]
-        com_z = [v[0] for v in rb.column(f"plots/com_z/{src}", "Scalars:scalars")]
+        com_z = [v[0] for v in rb.column(f"plots/com_pos_m/z/{src}", "Scalars:scalars")]
         np.testing.assert_allclose(com_z, r.com_pos_m[:, 2], atol=1e-12)
         err = np.array([v[0] for v in rb.column(f"plots/rot_err_deg/{src}", "Scalars:scalars")])
         finite = r.orientation_error_deg[np.isfinite(r.orientation_error_deg)]
@@ -160,7 +160,7 @@ def test_rollouts_read_back_beside_the_plan(tmp_path, bundled_plans, spin_rollou
         assert rb.times_s(f"phase/{src}")[1] == pytest.approx(0.0, abs=1e-9)
         td = rb.column(f"world/{src}/touchdown", "Points3D:positions", static=True)[0][0]
         np.testing.assert_allclose(td, r.metrics.touchdown_com_m, atol=1e-6)
-    assert len(rb.times_s("plots/com_z/reference")) == len(plan.tracking.t_s)
+    assert len(rb.times_s("plots/com_pos_m/z/reference")) == len(plan.tracking.t_s)
     # Marks on the plan's clock: takeoff start at 0, the measured liftoff and touchdown; no trigger.
     for src, r in zip(("vboc", "open_loop"), spin_rollouts):
         assert f"marks/{src}/trigger" not in rb.entities
@@ -171,12 +171,140 @@ def test_rollouts_read_back_beside_the_plan(tmp_path, bundled_plans, spin_rollou
     assert not any(e.startswith("fig6/") for e in rb.entities)
 
 
+@pytest.fixture(scope="module")
+def spin_recording(bundled_plans, spin_rollouts, tmp_path_factory) -> Readback:
+    """The spin's plan and both rollouts, written once and read back."""
+    path = tmp_path_factory.mktemp("spin") / "spin.rrd"
+    return Readback(write_recording(path, bundled_plans["spin180"], spin_rollouts))
+
+
+def _views(rb_path: Path) -> dict[str, tuple[str, str, list[str]]]:
+    """The recording's blueprint read back: view name -> (view class, origin, its contents query)."""
+    reader = RrdReader(rb_path)
+    views: dict[str, tuple[str, str]] = {}
+    queries: dict[str, list[str]] = {}
+    for chunk in reader.stream(store=reader.blueprints()[0]):
+        b, path = chunk.to_record_batch(), chunk.entity_path
+        if "ViewBlueprint:class_identifier" in b.schema.names:
+            views[path] = (b.column("ViewBlueprint:class_identifier").to_pylist()[-1][0],
+                           b.column("ViewBlueprint:display_name").to_pylist()[-1][0],
+                           b.column("ViewBlueprint:space_origin").to_pylist()[-1][0])
+        if "ViewContents:query" in b.schema.names:
+            queries[path.rsplit("/", 1)[0]] = b.column("ViewContents:query").to_pylist()[-1]
+    return {name: (cls, origin, queries.get(path, [])) for path, (cls, name, origin) in views.items()}
+
+
+def test_each_rollout_has_its_own_3d_view(tmp_path, bundled_plans, spin_rollouts):
+    """Two controllers' robots are not drawn over each other: one 3D view each, showing the world but the
+    other's entities; a plan alone has one 3D view of everything."""
+    path = write_recording(tmp_path / "two.rrd", bundled_plans["spin180"], spin_rollouts)
+    spaces = {name: v for name, v in _views(path).items() if v[0] == "3D"}
+    assert spaces == {"3D vboc": ("3D", "world", ["+ $origin/**", "- /world/open_loop/**"]),
+                      "3D open_loop": ("3D", "world", ["+ $origin/**", "- /world/vboc/**"])}
+    path = write_recording(tmp_path / "plan.rrd", bundled_plans["spin180"])
+    assert {name: v for name, v in _views(path).items() if v[0] == "3D"} == {"3D": ("3D", "world", ["$origin/**"])}
+
+
+def test_joint_angles_velocities_and_torques_with_the_models_limits(spin_recording, spin_rollouts):
+    """Every joint's angle, velocity and applied torque is plotted per tick; beside the angle and the torque,
+    the limits the scene's MJCF states (read here with MuJoCo itself)."""
+    import mujoco
+
+    rb = spin_recording
+    for src, r in zip(("vboc", "open_loop"), spin_rollouts):
+        model = mujoco.MjModel.from_xml_string(r.scene_mjcf)
+        for j, name in enumerate(JOINT_NAMES):
+            joint = model.joint(name)
+            angle = [v[0] for v in rb.column(f"plots/joint_pos_rad/{name}/{src}", "Scalars:scalars")]
+            np.testing.assert_array_equal(angle, r.qpos[:, joint.qposadr[0]])
+            speed = [v[0] for v in rb.column(f"plots/joint_vel_radps/{name}/{src}", "Scalars:scalars")]
+            np.testing.assert_array_equal(speed, r.qvel[:, joint.dofadr[0]])
+            torque = [v[0] for v in rb.column(f"plots/torque_nm/{name}/{src}", "Scalars:scalars")]
+            np.testing.assert_array_equal(torque, r.tau_applied_nm[:, j])
+    model = mujoco.MjModel.from_xml_string(spin_rollouts[0].scene_mjcf)
+    t_all = np.concatenate([r.t_takeoff_s for r in spin_rollouts])
+    for name in JOINT_NAMES:
+        angle_limits = rb.column(f"plots/joint_pos_rad/{name}/limits", "Scalars:scalars")
+        np.testing.assert_array_equal(angle_limits, [model.joint(name).range] * 2)
+        torque_limits = rb.column(f"plots/torque_nm/{name}/limits", "Scalars:scalars")
+        np.testing.assert_array_equal(torque_limits, [model.actuator(name).ctrlrange] * 2)
+        np.testing.assert_allclose(rb.times_s(f"plots/torque_nm/{name}/limits"), [t_all.min(), t_all.max()], atol=1e-9)
+    np.testing.assert_array_equal(rb.column("plots/joint_pos_rad/FR_knee/limits", "Scalars:scalars")[0], [0.3, 2.7])
+    assert not any(e.startswith("plots/joint_") and e.endswith("/reference") for e in rb.entities)
+
+
+def _lane(rb: Readback, entity: str) -> tuple[np.ndarray, list[str]]:
+    return rb.times_s(entity), [s[0] for s in rb.column(entity, "StateChange:state")]
+
+
+def test_contact_lanes_per_foot_and_the_qp_outcome(spin_recording, spin_rollouts, bundled_plans):
+    """A lane per foot (the rollout's measured contact, the plan's planned one up to its predicted touchdown),
+    one for the legs, and the QP outcome over VBOC's takeoff ticks; the tick time and QP iterations plotted."""
+    rb, plan = spin_recording, bundled_plans["spin180"]
+    for src, r in zip(("vboc", "open_loop"), spin_rollouts):
+        for k, foot in enumerate(FEET):
+            change = np.flatnonzero(np.r_[True, r.foot_contact[1:, k] != r.foot_contact[:-1, k]])
+            t, states = _lane(rb, f"contact/{src}/{foot}")
+            np.testing.assert_allclose(t, r.t_takeoff_s[change], atol=1e-9)
+            assert states == ["down" if c else "up" for c in r.foot_contact[change, k]]
+            assert "up" in states and states[0] == "down"
+        t, states = _lane(rb, f"contact/{src}/legs")
+        assert states[0] == ("touching" if r.body_contact[0] else "clear")
+        ticked = np.isfinite(r.tick_time_us)
+        np.testing.assert_array_equal([v[0] for v in rb.column(f"plots/tick_time_us/{src}", "Scalars:scalars")],
+                                      r.tick_time_us[ticked])
+    # VBOC solves a QP every takeoff tick; open loop has none to show.
+    vboc = spin_rollouts[0]
+    ticked = np.isfinite(vboc.tick_time_us)
+    t, states = _lane(rb, "qp/vboc")
+    first, last = np.flatnonzero(ticked)[[0, -1]]
+    assert states[0] == ("failed" if vboc.qp_failed[first] else "solved") and states[-1] == "off"
+    assert t[0] == pytest.approx(vboc.t_takeoff_s[first]) and t[-1] == pytest.approx(vboc.t_takeoff_s[last + 1])
+    assert states.count("failed") == len(np.flatnonzero(np.diff(np.r_[0, vboc.qp_failed[ticked].astype(int)]) == 1))
+    iterations = [v[0] for v in rb.column("plots/qp_iterations/vboc", "Scalars:scalars")]
+    np.testing.assert_array_equal(iterations, vboc.qp_iterations[ticked])
+    assert min(iterations) >= 1
+    assert "qp/open_loop" not in rb.entities and "plots/qp_iterations/open_loop" not in rb.entities
+    # The plan: its planned stance, every foot up at the planned liftoff, down at the predicted touchdown.
+    pr = plan.prediction
+    t, states = _lane(rb, "contact/reference/FR")
+    assert states == ["down", "up", "down"]
+    np.testing.assert_allclose(t, [0.0, pr.liftoff_time_s, pr.touchdown_time_s], atol=1e-9)
+
+
+def test_units_are_in_the_plot_names(spin_recording):
+    """Every plotted quantity names its unit (m, m/s, rad/s, deg, N, rad, N m, us) or is a count."""
+    quantities = {e.split("/")[1] for e in spin_recording.entities if e.startswith("plots/")}
+    assert quantities == {"com_pos_m", "com_vel_mps", "omega_body_radps", "euler_deg", "rot_err_deg", "force_n",
+                          "joint_pos_rad", "joint_vel_radps", "torque_nm", "tick_time_us", "qp_iterations"}
+
+
+def test_payload_is_drawn_from_the_rollouts_own_scene(tmp_path, bundled_plans, spin_rollouts):
+    """A rollout with a payload shows its box on the trunk (from the rollout's scene MJCF, read here with
+    MuJoCo itself), posed with the trunk, the trunk see-through; the nominal rollout has none."""
+    import mujoco
+
+    plan = bundled_plans["spin180"]
+    loaded = run_track(plan, TrackOptions(controller="open-loop", payload_kg=3.0))
+    rb = Readback(write_recording(tmp_path / "payload.rrd", plan, [loaded, spin_rollouts[0]]))
+    model = mujoco.MjModel.from_xml_string(loaded.scene_mjcf)
+    box = model.geom("payload")
+    half = rb.column("world/open_loop/robot/payload/payload", "Boxes3D:half_sizes", static=True)[0][0]
+    np.testing.assert_allclose(half, box.size, atol=1e-6)
+    pose = np.array([v[0] for v in rb.column("world/open_loop/robot/payload", "Transform3D:translation")])
+    np.testing.assert_allclose(pose, loaded.qpos[:, :3], atol=1e-6)          # welded at the trunk's origin
+    assert model.body("payload").mass[0] == pytest.approx(3.0)
+    fill = rb.column("world/open_loop/robot/trunk/trunk", "Boxes3D:fill_mode", static=True)[0]
+    assert fill != rb.column("world/vboc/robot/trunk/trunk", "Boxes3D:fill_mode", static=True)[0]
+    assert not any(e.startswith("world/vboc/robot/payload") for e in rb.entities)
+
+
 def test_duplicate_controllers_get_their_own_entities(tmp_path, bundled_plans, spin_rollouts):
     """Two rollouts of the same controller are drawn side by side, not on top of each other's rows."""
     vboc = spin_rollouts[0]
     rb = Readback(write_recording(tmp_path / "twice.rrd", bundled_plans["spin180"], [vboc, vboc]))
-    assert len(rb.times_s("plots/com_z/vboc")) == vboc.n_ticks
-    assert len(rb.times_s("plots/com_z/vboc_2")) == vboc.n_ticks
+    assert len(rb.times_s("plots/com_pos_m/z/vboc")) == vboc.n_ticks
+    assert len(rb.times_s("plots/com_pos_m/z/vboc_2")) == vboc.n_ticks
 
 
 def test_error_while_writing_leaves_no_partial_file(tmp_path, bundled_plans, spin_rollouts, monkeypatch):
@@ -229,18 +357,18 @@ def test_running_jump_is_on_the_simulation_time(running):
     rb, rollouts = running
     for src, r in zip(("vboc", "open_loop"), rollouts):
         t0 = float(r.t_s[r.takeoff_start])
-        t = rb.times_s(f"plots/com_z/{src}")
+        t = rb.times_s(f"plots/com_pos_m/z/{src}")
         np.testing.assert_allclose(t, r.t_s, atol=1e-9)
-        np.testing.assert_allclose(rb.times_s(f"plots/com_z/{src}", "takeoff_time"), r.t_s - t0, atol=1e-9)
-        com_z = [v[0] for v in rb.column(f"plots/com_z/{src}", "Scalars:scalars")]
+        np.testing.assert_allclose(rb.times_s(f"plots/com_pos_m/z/{src}", "takeoff_time"), r.t_s - t0, atol=1e-9)
+        com_z = [v[0] for v in rb.column(f"plots/com_pos_m/z/{src}", "Scalars:scalars")]
         np.testing.assert_allclose(com_z, r.com_pos_m[:, 2], atol=1e-12)
         assert len(rb.times_s(f"world/{src}/robot/trunk")) == r.n_ticks
     # The reference is the plan the run tracked, drawn from the takeoff start.
     r = rollouts[0]
     plan = tracked_plan(r)
     t0 = float(r.t_s[r.takeoff_start])
-    np.testing.assert_allclose(rb.times_s("plots/com_x/reference"), plan.tracking.t_s + t0, atol=1e-9)
-    com_x = [v[0] for v in rb.column("plots/com_x/reference", "Scalars:scalars")]
+    np.testing.assert_allclose(rb.times_s("plots/com_pos_m/x/reference"), plan.tracking.t_s + t0, atol=1e-9)
+    com_x = [v[0] for v in rb.column("plots/com_pos_m/x/reference", "Scalars:scalars")]
     np.testing.assert_allclose(com_x, plan.tracking.com_pos_m[:, 0], atol=1e-12)
     np.testing.assert_allclose(rb.times_s("phase/reference"),
                                t0 + np.array([0.0, plan.prediction.liftoff_time_s, plan.prediction.touchdown_time_s]),
@@ -303,4 +431,4 @@ def test_other_runs_appear_in_fig6_only(tmp_path, trot_gap_runs, bundled_plans):
     rb = Readback(write_recording(tmp_path / "one.rrd", bundled_plans["trot_gap"], [vboc],
                                   comparison_rollouts=[open_loop]))
     assert "fig6/com_x_m/open_loop" in rb.entities and "fig6/com_x_m/vboc" in rb.entities
-    assert not any(e.startswith("world/open_loop") or e.startswith("plots/com_x/open_loop") for e in rb.entities)
+    assert not any(e.startswith("world/open_loop") or e.startswith("plots/com_pos_m/x/open_loop") for e in rb.entities)
