@@ -6,9 +6,9 @@ Plain numpy, no plotting: :mod:`jumpcli.recording` draws it in the Rerun recordi
 Every curve is on its own run's takeoff clock: ``t_s`` is the time since the start of that
 run's takeoff (the tracked plan's t = 0, the tick the takeoff controller took over), from 0
 to :data:`COMPARISON_WINDOW_S`. The quantities (:data:`QUANTITIES`, world frame, SI units but
-the pitch in degrees) are COM position x and z, COM velocity x and z, the pitch (the Euler
-angle about the body y axis in the plan's Euler sequence, unwrapped) and the pitch rate (the
-body-frame angular velocity about y). Kinds of curve (:class:`Series`):
+the pitch and its rate in degrees) are COM position x and z, COM velocity x and z, the pitch (the
+Euler angle about the body y axis in the plan's Euler sequence, unwrapped, deg) and the pitch
+rate (the body-frame angular velocity about y, deg/s). Kinds of curve (:class:`Series`):
 
 - ``reference``: the reference trajectory the optimisation starts from (method.md sec. 2,
   :class:`jumpcli.reference.Reference`) at its knots over the takeoff, then its ballistic
@@ -40,12 +40,13 @@ from jumpcli.errors import InputError
 from jumpcli.euler import euler_from_rotation, unwrap_euler
 
 if TYPE_CHECKING:
-    from jumpcli.motion import MotionSpec
+    from jumpcli.motion import MotionSpec, Obstacle
     from jumpcli.planner import Plan
     from jumpcli.rollout import Rollout
 
 __all__ = [
     "COMPARISON_WINDOW_S",
+    "FIG6_LAYOUT",
     "KIND_OPTIMIZATION",
     "KIND_REFERENCE",
     "KIND_ROLLOUT",
@@ -65,12 +66,15 @@ __all__ = [
 COMPARISON_WINDOW_S: float = 1.0
 """The comparison's span from the start of takeoff, s (the paper's Fig. 6 shows about 1 s)."""
 
-QUANTITIES: tuple[str, ...] = ("com_x_m", "com_z_m", "vel_x_mps", "vel_z_mps", "pitch_deg", "pitch_rate_radps")
+QUANTITIES: tuple[str, ...] = ("com_x_m", "com_z_m", "vel_x_mps", "vel_z_mps", "pitch_deg", "pitch_rate_degps")
 QUANTITY_LABELS: dict[str, str] = {
     "com_x_m": "COM x (m)", "com_z_m": "COM z (m)",
     "vel_x_mps": "COM velocity x (m/s)", "vel_z_mps": "COM velocity z (m/s)",
-    "pitch_deg": "pitch (deg)", "pitch_rate_radps": "pitch rate (rad/s)",
+    "pitch_deg": "pitch (deg)", "pitch_rate_degps": "pitch rate (deg/s)",
 }
+FIG6_LAYOUT: tuple[tuple[str, ...], ...] = (("com_x_m", "com_z_m", "pitch_deg"),
+                                            ("vel_x_mps", "vel_z_mps", "pitch_rate_degps"))
+"""The paper's panels: positions and pitch on top, their rates below (the PNG and the recording's tab)."""
 KIND_REFERENCE: str = "reference"
 KIND_OPTIMIZATION: str = "optimization"
 KIND_ROLLOUT: str = "rollout"
@@ -91,7 +95,10 @@ class Series:
             controller: that rollout's controller (``vboc``, ``open-loop``).
         takeoff_start_sim_s: the simulation time of ``t_s = 0`` (0 at the start of the run's stand), s.
         t_s: (k,) time since the start of the run's takeoff, s, increasing, within the window.
-        values: :data:`QUANTITIES` name -> (k,) values (m, m/s, deg, rad/s; world frame, body rate).
+        values: :data:`QUANTITIES` name -> (k,) values (m, m/s, deg, deg/s; world frame, body rate).
+        touchdown_t_s: its touchdown on the same clock, s (a rollout's measured one, the reference's
+            predicted one; None: none, or not for this kind).
+        failure: a rollout that failed: what went wrong first (its metrics' first failure); else None.
     """
 
     source: str
@@ -102,6 +109,8 @@ class Series:
     takeoff_start_sim_s: float
     t_s: np.ndarray
     values: dict[str, np.ndarray]
+    touchdown_t_s: float | None = None
+    failure: str | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -109,7 +118,8 @@ class TakeoffComparison:
     """Fig. 6 of one running motion: its series (plans' first, then the rollouts') and why any is missing.
 
     ``euler_seq`` is the plan's Euler sequence the pitch is read in; ``window_s`` the span from
-    takeoff, s; ``plans`` maps a plan's reference series name to the recovered plan.
+    takeoff, s; ``plans`` maps a plan's reference series name to the recovered plan; ``obstacle``
+    the motion's :class:`jumpcli.motion.Obstacle` (world x from the robot's start, m).
     """
 
     motion: str
@@ -118,6 +128,7 @@ class TakeoffComparison:
     series: tuple[Series, ...]
     notes: tuple[str, ...]
     plans: dict[str, Plan] = dataclasses.field(default_factory=dict)
+    obstacle: Obstacle | None = None
 
     def of_kind(self, kind: str) -> tuple[Series, ...]:
         return tuple(s for s in self.series if s.kind == kind)
@@ -209,17 +220,20 @@ def _pitch(R: np.ndarray, seq: str) -> np.ndarray:
 def _values(pos: np.ndarray, vel: np.ndarray, pitch_deg: np.ndarray, omega_body: np.ndarray) -> dict[str, np.ndarray]:
     return {"com_x_m": pos[:, 0].copy(), "com_z_m": pos[:, 2].copy(), "vel_x_mps": vel[:, 0].copy(),
             "vel_z_mps": vel[:, 2].copy(), "pitch_deg": np.asarray(pitch_deg, dtype=float).copy(),
-            "pitch_rate_radps": omega_body[:, 1].copy()}
+            "pitch_rate_degps": np.degrees(omega_body[:, 1])}
 
 
 def _rollout_series(rollout: Rollout, name: str, label: str, seq: str, window_s: float) -> Series:
     t = np.asarray(rollout.t_takeoff_s, dtype=float)
     half = 0.5 * float(rollout.ctrl_dt_s)
     sel = np.flatnonzero((t >= -half) & (t <= window_s + half))
+    m = rollout.metrics
     return Series(source=name, label=label, kind=KIND_ROLLOUT, rollout=name, controller=rollout.controller,
                   takeoff_start_sim_s=takeoff_start_sim_s(rollout), t_s=t[sel],
                   values=_values(rollout.com_pos_m[sel], rollout.com_vel_mps[sel],
-                                 _pitch(rollout.R_world_body[sel], seq), rollout.omega_body_radps[sel]))
+                                 _pitch(rollout.R_world_body[sel], seq), rollout.omega_body_radps[sel]),
+                  touchdown_t_s=None if m.touchdown_time_s is None else float(m.touchdown_time_s),
+                  failure=None if m.success else (m.failures[0] if m.failures else f"simulation {rollout.status}"))
 
 
 def _reference_series(plan: Plan, source: str, label: str, rollout: Rollout, name: str, window_s: float,
@@ -249,7 +263,7 @@ def _reference_series(plan: Plan, source: str, label: str, rollout: Rollout, nam
     keep = t <= window_s + 1e-9
     return Series(source=source, label=label, kind=KIND_REFERENCE, rollout=name, controller=rollout.controller,
                   takeoff_start_sim_s=takeoff_start_sim_s(rollout), t_s=t[keep],
-                  values={q: v[keep] for q, v in values.items()})
+                  values={q: v[keep] for q, v in values.items()}, touchdown_t_s=T + dT)
 
 
 def _optimization_series(plan: Plan, source: str, label: str, rollout: Rollout, name: str,
@@ -325,12 +339,13 @@ def takeoff_comparison(rollouts: Sequence[Rollout], names: Sequence[str] | None 
         plan_series.append(_reference_series(plan, ref_name, f"Reference{suffix}", r, name, window_s,
                                              float(r.ctrl_dt_s)))
         plan_series.append(_optimization_series(plan, opt_name, f"Optimization{suffix}", r, name, window_s))
+    from jumpcli.motion import motion_from_text
+
+    spec = motion_from_text(jumped[0][1].motion_text, jumped[0][1].motion_source)
     if seq is None:
-        from jumpcli.motion import motion_from_text
         from jumpcli.euler import sequence_for_axis
 
-        seq = sequence_for_axis(motion_from_text(jumped[0][1].motion_text, jumped[0][1].motion_source)
-                                .rotation.axis_body)
+        seq = sequence_for_axis(spec.rotation.axis_body)
     labels = [controller_label(r.controller) for _, r in jumped]
     rollout_series = [_rollout_series(r, n, lab if labels.count(lab) == 1 else f"{lab} ({n})", seq, window_s)
                       for (n, r), lab in zip(jumped, labels)]
@@ -338,4 +353,5 @@ def takeoff_comparison(rollouts: Sequence[Rollout], names: Sequence[str] | None 
         if not took_off(r):
             notes.append(f"{_where(r)}: the jump was {r.run.get('jump')}: no takeoff to compare")
     return TakeoffComparison(motion=jumped[0][1].motion, euler_seq=seq, window_s=float(window_s),
-                             series=tuple(plan_series + rollout_series), notes=tuple(notes), plans=plans)
+                             series=tuple(plan_series + rollout_series), notes=tuple(notes), plans=plans,
+                             obstacle=spec.obstacle)

@@ -30,12 +30,28 @@ def require_matplotlib() -> Any:
     return plt
 
 
-def plot_landing_study(rows: Sequence[dict[str, Any]], path: Path, title: str = "Landing error") -> Path:
-    """The paper's Fig. 5: landing error (% of jump distance) against the desired landing position.
+# Markers telling the study's directions apart (desired landing direction, deg, sorted).
+_DIRECTION_MARKERS: tuple[str, ...] = ("o", "^", "v", "s", "D", "P", "X", "*", "h", "<", ">")
+_STUDY_CMAP = "viridis"
 
-    Left: desired landing points in the plane (relative to the start), coloured by error and
-    joined to the touchdown point (x), one panel per controller.
-    Right: error against jump distance for every controller. Written atomically.
+
+def _direction_deg(xy: np.ndarray) -> np.ndarray:
+    """(k,) direction of each desired landing displacement (k, 2), deg, rounded to a whole degree."""
+    return np.round(np.degrees(np.arctan2(xy[:, 1], xy[:, 0]))).astype(int)
+
+
+def draw_landing_study(rows: Sequence[dict[str, Any]], title: str = "Landing error") -> Any:
+    """The paper's Fig. 5 as a matplotlib Figure: landing error (% of jump distance) against the
+    desired landing position.
+
+    Left, one panel per controller: the desired landing points in the plane (relative to the
+    start), coloured by error on one colour scale (one colourbar for all), each joined to its
+    touchdown point (x); each direction of the study has its own marker. Right: error against
+    jump distance, controllers by colour, directions by the same markers. The legends sit below
+    the panels, off the data; the panels are sized to the targets' extent (no blank space).
+
+    Raises:
+        InputError: matplotlib is missing, or no row landed.
     """
     plt = require_matplotlib()
     ok = [r for r in rows if r.get("landing_error_pct") is not None and r.get("target_landing") is not None
@@ -43,36 +59,77 @@ def plot_landing_study(rows: Sequence[dict[str, Any]], path: Path, title: str = 
     if not ok:
         raise InputError("no landed jump to plot")
     controllers = sorted({r["controller"] for r in ok})
-    fig, axes = plt.subplots(1, len(controllers) + 1, figsize=(5 * (len(controllers) + 1), 4.5))
+
+    def rel(r: dict[str, Any], key: str) -> np.ndarray:
+        return np.asarray(r[key][:2], dtype=float) - np.asarray(r.get("start_com", [0.0, 0.0, 0.0])[:2], dtype=float)
+
+    tgt_all = np.array([rel(r, "target_landing") for r in ok])
+    td_all = np.array([rel(r, "touchdown_com") for r in ok])
+    directions = sorted(set(_direction_deg(tgt_all).tolist()))
+    marker = {d: _DIRECTION_MARKERS[i % len(_DIRECTION_MARKERS)] for i, d in enumerate(directions)}
+    pts = np.vstack([tgt_all, td_all])
+    pad = 0.05 * float(np.ptp(pts, axis=0).max() or 1.0)
+    lo, hi = pts.min(axis=0) - pad, pts.max(axis=0) + pad
+    aspect = float((hi[0] - lo[0]) / (hi[1] - lo[1]))          # width / height of a plane panel
+    n = len(controllers)
+    height = 4.8
+    fig, axes = plt.subplots(1, n + 1, figsize=(height * aspect * n + 1.2 + 4.6, height + 1.0), squeeze=False,
+                             gridspec_kw={"width_ratios": [aspect] * n + [1.3]}, layout="constrained")
+    axes = axes[0]
     vmax = max(r["landing_error_pct"] for r in ok)
+    sc = None
     for ax, controller in zip(axes, controllers):
         rs = [r for r in ok if r["controller"] == controller]
-        start = np.array([r.get("start_com", [0.0, 0.0, 0.0])[:2] for r in rs])
-        tgt = np.array([r["target_landing"][:2] for r in rs]) - start
+        tgt = np.array([rel(r, "target_landing") for r in rs])
+        td = np.array([rel(r, "touchdown_com") for r in rs])
         err = np.array([r["landing_error_pct"] for r in rs])
-        sc = ax.scatter(tgt[:, 0], tgt[:, 1], c=err, cmap="viridis", vmin=0, vmax=vmax, s=60, zorder=3)
         # Where it actually came down, joined to its target: the error vector the colour measures.
-        td = np.array([r["touchdown_com"][:2] for r in rs]) - start
         for a, b in zip(tgt, td):
             ax.plot([a[0], b[0]], [a[1], b[1]], color="0.4", lw=0.8, zorder=2)
-        ax.scatter(td[:, 0], td[:, 1], marker="x", color="0.2", s=14, zorder=4, label="touchdown")
-        ax.legend(loc="lower left", fontsize=8)
+        ax.scatter(td[:, 0], td[:, 1], marker="x", color="0.2", s=14, zorder=4)
+        dirs = _direction_deg(tgt)
+        for d in directions:
+            sel = dirs == d
+            if sel.any():
+                sc = ax.scatter(tgt[sel, 0], tgt[sel, 1], c=err[sel], cmap=_STUDY_CMAP, vmin=0, vmax=vmax, s=60,
+                                marker=marker[d], edgecolors="0.15", linewidths=0.4, zorder=3)
         ax.set_title(f"{controller}: mean {err.mean():.1f} %")
         ax.set_xlabel("desired landing x (m)")
         ax.set_ylabel("desired landing y (m)")
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
         ax.set_aspect("equal")
-        fig.colorbar(sc, ax=ax, label="landing error (% of jump distance)")
+    fig.colorbar(sc, ax=list(axes[:n]), label="landing error (% of jump distance)", shrink=0.9)
     ax = axes[-1]
-    for controller in controllers:
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for i, controller in enumerate(controllers):
         rs = [r for r in ok if r["controller"] == controller]
-        dist = [r["jump_distance_m"] for r in rs]
-        ax.scatter(dist, [r["landing_error_pct"] for r in rs], label=controller, s=25)
+        dist = np.array([r["jump_distance_m"] for r in rs])
+        err = np.array([r["landing_error_pct"] for r in rs])
+        dirs = _direction_deg(np.array([rel(r, "target_landing") for r in rs]))
+        for d in directions:
+            sel = dirs == d
+            if sel.any():
+                ax.scatter(dist[sel], err[sel], s=25, marker=marker[d], color=colors[i % len(colors)])
+        ax.scatter([], [], s=25, marker="o", color=colors[i % len(colors)], label=controller)
     ax.set_xlabel("jump distance (m)")
     ax.set_ylabel("landing error (% of jump distance)")
-    ax.legend()
+    ax.yaxis.tick_right()                          # its scale apart from the colourbar's, on the left
+    ax.yaxis.set_label_position("right")
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=max(1, len(controllers)), fontsize=8,
+              frameon=False)
+    handles = [plt.Line2D([], [], ls="", marker=marker[d], color="0.3", label=f"{d:+d} deg") for d in directions]
+    handles.append(plt.Line2D([], [], ls="", marker="x", color="0.2", label="touchdown"))
+    fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize=8, frameon=False,
+               title="desired landing direction", title_fontsize=8)
     fig.suptitle(title)
-    fig.tight_layout()
-    return _save(plt, fig, path)
+    return fig
+
+
+def plot_landing_study(rows: Sequence[dict[str, Any]], path: Path, title: str = "Landing error") -> Path:
+    """:func:`draw_landing_study` written to ``path`` (PNG), atomically."""
+    plt = require_matplotlib()
+    return _save(plt, draw_landing_study(rows, title), path)
 
 
 def _save(plt: Any, fig: Any, path: Path, dpi: int = 110) -> Path:
@@ -89,44 +146,65 @@ def _save(plt: Any, fig: Any, path: Path, dpi: int = 110) -> Path:
     return path
 
 
-# Fig. 6 panels, as in the paper: positions and pitch on top, their rates below.
-_FIG6_PANELS: tuple[tuple[str, ...], ...] = (("com_x_m", "com_z_m", "pitch_deg"),
-                                             ("vel_x_mps", "vel_z_mps", "pitch_rate_radps"))
 _FIG6_ROLLOUT_COLORS = {"vboc": "#1f77b4", "open-loop": "#ff7f0e"}
 _FIG6_OTHER_COLORS = ("#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2")
+_OBSTACLE_COLOR = "#8c6d4f"
 
 
-def plot_takeoff_comparison(comparison: TakeoffComparison, path: Path, title: str | None = None) -> Path:
-    """The paper's Fig. 6: a running jump's takeoff, reference vs VBOC vs open loop vs the optimisation.
+def draw_takeoff_comparison(comparison: TakeoffComparison, title: str | None = None) -> Any:
+    """The paper's Fig. 6 as a matplotlib Figure: a running jump's takeoff, reference vs VBOC vs open
+    loop vs the optimisation.
 
-    Six panels over ``comparison.window_s`` from the start of each run's takeoff (s): COM x,
-    COM z (m), pitch (deg) on top; COM velocity x, z (m/s) and pitch rate (rad/s) below; world
-    frame, body-frame rate (:mod:`jumpcli.comparison`). The reference is dashed, the
-    optimisation's knots are dots, each rollout a solid line; a dotted line marks the plan's
-    liftoff. Notes (a plan that could not be recovered) go under the panels. Written atomically.
+    Six panels (:data:`jumpcli.comparison.FIG6_LAYOUT`) over ``comparison.window_s`` from the start
+    of each run's takeoff (s): COM x, COM z (m), pitch (deg) on top; COM velocity x, z (m/s) and
+    pitch rate (deg/s) below; world frame, body-frame rate (:mod:`jumpcli.comparison`). The
+    reference is dashed, the optimisation's knots are dots, each rollout a solid line, a failed
+    one labelled with what went wrong first and drawn thinner; a triangle marks each touchdown
+    (the rollouts' measured ones, the reference's predicted one), a dotted line the plan's
+    liftoff. The obstacle is drawn where it is: its x extent as a band on the COM x panel, a
+    hurdle's or platform's height as a line on the COM z panel. Notes (a plan that could not be
+    recovered) go under the panels.
 
     Raises:
         InputError: matplotlib is not installed, or the comparison holds no rollout.
     """
-    from jumpcli.comparison import KIND_OPTIMIZATION, KIND_REFERENCE, KIND_ROLLOUT, QUANTITY_LABELS
+    from jumpcli.comparison import FIG6_LAYOUT, KIND_OPTIMIZATION, KIND_REFERENCE, KIND_ROLLOUT, QUANTITY_LABELS
 
     plt = require_matplotlib()
     rollouts = comparison.of_kind(KIND_ROLLOUT)
     if not rollouts:
         raise InputError(f"{comparison.motion}: no rollout to draw in the takeoff comparison")
-    fig, axes = plt.subplots(len(_FIG6_PANELS), len(_FIG6_PANELS[0]), figsize=(13, 7), sharex=True)
+    fig, axes = plt.subplots(len(FIG6_LAYOUT), len(FIG6_LAYOUT[0]), figsize=(13, 7.4), sharex=True,
+                             layout="constrained")
     colors: dict[str, str] = {}
     spare = list(_FIG6_OTHER_COLORS)
     for s in rollouts:
         known = _FIG6_ROLLOUT_COLORS.get(s.controller)
         colors[s.source] = known if known and known not in colors.values() else spare.pop(0) if spare else "0.5"
     liftoffs = sorted({float(s.t_s[-1]) for s in comparison.of_kind(KIND_OPTIMIZATION)})
-    for row, quantities in zip(axes, _FIG6_PANELS):
+    ob = comparison.obstacle
+
+    def touchdown(ax: Any, s: Any, q: str, color: str) -> None:
+        t = s.touchdown_t_s
+        if t is not None and s.t_s[0] <= t <= min(float(s.t_s[-1]), comparison.window_s):
+            ax.plot([t], [np.interp(t, s.t_s, s.values[q])], ls="", marker="v", ms=7, color=color,
+                    markeredgecolor="k", markeredgewidth=0.6, zorder=5)
+
+    for row, quantities in zip(axes, FIG6_LAYOUT):
         for ax, q in zip(row, quantities):
+            if ob is not None and ob.kind != "none" and q == "com_x_m":
+                ax.axhspan(ob.near_edge_m, ob.far_edge_m, color=_OBSTACLE_COLOR, alpha=0.25, lw=0,
+                           label=f"{ob.kind}: x {ob.near_edge_m:.2f}-{ob.far_edge_m:.2f} m")
+            if ob is not None and ob.kind in ("hurdle", "platform") and q == "com_z_m":
+                ax.axhline(ob.height_m, color=_OBSTACLE_COLOR, lw=1.2, label=f"{ob.kind} top {ob.height_m:.2f} m")
             for s in comparison.of_kind(KIND_REFERENCE):
                 ax.plot(s.t_s, s.values[q], color="0.35", ls="--", lw=1.6, label=s.label)
+                touchdown(ax, s, q, "0.35")
             for s in rollouts:
-                ax.plot(s.t_s, s.values[q], color=colors[s.source], lw=1.4, label=s.label)
+                label = s.label if s.failure is None else f"{s.label}: FAILED, {s.failure}"
+                ax.plot(s.t_s, s.values[q], color=colors[s.source], lw=1.4 if s.failure is None else 1.0,
+                        label=label)
+                touchdown(ax, s, q, colors[s.source])
             for s in comparison.of_kind(KIND_OPTIMIZATION):
                 ax.plot(s.t_s, s.values[q], color="k", lw=0.6, marker="o", ms=3.5, label=s.label)
             for t in liftoffs:
@@ -136,12 +214,27 @@ def plot_takeoff_comparison(comparison: TakeoffComparison, path: Path, title: st
             ax.grid(True, alpha=0.3)
     for ax in axes[-1]:
         ax.set_xlabel("time since the start of takeoff (s)")
-    axes[0][-1].legend(loc="best", fontsize=8)
+    handles, labels = [], []
+    for ax in axes.flat:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            if lab not in labels:
+                handles.append(h)
+                labels.append(lab)
+    handles.append(plt.Line2D([], [], ls="", marker="v", color="0.5", markeredgecolor="k", markeredgewidth=0.6))
+    labels.append("touchdown")
+    fig.legend(handles, labels, loc="outside lower center", ncol=min(4, len(labels)), fontsize=8, frameon=False)
     fig.suptitle(title or f"{comparison.motion}: takeoff tracking, reference vs VBOC vs open loop (Fig. 6); "
                           f"dotted: planned liftoff")
     if comparison.notes:
         fig.text(0.01, 0.005, "\n".join(comparison.notes), fontsize=7, va="bottom", ha="left", color="0.3")
-        fig.tight_layout(rect=(0, 0.03 * len(comparison.notes) + 0.01, 1, 1))
-    else:
-        fig.tight_layout()
-    return _save(plt, fig, path)
+    return fig
+
+
+def plot_takeoff_comparison(comparison: TakeoffComparison, path: Path, title: str | None = None) -> Path:
+    """:func:`draw_takeoff_comparison` written to ``path`` (PNG), atomically.
+
+    Raises:
+        InputError: matplotlib is not installed, or the comparison holds no rollout.
+    """
+    plt = require_matplotlib()
+    return _save(plt, draw_takeoff_comparison(comparison, title), path)

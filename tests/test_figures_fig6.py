@@ -15,6 +15,7 @@ import pytest
 from jumpcli import so3
 from jumpcli.comparison import (
     COMPARISON_WINDOW_S,
+    FIG6_LAYOUT,
     KIND_OPTIMIZATION,
     KIND_REFERENCE,
     KIND_ROLLOUT,
@@ -26,7 +27,7 @@ from jumpcli.comparison import (
 )
 from jumpcli.errors import InputError
 from jumpcli.euler import euler_from_rotation
-from jumpcli.figures import plot_takeoff_comparison
+from jumpcli.figures import draw_takeoff_comparison, plot_takeoff_comparison
 from jumpcli.rollout import PHASE_RUNUP, PHASE_TAKEOFF, Rollout, load_rollout, save_rollout
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -81,7 +82,7 @@ def test_comparison_series_are_the_runs_numbers(comparison, rollouts) -> None:
         np.testing.assert_array_equal(s.values["com_z_m"], ro.com_pos_m[sel, 2])
         np.testing.assert_array_equal(s.values["vel_x_mps"], ro.com_vel_mps[sel, 0])
         np.testing.assert_array_equal(s.values["vel_z_mps"], ro.com_vel_mps[sel, 2])
-        np.testing.assert_array_equal(s.values["pitch_rate_radps"], ro.omega_body_radps[sel, 1])
+        np.testing.assert_array_equal(s.values["pitch_rate_degps"], np.degrees(ro.omega_body_radps[sel, 1]))
         pitch = [np.degrees(euler_from_rotation(R, seq)[seq.index("y")]) for R in ro.R_world_body[sel]]
         np.testing.assert_allclose(s.values["pitch_deg"], pitch, atol=1e-9)     # small angles: no unwrapping
     plan = comparison.plans["reference"]
@@ -89,7 +90,7 @@ def test_comparison_series_are_the_runs_numbers(comparison, rollouts) -> None:
     np.testing.assert_allclose(opt.t_s, plan.t_knots_s)
     np.testing.assert_array_equal(opt.values["com_z_m"], plan.X[:, 2])
     np.testing.assert_array_equal(opt.values["vel_x_mps"], plan.X[:, 6])
-    np.testing.assert_array_equal(opt.values["pitch_rate_radps"], plan.X[:, 10])
+    np.testing.assert_array_equal(opt.values["pitch_rate_degps"], np.degrees(plan.X[:, 10]))
     # The reference: its knots over takeoff, then its ballistic flight, which lands on the target.
     ref_series, ref = comparison.of_kind(KIND_REFERENCE)[0], plan.reference
     n = len(ref.t_knots_s)
@@ -125,6 +126,59 @@ def test_rollout_without_its_plan_is_a_note_not_a_failure(rollouts) -> None:
     assert [s.kind for s in c.series] == [KIND_ROLLOUT]
     assert len(c.notes) == 1 and "re-run it" in c.notes[0]
     assert c.series[0].takeoff_start_sim_s == pytest.approx(takeoff_start_sim_s(old))
+
+
+def test_series_carry_touchdowns_failures_and_the_obstacle(comparison, rollouts) -> None:
+    """Each rollout's curve knows its measured touchdown and, if it failed, what went wrong first; the reference
+    its predicted touchdown (the end of its flight); the comparison the motion's obstacle."""
+    for s, ro in zip(comparison.of_kind(KIND_ROLLOUT), rollouts):
+        m = ro.metrics
+        assert s.touchdown_t_s == (None if m.touchdown_time_s is None else pytest.approx(m.touchdown_time_s))
+        assert s.failure == (None if m.success else m.failures[0])
+    ref = comparison.of_kind(KIND_REFERENCE)[0]
+    plan = comparison.plans["reference"]
+    assert ref.touchdown_t_s == pytest.approx(plan.reference.t_knots_s[-1] + plan.reference.flight_time_s)
+    ob = comparison.obstacle
+    assert ob is not None and ob.kind == "gap" and ob.far_edge_m - ob.near_edge_m == pytest.approx(0.25)
+
+
+def test_figure_draws_one_unit_per_angle_touchdowns_the_failure_and_the_gap(comparison) -> None:
+    """Pitch in deg and pitch rate in deg/s; a triangle at each touchdown on its curve; a failed run's label says
+    it failed and why; the gap's x extent as a band on the COM x panel."""
+    from matplotlib.patches import Polygon, Rectangle
+
+    fig = draw_takeoff_comparison(comparison)
+    axes = {ax.get_ylabel(): ax for ax in fig.axes}
+    assert axes.keys() >= {"pitch (deg)", "pitch rate (deg/s)"} and len(fig.axes) == 6
+    rate = axes["pitch rate (deg/s)"]
+    vboc = next(s for s in comparison.of_kind(KIND_ROLLOUT) if s.controller == "vboc")
+    drawn = next(line for line in rate.get_lines() if line.get_label().startswith("VBOC"))
+    np.testing.assert_array_equal(drawn.get_ydata(), vboc.values["pitch_rate_degps"])
+    for s in comparison.series:
+        if s.touchdown_t_s is not None and s.touchdown_t_s <= comparison.window_s:
+            marks = [ln for ln in rate.get_lines() if ln.get_marker() == "v"
+                     and ln.get_xdata()[0] == pytest.approx(s.touchdown_t_s)]
+            assert len(marks) == 1, s.label
+            assert marks[0].get_ydata()[0] == pytest.approx(np.interp(s.touchdown_t_s, s.t_s, s.values["pitch_rate_degps"]))
+    legend = [t.get_text() for t in fig.legends[0].get_texts()]
+    for s in comparison.of_kind(KIND_ROLLOUT):
+        expected = s.label if s.failure is None else f"{s.label}: FAILED, {s.failure}"
+        assert expected in legend
+    assert any(s.failure for s in comparison.of_kind(KIND_ROLLOUT)), "open loop is expected to fail trot_gap"
+    ob = comparison.obstacle
+    band = [p for p in axes["COM x (m)"].patches if isinstance(p, (Polygon, Rectangle))]
+    assert len(band) == 1
+    patch = band[0]
+    ys = (patch.get_xy()[:, 1] if isinstance(patch, Polygon)                  # matplotlib < 3.9 draws a polygon
+          else np.array([patch.get_y(), patch.get_y() + patch.get_height()]))
+    np.testing.assert_allclose([ys.min(), ys.max()], [ob.near_edge_m, ob.far_edge_m])
+    assert f"gap: x {ob.near_edge_m:.2f}-{ob.far_edge_m:.2f} m" in legend
+    assert [[ax.get_ylabel() for ax in row] for row in np.asarray(fig.axes).reshape(2, 3)] == [
+        [{"com_x_m": "COM x (m)", "com_z_m": "COM z (m)", "pitch_deg": "pitch (deg)", "vel_x_mps": "COM velocity x (m/s)",
+          "vel_z_mps": "COM velocity z (m/s)", "pitch_rate_degps": "pitch rate (deg/s)"}[q] for q in row] for row in FIG6_LAYOUT]
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
 
 
 def test_figure_is_a_png_written_atomically(comparison, tmp_path: Path) -> None:
