@@ -21,8 +21,9 @@ install: $(STAMP) ## Create .venv and install jumpcli with its test extras
 
 demo: $(STAMP) ## Plan the bundled backflip, track it (VBOC and open loop), write runs/<motion>/report.rrd (DEMO=<motion>)
 	$(BIN)/jumpcli plan $(DEMO)
-	$(BIN)/jumpcli track runs/$(DEMO) --controller vboc
-	$(BIN)/jumpcli track runs/$(DEMO) --controller open-loop
+	@# Exit 8 is a jump that failed (its rollout is written): the demo goes on to report it.
+	$(BIN)/jumpcli track runs/$(DEMO) --controller vboc || test $$? -eq 8
+	$(BIN)/jumpcli track runs/$(DEMO) --controller open-loop || test $$? -eq 8
 	$(BIN)/jumpcli report runs/$(DEMO)
 
 eval: $(STAMP) ## The paper's 40-jump study, both controllers: summary beside the paper's, docs/paper_study.png
