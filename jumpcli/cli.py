@@ -78,8 +78,9 @@ def _choice(flag: str, value: str, choices: Sequence[str], what: str) -> str:
     if value in choices:
         return value
     near = difflib.get_close_matches(value, choices, n=1)
-    hint = f"did you mean '{near[0]}'?" if near else f"known: {', '.join(choices)}"
-    raise InputError(f"{flag}: unknown {what} {value!r} ({hint})")
+    if near:
+        raise InputError(f"{flag}: unknown {what} {value!r} (did you mean '{near[0]}'?)")
+    raise InputError(f"{flag}: expected one of {', '.join(choices)}, got {value!r}")
 
 
 def _fail(exc: BaseException, debug: bool, as_json: bool) -> None:
