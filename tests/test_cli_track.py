@@ -215,10 +215,18 @@ def test_failed_jump_exits_8_after_writing_and_printing(tmp_path: Path, monkeypa
     assert load_rollout(tmp_path / out["rollout_path"]).metrics.success is False
     assert result.stderr.strip() == ("error: runs/spin180/track-open-loop.npz: the jump failed: "
                                      "never left the ground")
-    result = runner.invoke(app, ["track", "runs/spin180", "-c", "open-loop", "--payload-kg", "30"],
+    # The table (80 columns, uncut) echoes what the robot ran under.
+    result = runner.invoke(app, ["track", "runs/spin180", "-c", "open-loop", "--payload-kg", "30", "--push-force",
+                                 "20", "--push-direction", "1,0,0", "--seed", "4", "--delay-ticks", "2"],
                            env={"COLUMNS": "80"})
     assert result.exit_code == 8
-    assert "failed: never left the ground" in result.stdout and "payload 30 kg" in result.stdout
+    table = result.stdout
+    assert "…" not in table and max(len(line) for line in table.splitlines()) <= 80
+    assert "failed: never left the ground" in table
+    text = " ".join(table.split())                 # a wrapped value continues in its column on the next line
+    assert ("push 20 N along (+1.00, +0.00, +0.00) (world) from 0.1 s for 0.05 s after takeoff start "
+            "robot model mass x1, inertia x1, payload 30 kg friction the motion's physics.mu "
+            "state seen 2 ticks late, noise none seed 4 ") in text
 
 
 def test_scene_that_cannot_be_built_exits_6_and_writes_nothing(workdir: Path, tracked: dict, tmp_path: Path,
@@ -259,3 +267,17 @@ def test_internal_error_while_tracking_exits_1(workdir: Path, tracked: dict, tmp
     result = runner.invoke(app, ["track", str(workdir / "runs/spin180"), "-o", str(out), "--debug"])
     assert result.exit_code == 1 and "Traceback" in result.stderr
     assert not out.exists()
+
+
+def test_track_table_names_every_perturbation() -> None:
+    """The table's perturbation rows read the rollout's options: friction given, observation noise, no push."""
+    import dataclasses
+
+    from jumpcli.summary import perturbation_rows
+    from jumpcli.tracking import TrackOptions
+
+    options = dataclasses.asdict(TrackOptions(friction_mu=0.8, noise_com_pos_m=0.01, noise_omega_radps=0.2,
+                                              mass_scale=1.1, seed=7))
+    assert dict(perturbation_rows(options)) == {
+        "push": "none", "robot model": "mass x1.1, inertia x1, payload 0 kg", "friction": "0.8",
+        "state seen": "0 ticks late, noise com_pos_m 0.01, omega_radps 0.2", "seed": "7"}
