@@ -21,6 +21,7 @@ import numpy as np
 
 from jumpcli.motion import bundled_motions, load_motion
 from jumpcli.planner import plan_motion
+from jumpcli.choices import resolve
 from jumpcli.reference import build_reference
 from jumpcli.robot import mini_cheetah
 from jumpcli.trajopt import clear_cache, solve_takeoff
@@ -70,7 +71,7 @@ def run_planning_bench(repeats: int, output: Path, data_dir: Path, solver: str =
     robot = mini_cheetah()
     rows = []
     for name, path in bundled_motions().items():
-        spec = load_motion(path)
+        spec = resolve(load_motion(path), robot)[0]
         ref = build_reference(spec, robot)
         ours = _time_solver(spec, ref, robot, solver, repeats)
         base = _time_solver(spec, ref, robot, "ipopt", repeats)

@@ -382,17 +382,31 @@ class VBOCController:
             raise ValueError(f"f_z_min_n must lie in [0, f_max = {f_max}], got {f_z_min_n}")
         self._last = len(tr.t_s) - 1
 
-        H = np.asarray(tr.R_weight, dtype=float)
-        if H.shape != (N_CONTROL, N_CONTROL) or not np.allclose(H, H.T) or np.linalg.eigvalsh(H)[0] <= 0.0:
-            raise ValueError("tracking.R_weight must be a symmetric positive definite (12, 12) matrix")
+        H = np.asarray(tr.qp_H, dtype=float)                       # (M+1, 12, 12)
+        G = np.asarray(tr.qp_G, dtype=float)                       # (M+1, 12, 24)
+        if H.shape != (len(tr.t_s), N_CONTROL, N_CONTROL) or not np.allclose(H, np.swapaxes(H, 1, 2)):
+            raise ValueError("tracking.qp_H must be (M+1, 12, 12) symmetric matrices")
+        if np.linalg.eigvalsh(H)[:, 0].min() <= 0.0:
+            raise ValueError("tracking.qp_H must be positive definite at every sample")
         self.H = H
-        self._h_scale = float(np.mean(np.diag(H)))
-        BtP = np.einsum("nji,njk->nik", tr.B, tr.P)
-        # (M+1, 12, 24): B_k^T P_k / h, contiguous so q = self._BtP[k] @ s is one matvec.
-        self._BtP = np.ascontiguousarray(BtP / self._h_scale)
-        self.closed_form = settings.solver == "auto" and bool(np.array_equal(H, H[0, 0] * np.eye(N_CONTROL)))
-        # (M+1, 12, 24): -B_k^T P_k / c for H = c I, so du_lqr = self._lqr_gain[k] @ s.
-        self._lqr_gain = np.ascontiguousarray(-BtP / H[0, 0]) if self.closed_form else None
+        # Per sample the QP is scaled by h_k = mean(diag(H_k)) so that OSQP's residuals are in newtons.
+        self._h_scale = np.mean(np.diagonal(H, axis1=1, axis2=2), axis=1)        # (M+1,)
+        if bool(np.array_equal(H, H[:, :1, :1] * np.eye(N_CONTROL))):
+            self._h_scale = H[:, 0, 0].copy()      # exactly c_k, so that the closed form's tables are exact
+        # (M+1, 12, 24): G_k / h_k, contiguous so q = self._BtP[k] @ s is one matvec.
+        self._BtP = np.ascontiguousarray(G / self._h_scale[:, None, None])
+        scalar = bool(np.array_equal(H, H[:, :1, :1] * np.eye(N_CONTROL)))          # every H_k = c_k I
+        self.closed_form = settings.solver == "auto" and scalar
+        # (M+1, 12, 24): -G_k / c_k for H_k = c_k I, so du_lqr = self._lqr_gain[k] @ s.
+        self._lqr_gain = np.ascontiguousarray(-self._BtP) if self.closed_form else None
+        # OSQP's P: the upper triangle of H_k / h_k, every entry kept (a constant pattern), its
+        # values per sample in CSC order; the tick updates them when they change (discrete Riccati).
+        iu_row, iu_col = np.triu_indices(N_CONTROL)
+        order = np.lexsort((iu_row, iu_col))                       # column-major (CSC) order
+        self._P_rows, self._P_cols = iu_row[order], iu_col[order]
+        self._P_x = np.ascontiguousarray((H / self._h_scale[:, None, None])[:, self._P_rows, self._P_cols])
+        self._P_varies = not bool(np.all(self._P_x == self._P_x[0]))
+        self._P_k = 0
         self._f_d = np.ascontiguousarray(np.where(tr.contact[:, :, None], tr.forces_n, 0.0))  # (M+1, 4, 3)
         self._contact = np.ascontiguousarray(tr.contact, dtype=bool)
         (self._l_stance, self._u_stance, self._l_swing, self._u_swing,
@@ -415,7 +429,8 @@ class VBOCController:
         self._x0 = np.zeros(N_CONTROL)
         self._y0 = np.zeros(_N_ROWS)
 
-        P_qp = sparse.csc_matrix(np.triu(H / self._h_scale))
+        P_qp = sparse.csc_matrix((self._P_x[0], (self._P_rows, self._P_cols)), shape=(N_CONTROL, N_CONTROL))
+        assert P_qp.nnz == len(self._P_rows)  # explicit zeros kept: the pattern never changes
         self._A_qp = sparse.csc_matrix(self._constraint_matrix(mu))
         self._solver = osqp.OSQP()
         self._rho0 = settings.rho
@@ -477,9 +492,9 @@ class VBOCController:
         return self._contact[k]
 
     def lqr_du(self, t_s: float, s: np.ndarray) -> np.ndarray:
-        """(12,) the unconstrained minimiser ``-R^-1 B^T P s`` at ``t_s`` [N]."""
+        """(12,) the unconstrained minimiser ``-H_k^-1 G_k s`` at ``t_s`` [N] (``-R^-1 B^T P s`` for the continuous plan)."""
         k = _nearest_sample(t_s, self.tracking.ctrl_dt_s, self._last)
-        return -np.linalg.solve(self.H / self._h_scale, self._BtP[k] @ np.asarray(s, dtype=float))
+        return -np.linalg.solve(self.H[k], self.tracking.qp_G[k] @ np.asarray(s, dtype=float))
 
     def command(self, t_s: float, state: TrackingState) -> ForceCommand:
         """Error state, QP, forces (see the class docstring)."""
@@ -506,6 +521,9 @@ class VBOCController:
         lu = np.where(stance[:, None], self._lu_stance[k], self._lu_swing[k]).reshape(2, _N_ROWS)
         solver = self._osqp
         with _OsqpOutputToStderr():
+            if self._P_varies and k != self._P_k:
+                solver.update_data_mat(self._P_x[k], None, None, None)
+                self._P_k = k
             solver.update_data_vec(q, lu[0], lu[1])
             solver.solve()
             info = solver.info
@@ -615,6 +633,10 @@ class _WrapperCalls:
         self._solver.update(q=q, l=l, u=u)
         return 0
 
+    def update_data_mat(self, P_x: np.ndarray, P_i: None, A_x: None, A_i: None) -> int:
+        self._solver.update(Px=P_x)
+        return 0
+
     def solve(self) -> int:
         self.solution = self._solver.solve(raise_error=False)
         self.info = self.solution.info
@@ -633,7 +655,7 @@ def _osqp_calls(solver: osqp.OSQP) -> object:
     """The object the tick calls: osqp's extension solver (``osqp.OSQP._solver`` in osqp 1.x) if it has
     the methods used, else :class:`_WrapperCalls` around the public wrapper."""
     ext = getattr(solver, "_solver", None)
-    needed = ("update_data_vec", "solve", "info", "solution", "update_rho", "warm_start")
+    needed = ("update_data_vec", "update_data_mat", "solve", "info", "solution", "update_rho", "warm_start")
     if ext is not None and all(hasattr(ext, name) for name in needed):
         return ext
     return _WrapperCalls(solver)  # pragma: no cover - depends on the installed osqp

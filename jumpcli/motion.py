@@ -58,6 +58,16 @@ class Takeoff:
         return self.intervals * self.dt_s
 
 
+# The paper's takeoff horizons: 12 intervals of 20 ms from a stand, 16 of 25 ms for a running
+# gait (one gait cycle, continued into the jump).
+_RUNNING_TAKEOFF = Takeoff(knots=17, dt_s=0.025)
+
+
+def default_takeoff(gait: str) -> Takeoff:
+    """The takeoff horizon a motion gets when its file leaves ``takeoff`` out: the paper's, by gait."""
+    return Takeoff() if gait == "stand" else _RUNNING_TAKEOFF
+
+
 @dataclass(frozen=True)
 class Initial:
     """Initial state. ``com_height_m`` None: the planner's default for the gait (a crouch for stand)."""
@@ -194,7 +204,7 @@ class CostWeights:
     terminal_vel: float = 500.0
     terminal_omega: float = 50.0
     force: float = 1e-4
-    foot: float = 10.0
+    foot: float = 1e5
     landing_pos: float = 5000.0
     landing_rot: float = 2000.0
 
@@ -215,13 +225,13 @@ class TrackingWeights:
     pos: float = 10.0
     rot: float = 10.0
     vel: float = 1.0
-    omega: float = 1e-3
+    omega: float = 10.0
     feet: float = 0.01
     force: float = 1e-3
     final_pos: float = 2.0
     final_rot: float = 2.0
     final_vel: float = 2.0
-    final_omega: float = 1e-3
+    final_omega: float = 0.02
 
 
 @dataclass(frozen=True)
@@ -246,6 +256,8 @@ class MotionSpec:
     sha256: str = ""
     obstacle: Obstacle | None = None
     run: RunUp = field(default_factory=RunUp)
+    given: frozenset[str] = frozenset()
+    """The keys the motion file set: top-level names and dotted ``section.key`` (explicit keys win over rules)."""
 
     def __post_init__(self) -> None:
         c = np.array(self.contacts, dtype=bool)
@@ -401,16 +413,16 @@ def motion_from_dict(data: Any, source: str = "<memory>", text: str = "") -> Mot
         raise ck.fail("name", f"use letters, digits, '-', '_' or '.', got {name!r}")
     description = str(top.get("description") or "")
 
-    to = ck.mapping(top.get("takeoff"), "takeoff", ("knots", "dt"))
-    takeoff = Takeoff(
-        knots=ck.integer(to.get("knots", Takeoff.knots), "takeoff.knots", lo=3, hi=200),
-        dt_s=ck.number(to.get("dt", Takeoff.dt_s), "takeoff.dt", lo=0.0, lo_open=True, hi=0.2, unit="s"),
-    )
-
     gait = top.get("gait", "stand")
     if gait not in GAITS:
         near = difflib.get_close_matches(str(gait), GAITS, n=1)
         raise ck.fail("gait", f"unknown gait {gait!r}" + (f" (did you mean '{near[0]}'?)" if near else f" (known: {', '.join(GAITS)})"))
+    to = ck.mapping(top.get("takeoff"), "takeoff", ("knots", "dt"))
+    horizon = default_takeoff(gait)
+    takeoff = Takeoff(
+        knots=ck.integer(to.get("knots", horizon.knots), "takeoff.knots", lo=3, hi=200),
+        dt_s=ck.number(to.get("dt", horizon.dt_s), "takeoff.dt", lo=0.0, lo_open=True, hi=0.2, unit="s"),
+    )
     if "contacts" in top:
         contacts = _contact_table(ck, top["contacts"], takeoff.intervals)
         gait = "custom" if "gait" not in top else gait
@@ -482,11 +494,16 @@ def motion_from_dict(data: Any, source: str = "<memory>", text: str = "") -> Mot
     weights = _weights(ck, top.get("weights"), "weights", CostWeights)
     tracking = _weights(ck, top.get("tracking"), "tracking", TrackingWeights)
 
+    given = set(top)
+    for section, value in top.items():
+        if isinstance(value, dict):
+            given.update(f"{section}.{key}" for key in value)
     return MotionSpec(
         name=name, description=description, gait=gait, contacts=contacts, takeoff=takeoff,
         initial=initial, landing=landing, rotation=rotation, terrain=terrain, physics=physics,
         reference=reference, weights=weights, tracking=tracking, source=source, text=text,
         sha256=hashlib.sha256(text.encode("utf-8")).hexdigest() if text else "", obstacle=obstacle, run=run,
+        given=frozenset(given),
     )
 
 

@@ -76,6 +76,7 @@ def plan_to_arrays(plan: Plan) -> dict[str, np.ndarray]:
     header = file_header(PLAN_KIND, SCHEMA_VERSION)
     header["motion"] = {"name": plan.spec.name, "source": plan.spec.source, "sha256": plan.spec.sha256,
                         "text": plan.spec.text}
+    header["choices"] = [c.as_dict() for c in plan.choices]
     for group in _GROUPS:
         header[group] = _split(getattr(plan, group), group, arrays)
     for name in _PLAN_ARRAYS:
@@ -161,8 +162,12 @@ def plan_from_arrays(header: dict[str, Any], arrays: Any, where: str) -> Plan:
     names = set(arrays.files if hasattr(arrays, "files") else arrays)
     npz = arrays
     try:
+        from jumpcli.choices import Choice, apply_choices
+
         motion = header["motion"]
-        spec = motion_from_text(motion["text"], motion["source"])
+        choices = tuple(Choice(key=str(c["key"]), value=c["value"], rule=str(c["rule"]))
+                        for c in header.get("choices", []))
+        spec = apply_choices(motion_from_text(motion["text"], motion["source"]), choices)
         groups = {}
         for group, cls in _GROUPS.items():
             kwargs = dict(header[group])
@@ -172,6 +177,6 @@ def plan_from_arrays(header: dict[str, Any], arrays: Any, where: str) -> Plan:
                     kwargs[f.name] = npz[key]
             groups[group] = cls(**kwargs)
         plan_arrays = {name: npz[f"plan.{name}"] for name in _PLAN_ARRAYS}
-    except (KeyError, TypeError, InputError) as exc:
+    except (KeyError, TypeError, ValueError, InputError) as exc:
         raise PlanFileError(f"{where}: corrupt plan ({type(exc).__name__}: {exc})") from None
-    return Plan(spec=spec, **groups, **plan_arrays)
+    return Plan(spec=spec, **groups, **plan_arrays, choices=choices)

@@ -10,6 +10,7 @@ The stages, each a frozen value:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -17,11 +18,11 @@ import numpy as np
 
 from jumpcli import so3
 from jumpcli.constants import CTRL_DT_S, GRAVITY_MPS2, N_FEET
-from jumpcli.errors import InfeasibleError, SolverError
+from jumpcli.errors import InfeasibleError, InputError, SolverError
 from jumpcli.linearize import N_CONTROL, N_STATE, linearize_trajectory
 from jumpcli.motion import MotionSpec, TrackingWeights
 from jumpcli.reference import Reference, StartState, build_reference
-from jumpcli.riccati import integrate_riccati, piecewise_linear_ab, suggest_substeps
+from jumpcli.riccati import discrete_riccati, integrate_riccati, piecewise_linear_ab, suggest_substeps, zoh_discretize
 from jumpcli.robot import RobotParams, mini_cheetah
 from jumpcli.srb import rotation_function
 from jumpcli.trajopt import DEFAULT_MAX_ITER, DEFAULT_SOLVER, TrajOptSolution, is_finite_solution, solve_takeoff
@@ -31,6 +32,9 @@ from jumpcli.trajopt import DEFAULT_MAX_ITER, DEFAULT_SOLVER, TrajOptSolution, i
 LANDING_MISS_TOL_M: float = 0.05
 LANDING_MISS_TOL_FRACTION: float = 0.15
 ROTATION_MISS_TOL_DEG: float = 20.0
+# How the tracking matrices are computed (see :func:`resample_and_riccati`).
+RICCATI_METHODS: tuple[str, ...] = ("discrete", "continuous")
+DEFAULT_RICCATI: str = "discrete"
 
 
 @dataclass(frozen=True, eq=False)
@@ -73,8 +77,16 @@ class Tracking:
     M + 1 samples ``t_s`` = 0, ctrl_dt, ..., T (liftoff). Per sample: COM position and
     velocity (world), rotation body-to-world, body angular velocity, foot positions
     (4, 3) and ground forces (4, 3) in the world frame, stance flags; A (24, 24) and
-    B (24, 12) of the error dynamics (:mod:`jumpcli.linearize`); P (24, 24) from the
-    Riccati equation (:mod:`jumpcli.riccati`). Q, R, P_f are the weights used.
+    B (24, 12) of the continuous error dynamics (:mod:`jumpcli.linearize`); P (24, 24) from
+    the Riccati equation (:mod:`jumpcli.riccati`) of ``riccati`` ("discrete": the sampled
+    system's recursion, "continuous": the paper's RK4 integration). Q, R, P_f are the
+    continuous weights used (the discrete recursion charges ``Q dt`` and ``R dt`` per tick).
+
+    The tracking QP at sample k is ``min du^T qp_H[k] du + 2 s^T qp_G[k]^T du`` over the force
+    constraints, whatever the method: ``qp_H`` (M+1, 12, 12), ``qp_G`` (M+1, 12, 24). For the
+    continuous equation ``H = R`` and ``G = B^T P`` (the paper's eq. 13); for the discrete one
+    ``H = R dt + B_d^T P_k+1 B_d`` and ``G = B_d^T P_k+1 A_d`` (the exact one-step cost-to-go);
+    the last sample, held after liftoff, repeats the one before.
     """
 
     ctrl_dt_s: float
@@ -93,6 +105,9 @@ class Tracking:
     R_weight: np.ndarray
     P_final: np.ndarray
     riccati_substeps: int
+    riccati: str
+    qp_H: np.ndarray
+    qp_G: np.ndarray
 
 
 @dataclass(frozen=True, eq=False)
@@ -114,6 +129,8 @@ class Plan:
     stats: SolverStats
     prediction: Prediction
     tracking: Tracking
+    choices: tuple = ()
+    """The :class:`jumpcli.choices.Choice` values the planner chose for keys the motion file left out."""
 
     @property
     def target_landing_m(self) -> np.ndarray:
@@ -121,7 +138,8 @@ class Plan:
 
 
 def plan_motion(spec: MotionSpec, robot: RobotParams | None = None, solver: str = DEFAULT_SOLVER,
-                max_iter: int = DEFAULT_MAX_ITER, start: StartState | None = None) -> Plan:
+                max_iter: int = DEFAULT_MAX_ITER, start: StartState | None = None,
+                riccati: str = DEFAULT_RICCATI) -> Plan:
     """Run the whole planning pipeline for ``spec``, from ``start`` (world frame) if given.
 
     Without ``start`` the takeoff starts from the motion's nominal initial state (see
@@ -131,21 +149,25 @@ def plan_motion(spec: MotionSpec, robot: RobotParams | None = None, solver: str 
     Raises:
         InfeasibleError: the target cannot be reached; SolverError: IPOPT or the Riccati integration failed.
     """
+    from jumpcli.choices import resolve
+
     robot = robot or mini_cheetah()
+    spec, choices = resolve(spec, robot, start)
     ref = build_reference(spec, robot, start)
     sol = solve_takeoff(spec, ref, robot, solver=solver, max_iter=max_iter)
     if not sol.success or not is_finite_solution(sol):
         raise SolverError(f"{spec.source}: takeoff optimisation failed: {sol.solver} returned {sol.status} after {sol.iterations} iterations")
-    return make_plan(spec, ref, sol, robot)
+    return dataclasses.replace(make_plan(spec, ref, sol, robot, riccati=riccati), choices=choices)
 
 
-def make_plan(spec: MotionSpec, ref: Reference, sol: TrajOptSolution, robot: RobotParams) -> Plan:
-    """Predict the flight, check it reaches the target, resample at 500 Hz and integrate the Riccati equation."""
+def make_plan(spec: MotionSpec, ref: Reference, sol: TrajOptSolution, robot: RobotParams,
+              riccati: str = DEFAULT_RICCATI) -> Plan:
+    """Predict the flight, check it reaches the target, resample at 500 Hz and solve the Riccati equation."""
     R_of = rotation_function(ref.euler_seq)
     R_knots = np.array([np.asarray(R_of(x[3:6])) for x in sol.X])
     prediction = predict_flight(spec, ref, sol, R_knots, robot)
     _check_reaches_target(spec, ref, prediction)
-    tracking = resample_and_riccati(spec, ref, sol, R_knots, robot)
+    tracking = resample_and_riccati(spec, ref, sol, R_knots, robot, riccati=riccati)
     stats = SolverStats(solver=sol.solver, status=sol.status, success=sol.success, iterations=sol.iterations,
                         solve_time_ms=sol.solve_time_ms, build_time_ms=sol.build_time_ms, objective=sol.objective)
     return Plan(spec=spec, reference=ref, t_knots_s=ref.t_knots_s.copy(), X=sol.X, forces_n=sol.forces_world_n,
@@ -255,8 +277,18 @@ def tracking_weights(w: TrackingWeights) -> tuple[np.ndarray, np.ndarray, np.nda
 
 
 def resample_and_riccati(spec: MotionSpec, ref: Reference, sol: TrajOptSolution, R_knots: np.ndarray,
-                         robot: RobotParams, ctrl_dt_s: float = CTRL_DT_S) -> Tracking:
-    """Linearly interpolate the plan at the control rate (rotations on SO(3)), then A, B and P."""
+                         robot: RobotParams, ctrl_dt_s: float = CTRL_DT_S, riccati: str = DEFAULT_RICCATI) -> Tracking:
+    """Linearly interpolate the plan at the control rate (rotations on SO(3)), then A, B, P and the QP's matrices.
+
+    ``riccati`` "discrete" (the default): the error dynamics linearised at each tick's sample
+    are discretised exactly for a force held over the tick (:func:`jumpcli.riccati.zoh_discretize`)
+    and the finite-horizon discrete Riccati recursion of that sampled system gives P
+    (:func:`jumpcli.riccati.discrete_riccati`): exact for the 500 Hz controller, no substeps,
+    never stiff. "continuous": the paper's differential Riccati equation by RK4, with the
+    substeps its stiffness at P_f asks for (:func:`jumpcli.riccati.suggest_substeps`).
+    """
+    if riccati not in RICCATI_METHODS:
+        raise InputError(f"--riccati: unknown method {riccati!r} (choose {', '.join(RICCATI_METHODS)})")
     dt = spec.takeoff.dt_s
     K = spec.takeoff.intervals
     T = spec.takeoff.duration_s
@@ -281,9 +313,20 @@ def resample_and_riccati(spec: MotionSpec, ref: Reference, sol: TrajOptSolution,
     A, B = linearize_trajectory(com_pos, R, com_vel, omega, feet, forces, contact, robot.mass_kg,
                                 robot.inertia_body_kgm2)
     Q, R_w, P_f = tracking_weights(spec.tracking)
-    substeps = suggest_substeps(A[-1], B[-1], R_w, P_f, ctrl_dt_s)
-    # Foot states are uncontrollable (dp_i' = 0): P is only semidefinite there, allow rounding.
-    P = integrate_riccati(piecewise_linear_ab(t, A, B), t, Q, R_w, P_f, substeps=substeps, psd_tol=1e-6)
+    if riccati == "discrete":
+        # The force of tick k is held over [t_k, t_k+1] with the stance of sample k: that sample's
+        # linearisation, discretised exactly over the tick.
+        A_d, B_d = zoh_discretize(A[:-1], B[:-1], ctrl_dt_s)
+        # Foot states are uncontrollable (dp_i' = 0): P is only semidefinite there, allow rounding.
+        P, S, G = discrete_riccati(A_d, B_d, Q * ctrl_dt_s, R_w * ctrl_dt_s, P_f, psd_tol=1e-6)
+        qp_H = np.concatenate([S, S[-1:]])
+        qp_G = np.concatenate([G, G[-1:]])
+        substeps = 0
+    else:
+        substeps = suggest_substeps(A[-1], B[-1], R_w, P_f, ctrl_dt_s)
+        P = integrate_riccati(piecewise_linear_ab(t, A, B), t, Q, R_w, P_f, substeps=substeps, psd_tol=1e-6)
+        qp_H = np.broadcast_to(R_w, (M + 1, N_CONTROL, N_CONTROL)).copy()
+        qp_G = np.einsum("nji,njk->nik", B, P)
     return Tracking(ctrl_dt_s=ctrl_dt_s, t_s=t, com_pos_m=com_pos, R=R, com_vel_mps=com_vel, omega_body_radps=omega,
                     feet_m=feet, forces_n=forces, contact=contact, A=A, B=B, P=P, Q=Q, R_weight=R_w, P_final=P_f,
-                    riccati_substeps=substeps)
+                    riccati_substeps=substeps, riccati=riccati, qp_H=qp_H, qp_G=qp_G)

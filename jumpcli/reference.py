@@ -130,6 +130,30 @@ class Reference:
         return self.x_ref[-1, 6:9]
 
 
+def vertical_profile(contacts: np.ndarray, dt_s: float, beta: float, gamma: "float | np.ndarray", f_max_n: float,
+                     mass_kg: float, v0_z_mps: float, z0_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The reference's vertical COM acceleration, velocity and height over the takeoff (the NLP's steps).
+
+    ``a_z(t_k) = (beta + gamma t_k / T) sum_i phi_i(t_k) f_max / m`` while a foot is down
+    (never below -g: the ground can only push), ``-g`` in flight. ``gamma`` may be an array
+    (G,) of candidates: the results then have a leading axis of G.
+
+    Returns:
+        a_z (..., K) m/s^2 per interval; v_z (..., K+1) m/s and z (..., K+1) m at the knots.
+    """
+    contacts = np.asarray(contacts, dtype=bool)
+    K = contacts.shape[0]
+    T = K * dt_s
+    t = np.arange(K) * dt_s
+    g = np.asarray(gamma, dtype=float)[..., None]
+    push = (beta + g * t / T) * (contacts.sum(axis=1) * f_max_n / mass_kg)
+    a_z = np.maximum(np.where(contacts.any(axis=1), push, -GRAVITY_MPS2), -GRAVITY_MPS2)
+    zero = np.zeros(a_z.shape[:-1] + (1,))
+    v_z = v0_z_mps + np.concatenate([zero, np.cumsum(a_z * dt_s, axis=-1)], axis=-1)
+    z = z0_m + np.concatenate([zero, np.cumsum(v_z[..., :-1] * dt_s + 0.5 * a_z * dt_s * dt_s, axis=-1)], axis=-1)
+    return a_z, v_z, z
+
+
 def initial_com_height_m(spec: MotionSpec, robot: RobotParams) -> float:
     """COM height above the terrain at the start: the motion's, or a crouch (stand) / standing (running)."""
     if spec.initial.com_height_m is not None:
@@ -173,13 +197,8 @@ def build_reference(spec: MotionSpec, robot: RobotParams, start: StartState | No
         v0 = start.com_vel_mps.copy()
 
     # Vertical: the authored acceleration, integrated with forward Euler.
-    f_max_sum = contacts.sum(axis=1) * spec.physics.f_max_n
-    a_z = np.where(contacts.any(axis=1),
-                   (spec.reference.beta + spec.reference.gamma * t[:-1] / T) * f_max_sum / m,
-                   -GRAVITY_MPS2)
-    a_z = np.maximum(a_z, -GRAVITY_MPS2)  # the ground can only push
-    v_z = v0[2] + np.concatenate([[0.0], np.cumsum(a_z * dt)])
-    z = p0[2] + np.concatenate([[0.0], np.cumsum(v_z[:-1] * dt)])
+    a_z, v_z, z = vertical_profile(contacts, dt, spec.reference.beta, spec.reference.gamma, spec.physics.f_max_n, m,
+                                   float(v0[2]), float(p0[2]))
 
     dx, dy = spec.landing.target_xy_m
     world_xy = spec.landing_xy_world_m
@@ -199,12 +218,12 @@ def build_reference(spec: MotionSpec, robot: RobotParams, start: StartState | No
             f"(liftoff v_z {v_z[-1]:.2f} m/s); raise reference.gamma or lower the target")
     dT = (v_z[-1] + math.sqrt(disc)) / GRAVITY_MPS2
 
-    # Horizontal: constant a_xy; with Euler, v_N = v0 + a T, p_N = p0 + v0 T + a dt^2 K (K-1) / 2.
-    s_pos = dt * dt * K * (K - 1) / 2.0
+    # Horizontal: constant a_xy, so v_N = v0 + a T and (the NLP's COM steps are exact) p_N = p0 + v0 T + a T^2 / 2.
+    s_pos = T * T / 2.0
     a_xy = (land_xy - p0[:2] - v0[:2] * (T + dT)) / (s_pos + T * dT)
     k = np.arange(K + 1)
     v_xy = v0[:2] + np.outer(k * dt, a_xy)
-    p_xy = p0[:2] + np.outer(k * dt, v0[:2]) + np.outer(dt * dt * k * (k - 1) / 2.0, a_xy)
+    p_xy = p0[:2] + np.outer(k * dt, v0[:2]) + np.outer((k * dt) ** 2 / 2.0, a_xy)
     p_ref = np.column_stack([p_xy, z])
     v_ref = np.column_stack([v_xy, v_z])
 

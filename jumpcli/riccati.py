@@ -64,7 +64,10 @@ from jumpcli.errors import SolverError
 
 __all__ = [
     "ABFunction",
+    "discrete_riccati",
+    "expm_batched",
     "integrate_riccati",
+    "zoh_discretize",
     "lqr_gain",
     "stiffness_rate",
     "suggest_substeps",
@@ -532,3 +535,112 @@ def piecewise_linear_ab(t_knots_s: np.ndarray, A_knots: np.ndarray, B_knots: np.
         ``t -> (A(t), B(t))``.
     """
     return PiecewiseLinearAB(t_knots_s, A_knots, B_knots)
+
+
+# --------------------------------------------------------------------------- the sampled system
+
+
+def expm_batched(M: np.ndarray) -> np.ndarray:
+    """Matrix exponentials of a stack ``M`` (..., n, n) by scaling and squaring with a Taylor series.
+
+    Each matrix is scaled by ``2^-s`` until its 1-norm is at most 0.5, the Taylor series is
+    summed to degree 12 (truncation error below ``0.5^13 / 13! ~ 2e-14`` relative), and the
+    result squared ``s`` times. Plain numpy on the whole stack at once: the plan's
+    per-sample blocks are small and many, where one scipy call per matrix costs more in
+    overhead than in arithmetic (and importing scipy.linalg costs a plan process ~0.2 s).
+    """
+    M = np.asarray(M, dtype=float)
+    norm = np.abs(M).sum(axis=-2).max(axis=-1)
+    s = np.maximum(0, np.ceil(np.log2(np.maximum(norm, 1e-300) / 0.5))).astype(int)
+    s_max = int(s.max()) if s.size else 0
+    X = M * (0.5 ** s)[..., None, None]
+    n = M.shape[-1]
+    eye = np.broadcast_to(np.eye(n), M.shape)
+    E = eye + X
+    term = X
+    for k in range(2, 13):
+        term = term @ X / k
+        E = E + term
+    for j in range(s_max):
+        sq = s > j
+        if sq.all():
+            E = E @ E
+        else:
+            E = np.where(sq[..., None, None], E @ E, E)
+    return E
+
+
+def zoh_discretize(A: np.ndarray, B: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact discretisation of ``s' = A s + B u`` with ``u`` held over each step of ``dt_s`` seconds.
+
+    Args:
+        A: (K, n, n) continuous state matrices, one per step [1/s].
+        B: (K, n, m) input matrices.
+        dt_s: the hold (control) period [s].
+
+    Returns:
+        ``A_d = exp(A dt)`` (K, n, n) and ``B_d = int_0^dt exp(A tau) dtau B`` (K, n, m), from
+        one exponential of the block matrix ``[[A, B], [0, 0]] dt`` per step.
+    """
+    K, n, m = B.shape
+    blk = np.zeros((K, n + m, n + m))
+    blk[:, :n, :n] = A * dt_s
+    blk[:, :n, n:] = B * dt_s
+    E = expm_batched(blk)
+    return np.ascontiguousarray(E[:, :n, :n]), np.ascontiguousarray(E[:, :n, n:])
+
+
+def discrete_riccati(A_d: np.ndarray, B_d: np.ndarray, Q_d: np.ndarray, R_d: np.ndarray, P_f: np.ndarray,
+                     psd_tol: float = _DEFAULT_PSD_TOL) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The finite-horizon discrete-time Riccati recursion of the sampled system, backward from ``P_K = P_f``.
+
+        S_k = R_d + B_k^T P_k+1 B_k,    G_k = B_k^T P_k+1 A_k,
+        P_k = Q_d + A_k^T P_k+1 A_k - G_k^T S_k^-1 G_k
+
+    for ``s_k+1 = A_k s_k + B_k u_k`` and the cost ``sum_k (s_k^T Q_d s_k + u_k^T R_d u_k) +
+    s_K^T P_f s_K``. It is exact for a controller that holds its command over each step (the
+    500 Hz tick), needs no substeps and cannot go stiff: each step is an algebraic update of a
+    positive semidefinite matrix, whatever the weights. The optimal command at step ``k`` is
+    ``argmin_u u^T S_k u + 2 s_k^T G_k^T u``, i.e. ``u = -S_k^-1 G_k s_k`` unconstrained; the
+    tracking QP keeps that cost and adds the force constraints.
+
+    Args:
+        A_d: (K, n, n), B_d: (K, n, m): the sampled system per step (:func:`zoh_discretize`).
+        Q_d: (n, n) state weight per step, symmetric PSD; R_d: (m, m) control weight per step,
+            symmetric positive definite; P_f: (n, n) terminal weight, symmetric PSD.
+        psd_tol: allowed negative eigenvalue of ``P``, relative to ``max(1, |P|_2)``.
+
+    Returns:
+        ``P`` (K+1, n, n) with ``P[K] == P_f``; ``S`` (K, m, m) and ``G`` (K, m, n) per step.
+
+    Raises:
+        SolverError: ``P`` became non-finite or lost positive semidefiniteness (it cannot in
+        exact arithmetic; this guards against weights that overflow the float range).
+    """
+    K, n, m = B_d.shape
+    _validate_weights(Q_d, R_d, P_f, n, m)
+    P = np.empty((K + 1, n, n))
+    S = np.empty((K, m, m))
+    G = np.empty((K, m, n))
+    P[K] = P_f
+    Pn = np.asarray(P_f, dtype=float)
+    for k in range(K - 1, -1, -1):
+        Ak, Bk = A_d[k], B_d[k]
+        PB = Pn @ Bk
+        Sk = R_d + Bk.T @ PB
+        Gk = PB.T @ Ak
+        L = np.linalg.cholesky(0.5 * (Sk + Sk.T))
+        W = np.linalg.solve(L, Gk)                      # L^-1 G: G^T S^-1 G = W^T W
+        Pk = Q_d + Ak.T @ Pn @ Ak - W.T @ W
+        Pn = 0.5 * (Pk + Pk.T)
+        P[k], S[k], G[k] = Pn, Sk, Gk
+    if not np.isfinite(P).all():
+        bad = int(np.flatnonzero(~np.isfinite(P).reshape(K + 1, -1).all(axis=1))[-1])
+        raise SolverError(f"Riccati: the discrete recursion became non-finite at step {bad} of {K}: "
+                          "weights beyond the float range")
+    fails = _psd_failures(P, psd_tol)
+    if fails.size:
+        k = int(fails[-1])
+        raise SolverError(f"Riccati: P lost positive semidefiniteness at step {k} of {K} "
+                          f"(smallest eigenvalue {np.linalg.eigvalsh(P[k])[0]:.3g})")
+    return P, S, G

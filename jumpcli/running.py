@@ -235,7 +235,10 @@ def check_running(spec: MotionSpec, robot: RobotParams | None = None, run: RunOp
     # steady cycles, then the planning lead and up to a cycle until the next takeoff phase.
     x_earliest = v * ru.ramp_s / 2.0 + v * (ru.steady_cycles * P + lead + P)
     # Latest: the feet down when the takeoff cycle starts (and those landing early in it) short of the edge.
-    ref = build_reference(spec, robot)
+    # The reference is the one the plan will have: the push and onset chosen by rule where the file is silent.
+    from jumpcli.choices import resolve
+
+    ref = build_reference(resolve(spec, robot)[0], robot)
     first = [(k, i) for i in range(N_FEET) for k in range(spec.takeoff.intervals) if ref.contacts[k, i]]
     k0 = min(k for k, _ in first)
     ahead = max(float(ref.feet0_world_m[i, 0]) - x_nominal if k0 == 0 else

@@ -8,7 +8,8 @@ w (body frame, rad/s)]. Inputs: foot positions (4, 3) and ground reaction forces
     w' = I^-1 ( R^T sum (p_i - p) x f_i  -  w x I w )
 
 The expression is symbolic (CasADi) so the NLP differentiates it exactly;
-:func:`srb_function` wraps it for numeric evaluation.
+:func:`srb_function` wraps it for numeric evaluation, :func:`srb_step_sym` is the NLP's
+discrete step.
 """
 
 from __future__ import annotations
@@ -41,6 +42,19 @@ def srb_dynamics_sym(x: ca.SX, feet_world: ca.SX, forces_world: ca.SX, mass_kg: 
     v_dot = f_sum / mass_kg + ca.DM(GRAVITY_WORLD_MPS2)
     w_dot = I_inv @ (R.T @ tau_world - ca.cross(w, I @ w))
     return ca.vertcat(p_dot, theta_dot, v_dot, w_dot)
+
+
+def srb_step_sym(x: ca.SX, feet_world: ca.SX, forces_world: ca.SX, mass_kg: float, inertia_body: np.ndarray,
+                 seq: str, dt_s: float) -> ca.SX:
+    """The state one interval of ``dt_s`` later (12,), the forces held over it (the NLP's transcription).
+
+    The COM moves exactly as under a constant force, ``p + dt v + dt^2/2 v'`` with
+    ``v + dt v'`` (the interval's force is constant, so this is the true motion of the COM);
+    the attitude and the angular velocity take forward-Euler steps.
+    """
+    xdot = srb_dynamics_sym(x, feet_world, forces_world, mass_kg, inertia_body, seq)
+    nxt = x + dt_s * xdot
+    return ca.vertcat(nxt[0:3] + 0.5 * dt_s * dt_s * xdot[6:9], nxt[3:STATE_DIM])
 
 
 def srb_function(mass_kg: float, inertia_body: np.ndarray, seq: str) -> ca.Function:

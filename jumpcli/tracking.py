@@ -303,9 +303,9 @@ class TrackTuning:
     flight_tuck_height_m: float = 0.22
     flight_edge_tuck_height_m: float = 0.12
     flight_lookahead_s: float = 0.05
-    flight_level_fraction: float = 0.5
-    landing_step_s: float = 0.08
-    landing_step_max_m: tuple[float, float] = (0.06, 0.10)
+    flight_level_fraction: float = 1.0
+    flight_approach_s: float = 0.2
+    landing_capture_gain: float = 1.0
     landing_com_height_m: float | None = None
     landing_leg_length_m: float = 0.33
     landing_reach_depth_m: float = 0.02
@@ -363,25 +363,28 @@ class StateNoise:
 
 
 def observe(measured: MeasuredState, noise: StateNoise | None = None,
-            rng: np.random.Generator | None = None, omega_body_radps: np.ndarray | None = None) -> TrackingState:
+            rng: np.random.Generator | None = None, omega_body_radps: np.ndarray | None = None,
+            R_world_body: np.ndarray | None = None) -> TrackingState:
     """What the controller sees of the simulator's state: the one function between the two.
 
     The whole-robot COM position and velocity, the trunk rotation and a body-frame angular
     velocity (``omega_body_radps`` if given, e.g. the whole robot's average one, else the
-    trunk's), the foot contact points and contact flags, optionally with white Gaussian
-    noise (``noise`` with ``rng``; the rotation noise is ``R exp(n)``). An estimator would
-    go here.
+    trunk's), the rotation (``R_world_body`` if given, e.g. the whole robot's attitude
+    integrated from that angular velocity, else the trunk's), the foot contact points and
+    contact flags, optionally with white Gaussian noise (``noise`` with ``rng``; the rotation
+    noise is ``R exp(n)``). An estimator would go here.
     """
     omega = measured.omega_body_radps if omega_body_radps is None else np.asarray(omega_body_radps, dtype=float)
+    R_seen = measured.R_world_body if R_world_body is None else np.asarray(R_world_body, dtype=float)
     if noise is None or noise.is_zero:
-        return TrackingState(com_pos_world_m=measured.com_pos_world_m, R_world_body=measured.R_world_body,
+        return TrackingState(com_pos_world_m=measured.com_pos_world_m, R_world_body=R_seen,
                              com_vel_world_mps=measured.com_vel_world_mps, omega_body_radps=omega,
                              foot_pos_world_m=measured.foot_pos_world_m, foot_contact=measured.foot_contact)
     if rng is None:
         raise ValueError("observe: noise needs a random generator")
     return TrackingState(
         com_pos_world_m=measured.com_pos_world_m + noise.com_pos_m * rng.normal(size=3),
-        R_world_body=measured.R_world_body @ so3.exp(noise.rot_rad * rng.normal(size=3)),
+        R_world_body=R_seen @ so3.exp(noise.rot_rad * rng.normal(size=3)),
         com_vel_world_mps=measured.com_vel_world_mps + noise.com_vel_mps * rng.normal(size=3),
         omega_body_radps=omega + noise.omega_radps * rng.normal(size=3),
         foot_pos_world_m=measured.foot_pos_world_m + noise.foot_pos_m * rng.normal(size=(N_FEET, 3)),
@@ -402,8 +405,9 @@ class StateChannel:
         self.rng = rng
         self._buffer: deque[TrackingState] = deque(maxlen=self.delay_ticks + 1)
 
-    def __call__(self, measured: MeasuredState, omega_body_radps: np.ndarray | None = None) -> TrackingState:
-        self._buffer.append(observe(measured, self.noise, self.rng, omega_body_radps))
+    def __call__(self, measured: MeasuredState, omega_body_radps: np.ndarray | None = None,
+                 R_world_body: np.ndarray | None = None) -> TrackingState:
+        self._buffer.append(observe(measured, self.noise, self.rng, omega_body_radps, R_world_body))
         return self._buffer[0]
 
 
@@ -438,53 +442,71 @@ def _predict_touchdown_s(ms: MeasuredState, drop_m: float) -> float:
     return max((vz + math.sqrt(disc)) / GRAVITY_MPS2, 0.0)
 
 
-def _flight_pose(sim: Simulation, ms: MeasuredState, q_tuck: np.ndarray, robot: RobotParams,
-                 tuning: TrackTuning, terrain: Terrain, landing_ground_z: float, landing_height: float) -> np.ndarray:
-    """(12,) joint targets in flight: tucked mid-flip, clear of the ground rising, reaching for it falling.
+def _landing_feet_trunk(ms: MeasuredState, R_td: np.ndarray, robot: RobotParams, tuning: TrackTuning,
+                        landing_height: float, t_td: float) -> np.ndarray:
+    """(4, 3) foot sphere centres in the trunk frame for a touchdown with the trunk at ``R_td``.
 
-    While the trunk is tilted more than ``flight_level_tilt_deg`` (mid-flip) the legs hold the
-    compact body-frame pose ``q_tuck``. Closer to upright the feet are placed in the legs'
-    frame F: the trunk's attitude predicted for touchdown (its current rate held for the
-    predicted time to touchdown, at most ``flight_lookahead_s``) with the fraction
-    ``flight_level_fraction`` of its tilt taken out. Each foot goes under its hip (the stand
-    pose's xy) at one common depth below the COM along F's -z: ``flight_tuck_height_m``
-    while rising (clear of the ground and of edges), ``landing_height`` while falling, then
-    also ahead by ``landing_step_s`` times the COM's horizontal velocity, clipped to
-    ``landing_step_max_m`` (Raibert's foot placement: the stance that follows brakes the
-    robot). A leg longer than ``landing_leg_length_m`` is shortened to it, so no leg meets
-    the ground straight. A falling foot over ground higher than the landing spot
-    (``landing_ground_z``, e.g. the platform a jump leaves) is held ``flight_edge_tuck_height_m``
-    below the COM.
+    The feet go in the legs' frame F (the touchdown attitude with ``flight_level_fraction`` of
+    its tilt taken out): under the hips (the stand pose's xy) at ``landing_height`` below the
+    COM along F's -z, shifted by the capture step ``landing_capture_gain * v_xy * sqrt(h / g)``
+    of the COM's horizontal velocity at touchdown (the linear inverted pendulum's capture
+    point at that height: where a foot stops the COM over it), each leg no longer than
+    ``landing_leg_length_m`` (a straight leg meets the ground stiffly): a foot beyond it is
+    raised, and its step shortened, onto that sphere.
     """
-    R = ms.R_world_body
-    if R[2, 2] < math.cos(math.radians(tuning.flight_level_tilt_deg)):
-        return q_tuck
     v = ms.com_vel_world_mps
-    com = ms.com_pos_world_m
-    falling = v[2] <= 0.0
-    t_td = _predict_touchdown_s(ms, float(com[2] - landing_ground_z - landing_height))
-    R_td = R @ so3.exp(ms.omega_body_radps * min(t_td, tuning.flight_lookahead_s))
     yaw = math.atan2(R_td[1, 0], R_td[0, 0])
     R_yaw = so3.exp(np.array([0.0, 0.0, yaw]))
     F = R_yaw @ so3.exp((1.0 - tuning.flight_level_fraction) * so3.log(R_yaw.T @ R_td))
     M = F.T @ R_td                                   # trunk-frame coordinates -> F coordinates
     hips = robot.hip_pos_body_m @ M.T
     feet = (robot.foot_pos_stand_body_m * [1.0, 1.0, 0.0]) @ M.T
-    feet[:, 2] = -(landing_height if falling else tuning.flight_tuck_height_m)
-    if falling:
-        step = tuning.landing_step_s * (F.T @ v)[:2]
-        limit = np.asarray(tuning.landing_step_max_m, dtype=float)
-        feet[:, :2] += np.clip(step, -limit, limit)
-    horiz2 = np.sum((feet - hips)[:, :2] ** 2, axis=1)
+    feet[:, 2] = -landing_height
+    capture_s = tuning.landing_capture_gain * math.sqrt(landing_height / GRAVITY_MPS2)
+    feet[:, :2] += capture_s * (F.T @ v)[:2]
     cap = tuning.landing_leg_length_m
-    feet[:, 2] = np.maximum(feet[:, 2], hips[:, 2] - np.sqrt(np.maximum(cap * cap - horiz2, 0.0)))
-    if falling:
-        world = com + feet @ F.T
-        for k in range(N_FEET):
-            if terrain.height_m(float(world[k, 0]), float(world[k, 1])) > landing_ground_z + 0.01:
-                feet[k, 2] = -tuning.flight_edge_tuck_height_m
-    centres = (feet + [0.0, 0.0, robot.foot_radius_m]) @ M + robot.com_in_trunk_m
-    q, _ = sim.leg_inverse_kinematics_body(centres)
+    rel = feet - hips
+    horiz = np.hypot(rel[:, 0], rel[:, 1])
+    horiz_max = math.sqrt(max(cap * cap - landing_height ** 2, 0.0))
+    shrink = np.minimum(1.0, horiz_max / np.maximum(horiz, 1e-9))
+    rel[:, :2] *= shrink[:, None]
+    rel[:, 2] = np.maximum(rel[:, 2], -np.sqrt(np.maximum(cap * cap - np.sum(rel[:, :2] ** 2, axis=1), 0.0)))
+    feet = hips + rel
+    return (feet + [0.0, 0.0, robot.foot_radius_m]) @ M + robot.com_in_trunk_m
+
+
+def _flight_pose(sim: Simulation, ms: MeasuredState, omega_c_body: np.ndarray, q_neutral: np.ndarray,
+                 robot: RobotParams, tuning: TrackTuning, terrain: Terrain, landing_ground_z: float,
+                 landing_height: float) -> np.ndarray:
+    """(12,) joint targets in flight: the neutral pose, then the landing pose for the touchdown it sees coming.
+
+    The legs hold ``q_neutral`` (the stand pose: the single rigid body the plan's rotation
+    assumes, so the trunk turns as planned; legs moving relative to the trunk would turn it
+    by their reaction). From ``flight_approach_s`` before the predicted touchdown (ballistic
+    COM to ``landing_height`` over ``landing_ground_z``) they blend, smoothly in joint space,
+    into the landing pose (:func:`_landing_feet_trunk`) for the attitude predicted at
+    touchdown: the trunk turning rigidly at the whole robot's angular velocity
+    ``omega_c_body`` until then. A falling foot over ground higher than the landing spot (the
+    platform a jump leaves) is held ``flight_edge_tuck_height_m`` below the COM.
+    """
+    R = ms.R_world_body
+    com = ms.com_pos_world_m
+    t_td = _predict_touchdown_s(ms, float(com[2] - landing_ground_z - landing_height))
+    s = _smoothstep(1.0 - t_td / tuning.flight_approach_s)
+    if s <= 0.0:
+        q = np.array(q_neutral, dtype=float)
+    else:
+        R_td = R @ so3.exp(np.asarray(omega_c_body, dtype=float) * t_td)
+        q_land, _ = sim.leg_inverse_kinematics_body(_landing_feet_trunk(ms, R_td, robot, tuning, landing_height, t_td))
+        q = (1.0 - s) * np.asarray(q_neutral, dtype=float) + s * q_land
+    if ms.com_vel_world_mps[2] <= 0.0:
+        feet = ms.foot_pos_world_m
+        high = [k for k in range(N_FEET)
+                if terrain.height_m(float(feet[k, 0]), float(feet[k, 1])) > landing_ground_z + 0.01]
+        if high:
+            tucked = sim.leg_retracted(q, tuning.flight_edge_tuck_height_m)
+            for k in high:
+                q[3 * k:3 * k + 3] = tucked[3 * k:3 * k + 3]
     return q
 
 
@@ -821,7 +843,7 @@ def track_from(sim: Simulation, plan: Plan, controller: Controller, options: Tra
     kp_flight, kd_flight = tuning.gains("flight")
     robot = robot or mini_cheetah()      # the controller's nominal model, whatever options.robot_variant does
     balance = _LandingBalance(robot, tuning, spec.physics.mu)
-    q_tuck = sim.leg_retracted(sim.stand_joint_pos_rad, tuning.flight_tuck_length_m)
+    q_neutral = np.array(sim.stand_joint_pos_rad, dtype=float)
     landing_ground_z = float(ref.target_com_world_m[2]) - plan_com_height_stand_m(plan)
     landing_height = (plan_com_height_stand_m(plan) if tuning.landing_com_height_m is None
                       else tuning.landing_com_height_m)
@@ -833,6 +855,11 @@ def track_from(sim: Simulation, plan: Plan, controller: Controller, options: Tra
     controller.reset()
     swing_plan.reset()
     q_end_ref: list[np.ndarray] = []     # joint angles at the plan's end, set once
+    # The whole robot's attitude, integrated from its average angular velocity from the trunk's
+    # attitude at the start of takeoff: the single rigid body's, which the plan's rotation is
+    # about. With the feet planted the trunk turns ahead of the robot as a whole (the legs lag,
+    # then catch up in flight), so tracking the trunk's own attitude over-rotates it.
+    R_whole: np.ndarray | None = None
     try:
         while True:
             ms = sim.state()
@@ -868,7 +895,10 @@ def track_from(sim: Simulation, plan: Plan, controller: Controller, options: Tra
                 t_plan = (i - ph.takeoff_start) * dt
                 k = min(max(int(math.floor(t_plan / dt + 0.5)), 0), last_k)
                 t0 = time.perf_counter()
-                seen = channel(ms, omega_seen)
+                if omega_seen is not None:
+                    R_whole = ms.R_world_body.copy() if R_whole is None else R_whole @ so3.exp(omega_prev * dt)
+                    omega_prev = omega_seen
+                seen = channel(ms, omega_seen, R_whole)
                 if swing_plan.any:
                     # A running takeoff: a foot not pushing (planned in swing, or not down yet)
                     # is on its way to its planned foothold; the controller's error model keeps
@@ -908,8 +938,8 @@ def track_from(sim: Simulation, plan: Plan, controller: Controller, options: Tra
                 if i - ph.plan_end < retract_ticks:
                     q_air = _retracted(sim, ms, ph, i, q_end_ref, tuning)
                 else:
-                    q_air = _flight_pose(sim, ms, q_tuck, robot, tuning, spec.terrain, landing_ground_z,
-                                         landing_height)
+                    q_air = _flight_pose(sim, ms, sim.centroidal_angular_velocity_body(), q_neutral, robot, tuning,
+                                         spec.terrain, landing_ground_z, landing_height)
                 tau = sim.joint_pd(q_air, kp_flight, kd_flight)
             else:
                 channel(ms, omega_seen)

@@ -8,7 +8,8 @@ stays where it is). Each foothold lies on one flat patch of the terrain
 the NLP stays smooth. States before the first touchdown (a running jump that starts
 in flight) follow from X_0 alone and are not variables.
 
-Constraints: forward-Euler SRB dynamics; leg reach ``|p_i - p_hip,i(x)| <= l_max``
+Constraints: the SRB dynamics, one step per interval (the COM's exact motion under the
+interval's constant force, forward Euler for the attitude and angular velocity); leg reach ``|p_i - p_hip,i(x)| <= l_max``
 at both ends of each stance interval; the friction pyramid ``|f_x|, |f_y| <= mu f_z``
 and ``0 <= f_z <= f_max``; no force in swing (no variable at all). The cost is the
 paper's terminal-dominated quadratic tracking of the reference.
@@ -35,7 +36,7 @@ from jumpcli.euler import rotation_sym
 from jumpcli.motion import CostWeights, MotionSpec
 from jumpcli.reference import Reference
 from jumpcli.robot import RobotParams
-from jumpcli.srb import STATE_DIM, rotation_function, srb_dynamics_sym
+from jumpcli.srb import STATE_DIM, rotation_function, srb_step_sym
 
 # Forces are optimised in units of a quarter of the robot's weight, so every
 # variable is O(1) and IPOPT's scaling is sane.
@@ -212,9 +213,9 @@ class _Problem:
                 add_g(ca.sumsqr(d) - seg_reach_sq[s_idx], "reach")
 
         def step(z: ca.SX, k: int, feet_k: ca.SX, forces_k: ca.SX) -> ca.SX:
-            """The SRB state and accumulated rotation at knot k + 1 (forward Euler)."""
-            xdot = srb_dynamics_sym(z[0:STATE_DIM], feet_k, forces_k, robot.mass_kg, robot.inertia_body_kgm2, seq)
-            return ca.vertcat(z[0:STATE_DIM] + dt * xdot, z[STATE_DIM] + dt * ca.dot(z[9:12], axis))
+            """The SRB state and accumulated rotation at knot k + 1 (:func:`jumpcli.srb.srb_step_sym`)."""
+            x_next = srb_step_sym(z[0:STATE_DIM], feet_k, forces_k, robot.mass_kg, robot.inertia_body_kgm2, seq, dt)
+            return ca.vertcat(x_next, z[STATE_DIM] + dt * ca.dot(z[9:12], axis))
 
         # Knots 0..k_s: the measured state and the flight from it (no variables).
         J = 0

@@ -1,10 +1,6 @@
 name: bound_platform
 description: Running jump out of a bound at 1.0 m/s onto a 16 cm platform
 gait: bound
-takeoff: {knots: 17, dt: 0.025}
 initial: {speed: 1.0}
 obstacle: {kind: platform, distance: 3.0, width: 2.0, height: 0.16, land_past: 0.30}
 landing: {target: [1.2, 0.0]}
-reference: {beta: -0.05, gamma: 0.4}
-weights: {foot: 100000}
-tracking: {omega: 30, final_omega: 0.02, pos: 30, vel: 3}

@@ -1,10 +1,7 @@
 name: gap_jump
 description: Jump across a 0.42 m gap, wider than the 0.38 m body
 gait: stand
-takeoff: {knots: 13, dt: 0.02}
 landing: {target: [0.95, 0.0]}
 terrain:
   gaps:
     - {name: gap, x: [0.28, 0.70]}
-reference: {gamma: 0.5}
-tracking: {omega: 10, final_omega: 0.02}

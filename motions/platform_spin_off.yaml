@@ -1,10 +1,8 @@
 name: platform_spin_off
 description: Spinning jump (180 deg yaw) off a 26 cm platform onto the ground 0.33 m beyond its edge
 gait: stand
-takeoff: {knots: 13, dt: 0.02}
 landing: {target: [0.6, 0.0]}
 rotation: {axis: yaw, angle_deg: 180}
 terrain:
   platforms:
     - {name: platform, x: [-0.6, 0.27], y: [-0.6, 0.6], height: 0.26}
-tracking: {omega: 10, final_omega: 0.02}

@@ -1,10 +1,6 @@
 name: trot_gap
 description: Running jump out of a trot at 1.0 m/s over a 25 cm gap (the paper's Fig. 6)
 gait: trot
-takeoff: {knots: 17, dt: 0.025}
 initial: {speed: 1.0}
 obstacle: {kind: gap, distance: 2.8, width: 0.25, land_past: 0.30}
 landing: {target: [1.3, 0.0]}
-reference: {beta: -0.05, gamma: 0.4}
-weights: {foot: 100000}
-tracking: {omega: 30, final_omega: 0.02, pos: 30, vel: 3}

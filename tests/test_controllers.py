@@ -47,6 +47,13 @@ def _robot() -> RobotParams:
 
 @pytest.fixture(scope="module")
 def plan() -> Plan:
+    """A forward jump with the paper's continuous Riccati: the QP weight is R = r I, so the closed form applies."""
+    return plan_motion(motion_from_text("name: fwd\nlanding: {target: [0.5, 0]}"), _robot(), riccati="continuous")
+
+
+@pytest.fixture(scope="module")
+def plan_discrete() -> Plan:
+    """The same jump with the default, discrete Riccati: a full QP weight H_k = R dt + B_d^T P B_d per sample."""
     return plan_motion(motion_from_text("name: fwd\nlanding: {target: [0.5, 0]}"), _robot())
 
 
@@ -104,8 +111,8 @@ def _project_onto_U(p: np.ndarray, mu: float, lo: float, hi: float) -> np.ndarra
 def _reference_qp(ctrl: VBOCController, k: int, s: np.ndarray, stance: np.ndarray) -> np.ndarray:
     """The QP in closed form for H = r I: per stance foot, the LQR force projected onto U; zero in swing."""
     tr = ctrl.tracking
-    H = tr.R_weight
-    assert np.allclose(H, H[0, 0] * np.eye(12))  # the planner's R is a multiple of I; the QP then splits per foot
+    H = tr.qp_H[k]
+    assert np.allclose(H, H[0, 0] * np.eye(12))  # the continuous plan's R is a multiple of I; the QP splits per foot
     f_lqr = tr.forces_n[k] - (np.linalg.solve(H, tr.B[k].T @ tr.P[k] @ s)).reshape(N_FEET, 3)
     out = np.zeros((N_FEET, 3))
     for i in np.flatnonzero(stance):
@@ -257,12 +264,18 @@ def test_vboc_equals_lqr_law_when_unconstrained(plan: Plan, seed: int, solver: s
     assert len(ok) > 10
     for k in rng.choice(ok, size=10, replace=False):
         s = _random_error_state(rng, scale=0.2)
+        # Scaled down until the LQR force is well inside the friction pyramid (nothing active).
+        f_d = tr.forces_n[k]
+        du_full = (-np.linalg.solve(tr.R_weight, tr.B[k].T @ tr.P[k] @ s)).reshape(N_FEET, 3)
+        room = ctrl.mu * f_d[:, 2] - np.abs(f_d[:, :2]).max(axis=1)           # pyramid slack at du = 0, N
+        need = np.abs(du_full[:, :2]).max(axis=1) + ctrl.mu * np.abs(du_full[:, 2])
+        s = s * min(1.0, 0.5 * float(np.min(room / np.maximum(need, 1e-12))))
         t = float(tr.t_s[k])
-        du_lqr = -np.linalg.solve(tr.R_weight, tr.B[k].T @ tr.P[k] @ s)
+        du_lqr = -np.linalg.solve(tr.R_weight, tr.B[k].T @ tr.P[k] @ s)   # the paper's LQR law
         np.testing.assert_allclose(ctrl.lqr_du(t, s), du_lqr, rtol=1e-10, atol=1e-10)
         cmd = ctrl.command_error_state(int(k), s, tr.contact[k])
         du = (cmd.forces_world_n - tr.forces_n[k]).reshape(-1)
-        assert np.abs(du_lqr).max() > 0.1  # a non-trivial correction
+        assert np.abs(du_lqr).max() > 0.05  # a non-trivial correction
         assert np.linalg.norm(du - du_lqr) <= 1e-4 * np.linalg.norm(du_lqr)
 
 
@@ -421,14 +434,19 @@ def test_vboc_closed_form_equals_osqp_along_a_rollout_like_sequence(plan_with_sw
         a, b = exact.command(float(tr.t_s[k]), st), iterative.command(float(tr.t_s[k]), st)
         assert a.qp_status == "solved" and a.qp_iterations == 0 and not a.qp_failed
         np.testing.assert_array_equal(a.error_state, b.error_state)
-        np.testing.assert_allclose(a.forces_world_n, b.forces_world_n, rtol=5e-5, atol=1e-3)
+        # OSQP stops once its residuals are below eps_abs + eps_rel * (the largest force, N); its solution is
+        # within a few times that (the scaled QP's conditioning): allow five times.
+        qs = iterative.settings
+        tol = 5.0 * (qs.eps_abs + qs.eps_rel * float(np.abs(a.forces_world_n).max()))
+        np.testing.assert_allclose(a.forces_world_n, b.forces_world_n, rtol=0.0, atol=max(tol, 1e-3))
 
 
 def test_vboc_uses_osqp_when_H_is_not_a_multiple_of_the_identity(plan: Plan) -> None:
     """A weight other than c I keeps the QP coupled across axes: OSQP solves it, and its answer is optimal."""
     tr = plan.tracking
     weights = np.tile([1.0, 2.0, 0.5], N_FEET) * tr.R_weight[0, 0]
-    skewed = dataclasses.replace(plan, tracking=dataclasses.replace(tr, R_weight=np.diag(weights)))
+    skewed = dataclasses.replace(plan, tracking=dataclasses.replace(
+        tr, qp_H=np.broadcast_to(np.diag(weights), tr.qp_H.shape).copy()))
     ctrl = VBOCController(skewed)
     assert not ctrl.closed_form
     rng = np.random.default_rng(14)

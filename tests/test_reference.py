@@ -9,6 +9,7 @@ import pytest
 
 from jumpcli.errors import InfeasibleError
 from jumpcli.motion import bundled_motions, load_motion, motion_from_text
+from jumpcli.choices import resolve
 from jumpcli.reference import build_reference
 
 G = 9.81
@@ -17,7 +18,7 @@ G = 9.81
 @pytest.mark.parametrize("name", sorted(bundled_motions()))
 def test_flight_parabola_lands_on_target(name, robot):
     """The projectile from the reference liftoff state reaches the landing target at the touchdown height."""
-    ref = build_reference(load_motion(bundled_motions()[name]), robot)
+    ref = build_reference(resolve(load_motion(bundled_motions()[name]), robot)[0], robot)
     p, v, dT = ref.liftoff_pos_m, ref.liftoff_vel_mps, ref.flight_time_s
     landed = p + v * dT + 0.5 * np.array([0.0, 0.0, -G]) * dT**2
     np.testing.assert_allclose(landed, ref.target_com_world_m, atol=1e-9)
@@ -27,7 +28,7 @@ def test_flight_parabola_lands_on_target(name, robot):
 @pytest.mark.parametrize("name", sorted(bundled_motions()))
 def test_reference_rotation_totals_the_asked_angle(name, robot):
     """Takeoff rotation plus liftoff rate times flight time equals the motion's total angle."""
-    spec = load_motion(bundled_motions()[name])
+    spec = resolve(load_motion(bundled_motions()[name]), robot)[0]
     ref = build_reference(spec, robot)
     dt = spec.takeoff.dt_s
     omega_axis = ref.x_ref[:, 9:12] @ ref.axis_body
@@ -36,17 +37,21 @@ def test_reference_rotation_totals_the_asked_angle(name, robot):
     assert math.isclose(total, math.radians(spec.rotation.angle_deg), abs_tol=1e-9)
 
 
-def test_reference_is_euler_consistent(robot):
-    """The reference state obeys the planner's forward-Euler kinematics (p_{k+1} = p_k + dt v_k)."""
-    spec = load_motion(bundled_motions()["forward_jump"])
+@pytest.mark.parametrize("name", ["forward_jump", "trot_gap"])
+def test_reference_moves_as_the_nlp_steps(name, robot):
+    """The reference COM moves exactly under each interval's constant acceleration, as the NLP's COM steps do:
+    p_{k+1} = p_k + dt v_k + dt^2/2 a_k with a_k = (v_{k+1} - v_k) / dt."""
+    spec = resolve(load_motion(bundled_motions()[name]), robot)[0]
     ref = build_reference(spec, robot)
     dt = spec.takeoff.dt_s
-    np.testing.assert_allclose(ref.x_ref[1:, 0:3], ref.x_ref[:-1, 0:3] + dt * ref.x_ref[:-1, 6:9], atol=1e-12)
+    a = np.diff(ref.x_ref[:, 6:9], axis=0) / dt
+    np.testing.assert_allclose(ref.x_ref[1:, 0:3], ref.x_ref[:-1, 0:3] + dt * ref.x_ref[:-1, 6:9] + 0.5 * dt * dt * a,
+                               atol=1e-12)
 
 
 def test_reference_forces_balance_the_acceleration(robot):
     """The reference forces sum to m (a - g) over the feet that are down, and vanish in swing."""
-    spec = load_motion(bundled_motions()["trot_gap"])
+    spec = resolve(load_motion(bundled_motions()["trot_gap"]), robot)[0]
     ref = build_reference(spec, robot)
     dt = spec.takeoff.dt_s
     a = np.diff(ref.x_ref[:, 6:9], axis=0) / dt

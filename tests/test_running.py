@@ -22,6 +22,7 @@ from jumpcli.cli import app
 from jumpcli.errors import InputError
 from jumpcli.motion import RUN_SPEED_MAX_MPS, bundled_motions, load_motion, motion_from_text
 from jumpcli.planner import plan_motion
+from jumpcli.choices import resolve
 from jumpcli.reference import StartState, build_reference
 from jumpcli.robot import RobotParams
 from jumpcli.rollout import PHASE_GAIT, PHASE_RUNUP, PHASE_TAKEOFF, load_rollout, save_rollout
@@ -302,12 +303,15 @@ def test_last_cycle_before_the_hurdle_stretches_the_jump() -> None:
 
 
 def test_jump_out_of_reach_is_refused_with_the_reach() -> None:
-    """At 0.5 m/s the trot jump reaches about 1.0 m, the hurdle needs more than 1.3 m: refused, and the
+    """At 0.5 m/s the trot jump reaches about 1 m, the hurdle needs more than 1.2 m: refused, and the
     run's notes say by how much."""
+    import re
+
     r = run_running(_spec("trot_hurdle"), run=RunOptions(speed_mps=0.5), until="handover")
     assert r.jump == JUMP_REFUSED and not r.attempts
     assert "no earlier cycle was in reach: from 0.5" in r.rollout.status_message
-    assert "jump reaches 1.0" in r.rollout.status_message
+    found = re.search(r"jump reaches (\d\.\d+) m, the last cycle before it needed (\d\.\d+) m", r.rollout.status_message)
+    assert found and 0.8 < float(found[1]) < 1.1 and float(found[2]) > float(found[1]) + 0.2
 
 
 # --------------------------------------------------------------------------- planning time
@@ -319,6 +323,7 @@ def test_planning_time_from_the_measured_state(full_runs: dict, robot: RobotPara
     spec = _spec("trot_gap")
     base = full_runs[("trot_gap", "vboc")].predicted
     rng = np.random.default_rng(0)
+    spec = resolve(spec, robot, base)[0]
     solve_takeoff(spec, build_reference(spec, robot, base), robot)      # built once per process
     nlp_wall, nlp_cpu, full_cpu, iters = [], [], [], []
     for _ in range(25):

@@ -17,11 +17,14 @@ MOTIONS = sorted(bundled_motions())
 
 @pytest.mark.parametrize("name", MOTIONS)
 def test_bundled_motion_plans(name, bundled_plans):
-    """The motion plans: IPOPT converges and the predicted landing is near the target."""
+    """The motion plans: the solver converges and the predicted landing is near the target (within 5 cm from a
+    stand; a running jump's nominal plan within the planner's own tolerance, 5 % of the jump: the plan `track`
+    follows is re-planned from the measured run-up)."""
     plan = bundled_plans[name]
     assert plan.stats.success, plan.stats.status
     miss = np.linalg.norm(plan.prediction.touchdown_com_pos_m[:2] - plan.target_landing_m[:2])
-    assert miss < 0.05
+    length = np.linalg.norm(plan.target_landing_m[:2] - plan.X[0, :2])
+    assert miss < (0.05 * length if plan.spec.is_running else 0.05)
     assert abs(plan.prediction.rotation_deg - plan.spec.rotation.angle_deg) < 5.0
 
 
@@ -56,15 +59,18 @@ def test_reach_and_stationary_feet(name, bundled_plans, robot):
 
 
 @pytest.mark.parametrize("name", MOTIONS)
-def test_solution_obeys_euler_dynamics(name, bundled_plans, robot):
-    """Consecutive knots satisfy x_{k+1} = x_k + dt f(x_k, u_k) of the SRB model, and hips stay above the floor bound."""
+def test_solution_obeys_the_srb_step(name, bundled_plans, robot):
+    """Consecutive knots follow the SRB model one interval on: the COM exactly under the interval's constant
+    force (p + dt v + dt^2/2 a), the attitude and angular velocity by a forward-Euler step; hips above the floor."""
     plan = bundled_plans[name]
     fn = srb_function(robot.mass_kg, robot.inertia_body_kgm2, plan.reference.euler_seq)
     dt = plan.spec.takeoff.dt_s
     for k in range(plan.spec.takeoff.intervals):
         xdot = np.asarray(fn(plan.X[k], plan.feet_m[k].ravel(), plan.forces_n[k].ravel())).ravel()
+        expected = plan.X[k] + dt * xdot
+        expected[0:3] += 0.5 * dt * dt * xdot[6:9]
         # fatrop stops at a primal residual of ~1e-6 (tol 1e-4 on its unscaled KKT error).
-        np.testing.assert_allclose(plan.X[k + 1], plan.X[k] + dt * xdot, atol=1e-5)
+        np.testing.assert_allclose(plan.X[k + 1], expected, atol=1e-5)
     z_floor = plan.reference.feet0_world_m[:, 2].min() + MIN_HIP_HEIGHT_M - robot.hip_pos_body_m[:, 2].mean()
     assert plan.X[:, 2].min() >= z_floor - TOL_M
 
@@ -82,11 +88,12 @@ def test_riccati_matrices_are_finite_symmetric_psd(name, bundled_plans):
 @pytest.mark.parametrize("name", MOTIONS)
 def test_fatrop_and_ipopt_agree(name, robot):
     """The structure-exploiting solver (fatrop) and IPOPT reach the same optimum on every bundled motion."""
+    from jumpcli.choices import resolve
     from jumpcli.motion import load_motion
     from jumpcli.reference import build_reference
     from jumpcli.trajopt import solve_takeoff
 
-    spec = load_motion(bundled_motions()[name])
+    spec = resolve(load_motion(bundled_motions()[name]), robot)[0]
     ref = build_reference(spec, robot)
     a = solve_takeoff(spec, ref, robot, solver="fatrop")
     b = solve_takeoff(spec, ref, robot, solver="ipopt")
@@ -97,11 +104,12 @@ def test_fatrop_and_ipopt_agree(name, robot):
 
 def _built(name, robot):
     """The built NLP of bundled motion ``name``, its spec and nominal reference."""
+    from jumpcli.choices import resolve
     from jumpcli.motion import load_motion
     from jumpcli.reference import build_reference
     from jumpcli.trajopt import DEFAULT_MAX_ITER, _problem
 
-    spec = load_motion(bundled_motions()[name])
+    spec = resolve(load_motion(bundled_motions()[name]), robot)[0]
     ref = build_reference(spec, robot)
     prob = _problem(spec.takeoff.intervals, spec.takeoff.dt_s, ref.contacts.astype(bool).tobytes(), ref.euler_seq,
                     spec.weights, robot, "fatrop", DEFAULT_MAX_ITER)
@@ -136,8 +144,13 @@ def test_force_guess_gives_the_reference_wrench(name, robot):
             foot_xy[s_idx] = (float(fx), float(fy))
     F = prob._force_guess(ref, spec, seg_pos, foot_xy)
     I = robot.inertia_body_kgm2
+    f_max = spec.physics.f_max_n
+    checked = 0
     for k in np.flatnonzero(ref.contacts.sum(axis=1) >= 3):
         down = np.flatnonzero(ref.contacts[k])
+        if not np.all((F[k, down, 2] > 0.05 * f_max + 1e-9) & (F[k, down, 2] < 0.95 * f_max - 1e-9)):
+            continue  # a normal force at the guess's bounds (documented): the wrench cannot be kept there
+        checked += 1
         x, w = ref.x_ref[k], ref.x_ref[k, 9:12]
         tau = ref.R_ref[k] @ (I @ ((ref.x_ref[k + 1, 9:12] - w) / spec.takeoff.dt_s) + np.cross(w, I @ w))
         feet = [seg_pos[:, prob._seg_of[(k, int(i))]].copy() for i in down]
@@ -146,4 +159,5 @@ def test_force_guess_gives_the_reference_wrench(name, robot):
                 foot[:2] = foot_xy[prob._seg_of[(k, int(i))]]
         np.testing.assert_allclose(F[k, down].sum(axis=0), ref.f_ref_world_n[k].sum(axis=0), atol=1e-9)
         np.testing.assert_allclose(sum(np.cross(f - x[:3], F[k, i]) for f, i in zip(feet, down)), tau, atol=1e-9)
+    assert checked >= 5
     assert np.all(F[..., 2] >= 0.0) and np.all(F[..., 2] <= spec.physics.f_max_n)

@@ -1,0 +1,392 @@
+"""What a motion file leaves out, chosen by rule: the vertical push and the spin's onset.
+
+A motion file says what the user wants (where to land, how far to turn, over what);
+how hard the legs push and when the spin starts are the tool's to choose. Each choice is
+the result of a rule stated here, computed from the motion (its contact schedule, target,
+rotation and terrain) and the robot (mass, inertia, hip layout, force bound); explicit
+keys in the file always win. Every choice is returned as a :class:`Choice` (the key, the
+value, the rule's reason) and reported in the plan summary, its JSON and the plan file.
+
+The push: the reference's vertical acceleration ``(beta + gamma t/T) sum phi f_max / m``
+(:func:`jumpcli.reference.vertical_profile`) keeps the paper's ``beta`` and takes the
+*least* ``gamma``, from the paper's 0.45 up, in steps of :data:`GAMMA_STEP`, whose
+reference takeoff and flight
+
+1. **fall onto the landing**: the apex is at least :func:`landing_fall_m` above the
+   touchdown COM height (the legs need that long to take their landing pose);
+2. **clear the terrain**: no foot (hanging ``com_height_stand`` below the COM under its
+   hip, the pose the flight holds) passes through a platform, a hurdle or a gap's far
+   side on the way (the box the robot takes off from while rising, and the one it lands
+   on at touchdown, excepted), with :data:`CLEARANCE_M` to spare;
+3. **land a spin the landing can stop**: the liftoff spin about the rotation axis is at
+   most ``sqrt(2 alpha theta)``: the rate the feet's largest landing torque (all four
+   down, half of them at f_max, :func:`torque_capacity_nm`) stops within
+   ``theta`` = half the upright tilt of :data:`jumpcli.metrics.UPRIGHT_TILT_MAX_DEG`;
+4. **stay within the robot**: every foot's reference force within f_max, the takeoff's
+   horizontal impulse within friction (``mu`` times the vertical one), and, from a stand
+   (the feet where they are until liftoff), the COM's travel while they push within the
+   legs' horizontal reach from the starting hip height (``sqrt(l_max^2 - h_hip^2)``: the
+   hips rise, never sink, on the way to liftoff).
+
+The spin's onset: the *latest* onset (at most :data:`ONSET_MAX`) at which the reference's
+constant angular acceleration still needs at most half the torque the stance feet can
+give about the axis while they push (:func:`torque_capacity_nm` at the reference's
+vertical force): the less the trunk turns while the feet are down, the less the legs
+lag behind it (with the feet planted the trunk turns ahead of the robot as a whole) and
+the closer the liftoff is to the plan's; half, because the same feet carry the push.
+
+No ``gamma`` that meets all four (or a landing spot that leaves the feet on an edge):
+:class:`jumpcli.errors.InfeasibleError`, naming the limit that binds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from jumpcli.constants import GRAVITY_MPS2, N_FEET
+from jumpcli.errors import InfeasibleError
+from jumpcli.motion import MotionSpec, ReferenceParams, Rotation
+from jumpcli.robot import RobotParams
+from jumpcli.terrain import Terrain
+
+GAMMA_STEP: float = 0.025
+ONSET_MAX: float = 0.8
+# Flight clearance over terrain boxes, m (a foot sphere's radius and as much again).
+CLEARANCE_M: float = 0.04
+# A landing foot keeps its sphere on the landing patch with this much of the tracker's landing
+# error to spare, m (the bundled motions land within 2-5 cm of their targets).
+LANDING_EDGE_MARGIN_M: float = 0.02
+# Fraction of the stance feet's torque the spin-up may use (the rest carries the push).
+SPIN_TORQUE_FRACTION: float = 0.5
+# The tilt a landing may turn past level while it stops the spin: half the upright criterion.
+LANDING_SPIN_TILT_FRACTION: float = 1.0
+# Flight samples for the clearance check.
+_CLEARANCE_SAMPLES: int = 60
+
+
+@dataclass(frozen=True)
+class Choice:
+    """One value the tool chose for a key the motion file left out: the dotted key, the value, why."""
+
+    key: str
+    value: Any
+    rule: str
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"key": self.key, "value": self.value, "rule": self.rule}
+
+
+def torque_capacity_nm(axis_body: np.ndarray, force_n: np.ndarray, n_feet: np.ndarray, robot: RobotParams,
+                       f_max_n: float, mu: float) -> np.ndarray:
+    """The largest torque (N m) the feet down can give about the body axis ``axis_body`` (3,) while
+    they carry the vertical force ``force_n`` (...), ``n_feet`` (...) of them, each at most ``f_max_n``.
+
+    Feet under the hips (lever arms the hips' mean |x| and |y| about the COM): about the
+    roll and pitch axes by shifting the normal force from one side to the other,
+    ``lever * min(F, n f_max - F)`` (one side carries at most half the feet's bound); about
+    yaw by friction, ``mu F r`` at the hips' radius ``r``. Combined for an oblique axis as an
+    ellipse (each principal component at its own capacity).
+    """
+    a = np.abs(np.asarray(axis_body, dtype=float))
+    hips = robot.hip_pos_body_m
+    lx, ly = float(np.mean(np.abs(hips[:, 0]))), float(np.mean(np.abs(hips[:, 1])))
+    F = np.maximum(np.asarray(force_n, dtype=float), 0.0)
+    shift = np.minimum(F, np.maximum(np.asarray(n_feet, dtype=float) * f_max_n - F, 0.0))
+    caps = (ly * shift, lx * shift, mu * F * math.hypot(lx, ly))
+    inv = sum((a[j] / np.maximum(caps[j], 1e-12)) ** 2 for j in range(3) if a[j] > 1e-12)
+    return 1.0 / np.sqrt(inv)
+
+
+def landing_fall_m(fall_s: float = 0.12) -> float:
+    """How far the COM must fall onto the landing, m: as far as it falls in ``fall_s``.
+
+    The default 0.12 s is the time the legs' flight PD takes to swing them into the landing
+    pose (its 10-90 % rise time at the flight gains); a flight whose apex is lower above the
+    landing gives them no time to get there.
+    """
+    return 0.5 * GRAVITY_MPS2 * fall_s ** 2
+
+
+@dataclass(frozen=True)
+class _Candidates:
+    """The reference's vertical and rotational quantities for every candidate gamma (G,)."""
+
+    gamma: np.ndarray
+    flight_s: np.ndarray        # (G,) nan where the touchdown height is never reached
+    apex_m: np.ndarray          # (G,)
+    z_lo_m: np.ndarray
+    v_lo: np.ndarray            # (G, 3) liftoff velocity
+    p_lo: np.ndarray            # (G, 3) liftoff COM
+    force_n: np.ndarray         # (G, K) vertical reference force of the interval, N
+
+
+def _candidates(spec: MotionSpec, robot: RobotParams, p0: np.ndarray, v0: np.ndarray, land_xy: np.ndarray,
+                z_td: float, gammas: np.ndarray) -> _Candidates:
+    from jumpcli.reference import vertical_profile
+
+    c = spec.contacts
+    K, dt = c.shape[0], spec.takeoff.dt_s
+    T = K * dt
+    a_z, v_z, z = vertical_profile(c, dt, spec.reference.beta, gammas, spec.physics.f_max_n, robot.mass_kg,
+                                   float(v0[2]), float(p0[2]))
+    vz_lo, z_lo = v_z[:, -1], z[:, -1]
+    disc = vz_lo ** 2 + 2.0 * GRAVITY_MPS2 * (z_lo - z_td)
+    ok = (disc >= 0.0) & (vz_lo + np.sqrt(np.maximum(disc, 0.0)) > 0.0)
+    flight = np.where(ok, (vz_lo + np.sqrt(np.maximum(disc, 0.0))) / GRAVITY_MPS2, np.nan)
+    apex = z_lo + np.maximum(vz_lo, 0.0) ** 2 / (2.0 * GRAVITY_MPS2)
+    s_pos = T * T / 2.0
+    dT = np.nan_to_num(flight)
+    a_xy = (land_xy[None, :] - p0[None, :2] - v0[None, :2] * (T + dT)[:, None]) / (s_pos + T * dT)[:, None]
+    v_lo = np.column_stack([v0[None, :2] + a_xy * T, vz_lo])
+    p_lo = np.column_stack([p0[None, :2] + v0[None, :2] * T + a_xy * s_pos, z_lo])
+    force = np.where(c.any(axis=1), robot.mass_kg * (a_z + GRAVITY_MPS2), 0.0)
+    return _Candidates(gamma=gammas, flight_s=flight, apex_m=apex, z_lo_m=z_lo, v_lo=v_lo, p_lo=p_lo, force_n=force)
+
+
+def _rotation_profile(theta_total: float, K: int, dt: float, k0: int, flight_s: float) -> tuple[float, float, float]:
+    """(alpha, liftoff rate, rotation while the feet are down) of the reference's spin from knot k0."""
+    n = K - k0
+    alpha = theta_total / (dt * dt * n * (n - 1) / 2.0 + n * dt * flight_s)
+    return alpha, alpha * n * dt, alpha * dt * dt * n * (n - 1) / 2.0
+
+
+def _footprint_offsets(robot: RobotParams, yaw: float) -> np.ndarray:
+    """(4, 2) feet under the hips relative to the COM, world xy, for a trunk at ``yaw`` (level)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    xy = robot.foot_pos_stand_body_m[:, :2]
+    return np.column_stack([c * xy[:, 0] - s * xy[:, 1], s * xy[:, 0] + c * xy[:, 1]])
+
+
+def _support_box(terrain: Terrain, x: float, y: float) -> int | None:
+    best, top = None, -math.inf
+    for j, b in enumerate(terrain.boxes):
+        if b.kind == "platform" and b.contains_xy(x, y) and b.top_z_m > top:
+            best, top = j, b.top_z_m
+    return best
+
+
+def _clearance_problem(spec: MotionSpec, robot: RobotParams, cand: _Candidates, g: int, z_td: float,
+                       start_xy: np.ndarray, land_xy: np.ndarray) -> str | None:
+    """The first foot of candidate g that passes through the terrain in flight, as a phrase; None if clear."""
+    terrain = spec.terrain
+    if not terrain.boxes and not terrain.gaps:
+        return None
+    T_f = float(cand.flight_s[g])
+    p_lo, v_lo = cand.p_lo[g], cand.v_lo[g]
+    h_feet = robot.com_height_stand_m
+    yaw_total = math.radians(spec.rotation.angle_deg) * float(spec.rotation.axis_body[2])
+    take_off_box = _support_box(terrain, float(start_xy[0]), float(start_xy[1]))
+    land_box = _support_box(terrain, float(land_xy[0]), float(land_xy[1]))
+    r_foot = robot.foot_radius_m
+    for t in np.linspace(0.0, T_f, _CLEARANCE_SAMPLES)[1:]:
+        com = p_lo + v_lo * t + np.array([0.0, 0.0, -0.5 * GRAVITY_MPS2 * t * t])
+        rising = v_lo[2] - GRAVITY_MPS2 * t > 0.0
+        z_feet = float(com[2]) - h_feet
+        feet = com[:2] + _footprint_offsets(robot, yaw_total * t / max(T_f, 1e-9))
+        for j, b in enumerate(terrain.boxes):
+            if j == take_off_box and rising:
+                continue
+            # The box grown by the foot's radius and the clearance: the legs swing a few cm about their pose.
+            lo, hi = np.asarray(b.min_m[:2]) - r_foot - CLEARANCE_M, np.asarray(b.max_m[:2]) + r_foot + CLEARANCE_M
+            over = np.all((feet >= lo) & (feet <= hi), axis=1)
+            # Every foot over the box the robot lands on is the landing itself; some of them over
+            # it is crossing its edge, which they must clear.
+            if j == land_box and over.all():
+                continue
+            if over.any() and z_feet < b.top_z_m + CLEARANCE_M:
+                return f"the feet pass {b.top_z_m + CLEARANCE_M - z_feet:.2f} m too low over {b.kind} {b.name!r}"
+    return None
+
+
+def _landing_footprint_problem(spec: MotionSpec, robot: RobotParams, land_xy: np.ndarray, z_ground: float,
+                               yaw: float) -> str | None:
+    """Why the feet cannot all land on the target's flat patch (an edge, a gap), or None."""
+    r = robot.foot_radius_m + LANDING_EDGE_MARGIN_M
+    for k, off in enumerate(_footprint_offsets(robot, yaw)):
+        x, y = float(land_xy[0] + off[0]), float(land_xy[1] + off[1])
+        for dx, dy in ((0.0, 0.0), (r, 0.0), (-r, 0.0), (0.0, r), (0.0, -r)):
+            z = spec.terrain.height_m(x + dx, y + dy)
+            if not (math.isfinite(z) and abs(z - z_ground) < 1e-6):
+                from jumpcli.constants import FEET
+
+                where = "a gap" if not math.isfinite(z) else f"ground {z - z_ground:+.2f} m from the landing spot's"
+                return (f"foot {FEET[k]} would land at ({x:.2f}, {y:.2f}) m, within {r:.2f} m of {where}: "
+                        f"the feet land {abs(off[0]):.2f} m ahead and behind the COM")
+    return None
+
+
+def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[MotionSpec, tuple[Choice, ...]]:
+    """``spec`` with the push and the spin's onset chosen by the rules above where the file left them out.
+
+    Args:
+        spec: the validated motion; robot: the planner's model; start: the measured takeoff
+            state of a running jump (:class:`jumpcli.reference.StartState`) or None.
+
+    Returns:
+        (the motion to plan, the choices made).
+
+    Raises:
+        InfeasibleError: no push within the robot's limits does the motion; the message names the limit.
+    """
+    from jumpcli.metrics import UPRIGHT_TILT_MAX_DEG
+    from jumpcli.reference import initial_com_height_m
+
+    src = spec.source
+    given = spec.given
+    choices: list[Choice] = []
+    K, dt = spec.contacts.shape[0], spec.takeoff.dt_s
+    T = K * dt
+    m = robot.mass_kg
+    terrain = spec.terrain
+    fixed_feet = bool(spec.contacts[0].all()) and start is None
+    if start is None:
+        x_s, y_s = spec.nominal_start_xy_m
+        z_g0 = terrain.height_m(x_s, y_s)
+        if not math.isfinite(z_g0):
+            raise InfeasibleError(f"{src}: terrain: the robot starts over a gap at ({x_s:g}, {y_s:g})")
+        p0 = np.array([x_s, y_s, z_g0 + initial_com_height_m(spec, robot)])
+        v0 = np.array([spec.initial.speed_mps, 0.0, 0.0])
+    else:
+        p0, v0 = np.asarray(start.com_pos_m, dtype=float), np.asarray(start.com_vel_mps, dtype=float)
+        z_g0 = 0.0
+    dx, dy = spec.landing.target_xy_m
+    world = spec.landing_xy_world_m
+    land_xy = p0[:2] + np.array([dx, dy]) if world is None else np.asarray(world, dtype=float)
+    z_ground = terrain.height_m(float(land_xy[0]), float(land_xy[1]))
+    if not math.isfinite(z_ground):
+        raise InfeasibleError(f"{src}: landing.target: ({dx:g}, {dy:g}) m lands over a gap")
+    z_td = p0[2] + spec.landing.target_dz_m if spec.landing.target_dz_m is not None else z_ground + robot.com_height_stand_m
+    yaw_td = math.radians(spec.rotation.angle_deg) * float(spec.rotation.axis_body[2])
+    problem = _landing_footprint_problem(spec, robot, land_xy, z_ground, yaw_td)
+    if problem:
+        raise InfeasibleError(f"{src}: landing.target: {problem}; move the target clear of the edge")
+
+    # The highest apex any push reaches: every foot down at f_max over the legs' whole stroke, from
+    # the start to the COM height at which the hips are a leg's reach above the feet.
+    if fixed_feet:
+        n0 = int(spec.contacts[0].sum())
+        z_top = z_g0 + float(np.min(robot.leg_reach_max_m)) - float(np.mean(robot.hip_pos_body_m[:, 2]))
+        stroke = max(z_top - float(p0[2]), 0.0)
+        a_up = n0 * spec.physics.f_max_n / m - GRAVITY_MPS2
+        apex_max = z_top + max(a_up, 0.0) * stroke / GRAVITY_MPS2
+        if z_td > apex_max:
+            raise InfeasibleError(
+                f"{src}: landing.target: touchdown COM height {z_td:.3f} m is above the highest apex the legs can "
+                f"push to, {apex_max:.3f} m (every foot at physics.f_max = {spec.physics.f_max_n:g} N over the "
+                f"{stroke:.2f} m stroke from the start to full reach); lower the target")
+    gamma_fixed = "reference.gamma" in given
+    f_max, mu = spec.physics.f_max_n, spec.physics.mu
+    n_down = spec.contacts.sum(axis=1)
+    # f_z per foot at the last stance interval within f_max: beta + gamma (K-1)/K + m g / (n f_max) <= 1.
+    k_last = int(np.flatnonzero(n_down > 0)[-1])
+    gamma_fmax = (1.0 - m * GRAVITY_MPS2 / (n_down[k_last] * f_max) - spec.reference.beta) * K / max(k_last, 1)
+    if gamma_fixed:
+        gammas = np.array([spec.reference.gamma])
+    else:
+        g0 = ReferenceParams.gamma
+        gammas = np.arange(g0, max(gamma_fmax, g0) + 1e-9, GAMMA_STEP)
+    cand = _candidates(spec, robot, p0, v0, land_xy, z_td, gammas)
+
+    fall = landing_fall_m()
+    axis = np.asarray(spec.rotation.axis_body, dtype=float)
+    theta = math.radians(spec.rotation.angle_deg)
+    I_axis = float(axis @ robot.inertia_body_kgm2 @ axis)
+    onset_fixed = "rotation.onset" in given
+    # The landing stops the spin with all four feet down carrying the robot's weight between them.
+    land_cap = float(torque_capacity_nm(axis, np.array(robot.weight_n), np.array(N_FEET), robot, f_max, mu))
+    tilt_allow = math.radians(LANDING_SPIN_TILT_FRACTION * UPRIGHT_TILT_MAX_DEG)
+    spin_max = math.sqrt(2.0 * land_cap / I_axis * tilt_allow)
+    start_xy = p0[:2]
+
+    hip_h0 = float(p0[2]) - z_g0 + float(np.mean(robot.hip_pos_body_m[:, 2]))
+    reach_h = math.sqrt(max(float(np.min(robot.leg_reach_max_m)) ** 2 - hip_h0 ** 2, 0.0))
+    failures: list[str] = []
+    for g in range(len(gammas)):
+        gamma = float(gammas[g])
+        why: list[str] = []
+        T_f = float(cand.flight_s[g])
+        if not math.isfinite(T_f) or cand.apex_m[g] < z_td + (0.0 if gamma_fixed else fall):
+            why.append(f"its apex {cand.apex_m[g]:.2f} m does not fall {fall:.2f} m onto the touchdown COM height "
+                       f"{z_td:.2f} m")
+            failures.append("; ".join(why))
+            continue
+        force = cand.force_n[g]
+        fz_foot = np.where(n_down > 0, force / np.maximum(n_down, 1), 0.0)
+        if (fz_foot > f_max + 1e-9).any():
+            why.append(f"the push needs {fz_foot.max():.0f} N per foot, beyond physics.f_max = {f_max:g} N")
+        a_xy = (cand.v_lo[g, :2] - v0[:2]) / T
+        imp_xy = m * np.abs(a_xy) * dt * float((n_down > 0).sum())
+        imp_z = float(force.sum()) * dt
+        if imp_xy.max() > mu * imp_z:
+            why.append(f"it needs a horizontal push {imp_xy.max() / imp_z:.2f} x the vertical one, beyond "
+                       f"physics.mu = {mu:g}")
+        if fixed_feet:
+            # The feet stay where they are until liftoff, and the hips are at least as high as at
+            # the start: the COM travels at most as far as the legs reach horizontally from there.
+            travel = float(np.linalg.norm(cand.p_lo[g, :2] - p0[:2]))
+            if travel > reach_h:
+                why.append(f"the COM travels {travel:.2f} m while the feet are down, beyond the legs' "
+                           f"{reach_h:.2f} m of horizontal reach")
+        onset = spec.rotation.onset
+        if abs(theta) > 1e-9:
+            k0_fixed = min(int(round(spec.rotation.onset * K)), K - 1)
+            k0_range = [k0_fixed] if onset_fixed else range(min(int(round(ONSET_MAX * K)), K - 2), -1, -1)
+            chosen = None
+            for k0 in k0_range:
+                alpha, w_lo, _ = _rotation_profile(theta, K, dt, k0, T_f)
+                cap = torque_capacity_nm(axis, force[k0:], n_down[k0:], robot, f_max, mu)
+                if onset_fixed or I_axis * abs(alpha) <= SPIN_TORQUE_FRACTION * float(cap.min()):
+                    chosen = (k0, w_lo)
+                    break
+            if chosen is None:
+                why.append(f"the stance feet cannot build up the spin (it needs more than "
+                           f"{SPIN_TORQUE_FRACTION:g} of their torque even from the takeoff's start)")
+            else:
+                onset = chosen[0] / K
+                if abs(chosen[1]) > spin_max and not gamma_fixed:
+                    why.append(f"it lifts off spinning at {abs(chosen[1]):.1f} rad/s, more than the "
+                               f"{spin_max:.1f} rad/s the landing can stop")
+        clear = _clearance_problem(spec, robot, cand, g, z_td, start_xy, land_xy) if not why else None
+        if clear and not gamma_fixed:
+            why.append(clear)
+        if why and not gamma_fixed:
+            failures.append("; ".join(why))
+            continue
+        if not gamma_fixed:
+            choices.append(Choice("reference.gamma", round(gamma, 4),
+                                  "the least push from the paper's 0.45 whose flight falls onto the landing, "
+                                  "clears the terrain and lands a spin the landing stops"
+                                  + (f" ({g} steps up)" if g else "")))
+        new_ref = dataclasses.replace(spec.reference, gamma=gamma)
+        new_rot = spec.rotation
+        if abs(theta) > 1e-9 and not onset_fixed:
+            new_rot = dataclasses.replace(spec.rotation, onset=onset)
+            choices.append(Choice("rotation.onset", round(onset, 4),
+                                  "the latest onset whose spin-up needs at most half the stance feet's torque"))
+        return dataclasses.replace(spec, reference=new_ref, rotation=new_rot), tuple(choices)
+    least = failures[0] if failures else "no push fits"
+    most = failures[-1] if failures else "no push fits"
+    detail = (f"at the paper's push (reference.gamma {float(gammas[0]):.2f}) {least}"
+              + (f"; at the strongest f_max allows ({float(gammas[-1]):.2f}) {most}" if len(failures) > 1 else ""))
+    raise InfeasibleError(f"{src}: landing.target: no push within the robot's limits does this motion: {detail}")
+
+
+def apply_choices(spec: MotionSpec, choices: tuple[Choice, ...]) -> MotionSpec:
+    """``spec`` with recorded choices put back (a plan file's motion text plus its choices is the planned motion)."""
+    updates: dict[str, dict[str, Any]] = {}
+    fields = {"reference.gamma": ("reference", "gamma"), "reference.beta": ("reference", "beta"),
+              "rotation.onset": ("rotation", "onset")}
+    for c in choices:
+        if c.key not in fields:
+            raise ValueError(f"unknown choice key {c.key!r}")
+        section, name = fields[c.key]
+        updates.setdefault(section, {})[name] = float(c.value)
+    out = spec
+    for section, values in updates.items():
+        out = dataclasses.replace(out, **{section: dataclasses.replace(getattr(out, section), **values)})
+    return out
