@@ -22,6 +22,7 @@ import numpy as np
 from jumpcli.atomic import atomic_path, write_text_atomic
 from jumpcli.motion import bundled_motions, load_motion
 from jumpcli.planner import plan_motion
+from jumpcli.choices import resolve
 from jumpcli.reference import build_reference
 from jumpcli.robot import mini_cheetah
 from jumpcli.trajopt import clear_cache, solve_takeoff
@@ -97,7 +98,7 @@ def run_planning_bench(repeats: int, output: Path, data_dir: Path, solver: str =
     bundled = bundled_motions()
     for name in _chosen(list(bundled), motions):
         path = bundled[name]
-        spec = load_motion(path)
+        spec = resolve(load_motion(path), robot)[0]
         ref = build_reference(spec, robot)
         ours = _time_solver(spec, ref, robot, solver, repeats)
         base = _time_solver(spec, ref, robot, "ipopt", repeats)

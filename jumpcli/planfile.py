@@ -35,11 +35,12 @@ import numpy as np
 
 from jumpcli import __version__
 from jumpcli.atomic import atomic_path, check_writable
+from jumpcli.choices import Choice, apply_choices
 from jumpcli.constants import N_FEET
 from jumpcli.errors import InputError, PlanFileError
 from jumpcli.linearize import N_CONTROL, N_STATE
 from jumpcli.motion import motion_from_text
-from jumpcli.planner import Plan, Prediction, SolverStats, Tracking
+from jumpcli.planner import RICCATI_METHODS, Plan, Prediction, SolverStats, Tracking
 from jumpcli.reference import Reference
 
 SCHEMA_VERSION: int = 1
@@ -89,6 +90,7 @@ def plan_to_arrays(plan: Plan, planning: dict[str, Any] | None = None) -> dict[s
                         "text": plan.spec.text}
     if planning is not None:
         header["planning"] = dict(planning)
+    header["choices"] = [c.as_dict() for c in plan.choices]
     for group in _GROUPS:
         header[group] = _split(getattr(plan, group), group, arrays)
     for name in _PLAN_ARRAYS:
@@ -270,6 +272,7 @@ def _plan_shapes(knots: int, samples: int) -> dict[str, tuple[tuple[int, ...], s
         "tracking.feet_m": ((m, f, 3), "f"), "tracking.forces_n": ((m, f, 3), "f"), "tracking.contact": ((m, f), "b"),
         "tracking.A": ((m, s, s), "f"), "tracking.B": ((m, s, c), "f"), "tracking.P": ((m, s, s), "f"),
         "tracking.Q": ((s, s), "f"), "tracking.R_weight": ((c, c), "f"), "tracking.P_final": ((s, s), "f"),
+        "tracking.qp_H": ((m, c, c), "f"), "tracking.qp_G": ((m, c, s), "f"),
     }
 
 
@@ -297,6 +300,11 @@ def plan_from_arrays(header: dict[str, Any], arrays: Any, where: str) -> Plan:
         spec = motion_from_text(motion["text"], motion["source"])
     except InputError as exc:
         raise PlanFileError(f"{where}: header.motion.text: {exc}") from None
+    choices = _choices(header.get("choices", []), where)
+    try:
+        spec = apply_choices(spec, choices)
+    except ValueError as exc:
+        raise PlanFileError(f"{where}: header.choices: {exc}") from None
     t_s = arrays.get("tracking.t_s")
     samples = int(t_s.shape[0]) if isinstance(t_s, np.ndarray) and t_s.ndim == 1 and t_s.shape[0] >= 2 else -1
     if samples < 0:
@@ -336,7 +344,25 @@ def plan_from_arrays(header: dict[str, Any], arrays: Any, where: str) -> Plan:
         raise PlanFileError(f"{where}: header.reference.euler_seq: expected a sequence of x, y, z, got {ref.euler_seq!r}")
     if tr.ctrl_dt_s <= 0.0:
         raise PlanFileError(f"{where}: header.tracking.ctrl_dt_s: must be > 0, got {tr.ctrl_dt_s!r}")
-    return Plan(spec=spec, **groups, **plan_arrays)
+    if tr.riccati not in RICCATI_METHODS:
+        raise PlanFileError(f"{where}: header.tracking.riccati: expected one of {', '.join(RICCATI_METHODS)}, "
+                            f"got {tr.riccati!r}")
+    return Plan(spec=spec, **groups, **plan_arrays, choices=choices)
+
+
+def _choices(raw: Any, where: str) -> tuple[Choice, ...]:
+    """The header's ``choices`` (a list of {key, value, rule}), checked."""
+    if not isinstance(raw, list):
+        raise PlanFileError(f"{where}: header.choices: expected a list, got {raw!r}"[:200])
+    out = []
+    for j, c in enumerate(raw):
+        if not (isinstance(c, dict) and isinstance(c.get("key"), str) and isinstance(c.get("rule"), str)
+                and isinstance(c.get("value"), (int, float)) and not isinstance(c.get("value"), bool)
+                and math.isfinite(c["value"])):
+            raise PlanFileError(f"{where}: header.choices[{j}]: expected {{key, value (a finite number), rule}}, "
+                                f"got {c!r}"[:200])
+        out.append(Choice(key=c["key"], value=c["value"], rule=c["rule"]))
+    return tuple(out)
 
 
 def load_plan(path: Path) -> Plan:

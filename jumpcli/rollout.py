@@ -72,10 +72,11 @@ TICK_FIELDS: tuple[str, ...] = (
     "forces_planned_n", "forces_cmd_n", "forces_measured_n", "foot_contact", "body_contact", "trunk_contact",
     "com_pos_m", "com_vel_mps", "R_world_body", "omega_body_radps", "feet_m", "push_force_n",
     "error_state", "orientation_error_deg", "qp_failed", "qp_iterations", "tick_time_us",
-    "strike", "strike_pos_m",
+    "strike", "strike_pos_m", "R_control_world_body",
 )
 # Tick fields absent from older files, and their value then: (fill value, dtype, shape per tick).
-_TICK_OPTIONAL: dict[str, tuple[Any, Any, tuple[int, ...]]] = {"strike": (-1, np.int16, ()),
+_TICK_OPTIONAL: dict[str, tuple[Any, Any, tuple[int, ...]]] = {"R_control_world_body": (np.nan, float, (3, 3)),
+                                                               "strike": (-1, np.int16, ()),
                                                                "strike_pos_m": (0.0, float, (3,))}
 
 
@@ -129,6 +130,9 @@ class Rollout:
         push_force_n (n, 3): external disturbance force on the trunk during the tick.
         error_state (n, 24), orientation_error_deg (n,): the controller's error state and
             geodesic orientation error about the plan (NaN outside takeoff).
+        R_control_world_body (n, 3, 3): the attitude the takeoff controller saw, body to world (the
+            whole robot's, integrated from its average angular velocity, delayed and noisy as the
+            controller saw it; NaN outside takeoff).
         qp_failed (n,), qp_iterations (n,): the QP's outcome (False / 0 outside takeoff).
         tick_time_us (n,): wall time of state-in-to-torques-out at takeoff ticks (NaN elsewhere).
         strike (n,): the robot's first contact with an obstacle at the tick
@@ -180,6 +184,7 @@ class Rollout:
     push_force_n: np.ndarray
     error_state: np.ndarray
     orientation_error_deg: np.ndarray
+    R_control_world_body: np.ndarray
     qp_failed: np.ndarray
     qp_iterations: np.ndarray
     tick_time_us: np.ndarray
@@ -291,7 +296,8 @@ _HEADER_TYPES: dict[str, str] = {
 }
 _STATUSES: tuple[str, ...] = ("ok", "diverged")
 # Tick fields that are NaN by design outside takeoff (no error state, no controller tick).
-_TICK_NAN_OK: frozenset[str] = frozenset({"error_state", "orientation_error_deg", "tick_time_us"})
+_TICK_NAN_OK: frozenset[str] = frozenset({"error_state", "orientation_error_deg", "tick_time_us",
+                                          "R_control_world_body"})
 
 
 def _tick_shapes(n: int, nq: int, nv: int) -> dict[str, tuple[tuple[int, ...], str]]:
@@ -309,6 +315,7 @@ def _tick_shapes(n: int, nq: int, nv: int) -> dict[str, tuple[tuple[int, ...], s
         "omega_body_radps": ((n, 3), "f"), "feet_m": ((n, f, 3), "f"), "push_force_n": ((n, 3), "f"),
         "error_state": ((n, N_STATE), "f"), "orientation_error_deg": ((n,), "f"), "qp_failed": ((n,), "b"),
         "qp_iterations": ((n,), "i"), "tick_time_us": ((n,), "f"), "strike": ((n,), "i"),
+        "R_control_world_body": ((n, 3, 3), "f"),
         "strike_pos_m": ((n, 3), "f"),
     }
 

@@ -256,7 +256,10 @@ def _latest_start_x_m(spec: MotionSpec, robot: RobotParams) -> tuple[float, floa
     ob = spec.obstacle
     assert ob is not None
     x_nominal = spec.nominal_start_xy_m[0]
-    ref = build_reference(spec, robot)
+    # The reference the plan will have: the push and onset chosen by rule where the file is silent.
+    from jumpcli.choices import resolve
+
+    ref = build_reference(resolve(spec, robot)[0], robot)
     first = [(k, i) for i in range(N_FEET) for k in range(spec.takeoff.intervals) if ref.contacts[k, i]]
     k0 = min(k for k, _ in first)
     ahead = max(float(ref.feet0_world_m[i, 0]) - x_nominal if k0 == 0 else

@@ -242,24 +242,23 @@ class TrackTuning:
             yet down).
         retract_length_m, retract_s: after the plan's end the legs in the air pull their
             feet in to this hip-to-foot length, and hold that for ``retract_s`` of flight.
-        flight_tuck_length_m: mid-flip (trunk tilted more than ``flight_level_tilt_deg``)
-            the legs hold the stand pose pulled in to this length: a compact robot spins
-            faster (roll inertia 0.068 against 0.074 kg m^2 at stand, and the legs' reach
-            comes back in the landing pose).
-        flight_tuck_height_m: while rising (and not mid-flip), the feet this far below the COM.
-        flight_edge_tuck_height_m: a falling foot over ground higher than the landing spot
-            (the platform a jump leaves) is held this far below the COM.
-        flight_lookahead_s: the flight pose is computed for the trunk's attitude this far
-            ahead (at most; less when touchdown comes sooner), at its current rate.
-        flight_level_fraction: how much of the trunk's tilt the legs take out (0: legs
-            perpendicular to the trunk, 1: along world vertical). Moving the legs against
-            the tilt rotates the trunk further the other way (the legs carry half the roll
-            inertia), so full levelling chases itself; half of it places the feet where
-            they support the robot.
-        landing_step_s, landing_step_max_m: Raibert step: the feet land ahead of their stand
-            spot by this time times the horizontal COM velocity, clipped per axis (x, y) of
-            the legs' frame (forward less: a hind foot far ahead of its hip folds the knee
-            under it).
+        flight_edge_tuck_height_m, flight_edge_lookahead_s: a foot over ground higher than the
+            landing spot (a hurdle, the platform a jump leaves), or over it within the
+            look-ahead of the COM's travel, is pulled in to this hip-to-foot length; a flight
+            that crosses such ground pulls every leg in, from liftoff on.
+        flight_tuck_s: how long the flight PD takes to pull a leg in (the planner's clearance
+            check counts the feet at full depth until then).
+        flight_approach_s: in flight the legs hold the stand pose (the planned rotation's rigid
+            body) until this long before the predicted touchdown, then blend into the landing
+            pose: time for the legs to swing there (the flight PD's settling time) and for the
+            trunk's reaction to their swing to end before the feet meet the ground.
+        flight_level_fraction: how much of the predicted touchdown tilt the landing legs take
+            out (0: legs perpendicular to the trunk, 1: along world vertical, where they
+            support the robot; the trunk's reaction to the swing is left to the landing).
+        landing_capture_gain: the landing feet step ahead of their stand spot by this times the
+            capture point of the COM's horizontal velocity at the landing height,
+            ``v sqrt(h / g)`` (where a foot stops a linear inverted pendulum over it), no
+            further than the landing leg length reaches at that height.
         landing_com_height_m: the feet reach this far below the COM while falling; None:
             the plan's standing height, so that touchdown comes at the plan's touchdown COM
             height and the landing error compares like with like.
@@ -304,14 +303,12 @@ class TrackTuning:
     flight_kd: tuple[float, float, float] = (1.0, 1.0, 1.0)
     retract_length_m: float = 0.2
     retract_s: float = 0.06
-    flight_tuck_length_m: float = 0.2
-    flight_level_tilt_deg: float = 45.0
-    flight_tuck_height_m: float = 0.22
     flight_edge_tuck_height_m: float = 0.12
-    flight_lookahead_s: float = 0.05
-    flight_level_fraction: float = 0.5
-    landing_step_s: float = 0.08
-    landing_step_max_m: tuple[float, float] = (0.06, 0.10)
+    flight_edge_lookahead_s: float = 0.08
+    flight_tuck_s: float = 0.1
+    flight_level_fraction: float = 1.0
+    flight_approach_s: float = 0.2
+    landing_capture_gain: float = 1.0
     landing_com_height_m: float | None = None
     landing_leg_length_m: float = 0.33
     landing_reach_depth_m: float = 0.02
@@ -389,32 +386,36 @@ class Observation:
 
 
 def observe(measured: MeasuredState, noise: StateNoise | None = None,
-            rng: np.random.Generator | None = None, omega_body_radps: np.ndarray | None = None) -> Observation:
+            rng: np.random.Generator | None = None, omega_body_radps: np.ndarray | None = None,
+            R_world_body: np.ndarray | None = None) -> Observation:
     """What the controllers see of the simulator's state: the one function between the two.
 
     The whole-robot COM position and velocity, the trunk rotation and angular velocity (and
     for the takeoff controller ``omega_body_radps`` if given, e.g. the whole robot's average
-    one), the foot contact points and contact flags, optionally with white Gaussian noise
+    one, and ``R_world_body`` if given, e.g. the whole robot's attitude integrated from it),
+    the foot contact points and contact flags, optionally with white Gaussian noise
     (``noise`` with ``rng``; the rotation noise is ``R exp(n)``; one draw per quantity, the
     same in both views). An estimator would go here.
     """
     omega = measured.omega_body_radps if omega_body_radps is None else np.asarray(omega_body_radps, dtype=float)
+    R_seen = measured.R_world_body if R_world_body is None else np.asarray(R_world_body, dtype=float)
     if noise is None or noise.is_zero:
         return Observation(state=measured, tracking=TrackingState(
-            com_pos_world_m=measured.com_pos_world_m, R_world_body=measured.R_world_body,
+            com_pos_world_m=measured.com_pos_world_m, R_world_body=R_seen,
             com_vel_world_mps=measured.com_vel_world_mps, omega_body_radps=omega,
             foot_pos_world_m=measured.foot_pos_world_m, foot_contact=measured.foot_contact))
     if rng is None:
         raise ValueError("observe: noise needs a random generator")
     com = measured.com_pos_world_m + noise.com_pos_m * rng.normal(size=3)
-    R = measured.R_world_body @ so3.exp(noise.rot_rad * rng.normal(size=3))
+    R_noise = so3.exp(noise.rot_rad * rng.normal(size=3))
+    R = measured.R_world_body @ R_noise
     vel = measured.com_vel_world_mps + noise.com_vel_mps * rng.normal(size=3)
     d_omega = noise.omega_radps * rng.normal(size=3)
     feet = measured.foot_pos_world_m + noise.foot_pos_m * rng.normal(size=(N_FEET, 3))
     state = dataclasses.replace(measured, com_pos_world_m=com, R_world_body=R, com_vel_world_mps=vel,
                                 omega_body_radps=measured.omega_body_radps + d_omega, foot_pos_world_m=feet)
     return Observation(state=state, tracking=TrackingState(
-        com_pos_world_m=com, R_world_body=R, com_vel_world_mps=vel, omega_body_radps=omega + d_omega,
+        com_pos_world_m=com, R_world_body=R_seen @ R_noise, com_vel_world_mps=vel, omega_body_radps=omega + d_omega,
         foot_pos_world_m=feet, foot_contact=measured.foot_contact))
 
 
@@ -437,10 +438,11 @@ class StateChannel:
         self._buffer: deque[Observation] = deque(maxlen=self.delay_ticks + 1)
         self._last: tuple[float, Observation] | None = None
 
-    def __call__(self, measured: MeasuredState, omega_body_radps: np.ndarray | None = None) -> Observation:
+    def __call__(self, measured: MeasuredState, omega_body_radps: np.ndarray | None = None,
+                 R_world_body: np.ndarray | None = None) -> Observation:
         if self._last is not None and self._last[0] == measured.time_s:
             return self._last[1]
-        self._buffer.append(observe(measured, self.noise, self.rng, omega_body_radps))
+        self._buffer.append(observe(measured, self.noise, self.rng, omega_body_radps, R_world_body))
         seen = self._buffer[0]
         if self.delay_ticks > 0:
             seen = Observation(state=dataclasses.replace(seen.state, joint_pos_rad=measured.joint_pos_rad,
@@ -481,53 +483,75 @@ def _predict_touchdown_s(ms: MeasuredState, drop_m: float) -> float:
     return max((vz + math.sqrt(disc)) / GRAVITY_MPS2, 0.0)
 
 
-def _flight_pose(sim: Simulation, ms: MeasuredState, q_tuck: np.ndarray, robot: RobotParams,
-                 tuning: TrackTuning, terrain: Terrain, landing_ground_z: float, landing_height: float) -> np.ndarray:
-    """(12,) joint targets in flight: tucked mid-flip, clear of the ground rising, reaching for it falling.
+def _landing_feet_trunk(ms: MeasuredState, R_td: np.ndarray, robot: RobotParams, tuning: TrackTuning,
+                        landing_height: float, t_td: float) -> np.ndarray:
+    """(4, 3) foot sphere centres in the trunk frame for a touchdown with the trunk at ``R_td``.
 
-    While the trunk is tilted more than ``flight_level_tilt_deg`` (mid-flip) the legs hold the
-    compact body-frame pose ``q_tuck``. Closer to upright the feet are placed in the legs'
-    frame F: the trunk's attitude predicted for touchdown (its current rate held for the
-    predicted time to touchdown, at most ``flight_lookahead_s``) with the fraction
-    ``flight_level_fraction`` of its tilt taken out. Each foot goes under its hip (the stand
-    pose's xy) at one common depth below the COM along F's -z: ``flight_tuck_height_m``
-    while rising (clear of the ground and of edges), ``landing_height`` while falling, then
-    also ahead by ``landing_step_s`` times the COM's horizontal velocity, clipped to
-    ``landing_step_max_m`` (Raibert's foot placement: the stance that follows brakes the
-    robot). A leg longer than ``landing_leg_length_m`` is shortened to it, so no leg meets
-    the ground straight. A falling foot over ground higher than the landing spot
-    (``landing_ground_z``, e.g. the platform a jump leaves) is held ``flight_edge_tuck_height_m``
-    below the COM.
+    The feet go in the legs' frame F (the touchdown attitude with ``flight_level_fraction`` of
+    its tilt taken out): under the hips (the stand pose's xy) at ``landing_height`` below the
+    COM along F's -z, shifted by the capture step ``landing_capture_gain * v_xy * sqrt(h / g)``
+    of the COM's horizontal velocity at touchdown (the linear inverted pendulum's capture
+    point at that height: where a foot stops the COM over it), each leg no longer than
+    ``landing_leg_length_m`` (a straight leg meets the ground stiffly): a foot beyond it is
+    raised, and its step shortened, onto that sphere.
     """
-    R = ms.R_world_body
-    if R[2, 2] < math.cos(math.radians(tuning.flight_level_tilt_deg)):
-        return q_tuck
     v = ms.com_vel_world_mps
-    com = ms.com_pos_world_m
-    falling = v[2] <= 0.0
-    t_td = _predict_touchdown_s(ms, float(com[2] - landing_ground_z - landing_height))
-    R_td = R @ so3.exp(ms.omega_body_radps * min(t_td, tuning.flight_lookahead_s))
     yaw = math.atan2(R_td[1, 0], R_td[0, 0])
     R_yaw = so3.exp(np.array([0.0, 0.0, yaw]))
     F = R_yaw @ so3.exp((1.0 - tuning.flight_level_fraction) * so3.log(R_yaw.T @ R_td))
     M = F.T @ R_td                                   # trunk-frame coordinates -> F coordinates
     hips = robot.hip_pos_body_m @ M.T
     feet = (robot.foot_pos_stand_body_m * [1.0, 1.0, 0.0]) @ M.T
-    feet[:, 2] = -(landing_height if falling else tuning.flight_tuck_height_m)
-    if falling:
-        step = tuning.landing_step_s * (F.T @ v)[:2]
-        limit = np.asarray(tuning.landing_step_max_m, dtype=float)
-        feet[:, :2] += np.clip(step, -limit, limit)
-    horiz2 = np.sum((feet - hips)[:, :2] ** 2, axis=1)
+    feet[:, 2] = -landing_height
+    capture_s = tuning.landing_capture_gain * math.sqrt(landing_height / GRAVITY_MPS2)
+    feet[:, :2] += capture_s * (F.T @ v)[:2]
     cap = tuning.landing_leg_length_m
-    feet[:, 2] = np.maximum(feet[:, 2], hips[:, 2] - np.sqrt(np.maximum(cap * cap - horiz2, 0.0)))
-    if falling:
-        world = com + feet @ F.T
-        for k in range(N_FEET):
-            if terrain.height_m(float(world[k, 0]), float(world[k, 1])) > landing_ground_z + 0.01:
-                feet[k, 2] = -tuning.flight_edge_tuck_height_m
-    centres = (feet + [0.0, 0.0, robot.foot_radius_m]) @ M + robot.com_in_trunk_m
-    q, _ = sim.leg_inverse_kinematics_body(centres)
+    rel = feet - hips
+    horiz = np.hypot(rel[:, 0], rel[:, 1])
+    horiz_max = math.sqrt(max(cap * cap - landing_height ** 2, 0.0))
+    shrink = np.minimum(1.0, horiz_max / np.maximum(horiz, 1e-9))
+    rel[:, :2] *= shrink[:, None]
+    rel[:, 2] = np.maximum(rel[:, 2], -np.sqrt(np.maximum(cap * cap - np.sum(rel[:, :2] ** 2, axis=1), 0.0)))
+    feet = hips + rel
+    return (feet + [0.0, 0.0, robot.foot_radius_m]) @ M + robot.com_in_trunk_m
+
+
+def _flight_pose(sim: Simulation, ms: MeasuredState, omega_c_body: np.ndarray, q_neutral: np.ndarray,
+                 robot: RobotParams, tuning: TrackTuning, terrain: Terrain, landing_ground_z: float,
+                 landing_height: float) -> np.ndarray:
+    """(12,) joint targets in flight: the neutral pose, then the landing pose for the touchdown it sees coming.
+
+    The legs hold ``q_neutral`` (the stand pose: the single rigid body the plan's rotation
+    assumes, so the trunk turns as planned; legs moving relative to the trunk would turn it
+    by their reaction; pulled in if the flight crosses higher ground, :func:`crosses_higher_ground`). From ``flight_approach_s`` before the predicted touchdown (ballistic
+    COM to ``landing_height`` over ``landing_ground_z``) they blend, smoothly in joint space,
+    into the landing pose (:func:`_landing_feet_trunk`) for the attitude predicted at
+    touchdown: the trunk turning rigidly at the whole robot's angular velocity
+    ``omega_c_body`` until then. A foot over ground higher than the landing spot (a hurdle, the
+    platform a jump leaves), or over it within ``flight_edge_lookahead_s`` of the COM's travel,
+    is pulled in to a leg length of ``flight_edge_tuck_height_m``.
+    """
+    R = ms.R_world_body
+    com = ms.com_pos_world_m
+    t_td = _predict_touchdown_s(ms, float(com[2] - landing_ground_z - landing_height))
+    s = _smoothstep(1.0 - t_td / tuning.flight_approach_s)
+    if s <= 0.0:
+        q = np.array(q_neutral, dtype=float)
+    else:
+        R_td = R @ so3.exp(np.asarray(omega_c_body, dtype=float) * t_td)
+        q_land, _ = sim.leg_inverse_kinematics_body(_landing_feet_trunk(ms, R_td, robot, tuning, landing_height, t_td))
+        q = (1.0 - s) * np.asarray(q_neutral, dtype=float) + s * q_land
+    # A foot over ground higher than the landing spot (a hurdle, the platform the jump leaves), or
+    # about to be (the COM's travel in flight_edge_lookahead_s), is pulled in to clear it.
+    feet = ms.foot_pos_world_m[:, :2]
+    ahead = feet + tuning.flight_edge_lookahead_s * ms.com_vel_world_mps[:2]
+    high = [k for k in range(N_FEET)
+            if max(terrain.height_m(float(feet[k, 0]), float(feet[k, 1])),
+                   terrain.height_m(float(ahead[k, 0]), float(ahead[k, 1]))) > landing_ground_z + 0.01]
+    if high:
+        tucked = sim.leg_retracted(q, tuning.flight_edge_tuck_height_m)
+        for k in high:
+            q[3 * k:3 * k + 3] = tucked[3 * k:3 * k + 3]
     return q
 
 
@@ -630,6 +654,16 @@ class _LandingBalance:
         return out
 
 
+def crosses_higher_ground(plan: Plan) -> bool:
+    """Whether the plan's predicted flight passes over terrain higher than its landing spot (a box it
+    does not land on: a hurdle, the platform it leaves): then the legs fly tucked."""
+    from jumpcli.choices import higher_boxes_crossed
+
+    pr = plan.prediction
+    return bool(higher_boxes_crossed(plan.spec.terrain, pr.liftoff_com_pos_m, pr.touchdown_com_pos_m,
+                                     float(plan.reference.target_com_world_m[2]) - plan_com_height_stand_m(plan)))
+
+
 def plan_com_height_stand_m(plan: Plan) -> float:
     """The standing COM height the plan's landing target assumes (target z minus the terrain there)."""
     target = plan.reference.target_com_world_m
@@ -656,6 +690,7 @@ class _Recorder:
             "R_world_body": np.zeros((capacity, 3, 3)), "omega_body_radps": np.zeros((capacity, 3)),
             "feet_m": np.zeros((capacity, N_FEET, 3)), "push_force_n": np.zeros((capacity, 3)),
             "error_state": np.full((capacity, N_STATE), nan), "orientation_error_deg": np.full(capacity, nan),
+            "R_control_world_body": np.full((capacity, 3, 3), nan),
             "qp_failed": np.zeros(capacity, dtype=bool), "qp_iterations": np.zeros(capacity, dtype=np.int32),
             "tick_time_us": np.full(capacity, nan),
             "strike": np.full(capacity, -1, dtype=np.int16), "strike_pos_m": np.zeros((capacity, 3)),
@@ -877,7 +912,11 @@ def track_from(sim: Simulation, plan: Plan, controller: Controller, options: Tra
     kp_flight, kd_flight = tuning.gains("flight")
     robot = robot or mini_cheetah()      # the controller's nominal model, whatever options.robot_variant does
     balance = _LandingBalance(robot, tuning, spec.physics.mu)
-    q_tuck = sim.leg_retracted(sim.stand_joint_pos_rad, tuning.flight_tuck_length_m)
+    # The flight's pose: the stand pose (the rigid body the plan's rotation is about), pulled in when the
+    # flight crosses ground higher than the landing spot (a hurdle, the platform it leaves).
+    q_neutral = np.array(sim.stand_joint_pos_rad, dtype=float)
+    if crosses_higher_ground(plan):
+        q_neutral = sim.leg_retracted(q_neutral, tuning.flight_edge_tuck_height_m)
     landing_ground_z = float(ref.target_com_world_m[2]) - plan_com_height_stand_m(plan)
     landing_height = (plan_com_height_stand_m(plan) if tuning.landing_com_height_m is None
                       else tuning.landing_com_height_m)
@@ -890,11 +929,21 @@ def track_from(sim: Simulation, plan: Plan, controller: Controller, options: Tra
     swing_plan.reset()
     q_end_ref: list[np.ndarray] = []     # joint angles at the plan's end, set once
     seen_last_down: int | None = None    # the controller saw the plan's last touchdown (it may lift off)
+    # The whole robot's attitude, integrated from its average angular velocity from the trunk's
+    # attitude at the start of takeoff: the single rigid body's, which the plan's rotation is
+    # about. With the feet planted the trunk turns ahead of the robot as a whole (the legs lag,
+    # then catch up in flight), so tracking the trunk's own attitude over-rotates it.
+    R_whole: np.ndarray | None = None
+    omega_prev = np.zeros(3)
     try:
         while True:
             ms = sim.state()
             t0 = time.perf_counter()
-            obs = channel(ms, sim.centroidal_angular_velocity_body() if tuning.centroidal_omega else None)
+            omega_c = sim.centroidal_angular_velocity_body() if tuning.centroidal_omega else None
+            if omega_c is not None:
+                R_whole = ms.R_world_body.copy() if R_whole is None else R_whole @ so3.exp(omega_prev * dt)
+                omega_prev = omega_c
+            obs = channel(ms, omega_c, R_whole)
             seen = obs.state                 # what every phase's control and transitions read
             i = rec.n
             # ---- phase transitions, from contact as the controller sees it (the durations only guard)
@@ -961,6 +1010,7 @@ def track_from(sim: Simulation, plan: Plan, controller: Controller, options: Tra
                 a["forces_planned_n"][i] = cmd.planned_forces_world_n
                 a["forces_cmd_n"][i] = cmd.forces_world_n
                 a["error_state"][i] = cmd.error_state
+                a["R_control_world_body"][i] = view.R_world_body
                 a["qp_failed"][i] = cmd.qp_failed
                 a["qp_iterations"][i] = cmd.qp_iterations
                 a["orientation_error_deg"][i] = math.degrees(float(so3.angle(tr.R[k].T @ ms.R_world_body)))
@@ -968,8 +1018,8 @@ def track_from(sim: Simulation, plan: Plan, controller: Controller, options: Tra
                 if i - ph.plan_end < retract_ticks:
                     q_air = _retracted(sim, seen, ph, i, q_end_ref, tuning)
                 else:
-                    q_air = _flight_pose(sim, seen, q_tuck, robot, tuning, spec.terrain, landing_ground_z,
-                                         landing_height)
+                    q_air = _flight_pose(sim, seen, obs.tracking.omega_body_radps, q_neutral, robot, tuning,
+                                         spec.terrain, landing_ground_z, landing_height)
                 tau = sim.joint_pd(q_air, kp_flight, kd_flight)
             else:
                 # Feet still in the air reach for the ground; feet down carry the balance wrench.

@@ -61,8 +61,6 @@ def test_track_without_argument_tracks_the_flip_with_vboc(card) -> None:
     assert out["liftoff_time"] is not None and out["touchdown_time"] is not None
 
 
-@pytest.mark.xfail(strict=True, reason="the flip from defining keys alone fails with today's default weights; "
-                                        "the defaults are being fixed (remove this mark when it passes)")
 def test_the_design_card_flip_succeeds(card) -> None:
     """The flip, planned and tracked with the defaults alone, lands upright: exit 0."""
     _, _, tracked = card

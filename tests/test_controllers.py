@@ -47,12 +47,23 @@ def _robot() -> RobotParams:
 
 @pytest.fixture(scope="module")
 def plan() -> Plan:
+    """A forward jump with the paper's continuous Riccati: the QP weight is R = r I, so the closed form applies."""
+    return plan_motion(motion_from_text("name: fwd\nlanding: {target: [0.5, 0]}"), _robot(), riccati="continuous")
+
+
+@pytest.fixture(scope="module")
+def plan_discrete() -> Plan:
+    """The same jump with the default, discrete Riccati: a full QP weight H_k = R dt + B_d^T P B_d per sample."""
     return plan_motion(motion_from_text("name: fwd\nlanding: {target: [0.5, 0]}"), _robot())
 
 
 @pytest.fixture(scope="module")
 def plan_with_swing(plan: Plan) -> Plan:
     """The same plan with the front-right foot lifted over the middle third of the takeoff (planned swing)."""
+    return _with_swing(plan)
+
+
+def _with_swing(plan: Plan) -> Plan:
     tr = plan.tracking
     m = len(tr.t_s)
     contact = tr.contact.copy()
@@ -105,8 +116,8 @@ def _project_onto_U(p: np.ndarray, mu: float, lo: float, hi: float) -> np.ndarra
 def _reference_qp(ctrl: VBOCController, k: int, s: np.ndarray, stance: np.ndarray) -> np.ndarray:
     """The QP in closed form for H = r I: per stance foot, the LQR force projected onto U; zero in swing."""
     tr = ctrl.tracking
-    H = tr.R_weight
-    assert np.allclose(H, H[0, 0] * np.eye(12))  # the planner's R is a multiple of I; the QP then splits per foot
+    H = tr.qp_H[k]
+    assert np.allclose(H, H[0, 0] * np.eye(12))  # the continuous plan's R is a multiple of I; the QP splits per foot
     f_lqr = tr.forces_n[k] - (np.linalg.solve(H, tr.B[k].T @ tr.P[k] @ s)).reshape(N_FEET, 3)
     out = np.zeros((N_FEET, 3))
     for i in np.flatnonzero(stance):
@@ -258,12 +269,18 @@ def test_vboc_equals_lqr_law_when_unconstrained(plan: Plan, seed: int, solver: s
     assert len(ok) > 10
     for k in rng.choice(ok, size=10, replace=False):
         s = _random_error_state(rng, scale=0.2)
+        # Scaled down until the LQR force is well inside the friction pyramid (nothing active).
+        f_d = tr.forces_n[k]
+        du_full = (-np.linalg.solve(tr.R_weight, tr.B[k].T @ tr.P[k] @ s)).reshape(N_FEET, 3)
+        room = ctrl.mu * f_d[:, 2] - np.abs(f_d[:, :2]).max(axis=1)           # pyramid slack at du = 0, N
+        need = np.abs(du_full[:, :2]).max(axis=1) + ctrl.mu * np.abs(du_full[:, 2])
+        s = s * min(1.0, 0.5 * float(np.min(room / np.maximum(need, 1e-12))))
         t = float(tr.t_s[k])
-        du_lqr = -np.linalg.solve(tr.R_weight, tr.B[k].T @ tr.P[k] @ s)
+        du_lqr = -np.linalg.solve(tr.R_weight, tr.B[k].T @ tr.P[k] @ s)   # the paper's LQR law
         np.testing.assert_allclose(ctrl.lqr_du(t, s), du_lqr, rtol=1e-10, atol=1e-10)
         cmd = ctrl.command_error_state(int(k), s, tr.contact[k])
         du = (cmd.forces_world_n - tr.forces_n[k]).reshape(-1)
-        assert np.abs(du_lqr).max() > 0.1  # a non-trivial correction
+        assert np.abs(du_lqr).max() > 0.05  # a non-trivial correction
         assert np.linalg.norm(du - du_lqr) <= 1e-4 * np.linalg.norm(du_lqr)
 
 
@@ -439,14 +456,19 @@ def test_vboc_closed_form_equals_osqp_along_a_rollout_like_sequence(plan_with_sw
         a, b = exact.command(float(tr.t_s[k]), st), iterative.command(float(tr.t_s[k]), st)
         assert a.qp_status == "solved" and a.qp_iterations == 0 and not a.qp_failed
         np.testing.assert_array_equal(a.error_state, b.error_state)
-        np.testing.assert_allclose(a.forces_world_n, b.forces_world_n, rtol=5e-5, atol=1e-3)
+        # OSQP stops once its residuals are below eps_abs + eps_rel * (the largest force, N); its solution is
+        # within a few times that (the scaled QP's conditioning): allow five times.
+        qs = iterative.settings
+        tol = 5.0 * (qs.eps_abs + qs.eps_rel * float(np.abs(a.forces_world_n).max()))
+        np.testing.assert_allclose(a.forces_world_n, b.forces_world_n, rtol=0.0, atol=max(tol, 1e-3))
 
 
 def test_vboc_uses_osqp_when_H_is_not_a_multiple_of_the_identity(plan: Plan) -> None:
     """A weight other than c I keeps the QP coupled across axes: OSQP solves it, and its answer is optimal."""
     tr = plan.tracking
     weights = np.tile([1.0, 2.0, 0.5], N_FEET) * tr.R_weight[0, 0]
-    skewed = dataclasses.replace(plan, tracking=dataclasses.replace(tr, R_weight=np.diag(weights)))
+    skewed = dataclasses.replace(plan, tracking=dataclasses.replace(
+        tr, qp_H=np.broadcast_to(np.diag(weights), tr.qp_H.shape).copy()))
     ctrl = VBOCController(skewed)
     assert not ctrl.closed_form
     rng = np.random.default_rng(14)
@@ -477,26 +499,76 @@ def test_tracking_state_shares_frozen_arrays_and_copies_the_rest(plan: Plan) -> 
 
 
 def _qp_cost(plan: Plan, k: int, s: np.ndarray, forces: np.ndarray) -> float:
-    """The VBOC's QP objective du^T H du + 2 s^T P B du of the forces (4, 3), du = f - f_d, in N^2 (over H's scale)."""
+    """The VBOC's QP objective du^T H du + 2 s^T G^T du of the forces (4, 3), du = f - f_d, in N^2 (over H's scale)."""
     tr = plan.tracking
+    H, G = _qp_matrices(plan, k)
     du = (forces - np.where(tr.contact[k][:, None], tr.forces_n[k], 0.0)).reshape(-1)
-    return float(du @ tr.R_weight @ du + 2.0 * s @ tr.P[k] @ tr.B[k] @ du) / float(tr.R_weight[0, 0])
+    return float(du @ H @ du + 2.0 * s @ G.T @ du) / float(H[0, 0])
+
+
+def _qp_matrices(plan: Plan, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The QP's H (12, 12) and G (12, 24) at sample k from their definitions: the continuous plan's R and
+    B^T P (the paper's eq. 13); the discrete plan's tabulated one-step cost-to-go (checked against its own
+    definition, R dt + B_d^T P_k+1 B_d and B_d^T P_k+1 A_d, in tests/test_riccati.py)."""
+    tr = plan.tracking
+    if tr.riccati == "continuous":
+        H, G = tr.R_weight, tr.B[k].T @ tr.P[k]
+        np.testing.assert_allclose(tr.qp_H[k], H, rtol=0, atol=0)
+        np.testing.assert_allclose(tr.qp_G[k], G, rtol=1e-12, atol=1e-12 * np.abs(G).max())
+        return H, G
+    return tr.qp_H[k], tr.qp_G[k]
+
+
+def _check_kkt(plan: Plan, k: int, s: np.ndarray, stance: np.ndarray, forces: np.ndarray, ctrl: VBOCController) -> None:
+    """``forces`` (4, 3) solve the VBOC's QP at sample k: the objective's gradient in the stance feet's du
+    is minus a non-negative combination of the active constraints' gradients (written here from U's
+    definition), found by scipy's NNLS with a residual below 1e-3 of the gradient's size."""
+    from scipy.optimize import nnls
+
+    tr = plan.tracking
+    mu, f_max, band = plan.spec.physics.mu, plan.spec.physics.f_max_n, ctrl.normal_band_n
+    H, G = _qp_matrices(plan, k)
+    f_d = np.where(tr.contact[k][:, None], tr.forces_n[k], 0.0)
+    du = (forces - f_d).reshape(-1)
+    feet = np.flatnonzero(stance)
+    cols = np.concatenate([np.arange(3 * i, 3 * i + 3) for i in feet]) if len(feet) else np.zeros(0, int)
+    grad = (2.0 * H @ du + 2.0 * G @ s)[cols] / H[0, 0]
+    tol = 2.0 * (ctrl.settings.eps_abs + ctrl.settings.eps_rel * float(np.abs(forces).max())) + 1e-6
+    normals = []                      # gradients of g(f) <= 0 for the constraints active at f
+    for j, i in enumerate(feet):
+        fx, fy, fz = forces[i]
+        hi = min(f_max, f_d[i, 2] + band)
+        lo = min(max(0.0, f_d[i, 2] - band), hi)
+        for g_val, g_grad in ((fx - mu * fz, (1, 0, -mu)), (-fx - mu * fz, (-1, 0, -mu)),
+                              (fy - mu * fz, (0, 1, -mu)), (-fy - mu * fz, (0, -1, -mu)),
+                              (fz - hi, (0, 0, 1)), (lo - fz, (0, 0, -1))):
+            assert g_val <= tol, f"constraint violated by {g_val:.3g} N"
+            if g_val >= -tol:
+                n = np.zeros(len(cols))
+                n[3 * j:3 * j + 3] = g_grad
+                normals.append(n)
+    if not normals:
+        assert np.linalg.norm(grad) <= 1e-3 * max(1.0, np.linalg.norm(2.0 * G @ s / H[0, 0]))
+        return
+    lam, residual = nnls(np.array(normals).T, -grad)
+    assert residual <= 1e-3 * max(1.0, float(np.linalg.norm(2.0 * G @ s / H[0, 0]))), residual
 
 
 def _scipy_qp(plan: Plan, k: int, s: np.ndarray, stance: np.ndarray, band_n: float) -> np.ndarray:
     """The VBOC's QP at sample k written from its definition and solved by scipy's SLSQP: (4, 3) forces.
 
-    min du^T H du + 2 s^T P B du over the stance feet's du (a swing foot's force is zero), subject to
+    min du^T H du + 2 s^T G^T du over the stance feet's du (a swing foot's force is zero), subject to
     |f_x|, |f_y| <= mu f_z and max(0, f_dz - band) <= f_z <= min(f_max, f_dz + band), f = f_d + du,
-    with H, P, B, f_d, mu and f_max taken from the plan, nothing from the controller.
+    with H, G (:func:`_qp_matrices`), f_d, mu and f_max taken from the plan, nothing from the controller.
     """
     from scipy.optimize import minimize
 
     tr = plan.tracking
     mu, f_max = plan.spec.physics.mu, plan.spec.physics.f_max_n
     f_d = np.where(tr.contact[k][:, None], tr.forces_n[k], 0.0)
-    H = tr.R_weight / tr.R_weight[0, 0]                        # scaled to N^2: the same minimiser
-    g = tr.B[k].T @ tr.P[k] @ s / tr.R_weight[0, 0]
+    H_k, G_k = _qp_matrices(plan, k)
+    H = H_k / H_k[0, 0]                                        # scaled to N^2: the same minimiser
+    g = G_k @ s / H_k[0, 0]
     feet = np.flatnonzero(stance)
     base = -f_d.reshape(-1)                                    # swing feet: f = 0
 
@@ -542,10 +614,14 @@ def _scipy_qp(plan: Plan, k: int, s: np.ndarray, stance: np.ndarray, band_n: flo
 
 @pytest.mark.parametrize("solver", SOLVERS)
 @pytest.mark.parametrize("seed", [0, 1])
-def test_vboc_qp_solution_before_clipping_equals_scipys(plan_with_swing: Plan, seed: int, solver: str) -> None:
+@pytest.mark.parametrize("riccati", ["continuous", "discrete"])
+def test_vboc_qp_solution_before_clipping_equals_scipys(request: pytest.FixtureRequest, riccati: str, seed: int,
+                                                         solver: str) -> None:
     """The QP's own answer (OSQP's iterate before the final clip into U; the closed form's projection) equals
-    SLSQP's solution of the QP as defined, on seeded random error states and contacts: a wrong pyramid row or
-    band would show here, where the clip cannot hide it."""
+    SLSQP's solution of the QP as defined, on seeded random error states and contacts, for both Riccati
+    methods' QPs: a wrong pyramid row or band would show here, where the clip cannot hide it."""
+    base = request.getfixturevalue("plan" if riccati == "continuous" else "plan_discrete")
+    plan_with_swing = _with_swing(base)
     tr = plan_with_swing.tracking
     ctrl = VBOCController(plan_with_swing, settings=QPSettings(solver=solver))
     assert ctrl.mu == plan_with_swing.spec.physics.mu and ctrl.f_max_n == plan_with_swing.spec.physics.f_max_n
@@ -560,10 +636,19 @@ def test_vboc_qp_solution_before_clipping_equals_scipys(plan_with_swing: Plan, s
         f_d = np.where(tr.contact[k][:, None], tr.forces_n[k], 0.0)
         own = cmd.forces_world_n if ctrl.closed_form else f_d + np.asarray(ctrl._osqp.solution.x).reshape(N_FEET, 3)
         expected = _scipy_qp(plan_with_swing, k, s, stance, ctrl.normal_band_n)
-        # Equal to both solvers' tolerance (SLSQP stops within a few mN of a vertex of U) ...
-        np.testing.assert_allclose(own, expected, rtol=1e-4, atol=1e-3)
+        if tr.riccati == "continuous":
+            # Equal to both solvers' tolerance (SLSQP stops within a few mN of a vertex of U) ...
+            np.testing.assert_allclose(own, expected, rtol=1e-4, atol=1e-3)
+        else:
+            # The discrete QP couples the feet (H is full, OSQP solves it), and SLSQP is not accurate enough on
+            # it to judge OSQP (it stops cN to dN off). Certify OSQP's answer instead: feasible to OSQP's
+            # tolerance, and optimal: the QP's gradient there is a non-negative combination of the active
+            # constraints' normals (KKT), the multipliers found by scipy's NNLS, to a small residual.
+            _check_kkt(plan_with_swing, k, s, stance, own, ctrl)
         # ... inside U (OSQP's iterate up to its tolerance, the closed form exactly) and, exact, no costlier.
-        _check_in_U(ctrl, k, own, stance, tol_n=CONSTRAINT_TOL_N if ctrl.closed_form else 2e-3)
+        # OSQP's iterate is inside U to its residual tolerance, eps_abs + eps_rel * |f| (twice, for its scaling).
+        osqp_tol = 2.0 * (ctrl.settings.eps_abs + ctrl.settings.eps_rel * float(np.abs(own).max()))
+        _check_in_U(ctrl, k, own, stance, tol_n=CONSTRAINT_TOL_N if ctrl.closed_form else max(osqp_tol, 2e-3))
         if ctrl.closed_form:
             best = _qp_cost(plan_with_swing, k, s, expected)
             assert _qp_cost(plan_with_swing, k, s, own) <= best + 1e-9 * abs(best) + 1e-9

@@ -60,8 +60,10 @@ def test_tracked_plan_is_the_plan_the_run_tracked(trot_gap_runs, rollouts, tmp_p
         k = np.flatnonzero(np.isfinite(ro.error_state[i0:i0 + len(tr.t_s), 0]))    # the takeoff's ticks
         assert len(k) > 150
         np.testing.assert_allclose(ro.com_pos_m[i0 + k] - tr.com_pos_m[k], ro.error_state[i0 + k, 0:3], atol=1e-9)
-        eta = so3.log(np.swapaxes(tr.R[k], -1, -2) @ ro.R_world_body[i0 + k])
+        # The attitude error is about the attitude the controller saw (the whole robot's); it starts at the trunk's.
+        eta = so3.log(np.swapaxes(tr.R[k], -1, -2) @ ro.R_control_world_body[i0 + k])
         np.testing.assert_allclose(eta, ro.error_state[i0 + k, 3:6], atol=1e-9)
+        np.testing.assert_allclose(ro.R_control_world_body[i0 + k[0]], ro.R_world_body[i0 + k[0]], atol=1e-12)
 
 
 def test_comparison_series_are_the_runs_numbers(comparison, rollouts) -> None:

@@ -19,10 +19,7 @@ from jumpcli.tracking import TrackOptions, run_track
 
 # The bundled static motions (gait "stand"): what the issue asks to land with VBOC.
 STATIC_MOTIONS = ("forward_jump", "spin180", "backflip", "barrel_roll", "platform_jump", "platform_spin_off",
-                  "gap_jump")
-# The design card's flip (defining keys only) fails with today's default weights; it joins STATIC_MOTIONS
-# when the defaults land it (tests/test_cli_card.py holds a strict xfail until then).
-AWAITING_DEFAULTS = ("flip",)
+                  "gap_jump", "flip")
 # A lateral shove during takeoff: 40 N for 50 ms, a fifth of the robot's weight.
 PUSH = dict(push_force_n=40.0, push_direction=(0.0, 1.0, 0.0), push_start_s=0.1, push_duration_s=0.05)
 
@@ -46,7 +43,7 @@ def open_loop_rollouts(plans: dict[str, Plan]) -> dict[str, Rollout]:
 def test_static_motions_are_the_bundled_stand_motions() -> None:
     """The list below covers every bundled motion that starts standing (no running jump left out)."""
     stand = {name for name, path in bundled_motions().items() if load_motion(path).gait == "stand"}
-    assert stand == set(STATIC_MOTIONS) | set(AWAITING_DEFAULTS)
+    assert stand == set(STATIC_MOTIONS)
 
 
 @pytest.mark.parametrize("name", STATIC_MOTIONS)
@@ -187,15 +184,16 @@ def test_state_channel_delays_the_estimate_and_passes_the_joints_through() -> No
 
 
 def test_a_foot_striking_a_hurdle_fails_the_jump_and_survives_the_file(tmp_path) -> None:
-    """A forward jump with a 15 cm hurdle just ahead of the front feet: the strike is the failure's
-    headline (what, where, when), before anything at touchdown, and a saved rollout scores the same."""
+    """A forward jump with a 15 cm hurdle just ahead of the front feet, at the paper's push (which the
+    planner would raise to clear it, and here is told not to): the strike is the failure's headline
+    (what, where, when), before anything at touchdown, and a saved rollout scores the same."""
     text = bundled_motions()["forward_jump"].read_text() + (
-        "terrain:\n  hurdles:\n    - {name: h, x: [0.3, 0.34], y: [-1, 1], height: 0.15}\n")
+        "reference: {gamma: 0.45}\nterrain:\n  hurdles:\n    - {name: h, x: [0.235, 0.265], y: [-1, 1], height: 0.15}\n")
     r = run_track(plan_motion(motion_from_text(text, "hurdle.yaml")), TrackOptions(controller="vboc"))
     m = r.metrics
     assert not m.success
     assert m.obstacle_strikes and m.failure_reason == m.obstacle_strikes[0]
-    assert m.failure_reason.startswith("FR_foot struck hurdle 'h' at x = 0.30 m, t = ")
+    assert m.failure_reason.startswith("FR_foot struck hurdle 'h' at x = 0.24 m, t = ")
     assert "(takeoff," in m.failure_reason or "(flight," in m.failure_reason
     loaded = load_rollout(save_rollout(r, tmp_path / "hurdle.npz"))
     assert loaded.metrics.failures == m.failures and loaded.strike_labels == r.strike_labels
