@@ -129,9 +129,14 @@ def load_sweep(path: Path, controllers: Sequence[str] | None = None) -> Sweep:
     if "motions" in top:
         items = top["motions"]
         if not isinstance(items, list) or not items:
-            raise ck.fail("motions", "expected a non-empty list of motion files")
+            raise ck.fail("motions", "expected a non-empty list of motion files or motions written in place")
         for j, item in enumerate(items):
-            msrc, mdata = motion_data(item, f"motions[{j}]")
+            if isinstance(item, dict):
+                # A motion written in place: validated as if it were a file of its own.
+                msrc, mdata = f"{src} (motions[{j}])", item
+                motion_from_text(dump_yaml(mdata), msrc)
+            else:
+                msrc, mdata = motion_data(item, f"motions[{j}]")
             motions.append((str(mdata.get("name", Path(msrc).stem)), msrc, mdata))
     else:
         msrc, base = motion_data(top["base"], "base")

@@ -484,3 +484,105 @@ def _running_markdown(rows: list[dict[str, Any]], meta: dict[str, Any]) -> str:
                       "before its takeoff cycle unless the table says late."]
     lines += ["", "Data: `benchmarks/running.csv`, `benchmarks/running.json`.", ""]
     return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- generalisation (issue 10)
+
+# Below this planned jump distance a landing error is in metres (in place), as in jumpcli.metrics.
+_IN_PLACE_M: float = 0.05
+
+
+def generalisation_family(label: str) -> str:
+    """The family of a generalisation case from its name (``g012_run_gap`` -> ``run_gap``)."""
+    return label.split("_", 1)[1] if label.startswith("g") and "_" in label else label
+
+
+def summarise_generalisation(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Per controller, overall and per family: cases, refused (planning said no, with its reason), planned,
+    successes among the planned, mean landing error (% of the jump for those that travel, m in place)."""
+    out: dict[str, Any] = {}
+    for ctrl in sorted({r["controller"] for r in rows}):
+        mine = [r for r in rows if r["controller"] == ctrl]
+        groups: dict[str, list[dict[str, Any]]] = {"all": mine}
+        for r in mine:
+            groups.setdefault(generalisation_family(r["label"]), []).append(r)
+        out[ctrl] = {}
+        for fam, rs in groups.items():
+            planned = [r for r in rs if r["status"] == "ok"]
+            ok = [r for r in planned if r.get("success")]
+            travel = [r["landing_error_pct"] for r in planned
+                      if r.get("landing_error_pct") is not None and (r.get("jump_distance_m") or 0) >= _IN_PLACE_M]
+            place = [r["landing_error_horizontal_m"] for r in planned
+                     if r.get("landing_error_horizontal_m") is not None and (r.get("jump_distance_m") or 0) < _IN_PLACE_M]
+            out[ctrl][fam] = {
+                "cases": len(rs), "refused": len(rs) - len(planned), "planned": len(planned), "success": len(ok),
+                "success_rate": len(ok) / len(planned) if planned else None,
+                "mean_error_pct": float(np.mean(travel)) if travel else None,
+                "mean_error_in_place_m": float(np.mean(place)) if place else None,
+            }
+    return out
+
+
+def run_generalisation_bench(output: Path, data_dir: Path, workers: int | None = None,
+                             figure: Path | None = Path("docs/generalisation.png")) -> dict[str, Any]:
+    """The bundled ``generalisation`` sweep (motions written with defining keys only), both controllers."""
+    rows, wall = _timed_sweep("generalisation", workers)
+    summary = summarise_generalisation(rows)
+
+    def draw(path: Path) -> None:
+        from jumpcli.figures import plot_generalisation
+
+        plot_generalisation(rows, summary, path)
+
+    figure = _optional_figure(figure, draw)
+    result = {"meta": {**_meta(), "workers": workers or os.cpu_count(), "cases": len(rows)}, "wall_s": wall,
+              "summary": summary, "figure": None if figure is None else str(figure)}
+    write_text_atomic(data_dir / "generalisation.json",
+                      json.dumps({**result, "rows": rows}, indent=2, default=str) + "\n")
+    write_section(output, "generalisation", _generalisation_markdown(result, rows))
+    return result
+
+
+def _generalisation_markdown(res: dict[str, Any], rows: Sequence[dict[str, Any]]) -> str:
+    meta, summary = res["meta"], res["summary"]
+    lines = [
+        "## Generalisation: motions written with only the keys that define them",
+        "",
+        f"Measured {meta['date_utc']} on {meta['machine']} by `make bench` (`jumpcli bench --suite generalisation`), "
+        f"{meta['workers']} workers, {res['wall_s']:.0f} s wall for {meta['cases']} cases. The bundled sweep "
+        "`generalisation` (motions/sweeps/generalisation.yaml, drawn by `python -m jumpcli.generalisation`): "
+        "static jumps in every direction with yaw, front flips and backflips, barrel rolls, onto and off "
+        "platforms, across gaps, and running jumps out of a pronk, bound or trot; no takeoff, reference, "
+        "weights or tracking key: the defaults choose. *refused*: planning said no (the limit it names); "
+        "success and error are over the planned cases; error: % of the jump for those that travel, m in place.",
+        "",
+        "| family | controller | cases | refused | success (of planned) | mean error (travel) | mean error (in place) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    fams = sorted({f for c in summary.values() for f in c if f != "all"}) + ["all"]
+    for fam in fams:
+        for ctrl, by in summary.items():
+            g = by.get(fam)
+            if g is None:
+                continue
+            rate = "-" if g["success_rate"] is None else f"{g['success']}/{g['planned']} ({100 * g['success_rate']:.0f} %)"
+            name = f"**{fam}**" if fam == "all" else fam
+            lines.append(f"| {name} | {ctrl} | {g['cases']} | {g['refused']} | {rate} | "
+                         f"{_f(g['mean_error_pct'], '.2f')} % | {_f(g['mean_error_in_place_m'], '.3f')} m |")
+    v = summary.get("vboc", {}).get("all")
+    if v:
+        lines += ["", f"**VBOC, all**: {v['refused']} of {v['cases']} refused ({100 * v['refused'] / v['cases']:.0f} %), "
+                  f"{v['success']} of {v['planned']} planned succeed "
+                  f"({100 * (v['success_rate'] or 0):.0f} %), mean error {_f(v['mean_error_pct'], '.2f')} % travelling, "
+                  f"{_f(v['mean_error_in_place_m'], '.3f')} m in place. Targets (issue 10): at most 10 % refused, "
+                  "at least 95 % of the planned succeed, mean error at most 5 % travelling and 3 cm in place."]
+    bad = [r for r in rows if r["controller"] == "vboc" and (r["status"] != "ok" or not r.get("success"))]
+    if bad:
+        lines += ["", "VBOC cases refused or failed:", ""]
+        for r in bad:
+            why = r.get("error") if r["status"] != "ok" else (r.get("failures") or ["?"])[0]
+            lines.append(f"- `{r['label']}` ({'refused' if r['status'] != 'ok' else 'failed'}): {str(why)[:220]}")
+    if res.get("figure"):
+        lines += ["", f"![success and landing error per family]({res['figure']})"]
+    lines += ["", "Data: `benchmarks/generalisation.json`."]
+    return "\n".join(lines)

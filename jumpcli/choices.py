@@ -1,4 +1,4 @@
-"""What a motion file leaves out, chosen by rule: the vertical push and the spin's onset.
+"""What a motion file leaves out, chosen by rule: the takeoff horizon, the vertical push, the spin's onset.
 
 A motion file says what the user wants (where to land, how far to turn, over what);
 how hard the legs push and when the spin starts are the tool's to choose. Each choice is
@@ -7,9 +7,17 @@ rotation and terrain) and the robot (mass, inertia, hip layout, force bound); ex
 keys in the file always win. Every choice is returned as a :class:`Choice` (the key, the
 value, the rule's reason) and reported in the plan summary, its JSON and the plan file.
 
+The takeoff horizon (chosen when the file is read, :func:`jumpcli.motion.default_takeoff`): the
+paper's, by gait: 13 knots of 20 ms from a stand, 17 of 25 ms continuing a running gait.
+
+A running takeoff (:func:`_running_rules`) continues a gait at speed from a measured state: its
+``beta`` is half the paper's (the body is already moving: it need not crouch first), its push
+starts from 0.4, and the tracking weights on the COM's position and velocity and on the whole
+robot's spin are three times the static ones (it starts off its plan, from the run-up).
+
 The push: the reference's vertical acceleration ``(beta + gamma t/T) sum phi f_max / m``
-(:func:`jumpcli.reference.vertical_profile`) keeps the paper's ``beta`` and takes the
-*least* ``gamma``, from the paper's 0.45 up, in steps of :data:`GAMMA_STEP`, whose
+(:func:`jumpcli.reference.vertical_profile`) keeps ``beta`` and takes the
+*least* ``gamma``, from the paper's 0.45 up (0.4 running), in steps of :data:`GAMMA_STEP`, whose
 reference takeoff and flight
 
 1. **fall onto the landing**: the apex is at least :func:`landing_fall_m` above the
@@ -79,6 +87,33 @@ class Choice:
 
     def as_dict(self) -> dict[str, Any]:
         return {"key": self.key, "value": self.value, "rule": self.rule}
+
+
+# A running takeoff continues a gait at speed: half the static sink, a push from 0.4 up.
+RUNNING_BETA: float = -0.05
+RUNNING_GAMMA_MIN: float = 0.4
+# ... and it starts from the measured run-up, off the nominal plan: the tracker three times as stiff on the
+# COM's position, velocity and the whole robot's spin.
+RUNNING_TRACKING_SCALE: float = 3.0
+
+
+def _running_rules(spec: MotionSpec) -> tuple[MotionSpec, list[Choice]]:
+    """The running jump's push base (``reference.beta``) and tracking stiffness, where the file is silent."""
+    choices: list[Choice] = []
+    ref, tracking = spec.reference, spec.tracking
+    if "reference.beta" not in spec.given:
+        ref = dataclasses.replace(ref, beta=RUNNING_BETA)
+        choices.append(Choice("reference.beta", RUNNING_BETA, "a running takeoff starts on a moving body: half "
+                              "the static crouch's sink (the paper's -0.1)"))
+    scaled = {}
+    for name in ("pos", "vel", "omega"):
+        if f"tracking.{name}" not in spec.given:
+            scaled[name] = RUNNING_TRACKING_SCALE * getattr(tracking, name)
+            choices.append(Choice(f"tracking.{name}", scaled[name], "a running takeoff starts from the measured "
+                                  "run-up, off its plan: three times the static tracking weight"))
+    if scaled:
+        tracking = dataclasses.replace(tracking, **scaled)
+    return dataclasses.replace(spec, reference=ref, tracking=tracking), choices
 
 
 def torque_capacity_nm(axis_body: np.ndarray, force_n: np.ndarray, n_feet: np.ndarray, robot: RobotParams,
@@ -180,14 +215,15 @@ def _support_box(terrain: Terrain, x: float, y: float) -> int | None:
 
 
 def higher_boxes_crossed(terrain: Terrain, liftoff_com_m: np.ndarray, touchdown_com_m: np.ndarray,
-                         landing_ground_z_m: float) -> tuple[int, ...]:
-    """Indices of the terrain boxes higher than the landing spot's ground that the straight line from the
-    liftoff to the touchdown COM (world xy) passes over or near (within a body half-length): the boxes
-    a flight must tuck its legs over."""
+                         ground_z_m: float) -> tuple[int, ...]:
+    """Indices of the terrain boxes higher than ``ground_z_m`` (the lower of the takeoff's and the
+    landing's ground) that the straight line from the liftoff to the touchdown COM (world xy) passes
+    over or near (within a body half-length): the boxes a flight tucks its legs for (a hurdle, the
+    platform it leaves or lands on)."""
     a, b = np.asarray(liftoff_com_m, dtype=float)[:2], np.asarray(touchdown_com_m, dtype=float)[:2]
     out = []
     for j, box in enumerate(terrain.boxes):
-        if box.top_z_m <= landing_ground_z_m + 0.01:
+        if box.top_z_m <= ground_z_m + 0.01:
             continue
         pts = a + np.outer(np.linspace(0.0, 1.0, 41), b - a)
         lo, hi = np.asarray(box.min_m[:2]) - 0.25, np.asarray(box.max_m[:2]) + 0.25
@@ -222,7 +258,8 @@ def flight_clearance_problem(spec: MotionSpec, robot: RobotParams, p_lo: np.ndar
     h_tucked = tuning.flight_edge_tuck_height_m + robot.foot_radius_m - float(np.mean(robot.hip_pos_body_m[:, 2]))
     z_land_ground = terrain.height_m(float(land_xy[0]), float(land_xy[1]))
     p_td = p_lo + v_lo * T_f + np.array([0.0, 0.0, -0.5 * GRAVITY_MPS2 * T_f * T_f])
-    tucked_flight = bool(higher_boxes_crossed(terrain, p_lo, p_td, z_land_ground))
+    z_lo_ground = terrain.height_m(float(start_xy[0]), float(start_xy[1]))
+    tucked_flight = bool(higher_boxes_crossed(terrain, p_lo, p_td, min(z_land_ground, z_lo_ground)))
     yaw_total = math.radians(spec.rotation.angle_deg) * float(spec.rotation.axis_body[2])
     take_off_box = _support_box(terrain, float(start_xy[0]), float(start_xy[1]))
     land_box = _support_box(terrain, float(land_xy[0]), float(land_xy[1]))
@@ -235,7 +272,9 @@ def flight_clearance_problem(spec: MotionSpec, robot: RobotParams, p_lo: np.ndar
             if j == take_off_box and rising:
                 continue
             higher = b.top_z_m > z_land_ground + 0.01
-            tuck = min(t / tuning.flight_tuck_s, 1.0) if (higher or tucked_flight) else 0.0
+            # Pulled in over higher ground, in a flight that crosses some, and crossing the edge of the
+            # box it lands on (as the flight does: TrackTuning.flight_edge_*).
+            tuck = min(t / tuning.flight_tuck_s, 1.0) if (higher or tucked_flight or j == land_box) else 0.0
             z_feet = float(com[2]) - (h_stand + tuck * (h_tucked - h_stand))
             lo, hi = np.asarray(b.min_m[:2]) - r_foot - CLEARANCE_M, np.asarray(b.max_m[:2]) + r_foot + CLEARANCE_M
             over = np.all((feet >= lo) & (feet <= hi), axis=1)
@@ -284,6 +323,13 @@ def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[Mo
     src = spec.source
     given = spec.given
     choices: list[Choice] = []
+    if spec.is_running:
+        spec, run_choices = _running_rules(spec)
+        choices.extend(run_choices)
+    for key, value in (("takeoff.knots", spec.takeoff.knots), ("takeoff.dt", spec.takeoff.dt_s)):
+        if key not in given and "contacts" not in given:
+            choices.append(Choice(key, value, f"the paper's takeoff horizon for a {spec.gait} takeoff "
+                                              "(12 x 20 ms from a stand, 16 x 25 ms continuing a running gait)"))
     K, dt = spec.contacts.shape[0], spec.takeoff.dt_s
     T = K * dt
     m = robot.mass_kg
@@ -331,8 +377,9 @@ def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[Mo
     if gamma_fixed:
         gammas = np.array([spec.reference.gamma])
     else:
-        g0 = ReferenceParams.gamma
-        gammas = np.arange(g0, max(gamma_fmax, g0) + 1e-9, GAMMA_STEP)
+        g0 = RUNNING_GAMMA_MIN if spec.is_running else ReferenceParams.gamma
+        # On the step's grid exactly (rounded to 1e-9: the values a plan file records and reloads).
+        gammas = np.round(np.arange(g0, max(gamma_fmax, g0) + 1e-9, GAMMA_STEP), 9)
     cand = _candidates(spec, robot, p0, v0, land_xy, z_td, gammas)
 
     fall = landing_fall_m()
@@ -402,7 +449,7 @@ def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[Mo
             failures.append("; ".join(why))
             continue
         if not gamma_fixed:
-            choices.append(Choice("reference.gamma", round(gamma, 4),
+            choices.append(Choice("reference.gamma", float(gamma),
                                   "the least push from the paper's 0.45 whose flight falls onto the landing, "
                                   "clears the terrain and lands a spin the landing stops"
                                   + (f" ({g} steps up)" if g else "")))
@@ -410,7 +457,7 @@ def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[Mo
         new_rot = spec.rotation
         if abs(theta) > 1e-9 and not onset_fixed:
             new_rot = dataclasses.replace(spec.rotation, onset=onset)
-            choices.append(Choice("rotation.onset", round(onset, 4),
+            choices.append(Choice("rotation.onset", float(onset),
                                   "the latest onset whose spin-up needs at most half the stance feet's torque"))
         return dataclasses.replace(spec, reference=new_ref, rotation=new_rot), tuple(choices)
     least = failures[0] if failures else "no push fits"
@@ -424,8 +471,15 @@ def apply_choices(spec: MotionSpec, choices: tuple[Choice, ...]) -> MotionSpec:
     """``spec`` with recorded choices put back (a plan file's motion text plus its choices is the planned motion)."""
     updates: dict[str, dict[str, Any]] = {}
     fields = {"reference.gamma": ("reference", "gamma"), "reference.beta": ("reference", "beta"),
-              "rotation.onset": ("rotation", "onset")}
+              "rotation.onset": ("rotation", "onset"), "tracking.pos": ("tracking", "pos"),
+              "tracking.vel": ("tracking", "vel"), "tracking.omega": ("tracking", "omega")}
+    # Chosen when the motion file is read (they shape its contact schedule): checked, not applied.
+    read = {"takeoff.knots": spec.takeoff.knots, "takeoff.dt": spec.takeoff.dt_s}
     for c in choices:
+        if c.key in read:
+            if not math.isclose(float(c.value), float(read[c.key]), rel_tol=0.0, abs_tol=1e-12):
+                raise ValueError(f"{c.key} was {c.value}, the motion text gives {read[c.key]}")
+            continue
         if c.key not in fields:
             raise ValueError(f"unknown choice key {c.key!r}")
         section, name = fields[c.key]
@@ -451,12 +505,12 @@ def raise_push_for_clearance(plan: Any, robot: RobotParams) -> tuple[MotionSpec,
                                        start_xy, land_xy)
     if problem is None or "reference.gamma" in spec.given:
         return None
-    gamma = spec.reference.gamma + GAMMA_STEP
+    gamma = round(spec.reference.gamma + GAMMA_STEP, 9)
     if gamma > gamma_max(spec, robot) + 1e-9:
         raise InfeasibleError(f"{spec.source}: landing.target: the optimised takeoff at the strongest push f_max allows "
                               f"(reference.gamma {spec.reference.gamma:.2f}): {problem}")
     rule = ("the least push from the paper's 0.45 whose flight (the reference's, then the optimised one) falls onto "
             "the landing, clears the terrain and lands a spin the landing stops")
     choices = tuple(c for c in plan.choices if c.key != "reference.gamma") + (
-        Choice("reference.gamma", round(gamma, 4), rule),)
+        Choice("reference.gamma", float(gamma), rule),)
     return dataclasses.replace(spec, reference=dataclasses.replace(spec.reference, gamma=gamma)), choices

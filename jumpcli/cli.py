@@ -37,7 +37,8 @@ from jumpcli.errors import (InfeasibleError, InputError, JumpError, JumpFailedEr
 CONTROLLERS: tuple[str, ...] = ("vboc", "open-loop")
 SOLVERS: tuple[str, ...] = ("auto", "fatrop", "ipopt")
 CHARGE_CLOCKS: tuple[str, ...] = ("cpu", "wall", "none")
-BENCH_SUITES: tuple[str, ...] = ("planning", "tracking", "study", "running")
+RICCATI: tuple[str, ...] = ("discrete", "continuous")
+BENCH_SUITES: tuple[str, ...] = ("planning", "tracking", "study", "running", "generalisation")
 
 # The --json error object's status, per error class (the first that matches); anything else is internal.
 _STATUS_OF: tuple[tuple[type, str], ...] = (
@@ -158,6 +159,9 @@ def plan(
     solver: str = typer.Option("auto", metavar=_metavar(SOLVERS),
                                help="NLP solver: auto (fatrop, IPOPT if it fails), fatrop or ipopt."),
     max_iter: int = typer.Option(300, min=1, help="Iteration cap of the NLP solver (bounds the solve time)."),
+    riccati: str = typer.Option("discrete", metavar=_metavar(RICCATI),
+                                help="Tracking matrices: discrete (the 500 Hz sampled system's recursion) or "
+                                     "continuous (the paper's RK4 integration)."),
     debug: bool = typer.Option(False, "--debug", help=_DEBUG_HELP),
 ) -> None:
     """Plan a motion: reference, takeoff optimisation, SO(3) linearisation and Riccati matrices."""
@@ -165,7 +169,7 @@ def plan(
 
     def run() -> Any:
         return pipeline.plan_file(motion, output, solver=_choice("--solver", solver, SOLVERS, "solver"),
-                                  max_iter=max_iter)
+                                  max_iter=max_iter, riccati=_choice("--riccati", riccati, RICCATI, "method"))
 
     result = _guard(run, debug, as_json)
     if as_json:
@@ -378,7 +382,7 @@ def bench(
     solver: str = typer.Option("auto", metavar=_metavar(SOLVERS),
                                help="NLP solver to time (the baseline, IPOPT, is always timed too)."),
     suite: str = typer.Option("all", metavar=_metavar((*BENCH_SUITES, "all")),
-                              help="planning, tracking, study, running or all."),
+                              help="planning, tracking, study, running, generalisation or all."),
     motion: Optional[str] = typer.Option(None, "--motion", help="Only this bundled motion (planning, tracking and "
                                                                   "running suites; a quick check)."),
     debug: bool = typer.Option(False, "--debug", help=_DEBUG_HELP),
@@ -399,6 +403,8 @@ def bench(
             bench_mod.run_study_bench(output, data_dir)
         if "running" in chosen and (only is None or set(only) & set(bench_mod.RUNNING_MOTIONS)):
             bench_mod.run_running_bench(output, data_dir, motions=only)
+        if "generalisation" in chosen and only is None:
+            bench_mod.run_generalisation_bench(output, data_dir)
         typer.echo(f"wrote {output} and {data_dir}/", err=True)
 
     _guard(run, debug, False)

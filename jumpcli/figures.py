@@ -237,3 +237,45 @@ def plot_takeoff_comparison(comparison: TakeoffComparison, path: Path, title: st
     """
     plt = require_matplotlib()
     return _save(plt, draw_takeoff_comparison(comparison, title), path)
+
+
+def draw_generalisation(rows: Sequence[dict[str, Any]], summary: dict[str, Any]) -> Any:
+    """Success rate (of the planned cases) and landing error per motion family, per controller; the refused
+    share as a hatched bar. ``summary`` is :func:`jumpcli.bench.summarise_generalisation`'s."""
+    plt = require_matplotlib()
+    ctrls = list(summary)
+    fams = sorted({f for c in summary.values() for f in c if f != "all"})
+    fig, (ax_s, ax_e) = plt.subplots(1, 2, figsize=(12, 4.2))
+    width = 0.8 / max(len(ctrls), 1)
+    x = np.arange(len(fams))
+    for j, ctrl in enumerate(ctrls):
+        rate = [100 * (summary[ctrl][f]["success_rate"] or 0.0) for f in fams]
+        refused = [100 * summary[ctrl][f]["refused"] / max(summary[ctrl][f]["cases"], 1) for f in fams]
+        ax_s.bar(x + j * width, rate, width, label=f"{ctrl}: success of planned")
+        ax_s.bar(x + j * width, refused, width, bottom=[100 - r for r in refused], fill=False, hatch="//",
+                 label=f"{ctrl}: refused (share of cases)" if j == 0 else None)
+        for r in rows:
+            if r["controller"] != ctrl or r["status"] != "ok" or r.get("landing_error_horizontal_m") is None:
+                continue
+            from jumpcli.bench import generalisation_family
+
+            i = fams.index(generalisation_family(r["label"]))
+            ax_e.scatter(i + j * width, 100 * r["landing_error_horizontal_m"], s=12,
+                         marker="o" if r.get("success") else "x", color=f"C{j}")
+    for ax in (ax_s, ax_e):
+        ax.set_xticks(x + width * (len(ctrls) - 1) / 2, fams, rotation=30, ha="right")
+    ax_s.set_ylabel("%")
+    ax_s.set_ylim(0, 105)
+    ax_s.set_title("success (of the planned cases) per family")
+    ax_s.legend(fontsize=8, loc="lower left")
+    ax_e.set_ylabel("horizontal landing error, cm")
+    ax_e.set_yscale("log")
+    ax_e.set_title("landing error per case (x: failed)")
+    fig.tight_layout()
+    return fig
+
+
+def plot_generalisation(rows: Sequence[dict[str, Any]], summary: dict[str, Any], path: Path) -> Path:
+    """:func:`draw_generalisation` written to ``path`` (PNG), atomically."""
+    plt = require_matplotlib()
+    return _save(plt, draw_generalisation(rows, summary), path)

@@ -124,7 +124,9 @@ def _running(rng: np.random.Generator, i: int, kind: str) -> dict[str, Any]:
     # feet short of the obstacle (a cycle's travel, a body's half length) to the landing past it.
     past = {"gap": 0.30, "hurdle": 0.45, "platform": 0.30}[kind]
     beyond = past + (obstacle.get("width", 0.04) if kind != "platform" else 0.0)
-    dx = beyond + 0.25 + speed * 0.4 + rng.uniform(0.1, 0.35)
+    # Feet short of a gap; the trunk's front (a quarter metre ahead of the COM) short of a box.
+    body = 0.23 if kind == "gap" else 0.30
+    dx = beyond + body + speed * 0.4 + rng.uniform(0.1, 0.35)
     return {"name": f"g{i:03d}_run_{kind}", "description": f"{gait} at {speed:.2f} m/s over {what}",
             "gait": gait, "initial": {"speed": speed}, "obstacle": obstacle, "landing": {"target": [_r(dx), 0.0]}}
 
@@ -138,8 +140,35 @@ _DRAW = {
 }
 
 
+SEED: int = 2026
+COUNT: int = 64
+
+
+def sweep_text(seed: int = SEED, count: int = COUNT) -> str:
+    """The bundled sweep ``generalisation`` (motions/sweeps/generalisation.yaml): the drawn motions written in
+    place, both controllers. ``python -m jumpcli.generalisation`` writes it."""
+    from jumpcli.yamlio import dump_yaml
+
+    head = (f"# Written by `python -m jumpcli.generalisation` (seed {seed}, {count} motions): do not edit by hand.\n")
+    body = {"name": "generalisation",
+            "description": (f"{count} motions drawn with seed {seed} over what a user would write, each with only "
+                            "the keys that define it (the defaults choose the rest): static jumps in every "
+                            "direction with yaw, flips, barrel rolls, onto and off platforms, across gaps, and "
+                            "running jumps from a pronk, bound or trot over gaps, hurdles and onto platforms."),
+            "controllers": ["vboc", "open-loop"], "motions": draw_motions(seed, count)}
+    return head + dump_yaml(body)
+
+
 def draw_motions(seed: int, count: int) -> list[dict[str, Any]]:
     """``count`` motion mappings drawn with ``seed``: the families in :data:`FAMILIES`' proportions, in turn."""
     rng = np.random.default_rng(seed)
     order = [name for name, n in FAMILIES for _ in range(n)]
     return [_DRAW[order[i % len(order)]](rng, i) for i in range(count)]
+
+
+if __name__ == "__main__":  # pragma: no cover - writes the bundled sweep
+    from pathlib import Path
+
+    out = Path(__file__).resolve().parent.parent / "motions" / "sweeps" / "generalisation.yaml"
+    out.write_text(sweep_text())
+    print(f"wrote {out}")

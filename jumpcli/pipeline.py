@@ -19,7 +19,7 @@ from jumpcli.errors import InputError, PlanFileError
 from jumpcli.motion import MotionSpec, load_motion, resolve_motion_path
 from jumpcli.atomic import check_writable
 from jumpcli.planfile import PLAN_KIND, check_plan_path, load_plan, read_header, save_plan
-from jumpcli.planner import Plan, plan_motion
+from jumpcli.planner import DEFAULT_RICCATI, Plan, plan_motion
 from jumpcli.trajopt import DEFAULT_MAX_ITER, DEFAULT_SOLVER
 
 __all__ = [
@@ -57,26 +57,27 @@ def default_plan_path(motion_name: str) -> Path:
     return runs.plan_path_for(motion_name)
 
 
-def planning_options(solver: str = DEFAULT_SOLVER, max_iter: int = DEFAULT_MAX_ITER) -> dict[str, Any]:
+def planning_options(solver: str = DEFAULT_SOLVER, max_iter: int = DEFAULT_MAX_ITER,
+                     riccati: str = DEFAULT_RICCATI) -> dict[str, Any]:
     """The options a plan is planned with, as the plan file's header records them (``planning``)."""
-    return {"solver": solver, "max_iter": int(max_iter)}
+    return {"solver": solver, "max_iter": int(max_iter), "riccati": riccati}
 
 
 def plan_file(motion: str, output: Path | None = None, solver: str = DEFAULT_SOLVER,
-              max_iter: int = DEFAULT_MAX_ITER) -> PlanResult:
+              max_iter: int = DEFAULT_MAX_ITER, riccati: str = DEFAULT_RICCATI) -> PlanResult:
     """Plan the motion file or bundled motion ``motion``; write the plan file (atomically)."""
-    return _plan_spec(load_motion(resolve_motion_path(motion)), output, solver, max_iter)
+    return _plan_spec(load_motion(resolve_motion_path(motion)), output, solver, max_iter, riccati=riccati)
 
 
-def _plan_spec(spec: MotionSpec, output: Path | None, solver: str, max_iter: int, stale: str | None = None
-               ) -> PlanResult:
+def _plan_spec(spec: MotionSpec, output: Path | None, solver: str, max_iter: int, stale: str | None = None,
+               riccati: str = DEFAULT_RICCATI) -> PlanResult:
     path = check_plan_path(output if output is not None else default_plan_path(spec.name))   # before the work
     if spec.is_running:
         from jumpcli.running import check_running
 
         check_running(spec)      # the run-up and obstacle geometry `track` checks: refused alike, before planning
-    plan = plan_motion(spec, solver=solver, max_iter=max_iter)
-    save_plan(plan, path, planning_options(solver, max_iter))
+    plan = plan_motion(spec, solver=solver, max_iter=max_iter, riccati=riccati)
+    save_plan(plan, path, planning_options(solver, max_iter, riccati))
     return PlanResult(plan=plan, path=path, stale=stale)
 
 
@@ -132,7 +133,9 @@ def plan_summary(plan: Plan, path: Path) -> dict[str, Any]:
         "target_landing": _list(plan.target_landing_m),
         "predicted_rotation_deg": round(pr.rotation_deg, 3),
         "target_rotation_deg": plan.spec.rotation.angle_deg,
+        "riccati": plan.tracking.riccati,
         "riccati_substeps": plan.tracking.riccati_substeps,
+        "choices": [c.as_dict() for c in plan.choices],
     }
 
 

@@ -62,6 +62,9 @@ def print_plan(plan: Plan, path: Path, note: str | None = None) -> None:
     t.add_row("predicted landing", _vec(pr.touchdown_com_pos_m, "m"))
     t.add_row("target landing", _vec(plan.target_landing_m, "m"))
     t.add_row("rotation", f"{pr.rotation_deg:+.1f} deg predicted, {plan.spec.rotation.angle_deg:+.1f} deg asked")
+    t.add_row("tracking matrices", f"{plan.tracking.riccati} Riccati")
+    for c in plan.choices:
+        t.add_row(f"chosen {c.key}", f"{c.value:g}: {c.rule}")
     t.add_row("plan file", str(path) + (f" ({note})" if note else ""))
     _console().print(t)
 

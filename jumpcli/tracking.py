@@ -466,19 +466,22 @@ def _equilibrium_forces(state: MeasuredState, weight_n: float) -> np.ndarray:
 
 
 def _retracted(sim: Simulation, ms: MeasuredState, ph: "_Phases", i: int, q_end_ref: list,
-               tuning: TrackTuning) -> np.ndarray:
-    """(12,) joint targets after the plan's liftoff time: the legs of then, pulled in to ``retract_length_m``."""
+               tuning: TrackTuning, q_tucked: np.ndarray | None = None) -> np.ndarray:
+    """(12,) joint targets after the plan's liftoff time: the legs of then, pulled in to ``retract_length_m``;
+    or, for a flight that tucks, the tucked flight pose ``q_tucked`` straight away (one swing, not two)."""
     if not q_end_ref:
         ph.plan_end = i
-        q_end_ref.append(sim.leg_retracted(ms.joint_pos_rad, tuning.retract_length_m))
+        q_end_ref.append(sim.leg_retracted(ms.joint_pos_rad, tuning.retract_length_m) if q_tucked is None
+                         else np.asarray(q_tucked, dtype=float))
     return q_end_ref[0]
 
 
 def _predict_touchdown_s(ms: MeasuredState, drop_m: float) -> float:
-    """Time, s, until the COM has fallen ``drop_m`` below where it is now (ballistic; 0 if never or past)."""
+    """Time, s, until the COM comes down to ``drop_m`` below where it is now (ballistic; negative ``drop_m``:
+    a height above it, reached on the way down after the apex); 0 if it never gets there or is past it."""
     vz = float(ms.com_vel_world_mps[2])
     disc = vz * vz + 2.0 * GRAVITY_MPS2 * drop_m
-    if drop_m <= 0.0 or disc < 0.0:
+    if disc < 0.0:
         return 0.0
     return max((vz + math.sqrt(disc)) / GRAVITY_MPS2, 0.0)
 
@@ -655,13 +658,16 @@ class _LandingBalance:
 
 
 def crosses_higher_ground(plan: Plan) -> bool:
-    """Whether the plan's predicted flight passes over terrain higher than its landing spot (a box it
-    does not land on: a hurdle, the platform it leaves): then the legs fly tucked."""
+    """Whether the plan's predicted flight passes over terrain higher than the ground it leaves or lands on
+    (a hurdle, the platform it leaves or lands on): then the legs fly tucked."""
     from jumpcli.choices import higher_boxes_crossed
 
-    pr = plan.prediction
-    return bool(higher_boxes_crossed(plan.spec.terrain, pr.liftoff_com_pos_m, pr.touchdown_com_pos_m,
-                                     float(plan.reference.target_com_world_m[2]) - plan_com_height_stand_m(plan)))
+    pr, terrain = plan.prediction, plan.spec.terrain
+    z_land = float(plan.reference.target_com_world_m[2]) - plan_com_height_stand_m(plan)
+    x0, y0 = (float(v) for v in plan.X[0, :2])
+    z_lo = terrain.height_m(x0, y0)
+    ground = min(z_land, z_lo) if math.isfinite(z_lo) else z_land
+    return bool(higher_boxes_crossed(terrain, pr.liftoff_com_pos_m, pr.touchdown_com_pos_m, ground))
 
 
 def plan_com_height_stand_m(plan: Plan) -> float:
@@ -915,8 +921,9 @@ def track_from(sim: Simulation, plan: Plan, controller: Controller, options: Tra
     # The flight's pose: the stand pose (the rigid body the plan's rotation is about), pulled in when the
     # flight crosses ground higher than the landing spot (a hurdle, the platform it leaves).
     q_neutral = np.array(sim.stand_joint_pos_rad, dtype=float)
+    q_tucked = None
     if crosses_higher_ground(plan):
-        q_neutral = sim.leg_retracted(q_neutral, tuning.flight_edge_tuck_height_m)
+        q_neutral = q_tucked = sim.leg_retracted(q_neutral, tuning.flight_edge_tuck_height_m)
     landing_ground_z = float(ref.target_com_world_m[2]) - plan_com_height_stand_m(plan)
     landing_height = (plan_com_height_stand_m(plan) if tuning.landing_com_height_m is None
                       else tuning.landing_com_height_m)
@@ -1004,7 +1011,8 @@ def track_from(sim: Simulation, plan: Plan, controller: Controller, options: Tra
                     # The plan has lifted off: stop pushing. A leg still down goes limp (only its
                     # own weight and inertia compensated) so that the ground neither pushes nor
                     # drags it; a leg that is up pulls its foot in along its line.
-                    pd = sim.joint_pd(_retracted(sim, seen, ph, i, q_end_ref, tuning), kp_flight, kd_flight)
+                    pd = sim.joint_pd(_retracted(sim, seen, ph, i, q_end_ref, tuning, q_tucked), kp_flight,
+                                      kd_flight)
                     tau = np.where(np.repeat(seen.foot_contact, 3), sim.gravity_coriolis_torques(), pd)
                 a["tick_time_us"][i] = (time.perf_counter() - t0) * 1e6
                 a["forces_planned_n"][i] = cmd.planned_forces_world_n
@@ -1016,7 +1024,7 @@ def track_from(sim: Simulation, plan: Plan, controller: Controller, options: Tra
                 a["orientation_error_deg"][i] = math.degrees(float(so3.angle(tr.R[k].T @ ms.R_world_body)))
             elif ph.phase == PHASE_FLIGHT:
                 if i - ph.plan_end < retract_ticks:
-                    q_air = _retracted(sim, seen, ph, i, q_end_ref, tuning)
+                    q_air = _retracted(sim, seen, ph, i, q_end_ref, tuning, q_tucked)
                 else:
                     q_air = _flight_pose(sim, seen, obs.tracking.omega_body_radps, q_neutral, robot, tuning,
                                          spec.terrain, landing_ground_z, landing_height)

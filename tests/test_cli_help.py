@@ -41,7 +41,7 @@ def test_flags_show_no_bool_type(command: str) -> None:
 
 @pytest.mark.parametrize("command,option,choices", [
     ("track", "--controller", cli.CONTROLLERS), ("track", "--solver", cli.SOLVERS),
-    ("track", "--charge-clock", cli.CHARGE_CLOCKS), ("plan", "--solver", cli.SOLVERS),
+    ("track", "--charge-clock", cli.CHARGE_CLOCKS), ("plan", "--solver", cli.SOLVERS), ("plan", "--riccati", cli.RICCATI),
     ("bench", "--solver", cli.SOLVERS), ("bench", "--suite", (*cli.BENCH_SUITES, "all")),
 ])
 def test_choices_are_shown(command: str, option: str, choices: tuple[str, ...]) -> None:
@@ -68,6 +68,8 @@ def test_choices_agree_with_their_owners() -> None:
 
     assert cli.CONTROLLERS == tuple(CONTROLLERS) == CONTROLLER_NAMES
     assert set(cli.SOLVERS) == {DEFAULT_SOLVER, *SOLVERS}
+    from jumpcli.planner import RICCATI_METHODS
+    assert set(cli.RICCATI) == set(RICCATI_METHODS)
     assert cli.CHARGE_CLOCKS == CHARGE_CLOCKS
 
 

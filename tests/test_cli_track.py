@@ -164,7 +164,8 @@ def test_track_reuses_a_plan_made_on_purpose_and_replans_when_asked(tmp_path: Pa
     assert result.stderr.strip() == ("note: runs/spin180/plan.npz planned again "
                                      "(planned with --solver ipopt, asked for fatrop)")
     header, _ = read_header(tmp_path / "runs/spin180/plan.npz")
-    assert header["planning"] == {"solver": "fatrop", "max_iter": 300} and header["stats"]["solver"] == "fatrop"
+    assert header["planning"] == {"solver": "fatrop", "max_iter": 300, "riccati": "discrete"}
+    assert header["stats"]["solver"] == "fatrop"
 
     replanned = _plan_bytes(tmp_path)
     result = runner.invoke(app, ["track", "spin180", "-c", "open-loop", "--replan", "--json"])

@@ -383,3 +383,112 @@ def test_late_failures_named_at_the_right_step(monkeypatch: pytest.MonkeyPatch, 
     with pytest.raises(SolverError, match=rf"non-finite at t = {t_inf:.4f} s .* at t = {t_ok:.4f} s the stiffness "
                                           rf"rate was {re.escape(f'{rate:.3g}')} 1/s"):
         integrate_riccati(plan if piecewise else (lambda t: plan(t)), t_grid, Q, R, P_f, substeps=substeps)
+
+
+# --------------------------------------------------------------------------- the sampled system (discrete)
+
+from jumpcli.riccati import discrete_riccati, expm_batched, zoh_discretize  # noqa: E402
+
+
+def test_expm_batched_matches_scipy() -> None:
+    """The batched scaling-and-squaring exponential equals scipy.linalg.expm on matrices of every scale."""
+    from scipy.linalg import expm
+
+    rng = np.random.default_rng(3)
+    M = rng.normal(size=(20, 9, 9)) * rng.uniform(1e-4, 30.0, size=(20, 1, 1))
+    E = expm_batched(M)
+    for m, e in zip(M, E):
+        ref = expm(m)
+        np.testing.assert_allclose(e, ref, rtol=1e-11, atol=1e-13 * max(1.0, np.abs(ref).max()))
+
+
+def test_zoh_discretisation_matches_scipy() -> None:
+    """zoh_discretize gives scipy.signal.cont2discrete's zero-order-hold A_d, B_d for the SRB at hover."""
+    from scipy.signal import cont2discrete
+
+    A, B = _hover_ab()
+    A_d, B_d = zoh_discretize(A[None], B[None], CTRL_DT_S)
+    ref = cont2discrete((A, B, np.eye(A.shape[0]), np.zeros((A.shape[0], B.shape[1]))), CTRL_DT_S, method="zoh")
+    np.testing.assert_allclose(A_d[0], ref[0], rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(B_d[0], ref[1], rtol=1e-12, atol=1e-16)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_discrete_long_horizon_converges_to_scipys_dare(seed: int) -> None:
+    """Backward from P_f = 0 over many steps of a constant sampled system, P_0 equals scipy's discrete ARE."""
+    from scipy.linalg import solve_discrete_are
+
+    rng = np.random.default_rng(seed)
+    n, m = 6, 2
+    A, B = _random_controllable(rng, n, m)
+    A_d, B_d = zoh_discretize(A[None], B[None], 0.01)
+    L = rng.normal(size=(n, n))
+    Q = (L @ L.T + 0.1 * np.eye(n)) * 0.01
+    R = np.diag(rng.uniform(0.5, 2.0, size=m)) * 0.01
+    K = 4000
+    P, S, G = discrete_riccati(np.repeat(A_d, K, axis=0), np.repeat(B_d, K, axis=0), Q, R, np.zeros((n, n)))
+    P_are = solve_discrete_are(A_d[0], B_d[0], Q, R)
+    np.testing.assert_allclose(P[0], P_are, rtol=1e-7, atol=1e-9 * np.abs(P_are).max())
+    _assert_finite_symmetric_psd(P)
+
+
+def test_discrete_recursion_is_the_batch_least_squares_optimum() -> None:
+    """On a random time-varying system the recursion's cost-to-go s0^T P_0 s0 and first command -S_0^-1 G_0 s0
+    equal the optimum of the whole finite-horizon problem written out and minimised as one quadratic in u."""
+    rng = np.random.default_rng(7)
+    n, m, N = 4, 2, 9
+    A = np.eye(n) + 0.1 * rng.normal(size=(N, n, n))
+    B = 0.1 * rng.normal(size=(N, n, m))
+    Lq, Lf = rng.normal(size=(n, n)), rng.normal(size=(n, n))
+    Q, P_f, R = Lq @ Lq.T, Lf @ Lf.T, np.diag(rng.uniform(0.2, 1.0, size=m))
+    P, S, G = discrete_riccati(A, B, Q, R, P_f)
+    # s = Phi s0 + Gamma u over knots 0..N; cost sum_k s_k^T Q s_k (k < N) + s_N^T P_f s_N + sum u_k^T R u_k.
+    Phi = np.zeros(((N + 1) * n, n))
+    Gamma = np.zeros(((N + 1) * n, N * m))
+    Phi[:n] = np.eye(n)
+    for k in range(N):
+        Phi[(k + 1) * n:(k + 2) * n] = A[k] @ Phi[k * n:(k + 1) * n]
+        Gamma[(k + 1) * n:(k + 2) * n] = A[k] @ Gamma[k * n:(k + 1) * n]
+        Gamma[(k + 1) * n:(k + 2) * n, k * m:(k + 1) * m] += B[k]
+    Qbar = np.zeros(((N + 1) * n, (N + 1) * n))
+    for k in range(N):
+        Qbar[k * n:(k + 1) * n, k * n:(k + 1) * n] = Q
+    Qbar[N * n:, N * n:] = P_f
+    Rbar = np.kron(np.eye(N), R)
+    H = Gamma.T @ Qbar @ Gamma + Rbar
+    F = Gamma.T @ Qbar @ Phi
+    P0_batch = Phi.T @ Qbar @ Phi - F.T @ np.linalg.solve(H, F)
+    np.testing.assert_allclose(P[0], P0_batch, rtol=1e-10, atol=1e-12 * np.abs(P0_batch).max())
+    s0 = rng.normal(size=n)
+    u_batch = -np.linalg.solve(H, F @ s0)
+    np.testing.assert_allclose(-np.linalg.solve(S[0], G[0] @ s0), u_batch[:m], rtol=1e-9, atol=1e-12)
+
+
+def test_discrete_recursion_stays_finite_with_a_huge_terminal_weight() -> None:
+    """The terminal weight that makes the continuous RK4 diverge at 2 ms (and needs ~100 substeps) is no
+    problem for the sampled system's recursion: finite, symmetric, PSD, no substeps."""
+    A, B = _hover_ab()
+    n, m = A.shape[0], B.shape[1]
+    Q = np.eye(n)
+    R = 0.01 * np.eye(m)
+    P_f = np.diag(np.r_[np.zeros(9), np.full(3, 5.0), np.zeros(n - 12)]) * 1e6
+    K = 120
+    A_d, B_d = zoh_discretize(np.repeat(A[None], K, axis=0), np.repeat(B[None], K, axis=0), CTRL_DT_S)
+    P, _, _ = discrete_riccati(A_d, B_d, Q * CTRL_DT_S, R * CTRL_DT_S, P_f, psd_tol=1e-6)
+    assert np.all(np.isfinite(P)) and suggest_substeps(A, B, R, P_f, CTRL_DT_S) > 100
+    scale = np.abs(P).max()
+    assert np.linalg.eigvalsh(P).min() >= -1e-6 * scale
+
+
+def test_a_plan_with_stiff_tracking_weights_is_planned(robot) -> None:
+    """`tracking: {final_omega: 1000}` (and 1e6), which ran for minutes with the RK4 integration, plans with the
+    default discrete Riccati: finite P, and the QP's weights positive definite at every sample."""
+    from jumpcli.motion import motion_from_text
+    from jumpcli.planner import plan_motion
+
+    for w in (1000, 1e6):
+        plan = plan_motion(motion_from_text(f"name: stiff\nlanding: {{target: [0.3, 0]}}\n"
+                                            f"tracking: {{final_omega: {w}}}"), robot)
+        tr = plan.tracking
+        assert tr.riccati == "discrete" and tr.riccati_substeps == 0 and np.all(np.isfinite(tr.P))
+        assert np.linalg.eigvalsh(tr.qp_H).min() > 0.0

@@ -397,10 +397,12 @@ def test_trot_jump_clears_the_gap_with_vboc(full_runs: dict) -> None:
     m = r.rollout.metrics
     assert m.success, m.failures
     ob = r.plan.spec.obstacle
-    # Touched down beyond the gap, every foot on ground past it.
+    # Touched down beyond the gap, and no foot fell into it (none below the ground's level over the gap).
     td = r.rollout.metrics.touchdown_com_m
     assert td[0] > ob.far_edge_m
-    assert r.rollout.feet_m[r.rollout.takeoff_start:, :, 2].min() > -0.05
+    feet = r.rollout.feet_m[r.rollout.takeoff_start:]
+    over_gap = (feet[..., 0] > ob.near_edge_m) & (feet[..., 0] < ob.far_edge_m)
+    assert over_gap.any() and feet[..., 2][over_gap].min() > -0.05
     # Success needs it: the landing surface starts at the gap's far edge, and nothing struck the gap's walls.
     assert r.rollout.landing_region["lo_m"][0] == pytest.approx(ob.far_edge_m)
     assert m.landing_surface_miss_m == 0.0 and m.obstacle_strikes == ()

@@ -1,0 +1,196 @@
+"""Defaults by rule (jumpcli.choices): what a motion file leaves out is chosen so the motion can succeed,
+explicit keys win, and every choice is recorded where the plan goes."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+
+import numpy as np
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from jumpcli.choices import ONSET_MAX, gamma_max, landing_fall_m, resolve, torque_capacity_nm
+from jumpcli.cli import app
+from jumpcli.constants import GRAVITY_MPS2
+from jumpcli.errors import InfeasibleError
+from jumpcli.motion import bundled_motions, motion_from_text
+from jumpcli.planfile import load_plan, save_plan
+from jumpcli.planner import plan_motion
+from jumpcli.reference import build_reference
+
+runner = CliRunner()
+
+# The keys that define a motion; a bundled file may use nothing else (no tuning keys).
+DEFINING_KEYS = {"name", "description", "gait", "initial", "obstacle", "landing", "rotation", "terrain", "physics"}
+
+
+def _chosen(spec, robot) -> dict[str, float]:
+    return {c.key: c.value for c in resolve(spec, robot)[1]}
+
+
+def test_bundled_motions_keep_only_what_defines_them() -> None:
+    """Every bundled motion file uses only defining keys: no takeoff, reference, weights, tracking or run tuning."""
+    for name, path in bundled_motions().items():
+        keys = set(yaml.safe_load(path.read_text()))
+        assert keys <= DEFINING_KEYS, (name, keys - DEFINING_KEYS)
+
+
+def test_takeoff_horizon_follows_the_gait(robot) -> None:
+    """From a stand the paper's 13 x 20 ms; a running gait 17 x 25 ms; a takeoff key in the file wins."""
+    stand = motion_from_text("name: a\nlanding: {target: [0.3, 0]}")
+    trot = motion_from_text("name: b\ngait: trot\ninitial: {speed: 1.0}\nobstacle: {kind: none, distance: 3.0}\n"
+                            "landing: {target: [1.0, 0]}")
+    own = motion_from_text("name: c\ntakeoff: {knots: 11}\nlanding: {target: [0.3, 0]}")
+    assert (stand.takeoff.knots, stand.takeoff.dt_s) == (13, 0.02)
+    assert (trot.takeoff.knots, trot.takeoff.dt_s) == (17, 0.025)
+    assert (own.takeoff.knots, own.takeoff.dt_s) == (11, 0.02)
+    assert _chosen(stand, robot)["takeoff.knots"] == 13 and "takeoff.knots" not in _chosen(own, robot)
+
+
+def test_push_rises_until_the_flight_falls_onto_a_platform(robot) -> None:
+    """Onto a 0.3 m box the paper's push does not even reach the top; the chosen push's reference apex is at
+    least landing_fall_m() above the touchdown COM height, and the least such push on the 0.025 grid."""
+    spec = motion_from_text("name: up\nlanding: {target: [0.7, 0]}\n"
+                            "terrain: {platforms: [{x: [0.4, 1.4], y: [-0.6, 0.6], height: 0.3}]}")
+    with pytest.raises(InfeasibleError, match="apex"):
+        build_reference(spec, robot)                     # the paper's 0.45 as it stands
+    chosen, choices = resolve(spec, robot)
+    ref = build_reference(chosen, robot)
+    z_lo, vz = ref.liftoff_pos_m[2], ref.liftoff_vel_mps[2]
+    apex = z_lo + vz * vz / (2 * GRAVITY_MPS2)
+    z_td = ref.target_com_world_m[2]
+    assert apex >= z_td + landing_fall_m() - 1e-9
+    gamma = {c.key: c.value for c in choices}["reference.gamma"]
+    assert gamma > 0.45 and gamma <= gamma_max(spec, robot)
+    # One step less would not: its apex does not fall onto the landing, or its feet clip the box's edge.
+    import dataclasses
+
+    from jumpcli.choices import GAMMA_STEP, flight_clearance_problem
+
+    lower = dataclasses.replace(chosen, reference=dataclasses.replace(chosen.reference, gamma=gamma - GAMMA_STEP))
+    try:
+        r = build_reference(lower, robot)
+    except InfeasibleError:
+        return
+    apex_lower = r.liftoff_pos_m[2] + r.liftoff_vel_mps[2] ** 2 / (2 * GRAVITY_MPS2)
+    clips = flight_clearance_problem(lower, robot, r.liftoff_pos_m, r.liftoff_vel_mps, r.flight_time_s,
+                                     r.x0[:2], r.target_com_world_m[:2])
+    assert apex_lower < z_td + landing_fall_m() or clips is not None
+
+
+def test_a_flip_gets_a_push_whose_spin_the_landing_can_stop(robot) -> None:
+    """A backflip in place: the paper's push would lift off spinning faster than the feet's landing torque
+    stops within the upright tilt; the chosen push lifts off no faster than that."""
+    from jumpcli.metrics import UPRIGHT_TILT_MAX_DEG
+
+    spec = motion_from_text("name: bf\nrotation: {axis: pitch, angle_deg: -360}")
+    chosen = resolve(spec, robot)[0]
+    ref = build_reference(chosen, robot)
+    axis = np.array([0.0, 1.0, 0.0])
+    I_axis = float(axis @ robot.inertia_body_kgm2 @ axis)
+    cap = float(torque_capacity_nm(axis, np.array(robot.weight_n), np.array(4), robot, 140.0, 1.5))
+    spin_max = math.sqrt(2.0 * cap / I_axis * math.radians(UPRIGHT_TILT_MAX_DEG))
+    assert abs(ref.liftoff_vel_mps[2]) > 0 and abs(ref.x_ref[-1, 9:12] @ axis) <= spin_max + 1e-9
+    paper = build_reference(spec, robot)
+    assert abs(paper.x_ref[-1, 9:12] @ axis) > spin_max      # the paper's push would not do
+    assert chosen.reference.gamma > spec.reference.gamma
+
+
+def test_the_spin_starts_as_late_as_half_the_feet_torque_allows(robot) -> None:
+    """A barrel roll's onset is the latest (<= ONSET_MAX) at which the spin-up needs at most half the stance
+    feet's roll torque; a later onset would need more; an explicit onset wins."""
+    spec = motion_from_text("name: roll\nrotation: {axis: roll, angle_deg: 360}")
+    chosen = resolve(spec, robot)[0]
+    onset = chosen.rotation.onset
+    assert 0.0 < onset <= ONSET_MAX
+    ref = build_reference(chosen, robot)
+    K, dt = chosen.takeoff.intervals, chosen.takeoff.dt_s
+    k0 = int(round(onset * K))
+    alpha = (ref.x_ref[-1, 9] - ref.x_ref[k0, 9]) / ((K - k0) * dt)
+    force = np.where(ref.contacts.any(axis=1), ref.f_ref_world_n[..., 2].sum(axis=1), 0.0)
+    cap = torque_capacity_nm(np.array([1.0, 0.0, 0.0]), force[k0:], ref.contacts.sum(axis=1)[k0:], robot,
+                             140.0, 1.5)
+    assert robot.inertia_body_kgm2[0, 0] * abs(alpha) <= 0.5 * cap.min() + 1e-9
+    own = motion_from_text("name: roll2\nrotation: {axis: roll, angle_deg: 360, onset: 0.2}")
+    assert resolve(own, robot)[0].rotation.onset == 0.2 and "rotation.onset" not in _chosen(own, robot)
+
+
+def test_explicit_keys_win(robot) -> None:
+    """A push given in the file is used as given, and not reported as a choice."""
+    spec = motion_from_text("name: p\nlanding: {target: [0.4, 0]}\nreference: {gamma: 0.52}")
+    chosen, choices = resolve(spec, robot)
+    assert chosen.reference.gamma == 0.52 and "reference.gamma" not in {c.key for c in choices}
+
+
+@pytest.mark.parametrize("text,pattern", [
+    ("name: far\nlanding: {target: [3.0, 0]}", r"no push within the robot's limits does this motion.*"
+                                               r"(horizontal reach|physics\.mu)"),
+    ("name: high\nlanding: {target: [0.2, 0.0, 1.5]}", r"above the highest apex the legs can push to"),
+    ("name: edge\nlanding: {target: [0.5, 0]}\nterrain: {platforms: [{x: [0.35, 1.3], y: [-1, 1], height: 0.25}]}",
+     r"foot H[RL] would land at .* within .* m of ground"),
+    ("name: gapland\nlanding: {target: [0.6, 0]}\nterrain: {gaps: [{x: [0.3, 0.5]}]}", r"foot H[RL] would land .* gap"),
+])
+def test_motions_beyond_the_robot_are_refused_naming_the_limit(text: str, pattern: str, robot) -> None:
+    """A motion no push can do, or whose feet would land on an edge or in a gap, is refused up front (exit 3)
+    with the limit that binds."""
+    with pytest.raises(InfeasibleError, match=pattern):
+        resolve(motion_from_text(text), robot)
+
+
+def test_a_hurdle_in_the_way_raises_the_push(robot) -> None:
+    """The same jump with a 10 cm hurdle under its path gets a stronger push than on flat ground, and the
+    plan's own flight clears the hurdle (feet tucked over it) with the margin."""
+    from jumpcli.choices import CLEARANCE_M, flight_clearance_problem
+
+    flat = motion_from_text("name: f\nlanding: {target: [0.7, 0]}")
+    hurdle = motion_from_text("name: h\nlanding: {target: [0.7, 0]}\n"
+                              "terrain: {hurdles: [{x: [0.3, 0.33], y: [-1, 1], height: 0.10}]}")
+    g_flat = resolve(flat, robot)[0].reference.gamma
+    plan = plan_motion(hurdle, robot)
+    assert plan.spec.reference.gamma > g_flat
+    pr = plan.prediction
+    assert flight_clearance_problem(plan.spec, robot, pr.liftoff_com_pos_m, pr.liftoff_com_vel_mps, pr.flight_time_s,
+                                    plan.X[0, :2], plan.target_landing_m[:2]) is None
+    assert CLEARANCE_M > 0
+
+
+def test_choices_are_recorded_in_the_plan_file_json_and_summary(tmp_path, robot) -> None:
+    """The plan file keeps the choices (loading gives the same planned motion), `plan --json` lists them,
+    and the printed summary names each one."""
+    plan = plan_motion(motion_from_text("name: bf\nrotation: {axis: pitch, angle_deg: -360}"), robot)
+    keys = {c.key for c in plan.choices}
+    assert {"takeoff.knots", "takeoff.dt", "reference.gamma", "rotation.onset"} <= keys
+    loaded = load_plan(save_plan(plan, tmp_path / "p.npz"))
+    assert loaded.choices == plan.choices
+    assert loaded.spec.reference == plan.spec.reference and loaded.spec.rotation == plan.spec.rotation
+    motion = tmp_path / "bf.yaml"
+    motion.write_text("name: bf\nrotation: {axis: pitch, angle_deg: -360}\n")
+    out = runner.invoke(app, ["plan", str(motion), "-o", str(tmp_path / "q.npz"), "--json"])
+    assert out.exit_code == 0, out.output
+    listed = {c["key"]: c for c in json.loads(out.stdout)["choices"]}
+    assert listed["reference.gamma"]["value"] == pytest.approx(plan.spec.reference.gamma)
+    assert listed["reference.gamma"]["rule"].startswith("the least push")
+    text = runner.invoke(app, ["plan", str(motion), "-o", str(tmp_path / "r.npz")], env={"COLUMNS": "120"}).stdout
+    assert re.search(r"chosen reference\.gamma\s+0\.\d+: the least push", text)
+
+
+def test_a_running_takeoff_gets_the_running_rules(robot) -> None:
+    """A running jump: half the static sink (beta -0.05), a push from 0.4 up, three times the static tracking
+    weights on position, velocity and spin; explicit keys still win, and static jumps keep the paper's."""
+    from jumpcli.motion import ReferenceParams, TrackingWeights
+
+    text = ("name: r\ngait: trot\ninitial: {speed: 1.0}\nobstacle: {kind: gap, distance: 2.8, width: 0.25}\n"
+            "landing: {target: [1.3, 0]}\n")
+    chosen, choices = resolve(motion_from_text(text), robot)
+    keys = {c.key: c.value for c in choices}
+    assert chosen.reference.beta == keys["reference.beta"] == -0.05
+    assert chosen.reference.gamma >= 0.4
+    for name in ("pos", "vel", "omega"):
+        assert getattr(chosen.tracking, name) == pytest.approx(3.0 * getattr(TrackingWeights(), name))
+    own = resolve(motion_from_text(text + "tracking: {vel: 2.0}\nreference: {beta: -0.1}\n"), robot)[0]
+    assert own.tracking.vel == 2.0 and own.reference.beta == -0.1
+    static = resolve(motion_from_text("name: s\nlanding: {target: [0.3, 0]}"), robot)[0]
+    assert static.reference.beta == ReferenceParams().beta and static.tracking == TrackingWeights()
