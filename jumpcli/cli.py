@@ -202,7 +202,15 @@ def track(
     inertia_scale: float = typer.Option(1.0, help="Scale every simulated body's inertia."),
     friction: Optional[float] = typer.Option(None, help="Ground friction (default: the motion's physics.mu)."),
     delay_ticks: int = typer.Option(0, help="The controller sees the state this many 2 ms ticks late."),
-    seed: int = typer.Option(0, help="Seed of every random draw of the run."),
+    noise_com_pos_m: float = typer.Option(0.0, help="Observation noise: std of the COM position the controllers "
+                                                    "see, m (white Gaussian, per tick and axis; 0: none)."),
+    noise_rot_rad: float = typer.Option(0.0, help="Observation noise: std of the trunk rotation seen, rad (a random "
+                                                  "rotation vector per tick)."),
+    noise_com_vel_mps: float = typer.Option(0.0, help="Observation noise: std of the COM velocity seen, m/s."),
+    noise_omega_radps: float = typer.Option(0.0, help="Observation noise: std of the body angular velocity seen, "
+                                                      "rad/s."),
+    noise_foot_pos_m: float = typer.Option(0.0, help="Observation noise: std of each foot position seen, m."),
+    seed: int = typer.Option(0, help="Seed of every random draw of the run (the observation noise)."),
     speed: Optional[float] = typer.Option(None, help="Running jumps: run-up speed, m/s (default: the motion's "
                                                      "initial.speed)."),
     plan_latency: Optional[float] = typer.Option(None, help="Running jumps: added to the planning time charged "
@@ -233,7 +241,9 @@ def track(
         opts = {"friction": friction, "mass_scale": mass_scale, "inertia_scale": inertia_scale,
                 "payload_kg": payload_kg, "delay_ticks": delay_ticks, "seed": seed,
                 "push": {"force_n": push_force, "direction": _vector3(push_direction, "--push-direction"),
-                         "start_s": push_start, "duration_s": push_duration}}
+                         "start_s": push_start, "duration_s": push_duration},
+                "noise": {"com_pos_m": noise_com_pos_m, "rot_rad": noise_rot_rad, "com_vel_mps": noise_com_vel_mps,
+                          "omega_radps": noise_omega_radps, "foot_pos_m": noise_foot_pos_m}}
         options = pipeline.track_options(ctrl, opts)   # bad options fail before planning
         run_opts = pipeline.run_options(speed, plan_latency, clock)
         return pipeline.track_file(target, options, output, solver=solver, max_iter=max_iter, replan=replan,

@@ -189,6 +189,9 @@ def resolve_plan(target: str | None, solver: str | None = None, max_iter: int | 
 
 
 _SWEEP_PUSH_KEYS = ("force_n", "direction", "start_s", "duration_s")
+# The standard deviations of the observation noise (jumpcli.tracking.StateNoise's fields, a test checks):
+# a sweep's track.noise.<key>, TrackOptions' noise_<key>, `jumpcli track --noise-<key>` (dashes).
+SWEEP_NOISE_KEYS = ("com_pos_m", "rot_rad", "com_vel_mps", "omega_radps", "foot_pos_m")
 # TrackOptions field -> (its name in a sweep's track section, its `jumpcli track` option).
 _OPTION_NAMES: dict[str, tuple[str, str]] = {
     "controller": ("controller", "--controller"), "friction_mu": ("friction", "--friction"),
@@ -197,42 +200,50 @@ _OPTION_NAMES: dict[str, tuple[str, str]] = {
     "seed": ("seed", "--seed"), "push_force_n": ("push.force_n", "--push-force"),
     "push_direction": ("push.direction", "--push-direction"), "push_start_s": ("push.start_s", "--push-start"),
     "push_duration_s": ("push.duration_s", "--push-duration"),
+    **{f"noise_{k}": (f"noise.{k}", f"--noise-{k.replace('_', '-')}") for k in SWEEP_NOISE_KEYS},
 }
 
 
-def track_options(controller: str, opts: Mapping[str, Any] | None = None, source: str | None = None) -> Any:
+def track_options(controller: str, opts: Mapping[str, Any] | None = None, source: str | None = None,
+                  section: str = "track") -> Any:
     """:class:`jumpcli.tracking.TrackOptions` from the short option names of the CLI and sweep files.
 
     Keys: ``friction`` (ground mu), ``mass_scale``, ``inertia_scale``, ``payload_kg``,
     ``push`` (a mapping with ``force_n``, ``direction`` (3,), ``start_s``, ``duration_s``;
-    start measured from the start of takeoff), ``delay_ticks`` (control ticks), ``seed``.
-    ``source`` (a sweep file) prefixes the error messages.
+    start measured from the start of takeoff), ``delay_ticks`` (control ticks), ``seed``,
+    ``noise`` (a mapping of standard deviations of white Gaussian noise on the observed state,
+    :data:`SWEEP_NOISE_KEYS`: ``com_pos_m`` m, ``rot_rad`` rad, ``com_vel_mps`` m/s,
+    ``omega_radps`` rad/s, ``foot_pos_m`` m; a key left out is 0).
+    ``source`` (a sweep file) prefixes the error messages, ``section`` names the part of it that
+    holds the options (``track``, or a named variant ``variants.<name>``).
 
     Raises:
         InputError: an unknown key or a bad value, one line naming it.
     """
     from jumpcli.tracking import TrackOptions
 
-    where = f"{source}: track" if source else "track"
+    where = f"{source}: {section}" if source else "track"
     opts = dict(opts or {})
     kwargs: dict[str, Any] = {"controller": controller}
     rename = {"friction": "friction_mu", "mass_scale": "mass_scale", "inertia_scale": "inertia_scale",
               "payload_kg": "payload_kg", "delay_ticks": "state_delay_ticks", "seed": "seed"}
+    # Options given as a mapping: option -> its keys; each key is the TrackOptions field <option>_<key>.
+    grouped = {"push": _SWEEP_PUSH_KEYS, "noise": SWEEP_NOISE_KEYS}
     for key, value in opts.items():
-        if key == "push":
+        if key in grouped:
+            known = grouped[key]
             if not isinstance(value, Mapping):
-                raise InputError(f"{where}.push: expected a mapping with {', '.join(_SWEEP_PUSH_KEYS)}, got {value!r}")
-            unknown = sorted(set(value) - set(_SWEEP_PUSH_KEYS))
+                raise InputError(f"{where}.{key}: expected a mapping with {', '.join(known)}, got {value!r}")
+            unknown = sorted(set(value) - set(known))
             if unknown:
-                raise InputError(f"{where}.push.{unknown[0]}: unknown key (known: {', '.join(_SWEEP_PUSH_KEYS)})")
-            for k in _SWEEP_PUSH_KEYS:
-                if k in value:
-                    kwargs[f"push_{k}"] = tuple(value[k]) if k == "direction" and isinstance(value[k], list) else value[k]
+                raise InputError(f"{where}.{key}.{unknown[0]}: unknown key (known: {', '.join(known)})")
+            kwargs.update({f"{key}_{k}": tuple(v) if isinstance(v, list) else v
+                           for k, v in value.items() if v is not None})
         elif key in rename:
             if value is not None:
                 kwargs[rename[key]] = value
         else:
-            raise InputError(f"{where}.{key}: unknown track option (known: {', '.join([*rename, 'push'])})")
+            raise InputError(f"{where}.{key}: unknown track option (known: {', '.join([*rename, *grouped])})")
     try:
         return TrackOptions(**kwargs)
     except InputError as exc:
