@@ -2,7 +2,8 @@
 
 A sweep file (YAML) names a base motion and the values to vary, or a list of motion
 files; every combination of the varied values is one motion, and each motion runs
-under each controller. Cases are plain, picklable values with a stable id (a hash of
+under each controller (and under each named variant of the track options, when the sweep
+has ``variants``: one perturbation at a time rather than a product). Cases are plain, picklable values with a stable id (a hash of
 what they run), so results can be streamed to a JSON Lines file as they finish and an
 interrupted batch resumes where it stopped.
 
@@ -42,11 +43,14 @@ from jumpcli.motion import FieldChecker, check_name, find_file_or_bundled, motio
 from jumpcli.yamlio import dump_yaml, parse_yaml, read_yaml
 
 CONTROLLER_NAMES: tuple[str, ...] = ("vboc", "open-loop")
-_SWEEP_KEYS = ("name", "description", "base", "motions", "controllers", "vary", "targets", "track")
+_SWEEP_KEYS = ("name", "description", "base", "motions", "controllers", "vary", "targets", "track", "variants")
 # Keys a sweep may vary: dotted motion-file keys, and the track options.
 _MOTION_VARY_PREFIXES = ("landing.", "rotation.", "initial.", "physics.", "reference.", "takeoff.", "terrain",
                          "obstacle.", "run.", "weights.", "tracking.")
-_TRACK_KEYS = ("friction", "mass_scale", "inertia_scale", "payload_kg", "push", "delay_ticks", "seed")
+_TRACK_KEYS = ("friction", "mass_scale", "inertia_scale", "payload_kg", "push", "delay_ticks", "seed", "noise")
+# A variant's name: these characters, at most this long (`/` groups variants into kinds: `push_40n/+x`).
+_VARIANT_NAME_CHARS = "_-+./"
+_VARIANT_NAME_MAX = 100
 
 
 @dataclass(frozen=True)
@@ -58,6 +62,7 @@ class Sweep:
     motions: tuple[tuple[str, str, dict], ...]  # (label, source, motion data)
     controllers: tuple[str, ...]
     track_variants: tuple[dict, ...]             # one dict of track options per variant
+    variant_names: tuple[str, ...] = ()          # with `variants`: the name of each track variant, else empty
 
 
 @dataclass(frozen=True)
@@ -70,10 +75,12 @@ class Case:
     motion_text: str
     motion_source: str
     track: tuple[tuple[str, Any], ...] = field(default_factory=tuple)
+    variant: str | None = None                   # the named variant (a sweep's `variants`) it runs, if any
 
     @property
     def track_options(self) -> dict[str, Any]:
-        return dict(self.track)
+        """The track options as a sweep writes them (mappings and lists, not the frozen tuples of ``track``)."""
+        return {k: _thaw(v) for k, v in self.track}
 
 
 def _set_dotted(data: dict, dotted: str, value: Any, source: str) -> None:
@@ -104,7 +111,12 @@ def resolve_sweep_path(arg: Path) -> Path:
 
 
 def load_sweep(path: Path, controllers: Sequence[str] | None = None) -> Sweep:
-    """Read and validate a sweep file (unknown keys, empty ranges and bad motions are refused)."""
+    """Read and validate a sweep file (unknown keys, empty ranges and bad motions are refused).
+
+    Track options: the ``track`` section under every case, ``vary: track.<option>`` (or a dotted key
+    into ``push`` and ``noise``) merged over it key by key, and ``variants`` (:func:`_named_variants`)
+    merged over each of those; every resulting set of options is validated here, before any case runs.
+    """
     path = resolve_sweep_path(path)
     data, _ = read_yaml(path)
     src = str(path)
@@ -141,7 +153,7 @@ def load_sweep(path: Path, controllers: Sequence[str] | None = None) -> Sweep:
             if not isinstance(values, list) or not values:
                 raise ck.fail(f"vary.{key}", "expected a non-empty list of values")
             if key.startswith("track."):
-                opt = key[len("track."):]
+                opt = key[len("track."):].split(".")[0]      # track.push.force_n varies one key of push
                 if opt not in _TRACK_KEYS:
                     raise ck.fail(f"vary.{key}", f"unknown track option (known: {', '.join(_TRACK_KEYS)})")
             elif not key.startswith(_MOTION_VARY_PREFIXES):
@@ -170,16 +182,25 @@ def load_sweep(path: Path, controllers: Sequence[str] | None = None) -> Sweep:
             label = f"{base.get('name', 'motion')}[{', '.join(parts)}]" if parts else str(base.get("name", "motion"))
             motions.append((label, f"{src} ({label})", mdata))
         if track_axes:
-            track_variants = [dict(zip([k for k, _ in track_axes], combo))
+            track_variants = [_track_combo(track_axes, combo, src)
                               for combo in itertools.product(*[v for _, v in track_axes])]
     for label, msrc, mdata in motions:   # every case's motion, as it will run: refused now, not case by case
         motion_from_text(dump_yaml(mdata), msrc)
     base_track = ck.mapping(top.get("track"), "track", _TRACK_KEYS)
-    track_variants = [{**base_track, **tv} for tv in track_variants]
+    track_variants = [_merged(base_track, tv) for tv in track_variants]
     from jumpcli.pipeline import track_options  # late: it imports the simulator
 
     for tv in track_variants:     # refuse bad option values now, not case by case
         track_options("vboc", tv, source=src)
+    variant_names: list[str] = []
+    if "variants" in top:
+        named = _named_variants(ck, top["variants"])
+        for name, options in named:     # each as written, then over every combination: errors name the variant
+            track_options("vboc", options, source=src, section=f"variants.{name}")
+        track_variants = [_merged(tv, options) for tv in track_variants for _, options in named]
+        variant_names = [name for _ in range(len(track_variants) // len(named)) for name, _ in named]
+        for name, tv in zip(variant_names, track_variants):
+            track_options("vboc", tv, source=src, section=f"variants.{name}")
 
     ctrl = list(controllers) if controllers else top.get("controllers", list(CONTROLLER_NAMES))
     if not isinstance(ctrl, list) or not ctrl:
@@ -188,21 +209,67 @@ def load_sweep(path: Path, controllers: Sequence[str] | None = None) -> Sweep:
         if c not in CONTROLLER_NAMES:
             raise ck.fail("controllers", f"unknown controller {c!r} (known: {', '.join(CONTROLLER_NAMES)})")
     return Sweep(name=name, source=src, motions=tuple(motions), controllers=tuple(ctrl),
-                 track_variants=tuple(track_variants))
+                 track_variants=tuple(track_variants), variant_names=tuple(variant_names))
+
+
+def _merged(base: dict, over: dict) -> dict:
+    """``over`` on top of ``base``, mappings merged key by key (a variant's ``push: {force_n: 40}`` keeps
+    the base's ``push.start_s``); neither is changed."""
+    out = copy.deepcopy(base)
+    for key, value in over.items():
+        out[key] = _merged(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) \
+            else copy.deepcopy(value)
+    return out
+
+
+def _track_combo(track_axes: list[tuple[str, list]], combo: tuple, source: str) -> dict:
+    """One combination of the varied track options as a mapping (a dotted key, ``push.force_n``, nested)."""
+    options: dict = {}
+    for (key, _), value in zip(track_axes, combo):
+        _set_dotted(options, key, copy.deepcopy(value), source)
+    return options
+
+
+def _named_variants(ck: FieldChecker, value: Any) -> list[tuple[str, dict]]:
+    """A sweep's ``variants``: a non-empty mapping of names to track options (an empty mapping, ``{}``,
+    is the unperturbed case), each run on its own: one perturbation at a time, not a product.
+
+    Raises:
+        InputError: not a mapping, empty, a bad name or a variant that is not a mapping of track options.
+    """
+    if not isinstance(value, dict) or not value:
+        raise ck.fail("variants", "expected a non-empty mapping of names to track options "
+                                  "(e.g. {none: {}, mass_115: {mass_scale: 1.15}})")
+    named = []
+    for name, options in value.items():
+        text = str(name)
+        if (not isinstance(name, str) or not text or len(text) > _VARIANT_NAME_MAX
+                or not all(ch.isalnum() or ch in _VARIANT_NAME_CHARS for ch in text) or not (text[0].isalnum()
+                                                                                         or text[0] == "_")):
+            raise ck.fail(f"variants.{text}", f"a variant name is letters, digits and {_VARIANT_NAME_CHARS!r}, "
+                                              f"starting with a letter, digit or '_', at most {_VARIANT_NAME_MAX} "
+                                              f"characters")
+        named.append((text, ck.mapping({} if options is None else options, f"variants.{text}", _TRACK_KEYS)))
+    return named
 
 
 def expand_cases(sweep: Sweep) -> list[Case]:
     """Every (motion, track variant, controller) of ``sweep`` as a :class:`Case`, in a stable order."""
     cases = []
+    names = sweep.variant_names or (None,) * len(sweep.track_variants)
     for label, msrc, mdata in sweep.motions:
         text = dump_yaml(mdata)
-        for tv in sweep.track_variants:
+        for tv, variant in zip(sweep.track_variants, names):
             track = tuple(sorted((k, _freeze(v)) for k, v in tv.items()))
-            tlabel = label + (f" {{{', '.join(f'{k}={v}' for k, v in track)}}}" if track else "")
+            tlabel = label + (f" ({variant})" if variant else "") + (
+                f" {{{', '.join(f'{k}={v}' for k, v in track)}}}" if track else "")
             for controller in sweep.controllers:
-                digest = hashlib.sha256(json.dumps([text, track, controller], default=str).encode()).hexdigest()[:16]
+                # A named variant is part of the id (two variants may run the same options); without, the
+                # ids are those of earlier jumpcli versions, so --resume of their files still works.
+                what = [text, track, controller] + ([variant] if variant else [])
+                digest = hashlib.sha256(json.dumps(what, default=str).encode()).hexdigest()[:16]
                 cases.append(Case(case_id=digest, label=tlabel, controller=controller, motion_text=text,
-                                  motion_source=msrc, track=track))
+                                  motion_source=msrc, track=track, variant=variant))
     return cases
 
 
@@ -242,13 +309,14 @@ def run_case(case: Case, keep_dir: str | None = None) -> dict[str, Any]:
     """
     from jumpcli.pipeline import evaluate_motion  # late: workers import only what they run
 
-    row: dict[str, Any] = {"case_id": case.case_id, "label": case.label, "controller": case.controller}
+    row: dict[str, Any] = {"case_id": case.case_id, "label": case.label, "controller": case.controller,
+                           "variant": case.variant}
     t0 = time.perf_counter()
     try:
         spec = motion_from_text(case.motion_text, case.motion_source)
         row["motion"] = spec.name
         run_dir = None if keep_dir is None else Path(keep_dir) / case_folder(case, spec.name)
-        row.update(evaluate_motion(spec, case.controller, {k: _thaw(v) for k, v in case.track}, keep_dir=run_dir))
+        row.update(evaluate_motion(spec, case.controller, case.track_options, keep_dir=run_dir))
     except JumpError as exc:
         row.update(status=type(exc).__name__, error=str(exc), success=False)
     except Exception as exc:  # noqa: BLE001 - one broken case must not stop the batch
@@ -259,7 +327,7 @@ def run_case(case: Case, keep_dir: str | None = None) -> dict[str, Any]:
 
 # Columns of a CSV results file (JSON Lines rows may hold more); lists and mappings are JSON-encoded.
 CSV_COLUMNS: tuple[str, ...] = (
-    "case_id", "label", "controller", "motion", "status", "error", "success", "failures", "target_landing",
+    "case_id", "label", "variant", "controller", "motion", "status", "error", "success", "failures", "target_landing",
     "start_com", "touchdown_com", "landing_error_m", "landing_error_horizontal_m", "jump_distance_m",
     "landing_error_pct", "liftoff_velocity_error", "max_orientation_error_deg", "torque_saturation_ticks",
     "qp_failures", "solve_time_ms", "solver_iterations", "tick_time_us_median", "real_time_factor",
