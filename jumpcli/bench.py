@@ -1,4 +1,5 @@
-"""Benchmarks: planning speed on every bundled motion (the paper's Table I), written to BENCHMARKS.md.
+"""Benchmarks written to BENCHMARKS.md: planning speed on every bundled motion (the paper's Table I),
+tracking, the paper's 40-jump study, running jumps, and robustness (one perturbation at a time).
 
 Times are wall-clock medians over repeated solves after a warm-up, measured in
 this process; the first solve of each motion (which builds the NLP) is reported
@@ -35,6 +36,8 @@ PAPER_TABLE_I: dict[str, tuple[float, int]] = {
     "bound_platform": (118.6, 18),
 }
 PAPER_STATIC_RANGE = "62-78 (11-12 it)"
+# The suites of `jumpcli bench --suite` (the CLI keeps a copy, so that its help imports nothing heavy; a test checks).
+SUITES: tuple[str, ...] = ("planning", "tracking", "study", "running", "robustness")
 
 
 def machine_description() -> str:
@@ -210,8 +213,11 @@ def _meta() -> dict[str, Any]:
     return {"date_utc": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "machine": machine_description()}
 
 
-def _write_data(data_dir: Path, name: str, rows: list[dict[str, Any]], meta: dict[str, Any]) -> None:
-    write_text_atomic(data_dir / f"{name}.json", json.dumps({"meta": meta, "rows": rows}, indent=2) + "\n")
+def _write_data(data_dir: Path, name: str, rows: list[dict[str, Any]], meta: dict[str, Any],
+                extra: dict[str, Any] | None = None) -> None:
+    """``name``.json (``meta``, ``extra``'s keys, ``rows``) and ``name``.csv (the rows) in ``data_dir``."""
+    write_text_atomic(data_dir / f"{name}.json",
+                      json.dumps({"meta": meta, **(extra or {}), "rows": rows}, indent=2) + "\n")
     with atomic_path(data_dir / f"{name}.csv") as tmp, tmp.open("w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
         writer.writeheader()
@@ -402,11 +408,18 @@ def run_running_bench(output: Path, data_dir: Path, figure: Path | None = Path("
 
 def _timed_sweep(name: str, workers: int | None = None) -> tuple[list[dict[str, Any]], float]:
     """Run the bundled sweep ``name`` (every case, a fresh results file); its rows and wall time, s."""
+    from jumpcli.batch import expand_cases, load_sweep
+
+    return _timed_cases(expand_cases(load_sweep(Path(name))), name, workers)
+
+
+def _timed_cases(cases: Sequence[Any], name: str, workers: int | None = None) -> tuple[list[dict[str, Any]], float]:
+    """Run ``cases`` (:class:`jumpcli.batch.Case`) through the batch runner on ``workers`` processes, into a
+    fresh results file ``name``.jsonl in a temporary folder; the rows (in case order) and the wall time, s."""
     import tempfile
 
-    from jumpcli.batch import expand_cases, load_sweep, run_batch
+    from jumpcli.batch import run_batch
 
-    cases = expand_cases(load_sweep(Path(name)))
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         rows = run_batch(cases, Path(tmp) / f"{name}.jsonl", workers=workers)
@@ -483,4 +496,207 @@ def _running_markdown(rows: list[dict[str, Any]], meta: dict[str, Any]) -> str:
                       "at 1.3 m/s; the trigger plans a whole gait cycle (0.25 s) ahead, so every plan was ready "
                       "before its takeoff cycle unless the table says late."]
     lines += ["", "Data: `benchmarks/running.csv`, `benchmarks/running.json`.", ""]
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- robustness (issue 13)
+
+ROBUSTNESS_SWEEP = "robustness"          # motions/sweeps/robustness.yaml: motions, controllers, variants
+ROBUSTNESS_WORKERS = 2
+
+
+def perturbation_kind(variant: str | None) -> str:
+    """The perturbation kind of a robustness variant: its name up to the first ``/`` (``push_40n/+x`` ->
+    ``push_40n``, ``noise/seed2`` -> ``noise``, ``mass_x1.15`` itself); no variant is ``none``."""
+    return (variant or "none").split("/")[0]
+
+
+def robustness_cases(motions: Sequence[str] | None = None, variants: Sequence[str] | None = None,
+                     controllers: Sequence[str] | None = None, sweep: Path = Path(ROBUSTNESS_SWEEP)) -> list[Any]:
+    """The cases of the robustness sweep (:class:`jumpcli.batch.Case`), restricted to ``motions``, to the
+    variants named in ``variants`` (names, or kinds: ``push_40n`` is its four directions) and to
+    ``controllers`` (None: the sweep's); in the sweep's order.
+
+    Raises:
+        InputError: the sweep is bad, or a motion, variant or controller asked for is not in it.
+    """
+    import dataclasses
+
+    from jumpcli.batch import expand_cases, load_sweep
+    from jumpcli.errors import InputError
+
+    sw = load_sweep(sweep, controllers)
+    names = [label for label, _, _ in sw.motions]
+    for m in motions or ():
+        if m not in names:
+            raise InputError(f"{sw.source}: motion {m!r} is not in the robustness sweep (it has: {', '.join(names)})")
+    known = list(sw.variant_names)
+    for v in variants or ():
+        if v not in known and v not in {perturbation_kind(k) for k in known}:
+            raise InputError(f"{sw.source}: no variant or kind {v!r} in the robustness sweep (it has: {', '.join(known)})")
+    keep = [i for i, v in enumerate(known) if variants is None or v in variants or perturbation_kind(v) in variants]
+    sw = dataclasses.replace(
+        sw, motions=tuple(m for m in sw.motions if motions is None or m[0] in motions),
+        track_variants=tuple(sw.track_variants[i] for i in keep), variant_names=tuple(known[i] for i in keep))
+    return expand_cases(sw)
+
+
+def robustness_motions() -> list[str]:
+    """The motions of the bundled robustness sweep."""
+    from jumpcli.batch import load_sweep
+
+    return [label for label, _, _ in load_sweep(Path(ROBUSTNESS_SWEEP)).motions]
+
+
+def _robustness_row(row: dict[str, Any]) -> dict[str, Any]:
+    """One case of the robustness batch as a flat data row (CSV-friendly)."""
+    failures = row.get("failures") or []
+    ok = row.get("status") == "ok"
+    return {
+        "motion": row.get("motion"), "variant": row.get("variant"), "kind": perturbation_kind(row.get("variant")),
+        "controller": row["controller"], "status": row.get("status"), "success": bool(row.get("success")),
+        "failure": (failures[0] if failures else None) if ok else row.get("error"),
+        "touched_down": ok and row.get("touchdown_com") is not None,
+        "jump_distance_m": row.get("jump_distance_m"), "landing_error_pct": row.get("landing_error_pct"),
+        "landing_error_horizontal_m": row.get("landing_error_horizontal_m"), "case_id": row["case_id"],
+    }
+
+
+def robustness_summary(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per perturbation kind and controller (in the order they first appear in ``rows``, the flat rows of
+    :func:`_robustness_row`): cases, successes, success rate, the mean landing error over the cases that
+    touched down, in % of the jump distance for the jumps that travel (5 cm or more) and in m for those in
+    place, how many did not touch down, and which motions failed (motion -> count)."""
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault((r["kind"], r["controller"]), []).append(r)
+    out = []
+    for (kind, controller), rs in groups.items():
+        pct = [r["landing_error_pct"] for r in rs if r["touched_down"] and r["landing_error_pct"] is not None]
+        in_place = [r["landing_error_horizontal_m"] for r in rs if r["touched_down"]
+                    and r["landing_error_pct"] is None and r["landing_error_horizontal_m"] is not None]
+        failed: dict[str, int] = {}
+        for r in rs:
+            if not r["success"]:
+                failed[r["motion"]] = failed.get(r["motion"], 0) + 1
+        ok = sum(r["success"] for r in rs)
+        out.append({"kind": kind, "controller": controller, "cases": len(rs), "succeeded": ok,
+                    "success_rate": ok / len(rs), "mean_error_pct": float(np.mean(pct)) if pct else None,
+                    "travelling_landed": len(pct), "mean_error_m": float(np.mean(in_place)) if in_place else None,
+                    "in_place_landed": len(in_place), "not_landed": sum(not r["touched_down"] for r in rs),
+                    "failed_motions": failed})
+    return out
+
+
+def run_robustness_bench(output: Path, data_dir: Path, *, workers: int = ROBUSTNESS_WORKERS,
+                         figure: Path | None = Path("docs/robustness.png"), motions: Sequence[str] | None = None,
+                         variants: Sequence[str] | None = None,
+                         controllers: Sequence[str] | None = None) -> dict[str, Any]:
+    """The robustness sweep (``motions/sweeps/robustness.yaml``) through the batch runner on ``workers``
+    processes: every motion unperturbed and under one perturbation at a time, each controller.
+
+    Writes ``data_dir``/robustness.json (meta, the summary per kind and controller, a row per case) and
+    .csv (the rows), the ``robustness`` section of ``output`` and, unless ``figure`` is None (or
+    matplotlib is missing), the figure there: success and mean landing error per kind and controller.
+    ``motions``, ``variants`` (names or kinds) and ``controllers`` restrict it (:func:`robustness_cases`).
+    Returns the JSON's content.
+    """
+    cases = robustness_cases(motions, variants, controllers)
+    batch_rows, wall = _timed_cases(cases, ROBUSTNESS_SWEEP, workers)
+    rows = [_robustness_row(r) for r in batch_rows]
+    summary = robustness_summary(rows)
+
+    def draw(path: Path) -> None:
+        from jumpcli.figures import plot_robustness
+
+        plot_robustness(summary, path)
+
+    figure = _optional_figure(figure, draw)
+    common, changes = _variant_changes(cases)
+    meta = {**_meta(), "sweep": f"motions/sweeps/{ROBUSTNESS_SWEEP}.yaml", "workers": workers, "cases": len(rows),
+            "wall_s": wall, "motions": list(dict.fromkeys(r["motion"] for r in rows if r["motion"])),
+            "controllers": list(dict.fromkeys(c.controller for c in cases)), "shared_options": common,
+            "variants": changes, "figure": None if figure is None else str(figure)}
+    _write_data(data_dir, "robustness", rows, meta, {"summary": summary})
+    write_section(output, "robustness", _robustness_markdown(summary, rows, meta))
+    return {"meta": meta, "summary": summary, "rows": rows}
+
+
+def _flat_options(options: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Track options with nested mappings as dotted keys (``push.force_n``)."""
+    out: dict[str, Any] = {}
+    for key, value in options.items():
+        if isinstance(value, dict):
+            out.update(_flat_options(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+def _variant_changes(cases: Sequence[Any]) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
+    """The track options every variant of ``cases`` shares, and per variant what it sets besides (dotted keys)."""
+    options = {c.variant: _flat_options(c.track_options) for c in cases}
+    common = dict(next(iter(options.values()), {}))
+    for o in options.values():
+        common = {k: v for k, v in common.items() if k in o and o[k] == v}
+    return common, {name: {k: v for k, v in o.items() if k not in common} for name, o in options.items()}
+
+
+def _options_text(options: dict[str, Any]) -> str:
+    return ", ".join(f"{k} {json.dumps(v)}" for k, v in options.items()) or "nothing"
+
+
+def _robustness_markdown(summary: Sequence[dict[str, Any]], rows: Sequence[dict[str, Any]],
+                         meta: dict[str, Any]) -> str:
+    controllers = list(dict.fromkeys(s["controller"] for s in summary))
+    kinds = list(dict.fromkeys(s["kind"] for s in summary))
+    lines = [
+        "## Robustness: one perturbation at a time (issue 13)",
+        "",
+        f"Measured {meta['date_utc']} on {meta['machine']} by `jumpcli bench --suite robustness`: the bundled "
+        f"sweep `{meta['sweep']}` (`jumpcli batch robustness`), {meta['cases']} cases on {meta['workers']} "
+        f"worker processes in {meta['wall_s']:.0f} s wall, planning included. Motions: "
+        f"{', '.join(meta['motions'])}; controllers: {', '.join(controllers)}. Each motion runs under each "
+        "variant below, one perturbation at a time; a variant's kind (the rows of the table) is its name up to "
+        "the first `/`. Pushes act on the trunk, timed from the start of takeoff; mass, payload and inertia "
+        "change the simulated robot only (the plan keeps the nominal model), friction the simulated ground "
+        "(the plan keeps the motion's `physics.mu`); delay is in 2 ms control ticks; noise is white Gaussian "
+        "on the observed state, per tick (standard deviations: COM position m, attitude rad, COM velocity m/s, "
+        "angular velocity rad/s, feet m). Error: the horizontal touchdown COM error over the cases that "
+        "touched down (success or not), % of the planned jump distance for the jumps that travel (5 cm or "
+        "more), m for those in place; *not landed*: never touched down.",
+        "",
+        f"Every case: {_options_text(meta['shared_options'])}. The variants:",
+        "",
+        *[f"- `{name}`: {_options_text(changes)}" for name, changes in meta["variants"].items()],
+        "",
+        "| perturbation | controller | cases | success | mean error, travelling (%) | mean error, in place (m) "
+        "| not landed | failed |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for s in summary:
+        failed = ", ".join(f"{m} x{n}" if n > 1 else str(m) for m, n in s["failed_motions"].items()) or "-"
+        lines.append(f"| {s['kind']} | {s['controller']} | {s['cases']} | {s['succeeded']}/{s['cases']} "
+                     f"({100 * s['success_rate']:.0f} %) | {_f(s['mean_error_pct'], '.2f')} | "
+                     f"{_f(s['mean_error_m'], '.3f')} | {s['not_landed']} | {failed} |")
+    for c in controllers:
+        rs = [r for r in rows if r["controller"] == c]
+        perturbed = [r for r in rs if r["kind"] != "none"]
+        lines += ["", f"**{c}**: {sum(r['success'] for r in rs)}/{len(rs)} succeed overall, "
+                      f"{sum(r['success'] for r in perturbed)}/{len(perturbed)} of the perturbed cases."]
+    # Successes per motion and kind: where each controller breaks.
+    motions = list(dict.fromkeys(r["motion"] for r in rows))
+    lines += ["", "Successes per motion and perturbation kind:", "",
+              "| motion | controller | " + " | ".join(kinds) + " |", "|---|---|" + "---|" * len(kinds)]
+    for m in motions:
+        for c in controllers:
+            cells = []
+            for k in kinds:
+                rs = [r for r in rows if r["motion"] == m and r["controller"] == c and r["kind"] == k]
+                cells.append(f"{sum(r['success'] for r in rs)}/{len(rs)}" if rs else "-")
+            lines.append(f"| {m} | {c} | " + " | ".join(cells) + " |")
+    if meta.get("figure"):
+        lines += ["", f"![success and mean landing error per perturbation kind and controller]({meta['figure']})"]
+    lines += ["", "Data: `benchmarks/robustness.csv`, `benchmarks/robustness.json` (a row per case, the summary "
+                  "per kind and controller).", ""]
     return "\n".join(lines)

@@ -37,7 +37,7 @@ from jumpcli.errors import (InfeasibleError, InputError, JumpError, JumpFailedEr
 CONTROLLERS: tuple[str, ...] = ("vboc", "open-loop")
 SOLVERS: tuple[str, ...] = ("auto", "fatrop", "ipopt")
 CHARGE_CLOCKS: tuple[str, ...] = ("cpu", "wall", "none")
-BENCH_SUITES: tuple[str, ...] = ("planning", "tracking", "study", "running")
+BENCH_SUITES: tuple[str, ...] = ("planning", "tracking", "study", "running", "robustness")
 
 # The --json error object's status, per error class (the first that matches); anything else is internal.
 _STATUS_OF: tuple[tuple[type, str], ...] = (
@@ -388,12 +388,12 @@ def bench(
     solver: str = typer.Option("auto", metavar=_metavar(SOLVERS),
                                help="NLP solver to time (the baseline, IPOPT, is always timed too)."),
     suite: str = typer.Option("all", metavar=_metavar((*BENCH_SUITES, "all")),
-                              help="planning, tracking, study, running or all."),
-    motion: Optional[str] = typer.Option(None, "--motion", help="Only this bundled motion (planning, tracking and "
-                                                                  "running suites; a quick check)."),
+                              help="planning, tracking, study, running, robustness or all."),
+    motion: Optional[str] = typer.Option(None, "--motion", help="Only this bundled motion (planning, tracking, "
+                                                                  "running and robustness suites; a quick check)."),
     debug: bool = typer.Option(False, "--debug", help=_DEBUG_HELP),
 ) -> None:
-    """Measure planning (Table I), tracking (tick, speed, landing), the 40-jump study and running jumps; write BENCHMARKS.md."""
+    """Measure planning (Table I), tracking (tick, speed, landing), the 40-jump study, running jumps and robustness; write BENCHMARKS.md."""
     from jumpcli import bench as bench_mod
 
     def run() -> None:
@@ -409,6 +409,8 @@ def bench(
             bench_mod.run_study_bench(output, data_dir)
         if "running" in chosen and (only is None or set(only) & set(bench_mod.RUNNING_MOTIONS)):
             bench_mod.run_running_bench(output, data_dir, motions=only)
+        if "robustness" in chosen and (only is None or set(only) & set(bench_mod.robustness_motions())):
+            bench_mod.run_robustness_bench(output, data_dir, motions=only)
         typer.echo(f"wrote {output} and {data_dir}/", err=True)
 
     _guard(run, debug, False)

@@ -1,4 +1,5 @@
-"""Static figures (PNG): the paper's Fig. 5 of a batch, Fig. 6 of a running jump's takeoff.
+"""Static figures (PNG): the paper's Fig. 5 of a batch, Fig. 6 of a running jump's takeoff, the robustness
+benchmark's success and error per perturbation.
 
 The only module of jumpcli that imports matplotlib, an optional extra (``pip install jumpcli[plot]``):
 :func:`require_matplotlib` fails with an InputError before any work when it is missing. Every
@@ -237,3 +238,59 @@ def plot_takeoff_comparison(comparison: TakeoffComparison, path: Path, title: st
     """
     plt = require_matplotlib()
     return _save(plt, draw_takeoff_comparison(comparison, title), path)
+
+
+def draw_robustness(summary: Sequence[dict[str, Any]], title: str | None = None) -> Any:
+    """The robustness benchmark as a matplotlib Figure: per perturbation kind (rows, in the order given)
+    and controller (bars), three panels: success rate (%), mean landing error of the jumps that travel
+    (% of the jump distance) and of those in place (cm). A kind with no landed case of a kind of jump has
+    no bar there; each bar is labelled with its value.
+
+    ``summary``: one mapping per (kind, controller) with ``kind``, ``controller``, ``cases``,
+    ``success_rate`` (0-1), ``mean_error_pct`` and ``mean_error_m`` (None: no landed case), as
+    :func:`jumpcli.bench.robustness_summary` gives.
+
+    Raises:
+        InputError: matplotlib is missing, or ``summary`` is empty.
+    """
+    plt = require_matplotlib()
+    if not summary:
+        raise InputError("no robustness case to plot")
+    kinds = list(dict.fromkeys(s["kind"] for s in summary))
+    controllers = list(dict.fromkeys(s["controller"] for s in summary))
+    by = {(s["kind"], s["controller"]): s for s in summary}
+    panels = (("success_rate", 100.0, "success (%)", "{:.0f}"),
+              ("mean_error_pct", 1.0, "mean landing error, travelling (% of distance)", "{:.1f}"),
+              ("mean_error_m", 100.0, "mean landing error, in place (cm)", "{:.1f}"))
+    fig, axes = plt.subplots(1, len(panels), figsize=(13, 0.42 * len(kinds) * len(controllers) + 2.0),
+                             sharey=True, layout="constrained")
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    height = 0.8 / len(controllers)
+    y = np.arange(len(kinds), dtype=float)
+    for ax, (key, scale, label, fmt) in zip(axes, panels):
+        for i, c in enumerate(controllers):
+            vals = [by.get((k, c), {}).get(key) for k in kinds]
+            pos = y - 0.4 + height * (i + 0.5)
+            shown = [(p, v * scale) for p, v in zip(pos, vals) if v is not None]
+            if shown:
+                bars = ax.barh([p for p, _ in shown], [v for _, v in shown], height=height * 0.9,
+                               color=colors[i % len(colors)], label=c)
+                ax.bar_label(bars, labels=[fmt.format(v) for _, v in shown], padding=2, fontsize=7)
+        ax.set_xlabel(label)
+        ax.grid(True, axis="x", alpha=0.3)
+        ax.margins(x=0.15)
+    axes[0].set_xlim(0, 115)
+    axes[0].set_yticks(y, [f"{k} ({by[(k, controllers[0])]['cases'] if (k, controllers[0]) in by else '-'})"
+                           for k in kinds])
+    axes[0].invert_yaxis()
+    axes[0].set_ylabel("perturbation (cases per controller)")
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=len(controllers), fontsize=8, frameon=False)
+    fig.suptitle(title or "Robustness: one perturbation at a time, success and mean landing error")
+    return fig
+
+
+def plot_robustness(summary: Sequence[dict[str, Any]], path: Path, title: str | None = None) -> Path:
+    """:func:`draw_robustness` written to ``path`` (PNG), atomically."""
+    plt = require_matplotlib()
+    return _save(plt, draw_robustness(summary, title), path)

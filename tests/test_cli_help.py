@@ -60,7 +60,7 @@ def test_batch_help_and_motions_list_the_bundled_sweeps() -> None:
 
 
 def test_choices_agree_with_their_owners() -> None:
-    """The CLI's lists of choices are the controllers, solvers and clocks the modules accept."""
+    """The CLI's lists of choices are the controllers, solvers, clocks and bench suites the modules accept."""
     from jumpcli.batch import CONTROLLER_NAMES
     from jumpcli.running import CHARGE_CLOCKS
     from jumpcli.tracking import CONTROLLERS
@@ -69,6 +69,9 @@ def test_choices_agree_with_their_owners() -> None:
     assert cli.CONTROLLERS == tuple(CONTROLLERS) == CONTROLLER_NAMES
     assert set(cli.SOLVERS) == {DEFAULT_SOLVER, *SOLVERS}
     assert cli.CHARGE_CLOCKS == CHARGE_CLOCKS
+    from jumpcli.bench import SUITES
+
+    assert cli.BENCH_SUITES == SUITES
 
 
 def test_mistyped_suite_and_controllers_get_a_did_you_mean(tmp_path, monkeypatch) -> None:
