@@ -262,7 +262,7 @@ def draw_robustness(summary: Sequence[dict[str, Any]], title: str | None = None)
     panels = (("success_rate", 100.0, "success (%)", "{:.0f}"),
               ("mean_error_pct", 1.0, "mean landing error, travelling (% of distance)", "{:.1f}"),
               ("mean_error_m", 100.0, "mean landing error, in place (cm)", "{:.1f}"))
-    fig, axes = plt.subplots(1, len(panels), figsize=(13, 0.42 * len(kinds) * len(controllers) + 2.0),
+    fig, axes = plt.subplots(1, len(panels), figsize=(13, 0.32 * len(kinds) * len(controllers) + 2.0),
                              sharey=True, layout="constrained")
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     height = 0.8 / len(controllers)
