@@ -38,7 +38,7 @@ CONTROLLERS: tuple[str, ...] = ("vboc", "open-loop")
 SOLVERS: tuple[str, ...] = ("auto", "fatrop", "ipopt")
 CHARGE_CLOCKS: tuple[str, ...] = ("cpu", "wall", "none")
 RICCATI: tuple[str, ...] = ("discrete", "continuous")
-BENCH_SUITES: tuple[str, ...] = ("planning", "tracking", "study", "running", "generalisation")
+BENCH_SUITES: tuple[str, ...] = ("planning", "tracking", "study", "running", "robustness", "generalisation")
 
 # The --json error object's status, per error class (the first that matches); anything else is internal.
 _STATUS_OF: tuple[tuple[type, str], ...] = (
@@ -206,7 +206,15 @@ def track(
     inertia_scale: float = typer.Option(1.0, help="Scale every simulated body's inertia."),
     friction: Optional[float] = typer.Option(None, help="Ground friction (default: the motion's physics.mu)."),
     delay_ticks: int = typer.Option(0, help="The controller sees the state this many 2 ms ticks late."),
-    seed: int = typer.Option(0, help="Seed of every random draw of the run."),
+    noise_com_pos_m: float = typer.Option(0.0, help="Observation noise: std of the COM position the controllers "
+                                                    "see, m (white Gaussian, per tick and axis; 0: none)."),
+    noise_rot_rad: float = typer.Option(0.0, help="Observation noise: std of the trunk rotation seen, rad (a random "
+                                                  "rotation vector per tick)."),
+    noise_com_vel_mps: float = typer.Option(0.0, help="Observation noise: std of the COM velocity seen, m/s."),
+    noise_omega_radps: float = typer.Option(0.0, help="Observation noise: std of the body angular velocity seen, "
+                                                      "rad/s."),
+    noise_foot_pos_m: float = typer.Option(0.0, help="Observation noise: std of each foot position seen, m."),
+    seed: int = typer.Option(0, help="Seed of every random draw of the run (the observation noise)."),
     speed: Optional[float] = typer.Option(None, help="Running jumps: run-up speed, m/s (default: the motion's "
                                                      "initial.speed)."),
     plan_latency: Optional[float] = typer.Option(None, help="Running jumps: added to the planning time charged "
@@ -237,7 +245,9 @@ def track(
         opts = {"friction": friction, "mass_scale": mass_scale, "inertia_scale": inertia_scale,
                 "payload_kg": payload_kg, "delay_ticks": delay_ticks, "seed": seed,
                 "push": {"force_n": push_force, "direction": _vector3(push_direction, "--push-direction"),
-                         "start_s": push_start, "duration_s": push_duration}}
+                         "start_s": push_start, "duration_s": push_duration},
+                "noise": {"com_pos_m": noise_com_pos_m, "rot_rad": noise_rot_rad, "com_vel_mps": noise_com_vel_mps,
+                          "omega_radps": noise_omega_radps, "foot_pos_m": noise_foot_pos_m}}
         options = pipeline.track_options(ctrl, opts)   # bad options fail before planning
         run_opts = pipeline.run_options(speed, plan_latency, clock)
         return pipeline.track_file(target, options, output, solver=solver, max_iter=max_iter, replan=replan,
@@ -382,12 +392,12 @@ def bench(
     solver: str = typer.Option("auto", metavar=_metavar(SOLVERS),
                                help="NLP solver to time (the baseline, IPOPT, is always timed too)."),
     suite: str = typer.Option("all", metavar=_metavar((*BENCH_SUITES, "all")),
-                              help="planning, tracking, study, running, generalisation or all."),
-    motion: Optional[str] = typer.Option(None, "--motion", help="Only this bundled motion (planning, tracking and "
-                                                                  "running suites; a quick check)."),
+                              help="planning, tracking, study, running, robustness, generalisation or all."),
+    motion: Optional[str] = typer.Option(None, "--motion", help="Only this bundled motion (planning, tracking, "
+                                                                  "running and robustness suites; a quick check)."),
     debug: bool = typer.Option(False, "--debug", help=_DEBUG_HELP),
 ) -> None:
-    """Measure planning (Table I), tracking (tick, speed, landing), the 40-jump study and running jumps; write BENCHMARKS.md."""
+    """Measure planning (Table I), tracking (tick, speed, landing), the 40-jump study, running jumps and robustness; write BENCHMARKS.md."""
     from jumpcli import bench as bench_mod
 
     def run() -> None:
@@ -403,6 +413,8 @@ def bench(
             bench_mod.run_study_bench(output, data_dir)
         if "running" in chosen and (only is None or set(only) & set(bench_mod.RUNNING_MOTIONS)):
             bench_mod.run_running_bench(output, data_dir, motions=only)
+        if "robustness" in chosen and (only is None or set(only) & set(bench_mod.robustness_motions())):
+            bench_mod.run_robustness_bench(output, data_dir, motions=only)
         if "generalisation" in chosen and only is None:
             bench_mod.run_generalisation_bench(output, data_dir)
         typer.echo(f"wrote {output} and {data_dir}/", err=True)
