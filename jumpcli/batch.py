@@ -185,8 +185,14 @@ def load_sweep(path: Path, controllers: Sequence[str] | None = None) -> Sweep:
     if not isinstance(ctrl, list) or not ctrl:
         raise ck.fail("controllers", "expected a non-empty list")
     for c in ctrl:
-        if c not in CONTROLLER_NAMES:
-            raise ck.fail("controllers", f"unknown controller {c!r} (known: {', '.join(CONTROLLER_NAMES)})")
+        if not isinstance(c, str):
+            raise ck.fail("controllers", f"expected controller names, got {c!r}")
+        if c not in CONTROLLER_NAMES:    # a plugin's (jumpcli.plugins): an entry point or package.module:Name
+            from jumpcli.plugins import plugin_problem
+
+            problem = plugin_problem(c, CONTROLLER_NAMES)
+            if problem is not None:
+                raise ck.fail("controllers", problem)
     return Sweep(name=name, source=src, motions=tuple(motions), controllers=tuple(ctrl),
                  track_variants=tuple(track_variants))
 

@@ -8,7 +8,8 @@ Exit codes (the README's table, "Exit codes and errors"):
 - 3 infeasible motion;
 - 4 solver failure;
 - 5 unreadable, foreign or other-schema plan, rollout or run file;
-- 6 simulation failure (the scene cannot be built, or ``track`` diverged: the rollout is still written);
+- 6 simulation failure (the scene cannot be built, ``track`` diverged or its controller failed: the
+  rollout is still written);
 - 7 ``batch`` fell short of ``--max-error-pct`` / ``--min-success``;
 - 8 ``track``'s jump failed (success false): the rollout is written and the table or JSON printed first;
 - 1 anything else (an internal error).
@@ -81,6 +82,19 @@ def _choice(flag: str, value: str, choices: Sequence[str], what: str) -> str:
     if near:
         raise InputError(f"{flag}: unknown {what} {value!r} (did you mean '{near[0]}'?)")
     raise InputError(f"{flag}: expected one of {', '.join(choices)}, got {value!r}")
+
+
+def _controller(flag: str, value: str) -> str:
+    """A built-in controller, or a plugin's (an entry point's name, ``package.module:Name``) that loads;
+    else InputError naming the flag (a did-you-mean among the built-in and installed ones)."""
+    if value in CONTROLLERS:
+        return value
+    from jumpcli.plugins import plugin_problem
+
+    problem = plugin_problem(value, CONTROLLERS)
+    if problem is not None:
+        raise InputError(f"{flag}: {problem}")
+    return value
 
 
 def _fail(exc: BaseException, debug: bool, as_json: bool) -> None:
@@ -192,7 +206,8 @@ def track(
                                                       "(its up-to-date plan in runs/<motion>/ reused, else planned "
                                                       "there first). Default: the most recent plan."),
     controller: str = typer.Option("vboc", "--controller", "-c", metavar=_metavar(CONTROLLERS),
-                                   help="vboc (feedback) or open-loop."),
+                                   help="vboc (feedback), open-loop, or a controller of your own: an installed "
+                                        "jumpcli.controllers entry point's name or package.module:Name."),
     push_force: float = typer.Option(0.0, help="Push on the trunk, N (0: none)."),
     push_direction: str = typer.Option("0,1,0", help="Its direction, world frame, x,y,z."),
     push_start: float = typer.Option(0.1, help="When it starts, s after the start of takeoff."),
@@ -226,7 +241,7 @@ def track(
     from jumpcli import pipeline
 
     def run() -> Any:
-        ctrl = _choice("--controller", controller, CONTROLLERS, "controller")
+        ctrl = _controller("--controller", controller)
         clock = _choice("--charge-clock", charge_clock, CHARGE_CLOCKS, "clock")
         if solver is not None:
             _choice("--solver", solver, SOLVERS, "solver")
@@ -250,8 +265,9 @@ def track(
 
         summary.print_track(out)
     if result.rollout.status != "ok":
-        typer.echo(f"error: {result.path}: simulation {result.rollout.status}: {result.rollout.status_message}",
-                   err=True)
+        what = "the controller failed" if result.rollout.status == "controller_failed" else \
+            f"simulation {result.rollout.status}"
+        typer.echo(f"error: {result.path}: {what}: {result.rollout.status_message}", err=True)
         raise typer.Exit(SimulationError.exit_code)
     if not result.rollout.metrics.success:
         from jumpcli.summary import failure_headline
@@ -299,6 +315,7 @@ def batch(
                                            f"or a bundled sweep: {', '.join(bundled_sweeps()) or 'none'} "
                                            "(see `jumpcli motions`)."),
     controllers: Optional[str] = typer.Option(None, "--controllers", help="Comma-separated, e.g. vboc,open-loop "
+                                                                           "or vboc,my_pkg.ctrl:Mine "
                                                                            "(default: the sweep's)."),
     workers: int = typer.Option(0, "--workers", "-j", min=0, help="Worker processes (0: one per core)."),
     output: Optional[Path] = typer.Option(None, "-o", "--output",
@@ -327,7 +344,7 @@ def batch(
         batch_mod.check_thresholds(max_error_pct, min_success)
         ctrl = [c.strip() for c in controllers.split(",") if c.strip()] if controllers else None
         for c in ctrl or ():
-            _choice("--controllers", c, CONTROLLERS, "controller")
+            _controller("--controllers", c)
         sw = batch_mod.load_sweep(sweep, ctrl)
         path = output or Path("runs") / "batch" / f"{sw.name}.jsonl"
         batch_mod.check_results_path(path, resume, overwrite)

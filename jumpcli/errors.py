@@ -58,6 +58,14 @@ class JumpFailedError(JumpError):
     exit_code = 8
 
 
+class ControllerError(SimulationError):
+    """A controller from another package (:mod:`jumpcli.plugins`) raised, or returned an unusable command.
+
+    Raised inside a rollout it ends the rollout with status ``controller_failed`` (the rollout
+    is still written and scored); raised by the controller's factory, nothing is simulated.
+    """
+
+
 def check_range(name: str, value: Any, lo: float, hi: float, fail: Callable[[str, str, Any], InputError], *,
                 lo_open: bool = False, unit: str = "") -> float:
     """``value`` as a float if it is a finite number in ``[lo, hi]`` (``(lo, hi]`` with ``lo_open``).

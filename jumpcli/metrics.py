@@ -155,7 +155,8 @@ class TrackMetrics:
     """How a rollout went. Vectors are tuples (world frame); None where the event never happened.
 
     Attributes:
-        status: "ok", or "diverged" when the simulation blew up (the run ended there).
+        status: "ok", "diverged" when the simulation blew up, "controller_failed" when a plugin's
+            controller raised or returned an unusable command (the run ended there).
         success: see the module docstring; ``failures`` lists what went wrong, in the order it
             happened (empty on success); ``failure_reason`` the first of them (None on success).
         left_ground, touched_down: the events happened.
@@ -246,7 +247,8 @@ def compute_metrics(*, status: str, ctrl_dt_s: float, takeoff_start: int, foot_c
                     wall_time_s: float, liftoff_after: int | None = None,
                     support_window_ticks: int = 0, strike: np.ndarray | None = None,
                     strike_pos_m: np.ndarray | None = None, strike_labels: tuple[str, ...] = (),
-                    landing_region: dict[str, Any] | None = None, no_jump_reason: str | None = None) -> TrackMetrics:
+                    landing_region: dict[str, Any] | None = None, no_jump_reason: str | None = None,
+                    status_message: str = "") -> TrackMetrics:
     """Score a rollout from its per-tick arrays (n ticks; shapes as in :class:`jumpcli.rollout.Rollout`).
 
     ``trunk_contact`` None (a record without it): every non-foot contact counts as the trunk's.
@@ -258,7 +260,8 @@ def compute_metrics(*, status: str, ctrl_dt_s: float, takeoff_start: int, foot_c
     recorded). ``landing_region``: the landing surface
     (:meth:`jumpcli.terrain.SupportPatch.as_dict`); None: anywhere. ``no_jump_reason``: why
     the run ended before a jump was tried (a running jump the trigger refused), named instead
-    of "never left the ground".
+    of "never left the ground". ``status_message``: why a run that is not "ok" ended; a
+    "controller_failed" run's first failure is "controller failed: " and it.
     """
     foot_contact = np.asarray(foot_contact, dtype=bool)
     n = len(foot_contact)
@@ -269,7 +272,9 @@ def compute_metrics(*, status: str, ctrl_dt_s: float, takeoff_start: int, foot_c
     # (tick it was seen at, message): sorted into the order things went wrong.
     failed: list[tuple[int, str]] = []
     end = max(n - 1, 0)
-    if status != "ok":
+    if status == "controller_failed":
+        failed.append((end, f"controller failed: {status_message}"))
+    elif status != "ok":
         failed.append((end, f"simulation {status}"))
 
     def since_takeoff(k: int) -> float:

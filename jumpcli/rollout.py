@@ -90,7 +90,8 @@ class Rollout:
         controller: registry name ("vboc", "open-loop").
         options: the validated :class:`jumpcli.tracking.TrackOptions` as a dict.
         tuning: the gains and phase limits used, as a dict.
-        status: "ok" or "diverged"; status_message: why it ended early ("" if it did not).
+        status: "ok", "diverged" or "controller_failed" (a plugin's controller raised or returned an
+            unusable command); status_message: why it ended early ("" if it did not).
         metrics: :class:`jumpcli.metrics.TrackMetrics`.
         scene_mjcf: the self-contained MJCF simulated.
         ctrl_dt_s: control period, s; n_substeps: physics steps per tick.
@@ -221,7 +222,7 @@ def score(rollout_fields: dict[str, Any], status: str, wall_time_s: float) -> Tr
         planned_liftoff_vel_mps=f["planned_liftoff_vel_mps"], wall_time_s=wall_time_s,
         liftoff_after=f.get("liftoff_after"), strike=f["strike"], strike_pos_m=f["strike_pos_m"],
         strike_labels=tuple(f.get("strike_labels") or ()), landing_region=f.get("landing_region"),
-        no_jump_reason=_no_jump_reason(f.get("run")),
+        no_jump_reason=_no_jump_reason(f.get("run")), status_message=str(f.get("status_message") or ""),
         support_window_ticks=int(round(float(f.get("support_window_s") or 0.0) / f["ctrl_dt_s"])))
 
 
@@ -294,7 +295,7 @@ _HEADER_TYPES: dict[str, str] = {
     "wall_time_s": "float", "run": "dict | None", "liftoff_after": "int | None", "support_window_s": "float",
     "strike_labels": "list", "landing_region": "dict | None", "effective": "dict | None",
 }
-_STATUSES: tuple[str, ...] = ("ok", "diverged")
+_STATUSES: tuple[str, ...] = ("ok", "diverged", "controller_failed")
 # Tick fields that are NaN by design outside takeoff (no error state, no controller tick).
 _TICK_NAN_OK: frozenset[str] = frozenset({"error_state", "orientation_error_deg", "tick_time_us",
                                           "R_control_world_body"})

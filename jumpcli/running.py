@@ -635,7 +635,7 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
                             # The controller's tables (B^T P per sample, bounds, OSQP set-up) are
                             # part of getting ready: charged with the plan.
                             w0, c0 = time.perf_counter(), time.process_time()
-                            controller = trk.CONTROLLERS[options.controller](plan)
+                            controller = trk.make_controller(options.controller, plan)
                             wall_ms += (time.perf_counter() - w0) * 1e3
                             cpu_ms += (time.process_time() - c0) * 1e3
                         planning_ms = {"cpu": cpu_ms, "wall": wall_ms, "none": 0.0}[run.charge_clock]

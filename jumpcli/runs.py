@@ -7,6 +7,7 @@ controller. "The latest run" is the run folder whose newest file is the most rec
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,8 +25,12 @@ def plan_path_for(motion_name: str, runs_dir: Path = RUNS_DIR) -> Path:
 
 
 def track_path_for(run_dir: Path, controller: str) -> Path:
-    """The rollout file of ``controller`` in ``run_dir``: ``track-<controller>.npz``."""
-    return run_dir / f"{TRACK_PREFIX}{controller}.npz"
+    """The rollout file of ``controller`` in ``run_dir``: ``track-<controller>.npz``.
+
+    A plugin's ``package.module:Name`` is written with ``_`` for each run of characters other than
+    letters, digits, ``.``, ``-`` and ``_`` (``track-my_pkg.ctrl_PD.npz``): a file name on every system.
+    """
+    return run_dir / f"{TRACK_PREFIX}{re.sub(r'[^A-Za-z0-9._-]+', '_', controller)}.npz"
 
 
 def track_files(run_dir: Path) -> list[Path]:

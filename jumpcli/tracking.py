@@ -60,7 +60,7 @@ from scipy.optimize import nnls
 from jumpcli import so3
 from jumpcli.constants import CTRL_DT_S, GRAVITY_MPS2, N_FEET, N_JOINTS
 from jumpcli.controllers import Controller, ForceCommand, OpenLoopController, TrackingState, VBOCController
-from jumpcli.errors import InputError, SimulationError, check_range
+from jumpcli.errors import ControllerError, InputError, SimulationError, check_range
 from jumpcli.linearize import N_STATE
 from jumpcli.metrics import SETTLED_AFTER_S
 from jumpcli.planner import Plan
@@ -78,17 +78,33 @@ __all__ = [
     "TrackTuning",
     "jump_ticks",
     "landing_region",
+    "make_controller",
     "observe",
     "run_track",
     "simulation_for",
     "track_from",
 ]
 
-# Controller registry: CLI name -> factory taking the plan. A new controller is one entry here.
+# Controller registry: CLI name -> factory taking the plan. A new controller is one entry here; a
+# controller of another package needs none (jumpcli.plugins: an entry point or package.module:Name).
 CONTROLLERS: dict[str, Callable[[Plan], Controller]] = {
     "vboc": VBOCController,
     "open-loop": OpenLoopController,
 }
+
+
+def make_controller(name: str, plan: Plan) -> Controller:
+    """The takeoff controller ``name`` for ``plan``: a built-in (:data:`CONTROLLERS`), or a plugin's
+    (:func:`jumpcli.plugins.plugin_controller`: an entry point or ``package.module:Name``, each call checked).
+
+    Raises:
+        ControllerError: a plugin name that names nothing usable, or whose factory failed.
+    """
+    if name in CONTROLLERS:
+        return CONTROLLERS[name](plan)
+    from jumpcli.plugins import plugin_controller
+
+    return plugin_controller(name, plan, tuple(CONTROLLERS))
 
 
 # --------------------------------------------------------------------------- force to torque
@@ -128,7 +144,8 @@ class TrackOptions:
     """Everything a user may vary in a rollout; validated on construction (InputError naming the option).
 
     Attributes:
-        controller: a key of :data:`CONTROLLERS` ("vboc", "open-loop").
+        controller: a key of :data:`CONTROLLERS` ("vboc", "open-loop"), or a plugin's controller
+            (:mod:`jumpcli.plugins`: an entry point name or ``package.module:Name``).
         torque_mapping: a key of :data:`TORQUE_MAPPINGS`.
         push_force_n: magnitude of a push on the trunk, N (0: none; at most 1000).
         push_direction: (3,) its direction, world frame (normalised here; any non-zero vector).
@@ -163,8 +180,14 @@ class TrackOptions:
     seed: int = 0
 
     def __post_init__(self) -> None:
+        if not isinstance(self.controller, str):
+            raise _bad("controller", "expected a controller name", self.controller)
         if self.controller not in CONTROLLERS:
-            raise _bad("controller", f"unknown controller (known: {', '.join(CONTROLLERS)})", self.controller)
+            from jumpcli.plugins import plugin_problem
+
+            problem = plugin_problem(self.controller, tuple(CONTROLLERS))
+            if problem is not None:
+                raise _bad("controller", problem, self.controller)
         if self.torque_mapping not in TORQUE_MAPPINGS:
             raise _bad("torque_mapping", f"unknown mapping (known: {', '.join(TORQUE_MAPPINGS)})",
                        self.torque_mapping)
@@ -887,7 +910,8 @@ def track_from(sim: Simulation, plan: Plan, controller: Controller, options: Tra
     says so: a running jump's gait takes over from there.
 
     Returns:
-        (status, message): "ok" and "", or "diverged" and MuJoCo's complaint.
+        (status, message): "ok" and "", "diverged" and MuJoCo's complaint, or "controller_failed" and
+        what a plugin's controller did (:class:`jumpcli.errors.ControllerError`).
     """
     spec = plan.spec
     tr = plan.tracking
@@ -1039,6 +1063,9 @@ def track_from(sim: Simulation, plan: Plan, controller: Controller, options: Tra
             applied = rec.record_torques(sim, i, tau, f_push)
             sim.set_trunk_force(f_push)
             sim.step(applied)
+    except ControllerError as exc:  # a plugin controller raised or answered nonsense: the rollout ends here
+        rec.n = max(rec.n - 1, 0)   # the tick it failed in did not complete
+        return "controller_failed", str(exc)
     except SimulationError as exc:
         rec.n = max(rec.n - 1, 0)   # the tick that blew up did not complete
         return "diverged", str(exc)
@@ -1056,11 +1083,13 @@ def run_track(plan: Plan, options: TrackOptions = TrackOptions(), *, tuning: Tra
         plan_path: the plan file's path, recorded in the rollout (optional).
 
     Returns:
-        The :class:`jumpcli.rollout.Rollout`, with ``status`` "diverged" if MuJoCo blew up.
+        The :class:`jumpcli.rollout.Rollout`, with ``status`` "diverged" if MuJoCo blew up,
+        "controller_failed" if a plugin's controller raised or returned an unusable command.
 
     Raises:
         InputError: bad options; SimulationError: the scene cannot be built or the robot
-        cannot be placed in the plan's initial pose.
+        cannot be placed in the plan's initial pose; ControllerError (a SimulationError): a plugin
+        controller's factory failed.
     """
     if not isinstance(options, TrackOptions):
         raise InputError(f"track options must be TrackOptions, got {type(options).__name__}")
@@ -1071,7 +1100,7 @@ def run_track(plan: Plan, options: TrackOptions = TrackOptions(), *, tuning: Tra
     if abs(dt - CTRL_DT_S) > 1e-12:
         raise InputError(f"{spec.source}: the plan's control period {dt} s is not {CTRL_DT_S} s")
     sim, effective = simulation_for(spec, options, dt)
-    controller = CONTROLLERS[options.controller](plan)
+    controller = make_controller(options.controller, plan)
     rng = np.random.default_rng(options.seed)
     channel = StateChannel(options.state_delay_ticks, options.noise, rng)
 

@@ -1,6 +1,11 @@
-"""Shared fixtures: the robot's parameters, every bundled motion planned and trot_gap's running jump, once per session."""
+"""Shared fixtures: the robot's parameters, every bundled motion planned and trot_gap's running jump, once per session;
+the example plugin controller on the path."""
 
 from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Iterator
 
 import pytest
 
@@ -38,3 +43,19 @@ def trot_gap_runs() -> dict[str, RunResult]:
     planning charged a fixed latency."""
     spec = load_motion(bundled_motions()["trot_gap"])
     return {c: run_running(spec, TrackOptions(controller=c), run=FIXED_PLANNING) for c in ("vboc", "open-loop")}
+
+
+EXAMPLE_CONTROLLER_DIR = Path(__file__).resolve().parents[1] / "examples" / "pd_com_controller"
+
+
+@pytest.fixture(scope="session")
+def plugin_path() -> Iterator[Path]:
+    """The example controller package (examples/pd_com_controller) and tests/ (tests/plugin_controllers.py)
+    importable, here and in the worker processes a batch spawns (PYTHONPATH), as if installed."""
+    tests_dir = str(Path(__file__).resolve().parent)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.syspath_prepend(str(EXAMPLE_CONTROLLER_DIR))
+        mp.syspath_prepend(tests_dir)
+        mp.setenv("PYTHONPATH", os.pathsep.join(p for p in (str(EXAMPLE_CONTROLLER_DIR), tests_dir,
+                                                            os.environ.get("PYTHONPATH", "")) if p))
+        yield EXAMPLE_CONTROLLER_DIR
