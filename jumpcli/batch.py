@@ -248,18 +248,25 @@ def run_case(case: Case, keep_dir: str | None = None) -> dict[str, Any]:
     """
     from jumpcli.pipeline import evaluate_motion  # late: workers import only what they run
 
+    from jumpcli.provenance import case_provenance
+
     row: dict[str, Any] = {"case_id": case.case_id, "label": case.label, "controller": case.controller}
     t0 = time.perf_counter()
+    provenance = None
     try:
         spec = motion_from_text(case.motion_text, case.motion_source)
         row["motion"] = spec.name
+        track = {k: _thaw(v) for k, v in case.track}
+        provenance = case_provenance(spec.sha256, case.controller, track.get("seed"))
         run_dir = None if keep_dir is None else Path(keep_dir) / case_folder(case, spec.name)
-        row.update(evaluate_motion(spec, case.controller, {k: _thaw(v) for k, v in case.track}, keep_dir=run_dir))
+        row.update(evaluate_motion(spec, case.controller, track, keep_dir=run_dir))
     except JumpError as exc:
         row.update(status=type(exc).__name__, error=str(exc), success=False)
     except Exception as exc:  # noqa: BLE001 - one broken case must not stop the batch
         row.update(status="error", error=f"{type(exc).__name__}: {exc}", success=False)
     row["wall_time_s"] = round(time.perf_counter() - t0, 3)
+    if provenance is not None:
+        row["provenance"] = provenance       # what produced the row (jumpcli.provenance), on the machine it ran on
     return row
 
 
@@ -269,7 +276,7 @@ CSV_COLUMNS: tuple[str, ...] = (
     "start_com", "touchdown_com", "landing_error_m", "landing_error_horizontal_m", "jump_distance_m",
     "landing_error_pct", "liftoff_velocity_error", "max_orientation_error_deg", "torque_saturation_ticks",
     "qp_failures", "solve_time_ms", "solver_iterations", "tick_time_us_median", "real_time_factor",
-    "track_options", "rollout_path", "wall_time_s",
+    "track_options", "rollout_path", "wall_time_s", "provenance",
 )
 
 

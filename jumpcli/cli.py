@@ -12,7 +12,11 @@ Exit codes (the README's table, "Exit codes and errors"):
   rollout is still written);
 - 7 ``batch`` fell short of ``--max-error-pct`` / ``--min-success``;
 - 8 ``track``'s jump failed (success false): the rollout is written and the table or JSON printed first;
+- 9 ``batch --baseline`` / ``compare`` found a case worse than the baseline past ``--max-regression``
+  (its success lost, or its landing error up by more than that many percentage points);
 - 1 anything else (an internal error).
+
+When a batch meets several, its exit code is the first of 9, 7.
 """
 
 from __future__ import annotations
@@ -28,8 +32,8 @@ from typer.core import TyperCommand, TyperGroup
 
 from jumpcli import __version__
 from jumpcli.batch import bundled_sweeps
-from jumpcli.errors import (InfeasibleError, InputError, JumpError, JumpFailedError, PlanFileError, ShortfallError,
-                            SimulationError, SolverError)
+from jumpcli.errors import (InfeasibleError, InputError, JumpError, JumpFailedError, PlanFileError, RegressionError,
+                            ShortfallError, SimulationError, SolverError)
 
 # The choices of the options that take one, in the help and checked here (one line, a did-you-mean).
 # Their owners are jumpcli.tracking.CONTROLLERS, jumpcli.trajopt (SOLVERS and DEFAULT_SOLVER),
@@ -44,7 +48,7 @@ BENCH_SUITES: tuple[str, ...] = ("planning", "tracking", "study", "running")
 _STATUS_OF: tuple[tuple[type, str], ...] = (
     (InputError, "bad_input"), (InfeasibleError, "infeasible"), (SolverError, "solver_failed"),
     (PlanFileError, "unreadable_file"), (SimulationError, "simulation_failed"), (ShortfallError, "short"),
-    (JumpError, "error"),
+    (RegressionError, "regressed"), (JumpError, "error"),
 )
 
 
@@ -309,6 +313,26 @@ def report(
         typer.echo(f"figure: {figure}", err=True)
 
 
+def _check_reports(junit: Path | None, summary_md: Path | None) -> None:
+    """Refuse, before any work, a ``--junit`` that is not a writable ``.xml``, a ``--summary-md`` not a ``.md``."""
+    from jumpcli.atomic import check_writable
+
+    if junit is not None:
+        check_writable(junit, "--junit", (".xml",))
+    if summary_md is not None:
+        check_writable(summary_md, "--summary-md", (".md",))
+
+
+def _regression_exit(cmp: Any, results: Path) -> None:
+    """With a ``--max-regression`` exceeded: one line per regressed case on stderr (then exit 9 follows)."""
+    for line in cmp.regression_lines():
+        typer.echo(f"error: {results}: regressed against {cmp.baseline}: {line}", err=True)
+
+
+_MAX_REGRESSION_HELP = ("Exit 9 if a case lost its success, or its landing error grew by more than this many "
+                        "percentage points, against the baseline.")
+
+
 @app.command(cls=_Command)
 def batch(
     sweep: Path = typer.Argument(..., help="A sweep YAML file (a base motion and values to vary, or motion files), "
@@ -327,35 +351,53 @@ def batch(
                                                                       "`jumpcli report`)."),
     max_error_pct: Optional[float] = typer.Option(None, help="Exit 7 if a controller's mean landing error % is above."),
     min_success: Optional[float] = typer.Option(None, help="Exit 7 if a controller's success rate (0-1) is below."),
+    baseline: Optional[Path] = typer.Option(None, "--baseline", help="Compare case by case with this earlier "
+                                                                     "results file (.jsonl or .csv)."),
+    max_regression: Optional[float] = typer.Option(None, help=_MAX_REGRESSION_HELP),
+    junit: Optional[Path] = typer.Option(None, "--junit", help="Also write JUnit XML (.xml): a test case per jump "
+                                                               "and controller."),
+    summary_md: Optional[Path] = typer.Option(None, "--summary-md", help="Also write the summary (and the "
+                                                                         "comparison) as Markdown (.md)."),
     figure: Optional[Path] = typer.Option(None, help="Also draw error against desired landing position (PNG)."),
     compare_paper: bool = typer.Option(False, "--compare-paper", help="Show the paper's 40-jump figures beside."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON instead of the table."),
     debug: bool = typer.Option(False, "--debug", help=_DEBUG_HELP),
 ) -> None:
-    """Plan and track many jumps (a sweep), stream results, summarise per controller."""
+    """Plan and track many jumps (a sweep), stream results, summarise per controller; compare with a baseline."""
     import os
 
+    from jumpcli import baseline as baseline_mod
     from jumpcli import batch as batch_mod
     from jumpcli import summary
     from jumpcli.atomic import check_writable
-    from jumpcli.errors import ShortfallError
 
     def prepare() -> Any:
         batch_mod.check_thresholds(max_error_pct, min_success)
+        baseline_mod.check_max_regression(max_regression)
+        if max_regression is not None and baseline is None:
+            raise InputError("--max-regression: compares with a baseline; give --baseline OLD.jsonl")
         ctrl = [c.strip() for c in controllers.split(",") if c.strip()] if controllers else None
         for c in ctrl or ():
             _controller("--controllers", c)
         sw = batch_mod.load_sweep(sweep, ctrl)
         path = output or Path("runs") / "batch" / f"{sw.name}.jsonl"
         batch_mod.check_results_path(path, resume, overwrite)
+        base_rows = None
+        if baseline is not None:
+            if baseline.exists() and path.exists() and baseline.resolve() == path.resolve():
+                raise InputError(f"--baseline: {baseline} is the results file this batch writes; compare with "
+                                 f"an earlier one")
+            base_rows = baseline_mod.read_results_file(baseline, "baseline")
+        _check_reports(junit, summary_md)
         if figure is not None:
             check_writable(figure, "--figure", (".png",))
             from jumpcli.figures import require_matplotlib
 
             require_matplotlib()
-        return sw, batch_mod.expand_cases(sw), path
+        return sw, batch_mod.expand_cases(sw), path, base_rows
 
-    sw, cases, path = _guard(prepare, debug, as_json)
+    sw, cases, path, base_rows = _guard(prepare, debug, as_json)
+
     n_workers = workers or os.cpu_count() or 1
 
     def run() -> Any:
@@ -372,19 +414,89 @@ def batch(
 
         _guard(lambda: figures.plot_landing_study(rows, figure, title=sw.name), debug, as_json)
     short = batch_mod.shortfalls(agg, max_error_pct, min_success)
+    cmp = None if base_rows is None else baseline_mod.compare_rows(
+        base_rows, rows, baseline_name=str(baseline), results_name=str(path), max_regression_pp=max_regression)
+    title = f"{sw.name} ({len(rows)} cases) -> {path}"
+
+    def reports() -> None:
+        if junit is not None:
+            from jumpcli.junit import write_junit
+
+            write_junit(junit, rows, name=sw.name, comparison=cmp)
+        if summary_md is not None:
+            from jumpcli.atomic import write_text_atomic
+
+            write_text_atomic(summary_md, baseline_mod.batch_markdown(title, agg, comparison=cmp, shortfalls=short))
+
+    _guard(reports, debug, as_json)
+    status = "regressed" if cmp is not None and cmp.fails else "short" if short else "ok"
     if as_json:
         import dataclasses
 
-        typer.echo(json.dumps({"status": "ok" if not short else "short", "results_path": str(path),
-                               "summary": [dataclasses.asdict(s) for s in agg], "shortfalls": short}))
+        typer.echo(json.dumps({"status": status, "results_path": str(path),
+                               "summary": [dataclasses.asdict(s) for s in agg], "shortfalls": short,
+                               "comparison": None if cmp is None else cmp.as_dict()}))
     else:
-        summary.print_batch_summary(agg, title=f"{sw.name} ({len(rows)} cases) -> {path}", paper=compare_paper)
-        if figure is not None:
-            typer.echo(f"figure: {figure}", err=True)
+        summary.print_batch_summary(agg, title=title, paper=compare_paper)
+        if cmp is not None:
+            summary.print_comparison(cmp)
+        for what, p in (("figure", figure), ("junit", junit), ("summary", summary_md)):
+            if p is not None:
+                typer.echo(f"{what}: {p}", err=True)
+    for w in (cmp.warnings if cmp is not None else ()):
+        typer.echo(f"warning: {w}", err=True)
+    for line in short:
+        typer.echo(f"error: {sw.source}: {line}", err=True)
+    if cmp is not None and cmp.fails:
+        _regression_exit(cmp, path)
+    if cmp is not None and cmp.fails:
+        raise typer.Exit(RegressionError.exit_code)
     if short:
-        for line in short:
-            typer.echo(f"error: {sw.source}: {line}", err=True)
         raise typer.Exit(ShortfallError.exit_code)
+
+
+@app.command(cls=_Command)
+def compare(
+    baseline: Path = typer.Argument(..., help="The earlier results file (.jsonl or .csv): the baseline."),
+    results: Path = typer.Argument(..., help="The results file to judge against it."),
+    max_regression: Optional[float] = typer.Option(None, help=_MAX_REGRESSION_HELP),
+    junit: Optional[Path] = typer.Option(None, "--junit", help="Also write JUnit XML (.xml): a test case per case "
+                                                               "of RESULTS, its regression a failure."),
+    as_json: bool = typer.Option(False, "--json", help="Print the comparison as JSON."),
+    markdown: bool = typer.Option(False, "--markdown", help="Print the comparison as Markdown (a pull-request "
+                                                            "comment)."),
+    debug: bool = typer.Option(False, "--debug", help=_DEBUG_HELP),
+) -> None:
+    """Compare two batch results files case by case: success and landing error, regressions and improvements."""
+    from jumpcli import baseline as baseline_mod
+
+    def run() -> Any:
+        baseline_mod.check_max_regression(max_regression)
+        _check_reports(junit, None)
+        before = baseline_mod.read_results_file(baseline, "baseline")
+        after = baseline_mod.read_results_file(results, "results file")
+        cmp = baseline_mod.compare_rows(before, after, baseline_name=str(baseline), results_name=str(results),
+                                        max_regression_pp=max_regression)
+        if junit is not None:
+            from jumpcli.junit import write_junit
+
+            write_junit(junit, after, name=results.stem, comparison=cmp)
+        return cmp
+
+    cmp = _guard(run, debug, as_json)
+    if as_json:
+        typer.echo(json.dumps(cmp.as_dict()))
+    elif markdown:
+        typer.echo(baseline_mod.comparison_markdown(cmp), nl=False)
+    else:
+        from jumpcli import summary
+
+        summary.print_comparison(cmp)
+    for w in cmp.warnings:
+        typer.echo(f"warning: {w}", err=True)
+    if cmp.fails:
+        _regression_exit(cmp, results)
+        raise typer.Exit(RegressionError.exit_code)
 
 
 @app.command(cls=_Command)

@@ -66,6 +66,12 @@ class ControllerError(SimulationError):
     """
 
 
+class RegressionError(JumpError):
+    """A batch or ``compare`` found cases worse than the baseline by more than ``--max-regression``."""
+
+    exit_code = 9
+
+
 def check_range(name: str, value: Any, lo: float, hi: float, fail: Callable[[str, str, Any], InputError], *,
                 lo_open: bool = False, unit: str = "") -> float:
     """``value`` as a float if it is a finite number in ``[lo, hi]`` (``(lo, hi]`` with ``lo_open``).

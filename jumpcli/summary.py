@@ -14,6 +14,7 @@ from typing import Any, Sequence
 import numpy as np
 from rich import box
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from jumpcli.planner import Plan
@@ -233,6 +234,23 @@ def print_batch_summary(summary: list[Any], title: str = "batch summary", paper:
         if paper:
             cells.append(_fmt(PAPER_MEAN_ERROR_PCT.get(s.controller), ".2f"))
         t.add_row(*cells)
+    _console().print(t)
+
+
+def print_comparison(cmp: Any) -> None:
+    """A :class:`jumpcli.baseline.Comparison` as a table: a row per case, regressions first (red), then
+    improvements (green); the headline as its title."""
+    from jumpcli.baseline import VERDICTS, change_cells
+
+    order = {v: i for i, v in enumerate(VERDICTS)}
+    t = _table(cmp.headline(), caption="success and landing error: baseline -> now (% of the jump distance; "
+                                       "cm for a jump in place)")
+    for c in ("case / controller", "success", "landing error", "change", "verdict"):
+        _column(t, c, right=c == "change", no_wrap=c != "case / controller")
+    style = {"regressed": "red", "improved": "green"}
+    for c in sorted(cmp.cases, key=lambda c: order[c.verdict]):
+        t.add_row(f"{escape(c.label)}\n  {escape(c.controller)}", *change_cells(c), c.verdict,
+                  style=style.get(c.verdict))
     _console().print(t)
 
 

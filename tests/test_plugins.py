@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import re
+import xml.etree.ElementTree as ET
 from importlib.metadata import EntryPoint
 from pathlib import Path
 
@@ -136,8 +137,9 @@ def test_broken_controllers_are_failed_cases_of_a_batch_that_goes_on(plugin_path
     """A controller that raises, returns NaN, the wrong shape or no ForceCommand, fails to reset or to be made:
     each is a failed row naming the controller, the tick and the problem; the batch finishes (exit 0)."""
     out = tmp_path / "broken.jsonl"
+    junit = tmp_path / "broken.xml"
     result = runner.invoke(app, ["batch", "smoke", "--controllers", ",".join(BROKEN), "-o", str(out), "-j", "2",
-                                 "--json"])
+                                 "--junit", str(junit), "--json"])
     assert result.exit_code == 0, result.output
     rows = {r["controller"]: r for r in read_results(out)}
     assert set(rows) == set(BROKEN)
@@ -148,6 +150,10 @@ def test_broken_controllers_are_failed_cases_of_a_batch_that_goes_on(plugin_path
         expected = f"controller {name}: {problem}"
         assert reason.startswith(f"controller failed: {expected}" if status == "controller_failed" else expected), \
             reason
+    errors = ET.parse(junit).getroot().findall("testsuite/testcase/error")     # JUnit: each an error, with why
+    assert sorted((e.get("type"), e.get("message").split(": ", 1)[1]) for e in errors) == sorted(
+        (status, rows[name]["error"] if status != "controller_failed" else rows[name]["failures"][0])
+        for name, (status, _) in BROKEN.items())
 
 
 def test_track_with_a_failing_controller_writes_the_rollout_and_exits_6(plugin_path: Path, work: Path,

@@ -1,0 +1,52 @@
+"""What produced a result: the record every batch row carries (``provenance``), so that a results
+file says which jumpcli, which dependencies, which robot model, which motion, seed and controller
+it was made with, and a comparison (:mod:`jumpcli.baseline`) can name what changed.
+
+A row's record is made where the case ran (a worker process, a Dask worker on another machine),
+so it is that machine's versions that are recorded.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import platform
+from functools import lru_cache
+from typing import Any
+
+__all__ = ["case_provenance", "environment", "robot_provenance"]
+
+# The robot every case runs on today (one model; a robot option would name its own file here).
+ROBOT_NAME: str = "mini_cheetah"
+
+
+@lru_cache(maxsize=1)
+def environment() -> dict[str, Any]:
+    """jumpcli's version, Python's, and the installed versions of jumpcli's dependencies."""
+    from jumpcli import __version__
+    from jumpcli.planfile import dependency_versions
+
+    return {"jumpcli_version": __version__, "python": platform.python_version(),
+            "dependencies": dependency_versions()}
+
+
+@lru_cache(maxsize=1)
+def robot_provenance() -> dict[str, Any]:
+    """The simulated robot: its name and the SHA-256 of its MJCF (the file the simulator loads)."""
+    from jumpcli.simulator import MJCF_PATH
+
+    return {"name": ROBOT_NAME, "mjcf": MJCF_PATH.name,
+            "mjcf_sha256": hashlib.sha256(MJCF_PATH.read_bytes()).hexdigest()}
+
+
+def case_provenance(motion_sha256: str, controller: str, seed: int | None = None) -> dict[str, Any]:
+    """A batch row's ``provenance``: :func:`environment`, ``robot`` (:func:`robot_provenance`),
+    ``motion_sha256`` (of the case's motion text), ``seed`` (the rollout's, every random draw; None:
+    :class:`jumpcli.tracking.TrackOptions`' default) and
+    ``controller`` (:func:`jumpcli.plugins.controller_origin`: built-in, or the plugin's module,
+    distribution and version)."""
+    from jumpcli.plugins import controller_origin
+    from jumpcli.tracking import CONTROLLERS, TrackOptions
+
+    return {**environment(), "robot": robot_provenance(), "motion_sha256": motion_sha256,
+            "seed": int(TrackOptions.seed if seed is None else seed),
+            "controller": {"name": controller, **controller_origin(controller, tuple(CONTROLLERS))}}
