@@ -14,10 +14,10 @@ help: ## List the targets
 $(STAMP): pyproject.toml Makefile
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test,plot]'
+	$(BIN)/python -m pip install --quiet -e '.[test,plot,dask]'
 	@touch $(STAMP)
 
-install: $(STAMP) ## Create .venv and install jumpcli with its test extras
+install: $(STAMP) ## Create .venv and install jumpcli with its test, plot and dask extras
 
 demo: $(STAMP) ## Plan the bundled backflip, track it (VBOC and open loop), write runs/<motion>/report.rrd (DEMO=<motion>)
 	$(BIN)/jumpcli plan $(DEMO)

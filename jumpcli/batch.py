@@ -37,7 +37,7 @@ from typing import Any, Callable, Iterable, Sequence
 import numpy as np
 
 from jumpcli.atomic import check_writable
-from jumpcli.errors import InputError, JumpError
+from jumpcli.errors import InputError, JumpError, LostCasesError
 from jumpcli.motion import FieldChecker, check_name, find_file_or_bundled, motion_from_text, resolve_motion_path
 from jumpcli.yamlio import dump_yaml, parse_yaml, read_yaml
 
@@ -454,6 +454,11 @@ def run_batch(cases: Sequence[Case], results_path: Path, *, executor: Executor |
     results are never overwritten by accident. ``keep_rollouts``: each case's plan and rollout are
     kept in a run folder under :func:`rollouts_dir_for` (the row's ``rollout_path``). Returns every
     row of this batch, previous ones included, in case order.
+
+    A case the executor loses (its worker process died: a broken process pool, Dask's
+    ``KilledWorker``, a lost connection to the cluster) gets no row, so ``resume`` runs it again;
+    the others go on. If any was lost, :class:`jumpcli.errors.LostCasesError` is raised at the
+    end, after every other row is written, carrying the rows and the lost cases with the reasons.
     """
     check_results_path(results_path, resume, overwrite)
     writer = _ResultsWriter(results_path, overwrite=overwrite)
@@ -465,9 +470,14 @@ def run_batch(cases: Sequence[Case], results_path: Path, *, executor: Executor |
         if own:
             executor = process_pool(workers)
         new: dict[str, dict[str, Any]] = {}
+        lost: list[tuple[Case, str]] = []
         futures: dict[Future, Case] = {executor.submit(run_case, c, keep_dir): c for c in todo}
         for fut in as_completed(futures):
-            row = fut.result()
+            try:
+                row = fut.result()
+            except Exception as exc:  # noqa: BLE001 - run_case never raises: the executor lost this case
+                lost.append((futures[fut], f"{type(exc).__name__}: {exc}"))
+                continue
             writer.write(row)
             new[row["case_id"]] = row
             if on_result:
@@ -477,7 +487,12 @@ def run_batch(cases: Sequence[Case], results_path: Path, *, executor: Executor |
         if own and executor is not None:
             executor.shutdown(wait=True, cancel_futures=True)
     merged = {**done, **new}
-    return [merged[c.case_id] for c in cases if c.case_id in merged]
+    rows = [merged[c.case_id] for c in cases if c.case_id in merged]
+    if lost:
+        raise LostCasesError(f"{results_path}: {len(lost)} of {len(todo)} cases lost (first: {lost[0][0].label} "
+                             f"{lost[0][0].controller}: {lost[0][1]}); their workers died, so they have no row: "
+                             f"--resume runs them again", rows=rows, lost=lost)
+    return rows
 
 
 def _json_default(obj: Any) -> Any:

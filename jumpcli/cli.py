@@ -14,9 +14,10 @@ Exit codes (the README's table, "Exit codes and errors"):
 - 8 ``track``'s jump failed (success false): the rollout is written and the table or JSON printed first;
 - 9 ``batch --baseline`` / ``compare`` found a case worse than the baseline past ``--max-regression``
   (its success lost, or its landing error up by more than that many percentage points);
+- 10 ``batch`` lost cases (a worker process died): they have no row, ``--resume`` runs them again;
 - 1 anything else (an internal error).
 
-When a batch meets several, its exit code is the first of 9, 7.
+When a batch meets several, its exit code is the first of 10, 9, 7.
 """
 
 from __future__ import annotations
@@ -32,8 +33,8 @@ from typer.core import TyperCommand, TyperGroup
 
 from jumpcli import __version__
 from jumpcli.batch import bundled_sweeps
-from jumpcli.errors import (InfeasibleError, InputError, JumpError, JumpFailedError, PlanFileError, RegressionError,
-                            ShortfallError, SimulationError, SolverError)
+from jumpcli.errors import (InfeasibleError, InputError, JumpError, JumpFailedError, LostCasesError, PlanFileError,
+                            RegressionError, ShortfallError, SimulationError, SolverError)
 
 # The choices of the options that take one, in the help and checked here (one line, a did-you-mean).
 # Their owners are jumpcli.tracking.CONTROLLERS, jumpcli.trajopt (SOLVERS and DEFAULT_SOLVER),
@@ -48,7 +49,7 @@ BENCH_SUITES: tuple[str, ...] = ("planning", "tracking", "study", "running")
 _STATUS_OF: tuple[tuple[type, str], ...] = (
     (InputError, "bad_input"), (InfeasibleError, "infeasible"), (SolverError, "solver_failed"),
     (PlanFileError, "unreadable_file"), (SimulationError, "simulation_failed"), (ShortfallError, "short"),
-    (RegressionError, "regressed"), (JumpError, "error"),
+    (RegressionError, "regressed"), (LostCasesError, "lost"), (JumpError, "error"),
 )
 
 
@@ -342,6 +343,9 @@ def batch(
                                                                            "or vboc,my_pkg.ctrl:Mine "
                                                                            "(default: the sweep's)."),
     workers: int = typer.Option(0, "--workers", "-j", min=0, help="Worker processes (0: one per core)."),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Run the cases on the Dask cluster whose "
+                                                                      "scheduler is at this address "
+                                                                      "(tcp://HOST:PORT; the dask extra)."),
     output: Optional[Path] = typer.Option(None, "-o", "--output",
                                           help="Results file, .jsonl or .csv (default runs/batch/<sweep>.jsonl)."),
     resume: bool = typer.Option(False, "--resume", help="Continue an existing results file, skipping finished cases."),
@@ -376,6 +380,12 @@ def batch(
         baseline_mod.check_max_regression(max_regression)
         if max_regression is not None and baseline is None:
             raise InputError("--max-regression: compares with a baseline; give --baseline OLD.jsonl")
+        if scheduler is not None:
+            from jumpcli.cluster import check_scheduler_address
+
+            check_scheduler_address(scheduler)
+            if workers:
+                raise InputError("--workers: with --scheduler the cluster's workers run the cases; give one of them")
         ctrl = [c.strip() for c in controllers.split(",") if c.strip()] if controllers else None
         for c in ctrl or ():
             _controller("--controllers", c)
@@ -398,16 +408,26 @@ def batch(
 
     sw, cases, path, base_rows = _guard(prepare, debug, as_json)
 
-    n_workers = workers or os.cpu_count() or 1
-
-    def run() -> Any:
+    def run() -> tuple[list[dict[str, Any]], list[Any]]:
         done = {r["case_id"] for r in batch_mod.read_results(path)} if resume else set()
         todo = sum(c.case_id not in done for c in cases)
-        with summary.BatchProgress(todo, f"{sw.name}: {todo} cases, {n_workers} workers") as bar:
-            return batch_mod.run_batch(cases, path, workers=n_workers, resume=resume, overwrite=overwrite,
-                                       keep_rollouts=keep_rollouts, on_result=bar)
 
-    rows = _guard(run, debug, as_json)
+        def go(executor: Any, n: int) -> list[dict[str, Any]]:
+            with summary.BatchProgress(todo, f"{sw.name}: {todo} cases, {n} workers") as bar:
+                return batch_mod.run_batch(cases, path, executor=executor, workers=n, resume=resume,
+                                           overwrite=overwrite, keep_rollouts=keep_rollouts, on_result=bar)
+
+        try:
+            if scheduler is None:
+                return go(None, workers or os.cpu_count() or 1), []
+            from jumpcli.cluster import dask_executor
+
+            with dask_executor(scheduler) as (executor, n):
+                return go(executor, n), []
+        except LostCasesError as exc:       # the rows it has are written; report them, then exit 10
+            return exc.rows, exc.lost
+
+    rows, lost = _guard(run, debug, as_json)
     agg = batch_mod.summarise(rows)
     if figure is not None:
         from jumpcli import figures
@@ -416,26 +436,28 @@ def batch(
     short = batch_mod.shortfalls(agg, max_error_pct, min_success)
     cmp = None if base_rows is None else baseline_mod.compare_rows(
         base_rows, rows, baseline_name=str(baseline), results_name=str(path), max_regression_pp=max_regression)
+    lost_lines = [f"{case.label} ({case.controller}): {reason}" for case, reason in lost]
     title = f"{sw.name} ({len(rows)} cases) -> {path}"
 
     def reports() -> None:
         if junit is not None:
             from jumpcli.junit import write_junit
 
-            write_junit(junit, rows, name=sw.name, comparison=cmp)
+            write_junit(junit, rows, name=sw.name, comparison=cmp, lost=lost)
         if summary_md is not None:
             from jumpcli.atomic import write_text_atomic
 
-            write_text_atomic(summary_md, baseline_mod.batch_markdown(title, agg, comparison=cmp, shortfalls=short))
+            write_text_atomic(summary_md, baseline_mod.batch_markdown(title, agg, comparison=cmp, shortfalls=short,
+                                                                      lost=lost_lines))
 
     _guard(reports, debug, as_json)
-    status = "regressed" if cmp is not None and cmp.fails else "short" if short else "ok"
+    status = "lost" if lost else "regressed" if cmp is not None and cmp.fails else "short" if short else "ok"
     if as_json:
         import dataclasses
 
         typer.echo(json.dumps({"status": status, "results_path": str(path),
                                "summary": [dataclasses.asdict(s) for s in agg], "shortfalls": short,
-                               "comparison": None if cmp is None else cmp.as_dict()}))
+                               "comparison": None if cmp is None else cmp.as_dict(), "lost": lost_lines}))
     else:
         summary.print_batch_summary(agg, title=title, paper=compare_paper)
         if cmp is not None:
@@ -449,6 +471,11 @@ def batch(
         typer.echo(f"error: {sw.source}: {line}", err=True)
     if cmp is not None and cmp.fails:
         _regression_exit(cmp, path)
+    if lost:
+        for line in lost_lines:
+            typer.echo(f"error: {path}: lost {line}", err=True)
+        typer.echo(f"error: {path}: {len(lost)} cases lost (their workers died); --resume runs them again", err=True)
+        raise typer.Exit(LostCasesError.exit_code)
     if cmp is not None and cmp.fails:
         raise typer.Exit(RegressionError.exit_code)
     if short:

@@ -72,6 +72,18 @@ class RegressionError(JumpError):
     exit_code = 9
 
 
+class LostCasesError(JumpError):
+    """A batch ran but lost cases to its executor (a worker process died): they have no row, so
+    ``--resume`` runs them again. ``rows`` are the rows the batch has, ``lost`` (case, reason) pairs."""
+
+    exit_code = 10
+
+    def __init__(self, message: str, rows: list | None = None, lost: list | None = None) -> None:
+        super().__init__(message)
+        self.rows = rows or []
+        self.lost = lost or []
+
+
 def check_range(name: str, value: Any, lo: float, hi: float, fail: Callable[[str, str, Any], InputError], *,
                 lo_open: bool = False, unit: str = "") -> float:
     """``value`` as a float if it is a finite number in ``[lo, hi]`` (``(lo, hi]`` with ``lo_open``).
