@@ -40,6 +40,10 @@ def _direction_deg(xy: np.ndarray) -> np.ndarray:
     return np.round(np.degrees(np.arctan2(xy[:, 1], xy[:, 0]))).astype(int)
 
 
+# The most a plane panel of the landing study may be longer along one axis than along the other.
+_PLANE_ASPECT_MAX: float = 2.0
+
+
 def draw_landing_study(rows: Sequence[dict[str, Any]], title: str = "Landing error") -> Any:
     """The paper's Fig. 5 as a matplotlib Figure: landing error (% of jump distance) against the
     desired landing position.
@@ -48,7 +52,8 @@ def draw_landing_study(rows: Sequence[dict[str, Any]], title: str = "Landing err
     start), coloured by error on one colour scale (one colourbar for all), each joined to its
     touchdown point (x); each direction of the study has its own marker. Right: error against
     jump distance, controllers by colour, directions by the same markers. The legends sit below
-    the panels, off the data; the panels are sized to the targets' extent (no blank space).
+    the panels, off the data; the panels are sized to the targets' extent (no blank space), but at most
+    twice as long one way as the other (targets on one line get room across it).
 
     Raises:
         InputError: matplotlib is missing, or no row landed.
@@ -70,6 +75,12 @@ def draw_landing_study(rows: Sequence[dict[str, Any]], title: str = "Landing err
     pts = np.vstack([tgt_all, td_all])
     pad = 0.05 * float(np.ptp(pts, axis=0).max() or 1.0)
     lo, hi = pts.min(axis=0) - pad, pts.max(axis=0) + pad
+    # A plane panel is at most twice as wide as high, or high as wide: targets along one line (one
+    # direction, or one target) get room across it rather than a sliver of a figure metres wide.
+    span = hi - lo
+    short = int(np.argmin(span))
+    grow = max(span.max() / _PLANE_ASPECT_MAX - span[short], 0.0) / 2.0
+    lo[short], hi[short] = lo[short] - grow, hi[short] + grow
     aspect = float((hi[0] - lo[0]) / (hi[1] - lo[1]))          # width / height of a plane panel
     n = len(controllers)
     height = 4.8

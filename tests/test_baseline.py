@@ -216,3 +216,23 @@ def test_read_results_file_refuses_an_empty_file(tmp_path: Path) -> None:
     empty.write_text("")
     with pytest.raises(Exception, match="e.jsonl: baseline holds no rows"):
         read_results_file(empty, "baseline")
+
+
+def test_the_ci_figure_of_one_target_is_readable(runs: dict) -> None:
+    """The landing-study figure of a one-target sweep (CI's): each plane panel at most twice as wide as high
+    (its y range was a sliver, the figure some 160 inches wide)."""
+    pytest.importorskip("matplotlib")
+    import matplotlib.pyplot as plt
+
+    from jumpcli.figures import draw_landing_study
+
+    fig = draw_landing_study(read_results(runs["work"] / "base.jsonl"))
+    try:
+        planes = [ax for ax in fig.axes if ax.get_xlabel() == "desired landing x (m)"]
+        assert len(planes) == 2
+        for ax in planes:
+            (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+            assert (x1 - x0) / (y1 - y0) <= 2.0 + 1e-9
+        assert fig.get_size_inches()[0] < 30
+    finally:
+        plt.close(fig)
