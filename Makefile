@@ -6,7 +6,13 @@ STAMP  := $(VENV)/.installed
 DEMO   ?= backflip
 
 .DEFAULT_GOAL := help
-.PHONY: help install demo eval test wheel-check bench clean
+CI_OUT ?= runs/ci
+# The CI job of docs/ci.md: the bundled smoke sweep under VBOC, open loop and the example plugin controller.
+CI_BATCH := $(BIN)/jumpcli batch smoke --controllers vboc,open-loop,pd-com
+BASELINE := benchmarks/baselines/smoke.jsonl
+EXAMPLE_STAMP := $(VENV)/.example-installed
+
+.PHONY: help install demo eval test wheel-check ci-eval baseline bench clean
 
 help: ## List the targets
 	@grep -E '^[a-z][a-zA-Z_-]*:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN{FS=":.*## "}{printf "  make %-12s %s\n", $$1, $$2}'
@@ -35,6 +41,18 @@ test: $(STAMP) ## Run the test suite
 
 wheel-check: $(STAMP) ## Build the wheel, install it in a fresh venv, run it from an empty folder (CI runs this after test)
 	.ci/wheel-check
+
+# The example controller package (its entry point pd-com), installed as a team would install its own.
+$(EXAMPLE_STAMP): $(STAMP) examples/pd_com_controller/pyproject.toml
+	$(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e examples/pd_com_controller
+	@touch $(EXAMPLE_STAMP)
+
+ci-eval: $(EXAMPLE_STAMP) ## docs/ci.md's job: smoke sweep (vboc, open-loop, the example pd-com) against benchmarks/baselines/smoke.jsonl; JUnit, Markdown, figure in runs/ci/
+	$(CI_BATCH) -o $(CI_OUT)/smoke.jsonl --overwrite --baseline $(BASELINE) --max-regression 1 \
+		--junit $(CI_OUT)/junit.xml --summary-md $(CI_OUT)/summary.md --figure $(CI_OUT)/smoke.png
+
+baseline: $(EXAMPLE_STAMP) ## Store a fresh run of ci-eval's sweep as its baseline, benchmarks/baselines/smoke.jsonl (when results change on purpose)
+	$(CI_BATCH) -o $(BASELINE) --overwrite
 
 bench: $(STAMP) ## Measure planning speed on every bundled motion; writes BENCHMARKS.md and benchmarks/
 	$(BIN)/jumpcli bench

@@ -80,7 +80,7 @@ def test_track_without_argument_uses_the_latest_plan(tmp_path: Path, monkeypatch
 
 
 BAD = [
-    ("unknown controller", ["spin180", "--controller", "lqr"], 2, r"--controller: expected one of vboc, open-loop, got 'lqr'"),
+    ("unknown controller", ["spin180", "--controller", "lqr"], 2, r"--controller: unknown controller 'lqr'; known: vboc, open-loop"),
     ("mistyped controller", ["spin180", "-c", "vbco"], 2, r"--controller: unknown controller 'vbco' \(did you mean 'vboc'\?\)"),
     ("mistyped clock", ["spin180", "--charge-clock", "wal"], 2, r"--charge-clock: unknown clock 'wal' \(did you mean 'wall'\?\)"),
     ("mistyped solver", ["spin180", "--solver", "fatorp"], 2, r"--solver: unknown solver 'fatorp' \(did you mean 'fatrop'\?\)"),

@@ -93,7 +93,7 @@ def test_entry_point_lookup_loads_and_names_a_broken_one(plugin_path: Path) -> N
                                    r"no attribute 'Missing'"),
     ("plugin_controllers:NOT_CALLABLE", r"--controller: plugin_controllers:NOT_CALLABLE: is a int, not a factory"),
     ("a:b:c", r"--controller: 'a:b:c': expected package.module:Name"),
-    ("pd-comm", r"--controller: unknown controller 'pd-comm'; known: vboc, open-loop"),
+    ("qqqq", r"--controller: unknown controller 'qqqq'; known: vboc, open-loop, .*or package.module:Name"),
 ])
 def test_bad_controller_names_are_one_line_and_exit_2(plugin_path: Path, tmp_path: Path,
                                                       monkeypatch: pytest.MonkeyPatch, name: str,
