@@ -205,7 +205,8 @@ def print_landings(rows: list[dict[str, Any]], title: str = "landing results") -
     """The landing rows as a rich table: target over touchdown, error in m over %, the failure reason."""
     t = _table(title)
     for h, _, key in LANDING_COLUMNS:
-        _column(t, h, right=key in ("landing", "error", "solve_time_ms"), no_wrap=key != "result")
+        # A plugin's controller name (package.module:Name) may be long: it wraps rather than squeeze the result.
+        _column(t, h, right=key in ("landing", "error", "solve_time_ms"), no_wrap=key not in ("result", "controller"))
     for r in rows:
         t.add_row(*(_landing_cell(r, k, "\n") for _, _, k in LANDING_COLUMNS), style=None if r.get("success") else "red")
     _console().print(t)

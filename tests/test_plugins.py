@@ -170,3 +170,6 @@ def test_track_with_a_failing_controller_writes_the_rollout_and_exits_6(plugin_p
     rollout = load_rollout(path)
     assert rollout.status == "controller_failed" and not rollout.metrics.success
     assert int((rollout.phase == PHASE_TAKEOFF).sum()) == 5      # ticks 0-8 ms completed, the 10 ms one failed
+    report = runner.invoke(app, ["report", "runs/forward_jump", "--no-recording"])
+    assert report.exit_code == 0, report.output                 # the long name wraps; the reason stays readable
+    assert "non-finite" in report.stdout and max(len(line) for line in report.stdout.splitlines()) <= 80
