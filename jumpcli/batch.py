@@ -38,7 +38,7 @@ from typing import Any, Callable, Iterable, Sequence
 import numpy as np
 
 from jumpcli.atomic import check_writable
-from jumpcli.errors import InputError, JumpError
+from jumpcli.errors import InputError, JumpError, LostCasesError
 from jumpcli.motion import FieldChecker, check_name, find_file_or_bundled, motion_from_text, resolve_motion_path
 from jumpcli.yamlio import dump_yaml, parse_yaml, read_yaml
 
@@ -211,8 +211,14 @@ def load_sweep(path: Path, controllers: Sequence[str] | None = None) -> Sweep:
     if not isinstance(ctrl, list) or not ctrl:
         raise ck.fail("controllers", "expected a non-empty list")
     for c in ctrl:
-        if c not in CONTROLLER_NAMES:
-            raise ck.fail("controllers", f"unknown controller {c!r} (known: {', '.join(CONTROLLER_NAMES)})")
+        if not isinstance(c, str):
+            raise ck.fail("controllers", f"expected controller names, got {c!r}")
+        if c not in CONTROLLER_NAMES:    # a plugin's (jumpcli.plugins): an entry point or package.module:Name
+            from jumpcli.plugins import plugin_problem
+
+            problem = plugin_problem(c, CONTROLLER_NAMES)
+            if problem is not None:
+                raise ck.fail("controllers", problem)
     return Sweep(name=name, source=src, motions=tuple(motions), controllers=tuple(ctrl),
                  track_variants=tuple(track_variants), variant_names=tuple(variant_names))
 
@@ -314,19 +320,26 @@ def run_case(case: Case, keep_dir: str | None = None) -> dict[str, Any]:
     """
     from jumpcli.pipeline import evaluate_motion  # late: workers import only what they run
 
+    from jumpcli.provenance import case_provenance
+
     row: dict[str, Any] = {"case_id": case.case_id, "label": case.label, "controller": case.controller,
                            "variant": case.variant}
     t0 = time.perf_counter()
+    provenance = None
     try:
         spec = motion_from_text(case.motion_text, case.motion_source)
         row["motion"] = spec.name
+        track = case.track_options
+        provenance = case_provenance(spec.sha256, case.controller, track.get("seed"))
         run_dir = None if keep_dir is None else Path(keep_dir) / case_folder(case, spec.name)
-        row.update(evaluate_motion(spec, case.controller, case.track_options, keep_dir=run_dir))
+        row.update(evaluate_motion(spec, case.controller, track, keep_dir=run_dir))
     except JumpError as exc:
         row.update(status=type(exc).__name__, error=str(exc), success=False)
     except Exception as exc:  # noqa: BLE001 - one broken case must not stop the batch
         row.update(status="error", error=f"{type(exc).__name__}: {exc}", success=False)
     row["wall_time_s"] = round(time.perf_counter() - t0, 3)
+    if provenance is not None:
+        row["provenance"] = provenance       # what produced the row (jumpcli.provenance), on the machine it ran on
     return row
 
 
@@ -336,7 +349,7 @@ CSV_COLUMNS: tuple[str, ...] = (
     "start_com", "touchdown_com", "landing_error_m", "landing_error_horizontal_m", "jump_distance_m",
     "landing_error_pct", "liftoff_velocity_error", "max_orientation_error_deg", "torque_saturation_ticks",
     "qp_failures", "solve_time_ms", "solver_iterations", "tick_time_us_median", "real_time_factor",
-    "track_options", "rollout_path", "wall_time_s",
+    "track_options", "rollout_path", "wall_time_s", "provenance",
 )
 
 
@@ -514,6 +527,11 @@ def run_batch(cases: Sequence[Case], results_path: Path, *, executor: Executor |
     results are never overwritten by accident. ``keep_rollouts``: each case's plan and rollout are
     kept in a run folder under :func:`rollouts_dir_for` (the row's ``rollout_path``). Returns every
     row of this batch, previous ones included, in case order.
+
+    A case the executor loses (its worker process died: a broken process pool, Dask's
+    ``KilledWorker``, a lost connection to the cluster) gets no row, so ``resume`` runs it again;
+    the others go on. If any was lost, :class:`jumpcli.errors.LostCasesError` is raised at the
+    end, after every other row is written, carrying the rows and the lost cases with the reasons.
     """
     check_results_path(results_path, resume, overwrite)
     writer = _ResultsWriter(results_path, overwrite=overwrite)
@@ -525,9 +543,14 @@ def run_batch(cases: Sequence[Case], results_path: Path, *, executor: Executor |
         if own:
             executor = process_pool(workers)
         new: dict[str, dict[str, Any]] = {}
+        lost: list[tuple[Case, str]] = []
         futures: dict[Future, Case] = {executor.submit(run_case, c, keep_dir): c for c in todo}
         for fut in as_completed(futures):
-            row = fut.result()
+            try:
+                row = fut.result()
+            except Exception as exc:  # noqa: BLE001 - run_case never raises: the executor lost this case
+                lost.append((futures[fut], f"{type(exc).__name__}: {exc}"))
+                continue
             writer.write(row)
             new[row["case_id"]] = row
             if on_result:
@@ -537,7 +560,12 @@ def run_batch(cases: Sequence[Case], results_path: Path, *, executor: Executor |
         if own and executor is not None:
             executor.shutdown(wait=True, cancel_futures=True)
     merged = {**done, **new}
-    return [merged[c.case_id] for c in cases if c.case_id in merged]
+    rows = [merged[c.case_id] for c in cases if c.case_id in merged]
+    if lost:
+        raise LostCasesError(f"{results_path}: {len(lost)} of {len(todo)} cases lost (first: {lost[0][0].label} "
+                             f"{lost[0][0].controller}: {lost[0][1]}); their workers died, so they have no row: "
+                             f"--resume runs them again", rows=rows, lost=lost)
+    return rows
 
 
 def _json_default(obj: Any) -> Any:

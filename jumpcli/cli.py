@@ -8,10 +8,16 @@ Exit codes (the README's table, "Exit codes and errors"):
 - 3 infeasible motion;
 - 4 solver failure;
 - 5 unreadable, foreign or other-schema plan, rollout or run file;
-- 6 simulation failure (the scene cannot be built, or ``track`` diverged: the rollout is still written);
+- 6 simulation failure (the scene cannot be built, ``track`` diverged or its controller failed: the
+  rollout is still written);
 - 7 ``batch`` fell short of ``--max-error-pct`` / ``--min-success``;
 - 8 ``track``'s jump failed (success false): the rollout is written and the table or JSON printed first;
+- 9 ``batch --baseline`` / ``compare`` found a case worse than the baseline past ``--max-regression``
+  (its success lost, or its landing error up by more than that many percentage points);
+- 10 ``batch`` lost cases (a worker process died): they have no row, ``--resume`` runs them again;
 - 1 anything else (an internal error).
+
+When a batch meets several, its exit code is the first of 10, 9, 7.
 """
 
 from __future__ import annotations
@@ -27,8 +33,8 @@ from typer.core import TyperCommand, TyperGroup
 
 from jumpcli import __version__
 from jumpcli.batch import bundled_sweeps
-from jumpcli.errors import (InfeasibleError, InputError, JumpError, JumpFailedError, PlanFileError, ShortfallError,
-                            SimulationError, SolverError)
+from jumpcli.errors import (InfeasibleError, InputError, JumpError, JumpFailedError, LostCasesError, PlanFileError,
+                            RegressionError, ShortfallError, SimulationError, SolverError)
 
 # The choices of the options that take one, in the help and checked here (one line, a did-you-mean).
 # Their owners are jumpcli.tracking.CONTROLLERS, jumpcli.trajopt (SOLVERS and DEFAULT_SOLVER),
@@ -44,7 +50,7 @@ BENCH_SUITES: tuple[str, ...] = ("planning", "tracking", "study", "running", "ro
 _STATUS_OF: tuple[tuple[type, str], ...] = (
     (InputError, "bad_input"), (InfeasibleError, "infeasible"), (SolverError, "solver_failed"),
     (PlanFileError, "unreadable_file"), (SimulationError, "simulation_failed"), (ShortfallError, "short"),
-    (JumpError, "error"),
+    (RegressionError, "regressed"), (LostCasesError, "lost"), (JumpError, "error"),
 )
 
 
@@ -82,6 +88,19 @@ def _choice(flag: str, value: str, choices: Sequence[str], what: str) -> str:
     if near:
         raise InputError(f"{flag}: unknown {what} {value!r} (did you mean '{near[0]}'?)")
     raise InputError(f"{flag}: expected one of {', '.join(choices)}, got {value!r}")
+
+
+def _controller(flag: str, value: str) -> str:
+    """A built-in controller, or a plugin's (an entry point's name, ``package.module:Name``) that loads;
+    else InputError naming the flag (a did-you-mean among the built-in and installed ones)."""
+    if value in CONTROLLERS:
+        return value
+    from jumpcli.plugins import plugin_problem
+
+    problem = plugin_problem(value, CONTROLLERS)
+    if problem is not None:
+        raise InputError(f"{flag}: {problem}")
+    return value
 
 
 def _fail(exc: BaseException, debug: bool, as_json: bool) -> None:
@@ -196,7 +215,8 @@ def track(
                                                       "(its up-to-date plan in runs/<motion>/ reused, else planned "
                                                       "there first). Default: the most recent plan."),
     controller: str = typer.Option("vboc", "--controller", "-c", metavar=_metavar(CONTROLLERS),
-                                   help="vboc (feedback) or open-loop."),
+                                   help="vboc (feedback), open-loop, or a controller of your own: an installed "
+                                        "jumpcli.controllers entry point's name or package.module:Name."),
     push_force: float = typer.Option(0.0, help="Push on the trunk, N (0: none)."),
     push_direction: str = typer.Option("0,1,0", help="Its direction, world frame, x,y,z."),
     push_start: float = typer.Option(0.1, help="When it starts, s after the start of takeoff."),
@@ -238,7 +258,7 @@ def track(
     from jumpcli import pipeline
 
     def run() -> Any:
-        ctrl = _choice("--controller", controller, CONTROLLERS, "controller")
+        ctrl = _controller("--controller", controller)
         clock = _choice("--charge-clock", charge_clock, CHARGE_CLOCKS, "clock")
         if solver is not None:
             _choice("--solver", solver, SOLVERS, "solver")
@@ -264,8 +284,9 @@ def track(
 
         summary.print_track(out)
     if result.rollout.status != "ok":
-        typer.echo(f"error: {result.path}: simulation {result.rollout.status}: {result.rollout.status_message}",
-                   err=True)
+        what = "the controller failed" if result.rollout.status == "controller_failed" else \
+            f"simulation {result.rollout.status}"
+        typer.echo(f"error: {result.path}: {what}: {result.rollout.status_message}", err=True)
         raise typer.Exit(SimulationError.exit_code)
     if not result.rollout.metrics.success:
         from jumpcli.summary import failure_headline
@@ -307,14 +328,38 @@ def report(
         typer.echo(f"figure: {figure}", err=True)
 
 
+def _check_reports(junit: Path | None, summary_md: Path | None) -> None:
+    """Refuse, before any work, a ``--junit`` that is not a writable ``.xml``, a ``--summary-md`` not a ``.md``."""
+    from jumpcli.atomic import check_writable
+
+    if junit is not None:
+        check_writable(junit, "--junit", (".xml",))
+    if summary_md is not None:
+        check_writable(summary_md, "--summary-md", (".md",))
+
+
+def _regression_exit(cmp: Any, results: Path) -> None:
+    """With a ``--max-regression`` exceeded: one line per regressed case on stderr (then exit 9 follows)."""
+    for line in cmp.regression_lines():
+        typer.echo(f"error: {results}: regressed against {cmp.baseline}: {line}", err=True)
+
+
+_MAX_REGRESSION_HELP = ("Exit 9 if a case lost its success, or its landing error grew by more than this many "
+                        "percentage points, against the baseline.")
+
+
 @app.command(cls=_Command)
 def batch(
     sweep: Path = typer.Argument(..., help="A sweep YAML file (a base motion and values to vary, or motion files), "
                                            f"or a bundled sweep: {', '.join(bundled_sweeps()) or 'none'} "
                                            "(see `jumpcli motions`)."),
     controllers: Optional[str] = typer.Option(None, "--controllers", help="Comma-separated, e.g. vboc,open-loop "
+                                                                           "or vboc,my_pkg.ctrl:Mine "
                                                                            "(default: the sweep's)."),
     workers: int = typer.Option(0, "--workers", "-j", min=0, help="Worker processes (0: one per core)."),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Run the cases on the Dask cluster whose "
+                                                                      "scheduler is at this address "
+                                                                      "(tcp://HOST:PORT; the dask extra)."),
     output: Optional[Path] = typer.Option(None, "-o", "--output",
                                           help="Results file, .jsonl or .csv (default runs/batch/<sweep>.jsonl)."),
     resume: bool = typer.Option(False, "--resume", help="Continue an existing results file, skipping finished cases."),
@@ -324,64 +369,175 @@ def batch(
                                                                       "`jumpcli report`)."),
     max_error_pct: Optional[float] = typer.Option(None, help="Exit 7 if a controller's mean landing error % is above."),
     min_success: Optional[float] = typer.Option(None, help="Exit 7 if a controller's success rate (0-1) is below."),
+    baseline: Optional[Path] = typer.Option(None, "--baseline", help="Compare case by case with this earlier "
+                                                                     "results file (.jsonl or .csv)."),
+    max_regression: Optional[float] = typer.Option(None, help=_MAX_REGRESSION_HELP),
+    junit: Optional[Path] = typer.Option(None, "--junit", help="Also write JUnit XML (.xml): a test case per jump "
+                                                               "and controller."),
+    summary_md: Optional[Path] = typer.Option(None, "--summary-md", help="Also write the summary (and the "
+                                                                         "comparison) as Markdown (.md)."),
     figure: Optional[Path] = typer.Option(None, help="Also draw error against desired landing position (PNG)."),
     compare_paper: bool = typer.Option(False, "--compare-paper", help="Show the paper's 40-jump figures beside."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON instead of the table."),
     debug: bool = typer.Option(False, "--debug", help=_DEBUG_HELP),
 ) -> None:
-    """Plan and track many jumps (a sweep), stream results, summarise per controller."""
+    """Plan and track many jumps (a sweep), stream results, summarise per controller; compare with a baseline."""
     import os
 
+    from jumpcli import baseline as baseline_mod
     from jumpcli import batch as batch_mod
     from jumpcli import summary
     from jumpcli.atomic import check_writable
-    from jumpcli.errors import ShortfallError
 
     def prepare() -> Any:
         batch_mod.check_thresholds(max_error_pct, min_success)
+        baseline_mod.check_max_regression(max_regression)
+        if max_regression is not None and baseline is None:
+            raise InputError("--max-regression: compares with a baseline; give --baseline OLD.jsonl")
+        if scheduler is not None:
+            from jumpcli.cluster import check_scheduler_address
+
+            check_scheduler_address(scheduler)
+            if workers:
+                raise InputError("--workers: with --scheduler the cluster's workers run the cases; give one of them")
         ctrl = [c.strip() for c in controllers.split(",") if c.strip()] if controllers else None
         for c in ctrl or ():
-            _choice("--controllers", c, CONTROLLERS, "controller")
+            _controller("--controllers", c)
         sw = batch_mod.load_sweep(sweep, ctrl)
         path = output or Path("runs") / "batch" / f"{sw.name}.jsonl"
         batch_mod.check_results_path(path, resume, overwrite)
+        base_rows = None
+        if baseline is not None:
+            if baseline.exists() and path.exists() and baseline.resolve() == path.resolve():
+                raise InputError(f"--baseline: {baseline} is the results file this batch writes; compare with "
+                                 f"an earlier one")
+            base_rows = baseline_mod.read_results_file(baseline, "baseline")
+        _check_reports(junit, summary_md)
         if figure is not None:
             check_writable(figure, "--figure", (".png",))
             from jumpcli.figures import require_matplotlib
 
             require_matplotlib()
-        return sw, batch_mod.expand_cases(sw), path
+        return sw, batch_mod.expand_cases(sw), path, base_rows
 
-    sw, cases, path = _guard(prepare, debug, as_json)
-    n_workers = workers or os.cpu_count() or 1
+    sw, cases, path, base_rows = _guard(prepare, debug, as_json)
 
-    def run() -> Any:
+    def run() -> tuple[list[dict[str, Any]], list[Any]]:
         done = {r["case_id"] for r in batch_mod.read_results(path)} if resume else set()
         todo = sum(c.case_id not in done for c in cases)
-        with summary.BatchProgress(todo, f"{sw.name}: {todo} cases, {n_workers} workers") as bar:
-            return batch_mod.run_batch(cases, path, workers=n_workers, resume=resume, overwrite=overwrite,
-                                       keep_rollouts=keep_rollouts, on_result=bar)
 
-    rows = _guard(run, debug, as_json)
+        def go(executor: Any, n: int) -> list[dict[str, Any]]:
+            with summary.BatchProgress(todo, f"{sw.name}: {todo} cases, {n} workers") as bar:
+                return batch_mod.run_batch(cases, path, executor=executor, workers=n, resume=resume,
+                                           overwrite=overwrite, keep_rollouts=keep_rollouts, on_result=bar)
+
+        try:
+            if scheduler is None:
+                return go(None, workers or os.cpu_count() or 1), []
+            from jumpcli.cluster import dask_executor
+
+            with dask_executor(scheduler) as (executor, n):
+                return go(executor, n), []
+        except LostCasesError as exc:       # the rows it has are written; report them, then exit 10
+            return exc.rows, exc.lost
+
+    rows, lost = _guard(run, debug, as_json)
     agg = batch_mod.summarise(rows)
     if figure is not None:
         from jumpcli import figures
 
         _guard(lambda: figures.plot_landing_study(rows, figure, title=sw.name), debug, as_json)
     short = batch_mod.shortfalls(agg, max_error_pct, min_success)
+    cmp = None if base_rows is None else baseline_mod.compare_rows(
+        base_rows, rows, baseline_name=str(baseline), results_name=str(path), max_regression_pp=max_regression)
+    lost_lines = [f"{case.label} ({case.controller}): {reason}" for case, reason in lost]
+    title = f"{sw.name} ({len(rows)} cases) -> {path}"
+
+    def reports() -> None:
+        if junit is not None:
+            from jumpcli.junit import write_junit
+
+            write_junit(junit, rows, name=sw.name, comparison=cmp, lost=lost)
+        if summary_md is not None:
+            from jumpcli.atomic import write_text_atomic
+
+            write_text_atomic(summary_md, baseline_mod.batch_markdown(title, agg, comparison=cmp, shortfalls=short,
+                                                                      lost=lost_lines))
+
+    _guard(reports, debug, as_json)
+    status = "lost" if lost else "regressed" if cmp is not None and cmp.fails else "short" if short else "ok"
     if as_json:
         import dataclasses
 
-        typer.echo(json.dumps({"status": "ok" if not short else "short", "results_path": str(path),
-                               "summary": [dataclasses.asdict(s) for s in agg], "shortfalls": short}))
+        typer.echo(json.dumps({"status": status, "results_path": str(path),
+                               "summary": [dataclasses.asdict(s) for s in agg], "shortfalls": short,
+                               "comparison": None if cmp is None else cmp.as_dict(), "lost": lost_lines}))
     else:
-        summary.print_batch_summary(agg, title=f"{sw.name} ({len(rows)} cases) -> {path}", paper=compare_paper)
-        if figure is not None:
-            typer.echo(f"figure: {figure}", err=True)
+        summary.print_batch_summary(agg, title=title, paper=compare_paper)
+        if cmp is not None:
+            summary.print_comparison(cmp)
+        for what, p in (("figure", figure), ("junit", junit), ("summary", summary_md)):
+            if p is not None:
+                typer.echo(f"{what}: {p}", err=True)
+    for w in (cmp.warnings if cmp is not None else ()):
+        typer.echo(f"warning: {w}", err=True)
+    for line in short:
+        typer.echo(f"error: {sw.source}: {line}", err=True)
+    if cmp is not None and cmp.fails:
+        _regression_exit(cmp, path)
+    if lost:
+        for line in lost_lines:
+            typer.echo(f"error: {path}: lost {line}", err=True)
+        typer.echo(f"error: {path}: {len(lost)} cases lost (their workers died); --resume runs them again", err=True)
+        raise typer.Exit(LostCasesError.exit_code)
+    if cmp is not None and cmp.fails:
+        raise typer.Exit(RegressionError.exit_code)
     if short:
-        for line in short:
-            typer.echo(f"error: {sw.source}: {line}", err=True)
         raise typer.Exit(ShortfallError.exit_code)
+
+
+@app.command(cls=_Command)
+def compare(
+    baseline: Path = typer.Argument(..., help="The earlier results file (.jsonl or .csv): the baseline."),
+    results: Path = typer.Argument(..., help="The results file to judge against it."),
+    max_regression: Optional[float] = typer.Option(None, help=_MAX_REGRESSION_HELP),
+    junit: Optional[Path] = typer.Option(None, "--junit", help="Also write JUnit XML (.xml): a test case per case "
+                                                               "of RESULTS, its regression a failure."),
+    as_json: bool = typer.Option(False, "--json", help="Print the comparison as JSON."),
+    markdown: bool = typer.Option(False, "--markdown", help="Print the comparison as Markdown (a pull-request "
+                                                            "comment)."),
+    debug: bool = typer.Option(False, "--debug", help=_DEBUG_HELP),
+) -> None:
+    """Compare two batch results files case by case: success and landing error, regressions and improvements."""
+    from jumpcli import baseline as baseline_mod
+
+    def run() -> Any:
+        baseline_mod.check_max_regression(max_regression)
+        _check_reports(junit, None)
+        before = baseline_mod.read_results_file(baseline, "baseline")
+        after = baseline_mod.read_results_file(results, "results file")
+        cmp = baseline_mod.compare_rows(before, after, baseline_name=str(baseline), results_name=str(results),
+                                        max_regression_pp=max_regression)
+        if junit is not None:
+            from jumpcli.junit import write_junit
+
+            write_junit(junit, after, name=results.stem, comparison=cmp)
+        return cmp
+
+    cmp = _guard(run, debug, as_json)
+    if as_json:
+        typer.echo(json.dumps(cmp.as_dict()))
+    elif markdown:
+        typer.echo(baseline_mod.comparison_markdown(cmp), nl=False)
+    else:
+        from jumpcli import summary
+
+        summary.print_comparison(cmp)
+    for w in cmp.warnings:
+        typer.echo(f"warning: {w}", err=True)
+    if cmp.fails:
+        _regression_exit(cmp, results)
+        raise typer.Exit(RegressionError.exit_code)
 
 
 @app.command(cls=_Command)
