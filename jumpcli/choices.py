@@ -58,7 +58,7 @@ import numpy as np
 
 from jumpcli.constants import GRAVITY_MPS2, N_FEET
 from jumpcli.errors import InfeasibleError
-from jumpcli.motion import MotionSpec, ReferenceParams, Rotation
+from jumpcli.motion import MotionSpec, ReferenceParams, Rotation, TrackingWeights
 from jumpcli.robot import RobotParams
 from jumpcli.terrain import Terrain
 
@@ -106,9 +106,11 @@ def _running_rules(spec: MotionSpec) -> tuple[MotionSpec, list[Choice]]:
         choices.append(Choice("reference.beta", RUNNING_BETA, "a running takeoff starts on a moving body: half "
                               "the static crouch's sink (the paper's -0.1)"))
     scaled = {}
+    defaults = TrackingWeights()
     for name in ("pos", "vel", "omega"):
         if f"tracking.{name}" not in spec.given:
-            scaled[name] = RUNNING_TRACKING_SCALE * getattr(tracking, name)
+            # From the shared default, not the spec's value: resolving a resolved motion changes nothing.
+            scaled[name] = RUNNING_TRACKING_SCALE * getattr(defaults, name)
             choices.append(Choice(f"tracking.{name}", scaled[name], "a running takeoff starts from the measured "
                                   "run-up, off its plan: three times the static tracking weight"))
     if scaled:

@@ -937,6 +937,9 @@ def track_from(sim: Simulation, plan: Plan, controller: Controller, options: Tra
                   & ~np.asarray(tr.contact[max(k_liftoff_from - 1, 0)], dtype=bool)) if k_liftoff_from > 0 else None
     swing_plan = _TakeoffSwing(plan, tuning)
     early_ticks = int(round(_EARLY_TOUCHDOWN_S / dt))
+    # A takeoff that lands its last group of feet lifts off no earlier than halfway through their stance:
+    # a foot bouncing off the ground at that touchdown (a pronk's) is not the liftoff.
+    k_liftoff_gate = k_liftoff_from + (last_k - k_liftoff_from) // 2
 
     kp_swing, kd_swing = tuning.gains("swing")
     kp_flight, kd_flight = tuning.gains("flight")
@@ -981,10 +984,12 @@ def track_from(sim: Simulation, plan: Plan, controller: Controller, options: Tra
             if ph.phase == PHASE_TAKEOFF:
                 k_now = i - ph.takeoff_start
                 if ph.liftoff_after is None and (last_group is None or k_now > last_k or (
-                        k_now >= k_liftoff_from - early_ticks and (ms.foot_contact & last_group).any())):
+                        k_now >= max(k_liftoff_from - early_ticks, k_liftoff_gate)
+                        and (ms.foot_contact & last_group).any())):
                     ph.liftoff_after = i     # the scoring's window (the record's own contacts)
                 if seen_last_down is None and (last_group is None or k_now > last_k or (
-                        k_now >= k_liftoff_from - early_ticks and (seen.foot_contact & last_group).any())):
+                        k_now >= max(k_liftoff_from - early_ticks, k_liftoff_gate)
+                        and (seen.foot_contact & last_group).any())):
                     seen_last_down = i
                 if not seen.foot_contact.any() and seen_last_down is not None:
                     ph.phase, ph.liftoff, ph.flight_start = PHASE_FLIGHT, i, i

@@ -194,3 +194,6 @@ def test_a_running_takeoff_gets_the_running_rules(robot) -> None:
     assert own.tracking.vel == 2.0 and own.reference.beta == -0.1
     static = resolve(motion_from_text("name: s\nlanding: {target: [0.3, 0]}"), robot)[0]
     assert static.reference.beta == ReferenceParams().beta and static.tracking == TrackingWeights()
+    # Resolving a resolved motion changes nothing (the trigger re-plans from the nominal plan's motion).
+    again = resolve(chosen, robot)[0]
+    assert again.tracking == chosen.tracking and again.reference.beta == chosen.reference.beta
