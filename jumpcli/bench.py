@@ -598,6 +598,7 @@ def _generalisation_markdown(res: dict[str, Any], rows: Sequence[dict[str, Any]]
     if res.get("figure"):
         lines += ["", f"![success and landing error per family]({res['figure']})"]
     lines += ["", "Data: `benchmarks/generalisation.json`."]
+    return "\n".join(lines)
 
 
 # --------------------------------------------------------------------------- robustness (issue 13)
