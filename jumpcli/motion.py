@@ -224,13 +224,14 @@ class CostWeights:
 class TrackingWeights:
     """VBOC weights (docs/method.md sec. 4-5) on s = [dp, eta, dv, dw, dp_feet] and du (N).
 
-    Chosen so the closed loop stays well below 1/ctrl_dt (docs/method.md: the Riccati
-    equation goes stiff when P_f is large against R). The bundled static motions raise
-    ``omega`` to 10 and ``final_omega`` to 0.02 in their files: the tracker measures the
-    whole robot's average angular velocity (angular momentum over composite inertia),
-    what the flight keeps, and at 1e-3 the legs' share of the momentum stayed
-    uncorrected (a lateral jump lifted off rolling at 0.8 rad/s). ``final_omega`` is what
-    makes the Riccati flow stiff: 0.02 needs about 5 RK4 substeps, 1 about 190.
+    The closed loop stays well below 1/ctrl_dt with these. ``omega`` is 10 because the
+    tracker measures the whole robot's average angular velocity (angular momentum over
+    composite inertia), what the flight keeps: at 1e-3 the legs' share of the momentum went
+    uncorrected (a lateral jump lifted off rolling at 0.8 rad/s). The default discrete
+    Riccati recursion is exact for any of them; the continuous one (``--riccati
+    continuous``) goes stiff as ``final_omega`` grows against ``force`` (0.02 needs about 5
+    RK4 substeps, 1 about 190). Running jumps scale ``pos``, ``vel`` and ``omega`` by rule
+    (jumpcli.choices).
     """
 
     pos: float = 10.0

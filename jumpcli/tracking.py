@@ -271,10 +271,12 @@ class TrackTuning:
             that crosses such ground pulls every leg in, from liftoff on.
         flight_tuck_s: how long the flight PD takes to pull a leg in (the planner's clearance
             check counts the feet at full depth until then).
-        flight_approach_s: in flight the legs hold the stand pose (the planned rotation's rigid
-            body) until this long before the predicted touchdown, then blend into the landing
-            pose: time for the legs to swing there (the flight PD's settling time) and for the
-            trunk's reaction to their swing to end before the feet meet the ground.
+        flight_arrive_fraction: in flight the legs blend from the stand pose (the planned
+            rotation's rigid body) into the landing pose, arriving when this fraction of the
+            planned flight has passed (by the predicted time to touchdown): half, so that the
+            trunk's reaction to their swing (a lateral capture step rolls it by tens of degrees)
+            is over, and re-levelled for, well before the feet meet the ground. Measured: a
+            blend over the last 0.2 s left the study's lateral jumps landing 5 % short.
         flight_level_fraction: how much of the predicted touchdown tilt the landing legs take
             out (0: legs perpendicular to the trunk, 1: along world vertical, where they
             support the robot; the trunk's reaction to the swing is left to the landing).
@@ -330,7 +332,7 @@ class TrackTuning:
     flight_edge_lookahead_s: float = 0.08
     flight_tuck_s: float = 0.1
     flight_level_fraction: float = 1.0
-    flight_approach_s: float = 0.2
+    flight_arrive_fraction: float = 0.5
     landing_capture_gain: float = 1.0
     landing_com_height_m: float | None = None
     landing_leg_length_m: float = 0.33
@@ -509,9 +511,26 @@ def _predict_touchdown_s(ms: MeasuredState, drop_m: float) -> float:
     return max((vz + math.sqrt(disc)) / GRAVITY_MPS2, 0.0)
 
 
+def _com_in_trunk_now(sim: Simulation, ms: MeasuredState, robot: RobotParams) -> np.ndarray:
+    """(3,) the whole robot's COM in the trunk frame (trunk origin) at the measured leg pose, m.
+
+    The feet's trunk-frame centres (forward kinematics of the measured joint angles) less their
+    COM-relative positions rotated into the trunk frame, averaged over the feet. Legs swung
+    sideways or forward carry the COM with them (a quarter of the mass is in the legs): landing
+    feet placed about the stand pose's COM offset would be off by that shift, and by its
+    height once the trunk is tilted.
+    """
+    centres_world = ms.foot_pos_world_m + [0.0, 0.0, robot.foot_radius_m]
+    rel_trunk = (centres_world - ms.com_pos_world_m) @ ms.R_world_body
+    return np.mean(sim.leg_forward_kinematics_body(ms.joint_pos_rad) - rel_trunk, axis=0)
+
+
 def _landing_feet_trunk(ms: MeasuredState, R_td: np.ndarray, robot: RobotParams, tuning: TrackTuning,
-                        landing_height: float, t_td: float) -> np.ndarray:
+                        landing_height: float, t_td: float, com_in_trunk_m: np.ndarray) -> np.ndarray:
     """(4, 3) foot sphere centres in the trunk frame for a touchdown with the trunk at ``R_td``.
+
+    ``com_in_trunk_m`` (3,): where the whole robot's COM is in the trunk frame now
+    (:func:`_com_in_trunk_now`), the point the feet are placed about.
 
     The feet go in the legs' frame F (the touchdown attitude with ``flight_level_fraction`` of
     its tilt taken out): under the hips (the stand pose's xy) at ``landing_height`` below the
@@ -539,33 +558,37 @@ def _landing_feet_trunk(ms: MeasuredState, R_td: np.ndarray, robot: RobotParams,
     rel[:, :2] *= shrink[:, None]
     rel[:, 2] = np.maximum(rel[:, 2], -np.sqrt(np.maximum(cap * cap - np.sum(rel[:, :2] ** 2, axis=1), 0.0)))
     feet = hips + rel
-    return (feet + [0.0, 0.0, robot.foot_radius_m]) @ M + robot.com_in_trunk_m
+    return (feet + [0.0, 0.0, robot.foot_radius_m]) @ M + com_in_trunk_m
 
 
 def _flight_pose(sim: Simulation, ms: MeasuredState, omega_c_body: np.ndarray, q_neutral: np.ndarray,
                  robot: RobotParams, tuning: TrackTuning, terrain: Terrain, landing_ground_z: float,
-                 landing_height: float) -> np.ndarray:
-    """(12,) joint targets in flight: the neutral pose, then the landing pose for the touchdown it sees coming.
+                 landing_height: float, flight_time_s: float) -> np.ndarray:
+    """(12,) joint targets in flight: from the neutral pose into the landing pose for the touchdown it sees coming.
 
-    The legs hold ``q_neutral`` (the stand pose: the single rigid body the plan's rotation
-    assumes, so the trunk turns as planned; legs moving relative to the trunk would turn it
-    by their reaction; pulled in if the flight crosses higher ground, :func:`crosses_higher_ground`). From ``flight_approach_s`` before the predicted touchdown (ballistic
-    COM to ``landing_height`` over ``landing_ground_z``) they blend, smoothly in joint space,
-    into the landing pose (:func:`_landing_feet_trunk`) for the attitude predicted at
-    touchdown: the trunk turning rigidly at the whole robot's angular velocity
-    ``omega_c_body`` until then. A foot over ground higher than the landing spot (a hurdle, the
+    The legs leave ``q_neutral`` (the stand pose, the single rigid body the plan's rotation
+    assumes; pulled in if the flight crosses higher ground, :func:`crosses_higher_ground`) and
+    blend, smoothly in joint space, into the landing pose (:func:`_landing_feet_trunk`) for the
+    attitude predicted at touchdown (ballistic COM down to ``landing_height`` over
+    ``landing_ground_z``; the trunk turning rigidly at the whole robot's angular velocity
+    ``omega_c_body`` until then), arriving once ``flight_arrive_fraction`` of the planned
+    flight ``flight_time_s`` (s) has passed and holding it, re-levelled every tick, from then on. A foot over ground higher than the landing spot (a hurdle, the
     platform a jump leaves), or over it within ``flight_edge_lookahead_s`` of the COM's travel,
     is pulled in to a leg length of ``flight_edge_tuck_height_m``.
     """
     R = ms.R_world_body
     com = ms.com_pos_world_m
     t_td = _predict_touchdown_s(ms, float(com[2] - landing_ground_z - landing_height))
-    s = _smoothstep(1.0 - t_td / tuning.flight_approach_s)
+    # Into the landing pose by mid-flight (planned): every leg move turns the trunk by its reaction,
+    # and only a move that is over well before touchdown leaves the ticks after it to re-level the
+    # feet for the attitude it caused (a lateral capture step rolls the trunk by tens of degrees).
+    s = _smoothstep((1.0 - t_td / max(flight_time_s, 1e-3)) / tuning.flight_arrive_fraction)
     if s <= 0.0:
         q = np.array(q_neutral, dtype=float)
     else:
         R_td = R @ so3.exp(np.asarray(omega_c_body, dtype=float) * t_td)
-        q_land, _ = sim.leg_inverse_kinematics_body(_landing_feet_trunk(ms, R_td, robot, tuning, landing_height, t_td))
+        q_land, _ = sim.leg_inverse_kinematics_body(_landing_feet_trunk(ms, R_td, robot, tuning, landing_height, t_td,
+                                                                      _com_in_trunk_now(sim, ms, robot)))
         q = (1.0 - s) * np.asarray(q_neutral, dtype=float) + s * q_land
     # A foot over ground higher than the landing spot (a hurdle, the platform the jump leaves), or
     # about to be (the COM's travel in flight_edge_lookahead_s), is pulled in to clear it.
@@ -1056,7 +1079,8 @@ def track_from(sim: Simulation, plan: Plan, controller: Controller, options: Tra
                     q_air = _retracted(sim, seen, ph, i, q_end_ref, tuning, q_tucked)
                 else:
                     q_air = _flight_pose(sim, seen, obs.tracking.omega_body_radps, q_neutral, robot, tuning,
-                                         spec.terrain, landing_ground_z, landing_height)
+                                         spec.terrain, landing_ground_z, landing_height,
+                                         float(plan.prediction.flight_time_s))
                 tau = sim.joint_pd(q_air, kp_flight, kd_flight)
             else:
                 # Feet still in the air reach for the ground; feet down carry the balance wrench.
