@@ -46,7 +46,7 @@ CONTROLLER_NAMES: tuple[str, ...] = ("vboc", "open-loop")
 _SWEEP_KEYS = ("name", "description", "base", "motions", "controllers", "vary", "targets", "track", "variants")
 # Keys a sweep may vary: dotted motion-file keys, and the track options.
 _MOTION_VARY_PREFIXES = ("landing.", "rotation.", "initial.", "physics.", "reference.", "takeoff.", "terrain",
-                         "obstacle.", "run.", "weights.", "tracking.")
+                         "obstacle.", "run.", "weights.", "tracking.", "robot")
 _TRACK_KEYS = ("friction", "mass_scale", "inertia_scale", "payload_kg", "push", "delay_ticks", "seed", "noise")
 # A variant's name: these characters, at most this long (`/` groups variants into kinds: `push_40n/+x`).
 _VARIANT_NAME_CHARS = "_-+./"
@@ -110,8 +110,20 @@ def resolve_sweep_path(arg: Path) -> Path:
                      f"(bundled: {', '.join(bundled) or 'none'})")
 
 
-def load_sweep(path: Path, controllers: Sequence[str] | None = None) -> Sweep:
+def _absolute_robot(value: Any, here: Path) -> Any:
+    """A motion's ``robot`` as its case's text must carry it: a bundled name as it is, a robot file's path
+    made absolute from ``here`` (the folder of the file that wrote it), since a case runs from text."""
+    if isinstance(value, str) and ("/" in value or value.endswith((".yaml", ".yml"))) and not Path(value).is_absolute():
+        return str((here / value).resolve())
+    return value
+
+
+def load_sweep(path: Path, controllers: Sequence[str] | None = None, robot: str | None = None) -> Sweep:
     """Read and validate a sweep file (unknown keys, empty ranges and bad motions are refused).
+
+    ``robot`` (``--robot``: a bundled name or a robot file, relative to the working directory) runs every
+    case on that robot, over the motions' own ``robot``; a sweep may also vary ``robot`` (an axis, as any
+    motion key: ``vary: {robot: [mini_cheetah, go1]}``).
 
     Track options: the ``track`` section under every case, ``vary: track.<option>`` (or a dotted key
     into ``push`` and ``noise``) merged over it key by key, and ``variants`` (:func:`_named_variants`)
@@ -134,6 +146,8 @@ def load_sweep(path: Path, controllers: Sequence[str] | None = None) -> Sweep:
         mpath = cand if cand.is_file() else resolve_motion_path(ref)
         mdata, text = read_yaml(mpath)
         motion_from_text(text, str(mpath))  # validate the base as it is
+        if isinstance(mdata, dict) and "robot" in mdata:
+            mdata["robot"] = _absolute_robot(mdata["robot"], mpath.parent)
         return str(mpath), mdata
 
     motions: list[tuple[str, str, dict]] = []
@@ -146,6 +160,8 @@ def load_sweep(path: Path, controllers: Sequence[str] | None = None) -> Sweep:
             if isinstance(item, dict):
                 # A motion written in place: validated as if it were a file of its own.
                 msrc, mdata = f"{src} (motions[{j}])", item
+                if "robot" in mdata:
+                    mdata["robot"] = _absolute_robot(mdata["robot"], here)
                 motion_from_text(dump_yaml(mdata), msrc)
             else:
                 msrc, mdata = motion_data(item, f"motions[{j}]")
@@ -157,6 +173,8 @@ def load_sweep(path: Path, controllers: Sequence[str] | None = None) -> Sweep:
         for key, values in vary.items():
             if not isinstance(values, list) or not values:
                 raise ck.fail(f"vary.{key}", "expected a non-empty list of values")
+            if key == "robot":
+                values = [_absolute_robot(v, here) for v in values]
             if key.startswith("track."):
                 opt = key[len("track."):].split(".")[0]      # track.push.force_n varies one key of push
                 if opt not in _TRACK_KEYS:
@@ -189,6 +207,13 @@ def load_sweep(path: Path, controllers: Sequence[str] | None = None) -> Sweep:
         if track_axes:
             track_variants = [_track_combo(track_axes, combo, src)
                               for combo in itertools.product(*[v for _, v in track_axes])]
+    if robot is not None:
+        from jumpcli.robots.description import resolve_robot
+
+        chosen = resolve_robot(robot, field="--robot")
+        value = chosen.name if chosen.bundled else str(Path(chosen.source).resolve())
+        for _, _, mdata in motions:
+            mdata["robot"] = value
     for label, msrc, mdata in motions:   # every case's motion, as it will run: refused now, not case by case
         motion_from_text(dump_yaml(mdata), msrc)
     base_track = ck.mapping(top.get("track"), "track", _TRACK_KEYS)
@@ -320,6 +345,7 @@ def run_case(case: Case, keep_dir: str | None = None) -> dict[str, Any]:
     try:
         spec = motion_from_text(case.motion_text, case.motion_source)
         row["motion"] = spec.name
+        row["robot"] = spec.robot.name
         run_dir = None if keep_dir is None else Path(keep_dir) / case_folder(case, spec.name)
         row.update(evaluate_motion(spec, case.controller, case.track_options, keep_dir=run_dir))
     except JumpError as exc:
@@ -332,7 +358,7 @@ def run_case(case: Case, keep_dir: str | None = None) -> dict[str, Any]:
 
 # Columns of a CSV results file (JSON Lines rows may hold more); lists and mappings are JSON-encoded.
 CSV_COLUMNS: tuple[str, ...] = (
-    "case_id", "label", "variant", "controller", "motion", "status", "error", "success", "failures", "target_landing",
+    "case_id", "label", "variant", "controller", "robot", "motion", "status", "error", "success", "failures", "target_landing",
     "start_com", "touchdown_com", "landing_error_m", "landing_error_horizontal_m", "jump_distance_m",
     "landing_error_pct", "liftoff_velocity_error", "max_orientation_error_deg", "torque_saturation_ticks",
     "qp_failures", "solve_time_ms", "solver_iterations", "tick_time_us_median", "real_time_factor",
@@ -569,15 +595,24 @@ class ControllerSummary:
     mean_solve_time_ms: float | None
     failures: int
     not_landed: int = 0
+    robot: str | None = None
+
+    @property
+    def name(self) -> str:
+        """The controller, and the robot when a batch ran several."""
+        return self.controller if self.robot is None else f"{self.controller} on {self.robot}"
 
 
 def summarise(rows: Iterable[dict[str, Any]]) -> list[ControllerSummary]:
-    """Count, success rate and landing-error statistics per controller."""
-    by: dict[str, list[dict]] = {}
+    """Count, success rate and landing-error statistics per controller (per robot and controller when the
+    rows are of several robots: a sweep varying ``robot``)."""
+    rows = list(rows)
+    several = len({r.get("robot") for r in rows if r.get("robot") is not None}) > 1
+    by: dict[tuple[str | None, str], list[dict]] = {}
     for r in rows:
-        by.setdefault(r["controller"], []).append(r)
+        by.setdefault((r.get("robot") if several else None, r["controller"]), []).append(r)
     out = []
-    for controller, rs in by.items():
+    for (robot, controller), rs in by.items():
         errs = [r["landing_error_pct"] for r in rs if r.get("landing_error_pct") is not None]
         solves = [r["solve_time_ms"] for r in rs if r.get("solve_time_ms") is not None]
         ok = sum(bool(r.get("success")) for r in rs)
@@ -589,6 +624,7 @@ def summarise(rows: Iterable[dict[str, Any]]) -> list[ControllerSummary]:
             mean_solve_time_ms=float(np.mean(solves)) if solves else None,
             failures=sum(1 for r in rs if r.get("status") not in (None, "ok")),
             not_landed=sum(1 for r in rs if r.get("status") != "ok" or r.get("touchdown_com") is None),
+            robot=robot,
         ))
     return out
 
@@ -605,14 +641,14 @@ def shortfalls(summary: Sequence[ControllerSummary], max_error_pct: float | None
     for s in summary:
         if max_error_pct is not None:
             if s.not_landed:
-                out.append(f"{s.controller}: {s.not_landed} of {s.count} cases did not land (their error counts as "
+                out.append(f"{s.name}: {s.not_landed} of {s.count} cases did not land (their error counts as "
                            f"infinite) > --max-error-pct {max_error_pct:g}")
             elif s.mean_error_pct is None:
-                out.append(f"{s.controller}: no case has a landing error % (all jumps in place, under 5 cm) for "
+                out.append(f"{s.name}: no case has a landing error % (all jumps in place, under 5 cm) for "
                            f"--max-error-pct {max_error_pct:g}")
             elif s.mean_error_pct > max_error_pct:
-                out.append(f"{s.controller}: mean landing error {s.mean_error_pct:.2f} % > --max-error-pct "
+                out.append(f"{s.name}: mean landing error {s.mean_error_pct:.2f} % > --max-error-pct "
                            f"{max_error_pct:g}")
         if min_success is not None and s.success_rate < min_success:
-            out.append(f"{s.controller}: success rate {s.success_rate:.2f} < --min-success {min_success:g}")
+            out.append(f"{s.name}: success rate {s.success_rate:.2f} < --min-success {min_success:g}")
     return out

@@ -251,7 +251,7 @@ def flight_clearance_problem(spec: MotionSpec, robot: RobotParams, p_lo: np.ndar
     p_lo, v_lo = np.asarray(p_lo, dtype=float), np.asarray(v_lo, dtype=float)
     from jumpcli.tracking import TrackTuning
 
-    tuning = TrackTuning()
+    tuning = TrackTuning().resolved(robot)
     h_stand = robot.com_height_stand_m
     # Over ground higher than the landing spot the flight pulls the legs in (TrackTuning.flight_edge_*),
     # within tuck_s of liftoff.
@@ -296,10 +296,8 @@ def _landing_footprint_problem(spec: MotionSpec, robot: RobotParams, land_xy: np
         for dx, dy in ((0.0, 0.0), (r, 0.0), (-r, 0.0), (0.0, r), (0.0, -r)):
             z = spec.terrain.height_m(x + dx, y + dy)
             if not (math.isfinite(z) and abs(z - z_ground) < 1e-6):
-                from jumpcli.constants import FEET
-
                 where = "a gap" if not math.isfinite(z) else f"ground {z - z_ground:+.2f} m from the landing spot's"
-                return (f"foot {FEET[k]} would land at ({x:.2f}, {y:.2f}) m, within {r:.2f} m of {where}: "
+                return (f"foot {robot.leg_names[k]} would land at ({x:.2f}, {y:.2f}) m, within {r:.2f} m of {where}: "
                         f"the feet land {abs(off[0]):.2f} m ahead and behind the COM")
     return None
 
@@ -330,6 +328,11 @@ def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[Mo
         if key not in given and "contacts" not in given:
             choices.append(Choice(key, value, f"the paper's takeoff horizon for a {spec.gait} takeoff "
                                               "(12 x 20 ms from a stand, 16 x 25 ms continuing a running gait)"))
+    if "physics.f_max" not in given:
+        choices.append(Choice("physics.f_max", spec.physics.f_max_n,
+                              f"{robot.name}'s force bound: three quarters of the least vertical force a leg holds at "
+                              f"the stand pose within its torque limits ({float(np.min(robot.force_bound_n)):.0f} N), "
+                              "to 5 N"))
     K, dt = spec.contacts.shape[0], spec.takeoff.dt_s
     T = K * dt
     m = robot.mass_kg
@@ -474,7 +477,7 @@ def apply_choices(spec: MotionSpec, choices: tuple[Choice, ...]) -> MotionSpec:
               "rotation.onset": ("rotation", "onset"), "tracking.pos": ("tracking", "pos"),
               "tracking.vel": ("tracking", "vel"), "tracking.omega": ("tracking", "omega")}
     # Chosen when the motion file is read (they shape its contact schedule): checked, not applied.
-    read = {"takeoff.knots": spec.takeoff.knots, "takeoff.dt": spec.takeoff.dt_s}
+    read = {"takeoff.knots": spec.takeoff.knots, "takeoff.dt": spec.takeoff.dt_s, "physics.f_max": spec.physics.f_max_n}
     for c in choices:
         if c.key in read:
             if not math.isclose(float(c.value), float(read[c.key]), rel_tol=0.0, abs_tol=1e-12):

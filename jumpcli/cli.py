@@ -1,5 +1,5 @@
 """The command line (the only module that imports typer). ``jumpcli --help`` lists the commands in
-the order of the workflow: motions, plan, track, report, batch, bench.
+the order of the workflow: motions, robots, plan, track, report, batch, bench.
 
 Exit codes (the README's table, "Exit codes and errors"):
 
@@ -67,7 +67,8 @@ class _Group(TyperGroup):
 
 
 app = typer.Typer(cls=_Group, add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
-                  help="Plan, track and measure dynamic aerial motions for the MIT Mini Cheetah.")
+                  help="Plan, track and measure dynamic aerial motions for quadruped robots "
+                       "(the MIT Mini Cheetah, a Unitree Go1-class robot, or yours).")
 
 
 def _metavar(choices: Sequence[str]) -> str:
@@ -117,10 +118,13 @@ def _version(value: bool) -> None:
 
 @app.callback()
 def _main(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True, help="Print the version.")) -> None:
-    """Plan, track and measure dynamic aerial motions for the MIT Mini Cheetah."""
+    """Plan, track and measure dynamic aerial motions for quadruped robots (the MIT Mini Cheetah, a Unitree
+    Go1-class robot, or yours)."""
 
 
 _DEBUG_HELP = "Show tracebacks."
+_ROBOT_HELP = ("The robot: a bundled one's name (`jumpcli robots`) or a robot file (default: the motion file's "
+               "`robot`, else mini_cheetah).")
 
 
 @app.command(cls=_Command)
@@ -152,6 +156,18 @@ def motions(as_json: bool = typer.Option(False, "--json", help="Print one JSON o
 
 
 @app.command(cls=_Command)
+def robots(as_json: bool = typer.Option(False, "--json", help="Print one JSON list of the robots.")) -> None:
+    """List the bundled robots and what is derived from their MJCFs: mass, stand height, reach, force bound, top speed."""
+    from jumpcli import pipeline, summary
+
+    rows = _guard(pipeline.robot_rows, False, as_json)
+    if as_json:
+        typer.echo(json.dumps(rows))
+    else:
+        summary.print_robots(rows)
+
+
+@app.command(cls=_Command)
 def plan(
     motion: str = typer.Argument(..., help="A motion YAML file, or the name of a bundled motion (see `jumpcli motions`)."),
     output: Optional[Path] = typer.Option(None, "-o", "--output", help="Plan file to write (default runs/<motion>/plan.npz)."),
@@ -162,6 +178,7 @@ def plan(
     riccati: str = typer.Option("discrete", metavar=_metavar(RICCATI),
                                 help="Tracking matrices: discrete (the 500 Hz sampled system's recursion) or "
                                      "continuous (the paper's RK4 integration)."),
+    robot: Optional[str] = typer.Option(None, "--robot", help=_ROBOT_HELP),
     debug: bool = typer.Option(False, "--debug", help=_DEBUG_HELP),
 ) -> None:
     """Plan a motion: reference, takeoff optimisation, SO(3) linearisation and Riccati matrices."""
@@ -169,7 +186,8 @@ def plan(
 
     def run() -> Any:
         return pipeline.plan_file(motion, output, solver=_choice("--solver", solver, SOLVERS, "solver"),
-                                  max_iter=max_iter, riccati=_choice("--riccati", riccati, RICCATI, "method"))
+                                  max_iter=max_iter, riccati=_choice("--riccati", riccati, RICCATI, "method"),
+                                  robot=robot)
 
     result = _guard(run, debug, as_json)
     if as_json:
@@ -231,10 +249,12 @@ def track(
                                                              "planned (default 300); given, as --solver."),
     output: Optional[Path] = typer.Option(None, "-o", "--output",
                                           help="Rollout file (default <run folder>/track-<controller>.npz)."),
+    robot: Optional[str] = typer.Option(None, "--robot", help=_ROBOT_HELP + " A plan file must have been "
+                                                                            "planned for it (else exit 2)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object on stdout instead of the table."),
     debug: bool = typer.Option(False, "--debug", help=_DEBUG_HELP),
 ) -> None:
-    """Run a plan on the simulated Mini Cheetah (MuJoCo, 500 Hz control) and measure the landing; exit 8 if the jump fails."""
+    """Run a plan on the simulated robot (MuJoCo, 500 Hz control) and measure the landing; exit 8 if the jump fails."""
     from jumpcli import pipeline
 
     def run() -> Any:
@@ -251,7 +271,7 @@ def track(
         options = pipeline.track_options(ctrl, opts)   # bad options fail before planning
         run_opts = pipeline.run_options(speed, plan_latency, clock)
         return pipeline.track_file(target, options, output, solver=solver, max_iter=max_iter, replan=replan,
-                                   run_opts=run_opts)
+                                   run_opts=run_opts, robot=robot)
 
     result = _guard(run, debug, as_json)
     if result.plan_stale is not None:
@@ -326,6 +346,8 @@ def batch(
     min_success: Optional[float] = typer.Option(None, help="Exit 7 if a controller's success rate (0-1) is below."),
     figure: Optional[Path] = typer.Option(None, help="Also draw error against desired landing position (PNG)."),
     compare_paper: bool = typer.Option(False, "--compare-paper", help="Show the paper's 40-jump figures beside."),
+    robot: Optional[str] = typer.Option(None, "--robot", help="Run every case on this robot (a bundled name or a "
+                                                              "robot file), over the motions' own `robot`."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON instead of the table."),
     debug: bool = typer.Option(False, "--debug", help=_DEBUG_HELP),
 ) -> None:
@@ -342,7 +364,7 @@ def batch(
         ctrl = [c.strip() for c in controllers.split(",") if c.strip()] if controllers else None
         for c in ctrl or ():
             _choice("--controllers", c, CONTROLLERS, "controller")
-        sw = batch_mod.load_sweep(sweep, ctrl)
+        sw = batch_mod.load_sweep(sweep, ctrl, robot=robot)
         path = output or Path("runs") / "batch" / f"{sw.name}.jsonl"
         batch_mod.check_results_path(path, resume, overwrite)
         if figure is not None:

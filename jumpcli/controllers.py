@@ -2,7 +2,7 @@
 
 Both controllers read the 500 Hz plan (:class:`jumpcli.planner.Tracking`) and answer
 ``command(t_s, state) -> ForceCommand`` with the ground forces ON the robot, world frame,
-per foot (order :data:`jumpcli.constants.FEET`). Mapping them to joint torques (the leg
+per foot (in the robot file's leg order). Mapping them to joint torques (the leg
 pushes on the ground with ``-f_i``) is the caller's job.
 
 - :class:`OpenLoopController`: the planned forces, linearly interpolated in time; no
@@ -142,7 +142,7 @@ class TrackingState:
         R_world_body: (3, 3) body-to-world rotation of the trunk (body frame: x forward, y left, z up).
         com_vel_world_mps: (3,) COM velocity, world frame [m/s].
         omega_body_radps: (3,) trunk angular velocity, body frame [rad/s].
-        foot_pos_world_m: (4, 3) foot contact points, world frame [m], order :data:`jumpcli.constants.FEET`.
+        foot_pos_world_m: (4, 3) foot contact points, world frame [m], the robot file's leg order.
         foot_contact: (4,) bool, foot measured in contact with the ground.
     """
 

@@ -11,7 +11,7 @@ these coordinates (the error state ``s``, 24 entries, and the control ``du``, 12
     dp_i = p_i - p_i,d             foot position error, world frame [m]
     du_i = f_i - f_i,d             ground force on the robot, world frame [N]
 
-Feet follow :data:`jumpcli.constants.FEET` (FR, FL, HR, HL).
+Feet follow the robot file's leg order (the Mini Cheetah's: FR, FL, HR, HL).
 
 About the angular-velocity error: ``dw = w - w_d`` subtracts two body-frame rates
 expressed in *different* body frames (the robot's and the plan's). This is the

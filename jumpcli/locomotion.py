@@ -1,12 +1,13 @@
 """Locomotion: pronk, bound and trot at a commanded forward speed (issue 5, first part).
 
-A controller of our own that takes the simulated Mini Cheetah from standing to a steady
-gait at 0 to :data:`SPEED_MAX_MPS` forward on flat ground. Three parts, all at the 500 Hz
+A controller of our own that takes the simulated robot from standing to a steady gait at 0 to
+its top speed (:attr:`jumpcli.robot.RobotParams.top_speed_mps`) forward on flat ground. Three parts, all at the 500 Hz
 control rate (:data:`jumpcli.constants.CTRL_DT_S`, torques held in between):
 
 - **Gait clock** (:meth:`LocomotionController.phase`): period and duty factor per gait; a
   foot ``k`` is scheduled in stance while ``(phase - offset_k) mod 1 < duty``. Offsets:
-  pronk all four together, bound fronts then hinds, trot the diagonals FR+HL then FL+HR.
+  pronk all four together, bound fronts then hinds, trot the diagonals front-right + hind-left
+  then front-left + hind-right (which leg is where: from its hip, :func:`jumpcli.motion.gait_groups`).
   Phase 0 is the start of a cycle: the touchdown of the first group (all feet for the
   pronk, the fronts for the bound, FR+HL for the trot). A jump trigger plans "the gait's
   next cycle" from :attr:`GaitPhase.time_to_next_cycle_s`.
@@ -34,9 +35,11 @@ control rate (:data:`jumpcli.constants.CTRL_DT_S`, torques held in between):
 
 Entry points: :class:`GaitParams`, :class:`LocomotionController`, :func:`run_gait`.
 
-Tuning (flat ground; ``run_gait`` at 0.5, 1.0 and 1.3 m/s for every gait, on ground
-friction 1.0 and 0.4, with a 2 kg payload, masses +-10 %, a 0.5 s ramp, 60 N lateral
-pushes and 12 s runs; all held):
+Tuning (on the Mini Cheetah, flat ground; ``run_gait`` at 0.5, 1.0 and 1.3 m/s for every gait,
+on ground friction 1.0 and 0.4, with a 2 kg payload, masses +-10 %, a 0.5 s ramp, 60 N lateral
+pushes and 12 s runs; all held). The robot-sized values are rules of :class:`jumpcli.robot.RobotParams`
+that give these on the Mini Cheetah (:meth:`GaitParams.resolved`): the period (dynamic similarity),
+swing height, body height (the stand COM height), Raibert bound, force bound and swing gains.
 
 - period 0.25 s, duty 0.5 for all three gaits. With 0.30 s and softer swing gains
   (500 N/m) the 1.3 m/s pronk put the front feet about 13 cm ahead of the hips at
@@ -51,8 +54,8 @@ pushes and 12 s runs; all held):
 - Cartesian swing gains 2000 N/m, 40 N s/m: at 500 N/m the foot lagged its trajectory by
   up to 5 cm and came down late and fast (the landing spike was twice the commanded force).
 
-Frames and units: world z up, SI, angles in rad; per-foot arrays in :data:`FEET` order,
-(12,) joint arrays in :data:`jumpcli.constants.JOINT_NAMES` order; forces are those the
+Frames and units: world z up, SI, angles in rad; per-foot arrays in the robot file's leg order,
+(12,) joint arrays in its joint order; forces are those the
 ground applies ON the robot. Only :mod:`jumpcli.simulator` touches MuJoCo; this module
 composes its public methods.
 """
@@ -62,6 +65,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+import dataclasses
 from dataclasses import dataclass, fields
 from typing import Any
 
@@ -69,14 +73,14 @@ import numpy as np
 import osqp
 import scipy.sparse as sparse
 
-from jumpcli.constants import CTRL_DT_S, FEET, GRAVITY_MPS2, N_FEET, N_JOINTS
+from jumpcli.constants import CTRL_DT_S, GRAVITY_MPS2, N_FEET, N_JOINTS
 from jumpcli.errors import InputError, SimulationError, SolverError, check_range
 from jumpcli.robot import RobotParams
 from jumpcli.simulator import MeasuredState, Simulation
 
 __all__ = [
     "GAITS",
-    "SPEED_MAX_MPS",
+    "gait_offsets",
     "TORQUE_MAPPINGS",
     "GaitParams",
     "GaitPhase",
@@ -92,23 +96,23 @@ __all__ = [
 ]
 
 GAITS: tuple[str, ...] = ("pronk", "bound", "trot")
-SPEED_MAX_MPS: float = 1.3
 TORQUE_MAPPINGS: tuple[str, ...] = ("jacobian-transpose", "inverse-dynamics")
 SWING_CONTROLS: tuple[str, ...] = ("cartesian", "joint")
 
-# Stance-start offsets per foot (FR, FL, HR, HL) as fractions of the period.
-_OFFSETS: dict[str, tuple[float, float, float, float]] = {
-    "pronk": (0.0, 0.0, 0.0, 0.0),
-    "bound": (0.0, 0.0, 0.5, 0.5),
-    "trot": (0.0, 0.5, 0.5, 0.0),
-}
+# Duty factor of every gait (see "Tuning" in the module docstring).
+_DUTY: float = 0.5
+# The GaitParams fields left at None are the robot's (GaitParams.resolved).
+_ROBOT_FIELDS: tuple[str, ...] = ("period_s", "swing_height_m", "body_height_m", "f_max_n", "raibert_max_m",
+                                  "swing_kp", "swing_kd", "swing_kp_cartesian", "swing_kd_cartesian")
 
-# Per-gait defaults of the GaitParams fields left at None (see "Tuning" in the module docstring).
-_GAIT_DEFAULTS: dict[str, dict[str, Any]] = {
-    "pronk": dict(period_s=0.25, duty=0.50, swing_height_m=0.08, body_height_m=0.29),
-    "bound": dict(period_s=0.25, duty=0.50, swing_height_m=0.08, body_height_m=0.29),
-    "trot": dict(period_s=0.25, duty=0.50, swing_height_m=0.08, body_height_m=0.29),
-}
+
+def gait_offsets(gait: str, robot: RobotParams) -> tuple[float, float, float, float]:
+    """(4,) stance-start phase of each foot (the robot's leg order), fractions of the period: 0 for the
+    group that touches down first (:func:`jumpcli.motion.gait_groups`), 0.5 for the other; all 0 for a pronk."""
+    from jumpcli.motion import gait_groups
+
+    first, _ = gait_groups(gait, robot.leg_front, robot.leg_left)
+    return tuple(0.0 if f else 0.5 for f in first.tolist())  # type: ignore[return-value]
 
 # MPC state x = [Theta (roll, pitch, yaw), p (3), w_world (3), v (3)]; control u = [f_FR..f_HL].
 _NX: int = 12
@@ -148,11 +152,11 @@ def _check_number(name: str, value: Any, lo: float, hi: float, *, lo_open: bool 
     return check_range(name, value, lo, hi, _fail, lo_open=lo_open, unit=unit)
 
 
-def _check_speed(speed_mps: Any, name: str = "speed_mps") -> float:
+def _check_speed(speed_mps: Any, top_speed_mps: float, name: str = "speed_mps") -> float:
     if isinstance(speed_mps, bool) or not isinstance(speed_mps, (int, float)) or not math.isfinite(speed_mps):
         raise InputError(f"{name}: expected a finite number of m/s, got {speed_mps!r}")
-    if not 0.0 <= speed_mps <= SPEED_MAX_MPS:
-        raise InputError(f"{name}: must be between 0 and {SPEED_MAX_MPS:g} m/s, got {speed_mps!r}")
+    if not 0.0 <= speed_mps <= top_speed_mps:
+        raise InputError(f"{name}: must be between 0 and {top_speed_mps:g} m/s, got {speed_mps!r}")
     return float(speed_mps)
 
 
@@ -160,14 +164,16 @@ def _check_speed(speed_mps: Any, name: str = "speed_mps") -> float:
 class GaitParams:
     """A gait and every gain of :class:`LocomotionController`; validated (InputError naming the field).
 
-    Fields left at None take the gait's defaults (:data:`_GAIT_DEFAULTS`).
+    Fields left at None are the robot's, by the rules of :class:`jumpcli.robot.RobotParams`
+    (:meth:`resolved`, which :class:`LocomotionController` applies): the period, swing height, body
+    height (the stand COM height), force bound, Raibert bound and swing gains.
 
     Attributes:
         gait: "pronk", "bound" or "trot".
-        period_s: gait cycle, s (0.15-1.0).
+        period_s: gait cycle, s (0.15-1.0); the robot's: ``1.43 sqrt(h_hip / g)``.
         duty: fraction of the cycle each foot is in stance (0.2-0.8).
         swing_height_m: apex of the swing foot above the higher of liftoff and touchdown, m.
-        body_height_m: commanded COM height above the ground, m.
+        body_height_m: commanded COM height above the ground, m (within the robot's range).
         mu: friction coefficient the QP assumes (below the simulated ground's, on purpose).
         f_min_n, f_max_n: normal-force bounds of a stance foot, N.
         mpc_horizon: QP horizon, steps; with ``mpc_dt_s`` None each step is
@@ -207,19 +213,19 @@ class GaitParams:
     body_height_m: float | None = None
     mu: float = 0.4
     f_min_n: float = 0.0
-    f_max_n: float = 150.0
+    f_max_n: float | None = None
     mpc_horizon: int = 10
     mpc_dt_s: float | None = None
     mpc_every_ticks: int = 5
     q_weights: tuple[float, ...] = (1.0, 1.0, 10.0, 2.0, 2.0, 50.0, 0.0, 0.0, 0.3, 0.2, 0.2, 0.1)
     r_weight: float = 4e-6
     raibert_gain_s: float = 0.03
-    raibert_max_m: float = 0.15
+    raibert_max_m: float | None = None
     swing_control: str = "cartesian"
-    swing_kp: tuple[float, float, float] = (40.0, 40.0, 40.0)
-    swing_kd: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    swing_kp_cartesian: tuple[float, float, float] = (2000.0, 2000.0, 2000.0)
-    swing_kd_cartesian: tuple[float, float, float] = (40.0, 40.0, 40.0)
+    swing_kp: tuple[float, ...] | None = None
+    swing_kd: tuple[float, ...] | None = None
+    swing_kp_cartesian: tuple[float, float, float] | None = None
+    swing_kd_cartesian: tuple[float, float, float] | None = None
     position_error_max_m: float = 0.1
     early_touchdown_fraction: float = 0.5
     late_touchdown_s: float = 0.03
@@ -232,16 +238,20 @@ class GaitParams:
         put = lambda name, v: object.__setattr__(self, name, v)  # noqa: E731
         if not isinstance(self.gait, str) or self.gait not in GAITS:
             raise _fail("gait", f"unknown gait (known: {', '.join(GAITS)})", self.gait)
-        for name, value in _GAIT_DEFAULTS[self.gait].items():
-            if getattr(self, name) is None:
-                put(name, value)
-        put("period_s", _check_number("period_s", self.period_s, 0.15, 1.0, unit="s"))
+        if self.duty is None:
+            put("duty", _DUTY)
+        if self.period_s is not None:
+            put("period_s", _check_number("period_s", self.period_s, 0.15, 1.0, unit="s"))
         put("duty", _check_number("duty", self.duty, 0.2, 0.8))
-        put("swing_height_m", _check_number("swing_height_m", self.swing_height_m, 0.0, 0.2, unit="m"))
-        put("body_height_m", _check_number("body_height_m", self.body_height_m, 0.18, 0.34, unit="m"))
+        if self.swing_height_m is not None:
+            put("swing_height_m", _check_number("swing_height_m", self.swing_height_m, 0.0, 0.5, unit="m"))
+        if self.body_height_m is not None:
+            put("body_height_m", _check_number("body_height_m", self.body_height_m, 0.05, 2.0, unit="m"))
         put("mu", _check_number("mu", self.mu, 0.05, 3.0, lo_open=True))
-        put("f_max_n", _check_number("f_max_n", self.f_max_n, 0.0, 1000.0, lo_open=True, unit="N"))
-        put("f_min_n", _check_number("f_min_n", self.f_min_n, 0.0, self.f_max_n, unit="N"))
+        if self.f_max_n is not None:
+            put("f_max_n", _check_number("f_max_n", self.f_max_n, 0.0, 1000.0, lo_open=True, unit="N"))
+        put("f_min_n", _check_number("f_min_n", self.f_min_n, 0.0, 1000.0 if self.f_max_n is None else self.f_max_n,
+                                     unit="N"))
         for name, lo, hi in (("mpc_horizon", 1, 40), ("mpc_every_ticks", 1, 50), ("osqp_max_iter", 10, 100000)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not lo <= value <= hi:
@@ -258,19 +268,23 @@ class GaitParams:
         put("q_weights", q)
         put("r_weight", _check_number("r_weight", self.r_weight, 0.0, 1.0, lo_open=True))
         put("raibert_gain_s", _check_number("raibert_gain_s", self.raibert_gain_s, 0.0, 1.0, unit="s"))
-        put("raibert_max_m", _check_number("raibert_max_m", self.raibert_max_m, 0.0, 0.3, unit="m"))
+        if self.raibert_max_m is not None:
+            put("raibert_max_m", _check_number("raibert_max_m", self.raibert_max_m, 0.0, 1.0, unit="m"))
         if self.swing_control not in SWING_CONTROLS:
             raise _fail("swing_control", f"unknown swing control (known: {', '.join(SWING_CONTROLS)})",
                         self.swing_control)
-        for name, axes in (("swing_kp", "abad, hip, knee"), ("swing_kd", "abad, hip, knee"),
-                           ("swing_kp_cartesian", "x, y, z"), ("swing_kd_cartesian", "x, y, z")):
+        for name, axes, sizes in (("swing_kp", "abduction, hip, knee", (3, 12)),
+                                  ("swing_kd", "abduction, hip, knee", (3, 12)),
+                                  ("swing_kp_cartesian", "x, y, z", (3,)), ("swing_kd_cartesian", "x, y, z", (3,))):
             value = getattr(self, name)
+            if value is None:
+                continue
             try:
                 gains = tuple(float(v) for v in value)
             except (TypeError, ValueError):
                 raise _fail(name, f"expected 3 numbers ({axes})", value) from None
-            if len(gains) != 3 or not all(math.isfinite(v) and 0.0 <= v <= 5000.0 for v in gains):
-                raise _fail(name, f"expected 3 numbers ({axes}) from 0 to 5000", value)
+            if len(gains) not in sizes or not all(math.isfinite(v) and 0.0 <= v <= 20000.0 for v in gains):
+                raise _fail(name, f"expected 3 numbers ({axes}) from 0 to 20000", value)
             put(name, gains)
         put("position_error_max_m", _check_number("position_error_max_m", self.position_error_max_m, 0.0, 1.0))
         put("early_touchdown_fraction",
@@ -282,10 +296,23 @@ class GaitParams:
                         self.torque_mapping)
         put("osqp_eps", _check_number("osqp_eps", self.osqp_eps, 0.0, 1.0, lo_open=True))
 
+    def resolved(self, robot: RobotParams) -> "GaitParams":
+        """These parameters with every field left at None set by ``robot``'s rules; InputError when the body
+        height is outside the robot's range (:attr:`jumpcli.robot.RobotParams.gait_body_height_range_m`)."""
+        flight_kp, flight_kd = robot.flight_gains
+        cart_kp, cart_kd = robot.swing_cartesian_gains
+        rules = {"period_s": robot.gait_period_s, "swing_height_m": robot.gait_swing_height_m,
+                 "body_height_m": robot.com_height_stand_m, "f_max_n": robot.gait_f_max_n,
+                 "raibert_max_m": robot.raibert_max_m, "swing_kp": flight_kp, "swing_kd": flight_kd,
+                 "swing_kp_cartesian": cart_kp, "swing_kd_cartesian": cart_kd}
+        out = dataclasses.replace(self, **{k: v for k, v in rules.items() if getattr(self, k) is None})
+        lo, hi = robot.gait_body_height_range_m
+        _check_number("body_height_m", out.body_height_m, lo, hi, unit="m")
+        return out
+
     @property
-    def offsets(self) -> tuple[float, float, float, float]:
-        """(4,) stance-start phase of each foot (FEET order), fractions of the period."""
-        return _OFFSETS[self.gait]
+    def is_resolved(self) -> bool:
+        return all(getattr(self, name) is not None for name in _ROBOT_FIELDS)
 
     @property
     def stance_s(self) -> float:
@@ -730,17 +757,21 @@ class LocomotionController:
         if not isinstance(gait, GaitParams):
             raise InputError(f"gait params: expected GaitParams, got {type(gait).__name__}")
         self.robot = robot
+        gait = gait.resolved(robot)
         self.gait = gait
         self.sim = sim
+        self.top_speed_mps = robot.top_speed_mps
         self.mpc = ConvexMPC(robot.mass_kg, robot.inertia_body_kgm2, gait.mpc_horizon, gait.mpc_step_s,
                              gait.q_weights, gait.r_weight, gait.mu, gait.f_min_n, gait.f_max_n,
                              eps=gait.osqp_eps, max_iter=gait.osqp_max_iter)
-        self._offsets = np.asarray(gait.offsets, dtype=float)
-        self._offsets_list = [float(o) for o in gait.offsets]
+        offsets = gait_offsets(gait.gait, robot)
+        self._offsets = np.asarray(offsets, dtype=float)
+        self._offsets_list = [float(o) for o in offsets]
         # Neutral footholds: the stand pose's contact points relative to the COM, body xy.
         self._neutral_xy = [(float(x), float(y)) for x, y in np.asarray(robot.foot_pos_stand_body_m)[:, :2]]
-        self._kp = np.tile(np.asarray(gait.swing_kp, dtype=float), N_FEET)
-        self._kd = np.tile(np.asarray(gait.swing_kd, dtype=float), N_FEET)
+        kp, kd = np.asarray(gait.swing_kp, dtype=float), np.asarray(gait.swing_kd, dtype=float)
+        self._kp = np.tile(kp, N_FEET) if kp.shape == (3,) else kp
+        self._kd = np.tile(kd, N_FEET) if kd.shape == (3,) else kd
         self._kp_cart = np.asarray(gait.swing_kp_cartesian, dtype=float)
         self._kd_cart = np.asarray(gait.swing_kd_cartesian, dtype=float)
         self.last: TickInfo | None = None
@@ -820,12 +851,12 @@ class LocomotionController:
         Args:
             t_s: controller time, s (the gait clock's time base), advancing by :data:`CTRL_DT_S`.
             ms: the measured state (world frame; see :class:`jumpcli.simulator.MeasuredState`).
-            v_cmd_mps: forward speed command along the initial heading, 0 to :data:`SPEED_MAX_MPS`.
+            v_cmd_mps: forward speed command along the initial heading, 0 to the robot's top speed.
 
         Raises:
             InputError: ``v_cmd_mps`` out of range.
         """
-        v_cmd = _check_speed(v_cmd_mps, "v_cmd_mps")
+        v_cmd = _check_speed(v_cmd_mps, self.top_speed_mps, "v_cmd_mps")
         g, sim = self.gait, self.sim
         t = float(t_s)
         ph = self.phase(t)
@@ -1165,11 +1196,11 @@ def run_gait(sim: Simulation, gait: "str | GaitParams", speed_mps: float, durati
     Args:
         sim: the simulation (flat ground); reset to the stand pose first when ``from_stand``.
         gait: a gait name ("pronk", "bound", "trot") or full :class:`GaitParams`.
-        speed_mps: target forward speed, 0 to :data:`SPEED_MAX_MPS`.
+        speed_mps: target forward speed, 0 to the robot's top speed.
         duration_s: simulated time from the start, s (0 < duration <= 60).
         ramp_s: the speed ramp's duration after the gait starts, s (>= 0).
         stand_s: standing (balanced by the same controller) before the gait starts, s (>= 0).
-        robot: SRB parameters (default: :func:`jumpcli.robot.mini_cheetah`).
+        robot: SRB parameters (default: the simulated robot's, :func:`jumpcli.robot.robot_params`).
         from_stand: reset ``sim`` to its stand pose first; else start from its current state.
 
     Returns:
@@ -1180,17 +1211,17 @@ def run_gait(sim: Simulation, gait: "str | GaitParams", speed_mps: float, durati
         InputError: an unknown gait, a speed or duration out of range.
     """
     params = gait if isinstance(gait, GaitParams) else GaitParams(gait=gait)
-    speed = _check_speed(speed_mps)
+    if robot is None:
+        from jumpcli.robot import robot_params
+
+        robot = robot_params(sim.robot)
+    speed = _check_speed(speed_mps, robot.top_speed_mps)
     for name, value, lo, hi in (("duration_s", duration_s, 0.0, 60.0), ("ramp_s", ramp_s, 0.0, 30.0),
                                 ("stand_s", stand_s, 0.0, 30.0)):
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
                 or not lo <= value <= hi or (name == "duration_s" and value == 0.0):
             raise InputError(f"{name}: must be a number of s in {'(' if name == 'duration_s' else '['}"
                              f"{lo:g}, {hi:g}], got {value!r}")
-    if robot is None:
-        from jumpcli.robot import mini_cheetah
-
-        robot = mini_cheetah()
     ms = sim.reset_to_stand() if from_stand else sim.state()
     t0 = ms.time_s
     ctl = LocomotionController(robot, params, sim)
@@ -1244,6 +1275,6 @@ def run_gait(sim: Simulation, gait: "str | GaitParams", speed_mps: float, durati
     except SimulationError as exc:
         status, message = "diverged", str(exc)
     wall = time.perf_counter() - wall0
-    return GaitRun(gait=params, speed_mps=speed, gait_start_s=gait_start, ramp_s=float(ramp_s),
+    return GaitRun(gait=ctl.gait, speed_mps=speed, gait_start_s=gait_start, ramp_s=float(ramp_s),
                    wall_time_s=wall, status=status, message=message,
                    **{k: v[:i].copy() for k, v in rec.items()})

@@ -18,16 +18,15 @@ from typing import Any, Callable
 
 import numpy as np
 
-from jumpcli.constants import FEET, N_FEET
+from jumpcli.constants import N_FEET
 from jumpcli.errors import InputError
+from jumpcli.fields import FieldChecker, kind as _kind
+from jumpcli.robots.description import RobotDescription, default_robot, resolve_robot
 from jumpcli.terrain import Gap, Terrain, TerrainBox
 from jumpcli.yamlio import parse_yaml, read_yaml
 
 GAITS: tuple[str, ...] = ("stand", "pronk", "bound", "trot")
 RUNNING_GAITS: tuple[str, ...] = ("pronk", "bound", "trot")
-# The fastest steady run-up the locomotion controller holds (jumpcli.locomotion.SPEED_MAX_MPS, the
-# paper's 1.3 m/s); kept here so that validating a motion file does not import MuJoCo.
-RUN_SPEED_MAX_MPS: float = 1.3
 OBSTACLE_KINDS: tuple[str, ...] = ("gap", "hurdle", "platform", "none")
 # Per obstacle kind: default x extent (m) and how far past the obstacle the COM lands (m): past the
 # far edge of a gap, a hurdle or a mark ("none"), past the near edge of a platform (landing on it).
@@ -182,7 +181,12 @@ class RunUp:
 
 @dataclass(frozen=True)
 class Physics:
-    """Friction coefficient and per-foot normal-force bound (N)."""
+    """Friction coefficient and per-foot normal-force bound (N).
+
+    ``mu`` defaults to the paper's 1.5; ``f_max_n``, left out of the motion file, is the robot's
+    (:attr:`jumpcli.robot.RobotParams.f_max_default_n`: three quarters of the vertical force its
+    legs hold at the stand pose; 140 N for the Mini Cheetah).
+    """
 
     mu: float = 1.5
     f_max_n: float = 140.0
@@ -247,7 +251,8 @@ class TrackingWeights:
 
 @dataclass(frozen=True)
 class MotionSpec:
-    """A validated motion file. ``contacts`` (intervals, 4) bool is the resolved schedule."""
+    """A validated motion file. ``contacts`` (intervals, 4) bool is the resolved schedule, in the legs'
+    order of ``robot`` (the robot file's)."""
 
     name: str
     description: str
@@ -268,6 +273,8 @@ class MotionSpec:
     obstacle: Obstacle | None = None
     run: RunUp = field(default_factory=RunUp)
     given: frozenset[str] = frozenset()
+    robot: RobotDescription | None = None
+    """The robot it is planned and simulated for (the file's ``robot``, a ``--robot`` override, or the default)."""
     """The keys the motion file set: top-level names and dotted ``section.key`` (explicit keys win over rules)."""
 
     def __post_init__(self) -> None:
@@ -303,84 +310,7 @@ class MotionSpec:
 _Reader = Callable[[Any, str], Any]
 
 
-class FieldChecker:
-    """Reads one mapping of the motion file, naming the file and the dotted field in errors."""
-
-    def __init__(self, source: str) -> None:
-        self.source = source
-
-    def fail(self, field_name: str, problem: str) -> InputError:
-        return InputError(f"{self.source}: {field_name}: {problem}")
-
-    def mapping(self, value: Any, field_name: str, allowed: tuple[str, ...]) -> dict[str, Any]:
-        if value is None:
-            return {}
-        if not isinstance(value, dict):
-            raise self.fail(field_name or "<top level>", f"expected a mapping, got {_kind(value)}")
-        for key in value:
-            if not isinstance(key, str) or key not in allowed:
-                near = difflib.get_close_matches(str(key), allowed, n=1, cutoff=0.6)
-                hint = f" (did you mean '{near[0]}'?)" if near else f" (known: {', '.join(allowed)})"
-                where = f"{field_name}.{key}" if field_name else str(key)
-                raise self.fail(where, f"unknown key{hint}")
-        return value
-
-    def number(self, value: Any, field_name: str, *, lo: float | None = None, hi: float | None = None,
-               lo_open: bool = False, unit: str = "") -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            hint = ""
-            if isinstance(value, str) and value.strip():
-                hint = f" (write the number alone{', in ' + unit if unit else ''})"
-            raise self.fail(field_name, f"expected a number, got {_kind(value)}{hint}")
-        x = float(value)
-        if not math.isfinite(x):
-            raise self.fail(field_name, f"must be finite, got {value}")
-        if lo is not None and (x <= lo if lo_open else x < lo):
-            raise self.fail(field_name, f"must be {'>' if lo_open else '>='} {lo:g}{' ' + unit if unit else ''}, got {x:g}")
-        if hi is not None and x > hi:
-            raise self.fail(field_name, f"must be <= {hi:g}{' ' + unit if unit else ''}, got {x:g}")
-        return x
-
-    def integer(self, value: Any, field_name: str, *, lo: int, hi: int) -> int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.fail(field_name, f"expected an integer, got {_kind(value)}")
-        if not lo <= value <= hi:
-            raise self.fail(field_name, f"must be between {lo} and {hi}, got {value}")
-        return int(value)
-
-    def string(self, value: Any, field_name: str) -> str:
-        if not isinstance(value, str) or not value.strip():
-            raise self.fail(field_name, f"expected a non-empty string, got {_kind(value)}")
-        return value.strip()
-
-    def vector(self, value: Any, field_name: str, sizes: tuple[int, ...], unit: str = "") -> tuple[float, ...]:
-        if not isinstance(value, (list, tuple)) or len(value) not in sizes:
-            want = " or ".join(str(s) for s in sizes)
-            raise self.fail(field_name, f"expected a list of {want} numbers{' (' + unit + ')' if unit else ''}, got {_kind(value)}")
-        return tuple(self.number(v, f"{field_name}[{i}]", unit=unit) for i, v in enumerate(value))
-
-    def interval(self, value: Any, field_name: str) -> tuple[float, float]:
-        lo, hi = self.vector(value, field_name, (2,), "m")
-        if hi <= lo:
-            raise self.fail(field_name, f"upper end must exceed lower end, got [{lo:g}, {hi:g}]")
-        return lo, hi
-
-
-def _kind(value: Any) -> str:
-    if value is None:
-        return "nothing"
-    if isinstance(value, str):
-        return f"the string {value!r}"
-    if isinstance(value, bool):
-        return f"the boolean {value}"
-    if isinstance(value, (list, tuple)):
-        return f"a list of {len(value)}"
-    if isinstance(value, dict):
-        return "a mapping"
-    return f"{type(value).__name__} {value!r}"
-
-
-_TOP_KEYS = ("name", "description", "gait", "contacts", "takeoff", "initial", "landing", "rotation",
+_TOP_KEYS = ("name", "description", "robot", "gait", "contacts", "takeoff", "initial", "landing", "rotation",
              "terrain", "obstacle", "run", "physics", "reference", "weights", "tracking")
 
 
@@ -398,24 +328,42 @@ def check_name(ck: FieldChecker, value: Any, field_name: str) -> str:
     return name
 
 
-def gait_schedule(gait: str, intervals: int) -> np.ndarray:
+def gait_groups(gait: str, front: np.ndarray, left: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The two groups of feet (4,) bool of a two-beat gait, in the robot's leg order: the group that
+    touches down first and the other. trot: front-right with hind-left, then front-left with hind-right;
+    bound: the front pair, then the hind pair; pronk (and stand): all four, then none.
+
+    ``front``, ``left``: (4,) bool, each leg's place (from its hip, :attr:`jumpcli.robot.RobotParams.leg_front`).
+    """
+    front, left = np.asarray(front, dtype=bool), np.asarray(left, dtype=bool)
+    if gait == "trot":
+        first = front != left          # front-right and hind-left
+    elif gait == "bound":
+        first = front.copy()
+    else:
+        first = np.ones(N_FEET, dtype=bool)
+    return first, ~first if gait in ("trot", "bound") else np.zeros(N_FEET, dtype=bool)
+
+
+def gait_schedule(gait: str, intervals: int, front: np.ndarray | None = None,
+                  left: np.ndarray | None = None) -> np.ndarray:
     """Contact schedule (intervals, 4) bool for one cycle of ``gait`` ending at liftoff.
 
-    stand: all feet down throughout. trot: FR+HL for the first half, FL+HR for the
-    second. bound: front pair first half, hind pair second. pronk: a short flight
-    (the first quarter) then all four feet down.
+    stand: all feet down throughout. trot: front-right + hind-left for the first half,
+    front-left + hind-right for the second. bound: front pair first half, hind pair second.
+    pronk: a short flight (the first quarter) then all four feet down. Which leg is where:
+    ``front``, ``left`` (4,) bool (:func:`gait_groups`; needed for trot and bound).
     """
     c = np.zeros((intervals, N_FEET), dtype=bool)
     half = intervals // 2
-    idx = {name: i for i, name in enumerate(FEET)}
     if gait == "stand":
         c[:] = True
-    elif gait == "trot":
-        c[:half, [idx["FR"], idx["HL"]]] = True
-        c[half:, [idx["FL"], idx["HR"]]] = True
-    elif gait == "bound":
-        c[:half, [idx["FR"], idx["FL"]]] = True
-        c[half:, [idx["HR"], idx["HL"]]] = True
+    elif gait in ("trot", "bound"):
+        if front is None or left is None:
+            raise ValueError(f"gait_schedule: a {gait} needs the legs' layout")
+        first, second = gait_groups(gait, front, left)
+        c[:half, first] = True
+        c[half:, second] = True
     elif gait == "pronk":
         c[intervals // 4:, :] = True
     else:  # pragma: no cover - validated before
@@ -423,17 +371,41 @@ def gait_schedule(gait: str, intervals: int) -> np.ndarray:
     return c
 
 
-def motion_from_dict(data: Any, source: str = "<memory>", text: str = "") -> MotionSpec:
+def _motion_robot(ck: FieldChecker, top: dict[str, Any], robot: RobotDescription | None) -> RobotDescription:
+    """The robot of a motion: ``robot`` (an override) if given, else the file's ``robot`` key (a bundled
+    name, or a robot file relative to the motion file's folder), else the default robot."""
+    if "robot" in top:
+        value = top["robot"]
+        if not isinstance(value, str):
+            raise ck.fail("robot", f"expected a bundled robot's name or a path to a robot file, got {_kind(value)}")
+        if robot is None:
+            src = Path(ck.source)
+            return resolve_robot(value, src.parent if src.suffix in (".yaml", ".yml") else None,
+                                 field=f"{ck.source}: robot")
+    return robot if robot is not None else default_robot()
+
+
+def motion_from_dict(data: Any, source: str = "<memory>", text: str = "", robot: RobotDescription | None = None
+                     ) -> MotionSpec:
     """Validate a parsed motion file into a :class:`MotionSpec`.
 
+    ``robot``: the robot to plan it for, over the file's own ``robot`` key (``--robot``); None: the
+    file's, or the default robot. The robot's leg names key the ``contacts`` table, its layout places
+    a gait's feet, its top speed bounds a run-up and its force bound is ``physics.f_max``'s default.
+
     Raises:
-        InputError: one line naming ``source``, the dotted field and the problem.
+        InputError: one line naming ``source``, the dotted field and the problem (a bad robot file:
+            that file and its field).
     """
+    from jumpcli.robot import robot_params
+
     ck = FieldChecker(source)
     top = ck.mapping(data, "", _TOP_KEYS)
     if "name" not in top:
         raise ck.fail("name", "missing (every motion needs a name)")
     name = check_name(ck, top["name"], "name")
+    desc = _motion_robot(ck, top, robot)
+    params = robot_params(desc)
     description = top.get("description")
     if description is None:
         description = ""
@@ -457,10 +429,10 @@ def motion_from_dict(data: Any, source: str = "<memory>", text: str = "") -> Mot
                                  f"{takeoff.duration_s:g} s; a takeoff is one push of at most {TAKEOFF_MAX_S:g} s "
                                  f"(fewer knots or a shorter dt)")
     if "contacts" in top:
-        contacts = _contact_table(ck, top["contacts"], takeoff.intervals)
+        contacts = _contact_table(ck, top["contacts"], takeoff.intervals, params.leg_names)
         gait = "custom" if "gait" not in top else gait
     else:
-        contacts = gait_schedule(gait, takeoff.intervals)
+        contacts = gait_schedule(gait, takeoff.intervals, params.leg_front, params.leg_left)
     if not contacts[-1].any():
         raise ck.fail("contacts", "the last takeoff interval has no foot down: takeoff must end at liftoff")
 
@@ -502,9 +474,10 @@ def motion_from_dict(data: Any, source: str = "<memory>", text: str = "") -> Mot
         if "contacts" in top:
             raise ck.fail("contacts", "a running jump continues its gait for the takeoff; leave contacts out")
         speed = initial.speed_mps
-        if not 0.0 < speed <= RUN_SPEED_MAX_MPS:
-            raise ck.fail("initial.speed", f"the {gait} runs at more than 0 and at most {RUN_SPEED_MAX_MPS:g} m/s, "
-                                           f"got {speed:g} m/s")
+        top_speed = params.top_speed_mps
+        if not 0.0 < speed <= top_speed:
+            raise ck.fail("initial.speed", f"the {gait} of {params.name} runs at more than 0 and at most "
+                                           f"{top_speed:g} m/s, got {speed:g} m/s")
         if "target" not in la or landing.target_xy_m[0] <= 0.0:
             raise ck.fail("landing.target", "a running jump needs its length: the COM's forward displacement "
                                             "[dx, dy] from the start of takeoff to touchdown, dx > 0")
@@ -515,7 +488,8 @@ def motion_from_dict(data: Any, source: str = "<memory>", text: str = "") -> Mot
     ph = ck.mapping(top.get("physics"), "physics", ("mu", "f_max"))
     physics = Physics(
         mu=ck.number(ph.get("mu", Physics.mu), "physics.mu", lo=0.0, lo_open=True, hi=5.0),
-        f_max_n=ck.number(ph.get("f_max", Physics.f_max_n), "physics.f_max", lo=0.0, lo_open=True, hi=1000.0, unit="N"),
+        f_max_n=ck.number(ph.get("f_max", params.f_max_default_n), "physics.f_max", lo=0.0, lo_open=True, hi=1000.0,
+                          unit="N"),
     )
 
     rp = ck.mapping(top.get("reference"), "reference", ("beta", "gamma"))
@@ -536,7 +510,7 @@ def motion_from_dict(data: Any, source: str = "<memory>", text: str = "") -> Mot
         initial=initial, landing=landing, rotation=rotation, terrain=terrain, physics=physics,
         reference=reference, weights=weights, tracking=tracking, source=source, text=text,
         sha256=hashlib.sha256(text.encode("utf-8")).hexdigest() if text else "", obstacle=obstacle, run=run,
-        given=frozenset(given),
+        given=frozenset(given), robot=desc,
     )
 
 
@@ -599,13 +573,13 @@ def _run_up(ck: FieldChecker, value: Any) -> RunUp:
     )
 
 
-def _contact_table(ck: FieldChecker, value: Any, intervals: int) -> np.ndarray:
-    table = ck.mapping(value, "contacts", FEET)
-    missing = [f for f in FEET if f not in table]
+def _contact_table(ck: FieldChecker, value: Any, intervals: int, legs: tuple[str, ...]) -> np.ndarray:
+    table = ck.mapping(value, "contacts", legs)
+    missing = [f for f in legs if f not in table]
     if missing:
-        raise ck.fail(f"contacts.{missing[0]}", "missing: the table needs a row for every foot (FR, FL, HR, HL)")
+        raise ck.fail(f"contacts.{missing[0]}", f"missing: the table needs a row for every foot ({', '.join(legs)})")
     c = np.zeros((intervals, N_FEET), dtype=bool)
-    for i, foot in enumerate(FEET):
+    for i, foot in enumerate(legs):
         row = table[foot]
         row = str(row) if isinstance(row, (str, int)) and not isinstance(row, bool) else row
         if not isinstance(row, str) or set(row) - {"0", "1"}:
@@ -697,12 +671,12 @@ def resolve_motion_path(arg: str) -> Path:
     raise InputError(f"{arg}: no such motion file and no bundled motion of that name{hint}")
 
 
-def load_motion(path: Path) -> MotionSpec:
-    """Read and validate a motion file."""
+def load_motion(path: Path, robot: RobotDescription | None = None) -> MotionSpec:
+    """Read and validate a motion file (``robot``: see :func:`motion_from_dict`)."""
     data, text = read_yaml(path)
-    return motion_from_dict(data, str(path), text)
+    return motion_from_dict(data, str(path), text, robot)
 
 
-def motion_from_text(text: str, source: str = "<memory>") -> MotionSpec:
-    """Validate motion YAML given as text (used by batch sweeps and tests)."""
-    return motion_from_dict(parse_yaml(text, source), source, text)
+def motion_from_text(text: str, source: str = "<memory>", robot: RobotDescription | None = None) -> MotionSpec:
+    """Validate motion YAML given as text (used by batch sweeps and tests; ``robot``: see :func:`motion_from_dict`)."""
+    return motion_from_dict(parse_yaml(text, source), source, text, robot)

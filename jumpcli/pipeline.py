@@ -20,6 +20,7 @@ from jumpcli.motion import MotionSpec, load_motion, resolve_motion_path
 from jumpcli.atomic import check_writable
 from jumpcli.planfile import PLAN_KIND, check_plan_path, load_plan, read_header, save_plan
 from jumpcli.planner import DEFAULT_RICCATI, Plan, plan_motion
+from jumpcli.robots.description import RobotDescription, resolve_robot
 from jumpcli.trajopt import DEFAULT_MAX_ITER, DEFAULT_SOLVER
 
 __all__ = [
@@ -63,10 +64,17 @@ def planning_options(solver: str = DEFAULT_SOLVER, max_iter: int = DEFAULT_MAX_I
     return {"solver": solver, "max_iter": int(max_iter), "riccati": riccati}
 
 
+def robot_option(robot: str | None) -> RobotDescription | None:
+    """The robot ``--robot`` names (a bundled name or a robot file, relative to the working directory), or None."""
+    return None if robot is None else resolve_robot(robot, field="--robot")
+
+
 def plan_file(motion: str, output: Path | None = None, solver: str = DEFAULT_SOLVER,
-              max_iter: int = DEFAULT_MAX_ITER, riccati: str = DEFAULT_RICCATI) -> PlanResult:
-    """Plan the motion file or bundled motion ``motion``; write the plan file (atomically)."""
-    return _plan_spec(load_motion(resolve_motion_path(motion)), output, solver, max_iter, riccati=riccati)
+              max_iter: int = DEFAULT_MAX_ITER, riccati: str = DEFAULT_RICCATI, robot: str | None = None) -> PlanResult:
+    """Plan the motion file or bundled motion ``motion`` (for ``robot``, ``--robot``: over the file's own
+    ``robot``); write the plan file (atomically)."""
+    desc = robot_option(robot)
+    return _plan_spec(load_motion(resolve_motion_path(motion), desc), output, solver, max_iter, riccati=riccati)
 
 
 def _plan_spec(spec: MotionSpec, output: Path | None, solver: str, max_iter: int, stale: str | None = None,
@@ -84,9 +92,10 @@ def _plan_spec(spec: MotionSpec, output: Path | None, solver: str, max_iter: int
 def stale_reason(path: Path, spec: MotionSpec, solver: str | None = None, max_iter: int | None = None) -> str | None:
     """Why the plan file at ``path`` is not an up-to-date plan of ``spec``, or None if it is.
 
-    Up to date: written by this jumpcli version from the same motion text, with the planning
-    options asked for (``solver``, ``max_iter``; None: whichever it was planned with). What is
-    compared is the header's ``jumpcli_version``, ``motion.text`` and ``planning``.
+    Up to date: written by this jumpcli version from the same motion text for the same robot (its
+    name and its MJCF's hash), with the planning options asked for (``solver``, ``max_iter``; None:
+    whichever it was planned with). What is compared is the header's ``jumpcli_version``,
+    ``motion.text``, ``robot`` and ``planning``.
     """
     from jumpcli import __version__
 
@@ -99,6 +108,13 @@ def stale_reason(path: Path, spec: MotionSpec, solver: str | None = None, max_it
     motion = header.get("motion")
     if not isinstance(motion, dict) or motion.get("text") != spec.text:
         return f"planned from another text of {spec.name} than {spec.source}"
+    planned_for = header.get("robot") or {"name": "mini_cheetah", "mjcf_sha256": None}
+    robot = spec.robot
+    if not isinstance(planned_for, dict) or planned_for.get("name") != robot.name:
+        name = planned_for.get("name") if isinstance(planned_for, dict) else planned_for
+        return f"planned for robot {name}, asked for {robot.name}"
+    if planned_for.get("mjcf_sha256") not in (None, robot.mjcf_sha256):
+        return f"planned for an earlier MJCF of {robot.name} (its sha256 differs)"
     planning = header.get("planning")
     if not isinstance(planning, dict):
         return "its header records no planning options"
@@ -119,6 +135,7 @@ def plan_summary(plan: Plan, path: Path) -> dict[str, Any]:
     return {
         "status": "ok",
         "motion": plan.spec.name,
+        "robot": plan.spec.robot.name,
         "solver": st.solver,
         "solver_status": st.status,
         "solve_time_ms": round(st.solve_time_ms, 3),
@@ -142,19 +159,36 @@ def plan_summary(plan: Plan, path: Path) -> dict[str, Any]:
 # --------------------------------------------------------------------------- track
 
 
+def _check_plan_robot(result: PlanResult, robot: RobotDescription | None) -> PlanResult:
+    """``result`` if its plan was made for ``robot`` (None: any); else InputError, naming both."""
+    if robot is None:
+        return result
+    planned = result.plan.spec.robot
+    if planned.name != robot.name or planned.mjcf_sha256 != robot.mjcf_sha256:
+        what = (f"robot {planned.name}" if planned.name != robot.name
+                else f"another MJCF of {robot.name} (sha256 {planned.mjcf_sha256[:12]}...)")
+        raise InputError(f"{result.path}: planned for {what}, --robot asks for {robot.name} "
+                         f"({robot.source}): a plan only runs on the robot it was made for; plan the motion "
+                         f"for {robot.name} (`jumpcli plan {result.plan.spec.source} --robot {robot.name}`)")
+    return result
+
+
 def resolve_plan(target: str | None, solver: str | None = None, max_iter: int | None = None,
-                 replan: bool = False) -> PlanResult:
+                 replan: bool = False, robot: RobotDescription | None = None) -> PlanResult:
     """The plan ``track`` runs: a plan file, a run folder, or with None the latest run's plan; or a
     motion file or bundled motion name, whose up-to-date plan in its default plan path is reused
     (:func:`stale_reason`) and otherwise planned and written there (``replan``: always).
 
     ``solver`` and ``max_iter`` (None: the defaults when planning, anything when reusing) apply to a
-    motion only.
+    motion only. ``robot`` (``--robot``): a motion is planned for it; a plan file or run folder must
+    have been planned for it.
 
     Raises:
-        InputError: nothing of that name, a rollout file given where a plan is expected, or planning
-            options given with a plan file or run folder;
-        PlanFileError: a foreign or corrupt ``.npz`` or one of another schema version.
+        InputError: nothing of that name, a rollout file given where a plan is expected, planning
+            options given with a plan file or run folder, or a plan made for another robot than
+            ``robot`` (exit 2);
+        PlanFileError: a foreign or corrupt ``.npz``, one of another schema version, or a plan whose
+            robot's MJCF has changed since (exit 5).
     """
     p = None if target is None else Path(target)
     if p is None or p.is_dir() or p.suffix == ".npz":
@@ -166,10 +200,10 @@ def resolve_plan(target: str | None, solver: str | None = None, max_iter: int | 
                              f"{what} is already a plan")
     if p is None:
         path = runs.latest_run() / runs.PLAN_NAME
-        return PlanResult(load_plan(path), path, reused=True)
+        return _check_plan_robot(PlanResult(load_plan(path), path, reused=True), robot)
     if p.is_dir():
         path = runs.run_files(p).plan_path
-        return PlanResult(load_plan(path), path, reused=True)
+        return _check_plan_robot(PlanResult(load_plan(path), path, reused=True), robot)
     if p.suffix == ".npz":
         if not p.is_file():
             raise InputError(f"{p}: no such plan file")
@@ -179,8 +213,8 @@ def resolve_plan(target: str | None, solver: str | None = None, max_iter: int | 
             if p.name.startswith(runs.TRACK_PREFIX):
                 raise InputError(f"{p}: a rollout file, not a plan; give its run folder {p.parent}") from None
             raise exc
-        return PlanResult(load_plan(p), p, reused=True)
-    spec = load_motion(resolve_motion_path(target))
+        return _check_plan_robot(PlanResult(load_plan(p), p, reused=True), robot)
+    spec = load_motion(resolve_motion_path(target), robot)
     path = default_plan_path(spec.name)
     stale = None
     if path.is_file():
@@ -277,7 +311,7 @@ class TrackResult:
     plan_stale: str | None = None   # why an existing plan file was planned again
 
 
-def _running_motion(target: str | None) -> MotionSpec | None:
+def _running_motion(target: str | None, robot: RobotDescription | None = None) -> MotionSpec | None:
     """The motion ``target`` names if it is a running motion file or bundled running motion, else None."""
     if target is None:
         return None
@@ -285,7 +319,7 @@ def _running_motion(target: str | None) -> MotionSpec | None:
     if p.is_dir() or p.suffix == ".npz":
         return None
     try:
-        spec = load_motion(resolve_motion_path(target))
+        spec = load_motion(resolve_motion_path(target), robot)
     except InputError:
         return None          # resolve_plan reports it
     return spec if spec.is_running else None
@@ -330,7 +364,7 @@ def _static_run_flags(run_opts: Any, spec: MotionSpec) -> None:
 
 def track_file(target: str | None, options: Any, output: Path | None = None,
                solver: str | None = None, run_opts: Any = None, *, max_iter: int | None = None,
-               replan: bool = False) -> TrackResult:
+               replan: bool = False, robot: str | None = None) -> TrackResult:
     """Resolve the plan (see :func:`resolve_plan`: ``solver``, ``max_iter``, ``replan``), simulate it
     with ``options``, write the rollout.
 
@@ -339,7 +373,8 @@ def track_file(target: str | None, options: Any, output: Path | None = None,
     (:func:`jumpcli.running.run_running`: stand, run-up, trigger, takeoff planned from the
     measured state, flight, landing, gait); it is checked (:func:`jumpcli.running.check_running`)
     before anything is planned, simulated or written. ``run_opts`` (:func:`run_options`: a
-    run-up speed, a planning latency, the clock charged) applies to running jumps only.
+    run-up speed, a planning latency, the clock charged) applies to running jumps only. ``robot``
+    (``--robot``): the robot to plan a motion for, or that a plan file must have been made for.
     """
     from jumpcli.rollout import check_rollout_path, save_rollout
     from jumpcli.running import RunOptions
@@ -348,7 +383,8 @@ def track_file(target: str | None, options: Any, output: Path | None = None,
     if output is not None:
         check_rollout_path(output)
     run_opts = RunOptions() if run_opts is None else run_opts
-    running = _running_motion(target)
+    desc = robot_option(robot)
+    running = _running_motion(target, desc)
     if running is not None:
         from jumpcli.running import check_running
 
@@ -357,8 +393,8 @@ def track_file(target: str | None, options: Any, output: Path | None = None,
         # Before planning: a static motion given run-up flags writes nothing.
         p = Path(target) if target is not None else None
         if p is not None and not p.is_dir() and p.suffix != ".npz":
-            _static_run_flags(run_opts, load_motion(resolve_motion_path(target)))
-    resolved = resolve_plan(target, solver=solver, max_iter=max_iter, replan=replan)
+            _static_run_flags(run_opts, load_motion(resolve_motion_path(target), desc))
+    resolved = resolve_plan(target, solver=solver, max_iter=max_iter, replan=replan, robot=desc)
     if not resolved.plan.spec.is_running:
         _static_run_flags(run_opts, resolved.plan.spec)
     check_rollout_path(output if output is not None else runs.track_path_for(resolved.path.parent, options.controller))
@@ -387,6 +423,7 @@ def landing_row(plan: Plan, rollout: Any, path: Path | None = None) -> dict[str,
     m = rollout.metrics
     row = {
         "motion": rollout.motion,
+        "robot": rollout.robot_name,
         "controller": rollout.controller,
         "status": rollout.status,
         "success": bool(m.success),
@@ -473,6 +510,10 @@ def _load_run(files: runs.RunFiles) -> tuple[Plan, list[Any]]:
         if plan.spec.sha256 and r.motion_sha256 != plan.spec.sha256:
             raise InputError(f"{p}: tracked another motion file than {files.plan_path} "
                              f"(motion sha256 differs); re-run `jumpcli track {files.run_dir}`")
+        sha = None if r.robot is None else r.robot.get("mjcf_sha256")
+        if r.robot_name != plan.spec.robot.name or sha not in (None, plan.spec.robot.mjcf_sha256):
+            raise InputError(f"{p}: tracked on robot {r.robot_name}, {files.plan_path} is planned for "
+                             f"{plan.spec.robot.name}; re-run `jumpcli track {files.run_dir}`")
         rollouts.append(r)
     return plan, rollouts
 
@@ -572,3 +613,30 @@ def track_summary(result: TrackResult) -> dict[str, Any]:
         if r.plan is not None:
             out["solve_time_ms"] = float(r.plan.stats.solve_time_ms)
     return out
+
+
+# --------------------------------------------------------------------------- robots
+
+
+def robot_facts(robot: RobotDescription) -> dict[str, Any]:
+    """What ``jumpcli robots`` lists of a robot: its file and what is derived from its MJCF (JSON types)."""
+    from jumpcli.robot import robot_params
+
+    p = robot_params(robot)
+    return {
+        "name": robot.name, "description": robot.description, "path": str(robot.source),
+        "mjcf": str(robot.mjcf_path), "mjcf_sha256": robot.mjcf_sha256, "actuators": robot.actuators,
+        "legs": list(robot.leg_names), "mass_kg": round(p.mass_kg, 4),
+        "com_height_stand_m": round(p.com_height_stand_m, 4), "hip_height_stand_m": round(p.hip_height_stand_m, 4),
+        "leg_length_m": round(p.leg_length_m, 4), "leg_reach_m": round(float(min(p.leg_reach_max_m)), 4),
+        "force_bound_n": round(float(min(p.force_bound_n)), 1), "f_max_n": p.f_max_default_n,
+        "top_speed_mps": p.top_speed_mps, "gait_period_s": p.gait_period_s,
+        "torque_limit_nm": [round(float(v), 3) for v in p.torque_limit_nm[:3]],
+    }
+
+
+def robot_rows() -> list[dict[str, Any]]:
+    """:func:`robot_facts` of every bundled robot, by name."""
+    from jumpcli.robots.description import bundled_robots, load_robot_file
+
+    return [robot_facts(load_robot_file(path)) for path in bundled_robots().values()]

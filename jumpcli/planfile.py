@@ -5,6 +5,8 @@ Layout (schema version :data:`SCHEMA_VERSION`, documented in the README):
 * ``header``: a 0-d unicode array with a JSON object: ``kind`` ("jumpcli-plan"),
   ``schema_version``, ``jumpcli_version``, ``dependencies`` (package versions),
   ``created_utc``, ``motion`` (name, source, sha256 and the motion file's full text),
+  ``robot`` (the robot planned for: its name, robot file, MJCF and the MJCF's SHA-256, trunk, legs;
+  :meth:`jumpcli.robots.description.RobotDescription.record`),
   ``planning`` (the options it was planned with: ``solver`` as asked, ``max_iter``)
   and the scalar fields of each group (``reference``, ``stats``, ``prediction``,
   ``tracking``).
@@ -42,6 +44,7 @@ from jumpcli.linearize import N_CONTROL, N_STATE
 from jumpcli.motion import motion_from_text
 from jumpcli.planner import RICCATI_METHODS, Plan, Prediction, SolverStats, Tracking
 from jumpcli.reference import Reference
+from jumpcli.robots.description import RobotDescription, load_robot_file, resolve_robot
 
 SCHEMA_VERSION: int = 1
 PLAN_KIND: str = "jumpcli-plan"
@@ -88,6 +91,7 @@ def plan_to_arrays(plan: Plan, planning: dict[str, Any] | None = None) -> dict[s
     header = file_header(PLAN_KIND, SCHEMA_VERSION)
     header["motion"] = {"name": plan.spec.name, "source": plan.spec.source, "sha256": plan.spec.sha256,
                         "text": plan.spec.text}
+    header["robot"] = plan.spec.robot.record()
     if planning is not None:
         header["planning"] = dict(planning)
     header["choices"] = [c.as_dict() for c in plan.choices]
@@ -296,8 +300,9 @@ def plan_from_arrays(header: dict[str, Any], arrays: Any, where: str) -> Plan:
             raise PlanFileError(f"{where}: header.motion.{key}: expected a string, got {motion.get(key)!r}"[:200])
     if motion["text"] and hashlib.sha256(motion["text"].encode("utf-8")).hexdigest() != motion["sha256"]:
         raise PlanFileError(f"{where}: header.motion: the text does not match its sha256")
+    robot = plan_robot(header, where)
     try:
-        spec = motion_from_text(motion["text"], motion["source"])
+        spec = motion_from_text(motion["text"], motion["source"], robot=robot)
     except InputError as exc:
         raise PlanFileError(f"{where}: header.motion.text: {exc}") from None
     choices = _choices(header.get("choices", []), where)
@@ -348,6 +353,34 @@ def plan_from_arrays(header: dict[str, Any], arrays: Any, where: str) -> Plan:
         raise PlanFileError(f"{where}: header.tracking.riccati: expected one of {', '.join(RICCATI_METHODS)}, "
                             f"got {tr.riccati!r}")
     return Plan(spec=spec, **groups, **plan_arrays, choices=choices)
+
+
+def plan_robot(header: dict[str, Any], where: str) -> RobotDescription:
+    """The robot a plan file was planned for, as it is on disk now: its bundled robot by name, or its
+    robot file; files without a ``robot`` (written before robots were data) were planned for the
+    Mini Cheetah.
+
+    Raises:
+        PlanFileError: the record is malformed, the robot file is gone, or its MJCF no longer hashes to
+            the plan's (the robot was edited since: the plan is not for this robot any more).
+    """
+    rec = header.get("robot")
+    if rec is None:
+        return resolve_robot("mini_cheetah")
+    try:
+        recorded = RobotDescription.from_record(rec, f"{where}: header")
+    except InputError as exc:
+        raise PlanFileError(str(exc)) from None
+    try:
+        robot = resolve_robot(recorded.name) if recorded.bundled else load_robot_file(recorded.source)
+    except InputError as exc:
+        raise PlanFileError(f"{where}: header.robot: planned for robot {recorded.name!r}, which cannot be "
+                            f"loaded now: {exc}") from None
+    if robot.mjcf_sha256 != recorded.mjcf_sha256:
+        raise PlanFileError(f"{where}: header.robot: planned for {recorded.name} with an MJCF of sha256 "
+                            f"{recorded.mjcf_sha256[:12]}..., its MJCF {robot.mjcf_path} now hashes to "
+                            f"{robot.mjcf_sha256[:12]}...: plan it again")
+    return robot
 
 
 def _choices(raw: Any, where: str) -> tuple[Choice, ...]:

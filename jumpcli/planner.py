@@ -23,7 +23,7 @@ from jumpcli.linearize import N_CONTROL, N_STATE, linearize_trajectory
 from jumpcli.motion import MotionSpec, TrackingWeights
 from jumpcli.reference import Reference, StartState, build_reference
 from jumpcli.riccati import discrete_riccati, integrate_riccati, piecewise_linear_ab, suggest_substeps, zoh_discretize
-from jumpcli.robot import RobotParams, mini_cheetah
+from jumpcli.robot import RobotParams, robot_params
 from jumpcli.srb import rotation_function
 from jumpcli.trajopt import DEFAULT_MAX_ITER, DEFAULT_SOLVER, TrajOptSolution, is_finite_solution, solve_takeoff
 
@@ -151,7 +151,7 @@ def plan_motion(spec: MotionSpec, robot: RobotParams | None = None, solver: str 
     """
     from jumpcli.choices import raise_push_for_clearance, resolve
 
-    robot = robot or mini_cheetah()
+    robot = robot or robot_params(spec.robot)
     spec, choices = resolve(spec, robot, start)
     while True:
         ref = build_reference(spec, robot, start)

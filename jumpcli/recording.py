@@ -32,13 +32,13 @@ Entity layout (``<src>`` is ``reference`` for the plan, else the rollout's contr
 - ``world/<src>/forces/applied``: the contact forces the simulator measured, at the feet;
   ``world/<src>/forces/commanded``: the forces the controller asked for (zero outside takeoff).
 - ``plots/<quantity>/<src>``: scalar time series, one per source on the same plot, the unit in the
-  quantity's name (:data:`PLOT_QUANTITIES`): COM position ``com_pos_m/<axis>`` and velocity
+  quantity's name (:func:`plot_quantities`): COM position ``com_pos_m/<axis>`` and velocity
   ``com_vel_mps/<axis>``, body angular velocity ``omega_body_radps/<axis>``, the Euler angles in
   the plan's sequence ``euler_deg/<axis>`` (unwrapped), the orientation error on SO(3)
   ``rot_err_deg`` (the rollout's geodesic angle to the plan; rollouts only, takeoff only, where it
   is defined) and the ground force on each foot ``force_n/<foot>/<axis>`` (planned for the
   reference, measured for a rollout).
-- rollouts only (:data:`ROLLOUT_PLOT_QUANTITIES`): joint angles ``joint_pos_rad/<joint>``,
+- rollouts only (:func:`rollout_plot_quantities`): joint angles ``joint_pos_rad/<joint>``,
   velocities ``joint_vel_radps/<joint>`` and applied torques ``torque_nm/<joint>``, and at takeoff
   ticks the controller's ``tick_time_us`` and the QP's ``qp_iterations``. Beside each angle and
   torque, ``plots/<quantity>/<joint>/limits`` draws the model's limits (two lines: the scene's
@@ -91,7 +91,7 @@ from jumpcli.atomic import atomic_path
 from jumpcli.comparison import (FIG6_LAYOUT, KIND_OPTIMIZATION, KIND_REFERENCE, QUANTITIES, QUANTITY_LABELS,
                                 TakeoffComparison, is_running, rollout_names, takeoff_comparison, takeoff_start_sim_s,
                                 took_off)
-from jumpcli.constants import FEET, GRAVITY_WORLD_MPS2, JOINT_NAMES
+from jumpcli.constants import GRAVITY_WORLD_MPS2, N_FEET
 from jumpcli.errors import InputError
 from jumpcli.euler import euler_from_rotation, unwrap_euler
 from jumpcli.planner import Plan
@@ -106,9 +106,9 @@ __all__ = [
     "FORCE_ARROW_M_PER_N",
     "MARKS",
     "PHASES",
-    "PLOT_QUANTITIES",
     "REFERENCE_SOURCE",
-    "ROLLOUT_PLOT_QUANTITIES",
+    "plot_quantities",
+    "rollout_plot_quantities",
     "TAKEOFF_TIMELINE",
     "TIMELINE",
     "VIEWER_TIMEOUT_S",
@@ -132,25 +132,33 @@ VIEWER_PORT: int = 9876
 VIEWER_TIMEOUT_S: float = 10.0
 
 _AXES = "xyz"
-PLOT_QUANTITIES: tuple[str, ...] = (
-    *(f"com_pos_m/{a}" for a in _AXES),                 # COM position, world, m
-    *(f"com_vel_mps/{a}" for a in _AXES),               # COM velocity, world, m/s
-    *(f"omega_body_radps/{a}" for a in _AXES),          # angular velocity, body frame, rad/s
-    *(f"euler_deg/{a}" for a in _AXES),                 # Euler angles, plan's sequence, deg
-    "rot_err_deg",                                      # geodesic angle to the plan, deg
-    *(f"force_n/{foot}/{a}" for foot in FEET for a in _AXES),  # ground force on each foot, world, N
-)
-"""Names under ``plots/`` of the plan and the rollouts, described in the module docstring."""
+
+
+def plot_quantities(leg_names: Sequence[str]) -> tuple[str, ...]:
+    """Names under ``plots/`` of the plan and the rollouts of a robot with these legs (module docstring)."""
+    return (
+        *(f"com_pos_m/{a}" for a in _AXES),                 # COM position, world, m
+        *(f"com_vel_mps/{a}" for a in _AXES),               # COM velocity, world, m/s
+        *(f"omega_body_radps/{a}" for a in _AXES),          # angular velocity, body frame, rad/s
+        *(f"euler_deg/{a}" for a in _AXES),                 # Euler angles, plan's sequence, deg
+        "rot_err_deg",                                      # geodesic angle to the plan, deg
+        *(f"force_n/{foot}/{a}" for foot in leg_names for a in _AXES),  # ground force on each foot, world, N
+    )
+
+
 # Joint quantities with the model's limits drawn beside them.
 _LIMITED: tuple[str, ...] = ("joint_pos_rad", "torque_nm")
-ROLLOUT_PLOT_QUANTITIES: tuple[str, ...] = (
-    *(f"joint_pos_rad/{j}" for j in JOINT_NAMES),       # joint angle, rad
-    *(f"joint_vel_radps/{j}" for j in JOINT_NAMES),     # joint velocity, rad/s
-    *(f"torque_nm/{j}" for j in JOINT_NAMES),           # applied motor torque, N m
-    "tick_time_us",                                     # controller wall time per takeoff tick, us
-    "qp_iterations",                                    # the QP's iterations per takeoff tick
-)
-"""Names under ``plots/`` of the rollouts only."""
+
+
+def rollout_plot_quantities(joint_names: Sequence[str]) -> tuple[str, ...]:
+    """Names under ``plots/`` of the rollouts only, for a robot with these joints (its MJCF's names)."""
+    return (
+        *(f"joint_pos_rad/{j}" for j in joint_names),       # joint angle, rad
+        *(f"joint_vel_radps/{j}" for j in joint_names),     # joint velocity, rad/s
+        *(f"torque_nm/{j}" for j in joint_names),           # applied motor torque, N m
+        "tick_time_us",                                     # controller wall time per takeoff tick, us
+        "qp_iterations",                                    # the QP's iterations per takeoff tick
+    )
 LIMITS_SERIES: str = "limits"
 CONTACT_STATES: tuple[str, ...] = ("down", "up")
 LEG_CONTACT_STATES: tuple[str, ...] = ("touching", "clear")
@@ -188,6 +196,7 @@ class _Track:
     feet's contact (planned or measured) for the lanes. A rollout also has ``leg_contact`` (n,), the
     joint angles, velocities and applied torques (n, 12), ``tick_time_us``, ``qp_iterations`` and
     ``qp_failed`` (n,), and ``limits``, its scene's :class:`jumpcli.simulator.JointLimits`.
+    ``leg_names`` (4,) and ``joint_names`` (12,): its robot's (plot and lane names).
     """
 
     source: str
@@ -217,6 +226,8 @@ class _Track:
     qp_iterations: np.ndarray | None = None
     qp_failed: np.ndarray | None = None
     limits: JointLimits | None = None
+    leg_names: tuple[str, ...] = ()
+    joint_names: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -255,7 +266,7 @@ def _plan_track(plan: Plan, start_s: float = 0.0, running: bool = False) -> _Tra
     # Planned stance over the takeoff, every foot up at the planned liftoff and down at the predicted touchdown.
     t_plan = np.asarray(tr.t_s, dtype=float)
     before = t_plan < float(pred.liftoff_time_s) - 1e-9
-    n_feet = len(FEET)
+    n_feet = N_FEET
     contact_t = np.concatenate([t_plan[before], [float(pred.liftoff_time_s), float(pred.touchdown_time_s)]]) + start_s
     contact = np.vstack([np.asarray(tr.contact, dtype=bool)[before], np.zeros((1, n_feet), bool),
                          np.ones((1, n_feet), bool)])
@@ -276,6 +287,8 @@ def _plan_track(plan: Plan, start_s: float = 0.0, running: bool = False) -> _Tra
         takeoff_offset_s=start_s if running else None,
         contact_t_s=contact_t,
         contact=contact,
+        leg_names=plan.spec.robot.leg_names,
+        joint_names=plan.spec.robot.joint_names,
     )
 
 
@@ -301,7 +314,8 @@ def _rollout_track(rollout: Rollout, source: str, running: bool = False) -> _Tra
             raise InputError(f"{rollout.controller} rollout of {rollout.motion}: unknown phase code {int(code)}")
         names.append(_ROLLOUT_PHASE_NAMES.get(name, name))
     td = rollout.metrics.touchdown_com_m
-    limits = joint_limits(rollout.scene_mjcf)
+    robot = rollout.robot_description
+    limits = joint_limits(rollout.scene_mjcf, robot=robot)
     qpos, qvel = np.asarray(rollout.qpos, dtype=float), np.asarray(rollout.qvel, dtype=float)
     return _Track(
         source=source,
@@ -331,6 +345,8 @@ def _rollout_track(rollout: Rollout, source: str, running: bool = False) -> _Tra
         qp_iterations=np.asarray(rollout.qp_iterations, dtype=float),
         qp_failed=np.asarray(rollout.qp_failed, dtype=bool),
         limits=limits,
+        leg_names=robot.leg_names,
+        joint_names=robot.joint_names,
     )
 
 
@@ -432,6 +448,12 @@ def _log_geom(rec: rr.RecordingStream, path: str, g: GeomSpec, color: tuple[int,
     elif g.kind == "cylinder":
         shape = rr.Cylinders3D(lengths=[2.0 * g.size[1]], radii=[g.size[0]], centers=[pos],
                                quaternions=[q], colors=[color], fill_mode=fill)
+    elif g.kind == "mesh" and g.mesh_vertices_m is not None and g.mesh_faces is not None:
+        # MuJoCo's compiled vertices are in the geom's frame (the mesh re-centred on its centre and principal
+        # axes, the geom's compiled pose moved to match): place them in the body frame by that pose.
+        verts = pos + _rotate(quat, np.asarray(g.mesh_vertices_m, dtype=float))
+        shape = rr.Mesh3D(vertex_positions=verts, triangle_indices=np.asarray(g.mesh_faces, dtype=np.uint32),
+                          albedo_factor=color)
     else:
         raise InputError(f"geom {g.name!r}: cannot draw a {g.kind}")
     rec.log(path, shape, static=True)
@@ -443,7 +465,7 @@ def _log_arrows(rec: rr.RecordingStream, path: str, t_s: np.ndarray, feet_m: np.
     n = len(t_s)
     rec.log(path, rr.Arrows3D.from_fields(colors=[color], radii=[0.006]), static=True)
     cols = rr.Arrows3D.columns(origins=feet_m.reshape(-1, 3), vectors=(forces_n * FORCE_ARROW_M_PER_N).reshape(-1, 3))
-    rec.send_columns(path, indexes=_time(t_s, offset), columns=cols.partition(np.full(n, len(FEET))))
+    rec.send_columns(path, indexes=_time(t_s, offset), columns=cols.partition(np.full(n, N_FEET)))
 
 
 def _scalars(rec: rr.RecordingStream, path: str, t_s: np.ndarray, values: np.ndarray,
@@ -454,7 +476,7 @@ def _scalars(rec: rr.RecordingStream, path: str, t_s: np.ndarray, values: np.nda
 
 def _plot_values(track: _Track, euler_seq: str) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Every plotted quantity of a track as (times (k,), values (k,)), keyed by the names of
-    :data:`PLOT_QUANTITIES` (and, for a rollout, :data:`ROLLOUT_PLOT_QUANTITIES`).
+    :func:`plot_quantities` (and, for a rollout, :func:`rollout_plot_quantities`) of its robot.
 
     Euler angles are in the plan's sequence ``euler_seq``, unwrapped, in degrees. The
     orientation error is the rollout's own (the controller's geodesic error about the plan),
@@ -475,11 +497,11 @@ def _plot_values(track: _Track, euler_seq: str) -> dict[str, tuple[np.ndarray, n
         if ok.any():
             out["rot_err_deg"] = (t[ok], track.rot_err_deg[ok])
     force = track.forces_n[track.plot_force]
-    for k, foot in enumerate(FEET):
+    for k, foot in enumerate(track.leg_names):
         for i, a in enumerate(_AXES):
             out[f"force_n/{foot}/{a}"] = (t, force[:, k, i])
     if track.joint_pos_rad is not None:
-        for j, name in enumerate(JOINT_NAMES):
+        for j, name in enumerate(track.joint_names):
             out[f"joint_pos_rad/{name}"] = (t, track.joint_pos_rad[:, j])
             out[f"joint_vel_radps/{name}"] = (t, track.joint_vel_radps[:, j])
             out[f"torque_nm/{name}"] = (t, track.torque_nm[:, j])
@@ -506,7 +528,7 @@ def _lanes(track: _Track) -> dict[str, tuple[np.ndarray, list[str], tuple[str, .
     src = track.source
     lanes: dict[str, tuple[np.ndarray, list[str], tuple[str, ...]]] = {}
     if track.contact is not None and track.contact_t_s is not None:
-        for k, foot in enumerate(FEET):
+        for k, foot in enumerate(track.leg_names):
             idx = _changes(track.contact[:, k])
             lanes[f"contact/{src}/{foot}"] = (track.contact_t_s[idx],
                                               [CONTACT_STATES[0] if c else CONTACT_STATES[1]
@@ -623,7 +645,7 @@ def _log_reference_body(rec: rr.RecordingStream, track: _Track, geoms: Sequence[
     n = len(track.t_s)
     rec.log(f"{root}/feet", rr.Points3D.from_fields(colors=[_REFERENCE_COLOR], radii=[0.012]), static=True)
     rec.send_columns(f"{root}/feet", indexes=_time(track.t_s, track.takeoff_offset_s),
-                     columns=rr.Points3D.columns(positions=track.feet_m.reshape(-1, 3)).partition(np.full(n, len(FEET))))
+                     columns=rr.Points3D.columns(positions=track.feet_m.reshape(-1, 3)).partition(np.full(n, N_FEET)))
 
 
 @dataclass(frozen=True, eq=False)
@@ -639,6 +661,7 @@ def _robot(track: _Track, scene_xml: str) -> _Robot:
     geoms = robot_geoms(scene_xml)
     bodies = tuple(dict.fromkeys(g.body for g in geoms))
     return _Robot(geoms=geoms, bodies=bodies, poses=body_poses(track.qpos, bodies, scene_xml))
+
 
 
 def _log_robot(rec: rr.RecordingStream, source: str, t_s: np.ndarray, robot: _Robot, color: tuple[int, ...],
@@ -662,7 +685,8 @@ def _log_robot(rec: rr.RecordingStream, source: str, t_s: np.ndarray, robot: _Ro
                                                         quaternion=_xyzw(robot.poses[:, i, 3:])))
 
 
-def _log_limits(rec: rr.RecordingStream, limits: JointLimits, tracks: Sequence[_Track]) -> None:
+def _log_limits(rec: rr.RecordingStream, limits: JointLimits, tracks: Sequence[_Track],
+                joint_names: Sequence[str]) -> None:
     """The model's joint-angle and torque limits beside each joint's plot: two lines over every track's span."""
     lo = min(float(tr.t_s[0]) for tr in tracks)
     hi = max(float(tr.t_s[-1]) for tr in tracks)
@@ -670,7 +694,7 @@ def _log_limits(rec: rr.RecordingStream, limits: JointLimits, tracks: Sequence[_
     offsets = [tr.takeoff_offset_s for tr in tracks if tr.takeoff_offset_s is not None]
     offset = None if not offsets else np.array([max(offsets), min(offsets)])
     for quantity, table in (("joint_pos_rad", limits.angle_rad), ("torque_nm", limits.torque_nm)):
-        for j, name in enumerate(JOINT_NAMES):
+        for j, name in enumerate(joint_names):
             path = f"plots/{quantity}/{name}/{LIMITS_SERIES}"
             rec.log(path, rr.SeriesLines(colors=[_LIMIT_COLOR] * 2, names=["min", "max"], widths=[1.0, 1.0]),
                     static=True)
@@ -679,7 +703,8 @@ def _log_limits(rec: rr.RecordingStream, limits: JointLimits, tracks: Sequence[_
 
 
 def _blueprint(euler_seq: str, comparison: TakeoffComparison | None = None,
-               rollout_sources: Sequence[str] = ()) -> rrb.Blueprint:
+               rollout_sources: Sequence[str] = (), leg_names: Sequence[str] = (),
+               joint_names: Sequence[str] = ()) -> rrb.Blueprint:
     """The default layout: the 3D views, the phase, contact and QP lanes and the events on the left,
     tabs of plots on the right.
 
@@ -692,7 +717,7 @@ def _blueprint(euler_seq: str, comparison: TakeoffComparison | None = None,
         return [rrb.TimeSeriesView(origin=f"plots/{q}", name=q) for q in names]
 
     def joints(quantity: str, name: str) -> rrb.Grid:
-        return rrb.Grid(*plots([f"{quantity}/{j}" for j in JOINT_NAMES]), name=name, grid_columns=3)
+        return rrb.Grid(*plots([f"{quantity}/{j}" for j in joint_names]), name=name, grid_columns=3)
 
     tabs = [
         rrb.Grid(*plots([f"com_pos_m/{a}" for a in _AXES]), name="position", grid_columns=1),
@@ -700,8 +725,8 @@ def _blueprint(euler_seq: str, comparison: TakeoffComparison | None = None,
         rrb.Grid(*plots([f"omega_body_radps/{a}" for a in _AXES]), name="angular velocity", grid_columns=1),
         rrb.Grid(*plots([f"euler_deg/{a}" for a in euler_seq] + ["rot_err_deg"]), name="orientation",
                  grid_columns=1),
-        rrb.Grid(*plots([f"force_n/{foot}/z" for foot in FEET]), name="foot forces z", grid_columns=2),
-        rrb.Grid(*plots([f"force_n/{foot}/{a}" for foot in FEET for a in "xy"]), name="foot forces xy",
+        rrb.Grid(*plots([f"force_n/{foot}/z" for foot in leg_names]), name="foot forces z", grid_columns=2),
+        rrb.Grid(*plots([f"force_n/{foot}/{a}" for foot in leg_names for a in "xy"]), name="foot forces xy",
                  grid_columns=2),
     ]
     if rollout_sources:
@@ -808,7 +833,7 @@ def _content(plan: Plan, rollouts: Sequence[Rollout], comparison_rollouts: Seque
     colors = {n: _color(n, i) for i, n in enumerate(names)}
     robots = {tr.source: _robot(tr, r.scene_mjcf) for tr, r in zip(rollout_tracks, rollouts)}
     plots = {tr.source: _plot_values(tr, plan.reference.euler_seq) for tr in tracks}
-    return _Content(plan=plan, tracks=tracks, trunk=robot_geoms(), robots=robots, plots=plots,
+    return _Content(plan=plan, tracks=tracks, trunk=robot_geoms(robot=plan.spec.robot), robots=robots, plots=plots,
                     comparison=comparison, colors=colors, notes=tuple(notes))
 
 
@@ -830,7 +855,7 @@ def _log_content(rec: rr.RecordingStream, c: _Content) -> None:
         else:
             _log_robot(rec, tr.source, tr.t_s, c.robots[tr.source], color, tr.takeoff_offset_s)
     if len(c.tracks) > 1 and c.tracks[1].limits is not None:
-        _log_limits(rec, c.tracks[1].limits, c.tracks[1:])
+        _log_limits(rec, c.tracks[1].limits, c.tracks[1:], c.tracks[1].joint_names)
     if c.comparison is not None:
         _log_comparison(rec, c.comparison, c.colors)
     _log_events(rec, c.tracks, c.notes)
@@ -870,7 +895,9 @@ def write_recording(path: Path, plan: Plan, rollouts: Sequence[Rollout] = (), *,
     if connect is not None:
         _grpc_sink(connect)                         # a bad URL fails before anything is written
     content = _content(plan, rollouts, comparison_rollouts)
-    blueprint = _blueprint(plan.reference.euler_seq, content.comparison, content.rollout_sources)
+    robot = plan.spec.robot
+    blueprint = _blueprint(plan.reference.euler_seq, content.comparison, content.rollout_sources,
+                           robot.leg_names, robot.joint_names)
     recording_id = uuid.uuid4().hex
     _write_file(path, content, blueprint, recording_id)
     if spawn or connect is not None:

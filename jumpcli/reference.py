@@ -42,16 +42,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from jumpcli.constants import FEET, GRAVITY_MPS2, GRAVITY_WORLD_MPS2, N_FEET
+from jumpcli.constants import GRAVITY_MPS2, GRAVITY_WORLD_MPS2, N_FEET
 from jumpcli.errors import InfeasibleError
 from jumpcli.euler import euler_from_rotation, sequence_for_axis, unwrap_euler
 from jumpcli.motion import MotionSpec
 from jumpcli.robot import RobotParams
 from jumpcli.so3 import exp as so3_exp
 
-# A static jump starts crouched: the planner's leg-reach bound leaves only a few
-# centimetres of push from the standing height, and the reference needs ~10 cm.
-CROUCH_DEPTH_M: float = 0.08
+# A static jump starts crouched (by the robot's crouch_depth_m, a fifth of its leg: 8 cm for the Mini
+# Cheetah): the planner's leg-reach bound leaves only a few centimetres of push from the standing
+# height, and the reference needs ~10 cm.
 # A running takeoff's footholds stay this far short of the obstacle's near edge (foot sphere radius + slack).
 RUN_UP_EDGE_MARGIN_M: float = 0.04
 
@@ -159,7 +159,7 @@ def initial_com_height_m(spec: MotionSpec, robot: RobotParams) -> float:
     if spec.initial.com_height_m is not None:
         return spec.initial.com_height_m
     if spec.gait == "stand":
-        return robot.com_height_stand_m - CROUCH_DEPTH_M
+        return robot.com_height_stand_m - robot.crouch_depth_m
     return robot.com_height_stand_m
 
 
@@ -190,7 +190,7 @@ def build_reference(spec: MotionSpec, robot: RobotParams, start: StartState | No
         v0 = np.array([spec.initial.speed_mps, 0.0, 0.0])
         # Crouching must leave the hips above the feet.
         hip_height = h0 + float(np.mean(robot.hip_pos_body_m[:, 2]))
-        if hip_height < 0.10:
+        if hip_height < robot.min_start_hip_height_m:
             raise InfeasibleError(f"{src}: initial.height: {h0:.3f} m puts the hips {hip_height:.3f} m above the ground; the legs cannot fold that far")
     else:
         p0 = start.com_pos_m.copy()
@@ -280,7 +280,7 @@ def build_reference(spec: MotionSpec, robot: RobotParams, start: StartState | No
             x_h, y_h = start.feet_m[i, :2]
         zg = terrain.height_m(float(x_h), float(y_h))
         if contacts[0, i] and not math.isfinite(zg):
-            raise InfeasibleError(f"{src}: terrain: foot {FEET[i]} starts over a gap at x = {float(x_h):.3f} m")
+            raise InfeasibleError(f"{src}: terrain: foot {robot.leg_names[i]} starts over a gap at x = {float(x_h):.3f} m")
         feet0[i] = (x_h, y_h, zg if math.isfinite(zg) else 0.0)
 
     return Reference(

@@ -1,68 +1,351 @@
-"""The robot as the planner and controllers see it: lumped SRB properties and leg geometry.
+"""The robot as the planner and controllers see it: what is measured from its MJCF, and the rules on top.
 
-Every number here is computed from the project's MJCF (``jumpcli/model/mini_cheetah.xml``)
-at its ``stand`` keyframe by :func:`jumpcli.simulator.robot_params_from_mjcf`; none is
-typed twice. Body frame: x forward, y left, z up, origin at the whole robot's COM
-at the stand pose. Per-leg arrays follow :data:`jumpcli.constants.FEET`.
+:class:`RobotParams` holds what MuJoCo measures on the compiled model at the robot file's standing
+keyframe (:func:`jumpcli.simulator.measure_robot`): masses and inertias, hip and foot positions,
+link lengths, joint and torque limits, the legs' reflected inertia, the vertical force each leg
+holds within its torque limits. Every other number a stage needs of the robot is a rule stated
+here, a property of :class:`RobotParams`, the same for every robot; each rule's constant is the one
+that reproduces the value the Mini Cheetah was tuned with (named in the comment). Three scales
+carry them from one robot to another:
+
+- **lengths** scale with the leg: ``leg_length_m``, thigh plus shank (hip axis to foot centre,
+  straight), or the hip height at the stand pose; or they are a leg posture (a knee flexion);
+- **times and speeds** by dynamic similarity: a gait period ``~ sqrt(h / g)``, a top speed at a
+  fixed Froude number ``v^2 / (g h)``;
+- **forces** by the torque limits: the vertical force each leg holds at the stand pose
+  (``force_bound_n``); **joint gains** by the legs' reflected inertia at a fixed bandwidth and
+  damping ratio.
+
+Body frame: x forward, y left, z up, origin at the whole robot's COM at the stand pose. Per-leg
+arrays follow the robot file's leg order (``leg_names``), joint arrays its joints leg-major
+(abduction, hip, knee per leg; ``joint_names``).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 
+from jumpcli.constants import GRAVITY_MPS2, N_FEET
+
+# --- rules: the constants, each with the Mini Cheetah value it reproduces ------------------------------
+
+# Planner reach: the hip-to-foot distance at this knee flexion (83 deg). A nearly straight leg cannot
+# deliver force: as it extends the knee's lever arm vanishes and the joint runs into its stop
+# (docs/model.md: a reach of 0.36 m leaned on a straight leg; 0.30 m halved the landing error).
+# Mini Cheetah: 0.322 m.
+PLANNER_KNEE_FLEXION_RAD: float = 1.45
+# At touchdown no leg reaches further than at this knee flexion (80 deg): a straight leg meets the
+# ground stiffly. Mini Cheetah: 0.328 m (was 0.33 m).
+LANDING_KNEE_FLEXION_RAD: float = 1.40
+# Force bounds, as fractions of ``force_bound_n`` (the least vertical force a leg holds at the stand
+# pose within its torque limits; Mini Cheetah 186 N), rounded to FORCE_ROUND_N: the planner's
+# per-foot f_max (a quarter kept for the legs' own dynamics and the push away from the stand pose;
+# Mini Cheetah 140 N), the run-up gait's (150 N) and the landing's cap (160 N).
+F_MAX_FRACTION: float = 0.75
+GAIT_F_MAX_FRACTION: float = 0.8
+LANDING_FORCE_FRACTION: float = 0.85
+FORCE_ROUND_N: float = 5.0
+# Lengths as fractions of ``leg_length_m`` (thigh + shank; Mini Cheetah 0.404 m): the static crouch
+# (0.08 m), the gait's swing apex (0.08 m), the takeoff swing's bump (0.06 m), the legs pulled in after
+# liftoff (0.20 m) and tucked over higher ground (0.12 m), the Raibert step's bound (0.15 m), the lowest
+# hip height the planner's SRB may take (0.15 m) and a crouch may start from (0.10 m), the gait's
+# body-height range (0.18-0.34 m).
+CROUCH_FRACTION: float = 0.2
+GAIT_SWING_FRACTION: float = 0.2
+TAKEOFF_SWING_FRACTION: float = 0.15
+RETRACT_FRACTION: float = 0.5
+TUCK_FRACTION: float = 0.3
+RAIBERT_MAX_FRACTION: float = 0.37
+MIN_HIP_HEIGHT_FRACTION: float = 0.37
+MIN_START_HIP_FRACTION: float = 0.25
+GAIT_BODY_HEIGHT_RANGE_FRACTION: tuple[float, float] = (0.45, 0.84)
+# Dynamic similarity on the stand hip height h (Mini Cheetah 0.300 m): the run-up's top speed at
+# Froude number v^2 / (g h) = 0.58 (1.3 m/s), rounded down to SPEED_ROUND_MPS; the gait period
+# 1.43 sqrt(h / g) (0.25 s), rounded to PERIOD_ROUND_S.
+TOP_SPEED_FROUDE: float = 0.58
+SPEED_ROUND_MPS: float = 0.05
+GAIT_PERIOD_SQRT_H_G: float = 1.43
+PERIOD_ROUND_S: float = 0.01
+# Joint PD gains: kp = I w^2, kd = 2 zeta I w on every joint of a leg, I the leg's reflected inertia
+# about its hip axis at the stand pose (links and rotor armature; Mini Cheetah 0.00786 kg m^2). The
+# flight and swing PD: w = 71.3 rad/s, zeta = 0.89 (the Mini Cheetah's tuned 40 N m/rad, 1 N m s/rad);
+# settling holds the weight-carrying pose twice as stiff and damped (80, 2).
+FLIGHT_BANDWIDTH_RADPS: float = 71.3
+FLIGHT_DAMPING_RATIO: float = 0.892
+SETTLE_GAIN_FACTOR: float = 2.0
+# A Cartesian spring-damper on a swinging foot (the run-up's swing, a running takeoff's swing):
+# k = m w^2, d = 2 zeta m w on the foot's effective mass m = I / L^2 (L the stand hip-to-foot length;
+# Mini Cheetah 0.087 kg): w = 152 rad/s, zeta = 1.52 (the Mini Cheetah's tuned 2000 N/m, 40 N s/m).
+SWING_BANDWIDTH_RADPS: float = 151.7
+SWING_DAMPING_RATIO: float = 1.516
+# The landing's stance legs get this fraction of the flight kd as extra joint damping (0.3 N m s/rad).
+LANDING_STANCE_KD_FRACTION: float = 0.3
+# The payload's inertia box: these fractions of the trunk's collision geoms' bounding box
+# (Mini Cheetah: 0.38 x 0.098 x 0.10 m -> 0.30 x 0.09 x 0.05 m).
+PAYLOAD_BOX_FRACTION: tuple[float, float, float] = (0.8, 0.9, 0.5)
+
+
+def _round_to(x: float, step: float) -> float:
+    return round(round(x / step) * step, 9)
+
 
 @dataclass(frozen=True, eq=False)
 class RobotParams:
-    """Lumped single-rigid-body model of the Mini Cheetah and its leg geometry.
+    """What MuJoCo measures on the robot at its stand keyframe (see :func:`jumpcli.simulator.measure_robot`).
 
     Attributes:
-        mass_kg: total mass, trunk + legs + rotors.
+        name: the robot's name (its robot file's); mjcf_sha256: its MJCF's SHA-256.
+        leg_names: (4,) the legs, robot-file order; joint_names: (12,) the MJCF joints, leg-major.
+        mass_kg: total mass, trunk + legs (+ rotors).
         inertia_body_kgm2: (3, 3) whole-robot inertia about its COM at the stand pose, body frame.
         com_in_trunk_m: (3,) whole-robot COM at stand, in the trunk body's frame (trunk origin).
-        hip_pos_body_m: (4, 3) hip (thigh-joint) positions at zero abad, relative to the COM, body frame.
+        hip_pos_body_m: (4, 3) hip-joint anchors at the stand pose, relative to the COM, body frame.
         foot_pos_stand_body_m: (4, 3) foot-contact points at stand, relative to the COM, body frame.
         com_height_stand_m: COM height above flat ground at the stand keyframe, feet touching.
-        leg_reach_max_m: (4,) planner bound on |foot - hip|, from link lengths and the knee limit.
+        hip_height_stand_m: the hips' mean height above the ground at stand.
+        thigh_length_m, shank_length_m: (4,) hip axis to knee axis, knee axis to foot centre.
+        knee_lateral_m: (4,) the knee's lateral offset from the hip joint (along the hip axis).
         foot_radius_m: radius of the sphere feet.
-        torque_limit_nm: (3,) abad, hip, knee motor limits.
-        stand_joint_pos_rad: (12,) stand keyframe joint angles, leg-major (abad, hip, knee per leg).
+        torque_limit_nm: (12,) motor limits (symmetric), N m.
+        joint_range_rad: (12, 2) joint limits, rad.
+        stand_joint_pos_rad: (12,) stand keyframe joint angles.
+        leg_inertia_kgm2: (4,) each leg's reflected inertia about its hip axis at stand, trunk held (the
+            joint-space mass matrix's hip entry: links and rotor armature).
+        stand_leg_length_m: (4,) hip-to-contact distance at stand.
+        force_bound_n: (4,) the largest vertical ground force each leg holds at the stand pose with no
+            joint beyond its torque limit (trunk held, ``|J^T f| <= tau_max`` per joint).
+        trunk_box_m: (3,) full sides of the trunk's collision geoms' bounding box, trunk frame, m.
+        front_extent_m: how far the robot's collision geoms reach ahead of its COM at the stand pose, m.
     """
 
+    name: str
+    mjcf_sha256: str
+    leg_names: tuple[str, ...]
+    joint_names: tuple[str, ...]
     mass_kg: float
     inertia_body_kgm2: np.ndarray
     com_in_trunk_m: np.ndarray
     hip_pos_body_m: np.ndarray
     foot_pos_stand_body_m: np.ndarray
     com_height_stand_m: float
-    leg_reach_max_m: np.ndarray
+    hip_height_stand_m: float
+    thigh_length_m: np.ndarray
+    shank_length_m: np.ndarray
+    knee_lateral_m: np.ndarray
     foot_radius_m: float
     torque_limit_nm: np.ndarray
+    joint_range_rad: np.ndarray
     stand_joint_pos_rad: np.ndarray
+    leg_inertia_kgm2: np.ndarray
+    stand_leg_length_m: np.ndarray
+    force_bound_n: np.ndarray
+    trunk_box_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    front_extent_m: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("inertia_body_kgm2", "com_in_trunk_m", "hip_pos_body_m", "foot_pos_stand_body_m",
-                     "leg_reach_max_m", "torque_limit_nm", "stand_joint_pos_rad"):
+                     "thigh_length_m", "shank_length_m", "knee_lateral_m", "torque_limit_nm", "joint_range_rad",
+                     "stand_joint_pos_rad", "leg_inertia_kgm2", "stand_leg_length_m", "force_bound_n"):
             arr = np.array(getattr(self, name), dtype=float)
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
-        if self.inertia_body_kgm2.shape != (3, 3) or self.hip_pos_body_m.shape != (4, 3):
+        if self.inertia_body_kgm2.shape != (3, 3) or self.hip_pos_body_m.shape != (N_FEET, 3):
             raise ValueError("RobotParams: inertia must be (3, 3) and hip positions (4, 3)")
+        if len(self.leg_names) != N_FEET or len(self.joint_names) != 3 * N_FEET:
+            raise ValueError("RobotParams: four legs of three joints")
         if not self.mass_kg > 0:
             raise ValueError("RobotParams: mass must be positive")
 
+    # --- layout -----------------------------------------------------------------------------------
+
     @property
     def weight_n(self) -> float:
-        from jumpcli.constants import GRAVITY_MPS2
-
         return self.mass_kg * GRAVITY_MPS2
 
+    @property
+    def leg_front(self) -> np.ndarray:
+        """(4,) bool: the leg's hip is ahead of the COM (a front leg)."""
+        return self.hip_pos_body_m[:, 0] > 0.0
 
-@lru_cache(maxsize=1)
+    @property
+    def leg_left(self) -> np.ndarray:
+        """(4,) bool: the leg's hip is left of the COM (y > 0)."""
+        return self.hip_pos_body_m[:, 1] > 0.0
+
+    def leg_index(self, front: bool, left: bool) -> int:
+        """The index of the front-left, front-right, hind-left or hind-right leg."""
+        hits = np.flatnonzero((self.leg_front == front) & (self.leg_left == left))
+        if hits.size != 1:     # pragma: no cover - measure_robot checks the layout
+            raise ValueError(f"{self.name}: no single {'front' if front else 'hind'}-{'left' if left else 'right'} leg")
+        return int(hits[0])
+
+    # --- lengths ------------------------------------------------------------------------------------
+
+    @property
+    def leg_length_m(self) -> float:
+        """Thigh plus shank, mean over the legs, m: the length the length rules scale with."""
+        return float(np.mean(self.thigh_length_m + self.shank_length_m))
+
+    def leg_length_at_flexion_m(self, knee_flexion_rad: float) -> np.ndarray:
+        """(4,) hip-to-contact distance of a leg pointing straight down with the knee flexed by this much, m:
+        ``sqrt(dy^2 + l1^2 + l2^2 + 2 l1 l2 cos(knee)) + r``."""
+        l1, l2, dy = self.thigh_length_m, self.shank_length_m, self.knee_lateral_m
+        return np.sqrt(dy * dy + l1 * l1 + l2 * l2 + 2.0 * l1 * l2 * math.cos(knee_flexion_rad)) + self.foot_radius_m
+
+    @property
+    def leg_reach_max_m(self) -> np.ndarray:
+        """(4,) the planner's bound on |foot - hip|: the leg at :data:`PLANNER_KNEE_FLEXION_RAD`."""
+        return self.leg_length_at_flexion_m(PLANNER_KNEE_FLEXION_RAD)
+
+    @property
+    def landing_leg_length_m(self) -> float:
+        """The longest leg (hip to contact) at touchdown: :data:`LANDING_KNEE_FLEXION_RAD`, m."""
+        return float(np.min(self.leg_length_at_flexion_m(LANDING_KNEE_FLEXION_RAD)))
+
+    @property
+    def crouch_depth_m(self) -> float:
+        """How far below the stand height a static jump starts, m (:data:`CROUCH_FRACTION` of the leg)."""
+        return CROUCH_FRACTION * self.leg_length_m
+
+    @property
+    def min_hip_height_m(self) -> float:
+        """The planner's floor on the hips' height above the stance feet, m."""
+        return MIN_HIP_HEIGHT_FRACTION * self.leg_length_m
+
+    @property
+    def min_start_hip_height_m(self) -> float:
+        """The lowest hip height a takeoff may start from, m."""
+        return MIN_START_HIP_FRACTION * self.leg_length_m
+
+    @property
+    def retract_length_m(self) -> float:
+        """Hip-to-foot-centre length the legs pull in to after liftoff, m."""
+        return RETRACT_FRACTION * self.leg_length_m
+
+    @property
+    def tuck_length_m(self) -> float:
+        """Hip-to-foot-centre length of a leg tucked over higher ground, m."""
+        return TUCK_FRACTION * self.leg_length_m
+
+    @property
+    def takeoff_swing_height_m(self) -> float:
+        """The bump of a foot swinging during a running takeoff, m."""
+        return TAKEOFF_SWING_FRACTION * self.leg_length_m
+
+    @property
+    def gait_swing_height_m(self) -> float:
+        """The run-up gait's swing apex, m."""
+        return GAIT_SWING_FRACTION * self.leg_length_m
+
+    @property
+    def raibert_max_m(self) -> float:
+        """Bound on the run-up's foothold offset from the neutral point, per axis, m."""
+        return RAIBERT_MAX_FRACTION * self.leg_length_m
+
+    @property
+    def gait_body_height_range_m(self) -> tuple[float, float]:
+        lo, hi = GAIT_BODY_HEIGHT_RANGE_FRACTION
+        return (lo * self.leg_length_m, hi * self.leg_length_m)
+
+    @property
+    def payload_box_m(self) -> tuple[float, float, float]:
+        """Full side lengths (x, y, z) of a payload's inertia box, m: :data:`PAYLOAD_BOX_FRACTION` of the trunk's box."""
+        return tuple(float(f * s) for f, s in zip(PAYLOAD_BOX_FRACTION, self.trunk_box_m))  # type: ignore[return-value]
+
+    # --- times and speeds --------------------------------------------------------------------------
+
+    @property
+    def top_speed_mps(self) -> float:
+        """The run-up's top speed, m/s: Froude number :data:`TOP_SPEED_FROUDE` on the stand hip height,
+        rounded down to :data:`SPEED_ROUND_MPS`."""
+        v = math.sqrt(TOP_SPEED_FROUDE * GRAVITY_MPS2 * self.hip_height_stand_m)
+        return round(math.floor(v / SPEED_ROUND_MPS + 1e-9) * SPEED_ROUND_MPS, 9)
+
+    @property
+    def gait_period_s(self) -> float:
+        """The run-up gait's cycle, s: :data:`GAIT_PERIOD_SQRT_H_G` ``sqrt(h / g)``, rounded to :data:`PERIOD_ROUND_S`."""
+        return _round_to(GAIT_PERIOD_SQRT_H_G * math.sqrt(self.hip_height_stand_m / GRAVITY_MPS2), PERIOD_ROUND_S)
+
+    # --- forces -------------------------------------------------------------------------------------
+
+    def _force_rule(self, fraction: float) -> float:
+        return _round_to(fraction * float(np.min(self.force_bound_n)), FORCE_ROUND_N)
+
+    @property
+    def f_max_default_n(self) -> float:
+        """The planner's per-foot normal-force bound when the motion sets none (``physics.f_max``), N."""
+        return self._force_rule(F_MAX_FRACTION)
+
+    @property
+    def gait_f_max_n(self) -> float:
+        """The run-up gait's per-foot normal-force bound, N."""
+        return self._force_rule(GAIT_F_MAX_FRACTION)
+
+    @property
+    def landing_force_max_n(self) -> float:
+        """The landing's cap on each foot's normal force, N."""
+        return self._force_rule(LANDING_FORCE_FRACTION)
+
+    # --- gains --------------------------------------------------------------------------------------
+
+    def _joint_gains(self, omega: float, zeta: float, factor: float = 1.0) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        inertia = np.repeat(self.leg_inertia_kgm2, 3)
+        kp = factor * inertia * omega * omega
+        kd = factor * 2.0 * zeta * inertia * omega
+        return tuple(float(v) for v in kp), tuple(float(v) for v in kd)
+
+    @property
+    def flight_gains(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """(12,) kp, N m/rad, and (12,) kd, N m s/rad, of the legs in the air and of a swing leg's joint PD."""
+        return self._joint_gains(FLIGHT_BANDWIDTH_RADPS, FLIGHT_DAMPING_RATIO)
+
+    @property
+    def settle_gains(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """(12,) kp and kd holding the initial pose while the robot settles."""
+        return self._joint_gains(FLIGHT_BANDWIDTH_RADPS, FLIGHT_DAMPING_RATIO, SETTLE_GAIN_FACTOR)
+
+    @property
+    def swing_cartesian_gains(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """(3,) world x, y, z stiffness, N/m, and damping, N s/m, of a swinging foot's spring-damper."""
+        m_eff = float(np.mean(self.leg_inertia_kgm2 / self.stand_leg_length_m ** 2))
+        k = m_eff * SWING_BANDWIDTH_RADPS ** 2
+        d = 2.0 * SWING_DAMPING_RATIO * m_eff * SWING_BANDWIDTH_RADPS
+        return (k, k, k), (d, d, d)
+
+    @property
+    def landing_stance_kd(self) -> float:
+        """Extra joint damping of the landing's stance legs, N m s/rad."""
+        return LANDING_STANCE_KD_FRACTION * float(np.mean(self.flight_gains[1]))
+
+
+@lru_cache(maxsize=8)
+def _params_cached(key: tuple) -> RobotParams:
+    from jumpcli.simulator import measure_robot
+
+    return measure_robot(_KEYED[key])
+
+
+_KEYED: dict[tuple, object] = {}
+
+
+def robot_params(robot: object | None = None) -> RobotParams:
+    """The :class:`RobotParams` of a :class:`jumpcli.robots.description.RobotDescription` (None: the default
+    robot), measured once per process and robot (per its MJCF's hash)."""
+    from jumpcli.robots.description import default_robot
+
+    desc = default_robot() if robot is None else robot
+    key = (desc.mjcf_path, desc.mjcf_sha256, desc.trunk, desc.actuators, desc.servo_damping,  # type: ignore[attr-defined]
+           desc.stand_keyframe, desc.legs)  # type: ignore[attr-defined]
+    _KEYED[key] = desc
+    return _params_cached(key)
+
+
 def mini_cheetah() -> RobotParams:
-    """The bundled Mini Cheetah's parameters, computed once per process from the MJCF."""
-    from jumpcli.simulator import robot_params_from_mjcf
+    """The bundled Mini Cheetah's parameters (the default robot)."""
+    from jumpcli.robots.description import resolve_robot
 
-    return robot_params_from_mjcf()
+    return robot_params(resolve_robot("mini_cheetah"))

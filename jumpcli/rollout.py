@@ -112,6 +112,9 @@ class Rollout:
         effective: the values the simulation really used where the options leave them open:
             ``friction_mu`` and its ``friction_source`` (``"motion physics.mu"`` when
             ``options.friction_mu`` is None), ``robot_mass_kg`` (:func:`jumpcli.tracking.simulation_for`).
+        robot: the robot simulated, as its description records it
+            (:meth:`jumpcli.robots.description.RobotDescription.record`: name, robot file, MJCF and its
+            SHA-256, trunk, legs); None in files written before robots were data (the Mini Cheetah).
         tracked_plan: the :class:`jumpcli.planner.Plan` the takeoff tracked when it is not the
             plan file's (a running jump plans it during the run), else None. Stored in the file
             (``tracked.*`` arrays, the plan file's layout).
@@ -196,11 +199,24 @@ class Rollout:
     run: dict[str, Any] | None = None
     liftoff_after: int | None = None
     support_window_s: float = 0.0
+    robot: dict[str, Any] | None = None
     tracked_plan: Any = None
 
     @property
     def n_ticks(self) -> int:
         return len(self.t_s)
+
+    @property
+    def robot_description(self) -> Any:
+        """The :class:`jumpcli.robots.description.RobotDescription` simulated (the default robot for files
+        that record none)."""
+        from jumpcli.robots.description import RobotDescription, default_robot
+
+        return default_robot() if self.robot is None else RobotDescription.from_record(self.robot, "rollout")
+
+    @property
+    def robot_name(self) -> str:
+        return "mini_cheetah" if self.robot is None else str(self.robot.get("name"))
 
     @property
     def t_takeoff_s(self) -> np.ndarray:
@@ -245,7 +261,7 @@ _HEADER_ARRAYS: tuple[str, ...] = ("target_landing_m", "start_com_m", "planned_l
 _TRACKED: str = "tracked."
 # Header scalars with a default (absent from files written before running jumps).
 _HEADER_OPTIONAL: dict[str, Any] = {"run": None, "liftoff_after": None, "support_window_s": 0.0,
-                                    "strike_labels": (), "landing_region": None, "effective": None}
+                                    "strike_labels": (), "landing_region": None, "effective": None, "robot": None}
 
 
 def _jsonable(value: Any) -> Any:
@@ -292,7 +308,7 @@ _HEADER_TYPES: dict[str, str] = {
     "controller": "str", "options": "dict", "tuning": "dict", "status": "str", "status_message": "str",
     "ctrl_dt_s": "float", "n_substeps": "int", "takeoff_start": "int", "planned_liftoff_time_s": "float",
     "wall_time_s": "float", "run": "dict | None", "liftoff_after": "int | None", "support_window_s": "float",
-    "strike_labels": "list", "landing_region": "dict | None", "effective": "dict | None",
+    "strike_labels": "list", "landing_region": "dict | None", "effective": "dict | None", "robot": "dict | None",
 }
 _STATUSES: tuple[str, ...] = ("ok", "diverged")
 # Tick fields that are NaN by design outside takeoff (no error state, no controller tick).
@@ -332,6 +348,14 @@ def _check_rollout_fields(path: Path, header: dict[str, Any], arrays: dict[str, 
             raise PlanFileError(f"{where}: header.{name}: missing")
         fields[name] = check_scalar(header[name], typ, f"{where}: header.{name}")
     fields["strike_labels"] = tuple(str(x) for x in fields["strike_labels"] or ())
+    if fields["robot"] is not None:
+        from jumpcli.errors import InputError
+        from jumpcli.robots.description import RobotDescription
+
+        try:
+            RobotDescription.from_record(fields["robot"], f"{where}: header")
+        except InputError as exc:
+            raise PlanFileError(str(exc)) from None
     if fields["status"] not in _STATUSES:
         raise PlanFileError(f"{where}: header.status: expected one of {', '.join(_STATUSES)}, got {fields['status']!r}")
     if fields["ctrl_dt_s"] <= 0.0 or fields["n_substeps"] < 1 or fields["support_window_s"] < 0.0:
@@ -407,7 +431,8 @@ def load_rollout(path: Path) -> Rollout:
 
 def rollout_summary(rollout: Rollout, path: Path | None = None) -> dict[str, Any]:
     """The ``track --json`` object: controller, motion, status, file and every metric."""
-    out: dict[str, Any] = {"status": rollout.status, "motion": rollout.motion, "controller": rollout.controller,
+    out: dict[str, Any] = {"status": rollout.status, "motion": rollout.motion, "robot": rollout.robot_name,
+                           "controller": rollout.controller,
                            "rollout_path": None if path is None else str(path),
                            "status_message": rollout.status_message}
     m = rollout.metrics.as_dict()
@@ -447,7 +472,7 @@ def replay(rollout: Rollout) -> ReplayResult:
     """
     from jumpcli.simulator import Simulation
 
-    sim = Simulation(scene_xml=rollout.scene_mjcf, ctrl_dt_s=rollout.ctrl_dt_s)
+    sim = Simulation(scene_xml=rollout.scene_mjcf, ctrl_dt_s=rollout.ctrl_dt_s, robot=rollout.robot_description)
     sim.set_state(rollout.qpos[0], rollout.qvel[0], time_s=float(rollout.t_s[0]))
     n = rollout.n_ticks
     com = np.empty((n, 3))

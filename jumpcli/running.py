@@ -69,11 +69,11 @@ import numpy as np
 
 from jumpcli.constants import CTRL_DT_S, N_FEET
 from jumpcli.errors import InfeasibleError, InputError, SimulationError, SolverError
-from jumpcli.locomotion import SPEED_MAX_MPS, GaitParams, LocomotionController, speed_ramp
-from jumpcli.motion import RUN_SPEED_MAX_MPS, MotionSpec
+from jumpcli.locomotion import GaitParams, LocomotionController, speed_ramp
+from jumpcli.motion import MotionSpec
 from jumpcli.planner import Plan, plan_motion
 from jumpcli.reference import RUN_UP_EDGE_MARGIN_M, StartState, build_reference
-from jumpcli.robot import RobotParams, mini_cheetah
+from jumpcli.robot import RobotParams, robot_params
 from jumpcli.simulator import Simulation
 from jumpcli.so3 import angle as so3_angle
 
@@ -91,14 +91,14 @@ __all__ = [
     "takeoff_phase_fraction",
 ]
 
-assert RUN_SPEED_MAX_MPS == SPEED_MAX_MPS, "motion.py and locomotion.py disagree on the top running speed"
-
 JUMP_ON_TIME: str = "on time"
 JUMP_LATE: str = "late"
 JUMP_REFUSED: str = "refused"
 CHARGE_CLOCKS: tuple[str, ...] = ("cpu", "wall", "none")
-# How far the trunk reaches ahead of the COM (front hips 0.2 m, the trunk's front end beyond them), m.
-TRUNK_FRONT_M: float = 0.26
+# The trunk must not reach a hurdle or platform before liftoff: the robot's front (its collision geoms'
+# reach ahead of the COM, RobotParams.front_extent_m: 0.214 m on the Mini Cheetah, its front feet) plus
+# this margin, m (0.26 m in all for the Mini Cheetah).
+TRUNK_FRONT_MARGIN_M: float = 0.046
 
 
 # --------------------------------------------------------------------------- options
@@ -132,9 +132,9 @@ class RunOptions:
         if self.speed_mps is not None:
             v = self.speed_mps
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
-                    or not 0.0 < v <= RUN_SPEED_MAX_MPS:
-                raise InputError(f"run option speed: the gaits run at more than 0 and at most "
-                                 f"{RUN_SPEED_MAX_MPS:g} m/s, got {v!r}")
+                    or not 0.0 < v <= 10.0:
+                raise InputError(f"run option speed: a run-up goes at more than 0 and at most the robot's top "
+                                 f"speed (`jumpcli robots`), got {v!r}")
         for name in ("plan_latency_s", "runup_push_force_n", "runup_push_start_s", "runup_push_duration_s"):
             v = getattr(self, name)
             if v is None:
@@ -214,14 +214,15 @@ def check_running(spec: MotionSpec, robot: RobotParams | None = None, run: RunOp
     """
     if not spec.is_running:
         raise InputError(f"{spec.source}: obstacle: not a running jump (no obstacle section)")
-    robot = robot or mini_cheetah()
+    robot = robot or robot_params(spec.robot)
     spec = _with_speed(spec, run.speed_mps)
     src = spec.source
     v = spec.initial.speed_mps
-    if not 0.0 < v <= RUN_SPEED_MAX_MPS:
-        raise InputError(f"{src}: initial.speed: the {spec.gait} runs at more than 0 and at most "
-                         f"{RUN_SPEED_MAX_MPS:g} m/s, got {v:g} m/s")
-    gait = GaitParams(gait=spec.gait)
+    if not 0.0 < v <= robot.top_speed_mps:
+        where = "--speed" if run.speed_mps is not None else f"{src}: initial.speed"
+        raise InputError(f"{where}: the {spec.gait} of {robot.name} runs at more than 0 and at most "
+                         f"{robot.top_speed_mps:g} m/s, got {v:g} m/s")
+    gait = GaitParams(gait=spec.gait).resolved(robot)
     P = gait.period_s
     ru = spec.run
     lead = P if ru.plan_lead_s is None else ru.plan_lead_s
@@ -249,8 +250,8 @@ def _latest_start_x_m(spec: MotionSpec, robot: RobotParams) -> tuple[float, floa
     """The latest x (world, m) the nominal takeoff of ``spec`` may start at, and its reference flight time, s.
 
     The feet down when the takeoff cycle starts (and those landing early in it) stay short of the
-    obstacle's edge; for a hurdle or platform the trunk (its front :data:`TRUNK_FRONT_M` ahead of
-    the COM) must not reach the box before liftoff: crouched mid-takeoff it is lower than a
+    obstacle's edge; for a hurdle or platform the trunk (the robot's front plus :data:`TRUNK_FRONT_MARGIN_M`
+    ahead of the COM) must not reach the box before liftoff: crouched mid-takeoff it is lower than a
     hurdle. Both depend on the jump's length (the reference's travel during takeoff).
     """
     ob = spec.obstacle
@@ -267,7 +268,7 @@ def _latest_start_x_m(spec: MotionSpec, robot: RobotParams) -> tuple[float, floa
     x_latest = _edge_x_m(spec) - ahead
     if ob.kind in ("hurdle", "platform"):
         travel = float(ref.x_ref[-1, 0]) - x_nominal
-        x_latest = min(x_latest, ob.near_edge_m - TRUNK_FRONT_M - travel)
+        x_latest = min(x_latest, ob.near_edge_m - (robot.front_extent_m + TRUNK_FRONT_MARGIN_M) - travel)
     return x_latest, float(ref.flight_time_s)
 
 
@@ -501,7 +502,7 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
             from the start of takeoff, delay, noise); default: VBOC.
         run: :class:`RunOptions` (speed override, planning latency, a push during the run-up).
         tuning: :class:`jumpcli.tracking.TrackTuning` (takeoff, flight and landing gains).
-        robot: SRB parameters of the planner (default :func:`jumpcli.robot.mini_cheetah`).
+        robot: SRB parameters of the planner (default: the motion's robot's, :func:`jumpcli.robot.robot_params`).
         plan_path: recorded in the rollout (the nominal plan file of ``jumpcli track``), optional.
         until: "end" (the whole sequence) or "handover" (stop at the start of the takeoff cycle:
             the run-up and the trigger alone, e.g. to study the planning from the measured state).
@@ -519,7 +520,8 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
     tuning = trk.TrackTuning() if tuning is None else tuning
     if not isinstance(options, trk.TrackOptions):
         raise InputError(f"track options must be TrackOptions, got {type(options).__name__}")
-    robot = robot or mini_cheetah()
+    robot = robot or robot_params(spec.robot)
+    tuning = tuning.resolved(robot)
     geo = check_running(spec, robot, run)
     file_speed = spec.initial.speed_mps
     spec = _with_speed(spec, run.speed_mps)
@@ -751,6 +753,7 @@ def _finish(spec: MotionSpec, options: Any, tuning: Any, sim: Simulation, rec: A
         planned_liftoff_time_s=lo_time, final_qpos=sim.qpos, final_qvel=sim.qvel, wall_time_s=wall,
         run=run_record, liftoff_after=liftoff_after, support_window_s=geo.period_s if gait_resumed else 0.0,
         tracked_plan=plan, effective=effective, landing_region=trk.landing_region(spec.terrain, target),
+        robot=spec.robot.record(),
         **rec.arrays())
     fields["metrics"] = score(fields, status, wall)
     rollout = Rollout(**fields)
@@ -792,7 +795,7 @@ def _resume_gait(spec: MotionSpec, sim: Simulation, rec: Any, ph: Any, geo: RunU
             if v0 is None:               # the ramp starts from the forward speed the robot sees
                 v0 = min(max(float(seen.com_vel_world_mps[0]), 0.0), v_run)
             s = min(max((ms.time_s - t_start) / _RESUME_RAMP_S, 0.0), 1.0)
-            v_cmd = min(v0 + (v_run - v0) * s * s * (3.0 - 2.0 * s), SPEED_MAX_MPS)
+            v_cmd = min(v0 + (v_run - v0) * s * s * (3.0 - 2.0 * s), robot.top_speed_mps)
             tau = ctl.command(ms.time_s, seen, v_cmd)
             a["forces_cmd_n"][i] = ctl.last.forces_world_n
             applied = rec.record_torques(sim, i, tau, np.zeros(3))

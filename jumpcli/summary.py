@@ -52,6 +52,7 @@ def print_plan(plan: Plan, path: Path, note: str | None = None) -> None:
     t = _table(f"plan {plan.spec.name}", show_header=False)
     _column(t, "what", bold=True, no_wrap=True)
     _column(t, "value")
+    t.add_row("robot", plan.spec.robot.name)
     t.add_row("solver", f"{st.solver}: {st.status}, {st.iterations} iterations")
     t.add_row("solve time", f"{st.solve_time_ms:.1f} ms (build {st.build_time_ms:.0f} ms)")
     t.add_row("takeoff", f"{plan.spec.takeoff.knots} knots x {plan.spec.takeoff.dt_s * 1e3:.0f} ms = "
@@ -66,6 +67,17 @@ def print_plan(plan: Plan, path: Path, note: str | None = None) -> None:
     for c in plan.choices:
         t.add_row(f"chosen {c.key}", f"{c.value:g}: {c.rule}")
     t.add_row("plan file", str(path) + (f" ({note})" if note else ""))
+    _console().print(t)
+
+
+def print_robots(rows: list[dict[str, Any]]) -> None:
+    """The bundled robots and what is derived from their MJCFs (``jumpcli robots``)."""
+    t = _table("bundled robots (robot: NAME in a motion file, --robot NAME)")
+    for h in ("name", "mass", "stand", "reach", "f_max", "top speed", "description"):
+        _column(t, h, no_wrap=h != "description")
+    for r in rows:
+        t.add_row(r["name"], f"{r['mass_kg']:.2f} kg", f"{r['com_height_stand_m']:.3f} m",
+                  f"{r['leg_reach_m']:.3f} m", f"{r['f_max_n']:g} N", f"{r['top_speed_mps']:g} m/s", r["description"])
     _console().print(t)
 
 
@@ -139,6 +151,7 @@ def print_track(out: dict[str, Any]) -> None:
     _column(t, "what", bold=True, no_wrap=True)
     _column(t, "value")
     ok = out["success"]
+    t.add_row("robot", str(out.get("robot")))
     t.add_row("result", ("[green]success[/green]" if ok else "[red]failed[/red]: " + "; ".join(out["failures"]))
               + ("" if out["status"] == "ok" else f" (simulation {out['status']}: {out['status_message']})"))
     run = out.get("run")
@@ -230,7 +243,7 @@ def print_batch_summary(summary: list[Any], title: str = "batch summary", paper:
     for c in cols:
         _column(t, c, right=c != "controller")
     for s in summary:
-        cells = [s.controller, str(s.count), f"{s.succeeded}/{s.count}",
+        cells = [s.name, str(s.count), f"{s.succeeded}/{s.count}",
                  _fmt(s.mean_error_pct, ".2f"), _fmt(s.median_error_pct, ".2f"), _fmt(s.max_error_pct, ".2f"),
                  _fmt(s.mean_solve_time_ms, ".1f"), str(s.failures)]
         if paper:

@@ -1,4 +1,4 @@
-"""Closed-loop tracking of a plan on the simulated Mini Cheetah (issue 3, docs/method.md sections 3-5).
+"""Closed-loop tracking of a plan on the simulated robot (issue 3, docs/method.md sections 3-5).
 
 One rollout, at the 500 Hz control rate (torques held for the physics substeps in between),
 runs four phases. Every transition after settling is read from contact, not the clock;
@@ -64,7 +64,7 @@ from jumpcli.errors import InputError, SimulationError, check_range
 from jumpcli.linearize import N_STATE
 from jumpcli.metrics import SETTLED_AFTER_S
 from jumpcli.planner import Plan
-from jumpcli.robot import RobotParams, mini_cheetah
+from jumpcli.robot import RobotParams, robot_params
 from jumpcli.rollout import PHASE_FLIGHT, PHASE_LANDING, PHASE_SETTLE, PHASE_TAKEOFF, Rollout, score
 from jumpcli.simulator import MeasuredState, RobotVariant, Simulation
 from jumpcli.terrain import Terrain
@@ -230,7 +230,11 @@ class TrackOptions:
 class TrackTuning:
     """Gains and phase limits of the rollout (not user options; recorded in the rollout file).
 
-    Joint PD gains are per joint (abad, hip, knee), N m/rad and N m s/rad. Durations in s.
+    Joint PD gains are per joint, N m/rad and N m s/rad: 3 numbers (abduction, hip, knee, the same on
+    every leg) or 12 (leg-major). Durations in s. The fields left at None are the robot's, by the rules
+    of :class:`jumpcli.robot.RobotParams` (:meth:`resolved`): the joint gains at a fixed bandwidth on
+    each leg's reflected inertia, the lengths from its leg, the landing's force cap from its torque
+    limits; a rollout records the resolved values.
 
     Attributes:
         settle_kp, settle_kd: holding the initial pose (with static feed-forward torques).
@@ -291,26 +295,26 @@ class TrackTuning:
             (True) or the trunk's (False).
     """
 
-    settle_kp: tuple[float, float, float] = (80.0, 80.0, 80.0)
-    settle_kd: tuple[float, float, float] = (2.0, 2.0, 2.0)
+    settle_kp: tuple[float, ...] | None = None
+    settle_kd: tuple[float, ...] | None = None
     settle_min_s: float = 0.5
     settle_max_s: float = 1.5
     still_speed_mps: float = 2e-3
     still_omega_radps: float = 1e-2
-    swing_kp: tuple[float, float, float] = (40.0, 40.0, 40.0)
-    swing_kd: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    flight_kp: tuple[float, float, float] = (40.0, 40.0, 40.0)
-    flight_kd: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    retract_length_m: float = 0.2
+    swing_kp: tuple[float, ...] | None = None
+    swing_kd: tuple[float, ...] | None = None
+    flight_kp: tuple[float, ...] | None = None
+    flight_kd: tuple[float, ...] | None = None
+    retract_length_m: float | None = None
     retract_s: float = 0.06
-    flight_edge_tuck_height_m: float = 0.12
+    flight_edge_tuck_height_m: float | None = None
     flight_edge_lookahead_s: float = 0.08
     flight_tuck_s: float = 0.1
     flight_level_fraction: float = 1.0
     flight_approach_s: float = 0.2
     landing_capture_gain: float = 1.0
     landing_com_height_m: float | None = None
-    landing_leg_length_m: float = 0.33
+    landing_leg_length_m: float | None = None
     landing_reach_depth_m: float = 0.02
     landing_kp_z: float = 80.0
     landing_kd_z: float = 14.0
@@ -321,13 +325,13 @@ class TrackTuning:
     landing_kd_rot: float = 20.0
     landing_torque_weight: float = 5.0
     landing_force_reg: float = 1e-3
-    landing_force_max_n: float = 160.0
+    landing_force_max_n: float | None = None
     landing_friction_fraction: float = 0.7
-    landing_stance_kd: float = 0.3
-    takeoff_swing_height_m: float = 0.06
+    landing_stance_kd: float | None = None
+    takeoff_swing_height_m: float | None = None
     takeoff_swing_probe_m: float = 0.02
-    takeoff_swing_kp: tuple[float, float, float] = (2000.0, 2000.0, 2000.0)
-    takeoff_swing_kd: tuple[float, float, float] = (40.0, 40.0, 40.0)
+    takeoff_swing_kp: tuple[float, float, float] | None = None
+    takeoff_swing_kd: tuple[float, float, float] | None = None
     takeoff_overrun_s: float = 0.06
     flight_max_s: float = 1.5
     landing_s: float = 1.2
@@ -337,11 +341,31 @@ class TrackTuning:
         if self.landing_s < SETTLED_AFTER_S:
             raise ValueError(f"landing_s must be >= {SETTLED_AFTER_S} s")
 
+    def resolved(self, robot: RobotParams) -> "TrackTuning":
+        """This tuning with every field left at None set by ``robot``'s rules (:class:`jumpcli.robot.RobotParams`)."""
+        flight_kp, flight_kd = robot.flight_gains
+        settle_kp, settle_kd = robot.settle_gains
+        swing_kp, swing_kd = robot.swing_cartesian_gains
+        rules: dict[str, Any] = {
+            "settle_kp": settle_kp, "settle_kd": settle_kd, "swing_kp": flight_kp, "swing_kd": flight_kd,
+            "flight_kp": flight_kp, "flight_kd": flight_kd, "retract_length_m": robot.retract_length_m,
+            "flight_edge_tuck_height_m": robot.tuck_length_m, "landing_leg_length_m": robot.landing_leg_length_m,
+            "landing_force_max_n": robot.landing_force_max_n, "landing_stance_kd": robot.landing_stance_kd,
+            "takeoff_swing_height_m": robot.takeoff_swing_height_m, "takeoff_swing_kp": swing_kp,
+            "takeoff_swing_kd": swing_kd}
+        missing = {k: v for k, v in rules.items() if getattr(self, k) is None}
+        return dataclasses.replace(self, **missing) if missing else self
+
     def gains(self, name: str) -> tuple[np.ndarray, np.ndarray]:
-        """(12,) kp and kd of ``name`` ("settle", "swing", "flight"), leg-major."""
-        kp = np.tile(np.asarray(getattr(self, f"{name}_kp"), dtype=float), N_FEET)
-        kd = np.tile(np.asarray(getattr(self, f"{name}_kd"), dtype=float), N_FEET)
-        return kp, kd
+        """(12,) kp and kd of ``name`` ("settle", "swing", "flight"), leg-major (a resolved tuning's)."""
+        out = []
+        for part in ("kp", "kd"):
+            value = getattr(self, f"{name}_{part}")
+            if value is None:
+                raise ValueError(f"TrackTuning.{name}_{part} is the robot's: resolve the tuning first")
+            arr = np.asarray(value, dtype=float)
+            out.append(np.tile(arr, N_FEET) if arr.shape == (3,) else arr.reshape(N_JOINTS))
+        return out[0], out[1]
 
     def as_dict(self) -> dict[str, Any]:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
@@ -899,6 +923,8 @@ def track_from(sim: Simulation, plan: Plan, controller: Controller, options: Tra
     tr = plan.tracking
     ref = plan.reference
     dt = tr.ctrl_dt_s
+    robot = robot or robot_params(spec.robot)   # the controller's nominal model, whatever options.robot_variant does
+    tuning = tuning.resolved(robot)
     to_torques = TORQUE_MAPPINGS[options.torque_mapping]
     plan_T = float(tr.t_s[-1])
     last_k = len(tr.t_s) - 1
@@ -916,7 +942,6 @@ def track_from(sim: Simulation, plan: Plan, controller: Controller, options: Tra
 
     kp_swing, kd_swing = tuning.gains("swing")
     kp_flight, kd_flight = tuning.gains("flight")
-    robot = robot or mini_cheetah()      # the controller's nominal model, whatever options.robot_variant does
     balance = _LandingBalance(robot, tuning, spec.physics.mu)
     # The flight's pose: the stand pose (the rigid body the plan's rotation is about), pulled in when the
     # flight crosses ground higher than the landing spot (a hurdle, the platform it leaves).
@@ -1079,6 +1104,7 @@ def run_track(plan: Plan, options: TrackOptions = TrackOptions(), *, tuning: Tra
     if abs(dt - CTRL_DT_S) > 1e-12:
         raise InputError(f"{spec.source}: the plan's control period {dt} s is not {CTRL_DT_S} s")
     sim, effective = simulation_for(spec, options, dt)
+    tuning = tuning.resolved(robot_params(spec.robot))
     controller = CONTROLLERS[options.controller](plan)
     rng = np.random.default_rng(options.seed)
     channel = StateChannel(options.state_delay_ticks, options.noise, rng)
@@ -1139,7 +1165,7 @@ def run_track(plan: Plan, options: TrackOptions = TrackOptions(), *, tuning: Tra
         planned_liftoff_vel_mps=np.asarray(plan.prediction.liftoff_com_vel_mps, dtype=float).copy(),
         planned_liftoff_time_s=float(plan.prediction.liftoff_time_s),
         final_qpos=sim.qpos, final_qvel=sim.qvel, wall_time_s=wall, effective=effective,
-        landing_region=landing_region(spec.terrain, ref.target_com_world_m),
+        landing_region=landing_region(spec.terrain, ref.target_com_world_m), robot=spec.robot.record(),
         **rec.arrays())
     fields["metrics"] = score(fields, status, wall)
     return Rollout(**fields)
@@ -1152,11 +1178,12 @@ def simulation_for(spec: Any, options: TrackOptions, ctrl_dt_s: float) -> tuple[
         (simulation, effective): ``effective`` is the rollout file's record of them:
         ``friction_mu`` (the ground's), ``friction_source`` (``"motion physics.mu"`` or
         ``"track option friction_mu"``), ``robot_mass_kg`` (the simulated robot's, payload and
-        mass scale included).
+        mass scale included), and the robot (``robot``: its name and MJCF hash).
     """
     from_options = options.friction_mu is not None
     friction = float(options.friction_mu if from_options else spec.physics.mu)
-    sim = Simulation(spec.terrain, friction_mu=friction, ctrl_dt_s=ctrl_dt_s, robot=options.robot_variant)
+    sim = Simulation(spec.terrain, friction_mu=friction, ctrl_dt_s=ctrl_dt_s, robot=spec.robot,
+                     variant=options.robot_variant)
     return sim, {"friction_mu": friction,
                  "friction_source": "track option friction_mu" if from_options else "motion physics.mu",
                  "robot_mass_kg": sim.mass_kg}

@@ -53,10 +53,10 @@ SOLVERS: tuple[str, ...] = ("ipopt", "fatrop")
 DEFAULT_SOLVER: str = "auto"
 DEFAULT_MAX_ITER: int = 300
 
-# The SRB model has no lower bound on leg length, so a plan could fold the legs
-# flat to gain stroke. A folded Mini Cheetah leg (knee at its limit) is ~9 cm
-# hip-to-foot and cannot push from there; keep the hips at least this high.
-MIN_HIP_HEIGHT_M: float = 0.15
+# The SRB model has no lower bound on leg length, so a plan could fold the legs flat to gain
+# stroke. A folded leg (a Mini Cheetah's, knee at its limit, is ~9 cm hip-to-foot) cannot push
+# from there: the hips stay at least the robot's min_hip_height_m high (37 % of its leg, 0.15 m
+# for the Mini Cheetah).
 # A foot already down at t = 0 with its leg beyond the reach bound (a running state) gets a bound
 # this much above its initial length.
 REACH_SLACK_M: float = 0.005
@@ -144,6 +144,7 @@ class _Problem:
         self.segments = stance_segments(contacts)
         self.f_scale = robot.weight_n / N_FEET
         self.hip_z_body = robot.hip_pos_body_m[:, 2].copy()
+        self.min_hip_height_m = robot.min_hip_height_m
         free = [s_idx for s_idx, seg in enumerate(self.segments) if not seg.fixed]
         # The first interval with a foot down: knots 0..k_s are fixed by X_0 (a ballistic flight).
         self.k_s = k_s = int(np.flatnonzero(contacts.any(axis=1))[0])
@@ -373,7 +374,7 @@ class _Problem:
                 sl = self.var_index[("foot", s_idx)]
                 lbx[sl], ubx[sl], w0[sl] = lo, hi, (fx, fy)
                 foot_guess[s_idx] = (float(fx), float(fy))
-        z_floor = float(np.min(ref.feet0_world_m[:, 2])) + MIN_HIP_HEIGHT_M - float(np.mean(self.hip_z_body))
+        z_floor = float(np.min(ref.feet0_world_m[:, 2])) + self.min_hip_height_m - float(np.mean(self.hip_z_body))
         omega_axis = ref.x_ref[:, 9:12] @ ref.axis_body
         theta_acc = np.concatenate([[0.0], np.cumsum(omega_axis[:-1] * self.dt)])
         for k in range(self.k_s + 1, N):

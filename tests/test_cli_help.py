@@ -14,7 +14,7 @@ from jumpcli import cli
 from jumpcli.cli import app
 
 runner = CliRunner()
-COMMANDS = ("motions", "plan", "track", "report", "batch", "bench")
+COMMANDS = ("motions", "robots", "plan", "track", "report", "batch", "bench")
 WIDE = {"COLUMNS": "200"}          # so that no type column wraps in the checks below
 
 
@@ -25,7 +25,7 @@ def _help(*args: str) -> str:
 
 
 def test_commands_are_listed_in_workflow_order() -> None:
-    """`jumpcli --help` lists motions, plan, track, report, batch, bench, in that order."""
+    """`jumpcli --help` lists motions, robots, plan, track, report, batch, bench, in that order."""
     text = _help()
     listed = [m.group(1) for m in re.finditer(r"^│ (\w+) ", text.split("Commands")[1], re.M)]
     assert tuple(listed) == COMMANDS

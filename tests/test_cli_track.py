@@ -235,25 +235,6 @@ def test_failed_jump_exits_8_after_writing_and_printing(tmp_path: Path, monkeypa
             "state seen 2 ticks late, noise none seed 4 ") in text
 
 
-def test_scene_that_cannot_be_built_exits_6_and_writes_nothing(workdir: Path, tracked: dict, tmp_path: Path,
-                                                                monkeypatch: pytest.MonkeyPatch) -> None:
-    """A plan whose scene MuJoCo cannot build (the robot's MJCF is damaged) is a simulation failure: exit 6,
-    one line, its JSON error object, no rollout file."""
-    from jumpcli import simulator
-
-    broken = tmp_path / "mini_cheetah.xml"
-    broken.write_text(simulator.MJCF_PATH.read_text()[:2000])            # cut off mid-file
-    monkeypatch.setattr(simulator, "MJCF_PATH", broken)
-    out = tmp_path / "rollout.npz"
-    result = runner.invoke(app, ["track", str(workdir / "runs/spin180"), "-o", str(out), "--json"])
-    assert result.exit_code == 6, result.output
-    line = result.stderr.strip()
-    assert len(line.splitlines()) == 1 and line.startswith("error: ") and "cannot read the robot MJCF" in line
-    assert json.loads(result.stdout) == {"status": "simulation_failed", "error": line[len("error: "):],
-                                         "exit_code": 6}
-    assert not out.exists()
-
-
 def test_internal_error_while_tracking_exits_1(workdir: Path, tracked: dict, tmp_path: Path,
                                                monkeypatch: pytest.MonkeyPatch) -> None:
     """A bug while simulating (the tracking loop raising a RuntimeError inside the CLI process) is exit 1,

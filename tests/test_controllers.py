@@ -35,14 +35,21 @@ OSQP = QPSettings(solver="osqp")
 
 
 def _robot() -> RobotParams:
-    """A Mini-Cheetah-like SRB built by hand, so these tests do not need the MJCF."""
+    """A Mini-Cheetah-like SRB built by hand, so these tests do not need the MJCF (its shank sized so that the
+    planner's reach is 0.32 m)."""
     hips = np.array([[0.19, -0.111, 0.0], [0.19, 0.111, 0.0], [-0.19, -0.111, 0.0], [-0.19, 0.111, 0.0]])
     feet = hips.copy()
     feet[:, 2] = -0.30
-    return RobotParams(mass_kg=8.912, inertia_body_kgm2=np.diag([0.074, 0.258, 0.298]), com_in_trunk_m=np.zeros(3),
+    return RobotParams(name="hand_built", mjcf_sha256="", leg_names=("FR", "FL", "HR", "HL"),
+                       joint_names=tuple(f"{leg}_{j}" for leg in ("FR", "FL", "HR", "HL") for j in ("abad", "hip", "knee")),
+                       mass_kg=8.912, inertia_body_kgm2=np.diag([0.074, 0.258, 0.298]), com_in_trunk_m=np.zeros(3),
                        hip_pos_body_m=hips, foot_pos_stand_body_m=feet, com_height_stand_m=0.30,
-                       leg_reach_max_m=np.full(4, 0.32), foot_radius_m=0.019,
-                       torque_limit_nm=np.array([17.0, 17.0, 26.0]), stand_joint_pos_rad=np.tile([0.0, -0.8, 1.6], 4))
+                       hip_height_stand_m=0.30, thigh_length_m=np.full(4, 0.209), shank_length_m=np.full(4, 0.19285),
+                       knee_lateral_m=np.full(4, 0.004), foot_radius_m=0.019,
+                       torque_limit_nm=np.tile([17.0, 17.0, 26.0], 4),
+                       joint_range_rad=np.tile([[-1.5, 1.5], [-2.6, 2.6], [0.3, 2.7]], (4, 1)),
+                       stand_joint_pos_rad=np.tile([0.0, -0.8, 1.6], 4), leg_inertia_kgm2=np.full(4, 0.0079),
+                       stand_leg_length_m=np.full(4, 0.30), force_bound_n=np.full(4, 186.0))
 
 
 @pytest.fixture(scope="module")

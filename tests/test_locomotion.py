@@ -16,17 +16,20 @@ from jumpcli.constants import CTRL_DT_S, GRAVITY_MPS2, N_FEET
 from jumpcli.errors import InputError
 from jumpcli.locomotion import (
     GAITS,
-    SPEED_MAX_MPS,
     ConvexMPC,
     GaitParams,
     GaitRun,
     LocomotionController,
     euler_zyx,
+    gait_offsets,
     run_gait,
     speed_ramp,
 )
-from jumpcli.robot import RobotParams
+from jumpcli.robot import RobotParams, mini_cheetah
 from jumpcli.simulator import Simulation
+
+# The default robot's top run-up speed (1.3 m/s for the Mini Cheetah).
+SPEED_MAX_MPS = mini_cheetah().top_speed_mps
 
 FR, FL, HR, HL = range(N_FEET)
 STAND_S = 0.3
@@ -48,15 +51,18 @@ def _one_line_error(excinfo: pytest.ExceptionInfo, field: str) -> str:
 
 
 def test_gait_params_defaults_per_gait() -> None:
+    """Every gait resolves to positive robot-sized defaults and one QP horizon per cycle; the gaits' feet are
+    grouped by where the legs are (bound: front pair, hind pair; trot: the diagonals)."""
+    robot = mini_cheetah()
     for gait in GAITS:
-        g = GaitParams(gait=gait)
+        g = GaitParams(gait=gait).resolved(robot)
         assert g.period_s > 0 and 0 < g.duty < 1 and g.swing_height_m > 0 and g.body_height_m > 0
         assert math.isclose(g.stance_s + g.swing_s, g.period_s)
         assert math.isclose(g.mpc_step_s * g.mpc_horizon, g.period_s)
-    assert GaitParams(gait="pronk").offsets == (0.0, 0.0, 0.0, 0.0)
-    bound = GaitParams(gait="bound").offsets
+    assert gait_offsets("pronk", robot) == (0.0, 0.0, 0.0, 0.0)
+    bound = gait_offsets("bound", robot)
     assert bound[FR] == bound[FL] != bound[HR] == bound[HL]
-    trot = GaitParams(gait="trot").offsets
+    trot = gait_offsets("trot", robot)
     assert trot[FR] == trot[HL] != trot[FL] == trot[HR]
     # An explicit value overrides the gait's default; the params are frozen.
     assert GaitParams(gait="trot", period_s=0.4).period_s == 0.4
@@ -72,7 +78,7 @@ def test_gait_params_defaults_per_gait() -> None:
     (dict(duty="half"), "duty"),
     (dict(body_height_m=math.nan), "body_height_m"),
     (dict(mu=0.0), "mu"),
-    (dict(f_min_n=200.0), "f_min_n"),
+    (dict(f_min_n=200.0, f_max_n=150.0), "f_min_n"),
     (dict(mpc_horizon=0), "mpc_horizon"),
     (dict(mpc_every_ticks=2.5), "mpc_every_ticks"),
     (dict(q_weights=(1.0, 2.0)), "q_weights"),
@@ -129,7 +135,7 @@ def test_speed_ramp_is_smooth_and_bounded() -> None:
 def test_phase_clock_per_gait(robot: RobotParams) -> None:
     sim = Simulation()
     for gait in GAITS:
-        g = GaitParams(gait=gait)
+        g = GaitParams(gait=gait).resolved(robot)
         ctl = LocomotionController(robot, g, sim)
         ctl.reset(gait_start_s=1.0)
         before = ctl.phase(0.4)
@@ -160,7 +166,7 @@ def test_phase_clock_per_gait(robot: RobotParams) -> None:
 
 
 def _mpc(robot: RobotParams, gait: str = "trot", **kw: float) -> ConvexMPC:
-    g = GaitParams(gait=gait)
+    g = GaitParams(gait=gait).resolved(robot)
     return ConvexMPC(robot.mass_kg, robot.inertia_body_kgm2, g.mpc_horizon, g.mpc_step_s, g.q_weights,
                      g.r_weight, kw.get("mu", g.mu), kw.get("f_min_n", g.f_min_n), kw.get("f_max_n", g.f_max_n))
 
@@ -304,7 +310,7 @@ def test_euler_zyx_inverts_the_rotation() -> None:
 def test_late_touchdown_keeps_reaching_then_gives_in(robot: RobotParams) -> None:
     """A foot scheduled down but not touching reaches below the ground, then counts as stance."""
     sim = Simulation()
-    g = GaitParams(gait="trot")
+    g = GaitParams(gait="trot").resolved(robot)
     ctl = LocomotionController(robot, g, sim)
     ctl.reset(gait_start_s=0.0)
     ms = sim.reset_to_stand()
@@ -324,7 +330,7 @@ def test_late_touchdown_keeps_reaching_then_gives_in(robot: RobotParams) -> None
 
 def test_early_touchdown_switches_to_stance(robot: RobotParams) -> None:
     sim = Simulation()
-    g = GaitParams(gait="trot")
+    g = GaitParams(gait="trot").resolved(robot)
     ctl = LocomotionController(robot, g, sim)
     ctl.reset(gait_start_s=0.0)
     ms = sim.reset_to_stand()

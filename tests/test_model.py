@@ -8,9 +8,15 @@ import mujoco
 import numpy as np
 import pytest
 
-from jumpcli.constants import FEET, JOINT_NAMES, LEG_SIDE_SIGN
-from jumpcli.robot import RobotParams
-from jumpcli.simulator import MJCF_PATH, PLANNER_KNEE_MIN_RAD, robot_params_from_mjcf
+from jumpcli.robot import PLANNER_KNEE_FLEXION_RAD, RobotParams
+from jumpcli.robots.description import resolve_robot
+from jumpcli.simulator import measure_robot
+
+MINI_CHEETAH = resolve_robot("mini_cheetah")
+MJCF_PATH = MINI_CHEETAH.mjcf_path
+FEET, JOINT_NAMES = MINI_CHEETAH.leg_names, MINI_CHEETAH.joint_names
+# Body-frame side of each leg (docs/model.md): +1 left, -1 right.
+LEG_SIDE_SIGN = (-1, 1, -1, 1)
 
 # docs/model.md values, typed here on purpose: the tests check the model against the doc.
 DOC_TOTAL_MASS_KG = 8.912
@@ -37,7 +43,7 @@ def stand(model: mujoco.MjModel) -> mujoco.MjData:
 
 @pytest.fixture(scope="module")
 def params() -> RobotParams:
-    return robot_params_from_mjcf()
+    return measure_robot(MINI_CHEETAH)
 
 
 def test_mjcf_loads_with_expected_structure(model: mujoco.MjModel) -> None:
@@ -162,7 +168,7 @@ def test_torque_limits(model: mujoco.MjModel, params: RobotParams) -> None:
         np.testing.assert_allclose(model.actuator_ctrlrange[act], [-limit, limit])
         np.testing.assert_allclose(model.actuator_forcerange[act], [-limit, limit])
         assert model.actuator_ctrllimited[act] and model.actuator_forcelimited[act]
-    np.testing.assert_allclose(params.torque_limit_nm, [17.0, 17.0, 26.0])
+    np.testing.assert_allclose(params.torque_limit_nm, np.tile([17.0, 17.0, 26.0], 4))
 
 
 def test_stand_keyframe_within_joint_ranges(model: mujoco.MjModel, params: RobotParams) -> None:
@@ -174,13 +180,13 @@ def test_stand_keyframe_within_joint_ranges(model: mujoco.MjModel, params: Robot
 
 
 def test_leg_reach_from_knee_limit(model: mujoco.MjModel, params: RobotParams) -> None:
-    """leg_reach_max_m is the straight-down hip-to-contact distance at PLANNER_KNEE_MIN_RAD."""
+    """leg_reach_max_m is the straight-down hip-to-contact distance at PLANNER_KNEE_FLEXION_RAD."""
     centre = math.sqrt(DOC_KNEE_Y_OFFSET_M**2 + DOC_THIGH_M**2 + DOC_SHANK_M**2
-                       + 2 * DOC_THIGH_M * DOC_SHANK_M * math.cos(PLANNER_KNEE_MIN_RAD))
+                       + 2 * DOC_THIGH_M * DOC_SHANK_M * math.cos(PLANNER_KNEE_FLEXION_RAD))
     np.testing.assert_allclose(params.leg_reach_max_m, centre + params.foot_radius_m, atol=1e-9)
     assert 0.30 <= params.leg_reach_max_m[0] <= 0.325
     knee_lo, knee_hi = model.jnt_range[model.joint("FR_knee").id]
-    assert knee_lo < PLANNER_KNEE_MIN_RAD < params.stand_joint_pos_rad[2] < knee_hi
+    assert knee_lo < PLANNER_KNEE_FLEXION_RAD < params.stand_joint_pos_rad[2] < knee_hi
     # The stand leg must be inside the bound with room to push.
     stand_leg = np.linalg.norm(params.foot_pos_stand_body_m - params.hip_pos_body_m, axis=1)
     assert np.all(stand_leg < params.leg_reach_max_m - 0.01)

@@ -47,7 +47,7 @@ def wheel(tmp_path_factory: pytest.TempPathFactory) -> zipfile.ZipFile:
 
 
 def test_the_wheel_holds_every_motion_sweep_and_model(wheel: zipfile.ZipFile) -> None:
-    """Every bundled motion, every bundled sweep and the MJCF are real files in the wheel, byte for byte."""
+    """Every bundled motion, every bundled sweep and every bundled robot's files are real files in the wheel, byte for byte."""
     names = set(wheel.namelist())
     wanted = [*sorted((ROOT / "motions").glob("*.yaml")), *sorted((ROOT / "motions" / "sweeps").glob("*.yaml"))]
     assert any(p.parent.name == "sweeps" for p in wanted)
@@ -55,7 +55,11 @@ def test_the_wheel_holds_every_motion_sweep_and_model(wheel: zipfile.ZipFile) ->
         member = "jumpcli/" + str(path.relative_to(ROOT))
         assert member in names, member
         assert wheel.read(member) == path.read_bytes(), member
-    assert wheel.read("jumpcli/model/mini_cheetah.xml") == (ROOT / "jumpcli/model/mini_cheetah.xml").read_bytes()
+    robots = sorted((ROOT / "jumpcli" / "robots").glob("*/*.*"))
+    assert {p.parent.name for p in robots} >= {"mini_cheetah", "go1"}
+    for path in robots:
+        member = str(path.relative_to(ROOT))
+        assert wheel.read(member) == path.read_bytes(), member
     for info in wheel.infolist():       # no symlink made it in (jumpcli/motions is one in the checkout)
         assert (info.external_attr >> 16) & 0o170000 != 0o120000, info.filename
 
@@ -94,7 +98,7 @@ def test_every_dependency_is_explained_in_the_readme() -> None:
 
 # Files of the repository that users and code read.
 _TEXT = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md")), *sorted((ROOT / "jumpcli").rglob("*.py")),
-         ROOT / "jumpcli/model/mini_cheetah.xml", *sorted((ROOT / "tests").glob("*.py"))]
+         *sorted((ROOT / "jumpcli" / "robots").glob("*/*.*")), *sorted((ROOT / "tests").glob("*.py"))]
 
 
 def test_the_repository_stands_alone() -> None:

@@ -16,13 +16,18 @@ except ImportError:           # rerun-sdk 0.32, the oldest supported, keeps it i
 
 from jumpcli import recording
 from jumpcli.comparison import QUANTITIES, takeoff_comparison, tracked_plan
-from jumpcli.constants import FEET, JOINT_NAMES
+from jumpcli.robots.description import resolve_robot
+
 from jumpcli.errors import InputError
-from jumpcli.recording import PHASES, PLOT_QUANTITIES, write_recording
+from jumpcli.recording import PHASES, plot_quantities, write_recording
 from jumpcli.rollout import PHASES as ROLLOUT_PHASES
 from jumpcli.rollout import Rollout
 from jumpcli.simulator import robot_geoms
 from jumpcli.tracking import TrackOptions, run_track
+
+# The bundled motions' robot, the Mini Cheetah: its legs and joints name the plots.
+FEET, JOINT_NAMES = resolve_robot("mini_cheetah").leg_names, resolve_robot("mini_cheetah").joint_names
+PLOT_QUANTITIES = plot_quantities(FEET)
 
 
 class Readback:

@@ -22,11 +22,11 @@ from typer.testing import CliRunner
 from jumpcli import so3
 from jumpcli.cli import app
 from jumpcli.errors import InputError
-from jumpcli.motion import RUN_SPEED_MAX_MPS, bundled_motions, load_motion, motion_from_text
+from jumpcli.motion import bundled_motions, load_motion, motion_from_text
 from jumpcli.planner import plan_motion
 from jumpcli.choices import resolve
 from jumpcli.reference import StartState, build_reference
-from jumpcli.robot import RobotParams
+from jumpcli.robot import RobotParams, mini_cheetah
 from jumpcli.rollout import PHASE_GAIT, PHASE_RUNUP, PHASE_TAKEOFF, load_rollout, save_rollout
 from jumpcli.running import (
     JUMP_LATE,
@@ -78,7 +78,7 @@ def test_bundled_running_motions_state_gait_speed_and_obstacle() -> None:
     for name in RUNNING:
         spec = _spec(name)
         assert spec.is_running and spec.gait in ("pronk", "bound", "trot"), name
-        assert 0.0 < spec.initial.speed_mps <= RUN_SPEED_MAX_MPS
+        assert 0.0 < spec.initial.speed_mps <= mini_cheetah().top_speed_mps
         ob = spec.obstacle
         assert ob.distance_m > 2.0
         # The terrain has the obstacle where the file says.
@@ -105,7 +105,7 @@ def test_nominal_running_plan_lands_past_the_obstacle() -> None:
 
 
 BAD_RUNNING = [
-    ("speed beyond the gait", "initial: {speed: 1.5}", r"initial\.speed: the trot runs at more than 0 and at most 1\.3 m/s"),
+    ("speed beyond the gait", "initial: {speed: 1.5}", r"initial\.speed: the trot of mini_cheetah runs at more than 0 and at most 1\.3 m/s"),
     ("no speed", "initial: {speed: 0.0}", r"initial\.speed"),
     ("unknown gait", "gait: gallop", r"gait: unknown gait 'gallop'"),
     ("stand gait", "gait: stand", r"gait: a running jump needs a running gait"),
@@ -148,9 +148,13 @@ def test_obstacle_too_close_is_refused_before_simulating() -> None:
     except InputError as exc:
         msg = str(exc)
     need = float(msg.split("at least ")[1].split(" m")[0])
-    check_running(motion_from_text(_trot_gap_text(f"obstacle: {{kind: gap, distance: {need + 0.01}, width: 0.25}}")))
+    ok = motion_from_text(_trot_gap_text(f"obstacle: {{kind: gap, distance: {need + 0.01}, width: 0.25}}"))
+    check_running(ok)
+    # A speed override beyond the robot's top speed names the flag.
+    with pytest.raises(InputError, match=r"--speed: the trot of mini_cheetah runs .* at most 1\.3 m/s"):
+        check_running(ok, run=RunOptions(speed_mps=1.4))
     with pytest.raises(InputError, match=r"run option speed"):
-        RunOptions(speed_mps=1.4)
+        RunOptions(speed_mps=-1.0)
 
 
 def _pronk_hurdle(dx: float, distance: float = 2.8) -> str:
@@ -220,7 +224,7 @@ def test_cli_track_bad_running_input_exit_2_writes_nothing(tmp_path: Path, monke
 
 
 @pytest.mark.parametrize("motion,flags,pattern", [
-    ("trot_gap", ["--speed", "1.6"], r"^error: --speed: the gaits run at more than 0 and at most 1\.3 m/s"),
+    ("trot_gap", ["--speed", "1.6"], r"^error: --speed: the trot of mini_cheetah runs at more than 0 and at most 1\.3 m/s"),
     ("trot_gap", ["--plan-latency", "-0.1"], r"^error: --plan-latency: expected a finite number >= 0"),
     ("trot_gap", ["--charge-clock", "sundial"], r"^error: --charge-clock: expected one of cpu, wall, none"),
     ("backflip", ["--speed", "1.0"], r"^error: --speed: only for running jumps .* backflip is a static jump"),

@@ -8,20 +8,23 @@ import mujoco
 import numpy as np
 import pytest
 
-from jumpcli.constants import CTRL_DT_S, FEET, GRAVITY_MPS2, JOINT_NAMES, N_JOINTS
+from jumpcli.constants import CTRL_DT_S, GRAVITY_MPS2, N_JOINTS
 from jumpcli.errors import SimulationError
 from jumpcli.robot import RobotParams
-from jumpcli.simulator import RobotVariant, Simulation, build_scene_xml, load_model, load_scene, robot_params_from_mjcf
+from jumpcli.robots.description import resolve_robot
+from jumpcli.simulator import RobotVariant, Simulation, build_scene_xml, load_model, load_scene, measure_robot
 from jumpcli.terrain import GAP_DEPTH_M, Gap, Terrain, TerrainBox
 
 KP_NM_PER_RAD = 60.0
 KD_NMS_PER_RAD = 1.5
 ALL_FEET = np.ones(4, dtype=bool)
+# The default robot's names (the Mini Cheetah's robot file).
+FEET, JOINT_NAMES = resolve_robot("mini_cheetah").leg_names, resolve_robot("mini_cheetah").joint_names
 
 
 @pytest.fixture(scope="module")
 def params() -> RobotParams:
-    return robot_params_from_mjcf()
+    return measure_robot()
 
 
 def _hold_stand(sim: Simulation, params: RobotParams, duration_s: float) -> None:
@@ -486,7 +489,8 @@ def test_step_after_outside_changes_takes_full_steps() -> None:
 
 
 def _reference_leg_inverse(legs, centres: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The vectorised closed-form leg IK (numpy over the four legs)."""
+    """The vectorised closed-form leg IK (numpy over the four legs, in its canonical angles: abduction about +x,
+    hip and knee about -y, knee flexed positive; the MJCF's angles are ``sign`` times them)."""
     p = np.asarray(centres, dtype=float).reshape(4, 3) - legs.abad_pos
     d, l1, l2 = legs.lateral, legs.l1, legs.l2
     r2 = p[:, 1] ** 2 + p[:, 2] ** 2
@@ -498,9 +502,9 @@ def _reference_leg_inverse(legs, centres: np.ndarray) -> tuple[np.ndarray, np.nd
     q2 = np.arccos(np.clip((length_ok ** 2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2), -1.0, 1.0))
     q1 = np.arctan2(p[:, 0], -z_plane) - np.arctan2(l2 * np.sin(q2), l1 + l2 * np.cos(q2))
     q = np.stack([q0, q1, q2], axis=-1).reshape(N_JOINTS)
-    clipped = np.clip(q, legs.joint_range[:, 0], legs.joint_range[:, 1])
+    clipped = np.clip(q, legs.canonical_range[:, 0], legs.canonical_range[:, 1])
     exact = (np.abs(length - length_ok) < 1e-9) & (r2 >= d * d) & np.all((clipped == q).reshape(4, 3), axis=1)
-    return clipped, exact
+    return clipped * legs.sign, exact
 
 
 def test_leg_inverse_kinematics_equals_the_vectorised_formula_and_inverts_forward() -> None:
@@ -543,7 +547,7 @@ def test_centroidal_angular_velocity_equals_the_composite_inertia_solve() -> Non
     from jumpcli.simulator import _composite_inertia_world
 
     for robot in (RobotVariant(), RobotVariant(payload_kg=3.0, mass_scale=1.2)):
-        sim = Simulation(Terrain(gaps=(Gap("pit", -3.0, 3.0),)), robot=robot)
+        sim = Simulation(Terrain(gaps=(Gap("pit", -3.0, 3.0),)), variant=robot)
         m, d = sim.model, sim.data
         trunk = sim.trunk_body_id
         rng = np.random.default_rng(25)

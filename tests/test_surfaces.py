@@ -13,7 +13,9 @@ import pytest
 from typer.testing import CliRunner
 
 from jumpcli.cli import app
-from jumpcli.simulator import MJCF_PATH, PAYLOAD_BODY, PAYLOAD_BOX_M
+from jumpcli.robot import mini_cheetah
+from jumpcli.robots.description import resolve_robot
+from jumpcli.simulator import PAYLOAD_BODY
 
 runner = CliRunner()
 WIDE = {"COLUMNS": "200"}          # tables at full width: no cell cut
@@ -66,7 +68,7 @@ def test_model_options_change_the_simulated_model_as_asked(tmp_path: Path, monke
         scene = str(npz["scene_mjcf"])
     assert (header["options"]["mass_scale"], header["options"]["inertia_scale"], header["options"]["payload_kg"]) \
         == (1.1, 1.2, 2.0)
-    nominal = mujoco.MjModel.from_xml_path(str(MJCF_PATH))
+    nominal = mujoco.MjModel.from_xml_path(str(resolve_robot("mini_cheetah").mjcf_path))
     model = mujoco.MjModel.from_xml_string(scene)
     for b in range(1, nominal.nbody):
         name = mujoco.mj_id2name(nominal, mujoco.mjtObj.mjOBJ_BODY, b)
@@ -76,7 +78,7 @@ def test_model_options_change_the_simulated_model_as_asked(tmp_path: Path, monke
     payload = model.body(PAYLOAD_BODY)
     assert payload.mass[0] == pytest.approx(2.0)
     assert mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, int(payload.parentid[0])) == "trunk"
-    a, b, c = PAYLOAD_BOX_M
+    a, b, c = mini_cheetah().payload_box_m
     np.testing.assert_allclose(sorted(payload.inertia), sorted([2.0 * (b * b + c * c) / 12, 2.0 * (a * a + c * c) / 12,
                                                                 2.0 * (a * a + b * b) / 12]), rtol=1e-9)
     total = float(model.body_mass[model.body_rootid == model.body("trunk").id].sum())

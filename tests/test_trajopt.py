@@ -7,7 +7,7 @@ import pytest
 
 from jumpcli.motion import bundled_motions
 from jumpcli.srb import rotation_function, srb_function
-from jumpcli.trajopt import MIN_HIP_HEIGHT_M, stance_segments
+from jumpcli.trajopt import stance_segments
 
 TOL_N = 1e-4   # force constraints, N
 TOL_M = 1e-5   # positions, m
@@ -71,7 +71,7 @@ def test_solution_obeys_the_srb_step(name, bundled_plans, robot):
         expected[0:3] += 0.5 * dt * dt * xdot[6:9]
         # fatrop stops at a primal residual of ~1e-6 (tol 1e-4 on its unscaled KKT error).
         np.testing.assert_allclose(plan.X[k + 1], expected, atol=1e-5)
-    z_floor = plan.reference.feet0_world_m[:, 2].min() + MIN_HIP_HEIGHT_M - robot.hip_pos_body_m[:, 2].mean()
+    z_floor = plan.reference.feet0_world_m[:, 2].min() + robot.min_hip_height_m - robot.hip_pos_body_m[:, 2].mean()
     assert plan.X[:, 2].min() >= z_floor - TOL_M
 
 

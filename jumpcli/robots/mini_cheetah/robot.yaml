@@ -5,8 +5,9 @@
 # Name shown in tables and recorded in plan and rollout files; `robot: mini_cheetah` and
 # `--robot mini_cheetah` choose this bundled robot.
 name: mini_cheetah
+description: MIT Mini Cheetah (our MJCF from MIT's published values, docs/model.md)
 # The MJCF, relative to this file. Robot only: the scene adds the terrain.
-mjcf: ../../model/mini_cheetah.xml
+mjcf: mini_cheetah.xml
 # The body carrying the free joint. Its frame is jumpcli's body frame: x forward, y left, z up.
 trunk: trunk
 # How the MJCF drives the joints: position (servos; the scene swaps each for a torque motor

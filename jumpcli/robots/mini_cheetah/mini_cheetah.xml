@@ -3,7 +3,7 @@
   docs/model.md (its values and sources); MH = Cheetah-Software common/include/Dynamics/MiniCheetah.h.
   Robot only: no floor. jumpcli/simulator.py builds the scene (ground, gaps, boxes, friction).
 
-  Frames: trunk x forward, y left, z up. Leg order FR, FL, HR, HL (jumpcli.constants.FEET).
+  Frames: trunk x forward, y left, z up. Leg order FR, FL, HR, HL (its robot.yaml).
   Link frames are not rotated: MH's hip frame is turned by pi about z, so its thigh COM and
   inertia are rewritten here in the un-rotated frame. Right legs mirror y (Ixy, Iyz flip sign).
   Every body has an explicit <inertial>, so geoms carry no mass.
