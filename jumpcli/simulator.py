@@ -240,6 +240,10 @@ def _swap_servos(root: ET.Element, desc: RobotDescription, authored: mujoco.MjMo
     drop`` the leg joints' damping is set to 0 (it modelled the servos' derivative term).
     """
     joint_ids = {n: mujoco.mj_name2id(authored, mujoco.mjtObj.mjOBJ_JOINT, n) for n in desc.joint_names}
+    for k, leg in enumerate(desc.legs):
+        for role, name in zip(("abduction", "hip", "knee"), leg.joints):
+            if joint_ids[name] < 0:
+                raise InputError(f"{desc.source}: legs[{k}].{role}: {desc.mjcf_path.name} has no joint named {name!r}")
     names: dict[str, str] = {}
     limits: dict[str, tuple[float, float]] = {}
     for a in range(authored.nu):

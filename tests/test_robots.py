@@ -1,0 +1,295 @@
+"""Robots as data: robot files, what is derived from their MJCFs, the same motions on two robots, a mesh robot."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from jumpcli import robot as rules
+from jumpcli.batch import expand_cases, load_sweep, summarise
+from jumpcli.cli import app
+from jumpcli.errors import InputError
+from jumpcli.motion import bundled_motions, gait_schedule, load_motion, motion_from_text
+from jumpcli.planfile import save_plan
+from jumpcli.planner import Plan, plan_motion
+from jumpcli.robot import RobotParams, robot_params
+from jumpcli.robots.description import bundled_robots, load_robot_file, resolve_robot
+from jumpcli.simulator import Simulation, build_scene_xml, compile_scene_xml, measure_robot, robot_geoms
+from jumpcli.terrain import Terrain
+from jumpcli.tracking import TrackOptions, run_track
+
+runner = CliRunner()
+MESH_ROBOT = Path(__file__).parent / "models" / "mesh_quadruped.yaml"
+ROBOTS = ("mini_cheetah", "go1")
+
+
+@pytest.fixture(scope="module")
+def plans() -> dict[tuple[str, str], Plan]:
+    """A forward jump and a 180 deg spin, each planned for both bundled robots from the same motion file."""
+    return {(robot, motion): plan_motion(load_motion(bundled_motions()[motion], robot=resolve_robot(robot)))
+            for robot in ROBOTS for motion in ("forward_jump", "spin180")}
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+@pytest.mark.parametrize("motion", ("forward_jump", "spin180"))
+def test_the_same_motion_file_lands_on_both_robots(plans: dict, robot: str, motion: str) -> None:
+    """The bundled forward jump and spin, planned for each robot with its own defaults, land with VBOC on target."""
+    plan = plans[(robot, motion)]
+    assert plan.spec.robot.name == robot
+    choices = {c.key: c.value for c in plan.choices}
+    assert choices["physics.f_max"] == robot_params(plan.spec.robot).f_max_default_n
+    m = run_track(plan, TrackOptions()).metrics
+    assert m.success, m.failures
+    if motion == "forward_jump":
+        assert m.landing_error_pct < 5.0
+    else:
+        assert float(np.hypot(*m.landing_error_m[:2])) < 0.05
+
+
+def test_rules_reproduce_the_mini_cheetahs_tuned_values() -> None:
+    """Every rule gives the Mini Cheetah the number it was tuned with (to 2 %): nothing of it is typed in the code."""
+    mc = robot_params(resolve_robot("mini_cheetah"))
+    assert (mc.f_max_default_n, mc.landing_force_max_n, mc.gait_f_max_n) == (140.0, 160.0, 150.0)
+    assert (mc.top_speed_mps, mc.gait_period_s) == (1.3, 0.25)
+    kp, kd = mc.flight_gains
+    skp, skd = mc.settle_gains
+    ckp, ckd = mc.swing_cartesian_gains
+    for got, want in ((kp[0], 40.0), (kd[0], 1.0), (skp[0], 80.0), (skd[0], 2.0), (ckp[0], 2000.0), (ckd[0], 40.0),
+                      (mc.landing_stance_kd, 0.3), (mc.crouch_depth_m, 0.08), (mc.gait_swing_height_m, 0.08),
+                      (mc.takeoff_swing_height_m, 0.06), (mc.retract_length_m, 0.20), (mc.tuck_length_m, 0.12),
+                      (mc.raibert_max_m, 0.15), (mc.min_hip_height_m, 0.15), (mc.min_start_hip_height_m, 0.10),
+                      (mc.landing_leg_length_m, 0.33), (float(mc.leg_reach_max_m[0]), 0.322),
+                      (mc.com_height_stand_m, 0.29)):
+        assert got == pytest.approx(want, rel=0.02)
+    assert mc.payload_box_m == pytest.approx((0.3, 0.09, 0.05), rel=0.03)
+
+
+def test_go1_derives_its_own_numbers_from_its_mjcf() -> None:
+    """Go1's facts come from its MJCF: 12.74 kg, servos' force ranges as torque limits, heavier legs, stiffer gains."""
+    go1, mc = robot_params(resolve_robot("go1")), robot_params(resolve_robot("mini_cheetah"))
+    assert go1.leg_names == ("FR", "FL", "RR", "RL") and go1.joint_names[:3] == ("FR_hip_joint", "FR_thigh_joint",
+                                                                                 "FR_calf_joint")
+    assert go1.mass_kg == pytest.approx(12.74, rel=0.01)
+    np.testing.assert_allclose(go1.torque_limit_nm, np.tile([23.7, 23.7, 35.55], 4))
+    assert list(go1.leg_front) == [True, True, False, False] and list(go1.leg_left) == [False, True, False, True]
+    # The knee is knee-limited at the stand pose: tau / horizontal knee-to-foot distance, 0.213 sin(0.9) m.
+    assert float(go1.force_bound_n[0]) == pytest.approx(35.55 / (0.213 * math.sin(0.9)), rel=1e-6)
+    assert go1.f_max_default_n == 160.0 and go1.top_speed_mps == 1.25
+    assert go1.flight_gains[0][0] > 3 * mc.flight_gains[0][0]       # 3.4x the reflected inertia, same bandwidth
+    assert go1.leg_reach_max_m[0] == pytest.approx(2 * 0.213 * math.cos(rules.PLANNER_KNEE_FLEXION_RAD / 2) + 0.023)
+
+
+def test_position_servos_become_torque_motors_in_the_scene() -> None:
+    """Go1's scene drives every leg joint by one gear-1 motor limited to the servo's force range, its servo damping
+    dropped and its keyframe's set points gone; the authored file keeps its servos."""
+    go1 = resolve_robot("go1")
+    model = compile_scene_xml(build_scene_xml(Terrain(), 1.0, robot=go1))
+    assert model.nu == 12 and np.all(model.actuator_biastype == mujoco.mjtBias.mjBIAS_NONE)
+    np.testing.assert_allclose(model.actuator_gear[:, 0], 1.0)
+    np.testing.assert_allclose(model.actuator_ctrlrange[:, 1], np.tile([23.7, 23.7, 35.55], 4))
+    for name in go1.joint_names:
+        j = model.joint(name)
+        assert model.dof_damping[j.dofadr[0]] == 0.0 and model.dof_armature[j.dofadr[0]] == pytest.approx(0.01)
+    assert np.all(model.key_ctrl == 0.0)
+    sim = Simulation(robot=go1)
+    np.testing.assert_allclose(sim.torque_limit_nm, np.tile([23.7, 23.7, 35.55], 4))
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_leg_kinematics_follow_each_robots_joint_signs(robot: str) -> None:
+    """Closed-form forward kinematics equal MuJoCo's for random joint angles in range, and the inverse returns them:
+    Go1's hip and knee about +y (knee negative) as well as the Mini Cheetah's about -y (knee positive)."""
+    sim = Simulation(robot=resolve_robot(robot))
+    m, d = sim.model, sim.data
+    params = robot_params(sim.robot)
+    rng = np.random.default_rng(3)
+    qadr = np.array([m.jnt_qposadr[m.joint(n).id] for n in sim.robot.joint_names])
+    feet = [m.geom(n).id for n in sim.robot.foot_geoms]
+    lo, hi = params.joint_range_rad[:, 0], params.joint_range_rad[:, 1]
+    for _ in range(20):
+        # Around the stand pose (the legs below their hips, where the closed form's branch is), within the ranges.
+        q = np.clip(params.stand_joint_pos_rad + rng.uniform(-0.5, 0.5, 12), lo + 0.05, hi - 0.05)
+        mujoco.mj_resetData(m, d)
+        d.qpos[qadr] = q
+        mujoco.mj_kinematics(m, d)
+        R = d.xmat[sim.trunk_body_id].reshape(3, 3)
+        centres = (d.geom_xpos[feet] - d.xpos[sim.trunk_body_id]) @ R
+        np.testing.assert_allclose(sim.leg_forward_kinematics_body(q), centres, atol=1e-12)
+        back, exact = sim.leg_inverse_kinematics_body(centres)
+        assert exact.all()
+        np.testing.assert_allclose(sim.leg_forward_kinematics_body(back), centres, atol=1e-9)
+
+
+def test_gaits_pair_the_legs_by_where_they_are() -> None:
+    """A trot pairs front-right with hind-left and a bound the front legs, whatever the robot file's leg order."""
+    for robot in (*ROBOTS, str(MESH_ROBOT)):
+        p = robot_params(resolve_robot(robot))
+        trot, bound = gait_schedule("trot", 4, p.leg_front, p.leg_left), gait_schedule("bound", 4, p.leg_front,
+                                                                                        p.leg_left)
+        fr, hl = p.leg_index(True, False), p.leg_index(False, True)
+        assert trot[0, fr] and trot[0, hl] and trot[0].sum() == 2 and not trot[-1, fr] and trot[-1].sum() == 2
+        assert list(bound[0]) == list(p.leg_front) and list(bound[-1]) == list(~p.leg_front)
+
+
+def _robot_copy(tmp_path: Path, edits: dict[str, object] | None = None, drop: tuple[str, ...] = ()) -> Path:
+    """Go1's robot file in ``tmp_path`` (its MJCF beside it), with fields replaced or dropped."""
+    import yaml
+
+    src = bundled_robots()["go1"]
+    data = yaml.safe_load(src.read_text())
+    (tmp_path / "go1.xml").write_bytes((src.parent / "go1.xml").read_bytes())
+    data.update(edits or {})
+    for key in drop:
+        data.pop(key)
+    out = tmp_path / "robot.yaml"
+    out.write_text(yaml.safe_dump(data, sort_keys=False))
+    return out
+
+
+def _legs_with(**change: str) -> list[dict]:
+    legs = [dict(leg) for leg in resolve_robot("go1").record()["legs"]]
+    legs[2].update(change)
+    return legs
+
+
+@pytest.mark.parametrize("edits, drop, field", [
+    ({"trunk": "torso"}, (), "trunk"),
+    ({}, ("stand_keyframe",), "stand_keyframe"),
+    ({"stand_keyframe": "crouch"}, (), "stand_keyframe"),
+    ({"actuators": "servo"}, (), "actuators"),
+    ({"mjcf": "missing.xml"}, (), "mjcf"),
+    ({"colour": "red"}, (), "colour"),
+    ({"legs": _legs_with()[:3]}, (), "legs"),
+    ({"legs": _legs_with(knee="RR_knee")}, (), "legs[2].knee"),
+    ({"legs": _legs_with(foot="RR_thigh")}, (), "legs[2].foot"),
+    ({"legs": _legs_with(hip="FR_thigh_joint")}, (), "legs[2].hip"),
+    ({"legs": _legs_with(abduction="RR_thigh_joint", hip="RR_hip_joint")}, (), "legs[2]"),
+    ({"actuators": "motor"}, ("servo_damping",), "actuators"),
+], ids=["trunk", "no-keyframe", "keyframe", "actuators", "mjcf", "unknown-key", "three-legs", "joint", "foot-capsule",
+        "joint-twice", "axes", "servos-as-motors"])
+def test_bad_robot_files_are_refused_with_exit_2(tmp_path: Path, edits: dict, drop: tuple, field: str) -> None:
+    """A robot file that does not describe its MJCF: one line naming the file and the field, exit 2, nothing written."""
+    robot = _robot_copy(tmp_path, edits, drop)
+    out = tmp_path / "plan.npz"
+    result = runner.invoke(app, ["plan", "spin180", "--robot", str(robot), "-o", str(out)])
+    assert result.exit_code == 2, result.output
+    line = result.stderr.strip()
+    assert len(line.splitlines()) == 1 and str(robot) in line and f" {field}" in line, line
+    assert not out.exists()
+
+
+def test_a_motion_names_its_robot_relative_to_itself(tmp_path: Path) -> None:
+    """``robot:`` in a motion file is a bundled name or a robot file beside it; a bad one is exit 2 naming the key."""
+    folder = tmp_path / "mine"
+    folder.mkdir()
+    robot = _robot_copy(folder)
+    motion = tmp_path / "hop.yaml"
+    motion.write_text("name: hop\nrobot: mine/robot.yaml\nlanding: {target: [0.2, 0.0]}\n")
+    spec = load_motion(motion)
+    assert spec.robot.source == str(folder / "robot.yaml") and spec.robot.leg_names == ("FR", "FL", "RR", "RL")
+    assert load_motion(motion, robot=resolve_robot("mini_cheetah")).robot.name == "mini_cheetah"
+    with pytest.raises(InputError, match=r"hop2\.yaml: robot: unknown robot 'go2' \(did you mean 'go1'\?\)"):
+        motion_from_text("name: hop\nrobot: go2\n", str(tmp_path / "hop2.yaml"))
+    # A contact table names the robot's legs: Go1 has no HR.
+    with pytest.raises(InputError, match=r"contacts\.HR: unknown key \(known: FR, FL, RR, RL\)"):
+        motion_from_text("name: c\nrobot: go1\ncontacts: {FR: '11', FL: '11', HR: '11', HL: '11'}\ntakeoff: {knots: 3}\n")
+    assert robot.is_file()
+
+
+def test_track_refuses_a_plan_made_for_another_robot(tmp_path: Path, plans: dict) -> None:
+    """A Mini Cheetah plan tracked with --robot go1 is exit 2 naming both robots; a plan whose robot's MJCF was
+    edited since is exit 5; neither writes a rollout."""
+    plan_path = save_plan(plans[("mini_cheetah", "spin180")], tmp_path / "mc" / "plan.npz")
+    out = tmp_path / "rollout.npz"
+    result = runner.invoke(app, ["track", str(plan_path), "--robot", "go1", "-o", str(out)])
+    assert result.exit_code == 2, result.output
+    assert "planned for robot mini_cheetah, --robot asks for go1" in result.stderr and not out.exists()
+    # A robot of one's own, planned for, then its MJCF edited.
+    robot = _robot_copy(tmp_path)
+    mine = plan_motion(load_motion(bundled_motions()["spin180"], robot=load_robot_file(robot)))
+    mine_path = save_plan(mine, tmp_path / "mine" / "plan.npz")
+    mjcf = tmp_path / "go1.xml"
+    mjcf.write_text(mjcf.read_text() + "<!-- edited -->\n")
+    result = runner.invoke(app, ["track", str(mine_path), "-o", str(out)])
+    assert result.exit_code == 5, result.output
+    assert "now hashes to" in result.stderr and "plan it again" in result.stderr and not out.exists()
+
+
+def test_robots_lists_the_bundled_robots_with_their_derived_facts() -> None:
+    """`jumpcli robots --json` lists both bundled robots with the facts measured from their MJCFs."""
+    result = runner.invoke(app, ["robots", "--json"])
+    assert result.exit_code == 0, result.output
+    rows = {r["name"]: r for r in json.loads(result.stdout)}
+    assert set(rows) == set(bundled_robots()) >= set(ROBOTS)
+    for name, row in rows.items():
+        p = measure_robot(resolve_robot(name))
+        assert row["mass_kg"] == pytest.approx(p.mass_kg, abs=1e-4)
+        assert row["com_height_stand_m"] == pytest.approx(p.com_height_stand_m, abs=1e-4)
+        assert row["f_max_n"] == p.f_max_default_n and row["top_speed_mps"] == p.top_speed_mps
+        assert row["legs"] == list(p.leg_names)
+
+
+def test_a_sweep_varies_the_robot(tmp_path: Path) -> None:
+    """``vary: {robot: [...]}`` makes one case per robot, each case's motion naming it; the summary is per robot."""
+    sweep = tmp_path / "two.yaml"
+    sweep.write_text("name: two\nbase: spin180\ncontrollers: [vboc]\nvary: {robot: [mini_cheetah, go1]}\n")
+    cases = expand_cases(load_sweep(sweep))
+    assert [motion_from_text(c.motion_text, c.motion_source).robot.name for c in cases] == list(ROBOTS)
+    forced = expand_cases(load_sweep(tmp_path / "two.yaml", robot="go1"))
+    assert {motion_from_text(c.motion_text, c.motion_source).robot.name for c in forced} == {"go1"}
+    rows = [{"controller": "vboc", "robot": r, "success": ok, "landing_error_pct": e, "status": "ok",
+             "touchdown_com": [0, 0, 0], "solve_time_ms": 1.0}
+            for r, ok, e in (("mini_cheetah", True, 1.0), ("go1", False, 9.0), ("go1", True, 3.0))]
+    by = {s.name: s for s in summarise(rows)}
+    assert by["vboc on go1"].count == 2 and by["vboc on go1"].mean_error_pct == pytest.approx(6.0)
+    assert by["vboc on mini_cheetah"].succeeded == 1
+
+
+def test_a_mesh_robot_loads_stands_and_is_drawn(tmp_path: Path) -> None:
+    """The inline-mesh test robot is measured, stands under joint PD, jumps, and its mesh is drawn in the
+    recording at the compiled pose (MuJoCo re-centres the mesh: the vertices move with the geom's frame)."""
+    from jumpcli.recording import write_recording
+
+    try:
+        from rerun.chunk import RrdReader
+    except ImportError:           # rerun-sdk 0.32 keeps it in rerun.experimental
+        from rerun.experimental import RrdReader
+
+    robot = resolve_robot(str(MESH_ROBOT))
+    params = robot_params(robot)
+    assert params.mass_kg == pytest.approx(8.252) and params.trunk_box_m == pytest.approx((0.38, 0.098, 0.1))
+    sim = Simulation(robot=robot)
+    sim.reset_to_stand()
+    z0 = float(sim.state().com_pos_world_m[2])
+    kp, kd = params.settle_gains
+    weight = np.tile([0.0, 0.0, params.weight_n / 4], (4, 1))
+    for _ in range(250):
+        sim.step(sim.inverse_dynamics_torques(weight, np.ones(4, bool))
+                 + sim.joint_pd(params.stand_joint_pos_rad, np.array(kp), np.array(kd)))
+    state = sim.state()
+    assert state.foot_contact.all() and not state.trunk_contact and abs(state.com_pos_world_m[2] - z0) < 0.01
+    mesh = next(g for g in robot_geoms(robot=robot) if g.kind == "mesh")
+    model = compile_scene_xml(build_scene_xml(Terrain(), 1.0, robot=robot))
+    np.testing.assert_allclose(mesh.pos_m, model.geom_pos[model.geom(mesh.name).id])
+    assert abs(mesh.pos_m[0]) > 0.01                  # re-centred: the tapered shell's centre is behind the origin
+    plan = plan_motion(motion_from_text("name: hop\nlanding: {target: [0.2, 0.0]}\n", robot=robot))
+    rollout = run_track(plan, TrackOptions())
+    assert rollout.metrics.success, rollout.metrics.failures
+    path = write_recording(tmp_path / "mesh.rrd", plan, [rollout])
+    entity = f"/world/vboc/robot/{mesh.body}/{mesh.name}"
+    batch = next(c.to_record_batch() for c in RrdReader(path).stream() if c.entity_path == entity and c.is_static)
+    verts = np.array(batch.column("Mesh3D:vertex_positions").to_pylist()[0])
+    faces = batch.column("Mesh3D:triangle_indices").to_pylist()[0]
+    q = np.asarray(mesh.quat_wxyz)
+    expected = np.asarray(mesh.pos_m) + mesh.mesh_vertices_m + 2.0 * np.cross(
+        q[1:], np.cross(q[1:], mesh.mesh_vertices_m) + q[0] * mesh.mesh_vertices_m)
+    np.testing.assert_allclose(verts, expected, atol=1e-6)
+    # The shell as authored, in the trunk's frame: its rear face at x = -0.19, its nose at +0.19.
+    assert verts[:, 0].min() == pytest.approx(-0.19, abs=1e-5) and verts[:, 0].max() == pytest.approx(0.19, abs=1e-5)
+    assert len(faces) == 12
