@@ -37,7 +37,7 @@ PAPER_TABLE_I: dict[str, tuple[float, int]] = {
 }
 PAPER_STATIC_RANGE = "62-78 (11-12 it)"
 # The suites of `jumpcli bench --suite` (the CLI keeps a copy, so that its help imports nothing heavy; a test checks).
-SUITES: tuple[str, ...] = ("planning", "tracking", "study", "running", "robustness", "generalisation")
+SUITES: tuple[str, ...] = ("planning", "tracking", "study", "running", "robustness", "generalisation", "robots")
 
 
 def machine_description() -> str:
@@ -87,8 +87,8 @@ def bench_motions(motion: str | None, suites: Sequence[str]) -> list[str] | None
         return None
     if motion not in bundled_motions():
         raise InputError(f"--motion: not a bundled motion: {motion!r} (bundled: {', '.join(bundled_motions())})")
-    if tuple(suites) == ("study",):
-        raise InputError("--motion: the study suite is a fixed sweep of the forward jump; give another --suite")
+    if tuple(suites) in (("study",), ("robots",)):
+        raise InputError(f"--motion: the {suites[0]} suite is a fixed set of motions; give another --suite")
     return [motion]
 
 
@@ -800,4 +800,140 @@ def _robustness_markdown(summary: Sequence[dict[str, Any]], rows: Sequence[dict[
         lines += ["", f"![success and mean landing error per perturbation kind and controller]({meta['figure']})"]
     lines += ["", "Data: `benchmarks/robustness.csv`, `benchmarks/robustness.json` (a row per case, the summary "
                   "per kind and controller).", ""]
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- robots
+
+# Every bundled static motion (the flip is the backflip's design-card twin, run too).
+ROBOT_STATIC_MOTIONS: tuple[str, ...] = (*STATIC_MOTIONS, "flip")
+ROBOTS_WORKERS: int = 2
+
+
+def _robot_sweeps(folder: Path, robot: Any) -> dict[str, Path]:
+    """The robots suite's sweep files for ``robot`` (a bundled robot's parameters), written in ``folder``:
+    the static motions, the 40-jump study, and each running jump at 1.0 m/s and the robot's top speed."""
+    speeds = sorted({1.0, robot.top_speed_mps})
+    out: dict[str, Path] = {}
+    (folder / "static.yaml").write_text(f"name: static\nmotions: [{', '.join(ROBOT_STATIC_MOTIONS)}]\n")
+    out["static"] = folder / "static.yaml"
+    out["study"] = Path("paper_study")
+    for name in RUNNING_MOTIONS:
+        path = folder / f"{name}.yaml"
+        path.write_text(f"name: {name}\nbase: {name}\nvary: {{initial.speed: [{', '.join(f'{v:g}' for v in speeds)}]}}\n")
+        out[name] = path
+    return out
+
+
+def run_robots_bench(output: Path, data_dir: Path, robots: Sequence[str] | None = None,
+                     workers: int = ROBOTS_WORKERS) -> dict[str, Any]:
+    """The same motions on every bundled robot (or those of ``robots``), defaults only, both controllers: every
+    bundled static motion, the paper's 40-jump study, each running jump at 1.0 m/s and the robot's top speed.
+
+    Landing results only (success, error): timing belongs to the other suites. Writes ``robots.json`` and
+    ``robots.csv`` in ``data_dir`` and the ``robots`` section of ``output`` (a column per robot).
+    """
+    import tempfile
+
+    from jumpcli.batch import expand_cases, load_sweep, summarise
+    from jumpcli.robot import robot_params
+    from jumpcli.robots.description import DEFAULT_ROBOT, bundled_robots, resolve_robot
+
+    # The default robot first, then the others by name.
+    names = list(robots) if robots else sorted(bundled_robots(), key=lambda n: (n != DEFAULT_ROBOT, n))
+    rows: list[dict[str, Any]] = []
+    facts: dict[str, dict[str, Any]] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in names:
+            desc = resolve_robot(name)
+            params = robot_params(desc)
+            facts[name] = {"mass_kg": params.mass_kg, "f_max_n": params.f_max_default_n,
+                           "top_speed_mps": params.top_speed_mps}
+            folder = Path(tmp) / name
+            folder.mkdir()
+            for group, sweep in _robot_sweeps(folder, params).items():
+                cases = expand_cases(load_sweep(sweep, robot=name))
+                got, _ = _timed_cases(cases, f"{name}-{group}", workers)
+                for r in got:
+                    r["robot"], r["group"] = name, "study" if group == "study" else (
+                        "static" if group == "static" else "running")
+                rows.extend(got)
+    study = {}
+    for name in names:
+        srows = [r for r in rows if r["robot"] == name and r["group"] == "study"]
+        pairs: dict[str, dict[str, Any]] = {}
+        for r in srows:
+            pairs.setdefault(r["label"], {})[r["controller"]] = r
+        both = [p for p in pairs.values() if all(p.get(c, {}).get("landing_error_pct") is not None
+                                                 for c in ("vboc", "open-loop"))]
+        study[name] = {"summary": [s.__dict__ for s in summarise(srows)], "pairs": len(both),
+                       "vboc_better": sum(p["vboc"]["landing_error_pct"] < p["open-loop"]["landing_error_pct"]
+                                          for p in both)}
+    meta = {**_meta(), "workers": workers, "robots": names, "facts": facts}
+    keep = ("robot", "group", "label", "motion", "controller", "status", "success", "failures", "landing_error_pct",
+            "landing_error_horizontal_m", "jump_distance_m", "torque_saturation_ticks", "jump", "error")
+    flat = [{k: (json.dumps(r.get(k)) if isinstance(r.get(k), (list, dict)) else r.get(k)) for k in keep}
+            for r in rows]
+    _write_data(data_dir, "robots", flat, meta, {"study": study})
+    write_section(output, "robots", _robots_markdown(rows, study, meta))
+    return {"rows": rows, "study": study, "meta": meta}
+
+
+def _robot_cell(row: dict[str, Any] | None) -> str:
+    """One result as a table cell: the error (% of the jump, or cm for a jump in place) and failed/success."""
+    if row is None:
+        return "-"
+    if row.get("status") not in (None, "ok"):
+        return f"not run: {row.get('status')}"
+    pct = row.get("landing_error_pct")
+    err = (f"{pct:.1f} %" if pct is not None else
+           "-" if row.get("landing_error_horizontal_m") is None else f"{100 * row['landing_error_horizontal_m']:.1f} cm")
+    return err if row.get("success") else f"**failed** ({err})"
+
+
+def _robots_markdown(rows: list[dict[str, Any]], study: dict[str, Any], meta: dict[str, Any]) -> str:
+    names = meta["robots"]
+    head = "| motion | controller | " + " | ".join(names) + " |"
+    rule = "|---|---|" + "---|" * len(names)
+    lines = [
+        "## The same motions on every robot",
+        "",
+        f"Measured {meta['date_utc']} on {meta['machine']} by `jumpcli bench --suite robots`: every bundled motion "
+        "with each robot's own defaults (no per-robot key in any motion file), planned and tracked in MuJoCo with "
+        "both controllers, landing results only (timing: the other sections). Robots: "
+        + "; ".join(f"{n} ({meta['facts'][n]['mass_kg']:.2f} kg, f_max {meta['facts'][n]['f_max_n']:g} N, top speed "
+                    f"{meta['facts'][n]['top_speed_mps']:g} m/s)" for n in names) + ". A cell is the landing error "
+        "(% of the jump distance; cm for a jump in place) and whether the jump succeeded.",
+        "",
+        "### Static motions",
+        "",
+        head, rule,
+    ]
+    by = {(r["robot"], r["group"], r["label"], r["controller"]): r for r in rows}
+    for motion in ROBOT_STATIC_MOTIONS:
+        for c in ("vboc", "open-loop"):
+            lines.append(f"| {motion} | {c} | " + " | ".join(_robot_cell(by.get((n, "static", motion, c))) for n in names)
+                         + " |")
+    lines += ["", "### The paper's 40-jump study", "",
+              "| controller | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+    for c in ("vboc", "open-loop"):
+        cells = []
+        for n in names:
+            s = next((x for x in study[n]["summary"] if x["controller"] == c), None)
+            cells.append("-" if s is None else f"{s['succeeded']}/{s['count']} succeed, mean {_f(s['mean_error_pct'], '.2f')} %"
+                                               f" (median {_f(s['median_error_pct'], '.2f')}, max {_f(s['max_error_pct'], '.1f')})")
+        lines.append(f"| {c} | " + " | ".join(cells) + " |")
+    lines.append("| VBOC closer than open loop | " + " | ".join(
+        f"{study[n]['vboc_better']}/{study[n]['pairs']}" for n in names) + " |")
+    lines += ["", "### Running jumps (at 1.0 m/s and each robot's top speed)", "", head, rule]
+    running = sorted({r["label"] for r in rows if r["group"] == "running"})
+    for label in running:
+        for c in ("vboc", "open-loop"):
+            lines.append(f"| {label} | {c} | " + " | ".join(_robot_cell(by.get((n, "running", label, c))) for n in names)
+                         + " |")
+    failed = [f"{r['robot']} {r['label']} {r['controller']}: {(r.get('failures') or [r.get('error')])[0]}"
+              for r in rows if r["group"] != "study" and not r.get("success") and r["controller"] == "vboc"]
+    if failed:
+        lines += ["", "VBOC's failures, first reason:", ""] + [f"- {f}" for f in failed]
+    lines += ["", "Data: `benchmarks/robots.json` and `.csv`.", ""]
     return "\n".join(lines)

@@ -330,8 +330,8 @@ def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[Mo
                                               "(12 x 20 ms from a stand, 16 x 25 ms continuing a running gait)"))
     if "physics.f_max" not in given:
         choices.append(Choice("physics.f_max", spec.physics.f_max_n,
-                              f"{robot.name}'s force bound: three quarters of the least vertical force a leg holds at "
-                              f"the stand pose within its torque limits ({float(np.min(robot.force_bound_n)):.0f} N), "
+                              f"{robot.name}'s force bound: 0.92 of the least vertical force a leg holds in the static "
+                              f"crouch within its torque limits ({float(np.min(robot.force_bound_crouch_n)):.0f} N), "
                               "to 5 N"))
     K, dt = spec.contacts.shape[0], spec.takeoff.dt_s
     T = K * dt

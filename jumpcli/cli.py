@@ -38,7 +38,7 @@ CONTROLLERS: tuple[str, ...] = ("vboc", "open-loop")
 SOLVERS: tuple[str, ...] = ("auto", "fatrop", "ipopt")
 CHARGE_CLOCKS: tuple[str, ...] = ("cpu", "wall", "none")
 RICCATI: tuple[str, ...] = ("discrete", "continuous")
-BENCH_SUITES: tuple[str, ...] = ("planning", "tracking", "study", "running", "robustness", "generalisation")
+BENCH_SUITES: tuple[str, ...] = ("planning", "tracking", "study", "running", "robustness", "generalisation", "robots")
 
 # The --json error object's status, per error class (the first that matches); anything else is internal.
 _STATUS_OF: tuple[tuple[type, str], ...] = (
@@ -414,7 +414,8 @@ def bench(
     solver: str = typer.Option("auto", metavar=_metavar(SOLVERS),
                                help="NLP solver to time (the baseline, IPOPT, is always timed too)."),
     suite: str = typer.Option("all", metavar=_metavar((*BENCH_SUITES, "all")),
-                              help="planning, tracking, study, running, robustness, generalisation or all."),
+                              help="planning, tracking, study, running, robustness, generalisation, robots "
+                                   "(the same motions on every bundled robot) or all."),
     motion: Optional[str] = typer.Option(None, "--motion", help="Only this bundled motion (planning, tracking, "
                                                                   "running and robustness suites; a quick check)."),
     debug: bool = typer.Option(False, "--debug", help=_DEBUG_HELP),
@@ -439,6 +440,8 @@ def bench(
             bench_mod.run_robustness_bench(output, data_dir, motions=only)
         if "generalisation" in chosen and only is None:
             bench_mod.run_generalisation_bench(output, data_dir)
+        if "robots" in chosen and only is None:
+            bench_mod.run_robots_bench(output, data_dir)
         typer.echo(f"wrote {output} and {data_dir}/", err=True)
 
     _guard(run, debug, False)

@@ -155,9 +155,10 @@ def _check_number(name: str, value: Any, lo: float, hi: float, *, lo_open: bool 
 def _check_speed(speed_mps: Any, top_speed_mps: float, name: str = "speed_mps") -> float:
     if isinstance(speed_mps, bool) or not isinstance(speed_mps, (int, float)) or not math.isfinite(speed_mps):
         raise InputError(f"{name}: expected a finite number of m/s, got {speed_mps!r}")
-    if not 0.0 <= speed_mps <= top_speed_mps:
+    # The speed ramp's smoothstep may end a rounding error above its target (1.2500000000000002).
+    if not 0.0 <= speed_mps <= top_speed_mps + 1e-9:
         raise InputError(f"{name}: must be between 0 and {top_speed_mps:g} m/s, got {speed_mps!r}")
-    return float(speed_mps)
+    return min(float(speed_mps), top_speed_mps)
 
 
 @dataclass(frozen=True)

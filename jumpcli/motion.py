@@ -184,8 +184,8 @@ class Physics:
     """Friction coefficient and per-foot normal-force bound (N).
 
     ``mu`` defaults to the paper's 1.5; ``f_max_n``, left out of the motion file, is the robot's
-    (:attr:`jumpcli.robot.RobotParams.f_max_default_n`: three quarters of the vertical force its
-    legs hold at the stand pose; 140 N for the Mini Cheetah).
+    (:attr:`jumpcli.robot.RobotParams.f_max_default_n`: 0.92 of the vertical force its legs hold in
+    the static crouch; 140 N for the Mini Cheetah, 170 N for the Go1).
     """
 
     mu: float = 1.5

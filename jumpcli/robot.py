@@ -41,11 +41,13 @@ PLANNER_KNEE_FLEXION_RAD: float = 1.45
 # At touchdown no leg reaches further than at this knee flexion (80 deg): a straight leg meets the
 # ground stiffly. Mini Cheetah: 0.328 m (was 0.33 m).
 LANDING_KNEE_FLEXION_RAD: float = 1.40
-# Force bounds, as fractions of ``force_bound_n`` (the least vertical force a leg holds at the stand
-# pose within its torque limits; Mini Cheetah 186 N), rounded to FORCE_ROUND_N: the planner's
-# per-foot f_max (a quarter kept for the legs' own dynamics and the push away from the stand pose;
-# Mini Cheetah 140 N), the run-up gait's (150 N) and the landing's cap (160 N).
-F_MAX_FRACTION: float = 0.75
+# Force bounds, rounded to FORCE_ROUND_N. The planner's per-foot f_max: this fraction of
+# ``force_bound_crouch_n``, the least vertical force a leg holds in the static jump's crouch, where the
+# push starts with the knees most flexed (their lever longest): a push within it is within the
+# torque limits over the whole stroke, 8 % kept for the legs' own dynamics (Mini Cheetah: 153 N ->
+# 140 N). The run-up gait's bound and the landing's cap act about the stand pose: fractions of
+# ``force_bound_n``, the same at the stand pose (Mini Cheetah 186 N -> 150 N, 160 N).
+F_MAX_FRACTION: float = 0.92
 GAIT_F_MAX_FRACTION: float = 0.8
 LANDING_FORCE_FRACTION: float = 0.85
 FORCE_ROUND_N: float = 5.0
@@ -118,6 +120,8 @@ class RobotParams:
         stand_leg_length_m: (4,) hip-to-contact distance at stand.
         force_bound_n: (4,) the largest vertical ground force each leg holds at the stand pose with no
             joint beyond its torque limit (trunk held, ``|J^T f| <= tau_max`` per joint).
+        force_bound_crouch_n: (4,) the same in the static jump's crouch (the trunk :attr:`crouch_depth_m`
+            lower, the feet where they stand).
         trunk_box_m: (3,) full sides of the trunk's collision geoms' bounding box, trunk frame, m.
         front_extent_m: how far the robot's collision geoms reach ahead of its COM at the stand pose, m.
     """
@@ -143,13 +147,15 @@ class RobotParams:
     leg_inertia_kgm2: np.ndarray
     stand_leg_length_m: np.ndarray
     force_bound_n: np.ndarray
+    force_bound_crouch_n: np.ndarray
     trunk_box_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     front_extent_m: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("inertia_body_kgm2", "com_in_trunk_m", "hip_pos_body_m", "foot_pos_stand_body_m",
                      "thigh_length_m", "shank_length_m", "knee_lateral_m", "torque_limit_nm", "joint_range_rad",
-                     "stand_joint_pos_rad", "leg_inertia_kgm2", "stand_leg_length_m", "force_bound_n"):
+                     "stand_joint_pos_rad", "leg_inertia_kgm2", "stand_leg_length_m", "force_bound_n",
+                     "force_bound_crouch_n"):
             arr = np.array(getattr(self, name), dtype=float)
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
@@ -272,13 +278,15 @@ class RobotParams:
 
     # --- forces -------------------------------------------------------------------------------------
 
-    def _force_rule(self, fraction: float) -> float:
-        return _round_to(fraction * float(np.min(self.force_bound_n)), FORCE_ROUND_N)
+    def _force_rule(self, fraction: float, bound: np.ndarray | None = None) -> float:
+        b = self.force_bound_n if bound is None else bound
+        return _round_to(fraction * float(np.min(b)), FORCE_ROUND_N)
 
     @property
     def f_max_default_n(self) -> float:
-        """The planner's per-foot normal-force bound when the motion sets none (``physics.f_max``), N."""
-        return self._force_rule(F_MAX_FRACTION)
+        """The planner's per-foot normal-force bound when the motion sets none (``physics.f_max``), N: from the
+        force bound in the crouch."""
+        return self._force_rule(F_MAX_FRACTION, self.force_bound_crouch_n)
 
     @property
     def gait_f_max_n(self) -> float:

@@ -754,11 +754,34 @@ def measure_robot(robot: RobotDescription | None = None) -> RobotParams:
     mujoco.mj_fullM(model, data, full_m)
     leg_inertia = full_m[ids.joint_dof_adr[1::3], ids.joint_dof_adr[1::3]]
     jac = np.zeros((3, model.nv))
-    force_bound = []
-    for k in range(N_FEET):
-        mujoco.mj_jac(model, data, jac, None, contacts_world[k], int(ids.foot_body[k]))
-        lever = np.abs(jac[2, ids.joint_dof_adr[3 * k:3 * k + 3]])
-        force_bound.append(float(np.min(limits[3 * k:3 * k + 3, 1] / np.maximum(lever, 1e-9))))
+
+    def force_bound(d: mujoco.MjData, contacts: np.ndarray) -> list[float]:
+        """Per leg, the largest vertical ground force its torque limits hold in the pose of ``d``."""
+        out = []
+        for k in range(N_FEET):
+            mujoco.mj_jac(model, d, jac, None, contacts[k], int(ids.foot_body[k]))
+            lever = np.abs(jac[2, ids.joint_dof_adr[3 * k:3 * k + 3]])
+            out.append(float(np.min(limits[3 * k:3 * k + 3, 1] / np.maximum(lever, 1e-9))))
+        return out
+
+    bound_stand = force_bound(data, contacts_world)
+    # The static jump's crouch (jumpcli.robot.CROUCH_FRACTION of the leg): the trunk lowered, the feet where
+    # they stand; the push starts there, with the knees most flexed.
+    from jumpcli.robot import CROUCH_FRACTION
+
+    crouch_m = CROUCH_FRACTION * float(np.mean(legs.l1 + legs.l2))
+    centres_trunk = (data.geom_xpos[ids.foot_geom] - data.xpos[trunk]) @ rot_world_trunk + [0.0, 0.0, crouch_m]
+    q_crouch, reached = legs.inverse(centres_trunk)
+    if not reached.all():
+        raise InputError(f"{desc.source}: legs: the legs cannot crouch {crouch_m:.3f} m from the stand pose "
+                         "within their joint ranges")
+    crouched = mujoco.MjData(model)
+    crouched.qpos[:] = data.qpos
+    crouched.qpos[ids.joint_qpos_adr] = q_crouch
+    crouched.qpos[ids.root_qpos_adr + 2] -= crouch_m
+    mujoco.mj_kinematics(model, crouched)
+    mujoco.mj_comPos(model, crouched)
+    bound_crouch = force_bound(crouched, _contact_points_world(crouched, ids))
 
     # The trunk's collision geoms' bounding box, trunk frame (the payload's box scales from it).
     lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
@@ -802,7 +825,8 @@ def measure_robot(robot: RobotDescription | None = None) -> RobotParams:
         stand_joint_pos_rad=stand_q,
         leg_inertia_kgm2=leg_inertia,
         stand_leg_length_m=np.linalg.norm(contacts_world - data.xanchor[ids.hip_joint], axis=1),
-        force_bound_n=np.array(force_bound),
+        force_bound_n=np.array(bound_stand),
+        force_bound_crouch_n=np.array(bound_crouch),
         trunk_box_m=box,  # type: ignore[arg-type]
         front_extent_m=front if math.isfinite(front) else 0.0,
     )

@@ -49,7 +49,8 @@ def _robot() -> RobotParams:
                        torque_limit_nm=np.tile([17.0, 17.0, 26.0], 4),
                        joint_range_rad=np.tile([[-1.5, 1.5], [-2.6, 2.6], [0.3, 2.7]], (4, 1)),
                        stand_joint_pos_rad=np.tile([0.0, -0.8, 1.6], 4), leg_inertia_kgm2=np.full(4, 0.0079),
-                       stand_leg_length_m=np.full(4, 0.30), force_bound_n=np.full(4, 186.0))
+                       stand_leg_length_m=np.full(4, 0.30), force_bound_n=np.full(4, 186.0),
+                       force_bound_crouch_n=np.full(4, 153.0))
 
 
 @pytest.fixture(scope="module")

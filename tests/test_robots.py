@@ -80,7 +80,7 @@ def test_go1_derives_its_own_numbers_from_its_mjcf() -> None:
     assert list(go1.leg_front) == [True, True, False, False] and list(go1.leg_left) == [False, True, False, True]
     # The knee is knee-limited at the stand pose: tau / horizontal knee-to-foot distance, 0.213 sin(0.9) m.
     assert float(go1.force_bound_n[0]) == pytest.approx(35.55 / (0.213 * math.sin(0.9)), rel=1e-6)
-    assert go1.f_max_default_n == 160.0 and go1.top_speed_mps == 1.25
+    assert go1.f_max_default_n == 170.0 and go1.top_speed_mps == 1.25       # 0.92 of 184 N in the crouch, to 5 N
     assert go1.flight_gains[0][0] > 3 * mc.flight_gains[0][0]       # 3.4x the reflected inertia, same bandwidth
     assert go1.leg_reach_max_m[0] == pytest.approx(2 * 0.213 * math.cos(rules.PLANNER_KNEE_FLEXION_RAD / 2) + 0.023)
 
