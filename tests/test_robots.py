@@ -293,3 +293,62 @@ def test_a_mesh_robot_loads_stands_and_is_drawn(tmp_path: Path) -> None:
     # The shell as authored, in the trunk's frame: its rear face at x = -0.19, its nose at +0.19.
     assert verts[:, 0].min() == pytest.approx(-0.19, abs=1e-5) and verts[:, 0].max() == pytest.approx(0.19, abs=1e-5)
     assert len(faces) == 12
+
+
+def test_the_robot_files_leg_order_is_the_arrays_order(plans: dict, tmp_path: Path) -> None:
+    """The Mini Cheetah with its legs listed FL, FR, HL, HR (not the MJCF's order): the spin plans and lands as
+    with the bundled file, every per-leg array in the new order (the joints gathered, not sliced)."""
+    import yaml
+
+    src = bundled_robots()["mini_cheetah"]
+    data = yaml.safe_load(src.read_text())
+    data["legs"] = [data["legs"][i] for i in (1, 0, 3, 2)]
+    data["mjcf"] = str(src.parent / data["mjcf"])
+    path = tmp_path / "robot.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    robot = load_robot_file(path)
+    sim = Simulation(robot=robot)
+    assert not isinstance(sim._ids.joint_qpos_index, slice)
+    base = plans[("mini_cheetah", "spin180")]
+    plan = plan_motion(load_motion(bundled_motions()["spin180"], robot=robot))
+    np.testing.assert_allclose(plan.reference.feet0_world_m, base.reference.feet0_world_m[[1, 0, 3, 2]], atol=1e-9)
+    m, m0 = run_track(plan, TrackOptions()).metrics, run_track(base, TrackOptions()).metrics
+    assert m.success and m0.success
+    np.testing.assert_allclose(m.touchdown_com_m, m0.touchdown_com_m, atol=5e-3)
+
+
+def test_a_robot_from_several_files_with_geom_masses_and_a_mass_scale(tmp_path: Path) -> None:
+    """A robot whose MJCF includes its actuators from another file and reads its trunk mesh from a mesh folder,
+    the trunk's mass from its geom: the scene (compiled from a string) finds both, and a mass scale of 1.2
+    scales every body, the geom-massed trunk too."""
+    import re
+    import yaml
+
+    xml = MESH_ROBOT.with_suffix(".xml").read_text()
+    verts = [float(v) for v in re.search(r'vertex="([^"]+)"', xml).group(1).split()]
+    faces = [int(v) for v in re.search(r'face="([^"]+)"', xml).group(1).split()]
+    (tmp_path / "meshes").mkdir()
+    (tmp_path / "meshes" / "shell.obj").write_text(
+        "".join(f"v {verts[i]} {verts[i + 1]} {verts[i + 2]}\n" for i in range(0, len(verts), 3))
+        + "".join(f"f {faces[i] + 1} {faces[i + 1] + 1} {faces[i + 2] + 1}\n" for i in range(0, len(faces), 3)))
+    xml = re.sub(r'<mesh name="trunk_shell"[^>]*/>', '<mesh name="trunk_shell" file="shell.obj"/>', xml, flags=re.S)
+    xml = xml.replace('<compiler angle="radian" autolimits="true"/>',
+                      '<compiler angle="radian" autolimits="true" meshdir="meshes"/>')
+    xml = re.sub(r'(<body name="trunk"[^>]*>\s*<freejoint name="root"/>)\s*<inertial [^>]*/>', r"\1", xml)
+    actuators = re.search(r"<actuator>.*?</actuator>", xml, flags=re.S).group(0)
+    xml = xml.replace(actuators, '<include file="actuators.xml"/>')
+    (tmp_path / "actuators.xml").write_text(f"<mujoco>{actuators}</mujoco>\n")
+    (tmp_path / "robot.xml").write_text(xml)
+    data = yaml.safe_load(MESH_ROBOT.read_text())
+    data["mjcf"] = "robot.xml"
+    (tmp_path / "robot.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
+    robot = load_robot_file(tmp_path / "robot.yaml")
+    authored = mujoco.MjModel.from_xml_path(str(tmp_path / "robot.xml"))
+    trunk = authored.body("trunk").id
+    assert authored.body_mass[trunk] > 1.0                    # from the mesh's volume at MuJoCo's default density
+    from jumpcli.simulator import RobotVariant
+
+    heavy = Simulation(robot=robot, variant=RobotVariant(mass_scale=1.2))
+    np.testing.assert_allclose(heavy.model.body_mass[1:], 1.2 * authored.body_mass[1:], rtol=1e-12)
+    assert heavy.model.nmesh == 1 and heavy.model.mesh_vertnum[0] == 8        # the OBJ file, found from the string
+    assert robot_params(robot).mass_kg == pytest.approx(authored.body_mass.sum())
