@@ -1,4 +1,5 @@
-"""jumpcli: plan, track and measure dynamic aerial motions for the MIT Mini Cheetah.
+"""jumpcli: plan, track and measure dynamic aerial motions for quadruped robots (the MIT Mini Cheetah, a
+Unitree Go1-class robot, or yours).
 
 Pipeline (each stage a frozen dataclass): motion spec -> reference -> plan
 (trajectory + Riccati) -> controller -> rollout -> metrics -> report.

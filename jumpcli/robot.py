@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 
@@ -330,26 +329,23 @@ class RobotParams:
         return LANDING_STANCE_KD_FRACTION * float(np.mean(self.flight_gains[1]))
 
 
-@lru_cache(maxsize=8)
-def _params_cached(key: tuple) -> RobotParams:
-    from jumpcli.simulator import measure_robot
-
-    return measure_robot(_KEYED[key])
-
-
-_KEYED: dict[tuple, object] = {}
+# Measured robots, by what their measurement depends on: the MJCF (its path and hash) and the robot file's names.
+_MEASURED: dict[tuple, RobotParams] = {}
 
 
 def robot_params(robot: object | None = None) -> RobotParams:
     """The :class:`RobotParams` of a :class:`jumpcli.robots.description.RobotDescription` (None: the default
-    robot), measured once per process and robot (per its MJCF's hash)."""
+    robot), measured once per process and robot (an edited MJCF, of another hash, is measured again)."""
     from jumpcli.robots.description import default_robot
 
     desc = default_robot() if robot is None else robot
     key = (desc.mjcf_path, desc.mjcf_sha256, desc.trunk, desc.actuators, desc.servo_damping,  # type: ignore[attr-defined]
            desc.stand_keyframe, desc.legs)  # type: ignore[attr-defined]
-    _KEYED[key] = desc
-    return _params_cached(key)
+    if key not in _MEASURED:
+        from jumpcli.simulator import measure_robot
+
+        _MEASURED[key] = measure_robot(desc)  # type: ignore[arg-type]
+    return _MEASURED[key]
 
 
 def mini_cheetah() -> RobotParams:

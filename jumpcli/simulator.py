@@ -709,8 +709,10 @@ def measure_robot(robot: RobotDescription | None = None) -> RobotParams:
     (hip = the hip joint's anchor; contact points the feet's sphere bottoms); body-frame vectors
     relative to the whole robot's COM, in trunk axes; link lengths from the leg structure of
     :class:`_LegGeometry`; torque limits from the motors; each leg's reflected inertia about its
-    hip axis (the joint-space mass matrix's hip entry, trunk held); each leg's vertical force bound
-    at the stand pose, ``min_j tau_max,j / |(J^T e_z)_j|`` over its joints. The rules of
+    hip axis (the joint-space mass matrix's hip entry, trunk held); each leg's vertical force bound,
+    ``min_j tau_max,j / |(J^T e_z)_j|`` over its joints, at the stand pose and in the static jump's
+    crouch (the trunk lowered by :data:`jumpcli.robot.CROUCH_FRACTION` of the leg, the feet where they
+    stand); the trunk's collision box and the robot's reach ahead of its COM. The rules of
     :class:`jumpcli.robot.RobotParams` take it from there.
 
     Raises:
