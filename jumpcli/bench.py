@@ -872,8 +872,15 @@ def run_robots_bench(output: Path, data_dir: Path, robots: Sequence[str] | None 
     meta = {**_meta(), "workers": workers, "robots": names, "facts": facts}
     keep = ("robot", "group", "label", "motion", "controller", "status", "success", "failures", "landing_error_pct",
             "landing_error_horizontal_m", "jump_distance_m", "torque_saturation_ticks", "jump", "error")
-    flat = [{k: (json.dumps(r.get(k)) if isinstance(r.get(k), (list, dict)) else r.get(k)) for k in keep}
-            for r in rows]
+    from jumpcli.motion import bundled_motions_dir
+
+    here = str(bundled_motions_dir()) + "/"
+
+    def cell(v: Any) -> Any:      # bundled motions named as in the repository, not by this checkout's path
+        text = json.dumps(v) if isinstance(v, (list, dict)) else v
+        return text.replace(here, "motions/") if isinstance(text, str) else text
+
+    flat = [{k: cell(r.get(k)) for k in keep} for r in rows]
     _write_data(data_dir, "robots", flat, meta, {"study": study})
     write_section(output, "robots", _robots_markdown(rows, study, meta))
     return {"rows": rows, "study": study, "meta": meta}
@@ -931,7 +938,11 @@ def _robots_markdown(rows: list[dict[str, Any]], study: dict[str, Any], meta: di
         for c in ("vboc", "open-loop"):
             lines.append(f"| {label} | {c} | " + " | ".join(_robot_cell(by.get((n, "running", label, c))) for n in names)
                          + " |")
-    failed = [f"{r['robot']} {r['label']} {r['controller']}: {(r.get('failures') or [r.get('error')])[0]}"
+    from jumpcli.motion import bundled_motions_dir
+
+    here = str(bundled_motions_dir()) + "/"
+    failed = [f"{r['robot']} {r['label']} {r['controller']}: "
+              + str((r.get('failures') or [r.get('error')])[0]).replace(here, "motions/")
               for r in rows if r["group"] != "study" and not r.get("success") and r["controller"] == "vboc"]
     if failed:
         lines += ["", "VBOC's failures, first reason:", ""] + [f"- {f}" for f in failed]
