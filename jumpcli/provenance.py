@@ -8,15 +8,12 @@ so it is that machine's versions that are recorded.
 
 from __future__ import annotations
 
-import hashlib
 import platform
 from functools import lru_cache
+from pathlib import Path
 from typing import Any
 
 __all__ = ["case_provenance", "environment", "robot_provenance"]
-
-# The robot every case runs on today (one model; a robot option would name its own file here).
-ROBOT_NAME: str = "mini_cheetah"
 
 
 @lru_cache(maxsize=1)
@@ -29,17 +26,14 @@ def environment() -> dict[str, Any]:
             "dependencies": dependency_versions()}
 
 
-@lru_cache(maxsize=1)
-def robot_provenance() -> dict[str, Any]:
-    """The simulated robot: its name and the SHA-256 of its MJCF (the file the simulator loads)."""
-    from jumpcli.simulator import MJCF_PATH
-
-    return {"name": ROBOT_NAME, "mjcf": MJCF_PATH.name,
-            "mjcf_sha256": hashlib.sha256(MJCF_PATH.read_bytes()).hexdigest()}
+def robot_provenance(robot: Any) -> dict[str, Any]:
+    """The simulated robot (a :class:`jumpcli.robots.description.RobotDescription`): its name, its MJCF's
+    file name and SHA-256 (the file the simulator loads)."""
+    return {"name": robot.name, "mjcf": Path(robot.mjcf_path).name, "mjcf_sha256": robot.mjcf_sha256}
 
 
-def case_provenance(motion_sha256: str, controller: str, seed: int | None = None) -> dict[str, Any]:
-    """A batch row's ``provenance``: :func:`environment`, ``robot`` (:func:`robot_provenance`),
+def case_provenance(motion_sha256: str, controller: str, robot: Any, seed: int | None = None) -> dict[str, Any]:
+    """A batch row's ``provenance``: :func:`environment`, ``robot`` (:func:`robot_provenance` of ``robot``),
     ``motion_sha256`` (of the case's motion text), ``seed`` (the rollout's, every random draw; None:
     :class:`jumpcli.tracking.TrackOptions`' default) and
     ``controller`` (:func:`jumpcli.plugins.controller_origin`: built-in, or the plugin's module,
@@ -47,6 +41,6 @@ def case_provenance(motion_sha256: str, controller: str, seed: int | None = None
     from jumpcli.plugins import controller_origin
     from jumpcli.tracking import CONTROLLERS, TrackOptions
 
-    return {**environment(), "robot": robot_provenance(), "motion_sha256": motion_sha256,
+    return {**environment(), "robot": robot_provenance(robot), "motion_sha256": motion_sha256,
             "seed": int(TrackOptions.seed if seed is None else seed),
             "controller": {"name": controller, **controller_origin(controller, tuple(CONTROLLERS))}}

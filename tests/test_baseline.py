@@ -19,7 +19,7 @@ from jumpcli.batch import expand_cases, load_sweep, read_results
 from jumpcli.cli import app
 from jumpcli.motion import motion_from_text
 from jumpcli.planfile import dependency_versions
-from jumpcli.simulator import MJCF_PATH
+from jumpcli.robots.description import default_robot
 
 runner = CliRunner()
 CTRL = "my_ctrl:Ctrl"
@@ -138,7 +138,7 @@ def test_rows_record_their_provenance(runs: dict) -> None:
     for row in rows:
         p = row["provenance"]
         assert p["jumpcli_version"] == __version__ and p["dependencies"] == dependency_versions()
-        assert p["robot"]["mjcf_sha256"] == hashlib.sha256(MJCF_PATH.read_bytes()).hexdigest()
+        assert p["robot"]["mjcf_sha256"] == hashlib.sha256(default_robot().mjcf_path.read_bytes()).hexdigest()
         assert p["motion_sha256"] == motion_from_text(motion_text).sha256 and p["seed"] == 0
     origin = {r["controller"]: r["provenance"]["controller"] for r in rows}
     assert origin["vboc"] == {"name": "vboc", "kind": "built-in"}
