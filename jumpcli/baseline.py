@@ -19,7 +19,7 @@ dependency, Python, robot model, motion, seed or plugin controller version is a 
 changed, since then a difference may come from it rather than from the code under test.
 
 Also here: the Markdown of a comparison and of a batch's summary (a pull-request comment, a CI job
-summary); :mod:`jumpcli.summary` draws the comparison as a rich table, :mod:`jumpcli.junit` as JUnit.
+summary); :mod:`jumpcli.report.summary` draws the comparison as a rich table, :mod:`jumpcli.report.junit` as JUnit.
 """
 
 from __future__ import annotations

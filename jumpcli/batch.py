@@ -39,7 +39,7 @@ import numpy as np
 
 from jumpcli.atomic import check_writable
 from jumpcli.errors import InputError, JumpError, LostCasesError
-from jumpcli.motion import FieldChecker, check_name, find_file_or_bundled, motion_from_text, resolve_motion_path
+from jumpcli.plan.motion import FieldChecker, check_name, find_file_or_bundled, motion_from_text, resolve_motion_path
 from jumpcli.yamlio import dump_yaml, parse_yaml, read_yaml
 
 CONTROLLER_NAMES: tuple[str, ...] = ("vboc", "open-loop")
@@ -95,7 +95,7 @@ def _set_dotted(data: dict, dotted: str, value: Any, source: str) -> None:
 
 def bundled_sweeps() -> dict[str, Path]:
     """Bundled sweep files (``motions/sweeps/*.yaml``) by name."""
-    from jumpcli.motion import bundled_motions_dir
+    from jumpcli.plan.motion import bundled_motions_dir
 
     return {p.stem: p for p in sorted((bundled_motions_dir() / "sweeps").glob("*.yaml"))}
 
@@ -218,7 +218,7 @@ def load_sweep(path: Path, controllers: Sequence[str] | None = None, robot: str 
         motion_from_text(dump_yaml(mdata), msrc)
     base_track = ck.mapping(top.get("track"), "track", _TRACK_KEYS)
     track_variants = [_merged(base_track, tv) for tv in track_variants]
-    from jumpcli.pipeline import track_options  # late: it imports the simulator
+    from jumpcli.run.pipeline import track_options  # late: it imports the simulator
 
     for tv in track_variants:     # refuse bad option values now, not case by case
         track_options("vboc", tv, source=src)
@@ -238,8 +238,8 @@ def load_sweep(path: Path, controllers: Sequence[str] | None = None, robot: str 
     for c in ctrl:
         if not isinstance(c, str):
             raise ck.fail("controllers", f"expected controller names, got {c!r}")
-        if c not in CONTROLLER_NAMES:    # a plugin's (jumpcli.plugins): an entry point or package.module:Name
-            from jumpcli.plugins import plugin_problem
+        if c not in CONTROLLER_NAMES:    # a plugin's (jumpcli.control.plugins): an entry point or package.module:Name
+            from jumpcli.control.plugins import plugin_problem
 
             problem = plugin_problem(c, CONTROLLER_NAMES)
             if problem is not None:
@@ -343,7 +343,7 @@ def run_case(case: Case, keep_dir: str | None = None) -> dict[str, Any]:
     (:func:`case_folder`: the controllers of one motion share it, as ``jumpcli track`` does), which
     ``jumpcli report`` opens; the row's ``rollout_path`` names the rollout.
     """
-    from jumpcli.pipeline import evaluate_motion  # late: workers import only what they run
+    from jumpcli.run.pipeline import evaluate_motion  # late: workers import only what they run
 
     from jumpcli.provenance import case_provenance
 

@@ -21,12 +21,12 @@ from typing import Any
 import numpy as np
 
 from jumpcli.atomic import atomic_path, write_text_atomic
-from jumpcli.motion import bundled_motions, load_motion
-from jumpcli.planner import plan_motion
-from jumpcli.choices import resolve
-from jumpcli.reference import build_reference
-from jumpcli.robot import mini_cheetah
-from jumpcli.trajopt import clear_cache, solve_takeoff
+from jumpcli.plan.motion import bundled_motions, load_motion
+from jumpcli.plan.planner import plan_motion
+from jumpcli.plan.choices import resolve
+from jumpcli.plan.reference import build_reference
+from jumpcli.robots.params import mini_cheetah
+from jumpcli.plan.trajopt import clear_cache, solve_takeoff
 
 # The paper's Table I (IPOPT on an Intel i7 laptop): motion -> (solve ms, iterations).
 PAPER_TABLE_I: dict[str, tuple[float, int]] = {
@@ -183,8 +183,8 @@ def run_tracking_bench(output: Path, data_dir: Path, motions: Sequence[str] | No
     baseline), then one MuJoCo rollout per controller whose own tick timer covers state in to
     torques out (observation, controller, QP, force-to-torque mapping, swing PD).
     """
-    from jumpcli.controllers import OpenLoopController, VBOCController, time_ticks
-    from jumpcli.tracking import TrackOptions, run_track
+    from jumpcli.control.takeoff import OpenLoopController, VBOCController, time_ticks
+    from jumpcli.run.track import TrackOptions, run_track
 
     robot = mini_cheetah()
     rows = []
@@ -295,7 +295,7 @@ def run_study_bench(output: Path, data_dir: Path, workers: int | None = None,
     short = {c: sum(1 for r in rows if r["controller"] == c and r.get("landing_error_m") is not None
                     and _along(r) < 0) for c in ("vboc", "open-loop")}
     def draw_study(path: Path) -> None:
-        from jumpcli.figures import plot_landing_study
+        from jumpcli.report.figures import plot_landing_study
 
         plot_landing_study(rows, path, title="40-jump study: landing error per desired landing position")
 
@@ -358,8 +358,8 @@ def run_running_bench(output: Path, data_dir: Path, figure: Path | None = Path("
     ``figure``: the paper's Fig. 6 of trot_gap at 1.0 m/s (VBOC and open loop) drawn there (PNG;
     skipped without matplotlib). ``motions``: only these running jumps, and no batch sweep.
     """
-    from jumpcli.running import RunOptions, run_running
-    from jumpcli.tracking import TrackOptions
+    from jumpcli.run.running import RunOptions, run_running
+    from jumpcli.run.track import TrackOptions
 
     rows = []
     fig6_rollouts = []
@@ -392,8 +392,8 @@ def run_running_bench(output: Path, data_dir: Path, figure: Path | None = Path("
         sweep = _running_sweep_markdown(sweep_rows, wall)
 
     def draw_fig6(path: Path) -> None:
-        from jumpcli.comparison import takeoff_comparison
-        from jumpcli.figures import plot_takeoff_comparison
+        from jumpcli.report.comparison import takeoff_comparison
+        from jumpcli.report.figures import plot_takeoff_comparison
 
         plot_takeoff_comparison(takeoff_comparison(fig6_rollouts), path)
 
@@ -501,7 +501,7 @@ def _running_markdown(rows: list[dict[str, Any]], meta: dict[str, Any]) -> str:
 
 # --------------------------------------------------------------------------- generalisation (issue 10)
 
-# Below this planned jump distance a landing error is in metres (in place), as in jumpcli.metrics.
+# Below this planned jump distance a landing error is in metres (in place), as in jumpcli.run.metrics.
 _IN_PLACE_M: float = 0.05
 
 
@@ -543,7 +543,7 @@ def run_generalisation_bench(output: Path, data_dir: Path, workers: int | None =
     summary = summarise_generalisation(rows)
 
     def draw(path: Path) -> None:
-        from jumpcli.figures import plot_generalisation
+        from jumpcli.report.figures import plot_generalisation
 
         plot_generalisation(rows, summary, path)
 
@@ -709,7 +709,7 @@ def run_robustness_bench(output: Path, data_dir: Path, *, workers: int = ROBUSTN
     summary = robustness_summary(rows)
 
     def draw(path: Path) -> None:
-        from jumpcli.figures import plot_robustness
+        from jumpcli.report.figures import plot_robustness
 
         plot_robustness(summary, path)
 
@@ -837,7 +837,7 @@ def run_robots_bench(output: Path, data_dir: Path, robots: Sequence[str] | None 
     import tempfile
 
     from jumpcli.batch import expand_cases, load_sweep, summarise
-    from jumpcli.robot import robot_params
+    from jumpcli.robots.params import robot_params
     from jumpcli.robots.description import DEFAULT_ROBOT, bundled_robots, resolve_robot
 
     # The default robot first, then the others by name.
@@ -873,7 +873,7 @@ def run_robots_bench(output: Path, data_dir: Path, robots: Sequence[str] | None 
     meta = {**_meta(), "workers": workers, "robots": names, "facts": facts}
     keep = ("robot", "group", "label", "motion", "controller", "status", "success", "failures", "landing_error_pct",
             "landing_error_horizontal_m", "jump_distance_m", "torque_saturation_ticks", "jump", "error")
-    from jumpcli.motion import bundled_motions_dir
+    from jumpcli.plan.motion import bundled_motions_dir
 
     here = str(bundled_motions_dir()) + "/"
 
@@ -939,7 +939,7 @@ def _robots_markdown(rows: list[dict[str, Any]], study: dict[str, Any], meta: di
         for c in ("vboc", "open-loop"):
             lines.append(f"| {label} | {c} | " + " | ".join(_robot_cell(by.get((n, "running", label, c))) for n in names)
                          + " |")
-    from jumpcli.motion import bundled_motions_dir
+    from jumpcli.plan.motion import bundled_motions_dir
 
     here = str(bundled_motions_dir()) + "/"
     failed = [f"{r['robot']} {r['label']} {r['controller']}: "

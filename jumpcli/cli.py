@@ -37,8 +37,8 @@ from jumpcli.errors import (InfeasibleError, InputError, JumpError, JumpFailedEr
                             RegressionError, ShortfallError, SimulationError, SolverError)
 
 # The choices of the options that take one, in the help and checked here (one line, a did-you-mean).
-# Their owners are jumpcli.tracking.CONTROLLERS, jumpcli.trajopt (SOLVERS and DEFAULT_SOLVER),
-# jumpcli.running.CHARGE_CLOCKS and jumpcli.bench; they are kept here so that `jumpcli --help` does
+# Their owners are jumpcli.run.track.CONTROLLERS, jumpcli.plan.trajopt (SOLVERS and DEFAULT_SOLVER),
+# jumpcli.run.running.CHARGE_CLOCKS and jumpcli.bench; they are kept here so that `jumpcli --help` does
 # not import CasADi and MuJoCo, and a test checks they agree.
 CONTROLLERS: tuple[str, ...] = ("vboc", "open-loop")
 SOLVERS: tuple[str, ...] = ("auto", "fatrop", "ipopt")
@@ -96,7 +96,7 @@ def _controller(flag: str, value: str) -> str:
     else InputError naming the flag (a did-you-mean among the built-in and installed ones)."""
     if value in CONTROLLERS:
         return value
-    from jumpcli.plugins import plugin_problem
+    from jumpcli.control.plugins import plugin_problem
 
     problem = plugin_problem(value, CONTROLLERS)
     if problem is not None:
@@ -149,9 +149,9 @@ _ROBOT_HELP = ("The robot: a bundled one's name (`jumpcli robots`) or a robot fi
 @app.command(cls=_Command)
 def motions(as_json: bool = typer.Option(False, "--json", help="Print one JSON object: motions and sweeps.")) -> None:
     """List the bundled motions (static jumps and running jumps) and the bundled sweeps."""
-    from jumpcli import summary
+    from jumpcli.report import summary
     from jumpcli.batch import expand_cases, load_sweep
-    from jumpcli.motion import bundled_motions, load_motion
+    from jumpcli.plan.motion import bundled_motions, load_motion
     from jumpcli.yamlio import read_yaml
 
     def run() -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
@@ -177,7 +177,8 @@ def motions(as_json: bool = typer.Option(False, "--json", help="Print one JSON o
 @app.command(cls=_Command)
 def robots(as_json: bool = typer.Option(False, "--json", help="Print one JSON list of the robots.")) -> None:
     """List the bundled robots and what is derived from their MJCFs: mass, stand height, reach, force bound, top speed."""
-    from jumpcli import pipeline, summary
+    from jumpcli.run import pipeline
+    from jumpcli.report import summary
 
     rows = _guard(pipeline.robot_rows, False, as_json)
     if as_json:
@@ -201,7 +202,7 @@ def plan(
     debug: bool = typer.Option(False, "--debug", help=_DEBUG_HELP),
 ) -> None:
     """Plan a motion: reference, takeoff optimisation, SO(3) linearisation and Riccati matrices."""
-    from jumpcli import pipeline
+    from jumpcli.run import pipeline
 
     def run() -> Any:
         return pipeline.plan_file(motion, output, solver=_choice("--solver", solver, SOLVERS, "solver"),
@@ -212,7 +213,7 @@ def plan(
     if as_json:
         typer.echo(json.dumps(pipeline.plan_summary(result.plan, result.path)))
     else:
-        from jumpcli import summary
+        from jumpcli.report import summary
 
         summary.print_plan(result.plan, result.path)
 
@@ -275,7 +276,7 @@ def track(
     debug: bool = typer.Option(False, "--debug", help=_DEBUG_HELP),
 ) -> None:
     """Run a plan on the simulated robot (MuJoCo, 500 Hz control) and measure the landing; exit 8 if the jump fails."""
-    from jumpcli import pipeline
+    from jumpcli.run import pipeline
 
     def run() -> Any:
         ctrl = _controller("--controller", controller)
@@ -300,7 +301,7 @@ def track(
     if as_json:
         typer.echo(json.dumps(out))
     else:
-        from jumpcli import summary
+        from jumpcli.report import summary
 
         summary.print_track(out)
     if result.rollout.status != "ok":
@@ -309,7 +310,7 @@ def track(
         typer.echo(f"error: {result.path}: {what}: {result.rollout.status_message}", err=True)
         raise typer.Exit(SimulationError.exit_code)
     if not result.rollout.metrics.success:
-        from jumpcli.summary import failure_headline
+        from jumpcli.report.summary import failure_headline
 
         typer.echo(f"error: {result.path}: the jump failed: {failure_headline(out)}", err=True)
         raise typer.Exit(JumpFailedError.exit_code)
@@ -330,7 +331,8 @@ def report(
     debug: bool = typer.Option(False, "--debug", help=_DEBUG_HELP),
 ) -> None:
     """Write a Rerun recording of each run and print its landing results."""
-    from jumpcli import pipeline, summary
+    from jumpcli.run import pipeline
+    from jumpcli.report import summary
 
     results = _guard(lambda: pipeline.report_runs(run or [], record=not no_recording, output=output,
                                                   spawn=spawn, connect=connect, figure=figure), debug, as_json)
@@ -408,7 +410,7 @@ def batch(
 
     from jumpcli import baseline as baseline_mod
     from jumpcli import batch as batch_mod
-    from jumpcli import summary
+    from jumpcli.report import summary
     from jumpcli.atomic import check_writable
 
     def prepare() -> Any:
@@ -437,7 +439,7 @@ def batch(
         _check_reports(junit, summary_md)
         if figure is not None:
             check_writable(figure, "--figure", (".png",))
-            from jumpcli.figures import require_matplotlib
+            from jumpcli.report.figures import require_matplotlib
 
             require_matplotlib()
         return sw, batch_mod.expand_cases(sw), path, base_rows
@@ -466,7 +468,7 @@ def batch(
     rows, lost = _guard(run, debug, as_json)
     agg = batch_mod.summarise(rows)
     if figure is not None:
-        from jumpcli import figures
+        from jumpcli.report import figures
 
         _guard(lambda: figures.plot_landing_study(rows, figure, title=sw.name), debug, as_json)
     short = batch_mod.shortfalls(agg, max_error_pct, min_success)
@@ -477,7 +479,7 @@ def batch(
 
     def reports() -> None:
         if junit is not None:
-            from jumpcli.junit import write_junit
+            from jumpcli.report.junit import write_junit
 
             write_junit(junit, rows, name=sw.name, comparison=cmp, lost=lost)
         if summary_md is not None:
@@ -541,7 +543,7 @@ def compare(
         cmp = baseline_mod.compare_rows(before, after, baseline_name=str(baseline), results_name=str(results),
                                         max_regression_pp=max_regression)
         if junit is not None:
-            from jumpcli.junit import write_junit
+            from jumpcli.report.junit import write_junit
 
             write_junit(junit, after, name=results.stem, comparison=cmp)
         return cmp
@@ -552,7 +554,7 @@ def compare(
     elif markdown:
         typer.echo(baseline_mod.comparison_markdown(cmp), nl=False)
     else:
-        from jumpcli import summary
+        from jumpcli.report import summary
 
         summary.print_comparison(cmp)
     for w in cmp.warnings:

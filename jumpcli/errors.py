@@ -59,7 +59,7 @@ class JumpFailedError(JumpError):
 
 
 class ControllerError(SimulationError):
-    """A controller from another package (:mod:`jumpcli.plugins`) raised, or returned an unusable command.
+    """A controller from another package (:mod:`jumpcli.control.plugins`) raised, or returned an unusable command.
 
     Raised inside a rollout it ends the rollout with status ``controller_failed`` (the rollout
     is still written and scored); raised by the controller's factory, nothing is simulated.

@@ -20,7 +20,7 @@ __all__ = ["case_provenance", "environment", "robot_provenance"]
 def environment() -> dict[str, Any]:
     """jumpcli's version, Python's, and the installed versions of jumpcli's dependencies."""
     from jumpcli import __version__
-    from jumpcli.planfile import dependency_versions
+    from jumpcli.plan.planfile import dependency_versions
 
     return {"jumpcli_version": __version__, "python": platform.python_version(),
             "dependencies": dependency_versions()}
@@ -35,11 +35,11 @@ def robot_provenance(robot: Any) -> dict[str, Any]:
 def case_provenance(motion_sha256: str, controller: str, robot: Any, seed: int | None = None) -> dict[str, Any]:
     """A batch row's ``provenance``: :func:`environment`, ``robot`` (:func:`robot_provenance` of ``robot``),
     ``motion_sha256`` (of the case's motion text), ``seed`` (the rollout's, every random draw; None:
-    :class:`jumpcli.tracking.TrackOptions`' default) and
-    ``controller`` (:func:`jumpcli.plugins.controller_origin`: built-in, or the plugin's module,
+    :class:`jumpcli.run.track.TrackOptions`' default) and
+    ``controller`` (:func:`jumpcli.control.plugins.controller_origin`: built-in, or the plugin's module,
     distribution and version)."""
-    from jumpcli.plugins import controller_origin
-    from jumpcli.tracking import CONTROLLERS, TrackOptions
+    from jumpcli.control.plugins import controller_origin
+    from jumpcli.run.track import CONTROLLERS, TrackOptions
 
     return {**environment(), "robot": robot_provenance(robot), "motion_sha256": motion_sha256,
             "seed": int(TrackOptions.seed if seed is None else seed),

@@ -9,11 +9,11 @@ from typing import Iterator
 
 import pytest
 
-from jumpcli.motion import bundled_motions, load_motion
-from jumpcli.planner import Plan, plan_motion
-from jumpcli.robot import RobotParams, mini_cheetah
-from jumpcli.running import RunOptions, RunResult, run_running
-from jumpcli.tracking import TrackOptions
+from jumpcli.plan.motion import bundled_motions, load_motion
+from jumpcli.plan.planner import Plan, plan_motion
+from jumpcli.robots.params import RobotParams, mini_cheetah
+from jumpcli.run.running import RunOptions, RunResult, run_running
+from jumpcli.run.track import TrackOptions
 
 # Tests charge the trigger's planning a fixed latency, never the CPU time it took (which depends on
 # the machine and its load): a running jump's outcome must not depend on how busy the machine is.

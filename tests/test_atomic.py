@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from jumpcli import runs
+from jumpcli.run import runs
 from jumpcli.atomic import atomic_path, check_writable, sweep_stale_temps, write_text_atomic
 from jumpcli.errors import InputError
 

@@ -11,8 +11,8 @@ from typer.testing import CliRunner
 from jumpcli import yamlio
 from jumpcli.cli import app
 from jumpcli.errors import InputError
-from jumpcli.motion import motion_from_text
-from jumpcli.planfile import save_plan
+from jumpcli.plan.motion import motion_from_text
+from jumpcli.plan.planfile import save_plan
 
 runner = CliRunner()
 
@@ -37,9 +37,9 @@ def no_work(monkeypatch: pytest.MonkeyPatch) -> None:
     def refuse(*_a, **_k):
         raise AssertionError("planned or simulated before the bad input was refused")
 
-    monkeypatch.setattr("jumpcli.pipeline.plan_motion", refuse)
-    monkeypatch.setattr("jumpcli.tracking.run_track", refuse)
-    monkeypatch.setattr("jumpcli.running.run_running", refuse)
+    monkeypatch.setattr("jumpcli.run.pipeline.plan_motion", refuse)
+    monkeypatch.setattr("jumpcli.run.track.run_track", refuse)
+    monkeypatch.setattr("jumpcli.run.running.run_running", refuse)
 
 
 def _motion(tmp_path: Path, text: str) -> Path:

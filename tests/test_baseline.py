@@ -17,8 +17,8 @@ from jumpcli import __version__
 from jumpcli.baseline import compare_rows, read_results_file
 from jumpcli.batch import expand_cases, load_sweep, read_results
 from jumpcli.cli import app
-from jumpcli.motion import motion_from_text
-from jumpcli.planfile import dependency_versions
+from jumpcli.plan.motion import motion_from_text
+from jumpcli.plan.planfile import dependency_versions
 from jumpcli.robots.description import default_robot
 
 runner = CliRunner()
@@ -224,7 +224,7 @@ def test_the_ci_figure_of_one_target_is_readable(runs: dict) -> None:
     pytest.importorskip("matplotlib")
     import matplotlib.pyplot as plt
 
-    from jumpcli.figures import draw_landing_study
+    from jumpcli.report.figures import draw_landing_study
 
     fig = draw_landing_study(read_results(runs["work"] / "base.jsonl"))
     try:

@@ -1,4 +1,4 @@
-"""Defaults by rule (jumpcli.choices): what a motion file leaves out is chosen so the motion can succeed,
+"""Defaults by rule (jumpcli.plan.choices): what a motion file leaves out is chosen so the motion can succeed,
 explicit keys win, and every choice is recorded where the plan goes."""
 
 from __future__ import annotations
@@ -12,14 +12,14 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
-from jumpcli.choices import ONSET_MAX, gamma_max, landing_fall_m, resolve, torque_capacity_nm
+from jumpcli.plan.choices import ONSET_MAX, gamma_max, landing_fall_m, resolve, torque_capacity_nm
 from jumpcli.cli import app
 from jumpcli.constants import GRAVITY_MPS2
 from jumpcli.errors import InfeasibleError
-from jumpcli.motion import bundled_motions, motion_from_text
-from jumpcli.planfile import load_plan, save_plan
-from jumpcli.planner import plan_motion
-from jumpcli.reference import build_reference
+from jumpcli.plan.motion import bundled_motions, motion_from_text
+from jumpcli.plan.planfile import load_plan, save_plan
+from jumpcli.plan.planner import plan_motion
+from jumpcli.plan.reference import build_reference
 
 runner = CliRunner()
 
@@ -68,7 +68,7 @@ def test_push_rises_until_the_flight_falls_onto_a_platform(robot) -> None:
     # One step less would not: its apex does not fall onto the landing, or its feet clip the box's edge.
     import dataclasses
 
-    from jumpcli.choices import GAMMA_STEP, flight_clearance_problem
+    from jumpcli.plan.choices import GAMMA_STEP, flight_clearance_problem
 
     lower = dataclasses.replace(chosen, reference=dataclasses.replace(chosen.reference, gamma=gamma - GAMMA_STEP))
     try:
@@ -84,7 +84,7 @@ def test_push_rises_until_the_flight_falls_onto_a_platform(robot) -> None:
 def test_a_flip_gets_a_push_whose_spin_the_landing_can_stop(robot) -> None:
     """A backflip in place: the paper's push would lift off spinning faster than the feet's landing torque
     stops within the upright tilt; the chosen push lifts off no faster than that."""
-    from jumpcli.metrics import UPRIGHT_TILT_MAX_DEG
+    from jumpcli.run.metrics import UPRIGHT_TILT_MAX_DEG
 
     spec = motion_from_text("name: bf\nrotation: {axis: pitch, angle_deg: -360}")
     chosen = resolve(spec, robot)[0]
@@ -143,7 +143,7 @@ def test_motions_beyond_the_robot_are_refused_naming_the_limit(text: str, patter
 def test_a_hurdle_in_the_way_raises_the_push(robot) -> None:
     """The same jump with a 10 cm hurdle under its path gets a stronger push than on flat ground, and the
     plan's own flight clears the hurdle (feet tucked over it) with the margin."""
-    from jumpcli.choices import CLEARANCE_M, flight_clearance_problem
+    from jumpcli.plan.choices import CLEARANCE_M, flight_clearance_problem
 
     flat = motion_from_text("name: f\nlanding: {target: [0.7, 0]}")
     hurdle = motion_from_text("name: h\nlanding: {target: [0.7, 0]}\n"
@@ -180,7 +180,7 @@ def test_choices_are_recorded_in_the_plan_file_json_and_summary(tmp_path, robot)
 def test_a_running_takeoff_gets_the_running_rules(robot) -> None:
     """A running jump: half the static sink (beta -0.05), a push from 0.4 up, three times the static tracking
     weights on position, velocity and spin; explicit keys still win, and static jumps keep the paper's."""
-    from jumpcli.motion import ReferenceParams, TrackingWeights
+    from jumpcli.plan.motion import ReferenceParams, TrackingWeights
 
     text = ("name: r\ngait: trot\ninitial: {speed: 1.0}\nobstacle: {kind: gap, distance: 2.8, width: 0.25}\n"
             "landing: {target: [1.3, 0]}\n")

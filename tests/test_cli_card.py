@@ -10,9 +10,9 @@ import pytest
 from typer.testing import CliRunner
 
 from jumpcli.cli import app
-from jumpcli.motion import bundled_motions
-from jumpcli.planfile import read_header
-from jumpcli.rollout import load_rollout
+from jumpcli.plan.motion import bundled_motions
+from jumpcli.plan.planfile import read_header
+from jumpcli.run.rollout import load_rollout
 from jumpcli.yamlio import read_yaml
 
 runner = CliRunner()

@@ -62,13 +62,13 @@ def test_batch_help_and_motions_list_the_bundled_sweeps() -> None:
 def test_choices_agree_with_their_owners() -> None:
     """The CLI's lists of choices are the controllers, solvers, clocks and bench suites the modules accept."""
     from jumpcli.batch import CONTROLLER_NAMES
-    from jumpcli.running import CHARGE_CLOCKS
-    from jumpcli.tracking import CONTROLLERS
-    from jumpcli.trajopt import DEFAULT_SOLVER, SOLVERS
+    from jumpcli.run.running import CHARGE_CLOCKS
+    from jumpcli.run.track import CONTROLLERS
+    from jumpcli.plan.trajopt import DEFAULT_SOLVER, SOLVERS
 
     assert cli.CONTROLLERS == tuple(CONTROLLERS) == CONTROLLER_NAMES
     assert set(cli.SOLVERS) == {DEFAULT_SOLVER, *SOLVERS}
-    from jumpcli.planner import RICCATI_METHODS
+    from jumpcli.plan.planner import RICCATI_METHODS
     assert set(cli.RICCATI) == set(RICCATI_METHODS)
     assert cli.CHARGE_CLOCKS == CHARGE_CLOCKS
     from jumpcli.bench import SUITES

@@ -46,7 +46,7 @@ def test_plan_finds_bundled_motion_by_name(tmp_path, monkeypatch):
 def test_motions_lists_bundled_motions_by_kind_and_the_sweeps():
     """`jumpcli motions --json` lists every bundled motion as static or running, and every bundled sweep."""
     from jumpcli.batch import bundled_sweeps
-    from jumpcli.motion import bundled_motions
+    from jumpcli.plan.motion import bundled_motions
 
     result = runner.invoke(app, ["motions", "--json"])
     assert result.exit_code == 0, result.output
@@ -112,7 +112,7 @@ def test_solver_failure_exit_code(tmp_path):
 def test_plan_with_each_solver(tmp_path, solver):
     """--solver ipopt and --solver fatrop plan with that solver alone, land on the target, and the plan
     file records the solver asked for."""
-    from jumpcli.planfile import read_header
+    from jumpcli.plan.planfile import read_header
 
     result, out = _plan(tmp_path, GOOD, "--solver", solver, "--json")
     assert result.exit_code == 0, result.output
@@ -150,7 +150,7 @@ def test_debug_shows_traceback(tmp_path):
 def test_internal_error_is_exit_1_with_its_json(tmp_path, monkeypatch):
     """An exception that is no jumpcli error (a bug) is one line, exit 1, and a JSON error object with --json;
     the planning code raising inside the CLI process stands in for the bug (the CLI's mapping is what is tested)."""
-    from jumpcli import pipeline
+    from jumpcli.run import pipeline
 
     def broken(*args, **kwargs):
         raise RuntimeError("a bug in the planner")

@@ -13,8 +13,8 @@ except ImportError:           # rerun-sdk 0.32, the oldest supported, keeps it i
 from typer.testing import CliRunner
 
 from jumpcli.cli import app
-from jumpcli.planfile import save_plan
-from jumpcli.rollout import load_rollout, save_rollout
+from jumpcli.plan.planfile import save_plan
+from jumpcli.run.rollout import load_rollout, save_rollout
 
 runner = CliRunner()
 

@@ -12,7 +12,7 @@ import pytest
 from typer.testing import CliRunner
 
 from jumpcli.cli import app
-from jumpcli.rollout import load_rollout
+from jumpcli.run.rollout import load_rollout
 
 runner = CliRunner()
 
@@ -120,7 +120,7 @@ def test_bad_track_input_is_one_line_and_writes_nothing(tmp_path: Path, monkeypa
 def test_foreign_and_other_schema_files_are_refused(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                                     bundled_plans: dict) -> None:
     """A foreign .npz and a plan of another schema version: exit 5 and its JSON error object, nothing written."""
-    from jumpcli.planfile import plan_to_arrays
+    from jumpcli.plan.planfile import plan_to_arrays
 
     monkeypatch.chdir(tmp_path)
     np.savez(tmp_path / "foreign.npz", a=np.zeros(3))
@@ -149,7 +149,7 @@ def test_track_reuses_a_plan_made_on_purpose_and_replans_when_asked(tmp_path: Pa
                                                                      monkeypatch: pytest.MonkeyPatch) -> None:
     """An IPOPT plan made with `plan --solver ipopt` is reused by `track MOTION` (not overwritten); `--solver
     fatrop` and `--replan` plan again, and say why on stderr."""
-    from jumpcli.planfile import read_header
+    from jumpcli.plan.planfile import read_header
 
     monkeypatch.chdir(tmp_path)
     assert runner.invoke(app, ["plan", "spin180", "--solver", "ipopt"]).exit_code == 0
@@ -182,9 +182,9 @@ def test_stale_reason_compares_text_options_and_version(tmp_path: Path, bundled_
     """A plan file is up to date only for the same motion text, the planning options asked for and this
     jumpcli version; each difference is named."""
     import jumpcli
-    from jumpcli.motion import motion_from_text
-    from jumpcli.pipeline import planning_options, stale_reason
-    from jumpcli.planfile import save_plan
+    from jumpcli.plan.motion import motion_from_text
+    from jumpcli.run.pipeline import planning_options, stale_reason
+    from jumpcli.plan.planfile import save_plan
 
     plan = bundled_plans["spin180"]
     spec = plan.spec
@@ -239,7 +239,7 @@ def test_internal_error_while_tracking_exits_1(workdir: Path, tracked: dict, tmp
                                                monkeypatch: pytest.MonkeyPatch) -> None:
     """A bug while simulating (the tracking loop raising a RuntimeError inside the CLI process) is exit 1,
     "internal error" and its JSON error object; --debug adds the traceback."""
-    from jumpcli import tracking
+    from jumpcli.run import track as tracking
 
     def broken(*args, **kwargs):
         raise RuntimeError("index out of range in the controller")
@@ -260,8 +260,8 @@ def test_track_table_names_every_perturbation() -> None:
     """The table's perturbation rows read the rollout's options: friction given, observation noise, no push."""
     import dataclasses
 
-    from jumpcli.summary import perturbation_rows
-    from jumpcli.tracking import TrackOptions
+    from jumpcli.report.summary import perturbation_rows
+    from jumpcli.run.track import TrackOptions
 
     options = dataclasses.asdict(TrackOptions(friction_mu=0.8, noise_com_pos_m=0.01, noise_omega_radps=0.2,
                                               mass_scale=1.1, seed=7))

@@ -1,4 +1,4 @@
-"""jumpcli.controllers: open-loop interpolation, the VBOC QP's constraints, optimality and fallback."""
+"""jumpcli.control.takeoff: open-loop interpolation, the VBOC QP's constraints, optimality and fallback."""
 
 from __future__ import annotations
 
@@ -9,10 +9,10 @@ import math
 import numpy as np
 import pytest
 
-from jumpcli import so3
+from jumpcli.plan import so3
 from jumpcli.constants import N_FEET
-from jumpcli.controllers import _project_onto_U as closed_form_projection
-from jumpcli.controllers import (
+from jumpcli.control.takeoff import _project_onto_U as closed_form_projection
+from jumpcli.control.takeoff import (
     Controller,
     ForceCommand,
     OpenLoopController,
@@ -22,10 +22,10 @@ from jumpcli.controllers import (
     _WrapperCalls,
     time_ticks,
 )
-from jumpcli.linearize import N_STATE, error_state
-from jumpcli.motion import motion_from_text
-from jumpcli.planner import Plan, plan_motion
-from jumpcli.robot import RobotParams
+from jumpcli.plan.linearize import N_STATE, error_state
+from jumpcli.plan.motion import motion_from_text
+from jumpcli.plan.planner import Plan, plan_motion
+from jumpcli.robots.params import RobotParams
 
 # Tolerances of the constraint checks [N]: the command is clipped into U, so only rounding remains.
 CONSTRAINT_TOL_N = 1e-9

@@ -1,4 +1,4 @@
-"""The Fig. 6 comparison (jumpcli.comparison) holds the runs' own numbers; its PNG (jumpcli.figures) is written or nothing is.
+"""The Fig. 6 comparison (jumpcli.report.comparison) holds the runs' own numbers; its PNG (jumpcli.report.figures) is written or nothing is.
 
 Uses the session's trot_gap running jumps (tests/conftest.py), VBOC and open loop.
 """
@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from jumpcli import so3
-from jumpcli.comparison import (
+from jumpcli.plan import so3
+from jumpcli.report.comparison import (
     COMPARISON_WINDOW_S,
     FIG6_LAYOUT,
     KIND_OPTIMIZATION,
@@ -26,9 +26,9 @@ from jumpcli.comparison import (
     tracked_plan,
 )
 from jumpcli.errors import InputError
-from jumpcli.euler import euler_from_rotation
-from jumpcli.figures import draw_takeoff_comparison, plot_takeoff_comparison
-from jumpcli.rollout import PHASE_RUNUP, PHASE_TAKEOFF, Rollout, load_rollout, save_rollout
+from jumpcli.plan.euler import euler_from_rotation
+from jumpcli.report.figures import draw_takeoff_comparison, plot_takeoff_comparison
+from jumpcli.run.rollout import PHASE_RUNUP, PHASE_TAKEOFF, Rollout, load_rollout, save_rollout
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

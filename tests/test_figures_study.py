@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from jumpcli.figures import draw_landing_study, plot_landing_study
+from jumpcli.report.figures import draw_landing_study, plot_landing_study
 
 DIRECTIONS_DEG = (0, 45, -45, 90, -90)
 DISTANCES_M = (0.2, 0.4)

@@ -12,8 +12,8 @@ import pytest
 from typer.testing import CliRunner
 
 from jumpcli.cli import app
-from jumpcli.planfile import load_plan, plan_to_arrays, save_plan
-from jumpcli.rollout import load_rollout, save_rollout
+from jumpcli.plan.planfile import load_plan, plan_to_arrays, save_plan
+from jumpcli.run.rollout import load_rollout, save_rollout
 
 runner = CliRunner()
 

@@ -1,4 +1,4 @@
-"""jumpcli.linearize against finite differences of an independent nonlinear SRB model, on the manifold.
+"""jumpcli.plan.linearize against finite differences of an independent nonlinear SRB model, on the manifold.
 
 The reference below is written from the SRB equations alone (scipy's Rotation for exp
 and log, no jumpcli code): the error-state derivative s' is evaluated by moving the
@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from jumpcli.linearize import (
+from jumpcli.plan.linearize import (
     IDX_ETA,
     N_CONTROL,
     N_STATE,

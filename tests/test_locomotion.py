@@ -1,4 +1,4 @@
-"""jumpcli.locomotion: gait parameters, the gait clock, the force QP, contact handling and closed-loop gaits.
+"""jumpcli.control.gait: gait parameters, the gait clock, the force QP, contact handling and closed-loop gaits.
 
 The closed-loop runs (one per gait and speed, about 4.8 s of simulated time each) are made
 once per module and checked by several tests.
@@ -14,7 +14,7 @@ import pytest
 
 from jumpcli.constants import CTRL_DT_S, GRAVITY_MPS2, N_FEET
 from jumpcli.errors import InputError
-from jumpcli.locomotion import (
+from jumpcli.control.gait import (
     GAITS,
     ConvexMPC,
     GaitParams,
@@ -25,8 +25,8 @@ from jumpcli.locomotion import (
     run_gait,
     speed_ramp,
 )
-from jumpcli.robot import RobotParams, mini_cheetah
-from jumpcli.simulator import Simulation
+from jumpcli.robots.params import RobotParams, mini_cheetah
+from jumpcli.sim.simulation import Simulation
 
 # The default robot's top run-up speed (1.3 m/s for the Mini Cheetah).
 SPEED_MAX_MPS = mini_cheetah().top_speed_mps
@@ -227,11 +227,11 @@ def test_qp_prediction_matches_the_srb_dynamics(robot: RobotParams) -> None:
 
     Exactly (to OSQP's tolerance) under the continuous linear model it discretises, the
     forces held over each step (checks the trapezoid rows and every sign), and closely under
-    the method's nonlinear SRB (jumpcli.srb: Euler ZYX, body-frame rates, gyroscopic term),
+    the method's nonlinear SRB (jumpcli.plan.srb: Euler ZYX, body-frame rates, gyroscopic term),
     feet fixed in the world: the difference is the small-angle model's, a fraction of the
     motion itself.
     """
-    from jumpcli.srb import srb_function
+    from jumpcli.plan.srb import srb_function
 
     f = srb_function(robot.mass_kg, robot.inertia_body_kgm2, "zyx")
     mpc = _mpc(robot)

@@ -1,4 +1,4 @@
-"""jumpcli.metrics on synthetic records: what fails a run, in the order it happened, and what only warns."""
+"""jumpcli.run.metrics on synthetic records: what fails a run, in the order it happened, and what only warns."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from jumpcli.metrics import compute_metrics
-from jumpcli.terrain import Gap, Terrain, TerrainBox
+from jumpcli.run.metrics import compute_metrics
+from jumpcli.plan.terrain import Gap, Terrain, TerrainBox
 
 N, DT = 900, 0.002
 LIFTOFF, APEX, TOUCHDOWN = 100, 200, 300          # ticks of a synthetic jump: airborne 100-299

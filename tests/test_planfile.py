@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from jumpcli import planfile
+from jumpcli.plan import planfile
 from jumpcli.errors import PlanFileError
-from jumpcli.planfile import SCHEMA_VERSION, load_plan, plan_to_arrays, save_plan, write_atomic
+from jumpcli.plan.planfile import SCHEMA_VERSION, load_plan, plan_to_arrays, save_plan, write_atomic
 
 
 def test_round_trip(tmp_path, bundled_plans):

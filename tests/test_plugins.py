@@ -16,11 +16,11 @@ from typer.testing import CliRunner
 
 from jumpcli.batch import read_results
 from jumpcli.cli import app
-from jumpcli.controllers import Controller
-from jumpcli.plugins import (ENTRY_POINT_GROUP, CheckedController, PluginError, controller_entry_points,
+from jumpcli.control.takeoff import Controller
+from jumpcli.control.plugins import (ENTRY_POINT_GROUP, CheckedController, PluginError, controller_entry_points,
                              controller_origin, load_factory)
-from jumpcli.rollout import PHASE_TAKEOFF, load_rollout
-from jumpcli.tracking import TrackOptions, make_controller
+from jumpcli.run.rollout import PHASE_TAKEOFF, load_rollout
+from jumpcli.run.track import TrackOptions, make_controller
 
 runner = CliRunner()
 EXAMPLE = "pd_com_controller:PDComController"
@@ -126,7 +126,7 @@ BROKEN = {
     "plugin_controllers:WrongShape": ("controller_failed", "command() at t = 0.000 s returned forces_world_n of "
                                                            "shape (3, 3), expected (4, 3)"),
     "plugin_controllers:NotACommand": ("controller_failed", "command() at t = 0.000 s returned a ndarray, expected "
-                                                            "a jumpcli.controllers.ForceCommand"),
+                                                            "a jumpcli.control.takeoff.ForceCommand"),
     "plugin_controllers:ResetRaises": ("controller_failed", "reset() raised RuntimeError: no warm start to reset"),
     "plugin_controllers:factory_raises": ("ControllerError", "its factory factory_raises(plan) raised ValueError: "
                                                              "this plan is not for me"),

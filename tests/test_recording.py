@@ -14,16 +14,16 @@ try:
 except ImportError:           # rerun-sdk 0.32, the oldest supported, keeps it in rerun.experimental
     from rerun.experimental import RrdReader
 
-from jumpcli import recording
-from jumpcli.comparison import QUANTITIES, takeoff_comparison, tracked_plan
+from jumpcli.report import recording
+from jumpcli.report.comparison import QUANTITIES, takeoff_comparison, tracked_plan
 from jumpcli.robots.description import resolve_robot
 
 from jumpcli.errors import InputError
-from jumpcli.recording import PHASES, plot_quantities, write_recording
-from jumpcli.rollout import PHASES as ROLLOUT_PHASES
-from jumpcli.rollout import Rollout
-from jumpcli.simulator import robot_geoms
-from jumpcli.tracking import TrackOptions, run_track
+from jumpcli.report.recording import PHASES, plot_quantities, write_recording
+from jumpcli.run.rollout import PHASES as ROLLOUT_PHASES
+from jumpcli.run.rollout import Rollout
+from jumpcli.sim.simulation import robot_geoms
+from jumpcli.run.track import TrackOptions, run_track
 
 # The bundled motions' robot, the Mini Cheetah: its legs and joints name the plots.
 FEET, JOINT_NAMES = resolve_robot("mini_cheetah").leg_names, resolve_robot("mini_cheetah").joint_names

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from jumpcli.errors import InfeasibleError
-from jumpcli.motion import bundled_motions, load_motion, motion_from_text
-from jumpcli.choices import resolve
-from jumpcli.reference import build_reference
+from jumpcli.plan.motion import bundled_motions, load_motion, motion_from_text
+from jumpcli.plan.choices import resolve
+from jumpcli.plan.reference import build_reference
 
 G = 9.81
 

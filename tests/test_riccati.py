@@ -1,4 +1,4 @@
-"""jumpcli.riccati: convergence to the algebraic Riccati solution, accuracy, stiffness and failure."""
+"""jumpcli.plan.riccati: convergence to the algebraic Riccati solution, accuracy, stiffness and failure."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ from scipy.linalg import solve_continuous_are
 
 from jumpcli.constants import CTRL_DT_S, GRAVITY_MPS2
 from jumpcli.errors import SolverError
-from jumpcli.linearize import IDX_OMEGA, linearize
-from jumpcli.riccati import (
+from jumpcli.plan.linearize import IDX_OMEGA, linearize
+from jumpcli.plan.riccati import (
     integrate_riccati,
     lqr_gain,
     piecewise_linear_ab,
@@ -266,7 +266,7 @@ def test_piecewise_linear_path_matches_tight_reference(monkeypatch: pytest.Monke
     """Through piecewise_linear_ab (its vectorised path, zero rows left out), with time-varying knots and
     substeps, also cut into many small blocks: P equals solve_ivp (DOP853) on the same interpolated plan."""
     if nodes_per_block is not None:
-        monkeypatch.setattr("jumpcli.riccati._NODES_PER_BLOCK", nodes_per_block)
+        monkeypatch.setattr("jumpcli.plan.riccati._NODES_PER_BLOCK", nodes_per_block)
     rng = np.random.default_rng(8)
     A0, B0 = _structured_time_varying(rng)
     n, m = B0.shape
@@ -298,7 +298,7 @@ def test_piecewise_linear_path_matches_tight_reference(monkeypatch: pytest.Monke
 
 def test_psd_check_agrees_with_eigenvalues() -> None:
     """The batched PSD test (Cholesky certificate, eigenvalues when that fails) gives the eigenvalue verdict."""
-    from jumpcli.riccati import _psd_failures
+    from jumpcli.plan.riccati import _psd_failures
 
     rng = np.random.default_rng(12)
     n = 24
@@ -346,7 +346,7 @@ def test_late_failures_named_at_the_right_step(monkeypatch: pytest.MonkeyPatch, 
     """A loss of PSD, and an overflow, many steps (and blocks) into the integration are reported at the time a
     plain scalar RK4 first shows them."""
     if nodes_per_block is not None:
-        monkeypatch.setattr("jumpcli.riccati._NODES_PER_BLOCK", nodes_per_block)
+        monkeypatch.setattr("jumpcli.plan.riccati._NODES_PER_BLOCK", nodes_per_block)
     t_grid = _grid(0.8)
     substeps = 2
 
@@ -387,7 +387,7 @@ def test_late_failures_named_at_the_right_step(monkeypatch: pytest.MonkeyPatch, 
 
 # --------------------------------------------------------------------------- the sampled system (discrete)
 
-from jumpcli.riccati import discrete_riccati, expm_batched, zoh_discretize  # noqa: E402
+from jumpcli.plan.riccati import discrete_riccati, expm_batched, zoh_discretize  # noqa: E402
 
 
 def test_expm_batched_matches_scipy() -> None:
@@ -483,8 +483,8 @@ def test_discrete_recursion_stays_finite_with_a_huge_terminal_weight() -> None:
 def test_a_plan_with_stiff_tracking_weights_is_planned(robot) -> None:
     """`tracking: {final_omega: 1000}` (and 1e6), which ran for minutes with the RK4 integration, plans with the
     default discrete Riccati: finite P, and the QP's weights positive definite at every sample."""
-    from jumpcli.motion import motion_from_text
-    from jumpcli.planner import plan_motion
+    from jumpcli.plan.motion import motion_from_text
+    from jumpcli.plan.planner import plan_motion
 
     for w in (1000, 1e6):
         plan = plan_motion(motion_from_text(f"name: stiff\nlanding: {{target: [0.3, 0]}}\n"

@@ -11,18 +11,18 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from jumpcli import robot as rules
+from jumpcli.robots import params as rules
 from jumpcli.batch import expand_cases, load_sweep, summarise
 from jumpcli.cli import app
 from jumpcli.errors import InputError
-from jumpcli.motion import bundled_motions, gait_schedule, load_motion, motion_from_text
-from jumpcli.planfile import save_plan
-from jumpcli.planner import Plan, plan_motion
-from jumpcli.robot import RobotParams, robot_params
+from jumpcli.plan.motion import bundled_motions, gait_schedule, load_motion, motion_from_text
+from jumpcli.plan.planfile import save_plan
+from jumpcli.plan.planner import Plan, plan_motion
+from jumpcli.robots.params import RobotParams, robot_params
 from jumpcli.robots.description import bundled_robots, load_robot_file, resolve_robot
-from jumpcli.simulator import Simulation, build_scene_xml, compile_scene_xml, measure_robot, robot_geoms
-from jumpcli.terrain import Terrain
-from jumpcli.tracking import TrackOptions, run_track
+from jumpcli.sim.simulation import Simulation, build_scene_xml, compile_scene_xml, measure_robot, robot_geoms
+from jumpcli.plan.terrain import Terrain
+from jumpcli.run.track import TrackOptions, run_track
 
 runner = CliRunner()
 MESH_ROBOT = Path(__file__).parent / "models" / "mesh_quadruped.yaml"
@@ -254,7 +254,7 @@ def test_a_sweep_varies_the_robot(tmp_path: Path) -> None:
 def test_a_mesh_robot_loads_stands_and_is_drawn(tmp_path: Path) -> None:
     """The inline-mesh test robot is measured, stands under joint PD, jumps, and its mesh is drawn in the
     recording at the compiled pose (MuJoCo re-centres the mesh: the vertices move with the geom's frame)."""
-    from jumpcli.recording import write_recording
+    from jumpcli.report.recording import write_recording
 
     try:
         from rerun.chunk import RrdReader
@@ -346,7 +346,7 @@ def test_a_robot_from_several_files_with_geom_masses_and_a_mass_scale(tmp_path: 
     authored = mujoco.MjModel.from_xml_path(str(tmp_path / "robot.xml"))
     trunk = authored.body("trunk").id
     assert authored.body_mass[trunk] > 1.0                    # from the mesh's volume at MuJoCo's default density
-    from jumpcli.simulator import RobotVariant
+    from jumpcli.sim.simulation import RobotVariant
 
     heavy = Simulation(robot=robot, variant=RobotVariant(mass_scale=1.2))
     np.testing.assert_allclose(heavy.model.body_mass[1:], 1.2 * authored.body_mass[1:], rtol=1e-12)

@@ -16,8 +16,8 @@ from jumpcli.batch import expand_cases, load_sweep
 from jumpcli.bench import perturbation_kind, robustness_cases, robustness_summary, run_robustness_bench
 from jumpcli.cli import app
 from jumpcli.errors import InputError
-from jumpcli.pipeline import SWEEP_NOISE_KEYS, track_options
-from jumpcli.tracking import StateNoise
+from jumpcli.run.pipeline import SWEEP_NOISE_KEYS, track_options
+from jumpcli.run.track import StateNoise
 
 runner = CliRunner()
 
@@ -142,9 +142,9 @@ def test_bad_variants_and_noise_are_refused_up_front(tmp_path: Path, text: str, 
 @pytest.fixture(scope="module")
 def spin_plan(tmp_path_factory: pytest.TempPathFactory, robot) -> Path:
     """spin180 planned once, as a plan file for `jumpcli track`."""
-    from jumpcli.motion import bundled_motions, load_motion
-    from jumpcli.planfile import save_plan
-    from jumpcli.planner import plan_motion
+    from jumpcli.plan.motion import bundled_motions, load_motion
+    from jumpcli.plan.planfile import save_plan
+    from jumpcli.plan.planner import plan_motion
 
     return save_plan(plan_motion(load_motion(bundled_motions()["spin180"]), robot),
                      tmp_path_factory.mktemp("noise") / "plan.npz")
@@ -153,7 +153,7 @@ def spin_plan(tmp_path_factory: pytest.TempPathFactory, robot) -> Path:
 def test_track_noise_reaches_the_simulation_reproducibly(spin_plan: Path, tmp_path: Path) -> None:
     """`track --noise-*` changes what the controllers see and so the run; the same seed gives the same run, another
     seed another; the rollout header records the noise and the table echoes it."""
-    from jumpcli.rollout import load_rollout
+    from jumpcli.run.rollout import load_rollout
 
     noise = ["--noise-rot-rad", "0.02", "--noise-omega-radps", "0.2", "--noise-com-vel-mps", "0.05"]
 

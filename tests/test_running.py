@@ -1,4 +1,4 @@
-"""Running jumps (jumpcli.running): run-up gait, jump trigger planning from the measured state, handover.
+"""Running jumps (jumpcli.run.running): run-up gait, jump trigger planning from the measured state, handover.
 
 The expensive runs (a full sequence costs a few seconds of wall time: about 3 s of run-up,
 the jump and 1 s of gait) are made once per module and shared. Every run charges its
@@ -19,16 +19,16 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from jumpcli import so3
+from jumpcli.plan import so3
 from jumpcli.cli import app
 from jumpcli.errors import InputError
-from jumpcli.motion import bundled_motions, load_motion, motion_from_text
-from jumpcli.planner import plan_motion
-from jumpcli.choices import resolve
-from jumpcli.reference import StartState, build_reference
-from jumpcli.robot import RobotParams, mini_cheetah
-from jumpcli.rollout import PHASE_GAIT, PHASE_RUNUP, PHASE_TAKEOFF, load_rollout, save_rollout
-from jumpcli.running import (
+from jumpcli.plan.motion import bundled_motions, load_motion, motion_from_text
+from jumpcli.plan.planner import plan_motion
+from jumpcli.plan.choices import resolve
+from jumpcli.plan.reference import StartState, build_reference
+from jumpcli.robots.params import RobotParams, mini_cheetah
+from jumpcli.run.rollout import PHASE_GAIT, PHASE_RUNUP, PHASE_TAKEOFF, load_rollout, save_rollout
+from jumpcli.run.running import (
     JUMP_LATE,
     JUMP_ON_TIME,
     JUMP_REFUSED,
@@ -38,8 +38,8 @@ from jumpcli.running import (
     predict_cycle_start,
     run_running,
 )
-from jumpcli.tracking import TrackOptions
-from jumpcli.trajopt import solve_takeoff
+from jumpcli.run.track import TrackOptions
+from jumpcli.plan.trajopt import solve_takeoff
 
 runner = CliRunner()
 RUNNING = ("pronk_jump", "bound_platform", "trot_gap", "trot_hurdle")

@@ -10,10 +10,10 @@ import pytest
 
 from jumpcli.constants import CTRL_DT_S, GRAVITY_MPS2, N_JOINTS
 from jumpcli.errors import SimulationError
-from jumpcli.robot import RobotParams
+from jumpcli.robots.params import RobotParams
 from jumpcli.robots.description import resolve_robot
-from jumpcli.simulator import RobotVariant, Simulation, build_scene_xml, load_model, load_scene, measure_robot
-from jumpcli.terrain import GAP_DEPTH_M, Gap, Terrain, TerrainBox
+from jumpcli.sim.simulation import RobotVariant, Simulation, build_scene_xml, load_model, load_scene, measure_robot
+from jumpcli.plan.terrain import GAP_DEPTH_M, Gap, Terrain, TerrainBox
 
 KP_NM_PER_RAD = 60.0
 KD_NMS_PER_RAD = 1.5
@@ -206,7 +206,7 @@ def test_jacobian_transpose_mapping_gives_bias_minus_jt_f() -> None:
     """tracking's jacobian-transpose mapping gives the legs' bias torques (MuJoCo's qfrc_bias) minus
     sum J_i^T f_i over the stance feet, J_i by finite differences, on seeded random moving configurations,
     forces and stance masks."""
-    from jumpcli.tracking import TORQUE_MAPPINGS
+    from jumpcli.run.track import TORQUE_MAPPINGS
 
     rng = np.random.default_rng(21)
     sim = Simulation()
@@ -544,7 +544,7 @@ def test_measured_state_is_read_only_and_independent_of_the_data() -> None:
 
 def test_centroidal_angular_velocity_equals_the_composite_inertia_solve() -> None:
     """R^T I_c^-1 L_c by cofactors equals numpy's solve; with the legs locked it is the trunk's own rate."""
-    from jumpcli.simulator import _composite_inertia_world
+    from jumpcli.sim.simulation import _composite_inertia_world
 
     for robot in (RobotVariant(), RobotVariant(payload_kg=3.0, mass_scale=1.2)):
         sim = Simulation(Terrain(gaps=(Gap("pit", -3.0, 3.0),)), variant=robot)

@@ -1,4 +1,4 @@
-"""Properties of jumpcli.so3, checked against scipy's Rotation and closed-form cases."""
+"""Properties of jumpcli.plan.so3, checked against scipy's Rotation and closed-form cases."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from jumpcli import so3
+from jumpcli.plan import so3
 
 
 def _random_unit(rng: np.random.Generator, n: int) -> np.ndarray:

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from jumpcli.euler import SEQUENCES, euler_from_rotation
-from jumpcli.srb import rotation_function
-from jumpcli.srb import srb_function
+from jumpcli.plan.euler import SEQUENCES, euler_from_rotation
+from jumpcli.plan.srb import rotation_function
+from jumpcli.plan.srb import srb_function
 
 
 def _numpy_srb(x, feet, forces, m, I, seq):

@@ -8,7 +8,7 @@ import pytest
 
 from jumpcli.batch import expand_cases, load_sweep
 from jumpcli.errors import InputError
-from jumpcli.motion import bundled_motions_dir, motion_from_text
+from jumpcli.plan.motion import bundled_motions_dir, motion_from_text
 
 PAPER = bundled_motions_dir() / "sweeps" / "paper_study.yaml"
 

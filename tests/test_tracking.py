@@ -1,4 +1,4 @@
-"""Closed-loop tracking in MuJoCo (jumpcli.tracking): the bundled static motions land, VBOC beats open loop.
+"""Closed-loop tracking in MuJoCo (jumpcli.run.track): the bundled static motions land, VBOC beats open loop.
 
 Each rollout costs about half a second of wall time; plans and rollouts are made once per
 module and shared.
@@ -11,11 +11,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from jumpcli.metrics import compute_metrics
-from jumpcli.motion import bundled_motions, load_motion, motion_from_text
-from jumpcli.planner import Plan, plan_motion
-from jumpcli.rollout import PHASE_TAKEOFF, Rollout, load_rollout, replay, save_rollout, score
-from jumpcli.tracking import TrackOptions, run_track
+from jumpcli.run.metrics import compute_metrics
+from jumpcli.plan.motion import bundled_motions, load_motion, motion_from_text
+from jumpcli.plan.planner import Plan, plan_motion
+from jumpcli.run.rollout import PHASE_TAKEOFF, Rollout, load_rollout, replay, save_rollout, score
+from jumpcli.run.track import TrackOptions, run_track
 
 # The bundled static motions (gait "stand"): what the issue asks to land with VBOC.
 STATIC_MOTIONS = ("forward_jump", "spin180", "backflip", "barrel_roll", "platform_jump", "platform_spin_off",
@@ -160,8 +160,8 @@ def test_delay_reaches_every_phase_not_only_takeoff(plans: dict[str, Plan]) -> N
 def test_state_channel_delays_the_estimate_and_passes_the_joints_through() -> None:
     """The channel answers the estimate of delay_ticks ticks ago with the joint readings of now, and the
     same answer (no new noise) when asked twice in one tick."""
-    from jumpcli.simulator import Simulation
-    from jumpcli.tracking import StateChannel, StateNoise
+    from jumpcli.sim.simulation import Simulation
+    from jumpcli.run.track import StateChannel, StateNoise
 
     sim = Simulation()
     sim.reset_to_stand()

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from jumpcli.motion import bundled_motions
-from jumpcli.srb import rotation_function, srb_function
-from jumpcli.trajopt import stance_segments
+from jumpcli.plan.motion import bundled_motions
+from jumpcli.plan.srb import rotation_function, srb_function
+from jumpcli.plan.trajopt import stance_segments
 
 TOL_N = 1e-4   # force constraints, N
 TOL_M = 1e-5   # positions, m
@@ -88,10 +88,10 @@ def test_riccati_matrices_are_finite_symmetric_psd(name, bundled_plans):
 @pytest.mark.parametrize("name", MOTIONS)
 def test_fatrop_and_ipopt_agree(name, robot):
     """The structure-exploiting solver (fatrop) and IPOPT reach the same optimum on every bundled motion."""
-    from jumpcli.choices import resolve
-    from jumpcli.motion import load_motion
-    from jumpcli.reference import build_reference
-    from jumpcli.trajopt import solve_takeoff
+    from jumpcli.plan.choices import resolve
+    from jumpcli.plan.motion import load_motion
+    from jumpcli.plan.reference import build_reference
+    from jumpcli.plan.trajopt import solve_takeoff
 
     spec = resolve(load_motion(bundled_motions()[name]), robot)[0]
     ref = build_reference(spec, robot)
@@ -104,10 +104,10 @@ def test_fatrop_and_ipopt_agree(name, robot):
 
 def _built(name, robot):
     """The built NLP of bundled motion ``name``, its spec and nominal reference."""
-    from jumpcli.choices import resolve
-    from jumpcli.motion import load_motion
-    from jumpcli.reference import build_reference
-    from jumpcli.trajopt import DEFAULT_MAX_ITER, _problem
+    from jumpcli.plan.choices import resolve
+    from jumpcli.plan.motion import load_motion
+    from jumpcli.plan.reference import build_reference
+    from jumpcli.plan.trajopt import DEFAULT_MAX_ITER, _problem
 
     spec = resolve(load_motion(bundled_motions()[name]), robot)[0]
     ref = build_reference(spec, robot)
@@ -119,7 +119,7 @@ def _built(name, robot):
 def test_stages_carry_a_foothold_only_while_its_stance_needs_it(robot):
     """fatrop's cost grows with the stage size: a free foothold is a control where its stance starts and
     a state only up to the knot its stance ends; the flight before the first touchdown has no variables."""
-    from jumpcli.trajopt import solve_takeoff
+    from jumpcli.plan.trajopt import solve_takeoff
 
     prob, spec, ref = _built("trot_gap", robot)   # FR, HL down from t = 0; FL, HR land at interval 8
     assert prob.k_s == 0

@@ -1,2 +1,2 @@
 """Robots as data: each bundled robot is a folder (``<name>/robot.yaml`` and its MJCF); see
-:mod:`jumpcli.robots.description` for the robot file and :mod:`jumpcli.robot` for what is derived."""
+:mod:`jumpcli.robots.description` for the robot file and :mod:`jumpcli.robots.params` for what is derived."""

@@ -24,11 +24,11 @@ import math
 
 import numpy as np
 
-from jumpcli import so3
-from jumpcli.controllers import ForceCommand, TrackingState
-from jumpcli.linearize import error_state
-from jumpcli.planner import Plan
-from jumpcli.robot import mini_cheetah
+from jumpcli.plan import so3
+from jumpcli.control.takeoff import ForceCommand, TrackingState
+from jumpcli.plan.linearize import error_state
+from jumpcli.plan.planner import Plan
+from jumpcli.robots.params import mini_cheetah
 
 __all__ = ["PDComController"]
 __version__ = "0.1.0"

@@ -1,7 +1,7 @@
 <!--
   MIT Mini Cheetah (original robot: 0.19 / 0.062 / 0.209 m), authored for jumpcli from
   docs/model.md (its values and sources); MH = Cheetah-Software common/include/Dynamics/MiniCheetah.h.
-  Robot only: no floor. jumpcli/simulator.py builds the scene (ground, gaps, boxes, friction).
+  Robot only: no floor. jumpcli/sim/simulation.py builds the scene (ground, gaps, boxes, friction).
 
   Frames: trunk x forward, y left, z up. Leg order FR, FL, HR, HL (its robot.yaml).
   Link frames are not rotated: MH's hip frame is turned by pi about z, so its thigh COM and

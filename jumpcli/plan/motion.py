@@ -22,7 +22,7 @@ from jumpcli.constants import N_FEET
 from jumpcli.errors import InputError
 from jumpcli.fields import FieldChecker, kind as _kind
 from jumpcli.robots.description import RobotDescription, default_robot, resolve_robot
-from jumpcli.terrain import Gap, Terrain, TerrainBox
+from jumpcli.plan.terrain import Gap, Terrain, TerrainBox
 from jumpcli.yamlio import parse_yaml, read_yaml
 
 GAITS: tuple[str, ...] = ("stand", "pronk", "bound", "trot")
@@ -157,7 +157,7 @@ class Obstacle:
 
 @dataclass(frozen=True)
 class RunUp:
-    """How a running jump's run-up goes (the ``run`` section; see :mod:`jumpcli.running`).
+    """How a running jump's run-up goes (the ``run`` section; see :mod:`jumpcli.run.running`).
 
     Attributes:
         stand_s: standing before the gait starts, s.
@@ -184,7 +184,7 @@ class Physics:
     """Friction coefficient and per-foot normal-force bound (N).
 
     ``mu`` defaults to the paper's 1.5; ``f_max_n``, left out of the motion file, is the robot's
-    (:attr:`jumpcli.robot.RobotParams.f_max_default_n`: 0.92 of the vertical force its legs hold in
+    (:attr:`jumpcli.robots.params.RobotParams.f_max_default_n`: 0.92 of the vertical force its legs hold in
     the static crouch; 140 N for the Mini Cheetah, 170 N for the Go1).
     """
 
@@ -194,7 +194,7 @@ class Physics:
 
 @dataclass(frozen=True)
 class ReferenceParams:
-    """Scalars of the vertical reference acceleration (see :mod:`jumpcli.reference`)."""
+    """Scalars of the vertical reference acceleration (see :mod:`jumpcli.plan.reference`)."""
 
     beta: float = -0.1
     gamma: float = 0.45
@@ -235,7 +235,7 @@ class TrackingWeights:
     Riccati recursion is exact for any of them; the continuous one (``--riccati
     continuous``) goes stiff as ``final_omega`` grows against ``force`` (0.02 needs about 5
     RK4 substeps, 1 about 190). Running jumps scale ``pos``, ``vel`` and ``omega`` by rule
-    (jumpcli.choices).
+    (jumpcli.plan.choices).
     """
 
     pos: float = 10.0
@@ -334,7 +334,7 @@ def gait_groups(gait: str, front: np.ndarray, left: np.ndarray) -> tuple[np.ndar
     touches down first and the other. trot: front-right with hind-left, then front-left with hind-right;
     bound: the front pair, then the hind pair; pronk (and stand): all four, then none.
 
-    ``front``, ``left``: (4,) bool, each leg's place (from its hip, :attr:`jumpcli.robot.RobotParams.leg_front`).
+    ``front``, ``left``: (4,) bool, each leg's place (from its hip, :attr:`jumpcli.robots.params.RobotParams.leg_front`).
     """
     front, left = np.asarray(front, dtype=bool), np.asarray(left, dtype=bool)
     if gait == "trot":
@@ -398,7 +398,7 @@ def motion_from_dict(data: Any, source: str = "<memory>", text: str = "", robot:
         InputError: one line naming ``source``, the dotted field and the problem (a bad robot file:
             that file and its field).
     """
-    from jumpcli.robot import robot_params
+    from jumpcli.robots.params import robot_params
 
     ck = FieldChecker(source)
     top = ck.mapping(data, "", _TOP_KEYS)

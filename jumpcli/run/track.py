@@ -27,7 +27,7 @@ encoders and the simulator's configuration directly, as motor loops do.
    feet under the hips for the attitude predicted at touchdown, with a Raibert step), until
    **touchdown**: the first foot contact after liftoff while the COM comes down.
 4. **landing**, for :attr:`TrackTuning.landing_s` (at least
-   :data:`jumpcli.metrics.SETTLED_AFTER_S`, so a fall is seen): the feet in contact carry a
+   :data:`jumpcli.run.metrics.SETTLED_AFTER_S`, so a fall is seen): the feet in contact carry a
    balance wrench (:class:`_LandingBalance`: a soft spring-damper on the COM height, braking
    of the horizontal velocity, the trunk levelled), the others reach down for the ground
    (:func:`_reach_ground_pose`). Both controllers share flight and landing.
@@ -38,7 +38,7 @@ only; the plan and the controller keep the nominal model. A simulation that dive
 the rollout with status "diverged" instead of raising.
 
 Entry points: :func:`run_track` (settle, then the jump); :func:`track_from` (phases 2-4 on a
-simulation already running, from its current tick: the running jumps of :mod:`jumpcli.running`
+simulation already running, from its current tick: the running jumps of :mod:`jumpcli.run.running`
 hand over to it at the start of the takeoff cycle). A plan with feet in swing during
 takeoff (a running takeoff: trot, bound, pronk) moves them along arcs to their planned
 footholds and lifts off only after its last planned touchdown; a static plan has none, and
@@ -57,17 +57,17 @@ from typing import Any, Callable
 import numpy as np
 from scipy.optimize import nnls
 
-from jumpcli import so3
+from jumpcli.plan import so3
 from jumpcli.constants import CTRL_DT_S, GRAVITY_MPS2, N_FEET, N_JOINTS
-from jumpcli.controllers import Controller, ForceCommand, OpenLoopController, TrackingState, VBOCController
+from jumpcli.control.takeoff import Controller, ForceCommand, OpenLoopController, TrackingState, VBOCController
 from jumpcli.errors import ControllerError, InputError, SimulationError, check_range
-from jumpcli.linearize import N_STATE
-from jumpcli.metrics import SETTLED_AFTER_S
-from jumpcli.planner import Plan
-from jumpcli.robot import RobotParams, robot_params
-from jumpcli.rollout import PHASE_FLIGHT, PHASE_LANDING, PHASE_SETTLE, PHASE_TAKEOFF, Rollout, score
-from jumpcli.simulator import MeasuredState, RobotVariant, Simulation
-from jumpcli.terrain import Terrain
+from jumpcli.plan.linearize import N_STATE
+from jumpcli.run.metrics import SETTLED_AFTER_S
+from jumpcli.plan.planner import Plan
+from jumpcli.robots.params import RobotParams, robot_params
+from jumpcli.run.rollout import PHASE_FLIGHT, PHASE_LANDING, PHASE_SETTLE, PHASE_TAKEOFF, Rollout, score
+from jumpcli.sim.simulation import MeasuredState, RobotVariant, Simulation
+from jumpcli.plan.terrain import Terrain
 
 __all__ = [
     "CONTROLLERS",
@@ -86,7 +86,7 @@ __all__ = [
 ]
 
 # Controller registry: CLI name -> factory taking the plan. A new controller is one entry here; a
-# controller of another package needs none (jumpcli.plugins: an entry point or package.module:Name).
+# controller of another package needs none (jumpcli.control.plugins: an entry point or package.module:Name).
 CONTROLLERS: dict[str, Callable[[Plan], Controller]] = {
     "vboc": VBOCController,
     "open-loop": OpenLoopController,
@@ -95,14 +95,14 @@ CONTROLLERS: dict[str, Callable[[Plan], Controller]] = {
 
 def make_controller(name: str, plan: Plan) -> Controller:
     """The takeoff controller ``name`` for ``plan``: a built-in (:data:`CONTROLLERS`), or a plugin's
-    (:func:`jumpcli.plugins.plugin_controller`: an entry point or ``package.module:Name``, each call checked).
+    (:func:`jumpcli.control.plugins.plugin_controller`: an entry point or ``package.module:Name``, each call checked).
 
     Raises:
         ControllerError: a plugin name that names nothing usable, or whose factory failed.
     """
     if name in CONTROLLERS:
         return CONTROLLERS[name](plan)
-    from jumpcli.plugins import plugin_controller
+    from jumpcli.control.plugins import plugin_controller
 
     return plugin_controller(name, plan, tuple(CONTROLLERS))
 
@@ -145,7 +145,7 @@ class TrackOptions:
 
     Attributes:
         controller: a key of :data:`CONTROLLERS` ("vboc", "open-loop"), or a plugin's controller
-            (:mod:`jumpcli.plugins`: an entry point name or ``package.module:Name``).
+            (:mod:`jumpcli.control.plugins`: an entry point name or ``package.module:Name``).
         torque_mapping: a key of :data:`TORQUE_MAPPINGS`.
         push_force_n: magnitude of a push on the trunk, N (0: none; at most 1000).
         push_direction: (3,) its direction, world frame (normalised here; any non-zero vector).
@@ -183,7 +183,7 @@ class TrackOptions:
         if not isinstance(self.controller, str):
             raise _bad("controller", "expected a controller name", self.controller)
         if self.controller not in CONTROLLERS:
-            from jumpcli.plugins import plugin_problem
+            from jumpcli.control.plugins import plugin_problem
 
             problem = plugin_problem(self.controller, tuple(CONTROLLERS))
             if problem is not None:
@@ -255,7 +255,7 @@ class TrackTuning:
 
     Joint PD gains are per joint, N m/rad and N m s/rad: 3 numbers (abduction, hip, knee, the same on
     every leg) or 12 (leg-major). Durations in s. The fields left at None are the robot's, by the rules
-    of :class:`jumpcli.robot.RobotParams` (:meth:`resolved`): the joint gains at a fixed bandwidth on
+    of :class:`jumpcli.robots.params.RobotParams` (:meth:`resolved`): the joint gains at a fixed bandwidth on
     each leg's reflected inertia, the lengths from its leg, the landing's force cap from its torque
     limits; a rollout records the resolved values.
 
@@ -367,7 +367,7 @@ class TrackTuning:
             raise ValueError(f"landing_s must be >= {SETTLED_AFTER_S} s")
 
     def resolved(self, robot: RobotParams) -> "TrackTuning":
-        """This tuning with every field left at None set by ``robot``'s rules (:class:`jumpcli.robot.RobotParams`)."""
+        """This tuning with every field left at None set by ``robot``'s rules (:class:`jumpcli.robots.params.RobotParams`)."""
         flight_kp, flight_kd = robot.flight_gains
         settle_kp, settle_kd = robot.settle_gains
         swing_kp, swing_kd = robot.swing_cartesian_gains
@@ -419,13 +419,13 @@ class Observation:
     """What the controllers see of the robot at one control tick (:func:`observe`, :class:`StateChannel`).
 
     Attributes:
-        state: the :class:`jumpcli.simulator.MeasuredState` as the flight, landing and gait
+        state: the :class:`jumpcli.sim.simulation.MeasuredState` as the flight, landing and gait
             controllers and the phase logic read it: the estimated part (COM position and
             velocity, trunk rotation and body angular velocity, foot contact points, foot and
             trunk contact flags, and its ``time_s``) delayed and noisy; the joint angles and
             velocities current (the joint encoders feed the motor loops directly, no
             estimator in between).
-        tracking: the takeoff controller's :class:`jumpcli.controllers.TrackingState` of the
+        tracking: the takeoff controller's :class:`jumpcli.control.takeoff.TrackingState` of the
             same estimate, its angular velocity the whole robot's when one was given
             (``omega_body_radps`` of :func:`observe`), else the trunk's.
     """
@@ -730,7 +730,7 @@ class _LandingBalance:
 def crosses_higher_ground(plan: Plan) -> bool:
     """Whether the plan's predicted flight passes over terrain higher than the ground it leaves or lands on
     (a hurdle, the platform it leaves or lands on): then the legs fly tucked."""
-    from jumpcli.choices import higher_boxes_crossed
+    from jumpcli.plan.choices import higher_boxes_crossed
 
     pr, terrain = plan.prediction, plan.spec.terrain
     z_land = float(plan.reference.target_com_world_m[2]) - plan_com_height_stand_m(plan)
@@ -748,7 +748,7 @@ def plan_com_height_stand_m(plan: Plan) -> float:
 
 
 class _Recorder:
-    """Preallocated per-tick arrays of a rollout (see :class:`jumpcli.rollout.Rollout`)."""
+    """Preallocated per-tick arrays of a rollout (see :class:`jumpcli.run.rollout.Rollout`)."""
 
     def __init__(self, capacity: int, nq: int, nv: int) -> None:
         nan = np.nan
@@ -954,7 +954,7 @@ def track_from(sim: Simulation, plan: Plan, controller: Controller, options: Tra
 
     The current tick is the plan's t = 0, whatever state the robot is in: at rest after
     :func:`run_track`'s settle, or moving, at the start of a running jump's takeoff cycle
-    (:mod:`jumpcli.running`). Records every tick into ``rec`` and the phase events into
+    (:mod:`jumpcli.run.running`). Records every tick into ``rec`` and the phase events into
     ``ph`` (``ph.takeoff_start`` is set here); the push of ``options`` is timed from the
     start of takeoff. A plan with feet in swing during takeoff (a running takeoff) moves
     them by :class:`_TakeoffSwing` and lifts off only after its last planned touchdown.
@@ -1145,7 +1145,7 @@ def run_track(plan: Plan, options: TrackOptions = TrackOptions(), *, tuning: Tra
         plan_path: the plan file's path, recorded in the rollout (optional).
 
     Returns:
-        The :class:`jumpcli.rollout.Rollout`, with ``status`` "diverged" if MuJoCo blew up,
+        The :class:`jumpcli.run.rollout.Rollout`, with ``status`` "diverged" if MuJoCo blew up,
         "controller_failed" if a plugin's controller raised or returned an unusable command.
 
     Raises:
@@ -1250,7 +1250,7 @@ def simulation_for(spec: Any, options: TrackOptions, ctrl_dt_s: float) -> tuple[
 def landing_region(terrain: Terrain, target_com_world_m: np.ndarray) -> dict[str, Any] | None:
     """The landing surface a rollout must touch down on: the flat patch holding the target's xy.
 
-    :meth:`jumpcli.terrain.SupportPatch.as_dict`, or None when that patch is unbounded (flat
+    :meth:`jumpcli.plan.terrain.SupportPatch.as_dict`, or None when that patch is unbounded (flat
     ground: anywhere will do) or there is no ground under the target.
     """
     try:

@@ -1,13 +1,13 @@
 """A tracking rollout: the per-tick record, its file, and its replay.
 
-The rollout file is an ``.npz`` like the plan file (:mod:`jumpcli.planfile`), of kind
+The rollout file is an ``.npz`` like the plan file (:mod:`jumpcli.plan.planfile`), of kind
 :data:`ROLLOUT_KIND` and schema :data:`ROLLOUT_SCHEMA_VERSION`:
 
 * ``header``: a 0-d unicode array holding a JSON object: ``kind``, ``schema_version``,
   ``jumpcli_version``, ``dependencies``, ``created_utc``, ``motion`` (name, source, sha256,
   full text of the motion file), ``plan_path`` (or null), ``controller``, ``options`` (every
-  :class:`jumpcli.tracking.TrackOptions` field), ``tuning`` (the gains and phase limits
-  used), ``status``, ``status_message``, ``metrics`` (:class:`jumpcli.metrics.TrackMetrics`),
+  :class:`jumpcli.run.track.TrackOptions` field), ``tuning`` (the gains and phase limits
+  used), ``status``, ``status_message``, ``metrics`` (:class:`jumpcli.run.metrics.TrackMetrics`),
   ``phases`` (code -> name), the scalars of :class:`Rollout` below;
 * ``scene_mjcf``: a 0-d unicode array, the complete MJCF the run simulated (robot, terrain,
   friction, mass changes), self-contained: ``mujoco.MjModel.from_xml_string`` loads it;
@@ -31,8 +31,8 @@ import numpy as np
 
 from jumpcli.atomic import check_writable
 from jumpcli.errors import PlanFileError
-from jumpcli.metrics import TrackMetrics, compute_metrics, find_events
-from jumpcli.planfile import (check_array, check_scalar, checked_header, file_header, plan_from_arrays, plan_to_arrays,
+from jumpcli.run.metrics import TrackMetrics, compute_metrics, find_events
+from jumpcli.plan.planfile import (check_array, check_scalar, checked_header, file_header, plan_from_arrays, plan_to_arrays,
                               read_header, write_atomic)
 
 __all__ = [
@@ -60,7 +60,7 @@ PHASE_SETTLE: int = 0
 PHASE_TAKEOFF: int = 1
 PHASE_FLIGHT: int = 2
 PHASE_LANDING: int = 3
-# Running jumps (jumpcli.running): the gait before the takeoff cycle, and the gait resumed after landing.
+# Running jumps (jumpcli.run.running): the gait before the takeoff cycle, and the gait resumed after landing.
 PHASE_RUNUP: int = 4
 PHASE_GAIT: int = 5
 PHASES: dict[int, str] = {PHASE_SETTLE: "settle", PHASE_TAKEOFF: "takeoff", PHASE_FLIGHT: "flight",
@@ -88,11 +88,11 @@ class Rollout:
         motion: the motion's name; motion_source, motion_sha256, motion_text: its file.
         plan_path: the plan file tracked, if it came from one (else None).
         controller: registry name ("vboc", "open-loop").
-        options: the validated :class:`jumpcli.tracking.TrackOptions` as a dict.
+        options: the validated :class:`jumpcli.run.track.TrackOptions` as a dict.
         tuning: the gains and phase limits used, as a dict.
         status: "ok", "diverged" or "controller_failed" (a plugin's controller raised or returned an
             unusable command); status_message: why it ended early ("" if it did not).
-        metrics: :class:`jumpcli.metrics.TrackMetrics`.
+        metrics: :class:`jumpcli.run.metrics.TrackMetrics`.
         scene_mjcf: the self-contained MJCF simulated.
         ctrl_dt_s: control period, s; n_substeps: physics steps per tick.
         takeoff_start: index of the first takeoff tick (the plan's t = 0).
@@ -100,7 +100,7 @@ class Rollout:
         planned_liftoff_vel_mps (3,), planned_liftoff_time_s: the plan's liftoff prediction.
         final_qpos, final_qvel: the state after the last tick.
         wall_time_s: wall-clock duration of the simulation loop.
-        run: a running jump's record (:mod:`jumpcli.running`: gait, speed, trigger, planning
+        run: a running jump's record (:mod:`jumpcli.run.running`: gait, speed, trigger, planning
             times, on time / late / refused, the planning attempts), None for a static jump.
         liftoff_after: the first tick a liftoff may be seen at (a running takeoff's last
             planned touchdown); None: ``takeoff_start``.
@@ -108,15 +108,15 @@ class Rollout:
             over this window (a gait running on after landing); 0: at that tick only.
         strike_labels: what each ``strike`` index means ("HR_shank struck hurdle 'h'").
         landing_region: the landing surface the touchdown must be on (the flat patch of the
-            terrain holding the target, :meth:`jumpcli.terrain.SupportPatch.as_dict`); None:
+            terrain holding the target, :meth:`jumpcli.plan.terrain.SupportPatch.as_dict`); None:
             anywhere (flat ground).
         effective: the values the simulation really used where the options leave them open:
             ``friction_mu`` and its ``friction_source`` (``"motion physics.mu"`` when
-            ``options.friction_mu`` is None), ``robot_mass_kg`` (:func:`jumpcli.tracking.simulation_for`).
+            ``options.friction_mu`` is None), ``robot_mass_kg`` (:func:`jumpcli.run.track.simulation_for`).
         robot: the robot simulated, as its description records it
             (:meth:`jumpcli.robots.description.RobotDescription.record`: name, robot file, MJCF and its
             SHA-256, trunk, legs); None in files written before robots were data (the Mini Cheetah).
-        tracked_plan: the :class:`jumpcli.planner.Plan` the takeoff tracked when it is not the
+        tracked_plan: the :class:`jumpcli.plan.planner.Plan` the takeoff tracked when it is not the
             plan file's (a running jump plans it during the run), else None. Stored in the file
             (``tracked.*`` arrays, the plan file's layout).
 
@@ -140,7 +140,7 @@ class Rollout:
         qp_failed (n,), qp_iterations (n,): the QP's outcome (False / 0 outside takeoff).
         tick_time_us (n,): wall time of state-in-to-torques-out at takeoff ticks (NaN elsewhere).
         strike (n,): the robot's first contact with an obstacle at the tick
-            (:meth:`jumpcli.simulator.Simulation.obstacle_strikes`), an index into
+            (:meth:`jumpcli.sim.simulation.Simulation.obstacle_strikes`), an index into
             ``strike_labels`` ("HR_shank struck hurdle 'h'"), -1 for none; strike_pos_m (n, 3)
             its contact point.
     """
@@ -320,7 +320,7 @@ _TICK_NAN_OK: frozenset[str] = frozenset({"error_state", "orientation_error_deg"
 def _tick_shapes(n: int, nq: int, nv: int) -> dict[str, tuple[tuple[int, ...], str]]:
     """Expected shape and dtype kind of each tick field of a rollout of ``n`` ticks."""
     from jumpcli.constants import N_FEET
-    from jumpcli.linearize import N_STATE
+    from jumpcli.plan.linearize import N_STATE
 
     f, j = N_FEET, 3 * N_FEET
     return {
@@ -413,7 +413,7 @@ def load_rollout(path: Path) -> Rollout:
 
     Every field is checked at load: header types, each tick array's shape (n ticks, the
     model's nq and nv), dtype and finite entries (NaN only where it means "not in takeoff"),
-    phase codes, and the tracked plan as :func:`jumpcli.planfile.plan_from_arrays` checks one.
+    phase codes, and the tracked plan as :func:`jumpcli.plan.planfile.plan_from_arrays` checks one.
 
     Raises:
         PlanFileError: missing, foreign, corrupt, or of another schema version.
@@ -471,7 +471,7 @@ def replay(rollout: Rollout) -> ReplayResult:
     tick by tick from ``qpos[0], qvel[0]``. With the same MuJoCo build the result is
     bit-identical to the recording.
     """
-    from jumpcli.simulator import Simulation
+    from jumpcli.sim.simulation import Simulation
 
     sim = Simulation(scene_xml=rollout.scene_mjcf, ctrl_dt_s=rollout.ctrl_dt_s, robot=rollout.robot_description)
     sim.set_state(rollout.qpos[0], rollout.qvel[0], time_s=float(rollout.t_s[0]))

@@ -1,10 +1,10 @@
 """Running jumps (issue 5): a run-up gait in MuJoCo, the takeoff planned from the measured state.
 
-One rollout of a running motion (:attr:`jumpcli.motion.MotionSpec.is_running`), at the 500 Hz
+One rollout of a running motion (:attr:`jumpcli.plan.motion.MotionSpec.is_running`), at the 500 Hz
 control rate, runs these phases (rollout phase codes in brackets):
 
 1. **stand** [settle]: the robot stands at the origin (its COM above x = y = 0), balanced by the
-   gait controller (:class:`jumpcli.locomotion.LocomotionController`) for ``run.stand`` s;
+   gait controller (:class:`jumpcli.control.gait.LocomotionController`) for ``run.stand`` s;
 2. **run-up** [run-up]: the gait starts and its speed ramps to ``initial.speed`` over
    ``run.ramp`` s, then holds;
 3. **trigger**: once the gait has run ``run.steady_cycles`` whole cycles at full speed, at
@@ -14,7 +14,7 @@ control rate, runs these phases (rollout phase codes in brackets):
    the last cycle): the first cycle whose jump to the target is at most half a stride longer
    than the reach, or, if the next cycle could no longer take off before the obstacle, at
    most a stride longer (the jump stretches rather than being refused). That cycle is
-   planned (:func:`jumpcli.planner.plan_motion` from that predicted state, world frame:
+   planned (:func:`jumpcli.plan.planner.plan_motion` from that predicted state, world frame:
    COM position and velocity, trunk rotation, body angular velocity, the footholds of the
    feet in stance when the cycle starts). The planning time (reference, NLP, flight
    prediction, linearisation, Riccati and the tracking controller's set-up; CPU time by
@@ -27,7 +27,7 @@ control rate, runs these phases (rollout phase codes in brackets):
 4. **takeoff** [takeoff] from the start of the takeoff cycle, with whatever state the run-up
    really produced: the tracking controller (VBOC or open loop) takes over from the gait
    controller; then **flight** and **landing** exactly as for a static jump
-   (:func:`jumpcli.tracking.track_from`);
+   (:func:`jumpcli.run.track.track_from`);
 5. **gait** [gait]: from the touchdown on, as soon as the robot is upright (tilt under 35 deg)
    with two feet down and nothing else touching, the gait controller takes over again (a
    fresh clock, the speed command ramping from the measured forward speed to
@@ -35,7 +35,7 @@ control rate, runs these phases (rollout phase codes in brackets):
    success is judged 1 s after touchdown; else the landing controller holds a stand.
 
 Takeoff cycle. The takeoff continues the gait for one cycle (docs/method.md sec. 2), with the
-motion's own contact schedule (:func:`jumpcli.motion.gait_schedule`) over ``takeoff.knots - 1``
+motion's own contact schedule (:func:`jumpcli.plan.motion.gait_schedule`) over ``takeoff.knots - 1``
 intervals. Trot and bound: the cycle starts at the gait clock's cycle start (the touchdown of
 FR+HL, of the front pair). Pronk: at the start of its flight (phase ``duty``), since the
 motion's pronk schedule opens with a quarter of flight.
@@ -45,9 +45,9 @@ start of cycle c is predicted from the state at the same phase one period earlie
 or at ``run.plan_lead`` = one period, the state now), moved forward by the distance the COM
 covered over the last measured period: COM velocity, rotation and angular velocity of the
 same phase one period back, COM height then, footholds where the same feet touched down then.
-The angular velocity is the whole robot's (:meth:`jumpcli.simulator.Simulation.centroidal_angular_velocity_body`,
+The angular velocity is the whole robot's (:meth:`jumpcli.sim.simulation.Simulation.centroidal_angular_velocity_body`,
 the single rigid body's), as the tracking controller sees it. "Measured" is as the robot sees
-it: the run's one :class:`jumpcli.tracking.StateChannel` (delay, noise) feeds the gait
+it: the run's one :class:`jumpcli.run.track.StateChannel` (delay, noise) feeds the gait
 controllers, the trigger's prediction and the jump alike; the rollout records the true state.
 
 Frames: everything (plan, terrain, controller state) is in the simulator's world frame, the
@@ -69,13 +69,13 @@ import numpy as np
 
 from jumpcli.constants import CTRL_DT_S, N_FEET
 from jumpcli.errors import InfeasibleError, InputError, SimulationError, SolverError
-from jumpcli.locomotion import GaitParams, LocomotionController, speed_ramp
-from jumpcli.motion import MotionSpec
-from jumpcli.planner import Plan, plan_motion
-from jumpcli.reference import RUN_UP_EDGE_MARGIN_M, StartState, build_reference
-from jumpcli.robot import RobotParams, robot_params
-from jumpcli.simulator import Simulation
-from jumpcli.so3 import angle as so3_angle
+from jumpcli.control.gait import GaitParams, LocomotionController, speed_ramp
+from jumpcli.plan.motion import MotionSpec
+from jumpcli.plan.planner import Plan, plan_motion
+from jumpcli.plan.reference import RUN_UP_EDGE_MARGIN_M, StartState, build_reference
+from jumpcli.robots.params import RobotParams, robot_params
+from jumpcli.sim.simulation import Simulation
+from jumpcli.plan.so3 import angle as so3_angle
 
 __all__ = [
     "JUMP_ON_TIME",
@@ -106,7 +106,7 @@ TRUNK_FRONT_MARGIN_M: float = 0.046
 
 @dataclass(frozen=True)
 class RunOptions:
-    """What a user may vary in a running jump beyond :class:`jumpcli.tracking.TrackOptions`.
+    """What a user may vary in a running jump beyond :class:`jumpcli.run.track.TrackOptions`.
 
     Attributes:
         speed_mps: run-up speed, m/s; None: the motion's ``initial.speed``.
@@ -258,7 +258,7 @@ def _latest_start_x_m(spec: MotionSpec, robot: RobotParams) -> tuple[float, floa
     assert ob is not None
     x_nominal = spec.nominal_start_xy_m[0]
     # The reference the plan will have: the push and onset chosen by rule where the file is silent.
-    from jumpcli.choices import resolve
+    from jumpcli.plan.choices import resolve
 
     ref = build_reference(resolve(spec, robot)[0], robot)
     first = [(k, i) for i in range(N_FEET) for k in range(spec.takeoff.intervals) if ref.contacts[k, i]]
@@ -459,7 +459,7 @@ class RunResult:
     """A running jump: the rollout (with its ``run`` record) and what the trigger did.
 
     Attributes:
-        rollout: the :class:`jumpcli.rollout.Rollout` (its ``run`` dict is the JSON form of the rest).
+        rollout: the :class:`jumpcli.run.rollout.Rollout` (its ``run`` dict is the JSON form of the rest).
         jump: "on time", "late" or "refused".
         attempts: every planning, in order.
         plan: the plan that was tracked (None if refused).
@@ -498,11 +498,11 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
 
     Args:
         spec: a running motion (``obstacle`` section).
-        options: :class:`jumpcli.tracking.TrackOptions` (controller, model changes, a push timed
+        options: :class:`jumpcli.run.track.TrackOptions` (controller, model changes, a push timed
             from the start of takeoff, delay, noise); default: VBOC.
         run: :class:`RunOptions` (speed override, planning latency, a push during the run-up).
-        tuning: :class:`jumpcli.tracking.TrackTuning` (takeoff, flight and landing gains).
-        robot: SRB parameters of the planner (default: the motion's robot's, :func:`jumpcli.robot.robot_params`).
+        tuning: :class:`jumpcli.run.track.TrackTuning` (takeoff, flight and landing gains).
+        robot: SRB parameters of the planner (default: the motion's robot's, :func:`jumpcli.robots.params.robot_params`).
         plan_path: recorded in the rollout (the nominal plan file of ``jumpcli track``), optional.
         until: "end" (the whole sequence) or "handover" (stop at the start of the takeoff cycle:
             the run-up and the trigger alone, e.g. to study the planning from the measured state).
@@ -510,8 +510,8 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
     Raises:
         InputError: see :func:`check_running`; bad options.
     """
-    from jumpcli import tracking as trk
-    from jumpcli.rollout import PHASE_RUNUP, PHASE_SETTLE
+    from jumpcli.run import track as trk
+    from jumpcli.run.rollout import PHASE_RUNUP, PHASE_SETTLE
 
     if until not in ("end", "handover"):
         raise ValueError(f"until: 'end' or 'handover', got {until!r}")
@@ -690,9 +690,9 @@ def _finish(spec: MotionSpec, options: Any, tuning: Any, sim: Simulation, rec: A
             handover: int | None, wall0: float, geo: RunUpGeometry, run: RunOptions, plan_path: str | None,
             robot: RobotParams, until: str, runup_ctl: LocomotionController,
             effective: dict[str, Any]) -> RunResult:
-    """Hand over (takeoff, flight, landing by :func:`jumpcli.tracking.track_from`), resume the gait, record."""
-    from jumpcli import tracking as trk
-    from jumpcli.rollout import Rollout, score
+    """Hand over (takeoff, flight, landing by :func:`jumpcli.run.track.track_from`), resume the gait, record."""
+    from jumpcli.run import track as trk
+    from jumpcli.run.rollout import Rollout, score
 
     dt = CTRL_DT_S
     ob = spec.obstacle
@@ -771,12 +771,12 @@ def _resume_gait(spec: MotionSpec, sim: Simulation, rec: Any, ph: Any, geo: RunU
                  channel: Any, tuning: Any) -> tuple[str, str]:
     """The gait controller from the landing on, at ``initial.speed``, until ``run.after_landing`` after touchdown.
 
-    It runs at least until :data:`jumpcli.metrics.SETTLED_AFTER_S` after touchdown (plus a tick),
+    It runs at least until :data:`jumpcli.run.metrics.SETTLED_AFTER_S` after touchdown (plus a tick),
     when success is judged. The speed command ramps from the measured forward speed to
     ``initial.speed`` over :data:`_RESUME_RAMP_S`.
     """
-    from jumpcli.metrics import SETTLED_AFTER_S
-    from jumpcli.rollout import PHASE_GAIT
+    from jumpcli.run.metrics import SETTLED_AFTER_S
+    from jumpcli.run.rollout import PHASE_GAIT
 
     dt = CTRL_DT_S
     end = ph.touchdown + int(round(max(spec.run.after_landing_s, SETTLED_AFTER_S) / dt)) + 2

@@ -1,4 +1,4 @@
-"""The plan file: one ``.npz`` holding every array of a :class:`~jumpcli.planner.Plan` and a JSON header.
+"""The plan file: one ``.npz`` holding every array of a :class:`~jumpcli.plan.planner.Plan` and a JSON header.
 
 Layout (schema version :data:`SCHEMA_VERSION`, documented in the README):
 
@@ -12,7 +12,7 @@ Layout (schema version :data:`SCHEMA_VERSION`, documented in the README):
   ``tracking``).
 * one array per array field, named ``<group>.<field>`` (groups: ``plan``,
   ``reference``, ``prediction``, ``tracking``), in SI units and the frames named in
-  :mod:`jumpcli.planner`.
+  :mod:`jumpcli.plan.planner`.
 
 Everything loads with ``numpy.load(path, allow_pickle=False)``; :func:`load_plan` reads
 every array at once and checks each one's shape, dtype and finiteness and each header
@@ -37,13 +37,13 @@ import numpy as np
 
 from jumpcli import __version__
 from jumpcli.atomic import atomic_path, check_writable
-from jumpcli.choices import Choice, apply_choices
+from jumpcli.plan.choices import Choice, apply_choices
 from jumpcli.constants import N_FEET
 from jumpcli.errors import InputError, PlanFileError
-from jumpcli.linearize import N_CONTROL, N_STATE
-from jumpcli.motion import motion_from_text
-from jumpcli.planner import RICCATI_METHODS, Plan, Prediction, SolverStats, Tracking
-from jumpcli.reference import Reference
+from jumpcli.plan.linearize import N_CONTROL, N_STATE
+from jumpcli.plan.motion import motion_from_text
+from jumpcli.plan.planner import RICCATI_METHODS, Plan, Prediction, SolverStats, Tracking
+from jumpcli.plan.reference import Reference
 from jumpcli.robots.description import RobotDescription, load_robot_file, resolve_robot
 
 SCHEMA_VERSION: int = 1
@@ -85,7 +85,7 @@ def plan_to_arrays(plan: Plan, planning: dict[str, Any] | None = None) -> dict[s
     """Every array of ``plan`` plus the JSON ``header``, ready for ``np.savez``.
 
     ``planning``: the options it was planned with (``solver`` as asked, ``max_iter``), kept in the
-    header so that ``track`` can tell an up-to-date plan (:func:`jumpcli.pipeline.resolve_plan`).
+    header so that ``track`` can tell an up-to-date plan (:func:`jumpcli.run.pipeline.resolve_plan`).
     """
     arrays: dict[str, np.ndarray] = {}
     header = file_header(PLAN_KIND, SCHEMA_VERSION)
@@ -281,7 +281,7 @@ def _plan_shapes(knots: int, samples: int) -> dict[str, tuple[tuple[int, ...], s
 
 
 def plan_from_arrays(header: dict[str, Any], arrays: Any, where: str) -> Plan:
-    """The :class:`~jumpcli.planner.Plan` of :func:`plan_to_arrays`' output: its parsed ``header`` and
+    """The :class:`~jumpcli.plan.planner.Plan` of :func:`plan_to_arrays`' output: its parsed ``header`` and
     ``arrays`` (a mapping of the rest); ``where`` names the file in errors.
 
     Every part is checked: the motion text validates (and matches its hash), each header scalar

@@ -16,16 +16,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from jumpcli import so3
+from jumpcli.plan import so3
 from jumpcli.constants import CTRL_DT_S, GRAVITY_MPS2, N_FEET
 from jumpcli.errors import InfeasibleError, InputError, SolverError
-from jumpcli.linearize import N_CONTROL, N_STATE, linearize_trajectory
-from jumpcli.motion import MotionSpec, TrackingWeights
-from jumpcli.reference import Reference, StartState, build_reference
-from jumpcli.riccati import discrete_riccati, integrate_riccati, piecewise_linear_ab, suggest_substeps, zoh_discretize
-from jumpcli.robot import RobotParams, robot_params
-from jumpcli.srb import rotation_function
-from jumpcli.trajopt import DEFAULT_MAX_ITER, DEFAULT_SOLVER, TrajOptSolution, is_finite_solution, solve_takeoff
+from jumpcli.plan.linearize import N_CONTROL, N_STATE, linearize_trajectory
+from jumpcli.plan.motion import MotionSpec, TrackingWeights
+from jumpcli.plan.reference import Reference, StartState, build_reference
+from jumpcli.plan.riccati import discrete_riccati, integrate_riccati, piecewise_linear_ab, suggest_substeps, zoh_discretize
+from jumpcli.robots.params import RobotParams, robot_params
+from jumpcli.plan.srb import rotation_function
+from jumpcli.plan.trajopt import DEFAULT_MAX_ITER, DEFAULT_SOLVER, TrajOptSolution, is_finite_solution, solve_takeoff
 
 # A plan whose own liftoff misses the target by more than this is reported as
 # infeasible: the optimiser did its best within f_max, friction and reach.
@@ -77,8 +77,8 @@ class Tracking:
     M + 1 samples ``t_s`` = 0, ctrl_dt, ..., T (liftoff). Per sample: COM position and
     velocity (world), rotation body-to-world, body angular velocity, foot positions
     (4, 3) and ground forces (4, 3) in the world frame, stance flags; A (24, 24) and
-    B (24, 12) of the continuous error dynamics (:mod:`jumpcli.linearize`); P (24, 24) from
-    the Riccati equation (:mod:`jumpcli.riccati`) of ``riccati`` ("discrete": the sampled
+    B (24, 12) of the continuous error dynamics (:mod:`jumpcli.plan.linearize`); P (24, 24) from
+    the Riccati equation (:mod:`jumpcli.plan.riccati`) of ``riccati`` ("discrete": the sampled
     system's recursion, "continuous": the paper's RK4 integration). Q, R, P_f are the
     continuous weights used (the discrete recursion charges ``Q dt`` and ``R dt`` per tick).
 
@@ -130,7 +130,7 @@ class Plan:
     prediction: Prediction
     tracking: Tracking
     choices: tuple = ()
-    """The :class:`jumpcli.choices.Choice` values the planner chose for keys the motion file left out."""
+    """The :class:`jumpcli.plan.choices.Choice` values the planner chose for keys the motion file left out."""
 
     @property
     def target_landing_m(self) -> np.ndarray:
@@ -143,13 +143,13 @@ def plan_motion(spec: MotionSpec, robot: RobotParams | None = None, solver: str 
     """Run the whole planning pipeline for ``spec``, from ``start`` (world frame) if given.
 
     Without ``start`` the takeoff starts from the motion's nominal initial state (see
-    :func:`jumpcli.reference.build_reference`); a running jump's trigger passes the state
+    :func:`jumpcli.plan.reference.build_reference`); a running jump's trigger passes the state
     predicted at the start of the takeoff cycle.
 
     Raises:
         InfeasibleError: the target cannot be reached; SolverError: IPOPT or the Riccati integration failed.
     """
-    from jumpcli.choices import raise_push_for_clearance, resolve
+    from jumpcli.plan.choices import raise_push_for_clearance, resolve
 
     robot = robot or robot_params(spec.robot)
     spec, choices = resolve(spec, robot, start)
@@ -287,11 +287,11 @@ def resample_and_riccati(spec: MotionSpec, ref: Reference, sol: TrajOptSolution,
     """Linearly interpolate the plan at the control rate (rotations on SO(3)), then A, B, P and the QP's matrices.
 
     ``riccati`` "discrete" (the default): the error dynamics linearised at each tick's sample
-    are discretised exactly for a force held over the tick (:func:`jumpcli.riccati.zoh_discretize`)
+    are discretised exactly for a force held over the tick (:func:`jumpcli.plan.riccati.zoh_discretize`)
     and the finite-horizon discrete Riccati recursion of that sampled system gives P
-    (:func:`jumpcli.riccati.discrete_riccati`): exact for the 500 Hz controller, no substeps,
+    (:func:`jumpcli.plan.riccati.discrete_riccati`): exact for the 500 Hz controller, no substeps,
     never stiff. "continuous": the paper's differential Riccati equation by RK4, with the
-    substeps its stiffness at P_f asks for (:func:`jumpcli.riccati.suggest_substeps`).
+    substeps its stiffness at P_f asks for (:func:`jumpcli.plan.riccati.suggest_substeps`).
     """
     if riccati not in RICCATI_METHODS:
         raise InputError(f"--riccati: unknown method {riccati!r} (choose {', '.join(RICCATI_METHODS)})")

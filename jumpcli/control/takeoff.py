@@ -1,6 +1,6 @@
 """Takeoff tracking controllers: ground forces to realise at every control tick (docs/method.md section 5).
 
-Both controllers read the 500 Hz plan (:class:`jumpcli.planner.Tracking`) and answer
+Both controllers read the 500 Hz plan (:class:`jumpcli.plan.planner.Tracking`) and answer
 ``command(t_s, state) -> ForceCommand`` with the ground forces ON the robot, world frame,
 per foot (in the robot file's leg order). Mapping them to joint torques (the leg
 pushes on the ground with ``-f_i``) is the caller's job.
@@ -48,11 +48,11 @@ import numpy as np
 import osqp
 import scipy.sparse as sparse
 
-from jumpcli import so3
+from jumpcli.plan import so3
 from jumpcli.constants import N_FEET
 from jumpcli.errors import SolverError
-from jumpcli.linearize import N_CONTROL, _error_state_single, _plan_error_offset, error_state
-from jumpcli.planner import Plan, Tracking
+from jumpcli.plan.linearize import N_CONTROL, _error_state_single, _plan_error_offset, error_state
+from jumpcli.plan.planner import Plan, Tracking
 
 __all__ = [
     "TrackingState",
@@ -186,7 +186,7 @@ class ForceCommand:
         qp_failed: True when the QP gave no usable answer and the planned forces were used.
         qp_iterations: ADMM iterations of this tick's solve, a cold retry included (0 without a QP and
             for the VBOC's closed-form solve).
-        error_state: (24,) ``s`` about the plan sample (:func:`jumpcli.linearize.error_state`).
+        error_state: (24,) ``s`` about the plan sample (:func:`jumpcli.plan.linearize.error_state`).
     """
 
     forces_world_n: np.ndarray

@@ -1,7 +1,7 @@
 """The paper's Fig. 6 as data: a running jump's takeoff, reference vs VBOC vs open loop vs the optimisation.
 
-Plain numpy, no plotting: :mod:`jumpcli.recording` draws it in the Rerun recording and
-:mod:`jumpcli.figures` as a PNG (``jumpcli report --figure``).
+Plain numpy, no plotting: :mod:`jumpcli.report.recording` draws it in the Rerun recording and
+:mod:`jumpcli.report.figures` as a PNG (``jumpcli report --figure``).
 
 Every curve is on its own run's takeoff clock: ``t_s`` is the time since the start of that
 run's takeoff (the tracked plan's t = 0, the tick the takeoff controller took over), from 0
@@ -11,7 +11,7 @@ Euler angle about the body y axis in the plan's Euler sequence, unwrapped, deg) 
 rate (the body-frame angular velocity about y, deg/s). Kinds of curve (:class:`Series`):
 
 - ``reference``: the reference trajectory the optimisation starts from (docs/method.md sec. 2,
-  :class:`jumpcli.reference.Reference`) at its knots over the takeoff, then its ballistic
+  :class:`jumpcli.plan.reference.Reference`) at its knots over the takeoff, then its ballistic
   flight to its touchdown on the target (the flight the reference was built for);
 - ``optimization``: the NLP's solution at its knots over the takeoff (the 500 Hz plan the
   controllers track is its linear interpolation);
@@ -20,7 +20,7 @@ rate (the body-frame angular velocity about y, deg/s). Kinds of curve (:class:`S
 
 Which plan. A running jump plans its takeoff during the run, from the state predicted at
 the start of the takeoff cycle; the run folder's plan file holds only the nominal plan. The
-rollout keeps the plan it tracked (:attr:`jumpcli.rollout.Rollout.tracked_plan`), and that is
+rollout keeps the plan it tracked (:attr:`jumpcli.run.rollout.Rollout.tracked_plan`), and that is
 the plan drawn here.
 """
 
@@ -34,15 +34,15 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from jumpcli import so3
+from jumpcli.plan import so3
 from jumpcli.constants import GRAVITY_WORLD_MPS2
 from jumpcli.errors import InputError
-from jumpcli.euler import euler_from_rotation, unwrap_euler
+from jumpcli.plan.euler import euler_from_rotation, unwrap_euler
 
 if TYPE_CHECKING:
-    from jumpcli.motion import MotionSpec, Obstacle
-    from jumpcli.planner import Plan
-    from jumpcli.rollout import Rollout
+    from jumpcli.plan.motion import MotionSpec, Obstacle
+    from jumpcli.plan.planner import Plan
+    from jumpcli.run.rollout import Rollout
 
 __all__ = [
     "COMPARISON_WINDOW_S",
@@ -119,7 +119,7 @@ class TakeoffComparison:
 
     ``euler_seq`` is the plan's Euler sequence the pitch is read in; ``window_s`` the span from
     takeoff, s; ``plans`` maps a plan's reference series name to the recovered plan; ``obstacle``
-    the motion's :class:`jumpcli.motion.Obstacle` (world x from the robot's start, m).
+    the motion's :class:`jumpcli.plan.motion.Obstacle` (world x from the robot's start, m).
     """
 
     motion: str
@@ -144,7 +144,7 @@ def is_running(rollout: Rollout) -> bool:
 
 def took_off(rollout: Rollout) -> bool:
     """Whether a running rollout reached its takeoff (not refused, not fallen in the run-up)."""
-    from jumpcli.rollout import PHASE_TAKEOFF
+    from jumpcli.run.rollout import PHASE_TAKEOFF
 
     return is_running(rollout) and bool(np.any(np.asarray(rollout.phase) == PHASE_TAKEOFF))
 
@@ -168,7 +168,7 @@ def controller_label(controller: str) -> str:
 def rollout_names(rollouts: Sequence[Rollout]) -> list[str]:
     """Entity-path names of rollouts: the controller, lower case, other characters as ``_``; repeats ``_2``, ``_3``.
 
-    (The rule of :func:`jumpcli.recording.source_name`; the recording names its sources by this.)
+    (The rule of :func:`jumpcli.report.recording.source_name`; the recording names its sources by this.)
     """
     import re
 
@@ -339,11 +339,11 @@ def takeoff_comparison(rollouts: Sequence[Rollout], names: Sequence[str] | None 
         plan_series.append(_reference_series(plan, ref_name, f"Reference{suffix}", r, name, window_s,
                                              float(r.ctrl_dt_s)))
         plan_series.append(_optimization_series(plan, opt_name, f"Optimization{suffix}", r, name, window_s))
-    from jumpcli.motion import motion_from_text
+    from jumpcli.plan.motion import motion_from_text
 
     spec = motion_from_text(jumped[0][1].motion_text, jumped[0][1].motion_source)
     if seq is None:
-        from jumpcli.euler import sequence_for_axis
+        from jumpcli.plan.euler import sequence_for_axis
 
         seq = sequence_for_axis(spec.rotation.axis_body)
     labels = [controller_label(r.controller) for _, r in jumped]

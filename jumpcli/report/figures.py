@@ -16,7 +16,7 @@ import numpy as np
 from jumpcli.errors import InputError
 
 if TYPE_CHECKING:
-    from jumpcli.comparison import TakeoffComparison
+    from jumpcli.report.comparison import TakeoffComparison
 
 
 def require_matplotlib() -> Any:
@@ -166,9 +166,9 @@ def draw_takeoff_comparison(comparison: TakeoffComparison, title: str | None = N
     """The paper's Fig. 6 as a matplotlib Figure: a running jump's takeoff, reference vs VBOC vs open
     loop vs the optimisation.
 
-    Six panels (:data:`jumpcli.comparison.FIG6_LAYOUT`) over ``comparison.window_s`` from the start
+    Six panels (:data:`jumpcli.report.comparison.FIG6_LAYOUT`) over ``comparison.window_s`` from the start
     of each run's takeoff (s): COM x, COM z (m), pitch (deg) on top; COM velocity x, z (m/s) and
-    pitch rate (deg/s) below; world frame, body-frame rate (:mod:`jumpcli.comparison`). The
+    pitch rate (deg/s) below; world frame, body-frame rate (:mod:`jumpcli.report.comparison`). The
     reference is dashed, the optimisation's knots are dots, each rollout a solid line, a failed
     one labelled with what went wrong first and drawn thinner; a triangle marks each touchdown
     (the rollouts' measured ones, the reference's predicted one), a dotted line the plan's
@@ -179,7 +179,7 @@ def draw_takeoff_comparison(comparison: TakeoffComparison, title: str | None = N
     Raises:
         InputError: matplotlib is not installed, or the comparison holds no rollout.
     """
-    from jumpcli.comparison import FIG6_LAYOUT, KIND_OPTIMIZATION, KIND_REFERENCE, KIND_ROLLOUT, QUANTITY_LABELS
+    from jumpcli.report.comparison import FIG6_LAYOUT, KIND_OPTIMIZATION, KIND_REFERENCE, KIND_ROLLOUT, QUANTITY_LABELS
 
     plt = require_matplotlib()
     rollouts = comparison.of_kind(KIND_ROLLOUT)

@@ -47,7 +47,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from jumpcli import so3
+from jumpcli.plan import so3
 from jumpcli.constants import N_FEET
 
 __all__ = [
@@ -117,7 +117,7 @@ def _error_state_single(p: np.ndarray, R: np.ndarray, v: np.ndarray, w_body: np.
 
     ``offset`` is the plan's :func:`_plan_error_offset` (24,) and ``R_d_T`` its ``R_d^T``; a
     controller precomputes both per plan sample. Bit-identical to the batched path but for
-    ``eta``, which :func:`jumpcli.so3.log` computes on its scalar path.
+    ``eta``, which :func:`jumpcli.plan.so3.log` computes on its scalar path.
     """
     # offset is zero in the eta block, so s there is exactly log(R_d^T R).
     s = np.concatenate((p, so3.log(R_d_T @ R), v, w_body, feet.ravel()))

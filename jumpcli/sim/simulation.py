@@ -6,7 +6,7 @@ This is the only module of jumpcli that imports :mod:`mujoco`. It owns
   MJCF (a :class:`jumpcli.robots.description.RobotDescription`; default the bundled Mini Cheetah)
   with its position servos swapped for torque motors, plus the terrain;
 - the measurement of the robot the planner and controllers use (:func:`measure_robot`, behind
-  :func:`jumpcli.robot.robot_params`);
+  :func:`jumpcli.robots.params.robot_params`);
 - :class:`Simulation`, a thin wrapper around ``MjModel``/``MjData`` with what a tracking
   controller needs: reset on the terrain, torque steps, a measured state, foot Jacobians,
   contact forces and inverse dynamics.
@@ -37,9 +37,9 @@ from scipy.linalg.lapack import dgesv as _dgesv
 
 from jumpcli.constants import CTRL_DT_S, N_FEET, N_JOINTS
 from jumpcli.errors import InputError, SimulationError
-from jumpcli.robot import RobotParams
+from jumpcli.robots.params import RobotParams
 from jumpcli.robots.description import RobotDescription, default_robot
-from jumpcli.terrain import GAP_DEPTH_M, Gap, Terrain
+from jumpcli.plan.terrain import GAP_DEPTH_M, Gap, Terrain
 
 __all__ = [
     "DEFAULT_FRICTION_MU",
@@ -142,7 +142,7 @@ class RobotVariant:
         mass_scale: every body's mass times this (> 0); inertias scale with it.
         inertia_scale: every body's rotational inertia times this, on top of ``mass_scale`` (> 0).
         payload_kg: a point-like extra mass (>= 0) welded to the trunk at its origin, with the
-            inertia of a uniform box (:attr:`jumpcli.robot.RobotParams.payload_box_m`: a load strapped
+            inertia of a uniform box (:attr:`jumpcli.robots.params.RobotParams.payload_box_m`: a load strapped
             along the back).
     """
 
@@ -340,7 +340,7 @@ def build_scene_xml(terrain: Terrain, friction_mu: float, variant: RobotVariant 
 
     The ground is a plane at z = 0 when there are no gaps; with gaps it is a plane at
     ``z = -GAP_DEPTH_M`` under slabs whose tops are at z = 0 everywhere except the gap
-    strips. Every :class:`~jumpcli.terrain.TerrainBox` becomes a static box. All terrain
+    strips. Every :class:`~jumpcli.plan.terrain.TerrainBox` becomes a static box. All terrain
     geoms use Coulomb friction ``friction_mu`` (condim 3).
 
     Args:
@@ -369,7 +369,7 @@ def build_scene_xml(terrain: Terrain, friction_mu: float, variant: RobotVariant 
     if desc.actuators == "position":
         _swap_servos(root, desc, authored)
     if not variant.is_nominal:
-        from jumpcli.robot import robot_params
+        from jumpcli.robots.params import robot_params
 
         box = robot_params(desc).payload_box_m if variant.payload_kg > 0.0 else (0.0, 0.0, 0.0)
         _apply_variant(root, variant, desc, authored, box)
@@ -711,9 +711,9 @@ def measure_robot(robot: RobotDescription | None = None) -> RobotParams:
     :class:`_LegGeometry`; torque limits from the motors; each leg's reflected inertia about its
     hip axis (the joint-space mass matrix's hip entry, trunk held); each leg's vertical force bound,
     ``min_j tau_max,j / |(J^T e_z)_j|`` over its joints, at the stand pose and in the static jump's
-    crouch (the trunk lowered by :data:`jumpcli.robot.CROUCH_FRACTION` of the leg, the feet where they
+    crouch (the trunk lowered by :data:`jumpcli.robots.params.CROUCH_FRACTION` of the leg, the feet where they
     stand); the trunk's collision box and the robot's reach ahead of its COM. The rules of
-    :class:`jumpcli.robot.RobotParams` take it from there.
+    :class:`jumpcli.robots.params.RobotParams` take it from there.
 
     Raises:
         InputError: the robot file and its MJCF do not agree (a name missing, a leg of another
@@ -767,9 +767,9 @@ def measure_robot(robot: RobotDescription | None = None) -> RobotParams:
         return out
 
     bound_stand = force_bound(data, contacts_world)
-    # The static jump's crouch (jumpcli.robot.CROUCH_FRACTION of the leg): the trunk lowered, the feet where
+    # The static jump's crouch (jumpcli.robots.params.CROUCH_FRACTION of the leg): the trunk lowered, the feet where
     # they stand; the push starts there, with the knees most flexed.
-    from jumpcli.robot import CROUCH_FRACTION
+    from jumpcli.robots.params import CROUCH_FRACTION
 
     crouch_m = CROUCH_FRACTION * float(np.mean(legs.l1 + legs.l2))
     centres_trunk = (data.geom_xpos[ids.foot_geom] - data.xpos[trunk]) @ rot_world_trunk + [0.0, 0.0, crouch_m]
@@ -1571,7 +1571,7 @@ class Simulation:
 
 
 # --- geometry for recordings ---
-# What jumpcli.recording needs to draw the robot without importing mujoco: each geom of the
+# What jumpcli.report.recording needs to draw the robot without importing mujoco: each geom of the
 # MJCF in its body's frame, and the world poses of those bodies along a qpos trajectory.
 
 _GEOM_KINDS: dict[int, str] = {

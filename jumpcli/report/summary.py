@@ -17,7 +17,7 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from jumpcli.planner import Plan
+from jumpcli.plan.planner import Plan
 
 # Below this planned horizontal distance a jump is "in place": no % of the distance (metrics' rule).
 IN_PLACE_BELOW_M: float = 0.05

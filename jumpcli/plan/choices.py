@@ -7,7 +7,7 @@ rotation and terrain) and the robot (mass, inertia, hip layout, force bound); ex
 keys in the file always win. Every choice is returned as a :class:`Choice` (the key, the
 value, the rule's reason) and reported in the plan summary, its JSON and the plan file.
 
-The takeoff horizon (chosen when the file is read, :func:`jumpcli.motion.default_takeoff`): the
+The takeoff horizon (chosen when the file is read, :func:`jumpcli.plan.motion.default_takeoff`): the
 paper's, by gait: 13 knots of 20 ms from a stand, 17 of 25 ms continuing a running gait.
 
 A running takeoff (:func:`_running_rules`) continues a gait at speed from a measured state: its
@@ -16,7 +16,7 @@ starts from 0.4, and the tracking weights on the COM's position and velocity and
 robot's spin are three times the static ones (it starts off its plan, from the run-up).
 
 The push: the reference's vertical acceleration ``(beta + gamma t/T) sum phi f_max / m``
-(:func:`jumpcli.reference.vertical_profile`) keeps ``beta`` and takes the
+(:func:`jumpcli.plan.reference.vertical_profile`) keeps ``beta`` and takes the
 *least* ``gamma``, from the paper's 0.45 up (0.4 running), in steps of :data:`GAMMA_STEP`, whose
 reference takeoff and flight
 
@@ -29,7 +29,7 @@ reference takeoff and flight
 3. **land a spin the landing can stop**: the liftoff spin about the rotation axis is at
    most ``sqrt(2 alpha theta)``: the rate the feet's largest landing torque (all four
    down, half of them at f_max, :func:`torque_capacity_nm`) stops within
-   ``theta`` = half the upright tilt of :data:`jumpcli.metrics.UPRIGHT_TILT_MAX_DEG`;
+   ``theta`` = half the upright tilt of :data:`jumpcli.run.metrics.UPRIGHT_TILT_MAX_DEG`;
 4. **stay within the robot**: every foot's reference force within f_max, the takeoff's
    horizontal impulse within friction (``mu`` times the vertical one), and, from a stand
    (the feet where they are until liftoff), the COM's travel while they push within the
@@ -58,9 +58,9 @@ import numpy as np
 
 from jumpcli.constants import GRAVITY_MPS2, N_FEET
 from jumpcli.errors import InfeasibleError
-from jumpcli.motion import MotionSpec, ReferenceParams, Rotation, TrackingWeights
-from jumpcli.robot import RobotParams
-from jumpcli.terrain import Terrain
+from jumpcli.plan.motion import MotionSpec, ReferenceParams, Rotation, TrackingWeights
+from jumpcli.robots.params import RobotParams
+from jumpcli.plan.terrain import Terrain
 
 GAMMA_STEP: float = 0.025
 ONSET_MAX: float = 0.8
@@ -173,7 +173,7 @@ class _Candidates:
 
 def _candidates(spec: MotionSpec, robot: RobotParams, p0: np.ndarray, v0: np.ndarray, land_xy: np.ndarray,
                 z_td: float, gammas: np.ndarray) -> _Candidates:
-    from jumpcli.reference import vertical_profile
+    from jumpcli.plan.reference import vertical_profile
 
     c = spec.contacts
     K, dt = c.shape[0], spec.takeoff.dt_s
@@ -251,7 +251,7 @@ def flight_clearance_problem(spec: MotionSpec, robot: RobotParams, p_lo: np.ndar
         return None
     T_f = float(flight_s)
     p_lo, v_lo = np.asarray(p_lo, dtype=float), np.asarray(v_lo, dtype=float)
-    from jumpcli.tracking import TrackTuning
+    from jumpcli.run.track import TrackTuning
 
     tuning = TrackTuning().resolved(robot)
     h_stand = robot.com_height_stand_m
@@ -309,7 +309,7 @@ def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[Mo
 
     Args:
         spec: the validated motion; robot: the planner's model; start: the measured takeoff
-            state of a running jump (:class:`jumpcli.reference.StartState`) or None.
+            state of a running jump (:class:`jumpcli.plan.reference.StartState`) or None.
 
     Returns:
         (the motion to plan, the choices made).
@@ -317,8 +317,8 @@ def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[Mo
     Raises:
         InfeasibleError: no push within the robot's limits does the motion; the message names the limit.
     """
-    from jumpcli.metrics import UPRIGHT_TILT_MAX_DEG
-    from jumpcli.reference import initial_com_height_m
+    from jumpcli.run.metrics import UPRIGHT_TILT_MAX_DEG
+    from jumpcli.plan.reference import initial_com_height_m
 
     src = spec.source
     given = spec.given

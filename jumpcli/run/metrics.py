@@ -1,6 +1,6 @@
 """Landing metrics and success of a tracking rollout, from its per-tick record alone.
 
-Everything here is plain numpy on the arrays a rollout stores (:class:`jumpcli.rollout.Rollout`),
+Everything here is plain numpy on the arrays a rollout stores (:class:`jumpcli.run.rollout.Rollout`),
 so a saved or replayed rollout is scored exactly like a fresh one. Events come from
 contact, never from the clock:
 
@@ -13,7 +13,7 @@ liftoff time is. World frame, SI units.
 
 Success (issue 3): the robot left the ground, touched down, its trunk touched nothing, no
 part of it struck an obstacle during takeoff or flight (a hurdle, a platform's edge, a gap's
-wall or floor: :meth:`jumpcli.simulator.Simulation.obstacle_strikes`), it touched down on
+wall or floor: :meth:`jumpcli.sim.simulation.Simulation.obstacle_strikes`), it touched down on
 the landing surface (the flat patch of terrain holding the target, ``landing_region``: past
 a gap's or a hurdle's far side, on a platform's top), and :data:`SETTLED_AFTER_S` after
 touchdown it is upright (the trunk's z axis within :data:`UPRIGHT_TILT_MAX_DEG` of the
@@ -249,7 +249,7 @@ def compute_metrics(*, status: str, ctrl_dt_s: float, takeoff_start: int, foot_c
                     strike_pos_m: np.ndarray | None = None, strike_labels: tuple[str, ...] = (),
                     landing_region: dict[str, Any] | None = None, no_jump_reason: str | None = None,
                     status_message: str = "") -> TrackMetrics:
-    """Score a rollout from its per-tick arrays (n ticks; shapes as in :class:`jumpcli.rollout.Rollout`).
+    """Score a rollout from its per-tick arrays (n ticks; shapes as in :class:`jumpcli.run.rollout.Rollout`).
 
     ``trunk_contact`` None (a record without it): every non-foot contact counts as the trunk's.
     ``liftoff_after``: see :func:`find_events`. ``support_window_ticks`` > 0 (a running jump
@@ -258,7 +258,7 @@ def compute_metrics(*, status: str, ctrl_dt_s: float, takeoff_start: int, foot_c
     bound has two feet down at a time), not only at the judgement tick. ``strike`` (n,),
     ``strike_pos_m`` (n, 3), ``strike_labels``: the obstacle strikes per tick (None: none
     recorded). ``landing_region``: the landing surface
-    (:meth:`jumpcli.terrain.SupportPatch.as_dict`); None: anywhere. ``no_jump_reason``: why
+    (:meth:`jumpcli.plan.terrain.SupportPatch.as_dict`); None: anywhere. ``no_jump_reason``: why
     the run ended before a jump was tried (a running jump the trigger refused), named instead
     of "never left the ground". ``status_message``: why a run that is not "ok" ended; a
     "controller_failed" run's first failure is "controller failed: " and it.
@@ -426,7 +426,7 @@ def compute_metrics(*, status: str, ctrl_dt_s: float, takeoff_start: int, foot_c
 def _landing_miss(com_xy: np.ndarray, region: dict[str, Any]) -> tuple[float, str]:
     """How far, m, ``com_xy`` (2,) is outside the landing region (0 inside), and a phrase naming where.
 
-    ``region``: :meth:`jumpcli.terrain.SupportPatch.as_dict` (None for an unbounded side).
+    ``region``: :meth:`jumpcli.plan.terrain.SupportPatch.as_dict` (None for an unbounded side).
     """
     worst, where = 0.0, "on the landing surface"
     for axis, name in enumerate("xy"):

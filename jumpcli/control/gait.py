@@ -1,13 +1,13 @@
 """Locomotion: pronk, bound and trot at a commanded forward speed (issue 5, first part).
 
 A controller of our own that takes the simulated robot from standing to a steady gait at 0 to
-its top speed (:attr:`jumpcli.robot.RobotParams.top_speed_mps`) forward on flat ground. Three parts, all at the 500 Hz
+its top speed (:attr:`jumpcli.robots.params.RobotParams.top_speed_mps`) forward on flat ground. Three parts, all at the 500 Hz
 control rate (:data:`jumpcli.constants.CTRL_DT_S`, torques held in between):
 
 - **Gait clock** (:meth:`LocomotionController.phase`): period and duty factor per gait; a
   foot ``k`` is scheduled in stance while ``(phase - offset_k) mod 1 < duty``. Offsets:
   pronk all four together, bound fronts then hinds, trot the diagonals front-right + hind-left
-  then front-left + hind-right (which leg is where: from its hip, :func:`jumpcli.motion.gait_groups`).
+  then front-left + hind-right (which leg is where: from its hip, :func:`jumpcli.plan.motion.gait_groups`).
   Phase 0 is the start of a cycle: the touchdown of the first group (all feet for the
   pronk, the fronts for the bound, FR+HL for the trot). A jump trigger plans "the gait's
   next cycle" from :attr:`GaitPhase.time_to_next_cycle_s`.
@@ -28,7 +28,7 @@ control rate (:data:`jumpcli.constants.CTRL_DT_S`, torques held in between):
   ``hip(t_td) + v T_stance / 2 + k (v - v_cmd)``, tracked by ``J^T`` of a world-frame
   spring-damper (or joint PD on the closed-form IK, :attr:`GaitParams.swing_control`)
   with the trajectory's velocity as feed-forward. Torques are clamped to the motor limits
-  (:meth:`jumpcli.simulator.Simulation.clamp_torques`). Measured contact
+  (:meth:`jumpcli.sim.simulation.Simulation.clamp_torques`). Measured contact
   switches a late swing foot that touches down to stance and keeps a scheduled stance foot
   that has not touched down yet reaching down (up to a time-out), which keeps MuJoCo's real
   contacts and the clock in step.
@@ -37,7 +37,7 @@ Entry points: :class:`GaitParams`, :class:`LocomotionController`, :func:`run_gai
 
 Tuning (on the Mini Cheetah, flat ground; ``run_gait`` at 0.5, 1.0 and 1.3 m/s for every gait,
 on ground friction 1.0 and 0.4, with a 2 kg payload, masses +-10 %, a 0.5 s ramp, 60 N lateral
-pushes and 12 s runs; all held). The robot-sized values are rules of :class:`jumpcli.robot.RobotParams`
+pushes and 12 s runs; all held). The robot-sized values are rules of :class:`jumpcli.robots.params.RobotParams`
 that give these on the Mini Cheetah (:meth:`GaitParams.resolved`): the period (dynamic similarity),
 swing height, body height (the stand COM height), Raibert bound, force bound and swing gains.
 
@@ -56,7 +56,7 @@ swing height, body height (the stand COM height), Raibert bound, force bound and
 
 Frames and units: world z up, SI, angles in rad; per-foot arrays in the robot file's leg order,
 (12,) joint arrays in its joint order; forces are those the
-ground applies ON the robot. Only :mod:`jumpcli.simulator` touches MuJoCo; this module
+ground applies ON the robot. Only :mod:`jumpcli.sim.simulation` touches MuJoCo; this module
 composes its public methods.
 """
 
@@ -75,8 +75,8 @@ import scipy.sparse as sparse
 
 from jumpcli.constants import CTRL_DT_S, GRAVITY_MPS2, N_FEET, N_JOINTS
 from jumpcli.errors import InputError, SimulationError, SolverError, check_range
-from jumpcli.robot import RobotParams
-from jumpcli.simulator import MeasuredState, Simulation
+from jumpcli.robots.params import RobotParams
+from jumpcli.sim.simulation import MeasuredState, Simulation
 
 __all__ = [
     "GAITS",
@@ -108,8 +108,8 @@ _ROBOT_FIELDS: tuple[str, ...] = ("period_s", "swing_height_m", "body_height_m",
 
 def gait_offsets(gait: str, robot: RobotParams) -> tuple[float, float, float, float]:
     """(4,) stance-start phase of each foot (the robot's leg order), fractions of the period: 0 for the
-    group that touches down first (:func:`jumpcli.motion.gait_groups`), 0.5 for the other; all 0 for a pronk."""
-    from jumpcli.motion import gait_groups
+    group that touches down first (:func:`jumpcli.plan.motion.gait_groups`), 0.5 for the other; all 0 for a pronk."""
+    from jumpcli.plan.motion import gait_groups
 
     first, _ = gait_groups(gait, robot.leg_front, robot.leg_left)
     return tuple(0.0 if f else 0.5 for f in first.tolist())  # type: ignore[return-value]
@@ -130,7 +130,7 @@ _DLS_DAMPING = 1e-4
 class _OsqpOutputToStderr:
     """``with _OsqpOutputToStderr():`` around OSQP calls: osqp 1.x prints some messages to
     ``sys.stdout`` despite ``verbose=False``, and the CLI's stdout carries JSON only (the
-    same guard as :mod:`jumpcli.controllers`')."""
+    same guard as :mod:`jumpcli.control.takeoff`')."""
 
     __slots__ = ("_stdout",)
 
@@ -165,7 +165,7 @@ def _check_speed(speed_mps: Any, top_speed_mps: float, name: str = "speed_mps") 
 class GaitParams:
     """A gait and every gain of :class:`LocomotionController`; validated (InputError naming the field).
 
-    Fields left at None are the robot's, by the rules of :class:`jumpcli.robot.RobotParams`
+    Fields left at None are the robot's, by the rules of :class:`jumpcli.robots.params.RobotParams`
     (:meth:`resolved`, which :class:`LocomotionController` applies): the period, swing height, body
     height (the stand COM height), force bound, Raibert bound and swing gains.
 
@@ -202,7 +202,7 @@ class GaitParams:
             ``touchdown_probe_mps`` for at most this long, s, then counts as stance anyway.
         touchdown_probe_mps: downward speed of a late foot, m/s.
         torque_mapping: "jacobian-transpose" (``bias - J^T f``) or "inverse-dynamics"
-            (:meth:`jumpcli.simulator.Simulation.inverse_dynamics_torques`).
+            (:meth:`jumpcli.sim.simulation.Simulation.inverse_dynamics_torques`).
         osqp_eps: OSQP's absolute and relative tolerance.
         osqp_max_iter: OSQP's iteration cap per solve.
     """
@@ -299,7 +299,7 @@ class GaitParams:
 
     def resolved(self, robot: RobotParams) -> "GaitParams":
         """These parameters with every field left at None set by ``robot``'s rules; InputError when the body
-        height is outside the robot's range (:attr:`jumpcli.robot.RobotParams.gait_body_height_range_m`)."""
+        height is outside the robot's range (:attr:`jumpcli.robots.params.RobotParams.gait_body_height_range_m`)."""
         flight_kp, flight_kd = robot.flight_gains
         cart_kp, cart_kd = robot.swing_cartesian_gains
         rules = {"period_s": robot.gait_period_s, "swing_height_m": robot.gait_swing_height_m,
@@ -851,7 +851,7 @@ class LocomotionController:
 
         Args:
             t_s: controller time, s (the gait clock's time base), advancing by :data:`CTRL_DT_S`.
-            ms: the measured state (world frame; see :class:`jumpcli.simulator.MeasuredState`).
+            ms: the measured state (world frame; see :class:`jumpcli.sim.simulation.MeasuredState`).
             v_cmd_mps: forward speed command along the initial heading, 0 to the robot's top speed.
 
         Raises:
@@ -1201,7 +1201,7 @@ def run_gait(sim: Simulation, gait: "str | GaitParams", speed_mps: float, durati
         duration_s: simulated time from the start, s (0 < duration <= 60).
         ramp_s: the speed ramp's duration after the gait starts, s (>= 0).
         stand_s: standing (balanced by the same controller) before the gait starts, s (>= 0).
-        robot: SRB parameters (default: the simulated robot's, :func:`jumpcli.robot.robot_params`).
+        robot: SRB parameters (default: the simulated robot's, :func:`jumpcli.robots.params.robot_params`).
         from_stand: reset ``sim`` to its stand pose first; else start from its current state.
 
     Returns:
@@ -1213,7 +1213,7 @@ def run_gait(sim: Simulation, gait: "str | GaitParams", speed_mps: float, durati
     """
     params = gait if isinstance(gait, GaitParams) else GaitParams(gait=gait)
     if robot is None:
-        from jumpcli.robot import robot_params
+        from jumpcli.robots.params import robot_params
 
         robot = robot_params(sim.robot)
     speed = _check_speed(speed_mps, robot.top_speed_mps)

@@ -5,7 +5,7 @@ one ``.rrd`` file (atomically) and can also stream the same data to a viewer.
 
 Timelines. A static jump lives on one timeline, :data:`TIMELINE` (``"sim_time"``, seconds since
 the start of takeoff, the plan's t = 0; a rollout's stand before takeoff has negative times).
-A running jump (a rollout with a ``run`` record, :mod:`jumpcli.running`) puts the run-up and the
+A running jump (a rollout with a ``run`` record, :mod:`jumpcli.run.running`) puts the run-up and the
 jump on one time line too, the simulation time: ``sim_time`` is then seconds since the start of
 the run's stand (``Rollout.t_s``), the reference drawn from the start of its run's takeoff; a
 second timeline, :data:`TAKEOFF_TIMELINE` (``"takeoff_time"``, seconds since the start of each
@@ -42,7 +42,7 @@ Entity layout (``<src>`` is ``reference`` for the plan, else the rollout's contr
   velocities ``joint_vel_radps/<joint>`` and applied torques ``torque_nm/<joint>``, and at takeoff
   ticks the controller's ``tick_time_us`` and the QP's ``qp_iterations``. Beside each angle and
   torque, ``plots/<quantity>/<joint>/limits`` draws the model's limits (two lines: the scene's
-  ``jnt_range`` and motor torque range, :func:`jumpcli.simulator.joint_limits`; it states no
+  ``jnt_range`` and motor torque range, :func:`jumpcli.sim.simulation.joint_limits`; it states no
   velocity limit).
 - ``contact/<src>/<foot>``: each foot's contact as a state lane (``down``/``up``; planned for the
   reference, up to its predicted touchdown; measured for a rollout); ``contact/<src>/legs``: a
@@ -55,9 +55,9 @@ Entity layout (``<src>`` is ``reference`` for the plan, else the rollout's contr
   ``takeoff_start``, the plan's t = 0; the measured ``liftoff`` and ``touchdown``): one text-log
   row at the mark's time each (a dot in the time panel); ``world/<src>/marks``: the COM at each
   mark, labelled points (static).
-- ``fig6/<quantity>/<series>`` (running jumps that took off; :mod:`jumpcli.comparison`): the
-  paper's Fig. 6, over :data:`jumpcli.comparison.COMPARISON_WINDOW_S` from the start of each
-  run's takeoff, for the quantities of :data:`jumpcli.comparison.QUANTITIES` (COM x and z, COM
+- ``fig6/<quantity>/<series>`` (running jumps that took off; :mod:`jumpcli.report.comparison`): the
+  paper's Fig. 6, over :data:`jumpcli.report.comparison.COMPARISON_WINDOW_S` from the start of each
+  run's takeoff, for the quantities of :data:`jumpcli.report.comparison.QUANTITIES` (COM x and z, COM
   velocity x and z, pitch in deg, pitch rate in deg/s): ``reference`` (the sec. 2 reference and
   its flight, a line), ``optimization`` (the NLP's knots, points) of the plan the run tracked,
   and one line per rollout (``vboc``, ``open_loop``). On ``takeoff_time`` they start at 0, on
@@ -65,7 +65,7 @@ Entity layout (``<src>`` is ``reference`` for the plan, else the rollout's contr
   :func:`write_recording`'s ``comparison_rollouts``) appears here only.
 
 For a running jump the reference (``world/reference``, ``plots/*/reference``) is the plan the
-run tracked, planned during the run and kept in the rollout (:func:`jumpcli.comparison.tracked_plan`;
+run tracked, planned during the run and kept in the rollout (:func:`jumpcli.report.comparison.tracked_plan`;
 the plan file holds only the nominal plan, drawn instead, with a note, for an older rollout).
 
 A default blueprint lays this out as one 3D view per rollout (one for a plan alone), the phase,
@@ -86,20 +86,20 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from jumpcli import so3
+from jumpcli.plan import so3
 from jumpcli.atomic import atomic_path
-from jumpcli.comparison import (FIG6_LAYOUT, KIND_OPTIMIZATION, KIND_REFERENCE, QUANTITIES, QUANTITY_LABELS,
+from jumpcli.report.comparison import (FIG6_LAYOUT, KIND_OPTIMIZATION, KIND_REFERENCE, QUANTITIES, QUANTITY_LABELS,
                                 TakeoffComparison, is_running, rollout_names, takeoff_comparison, takeoff_start_sim_s,
                                 took_off)
 from jumpcli.constants import GRAVITY_WORLD_MPS2, N_FEET
 from jumpcli.errors import InputError
-from jumpcli.euler import euler_from_rotation, unwrap_euler
-from jumpcli.planner import Plan
-from jumpcli.simulator import PAYLOAD_BODY, GeomSpec, JointLimits, body_poses, joint_limits, robot_geoms
-from jumpcli.terrain import Terrain
+from jumpcli.plan.euler import euler_from_rotation, unwrap_euler
+from jumpcli.plan.planner import Plan
+from jumpcli.sim.simulation import PAYLOAD_BODY, GeomSpec, JointLimits, body_poses, joint_limits, robot_geoms
+from jumpcli.plan.terrain import Terrain
 
 if TYPE_CHECKING:
-    from jumpcli.rollout import Rollout
+    from jumpcli.run.rollout import Rollout
 
 __all__ = [
     "APPLICATION_ID",
@@ -195,7 +195,7 @@ class _Track:
     ``marks``: :class:`_Mark` s on ``t_s``'s clock. ``contact_t_s`` (k,) and ``contact`` (k, 4): the
     feet's contact (planned or measured) for the lanes. A rollout also has ``leg_contact`` (n,), the
     joint angles, velocities and applied torques (n, 12), ``tick_time_us``, ``qp_iterations`` and
-    ``qp_failed`` (n,), and ``limits``, its scene's :class:`jumpcli.simulator.JointLimits`.
+    ``qp_failed`` (n,), and ``limits``, its scene's :class:`jumpcli.sim.simulation.JointLimits`.
     ``leg_names`` (4,) and ``joint_names`` (12,): its robot's (plot and lane names).
     """
 
@@ -292,14 +292,14 @@ def _plan_track(plan: Plan, start_s: float = 0.0, running: bool = False) -> _Tra
     )
 
 
-# Rollout phase codes (jumpcli.rollout.PHASES) as the names drawn: its "settle" is the stand.
+# Rollout phase codes (jumpcli.run.rollout.PHASES) as the names drawn: its "settle" is the stand.
 _ROLLOUT_PHASE_NAMES: dict[str, str] = {"settle": "stand"}
 
 
 def _rollout_track(rollout: Rollout, source: str, running: bool = False) -> _Track:
     """A rollout, its phase changes, marks and touchdown: on the plan's clock (``t_takeoff_s``), or
     with ``running`` on the simulation time (``t_s``) with its takeoff start as the offset."""
-    from jumpcli.rollout import PHASES as ROLLOUT_PHASES
+    from jumpcli.run.rollout import PHASES as ROLLOUT_PHASES
 
     t = np.asarray(rollout.t_s if running else rollout.t_takeoff_s, dtype=float)
     offset = takeoff_start_sim_s(rollout) if running else None

@@ -3,18 +3,18 @@
 Wherever jumpcli takes a controller (``jumpcli track --controller``, ``jumpcli batch
 --controllers``, a sweep file's ``controllers:``) it takes one string:
 
-- a built-in name (:data:`jumpcli.tracking.CONTROLLERS`: ``vboc``, ``open-loop``);
+- a built-in name (:data:`jumpcli.run.track.CONTROLLERS`: ``vboc``, ``open-loop``);
 - the name of an entry point in the group :data:`ENTRY_POINT_GROUP` (``jumpcli.controllers``)
   that an installed package declares (``[project.entry-points."jumpcli.controllers"]`` in its
   ``pyproject.toml``: ``pd-com = "pd_com_controller:PDComController"``);
 - ``package.module:Name``: a module on the Python path and a name in it (dotted for an attribute
   of an attribute), no installation needed.
 
-The interface is the built-in controllers' (:mod:`jumpcli.controllers`): ``Name`` is a factory
-(a class, usually) called with the :class:`jumpcli.planner.Plan` once per rollout, returning an
+The interface is the built-in controllers' (:mod:`jumpcli.control.takeoff`): ``Name`` is a factory
+(a class, usually) called with the :class:`jumpcli.plan.planner.Plan` once per rollout, returning an
 object with ``reset()`` (called at the start of takeoff) and ``command(t_s, state) ->
 ForceCommand`` (called every 2 ms control tick of the takeoff, ``t_s`` since its start, ``state``
-a :class:`jumpcli.controllers.TrackingState`). Flight and landing are jumpcli's own for every
+a :class:`jumpcli.control.takeoff.TrackingState`). Flight and landing are jumpcli's own for every
 controller (README, "Your own controller", says why).
 
 A plugin's controller runs behind :class:`CheckedController`, which turns anything it raises,
@@ -164,7 +164,7 @@ _COMMAND_ARRAYS: tuple[tuple[str, tuple[int, ...]], ...] = (
 
 
 def check_command(name: str, t_s: float, cmd: Any) -> Any:
-    """``cmd`` if it is a usable :class:`jumpcli.controllers.ForceCommand` (its arrays as float arrays).
+    """``cmd`` if it is a usable :class:`jumpcli.control.takeoff.ForceCommand` (its arrays as float arrays).
 
     Usable: a ``ForceCommand`` whose ``forces_world_n`` and ``planned_forces_world_n`` are (4, 3)
     and ``error_state`` (24,), every entry finite; ``qp_status`` a string, ``qp_failed`` a bool,
@@ -173,11 +173,11 @@ def check_command(name: str, t_s: float, cmd: Any) -> Any:
     Raises:
         ControllerError: naming the controller ``name``, the tick ``t_s`` and what is wrong.
     """
-    from jumpcli.controllers import ForceCommand
+    from jumpcli.control.takeoff import ForceCommand
 
     where = f"controller {name}: command() at t = {t_s:.3f} s returned"
     if not isinstance(cmd, ForceCommand):
-        raise ControllerError(f"{where} a {type(cmd).__name__}, expected a jumpcli.controllers.ForceCommand")
+        raise ControllerError(f"{where} a {type(cmd).__name__}, expected a jumpcli.control.takeoff.ForceCommand")
     arrays = {}
     for field, shape in _COMMAND_ARRAYS:
         value = getattr(cmd, field)
@@ -212,7 +212,7 @@ def _raised(name: str, call: str, exc: BaseException) -> ControllerError:
 
 
 class CheckedController:
-    """A plugin's controller, each call checked (see the module docstring); a :class:`jumpcli.controllers.Controller`.
+    """A plugin's controller, each call checked (see the module docstring); a :class:`jumpcli.control.takeoff.Controller`.
 
     ``reset()`` does not raise: a reset that failed fails the next ``command()`` (the first tick
     of takeoff), so that the failure ends the rollout like any other, recorded in it.
@@ -225,7 +225,7 @@ class CheckedController:
                                       f"which has no {method}() method")
         self.name = name
         self.inner = inner
-        self.tracking = plan.tracking        # as the built-ins have it (jumpcli.controllers.time_ticks reads it)
+        self.tracking = plan.tracking        # as the built-ins have it (jumpcli.control.takeoff.time_ticks reads it)
         self._reset_failure: ControllerError | None = None
 
     def reset(self) -> None:

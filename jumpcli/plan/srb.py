@@ -18,7 +18,7 @@ import casadi as ca
 import numpy as np
 
 from jumpcli.constants import GRAVITY_WORLD_MPS2, N_FEET
-from jumpcli.euler import rates_from_body_omega_sym, rotation_sym
+from jumpcli.plan.euler import rates_from_body_omega_sym, rotation_sym
 
 STATE_DIM: int = 12
 

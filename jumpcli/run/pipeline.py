@@ -1,7 +1,7 @@
 """The commands' work, free of any CLI: resolve inputs, run the stages, write the files.
 
-plan: motion file -> :class:`jumpcli.planner.Plan` -> ``runs/<motion>/plan.npz``;
-track: plan -> :class:`jumpcli.rollout.Rollout` -> ``runs/<motion>/track-<controller>.npz``;
+plan: motion file -> :class:`jumpcli.plan.planner.Plan` -> ``runs/<motion>/plan.npz``;
+track: plan -> :class:`jumpcli.run.rollout.Rollout` -> ``runs/<motion>/track-<controller>.npz``;
 report: run folders -> Rerun recording + landing rows; batch rows come from :func:`evaluate_motion`.
 """
 
@@ -14,14 +14,14 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from jumpcli import runs
+from jumpcli.run import runs
 from jumpcli.errors import InputError, PlanFileError
-from jumpcli.motion import MotionSpec, load_motion, resolve_motion_path
+from jumpcli.plan.motion import MotionSpec, load_motion, resolve_motion_path
 from jumpcli.atomic import check_writable
-from jumpcli.planfile import PLAN_KIND, check_plan_path, load_plan, read_header, save_plan
-from jumpcli.planner import DEFAULT_RICCATI, Plan, plan_motion
+from jumpcli.plan.planfile import PLAN_KIND, check_plan_path, load_plan, read_header, save_plan
+from jumpcli.plan.planner import DEFAULT_RICCATI, Plan, plan_motion
 from jumpcli.robots.description import RobotDescription, resolve_robot
-from jumpcli.trajopt import DEFAULT_MAX_ITER, DEFAULT_SOLVER
+from jumpcli.plan.trajopt import DEFAULT_MAX_ITER, DEFAULT_SOLVER
 
 __all__ = [
     "PlanResult",
@@ -81,7 +81,7 @@ def _plan_spec(spec: MotionSpec, output: Path | None, solver: str, max_iter: int
                riccati: str = DEFAULT_RICCATI) -> PlanResult:
     path = check_plan_path(output if output is not None else default_plan_path(spec.name))   # before the work
     if spec.is_running:
-        from jumpcli.running import check_running
+        from jumpcli.run.running import check_running
 
         check_running(spec)      # the run-up and obstacle geometry `track` checks: refused alike, before planning
     plan = plan_motion(spec, solver=solver, max_iter=max_iter, riccati=riccati)
@@ -226,7 +226,7 @@ def resolve_plan(target: str | None, solver: str | None = None, max_iter: int | 
 
 
 _SWEEP_PUSH_KEYS = ("force_n", "direction", "start_s", "duration_s")
-# The standard deviations of the observation noise (jumpcli.tracking.StateNoise's fields, a test checks):
+# The standard deviations of the observation noise (jumpcli.run.track.StateNoise's fields, a test checks):
 # a sweep's track.noise.<key>, TrackOptions' noise_<key>, `jumpcli track --noise-<key>` (dashes).
 SWEEP_NOISE_KEYS = ("com_pos_m", "rot_rad", "com_vel_mps", "omega_radps", "foot_pos_m")
 # TrackOptions field -> (its name in a sweep's track section, its `jumpcli track` option).
@@ -243,7 +243,7 @@ _OPTION_NAMES: dict[str, tuple[str, str]] = {
 
 def track_options(controller: str, opts: Mapping[str, Any] | None = None, source: str | None = None,
                   section: str = "track") -> Any:
-    """:class:`jumpcli.tracking.TrackOptions` from the short option names of the CLI and sweep files.
+    """:class:`jumpcli.run.track.TrackOptions` from the short option names of the CLI and sweep files.
 
     Keys: ``friction`` (ground mu), ``mass_scale``, ``inertia_scale``, ``payload_kg``,
     ``push`` (a mapping with ``force_n``, ``direction`` (3,), ``start_s``, ``duration_s``;
@@ -257,7 +257,7 @@ def track_options(controller: str, opts: Mapping[str, Any] | None = None, source
     Raises:
         InputError: an unknown key or a bad value, one line naming it.
     """
-    from jumpcli.tracking import TrackOptions
+    from jumpcli.run.track import TrackOptions
 
     where = f"{source}: {section}" if source else "track"
     opts = dict(opts or {})
@@ -298,15 +298,15 @@ def track_options(controller: str, opts: Mapping[str, Any] | None = None, source
 class TrackResult:
     """A rollout, the file it was written to and the plan it tracked.
 
-    A running jump (:mod:`jumpcli.running`) plans its takeoff during the run; ``plan`` is then
-    the nominal plan (the plan file's) and ``run`` the :class:`jumpcli.running.RunResult`.
+    A running jump (:mod:`jumpcli.run.running`) plans its takeoff during the run; ``plan`` is then
+    the nominal plan (the plan file's) and ``run`` the :class:`jumpcli.run.running.RunResult`.
     """
 
-    rollout: Any            # jumpcli.rollout.Rollout
+    rollout: Any            # jumpcli.run.rollout.Rollout
     path: Path
     plan: Plan
     plan_path: Path
-    run: Any = None         # jumpcli.running.RunResult for a running jump
+    run: Any = None         # jumpcli.run.running.RunResult for a running jump
     plan_reused: bool = False   # the plan was read from its file, not planned now
     plan_stale: str | None = None   # why an existing plan file was planned again
 
@@ -333,12 +333,12 @@ _RUN_OPTION_FLAGS: dict[str, tuple[str, str]] = {"speed_mps": ("speed", "--speed
 
 def run_options(speed_mps: float | None = None, plan_latency_s: float | None = None,
                 charge_clock: str = "cpu") -> Any:
-    """:class:`jumpcli.running.RunOptions` from ``jumpcli track``'s run-up flags; errors name the flag.
+    """:class:`jumpcli.run.running.RunOptions` from ``jumpcli track``'s run-up flags; errors name the flag.
 
     Raises:
         InputError: a bad value, one line naming ``--speed``, ``--plan-latency`` or ``--charge-clock``.
     """
-    from jumpcli.running import RunOptions
+    from jumpcli.run.running import RunOptions
 
     try:
         return RunOptions(speed_mps=speed_mps, plan_latency_s=plan_latency_s, charge_clock=charge_clock)
@@ -353,7 +353,7 @@ def run_options(speed_mps: float | None = None, plan_latency_s: float | None = N
 
 def _static_run_flags(run_opts: Any, spec: MotionSpec) -> None:
     """Raise if run-up flags were given for the static jump ``spec``."""
-    from jumpcli.running import RunOptions
+    from jumpcli.run.running import RunOptions
 
     flags = [flag for field, (_, flag) in _RUN_OPTION_FLAGS.items()
              if getattr(run_opts, field) != getattr(RunOptions(), field)]
@@ -370,15 +370,15 @@ def track_file(target: str | None, options: Any, output: Path | None = None,
 
     The rollout goes to ``output`` or ``track-<controller>.npz`` beside the plan, atomically.
     A running motion (an ``obstacle`` section) runs the whole sequence instead
-    (:func:`jumpcli.running.run_running`: stand, run-up, trigger, takeoff planned from the
-    measured state, flight, landing, gait); it is checked (:func:`jumpcli.running.check_running`)
+    (:func:`jumpcli.run.running.run_running`: stand, run-up, trigger, takeoff planned from the
+    measured state, flight, landing, gait); it is checked (:func:`jumpcli.run.running.check_running`)
     before anything is planned, simulated or written. ``run_opts`` (:func:`run_options`: a
     run-up speed, a planning latency, the clock charged) applies to running jumps only. ``robot``
     (``--robot``): the robot to plan a motion for, or that a plan file must have been made for.
     """
-    from jumpcli.rollout import check_rollout_path, save_rollout
-    from jumpcli.running import RunOptions
-    from jumpcli.tracking import run_track
+    from jumpcli.run.rollout import check_rollout_path, save_rollout
+    from jumpcli.run.running import RunOptions
+    from jumpcli.run.track import run_track
 
     if output is not None:
         check_rollout_path(output)
@@ -386,7 +386,7 @@ def track_file(target: str | None, options: Any, output: Path | None = None,
     desc = robot_option(robot)
     running = _running_motion(target, desc)
     if running is not None:
-        from jumpcli.running import check_running
+        from jumpcli.run.running import check_running
 
         check_running(running, run=run_opts)
     elif run_opts != RunOptions():
@@ -400,7 +400,7 @@ def track_file(target: str | None, options: Any, output: Path | None = None,
     check_rollout_path(output if output is not None else runs.track_path_for(resolved.path.parent, options.controller))
     run = None
     if resolved.plan.spec.is_running:
-        from jumpcli.running import check_running, run_running
+        from jumpcli.run.running import check_running, run_running
 
         if running is None:          # a plan file or run folder: not checked above
             check_running(resolved.plan.spec, run=run_opts)
@@ -465,12 +465,12 @@ def evaluate_motion(spec: MotionSpec, controller: str, track_opts: Mapping[str, 
     Raises what planning raises (InputError, InfeasibleError, SolverError); the batch
     records those as failed cases.
     """
-    from jumpcli.tracking import run_track
+    from jumpcli.run.track import run_track
 
     options = track_options(controller, track_opts)
     plan = nominal = plan_motion(spec)
     if spec.is_running:
-        from jumpcli.running import run_running
+        from jumpcli.run.running import run_running
 
         result = run_running(spec, options)
         rollout = result.rollout
@@ -479,7 +479,7 @@ def evaluate_motion(spec: MotionSpec, controller: str, track_opts: Mapping[str, 
         rollout = run_track(plan, options)
     path = None
     if keep_dir is not None:
-        from jumpcli.rollout import save_rollout
+        from jumpcli.run.rollout import save_rollout
 
         save_plan(nominal, keep_dir / runs.PLAN_NAME)
         path = save_rollout(rollout, runs.track_path_for(keep_dir, controller))
@@ -501,7 +501,7 @@ class ReportResult:
 
 
 def _load_run(files: runs.RunFiles) -> tuple[Plan, list[Any]]:
-    from jumpcli.rollout import load_rollout
+    from jumpcli.run.rollout import load_rollout
 
     plan = load_plan(files.plan_path)
     rollouts = []
@@ -529,7 +529,7 @@ def report_runs(args: Sequence[Path], *, record: bool = True, output: Path | Non
     motion from the other runs given.
 
     ``figure``: also draw the paper's Fig. 6 of the running jumps among the runs (one motion)
-    as a PNG there (:func:`jumpcli.figures.plot_takeoff_comparison`), computed before anything
+    as a PNG there (:func:`jumpcli.report.figures.plot_takeoff_comparison`), computed before anything
     is written.
 
     Raises:
@@ -541,7 +541,7 @@ def report_runs(args: Sequence[Path], *, record: bool = True, output: Path | Non
         check_writable(output, "a recording", (".rrd",))
     if figure is not None:
         check_writable(figure, "--figure", (".png",))
-        from jumpcli.figures import require_matplotlib
+        from jumpcli.report.figures import require_matplotlib
 
         require_matplotlib()
     files = _merge_runs([runs.run_files(a) for a in args] if args else [runs.run_files(runs.latest_run())])
@@ -553,15 +553,15 @@ def report_runs(args: Sequence[Path], *, record: bool = True, output: Path | Non
             check_writable(output or f.run_dir / runs.REPORT_NAME, "a recording", (".rrd",))
     comparison = None
     if figure is not None:
-        from jumpcli.comparison import takeoff_comparison
+        from jumpcli.report.comparison import takeoff_comparison
 
         comparison = takeoff_comparison([r for _, _, rollouts in loaded for r in rollouts])
     results = []
     for f, plan, rollouts in loaded:
         rec_path = None
         if record:
-            from jumpcli.comparison import is_running
-            from jumpcli.recording import write_recording
+            from jumpcli.report.comparison import is_running
+            from jumpcli.report.recording import write_recording
 
             shas = {r.motion_sha256 for r in rollouts if is_running(r)}
             others = [r for g, _, rs in loaded if g is not f for r in rs if is_running(r) and r.motion_sha256 in shas]
@@ -570,14 +570,14 @@ def report_runs(args: Sequence[Path], *, record: bool = True, output: Path | Non
         rows = tuple(landing_row(plan, r, p) for r, p in zip(rollouts, f.track_paths))
         results.append(ReportResult(run_dir=f.run_dir, recording_path=rec_path, rows=rows))
     if figure is not None:
-        from jumpcli.figures import plot_takeoff_comparison
+        from jumpcli.report.figures import plot_takeoff_comparison
 
         plot_takeoff_comparison(comparison, figure)
     return results
 
 
 def _merge_runs(files: Sequence[runs.RunFiles]) -> list[runs.RunFiles]:
-    """One :class:`jumpcli.runs.RunFiles` per plan file: the rollout files given of one run folder
+    """One :class:`jumpcli.run.runs.RunFiles` per plan file: the rollout files given of one run folder
     are reported together (one recording), in the order first given, each once."""
     merged: dict[Path, runs.RunFiles] = {}
     for f in files:
@@ -593,7 +593,7 @@ def _merge_runs(files: Sequence[runs.RunFiles]) -> list[runs.RunFiles]:
 
 def track_summary(result: TrackResult) -> dict[str, Any]:
     """The ``track --json`` object: every metric under the names of issue 3, plus the file paths."""
-    from jumpcli.rollout import rollout_summary
+    from jumpcli.run.rollout import rollout_summary
 
     out = rollout_summary(result.rollout, result.path)
     out.update({
@@ -620,7 +620,7 @@ def track_summary(result: TrackResult) -> dict[str, Any]:
 
 def robot_facts(robot: RobotDescription) -> dict[str, Any]:
     """What ``jumpcli robots`` lists of a robot: its file and what is derived from its MJCF (JSON types)."""
-    from jumpcli.robot import robot_params
+    from jumpcli.robots.params import robot_params
 
     p = robot_params(robot)
     return {

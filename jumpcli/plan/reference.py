@@ -44,10 +44,10 @@ import numpy as np
 
 from jumpcli.constants import GRAVITY_MPS2, GRAVITY_WORLD_MPS2, N_FEET
 from jumpcli.errors import InfeasibleError
-from jumpcli.euler import euler_from_rotation, sequence_for_axis, unwrap_euler
-from jumpcli.motion import MotionSpec
-from jumpcli.robot import RobotParams
-from jumpcli.so3 import exp as so3_exp
+from jumpcli.plan.euler import euler_from_rotation, sequence_for_axis, unwrap_euler
+from jumpcli.plan.motion import MotionSpec
+from jumpcli.robots.params import RobotParams
+from jumpcli.plan.so3 import exp as so3_exp
 
 # A static jump starts crouched (by the robot's crouch_depth_m, a fifth of its leg: 8 cm for the Mini
 # Cheetah): the planner's leg-reach bound leaves only a few centimetres of push from the standing

@@ -4,7 +4,7 @@ Decision variables: the SRB states X_1..X_N (X_0 is the measured initial state),
 the ground forces of the feet that are down in each interval, and the foothold
 (x, y) of every stance phase that starts after t = 0 (a foot already down at t = 0
 stays where it is). Each foothold lies on one flat patch of the terrain
-(:meth:`jumpcli.terrain.Terrain.foothold_region`), so its height is a constant and
+(:meth:`jumpcli.plan.terrain.Terrain.foothold_region`), so its height is a constant and
 the NLP stays smooth. States before the first touchdown (a running jump that starts
 in flight) follow from X_0 alone and are not variables.
 
@@ -32,11 +32,11 @@ import numpy as np
 
 from jumpcli.constants import GRAVITY_MPS2, N_FEET
 from jumpcli.errors import InputError, SolverError
-from jumpcli.euler import rotation_sym
-from jumpcli.motion import CostWeights, MotionSpec
-from jumpcli.reference import Reference
-from jumpcli.robot import RobotParams
-from jumpcli.srb import STATE_DIM, rotation_function, srb_step_sym
+from jumpcli.plan.euler import rotation_sym
+from jumpcli.plan.motion import CostWeights, MotionSpec
+from jumpcli.plan.reference import Reference
+from jumpcli.robots.params import RobotParams
+from jumpcli.plan.srb import STATE_DIM, rotation_function, srb_step_sym
 
 # Forces are optimised in units of a quarter of the robot's weight, so every
 # variable is O(1) and IPOPT's scaling is sane.
@@ -214,7 +214,7 @@ class _Problem:
                 add_g(ca.sumsqr(d) - seg_reach_sq[s_idx], "reach")
 
         def step(z: ca.SX, k: int, feet_k: ca.SX, forces_k: ca.SX) -> ca.SX:
-            """The SRB state and accumulated rotation at knot k + 1 (:func:`jumpcli.srb.srb_step_sym`)."""
+            """The SRB state and accumulated rotation at knot k + 1 (:func:`jumpcli.plan.srb.srb_step_sym`)."""
             x_next = srb_step_sym(z[0:STATE_DIM], feet_k, forces_k, robot.mass_kg, robot.inertia_body_kgm2, seq, dt)
             return ca.vertcat(x_next, z[STATE_DIM] + dt * ca.dot(z[9:12], axis))
 

@@ -1,7 +1,7 @@
 """The robot as the planner and controllers see it: what is measured from its MJCF, and the rules on top.
 
 :class:`RobotParams` holds what MuJoCo measures on the compiled model at the robot file's standing
-keyframe (:func:`jumpcli.simulator.measure_robot`): masses and inertias, hip and foot positions,
+keyframe (:func:`jumpcli.sim.simulation.measure_robot`): masses and inertias, hip and foot positions,
 link lengths, joint and torque limits, the legs' reflected inertia, the vertical force each leg
 holds within its torque limits. Every other number a stage needs of the robot is a rule stated
 here, a property of :class:`RobotParams`, the same for every robot; each rule's constant is the one
@@ -96,7 +96,7 @@ def _round_to(x: float, step: float) -> float:
 
 @dataclass(frozen=True, eq=False)
 class RobotParams:
-    """What MuJoCo measures on the robot at its stand keyframe (see :func:`jumpcli.simulator.measure_robot`).
+    """What MuJoCo measures on the robot at its stand keyframe (see :func:`jumpcli.sim.simulation.measure_robot`).
 
     Attributes:
         name: the robot's name (its robot file's); mjcf_sha256: its MJCF's SHA-256.
@@ -342,7 +342,7 @@ def robot_params(robot: object | None = None) -> RobotParams:
     key = (desc.mjcf_path, desc.mjcf_sha256, desc.trunk, desc.actuators, desc.servo_damping,  # type: ignore[attr-defined]
            desc.stand_keyframe, desc.legs)  # type: ignore[attr-defined]
     if key not in _MEASURED:
-        from jumpcli.simulator import measure_robot
+        from jumpcli.sim.simulation import measure_robot
 
         _MEASURED[key] = measure_robot(desc)  # type: ignore[arg-type]
     return _MEASURED[key]

@@ -1,0 +1,1 @@
+"""Reports: Rerun recordings, figures, tables, JUnit."""

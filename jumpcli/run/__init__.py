@@ -1,0 +1,1 @@
+"""Running a plan: the tracking loop, running jumps, rollouts and their metrics."""

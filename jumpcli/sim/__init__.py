@@ -1,0 +1,1 @@
+"""Simulation: the MuJoCo scene and the simulated robot (the one package that touches MuJoCo)."""
