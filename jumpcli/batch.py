@@ -218,7 +218,7 @@ def load_sweep(path: Path, controllers: Sequence[str] | None = None, robot: str 
         motion_from_text(dump_yaml(mdata), msrc)
     base_track = ck.mapping(top.get("track"), "track", _TRACK_KEYS)
     track_variants = [_merged(base_track, tv) for tv in track_variants]
-    from jumpcli.run.pipeline import track_options  # late: it imports the simulator
+    from jumpcli.pipeline import track_options  # late: it imports the simulator
 
     for tv in track_variants:     # refuse bad option values now, not case by case
         track_options("vboc", tv, source=src)
@@ -343,7 +343,7 @@ def run_case(case: Case, keep_dir: str | None = None) -> dict[str, Any]:
     (:func:`case_folder`: the controllers of one motion share it, as ``jumpcli track`` does), which
     ``jumpcli report`` opens; the row's ``rollout_path`` names the rollout.
     """
-    from jumpcli.run.pipeline import evaluate_motion  # late: workers import only what they run
+    from jumpcli.pipeline import evaluate_motion  # late: workers import only what they run
 
     from jumpcli.provenance import case_provenance
 

@@ -21,11 +21,12 @@ from typing import Any
 import numpy as np
 
 from jumpcli.atomic import atomic_path, write_text_atomic
+from jumpcli.generalisation import generalisation_family
 from jumpcli.plan.motion import bundled_motions, load_motion
 from jumpcli.plan.planner import plan_motion
 from jumpcli.plan.choices import resolve
 from jumpcli.plan.reference import build_reference
-from jumpcli.robots.params import mini_cheetah
+from jumpcli.sim.measure import mini_cheetah
 from jumpcli.plan.trajopt import clear_cache, solve_takeoff
 
 # The paper's Table I (IPOPT on an Intel i7 laptop): motion -> (solve ms, iterations).
@@ -505,11 +506,6 @@ def _running_markdown(rows: list[dict[str, Any]], meta: dict[str, Any]) -> str:
 _IN_PLACE_M: float = 0.05
 
 
-def generalisation_family(label: str) -> str:
-    """The family of a generalisation case from its name (``g012_run_gap`` -> ``run_gap``)."""
-    return label.split("_", 1)[1] if label.startswith("g") and "_" in label else label
-
-
 def summarise_generalisation(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """Per controller, overall and per family: cases, refused (planning said no, with its reason), planned,
     successes among the planned, mean landing error (% of the jump for those that travel, m in place)."""
@@ -837,7 +833,7 @@ def run_robots_bench(output: Path, data_dir: Path, robots: Sequence[str] | None 
     import tempfile
 
     from jumpcli.batch import expand_cases, load_sweep, summarise
-    from jumpcli.robots.params import robot_params
+    from jumpcli.sim.measure import robot_params
     from jumpcli.robots.description import DEFAULT_ROBOT, bundled_robots, resolve_robot
 
     # The default robot first, then the others by name.

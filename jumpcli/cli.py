@@ -177,7 +177,7 @@ def motions(as_json: bool = typer.Option(False, "--json", help="Print one JSON o
 @app.command(cls=_Command)
 def robots(as_json: bool = typer.Option(False, "--json", help="Print one JSON list of the robots.")) -> None:
     """List the bundled robots and what is derived from their MJCFs: mass, stand height, reach, force bound, top speed."""
-    from jumpcli.run import pipeline
+    from jumpcli import pipeline
     from jumpcli.report import summary
 
     rows = _guard(pipeline.robot_rows, False, as_json)
@@ -202,7 +202,7 @@ def plan(
     debug: bool = typer.Option(False, "--debug", help=_DEBUG_HELP),
 ) -> None:
     """Plan a motion: reference, takeoff optimisation, SO(3) linearisation and Riccati matrices."""
-    from jumpcli.run import pipeline
+    from jumpcli import pipeline
 
     def run() -> Any:
         return pipeline.plan_file(motion, output, solver=_choice("--solver", solver, SOLVERS, "solver"),
@@ -276,7 +276,7 @@ def track(
     debug: bool = typer.Option(False, "--debug", help=_DEBUG_HELP),
 ) -> None:
     """Run a plan on the simulated robot (MuJoCo, 500 Hz control) and measure the landing; exit 8 if the jump fails."""
-    from jumpcli.run import pipeline
+    from jumpcli import pipeline
 
     def run() -> Any:
         ctrl = _controller("--controller", controller)
@@ -331,7 +331,7 @@ def report(
     debug: bool = typer.Option(False, "--debug", help=_DEBUG_HELP),
 ) -> None:
     """Write a Rerun recording of each run and print its landing results."""
-    from jumpcli.run import pipeline
+    from jumpcli import pipeline
     from jumpcli.report import summary
 
     results = _guard(lambda: pipeline.report_runs(run or [], record=not no_recording, output=output,

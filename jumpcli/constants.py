@@ -19,3 +19,8 @@ GRAVITY_MPS2: float = 9.81
 
 CTRL_RATE_HZ: float = 500.0
 CTRL_DT_S: float = 1.0 / CTRL_RATE_HZ
+
+# A jump's success (jumpcli.run.metrics) is judged this long after touchdown, s: upright is the
+# trunk's z axis within UPRIGHT_TILT_MAX_DEG (deg) of vertical then. The plan's choices use the tilt too.
+SETTLED_AFTER_S: float = 1.0
+UPRIGHT_TILT_MAX_DEG: float = 30.0

@@ -166,6 +166,11 @@ def draw_motions(seed: int, count: int) -> list[dict[str, Any]]:
     return [_DRAW[order[i % len(order)]](rng, i) for i in range(count)]
 
 
+def generalisation_family(label: str) -> str:
+    """The family of a generalisation case from its name (``g012_run_gap`` -> ``run_gap``)."""
+    return label.split("_", 1)[1] if label.startswith("g") and "_" in label else label
+
+
 if __name__ == "__main__":  # pragma: no cover - writes the bundled sweep
     from pathlib import Path
 

@@ -11,7 +11,8 @@ import pytest
 
 from jumpcli.plan.motion import bundled_motions, load_motion
 from jumpcli.plan.planner import Plan, plan_motion
-from jumpcli.robots.params import RobotParams, mini_cheetah
+from jumpcli.robots.params import RobotParams
+from jumpcli.sim.measure import mini_cheetah
 from jumpcli.run.running import RunOptions, RunResult, run_running
 from jumpcli.run.track import TrackOptions
 

@@ -37,7 +37,7 @@ def no_work(monkeypatch: pytest.MonkeyPatch) -> None:
     def refuse(*_a, **_k):
         raise AssertionError("planned or simulated before the bad input was refused")
 
-    monkeypatch.setattr("jumpcli.run.pipeline.plan_motion", refuse)
+    monkeypatch.setattr("jumpcli.pipeline.plan_motion", refuse)
     monkeypatch.setattr("jumpcli.run.track.run_track", refuse)
     monkeypatch.setattr("jumpcli.run.running.run_running", refuse)
 

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from jumpcli.bench import (_generalisation_markdown, generalisation_family, summarise_generalisation,
-                           write_section)
+from jumpcli.bench import _generalisation_markdown, summarise_generalisation, write_section
+from jumpcli.generalisation import generalisation_family
 
 
 def _row(label: str, ctrl: str, status: str = "ok", success: bool = True, pct: float | None = None,

@@ -84,7 +84,7 @@ def test_push_rises_until_the_flight_falls_onto_a_platform(robot) -> None:
 def test_a_flip_gets_a_push_whose_spin_the_landing_can_stop(robot) -> None:
     """A backflip in place: the paper's push would lift off spinning faster than the feet's landing torque
     stops within the upright tilt; the chosen push lifts off no faster than that."""
-    from jumpcli.run.metrics import UPRIGHT_TILT_MAX_DEG
+    from jumpcli.constants import UPRIGHT_TILT_MAX_DEG
 
     spec = motion_from_text("name: bf\nrotation: {axis: pitch, angle_deg: -360}")
     chosen = resolve(spec, robot)[0]

@@ -150,7 +150,7 @@ def test_debug_shows_traceback(tmp_path):
 def test_internal_error_is_exit_1_with_its_json(tmp_path, monkeypatch):
     """An exception that is no jumpcli error (a bug) is one line, exit 1, and a JSON error object with --json;
     the planning code raising inside the CLI process stands in for the bug (the CLI's mapping is what is tested)."""
-    from jumpcli.run import pipeline
+    from jumpcli import pipeline
 
     def broken(*args, **kwargs):
         raise RuntimeError("a bug in the planner")

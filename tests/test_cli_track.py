@@ -183,7 +183,7 @@ def test_stale_reason_compares_text_options_and_version(tmp_path: Path, bundled_
     jumpcli version; each difference is named."""
     import jumpcli
     from jumpcli.plan.motion import motion_from_text
-    from jumpcli.run.pipeline import planning_options, stale_reason
+    from jumpcli.pipeline import planning_options, stale_reason
     from jumpcli.plan.planfile import save_plan
 
     plan = bundled_plans["spin180"]

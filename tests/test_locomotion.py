@@ -25,7 +25,8 @@ from jumpcli.control.gait import (
     run_gait,
     speed_ramp,
 )
-from jumpcli.robots.params import RobotParams, mini_cheetah
+from jumpcli.robots.params import RobotParams
+from jumpcli.sim.measure import mini_cheetah
 from jumpcli.sim.simulation import Simulation
 
 # The default robot's top run-up speed (1.3 m/s for the Mini Cheetah).

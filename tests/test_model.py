@@ -10,7 +10,7 @@ import pytest
 
 from jumpcli.robots.params import PLANNER_KNEE_FLEXION_RAD, RobotParams
 from jumpcli.robots.description import resolve_robot
-from jumpcli.sim.simulation import measure_robot
+from jumpcli.sim.measure import measure_robot
 
 MINI_CHEETAH = resolve_robot("mini_cheetah")
 MJCF_PATH = MINI_CHEETAH.mjcf_path

@@ -22,7 +22,7 @@ from jumpcli.errors import InputError
 from jumpcli.report.recording import PHASES, plot_quantities, write_recording
 from jumpcli.run.rollout import PHASES as ROLLOUT_PHASES
 from jumpcli.run.rollout import Rollout
-from jumpcli.sim.simulation import robot_geoms
+from jumpcli.sim.geometry import robot_geoms
 from jumpcli.run.track import TrackOptions, run_track
 
 # The bundled motions' robot, the Mini Cheetah: its legs and joints name the plots.

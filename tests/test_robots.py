@@ -18,9 +18,13 @@ from jumpcli.errors import InputError
 from jumpcli.plan.motion import bundled_motions, gait_schedule, load_motion, motion_from_text
 from jumpcli.plan.planfile import save_plan
 from jumpcli.plan.planner import Plan, plan_motion
-from jumpcli.robots.params import RobotParams, robot_params
+from jumpcli.robots.params import RobotParams
+from jumpcli.sim.measure import robot_params
 from jumpcli.robots.description import bundled_robots, load_robot_file, resolve_robot
-from jumpcli.sim.simulation import Simulation, build_scene_xml, compile_scene_xml, measure_robot, robot_geoms
+from jumpcli.sim.simulation import Simulation
+from jumpcli.sim.scene import build_scene_xml, compile_scene_xml
+from jumpcli.sim.measure import measure_robot
+from jumpcli.sim.geometry import robot_geoms
 from jumpcli.plan.terrain import Terrain
 from jumpcli.run.track import TrackOptions, run_track
 
@@ -346,7 +350,7 @@ def test_a_robot_from_several_files_with_geom_masses_and_a_mass_scale(tmp_path: 
     authored = mujoco.MjModel.from_xml_path(str(tmp_path / "robot.xml"))
     trunk = authored.body("trunk").id
     assert authored.body_mass[trunk] > 1.0                    # from the mesh's volume at MuJoCo's default density
-    from jumpcli.sim.simulation import RobotVariant
+    from jumpcli.sim.scene import RobotVariant
 
     heavy = Simulation(robot=robot, variant=RobotVariant(mass_scale=1.2))
     np.testing.assert_allclose(heavy.model.body_mass[1:], 1.2 * authored.body_mass[1:], rtol=1e-12)

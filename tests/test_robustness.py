@@ -16,7 +16,7 @@ from jumpcli.batch import expand_cases, load_sweep
 from jumpcli.bench import perturbation_kind, robustness_cases, robustness_summary, run_robustness_bench
 from jumpcli.cli import app
 from jumpcli.errors import InputError
-from jumpcli.run.pipeline import SWEEP_NOISE_KEYS, track_options
+from jumpcli.pipeline import SWEEP_NOISE_KEYS, track_options
 from jumpcli.run.track import StateNoise
 
 runner = CliRunner()

@@ -26,7 +26,8 @@ from jumpcli.plan.motion import bundled_motions, load_motion, motion_from_text
 from jumpcli.plan.planner import plan_motion
 from jumpcli.plan.choices import resolve
 from jumpcli.plan.reference import StartState, build_reference
-from jumpcli.robots.params import RobotParams, mini_cheetah
+from jumpcli.robots.params import RobotParams
+from jumpcli.sim.measure import mini_cheetah
 from jumpcli.run.rollout import PHASE_GAIT, PHASE_RUNUP, PHASE_TAKEOFF, load_rollout, save_rollout
 from jumpcli.run.running import (
     JUMP_LATE,

@@ -12,7 +12,9 @@ from jumpcli.constants import CTRL_DT_S, GRAVITY_MPS2, N_JOINTS
 from jumpcli.errors import SimulationError
 from jumpcli.robots.params import RobotParams
 from jumpcli.robots.description import resolve_robot
-from jumpcli.sim.simulation import RobotVariant, Simulation, build_scene_xml, load_model, load_scene, measure_robot
+from jumpcli.sim.scene import RobotVariant, build_scene_xml, load_model, load_scene
+from jumpcli.sim.simulation import Simulation
+from jumpcli.sim.measure import measure_robot
 from jumpcli.plan.terrain import GAP_DEPTH_M, Gap, Terrain, TerrainBox
 
 KP_NM_PER_RAD = 60.0
@@ -544,7 +546,7 @@ def test_measured_state_is_read_only_and_independent_of_the_data() -> None:
 
 def test_centroidal_angular_velocity_equals_the_composite_inertia_solve() -> None:
     """R^T I_c^-1 L_c by cofactors equals numpy's solve; with the legs locked it is the trunk's own rate."""
-    from jumpcli.sim.simulation import _composite_inertia_world
+    from jumpcli.sim.ids import composite_inertia_world
 
     for robot in (RobotVariant(), RobotVariant(payload_kg=3.0, mass_scale=1.2)):
         sim = Simulation(Terrain(gaps=(Gap("pit", -3.0, 3.0),)), variant=robot)
@@ -553,7 +555,7 @@ def test_centroidal_angular_velocity_equals_the_composite_inertia_solve() -> Non
         rng = np.random.default_rng(25)
         for _ in _random_contact_states(sim, rng, 40):
             mujoco.mj_subtreeVel(m, d)
-            omega_world = np.linalg.solve(_composite_inertia_world(m, d, trunk), d.subtree_angmom[trunk])
+            omega_world = np.linalg.solve(composite_inertia_world(m, d, trunk), d.subtree_angmom[trunk])
             expected = d.xmat[trunk].reshape(3, 3).T @ omega_world
             np.testing.assert_allclose(sim.centroidal_angular_velocity_body(), expected, rtol=1e-10, atol=1e-12)
         d.qvel[6:] = 0.0                                  # a rigid body: every part turns with the trunk

@@ -13,9 +13,9 @@ import pytest
 from typer.testing import CliRunner
 
 from jumpcli.cli import app
-from jumpcli.robots.params import mini_cheetah
+from jumpcli.sim.measure import mini_cheetah
 from jumpcli.robots.description import resolve_robot
-from jumpcli.sim.simulation import PAYLOAD_BODY
+from jumpcli.sim.scene import PAYLOAD_BODY
 
 runner = CliRunner()
 WIDE = {"COLUMNS": "200"}          # tables at full width: no cell cut

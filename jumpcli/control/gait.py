@@ -1201,7 +1201,7 @@ def run_gait(sim: Simulation, gait: "str | GaitParams", speed_mps: float, durati
         duration_s: simulated time from the start, s (0 < duration <= 60).
         ramp_s: the speed ramp's duration after the gait starts, s (>= 0).
         stand_s: standing (balanced by the same controller) before the gait starts, s (>= 0).
-        robot: SRB parameters (default: the simulated robot's, :func:`jumpcli.robots.params.robot_params`).
+        robot: SRB parameters (default: the simulated robot's, :func:`jumpcli.sim.measure.robot_params`).
         from_stand: reset ``sim`` to its stand pose first; else start from its current state.
 
     Returns:
@@ -1213,7 +1213,7 @@ def run_gait(sim: Simulation, gait: "str | GaitParams", speed_mps: float, durati
     """
     params = gait if isinstance(gait, GaitParams) else GaitParams(gait=gait)
     if robot is None:
-        from jumpcli.robots.params import robot_params
+        from jumpcli.sim.measure import robot_params
 
         robot = robot_params(sim.robot)
     speed = _check_speed(speed_mps, robot.top_speed_mps)

@@ -29,7 +29,7 @@ reference takeoff and flight
 3. **land a spin the landing can stop**: the liftoff spin about the rotation axis is at
    most ``sqrt(2 alpha theta)``: the rate the feet's largest landing torque (all four
    down, half of them at f_max, :func:`torque_capacity_nm`) stops within
-   ``theta`` = half the upright tilt of :data:`jumpcli.run.metrics.UPRIGHT_TILT_MAX_DEG`;
+   ``theta`` = half the upright tilt of :data:`jumpcli.constants.UPRIGHT_TILT_MAX_DEG`;
 4. **stay within the robot**: every foot's reference force within f_max, the takeoff's
    horizontal impulse within friction (``mu`` times the vertical one), and, from a stand
    (the feet where they are until liftoff), the COM's travel while they push within the
@@ -56,7 +56,7 @@ from typing import Any
 
 import numpy as np
 
-from jumpcli.constants import GRAVITY_MPS2, N_FEET
+from jumpcli.constants import GRAVITY_MPS2, N_FEET, UPRIGHT_TILT_MAX_DEG
 from jumpcli.errors import InfeasibleError
 from jumpcli.plan.motion import MotionSpec, ReferenceParams, Rotation, TrackingWeights
 from jumpcli.robots.params import RobotParams
@@ -251,7 +251,7 @@ def flight_clearance_problem(spec: MotionSpec, robot: RobotParams, p_lo: np.ndar
         return None
     T_f = float(flight_s)
     p_lo, v_lo = np.asarray(p_lo, dtype=float), np.asarray(v_lo, dtype=float)
-    from jumpcli.run.track import TrackTuning
+    from jumpcli.control.tuning import TrackTuning
 
     tuning = TrackTuning().resolved(robot)
     h_stand = robot.com_height_stand_m
@@ -317,7 +317,6 @@ def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[Mo
     Raises:
         InfeasibleError: no push within the robot's limits does the motion; the message names the limit.
     """
-    from jumpcli.run.metrics import UPRIGHT_TILT_MAX_DEG
     from jumpcli.plan.reference import initial_com_height_m
 
     src = spec.source

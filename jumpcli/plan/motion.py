@@ -398,7 +398,7 @@ def motion_from_dict(data: Any, source: str = "<memory>", text: str = "", robot:
         InputError: one line naming ``source``, the dotted field and the problem (a bad robot file:
             that file and its field).
     """
-    from jumpcli.robots.params import robot_params
+    from jumpcli.sim.measure import robot_params
 
     ck = FieldChecker(source)
     top = ck.mapping(data, "", _TOP_KEYS)

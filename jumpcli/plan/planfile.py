@@ -85,7 +85,7 @@ def plan_to_arrays(plan: Plan, planning: dict[str, Any] | None = None) -> dict[s
     """Every array of ``plan`` plus the JSON ``header``, ready for ``np.savez``.
 
     ``planning``: the options it was planned with (``solver`` as asked, ``max_iter``), kept in the
-    header so that ``track`` can tell an up-to-date plan (:func:`jumpcli.run.pipeline.resolve_plan`).
+    header so that ``track`` can tell an up-to-date plan (:func:`jumpcli.pipeline.resolve_plan`).
     """
     arrays: dict[str, np.ndarray] = {}
     header = file_header(PLAN_KIND, SCHEMA_VERSION)

@@ -23,7 +23,8 @@ from jumpcli.plan.linearize import N_CONTROL, N_STATE, linearize_trajectory
 from jumpcli.plan.motion import MotionSpec, TrackingWeights
 from jumpcli.plan.reference import Reference, StartState, build_reference
 from jumpcli.plan.riccati import discrete_riccati, integrate_riccati, piecewise_linear_ab, suggest_substeps, zoh_discretize
-from jumpcli.robots.params import RobotParams, robot_params
+from jumpcli.robots.params import RobotParams
+from jumpcli.sim.measure import robot_params
 from jumpcli.plan.srb import rotation_function
 from jumpcli.plan.trajopt import DEFAULT_MAX_ITER, DEFAULT_SOLVER, TrajOptSolution, is_finite_solution, solve_takeoff
 

@@ -269,7 +269,7 @@ def draw_generalisation(rows: Sequence[dict[str, Any]], summary: dict[str, Any])
         for r in rows:
             if r["controller"] != ctrl or r["status"] != "ok" or r.get("landing_error_horizontal_m") is None:
                 continue
-            from jumpcli.bench import generalisation_family
+            from jumpcli.generalisation import generalisation_family
 
             i = fams.index(generalisation_family(r["label"]))
             ax_e.scatter(i + j * width, 100 * r["landing_error_horizontal_m"], s=12,

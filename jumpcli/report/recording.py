@@ -42,7 +42,7 @@ Entity layout (``<src>`` is ``reference`` for the plan, else the rollout's contr
   velocities ``joint_vel_radps/<joint>`` and applied torques ``torque_nm/<joint>``, and at takeoff
   ticks the controller's ``tick_time_us`` and the QP's ``qp_iterations``. Beside each angle and
   torque, ``plots/<quantity>/<joint>/limits`` draws the model's limits (two lines: the scene's
-  ``jnt_range`` and motor torque range, :func:`jumpcli.sim.simulation.joint_limits`; it states no
+  ``jnt_range`` and motor torque range, :func:`jumpcli.sim.geometry.joint_limits`; it states no
   velocity limit).
 - ``contact/<src>/<foot>``: each foot's contact as a state lane (``down``/``up``; planned for the
   reference, up to its predicted touchdown; measured for a rollout); ``contact/<src>/legs``: a
@@ -95,7 +95,8 @@ from jumpcli.constants import GRAVITY_WORLD_MPS2, N_FEET
 from jumpcli.errors import InputError
 from jumpcli.plan.euler import euler_from_rotation, unwrap_euler
 from jumpcli.plan.planner import Plan
-from jumpcli.sim.simulation import PAYLOAD_BODY, GeomSpec, JointLimits, body_poses, joint_limits, robot_geoms
+from jumpcli.sim.scene import PAYLOAD_BODY
+from jumpcli.sim.geometry import GeomSpec, JointLimits, body_poses, joint_limits, robot_geoms
 from jumpcli.plan.terrain import Terrain
 
 if TYPE_CHECKING:
@@ -195,7 +196,7 @@ class _Track:
     ``marks``: :class:`_Mark` s on ``t_s``'s clock. ``contact_t_s`` (k,) and ``contact`` (k, 4): the
     feet's contact (planned or measured) for the lanes. A rollout also has ``leg_contact`` (n,), the
     joint angles, velocities and applied torques (n, 12), ``tick_time_us``, ``qp_iterations`` and
-    ``qp_failed`` (n,), and ``limits``, its scene's :class:`jumpcli.sim.simulation.JointLimits`.
+    ``qp_failed`` (n,), and ``limits``, its scene's :class:`jumpcli.sim.geometry.JointLimits`.
     ``leg_names`` (4,) and ``joint_names`` (12,): its robot's (plot and lane names).
     """
 

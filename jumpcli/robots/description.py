@@ -5,7 +5,7 @@ order of every per-leg array of jumpcli (each leg's name, its abduction, hip and
 its foot, a sphere geom), how the MJCF drives the joints (``position`` servos, replaced by torque
 motors in every scene jumpcli simulates, or ``motor``: torque motors already) and the standing
 keyframe. Everything else (masses, inertias, hip positions, link lengths, limits, gains, force
-bounds, speeds) is derived from the compiled model by :func:`jumpcli.robots.params.robot_params`.
+bounds, speeds) is derived from the compiled model by :func:`jumpcli.sim.measure.robot_params`.
 
 This module validates the file into a frozen :class:`RobotDescription` (one line naming the file
 and the field on a bad one, exit 2, like a motion file) and finds robots: a bundled name

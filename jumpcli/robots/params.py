@@ -1,7 +1,7 @@
 """The robot as the planner and controllers see it: what is measured from its MJCF, and the rules on top.
 
 :class:`RobotParams` holds what MuJoCo measures on the compiled model at the robot file's standing
-keyframe (:func:`jumpcli.sim.simulation.measure_robot`): masses and inertias, hip and foot positions,
+keyframe (:func:`jumpcli.sim.measure.measure_robot`): masses and inertias, hip and foot positions,
 link lengths, joint and torque limits, the legs' reflected inertia, the vertical force each leg
 holds within its torque limits. Every other number a stage needs of the robot is a rule stated
 here, a property of :class:`RobotParams`, the same for every robot; each rule's constant is the one
@@ -90,13 +90,19 @@ LANDING_STANCE_KD_FRACTION: float = 0.3
 PAYLOAD_BOX_FRACTION: tuple[float, float, float] = (0.8, 0.9, 0.5)
 
 
+def payload_box_from_trunk_m(trunk_box_m: tuple[float, float, float]) -> tuple[float, float, float]:
+    """Full sides (x, y, z) of a payload's inertia box, m: :data:`PAYLOAD_BOX_FRACTION` of the trunk's
+    collision box ``trunk_box_m`` (m)."""
+    return tuple(float(f * s) for f, s in zip(PAYLOAD_BOX_FRACTION, trunk_box_m))  # type: ignore[return-value]
+
+
 def _round_to(x: float, step: float) -> float:
     return round(round(x / step) * step, 9)
 
 
 @dataclass(frozen=True, eq=False)
 class RobotParams:
-    """What MuJoCo measures on the robot at its stand keyframe (see :func:`jumpcli.sim.simulation.measure_robot`).
+    """What MuJoCo measures on the robot at its stand keyframe (see :func:`jumpcli.sim.measure.measure_robot`).
 
     Attributes:
         name: the robot's name (its robot file's); mjcf_sha256: its MJCF's SHA-256.
@@ -259,7 +265,7 @@ class RobotParams:
     @property
     def payload_box_m(self) -> tuple[float, float, float]:
         """Full side lengths (x, y, z) of a payload's inertia box, m: :data:`PAYLOAD_BOX_FRACTION` of the trunk's box."""
-        return tuple(float(f * s) for f, s in zip(PAYLOAD_BOX_FRACTION, self.trunk_box_m))  # type: ignore[return-value]
+        return payload_box_from_trunk_m(self.trunk_box_m)
 
     # --- times and speeds --------------------------------------------------------------------------
 
@@ -327,29 +333,3 @@ class RobotParams:
     def landing_stance_kd(self) -> float:
         """Extra joint damping of the landing's stance legs, N m s/rad."""
         return LANDING_STANCE_KD_FRACTION * float(np.mean(self.flight_gains[1]))
-
-
-# Measured robots, by what their measurement depends on: the MJCF (its path and hash) and the robot file's names.
-_MEASURED: dict[tuple, RobotParams] = {}
-
-
-def robot_params(robot: object | None = None) -> RobotParams:
-    """The :class:`RobotParams` of a :class:`jumpcli.robots.description.RobotDescription` (None: the default
-    robot), measured once per process and robot (an edited MJCF, of another hash, is measured again)."""
-    from jumpcli.robots.description import default_robot
-
-    desc = default_robot() if robot is None else robot
-    key = (desc.mjcf_path, desc.mjcf_sha256, desc.trunk, desc.actuators, desc.servo_damping,  # type: ignore[attr-defined]
-           desc.stand_keyframe, desc.legs)  # type: ignore[attr-defined]
-    if key not in _MEASURED:
-        from jumpcli.sim.simulation import measure_robot
-
-        _MEASURED[key] = measure_robot(desc)  # type: ignore[arg-type]
-    return _MEASURED[key]
-
-
-def mini_cheetah() -> RobotParams:
-    """The bundled Mini Cheetah's parameters (the default robot)."""
-    from jumpcli.robots.description import resolve_robot
-
-    return robot_params(resolve_robot("mini_cheetah"))

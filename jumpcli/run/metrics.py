@@ -41,6 +41,8 @@ from typing import Any
 
 import numpy as np
 
+from jumpcli.constants import SETTLED_AFTER_S, UPRIGHT_TILT_MAX_DEG
+
 __all__ = [
     "JUMP_DISTANCE_MIN_M",
     "SETTLED_AFTER_S",
@@ -55,9 +57,6 @@ __all__ = [
 
 # landing_error_pct is left out (None) below this planned horizontal jump distance.
 JUMP_DISTANCE_MIN_M: float = 0.05
-# Success is judged this long after touchdown.
-SETTLED_AFTER_S: float = 1.0
-UPRIGHT_TILT_MAX_DEG: float = 30.0
 # "Above the support": inside the feet's convex hull or at most this far outside it.
 SUPPORT_MARGIN_M: float = 0.02
 

@@ -73,7 +73,8 @@ from jumpcli.control.gait import GaitParams, LocomotionController, speed_ramp
 from jumpcli.plan.motion import MotionSpec
 from jumpcli.plan.planner import Plan, plan_motion
 from jumpcli.plan.reference import RUN_UP_EDGE_MARGIN_M, StartState, build_reference
-from jumpcli.robots.params import RobotParams, robot_params
+from jumpcli.robots.params import RobotParams
+from jumpcli.sim.measure import robot_params
 from jumpcli.sim.simulation import Simulation
 from jumpcli.plan.so3 import angle as so3_angle
 
@@ -502,7 +503,7 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
             from the start of takeoff, delay, noise); default: VBOC.
         run: :class:`RunOptions` (speed override, planning latency, a push during the run-up).
         tuning: :class:`jumpcli.run.track.TrackTuning` (takeoff, flight and landing gains).
-        robot: SRB parameters of the planner (default: the motion's robot's, :func:`jumpcli.robots.params.robot_params`).
+        robot: SRB parameters of the planner (default: the motion's robot's, :func:`jumpcli.sim.measure.robot_params`).
         plan_path: recorded in the rollout (the nominal plan file of ``jumpcli track``), optional.
         until: "end" (the whole sequence) or "handover" (stop at the start of the takeoff cycle:
             the run-up and the trigger alone, e.g. to study the planning from the measured state).
@@ -775,7 +776,7 @@ def _resume_gait(spec: MotionSpec, sim: Simulation, rec: Any, ph: Any, geo: RunU
     when success is judged. The speed command ramps from the measured forward speed to
     ``initial.speed`` over :data:`_RESUME_RAMP_S`.
     """
-    from jumpcli.run.metrics import SETTLED_AFTER_S
+    from jumpcli.constants import SETTLED_AFTER_S
     from jumpcli.run.rollout import PHASE_GAIT
 
     dt = CTRL_DT_S

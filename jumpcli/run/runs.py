@@ -1,6 +1,6 @@
 """Where runs live on disk: ``runs/<motion>/plan.npz``, ``track-<controller>.npz``, ``report.rrd``.
 
-This module only finds and names files; :mod:`jumpcli.run.pipeline` runs the stages. A *run
+This module only finds and names files; :mod:`jumpcli.pipeline` runs the stages. A *run
 folder* is a folder holding a ``plan.npz`` and, once tracked, one ``track-*.npz`` per
 controller. "The latest run" is the run folder whose newest file is the most recent.
 """

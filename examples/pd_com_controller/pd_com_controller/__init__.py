@@ -28,7 +28,7 @@ from jumpcli.plan import so3
 from jumpcli.control.takeoff import ForceCommand, TrackingState
 from jumpcli.plan.linearize import error_state
 from jumpcli.plan.planner import Plan
-from jumpcli.robots.params import mini_cheetah
+from jumpcli.sim.measure import mini_cheetah
 
 __all__ = ["PDComController"]
 __version__ = "0.1.0"

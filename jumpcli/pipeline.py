@@ -620,7 +620,7 @@ def track_summary(result: TrackResult) -> dict[str, Any]:
 
 def robot_facts(robot: RobotDescription) -> dict[str, Any]:
     """What ``jumpcli robots`` lists of a robot: its file and what is derived from its MJCF (JSON types)."""
-    from jumpcli.robots.params import robot_params
+    from jumpcli.sim.measure import robot_params
 
     p = robot_params(robot)
     return {

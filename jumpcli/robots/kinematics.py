@@ -1,0 +1,104 @@
+"""The legs' closed-form kinematics: forward, inverse, retraction (plain numpy; read from the model by
+:func:`jumpcli.sim.measure.leg_geometry`)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from jumpcli.constants import N_FEET, N_JOINTS
+
+
+@dataclass(frozen=True, eq=False)
+class LegGeometry:
+    """The legs' kinematic parameters, read from the model, for closed-form inverse kinematics.
+
+    Per leg (robot-file order), trunk frame: ``abad_pos`` (4, 3) the abduction axis origin,
+    ``lateral`` (4,) the signed y offset of the leg's plane from it (abduction link + knee offset),
+    ``l1`` (4,) hip to knee, ``l2`` (4,) knee to the foot sphere's centre.
+
+    The closed form works in *canonical* angles: abduction about +x, hip and knee about -y, so that a
+    positive hip angle swings the foot forward. ``sign`` (12,) maps the MJCF's angles to them,
+    ``canonical = sign * q``: +1 for an abduction about +x and a hip or knee about -y, -1 for their
+    opposites (the Menagerie's hip and knee turn about +y). ``knee_branch`` (4,) is the sign of the
+    knee's flexion in canonical angles (its range lies on one side of straight): +1 for both the
+    Mini Cheetah (knee range [0.3, 2.7] about -y) and the Go1 ([-2.818, -0.888] about +y), whose
+    knees both point backwards. ``canonical_range`` (12, 2) the joint ranges in canonical angles.
+    The model must have this structure: each leg's abduction body a child of the trunk, the hip body
+    its child at its y offset, the knee body straight below the hip, the foot straight below the knee,
+    every joint at its body's origin, bodies unrotated.
+    """
+
+    abad_pos: np.ndarray
+    lateral: np.ndarray
+    l1: np.ndarray
+    l2: np.ndarray
+    sign: np.ndarray
+    knee_branch: np.ndarray
+    canonical_range: np.ndarray
+
+    def __post_init__(self) -> None:
+        # Per leg, as plain floats for inverse(): abad origin (3), lateral, l1, l2, the knee branch, the three
+        # joints' signs and their canonical (lo, hi) ranges.
+        legs = []
+        for k in range(N_FEET):
+            rng = self.canonical_range[3 * k:3 * k + 3].tolist()
+            legs.append((*self.abad_pos[k].tolist(), float(self.lateral[k]), float(self.l1[k]), float(self.l2[k]),
+                         float(self.knee_branch[k]), *self.sign[3 * k:3 * k + 3].tolist(), *rng[0], *rng[1], *rng[2]))
+        object.__setattr__(self, "_scalar_legs", tuple(legs))
+
+    def forward(self, q: np.ndarray) -> np.ndarray:
+        """(4, 3) foot sphere centres in the trunk frame for joint angles ``q`` (12,)."""
+        q = (np.asarray(q, dtype=float).reshape(N_JOINTS) * self.sign).reshape(N_FEET, 3)
+        q0, q1, q2 = q[:, 0], q[:, 1], q[:, 2]
+        x = self.l1 * np.sin(q1) + self.l2 * np.sin(q1 + q2)
+        z = -self.l1 * np.cos(q1) - self.l2 * np.cos(q1 + q2)
+        c, s = np.cos(q0), np.sin(q0)
+        return self.abad_pos + np.stack([x, self.lateral * c - z * s, self.lateral * s + z * c], axis=-1)
+
+    def retract(self, q: np.ndarray, length_m: float) -> np.ndarray:
+        """Joint angles (12,) with each leg shortened to at most ``length_m`` along its own line.
+
+        The length is the hip-to-foot-centre distance in the leg's plane; the abduction angle and
+        the line's direction (hip to foot) are kept, so the foot moves straight towards the
+        hip: off the ground, without sweeping along it.
+        """
+        q = (np.asarray(q, dtype=float).reshape(N_JOINTS) * self.sign).reshape(N_FEET, 3)
+        l1, l2 = self.l1, self.l2
+        x = l1 * np.sin(q[:, 1]) + l2 * np.sin(q[:, 1] + q[:, 2])
+        z = -l1 * np.cos(q[:, 1]) - l2 * np.cos(q[:, 1] + q[:, 2])
+        length = np.minimum(np.hypot(x, z), max(float(length_m), float(np.max(np.abs(l1 - l2))) + 1e-6))
+        q2 = self.knee_branch * np.arccos(np.clip((length ** 2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2), -1.0, 1.0))
+        q1 = np.arctan2(x, -z) - np.arctan2(l2 * np.sin(q2), l1 + l2 * np.cos(q2))
+        out = np.stack([q[:, 0], q1, q2], axis=-1).reshape(N_JOINTS)
+        out = np.clip(out, self.canonical_range[:, 0], self.canonical_range[:, 1])
+        return out * self.sign
+
+    def inverse(self, centres_trunk: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Joint angles (12,) that put the foot sphere centres at ``centres_trunk`` (4, 3), trunk frame.
+
+        Closed form, the knee flexed the way its range allows, the leg below its abduction axis. A
+        target out of reach is pulled onto the reachable shell along the hip-to-target line and the
+        angles are clipped into the joint ranges; the second value (4,) bool says which legs
+        reached their target exactly. Plain float arithmetic, leg by leg: on 4 legs it is
+        several times faster than numpy's per-call cost.
+        """
+        q_out: list[float] = []
+        exact: list[bool] = []
+        for (ax, ay, az, d, l1, l2, br, s0, s1, s2, lo0, hi0, lo1, hi1, lo2, hi2), (px, py, pz) in zip(
+                self._scalar_legs, np.asarray(centres_trunk, dtype=float).reshape(N_FEET, 3).tolist()):
+            px, py, pz = px - ax, py - ay, pz - az
+            r2 = py * py + pz * pz
+            z_plane = -math.sqrt(max(r2 - d * d, 0.0))
+            q0 = (math.atan2(pz, py) - math.atan2(z_plane, d) + math.pi) % (2.0 * math.pi) - math.pi
+            length = math.hypot(px, z_plane)
+            length_ok = min(max(length, abs(l1 - l2) + 1e-9), l1 + l2 - 1e-9)
+            cos_knee = (length_ok * length_ok - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+            q2 = br * math.acos(min(max(cos_knee, -1.0), 1.0))
+            q1 = math.atan2(px, -z_plane) - math.atan2(l2 * math.sin(q2), l1 + l2 * math.cos(q2))
+            c0, c1, c2 = min(max(q0, lo0), hi0), min(max(q1, lo1), hi1), min(max(q2, lo2), hi2)
+            q_out += (s0 * c0, s1 * c1, s2 * c2)
+            exact.append(abs(length - length_ok) < 1e-9 and r2 >= d * d and c0 == q0 and c1 == q1 and c2 == q2)
+        return np.array(q_out), np.array(exact)

@@ -1,0 +1,212 @@
+"""The robot as MuJoCo measures it: :class:`jumpcli.robots.params.RobotParams` from the compiled model."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from jumpcli.constants import N_FEET
+from jumpcli.errors import InputError
+from jumpcli.robots.params import RobotParams
+from jumpcli.robots.description import RobotDescription, default_robot
+from jumpcli.plan.terrain import Terrain
+from jumpcli.sim.scene import DEFAULT_FRICTION_MU
+from jumpcli.sim.scene import build_scene_xml, compile_scene_xml, trunk_collision_box_m
+from jumpcli.sim.ids import RobotIds, composite_inertia_world, contact_points_world
+from jumpcli.robots.kinematics import LegGeometry
+
+def leg_geometry(model: mujoco.MjModel, ids: RobotIds) -> LegGeometry:
+    """The legs' :class:`jumpcli.robots.kinematics.LegGeometry`, read from the compiled model.
+
+    The model must have the structure LegGeometry describes (checked: an InputError names the leg).
+    """
+    src = ids.robot.source
+    abad_pos, lateral, l1, l2, signs, branch = [], [], [], [], [], []
+    axes = model.jnt_axis[ids.joint].reshape(N_FEET, 3, 3)
+    for k in range(N_FEET):
+        j_abad, j_hip, j_knee = ids.joint[3 * k:3 * k + 3]
+        abad_b, thigh_b, shank_b = (int(model.jnt_bodyid[j]) for j in (j_abad, j_hip, j_knee))
+        thigh = model.body_pos[thigh_b]
+        shank = model.body_pos[shank_b]
+        foot = model.geom_pos[ids.foot_geom[k]]
+        a0, a1, a2 = axes[k]
+        ok = (np.allclose(np.abs(a0), [1, 0, 0]) and np.allclose(np.abs(a1), [0, 1, 0])
+              and np.allclose(np.abs(a2), [0, 1, 0])
+              and int(model.body_parentid[thigh_b]) == abad_b and int(model.body_parentid[shank_b]) == thigh_b
+              and np.allclose(model.jnt_pos[[j_abad, j_hip, j_knee]], 0.0)
+              and np.allclose(thigh[[0, 2]], 0.0) and abs(shank[0]) < 1e-12 and np.allclose(foot[:2], 0.0)
+              and np.allclose(model.body_quat[[abad_b, thigh_b, shank_b]], [1, 0, 0, 0])
+              and np.allclose(model.geom_quat[ids.foot_geom[k]], [1, 0, 0, 0])
+              and int(model.body_parentid[abad_b]) == ids.trunk_body)
+        if not ok:
+            raise InputError(f"{src}: legs[{k}]: leg {ids.robot.legs[k].name} does not have the abduction-hip-knee "
+                             "structure the leg kinematics assume (abduction about x on a child of the trunk, hip and "
+                             "knee about y, the knee below the hip, the foot below the knee, bodies unrotated)")
+        s = (1.0 if a0[0] > 0 else -1.0, 1.0 if a1[1] < 0 else -1.0, 1.0 if a2[1] < 0 else -1.0)
+        knee_range = np.sort(s[2] * model.jnt_range[j_knee])
+        if not (knee_range[0] > 0.0 or knee_range[1] < 0.0) or not model.jnt_limited[j_knee]:
+            raise InputError(f"{src}: legs[{k}].knee: the knee's range {model.jnt_range[j_knee].tolist()} must lie "
+                             "on one side of straight (0), the way the knee bends")
+        signs.extend(s)
+        branch.append(1.0 if knee_range[0] > 0.0 else -1.0)
+        abad_pos.append(model.body_pos[abad_b].copy())
+        lateral.append(float(thigh[1] + shank[1]))
+        l1.append(float(-shank[2]))
+        l2.append(float(-foot[2]))
+    sign = np.array(signs)
+    rng = model.jnt_range[ids.joint] * sign[:, None]
+    return LegGeometry(abad_pos=np.array(abad_pos), lateral=np.array(lateral), l1=np.array(l1),
+                        l2=np.array(l2), sign=sign, knee_branch=np.array(branch),
+                        canonical_range=np.sort(rng, axis=1))
+
+
+# --------------------------------------------------------------------------- measuring the robot
+
+
+def measure_robot(robot: RobotDescription | None = None) -> RobotParams:
+    """What MuJoCo measures on ``robot`` (default: the bundled Mini Cheetah) at its stand keyframe.
+
+    Measured on the robot's scene on flat ground (its servos already swapped for torque motors):
+    masses and inertias from the bodies; positions from forward kinematics at the stand keyframe
+    (hip = the hip joint's anchor; contact points the feet's sphere bottoms); body-frame vectors
+    relative to the whole robot's COM, in trunk axes; link lengths from the leg structure of
+    :class:`LegGeometry`; torque limits from the motors; each leg's reflected inertia about its
+    hip axis (the joint-space mass matrix's hip entry, trunk held); each leg's vertical force bound,
+    ``min_j tau_max,j / |(J^T e_z)_j|`` over its joints, at the stand pose and in the static jump's
+    crouch (the trunk lowered by :data:`jumpcli.robots.params.CROUCH_FRACTION` of the leg, the feet where they
+    stand); the trunk's collision box and the robot's reach ahead of its COM. The rules of
+    :class:`jumpcli.robots.params.RobotParams` take it from there.
+
+    Raises:
+        InputError: the robot file and its MJCF do not agree (a name missing, a leg of another
+            structure, unequal feet, asymmetric torque limits, legs not one at each corner).
+    """
+    desc = robot or default_robot()
+    model = compile_scene_xml(build_scene_xml(Terrain(), DEFAULT_FRICTION_MU, robot=desc))
+    ids = RobotIds.resolve(model, desc)
+    legs = leg_geometry(model, ids)
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, ids.stand_key)
+    mujoco.mj_forward(model, data)
+
+    trunk = ids.trunk_body
+    rot_world_trunk = data.xmat[trunk].reshape(3, 3)
+    com_world = data.subtree_com[trunk].copy()
+    inertia_world = composite_inertia_world(model, data, trunk)
+    contacts_world = contact_points_world(data, ids)
+    ground_z = float(contacts_world[:, 2].min())   # the lowest contact point is the ground when the feet touch it
+
+    def to_body(points_world: np.ndarray) -> np.ndarray:
+        return (points_world - com_world) @ rot_world_trunk
+
+    if not np.all(model.jnt_limited[ids.joint]):
+        raise InputError(f"{desc.source}: legs: every leg joint needs a range (limited)")
+    limits = model.actuator_ctrlrange[ids.actuator].copy()
+    forced = model.actuator_forcelimited[ids.actuator].astype(bool)
+    limits[forced, 0] = np.maximum(limits[forced, 0], model.actuator_forcerange[ids.actuator][forced, 0])
+    limits[forced, 1] = np.minimum(limits[forced, 1], model.actuator_forcerange[ids.actuator][forced, 1])
+    if not (np.all(model.actuator_ctrllimited[ids.actuator]) and np.allclose(limits[:, 0], -limits[:, 1])
+            and np.all(limits[:, 1] > 0)):
+        raise InputError(f"{desc.source}: actuators: every motor needs a symmetric torque limit, got {limits.tolist()}")
+    hips = to_body(data.xanchor[ids.hip_joint])
+    front, left = hips[:, 0] > 0.0, hips[:, 1] > 0.0
+    if sorted(zip(front.tolist(), left.tolist())) != [(False, False), (False, True), (True, False), (True, True)]:
+        raise InputError(f"{desc.source}: legs: the hips must be one at each corner of the trunk "
+                         f"(front/hind by x, left/right by y), got {np.round(hips[:, :2], 3).tolist()}")
+
+    full_m = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, data, full_m)
+    leg_inertia = full_m[ids.joint_dof_adr[1::3], ids.joint_dof_adr[1::3]]
+    jac = np.zeros((3, model.nv))
+
+    def force_bound(d: mujoco.MjData, contacts: np.ndarray) -> list[float]:
+        """Per leg, the largest vertical ground force its torque limits hold in the pose of ``d``."""
+        out = []
+        for k in range(N_FEET):
+            mujoco.mj_jac(model, d, jac, None, contacts[k], int(ids.foot_body[k]))
+            lever = np.abs(jac[2, ids.joint_dof_adr[3 * k:3 * k + 3]])
+            out.append(float(np.min(limits[3 * k:3 * k + 3, 1] / np.maximum(lever, 1e-9))))
+        return out
+
+    bound_stand = force_bound(data, contacts_world)
+    # The static jump's crouch (jumpcli.robots.params.CROUCH_FRACTION of the leg): the trunk lowered, the feet where
+    # they stand; the push starts there, with the knees most flexed.
+    from jumpcli.robots.params import CROUCH_FRACTION
+
+    crouch_m = CROUCH_FRACTION * float(np.mean(legs.l1 + legs.l2))
+    centres_trunk = (data.geom_xpos[ids.foot_geom] - data.xpos[trunk]) @ rot_world_trunk + [0.0, 0.0, crouch_m]
+    q_crouch, reached = legs.inverse(centres_trunk)
+    if not reached.all():
+        raise InputError(f"{desc.source}: legs: the legs cannot crouch {crouch_m:.3f} m from the stand pose "
+                         "within their joint ranges")
+    crouched = mujoco.MjData(model)
+    crouched.qpos[:] = data.qpos
+    crouched.qpos[ids.joint_qpos_adr] = q_crouch
+    crouched.qpos[ids.root_qpos_adr + 2] -= crouch_m
+    mujoco.mj_kinematics(model, crouched)
+    mujoco.mj_comPos(model, crouched)
+    bound_crouch = force_bound(crouched, contact_points_world(crouched, ids))
+
+    # The trunk's collision geoms' bounding box, trunk frame (the payload's box scales from it).
+    box = trunk_collision_box_m(model, trunk)
+    # The robot's front at the stand pose: the furthest forward corner of its collision geoms' boxes.
+    front = -np.inf
+    for g in np.flatnonzero(ids.robot_geom & ((model.geom_contype != 0) | (model.geom_conaffinity != 0))):
+        centre, half = model.geom_aabb[g, :3], model.geom_aabb[g, 3:]
+        corners = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T * half + centre
+        pts = corners @ data.geom_xmat[g].reshape(3, 3).T + data.geom_xpos[g]
+        front = max(front, float(((pts - com_world) @ rot_world_trunk)[:, 0].max()))
+
+    stand_q = model.key_qpos[ids.stand_key, ids.joint_qpos_adr].copy()
+    return RobotParams(
+        name=desc.name,
+        mjcf_sha256=desc.mjcf_sha256,
+        leg_names=desc.leg_names,
+        joint_names=desc.joint_names,
+        mass_kg=float(model.body_mass[model.body_rootid == trunk].sum()),
+        inertia_body_kgm2=rot_world_trunk.T @ inertia_world @ rot_world_trunk,
+        com_in_trunk_m=rot_world_trunk.T @ (com_world - data.xpos[trunk]),
+        hip_pos_body_m=hips,
+        foot_pos_stand_body_m=to_body(contacts_world),
+        com_height_stand_m=float(com_world[2] - ground_z),
+        hip_height_stand_m=float(np.mean(data.xanchor[ids.hip_joint, 2]) - ground_z),
+        thigh_length_m=legs.l1,
+        shank_length_m=legs.l2,
+        knee_lateral_m=np.array([float(model.body_pos[int(model.jnt_bodyid[j]), 1]) for j in ids.joint[2::3]]),
+        foot_radius_m=ids.foot_radius_m,
+        torque_limit_nm=limits[:, 1],
+        joint_range_rad=model.jnt_range[ids.joint].copy(),
+        stand_joint_pos_rad=stand_q,
+        leg_inertia_kgm2=leg_inertia,
+        stand_leg_length_m=np.linalg.norm(contacts_world - data.xanchor[ids.hip_joint], axis=1),
+        force_bound_n=np.array(bound_stand),
+        force_bound_crouch_n=np.array(bound_crouch),
+        trunk_box_m=box,  # type: ignore[arg-type]
+        front_extent_m=front if math.isfinite(front) else 0.0,
+    )
+
+
+# Measured robots, by what their measurement depends on: the MJCF (its path and hash) and the robot file's names.
+_MEASURED: dict[tuple, RobotParams] = {}
+
+
+def robot_params(robot: object | None = None) -> RobotParams:
+    """The :class:`RobotParams` of a :class:`jumpcli.robots.description.RobotDescription` (None: the default
+    robot), measured once per process and robot (an edited MJCF, of another hash, is measured again)."""
+    from jumpcli.robots.description import default_robot
+
+    desc = default_robot() if robot is None else robot
+    key = (desc.mjcf_path, desc.mjcf_sha256, desc.trunk, desc.actuators, desc.servo_damping,  # type: ignore[attr-defined]
+           desc.stand_keyframe, desc.legs)  # type: ignore[attr-defined]
+    if key not in _MEASURED:
+        _MEASURED[key] = measure_robot(desc)  # type: ignore[arg-type]
+    return _MEASURED[key]
+
+
+def mini_cheetah() -> RobotParams:
+    """The bundled Mini Cheetah's parameters (the default robot)."""
+    from jumpcli.robots.description import resolve_robot
+
+    return robot_params(resolve_robot("mini_cheetah"))
