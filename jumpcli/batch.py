@@ -40,7 +40,7 @@ import numpy as np
 from jumpcli.atomic import check_writable
 from jumpcli.errors import InputError, JumpError, LostCasesError
 from jumpcli.plan.motion import FieldChecker, check_name, find_file_or_bundled, motion_from_text, resolve_motion_path
-from jumpcli.yamlio import dump_yaml, parse_yaml, read_yaml
+from jumpcli.yamlio import dump_yaml, read_yaml
 
 CONTROLLER_NAMES: tuple[str, ...] = ("vboc", "open-loop")
 _SWEEP_KEYS = ("name", "description", "base", "motions", "controllers", "vary", "targets", "track", "variants")

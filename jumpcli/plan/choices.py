@@ -58,7 +58,7 @@ import numpy as np
 
 from jumpcli.constants import GRAVITY_MPS2, N_FEET, UPRIGHT_TILT_MAX_DEG
 from jumpcli.errors import InfeasibleError
-from jumpcli.plan.motion import MotionSpec, ReferenceParams, Rotation, TrackingWeights
+from jumpcli.plan.motion import MotionSpec, ReferenceParams, TrackingWeights
 from jumpcli.robots.params import RobotParams
 from jumpcli.plan.terrain import Terrain
 

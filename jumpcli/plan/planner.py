@@ -19,7 +19,7 @@ import numpy as np
 from jumpcli.plan import so3
 from jumpcli.constants import CTRL_DT_S, GRAVITY_MPS2, N_FEET
 from jumpcli.errors import InfeasibleError, InputError, SolverError
-from jumpcli.plan.linearize import N_CONTROL, N_STATE, linearize_trajectory
+from jumpcli.plan.linearize import N_CONTROL, linearize_trajectory
 from jumpcli.plan.motion import MotionSpec, TrackingWeights
 from jumpcli.plan.reference import Reference, StartState, build_reference
 from jumpcli.plan.riccati import discrete_riccati, integrate_riccati, piecewise_linear_ab, suggest_substeps, zoh_discretize

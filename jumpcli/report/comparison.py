@@ -27,7 +27,6 @@ the plan drawn here.
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -40,7 +39,7 @@ from jumpcli.errors import InputError
 from jumpcli.plan.euler import euler_from_rotation, unwrap_euler
 
 if TYPE_CHECKING:
-    from jumpcli.plan.motion import MotionSpec, Obstacle
+    from jumpcli.plan.motion import Obstacle
     from jumpcli.plan.planner import Plan
     from jumpcli.run.rollout import Rollout
 

@@ -62,7 +62,6 @@ from jumpcli.constants import CTRL_DT_S, GRAVITY_MPS2, N_FEET, N_JOINTS
 from jumpcli.control.takeoff import Controller, ForceCommand, OpenLoopController, TrackingState, VBOCController
 from jumpcli.errors import ControllerError, InputError, SimulationError, check_range
 from jumpcli.plan.linearize import N_STATE
-from jumpcli.constants import SETTLED_AFTER_S
 from jumpcli.control.tuning import TrackTuning
 from jumpcli.plan.planner import Plan
 from jumpcli.robots.params import RobotParams
@@ -1052,7 +1051,6 @@ def run_track(plan: Plan, options: TrackOptions = TrackOptions(), *, tuning: Tra
                         ph.notes.append("settle: not still at settle_max_s")
                     break
             rec.state(sim, ms, PHASE_SETTLE)
-            a = rec.a
             channel(ms, omega_seen)
             tau = tau_hold + sim.joint_pd(q_placed, kp_settle, kd_settle)
             applied = rec.record_torques(sim, i, tau, no_push)
