@@ -53,6 +53,7 @@ from jumpcli.constants import N_FEET
 from jumpcli.errors import SolverError
 from jumpcli.plan.linearize import N_CONTROL, _error_state_single, _plan_error_offset, error_state
 from jumpcli.plan.planner import Plan, Tracking
+from jumpcli.sim.measure import robot_params
 
 __all__ = [
     "TrackingState",
@@ -75,7 +76,11 @@ DEFAULT_NORMAL_BAND_FRACTION: float = 0.5
 #   1: f_x + mu f_z in [0, inf]       3: f_y + mu f_z in [0, inf]      5: f_y (box / swing equality)
 #                                                                       6: f_z in the normal band (swing: 0)
 ROWS_PER_FOOT: int = 7
-_N_ROWS: int = ROWS_PER_FOOT * N_FEET
+# Then, after the 28 rows above, three per foot: its leg's joint torques J^T R^T f as fractions of
+# their limits, in [-1, 1] in stance (free in swing, or without the legs' kinematics or joint angles).
+TORQUE_ROWS_PER_FOOT: int = 3
+_N_ROWS: int = (ROWS_PER_FOOT + TORQUE_ROWS_PER_FOOT) * N_FEET
+_N_CONE_ROWS: int = ROWS_PER_FOOT * N_FEET
 _SOLVED_STATUSES = frozenset({"solved", "solved inaccurate"})
 _QP_SOLVERS = ("auto", "osqp")
 # OSQP's infinity: its wrapper clips bounds to +-this on every update; the tables are stored clipped.
@@ -144,6 +149,9 @@ class TrackingState:
         omega_body_radps: (3,) trunk angular velocity, body frame [rad/s].
         foot_pos_world_m: (4, 3) foot contact points, world frame [m], the robot file's leg order.
         foot_contact: (4,) bool, foot measured in contact with the ground.
+        joint_pos_rad: (12,) joint angles (the robot file's joints, leg-major), or None when not
+            measured; with ``R_world_trunk`` (3, 3), the trunk's own rotation (``R_world_body`` may be
+            the whole robot's attitude), they give the legs' Jacobians: VBOC's joint-torque rows.
     """
 
     com_pos_world_m: np.ndarray
@@ -152,6 +160,8 @@ class TrackingState:
     omega_body_radps: np.ndarray
     foot_pos_world_m: np.ndarray
     foot_contact: np.ndarray
+    joint_pos_rad: np.ndarray | None = None
+    R_world_trunk: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         # Called every control tick: each field becomes a read-only float (bool) array of its shape. An
@@ -163,6 +173,11 @@ class TrackingState:
             if not (type(value) is np.ndarray and value.dtype is dtype and value.shape == shape
                     and value.base is None and not value.flags.writeable):
                 fields[name] = _frozen_array(value, name, shape, dtype)
+        for name, shape in (("joint_pos_rad", (3 * N_FEET,)), ("R_world_trunk", (3, 3))):
+            value = fields[name]
+            if value is not None and not (type(value) is np.ndarray and value.dtype is _FLOAT and value.shape == shape
+                                          and value.base is None and not value.flags.writeable):
+                fields[name] = _frozen_array(value, name, shape, float)
 
     @classmethod
     def from_plan(cls, tracking: Tracking, k: int, contact: np.ndarray | None = None) -> TrackingState:
@@ -334,14 +349,16 @@ class VBOCController:
     with the plan's ``mu``, ``max(f_z_min, f_z,d - delta) <= f_z <= min(f_max, f_z,d + delta)``
     with ``delta = normal_band_n`` (default ``DEFAULT_NORMAL_BAND_FRACTION * f_max``; pass
     ``math.inf`` for the plain ``[f_z_min, f_max]``), and ``|f_x|, |f_y| <= mu f_max`` (implied,
-    kept as box rows so the pattern stays constant).
+    kept as box rows so the pattern stays constant); and, when the state carries the joint angles
+    and the trunk's rotation and the plan's robot its leg kinematics, the leg's joint torques
+    ``|J^T R_trunk^T f| <= tau_max`` (:meth:`_torque_block`; the A matrix's values change every tick).
 
     Closed form (``settings.solver = "auto"`` and ``H = c I``, as the planner makes it;
     attribute ``closed_form``): the objective is then ``c |du - du_lqr|^2`` up to a constant
     and ``U`` is a product over feet, so the QP's answer is, per stance foot, the Euclidean
     projection of the LQR force ``f_d + du_lqr`` onto ``U`` (:func:`_project_onto_U`), computed
-    exactly without OSQP: ``qp_status`` "solved", ``qp_iterations`` 0, never a failure but
-    for a non-finite error state. Otherwise OSQP solves the QP, as follows.
+    exactly without OSQP (without the torque rows): ``qp_status`` "solved", ``qp_iterations`` 0,
+    never a failure but for a non-finite error state. Otherwise OSQP solves the QP, as follows.
 
     OSQP form (``1/2 x^T P x + q^T x``): ``P = H / h``, ``q = B^T P s / h`` with ``h`` the
     mean of ``diag(H)``; the minimiser is unchanged and the dual residual is in newtons.
@@ -411,7 +428,7 @@ class VBOCController:
         self._contact = np.ascontiguousarray(tr.contact, dtype=bool)
         (self._l_stance, self._u_stance, self._l_swing, self._u_swing,
          self._lo_z, self._hi_z) = self._bounds_table()
-        # (M+1, 2, 4, 7): [l; u] per foot and row, clipped to OSQP's infinity as its wrapper would.
+        # (M+1, 2, 4, 7): [l; u] per foot and cone row, clipped to OSQP's infinity as its wrapper would.
         shape = (len(tr.t_s), 2, N_FEET, ROWS_PER_FOOT)
         self._lu_stance = np.clip(np.stack([self._l_stance, self._u_stance], axis=1), -_OSQP_INFTY,
                                   _OSQP_INFTY).reshape(shape)
@@ -431,13 +448,29 @@ class VBOCController:
 
         P_qp = sparse.csc_matrix((self._P_x[0], (self._P_rows, self._P_cols)), shape=(N_CONTROL, N_CONTROL))
         assert P_qp.nnz == len(self._P_rows)  # explicit zeros kept: the pattern never changes
-        self._A_qp = sparse.csc_matrix(self._constraint_matrix(mu))
+        A_dense = self._constraint_matrix(mu)
+        self._A_qp = sparse.csc_matrix(A_dense)
+        assert self._A_qp.nnz == int(np.count_nonzero(A_dense))
+        # The torque rows' entries in A's CSC data: per foot its (3, 3) block, row-major.
+        rows, cols = np.nonzero(A_dense.T)                                    # column-major order = CSC
+        order = {(int(r), int(c)): n for n, (c, r) in enumerate(zip(rows, cols))}
+        self._A_tau_index = np.array([[order[(_N_CONE_ROWS + 3 * i + a, 3 * i + b)] for a in range(3) for b in range(3)]
+                                      for i in range(N_FEET)])
+        self._A_x = np.ascontiguousarray(self._A_qp.data.copy())
+        # The legs' kinematics and torque limits of the plan's robot (None: a parameter set without them).
+        robot = robot_params(plan.spec.robot)
+        self._legs = robot.legs
+        self._foot_offset_world = np.array([0.0, 0.0, -robot.foot_radius_m])
+        self._inv_torque_limit = (1.0 / robot.torque_limit_nm).reshape(N_FEET, 3, 1)
+        self.torque_rows = robot.legs is not None
         self._solver = osqp.OSQP()
         self._rho0 = settings.rho
         try:
+            free = np.full(TORQUE_ROWS_PER_FOOT * N_FEET, _OSQP_INFTY)
             with _OsqpOutputToStderr():
-                self._solver.setup(P_qp, np.zeros(N_CONTROL), self._A_qp, self._lu_stance[0, 0].ravel(),
-                                   self._lu_stance[0, 1].ravel(), **settings.osqp_kwargs())
+                self._solver.setup(P_qp, np.zeros(N_CONTROL), self._A_qp,
+                                   np.concatenate([self._lu_stance[0, 0].ravel(), -free]),
+                                   np.concatenate([self._lu_stance[0, 1].ravel(), free]), **settings.osqp_kwargs())
         except (osqp.OSQPException, ValueError) as exc:  # pragma: no cover - defensive
             raise SolverError(f"{plan.spec.source}: VBOC: OSQP setup failed: {exc}") from exc
         self._osqp = _osqp_calls(self._solver)
@@ -445,10 +478,22 @@ class VBOCController:
 
     @staticmethod
     def _constraint_matrix(mu: float) -> np.ndarray:
-        """(28, 12) constant constraint matrix on du (block-diagonal per foot, see ROWS_PER_FOOT)."""
+        """(40, 12) constraint matrix on du: the constant cone rows (block-diagonal per foot, see
+        ROWS_PER_FOOT), then each foot's torque rows (a dense 3 x 3 block, ones as placeholders: the
+        tick sets their values, see :meth:`_torque_block`)."""
         block = np.array([[1.0, 0.0, -mu], [1.0, 0.0, mu], [0.0, 1.0, -mu], [0.0, 1.0, mu],
                           [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
-        return np.kron(np.eye(N_FEET), block)
+        return np.vstack([np.kron(np.eye(N_FEET), block), np.kron(np.eye(N_FEET), np.ones((3, 3)))])
+
+    def _torque_block(self, state: TrackingState) -> np.ndarray | None:
+        """(4, 3, 3) per foot the map from its force (world, N) to its leg's joint torques as fractions of
+        their limits, ``J^T R_trunk^T / tau_max`` (:meth:`jumpcli.robots.kinematics.LegGeometry.jacobian`
+        at the contact point, at the measured joint angles), or None without the means to form it."""
+        if self._legs is None or state.joint_pos_rad is None or state.R_world_trunk is None:
+            return None
+        R = state.R_world_trunk
+        J = self._legs.jacobian(state.joint_pos_rad, np.tile(R.T @ self._foot_offset_world, (N_FEET, 1)))
+        return np.einsum("kji,lj->kil", J, R) * self._inv_torque_limit
 
     def _bounds_table(self) -> tuple[np.ndarray, ...]:
         """Row bounds for every sample, (M+1, 28) each: l, u if every foot were in stance, l, u if in swing;
@@ -468,7 +513,7 @@ class VBOCController:
         # Swing: f = 0 exactly by the three identity rows; the pyramid rows are left free (redundant).
         l_sw = np.stack([ninf, ninf, ninf, ninf, -fx, -fy, -fz], axis=-1)
         u_sw = np.stack([pinf, pinf, pinf, pinf, -fx, -fy, -fz], axis=-1)
-        shape = (n, _N_ROWS)
+        shape = (n, _N_CONE_ROWS)
         rows = tuple(np.ascontiguousarray(b.reshape(shape)) for b in (l_st, u_st, l_sw, u_sw))
         return rows + (lo_z, hi_z)
 
@@ -503,10 +548,12 @@ class VBOCController:
         # error state, with the plan's part precomputed (equal to _error_state_at).
         s = _error_state_single(state.com_pos_world_m, state.R_world_body, state.com_vel_world_mps,
                                 state.omega_body_radps, state.foot_pos_world_m, self._offset[k], self._R_d_T[k])
-        return self.command_error_state(k, s, self._stance(k, state))
+        return self.command_error_state(k, s, self._stance(k, state), self._torque_block(state))
 
-    def command_error_state(self, k: int, s: np.ndarray, stance: np.ndarray) -> ForceCommand:
-        """The QP at plan sample ``k`` for a given error state ``s`` (24,) and stance mask (4,)."""
+    def command_error_state(self, k: int, s: np.ndarray, stance: np.ndarray,
+                            torque_block: np.ndarray | None = None) -> ForceCommand:
+        """The QP at plan sample ``k`` for a given error state ``s`` (24,), stance mask (4,) and the legs'
+        torque maps ``torque_block`` (4, 3, 3; :meth:`_torque_block`; None: no torque rows)."""
         f_d = self._f_d[k]
         if self.closed_form:
             du = self._lqr_gain[k] @ s
@@ -518,12 +565,28 @@ class VBOCController:
         # A finite sum means every entry is finite; only a non-finite sum needs the entrywise check.
         if not math.isfinite(q.sum()) and not np.isfinite(q).all():
             return self._fallback(f_d, stance, s, "nonfinite error state", 0)
-        lu = np.where(stance[:, None], self._lu_stance[k], self._lu_swing[k]).reshape(2, _N_ROWS)
+        lu_cone = np.where(stance[:, None], self._lu_stance[k], self._lu_swing[k]).reshape(2, _N_CONE_ROWS)
+        lu_tau = np.full((2, N_FEET, TORQUE_ROWS_PER_FOOT), _OSQP_INFTY)
+        lu_tau[0] = -_OSQP_INFTY
+        A_x = None
+        if torque_block is not None:
+            # -1 <= M (f_d + du) <= 1 for the feet in stance: the motors' limits, so that no joint
+            # saturates and turns the force asked for into another (a pushing leg at its knee's limit
+            # loses the horizontal force and pitches the trunk).
+            Mf = np.einsum("kij,kj->ki", torque_block, f_d)
+            lu_tau[0] = np.where(stance[:, None], -1.0 - Mf, -_OSQP_INFTY)
+            lu_tau[1] = np.where(stance[:, None], 1.0 - Mf, _OSQP_INFTY)
+            A_x = self._A_x
+            A_x[self._A_tau_index] = torque_block.reshape(N_FEET, 9)
+        lu = np.concatenate([lu_cone, lu_tau.reshape(2, -1)], axis=1)
         solver = self._osqp
         with _OsqpOutputToStderr():
-            if self._P_varies and k != self._P_k:
-                solver.update_data_mat(self._P_x[k], None, None, None)
-                self._P_k = k
+            if (self._P_varies and k != self._P_k) or A_x is not None:
+                P_x = None
+                if self._P_varies and k != self._P_k:
+                    P_x = self._P_x[k]
+                    self._P_k = k
+                solver.update_data_mat(P_x, None, A_x, None)
             solver.update_data_vec(q, lu[0], lu[1])
             solver.solve()
             info = solver.info

@@ -60,6 +60,10 @@ DEFAULT_MAX_ITER: int = 300
 # A foot already down at t = 0 with its leg beyond the reach bound (a running state) gets a bound
 # this much above its initial length.
 REACH_SLACK_M: float = 0.005
+# The joint-torque bounds are posed at the reference, then again at the solution while it needs more
+# than this fraction over a limit, at most TORQUE_PASSES solves in all (each warm-started).
+TORQUE_TOLERANCE: float = 0.02
+TORQUE_PASSES: int = 3
 # The liftoff state must reach the touchdown height: keeps sqrt() in the landing term smooth.
 _MIN_FLIGHT_DISC: float = 0.05
 
@@ -159,7 +163,12 @@ class _Problem:
         target = ca.SX.sym("target", 3)
         theta_total = ca.SX.sym("theta_total")
         axis = ca.SX.sym("axis", 3)
-        p = ca.vertcat(x0, ca.vec(x_ref), ca.vec(f_ref), ca.vec(seg_pos), mu, target, theta_total, axis, seg_reach_sq)
+        # Each stance foot's joint-torque statics at each interval (see _torque_maps): 3 x 3, row-major.
+        self.torque_pairs = [(k, i) for k in range(K) for i in range(N_FEET) if contacts[k, i]]
+        torque_map = ca.SX.sym("torque_map", 9 * len(self.torque_pairs))
+        p = ca.vertcat(x0, ca.vec(x_ref), ca.vec(f_ref), ca.vec(seg_pos), mu, target, theta_total, axis, seg_reach_sq,
+                       torque_map)
+        pair_index = {pair: n for n, pair in enumerate(self.torque_pairs)}
 
         seg_of = {}
         for s_idx, seg in enumerate(self.segments):
@@ -195,6 +204,7 @@ class _Problem:
         self.l_max_sq = [float(robot.leg_reach_max_m[i]) ** 2 for i in range(N_FEET)]
         self.hip_body = robot.hip_pos_body_m.copy()
         self.inertia = np.asarray(robot.inertia_body_kgm2, dtype=float).copy()
+        self.robot = robot
 
         # Where each free foothold is found at knot j: in u_j where its stance starts, else in z_j.
         foot_at: dict[tuple[int, int], ca.SX] = {}
@@ -261,6 +271,9 @@ class _Problem:
                 fv = u[3 * j:3 * j + 3]
                 add_g(ca.vertcat(fv[0] - mu * fv[2], -fv[0] - mu * fv[2],
                                  fv[1] - mu * fv[2], -fv[1] - mu * fv[2]), "friction")
+                n = pair_index[(k, i)]
+                tau = ca.reshape(torque_map[9 * n:9 * n + 9], 3, 3).T @ fv   # joint torque / limit
+                add_g(ca.vertcat(tau - 1.0, -tau - 1.0), "torque")
             at_k = [(i, seg_of[(k, i)]) for i in down]
             if k > 0:
                 at_k += [(i, seg_of[(k - 1, i)]) for i in range(N_FEET) if contacts[k - 1, i] and not contacts[k, i]]
@@ -313,6 +326,55 @@ class _Problem:
                 l_sq = max(l_sq, (math.sqrt(float(d @ d)) + REACH_SLACK_M) ** 2)
             out[s_idx] = l_sq
         return out
+
+    def _torque_maps(self, com_m: np.ndarray, R_world_body: np.ndarray, seg_xyz: np.ndarray) -> np.ndarray:
+        """(n_pairs * 9,) per stance foot and interval (``torque_pairs``), the 3 x 3 map from its force (in
+        units of ``f_scale``, world frame) to its leg's joint torques as fractions of their limits, row-major:
+        ``J^T R^T f_scale / tau_max`` (:meth:`jumpcli.robots.kinematics.LegGeometry.jacobian` at the contact
+        point), the leg posed by the COM ``com_m`` (K + 1, 3; world, m) and attitude ``R_world_body``
+        (K + 1, 3, 3) at the interval's start and the foothold (``seg_xyz`` (3, S): each stance phase's, m).
+
+        The SRB's force bound (``f_max``) is one number for every posture; a leg's joints hold far less
+        along some directions and postures than others (a bound's hind legs behind and below a sunk body
+        needed up to 1.2 times their knees' torque). Evaluated at a given pose, not the NLP's own: the
+        constraints stay linear in the forces (:meth:`solve` evaluates them at the reference, then at the
+        solution if that needs more). A robot without leg kinematics gets zero maps (no bound)."""
+        out = np.zeros((len(self.torque_pairs), 3, 3))
+        legs = self.robot.legs
+        if legs is None:
+            return out.reshape(-1)
+        r = self.robot.foot_radius_m
+        limits = self.robot.torque_limit_nm.reshape(N_FEET, 3)
+        cache: dict[int, np.ndarray] = {}
+        for n, (k, i) in enumerate(self.torque_pairs):
+            if k not in cache:
+                p, R = com_m[k], R_world_body[k]
+                feet = np.empty((N_FEET, 3))
+                for f in range(N_FEET):
+                    s_idx = self._seg_of.get((k, f))
+                    # a foot in swing: any reachable point (its torques are not bounded)
+                    feet[f] = p + R @ self.robot.foot_pos_stand_body_m[f] if s_idx is None else seg_xyz[:, s_idx]
+                centres = (feet + [0.0, 0.0, r] - p) @ R + self.robot.com_in_trunk_m
+                q, _ = legs.inverse(centres)
+                J = legs.jacobian(q, np.tile(R.T @ [0.0, 0.0, -r], (N_FEET, 1)))
+                cache[k] = np.einsum("kji,lj->kil", J, R) * (self.f_scale / limits[:, :, None])
+            out[n] = cache[k][i]
+        return out.reshape(-1)
+
+    def _seg_xyz(self, seg_pos: np.ndarray, free_xy: dict[int, tuple[float, float]]) -> np.ndarray:
+        """(3, S) each stance phase's foothold: ``seg_pos`` with the free ones' (x, y) from ``free_xy``."""
+        out = seg_pos.copy()
+        for s_idx, xy in free_xy.items():
+            out[0:2, s_idx] = xy
+        return out
+
+    def _torque_ratio(self, maps: np.ndarray, w: np.ndarray) -> float:
+        """The largest joint torque, as a fraction of its limit, that the forces in ``w`` need under ``maps``."""
+        M = maps.reshape(-1, 3, 3)
+        worst = 0.0
+        for n, (k, i) in enumerate(self.torque_pairs):
+            worst = max(worst, float(np.max(np.abs(M[n] @ w[self.var_index[("f", k, i)]]))))
+        return worst
 
     def _force_guess(self, ref: Reference, spec: MotionSpec, seg_pos: np.ndarray,
                      foot_xy: dict[int, tuple[float, float]]) -> np.ndarray:
@@ -395,7 +457,8 @@ class _Problem:
         # CasADi's vec() stacks columns: a (12, N) parameter is the (N, 12) array row by row.
         p = np.concatenate([ref.x0, ref.x_ref.reshape(-1), ref.f_ref_world_n.reshape(-1),
                             seg_pos.reshape(-1, order="F"), [spec.physics.mu], ref.target_com_world_m,
-                            [ref.angle_total_rad], ref.axis_body, self._reach_bounds_sq(ref, seg_pos)])
+                            [ref.angle_total_rad], ref.axis_body, self._reach_bounds_sq(ref, seg_pos),
+                            self._torque_maps(ref.x_ref[:, 0:3], ref.R_ref, self._seg_xyz(seg_pos, foot_guess))])
         X_fixed = np.asarray(self.fixed_fn(p)).T
         build_ms = self.build_time_ms if self.calls == 0 else 0.0
         self.calls += 1
@@ -406,12 +469,28 @@ class _Problem:
                 feet_world_m=ref.feet_ref_world_m.copy(), status="infeasible: the flight before the first touchdown "
                 "takes the hips below their floor", success=False, iterations=0, solve_time_ms=0.0,
                 build_time_ms=build_ms, objective=float("nan"), solver=self.solver_name)
-        t0 = time.perf_counter()
-        sol = self.solver(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
-        solve_ms = (time.perf_counter() - t0) * 1e3
-        stats = self.solver.stats()
-        wopt = np.asarray(sol["x"]).ravel()
-        X = np.concatenate([X_fixed, [wopt[self.var_index[("z", k)]][:STATE_DIM] for k in range(self.k_s + 1, N)]])
+        solve_ms, iterations = 0.0, 0
+        n_map = 9 * len(self.torque_pairs)
+        for attempt in range(TORQUE_PASSES):
+            t0 = time.perf_counter()
+            sol = self.solver(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
+            solve_ms += (time.perf_counter() - t0) * 1e3
+            stats = self.solver.stats()
+            iterations += int(stats.get("iter_count", -1))
+            wopt = np.asarray(sol["x"]).ravel()
+            X = np.concatenate([X_fixed, [wopt[self.var_index[("z", k)]][:STATE_DIM] for k in range(self.k_s + 1, N)]])
+            if self.robot.legs is None or not n_map or not stats.get("success", False):
+                break
+            # The torque bounds were posed at the reference; at the solution's own pose (a deeper crouch,
+            # another attitude) its forces may need more. Pose them there and solve again, warm.
+            free_xy = {s: tuple(wopt[self.var_index[("foot", s)]]) for s, seg in enumerate(self.segments) if not seg.fixed}
+            R_sol = np.asarray(_rotation_fn(self.seq).map(N)(X[:, 3:6].T)).reshape(3, N, 3).transpose(1, 0, 2)
+            maps = self._torque_maps(X[:, 0:3], R_sol, self._seg_xyz(seg_pos, free_xy))
+            if self._torque_ratio(maps, wopt) <= 1.0 + TORQUE_TOLERANCE:
+                break
+            p = p.copy()
+            p[len(p) - n_map:] = maps
+            w0 = wopt
         forces = np.zeros((K, N_FEET, 3))
         feet = ref.feet_ref_world_m.copy()
         for k in range(K):
@@ -439,7 +518,7 @@ class _Problem:
             status = "Solve_Succeeded" if stats.get("success", False) else f"fatrop return code {status}"
         return TrajOptSolution(
             X=X, forces_world_n=forces, feet_world_m=feet, status=status,
-            success=bool(stats.get("success", False)), iterations=int(stats.get("iter_count", -1)),
+            success=bool(stats.get("success", False)), iterations=iterations,
             solve_time_ms=solve_ms, build_time_ms=build_ms, objective=float(sol["f"]), solver=self.solver_name,
         )
 

@@ -58,6 +58,34 @@ class LegGeometry:
         c, s = np.cos(q0), np.sin(q0)
         return self.abad_pos + np.stack([x, self.lateral * c - z * s, self.lateral * s + z * c], axis=-1)
 
+    def jacobian(self, q: np.ndarray, offset_trunk_m: np.ndarray | None = None) -> np.ndarray:
+        """(4, 3, 3) Jacobians in the trunk frame, m/rad: block k maps leg k's three joint velocities (the
+        MJCF's angles: abduction, hip, knee) to the velocity, relative to the trunk, of the point of its
+        shank at ``offset_trunk_m[k]`` (4, 3; trunk frame, m) from its foot sphere's centre (None: the
+        centre; the contact point is ``R_world_trunk.T @ (0, 0, -radius)`` from it). ``J[k].T @ f`` (f in
+        the trunk frame, N, acting at that point) is the joint torque (N m) that balances ``f``: the
+        leg's statics, its own weight and inertia aside."""
+        qc = (np.asarray(q, dtype=float).reshape(N_JOINTS) * self.sign).reshape(N_FEET, 3)
+        q0, q1, q12 = qc[:, 0], qc[:, 1], qc[:, 1] + qc[:, 2]
+        z = -self.l1 * np.cos(q1) - self.l2 * np.cos(q12)
+        c, s = np.cos(q0), np.sin(q0)
+        dx1, dz1 = self.l1 * np.cos(q1) + self.l2 * np.cos(q12), self.l1 * np.sin(q1) + self.l2 * np.sin(q12)
+        dx2, dz2 = self.l2 * np.cos(q12), self.l2 * np.sin(q12)
+        J = np.zeros((N_FEET, 3, 3))
+        J[:, 1, 0], J[:, 2, 0] = -self.lateral * s - z * c, self.lateral * c - z * s
+        J[:, 0, 1], J[:, 1, 1], J[:, 2, 1] = dx1, -dz1 * s, dz1 * c
+        J[:, 0, 2], J[:, 1, 2], J[:, 2, 2] = dx2, -dz2 * s, dz2 * c
+        if offset_trunk_m is not None:
+            # The point turns with the shank: each joint adds (its axis) x (the offset). Canonical axes:
+            # abduction +x; hip and knee -y, turned by the abduction angle about x.
+            d = np.asarray(offset_trunk_m, dtype=float).reshape(N_FEET, 3)
+            x_axis = np.broadcast_to([1.0, 0.0, 0.0], (N_FEET, 3))
+            y_axis = -np.stack([np.zeros(N_FEET), c, s], axis=-1)
+            J[:, :, 0] += np.cross(x_axis, d)
+            J[:, :, 1] += np.cross(y_axis, d)
+            J[:, :, 2] += np.cross(y_axis, d)
+        return J * self.sign.reshape(N_FEET, 1, 3)   # d canonical / d q = sign, per joint
+
     def retract(self, q: np.ndarray, length_m: float) -> np.ndarray:
         """Joint angles (12,) with each leg shortened to at most ``length_m`` along its own line.
 

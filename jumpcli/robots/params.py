@@ -28,7 +28,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+
 from jumpcli.constants import GRAVITY_MPS2, N_FEET
+from jumpcli.robots.kinematics import LegGeometry
 
 # --- rules: the constants, each with the Mini Cheetah value it reproduces ------------------------------
 
@@ -129,6 +131,8 @@ class RobotParams:
             lower, the feet where they stand).
         trunk_box_m: (3,) full sides of the trunk's collision geoms' bounding box, trunk frame, m.
         front_extent_m: how far the robot's collision geoms reach ahead of its COM at the stand pose, m.
+        legs: the legs' closed-form kinematics (:class:`jumpcli.robots.kinematics.LegGeometry`; None for
+            a hand-made parameter set, which then has no joint-torque statics).
     """
 
     name: str
@@ -155,6 +159,7 @@ class RobotParams:
     force_bound_crouch_n: np.ndarray
     trunk_box_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     front_extent_m: float = 0.0
+    legs: LegGeometry | None = None
 
     def __post_init__(self) -> None:
         for name in ("inertia_body_kgm2", "com_in_trunk_m", "hip_pos_body_m", "foot_pos_stand_body_m",

@@ -307,7 +307,8 @@ def observe(measured: MeasuredState, noise: StateNoise | None = None,
         return Observation(state=measured, tracking=TrackingState(
             com_pos_world_m=measured.com_pos_world_m, R_world_body=R_seen,
             com_vel_world_mps=measured.com_vel_world_mps, omega_body_radps=omega,
-            foot_pos_world_m=measured.foot_pos_world_m, foot_contact=measured.foot_contact))
+            foot_pos_world_m=measured.foot_pos_world_m, foot_contact=measured.foot_contact,
+            joint_pos_rad=measured.joint_pos_rad, R_world_trunk=measured.R_world_body))
     if rng is None:
         raise ValueError("observe: noise needs a random generator")
     com = measured.com_pos_world_m + noise.com_pos_m * rng.normal(size=3)
@@ -320,7 +321,8 @@ def observe(measured: MeasuredState, noise: StateNoise | None = None,
                                 omega_body_radps=measured.omega_body_radps + d_omega, foot_pos_world_m=feet)
     return Observation(state=state, tracking=TrackingState(
         com_pos_world_m=com, R_world_body=R_seen @ R_noise, com_vel_world_mps=vel, omega_body_radps=omega + d_omega,
-        foot_pos_world_m=feet, foot_contact=measured.foot_contact))
+        foot_pos_world_m=feet, foot_contact=measured.foot_contact, joint_pos_rad=measured.joint_pos_rad,
+        R_world_trunk=R))
 
 
 class StateChannel:

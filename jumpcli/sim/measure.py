@@ -185,6 +185,7 @@ def measure_robot(robot: RobotDescription | None = None) -> RobotParams:
         force_bound_crouch_n=np.array(bound_crouch),
         trunk_box_m=box,  # type: ignore[arg-type]
         front_extent_m=front if math.isfinite(front) else 0.0,
+        legs=legs,
     )
 
 

@@ -1,0 +1,113 @@
+"""Joint-torque limits: the legs' Jacobians against MuJoCo's, the takeoff NLP's torque bounds, VBOC's torque rows.
+
+Every torque here is recomputed independently: MuJoCo's own foot Jacobians at the robot placed where the plan
+or the state puts it (``Simulation.place``), not the closed-form kinematics the code under test uses.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import mujoco
+import numpy as np
+import pytest
+
+from jumpcli.constants import N_FEET
+from jumpcli.control.takeoff import TrackingState, VBOCController
+from jumpcli.plan import so3
+from jumpcli.plan.srb import rotation_function
+from jumpcli.plan.motion import bundled_motions, load_motion
+from jumpcli.plan.planner import Plan, plan_motion
+from jumpcli.robots.description import resolve_robot
+from jumpcli.robots.params import RobotParams
+from jumpcli.sim.measure import robot_params
+from jumpcli.sim.simulation import Simulation
+
+
+def _leg_torque_ratio(sim: Simulation, robot: RobotParams, forces_world_n: np.ndarray,
+                      stance: np.ndarray) -> float:
+    """The largest |J^T f| / tau_max over the stance legs, with MuJoCo's Jacobians at the current pose."""
+    J = sim.foot_jacobians_world()
+    worst = 0.0
+    for k in np.flatnonzero(stance):
+        tau = J[k][:, 3 * k:3 * k + 3].T @ forces_world_n[k]
+        worst = max(worst, float(np.max(np.abs(tau) / robot.torque_limit_nm[3 * k:3 * k + 3])))
+    return worst
+
+
+@pytest.mark.parametrize("name", ["mini_cheetah", "go1"])
+def test_leg_jacobian_equals_mujocos_at_random_poses(name: str) -> None:
+    """The closed-form contact-point Jacobian equals MuJoCo's (trunk frame) for random joint angles and trunk tilts."""
+    desc = resolve_robot(name)
+    robot = robot_params(desc)
+    sim = Simulation(robot=desc)
+    rng = np.random.default_rng(3)
+    lo, hi = robot.joint_range_rad[:, 0], robot.joint_range_rad[:, 1]
+    for _ in range(5):
+        q = lo + (hi - lo) * rng.uniform(0.1, 0.9, size=lo.shape)
+        qpos = sim.qpos.copy()
+        R = so3.exp(rng.normal(scale=0.5, size=3))
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, R.reshape(9))
+        qpos[3:7] = quat
+        qpos[7:] = q
+        ms = sim.set_state(qpos, np.zeros_like(sim.qvel))
+        q_meas = ms.joint_pos_rad
+        R_t = ms.R_world_body
+        J = robot.legs.jacobian(q_meas, np.tile(R_t.T @ [0.0, 0.0, -robot.foot_radius_m], (N_FEET, 1)))
+        Jw = sim.foot_jacobians_world()
+        for k in range(N_FEET):
+            np.testing.assert_allclose(J[k], R_t.T @ Jw[k][:, 3 * k:3 * k + 3], atol=1e-12)
+
+
+def _plan_torque_ratio(plan: Plan, robot: RobotParams) -> float:
+    """The plan's worst stance-leg torque fraction, each interval's forces at the robot placed at its start knot."""
+    sim = Simulation(plan.spec.terrain, plan.spec.physics.mu, robot=plan.spec.robot)
+    rotation = rotation_function(plan.reference.euler_seq)
+    worst = 0.0
+    for k in range(len(plan.forces_n)):
+        x = plan.X[k]
+        R = np.asarray(rotation(x[3:6]))
+        stance = np.abs(plan.forces_n[k]).sum(axis=1) > 0.0
+        feet = plan.feet_m[k].copy()
+        for i in np.flatnonzero(~stance):                      # a swing foot: anywhere reachable
+            feet[i] = x[0:3] + R @ robot.foot_pos_stand_body_m[i]
+        sim.place(x[0:3], R, feet)
+        worst = max(worst, _leg_torque_ratio(sim, robot, plan.forces_n[k], stance))
+    return worst
+
+
+def test_planned_forces_stay_within_the_motors_torque(robot: RobotParams) -> None:
+    """The backflip's plan needs at most its joints' torque limits (MuJoCo's statics at the planned poses, within
+    5 % for the legs' mass the SRB leaves out); planned without the legs' kinematics it needs more."""
+    spec = load_motion(bundled_motions()["backflip"])
+    bounded = _plan_torque_ratio(plan_motion(spec, robot), robot)
+    unbounded = _plan_torque_ratio(plan_motion(spec, dataclasses.replace(robot, legs=None)), robot)
+    assert bounded <= 1.05, bounded
+    assert unbounded > 1.05, unbounded
+
+
+def test_vboc_keeps_each_leg_within_its_torque_limits(robot: RobotParams,
+                                                      bundled_plans: dict[str, Plan]) -> None:
+    """With the measured joint angles VBOC's forces need no joint beyond its limit (MuJoCo's Jacobians, OSQP's
+    tolerance aside), where without them the same large error asks for more."""
+    plan = bundled_plans["forward_jump"]
+    tr = plan.tracking
+    k = int(0.8 * (len(tr.t_s) - 1) * tr.contact[:, 0].mean())    # late in the push, all feet down
+    assert tr.contact[k].all()
+    sim = Simulation(plan.spec.terrain, plan.spec.physics.mu, robot=plan.spec.robot)
+    ms, _ = sim.place(tr.com_pos_m[k], tr.R[k], tr.feet_m[k])
+    ctrl = VBOCController(plan)
+    # Far behind the plan: 0.8 m/s slower upwards and forwards, pitching at 3 rad/s.
+    base = dict(com_pos_world_m=tr.com_pos_m[k], R_world_body=tr.R[k],
+                com_vel_world_mps=tr.com_vel_mps[k] - [0.8, 0.0, 0.8],
+                omega_body_radps=tr.omega_body_radps[k] + [0.0, 3.0, 0.0],
+                foot_pos_world_m=ms.foot_pos_world_m, foot_contact=np.ones(N_FEET, dtype=bool))
+    t_s = k * tr.ctrl_dt_s
+    free = ctrl.command(t_s, TrackingState(**base)).forces_world_n
+    ctrl.reset()
+    limited = ctrl.command(t_s, TrackingState(**base, joint_pos_rad=ms.joint_pos_rad,
+                                              R_world_trunk=ms.R_world_body)).forces_world_n
+    stance = np.ones(N_FEET, dtype=bool)
+    assert _leg_torque_ratio(sim, robot, free, stance) > 1.1
+    assert _leg_torque_ratio(sim, robot, limited, stance) <= 1.01
