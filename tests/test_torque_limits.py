@@ -54,10 +54,13 @@ def test_leg_jacobian_equals_mujocos_at_random_poses(name: str) -> None:
         ms = sim.set_state(qpos, np.zeros_like(sim.qvel))
         q_meas = ms.joint_pos_rad
         R_t = ms.R_world_body
-        J = robot.legs.jacobian(q_meas, np.tile(R_t.T @ [0.0, 0.0, -robot.foot_radius_m], (N_FEET, 1)))
+        J = robot.legs.jacobian(q_meas, R_t.T @ [0.0, 0.0, -robot.foot_radius_m])
+        maps = robot.legs.torque_maps(q_meas, R_t, robot.foot_radius_m, 1.0 / robot.torque_limit_nm)
         Jw = sim.foot_jacobians_world()
         for k in range(N_FEET):
-            np.testing.assert_allclose(J[k], R_t.T @ Jw[k][:, 3 * k:3 * k + 3], atol=1e-12)
+            Jk = Jw[k][:, 3 * k:3 * k + 3]
+            np.testing.assert_allclose(J[k], R_t.T @ Jk, atol=1e-12)
+            np.testing.assert_allclose(maps[k], Jk.T / robot.torque_limit_nm[3 * k:3 * k + 3, None], atol=1e-12)
 
 
 def _plan_torque_ratio(plan: Plan, robot: RobotParams) -> float:

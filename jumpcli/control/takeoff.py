@@ -460,8 +460,8 @@ class VBOCController:
         # The legs' kinematics and torque limits of the plan's robot (None: a parameter set without them).
         robot = robot_params(plan.spec.robot)
         self._legs = robot.legs
-        self._foot_offset_world = np.array([0.0, 0.0, -robot.foot_radius_m])
-        self._inv_torque_limit = (1.0 / robot.torque_limit_nm).reshape(N_FEET, 3, 1)
+        self._foot_radius_m = float(robot.foot_radius_m)
+        self._inv_torque_limit = 1.0 / robot.torque_limit_nm
         self.torque_rows = robot.legs is not None
         self._solver = osqp.OSQP()
         self._rho0 = settings.rho
@@ -491,9 +491,8 @@ class VBOCController:
         at the contact point, at the measured joint angles), or None without the means to form it."""
         if self._legs is None or state.joint_pos_rad is None or state.R_world_trunk is None:
             return None
-        R = state.R_world_trunk
-        J = self._legs.jacobian(state.joint_pos_rad, np.tile(R.T @ self._foot_offset_world, (N_FEET, 1)))
-        return np.einsum("kji,lj->kil", J, R) * self._inv_torque_limit
+        return self._legs.torque_maps(state.joint_pos_rad, state.R_world_trunk, self._foot_radius_m,
+                                      self._inv_torque_limit)
 
     def _bounds_table(self) -> tuple[np.ndarray, ...]:
         """Row bounds for every sample, (M+1, 28) each: l, u if every foot were in stance, l, u if in swing;

@@ -344,7 +344,7 @@ class _Problem:
         if legs is None:
             return out.reshape(-1)
         r = self.robot.foot_radius_m
-        limits = self.robot.torque_limit_nm.reshape(N_FEET, 3)
+        scale = self.f_scale / self.robot.torque_limit_nm
         cache: dict[int, np.ndarray] = {}
         for n, (k, i) in enumerate(self.torque_pairs):
             if k not in cache:
@@ -356,8 +356,7 @@ class _Problem:
                     feet[f] = p + R @ self.robot.foot_pos_stand_body_m[f] if s_idx is None else seg_xyz[:, s_idx]
                 centres = (feet + [0.0, 0.0, r] - p) @ R + self.robot.com_in_trunk_m
                 q, _ = legs.inverse(centres)
-                J = legs.jacobian(q, np.tile(R.T @ [0.0, 0.0, -r], (N_FEET, 1)))
-                cache[k] = np.einsum("kji,lj->kil", J, R) * (self.f_scale / limits[:, :, None])
+                cache[k] = legs.torque_maps(q, R, r, scale)
             out[n] = cache[k][i]
         return out.reshape(-1)
 

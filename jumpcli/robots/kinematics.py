@@ -61,30 +61,52 @@ class LegGeometry:
     def jacobian(self, q: np.ndarray, offset_trunk_m: np.ndarray | None = None) -> np.ndarray:
         """(4, 3, 3) Jacobians in the trunk frame, m/rad: block k maps leg k's three joint velocities (the
         MJCF's angles: abduction, hip, knee) to the velocity, relative to the trunk, of the point of its
-        shank at ``offset_trunk_m[k]`` (4, 3; trunk frame, m) from its foot sphere's centre (None: the
-        centre; the contact point is ``R_world_trunk.T @ (0, 0, -radius)`` from it). ``J[k].T @ f`` (f in
-        the trunk frame, N, acting at that point) is the joint torque (N m) that balances ``f``: the
-        leg's statics, its own weight and inertia aside."""
-        qc = (np.asarray(q, dtype=float).reshape(N_JOINTS) * self.sign).reshape(N_FEET, 3)
-        q0, q1, q12 = qc[:, 0], qc[:, 1], qc[:, 1] + qc[:, 2]
-        z = -self.l1 * np.cos(q1) - self.l2 * np.cos(q12)
-        c, s = np.cos(q0), np.sin(q0)
-        dx1, dz1 = self.l1 * np.cos(q1) + self.l2 * np.cos(q12), self.l1 * np.sin(q1) + self.l2 * np.sin(q12)
-        dx2, dz2 = self.l2 * np.cos(q12), self.l2 * np.sin(q12)
-        J = np.zeros((N_FEET, 3, 3))
-        J[:, 1, 0], J[:, 2, 0] = -self.lateral * s - z * c, self.lateral * c - z * s
-        J[:, 0, 1], J[:, 1, 1], J[:, 2, 1] = dx1, -dz1 * s, dz1 * c
-        J[:, 0, 2], J[:, 1, 2], J[:, 2, 2] = dx2, -dz2 * s, dz2 * c
-        if offset_trunk_m is not None:
-            # The point turns with the shank: each joint adds (its axis) x (the offset). Canonical axes:
-            # abduction +x; hip and knee -y, turned by the abduction angle about x.
-            d = np.asarray(offset_trunk_m, dtype=float).reshape(N_FEET, 3)
-            x_axis = np.broadcast_to([1.0, 0.0, 0.0], (N_FEET, 3))
-            y_axis = -np.stack([np.zeros(N_FEET), c, s], axis=-1)
-            J[:, :, 0] += np.cross(x_axis, d)
-            J[:, :, 1] += np.cross(y_axis, d)
-            J[:, :, 2] += np.cross(y_axis, d)
-        return J * self.sign.reshape(N_FEET, 1, 3)   # d canonical / d q = sign, per joint
+        shank at ``offset_trunk_m`` (3,; trunk frame, m; the same for every leg) from its foot sphere's
+        centre (None: the centre; the contact point is ``R_world_trunk.T @ (0, 0, -radius)`` from it).
+        ``J[k].T @ f`` (f in the trunk frame, N, acting at that point) is the joint torque (N m) that
+        balances ``f``: the leg's statics, its own weight and inertia aside."""
+        d = (0.0, 0.0, 0.0) if offset_trunk_m is None else tuple(float(v) for v in np.asarray(offset_trunk_m).reshape(3))
+        return np.array(self._jacobian_rows(np.asarray(q, dtype=float).reshape(N_JOINTS).tolist(), d))
+
+    def torque_maps(self, q: np.ndarray, R_world_trunk: np.ndarray, radius_m: float,
+                    inv_torque_limit: np.ndarray) -> np.ndarray:
+        """(4, 3, 3) per leg the map from a world-frame force at its contact point (N) to its joint torques
+        times ``inv_torque_limit`` (12,; 1 / N m for fractions of the limits): ``diag(1/tau_max) J^T R^T``,
+        :meth:`jacobian` at the contact point ``radius_m`` below the sphere's centre. Plain float
+        arithmetic: the tracking controller calls it every tick."""
+        R = np.asarray(R_world_trunk, dtype=float).reshape(3, 3).tolist()
+        d = (-radius_m * R[2][0], -radius_m * R[2][1], -radius_m * R[2][2])      # R^T (0, 0, -r)
+        J = self._jacobian_rows(np.asarray(q, dtype=float).reshape(N_JOINTS).tolist(), d)
+        w = np.asarray(inv_torque_limit, dtype=float).reshape(N_JOINTS).tolist()
+        out = []
+        for k in range(N_FEET):
+            Jk = J[k]
+            rows = []
+            for j in range(3):
+                a, b, c = Jk[0][j], Jk[1][j], Jk[2][j]          # column j, trunk frame
+                s = w[3 * k + j]
+                rows.append([s * (r0 * a + r1 * b + r2 * c) for r0, r1, r2 in R])   # (R @ column j) / tau_max
+            out.append(rows)
+        return np.array(out)
+
+    def _jacobian_rows(self, q: list[float], d: tuple[float, float, float]) -> list:
+        """:meth:`jacobian` as nested lists ``J[k][xyz][joint]`` (plain floats, leg by leg)."""
+        d0, d1, d2 = d
+        out = []
+        for k, (ax, ay, az, lat, l1, l2, br, s0, s1, s2, *_rng) in enumerate(self._scalar_legs):
+            q0, q1, q12 = s0 * q[3 * k], s1 * q[3 * k + 1], s1 * q[3 * k + 1] + s2 * q[3 * k + 2]
+            c0, n0 = math.cos(q0), math.sin(q0)
+            c1, n1, c12, n12 = math.cos(q1), math.sin(q1), math.cos(q12), math.sin(q12)
+            z = -l1 * c1 - l2 * c12
+            dx1, dz1, dx2, dz2 = l1 * c1 + l2 * c12, l1 * n1 + l2 * n12, l2 * c12, l2 * n12
+            # Canonical columns: abduction about +x, hip and knee about -y (turned by the abduction); the
+            # offset point turns with the shank: each joint adds (its axis) x d.
+            yx, yy = -c0 * d2 + n0 * d1, -n0 * d0                # (-y axis) x d, its x and y; z below
+            col0 = (0.0, -lat * n0 - z * c0 - d2, lat * c0 - z * n0 + d1)
+            col1 = (dx1 + yx, -dz1 * n0 + yy, dz1 * c0 + c0 * d0)
+            col2 = (dx2 + yx, -dz2 * n0 + yy, dz2 * c0 + c0 * d0)
+            out.append([[s0 * col0[i], s1 * col1[i], s2 * col2[i]] for i in range(3)])
+        return out
 
     def retract(self, q: np.ndarray, length_m: float) -> np.ndarray:
         """Joint angles (12,) with each leg shortened to at most ``length_m`` along its own line.
