@@ -710,13 +710,8 @@ def _finish(spec: MotionSpec, options: Any, tuning: Any, sim: Simulation, rec: A
         actual = StartState(com_pos_m=ms0.com_pos_world_m, R_world_body=ms0.R_world_body,
                             com_vel_mps=ms0.com_vel_world_mps, omega_body_radps=omega0, feet_m=ms0.foot_pos_world_m)
     if plan is not None and status == "ok" and until == "end":
-        hold = int(round(_LANDING_HOLD_S / dt))
-
-        def end_landing(i: int, ms: Any) -> bool:
-            return i - ph.touchdown >= hold and _can_run(ms)
-
         status, message = trk.track_from(sim, plan, used.controller, options, tuning, rec, ph, channel,
-                                         robot=robot, end_landing=end_landing)
+                                         robot=robot, gait_ready=_can_run, gait_after_s=_LANDING_HOLD_S)
         landing_ticks = int(round(tuning.landing_s / dt))
         gait_resumed = (status == "ok" and ph.touchdown is not None and rec.n - ph.touchdown < landing_ticks)
         if gait_resumed:

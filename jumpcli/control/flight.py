@@ -1,0 +1,253 @@
+"""Flight: the legs from liftoff to touchdown (docs/method.md section 5, "Flight").
+
+The same for every takeoff controller. Joint PD (``flight`` gains) to a pose recomputed every tick
+(:func:`flight_pose`): right after the plan's liftoff time the legs pulled in (:class:`LegRetraction`),
+then the stand pose (tucked when the flight crosses higher ground) blending into the landing pose for
+the attitude predicted at touchdown, with a capture step. Over at **touchdown**: the first foot contact
+after liftoff while the COM comes down (or, as a guard, ``flight_max_s`` after the flight began: the
+rollout ends there).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from jumpcli.constants import GRAVITY_MPS2, N_FEET
+from jumpcli.control.phase import Observation, PhaseEnd, smoothstep
+from jumpcli.control.tuning import TrackTuning
+from jumpcli.plan import so3
+from jumpcli.plan.choices import higher_boxes_crossed
+from jumpcli.plan.planner import Plan
+from jumpcli.plan.terrain import Terrain
+from jumpcli.robots.params import RobotParams
+from jumpcli.sim.simulation import MeasuredState, Simulation
+
+__all__ = [
+    "FlightPhase",
+    "LegRetraction",
+    "com_in_trunk_now",
+    "crosses_higher_ground",
+    "flight_pose",
+    "landing_feet_trunk",
+    "landing_ground_z_m",
+    "plan_com_height_stand_m",
+    "predict_touchdown_s",
+]
+
+
+class LegRetraction:
+    """The legs' targets once the plan has lifted off: fixed at the first tick they are asked for.
+
+    The legs of then (the joint angles seen) pulled in along their hip-to-foot lines to
+    ``retract_length_m``; or, for a flight that tucks (``tucked``, (12,) joint angles), the tucked
+    flight pose straight away (one swing, not two). Shared by the takeoff (its legs after the plan's
+    end) and the flight (its first ``retract_s``): whichever asks first fixes them.
+    """
+
+    def __init__(self, sim: Simulation, tuning: TrackTuning, tucked: np.ndarray | None = None) -> None:
+        self.sim = sim
+        self.length_m = tuning.retract_length_m
+        self.tucked = tucked
+        self.start_tick: int | None = None      # the tick they were fixed at
+        self._q: np.ndarray | None = None
+
+    def reset(self) -> None:
+        self.start_tick, self._q = None, None
+
+    def targets(self, tick: int, state: MeasuredState) -> np.ndarray:
+        """(12,) joint targets, rad (fixed at the first call, at ``tick`` from ``state``'s joint angles)."""
+        if self._q is None:
+            self.start_tick = tick
+            self._q = (self.sim.leg_retracted(state.joint_pos_rad, self.length_m) if self.tucked is None
+                       else np.asarray(self.tucked, dtype=float))
+        return self._q
+
+
+def predict_touchdown_s(ms: MeasuredState, drop_m: float) -> float:
+    """Time, s, until the COM comes down to ``drop_m`` below where it is now (ballistic; negative ``drop_m``:
+    a height above it, reached on the way down after the apex); 0 if it never gets there or is past it."""
+    vz = float(ms.com_vel_world_mps[2])
+    disc = vz * vz + 2.0 * GRAVITY_MPS2 * drop_m
+    if disc < 0.0:
+        return 0.0
+    return max((vz + math.sqrt(disc)) / GRAVITY_MPS2, 0.0)
+
+
+def com_in_trunk_now(sim: Simulation, ms: MeasuredState, robot: RobotParams) -> np.ndarray:
+    """(3,) the whole robot's COM in the trunk frame (trunk origin) at the measured leg pose, m.
+
+    The feet's trunk-frame centres (forward kinematics of the measured joint angles) less their
+    COM-relative positions rotated into the trunk frame, averaged over the feet. Legs swung
+    sideways or forward carry the COM with them (a quarter of the mass is in the legs): landing
+    feet placed about the stand pose's COM offset would be off by that shift, and by its
+    height once the trunk is tilted.
+    """
+    centres_world = ms.foot_pos_world_m + [0.0, 0.0, robot.foot_radius_m]
+    rel_trunk = (centres_world - ms.com_pos_world_m) @ ms.R_world_body
+    return np.mean(sim.leg_forward_kinematics_body(ms.joint_pos_rad) - rel_trunk, axis=0)
+
+
+def landing_feet_trunk(ms: MeasuredState, R_td: np.ndarray, robot: RobotParams, tuning: TrackTuning,
+                       landing_height: float, t_td: float, com_in_trunk_m: np.ndarray) -> np.ndarray:
+    """(4, 3) foot sphere centres in the trunk frame for a touchdown with the trunk at ``R_td``.
+
+    ``com_in_trunk_m`` (3,): where the whole robot's COM is in the trunk frame now
+    (:func:`com_in_trunk_now`), the point the feet are placed about.
+
+    The feet go in the legs' frame F (the touchdown attitude with ``flight_level_fraction`` of
+    its tilt taken out): under the hips (the stand pose's xy) at ``landing_height`` below the
+    COM along F's -z, shifted by the capture step ``landing_capture_gain * v_xy * sqrt(h / g)``
+    of the COM's horizontal velocity at touchdown (the linear inverted pendulum's capture
+    point at that height: where a foot stops the COM over it), each leg no longer than
+    ``landing_leg_length_m`` (a straight leg meets the ground stiffly): a foot beyond it is
+    raised, and its step shortened, onto that sphere.
+    """
+    v = ms.com_vel_world_mps
+    yaw = math.atan2(R_td[1, 0], R_td[0, 0])
+    R_yaw = so3.exp(np.array([0.0, 0.0, yaw]))
+    F = R_yaw @ so3.exp((1.0 - tuning.flight_level_fraction) * so3.log(R_yaw.T @ R_td))
+    M = F.T @ R_td                                   # trunk-frame coordinates -> F coordinates
+    hips = robot.hip_pos_body_m @ M.T
+    feet = (robot.foot_pos_stand_body_m * [1.0, 1.0, 0.0]) @ M.T
+    feet[:, 2] = -landing_height
+    capture_s = tuning.landing_capture_gain * math.sqrt(landing_height / GRAVITY_MPS2)
+    feet[:, :2] += capture_s * (F.T @ v)[:2]
+    cap = tuning.landing_leg_length_m
+    rel = feet - hips
+    horiz = np.hypot(rel[:, 0], rel[:, 1])
+    horiz_max = math.sqrt(max(cap * cap - landing_height ** 2, 0.0))
+    shrink = np.minimum(1.0, horiz_max / np.maximum(horiz, 1e-9))
+    rel[:, :2] *= shrink[:, None]
+    rel[:, 2] = np.maximum(rel[:, 2], -np.sqrt(np.maximum(cap * cap - np.sum(rel[:, :2] ** 2, axis=1), 0.0)))
+    feet = hips + rel
+    return (feet + [0.0, 0.0, robot.foot_radius_m]) @ M + com_in_trunk_m
+
+
+def flight_pose(sim: Simulation, ms: MeasuredState, omega_c_body: np.ndarray, q_neutral: np.ndarray,
+                robot: RobotParams, tuning: TrackTuning, terrain: Terrain, landing_ground_z: float,
+                landing_height: float, flight_time_s: float) -> np.ndarray:
+    """(12,) joint targets in flight: from the neutral pose into the landing pose for the touchdown it sees coming.
+
+    The legs leave ``q_neutral`` (the stand pose, the single rigid body the plan's rotation
+    assumes; pulled in if the flight crosses higher ground, :func:`crosses_higher_ground`) and
+    blend, smoothly in joint space, into the landing pose (:func:`landing_feet_trunk`) for the
+    attitude predicted at touchdown (ballistic COM down to ``landing_height`` over
+    ``landing_ground_z``; the trunk turning rigidly at the whole robot's angular velocity
+    ``omega_c_body`` until then), arriving once ``flight_arrive_fraction`` of the planned
+    flight ``flight_time_s`` (s) has passed and holding it, re-levelled every tick, from then on.
+    A foot over ground higher than the landing spot (a hurdle, the platform a jump leaves), or
+    over it within ``flight_edge_lookahead_s`` of the COM's travel, is pulled in to a leg length
+    of ``flight_edge_tuck_height_m``.
+    """
+    R = ms.R_world_body
+    com = ms.com_pos_world_m
+    t_td = predict_touchdown_s(ms, float(com[2] - landing_ground_z - landing_height))
+    # Into the landing pose by mid-flight (planned): every leg move turns the trunk by its reaction,
+    # and only a move that is over well before touchdown leaves the ticks after it to re-level the
+    # feet for the attitude it caused (a lateral capture step rolls the trunk by tens of degrees).
+    s = smoothstep((1.0 - t_td / max(flight_time_s, 1e-3)) / tuning.flight_arrive_fraction)
+    if s <= 0.0:
+        q = np.array(q_neutral, dtype=float)
+    else:
+        R_td = R @ so3.exp(np.asarray(omega_c_body, dtype=float) * t_td)
+        q_land, _ = sim.leg_inverse_kinematics_body(landing_feet_trunk(ms, R_td, robot, tuning, landing_height, t_td,
+                                                                       com_in_trunk_now(sim, ms, robot)))
+        q = (1.0 - s) * np.asarray(q_neutral, dtype=float) + s * q_land
+    # A foot over ground higher than the landing spot (a hurdle, the platform the jump leaves), or
+    # about to be (the COM's travel in flight_edge_lookahead_s), is pulled in to clear it.
+    feet = ms.foot_pos_world_m[:, :2]
+    ahead = feet + tuning.flight_edge_lookahead_s * ms.com_vel_world_mps[:2]
+    high = [k for k in range(N_FEET)
+            if max(terrain.height_m(float(feet[k, 0]), float(feet[k, 1])),
+                   terrain.height_m(float(ahead[k, 0]), float(ahead[k, 1]))) > landing_ground_z + 0.01]
+    if high:
+        tucked = sim.leg_retracted(q, tuning.flight_edge_tuck_height_m)
+        for k in high:
+            q[3 * k:3 * k + 3] = tucked[3 * k:3 * k + 3]
+    return q
+
+
+def crosses_higher_ground(plan: Plan) -> bool:
+    """Whether the plan's predicted flight passes over terrain higher than the ground it leaves or lands on
+    (a hurdle, the platform it leaves or lands on): then the legs fly tucked."""
+    pr, terrain = plan.prediction, plan.spec.terrain
+    z_land = landing_ground_z_m(plan)
+    x0, y0 = (float(v) for v in plan.X[0, :2])
+    z_lo = terrain.height_m(x0, y0)
+    ground = min(z_land, z_lo) if math.isfinite(z_lo) else z_land
+    return bool(higher_boxes_crossed(terrain, pr.liftoff_com_pos_m, pr.touchdown_com_pos_m, ground))
+
+
+def plan_com_height_stand_m(plan: Plan) -> float:
+    """The standing COM height the plan's landing target assumes (target z minus the terrain there)."""
+    target = plan.reference.target_com_world_m
+    ground = plan.spec.terrain.height_m(float(target[0]), float(target[1]))
+    return float(target[2] - ground) if math.isfinite(ground) else float(target[2])
+
+
+def landing_ground_z_m(plan: Plan) -> float:
+    """The height of the ground the plan lands on, world z, m (its landing target less its standing COM height)."""
+    return float(plan.reference.target_com_world_m[2]) - plan_com_height_stand_m(plan)
+
+
+class FlightPhase:
+    """Liftoff to touchdown (a :class:`jumpcli.control.phase.Phase`; see the module docstring).
+
+    Torques: joint PD (``flight`` gains) to :class:`LegRetraction`'s targets for ``retract_s`` from
+    when they were fixed (by the takeoff after the plan's end, else at the flight's first tick),
+    then to :func:`flight_pose`. Its neutral pose is the stand pose (the single rigid body the
+    plan's rotation is about), pulled in when the flight crosses ground higher than the landing
+    spot (:func:`crosses_higher_ground`: a hurdle, the platform it leaves).
+
+    Over: at **touchdown**, the first tick a foot is seen in contact after the flight's liftoff (the
+    first tick it sees no foot down: at once after a takeoff that ended at liftoff, later after
+    one that overran) while the COM comes down; or ``flight_max_s`` after the flight began, which
+    ends the rollout.
+    """
+
+    def __init__(self, sim: Simulation, plan: Plan, robot: RobotParams, tuning: TrackTuning) -> None:
+        dt = plan.tracking.ctrl_dt_s
+        self.sim, self.robot, self.tuning = sim, robot, tuning
+        self.terrain = plan.spec.terrain
+        self.flight_time_s = float(plan.prediction.flight_time_s)
+        self.max_ticks = int(round(tuning.flight_max_s / dt))
+        self.retract_ticks = int(round(tuning.retract_s / dt))
+        self.kp, self.kd = tuning.gains("flight")
+        q_neutral = np.array(sim.stand_joint_pos_rad, dtype=float)
+        q_tucked = None
+        if crosses_higher_ground(plan):
+            q_neutral = q_tucked = sim.leg_retracted(q_neutral, tuning.flight_edge_tuck_height_m)
+        self.q_neutral = q_neutral
+        self.retraction = LegRetraction(sim, tuning, q_tucked)
+        self.landing_ground_z = landing_ground_z_m(plan)
+        self.landing_height = (plan_com_height_stand_m(plan) if tuning.landing_com_height_m is None
+                               else tuning.landing_com_height_m)
+        self.start_tick = -1
+        self.liftoff_tick: int | None = None
+
+    def start(self, tick: int) -> None:
+        self.start_tick = tick
+        self.liftoff_tick = None
+
+    def over(self, tick: int, obs: Observation) -> PhaseEnd | None:
+        seen = obs.state
+        if self.liftoff_tick is None and not seen.foot_contact.any():
+            self.liftoff_tick = tick
+        elif self.liftoff_tick is not None and seen.foot_contact.any() and seen.com_vel_world_mps[2] < 0.0:
+            return PhaseEnd("touchdown")
+        elif tick - self.start_tick > self.max_ticks:
+            return PhaseEnd("flight_max_s", note="flight: no touchdown within flight_max_s", ends_rollout=True)
+        return None
+
+    def torques(self, tick: int, obs: Observation) -> np.ndarray:
+        seen = obs.state
+        r = self.retraction
+        if r.start_tick is None or tick - r.start_tick < self.retract_ticks:
+            q_air = r.targets(tick, seen)
+        else:
+            q_air = flight_pose(self.sim, seen, obs.tracking.omega_body_radps, self.q_neutral, self.robot,
+                                self.tuning, self.terrain, self.landing_ground_z, self.landing_height,
+                                self.flight_time_s)
+        return self.sim.joint_pd(q_air, self.kp, self.kd)

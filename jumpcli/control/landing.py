@@ -1,0 +1,176 @@
+"""Landing: from touchdown on, the feet down carry a balance wrench, the others reach for the ground
+(docs/method.md section 5, "Landing").
+
+The same for every takeoff controller. Over after ``landing_s`` (at least
+:data:`jumpcli.constants.SETTLED_AFTER_S`, so that a fall is seen), or, in a running jump, as soon as
+the gait may take over.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import numpy as np
+from scipy.optimize import nnls
+
+from jumpcli.constants import GRAVITY_MPS2, N_FEET
+from jumpcli.control.flight import landing_ground_z_m
+from jumpcli.control.phase import Observation, PhaseEnd
+from jumpcli.control.tuning import TrackTuning
+from jumpcli.plan import so3
+from jumpcli.plan.planner import Plan
+from jumpcli.plan.terrain import Terrain
+from jumpcli.robots.params import RobotParams
+from jumpcli.sim.simulation import MeasuredState, Simulation
+
+__all__ = ["LandingBalance", "LandingPhase", "reach_ground_pose"]
+
+
+def reach_ground_pose(sim: Simulation, ms: MeasuredState, robot: RobotParams, tuning: TrackTuning,
+                      terrain: Terrain, landing_ground_z: float) -> np.ndarray:
+    """(12,) joint targets after touchdown for the legs not in contact: each foot reaches for the ground.
+
+    The target is the world point under the foot's stand position at the trunk's heading
+    (the trunk's pitch and roll taken out), ``landing_reach_depth_m`` below the terrain there
+    (``landing_ground_z`` over a gap), so that the foot comes down and finds support.
+    """
+    R = ms.R_world_body
+    R_yaw = so3.exp(np.array([0.0, 0.0, math.atan2(R[1, 0], R[0, 0])]))
+    hips = ms.com_pos_world_m + robot.hip_pos_body_m @ R.T
+    feet = hips + ((robot.foot_pos_stand_body_m - robot.hip_pos_body_m) * [1.0, 1.0, 0.0]) @ R_yaw.T
+    for k in range(N_FEET):
+        z = terrain.height_m(float(feet[k, 0]), float(feet[k, 1]))
+        feet[k, 2] = (z if math.isfinite(z) else landing_ground_z) - tuning.landing_reach_depth_m
+    q, _ = sim.leg_inverse_kinematics(feet)
+    return q
+
+
+def _pyramid_basis(mu: float) -> np.ndarray:
+    """(3, 4) edges of the friction pyramid |f_x| + |f_y| <= mu f_z (columns); non-negative mixes stay inside."""
+    return np.array([[mu, -mu, 0.0, 0.0], [0.0, 0.0, mu, -mu], [1.0, 1.0, 1.0, 1.0]])
+
+
+class LandingBalance:
+    """Landing and standing: a COM and trunk acceleration asked of the ground forces of the stance feet.
+
+    Every tick a PD law gives the COM acceleration (its height ``com_height`` above the
+    stance feet, the horizontal velocity braked, the COM drawn to the feet's centroid once
+    three are down) and the trunk's angular acceleration (level at its current heading, its
+    rate damped). The wrench ``m (a - g)``, ``I alpha`` (nominal SRB model) is shared among
+    the stance feet by non-negative least squares over the edges of each foot's friction
+    pyramid (regularised: the forces spread; inside friction by construction), each foot's
+    normal force capped at ``landing_force_max_n``. The stance legs realise their forces by
+    ``-J^T f`` plus their own gravity and Coriolis torques: a virtual spring-damper between
+    the trunk and the ground, soft enough that a hard touchdown is taken over the legs'
+    stroke, not by a stiff leg (a straight leg at 2.6 m/s put 500 N on one foot).
+    """
+
+    def __init__(self, robot: RobotParams, tuning: TrackTuning, mu: float) -> None:
+        self.m = robot.mass_kg
+        self.inertia = robot.inertia_body_kgm2
+        self.com_height = robot.com_height_stand_m
+        self.t = tuning
+        self.basis = _pyramid_basis(tuning.landing_friction_fraction * mu)
+        self._systems: dict[int, np.ndarray] = {}
+
+    def _system(self, n: int) -> np.ndarray:
+        """The (6 + 4n, 4n) least-squares matrix for n stance feet; its force and regulariser rows are constant."""
+        A = self._systems.get(n)
+        if A is None:
+            A = np.zeros((6 + 4 * n, 4 * n))
+            A[:3] = np.tile(self.basis, n)
+            A[6:] = math.sqrt(self.t.landing_force_reg) * np.eye(4 * n)
+            self._systems[n] = A
+        return A
+
+    def forces(self, ms: MeasuredState, stance: np.ndarray) -> np.ndarray:
+        """(4, 3) ground forces on the robot, world frame, N (zero for feet not in stance)."""
+        t = self.t
+        idx = np.flatnonzero(stance)
+        out = np.zeros((N_FEET, 3))
+        if idx.size == 0:
+            return out
+        c, v = ms.com_pos_world_m, ms.com_vel_world_mps
+        feet = ms.foot_pos_world_m[idx]
+        a = np.empty(3)
+        gain_xy = t.landing_kp_xy if idx.size >= 3 else 0.0
+        a[:2] = gain_xy * (feet[:, :2].mean(axis=0) - c[:2]) - t.landing_kd_xy * v[:2]
+        z_des = float(feet[:, 2].mean()) + self.com_height
+        a[2] = min(t.landing_kp_z * (z_des - c[2]) - t.landing_kd_z * v[2], t.landing_accel_max_mps2)
+        R = ms.R_world_body
+        R_des = so3.exp(np.array([0.0, 0.0, math.atan2(R[1, 0], R[0, 0])]))
+        alpha_body = t.landing_kp_rot * so3.log(R.T @ R_des) - t.landing_kd_rot * ms.omega_body_radps
+        force = self.m * (a + [0.0, 0.0, GRAVITY_MPS2])
+        torque = R @ (self.inertia @ alpha_body)
+        n = idx.size
+        # Rows: the force (3), the weighted moment about the COM (3), the regulariser (4n).
+        A = self._system(n)
+        # Moment of each pyramid edge e of foot k, (p_k - c) x e, all feet and edges at once
+        # (written out: np.cross costs more than the whole NNLS at this size).
+        r = feet - c
+        rx, ry, rz = r[:, 0:1], r[:, 1:2], r[:, 2:3]                               # (n, 1)
+        ex, ey, ez = self.basis                                                    # (4,) each
+        w = t.landing_torque_weight
+        A[3] = (w * (ry * ez - rz * ey)).ravel()
+        A[4] = (w * (rz * ex - rx * ez)).ravel()
+        A[5] = (w * (rx * ey - ry * ex)).ravel()
+        b = np.zeros(6 + 4 * n)
+        b[:3] = force
+        b[3:6] = t.landing_torque_weight * torque
+        lam, _ = nnls(A, b, maxiter=50 * 4 * n)
+        f = (self.basis @ lam.reshape(n, 4).T).T
+        fz = f[:, 2]
+        f *= np.where(fz > t.landing_force_max_n, t.landing_force_max_n / np.maximum(fz, 1e-9), 1.0)[:, None]
+        out[idx] = f
+        return out
+
+
+class LandingPhase:
+    """Touchdown on (a :class:`jumpcli.control.phase.Phase`).
+
+    Torques: the legs whose feet are seen down carry :class:`LandingBalance`'s forces (``-J^T f``
+    plus their own gravity and Coriolis torques and ``landing_stance_kd`` joint damping); the
+    others follow joint PD (``flight`` gains) to :func:`reach_ground_pose`.
+
+    Over after ``duration_ticks`` control ticks; or, given ``gait_ready`` (a running jump), at the
+    first tick from ``gait_after_ticks`` after touchdown on at which ``gait_ready(state seen)`` says
+    the gait may take over.
+    """
+
+    def __init__(self, sim: Simulation, plan: Plan, robot: RobotParams, tuning: TrackTuning, duration_ticks: int,
+                 gait_ready: Callable[[MeasuredState], bool] | None = None, gait_after_ticks: int = 0) -> None:
+        self.sim, self.robot, self.tuning = sim, robot, tuning
+        self.terrain = plan.spec.terrain
+        self.balance = LandingBalance(robot, tuning, plan.spec.physics.mu)
+        self.landing_ground_z = landing_ground_z_m(plan)
+        self.kp, self.kd = tuning.gains("flight")
+        self.duration_ticks = duration_ticks
+        self.gait_ready = gait_ready
+        self.gait_after_ticks = gait_after_ticks
+        self.start_tick = -1
+
+    def start(self, tick: int) -> None:
+        self.start_tick = tick
+
+    def over(self, tick: int, obs: Observation) -> PhaseEnd | None:
+        n = tick - self.start_tick
+        if n >= self.duration_ticks:
+            return PhaseEnd("landing_s")
+        if self.gait_ready is not None and n >= self.gait_after_ticks and self.gait_ready(obs.state):
+            return PhaseEnd("gait_ready")
+        return None
+
+    def torques(self, tick: int, obs: Observation) -> np.ndarray:
+        sim, seen = self.sim, obs.state
+        # Feet still in the air reach for the ground; feet down carry the balance wrench.
+        q_reach = reach_ground_pose(sim, seen, self.robot, self.tuning, self.terrain, self.landing_ground_z)
+        tau = sim.joint_pd(q_reach, self.kp, self.kd)
+        stance = seen.foot_contact
+        if stance.any():
+            f = self.balance.forces(seen, stance)
+            tau_stance = (sim.gravity_coriolis_torques()
+                          - np.einsum("kij,ki->j", sim.foot_jacobians_world(), f)
+                          - self.tuning.landing_stance_kd * seen.joint_vel_radps)
+            tau = np.where(np.repeat(stance, 3), tau_stance, tau)
+        return tau

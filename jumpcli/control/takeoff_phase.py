@@ -1,0 +1,272 @@
+"""Takeoff: the plan's ground forces realised on the robot until liftoff (docs/method.md sections 4-5).
+
+The plan's t = 0 is the phase's first tick. Every tick the force controller (VBOC, open loop or a
+plugin's: :mod:`jumpcli.control.takeoff`, :mod:`jumpcli.control.plugins`) reads the state seen and
+returns ground forces; a force-to-torque mapping (:data:`TORQUE_MAPPINGS`) turns them into joint
+torques for the feet both planned and seen in stance; any other leg swings (:class:`TakeoffSwing`
+in a running takeoff, else joint PD toward its planned foothold). After the plan's end a leg still
+down goes limp and the others pull their feet in (:class:`jumpcli.control.flight.LegRetraction`).
+Over at **liftoff**: the first tick no foot is seen in contact once the liftoff gate is open
+(:meth:`TakeoffPhase.liftoff_gate_open`); or, as a guard, ``takeoff_overrun_s`` after the plan's end.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from jumpcli.constants import N_FEET, N_JOINTS
+from jumpcli.control.flight import LegRetraction
+from jumpcli.control.phase import Observation, PhaseEnd, smoothstep
+from jumpcli.control.takeoff import Controller, ForceCommand
+from jumpcli.control.tuning import TrackTuning
+from jumpcli.plan.planner import Plan
+from jumpcli.sim.simulation import MeasuredState, Simulation
+
+__all__ = ["TORQUE_MAPPINGS", "TakeoffPhase", "TakeoffSwing", "TakeoffTick"]
+
+
+def _torques_inverse_dynamics(sim: Simulation, forces_world_n: np.ndarray, stance: np.ndarray) -> np.ndarray:
+    """Whole-body inverse dynamics with the commanded contact forces (legs' own dynamics paid for)."""
+    return sim.inverse_dynamics_torques(forces_world_n, stance)
+
+
+def _torques_jacobian_transpose(sim: Simulation, forces_world_n: np.ndarray, stance: np.ndarray) -> np.ndarray:
+    """``tau = bias - sum_i J_i^T f_i`` over stance feet (leg gravity and Coriolis compensated)."""
+    f = np.where(np.asarray(stance, dtype=bool)[:, None], forces_world_n, 0.0)
+    return sim.gravity_coriolis_torques() - np.einsum("kij,ki->j", sim.foot_jacobians_world(), f)
+
+
+# Force-to-torque mapping registry: name -> f(sim, forces (4, 3) world N, stance (4,)) -> (12,) N m.
+TORQUE_MAPPINGS: dict[str, Callable[[Simulation, np.ndarray, np.ndarray], np.ndarray]] = {
+    "inverse-dynamics": _torques_inverse_dynamics,
+    "jacobian-transpose": _torques_jacobian_transpose,
+}
+
+
+class TakeoffSwing:
+    """The takeoff legs that are not pushing, in a plan with feet in swing (a running takeoff; a static one has none).
+
+    A foot planned in swing that the plan puts down again later follows an arc from where
+    it lifted (measured at the first tick of its swing) to its planned foothold, arriving at
+    the planned touchdown: smoothstep in x and y, a ``takeoff_swing_height_m`` bump in z.
+    A foot planned down but not in contact yet (late) reaches ``takeoff_swing_probe_m``
+    below its foothold. Both by a world-frame spring-damper on the foot (``J^T`` of
+    ``takeoff_swing_kp``, ``takeoff_swing_kd``, the arc's velocity fed forward) plus the
+    leg's own gravity and Coriolis torques: a leg has 0.2 s to swing ~0.3 m, which joint PD
+    at the static swing gains does not follow. A foot the plan does not put down again pulls
+    its leg in (``retract_length_m``) under joint PD and holds it.
+    """
+
+    def __init__(self, plan: Plan, tuning: TrackTuning) -> None:
+        tr = plan.tracking
+        c = np.asarray(tr.contact, dtype=bool)
+        self.tr, self.tuning = tr, tuning
+        self.any = bool((~c).any())
+        M = len(tr.t_s)
+        # Per sample and foot in swing: the sample of its next planned touchdown (-1: none).
+        nxt = np.full((M, N_FEET), -1, dtype=np.int64)
+        for i in range(N_FEET):
+            upcoming = -1
+            for k in range(M - 1, -1, -1):
+                if c[k, i] and (k == 0 or not c[k - 1, i]):
+                    upcoming = k
+                nxt[k, i] = upcoming if not c[k, i] else -1
+        self.next_td = nxt
+        self.kp = np.asarray(tuning.takeoff_swing_kp, dtype=float)
+        self.kd = np.asarray(tuning.takeoff_swing_kd, dtype=float)
+        self._start: dict[int, tuple[int, np.ndarray]] = {}     # foot -> (lift sample, lift point)
+        self._retract: dict[int, np.ndarray] = {}
+
+    def reset(self) -> None:
+        self._start.clear()
+        self._retract.clear()
+
+    def torques(self, sim: Simulation, ms: MeasuredState, k: int, swing: np.ndarray, kp_joint: np.ndarray,
+                kd_joint: np.ndarray) -> np.ndarray:
+        """(12,) torques for the legs in ``swing`` (4,) at plan sample ``k`` (the other legs' entries are 0)."""
+        t = self.tuning
+        tr = self.tr
+        dt = tr.ctrl_dt_s
+        bias = sim.gravity_coriolis_torques()
+        tau = np.zeros(N_JOINTS)
+        jac = sim.foot_jacobians_world()
+        qvel = sim.qvel
+        R = ms.R_world_body
+        w_world = R @ qvel[3:6]
+        trunk = sim.data.xpos[sim.trunk_body_id]
+        q_joint = ms.joint_pos_rad
+        for i in np.flatnonzero(swing):
+            cols = slice(3 * i, 3 * i + 3)
+            if tr.contact[k, i]:
+                # Planned down, not in contact yet: reach for the foothold.
+                target = tr.feet_m[k, i] - [0.0, 0.0, t.takeoff_swing_probe_m]
+                vel = np.zeros(3)
+            else:
+                k_td = int(self.next_td[k, i])
+                if i not in self._start or self._start[i][0] > k:
+                    self._start[i] = (k, ms.foot_pos_world_m[i].copy())
+                k0, p0 = self._start[i]
+                if k_td < 0:
+                    if i not in self._retract:
+                        self._retract[i] = sim.leg_retracted(q_joint, t.retract_length_m)[cols]
+                    tau[cols] = bias[cols] + (kp_joint[cols] * (self._retract[i] - q_joint[cols])
+                                              - kd_joint[cols] * ms.joint_vel_radps[cols])
+                    continue
+                p1 = tr.feet_m[k_td, i]
+                span = max(k_td - k0, 1) * dt
+                s = min((k - k0) * dt / span, 1.0)
+                b, db = smoothstep(s), 6.0 * s * (1.0 - s) / span
+                bump, dbump = math.sin(math.pi * s), math.pi * math.cos(math.pi * s) / span
+                target = p0 + (p1 - p0) * b + np.array([0.0, 0.0, t.takeoff_swing_height_m * bump])
+                vel = (p1 - p0) * db + np.array([0.0, 0.0, t.takeoff_swing_height_m * dbump])
+                if s >= 1.0:
+                    target = p1 - [0.0, 0.0, t.takeoff_swing_probe_m]
+                    vel = np.zeros(3)
+            J = jac[i][:, cols]
+            p = ms.foot_pos_world_m[i]
+            v_foot = qvel[0:3] + np.cross(w_world, p - trunk) + J @ ms.joint_vel_radps[cols]
+            force = self.kp * (target - p) + self.kd * (vel - v_foot)
+            tau[cols] = bias[cols] + J.T @ force
+        return tau
+
+
+# A running takeoff's last stance group may touch down this much before its planned time.
+_EARLY_TOUCHDOWN_S: float = 0.05
+
+
+def _last_touchdown_sample(plan: Plan) -> int:
+    """The plan sample of its last planned touchdown (0 when every stance starts at t = 0, a static takeoff)."""
+    c = np.asarray(plan.tracking.contact, dtype=bool)
+    starts = c[1:] & ~c[:-1]
+    rows = np.flatnonzero(starts.any(axis=1))
+    return int(rows[-1]) + 1 if rows.size else 0
+
+
+@dataclass(frozen=True, eq=False)
+class TakeoffTick:
+    """What the takeoff did at one tick, for the rollout's record.
+
+    Attributes:
+        command: the force controller's :class:`jumpcli.control.takeoff.ForceCommand`.
+        R_control_world_body: (3, 3) the trunk rotation the controller was given.
+        R_planned_world_body: (3, 3) the plan's rotation at the sample it tracked.
+    """
+
+    command: ForceCommand
+    R_control_world_body: np.ndarray
+    R_planned_world_body: np.ndarray
+
+
+class TakeoffPhase:
+    """Takeoff, from the plan's t = 0 to liftoff (a :class:`jumpcli.control.phase.Phase`; see the module docstring).
+
+    Args:
+        sim: the simulation (Jacobians, inverse dynamics, joint PD).
+        plan: the plan tracked; its t = 0 is :meth:`start`'s tick.
+        controller: the force controller (reset at :meth:`start`).
+        tuning: a resolved :class:`jumpcli.control.tuning.TrackTuning`.
+        to_torques: a :data:`TORQUE_MAPPINGS` value.
+        retraction: the legs' targets after the plan's end (shared with the flight).
+
+    A plan with feet in swing during takeoff (a running takeoff: trot, bound, pronk) moves them
+    along arcs to their planned footholds (:class:`TakeoffSwing`) and lifts off only after its
+    last planned touchdown. After each :meth:`torques`, :attr:`last` holds that tick's
+    :class:`TakeoffTick`.
+    """
+
+    def __init__(self, sim: Simulation, plan: Plan, controller: Controller, tuning: TrackTuning,
+                 to_torques: Callable[[Simulation, np.ndarray, np.ndarray], np.ndarray],
+                 retraction: LegRetraction) -> None:
+        tr = plan.tracking
+        dt = tr.ctrl_dt_s
+        self.sim, self.tr, self.dt = sim, tr, dt
+        self.controller, self.to_torques, self.retraction = controller, to_torques, retraction
+        self.last_k = len(tr.t_s) - 1
+        self.max_ticks = int(round((float(tr.t_s[-1]) + tuning.takeoff_overrun_s) / dt))
+        k_liftoff_from = _last_touchdown_sample(plan)
+        # The feet of the plan's last touchdown: liftoff is looked for once one of them is down
+        # (or the plan has ended): before, a running takeoff may be between two stance groups.
+        self.last_group = (np.asarray(tr.contact[k_liftoff_from], dtype=bool)
+                           & ~np.asarray(tr.contact[max(k_liftoff_from - 1, 0)], dtype=bool)) \
+            if k_liftoff_from > 0 else None
+        early_ticks = int(round(_EARLY_TOUCHDOWN_S / dt))
+        # A takeoff that lands its last group of feet lifts off no earlier than halfway through their stance:
+        # a foot bouncing off the ground at that touchdown (a pronk's) is not the liftoff.
+        k_liftoff_gate = k_liftoff_from + (self.last_k - k_liftoff_from) // 2
+        self.gate_from = max(k_liftoff_from - early_ticks, k_liftoff_gate)
+        self.swing = TakeoffSwing(plan, tuning)
+        self.kp_swing, self.kd_swing = tuning.gains("swing")
+        self.kp_flight, self.kd_flight = tuning.gains("flight")
+        self.start_tick = -1
+        self.seen_last_down: int | None = None   # the tick the plan's last touchdown was seen (it may lift off)
+        self.last: TakeoffTick | None = None
+
+    def start(self, tick: int) -> None:
+        self.start_tick = tick
+        self.seen_last_down = None
+        self.last = None
+        self.controller.reset()
+        self.swing.reset()
+        self.retraction.reset()
+
+    def liftoff_gate_open(self, tick: int, foot_contact: np.ndarray) -> bool:
+        """Whether a liftoff may be taken from ``tick`` on, given the (4,) feet in contact then.
+
+        Always for a static takeoff, and once the plan has ended; in a running takeoff once a foot
+        of the plan's last touchdown is down, no earlier than :data:`_EARLY_TOUCHDOWN_S` before it
+        and halfway through that stance.
+        """
+        k_now = tick - self.start_tick
+        return (self.last_group is None or k_now > self.last_k
+                or (k_now >= self.gate_from and bool((foot_contact & self.last_group).any())))
+
+    def over(self, tick: int, obs: Observation) -> PhaseEnd | None:
+        seen = obs.state
+        if self.seen_last_down is None and self.liftoff_gate_open(tick, seen.foot_contact):
+            self.seen_last_down = tick
+        if not seen.foot_contact.any() and self.seen_last_down is not None:
+            return PhaseEnd("liftoff")
+        if tick - self.start_tick > self.max_ticks:
+            return PhaseEnd("takeoff_overrun_s", note="takeoff: no liftoff by the end of the plan + takeoff_overrun_s")
+        return None
+
+    def torques(self, tick: int, obs: Observation) -> np.ndarray:
+        sim, tr, dt = self.sim, self.tr, self.dt
+        seen = obs.state
+        t_plan = (tick - self.start_tick) * dt
+        k = min(max(int(math.floor(t_plan / dt + 0.5)), 0), self.last_k)
+        view = obs.tracking
+        if self.swing.any:
+            # A running takeoff: a foot not pushing (planned in swing, or not down yet)
+            # is on its way to its planned foothold; the controller's error model keeps
+            # feet put (dp_i' = 0), so it sees the foot there rather than a foothold
+            # error it cannot act on.
+            down = tr.contact[k] & view.foot_contact
+            if not down.all():
+                view = dataclasses.replace(view, foot_pos_world_m=np.where(
+                    down[:, None], view.foot_pos_world_m, tr.feet_m[k]))
+        cmd: ForceCommand = self.controller.command(t_plan, view)
+        if k < self.last_k:
+            stance = tr.contact[k] & seen.foot_contact
+            tau = self.to_torques(sim, cmd.forces_world_n, stance)
+            if not stance.all():
+                swing = np.repeat(~stance, 3)
+                if self.swing.any:
+                    pd = self.swing.torques(sim, seen, k, ~stance, self.kp_flight, self.kd_flight)
+                else:
+                    q_swing, _ = sim.leg_inverse_kinematics(tr.feet_m[k])
+                    pd = sim.gravity_coriolis_torques() + sim.joint_pd(q_swing, self.kp_swing, self.kd_swing)
+                tau = np.where(swing, pd, tau)
+        else:
+            # The plan has lifted off: stop pushing. A leg still down goes limp (only its
+            # own weight and inertia compensated) so that the ground neither pushes nor
+            # drags it; a leg that is up pulls its foot in along its line.
+            pd = sim.joint_pd(self.retraction.targets(tick, seen), self.kp_flight, self.kd_flight)
+            tau = np.where(np.repeat(seen.foot_contact, 3), sim.gravity_coriolis_torques(), pd)
+        self.last = TakeoffTick(command=cmd, R_control_world_body=view.R_world_body, R_planned_world_body=tr.R[k])
+        return tau
