@@ -18,7 +18,7 @@ from jumpcli.run import runs
 from jumpcli.errors import InputError, PlanFileError
 from jumpcli.plan.motion import MotionSpec, load_motion, resolve_motion_path
 from jumpcli.atomic import check_writable
-from jumpcli.plan.planfile import PLAN_KIND, check_plan_path, load_plan, read_header, save_plan
+from jumpcli.plan.planfile import PLAN_KIND, check_plan_path, load_plan, plan_from_arrays, read_header, save_plan
 from jumpcli.plan.planner import DEFAULT_RICCATI, Plan, plan_motion
 from jumpcli.robots.description import RobotDescription, resolve_robot
 from jumpcli.plan.trajopt import DEFAULT_MAX_ITER, DEFAULT_SOLVER
@@ -78,9 +78,11 @@ def plan_file(motion: str, output: Path | None = None, solver: str = DEFAULT_SOL
 
 
 def _plan_spec(spec: MotionSpec, output: Path | None, solver: str, max_iter: int, stale: str | None = None,
-               riccati: str = DEFAULT_RICCATI) -> PlanResult:
+               riccati: str = DEFAULT_RICCATI, geometry_checked: bool = False) -> PlanResult:
+    """Plan ``spec`` and write the plan file; ``geometry_checked``: the caller has checked a running jump's
+    run-up and obstacle geometry already (``track`` does, with its run-up flags)."""
     path = check_plan_path(output if output is not None else default_plan_path(spec.name))   # before the work
-    if spec.is_running:
+    if spec.is_running and not geometry_checked:
         from jumpcli.run.running import check_running
 
         check_running(spec)      # the run-up and obstacle geometry `track` checks: refused alike, before planning
@@ -97,12 +99,18 @@ def stale_reason(path: Path, spec: MotionSpec, solver: str | None = None, max_it
     whichever it was planned with). What is compared is the header's ``jumpcli_version``,
     ``motion.text``, ``robot`` and ``planning``.
     """
-    from jumpcli import __version__
-
     try:
         header, _ = read_header(path)
     except PlanFileError as exc:
         return f"unreadable ({exc})"
+    return _header_stale_reason(header, spec, solver, max_iter)
+
+
+def _header_stale_reason(header: dict[str, Any], spec: MotionSpec, solver: str | None,
+                         max_iter: int | None) -> str | None:
+    """:func:`stale_reason` of a plan file's header, read already."""
+    from jumpcli import __version__
+
     if header.get("jumpcli_version") != __version__:
         return f"written by jumpcli {header.get('jumpcli_version')}, this is {__version__}"
     motion = header.get("motion")
@@ -191,7 +199,7 @@ def resolve_plan(target: str | None, solver: str | None = None, max_iter: int | 
             robot's MJCF has changed since (exit 5).
     """
     p = None if target is None else Path(target)
-    if p is None or p.is_dir() or p.suffix == ".npz":
+    if _names_a_plan(target):
         asked = [flag for flag, v in (("--replan", replan or None), ("--solver", solver), ("--max-iter", max_iter))
                  if v is not None]
         if asked:
@@ -208,21 +216,37 @@ def resolve_plan(target: str | None, solver: str | None = None, max_iter: int | 
         if not p.is_file():
             raise InputError(f"{p}: no such plan file")
         try:
-            read_header(p, PLAN_KIND)
+            header, arrays = read_header(p, PLAN_KIND)
         except PlanFileError as exc:
             if p.name.startswith(runs.TRACK_PREFIX):
                 raise InputError(f"{p}: a rollout file, not a plan; give its run folder {p.parent}") from None
             raise exc
-        return _check_plan_robot(PlanResult(load_plan(p), p, reused=True), robot)
-    spec = load_motion(resolve_motion_path(target), robot)
+        return _check_plan_robot(PlanResult(plan_from_arrays(header, arrays, str(p)), p, reused=True), robot)
+    return plan_for_motion(load_motion(resolve_motion_path(target), robot), solver, max_iter, replan)
+
+
+def plan_for_motion(spec: MotionSpec, solver: str | None = None, max_iter: int | None = None,
+                    replan: bool = False, geometry_checked: bool = False) -> PlanResult:
+    """The plan ``track`` runs for the loaded motion ``spec``: the up-to-date plan file in its default plan path
+    (:func:`stale_reason`; read once), else planned and written there (``replan``: always; ``solver`` and
+    ``max_iter`` as for :func:`resolve_plan`; ``geometry_checked``: as for planning, a running jump's
+    geometry was checked already)."""
     path = default_plan_path(spec.name)
     stale = None
     if path.is_file():
-        stale = "--replan" if replan else stale_reason(path, spec, solver, max_iter)
-        if stale is None:
-            return PlanResult(load_plan(path), path, reused=True)
+        if replan:
+            stale = "--replan"
+        else:
+            try:
+                header, arrays = read_header(path)
+            except PlanFileError as exc:
+                stale = f"unreadable ({exc})"
+            else:
+                stale = _header_stale_reason(header, spec, solver, max_iter)
+                if stale is None:
+                    return PlanResult(plan_from_arrays(header, arrays, str(path)), path, reused=True)
     return _plan_spec(spec, None, DEFAULT_SOLVER if solver is None else solver,
-                      DEFAULT_MAX_ITER if max_iter is None else max_iter, stale)
+                      DEFAULT_MAX_ITER if max_iter is None else max_iter, stale, geometry_checked=geometry_checked)
 
 
 _SWEEP_PUSH_KEYS = ("force_n", "direction", "start_s", "duration_s")
@@ -311,18 +335,12 @@ class TrackResult:
     plan_stale: str | None = None   # why an existing plan file was planned again
 
 
-def _running_motion(target: str | None, robot: RobotDescription | None = None) -> MotionSpec | None:
-    """The motion ``target`` names if it is a running motion file or bundled running motion, else None."""
+def _names_a_plan(target: str | None) -> bool:
+    """``track``'s target is a plan (a plan file, a run folder, or None: the latest run's), not a motion."""
     if target is None:
-        return None
+        return True
     p = Path(target)
-    if p.is_dir() or p.suffix == ".npz":
-        return None
-    try:
-        spec = load_motion(resolve_motion_path(target), robot)
-    except InputError:
-        return None          # resolve_plan reports it
-    return spec if spec.is_running else None
+    return p.is_dir() or p.suffix == ".npz"
 
 
 # RunOptions field -> (the name its errors use, the flag of jumpcli track).
@@ -384,27 +402,33 @@ def track_file(target: str | None, options: Any, output: Path | None = None,
         check_rollout_path(output)
     run_opts = RunOptions() if run_opts is None else run_opts
     desc = robot_option(robot)
-    running = _running_motion(target, desc)
-    if running is not None:
-        from jumpcli.run.running import check_running
+    # The target is loaded and checked once: a motion here (then its plan reused or planned), a plan below.
+    geometry = None
+    if _names_a_plan(target):
+        resolved = resolve_plan(target, solver=solver, max_iter=max_iter, replan=replan, robot=desc)
+    else:
+        motion = load_motion(resolve_motion_path(target), desc)
+        if motion.is_running:
+            from jumpcli.run.running import check_running
 
-        check_running(running, run=run_opts)
-    elif run_opts != RunOptions():
-        # Before planning: a static motion given run-up flags writes nothing.
-        p = Path(target) if target is not None else None
-        if p is not None and not p.is_dir() and p.suffix != ".npz":
-            _static_run_flags(run_opts, load_motion(resolve_motion_path(target), desc))
-    resolved = resolve_plan(target, solver=solver, max_iter=max_iter, replan=replan, robot=desc)
-    if not resolved.plan.spec.is_running:
-        _static_run_flags(run_opts, resolved.plan.spec)
+            geometry = check_running(motion, run=run_opts)     # before planning
+        else:
+            _static_run_flags(run_opts, motion)                  # before planning: nothing written
+        # Planning checks a running jump's geometry at the file's speed: the check above was that one
+        # unless --speed changed the speed.
+        resolved = plan_for_motion(motion, solver, max_iter, replan,
+                                   geometry_checked=geometry is not None and run_opts.speed_mps is None)
+    spec = resolved.plan.spec
+    if not spec.is_running:
+        _static_run_flags(run_opts, spec)
     check_rollout_path(output if output is not None else runs.track_path_for(resolved.path.parent, options.controller))
     run = None
-    if resolved.plan.spec.is_running:
+    if spec.is_running:
         from jumpcli.run.running import check_running, run_running
 
-        if running is None:          # a plan file or run folder: not checked above
-            check_running(resolved.plan.spec, run=run_opts)
-        run = run_running(resolved.plan.spec, options, run=run_opts, plan_path=str(resolved.path))
+        if geometry is None:          # a plan file or run folder: not checked above
+            geometry = check_running(spec, run=run_opts)
+        run = run_running(spec, options, run=run_opts, plan_path=str(resolved.path), geometry=geometry)
         rollout = run.rollout
     else:
         rollout = run_track(resolved.plan, options, plan_path=str(resolved.path))

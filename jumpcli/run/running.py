@@ -494,7 +494,8 @@ def _plan_timed(spec: MotionSpec, robot: RobotParams,
 
 
 def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunOptions(), tuning: Any = None,
-                robot: RobotParams | None = None, plan_path: str | None = None, until: str = "end") -> RunResult:
+                robot: RobotParams | None = None, plan_path: str | None = None, until: str = "end",
+                geometry: RunUpGeometry | None = None) -> RunResult:
     """Simulate a running jump of ``spec`` with ``options.controller`` (see the module docstring).
 
     Args:
@@ -507,6 +508,8 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
         plan_path: recorded in the rollout (the nominal plan file of ``jumpcli track``), optional.
         until: "end" (the whole sequence) or "handover" (stop at the start of the takeoff cycle:
             the run-up and the trigger alone, e.g. to study the planning from the measured state).
+        geometry: what :func:`check_running` returned for ``spec``, ``robot`` and ``run``, when the
+            caller has checked it already (``jumpcli track``, before planning); None: checked here.
 
     Raises:
         InputError: see :func:`check_running`; bad options.
@@ -523,7 +526,7 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
         raise InputError(f"track options must be TrackOptions, got {type(options).__name__}")
     robot = robot or robot_params(spec.robot)
     tuning = tuning.resolved(robot)
-    geo = check_running(spec, robot, run)
+    geo = check_running(spec, robot, run) if geometry is None else geometry
     file_speed = spec.initial.speed_mps
     spec = _with_speed(spec, run.speed_mps)
     if run.plan_latency_s is not None:
