@@ -1,1 +1,2 @@
-"""Control: the takeoff controllers (VBOC, open loop, plugins) and the run-up gait."""
+"""Control: the takeoff force controllers (VBOC, open loop, plugins), the phase controllers of a rollout
+(settle, takeoff, flight, landing: :mod:`jumpcli.control.phase`) and the run-up gait."""
