@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from jumpcli.plan.motion import bundled_motions
+from jumpcli.plan.planner import LANDING_MISS_TOL_FRACTION
 from jumpcli.plan.srb import rotation_function, srb_function
 from jumpcli.plan.trajopt import stance_segments
 
@@ -18,13 +19,13 @@ MOTIONS = sorted(bundled_motions())
 @pytest.mark.parametrize("name", MOTIONS)
 def test_bundled_motion_plans(name, bundled_plans):
     """The motion plans: the solver converges and the predicted landing is near the target (within 5 cm from a
-    stand; a running jump's nominal plan within the planner's own tolerance, 5 % of the jump: the plan `track`
-    follows is re-planned from the measured run-up)."""
+    stand; a running jump's nominal plan within the planner's own tolerance, LANDING_MISS_TOL_FRACTION of the jump:
+    the plan `track` follows is re-planned from the measured run-up; the bound's lands 5 % short, level)."""
     plan = bundled_plans[name]
     assert plan.stats.success, plan.stats.status
     miss = np.linalg.norm(plan.prediction.touchdown_com_pos_m[:2] - plan.target_landing_m[:2])
     length = np.linalg.norm(plan.target_landing_m[:2] - plan.X[0, :2])
-    assert miss < (0.05 * length if plan.spec.is_running else 0.05)
+    assert miss < (LANDING_MISS_TOL_FRACTION * length if plan.spec.is_running else 0.05)
     assert abs(plan.prediction.rotation_deg - plan.spec.rotation.angle_deg) < 5.0
 
 
@@ -161,3 +162,21 @@ def test_force_guess_gives_the_reference_wrench(name, robot):
         np.testing.assert_allclose(sum(np.cross(f - x[:3], F[k, i]) for f, i in zip(feet, down)), tau, atol=1e-9)
     assert checked >= 5
     assert np.all(F[..., 2] >= 0.0) and np.all(F[..., 2] <= spec.physics.f_max_n)
+
+
+@pytest.mark.parametrize("name", MOTIONS)
+def test_the_plan_lands_level_off_its_rotation_axis(name, bundled_plans):
+    """A motion without a rotation is predicted to touch down (the planner's torque-free flight from the liftoff
+    state) within 5 deg of level: the bound's takeoff, whose hind legs run out of reach, once planned a landing
+    27 deg nose-up. (A flip's prediction drifts off its axis by the trunk's products of inertia, which the NLP's
+    held angular velocity leaves out: the barrel roll's by 12 deg.)"""
+    from jumpcli.plan import so3
+    plan = bundled_plans[name]
+    if plan.spec.rotation.angle_deg != 0.0:
+        pytest.skip("a rotating motion")
+    ref = plan.reference
+    R0 = np.asarray(ref.R_ref[0])
+    target = so3.rot_z(np.arctan2(R0[1, 0], R0[0, 0])) @ so3.rotation_about_axis(ref.axis_body, ref.angle_total_rad)
+    err = so3.log(target.T @ plan.prediction.touchdown_R)
+    off_axis = err - np.dot(err, ref.axis_body) * ref.axis_body
+    assert np.degrees(np.linalg.norm(off_axis)) < 5.0

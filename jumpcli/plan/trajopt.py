@@ -32,6 +32,7 @@ import numpy as np
 
 from jumpcli.constants import GRAVITY_MPS2, N_FEET
 from jumpcli.errors import InputError, SolverError
+from jumpcli.plan import so3
 from jumpcli.plan.euler import rotation_sym
 from jumpcli.plan.motion import CostWeights, MotionSpec
 from jumpcli.plan.reference import Reference
@@ -163,11 +164,12 @@ class _Problem:
         target = ca.SX.sym("target", 3)
         theta_total = ca.SX.sym("theta_total")
         axis = ca.SX.sym("axis", 3)
+        R_td_target = ca.SX.sym("R_td_target", 3, 3)   # the attitude the landing asks for (see _landing_attitude)
         # Each stance foot's joint-torque statics at each interval (see _torque_maps): 3 x 3, row-major.
         self.torque_pairs = [(k, i) for k in range(K) for i in range(N_FEET) if contacts[k, i]]
         torque_map = ca.SX.sym("torque_map", 9 * len(self.torque_pairs))
-        p = ca.vertcat(x0, ca.vec(x_ref), ca.vec(f_ref), ca.vec(seg_pos), mu, target, theta_total, axis, seg_reach_sq,
-                       torque_map)
+        p = ca.vertcat(x0, ca.vec(x_ref), ca.vec(f_ref), ca.vec(seg_pos), mu, target, theta_total, axis,
+                       ca.vec(R_td_target), seg_reach_sq, torque_map)
         pair_index = {pair: n for n, pair in enumerate(self.torque_pairs)}
 
         seg_of = {}
@@ -294,6 +296,20 @@ class _Problem:
         landing_xy = z[0:2] + z[6:8] * flight_s
         angle = z[STATE_DIM] + ca.dot(z[9:12], axis) * flight_s
         J += weights.landing_pos * ca.sumsqr(landing_xy - target[0:2]) + weights.landing_rot * (angle - theta_total) ** 2
+        # The landing attitude off the motion's axis too (a tilt the flight carries to touchdown): the
+        # liftoff attitude turned about the axis by the flight's angle and, to first order, by the rest
+        # of the angular velocity (held over the flight). Without it a takeoff whose legs run out of
+        # reach pitches the trunk to keep a foot down (a bound's hind push) and lands tilted by as much,
+        # at no cost. (The whole turn by Rodrigues instead: 57 of 61 generalisation motions land, 59 so.)
+        w_axis = ca.dot(z[9:12], axis)
+        phi = w_axis * flight_s
+        A = ca.skew(axis)
+        R_spin = ca.SX.eye(3) + ca.sin(phi) * A + (1.0 - ca.cos(phi)) * (A @ A)
+        R_td = rotation_sym(z[3:6], seq) @ R_spin @ (ca.SX.eye(3) + ca.skew((z[9:12] - w_axis * axis) * flight_s))
+        E = R_td_target.T @ R_td
+        tilt = 0.5 * ca.vertcat(E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1])
+        tilt_off_axis = tilt - ca.dot(tilt, axis) * axis
+        J += weights.landing_rot * ca.sumsqr(tilt_off_axis)
 
         wv = ca.vertcat(*w)
         gv = ca.vertcat(*g)
@@ -456,7 +472,8 @@ class _Problem:
         # CasADi's vec() stacks columns: a (12, N) parameter is the (N, 12) array row by row.
         p = np.concatenate([ref.x0, ref.x_ref.reshape(-1), ref.f_ref_world_n.reshape(-1),
                             seg_pos.reshape(-1, order="F"), [spec.physics.mu], ref.target_com_world_m,
-                            [ref.angle_total_rad], ref.axis_body, self._reach_bounds_sq(ref, seg_pos),
+                            [ref.angle_total_rad], ref.axis_body, _landing_attitude(ref).reshape(-1, order="F"),
+                            self._reach_bounds_sq(ref, seg_pos),
                             self._torque_maps(ref.x_ref[:, 0:3], ref.R_ref, self._seg_xyz(seg_pos, foot_guess))])
         X_fixed = np.asarray(self.fixed_fn(p)).T
         build_ms = self.build_time_ms if self.calls == 0 else 0.0
@@ -523,6 +540,13 @@ class _Problem:
 
 
 @lru_cache(maxsize=8)
+def _landing_attitude(ref: Reference) -> np.ndarray:
+    """(3, 3) the trunk attitude a landing asks for: level, at the start's heading, turned by the motion's rotation."""
+    R0 = np.asarray(ref.R_ref[0], dtype=float)
+    yaw = math.atan2(R0[1, 0], R0[0, 0])
+    return so3.rot_z(yaw) @ so3.rotation_about_axis(np.asarray(ref.axis_body, dtype=float), ref.angle_total_rad)
+
+
 def _rotation_fn(seq: str):  # noqa: ANN202 - a CasADi Function
     return rotation_function(seq)
 
