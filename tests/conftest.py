@@ -4,6 +4,8 @@ the example plugin controller on the path."""
 from __future__ import annotations
 
 import os
+import shutil
+import tempfile
 from pathlib import Path
 from typing import Iterator
 
@@ -15,6 +17,21 @@ from jumpcli.robots.params import RobotParams
 from jumpcli.sim.measure import mini_cheetah
 from jumpcli.run.running import RunOptions, RunResult, run_running
 from jumpcli.run.track import TrackOptions
+
+_SESSION_CACHE: list[str] = []
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """The user cache (jumpcli.cache) in a folder of this session's, for this process and every process
+    it starts: the tests neither read nor fill the user's own."""
+    _SESSION_CACHE.append(tempfile.mkdtemp(prefix="jumpcli-test-cache-"))
+    os.environ["JUMPCLI_CACHE_DIR"] = _SESSION_CACHE[-1]
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    for folder in _SESSION_CACHE:
+        shutil.rmtree(folder, ignore_errors=True)
+
 
 # Tests charge the trigger's planning a fixed latency, never the CPU time it took (which depends on
 # the machine and its load): a running jump's outcome must not depend on how busy the machine is.

@@ -23,6 +23,7 @@ arrays follow the robot file's leg order (``leg_names``), joint arrays its joint
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -338,3 +339,48 @@ class RobotParams:
     def landing_stance_kd(self) -> float:
         """Extra joint damping of the landing's stance legs, N m s/rad."""
         return LANDING_STANCE_KD_FRACTION * float(np.mean(self.flight_gains[1]))
+
+
+# --- a record of the measured facts (the user cache, jumpcli.cache) ----------------------------------
+
+
+def _encode(value: object) -> object:
+    if isinstance(value, np.ndarray):
+        return {"ndarray": value.tolist(), "dtype": value.dtype.str, "shape": list(value.shape)}
+    if isinstance(value, LegGeometry):
+        return {"LegGeometry": {f.name: _encode(getattr(value, f.name)) for f in dataclasses.fields(value)}}
+    if isinstance(value, tuple):
+        return {"tuple": [_encode(v) for v in value]}
+    if isinstance(value, np.generic):
+        return value.item()
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value
+    raise TypeError(f"cannot record a {type(value).__name__}")
+
+
+def _decode(value: object) -> object:
+    if isinstance(value, dict):
+        if "ndarray" in value:
+            return np.array(value["ndarray"], dtype=np.dtype(value["dtype"])).reshape(value["shape"])
+        if "LegGeometry" in value:
+            return LegGeometry(**{k: _decode(v) for k, v in value["LegGeometry"].items()})
+        if "tuple" in value:
+            return tuple(_decode(v) for v in value["tuple"])
+        raise ValueError(f"unknown record {sorted(value)}")
+    return value
+
+
+def params_record(params: RobotParams) -> dict[str, object]:
+    """``params`` as JSON types, every number exact (:func:`params_from_record` gives it back)."""
+    return {f.name: _encode(getattr(params, f.name)) for f in dataclasses.fields(params)}
+
+
+def params_from_record(record: dict[str, object]) -> RobotParams:
+    """The :class:`RobotParams` of a :func:`params_record`. Raises ValueError, TypeError or KeyError on a
+    malformed record (a field missing or unknown, a value of the wrong kind)."""
+    if not isinstance(record, dict):
+        raise TypeError("a robot record is a mapping")
+    names = {f.name for f in dataclasses.fields(RobotParams)}
+    if set(record) != names:
+        raise KeyError(f"robot record fields {sorted(set(record) ^ names)}")
+    return RobotParams(**{k: _decode(v) for k, v in record.items()})

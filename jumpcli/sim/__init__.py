@@ -6,7 +6,9 @@
   the terrain;
 - :mod:`~jumpcli.sim.ids`: the robot's named elements in a compiled model;
 - :mod:`~jumpcli.sim.measure`: the robot as the planner and controllers see it
-  (:func:`~jumpcli.sim.measure.robot_params`, measured once per robot and process);
+  (:func:`~jumpcli.sim.measure.robot_params`, measured once per robot and kept in the user cache,
+  :mod:`jumpcli.cache`: a process that finds it there imports no MuJoCo);
+- :mod:`~jumpcli.sim.mjcf`: an MJCF read as XML (includes expanded, asset paths absolute), no MuJoCo;
 - :mod:`~jumpcli.sim.simulation`: :class:`~jumpcli.sim.simulation.Simulation`, what a tracking
   controller needs of MuJoCo: reset on the terrain, torque steps, a measured state, foot
   Jacobians, contact forces and inverse dynamics;

@@ -1,21 +1,39 @@
-"""The robot as MuJoCo measures it: :class:`jumpcli.robots.params.RobotParams` from the compiled model."""
+"""The robot as MuJoCo measures it: :class:`jumpcli.robots.params.RobotParams` from the compiled model.
+
+The measured facts are kept in the user cache (:mod:`jumpcli.cache`) under a key of everything they
+follow from, so a process whose robot was measured before (by any process) imports no MuJoCo to
+plan: MuJoCo and the scene modules are imported here only when a robot is measured.
+"""
 
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
+from typing import TYPE_CHECKING
 
-import mujoco
 import numpy as np
 
+from jumpcli import cache
 from jumpcli.constants import N_FEET
 from jumpcli.errors import InputError
-from jumpcli.robots.params import RobotParams
+from jumpcli.robots.params import RobotParams, params_from_record, params_record
 from jumpcli.robots.description import RobotDescription, default_robot
 from jumpcli.plan.terrain import Terrain
-from jumpcli.sim.scene import DEFAULT_FRICTION_MU
-from jumpcli.sim.scene import build_scene_xml, compile_scene_xml, trunk_collision_box_m
-from jumpcli.sim.ids import RobotIds, composite_inertia_world, contact_points_world
 from jumpcli.robots.kinematics import LegGeometry
+
+if TYPE_CHECKING:
+    import mujoco
+
+    from jumpcli.sim.ids import RobotIds
+
+# The code a measurement depends on (its source is part of the cache key: an edit measures again).
+_MEASURING_CODE: tuple[Path, ...] = tuple(
+    Path(__file__).resolve().parents[1] / rel for rel in (
+        "sim/measure.py", "sim/scene.py", "sim/ids.py", "sim/mjcf.py", "robots/params.py", "robots/kinematics.py",
+        "robots/description.py", "plan/terrain.py", "constants.py"))
+CACHE_KIND: str = "robot"
+
 
 def leg_geometry(model: mujoco.MjModel, ids: RobotIds) -> LegGeometry:
     """The legs' :class:`jumpcli.robots.kinematics.LegGeometry`, read from the compiled model.
@@ -83,6 +101,11 @@ def measure_robot(robot: RobotDescription | None = None) -> RobotParams:
         InputError: the robot file and its MJCF do not agree (a name missing, a leg of another
             structure, unequal feet, asymmetric torque limits, legs not one at each corner).
     """
+    import mujoco
+
+    from jumpcli.sim.ids import RobotIds, composite_inertia_world, contact_points_world
+    from jumpcli.sim.scene import DEFAULT_FRICTION_MU, build_scene_xml, compile_scene_xml, trunk_collision_box_m
+
     desc = robot or default_robot()
     model = compile_scene_xml(build_scene_xml(Terrain(), DEFAULT_FRICTION_MU, robot=desc))
     ids = RobotIds.resolve(model, desc)
@@ -195,15 +218,39 @@ _MEASURED: dict[tuple, RobotParams] = {}
 
 def robot_params(robot: object | None = None) -> RobotParams:
     """The :class:`RobotParams` of a :class:`jumpcli.robots.description.RobotDescription` (None: the default
-    robot), measured once per process and robot (an edited MJCF, of another hash, is measured again)."""
-    from jumpcli.robots.description import default_robot
-
+    robot), measured once per process and robot (an edited MJCF, of another hash, is measured again),
+    and read from the user cache when a process measured it before (:func:`cache_key`)."""
     desc = default_robot() if robot is None else robot
     key = (desc.mjcf_path, desc.mjcf_sha256, desc.trunk, desc.actuators, desc.servo_damping,  # type: ignore[attr-defined]
            desc.stand_keyframe, desc.legs)  # type: ignore[attr-defined]
     if key not in _MEASURED:
-        _MEASURED[key] = measure_robot(desc)  # type: ignore[arg-type]
+        _MEASURED[key] = _cached_or_measured(desc)  # type: ignore[arg-type]
     return _MEASURED[key]
+
+
+def cache_key(desc: RobotDescription) -> str:
+    """The user-cache key of ``desc``'s measurement: its robot file's fields, the bytes of its MJCF, of every
+    file that includes and every asset it names, the source of the measuring code, and the versions of
+    jumpcli and MuJoCo (:func:`jumpcli.cache.digest`). Raises InputError if the MJCF cannot be read."""
+    from jumpcli.sim.mjcf import mjcf_inputs
+
+    fields = {k: v for k, v in desc.record().items() if k not in ("file", "bundled", "mjcf_sha256")}
+    return cache.digest(CACHE_KIND, [*mjcf_inputs(desc.mjcf_path, desc.source), *_MEASURING_CODE],
+                        extra=(json.dumps(fields, sort_keys=True), cache.package_version("mujoco")))
+
+
+def _cached_or_measured(desc: RobotDescription) -> RobotParams:
+    """The cached measurement of ``desc`` if there is a readable one, else :func:`measure_robot` (then stored)."""
+    key = cache_key(desc)
+    record = cache.load_entry(CACHE_KIND, key)
+    if record is not None:
+        try:
+            return params_from_record(record)
+        except (KeyError, TypeError, ValueError):
+            pass                                    # unreadable: measured again and rewritten
+    params = measure_robot(desc)
+    cache.store_entry(CACHE_KIND, key, params_record(params))
+    return params
 
 
 def mini_cheetah() -> RobotParams:

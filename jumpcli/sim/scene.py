@@ -6,7 +6,6 @@ import html
 import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
-from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -15,6 +14,7 @@ from jumpcli.errors import InputError, SimulationError
 from jumpcli.robots.description import RobotDescription, default_robot
 from jumpcli.plan.terrain import GAP_DEPTH_M, Terrain
 from jumpcli.robots.params import payload_box_from_trunk_m
+from jumpcli.sim.mjcf import read_mjcf
 
 # Ground friction for load_model(): between MIT's simulator (0.5) and the paper's 1.5.
 DEFAULT_FRICTION_MU: float = 1.0
@@ -26,8 +26,6 @@ _TERRAIN_GEOM_ATTRS: str = 'contype="0" conaffinity="1" condim="3" priority="1"'
 # MuJoCo's default torsional and rolling friction (condim 3 uses neither).
 _TORSION_ROLL_FRICTION: str = "0.005 0.0001"
 ELLIPTIC_CONE = int(mujoco.mjtCone.mjCONE_ELLIPTIC)
-# MJCF elements whose ``file`` is relative to the compiler's directory of their kind.
-_ASSET_DIRS: dict[str, str] = {"mesh": "meshdir", "skin": "meshdir", "hfield": "assetdir", "texture": "texturedir"}
 
 
 
@@ -128,53 +126,6 @@ def robot_model(robot: RobotDescription | None = None) -> mujoco.MjModel:
         return mujoco.MjModel.from_xml_path(str(desc.mjcf_path))
     except ValueError as exc:
         raise InputError(f"{desc.source}: mjcf: MuJoCo could not compile {desc.mjcf_path}: {exc}") from None
-
-
-def _read_mjcf(path: Path, source: str) -> ET.Element:
-    """The MJCF at ``path`` as a tree, comments kept (the stored scene documents itself), every
-    ``<include>`` expanded in place (relative to the including file) and every asset ``file`` made
-    absolute: the scene compiles from a string, where relative paths would mean nothing."""
-    try:
-        parser = ET.XMLParser(target=ET.TreeBuilder(insert_comments=True))
-        root = ET.fromstring(path.read_text(encoding="utf-8"), parser=parser)
-    except (OSError, ET.ParseError) as exc:
-        raise InputError(f"{source}: mjcf: cannot read {path}: {exc}") from None
-    _expand_includes(root, path.parent, source, depth=0)
-    compiler = root.find("compiler")
-    dirs = {key: (path.parent / compiler.get(key, "")) if compiler is not None else path.parent
-            for key in ("meshdir", "texturedir", "assetdir")}
-    if compiler is not None and compiler.get("assetdir"):
-        for key in ("meshdir", "texturedir"):
-            if not compiler.get(key):
-                dirs[key] = dirs["assetdir"]
-    for tag, key in _ASSET_DIRS.items():
-        for el in root.iter(tag):
-            if el.get("file") and not Path(el.get("file")).is_absolute():
-                el.set("file", str((dirs[key] / el.get("file")).resolve()))
-    if compiler is not None:
-        for key in ("meshdir", "texturedir", "assetdir"):
-            compiler.attrib.pop(key, None)
-    return root
-
-
-def _expand_includes(node: ET.Element, here: Path, source: str, depth: int) -> None:
-    if depth > 16:
-        raise InputError(f"{source}: mjcf: includes nested more than 16 deep")
-    for i, child in enumerate(list(node)):
-        if child.tag == "include":
-            target = here / child.get("file", "")
-            try:
-                inc = ET.fromstring(target.read_text(encoding="utf-8"),
-                                    parser=ET.XMLParser(target=ET.TreeBuilder(insert_comments=True)))
-            except (OSError, ET.ParseError) as exc:
-                raise InputError(f"{source}: mjcf: cannot read the included {target}: {exc}") from None
-            _expand_includes(inc, target.parent, source, depth + 1)
-            node.remove(child)
-            for k, grand in enumerate(list(inc)):
-                node.insert(i + k, grand)
-            return _expand_includes(node, here, source, depth)      # indices moved: scan again
-        _expand_includes(child, here, source, depth)
-    return None
 
 
 def _swap_servos(root: ET.Element, desc: RobotDescription, authored: mujoco.MjModel) -> None:
@@ -307,7 +258,7 @@ def build_scene_xml(terrain: Terrain, friction_mu: float, variant: RobotVariant 
         geoms.append(f'<geom name="{name}" type="box" pos="{_vec(0.5 * (lo + hi))}" '
                      f'size="{_vec(0.5 * (hi - lo))}" {_TERRAIN_GEOM_ATTRS} friction="{friction}" '
                      f'rgba="0.6 0.45 0.3 1"/>')
-    root = _read_mjcf(desc.mjcf_path, desc.source)
+    root = read_mjcf(desc.mjcf_path, desc.source)
     root.set("model", f"{desc.name}_scene")
     authored = robot_model(desc) if (desc.actuators == "position" or not variant.is_nominal) else None
     if desc.actuators == "position":
