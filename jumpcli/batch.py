@@ -29,11 +29,13 @@ import os
 import sys
 import threading
 import time
-from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
+from concurrent.futures import Executor, Future, as_completed
 from dataclasses import dataclass, field
-from multiprocessing import get_context
 from pathlib import Path
-from typing import Any, Callable, Iterable, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Iterable, Sequence
+
+if TYPE_CHECKING:
+    from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
@@ -536,6 +538,10 @@ _WATCHDOG_PERIOD_S: float = 1.0
 
 def process_pool(workers: int | None = None) -> ProcessPoolExecutor:
     """A pool of ``workers`` processes (default one per core) that end with this process."""
+    # Imported here: multiprocessing is no part of the commands that import this module for its sweeps alone.
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
     return ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1, mp_context=get_context("spawn"),
                                initializer=_worker_init,
                                initargs=(os.getpid(), threading.current_thread() is threading.main_thread()))

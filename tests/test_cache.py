@@ -132,3 +132,19 @@ def test_a_warm_jumpcli_plan_imports_no_mujoco(tmp_path: Path, monkeypatch: pyte
     assert proc.returncode == 0, proc.stderr
     assert out.is_file()
     assert proc.stdout.strip().splitlines()[-1] == "HEAVY []"
+
+
+def test_dependency_versions_are_looked_up_once_per_process(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Writing many files looks each dependency's version up once: the second header costs no lookup."""
+    from importlib import metadata
+
+    from jumpcli.plan.planfile import DEPENDENCIES, dependency_versions
+
+    looked_up: list[str] = []
+    real = metadata.version
+    monkeypatch.setattr(metadata, "version", lambda name: looked_up.append(name) or real(name))
+    cache.package_version.cache_clear()
+    first = dependency_versions()
+    first["numpy"] = "edited"                      # a caller's copy: the cached answer is unchanged
+    assert dependency_versions()["numpy"] == real("numpy")
+    assert sorted(looked_up) == sorted(DEPENDENCIES)

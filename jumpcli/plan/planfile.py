@@ -29,13 +29,13 @@ import json
 import math
 import time
 import zipfile
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from jumpcli import __version__
+from jumpcli.cache import package_version
 from jumpcli.atomic import atomic_path, check_writable
 from jumpcli.plan.choices import Choice, apply_choices
 from jumpcli.constants import N_FEET
@@ -54,14 +54,9 @@ _PLAN_ARRAYS: tuple[str, ...] = ("t_knots_s", "X", "forces_n", "feet_m")
 
 
 def dependency_versions() -> dict[str, str]:
-    """Installed versions of jumpcli's dependencies (``"missing"`` if absent)."""
-    out = {}
-    for name in DEPENDENCIES:
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = "missing"
-    return out
+    """Installed versions of jumpcli's dependencies (``"missing"`` if absent), each looked up once per process
+    (:func:`jumpcli.cache.package_version`: every file written records them)."""
+    return {name: package_version(name) for name in DEPENDENCIES}
 
 
 def _split(obj: Any, group: str, arrays: dict[str, np.ndarray]) -> dict[str, Any]:
@@ -103,10 +98,21 @@ def plan_to_arrays(plan: Plan, planning: dict[str, Any] | None = None) -> dict[s
     return arrays
 
 
+# Deflate level of the .npz members: level 1 makes files about 2 % larger than numpy's savez_compressed
+# (level 6) on plans and rollouts, and compresses several times faster (most of a plan file's write).
+NPZ_COMPRESSLEVEL: int = 1
+
+
 def write_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """Write ``arrays`` as a compressed ``.npz`` at ``path`` atomically (:func:`jumpcli.atomic.atomic_path`)."""
-    with atomic_path(path) as tmp, tmp.open("wb") as fh:
-        np.savez_compressed(fh, **arrays)
+    """Write ``arrays`` as a compressed ``.npz`` at ``path`` atomically (:func:`jumpcli.atomic.atomic_path`).
+
+    The layout of ``np.savez_compressed`` (one ``<name>.npy`` member per array, no pickles), deflated at
+    :data:`NPZ_COMPRESSLEVEL`; ``np.load`` reads it."""
+    with atomic_path(path) as tmp, zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED,
+                                                   compresslevel=NPZ_COMPRESSLEVEL) as zf:
+        for name, value in arrays.items():
+            with zf.open(f"{name}.npy", "w", force_zip64=True) as fh:
+                np.lib.format.write_array(fh, np.asanyarray(value), allow_pickle=False)
 
 
 def check_plan_path(path: Path) -> Path:
