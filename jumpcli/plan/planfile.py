@@ -98,8 +98,9 @@ def plan_to_arrays(plan: Plan, planning: dict[str, Any] | None = None) -> dict[s
     return arrays
 
 
-# Deflate level of the .npz members: level 1 makes files about 2 % larger than numpy's savez_compressed
-# (level 6) on plans and rollouts, and compresses several times faster (most of a plan file's write).
+# Deflate level of the .npz members: level 1 makes plan and rollout files about 2 % larger than numpy's
+# savez_compressed (level 6) and costs less CPU (compression is most of a plan file's write). Stored
+# members (no compression) would cost least but make a plan about 3.3 times larger (1.9 MB, not 0.57).
 NPZ_COMPRESSLEVEL: int = 1
 
 
