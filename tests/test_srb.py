@@ -7,7 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from jumpcli.plan.euler import SEQUENCES, euler_from_rotation
-from jumpcli.plan.srb import rotation_function
+from jumpcli.plan.srb import rotation_function, rotation_matrices
 from jumpcli.plan.srb import srb_function
 
 
@@ -57,3 +57,11 @@ def test_euler_round_trip_matches_scipy(seq):
         R = np.asarray(R_of(th))
         np.testing.assert_allclose(R, Rotation.from_euler(seq.upper(), th).as_matrix(), atol=1e-12)
         np.testing.assert_allclose(euler_from_rotation(R, seq), th, atol=1e-9)
+
+
+@pytest.mark.parametrize("seq", SEQUENCES)
+def test_rotation_matrices_are_rotation_function_row_by_row(seq: str) -> None:
+    """The mapped evaluation gives the very numbers of rotation_function called on each row (bit for bit)."""
+    theta = np.random.default_rng(4).uniform(-3.0, 3.0, size=(17, 3))
+    one_by_one = np.array([np.asarray(rotation_function(seq)(t)) for t in theta])
+    assert np.array_equal(rotation_matrices(seq, theta), one_by_one)

@@ -161,3 +161,12 @@ def test_force_guess_gives_the_reference_wrench(name, robot):
         np.testing.assert_allclose(sum(np.cross(f - x[:3], F[k, i]) for f, i in zip(feet, down)), tau, atol=1e-9)
     assert checked >= 5
     assert np.all(F[..., 2] >= 0.0) and np.all(F[..., 2] <= spec.physics.f_max_n)
+
+
+def test_the_written_out_cross_product_is_numpys_bit_for_bit() -> None:
+    """_cross3 (the force guess's plain-float cross product) gives np.cross's very numbers."""
+    from jumpcli.plan.trajopt import _cross3
+
+    rng = np.random.default_rng(7)
+    for a, b in zip(rng.normal(size=(200, 3)) * 50.0, rng.normal(size=(200, 3)) * 300.0):
+        assert np.array_equal(_cross3(a, b), np.cross(a, b))

@@ -25,7 +25,7 @@ from jumpcli.plan.reference import Reference, StartState, build_reference
 from jumpcli.plan.riccati import discrete_riccati, integrate_riccati, piecewise_linear_ab, suggest_substeps, zoh_discretize
 from jumpcli.robots.params import RobotParams
 from jumpcli.sim.measure import robot_params
-from jumpcli.plan.srb import rotation_function
+from jumpcli.plan.srb import rotation_matrices
 from jumpcli.plan.trajopt import DEFAULT_MAX_ITER, DEFAULT_SOLVER, TrajOptSolution, is_finite_solution, solve_takeoff
 
 # A plan whose own liftoff misses the target by more than this is reported as
@@ -170,8 +170,7 @@ def plan_motion(spec: MotionSpec, robot: RobotParams | None = None, solver: str 
 def make_plan(spec: MotionSpec, ref: Reference, sol: TrajOptSolution, robot: RobotParams,
               riccati: str = DEFAULT_RICCATI) -> Plan:
     """Predict the flight, check it reaches the target, resample at 500 Hz and solve the Riccati equation."""
-    R_of = rotation_function(ref.euler_seq)
-    R_knots = np.array([np.asarray(R_of(x[3:6])) for x in sol.X])
+    R_knots = rotation_matrices(ref.euler_seq, sol.X[:, 3:6])
     prediction = predict_flight(spec, ref, sol, R_knots, robot)
     _check_reaches_target(spec, ref, prediction)
     tracking = resample_and_riccati(spec, ref, sol, R_knots, robot, riccati=riccati)

@@ -14,6 +14,8 @@ discrete step.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import casadi as ca
 import numpy as np
 
@@ -66,7 +68,21 @@ def srb_function(mass_kg: float, inertia_body: np.ndarray, seq: str) -> ca.Funct
                        ["x", "feet", "forces"], ["xdot"])
 
 
+@lru_cache(maxsize=8)
 def rotation_function(seq: str) -> ca.Function:
-    """CasADi function ``Theta (3,) -> R (3, 3)`` body-to-world."""
+    """CasADi function ``Theta (3,) -> R (3, 3)`` body-to-world (built once per sequence and process)."""
     th = ca.SX.sym("theta", 3)
     return ca.Function("R", [th], [rotation_sym(th, seq)])
+
+
+@lru_cache(maxsize=32)
+def _rotation_map(seq: str, n: int) -> ca.Function:
+    return rotation_function(seq).map(n)
+
+
+def rotation_matrices(seq: str, theta: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) body-to-world rotations of the Euler angles ``theta`` (N, 3), rad, in ``seq``:
+    :func:`rotation_function` evaluated on every row in one call (the same numbers row by row)."""
+    theta = np.asarray(theta, dtype=float).reshape(-1, 3)
+    n = theta.shape[0]
+    return np.asarray(_rotation_map(seq, n)(theta.T)).reshape(3, n, 3).transpose(1, 0, 2)

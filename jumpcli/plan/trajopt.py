@@ -36,7 +36,7 @@ from jumpcli.plan.euler import rotation_sym
 from jumpcli.plan.motion import CostWeights, MotionSpec
 from jumpcli.plan.reference import Reference
 from jumpcli.robots.params import RobotParams
-from jumpcli.plan.srb import STATE_DIM, rotation_function, srb_step_sym
+from jumpcli.plan.srb import STATE_DIM, rotation_function, rotation_matrices, srb_step_sym
 
 # Forces are optimised in units of a quarter of the robot's weight, so every
 # variable is O(1) and IPOPT's scaling is sane.
@@ -318,7 +318,7 @@ class _Problem:
         :data:`REACH_SLACK_M`: the initial state is fixed, so a bound it breaks would leave no
         feasible point at all; the leg may not get longer than it starts."""
         out = np.empty(len(self.segments))
-        R0 = np.asarray(_rotation_fn(self.seq)(ref.x0[3:6]))
+        R0 = np.asarray(rotation_function(self.seq)(ref.x0[3:6]))
         for s_idx, seg in enumerate(self.segments):
             l_sq = self.l_max_sq[seg.foot]
             if seg.fixed:
@@ -395,7 +395,7 @@ class _Problem:
             w = x[9:12]
             w_dot = (ref.x_ref[k + 1, 9:12] - w) / self.dt
             b = np.zeros(6)
-            b[3:] = R @ (I @ w_dot + np.cross(w, I @ w))
+            b[3:] = R @ (I @ w_dot + _cross3(w, I @ w))
             A = np.zeros((6, 3 * down.size))
             for j, i in enumerate(down):
                 s_idx = self._seg_of[(k, int(i))]
@@ -405,7 +405,7 @@ class _Problem:
                 r = foot - x[0:3]
                 A[0:3, 3 * j:3 * j + 3] = np.eye(3)
                 A[3:6, 3 * j:3 * j + 3] = [[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]]
-                b[3:] -= np.cross(r, F[k, i])
+                b[3:] -= _cross3(r, F[k, i])
             if np.linalg.matrix_rank(A) < 6:
                 continue
             d = np.linalg.lstsq(A, b, rcond=None)[0]
@@ -483,7 +483,7 @@ class _Problem:
             # The torque bounds were posed at the reference; at the solution's own pose (a deeper crouch,
             # another attitude) its forces may need more. Pose them there and solve again, warm.
             free_xy = {s: tuple(wopt[self.var_index[("foot", s)]]) for s, seg in enumerate(self.segments) if not seg.fixed}
-            R_sol = np.asarray(_rotation_fn(self.seq).map(N)(X[:, 3:6].T)).reshape(3, N, 3).transpose(1, 0, 2)
+            R_sol = rotation_matrices(self.seq, X[:, 3:6])
             maps = self._torque_maps(X[:, 0:3], R_sol, self._seg_xyz(seg_pos, free_xy))
             if self._torque_ratio(maps, wopt) <= 1.0 + TORQUE_TOLERANCE:
                 break
@@ -522,9 +522,12 @@ class _Problem:
         )
 
 
-@lru_cache(maxsize=8)
-def _rotation_fn(seq: str):  # noqa: ANN202 - a CasADi Function
-    return rotation_function(seq)
+def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross(a, b)`` of two 3-vectors, written out in plain floats (the same operations, so the same
+    numbers): np.cross's per-call overhead was most of :meth:`_Problem._force_guess`."""
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 def solver_options(solver: str, max_iter: int) -> dict:
