@@ -73,6 +73,7 @@ class LandingBalance:
         self.t = tuning
         self.basis = _pyramid_basis(tuning.landing_friction_fraction * mu)
         self._systems: dict[int, np.ndarray] = {}
+        self._gravity_up = np.array([0.0, 0.0, GRAVITY_MPS2])
 
     def _system(self, n: int) -> np.ndarray:
         """The (6 + 4n, 4n) least-squares matrix for n stance feet; its force and regulariser rows are constant."""
@@ -93,17 +94,19 @@ class LandingBalance:
             return out
         c, v = ms.com_pos_world_m, ms.com_vel_world_mps
         feet = ms.foot_pos_world_m[idx]
+        n = idx.size
         a = np.empty(3)
-        gain_xy = t.landing_kp_xy if idx.size >= 3 else 0.0
-        a[:2] = gain_xy * (feet[:, :2].mean(axis=0) - c[:2]) - t.landing_kd_xy * v[:2]
-        z_des = float(feet[:, 2].mean()) + self.com_height
+        gain_xy = t.landing_kp_xy if n >= 3 else 0.0
+        # The feet's centroid as sum / n: np.mean's own arithmetic (the same numbers) without its per-call cost.
+        centroid = feet.sum(axis=0) / n
+        a[:2] = gain_xy * (centroid[:2] - c[:2]) - t.landing_kd_xy * v[:2]
+        z_des = float(centroid[2]) + self.com_height
         a[2] = min(t.landing_kp_z * (z_des - c[2]) - t.landing_kd_z * v[2], t.landing_accel_max_mps2)
         R = ms.R_world_body
         R_des = so3.exp(np.array([0.0, 0.0, math.atan2(R[1, 0], R[0, 0])]))
         alpha_body = t.landing_kp_rot * so3.log(R.T @ R_des) - t.landing_kd_rot * ms.omega_body_radps
-        force = self.m * (a + [0.0, 0.0, GRAVITY_MPS2])
+        force = self.m * (a + self._gravity_up)
         torque = R @ (self.inertia @ alpha_body)
-        n = idx.size
         # Rows: the force (3), the weighted moment about the COM (3), the regulariser (4n).
         A = self._system(n)
         # Moment of each pyramid edge e of foot k, (p_k - c) x e, all feet and edges at once
