@@ -180,3 +180,12 @@ def test_the_plan_lands_level_off_its_rotation_axis(name, bundled_plans):
     err = so3.log(target.T @ plan.prediction.touchdown_R)
     off_axis = err - np.dot(err, ref.axis_body) * ref.axis_body
     assert np.degrees(np.linalg.norm(off_axis)) < 5.0
+
+
+def test_the_written_out_cross_product_is_numpys_bit_for_bit() -> None:
+    """_cross3 (the force guess's plain-float cross product) gives np.cross's very numbers."""
+    from jumpcli.plan.trajopt import _cross3
+
+    rng = np.random.default_rng(7)
+    for a, b in zip(rng.normal(size=(200, 3)) * 50.0, rng.normal(size=(200, 3)) * 300.0):
+        assert np.array_equal(_cross3(a, b), np.cross(a, b))
