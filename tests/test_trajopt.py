@@ -189,3 +189,26 @@ def test_the_written_out_cross_product_is_numpys_bit_for_bit() -> None:
     rng = np.random.default_rng(7)
     for a, b in zip(rng.normal(size=(200, 3)) * 50.0, rng.normal(size=(200, 3)) * 300.0):
         assert np.array_equal(_cross3(a, b), np.cross(a, b))
+
+
+def test_a_plan_does_not_depend_on_what_the_process_planned_before():
+    """A pronk onto a platform planned before and after a pronk over open ground (one built NLP serves both) gets
+    the same solution bit for bit: fatrop once restarted with its default options when the set of bounded
+    footholds changed between solves, and stalled for 1000 iterations on the platform jump."""
+    from jumpcli.plan.motion import motion_from_text
+    from jumpcli.plan.planner import plan_motion
+    from jumpcli.plan.trajopt import _problem, clear_cache
+
+    onto_platform = motion_from_text(
+        "name: pronk_platform\ngait: pronk\ninitial: {speed: 1.23}\n"
+        "obstacle: {kind: platform, distance: 3.2, height: 0.08}\nlanding: {target: [1.34, 0.0]}\n", "pronk_platform")
+    open_ground = motion_from_text(bundled_motions()["pronk_jump"].read_text(), "pronk_jump")
+    clear_cache()
+    first = plan_motion(onto_platform)
+    plan_motion(open_ground)
+    again = plan_motion(onto_platform)
+    assert _problem.cache_info().misses == 1          # one built NLP solved all three
+    assert first.stats.solver == again.stats.solver == "fatrop"
+    assert first.stats.iterations == again.stats.iterations
+    np.testing.assert_array_equal(first.X, again.X)
+    np.testing.assert_array_equal(first.forces_n, again.forces_n)

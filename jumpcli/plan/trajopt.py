@@ -53,6 +53,8 @@ _IPOPT_OPTIONS: dict = {
 SOLVERS: tuple[str, ...] = ("ipopt", "fatrop")
 DEFAULT_SOLVER: str = "auto"
 DEFAULT_MAX_ITER: int = 300
+# A foothold's bound on a side the terrain leaves open, m (see _Problem.solve).
+OPEN_SIDE_BOUND_M: float = 1000.0
 
 # The SRB model has no lower bound on leg length, so a plan could fold the legs flat to gain
 # stroke. A folded leg (a Mini Cheetah's, knee at its limit, is ~9 cm hip-to-foot) cannot push
@@ -449,7 +451,13 @@ class _Problem:
                 zg, lo, hi = spec.terrain.foothold_region(float(fx), float(fy))
                 seg_pos[:, s_idx] = (fx, fy, zg)
                 sl = self.var_index[("foot", s_idx)]
-                lbx[sl], ubx[sl], w0[sl] = lo, hi, (fx, fy)
+                # A side the terrain leaves open gets a bound far away rather than none: fatrop (as
+                # CasADi drives it) restarts with its own default options (mu_init, tol, max_iter) when
+                # the set of bounded variables differs from the solve before, so a built problem solved
+                # for a gap jump, then for a platform jump, stalled on the second (1000 iterations, 1.6 s)
+                # where a fresh process converges in 13. With the same set every time, a solve does not
+                # depend on what the process solved before.
+                lbx[sl], ubx[sl], w0[sl] = np.maximum(lo, -OPEN_SIDE_BOUND_M), np.minimum(hi, OPEN_SIDE_BOUND_M), (fx, fy)
                 foot_guess[s_idx] = (float(fx), float(fy))
         z_floor = float(np.min(ref.feet0_world_m[:, 2])) + self.min_hip_height_m - float(np.mean(self.hip_z_body))
         omega_axis = ref.x_ref[:, 9:12] @ ref.axis_body
