@@ -65,6 +65,20 @@ def test_report_recording_holds_both_controllers(run_dir: Path, monkeypatch: pyt
     assert "world/reference/com_path" in entities and "world/target" in entities
 
 
+def test_report_reads_a_rollout_written_elsewhere(run_dir: Path, monkeypatch: pytest.MonkeyPatch,
+                                                  tmp_path: Path) -> None:
+    """A rollout `track -o` put outside its run folder, under another name, is reported with the plan its header
+    names (it was read as a plan file and refused)."""
+    monkeypatch.chdir(run_dir)
+    src = run_dir / "runs/forward_jump/track-vboc.npz"
+    elsewhere = save_rollout(load_rollout(src), tmp_path / "mine.npz")
+    result = runner.invoke(app, ["report", str(elsewhere), "--json", "--no-recording"])
+    assert result.exit_code == 0, result.output
+    rows = json.loads(result.stdout)
+    assert len(rows) == 1 and rows[0]["controller"] == "vboc"
+    assert rows[0]["landing_error_pct"] == pytest.approx(load_rollout(src).metrics.landing_error_pct)
+
+
 def test_report_markdown_table(run_dir: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """--markdown prints a pasteable table: a header, a rule and one line per rollout."""
     monkeypatch.chdir(run_dir)

@@ -312,7 +312,7 @@ def test_trigger_plans_from_the_measured_state(full_runs: dict, pushed: RunResul
     assert not np.allclose(a.forces_n, b.forces_n, atol=1.0)
 
 
-def test_late_and_refused_jumps() -> None:
+def test_late_and_refused_jumps(tmp_path) -> None:
     """Planning slower than the lead: the jump starts a cycle late; slower than a cycle: it is refused.
 
     The planner's delay is made reproducible (``charge_clock="none"``: only ``plan_latency`` is
@@ -338,6 +338,12 @@ def test_late_and_refused_jumps() -> None:
     # The run ends there, short of the gap, and is no success.
     assert refused.rollout.com_pos_m[:, 0].max() < spec.obstacle.near_edge_m
     assert not refused.rollout.metrics.success
+    # Its rollout file, which never reached a takeoff, reads back (takeoff_start: past the last tick).
+    from jumpcli.run.rollout import load_rollout, save_rollout
+
+    back = load_rollout(save_rollout(refused.rollout, tmp_path / "track-vboc.npz"))
+    assert back.takeoff_start == back.n_ticks == refused.rollout.n_ticks
+    assert back.metrics.failures == refused.rollout.metrics.failures
 
 
 def test_last_cycle_before_the_hurdle_stretches_the_jump(fixed_planning: RunOptions) -> None:

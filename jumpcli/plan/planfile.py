@@ -170,6 +170,15 @@ def json_header(arrays: dict[str, np.ndarray], where: str) -> dict[str, Any]:
     return header
 
 
+def peek_header(path: Path) -> dict[str, Any]:
+    """The JSON header of any jumpcli ``.npz`` (a plan, a rollout), its kind unchecked.
+
+    Raises:
+        PlanFileError: missing, not an archive, corrupt, or no header.
+    """
+    return json_header(_read_npz(path), str(path))
+
+
 def read_header(path: Path, kind: str = PLAN_KIND, schema_version: int = SCHEMA_VERSION,
                 remedy: str = "re-plan it with `jumpcli plan`") -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """Open a jumpcli ``.npz``, read every array and check its kind and schema version.

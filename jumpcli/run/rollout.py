@@ -95,7 +95,8 @@ class Rollout:
         metrics: :class:`jumpcli.run.metrics.TrackMetrics`.
         scene_mjcf: the self-contained MJCF simulated.
         ctrl_dt_s: control period, s; n_substeps: physics steps per tick.
-        takeoff_start: index of the first takeoff tick (the plan's t = 0).
+        takeoff_start: index of the first takeoff tick (the plan's t = 0); the number of ticks if the
+            run never took off (a running jump the trigger refused).
         target_landing_m (3,), start_com_m (3,): the plan's landing target and initial COM.
         planned_liftoff_vel_mps (3,), planned_liftoff_time_s: the plan's liftoff prediction.
         final_qpos, final_qvel: the state after the last tick.
@@ -398,8 +399,9 @@ def _check_rollout_fields(path: Path, header: dict[str, Any], arrays: dict[str, 
                                    finite=name not in _TICK_NAN_OK)
     if not np.isin(fields["phase"], list(PHASES)).all():
         raise PlanFileError(f"{where}: tick.phase: codes outside {sorted(PHASES)}")
-    if not 0 <= fields["takeoff_start"] < n or (fields["liftoff_after"] is not None
-                                                 and not 0 <= fields["liftoff_after"] < n):
+    # n: the run ended before any takeoff (a running jump whose trigger refused to jump).
+    if not 0 <= fields["takeoff_start"] <= n or (fields["liftoff_after"] is not None
+                                                  and not 0 <= fields["liftoff_after"] <= n):
         raise PlanFileError(f"{where}: header.takeoff_start / liftoff_after: outside the {n} ticks")
     scene = arrays.get("scene_mjcf")
     if scene is None or scene.shape != () or scene.dtype.kind != "U":

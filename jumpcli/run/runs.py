@@ -71,7 +71,9 @@ def run_files(arg: Path) -> RunFiles:
     """A run folder, a plan file or a rollout file, as the run it belongs to.
 
     A plan file brings every rollout of its folder; a rollout file only itself (with the
-    plan of its folder). Raises InputError when the path holds no run.
+    plan of its folder, or for one written elsewhere with ``track -o``, the plan its header
+    names). Raises InputError when the path holds no run, PlanFileError when a file other
+    than a plan or track-*.npz is not a jumpcli file.
     """
     arg = Path(arg)
     if arg.is_dir():
@@ -88,4 +90,18 @@ def run_files(arg: Path) -> RunFiles:
         if not plan.is_file():
             raise InputError(f"{arg}: its plan {plan} is missing")
         return RunFiles(arg.parent, plan, (arg,))
-    return RunFiles(arg.parent, arg, tuple(track_files(arg.parent)) if arg.name == PLAN_NAME else ())
+    if arg.name != PLAN_NAME:
+        # Another name: a rollout `track -o` wrote (its header names the plan it tracked), or a plan.
+        from jumpcli.plan.planfile import peek_header
+        from jumpcli.run.rollout import ROLLOUT_KIND
+
+        header = peek_header(arg)
+        if header.get("kind") == ROLLOUT_KIND:
+            recorded = header.get("plan_path")
+            candidates = [Path(recorded)] if isinstance(recorded, str) and recorded else []
+            found = next((c for c in [*candidates, plan] if c.is_file()), None)
+            if found is None:
+                raise InputError(f"{arg}: its plan {candidates[0] if candidates else plan} is missing")
+            return RunFiles(found.parent, found, (arg,))
+        return RunFiles(arg.parent, arg, ())
+    return RunFiles(arg.parent, arg, tuple(track_files(arg.parent)))
