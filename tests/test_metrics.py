@@ -122,3 +122,39 @@ def test_a_refused_jump_names_the_refusal() -> None:
     """A running jump the trigger refused: the reason it gives, not "never left the ground"."""
     m = compute_metrics(**_record(foot_contact=np.ones((N, 4), dtype=bool), no_jump_reason="jump refused: late"))
     assert m.failure_reason == "no jump: jump refused: late"
+
+
+def _running_on(speed_mps: float, com_y_m: float = 0.0) -> dict[str, Any]:
+    """After the touchdown a pronk runs on at ``speed_mps``: 0.25 s cycles, the feet down for the last 0.1 s of
+    each, under where the COM is halfway through that stance; the COM ``com_y_m`` to the side of them."""
+    cycle, stance = 125, 50
+    t = np.arange(N)
+    phase = (t - TOUCHDOWN) % cycle
+    foot = np.ones((N, 4), dtype=bool)
+    foot[LIFTOFF:TOUCHDOWN] = False
+    after = t >= TOUCHDOWN
+    foot[after & (phase < cycle - stance)] = False
+    com = np.zeros((N, 3))
+    com[:, 2] = 0.29
+    com[after, 0] = speed_mps * (t[after] - TOUCHDOWN) * DT
+    com[:, 1] = com_y_m
+    mid = t - phase + cycle - stance // 2                 # the tick halfway through this cycle's stance
+    feet = np.tile(STAND_FEET, (N, 1, 1))
+    feet[after, :, 0] += speed_mps * (mid[after, None] - TOUCHDOWN) * DT
+    return dict(foot_contact=foot, com_pos_m=com, feet_m=feet, support_window_ticks=cycle)
+
+
+def test_a_gait_running_on_is_judged_by_its_cycle_mean_com() -> None:
+    """Judged at the end of a pronk's flight phase (5 m/s) its COM is past its last footholds, yet while they were
+    down it was above them: the landing succeeds; a COM 0.3 m to the side of the feet all cycle still fails."""
+    from jumpcli.run.metrics import SUPPORT_MARGIN_M, support_distance_m
+
+    last = _running_on(5.0)
+    running = compute_metrics(**_record(**last))
+    assert running.success, running.failures
+    settle = TOUCHDOWN + 500
+    lo = settle - 125
+    feet = last["feet_m"][lo:settle + 1][last["foot_contact"][lo:settle + 1]][:, :2]
+    assert support_distance_m(last["com_pos_m"][settle, :2], feet) > SUPPORT_MARGIN_M     # past them now
+    aside = compute_metrics(**_record(**_running_on(5.0, com_y_m=0.3)))
+    assert not aside.success and aside.failure_reason.startswith("COM not above the feet")

@@ -254,7 +254,9 @@ def compute_metrics(*, status: str, ctrl_dt_s: float, takeoff_start: int, foot_c
     ``liftoff_after``: see :func:`find_events`. ``support_window_ticks`` > 0 (a running jump
     whose gait runs on after landing): the support judged 1 s after touchdown is that of the
     feet down at any tick of the last ``support_window_ticks`` (a gait cycle: a trot or a
-    bound has two feet down at a time), not only at the judgement tick. ``strike`` (n,),
+    bound has two feet down at a time), not only at the judgement tick, about the COM's mean
+    over the ticks of that cycle with a foot down (a pronk's flight phase carries the COM past
+    its last footholds). ``strike`` (n,),
     ``strike_pos_m`` (n, 3), ``strike_labels``: the obstacle strikes per tick (None: none
     recorded). ``landing_region``: the landing surface
     (:meth:`jumpcli.plan.terrain.SupportPatch.as_dict`); None: anywhere. ``no_jump_reason``: why
@@ -355,8 +357,14 @@ def compute_metrics(*, status: str, ctrl_dt_s: float, takeoff_start: int, foot_c
         upright = tilt <= UPRIGHT_TILT_MAX_DEG
         lo = max(ev.settled - int(support_window_ticks), 0)
         window_feet = np.asarray(feet_m[lo:ev.settled + 1])[foot_contact[lo:ev.settled + 1]]
+        # A gait running on carries the COM past the feet of its last stance in every flight phase: its
+        # balance is where the COM was while feet were down, on average over the cycle, against those
+        # feet (standing, the window is the one tick).
+        down_ticks = np.asarray(foot_contact[lo:ev.settled + 1]).any(axis=1)
+        com_window = np.asarray(com_pos_m)[lo:ev.settled + 1, :2]
+        com_xy = np.mean(com_window[down_ticks], axis=0) if down_ticks.any() else com_window[-1]
         if len(window_feet):
-            support = support_distance_m(com_pos_m[ev.settled, :2], window_feet[:, :2])
+            support = support_distance_m(com_xy, window_feet[:, :2])
             over = support <= SUPPORT_MARGIN_M
         else:
             over = False
