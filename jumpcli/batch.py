@@ -42,12 +42,15 @@ from jumpcli.errors import InputError, JumpError, LostCasesError
 from jumpcli.plan.motion import FieldChecker, check_name, find_file_or_bundled, motion_from_text, resolve_motion_path
 from jumpcli.yamlio import dump_yaml, read_yaml
 
-CONTROLLER_NAMES: tuple[str, ...] = ("vboc", "open-loop")
+CONTROLLER_NAMES: tuple[str, ...] = ("vboc", "open-loop", "vboc-replan")
+# The controllers of a sweep that names none: the single-plan ones (vboc-replan solves NLPs during every takeoff).
+DEFAULT_CONTROLLERS: tuple[str, ...] = ("vboc", "open-loop")
 _SWEEP_KEYS = ("name", "description", "base", "motions", "controllers", "vary", "targets", "track", "variants")
 # Keys a sweep may vary: dotted motion-file keys, and the track options.
 _MOTION_VARY_PREFIXES = ("landing.", "rotation.", "initial.", "physics.", "reference.", "takeoff.", "terrain",
                          "obstacle.", "run.", "weights.", "tracking.", "robot")
-_TRACK_KEYS = ("friction", "mass_scale", "inertia_scale", "payload_kg", "push", "delay_ticks", "seed", "noise")
+_TRACK_KEYS = ("friction", "mass_scale", "inertia_scale", "payload_kg", "push", "delay_ticks", "seed", "noise",
+               "replan")
 # A variant's name: these characters, at most this long (`/` groups variants into kinds: `push_40n/+x`).
 _VARIANT_NAME_CHARS = "_-+./"
 _VARIANT_NAME_MAX = 100
@@ -232,7 +235,7 @@ def load_sweep(path: Path, controllers: Sequence[str] | None = None, robot: str 
         for name, tv in zip(variant_names, track_variants):
             track_options("vboc", tv, source=src, section=f"variants.{name}")
 
-    ctrl = list(controllers) if controllers else top.get("controllers", list(CONTROLLER_NAMES))
+    ctrl = list(controllers) if controllers else top.get("controllers", list(DEFAULT_CONTROLLERS))
     if not isinstance(ctrl, list) or not ctrl:
         raise ck.fail("controllers", "expected a non-empty list")
     for c in ctrl:
@@ -374,7 +377,7 @@ CSV_COLUMNS: tuple[str, ...] = (
     "case_id", "label", "variant", "controller", "robot", "motion", "status", "error", "success", "failures", "target_landing",
     "start_com", "touchdown_com", "landing_error_m", "landing_error_horizontal_m", "jump_distance_m",
     "landing_error_pct", "liftoff_velocity_error", "max_orientation_error_deg", "torque_saturation_ticks",
-    "qp_failures", "solve_time_ms", "solver_iterations", "tick_time_us_median", "real_time_factor",
+    "qp_failures", "solve_time_ms", "solver_iterations", "tick_time_us_median", "real_time_factor", "replan",
     "track_options", "rollout_path", "wall_time_s", "provenance",
 )
 

@@ -40,7 +40,7 @@ from jumpcli.errors import (InfeasibleError, InputError, JumpError, JumpFailedEr
 # Their owners are jumpcli.run.track.CONTROLLERS, jumpcli.plan.trajopt (SOLVERS and DEFAULT_SOLVER),
 # jumpcli.run.running.CHARGE_CLOCKS and jumpcli.bench; they are kept here so that `jumpcli --help` does
 # not import CasADi and MuJoCo, and a test checks they agree.
-CONTROLLERS: tuple[str, ...] = ("vboc", "open-loop")
+CONTROLLERS: tuple[str, ...] = ("vboc", "open-loop", "vboc-replan")
 SOLVERS: tuple[str, ...] = ("auto", "fatrop", "ipopt")
 CHARGE_CLOCKS: tuple[str, ...] = ("cpu", "wall", "none")
 RICCATI: tuple[str, ...] = ("discrete", "continuous")
@@ -234,7 +234,8 @@ def track(
                                                       "(its up-to-date plan in runs/<motion>/ reused, else planned "
                                                       "there first). Default: the most recent plan."),
     controller: str = typer.Option("vboc", "--controller", "-c", metavar=_metavar(CONTROLLERS),
-                                   help="vboc (feedback), open-loop, or a controller of your own: an installed "
+                                   help="vboc (feedback), open-loop, vboc-replan (vboc on a plan re-solved "
+                                        "through the takeoff), or a controller of your own: an installed "
                                         "jumpcli.controllers entry point's name or package.module:Name."),
     push_force: float = typer.Option(0.0, help="Push on the trunk, N (0: none)."),
     push_direction: str = typer.Option("0,1,0", help="Its direction, world frame, x,y,z."),
@@ -254,6 +255,12 @@ def track(
                                                       "rad/s."),
     noise_foot_pos_m: float = typer.Option(0.0, help="Observation noise: std of each foot position seen, m."),
     seed: int = typer.Option(0, help="Seed of every random draw of the run (the observation noise)."),
+    replan_rate_hz: float = typer.Option(100.0, help="vboc-replan: replans per second of takeoff (at most 500)."),
+    replan_latency_s: float = typer.Option(0.0, "--replan-latency-s", "--replan-latency",
+                                           help="vboc-replan: added to each replan's charged time, s."),
+    replan_clock: str = typer.Option("cpu", metavar=_metavar(CHARGE_CLOCKS),
+                                     help="vboc-replan: the time charged for each replan: cpu, wall or none "
+                                          "(only --replan-latency)."),
     speed: Optional[float] = typer.Option(None, help="Running jumps: run-up speed, m/s (default: the motion's "
                                                      "initial.speed)."),
     plan_latency: Optional[float] = typer.Option(None, help="Running jumps: added to the planning time charged "
@@ -288,7 +295,9 @@ def track(
                 "push": {"force_n": push_force, "direction": _vector3(push_direction, "--push-direction"),
                          "start_s": push_start, "duration_s": push_duration},
                 "noise": {"com_pos_m": noise_com_pos_m, "rot_rad": noise_rot_rad, "com_vel_mps": noise_com_vel_mps,
-                          "omega_radps": noise_omega_radps, "foot_pos_m": noise_foot_pos_m}}
+                          "omega_radps": noise_omega_radps, "foot_pos_m": noise_foot_pos_m},
+                "replan": {"rate_hz": replan_rate_hz, "latency_s": replan_latency_s,
+                           "clock": _choice("--replan-clock", replan_clock, CHARGE_CLOCKS, "clock")}}
         options = pipeline.track_options(ctrl, opts)   # bad options fail before planning
         run_opts = pipeline.run_options(speed, plan_latency, clock)
         return pipeline.track_file(target, options, output, solver=solver, max_iter=max_iter, replan=replan,

@@ -18,6 +18,9 @@ GRAVITY_WORLD_MPS2: np.ndarray = np.array([0.0, 0.0, -9.81])
 GRAVITY_MPS2: float = 9.81
 
 CTRL_RATE_HZ: float = 500.0
+# What time of a planning computation is charged to the simulated clock (a running jump's trigger, a replan):
+# this process's CPU time, the wall time, or none (only a fixed latency).
+CHARGE_CLOCKS: tuple[str, ...] = ("cpu", "wall", "none")
 CTRL_DT_S: float = 1.0 / CTRL_RATE_HZ
 
 # A jump's success (jumpcli.run.metrics) is judged this long after touchdown, s: upright is the

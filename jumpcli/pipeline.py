@@ -253,6 +253,8 @@ _SWEEP_PUSH_KEYS = ("force_n", "direction", "start_s", "duration_s")
 # The standard deviations of the observation noise (jumpcli.run.track.StateNoise's fields, a test checks):
 # a sweep's track.noise.<key>, TrackOptions' noise_<key>, `jumpcli track --noise-<key>` (dashes).
 SWEEP_NOISE_KEYS = ("com_pos_m", "rot_rad", "com_vel_mps", "omega_radps", "foot_pos_m")
+# vboc-replan's settings: a sweep's track.replan.<key>, TrackOptions' replan_<key>, `jumpcli track --replan-<key>`.
+SWEEP_REPLAN_KEYS = ("rate_hz", "latency_s", "clock")
 # TrackOptions field -> (its name in a sweep's track section, its `jumpcli track` option).
 _OPTION_NAMES: dict[str, tuple[str, str]] = {
     "controller": ("controller", "--controller"), "friction_mu": ("friction", "--friction"),
@@ -262,6 +264,7 @@ _OPTION_NAMES: dict[str, tuple[str, str]] = {
     "push_direction": ("push.direction", "--push-direction"), "push_start_s": ("push.start_s", "--push-start"),
     "push_duration_s": ("push.duration_s", "--push-duration"),
     **{f"noise_{k}": (f"noise.{k}", f"--noise-{k.replace('_', '-')}") for k in SWEEP_NOISE_KEYS},
+    **{f"replan_{k}": (f"replan.{k}", f"--replan-{k.replace('_', '-')}") for k in SWEEP_REPLAN_KEYS},
 }
 
 
@@ -274,7 +277,8 @@ def track_options(controller: str, opts: Mapping[str, Any] | None = None, source
     start measured from the start of takeoff), ``delay_ticks`` (control ticks), ``seed``,
     ``noise`` (a mapping of standard deviations of white Gaussian noise on the observed state,
     :data:`SWEEP_NOISE_KEYS`: ``com_pos_m`` m, ``rot_rad`` rad, ``com_vel_mps`` m/s,
-    ``omega_radps`` rad/s, ``foot_pos_m`` m; a key left out is 0).
+    ``omega_radps`` rad/s, ``foot_pos_m`` m; a key left out is 0), ``replan`` (``vboc-replan``'s settings,
+    :data:`SWEEP_REPLAN_KEYS`: ``rate_hz``, ``latency_s``, ``clock``; a key left out keeps its default).
     ``source`` (a sweep file) prefixes the error messages, ``section`` names the part of it that
     holds the options (``track``, or a named variant ``variants.<name>``).
 
@@ -289,7 +293,7 @@ def track_options(controller: str, opts: Mapping[str, Any] | None = None, source
     rename = {"friction": "friction_mu", "mass_scale": "mass_scale", "inertia_scale": "inertia_scale",
               "payload_kg": "payload_kg", "delay_ticks": "state_delay_ticks", "seed": "seed"}
     # Options given as a mapping: option -> its keys; each key is the TrackOptions field <option>_<key>.
-    grouped = {"push": _SWEEP_PUSH_KEYS, "noise": SWEEP_NOISE_KEYS}
+    grouped = {"push": _SWEEP_PUSH_KEYS, "noise": SWEEP_NOISE_KEYS, "replan": SWEEP_REPLAN_KEYS}
     for key, value in opts.items():
         if key in grouped:
             known = grouped[key]
@@ -442,6 +446,12 @@ def _finite_or_none(x: float | None) -> float | None:
     return None if x is None or not math.isfinite(x) else float(x)
 
 
+def replan_summary_of(rollout: Any) -> dict[str, Any] | None:
+    from jumpcli.run.rollout import replan_summary_of as summary
+
+    return summary(rollout)
+
+
 def landing_row(plan: Plan, rollout: Any, path: Path | None = None) -> dict[str, Any]:
     """One landing result (a report table row, a batch result): what the plan asked, what the robot did."""
     m = rollout.metrics
@@ -468,6 +478,7 @@ def landing_row(plan: Plan, rollout: Any, path: Path | None = None) -> dict[str,
         "jump": (getattr(rollout, "run", None) or {}).get("jump"),     # running jumps: on time / late / refused
         "tick_time_us_median": _finite_or_none(m.tick_time_us_median),
         "real_time_factor": _finite_or_none(m.real_time_factor),
+        "replan": replan_summary_of(rollout),      # vboc-replan: counts and times of its replans (else None)
         "rollout_path": None if path is None else str(path),
     }
     run = getattr(rollout, "run", None)

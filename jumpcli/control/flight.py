@@ -211,7 +211,7 @@ class FlightPhase:
         dt = plan.tracking.ctrl_dt_s
         self.sim, self.robot, self.tuning = sim, robot, tuning
         self.terrain = plan.spec.terrain
-        self.flight_time_s = float(plan.prediction.flight_time_s)
+        self.use_plan(plan)
         self.max_ticks = int(round(tuning.flight_max_s / dt))
         self.retract_ticks = int(round(tuning.retract_s / dt))
         self.kp, self.kd = tuning.gains("flight")
@@ -226,6 +226,12 @@ class FlightPhase:
                                else tuning.landing_com_height_m)
         self.start_tick = -1
         self.liftoff_tick: int | None = None
+
+    def use_plan(self, plan: Plan) -> None:
+        """Fly for ``plan``'s predicted flight (:attr:`plan`): the takeoff hands over the plan it ended on
+        (a takeoff that replanned, its last accepted plan; times on the takeoff's clock)."""
+        self.plan = plan
+        self.flight_time_s = float(plan.prediction.flight_time_s)
 
     def start(self, tick: int) -> None:
         self.start_tick = tick

@@ -172,6 +172,9 @@ class TakeoffPhase:
         tuning: a resolved :class:`jumpcli.control.tuning.TrackTuning`.
         to_torques: a :data:`TORQUE_MAPPINGS` value.
         retraction: the legs' targets after the plan's end (shared with the flight).
+        handover: called with the plan in use when the takeoff is over (:meth:`plan_in_use`: a controller
+            that replans has its own), before the next phase starts: the flight's
+            :meth:`jumpcli.control.flight.FlightPhase.use_plan`.
 
     A plan with feet in swing during takeoff (a running takeoff: trot, bound, pronk) moves them
     along arcs to their planned footholds (:class:`TakeoffSwing`) and lifts off only after its
@@ -181,8 +184,9 @@ class TakeoffPhase:
 
     def __init__(self, sim: Simulation, plan: Plan, controller: Controller, tuning: TrackTuning,
                  to_torques: Callable[[Simulation, np.ndarray, np.ndarray], np.ndarray],
-                 retraction: LegRetraction) -> None:
+                 retraction: LegRetraction, handover: Callable[[Plan], None] | None = None) -> None:
         tr = plan.tracking
+        self.plan, self.handover = plan, handover
         dt = tr.ctrl_dt_s
         self.sim, self.tr, self.dt = sim, tr, dt
         self.controller, self.to_torques, self.retraction = controller, to_torques, retraction
@@ -225,7 +229,19 @@ class TakeoffPhase:
         return (self.last_group is None or k_now > self.last_k
                 or (k_now >= self.gate_from and bool((foot_contact & self.last_group).any())))
 
+    def plan_in_use(self) -> Plan:
+        """The plan the force controller tracks now: its ``active_plan`` (a controller that replans,
+        :class:`jumpcli.control.replan.ReplanningVBOC`), else the phase's plan."""
+        active = getattr(self.controller, "active_plan", None)
+        return active if isinstance(active, Plan) else self.plan
+
     def over(self, tick: int, obs: Observation) -> PhaseEnd | None:
+        end = self._over(tick, obs)
+        if end is not None and self.handover is not None:
+            self.handover(self.plan_in_use())
+        return end
+
+    def _over(self, tick: int, obs: Observation) -> PhaseEnd | None:
         seen = obs.state
         if self.seen_last_down is None and self.liftoff_gate_open(tick, seen.foot_contact):
             self.seen_last_down = tick

@@ -182,8 +182,13 @@ def make_plan(spec: MotionSpec, ref: Reference, sol: TrajOptSolution, robot: Rob
 
 
 def predict_flight(spec: MotionSpec, ref: Reference, sol: TrajOptSolution, R_knots: np.ndarray,
-                   robot: RobotParams, step_s: float = 2e-3) -> Prediction:
-    """Ballistic COM flight to the target's touchdown height and torque-free rotation (RK4)."""
+                   robot: RobotParams, step_s: float = 2e-3, *, dt_s: np.ndarray | None = None,
+                   liftoff_time_s: float | None = None) -> Prediction:
+    """Ballistic COM flight to the target's touchdown height and torque-free rotation (RK4).
+
+    ``dt_s`` (K,): the intervals' lengths when they are not the motion's (a replan's remaining horizon), s;
+    ``liftoff_time_s``: the liftoff's time on the takeoff's clock (default the motion's takeoff duration).
+    """
     x_lo = sol.X[-1]
     p, v, w = x_lo[0:3], x_lo[6:9], x_lo[9:12]
     z_td = float(ref.target_com_world_m[2])
@@ -196,10 +201,13 @@ def predict_flight(spec: MotionSpec, ref: Reference, sol: TrajOptSolution, R_kno
     v_td = v + np.array([0.0, 0.0, -GRAVITY_MPS2]) * dT
     axis = ref.axis_body
     # Rotation about the motion's axis: the takeoff's (Euler-integrated, as planned) then the flight's.
-    angle0 = float(np.sum(sol.X[:-1, 9:12] @ axis) * spec.takeoff.dt_s)
+    if dt_s is None:
+        angle0 = float(np.sum(sol.X[:-1, 9:12] @ axis) * spec.takeoff.dt_s)
+    else:
+        angle0 = float(np.sum((sol.X[:-1, 9:12] @ axis) * np.asarray(dt_s, dtype=float)))
     R, angle = _torque_free_rotation(R_knots[-1], w, robot.inertia_body_kgm2, axis, dT, step_s)
     angle += angle0
-    T = spec.takeoff.duration_s
+    T = spec.takeoff.duration_s if liftoff_time_s is None else float(liftoff_time_s)
     return Prediction(liftoff_time_s=T, liftoff_com_pos_m=p.copy(), liftoff_com_vel_mps=v.copy(), liftoff_R=R_knots[-1],
                       liftoff_omega_body_radps=w.copy(), flight_time_s=dT, touchdown_time_s=T + dT,
                       touchdown_com_pos_m=p_td, touchdown_com_vel_mps=v_td, touchdown_R=R,
@@ -284,7 +292,8 @@ def tracking_weights(w: TrackingWeights) -> tuple[np.ndarray, np.ndarray, np.nda
 
 
 def resample_and_riccati(spec: MotionSpec, ref: Reference, sol: TrajOptSolution, R_knots: np.ndarray,
-                         robot: RobotParams, ctrl_dt_s: float = CTRL_DT_S, riccati: str = DEFAULT_RICCATI) -> Tracking:
+                         robot: RobotParams, ctrl_dt_s: float = CTRL_DT_S, riccati: str = DEFAULT_RICCATI,
+                         t_knots_s: np.ndarray | None = None) -> Tracking:
     """Linearly interpolate the plan at the control rate (rotations on SO(3)), then A, B, P and the QP's matrices.
 
     ``riccati`` "discrete" (the default): the error dynamics linearised at each tick's sample
@@ -293,16 +302,29 @@ def resample_and_riccati(spec: MotionSpec, ref: Reference, sol: TrajOptSolution,
     (:func:`jumpcli.plan.riccati.discrete_riccati`): exact for the 500 Hz controller, no substeps,
     never stiff. "continuous": the paper's differential Riccati equation by RK4, with the
     substeps its stiffness at P_f asks for (:func:`jumpcli.plan.riccati.suggest_substeps`).
+
+    ``t_knots_s`` (K+1,): the knots' times from 0, s, when the intervals are not the motion's uniform
+    ones (a replan's remaining horizon, its first interval cut short); their span is a whole number of
+    control periods.
     """
     if riccati not in RICCATI_METHODS:
         raise InputError(f"--riccati: unknown method {riccati!r} (choose {', '.join(RICCATI_METHODS)})")
-    dt = spec.takeoff.dt_s
-    K = spec.takeoff.intervals
-    T = spec.takeoff.duration_s
-    M = int(round(T / ctrl_dt_s))
-    t = np.linspace(0.0, T, M + 1)
-    k = np.minimum((t / dt).astype(int), K - 1)
-    s = np.clip(t / dt - k, 0.0, 1.0)
+    if t_knots_s is None:
+        dt = spec.takeoff.dt_s
+        K = spec.takeoff.intervals
+        T = spec.takeoff.duration_s
+        M = int(round(T / ctrl_dt_s))
+        t = np.linspace(0.0, T, M + 1)
+        k = np.minimum((t / dt).astype(int), K - 1)
+        s = np.clip(t / dt - k, 0.0, 1.0)
+    else:
+        t_knots = np.asarray(t_knots_s, dtype=float)
+        K = len(t_knots) - 1
+        T = float(t_knots[-1])
+        M = int(round(T / ctrl_dt_s))
+        t = np.linspace(0.0, T, M + 1)
+        k = np.clip(np.searchsorted(t_knots, t + 1e-12, side="right") - 1, 0, K - 1)
+        s = np.clip((t - t_knots[k]) / (t_knots[k + 1] - t_knots[k]), 0.0, 1.0)
     X = sol.X
     lerp = lambda a, b: (1.0 - s)[:, None] * a + s[:, None] * b  # noqa: E731
     com_pos = lerp(X[k, 0:3], X[k + 1, 0:3])

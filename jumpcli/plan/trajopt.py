@@ -138,9 +138,11 @@ class _Problem:
     reach is bounded last). Keeping the stages this small is what makes fatrop fast.
     """
 
-    def __init__(self, K: int, dt: float, contacts_bytes: bytes, seq: str, weights: CostWeights,
+    def __init__(self, K: int, dt: float | None, contacts_bytes: bytes, seq: str, weights: CostWeights,
                  robot: RobotParams, solver: str, max_iter: int) -> None:
         t0 = time.perf_counter()
+        # dt None: each interval's length is a parameter (``dt_s`` of :meth:`solve`), so that one built NLP
+        # serves every horizon of this structure (a replan's shrinking horizon, :func:`solve_remaining`).
         contacts = np.frombuffer(contacts_bytes, dtype=bool).reshape(K, N_FEET)
         if not contacts.any():
             raise InputError("contacts: the takeoff has no interval with a foot down")
@@ -166,8 +168,10 @@ class _Problem:
         # Each stance foot's joint-torque statics at each interval (see _torque_maps): 3 x 3, row-major.
         self.torque_pairs = [(k, i) for k in range(K) for i in range(N_FEET) if contacts[k, i]]
         torque_map = ca.SX.sym("torque_map", 9 * len(self.torque_pairs))
+        self.variable_dt = dt is None
+        dt_k = ca.SX.sym("dt", K) if dt is None else None
         p = ca.vertcat(x0, ca.vec(x_ref), ca.vec(f_ref), ca.vec(seg_pos), mu, target, theta_total, axis, seg_reach_sq,
-                       torque_map)
+                       *([dt_k] if dt_k is not None else []), torque_map)
         pair_index = {pair: n for n, pair in enumerate(self.torque_pairs)}
 
         seg_of = {}
@@ -225,8 +229,9 @@ class _Problem:
 
         def step(z: ca.SX, k: int, feet_k: ca.SX, forces_k: ca.SX) -> ca.SX:
             """The SRB state and accumulated rotation at knot k + 1 (:func:`jumpcli.plan.srb.srb_step_sym`)."""
-            x_next = srb_step_sym(z[0:STATE_DIM], feet_k, forces_k, robot.mass_kg, robot.inertia_body_kgm2, seq, dt)
-            return ca.vertcat(x_next, z[STATE_DIM] + dt * ca.dot(z[9:12], axis))
+            h = dt if dt_k is None else dt_k[k]
+            x_next = srb_step_sym(z[0:STATE_DIM], feet_k, forces_k, robot.mass_kg, robot.inertia_body_kgm2, seq, h)
+            return ca.vertcat(x_next, z[STATE_DIM] + h * ca.dot(z[9:12], axis))
 
         # Knots 0..k_s: the measured state and the flight from it (no variables).
         J = 0
@@ -360,6 +365,18 @@ class _Problem:
             out[n] = cache[k][i]
         return out.reshape(-1)
 
+    def _torque_pose(self, ref: Reference, warm: TrajOptSolution | None) -> tuple[np.ndarray, np.ndarray]:
+        """The COM (N, 3) and attitude (N, 3, 3) the torque bounds are first posed at: the reference's, or the
+        warm start's (a replan's: nearer the answer, so that a second pass is rarely needed)."""
+        if warm is None:
+            return ref.x_ref[:, 0:3], ref.R_ref
+        return warm.X[:, 0:3], self._knot_rotations(warm.X)
+
+    def _knot_rotations(self, X: np.ndarray) -> np.ndarray:
+        """(N, 3, 3) the body-to-world rotations of the states ``X`` (N, 12) at the knots."""
+        N = self.K + 1
+        return np.asarray(_rotation_fn(self.seq).map(N)(X[:, 3:6].T)).reshape(3, N, 3).transpose(1, 0, 2)
+
     def _seg_xyz(self, seg_pos: np.ndarray, free_xy: dict[int, tuple[float, float]]) -> np.ndarray:
         """(3, S) each stance phase's foothold: ``seg_pos`` with the free ones' (x, y) from ``free_xy``."""
         out = seg_pos.copy()
@@ -376,7 +393,7 @@ class _Problem:
         return worst
 
     def _force_guess(self, ref: Reference, spec: MotionSpec, seg_pos: np.ndarray,
-                     foot_xy: dict[int, tuple[float, float]]) -> np.ndarray:
+                     foot_xy: dict[int, tuple[float, float]], dt_s: np.ndarray | None = None) -> np.ndarray:
         """The forces' initial guess (K, 4, 3), N: the reference's, each interval's spread over its feet
         so that they also give the torque the reference's rotation needs (Euler-consistent, about the
         reference's COM and the guessed footholds): the least change of the reference's even split
@@ -385,6 +402,7 @@ class _Problem:
         line through them: with fewer than three feet down (or three in a line) the even split stays.
         The result is kept inside the force bounds and the friction pyramid."""
         F = ref.f_ref_world_n.copy()
+        dt_s = np.full(self.K, self.dt) if dt_s is None else dt_s        # the intervals' lengths, s
         f_max, mu = spec.physics.f_max_n, spec.physics.mu
         I = self.inertia
         for k in range(self.K):
@@ -393,7 +411,7 @@ class _Problem:
                 continue
             x, R = ref.x_ref[k], ref.R_ref[k]
             w = x[9:12]
-            w_dot = (ref.x_ref[k + 1, 9:12] - w) / self.dt
+            w_dot = (ref.x_ref[k + 1, 9:12] - w) / dt_s[k]
             b = np.zeros(6)
             b[3:] = R @ (I @ w_dot + np.cross(w, I @ w))
             A = np.zeros((6, 3 * down.size))
@@ -417,8 +435,16 @@ class _Problem:
                 F[k, i] = f
         return F
 
-    def solve(self, ref: Reference, spec: MotionSpec) -> TrajOptSolution:
+    def solve(self, ref: Reference, spec: MotionSpec, dt_s: np.ndarray | None = None,
+              warm: TrajOptSolution | None = None, pin_footholds: bool = False) -> TrajOptSolution:
+        """Solve about ``ref``. ``dt_s`` (K,): the intervals' lengths, s (required by, and only for, a problem
+        built with ``dt`` None). ``warm``: start from this solution's states, forces and footholds (on the same
+        intervals) instead of the reference's; ``pin_footholds``: hold the footholds of the stances still to come
+        at ``warm``'s."""
         K, N = self.K, self.K + 1
+        if self.variable_dt != (dt_s is not None):
+            raise ValueError("dt_s: give the intervals' lengths exactly for a problem built with variable dt")
+        dt_k = np.full(K, self.dt) if dt_s is None else np.asarray(dt_s, dtype=float)
         seg_pos = np.zeros((3, len(self.segments)))
         lbx = np.full(self.n_w, -np.inf)
         ubx = np.full(self.n_w, np.inf)
@@ -433,19 +459,27 @@ class _Problem:
                 zg, lo, hi = spec.terrain.foothold_region(float(fx), float(fy))
                 seg_pos[:, s_idx] = (fx, fy, zg)
                 sl = self.var_index[("foot", s_idx)]
+                if warm is not None and pin_footholds:
+                    # The leg is already swinging there: the foothold stays put (its height the terrain's there).
+                    fx, fy, zg = (float(v) for v in warm.feet_world_m[seg.k_start, seg.foot])
+                    seg_pos[:, s_idx] = (fx, fy, zg)
+                    lo = hi = np.array([fx, fy])
                 lbx[sl], ubx[sl], w0[sl] = lo, hi, (fx, fy)
                 foot_guess[s_idx] = (float(fx), float(fy))
         z_floor = float(np.min(ref.feet0_world_m[:, 2])) + self.min_hip_height_m - float(np.mean(self.hip_z_body))
         omega_axis = ref.x_ref[:, 9:12] @ ref.axis_body
-        theta_acc = np.concatenate([[0.0], np.cumsum(omega_axis[:-1] * self.dt)])
+        theta_acc = np.concatenate([[0.0], np.cumsum(omega_axis[:-1] * dt_k)])
+        if warm is not None:
+            theta_acc = np.concatenate([[0.0], np.cumsum((warm.X[:-1, 9:12] @ ref.axis_body) * dt_k)])
         for k in range(self.k_s + 1, N):
             sl = self.var_index[("z", k)]
-            guess = np.concatenate([ref.x_ref[k], [theta_acc[k]], *[foot_guess[s] for s in self.carried[k]]])
+            x_guess = ref.x_ref[k] if warm is None else warm.X[k]
+            guess = np.concatenate([x_guess, [theta_acc[k]], *[foot_guess[s] for s in self.carried[k]]])
             lo = np.full(sl.stop - sl.start, -np.inf)
             lo[2] = z_floor
             lbx[sl], w0[sl] = lo, guess
         fz_max = spec.physics.f_max_n / self.f_scale
-        f_guess = self._force_guess(ref, spec, seg_pos, foot_guess)
+        f_guess = self._force_guess(ref, spec, seg_pos, foot_guess, dt_k) if warm is None else warm.forces_world_n
         for k in range(K):
             for i in range(N_FEET):
                 key = ("f", k, i)
@@ -457,7 +491,8 @@ class _Problem:
         p = np.concatenate([ref.x0, ref.x_ref.reshape(-1), ref.f_ref_world_n.reshape(-1),
                             seg_pos.reshape(-1, order="F"), [spec.physics.mu], ref.target_com_world_m,
                             [ref.angle_total_rad], ref.axis_body, self._reach_bounds_sq(ref, seg_pos),
-                            self._torque_maps(ref.x_ref[:, 0:3], ref.R_ref, self._seg_xyz(seg_pos, foot_guess))])
+                            dt_k if self.variable_dt else [],
+                            self._torque_maps(*self._torque_pose(ref, warm), self._seg_xyz(seg_pos, foot_guess))])
         X_fixed = np.asarray(self.fixed_fn(p)).T
         build_ms = self.build_time_ms if self.calls == 0 else 0.0
         self.calls += 1
@@ -483,7 +518,7 @@ class _Problem:
             # The torque bounds were posed at the reference; at the solution's own pose (a deeper crouch,
             # another attitude) its forces may need more. Pose them there and solve again, warm.
             free_xy = {s: tuple(wopt[self.var_index[("foot", s)]]) for s, seg in enumerate(self.segments) if not seg.fixed}
-            R_sol = np.asarray(_rotation_fn(self.seq).map(N)(X[:, 3:6].T)).reshape(3, N, 3).transpose(1, 0, 2)
+            R_sol = self._knot_rotations(X)
             maps = self._torque_maps(X[:, 0:3], R_sol, self._seg_xyz(seg_pos, free_xy))
             if self._torque_ratio(maps, wopt) <= 1.0 + TORQUE_TOLERANCE:
                 break
@@ -545,7 +580,7 @@ def solver_options(solver: str, max_iter: int) -> dict:
 
 
 @lru_cache(maxsize=32)
-def _problem(K: int, dt: float, contacts_bytes: bytes, seq: str, weights: CostWeights,
+def _problem(K: int, dt: float | None, contacts_bytes: bytes, seq: str, weights: CostWeights,
              robot: RobotParams, solver: str, max_iter: int) -> _Problem:
     return _Problem(K, dt, contacts_bytes, seq, weights, robot, solver, max_iter)
 
@@ -573,14 +608,41 @@ def solve_takeoff(spec: MotionSpec, ref: Reference, robot: RobotParams, solver: 
 def _solve_with(spec: MotionSpec, ref: Reference, robot: RobotParams, solver: str, max_iter: int) -> TrajOptSolution:
     prob = _problem(spec.takeoff.intervals, spec.takeoff.dt_s, ref.contacts.astype(bool).tobytes(),
                     ref.euler_seq, spec.weights, robot, solver, max_iter)
+    return _solved(prob, ref, spec, solver)
+
+
+def _solved(prob: _Problem, ref: Reference, spec: MotionSpec, solver: str, **kwargs: object) -> TrajOptSolution:
+    """``prob.solve(ref, spec, **kwargs)``, a solver that aborts (CasADi raises) answered as a failed solution."""
     try:
-        return prob.solve(ref, spec)
+        return prob.solve(ref, spec, **kwargs)
     except RuntimeError as exc:  # CasADi raises when a plugin aborts (e.g. fatrop's own errors)
         n = (ref.x0.size, ref.contacts.shape[0] + 1)
         return TrajOptSolution(X=np.full((n[1], STATE_DIM), np.nan), forces_world_n=np.zeros((n[1] - 1, N_FEET, 3)),
                                feet_world_m=ref.feet_ref_world_m.copy(), status=f"error: {str(exc).splitlines()[0][:120]}",
                                success=False, iterations=-1, solve_time_ms=0.0, build_time_ms=0.0,
                                objective=float("nan"), solver=solver)
+
+
+def remaining_problem(spec: MotionSpec, contacts: np.ndarray, seq: str, robot: RobotParams, solver: str = "fatrop",
+                      max_iter: int = DEFAULT_MAX_ITER) -> _Problem:
+    """The built NLP of a takeoff's remaining horizon: the intervals of ``contacts`` (K', 4), each of a length
+    given at solve time (one build serves every replan with that many intervals left; cached)."""
+    contacts = np.ascontiguousarray(contacts, dtype=bool)
+    return _problem(int(contacts.shape[0]), None, contacts.tobytes(), seq, spec.weights, robot, solver, max_iter)
+
+
+def solve_remaining(spec: MotionSpec, ref: Reference, robot: RobotParams, dt_s: np.ndarray,
+                    warm: TrajOptSolution | None = None, *, pin_footholds: bool = True, solver: str = "fatrop",
+                    max_iter: int = DEFAULT_MAX_ITER) -> TrajOptSolution:
+    """Optimise what is left of a takeoff: ``ref`` over the intervals of lengths ``dt_s`` (K',), s, from its
+    ``x0`` (a measured state), warm-started from ``warm`` (on the same intervals) and, with ``pin_footholds``,
+    the footholds of the stances still to come held at ``warm``'s (docs/method.md, "Replanning during takeoff").
+
+    The NLP is :func:`remaining_problem`'s; one solver (no fallback: a replan that fails keeps the plan).
+    """
+    prob = remaining_problem(spec, ref.contacts, ref.euler_seq, robot, solver, max_iter)
+    return _solved(prob, ref, spec, solver, dt_s=np.asarray(dt_s, dtype=float), warm=warm,
+                   pin_footholds=pin_footholds and warm is not None)
 
 
 def clear_cache() -> None:

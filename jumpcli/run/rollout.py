@@ -116,6 +116,11 @@ class Rollout:
         robot: the robot simulated, as its description records it
             (:meth:`jumpcli.robots.description.RobotDescription.record`: name, robot file, MJCF and its
             SHA-256, trunk, legs); None in files written before robots were data (the Mini Cheetah).
+        replans: a replanning controller's replans (``vboc-replan``, :class:`jumpcli.control.replan.ReplanRecord`
+            as dicts: ``t_s`` on the takeoff's clock, ``status`` accepted / dropped / failed, ``cpu_ms``,
+            ``wall_ms``, ``nlp_ms``, ``iterations``, ``charged_s``, ``ready_s``, ``intervals``, ``landing_m``
+            (3,) and ``com_path_m`` (intervals + 1, 3) of the new plan or null, ``message``, ``used_from_s``);
+            None for a controller that does not replan.
         tracked_plan: the :class:`jumpcli.plan.planner.Plan` the takeoff tracked when it is not the
             plan file's (a running jump plans it during the run), else None. Stored in the file
             (``tracked.*`` arrays, the plan file's layout).
@@ -201,6 +206,7 @@ class Rollout:
     liftoff_after: int | None = None
     support_window_s: float = 0.0
     robot: dict[str, Any] | None = None
+    replans: list[dict[str, Any]] | None = None
     tracked_plan: Any = None
 
     @property
@@ -262,7 +268,8 @@ _HEADER_ARRAYS: tuple[str, ...] = ("target_landing_m", "start_com_m", "planned_l
 _TRACKED: str = "tracked."
 # Header scalars with a default (absent from files written before running jumps).
 _HEADER_OPTIONAL: dict[str, Any] = {"run": None, "liftoff_after": None, "support_window_s": 0.0,
-                                    "strike_labels": (), "landing_region": None, "effective": None, "robot": None}
+                                    "strike_labels": (), "landing_region": None, "effective": None, "robot": None,
+                                    "replans": None}
 
 
 def _jsonable(value: Any) -> Any:
@@ -310,6 +317,7 @@ _HEADER_TYPES: dict[str, str] = {
     "ctrl_dt_s": "float", "n_substeps": "int", "takeoff_start": "int", "planned_liftoff_time_s": "float",
     "wall_time_s": "float", "run": "dict | None", "liftoff_after": "int | None", "support_window_s": "float",
     "strike_labels": "list", "landing_region": "dict | None", "effective": "dict | None", "robot": "dict | None",
+    "replans": "list | None",
 }
 _STATUSES: tuple[str, ...] = ("ok", "diverged", "controller_failed")
 # Tick fields that are NaN by design outside takeoff (no error state, no controller tick).
@@ -349,6 +357,8 @@ def _check_rollout_fields(path: Path, header: dict[str, Any], arrays: dict[str, 
             raise PlanFileError(f"{where}: header.{name}: missing")
         fields[name] = check_scalar(header[name], typ, f"{where}: header.{name}")
     fields["strike_labels"] = tuple(str(x) for x in fields["strike_labels"] or ())
+    if fields["replans"] is not None:
+        fields["replans"] = [_checked_replan(r, f"{where}: header.replans[{n}]") for n, r in enumerate(fields["replans"])]
     if fields["robot"] is not None:
         from jumpcli.errors import InputError
         from jumpcli.robots.description import RobotDescription
@@ -408,6 +418,37 @@ def _check_rollout_fields(path: Path, header: dict[str, Any], arrays: dict[str, 
     return fields
 
 
+# A replan record's fields (jumpcli.control.replan.ReplanRecord.as_dict) and their types.
+_REPLAN_TYPES: dict[str, str] = {"t_s": "float", "status": "str", "cpu_ms": "float", "wall_ms": "float",
+                                 "nlp_ms": "float", "iterations": "int", "charged_s": "float", "ready_s": "float",
+                                 "intervals": "int", "landing_m": "list | None", "com_path_m": "list | None",
+                                 "message": "str", "used_from_s": "float | None"}
+
+
+def _checked_replan(record: Any, where: str) -> dict[str, Any]:
+    """One replan record of a rollout header, checked: every field of its type, a known status, the landing
+    point 3 numbers and the COM path rows of 3 (both finite)."""
+    from jumpcli.control.replan import REPLAN_STATUSES
+
+    if not isinstance(record, dict):
+        raise PlanFileError(f"{where}: expected a mapping, got {type(record).__name__}")
+    out = {}
+    for name, typ in _REPLAN_TYPES.items():
+        if name not in record:
+            raise PlanFileError(f"{where}.{name}: missing")
+        out[name] = check_scalar(record[name], typ, f"{where}.{name}")
+    if out["status"] not in REPLAN_STATUSES:
+        raise PlanFileError(f"{where}.status: expected one of {', '.join(REPLAN_STATUSES)}, got {out['status']!r}")
+    for name, shape in (("landing_m", (3,)), ("com_path_m", (out["intervals"] + 1, 3))):
+        if out[name] is not None:
+            try:
+                arr = np.asarray(out[name], dtype=float)
+            except (TypeError, ValueError):
+                raise PlanFileError(f"{where}.{name}: expected numbers") from None
+            out[name] = check_array(arr, shape, f"{where}.{name}").tolist()
+    return out
+
+
 def load_rollout(path: Path) -> Rollout:
     """Read a rollout file written by :func:`save_rollout`; its metrics are recomputed from the ticks.
 
@@ -430,6 +471,14 @@ def load_rollout(path: Path) -> Rollout:
     return Rollout(**fields)
 
 
+def replan_summary_of(rollout: Rollout) -> dict[str, Any] | None:
+    """:func:`jumpcli.control.replan.replan_summary` of ``rollout``'s replans over its planned takeoff (None:
+    its controller does not replan)."""
+    from jumpcli.control.replan import replan_summary
+
+    return replan_summary(rollout.replans, rollout.planned_liftoff_time_s)
+
+
 def rollout_summary(rollout: Rollout, path: Path | None = None) -> dict[str, Any]:
     """The ``track --json`` object: controller, motion, status, file and every metric."""
     out: dict[str, Any] = {"status": rollout.status, "motion": rollout.motion, "robot": rollout.robot_name,
@@ -439,6 +488,7 @@ def rollout_summary(rollout: Rollout, path: Path | None = None) -> dict[str, Any
     m = rollout.metrics.as_dict()
     out.update(m)
     out["tick_time_us"] = {"median": m["tick_time_us_median"], "p99": m["tick_time_us_p99"]}
+    out["replan"] = replan_summary_of(rollout)
     out["options"] = rollout.options
     return out
 

@@ -67,7 +67,7 @@ from typing import Any
 
 import numpy as np
 
-from jumpcli.constants import CTRL_DT_S, N_FEET
+from jumpcli.constants import CHARGE_CLOCKS, CTRL_DT_S, N_FEET
 from jumpcli.errors import InfeasibleError, InputError, SimulationError, SolverError
 from jumpcli.control.gait import GaitParams, LocomotionController, speed_ramp
 from jumpcli.plan.motion import MotionSpec
@@ -95,7 +95,6 @@ __all__ = [
 JUMP_ON_TIME: str = "on time"
 JUMP_LATE: str = "late"
 JUMP_REFUSED: str = "refused"
-CHARGE_CLOCKS: tuple[str, ...] = ("cpu", "wall", "none")
 # The trunk must not reach a hurdle or platform before liftoff: the robot's front (its collision geoms'
 # reach ahead of the COM, RobotParams.front_extent_m: 0.214 m on the Mini Cheetah, its front feet) plus
 # this margin, m (0.26 m in all for the Mini Cheetah).
@@ -537,9 +536,10 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
     # would before it sets off, so that no trigger pays for it. The nominal plan also proves the
     # jump feasible at all.
     try:
-        plan_motion(spec, robot)
+        nominal = plan_motion(spec, robot)
     except (InfeasibleError, SolverError) as exc:
         raise type(exc)(f"{exc} (the nominal running jump)") from None
+    trk.prepare_controller(options.controller, nominal, options)    # likewise (vboc-replan's NLPs)
     v_run = spec.initial.speed_mps
     dt = CTRL_DT_S
     P = geo.period_s
@@ -641,7 +641,7 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
                             # The controller's tables (B^T P per sample, bounds, OSQP set-up) are
                             # part of getting ready: charged with the plan.
                             w0, c0 = time.perf_counter(), time.process_time()
-                            controller = trk.make_controller(options.controller, plan)
+                            controller = trk.make_controller(options.controller, plan, options)
                             wall_ms += (time.perf_counter() - w0) * 1e3
                             cpu_ms += (time.process_time() - c0) * 1e3
                         planning_ms = {"cpu": cpu_ms, "wall": wall_ms, "none": 0.0}[run.charge_clock]
@@ -752,7 +752,7 @@ def _finish(spec: MotionSpec, options: Any, tuning: Any, sim: Simulation, rec: A
         planned_liftoff_time_s=lo_time, final_qpos=sim.qpos, final_qvel=sim.qvel, wall_time_s=wall,
         run=run_record, liftoff_after=liftoff_after, support_window_s=geo.period_s if gait_resumed else 0.0,
         tracked_plan=plan, effective=effective, landing_region=trk.landing_region(spec.terrain, target),
-        robot=spec.robot.record(),
+        robot=spec.robot.record(), replans=None if used is None else trk.replan_records(used.controller),
         **rec.arrays())
     fields["metrics"] = score(fields, status, wall)
     rollout = Rollout(**fields)

@@ -52,10 +52,11 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from jumpcli.constants import CTRL_DT_S, N_FEET, N_JOINTS
+from jumpcli.constants import CHARGE_CLOCKS, CTRL_DT_S, N_FEET, N_JOINTS
 from jumpcli.control.flight import FlightPhase
 from jumpcli.control.landing import LandingPhase
 from jumpcli.control.phase import Observation, Phase
+from jumpcli.control.replan import ReplanningVBOC, ReplanSettings, prepare_replanning
 from jumpcli.control.settle import SettlePhase
 from jumpcli.control.takeoff import Controller, OpenLoopController, TrackingState, VBOCController
 from jumpcli.control.takeoff_phase import TORQUE_MAPPINGS, TakeoffPhase, TakeoffTick
@@ -82,29 +83,54 @@ __all__ = [
     "jump_ticks",
     "landing_region",
     "make_controller",
+    "prepare_controller",
+    "replan_records",
     "observe",
     "run_track",
     "simulation_for",
     "track_from",
 ]
 
-# Controller registry: CLI name -> factory taking the plan. A new controller is one entry here; a
-# controller of another package needs none (jumpcli.control.plugins: an entry point or package.module:Name).
-CONTROLLERS: dict[str, Callable[[Plan], Controller]] = {
-    "vboc": VBOCController,
-    "open-loop": OpenLoopController,
+def _vboc(plan: Plan, options: "TrackOptions") -> Controller:
+    return VBOCController(plan)
+
+
+def _open_loop(plan: Plan, options: "TrackOptions") -> Controller:
+    return OpenLoopController(plan)
+
+
+def _vboc_replan(plan: Plan, options: "TrackOptions") -> Controller:
+    return ReplanningVBOC(plan, options.replan_settings)
+
+
+# Controller registry: CLI name -> factory taking the plan and the track options (a controller's settings).
+# A new controller is one entry here; a controller of another package needs none (jumpcli.control.plugins:
+# an entry point or package.module:Name).
+CONTROLLERS: dict[str, Callable[[Plan, "TrackOptions"], Controller]] = {
+    "vboc": _vboc,
+    "open-loop": _open_loop,
+    "vboc-replan": _vboc_replan,
 }
 
 
-def make_controller(name: str, plan: Plan) -> Controller:
-    """The takeoff controller ``name`` for ``plan``: a built-in (:data:`CONTROLLERS`), or a plugin's
-    (:func:`jumpcli.control.plugins.plugin_controller`: an entry point or ``package.module:Name``, each call checked).
+def prepare_controller(name: str, plan: Plan, options: "TrackOptions") -> None:
+    """Build now what the controller ``name`` caches across plans of ``plan``'s structure (``vboc-replan``:
+    the NLPs of its replans, :func:`jumpcli.control.replan.prepare_replanning`), as a robot would before it
+    sets off: a running jump, whose controller is made (and charged) at its trigger, calls it first."""
+    if name == "vboc-replan":
+        prepare_replanning(plan, options.replan_settings)
+
+
+def make_controller(name: str, plan: Plan, options: "TrackOptions | None" = None) -> Controller:
+    """The takeoff controller ``name`` for ``plan``: a built-in (:data:`CONTROLLERS`, its settings from
+    ``options``, default :class:`TrackOptions`'), or a plugin's (:func:`jumpcli.control.plugins.plugin_controller`:
+    an entry point or ``package.module:Name``, each call checked).
 
     Raises:
         ControllerError: a plugin name that names nothing usable, or whose factory failed.
     """
     if name in CONTROLLERS:
-        return CONTROLLERS[name](plan)
+        return CONTROLLERS[name](plan, TrackOptions() if options is None else options)
     from jumpcli.control.plugins import plugin_controller
 
     return plugin_controller(name, plan, tuple(CONTROLLERS))
@@ -141,6 +167,9 @@ class TrackOptions:
             trunk rotation (rad, a random rotation vector), COM velocity (m/s), body angular
             velocity (rad/s) and foot positions (m); 0: none.
         seed: seeds the noise (every random draw of a rollout).
+        replan_rate_hz, replan_latency_s, replan_clock: ``vboc-replan``'s replans per second of takeoff
+            (at most 500), the latency added to each one's charged time (s, 0-10) and the time charged
+            ("cpu", "wall" or "none"; :class:`jumpcli.control.replan.ReplanSettings`).
     """
 
     controller: str = "vboc"
@@ -160,6 +189,9 @@ class TrackOptions:
     noise_omega_radps: float = 0.0
     noise_foot_pos_m: float = 0.0
     seed: int = 0
+    replan_rate_hz: float = 100.0
+    replan_latency_s: float = 0.0
+    replan_clock: str = "cpu"
 
     def __post_init__(self) -> None:
         if not isinstance(self.controller, str):
@@ -202,11 +234,19 @@ class TrackOptions:
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
             raise _bad("seed", "expected a whole number >= 0", self.seed)
         set_("seed", int(self.seed))
+        set_("replan_rate_hz", _number("replan_rate_hz", self.replan_rate_hz, 0.0, 500.0, lo_open=True, unit="Hz"))
+        set_("replan_latency_s", _number("replan_latency_s", self.replan_latency_s, 0.0, 10.0, unit="s"))
+        if self.replan_clock not in CHARGE_CLOCKS:
+            raise _bad("replan_clock", f"expected one of {', '.join(CHARGE_CLOCKS)}", self.replan_clock)
 
     @property
     def push_vector_n(self) -> np.ndarray:
         """(3,) the push force, world frame, N."""
         return self.push_force_n * np.asarray(self.push_direction)
+
+    @property
+    def replan_settings(self) -> ReplanSettings:
+        return ReplanSettings(rate_hz=self.replan_rate_hz, latency_s=self.replan_latency_s, clock=self.replan_clock)
 
     @property
     def robot_variant(self) -> RobotVariant:
@@ -536,7 +576,8 @@ def _jump_phases(sim: Simulation, plan: Plan, controller: Controller, options: T
                  gait_after_ticks: int = 0) -> list[tuple[int, Phase]]:
     """The jump's phases: takeoff (``controller``, ``options.torque_mapping``), flight, landing."""
     flight = FlightPhase(sim, plan, robot, tuning)
-    takeoff = TakeoffPhase(sim, plan, controller, tuning, TORQUE_MAPPINGS[options.torque_mapping], flight.retraction)
+    takeoff = TakeoffPhase(sim, plan, controller, tuning, TORQUE_MAPPINGS[options.torque_mapping], flight.retraction,
+                           handover=flight.use_plan)
     landing = LandingPhase(sim, plan, robot, tuning, landing_ticks, gait_ready, gait_after_ticks)
     return [(PHASE_TAKEOFF, takeoff), (PHASE_FLIGHT, flight), (PHASE_LANDING, landing)]
 
@@ -602,7 +643,7 @@ def run_track(plan: Plan, options: TrackOptions = TrackOptions(), *, tuning: Tra
     sim, effective = simulation_for(spec, options, dt)
     robot = robot_params(spec.robot)
     tuning = tuning.resolved(robot)
-    controller = make_controller(options.controller, plan)
+    controller = make_controller(options.controller, plan, options)
     channel = StateChannel(options.state_delay_ticks, options.noise, np.random.default_rng(options.seed))
 
     capacity = int(round(tuning.settle_max_s / dt)) + jump_ticks(plan, tuning) + 8
@@ -630,9 +671,16 @@ def run_track(plan: Plan, options: TrackOptions = TrackOptions(), *, tuning: Tra
         planned_liftoff_time_s=float(plan.prediction.liftoff_time_s),
         final_qpos=sim.qpos, final_qvel=sim.qvel, wall_time_s=wall, effective=effective,
         landing_region=landing_region(spec.terrain, ref.target_com_world_m), robot=spec.robot.record(),
-        **rec.arrays())
+        replans=replan_records(controller), **rec.arrays())
     fields["metrics"] = score(fields, status, wall)
     return Rollout(**fields)
+
+
+def replan_records(controller: Controller) -> list[dict[str, Any]] | None:
+    """The rollout's record of a replanning controller's replans (:class:`jumpcli.control.replan.ReplanRecord`
+    as dicts), None for a controller that does not replan."""
+    replans = getattr(controller, "replans", None) if isinstance(controller, ReplanningVBOC) else None
+    return None if replans is None else [r.as_dict() for r in replans]
 
 
 def simulation_for(spec: Any, options: TrackOptions, ctrl_dt_s: float) -> tuple[Simulation, dict[str, Any]]:
