@@ -657,7 +657,42 @@ def _robustness_row(row: dict[str, Any]) -> dict[str, Any]:
         "touched_down": ok and row.get("touchdown_com") is not None,
         "jump_distance_m": row.get("jump_distance_m"), "landing_error_pct": row.get("landing_error_pct"),
         "landing_error_horizontal_m": row.get("landing_error_horizontal_m"), "case_id": row["case_id"],
+        **_replan_columns(row.get("replan")),
     }
+
+
+# vboc-replan's summary (jumpcli.control.replan.replan_summary) -> the robustness row's columns.
+_REPLAN_COLUMNS: dict[str, str] = {
+    "count": "replans", "accepted": "replans_accepted", "dropped": "replans_dropped", "failed": "replans_failed",
+    "rate_hz": "replan_rate_hz", "accepted_rate_hz": "replan_accepted_rate_hz",
+    "solve_ms_median": "replan_solve_ms_median", "solve_ms_p99": "replan_solve_ms_p99",
+}
+
+
+def _replan_columns(summary: dict[str, Any] | None) -> dict[str, Any]:
+    """A case's replanning as flat columns (None for a controller that does not replan)."""
+    return {col: None if summary is None else summary.get(key) for key, col in _REPLAN_COLUMNS.items()}
+
+
+def _replan_stats(rs: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Replanning over the cases ``rs`` that replanned: replans attempted, accepted, dropped, failed in all;
+    the mean rates achieved (Hz of takeoff); the median of the cases' median solve times and the largest of
+    their 99th percentiles (ms charged). Empty when none replanned."""
+    rp = [r for r in rs if r.get("replans") is not None]
+    if not rp:
+        return {}
+
+    def agg(col: str, how: Callable[[list[float]], float]) -> float | None:
+        vals = [float(r[col]) for r in rp if r.get(col) is not None]
+        return float(how(vals)) if vals else None
+
+    return {"replans": sum(r["replans"] for r in rp), "replans_accepted": sum(r["replans_accepted"] for r in rp),
+            "replans_dropped": sum(r["replans_dropped"] for r in rp),
+            "replans_failed": sum(r["replans_failed"] for r in rp),
+            "replan_rate_hz": agg("replan_rate_hz", np.mean),
+            "replan_accepted_rate_hz": agg("replan_accepted_rate_hz", np.mean),
+            "replan_solve_ms_median": agg("replan_solve_ms_median", np.median),
+            "replan_solve_ms_p99": agg("replan_solve_ms_p99", max)}
 
 
 def robustness_summary(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -682,7 +717,7 @@ def robustness_summary(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
                     "success_rate": ok / len(rs), "mean_error_pct": float(np.mean(pct)) if pct else None,
                     "travelling_landed": len(pct), "mean_error_m": float(np.mean(in_place)) if in_place else None,
                     "in_place_landed": len(in_place), "not_landed": sum(not r["touched_down"] for r in rs),
-                    "failed_motions": failed})
+                    "failed_motions": failed, **_replan_stats(rs)})
     return out
 
 
@@ -777,6 +812,20 @@ def _robustness_markdown(summary: Sequence[dict[str, Any]], rows: Sequence[dict[
         lines.append(f"| {s['kind']} | {s['controller']} | {s['cases']} | {s['succeeded']}/{s['cases']} "
                      f"({100 * s['success_rate']:.0f} %) | {_f(s['mean_error_pct'], '.2f')} | "
                      f"{_f(s['mean_error_m'], '.3f')} | {s['not_landed']} | {failed} |")
+    replanning = [s for s in summary if s.get("replans")]
+    if replanning:
+        lines += ["", "Replanning during takeoff (the controllers that replan): replans per second of takeoff "
+                      "attempted and accepted (mean over the cases), in all how many were dropped (not ready "
+                      "before the next was due, or after the liftoff) and failed (no plan: the one in use "
+                      "stayed), and the time charged per replan (median of the cases' medians, largest 99th "
+                      "percentile).", "",
+                  "| perturbation | controller | replans | rate (Hz) | accepted (Hz) | dropped | failed "
+                  "| solve median (ms) | solve p99 (ms) |", "|---|---|---|---|---|---|---|---|---|"]
+        for s in replanning:
+            lines.append(f"| {s['kind']} | {s['controller']} | {s['replans']} | {_f(s['replan_rate_hz'], '.0f')} | "
+                         f"{_f(s['replan_accepted_rate_hz'], '.0f')} | {s['replans_dropped']} | "
+                         f"{s['replans_failed']} | {_f(s['replan_solve_ms_median'], '.1f')} | "
+                         f"{_f(s['replan_solve_ms_p99'], '.1f')} |")
     for c in controllers:
         rs = [r for r in rows if r["controller"] == c]
         perturbed = [r for r in rs if r["kind"] != "none"]

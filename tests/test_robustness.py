@@ -35,14 +35,14 @@ def _options(case) -> dict:
 
 
 def test_robustness_sweep_runs_every_motion_under_one_perturbation_at_a_time() -> None:
-    """The bundled sweep: 7 motions x 19 variants x (vboc, open loop) = 266 cases with distinct, stable ids; every
+    """The bundled sweep: 7 motions x 19 variants x (open loop, vboc, vboc-replan) = 399 cases with distinct, stable ids; every
     kind the issue names is there with its values; each variant changes one thing from the unperturbed case;
     every case's seed is fixed in the sweep (0, the noise cases 1, 2, 3)."""
     cases = expand_cases(load_sweep(Path("robustness")))
-    assert len(cases) == 266 and len({c.case_id for c in cases}) == 266
+    assert len(cases) == 399 and len({c.case_id for c in cases}) == 399
     assert [c.case_id for c in cases] == [c.case_id for c in expand_cases(load_sweep(Path("robustness")))]
     assert tuple(dict.fromkeys(c.label.split(" ")[0] for c in cases)) == MOTIONS
-    assert tuple(dict.fromkeys(c.controller for c in cases)) == ("vboc", "open-loop")
+    assert tuple(dict.fromkeys(c.controller for c in cases)) == ("open-loop", "vboc", "vboc-replan")
     assert tuple(dict.fromkeys(perturbation_kind(c.variant) for c in cases)) == KINDS
     per_motion = [c for c in cases if c.label.startswith("forward_jump ") and c.controller == "vboc"]
     opts = {c.variant: _options(c) for c in per_motion}

@@ -229,6 +229,18 @@ class _Track:
     limits: JointLimits | None = None
     leg_names: tuple[str, ...] = ()
     joint_names: tuple[str, ...] = ()
+    replans: tuple["_Replan", ...] = ()
+
+
+@dataclass(frozen=True)
+class _Replan:
+    """A replan of a rollout (``vboc-replan``) that gave a plan: at ``t_s`` (its track's clock), its planned
+    COM at the knots (k, 3) and predicted touchdown COM (3,), world, m, and its status."""
+
+    t_s: float
+    com_path_m: np.ndarray
+    landing_m: np.ndarray
+    status: str
 
 
 @dataclass(frozen=True)
@@ -348,6 +360,10 @@ def _rollout_track(rollout: Rollout, source: str, running: bool = False) -> _Tra
         limits=limits,
         leg_names=robot.leg_names,
         joint_names=robot.joint_names,
+        replans=tuple(_Replan(t_s=float(r["t_s"]) + (0.0 if offset is None else offset),
+                              com_path_m=np.asarray(r["com_path_m"], dtype=float),
+                              landing_m=np.asarray(r["landing_m"], dtype=float), status=str(r["status"]))
+                      for r in rollout.replans or () if r.get("com_path_m") is not None),
     )
 
 
@@ -610,10 +626,33 @@ def _log_track(rec: rr.RecordingStream, track: _Track, color: tuple[int, ...],
     for mark in track.marks:
         rec.send_columns(f"marks/{src}/{mark.name}", indexes=_time([mark.t_s], off),
                          columns=rr.TextLog.columns(text=[mark.text], level=["INFO"]))
+    _log_replans(rec, track, color)
     placed = [mk for mk in track.marks if mk.com_m is not None]
     if placed:
         rec.log(f"{root}/marks", rr.Points3D([mk.com_m for mk in placed], labels=[mk.name for mk in placed],
                                              colors=[color], radii=[0.012]), static=True)
+
+
+def _log_replans(rec: rr.RecordingStream, track: _Track, color: tuple[int, ...]) -> None:
+    """A replanning rollout's successive plans: each accepted one's COM path (its knots, on to its predicted
+    touchdown) at the replan's time under ``replan/path`` (scrubbing shows the plan of the moment), and all of
+    them faded, with their predicted touchdowns, under ``replan/paths`` and ``replan/touchdowns``."""
+    accepted = [r for r in track.replans if r.status == "accepted"]
+    if not accepted:
+        return
+    root = f"world/{track.source}/replan"
+    strips = [np.vstack([r.com_path_m, r.landing_m]) for r in accepted]
+    faded = (*color[:3], 70)
+    rec.log(f"{root}/paths", rr.LineStrips3D(strips, colors=[faded], radii=[0.002]), static=True)
+    rec.log(f"{root}/touchdowns", rr.Points3D([r.landing_m for r in accepted], colors=[faded], radii=[0.008]),
+            static=True)
+    for r, strip in zip(accepted, strips):
+        rec.set_time(TIMELINE, duration=r.t_s)
+        if track.takeoff_offset_s is not None:
+            rec.set_time(TAKEOFF_TIMELINE, duration=r.t_s - track.takeoff_offset_s)
+        rec.log(f"{root}/path", rr.LineStrips3D([strip], colors=[color], radii=[0.005],
+                                                labels=[f"{track.source} plan at {r.t_s:.3f} s"]))
+    rec.reset_time()
 
 
 def _log_events(rec: rr.RecordingStream, tracks: Sequence[_Track], notes: Sequence[str] = ()) -> None:

@@ -5,9 +5,11 @@ description: >
   40 or 80 N along +x, -x, +y or -y for 50 ms from 0.1 s after the start of takeoff; mass x0.85 and
   x1.15; a 1.5 kg payload; inertia x1.2; ground friction 0.5; the state seen 1 and 2 ticks late;
   observation noise under three fixed seeds. The plan keeps the nominal model and the motion's
-  friction; only the simulated robot changes. `jumpcli bench --suite robustness` runs it.
+  friction; only the simulated robot changes. Controllers: open loop, VBOC on the one plan, and VBOC
+  replanning through the takeoff (vboc-replan: 100 Hz, its CPU time charged).
+  `jumpcli bench --suite robustness` runs it.
 motions: [forward_jump, spin180, backflip, barrel_roll, platform_jump, gap_jump, trot_gap]
-controllers: [vboc, open-loop]
+controllers: [open-loop, vboc, vboc-replan]
 # Every variant runs over these: the pushes' timing, and one seed for every case (noise aside, the runs
 # draw nothing at random).
 track:
