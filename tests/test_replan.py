@@ -1,0 +1,156 @@
+"""vboc-replan (issue 13, section 2): VBOC on a plan re-solved from the measured state through the takeoff, the
+replan's time charged; late replans dropped, failed ones keeping the plan; the record in the rollout and batch."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from jumpcli.cli import app
+from jumpcli.control.replan import ReplanningVBOC, ReplanSettings
+from jumpcli.control.takeoff import TrackingState, VBOCController
+from jumpcli.errors import InputError, PlanFileError
+from jumpcli.plan.planner import Plan
+from jumpcli.run.rollout import Rollout, load_rollout, rollout_summary, save_rollout
+from jumpcli.run.track import TrackOptions, make_controller, run_track
+
+runner = CliRunner()
+# Replans at 50 Hz charged nothing but their (real) solves: reproducible whatever the machine's load.
+FREE = {"controller": "vboc-replan", "replan_rate_hz": 50.0, "replan_clock": "none"}
+
+
+@pytest.fixture(scope="module")
+def plan(bundled_plans: dict[str, Plan]) -> Plan:
+    return bundled_plans["forward_jump"]
+
+
+@pytest.fixture(scope="module")
+def runs(plan: Plan) -> dict[str, Rollout]:
+    """forward_jump tracked by vboc and by vboc-replan, nominal and with the simulated robot 15 % heavier."""
+    return {"vboc": run_track(plan, TrackOptions(controller="vboc")),
+            "replan": run_track(plan, TrackOptions(**FREE)),
+            "vboc heavy": run_track(plan, TrackOptions(controller="vboc", mass_scale=1.15)),
+            "replan heavy": run_track(plan, TrackOptions(**FREE, mass_scale=1.15))}
+
+
+def test_replans_run_at_the_rate_asked_and_the_jump_lands(runs: dict[str, Rollout], plan: Plan) -> None:
+    """vboc-replan lands the forward jump; it replans every 1/rate s of takeoff before the plan's liftoff, each
+    replan a real solve (iterations, a new plan predicting a touchdown near the target) that took over."""
+    r = runs["replan"]
+    assert r.status == "ok" and r.metrics.success and r.controller == "vboc-replan"
+    times = [x["t_s"] for x in r.replans]
+    T = float(plan.tracking.t_s[-1])
+    assert np.allclose(times, np.arange(0.02, T - 1e-9, 0.02))                      # 50 Hz, before liftoff
+    accepted = [x for x in r.replans if x["status"] == "accepted"]
+    assert len(accepted) > 0.8 * len(times)
+    assert all(x["iterations"] > 0 and x["cpu_ms"] > 0.0 and x["used_from_s"] is not None for x in accepted)
+    target = plan.reference.target_com_world_m
+    assert all(np.linalg.norm(np.subtract(x["landing_m"], target)[:2]) < 0.02 for x in accepted)
+    summary = rollout_summary(r)["replan"]
+    assert summary["count"] == len(times) and summary["accepted"] == len(accepted)
+    assert summary["rate_hz"] == pytest.approx(len(times) / T)
+    assert rollout_summary(runs["vboc"])["replan"] is None
+    assert ReplanningVBOC(plan).replan_ticks[:3] == (5, 10, 15)                    # the default: 100 Hz at 500 Hz
+
+
+def test_a_replan_not_ready_in_time_is_dropped_and_the_takeoff_is_vbocs(runs: dict[str, Rollout], plan: Plan) -> None:
+    """With 1 s of latency charged every replan that gave a plan is dropped (ready after the next is due), none
+    takes over, and the rollout is plain VBOC's tick for tick."""
+    r = run_track(plan, TrackOptions(controller="vboc-replan", replan_rate_hz=50.0, replan_latency_s=1.0))
+    dropped = [x for x in r.replans if x["status"] == "dropped"]
+    assert len(dropped) > 0.8 * len(r.replans) and all(x["used_from_s"] is None for x in r.replans)
+    assert all(x["status"] == "failed" for x in r.replans if x not in dropped)
+    assert all(x["charged_s"] >= 1.0 and "after the next replan is due" in x["message"] for x in dropped)
+    v = runs["vboc"]
+    assert np.array_equal(r.qpos, v.qpos) and np.array_equal(r.forces_cmd_n, v.forces_cmd_n)
+
+
+def test_a_replan_is_dropped_when_it_would_be_ready_after_the_liftoff(plan: Plan) -> None:
+    """A replan ready before the next one is due but after the plan's liftoff time is dropped too."""
+    c = ReplanningVBOC(plan, ReplanSettings(rate_hz=5.0, latency_s=0.15, clock="none"))
+    c.reset()
+    tr = plan.tracking
+    for k in range(len(tr.t_s)):
+        c.command(k * tr.ctrl_dt_s, TrackingState.from_plan(tr, k))
+    assert [x.t_s for x in c.replans] == pytest.approx([0.2])
+    assert c.replans[0].status == "dropped" and "after the plan's liftoff" in c.replans[0].message
+
+
+def test_a_failed_replan_keeps_the_plan(plan: Plan) -> None:
+    """A replan whose NLP does not converge (one iteration allowed) fails: recorded, and the controller goes on
+    with the plan it had, commanding what VBOC commands."""
+    c = ReplanningVBOC(plan, ReplanSettings(rate_hz=25.0, clock="none", max_iter=1))
+    v = VBOCController(plan)
+    c.reset()
+    v.reset()
+    tr = plan.tracking
+    rng = np.random.default_rng(3)
+    for k in range(len(tr.t_s)):
+        st = TrackingState.from_plan(tr, k)
+        st = TrackingState(com_pos_world_m=st.com_pos_world_m + 0.01 * rng.normal(size=3), R_world_body=st.R_world_body,
+                           com_vel_world_mps=st.com_vel_world_mps, omega_body_radps=st.omega_body_radps,
+                           foot_pos_world_m=st.foot_pos_world_m, foot_contact=st.foot_contact)
+        t = k * tr.ctrl_dt_s
+        assert np.array_equal(c.command(t, st).forces_world_n, v.command(t, st).forces_world_n)
+    assert len(c.replans) == 5 and all(x.status == "failed" and x.message for x in c.replans)
+    assert all(x.landing_m is None and x.com_path_m is None for x in c.replans)
+    assert c.active_plan is plan
+
+
+def test_replanning_lands_nearer_the_target_under_a_mass_mismatch(runs: dict[str, Rollout], plan: Plan) -> None:
+    """The simulated robot 15 % heavier than planned: VBOC on its one plan lands short; replanning from the
+    measured state keeps predicting the target and lands nearer it."""
+    vboc, replan = runs["vboc heavy"], runs["replan heavy"]
+    assert replan.status == "ok" and replan.metrics.touchdown_com_m is not None
+    err_vboc, err_replan = vboc.metrics.landing_error_horizontal_m, replan.metrics.landing_error_horizontal_m
+    assert err_replan < 0.6 * err_vboc, (err_replan, err_vboc)
+    accepted = [x for x in replan.replans if x["status"] == "accepted"]
+    target = plan.reference.target_com_world_m
+    assert accepted and np.linalg.norm(np.subtract(accepted[-1]["landing_m"], target)[:2]) < 0.02
+
+
+def test_the_rollout_file_round_trips_the_replans(runs: dict[str, Rollout], tmp_path: Path) -> None:
+    """Saved and loaded, the replan record is the same; a record with an unknown status is refused naming it."""
+    path = save_rollout(runs["replan"], tmp_path / "r.npz")
+    back = load_rollout(path)
+    assert back.replans == json.loads(json.dumps(runs["replan"].replans))
+    assert load_rollout(save_rollout(runs["vboc"], tmp_path / "v.npz")).replans is None
+    with np.load(path) as f:
+        arrays = dict(f)
+    header = json.loads(str(arrays["header"]))
+    header["replans"][0]["status"] = "maybe"
+    arrays["header"] = np.array(json.dumps(header))
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, **arrays)
+    with pytest.raises(PlanFileError, match=r"header\.replans\[0\]\.status"):
+        load_rollout(bad)
+
+
+def test_replan_options_are_checked_and_reach_the_controller(plan: Plan) -> None:
+    """The replan settings are validated (naming the option) and given to vboc-replan."""
+    with pytest.raises(InputError, match="replan_clock"):
+        TrackOptions(controller="vboc-replan", replan_clock="sundial")
+    with pytest.raises(InputError, match="replan_rate_hz"):
+        TrackOptions(controller="vboc-replan", replan_rate_hz=0.0)
+    c = make_controller("vboc-replan", plan, TrackOptions(controller="vboc-replan", replan_rate_hz=50.0))
+    assert isinstance(c, ReplanningVBOC) and c.period_ticks == 10
+    result = runner.invoke(app, ["track", "forward_jump", "-c", "vboc-replan", "--replan-clock", "sundial"])
+    assert result.exit_code == 2 and "--replan-clock" in result.output
+
+
+def test_batch_runs_vboc_and_vboc_replan_side_by_side(tmp_path: Path) -> None:
+    """`batch --controllers vboc,vboc-replan`: a row per controller, the replanning one with its replan summary."""
+    sweep = tmp_path / "s.yaml"
+    sweep.write_text("name: s\nbase: forward_jump\ntrack: {replan: {rate_hz: 25, clock: none}}\n")
+    out = tmp_path / "r.jsonl"
+    result = runner.invoke(app, ["batch", str(sweep), "--controllers", "vboc,vboc-replan", "-o", str(out),
+                                 "--workers", "1"])
+    assert result.exit_code == 0, result.output
+    rows = {r["controller"]: r for r in map(json.loads, out.read_text().splitlines())}
+    assert set(rows) == {"vboc", "vboc-replan"} and all(r["success"] for r in rows.values())
+    assert rows["vboc"]["replan"] is None
+    assert rows["vboc-replan"]["replan"]["count"] == 5 and rows["vboc-replan"]["replan"]["accepted"] > 0
