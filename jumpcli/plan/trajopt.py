@@ -436,11 +436,13 @@ class _Problem:
         return F
 
     def solve(self, ref: Reference, spec: MotionSpec, dt_s: np.ndarray | None = None,
-              warm: TrajOptSolution | None = None, pin_footholds: bool = False) -> TrajOptSolution:
+              warm: TrajOptSolution | None = None, pin_footholds: bool = False,
+              torque_passes: int = TORQUE_PASSES) -> TrajOptSolution:
         """Solve about ``ref``. ``dt_s`` (K,): the intervals' lengths, s (required by, and only for, a problem
         built with ``dt`` None). ``warm``: start from this solution's states, forces and footholds (on the same
         intervals) instead of the reference's; ``pin_footholds``: hold the footholds of the stances still to come
-        at ``warm``'s."""
+        at ``warm``'s. ``torque_passes``: at most this many solves, the joint-torque bounds posed again at
+        each one's solution while it needs more than they allow (1: posed once, at ``warm``'s poses if given)."""
         K, N = self.K, self.K + 1
         if self.variable_dt != (dt_s is not None):
             raise ValueError("dt_s: give the intervals' lengths exactly for a problem built with variable dt")
@@ -505,7 +507,7 @@ class _Problem:
                 build_time_ms=build_ms, objective=float("nan"), solver=self.solver_name)
         solve_ms, iterations = 0.0, 0
         n_map = 9 * len(self.torque_pairs)
-        for attempt in range(TORQUE_PASSES):
+        for attempt in range(torque_passes):
             t0 = time.perf_counter()
             sol = self.solver(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
             solve_ms += (time.perf_counter() - t0) * 1e3
@@ -513,7 +515,7 @@ class _Problem:
             iterations += int(stats.get("iter_count", -1))
             wopt = np.asarray(sol["x"]).ravel()
             X = np.concatenate([X_fixed, [wopt[self.var_index[("z", k)]][:STATE_DIM] for k in range(self.k_s + 1, N)]])
-            if self.robot.legs is None or not n_map or not stats.get("success", False):
+            if self.robot.legs is None or not n_map or not stats.get("success", False) or attempt + 1 == torque_passes:
                 break
             # The torque bounds were posed at the reference; at the solution's own pose (a deeper crouch,
             # another attitude) its forces may need more. Pose them there and solve again, warm.
@@ -639,10 +641,12 @@ def solve_remaining(spec: MotionSpec, ref: Reference, robot: RobotParams, dt_s: 
     the footholds of the stances still to come held at ``warm``'s (docs/method.md, "Replanning during takeoff").
 
     The NLP is :func:`remaining_problem`'s; one solver (no fallback: a replan that fails keeps the plan).
+    Warm-started, the joint-torque bounds are posed once, at ``warm``'s poses (the plan in use: near the answer),
+    and not posed again at the solution's.
     """
     prob = remaining_problem(spec, ref.contacts, ref.euler_seq, robot, solver, max_iter)
     return _solved(prob, ref, spec, solver, dt_s=np.asarray(dt_s, dtype=float), warm=warm,
-                   pin_footholds=pin_footholds and warm is not None)
+                   pin_footholds=pin_footholds and warm is not None, torque_passes=1 if warm is not None else TORQUE_PASSES)
 
 
 def clear_cache() -> None:
