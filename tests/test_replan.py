@@ -52,7 +52,7 @@ def test_replans_run_at_the_rate_asked_and_the_jump_lands(runs: dict[str, Rollou
     assert all(np.linalg.norm(np.subtract(x["landing_m"], target)[:2]) < 0.02 for x in accepted)
     summary = rollout_summary(r)["replan"]
     assert summary["count"] == len(times) and summary["accepted"] == len(accepted)
-    assert summary["rate_hz"] == pytest.approx(len(times) / T)
+    assert summary["rate_hz"] == pytest.approx(50.0)
     assert rollout_summary(runs["vboc"])["replan"] is None
     assert ReplanningVBOC(plan).replan_ticks[:3] == (5, 10, 15)                    # the default: 100 Hz at 500 Hz
 

@@ -1,2 +1,2 @@
-"""Control: the takeoff force controllers (VBOC, open loop, plugins), the phase controllers of a rollout
+"""Control: the takeoff force controllers (VBOC, open loop, VBOC replanning during takeoff, plugins), the phase controllers of a rollout
 (settle, takeoff, flight, landing: :mod:`jumpcli.control.phase`) and the run-up gait."""

@@ -3,7 +3,7 @@
 Wherever jumpcli takes a controller (``jumpcli track --controller``, ``jumpcli batch
 --controllers``, a sweep file's ``controllers:``) it takes one string:
 
-- a built-in name (:data:`jumpcli.run.track.CONTROLLERS`: ``vboc``, ``open-loop``);
+- a built-in name (:data:`jumpcli.run.track.CONTROLLERS`: ``vboc``, ``open-loop``, ``vboc-replan``);
 - the name of an entry point in the group :data:`ENTRY_POINT_GROUP` (``jumpcli.controllers``)
   that an installed package declares (``[project.entry-points."jumpcli.controllers"]`` in its
   ``pyproject.toml``: ``pd-com = "pd_com_controller:PDComController"``);

@@ -161,7 +161,8 @@ def replan_summary(replans: list[dict[str, Any]] | None, takeoff_s: float | None
     ``count``, ``accepted``, ``dropped``, ``failed``, ``used`` (accepted and taken over before liftoff);
     ``solve_ms_median``, ``solve_ms_p99``: the time charged per replan, ms, over every replan (the clock's
     and the latency); ``cpu_ms_median``, ``cpu_ms_p99``: their CPU time; with ``takeoff_s`` (the plan's
-    takeoff duration, s) ``rate_hz`` (replans per second of takeoff) and ``accepted_rate_hz``.
+    liftoff time, s) ``rate_hz`` and ``accepted_rate_hz``: replans, and accepted ones, per second over the
+    span replans are due in (from the first one to the liftoff: the rate asked for when every due replan ran).
     """
     if replans is None:
         return None
@@ -176,9 +177,9 @@ def replan_summary(replans: list[dict[str, Any]] | None, takeoff_s: float | None
     out: dict[str, Any] = {"count": n, **count, "used": sum(r.get("used_from_s") is not None for r in replans),
                            "solve_ms_median": stat(charged, 50), "solve_ms_p99": stat(charged, 99),
                            "cpu_ms_median": stat(cpu, 50), "cpu_ms_p99": stat(cpu, 99)}
-    if takeoff_s is not None and takeoff_s > 0.0:
-        out["rate_hz"] = n / takeoff_s
-        out["accepted_rate_hz"] = count["accepted"] / takeoff_s
+    span = None if takeoff_s is None or not n else takeoff_s - float(replans[0]["t_s"])
+    out["rate_hz"] = n / span if span else None
+    out["accepted_rate_hz"] = count["accepted"] / span if span else None
     return out
 
 
@@ -221,6 +222,7 @@ class ReplanningVBOC:
         n_ticks = len(tr.t_s) - 1
         # Every tick a replan is due at: one period apart, each before the plan's liftoff.
         self.replan_ticks = tuple(range(self.period_ticks, n_ticks, self.period_ticks))
+        self._due = frozenset(self.replan_ticks)
         self._grid_s = np.asarray(plan.reference.t_knots_s, dtype=float)
         self._R_of = rotation_function(plan.reference.euler_seq)
         prepare_replanning(plan, settings)
@@ -251,7 +253,7 @@ class ReplanningVBOC:
             rec = self.replans[index]
             self.replans[index] = dataclasses.replace(rec, used_from_s=float(t_s))
         k = int(math.floor(t_s / self._ctrl_dt_s + 0.5))
-        if k in self.replan_ticks and abs(t_s - k * self._ctrl_dt_s) < eps:
+        if k in self._due and abs(t_s - k * self._ctrl_dt_s) < eps:
             self._replan(k, state)
         a = self._active
         return a.controller.command(t_s - a.t0_s, state)

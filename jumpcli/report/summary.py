@@ -173,6 +173,12 @@ def print_track(out: dict[str, Any]) -> None:
     tick = out["tick_time_us"]
     t.add_row("controller tick", f"median {_fmt(tick['median'], '.0f')} us, p99 {_fmt(tick['p99'], '.0f')} us")
     t.add_row("speed", f"{_fmt(out['real_time_factor'], '.1f')}x real time")
+    rp = out.get("replan")
+    if rp:
+        # vboc-replan: how its replans went (time charged per replan, ms).
+        t.add_row("replans", f"{rp['count']} ({_fmt(rp.get('rate_hz'), '.0f')} Hz): {rp['accepted']} accepted, "
+                  f"{rp['dropped']} dropped, {rp['failed']} failed; charged median "
+                  f"{_fmt(rp['solve_ms_median'], '.1f')} ms, p99 {_fmt(rp['solve_ms_p99'], '.1f')} ms")
     for what, value in perturbation_rows(out.get("options") or {}):
         t.add_row(what, value)
     t.add_row("plan file", f"{out['plan_path']} ({'reused' if out.get('plan_reused') else 'planned now'})")

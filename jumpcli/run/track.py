@@ -152,7 +152,7 @@ class TrackOptions:
     """Everything a user may vary in a rollout; validated on construction (InputError naming the option).
 
     Attributes:
-        controller: a key of :data:`CONTROLLERS` ("vboc", "open-loop"), or a plugin's controller
+        controller: a key of :data:`CONTROLLERS` ("vboc", "open-loop", "vboc-replan"), or a plugin's controller
             (:mod:`jumpcli.control.plugins`: an entry point name or ``package.module:Name``).
         torque_mapping: a key of :data:`TORQUE_MAPPINGS`.
         push_force_n: magnitude of a push on the trunk, N (0: none; at most 1000).
