@@ -154,3 +154,19 @@ def test_batch_runs_vboc_and_vboc_replan_side_by_side(tmp_path: Path) -> None:
     assert set(rows) == {"vboc", "vboc-replan"} and all(r["success"] for r in rows.values())
     assert rows["vboc"]["replan"] is None
     assert rows["vboc-replan"]["replan"]["count"] == 5 and rows["vboc-replan"]["replan"]["accepted"] > 0
+
+
+def test_discretising_on_the_moving_rows_gives_the_full_exponentials(plan: Plan) -> None:
+    """zoh_discretize on the states that move alone (a replan's) equals the full exponential's A_d, B_d, on the
+    plan's own linearisation and on one scaled up 40 times (so that scaling and squaring is needed); a row
+    claimed still that is not is refused."""
+    from jumpcli.plan.riccati import zoh_discretize
+
+    A, B = plan.tracking.A[:-1], plan.tracking.B[:-1]
+    for scale in (1.0, 40.0):
+        full = zoh_discretize(scale * A, scale * B, 0.002)
+        rows = zoh_discretize(scale * A, scale * B, 0.002, moving_rows=12)
+        for a, b in zip(full, rows):
+            assert np.allclose(a, b, rtol=1e-12, atol=1e-12 * np.abs(a).max())
+    with pytest.raises(ValueError, match="moving_rows"):
+        zoh_discretize(A, B, 0.002, moving_rows=6)

@@ -570,24 +570,70 @@ def expm_batched(M: np.ndarray) -> np.ndarray:
     return E
 
 
-def zoh_discretize(A: np.ndarray, B: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+def expm_top_rows(M: np.ndarray, r: int) -> np.ndarray:
+    """The top ``r`` rows (..., r, n) of the exponentials of a stack ``M`` (..., n, n) whose rows from ``r``
+    on are zero (the rest of each exponential is ``[0, I]``).
+
+    :func:`expm_batched`'s scaling, degree and squaring, on the top rows alone: with ``X`` zero below
+    row ``r``, ``(X^k)_top = (X^(k-1))_top[:, :r] X_top``, and ``[[E1, E2], [0, I]]^2`` has the top rows
+    ``E1 [E1, E2] + [0, E2]``; the same matrices to rounding at about ``r / n`` of the work.
+    """
+    M = np.asarray(M, dtype=float)
+    top = M[..., :r, :]
+    norm = np.abs(top).sum(axis=-2).max(axis=-1)              # the 1-norm: the zero rows add nothing
+    s = np.maximum(0, np.ceil(np.log2(np.maximum(norm, 1e-300) / 0.5))).astype(int)
+    s_max = int(s.max()) if s.size else 0
+    X = top * (0.5 ** s)[..., None, None]
+    E = np.zeros_like(X)
+    E[..., :r, :r] = np.eye(r)
+    E = E + X
+    term = X
+    for k in range(2, 13):
+        term = term[..., :r] @ X / k
+        E = E + term
+    for j in range(s_max):
+        sq = E[..., :r] @ E
+        sq[..., r:] += E[..., r:]
+        E = sq if (s > j).all() else np.where((s > j)[..., None, None], sq, E)
+    return E
+
+
+def zoh_discretize(A: np.ndarray, B: np.ndarray, dt_s: float,
+                   moving_rows: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Exact discretisation of ``s' = A s + B u`` with ``u`` held over each step of ``dt_s`` seconds.
 
     Args:
         A: (K, n, n) continuous state matrices, one per step [1/s].
         B: (K, n, m) input matrices.
         dt_s: the hold (control) period [s].
+        moving_rows: given, the rows of ``A`` and ``B`` from this one on are zero (states that do not
+            move, e.g. the feet's, ``dp_i' = 0``), and the exponential is formed on the others alone
+            (:func:`expm_top_rows`: the same matrices to rounding, much cheaper).
 
     Returns:
         ``A_d = exp(A dt)`` (K, n, n) and ``B_d = int_0^dt exp(A tau) dtau B`` (K, n, m), from
         one exponential of the block matrix ``[[A, B], [0, 0]] dt`` per step.
+
+    Raises:
+        ValueError: ``moving_rows`` given, and a row from it on is not zero.
     """
     K, n, m = B.shape
     blk = np.zeros((K, n + m, n + m))
     blk[:, :n, :n] = A * dt_s
     blk[:, :n, n:] = B * dt_s
-    E = expm_batched(blk)
-    return np.ascontiguousarray(E[:, :n, :n]), np.ascontiguousarray(E[:, :n, n:])
+    if moving_rows is None:
+        E = expm_batched(blk)
+        return np.ascontiguousarray(E[:, :n, :n]), np.ascontiguousarray(E[:, :n, n:])
+    r = int(moving_rows)
+    if blk[:, r:].any():
+        raise ValueError(f"zoh_discretize: moving_rows {r}, but rows from it on are not zero")
+    top = expm_top_rows(blk, r)
+    A_d = np.zeros((K, n, n))
+    A_d[:, :r] = top[:, :, :n]
+    A_d[:, r:, r:] = np.eye(n - r)
+    B_d = np.zeros((K, n, m))
+    B_d[:, :r] = top[:, :, n:]
+    return A_d, B_d
 
 
 def discrete_riccati(A_d: np.ndarray, B_d: np.ndarray, Q_d: np.ndarray, R_d: np.ndarray, P_f: np.ndarray,
