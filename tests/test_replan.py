@@ -170,3 +170,33 @@ def test_discretising_on_the_moving_rows_gives_the_full_exponentials(plan: Plan)
             assert np.allclose(a, b, rtol=1e-12, atol=1e-12 * np.abs(a).max())
     with pytest.raises(ValueError, match="moving_rows"):
         zoh_discretize(A, B, 0.002, moving_rows=6)
+
+
+def test_the_recording_draws_each_accepted_plan_at_its_time(runs: dict[str, Rollout], plan: Plan,
+                                                            tmp_path: Path) -> None:
+    """`report`'s recording of a replanning rollout: the plan of the moment at each accepted replan's time,
+    its knots then its predicted touchdown, and all of them with their touchdowns as static entities."""
+    import pyarrow as pa
+
+    try:
+        from rerun.chunk import RrdReader
+    except ImportError:  # pragma: no cover - older rerun
+        from rerun.experimental import RrdReader
+    from jumpcli.report.recording import write_recording
+
+    r = runs["replan heavy"]
+    path = write_recording(tmp_path / "replan.rrd", plan, [r])
+    static, temporal = {}, []
+    for chunk in RrdReader(path).stream():
+        entity = chunk.entity_path.lstrip("/")
+        if entity == "world/vboc_replan/replan/path" and not chunk.is_static:
+            temporal.append(chunk.to_record_batch())
+        elif entity.startswith("world/vboc_replan/replan/") and chunk.is_static:
+            static[entity] = chunk.to_record_batch()
+    accepted = [x for x in r.replans if x["status"] == "accepted"]
+    times = np.sort(np.concatenate([b.column("sim_time").cast(pa.int64()).to_numpy() for b in temporal])) * 1e-9
+    assert np.allclose(times, [x["t_s"] for x in accepted], atol=1e-9)
+    strips = [s for b in temporal for s in b.column("LineStrips3D:strips").to_pylist()]
+    last = max(zip(times, strips), key=lambda ts: ts[0])[1][0]
+    assert np.allclose(last, np.vstack([accepted[-1]["com_path_m"], accepted[-1]["landing_m"]]))
+    assert {"world/vboc_replan/replan/paths", "world/vboc_replan/replan/touchdowns"} <= set(static)

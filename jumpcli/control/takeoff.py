@@ -403,8 +403,10 @@ class VBOCController:
         G = np.asarray(tr.qp_G, dtype=float)                       # (M+1, 12, 24)
         if H.shape != (len(tr.t_s), N_CONTROL, N_CONTROL) or not np.allclose(H, np.swapaxes(H, 1, 2)):
             raise ValueError("tracking.qp_H must be (M+1, 12, 12) symmetric matrices")
-        if np.linalg.eigvalsh(H)[:, 0].min() <= 0.0:
-            raise ValueError("tracking.qp_H must be positive definite at every sample")
+        try:
+            np.linalg.cholesky(H)          # a batched Cholesky succeeds exactly when every H_k is positive definite
+        except np.linalg.LinAlgError:
+            raise ValueError("tracking.qp_H must be positive definite at every sample") from None
         self.H = H
         # Per sample the QP is scaled by h_k = mean(diag(H_k)) so that OSQP's residuals are in newtons.
         self._h_scale = np.mean(np.diagonal(H, axis1=1, axis2=2), axis=1)        # (M+1,)
