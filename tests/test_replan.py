@@ -58,13 +58,11 @@ def test_replans_run_at_the_rate_asked_and_the_jump_lands(runs: dict[str, Rollou
 
 
 def test_a_replan_not_ready_in_time_is_dropped_and_the_takeoff_is_vbocs(runs: dict[str, Rollout], plan: Plan) -> None:
-    """With 1 s of latency charged every replan that gave a plan is dropped (ready after the next is due), none
-    takes over, and the rollout is plain VBOC's tick for tick."""
+    """With 1 s of latency charged every replan is dropped (not ready when the next is due: abandoned, whatever
+    its NLP did), none takes over, and the rollout is plain VBOC's tick for tick."""
     r = run_track(plan, TrackOptions(controller="vboc-replan", replan_rate_hz=50.0, replan_latency_s=1.0))
-    dropped = [x for x in r.replans if x["status"] == "dropped"]
-    assert len(dropped) > 0.8 * len(r.replans) and all(x["used_from_s"] is None for x in r.replans)
-    assert all(x["status"] == "failed" for x in r.replans if x not in dropped)
-    assert all(x["charged_s"] >= 1.0 and "after the next replan is due" in x["message"] for x in dropped)
+    assert r.replans and all(x["status"] == "dropped" and x["used_from_s"] is None for x in r.replans)
+    assert all(x["charged_s"] >= 1.0 and "after the next replan is due" in x["message"] for x in r.replans)
     v = runs["vboc"]
     assert np.array_equal(r.qpos, v.qpos) and np.array_equal(r.forces_cmd_n, v.forces_cmd_n)
 

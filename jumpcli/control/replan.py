@@ -20,9 +20,10 @@ then resamples it at 500 Hz and recomputes the linearisation and Riccati matrice
 (:func:`jumpcli.plan.planner.resample_and_riccati`) and a VBOC on them. All of that (reference, NLP,
 prediction, Riccati, VBOC set-up) is timed with ``time.process_time`` (``clock`` "cpu"; or wall time, or
 nothing) and charged: the new plan is used from the first tick at least ``charged + latency_s`` after the
-replan's tick. A replan that would be ready only after the next one is due, or after the plan's liftoff
-time, is **dropped**; one whose NLP fails (or whose liftoff never comes down to the target's height)
-**failed**, and the plan in use stays. Every replan is recorded (:class:`ReplanRecord`).
+replan's tick. The planner works on one replan at a time: one that would be ready only after the next
+one is due is abandoned then, **dropped** (whatever its outcome), as is one ready only after the plan's
+liftoff time; one whose NLP fails (or whose liftoff never comes down to the target's height) in time
+**failed**; either way the plan in use stays. Every replan is recorded (:class:`ReplanRecord`).
 
 This module imports no simulator: the controller sees only :class:`jumpcli.control.takeoff.TrackingState`.
 """
@@ -104,8 +105,9 @@ class ReplanRecord:
         nlp_ms: the NLP solver's own wall time, ms; iterations: its iterations.
         charged_s: the time charged (``clock``'s plus ``latency_s``), s; ready_s = t_s + charged_s.
         intervals: the NLP's intervals (what was left of the takeoff).
-        landing_m: (3,) the new plan's predicted touchdown COM, world, m (None when it failed).
-        com_path_m: (intervals + 1, 3) its COM at the knots, world, m (None when it failed).
+        landing_m: (3,) the new plan's predicted touchdown COM, world, m (None when the NLP gave no plan;
+            a dropped replan's is what it would have planned, never used).
+        com_path_m: (intervals + 1, 3) its COM at the knots, world, m (None likewise).
         used_from_s: the tick it took over at (None: never, e.g. dropped, or the robot lifted off first).
     """
 
@@ -287,10 +289,13 @@ class ReplanningVBOC:
         cpu_ms = (time.process_time() - c0) * 1e3
         charged = {"cpu": cpu_ms, "wall": wall_ms, "none": 0.0}[settings.clock] / 1e3 + settings.latency_s
         ready = t_s + charged
-        if new is None:
+        # One replan at a time: one not done when the next is due is abandoned then (whatever its outcome
+        # would have been), and the next starts from the state of its own tick.
+        if ready > t_s + self.period_s + 1e-9:
+            status, message = "dropped", f"ready at {ready:.4f} s, after the next replan is due" + (
+                f" ({message})" if message else "")
+        elif new is None:
             status = "failed"
-        elif ready > t_s + self.period_s + 1e-9:
-            status, message = "dropped", f"ready at {ready:.4f} s, after the next replan is due"
         elif ready > self.T_s + 1e-9:
             status, message = "dropped", f"ready at {ready:.4f} s, after the plan's liftoff"
         else:
