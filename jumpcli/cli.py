@@ -255,7 +255,8 @@ def track(
                                                       "rad/s."),
     noise_foot_pos_m: float = typer.Option(0.0, help="Observation noise: std of each foot position seen, m."),
     seed: int = typer.Option(0, help="Seed of every random draw of the run (the observation noise)."),
-    replan_rate_hz: float = typer.Option(100.0, help="vboc-replan: replans per second of takeoff (at most 500)."),
+    replan_rate_hz: float = typer.Option(0.0, help="vboc-replan: replans per second of takeoff (at most 500); "
+                                              "0: each as soon as the one before is ready."),
     replan_latency_s: float = typer.Option(0.0, "--replan-latency-s", "--replan-latency",
                                            help="vboc-replan: added to each replan's charged time, s."),
     replan_clock: str = typer.Option("cpu", metavar=_metavar(CHARGE_CLOCKS),

@@ -54,7 +54,22 @@ def test_replans_run_at_the_rate_asked_and_the_jump_lands(runs: dict[str, Rollou
     assert summary["count"] == len(times) and summary["accepted"] == len(accepted)
     assert summary["rate_hz"] == pytest.approx(50.0)
     assert rollout_summary(runs["vboc"])["replan"] is None
-    assert ReplanningVBOC(plan).replan_ticks[:3] == (5, 10, 15)                    # the default: 100 Hz at 500 Hz
+    assert ReplanningVBOC(plan, ReplanSettings(rate_hz=100.0)).replan_ticks[:3] == (5, 10, 15)   # 100 Hz at 500 Hz
+
+
+def test_by_default_each_replan_starts_once_the_one_before_is_ready(plan: Plan) -> None:
+    """The default rate (0): a replan starts at the first tick after the one before it is done and charged (here a
+    fixed 30 ms), none is dropped for the next being due, and all but one ready after liftoff take over."""
+    assert ReplanSettings().as_fast_as_ready
+    r = run_track(plan, TrackOptions(controller="vboc-replan", replan_clock="none", replan_latency_s=0.03))
+    times = np.array([x["t_s"] for x in r.replans])
+    T = float(plan.tracking.t_s[-1])
+    assert times[0] == pytest.approx(0.002) and np.allclose(np.diff(times), 0.03)
+    assert times[-1] < T <= times[-1] + 0.03 + 0.002
+    assert not any("next replan is due" in x["message"] for x in r.replans)
+    late = [x for x in r.replans if x["status"] == "dropped"]
+    assert all("after the plan's liftoff" in x["message"] for x in late) and len(late) <= 1
+    assert sum(x["status"] == "accepted" for x in r.replans) >= len(times) - 2
 
 
 def test_a_replan_not_ready_in_time_is_dropped_and_the_takeoff_is_vbocs(runs: dict[str, Rollout], plan: Plan) -> None:
@@ -133,7 +148,7 @@ def test_replan_options_are_checked_and_reach_the_controller(plan: Plan) -> None
     with pytest.raises(InputError, match="replan_clock"):
         TrackOptions(controller="vboc-replan", replan_clock="sundial")
     with pytest.raises(InputError, match="replan_rate_hz"):
-        TrackOptions(controller="vboc-replan", replan_rate_hz=0.0)
+        TrackOptions(controller="vboc-replan", replan_rate_hz=-1.0)
     c = make_controller("vboc-replan", plan, TrackOptions(controller="vboc-replan", replan_rate_hz=50.0))
     assert isinstance(c, ReplanningVBOC) and c.period_ticks == 10
     result = runner.invoke(app, ["track", "forward_jump", "-c", "vboc-replan", "--replan-clock", "sundial"])

@@ -2,7 +2,8 @@
 during takeoff").
 
 :class:`ReplanningVBOC` (``vboc-replan``) tracks the plan as :class:`jumpcli.control.takeoff.VBOCController`
-does, and every ``1 / rate_hz`` seconds of takeoff it re-solves the takeoff NLP for what is left of it:
+does, and through the takeoff re-solves the takeoff NLP for what is left of it, each replan starting as soon
+as the one before is ready (the default) or every ``1 / rate_hz`` seconds:
 
 - **from** the state the controller sees at that tick (COM position and velocity, the whole robot's
   attitude and angular velocity, delay and noise included), the feet that are down where they are seen;
@@ -20,9 +21,9 @@ then resamples it at 500 Hz and recomputes the linearisation and Riccati matrice
 (:func:`jumpcli.plan.planner.resample_and_riccati`) and a VBOC on them. All of that (reference, NLP,
 prediction, Riccati, VBOC set-up) is timed with ``time.process_time`` (``clock`` "cpu"; or wall time, or
 nothing) and charged: the new plan is used from the first tick at least ``charged + latency_s`` after the
-replan's tick. The planner works on one replan at a time: one that would be ready only after the next
-one is due is abandoned then, **dropped** (whatever its outcome), as is one ready only after the plan's
-liftoff time; one whose NLP fails (or whose liftoff never comes down to the target's height) in time
+replan's tick. The planner works on one replan at a time: at a fixed rate, one that would be ready only
+after the next one is due is abandoned then, **dropped** (whatever its outcome); one ready only after the
+plan's liftoff time is dropped at any rate; one whose NLP fails (or whose liftoff never comes down to the target's height) in time
 **failed**; either way the plan in use stays. Every replan is recorded (:class:`ReplanRecord`).
 
 This module imports no simulator: the controller sees only :class:`jumpcli.control.takeoff.TrackingState`.
@@ -70,21 +71,35 @@ class ReplanSettings:
 
     Attributes:
         rate_hz: replans per second of takeoff (the first one period after its start); 100 Hz is every
-            5th tick at 500 Hz. At most the control rate.
+            5th tick at 500 Hz. At most the control rate. 0 (the default): as fast as they come, each
+            replan starting at the first tick after the one before it is ready (done and charged), as a
+            receding-horizon controller runs on a robot: the rate is what the computer sustains, which
+            a fixed rate above it would only turn into dropped replans.
         latency_s: added to every replan's charged time, s (a fixed delay: communication, a slower computer).
         clock: the time charged for a replan: "cpu" (this process's CPU time over it), "wall", or "none"
             (only ``latency_s``: reproducible, for experiments and tests).
         max_iter: the NLP solver's iteration cap per replan.
     """
 
-    rate_hz: float = 100.0
+    rate_hz: float = 0.0
     latency_s: float = 0.0
     clock: str = "cpu"
     max_iter: int = 50
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.rate_hz, (int, float)) and 0.0 < float(self.rate_hz) <= 500.0):
-            raise ValueError(f"rate_hz: expected a rate in (0, 500] Hz, got {self.rate_hz!r}")
+        if isinstance(self.rate_hz, bool) or not (isinstance(self.rate_hz, (int, float))
+                                                  and 0.0 <= float(self.rate_hz) <= 500.0):
+            raise ValueError(f"rate_hz: expected a rate in [0, 500] Hz (0: as fast as replans get ready), "
+                             f"got {self.rate_hz!r}")
+
+    @property
+    def as_fast_as_ready(self) -> bool:
+        """Whether each replan starts as soon as the one before is ready (``rate_hz`` 0)."""
+        return float(self.rate_hz) == 0.0
+
+    def period_ticks(self, ctrl_dt_s: float) -> int:
+        """Control ticks between the ticks a replan may start at (1 when as fast as ready)."""
+        return 1 if self.as_fast_as_ready else max(1, int(round(1.0 / (float(self.rate_hz) * ctrl_dt_s))))
         if not (isinstance(self.latency_s, (int, float)) and 0.0 <= float(self.latency_s) < math.inf):
             raise ValueError(f"latency_s: expected a finite number >= 0, got {self.latency_s!r}")
         if self.clock not in CHARGE_CLOCKS:
@@ -149,7 +164,7 @@ def prepare_replanning(plan: Plan, settings: ReplanSettings = ReplanSettings()) 
     does before it sets off, so that no replan pays for it (a running jump calls it on its nominal plan)."""
     tr = plan.tracking
     dt = tr.ctrl_dt_s
-    period = max(1, int(round(1.0 / (settings.rate_hz * dt))))
+    period = settings.period_ticks(dt)
     ref = plan.reference
     robot = robot_params(plan.spec.robot)
     for j in sorted(set(_first_intervals(np.asarray(ref.t_knots_s, dtype=float),
@@ -218,7 +233,7 @@ class ReplanningVBOC:
         self._base = VBOCController(plan)
         dt = tr.ctrl_dt_s
         self._ctrl_dt_s = dt
-        self.period_ticks = max(1, int(round(1.0 / (settings.rate_hz * dt))))
+        self.period_ticks = settings.period_ticks(dt)
         self.period_s = self.period_ticks * dt
         self.T_s = float(tr.t_s[-1])
         n_ticks = len(tr.t_s) - 1
@@ -238,6 +253,7 @@ class ReplanningVBOC:
         self._active = _Active(plan=self.plan, controller=self._base, t0_s=0.0, angle0_rad=0.0,
                                t_knots_s=self._grid_s)
         self._pending: tuple[int, _Active, float] | None = None     # (record index, plan, ready time)
+        self._busy_until_s = 0.0      # as fast as ready: when the last replan was done and charged
         self.replans: list[ReplanRecord] = []
 
     @property
@@ -255,7 +271,10 @@ class ReplanningVBOC:
             rec = self.replans[index]
             self.replans[index] = dataclasses.replace(rec, used_from_s=float(t_s))
         k = int(math.floor(t_s / self._ctrl_dt_s + 0.5))
-        if k in self._due and abs(t_s - k * self._ctrl_dt_s) < eps:
+        due = k in self._due and abs(t_s - k * self._ctrl_dt_s) < eps
+        if due and self.settings.as_fast_as_ready:
+            due = self._pending is None and t_s >= self._busy_until_s - eps
+        if due:
             self._replan(k, state)
         a = self._active
         return a.controller.command(t_s - a.t0_s, state)
@@ -290,8 +309,10 @@ class ReplanningVBOC:
         charged = {"cpu": cpu_ms, "wall": wall_ms, "none": 0.0}[settings.clock] / 1e3 + settings.latency_s
         ready = t_s + charged
         # One replan at a time: one not done when the next is due is abandoned then (whatever its outcome
-        # would have been), and the next starts from the state of its own tick.
-        if ready > t_s + self.period_s + 1e-9:
+        # would have been), and the next starts from the state of its own tick. As fast as ready, the next
+        # starts only once this one is done.
+        self._busy_until_s = ready
+        if not self.settings.as_fast_as_ready and ready > t_s + self.period_s + 1e-9:
             status, message = "dropped", f"ready at {ready:.4f} s, after the next replan is due" + (
                 f" ({message})" if message else "")
         elif new is None:

@@ -168,7 +168,7 @@ class TrackOptions:
             velocity (rad/s) and foot positions (m); 0: none.
         seed: seeds the noise (every random draw of a rollout).
         replan_rate_hz, replan_latency_s, replan_clock: ``vboc-replan``'s replans per second of takeoff
-            (at most 500), the latency added to each one's charged time (s, 0-10) and the time charged
+            (at most 500; 0, the default: each as soon as the one before is ready), the latency added to each one's charged time (s, 0-10) and the time charged
             ("cpu", "wall" or "none"; :class:`jumpcli.control.replan.ReplanSettings`).
     """
 
@@ -189,7 +189,7 @@ class TrackOptions:
     noise_omega_radps: float = 0.0
     noise_foot_pos_m: float = 0.0
     seed: int = 0
-    replan_rate_hz: float = 100.0
+    replan_rate_hz: float = 0.0
     replan_latency_s: float = 0.0
     replan_clock: str = "cpu"
 
@@ -234,7 +234,7 @@ class TrackOptions:
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
             raise _bad("seed", "expected a whole number >= 0", self.seed)
         set_("seed", int(self.seed))
-        set_("replan_rate_hz", _number("replan_rate_hz", self.replan_rate_hz, 0.0, 500.0, lo_open=True, unit="Hz"))
+        set_("replan_rate_hz", _number("replan_rate_hz", self.replan_rate_hz, 0.0, 500.0, unit="Hz"))
         set_("replan_latency_s", _number("replan_latency_s", self.replan_latency_s, 0.0, 10.0, unit="s"))
         if self.replan_clock not in CHARGE_CLOCKS:
             raise _bad("replan_clock", f"expected one of {', '.join(CHARGE_CLOCKS)}", self.replan_clock)

@@ -6,7 +6,7 @@ description: >
   x1.15; a 1.5 kg payload; inertia x1.2; ground friction 0.5; the state seen 1 and 2 ticks late;
   observation noise under three fixed seeds. The plan keeps the nominal model and the motion's
   friction; only the simulated robot changes. Controllers: open loop, VBOC on the one plan, and VBOC
-  replanning through the takeoff (vboc-replan: 100 Hz, its CPU time charged).
+  replanning through the takeoff (vboc-replan: each replan as soon as the one before is ready, its CPU time charged).
   `jumpcli bench --suite robustness` runs it.
 motions: [forward_jump, spin180, backflip, barrel_roll, platform_jump, gap_jump, trot_gap]
 controllers: [open-loop, vboc, vboc-replan]
