@@ -1,4 +1,4 @@
-"""Flight over edges: the knees' closed-form positions against MuJoCo's, and which legs the flight pulls in.
+"""Flight over edges: which legs the flight pulls in.
 
 The legs a flight pulls in are decided from where the robot is now (:func:`jumpcli.control.flight.legs_to_clear_edges`);
 the states here are the standing robot carried to hand-picked places over hand-built terrain.
@@ -8,37 +8,14 @@ from __future__ import annotations
 
 import dataclasses
 
-import mujoco
 import numpy as np
 import pytest
 
 from jumpcli.control.flight import legs_to_clear_edges
 from jumpcli.control.tuning import TrackTuning
 from jumpcli.plan.terrain import Gap, Terrain, TerrainBox
-from jumpcli.robots.description import resolve_robot
 from jumpcli.sim.measure import robot_params
 from jumpcli.sim.simulation import MeasuredState, Simulation
-
-
-@pytest.mark.parametrize("name", ["mini_cheetah", "go1"])
-def test_knee_positions_equal_mujocos(name: str) -> None:
-    """The closed-form knee positions (trunk frame) equal the knee bodies' origins in MuJoCo for random joint angles."""
-    sim = Simulation(robot=resolve_robot(name))
-    m, d = sim.model, sim.data
-    params = robot_params(sim.robot)
-    names = sim.robot.joint_names
-    qadr = np.array([m.jnt_qposadr[m.joint(n).id] for n in names])
-    knee_bodies = [m.jnt_bodyid[m.joint(n).id] for n in names[2::3]]
-    lo, hi = params.joint_range_rad[:, 0], params.joint_range_rad[:, 1]
-    rng = np.random.default_rng(5)
-    for _ in range(10):
-        q = lo + (hi - lo) * rng.uniform(0.05, 0.95, size=lo.shape)
-        mujoco.mj_resetData(m, d)
-        d.qpos[qadr] = q
-        mujoco.mj_kinematics(m, d)
-        R = d.xmat[sim.trunk_body_id].reshape(3, 3)
-        knees = (d.xpos[knee_bodies] - d.xpos[sim.trunk_body_id]) @ R
-        np.testing.assert_allclose(sim.leg_knees_body(q), knees, atol=1e-12)
 
 
 @pytest.fixture(scope="module")
@@ -63,9 +40,9 @@ def test_no_leg_is_pulled_in_over_the_ground_it_lands_on(standing) -> None:
     sim, ms, tuning = standing
     robot = robot_params(sim.robot)
     low = _moved(ms, 0.0, 0.005)
-    assert legs_to_clear_edges(sim, low, robot, tuning, Terrain(), 0.0) == []
+    assert legs_to_clear_edges(low, robot, tuning, Terrain(), 0.0) == []
     gap_behind = Terrain(gaps=(Gap("g", -1.0, -0.5),))
-    assert legs_to_clear_edges(sim, low, robot, tuning, gap_behind, 0.0) == []
+    assert legs_to_clear_edges(low, robot, tuning, gap_behind, 0.0) == []
 
 
 def test_legs_low_over_a_gap_are_pulled_in_and_high_ones_are_not(standing) -> None:
@@ -76,8 +53,8 @@ def test_legs_low_over_a_gap_are_pulled_in_and_high_ones_are_not(standing) -> No
     hind = _hind(ms)
     x_hind = float(np.mean(ms.foot_pos_world_m[hind, 0]))
     terrain = Terrain(gaps=(Gap("g", x_hind - 0.2, x_hind + 0.05),))
-    assert sorted(legs_to_clear_edges(sim, _moved(ms, 0.0, 0.0), robot, tuning, terrain, 0.0)) == sorted(hind)
-    assert legs_to_clear_edges(sim, _moved(ms, 0.0, 0.1), robot, tuning, terrain, 0.0) == []
+    assert sorted(legs_to_clear_edges(_moved(ms, 0.0, 0.0), robot, tuning, terrain, 0.0)) == sorted(hind)
+    assert legs_to_clear_edges(_moved(ms, 0.0, 0.1), robot, tuning, terrain, 0.0) == []
 
 
 def test_legs_below_a_platform_they_land_on_are_pulled_in(standing) -> None:
@@ -88,9 +65,9 @@ def test_legs_below_a_platform_they_land_on_are_pulled_in(standing) -> None:
     x_front = float(np.max(ms.foot_pos_world_m[:, 0]))
     platform = TerrainBox("p", "platform", (x_front + 0.02, -1.0, 0.0), (x_front + 2.0, 1.0, 0.2))
     moving = dataclasses.replace(_moved(ms, 0.0, 0.0), com_vel_world_mps=np.array([1.0, 0.0, 0.0]))
-    assert legs_to_clear_edges(sim, moving, robot, tuning, Terrain(boxes=(platform,)), 0.2) == [0, 1, 2, 3]
+    assert legs_to_clear_edges(moving, robot, tuning, Terrain(boxes=(platform,)), 0.2) == [0, 1, 2, 3]
     on_top = _moved(ms, 0.5, 0.2)
-    assert legs_to_clear_edges(sim, on_top, robot, tuning, Terrain(boxes=(platform,)), 0.2) == []
+    assert legs_to_clear_edges(on_top, robot, tuning, Terrain(boxes=(platform,)), 0.2) == []
 
 
 def test_a_leg_over_a_hurdle_is_pulled_in_whatever_its_height(standing) -> None:
@@ -101,4 +78,4 @@ def test_a_leg_over_a_hurdle_is_pulled_in_whatever_its_height(standing) -> None:
     x_front = float(np.mean(ms.foot_pos_world_m[front, 0]))
     hurdle = TerrainBox("h", "hurdle", (x_front - 0.05, -1.0, 0.0), (x_front + 0.05, 1.0, 0.15))
     high = _moved(ms, 0.0, 0.4)
-    assert sorted(legs_to_clear_edges(sim, high, robot, tuning, Terrain(boxes=(hurdle,)), 0.0)) == sorted(front)
+    assert sorted(legs_to_clear_edges(high, robot, tuning, Terrain(boxes=(hurdle,)), 0.0)) == sorted(front)

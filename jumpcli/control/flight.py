@@ -138,8 +138,8 @@ def flight_pose(sim: Simulation, ms: MeasuredState, omega_c_body: np.ndarray, q_
     ``landing_ground_z``; the trunk turning rigidly at the whole robot's angular velocity
     ``omega_c_body`` until then), arriving once ``flight_arrive_fraction`` of the planned
     flight ``flight_time_s`` (s) has passed and holding it, re-levelled every tick, from then on.
-    A leg that would strike an edge (:func:`legs_to_clear_edges`: over a hurdle or the platform a
-    jump leaves, or low over a gap or the floor before a platform) is pulled in to a leg length
+    A leg that would strike an edge (:func:`legs_to_clear_edges`: its foot over a hurdle or the
+    platform a jump leaves, or low over a gap or the floor before a platform) is pulled in to a leg length
     of ``flight_edge_tuck_height_m``.
     """
     R = ms.R_world_body
@@ -156,7 +156,7 @@ def flight_pose(sim: Simulation, ms: MeasuredState, omega_c_body: np.ndarray, q_
         q_land, _ = sim.leg_inverse_kinematics_body(landing_feet_trunk(ms, R_td, robot, tuning, landing_height, t_td,
                                                                        com_in_trunk_now(sim, ms, robot)))
         q = (1.0 - s) * np.asarray(q_neutral, dtype=float) + s * q_land
-    high = legs_to_clear_edges(sim, ms, robot, tuning, terrain, landing_ground_z)
+    high = legs_to_clear_edges(ms, robot, tuning, terrain, landing_ground_z)
     if high:
         tucked = sim.leg_retracted(q, tuning.flight_edge_tuck_height_m)
         for k in high:
@@ -164,41 +164,29 @@ def flight_pose(sim: Simulation, ms: MeasuredState, omega_c_body: np.ndarray, q_
     return q
 
 
-def legs_to_clear_edges(sim: Simulation, ms: MeasuredState, robot: RobotParams, tuning: TrackTuning,
-                        terrain: Terrain, landing_ground_z: float) -> list[int]:
+def legs_to_clear_edges(ms: MeasuredState, robot: RobotParams, tuning: TrackTuning, terrain: Terrain,
+                        landing_ground_z: float) -> list[int]:
     """The legs (indices) to pull in now so that they clear the terrain's edges on the way to the landing ground.
 
-    A leg is pulled in when its foot, or its foot or knee (the leg's lowest points), is over ground
-    it cannot land on, now or within ``flight_edge_lookahead_s`` of the COM's travel:
+    A leg is pulled in when its foot is over ground it cannot land on, now or within
+    ``flight_edge_lookahead_s`` of the COM's travel:
     - ground higher than the landing ground ``landing_ground_z`` (world z, m): a hurdle, the
-      platform the jump leaves; the foot is pulled in whatever its height;
-    - ground lower than it (a gap, the floor before the platform it lands on), with the foot or knee
-      below the landing ground plus a foot's diameter: left down it would strike the gap's far wall
-      or the platform's face (a bound's hind legs, which push last and come down first).
+      platform the jump leaves; whatever the foot's height;
+    - ground lower than it (a gap, the floor before the platform it lands on), with the foot below
+      the landing ground plus a foot's diameter: left down it would strike the gap's far wall or
+      the platform's face. (Judging the knee too pulled in legs whose knee hung over a gap with
+      the foot already past it: a Go1's thigh then struck the platform it jumped onto.)
     """
     tol = 0.01
     v_xy = tuning.flight_edge_lookahead_s * ms.com_vel_world_mps[:2]
     feet = ms.foot_pos_world_m
-    # Knees in the world from the feet: trunk-frame knee less trunk-frame foot centre, rotated.
-    knees = (feet + [0.0, 0.0, robot.foot_radius_m]
-             + (sim.leg_knees_body(ms.joint_pos_rad) - sim.leg_forward_kinematics_body(ms.joint_pos_rad))
-             @ ms.R_world_body.T)
     low_z = landing_ground_z + 2.0 * robot.foot_radius_m
-
-    def ground(p: np.ndarray) -> tuple[float, float]:
-        now = terrain.height_m(float(p[0]), float(p[1]))
-        ahead = terrain.height_m(float(p[0] + v_xy[0]), float(p[1] + v_xy[1]))
-        return min(now, ahead), max(now, ahead)
-
     legs = []
     for k in range(N_FEET):
-        lo_foot, hi_foot = ground(feet[k])
-        if hi_foot > landing_ground_z + tol:
-            legs.append(k)
-            continue
-        lo_knee, _ = ground(knees[k])
-        if ((lo_foot < landing_ground_z - tol and feet[k, 2] < low_z)
-                or (lo_knee < landing_ground_z - tol and knees[k, 2] < low_z)):
+        now = terrain.height_m(float(feet[k, 0]), float(feet[k, 1]))
+        ahead = terrain.height_m(float(feet[k, 0] + v_xy[0]), float(feet[k, 1] + v_xy[1]))
+        if max(now, ahead) > landing_ground_z + tol or (min(now, ahead) < landing_ground_z - tol
+                                                        and feet[k, 2] < low_z):
             legs.append(k)
     return legs
 

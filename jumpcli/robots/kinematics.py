@@ -58,14 +58,6 @@ class LegGeometry:
         c, s = np.cos(q0), np.sin(q0)
         return self.abad_pos + np.stack([x, self.lateral * c - z * s, self.lateral * s + z * c], axis=-1)
 
-    def knees(self, q: np.ndarray) -> np.ndarray:
-        """(4, 3) knee joint origins (the shank's top) in the trunk frame for joint angles ``q`` (12,)."""
-        q = (np.asarray(q, dtype=float).reshape(N_JOINTS) * self.sign).reshape(N_FEET, 3)
-        q0, q1 = q[:, 0], q[:, 1]
-        x, z = self.l1 * np.sin(q1), -self.l1 * np.cos(q1)
-        c, s = np.cos(q0), np.sin(q0)
-        return self.abad_pos + np.stack([x, self.lateral * c - z * s, self.lateral * s + z * c], axis=-1)
-
     def jacobian(self, q: np.ndarray, offset_trunk_m: np.ndarray | None = None) -> np.ndarray:
         """(4, 3, 3) Jacobians in the trunk frame, m/rad: block k maps leg k's three joint velocities (the
         MJCF's angles: abduction, hip, knee) to the velocity, relative to the trunk, of the point of its
