@@ -38,7 +38,8 @@ PAPER_TABLE_I: dict[str, tuple[float, int]] = {
 }
 PAPER_STATIC_RANGE = "62-78 (11-12 it)"
 # The suites of `jumpcli bench --suite` (the CLI keeps a copy, so that its help imports nothing heavy; a test checks).
-SUITES: tuple[str, ...] = ("planning", "tracking", "study", "running", "robustness", "generalisation", "robots")
+SUITES: tuple[str, ...] = ("planning", "tracking", "study", "running", "robustness", "generalisation", "robots",
+                           "scaling")
 
 
 def machine_description() -> str:
@@ -88,7 +89,7 @@ def bench_motions(motion: str | None, suites: Sequence[str]) -> list[str] | None
         return None
     if motion not in bundled_motions():
         raise InputError(f"--motion: not a bundled motion: {motion!r} (bundled: {', '.join(bundled_motions())})")
-    if tuple(suites) in (("study",), ("robots",)):
+    if tuple(suites) in (("study",), ("robots",), ("scaling",)):
         raise InputError(f"--motion: the {suites[0]} suite is a fixed set of motions; give another --suite")
     return [motion]
 
@@ -277,6 +278,100 @@ def _tracking_markdown(rows: list[dict[str, Any]], meta: dict[str, Any]) -> str:
                       f"{float(np.median([r['real_time_factor'] for r in rs])):.1f}."]
     lines += ["", "Targets (issue 3): tick median < 100 us, p99 < 300 us; RTF > 10; VBOC mean < 5 % (travel), "
                   "< 3 cm (in place). Data: `benchmarks/tracking.csv`, `benchmarks/tracking.json`.", ""]
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- scaling (issue 12)
+
+SCALING_MOTION = "forward_jump"
+SCALING_KNOTS: tuple[int, ...] = (9, 13, 17, 21, 25, 29, 33)
+SCALING_DURATIONS_S: tuple[float, ...] = (0.18, 0.24, 0.30, 0.36, 0.42)
+SCALING_DURATION_KNOTS = 13
+SCALING_SWEEP = "paper_study"
+SCALING_SWEEP_CASES = 16            # the first cases of the sweep, VBOC only: each worker count runs the same ones
+
+
+def _scaled_spec(knots: int, duration_s: float):  # noqa: ANN202 - a MotionSpec
+    """The scaling motion with a takeoff of ``knots`` knots over ``duration_s`` s (dt = duration / intervals)."""
+    from jumpcli.plan.motion import motion_from_text
+
+    text = bundled_motions()[SCALING_MOTION].read_text()
+    dt = duration_s / (knots - 1)
+    return motion_from_text(f"{text.rstrip()}\ntakeoff: {{knots: {knots}, dt: {dt:.6f}}}\n",
+                            f"{SCALING_MOTION}[knots={knots}, takeoff={duration_s:g} s]")
+
+
+def _scaling_row(knots: int, duration_s: float, repeats: int) -> dict[str, Any]:
+    """NLP (fatrop and the IPOPT baseline) and whole-plan times of the scaling motion at one takeoff grid."""
+    robot = mini_cheetah()
+    row: dict[str, Any] = {"knots": knots, "duration_s": duration_s, "dt_s": duration_s / (knots - 1)}
+    try:
+        spec = resolve(_scaled_spec(knots, duration_s), robot)[0]
+        ref = build_reference(spec, robot)
+        ours, base = _time_solver(spec, ref, robot, "auto", repeats), _time_solver(spec, ref, robot, "ipopt", repeats)
+        plan_ms = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            plan_motion(spec, robot)
+            plan_ms.append((time.perf_counter() - t0) * 1e3)
+    except Exception as exc:  # noqa: BLE001 - a grid the motion cannot be planned on is a row, not a crash
+        return {**row, "error": f"{type(exc).__name__}: {str(exc).splitlines()[0][:160]}"}
+    return {**row, "solver": ours["used"], "median_ms": ours["median_ms"], "iterations": ours["iterations"],
+            "build_ms": ours["build_ms"], "converged": ours["converged"], "ipopt_median_ms": base["median_ms"],
+            "ipopt_iterations": base["iterations"], "plan_median_ms": float(np.median(plan_ms)), "error": None}
+
+
+def run_scaling_bench(output: Path, data_dir: Path, repeats: int = 5) -> dict[str, Any]:
+    """Plan time against the takeoff's knots (its duration fixed) and against its duration (knots fixed), and a
+    batch's wall time against its worker count; write the JSON and the markdown section."""
+    from jumpcli.batch import expand_cases, load_sweep
+
+    base = _scaled_spec(SCALING_DURATION_KNOTS, 0.24).takeoff
+    knots_rows = [_scaling_row(k, base.duration_s, repeats) for k in SCALING_KNOTS]
+    duration_rows = [_scaling_row(SCALING_DURATION_KNOTS, d, repeats) for d in SCALING_DURATIONS_S]
+    cases = expand_cases(load_sweep(Path(SCALING_SWEEP), controllers=["vboc"]))[:SCALING_SWEEP_CASES]
+    workers_rows = []
+    for w in range(1, (os.cpu_count() or 1) + 1):
+        _, wall = _timed_cases(cases, f"scaling-{w}", workers=w)
+        workers_rows.append({"workers": w, "cases": len(cases), "wall_s": wall})
+    result = {"meta": {**_meta(), "motion": SCALING_MOTION, "repeats": repeats, "sweep": SCALING_SWEEP},
+              "knots": knots_rows, "duration": duration_rows, "workers": workers_rows}
+    write_text_atomic(data_dir / "scaling.json", json.dumps(result, indent=2, default=str) + "\n")
+    write_section(output, "scaling", _scaling_markdown(result))
+    return result
+
+
+def _scaling_markdown(res: dict[str, Any]) -> str:
+    meta = res["meta"]
+
+    def grid_table(rows: list[dict[str, Any]]) -> list[str]:
+        out = ["| knots | takeoff (s) | dt (s) | fatrop median (ms) | it | IPOPT median (ms) | IPOPT it | build (ms) "
+               "| plan (ms) |", "|---|---|---|---|---|---|---|---|---|"]
+        for r in rows:
+            if r.get("error"):
+                out.append(f"| {r['knots']} | {r['duration_s']:.2f} | {r['dt_s']:.4f} | {r['error']} | | | | | |")
+                continue
+            flag = "" if r["converged"] else " (not converged)"
+            out.append(f"| {r['knots']} | {r['duration_s']:.2f} | {r['dt_s']:.4f} | {r['median_ms']:.1f}{flag} | "
+                       f"{r['iterations']} | {r['ipopt_median_ms']:.1f} | {r['ipopt_iterations']} | {r['build_ms']:.0f} | "
+                       f"{r['plan_median_ms']:.1f} |")
+        return out
+
+    w = res["workers"]
+    one = w[0]["wall_s"] if w else None
+    lines = ["## Scaling: plan time against the takeoff grid, batch time against workers", "",
+             f"Measured {meta['date_utc']} on {meta['machine']} by `jumpcli bench --suite scaling`: the bundled "
+             f"`{meta['motion']}` with its takeoff re-gridded (`takeoff: {{knots, dt}}`), the NLP solved "
+             f"{meta['repeats']} times after a warm-up (median of the solver call; *it*: iterations, the "
+             "joint-torque passes summed), IPOPT in the same process as the baseline, *build* the one-off NLP "
+             "construction, *plan* the whole plan stage (median of 3).", "",
+             "### Against the number of knots (the takeoff's duration fixed)", "", *grid_table(res["knots"]), "",
+             f"### Against the takeoff's duration ({SCALING_DURATION_KNOTS} knots)", "",
+             *grid_table(res["duration"]), "",
+             f"### A batch against its workers (the first {w[0]['cases'] if w else 0} cases of `{meta['sweep']}`, "
+             "VBOC, planning included)", "", "| workers | wall (s) | speed-up |", "|---|---|---|"]
+    lines += [f"| {r['workers']} | {r['wall_s']:.1f} | {one / r['wall_s']:.2f}x |" for r in w]
+    lines += ["", "Data: `benchmarks/scaling.json`.", ""]
     return "\n".join(lines)
 
 

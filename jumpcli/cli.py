@@ -44,7 +44,8 @@ CONTROLLERS: tuple[str, ...] = ("vboc", "open-loop", "vboc-replan")
 SOLVERS: tuple[str, ...] = ("auto", "fatrop", "ipopt")
 CHARGE_CLOCKS: tuple[str, ...] = ("cpu", "wall", "none")
 RICCATI: tuple[str, ...] = ("discrete", "continuous")
-BENCH_SUITES: tuple[str, ...] = ("planning", "tracking", "study", "running", "robustness", "generalisation", "robots")
+BENCH_SUITES: tuple[str, ...] = ("planning", "tracking", "study", "running", "robustness", "generalisation", "robots",
+                                "scaling")
 
 # The --json error object's status, per error class (the first that matches); anything else is internal.
 _STATUS_OF: tuple[tuple[type, str], ...] = (
@@ -610,6 +611,8 @@ def bench(
             bench_mod.run_generalisation_bench(output, data_dir)
         if "robots" in chosen and only is None:
             bench_mod.run_robots_bench(output, data_dir)
+        if "scaling" in chosen and only is None:
+            bench_mod.run_scaling_bench(output, data_dir)
         typer.echo(f"wrote {output} and {data_dir}/", err=True)
 
     _guard(run, debug, False)

@@ -1,0 +1,34 @@
+"""The scaling bench: its re-gridded motions plan, and its BENCHMARKS.md section says what the rows hold."""
+
+from __future__ import annotations
+
+import pytest
+
+from jumpcli.bench import _scaled_spec, _scaling_markdown, _scaling_row
+
+
+def test_a_regridded_takeoff_keeps_its_duration_and_plans() -> None:
+    """The scaling motion re-gridded to 17 knots over 0.24 s has 16 intervals of 15 ms, and its row holds a converged
+    fatrop solve, the IPOPT baseline and the whole plan stage."""
+    spec = _scaled_spec(17, 0.24)
+    assert spec.takeoff.knots == 17 and spec.takeoff.duration_s == pytest.approx(0.24, abs=1e-5)
+    row = _scaling_row(17, 0.24, repeats=1)
+    assert row["error"] is None and row["converged"]
+    assert row["median_ms"] > 0 and row["ipopt_median_ms"] > 0 and row["plan_median_ms"] >= row["median_ms"]
+
+
+def test_the_scaling_section_lists_every_grid_a_refusal_and_the_speed_up() -> None:
+    """Every row appears in its table (a grid that could not be planned with its reason), and the workers table gives
+    the speed-up against one worker."""
+    ok = {"knots": 13, "duration_s": 0.24, "dt_s": 0.02, "solver": "fatrop", "median_ms": 8.0, "iterations": 9,
+          "build_ms": 300.0, "converged": True, "ipopt_median_ms": 40.0, "ipopt_iterations": 14,
+          "plan_median_ms": 35.0, "error": None}
+    bad = {"knots": 33, "duration_s": 0.24, "dt_s": 0.0075, "error": "InfeasibleError: no push reaches"}
+    res = {"meta": {"date_utc": "today", "machine": "here", "motion": "forward_jump", "repeats": 5,
+                    "sweep": "paper_study"},
+           "knots": [ok, bad], "duration": [ok],
+           "workers": [{"workers": 1, "cases": 16, "wall_s": 20.0}, {"workers": 2, "cases": 16, "wall_s": 12.5}]}
+    md = _scaling_markdown(res)
+    assert "| 13 | 0.24 | 0.0200 | 8.0 | 9 | 40.0 | 14 | 300 | 35.0 |" in md
+    assert "| 33 | 0.24 | 0.0075 | InfeasibleError: no push reaches |" in md
+    assert "| 2 | 12.5 | 1.60x |" in md and "| 1 | 20.0 | 1.00x |" in md
