@@ -72,6 +72,19 @@ def _time_solver(spec, ref, robot, solver: str, repeats: int) -> dict[str, Any]:
     }
 
 
+def _solve_and_plan_times(spec, ref, robot, solver: str,  # noqa: ANN001 - a MotionSpec, Reference, RobotParams
+                          repeats: int) -> tuple[dict[str, Any], dict[str, Any], float]:
+    """``solver``'s and the IPOPT baseline's solve times (:func:`_time_solver`) and the whole plan stage's
+    median over 3 plans, ms."""
+    ours, base = _time_solver(spec, ref, robot, solver, repeats), _time_solver(spec, ref, robot, "ipopt", repeats)
+    plan_ms = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        plan_motion(spec, robot, solver=solver)
+        plan_ms.append((time.perf_counter() - t0) * 1e3)
+    return ours, base, float(np.median(plan_ms))
+
+
 def _chosen(names: Sequence[str], only: Sequence[str] | None) -> list[str]:
     """``names`` in their order, restricted to ``only`` (None: all)."""
     return [n for n in names if only is None or n in only]
@@ -105,20 +118,14 @@ def run_planning_bench(repeats: int, output: Path, data_dir: Path, solver: str =
         path = bundled[name]
         spec = resolve(load_motion(path), robot)[0]
         ref = build_reference(spec, robot)
-        ours = _time_solver(spec, ref, robot, solver, repeats)
-        base = _time_solver(spec, ref, robot, "ipopt", repeats)
-        plan_ms = []
-        for _ in range(3):
-            t0 = time.perf_counter()
-            plan_motion(spec, robot, solver=solver)
-            plan_ms.append((time.perf_counter() - t0) * 1e3)
+        ours, base, plan_median_ms = _solve_and_plan_times(spec, ref, robot, solver, repeats)
         paper = PAPER_TABLE_I.get(name)
         rows.append({
             "motion": name, "knots": spec.takeoff.knots, "dt_s": spec.takeoff.dt_s,
             "solver": ours["used"], "median_ms": ours["median_ms"], "max_ms": ours["max_ms"],
             "iterations": ours["iterations"], "build_ms": ours["build_ms"], "converged": ours["converged"],
             "ipopt_median_ms": base["median_ms"], "ipopt_max_ms": base["max_ms"], "ipopt_iterations": base["iterations"],
-            "ipopt_converged": base["converged"], "plan_total_median_ms": float(np.median(plan_ms)),
+            "ipopt_converged": base["converged"], "plan_total_median_ms": plan_median_ms,
             "paper_ms": paper[0] if paper else None, "paper_iterations": paper[1] if paper else None,
         })
     meta = {**_meta(), "repeats": repeats, "solver": solver}
@@ -307,18 +314,12 @@ def _scaling_row(knots: int, duration_s: float, repeats: int) -> dict[str, Any]:
     row: dict[str, Any] = {"knots": knots, "duration_s": duration_s, "dt_s": duration_s / (knots - 1)}
     try:
         spec = resolve(_scaled_spec(knots, duration_s), robot)[0]
-        ref = build_reference(spec, robot)
-        ours, base = _time_solver(spec, ref, robot, "auto", repeats), _time_solver(spec, ref, robot, "ipopt", repeats)
-        plan_ms = []
-        for _ in range(3):
-            t0 = time.perf_counter()
-            plan_motion(spec, robot)
-            plan_ms.append((time.perf_counter() - t0) * 1e3)
+        ours, base, plan_median_ms = _solve_and_plan_times(spec, build_reference(spec, robot), robot, "auto", repeats)
     except Exception as exc:  # noqa: BLE001 - a grid the motion cannot be planned on is a row, not a crash
         return {**row, "error": f"{type(exc).__name__}: {str(exc).splitlines()[0][:160]}"}
     return {**row, "solver": ours["used"], "median_ms": ours["median_ms"], "iterations": ours["iterations"],
             "build_ms": ours["build_ms"], "converged": ours["converged"], "ipopt_median_ms": base["median_ms"],
-            "ipopt_iterations": base["iterations"], "plan_median_ms": float(np.median(plan_ms)), "error": None}
+            "ipopt_iterations": base["iterations"], "plan_median_ms": plan_median_ms, "error": None}
 
 
 def run_scaling_bench(output: Path, data_dir: Path, repeats: int = 5) -> dict[str, Any]:
@@ -326,8 +327,8 @@ def run_scaling_bench(output: Path, data_dir: Path, repeats: int = 5) -> dict[st
     batch's wall time against its worker count; write the JSON and the markdown section."""
     from jumpcli.batch import expand_cases, load_sweep
 
-    base = _scaled_spec(SCALING_DURATION_KNOTS, 0.24).takeoff
-    knots_rows = [_scaling_row(k, base.duration_s, repeats) for k in SCALING_KNOTS]
+    own_s = load_motion(bundled_motions()[SCALING_MOTION]).takeoff.duration_s     # the motion's own takeoff
+    knots_rows = [_scaling_row(k, own_s, repeats) for k in SCALING_KNOTS]
     duration_rows = [_scaling_row(SCALING_DURATION_KNOTS, d, repeats) for d in SCALING_DURATIONS_S]
     cases = expand_cases(load_sweep(Path(SCALING_SWEEP), controllers=["vboc"]))[:SCALING_SWEEP_CASES]
     workers_rows = []
