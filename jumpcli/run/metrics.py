@@ -355,16 +355,15 @@ def compute_metrics(*, status: str, ctrl_dt_s: float, takeoff_start: int, foot_c
         zb = np.asarray(R_world_body[ev.settled])[:, 2]
         tilt = math.degrees(math.acos(min(max(float(zb[2]), -1.0), 1.0)))
         upright = tilt <= UPRIGHT_TILT_MAX_DEG
-        lo = max(ev.settled - int(support_window_ticks), 0)
-        window_feet = np.asarray(feet_m[lo:ev.settled + 1])[foot_contact[lo:ev.settled + 1]]
-        # A gait running on carries the COM past the feet of its last stance in every flight phase: its
-        # balance is where the COM was while feet were down, on average over the cycle, against those
-        # feet (standing, the window is the one tick).
-        down_ticks = np.asarray(foot_contact[lo:ev.settled + 1]).any(axis=1)
-        com_window = np.asarray(com_pos_m)[lo:ev.settled + 1, :2]
-        com_xy = np.mean(com_window[down_ticks], axis=0) if down_ticks.any() else com_window[-1]
-        if len(window_feet):
-            support = support_distance_m(com_xy, window_feet[:, :2])
+        window = slice(max(ev.settled - int(support_window_ticks), 0), ev.settled + 1)
+        contact_window = np.asarray(foot_contact[window], dtype=bool)
+        down_ticks = contact_window.any(axis=1)
+        if down_ticks.any():
+            # A gait running on carries the COM past the feet of its last stance in every flight phase: its
+            # balance is where the COM was while feet were down, on average over the cycle, against those
+            # feet (standing, the window is the one tick).
+            com_xy = np.mean(np.asarray(com_pos_m)[window, :2][down_ticks], axis=0)
+            support = support_distance_m(com_xy, np.asarray(feet_m[window])[contact_window][:, :2])
             over = support <= SUPPORT_MARGIN_M
         else:
             over = False
