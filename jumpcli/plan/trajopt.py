@@ -492,10 +492,9 @@ class _Problem:
                 lbx[sl], ubx[sl], w0[sl] = np.maximum(lo, -OPEN_SIDE_BOUND_M), np.minimum(hi, OPEN_SIDE_BOUND_M), (fx, fy)
                 foot_guess[s_idx] = (float(fx), float(fy))
         z_floor = float(np.min(ref.feet0_world_m[:, 2])) + self.min_hip_height_m - float(np.mean(self.hip_z_body))
-        omega_axis = ref.x_ref[:, 9:12] @ ref.axis_body
+        # The rotation about the axis accumulated along the initial guess's states (the reference's, or warm's).
+        omega_axis = (ref.x_ref if warm is None else warm.X)[:, 9:12] @ ref.axis_body
         theta_acc = np.concatenate([[0.0], np.cumsum(omega_axis[:-1] * dt_k)])
-        if warm is not None:
-            theta_acc = np.concatenate([[0.0], np.cumsum((warm.X[:-1, 9:12] @ ref.axis_body) * dt_k)])
         for k in range(self.k_s + 1, N):
             sl = self.var_index[("z", k)]
             x_guess = ref.x_ref[k] if warm is None else warm.X[k]
