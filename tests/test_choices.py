@@ -197,3 +197,15 @@ def test_a_running_takeoff_gets_the_running_rules(robot) -> None:
     # Resolving a resolved motion changes nothing (the trigger re-plans from the nominal plan's motion).
     again = resolve(chosen, robot)[0]
     assert again.tracking == chosen.tracking and again.reference.beta == chosen.reference.beta
+
+
+def test_default_rate_weights_weigh_a_spin_error_as_the_speed_error_is_weighed() -> None:
+    """The NLP's and the tracker's path weights: ``omega / rot = vel / pos`` (docs/method.md sec. 1).
+
+    At the tracker's former omega 10 a bound gave up its hind legs' push for the pitch rate and
+    landed 0.22 m short of the platform; the rule is what the defaults must keep.
+    """
+    from jumpcli.plan.motion import CostWeights, TrackingWeights
+
+    for weights in (CostWeights(), TrackingWeights()):
+        assert weights.omega * weights.pos == pytest.approx(weights.vel * weights.rot), type(weights).__name__

@@ -101,9 +101,9 @@ def test_vboc_keeps_each_leg_within_its_torque_limits(robot: RobotParams,
     sim = Simulation(plan.spec.terrain, plan.spec.physics.mu, robot=plan.spec.robot)
     ms, _ = sim.place(tr.com_pos_m[k], tr.R[k], tr.feet_m[k])
     ctrl = VBOCController(plan)
-    # Far behind the plan: 0.8 m/s slower upwards and forwards, pitching at 3 rad/s.
+    # Far behind the plan: 1.5 m/s slower upwards and forwards, pitching at 3 rad/s.
     base = dict(com_pos_world_m=tr.com_pos_m[k], R_world_body=tr.R[k],
-                com_vel_world_mps=tr.com_vel_mps[k] - [0.8, 0.0, 0.8],
+                com_vel_world_mps=tr.com_vel_mps[k] - [1.5, 0.0, 1.5],
                 omega_body_radps=tr.omega_body_radps[k] + [0.0, 3.0, 0.0],
                 foot_pos_world_m=ms.foot_pos_world_m, foot_contact=np.ones(N_FEET, dtype=bool))
     t_s = k * tr.ctrl_dt_s

@@ -206,13 +206,15 @@ class CostWeights:
     State weights are per block of x = [p (m), Theta (rad), v (m/s), w (rad/s)];
     ``force`` is per (N)^2, ``foot`` per m^2 of foothold deviation from under the hip;
     ``landing_pos`` per m^2 of ballistic landing miss, ``landing_rot`` per rad^2 of rotation miss.
-    The same defaults serve every motion, as in the paper.
+    The same defaults serve every motion, as in the paper. Along the path a rate error weighs
+    against its pose error alike for the turn and for the travel: ``omega / rot = vel / pos``,
+    as in :class:`TrackingWeights` (docs/method.md sec. 1 gives what it changed).
     """
 
     pos: float = 10.0
     rot: float = 10.0
     vel: float = 1.0
-    omega: float = 0.1
+    omega: float = 1.0
     terminal_pos: float = 50.0
     terminal_rot: float = 100.0
     terminal_vel: float = 500.0
@@ -227,10 +229,12 @@ class CostWeights:
 class TrackingWeights:
     """VBOC weights (docs/method.md sec. 4-5) on s = [dp, eta, dv, dw, dp_feet] and du (N).
 
-    The closed loop stays well below 1/ctrl_dt with these. ``omega`` is 10 because the
-    tracker measures the whole robot's average angular velocity (angular momentum over
-    composite inertia), what the flight keeps: at 1e-3 the legs' share of the momentum went
-    uncorrected (a lateral jump lifted off rolling at 0.8 rad/s). The default discrete
+    The closed loop stays well below 1/ctrl_dt with these. ``omega`` follows the NLP's rule,
+    ``omega / rot = vel / pos``. The tracker measures the whole robot's average angular velocity
+    (angular momentum over composite inertia), what the flight keeps: at 1e-3 the legs' share
+    of the momentum went uncorrected (a lateral jump lifted off rolling at 0.8 rad/s); at 10
+    the push was given up for the spin (a bound's hind legs lifted off 0.15 m/s slow to hold
+    its pitch rate and landed 0.22 m short of the platform). The default discrete
     Riccati recursion is exact for any of them; the continuous one (``--riccati
     continuous``) goes stiff as ``final_omega`` grows against ``force`` (0.02 needs about 5
     RK4 substeps, 1 about 190). Running jumps scale ``pos``, ``vel`` and ``omega`` by rule
@@ -240,7 +244,7 @@ class TrackingWeights:
     pos: float = 10.0
     rot: float = 10.0
     vel: float = 1.0
-    omega: float = 10.0
+    omega: float = 1.0
     feet: float = 0.01
     force: float = 1e-3
     final_pos: float = 2.0
