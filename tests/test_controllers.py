@@ -623,11 +623,12 @@ def _scipy_qp(plan: Plan, k: int, s: np.ndarray, stance: np.ndarray, band_n: flo
 @pytest.mark.parametrize("solver", SOLVERS)
 @pytest.mark.parametrize("seed", [0, 1])
 @pytest.mark.parametrize("riccati", ["continuous", "discrete"])
-def test_vboc_qp_solution_before_clipping_equals_scipys(request: pytest.FixtureRequest, riccati: str, seed: int,
+def test_vboc_qp_solution_before_clipping_solves_the_qp(request: pytest.FixtureRequest, riccati: str, seed: int,
                                                          solver: str) -> None:
-    """The QP's own answer (OSQP's iterate before the final clip into U; the closed form's projection) equals
-    SLSQP's solution of the QP as defined, on seeded random error states and contacts, for both Riccati
-    methods' QPs: a wrong pyramid row or band would show here, where the clip cannot hide it."""
+    """The QP's own answer (OSQP's iterate before the final clip into U; the closed form's projection) solves
+    the QP as defined, on seeded random error states and contacts, for both Riccati methods' QPs: OSQP's
+    by the KKT conditions written from U, the closed form's inside U and no costlier than SLSQP's answer.
+    A wrong pyramid row or band would show here, where the clip cannot hide it."""
     base = request.getfixturevalue("plan" if riccati == "continuous" else "plan_discrete")
     plan_with_swing = _with_swing(base)
     tr = plan_with_swing.tracking
@@ -644,14 +645,13 @@ def test_vboc_qp_solution_before_clipping_equals_scipys(request: pytest.FixtureR
         f_d = np.where(tr.contact[k][:, None], tr.forces_n[k], 0.0)
         own = cmd.forces_world_n if ctrl.closed_form else f_d + np.asarray(ctrl._osqp.solution.x).reshape(N_FEET, 3)
         expected = _scipy_qp(plan_with_swing, k, s, stance, ctrl.normal_band_n)
-        if tr.riccati == "continuous":
-            # Equal to both solvers' tolerance (SLSQP stops within a few mN of a vertex of U) ...
-            np.testing.assert_allclose(own, expected, rtol=1e-4, atol=1e-3)
-        else:
-            # The discrete QP couples the feet (H is full, OSQP solves it), and SLSQP is not accurate enough on
-            # it to judge OSQP (it stops cN to dN off). Certify OSQP's answer instead: feasible to OSQP's
-            # tolerance, and optimal: the QP's gradient there is a non-negative combination of the active
-            # constraints' normals (KKT), the multipliers found by scipy's NNLS, to a small residual.
+        if not ctrl.closed_form:
+            # SLSQP is not accurate enough to judge OSQP here (it stops cN to dN off near the vertices of U
+            # once the terminal landing weight makes the QP's linear term large, and the discrete QP couples
+            # the feet). Certify OSQP's answer instead: feasible to OSQP's tolerance, and optimal: the QP's
+            # gradient there is a non-negative combination of the active constraints' normals (KKT), the
+            # multipliers found by scipy's NNLS, to a small residual. (The closed form is checked below:
+            # inside U and no costlier than SLSQP's answer.)
             _check_kkt(plan_with_swing, k, s, stance, own, ctrl)
         # ... inside U (OSQP's iterate up to its tolerance, the closed form exactly) and, exact, no costlier.
         # OSQP's iterate is inside U to its residual tolerance, eps_abs + eps_rel * |f| (twice, for its scaling).

@@ -114,13 +114,14 @@ def test_a_failed_replan_keeps_the_plan(plan: Plan) -> None:
     assert c.active_plan is plan
 
 
-def test_replanning_lands_nearer_the_target_under_a_mass_mismatch(runs: dict[str, Rollout], plan: Plan) -> None:
-    """The simulated robot 15 % heavier than planned: VBOC on its one plan lands short; replanning from the
-    measured state keeps predicting the target and lands nearer it."""
+def test_replanning_keeps_the_target_under_a_mass_mismatch(runs: dict[str, Rollout], plan: Plan) -> None:
+    """The simulated robot 15 % heavier than planned: replanning from the measured state keeps predicting the
+    target and lands within 2 cm of it, as VBOC on its one plan does (its terminal weight on the landing miss
+    steers the liftoff; before it, VBOC landed 4.7 cm short and replanning 2.1 cm)."""
     vboc, replan = runs["vboc heavy"], runs["replan heavy"]
     assert replan.status == "ok" and replan.metrics.touchdown_com_m is not None
     err_vboc, err_replan = vboc.metrics.landing_error_horizontal_m, replan.metrics.landing_error_horizontal_m
-    assert err_replan < 0.6 * err_vboc, (err_replan, err_vboc)
+    assert err_replan < 0.02 and err_vboc < 0.02, (err_replan, err_vboc)
     accepted = [x for x in replan.replans if x["status"] == "accepted"]
     target = plan.reference.target_com_world_m
     assert accepted and np.linalg.norm(np.subtract(accepted[-1]["landing_m"], target)[:2]) < 0.02

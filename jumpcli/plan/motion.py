@@ -251,6 +251,10 @@ class TrackingWeights:
     final_rot: float = 2.0
     final_vel: float = 2.0
     final_omega: float = 0.02
+    landing_pos: float = 200.0
+    """Per m^2 of the horizontal touchdown miss a liftoff error causes (ballistic, first order), added to
+    ``P_f`` where the takeoff ends on all four feet: the NLP's landing weight against its liftoff
+    position weight (``CostWeights.landing_pos / terminal_pos``, 100) times ``final_pos``."""
 
 
 @dataclass(frozen=True)

@@ -282,12 +282,33 @@ def _check_reaches_target(spec: MotionSpec, ref: Reference, pred: Prediction) ->
 
 
 def tracking_weights(w: TrackingWeights) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Q (24, 24), R (12, 12), P_f (24, 24) of the VBOC from the motion's tracking weights."""
+    """Q (24, 24), R (12, 12), P_f (24, 24) of the VBOC from the motion's tracking weights (``P_f``
+    without the landing miss, :func:`landing_miss_weight`, which needs the plan)."""
     q = np.concatenate([np.full(3, w.pos), np.full(3, w.rot), np.full(3, w.vel), np.full(3, w.omega),
                         np.full(3 * N_FEET, w.feet)])
     pf = np.concatenate([np.full(3, w.final_pos), np.full(3, w.final_rot), np.full(3, w.final_vel),
                          np.full(3, w.final_omega), np.full(3 * N_FEET, w.feet)])
     return np.diag(q), w.force * np.eye(N_CONTROL), np.diag(pf)
+
+
+def landing_miss_weight(x_liftoff: np.ndarray, z_touchdown_m: float, w_land: float) -> np.ndarray:
+    """(24, 24) ``w_land J^T J``: the cost of the touchdown miss a liftoff error causes, to first order.
+
+    ``J`` (2, 24) maps the error state at liftoff (:func:`jumpcli.plan.linearize.error_state`) to the
+    horizontal COM miss at touchdown of the ballistic flight from the planned liftoff ``x_liftoff``
+    (12,) [p, Theta, v, w] (world p, v) to the height ``z_touchdown_m``: ``dp_xy + T dv_xy + v_xy dT``
+    with the flight time ``T`` and its change ``dT = (dp_z + T dv_z) / (g T - v_z)``.
+    """
+    p, v = x_liftoff[0:3], x_liftoff[6:9]
+    disc = max(v[2] ** 2 + 2.0 * GRAVITY_MPS2 * (p[2] - z_touchdown_m), 0.0)
+    T = (v[2] + math.sqrt(disc)) / GRAVITY_MPS2
+    # d(flight time)/d(z, v_z): the touchdown root moves by the height or speed error over the fall's speed.
+    fall_mps = max(GRAVITY_MPS2 * T - v[2], 1e-9)
+    J = np.zeros((2, 24))
+    for i in (0, 1):
+        J[i, i], J[i, 6 + i] = 1.0, T
+        J[i, 2], J[i, 8] = v[i] / fall_mps, v[i] * T / fall_mps
+    return w_land * J.T @ J
 
 
 def resample_and_riccati(spec: MotionSpec, ref: Reference, sol: TrajOptSolution, R_knots: np.ndarray,
@@ -343,6 +364,10 @@ def resample_and_riccati(spec: MotionSpec, ref: Reference, sol: TrajOptSolution,
     A, B = linearize_trajectory(com_pos, R, com_vel, omega, feet, forces, contact, robot.mass_kg,
                                 robot.inertia_body_kgm2)
     Q, R_w, P_f = tracking_weights(spec.tracking)
+    if contact[-1].all():
+        # A takeoff that ends on all four feet can still steer where it lands; one ending on two (a
+        # trot's, a bound's) has its forces at the legs' limits, and the term made it land further off.
+        P_f = P_f + landing_miss_weight(X[-1], float(ref.target_com_world_m[2]), spec.tracking.landing_pos)
     if riccati == "discrete":
         # The force of tick k is held over [t_k, t_k+1] with the stance of sample k: that sample's
         # linearisation, discretised exactly over the tick.
