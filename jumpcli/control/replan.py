@@ -405,7 +405,7 @@ class ReplanningVBOC:
         prediction = predict_flight(spec, ref, sol, R_knots, robot, step_s=_FLIGHT_STEP_S, dt_s=dts,
                                     liftoff_time_s=float(t_knots[-1]))
         tracking = resample_and_riccati(spec, ref, sol, R_knots, robot, riccati=self.tracking.riccati,
-                                        t_knots_s=t_knots - t_knots[0], feet_fixed_zoh=True)
+                                        t_knots_s=t_knots - t_knots[0])
         stats = SolverStats(solver=sol.solver, status=sol.status, success=sol.success, iterations=sol.iterations,
                             solve_time_ms=sol.solve_time_ms, build_time_ms=sol.build_time_ms, objective=sol.objective)
         plan = Plan(spec=spec, reference=ref, t_knots_s=t_knots.copy(), X=sol.X, forces_n=sol.forces_world_n,

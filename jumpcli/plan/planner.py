@@ -292,7 +292,7 @@ def tracking_weights(w: TrackingWeights) -> tuple[np.ndarray, np.ndarray, np.nda
 
 def resample_and_riccati(spec: MotionSpec, ref: Reference, sol: TrajOptSolution, R_knots: np.ndarray,
                          robot: RobotParams, ctrl_dt_s: float = CTRL_DT_S, riccati: str = DEFAULT_RICCATI,
-                         t_knots_s: np.ndarray | None = None, feet_fixed_zoh: bool = False) -> Tracking:
+                         t_knots_s: np.ndarray | None = None) -> Tracking:
     """Linearly interpolate the plan at the control rate (rotations on SO(3)), then A, B, P and the QP's matrices.
 
     ``riccati`` "discrete" (the default): the error dynamics linearised at each tick's sample
@@ -304,9 +304,8 @@ def resample_and_riccati(spec: MotionSpec, ref: Reference, sol: TrajOptSolution,
 
     ``t_knots_s`` (K+1,): the knots' times from 0, s, when the intervals are not the motion's uniform
     ones (a replan's remaining horizon, its first interval cut short); their span is a whole number of
-    control periods. ``feet_fixed_zoh``: discretise on the states that move alone (the feet's error rows
-    of A and B are zero; :func:`jumpcli.plan.riccati.zoh_discretize` ``moving_rows``): the same matrices
-    to rounding, a fraction of the work (a replan's, which is timed).
+    control periods. The exponentials are formed on the states that move alone (the feet's error rows of
+    A and B are zero: :func:`jumpcli.plan.riccati.zoh_discretize` ``moving_rows``).
     """
     if riccati not in RICCATI_METHODS:
         raise InputError(f"--riccati: unknown method {riccati!r} (choose {', '.join(RICCATI_METHODS)})")
@@ -346,7 +345,7 @@ def resample_and_riccati(spec: MotionSpec, ref: Reference, sol: TrajOptSolution,
     if riccati == "discrete":
         # The force of tick k is held over [t_k, t_k+1] with the stance of sample k: that sample's
         # linearisation, discretised exactly over the tick.
-        A_d, B_d = zoh_discretize(A[:-1], B[:-1], ctrl_dt_s, IDX_FEET.start if feet_fixed_zoh else None)
+        A_d, B_d = zoh_discretize(A[:-1], B[:-1], ctrl_dt_s, IDX_FEET.start)
         # Foot states are uncontrollable (dp_i' = 0): P is only semidefinite there, allow rounding.
         P, S, G = discrete_riccati(A_d, B_d, Q * ctrl_dt_s, R_w * ctrl_dt_s, P_f, psd_tol=1e-6)
         qp_H = np.concatenate([S, S[-1:]])

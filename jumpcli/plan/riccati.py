@@ -94,7 +94,9 @@ def _validate_weights(Q: np.ndarray, R: np.ndarray, P_f: np.ndarray, n: int, m: 
     if Q.shape != (n, n) or P_f.shape != (n, n) or R.shape != (m, m):
         raise ValueError(f"Riccati: expected Q, P_f ({n}, {n}) and R ({m}, {m}); got {Q.shape}, {P_f.shape}, {R.shape}")
     for name, M in (("Q", Q), ("P_f", P_f), ("R", R)):
-        if not np.all(np.isfinite(M)) or not np.allclose(M, M.T, rtol=1e-10, atol=1e-12 * max(1.0, np.abs(M).max())):
+        # Exactly symmetric (the planner's diagonal weights) passes without the tolerance test.
+        if not np.isfinite(M).all() or not (np.array_equal(M, M.T) or np.allclose(
+                M, M.T, rtol=1e-10, atol=1e-12 * max(1.0, np.abs(M).max()))):
             raise ValueError(f"Riccati: {name} must be finite and symmetric")
     if np.linalg.eigvalsh(R).min() <= 0.0:
         raise ValueError("Riccati: R must be positive definite")
@@ -669,21 +671,27 @@ def discrete_riccati(A_d: np.ndarray, B_d: np.ndarray, Q_d: np.ndarray, R_d: np.
     S = np.empty((K, m, m))
     G = np.empty((K, m, n))
     P[K] = P_f
-    Pn = np.asarray(P_f, dtype=float)
+    # Per step [B_k | A_k] as one matrix C_k, so that M = C_k^T P_k+1 C_k holds B^T P B, B^T P A and A^T P A
+    # from two products; S^-1 G from one LU solve (the recursion's cost is numpy's calls, not arithmetic).
+    C = np.concatenate([B_d, A_d], axis=2)
+    Ct = np.ascontiguousarray(np.swapaxes(C, 1, 2))
+    solve, add = np.linalg.solve, np.add
+    Pn = P[K]
     for k in range(K - 1, -1, -1):
-        Ak, Bk = A_d[k], B_d[k]
-        PB = Pn @ Bk
-        Sk = R_d + Bk.T @ PB
-        Gk = PB.T @ Ak
-        L = np.linalg.cholesky(0.5 * (Sk + Sk.T))
-        W = np.linalg.solve(L, Gk)                      # L^-1 G: G^T S^-1 G = W^T W
-        Pk = Q_d + Ak.T @ Pn @ Ak - W.T @ W
-        Pn = 0.5 * (Pk + Pk.T)
-        P[k], S[k], G[k] = Pn, Sk, Gk
+        M = Ct[k] @ (Pn @ C[k])
+        Sk, Gk = S[k], G[k]
+        add(R_d, M[:m, :m], out=Sk)
+        Gk[...] = M[:m, m:]
+        Pk = M[m:, m:] + Q_d - Gk.T @ solve(Sk, Gk)
+        Pn = P[k]
+        add(Pk, Pk.T, out=Pn)
+        Pn *= 0.5
     if not np.isfinite(P).all():
         bad = int(np.flatnonzero(~np.isfinite(P).reshape(K + 1, -1).all(axis=1))[-1])
         raise SolverError(f"Riccati: the discrete recursion became non-finite at step {bad} of {K}: "
                           "weights beyond the float range")
+    if K:
+        np.linalg.cholesky(S)     # LinAlgError unless every S_k is positive definite (one batched factorisation)
     fails = _psd_failures(P, psd_tol)
     if fails.size:
         k = int(fails[-1])
