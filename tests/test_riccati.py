@@ -387,7 +387,7 @@ def test_late_failures_named_at_the_right_step(monkeypatch: pytest.MonkeyPatch, 
 
 # --------------------------------------------------------------------------- the sampled system (discrete)
 
-from jumpcli.plan.riccati import discrete_riccati, expm_batched, zoh_discretize  # noqa: E402
+from jumpcli.plan.riccati import discrete_riccati, expm_batched, expm_top_rows, zoh_discretize  # noqa: E402
 
 
 def test_expm_batched_matches_scipy() -> None:
@@ -400,6 +400,21 @@ def test_expm_batched_matches_scipy() -> None:
     for m, e in zip(M, E):
         ref = expm(m)
         np.testing.assert_allclose(e, ref, rtol=1e-11, atol=1e-13 * max(1.0, np.abs(ref).max()))
+
+
+def test_expm_top_rows_matches_scipy() -> None:
+    """The top rows of exponentials of matrices whose other rows are zero (formed on the top-left block by
+    Horner, then squared) equal scipy.linalg.expm's on matrices of every scale."""
+    from scipy.linalg import expm
+
+    rng = np.random.default_rng(5)
+    r, n = 5, 9
+    M = np.zeros((24, n, n))
+    M[:, :r] = rng.normal(size=(24, r, n)) * rng.uniform(1e-4, 30.0, size=(24, 1, 1))
+    E = expm_top_rows(M, r)
+    for m, e in zip(M, E):
+        ref = expm(m)
+        np.testing.assert_allclose(e, ref[:r], rtol=1e-11, atol=1e-13 * max(1.0, np.abs(ref).max()))
 
 
 def test_zoh_discretisation_matches_scipy() -> None:

@@ -56,6 +56,7 @@ is computed before the loop, in batches over the grid:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -574,30 +575,51 @@ def expm_batched(M: np.ndarray) -> np.ndarray:
 
 def expm_top_rows(M: np.ndarray, r: int) -> np.ndarray:
     """The top ``r`` rows (..., r, n) of the exponentials of a stack ``M`` (..., n, n) whose rows from ``r``
-    on are zero (the rest of each exponential is ``[0, I]``).
+    on are zero (the rest of each exponential is ``[0, I]``): :func:`_expm_of_top_rows` of ``M[..., :r, :]``."""
+    return _expm_of_top_rows(np.asarray(M, dtype=float)[..., :r, :])
 
-    :func:`expm_batched`'s scaling, degree and squaring, on the top rows alone: with ``X`` zero below
-    row ``r``, ``(X^k)_top = (X^(k-1))_top[:, :r] X_top``, and ``[[E1, E2], [0, I]]^2`` has the top rows
-    ``E1 [E1, E2] + [0, E2]``; the same matrices to rounding at about ``r / n`` of the work.
+
+def _expm_of_top_rows(top: np.ndarray) -> np.ndarray:
+    """The top rows (..., r, n) of ``exp([[F, H], [0, 0]])`` from ``top = [F, H]`` (..., r, n), ``F`` square.
+
+    :func:`expm_batched`'s scaling (the 1-norm to at most 0.5; the zero rows add nothing to it), degree (12)
+    and squaring, on ``F`` alone: the exponential's top rows are ``[E, Phi H]`` with ``E = I + F Phi`` and
+    ``Phi = sum_k=0..11 F^k / (k + 1)!`` (by Horner: one product a degree), and squaring
+    ``[[E, Psi H], [0, I]]`` gives ``[[E^2, (E Psi + Psi) H], [0, I]]``; ``H`` enters by one product at the
+    end. The same matrices to rounding as the whole exponential, at a fraction of the work.
     """
-    M = np.asarray(M, dtype=float)
-    top = M[..., :r, :]
-    norm = np.abs(top).sum(axis=-2).max(axis=-1)              # the 1-norm: the zero rows add nothing
+    r = top.shape[-2]
+    norm = np.abs(top).sum(axis=-2).max(axis=-1)
     s = np.maximum(0, np.ceil(np.log2(np.maximum(norm, 1e-300) / 0.5))).astype(int)
     s_max = int(s.max()) if s.size else 0
     X = top * (0.5 ** s)[..., None, None]
-    E = np.zeros_like(X)
-    E[..., :r, :r] = np.eye(r)
-    E = E + X
-    term = X
-    for k in range(2, 13):
-        term = term[..., :r] @ X / k
-        E = E + term
+    F = np.ascontiguousarray(X[..., :r])
+    flat = F.shape[:-2] + (r * r,)
+
+    def add_to_diagonal(E: np.ndarray, c: float) -> None:
+        E.reshape(flat)[..., ::r + 1] += c
+
+    Phi = np.zeros_like(F)
+    add_to_diagonal(Phi, 1.0 / math.factorial(12))
+    for k in range(11, 0, -1):
+        Phi = F @ Phi
+        add_to_diagonal(Phi, 1.0 / math.factorial(k))
+    E = F @ Phi
+    add_to_diagonal(E, 1.0)
+    Psi = Phi
     for j in range(s_max):
-        sq = E[..., :r] @ E
-        sq[..., r:] += E[..., r:]
-        E = sq if (s > j).all() else np.where((s > j)[..., None, None], sq, E)
-    return E
+        sq = s > j
+        if sq.all():
+            Psi = E @ Psi + Psi
+            E = E @ E
+        else:
+            w = sq[..., None, None]
+            Psi = np.where(w, E @ Psi + Psi, Psi)
+            E = np.where(w, E @ E, E)
+    out = np.empty_like(X)
+    out[..., :r] = E
+    np.matmul(Psi, X[..., r:], out=out[..., r:])
+    return out
 
 
 def zoh_discretize(A: np.ndarray, B: np.ndarray, dt_s: float,
@@ -610,7 +632,7 @@ def zoh_discretize(A: np.ndarray, B: np.ndarray, dt_s: float,
         dt_s: the hold (control) period [s].
         moving_rows: given, the rows of ``A`` and ``B`` from this one on are zero (states that do not
             move, e.g. the feet's, ``dp_i' = 0``), and the exponential is formed on the others alone
-            (:func:`expm_top_rows`: the same matrices to rounding, much cheaper).
+            (:func:`_expm_of_top_rows`: the same matrices to rounding, much cheaper).
 
     Returns:
         ``A_d = exp(A dt)`` (K, n, n) and ``B_d = int_0^dt exp(A tau) dtau B`` (K, n, m), from
@@ -620,16 +642,16 @@ def zoh_discretize(A: np.ndarray, B: np.ndarray, dt_s: float,
         ValueError: ``moving_rows`` given, and a row from it on is not zero.
     """
     K, n, m = B.shape
-    blk = np.zeros((K, n + m, n + m))
-    blk[:, :n, :n] = A * dt_s
-    blk[:, :n, n:] = B * dt_s
     if moving_rows is None:
+        blk = np.zeros((K, n + m, n + m))
+        blk[:, :n, :n] = A * dt_s
+        blk[:, :n, n:] = B * dt_s
         E = expm_batched(blk)
         return np.ascontiguousarray(E[:, :n, :n]), np.ascontiguousarray(E[:, :n, n:])
     r = int(moving_rows)
-    if blk[:, r:].any():
+    if A[:, r:].any() or B[:, r:].any():
         raise ValueError(f"zoh_discretize: moving_rows {r}, but rows from it on are not zero")
-    top = expm_top_rows(blk, r)
+    top = _expm_of_top_rows(np.concatenate([A[:, :r], B[:, :r]], axis=2) * dt_s)
     A_d = np.zeros((K, n, n))
     A_d[:, :r] = top[:, :, :n]
     A_d[:, r:, r:] = np.eye(n - r)
