@@ -38,6 +38,7 @@ reaches stdout (the CLI's JSON channel): it goes to stderr.
 
 from __future__ import annotations
 
+import functools
 import math
 import sys
 import time
@@ -333,6 +334,13 @@ class QPSettings:
                     verbose=False, warm_starting=True)
 
 
+@functools.cache
+def _osqp_algebra() -> str:
+    """OSQP's default linear-algebra backend, looked up once: ``osqp.OSQP()`` looks for every backend again
+    (a failed import of each one it lacks searches the module path: 0.3 ms, every replan's VBOC)."""
+    return osqp.default_algebra()
+
+
 class VBOCController:
     """Variational-based optimal control (docs/method.md section 5): the LQR law projected on ``U(f_d)``.
 
@@ -465,7 +473,7 @@ class VBOCController:
         self._foot_radius_m = float(robot.foot_radius_m)
         self._inv_torque_limit = 1.0 / robot.torque_limit_nm
         self.torque_rows = robot.legs is not None
-        self._solver = osqp.OSQP()
+        self._solver = osqp.OSQP(algebra=_osqp_algebra())
         self._rho0 = settings.rho
         try:
             free = np.full(TORQUE_ROWS_PER_FOOT * N_FEET, _OSQP_INFTY)
