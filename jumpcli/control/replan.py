@@ -46,7 +46,7 @@ from jumpcli.plan import so3
 from jumpcli.plan.euler import euler_from_rotation
 from jumpcli.plan.planner import Plan, SolverStats, predict_flight, resample_and_riccati
 from jumpcli.plan.reference import Reference
-from jumpcli.plan.srb import rotation_function
+from jumpcli.plan.srb import rotation_function, rotation_matrices
 from jumpcli.plan.trajopt import TrajOptSolution, is_finite_solution, remaining_problem, solve_remaining
 from jumpcli.sim.measure import robot_params
 
@@ -400,7 +400,7 @@ class ReplanningVBOC:
         """The replanned plan (its prediction on the takeoff clock), resampled with its Riccati matrices, and its VBOC."""
         spec, robot = self.spec, self.robot
         dts = np.diff(t_knots)
-        R_knots = np.array([np.asarray(self._R_of(x[3:6])) for x in sol.X])
+        R_knots = rotation_matrices(ref.euler_seq, sol.X[:, 3:6])     # one mapped call (per knot: 0.4 ms a replan)
         # The flight's rotation in 10 ms RK4 steps (the plan's 2 ms agree to far below a degree; a replan is timed).
         prediction = predict_flight(spec, ref, sol, R_knots, robot, step_s=_FLIGHT_STEP_S, dt_s=dts,
                                     liftoff_time_s=float(t_knots[-1]))

@@ -441,9 +441,10 @@ class _Problem:
                 A[0:3, 3 * j:3 * j + 3] = np.eye(3)
                 A[3:6, 3 * j:3 * j + 3] = [[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]]
                 b[3:] -= _cross3(r, F[k, i])
-            if np.linalg.matrix_rank(A) < 6:
+            # lstsq's rank, at matrix_rank's tolerance (eps max(M, N) relative to the largest singular value).
+            d, _, rank, _ = np.linalg.lstsq(A, b, rcond=None)
+            if rank < 6:
                 continue
-            d = np.linalg.lstsq(A, b, rcond=None)[0]
             for j, i in enumerate(down):
                 f = F[k, i] + d[3 * j:3 * j + 3]
                 f[2] = min(max(f[2], 0.05 * f_max), 0.95 * f_max)
