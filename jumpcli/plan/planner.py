@@ -232,7 +232,7 @@ def _torque_free_rotation(R0: np.ndarray, w0: np.ndarray, inertia: np.ndarray, a
         cx, cy, cz = z * iy - y * iz, x * iz - z * ix, y * ix - x * iy          # -(w x I w)
         return b00 * cx + b01 * cy + b02 * cz, b10 * cx + b11 * cy + b12 * cz, b20 * cx + b21 * cy + b22 * cz
 
-    R = np.asarray(R0, dtype=float).tolist()
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = np.asarray(R0, dtype=float).tolist()
     x, y, z = (float(v) for v in w0)
     angle = 0.0
     hh, h6 = 0.5 * h, h / 6.0
@@ -246,10 +246,16 @@ def _torque_free_rotation(R0: np.ndarray, w0: np.ndarray, inertia: np.ndarray, a
         nz = z + h6 * (k1z + 2.0 * k2z + 2.0 * k3z + k4z)
         px, py, pz = hh * (x + nx), hh * (y + ny), hh * (z + nz)
         angle += px * ax + py * ay + pz * az
-        E = _exp3(px, py, pz)
-        R = [[r[0] * E[0][j] + r[1] * E[1][j] + r[2] * E[2][j] for j in range(3)] for r in R]
+        (e00, e01, e02), (e10, e11, e12), (e20, e21, e22) = _exp3(px, py, pz)
+        # R <- R E, row by row, written out (a comprehension over the rows and columns cost as much as the rest).
+        r00, r01, r02 = (r00 * e00 + r01 * e10 + r02 * e20, r00 * e01 + r01 * e11 + r02 * e21,
+                         r00 * e02 + r01 * e12 + r02 * e22)
+        r10, r11, r12 = (r10 * e00 + r11 * e10 + r12 * e20, r10 * e01 + r11 * e11 + r12 * e21,
+                         r10 * e02 + r11 * e12 + r12 * e22)
+        r20, r21, r22 = (r20 * e00 + r21 * e10 + r22 * e20, r20 * e01 + r21 * e11 + r22 * e21,
+                         r20 * e02 + r21 * e12 + r22 * e22)
         x, y, z = nx, ny, nz
-    return np.array(R), angle
+    return np.array([[r00, r01, r02], [r10, r11, r12], [r20, r21, r22]]), angle
 
 
 def _exp3(x: float, y: float, z: float) -> list[list[float]]:
