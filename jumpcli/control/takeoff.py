@@ -409,7 +409,9 @@ class VBOCController:
 
         H = np.asarray(tr.qp_H, dtype=float)                       # (M+1, 12, 12)
         G = np.asarray(tr.qp_G, dtype=float)                       # (M+1, 12, 24)
-        if H.shape != (len(tr.t_s), N_CONTROL, N_CONTROL) or not np.allclose(H, np.swapaxes(H, 1, 2)):
+        # Exactly symmetric (the planner's) passes without the tolerance test.
+        if H.shape != (len(tr.t_s), N_CONTROL, N_CONTROL) or not (
+                np.array_equal(H, np.swapaxes(H, 1, 2)) or np.allclose(H, np.swapaxes(H, 1, 2))):
             raise ValueError("tracking.qp_H must be (M+1, 12, 12) symmetric matrices")
         try:
             np.linalg.cholesky(H)          # a batched Cholesky succeeds exactly when every H_k is positive definite

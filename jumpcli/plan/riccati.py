@@ -712,6 +712,9 @@ def discrete_riccati(A_d: np.ndarray, B_d: np.ndarray, Q_d: np.ndarray, R_d: np.
         bad = int(np.flatnonzero(~np.isfinite(P).reshape(K + 1, -1).all(axis=1))[-1])
         raise SolverError(f"Riccati: the discrete recursion became non-finite at step {bad} of {K}: "
                           "weights beyond the float range")
+    # S_k is symmetric but for the products' rounding: kept as its symmetric part, exactly symmetric (the QP's
+    # Hessian; its users test that in one comparison).
+    S = 0.5 * (S + np.swapaxes(S, 1, 2))
     if K:
         np.linalg.cholesky(S)     # LinAlgError unless every S_k is positive definite (one batched factorisation)
     fails = _psd_failures(P, psd_tol)
