@@ -125,8 +125,10 @@ def _psd_failures(Ps: np.ndarray, tol: float) -> np.ndarray:
     if tol >= _CHOLESKY_CERTIFICATE_MARGIN * n ** 3 * np.finfo(float).eps:
         diag = np.abs(np.diagonal(Ps, axis1=-2, axis2=-1)).max(axis=-1)
         shift = 0.5 * tol * np.maximum(1.0, diag)
+        shifted = Ps.copy()
+        shifted.reshape(Ps.shape[0], n * n)[:, ::n + 1] += shift[:, None]     # P + c I, the diagonal alone touched
         try:
-            np.linalg.cholesky(Ps + shift[:, None, None] * np.eye(n))
+            np.linalg.cholesky(shifted)
             return np.zeros(0, dtype=int)
         except np.linalg.LinAlgError:
             pass
