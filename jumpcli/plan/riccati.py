@@ -688,6 +688,7 @@ def discrete_riccati(A_d: np.ndarray, B_d: np.ndarray, Q_d: np.ndarray, R_d: np.
     Raises:
         SolverError: ``P`` became non-finite or lost positive semidefiniteness (it cannot in
         exact arithmetic; this guards against weights that overflow the float range).
+        numpy.linalg.LinAlgError: an ``S_k`` is singular or not positive definite (likewise).
     """
     K, n, m = B_d.shape
     _validate_weights(Q_d, R_d, P_f, n, m)
