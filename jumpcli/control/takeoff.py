@@ -38,6 +38,7 @@ reaches stdout (the CLI's JSON channel): it goes to stderr.
 
 from __future__ import annotations
 
+import functools
 import math
 import sys
 import time
@@ -333,6 +334,13 @@ class QPSettings:
                     verbose=False, warm_starting=True)
 
 
+@functools.cache
+def _osqp_algebra() -> str:
+    """OSQP's default linear-algebra backend, looked up once: ``osqp.OSQP()`` looks for every backend again
+    (a failed import of each one it lacks searches the module path: 0.3 ms, every replan's VBOC)."""
+    return osqp.default_algebra()
+
+
 class VBOCController:
     """Variational-based optimal control (docs/method.md section 5): the LQR law projected on ``U(f_d)``.
 
@@ -401,7 +409,9 @@ class VBOCController:
 
         H = np.asarray(tr.qp_H, dtype=float)                       # (M+1, 12, 12)
         G = np.asarray(tr.qp_G, dtype=float)                       # (M+1, 12, 24)
-        if H.shape != (len(tr.t_s), N_CONTROL, N_CONTROL) or not np.allclose(H, np.swapaxes(H, 1, 2)):
+        # Exactly symmetric (the planner's) passes without the tolerance test.
+        if H.shape != (len(tr.t_s), N_CONTROL, N_CONTROL) or not (
+                np.array_equal(H, np.swapaxes(H, 1, 2)) or np.allclose(H, np.swapaxes(H, 1, 2))):
             raise ValueError("tracking.qp_H must be (M+1, 12, 12) symmetric matrices")
         try:
             np.linalg.cholesky(H)          # a batched Cholesky succeeds exactly when every H_k is positive definite
@@ -465,7 +475,7 @@ class VBOCController:
         self._foot_radius_m = float(robot.foot_radius_m)
         self._inv_torque_limit = 1.0 / robot.torque_limit_nm
         self.torque_rows = robot.legs is not None
-        self._solver = osqp.OSQP()
+        self._solver = osqp.OSQP(algebra=_osqp_algebra())
         self._rho0 = settings.rho
         try:
             free = np.full(TORQUE_ROWS_PER_FOOT * N_FEET, _OSQP_INFTY)

@@ -232,7 +232,7 @@ def _torque_free_rotation(R0: np.ndarray, w0: np.ndarray, inertia: np.ndarray, a
         cx, cy, cz = z * iy - y * iz, x * iz - z * ix, y * ix - x * iy          # -(w x I w)
         return b00 * cx + b01 * cy + b02 * cz, b10 * cx + b11 * cy + b12 * cz, b20 * cx + b21 * cy + b22 * cz
 
-    R = np.asarray(R0, dtype=float).tolist()
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = np.asarray(R0, dtype=float).tolist()
     x, y, z = (float(v) for v in w0)
     angle = 0.0
     hh, h6 = 0.5 * h, h / 6.0
@@ -246,10 +246,16 @@ def _torque_free_rotation(R0: np.ndarray, w0: np.ndarray, inertia: np.ndarray, a
         nz = z + h6 * (k1z + 2.0 * k2z + 2.0 * k3z + k4z)
         px, py, pz = hh * (x + nx), hh * (y + ny), hh * (z + nz)
         angle += px * ax + py * ay + pz * az
-        E = _exp3(px, py, pz)
-        R = [[r[0] * E[0][j] + r[1] * E[1][j] + r[2] * E[2][j] for j in range(3)] for r in R]
+        (e00, e01, e02), (e10, e11, e12), (e20, e21, e22) = _exp3(px, py, pz)
+        # R <- R E, row by row, written out (a comprehension over the rows and columns cost as much as the rest).
+        r00, r01, r02 = (r00 * e00 + r01 * e10 + r02 * e20, r00 * e01 + r01 * e11 + r02 * e21,
+                         r00 * e02 + r01 * e12 + r02 * e22)
+        r10, r11, r12 = (r10 * e00 + r11 * e10 + r12 * e20, r10 * e01 + r11 * e11 + r12 * e21,
+                         r10 * e02 + r11 * e12 + r12 * e22)
+        r20, r21, r22 = (r20 * e00 + r21 * e10 + r22 * e20, r20 * e01 + r21 * e11 + r22 * e21,
+                         r20 * e02 + r21 * e12 + r22 * e22)
         x, y, z = nx, ny, nz
-    return np.array(R), angle
+    return np.array([[r00, r01, r02], [r10, r11, r12], [r20, r21, r22]]), angle
 
 
 def _exp3(x: float, y: float, z: float) -> list[list[float]]:
@@ -313,7 +319,7 @@ def landing_miss_weight(x_liftoff: np.ndarray, z_touchdown_m: float, w_land: flo
 
 def resample_and_riccati(spec: MotionSpec, ref: Reference, sol: TrajOptSolution, R_knots: np.ndarray,
                          robot: RobotParams, ctrl_dt_s: float = CTRL_DT_S, riccati: str = DEFAULT_RICCATI,
-                         t_knots_s: np.ndarray | None = None, feet_fixed_zoh: bool = False) -> Tracking:
+                         t_knots_s: np.ndarray | None = None) -> Tracking:
     """Linearly interpolate the plan at the control rate (rotations on SO(3)), then A, B, P and the QP's matrices.
 
     ``riccati`` "discrete" (the default): the error dynamics linearised at each tick's sample
@@ -325,9 +331,8 @@ def resample_and_riccati(spec: MotionSpec, ref: Reference, sol: TrajOptSolution,
 
     ``t_knots_s`` (K+1,): the knots' times from 0, s, when the intervals are not the motion's uniform
     ones (a replan's remaining horizon, its first interval cut short); their span is a whole number of
-    control periods. ``feet_fixed_zoh``: discretise on the states that move alone (the feet's error rows
-    of A and B are zero; :func:`jumpcli.plan.riccati.zoh_discretize` ``moving_rows``): the same matrices
-    to rounding, a fraction of the work (a replan's, which is timed).
+    control periods. The exponentials are formed on the states that move alone (the feet's error rows of
+    A and B are zero: :func:`jumpcli.plan.riccati.zoh_discretize` ``moving_rows``).
     """
     if riccati not in RICCATI_METHODS:
         raise InputError(f"--riccati: unknown method {riccati!r} (choose {', '.join(RICCATI_METHODS)})")
@@ -371,7 +376,7 @@ def resample_and_riccati(spec: MotionSpec, ref: Reference, sol: TrajOptSolution,
     if riccati == "discrete":
         # The force of tick k is held over [t_k, t_k+1] with the stance of sample k: that sample's
         # linearisation, discretised exactly over the tick.
-        A_d, B_d = zoh_discretize(A[:-1], B[:-1], ctrl_dt_s, IDX_FEET.start if feet_fixed_zoh else None)
+        A_d, B_d = zoh_discretize(A[:-1], B[:-1], ctrl_dt_s, IDX_FEET.start)
         # Foot states are uncontrollable (dp_i' = 0): P is only semidefinite there, allow rounding.
         P, S, G = discrete_riccati(A_d, B_d, Q * ctrl_dt_s, R_w * ctrl_dt_s, P_f, psd_tol=1e-6)
         qp_H = np.concatenate([S, S[-1:]])
