@@ -4,6 +4,7 @@ replan's time charged; late replans dropped, failed ones keeping the plan; the r
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -38,13 +39,14 @@ def runs(plan: Plan) -> dict[str, Rollout]:
 
 
 def test_replans_run_at_the_rate_asked_and_the_jump_lands(runs: dict[str, Rollout], plan: Plan) -> None:
-    """vboc-replan lands the forward jump; it replans every 1/rate s of takeoff before the plan's liftoff, each
-    replan a real solve (iterations, a new plan predicting a touchdown near the target) that took over."""
+    """vboc-replan lands the forward jump; it replans every 1/rate s of takeoff until the grid's last interval
+    (the forward jump's is 20 ms), each replan a real solve (iterations, a new plan predicting a touchdown near
+    the target) that took over."""
     r = runs["replan"]
     assert r.status == "ok" and r.metrics.success and r.controller == "vboc-replan"
     times = [x["t_s"] for x in r.replans]
-    T = float(plan.tracking.t_s[-1])
-    assert np.allclose(times, np.arange(0.02, T - 1e-9, 0.02))                      # 50 Hz, before liftoff
+    last_s = float(plan.reference.t_knots_s[-3])          # the start of the last two intervals
+    assert np.allclose(times, np.arange(0.02, last_s + 1e-9, 0.02))                  # 50 Hz, to the last interval
     accepted = [x for x in r.replans if x["status"] == "accepted"]
     assert len(accepted) > 0.8 * len(times)
     assert all(x["iterations"] > 0 and x["cpu_ms"] > 0.0 and x["used_from_s"] is not None for x in accepted)
@@ -214,3 +216,22 @@ def test_the_recording_draws_each_accepted_plan_at_its_time(runs: dict[str, Roll
     last = max(zip(times, strips), key=lambda ts: ts[0])[1][0]
     assert np.allclose(last, np.vstack([accepted[-1]["com_path_m"], accepted[-1]["landing_m"]]))
     assert {"world/vboc_replan/replan/paths", "world/vboc_replan/replan/touchdowns"} <= set(static)
+
+
+@pytest.mark.parametrize("bad", [{"rate_hz": -1.0}, {"latency_s": -0.01}, {"latency_s": math.inf},
+                                 {"clock": "sundial"}, {"max_iter": 0}, {"max_iter": True}])
+def test_replan_settings_refuse_a_bad_value_naming_it(bad: dict) -> None:
+    """Every setting is checked when the settings are made (each error names its field)."""
+    with pytest.raises(ValueError, match=next(iter(bad))):
+        ReplanSettings(**bad)
+
+
+def test_no_replan_over_the_last_interval(runs: dict[str, Rollout], plan: Plan) -> None:
+    """Replans stop once fewer than MIN_REPLAN_INTERVALS intervals are left (the last one's NLP planned
+    touchdowns 11-13 cm short); the grid's last knot before liftoff is the last one replanned from."""
+    from jumpcli.control.replan import MIN_REPLAN_INTERVALS
+
+    records = runs["replan"].replans
+    assert records and min(x["intervals"] for x in records) == MIN_REPLAN_INTERVALS == 2
+    grid = plan.reference.t_knots_s
+    assert max(x["t_s"] for x in records) == pytest.approx(grid[-1 - MIN_REPLAN_INTERVALS])

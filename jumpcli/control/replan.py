@@ -61,6 +61,10 @@ __all__ = [
 REPLAN_STATUSES: tuple[str, ...] = ("accepted", "dropped", "failed")
 # A replan's first interval shorter than this is merged into the next (a replan on a knot of the grid), s.
 _MIN_FIRST_INTERVAL_S: float = 1e-6
+# Replans stop once fewer intervals than this are left: over the last one the NLP has a single force per foot
+# and its reach and torque bounds at the liftoff pose bind; one-interval replans of forward_jump and gap_jump
+# predicted touchdowns 11-13 cm short, took over, and landed there (VBOC alone lands within 3 mm).
+MIN_REPLAN_INTERVALS: int = 2
 # RK4 step of a replan's predicted flight rotation, s.
 _FLIGHT_STEP_S: float = 0.01
 
@@ -91,6 +95,12 @@ class ReplanSettings:
                                                   and 0.0 <= float(self.rate_hz) <= 500.0):
             raise ValueError(f"rate_hz: expected a rate in [0, 500] Hz (0: as fast as replans get ready), "
                              f"got {self.rate_hz!r}")
+        if not (isinstance(self.latency_s, (int, float)) and 0.0 <= float(self.latency_s) < math.inf):
+            raise ValueError(f"latency_s: expected a finite number >= 0, got {self.latency_s!r}")
+        if self.clock not in CHARGE_CLOCKS:
+            raise ValueError(f"clock: expected one of {', '.join(CHARGE_CLOCKS)}, got {self.clock!r}")
+        if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int) or self.max_iter < 1:
+            raise ValueError(f"max_iter: expected a whole number >= 1, got {self.max_iter!r}")
 
     @property
     def as_fast_as_ready(self) -> bool:
@@ -100,12 +110,6 @@ class ReplanSettings:
     def period_ticks(self, ctrl_dt_s: float) -> int:
         """Control ticks between the ticks a replan may start at (1 when as fast as ready)."""
         return 1 if self.as_fast_as_ready else max(1, int(round(1.0 / (float(self.rate_hz) * ctrl_dt_s))))
-        if not (isinstance(self.latency_s, (int, float)) and 0.0 <= float(self.latency_s) < math.inf):
-            raise ValueError(f"latency_s: expected a finite number >= 0, got {self.latency_s!r}")
-        if self.clock not in CHARGE_CLOCKS:
-            raise ValueError(f"clock: expected one of {', '.join(CHARGE_CLOCKS)}, got {self.clock!r}")
-        if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int) or self.max_iter < 1:
-            raise ValueError(f"max_iter: expected a whole number >= 1, got {self.max_iter!r}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -159,6 +163,14 @@ def _first_intervals(grid_s: np.ndarray, ticks: range, ctrl_dt_s: float) -> list
     return out
 
 
+def _replan_ticks(grid_s: np.ndarray, n_ticks: int, period_ticks: int, ctrl_dt_s: float) -> list[tuple[int, int]]:
+    """(tick, first interval) of every replan of a takeoff of ``n_ticks`` on the knot grid ``grid_s``: one
+    period apart, before liftoff, while at least MIN_REPLAN_INTERVALS of the grid are left."""
+    ticks = range(period_ticks, n_ticks, period_ticks)
+    last_j = len(grid_s) - 1 - MIN_REPLAN_INTERVALS
+    return [(k, j) for k, j in zip(ticks, _first_intervals(grid_s, ticks, ctrl_dt_s)) if j <= last_j]
+
+
 def prepare_replanning(plan: Plan, settings: ReplanSettings = ReplanSettings()) -> None:
     """Build (and cache) the NLP of every remaining horizon the replans of ``plan`` will solve: what a robot
     does before it sets off, so that no replan pays for it (a running jump calls it on its nominal plan)."""
@@ -167,19 +179,18 @@ def prepare_replanning(plan: Plan, settings: ReplanSettings = ReplanSettings()) 
     period = settings.period_ticks(dt)
     ref = plan.reference
     robot = robot_params(plan.spec.robot)
-    for j in sorted(set(_first_intervals(np.asarray(ref.t_knots_s, dtype=float),
-                                         range(period, len(tr.t_s) - 1, period), dt))):
+    for j in sorted({j for _, j in _replan_ticks(np.asarray(ref.t_knots_s, dtype=float), len(tr.t_s) - 1, period, dt)}):
         remaining_problem(plan.spec, ref.contacts[j:], ref.euler_seq, robot, max_iter=settings.max_iter)
 
 
-def replan_summary(replans: list[dict[str, Any]] | None, takeoff_s: float | None = None) -> dict[str, Any] | None:
+def replan_summary(replans: list[dict[str, Any]] | None) -> dict[str, Any] | None:
     """Counts and times of a rollout's replans (their :meth:`ReplanRecord.as_dict` forms), None without any record.
 
     ``count``, ``accepted``, ``dropped``, ``failed``, ``used`` (accepted and taken over before liftoff);
     ``solve_ms_median``, ``solve_ms_p99``: the time charged per replan, ms, over every replan (the clock's
-    and the latency); ``cpu_ms_median``, ``cpu_ms_p99``: their CPU time; with ``takeoff_s`` (the plan's
-    liftoff time, s) ``rate_hz`` and ``accepted_rate_hz``: replans, and accepted ones, per second over the
-    span replans are due in (from the first one to the liftoff: the rate asked for when every due replan ran).
+    and the latency); ``cpu_ms_median``, ``cpu_ms_p99``: their CPU time; ``rate_hz``: replans per second
+    from the first to the last (the rate asked for when every due replan ran; None with fewer than two),
+    ``accepted_rate_hz`` the accepted ones' share of it.
     """
     if replans is None:
         return None
@@ -194,9 +205,9 @@ def replan_summary(replans: list[dict[str, Any]] | None, takeoff_s: float | None
     out: dict[str, Any] = {"count": n, **count, "used": sum(r.get("used_from_s") is not None for r in replans),
                            "solve_ms_median": stat(charged, 50), "solve_ms_p99": stat(charged, 99),
                            "cpu_ms_median": stat(cpu, 50), "cpu_ms_p99": stat(cpu, 99)}
-    span = None if takeoff_s is None or not n else takeoff_s - float(replans[0]["t_s"])
-    out["rate_hz"] = n / span if span else None
-    out["accepted_rate_hz"] = count["accepted"] / span if span else None
+    span = float(replans[-1]["t_s"]) - float(replans[0]["t_s"]) if n >= 2 else 0.0
+    out["rate_hz"] = (n - 1) / span if span > 0.0 else None
+    out["accepted_rate_hz"] = out["rate_hz"] * count["accepted"] / n if span > 0.0 else None
     return out
 
 
@@ -237,10 +248,10 @@ class ReplanningVBOC:
         self.period_s = self.period_ticks * dt
         self.T_s = float(tr.t_s[-1])
         n_ticks = len(tr.t_s) - 1
-        # Every tick a replan is due at: one period apart, each before the plan's liftoff.
-        self.replan_ticks = tuple(range(self.period_ticks, n_ticks, self.period_ticks))
-        self._due = frozenset(self.replan_ticks)
+        # Every tick a replan is due at: one period apart, each with MIN_REPLAN_INTERVALS of the grid left.
         self._grid_s = np.asarray(plan.reference.t_knots_s, dtype=float)
+        self.replan_ticks = tuple(k for k, _ in _replan_ticks(self._grid_s, n_ticks, self.period_ticks, dt))
+        self._due = frozenset(self.replan_ticks)
         self._R_of = rotation_function(plan.reference.euler_seq)
         prepare_replanning(plan, settings)
         self.reset()

@@ -474,11 +474,11 @@ def load_rollout(path: Path) -> Rollout:
 
 
 def replan_summary_of(rollout: Rollout) -> dict[str, Any] | None:
-    """:func:`jumpcli.control.replan.replan_summary` of ``rollout``'s replans over its planned takeoff (None:
-    its controller does not replan)."""
+    """:func:`jumpcli.control.replan.replan_summary` of ``rollout``'s replans (None: its controller does not
+    replan)."""
     from jumpcli.control.replan import replan_summary
 
-    return replan_summary(rollout.replans, rollout.planned_liftoff_time_s)
+    return replan_summary(rollout.replans)
 
 
 def rollout_summary(rollout: Rollout, path: Path | None = None) -> dict[str, Any]:
