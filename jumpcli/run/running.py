@@ -668,7 +668,7 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
                 notes.append(f"fell during the run-up at t = {t:.3f} s")
                 break
             sim.set_trunk_force(f_push)
-            sim.step(applied)
+            sim.step(applied, clamped=True)
         else:
             notes.append("the run-up reached no takeoff cycle")
     except SimulationError as exc:
@@ -801,7 +801,7 @@ def _resume_gait(spec: MotionSpec, sim: Simulation, rec: Any, ph: Any, geo: RunU
             if ms.trunk_contact and "trunk" in sim.terrain_contact_bodies():
                 return "ok", f"the trunk touched the terrain in the gait after landing at t = {ms.time_s:.3f} s"
             sim.set_trunk_force(np.zeros(3))
-            sim.step(applied)
+            sim.step(applied, clamped=True)
     except SimulationError as exc:
         rec.n = max(rec.n - 1, 0)
         return "diverged", str(exc)

@@ -562,7 +562,7 @@ def _run_phases(sim: Simulation, phases: Sequence[tuple[int, Phase]], rec: _Reco
             f_push = push if pushed else np.zeros(3)
             applied = rec.record_torques(sim, i, tau, f_push)
             sim.set_trunk_force(f_push)
-            sim.step(applied)
+            sim.step(applied, clamped=True)
     except ControllerError as exc:  # a plugin controller raised or answered nonsense: the rollout ends here
         rec.n = max(rec.n - 1, 0)   # the tick it failed in did not complete
         return "controller_failed", str(exc)

@@ -249,6 +249,10 @@ class Simulation:
             self._id_select[k, np.arange(3), ids.joint_dof_adr[3 * k:3 * k + 3]] = 1.0
         # qpos, qvel of the last mj_forward this class made (see step()).
         self._forwarded: tuple[bytes, bytes] | None = None
+        # The robot-terrain contacts (_active_terrain_contacts) and the qpos they were found at: several
+        # methods read them each tick, and they depend on the configuration alone.
+        self._contacts_at: bytes | None = None
+        self._contacts: list[tuple[int, int, float, int, int, int]] = []
 
     def _forward(self) -> None:
         """``mj_forward``, remembering the (qpos, qvel) it was made at for :meth:`step`."""
@@ -419,10 +423,12 @@ class Simulation:
         clipped = np.minimum(np.maximum(tau, self._neg_torque_limit), self.torque_limit_nm)  # np.clip's formula
         return clipped, int(np.count_nonzero(clipped != tau))
 
-    def step(self, torques_nm: np.ndarray, n_substeps: int | None = None) -> int:
+    def step(self, torques_nm: np.ndarray, n_substeps: int | None = None, *, clamped: bool = False) -> int:
         """Hold (12,) joint torques, N m, for ``n_substeps`` physics steps (default: one control period).
 
         Torques beyond the motor limits are clipped. Returns the number of clipped joints.
+        ``clamped``: the torques are :meth:`clamp_torques`'s answer already (a loop that records
+        them clipped): applied as they are, and 0 returned.
         Afterwards the data is forwarded (``mj_forward``) at the new state, so kinematics,
         contacts and contact forces describe it (``mj_step`` alone leaves them one physics
         step behind).
@@ -436,7 +442,7 @@ class Simulation:
             SimulationError: the torques are not finite or the simulation diverged.
         """
         m, d = self.model, self.data
-        clipped, n_saturated = self.clamp_torques(torques_nm)
+        clipped, n_saturated = (torques_nm, 0) if clamped else self.clamp_torques(torques_nm)
         if self._ctrl_joints is not None:
             self._ctrl_joints[...] = clipped
         else:
@@ -472,7 +478,7 @@ class Simulation:
         self._refresh()
         feet = [False] * N_FEET
         trunk_contact = False
-        for _, role, _, _ in self._active_terrain_contacts():
+        for _, role, _, _, _, _ in self._active_terrain_contacts():
             if role >= 0:
                 feet[role] = True
             else:
@@ -491,28 +497,35 @@ class Simulation:
             trunk_contact=trunk_contact,
         )
 
-    def _active_terrain_contacts(self) -> list[tuple[int, int, float, int]]:
-        """(contact index, role, sign, efc address) for each robot-terrain contact in the solver.
+    def _active_terrain_contacts(self) -> list[tuple[int, int, float, int, int, int]]:
+        """(contact index, role, sign, efc address, robot geom, terrain geom) for each robot-terrain contact
+        in the solver, in MuJoCo's contact order.
 
         ``role`` is the foot's leg index, or CONTACT_ROBOT for any other robot geom.
         ``sign`` is +1 when the robot geom is the contact's geom2: MuJoCo's contact force,
         rotated to the world frame, is the force geom1 applies on geom2. One pass over
-        plain lists (a handful of contacts: cheaper than numpy's per-call cost).
+        plain lists (a handful of contacts: cheaper than numpy's per-call cost), made once per
+        configuration: which contacts the solver holds depends on qpos alone (the scene has no mocap bodies), and the state,
+        the contact forces, the bodies touching and the strikes all read them every tick.
+        The list is shared: do not modify it.
         """
+        at = self._qpos.tobytes()
+        if at == self._contacts_at:
+            return self._contacts
         d = self.data
-        if d.ncon == 0:
-            return []
-        con = d.contact
-        role = self._ids.contact_role
         found = []
-        for i, ((g1, g2), adr) in enumerate(zip(con.geom.tolist(), con.efc_address.tolist())):
-            if adr < 0:
-                continue
-            r1, r2 = role[g1], role[g2]
-            if r1 == CONTACT_TERRAIN and r2 >= CONTACT_ROBOT:
-                found.append((i, r2, 1.0, adr))
-            elif r2 == CONTACT_TERRAIN and r1 >= CONTACT_ROBOT:
-                found.append((i, r1, -1.0, adr))
+        if d.ncon > 0:
+            con = d.contact
+            role = self._ids.contact_role
+            for i, ((g1, g2), adr) in enumerate(zip(con.geom.tolist(), con.efc_address.tolist())):
+                if adr < 0:
+                    continue
+                r1, r2 = role[g1], role[g2]
+                if r1 == CONTACT_TERRAIN and r2 >= CONTACT_ROBOT:
+                    found.append((i, r2, 1.0, adr, g2, g1))
+                elif r2 == CONTACT_TERRAIN and r1 >= CONTACT_ROBOT:
+                    found.append((i, r1, -1.0, adr, g1, g2))
+        self._contacts_at, self._contacts = at, found
         return found
 
     def contact_forces_world(self) -> np.ndarray:
@@ -530,7 +543,7 @@ class Simulation:
         if not (self._contacts_3d and self.model.opt.cone == ELLIPTIC_CONE):
             forces = np.zeros((N_FEET, 3))
             wrench = self._contact_wrench
-            for i, k, sign, _ in found:
+            for i, k, sign, _, _, _ in found:
                 mujoco.mj_contactForce(self.model, d, i, wrench)
                 forces[k] += sign * con.frame[i].reshape(3, 3).T @ wrench[:3]
             return forces
@@ -538,7 +551,7 @@ class Simulation:
         # float arithmetic on a handful of contacts beats numpy's per-call cost.
         frames, efc = con.frame.tolist(), d.efc_force.tolist()
         rows = [[0.0, 0.0, 0.0] for _ in range(N_FEET)]
-        for i, k, sign, adr in found:
+        for i, k, sign, adr, _, _ in found:
             fn, f1, f2 = sign * efc[adr], sign * efc[adr + 1], sign * efc[adr + 2]
             # frame rows are the contact axes (normal, tangent 1, tangent 2) in world coordinates.
             n0, n1, n2, a0, a1, a2, b0, b1, b2 = frames[i]
@@ -691,21 +704,9 @@ class Simulation:
         ``MeasuredState.trunk_contact`` says whether there is any; this says which (``"trunk"``,
         ``"FR_shank"``, ``"HL_thigh"``, ...). A contact counts once the solver holds it.
         """
-        d = self.data
-        if d.ncon == 0:
-            return ()
-        con = d.contact
-        role, body_name = self._ids.contact_role, self._geom_body_name
-        names: set[str] = set()
-        for (g1, g2), adr in zip(con.geom.tolist(), con.efc_address.tolist()):
-            if adr < 0:
-                continue
-            r1, r2 = role[g1], role[g2]
-            if r1 == CONTACT_TERRAIN and r2 == CONTACT_ROBOT:
-                names.add(body_name[g2])
-            elif r2 == CONTACT_TERRAIN and r1 == CONTACT_ROBOT:
-                names.add(body_name[g1])
-        return tuple(sorted(names))
+        body_name = self._geom_body_name
+        return tuple(sorted({body_name[g] for _, role, _, _, g, _ in self._active_terrain_contacts()
+                             if role == CONTACT_ROBOT}))
 
     def obstacle_strikes(self) -> tuple[ObstacleStrike, ...]:
         """The robot's contacts with obstacles now (see :class:`ObstacleStrike`), in MuJoCo's contact order.
@@ -717,21 +718,15 @@ class Simulation:
         named by the nearest gap edge (a wall) or the gap containing the point (the floor).
         A contact counts once the solver holds it.
         """
-        d = self.data
-        if d.ncon == 0 or not self._obstacle_geom:
+        if not self._obstacle_geom:
             return ()
-        con = d.contact
-        role, obstacle = self._ids.contact_role, self._obstacle_geom
+        contacts = self._active_terrain_contacts()
+        if not contacts:
+            return ()
+        con = self.data.contact
+        obstacle = self._obstacle_geom
         found: list[ObstacleStrike] = []
-        for i, ((g1, g2), adr) in enumerate(zip(con.geom.tolist(), con.efc_address.tolist())):
-            if adr < 0:
-                continue
-            if role[g1] == CONTACT_TERRAIN and role[g2] >= CONTACT_ROBOT:
-                terrain_geom, robot_geom = g1, g2
-            elif role[g2] == CONTACT_TERRAIN and role[g1] >= CONTACT_ROBOT:
-                terrain_geom, robot_geom = g2, g1
-            else:
-                continue
+        for i, _, _, _, robot_geom, terrain_geom in contacts:
             what = obstacle.get(terrain_geom)
             if what is None:
                 continue
