@@ -72,8 +72,8 @@ class LandingBalance:
         self.com_height = robot.com_height_stand_m
         self.t = tuning
         self.basis = _pyramid_basis(tuning.landing_friction_fraction * mu)
+        self._basis_rows = self.basis.tolist()
         self._systems: dict[int, np.ndarray] = {}
-        self._gravity_up = np.array([0.0, 0.0, GRAVITY_MPS2])
 
     def _system(self, n: int) -> np.ndarray:
         """The (6 + 4n, 4n) least-squares matrix for n stance feet; its force and regulariser rows are constant."""
@@ -88,45 +88,55 @@ class LandingBalance:
     def forces(self, ms: MeasuredState, stance: np.ndarray) -> np.ndarray:
         """(4, 3) ground forces on the robot, world frame, N (zero for feet not in stance)."""
         t = self.t
-        idx = np.flatnonzero(stance)
-        out = np.zeros((N_FEET, 3))
-        if idx.size == 0:
-            return out
-        c, v = ms.com_pos_world_m, ms.com_vel_world_mps
-        feet = ms.foot_pos_world_m[idx]
-        n = idx.size
-        a = np.empty(3)
+        on = stance.tolist()
+        idx = [k for k in range(N_FEET) if on[k]]
+        n = len(idx)
+        if n == 0:
+            return np.zeros((N_FEET, 3))
+        # Plain float arithmetic on the 3-vectors (each numpy call on them costs more than its arithmetic), in
+        # numpy's order of operations; the products with a matrix stay numpy's (BLAS rounds them its own way).
+        cx, cy, cz = ms.com_pos_world_m.tolist()
+        vx, vy, vz = ms.com_vel_world_mps.tolist()
+        all_feet = ms.foot_pos_world_m.tolist()
+        feet = [all_feet[k] for k in idx]
+        # The feet's centroid as sum / n, summed foot by foot as numpy's sum over axis 0 does.
+        sx, sy, sz = feet[0]
+        for px, py, pz in feet[1:]:
+            sx, sy, sz = sx + px, sy + py, sz + pz
         gain_xy = t.landing_kp_xy if n >= 3 else 0.0
-        # The feet's centroid as sum / n: np.mean's own arithmetic (the same numbers) without its per-call cost.
-        centroid = feet.sum(axis=0) / n
-        a[:2] = gain_xy * (centroid[:2] - c[:2]) - t.landing_kd_xy * v[:2]
-        z_des = float(centroid[2]) + self.com_height
-        a[2] = min(t.landing_kp_z * (z_des - c[2]) - t.landing_kd_z * v[2], t.landing_accel_max_mps2)
+        ax = gain_xy * (sx / n - cx) - t.landing_kd_xy * vx
+        ay = gain_xy * (sy / n - cy) - t.landing_kd_xy * vy
+        z_des = sz / n + self.com_height
+        az = min(t.landing_kp_z * (z_des - cz) - t.landing_kd_z * vz, t.landing_accel_max_mps2)
         R = ms.R_world_body
         R_des = so3.exp(np.array([0.0, 0.0, math.atan2(R[1, 0], R[0, 0])]))
         alpha_body = t.landing_kp_rot * so3.log(R.T @ R_des) - t.landing_kd_rot * ms.omega_body_radps
-        force = self.m * (a + self._gravity_up)
-        torque = R @ (self.inertia @ alpha_body)
+        m, g = self.m, GRAVITY_MPS2
+        w = t.landing_torque_weight
+        tx, ty, tz = (R @ (self.inertia @ alpha_body)).tolist()
         # Rows: the force (3), the weighted moment about the COM (3), the regulariser (4n).
         A = self._system(n)
-        # Moment of each pyramid edge e of foot k, (p_k - c) x e, all feet and edges at once
-        # (written out: np.cross costs more than the whole NNLS at this size).
-        r = feet - c
-        rx, ry, rz = r[:, 0:1], r[:, 1:2], r[:, 2:3]                               # (n, 1)
-        ex, ey, ez = self.basis                                                    # (4,) each
-        w = t.landing_torque_weight
-        A[3] = (w * (ry * ez - rz * ey)).ravel()
-        A[4] = (w * (rz * ex - rx * ez)).ravel()
-        A[5] = (w * (rx * ey - ry * ex)).ravel()
+        # Moment of each pyramid edge e of foot k, (p_k - c) x e, weighted, foot-major.
+        ex, ey, ez = self._basis_rows
+        mx, my, mz = [], [], []
+        for px, py, pz in feet:
+            rx, ry, rz = px - cx, py - cy, pz - cz
+            mx += [w * (ry * ez[e] - rz * ey[e]) for e in range(4)]
+            my += [w * (rz * ex[e] - rx * ez[e]) for e in range(4)]
+            mz += [w * (rx * ey[e] - ry * ex[e]) for e in range(4)]
+        A[3], A[4], A[5] = mx, my, mz
         b = np.zeros(6 + 4 * n)
-        b[:3] = force
-        b[3:6] = t.landing_torque_weight * torque
+        b[:6] = (m * ax, m * ay, m * (az + g), w * tx, w * ty, w * tz)
         lam, _ = nnls(A, b, maxiter=50 * 4 * n)
-        f = (self.basis @ lam.reshape(n, 4).T).T
-        fz = f[:, 2]
-        f *= np.where(fz > t.landing_force_max_n, t.landing_force_max_n / np.maximum(fz, 1e-9), 1.0)[:, None]
-        out[idx] = f
-        return out
+        f = (self.basis @ lam.reshape(n, 4).T).T.tolist()
+        f_max = t.landing_force_max_n
+        out = [[0.0, 0.0, 0.0] for _ in range(N_FEET)]
+        for k, (fx, fy, fz) in zip(idx, f):
+            if fz > f_max:                      # the normal force capped, the force scaled along
+                scale = f_max / max(fz, 1e-9)
+                fx, fy, fz = fx * scale, fy * scale, fz * scale
+            out[k] = [fx, fy, fz]
+        return np.array(out)
 
 
 class LandingPhase:
@@ -166,14 +176,17 @@ class LandingPhase:
 
     def torques(self, tick: int, obs: Observation) -> np.ndarray:
         sim, seen = self.sim, obs.state
-        # Feet still in the air reach for the ground; feet down carry the balance wrench.
-        q_reach = reach_ground_pose(sim, seen, self.robot, self.tuning, self.terrain, self.landing_ground_z)
-        tau = sim.joint_pd(q_reach, self.kp, self.kd)
         stance = seen.foot_contact
-        if stance.any():
-            f = self.balance.forces(seen, stance)
-            tau_stance = (sim.gravity_coriolis_torques()
-                          - np.einsum("kij,ki->j", sim.foot_jacobians_world(), f)
-                          - self.tuning.landing_stance_kd * seen.joint_vel_radps)
-            tau = np.where(np.repeat(stance, 3), tau_stance, tau)
-        return tau
+        # Feet still in the air reach for the ground (none: the reach is not worked out); feet down carry the
+        # balance wrench.
+        down = stance.tolist()
+        if not all(down):
+            q_reach = reach_ground_pose(sim, seen, self.robot, self.tuning, self.terrain, self.landing_ground_z)
+            tau = sim.joint_pd(q_reach, self.kp, self.kd)
+            if not any(down):
+                return tau
+        f = self.balance.forces(seen, stance)
+        tau_stance = (sim.gravity_coriolis_torques()
+                      - np.einsum("kij,ki->j", sim.foot_jacobians_world(), f)
+                      - self.tuning.landing_stance_kd * seen.joint_vel_radps)
+        return tau_stance if all(down) else np.where(np.repeat(stance, 3), tau_stance, tau)
