@@ -179,3 +179,18 @@ def test_log_scalar_path_at_pi_and_non_finite() -> None:
     with np.errstate(invalid="ignore"):
         np.testing.assert_array_equal(so3.log(bad), so3.log(bad[None])[0])
         np.testing.assert_array_equal(so3.exp(np.array([np.inf, 0.0, 0.0])), so3.exp(np.array([[np.inf, 0.0, 0.0]]))[0])
+
+
+def test_angle_scalar_path_equals_vectorised() -> None:
+    """angle of one (3, 3) matrix (scalar path) equals the batched angle bit for bit, near 0 and pi, off
+    orthonormal by rounding; a non-finite matrix gives what the batched angle gives."""
+    rng = np.random.default_rng(14)
+    angles = np.concatenate([rng.uniform(0.0, np.pi, 200), 10.0 ** rng.uniform(-12, -3, 100),
+                             np.pi - 10.0 ** rng.uniform(-15, -2, 100)])
+    R = so3.exp(_random_unit(rng, len(angles)) * angles[:, None])
+    R[::2] += 1e-12 * rng.normal(size=R[::2].shape)
+    np.testing.assert_array_equal(_one_by_one(so3.angle, R), so3.angle(R))
+    bad = np.eye(3)
+    bad[2, 2] = np.inf
+    with np.errstate(invalid="ignore"):
+        np.testing.assert_array_equal(so3.angle(bad), so3.angle(bad[None])[0])

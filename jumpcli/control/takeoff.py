@@ -180,6 +180,20 @@ class TrackingState:
                 fields[name] = _frozen_array(value, name, shape, float)
 
     @classmethod
+    def _of_frozen(cls, copied: tuple[str, ...] = (), **fields: np.ndarray) -> TrackingState:
+        """Build from ``fields`` (every field by name) that already are what :meth:`__post_init__` makes
+        (read-only float or bool arrays of the right shapes owning their data: a MeasuredState's), shared
+        and not checked again; those named in ``copied`` (float arrays) are checked and frozen as copies.
+        The per-tick path of :func:`jumpcli.run.track.observe`."""
+        shapes = {"R_world_body": (3, 3), "omega_body_radps": (3,), "com_pos_world_m": (3,),
+                  "com_vel_world_mps": (3,), "foot_pos_world_m": (N_FEET, 3)}
+        for name in copied:
+            fields[name] = _frozen_array(fields[name], name, shapes[name])
+        self = object.__new__(cls)
+        self.__dict__.update(fields)
+        return self
+
+    @classmethod
     def from_plan(cls, tracking: Tracking, k: int, contact: np.ndarray | None = None) -> TrackingState:
         """The state exactly on plan sample ``k`` (measured contact = planned contact unless given)."""
         return cls(com_pos_world_m=tracking.com_pos_m[k], R_world_body=tracking.R[k],

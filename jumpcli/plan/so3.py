@@ -152,6 +152,10 @@ def angle(R: np.ndarray) -> np.ndarray:
         (...) angle [rad].
     """
     R = np.asarray(R, dtype=float)
+    if R.shape == (3, 3):
+        single = _vee_angle_single(R)
+        if single is not None:
+            return np.float64(single[3])
     s = np.linalg.norm(vee(R), axis=-1)  # = sin(theta)
     c = 0.5 * (np.trace(R, axis1=-2, axis2=-1) - 1.0)  # = cos(theta)
     return np.arctan2(s, c)
@@ -204,20 +208,31 @@ def log(R: np.ndarray) -> np.ndarray:
     return phi
 
 
+def _vee_angle_single(R: np.ndarray) -> tuple[float, float, float, float, list[list[float]]] | None:
+    """``vee(R)`` and :func:`angle` of one (3, 3) matrix in float arithmetic, step by step as the vectorised
+    code (the same numbers), with ``R``'s rows as lists; None if ``R`` is not finite (left to numpy)."""
+    rows = R.tolist()
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rows
+    if not math.isfinite(r00 + r01 + r02 + r10 + r11 + r12 + r20 + r21 + r22):
+        return None
+    sx, sy, sz = 0.5 * (r21 - r12), 0.5 * (r02 - r20), 0.5 * (r10 - r01)  # vee(R) = sin(theta) a
+    # numpy's arctan2 on floats (0.5 us) rather than math.atan2: numpy may use its own SIMD
+    # arctan2 (it does with AVX-512), 1 ulp off libm's in some 8 % of cases, and a 1-ulp change in
+    # eta moves the VBOC's QP answer by up to ~1e-5 N; this keeps both paths' angle identical.
+    theta = float(np.arctan2(math.sqrt(sx * sx + sy * sy + sz * sz), 0.5 * (r00 + r11 + r22 - 1.0)))
+    return sx, sy, sz, theta, rows
+
+
 def _log_single(R: np.ndarray) -> np.ndarray | None:
     """:func:`log` of one (3, 3) matrix in float arithmetic, step by step as the vectorised code.
 
     Returns None (the caller then takes the vectorised path) for a non-finite matrix or
     one so far from a rotation that the near-pi axis is undefined.
     """
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
-    if not math.isfinite(r00 + r01 + r02 + r10 + r11 + r12 + r20 + r21 + r22):
+    single = _vee_angle_single(R)
+    if single is None:
         return None
-    sx, sy, sz = 0.5 * (r21 - r12), 0.5 * (r02 - r20), 0.5 * (r10 - r01)  # vee(R) = sin(theta) a
-    # angle(R). numpy's arctan2 on floats (0.5 us) rather than math.atan2: numpy may use its own SIMD
-    # arctan2 (it does with AVX-512), 1 ulp off libm's in some 8 % of cases, and a 1-ulp change in
-    # eta moves the VBOC's QP answer by up to ~1e-5 N; this keeps both paths' angle identical.
-    theta = float(np.arctan2(math.sqrt(sx * sx + sy * sy + sz * sz), 0.5 * (r00 + r11 + r22 - 1.0)))
+    sx, sy, sz, theta, ((r00, r01, r02), (r10, r11, r12), (r20, r21, r22)) = single
     if theta > _NEAR_PI_SWITCH_RAD:
         cos_t = math.cos(theta)
         d = 1.0 - cos_t

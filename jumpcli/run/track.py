@@ -304,8 +304,12 @@ def observe(measured: MeasuredState, noise: StateNoise | None = None,
     omega = measured.omega_body_radps if omega_body_radps is None else np.asarray(omega_body_radps, dtype=float)
     R_seen = measured.R_world_body if R_world_body is None else np.asarray(R_world_body, dtype=float)
     if noise is None or noise.is_zero:
-        return Observation(state=measured, tracking=TrackingState(
-            com_pos_world_m=measured.com_pos_world_m, R_world_body=R_seen,
+        # The measured state's arrays are frozen already; the angular velocity and attitude given are
+        # checked and frozen as copies.
+        given = (("R_world_body",) if R_world_body is not None else ()) + (
+            ("omega_body_radps",) if omega_body_radps is not None else ())
+        return Observation(state=measured, tracking=TrackingState._of_frozen(
+            given, com_pos_world_m=measured.com_pos_world_m, R_world_body=R_seen,
             com_vel_world_mps=measured.com_vel_world_mps, omega_body_radps=omega,
             foot_pos_world_m=measured.foot_pos_world_m, foot_contact=measured.foot_contact,
             joint_pos_rad=measured.joint_pos_rad, R_world_trunk=measured.R_world_body))
