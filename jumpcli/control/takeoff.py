@@ -227,11 +227,13 @@ class ForceCommand:
 
     @classmethod
     def _solved(cls, forces_world_n: np.ndarray, planned_forces_world_n: np.ndarray,
-                error_state: np.ndarray) -> "ForceCommand":
-        """The closed-form VBOC's command, built without the frozen ``__init__``'s per-field setattr (per tick)."""
+                error_state: np.ndarray, qp_status: str = "solved", qp_iterations: int = 0) -> "ForceCommand":
+        """A solved QP's command (the closed form's by default: "solved", no iterations), built without the
+        frozen ``__init__``'s per-field setattr (per tick)."""
         self = object.__new__(cls)
         self.__dict__.update(forces_world_n=forces_world_n, planned_forces_world_n=planned_forces_world_n,
-                             qp_status="solved", qp_failed=False, qp_iterations=0, error_state=error_state)
+                             qp_status=qp_status, qp_failed=False, qp_iterations=qp_iterations,
+                             error_state=error_state)
         return self
 
 
@@ -461,6 +463,11 @@ class VBOCController:
         self._bands = [list(zip(lo, hi)) for lo, hi in zip(self._lo_z_rows, self._hi_z_rows)]
         self._x0 = np.zeros(N_CONTROL)
         self._y0 = np.zeros(_N_ROWS)
+        # The tick's row bounds [l; u] (2, 40), rewritten every tick (OSQP copies them in): views of the
+        # cone rows per foot (2, 4, 7) and of the torque rows (2, 4, 3).
+        self._lu = np.empty((2, _N_ROWS))
+        self._lu_cone = self._lu[:, :_N_CONE_ROWS].reshape(2, N_FEET, ROWS_PER_FOOT)
+        self._lu_tau = self._lu[:, _N_CONE_ROWS:].reshape(2, N_FEET, TORQUE_ROWS_PER_FOOT)
 
         P_qp = sparse.csc_matrix((self._P_x[0], (self._P_rows, self._P_cols)), shape=(N_CONTROL, N_CONTROL))
         assert P_qp.nnz == len(self._P_rows)  # explicit zeros kept: the pattern never changes
@@ -580,20 +587,28 @@ class VBOCController:
         # A finite sum means every entry is finite; only a non-finite sum needs the entrywise check.
         if not math.isfinite(q.sum()) and not np.isfinite(q).all():
             return self._fallback(f_d, stance, s, "nonfinite error state", 0)
-        lu_cone = np.where(stance[:, None], self._lu_stance[k], self._lu_swing[k]).reshape(2, _N_CONE_ROWS)
-        lu_tau = np.full((2, N_FEET, TORQUE_ROWS_PER_FOOT), _OSQP_INFTY)
-        lu_tau[0] = -_OSQP_INFTY
+        all_down = bool(stance.all())
+        lu, lu_cone, lu_tau = self._lu, self._lu_cone, self._lu_tau
+        if all_down:
+            lu_cone[...] = self._lu_stance[k]
+        else:
+            np.copyto(lu_cone, np.where(stance[:, None], self._lu_stance[k], self._lu_swing[k]))
         A_x = None
-        if torque_block is not None:
+        if torque_block is None:
+            lu_tau[0], lu_tau[1] = -_OSQP_INFTY, _OSQP_INFTY
+        else:
             # -1 <= M (f_d + du) <= 1 for the feet in stance: the motors' limits, so that no joint
             # saturates and turns the force asked for into another (a pushing leg at its knee's limit
             # loses the horizontal force and pitches the trunk).
             Mf = np.einsum("kij,kj->ki", torque_block, f_d)
-            lu_tau[0] = np.where(stance[:, None], -1.0 - Mf, -_OSQP_INFTY)
-            lu_tau[1] = np.where(stance[:, None], 1.0 - Mf, _OSQP_INFTY)
+            if all_down:
+                np.subtract(-1.0, Mf, out=lu_tau[0])
+                np.subtract(1.0, Mf, out=lu_tau[1])
+            else:
+                lu_tau[0] = np.where(stance[:, None], -1.0 - Mf, -_OSQP_INFTY)
+                lu_tau[1] = np.where(stance[:, None], 1.0 - Mf, _OSQP_INFTY)
             A_x = self._A_x
             A_x[self._A_tau_index] = torque_block.reshape(N_FEET, 9)
-        lu = np.concatenate([lu_cone, lu_tau.reshape(2, -1)], axis=1)
         solver = self._osqp
         with _OsqpOutputToStderr():
             if (self._P_varies and k != self._P_k) or A_x is not None:
@@ -616,8 +631,7 @@ class VBOCController:
         if status not in _SOLVED_STATUSES:
             return self._fallback(f_d, stance, s, status, iters)
         f = self._clip_to_cone(k, solver.solution.x.tolist(), stance.tolist())
-        return ForceCommand(forces_world_n=f, planned_forces_world_n=f_d.copy(), qp_status=status, qp_failed=False,
-                            qp_iterations=iters, error_state=s)
+        return ForceCommand._solved(f, f_d.copy(), s, status, iters)
 
     def _project(self, k: int, du_lqr: np.ndarray, stance: list[bool]) -> np.ndarray:
         """(4, 3) the closed-form answer: ``f_d + du_lqr`` projected onto ``U`` per stance foot, 0 in swing."""

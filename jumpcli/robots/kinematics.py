@@ -78,19 +78,21 @@ class LegGeometry:
         d = (-radius_m * R[2][0], -radius_m * R[2][1], -radius_m * R[2][2])      # R^T (0, 0, -r)
         J = self._jacobian_rows(np.asarray(q, dtype=float).reshape(N_JOINTS).tolist(), d)
         w = np.asarray(inv_torque_limit, dtype=float).reshape(N_JOINTS).tolist()
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
         out = []
-        for k in range(N_FEET):
-            Jk = J[k]
-            rows = []
-            for j in range(3):
-                a, b, c = Jk[0][j], Jk[1][j], Jk[2][j]          # column j, trunk frame
-                s = w[3 * k + j]
-                rows.append([s * (r0 * a + r1 * b + r2 * c) for r0, r1, r2 in R])   # (R @ column j) / tau_max
-            out.append(rows)
+        for k, ((x0, x1, x2), (y0, y1, y2), (z0, z1, z2)) in enumerate(J):
+            s0, s1, s2 = w[3 * k], w[3 * k + 1], w[3 * k + 2]
+            # Row j: (R @ column j of J_k) / tau_max, column j = (x_j, y_j, z_j) in the trunk frame.
+            out.append(((s0 * (r00 * x0 + r01 * y0 + r02 * z0), s0 * (r10 * x0 + r11 * y0 + r12 * z0),
+                         s0 * (r20 * x0 + r21 * y0 + r22 * z0)),
+                        (s1 * (r00 * x1 + r01 * y1 + r02 * z1), s1 * (r10 * x1 + r11 * y1 + r12 * z1),
+                         s1 * (r20 * x1 + r21 * y1 + r22 * z1)),
+                        (s2 * (r00 * x2 + r01 * y2 + r02 * z2), s2 * (r10 * x2 + r11 * y2 + r12 * z2),
+                         s2 * (r20 * x2 + r21 * y2 + r22 * z2))))
         return np.array(out)
 
     def _jacobian_rows(self, q: list[float], d: tuple[float, float, float]) -> list:
-        """:meth:`jacobian` as nested lists ``J[k][xyz][joint]`` (plain floats, leg by leg)."""
+        """:meth:`jacobian` as nested sequences ``J[k][xyz][joint]`` (plain floats, leg by leg)."""
         d0, d1, d2 = d
         out = []
         for k, (ax, ay, az, lat, l1, l2, br, s0, s1, s2, *_rng) in enumerate(self._scalar_legs):
@@ -105,7 +107,8 @@ class LegGeometry:
             col0 = (0.0, -lat * n0 - z * c0 - d2, lat * c0 - z * n0 + d1)
             col1 = (dx1 + yx, -dz1 * n0 + yy, dz1 * c0 + c0 * d0)
             col2 = (dx2 + yx, -dz2 * n0 + yy, dz2 * c0 + c0 * d0)
-            out.append([[s0 * col0[i], s1 * col1[i], s2 * col2[i]] for i in range(3)])
+            out.append(((s0 * col0[0], s1 * col1[0], s2 * col2[0]), (s0 * col0[1], s1 * col1[1], s2 * col2[1]),
+                        (s0 * col0[2], s1 * col1[2], s2 * col2[2])))
         return out
 
     def retract(self, q: np.ndarray, length_m: float) -> np.ndarray:
