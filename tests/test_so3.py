@@ -194,3 +194,10 @@ def test_angle_scalar_path_equals_vectorised() -> None:
     bad[2, 2] = np.inf
     with np.errstate(invalid="ignore"):
         np.testing.assert_array_equal(so3.angle(bad), so3.angle(bad[None])[0])
+
+
+def test_cross3_equals_numpy_cross() -> None:
+    """cross3 of two 3-vectors equals np.cross bit for bit."""
+    rng = np.random.default_rng(15)
+    for a, b in zip(rng.normal(size=(500, 3)) * 10.0 ** rng.uniform(-8, 8, (500, 1)), rng.normal(size=(500, 3))):
+        np.testing.assert_array_equal(so3.cross3(a, b), np.cross(a, b))

@@ -24,6 +24,7 @@ from jumpcli.control.flight import LegRetraction
 from jumpcli.control.phase import Observation, PhaseEnd, smoothstep
 from jumpcli.control.takeoff import Controller, ForceCommand
 from jumpcli.control.tuning import TrackTuning
+from jumpcli.plan import so3
 from jumpcli.plan.planner import Plan
 from jumpcli.sim.simulation import MeasuredState, Simulation
 
@@ -129,7 +130,7 @@ class TakeoffSwing:
                     vel = np.zeros(3)
             J = jac[i][:, cols]
             p = ms.foot_pos_world_m[i]
-            v_foot = qvel[0:3] + np.cross(w_world, p - trunk) + J @ ms.joint_vel_radps[cols]
+            v_foot = qvel[0:3] + so3.cross3(w_world, p - trunk) + J @ ms.joint_vel_radps[cols]
             force = self.kp * (target - p) + self.kd * (vel - v_foot)
             tau[cols] = bias[cols] + J.T @ force
         return tau

@@ -24,6 +24,7 @@ import math
 import numpy as np
 
 __all__ = [
+    "cross3",
     "hat",
     "vee",
     "exp",
@@ -45,6 +46,14 @@ _SMALL_ANGLE_RAD = 1e-4
 # part carries 2 sin(theta) ~ (pi - theta), so dividing by it loses all precision
 # near pi, while the symmetric part carries (1 - cos theta) ~ 2 there.
 _NEAR_PI_SWITCH_RAD = 2.0
+
+
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross(a, b)`` of two (3,) vectors, written out in plain floats: the same operations, so the same
+    numbers, without np.cross's per-call overhead (several times the arithmetic at this size)."""
+    a0, a1, a2 = np.asarray(a, dtype=float).tolist()
+    b0, b1, b2 = np.asarray(b, dtype=float).tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 def hat(v: np.ndarray) -> np.ndarray:

@@ -430,7 +430,7 @@ class _Problem:
             w = x[9:12]
             w_dot = (ref.x_ref[k + 1, 9:12] - w) / dt_s[k]
             b = np.zeros(6)
-            b[3:] = R @ (I @ w_dot + _cross3(w, I @ w))
+            b[3:] = R @ (I @ w_dot + so3.cross3(w, I @ w))
             A = np.zeros((6, 3 * down.size))
             for j, i in enumerate(down):
                 s_idx = self._seg_of[(k, int(i))]
@@ -440,7 +440,7 @@ class _Problem:
                 r = foot - x[0:3]
                 A[0:3, 3 * j:3 * j + 3] = np.eye(3)
                 A[3:6, 3 * j:3 * j + 3] = [[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]]
-                b[3:] -= _cross3(r, F[k, i])
+                b[3:] -= so3.cross3(r, F[k, i])
             if np.linalg.matrix_rank(A) < 6:
                 continue
             d = np.linalg.lstsq(A, b, rcond=None)[0]
@@ -587,14 +587,6 @@ def _landing_attitude(ref: Reference) -> np.ndarray:
     R_end = np.asarray(ref.R_ref[0], dtype=float) @ so3.rotation_about_axis(np.asarray(ref.axis_body, dtype=float),
                                                                           ref.angle_total_rad)
     return so3.rot_z(math.atan2(R_end[1, 0], R_end[0, 0]))
-
-
-def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``np.cross(a, b)`` of two 3-vectors, written out in plain floats (the same operations, so the same
-    numbers): np.cross's per-call overhead was most of :meth:`_Problem._force_guess`."""
-    a0, a1, a2 = a.tolist()
-    b0, b1, b2 = b.tolist()
-    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 def solver_options(solver: str, max_iter: int) -> dict:
