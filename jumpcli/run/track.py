@@ -519,8 +519,11 @@ def _run_phases(sim: Simulation, phases: Sequence[tuple[int, Phase]], rec: _Reco
     assert isinstance(takeoff, TakeoffPhase)
     attitude = _WholeRobotAttitude(dt_s)
     push = options.push_vector_n
+    has_push = bool(push.any())
     push_on = int(round(options.push_start_s / dt_s))
     push_off = push_on + int(round(options.push_duration_s / dt_s))
+    no_push = np.zeros(3)
+    pushing = True          # whether the trunk force last set may be non-zero (set at the first tick)
 
     def begin(index: int, i: int, ms: MeasuredState, omega_c: np.ndarray | None) -> tuple[int, Phase]:
         code, phase = phases[index]
@@ -562,10 +565,12 @@ def _run_phases(sim: Simulation, phases: Sequence[tuple[int, Phase]], rec: _Reco
             if code == PHASE_TAKEOFF:
                 rec.takeoff(i, takeoff.last, ms, (time.perf_counter() - t0) * 1e6)
             # ---- the push (a disturbance) and the step
-            pushed = ph.takeoff_start >= 0 and push.any() and push_on <= i - ph.takeoff_start < push_off
-            f_push = push if pushed else np.zeros(3)
+            pushed = has_push and ph.takeoff_start >= 0 and push_on <= i - ph.takeoff_start < push_off
+            f_push = push if pushed else no_push
             applied = rec.record_torques(sim, i, tau, f_push)
-            sim.set_trunk_force(f_push)
+            if pushed or pushing:       # the force held stays until changed: set only when it may change
+                sim.set_trunk_force(f_push)
+                pushing = pushed
             sim.step(applied, clamped=True)
     except ControllerError as exc:  # a plugin controller raised or answered nonsense: the rollout ends here
         rec.n = max(rec.n - 1, 0)   # the tick it failed in did not complete
