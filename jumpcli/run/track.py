@@ -560,10 +560,14 @@ def _run_phases(sim: Simulation, phases: Sequence[tuple[int, Phase]], rec: _Reco
                     return "ok", ""
                 k += 1
                 code, phase = begin(k, i, ms, omega_c)
+            t_seen = time.perf_counter()
             rec.state(sim, ms, code)
+            t_rec = time.perf_counter()
             tau = phase.torques(i, obs)
             if code == PHASE_TAKEOFF:
-                rec.takeoff(i, takeoff.last, ms, (time.perf_counter() - t0) * 1e6)
+                # The tick's time: state in (observation, the phase's tests) to torques out, the record's
+                # writing left out (the metrics' definition).
+                rec.takeoff(i, takeoff.last, ms, (time.perf_counter() - t_rec + t_seen - t0) * 1e6)
             # ---- the push (a disturbance) and the step
             pushed = has_push and ph.takeoff_start >= 0 and push_on <= i - ph.takeoff_start < push_off
             f_push = push if pushed else no_push
