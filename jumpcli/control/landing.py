@@ -74,6 +74,7 @@ class LandingBalance:
         self.basis = _pyramid_basis(tuning.landing_friction_fraction * mu)
         self._basis_rows = self.basis.tolist()
         self._systems: dict[int, np.ndarray] = {}
+        self._zeros = [[0.0] * (4 * n) for n in range(N_FEET + 1)]      # the regulariser rows' right-hand side
 
     def _system(self, n: int) -> np.ndarray:
         """The (6 + 4n, 4n) least-squares matrix for n stance feet; its force and regulariser rows are constant."""
@@ -124,9 +125,8 @@ class LandingBalance:
             mx += [w * (ry * ez[e] - rz * ey[e]) for e in range(4)]
             my += [w * (rz * ex[e] - rx * ez[e]) for e in range(4)]
             mz += [w * (rx * ey[e] - ry * ex[e]) for e in range(4)]
-        A[3], A[4], A[5] = mx, my, mz
-        b = np.zeros(6 + 4 * n)
-        b[:6] = (m * ax, m * ay, m * (az + g), w * tx, w * ty, w * tz)
+        A[3:6] = (mx, my, mz)
+        b = np.array([m * ax, m * ay, m * (az + g), w * tx, w * ty, w * tz] + self._zeros[n])
         lam, _ = nnls(A, b, maxiter=50 * 4 * n)
         f = (self.basis @ lam.reshape(n, 4).T).T.tolist()
         f_max = t.landing_force_max_n
