@@ -616,3 +616,16 @@ def test_obstacle_strikes_name_the_part_and_the_obstacle(terrain: Terrain, base_
     flat = Simulation(Terrain())
     flat.reset_to_stand(com_height_m=0.25)
     assert flat.state().foot_contact.all() and flat.obstacle_strikes() == ()
+
+
+def test_leg_jacobians_are_the_foot_jacobians_own_leg_blocks() -> None:
+    """leg_jacobians_world() block k equals foot_jacobians_world()'s foot k, columns of leg k, bit for bit."""
+    rng = np.random.default_rng(5)
+    sim = Simulation()
+    sim.reset_to_stand()
+    for _ in range(5):
+        sim.step(rng.normal(size=N_JOINTS) * 5.0)
+        full = sim.foot_jacobians_world()
+        blocks = sim.leg_jacobians_world()
+        for k in range(4):
+            np.testing.assert_array_equal(blocks[k], full[k][:, 3 * k:3 * k + 3])

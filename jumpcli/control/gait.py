@@ -120,7 +120,6 @@ _NU: int = 3 * N_FEET
 _ROWS_PER_FOOT: int = 5
 _SOLVED = frozenset({"solved", "solved inaccurate"})
 _OSQP_INFTY = float(osqp.constant("OSQP_INFTY"))
-_LEG = np.arange(N_FEET)
 # Damping of the swing legs' least-squares joint rates, m^2: negligible against J J^T (~0.01-0.04 m^2
 # for a bent leg), decisive only near a straight leg.
 _DLS_DAMPING = 1e-4
@@ -419,6 +418,9 @@ class MPCSolution:
 def _hat(v: np.ndarray) -> np.ndarray:
     """(..., 3, 3) skew matrices of (..., 3) vectors: hat(a) b = a x b."""
     v = np.asarray(v, dtype=float)
+    if v.shape == (3,):           # one vector (every tick): its entries written out, the same numbers
+        x, y, z = v.tolist()
+        return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
     out = np.zeros(v.shape[:-1] + (3, 3))
     out[..., 0, 1], out[..., 0, 2] = -v[..., 2], v[..., 1]
     out[..., 1, 0], out[..., 1, 2] = v[..., 2], -v[..., 0]
@@ -1037,7 +1039,7 @@ class LocomotionController:
         sim, g = self.sim, self.gait
         bias = sim.gravity_coriolis_torques()
         # (4, 3, 3): each foot's Jacobian with respect to its own leg's joints, world frame.
-        legs = sim.foot_jacobians_world().reshape(N_FEET, 3, N_FEET, 3)[_LEG, :, _LEG, :]
+        legs = sim.leg_jacobians_world()
         if g.torque_mapping == "inverse-dynamics":
             tau = sim.inverse_dynamics_torques(forces, stance)
         else:

@@ -221,6 +221,9 @@ class Simulation:
         self._jac = np.zeros((N_FEET, 3, nv))          # their Jacobians
         self._jac_blocks = tuple(self._jac)
         self._jac_rows = self._jac.reshape(3 * N_FEET, nv)
+        # leg_jacobians_world(): per foot its own leg's three joint columns, as one fancy index into _jac.
+        self._leg_jac_index = (np.arange(N_FEET)[:, None, None], np.arange(3)[None, :, None],
+                               np.asarray(ids.joint_dof_adr).reshape(N_FEET, 1, 3))
         self._jac_dot = np.zeros((N_FEET, 3, nv))      # and time derivatives (stance feet only)
         self._jac_dot_blocks = tuple(self._jac_dot)
         self._jac_dot_rows = self._jac_dot.reshape(3 * N_FEET, nv)
@@ -586,6 +589,12 @@ class Simulation:
         """
         jac, _ = self._foot_jacobians_full()
         return jac[:, :, self._ids.joint_dof_index].copy()
+
+    def leg_jacobians_world(self) -> np.ndarray:
+        """(4, 3, 3) block k: :meth:`foot_jacobians_world`'s for foot k with respect to its own leg's joints
+        (the robot file's joints ``3 k .. 3 k + 2``), world frame, m/rad."""
+        self._foot_jacobians_full()
+        return self._jac[self._leg_jac_index]
 
     # ---------------------------------------------------------------- control helpers
 
