@@ -87,7 +87,8 @@ def com_in_trunk_now(sim: Simulation, ms: MeasuredState, robot: RobotParams) -> 
     """
     centres_world = ms.foot_pos_world_m + [0.0, 0.0, robot.foot_radius_m]
     rel_trunk = (centres_world - ms.com_pos_world_m) @ ms.R_world_body
-    return np.mean(sim.leg_forward_kinematics_body(ms.joint_pos_rad) - rel_trunk, axis=0)
+    # The mean as sum / n: np.mean's own arithmetic (the same numbers) without its per-call cost.
+    return (sim.leg_forward_kinematics_body(ms.joint_pos_rad) - rel_trunk).sum(axis=0) / N_FEET
 
 
 def landing_feet_trunk(ms: MeasuredState, R_td: np.ndarray, robot: RobotParams, tuning: TrackTuning,
