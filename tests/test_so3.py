@@ -197,7 +197,8 @@ def test_angle_scalar_path_equals_vectorised() -> None:
 
 
 def test_cross3_equals_numpy_cross() -> None:
-    """cross3 of two 3-vectors equals np.cross bit for bit."""
+    """cross3 (the plain-float cross product of the NLP's force guess and the swing legs) gives np.cross's very
+    numbers, over many magnitudes."""
     rng = np.random.default_rng(15)
     for a, b in zip(rng.normal(size=(500, 3)) * 10.0 ** rng.uniform(-8, 8, (500, 1)), rng.normal(size=(500, 3))):
         np.testing.assert_array_equal(so3.cross3(a, b), np.cross(a, b))

@@ -182,15 +182,6 @@ def test_the_plan_lands_level_off_its_rotation_axis(name, bundled_plans):
     assert np.degrees(np.linalg.norm(off_axis)) < 5.0
 
 
-def test_the_written_out_cross_product_is_numpys_bit_for_bit() -> None:
-    """_cross3 (the force guess's plain-float cross product) gives np.cross's very numbers."""
-    from jumpcli.plan.trajopt import _cross3
-
-    rng = np.random.default_rng(7)
-    for a, b in zip(rng.normal(size=(200, 3)) * 50.0, rng.normal(size=(200, 3)) * 300.0):
-        assert np.array_equal(_cross3(a, b), np.cross(a, b))
-
-
 def test_a_plan_does_not_depend_on_what_the_process_planned_before():
     """A pronk onto a platform planned before and after a pronk over open ground (one built NLP serves both) gets
     the same solution bit for bit: fatrop once restarted with its default options when the set of bounded
