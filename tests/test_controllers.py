@@ -387,7 +387,8 @@ def test_vboc_clipping_equals_numpy_clip(plan_with_swing: Plan) -> None:
 
 
 def test_vboc_extension_calls_equal_the_osqp_wrapper(plan_with_swing: Plan) -> None:
-    """Talking to OSQP's extension object gives bit-identical commands to going through osqp.OSQP."""
+    """Talking to OSQP's extension object gives bit-identical commands to going through osqp.OSQP, with the
+    legs' torque rows (whose matrix values change every tick) on every other tick."""
     tr = plan_with_swing.tracking
     fast, slow = VBOCController(plan_with_swing, settings=OSQP), VBOCController(plan_with_swing, settings=OSQP)
     assert not isinstance(fast._osqp, _WrapperCalls)
@@ -397,6 +398,9 @@ def test_vboc_extension_calls_equal_the_osqp_wrapper(plan_with_swing: Plan) -> N
         ctrl.reset()
     for k in range(len(tr.t_s)):
         st = _perturbed(tr, k, rng, contact=rng.uniform(size=N_FEET) > 0.2)
+        if k % 2:
+            st = dataclasses.replace(st, joint_pos_rad=np.tile([0.0, -0.8, 1.6], N_FEET) + 0.2 * rng.normal(size=12),
+                                     R_world_trunk=st.R_world_body)
         a, b = fast.command(float(tr.t_s[k]), st), slow.command(float(tr.t_s[k]), st)
         np.testing.assert_array_equal(a.forces_world_n, b.forces_world_n)
         assert (a.qp_status, a.qp_iterations, a.qp_failed) == (b.qp_status, b.qp_iterations, b.qp_failed)

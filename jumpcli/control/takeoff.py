@@ -725,8 +725,8 @@ class _WrapperCalls:
         self._solver.update(q=q, l=l, u=u)
         return 0
 
-    def update_data_mat(self, P_x: np.ndarray, P_i: None, A_x: None, A_i: None) -> int:
-        self._solver.update(Px=P_x)
+    def update_data_mat(self, P_x: np.ndarray | None, P_i: None, A_x: np.ndarray | None, A_i: None) -> int:
+        self._solver.update(Px=P_x, Ax=A_x)
         return 0
 
     def solve(self) -> int:
