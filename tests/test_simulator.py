@@ -629,3 +629,19 @@ def test_leg_jacobians_are_the_foot_jacobians_own_leg_blocks() -> None:
         blocks = sim.leg_jacobians_world()
         for k in range(4):
             np.testing.assert_array_equal(blocks[k], full[k][:, 3 * k:3 * k + 3])
+
+
+def test_contacts_found_again_after_the_model_is_edited_in_place() -> None:
+    """The per-tick contact list is not reused across a model edit that moves the constraint rows (joint friction
+    switched off: no friction-loss rows before the contacts'): forces still equal the reference loop's."""
+    sim = Simulation()
+    sim.reset_to_stand()
+    for _ in range(50):
+        sim.step(sim.gravity_coriolis_torques() + sim.joint_pd(sim.stand_joint_pos_rad, 30.0, 1.0))
+    feet, _, forces = _reference_contacts(sim)
+    assert feet.all()
+    np.testing.assert_allclose(sim.contact_forces_world(), forces, rtol=1e-12, atol=1e-9)
+    sim.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS
+    mujoco.mj_forward(sim.model, sim.data)
+    _, _, forces = _reference_contacts(sim)
+    np.testing.assert_allclose(sim.contact_forces_world(), forces, rtol=1e-12, atol=1e-9)

@@ -252,9 +252,9 @@ class Simulation:
             self._id_select[k, np.arange(3), ids.joint_dof_adr[3 * k:3 * k + 3]] = 1.0
         # qpos, qvel of the last mj_forward this class made (see step()).
         self._forwarded: tuple[bytes, bytes] | None = None
-        # The robot-terrain contacts (_active_terrain_contacts) and the qpos they were found at: several
-        # methods read them each tick, and they depend on the configuration alone.
-        self._contacts_at: bytes | None = None
+        # The robot-terrain contacts (_active_terrain_contacts) and the (time, ncon, nefc, qpos) they were found
+        # at: several methods read them each tick, and they depend on the configuration alone.
+        self._contacts_at: tuple[float, int, int, bytes] | None = None
         self._contacts: list[tuple[int, int, float, int, int, int]] = []
 
     def _forward(self) -> None:
@@ -508,14 +508,15 @@ class Simulation:
         ``sign`` is +1 when the robot geom is the contact's geom2: MuJoCo's contact force,
         rotated to the world frame, is the force geom1 applies on geom2. One pass over
         plain lists (a handful of contacts: cheaper than numpy's per-call cost), made once per
-        configuration: which contacts the solver holds depends on qpos alone (the scene has no mocap bodies), and the state,
-        the contact forces, the bodies touching and the strikes all read them every tick.
+        tick: which contacts the solver holds depends on qpos alone (the scene has no mocap bodies; the
+        number of contacts and constraint rows are in the key as well, against a model edited in place),
+        and the state, the contact forces, the bodies touching and the strikes all read them every tick.
         The list is shared: do not modify it.
         """
-        at = self._qpos.tobytes()
+        d = self.data
+        at = (d.time, d.ncon, d.nefc, self._qpos.tobytes())
         if at == self._contacts_at:
             return self._contacts
-        d = self.data
         found = []
         if d.ncon > 0:
             con = d.contact
