@@ -179,15 +179,14 @@ def legs_to_clear_edges(ms: MeasuredState, robot: RobotParams, tuning: TrackTuni
       the foot already past it: a Go1's thigh then struck the platform it jumped onto.)
     """
     tol = 0.01
-    v_xy = tuning.flight_edge_lookahead_s * ms.com_vel_world_mps[:2]
-    feet = ms.foot_pos_world_m
+    lookahead = tuning.flight_edge_lookahead_s
+    vx, vy = lookahead * float(ms.com_vel_world_mps[0]), lookahead * float(ms.com_vel_world_mps[1])
     low_z = landing_ground_z + 2.0 * robot.foot_radius_m
     legs = []
-    for k in range(N_FEET):
-        now = terrain.height_m(float(feet[k, 0]), float(feet[k, 1]))
-        ahead = terrain.height_m(float(feet[k, 0] + v_xy[0]), float(feet[k, 1] + v_xy[1]))
-        if max(now, ahead) > landing_ground_z + tol or (min(now, ahead) < landing_ground_z - tol
-                                                        and feet[k, 2] < low_z):
+    for k, (x, y, z) in enumerate(ms.foot_pos_world_m.tolist()):
+        now = terrain.height_m(x, y)
+        ahead = terrain.height_m(x + vx, y + vy)
+        if max(now, ahead) > landing_ground_z + tol or (min(now, ahead) < landing_ground_z - tol and z < low_z):
             legs.append(k)
     return legs
 

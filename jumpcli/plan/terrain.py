@@ -66,11 +66,16 @@ class Terrain:
 
     def height_m(self, x_m: float, y_m: float) -> float:
         """Support height z_g at (x, y) in metres; ``-inf`` over a gap with no box."""
-        tops = [b.top_z_m for b in self.boxes if b.contains_xy(x_m, y_m)]
-        if tops:
-            return max(tops)
-        if any(g.x_min_m < x_m < g.x_max_m for g in self.gaps):
-            return -math.inf
+        # Plain loops: the controllers ask this several times a tick.
+        top = None
+        for b in self.boxes:
+            if b.contains_xy(x_m, y_m) and (top is None or b.top_z_m > top):
+                top = b.top_z_m
+        if top is not None:
+            return top
+        for g in self.gaps:
+            if g.x_min_m < x_m < g.x_max_m:
+                return -math.inf
         return 0.0
 
     def foothold_region(self, x_m: float, y_m: float) -> tuple[float, np.ndarray, np.ndarray]:

@@ -56,7 +56,9 @@ class LegGeometry:
         x = self.l1 * np.sin(q1) + self.l2 * np.sin(q1 + q2)
         z = -self.l1 * np.cos(q1) - self.l2 * np.cos(q1 + q2)
         c, s = np.cos(q0), np.sin(q0)
-        return self.abad_pos + np.stack([x, self.lateral * c - z * s, self.lateral * s + z * c], axis=-1)
+        out = np.empty((N_FEET, 3))                 # the columns written in (np.stack costs more than the rest)
+        out[:, 0], out[:, 1], out[:, 2] = x, self.lateral * c - z * s, self.lateral * s + z * c
+        return self.abad_pos + out
 
     def jacobian(self, q: np.ndarray, offset_trunk_m: np.ndarray | None = None) -> np.ndarray:
         """(4, 3, 3) Jacobians in the trunk frame, m/rad: block k maps leg k's three joint velocities (the
