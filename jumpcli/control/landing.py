@@ -117,14 +117,20 @@ class LandingBalance:
         tx, ty, tz = (R @ (self.inertia @ alpha_body)).tolist()
         # Rows: the force (3), the weighted moment about the COM (3), the regulariser (4n).
         A = self._system(n)
-        # Moment of each pyramid edge e of foot k, (p_k - c) x e, weighted, foot-major.
-        ex, ey, ez = self._basis_rows
-        mx, my, mz = [], [], []
+        # Moment of each pyramid edge e of foot k, (p_k - c) x e, weighted, foot-major (the four edges written
+        # out: a comprehension per foot and axis cost more than its arithmetic).
+        (ex0, ex1, ex2, ex3), (ey0, ey1, ey2, ey3), (ez0, ez1, ez2, ez3) = self._basis_rows
+        mx: list[float] = []
+        my: list[float] = []
+        mz: list[float] = []
         for px, py, pz in feet:
             rx, ry, rz = px - cx, py - cy, pz - cz
-            mx += [w * (ry * ez[e] - rz * ey[e]) for e in range(4)]
-            my += [w * (rz * ex[e] - rx * ez[e]) for e in range(4)]
-            mz += [w * (rx * ey[e] - ry * ex[e]) for e in range(4)]
+            mx += (w * (ry * ez0 - rz * ey0), w * (ry * ez1 - rz * ey1), w * (ry * ez2 - rz * ey2),
+                   w * (ry * ez3 - rz * ey3))
+            my += (w * (rz * ex0 - rx * ez0), w * (rz * ex1 - rx * ez1), w * (rz * ex2 - rx * ez2),
+                   w * (rz * ex3 - rx * ez3))
+            mz += (w * (rx * ey0 - ry * ex0), w * (rx * ey1 - ry * ex1), w * (rx * ey2 - ry * ex2),
+                   w * (rx * ey3 - ry * ex3))
         A[3:6] = (mx, my, mz)
         b = np.array([m * ax, m * ay, m * (az + g), w * tx, w * ty, w * tz] + self._zeros[n])
         lam, _ = nnls(A, b, maxiter=50 * 4 * n)
