@@ -266,9 +266,10 @@ class Simulation:
     def _refresh(self) -> None:
         """Gather the rows the per-tick methods read that are no views of MuJoCo's arrays (the foot centres,
         and the joints of a robot file whose legs run in another order than the MJCF's)."""
-        np.take(self._geom_xpos, self._foot_geom, axis=0, out=self._foot_centres)
+        # ndarray.take: np.take's own operation without its Python-level dispatch (twice a tick).
+        self._geom_xpos.take(self._foot_geom, axis=0, out=self._foot_centres)
         for buffer, source, index in self._gathered:
-            np.take(source, index, out=buffer)
+            source.take(index, out=buffer)
 
     # ---------------------------------------------------------------- reset and step
 
@@ -571,7 +572,7 @@ class Simulation:
         Both are this object's scratch buffers, overwritten by the next call: copy to keep.
         """
         m, d = self.model, self.data
-        np.take(self._geom_xpos, self._foot_geom, axis=0, out=self._foot_centres)
+        self._geom_xpos.take(self._foot_geom, axis=0, out=self._foot_centres)
         np.subtract(self._foot_centres, self._foot_offset, out=self._points)
         for jac, point, body in zip(self._jac_blocks, self._point_rows, self._foot_body):
             mujoco.mj_jac(m, d, jac, None, point, body)
