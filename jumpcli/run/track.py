@@ -304,8 +304,12 @@ def observe(measured: MeasuredState, noise: StateNoise | None = None,
     omega = measured.omega_body_radps if omega_body_radps is None else np.asarray(omega_body_radps, dtype=float)
     R_seen = measured.R_world_body if R_world_body is None else np.asarray(R_world_body, dtype=float)
     if noise is None or noise.is_zero:
-        return Observation(state=measured, tracking=TrackingState(
-            com_pos_world_m=measured.com_pos_world_m, R_world_body=R_seen,
+        # The measured state's arrays are frozen already; the angular velocity and attitude given are
+        # checked and frozen as copies.
+        given = (("R_world_body",) if R_world_body is not None else ()) + (
+            ("omega_body_radps",) if omega_body_radps is not None else ())
+        return Observation(state=measured, tracking=TrackingState._of_frozen(
+            given, com_pos_world_m=measured.com_pos_world_m, R_world_body=R_seen,
             com_vel_world_mps=measured.com_vel_world_mps, omega_body_radps=omega,
             foot_pos_world_m=measured.foot_pos_world_m, foot_contact=measured.foot_contact,
             joint_pos_rad=measured.joint_pos_rad, R_world_trunk=measured.R_world_body))
@@ -515,8 +519,11 @@ def _run_phases(sim: Simulation, phases: Sequence[tuple[int, Phase]], rec: _Reco
     assert isinstance(takeoff, TakeoffPhase)
     attitude = _WholeRobotAttitude(dt_s)
     push = options.push_vector_n
+    has_push = bool(push.any())
     push_on = int(round(options.push_start_s / dt_s))
     push_off = push_on + int(round(options.push_duration_s / dt_s))
+    no_push = np.zeros(3)
+    pushing = True          # whether the trunk force last set may be non-zero (set at the first tick)
 
     def begin(index: int, i: int, ms: MeasuredState, omega_c: np.ndarray | None) -> tuple[int, Phase]:
         code, phase = phases[index]
@@ -553,16 +560,22 @@ def _run_phases(sim: Simulation, phases: Sequence[tuple[int, Phase]], rec: _Reco
                     return "ok", ""
                 k += 1
                 code, phase = begin(k, i, ms, omega_c)
+            t_seen = time.perf_counter()
             rec.state(sim, ms, code)
+            t_rec = time.perf_counter()
             tau = phase.torques(i, obs)
             if code == PHASE_TAKEOFF:
-                rec.takeoff(i, takeoff.last, ms, (time.perf_counter() - t0) * 1e6)
+                # The tick's time: state in (observation, the phase's tests) to torques out, the record's
+                # writing left out (the metrics' definition).
+                rec.takeoff(i, takeoff.last, ms, (time.perf_counter() - t_rec + t_seen - t0) * 1e6)
             # ---- the push (a disturbance) and the step
-            pushed = ph.takeoff_start >= 0 and push.any() and push_on <= i - ph.takeoff_start < push_off
-            f_push = push if pushed else np.zeros(3)
+            pushed = has_push and ph.takeoff_start >= 0 and push_on <= i - ph.takeoff_start < push_off
+            f_push = push if pushed else no_push
             applied = rec.record_torques(sim, i, tau, f_push)
-            sim.set_trunk_force(f_push)
-            sim.step(applied)
+            if pushed or pushing:       # the force held stays until changed: set only when it may change
+                sim.set_trunk_force(f_push)
+                pushing = pushed
+            sim.step(applied, clamped=True)
     except ControllerError as exc:  # a plugin controller raised or answered nonsense: the rollout ends here
         rec.n = max(rec.n - 1, 0)   # the tick it failed in did not complete
         return "controller_failed", str(exc)
