@@ -322,8 +322,10 @@ class QPSettings:
     The QP is scaled so that forces are in newtons in both residuals (see
     :class:`VBOCController`), so ``eps_abs`` is in N. Measured on a forward-jump plan with
     errors of 2 cm / 0.1 rad / 0.2 m/s / 1 rad/s: 30-45 ADMM iterations a tick, up to
-    ~260 for errors five to ten times larger, hence ``max_iter = 400`` (a tick that needs
-    the cold retry may run up to twice that). Termination is checked every 5 iterations:
+    ~260 for errors five to ten times larger, and at the liftoff sample, whose ``P_f`` carries
+    the landing miss, one such error warm-started from another sample's answer took more than
+    400 and its cold retry 360: hence ``max_iter = 1000``, a bound the rollouts never reach (a
+    tick that needs the cold retry may run up to twice that). Termination is checked every 5 iterations:
     checking every one saved no iterations worth its cost. Polishing is off: it changed
     nothing measurable but time (+5 us a tick), and osqp 1.1.3 prints "Polishing not
     needed ..." to stdout, ignoring ``verbose=False``, whenever no constraint is active.
@@ -332,7 +334,7 @@ class QPSettings:
 
     eps_abs: float = 1e-5
     eps_rel: float = 1e-5
-    max_iter: int = 400
+    max_iter: int = 1000
     polishing: bool = False
     check_termination: int = 5
     adaptive_rho: bool = True

@@ -255,6 +255,9 @@ class TrackingWeights:
     """Per m^2 of the horizontal touchdown miss a liftoff error causes (ballistic, first order), added to
     ``P_f`` where the takeoff ends on all four feet: the NLP's landing weight against its liftoff
     position weight (``CostWeights.landing_pos / terminal_pos``, 100) times ``final_pos``."""
+    landing_rot: float = 80.0
+    """Per rad^2 of the turn about the motion's axis missed at touchdown, likewise: ``landing_pos`` times
+    the NLP's ``CostWeights.landing_rot / landing_pos`` (0.4)."""
 
 
 @dataclass(frozen=True)

@@ -297,24 +297,34 @@ def tracking_weights(w: TrackingWeights) -> tuple[np.ndarray, np.ndarray, np.nda
     return np.diag(q), w.force * np.eye(N_CONTROL), np.diag(pf)
 
 
-def landing_miss_weight(x_liftoff: np.ndarray, z_touchdown_m: float, w_land: float) -> np.ndarray:
-    """(24, 24) ``w_land J^T J``: the cost of the touchdown miss a liftoff error causes, to first order.
+def landing_miss_weight(x_liftoff: np.ndarray, z_touchdown_m: float, axis_body: np.ndarray, w_land: float,
+                        w_turn: float) -> np.ndarray:
+    """(24, 24) ``J^T W J``: the cost of the touchdown miss a liftoff error causes, to first order.
 
-    ``J`` (2, 24) maps the error state at liftoff (:func:`jumpcli.plan.linearize.error_state`) to the
-    horizontal COM miss at touchdown of the ballistic flight from the planned liftoff ``x_liftoff``
-    (12,) [p, Theta, v, w] (world p, v) to the height ``z_touchdown_m``: ``dp_xy + T dv_xy + v_xy dT``
-    with the flight time ``T`` and its change ``dT = (dp_z + T dv_z) / (g T - v_z)``.
+    ``J`` (3, 24) maps the error state at liftoff (:func:`jumpcli.plan.linearize.error_state`) to the
+    miss at touchdown of the ballistic flight from the planned liftoff ``x_liftoff`` (12,) [p, Theta,
+    v, w] (world p, v; body w) to the height ``z_touchdown_m``, with the flight time ``T`` and its
+    change ``dT = (dp_z + T dv_z) / (g T - v_z)``: the horizontal COM miss ``dp_xy + T dv_xy + v_xy dT``
+    (weight ``w_land``, per m^2) and the turn about ``axis_body`` (3,) unit, body, missed:
+    ``a . eta + T a . dw + (a . w) dT`` (weight ``w_turn``, per rad^2; the flight's spin held).
     """
-    p, v = x_liftoff[0:3], x_liftoff[6:9]
+    p, v, w = x_liftoff[0:3], x_liftoff[6:9], x_liftoff[9:12]
+    a = np.asarray(axis_body, dtype=float)
     disc = max(v[2] ** 2 + 2.0 * GRAVITY_MPS2 * (p[2] - z_touchdown_m), 0.0)
     T = (v[2] + math.sqrt(disc)) / GRAVITY_MPS2
     # d(flight time)/d(z, v_z): the touchdown root moves by the height or speed error over the fall's speed.
     fall_mps = max(GRAVITY_MPS2 * T - v[2], 1e-9)
-    J = np.zeros((2, 24))
+    dT = np.zeros(24)
+    dT[2], dT[8] = 1.0 / fall_mps, T / fall_mps
+    J = np.zeros((3, 24))
     for i in (0, 1):
-        J[i, i], J[i, 6 + i] = 1.0, T
-        J[i, 2], J[i, 8] = v[i] / fall_mps, v[i] * T / fall_mps
-    return w_land * J.T @ J
+        J[i] = v[i] * dT
+        J[i, i] += 1.0
+        J[i, 6 + i] += T
+    J[2] = float(w @ a) * dT
+    J[2, 3:6] += a
+    J[2, 9:12] += T * a
+    return J.T @ np.diag([w_land, w_land, w_turn]) @ J
 
 
 def resample_and_riccati(spec: MotionSpec, ref: Reference, sol: TrajOptSolution, R_knots: np.ndarray,
@@ -372,7 +382,12 @@ def resample_and_riccati(spec: MotionSpec, ref: Reference, sol: TrajOptSolution,
     if contact[-1].all():
         # A takeoff that ends on all four feet can still steer where it lands; one ending on two (a
         # trot's, a bound's) has its forces at the legs' limits, and the term made it land further off.
-        P_f = P_f + landing_miss_weight(X[-1], float(ref.target_com_world_m[2]), spec.tracking.landing_pos)
+        # The turn about the axis only where the motion turns: a jump that does not keeps its heading
+        # on the diagonal's final_rot (a heading weight as stiff as the turn's made OSQP's liftoff QP
+        # ill-conditioned for nothing).
+        w_turn = spec.tracking.landing_rot if ref.angle_total_rad != 0.0 else 0.0
+        P_f = P_f + landing_miss_weight(X[-1], float(ref.target_com_world_m[2]), ref.axis_body,
+                                        spec.tracking.landing_pos, w_turn)
     if riccati == "discrete":
         # The force of tick k is held over [t_k, t_k+1] with the stance of sample k: that sample's
         # linearisation, discretised exactly over the tick.
