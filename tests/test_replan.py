@@ -39,14 +39,16 @@ def runs(plan: Plan) -> dict[str, Rollout]:
 
 
 def test_replans_run_at_the_rate_asked_and_the_jump_lands(runs: dict[str, Rollout], plan: Plan) -> None:
-    """vboc-replan lands the forward jump; it replans every 1/rate s of takeoff until the grid's last interval
-    (the forward jump's is 20 ms), each replan a real solve (iterations, a new plan predicting a touchdown near
+    """vboc-replan lands the forward jump; it replans every 1/rate s of takeoff until MIN_REPLAN_INTERVALS
+    intervals are left, each replan a real solve (iterations, a new plan predicting a touchdown near
     the target) that took over."""
     r = runs["replan"]
     assert r.status == "ok" and r.metrics.success and r.controller == "vboc-replan"
     times = [x["t_s"] for x in r.replans]
-    last_s = float(plan.reference.t_knots_s[-3])          # the start of the last two intervals
-    assert np.allclose(times, np.arange(0.02, last_s + 1e-9, 0.02))                  # 50 Hz, to the last interval
+    from jumpcli.control.replan import MIN_REPLAN_INTERVALS
+
+    last_s = float(plan.reference.t_knots_s[-1 - MIN_REPLAN_INTERVALS])   # the last replan's knot
+    assert np.allclose(times, np.arange(0.02, last_s + 1e-9, 0.02))                  # 50 Hz, to it
     accepted = [x for x in r.replans if x["status"] == "accepted"]
     assert len(accepted) > 0.8 * len(times)
     assert all(x["iterations"] > 0 and x["cpu_ms"] > 0.0 and x["used_from_s"] is not None for x in accepted)
@@ -67,7 +69,11 @@ def test_by_default_each_replan_starts_once_the_one_before_is_ready(plan: Plan) 
     times = np.array([x["t_s"] for x in r.replans])
     T = float(plan.tracking.t_s[-1])
     assert times[0] == pytest.approx(0.002) and np.allclose(np.diff(times), 0.03)
-    assert times[-1] < T <= times[-1] + 0.03 + 0.002
+    # The last one starts before the knot MIN_REPLAN_INTERVALS - 1 before liftoff, the next would not.
+    from jumpcli.control.replan import MIN_REPLAN_INTERVALS
+
+    stop_s = float(plan.reference.t_knots_s[-MIN_REPLAN_INTERVALS])
+    assert times[-1] < stop_s <= times[-1] + 0.03 + 0.002 and stop_s < T
     assert not any("next replan is due" in x["message"] for x in r.replans)
     late = [x for x in r.replans if x["status"] == "dropped"]
     assert all("after the plan's liftoff" in x["message"] for x in late) and len(late) <= 1
@@ -86,12 +92,12 @@ def test_a_replan_not_ready_in_time_is_dropped_and_the_takeoff_is_vbocs(runs: di
 
 def test_a_replan_is_dropped_when_it_would_be_ready_after_the_liftoff(plan: Plan) -> None:
     """A replan ready before the next one is due but after the plan's liftoff time is dropped too."""
-    c = ReplanningVBOC(plan, ReplanSettings(rate_hz=5.0, latency_s=0.15, clock="none"))
+    c = ReplanningVBOC(plan, ReplanSettings(rate_hz=6.25, latency_s=0.1, clock="none"))    # at 0.16 s, ready 0.26 s
     c.reset()
     tr = plan.tracking
     for k in range(len(tr.t_s)):
         c.command(k * tr.ctrl_dt_s, TrackingState.from_plan(tr, k))
-    assert [x.t_s for x in c.replans] == pytest.approx([0.2])
+    assert [x.t_s for x in c.replans] == pytest.approx([0.16])
     assert c.replans[0].status == "dropped" and "after the plan's liftoff" in c.replans[0].message
 
 
@@ -111,7 +117,7 @@ def test_a_failed_replan_keeps_the_plan(plan: Plan) -> None:
                            foot_pos_world_m=st.foot_pos_world_m, foot_contact=st.foot_contact)
         t = k * tr.ctrl_dt_s
         assert np.array_equal(c.command(t, st).forces_world_n, v.command(t, st).forces_world_n)
-    assert len(c.replans) == 5 and all(x.status == "failed" and x.message for x in c.replans)
+    assert len(c.replans) == len(c.replan_ticks) >= 3 and all(x.status == "failed" and x.message for x in c.replans)
     assert all(x.landing_m is None and x.com_path_m is None for x in c.replans)
     assert c.active_plan is plan
 
@@ -169,7 +175,8 @@ def test_batch_runs_vboc_and_vboc_replan_side_by_side(tmp_path: Path) -> None:
     rows = {r["controller"]: r for r in map(json.loads, out.read_text().splitlines())}
     assert set(rows) == {"vboc", "vboc-replan"} and all(r["success"] for r in rows.values())
     assert rows["vboc"]["replan"] is None
-    assert rows["vboc-replan"]["replan"]["count"] == 5 and rows["vboc-replan"]["replan"]["accepted"] > 0
+    # 25 Hz: every 40 ms from 0.04 s while four of the forward jump's 20 ms intervals are left (to 0.16 s).
+    assert rows["vboc-replan"]["replan"]["count"] == 4 and rows["vboc-replan"]["replan"]["accepted"] > 0
 
 
 def test_discretising_on_the_moving_rows_gives_the_full_exponentials(plan: Plan) -> None:
@@ -228,10 +235,11 @@ def test_replan_settings_refuse_a_bad_value_naming_it(bad: dict) -> None:
 
 def test_no_replan_over_the_last_interval(runs: dict[str, Rollout], plan: Plan) -> None:
     """Replans stop once fewer than MIN_REPLAN_INTERVALS intervals are left (the last one's NLP planned
-    touchdowns 11-13 cm short); the grid's last knot before liftoff is the last one replanned from."""
+    touchdowns 11-13 cm short): the knot MIN_REPLAN_INTERVALS before liftoff is the last one replanned from."""
     from jumpcli.control.replan import MIN_REPLAN_INTERVALS
 
     records = runs["replan"].replans
-    assert records and min(x["intervals"] for x in records) == MIN_REPLAN_INTERVALS == 2
+    assert MIN_REPLAN_INTERVALS >= 2
+    assert records and min(x["intervals"] for x in records) == MIN_REPLAN_INTERVALS
     grid = plan.reference.t_knots_s
     assert max(x["t_s"] for x in records) == pytest.approx(grid[-1 - MIN_REPLAN_INTERVALS])

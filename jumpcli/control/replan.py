@@ -61,10 +61,14 @@ __all__ = [
 REPLAN_STATUSES: tuple[str, ...] = ("accepted", "dropped", "failed")
 # A replan's first interval shorter than this is merged into the next (a replan on a knot of the grid), s.
 _MIN_FIRST_INTERVAL_S: float = 1e-6
-# Replans stop once fewer intervals than this are left: over the last one the NLP has a single force per foot
-# and its reach and torque bounds at the liftoff pose bind; one-interval replans of forward_jump and gap_jump
-# predicted touchdowns 11-13 cm short, took over, and landed there (VBOC alone lands within 3 mm).
-MIN_REPLAN_INTERVALS: int = 2
+# Replans stop once fewer intervals than this are left. Over the last one the NLP has a single force per
+# foot and its reach and torque bounds at the liftoff pose bind: one-interval replans of forward_jump and
+# gap_jump predicted touchdowns 11-13 cm short, took over, and landed there (VBOC alone lands within 3 mm).
+# With a few more left it still trades the landing for the reference, each replan predicting a little
+# further off (platform_jump's went from 1.0 to 3.9 cm over the last four), where VBOC's terminal landing
+# weight steers the last ticks better. On the robustness sweep (vboc-replan, 133 cases): 117 succeed
+# stopping at 2 intervals, 121 at 3, 123 at 4, 122 at 6.
+MIN_REPLAN_INTERVALS: int = 4
 # RK4 step of a replan's predicted flight rotation, s.
 _FLIGHT_STEP_S: float = 0.01
 
