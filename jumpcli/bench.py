@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from jumpcli import cache
 from jumpcli.atomic import atomic_path, write_text_atomic
 from jumpcli.generalisation import generalisation_family
 from jumpcli.plan.motion import bundled_motions, load_motion
@@ -57,7 +58,8 @@ def machine_description() -> str:
 
 def _time_solver(spec, ref, robot, solver: str, repeats: int) -> dict[str, Any]:
     clear_cache()
-    first = solve_takeoff(spec, ref, robot, solver=solver)
+    with cache.bypassed():      # the build itself, not a read of the user cache's graph
+        first = solve_takeoff(spec, ref, robot, solver=solver)
     runs = [solve_takeoff(spec, ref, robot, solver=solver) for _ in range(repeats + 1)][1:]  # one more warm-up
     times = np.array([r.solve_time_ms for r in runs])
     return {

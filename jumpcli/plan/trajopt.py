@@ -22,21 +22,27 @@ pay only the solve. ``build_time_ms`` and ``solve_time_ms`` are reported apart.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
+import sys
 import time
+import zlib
 from dataclasses import dataclass
 from functools import lru_cache
+from pathlib import Path
+from typing import Any
 
 import casadi as ca
 import numpy as np
 
+from jumpcli import cache
 from jumpcli.constants import GRAVITY_MPS2, N_FEET
 from jumpcli.errors import InputError, SolverError
 from jumpcli.plan import so3
 from jumpcli.plan.euler import rotation_sym
 from jumpcli.plan.motion import CostWeights, MotionSpec
 from jumpcli.plan.reference import Reference
-from jumpcli.robots.params import RobotParams
+from jumpcli.robots.params import RobotParams, params_record
 from jumpcli.plan.srb import STATE_DIM, rotation_function, rotation_matrices, srb_step_sym
 
 # Forces are optimised in units of a quarter of the robot's weight, so every
@@ -69,6 +75,17 @@ TORQUE_TOLERANCE: float = 0.02
 TORQUE_PASSES: int = 3
 # The liftoff state must reach the touchdown height: keeps sqrt() in the landing term smooth.
 _MIN_FLIGHT_DISC: float = 0.05
+
+# The user-cache kind of a built NLP's expression graph (see _nlp_cache_key).
+NLP_CACHE_KIND: str = "nlp"
+# The code a built NLP follows from (its source is part of the cache key: an edit builds again): the
+# planning stage (this module, the SRB model, the rotations, the motion's weights) and the robot's rules.
+_PKG = Path(__file__).resolve().parents[1]
+_NLP_CODE_DIRS: tuple[Path, ...] = (_PKG / "plan", _PKG / "robots")
+_NLP_CODE_FILES: tuple[Path, ...] = (_PKG / "constants.py", _PKG / "cache.py")
+# A built NLP's graph: the Function (x, p) -> (f, g), the fixed knots' Function of p, where each variable
+# sits in x (var_index) and each constraint row's kind.
+_Graph = tuple[ca.Function, ca.Function, dict[tuple, slice], list[str]]
 
 
 @dataclass(frozen=True)
@@ -154,9 +171,73 @@ class _Problem:
         self.f_scale = robot.weight_n / N_FEET
         self.hip_z_body = robot.hip_pos_body_m[:, 2].copy()
         self.min_hip_height_m = robot.min_hip_height_m
-        free = [s_idx for s_idx, seg in enumerate(self.segments) if not seg.fixed]
         # The first interval with a foot down: knots 0..k_s are fixed by X_0 (a ballistic flight).
-        self.k_s = k_s = int(np.flatnonzero(contacts.any(axis=1))[0])
+        self.k_s = int(np.flatnonzero(contacts.any(axis=1))[0])
+        # Each stance foot's joint-torque statics at each interval (see _torque_maps): 3 x 3, row-major.
+        self.torque_pairs = [(k, i) for k in range(K) for i in range(N_FEET) if contacts[k, i]]
+        self.variable_dt = dt is None
+        seg_of = {}
+        for s_idx, seg in enumerate(self.segments):
+            for k in range(seg.k_start, seg.k_end):
+                seg_of[(k, seg.foot)] = s_idx
+        free = [s_idx for s_idx, seg in enumerate(self.segments) if not seg.fixed]
+        # Free footholds carried in the state at knot j: stance started before j, ends at j or later.
+        self.carried = [[s for s in free if self.segments[s].k_start < j <= self.segments[s].k_end] for j in range(K + 1)]
+        self._seg_of = seg_of
+        self.l_max_sq = [float(robot.leg_reach_max_m[i]) ** 2 for i in range(N_FEET)]
+        self.hip_body = robot.hip_pos_body_m.copy()
+        self.inertia = np.asarray(robot.inertia_body_kgm2, dtype=float).copy()
+        self.robot = robot
+        self.solver_name = solver
+        S = len(self.segments)
+        self.n_p = (STATE_DIM * (K + 2) + 3 * N_FEET * K + 3 * S + 1 + 3 + 1 + 3 + 9 + S + (K if dt is None else 0)
+                    + 9 * len(self.torque_pairs))
+
+        # The NLP's expression graph from the user cache if a process built this structure before (the key
+        # covers everything it follows from: _nlp_cache_key), else built here and stored.
+        key = _nlp_cache_key(K, dt, contacts_bytes, seq, weights, robot, solver, max_iter)
+        graph = self._cached_graph(key)
+        self.from_cache = graph is not None
+        if graph is None:
+            graph = self._graph(weights, free)
+            _store_graph(key, graph)
+        nlp, self.fixed_fn, self.var_index, kinds = graph
+        self.n_w = int(nlp.size1_in(0))
+        self.g_kind_arr = np.array(kinds)
+        self.lbg = np.where(self.g_kind_arr == "dynamics", 0.0, -np.inf)
+        self.ubg = np.zeros(len(kinds))
+        opts = solver_options(solver, max_iter)
+        if solver == "fatrop":
+            opts["equality"] = [bool(k == "dynamics") for k in kinds]
+        self.solver = ca.nlpsol("takeoff", solver, nlp, opts)
+        self.build_time_ms = (time.perf_counter() - t0) * 1e3
+        self.calls = 0
+
+    def _cached_graph(self, key: str) -> _Graph | None:
+        """The graph stored under ``key`` (:func:`_store_graph`) if there is one and it fits this structure's
+        layout, else None (a malformed entry is rebuilt and rewritten)."""
+        entry = cache.load_blob(NLP_CACHE_KIND, key)
+        if entry is None:
+            return None
+        try:
+            graph = _graph_from_entry(*entry)
+        except (RuntimeError, ValueError, TypeError, KeyError, IndexError, zlib.error):
+            return None         # RuntimeError: CasADi could not read it
+        nlp, fixed_fn, var_index, kinds = graph
+        n_w = nlp.size1_in(0) if nlp.n_in() == 2 else -1
+        fits = (nlp.name_in() == ["x", "p"] and nlp.name_out() == ["f", "g"] and nlp.size1_in(1) == self.n_p
+                and nlp.size1_out(0) == 1 and nlp.size1_out(1) == len(kinds)
+                and fixed_fn.n_in() == 1 and fixed_fn.size1_in(0) == self.n_p and fixed_fn.n_out() == 1
+                and fixed_fn.size_out(0) == (STATE_DIM, self.k_s + 1)
+                and all(0 <= sl.start < sl.stop <= n_w for sl in var_index.values())
+                and all(("z", k) in var_index for k in range(self.k_s + 1, self.K + 1)))
+        return graph if fits else None
+
+    def _graph(self, weights: CostWeights, free: list[int]) -> _Graph:
+        """Build the NLP's expression graph: the Function (w, p) -> (J, g), the fixed knots' Function of p,
+        the layout of w (``var_index``) and the kind of each constraint row (see the class docstring)."""
+        K, dt, contacts, seq, robot = self.K, self.dt, self.contacts, self.seq, self.robot
+        k_s, seg_of, carried = self.k_s, self._seg_of, self.carried
 
         # Parameters.
         x0 = ca.SX.sym("x0", STATE_DIM)
@@ -169,32 +250,20 @@ class _Problem:
         theta_total = ca.SX.sym("theta_total")
         axis = ca.SX.sym("axis", 3)
         R_td_target = ca.SX.sym("R_td_target", 3, 3)   # the attitude the landing asks for (see _landing_attitude)
-        # Each stance foot's joint-torque statics at each interval (see _torque_maps): 3 x 3, row-major.
-        self.torque_pairs = [(k, i) for k in range(K) for i in range(N_FEET) if contacts[k, i]]
         torque_map = ca.SX.sym("torque_map", 9 * len(self.torque_pairs))
-        self.variable_dt = dt is None
         dt_k = ca.SX.sym("dt", K) if dt is None else None
         p = ca.vertcat(x0, ca.vec(x_ref), ca.vec(f_ref), ca.vec(seg_pos), mu, target, theta_total, axis,
                        ca.vec(R_td_target), seg_reach_sq, *([dt_k] if dt_k is not None else []), torque_map)
         pair_index = {pair: n for n, pair in enumerate(self.torque_pairs)}
 
-        seg_of = {}
-        for s_idx, seg in enumerate(self.segments):
-            for k in range(seg.k_start, seg.k_end):
-                seg_of[(k, seg.foot)] = s_idx
-        # Free footholds carried in the state at knot j: stance started before j, ends at j or later.
-        carried = [[s for s in free if self.segments[s].k_start < j <= self.segments[s].k_end] for j in range(K + 1)]
-        self.carried = carried
-        self._seg_of = seg_of
-
         w: list[ca.SX] = []
-        self.var_index: dict[tuple, slice] = {}
+        var_index: dict[tuple, slice] = {}
         n_w = 0
 
         def new(key: tuple, n: int) -> ca.SX:
             nonlocal n_w
             v = ca.SX.sym("_".join(map(str, key)), n)
-            self.var_index[key] = slice(n_w, n_w + n)
+            var_index[key] = slice(n_w, n_w + n)
             n_w += n
             w.append(v)
             return v
@@ -209,10 +278,6 @@ class _Problem:
         Wx = np.repeat([weights.pos, weights.rot, weights.vel, weights.omega], 3)
         Wn = np.repeat([weights.terminal_pos, weights.terminal_rot, weights.terminal_vel, weights.terminal_omega], 3)
         hips = [ca.DM(robot.hip_pos_body_m[i]) for i in range(N_FEET)]
-        self.l_max_sq = [float(robot.leg_reach_max_m[i]) ** 2 for i in range(N_FEET)]
-        self.hip_body = robot.hip_pos_body_m.copy()
-        self.inertia = np.asarray(robot.inertia_body_kgm2, dtype=float).copy()
-        self.robot = robot
 
         # Where each free foothold is found at knot j: in u_j where its stance starts, else in z_j.
         foot_at: dict[tuple[int, int], ca.SX] = {}
@@ -246,23 +311,23 @@ class _Problem:
             fixed_knots.append(z[0:STATE_DIM])
             dx = z[0:STATE_DIM] - x_ref[:, k + 1]
             J += ca.sum1(ca.DM(Wx) * dx * dx)  # a constant: kept so the objective is the whole cost
-        self.fixed_fn = ca.Function("fixed_knots", [p], [ca.horzcat(*fixed_knots)])
+        fixed_fn = ca.Function("fixed_knots", [p], [ca.horzcat(*fixed_knots)])
 
         for k in range(k_s, K):
             down = [i for i in range(N_FEET) if contacts[k, i]]
             starting = [s for s in free if self.segments[s].k_start == k]
             u = new(("u", k), 3 * len(down) + 2 * len(starting))
-            u0 = self.var_index[("u", k)].start
+            u0 = var_index[("u", k)].start
             j = 3 * len(down)
             for s_idx in starting:
-                self.var_index[("foot", s_idx)] = slice(u0 + j, u0 + j + 2)
+                var_index[("foot", s_idx)] = slice(u0 + j, u0 + j + 2)
                 foot_at[(k, s_idx)] = u[j:j + 2]
                 J += weights.foot * ca.sumsqr(u[j:j + 2] - seg_pos[0:2, s_idx])
                 j += 2
             feet_k = ca.SX.zeros(3 * N_FEET)
             forces_k = ca.SX.zeros(3 * N_FEET)
             for j, i in enumerate(down):
-                self.var_index[("f", k, i)] = slice(u0 + 3 * j, u0 + 3 * j + 3)
+                var_index[("f", k, i)] = slice(u0 + 3 * j, u0 + 3 * j + 3)
                 fu = u[3 * j:3 * j + 3]
                 forces_k[3 * i: 3 * i + 3] = self.f_scale * fu
                 feet_k[3 * i: 3 * i + 3] = foot_pos(k, seg_of[(k, i)])
@@ -318,22 +383,10 @@ class _Problem:
         tilt_off_axis = tilt - ca.dot(tilt, axis) * axis
         J += weights.landing_rot * ca.sumsqr(tilt_off_axis)
 
-        wv = ca.vertcat(*w)
-        gv = ca.vertcat(*g)
-        self.n_w = n_w
-        self.g_kind_arr = np.array(kinds)
-        self.lbg = np.where(self.g_kind_arr == "dynamics", 0.0, -np.inf)
-        self.ubg = np.zeros(len(kinds))
-        self.solver_name = solver
         # Common subexpressions (each knot's rotation serves its dynamics and every leg's reach)
         # are evaluated once, in the NLP functions and in their derivatives.
-        nlp = {"x": wv, "p": p, "f": ca.cse(J), "g": ca.cse(gv)}
-        opts = solver_options(solver, max_iter)
-        if solver == "fatrop":
-            opts["equality"] = [bool(k == "dynamics") for k in kinds]
-        self.solver = ca.nlpsol("takeoff", solver, nlp, opts)
-        self.build_time_ms = (time.perf_counter() - t0) * 1e3
-        self.calls = 0
+        nlp = ca.Function("nlp", [ca.vertcat(*w), p], [ca.cse(J), ca.cse(ca.vertcat(*g))], ["x", "p"], ["f", "g"])
+        return nlp, fixed_fn, var_index, kinds
 
     def _reach_bounds_sq(self, ref: Reference, seg_pos: np.ndarray) -> np.ndarray:
         """Squared reach bound of each stance phase: ``l_max^2``, or for a foot already down at t = 0
@@ -580,6 +633,55 @@ class _Problem:
             success=bool(stats.get("success", False)), iterations=iterations,
             solve_time_ms=solve_ms, build_time_ms=build_ms, objective=float(sol["f"]), solver=self.solver_name,
         )
+
+
+@lru_cache(maxsize=1)
+def _nlp_code() -> tuple[Path, ...]:
+    return tuple(sorted(f for d in _NLP_CODE_DIRS for f in d.rglob("*.py"))) + _NLP_CODE_FILES
+
+
+def _nlp_cache_key(K: int, dt: float | None, contacts_bytes: bytes, seq: str, weights: CostWeights,
+                   robot: RobotParams, solver: str, max_iter: int) -> str:
+    """The user-cache key of the NLP of this structure: every argument of :class:`_Problem` (the robot as its
+    exact record, every number it holds), the solver's options, the source of the code that builds it
+    (:data:`_NLP_CODE_DIRS`, :data:`_NLP_CODE_FILES`), jumpcli's, CasADi's and NumPy's versions and the
+    interpreter (:func:`jumpcli.cache.digest`)."""
+    structure = {"K": K, "dt": dt, "contacts": contacts_bytes.hex(), "seq": seq, "weights": dataclasses.asdict(weights),
+                 "robot": params_record(robot), "solver": solver, "max_iter": max_iter,
+                 "options": solver_options(solver, max_iter)}
+    return cache.digest(NLP_CACHE_KIND, _nlp_code(),
+                        extra=(json.dumps(structure, sort_keys=True), ca.__version__, np.__version__,
+                               sys.implementation.cache_tag, sys.byteorder))
+
+
+def _store_graph(key: str, graph: _Graph) -> None:
+    """Store ``graph`` under ``key`` in the user cache: CasADi's serialisation of both Functions, compressed,
+    and the layout as JSON (no error if the cache is off or cannot be written)."""
+    nlp, fixed_fn, var_index, kinds = graph
+    texts = [nlp.serialize().encode("ascii"), fixed_fn.serialize().encode("ascii")]
+    runs: list[list[Any]] = []
+    for kind in kinds:
+        if runs and runs[-1][0] == kind:
+            runs[-1][1] += 1
+        else:
+            runs.append([kind, 1])
+    meta = {"sizes": [len(t) for t in texts], "var_index": [[list(k), sl.start, sl.stop] for k, sl in var_index.items()],
+            "kinds": runs}
+    cache.store_blob(NLP_CACHE_KIND, key, meta, zlib.compress(b"".join(texts), 1))
+
+
+def _graph_from_entry(meta: Any, payload: bytes) -> _Graph:
+    """The graph of a :func:`_store_graph` entry. Raises ValueError, TypeError, KeyError, zlib.error or (CasADi)
+    RuntimeError on a malformed one."""
+    text = zlib.decompress(payload)
+    n_nlp, n_fixed = (int(n) for n in meta["sizes"])
+    if n_nlp + n_fixed != len(text):
+        raise ValueError("the entry's sizes do not add up")
+    nlp = ca.Function.deserialize(text[:n_nlp].decode("ascii"))
+    fixed_fn = ca.Function.deserialize(text[n_nlp:].decode("ascii"))
+    var_index = {tuple(k): slice(int(a), int(b)) for k, a, b in meta["var_index"]}
+    kinds = [str(kind) for kind, n in meta["kinds"] for _ in range(int(n))]
+    return nlp, fixed_fn, var_index, kinds
 
 
 def _landing_attitude(ref: Reference) -> np.ndarray:
