@@ -21,6 +21,9 @@ $(STAMP): pyproject.toml Makefile
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test,plot,dask]'
+	@# The editable install leaves jumpcli's bytecode to its first import, which writes none where
+	@# PYTHONDONTWRITEBYTECODE is set: every process would compile the package again (~0.2 s a command).
+	$(BIN)/python -m compileall -q jumpcli
 	@touch $(STAMP)
 
 install: $(STAMP) ## Create .venv and install jumpcli with its test, plot and dask extras

@@ -40,6 +40,7 @@ if TYPE_CHECKING:
 import numpy as np
 
 from jumpcli.atomic import check_writable
+from jumpcli.bundled import bundled_sweeps
 from jumpcli.errors import InputError, JumpError, LostCasesError
 from jumpcli.plan.motion import FieldChecker, check_name, find_file_or_bundled, motion_from_text, resolve_motion_path
 from jumpcli.yamlio import dump_yaml, read_yaml
@@ -96,13 +97,6 @@ def _set_dotted(data: dict, dotted: str, value: Any, source: str) -> None:
         if not isinstance(node, dict):
             raise InputError(f"{source}: vary.{dotted}: {key} is not a mapping in the base motion")
     node[keys[-1]] = value
-
-
-def bundled_sweeps() -> dict[str, Path]:
-    """Bundled sweep files (``motions/sweeps/*.yaml``) by name."""
-    from jumpcli.plan.motion import bundled_motions_dir
-
-    return {p.stem: p for p in sorted((bundled_motions_dir() / "sweeps").glob("*.yaml"))}
 
 
 def resolve_sweep_path(arg: Path) -> Path:

@@ -32,7 +32,7 @@ import typer
 from typer.core import TyperCommand, TyperGroup
 
 from jumpcli import __version__
-from jumpcli.batch import bundled_sweeps
+from jumpcli.bundled import bundled_sweeps
 from jumpcli.errors import (InfeasibleError, InputError, JumpError, JumpFailedError, LostCasesError, PlanFileError,
                             RegressionError, ShortfallError, SimulationError, SolverError)
 

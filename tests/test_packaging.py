@@ -33,6 +33,10 @@ def _can_build() -> str | None:
     return None if major >= 77 else f"setuptools {setuptools.__version__} < 77"
 
 
+# Every file of every bundled robot's folder (Python's bytecode cache beside the modules is no robot's).
+_ROBOT_FILES = sorted(p for p in (ROOT / "jumpcli" / "robots").glob("*/*.*") if p.parent.name != "__pycache__")
+
+
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory: pytest.TempPathFactory) -> zipfile.ZipFile:
     """The wheel, built by CI's own script (.ci/build-wheel) from a copy of the sources."""
@@ -55,7 +59,7 @@ def test_the_wheel_holds_every_motion_sweep_and_model(wheel: zipfile.ZipFile) ->
         member = "jumpcli/" + str(path.relative_to(ROOT))
         assert member in names, member
         assert wheel.read(member) == path.read_bytes(), member
-    robots = sorted((ROOT / "jumpcli" / "robots").glob("*/*.*"))
+    robots = _ROBOT_FILES
     assert {p.parent.name for p in robots} >= {"mini_cheetah", "go1"}
     for path in robots:
         member = str(path.relative_to(ROOT))
@@ -98,7 +102,7 @@ def test_every_dependency_is_explained_in_the_readme() -> None:
 
 # Files of the repository that users and code read.
 _TEXT = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md")), *sorted((ROOT / "jumpcli").rglob("*.py")),
-         *sorted((ROOT / "jumpcli" / "robots").glob("*/*.*")), *sorted((ROOT / "tests").glob("*.py"))]
+         *_ROBOT_FILES, *sorted((ROOT / "tests").glob("*.py"))]
 
 
 def test_the_repository_stands_alone() -> None:

@@ -17,6 +17,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from jumpcli.bundled import bundled_motions_dir
 from jumpcli.constants import N_FEET
 from jumpcli.errors import InputError
 from jumpcli.fields import FieldChecker, kind as _kind
@@ -643,13 +644,6 @@ def _weights(ck: FieldChecker, value: Any, section: str, cls: type) -> Any:
 
 
 # --- finding and loading ------------------------------------------------------------------------
-
-def bundled_motions_dir() -> Path:
-    """The folder of bundled motions (``motions/`` at the repository top, packaged as jumpcli/motions)."""
-    here = Path(__file__).resolve().parent
-    packaged = here / "motions"
-    return packaged if packaged.is_dir() else here.parent / "motions"
-
 
 def bundled_motions() -> dict[str, Path]:
     """Bundled motion files by name (file stem), sorted."""
