@@ -24,15 +24,24 @@ from __future__ import annotations
 
 import difflib
 import json
+import os
 import traceback
 from pathlib import Path
 from typing import Any, Callable, Optional, Sequence
 
-import typer
-from typer.core import TyperCommand, TyperGroup
+# Before anything imports numpy (this module imports none; a test checks): numpy's OpenBLAS starts a pool of
+# threads when it loads, which cost ~60 ms of every command's start-up on a 2-core machine (half of numpy's
+# import) and spin beside a batch's worker processes. jumpcli's matrices are 24 x 24 at most, too small for
+# BLAS threads to pay (every bundled motion's landing is bit for bit the same on one); a count the user set wins.
+BLAS_THREAD_VARIABLES: tuple[str, ...] = ("OPENBLAS_NUM_THREADS", "GOTO_NUM_THREADS", "OMP_NUM_THREADS")
+if not any(os.environ.get(name) for name in BLAS_THREAD_VARIABLES):
+    os.environ["OPENBLAS_NUM_THREADS"] = "1"
 
-from jumpcli import __version__
-from jumpcli.bundled import bundled_sweeps
+import typer  # noqa: E402 - after the BLAS thread count, which must precede numpy
+from typer.core import TyperCommand, TyperGroup  # noqa: E402
+
+from jumpcli import __version__  # noqa: E402
+from jumpcli.bundled import bundled_sweeps  # noqa: E402
 from jumpcli.errors import (InfeasibleError, InputError, JumpError, JumpFailedError, LostCasesError, PlanFileError,
                             RegressionError, ShortfallError, SimulationError, SolverError)
 

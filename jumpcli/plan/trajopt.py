@@ -15,8 +15,10 @@ and ``0 <= f_z <= f_max``; no force in swing (no variable at all). The cost is t
 paper's terminal-dominated quadratic tracking of the reference.
 
 The problem is built once per structure (horizon, schedule, Euler sequence,
-weights) and cached, so repeated solves (benchmarks, batch sweeps, replanning)
-pay only the solve. ``build_time_ms`` and ``solve_time_ms`` are reported apart.
+weights, robot, solver) and cached, so repeated solves (benchmarks, batch sweeps, replanning)
+pay only the solve. Its expression graph is also kept in the user cache (:mod:`jumpcli.cache`,
+key: :func:`_nlp_cache_key`), so that a process that finds it there sets up only the solver.
+``build_time_ms`` and ``solve_time_ms`` are reported apart.
 """
 
 from __future__ import annotations
