@@ -158,6 +158,10 @@ class _Problem:
     only z_K) and the S_j free footholds still needed at knot j (a foothold is carried
     from the knot after its stance starts to the knot its stance ends, where its leg
     reach is bounded last). Keeping the stages this small is what makes fatrop fast.
+
+    The expression graph (:meth:`_graph`) is read from the user cache when a process built this structure
+    before (``from_cache`` True) and built and stored otherwise; either way nlpsol gets the same Function,
+    so the solver and its solutions are the same bit for bit. ``build_time_ms`` covers both.
     """
 
     def __init__(self, K: int, dt: float | None, contacts_bytes: bytes, seq: str, weights: CostWeights,
