@@ -100,9 +100,10 @@ def landing_feet_trunk(ms: MeasuredState, R_td: np.ndarray, robot: RobotParams, 
 
     The feet go in the legs' frame F (the touchdown attitude with ``flight_level_fraction`` of
     its tilt taken out): under the hips (the stand pose's xy) at ``landing_height`` below the
-    COM along F's -z, shifted by the capture step ``landing_capture_gain * v_xy * sqrt(h / g)``
-    of the COM's horizontal velocity at touchdown (the linear inverted pendulum's capture
-    point at that height: where a foot stops the COM over it), each leg no longer than
+    COM along F's -z, shifted by the capture step: the least shift, per axis of F, that brings
+    the capture point ``landing_capture_gain * v_xy * sqrt(h / g)`` of the COM's horizontal
+    velocity at touchdown (the linear inverted pendulum's: where a foot stops the COM over it)
+    inside the box of the feet (a capture point inside the support polygon is capturable), each leg no longer than
     ``landing_leg_length_m`` (a straight leg meets the ground stiffly): a foot beyond it is
     raised, and its step shortened, onto that sphere.
     """
@@ -115,7 +116,9 @@ def landing_feet_trunk(ms: MeasuredState, R_td: np.ndarray, robot: RobotParams, 
     feet = (robot.foot_pos_stand_body_m * [1.0, 1.0, 0.0]) @ M.T
     feet[:, 2] = -landing_height
     capture_s = tuning.landing_capture_gain * math.sqrt(landing_height / GRAVITY_MPS2)
-    feet[:, :2] += capture_s * (F.T @ v)[:2]
+    # The least step that brings the capture point inside the stance's footprint (its box in F's x and y).
+    capture = capture_s * (F.T @ v)[:2]
+    feet[:, :2] += capture - np.clip(capture, feet[:, :2].min(axis=0), feet[:, :2].max(axis=0))
     cap = tuning.landing_leg_length_m
     rel = feet - hips
     horiz = np.hypot(rel[:, 0], rel[:, 1])

@@ -49,10 +49,14 @@ class TrackTuning:
         flight_level_fraction: how much of the predicted touchdown tilt the landing legs take
             out (0: legs perpendicular to the trunk, 1: along world vertical, where they
             support the robot; the trunk's reaction to the swing is left to the landing).
-        landing_capture_gain: the landing feet step ahead of their stand spot by this times the
-            capture point of the COM's horizontal velocity at the landing height,
-            ``v sqrt(h / g)`` (where a foot stops a linear inverted pendulum over it), no
-            further than the landing leg length reaches at that height.
+        landing_capture_gain: the capture point of the COM's horizontal velocity at the landing
+            height is this times ``v sqrt(h / g)`` (where a foot stops a linear inverted pendulum
+            over it); the landing feet step from their stand spots by the least that brings it
+            inside the stance's footprint (the box of the stand feet, per horizontal axis: a
+            capture point within the support polygon is capturable), no further than the landing
+            leg length reaches at that height. Stepping the feet' centroid onto it instead swung
+            the legs further than needed: the swing rolled the Go1's light trunk into its
+            abduction stops and the feet touched down early (the 40-jump study 6.65 % -> 2.27 %).
         landing_com_height_m: the feet reach this far below the COM while falling; None:
             the plan's standing height, so that touchdown comes at the plan's touchdown COM
             height and the landing error compares like with like.
