@@ -1,5 +1,6 @@
 """The landing feet's capture step (:func:`jumpcli.control.flight.landing_feet_trunk`): the feet step by the least
-that brings the capture point of the COM's horizontal velocity inside the stance's footprint.
+that brings the capture point of the COM's horizontal velocity inside the stance's footprint (the box of the feet
+about the COM, shrunk by the landing's friction fraction).
 
 The states are the standing robot given a hand-picked velocity, the trunk level (no tilt to take out).
 """
@@ -44,15 +45,15 @@ def test_no_step_while_the_capture_point_is_inside_the_footprint(standing) -> No
     tuning = _tuning(robot)
     stand = robot.foot_pos_stand_body_m[:, :2]
     capture_s = math.sqrt(robot.com_height_stand_m / GRAVITY_MPS2)
-    half_width = float(np.min(np.abs(stand[:, 1])))
-    v = 0.9 * half_width / capture_s            # its capture point 10 % inside the footprint's side
+    half_width = tuning.landing_friction_fraction * float(np.min(np.abs(stand[:, 1])))
+    v = 0.9 * half_width / capture_s            # its capture point 10 % inside the shrunk footprint's side
     for direction in ((1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0)):
         feet = _feet(standing, tuning, (v * direction[0], v * direction[1], -1.0))
         np.testing.assert_allclose(feet, stand, atol=1e-9)
 
 
 def test_a_capture_point_outside_is_brought_onto_the_footprint_edge(standing) -> None:
-    """The step is the same for every foot and puts the capture point on the footprint's edge, in x and in y."""
+    """The step is the same for every foot and puts the capture point on the shrunk footprint's edge, in x and in y."""
     robot = standing[0]
     tuning = _tuning(robot)
     stand = robot.foot_pos_stand_body_m[:, :2]
@@ -62,5 +63,7 @@ def test_a_capture_point_outside_is_brought_onto_the_footprint_edge(standing) ->
     step = feet - stand
     np.testing.assert_allclose(step, np.broadcast_to(step[0], step.shape), atol=1e-9)   # every foot the same step
     cp = capture_s * np.array([vx, vy])
+    margin = tuning.landing_friction_fraction
     assert cp[0] > stand[:, 0].max() and cp[1] < stand[:, 1].min()   # outside at the start
-    np.testing.assert_allclose([feet[:, 0].max(), feet[:, 1].min()], cp, atol=1e-9)   # on the edge after
+    # On the shrunk footprint's edge after: the step is the capture point's distance past that edge.
+    np.testing.assert_allclose(step[0], cp - margin * np.array([stand[:, 0].max(), stand[:, 1].min()]), atol=1e-9)

@@ -103,7 +103,9 @@ def landing_feet_trunk(ms: MeasuredState, R_td: np.ndarray, robot: RobotParams, 
     COM along F's -z, shifted by the capture step: the least shift, per axis of F, that brings
     the capture point ``landing_capture_gain * v_xy * sqrt(h / g)`` of the COM's horizontal
     velocity at touchdown (the linear inverted pendulum's: where a foot stops the COM over it)
-    inside the box of the feet (a capture point inside the support polygon is capturable), each leg no longer than
+    inside the box of the feet about the COM shrunk by ``landing_friction_fraction`` (a capture
+    point inside the support polygon is capturable; the margin the landing's forces keep inside
+    friction), each leg no longer than
     ``landing_leg_length_m`` (a straight leg meets the ground stiffly): a foot beyond it is
     raised, and its step shortened, onto that sphere.
     """
@@ -116,9 +118,11 @@ def landing_feet_trunk(ms: MeasuredState, R_td: np.ndarray, robot: RobotParams, 
     feet = (robot.foot_pos_stand_body_m * [1.0, 1.0, 0.0]) @ M.T
     feet[:, 2] = -landing_height
     capture_s = tuning.landing_capture_gain * math.sqrt(landing_height / GRAVITY_MPS2)
-    # The least step that brings the capture point inside the stance's footprint (its box in F's x and y).
+    # The least step that brings the capture point inside the stance's footprint (its box in F's x and y), shrunk
+    # by the fraction of friction the landing's forces keep to: its centre of pressure gets the margin its forces have.
     capture = capture_s * (F.T @ v)[:2]
-    feet[:, :2] += capture - np.clip(capture, feet[:, :2].min(axis=0), feet[:, :2].max(axis=0))
+    margin = tuning.landing_friction_fraction
+    feet[:, :2] += capture - np.clip(capture, margin * feet[:, :2].min(axis=0), margin * feet[:, :2].max(axis=0))
     cap = tuning.landing_leg_length_m
     rel = feet - hips
     horiz = np.hypot(rel[:, 0], rel[:, 1])

@@ -52,11 +52,14 @@ class TrackTuning:
         landing_capture_gain: the capture point of the COM's horizontal velocity at the landing
             height is this times ``v sqrt(h / g)`` (where a foot stops a linear inverted pendulum
             over it); the landing feet step from their stand spots by the least that brings it
-            inside the stance's footprint (the box of the stand feet, per horizontal axis: a
-            capture point within the support polygon is capturable), no further than the landing
-            leg length reaches at that height. Stepping the feet' centroid onto it instead swung
-            the legs further than needed: the swing rolled the Go1's light trunk into its
-            abduction stops and the feet touched down early (the 40-jump study 6.65 % -> 2.27 %).
+            inside the stance's footprint (the box of the stand feet about the COM, per horizontal
+            axis, shrunk by ``landing_friction_fraction``: a capture point within the support
+            polygon is capturable, and the centre of pressure keeps the margin the forces keep
+            inside friction), no further than the landing leg length reaches at that height.
+            Stepping the feet's centroid onto it instead swung the legs further than needed: the
+            swing rolled the Go1's light trunk into its abduction stops and a foot touched down
+            early (the 40-jump study 6.65 % -> 2.70 %). Without the margin two of the Mini
+            Cheetah's open-loop lateral jumps toppled after touchdown.
         landing_com_height_m: the feet reach this far below the COM while falling; None:
             the plan's standing height, so that touchdown comes at the plan's touchdown COM
             height and the landing error compares like with like.
@@ -74,7 +77,8 @@ class TrackTuning:
         landing_force_reg: regularisation of the feet's forces in that fit.
         landing_force_max_n: cap on each foot's normal force.
         landing_friction_fraction: the fit's friction pyramid is this fraction of the
-            motion's mu (inscribed in MuJoCo's friction cone, with margin).
+            motion's mu (inscribed in MuJoCo's friction cone, with margin); the capture step's
+            footprint is shrunk by it too (``landing_capture_gain``).
         landing_stance_kd: joint damping added to the stance legs' torques, N m s/rad.
         takeoff_swing_height_m, takeoff_swing_probe_m: a foot the plan has in swing during
             takeoff (a running takeoff) clears the ground by this bump on its way to its
