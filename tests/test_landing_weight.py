@@ -74,13 +74,14 @@ def test_the_default_scores_the_landing_against_liftoff_as_the_nlp_does() -> Non
 
 
 def test_only_a_takeoff_ending_on_all_four_feet_weighs_its_landing(bundled_plans: dict[str, Plan]) -> None:
-    """The forward jump's P_f is the diagonal plus the landing miss, the backflip's plus its turn missed too; a
-    bound's (two feet last) is the diagonal."""
-    for name, landing, turns in (("forward_jump", True, False), ("backflip", True, True),
+    """The forward jump's and the yaw spin's P_f is the diagonal plus the landing miss, the backflip's plus its
+    turn missed too (a pitch turn tips the robot over); a bound's (two feet last) is the diagonal."""
+    for name, landing, turns in (("forward_jump", True, False), ("spin180", True, False), ("backflip", True, True),
                                  ("bound_platform", False, False)):
         plan = bundled_plans[name]
         tr = plan.tracking
-        assert tr.contact[-1].all() == landing and (plan.reference.angle_total_rad != 0.0) == turns
+        tips = plan.reference.angle_total_rad != 0.0 and abs(plan.reference.axis_body[2]) < 1.0
+        assert tr.contact[-1].all() == landing and tips == turns
         diagonal = tracking_weights(plan.spec.tracking)[2]
         w = plan.spec.tracking
         extra = (landing_miss_weight(plan.X[-1], float(plan.target_landing_m[2]), plan.reference.axis_body,

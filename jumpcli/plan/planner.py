@@ -382,10 +382,13 @@ def resample_and_riccati(spec: MotionSpec, ref: Reference, sol: TrajOptSolution,
     if contact[-1].all():
         # A takeoff that ends on all four feet can still steer where it lands; one ending on two (a
         # trot's, a bound's) has its forces at the legs' limits, and the term made it land further off.
-        # The turn about the axis only where the motion turns: a jump that does not keeps its heading
-        # on the diagonal's final_rot (a heading weight as stiff as the turn's made OSQP's liftoff QP
-        # ill-conditioned for nothing).
-        w_turn = spec.tracking.landing_rot if ref.angle_total_rad != 0.0 else 0.0
+        # The turn missed about the axis, by the share of it that tips the robot over (a flip's, a roll's:
+        # 1 - a_z^2 of the body axis), where the motion turns: a yaw turn missed only changes the heading,
+        # which the diagonal's final_rot keeps (weighted as a flip's, it cost the Go1's spin off the
+        # platform a foot on the platform's edge, and a heading weight that stiff on a jump that does not
+        # turn made OSQP's liftoff QP ill-conditioned for nothing).
+        a_z = float(ref.axis_body[2])
+        w_turn = spec.tracking.landing_rot * (1.0 - a_z * a_z) if ref.angle_total_rad != 0.0 else 0.0
         P_f = P_f + landing_miss_weight(X[-1], float(ref.target_com_world_m[2]), ref.axis_body,
                                         spec.tracking.landing_pos, w_turn)
     if riccati == "discrete":
