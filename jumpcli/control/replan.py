@@ -159,7 +159,7 @@ class ReplanRecord:
 
 
 def _first_intervals(grid_s: np.ndarray, ticks: range, ctrl_dt_s: float) -> list[int]:
-    """Per replan tick, the grid's interval ``j`` holding its time (:meth:`ReplanningVBOC._horizon`)."""
+    """Per replan tick, the grid's interval ``j`` holding its time (:func:`_replan_ticks`)."""
     out = []
     for k in ticks:
         j = int(np.searchsorted(grid_s, k * ctrl_dt_s + _MIN_FIRST_INTERVAL_S, side="right")) - 1
@@ -254,7 +254,8 @@ class ReplanningVBOC:
         n_ticks = len(tr.t_s) - 1
         # Every tick a replan is due at: one period apart, each with MIN_REPLAN_INTERVALS of the grid left.
         self._grid_s = np.asarray(plan.reference.t_knots_s, dtype=float)
-        self.replan_ticks = tuple(k for k, _ in _replan_ticks(self._grid_s, n_ticks, self.period_ticks, dt))
+        self._first_interval = dict(_replan_ticks(self._grid_s, n_ticks, self.period_ticks, dt))
+        self.replan_ticks = tuple(self._first_interval)
         self._due = frozenset(self.replan_ticks)
         self._R_of = rotation_function(plan.reference.euler_seq)
         prepare_replanning(plan, settings)
@@ -297,8 +298,9 @@ class ReplanningVBOC:
     # ------------------------------------------------------------------ replanning
 
     def _horizon(self, tick: int) -> tuple[int, np.ndarray]:
-        """The grid's interval ``j`` holding tick ``tick`` and the knots' times left from it on (takeoff clock)."""
-        (j,) = _first_intervals(self._grid_s, range(tick, tick + 1), self._ctrl_dt_s)
+        """The grid's interval ``j`` holding tick ``tick`` (a replan tick) and the knots' times left from it on
+        (takeoff clock)."""
+        j = self._first_interval[tick]
         return j, np.concatenate([[tick * self._ctrl_dt_s], self._grid_s[j + 1:]])
 
     def _replan(self, tick: int, state: TrackingState) -> None:
