@@ -26,6 +26,7 @@ from jumpcli.control.takeoff import Controller, ForceCommand
 from jumpcli.control.tuning import TrackTuning
 from jumpcli.plan import so3
 from jumpcli.plan.planner import Plan
+from jumpcli.robots.params import RobotParams
 from jumpcli.sim.simulation import MeasuredState, Simulation
 
 __all__ = ["TORQUE_MAPPINGS", "TakeoffPhase", "TakeoffSwing", "TakeoffTick"]
@@ -60,15 +61,33 @@ class TakeoffSwing:
     ``takeoff_swing_kp``, ``takeoff_swing_kd``, the arc's velocity fed forward) plus the
     leg's own gravity and Coriolis torques: a leg has 0.2 s to swing ~0.3 m, which joint PD
     at the static swing gains does not follow. A foot the plan does not put down again pulls
-    its leg in (``retract_length_m``) under joint PD and holds it.
+    its leg in under joint PD and holds it: to ``retract_length_m``, or shorter where the plan's
+    trunk still crouches lower, so that the foot keeps its own radius of clearance over the point
+    it lifted from under the lowest the plan puts that leg's hip for the rest of the takeoff
+    (the leg shortened along its hip-to-foot line as it points at the lift)
+    (a trot's trailing pair lifts as the COM sinks into the last push: a 1.3 m/s trot over a
+    0.75 m gap crouches the hips to 0.15 m, where a leg pulled in to 0.2 m drags its foot and
+    carries up to 48 N the plan does not have).
+
+    Args:
+        plan: the plan tracked.
+        tuning: a resolved :class:`jumpcli.control.tuning.TrackTuning`.
+        hip_pos_body_m: (4, 3) the hips relative to the COM, body frame, m (the robot's
+            ``hip_pos_body_m``).
+        foot_radius_m: the feet's sphere radius, m.
     """
 
-    def __init__(self, plan: Plan, tuning: TrackTuning) -> None:
+    def __init__(self, plan: Plan, tuning: TrackTuning, hip_pos_body_m: np.ndarray, foot_radius_m: float) -> None:
         tr = plan.tracking
         c = np.asarray(tr.contact, dtype=bool)
         self.tr, self.tuning = tr, tuning
         self.any = bool((~c).any())
+        self.foot_radius_m = float(foot_radius_m)
+        self.hip_pos_body_m = np.asarray(hip_pos_body_m, dtype=float)
         M = len(tr.t_s)
+        # Per sample and foot: the lowest the plan puts that hip (world z, m) from then to the plan's end.
+        hip_z = tr.com_pos_m[:, 2:3] + np.einsum("kj,nj->kn", tr.R[:, 2, :], self.hip_pos_body_m)
+        self.lowest_hip_z_m = np.minimum.accumulate(hip_z[::-1], axis=0)[::-1]
         # Per sample and foot in swing: the sample of its next planned touchdown (-1: none).
         nxt = np.full((M, N_FEET), -1, dtype=np.int64)
         for i in range(N_FEET):
@@ -86,6 +105,19 @@ class TakeoffSwing:
     def reset(self) -> None:
         self._start.clear()
         self._retract.clear()
+
+    def _retract_length_m(self, ms: MeasuredState, k: int, i: int, lift_point_m: np.ndarray) -> float:
+        """The hip-to-foot-centre length foot ``i``, lifting for good at sample ``k`` from ``lift_point_m``
+        (its sphere's bottom, world, m), pulls in to (see the class docstring), m."""
+        r = self.foot_radius_m
+        # Foot centre's room below the lowest hip: its height at the lift plus a radius of clearance.
+        room_m = float(self.lowest_hip_z_m[k, i]) - float(lift_point_m[2]) - 2.0 * r
+        # The leg is pulled in along its hip-to-foot line: the foot's drop below the hip is the length
+        # times that line's vertical share (as it points now).
+        hip = ms.com_pos_world_m + ms.R_world_body @ self.hip_pos_body_m[i]
+        line = hip - ms.foot_pos_world_m[i] - [0.0, 0.0, r]
+        share = max(float(line[2]) / max(float(np.linalg.norm(line)), 1e-9), 1e-3)
+        return min(self.tuning.retract_length_m, room_m / share)
 
     def torques(self, sim: Simulation, ms: MeasuredState, k: int, swing: np.ndarray, kp_joint: np.ndarray,
                 kd_joint: np.ndarray) -> np.ndarray:
@@ -114,7 +146,7 @@ class TakeoffSwing:
                 k0, p0 = self._start[i]
                 if k_td < 0:
                     if i not in self._retract:
-                        self._retract[i] = sim.leg_retracted(q_joint, t.retract_length_m)[cols]
+                        self._retract[i] = sim.leg_retracted(q_joint, self._retract_length_m(ms, k, i, p0))[cols]
                     tau[cols] = bias[cols] + (kp_joint[cols] * (self._retract[i] - q_joint[cols])
                                               - kd_joint[cols] * ms.joint_vel_radps[cols])
                     continue
@@ -173,6 +205,7 @@ class TakeoffPhase:
         tuning: a resolved :class:`jumpcli.control.tuning.TrackTuning`.
         to_torques: a :data:`TORQUE_MAPPINGS` value.
         retraction: the legs' targets after the plan's end (shared with the flight).
+        robot: the robot's parameters (its hips and feet, for the legs that swing during takeoff).
         handover: called with the plan in use when the takeoff is over (:meth:`plan_in_use`: a controller
             that replans has its own), before the next phase starts: the flight's
             :meth:`jumpcli.control.flight.FlightPhase.use_plan`.
@@ -185,7 +218,8 @@ class TakeoffPhase:
 
     def __init__(self, sim: Simulation, plan: Plan, controller: Controller, tuning: TrackTuning,
                  to_torques: Callable[[Simulation, np.ndarray, np.ndarray], np.ndarray],
-                 retraction: LegRetraction, handover: Callable[[Plan], None] | None = None) -> None:
+                 retraction: LegRetraction, robot: RobotParams,
+                 handover: Callable[[Plan], None] | None = None) -> None:
         tr = plan.tracking
         self.plan, self.handover = plan, handover
         dt = tr.ctrl_dt_s
@@ -204,7 +238,7 @@ class TakeoffPhase:
         # a foot bouncing off the ground at that touchdown (a pronk's) is not the liftoff.
         k_liftoff_gate = k_liftoff_from + (self.last_k - k_liftoff_from) // 2
         self.gate_from = max(k_liftoff_from - early_ticks, k_liftoff_gate)
-        self.swing = TakeoffSwing(plan, tuning)
+        self.swing = TakeoffSwing(plan, tuning, robot.hip_pos_body_m, robot.foot_radius_m)
         self.kp_swing, self.kd_swing = tuning.gains("swing")
         self.kp_flight, self.kd_flight = tuning.gains("flight")
         self.start_tick = -1

@@ -590,7 +590,7 @@ def _jump_phases(sim: Simulation, plan: Plan, controller: Controller, options: T
     """The jump's phases: takeoff (``controller``, ``options.torque_mapping``), flight, landing."""
     flight = FlightPhase(sim, plan, robot, tuning)
     takeoff = TakeoffPhase(sim, plan, controller, tuning, TORQUE_MAPPINGS[options.torque_mapping], flight.retraction,
-                           handover=flight.use_plan)
+                           robot, handover=flight.use_plan)
     landing = LandingPhase(sim, plan, robot, tuning, landing_ticks, gait_ready, gait_after_ticks)
     return [(PHASE_TAKEOFF, takeoff), (PHASE_FLIGHT, flight), (PHASE_LANDING, landing)]
 

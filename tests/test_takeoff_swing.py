@@ -1,0 +1,107 @@
+"""The legs a running takeoff lifts for good (control/takeoff_phase.py ``TakeoffSwing``): they pull in far enough
+to stay clear of the ground while the plan's trunk still crouches into its last push.
+
+The case: a trot at 1.3 m/s over a 0.75 m gap, the widest of the running study. Its plan crouches the hips to
+about 0.15 m in the last stance; the trailing pair lifts as the COM sinks. Pulled in only to the flight's
+``retract_length_m`` (half the leg), a front foot dragged along the ground for 0.13 s, carried up to 48 N the
+plan does not have, and the jump landed 23 % short with its trunk on the terrain.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from jumpcli.constants import N_FEET
+from jumpcli.control.takeoff_phase import TakeoffSwing
+from jumpcli.control.tuning import TrackTuning
+from jumpcli.plan.motion import bundled_motions, motion_from_text
+from jumpcli.plan.planner import Plan, plan_motion
+from jumpcli.robots.params import RobotParams
+from jumpcli.run.running import RunOptions, run_running
+from jumpcli.run.track import TrackOptions
+from jumpcli.sim.simulation import MeasuredState
+
+
+def _wide_fast_trot():
+    """trot_gap at 1.3 m/s over 0.75 m, as the running study (motions/sweeps/running_study.yaml) varies it."""
+    text = bundled_motions()["trot_gap"].read_text()
+    text = text.replace("initial: {speed: 1.0}", "initial: {speed: 1.3}")
+    text = text.replace("distance: 2.8, width: 0.25", "distance: 3.2, width: 0.75")
+    assert "width: 0.75" in text and "speed: 1.3" in text
+    return motion_from_text(text, "trot_gap_1.3_0.75.yaml")
+
+
+@pytest.fixture(scope="module")
+def plan(robot: RobotParams) -> Plan:
+    return plan_motion(_wide_fast_trot(), robot)
+
+
+def _lifts_for_good(plan: Plan) -> list[tuple[int, int]]:
+    """(foot, sample) of each foot the plan lifts during takeoff and does not put down again."""
+    c = np.asarray(plan.tracking.contact, dtype=bool)
+    out = []
+    for i in range(N_FEET):
+        down = np.flatnonzero(c[:, i])
+        if down.size and down[-1] < len(c) - 1:
+            out.append((i, int(down[-1]) + 1))
+    return out
+
+
+def _state(robot: RobotParams, plan: Plan, k: int, foot: int, lean_rad: float) -> MeasuredState:
+    """The plan's trunk at sample k, ``foot``'s leg 0.2 m long leaning ``lean_rad`` back from the vertical."""
+    tr = plan.tracking
+    com = tr.com_pos_m[k]
+    hip = com + tr.R[k] @ robot.hip_pos_body_m[foot]
+    feet = np.array(tr.feet_m[k], dtype=float)
+    centre = hip + 0.2 * np.array([-np.sin(lean_rad), 0.0, -np.cos(lean_rad)])
+    feet[foot] = centre - [0.0, 0.0, robot.foot_radius_m]
+    return MeasuredState(time_s=0.0, com_pos_world_m=com, com_vel_world_mps=tr.com_vel_mps[k], R_world_body=tr.R[k],
+                         omega_body_radps=tr.omega_body_radps[k], foot_pos_world_m=feet,
+                         joint_pos_rad=np.zeros(12), joint_vel_radps=np.zeros(12),
+                         foot_contact=np.zeros(N_FEET, dtype=bool), trunk_contact=False)
+
+
+def test_the_plan_crouches_below_the_flight_retraction(plan: Plan, robot: RobotParams) -> None:
+    """The case needs the rule: under the plan's lowest hip a leg at the flight's retraction would touch down."""
+    lifts = _lifts_for_good(plan)
+    assert len(lifts) == 2
+    tr = plan.tracking
+    k = lifts[0][1]
+    hips_z = tr.com_pos_m[k:, 2][:, None] + np.einsum("kj,nj->kn", tr.R[k:, 2, :], robot.hip_pos_body_m)
+    assert hips_z.min() - 2 * robot.foot_radius_m < TrackTuning().resolved(robot).retract_length_m
+
+
+@pytest.mark.parametrize("lean_deg", [0.0, 40.0])
+def test_retract_length_keeps_a_radius_over_the_ground_under_the_lowest_hip(plan: Plan, robot: RobotParams,
+                                                                           lean_deg: float) -> None:
+    """Closed form: a leg pulled in along its line drops ``L cos(lean)`` below its hip, and the foot's centre must
+    stay a radius above where it was at the lift, under the lowest the plan puts that hip from then on."""
+    tuning = TrackTuning().resolved(robot)
+    swing = TakeoffSwing(plan, tuning, robot.hip_pos_body_m, robot.foot_radius_m)
+    tr = plan.tracking
+    for foot, k in _lifts_for_good(plan):
+        ms = _state(robot, plan, k, foot, np.radians(lean_deg))
+        lift = ms.foot_pos_world_m[foot]
+        lowest_hip = min(float(tr.com_pos_m[j, 2] + (tr.R[j] @ robot.hip_pos_body_m[foot])[2])
+                         for j in range(k, len(tr.t_s)))
+        room = lowest_hip - (lift[2] + robot.foot_radius_m) - robot.foot_radius_m
+        expected = min(tuning.retract_length_m, room / np.cos(np.radians(lean_deg)))
+        assert swing._retract_length_m(ms, k, foot, lift) == pytest.approx(expected, rel=1e-9)
+        assert expected < tuning.retract_length_m    # the crouch binds for both feet of this case
+
+
+def test_lifted_feet_stay_off_the_ground_and_the_jump_lands(robot: RobotParams) -> None:
+    """The whole running jump (VBOC, planning charged a fixed latency): no foot the plan lifts for good touches the
+    ground again before liftoff, and the jump succeeds (it failed, 23 % short, with the legs at the flight's
+    retraction)."""
+    res = run_running(_wide_fast_trot(), TrackOptions(controller="vboc"),
+                      run=RunOptions(charge_clock="none", plan_latency_s=0.05))
+    r = res.rollout
+    assert r.metrics.success, r.metrics.failures
+    k0 = r.takeoff_start
+    liftoff = k0 + int(np.flatnonzero(r.phase[k0:] != r.phase[k0])[0])
+    # 10 ms for the leg to come up after its planned lift.
+    settle = int(round(0.01 / r.ctrl_dt_s))
+    for foot, k in _lifts_for_good(res.plan):
+        assert not r.foot_contact[k0 + k + settle:liftoff, foot].any(), foot
