@@ -69,14 +69,14 @@ def test_the_plan_crouches_below_the_flight_retraction(plan: Plan, robot: RobotP
     tr = plan.tracking
     k = lifts[0][1]
     hips_z = tr.com_pos_m[k:, 2][:, None] + np.einsum("kj,nj->kn", tr.R[k:, 2, :], robot.hip_pos_body_m)
-    assert hips_z.min() - 2 * robot.foot_radius_m < TrackTuning().resolved(robot).retract_length_m
+    assert hips_z.min() - robot.foot_radius_m < TrackTuning().resolved(robot).retract_length_m
 
 
 @pytest.mark.parametrize("lean_deg", [0.0, 40.0])
-def test_retract_length_keeps_a_radius_over_the_ground_under_the_lowest_hip(plan: Plan, robot: RobotParams,
+def test_retract_length_fits_the_leg_under_the_lowest_hip(plan: Plan, robot: RobotParams,
                                                                            lean_deg: float) -> None:
     """Closed form: a leg pulled in along its line drops ``L cos(lean)`` below its hip, and the foot's centre must
-    stay a radius above where it was at the lift, under the lowest the plan puts that hip from then on."""
+    stay no lower than where it was at the lift, under the lowest the plan puts that hip from then on."""
     tuning = TrackTuning().resolved(robot)
     swing = TakeoffSwing(plan, tuning, robot.hip_pos_body_m, robot.foot_radius_m)
     tr = plan.tracking
@@ -85,7 +85,7 @@ def test_retract_length_keeps_a_radius_over_the_ground_under_the_lowest_hip(plan
         lift = ms.foot_pos_world_m[foot]
         lowest_hip = min(float(tr.com_pos_m[j, 2] + (tr.R[j] @ robot.hip_pos_body_m[foot])[2])
                          for j in range(k, len(tr.t_s)))
-        room = lowest_hip - (lift[2] + robot.foot_radius_m) - robot.foot_radius_m
+        room = lowest_hip - (lift[2] + robot.foot_radius_m)
         expected = min(tuning.retract_length_m, room / np.cos(np.radians(lean_deg)))
         assert swing._retract_length_m(ms, k, foot, lift) == pytest.approx(expected, rel=1e-9)
         assert expected < tuning.retract_length_m    # the crouch binds for both feet of this case

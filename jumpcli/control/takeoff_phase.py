@@ -62,8 +62,8 @@ class TakeoffSwing:
     leg's own gravity and Coriolis torques: a leg has 0.2 s to swing ~0.3 m, which joint PD
     at the static swing gains does not follow. A foot the plan does not put down again pulls
     its leg in under joint PD and holds it: to ``retract_length_m``, or shorter where the plan's
-    trunk still crouches lower, so that the foot keeps its own radius of clearance over the point
-    it lifted from under the lowest the plan puts that leg's hip for the rest of the takeoff
+    trunk still crouches lower, so that the leg fits under the lowest the plan puts its hip for the
+    rest of the takeoff: its foot no lower there than where it lifted
     (the leg shortened along its hip-to-foot line as it points at the lift)
     (a trot's trailing pair lifts as the COM sinks into the last push: a 1.3 m/s trot over a
     0.75 m gap crouches the hips to 0.15 m, where a leg pulled in to 0.2 m drags its foot and
@@ -110,8 +110,8 @@ class TakeoffSwing:
         """The hip-to-foot-centre length foot ``i``, lifting for good at sample ``k`` from ``lift_point_m``
         (its sphere's bottom, world, m), pulls in to (see the class docstring), m."""
         r = self.foot_radius_m
-        # Foot centre's room below the lowest hip: its height at the lift plus a radius of clearance.
-        room_m = float(self.lowest_hip_z_m[k, i]) - float(lift_point_m[2]) - 2.0 * r
+        # Room for the leg (hip to foot centre) under the lowest hip, its foot no lower than at the lift.
+        room_m = float(self.lowest_hip_z_m[k, i]) - (float(lift_point_m[2]) + r)
         # The leg is pulled in along its hip-to-foot line: the foot's drop below the hip is the length
         # times that line's vertical share (as it points now).
         hip = ms.com_pos_world_m + ms.R_world_body @ self.hip_pos_body_m[i]
