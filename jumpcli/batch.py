@@ -335,14 +335,40 @@ def rollouts_dir_for(results_path: Path) -> Path:
     return results_path.with_name(f"{results_path.stem}-rollouts")
 
 
-def run_case(case: Case, keep_dir: str | None = None) -> dict[str, Any]:
+def _group_key(case: Case) -> tuple[Any, ...]:
+    """The cases one plan serves: the built-in controllers of one motion under one set of track options (the
+    plan depends on the motion file alone; grouping by the track options too keeps the groups small). A
+    plugin controller's case runs alone: a plugin may kill its worker, and then only its own case is lost."""
+    alone = case.case_id if case.controller not in CONTROLLER_NAMES else None
+    return case.motion_text, case.motion_source, case.track, alone
+
+
+def case_groups(cases: Sequence[Case]) -> list[list[Case]]:
+    """``cases`` in groups of :func:`_group_key`, in the order each group first appears."""
+    groups: dict[tuple, list[Case]] = {}
+    for c in cases:
+        groups.setdefault(_group_key(c), []).append(c)
+    return list(groups.values())
+
+
+def run_cases(cases: Sequence[Case], keep_dir: str | None = None) -> list[dict[str, Any]]:
+    """:func:`run_case` for each of ``cases``, planning each motion once for all its controllers (as
+    ``jumpcli track`` reuses a run folder's plan): the batch's unit of work."""
+    plans: dict[tuple[str, str], Any] = {}
+    return [run_case(c, keep_dir, plans) for c in cases]
+
+
+def run_case(case: Case, keep_dir: str | None = None, plans: dict[tuple[str, str], Any] | None = None) -> dict[str, Any]:
     """Plan and track one case; failures are recorded as rows, never raised.
 
     ``keep_dir``: also write the case's plan and rollout into a run folder there
     (:func:`case_folder`: the controllers of one motion share it, as ``jumpcli track`` does), which
-    ``jumpcli report`` opens; the row's ``rollout_path`` names the rollout.
+    ``jumpcli report`` opens; the row's ``rollout_path`` names the rollout. ``plans``: the plans (or
+    the planning errors) of motions planned before in this process, keyed by motion text and source;
+    this case's is added (:func:`run_cases`).
     """
     from jumpcli.pipeline import evaluate_motion  # late: workers import only what they run
+    from jumpcli.plan.planner import plan_motion
 
     from jumpcli.provenance import case_provenance
 
@@ -357,7 +383,18 @@ def run_case(case: Case, keep_dir: str | None = None) -> dict[str, Any]:
         provenance = case_provenance(spec.sha256, case.controller, spec.robot, track.get("seed"))
         row["robot"] = spec.robot.name
         run_dir = None if keep_dir is None else Path(keep_dir) / case_folder(case, spec.name)
-        row.update(evaluate_motion(spec, case.controller, track, keep_dir=run_dir))
+        plan = None
+        if plans is not None:
+            key = (case.motion_text, case.motion_source)
+            if key not in plans:
+                try:
+                    plans[key] = plan_motion(spec)
+                except JumpError as exc:
+                    plans[key] = exc
+            if isinstance(plans[key], JumpError):
+                raise plans[key]
+            plan = plans[key]
+        row.update(evaluate_motion(spec, case.controller, track, keep_dir=run_dir, plan=plan))
     except JumpError as exc:
         row.update(status=type(exc).__name__, error=str(exc), success=False)
     except Exception as exc:  # noqa: BLE001 - one broken case must not stop the batch
@@ -573,17 +610,18 @@ def run_batch(cases: Sequence[Case], results_path: Path, *, executor: Executor |
             executor = process_pool(workers)
         new: dict[str, dict[str, Any]] = {}
         lost: list[tuple[Case, str]] = []
-        futures: dict[Future, Case] = {executor.submit(run_case, c, keep_dir): c for c in todo}
+        futures: dict[Future, list[Case]] = {executor.submit(run_cases, g, keep_dir): g for g in case_groups(todo)}
         for fut in as_completed(futures):
             try:
-                row = fut.result()
-            except Exception as exc:  # noqa: BLE001 - run_case never raises: the executor lost this case
-                lost.append((futures[fut], f"{type(exc).__name__}: {exc}"))
+                group_rows = fut.result()
+            except Exception as exc:  # noqa: BLE001 - run_case never raises: the executor lost these cases
+                lost.extend((c, f"{type(exc).__name__}: {exc}") for c in futures[fut])
                 continue
-            writer.write(row)
-            new[row["case_id"]] = row
-            if on_result:
-                on_result(row)
+            for row in group_rows:
+                writer.write(row)
+                new[row["case_id"]] = row
+                if on_result:
+                    on_result(row)
     finally:
         writer.close()
         if own and executor is not None:

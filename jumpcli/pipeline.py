@@ -491,8 +491,9 @@ def landing_row(plan: Plan, rollout: Any, path: Path | None = None) -> dict[str,
 
 
 def evaluate_motion(spec: MotionSpec, controller: str, track_opts: Mapping[str, Any] | None = None,
-                    keep_dir: Path | None = None) -> dict[str, Any]:
-    """Plan ``spec`` and track it with ``controller``; the batch's result row.
+                    keep_dir: Path | None = None, plan: Plan | None = None) -> dict[str, Any]:
+    """Plan ``spec`` (unless ``plan``, ``plan_motion(spec)`` made in this process, is given) and track it
+    with ``controller``; the batch's result row.
 
     Nothing is written unless ``keep_dir`` is given: then the plan and the rollout go into that
     run folder (``plan.npz``, ``track-<controller>.npz``) as ``jumpcli track`` would write them.
@@ -503,11 +504,11 @@ def evaluate_motion(spec: MotionSpec, controller: str, track_opts: Mapping[str, 
     from jumpcli.run.track import run_track
 
     options = track_options(controller, track_opts)
-    plan = nominal = plan_motion(spec)
+    plan = nominal = plan_motion(spec) if plan is None else plan
     if spec.is_running:
         from jumpcli.run.running import run_running
 
-        result = run_running(spec, options)
+        result = run_running(spec, options, nominal=nominal)
         rollout = result.rollout
         plan = result.plan or plan
     else:

@@ -494,7 +494,7 @@ def _plan_timed(spec: MotionSpec, robot: RobotParams,
 
 def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunOptions(), tuning: Any = None,
                 robot: RobotParams | None = None, plan_path: str | None = None, until: str = "end",
-                geometry: RunUpGeometry | None = None) -> RunResult:
+                geometry: RunUpGeometry | None = None, nominal: Plan | None = None) -> RunResult:
     """Simulate a running jump of ``spec`` with ``options.controller`` (see the module docstring).
 
     Args:
@@ -509,6 +509,9 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
             the run-up and the trigger alone, e.g. to study the planning from the measured state).
         geometry: what :func:`check_running` returned for ``spec``, ``robot`` and ``run``, when the
             caller has checked it already (``jumpcli track``, before planning); None: checked here.
+        nominal: ``plan_motion(spec, robot)``, when the caller has planned it already in this process (its
+            NLP built, so that no trigger pays for that: a batch case), used unless ``run`` changes the
+            speed (planned here then); None: planned here.
 
     Raises:
         InputError: see :func:`check_running`; bad options.
@@ -527,7 +530,10 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
     tuning = tuning.resolved(robot)
     geo = check_running(spec, robot, run) if geometry is None else geometry
     file_speed = spec.initial.speed_mps
+    at_file_speed = spec
     spec = _with_speed(spec, run.speed_mps)
+    if spec is not at_file_speed:
+        nominal = None
     if run.plan_latency_s is not None:
         spec = dataclasses.replace(spec, run=dataclasses.replace(spec.run, plan_latency_s=float(run.plan_latency_s)))
     ru, ob = spec.run, spec.obstacle
@@ -535,10 +541,11 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
     # The NLP is built (CasADi, fatrop) once per structure and cached: build it now, as a robot
     # would before it sets off, so that no trigger pays for it. The nominal plan also proves the
     # jump feasible at all.
-    try:
-        nominal = plan_motion(spec, robot)
-    except (InfeasibleError, SolverError) as exc:
-        raise type(exc)(f"{exc} (the nominal running jump)") from None
+    if nominal is None:
+        try:
+            nominal = plan_motion(spec, robot)
+        except (InfeasibleError, SolverError) as exc:
+            raise type(exc)(f"{exc} (the nominal running jump)") from None
     trk.prepare_controller(options.controller, nominal, options)    # likewise (vboc-replan's NLPs)
     v_run = spec.initial.speed_mps
     dt = CTRL_DT_S
