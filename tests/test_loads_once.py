@@ -86,3 +86,39 @@ def test_track_of_a_running_motion_reads_and_checks_it_once(tmp_path: Path, monk
     assert result.exit_code in (0, 8), result.output
     assert reads[motion.resolve()] == 1 and reads[(tmp_path / "runs/trot_gap/plan.npz").resolve()] == 1, reads
     assert reads["check_running"] == 1, reads
+
+
+def test_a_batch_plans_each_motion_once_for_its_builtin_controllers(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The cases of one motion and track options under the built-in controllers run as one task on one plan
+    (counted by wrapping ``plan_motion``), and give the rows each case gives alone; a plugin controller's case is
+    a task of its own. A running jump's nominal plan is not made twice either (run_running gets it)."""
+    import jumpcli.plan.planner as planner
+    from jumpcli.batch import Case, case_groups, run_case, run_cases
+
+    text = Path(__file__).parent.parent.joinpath("jumpcli", "motions", "pronk_jump.yaml").read_text()
+    cases = [Case(case_id=c, label="pronk", controller=c, motion_text=text, motion_source="pronk_jump.yaml")
+             for c in ("vboc", "open-loop")]
+    plugin = Case(case_id="p", label="pronk", controller="plugin_controllers:PDComController", motion_text=text,
+                  motion_source="pronk_jump.yaml")
+    assert [len(g) for g in case_groups([cases[0], plugin, cases[1]])] == [2, 1]
+    calls: Counter = Counter()
+    plan_motion = planner.plan_motion
+
+    def counted(*args, **kwargs):
+        # The nominal plans; the trigger's plans from the measured state (``start``) are the jump's own.
+        if kwargs.get("start") is None and len(args) < 3:
+            calls["plan_motion"] += 1
+        return plan_motion(*args, **kwargs)
+
+    monkeypatch.setattr(planner, "plan_motion", counted)
+    monkeypatch.setattr(running, "plan_motion", counted)
+    monkeypatch.setattr("jumpcli.pipeline.plan_motion", counted)
+    rows = run_cases(cases)
+    assert calls["plan_motion"] == 1
+    alone = [run_case(c) for c in cases]
+    assert calls["plan_motion"] == 3
+
+    def result(row: dict) -> tuple:
+        return row["success"], row["landing_error_horizontal_m"], row["touchdown_com"]
+
+    assert [result(r) for r in rows] == [result(r) for r in alone]
