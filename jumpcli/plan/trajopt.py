@@ -196,8 +196,8 @@ class _Problem:
         self.robot = robot
         self.solver_name = solver
         S = len(self.segments)
-        self.n_p = (STATE_DIM * (K + 2) + 3 * N_FEET * K + 3 * S + 1 + 3 + 1 + 3 + 9 + S + (K if dt is None else 0)
-                    + 9 * len(self.torque_pairs))
+        self.n_p = (STATE_DIM * (K + 2) + 3 * N_FEET * K + 3 * S + 1 + 3 + 1 + 3 + 9 + S + 1
+                    + (K if dt is None else 0) + 9 * len(self.torque_pairs))
 
         # The NLP's expression graph from the user cache if a process built this structure before (the key
         # covers everything it follows from: _nlp_cache_key), else built here and stored.
@@ -257,9 +257,13 @@ class _Problem:
         axis = ca.SX.sym("axis", 3)
         R_td_target = ca.SX.sym("R_td_target", 3, 3)   # the attitude the landing asks for (see _landing_attitude)
         torque_map = ca.SX.sym("torque_map", 9 * len(self.torque_pairs))
+        # The robot's mass as a multiple of the model's (1: the model; a replan's estimate of the robot it
+        # tracks: jumpcli.control.replan.MassScaleEstimator), so that one built NLP serves every estimate.
+        mass_scale = ca.SX.sym("mass_scale")
         dt_k = ca.SX.sym("dt", K) if dt is None else None
         p = ca.vertcat(x0, ca.vec(x_ref), ca.vec(f_ref), ca.vec(seg_pos), mu, target, theta_total, axis,
-                       ca.vec(R_td_target), seg_reach_sq, *([dt_k] if dt_k is not None else []), torque_map)
+                       ca.vec(R_td_target), seg_reach_sq, mass_scale, *([dt_k] if dt_k is not None else []),
+                       torque_map)
         pair_index = {pair: n for n, pair in enumerate(self.torque_pairs)}
 
         w: list[ca.SX] = []
@@ -305,7 +309,8 @@ class _Problem:
         def step(z: ca.SX, k: int, feet_k: ca.SX, forces_k: ca.SX) -> ca.SX:
             """The SRB state and accumulated rotation at knot k + 1 (:func:`jumpcli.plan.srb.srb_step_sym`)."""
             h = dt if dt_k is None else dt_k[k]
-            x_next = srb_step_sym(z[0:STATE_DIM], feet_k, forces_k, robot.mass_kg, robot.inertia_body_kgm2, seq, h)
+            x_next = srb_step_sym(z[0:STATE_DIM], feet_k, forces_k, robot.mass_kg * mass_scale,
+                                  robot.inertia_body_kgm2, seq, h)
             return ca.vertcat(x_next, z[STATE_DIM] + h * ca.dot(z[9:12], axis))
 
         # Knots 0..k_s: the measured state and the flight from it (no variables).
@@ -514,12 +519,16 @@ class _Problem:
 
     def solve(self, ref: Reference, spec: MotionSpec, dt_s: np.ndarray | None = None,
               warm: TrajOptSolution | None = None, pin_footholds: bool = False,
-              torque_passes: int = TORQUE_PASSES) -> TrajOptSolution:
+              torque_passes: int = TORQUE_PASSES, mass_scale: float = 1.0) -> TrajOptSolution:
         """Solve about ``ref``. ``dt_s`` (K,): the intervals' lengths, s (required by, and only for, a problem
         built with ``dt`` None). ``warm``: start from this solution's states, forces and footholds (on the same
         intervals) instead of the reference's; ``pin_footholds``: hold the footholds of the stances still to come
         at ``warm``'s. ``torque_passes``: at most this many solves, the joint-torque bounds posed again at
-        each one's solution while it needs more than they allow (1: posed once, at ``warm``'s poses if given)."""
+        each one's solution while it needs more than they allow (1: posed once, at ``warm``'s poses if given).
+        ``mass_scale``: the robot's mass as a multiple of the model's, in the dynamics (the forces' units, the
+        torque and force bounds stay the model's: the legs are the same)."""
+        if not (math.isfinite(mass_scale) and mass_scale > 0.0):
+            raise ValueError(f"mass_scale: expected a finite number > 0, got {mass_scale!r}")
         K, N = self.K, self.K + 1
         if self.variable_dt != (dt_s is not None):
             raise ValueError("dt_s: give the intervals' lengths exactly for a problem built with variable dt")
@@ -575,7 +584,7 @@ class _Problem:
         p = np.concatenate([ref.x0, ref.x_ref.reshape(-1), ref.f_ref_world_n.reshape(-1),
                             seg_pos.reshape(-1, order="F"), [spec.physics.mu], ref.target_com_world_m,
                             [ref.angle_total_rad], ref.axis_body, _landing_attitude(ref).reshape(-1, order="F"),
-                            self._reach_bounds_sq(ref, seg_pos), dt_k if self.variable_dt else [],
+                            self._reach_bounds_sq(ref, seg_pos), [mass_scale], dt_k if self.variable_dt else [],
                             self._torque_maps(*self._torque_pose(ref, warm), self._seg_xyz(seg_pos, foot_guess))])
         X_fixed = np.asarray(self.fixed_fn(p)).T
         build_ms = self.build_time_ms if self.calls == 0 else 0.0
@@ -769,10 +778,11 @@ def remaining_problem(spec: MotionSpec, contacts: np.ndarray, seq: str, robot: R
 
 def solve_remaining(spec: MotionSpec, ref: Reference, robot: RobotParams, dt_s: np.ndarray,
                     warm: TrajOptSolution | None = None, *, pin_footholds: bool = True, solver: str = "fatrop",
-                    max_iter: int = DEFAULT_MAX_ITER) -> TrajOptSolution:
+                    max_iter: int = DEFAULT_MAX_ITER, mass_scale: float = 1.0) -> TrajOptSolution:
     """Optimise what is left of a takeoff: ``ref`` over the intervals of lengths ``dt_s`` (K',), s, from its
     ``x0`` (a measured state), warm-started from ``warm`` (on the same intervals) and, with ``pin_footholds``,
-    the footholds of the stances still to come held at ``warm``'s (docs/method.md, "Replanning during takeoff").
+    the footholds of the stances still to come held at ``warm``'s (docs/method.md, "Replanning during takeoff"),
+    for a robot of ``mass_scale`` times the model's mass (an NLP parameter: the same built NLP at every scale).
 
     The NLP is :func:`remaining_problem`'s; one solver (no fallback: a replan that fails keeps the plan).
     Warm-started, the joint-torque bounds are posed once, at ``warm``'s poses (the plan in use: near the answer),
@@ -780,7 +790,8 @@ def solve_remaining(spec: MotionSpec, ref: Reference, robot: RobotParams, dt_s: 
     """
     prob = remaining_problem(spec, ref.contacts, ref.euler_seq, robot, solver, max_iter)
     return _solved(prob, ref, spec, solver, dt_s=np.asarray(dt_s, dtype=float), warm=warm,
-                   pin_footholds=pin_footholds and warm is not None, torque_passes=1 if warm is not None else TORQUE_PASSES)
+                   pin_footholds=pin_footholds and warm is not None, torque_passes=1 if warm is not None else TORQUE_PASSES,
+                   mass_scale=float(mass_scale))
 
 
 def clear_cache() -> None:
