@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from jumpcli.constants import CHARGE_CLOCKS, N_FEET
+from jumpcli.constants import CHARGE_CLOCKS, GRAVITY_WORLD_MPS2, N_FEET
 from jumpcli.control.takeoff import ForceCommand, TrackingState, VBOCController
 from jumpcli.errors import InfeasibleError, SolverError
 from jumpcli.plan import so3
@@ -51,6 +51,8 @@ from jumpcli.plan.trajopt import TrajOptSolution, is_finite_solution, remaining_
 from jumpcli.sim.measure import robot_params
 
 __all__ = [
+    "MassEstimate",
+    "MassScaleEstimator",
     "REPLAN_STATUSES",
     "ReplanRecord",
     "ReplanSettings",
@@ -71,6 +73,161 @@ _MIN_FIRST_INTERVAL_S: float = 1e-6
 MIN_REPLAN_INTERVALS: int = 4
 # RK4 step of a replan's predicted flight rotation, s.
 _FLIGHT_STEP_S: float = 0.01
+# The mass estimate is trusted (a replan plans for it) once its standard error is below this fraction of it:
+# the mismatches it is for are 10-20 % (a payload, a battery, a model's error), resolved at 4 standard
+# errors or more; on the robustness sweep's noisy states (5 cm/s of velocity noise a tick) that takes about
+# 60-100 ticks of takeoff, without noise 10-30.
+MASS_TRUST_REL_STD: float = 0.025
+# A foot's impact is seen as a contact a few ticks after it starts to push, and rings for a few after:
+# the ticks this close to a change of the feet seen down are not used for the mass (a trot's
+# touchdown pushed 2.3 times the commanded force over the 10 ms before it was seen).
+CONTACT_GUARD_S: float = 0.03
+# ... and at least this many ticks in (the least squares has 4 unknowns, 3 rows a tick).
+MASS_MIN_TICKS: int = 10
+# An estimate outside these multiples of the model's mass is not a mass error (a foot slipping, no foot
+# down): never trusted.
+MASS_SCALE_RANGE: tuple[float, float] = (0.5, 2.0)
+
+
+@dataclass(frozen=True)
+class MassEstimate:
+    """What :class:`MassScaleEstimator` makes of the takeoff so far.
+
+    Attributes:
+        scale: the robot's mass as a multiple of the model's (1 before any estimate).
+        rel_std: its standard error as a fraction of it (inf before any estimate).
+        ticks: the states it has seen.
+        trusted: whether a replan plans for it (:data:`MASS_TRUST_REL_STD`, :data:`MASS_MIN_TICKS`,
+            :data:`MASS_SCALE_RANGE`).
+    """
+
+    scale: float = 1.0
+    rel_std: float = math.inf
+    ticks: int = 0
+    trusted: bool = False
+
+    @property
+    def used_scale(self) -> float:
+        """The scale a replan plans for: the estimate once trusted, else the model's (1)."""
+        return self.scale if self.trusted else 1.0
+
+
+class MassScaleEstimator:
+    """The robot's effective mass from what the controller sees through the takeoff: the COM velocity it
+    measures against the impulse of the ground forces it commanded (least squares over every tick so far).
+
+    The whole robot's COM moves only by the ground forces and gravity, ``m dv/dt = f + m g``; integrated
+    over a run of ticks, ``v(t) = c + (1/m) J(t) + g (t - t_0)`` with ``J(t)`` the commanded forces' impulse
+    since the run's first tick ``t_0`` (each tick's sum held until the next) and ``c`` the velocity there.
+    Per tick that is 3 rows (x, y, z) in the unknowns ``alpha = 1/m``, shared, and each run's ``c`` (3,);
+    the normal equations are accumulated (O(1) a tick, ``c`` eliminated run by run) and solved when asked.
+    Integrating rather than differencing the velocity keeps its noise from being divided by the tick
+    (5 cm/s of noise differenced over 2 ms is 25 m/s^2).
+
+    A run holds while the feet seen down are the feet given a force, at both ends of every tick: a foot
+    that comes down early, or is still down when the plan lifts it, pushes with a force nobody commanded
+    (a trot's touchdown gave 2.3 times the commanded vertical force over 10 ms), and would be read as a
+    much lighter robot. Such a tick ends the run; the next one starts a new run (a new ``c``). The ticks
+    within :data:`CONTACT_GUARD_S` of either end of a run are left out (the open run's last ones too:
+    its end may not have been seen yet).
+
+    Gravity is known, so ``alpha`` is identified from the runs alone. A constant external force too is
+    not: over a takeoff the commanded forces are close to a ramp in time, so its impulse and ``J`` are
+    nearly collinear (fitted on the bundled motions, a force and the mass traded 28 N against 20 % of the
+    mass without any perturbation); it is not estimated.
+
+    What the ground delivers differs from what was commanded (the legs' own inertia, torque saturation),
+    so the estimate is the mass that maps the commanded forces to the motion seen: the robot the replan
+    will command. Needs no simulator: only :class:`jumpcli.control.takeoff.TrackingState`'s velocity and
+    contacts, and the forces commanded.
+
+    Args:
+        mass_kg: the model's mass, kg (the scale is relative to it).
+        ctrl_dt_s: the control period, s (the ticks :data:`CONTACT_GUARD_S` spans).
+    """
+
+    def __init__(self, mass_kg: float, ctrl_dt_s: float) -> None:
+        if not (math.isfinite(mass_kg) and mass_kg > 0.0):
+            raise ValueError(f"mass_kg: expected a finite number > 0, got {mass_kg!r}")
+        if not (math.isfinite(ctrl_dt_s) and ctrl_dt_s > 0.0):
+            raise ValueError(f"ctrl_dt_s: expected a finite number > 0, got {ctrl_dt_s!r}")
+        self.mass_kg = float(mass_kg)
+        self._guard_ticks = int(math.ceil(CONTACT_GUARD_S / ctrl_dt_s - 1e-9))
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every tick (a new takeoff)."""
+        self._last: tuple[float, np.ndarray] | None = None    # the last state's time and feet seen down
+        self._force = np.zeros(3)          # the total force commanded since the last state, N
+        self._stance = np.zeros(N_FEET, dtype=bool)     # the feet it was commanded to
+        # The closed runs' centred sums (their intercepts eliminated), ticks and runs used; the open run's ticks.
+        self._S = np.zeros(3)              # JJ, Jy, yy
+        self._n_used = 0
+        self._runs_used = 0
+        self._n = 0
+        self._new_run(0.0)
+
+    def _new_run(self, t_s: float) -> None:
+        self._run_t0_s = t_s
+        self._impulse = np.zeros(3)        # J since the run's first tick, N s
+        self._run: list[tuple[np.ndarray, np.ndarray]] = []     # (J, y) per tick
+
+    def _run_sums(self) -> tuple[np.ndarray, int]:
+        """The open run's centred sums (JJ, Jy, yy) over its ticks but the guard's at either end, and how many."""
+        g = self._guard_ticks
+        rows = self._run[g:len(self._run) - g]
+        if len(rows) < 2:
+            return np.zeros(3), 0
+        J = np.array([r[0] for r in rows])
+        y = np.array([r[1] for r in rows])
+        J = J - J.mean(axis=0)
+        y = y - y.mean(axis=0)
+        return np.array([float(np.sum(J * J)), float(np.sum(J * y)), float(np.sum(y * y))]), len(rows)
+
+    def observe(self, t_s: float, com_vel_world_mps: np.ndarray, foot_contact: np.ndarray) -> None:
+        """A state seen at ``t_s`` (s, on a clock that only goes forward): its COM velocity (3,), world, m/s,
+        and the feet seen down (4,) bool."""
+        t_s = float(t_s)
+        contact = np.asarray(foot_contact, dtype=bool).copy()
+        if self._last is not None:
+            t_last, contact_last = self._last
+            if np.array_equal(contact, contact_last) and np.array_equal(contact_last, self._stance):
+                self._impulse = self._impulse + self._force * (t_s - t_last)
+            else:
+                sums, m = self._run_sums()
+                if m:
+                    self._S += sums
+                    self._n_used += m
+                    self._runs_used += 1
+                self._new_run(t_s)
+        self._last = (t_s, contact)
+        y = np.asarray(com_vel_world_mps, dtype=float) - GRAVITY_WORLD_MPS2 * (t_s - self._run_t0_s)
+        self._run.append((self._impulse.copy(), y))
+        self._n += 1
+
+    def commanded(self, forces_world_n: np.ndarray) -> None:
+        """The ground forces (4, 3) on the robot, world, N, commanded from the last state seen on."""
+        f = np.asarray(forces_world_n, dtype=float)
+        self._force = f.sum(axis=0)
+        self._stance = np.any(f != 0.0, axis=1)
+
+    def estimate(self) -> MassEstimate:
+        """The least-squares estimate of the ticks so far (see the class docstring)."""
+        sums, m = self._run_sums()
+        s_JJ, s_Jy, s_yy = self._S + sums
+        n_used, runs = self._n_used + m, self._runs_used + (1 if m else 0)
+        dof = 3 * (n_used - runs) - 1
+        if not (s_JJ > 0.0 and dof > 0):
+            return MassEstimate(ticks=n_used)
+        alpha = s_Jy / s_JJ
+        if not alpha > 0.0:
+            return MassEstimate(ticks=n_used)
+        rss = max(s_yy - alpha * s_Jy, 0.0)
+        rel_std = math.sqrt(rss / dof / s_JJ) / alpha
+        scale = 1.0 / (alpha * self.mass_kg)
+        lo, hi = MASS_SCALE_RANGE
+        trusted = n_used >= MASS_MIN_TICKS and rel_std <= MASS_TRUST_REL_STD and lo <= scale <= hi
+        return MassEstimate(scale=scale, rel_std=rel_std, ticks=n_used, trusted=trusted)
 
 
 @dataclass(frozen=True)
@@ -132,6 +289,8 @@ class ReplanRecord:
             a dropped replan's is what it would have planned, never used).
         com_path_m: (intervals + 1, 3) its COM at the knots, world, m (None likewise).
         used_from_s: the tick it took over at (None: never, e.g. dropped, or the robot lifted off first).
+        mass_scale: the robot's mass it planned for, as a multiple of the model's (:class:`MassScaleEstimator`;
+            1 while the estimate is not trusted).
     """
 
     t_s: float
@@ -147,6 +306,7 @@ class ReplanRecord:
     com_path_m: np.ndarray | None
     message: str = ""
     used_from_s: float | None = None
+    mass_scale: float = 1.0
 
     def as_dict(self) -> dict[str, Any]:
         """The rollout file's JSON form (:func:`jumpcli.run.rollout.save_rollout`)."""
@@ -155,7 +315,7 @@ class ReplanRecord:
                 "ready_s": self.ready_s, "intervals": self.intervals,
                 "landing_m": None if self.landing_m is None else [float(v) for v in self.landing_m],
                 "com_path_m": None if self.com_path_m is None else np.asarray(self.com_path_m, dtype=float).tolist(),
-                "message": self.message, "used_from_s": self.used_from_s}
+                "message": self.message, "used_from_s": self.used_from_s, "mass_scale": self.mass_scale}
 
 
 def _first_intervals(grid_s: np.ndarray, ticks: range, ctrl_dt_s: float) -> list[int]:
@@ -258,6 +418,7 @@ class ReplanningVBOC:
         self.replan_ticks = tuple(self._first_interval)
         self._due = frozenset(self.replan_ticks)
         self._R_of = rotation_function(plan.reference.euler_seq)
+        self._mass = MassScaleEstimator(self.robot.mass_kg, dt)
         prepare_replanning(plan, settings)
         self.reset()
 
@@ -271,6 +432,7 @@ class ReplanningVBOC:
         self._pending: tuple[int, _Active, float] | None = None     # (record index, plan, ready time)
         self._busy_until_s = 0.0      # as fast as ready: when the last replan was done and charged
         self.replans: list[ReplanRecord] = []
+        self._mass.reset()
 
     @property
     def active_plan(self) -> Plan:
@@ -278,8 +440,10 @@ class ReplanningVBOC:
         return self._active.plan
 
     def command(self, t_s: float, state: TrackingState) -> ForceCommand:
-        """Switch to a replan that is ready, start the replan due at this tick, then VBOC on the plan in use."""
+        """Switch to a replan that is ready, start the replan due at this tick, then VBOC on the plan in use
+        (the state and the forces commanded feed the mass estimate)."""
         eps = 1e-9
+        self._mass.observe(t_s, state.com_vel_world_mps, state.foot_contact)
         if self._pending is not None and t_s >= self._pending[2] - eps:
             index, active, _ = self._pending
             self._pending = None
@@ -293,7 +457,9 @@ class ReplanningVBOC:
         if due:
             self._replan(k, state)
         a = self._active
-        return a.controller.command(t_s - a.t0_s, state)
+        cmd = a.controller.command(t_s - a.t0_s, state)
+        self._mass.commanded(cmd.forces_world_n)
+        return cmd
 
     # ------------------------------------------------------------------ replanning
 
@@ -310,15 +476,17 @@ class ReplanningVBOC:
         t_s = float(t_knots[0])
         new: _Active | None = None
         nlp_ms, iterations, message = 0.0, 0, ""
+        mass_scale = self._mass.estimate().used_scale
         try:
             ref, warm = self._remaining_reference(j, t_knots, state)
             dts = np.diff(t_knots)
-            sol = solve_remaining(self.spec, ref, self.robot, dts, warm, max_iter=settings.max_iter)
+            sol = solve_remaining(self.spec, ref, self.robot, dts, warm, max_iter=settings.max_iter,
+                                  mass_scale=mass_scale)
             nlp_ms, iterations = float(sol.solve_time_ms), int(sol.iterations)
             if not sol.success or not is_finite_solution(sol):
                 message = f"{sol.solver}: {sol.status} after {sol.iterations} iterations"
             else:
-                new = self._make_active(ref, sol, t_knots)
+                new = self._make_active(ref, sol, t_knots, mass_scale)
         except (InfeasibleError, SolverError, ValueError, np.linalg.LinAlgError) as exc:
             message = str(exc)
         wall_ms = (time.perf_counter() - w0) * 1e3
@@ -344,7 +512,7 @@ class ReplanningVBOC:
             charged_s=charged, ready_s=ready, intervals=len(t_knots) - 1,
             landing_m=None if pred is None else np.asarray(pred.touchdown_com_pos_m, dtype=float).copy(),
             com_path_m=None if new is None else np.asarray(new.plan.X[:, 0:3], dtype=float).copy(),
-            message=message))
+            message=message, mass_scale=float(mass_scale)))
         if status == "accepted":
             # A pending replan not yet ready is overtaken (it cannot be: it was ready within its period).
             self._pending = (len(self.replans) - 1, new, ready)
@@ -413,15 +581,17 @@ class ReplanningVBOC:
         spans = np.clip(t_s - tk[:-1], 0.0, np.diff(tk))
         return a.angle0_rad + float(rate @ spans)
 
-    def _make_active(self, ref: Reference, sol: TrajOptSolution, t_knots: np.ndarray) -> _Active:
-        """The replanned plan (its prediction on the takeoff clock), resampled with its Riccati matrices, and its VBOC."""
+    def _make_active(self, ref: Reference, sol: TrajOptSolution, t_knots: np.ndarray, mass_scale: float) -> _Active:
+        """The replanned plan (its prediction on the takeoff clock), resampled with its Riccati matrices, and its
+        VBOC; the linearisation (the forces' effect on the COM) for the mass the NLP planned for."""
         spec, robot = self.spec, self.robot
+        lin_robot = robot if mass_scale == 1.0 else dataclasses.replace(robot, mass_kg=robot.mass_kg * mass_scale)
         dts = np.diff(t_knots)
         R_knots = rotation_matrices(ref.euler_seq, sol.X[:, 3:6])     # one mapped call (per knot: 0.4 ms a replan)
         # The flight's rotation in 10 ms RK4 steps (the plan's 2 ms agree to far below a degree; a replan is timed).
         prediction = predict_flight(spec, ref, sol, R_knots, robot, step_s=_FLIGHT_STEP_S, dt_s=dts,
                                     liftoff_time_s=float(t_knots[-1]))
-        tracking = resample_and_riccati(spec, ref, sol, R_knots, robot, riccati=self.tracking.riccati,
+        tracking = resample_and_riccati(spec, ref, sol, R_knots, lin_robot, riccati=self.tracking.riccati,
                                         t_knots_s=t_knots - t_knots[0])
         stats = SolverStats(solver=sol.solver, status=sol.status, success=sol.success, iterations=sol.iterations,
                             solve_time_ms=sol.solve_time_ms, build_time_ms=sol.build_time_ms, objective=sol.objective)
