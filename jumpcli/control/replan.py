@@ -84,6 +84,13 @@ MASS_TRUST_REL_STD: float = 0.025
 CONTACT_GUARD_S: float = 0.03
 # ... and at least this many ticks in (the least squares has 4 unknowns, 3 rows a tick).
 MASS_MIN_TICKS: int = 10
+# Without a change of mass the estimate comes out below the model's: 2-5 % on the bundled static and
+# running jumps (the legs deliver a little more than the forces commanded while they accelerate), 5.2 % on
+# spin180 on friction 0.5 (its feet slip). A scale within this band of 1 is not told apart from the model's,
+# whose plan is used: it holds all of those with a margin, and a change of mass of 15 % (estimated at
+# 0.82-0.87 and 1.10-1.18) lies outside it. (Planning for 0.97 put trot_gap's landing 3.0 % off where the
+# model's lands 1.6 % off; spin180 on friction 0.5, its estimate crossing 0.95 and back, failed.)
+MASS_MODEL_BAND: float = 0.08
 # An estimate outside these multiples of the model's mass is not a mass error (a foot slipping, no foot
 # down): never trusted.
 MASS_SCALE_RANGE: tuple[float, float] = (0.5, 2.0)
@@ -98,7 +105,7 @@ class MassEstimate:
         rel_std: its standard error as a fraction of it (inf before any estimate).
         ticks: the states it has seen.
         trusted: whether a replan plans for it (:data:`MASS_TRUST_REL_STD`, :data:`MASS_MIN_TICKS`,
-            :data:`MASS_SCALE_RANGE`).
+            :data:`MASS_SCALE_RANGE`) rather than for the model (a scale within :data:`MASS_MODEL_BAND` of 1).
     """
 
     scale: float = 1.0
@@ -226,8 +233,9 @@ class MassScaleEstimator:
         rel_std = math.sqrt(rss / dof / s_JJ) / alpha
         scale = 1.0 / (alpha * self.mass_kg)
         lo, hi = MASS_SCALE_RANGE
-        trusted = n_used >= MASS_MIN_TICKS and rel_std <= MASS_TRUST_REL_STD and lo <= scale <= hi
-        return MassEstimate(scale=scale, rel_std=rel_std, ticks=n_used, trusted=trusted)
+        trusted = (n_used >= MASS_MIN_TICKS and rel_std <= MASS_TRUST_REL_STD and lo <= scale <= hi
+                   and abs(scale - 1.0) > MASS_MODEL_BAND)
+        return MassEstimate(scale=float(scale), rel_std=float(rel_std), ticks=n_used, trusted=bool(trusted))
 
 
 @dataclass(frozen=True)
