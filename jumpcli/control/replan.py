@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections import deque
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -44,6 +45,7 @@ from jumpcli.control.takeoff import ForceCommand, TrackingState, VBOCController
 from jumpcli.errors import InfeasibleError, SolverError
 from jumpcli.plan import so3
 from jumpcli.plan.euler import euler_from_rotation
+from jumpcli.plan.motion import MotionSpec
 from jumpcli.plan.planner import Plan, SolverStats, predict_flight, resample_and_riccati
 from jumpcli.plan.reference import Reference
 from jumpcli.plan.srb import rotation_function, rotation_matrices
@@ -51,6 +53,7 @@ from jumpcli.plan.trajopt import TrajOptSolution, is_finite_solution, remaining_
 from jumpcli.sim.measure import robot_params
 
 __all__ = [
+    "FrictionEstimator",
     "MassEstimate",
     "MassScaleEstimator",
     "REPLAN_STATUSES",
@@ -238,6 +241,78 @@ class MassScaleEstimator:
         return MassEstimate(scale=float(scale), rel_std=float(rel_std), ticks=n_used, trusted=bool(trusted))
 
 
+# A foot that pushed for at least this long and is then seen off the ground while its plan still has it down
+# slipped (or bounced off a slip); the ground's friction is read from the COM's acceleration over this long
+# before it (5 ticks at 500 Hz).
+SLIP_WINDOW_S: float = 0.01
+# A friction read below this is not the ground's (the robot barely pushing, or its COM's velocity noise).
+MU_MIN: float = 0.2
+
+
+class FrictionEstimator:
+    """The ground's friction coefficient, once a foot is seen to slip: what the controller sees of a foot given
+    a force and seen down that loses the ground while its plan still has it down (mid-stance, after pushing
+    for :data:`SLIP_WINDOW_S`).
+
+    A foot slides when its force leaves the friction cone; the ground then gives it ``mu`` times its normal
+    force along the slide. Over the window before the slip the whole robot's COM acceleration ``a`` (its
+    velocity's change, seen) gives the ground's total force over its weight, and its ratio
+    ``|a_xy| / (a_z + g)`` the ground's friction at its edge (every loaded foot sliding: the slipping ones
+    carry nearly all the load, the others were given force along the same plan; it is at most the ground's
+    friction whatever the feet do). The estimate is the least such ratio seen (at most the model's, at least
+    :data:`MU_MIN`); it only comes down (a takeoff is short, and the ground under it stays).
+
+    Needs no simulator: only :class:`jumpcli.control.takeoff.TrackingState`'s velocity and contacts, the forces
+    commanded and the plan's stance.
+
+    Args:
+        mu_model: the friction the plan was made for.
+        ctrl_dt_s: the control period, s.
+    """
+
+    def __init__(self, mu_model: float, ctrl_dt_s: float) -> None:
+        if not (math.isfinite(mu_model) and mu_model > 0.0):
+            raise ValueError(f"mu_model: expected a finite number > 0, got {mu_model!r}")
+        if not (math.isfinite(ctrl_dt_s) and ctrl_dt_s > 0.0):
+            raise ValueError(f"ctrl_dt_s: expected a finite number > 0, got {ctrl_dt_s!r}")
+        self.mu_model = float(mu_model)
+        self._window = max(1, int(math.ceil(SLIP_WINDOW_S / ctrl_dt_s - 1e-9)))
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the model's friction (a new takeoff)."""
+        self.mu = self.mu_model
+        self.slips = 0
+        self._seen: deque[tuple[float, np.ndarray]] = deque(maxlen=self._window + 1)   # (t, COM velocity)
+        self._contact: np.ndarray | None = None
+        self._pushing = np.zeros(N_FEET, dtype=bool)
+        self._pushed_ticks = np.zeros(N_FEET, dtype=int)
+
+    def observe(self, t_s: float, com_vel_world_mps: np.ndarray, foot_contact: np.ndarray,
+                planned_down: np.ndarray) -> None:
+        """A state seen at ``t_s``, s: its COM velocity (3,), world, m/s, the feet seen down (4,) and the feet its
+        plan has down there (4,)."""
+        self._seen.append((float(t_s), np.asarray(com_vel_world_mps, dtype=float).copy()))
+        contact = np.asarray(foot_contact, dtype=bool).copy()
+        if self._contact is not None:
+            slipped = (self._contact & self._pushing & ~contact & np.asarray(planned_down, dtype=bool)
+                       & (self._pushed_ticks >= self._window))
+            if slipped.any() and len(self._seen) == self._seen.maxlen:
+                (t0, v0), (t1, v1) = self._seen[0], self._seen[-1]
+                a = (v1 - v0) / (t1 - t0) - GRAVITY_WORLD_MPS2
+                if a[2] > 0.0:
+                    self.slips += 1
+                    self.mu = min(self.mu, max(MU_MIN, float(math.hypot(a[0], a[1]) / a[2])))
+        self._contact = contact
+
+    def commanded(self, forces_world_n: np.ndarray) -> None:
+        """The ground forces (4, 3) on the robot, world, N, commanded from the last state seen on."""
+        pushing = np.any(np.asarray(forces_world_n, dtype=float) != 0.0, axis=1) & (
+            self._contact if self._contact is not None else True)
+        self._pushed_ticks = np.where(pushing, self._pushed_ticks + 1, 0)
+        self._pushing = pushing
+
+
 @dataclass(frozen=True)
 class ReplanSettings:
     """How :class:`ReplanningVBOC` replans.
@@ -299,6 +374,8 @@ class ReplanRecord:
         used_from_s: the tick it took over at (None: never, e.g. dropped, or the robot lifted off first).
         mass_scale: the robot's mass it planned for, as a multiple of the model's (:class:`MassScaleEstimator`;
             1 while the estimate is not trusted).
+        mu: the ground's friction it planned for (:class:`FrictionEstimator`; the motion's until a foot slips;
+            None in records made before it was).
     """
 
     t_s: float
@@ -315,6 +392,7 @@ class ReplanRecord:
     message: str = ""
     used_from_s: float | None = None
     mass_scale: float = 1.0
+    mu: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
         """The rollout file's JSON form (:func:`jumpcli.run.rollout.save_rollout`)."""
@@ -323,7 +401,8 @@ class ReplanRecord:
                 "ready_s": self.ready_s, "intervals": self.intervals,
                 "landing_m": None if self.landing_m is None else [float(v) for v in self.landing_m],
                 "com_path_m": None if self.com_path_m is None else np.asarray(self.com_path_m, dtype=float).tolist(),
-                "message": self.message, "used_from_s": self.used_from_s, "mass_scale": self.mass_scale}
+                "message": self.message, "used_from_s": self.used_from_s, "mass_scale": self.mass_scale,
+                "mu": self.mu}
 
 
 def _first_intervals(grid_s: np.ndarray, ticks: range, ctrl_dt_s: float) -> list[int]:
@@ -427,6 +506,7 @@ class ReplanningVBOC:
         self._due = frozenset(self.replan_ticks)
         self._R_of = rotation_function(plan.reference.euler_seq)
         self._mass = MassScaleEstimator(self.robot.mass_kg, dt)
+        self._friction = FrictionEstimator(float(spec.physics.mu), dt)
         prepare_replanning(plan, settings)
         self.reset()
 
@@ -441,6 +521,7 @@ class ReplanningVBOC:
         self._busy_until_s = 0.0      # as fast as ready: when the last replan was done and charged
         self.replans: list[ReplanRecord] = []
         self._mass.reset()
+        self._friction.reset()
 
     @property
     def active_plan(self) -> Plan:
@@ -452,6 +533,10 @@ class ReplanningVBOC:
         (the state and the forces commanded feed the mass estimate)."""
         eps = 1e-9
         self._mass.observe(t_s, state.com_vel_world_mps, state.foot_contact)
+        a = self._active
+        planned_down = a.plan.tracking.contact[min(max(int(math.floor((t_s - a.t0_s) / self._ctrl_dt_s + 0.5)), 0),
+                                                   len(a.plan.tracking.t_s) - 1)]
+        self._friction.observe(t_s, state.com_vel_world_mps, state.foot_contact, planned_down)
         if self._pending is not None and t_s >= self._pending[2] - eps:
             index, active, _ = self._pending
             self._pending = None
@@ -467,6 +552,7 @@ class ReplanningVBOC:
         a = self._active
         cmd = a.controller.command(t_s - a.t0_s, state)
         self._mass.commanded(cmd.forces_world_n)
+        self._friction.commanded(cmd.forces_world_n)
         return cmd
 
     # ------------------------------------------------------------------ replanning
@@ -485,16 +571,19 @@ class ReplanningVBOC:
         new: _Active | None = None
         nlp_ms, iterations, message = 0.0, 0, ""
         mass_scale = self._mass.estimate().used_scale
+        mu = self._friction.mu
+        spec = self.spec if mu == self.spec.physics.mu else dataclasses.replace(
+            self.spec, physics=dataclasses.replace(self.spec.physics, mu=mu))
         try:
             ref, warm = self._remaining_reference(j, t_knots, state)
             dts = np.diff(t_knots)
-            sol = solve_remaining(self.spec, ref, self.robot, dts, warm, max_iter=settings.max_iter,
+            sol = solve_remaining(spec, ref, self.robot, dts, warm, max_iter=settings.max_iter,
                                   mass_scale=mass_scale)
             nlp_ms, iterations = float(sol.solve_time_ms), int(sol.iterations)
             if not sol.success or not is_finite_solution(sol):
                 message = f"{sol.solver}: {sol.status} after {sol.iterations} iterations"
             else:
-                new = self._make_active(ref, sol, t_knots, mass_scale)
+                new = self._make_active(spec, ref, sol, t_knots, mass_scale)
         except (InfeasibleError, SolverError, ValueError, np.linalg.LinAlgError) as exc:
             message = str(exc)
         wall_ms = (time.perf_counter() - w0) * 1e3
@@ -520,7 +609,7 @@ class ReplanningVBOC:
             charged_s=charged, ready_s=ready, intervals=len(t_knots) - 1,
             landing_m=None if pred is None else np.asarray(pred.touchdown_com_pos_m, dtype=float).copy(),
             com_path_m=None if new is None else np.asarray(new.plan.X[:, 0:3], dtype=float).copy(),
-            message=message, mass_scale=float(mass_scale)))
+            message=message, mass_scale=float(mass_scale), mu=float(mu)))
         if status == "accepted":
             # A pending replan not yet ready is overtaken (it cannot be: it was ready within its period).
             self._pending = (len(self.replans) - 1, new, ready)
@@ -589,10 +678,12 @@ class ReplanningVBOC:
         spans = np.clip(t_s - tk[:-1], 0.0, np.diff(tk))
         return a.angle0_rad + float(rate @ spans)
 
-    def _make_active(self, ref: Reference, sol: TrajOptSolution, t_knots: np.ndarray, mass_scale: float) -> _Active:
+    def _make_active(self, spec: MotionSpec, ref: Reference, sol: TrajOptSolution, t_knots: np.ndarray,
+                     mass_scale: float) -> _Active:
         """The replanned plan (its prediction on the takeoff clock), resampled with its Riccati matrices, and its
-        VBOC; the linearisation (the forces' effect on the COM) for the mass the NLP planned for."""
-        spec, robot = self.spec, self.robot
+        VBOC; the linearisation (the forces' effect on the COM) for the mass the NLP planned for, the plan's
+        ``spec`` the ground's friction it planned for (its VBOC's friction pyramid)."""
+        robot = self.robot
         lin_robot = robot if mass_scale == 1.0 else dataclasses.replace(robot, mass_kg=robot.mass_kg * mass_scale)
         dts = np.diff(t_knots)
         R_knots = rotation_matrices(ref.euler_seq, sol.X[:, 3:6])     # one mapped call (per knot: 0.4 ms a replan)
