@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from jumpcli.constants import CHARGE_CLOCKS, GRAVITY_WORLD_MPS2, N_FEET
+from jumpcli.constants import CHARGE_CLOCKS, GRAVITY_MPS2, GRAVITY_WORLD_MPS2, N_FEET
 from jumpcli.control.takeoff import ForceCommand, TrackingState, VBOCController
 from jumpcli.errors import InfeasibleError, SolverError
 from jumpcli.plan import so3
@@ -255,12 +255,16 @@ class FrictionEstimator:
     for :data:`SLIP_WINDOW_S`).
 
     A foot slides when its force leaves the friction cone; the ground then gives it ``mu`` times its normal
-    force along the slide. Over the window before the slip the whole robot's COM acceleration ``a`` (its
-    velocity's change, seen) gives the ground's total force over its weight, and its ratio
-    ``|a_xy| / (a_z + g)`` the ground's friction at its edge (every loaded foot sliding: the slipping ones
-    carry nearly all the load, the others were given force along the same plan; it is at most the ground's
-    friction whatever the feet do). The estimate is the least such ratio seen (at most the model's, at least
-    :data:`MU_MIN`); it only comes down (a takeoff is short, and the ground under it stays).
+    force along the slide. Over the window before the slip the whole robot's COM acceleration (its velocity's
+    change, seen) gives the ground's total force over the robot's mass ``a``, and its ratio ``|a_xy| / a_z``
+    is at most the ground's friction whatever the feet do (each foot's force is in the cone), and equal to it
+    when every loaded foot slides. The estimate is the largest such ratio read at a slip (a slip shows the
+    model's friction was too high; the ratio, how high the ground's at least is), at most the model's, at
+    least :data:`MU_MIN`. A window is read only if the robot pushes at least half its weight on every tick of
+    it (a foot leaving the ground at the liftoff, the robot nearly ballistic, reads nothing); the velocity is
+    differenced over the window, so the read needs it good to about a centimetre per second (5 cm/s of
+    noise a tick, the robustness sweep's, is 35 m/s^2 on a tick's acceleration: the per-tick check would then
+    mostly fail, and the model's friction stay).
 
     Needs no simulator: only :class:`jumpcli.control.takeoff.TrackingState`'s velocity and contacts, the forces
     commanded and the plan's stance.
@@ -283,6 +287,7 @@ class FrictionEstimator:
         """Back to the model's friction (a new takeoff)."""
         self.mu = self.mu_model
         self.slips = 0
+        self._read = 0.0          # the largest friction read at a slip
         self._seen: deque[tuple[float, np.ndarray]] = deque(maxlen=self._window + 1)   # (t, COM velocity)
         self._contact: np.ndarray | None = None
         self._pushing = np.zeros(N_FEET, dtype=bool)
@@ -298,11 +303,15 @@ class FrictionEstimator:
             slipped = (self._contact & self._pushing & ~contact & np.asarray(planned_down, dtype=bool)
                        & (self._pushed_ticks >= self._window))
             if slipped.any() and len(self._seen) == self._seen.maxlen:
-                (t0, v0), (t1, v1) = self._seen[0], self._seen[-1]
-                a = (v1 - v0) / (t1 - t0) - GRAVITY_WORLD_MPS2
-                if a[2] > 0.0:
+                t = np.array([t for t, _ in self._seen])
+                v = np.array([v for _, v in self._seen])
+                # The ground's force over the robot's mass, each tick of the window and over all of it.
+                a_ticks = np.diff(v, axis=0) / np.diff(t)[:, None] - GRAVITY_WORLD_MPS2
+                a = (v[-1] - v[0]) / (t[-1] - t[0]) - GRAVITY_WORLD_MPS2
+                if np.all(a_ticks[:, 2] >= 0.5 * GRAVITY_MPS2):
                     self.slips += 1
-                    self.mu = min(self.mu, max(MU_MIN, float(math.hypot(a[0], a[1]) / a[2])))
+                    self._read = max(self._read, float(math.hypot(a[0], a[1]) / a[2]))
+                    self.mu = min(self.mu_model, max(MU_MIN, self._read))
         self._contact = contact
 
     def commanded(self, forces_world_n: np.ndarray) -> None:

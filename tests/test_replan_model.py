@@ -1,6 +1,6 @@
-"""vboc-replan's model correction (issue 13): the online mass estimate (MassScaleEstimator) on synthetic
-states with a known answer, the takeoff NLP's mass-scale parameter, and a replan for a known mass reaching
-the target where the model's misses it."""
+"""vboc-replan's model correction (issue 13): the online mass and friction estimates (MassScaleEstimator,
+FrictionEstimator) on synthetic states with a known answer, the takeoff NLP's mass-scale parameter, and a
+replan for a known mass reaching the target where the model's misses it."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from jumpcli.constants import GRAVITY_MPS2, GRAVITY_WORLD_MPS2, N_FEET
-from jumpcli.control.replan import (CONTACT_GUARD_S, MASS_MIN_TICKS, MASS_MODEL_BAND, MassScaleEstimator,
-                                    ReplanningVBOC, ReplanSettings)
+from jumpcli.control.replan import (CONTACT_GUARD_S, MASS_MIN_TICKS, MASS_MODEL_BAND, FrictionEstimator,
+                                    MassScaleEstimator, ReplanningVBOC, ReplanSettings)
 from jumpcli.control.takeoff import TrackingState
 from jumpcli.plan import trajopt
 from jumpcli.plan.planner import Plan
@@ -166,3 +166,40 @@ def test_a_replan_for_the_robots_mass_lands_it_on_the_target(bundled_plans: dict
             predicted = _landing_xy(sol.X[-1, 0:3], sol.X[-1, 6:9], float(target[2]))
             assert np.linalg.norm(predicted - landing) < 1e-9
     assert miss[1.15] < 0.005 and miss[1.0] > 0.05, miss        # 1.5 mm and 18.5 cm
+
+
+def _slide(est: FrictionEstimator, mu_ground: float, ticks: int, lose_at: int | None, planned_down_then: bool) -> None:
+    """Drive ``est`` through a push whose forces ask for a friction of 1.2 while the ground gives ``mu_ground``
+    (every foot sliding: the ground's total force at the cone's edge), the feet seen down, commanded and
+    planned down; at tick ``lose_at`` foot 0 is seen off the ground (its plan still down if ``planned_down_then``)."""
+    v = np.zeros(3)
+    for k in range(ticks):
+        seen = np.ones(N_FEET, dtype=bool)
+        planned = np.ones(N_FEET, dtype=bool)
+        if lose_at is not None and k >= lose_at:
+            seen[0] = False
+            planned[0] = planned_down_then
+        est.observe(k * DT_S, v, seen, planned)
+        f_z = MODEL_KG * GRAVITY_MPS2 * (1.5 + 0.01 * k) / N_FEET
+        commanded = np.tile([1.2 * f_z, 0.0, f_z], (N_FEET, 1))
+        commanded[~seen] = 0.0
+        est.commanded(commanded)
+        ground = commanded.sum(axis=0)
+        ground[0] = min(ground[0], mu_ground * ground[2])
+        v = v + DT_S * (ground / MODEL_KG + GRAVITY_WORLD_MPS2)
+
+
+def test_the_friction_read_at_a_slip_is_the_grounds() -> None:
+    """Every loaded foot sliding on friction 0.5 (the plan's 1.5), then a foot seen off the ground mid-stance: the
+    estimate is 0.5; without the foot lost, or lost where its plan lifts it (the liftoff), the model's stays."""
+    est = FrictionEstimator(1.5, DT_S)
+    _slide(est, 0.5, 40, lose_at=30, planned_down_then=True)
+    assert est.mu == pytest.approx(0.5, rel=1e-9) and est.slips == 1
+    for lose_at, planned in ((None, True), (30, False)):
+        est = FrictionEstimator(1.5, DT_S)
+        _slide(est, 0.5, 40, lose_at=lose_at, planned_down_then=planned)
+        assert est.mu == 1.5 and est.slips == 0
+    # The ground's friction above the plan's: nothing slides beyond it, the model's stays.
+    est = FrictionEstimator(0.4, DT_S)
+    _slide(est, 1.0, 40, lose_at=30, planned_down_then=True)
+    assert est.mu == 0.4
