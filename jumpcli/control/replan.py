@@ -16,6 +16,9 @@ as the one before is ready (the default) or every ``1 / rate_hz`` seconds:
   re-solve gives the plan's own remainder, so replanning changes the plan only where the robot is off it;
 - **warm-started** from the plan being tracked, the footholds of stances still to come held where it
   put them (a swinging leg is on its way there);
+- **for** the robot it sees: the mass :class:`MassScaleEstimator` reads from the COM's velocity against the
+  forces commanded (the NLP's mass-scale parameter, and the new plan's linearisation), and the ground's
+  friction :class:`FrictionEstimator` reads once a foot slips (the NLP's and the new VBOC's ``mu``);
 
 then resamples it at 500 Hz and recomputes the linearisation and Riccati matrices for what remains
 (:func:`jumpcli.plan.planner.resample_and_riccati`) and a VBOC on them. All of that (reference, NLP,
@@ -76,11 +79,13 @@ _MIN_FIRST_INTERVAL_S: float = 1e-6
 MIN_REPLAN_INTERVALS: int = 4
 # RK4 step of a replan's predicted flight rotation, s.
 _FLIGHT_STEP_S: float = 0.01
-# The mass estimate is trusted (a replan plans for it) once its standard error is below this fraction of it:
-# the mismatches it is for are 10-20 % (a payload, a battery, a model's error), resolved at 4 standard
-# errors or more; on the robustness sweep's noisy states (5 cm/s of velocity noise a tick) that takes about
-# 60-100 ticks of takeoff, without noise 10-30.
-MASS_TRUST_REL_STD: float = 0.025
+# The mass estimate is trusted (a replan plans for it) once its standard error is below this fraction of it.
+# The fit's residual holds whatever the model leaves out, so the standard error also says how well a mass
+# alone explains the motion: on the bundled jumps with the mass changed it falls to 0.3-1 % within 30-60
+# ticks; a push on the trunk (40 N for 50 ms: a force, not a mass) read as a robot 12 % lighter at 2.0-2.2 %
+# (trot_gap, trusted at 2.5 %: 8.4 % off where the model's lands 1.9 % off), 5 cm/s of velocity noise a tick
+# stays above 1 % for most of a takeoff.
+MASS_TRUST_REL_STD: float = 0.01
 # A foot's impact is seen as a contact a few ticks after it starts to push, and rings for a few after:
 # the ticks this close to a change of the feet seen down are not used for the mass (a trot's
 # touchdown pushed 2.3 times the commanded force over the 10 ms before it was seen).
@@ -97,6 +102,13 @@ MASS_MODEL_BAND: float = 0.08
 # An estimate outside these multiples of the model's mass is not a mass error (a foot slipping, no foot
 # down): never trusted.
 MASS_SCALE_RANGE: tuple[float, float] = (0.5, 2.0)
+
+
+def _positive(name: str, value: float) -> float:
+    """``value`` as a float, if a finite number > 0 (else ValueError naming ``name``)."""
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
+        raise ValueError(f"{name}: expected a finite number > 0, got {value!r}")
+    return float(value)
 
 
 @dataclass(frozen=True)
@@ -157,12 +169,8 @@ class MassScaleEstimator:
     """
 
     def __init__(self, mass_kg: float, ctrl_dt_s: float) -> None:
-        if not (math.isfinite(mass_kg) and mass_kg > 0.0):
-            raise ValueError(f"mass_kg: expected a finite number > 0, got {mass_kg!r}")
-        if not (math.isfinite(ctrl_dt_s) and ctrl_dt_s > 0.0):
-            raise ValueError(f"ctrl_dt_s: expected a finite number > 0, got {ctrl_dt_s!r}")
-        self.mass_kg = float(mass_kg)
-        self._guard_ticks = int(math.ceil(CONTACT_GUARD_S / ctrl_dt_s - 1e-9))
+        self.mass_kg = _positive("mass_kg", mass_kg)
+        self._guard_ticks = int(math.ceil(CONTACT_GUARD_S / _positive("ctrl_dt_s", ctrl_dt_s) - 1e-9))
         self.reset()
 
     def reset(self) -> None:
@@ -275,12 +283,8 @@ class FrictionEstimator:
     """
 
     def __init__(self, mu_model: float, ctrl_dt_s: float) -> None:
-        if not (math.isfinite(mu_model) and mu_model > 0.0):
-            raise ValueError(f"mu_model: expected a finite number > 0, got {mu_model!r}")
-        if not (math.isfinite(ctrl_dt_s) and ctrl_dt_s > 0.0):
-            raise ValueError(f"ctrl_dt_s: expected a finite number > 0, got {ctrl_dt_s!r}")
-        self.mu_model = float(mu_model)
-        self._window = max(1, int(math.ceil(SLIP_WINDOW_S / ctrl_dt_s - 1e-9)))
+        self.mu_model = _positive("mu_model", mu_model)
+        self._window = max(1, int(math.ceil(SLIP_WINDOW_S / _positive("ctrl_dt_s", ctrl_dt_s) - 1e-9)))
         self.reset()
 
     def reset(self) -> None:
