@@ -168,10 +168,12 @@ def test_a_replan_for_the_robots_mass_lands_it_on_the_target(bundled_plans: dict
     assert miss[1.15] < 0.005 and miss[1.0] > 0.05, miss        # 1.5 mm and 18.5 cm
 
 
-def _slide(est: FrictionEstimator, mu_ground: float, ticks: int, lose_at: int | None, planned_down_then: bool) -> None:
-    """Drive ``est`` through a push whose forces ask for a friction of 1.2 while the ground gives ``mu_ground``
-    (every foot sliding: the ground's total force at the cone's edge), the feet seen down, commanded and
-    planned down; at tick ``lose_at`` foot 0 is seen off the ground (its plan still down if ``planned_down_then``)."""
+def _slide(est: FrictionEstimator, mu_ground: float, ticks: int, lose_at: int | None, planned_down_then: bool,
+           foot0_load: float = 1.0) -> None:
+    """Drive ``est`` through a push whose forces ask foot 0 for a friction of 1.2 (the others 0.3) while the ground
+    gives ``mu_ground`` (foot 0 sliding at the cone's edge) and ``foot0_load`` of foot 0's normal force, the
+    feet seen down, commanded and planned down; from tick ``lose_at`` on foot 0 is seen off the ground (its plan
+    still down if ``planned_down_then``)."""
     v = np.zeros(3)
     for k in range(ticks):
         seen = np.ones(N_FEET, dtype=bool)
@@ -179,26 +181,28 @@ def _slide(est: FrictionEstimator, mu_ground: float, ticks: int, lose_at: int | 
         if lose_at is not None and k >= lose_at:
             seen[0] = False
             planned[0] = planned_down_then
-        est.observe(k * DT_S, v, seen, planned)
+        est.observe(k * DT_S, v, seen, planned, MODEL_KG)
         f_z = MODEL_KG * GRAVITY_MPS2 * (1.5 + 0.01 * k) / N_FEET
-        commanded = np.tile([1.2 * f_z, 0.0, f_z], (N_FEET, 1))
+        commanded = np.array([[1.2 * f_z, 0.0, f_z]] + [[0.3 * f_z, 0.1 * f_z, f_z]] * (N_FEET - 1))
         commanded[~seen] = 0.0
         est.commanded(commanded)
-        ground = commanded.sum(axis=0)
-        ground[0] = min(ground[0], mu_ground * ground[2])
-        v = v + DT_S * (ground / MODEL_KG + GRAVITY_WORLD_MPS2)
+        ground = commanded.copy()
+        ground[0, 2] *= foot0_load
+        ground[0, 0] = min(ground[0, 0], mu_ground * ground[0, 2])
+        v = v + DT_S * (ground.sum(axis=0) / MODEL_KG + GRAVITY_WORLD_MPS2)
 
 
 def test_the_friction_read_at_a_slip_is_the_grounds() -> None:
-    """Every loaded foot sliding on friction 0.5 (the plan's 1.5), then a foot seen off the ground mid-stance: the
-    estimate is 0.5; without the foot lost, or lost where its plan lifts it (the liftoff), the model's stays."""
+    """A foot sliding on friction 0.5 (the plan's 1.5) while the others hold, then seen off the ground mid-stance:
+    the estimate is 0.5; without the foot lost, lost where its plan lifts it (the liftoff), or lost unloaded (a
+    foot that lifts rather than slides: a push tipping the trunk), the model's stays."""
     est = FrictionEstimator(1.5, DT_S)
     _slide(est, 0.5, 40, lose_at=30, planned_down_then=True)
     assert est.mu == pytest.approx(0.5, rel=1e-9) and est.slips == 1
-    for lose_at, planned in ((None, True), (30, False)):
+    for lose_at, planned, load in ((None, True, 1.0), (30, False, 1.0), (30, True, 0.2)):
         est = FrictionEstimator(1.5, DT_S)
-        _slide(est, 0.5, 40, lose_at=lose_at, planned_down_then=planned)
-        assert est.mu == 1.5 and est.slips == 0
+        _slide(est, 0.5, 40, lose_at=lose_at, planned_down_then=planned, foot0_load=load)
+        assert est.mu == 1.5 and est.slips == 0, (lose_at, planned, load)
     # The ground's friction above the plan's: nothing slides beyond it, the model's stays.
     est = FrictionEstimator(0.4, DT_S)
     _slide(est, 1.0, 40, lose_at=30, planned_down_then=True)

@@ -43,7 +43,7 @@ from typing import Any
 
 import numpy as np
 
-from jumpcli.constants import CHARGE_CLOCKS, GRAVITY_MPS2, GRAVITY_WORLD_MPS2, N_FEET
+from jumpcli.constants import CHARGE_CLOCKS, GRAVITY_WORLD_MPS2, N_FEET
 from jumpcli.control.takeoff import ForceCommand, TrackingState, VBOCController
 from jumpcli.errors import InfeasibleError, SolverError
 from jumpcli.plan import so3
@@ -250,10 +250,12 @@ class MassScaleEstimator:
 
 
 # A foot that pushed for at least this long and is then seen off the ground while its plan still has it down
-# slipped (or bounced off a slip); the ground's friction is read from the COM's acceleration over this long
-# before it (5 ticks at 500 Hz).
+# may have slipped; the ground's force on it is read over this long before (5 ticks at 500 Hz).
 SLIP_WINDOW_S: float = 0.01
-# A friction read below this is not the ground's (the robot barely pushing, or its COM's velocity noise).
+# ... it slipped (rather than lifted: a push tipping the trunk, a leg out of reach) if the ground still bore
+# at least this share of the normal force it was given there, and gave less of the horizontal force.
+SLIP_LOADED_SHARE: float = 0.5
+# A friction read below this is not the ground's.
 MU_MIN: float = 0.2
 
 
@@ -262,20 +264,20 @@ class FrictionEstimator:
     a force and seen down that loses the ground while its plan still has it down (mid-stance, after pushing
     for :data:`SLIP_WINDOW_S`).
 
-    A foot slides when its force leaves the friction cone; the ground then gives it ``mu`` times its normal
-    force along the slide. Over the window before the slip the whole robot's COM acceleration (its velocity's
-    change, seen) gives the ground's total force over the robot's mass ``a``, and its ratio ``|a_xy| / a_z``
-    is at most the ground's friction whatever the feet do (each foot's force is in the cone), and equal to it
-    when every loaded foot slides. The estimate is the largest such ratio read at a slip (a slip shows the
-    model's friction was too high; the ratio, how high the ground's at least is), at most the model's, at
-    least :data:`MU_MIN`. A window is read only if the robot pushes at least half its weight on every tick of
-    it (a foot leaving the ground at the liftoff, the robot nearly ballistic, reads nothing); the velocity is
-    differenced over the window, so the read needs it good to about a centimetre per second (5 cm/s of
-    noise a tick, the robustness sweep's, is 35 m/s^2 on a tick's acceleration: the per-tick check would then
-    mostly fail, and the model's friction stay).
+    Over the window before it, the whole robot's COM acceleration (its velocity's change, seen) times its mass
+    is the ground's total force; less the forces commanded to the other feet (taken as delivered), it is the
+    force the ground gave the feet that lost it. They slipped if the ground still bore at least
+    :data:`SLIP_LOADED_SHARE` of their commanded normal force and gave less horizontal force than commanded
+    (a foot that lifts, as a sideways push tips the trunk, carries no load as it goes); their force's ratio
+    ``|f_xy| / f_z`` is then the ground's friction (a foot sliding is at the cone's edge). The estimate is the
+    largest such ratio read (a slip shows the model's friction was too high; each read, how high the ground's
+    at least is), at most the model's, at least :data:`MU_MIN`.
 
-    Needs no simulator: only :class:`jumpcli.control.takeoff.TrackingState`'s velocity and contacts, the forces
-    commanded and the plan's stance.
+    The velocity is differenced over the window, so a read needs it good to about a centimetre per second
+    (5 cm/s of noise a tick, the robustness sweep's, would be some 7 m/s^2 on the window's acceleration), and
+    the mass right (the controller gives the one it plans for). Needs no simulator: only
+    :class:`jumpcli.control.takeoff.TrackingState`'s velocity and contacts, the forces commanded and the plan's
+    stance.
 
     Args:
         mu_model: the friction the plan was made for.
@@ -293,37 +295,41 @@ class FrictionEstimator:
         self.slips = 0
         self._read = 0.0          # the largest friction read at a slip
         self._seen: deque[tuple[float, np.ndarray]] = deque(maxlen=self._window + 1)   # (t, COM velocity)
+        self._forces: deque[np.ndarray] = deque(maxlen=self._window)   # (4, 3) commanded after each state
         self._contact: np.ndarray | None = None
-        self._pushing = np.zeros(N_FEET, dtype=bool)
         self._pushed_ticks = np.zeros(N_FEET, dtype=int)
 
     def observe(self, t_s: float, com_vel_world_mps: np.ndarray, foot_contact: np.ndarray,
-                planned_down: np.ndarray) -> None:
-        """A state seen at ``t_s``, s: its COM velocity (3,), world, m/s, the feet seen down (4,) and the feet its
-        plan has down there (4,)."""
+                planned_down: np.ndarray, mass_kg: float) -> None:
+        """A state seen at ``t_s``, s: its COM velocity (3,), world, m/s, the feet seen down (4,), the feet its
+        plan has down there (4,), and the robot's mass, kg (the one planned for)."""
         self._seen.append((float(t_s), np.asarray(com_vel_world_mps, dtype=float).copy()))
         contact = np.asarray(foot_contact, dtype=bool).copy()
         if self._contact is not None:
-            slipped = (self._contact & self._pushing & ~contact & np.asarray(planned_down, dtype=bool)
-                       & (self._pushed_ticks >= self._window))
-            if slipped.any() and len(self._seen) == self._seen.maxlen:
-                t = np.array([t for t, _ in self._seen])
-                v = np.array([v for _, v in self._seen])
-                # The ground's force over the robot's mass, each tick of the window and over all of it.
-                a_ticks = np.diff(v, axis=0) / np.diff(t)[:, None] - GRAVITY_WORLD_MPS2
-                a = (v[-1] - v[0]) / (t[-1] - t[0]) - GRAVITY_WORLD_MPS2
-                if np.all(a_ticks[:, 2] >= 0.5 * GRAVITY_MPS2):
-                    self.slips += 1
-                    self._read = max(self._read, float(math.hypot(a[0], a[1]) / a[2]))
-                    self.mu = min(self.mu_model, max(MU_MIN, self._read))
+            lost = (self._contact & ~contact & np.asarray(planned_down, dtype=bool)
+                    & (self._pushed_ticks >= self._window))
+            if lost.any() and len(self._seen) == self._seen.maxlen:
+                self._read_slip(lost, float(mass_kg))
         self._contact = contact
+
+    def _read_slip(self, lost: np.ndarray, mass_kg: float) -> None:
+        (t0, v0), (t1, v1) = self._seen[0], self._seen[-1]
+        ground = mass_kg * ((v1 - v0) / (t1 - t0) - GRAVITY_WORLD_MPS2)
+        commanded = np.mean(np.array(self._forces), axis=0)          # (4, 3) over the window
+        f = ground - commanded[~lost].sum(axis=0)                      # what the ground gave the lost feet
+        asked = commanded[lost].sum(axis=0)
+        if (f[2] >= SLIP_LOADED_SHARE * asked[2] > 0.0
+                and math.hypot(f[0], f[1]) < math.hypot(asked[0], asked[1])):
+            self.slips += 1
+            self._read = max(self._read, math.hypot(f[0], f[1]) / f[2])
+            self.mu = min(self.mu_model, max(MU_MIN, self._read))
 
     def commanded(self, forces_world_n: np.ndarray) -> None:
         """The ground forces (4, 3) on the robot, world, N, commanded from the last state seen on."""
-        pushing = np.any(np.asarray(forces_world_n, dtype=float) != 0.0, axis=1) & (
-            self._contact if self._contact is not None else True)
+        f = np.asarray(forces_world_n, dtype=float).copy()
+        self._forces.append(f)
+        pushing = np.any(f != 0.0, axis=1) & (self._contact if self._contact is not None else True)
         self._pushed_ticks = np.where(pushing, self._pushed_ticks + 1, 0)
-        self._pushing = pushing
 
 
 @dataclass(frozen=True)
@@ -535,6 +541,7 @@ class ReplanningVBOC:
         self.replans: list[ReplanRecord] = []
         self._mass.reset()
         self._friction.reset()
+        self._mass_scale = 1.0        # the mass scale the last replan planned for
 
     @property
     def active_plan(self) -> Plan:
@@ -549,7 +556,8 @@ class ReplanningVBOC:
         a = self._active
         planned_down = a.plan.tracking.contact[min(max(int(math.floor((t_s - a.t0_s) / self._ctrl_dt_s + 0.5)), 0),
                                                    len(a.plan.tracking.t_s) - 1)]
-        self._friction.observe(t_s, state.com_vel_world_mps, state.foot_contact, planned_down)
+        self._friction.observe(t_s, state.com_vel_world_mps, state.foot_contact, planned_down,
+                               self.robot.mass_kg * self._mass_scale)
         if self._pending is not None and t_s >= self._pending[2] - eps:
             index, active, _ = self._pending
             self._pending = None
@@ -583,7 +591,7 @@ class ReplanningVBOC:
         t_s = float(t_knots[0])
         new: _Active | None = None
         nlp_ms, iterations, message = 0.0, 0, ""
-        mass_scale = self._mass.estimate().used_scale
+        mass_scale = self._mass_scale = self._mass.estimate().used_scale
         mu = self._friction.mu
         spec = self.spec if mu == self.spec.physics.mu else dataclasses.replace(
             self.spec, physics=dataclasses.replace(self.spec.physics, mu=mu))
