@@ -16,6 +16,9 @@ as the one before is ready (the default) or every ``1 / rate_hz`` seconds:
   re-solve gives the plan's own remainder, so replanning changes the plan only where the robot is off it;
 - **warm-started** from the plan being tracked, the footholds of stances still to come held where it
   put them (a swinging leg is on its way there);
+- **for** the robot it sees: the mass :class:`MassScaleEstimator` reads from the COM's velocity against the
+  forces commanded (the NLP's mass-scale parameter, and the new plan's linearisation), and the ground's
+  friction :class:`FrictionEstimator` reads once a foot slips (the NLP's and the new VBOC's ``mu``);
 
 then resamples it at 500 Hz and recomputes the linearisation and Riccati matrices for what remains
 (:func:`jumpcli.plan.planner.resample_and_riccati`) and a VBOC on them. All of that (reference, NLP,
@@ -33,17 +36,19 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections import deque
 import time
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from jumpcli.constants import CHARGE_CLOCKS, N_FEET
+from jumpcli.constants import CHARGE_CLOCKS, GRAVITY_WORLD_MPS2, N_FEET
 from jumpcli.control.takeoff import ForceCommand, TrackingState, VBOCController
 from jumpcli.errors import InfeasibleError, SolverError
 from jumpcli.plan import so3
 from jumpcli.plan.euler import euler_from_rotation
+from jumpcli.plan.motion import MotionSpec
 from jumpcli.plan.planner import Plan, SolverStats, predict_flight, resample_and_riccati
 from jumpcli.plan.reference import Reference
 from jumpcli.plan.srb import rotation_function, rotation_matrices
@@ -51,6 +56,9 @@ from jumpcli.plan.trajopt import TrajOptSolution, is_finite_solution, remaining_
 from jumpcli.sim.measure import robot_params
 
 __all__ = [
+    "FrictionEstimator",
+    "MassEstimate",
+    "MassScaleEstimator",
     "REPLAN_STATUSES",
     "ReplanRecord",
     "ReplanSettings",
@@ -71,6 +79,257 @@ _MIN_FIRST_INTERVAL_S: float = 1e-6
 MIN_REPLAN_INTERVALS: int = 4
 # RK4 step of a replan's predicted flight rotation, s.
 _FLIGHT_STEP_S: float = 0.01
+# The mass estimate is trusted (a replan plans for it) once its standard error is below this fraction of it.
+# The fit's residual holds whatever the model leaves out, so the standard error also says how well a mass
+# alone explains the motion: on the bundled jumps with the mass changed it falls to 0.3-1 % within 30-60
+# ticks; a push on the trunk (40 N for 50 ms: a force, not a mass) read as a robot 12 % lighter at 2.0-2.2 %
+# (trot_gap, trusted at 2.5 %: 8.4 % off where the model's lands 1.9 % off), 5 cm/s of velocity noise a tick
+# stays above 1 % for most of a takeoff.
+MASS_TRUST_REL_STD: float = 0.01
+# A foot's impact is seen as a contact a few ticks after it starts to push, and rings for a few after:
+# the ticks this close to a change of the feet seen down are not used for the mass (a trot's
+# touchdown pushed 2.3 times the commanded force over the 10 ms before it was seen).
+CONTACT_GUARD_S: float = 0.03
+# ... and at least this many ticks in (the least squares has 4 unknowns, 3 rows a tick).
+MASS_MIN_TICKS: int = 10
+# Without a change of mass the estimate comes out below the model's: 2-5 % on the bundled static and
+# running jumps (the legs deliver a little more than the forces commanded while they accelerate), 5.2 % on
+# spin180 on friction 0.5 (its feet slip). A scale within this band of 1 is not told apart from the model's,
+# whose plan is used: it holds all of those with a margin, and a change of mass of 15 % (estimated at
+# 0.82-0.87 and 1.10-1.18) lies outside it. (Planning for 0.97 put trot_gap's landing 3.0 % off where the
+# model's lands 1.6 % off; spin180 on friction 0.5, its estimate crossing 0.95 and back, failed.)
+MASS_MODEL_BAND: float = 0.08
+# An estimate outside these multiples of the model's mass is not a mass error (a foot slipping, no foot
+# down): never trusted.
+MASS_SCALE_RANGE: tuple[float, float] = (0.5, 2.0)
+
+
+def _positive(name: str, value: float) -> float:
+    """``value`` as a float, if a finite number > 0 (else ValueError naming ``name``)."""
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
+        raise ValueError(f"{name}: expected a finite number > 0, got {value!r}")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class MassEstimate:
+    """What :class:`MassScaleEstimator` makes of the takeoff so far.
+
+    Attributes:
+        scale: the robot's mass as a multiple of the model's (1 before any estimate).
+        rel_std: its standard error as a fraction of it (inf before any estimate).
+        ticks: the states it has seen.
+        trusted: whether a replan plans for it (:data:`MASS_TRUST_REL_STD`, :data:`MASS_MIN_TICKS`,
+            :data:`MASS_SCALE_RANGE`) rather than for the model (a scale within :data:`MASS_MODEL_BAND` of 1).
+    """
+
+    scale: float = 1.0
+    rel_std: float = math.inf
+    ticks: int = 0
+    trusted: bool = False
+
+    @property
+    def used_scale(self) -> float:
+        """The scale a replan plans for: the estimate once trusted, else the model's (1)."""
+        return self.scale if self.trusted else 1.0
+
+
+class MassScaleEstimator:
+    """The robot's effective mass from what the controller sees through the takeoff: the COM velocity it
+    measures against the impulse of the ground forces it commanded (least squares over every tick so far).
+
+    The whole robot's COM moves only by the ground forces and gravity, ``m dv/dt = f + m g``; integrated
+    over a run of ticks, ``v(t) = c + (1/m) J(t) + g (t - t_0)`` with ``J(t)`` the commanded forces' impulse
+    since the run's first tick ``t_0`` (each tick's sum held until the next) and ``c`` the velocity there.
+    Per tick that is 3 rows (x, y, z) in the unknowns ``alpha = 1/m``, shared, and each run's ``c`` (3,);
+    the normal equations are accumulated (O(1) a tick, ``c`` eliminated run by run) and solved when asked.
+    Integrating rather than differencing the velocity keeps its noise from being divided by the tick
+    (5 cm/s of noise differenced over 2 ms is 25 m/s^2).
+
+    A run holds while the feet seen down are the feet given a force, at both ends of every tick: a foot
+    that comes down early, or is still down when the plan lifts it, pushes with a force nobody commanded
+    (a trot's touchdown gave 2.3 times the commanded vertical force over 10 ms), and would be read as a
+    much lighter robot. Such a tick ends the run; the next one starts a new run (a new ``c``). The ticks
+    within :data:`CONTACT_GUARD_S` of either end of a run are left out (the open run's last ones too:
+    its end may not have been seen yet).
+
+    Gravity is known, so ``alpha`` is identified from the runs alone. A constant external force too is
+    not: over a takeoff the commanded forces are close to a ramp in time, so its impulse and ``J`` are
+    nearly collinear (fitted on the bundled motions, a force and the mass traded 28 N against 20 % of the
+    mass without any perturbation); it is not estimated.
+
+    What the ground delivers differs from what was commanded (the legs' own inertia, torque saturation),
+    so the estimate is the mass that maps the commanded forces to the motion seen: the robot the replan
+    will command. Needs no simulator: only :class:`jumpcli.control.takeoff.TrackingState`'s velocity and
+    contacts, and the forces commanded.
+
+    Args:
+        mass_kg: the model's mass, kg (the scale is relative to it).
+        ctrl_dt_s: the control period, s (the ticks :data:`CONTACT_GUARD_S` spans).
+    """
+
+    def __init__(self, mass_kg: float, ctrl_dt_s: float) -> None:
+        self.mass_kg = _positive("mass_kg", mass_kg)
+        self._guard_ticks = int(math.ceil(CONTACT_GUARD_S / _positive("ctrl_dt_s", ctrl_dt_s) - 1e-9))
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every tick (a new takeoff)."""
+        self._last: tuple[float, np.ndarray] | None = None    # the last state's time and feet seen down
+        self._force = np.zeros(3)          # the total force commanded since the last state, N
+        self._stance = np.zeros(N_FEET, dtype=bool)     # the feet it was commanded to
+        # The closed runs' centred sums (their intercepts eliminated), ticks and runs used; the open run's ticks.
+        self._S = np.zeros(3)              # JJ, Jy, yy
+        self._n_used = 0
+        self._runs_used = 0
+        self._n = 0
+        self._new_run(0.0)
+
+    def _new_run(self, t_s: float) -> None:
+        self._run_t0_s = t_s
+        self._impulse = np.zeros(3)        # J since the run's first tick, N s
+        self._run: list[tuple[np.ndarray, np.ndarray]] = []     # (J, y) per tick
+
+    def _run_sums(self) -> tuple[np.ndarray, int]:
+        """The open run's centred sums (JJ, Jy, yy) over its ticks but the guard's at either end, and how many."""
+        g = self._guard_ticks
+        rows = self._run[g:len(self._run) - g]
+        if len(rows) < 2:
+            return np.zeros(3), 0
+        J = np.array([r[0] for r in rows])
+        y = np.array([r[1] for r in rows])
+        J = J - J.mean(axis=0)
+        y = y - y.mean(axis=0)
+        return np.array([float(np.sum(J * J)), float(np.sum(J * y)), float(np.sum(y * y))]), len(rows)
+
+    def observe(self, t_s: float, com_vel_world_mps: np.ndarray, foot_contact: np.ndarray) -> None:
+        """A state seen at ``t_s`` (s, on a clock that only goes forward): its COM velocity (3,), world, m/s,
+        and the feet seen down (4,) bool."""
+        t_s = float(t_s)
+        contact = np.asarray(foot_contact, dtype=bool).copy()
+        if self._last is not None:
+            t_last, contact_last = self._last
+            if np.array_equal(contact, contact_last) and np.array_equal(contact_last, self._stance):
+                self._impulse = self._impulse + self._force * (t_s - t_last)
+            else:
+                sums, m = self._run_sums()
+                if m:
+                    self._S += sums
+                    self._n_used += m
+                    self._runs_used += 1
+                self._new_run(t_s)
+        self._last = (t_s, contact)
+        y = np.asarray(com_vel_world_mps, dtype=float) - GRAVITY_WORLD_MPS2 * (t_s - self._run_t0_s)
+        self._run.append((self._impulse.copy(), y))
+        self._n += 1
+
+    def commanded(self, forces_world_n: np.ndarray) -> None:
+        """The ground forces (4, 3) on the robot, world, N, commanded from the last state seen on."""
+        f = np.asarray(forces_world_n, dtype=float)
+        self._force = f.sum(axis=0)
+        self._stance = np.any(f != 0.0, axis=1)
+
+    def estimate(self) -> MassEstimate:
+        """The least-squares estimate of the ticks so far (see the class docstring)."""
+        sums, m = self._run_sums()
+        s_JJ, s_Jy, s_yy = self._S + sums
+        n_used, runs = self._n_used + m, self._runs_used + (1 if m else 0)
+        dof = 3 * (n_used - runs) - 1
+        if not (s_JJ > 0.0 and dof > 0):
+            return MassEstimate(ticks=n_used)
+        alpha = s_Jy / s_JJ
+        if not alpha > 0.0:
+            return MassEstimate(ticks=n_used)
+        rss = max(s_yy - alpha * s_Jy, 0.0)
+        rel_std = math.sqrt(rss / dof / s_JJ) / alpha
+        scale = 1.0 / (alpha * self.mass_kg)
+        lo, hi = MASS_SCALE_RANGE
+        trusted = (n_used >= MASS_MIN_TICKS and rel_std <= MASS_TRUST_REL_STD and lo <= scale <= hi
+                   and abs(scale - 1.0) > MASS_MODEL_BAND)
+        return MassEstimate(scale=float(scale), rel_std=float(rel_std), ticks=n_used, trusted=bool(trusted))
+
+
+# A foot that pushed for at least this long and is then seen off the ground while its plan still has it down
+# may have slipped; the ground's force on it is read over this long before (5 ticks at 500 Hz).
+SLIP_WINDOW_S: float = 0.01
+# ... it slipped (rather than lifted: a push tipping the trunk, a leg out of reach) if the ground still bore
+# at least this share of the normal force it was given there, and gave less of the horizontal force.
+SLIP_LOADED_SHARE: float = 0.5
+# A friction read below this is not the ground's.
+MU_MIN: float = 0.2
+
+
+class FrictionEstimator:
+    """The ground's friction coefficient, once a foot is seen to slip: what the controller sees of a foot given
+    a force and seen down that loses the ground while its plan still has it down (mid-stance, after pushing
+    for :data:`SLIP_WINDOW_S`).
+
+    Over the window before it, the whole robot's COM acceleration (its velocity's change, seen) times its mass
+    is the ground's total force; less the forces commanded to the other feet (taken as delivered), it is the
+    force the ground gave the feet that lost it. They slipped if the ground still bore at least
+    :data:`SLIP_LOADED_SHARE` of their commanded normal force and gave less horizontal force than commanded
+    (a foot that lifts, as a sideways push tips the trunk, carries no load as it goes); their force's ratio
+    ``|f_xy| / f_z`` is then the ground's friction (a foot sliding is at the cone's edge). The estimate is the
+    largest such ratio read (a slip shows the model's friction was too high; each read, how high the ground's
+    at least is), at most the model's, at least :data:`MU_MIN`.
+
+    The velocity is differenced over the window, so a read needs it good to about a centimetre per second
+    (5 cm/s of noise a tick, the robustness sweep's, would be some 7 m/s^2 on the window's acceleration), and
+    the mass right (the controller gives the one it plans for). Needs no simulator: only
+    :class:`jumpcli.control.takeoff.TrackingState`'s velocity and contacts, the forces commanded and the plan's
+    stance.
+
+    Args:
+        mu_model: the friction the plan was made for.
+        ctrl_dt_s: the control period, s.
+    """
+
+    def __init__(self, mu_model: float, ctrl_dt_s: float) -> None:
+        self.mu_model = _positive("mu_model", mu_model)
+        self._window = max(1, int(math.ceil(SLIP_WINDOW_S / _positive("ctrl_dt_s", ctrl_dt_s) - 1e-9)))
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the model's friction (a new takeoff)."""
+        self.mu = self.mu_model
+        self.slips = 0
+        self._read = 0.0          # the largest friction read at a slip
+        self._seen: deque[tuple[float, np.ndarray]] = deque(maxlen=self._window + 1)   # (t, COM velocity)
+        self._forces: deque[np.ndarray] = deque(maxlen=self._window)   # (4, 3) commanded after each state
+        self._contact: np.ndarray | None = None
+        self._pushed_ticks = np.zeros(N_FEET, dtype=int)
+
+    def observe(self, t_s: float, com_vel_world_mps: np.ndarray, foot_contact: np.ndarray,
+                planned_down: np.ndarray, mass_kg: float) -> None:
+        """A state seen at ``t_s``, s: its COM velocity (3,), world, m/s, the feet seen down (4,), the feet its
+        plan has down there (4,), and the robot's mass, kg (the one planned for)."""
+        self._seen.append((float(t_s), np.asarray(com_vel_world_mps, dtype=float).copy()))
+        contact = np.asarray(foot_contact, dtype=bool).copy()
+        if self._contact is not None:
+            lost = (self._contact & ~contact & np.asarray(planned_down, dtype=bool)
+                    & (self._pushed_ticks >= self._window))
+            if lost.any() and len(self._seen) == self._seen.maxlen:
+                self._read_slip(lost, float(mass_kg))
+        self._contact = contact
+
+    def _read_slip(self, lost: np.ndarray, mass_kg: float) -> None:
+        (t0, v0), (t1, v1) = self._seen[0], self._seen[-1]
+        ground = mass_kg * ((v1 - v0) / (t1 - t0) - GRAVITY_WORLD_MPS2)
+        commanded = np.mean(np.array(self._forces), axis=0)          # (4, 3) over the window
+        f = ground - commanded[~lost].sum(axis=0)                      # what the ground gave the lost feet
+        asked = commanded[lost].sum(axis=0)
+        if (f[2] >= SLIP_LOADED_SHARE * asked[2] > 0.0
+                and math.hypot(f[0], f[1]) < math.hypot(asked[0], asked[1])):
+            self.slips += 1
+            self._read = max(self._read, math.hypot(f[0], f[1]) / f[2])
+            self.mu = min(self.mu_model, max(MU_MIN, self._read))
+
+    def commanded(self, forces_world_n: np.ndarray) -> None:
+        """The ground forces (4, 3) on the robot, world, N, commanded from the last state seen on."""
+        f = np.asarray(forces_world_n, dtype=float).copy()
+        self._forces.append(f)
+        pushing = np.any(f != 0.0, axis=1) & (self._contact if self._contact is not None else True)
+        self._pushed_ticks = np.where(pushing, self._pushed_ticks + 1, 0)
 
 
 @dataclass(frozen=True)
@@ -132,6 +391,10 @@ class ReplanRecord:
             a dropped replan's is what it would have planned, never used).
         com_path_m: (intervals + 1, 3) its COM at the knots, world, m (None likewise).
         used_from_s: the tick it took over at (None: never, e.g. dropped, or the robot lifted off first).
+        mass_scale: the robot's mass it planned for, as a multiple of the model's (:class:`MassScaleEstimator`;
+            1 while the estimate is not trusted).
+        mu: the ground's friction it planned for (:class:`FrictionEstimator`; the motion's until a foot slips;
+            None in records made before it was).
     """
 
     t_s: float
@@ -147,6 +410,8 @@ class ReplanRecord:
     com_path_m: np.ndarray | None
     message: str = ""
     used_from_s: float | None = None
+    mass_scale: float = 1.0
+    mu: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
         """The rollout file's JSON form (:func:`jumpcli.run.rollout.save_rollout`)."""
@@ -155,7 +420,8 @@ class ReplanRecord:
                 "ready_s": self.ready_s, "intervals": self.intervals,
                 "landing_m": None if self.landing_m is None else [float(v) for v in self.landing_m],
                 "com_path_m": None if self.com_path_m is None else np.asarray(self.com_path_m, dtype=float).tolist(),
-                "message": self.message, "used_from_s": self.used_from_s}
+                "message": self.message, "used_from_s": self.used_from_s, "mass_scale": self.mass_scale,
+                "mu": self.mu}
 
 
 def _first_intervals(grid_s: np.ndarray, ticks: range, ctrl_dt_s: float) -> list[int]:
@@ -258,6 +524,8 @@ class ReplanningVBOC:
         self.replan_ticks = tuple(self._first_interval)
         self._due = frozenset(self.replan_ticks)
         self._R_of = rotation_function(plan.reference.euler_seq)
+        self._mass = MassScaleEstimator(self.robot.mass_kg, dt)
+        self._friction = FrictionEstimator(float(spec.physics.mu), dt)
         prepare_replanning(plan, settings)
         self.reset()
 
@@ -271,6 +539,9 @@ class ReplanningVBOC:
         self._pending: tuple[int, _Active, float] | None = None     # (record index, plan, ready time)
         self._busy_until_s = 0.0      # as fast as ready: when the last replan was done and charged
         self.replans: list[ReplanRecord] = []
+        self._mass.reset()
+        self._friction.reset()
+        self._mass_scale = 1.0        # the mass scale the last replan planned for
 
     @property
     def active_plan(self) -> Plan:
@@ -278,8 +549,15 @@ class ReplanningVBOC:
         return self._active.plan
 
     def command(self, t_s: float, state: TrackingState) -> ForceCommand:
-        """Switch to a replan that is ready, start the replan due at this tick, then VBOC on the plan in use."""
+        """Switch to a replan that is ready, start the replan due at this tick, then VBOC on the plan in use
+        (the state and the forces commanded feed the mass estimate)."""
         eps = 1e-9
+        self._mass.observe(t_s, state.com_vel_world_mps, state.foot_contact)
+        a = self._active
+        planned_down = a.plan.tracking.contact[min(max(int(math.floor((t_s - a.t0_s) / self._ctrl_dt_s + 0.5)), 0),
+                                                   len(a.plan.tracking.t_s) - 1)]
+        self._friction.observe(t_s, state.com_vel_world_mps, state.foot_contact, planned_down,
+                               self.robot.mass_kg * self._mass_scale)
         if self._pending is not None and t_s >= self._pending[2] - eps:
             index, active, _ = self._pending
             self._pending = None
@@ -293,7 +571,10 @@ class ReplanningVBOC:
         if due:
             self._replan(k, state)
         a = self._active
-        return a.controller.command(t_s - a.t0_s, state)
+        cmd = a.controller.command(t_s - a.t0_s, state)
+        self._mass.commanded(cmd.forces_world_n)
+        self._friction.commanded(cmd.forces_world_n)
+        return cmd
 
     # ------------------------------------------------------------------ replanning
 
@@ -310,15 +591,20 @@ class ReplanningVBOC:
         t_s = float(t_knots[0])
         new: _Active | None = None
         nlp_ms, iterations, message = 0.0, 0, ""
+        mass_scale = self._mass_scale = self._mass.estimate().used_scale
+        mu = self._friction.mu
+        spec = self.spec if mu == self.spec.physics.mu else dataclasses.replace(
+            self.spec, physics=dataclasses.replace(self.spec.physics, mu=mu))
         try:
             ref, warm = self._remaining_reference(j, t_knots, state)
             dts = np.diff(t_knots)
-            sol = solve_remaining(self.spec, ref, self.robot, dts, warm, max_iter=settings.max_iter)
+            sol = solve_remaining(spec, ref, self.robot, dts, warm, max_iter=settings.max_iter,
+                                  mass_scale=mass_scale)
             nlp_ms, iterations = float(sol.solve_time_ms), int(sol.iterations)
             if not sol.success or not is_finite_solution(sol):
                 message = f"{sol.solver}: {sol.status} after {sol.iterations} iterations"
             else:
-                new = self._make_active(ref, sol, t_knots)
+                new = self._make_active(spec, ref, sol, t_knots, mass_scale)
         except (InfeasibleError, SolverError, ValueError, np.linalg.LinAlgError) as exc:
             message = str(exc)
         wall_ms = (time.perf_counter() - w0) * 1e3
@@ -344,7 +630,7 @@ class ReplanningVBOC:
             charged_s=charged, ready_s=ready, intervals=len(t_knots) - 1,
             landing_m=None if pred is None else np.asarray(pred.touchdown_com_pos_m, dtype=float).copy(),
             com_path_m=None if new is None else np.asarray(new.plan.X[:, 0:3], dtype=float).copy(),
-            message=message))
+            message=message, mass_scale=float(mass_scale), mu=float(mu)))
         if status == "accepted":
             # A pending replan not yet ready is overtaken (it cannot be: it was ready within its period).
             self._pending = (len(self.replans) - 1, new, ready)
@@ -413,15 +699,19 @@ class ReplanningVBOC:
         spans = np.clip(t_s - tk[:-1], 0.0, np.diff(tk))
         return a.angle0_rad + float(rate @ spans)
 
-    def _make_active(self, ref: Reference, sol: TrajOptSolution, t_knots: np.ndarray) -> _Active:
-        """The replanned plan (its prediction on the takeoff clock), resampled with its Riccati matrices, and its VBOC."""
-        spec, robot = self.spec, self.robot
+    def _make_active(self, spec: MotionSpec, ref: Reference, sol: TrajOptSolution, t_knots: np.ndarray,
+                     mass_scale: float) -> _Active:
+        """The replanned plan (its prediction on the takeoff clock), resampled with its Riccati matrices, and its
+        VBOC; the linearisation (the forces' effect on the COM) for the mass the NLP planned for, the plan's
+        ``spec`` the ground's friction it planned for (its VBOC's friction pyramid)."""
+        robot = self.robot
+        lin_robot = robot if mass_scale == 1.0 else dataclasses.replace(robot, mass_kg=robot.mass_kg * mass_scale)
         dts = np.diff(t_knots)
         R_knots = rotation_matrices(ref.euler_seq, sol.X[:, 3:6])     # one mapped call (per knot: 0.4 ms a replan)
         # The flight's rotation in 10 ms RK4 steps (the plan's 2 ms agree to far below a degree; a replan is timed).
         prediction = predict_flight(spec, ref, sol, R_knots, robot, step_s=_FLIGHT_STEP_S, dt_s=dts,
                                     liftoff_time_s=float(t_knots[-1]))
-        tracking = resample_and_riccati(spec, ref, sol, R_knots, robot, riccati=self.tracking.riccati,
+        tracking = resample_and_riccati(spec, ref, sol, R_knots, lin_robot, riccati=self.tracking.riccati,
                                         t_knots_s=t_knots - t_knots[0])
         stats = SolverStats(solver=sol.solver, status=sol.status, success=sol.success, iterations=sol.iterations,
                             solve_time_ms=sol.solve_time_ms, build_time_ms=sol.build_time_ms, objective=sol.objective)
