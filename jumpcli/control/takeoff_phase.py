@@ -30,6 +30,9 @@ from jumpcli.sim.simulation import MeasuredState, Simulation
 
 __all__ = ["TORQUE_MAPPINGS", "TakeoffPhase", "TakeoffSwing", "TakeoffTick"]
 
+_NO_FORCE = np.zeros(3)
+_NO_FORCE.flags.writeable = False
+
 
 def _torques_inverse_dynamics(sim: Simulation, forces_world_n: np.ndarray, stance: np.ndarray) -> np.ndarray:
     """Whole-body inverse dynamics with the commanded contact forces (legs' own dynamics paid for)."""
@@ -210,6 +213,9 @@ class TakeoffPhase:
         self.start_tick = -1
         self.seen_last_down: int | None = None   # the tick the plan's last touchdown was seen (it may lift off)
         self.last: TakeoffTick | None = None
+        # The ground force (3,) the last torques ask for (jumpcli.control.phase.Phase): the commanded forces of the feet
+        # pushing; none once the plan has lifted off (the legs down go limp).
+        self.ground_force_world_n: np.ndarray | None = None
 
     def start(self, tick: int) -> None:
         self.start_tick = tick
@@ -271,6 +277,7 @@ class TakeoffPhase:
         if k < self.last_k:
             stance = tr.contact[k] & seen.foot_contact
             tau = self.to_torques(sim, cmd.forces_world_n, stance)
+            self.ground_force_world_n = np.where(stance[:, None], cmd.forces_world_n, 0.0).sum(axis=0)
             if not stance.all():
                 swing = np.repeat(~stance, 3)
                 if self.swing.any:
@@ -285,5 +292,6 @@ class TakeoffPhase:
             # drags it; a leg that is up pulls its foot in along its line.
             pd = sim.joint_pd(self.retraction.targets(tick, seen), self.kp_flight, self.kd_flight)
             tau = np.where(np.repeat(seen.foot_contact, 3), sim.gravity_coriolis_torques(), pd)
+            self.ground_force_world_n = _NO_FORCE
         self.last = TakeoffTick(command=cmd, R_control_world_body=view.R_world_body, R_planned_world_body=tr.R[k])
         return tau

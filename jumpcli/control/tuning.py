@@ -91,6 +91,15 @@ class TrackTuning:
         landing_s: how long the landing phase runs (>= SETTLED_AFTER_S).
         centroidal_omega: the controller sees the whole robot's average angular velocity
             (True) or the trunk's (False).
+        estimate_accel_std_mps2: under observation noise the controllers see a Kalman estimate of
+            the COM's position and velocity (:mod:`jumpcli.run.estimate`) whose process model is the
+            ground force the phases command; this is that model's error as a white acceleration,
+            m/s^2 (standard deviation per axis). Measured noise-free on the bundled static motions
+            (commanded force / nominal mass + g against the simulated COM's acceleration): RMS
+            0.3-1.0 m/s^2 per axis over the takeoffs, 1-5 over the landings (the touchdown's impact),
+            under 0.1 in flight but where a foot scrapes an edge; 2 m/s^2 covers the takeoffs with
+            the margin a model error that is not white needs, and lets the landing's impact
+            through within a few ticks.
     """
 
     settle_kp: tuple[float, ...] | None = None
@@ -134,6 +143,7 @@ class TrackTuning:
     flight_max_s: float = 1.5
     landing_s: float = 1.2
     centroidal_omega: bool = True
+    estimate_accel_std_mps2: float = 2.0
 
     def __post_init__(self) -> None:
         if self.landing_s < SETTLED_AFTER_S:

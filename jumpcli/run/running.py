@@ -565,7 +565,7 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
     a = rec.a
 
     # The one channel of the run: the gait, the trigger and the jump all read the state through it.
-    channel = trk.StateChannel(options.state_delay_ticks, options.noise, np.random.default_rng(options.seed))
+    channel = trk.state_channel(options, robot, tuning, dt)
     # The run-up as the robot saw it (the trigger predicts from it); angular velocity: the single
     # rigid body's (what VBOC sees) with tuning.centroidal_omega.
     seen_rec = {"com_pos_m": np.zeros((capacity, 3)), "com_vel_mps": np.zeros((capacity, 3)),

@@ -67,6 +67,7 @@ from jumpcli.plan.linearize import N_STATE
 from jumpcli.plan.planner import Plan
 from jumpcli.plan.terrain import Terrain
 from jumpcli.robots.params import RobotParams
+from jumpcli.run.estimate import ComEstimator
 from jumpcli.run.rollout import PHASE_FLIGHT, PHASE_LANDING, PHASE_SETTLE, PHASE_TAKEOFF, Rollout, score
 from jumpcli.sim.measure import robot_params
 from jumpcli.sim.scene import RobotVariant
@@ -88,6 +89,7 @@ __all__ = [
     "observe",
     "run_track",
     "simulation_for",
+    "state_channel",
     "track_from",
 ]
 
@@ -341,18 +343,31 @@ class StateChannel:
     """
 
     def __init__(self, delay_ticks: int = 0, noise: StateNoise | None = None,
-                 rng: np.random.Generator | None = None) -> None:
+                 rng: np.random.Generator | None = None, estimator: ComEstimator | None = None) -> None:
         self.delay_ticks = int(delay_ticks)
         self.noise = noise
         self.rng = rng
+        self.estimator = estimator
         self._buffer: deque[Observation] = deque(maxlen=self.delay_ticks + 1)
         self._last: tuple[float, Observation] | None = None
+
+    def commanded(self, ground_force_world_n: np.ndarray | None) -> None:
+        """The total ground force (3,), world, N, the torques of this tick ask for (a phase's
+        ``ground_force_world_n``; None: unknown), the estimator's model up to the next tick."""
+        if self.estimator is not None:
+            self.estimator.command(ground_force_world_n)
 
     def __call__(self, measured: MeasuredState, omega_body_radps: np.ndarray | None = None,
                  R_world_body: np.ndarray | None = None) -> Observation:
         if self._last is not None and self._last[0] == measured.time_s:
             return self._last[1]
-        self._buffer.append(observe(measured, self.noise, self.rng, omega_body_radps, R_world_body))
+        obs = observe(measured, self.noise, self.rng, omega_body_radps, R_world_body)
+        if self.estimator is not None:
+            # The estimate runs on the sensors' stream as it comes; the delay is that of its output.
+            p, v = self.estimator.update(obs.state.com_pos_world_m, obs.state.com_vel_world_mps)
+            obs = Observation(state=dataclasses.replace(obs.state, com_pos_world_m=p, com_vel_world_mps=v),
+                              tracking=dataclasses.replace(obs.tracking, com_pos_world_m=p, com_vel_world_mps=v))
+        self._buffer.append(obs)
         seen = self._buffer[0]
         if self.delay_ticks > 0:
             seen = Observation(state=dataclasses.replace(seen.state, joint_pos_rad=measured.joint_pos_rad,
@@ -360,6 +375,18 @@ class StateChannel:
                                tracking=seen.tracking)
         self._last = (measured.time_s, seen)
         return seen
+
+
+def state_channel(options: TrackOptions, robot: RobotParams, tuning: TrackTuning, dt_s: float) -> StateChannel:
+    """The rollout's one :class:`StateChannel`: ``options``' delay and noise (seeded by ``options.seed``), and,
+    when there is noise on the COM position or velocity, the estimate of them the controllers see
+    (:class:`jumpcli.run.estimate.ComEstimator`: ``robot``'s nominal mass, ``tuning.estimate_accel_std_mps2``)."""
+    noise = options.noise
+    estimator = None
+    if noise.com_pos_m > 0.0 or noise.com_vel_mps > 0.0:
+        estimator = ComEstimator(dt_s, robot.mass_kg, noise.com_pos_m, noise.com_vel_mps,
+                                 tuning.estimate_accel_std_mps2)
+    return StateChannel(options.state_delay_ticks, noise, np.random.default_rng(options.seed), estimator)
 
 
 # --------------------------------------------------------------------------- the rollout
@@ -564,6 +591,7 @@ def _run_phases(sim: Simulation, phases: Sequence[tuple[int, Phase]], rec: _Reco
             rec.state(sim, ms, code)
             t_rec = time.perf_counter()
             tau = phase.torques(i, obs)
+            channel.commanded(getattr(phase, "ground_force_world_n", None))
             if code == PHASE_TAKEOFF:
                 # The tick's time: state in (observation, the phase's tests) to torques out, the record's
                 # writing left out (the metrics' definition).
@@ -657,7 +685,7 @@ def run_track(plan: Plan, options: TrackOptions = TrackOptions(), *, tuning: Tra
     robot = robot_params(spec.robot)
     tuning = tuning.resolved(robot)
     controller = make_controller(options.controller, plan, options)
-    channel = StateChannel(options.state_delay_ticks, options.noise, np.random.default_rng(options.seed))
+    channel = state_channel(options, robot, tuning, dt)
 
     capacity = int(round(tuning.settle_max_s / dt)) + jump_ticks(plan, tuning) + 8
     rec = _Recorder(capacity, sim.model.nq, sim.model.nv)
