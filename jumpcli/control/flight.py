@@ -255,9 +255,9 @@ class FlightPhase:
                                else tuning.landing_com_height_m)
         self.start_tick = -1
         self.liftoff_tick: int | None = None
-        # The ground force the torques ask for (jumpcli.control.phase.Phase): none, in the air.
-        self.ground_force_world_n = np.zeros(3)
-        self.ground_force_world_n.flags.writeable = False
+        # The ground forces the torques ask for (jumpcli.control.phase.Phase): none, in the air.
+        self.foot_forces_world_n = np.zeros((N_FEET, 3))
+        self.foot_forces_world_n.flags.writeable = False
 
     def use_plan(self, plan: Plan) -> None:
         """Fly for ``plan``'s predicted flight (:attr:`plan`): the takeoff hands over the plan it ended on

@@ -168,8 +168,8 @@ class LandingPhase:
         self.gait_ready = gait_ready
         self.gait_after_ticks = gait_after_ticks
         self.start_tick = -1
-        # The ground force (3,) the last torques ask for (jumpcli.control.phase.Phase): the balance forces' sum.
-        self.ground_force_world_n: np.ndarray | None = None
+        # The ground forces (4, 3) the last torques ask for (jumpcli.control.phase.Phase): the balance forces.
+        self.foot_forces_world_n: np.ndarray | None = None
 
     def start(self, tick: int) -> None:
         self.start_tick = tick
@@ -192,10 +192,10 @@ class LandingPhase:
             q_reach = reach_ground_pose(sim, seen, self.robot, self.tuning, self.terrain, self.landing_ground_z)
             tau = sim.joint_pd(q_reach, self.kp, self.kd)
             if not any(down):
-                self.ground_force_world_n = np.zeros(3)
+                self.foot_forces_world_n = np.zeros((N_FEET, 3))
                 return tau
         f = self.balance.forces(seen, stance)
-        self.ground_force_world_n = f.sum(axis=0)
+        self.foot_forces_world_n = f
         tau_stance = (sim.gravity_coriolis_torques()
                       - np.einsum("kij,ki->j", sim.foot_jacobians_world(), f)
                       - self.tuning.landing_stance_kd * seen.joint_vel_radps)

@@ -12,9 +12,9 @@ run's one :class:`jumpcli.run.track.StateChannel` (where delay and noise enter),
   in turn (a liftoff seen at tick i is the flight's first tick);
 - ``torques(tick, obs)`` -> (12,) joint torques, N m, leg-major in the robot file's leg order
   (clipped at the motor limits by the loop, which records and steps);
-- optionally ``ground_force_world_n``: after ``torques``, the total ground force on the robot (3,),
-  world, N, that they ask for (takeoff: its stance feet's commanded forces; flight: zero; landing:
-  its balance forces), or None (unknown, e.g. settling). The loop hands it to the channel: the model
+- optionally ``foot_forces_world_n``: after ``torques``, the ground forces on the robot (4, 3), world,
+  N, per foot, that they ask for (takeoff: its stance feet's commanded forces; flight: zero; landing:
+  its balance forces), or None (unknown, e.g. settling). The loop hands them to the channel: the model
   of the COM state estimate under observation noise (:mod:`jumpcli.run.estimate`).
 
 Each phase holds what it needs (the simulation for Jacobians, inverse kinematics and joint PD: the

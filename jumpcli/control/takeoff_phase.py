@@ -30,7 +30,7 @@ from jumpcli.sim.simulation import MeasuredState, Simulation
 
 __all__ = ["TORQUE_MAPPINGS", "TakeoffPhase", "TakeoffSwing", "TakeoffTick"]
 
-_NO_FORCE = np.zeros(3)
+_NO_FORCE = np.zeros((N_FEET, 3))
 _NO_FORCE.flags.writeable = False
 
 
@@ -213,9 +213,9 @@ class TakeoffPhase:
         self.start_tick = -1
         self.seen_last_down: int | None = None   # the tick the plan's last touchdown was seen (it may lift off)
         self.last: TakeoffTick | None = None
-        # The ground force (3,) the last torques ask for (jumpcli.control.phase.Phase): the commanded forces of the feet
-        # pushing; none once the plan has lifted off (the legs down go limp).
-        self.ground_force_world_n: np.ndarray | None = None
+        # The ground forces (4, 3) the last torques ask for (jumpcli.control.phase.Phase): the commanded forces of the
+        # feet pushing; none once the plan has lifted off (the legs down go limp).
+        self.foot_forces_world_n: np.ndarray | None = None
 
     def start(self, tick: int) -> None:
         self.start_tick = tick
@@ -277,7 +277,7 @@ class TakeoffPhase:
         if k < self.last_k:
             stance = tr.contact[k] & seen.foot_contact
             tau = self.to_torques(sim, cmd.forces_world_n, stance)
-            self.ground_force_world_n = np.where(stance[:, None], cmd.forces_world_n, 0.0).sum(axis=0)
+            self.foot_forces_world_n = np.where(stance[:, None], cmd.forces_world_n, 0.0)
             if not stance.all():
                 swing = np.repeat(~stance, 3)
                 if self.swing.any:
@@ -292,6 +292,6 @@ class TakeoffPhase:
             # drags it; a leg that is up pulls its foot in along its line.
             pd = sim.joint_pd(self.retraction.targets(tick, seen), self.kp_flight, self.kd_flight)
             tau = np.where(np.repeat(seen.foot_contact, 3), sim.gravity_coriolis_torques(), pd)
-            self.ground_force_world_n = _NO_FORCE
+            self.foot_forces_world_n = _NO_FORCE
         self.last = TakeoffTick(command=cmd, R_control_world_body=view.R_world_body, R_planned_world_body=tr.R[k])
         return tau

@@ -1,4 +1,7 @@
-"""The COM state estimate the controllers see under observation noise (docs/method.md section 5, "State estimate").
+"""The state estimate the controllers see under observation noise and delay (docs/method.md section 5, "State estimate").
+
+Two parts, each used only when there is something to correct: :class:`ComEstimator` (noise on the COM)
+and :class:`DelayPredictor` (a state seen late).
 
 A Kalman filter on the whole robot's COM position and velocity, fed by the noisy observation
 (:func:`jumpcli.run.track.observe`) and, as its process model, by the ground forces the phase
@@ -27,11 +30,14 @@ channel uses no estimator and the controllers see the observation as before.
 
 from __future__ import annotations
 
+from collections import deque
+
 import numpy as np
 
 from jumpcli.constants import GRAVITY_MPS2
+from jumpcli.plan import so3
 
-__all__ = ["ComEstimator"]
+__all__ = ["ComEstimator", "DelayPredictor"]
 
 
 class ComEstimator:
@@ -84,3 +90,66 @@ class ComEstimator:
         self._x = x + K @ (z - x)
         self._P = (np.eye(2) - K) @ P
         return self._x[0].copy(), self._x[1].copy()
+
+
+class DelayPredictor:
+    """The state seen ``delay_ticks`` late, carried forward to now through the single rigid body and the forces
+    the phases commanded since (a Smith predictor: the controllers know their own latency and their own commands).
+
+    From the delayed state, per tick of the delay with that tick's commanded ground forces ``f_i`` (4, 3) at
+    the feet seen then: ``m a = sum f_i + m g``; ``I w' = R^T sum (p_i - c) x f_i - w x I w`` (body frame,
+    the nominal mass and inertia); the attitude turned by ``w dt``. The whole robot's attitude and angular
+    velocity (the takeoff controller's) are carried so; the trunk's (the flight's and landing's) turn at
+    their own rate and change it by the same ``w'``. Until every one of the last ``delay_ticks`` ticks has
+    a force model (settling, a running jump's gait) the delayed state is passed on as it is.
+
+    Why: turning fast, the delayed state is behind by ``delay * w'``: a barrel roll's takeoff
+    (``w'`` ~ 50 rad/s^2) seen 2 ticks late kept pushing a roll it had already made, left the ground at
+    12.9 rad/s for the planned 11.9 and landed on its side; predicted, at 12.3.
+
+    Args:
+        delay_ticks: the channel's delay, control ticks (>= 1).
+        dt_s: the control period, s.
+        mass_kg, inertia_body_kgm2: the nominal single rigid body (kg; (3, 3) kg m^2, body frame).
+    """
+
+    def __init__(self, delay_ticks: int, dt_s: float, mass_kg: float, inertia_body_kgm2: np.ndarray) -> None:
+        if delay_ticks < 1:
+            raise ValueError(f"DelayPredictor: delay_ticks must be >= 1, got {delay_ticks}")
+        self.delay_ticks, self.dt_s, self.mass_kg = int(delay_ticks), float(dt_s), float(mass_kg)
+        self._I = np.asarray(inertia_body_kgm2, dtype=float)
+        self._I_inv = np.linalg.inv(self._I)
+        self._g = np.array([0.0, 0.0, -GRAVITY_MPS2])
+        self._forces: deque[np.ndarray | None] = deque(maxlen=self.delay_ticks)
+
+    def reset(self) -> None:
+        self._forces.clear()
+
+    def command(self, foot_forces_world_n: np.ndarray | None) -> None:
+        """This tick's commanded ground forces (4, 3), world, N (None: unknown)."""
+        self._forces.append(None if foot_forces_world_n is None else np.array(foot_forces_world_n, dtype=float))
+
+    @property
+    def ready(self) -> bool:
+        """Whether every tick of the delay has a force model."""
+        return len(self._forces) == self.delay_ticks and all(f is not None for f in self._forces)
+
+    def predict(self, com_pos_world_m: np.ndarray, com_vel_world_mps: np.ndarray, R_world_body: np.ndarray,
+                omega_body_radps: np.ndarray, R_world_trunk: np.ndarray, omega_trunk_radps: np.ndarray,
+                foot_pos_world_m: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The delayed state carried to now (call when :attr:`ready`): COM position (3,) and velocity (3,), the whole
+        robot's attitude (3, 3) and body angular velocity (3,), the trunk's attitude (3, 3) and rate (3,)."""
+        dt, m, I, I_inv, g = self.dt_s, self.mass_kg, self._I, self._I_inv, self._g
+        p, v = np.array(com_pos_world_m, dtype=float), np.array(com_vel_world_mps, dtype=float)
+        R, w = np.array(R_world_body, dtype=float), np.array(omega_body_radps, dtype=float)
+        Rt, wt = np.array(R_world_trunk, dtype=float), np.array(omega_trunk_radps, dtype=float)
+        for f in self._forces:
+            assert f is not None
+            a = f.sum(axis=0) / m + g
+            moment = np.cross(foot_pos_world_m - p, f).sum(axis=0)
+            dw = dt * (I_inv @ (R.T @ moment - np.cross(w, I @ w)))
+            p = p + dt * v + (0.5 * dt * dt) * a
+            v = v + dt * a
+            R, Rt = R @ so3.exp(w * dt), Rt @ so3.exp(wt * dt)
+            w, wt = w + dw, wt + dw
+        return p, v, R, w, Rt, wt

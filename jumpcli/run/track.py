@@ -67,7 +67,7 @@ from jumpcli.plan.linearize import N_STATE
 from jumpcli.plan.planner import Plan
 from jumpcli.plan.terrain import Terrain
 from jumpcli.robots.params import RobotParams
-from jumpcli.run.estimate import ComEstimator
+from jumpcli.run.estimate import ComEstimator, DelayPredictor
 from jumpcli.run.rollout import PHASE_FLIGHT, PHASE_LANDING, PHASE_SETTLE, PHASE_TAKEOFF, Rollout, score
 from jumpcli.sim.measure import robot_params
 from jumpcli.sim.scene import RobotVariant
@@ -340,22 +340,35 @@ class StateChannel:
     been seen), with the joint angles and velocities of now. Asked again at the same
     simulation time (a phase handing over to the next within one tick) it answers the same,
     drawing no new noise.
+
+    With an ``estimator`` (:class:`jumpcli.run.estimate.ComEstimator`) the COM position and velocity
+    are its estimate, formed as the observations come (before the delay); with a ``predictor``
+    (:class:`jumpcli.run.estimate.DelayPredictor`) the delayed observation is carried forward to now
+    once it knows the forces of every tick of the delay. Both learn the commanded ground forces from
+    :meth:`commanded`, which the loop calls after each tick's torques.
     """
 
     def __init__(self, delay_ticks: int = 0, noise: StateNoise | None = None,
-                 rng: np.random.Generator | None = None, estimator: ComEstimator | None = None) -> None:
+                 rng: np.random.Generator | None = None, estimator: ComEstimator | None = None,
+                 predictor: DelayPredictor | None = None) -> None:
         self.delay_ticks = int(delay_ticks)
         self.noise = noise
         self.rng = rng
         self.estimator = estimator
+        if predictor is not None and predictor.delay_ticks != self.delay_ticks:
+            raise ValueError(f"StateChannel: the predictor's delay {predictor.delay_ticks} is not the channel's "
+                             f"{self.delay_ticks}")
+        self.predictor = predictor
         self._buffer: deque[Observation] = deque(maxlen=self.delay_ticks + 1)
         self._last: tuple[float, Observation] | None = None
 
-    def commanded(self, ground_force_world_n: np.ndarray | None) -> None:
-        """The total ground force (3,), world, N, the torques of this tick ask for (a phase's
-        ``ground_force_world_n``; None: unknown), the estimator's model up to the next tick."""
+    def commanded(self, foot_forces_world_n: np.ndarray | None) -> None:
+        """The ground forces (4, 3), world, N, the torques of this tick ask for (a phase's
+        ``foot_forces_world_n``; None: unknown), the estimator's model up to the next tick."""
         if self.estimator is not None:
-            self.estimator.command(ground_force_world_n)
+            self.estimator.command(None if foot_forces_world_n is None else foot_forces_world_n.sum(axis=0))
+        if self.predictor is not None:
+            self.predictor.command(foot_forces_world_n)
 
     def __call__(self, measured: MeasuredState, omega_body_radps: np.ndarray | None = None,
                  R_world_body: np.ndarray | None = None) -> Observation:
@@ -370,23 +383,36 @@ class StateChannel:
         self._buffer.append(obs)
         seen = self._buffer[0]
         if self.delay_ticks > 0:
-            seen = Observation(state=dataclasses.replace(seen.state, joint_pos_rad=measured.joint_pos_rad,
+            state, tracking = seen.state, seen.tracking
+            if self.predictor is not None and self.predictor.ready:
+                p, v, R, w, Rt, wt = self.predictor.predict(
+                    state.com_pos_world_m, state.com_vel_world_mps, tracking.R_world_body, tracking.omega_body_radps,
+                    state.R_world_body, state.omega_body_radps, state.foot_pos_world_m)
+                tracking = dataclasses.replace(tracking, com_pos_world_m=p, com_vel_world_mps=v, R_world_body=R,
+                                               omega_body_radps=w, R_world_trunk=Rt)
+                state = dataclasses.replace(state, com_pos_world_m=p, com_vel_world_mps=v, R_world_body=Rt,
+                                            omega_body_radps=wt)
+            seen = Observation(state=dataclasses.replace(state, joint_pos_rad=measured.joint_pos_rad,
                                                          joint_vel_radps=measured.joint_vel_radps),
-                               tracking=seen.tracking)
+                               tracking=tracking)
         self._last = (measured.time_s, seen)
         return seen
 
 
 def state_channel(options: TrackOptions, robot: RobotParams, tuning: TrackTuning, dt_s: float) -> StateChannel:
-    """The rollout's one :class:`StateChannel`: ``options``' delay and noise (seeded by ``options.seed``), and,
-    when there is noise on the COM position or velocity, the estimate of them the controllers see
-    (:class:`jumpcli.run.estimate.ComEstimator`: ``robot``'s nominal mass, ``tuning.estimate_accel_std_mps2``)."""
+    """The rollout's one :class:`StateChannel`: ``options``' delay and noise (seeded by ``options.seed``); when
+    there is noise on the COM position or velocity, the estimate of them the controllers see
+    (:class:`jumpcli.run.estimate.ComEstimator`: ``robot``'s nominal mass, ``tuning.estimate_accel_std_mps2``);
+    with a delay, the delayed state carried to now (:class:`jumpcli.run.estimate.DelayPredictor`: ``robot``'s
+    nominal mass and inertia)."""
     noise = options.noise
-    estimator = None
+    estimator = predictor = None
     if noise.com_pos_m > 0.0 or noise.com_vel_mps > 0.0:
         estimator = ComEstimator(dt_s, robot.mass_kg, noise.com_pos_m, noise.com_vel_mps,
                                  tuning.estimate_accel_std_mps2)
-    return StateChannel(options.state_delay_ticks, noise, np.random.default_rng(options.seed), estimator)
+    if options.state_delay_ticks > 0:
+        predictor = DelayPredictor(options.state_delay_ticks, dt_s, robot.mass_kg, robot.inertia_body_kgm2)
+    return StateChannel(options.state_delay_ticks, noise, np.random.default_rng(options.seed), estimator, predictor)
 
 
 # --------------------------------------------------------------------------- the rollout
@@ -591,7 +617,7 @@ def _run_phases(sim: Simulation, phases: Sequence[tuple[int, Phase]], rec: _Reco
             rec.state(sim, ms, code)
             t_rec = time.perf_counter()
             tau = phase.torques(i, obs)
-            channel.commanded(getattr(phase, "ground_force_world_n", None))
+            channel.commanded(getattr(phase, "foot_forces_world_n", None))
             if code == PHASE_TAKEOFF:
                 # The tick's time: state in (observation, the phase's tests) to torques out, the record's
                 # writing left out (the metrics' definition).
