@@ -75,7 +75,11 @@ def test_the_default_scores_the_landing_against_liftoff_as_the_nlp_does() -> Non
 
 def test_only_a_takeoff_ending_on_all_four_feet_weighs_its_landing(bundled_plans: dict[str, Plan]) -> None:
     """The forward jump's and the yaw spin's P_f is the diagonal plus the landing miss, the backflip's plus its
-    turn missed too (a pitch turn tips the robot over); a bound's (two feet last) is the diagonal."""
+    turn missed and the tilt off its axis too (a pitch turn tips the robot over); a bound's (two feet last) is the
+    diagonal."""
+    from jumpcli.plan.planner import landing_tilt_weight
+    from jumpcli.sim.measure import robot_params
+
     for name, landing, turns in (("forward_jump", True, False), ("spin180", True, False), ("backflip", True, True),
                                  ("bound_platform", False, False)):
         plan = bundled_plans[name]
@@ -86,4 +90,42 @@ def test_only_a_takeoff_ending_on_all_four_feet_weighs_its_landing(bundled_plans
         w = plan.spec.tracking
         extra = (landing_miss_weight(plan.X[-1], float(plan.target_landing_m[2]), plan.reference.axis_body,
                                      w.landing_pos, w.landing_rot if turns else 0.0) if landing else 0.0)
+        if turns:
+            extra = extra + landing_tilt_weight(plan.X[-1], plan.prediction.liftoff_R, float(plan.target_landing_m[2]),
+                                                plan.reference.axis_body, robot_params(plan.spec.robot).inertia_body_kgm2,
+                                                w.landing_rot)
         np.testing.assert_allclose(tr.P_final, diagonal + extra, rtol=1e-12, atol=1e-12)
+
+
+def test_the_tilt_weight_is_the_squared_tilt_of_the_torque_free_flight(bundled_plans: dict[str, Plan]) -> None:
+    """The backflip's liftoff perturbed in roll attitude, roll rate and yaw rate: ``s^T P s`` of the tilt weight
+    against the tilt off its axis at touchdown of the planner's torque-free RK4 flight (an unstable spin about the
+    intermediate axis)."""
+    from jumpcli.plan import so3
+    from jumpcli.plan.planner import _torque_free_rotation, landing_tilt_weight
+    from jumpcli.sim.measure import robot_params
+
+    plan = bundled_plans["backflip"]
+    x, R0, axis = plan.X[-1], plan.prediction.liftoff_R, plan.reference.axis_body
+    z_td = float(plan.target_landing_m[2])
+    inertia = robot_params(plan.spec.robot).inertia_body_kgm2
+    T = (x[8] + math.sqrt(x[8] ** 2 + 2.0 * GRAVITY_MPS2 * (x[2] - z_td))) / GRAVITY_MPS2
+
+    def touchdown_R(s: np.ndarray) -> np.ndarray:
+        return _torque_free_rotation(R0 @ so3.exp(s[3:6]), x[9:12] + s[9:12], inertia, axis, T, 1e-4)[0]
+
+    P = landing_tilt_weight(x, R0, z_td, axis, inertia, 2.0)
+    base = touchdown_R(np.zeros(24))
+    up = base.T @ np.array([0.0, 0.0, 1.0])
+    tilt_dir = np.cross(up, axis - (axis @ up) * up)
+    tilt_dir /= np.linalg.norm(tilt_dir)
+    for idx in (3, 9, 11):                   # roll attitude, roll rate, yaw rate
+        s = np.zeros(24)
+        s[idx] = 1e-5
+        tilt = float(so3.log(base.T @ touchdown_R(s)) @ tilt_dir)
+        assert s @ P @ s == pytest.approx(2.0 * tilt ** 2, rel=5e-2), idx
+    s = np.zeros(24)
+    s[9] = 1e-5
+    # The unstable spin: a roll rate error tilts the touchdown three times as much as a rigid turn at it would.
+    assert abs(float(so3.log(base.T @ touchdown_R(s)) @ tilt_dir)) > 3 * T * 1e-5
+    assert not P[:3].any() and not P[6:9].any() and not P[12:].any()     # position, velocity, feet: none

@@ -22,7 +22,8 @@ from jumpcli.errors import InfeasibleError, InputError, SolverError
 from jumpcli.plan.linearize import IDX_FEET, N_CONTROL, linearize_trajectory
 from jumpcli.plan.motion import MotionSpec, TrackingWeights
 from jumpcli.plan.reference import Reference, StartState, build_reference
-from jumpcli.plan.riccati import discrete_riccati, integrate_riccati, piecewise_linear_ab, suggest_substeps, zoh_discretize
+from jumpcli.plan.riccati import (discrete_riccati, expm_batched, integrate_riccati, piecewise_linear_ab,
+                                  suggest_substeps, zoh_discretize)
 from jumpcli.robots.params import RobotParams
 from jumpcli.sim.measure import robot_params
 from jumpcli.plan.srb import rotation_matrices
@@ -327,6 +328,48 @@ def landing_miss_weight(x_liftoff: np.ndarray, z_touchdown_m: float, axis_body: 
     return J.T @ np.diag([w_land, w_land, w_turn]) @ J
 
 
+def landing_tilt_weight(x_liftoff: np.ndarray, R_liftoff: np.ndarray, z_touchdown_m: float, axis_body: np.ndarray,
+                        inertia_body_kgm2: np.ndarray, w_tilt: float) -> np.ndarray:
+    """(24, 24) ``J^T J w_tilt``: the cost of the tilt off the turn's axis a liftoff attitude or spin error leaves at
+    touchdown, to first order, through the torque-free flight.
+
+    Over the ballistic flight's time ``T`` (as :func:`landing_miss_weight`'s) the attitude error ``eta`` and the
+    body rate error ``dw`` of the single rigid body (inertia ``inertia_body_kgm2``, body frame) spinning at the
+    planned liftoff rate ``w`` follow Euler's equations linearised about it, ``eta' = -w x eta + dw``,
+    ``I dw' = (I w) x dw - w x (I dw)``: ``[eta_T, dw_T] = exp(A T) [eta, dw]``. ``J``'s rows are ``eta_T``'s
+    components that tip the robot at touchdown (perpendicular to the world vertical there, ``R_td^T e_z`` with
+    ``R_td = R_liftoff exp(w T)``) other than the turn about ``axis_body`` (3,) unit, which
+    :func:`landing_miss_weight` weighs. Why: a flip about the whole robot's intermediate principal axis (a
+    backflip's pitch axis: 0.074 < 0.258 < 0.298 kg m^2) is an unstable spin: over the Mini Cheetah's 0.68 s
+    flight a roll rate at liftoff tilts the touchdown 3.2 times as much as a rigid turn at that rate would (its
+    roll and yaw rates grow as ``exp(4.8 T)``), and weighed only as the diagonal's attitude and rate errors
+    the tracker traded it for the landing position: pushed sideways at 80 N it left at 0.53 rad/s of
+    roll and landed on its side; weighed through the flight, at a roll and yaw that cancel at touchdown.
+    """
+    p, v, w = x_liftoff[0:3], x_liftoff[6:9], np.asarray(x_liftoff[9:12], dtype=float)
+    disc = max(v[2] ** 2 + 2.0 * GRAVITY_MPS2 * (p[2] - z_touchdown_m), 0.0)
+    T = (v[2] + math.sqrt(disc)) / GRAVITY_MPS2
+    inertia = np.asarray(inertia_body_kgm2, dtype=float)
+    A = np.zeros((6, 6))
+    A[:3, :3] = -so3.hat(w)
+    A[:3, 3:] = np.eye(3)
+    A[3:, 3:] = np.linalg.solve(inertia, so3.hat(inertia @ w) - so3.hat(w) @ inertia)
+    Phi = expm_batched((A * T)[None])[0]
+    up = (np.asarray(R_liftoff, dtype=float) @ so3.exp(w * T)).T @ np.array([0.0, 0.0, 1.0])
+    a = np.asarray(axis_body, dtype=float)
+    turn = a - (a @ up) * up                      # the axis's part that tips the robot (its turn: landing_miss_weight)
+    if float(turn @ turn) > 1e-12:
+        rows = [np.cross(up, turn / math.sqrt(float(turn @ turn)))]
+    else:                                         # a turn about the vertical: every tilt is off its axis
+        e = np.eye(3)[int(np.argmin(np.abs(up)))]
+        first = np.cross(up, e) / np.linalg.norm(np.cross(up, e))
+        rows = [first, np.cross(up, first)]
+    J = np.zeros((len(rows), 24))
+    for i, r in enumerate(rows):
+        J[i, 3:6], J[i, 9:12] = r @ Phi[:3, :3], r @ Phi[:3, 3:]
+    return w_tilt * (J.T @ J)
+
+
 def resample_and_riccati(spec: MotionSpec, ref: Reference, sol: TrajOptSolution, R_knots: np.ndarray,
                          robot: RobotParams, ctrl_dt_s: float = CTRL_DT_S, riccati: str = DEFAULT_RICCATI,
                          t_knots_s: np.ndarray | None = None) -> Tracking:
@@ -391,6 +434,10 @@ def resample_and_riccati(spec: MotionSpec, ref: Reference, sol: TrajOptSolution,
         w_turn = spec.tracking.landing_rot * (1.0 - a_z * a_z) if ref.angle_total_rad != 0.0 else 0.0
         P_f = P_f + landing_miss_weight(X[-1], float(ref.target_com_world_m[2]), ref.axis_body,
                                         spec.tracking.landing_pos, w_turn)
+        if w_turn > 0.0:
+            # The tilt off the axis through the torque-free flight, by the same weight (a flip's, a roll's).
+            P_f = P_f + landing_tilt_weight(X[-1], R_knots[-1], float(ref.target_com_world_m[2]), ref.axis_body,
+                                            robot.inertia_body_kgm2, w_turn)
     if riccati == "discrete":
         # The force of tick k is held over [t_k, t_k+1] with the stance of sample k: that sample's
         # linearisation, discretised exactly over the tick.
