@@ -255,6 +255,9 @@ class FlightPhase:
                                else tuning.landing_com_height_m)
         self.start_tick = -1
         self.liftoff_tick: int | None = None
+        # The ground forces the torques ask for (jumpcli.control.phase.Phase): none, in the air.
+        self.foot_forces_world_n = np.zeros((N_FEET, 3))
+        self.foot_forces_world_n.flags.writeable = False
 
     def use_plan(self, plan: Plan) -> None:
         """Fly for ``plan``'s predicted flight (:attr:`plan`): the takeoff hands over the plan it ended on
