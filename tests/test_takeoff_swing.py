@@ -15,11 +15,11 @@ import pytest
 from jumpcli.constants import N_FEET
 from jumpcli.control.takeoff_phase import TakeoffSwing
 from jumpcli.control.tuning import TrackTuning
-from jumpcli.plan.motion import bundled_motions, motion_from_text
+from jumpcli.plan.motion import bundled_motions, load_motion, motion_from_text
 from jumpcli.plan.planner import Plan, plan_motion
 from jumpcli.robots.params import RobotParams
 from jumpcli.run.running import RunOptions, run_running
-from jumpcli.run.track import TrackOptions
+from jumpcli.run.track import TrackOptions, run_track
 from jumpcli.sim.simulation import MeasuredState
 
 
@@ -105,3 +105,20 @@ def test_lifted_feet_stay_off_the_ground_and_the_jump_lands(robot: RobotParams) 
     settle = int(round(0.01 / r.ctrl_dt_s))
     for foot, k in _lifts_for_good(res.plan):
         assert not r.foot_contact[k0 + k + settle:liftoff, foot].any(), foot
+
+
+def test_a_foot_a_push_lifts_in_a_static_takeoff_reaches_back_down(robot: RobotParams) -> None:
+    """gap_jump replanned (no time charged, so deterministic) under an 80 N push to -y: the push unloads the left
+    front foot for a tick and the replans lower its force. Sent to its foothold at the ground's height, the foot
+    hovered there for the rest of the takeoff (three feet pushed, the liftoff came 0.57 m/s slow and the robot
+    fell); reaching below the foothold (``takeoff_swing_probe_m``, as a late foot of a running takeoff does) it is
+    back down at once and the jump lands."""
+    spec = load_motion(bundled_motions()["gap_jump"])
+    plan = plan_motion(spec, robot)
+    r = run_track(plan, TrackOptions(controller="vboc-replan", replan_clock="none", push_force_n=80.0,
+                                     push_direction=(0.0, -1.0, 0.0), push_start_s=0.1, push_duration_s=0.05))
+    k0, n = r.takeoff_start, len(plan.tracking.t_s) - 1
+    up = ~np.asarray(r.foot_contact[k0:k0 + n], dtype=bool)
+    assert up[:, 1].any()                     # the push does lift it
+    assert up.sum(axis=0).max() <= 5, up.sum(axis=0)
+    assert r.metrics.success, r.metrics.failures

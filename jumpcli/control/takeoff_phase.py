@@ -243,6 +243,7 @@ class TakeoffPhase:
         self.gate_from = max(k_liftoff_from - early_ticks, k_liftoff_gate)
         self.swing = TakeoffSwing(plan, tuning, robot.hip_pos_body_m, robot.foot_radius_m)
         self.kp_swing, self.kd_swing = tuning.gains("swing")
+        self.probe_m = np.array([0.0, 0.0, tuning.takeoff_swing_probe_m])
         self.kp_flight, self.kd_flight = tuning.gains("flight")
         self.start_tick = -1
         self.seen_last_down: int | None = None   # the tick the plan's last touchdown was seen (it may lift off)
@@ -317,7 +318,9 @@ class TakeoffPhase:
                 if self.swing.any:
                     pd = self.swing.torques(sim, seen, k, ~stance, self.kp_flight, self.kd_flight)
                 else:
-                    q_swing, _ = sim.leg_inverse_kinematics(tr.feet_m[k])
+                    # A foot planned down but seen up (lifted by a push) reaches for the ground below its
+                    # foothold, as a late foot of a running takeoff does (TakeoffSwing).
+                    q_swing, _ = sim.leg_inverse_kinematics(tr.feet_m[k] - self.probe_m)
                     pd = sim.gravity_coriolis_torques() + sim.joint_pd(q_swing, self.kp_swing, self.kd_swing)
                 tau = np.where(swing, pd, tau)
         else:
