@@ -662,6 +662,20 @@ def zoh_discretize(A: np.ndarray, B: np.ndarray, dt_s: float,
     return A_d, B_d
 
 
+def _lu_solve_gufunc():
+    """``solve(a, b)`` for float64 stacks: numpy's LAPACK gufunc behind :func:`numpy.linalg.solve` called directly
+    (the same LU solve, the same result to the bit) when this numpy has it where numpy 1.26-2.x keep it, else
+    :func:`numpy.linalg.solve`. The wrapper's checks and error state cost about 4 us a call, a third of a
+    Riccati step; a singular matrix then gives non-finite entries instead of LinAlgError."""
+    gufunc = getattr(getattr(np.linalg, "_umath_linalg", None), "solve", None)
+    if gufunc is None:
+        return np.linalg.solve
+    return lambda a, b: gufunc(a, b, signature="dd->d")
+
+
+_solve = _lu_solve_gufunc()
+
+
 def discrete_riccati(A_d: np.ndarray, B_d: np.ndarray, Q_d: np.ndarray, R_d: np.ndarray, P_f: np.ndarray,
                      psd_tol: float = _DEFAULT_PSD_TOL) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The finite-horizon discrete-time Riccati recursion of the sampled system, backward from ``P_K = P_f``.
@@ -693,26 +707,42 @@ def discrete_riccati(A_d: np.ndarray, B_d: np.ndarray, Q_d: np.ndarray, R_d: np.
     K, n, m = B_d.shape
     _validate_weights(Q_d, R_d, P_f, n, m)
     P = np.empty((K + 1, n, n))
-    S = np.empty((K, m, m))
-    G = np.empty((K, m, n))
     P[K] = P_f
-    # Per step [B_k | A_k] as one matrix C_k, so that M = C_k^T P_k+1 C_k holds B^T P B, B^T P A and A^T P A
-    # from two products; S^-1 G from one LU solve (the recursion's cost is numpy's calls, not arithmetic).
+    # Per step [B_k | A_k] as one matrix C_k, so that C_k^T P_k+1 C_k + blockdiag(R_d, Q_d) holds S_k, G_k and
+    # A^T P A + Q_d from two products and one addition, written into the stack MM; S_k^-1 G_k from one LU
+    # solve. The recursion's cost is numpy's per-call overhead, not arithmetic: every array the loop touches
+    # is a view made before it, every result written in place (the same operations, in the same order, as
+    # forming each product anew: the same P to the bit).
     C = np.concatenate([B_d, A_d], axis=2)
     Ct = np.ascontiguousarray(np.swapaxes(C, 1, 2))
-    solve, add = np.linalg.solve, np.add
-    Pn = P[K]
-    for k in range(K - 1, -1, -1):
-        M = Ct[k] @ (Pn @ C[k])
-        Sk, Gk = S[k], G[k]
-        add(R_d, M[:m, :m], out=Sk)
-        Gk[...] = M[:m, m:]
-        Pk = M[m:, m:] + Q_d - Gk.T @ solve(Sk, Gk)
-        Pn = P[k]
-        add(Pk, Pk.T, out=Pn)
-        Pn *= 0.5
+    W = np.zeros((m + n, m + n))
+    W[:m, :m] = R_d
+    W[m:, m:] = Q_d
+    MM = np.empty((K, m + n, m + n))
+    S_views, G_views, AtPA_views = list(MM[:, :m, :m]), list(MM[:, :m, m:]), list(MM[:, m:, m:])
+    Gt_views = [g.T for g in G_views]
+    M_views, C_views, Ct_views, P_views = list(MM), list(C), list(Ct), list(P)
+    PC = np.empty((n, m + n))
+    Pk = np.empty((n, n))
+    matmul, add, subtract, multiply = np.matmul, np.add, np.subtract, np.multiply
+    Pn = P_views[K]
+    # A singular S_k gives non-finite entries (checked after the loop) rather than raising in it.
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore", under="ignore"):
+        for k in range(K - 1, -1, -1):
+            matmul(Pn, C_views[k], out=PC)
+            Mk = M_views[k]
+            matmul(Ct_views[k], PC, out=Mk)
+            add(Mk, W, out=Mk)
+            subtract(AtPA_views[k], Gt_views[k] @ _solve(S_views[k], G_views[k]), out=Pk)
+            Pn = P_views[k]
+            add(Pk, Pk.T, out=Pn)
+            multiply(Pn, 0.5, out=Pn)
+    S = MM[:, :m, :m]
+    G = np.ascontiguousarray(MM[:, :m, m:])
     if not np.isfinite(P).all():
         bad = int(np.flatnonzero(~np.isfinite(P).reshape(K + 1, -1).all(axis=1))[-1])
+        if np.isfinite(S[bad]).all():
+            np.linalg.cholesky(0.5 * (S[bad] + S[bad].T))     # LinAlgError if S_k itself was singular
         raise SolverError(f"Riccati: the discrete recursion became non-finite at step {bad} of {K}: "
                           "weights beyond the float range")
     # S_k is symmetric but for the products' rounding: kept as its symmetric part, exactly symmetric (the QP's
@@ -726,3 +756,4 @@ def discrete_riccati(A_d: np.ndarray, B_d: np.ndarray, Q_d: np.ndarray, R_d: np.
         raise SolverError(f"Riccati: P lost positive semidefiniteness at step {k} of {K} "
                           f"(smallest eigenvalue {np.linalg.eigvalsh(P[k])[0]:.3g})")
     return P, S, G
+
