@@ -359,6 +359,40 @@ def _osqp_algebra() -> str:
     return osqp.default_algebra()
 
 
+@dataclass(frozen=True, eq=False)
+class _QPStructure:
+    """What a VBOC's QP has in common with every other of the same friction coefficient (:func:`_qp_structure`):
+    P's pattern (the upper triangle, CSC order), the constraint matrix and where its torque rows' entries sit."""
+
+    P_rows: np.ndarray            # (78,) row and column of P's entries, CSC order
+    P_cols: np.ndarray
+    P_pattern: sparse.csc_matrix  # (12, 12) that pattern (values: placeholders)
+    A_qp: sparse.csc_matrix       # (40, 12) :meth:`VBOCController._constraint_matrix` (never written to)
+    A_tau_index: np.ndarray       # (4, 9) per foot the torque block's entries in A_qp.data, row-major
+
+
+@functools.lru_cache(maxsize=8)
+def _qp_structure(mu: float) -> _QPStructure:
+    """The QP structure for friction ``mu``, built once: a replanning VBOC makes a controller per replan, and
+    the sparse matrices' construction (SciPy's checks) cost ~0.3 ms of each."""
+    iu_row, iu_col = np.triu_indices(N_CONTROL)
+    order = np.lexsort((iu_row, iu_col))                       # column-major (CSC) order
+    P_rows, P_cols = iu_row[order], iu_col[order]
+    P_pattern = sparse.csc_matrix((np.ones(len(P_rows)), (P_rows, P_cols)), shape=(N_CONTROL, N_CONTROL))
+    assert P_pattern.nnz == len(P_rows) and P_pattern.has_sorted_indices
+    A_dense = VBOCController._constraint_matrix(mu)
+    A_qp = sparse.csc_matrix(A_dense)
+    assert A_qp.nnz == int(np.count_nonzero(A_dense))
+    # The torque rows' entries in A's CSC data: per foot its (3, 3) block, row-major.
+    rows, cols = np.nonzero(A_dense.T)                                    # column-major order = CSC
+    index = {(int(r), int(c)): n for n, (c, r) in enumerate(zip(rows, cols))}
+    A_tau_index = np.array([[index[(_N_CONE_ROWS + 3 * i + a, 3 * i + b)] for a in range(3) for b in range(3)]
+                            for i in range(N_FEET)])
+    for a in (P_rows, P_cols, A_qp.data, A_qp.indices, A_qp.indptr, A_tau_index):
+        a.setflags(write=False)
+    return _QPStructure(P_rows=P_rows, P_cols=P_cols, P_pattern=P_pattern, A_qp=A_qp, A_tau_index=A_tau_index)
+
+
 class VBOCController:
     """Variational-based optimal control (docs/method.md section 5): the LQR law projected on ``U(f_d)``.
 
@@ -401,6 +435,10 @@ class VBOCController:
     or the error state is not finite, the tick falls back to the planned forces (zero for
     feet not in stance) and sets ``qp_failed``; the next tick starts cold.
 
+    ``share_qp_with``: another VBOC whose OSQP workspace this one uses instead of setting up its own (the
+    same friction, QP settings and torque rows; a replan's VBOC, :class:`jumpcli.control.replan.ReplanningVBOC`):
+    made without touching the workspace, it must :meth:`take_qp` before its first tick.
+
     Raises:
         SolverError: OSQP could not be set up.
     """
@@ -408,7 +446,8 @@ class VBOCController:
     name: str = "vboc"
 
     def __init__(self, plan: Plan, *, settings: QPSettings = QPSettings(), normal_band_n: float | None = None,
-                 f_z_min_n: float = 0.0, use_measured_contact: bool = True) -> None:
+                 f_z_min_n: float = 0.0, use_measured_contact: bool = True,
+                 share_qp_with: VBOCController | None = None) -> None:
         self.plan = plan
         self.tracking = tr = plan.tracking
         self.settings = settings
@@ -448,9 +487,8 @@ class VBOCController:
         self._lqr_gain = np.ascontiguousarray(-self._BtP) if self.closed_form else None
         # OSQP's P: the upper triangle of H_k / h_k, every entry kept (a constant pattern), its
         # values per sample in CSC order; the tick updates them when they change (discrete Riccati).
-        iu_row, iu_col = np.triu_indices(N_CONTROL)
-        order = np.lexsort((iu_row, iu_col))                       # column-major (CSC) order
-        self._P_rows, self._P_cols = iu_row[order], iu_col[order]
+        structure = _qp_structure(mu)
+        self._P_rows, self._P_cols = structure.P_rows, structure.P_cols
         self._P_x = np.ascontiguousarray((H / self._h_scale[:, None, None])[:, self._P_rows, self._P_cols])
         self._P_varies = not bool(np.all(self._P_x == self._P_x[0]))
         self._P_k = 0
@@ -481,16 +519,8 @@ class VBOCController:
         self._lu_cone = self._lu[:, :_N_CONE_ROWS].reshape(2, N_FEET, ROWS_PER_FOOT)
         self._lu_tau = self._lu[:, _N_CONE_ROWS:].reshape(2, N_FEET, TORQUE_ROWS_PER_FOOT)
 
-        P_qp = sparse.csc_matrix((self._P_x[0], (self._P_rows, self._P_cols)), shape=(N_CONTROL, N_CONTROL))
-        assert P_qp.nnz == len(self._P_rows)  # explicit zeros kept: the pattern never changes
-        A_dense = self._constraint_matrix(mu)
-        self._A_qp = sparse.csc_matrix(A_dense)
-        assert self._A_qp.nnz == int(np.count_nonzero(A_dense))
-        # The torque rows' entries in A's CSC data: per foot its (3, 3) block, row-major.
-        rows, cols = np.nonzero(A_dense.T)                                    # column-major order = CSC
-        order = {(int(r), int(c)): n for n, (c, r) in enumerate(zip(rows, cols))}
-        self._A_tau_index = np.array([[order[(_N_CONE_ROWS + 3 * i + a, 3 * i + b)] for a in range(3) for b in range(3)]
-                                      for i in range(N_FEET)])
+        self._A_qp = structure.A_qp
+        self._A_tau_index = structure.A_tau_index
         self._A_x = np.ascontiguousarray(self._A_qp.data.copy())
         # The legs' kinematics and torque limits of the plan's robot (None: a parameter set without them).
         robot = robot_params(plan.spec.robot)
@@ -498,8 +528,14 @@ class VBOCController:
         self._foot_radius_m = float(robot.foot_radius_m)
         self._inv_torque_limit = 1.0 / robot.torque_limit_nm
         self.torque_rows = robot.legs is not None
-        self._solver = osqp.OSQP(algebra=_osqp_algebra())
         self._rho0 = settings.rho
+        if share_qp_with is not None:
+            self._share_qp(share_qp_with)
+            return
+        self._solver = osqp.OSQP(algebra=_osqp_algebra())
+        self._qp_user = [self]          # which of the VBOCs sharing this OSQP workspace last held it
+        P_qp = structure.P_pattern.copy()
+        P_qp.data = self._P_x[0].copy()       # explicit zeros kept: the pattern never changes
         try:
             free = np.full(TORQUE_ROWS_PER_FOOT * N_FEET, _OSQP_INFTY)
             with _OsqpOutputToStderr():
@@ -509,6 +545,24 @@ class VBOCController:
         except (osqp.OSQPException, ValueError) as exc:  # pragma: no cover - defensive
             raise SolverError(f"{plan.spec.source}: VBOC: OSQP setup failed: {exc}") from exc
         self._osqp = _osqp_calls(self._solver)
+        self.reset()
+
+    def _share_qp(self, other: VBOCController) -> None:
+        """Use ``other``'s OSQP workspace instead of setting one up (a replan's VBOC: OSQP's set-up is ~1 ms of
+        it). The QPs have one structure (the same friction, settings and torque rows); the values differ, so
+        whoever ticks on it after another one did first calls :meth:`take_qp`."""
+        if (other.mu != self.mu or other.settings != self.settings or other.torque_rows != self.torque_rows
+                or other.closed_form != self.closed_form):
+            raise ValueError("share_qp_with: a VBOC with another friction, QP settings or torque rows")
+        self._solver, self._osqp, self._qp_user = other._solver, other._osqp, other._qp_user
+
+    def take_qp(self) -> None:
+        """Make this VBOC the user of its (possibly shared, :meth:`_share_qp`) OSQP workspace and :meth:`reset`
+        it: if another VBOC ticked on it last, the next tick writes this one's P (whatever its pattern of
+        change) and its A. Nothing but the reset for a VBOC that was its last user."""
+        if self._qp_user[0] is not self:
+            self._qp_user[0] = self
+            self._P_k = -1
         self.reset()
 
     @staticmethod
@@ -623,9 +677,11 @@ class VBOCController:
             A_x[self._A_tau_index] = torque_block.reshape(N_FEET, 9)
         solver = self._osqp
         with _OsqpOutputToStderr():
-            if (self._P_varies and k != self._P_k) or A_x is not None:
+            # _P_k < 0: the workspace holds another VBOC's P (take_qp).
+            P_new = k != self._P_k and (self._P_varies or self._P_k < 0)
+            if P_new or A_x is not None:
                 P_x = None
-                if self._P_varies and k != self._P_k:
+                if P_new:
                     P_x = self._P_x[k]
                     self._P_k = k
                 solver.update_data_mat(P_x, None, A_x, None)
