@@ -265,7 +265,7 @@ class ReplanningVBOC:
 
     def reset(self) -> None:
         """Back to the plan made before the jump, no replan pending, no records."""
-        self._base.reset()
+        self._base.take_qp()
         self._active = _Active(plan=self.plan, controller=self._base, t0_s=0.0, angle0_rad=0.0,
                                t_knots_s=self._grid_s)
         self._pending: tuple[int, _Active, float] | None = None     # (record index, plan, ready time)
@@ -284,6 +284,7 @@ class ReplanningVBOC:
             index, active, _ = self._pending
             self._pending = None
             self._active = active
+            active.controller.take_qp()
             rec = self.replans[index]
             self.replans[index] = dataclasses.replace(rec, used_from_s=float(t_s))
         k = int(math.floor(t_s / self._ctrl_dt_s + 0.5))
@@ -429,8 +430,10 @@ class ReplanningVBOC:
                     feet_m=sol.feet_world_m, stats=stats, prediction=prediction, tracking=tracking,
                     choices=self.plan.choices)
         base = self._base
+        # On the base's OSQP workspace (the QP's structure is the same; taken over with take_qp when used).
         controller = VBOCController(plan, settings=base.settings, normal_band_n=base.normal_band_n,
-                                    f_z_min_n=base.f_z_min_n, use_measured_contact=base.use_measured_contact)
+                                    f_z_min_n=base.f_z_min_n, use_measured_contact=base.use_measured_contact,
+                                    share_qp_with=base)
         # Its start has turned what the reference's remaining rotation leaves of the whole.
         return _Active(plan=plan, controller=controller, t0_s=float(t_knots[0]),
                        angle0_rad=float(self.plan.reference.angle_total_rad - ref.angle_total_rad),
