@@ -667,3 +667,25 @@ def test_vboc_qp_solution_before_clipping_solves_the_qp(request: pytest.FixtureR
         lqr = np.where(stance[:, None], tr.forces_n[k] + ctrl.lqr_du(float(tr.t_s[k]), s).reshape(N_FEET, 3), 0.0)
         n_active += not np.allclose(expected, lqr, atol=1e-2)
     assert n_active >= 4  # the draws do exercise the constraints
+
+
+def test_vboc_on_a_shared_workspace_commands_what_its_own_does(plan: Plan, plan_discrete: Plan) -> None:
+    """A VBOC on another's OSQP workspace (share_qp_with, take_qp: a replan's) commands what one with its own
+    does, to OSQP's tolerance, though the other ticked on it last with another plan's P; and taking it back
+    gives the other its own commands again."""
+    tr = plan_discrete.tracking
+    rng = np.random.default_rng(7)
+    states = [_perturbed(tr, k, rng) for k in range(0, len(tr.t_s), 3)]
+    own = VBOCController(plan_discrete)
+    other = VBOCController(plan)
+    shared = VBOCController(plan_discrete, share_qp_with=other)
+
+    def run(ctrl: VBOCController) -> np.ndarray:
+        ctrl.take_qp()
+        return np.array([ctrl.command(float(tr.t_s[3 * i]), st).forces_world_n for i, st in enumerate(states)])
+
+    first_other = run(other)
+    np.testing.assert_allclose(run(shared), run(own), atol=1e-2)
+    np.testing.assert_allclose(run(other), first_other, atol=1e-2)
+    with pytest.raises(ValueError, match="share_qp_with"):
+        VBOCController(plan_discrete, settings=QPSettings(eps_abs=1e-4), share_qp_with=other)
