@@ -159,20 +159,50 @@ def plan_motion(spec: MotionSpec, robot: RobotParams | None = None, solver: str 
         sol = solve_takeoff(spec, ref, robot, solver=solver, max_iter=max_iter)
         if not sol.success or not is_finite_solution(sol):
             raise SolverError(f"{spec.source}: takeoff optimisation failed: {sol.solver} returned {sol.status} after {sol.iterations} iterations")
-        plan = dataclasses.replace(make_plan(spec, ref, sol, robot, riccati=riccati), choices=choices)
-        # The reference's flight cleared the terrain; the optimised one must too (its liftoff differs).
-        raised = raise_push_for_clearance(plan, robot)
+        R_knots, prediction = _predicted(spec, ref, sol, robot)
+        # The reference's flight cleared the terrain; the optimised one must too (its liftoff differs). Asked
+        # before the tracking matrices are made: a raised push plans again, and only the last plan is tracked.
+        raised = raise_push_for_clearance(
+            _Flight(spec=spec, reference=ref, X=sol.X, prediction=prediction, choices=choices), robot)
         if raised is None:
-            return plan
+            return dataclasses.replace(_tracked(spec, ref, sol, R_knots, prediction, robot, riccati), choices=choices)
         spec, choices = raised
+
+
+@dataclass(frozen=True, eq=False)
+class _Flight:
+    """What :func:`jumpcli.plan.choices.raise_push_for_clearance` reads of a plan (and no tracking matrices)."""
+
+    spec: MotionSpec
+    reference: Reference
+    X: np.ndarray
+    prediction: Prediction
+    choices: tuple
+
+    @property
+    def target_landing_m(self) -> np.ndarray:
+        return self.reference.target_com_world_m
 
 
 def make_plan(spec: MotionSpec, ref: Reference, sol: TrajOptSolution, robot: RobotParams,
               riccati: str = DEFAULT_RICCATI) -> Plan:
     """Predict the flight, check it reaches the target, resample at 500 Hz and solve the Riccati equation."""
+    R_knots, prediction = _predicted(spec, ref, sol, robot)
+    return _tracked(spec, ref, sol, R_knots, prediction, robot, riccati)
+
+
+def _predicted(spec: MotionSpec, ref: Reference, sol: TrajOptSolution,
+               robot: RobotParams) -> tuple[np.ndarray, Prediction]:
+    """The knots' rotations (N, 3, 3) and the predicted flight, checked to reach the target."""
     R_knots = rotation_matrices(ref.euler_seq, sol.X[:, 3:6])
     prediction = predict_flight(spec, ref, sol, R_knots, robot)
     _check_reaches_target(spec, ref, prediction)
+    return R_knots, prediction
+
+
+def _tracked(spec: MotionSpec, ref: Reference, sol: TrajOptSolution, R_knots: np.ndarray, prediction: Prediction,
+             robot: RobotParams, riccati: str) -> Plan:
+    """The plan of :func:`make_plan` from its predicted flight: resampled at 500 Hz, with its Riccati matrices."""
     tracking = resample_and_riccati(spec, ref, sol, R_knots, robot, riccati=riccati)
     stats = SolverStats(solver=sol.solver, status=sol.status, success=sol.success, iterations=sol.iterations,
                         solve_time_ms=sol.solve_time_ms, build_time_ms=sol.build_time_ms, objective=sol.objective)
