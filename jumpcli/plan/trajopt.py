@@ -212,7 +212,7 @@ class _Problem:
         self.g_kind_arr = np.array(kinds)
         self.lbg = np.where(self.g_kind_arr == "dynamics", 0.0, -np.inf)
         self.ubg = np.zeros(len(kinds))
-        opts = solver_options(solver, max_iter)
+        opts = solver_options(solver, max_iter, remaining=dt is None)
         if solver == "fatrop":
             opts["equality"] = [bool(k == "dynamics") for k in kinds]
         self.solver = ca.nlpsol("takeoff", solver, nlp, opts)
@@ -654,7 +654,7 @@ def _nlp_cache_key(K: int, dt: float | None, contacts_bytes: bytes, seq: str, we
     interpreter (:func:`jumpcli.cache.digest`)."""
     structure = {"K": K, "dt": dt, "contacts": contacts_bytes.hex(), "seq": seq, "weights": dataclasses.asdict(weights),
                  "robot": params_record(robot), "solver": solver, "max_iter": max_iter,
-                 "options": solver_options(solver, max_iter)}
+                 "options": solver_options(solver, max_iter, remaining=dt is None)}
     return cache.digest(NLP_CACHE_KIND, _nlp_code(),
                         extra=(json.dumps(structure, sort_keys=True), ca.__version__, np.__version__,
                                sys.implementation.cache_tag, sys.byteorder))
@@ -698,8 +698,9 @@ def _landing_attitude(ref: Reference) -> np.ndarray:
     return so3.rot_z(math.atan2(R_end[1, 0], R_end[0, 0]))
 
 
-def solver_options(solver: str, max_iter: int) -> dict:
-    """CasADi nlpsol options for ``solver`` with an iteration cap."""
+def solver_options(solver: str, max_iter: int, remaining: bool = False) -> dict:
+    """CasADi nlpsol options for ``solver`` with an iteration cap; ``remaining``: for a takeoff's remaining
+    horizon (:func:`remaining_problem`, a replan's)."""
     if solver == "ipopt":
         opts = dict(_IPOPT_OPTIONS)
         opts["ipopt.max_iter"] = max_iter
@@ -710,8 +711,12 @@ def solver_options(solver: str, max_iter: int) -> dict:
                 # optimum on every bundled motion; mu_init 1e-3 suits the good initial guess; a
                 # bound_push of 0.05 (start that far inside the force and height bounds) saves an
                 # iteration or two on many motions and running states (none of the bundled needs more).
-                "fatrop": {"print_level": 0, "max_iter": max_iter, "tol": 1e-4, "mu_init": 1e-3,
-                           "bound_push": 0.05}}
+                # A replan starts from the plan in use and is replaced by the next one ~10 ms later: at
+                # tol 1e-3 the 144 replans of the bundled static motions' vboc-replan rollouts took 7.4
+                # iterations (mean) instead of 8.7, their objectives 9e-6 (median) from tol 1e-4's, their
+                # forces at most 0.8 N off; 3e-3 took 6.2 but moved forces by up to 3.4 N.
+                "fatrop": {"print_level": 0, "max_iter": max_iter, "tol": 1e-3 if remaining else 1e-4,
+                           "mu_init": 1e-3, "bound_push": 0.05}}
     raise SolverError(f"solver: unknown NLP solver {solver!r} (available: {', '.join(SOLVERS)})")
 
 
