@@ -507,3 +507,13 @@ def test_a_plan_with_stiff_tracking_weights_is_planned(robot) -> None:
         tr = plan.tracking
         assert tr.riccati == "discrete" and tr.riccati_substeps == 0 and np.all(np.isfinite(tr.P))
         assert np.linalg.eigvalsh(tr.qp_H).min() > 0.0
+
+
+def test_discrete_recursion_beyond_the_float_range_raises_solver_error() -> None:
+    """Weights that overflow the products give SolverError naming the step (not a warning, not non-finite P)."""
+    rng = np.random.default_rng(3)
+    n, m, K = 4, 2, 6
+    A = np.repeat((2.0 * np.eye(n))[None], K, axis=0)
+    B = 0.1 * rng.normal(size=(K, n, m))
+    with pytest.raises(SolverError, match="non-finite at step"):
+        discrete_riccati(A, B, np.eye(n), np.eye(m), 1e308 * np.eye(n))
