@@ -252,7 +252,9 @@ def _torque_free_rotation(R0: np.ndarray, w0: np.ndarray, inertia: np.ndarray, a
     steps of 3-vectors cost far more in numpy's per-call overhead than in arithmetic.
     """
     n = max(1, int(math.ceil(duration_s / step_s)))
-    h = duration_s / n
+    # A Python float: a NumPy scalar here (the flight time is one) would turn every product in the loop into
+    # a NumPy scalar operation, the same IEEE arithmetic at four times the cost.
+    h = float(duration_s) / n
     (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = np.asarray(inertia, dtype=float).tolist()
     (b00, b01, b02), (b10, b11, b12), (b20, b21, b22) = np.linalg.inv(np.asarray(inertia, dtype=float)).tolist()
     ax, ay, az = (float(v) for v in axis)
