@@ -508,9 +508,11 @@ class VBOCController:
         self._f_d_rows = self._f_d.tolist()
         self._lo_z_rows = self._lo_z.tolist()
         self._hi_z_rows = self._hi_z.tolist()
-        # The closed form's tables: f_d flat (M+1, 12) and per sample and foot the band (lo_z, hi_z).
-        self._f_d_flat = np.ascontiguousarray(self._f_d.reshape(len(tr.t_s), N_CONTROL))
-        self._bands = [list(zip(lo, hi)) for lo, hi in zip(self._lo_z_rows, self._hi_z_rows)]
+        # The closed form's tables, made only for it (~0.07 ms of every VBOC otherwise): f_d flat
+        # (M+1, 12) and per sample and foot the band (lo_z, hi_z).
+        if self.closed_form:
+            self._f_d_flat = np.ascontiguousarray(self._f_d.reshape(len(tr.t_s), N_CONTROL))
+            self._bands = [list(zip(lo, hi)) for lo, hi in zip(self._lo_z_rows, self._hi_z_rows)]
         self._x0 = np.zeros(N_CONTROL)
         self._y0 = np.zeros(_N_ROWS)
         # The tick's row bounds [l; u] (2, 40), rewritten every tick (OSQP copies them in): views of the
