@@ -207,3 +207,18 @@ def test_the_friction_read_at_a_slip_is_the_grounds() -> None:
     est = FrictionEstimator(0.4, DT_S)
     _slide(est, 1.0, 40, lose_at=30, planned_down_then=True)
     assert est.mu == 0.4
+
+
+def test_a_gap_jump_on_slippery_ground_replans_for_the_friction_it_reads(bundled_plans: dict[str, Plan]) -> None:
+    """gap_jump (planned for friction 1.5) on ground of 0.5, replanned with no time charged: once its feet slip the
+    replans plan for the friction read, and each gets a VBOC of that friction (its own OSQP workspace: the shared
+    one's constraint matrix is the plan's friction's; sharing it failed every such replan, and a shank struck the
+    gap's wall); the jump lands."""
+    from jumpcli.run.track import TrackOptions, run_track
+
+    r = run_track(bundled_plans["gap_jump"], TrackOptions(controller="vboc-replan", friction_mu=0.5,
+                                                           replan_clock="none"))
+    read = [x for x in r.replans if x["mu"] < 1.5]
+    assert read and all(abs(x["mu"] - 0.5) < 0.1 for x in read)
+    assert sum(x["status"] == "accepted" for x in read) >= len(read) - 1, [x["message"] for x in read]
+    assert r.metrics.success, r.metrics.failures

@@ -108,17 +108,31 @@ def test_lifted_feet_stay_off_the_ground_and_the_jump_lands(robot: RobotParams) 
 
 
 def test_a_foot_a_push_lifts_in_a_static_takeoff_reaches_back_down(robot: RobotParams) -> None:
-    """gap_jump replanned (no time charged, so deterministic) under an 80 N push to -y: the push unloads the left
-    front foot for a tick and the replans lower its force. Sent to its foothold at the ground's height, the foot
-    hovered there for the rest of the takeoff (three feet pushed, the liftoff came 0.57 m/s slow and the robot
-    fell); reaching below the foothold (``takeoff_swing_probe_m``, as a late foot of a running takeoff does) it is
-    back down at once and the jump lands."""
-    spec = load_motion(bundled_motions()["gap_jump"])
-    plan = plan_motion(spec, robot)
-    r = run_track(plan, TrackOptions(controller="vboc-replan", replan_clock="none", push_force_n=80.0,
-                                     push_direction=(0.0, -1.0, 0.0), push_start_s=0.1, push_duration_s=0.05))
+    """forward_jump with VBOC under a 120 N push to +y for 50 ms from 0.05 s: the push lifts the right-hand feet.
+    Sent to their footholds at the ground's height, they hovered there for most of the takeoff (up 73 and 63 of
+    its 115 ticks: two feet pushed, and the robot fell); reaching below the footholds (``takeoff_swing_probe_m``,
+    as a late foot of a running takeoff does) they are back down within a few ticks and the jump lands."""
+    plan = plan_motion(load_motion(bundled_motions()["forward_jump"]), robot)
+    r = run_track(plan, TrackOptions(controller="vboc", push_force_n=120.0, push_direction=(0.0, 1.0, 0.0),
+                                     push_start_s=0.05, push_duration_s=0.05))
     k0, n = r.takeoff_start, len(plan.tracking.t_s) - 1
-    up = ~np.asarray(r.foot_contact[k0:k0 + n], dtype=bool)
-    assert up[:, 1].any()                     # the push does lift it
-    assert up.sum(axis=0).max() <= 5, up.sum(axis=0)
+    up = (~np.asarray(r.foot_contact[k0:k0 + n - 5], dtype=bool)).sum(axis=0)
+    assert up.max() >= 2                      # the push does lift them
+    assert up.max() <= 10, up
     assert r.metrics.success, r.metrics.failures
+
+
+def test_feet_chattering_early_in_a_static_push_are_not_the_liftoff(robot: RobotParams) -> None:
+    """gap_jump (planned for friction 1.5) on ground of 0.5 with VBOC: the feet slip and all four are seen off the
+    ground for a tick early in the push. The liftoff is looked for only from halfway through the takeoff (as in a
+    running takeoff's last stance), by the phase and by the metrics alike: the push goes on, and the jump is not
+    scored as "touched down where it stood" at 0.06 s."""
+    plan = plan_motion(load_motion(bundled_motions()["gap_jump"]), robot)
+    r = run_track(plan, TrackOptions(controller="vboc", friction_mu=0.5))
+    k0, n = r.takeoff_start, len(plan.tracking.t_s) - 1
+    airborne = np.flatnonzero(~np.asarray(r.foot_contact[k0:k0 + n // 2], dtype=bool).any(axis=1))
+    assert airborne.size                                   # the chatter this is about
+    assert (r.phase[k0 + airborne] == r.phase[k0]).all()   # still the takeoff
+    assert r.liftoff_after == k0 + n // 2
+    assert r.metrics.liftoff_time_s > 0.5 * plan.tracking.t_s[-1]
+    assert not any("short of the far edge" in f for f in r.metrics.failures), r.metrics.failures

@@ -526,6 +526,7 @@ class ReplanningVBOC:
         self._R_of = rotation_function(plan.reference.euler_seq)
         self._mass = MassScaleEstimator(self.robot.mass_kg, dt)
         self._friction = FrictionEstimator(float(spec.physics.mu), dt)
+        self._qp_hosts: dict[float, VBOCController] = {self._base.mu: self._base}   # friction -> OSQP workspace
         prepare_replanning(plan, settings)
         self.reset()
 
@@ -720,10 +721,15 @@ class ReplanningVBOC:
                     feet_m=sol.feet_world_m, stats=stats, prediction=prediction, tracking=tracking,
                     choices=self.plan.choices)
         base = self._base
-        # On the base's OSQP workspace (the QP's structure is the same; taken over with take_qp when used).
+        # On the OSQP workspace of the first VBOC for this friction (the base's, unless the replan plans for an
+        # estimated friction: the QP's structure is then another), taken over with take_qp when used.
+        mu = float(spec.physics.mu)
+        host = self._qp_hosts.get(mu)
         controller = VBOCController(plan, settings=base.settings, normal_band_n=base.normal_band_n,
                                     f_z_min_n=base.f_z_min_n, use_measured_contact=base.use_measured_contact,
-                                    share_qp_with=base)
+                                    share_qp_with=host)
+        if host is None:
+            self._qp_hosts[mu] = controller
         # Its start has turned what the reference's remaining rotation leaves of the whole.
         return _Active(plan=plan, controller=controller, t0_s=float(t_knots[0]),
                        angle0_rad=float(self.plan.reference.angle_total_rad - ref.angle_total_rad),

@@ -237,8 +237,10 @@ class TakeoffPhase:
                            & ~np.asarray(tr.contact[max(k_liftoff_from - 1, 0)], dtype=bool)) \
             if k_liftoff_from > 0 else None
         early_ticks = int(round(_EARLY_TOUCHDOWN_S / dt))
-        # A takeoff that lands its last group of feet lifts off no earlier than halfway through their stance:
-        # a foot bouncing off the ground at that touchdown (a pronk's) is not the liftoff.
+        # A takeoff lifts off no earlier than halfway through its last stance (a static one's: the whole takeoff):
+        # a foot bouncing off the ground at the last touchdown (a pronk's), or feet chattering as they slip early
+        # in a push (a gap jump planned for friction 1.5 on ground of 0.5 was seen off the ground for a tick at
+        # 0.08 s of 0.24 s and "landed" where it stood), is not the liftoff; the push goes on.
         k_liftoff_gate = k_liftoff_from + (self.last_k - k_liftoff_from) // 2
         self.gate_from = max(k_liftoff_from - early_ticks, k_liftoff_gate)
         self.swing = TakeoffSwing(plan, tuning, robot.hip_pos_body_m, robot.foot_radius_m)
@@ -263,13 +265,14 @@ class TakeoffPhase:
     def liftoff_gate_open(self, tick: int, foot_contact: np.ndarray) -> bool:
         """Whether a liftoff may be taken from ``tick`` on, given the (4,) feet in contact then.
 
-        Always for a static takeoff, and once the plan has ended; in a running takeoff once a foot
-        of the plan's last touchdown is down, no earlier than :data:`_EARLY_TOUCHDOWN_S` before it
-        and halfway through that stance.
+        Once the plan has ended; before, from halfway through the last stance (a static takeoff's: the
+        whole takeoff), in a running takeoff once a foot of the plan's last touchdown is down too, no
+        earlier than :data:`_EARLY_TOUCHDOWN_S` before it.
         """
         k_now = tick - self.start_tick
-        return (self.last_group is None or k_now > self.last_k
-                or (k_now >= self.gate_from and bool((foot_contact & self.last_group).any())))
+        return (k_now > self.last_k
+                or (k_now >= self.gate_from
+                    and (self.last_group is None or bool((foot_contact & self.last_group).any()))))
 
     def plan_in_use(self) -> Plan:
         """The plan the force controller tracks now: its ``active_plan`` (a controller that replans,

@@ -103,8 +103,8 @@ class Rollout:
         wall_time_s: wall-clock duration of the simulation loop.
         run: a running jump's record (:mod:`jumpcli.run.running`: gait, speed, trigger, planning
             times, on time / late / refused, the planning attempts), None for a static jump.
-        liftoff_after: the first tick a liftoff may be seen at (a running takeoff's last
-            planned touchdown); None: ``takeoff_start``.
+        liftoff_after: the first tick a liftoff may be seen at (the takeoff's liftoff gate,
+            :meth:`jumpcli.control.takeoff_phase.TakeoffPhase.liftoff_gate_open`); None: ``takeoff_start``.
         support_window_s: the support judged 1 s after touchdown is that of the feet down
             over this window (a gait running on after landing); 0: at that tick only.
         strike_labels: what each ``strike`` index means ("HR_shank struck hurdle 'h'").

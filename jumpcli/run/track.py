@@ -510,7 +510,7 @@ class _Phases:
 
     takeoff_start: int = -1
     touchdown: int | None = None
-    liftoff_after: int | None = None   # first tick a liftoff may be seen (a running takeoff's last touchdown)
+    liftoff_after: int | None = None   # first tick a liftoff may be seen (the takeoff's liftoff gate opened)
     notes: list[str] = field(default_factory=list)
 
 
@@ -738,7 +738,7 @@ def run_track(plan: Plan, options: TrackOptions = TrackOptions(), *, tuning: Tra
         planned_liftoff_time_s=float(plan.prediction.liftoff_time_s),
         final_qpos=sim.qpos, final_qvel=sim.qvel, wall_time_s=wall, effective=effective,
         landing_region=landing_region(spec.terrain, ref.target_com_world_m), robot=spec.robot.record(),
-        replans=replan_records(controller), **rec.arrays())
+        replans=replan_records(controller), liftoff_after=ph.liftoff_after, **rec.arrays())
     fields["metrics"] = score(fields, status, wall)
     return Rollout(**fields)
 
