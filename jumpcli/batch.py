@@ -365,7 +365,7 @@ def run_case(case: Case, keep_dir: str | None = None, plans: dict[tuple[str, str
     (:func:`case_folder`: the controllers of one motion share it, as ``jumpcli track`` does), which
     ``jumpcli report`` opens; the row's ``rollout_path`` names the rollout. ``plans``: the plans (or
     the planning errors) of motions planned before in this process, keyed by motion text and source;
-    this case's is added (:func:`run_cases`).
+    this case's is added (:func:`run_cases`); None: planned for this case alone.
     """
     from jumpcli.pipeline import evaluate_motion  # late: workers import only what they run
     from jumpcli.plan.planner import plan_motion
@@ -383,17 +383,16 @@ def run_case(case: Case, keep_dir: str | None = None, plans: dict[tuple[str, str
         provenance = case_provenance(spec.sha256, case.controller, spec.robot, track.get("seed"))
         row["robot"] = spec.robot.name
         run_dir = None if keep_dir is None else Path(keep_dir) / case_folder(case, spec.name)
-        plan = None
-        if plans is not None:
-            key = (case.motion_text, case.motion_source)
-            if key not in plans:
-                try:
-                    plans[key] = plan_motion(spec)
-                except JumpError as exc:
-                    plans[key] = exc
-            if isinstance(plans[key], JumpError):
-                raise plans[key]
-            plan = plans[key]
+        plans = {} if plans is None else plans
+        key = (case.motion_text, case.motion_source)
+        if key not in plans:
+            try:
+                plans[key] = plan_motion(spec)
+            except JumpError as exc:
+                plans[key] = exc
+        plan = plans[key]
+        if isinstance(plan, JumpError):
+            raise plan
         row.update(evaluate_motion(spec, case.controller, track, keep_dir=run_dir, plan=plan))
     except JumpError as exc:
         row.update(status=type(exc).__name__, error=str(exc), success=False)

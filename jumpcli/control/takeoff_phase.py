@@ -64,13 +64,12 @@ class TakeoffSwing:
     ``takeoff_swing_kp``, ``takeoff_swing_kd``, the arc's velocity fed forward) plus the
     leg's own gravity and Coriolis torques: a leg has 0.2 s to swing ~0.3 m, which joint PD
     at the static swing gains does not follow. A foot the plan does not put down again pulls
-    its leg in under joint PD and holds it: to ``retract_length_m``, or shorter where the plan's
-    trunk still crouches lower, so that the leg fits under the lowest the plan puts its hip for the
-    rest of the takeoff: its foot no lower there than where it lifted
-    (the leg shortened along its hip-to-foot line as it points at the lift)
-    (a trot's trailing pair lifts as the COM sinks into the last push: a 1.3 m/s trot over a
-    0.75 m gap crouches the hips to 0.15 m, where a leg pulled in to 0.2 m drags its foot and
-    carries up to 48 N the plan does not have).
+    its leg in under joint PD and holds it: along its hip-to-foot line (as it points at the lift) to
+    ``retract_length_m``, or shorter where the plan's trunk still crouches lower, so that the leg fits
+    under the lowest the plan puts its hip for the rest of the takeoff with its foot no lower than
+    where it lifted. (A trot's trailing pair lifts as the COM sinks into the last push: a 1.3 m/s trot
+    over a 0.75 m gap crouches the hips to 0.15 m, where a leg pulled in to 0.2 m drags its foot and
+    carries up to 48 N the plan does not have.)
 
     Args:
         plan: the plan tracked.
