@@ -131,9 +131,45 @@ def run_planning_bench(repeats: int, output: Path, data_dir: Path, solver: str =
             "paper_ms": paper[0] if paper else None, "paper_iterations": paper[1] if paper else None,
         })
     meta = {**_meta(), "repeats": repeats, "solver": solver}
+    if PROCESS_MOTION in _chosen(list(bundled), motions):
+        meta["plan_process"] = time_plan_process(PROCESS_MOTION)
     _write_data(data_dir, "planning", rows, meta)
     write_section(output, "planning", _planning_markdown(rows, meta))
     return rows
+
+
+# The motion whose `jumpcli plan` is timed as a fresh process (issue 12's target), and how often.
+PROCESS_MOTION = "backflip"
+PROCESS_REPEATS = 11
+
+
+def time_plan_process(motion: str, repeats: int = PROCESS_REPEATS) -> dict[str, Any]:
+    """Wall time, s, of ``jumpcli plan MOTION`` as a fresh process (the ``jumpcli`` script beside this Python, else
+    the module; the user cache warm: one run first), median
+    and max of ``repeats``, alternated with a bare ``python -c pass`` (the interpreter's own start) as the
+    baseline in the same run."""
+    import subprocess
+    import sys
+    import tempfile
+
+    script = Path(sys.executable).with_name("jumpcli")        # the console script a user runs, if installed so
+    launcher = [str(script)] if script.is_file() else [sys.executable, "-c", "from jumpcli.cli import main; main()"]
+    plan_cmd = [*launcher, "plan", motion]
+
+    def wall(cmd: list[str]) -> float:
+        t0 = time.perf_counter()
+        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        return time.perf_counter() - t0
+
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [*plan_cmd, "-o", str(Path(tmp) / "plan.npz")]
+        wall(cmd)                                   # fills the user cache (robot facts, the NLP's graph)
+        ours, bare = [], []
+        for _ in range(repeats):
+            ours.append(wall(cmd))
+            bare.append(wall([sys.executable, "-c", "pass"]))
+    return {"motion": motion, "repeats": repeats, "median_s": float(np.median(ours)), "max_s": float(np.max(ours)),
+            "python_median_s": float(np.median(bare))}
 
 
 def _planning_markdown(rows: list[dict[str, Any]], meta: dict[str, Any]) -> str:
@@ -163,6 +199,11 @@ def _planning_markdown(rows: list[dict[str, Any]], meta: dict[str, Any]) -> str:
               f"Worst median: {_f(max(static, default=None), '.1f')} ms over the 13-knot static motions "
               f"(target < 10 ms), {_f(max(running, default=None), '.1f')} ms over the 17-knot running jumps "
               "(target < 15 ms). Data: `benchmarks/planning.csv`, `benchmarks/planning.json`.", ""]
+    proc = meta.get("plan_process")
+    if proc:
+        lines += [f"`jumpcli plan {proc['motion']}` as a fresh process, the user cache warm: median "
+                  f"{proc['median_s']:.2f} s, max {proc['max_s']:.2f} s of {proc['repeats']} (target 0.5 s); "
+                  f"a bare `python -c pass` in the same run, alternated with it: {proc['python_median_s']:.2f} s.", ""]
     return "\n".join(lines)
 
 
