@@ -58,6 +58,9 @@ baseline: $(EXAMPLE_STAMP) ## Store a fresh run of ci-eval's sweep as its baseli
 	$(CI_BATCH) -o $(BASELINE) --overwrite
 
 bench: $(STAMP) ## Measure planning speed on every bundled motion; writes BENCHMARKS.md and benchmarks/
+	@# Bytecode for every edited module first: under PYTHONDONTWRITEBYTECODE a stale .pyc is compiled again by
+	@# every process, and the fresh-process timings would measure that compilation.
+	$(BIN)/python -m compileall -q jumpcli
 	$(BIN)/jumpcli bench
 
 clean: ## Remove the virtual environment and run outputs

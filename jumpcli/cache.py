@@ -25,6 +25,8 @@ import contextlib
 import hashlib
 import json
 import os
+import re
+import sys
 from functools import lru_cache
 from importlib import metadata
 from pathlib import Path
@@ -69,11 +71,43 @@ def cache_dir() -> Path | None:
 
 @lru_cache(maxsize=None)
 def package_version(name: str) -> str:
-    """The installed version of distribution ``name`` (``"missing"`` if absent), looked up once per process."""
+    """The installed version of distribution ``name`` (``"missing"`` if absent), looked up once per process.
+
+    Read from the name of its ``<name>-<version>.dist-info`` folder on ``sys.path`` (the wheel and
+    editable-install layout, names normalised as the packaging specs do), the first one found as
+    :mod:`importlib.metadata` would: that is a directory listing, where ``metadata.version`` parses
+    every candidate's METADATA file (about 2 ms a package; a plan file's header names 8). Anything
+    else (an egg, a name the folder does not spell) falls back to ``metadata.version``."""
+    version = _dist_info_versions().get(_normalised(name))
+    if version is not None:
+        return version
     try:
         return metadata.version(name)
     except metadata.PackageNotFoundError:
         return "missing"
+
+
+def _normalised(name: str) -> str:
+    """A distribution name as its dist-info folder spells it (PEP 503 normalisation, ``_`` for the runs)."""
+    return re.sub(r"[-_.]+", "_", name).lower()
+
+
+@lru_cache(maxsize=1)
+def _dist_info_versions() -> dict[str, str]:
+    """Normalised distribution name -> version, from the ``*.dist-info`` folders on ``sys.path`` (the
+    first entry of a name wins, as in import order)."""
+    versions: dict[str, str] = {}
+    for folder in sys.path:
+        try:
+            entries = os.listdir(folder or ".")
+        except OSError:
+            continue
+        for entry in entries:
+            if entry.endswith(".dist-info"):
+                dist, _, version = entry[: -len(".dist-info")].rpartition("-")
+                if dist and version:
+                    versions.setdefault(_normalised(dist), version)
+    return versions
 
 
 def digest(kind: str, files: Iterable[Path], extra: Iterable[str] = ()) -> str:

@@ -135,17 +135,23 @@ def test_a_warm_jumpcli_plan_imports_no_mujoco(tmp_path: Path, monkeypatch: pyte
     assert proc.stdout.strip().splitlines()[-1] == "HEAVY []"
 
 
-def test_dependency_versions_are_looked_up_once_per_process(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Writing many files looks each dependency's version up once: the second header costs no lookup."""
+def test_dependency_versions_match_importlib_metadata_and_are_read_once(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Each dependency's version is what importlib.metadata reports; sys.path is listed once per process, so
+    the second header costs no lookup; a name no dist-info folder spells falls back to importlib.metadata."""
     from importlib import metadata
 
     from jumpcli.plan.planfile import DEPENDENCIES, dependency_versions
 
-    looked_up: list[str] = []
-    real = metadata.version
-    monkeypatch.setattr(metadata, "version", lambda name: looked_up.append(name) or real(name))
+    listed: list[str] = []
+    real_listdir = cache.os.listdir
+    monkeypatch.setattr(cache.os, "listdir", lambda folder: listed.append(folder) or real_listdir(folder))
     cache.package_version.cache_clear()
+    cache._dist_info_versions.cache_clear()
     first = dependency_versions()
+    n_listed = len(listed)
+    assert 0 < n_listed <= len(sys.path)           # each sys.path entry at most once, for every name
     first["numpy"] = "edited"                      # a caller's copy: the cached answer is unchanged
-    assert dependency_versions()["numpy"] == real("numpy")
-    assert sorted(looked_up) == sorted(DEPENDENCIES)
+    second = dependency_versions()
+    assert len(listed) == n_listed
+    assert second == {name: metadata.version(name) for name in DEPENDENCIES}
+    assert cache.package_version("no-such-distribution-jumpcli") == "missing"
