@@ -339,6 +339,7 @@ SCALING_DURATIONS_S: tuple[float, ...] = (0.18, 0.24, 0.30, 0.36, 0.42)
 SCALING_DURATION_KNOTS = 13
 SCALING_SWEEP = "paper_study"
 SCALING_SWEEP_CASES = 16            # the first cases of the sweep, VBOC only: each worker count runs the same ones
+SCALING_WORKER_REPEATS = 3          # runs of the batch (and of the machine's ceiling) per worker count
 
 
 def _scaled_spec(knots: int, duration_s: float):  # noqa: ANN202 - a MotionSpec
@@ -374,15 +375,53 @@ def run_scaling_bench(output: Path, data_dir: Path, repeats: int = 5) -> dict[st
     knots_rows = [_scaling_row(k, own_s, repeats) for k in SCALING_KNOTS]
     duration_rows = [_scaling_row(SCALING_DURATION_KNOTS, d, repeats) for d in SCALING_DURATIONS_S]
     cases = expand_cases(load_sweep(Path(SCALING_SWEEP), controllers=["vboc"]))[:SCALING_SWEEP_CASES]
-    workers_rows = []
-    for w in range(1, (os.cpu_count() or 1) + 1):
-        _, wall = _timed_cases(cases, f"scaling-{w}", workers=w)
-        workers_rows.append({"workers": w, "cases": len(cases), "wall_s": wall})
+    counts = range(1, (os.cpu_count() or 1) + 1)
+    batch_s: dict[int, list[float]] = {w: [] for w in counts}
+    ceiling_s: dict[int, list[float]] = {w: [] for w in counts}
+    task_loops = 0
+    for _ in range(SCALING_WORKER_REPEATS):        # alternated, so a slow spell of the machine hits every count
+        for w in counts:
+            rows, wall = _timed_cases(cases, f"scaling-{w}", workers=w)
+            batch_s[w].append(wall)
+            if not task_loops:                     # the ceiling's tasks as long as this batch's median case
+                task_loops = _loops_for(float(np.median([r["wall_time_s"] for r in rows])))
+            ceiling_s[w].append(_machine_wall(w, len(cases), task_loops))
+    workers_rows = [{"workers": w, "cases": len(cases), "wall_s": float(np.median(batch_s[w])),
+                     "walls_s": batch_s[w], "ceiling_wall_s": float(np.median(ceiling_s[w])),
+                     "ceiling_walls_s": ceiling_s[w]} for w in counts]
     result = {"meta": {**_meta(), "motion": SCALING_MOTION, "repeats": repeats, "sweep": SCALING_SWEEP},
               "knots": knots_rows, "duration": duration_rows, "workers": workers_rows}
     write_text_atomic(data_dir / "scaling.json", json.dumps(result, indent=2, default=str) + "\n")
     write_section(output, "scaling", _scaling_markdown(result))
     return result
+
+
+def _cpu_task(loops: int) -> int:
+    """A fixed amount of pure-Python CPU work (no I/O, no shared state): the machine's own scaling ceiling."""
+    acc = 0
+    for i in range(loops):
+        acc = (acc + i * i) % 1_000_003
+    return acc
+
+
+def _loops_for(seconds: float) -> int:
+    """Loops of :func:`_cpu_task` that take about ``seconds`` of CPU on this machine, now."""
+    probe = 200_000
+    t0 = time.process_time()
+    _cpu_task(probe)
+    rate = probe / max(time.process_time() - t0, 1e-6)
+    return max(1, int(rate * seconds))
+
+
+def _machine_wall(workers: int, tasks: int, loops: int) -> float:
+    """Wall time, s, of ``tasks`` :func:`_cpu_task` calls on a fresh batch pool of ``workers`` (its start-up
+    and shut-down included, as a batch's are)."""
+    from jumpcli.batch import process_pool
+
+    t0 = time.perf_counter()
+    with process_pool(workers) as pool:
+        list(pool.map(_cpu_task, [loops] * tasks))
+    return time.perf_counter() - t0
 
 
 def _scaling_markdown(res: dict[str, Any]) -> str:
@@ -413,8 +452,16 @@ def _scaling_markdown(res: dict[str, Any]) -> str:
              f"### Against the takeoff's duration ({SCALING_DURATION_KNOTS} knots)", "",
              *grid_table(res["duration"]), "",
              f"### A batch against its workers (the first {w[0]['cases'] if w else 0} cases of `{meta['sweep']}`, "
-             "VBOC, planning included)", "", "| workers | wall (s) | speed-up |", "|---|---|---|"]
-    lines += [f"| {r['workers']} | {r['wall_s']:.1f} | {one / r['wall_s']:.2f}x |" for r in w]
+             "VBOC, planning included)", "",
+             f"Median wall time of {SCALING_WORKER_REPEATS} runs per worker count, the counts alternated. The "
+             "machine's own ceiling, measured beside it: as many fixed pure-Python CPU tasks as cases, each as long "
+             "as the batch's median case, on the same kind of process pool (start-up included).", "",
+             "| workers | wall (s) | speed-up | ceiling: fixed tasks (s) | ceiling speed-up |", "|---|---|---|---|---|"]
+    c_one = w[0].get("ceiling_wall_s") if w else None
+    for r in w:
+        ceiling = (f"{r['ceiling_wall_s']:.1f} | {c_one / r['ceiling_wall_s']:.2f}x" if r.get("ceiling_wall_s")
+                   else "- | -")
+        lines.append(f"| {r['workers']} | {r['wall_s']:.1f} | {one / r['wall_s']:.2f}x | {ceiling} |")
     lines += ["", "Data: `benchmarks/scaling.json`.", ""]
     return "\n".join(lines)
 

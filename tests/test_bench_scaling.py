@@ -27,8 +27,18 @@ def test_the_scaling_section_lists_every_grid_a_refusal_and_the_speed_up() -> No
     res = {"meta": {"date_utc": "today", "machine": "here", "motion": "forward_jump", "repeats": 5,
                     "sweep": "paper_study"},
            "knots": [ok, bad], "duration": [ok],
-           "workers": [{"workers": 1, "cases": 16, "wall_s": 20.0}, {"workers": 2, "cases": 16, "wall_s": 12.5}]}
+           "workers": [{"workers": 1, "cases": 16, "wall_s": 20.0, "ceiling_wall_s": 10.0},
+                       {"workers": 2, "cases": 16, "wall_s": 12.5, "ceiling_wall_s": 5.5}]}
     md = _scaling_markdown(res)
     assert "| 13 | 0.24 | 0.0200 | 8.0 | 9 | 40.0 | 14 | 300 | 35.0 |" in md
     assert "| 33 | 0.24 | 0.0075 | InfeasibleError: no push reaches |" in md
-    assert "| 2 | 12.5 | 1.60x |" in md and "| 1 | 20.0 | 1.00x |" in md
+    assert "| 2 | 12.5 | 1.60x | 5.5 | 1.82x |" in md and "| 1 | 20.0 | 1.00x | 10.0 | 1.00x |" in md
+
+
+def test_the_machine_ceiling_runs_its_tasks_on_a_batch_pool() -> None:
+    """The ceiling's task is deterministic work, and the pool runs every task (its wall time is positive)."""
+    from jumpcli.bench import _cpu_task, _loops_for, _machine_wall
+
+    assert _cpu_task(1000) == sum(i * i for i in range(1000)) % 1_000_003
+    assert _loops_for(0.01) >= 1
+    assert _machine_wall(2, 3, 1000) > 0.0
