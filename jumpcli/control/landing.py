@@ -14,6 +14,15 @@ from typing import Callable
 import numpy as np
 from scipy.optimize import nnls
 
+# scipy's NNLS (Lawson and Hanson's active set) in its C core, called without the public wrapper's
+# argument checks and decorators, which cost as much as the solve on the landing's 22 x 16 problem;
+# the same routine, the same answer bit for bit (tests/test_landing.py). Found by its name in the scipy
+# versions that have it (1.15 on), else the public function.
+try:
+    from scipy.optimize._slsqplib import nnls as _nnls_core
+except ImportError:  # pragma: no cover - scipy < 1.15
+    _nnls_core = None
+
 from jumpcli.constants import GRAVITY_MPS2, N_FEET
 from jumpcli.control.flight import landing_ground_z_m
 from jumpcli.control.phase import Observation, PhaseEnd
@@ -46,6 +55,21 @@ def reach_ground_pose(sim: Simulation, ms: MeasuredState, robot: RobotParams, tu
     return q
 
 
+def nonnegative_least_squares(A: np.ndarray, b: np.ndarray, maxiter: int) -> np.ndarray:
+    """(n,) the x >= 0 minimising ``|A x - b|`` (``A``: (m, n) C-ordered float64, ``b``: (m,), both finite):
+    :func:`scipy.optimize.nnls`'s answer, through its C core where scipy has it.
+
+    Raises:
+        RuntimeError: ``maxiter`` iterations did not converge (as :func:`scipy.optimize.nnls`).
+    """
+    if _nnls_core is None:  # pragma: no cover - scipy < 1.15
+        return nnls(A, b, maxiter=maxiter)[0]
+    x, _, info = _nnls_core(A, b, maxiter)
+    if info == 3:
+        raise RuntimeError("Maximum number of iterations reached.")
+    return x
+
+
 def _pyramid_basis(mu: float) -> np.ndarray:
     """(3, 4) edges of the friction pyramid |f_x| + |f_y| <= mu f_z (columns); non-negative mixes stay inside."""
     return np.array([[mu, -mu, 0.0, 0.0], [0.0, 0.0, mu, -mu], [1.0, 1.0, 1.0, 1.0]])
@@ -73,6 +97,7 @@ class LandingBalance:
         self.t = tuning
         self.basis = _pyramid_basis(tuning.landing_friction_fraction * mu)
         self._basis_rows = self.basis.tolist()
+        self._inertia_rows = np.asarray(self.inertia, dtype=float).reshape(3, 3).tolist()
         self._systems: dict[int, np.ndarray] = {}
         self._zeros = [[0.0] * (4 * n) for n in range(N_FEET + 1)]      # the regulariser rows' right-hand side
 
@@ -94,13 +119,14 @@ class LandingBalance:
         n = len(idx)
         if n == 0:
             return np.zeros((N_FEET, 3))
-        # Plain float arithmetic on the 3-vectors (each numpy call on them costs more than its arithmetic), in
-        # numpy's order of operations; the products with a matrix stay numpy's (BLAS rounds them its own way).
+        # Plain float arithmetic on the 3-vectors and 3 x 3 matrices: each numpy call on them costs more
+        # than its arithmetic. (Only the landing and what follows it read these forces: rounding here moves
+        # no touchdown.)
         cx, cy, cz = ms.com_pos_world_m.tolist()
         vx, vy, vz = ms.com_vel_world_mps.tolist()
         all_feet = ms.foot_pos_world_m.tolist()
         feet = [all_feet[k] for k in idx]
-        # The feet's centroid as sum / n, summed foot by foot as numpy's sum over axis 0 does.
+        # The feet's centroid as sum / n, summed foot by foot.
         sx, sy, sz = feet[0]
         for px, py, pz in feet[1:]:
             sx, sy, sz = sx + px, sy + py, sz + pz
@@ -109,12 +135,25 @@ class LandingBalance:
         ay = gain_xy * (sy / n - cy) - t.landing_kd_xy * vy
         z_des = sz / n + self.com_height
         az = min(t.landing_kp_z * (z_des - cz) - t.landing_kd_z * vz, t.landing_accel_max_mps2)
-        R = ms.R_world_body
-        R_des = so3.exp(np.array([0.0, 0.0, math.atan2(R[1, 0], R[0, 0])]))
-        alpha_body = t.landing_kp_rot * so3.log(R.T @ R_des) - t.landing_kd_rot * ms.omega_body_radps
+        # The trunk levelled at its heading: the rotation error R^T R_des, R_des the yaw of R alone.
+        R = ms.R_world_body.tolist()
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
+        yaw = math.atan2(r10, r00)
+        c, s = math.cos(yaw), math.sin(yaw)
+        ex, ey, ez = so3.log(np.array([[r00 * c + r10 * s, r10 * c - r00 * s, r20],
+                                       [r01 * c + r11 * s, r11 * c - r01 * s, r21],
+                                       [r02 * c + r12 * s, r12 * c - r02 * s, r22]])).tolist()
+        wx, wy, wz = ms.omega_body_radps.tolist()
+        kp, kd = t.landing_kp_rot, t.landing_kd_rot
+        alx, aly, alz = kp * ex - kd * wx, kp * ey - kd * wy, kp * ez - kd * wz
+        (i00, i01, i02), (i10, i11, i12), (i20, i21, i22) = self._inertia_rows
+        bx, by, bz = (i00 * alx + i01 * aly + i02 * alz, i10 * alx + i11 * aly + i12 * alz,
+                      i20 * alx + i21 * aly + i22 * alz)
         m, g = self.m, GRAVITY_MPS2
         w = t.landing_torque_weight
-        tx, ty, tz = (R @ (self.inertia @ alpha_body)).tolist()
+        tx = w * (r00 * bx + r01 * by + r02 * bz)
+        ty = w * (r10 * bx + r11 * by + r12 * bz)
+        tz = w * (r20 * bx + r21 * by + r22 * bz)
         # Rows: the force (3), the weighted moment about the COM (3), the regulariser (4n).
         A = self._system(n)
         # Moment of each pyramid edge e of foot k, (p_k - c) x e, weighted, foot-major (the four edges written
@@ -132,12 +171,17 @@ class LandingBalance:
             mz += (w * (rx * ey0 - ry * ex0), w * (rx * ey1 - ry * ex1), w * (rx * ey2 - ry * ex2),
                    w * (rx * ey3 - ry * ex3))
         A[3:6] = (mx, my, mz)
-        b = np.array([m * ax, m * ay, m * (az + g), w * tx, w * ty, w * tz] + self._zeros[n])
-        lam, _ = nnls(A, b, maxiter=50 * 4 * n)
-        f = (self.basis @ lam.reshape(n, 4).T).T.tolist()
+        rhs = [m * ax, m * ay, m * (az + g), tx, ty, tz]
+        if not math.isfinite(sum(rhs) + sum(mx) + sum(my) + sum(mz)):  # scipy's check, cheaper
+            raise ValueError(f"landing balance: non-finite wrench or lever arms at t = {ms.time_s:.4f} s")
+        lam = nonnegative_least_squares(A, np.array(rhs + self._zeros[n]), 50 * 4 * n).tolist()
+        # Each foot's force, its pyramid's edges mixed (basis @ lam: the x edges +-mu, the y edges +-mu, all 1 in z).
+        mu = ex0
         f_max = t.landing_force_max_n
         out = [[0.0, 0.0, 0.0] for _ in range(N_FEET)]
-        for k, (fx, fy, fz) in zip(idx, f):
+        for j, k in enumerate(idx):
+            l0, l1, l2, l3 = lam[4 * j:4 * j + 4]
+            fx, fy, fz = mu * l0 - mu * l1, mu * l2 - mu * l3, l0 + l1 + l2 + l3
             if fz > f_max:                      # the normal force capped, the force scaled along
                 scale = f_max / max(fz, 1e-9)
                 fx, fy, fz = fx * scale, fy * scale, fz * scale
@@ -196,7 +240,8 @@ class LandingPhase:
                 return tau
         f = self.balance.forces(seen, stance)
         self.foot_forces_world_n = f
-        tau_stance = (sim.gravity_coriolis_torques()
-                      - np.einsum("kij,ki->j", sim.foot_jacobians_world(), f)
-                      - self.tuning.landing_stance_kd * seen.joint_vel_radps)
+        # -J^T f leg by leg (a foot's Jacobian has no other leg's joints), and the legs' own bias torques.
+        tau_stance = sim.gravity_coriolis_torques()
+        tau_stance -= np.einsum("kij,ki->kj", sim.leg_jacobians_world(), f).reshape(3 * N_FEET)
+        tau_stance -= self.tuning.landing_stance_kd * seen.joint_vel_radps
         return tau_stance if all(down) else np.where(np.repeat(stance, 3), tau_stance, tau)
