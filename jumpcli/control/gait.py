@@ -74,6 +74,7 @@ import osqp
 import scipy.sparse as sparse
 
 from jumpcli.constants import CTRL_DT_S, GRAVITY_MPS2, N_FEET, N_JOINTS
+from jumpcli.control.takeoff import osqp_calls
 from jumpcli.errors import InputError, SimulationError, SolverError, check_range
 from jumpcli.robots.params import RobotParams
 from jumpcli.sim.simulation import MeasuredState, Simulation
@@ -524,6 +525,7 @@ class ConvexMPC:
         self._fz_lo = self.f_min_n / self.force_scale_n
         self._fz_hi = self.f_max_n / self.force_scale_n
         self._solver: osqp.OSQP | None = None
+        self._ext: Any = None         # the calls each solve makes on it (jumpcli.control.takeoff.osqp_calls)
         self._zero_x = np.zeros(self.n_var)
         self._zero_y = np.zeros(self.n_con)
 
@@ -640,19 +642,23 @@ class ConvexMPC:
             if self._solver is None:
                 self._setup(Ax, q)
             else:
-                self._solver.update(q=q, l=self._l, u=self._u, Ax=Ax)
-            res = self._solver.solve(raise_error=False)
-            status = str(res.info.status)
-            iters = int(res.info.iter)
+                # osqp.OSQP.update's calls on its extension (bounds clipped at OSQP's infinity, the vectors, then
+                # the matrix), without the wrapper's bookkeeping for derivatives: the same data, the same solve.
+                self._ext.update_data_vec(q, np.maximum(self._l, -_OSQP_INFTY), np.minimum(self._u, _OSQP_INFTY))
+                self._ext.update_data_mat(None, None, Ax, None)
+            ext = self._ext
+            ext.solve()
+            status, iters = str(ext.info.status), int(ext.info.iter)
             if status not in _SOLVED:
                 # A far warm start can stall ADMM; one cold retry (as the VBOC does).
-                self._solver.warm_start(x=self._zero_x, y=self._zero_y)
-                res = self._solver.solve(raise_error=False)
-                status = str(res.info.status)
-                iters += int(res.info.iter)
-        ok = status in _SOLVED and res.x is not None and bool(np.all(np.isfinite(res.x)))
+                ext.warm_start(self._zero_x, self._zero_y)
+                ext.solve()
+                status = str(ext.info.status)
+                iters += int(ext.info.iter)
+            x = ext.solution.x
+        ok = status in _SOLVED and x is not None and bool(np.all(np.isfinite(x)))
         if ok:
-            z = np.asarray(res.x, dtype=float)
+            z = np.asarray(x, dtype=float)
             forces = self.clip_to_constraints(s * z[N * _NX:].reshape(N, N_FEET, 3), stance)
             states = z[:N * _NX].reshape(N, _NX).copy()
         else:
@@ -671,6 +677,7 @@ class ConvexMPC:
                                adaptive_rho=True, check_termination=10)
         except (osqp.OSQPException, ValueError) as exc:  # pragma: no cover - defensive
             raise SolverError(f"locomotion QP: OSQP setup failed: {exc}") from exc
+        self._ext = osqp_calls(self._solver)
 
     def clip_to_constraints(self, forces: np.ndarray, stance: np.ndarray) -> np.ndarray:
         """(..., 4, 3) forces moved exactly into the constraints: f_z into its bounds, then the pyramid; 0 in swing.

@@ -67,6 +67,7 @@ __all__ = [
     "time_ticks",
     "DEFAULT_NORMAL_BAND_FRACTION",
     "ROWS_PER_FOOT",
+    "osqp_calls",
 ]
 
 # Default half-width of the normal-force band around the planned f_z, as a fraction of f_max.
@@ -546,7 +547,7 @@ class VBOCController:
                                    np.concatenate([self._lu_stance[0, 1].ravel(), free]), **settings.osqp_kwargs())
         except (osqp.OSQPException, ValueError) as exc:  # pragma: no cover - defensive
             raise SolverError(f"{plan.spec.source}: VBOC: OSQP setup failed: {exc}") from exc
-        self._osqp = _osqp_calls(self._solver)
+        self._osqp = osqp_calls(self._solver)
         self.reset()
 
     def _share_qp(self, other: VBOCController) -> None:
@@ -813,7 +814,7 @@ class _WrapperCalls:
         return 0
 
 
-def _osqp_calls(solver: osqp.OSQP) -> object:
+def osqp_calls(solver: osqp.OSQP) -> object:
     """The object the tick calls: osqp's extension solver (``osqp.OSQP._solver`` in osqp 1.x) if it has
     the methods used, else :class:`_WrapperCalls` around the public wrapper."""
     ext = getattr(solver, "_solver", None)
