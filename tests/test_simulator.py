@@ -13,7 +13,7 @@ from jumpcli.errors import SimulationError
 from jumpcli.robots.params import RobotParams
 from jumpcli.robots.description import resolve_robot
 from jumpcli.sim.scene import RobotVariant, build_scene_xml, load_model, load_scene
-from jumpcli.sim.simulation import Simulation
+from jumpcli.sim.simulation import Simulation, contact_forces_from_snapshots
 from jumpcli.sim.measure import measure_robot
 from jumpcli.plan.terrain import GAP_DEPTH_M, Gap, Terrain, TerrainBox
 
@@ -379,7 +379,8 @@ def _reference_contacts(sim: Simulation) -> tuple[np.ndarray, bool, np.ndarray]:
 
 @pytest.mark.parametrize("cone", ["elliptic", "pyramidal"])
 def test_contact_flags_and_forces_equal_the_contact_loop(cone: str) -> None:
-    """On random poses over boxes, gaps and flat ground: the flags and foot forces equal the reference loop."""
+    """On random poses over boxes, gaps and flat ground: the flags and foot forces equal the reference loop, and
+    the forces made from the poses' snapshots all at once equal contact_forces_world's bit for bit."""
     terrain = Terrain(gaps=(Gap("gap", 0.3, 0.6),),
                       boxes=(TerrainBox("box", "platform", (-1.0, -0.5, 0.0), (-0.2, 0.5, 0.1)),))
     sim = Simulation(terrain)
@@ -387,17 +388,21 @@ def test_contact_flags_and_forces_equal_the_contact_loop(cone: str) -> None:
         sim.model.opt.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
     rng = np.random.default_rng(21)
     seen = {"foot": 0, "trunk": 0, "several on a foot": 0}
+    snapshots, direct = [], []
     for _ in _random_contact_states(sim, rng, 300):
         feet, trunk, forces = _reference_contacts(sim)
         state = sim.state()
         np.testing.assert_array_equal(state.foot_contact, feet)
         assert state.trunk_contact == trunk
         np.testing.assert_allclose(sim.contact_forces_world(), forces, rtol=1e-12, atol=1e-9)
+        snapshots.append(sim.contact_force_snapshot())
+        direct.append(sim.contact_forces_world())
         seen["foot"] += feet.any()
         seen["trunk"] += trunk
         found = [c[1] for c in sim._active_terrain_contacts() if c[1] >= 0]
         seen["several on a foot"] += len(found) != len(set(found))
     assert seen["foot"] > 50 and seen["trunk"] > 50, seen
+    np.testing.assert_array_equal(contact_forces_from_snapshots(snapshots), np.array(direct))
 
 
 def _reference_inverse_dynamics(sim: Simulation, forces: np.ndarray, stance: np.ndarray,

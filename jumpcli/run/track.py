@@ -71,7 +71,7 @@ from jumpcli.run.estimate import ComEstimator, DelayPredictor
 from jumpcli.run.rollout import PHASE_FLIGHT, PHASE_LANDING, PHASE_SETTLE, PHASE_TAKEOFF, Rollout, score
 from jumpcli.sim.measure import robot_params
 from jumpcli.sim.scene import RobotVariant
-from jumpcli.sim.simulation import MeasuredState, Simulation
+from jumpcli.sim.simulation import ContactForceSnapshot, MeasuredState, Simulation, contact_forces_from_snapshots
 
 __all__ = [
     "CONTROLLERS",
@@ -443,6 +443,7 @@ class _Recorder:
             "strike": np.full(capacity, -1, dtype=np.int16), "strike_pos_m": np.zeros((capacity, 3)),
         }
         self.strike_labels: list[str] = []      # "<part> struck <obstacle>", indexed by a["strike"]
+        self._contact_snapshots: list[ContactForceSnapshot] = [None] * capacity    # per tick, for forces_measured_n
 
     def state(self, sim: Simulation, ms: MeasuredState, phase: int) -> int:
         i = self.n
@@ -453,7 +454,8 @@ class _Recorder:
         a["phase"][i] = phase
         a["qpos"][i] = sim.data.qpos
         a["qvel"][i] = sim.data.qvel
-        a["forces_measured_n"][i] = sim.contact_forces_world()
+        # The contact forces as MuJoCo's data of the tick, made forces for every tick at once in arrays().
+        self._contact_snapshots[i] = sim.contact_force_snapshot()
         a["foot_contact"][i] = ms.foot_contact
         a["body_contact"][i] = ms.trunk_contact      # any robot geom but a foot (simulator's name)
         a["trunk_contact"][i] = ms.trunk_contact and "trunk" in sim.terrain_contact_bodies()
@@ -499,6 +501,7 @@ class _Recorder:
 
     def arrays(self) -> dict[str, Any]:
         """The per-tick arrays recorded so far, and ``strike_labels``."""
+        self.a["forces_measured_n"][:self.n] = contact_forces_from_snapshots(self._contact_snapshots[:self.n])
         out: dict[str, Any] = {k: v[:self.n].copy() for k, v in self.a.items()}
         out["strike_labels"] = tuple(self.strike_labels)
         return out

@@ -85,6 +85,54 @@ _MEASURED_ARRAYS: tuple[str, ...] = ("com_pos_world_m", "com_vel_world_mps", "R_
                                      "foot_pos_world_m", "joint_pos_rad", "joint_vel_radps", "foot_contact")
 
 
+# Simulation.contact_force_snapshot's answer: None (no contact), (contacts, frames (ncon, 9), efc_force (nefc,)),
+# or the (4, 3) forces themselves.
+ContactForceSnapshot = tuple[list[tuple[int, int, float, int, int, int]], np.ndarray, np.ndarray] | np.ndarray | None
+
+
+def contact_forces_from_snapshots(snapshots: list[ContactForceSnapshot]) -> np.ndarray:
+    """(n, 4, 3) :meth:`Simulation.contact_forces_world` of each of ``n`` ticks from their
+    :meth:`Simulation.contact_force_snapshot`, world frame, N: its arithmetic (each contact's normal and
+    tangent forces along its frame's axes, summed per foot in MuJoCo's contact order) for every contact of
+    every tick in a few numpy operations instead of a Python loop per tick."""
+    out = np.zeros((len(snapshots), N_FEET, 3))
+    ticks: list[int] = []
+    feet: list[int] = []
+    signs: list[float] = []
+    frame_rows: list[int] = []
+    efc_rows: list[int] = []
+    frames: list[np.ndarray] = []
+    efcs: list[np.ndarray] = []
+    frame_base = efc_base = 0
+    for t, snap in enumerate(snapshots):
+        if snap is None:
+            continue
+        if isinstance(snap, np.ndarray):
+            out[t] = snap
+            continue
+        contacts, frame, efc = snap
+        for i, k, sign, adr, _, _ in contacts:
+            if k >= 0:
+                ticks.append(t)
+                feet.append(k)
+                signs.append(sign)
+                frame_rows.append(frame_base + i)
+                efc_rows.append(efc_base + adr)
+        frames.append(frame)
+        efcs.append(efc)
+        frame_base += len(frame)
+        efc_base += len(efc)
+    if ticks:
+        axes = np.concatenate(frames)[frame_rows]            # (c, 9): normal, tangent 1, tangent 2, world
+        efc_all = np.concatenate(efcs)
+        rows = np.asarray(efc_rows)
+        sign = np.asarray(signs)
+        fn, f1, f2 = ((sign * efc_all[rows + j])[:, None] for j in range(3))
+        # Per axis n_j fn + a_j f1 + b_j f2 (contact_forces_world's order), added per foot in contact order.
+        np.add.at(out, (np.asarray(ticks), np.asarray(feet)), axes[:, 0:3] * fn + axes[:, 3:6] * f1 + axes[:, 6:9] * f2)
+    return out
+
+
 @dataclass(frozen=True)
 class ObstacleStrike:
     """A robot geom touching an obstacle of the terrain rather than standing on the ground.
@@ -565,6 +613,19 @@ class Simulation:
             row[1] += n1 * fn + a1 * f1 + b1 * f2
             row[2] += n2 * fn + a2 * f1 + b2 * f2
         return np.array(rows)
+
+    def contact_force_snapshot(self) -> ContactForceSnapshot:
+        """What :meth:`contact_forces_world` reads now, kept to be turned into forces later, many ticks at
+        once (:func:`contact_forces_from_snapshots`, the same numbers bit for bit): the tick's robot-terrain
+        contacts (the shared list, not copied) and copies of MuJoCo's contact frames and constraint forces;
+        None without a foot contact; without the elliptic cone and 3-d contacts, the forces themselves."""
+        contacts = self._active_terrain_contacts()
+        if not (self._contacts_3d and self.model.opt.cone == ELLIPTIC_CONE):
+            return self.contact_forces_world()
+        if not contacts:
+            return None
+        d = self.data
+        return contacts, d.contact.frame.copy(), d.efc_force.copy()
 
     def _foot_jacobians_full(self) -> tuple[np.ndarray, np.ndarray]:
         """(4, 3, nv) translational Jacobians of the foot contact points, world frame, and the points (4, 3).
