@@ -236,6 +236,9 @@ class FlightPhase:
     ends the rollout.
     """
 
+    # Of the tracking view it reads the whole robot's angular velocity alone (jumpcli.control.phase).
+    tracking_reads: tuple[str, ...] = ("omega",)
+
     def __init__(self, sim: Simulation, plan: Plan, robot: RobotParams, tuning: TrackTuning) -> None:
         dt = plan.tracking.ctrl_dt_s
         self.sim, self.robot, self.tuning = sim, robot, tuning

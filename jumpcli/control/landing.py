@@ -201,6 +201,9 @@ class LandingPhase:
     the gait may take over.
     """
 
+    # It reads nothing of the tracking view (jumpcli.control.phase): the measured state alone.
+    tracking_reads: tuple[str, ...] = ()
+
     def __init__(self, sim: Simulation, plan: Plan, robot: RobotParams, tuning: TrackTuning, duration_ticks: int,
                  gait_ready: Callable[[MeasuredState], bool] | None = None, gait_after_ticks: int = 0) -> None:
         self.sim, self.robot, self.tuning = sim, robot, tuning

@@ -15,7 +15,11 @@ run's one :class:`jumpcli.run.track.StateChannel` (where delay and noise enter),
 - optionally ``foot_forces_world_n``: after ``torques``, the ground forces on the robot (4, 3), world,
   N, per foot, that they ask for (takeoff: its stance feet's commanded forces; flight: zero; landing:
   its balance forces), or None (unknown, e.g. settling). The loop hands them to the channel: the model
-  of the COM state estimate under observation noise (:mod:`jumpcli.run.estimate`).
+  of the COM state estimate under observation noise (:mod:`jumpcli.run.estimate`);
+- optionally ``tracking_reads``: which of the whole robot's quantities in ``obs.tracking`` the phase reads,
+  a subset of :data:`TRACKING_READS` (absent: all). Without a state delay the loop makes only those for the
+  tick of a phase (they cost some 8 us a tick); with one, every tick's, which the delayed state is carried
+  to now through.
 
 Each phase holds what it needs (the simulation for Jacobians, inverse kinematics and joint PD: the
 joint-space terms read the joint encoders and the simulator's configuration directly, as motor loops
@@ -32,7 +36,11 @@ import numpy as np
 from jumpcli.control.takeoff import TrackingState
 from jumpcli.sim.simulation import MeasuredState
 
-__all__ = ["Observation", "Phase", "PhaseEnd", "smoothstep"]
+__all__ = ["TRACKING_READS", "Observation", "Phase", "PhaseEnd", "smoothstep"]
+
+# What a phase may read of Observation.tracking beyond the measured state: the whole robot's angular velocity
+# ("omega": Simulation.centroidal_angular_velocity_body) and its attitude integrated from it ("attitude").
+TRACKING_READS: tuple[str, ...] = ("omega", "attitude")
 
 
 @dataclass(frozen=True, eq=False)

@@ -55,7 +55,7 @@ import numpy as np
 from jumpcli.constants import CHARGE_CLOCKS, CTRL_DT_S, N_FEET, N_JOINTS
 from jumpcli.control.flight import FlightPhase
 from jumpcli.control.landing import LandingPhase
-from jumpcli.control.phase import Observation, Phase
+from jumpcli.control.phase import TRACKING_READS, Observation, Phase
 from jumpcli.control.replan import ReplanningVBOC, ReplanSettings, prepare_replanning
 from jumpcli.control.settle import SettlePhase
 from jumpcli.control.takeoff import Controller, OpenLoopController, TrackingState, VBOCController
@@ -582,8 +582,10 @@ def _run_phases(sim: Simulation, phases: Sequence[tuple[int, Phase]], rec: _Reco
     pushing = True          # whether the trunk force last set may be non-zero (set at the first tick)
 
     def begin(index: int, i: int, ms: MeasuredState, omega_c: np.ndarray | None) -> tuple[int, Phase]:
+        nonlocal reads
         code, phase = phases[index]
         phase.start(i)
+        reads = getattr(phase, "tracking_reads", TRACKING_READS)
         if code == PHASE_TAKEOFF:
             ph.takeoff_start = i
             attitude.anchor(ms.R_world_body, omega_c)
@@ -592,12 +594,17 @@ def _run_phases(sim: Simulation, phases: Sequence[tuple[int, Phase]], rec: _Reco
         return code, phase
 
     k = -1                  # the current phase: phases[k]
+    # The whole robot's angular velocity and attitude of the tick: those the phase current at its start reads
+    # (its tracking_reads), or, under a state delay, always (the delayed state is carried to now through them).
+    reads = TRACKING_READS
+    every_tick = channel.delay_ticks > 0
     try:
         while True:
             ms = sim.state()
             t0 = time.perf_counter()
-            omega_c = sim.centroidal_angular_velocity_body() if tuning.centroidal_omega else None
-            obs = channel(ms, omega_c, attitude.advance(omega_c))
+            omega_c = (sim.centroidal_angular_velocity_body()
+                       if tuning.centroidal_omega and (every_tick or "omega" in reads) else None)
+            obs = channel(ms, omega_c, attitude.advance(omega_c) if every_tick or "attitude" in reads else None)
             i = rec.n
             if k < 0:
                 k = 0
