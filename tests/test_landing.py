@@ -7,9 +7,11 @@ import math
 
 import numpy as np
 import pytest
+import scipy
 from scipy.optimize import nnls
 
 from jumpcli.constants import GRAVITY_MPS2, N_FEET
+from jumpcli.control import landing
 from jumpcli.control.landing import LandingBalance, nonnegative_least_squares
 from jumpcli.control.tuning import TrackTuning
 from jumpcli.plan import so3
@@ -18,7 +20,10 @@ from jumpcli.sim.simulation import MeasuredState
 
 
 def test_the_nnls_is_scipys_bit_for_bit() -> None:
-    """On landing-shaped problems (6 + 4n rows, 4n columns, a regulariser block) and on random ones, the same x."""
+    """On landing-shaped problems (6 + 4n rows, 4n columns, a regulariser block) and on random ones, the same x;
+    through the C core on a scipy that has it."""
+    if tuple(int(v) for v in scipy.__version__.split(".")[:2]) >= (1, 16):
+        assert landing._nnls_core is not None
     rng = np.random.default_rng(3)
     for trial in range(200):
         n = 1 + trial % N_FEET

@@ -14,15 +14,6 @@ from typing import Callable
 import numpy as np
 from scipy.optimize import nnls
 
-# scipy's NNLS (Lawson and Hanson's active set) in its C core, called without the public wrapper's
-# argument checks and decorators, which cost as much as the solve on the landing's 22 x 16 problem;
-# the same routine, the same answer bit for bit (tests/test_landing.py). Found by its name in the scipy
-# versions that have it (1.15 on), else the public function.
-try:
-    from scipy.optimize._slsqplib import nnls as _nnls_core
-except ImportError:  # pragma: no cover - scipy < 1.15
-    _nnls_core = None
-
 from jumpcli.constants import GRAVITY_MPS2, N_FEET
 from jumpcli.control.flight import landing_ground_z_m
 from jumpcli.control.phase import Observation, PhaseEnd
@@ -55,6 +46,24 @@ def reach_ground_pose(sim: Simulation, ms: MeasuredState, robot: RobotParams, tu
     return q
 
 
+def _nnls_c_core() -> Callable[[np.ndarray, np.ndarray, int], tuple[np.ndarray, float, int]] | None:
+    """scipy's NNLS (Lawson and Hanson's active set) in its C core, to be called without the public wrapper's
+    argument checks and decorators, which cost as much as the solve on the landing's 22 x 16 problem: the same
+    routine, the same answer bit for bit (tests/test_landing.py). Found by its name in the scipy versions that
+    have it (1.16 on: scipy PR 22524) and taken if it answers a small problem as the public function does;
+    else None (the public function is used)."""
+    try:
+        from scipy.optimize._slsqplib import nnls as core
+        A, b = np.array([[1.0, 0.0], [1.0, 0.0], [0.0, 1.0]]), np.array([2.0, 1.0, -1.0])
+        x, _, _ = core(A, b, 6)
+        return core if np.array_equal(x, nnls(A, b, maxiter=6)[0]) else None
+    except Exception:  # pragma: no cover - another scipy: its private names may differ
+        return None
+
+
+_nnls_core = _nnls_c_core()
+
+
 def nonnegative_least_squares(A: np.ndarray, b: np.ndarray, maxiter: int) -> np.ndarray:
     """(n,) the x >= 0 minimising ``|A x - b|`` (``A``: (m, n) C-ordered float64, ``b``: (m,), both finite):
     :func:`scipy.optimize.nnls`'s answer, through its C core where scipy has it.
@@ -62,7 +71,7 @@ def nonnegative_least_squares(A: np.ndarray, b: np.ndarray, maxiter: int) -> np.
     Raises:
         RuntimeError: ``maxiter`` iterations did not converge (as :func:`scipy.optimize.nnls`).
     """
-    if _nnls_core is None:  # pragma: no cover - scipy < 1.15
+    if _nnls_core is None:  # pragma: no cover - scipy < 1.16
         return nnls(A, b, maxiter=maxiter)[0]
     x, _, info = _nnls_core(A, b, maxiter)
     if info == 3:
