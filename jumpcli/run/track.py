@@ -55,7 +55,7 @@ import numpy as np
 from jumpcli.constants import CHARGE_CLOCKS, CTRL_DT_S, N_FEET, N_JOINTS
 from jumpcli.control.flight import FlightPhase
 from jumpcli.control.landing import LandingPhase
-from jumpcli.control.phase import Observation, Phase
+from jumpcli.control.phase import TRACKING_READS, Observation, Phase
 from jumpcli.control.replan import ReplanningVBOC, ReplanSettings, prepare_replanning
 from jumpcli.control.settle import SettlePhase
 from jumpcli.control.takeoff import Controller, OpenLoopController, TrackingState, VBOCController
@@ -71,7 +71,7 @@ from jumpcli.run.estimate import ComEstimator, DelayPredictor
 from jumpcli.run.rollout import PHASE_FLIGHT, PHASE_LANDING, PHASE_SETTLE, PHASE_TAKEOFF, Rollout, score
 from jumpcli.sim.measure import robot_params
 from jumpcli.sim.scene import RobotVariant
-from jumpcli.sim.simulation import MeasuredState, Simulation
+from jumpcli.sim.simulation import ContactForceSnapshot, MeasuredState, Simulation, contact_forces_from_snapshots
 
 __all__ = [
     "CONTROLLERS",
@@ -443,6 +443,7 @@ class _Recorder:
             "strike": np.full(capacity, -1, dtype=np.int16), "strike_pos_m": np.zeros((capacity, 3)),
         }
         self.strike_labels: list[str] = []      # "<part> struck <obstacle>", indexed by a["strike"]
+        self._contact_snapshots: list[ContactForceSnapshot] = [None] * capacity    # per tick, for forces_measured_n
 
     def state(self, sim: Simulation, ms: MeasuredState, phase: int) -> int:
         i = self.n
@@ -453,7 +454,8 @@ class _Recorder:
         a["phase"][i] = phase
         a["qpos"][i] = sim.data.qpos
         a["qvel"][i] = sim.data.qvel
-        a["forces_measured_n"][i] = sim.contact_forces_world()
+        # The contact forces as MuJoCo's data of the tick, made forces for every tick at once in arrays().
+        self._contact_snapshots[i] = sim.contact_force_snapshot()
         a["foot_contact"][i] = ms.foot_contact
         a["body_contact"][i] = ms.trunk_contact      # any robot geom but a foot (simulator's name)
         a["trunk_contact"][i] = ms.trunk_contact and "trunk" in sim.terrain_contact_bodies()
@@ -499,6 +501,7 @@ class _Recorder:
 
     def arrays(self) -> dict[str, Any]:
         """The per-tick arrays recorded so far, and ``strike_labels``."""
+        self.a["forces_measured_n"][:self.n] = contact_forces_from_snapshots(self._contact_snapshots[:self.n])
         out: dict[str, Any] = {k: v[:self.n].copy() for k, v in self.a.items()}
         out["strike_labels"] = tuple(self.strike_labels)
         return out
@@ -579,8 +582,10 @@ def _run_phases(sim: Simulation, phases: Sequence[tuple[int, Phase]], rec: _Reco
     pushing = True          # whether the trunk force last set may be non-zero (set at the first tick)
 
     def begin(index: int, i: int, ms: MeasuredState, omega_c: np.ndarray | None) -> tuple[int, Phase]:
+        nonlocal reads
         code, phase = phases[index]
         phase.start(i)
+        reads = getattr(phase, "tracking_reads", TRACKING_READS)
         if code == PHASE_TAKEOFF:
             ph.takeoff_start = i
             attitude.anchor(ms.R_world_body, omega_c)
@@ -589,12 +594,17 @@ def _run_phases(sim: Simulation, phases: Sequence[tuple[int, Phase]], rec: _Reco
         return code, phase
 
     k = -1                  # the current phase: phases[k]
+    # The whole robot's angular velocity and attitude of the tick: those the phase current at its start reads
+    # (its tracking_reads), or, under a state delay, always (the delayed state is carried to now through them).
+    reads = TRACKING_READS
+    every_tick = channel.delay_ticks > 0
     try:
         while True:
             ms = sim.state()
             t0 = time.perf_counter()
-            omega_c = sim.centroidal_angular_velocity_body() if tuning.centroidal_omega else None
-            obs = channel(ms, omega_c, attitude.advance(omega_c))
+            omega_c = (sim.centroidal_angular_velocity_body()
+                       if tuning.centroidal_omega and (every_tick or "omega" in reads) else None)
+            obs = channel(ms, omega_c, attitude.advance(omega_c) if every_tick or "attitude" in reads else None)
             i = rec.n
             if k < 0:
                 k = 0
