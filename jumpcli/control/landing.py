@@ -185,7 +185,7 @@ class LandingBalance:
             raise ValueError(f"landing balance: non-finite wrench or lever arms at t = {ms.time_s:.4f} s")
         lam = nonnegative_least_squares(A, np.array(rhs + self._zeros[n]), 50 * 4 * n).tolist()
         # Each foot's force, its pyramid's edges mixed (basis @ lam: the x edges +-mu, the y edges +-mu, all 1 in z).
-        mu = ex0
+        mu = ex0                                # the pyramid edges (+-mu, 0, 1), (0, +-mu, 1): basis row 0
         f_max = t.landing_force_max_n
         out = [[0.0, 0.0, 0.0] for _ in range(N_FEET)]
         for j, k in enumerate(idx):
