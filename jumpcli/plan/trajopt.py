@@ -210,8 +210,11 @@ class _Problem:
         nlp, self.fixed_fn, self.var_index, kinds = graph
         self.n_w = int(nlp.size1_in(0))
         self.g_kind_arr = np.array(kinds)
-        self.lbg = np.where(self.g_kind_arr == "dynamics", 0.0, -np.inf)
-        self.ubg = np.zeros(len(kinds))
+        # Rows are g <= 0 but for the dynamics (g = 0) and the joint torques (-1 <= g <= 1: one row a joint,
+        # both of its limits on one slack).
+        torque = self.g_kind_arr == "torque"
+        self.lbg = np.where(self.g_kind_arr == "dynamics", 0.0, np.where(torque, -1.0, -np.inf))
+        self.ubg = np.where(torque, 1.0, 0.0)
         opts = solver_options(solver, max_iter, remaining=dt is None)
         if solver == "fatrop":
             opts["equality"] = [bool(k == "dynamics") for k in kinds]
@@ -358,7 +361,7 @@ class _Problem:
                                  fv[1] - mu * fv[2], -fv[1] - mu * fv[2]), "friction")
                 n = pair_index[(k, i)]
                 tau = ca.reshape(torque_map[9 * n:9 * n + 9], 3, 3).T @ fv   # joint torque / limit
-                add_g(ca.vertcat(tau - 1.0, -tau - 1.0), "torque")
+                add_g(tau, "torque")
             at_k = [(i, seg_of[(k, i)]) for i in down]
             if k > 0:
                 at_k += [(i, seg_of[(k - 1, i)]) for i in range(N_FEET) if contacts[k - 1, i] and not contacts[k, i]]
