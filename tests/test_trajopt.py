@@ -203,3 +203,33 @@ def test_a_plan_does_not_depend_on_what_the_process_planned_before():
     assert first.stats.iterations == again.stats.iterations
     np.testing.assert_array_equal(first.X, again.X)
     np.testing.assert_array_equal(first.forces_n, again.forces_n)
+
+
+def test_a_solve_stopped_at_the_acceptable_level_is_the_strict_optimum(robot):
+    """bound_platform's solve crawls near its optimum (dual infeasibility 1-3e-4 under Hessian regularisation): fatrop
+    stops it once 15 iterations in a row are within 1e-3 (its acceptable level), a success, at the optimum the
+    strict tolerance (1e-4) reaches ~70 iterations later; CasADi's 'not a success' for that stop is read as one."""
+    import casadi as ca
+
+    from jumpcli.plan.trajopt import _converged, solver_options
+
+    assert _converged("fatrop", {"success": False, "return_status": 1})
+    assert not _converged("ipopt", {"success": False, "return_status": 1})
+    assert not _converged("fatrop", {"success": False, "return_status": 2})
+    prob, spec, ref = _built("bound_platform", robot)
+    accepted = prob.solve(ref, spec)
+    opts = solver_options("fatrop", prob.solver.stats().get("iter_count", 0) + 300)
+    for key in ("tol_acceptable", "acceptable_iter"):
+        del opts["fatrop"][key]
+    opts["equality"] = [bool(k == "dynamics") for k in prob.g_kind_arr]
+    built = prob.solver
+    try:
+        prob.solver = ca.nlpsol("strict", "fatrop", built.oracle(), opts)
+        strict = prob.solve(ref, spec)
+    finally:
+        prob.solver = built
+    assert accepted.success and strict.success and strict.status == "Solve_Succeeded"
+    assert accepted.iterations < strict.iterations
+    assert abs(accepted.objective - strict.objective) <= 1e-5 * abs(strict.objective)
+    np.testing.assert_allclose(accepted.forces_world_n, strict.forces_world_n, atol=0.5)
+    np.testing.assert_allclose(accepted.X, strict.X, atol=5e-3)

@@ -606,10 +606,11 @@ class _Problem:
             sol = self.solver(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
             solve_ms += (time.perf_counter() - t0) * 1e3
             stats = self.solver.stats()
+            converged = _converged(self.solver_name, stats)
             iterations += int(stats.get("iter_count", -1))
             wopt = np.asarray(sol["x"]).ravel()
             X = np.concatenate([X_fixed, [wopt[self.var_index[("z", k)]][:STATE_DIM] for k in range(self.k_s + 1, N)]])
-            if self.robot.legs is None or not n_map or not stats.get("success", False) or attempt + 1 == torque_passes:
+            if self.robot.legs is None or not n_map or not converged or attempt + 1 == torque_passes:
                 break
             # The torque bounds were posed at the reference; at the solution's own pose (a deeper crouch,
             # another attitude) its forces may need more. Pose them there and solve again, warm.
@@ -645,12 +646,23 @@ class _Problem:
                 feet[k, i] = feet[later[0], i] if later.size else feet[down[down < k][-1], i]
         status = str(stats.get("return_status", ""))
         if self.solver_name == "fatrop":
-            status = "Solve_Succeeded" if stats.get("success", False) else f"fatrop return code {status}"
+            status = ("Solve_Succeeded" if stats.get("success", False) else
+                      "Solved_To_Acceptable_Level" if converged else f"fatrop return code {status}")
         return TrajOptSolution(
             X=X, forces_world_n=forces, feet_world_m=feet, status=status,
-            success=bool(stats.get("success", False)), iterations=iterations,
+            success=converged, iterations=iterations,
             solve_time_ms=solve_ms, build_time_ms=build_ms, objective=float(sol["f"]), solver=self.solver_name,
         )
+
+
+# fatrop's return code for a solve stopped at its acceptable tolerance (tol_acceptable, acceptable_iter): CasADi
+# reports it as not a success.
+_FATROP_ACCEPTABLE: int = 1
+
+
+def _converged(solver: str, stats: dict) -> bool:
+    """Whether a solve converged: CasADi's success, or fatrop's stop at its acceptable tolerance."""
+    return bool(stats.get("success", False)) or (solver == "fatrop" and stats.get("return_status") == _FATROP_ACCEPTABLE)
 
 
 @lru_cache(maxsize=1)
@@ -727,8 +739,13 @@ def solver_options(solver: str, max_iter: int, remaining: bool = False) -> dict:
                 # tol 1e-3 the 144 replans of the bundled static motions' vboc-replan rollouts took 7.4
                 # iterations (mean) instead of 8.7, their objectives 9e-6 (median) from tol 1e-4's, their
                 # forces at most 0.8 N off; 3e-3 took 6.2 but moved forces by up to 3.4 N.
+                # A whole takeoff's solve that has stayed within the replans' tolerance (1e-3) for 15 iterations
+                # running (IPOPT's acceptable_iter) has converged as far as it will: bound_platform's crawled
+                # there for 60-70 iterations of Hessian regularisation (its dual infeasibility at 1-3e-4, the
+                # objective moving in the 7th digit) before reaching 1e-4.
                 "fatrop": {"print_level": 0, "max_iter": max_iter, "tol": 1e-3 if remaining else 1e-4,
-                           "mu_init": 1e-3, "bound_push": 0.05}}
+                           "mu_init": 1e-3, "bound_push": 0.05,
+                           **({} if remaining else {"tol_acceptable": 1e-3, "acceptable_iter": 15})}}
     raise SolverError(f"solver: unknown NLP solver {solver!r} (available: {', '.join(SOLVERS)})")
 
 
