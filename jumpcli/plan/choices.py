@@ -431,10 +431,12 @@ def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[Mo
             k0_fixed = min(int(round(spec.rotation.onset * K)), K - 1)
             k0_range = [k0_fixed] if onset_fixed else range(min(int(round(ONSET_MAX * K)), K - 2), -1, -1)
             chosen = None
+            # The least capacity from each interval to liftoff (the capacity is per interval: one evaluation
+            # serves every onset tried).
+            cap_from = np.minimum.accumulate(torque_capacity_nm(axis, force, n_down, robot, f_max, mu)[::-1])[::-1]
             for k0 in k0_range:
                 alpha, w_lo, _ = _rotation_profile(theta, K, dt, k0, T_f)
-                cap = torque_capacity_nm(axis, force[k0:], n_down[k0:], robot, f_max, mu)
-                if onset_fixed or I_axis * abs(alpha) <= SPIN_TORQUE_FRACTION * float(cap.min()):
+                if onset_fixed or I_axis * abs(alpha) <= SPIN_TORQUE_FRACTION * float(cap_from[k0]):
                     chosen = (k0, w_lo)
                     break
             if chosen is None:
