@@ -207,15 +207,12 @@ def test_a_plan_does_not_depend_on_what_the_process_planned_before():
 
 def test_a_solve_stopped_at_the_acceptable_level_is_the_strict_optimum(robot):
     """bound_platform's solve crawls near its optimum (dual infeasibility 1-3e-4 under Hessian regularisation): fatrop
-    stops it once 15 iterations in a row are within 1e-3 (its acceptable level), a success, at the optimum the
-    strict tolerance (1e-4) reaches ~70 iterations later; CasADi's 'not a success' for that stop is read as one."""
+    stops it once 15 iterations in a row are within 1e-3 (its acceptable level), a success once the point is checked to
+    meet that level, at the optimum the strict tolerance (1e-4) reaches ~70 iterations later."""
     import casadi as ca
 
-    from jumpcli.plan.trajopt import _converged, solver_options
+    from jumpcli.plan.trajopt import solver_options
 
-    assert _converged("fatrop", {"success": False, "return_status": 1})
-    assert not _converged("ipopt", {"success": False, "return_status": 1})
-    assert not _converged("fatrop", {"success": False, "return_status": 2})
     prob, spec, ref = _built("bound_platform", robot)
     accepted = prob.solve(ref, spec)
     opts = solver_options("fatrop", prob.solver.stats().get("iter_count", 0) + 300)
@@ -233,3 +230,35 @@ def test_a_solve_stopped_at_the_acceptable_level_is_the_strict_optimum(robot):
     assert abs(accepted.objective - strict.objective) <= 1e-5 * abs(strict.objective)
     np.testing.assert_allclose(accepted.forces_world_n, strict.forces_world_n, atol=0.5)
     np.testing.assert_allclose(accepted.X, strict.X, atol=5e-3)
+
+
+def test_a_solve_stopped_by_the_iteration_cap_is_no_success(robot):
+    """fatrop answers the same code for its iteration cap as for an acceptable stop: a solve cut off far from the
+    optimum (5 iterations of forward_jump's 8) is not taken for converged."""
+    from jumpcli.plan.choices import resolve
+    from jumpcli.plan.motion import load_motion
+    from jumpcli.plan.reference import build_reference
+    from jumpcli.plan.trajopt import _problem
+
+    spec = resolve(load_motion(bundled_motions()["forward_jump"]), robot)[0]
+    ref = build_reference(spec, robot)
+    prob = _problem(spec.takeoff.intervals, spec.takeoff.dt_s, ref.contacts.astype(bool).tobytes(), ref.euler_seq,
+                    spec.weights, robot, "fatrop", 5)
+    built, calls = prob.solver, []
+
+    def recorded(**kwargs):
+        calls.append((kwargs, built(**kwargs)))
+        return calls[-1][1]
+
+    try:
+        prob.solver = recorded
+        prob.solver.stats, prob.solver.get_function = built.stats, built.get_function
+        sol = prob.solve(ref, spec)
+        assert built.stats()["return_status"] == 1
+        assert not sol.success and sol.status == "fatrop return code 1"
+        # Nor within the cap: the point itself is read (its KKT conditions are far from met).
+        kwargs, out = calls[-1]
+        assert not prob._converged({"success": False, "return_status": 1, "iter_count": 1}, out, kwargs["p"],
+                                   kwargs["lbx"], kwargs["ubx"])
+    finally:
+        prob.solver = built

@@ -195,6 +195,7 @@ class _Problem:
         self.inertia = np.asarray(robot.inertia_body_kgm2, dtype=float).copy()
         self.robot = robot
         self.solver_name = solver
+        self.max_iter = max_iter
         S = len(self.segments)
         self.n_p = (STATE_DIM * (K + 2) + 3 * N_FEET * K + 3 * S + 1 + 3 + 1 + 3 + 9 + S + 1
                     + (K if dt is None else 0) + 9 * len(self.torque_pairs))
@@ -520,6 +521,31 @@ class _Problem:
                 F[k, i] = f
         return F
 
+    def _converged(self, stats: dict, sol: dict, p: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> bool:
+        """Whether the solve that left ``stats`` and ``sol`` converged: CasADi's success, or, for a whole takeoff's
+        fatrop solve stopped with code :data:`_FATROP_STOPPED` before its iteration cap, a point that meets the
+        acceptable level (:data:`ACCEPTABLE_TOL`) itself: the KKT conditions at the multipliers fatrop returned, as
+        far as they can be read from them (the code alone does not tell an acceptable stop from a failed line search):
+        stationarity of the Lagrangian and the constraints' violation within the level, every multiplier of more
+        than that pressing on a bound that exists. (Complementarity is not read: CasADi returns the multipliers of
+        fatrop's slack equalities, which meet their bounds' only to the dual infeasibility times the slack.)"""
+        if stats.get("success", False):
+            return True
+        if (self.solver_name != "fatrop" or self.variable_dt or stats.get("return_status") != _FATROP_STOPPED
+                or int(stats.get("iter_count", self.max_iter + 1)) > self.max_iter):
+            return False
+        x, lam_g, lam_x = (np.asarray(sol[k], dtype=float).ravel() for k in ("x", "lam_g", "lam_x"))
+        grad_f = np.asarray(self.solver.get_function("nlp_grad_f")(x, p), dtype=float).ravel()
+        g, jac_g = self.solver.get_function("nlp_jac_g")(x, p)
+        g = np.asarray(g, dtype=float).ravel()
+        dual = grad_f + np.asarray(ca.mtimes(jac_g.T, ca.DM(lam_g)), dtype=float).ravel() + lam_x
+        viol = np.maximum(np.maximum(self.lbg - g, g - self.ubg), 0.0)
+        # CasADi's sign: a multiplier > 0 presses on the upper bound, < 0 on the lower.
+        wrong_sign = any(np.any(((lam > ACCEPTABLE_TOL) & ~np.isfinite(hi)) | ((lam < -ACCEPTABLE_TOL) & ~np.isfinite(lo)))
+                         for lam, lo, hi in ((lam_x, lbx, ubx), (lam_g, self.lbg, self.ubg)))
+        return bool(np.max(np.abs(dual), initial=0.0) <= ACCEPTABLE_TOL and np.max(viol, initial=0.0) <= ACCEPTABLE_TOL
+                    and not wrong_sign)
+
     def solve(self, ref: Reference, spec: MotionSpec, dt_s: np.ndarray | None = None,
               warm: TrajOptSolution | None = None, pin_footholds: bool = False,
               torque_passes: int = TORQUE_PASSES, mass_scale: float = 1.0) -> TrajOptSolution:
@@ -606,7 +632,7 @@ class _Problem:
             sol = self.solver(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
             solve_ms += (time.perf_counter() - t0) * 1e3
             stats = self.solver.stats()
-            converged = _converged(self.solver_name, stats)
+            converged = self._converged(stats, sol, p, lbx, ubx)
             iterations += int(stats.get("iter_count", -1))
             wopt = np.asarray(sol["x"]).ravel()
             X = np.concatenate([X_fixed, [wopt[self.var_index[("z", k)]][:STATE_DIM] for k in range(self.k_s + 1, N)]])
@@ -655,14 +681,11 @@ class _Problem:
         )
 
 
-# fatrop's return code for a solve stopped at its acceptable tolerance (tol_acceptable, acceptable_iter): CasADi
-# reports it as not a success.
-_FATROP_ACCEPTABLE: int = 1
-
-
-def _converged(solver: str, stats: dict) -> bool:
-    """Whether a solve converged: CasADi's success, or fatrop's stop at its acceptable tolerance."""
-    return bool(stats.get("success", False)) or (solver == "fatrop" and stats.get("return_status") == _FATROP_ACCEPTABLE)
+# fatrop (1.1.8) answers 1 both for a stop at its acceptable tolerance (tol_acceptable for acceptable_iter iterations)
+# and for a failure (the iteration cap, a line search that found no point); CasADi reports it as no success.
+_FATROP_STOPPED: int = 1
+# The acceptable level of a whole takeoff's solve (solver_options) and what a stop with that code must meet to count.
+ACCEPTABLE_TOL: float = 1e-3
 
 
 @lru_cache(maxsize=1)
@@ -745,7 +768,7 @@ def solver_options(solver: str, max_iter: int, remaining: bool = False) -> dict:
                 # objective moving in the 7th digit) before reaching 1e-4.
                 "fatrop": {"print_level": 0, "max_iter": max_iter, "tol": 1e-3 if remaining else 1e-4,
                            "mu_init": 1e-3, "bound_push": 0.05,
-                           **({} if remaining else {"tol_acceptable": 1e-3, "acceptable_iter": 15})}}
+                           **({} if remaining else {"tol_acceptable": ACCEPTABLE_TOL, "acceptable_iter": 15})}}
     raise SolverError(f"solver: unknown NLP solver {solver!r} (available: {', '.join(SOLVERS)})")
 
 
