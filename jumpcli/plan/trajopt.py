@@ -195,6 +195,7 @@ class _Problem:
         self.inertia = np.asarray(robot.inertia_body_kgm2, dtype=float).copy()
         self.robot = robot
         self.solver_name = solver
+        self.max_iter = max_iter
         S = len(self.segments)
         self.n_p = (STATE_DIM * (K + 2) + 3 * N_FEET * K + 3 * S + 1 + 3 + 1 + 3 + 9 + S + 1
                     + (K if dt is None else 0) + 9 * len(self.torque_pairs))
@@ -210,8 +211,11 @@ class _Problem:
         nlp, self.fixed_fn, self.var_index, kinds = graph
         self.n_w = int(nlp.size1_in(0))
         self.g_kind_arr = np.array(kinds)
-        self.lbg = np.where(self.g_kind_arr == "dynamics", 0.0, -np.inf)
-        self.ubg = np.zeros(len(kinds))
+        # Rows are g <= 0 but for the dynamics (g = 0) and the joint torques (-1 <= g <= 1: one row a joint,
+        # both of its limits on one slack).
+        torque = self.g_kind_arr == "torque"
+        self.lbg = np.where(self.g_kind_arr == "dynamics", 0.0, np.where(torque, -1.0, -np.inf))
+        self.ubg = np.where(torque, 1.0, 0.0)
         opts = solver_options(solver, max_iter, remaining=dt is None)
         if solver == "fatrop":
             opts["equality"] = [bool(k == "dynamics") for k in kinds]
@@ -358,7 +362,7 @@ class _Problem:
                                  fv[1] - mu * fv[2], -fv[1] - mu * fv[2]), "friction")
                 n = pair_index[(k, i)]
                 tau = ca.reshape(torque_map[9 * n:9 * n + 9], 3, 3).T @ fv   # joint torque / limit
-                add_g(ca.vertcat(tau - 1.0, -tau - 1.0), "torque")
+                add_g(tau, "torque")
             at_k = [(i, seg_of[(k, i)]) for i in down]
             if k > 0:
                 at_k += [(i, seg_of[(k - 1, i)]) for i in range(N_FEET) if contacts[k - 1, i] and not contacts[k, i]]
@@ -517,6 +521,31 @@ class _Problem:
                 F[k, i] = f
         return F
 
+    def _converged(self, stats: dict, sol: dict, p: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> bool:
+        """Whether the solve that left ``stats`` and ``sol`` converged: CasADi's success, or, for a whole takeoff's
+        fatrop solve stopped with code :data:`_FATROP_STOPPED` before its iteration cap, a point that meets the
+        acceptable level (:data:`ACCEPTABLE_TOL`) itself: the KKT conditions at the multipliers fatrop returned, as
+        far as they can be read from them (the code alone does not tell an acceptable stop from a failed line search):
+        stationarity of the Lagrangian and the constraints' violation within the level, every multiplier of more
+        than that pressing on a bound that exists. (Complementarity is not read: CasADi returns the multipliers of
+        fatrop's slack equalities, which meet their bounds' only to the dual infeasibility times the slack.)"""
+        if stats.get("success", False):
+            return True
+        if (self.solver_name != "fatrop" or self.variable_dt or stats.get("return_status") != _FATROP_STOPPED
+                or int(stats.get("iter_count", self.max_iter + 1)) > self.max_iter):
+            return False
+        x, lam_g, lam_x = (np.asarray(sol[k], dtype=float).ravel() for k in ("x", "lam_g", "lam_x"))
+        grad_f = np.asarray(self.solver.get_function("nlp_grad_f")(x, p), dtype=float).ravel()
+        g, jac_g = self.solver.get_function("nlp_jac_g")(x, p)
+        g = np.asarray(g, dtype=float).ravel()
+        dual = grad_f + np.asarray(ca.mtimes(jac_g.T, ca.DM(lam_g)), dtype=float).ravel() + lam_x
+        viol = np.maximum(np.maximum(self.lbg - g, g - self.ubg), 0.0)
+        # CasADi's sign: a multiplier > 0 presses on the upper bound, < 0 on the lower.
+        wrong_sign = any(np.any(((lam > ACCEPTABLE_TOL) & ~np.isfinite(hi)) | ((lam < -ACCEPTABLE_TOL) & ~np.isfinite(lo)))
+                         for lam, lo, hi in ((lam_x, lbx, ubx), (lam_g, self.lbg, self.ubg)))
+        return bool(np.max(np.abs(dual), initial=0.0) <= ACCEPTABLE_TOL and np.max(viol, initial=0.0) <= ACCEPTABLE_TOL
+                    and not wrong_sign)
+
     def solve(self, ref: Reference, spec: MotionSpec, dt_s: np.ndarray | None = None,
               warm: TrajOptSolution | None = None, pin_footholds: bool = False,
               torque_passes: int = TORQUE_PASSES, mass_scale: float = 1.0) -> TrajOptSolution:
@@ -603,10 +632,11 @@ class _Problem:
             sol = self.solver(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
             solve_ms += (time.perf_counter() - t0) * 1e3
             stats = self.solver.stats()
+            converged = self._converged(stats, sol, p, lbx, ubx)
             iterations += int(stats.get("iter_count", -1))
             wopt = np.asarray(sol["x"]).ravel()
             X = np.concatenate([X_fixed, [wopt[self.var_index[("z", k)]][:STATE_DIM] for k in range(self.k_s + 1, N)]])
-            if self.robot.legs is None or not n_map or not stats.get("success", False) or attempt + 1 == torque_passes:
+            if self.robot.legs is None or not n_map or not converged or attempt + 1 == torque_passes:
                 break
             # The torque bounds were posed at the reference; at the solution's own pose (a deeper crouch,
             # another attitude) its forces may need more. Pose them there and solve again, warm.
@@ -642,12 +672,20 @@ class _Problem:
                 feet[k, i] = feet[later[0], i] if later.size else feet[down[down < k][-1], i]
         status = str(stats.get("return_status", ""))
         if self.solver_name == "fatrop":
-            status = "Solve_Succeeded" if stats.get("success", False) else f"fatrop return code {status}"
+            status = ("Solve_Succeeded" if stats.get("success", False) else
+                      "Solved_To_Acceptable_Level" if converged else f"fatrop return code {status}")
         return TrajOptSolution(
             X=X, forces_world_n=forces, feet_world_m=feet, status=status,
-            success=bool(stats.get("success", False)), iterations=iterations,
+            success=converged, iterations=iterations,
             solve_time_ms=solve_ms, build_time_ms=build_ms, objective=float(sol["f"]), solver=self.solver_name,
         )
+
+
+# fatrop (1.1.8) answers 1 both for a stop at its acceptable tolerance (tol_acceptable for acceptable_iter iterations)
+# and for a failure (the iteration cap, a line search that found no point); CasADi reports it as no success.
+_FATROP_STOPPED: int = 1
+# The acceptable level of a whole takeoff's solve (solver_options) and what a stop with that code must meet to count.
+ACCEPTABLE_TOL: float = 1e-3
 
 
 @lru_cache(maxsize=1)
@@ -724,8 +762,13 @@ def solver_options(solver: str, max_iter: int, remaining: bool = False) -> dict:
                 # tol 1e-3 the 144 replans of the bundled static motions' vboc-replan rollouts took 7.4
                 # iterations (mean) instead of 8.7, their objectives 9e-6 (median) from tol 1e-4's, their
                 # forces at most 0.8 N off; 3e-3 took 6.2 but moved forces by up to 3.4 N.
+                # A whole takeoff's solve that has stayed within the replans' tolerance (1e-3) for 15 iterations
+                # running (IPOPT's acceptable_iter) has converged as far as it will: bound_platform's crawled
+                # there for 60-70 iterations of Hessian regularisation (its dual infeasibility at 1-3e-4, the
+                # objective moving in the 7th digit) before reaching 1e-4.
                 "fatrop": {"print_level": 0, "max_iter": max_iter, "tol": 1e-3 if remaining else 1e-4,
-                           "mu_init": 1e-3, "bound_push": 0.05}}
+                           "mu_init": 1e-3, "bound_push": 0.05,
+                           **({} if remaining else {"tol_acceptable": ACCEPTABLE_TOL, "acceptable_iter": 15})}}
     raise SolverError(f"solver: unknown NLP solver {solver!r} (available: {', '.join(SOLVERS)})")
 
 
