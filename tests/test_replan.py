@@ -3,6 +3,7 @@ replan's time charged; late replans dropped, failed ones keeping the plan; the r
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -243,3 +244,33 @@ def test_no_replan_over_the_last_interval(runs: dict[str, Rollout], plan: Plan) 
     assert records and min(x["intervals"] for x in records) == MIN_REPLAN_INTERVALS
     grid = plan.reference.t_knots_s
     assert max(x["t_s"] for x in records) == pytest.approx(grid[-1 - MIN_REPLAN_INTERVALS])
+
+
+def test_a_replan_plans_for_the_target(bundled_plans: dict[str, Plan]) -> None:
+    """A replan weighs the landing miss REPLAN_LANDING_WEIGHT_SCALE times the motion's: from a state on the plan,
+    the gap jump's first replan predicts its touchdown within 2 mm of the target, where the plan made before
+    the jump (the motion's weight) predicts 1.9 cm off."""
+    plan = bundled_plans["gap_jump"]
+    c = ReplanningVBOC(plan, ReplanSettings(rate_hz=50.0, clock="none"))
+    c.reset()
+    tr = plan.tracking
+    k = 0
+    while not c.replans:
+        c.command(k * tr.ctrl_dt_s, TrackingState.from_plan(tr, k))
+        k += 1
+    target = plan.reference.target_com_world_m[:2]
+    miss = lambda p: float(np.linalg.norm(np.asarray(p)[:2] - target))  # noqa: E731
+    assert c.replans[0].status == "accepted"
+    assert miss(c.replans[0].landing_m) < 0.002 < 0.01 < miss(plan.prediction.touchdown_com_pos_m)
+
+
+def test_a_takeoff_ending_on_two_feet_replans_at_the_motions_landing_weight(bundled_plans: dict[str, Plan]) -> None:
+    """The landing weight is scaled only where the takeoff ends on all four feet (as VBOC's landing term)."""
+    from jumpcli.control.replan import REPLAN_LANDING_WEIGHT_SCALE, replan_spec
+
+    for name, plan in bundled_plans.items():
+        spec = plan.spec
+        scale = REPLAN_LANDING_WEIGHT_SCALE if spec.contacts[-1].all() else 1.0
+        assert replan_spec(spec).weights == dataclasses.replace(spec.weights,
+                                                                landing_pos=spec.weights.landing_pos * scale), name
+    assert not bundled_plans["trot_gap"].spec.contacts[-1].all()

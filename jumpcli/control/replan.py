@@ -12,8 +12,9 @@ as the one before is ready (the default) or every ``1 / rate_hz`` seconds:
   the plan's; the NLP for each count of intervals left is built when the controller is made, before the
   jump, and reused: :func:`jumpcli.plan.trajopt.remaining_problem`);
 - **about** the original reference's remaining part (the same cost terms at the same knots, and the
-  landing term to the same target with the rotation still to turn): from a state on the plan the
-  re-solve gives the plan's own remainder, so replanning changes the plan only where the robot is off it;
+  landing term to the same target with the rotation still to turn, weighed :data:`REPLAN_LANDING_WEIGHT_SCALE`
+  times harder where the takeoff ends on all four feet): the first replan moves the liftoff towards the
+  target, those after it change the plan only where the robot is off it;
 - **warm-started** from the plan being tracked, the footholds of stances still to come held where it
   put them (a swinging leg is on its way there);
 - **for** the robot it sees: the mass :class:`MassScaleEstimator` reads from the COM's velocity against the
@@ -77,6 +78,19 @@ _MIN_FIRST_INTERVAL_S: float = 1e-6
 # weight steers the last ticks better. On the robustness sweep (vboc-replan, 133 cases): 117 succeed
 # stopping at 2 intervals, 121 at 3, 123 at 4, 122 at 6.
 MIN_REPLAN_INTERVALS: int = 4
+# A replan's NLP weighs the landing miss this many times the motion's ``landing_pos`` (its other terms as the
+# motion's). At the motion's weight the landing term is soft against the liftoff terms: the bundled plans
+# predict touchdowns up to 1.9 cm off the target (platform_jump 1.05 cm, gap_jump 1.86 cm, trot_gap 5.2 cm),
+# every replan inherited that miss from the measured state, and VBOC on the one plan, steering the landing
+# the plan predicts, lands as close (replanning: 1.23 % mean on the unperturbed travelling jumps, VBOC
+# 0.95 %). The miss shrinks about in proportion to the weight (gap_jump's first replan, on the plan: 1.86, 1.05,
+# 0.56, 0.29, 0.15 cm at 1, 2, 4, 8, 16 times); 16 is the smallest power of two that puts every bundled static
+# jump's first replan within 2 mm of the target, below what tracking adds (VBOC lands 1.2-9 mm from its
+# plan's predicted touchdown on them, about 3 mm the median). Only where the takeoff
+# ends on all four feet, as VBOC's landing weight (jumpcli.plan.planner.resample_and_riccati): one ending on
+# two (a trot's) has its forces at the legs' limits, and trot_gap's replans weighed so landed further off
+# (2.1 % where the motion's weight lands 0.6-1.2 %).
+REPLAN_LANDING_WEIGHT_SCALE: float = 16.0
 # RK4 step of a replan's predicted flight rotation, s.
 _FLIGHT_STEP_S: float = 0.01
 # The mass estimate is trusted (a replan plans for it) once its standard error is below this fraction of it.
@@ -441,6 +455,16 @@ def _replan_ticks(grid_s: np.ndarray, n_ticks: int, period_ticks: int, ctrl_dt_s
     return [(k, j) for k, j in zip(ticks, _first_intervals(grid_s, ticks, ctrl_dt_s)) if j <= last_j]
 
 
+def replan_spec(spec: MotionSpec) -> MotionSpec:
+    """The motion a replan's NLP is posed for: ``spec`` with its landing weight scaled by
+    :data:`REPLAN_LANDING_WEIGHT_SCALE` if its takeoff ends on all four feet (else ``spec``)."""
+    if not np.asarray(spec.contacts)[-1].all():
+        return spec
+    w = spec.weights
+    return dataclasses.replace(spec, weights=dataclasses.replace(
+        w, landing_pos=w.landing_pos * REPLAN_LANDING_WEIGHT_SCALE))
+
+
 def prepare_replanning(plan: Plan, settings: ReplanSettings = ReplanSettings()) -> None:
     """Build (and cache) the NLP of every remaining horizon the replans of ``plan`` will solve: what a robot
     does before it sets off, so that no replan pays for it (a running jump calls it on its nominal plan)."""
@@ -450,7 +474,7 @@ def prepare_replanning(plan: Plan, settings: ReplanSettings = ReplanSettings()) 
     ref = plan.reference
     robot = robot_params(plan.spec.robot)
     for j in sorted({j for _, j in _replan_ticks(np.asarray(ref.t_knots_s, dtype=float), len(tr.t_s) - 1, period, dt)}):
-        remaining_problem(plan.spec, ref.contacts[j:], ref.euler_seq, robot, max_iter=settings.max_iter)
+        remaining_problem(replan_spec(plan.spec), ref.contacts[j:], ref.euler_seq, robot, max_iter=settings.max_iter)
 
 
 def replan_summary(replans: list[dict[str, Any]] | None) -> dict[str, Any] | None:
@@ -510,6 +534,7 @@ class ReplanningVBOC:
         self.tracking = tr = plan.tracking
         self.settings = settings
         self.spec = spec = plan.spec
+        self._nlp_spec = replan_spec(spec)
         self.robot = robot_params(spec.robot)
         self._base = VBOCController(plan)
         dt = tr.ctrl_dt_s
@@ -595,12 +620,12 @@ class ReplanningVBOC:
         nlp_ms, iterations, message = 0.0, 0, ""
         mass_scale = self._mass_scale = self._mass.estimate().used_scale
         mu = self._friction.mu
-        spec = self.spec if mu == self.spec.physics.mu else dataclasses.replace(
-            self.spec, physics=dataclasses.replace(self.spec.physics, mu=mu))
+        spec, nlp_spec = (self.spec, self._nlp_spec) if mu == self.spec.physics.mu else (
+            dataclasses.replace(s, physics=dataclasses.replace(s.physics, mu=mu)) for s in (self.spec, self._nlp_spec))
         try:
             ref, warm = self._remaining_reference(j, t_knots, state)
             dts = np.diff(t_knots)
-            sol = solve_remaining(spec, ref, self.robot, dts, warm, max_iter=settings.max_iter,
+            sol = solve_remaining(nlp_spec, ref, self.robot, dts, warm, max_iter=settings.max_iter,
                                   mass_scale=mass_scale)
             nlp_ms, iterations = float(sol.solve_time_ms), int(sol.iterations)
             if not sol.success or not is_finite_solution(sol):
