@@ -210,6 +210,7 @@ class _Problem:
             _store_graph(key, graph)
         nlp, self.fixed_fn, self.var_index, kinds = graph
         self.n_w = int(nlp.size1_in(0))
+        self._index_arrays()
         self.g_kind_arr = np.array(kinds)
         # Rows are g <= 0 but for the dynamics (g = 0) and the joint torques (-1 <= g <= 1: one row a joint,
         # both of its limits on one slack).
@@ -222,6 +223,29 @@ class _Problem:
         self.solver = ca.nlpsol("takeoff", solver, nlp, opts)
         self.build_time_ms = (time.perf_counter() - t0) * 1e3
         self.calls = 0
+
+    def _index_arrays(self) -> None:
+        """Where :meth:`solve` reads and writes w, as index arrays (``var_index``'s slices, gathered once): each
+        torque pair's force (``_pair_k``, ``_pair_i`` (P,), ``_force_w`` (P, 3); every pair's interval has its
+        feet's forces as variables), the free knots' SRB states (``_z_w`` (K - k_s, 12)), and, per interval and
+        foot, the knot whose foothold the plan gives it (``_feet_src`` (K, 4): its own in stance; in swing, its
+        next stance's, else its last one's; its own if it never stands)."""
+        pairs = np.array(self.torque_pairs, dtype=int).reshape(-1, 2)
+        self._pair_k, self._pair_i = pairs[:, 0], pairs[:, 1]
+        self._force_w = np.array([np.arange(self.var_index[("f", k, i)].start, self.var_index[("f", k, i)].stop)
+                                  for k, i in self.torque_pairs], dtype=int).reshape(-1, 3)
+        self._z_w = np.array([np.arange(self.var_index[("z", k)].start, self.var_index[("z", k)].start + STATE_DIM)
+                              for k in range(self.k_s + 1, self.K + 1)], dtype=int).reshape(-1, STATE_DIM)
+        src = np.repeat(np.arange(self.K)[:, None], N_FEET, axis=1)
+        for i in range(N_FEET):
+            down = np.flatnonzero(self.contacts[:, i])
+            for k in np.flatnonzero(~self.contacts[:, i]) if down.size else ():
+                later = down[down > k]
+                src[k, i] = later[0] if later.size else down[down < k][-1]
+        self._feet_src = src
+        # Per interval, each foot's stance phase (-1 in swing), for the torque maps' leg poses.
+        self._knot_seg = np.array([[self._seg_of.get((k, f), -1) for f in range(N_FEET)] for k in range(self.K)],
+                                  dtype=int).reshape(self.K, N_FEET)
 
     def _cached_graph(self, key: str) -> _Graph | None:
         """The graph stored under ``key`` (:func:`_store_graph`) if there is one and it fits this structure's
@@ -430,26 +454,22 @@ class _Problem:
         needed up to 1.2 times their knees' torque). Evaluated at a given pose, not the NLP's own: the
         constraints stay linear in the forces (:meth:`solve` evaluates them at the reference, then at the
         solution if that needs more). A robot without leg kinematics gets zero maps (no bound)."""
-        out = np.zeros((len(self.torque_pairs), 3, 3))
         legs = self.robot.legs
         if legs is None:
-            return out.reshape(-1)
+            return np.zeros(9 * len(self.torque_pairs))
         r = self.robot.foot_radius_m
         scale = self.f_scale / self.robot.torque_limit_nm
-        cache: dict[int, np.ndarray] = {}
-        for n, (k, i) in enumerate(self.torque_pairs):
-            if k not in cache:
-                p, R = com_m[k], R_world_body[k]
-                feet = np.empty((N_FEET, 3))
-                for f in range(N_FEET):
-                    s_idx = self._seg_of.get((k, f))
-                    # a foot in swing: any reachable point (its torques are not bounded)
-                    feet[f] = p + R @ self.robot.foot_pos_stand_body_m[f] if s_idx is None else seg_xyz[:, s_idx]
-                centres = (feet + [0.0, 0.0, r] - p) @ R + self.robot.com_in_trunk_m
-                q, _ = legs.inverse(centres)
-                cache[k] = legs.torque_maps(q, R, r, scale)
-            out[n] = cache[k][i]
-        return out.reshape(-1)
+        lift = np.array([0.0, 0.0, r])
+        stand = self.robot.foot_pos_stand_body_m
+        maps = np.zeros((self.K, N_FEET, 3, 3))
+        for k in np.unique(self._pair_k).tolist():
+            p, R, seg = com_m[k], R_world_body[k], self._knot_seg[k]
+            # A foot in swing at its stand pose (any reachable point: each leg's inverse and map are its own, and
+            # a swing leg's are not read).
+            feet = np.where((seg >= 0)[:, None], seg_xyz.T[seg], p + stand @ R.T)
+            q, _ = legs.inverse((feet + lift - p) @ R + self.robot.com_in_trunk_m)
+            maps[k] = legs.torque_maps(q, R, r, scale)
+        return maps[self._pair_k, self._pair_i].reshape(-1)
 
     def _torque_pose(self, ref: Reference, warm: TrajOptSolution | None) -> tuple[np.ndarray, np.ndarray]:
         """The COM (N, 3) and attitude (N, 3, 3) the torque bounds are first posed at: the reference's, or the
@@ -471,11 +491,8 @@ class _Problem:
 
     def _torque_ratio(self, maps: np.ndarray, w: np.ndarray) -> float:
         """The largest joint torque, as a fraction of its limit, that the forces in ``w`` need under ``maps``."""
-        M = maps.reshape(-1, 3, 3)
-        worst = 0.0
-        for n, (k, i) in enumerate(self.torque_pairs):
-            worst = max(worst, float(np.max(np.abs(M[n] @ w[self.var_index[("f", k, i)]]))))
-        return worst
+        tau = maps.reshape(-1, 3, 3) @ w[self._force_w][:, :, None]
+        return float(np.max(np.abs(tau), initial=0.0))
 
     def _force_guess(self, ref: Reference, spec: MotionSpec, seg_pos: np.ndarray,
                      foot_xy: dict[int, tuple[float, float]], dt_s: np.ndarray | None = None) -> np.ndarray:
@@ -490,8 +507,10 @@ class _Problem:
         dt_s = np.full(self.K, self.dt) if dt_s is None else dt_s        # the intervals' lengths, s
         f_max, mu = spec.physics.f_max_n, spec.physics.mu
         I = self.inertia
+        feet_xyz = self._seg_xyz(seg_pos, foot_xy).T                       # (S, 3) each stance phase's foothold
         for k in range(self.K):
-            down = np.flatnonzero(self.contacts[k])
+            seg = self._knot_seg[k]
+            down = np.flatnonzero(seg >= 0)
             if down.size < 3:
                 continue
             x, R = ref.x_ref[k], ref.R_ref[k]
@@ -499,26 +518,22 @@ class _Problem:
             w_dot = (ref.x_ref[k + 1, 9:12] - w) / dt_s[k]
             b = np.zeros(6)
             b[3:] = R @ (I @ w_dot + so3.cross3(w, I @ w))
+            r = (feet_xyz[seg[down]] - x[0:3]).tolist()
             A = np.zeros((6, 3 * down.size))
-            for j, i in enumerate(down):
-                s_idx = self._seg_of[(k, int(i))]
-                foot = seg_pos[:, s_idx].copy()
-                if not self.segments[s_idx].fixed:
-                    foot[0:2] = foot_xy[s_idx]
-                r = foot - x[0:3]
+            for j, i in enumerate(down.tolist()):
+                (r0, r1, r2), (f0, f1, f2) = r[j], F[k, i].tolist()
                 A[0:3, 3 * j:3 * j + 3] = np.eye(3)
-                A[3:6, 3 * j:3 * j + 3] = [[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]]
-                b[3:] -= so3.cross3(r, F[k, i])
+                A[3:6, 3 * j:3 * j + 3] = [[0.0, -r2, r1], [r2, 0.0, -r0], [-r1, r0, 0.0]]
+                b[3:] -= (r1 * f2 - r2 * f1, r2 * f0 - r0 * f2, r0 * f1 - r1 * f0)      # so3.cross3(r, F[k, i])
             # lstsq's rank, at matrix_rank's tolerance (eps max(M, N) relative to the largest singular value).
             d, _, rank, _ = np.linalg.lstsq(A, b, rcond=None)
             if rank < 6:
                 continue
-            for j, i in enumerate(down):
-                f = F[k, i] + d[3 * j:3 * j + 3]
-                f[2] = min(max(f[2], 0.05 * f_max), 0.95 * f_max)
-                lim = 0.9 * mu * f[2]
-                f[0:2] = np.clip(f[0:2], -lim, lim)
-                F[k, i] = f
+            f = F[k, down] + d.reshape(-1, 3)
+            f[:, 2] = np.minimum(np.maximum(f[:, 2], 0.05 * f_max), 0.95 * f_max)
+            lim = (0.9 * mu * f[:, 2])[:, None]
+            f[:, 0:2] = np.clip(f[:, 0:2], -lim, lim)
+            F[k, down] = f
         return F
 
     def _converged(self, stats: dict, sol: dict, p: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> bool:
@@ -602,13 +617,8 @@ class _Problem:
             lbx[sl], w0[sl] = lo, guess
         fz_max = spec.physics.f_max_n / self.f_scale
         f_guess = self._force_guess(ref, spec, seg_pos, foot_guess, dt_k) if warm is None else warm.forces_world_n
-        for k in range(K):
-            for i in range(N_FEET):
-                key = ("f", k, i)
-                if key in self.var_index:
-                    sl = self.var_index[key]
-                    w0[sl] = f_guess[k, i] / self.f_scale
-                    lbx[sl.start + 2], ubx[sl.start + 2] = 0.0, fz_max
+        w0[self._force_w] = f_guess[self._pair_k, self._pair_i] / self.f_scale
+        lbx[self._force_w[:, 2]], ubx[self._force_w[:, 2]] = 0.0, fz_max
         # CasADi's vec() stacks columns: a (12, N) parameter is the (N, 12) array row by row.
         p = np.concatenate([ref.x0, ref.x_ref.reshape(-1), ref.f_ref_world_n.reshape(-1),
                             seg_pos.reshape(-1, order="F"), [spec.physics.mu], ref.target_com_world_m,
@@ -635,7 +645,7 @@ class _Problem:
             converged = self._converged(stats, sol, p, lbx, ubx)
             iterations += int(stats.get("iter_count", -1))
             wopt = np.asarray(sol["x"]).ravel()
-            X = np.concatenate([X_fixed, [wopt[self.var_index[("z", k)]][:STATE_DIM] for k in range(self.k_s + 1, N)]])
+            X = np.concatenate([X_fixed, wopt[self._z_w]])
             if self.robot.legs is None or not n_map or not converged or attempt + 1 == torque_passes:
                 break
             # The torque bounds were posed at the reference; at the solution's own pose (a deeper crouch,
@@ -649,12 +659,8 @@ class _Problem:
             p[len(p) - n_map:] = maps
             w0 = wopt
         forces = np.zeros((K, N_FEET, 3))
+        forces[self._pair_k, self._pair_i] = self.f_scale * wopt[self._force_w]
         feet = ref.feet_ref_world_m.copy()
-        for k in range(K):
-            for i in range(N_FEET):
-                key = ("f", k, i)
-                if key in self.var_index:
-                    forces[k, i] = self.f_scale * wopt[self.var_index[key]]
         for s_idx, seg in enumerate(self.segments):
             pos = seg_pos[:, s_idx].copy()
             if not seg.fixed:
@@ -663,13 +669,7 @@ class _Problem:
         # A foot in swing is planned where it comes down next (else where it last stood): the
         # plan's foot positions then stay put across each touchdown, as the tracking
         # controller's error model (dp_i' = 0) has them.
-        for i in range(N_FEET):
-            down = np.flatnonzero(self.contacts[:, i])
-            if down.size == 0:
-                continue
-            for k in np.flatnonzero(~self.contacts[:, i]):
-                later = down[down > k]
-                feet[k, i] = feet[later[0], i] if later.size else feet[down[down < k][-1], i]
+        feet = feet[self._feet_src, np.arange(N_FEET)]
         status = str(stats.get("return_status", ""))
         if self.solver_name == "fatrop":
             status = ("Solve_Succeeded" if stats.get("success", False) else
