@@ -52,6 +52,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -201,11 +202,12 @@ def _rotation_profile(theta_total: float, K: int, dt: float, k0: int, flight_s: 
     return alpha, alpha * n * dt, alpha * dt * dt * n * (n - 1) / 2.0
 
 
-def _footprint_offsets(robot: RobotParams, yaw: float) -> np.ndarray:
-    """(4, 2) feet under the hips relative to the COM, world xy, for a trunk at ``yaw`` (level)."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    xy = robot.foot_pos_stand_body_m[:, :2]
-    return np.column_stack([c * xy[:, 0] - s * xy[:, 1], s * xy[:, 0] + c * xy[:, 1]])
+def _footprint_offsets(robot: RobotParams, yaw: float | np.ndarray) -> np.ndarray:
+    """(..., 4, 2) feet under the hips relative to the COM, world xy, for a trunk at ``yaw`` (...,; level)."""
+    yaw = np.asarray(yaw, dtype=float)[..., None]
+    c, s = np.cos(yaw), np.sin(yaw)
+    x, y = robot.foot_pos_stand_body_m[:, 0], robot.foot_pos_stand_body_m[:, 1]
+    return np.stack([c * x - s * y, s * x + c * y], axis=-1)
 
 
 def _support_box(terrain: Terrain, x: float, y: float) -> int | None:
@@ -234,6 +236,16 @@ def higher_boxes_crossed(terrain: Terrain, liftoff_com_m: np.ndarray, touchdown_
     return tuple(out)
 
 
+@lru_cache(maxsize=8)
+def _flight_tuck(robot: RobotParams) -> tuple[float, float]:
+    """(s, m) how long the flight takes to pull the legs in and the tucked leg's length (TrackTuning's flight_tuck_s
+    and flight_edge_tuck_height_m, resolved for ``robot``)."""
+    from jumpcli.control.tuning import TrackTuning
+
+    tuning = TrackTuning().resolved(robot)
+    return float(tuning.flight_tuck_s), float(tuning.flight_edge_tuck_height_m)
+
+
 def flight_clearance_problem(spec: MotionSpec, robot: RobotParams, p_lo: np.ndarray, v_lo: np.ndarray,
                              flight_s: float, start_xy: np.ndarray, land_xy: np.ndarray) -> str | None:
     """Where the feet of a ballistic flight pass through the terrain, as a phrase; None if they clear it.
@@ -251,13 +263,11 @@ def flight_clearance_problem(spec: MotionSpec, robot: RobotParams, p_lo: np.ndar
         return None
     T_f = float(flight_s)
     p_lo, v_lo = np.asarray(p_lo, dtype=float), np.asarray(v_lo, dtype=float)
-    from jumpcli.control.tuning import TrackTuning
-
-    tuning = TrackTuning().resolved(robot)
+    tuck_s, h_tucked_leg = _flight_tuck(robot)
     h_stand = robot.com_height_stand_m
     # Over ground higher than the landing spot the flight pulls the legs in (TrackTuning.flight_edge_*),
     # within tuck_s of liftoff.
-    h_tucked = tuning.flight_edge_tuck_height_m + robot.foot_radius_m - float(np.mean(robot.hip_pos_body_m[:, 2]))
+    h_tucked = h_tucked_leg + robot.foot_radius_m - float(np.mean(robot.hip_pos_body_m[:, 2]))
     z_land_ground = terrain.height_m(float(land_xy[0]), float(land_xy[1]))
     p_td = p_lo + v_lo * T_f + np.array([0.0, 0.0, -0.5 * GRAVITY_MPS2 * T_f * T_f])
     z_lo_ground = terrain.height_m(float(start_xy[0]), float(start_xy[1]))
@@ -266,26 +276,34 @@ def flight_clearance_problem(spec: MotionSpec, robot: RobotParams, p_lo: np.ndar
     take_off_box = _support_box(terrain, float(start_xy[0]), float(start_xy[1]))
     land_box = _support_box(terrain, float(land_xy[0]), float(land_xy[1]))
     r_foot = robot.foot_radius_m
-    for t in np.linspace(0.0, T_f, _CLEARANCE_SAMPLES)[1:]:
-        com = p_lo + v_lo * t + np.array([0.0, 0.0, -0.5 * GRAVITY_MPS2 * t * t])
-        rising = v_lo[2] - GRAVITY_MPS2 * t > 0.0
-        feet = com[:2] + _footprint_offsets(robot, yaw_total * t / max(T_f, 1e-9))
-        for j, b in enumerate(terrain.boxes):
-            if j == take_off_box and rising:
-                continue
-            higher = b.top_z_m > z_land_ground + 0.01
-            # Pulled in over higher ground, in a flight that crosses some, and crossing the edge of the
-            # box it lands on (as the flight does: TrackTuning.flight_edge_*).
-            tuck = min(t / tuning.flight_tuck_s, 1.0) if (higher or tucked_flight or j == land_box) else 0.0
-            z_feet = float(com[2]) - (h_stand + tuck * (h_tucked - h_stand))
-            lo, hi = np.asarray(b.min_m[:2]) - r_foot - CLEARANCE_M, np.asarray(b.max_m[:2]) + r_foot + CLEARANCE_M
-            over = np.all((feet >= lo) & (feet <= hi), axis=1)
-            # Every foot over the box the robot lands on is the landing itself; some of them over
-            # it is crossing its edge, which they must clear.
-            if j == land_box and over.all():
-                continue
-            if over.any() and z_feet < b.top_z_m + CLEARANCE_M:
-                return f"the feet pass {b.top_z_m + CLEARANCE_M - z_feet:.2f} m too low over {b.kind} {b.name!r}"
+    # Every sample of the flight at once (T,): the COM, the feet (T, 4, 2), then each box's test at every sample.
+    t = np.linspace(0.0, T_f, _CLEARANCE_SAMPLES)[1:]
+    com = p_lo + v_lo * t[:, None]
+    com[:, 2] += -0.5 * GRAVITY_MPS2 * t * t
+    rising = v_lo[2] - GRAVITY_MPS2 * t > 0.0
+    feet = com[:, None, :2] + _footprint_offsets(robot, yaw_total * t / max(T_f, 1e-9))
+    short = np.full((t.size, len(terrain.boxes)), np.nan)       # how far too low the feet pass over a box, m
+    for j, b in enumerate(terrain.boxes):
+        higher = b.top_z_m > z_land_ground + 0.01
+        # Pulled in over higher ground, in a flight that crosses some, and crossing the edge of the
+        # box it lands on (as the flight does: TrackTuning.flight_edge_*).
+        tuck = np.minimum(t / tuck_s, 1.0) if (higher or tucked_flight or j == land_box) else 0.0
+        z_feet = com[:, 2] - (h_stand + tuck * (h_tucked - h_stand))
+        lo, hi = np.asarray(b.min_m[:2]) - r_foot - CLEARANCE_M, np.asarray(b.max_m[:2]) + r_foot + CLEARANCE_M
+        over = np.all((feet >= lo) & (feet <= hi), axis=2)
+        # Every foot over the box the robot lands on is the landing itself; some of them over
+        # it is crossing its edge, which they must clear. The box it takes off from is left while it rises.
+        passes = over.any(axis=1) & (z_feet < b.top_z_m + CLEARANCE_M)
+        if j == land_box:
+            passes &= ~over.all(axis=1)
+        if j == take_off_box:
+            passes &= ~rising
+        short[passes, j] = (b.top_z_m + CLEARANCE_M - z_feet)[passes]
+    hit = np.flatnonzero(np.isfinite(short).any(axis=1))
+    if hit.size:
+        j = int(np.flatnonzero(np.isfinite(short[hit[0]]))[0])
+        b = terrain.boxes[j]
+        return f"the feet pass {short[hit[0], j]:.2f} m too low over {b.kind} {b.name!r}"
     return None
 
 
