@@ -130,6 +130,24 @@ def test_leg_kinematics_follow_each_robots_joint_signs(robot: str) -> None:
         np.testing.assert_allclose(sim.leg_forward_kinematics_body(back), centres, atol=1e-9)
 
 
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_stance_torque_maps_equal_the_per_pose_maps(robot: str) -> None:
+    """The torque maps of many poses at once (the takeoff NLP's bounds) are torque_maps(inverse(...)) pose by pose,
+    bit for bit, at random leg targets about the stand pose and random attitudes."""
+    from jumpcli.plan import so3
+
+    params = robot_params(resolve_robot(robot))
+    legs = params.legs
+    rng = np.random.default_rng(5)
+    centres = (params.foot_pos_stand_body_m + params.com_in_trunk_m)[None] + rng.uniform(-0.08, 0.08, (30, 4, 3))
+    R = np.array([so3.exp(rng.normal(scale=0.6, size=3)) for _ in range(30)])
+    scale = rng.uniform(0.5, 2.0, 12) / params.torque_limit_nm
+    batched = legs.stance_torque_maps(centres, R, params.foot_radius_m, scale)
+    for n in range(30):
+        q, _ = legs.inverse(centres[n])
+        assert np.array_equal(batched[n], legs.torque_maps(q, R[n], params.foot_radius_m, scale))
+
+
 def test_gaits_pair_the_legs_by_where_they_are() -> None:
     """A trot pairs front-right with hind-left and a bound the front legs, whatever the robot file's leg order."""
     for robot in (*ROBOTS, str(MESH_ROBOT)):

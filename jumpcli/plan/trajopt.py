@@ -232,6 +232,7 @@ class _Problem:
         next stance's, else its last one's; its own if it never stands)."""
         pairs = np.array(self.torque_pairs, dtype=int).reshape(-1, 2)
         self._pair_k, self._pair_i = pairs[:, 0], pairs[:, 1]
+        self._stance_knots = np.unique(self._pair_k)
         self._force_w = np.array([np.arange(self.var_index[("f", k, i)].start, self.var_index[("f", k, i)].stop)
                                   for k, i in self.torque_pairs], dtype=int).reshape(-1, 3)
         self._z_w = np.array([np.arange(self.var_index[("z", k)].start, self.var_index[("z", k)].start + STATE_DIM)
@@ -461,14 +462,13 @@ class _Problem:
         scale = self.f_scale / self.robot.torque_limit_nm
         lift = np.array([0.0, 0.0, r])
         stand = self.robot.foot_pos_stand_body_m
+        knots = self._stance_knots
+        p, R, seg = com_m[knots][:, None, :], R_world_body[knots], self._knot_seg[knots]
+        # A foot in swing at its stand pose (any reachable point: each leg's inverse and map are its own, and
+        # a swing leg's are not read).
+        feet = np.where((seg >= 0)[..., None], seg_xyz.T[seg], p + stand @ R.transpose(0, 2, 1))
         maps = np.zeros((self.K, N_FEET, 3, 3))
-        for k in np.unique(self._pair_k).tolist():
-            p, R, seg = com_m[k], R_world_body[k], self._knot_seg[k]
-            # A foot in swing at its stand pose (any reachable point: each leg's inverse and map are its own, and
-            # a swing leg's are not read).
-            feet = np.where((seg >= 0)[:, None], seg_xyz.T[seg], p + stand @ R.T)
-            q, _ = legs.inverse((feet + lift - p) @ R + self.robot.com_in_trunk_m)
-            maps[k] = legs.torque_maps(q, R, r, scale)
+        maps[knots] = legs.stance_torque_maps((feet + lift - p) @ R + self.robot.com_in_trunk_m, R, r, scale)
         return maps[self._pair_k, self._pair_i].reshape(-1)
 
     def _torque_pose(self, ref: Reference, warm: TrajOptSolution | None) -> tuple[np.ndarray, np.ndarray]:

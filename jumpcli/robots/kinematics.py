@@ -76,10 +76,23 @@ class LegGeometry:
         times ``inv_torque_limit`` (12,; 1 / N m for fractions of the limits): ``diag(1/tau_max) J^T R^T``,
         :meth:`jacobian` at the contact point ``radius_m`` below the sphere's centre. Plain float
         arithmetic: the tracking controller calls it every tick."""
-        R = np.asarray(R_world_trunk, dtype=float).reshape(3, 3).tolist()
-        d = (-radius_m * R[2][0], -radius_m * R[2][1], -radius_m * R[2][2])      # R^T (0, 0, -r)
-        J = self._jacobian_rows(np.asarray(q, dtype=float).reshape(N_JOINTS).tolist(), d)
+        return np.array(self._torque_map_rows(np.asarray(q, dtype=float).reshape(N_JOINTS).tolist(),
+                                              np.asarray(R_world_trunk, dtype=float).reshape(3, 3).tolist(), radius_m,
+                                              np.asarray(inv_torque_limit, dtype=float).reshape(N_JOINTS).tolist()))
+
+    def stance_torque_maps(self, centres_trunk: np.ndarray, R_world_trunk: np.ndarray, radius_m: float,
+                           inv_torque_limit: np.ndarray) -> np.ndarray:
+        """(n, 4, 3, 3) :meth:`torque_maps` at the legs' :meth:`inverse` of ``centres_trunk`` (n, 4, 3; trunk
+        frame) under ``R_world_trunk`` (n, 3, 3), pose by pose: the same arithmetic, the arrays converted once."""
         w = np.asarray(inv_torque_limit, dtype=float).reshape(N_JOINTS).tolist()
+        return np.array([self._torque_map_rows(self._inverse_rows(c)[0], R, radius_m, w)
+                         for c, R in zip(np.asarray(centres_trunk, dtype=float).reshape(-1, N_FEET, 3).tolist(),
+                                         np.asarray(R_world_trunk, dtype=float).reshape(-1, 3, 3).tolist())])
+
+    def _torque_map_rows(self, q: list[float], R: list, radius_m: float, w: list[float]) -> list:
+        """:meth:`torque_maps` as nested sequences, from plain floats: ``q`` (12), ``R`` (3 x 3), ``w`` (12)."""
+        d = (-radius_m * R[2][0], -radius_m * R[2][1], -radius_m * R[2][2])      # R^T (0, 0, -r)
+        J = self._jacobian_rows(q, d)
         (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
         out = []
         for k, ((x0, x1, x2), (y0, y1, y2), (z0, z1, z2)) in enumerate(J):
@@ -91,7 +104,7 @@ class LegGeometry:
                          s1 * (r20 * x1 + r21 * y1 + r22 * z1)),
                         (s2 * (r00 * x2 + r01 * y2 + r02 * z2), s2 * (r10 * x2 + r11 * y2 + r12 * z2),
                          s2 * (r20 * x2 + r21 * y2 + r22 * z2))))
-        return np.array(out)
+        return out
 
     def _jacobian_rows(self, q: list[float], d: tuple[float, float, float]) -> list:
         """:meth:`jacobian` as nested sequences ``J[k][xyz][joint]`` (plain floats, leg by leg)."""
@@ -140,10 +153,15 @@ class LegGeometry:
         reached their target exactly. Plain float arithmetic, leg by leg: on 4 legs it is
         several times faster than numpy's per-call cost.
         """
+        q_out, exact = self._inverse_rows(np.asarray(centres_trunk, dtype=float).reshape(N_FEET, 3).tolist())
+        return np.array(q_out), np.array(exact)
+
+    def _inverse_rows(self, centres_trunk: list) -> tuple[list[float], list[bool]]:
+        """:meth:`inverse` as plain sequences, from the centres as nested floats (4 x 3)."""
         q_out: list[float] = []
         exact: list[bool] = []
         for (ax, ay, az, d, l1, l2, br, s0, s1, s2, lo0, hi0, lo1, hi1, lo2, hi2), (px, py, pz) in zip(
-                self._scalar_legs, np.asarray(centres_trunk, dtype=float).reshape(N_FEET, 3).tolist()):
+                self._scalar_legs, centres_trunk):
             px, py, pz = px - ax, py - ay, pz - az
             r2 = py * py + pz * pz
             z_plane = -math.sqrt(max(r2 - d * d, 0.0))
@@ -156,4 +174,4 @@ class LegGeometry:
             c0, c1, c2 = min(max(q0, lo0), hi0), min(max(q1, lo1), hi1), min(max(q2, lo2), hi2)
             q_out += (s0 * c0, s1 * c1, s2 * c2)
             exact.append(abs(length - length_ok) < 1e-9 and r2 >= d * d and c0 == q0 and c1 == q1 and c2 == q2)
-        return np.array(q_out), np.array(exact)
+        return q_out, exact
