@@ -317,6 +317,7 @@ class _Problem:
         Wx = np.repeat([weights.pos, weights.rot, weights.vel, weights.omega], 3)
         Wn = np.repeat([weights.terminal_pos, weights.terminal_rot, weights.terminal_vel, weights.terminal_omega], 3)
         hips = [ca.DM(robot.hip_pos_body_m[i]) for i in range(N_FEET)]
+        hip_sq = [float(robot.hip_pos_body_m[i] @ robot.hip_pos_body_m[i]) for i in range(N_FEET)]
 
         # Where each free foothold is found at knot j: in u_j where its stance starts, else in z_j.
         foot_at: dict[tuple[int, int], ca.SX] = {}
@@ -332,8 +333,11 @@ class _Problem:
                 return
             R = rotation_sym(z[3:6], seq)
             for i, s_idx in feet_segs:
-                d = foot_pos(j, s_idx) - z[0:3] - R @ hips[i]
-                add_g(ca.sumsqr(d) - seg_reach_sq[s_idx], "reach")
+                # |e - R hip|^2 with e = foot - COM, expanded: |e|^2 - 2 (R hip).e + |hip|^2. The same row; its
+                # Hessian has the attitude only in the cross term (8 % fewer Hessian instructions, ~4 % of a
+                # solver iteration).
+                e = foot_pos(j, s_idx) - z[0:3]
+                add_g(ca.sumsqr(e) - 2.0 * ca.dot(R @ hips[i], e) + hip_sq[i] - seg_reach_sq[s_idx], "reach")
 
         def step(z: ca.SX, k: int, feet_k: ca.SX, forces_k: ca.SX) -> ca.SX:
             """The SRB state and accumulated rotation at knot k + 1 (:func:`jumpcli.plan.srb.srb_step_sym`)."""
