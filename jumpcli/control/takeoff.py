@@ -477,12 +477,12 @@ class VBOCController:
             raise ValueError("tracking.qp_H must be positive definite at every sample") from None
         self.H = H
         # Per sample the QP is scaled by h_k = mean(diag(H_k)) so that OSQP's residuals are in newtons.
+        scalar = bool(np.array_equal(H, H[:, :1, :1] * np.eye(N_CONTROL)))          # every H_k = c_k I
         self._h_scale = np.mean(np.diagonal(H, axis1=1, axis2=2), axis=1)        # (M+1,)
-        if bool(np.array_equal(H, H[:, :1, :1] * np.eye(N_CONTROL))):
+        if scalar:
             self._h_scale = H[:, 0, 0].copy()      # exactly c_k, so that the closed form's tables are exact
         # (M+1, 12, 24): G_k / h_k, contiguous so q = self._BtP[k] @ s is one matvec.
         self._BtP = np.ascontiguousarray(G / self._h_scale[:, None, None])
-        scalar = bool(np.array_equal(H, H[:, :1, :1] * np.eye(N_CONTROL)))          # every H_k = c_k I
         self.closed_form = settings.solver == "auto" and scalar
         # (M+1, 12, 24): -G_k / c_k for H_k = c_k I, so du_lqr = self._lqr_gain[k] @ s.
         self._lqr_gain = np.ascontiguousarray(-self._BtP) if self.closed_form else None
@@ -506,14 +506,12 @@ class VBOCController:
         # Per-sample tables of the tick, as arrays (error state) and as nested lists of floats (clipping).
         self._offset = _plan_error_offset(tr.com_pos_m, tr.com_vel_mps, tr.omega_body_radps, tr.feet_m)
         self._R_d_T = np.swapaxes(np.asarray(tr.R, dtype=float), -1, -2)
-        self._f_d_rows = self._f_d.tolist()
-        self._lo_z_rows = self._lo_z.tolist()
-        self._hi_z_rows = self._hi_z.tolist()
-        # The closed form's tables, made only for it (~0.07 ms of every VBOC otherwise): f_d flat
-        # (M+1, 12) and per sample and foot the band (lo_z, hi_z).
+        # The clipping's lists, per sample the first time a tick asks for it (:meth:`_float_rows`): a replan's
+        # VBOC ticks on a few of its samples before the next replan takes over, and converting every sample
+        # up front cost ~0.3 ms of each replan. The closed form's f_d flat (M+1, 12), made only for it.
+        self._rows: dict[int, tuple[list, list, list, list]] = {}
         if self.closed_form:
             self._f_d_flat = np.ascontiguousarray(self._f_d.reshape(len(tr.t_s), N_CONTROL))
-            self._bands = [list(zip(lo, hi)) for lo, hi in zip(self._lo_z_rows, self._hi_z_rows)]
         self._x0 = np.zeros(N_CONTROL)
         self._y0 = np.zeros(_N_ROWS)
         # The tick's row bounds [l; u] (2, 40), rewritten every tick (OSQP copies them in): views of the
@@ -707,7 +705,16 @@ class VBOCController:
     def _project(self, k: int, du_lqr: np.ndarray, stance: list[bool]) -> np.ndarray:
         """(4, 3) the closed-form answer: ``f_d + du_lqr`` projected onto ``U`` per stance foot, 0 in swing."""
         f_lqr = (self._f_d_flat[k] + du_lqr).tolist()
-        return np.array(_project_feet_onto_U(f_lqr, self._bands[k], stance, self.mu)).reshape(N_FEET, 3)
+        return np.array(_project_feet_onto_U(f_lqr, self._float_rows(k)[3], stance, self.mu)).reshape(N_FEET, 3)
+
+    def _float_rows(self, k: int) -> tuple[list, list, list, list]:
+        """Sample ``k``'s planned forces (4 rows of 3), normal-force band lo_z, hi_z (4,) and per foot the
+        band (lo_z, hi_z), as Python floats (made once per sample)."""
+        rows = self._rows.get(k)
+        if rows is None:
+            lo, hi = self._lo_z[k].tolist(), self._hi_z[k].tolist()
+            rows = self._rows[k] = (self._f_d[k].tolist(), lo, hi, list(zip(lo, hi)))
+        return rows
 
     def _clip_to_cone(self, k: int, du: list[float], stance: list[bool]) -> np.ndarray:
         """(4, 3) ``f = f_d + du`` clipped into ``U``: f_z into its band, then |f_x|, |f_y| <= mu f_z; 0 in swing.
@@ -716,7 +723,7 @@ class VBOCController:
         this removes that residue so the command is exactly in ``U``. Plain float arithmetic
         on 12 numbers (``min(max(x, lo), hi)`` is ``np.clip`` to the bit, signed zeros included).
         """
-        mu, f_d, lo_z, hi_z = self.mu, self._f_d_rows[k], self._lo_z_rows[k], self._hi_z_rows[k]
+        mu, (f_d, lo_z, hi_z, _) = self.mu, self._float_rows(k)
         rows = []
         for i in range(N_FEET):
             if not stance[i]:
