@@ -45,6 +45,8 @@ the controller ignores it, as in the paper.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from jumpcli.plan import so3
@@ -216,6 +218,18 @@ def linearize(
     return A[0], B[0]
 
 
+@functools.lru_cache(maxsize=16)
+def _checked_inverse(inertia_bytes: bytes) -> np.ndarray:
+    """The inverse (3, 3) of the inertia whose float64 bytes are given, checked symmetric positive definite
+    once per robot (every replan linearises about the same one); read-only."""
+    inertia = np.frombuffer(inertia_bytes, dtype=float).reshape(3, 3)
+    if not np.allclose(inertia, inertia.T) or np.any(np.linalg.eigvalsh(inertia) <= 0.0):
+        raise ValueError("inertia_body must be symmetric positive definite")
+    inv = np.linalg.inv(inertia)
+    inv.setflags(write=False)
+    return inv
+
+
 def linearize_trajectory(
     p_d: np.ndarray,
     R_d: np.ndarray,
@@ -262,11 +276,9 @@ def linearize_trajectory(
     contact = np.broadcast_to(np.asarray(contact, dtype=bool), (n, N_FEET))
     if not mass_kg > 0.0:
         raise ValueError(f"mass_kg must be positive, got {mass_kg}")
-    if not np.allclose(inertia, inertia.T) or np.any(np.linalg.eigvalsh(inertia) <= 0.0):
-        raise ValueError("inertia_body must be symmetric positive definite")
+    inertia_inv = _checked_inverse(inertia.tobytes())
 
     eye3 = np.eye(3)
-    inertia_inv = np.linalg.inv(inertia)
     Rt = np.swapaxes(R_d, -1, -2)  # world -> plan body
     f_eff = f_d * contact[..., None]  # swing feet push nothing
     r = feet_d - p_d[:, None, :]  # COM -> foot lever arms, world

@@ -11,6 +11,7 @@ The stages, each a frozen value:
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 
@@ -22,8 +23,8 @@ from jumpcli.errors import InfeasibleError, InputError, SolverError
 from jumpcli.plan.linearize import IDX_FEET, N_CONTROL, linearize_trajectory
 from jumpcli.plan.motion import MotionSpec, TrackingWeights
 from jumpcli.plan.reference import Reference, StartState, build_reference
-from jumpcli.plan.riccati import (discrete_riccati, expm_batched, integrate_riccati, piecewise_linear_ab,
-                                  suggest_substeps, zoh_discretize)
+from jumpcli.plan.riccati import (check_weights, discrete_riccati, expm_batched, integrate_riccati,
+                                  piecewise_linear_ab, suggest_substeps, zoh_discretize)
 from jumpcli.robots.params import RobotParams
 from jumpcli.sim.measure import robot_params
 from jumpcli.plan.srb import rotation_matrices
@@ -330,6 +331,18 @@ def tracking_weights(w: TrackingWeights) -> tuple[np.ndarray, np.ndarray, np.nda
     return np.diag(q), w.force * np.eye(N_CONTROL), np.diag(pf)
 
 
+@functools.lru_cache(maxsize=32)
+def _discrete_weights(w: TrackingWeights, ctrl_dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The discrete recursion's ``Q dt`` (24, 24) and ``R dt`` (12, 12) of the weights ``w``, checked once
+    (:func:`jumpcli.plan.riccati.check_weights`) for every plan and replan that uses them; read-only."""
+    Q, R_w, _ = tracking_weights(w)
+    Q_d, R_d = Q * ctrl_dt_s, R_w * ctrl_dt_s
+    check_weights(Q_d, R_d)
+    for a in (Q_d, R_d):
+        a.setflags(write=False)
+    return Q_d, R_d
+
+
 def landing_miss_weight(x_liftoff: np.ndarray, z_touchdown_m: float, axis_body: np.ndarray, w_land: float,
                         w_turn: float) -> np.ndarray:
     """(24, 24) ``J^T W J``: the cost of the touchdown miss a liftoff error causes, to first order.
@@ -475,7 +488,8 @@ def resample_and_riccati(spec: MotionSpec, ref: Reference, sol: TrajOptSolution,
         # linearisation, discretised exactly over the tick.
         A_d, B_d = zoh_discretize(A[:-1], B[:-1], ctrl_dt_s, IDX_FEET.start)
         # Foot states are uncontrollable (dp_i' = 0): P is only semidefinite there, allow rounding.
-        P, S, G = discrete_riccati(A_d, B_d, Q * ctrl_dt_s, R_w * ctrl_dt_s, P_f, psd_tol=1e-6)
+        Q_d, R_d = _discrete_weights(spec.tracking, float(ctrl_dt_s))
+        P, S, G = discrete_riccati(A_d, B_d, Q_d, R_d, P_f, psd_tol=1e-6, checked_QR=True)
         qp_H = np.concatenate([S, S[-1:]])
         qp_G = np.concatenate([G, G[-1:]])
         substeps = 0

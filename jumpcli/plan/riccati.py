@@ -65,6 +65,7 @@ from jumpcli.errors import SolverError
 
 __all__ = [
     "ABFunction",
+    "check_weights",
     "discrete_riccati",
     "expm_batched",
     "integrate_riccati",
@@ -91,16 +92,27 @@ _CHOLESKY_CERTIFICATE_MARGIN = 4.0
 _NODES_PER_BLOCK = 2048
 
 
-def _validate_weights(Q: np.ndarray, R: np.ndarray, P_f: np.ndarray, n: int, m: int) -> None:
+def _validate_weights(Q: np.ndarray, R: np.ndarray, P_f: np.ndarray, n: int, m: int,
+                      checked_QR: bool = False) -> None:
+    """ValueError unless ``Q``, ``P_f`` (n, n) and ``R`` (m, m) are finite and symmetric and ``R`` positive
+    definite; ``checked_QR``: ``Q`` and ``R`` passed already (:func:`check_weights`), only their shapes and
+    ``P_f`` are tested."""
     if Q.shape != (n, n) or P_f.shape != (n, n) or R.shape != (m, m):
         raise ValueError(f"Riccati: expected Q, P_f ({n}, {n}) and R ({m}, {m}); got {Q.shape}, {P_f.shape}, {R.shape}")
-    for name, M in (("Q", Q), ("P_f", P_f), ("R", R)):
+    for name, M in (("P_f", P_f),) if checked_QR else (("Q", Q), ("P_f", P_f), ("R", R)):
         # Exactly symmetric (the planner's diagonal weights) passes without the tolerance test.
         if not np.isfinite(M).all() or not (np.array_equal(M, M.T) or np.allclose(
                 M, M.T, rtol=1e-10, atol=1e-12 * max(1.0, np.abs(M).max()))):
             raise ValueError(f"Riccati: {name} must be finite and symmetric")
-    if np.linalg.eigvalsh(R).min() <= 0.0:
+    if not checked_QR and np.linalg.eigvalsh(R).min() <= 0.0:
         raise ValueError("Riccati: R must be positive definite")
+
+
+def check_weights(Q: np.ndarray, R: np.ndarray) -> None:
+    """ValueError unless ``Q`` (n, n) and ``R`` (m, m) are finite and symmetric and ``R`` positive definite:
+    :func:`discrete_riccati`'s test of its weights, for a caller that passes the same ones many times
+    (``checked_QR``)."""
+    _validate_weights(Q, R, Q, Q.shape[0], R.shape[0])
 
 
 def _is_psd(P: np.ndarray, tol: float) -> tuple[bool, float]:
@@ -677,7 +689,8 @@ _solve = _lu_solve_gufunc()
 
 
 def discrete_riccati(A_d: np.ndarray, B_d: np.ndarray, Q_d: np.ndarray, R_d: np.ndarray, P_f: np.ndarray,
-                     psd_tol: float = _DEFAULT_PSD_TOL) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                     psd_tol: float = _DEFAULT_PSD_TOL,
+                     checked_QR: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The finite-horizon discrete-time Riccati recursion of the sampled system, backward from ``P_K = P_f``.
 
         S_k = R_d + B_k^T P_k+1 B_k,    G_k = B_k^T P_k+1 A_k,
@@ -695,6 +708,8 @@ def discrete_riccati(A_d: np.ndarray, B_d: np.ndarray, Q_d: np.ndarray, R_d: np.
         Q_d: (n, n) state weight per step, symmetric PSD; R_d: (m, m) control weight per step,
             symmetric positive definite; P_f: (n, n) terminal weight, symmetric PSD.
         psd_tol: allowed negative eigenvalue of ``P``, relative to ``max(1, |P|_2)``.
+        checked_QR: ``Q_d`` and ``R_d`` passed :func:`check_weights` already (a caller that uses the same
+            ones for every replan tests them once); ``P_f`` is tested every call.
 
     Returns:
         ``P`` (K+1, n, n) with ``P[K] == P_f``; ``S`` (K, m, m) and ``G`` (K, m, n) per step.
@@ -705,7 +720,7 @@ def discrete_riccati(A_d: np.ndarray, B_d: np.ndarray, Q_d: np.ndarray, R_d: np.
         numpy.linalg.LinAlgError: an ``S_k`` is singular or not positive definite (likewise).
     """
     K, n, m = B_d.shape
-    _validate_weights(Q_d, R_d, P_f, n, m)
+    _validate_weights(Q_d, R_d, P_f, n, m, checked_QR)
     P = np.empty((K + 1, n, n))
     P[K] = P_f
     # Per step [B_k | A_k] as one matrix C_k, so that C_k^T P_k+1 C_k + blockdiag(R_d, Q_d) holds S_k, G_k and
