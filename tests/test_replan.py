@@ -196,6 +196,43 @@ def test_discretising_on_the_moving_rows_gives_the_full_exponentials(plan: Plan)
         zoh_discretize(A, B, 0.002, moving_rows=6)
 
 
+def _tracking_of(plan: Plan, fine_s: float | None):
+    """``plan``'s tracking matrices remade from its own solution on its knots, as a replan's are, with ``fine_s``."""
+    from jumpcli.plan.planner import resample_and_riccati
+    from jumpcli.plan.srb import rotation_matrices
+    from jumpcli.plan.trajopt import TrajOptSolution
+    from jumpcli.sim.measure import robot_params
+
+    sol = TrajOptSolution(X=plan.X, forces_world_n=plan.forces_n, feet_world_m=plan.feet_m, status="", success=True,
+                          iterations=0, solve_time_ms=0.0, build_time_ms=0.0, objective=0.0, solver="")
+    return resample_and_riccati(plan.spec, plan.reference, sol, rotation_matrices(plan.reference.euler_seq, plan.X[:, 3:6]),
+                                robot_params(plan.spec.robot), t_knots_s=np.asarray(plan.t_knots_s), fine_s=fine_s)
+
+
+def test_a_replans_riccati_is_coarse_only_beyond_its_near_part(bundled_plans: dict[str, Plan]) -> None:
+    """With ``fine_s`` the recursion is tick by tick over the near part only: a near part covering the horizon gives
+    the same matrices to the bit; 40 ms of it gives, over the 20 ms a replan's plan is in use before the next takes
+    over, QP matrices within 2 % of the tick-by-tick ones (G; H within 0.5 %), and positive definite H throughout.
+    Coarse steps start only after the last change of the stance (trot_gap's)."""
+    plan = bundled_plans["forward_jump"]
+    fine = _tracking_of(plan, None)
+    assert all(np.array_equal(getattr(fine, f), getattr(_tracking_of(plan, 10.0), f)) for f in ("P", "qp_H", "qp_G"))
+    coarse = _tracking_of(plan, 0.04)
+    assert coarse.qp_H.shape == fine.qp_H.shape and coarse.qp_G.shape == fine.qp_G.shape
+    assert not np.array_equal(coarse.qp_G, fine.qp_G)
+    def rel(a: np.ndarray, b: np.ndarray) -> float:
+        return float((np.abs(a - b).max(axis=(1, 2)) / np.abs(b).max(axis=(1, 2))).max())
+    assert rel(coarse.qp_G[:10], fine.qp_G[:10]) < 0.02 and rel(coarse.qp_H[:10], fine.qp_H[:10]) < 0.005
+    np.linalg.cholesky(coarse.qp_H)
+    trot = bundled_plans["trot_gap"]
+    contact = np.asarray(trot.tracking.contact)
+    last_change_s = (np.flatnonzero(np.any(contact[1:] != contact[:-1], axis=1))[-1] + 1) * trot.tracking.ctrl_dt_s
+    assert last_change_s > 0.04
+    from_change = _tracking_of(trot, 0.0).qp_G
+    assert np.array_equal(from_change, _tracking_of(trot, float(last_change_s)).qp_G)
+    assert not np.array_equal(from_change, _tracking_of(trot, None).qp_G)      # coarse after it
+
+
 def test_the_recording_draws_each_accepted_plan_at_its_time(runs: dict[str, Rollout], plan: Plan,
                                                             tmp_path: Path) -> None:
     """`report`'s recording of a replanning rollout: the plan of the moment at each accepted replan's time,

@@ -38,6 +38,9 @@ ROTATION_MISS_TOL_DEG: float = 20.0
 # How the tracking matrices are computed (see :func:`resample_and_riccati`).
 RICCATI_METHODS: tuple[str, ...] = ("discrete", "continuous")
 DEFAULT_RICCATI: str = "discrete"
+# A replan's Riccati recursion beyond its near part (resample_and_riccati ``fine_s``) steps this many control
+# ticks at a time: 10 ms, the spacing of replans at the 100 Hz they aim at.
+COARSE_RICCATI_TICKS: int = 5
 
 
 @dataclass(frozen=True, eq=False)
@@ -417,7 +420,7 @@ def landing_tilt_weight(x_liftoff: np.ndarray, R_liftoff: np.ndarray, z_touchdow
 
 def resample_and_riccati(spec: MotionSpec, ref: Reference, sol: TrajOptSolution, R_knots: np.ndarray,
                          robot: RobotParams, ctrl_dt_s: float = CTRL_DT_S, riccati: str = DEFAULT_RICCATI,
-                         t_knots_s: np.ndarray | None = None) -> Tracking:
+                         t_knots_s: np.ndarray | None = None, fine_s: float | None = None) -> Tracking:
     """Linearly interpolate the plan at the control rate (rotations on SO(3)), then A, B, P and the QP's matrices.
 
     ``riccati`` "discrete" (the default): the error dynamics linearised at each tick's sample
@@ -431,6 +434,16 @@ def resample_and_riccati(spec: MotionSpec, ref: Reference, sol: TrajOptSolution,
     ones (a replan's remaining horizon, its first interval cut short); their span is a whole number of
     control periods. The exponentials are formed on the states that move alone (the feet's error rows of
     A and B are zero: :func:`jumpcli.plan.riccati.zoh_discretize` ``moving_rows``).
+
+    ``fine_s`` (a replan's, "discrete" only): the recursion runs tick by tick over the first ``fine_s``
+    seconds and up to the last change of the stance only (more by up to a coarse step, so that the rest
+    divides evenly: no coarse step holds a foot's touchdown or liftoff); beyond, the next replan
+    takes over before the robot gets there, and it steps :data:`COARSE_RICCATI_TICKS` ticks at a time
+    (each step's system the exact discretisation over the step of the mean of the linearisations at its
+    ends, its weights ``Q`` and ``R`` times the step). The near part's recursion starts from the coarse one's P
+    there; a far tick's QP matrices are its coarse step's first tick's one-tick ones with the coarse P held
+    from the node at or before the tick after it, and its P likewise. None (the default): tick by tick
+    throughout.
     """
     if riccati not in RICCATI_METHODS:
         raise InputError(f"--riccati: unknown method {riccati!r} (choose {', '.join(RICCATI_METHODS)})")
@@ -486,10 +499,20 @@ def resample_and_riccati(spec: MotionSpec, ref: Reference, sol: TrajOptSolution,
     if riccati == "discrete":
         # The force of tick k is held over [t_k, t_k+1] with the stance of sample k: that sample's
         # linearisation, discretised exactly over the tick.
-        A_d, B_d = zoh_discretize(A[:-1], B[:-1], ctrl_dt_s, IDX_FEET.start)
         # Foot states are uncontrollable (dp_i' = 0): P is only semidefinite there, allow rounding.
         Q_d, R_d = _discrete_weights(spec.tracking, float(ctrl_dt_s))
-        P, S, G = discrete_riccati(A_d, B_d, Q_d, R_d, P_f, psd_tol=1e-6, checked_QR=True)
+        c = COARSE_RICCATI_TICKS
+        n_far = 0
+        if fine_s is not None:
+            # Coarse steps only over the last stance (none holds a foot's touchdown or liftoff within it).
+            changes = np.flatnonzero(np.any(contact[1:] != contact[:-1], axis=1))
+            near = max(int(math.ceil(fine_s / ctrl_dt_s - 1e-9)), int(changes[-1]) + 1 if changes.size else 0)
+            n_far = (M - min(M, near)) // c
+        if n_far < 2:
+            A_d, B_d = zoh_discretize(A[:-1], B[:-1], ctrl_dt_s, IDX_FEET.start)
+            P, S, G = discrete_riccati(A_d, B_d, Q_d, R_d, P_f, psd_tol=1e-6, checked_QR=True)
+        else:
+            P, S, G = _coarse_far_riccati(spec, A, B, Q_d, R_d, P_f, ctrl_dt_s, M - n_far * c, n_far)
         qp_H = np.concatenate([S, S[-1:]])
         qp_G = np.concatenate([G, G[-1:]])
         substeps = 0
@@ -501,3 +524,40 @@ def resample_and_riccati(spec: MotionSpec, ref: Reference, sol: TrajOptSolution,
     return Tracking(ctrl_dt_s=ctrl_dt_s, t_s=t, com_pos_m=com_pos, R=R, com_vel_mps=com_vel, omega_body_radps=omega,
                     feet_m=feet, forces_n=forces, contact=contact, A=A, B=B, P=P, Q=Q, R_weight=R_w, P_final=P_f,
                     riccati_substeps=substeps, riccati=riccati, qp_H=qp_H, qp_G=qp_G)
+
+
+def _coarse_far_riccati(spec: MotionSpec, A: np.ndarray, B: np.ndarray, Q_d: np.ndarray, R_d: np.ndarray,
+                        P_f: np.ndarray, ctrl_dt_s: float, n_near: int,
+                        n_far: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`resample_and_riccati`'s recursion with ``fine_s``: tick by tick over the first ``n_near`` ticks,
+    then ``n_far`` coarse steps of :data:`COARSE_RICCATI_TICKS` ticks, each step's linearisation its first
+    tick's (a node's). ``A``, ``B`` (M+1, ...): the samples' linearisation; returns ``P`` (M+1, 24, 24),
+    ``S`` (M, 12, 12), ``G`` (M, 12, 24) as :func:`jumpcli.plan.riccati.discrete_riccati` does."""
+    c = COARSE_RICCATI_TICKS
+    M = A.shape[0] - 1
+    nodes = n_near + c * np.arange(n_far)
+    # One tick's discretisation at the near ticks and the nodes; the coarse step's at the nodes.
+    one = np.concatenate([np.arange(n_near), nodes])
+    A_d, B_d = zoh_discretize(A[one], B[one], ctrl_dt_s, IDX_FEET.start)
+    # A coarse step's system: the mean of the linearisations at its ends (second order in the step, where its
+    # start's alone is first order), discretised exactly over it.
+    A_c, B_c = zoh_discretize(0.5 * (A[nodes] + A[nodes + c]), 0.5 * (B[nodes] + B[nodes + c]), c * ctrl_dt_s,
+                              IDX_FEET.start)
+    Q_c, R_c = _discrete_weights(spec.tracking, float(c * ctrl_dt_s))
+    P_c, _, _ = discrete_riccati(A_c, B_c, Q_c, R_c, P_f, psd_tol=1e-6, checked_QR=True)
+    P_near, S_near, G_near = discrete_riccati(A_d[:n_near], B_d[:n_near], Q_d, R_d, P_c[0], psd_tol=1e-6,
+                                              checked_QR=True)
+    # A far tick k's one-step cost-to-go: its node's one-tick step, P_k+1 the coarse P held from the node at or
+    # before k + 1 (the last tick's is P_f itself, as tick by tick: P falls steeply from it over the last ticks,
+    # and the node after would give the ones before it P_f's landing weight).
+    k_far = np.arange(n_near, M + 1)
+    P_far = P_c[(k_far - n_near) // c]
+    node_of = n_near + (k_far[:-1] - n_near) // c
+    A_1, B_1 = A_d[node_of], B_d[node_of]
+    Bt_P = np.swapaxes(B_1, 1, 2) @ P_far[1:]
+    S_far = Bt_P @ B_1 + R_d
+    S_far = 0.5 * (S_far + np.swapaxes(S_far, 1, 2))
+    np.linalg.cholesky(S_far)     # LinAlgError unless every S_k is positive definite
+    G_far = Bt_P @ A_1
+    return (np.concatenate([P_near[:-1], P_far]), np.concatenate([S_near, S_far]),
+            np.concatenate([G_near, G_far]))
