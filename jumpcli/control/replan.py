@@ -22,7 +22,8 @@ as the one before is ready (the default) or every ``1 / rate_hz`` seconds:
   friction :class:`FrictionEstimator` reads once a foot slips (the NLP's and the new VBOC's ``mu``);
 
 then resamples it at 500 Hz and recomputes the linearisation and Riccati matrices for what remains
-(:func:`jumpcli.plan.planner.resample_and_riccati`) and a VBOC on them. All of that (reference, NLP,
+(:func:`jumpcli.plan.planner.resample_and_riccati`; the recursion tick by tick over the first
+:data:`FINE_RICCATI_S`, in coarser steps beyond, where the next replan takes over) and a VBOC on them. All of that (reference, NLP,
 prediction, Riccati, VBOC set-up) is timed with ``time.process_time`` (``clock`` "cpu"; or wall time, or
 nothing) and charged: the new plan is used from the first tick at least ``charged + latency_s`` after the
 replan's tick. The planner works on one replan at a time: at a fixed rate, one that would be ready only
