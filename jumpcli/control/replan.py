@@ -97,8 +97,8 @@ _FLIGHT_STEP_S: float = 0.01
 # A replan's Riccati recursion runs tick by tick over this much of its horizon, coarser beyond
 # (jumpcli.plan.planner.resample_and_riccati ``fine_s``): the next replan, started when this one is ready, takes
 # over once it is ready in turn, two replans' charged time after this one's tick (about 20 ms at the median,
-# 10 ms), and 40 ms covers replans up to 20 ms each. Tick by tick throughout where no replan is due that late
-# (the last ones: their plans are tracked to the liftoff).
+# 10 ms), and 40 ms covers replans up to 20 ms each (at a fixed rate: two periods, if longer). Tick by tick
+# throughout where no replan is due that late (the last ones: their plans are tracked to the liftoff).
 FINE_RICCATI_S: float = 0.04
 # The mass estimate is trusted (a replan plans for it) once its standard error is below this fraction of it.
 # The fit's residual holds whatever the model leaves out, so the standard error also says how well a mass
@@ -745,10 +745,12 @@ class ReplanningVBOC:
         # The flight's rotation in 10 ms RK4 steps (the plan's 2 ms agree to far below a degree; a replan is timed).
         prediction = predict_flight(spec, ref, sol, R_knots, robot, step_s=_FLIGHT_STEP_S, dt_s=dts,
                                     liftoff_time_s=float(t_knots[-1]))
-        # Coarse beyond FINE_RICCATI_S only while replans stay due that far on, to replace it.
-        later = self.replan_ticks[-1] * self._ctrl_dt_s >= t_knots[0] + FINE_RICCATI_S - 1e-9
+        # Coarse beyond FINE_RICCATI_S (at a fixed rate, two periods if longer: the next replan is due one period
+        # on and dropped unless ready within another) only while replans stay due that far on, to replace it.
+        fine_s = FINE_RICCATI_S if self.settings.as_fast_as_ready else max(FINE_RICCATI_S, 2.0 * self.period_s)
+        later = self.replan_ticks[-1] * self._ctrl_dt_s >= t_knots[0] + fine_s - 1e-9
         tracking = resample_and_riccati(spec, ref, sol, R_knots, lin_robot, riccati=self.tracking.riccati,
-                                        t_knots_s=t_knots - t_knots[0], fine_s=FINE_RICCATI_S if later else None)
+                                        t_knots_s=t_knots - t_knots[0], fine_s=fine_s if later else None)
         stats = SolverStats(solver=sol.solver, status=sol.status, success=sol.success, iterations=sol.iterations,
                             solve_time_ms=sol.solve_time_ms, build_time_ms=sol.build_time_ms, objective=sol.objective)
         plan = Plan(spec=spec, reference=ref, t_knots_s=t_knots.copy(), X=sol.X, forces_n=sol.forces_world_n,
