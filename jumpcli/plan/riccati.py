@@ -100,9 +100,10 @@ def _validate_weights(Q: np.ndarray, R: np.ndarray, P_f: np.ndarray, n: int, m: 
     if Q.shape != (n, n) or P_f.shape != (n, n) or R.shape != (m, m):
         raise ValueError(f"Riccati: expected Q, P_f ({n}, {n}) and R ({m}, {m}); got {Q.shape}, {P_f.shape}, {R.shape}")
     for name, M in (("P_f", P_f),) if checked_QR else (("Q", Q), ("P_f", P_f), ("R", R)):
-        # Exactly symmetric (the planner's diagonal weights) passes without the tolerance test.
-        if not np.isfinite(M).all() or not (np.array_equal(M, M.T) or np.allclose(
-                M, M.T, rtol=1e-10, atol=1e-12 * max(1.0, np.abs(M).max()))):
+        # Exactly symmetric (the planner's diagonal weights) passes without the tolerance test; the test is
+        # np.allclose's for finite arrays, written out (its own handling of inf and nan cost 35 us a call).
+        if not np.isfinite(M).all() or not (np.array_equal(M, M.T) or bool(np.all(
+                np.abs(M - M.T) <= 1e-12 * max(1.0, float(np.abs(M).max())) + 1e-10 * np.abs(M.T)))):
             raise ValueError(f"Riccati: {name} must be finite and symmetric")
     if not checked_QR and np.linalg.eigvalsh(R).min() <= 0.0:
         raise ValueError("Riccati: R must be positive definite")
