@@ -212,7 +212,8 @@ def _tracking_of(plan: Plan, fine_s: float | None):
 def test_a_replans_riccati_is_coarse_only_beyond_its_near_part(bundled_plans: dict[str, Plan]) -> None:
     """With ``fine_s`` the recursion is tick by tick over the near part only: a near part covering the horizon gives
     the same matrices to the bit; 40 ms of it gives, over the 20 ms a replan's plan is in use before the next takes
-    over, QP matrices within 2 % of the tick-by-tick ones (G; H within 0.5 %), and positive definite H throughout.
+    over, QP matrices within 2 % of the tick-by-tick ones (G; H within 0.5 %), and positive definite H throughout
+    (a far tick's: its coarse step's).
     Coarse steps start only after the last change of the stance (trot_gap's)."""
     plan = bundled_plans["forward_jump"]
     fine = _tracking_of(plan, None)

@@ -441,9 +441,9 @@ def resample_and_riccati(spec: MotionSpec, ref: Reference, sol: TrajOptSolution,
     takes over before the robot gets there, and it steps :data:`COARSE_RICCATI_TICKS` ticks at a time
     (each step's system the exact discretisation over the step of the mean of the linearisations at its
     ends, its weights ``Q`` and ``R`` times the step). The near part's recursion starts from the coarse one's P
-    there; a far tick's QP matrices are its coarse step's first tick's one-tick ones with the coarse P held
-    from the node at or before the tick after it, and its P likewise. None (the default): tick by tick
-    throughout.
+    there; a far tick's QP matrices are its coarse step's (the cost-to-go of a force held over the step:
+    only a next replan that fails leaves the robot there), its P the one at the step's start.
+    None (the default): tick by tick throughout.
     """
     if riccati not in RICCATI_METHODS:
         raise InputError(f"--riccati: unknown method {riccati!r} (choose {', '.join(RICCATI_METHODS)})")
@@ -530,34 +530,19 @@ def _coarse_far_riccati(spec: MotionSpec, A: np.ndarray, B: np.ndarray, Q_d: np.
                         P_f: np.ndarray, ctrl_dt_s: float, n_near: int,
                         n_far: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`resample_and_riccati`'s recursion with ``fine_s``: tick by tick over the first ``n_near`` ticks,
-    then ``n_far`` coarse steps of :data:`COARSE_RICCATI_TICKS` ticks, each step's linearisation its first
-    tick's (a node's). ``A``, ``B`` (M+1, ...): the samples' linearisation; returns ``P`` (M+1, 24, 24),
-    ``S`` (M, 12, 12), ``G`` (M, 12, 24) as :func:`jumpcli.plan.riccati.discrete_riccati` does."""
+    then ``n_far`` coarse steps of :data:`COARSE_RICCATI_TICKS` ticks. ``A``, ``B`` (M+1, ...): the samples'
+    linearisation; returns ``P`` (M+1, 24, 24), ``S`` (M, 12, 12), ``G`` (M, 12, 24) as
+    :func:`jumpcli.plan.riccati.discrete_riccati` does, a far tick's ``S`` and ``G`` its coarse step's (the
+    cost-to-go of a force held over the step) and its ``P`` the one at the step's start."""
     c = COARSE_RICCATI_TICKS
-    M = A.shape[0] - 1
     nodes = n_near + c * np.arange(n_far)
-    # One tick's discretisation at the near ticks and the nodes; the coarse step's at the nodes.
-    one = np.concatenate([np.arange(n_near), nodes])
-    A_d, B_d = zoh_discretize(A[one], B[one], ctrl_dt_s, IDX_FEET.start)
     # A coarse step's system: the mean of the linearisations at its ends (second order in the step, where its
     # start's alone is first order), discretised exactly over it.
     A_c, B_c = zoh_discretize(0.5 * (A[nodes] + A[nodes + c]), 0.5 * (B[nodes] + B[nodes + c]), c * ctrl_dt_s,
                               IDX_FEET.start)
     Q_c, R_c = _discrete_weights(spec.tracking, float(c * ctrl_dt_s))
-    P_c, _, _ = discrete_riccati(A_c, B_c, Q_c, R_c, P_f, psd_tol=1e-6, checked_QR=True)
-    P_near, S_near, G_near = discrete_riccati(A_d[:n_near], B_d[:n_near], Q_d, R_d, P_c[0], psd_tol=1e-6,
-                                              checked_QR=True)
-    # A far tick k's one-step cost-to-go: its node's one-tick step, P_k+1 the coarse P held from the node at or
-    # before k + 1 (the last tick's is P_f itself, as tick by tick: P falls steeply from it over the last ticks,
-    # and the node after would give the ones before it P_f's landing weight).
-    k_far = np.arange(n_near, M + 1)
-    P_far = P_c[(k_far - n_near) // c]
-    node_of = n_near + (k_far[:-1] - n_near) // c
-    A_1, B_1 = A_d[node_of], B_d[node_of]
-    Bt_P = np.swapaxes(B_1, 1, 2) @ P_far[1:]
-    S_far = Bt_P @ B_1 + R_d
-    S_far = 0.5 * (S_far + np.swapaxes(S_far, 1, 2))
-    np.linalg.cholesky(S_far)     # LinAlgError unless every S_k is positive definite
-    G_far = Bt_P @ A_1
-    return (np.concatenate([P_near[:-1], P_far]), np.concatenate([S_near, S_far]),
-            np.concatenate([G_near, G_far]))
+    P_c, S_c, G_c = discrete_riccati(A_c, B_c, Q_c, R_c, P_f, psd_tol=1e-6, checked_QR=True)
+    A_d, B_d = zoh_discretize(A[:n_near], B[:n_near], ctrl_dt_s, IDX_FEET.start)
+    P_near, S_near, G_near = discrete_riccati(A_d, B_d, Q_d, R_d, P_c[0], psd_tol=1e-6, checked_QR=True)
+    return (np.concatenate([P_near[:-1], np.repeat(P_c[:-1], c, axis=0), P_c[-1:]]),
+            np.concatenate([S_near, np.repeat(S_c, c, axis=0)]), np.concatenate([G_near, np.repeat(G_c, c, axis=0)]))
