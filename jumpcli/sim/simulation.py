@@ -600,19 +600,9 @@ class Simulation:
                 mujoco.mj_contactForce(self.model, d, i, wrench)
                 forces[k] += sign * con.frame[i].reshape(3, 3).T @ wrench[:3]
             return forces
-        # Elliptic cone: mj_contactForce is efc_force[adr:adr + 3], read here in one pass. Plain
-        # float arithmetic on a handful of contacts beats numpy's per-call cost.
-        frames, efc = con.frame.tolist(), d.efc_force.tolist()
-        rows = [[0.0, 0.0, 0.0] for _ in range(N_FEET)]
-        for i, k, sign, adr, _, _ in found:
-            fn, f1, f2 = sign * efc[adr], sign * efc[adr + 1], sign * efc[adr + 2]
-            # frame rows are the contact axes (normal, tangent 1, tangent 2) in world coordinates.
-            n0, n1, n2, a0, a1, a2, b0, b1, b2 = frames[i]
-            row = rows[k]
-            row[0] += n0 * fn + a0 * f1 + b0 * f2
-            row[1] += n1 * fn + a1 * f1 + b1 * f2
-            row[2] += n2 * fn + a2 * f1 + b2 * f2
-        return np.array(rows)
+        # Elliptic cone: mj_contactForce is efc_force[adr:adr + 3]; the rollout's recording reads the same
+        # arithmetic for many ticks at once (contact_forces_from_snapshots), this tick's alone here.
+        return contact_forces_from_snapshots([self.contact_force_snapshot()])[0]
 
     def contact_force_snapshot(self) -> ContactForceSnapshot:
         """What :meth:`contact_forces_world` reads now, kept to be turned into forces later, many ticks at
