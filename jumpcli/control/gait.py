@@ -63,7 +63,6 @@ composes its public methods.
 from __future__ import annotations
 
 import math
-import sys
 import time
 import dataclasses
 from dataclasses import dataclass, fields
@@ -74,7 +73,7 @@ import osqp
 import scipy.sparse as sparse
 
 from jumpcli.constants import CTRL_DT_S, GRAVITY_MPS2, N_FEET, N_JOINTS
-from jumpcli.control.takeoff import osqp_calls
+from jumpcli.control.takeoff import OsqpOutputToStderr, osqp_calls
 from jumpcli.errors import InputError, SimulationError, SolverError, check_range
 from jumpcli.robots.params import RobotParams
 from jumpcli.sim.simulation import MeasuredState, Simulation
@@ -125,20 +124,6 @@ _OSQP_INFTY = float(osqp.constant("OSQP_INFTY"))
 # for a bent leg), decisive only near a straight leg.
 _DLS_DAMPING = 1e-4
 
-
-
-class _OsqpOutputToStderr:
-    """``with _OsqpOutputToStderr():`` around OSQP calls: osqp 1.x prints some messages to
-    ``sys.stdout`` despite ``verbose=False``, and the CLI's stdout carries JSON only (the
-    same guard as :mod:`jumpcli.control.takeoff`')."""
-
-    __slots__ = ("_stdout",)
-
-    def __enter__(self) -> None:
-        self._stdout, sys.stdout = sys.stdout, sys.stderr
-
-    def __exit__(self, *exc_info: object) -> None:
-        sys.stdout = self._stdout
 
 
 # --------------------------------------------------------------------------- parameters
@@ -638,7 +623,7 @@ class ConvexMPC:
         u_ref = np.zeros((N, N_FEET, 3))
         u_ref[..., 2] = np.where(stance, m * GRAVITY_MPS2 / n_st, 0.0)
         q = np.concatenate([(-2.0 * self.Q * x_ref).ravel(), (-2.0 * self.r_weight * s * u_ref).ravel()])
-        with _OsqpOutputToStderr():
+        with OsqpOutputToStderr():
             if self._solver is None:
                 self._setup(Ax, q)
             else:

@@ -67,6 +67,7 @@ __all__ = [
     "time_ticks",
     "DEFAULT_NORMAL_BAND_FRACTION",
     "ROWS_PER_FOOT",
+    "OsqpOutputToStderr",
     "osqp_calls",
 ]
 
@@ -115,8 +116,8 @@ class _StderrSink:
 _STDERR_SINK = _StderrSink()
 
 
-class _OsqpOutputToStderr:
-    """``with _OsqpOutputToStderr():`` around every OSQP call. osqp 1.1.3 writes through
+class OsqpOutputToStderr:
+    """``with OsqpOutputToStderr():`` around every OSQP call. osqp 1.1.3 writes through
     ``PySys_WriteStdout``, i.e. to ``sys.stdout`` ("Polishing not needed ..." despite
     ``verbose=False``, data-validation errors), and the CLI's stdout carries JSON only.
     One instance per ``with`` (nesting is fine); costs about 0.3 us. Other threads' writes to
@@ -539,7 +540,7 @@ class VBOCController:
         P_qp.data = self._P_x[0].copy()       # explicit zeros kept: the pattern never changes
         try:
             free = np.full(TORQUE_ROWS_PER_FOOT * N_FEET, _OSQP_INFTY)
-            with _OsqpOutputToStderr():
+            with OsqpOutputToStderr():
                 self._solver.setup(P_qp, np.zeros(N_CONTROL), self._A_qp,
                                    np.concatenate([self._lu_stance[0, 0].ravel(), -free]),
                                    np.concatenate([self._lu_stance[0, 1].ravel(), free]), **settings.osqp_kwargs())
@@ -611,7 +612,7 @@ class VBOCController:
 
         After a reset the same tick sequence gives bit-identical commands.
         """
-        with _OsqpOutputToStderr():
+        with OsqpOutputToStderr():
             self._osqp.update_rho(self._rho0)
             self._osqp.warm_start(self._x0, self._y0)
 
@@ -677,7 +678,7 @@ class VBOCController:
             A_x = self._A_x
             A_x[self._A_tau_index] = torque_block.reshape(N_FEET, 9)
         solver = self._osqp
-        with _OsqpOutputToStderr():
+        with OsqpOutputToStderr():
             # _P_k < 0: the workspace holds another VBOC's P (take_qp).
             P_new = k != self._P_k and (self._P_varies or self._P_k < 0)
             if P_new or A_x is not None:
