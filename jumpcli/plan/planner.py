@@ -23,8 +23,8 @@ from jumpcli.errors import InfeasibleError, InputError, SolverError
 from jumpcli.plan.linearize import IDX_FEET, N_CONTROL, linearize_trajectory
 from jumpcli.plan.motion import MotionSpec, TrackingWeights
 from jumpcli.plan.reference import Reference, StartState, build_reference
-from jumpcli.plan.riccati import (check_weights, discrete_riccati, expm_batched, integrate_riccati,
-                                  piecewise_linear_ab, suggest_substeps, zoh_discretize)
+from jumpcli.plan.riccati import (check_weights, expm_batched, integrate_riccati, piecewise_linear_ab,
+                                  suggest_substeps, zoh_riccati)
 from jumpcli.robots.params import RobotParams
 from jumpcli.sim.measure import robot_params
 from jumpcli.plan.srb import rotation_matrices
@@ -509,8 +509,8 @@ def resample_and_riccati(spec: MotionSpec, ref: Reference, sol: TrajOptSolution,
             near = max(int(math.ceil(fine_s / ctrl_dt_s - 1e-9)), int(changes[-1]) + 1 if changes.size else 0)
             n_far = (M - min(M, near)) // c
         if n_far < 2:
-            A_d, B_d = zoh_discretize(A[:-1], B[:-1], ctrl_dt_s, IDX_FEET.start)
-            P, S, G = discrete_riccati(A_d, B_d, Q_d, R_d, P_f, psd_tol=1e-6, checked_QR=True)
+            P, S, G = zoh_riccati(A[:-1], B[:-1], ctrl_dt_s, IDX_FEET.start, Q_d, R_d, P_f, psd_tol=1e-6,
+                                  checked_QR=True)
         else:
             P, S, G = _coarse_far_riccati(spec, A, B, Q_d, R_d, P_f, ctrl_dt_s, M - n_far * c, n_far)
         qp_H = np.concatenate([S, S[-1:]])
@@ -538,11 +538,10 @@ def _coarse_far_riccati(spec: MotionSpec, A: np.ndarray, B: np.ndarray, Q_d: np.
     nodes = n_near + c * np.arange(n_far)
     # A coarse step's system: the mean of the linearisations at its ends (second order in the step, where its
     # start's alone is first order), discretised exactly over it.
-    A_c, B_c = zoh_discretize(0.5 * (A[nodes] + A[nodes + c]), 0.5 * (B[nodes] + B[nodes + c]), c * ctrl_dt_s,
-                              IDX_FEET.start)
     Q_c, R_c = _discrete_weights(spec.tracking, float(c * ctrl_dt_s))
-    P_c, S_c, G_c = discrete_riccati(A_c, B_c, Q_c, R_c, P_f, psd_tol=1e-6, checked_QR=True)
-    A_d, B_d = zoh_discretize(A[:n_near], B[:n_near], ctrl_dt_s, IDX_FEET.start)
-    P_near, S_near, G_near = discrete_riccati(A_d, B_d, Q_d, R_d, P_c[0], psd_tol=1e-6, checked_QR=True)
+    P_c, S_c, G_c = zoh_riccati(0.5 * (A[nodes] + A[nodes + c]), 0.5 * (B[nodes] + B[nodes + c]), c * ctrl_dt_s,
+                                IDX_FEET.start, Q_c, R_c, P_f, psd_tol=1e-6, checked_QR=True)
+    P_near, S_near, G_near = zoh_riccati(A[:n_near], B[:n_near], ctrl_dt_s, IDX_FEET.start, Q_d, R_d, P_c[0],
+                                         psd_tol=1e-6, checked_QR=True)
     return (np.concatenate([P_near[:-1], np.repeat(P_c[:-1], c, axis=0), P_c[-1:]]),
             np.concatenate([S_near, np.repeat(S_c, c, axis=0)]), np.concatenate([G_near, np.repeat(G_c, c, axis=0)]))

@@ -57,6 +57,7 @@ is computed before the loop, in batches over the grid:
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Callable
 
 import numpy as np
@@ -68,6 +69,7 @@ __all__ = [
     "check_weights",
     "discrete_riccati",
     "expm_batched",
+    "zoh_riccati",
     "integrate_riccati",
     "zoh_discretize",
     "lqr_gain",
@@ -90,6 +92,24 @@ _DEFAULT_PSD_TOL = 1e-8
 _CHOLESKY_CERTIFICATE_MARGIN = 4.0
 # RK4 nodes and midpoints whose [A | G] are precomputed at once (bounds the memory).
 _NODES_PER_BLOCK = 2048
+# Matrices per batched Cholesky factorisation of the PSD check: its (fresh) output stays below glibc's default
+# 128 KiB mmap threshold (16 x 24 x 24 float64 = 72 KiB), so it comes from memory already mapped.
+_PSD_BLOCK = 16
+
+_scratch_buffers = threading.local()
+
+
+def _scratch(name: str, shape: tuple[int, ...]) -> np.ndarray:
+    """A float64 array of ``shape`` for a temporary, its contents undefined, reused by this thread from call to call
+    (grown when a call needs more). Why: a plan's recursion works through a few MB of per-tick temporaries, and
+    arrays that size are fresh memory from the system on every call (glibc maps them anew), whose page faults
+    on first touch cost about as much as the arithmetic. Never returned: every result is an array of its own."""
+    size = math.prod(shape)
+    buf = getattr(_scratch_buffers, name, None)
+    if buf is None or buf.size < size:
+        buf = np.empty(size)
+        setattr(_scratch_buffers, name, buf)
+    return buf[:size].reshape(shape)
 
 
 def _validate_weights(Q: np.ndarray, R: np.ndarray, P_f: np.ndarray, n: int, m: int,
@@ -138,10 +158,12 @@ def _psd_failures(Ps: np.ndarray, tol: float) -> np.ndarray:
     if tol >= _CHOLESKY_CERTIFICATE_MARGIN * n ** 3 * np.finfo(float).eps:
         diag = np.abs(np.diagonal(Ps, axis1=-2, axis2=-1)).max(axis=-1)
         shift = 0.5 * tol * np.maximum(1.0, diag)
-        shifted = Ps.copy()
+        shifted = _scratch("psd", Ps.shape)
+        np.copyto(shifted, Ps)
         shifted.reshape(Ps.shape[0], n * n)[:, ::n + 1] += shift[:, None]     # P + c I, the diagonal alone touched
         try:
-            np.linalg.cholesky(shifted)
+            for lo in range(0, Ps.shape[0], _PSD_BLOCK):
+                np.linalg.cholesky(shifted[lo:lo + _PSD_BLOCK])
             return np.zeros(0, dtype=int)
         except np.linalg.LinAlgError:
             pass
@@ -594,44 +616,52 @@ def expm_top_rows(M: np.ndarray, r: int) -> np.ndarray:
     return _expm_of_top_rows(np.asarray(M, dtype=float)[..., :r, :])
 
 
-def _expm_of_top_rows(top: np.ndarray) -> np.ndarray:
+def _expm_of_top_rows(top: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     """The top rows (..., r, n) of ``exp([[F, H], [0, 0]])`` from ``top = [F, H]`` (..., r, n), ``F`` square.
 
     :func:`expm_batched`'s scaling (the 1-norm to at most 0.5; the zero rows add nothing to it), degree (12)
     and squaring, on ``F`` alone: the exponential's top rows are ``[E, Phi H]`` with ``E = I + F Phi`` and
     ``Phi = sum_k=0..11 F^k / (k + 1)!`` (by Horner: one product a degree), and squaring
     ``[[E, Psi H], [0, I]]`` gives ``[[E^2, (E Psi + Psi) H], [0, I]]``; ``H`` enters by one product at the
-    end. The same matrices to rounding as the whole exponential, at a fraction of the work.
+    end. The same matrices to rounding as the whole exponential, at a fraction of the work. ``out`` (the shape of
+    ``top``): where to write the result (default a new array); the temporaries are scratch arrays
+    (:func:`_scratch`), every product written into one.
     """
     r = top.shape[-2]
     norm = np.abs(top).sum(axis=-2).max(axis=-1)
     s = np.maximum(0, np.ceil(np.log2(np.maximum(norm, 1e-300) / 0.5))).astype(int)
     s_max = int(s.max()) if s.size else 0
-    X = top * (0.5 ** s)[..., None, None]
-    F = np.ascontiguousarray(X[..., :r])
+    X = np.multiply(top, (0.5 ** s)[..., None, None], out=_scratch("expm_X", top.shape))
+    F = _scratch("expm_F", top.shape[:-1] + (r,))
+    np.copyto(F, X[..., :r])
     flat = F.shape[:-2] + (r * r,)
 
     def add_to_diagonal(E: np.ndarray, c: float) -> None:
         E.reshape(flat)[..., ::r + 1] += c
 
-    Phi = np.zeros_like(F)
+    # Four (..., r, r) scratch arrays the products are written into, in turn.
+    Phi, spare, E, spare_E = (_scratch(f"expm_{i}", F.shape) for i in range(4))
+    Phi[...] = 0.0
     add_to_diagonal(Phi, 1.0 / math.factorial(12))
     for k in range(11, 0, -1):
-        Phi = F @ Phi
+        Phi, spare = np.matmul(F, Phi, out=spare), Phi
         add_to_diagonal(Phi, 1.0 / math.factorial(k))
-    E = F @ Phi
+    np.matmul(F, Phi, out=E)
     add_to_diagonal(E, 1.0)
     Psi = Phi
     for j in range(s_max):
         sq = s > j
+        EPsi = np.matmul(E, Psi, out=spare)
+        EPsi += Psi
         if sq.all():
-            Psi = E @ Psi + Psi
-            E = E @ E
+            Psi, spare = EPsi, Psi
+            E, spare_E = np.matmul(E, E, out=spare_E), E
         else:
             w = sq[..., None, None]
-            Psi = np.where(w, E @ Psi + Psi, Psi)
-            E = np.where(w, E @ E, E)
-    out = np.empty_like(X)
+            np.copyto(Psi, EPsi, where=w)
+            np.copyto(E, np.matmul(E, E, out=spare_E), where=w)
+    if out is None:
+        out = np.empty_like(X)
     out[..., :r] = E
     np.matmul(Psi, X[..., r:], out=out[..., r:])
     return out
@@ -664,15 +694,25 @@ def zoh_discretize(A: np.ndarray, B: np.ndarray, dt_s: float,
         E = expm_batched(blk)
         return np.ascontiguousarray(E[:, :n, :n]), np.ascontiguousarray(E[:, :n, n:])
     r = int(moving_rows)
-    if A[:, r:].any() or B[:, r:].any():
-        raise ValueError(f"zoh_discretize: moving_rows {r}, but rows from it on are not zero")
-    top = _expm_of_top_rows(np.concatenate([A[:, :r], B[:, :r]], axis=2) * dt_s)
+    top = _zoh_top_rows(A, B, dt_s, r)
     A_d = np.zeros((K, n, n))
     A_d[:, :r] = top[:, :, :n]
     A_d[:, r:, r:] = np.eye(n - r)
     B_d = np.zeros((K, n, m))
     B_d[:, :r] = top[:, :, n:]
     return A_d, B_d
+
+
+def _zoh_top_rows(A: np.ndarray, B: np.ndarray, dt_s: float, r: int, out: np.ndarray | None = None) -> np.ndarray:
+    """The top ``r`` rows (K, r, n + m) ``[A_d | B_d]`` of :func:`zoh_discretize`'s exponentials, ``A`` (K, n, n)
+    and ``B`` (K, n, m) zero from row ``r`` on (ValueError otherwise); written into ``out`` if given."""
+    if A[:, r:].any() or B[:, r:].any():
+        raise ValueError(f"zoh_discretize: moving_rows {r}, but rows from it on are not zero")
+    K, n, m = B.shape
+    top = _scratch("zoh_top", (K, r, n + m))
+    np.concatenate([A[:, :r], B[:, :r]], axis=2, out=top)
+    top *= dt_s
+    return _expm_of_top_rows(top, out=out)
 
 
 def _lu_solve_gufunc():
@@ -722,19 +762,57 @@ def discrete_riccati(A_d: np.ndarray, B_d: np.ndarray, Q_d: np.ndarray, R_d: np.
     """
     K, n, m = B_d.shape
     _validate_weights(Q_d, R_d, P_f, n, m, checked_QR)
+    # Per step [B_k | A_k] as one matrix C_k (see _riccati_recursion).
+    C = _scratch("C", (K, n, m + n))
+    np.concatenate([B_d, A_d], axis=2, out=C)
+    return _riccati_recursion(C, m, Q_d, R_d, P_f, psd_tol)
+
+
+def zoh_riccati(A: np.ndarray, B: np.ndarray, dt_s: float, moving_rows: int, Q_d: np.ndarray, R_d: np.ndarray,
+                P_f: np.ndarray, psd_tol: float = _DEFAULT_PSD_TOL,
+                checked_QR: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`discrete_riccati` of :func:`zoh_discretize` ``(A, B, dt_s, moving_rows)``: the same ``P``, ``S``,
+    ``G`` to the bit, without forming the sampled system's ``A_d`` (K, n, n) and ``B_d`` (K, n, m) apart: the
+    recursion's per-step matrix ``[B_d | A_d]`` is written from the exponentials' top rows directly (its
+    rows from ``moving_rows`` on are ``[0 | 0 I]``).
+
+    Args:
+        A: (K, n, n), B: (K, n, m): the continuous system per step, zero from row ``moving_rows`` on [1/s].
+        dt_s, moving_rows: as :func:`zoh_discretize`'s; the rest as :func:`discrete_riccati`'s.
+
+    Raises:
+        ValueError: a row from ``moving_rows`` on is not zero; the rest as :func:`discrete_riccati`.
+    """
+    K, n, m = B.shape
+    r = int(moving_rows)
+    _validate_weights(Q_d, R_d, P_f, n, m, checked_QR)
+    top = _zoh_top_rows(A, B, dt_s, r, out=_scratch("zoh_rows", (K, r, n + m)))
+    C = _scratch("C", (K, n, m + n))
+    C[:, :r, :m] = top[:, :, n:]
+    C[:, :r, m:] = top[:, :, :n]
+    C[:, r:] = 0.0
+    C.reshape(K, n * (m + n))[:, r * (m + n) + m + r::m + n + 1] = 1.0      # the resting rows' identity
+    return _riccati_recursion(C, m, Q_d, R_d, P_f, psd_tol)
+
+
+def _riccati_recursion(C: np.ndarray, m: int, Q_d: np.ndarray, R_d: np.ndarray, P_f: np.ndarray,
+                       psd_tol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`discrete_riccati`'s recursion and checks from ``C`` (K, n, m + n), step k's ``[B_k | A_k]``, the
+    weights already validated."""
+    K, n = C.shape[0], C.shape[1]
     P = np.empty((K + 1, n, n))
     P[K] = P_f
-    # Per step [B_k | A_k] as one matrix C_k, so that C_k^T P_k+1 C_k + blockdiag(R_d, Q_d) holds S_k, G_k and
-    # A^T P A + Q_d from two products and one addition, written into the stack MM; S_k^-1 G_k from one LU
-    # solve. The recursion's cost is numpy's per-call overhead, not arithmetic: every array the loop touches
-    # is a view made before it, every result written in place (the same operations, in the same order, as
-    # forming each product anew: the same P to the bit).
-    C = np.concatenate([B_d, A_d], axis=2)
-    Ct = np.ascontiguousarray(np.swapaxes(C, 1, 2))
+    # C_k^T P_k+1 C_k + blockdiag(R_d, Q_d) holds S_k, G_k and A^T P A + Q_d from two products and one addition,
+    # written into the stack MM; S_k^-1 G_k from one LU solve. The recursion's cost is numpy's per-call overhead,
+    # not arithmetic: every array the loop touches is a view made before it, every result written in place (the
+    # same operations, in the same order, as forming each product anew: the same P to the bit), the temporaries
+    # in reused scratch arrays (:func:`_scratch`).
+    Ct = _scratch("Ct", (K, m + n, n))
+    np.copyto(Ct, np.swapaxes(C, 1, 2))
     W = np.zeros((m + n, m + n))
     W[:m, :m] = R_d
     W[m:, m:] = Q_d
-    MM = np.empty((K, m + n, m + n))
+    MM = _scratch("MM", (K, m + n, m + n))
     S_views, G_views, AtPA_views = list(MM[:, :m, :m]), list(MM[:, :m, m:]), list(MM[:, m:, m:])
     Gt_views = [g.T for g in G_views]
     M_views, C_views, Ct_views, P_views = list(MM), list(C), list(Ct), list(P)
