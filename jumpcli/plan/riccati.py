@@ -716,14 +716,14 @@ def _zoh_top_rows(A: np.ndarray, B: np.ndarray, dt_s: float, r: int, out: np.nda
 
 
 def _lu_solve_gufunc():
-    """``solve(a, b)`` for float64 stacks: numpy's LAPACK gufunc behind :func:`numpy.linalg.solve` called directly
-    (the same LU solve, the same result to the bit) when this numpy has it where numpy 1.26-2.x keep it, else
+    """``solve(a, b, out)`` for float64 stacks, written into ``out``: numpy's LAPACK gufunc behind
+    :func:`numpy.linalg.solve` called directly (the same LU solve, the same result to the bit) when this numpy has it where numpy 1.26-2.x keep it, else
     :func:`numpy.linalg.solve`. The wrapper's checks and error state cost about 4 us a call, a third of a
     Riccati step; a singular matrix then gives non-finite entries instead of LinAlgError."""
     gufunc = getattr(getattr(np.linalg, "_umath_linalg", None), "solve", None)
     if gufunc is None:
-        return np.linalg.solve
-    return lambda a, b: gufunc(a, b, signature="dd->d")
+        return lambda a, b, out: np.copyto(out, np.linalg.solve(a, b))
+    return lambda a, b, out: gufunc(a, b, out=out, signature="dd->d")
 
 
 _solve = _lu_solve_gufunc()
@@ -817,7 +817,10 @@ def _riccati_recursion(C: np.ndarray, m: int, Q_d: np.ndarray, R_d: np.ndarray, 
     Gt_views = [g.T for g in G_views]
     M_views, C_views, Ct_views, P_views = list(MM), list(C), list(Ct), list(P)
     PC = np.empty((n, m + n))
+    X = np.empty((m, n))          # S_k^-1 G_k
+    Y = np.empty((n, n))          # G_k^T S_k^-1 G_k
     Pk = np.empty((n, n))
+    Pk_T = Pk.T
     matmul, add, subtract, multiply = np.matmul, np.add, np.subtract, np.multiply
     Pn = P_views[K]
     # A singular S_k gives non-finite entries (checked after the loop) rather than raising in it.
@@ -827,9 +830,11 @@ def _riccati_recursion(C: np.ndarray, m: int, Q_d: np.ndarray, R_d: np.ndarray, 
             Mk = M_views[k]
             matmul(Ct_views[k], PC, out=Mk)
             add(Mk, W, out=Mk)
-            subtract(AtPA_views[k], Gt_views[k] @ _solve(S_views[k], G_views[k]), out=Pk)
+            _solve(S_views[k], G_views[k], X)
+            matmul(Gt_views[k], X, out=Y)
+            subtract(AtPA_views[k], Y, out=Pk)
             Pn = P_views[k]
-            add(Pk, Pk.T, out=Pn)
+            add(Pk, Pk_T, out=Pn)
             multiply(Pn, 0.5, out=Pn)
     S = MM[:, :m, :m]
     G = np.ascontiguousarray(MM[:, :m, m:])
