@@ -718,8 +718,9 @@ def _zoh_top_rows(A: np.ndarray, B: np.ndarray, dt_s: float, r: int, out: np.nda
 def _lu_solve_gufunc():
     """``solve(a, b, out)`` for float64 stacks, written into ``out``: numpy's LAPACK gufunc behind
     :func:`numpy.linalg.solve` called directly (the same LU solve, the same result to the bit) when this numpy
-    has it where numpy 1.26-2.x keep it, else :func:`numpy.linalg.solve`. The wrapper's checks and error state cost about 4 us a call, a third of a
-    Riccati step; a singular matrix then gives non-finite entries instead of LinAlgError."""
+    has it where numpy 1.26-2.x keep it, else :func:`numpy.linalg.solve`. The wrapper's checks and error state
+    cost about 4 us a call, a third of a Riccati step; a singular matrix then gives non-finite entries instead of
+    LinAlgError."""
     gufunc = getattr(getattr(np.linalg, "_umath_linalg", None), "solve", None)
     if gufunc is None:
         return lambda a, b, out: np.copyto(out, np.linalg.solve(a, b))
