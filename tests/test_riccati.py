@@ -447,15 +447,25 @@ def test_discrete_long_horizon_converges_to_scipys_dare(seed: int) -> None:
     _assert_finite_symmetric_psd(P)
 
 
-def test_discrete_recursion_is_the_batch_least_squares_optimum() -> None:
+@pytest.mark.parametrize("weights", ["definite", "semidefinite"])
+@pytest.mark.parametrize("steps", ["cholesky", "lu"])
+def test_discrete_recursion_is_the_batch_least_squares_optimum(weights, steps, monkeypatch) -> None:
     """On a random time-varying system the recursion's cost-to-go s0^T P_0 s0 and first command -S_0^-1 G_0 s0
-    equal the optimum of the whole finite-horizon problem written out and minimised as one quadratic in u."""
+    equal the optimum of the whole finite-horizon problem written out and minimised as one quadratic in u: with
+    ``Q`` and ``P_f`` positive definite and with ``Q`` of rank 1 and ``P_f = 0`` (``P`` singular at the end: its
+    Cholesky steps fail there and the LU ones take over), by either kind of step."""
+    import jumpcli.plan.riccati as riccati
+
+    if steps == "lu":
+        monkeypatch.setattr(riccati, "_cholesky_steps", lambda *args: False)
     rng = np.random.default_rng(7)
     n, m, N = 4, 2, 9
     A = np.eye(n) + 0.1 * rng.normal(size=(N, n, n))
     B = 0.1 * rng.normal(size=(N, n, m))
     Lq, Lf = rng.normal(size=(n, n)), rng.normal(size=(n, n))
     Q, P_f, R = Lq @ Lq.T, Lf @ Lf.T, np.diag(rng.uniform(0.2, 1.0, size=m))
+    if weights == "semidefinite":
+        Q, P_f = np.outer(Lq[0], Lq[0]), np.zeros((n, n))
     P, S, G = discrete_riccati(A, B, Q, R, P_f)
     # s = Phi s0 + Gamma u over knots 0..N; cost sum_k s_k^T Q s_k (k < N) + s_N^T P_f s_N + sum u_k^T R u_k.
     Phi = np.zeros(((N + 1) * n, n))

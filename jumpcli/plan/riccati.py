@@ -796,24 +796,62 @@ def zoh_riccati(A: np.ndarray, B: np.ndarray, dt_s: float, moving_rows: int, Q_d
     return _riccati_recursion(C, m, Q_d, R_d, P_f, psd_tol)
 
 
-def _riccati_recursion(C: np.ndarray, m: int, Q_d: np.ndarray, R_d: np.ndarray, P_f: np.ndarray,
-                       psd_tol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`discrete_riccati`'s recursion and checks from ``C`` (K, n, m + n), step k's ``[B_k | A_k]``, the
-    weights already validated."""
-    K, n = C.shape[0], C.shape[1]
-    P = np.empty((K + 1, n, n))
-    P[K] = P_f
-    # C_k^T P_k+1 C_k + blockdiag(R_d, Q_d) holds S_k, G_k and A^T P A + Q_d from two products and one addition,
-    # written into the stack MM; S_k^-1 G_k from one LU solve. The recursion's cost is numpy's per-call overhead,
-    # not arithmetic: every array the loop touches is a view made before it, every result written in place (the
-    # same operations, in the same order, as forming each product anew: the same P to the bit), the temporaries
-    # in reused scratch arrays (:func:`_scratch`).
-    Ct = _scratch("Ct", (K, m + n, n))
-    np.copyto(Ct, np.swapaxes(C, 1, 2))
-    W = np.zeros((m + n, m + n))
-    W[:m, :m] = R_d
-    W[m:, m:] = Q_d
-    MM = _scratch("MM", (K, m + n, m + n))
+def _cholesky_lower_gufunc():
+    """``cholesky(a, out)``: the lower Cholesky factor of a float64 matrix (from its lower triangle) into ``out``,
+    non-finite where ``a`` is not positive definite: numpy's LAPACK gufunc behind :func:`numpy.linalg.cholesky`
+    called directly, as :func:`_lu_solve_gufunc`, else the wrapper."""
+    gufunc = getattr(getattr(np.linalg, "_umath_linalg", None), "cholesky_lo", None)
+    if gufunc is None:
+        def wrapped(a: np.ndarray, out: np.ndarray) -> None:
+            try:
+                np.copyto(out, np.linalg.cholesky(a))
+            except np.linalg.LinAlgError:
+                out[...] = np.nan
+        return wrapped
+    return lambda a, out: gufunc(a, out=out, signature="d->d")
+
+
+_cholesky_lower = _cholesky_lower_gufunc()
+
+
+def _cholesky_steps(P: np.ndarray, MM: np.ndarray, C: np.ndarray, Ct: np.ndarray, W: np.ndarray, m: int) -> bool:
+    """:func:`_riccati_recursion`'s steps by Cholesky factorisations, ``P`` (K+1, n, n) from ``P[K]`` down and
+    ``MM`` (K, m+n, m+n) written; False (``P`` then not finite) where one failed.
+
+    The recursion's cost is numpy's per-call overhead, not arithmetic: every array the loop touches is a view made
+    before it, every result written in place. ``P_k = L_22 L_22^T`` is numpy's product of a matrix with its own
+    transpose, a symmetric rank-k update (exactly symmetric); a numpy that did otherwise has the stack symmetrised
+    at the end."""
+    K = C.shape[0]
+    M_views, MT_views, C_views, Ct_views, P_views = list(MM), [x.T for x in MM], list(C), list(Ct), list(P)
+    n = P.shape[-1]
+    PC = np.empty((n, m + n))
+    L = np.empty((m + n, m + n))
+    L22 = L[m:, m:]
+    L22_T = L22.T
+    matmul, add, cholesky = np.matmul, np.add, _cholesky_lower
+    Pn = P_views[K]
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore", under="ignore"):
+        for k in range(K - 1, -1, -1):
+            matmul(Pn, C_views[k], out=PC)
+            Mk = M_views[k]
+            matmul(Ct_views[k], PC, out=Mk)
+            add(Mk, W, out=Mk)
+            cholesky(MT_views[k], L)      # M_k's transpose: its lower triangle is M_k's upper one
+            Pn = P_views[k]
+            matmul(L22, L22_T, out=Pn)
+    if not np.isfinite(P).all():
+        return False
+    if not np.array_equal(P, np.swapaxes(P, 1, 2)):
+        P[...] = 0.5 * (P + np.swapaxes(P, 1, 2))
+    return True
+
+
+def _lu_steps(P: np.ndarray, MM: np.ndarray, C: np.ndarray, Ct: np.ndarray, W: np.ndarray, m: int) -> None:
+    """:func:`_riccati_recursion`'s steps by LU solves, ``P`` and ``MM`` written as :func:`_cholesky_steps` writes
+    them (``P[K]`` kept); a singular ``S_k`` gives non-finite entries (checked after) rather than raising."""
+    K = C.shape[0]
+    n = P.shape[-1]
     S_views, G_views, AtPA_views = list(MM[:, :m, :m]), list(MM[:, :m, m:]), list(MM[:, m:, m:])
     Gt_views = [g.T for g in G_views]
     M_views, C_views, Ct_views, P_views = list(MM), list(C), list(Ct), list(P)
@@ -824,7 +862,6 @@ def _riccati_recursion(C: np.ndarray, m: int, Q_d: np.ndarray, R_d: np.ndarray, 
     Pk_T = Pk.T
     matmul, add, subtract, multiply = np.matmul, np.add, np.subtract, np.multiply
     Pn = P_views[K]
-    # A singular S_k gives non-finite entries (checked after the loop) rather than raising in it.
     with np.errstate(invalid="ignore", over="ignore", divide="ignore", under="ignore"):
         for k in range(K - 1, -1, -1):
             matmul(Pn, C_views[k], out=PC)
@@ -837,6 +874,33 @@ def _riccati_recursion(C: np.ndarray, m: int, Q_d: np.ndarray, R_d: np.ndarray, 
             Pn = P_views[k]
             add(Pk, Pk_T, out=Pn)
             multiply(Pn, 0.5, out=Pn)
+
+
+def _riccati_recursion(C: np.ndarray, m: int, Q_d: np.ndarray, R_d: np.ndarray, P_f: np.ndarray,
+                       psd_tol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`discrete_riccati`'s recursion and checks from ``C`` (K, n, m + n), step k's ``[B_k | A_k]``, the
+    weights already validated.
+
+    Step k forms ``M_k = C_k^T P_k+1 C_k + blockdiag(R_d, Q_d)`` (two products and one addition), which holds
+    ``S_k``, ``G_k`` and ``A^T P A + Q_d``, into the stack MM. ``P_k`` is its Schur complement: by a Cholesky
+    factorisation ``M_k = L L^T`` (of the upper triangle, the one ``G_k`` is in), ``P_k = L_22 L_22^T``, where
+    ``L_22`` (n, n) is the trailing block (:func:`_cholesky_steps`). That needs ``P_k`` positive definite, which
+    ``P_k >= Q_d`` makes it whenever ``Q_d`` is (the planner's weights); where a factorisation fails (``Q_d``
+    and ``P`` singular, or weights beyond the float range) the recursion is run again by LU solves, ``P_k =
+    A^T P A + Q_d - G_k^T S_k^-1 G_k`` symmetrised (:func:`_lu_steps`), and checked.
+    """
+    K, n = C.shape[0], C.shape[1]
+    P = np.empty((K + 1, n, n))
+    P[K] = P_f
+    Ct = _scratch("Ct", (K, m + n, n))
+    np.copyto(Ct, np.swapaxes(C, 1, 2))
+    W = np.zeros((m + n, m + n))
+    W[:m, :m] = R_d
+    W[m:, m:] = Q_d
+    MM = _scratch("MM", (K, m + n, m + n))
+    factorised = _cholesky_steps(P, MM, C, Ct, W, m)
+    if not factorised:
+        _lu_steps(P, MM, C, Ct, W, m)
     S = MM[:, :m, :m]
     G = np.ascontiguousarray(MM[:, :m, m:])
     if not np.isfinite(P).all():
@@ -850,7 +914,10 @@ def _riccati_recursion(C: np.ndarray, m: int, Q_d: np.ndarray, R_d: np.ndarray, 
     S = 0.5 * (S + np.swapaxes(S, 1, 2))
     if K:
         np.linalg.cholesky(S)     # LinAlgError unless every S_k is positive definite (one batched factorisation)
-    fails = _psd_failures(P, psd_tol)
+    # A P_k formed as L_22 L_22^T is positive semidefinite but for the product's rounding (about n eps |P_k|), far
+    # within any tolerance the PSD check's Cholesky certificate admits (it decides P_f alone then).
+    psd_certified = factorised and psd_tol >= _CHOLESKY_CERTIFICATE_MARGIN * n ** 3 * np.finfo(float).eps
+    fails = _psd_failures(P[K:] if psd_certified else P, psd_tol) + (K if psd_certified else 0)
     if fails.size:
         k = int(fails[-1])
         raise SolverError(f"Riccati: P lost positive semidefiniteness at step {k} of {K} "
