@@ -69,15 +69,15 @@ def hat(v: np.ndarray) -> np.ndarray:
     if v.shape[-1] != 3:
         raise ValueError(f"hat: expected (..., 3), got {v.shape}")
     x, y, z = v[..., 0], v[..., 1], v[..., 2]
-    zero = np.zeros_like(x)
-    return np.stack(
-        [
-            np.stack([zero, -z, y], axis=-1),
-            np.stack([z, zero, -x], axis=-1),
-            np.stack([-y, x, zero], axis=-1),
-        ],
-        axis=-2,
-    )
+    # Written entry by entry into zeros: the same matrix as stacking the rows, in a third of the numpy calls.
+    out = np.zeros(v.shape[:-1] + (3, 3))
+    out[..., 0, 1] = -z
+    out[..., 0, 2] = y
+    out[..., 1, 0] = z
+    out[..., 1, 2] = -x
+    out[..., 2, 0] = -y
+    out[..., 2, 1] = x
+    return out
 
 
 def vee(m: np.ndarray) -> np.ndarray:
