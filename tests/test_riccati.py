@@ -457,7 +457,12 @@ def test_discrete_recursion_is_the_batch_least_squares_optimum(weights, steps, m
     import jumpcli.plan.riccati as riccati
 
     if steps == "lu":
-        monkeypatch.setattr(riccati, "_cholesky_steps", lambda *args: False)
+        lu_steps = riccati._riccati_steps
+
+        def no_cholesky(*args, by_cholesky: bool) -> bool:     # the Cholesky steps "fail": the LU ones run
+            return False if by_cholesky else lu_steps(*args, by_cholesky=False)
+
+        monkeypatch.setattr(riccati, "_riccati_steps", no_cholesky)
     rng = np.random.default_rng(7)
     n, m, N = 4, 2, 9
     A = np.eye(n) + 0.1 * rng.normal(size=(N, n, n))

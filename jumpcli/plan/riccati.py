@@ -814,22 +814,34 @@ def _cholesky_lower_gufunc():
 _cholesky_lower = _cholesky_lower_gufunc()
 
 
-def _cholesky_steps(P: np.ndarray, MM: np.ndarray, C: np.ndarray, Ct: np.ndarray, W: np.ndarray, m: int) -> bool:
-    """:func:`_riccati_recursion`'s steps by Cholesky factorisations, ``P`` (K+1, n, n) from ``P[K]`` down and
-    ``MM`` (K, m+n, m+n) written; False (``P`` then not finite) where one failed.
+def _riccati_steps(P: np.ndarray, MM: np.ndarray, C: np.ndarray, Ct: np.ndarray, W: np.ndarray, m: int,
+                   by_cholesky: bool) -> bool:
+    """:func:`_riccati_recursion`'s steps, ``P`` (K+1, n, n) written from ``P[K]`` down and ``MM`` (K, m+n, m+n):
+    ``by_cholesky``, ``P_k`` as the Schur complement ``L_22 L_22^T`` of ``M_k``'s Cholesky factor (numpy's product
+    of a matrix with its own transpose, a symmetric rank-k update: exactly symmetric; a numpy that did otherwise
+    has the stack symmetrised at the end), False (``P`` then not finite) where a factorisation failed; else by LU
+    solves, ``A^T P A + Q_d - G_k^T S_k^-1 G_k`` symmetrised, a singular ``S_k`` giving non-finite entries
+    (checked after) rather than raising.
 
     The recursion's cost is numpy's per-call overhead, not arithmetic: every array the loop touches is a view made
-    before it, every result written in place. ``P_k = L_22 L_22^T`` is numpy's product of a matrix with its own
-    transpose, a symmetric rank-k update (exactly symmetric); a numpy that did otherwise has the stack symmetrised
-    at the end."""
+    before it, every result written in place."""
     K = C.shape[0]
-    M_views, MT_views, C_views, Ct_views, P_views = list(MM), [x.T for x in MM], list(C), list(Ct), list(P)
     n = P.shape[-1]
+    M_views, C_views, Ct_views, P_views = list(MM), list(C), list(Ct), list(P)
     PC = np.empty((n, m + n))
-    L = np.empty((m + n, m + n))
-    L22 = L[m:, m:]
-    L22_T = L22.T
-    matmul, add, cholesky = np.matmul, np.add, _cholesky_lower
+    if by_cholesky:
+        MT_views = [x.T for x in M_views]
+        L = np.empty((m + n, m + n))
+        L22 = L[m:, m:]
+        L22_T = L22.T
+    else:
+        S_views, G_views, AtPA_views = list(MM[:, :m, :m]), list(MM[:, :m, m:]), list(MM[:, m:, m:])
+        Gt_views = [g.T for g in G_views]
+        X = np.empty((m, n))          # S_k^-1 G_k
+        Y = np.empty((n, n))          # G_k^T S_k^-1 G_k
+        Pk = np.empty((n, n))
+        Pk_T = Pk.T
+    matmul, add, subtract, multiply, cholesky = np.matmul, np.add, np.subtract, np.multiply, _cholesky_lower
     Pn = P_views[K]
     with np.errstate(invalid="ignore", over="ignore", divide="ignore", under="ignore"):
         for k in range(K - 1, -1, -1):
@@ -837,43 +849,24 @@ def _cholesky_steps(P: np.ndarray, MM: np.ndarray, C: np.ndarray, Ct: np.ndarray
             Mk = M_views[k]
             matmul(Ct_views[k], PC, out=Mk)
             add(Mk, W, out=Mk)
-            cholesky(MT_views[k], L)      # M_k's transpose: its lower triangle is M_k's upper one
-            Pn = P_views[k]
-            matmul(L22, L22_T, out=Pn)
+            if by_cholesky:
+                cholesky(MT_views[k], L)      # M_k's transpose: its lower triangle is M_k's upper one
+                Pn = P_views[k]
+                matmul(L22, L22_T, out=Pn)
+            else:
+                _solve(S_views[k], G_views[k], X)
+                matmul(Gt_views[k], X, out=Y)
+                subtract(AtPA_views[k], Y, out=Pk)
+                Pn = P_views[k]
+                add(Pk, Pk_T, out=Pn)
+                multiply(Pn, 0.5, out=Pn)
+    if not by_cholesky:
+        return True
     if not np.isfinite(P).all():
         return False
     if not np.array_equal(P, np.swapaxes(P, 1, 2)):
         P[...] = 0.5 * (P + np.swapaxes(P, 1, 2))
     return True
-
-
-def _lu_steps(P: np.ndarray, MM: np.ndarray, C: np.ndarray, Ct: np.ndarray, W: np.ndarray, m: int) -> None:
-    """:func:`_riccati_recursion`'s steps by LU solves, ``P`` and ``MM`` written as :func:`_cholesky_steps` writes
-    them (``P[K]`` kept); a singular ``S_k`` gives non-finite entries (checked after) rather than raising."""
-    K = C.shape[0]
-    n = P.shape[-1]
-    S_views, G_views, AtPA_views = list(MM[:, :m, :m]), list(MM[:, :m, m:]), list(MM[:, m:, m:])
-    Gt_views = [g.T for g in G_views]
-    M_views, C_views, Ct_views, P_views = list(MM), list(C), list(Ct), list(P)
-    PC = np.empty((n, m + n))
-    X = np.empty((m, n))          # S_k^-1 G_k
-    Y = np.empty((n, n))          # G_k^T S_k^-1 G_k
-    Pk = np.empty((n, n))
-    Pk_T = Pk.T
-    matmul, add, subtract, multiply = np.matmul, np.add, np.subtract, np.multiply
-    Pn = P_views[K]
-    with np.errstate(invalid="ignore", over="ignore", divide="ignore", under="ignore"):
-        for k in range(K - 1, -1, -1):
-            matmul(Pn, C_views[k], out=PC)
-            Mk = M_views[k]
-            matmul(Ct_views[k], PC, out=Mk)
-            add(Mk, W, out=Mk)
-            _solve(S_views[k], G_views[k], X)
-            matmul(Gt_views[k], X, out=Y)
-            subtract(AtPA_views[k], Y, out=Pk)
-            Pn = P_views[k]
-            add(Pk, Pk_T, out=Pn)
-            multiply(Pn, 0.5, out=Pn)
 
 
 def _riccati_recursion(C: np.ndarray, m: int, Q_d: np.ndarray, R_d: np.ndarray, P_f: np.ndarray,
@@ -884,10 +877,10 @@ def _riccati_recursion(C: np.ndarray, m: int, Q_d: np.ndarray, R_d: np.ndarray, 
     Step k forms ``M_k = C_k^T P_k+1 C_k + blockdiag(R_d, Q_d)`` (two products and one addition), which holds
     ``S_k``, ``G_k`` and ``A^T P A + Q_d``, into the stack MM. ``P_k`` is its Schur complement: by a Cholesky
     factorisation ``M_k = L L^T`` (of the upper triangle, the one ``G_k`` is in), ``P_k = L_22 L_22^T``, where
-    ``L_22`` (n, n) is the trailing block (:func:`_cholesky_steps`). That needs ``P_k`` positive definite, which
+    ``L_22`` (n, n) is the trailing block (:func:`_riccati_steps`). That needs ``P_k`` positive definite, which
     ``P_k >= Q_d`` makes it whenever ``Q_d`` is (the planner's weights); where a factorisation fails (``Q_d``
     and ``P`` singular, or weights beyond the float range) the recursion is run again by LU solves, ``P_k =
-    A^T P A + Q_d - G_k^T S_k^-1 G_k`` symmetrised (:func:`_lu_steps`), and checked.
+    A^T P A + Q_d - G_k^T S_k^-1 G_k`` symmetrised, and checked.
     """
     K, n = C.shape[0], C.shape[1]
     P = np.empty((K + 1, n, n))
@@ -898,9 +891,9 @@ def _riccati_recursion(C: np.ndarray, m: int, Q_d: np.ndarray, R_d: np.ndarray, 
     W[:m, :m] = R_d
     W[m:, m:] = Q_d
     MM = _scratch("MM", (K, m + n, m + n))
-    factorised = _cholesky_steps(P, MM, C, Ct, W, m)
+    factorised = _riccati_steps(P, MM, C, Ct, W, m, by_cholesky=True)
     if not factorised:
-        _lu_steps(P, MM, C, Ct, W, m)
+        _riccati_steps(P, MM, C, Ct, W, m, by_cholesky=False)
     S = MM[:, :m, :m]
     G = np.ascontiguousarray(MM[:, :m, m:])
     if not np.isfinite(P).all():
