@@ -45,7 +45,7 @@ from jumpcli.errors import InputError, JumpError, LostCasesError
 from jumpcli.plan.motion import FieldChecker, check_name, find_file_or_bundled, motion_from_text, resolve_motion_path
 from jumpcli.yamlio import dump_yaml, read_yaml
 
-CONTROLLER_NAMES: tuple[str, ...] = ("vboc", "open-loop", "vboc-replan")
+CONTROLLER_NAMES: tuple[str, ...] = ("vboc", "open-loop", "vboc-replan", "vboc-daqp")
 # The controllers of a sweep that names none: the single-plan ones (vboc-replan solves NLPs during every takeoff).
 DEFAULT_CONTROLLERS: tuple[str, ...] = ("vboc", "open-loop")
 _SWEEP_KEYS = ("name", "description", "base", "motions", "controllers", "vary", "targets", "track", "variants")

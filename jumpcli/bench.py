@@ -225,25 +225,27 @@ STATIC_MOTIONS: tuple[str, ...] = ("forward_jump", "spin180", "backflip", "barre
                                    "platform_spin_off", "gap_jump")
 # The paper's 40-jump study (Fig. 5): mean landing error, % of the jump distance.
 PAPER_STUDY_PCT: dict[str, float] = {"vboc": 11.78, "open-loop": 19.2}
+# The tracking suite's controllers: the paper's VBOC (OSQP), the same QP solved exactly by DAQP, open loop.
+TRACKING_CONTROLLERS: tuple[str, ...] = ("vboc", "vboc-daqp", "open-loop")
 
 
 def run_tracking_bench(output: Path, data_dir: Path, motions: Sequence[str] | None = None) -> list[dict[str, Any]]:
     """Tick time, rollout speed and landing error of every bundled static motion (or those of ``motions``),
-    both controllers.
+    each of :data:`TRACKING_CONTROLLERS`.
 
     Per motion: the controller alone (``time_ticks``, 2000 perturbed states, open loop as the
     baseline), then one MuJoCo rollout per controller whose own tick timer covers state in to
     torques out (observation, controller, QP, force-to-torque mapping, swing PD).
     """
-    from jumpcli.control.takeoff import OpenLoopController, VBOCController, time_ticks
-    from jumpcli.run.track import TrackOptions, run_track
+    from jumpcli.control.takeoff import time_ticks
+    from jumpcli.run.track import TrackOptions, make_controller, run_track
 
     robot = mini_cheetah()
     rows = []
     for name in _chosen(STATIC_MOTIONS, motions):
         plan = plan_motion(load_motion(bundled_motions()[name]), robot)
-        micro = {c: time_ticks(cls(plan)) for c, cls in (("vboc", VBOCController), ("open-loop", OpenLoopController))}
-        for controller in ("vboc", "open-loop"):
+        micro = {c: time_ticks(make_controller(c, plan)) for c in TRACKING_CONTROLLERS}
+        for controller in TRACKING_CONTROLLERS:
             r = run_track(plan, TrackOptions(controller=controller))
             m = r.metrics
             rows.append({
@@ -298,9 +300,10 @@ def _tracking_markdown(rows: list[dict[str, Any]], meta: dict[str, Any]) -> str:
         "",
         f"Measured {meta['date_utc']} on {meta['machine']} by `make bench` (`jumpcli bench --suite tracking`). "
         "*tick* is the rollout's own timer over each takeoff tick, state in to torques out (observation, "
-        "controller incl. the OSQP solve, force-to-torque mapping, swing PD); *controller* is `command()` alone "
+        "controller incl. the QP solve, force-to-torque mapping, swing PD); *controller* is `command()` alone "
         "on 2000 perturbed plan states. Open loop (interpolating the planned forces) is the baseline in the same "
-        "run. *RTF*: simulated seconds per wall second of the whole rollout (settle, takeoff, flight, 1.2 s of "
+        "run. *vboc-daqp* is the VBOC with its QP (the same one, torque rows included) solved exactly by DAQP's "
+        "dual active set instead of OSQP's ADMM. *RTF*: simulated seconds per wall second of the whole rollout (settle, takeoff, flight, 1.2 s of "
         "landing), MuJoCo 1 ms steps, one core. Error: horizontal touchdown COM error, % of the planned jump "
         "distance (m for motions in place).",
         "",
@@ -315,7 +318,7 @@ def _tracking_markdown(rows: list[dict[str, Any]], meta: dict[str, Any]) -> str:
                      f"{_f(r['tick_p99_us'], '.0f')} | {_f(r['controller_median_us'], '.0f')} / "
                      f"{_f(r['controller_p99_us'], '.0f')} | {_f(r['real_time_factor'], '.1f')} | "
                      f"{r['torque_saturation_ticks']} |")
-    for c in ("vboc", "open-loop"):
+    for c in dict.fromkeys(r["controller"] for r in rows):
         rs = [r for r in rows if r["controller"] == c]
         pct = [r["landing_error_pct"] for r in rs if r["landing_error_pct"] is not None]
         inplace = [r["landing_error_horizontal_m"] for r in rs

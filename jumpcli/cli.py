@@ -49,7 +49,7 @@ from jumpcli.errors import (InfeasibleError, InputError, JumpError, JumpFailedEr
 # Their owners are jumpcli.run.track.CONTROLLERS, jumpcli.plan.trajopt (SOLVERS and DEFAULT_SOLVER),
 # jumpcli.run.running.CHARGE_CLOCKS and jumpcli.bench; they are kept here so that `jumpcli --help` does
 # not import CasADi and MuJoCo, and a test checks they agree.
-CONTROLLERS: tuple[str, ...] = ("vboc", "open-loop", "vboc-replan")
+CONTROLLERS: tuple[str, ...] = ("vboc", "open-loop", "vboc-replan", "vboc-daqp")
 SOLVERS: tuple[str, ...] = ("auto", "fatrop", "ipopt")
 CHARGE_CLOCKS: tuple[str, ...] = ("cpu", "wall", "none")
 RICCATI: tuple[str, ...] = ("discrete", "continuous")

@@ -29,8 +29,8 @@ from jumpcli.robots.params import RobotParams
 
 # Tolerances of the constraint checks [N]: the command is clipped into U, so only rounding remains.
 CONSTRAINT_TOL_N = 1e-9
-# The VBOC's two ways of solving its QP: closed form (the default for H = c I) and OSQP.
-SOLVERS = ("auto", "osqp")
+# The VBOC's ways of solving its QP: closed form (for H = c I, without the torque rows), OSQP (the default), DAQP.
+SOLVERS = ("auto", "osqp", "daqp")
 OSQP = QPSettings(solver="osqp")
 
 
@@ -475,6 +475,74 @@ def test_vboc_closed_form_equals_osqp_along_a_rollout_like_sequence(plan_with_sw
         np.testing.assert_allclose(a.forces_world_n, b.forces_world_n, rtol=0.0, atol=max(tol, 1e-3))
 
 
+def _project_onto_polytope(p: np.ndarray, A: np.ndarray, b: np.ndarray) -> np.ndarray | None:
+    """Euclidean projection of ``p`` (3,) onto ``{f: A f <= b}`` by enumerating active sets of up to 3 rows
+    (the nearest feasible point of each face's affine hull); None when the set is empty."""
+    best, best_d = None, np.inf
+    for n_active in range(4):
+        for S in itertools.combinations(range(len(b)), n_active):
+            A_S = A[list(S)]
+            G = A_S @ A_S.T
+            if n_active and np.linalg.matrix_rank(G) < n_active:
+                continue
+            f = p - A_S.T @ np.linalg.solve(G, A_S @ p - b[list(S)]) if n_active else p.copy()
+            if np.all(A @ f <= b + 1e-9 * np.maximum(1.0, np.abs(b))) and np.linalg.norm(f - p) < best_d:
+                best, best_d = f, np.linalg.norm(f - p)
+    return best
+
+
+def _with_joint_angles(st: TrackingState, rng: np.random.Generator) -> TrackingState:
+    """``st`` with joint angles about the stand's and the trunk's rotation: the QP gets its joint-torque rows."""
+    return dataclasses.replace(st, joint_pos_rad=np.tile([0.0, -0.8, 1.6], N_FEET) + 0.25 * rng.normal(size=12),
+                               R_world_trunk=st.R_world_body)
+
+
+@pytest.mark.parametrize("riccati", ["continuous", "discrete"])
+def test_vboc_daqp_solves_the_qp_with_its_torque_rows_exactly(request: pytest.FixtureRequest, riccati: str) -> None:
+    """DAQP solves the whole QP, the legs' joint-torque rows included (which the closed form leaves out): its
+    commands equal OSQP's run to eps 1e-10 to that tolerance, on perturbed states with joint angles, both
+    Riccati methods' QPs; and, for the continuous plan's H = r I, where the QP splits per foot into the
+    projection of the LQR force onto U and the torque rows, the projection by active-set enumeration to
+    rounding. Infeasible QPs (the torque rows and the normal band incompatible) are infeasible for both."""
+    base = request.getfixturevalue("plan" if riccati == "continuous" else "plan_discrete")
+    plan_ = _with_swing(base)
+    tr = plan_.tracking
+    exact = VBOCController(plan_, settings=QPSettings(solver="daqp"))
+    tight = VBOCController(plan_, settings=QPSettings(solver="osqp", eps_abs=1e-10, eps_rel=1e-10, max_iter=100000))
+    assert exact.torque_rows and exact.name == "vboc-daqp"
+    rng = np.random.default_rng(21)
+    n_torque_active = n_solved = 0
+    for _ in range(80):
+        k = int(rng.integers(len(tr.t_s)))
+        st = _with_joint_angles(_perturbed(tr, k, rng, contact=rng.uniform(size=N_FEET) > 0.1), rng)
+        a, b = exact.command(float(tr.t_s[k]), st), tight.command(float(tr.t_s[k]), st)
+        assert a.qp_failed == b.qp_failed, (a.qp_status, b.qp_status)
+        if a.qp_failed:
+            assert "infeasible" in b.qp_status
+            continue
+        n_solved += 1
+        np.testing.assert_allclose(a.forces_world_n, b.forces_world_n, rtol=0.0, atol=1e-5)
+        M = exact._torque_block(st)                                   # (4, 3, 3) force -> torque / limit
+        stance = tr.contact[k] & st.foot_contact
+        n_torque_active += bool(np.any(np.abs(np.einsum("kij,kj->ki", M, a.forces_world_n)[stance]) > 1.0 - 1e-9))
+        if riccati != "continuous":
+            continue
+        f_lqr = np.where(tr.contact[k][:, None], tr.forces_n[k], 0.0) + exact.lqr_du(float(tr.t_s[k]), a.error_state
+                                                                                      ).reshape(N_FEET, 3)
+        mu, band = exact.mu, exact.normal_band_n
+        for i in range(N_FEET):
+            if not stance[i]:
+                np.testing.assert_array_equal(a.forces_world_n[i], 0.0)
+                continue
+            hi = min(exact.f_max_n, tr.forces_n[k, i, 2] + band)
+            lo = min(max(exact.f_z_min_n, tr.forces_n[k, i, 2] - band), hi)
+            A = np.vstack([[[1.0, 0.0, -mu], [-1.0, 0.0, -mu], [0.0, 1.0, -mu], [0.0, -1.0, -mu],
+                            [0.0, 0.0, 1.0], [0.0, 0.0, -1.0]], M[i], -M[i]])
+            ref = _project_onto_polytope(f_lqr[i], A, np.concatenate([[0.0, 0.0, 0.0, 0.0, hi, -lo], np.ones(6)]))
+            np.testing.assert_allclose(a.forces_world_n[i], ref, rtol=0.0, atol=1e-9 * max(1.0, np.abs(ref).max()))
+    assert n_solved >= 60 and n_torque_active >= 10   # the draws do exercise the torque rows
+
+
 def test_vboc_uses_osqp_when_H_is_not_a_multiple_of_the_identity(plan: Plan) -> None:
     """A weight other than c I keeps the QP coupled across axes: OSQP solves it, and its answer is optimal."""
     tr = plan.tracking
@@ -647,7 +715,10 @@ def test_vboc_qp_solution_before_clipping_solves_the_qp(request: pytest.FixtureR
         cmd = ctrl.command_error_state(k, s, stance)
         assert not cmd.qp_failed, cmd.qp_status
         f_d = np.where(tr.contact[k][:, None], tr.forces_n[k], 0.0)
-        own = cmd.forces_world_n if ctrl.closed_form else f_d + np.asarray(ctrl._osqp.solution.x).reshape(N_FEET, 3)
+        # DAQP's answer before the clip, like OSQP's; DAQP's is exact, like the closed form's.
+        exact = ctrl.closed_form or solver == "daqp"
+        x = None if ctrl.closed_form else (ctrl._qp_x if solver == "daqp" else ctrl._osqp.solution.x)
+        own = cmd.forces_world_n if ctrl.closed_form else f_d + np.asarray(x).reshape(N_FEET, 3)
         expected = _scipy_qp(plan_with_swing, k, s, stance, ctrl.normal_band_n)
         if not ctrl.closed_form:
             # SLSQP is not accurate enough to judge OSQP here (it stops cN to dN off near the vertices of U
@@ -660,8 +731,11 @@ def test_vboc_qp_solution_before_clipping_solves_the_qp(request: pytest.FixtureR
         # ... inside U (OSQP's iterate up to its tolerance, the closed form exactly) and, exact, no costlier.
         # OSQP's iterate is inside U to its residual tolerance, eps_abs + eps_rel * |f| (twice, for its scaling).
         osqp_tol = 2.0 * (ctrl.settings.eps_abs + ctrl.settings.eps_rel * float(np.abs(own).max()))
-        _check_in_U(ctrl, k, own, stance, tol_n=CONSTRAINT_TOL_N if ctrl.closed_form else max(osqp_tol, 2e-3))
-        if ctrl.closed_form:
+        # (DAQP's iterate meets a swing foot's equality rows f = 0 to the rounding of its KKT solve on forces of
+        # ~100 N, ~1e-14 N, not to the bit: 1e-8 N.)
+        _check_in_U(ctrl, k, own, stance, tol_n=(CONSTRAINT_TOL_N if ctrl.closed_form else 1e-8 if exact
+                                                  else max(osqp_tol, 2e-3)))
+        if exact:
             best = _qp_cost(plan_with_swing, k, s, expected)
             assert _qp_cost(plan_with_swing, k, s, own) <= best + 1e-9 * abs(best) + 1e-9
         lqr = np.where(stance[:, None], tr.forces_n[k] + ctrl.lqr_du(float(tr.t_s[k]), s).reshape(N_FEET, 3), 0.0)

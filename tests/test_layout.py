@@ -94,6 +94,7 @@ OWNERS = {
     "matplotlib": "jumpcli.report.figures",
     "distributed": "jumpcli.cluster",
     "dask": "jumpcli.cluster",
+    "daqp": "jumpcli.control.takeoff",
 }
 
 

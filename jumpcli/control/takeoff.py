@@ -24,12 +24,13 @@ Plan sampling: the VBOC uses the plan sample ``k = round(t_s / ctrl_dt)`` clippe
 plan's end it holds the last sample). The open-loop forces are interpolated linearly
 between samples; its error state (reported for logging only) is about the nearest sample.
 
-With the planner's weight ``H = c I`` the QP splits per foot into the Euclidean projection
-of the LQR force onto ``U``, which the VBOC computes in closed form (exact, no iterations;
-:class:`QPSettings` ``solver = "auto"``, the default). For any other ``H``, or with
-``solver = "osqp"``, OSQP solves it.
+Solvers (:class:`QPSettings` ``solver``): OSQP (``"osqp"``, the default, the paper's method);
+DAQP (``"daqp"``, the ``vboc-daqp`` controller), the same QP, torque rows included, solved
+exactly by a dual active set; ``"auto"``: with the planner's weight ``H = c I`` the QP without
+its torque rows splits per foot into the Euclidean projection of the LQR force onto ``U``,
+computed in closed form (exact for that QP, no iterations), else OSQP.
 
-OSQP is imported here and nowhere else. The QP is built once per controller with a
+OSQP and DAQP are imported here and nowhere else. The QP is built once per controller with a
 constant sparsity pattern (12 variables, 7 rows per foot); each tick only ``q``, ``l``,
 ``u`` change, and the solver warm-starts from the previous tick's primal-dual solution
 (with one cold retry if that fails, see :class:`VBOCController`). Nothing OSQP prints
@@ -45,6 +46,7 @@ import time
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
+import daqp
 import numpy as np
 import osqp
 import scipy.sparse as sparse
@@ -85,7 +87,7 @@ TORQUE_ROWS_PER_FOOT: int = 3
 _N_ROWS: int = (ROWS_PER_FOOT + TORQUE_ROWS_PER_FOOT) * N_FEET
 _N_CONE_ROWS: int = ROWS_PER_FOOT * N_FEET
 _SOLVED_STATUSES = frozenset({"solved", "solved inaccurate"})
-_QP_SOLVERS = ("auto", "osqp")
+_QP_SOLVERS = ("auto", "osqp", "daqp")
 # OSQP's infinity: its wrapper clips bounds to +-this on every update; the tables are stored clipped.
 _OSQP_INFTY = float(osqp.constant("OSQP_INFTY"))
 
@@ -214,10 +216,11 @@ class ForceCommand:
             feet not in stance.
         planned_forces_world_n: (4, 3) the plan's forces at this tick, world frame [N].
         qp_status: OSQP's status string ("solved", "maximum iterations reached", ...; "solved" for the
-            VBOC's closed form), or "none" for a controller without a QP, or "nonfinite error state".
+            VBOC's closed form; on DAQP "solved" or "daqp exit flag N"), or "none" for a controller without a
+            QP, or "nonfinite error state".
         qp_failed: True when the QP gave no usable answer and the planned forces were used.
-        qp_iterations: ADMM iterations of this tick's solve, a cold retry included (0 without a QP and
-            for the VBOC's closed-form solve).
+        qp_iterations: ADMM iterations of this tick's solve, a cold retry included (DAQP's active-set
+            iterations on DAQP; 0 without a QP and for the VBOC's closed-form solve).
         error_state: (24,) ``s`` about the plan sample (:func:`jumpcli.plan.linearize.error_state`).
     """
 
@@ -313,13 +316,20 @@ class QPSettings:
     """How the VBOC solves its QP, and OSQP's settings (https://osqp.org/docs/interfaces/solver_settings.html).
 
     ``solver``: ``"osqp"`` (default, the paper's method) always solves the QP with OSQP, set
-    up once and warm-started every tick; ``"auto"`` solves it in closed form when its weight
+    up once and warm-started every tick; ``"daqp"`` solves the same QP (torque rows included) with
+    DAQP's dual active set (https://darnstrom.github.io/daqp/), from a cold start every tick: exact
+    (the active set's KKT system solved to rounding; inactive rows met to ``daqp_primal_tol``, in
+    N for the cone rows and fractions of the limits for the torque rows), 6-7 active-set iterations a
+    tick on average (measured on the forward jump, backflip and spin with 1-6 sigma errors and
+    perturbed joint angles, at most 39), and its answers within 1e-6 N (1.2e-4 N on the backflip) of
+    OSQP's run to eps 1e-10; ``"auto"`` solves it in closed form when its weight
     ``H`` is a multiple of the identity (the planner's ``R_weight`` always is), else with
     OSQP (the ``vboc-projection`` controller). With ``H = h I`` the QP splits per foot into the Euclidean
     projection of the LQR force onto ``U`` (see :func:`_project_onto_U`): exact, no
     iterations, and the whole ``command()`` about 2.5 times faster than with OSQP (37 vs
-    88 us median in :func:`time_ticks` on the forward jump). The other fields configure
-    OSQP only.
+    88 us median in :func:`time_ticks` on the forward jump), but without the legs' torque rows, so
+    not the QP itself once the state carries the joint angles. The other fields configure OSQP only,
+    but for ``daqp_primal_tol`` (DAQP's).
 
     The QP is scaled so that forces are in newtons in both residuals (see
     :class:`VBOCController`), so ``eps_abs`` is in N. Measured on a forward-jump plan with
@@ -342,10 +352,15 @@ class QPSettings:
     adaptive_rho: bool = True
     rho: float = 0.1
     solver: str = "osqp"
+    daqp_primal_tol: float = 1e-9
 
     def __post_init__(self) -> None:
         if self.solver not in _QP_SOLVERS:
             raise ValueError(f"QPSettings.solver must be one of {', '.join(_QP_SOLVERS)}, got {self.solver!r}")
+
+    def daqp_settings(self) -> dict:
+        """DAQP's settings (``daqp.Model.settings``): its primal tolerance; the rest DAQP's defaults."""
+        return {"primal_tol": self.daqp_primal_tol}
 
     def osqp_kwargs(self) -> dict:
         """Keyword arguments of ``osqp.OSQP.setup``."""
@@ -437,9 +452,15 @@ class VBOCController:
     or the error state is not finite, the tick falls back to the planned forces (zero for
     feet not in stance) and sets ``qp_failed``; the next tick starts cold.
 
+    DAQP (``settings.solver = "daqp"``): the same QP data (``P``, ``q``, the rows and bounds, dense)
+    to DAQP every tick, solved from a cold start (no state carried between ticks); the answer is
+    clipped into ``U`` as OSQP's is; an exit flag other than optimal (an infeasible QP: torque rows
+    that the normal band contradicts) falls back as an OSQP failure does.
+
     ``share_qp_with``: another VBOC whose OSQP workspace this one uses instead of setting up its own (the
     same friction, QP settings and torque rows; a replan's VBOC, :class:`jumpcli.control.replan.ReplanningVBOC`):
-    made without touching the workspace, it must :meth:`take_qp` before its first tick.
+    made without touching the workspace, it must :meth:`take_qp` before its first tick. (On DAQP each
+    has its own workspace.)
 
     Raises:
         SolverError: OSQP could not be set up.
@@ -531,6 +552,13 @@ class VBOCController:
         self._inv_torque_limit = 1.0 / robot.torque_limit_nm
         self.torque_rows = robot.legs is not None
         self._rho0 = settings.rho
+        self._daqp: daqp.Model | None = None
+        if share_qp_with is not None:
+            self._check_shareable(share_qp_with)
+        if settings.solver == "daqp":
+            self.name = "vboc-daqp"
+            self._setup_daqp(structure)
+            return
         if share_qp_with is not None:
             self._share_qp(share_qp_with)
             return
@@ -549,20 +577,47 @@ class VBOCController:
         self._osqp = osqp_calls(self._solver)
         self.reset()
 
+    def _check_shareable(self, other: VBOCController) -> None:
+        if (other.mu != self.mu or other.settings != self.settings or other.torque_rows != self.torque_rows
+                or other.closed_form != self.closed_form):
+            raise ValueError("share_qp_with: a VBOC with another friction, QP settings or torque rows")
+
     def _share_qp(self, other: VBOCController) -> None:
         """Use ``other``'s OSQP workspace instead of setting one up (a replan's VBOC: OSQP's set-up is ~1 ms of
         it). The QPs have one structure (the same friction, settings and torque rows); the values differ, so
         whoever ticks on it after another one did first calls :meth:`take_qp`."""
-        if (other.mu != self.mu or other.settings != self.settings or other.torque_rows != self.torque_rows
-                or other.closed_form != self.closed_form):
-            raise ValueError("share_qp_with: a VBOC with another friction, QP settings or torque rows")
         self._solver, self._osqp, self._qp_user = other._solver, other._osqp, other._qp_user
+
+    def _setup_daqp(self, structure: _QPStructure) -> None:
+        """The QP's DAQP workspace (``settings.solver = "daqp"``): the same QP as OSQP's (``P``, ``q``, the 40
+        rows and their bounds), dense, solved exactly by DAQP's dual active set every tick. Its own workspace
+        even for a replan's VBOC (``share_qp_with``): DAQP's set-up of 12 variables costs microseconds."""
+        n = len(self.tracking.t_s)
+        # (M+1, 12, 12) the full P_k = H_k / h_k, the scaled weight OSQP gets as its upper triangle.
+        self._P_dense = np.ascontiguousarray(self.H / self._h_scale[:, None, None])
+        self._A_dense = np.ascontiguousarray(structure.A_qp.toarray())
+        # The torque blocks' entries in A_dense's flat data, per foot row-major (A_tau_index's order).
+        self._A_dense_tau = np.array([(_N_CONE_ROWS + 3 * i + a) * N_CONTROL + 3 * i + b for i in range(N_FEET)
+                                      for a in range(TORQUE_ROWS_PER_FOOT) for b in range(3)])
+        self._no_sense = np.zeros(_N_ROWS, dtype=np.int32)
+        model = daqp.Model()
+        free = np.full(TORQUE_ROWS_PER_FOOT * N_FEET, _OSQP_INFTY)
+        flag, _ = model.setup(self._P_dense[0], np.zeros(N_CONTROL), self._A_dense,
+                              np.concatenate([self._lu_stance[0, 1].ravel(), free]),
+                              np.concatenate([self._lu_stance[0, 0].ravel(), -free]))
+        if flag < 0:  # pragma: no cover - defensive
+            raise SolverError(f"{self.plan.spec.source}: VBOC: DAQP setup failed (exit flag {flag})")
+        model.settings = self.settings.daqp_settings()
+        self._daqp = model
+        self._P_k = 0
+        assert n == len(self._P_dense)
 
     def take_qp(self) -> None:
         """Make this VBOC the user of its (possibly shared, :meth:`_share_qp`) OSQP workspace and :meth:`reset`
         it: if another VBOC ticked on it last, the next tick writes this one's P (whatever its pattern of
-        change) and its A. Nothing but the reset for a VBOC that was its last user."""
-        if self._qp_user[0] is not self:
+        change) and its A. Nothing but the reset for a VBOC that was its last user (and one on DAQP, whose
+        workspace is its own)."""
+        if self._daqp is None and self._qp_user[0] is not self:
             self._qp_user[0] = self
             self._P_k = -1
         self.reset()
@@ -610,8 +665,10 @@ class VBOCController:
     def reset(self) -> None:
         """Warm start from zero (du = 0, no active constraint) and OSQP's initial rho on the next tick.
 
-        After a reset the same tick sequence gives bit-identical commands.
+        After a reset the same tick sequence gives bit-identical commands. (DAQP starts every tick cold.)
         """
+        if self._daqp is not None:
+            return
         with OsqpOutputToStderr():
             self._osqp.update_rho(self._rho0)
             self._osqp.warm_start(self._x0, self._y0)
@@ -675,8 +732,11 @@ class VBOCController:
             else:
                 lu_tau[0] = np.where(stance[:, None], -1.0 - Mf, -_OSQP_INFTY)
                 lu_tau[1] = np.where(stance[:, None], 1.0 - Mf, _OSQP_INFTY)
-            A_x = self._A_x
-            A_x[self._A_tau_index] = torque_block.reshape(N_FEET, 9)
+            if self._daqp is None:
+                A_x = self._A_x
+                A_x[self._A_tau_index] = torque_block.reshape(N_FEET, 9)
+        if self._daqp is not None:
+            return self._solve_daqp(k, s, stance, q, torque_block)
         solver = self._osqp
         with OsqpOutputToStderr():
             # _P_k < 0: the workspace holds another VBOC's P (take_qp).
@@ -702,6 +762,28 @@ class VBOCController:
             return self._fallback(f_d, stance, s, status, iters)
         f = self._clip_to_cone(k, solver.solution.x.tolist(), stance.tolist())
         return ForceCommand._solved(f, f_d.copy(), s, status, iters)
+
+    def _solve_daqp(self, k: int, s: np.ndarray, stance: np.ndarray, q: np.ndarray,
+                    torque_block: np.ndarray | None) -> ForceCommand:
+        """The tick's QP (its bounds in ``self._lu``) by DAQP, from a cold start; the answer clipped into ``U``
+        as OSQP's is (DAQP meets inactive rows to ``daqp_primal_tol``, active ones to rounding)."""
+        model = self._daqp
+        P = None
+        if k != self._P_k and self._P_varies:
+            P = self._P_dense[k]
+            self._P_k = k
+        A = None
+        if torque_block is not None:
+            A = self._A_dense
+            A.ravel()[self._A_dense_tau] = torque_block.ravel()
+        lu = self._lu
+        model.update(H=P, f=q, A=A, bupper=lu[1], blower=lu[0], sense=self._no_sense)
+        x, _, flag, info = model.solve()
+        self._qp_x = x
+        if flag < 1:
+            return self._fallback(self._f_d[k], stance, s, f"daqp exit flag {flag}", int(info["iterations"]))
+        f = self._clip_to_cone(k, x.tolist(), stance.tolist())
+        return ForceCommand._solved(f, self._f_d[k].copy(), s, "solved", int(info["iterations"]))
 
     def _project(self, k: int, du_lqr: np.ndarray, stance: list[bool]) -> np.ndarray:
         """(4, 3) the closed-form answer: ``f_d + du_lqr`` projected onto ``U`` per stance foot, 0 in swing."""

@@ -58,7 +58,7 @@ from jumpcli.control.landing import LandingPhase
 from jumpcli.control.phase import TRACKING_READS, Observation, Phase
 from jumpcli.control.replan import ReplanningVBOC, ReplanSettings, prepare_replanning
 from jumpcli.control.settle import SettlePhase
-from jumpcli.control.takeoff import Controller, OpenLoopController, TrackingState, VBOCController
+from jumpcli.control.takeoff import Controller, OpenLoopController, QPSettings, TrackingState, VBOCController
 from jumpcli.control.takeoff_phase import TORQUE_MAPPINGS, TakeoffPhase, TakeoffTick
 from jumpcli.control.tuning import TrackTuning
 from jumpcli.errors import ControllerError, InputError, SimulationError, check_range
@@ -101,6 +101,10 @@ def _open_loop(plan: Plan, options: "TrackOptions") -> Controller:
     return OpenLoopController(plan)
 
 
+def _vboc_daqp(plan: Plan, options: "TrackOptions") -> Controller:
+    return VBOCController(plan, settings=QPSettings(solver="daqp"))
+
+
 def _vboc_replan(plan: Plan, options: "TrackOptions") -> Controller:
     return ReplanningVBOC(plan, options.replan_settings)
 
@@ -112,6 +116,7 @@ CONTROLLERS: dict[str, Callable[[Plan, "TrackOptions"], Controller]] = {
     "vboc": _vboc,
     "open-loop": _open_loop,
     "vboc-replan": _vboc_replan,
+    "vboc-daqp": _vboc_daqp,
 }
 
 
