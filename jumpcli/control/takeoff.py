@@ -54,7 +54,7 @@ import scipy.sparse as sparse
 from jumpcli.plan import so3
 from jumpcli.constants import N_FEET
 from jumpcli.errors import SolverError
-from jumpcli.plan.linearize import N_CONTROL, _error_state_single, _plan_error_offset, error_state
+from jumpcli.plan.linearize import N_CONTROL, _error_state_single, _plan_error_offset
 from jumpcli.plan.planner import Plan, Tracking
 from jumpcli.sim.measure import robot_params
 
@@ -234,8 +234,8 @@ class ForceCommand:
     @classmethod
     def _solved(cls, forces_world_n: np.ndarray, planned_forces_world_n: np.ndarray,
                 error_state: np.ndarray, qp_status: str = "solved", qp_iterations: int = 0) -> "ForceCommand":
-        """A solved QP's command (the closed form's by default: "solved", no iterations), built without the
-        frozen ``__init__``'s per-field setattr (per tick)."""
+        """A command that did not fail: a solved QP's (the closed form's by default: "solved", no iterations; the
+        open loop's with ``qp_status`` "none"), built without the frozen ``__init__``'s per-field setattr (per tick)."""
         self = object.__new__(cls)
         self.__dict__.update(forces_world_n=forces_world_n, planned_forces_world_n=planned_forces_world_n,
                              qp_status=qp_status, qp_failed=False, qp_iterations=qp_iterations,
@@ -262,12 +262,6 @@ def _nearest_sample(t_s: float, ctrl_dt_s: float, last: int) -> int:
     return min(max(int(math.floor(t_s / ctrl_dt_s + 0.5)), 0), last)
 
 
-def _error_state_at(tr: Tracking, k: int, state: TrackingState) -> np.ndarray:
-    return error_state(state.com_pos_world_m, state.R_world_body, state.com_vel_world_mps, state.omega_body_radps,
-                       state.foot_pos_world_m, tr.com_pos_m[k], tr.R[k], tr.com_vel_mps[k], tr.omega_body_radps[k],
-                       tr.feet_m[k])
-
-
 class OpenLoopController:
     """The planned forces, linearly interpolated between 500 Hz samples, no feedback.
 
@@ -282,8 +276,11 @@ class OpenLoopController:
 
     def __init__(self, plan: Plan) -> None:
         self.plan = plan
-        self.tracking = plan.tracking
+        self.tracking = tr = plan.tracking
         self._last = len(self.tracking.t_s) - 1
+        # The error state's plan part per sample, as the VBOC has it (the tick's unbatched error state).
+        self._offset = _plan_error_offset(tr.com_pos_m, tr.com_vel_mps, tr.omega_body_radps, tr.feet_m)
+        self._R_d_T = np.swapaxes(np.asarray(tr.R, dtype=float), -1, -2)
 
     def reset(self) -> None:
         """Nothing to forget."""
@@ -307,8 +304,9 @@ class OpenLoopController:
         """The planned forces at ``t_s``; the error state is about the nearest sample."""
         f = self.planned_forces(t_s)
         k = _nearest_sample(t_s, self.tracking.ctrl_dt_s, self._last)
-        return ForceCommand(forces_world_n=f, planned_forces_world_n=f.copy(), qp_status="none", qp_failed=False,
-                            qp_iterations=0, error_state=_error_state_at(self.tracking, k, state))
+        s = _error_state_single(state.com_pos_world_m, state.R_world_body, state.com_vel_world_mps,
+                                state.omega_body_radps, state.foot_pos_world_m, self._offset[k], self._R_d_T[k])
+        return ForceCommand._solved(f, f.copy(), s, "none")
 
 
 @dataclass(frozen=True)
@@ -692,7 +690,7 @@ class VBOCController:
         """Error state, QP, forces (see the class docstring)."""
         k = _nearest_sample(t_s, self.tracking.ctrl_dt_s, self._last)
         # TrackingState holds validated float arrays of the right shapes: straight to the unbatched
-        # error state, with the plan's part precomputed (equal to _error_state_at).
+        # error state, with the plan's part precomputed (equal to linearize.error_state about sample k).
         s = _error_state_single(state.com_pos_world_m, state.R_world_body, state.com_vel_world_mps,
                                 state.omega_body_radps, state.foot_pos_world_m, self._offset[k], self._R_d_T[k])
         return self.command_error_state(k, s, self._stance(k, state), self._torque_block(state))

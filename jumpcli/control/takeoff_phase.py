@@ -196,6 +196,15 @@ class TakeoffTick:
     R_control_world_body: np.ndarray
     R_planned_world_body: np.ndarray
 
+    @classmethod
+    def _of(cls, command: ForceCommand, R_control_world_body: np.ndarray,
+            R_planned_world_body: np.ndarray) -> "TakeoffTick":
+        """The same as the constructor, without the frozen ``__init__``'s per-field setattr (per tick)."""
+        self = object.__new__(cls)
+        self.__dict__.update(command=command, R_control_world_body=R_control_world_body,
+                             R_planned_world_body=R_planned_world_body)
+        return self
+
 
 class TakeoffPhase:
     """Takeoff, from the plan's t = 0 to liftoff (a :class:`jumpcli.control.phase.Phase`; see the module docstring).
@@ -314,8 +323,11 @@ class TakeoffPhase:
         if k < self.last_k:
             stance = tr.contact[k] & seen.foot_contact
             tau = self.to_torques(sim, cmd.forces_world_n, stance)
-            self.foot_forces_world_n = np.where(stance[:, None], cmd.forces_world_n, 0.0)
-            if not stance.all():
+            if stance.all():
+                # Every foot pushes: the commanded forces themselves (the channel copies what it keeps).
+                self.foot_forces_world_n = cmd.forces_world_n
+            else:
+                self.foot_forces_world_n = np.where(stance[:, None], cmd.forces_world_n, 0.0)
                 swing = np.repeat(~stance, 3)
                 if self.swing.any:
                     pd = self.swing.torques(sim, seen, k, ~stance, self.kp_flight, self.kd_flight)
@@ -332,5 +344,5 @@ class TakeoffPhase:
             pd = sim.joint_pd(self.retraction.targets(tick, seen), self.kp_flight, self.kd_flight)
             tau = np.where(np.repeat(seen.foot_contact, 3), sim.gravity_coriolis_torques(), pd)
             self.foot_forces_world_n = _NO_FORCE
-        self.last = TakeoffTick(command=cmd, R_control_world_body=view.R_world_body, R_planned_world_body=tr.R[k])
+        self.last = TakeoffTick._of(cmd, view.R_world_body, tr.R[k])
         return tau
