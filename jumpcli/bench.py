@@ -330,7 +330,8 @@ def _tracking_markdown(rows: list[dict[str, Any]], meta: dict[str, Any]) -> str:
                       f"medians {_f(float(np.median(ticks)) if ticks else None, '.0f')} us; RTF median "
                       f"{float(np.median([r['real_time_factor'] for r in rs])):.1f}."]
     lines += ["", "Targets (issue 3): tick median < 100 us, p99 < 300 us; RTF > 10; VBOC mean < 5 % (travel), "
-                  "< 3 cm (in place). Data: `benchmarks/tracking.csv`, `benchmarks/tracking.json`.", ""]
+                  "< 3 cm (in place); (issue 12) tick median <= 50 us, p99 <= 150 us, OSQP's VBOC and the exact "
+                  "path (vboc-daqp) both. Data: `benchmarks/tracking.csv`, `benchmarks/tracking.json`.", ""]
     return "\n".join(lines)
 
 
