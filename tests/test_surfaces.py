@@ -36,7 +36,9 @@ def test_bench_runs_one_motion_into_the_folder_given(tmp_path: Path) -> None:
         rows = list(csv.DictReader(fh))
     assert [r["motion"] for r in rows] == ["forward_jump"] and rows[0]["converged"] == "True"
     tracking = json.loads((data / "tracking.json").read_text())["rows"]
-    assert {(r["motion"], r["controller"]) for r in tracking} == {("forward_jump", "vboc"), ("forward_jump", "open-loop")}
+    # The paper's VBOC (OSQP), the same QP on DAQP (the exact path) and open loop.
+    assert {(r["motion"], r["controller"]) for r in tracking} == {("forward_jump", "vboc"), ("forward_jump", "vboc-daqp"),
+                                                                  ("forward_jump", "open-loop")}
     bad = runner.invoke(app, ["bench", "--motion", "moonwalk", "-o", str(tmp_path / "C.md")])
     assert bad.exit_code == 2 and "--motion" in bad.stderr and not (tmp_path / "C.md").exists()
 
