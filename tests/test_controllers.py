@@ -102,11 +102,9 @@ def _check_in_U(ctrl: VBOCController, k: int, f: np.ndarray, stance: np.ndarray,
         assert lo - tol_n <= fz <= hi + tol_n
 
 
-def _project_onto_U(p: np.ndarray, mu: float, lo: float, hi: float) -> np.ndarray:
-    """Euclidean projection of a force (3,) onto {|f_x|, |f_y| <= mu f_z, lo <= f_z <= hi}, enumerating active sets."""
-    A = np.array([[1.0, 0.0, -mu], [-1.0, 0.0, -mu], [0.0, 1.0, -mu], [0.0, -1.0, -mu],
-                  [0.0, 0.0, 1.0], [0.0, 0.0, -1.0]])
-    b = np.array([0.0, 0.0, 0.0, 0.0, hi, -lo])
+def _project_onto_polytope(p: np.ndarray, A: np.ndarray, b: np.ndarray) -> np.ndarray | None:
+    """Euclidean projection of ``p`` (3,) onto ``{f: A f <= b}`` by enumerating active sets of up to 3 rows
+    (the nearest feasible point of each face's affine hull); None when the set is empty."""
     best, best_d = None, np.inf
     for n_active in range(4):
         for S in itertools.combinations(range(len(b)), n_active):
@@ -117,6 +115,14 @@ def _project_onto_U(p: np.ndarray, mu: float, lo: float, hi: float) -> np.ndarra
             f = p - A_S.T @ np.linalg.solve(G, A_S @ p - b[list(S)]) if n_active else p.copy()
             if np.all(A @ f <= b + 1e-9) and np.linalg.norm(f - p) < best_d:
                 best, best_d = f, np.linalg.norm(f - p)
+    return best
+
+
+def _project_onto_U(p: np.ndarray, mu: float, lo: float, hi: float) -> np.ndarray:
+    """Euclidean projection of a force (3,) onto {|f_x|, |f_y| <= mu f_z, lo <= f_z <= hi}, enumerating active sets."""
+    A = np.array([[1.0, 0.0, -mu], [-1.0, 0.0, -mu], [0.0, 1.0, -mu], [0.0, -1.0, -mu],
+                  [0.0, 0.0, 1.0], [0.0, 0.0, -1.0]])
+    best = _project_onto_polytope(p, A, np.array([0.0, 0.0, 0.0, 0.0, hi, -lo]))
     assert best is not None
     return best
 
@@ -473,22 +479,6 @@ def test_vboc_closed_form_equals_osqp_along_a_rollout_like_sequence(plan_with_sw
         qs = iterative.settings
         tol = 5.0 * (qs.eps_abs + qs.eps_rel * float(np.abs(a.forces_world_n).max()))
         np.testing.assert_allclose(a.forces_world_n, b.forces_world_n, rtol=0.0, atol=max(tol, 1e-3))
-
-
-def _project_onto_polytope(p: np.ndarray, A: np.ndarray, b: np.ndarray) -> np.ndarray | None:
-    """Euclidean projection of ``p`` (3,) onto ``{f: A f <= b}`` by enumerating active sets of up to 3 rows
-    (the nearest feasible point of each face's affine hull); None when the set is empty."""
-    best, best_d = None, np.inf
-    for n_active in range(4):
-        for S in itertools.combinations(range(len(b)), n_active):
-            A_S = A[list(S)]
-            G = A_S @ A_S.T
-            if n_active and np.linalg.matrix_rank(G) < n_active:
-                continue
-            f = p - A_S.T @ np.linalg.solve(G, A_S @ p - b[list(S)]) if n_active else p.copy()
-            if np.all(A @ f <= b + 1e-9 * np.maximum(1.0, np.abs(b))) and np.linalg.norm(f - p) < best_d:
-                best, best_d = f, np.linalg.norm(f - p)
-    return best
 
 
 def _with_joint_angles(st: TrackingState, rng: np.random.Generator) -> TrackingState:
