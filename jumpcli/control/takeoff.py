@@ -693,7 +693,9 @@ class VBOCController:
         # error state, with the plan's part precomputed (equal to linearize.error_state about sample k).
         s = _error_state_single(state.com_pos_world_m, state.R_world_body, state.com_vel_world_mps,
                                 state.omega_body_radps, state.foot_pos_world_m, self._offset[k], self._R_d_T[k])
-        return self.command_error_state(k, s, self._stance(k, state), self._torque_block(state))
+        # The closed form has no torque rows: no torque maps for it.
+        return self.command_error_state(k, s, self._stance(k, state),
+                                        None if self.closed_form else self._torque_block(state))
 
     def command_error_state(self, k: int, s: np.ndarray, stance: np.ndarray,
                             torque_block: np.ndarray | None = None) -> ForceCommand:
