@@ -70,6 +70,11 @@ class Sweep:
     track_variants: tuple[dict, ...]             # one dict of track options per variant
     variant_names: tuple[str, ...] = ()          # with `variants`: the name of each track variant, else empty
 
+    @property
+    def n_cases(self) -> int:
+        """How many cases :func:`expand_cases` makes of it: every motion under every variant and controller."""
+        return len(self.motions) * len(self.track_variants) * len(self.controllers)
+
 
 @dataclass(frozen=True)
 class Case:
@@ -117,8 +122,13 @@ def _absolute_robot(value: Any, here: Path) -> Any:
     return value
 
 
-def load_sweep(path: Path, controllers: Sequence[str] | None = None, robot: str | None = None) -> Sweep:
+def load_sweep(path: Path, controllers: Sequence[str] | None = None, robot: str | None = None, *,
+               validate: bool = True) -> Sweep:
     """Read and validate a sweep file (unknown keys, empty ranges and bad motions are refused).
+
+    ``validate=False`` (a listing that only counts the cases, ``jumpcli motions``) leaves out the checks
+    of each case's motion and track options, which build every motion and import the simulator; the
+    sweep's own structure is still checked.
 
     ``robot`` (``--robot``: a bundled name or a robot file, relative to the working directory) runs every
     case on that robot, over the motions' own ``robot``; a sweep may also vary ``robot`` (an axis, as any
@@ -144,7 +154,8 @@ def load_sweep(path: Path, controllers: Sequence[str] | None = None, robot: str 
         cand = here / ref
         mpath = cand if cand.is_file() else resolve_motion_path(ref)
         mdata, text = read_yaml(mpath)
-        motion_from_text(text, str(mpath))  # validate the base as it is
+        if validate:
+            motion_from_text(text, str(mpath))  # validate the base as it is
         if isinstance(mdata, dict) and "robot" in mdata:
             mdata["robot"] = _absolute_robot(mdata["robot"], mpath.parent)
         return str(mpath), mdata
@@ -161,7 +172,6 @@ def load_sweep(path: Path, controllers: Sequence[str] | None = None, robot: str 
                 msrc, mdata = f"{src} (motions[{j}])", item
                 if "robot" in mdata:
                     mdata["robot"] = _absolute_robot(mdata["robot"], here)
-                motion_from_text(dump_yaml(mdata), msrc)
             else:
                 msrc, mdata = motion_data(item, f"motions[{j}]")
             motions.append((str(mdata.get("name", Path(msrc).stem)), msrc, mdata))
@@ -213,23 +223,29 @@ def load_sweep(path: Path, controllers: Sequence[str] | None = None, robot: str 
         value = chosen.name if chosen.bundled else str(Path(chosen.source).resolve())
         for _, _, mdata in motions:
             mdata["robot"] = value
-    for label, msrc, mdata in motions:   # every case's motion, as it will run: refused now, not case by case
-        motion_from_text(dump_yaml(mdata), msrc)
+    if validate:
+        for label, msrc, mdata in motions:   # every case's motion, as it will run: refused now, not case by case
+            motion_from_text(dump_yaml(mdata), msrc)
     base_track = ck.mapping(top.get("track"), "track", _TRACK_KEYS)
     track_variants = [_merged(base_track, tv) for tv in track_variants]
-    from jumpcli.pipeline import track_options  # late: it imports the simulator
+
+    def check_options(options: dict, section: str = "track") -> None:
+        if validate:
+            from jumpcli.pipeline import track_options  # late: it imports the simulator
+
+            track_options("vboc", options, source=src, section=section)
 
     for tv in track_variants:     # refuse bad option values now, not case by case
-        track_options("vboc", tv, source=src)
+        check_options(tv)
     variant_names: list[str] = []
     if "variants" in top:
         named = _named_variants(ck, top["variants"])
         for name, options in named:     # each as written, then over every combination: errors name the variant
-            track_options("vboc", options, source=src, section=f"variants.{name}")
+            check_options(options, f"variants.{name}")
         track_variants = [_merged(tv, options) for tv in track_variants for _, options in named]
         variant_names = [name for _ in range(len(track_variants) // len(named)) for name, _ in named]
         for name, tv in zip(variant_names, track_variants):
-            track_options("vboc", tv, source=src, section=f"variants.{name}")
+            check_options(tv, f"variants.{name}")
 
     ctrl = list(controllers) if controllers else top.get("controllers", list(DEFAULT_CONTROLLERS))
     if not isinstance(ctrl, list) or not ctrl:

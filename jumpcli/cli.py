@@ -160,7 +160,7 @@ _ROBOT_HELP = ("The robot: a bundled one's name (`jumpcli robots`) or a robot fi
 def motions(as_json: bool = typer.Option(False, "--json", help="Print one JSON object: motions and sweeps.")) -> None:
     """List the bundled motions (static jumps and running jumps) and the bundled sweeps."""
     from jumpcli.report import summary
-    from jumpcli.batch import expand_cases, load_sweep
+    from jumpcli.batch import load_sweep
     from jumpcli.plan.motion import bundled_motions, load_motion
     from jumpcli.yamlio import read_yaml
 
@@ -173,7 +173,7 @@ def motions(as_json: bool = typer.Option(False, "--json", help="Print one JSON o
         sweeps = []
         for name, path in bundled_sweeps().items():
             data, _ = read_yaml(path)
-            sweeps.append({"name": name, "cases": len(expand_cases(load_sweep(path))),
+            sweeps.append({"name": name, "cases": load_sweep(path, validate=False).n_cases,
                            "description": " ".join(str(data.get("description", "")).split()), "path": str(path)})
         return rows, sweeps
 

@@ -58,6 +58,11 @@ def test_motions_lists_bundled_motions_by_kind_and_the_sweeps():
     sweeps = {row["name"]: row for row in data["sweeps"]}
     assert set(sweeps) == set(bundled_sweeps()) >= {"paper_study", "running_study"}
     assert sweeps["paper_study"]["cases"] == 80 and "Fig. 5" in sweeps["paper_study"]["description"]
+    # Counted without building the cases: the same counts as the validated, expanded sweeps.
+    from jumpcli.batch import expand_cases, load_sweep
+
+    assert {name: row["cases"] for name, row in sweeps.items()} == {
+        name: len(expand_cases(load_sweep(path))) for name, path in bundled_sweeps().items()}
     # The table says the same, and names the flip for what it is.
     text = runner.invoke(app, ["motions"], env={"COLUMNS": "200"}).stdout
     assert "bundled sweeps" in text and "running_study" in text

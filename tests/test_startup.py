@@ -48,3 +48,12 @@ def test_the_cli_asks_for_one_blas_thread_unless_the_user_chose(user_setting: st
     assert lines[-2] == "[]"
     expected = "1" if user_setting is None else ("2" if user_setting == "OPENBLAS_NUM_THREADS" else "None")
     assert lines[-1] == expected
+
+
+def test_jumpcli_motions_loads_no_simulator() -> None:
+    """`jumpcli motions` lists the sweeps' case counts without building their cases: no MuJoCo, no tracking
+    (the user cache warm: the first run fills it, and a cold cache reads the robots' MJCFs with MuJoCo)."""
+    script = ("from jumpcli.cli import app\ntry:\n    app(['motions', '--json'])\nexcept SystemExit as e:\n"
+              "    assert not e.code, e.code\n" + _LOADED.format(heavy=("mujoco", "jumpcli.run.track", "osqp")))
+    _run(script)
+    assert _run(script)[-2] == "[]"
