@@ -690,6 +690,14 @@ class _Problem:
 _FATROP_STOPPED: int = 1
 # The acceptable level of a whole takeoff's solve (solver_options) and what a stop with that code must meet to count.
 ACCEPTABLE_TOL: float = 1e-3
+# How many iterations running a whole takeoff's solve must stay within ACCEPTABLE_TOL to stop there. Not IPOPT's
+# 15: the stop is not taken on trust (_converged checks the point's own KKT conditions at that level), so the count
+# only guards against a single iterate dipping below it. At 15 the solves that stopped there (bound_platform's, from
+# its nominal start and the measured ones of `jumpcli bench --suite running`) spent 10-14 of their 27-30 iterations
+# crawling, the objective moving in its 6th digit (151.5422 -> 151.5415) and the liftoff state within 1e-5; at 3 they
+# stop 12 iterations earlier. Every solve that reaches fatrop's tolerance is untouched at 2 or more (at 1, the last
+# iteration of most of them goes: 1 counts a single iterate).
+ACCEPTABLE_ITER: int = 3
 
 
 @lru_cache(maxsize=1)
@@ -766,13 +774,13 @@ def solver_options(solver: str, max_iter: int, remaining: bool = False) -> dict:
                 # tol 1e-3 the 144 replans of the bundled static motions' vboc-replan rollouts took 7.4
                 # iterations (mean) instead of 8.7, their objectives 9e-6 (median) from tol 1e-4's, their
                 # forces at most 0.8 N off; 3e-3 took 6.2 but moved forces by up to 3.4 N.
-                # A whole takeoff's solve that has stayed within the replans' tolerance (1e-3) for 15 iterations
-                # running (IPOPT's acceptable_iter) has converged as far as it will: bound_platform's crawled
+                # A whole takeoff's solve that has stayed within the replans' tolerance (1e-3) for
+                # ACCEPTABLE_ITER iterations running has converged as far as it will: bound_platform's crawled
                 # there for 60-70 iterations of Hessian regularisation (its dual infeasibility at 1-3e-4, the
                 # objective moving in the 7th digit) before reaching 1e-4.
                 "fatrop": {"print_level": 0, "max_iter": max_iter, "tol": 1e-3 if remaining else 1e-4,
                            "mu_init": 1e-3, "bound_push": 0.05,
-                           **({} if remaining else {"tol_acceptable": ACCEPTABLE_TOL, "acceptable_iter": 15})}}
+                           **({} if remaining else {"tol_acceptable": ACCEPTABLE_TOL, "acceptable_iter": ACCEPTABLE_ITER})}}
     raise SolverError(f"solver: unknown NLP solver {solver!r} (available: {', '.join(SOLVERS)})")
 
 
