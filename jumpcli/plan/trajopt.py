@@ -690,10 +690,10 @@ class _Problem:
 _FATROP_STOPPED: int = 1
 # The acceptable level of a whole takeoff's solve (solver_options) and what a stop with that code must meet to count.
 ACCEPTABLE_TOL: float = 1e-3
-# How many iterations running a whole takeoff's solve must stay within ACCEPTABLE_TOL to stop there. Not IPOPT's
-# 15: the stop is not taken on trust (_converged checks the point's own KKT conditions at that level), so the count
-# only guards against a single iterate dipping below it. At 15 the solves that stopped there (bound_platform's, from
-# its nominal start and the measured ones of `jumpcli bench --suite running`) spent 10-14 of their 27-30 iterations
+# How many iterations running a whole takeoff's solve must stay within ACCEPTABLE_TOL to stop there. Not IPOPT's 15:
+# the stop is not taken on trust (_converged checks the point's own KKT conditions at that level), so the count only
+# guards against a single iterate dipping below it. At 15 the solves that stopped there (bound_platform's, from its
+# nominal start and the measured ones of `jumpcli bench --suite running`) spent the last 12 of their 27-30 iterations
 # crawling, the objective moving in its 6th digit (151.5422 -> 151.5415) and the liftoff state within 1e-5; at 3 they
 # stop 12 iterations earlier. Every solve that reaches fatrop's tolerance is untouched at 2 or more (at 1, the last
 # iteration of most of them goes: 1 counts a single iterate).
