@@ -143,6 +143,14 @@ def stance_segments(contacts: np.ndarray) -> tuple[StanceSegment, ...]:
     return tuple(segs)
 
 
+def _lean_rows(e_body: Any, tan_range: np.ndarray) -> Any:
+    """The rows ``<= 0`` that keep a stance leg's sideways lean ``atan2(e_y, -e_z)`` (its hip-to-foot vector
+    ``e_body``, body frame) within the range whose tangents are ``tan_range`` (2,): ``e_y <= tan(hi) (-e_z)`` and
+    ``e_y >= tan(lo) (-e_z)`` (the foot below the hip; linear in ``e_body``)."""
+    lo, hi = float(tan_range[0]), float(tan_range[1])
+    return ca.vertcat(e_body[1] + hi * e_body[2], -e_body[1] - lo * e_body[2])
+
+
 class _Problem:
     """A built NLP for one structure, and the maps from its vector w to named quantities.
 
@@ -165,8 +173,10 @@ class _Problem:
     """
 
     def __init__(self, K: int, dt: float | None, contacts_bytes: bytes, seq: str, weights: CostWeights,
-                 robot: RobotParams, solver: str, max_iter: int) -> None:
+                 robot: RobotParams, solver: str, max_iter: int, lean: bool = False) -> None:
         t0 = time.perf_counter()
+        # lean: the stance legs' sideways lean bounded too (rows "lean", _lean_rows; see _solve_with).
+        self.lean = lean and robot.stance_lean_range_rad is not None
         # dt None: each interval's length is a parameter (``dt_s`` of :meth:`solve`), so that one built NLP
         # serves every horizon of this structure (a replan's shrinking horizon, :func:`solve_remaining`).
         contacts = np.frombuffer(contacts_bytes, dtype=bool).reshape(K, N_FEET)
@@ -202,7 +212,7 @@ class _Problem:
 
         # The NLP's expression graph from the user cache if a process built this structure before (the key
         # covers everything it follows from: _nlp_cache_key), else built here and stored.
-        key = _nlp_cache_key(K, dt, contacts_bytes, seq, weights, robot, solver, max_iter)
+        key = _nlp_cache_key(K, dt, contacts_bytes, seq, weights, robot, solver, max_iter, self.lean)
         graph = self._cached_graph(key)
         self.from_cache = graph is not None
         if graph is None:
@@ -317,6 +327,7 @@ class _Problem:
         Wx = np.repeat([weights.pos, weights.rot, weights.vel, weights.omega], 3)
         Wn = np.repeat([weights.terminal_pos, weights.terminal_rot, weights.terminal_vel, weights.terminal_omega], 3)
         hips = [ca.DM(robot.hip_pos_body_m[i]) for i in range(N_FEET)]
+        lean_tan = np.tan(robot.stance_lean_range_rad) if self.lean else None
         hip_sq = [float(robot.hip_pos_body_m[i] @ robot.hip_pos_body_m[i]) for i in range(N_FEET)]
 
         # Where each free foothold is found at knot j: in u_j where its stance starts, else in z_j.
@@ -338,6 +349,8 @@ class _Problem:
                 # solver iteration).
                 e = foot_pos(j, s_idx) - z[0:3]
                 add_g(ca.sumsqr(e) - 2.0 * ca.dot(R @ hips[i], e) + hip_sq[i] - seg_reach_sq[s_idx], "reach")
+                if self.lean:
+                    add_g(_lean_rows(R.T @ e - hips[i], lean_tan[i]), "lean")
 
         def step(z: ca.SX, k: int, feet_k: ca.SX, forces_k: ca.SX) -> ca.SX:
             """The SRB state and accumulated rotation at knot k + 1 (:func:`jumpcli.plan.srb.srb_step_sym`)."""
@@ -431,6 +444,28 @@ class _Problem:
         # are evaluated once, in the NLP functions and in their derivatives.
         nlp = ca.Function("nlp", [ca.vertcat(*w), p], [ca.cse(J), ca.cse(ca.vertcat(*g))], ["x", "p"], ["f", "g"])
         return nlp, fixed_fn, var_index, kinds
+
+    def lean_excess_rad(self, sol: TrajOptSolution) -> float:
+        """How far (rad) ``sol`` leans a stance leg sideways beyond its range
+        (:attr:`jumpcli.robots.params.RobotParams.stance_lean_range_rad`) at the knots where the reach is
+        bounded (0 within it, or without a range)."""
+        lean_range = self.robot.stance_lean_range_rad
+        if lean_range is None:
+            return 0.0
+        R = self._knot_rotations(sol.X)
+        worst = 0.0
+        c = self.contacts
+        for j in range(self.k_s, self.K + 1):
+            for i in range(N_FEET):
+                now = j < self.K and bool(c[j, i])
+                if not (now or (j > 0 and c[j - 1, i])):
+                    continue
+                if j == self.k_s and self.segments[self._seg_of[(j if now else j - 1, i)]].fixed:
+                    continue
+                e = (sol.feet_world_m[j if now else j - 1, i] - sol.X[j, 0:3]) @ R[j] - self.hip_body[i]
+                lean = math.atan2(float(e[1]), float(-e[2]))
+                worst = max(worst, lean_range[i, 0] - lean, lean - lean_range[i, 1])
+        return worst
 
     def _reach_bounds_sq(self, ref: Reference, seg_pos: np.ndarray) -> np.ndarray:
         """Squared reach bound of each stance phase: ``l_max^2``, or for a foot already down at t = 0
@@ -698,13 +733,13 @@ def _nlp_code() -> tuple[Path, ...]:
 
 
 def _nlp_cache_key(K: int, dt: float | None, contacts_bytes: bytes, seq: str, weights: CostWeights,
-                   robot: RobotParams, solver: str, max_iter: int) -> str:
+                   robot: RobotParams, solver: str, max_iter: int, lean: bool = False) -> str:
     """The user-cache key of the NLP of this structure: every argument of :class:`_Problem` (the robot as its
     exact record, every number it holds), the solver's options, the source of the code that builds it
     (:data:`_NLP_CODE_DIRS`, :data:`_NLP_CODE_FILES`), jumpcli's, CasADi's and NumPy's versions and the
     interpreter (:func:`jumpcli.cache.digest`)."""
     structure = {"K": K, "dt": dt, "contacts": contacts_bytes.hex(), "seq": seq, "weights": dataclasses.asdict(weights),
-                 "robot": params_record(robot), "solver": solver, "max_iter": max_iter,
+                 "robot": params_record(robot), "solver": solver, "max_iter": max_iter, "lean": lean,
                  "options": solver_options(solver, max_iter, remaining=dt is None)}
     return cache.digest(NLP_CACHE_KIND, _nlp_code(),
                         extra=(json.dumps(structure, sort_keys=True), ca.__version__, np.__version__,
@@ -778,8 +813,8 @@ def solver_options(solver: str, max_iter: int, remaining: bool = False) -> dict:
 
 @lru_cache(maxsize=32)
 def _problem(K: int, dt: float | None, contacts_bytes: bytes, seq: str, weights: CostWeights,
-             robot: RobotParams, solver: str, max_iter: int) -> _Problem:
-    return _Problem(K, dt, contacts_bytes, seq, weights, robot, solver, max_iter)
+             robot: RobotParams, solver: str, max_iter: int, lean: bool = False) -> _Problem:
+    return _Problem(K, dt, contacts_bytes, seq, weights, robot, solver, max_iter, lean)
 
 
 def solve_takeoff(spec: MotionSpec, ref: Reference, robot: RobotParams, solver: str = DEFAULT_SOLVER,
@@ -803,9 +838,26 @@ def solve_takeoff(spec: MotionSpec, ref: Reference, robot: RobotParams, solver: 
 
 
 def _solve_with(spec: MotionSpec, ref: Reference, robot: RobotParams, solver: str, max_iter: int) -> TrajOptSolution:
-    prob = _problem(spec.takeoff.intervals, spec.takeoff.dt_s, ref.contacts.astype(bool).tobytes(),
-                    ref.euler_seq, spec.weights, robot, solver, max_iter)
-    return _solved(prob, ref, spec, solver)
+    """One solver's takeoff; solved again with the stance legs' sideways lean bounded
+    (:attr:`jumpcli.robots.params.RobotParams.stance_lean_range_rad`) when its solution leans a leg beyond it.
+
+    The single rigid body does not see what its push does to the trunk: with the feet planted, the trunk rolls
+    against the legs' lean (the legs swing about their feet and the whole robot's angular momentum stays the
+    plan's), so a leg's abduction joint turns by a multiple of its lean. A Go1's lateral jump of 0.4 m, leaning
+    its legs 22 deg at liftoff, drove them into their 49 deg stops 20 ms before liftoff; the stops stopped the
+    trunk's roll through the feet and the robot left the ground rolling at 2.4 rad/s and landed on its back.
+    Bounded only when needed, so that a plan within the bound is the same NLP's, bit for bit.
+    """
+    key = (spec.takeoff.intervals, spec.takeoff.dt_s, ref.contacts.astype(bool).tobytes(), ref.euler_seq, spec.weights,
+           robot, solver, max_iter)
+    prob = _problem(*key)
+    first = _solved(prob, ref, spec, solver)
+    if not (first.success and robot.stance_lean_range_rad is not None and prob.lean_excess_rad(first) > 0.0):
+        return first
+    second = _solved(_problem(*key, lean=True), ref, spec, solver, warm=first)
+    return dataclasses.replace(second, iterations=first.iterations + second.iterations,
+                               solve_time_ms=first.solve_time_ms + second.solve_time_ms,
+                               build_time_ms=first.build_time_ms + second.build_time_ms)
 
 
 def _solved(prob: _Problem, ref: Reference, spec: MotionSpec, solver: str, **kwargs: object) -> TrajOptSolution:

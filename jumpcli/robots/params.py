@@ -134,6 +134,10 @@ class RobotParams:
         front_extent_m: how far the robot's collision geoms reach ahead of its COM at the stand pose, m.
         legs: the legs' closed-form kinematics (:class:`jumpcli.robots.kinematics.LegGeometry`; None for
             a hand-made parameter set, which then has no joint-torque statics).
+        abduction_per_lean: (4,) per leg, its abduction joint's turn per radian of sideways lean of its
+            hip-to-foot line in the single rigid body's frame, feet planted and the whole robot not turning,
+            at the stand pose (:func:`jumpcli.sim.measure.abduction_per_lean`; rad/rad, the joint's sense).
+            None for a hand-made parameter set: then no lean bound (:attr:`stance_lean_range_rad`).
     """
 
     name: str
@@ -161,8 +165,13 @@ class RobotParams:
     trunk_box_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     front_extent_m: float = 0.0
     legs: LegGeometry | None = None
+    abduction_per_lean: np.ndarray | None = None
 
     def __post_init__(self) -> None:
+        if self.abduction_per_lean is not None:
+            arr = np.array(self.abduction_per_lean, dtype=float)
+            arr.setflags(write=False)
+            object.__setattr__(self, "abduction_per_lean", arr)
         for name in ("inertia_body_kgm2", "com_in_trunk_m", "hip_pos_body_m", "foot_pos_stand_body_m",
                      "thigh_length_m", "shank_length_m", "knee_lateral_m", "torque_limit_nm", "joint_range_rad",
                      "stand_joint_pos_rad", "leg_inertia_kgm2", "stand_leg_length_m", "force_bound_n",
@@ -212,6 +221,21 @@ class RobotParams:
         ``sqrt(dy^2 + l1^2 + l2^2 + 2 l1 l2 cos(knee)) + r``."""
         l1, l2, dy = self.thigh_length_m, self.shank_length_m, self.knee_lateral_m
         return np.sqrt(dy * dy + l1 * l1 + l2 * l2 + 2.0 * l1 * l2 * math.cos(knee_flexion_rad)) + self.foot_radius_m
+
+    @property
+    def stance_lean_range_rad(self) -> np.ndarray | None:
+        """(4, 2) per leg, the least and the most sideways lean (rad, about the body's x, from the stand pose)
+        of its hip-to-foot line in the planner's single rigid body that keeps its abduction joint within its
+        range while its foot is planted: the joint's range from its stand angle over
+        :attr:`abduction_per_lean`, measured at the stand pose, where the legs are longest and the ratio
+        largest (its trunk rolling against the legs' lean, a Go1's abduction joint turns 2.9 times as far as
+        its leg leans there, 2.3 times in the static crouch); a push leans its legs furthest at liftoff, near
+        the stand height. None without :attr:`abduction_per_lean`."""
+        ratio = self.abduction_per_lean
+        if ratio is None:
+            return None
+        abd = self.joint_range_rad[0::3] - self.stand_joint_pos_rad[0::3, None]
+        return np.sort(abd / ratio[:, None], axis=1)
 
     @property
     def leg_reach_max_m(self) -> np.ndarray:

@@ -83,6 +83,67 @@ def leg_geometry(model: mujoco.MjModel, ids: RobotIds) -> LegGeometry:
 # --------------------------------------------------------------------------- measuring the robot
 
 
+def abduction_per_lean(model: "mujoco.MjModel", data: "mujoco.MjData", ids: "RobotIds",
+                       contacts_world: np.ndarray, hips_body: np.ndarray) -> np.ndarray:
+    """(4,) per leg, how far its abduction joint turns per radian its leg leans sideways in the single rigid
+    body's frame, with the feet planted and the whole robot not turning, at the pose of ``data`` (signed, the
+    joint's own sense; rad/rad).
+
+    The planner's single rigid body moves its hips with the COM: pushed sideways over planted feet, each leg
+    leans by the angle of its hip-to-foot line about the body's x. The robot's trunk does not stay level meanwhile:
+    the legs (a quarter to a half of the mass) swing with their feet as pivots, and for the whole robot's angular
+    momentum to stay that of the plan (VBOC tracks it) the trunk rolls the other way, so that the abduction joints,
+    between the two, turn by more than the lean. The first-order ratio: a sideways trunk velocity and a roll rate,
+    each leg's joint rates from its foot held (its contact point's Jacobian), the roll rate that leaves the whole
+    robot's angular velocity about x at zero (``I_c^-1 L_c``: the centroidal momentum of
+    :meth:`jumpcli.sim.simulation.Simulation.centroidal_angular_velocity_body`), and each abduction rate over the
+    rate its leg leans at in the SRB (its hip carried by the COM's velocity, the body not turning).
+    """
+    import mujoco
+
+    from jumpcli.sim.ids import composite_inertia_world
+
+    trunk, nv = ids.trunk_body, model.nv
+    rot = data.xmat[trunk].reshape(3, 3).copy()
+    base = ids.root_dof_adr + np.arange(6)
+    jac = np.zeros((3, nv))
+    legs_jac = []
+    for k in range(N_FEET):
+        mujoco.mj_jac(model, data, jac, None, contacts_world[k], int(ids.foot_body[k]))
+        legs_jac.append(jac.copy())
+    work = mujoco.MjData(model)
+    work.qpos[:] = data.qpos
+
+    def motion(base_vel: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+        """The joint rates (nv,) with every foot held, the whole robot's angular velocity about the trunk's x
+        and the COM's velocity (world) for the free joint's velocity ``base_vel`` (6,)."""
+        qvel = np.zeros(nv)
+        qvel[base] = base_vel
+        for k in range(N_FEET):
+            dofs = ids.joint_dof_adr[3 * k:3 * k + 3]
+            qvel[dofs] = np.linalg.solve(legs_jac[k][:, dofs], -legs_jac[k][:, base] @ base_vel)
+        work.qvel[:] = qvel
+        mujoco.mj_forward(model, work)
+        mujoco.mj_subtreeVel(model, work)
+        omega_c = np.linalg.solve(composite_inertia_world(model, work, trunk), work.subtree_angmom[trunk])
+        return qvel, float(rot[:, 0] @ omega_c), work.subtree_linvel[trunk].copy()
+
+    side = np.zeros(6)
+    side[0:3] = rot[:, 1]                   # the trunk moving along its own y (world linear velocity)
+    roll = np.zeros(6)
+    roll[3] = 1.0                           # and rolling about its x (body angular velocity)
+    _, w_side, _ = motion(side)
+    _, w_roll, _ = motion(roll)
+    qvel, _, com_vel = motion(side - (w_side / w_roll) * roll)
+    out = np.zeros(N_FEET)
+    for k in range(N_FEET):
+        e = (contacts_world[k] - data.subtree_com[trunk]) @ rot - hips_body[k]      # hip to foot, body frame
+        e_dot = -(com_vel @ rot)                                                   # the SRB's hip moves with the COM
+        lean_rate = (e_dot[1] * -e[2] + e[1] * e_dot[2]) / (e[1] ** 2 + e[2] ** 2)   # d/dt atan2(e_y, -e_z)
+        out[k] = qvel[ids.joint_dof_adr[3 * k]] / lean_rate
+    return out
+
+
 def measure_robot(robot: RobotDescription | None = None) -> RobotParams:
     """What MuJoCo measures on ``robot`` (default: the bundled Mini Cheetah) at its stand keyframe.
 
@@ -209,6 +270,7 @@ def measure_robot(robot: RobotDescription | None = None) -> RobotParams:
         trunk_box_m=box,  # type: ignore[arg-type]
         front_extent_m=front if math.isfinite(front) else 0.0,
         legs=legs,
+        abduction_per_lean=abduction_per_lean(model, data, ids, contacts_world, hips),
     )
 
 
