@@ -89,6 +89,23 @@ def test_go1_derives_its_own_numbers_from_its_mjcf() -> None:
     assert go1.leg_reach_max_m[0] == pytest.approx(2 * 0.213 * math.cos(rules.PLANNER_KNEE_FLEXION_RAD / 2) + 0.023)
 
 
+def test_a_go1_lateral_jump_keeps_its_abduction_joints_within_their_range() -> None:
+    """The 40-jump study's 0.4 m lateral jump on the Go1 lands upright with VBOC. Its trunk rolls against the legs'
+    lean as it pushes (the abduction joints turn 2-3 times as far as the single rigid body's legs lean; measured
+    from the MJCF, more than 1 on both robots), and a plan that left that out drove the Go1's abduction joints
+    into their 49 deg stops before liftoff: it left the ground rolling at 2.4 rad/s and landed on its back."""
+    plan = plan_motion(motion_from_text("name: lateral\nrobot: go1\nlanding: {target: [0.0, 0.4]}\n"
+                                        "reference: {beta: -0.1, gamma: 0.45}\n"))
+    rollout = run_track(plan, TrackOptions())
+    m = rollout.metrics
+    assert m.success and m.landing_error_pct < 5.0, (m.failures, m.landing_error_pct)
+    takeoff = rollout.phase == 1
+    abduction = rollout.qpos[takeoff][:, 7:19:3]
+    assert np.max(np.abs(abduction)) < robot_params(resolve_robot("go1")).joint_range_rad[0, 1]
+    for name in ROBOTS:
+        assert np.all(robot_params(resolve_robot(name)).abduction_per_lean > 1.5), name
+
+
 def test_position_servos_become_torque_motors_in_the_scene() -> None:
     """Go1's scene drives every leg joint by one gear-1 motor limited to the servo's force range, its servo damping
     dropped and its keyframe's set points gone; the authored file keeps its servos."""

@@ -143,12 +143,23 @@ def stance_segments(contacts: np.ndarray) -> tuple[StanceSegment, ...]:
     return tuple(segs)
 
 
-def _lean_rows(e_body: Any, tan_range: np.ndarray) -> Any:
-    """The rows ``<= 0`` that keep a stance leg's sideways lean ``atan2(e_y, -e_z)`` (its hip-to-foot vector
-    ``e_body``, body frame) within the range whose tangents are ``tan_range`` (2,): ``e_y <= tan(hi) (-e_z)`` and
-    ``e_y >= tan(lo) (-e_z)`` (the foot below the hip; linear in ``e_body``)."""
-    lo, hi = float(tan_range[0]), float(tan_range[1])
-    return ca.vertcat(e_body[1] + hi * e_body[2], -e_body[1] - lo * e_body[2])
+def _lean(e_body: Any) -> Any:
+    """A leg's sideways lean ``atan2(e_y, -e_z)`` (rad, about the body's x) from its hip-to-foot vector ``e_body``
+    (body frame; CasADi or NumPy)."""
+    return ca.atan2(e_body[1], -e_body[2]) if isinstance(e_body, ca.SX) else math.atan2(float(e_body[1]), float(-e_body[2]))
+
+
+def _abduction_rows(feet: list[int], leans: list[Any], robot: RobotParams) -> Any:
+    """The rows ``<= 0`` that keep the abduction joints of the legs ``feet`` (down together at one knot, leaning by
+    ``leans``, rad) within their ranges: each turns by ``lean_i + gain_i * mean(leans)``
+    (:attr:`jumpcli.robots.params.RobotParams.stance_abduction_model`). CasADi rows for CasADi leans, else an array."""
+    gain, travel = robot.stance_abduction_model
+    mean = sum(leans) / len(leans)
+    rows = []
+    for i, lean in zip(feet, leans):
+        turn = lean + float(gain[i]) * mean
+        rows += [turn - float(travel[i, 1]), float(travel[i, 0]) - turn]
+    return ca.vertcat(*rows) if isinstance(mean, ca.SX) else np.array(rows)
 
 
 class _Problem:
@@ -175,8 +186,8 @@ class _Problem:
     def __init__(self, K: int, dt: float | None, contacts_bytes: bytes, seq: str, weights: CostWeights,
                  robot: RobotParams, solver: str, max_iter: int, lean: bool = False) -> None:
         t0 = time.perf_counter()
-        # lean: the stance legs' sideways lean bounded too (rows "lean", _lean_rows; see _solve_with).
-        self.lean = lean and robot.stance_lean_range_rad is not None
+        # lean: the stance legs' abduction joints kept in range as they lean (rows "lean"; see _solve_with).
+        self.lean = lean and robot.stance_abduction_model is not None
         # dt None: each interval's length is a parameter (``dt_s`` of :meth:`solve`), so that one built NLP
         # serves every horizon of this structure (a replan's shrinking horizon, :func:`solve_remaining`).
         contacts = np.frombuffer(contacts_bytes, dtype=bool).reshape(K, N_FEET)
@@ -327,7 +338,6 @@ class _Problem:
         Wx = np.repeat([weights.pos, weights.rot, weights.vel, weights.omega], 3)
         Wn = np.repeat([weights.terminal_pos, weights.terminal_rot, weights.terminal_vel, weights.terminal_omega], 3)
         hips = [ca.DM(robot.hip_pos_body_m[i]) for i in range(N_FEET)]
-        lean_tan = np.tan(robot.stance_lean_range_rad) if self.lean else None
         hip_sq = [float(robot.hip_pos_body_m[i] @ robot.hip_pos_body_m[i]) for i in range(N_FEET)]
 
         # Where each free foothold is found at knot j: in u_j where its stance starts, else in z_j.
@@ -343,6 +353,7 @@ class _Problem:
             if not feet_segs:
                 return
             R = rotation_sym(z[3:6], seq)
+            leans = []
             for i, s_idx in feet_segs:
                 # |e - R hip|^2 with e = foot - COM, expanded: |e|^2 - 2 (R hip).e + |hip|^2. The same row; its
                 # Hessian has the attitude only in the cross term (8 % fewer Hessian instructions, ~4 % of a
@@ -350,7 +361,9 @@ class _Problem:
                 e = foot_pos(j, s_idx) - z[0:3]
                 add_g(ca.sumsqr(e) - 2.0 * ca.dot(R @ hips[i], e) + hip_sq[i] - seg_reach_sq[s_idx], "reach")
                 if self.lean:
-                    add_g(_lean_rows(R.T @ e - hips[i], lean_tan[i]), "lean")
+                    leans.append(_lean(R.T @ e - hips[i]))
+            if self.lean:
+                add_g(_abduction_rows([i for i, _ in feet_segs], leans, robot), "lean")
 
         def step(z: ca.SX, k: int, feet_k: ca.SX, forces_k: ca.SX) -> ca.SX:
             """The SRB state and accumulated rotation at knot k + 1 (:func:`jumpcli.plan.srb.srb_step_sym`)."""
@@ -446,26 +459,34 @@ class _Problem:
         return nlp, fixed_fn, var_index, kinds
 
     def lean_excess_rad(self, sol: TrajOptSolution) -> float:
-        """How far (rad) ``sol`` leans a stance leg sideways beyond its range
-        (:attr:`jumpcli.robots.params.RobotParams.stance_lean_range_rad`) at the knots where the reach is
-        bounded (0 within it, or without a range)."""
-        lean_range = self.robot.stance_lean_range_rad
-        if lean_range is None:
+        """How far (rad) ``sol`` turns a stance leg's abduction joint beyond its range as it leans its legs
+        (:attr:`jumpcli.robots.params.RobotParams.stance_abduction_model`), at the knots where the reach is
+        bounded (0 within it, or without the model): the rows ``lean`` of the problem built with ``lean``."""
+        if self.robot.stance_abduction_model is None:
             return 0.0
         R = self._knot_rotations(sol.X)
         worst = 0.0
-        c = self.contacts
-        for j in range(self.k_s, self.K + 1):
-            for i in range(N_FEET):
-                now = j < self.K and bool(c[j, i])
-                if not (now or (j > 0 and c[j - 1, i])):
-                    continue
-                if j == self.k_s and self.segments[self._seg_of[(j if now else j - 1, i)]].fixed:
-                    continue
-                e = (sol.feet_world_m[j if now else j - 1, i] - sol.X[j, 0:3]) @ R[j] - self.hip_body[i]
-                lean = math.atan2(float(e[1]), float(-e[2]))
-                worst = max(worst, lean_range[i, 0] - lean, lean - lean_range[i, 1])
+        for j, feet in self._reach_knots():
+            leans = [_lean((sol.feet_world_m[k, i] - sol.X[j, 0:3]) @ R[j] - self.hip_body[i]) for i, k in feet]
+            rows = _abduction_rows([i for i, _ in feet], leans, self.robot)
+            worst = max(worst, float(np.max(rows, initial=0.0)))
         return worst
+
+    def _reach_knots(self) -> list[tuple[int, list[tuple[int, int]]]]:
+        """The knots whose leg reach the NLP bounds, each with its legs (foot, the interval of its stance phase
+        there): at knot k the feet down in interval k and those whose stance ended with interval k - 1, but at
+        the first knot with a foot down (``k_s``) those down from t = 0, and at the last knot the feet down
+        in the last interval (:meth:`_graph`'s ``reach`` calls)."""
+        c, out = self.contacts, []
+        for k in range(self.k_s, self.K):
+            feet = [(i, k) for i in range(N_FEET) if c[k, i]]
+            if k > 0:
+                feet += [(i, k - 1) for i in range(N_FEET) if c[k - 1, i] and not c[k, i]]
+            if k == self.k_s:
+                feet = [(i, kk) for i, kk in feet if not self.segments[self._seg_of[(kk, i)]].fixed]
+            out.append((k, feet))
+        out.append((self.K, [(i, self.K - 1) for i in range(N_FEET) if c[self.K - 1, i]]))
+        return [(k, feet) for k, feet in out if feet]
 
     def _reach_bounds_sq(self, ref: Reference, seg_pos: np.ndarray) -> np.ndarray:
         """Squared reach bound of each stance phase: ``l_max^2``, or for a foot already down at t = 0
@@ -839,7 +860,8 @@ def solve_takeoff(spec: MotionSpec, ref: Reference, robot: RobotParams, solver: 
 
 def _solve_with(spec: MotionSpec, ref: Reference, robot: RobotParams, solver: str, max_iter: int) -> TrajOptSolution:
     """One solver's takeoff; solved again with the stance legs' sideways lean bounded
-    (:attr:`jumpcli.robots.params.RobotParams.stance_lean_range_rad`) when its solution leans a leg beyond it.
+    (:attr:`jumpcli.robots.params.RobotParams.stance_abduction_model`) when its solution leans a leg so that its
+    abduction joint would turn beyond its range.
 
     The single rigid body does not see what its push does to the trunk: with the feet planted, the trunk rolls
     against the legs' lean (the legs swing about their feet and the whole robot's angular momentum stays the
@@ -852,7 +874,7 @@ def _solve_with(spec: MotionSpec, ref: Reference, robot: RobotParams, solver: st
            robot, solver, max_iter)
     prob = _problem(*key)
     first = _solved(prob, ref, spec, solver)
-    if not (first.success and robot.stance_lean_range_rad is not None and prob.lean_excess_rad(first) > 0.0):
+    if not (first.success and robot.stance_abduction_model is not None and prob.lean_excess_rad(first) > 0.0):
         return first
     second = _solved(_problem(*key, lean=True), ref, spec, solver, warm=first)
     return dataclasses.replace(second, iterations=first.iterations + second.iterations,

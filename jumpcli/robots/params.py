@@ -137,7 +137,7 @@ class RobotParams:
         abduction_per_lean: (4,) per leg, its abduction joint's turn per radian of sideways lean of its
             hip-to-foot line in the single rigid body's frame, feet planted and the whole robot not turning,
             at the stand pose (:func:`jumpcli.sim.measure.abduction_per_lean`; rad/rad, the joint's sense).
-            None for a hand-made parameter set: then no lean bound (:attr:`stance_lean_range_rad`).
+            None for a hand-made parameter set: then no lean bound (:attr:`stance_abduction_model`).
     """
 
     name: str
@@ -223,19 +223,23 @@ class RobotParams:
         return np.sqrt(dy * dy + l1 * l1 + l2 * l2 + 2.0 * l1 * l2 * math.cos(knee_flexion_rad)) + self.foot_radius_m
 
     @property
-    def stance_lean_range_rad(self) -> np.ndarray | None:
-        """(4, 2) per leg, the least and the most sideways lean (rad, about the body's x, from the stand pose)
-        of its hip-to-foot line in the planner's single rigid body that keeps its abduction joint within its
-        range while its foot is planted: the joint's range from its stand angle over
-        :attr:`abduction_per_lean`, measured at the stand pose, where the legs are longest and the ratio
-        largest (its trunk rolling against the legs' lean, a Go1's abduction joint turns 2.9 times as far as
-        its leg leans there, 2.3 times in the static crouch); a push leans its legs furthest at liftoff, near
-        the stand height. None without :attr:`abduction_per_lean`."""
+    def stance_abduction_model(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """How far a planted leg's abduction joint turns as the planner's single rigid body leans its legs sideways:
+        ``(gain, range)``, each (4,) and (4, 2), with which the joint turns, from its stand angle and in the sense
+        of its leg's lean ``lean_i`` (rad, about the body's x, of its hip-to-foot line), by about
+        ``lean_i + gain_i * mean(lean)`` over the legs down, within ``range`` (its joint range from the stand
+        angle, in that sense). A lean the legs share (a push sideways, the body rolling over its feet) turns the
+        trunk the other way as well (:attr:`abduction_per_lean` = 1 + gain: a Go1's abduction joints turn 2.9
+        times as far as its legs lean at the stand pose, 2.3 times in the static crouch; measured at the stand
+        pose, where the legs are longest and the ratio largest: a push leans its legs furthest at liftoff,
+        near the stand height); leans that cancel (the body turning about its vertical over the feet, front and
+        hind legs leaning opposite ways) do not. None without :attr:`abduction_per_lean`."""
         ratio = self.abduction_per_lean
         if ratio is None:
             return None
-        abd = self.joint_range_rad[0::3] - self.stand_joint_pos_rad[0::3, None]
-        return np.sort(abd / ratio[:, None], axis=1)
+        sense = np.where(ratio < 0.0, -1.0, 1.0)
+        travel = (self.joint_range_rad[0::3] - self.stand_joint_pos_rad[0::3, None]) * sense[:, None]
+        return np.abs(ratio) - 1.0, np.sort(travel, axis=1)
 
     @property
     def leg_reach_max_m(self) -> np.ndarray:
