@@ -149,6 +149,23 @@ def _lean(e_body: Any) -> Any:
     return ca.atan2(e_body[1], -e_body[2]) if isinstance(e_body, ca.SX) else math.atan2(float(e_body[1]), float(-e_body[2]))
 
 
+def _trunk_roll(feet: list[int], leans: list[Any], robot: RobotParams) -> Any:
+    """The trunk's roll beyond the single rigid body's (rad, about the body's x) as the legs ``feet``, down together at
+    one knot, lean by ``leans``: against their mean lean, by the model's gain
+    (:attr:`jumpcli.robots.params.RobotParams.stance_abduction_model`; mean over those legs)."""
+    gain, _ = robot.stance_abduction_model
+    return -float(np.mean(gain[feet])) * (sum(leans) / len(leans))
+
+
+def _roll_x(angle: Any) -> Any:
+    """The rotation by ``angle`` about x (CasADi for a CasADi angle, else NumPy)."""
+    if isinstance(angle, ca.SX):
+        c, s = ca.cos(angle), ca.sin(angle)
+        return ca.vertcat(ca.horzcat(1, 0, 0), ca.horzcat(0, c, -s), ca.horzcat(0, s, c))
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
 def _abduction_rows(feet: list[int], leans: list[Any], robot: RobotParams) -> Any:
     """The rows ``<= 0`` that keep the abduction joints of the legs ``feet`` (down together at one knot, leaning by
     ``leans``, rad) within their ranges: each turns by ``lean_i + gain_i * mean(leans)``
@@ -186,7 +203,8 @@ class _Problem:
     def __init__(self, K: int, dt: float | None, contacts_bytes: bytes, seq: str, weights: CostWeights,
                  robot: RobotParams, solver: str, max_iter: int, lean: bool = False) -> None:
         t0 = time.perf_counter()
-        # lean: the stance legs' abduction joints kept in range as they lean (rows "lean"; see _solve_with).
+        # lean: the trunk's roll against the legs' lean modelled (rows "lean": the abduction joints in range, the
+        # reach from the rolled trunk's hips; see _solve_with).
         self.lean = lean and robot.stance_abduction_model is not None
         # dt None: each interval's length is a parameter (``dt_s`` of :meth:`solve`), so that one built NLP
         # serves every horizon of this structure (a replan's shrinking horizon, :func:`solve_remaining`).
@@ -363,7 +381,12 @@ class _Problem:
                 if self.lean:
                     leans.append(_lean(R.T @ e - hips[i]))
             if self.lean:
-                add_g(_abduction_rows([i for i, _ in feet_segs], leans, robot), "lean")
+                feet = [i for i, _ in feet_segs]
+                add_g(_abduction_rows(feet, leans, robot), "lean")
+                roll = _trunk_roll(feet, leans, robot)
+                for i, s_idx in feet_segs:
+                    add_g(ca.sumsqr(foot_pos(j, s_idx) - z[0:3] - R @ (_roll_x(roll) @ hips[i])) - seg_reach_sq[s_idx],
+                          "lean")
 
         def step(z: ca.SX, k: int, feet_k: ca.SX, forces_k: ca.SX) -> ca.SX:
             """The SRB state and accumulated rotation at knot k + 1 (:func:`jumpcli.plan.srb.srb_step_sym`)."""
@@ -461,7 +484,8 @@ class _Problem:
     def lean_excess_rad(self, sol: TrajOptSolution) -> float:
         """How far (rad) ``sol`` turns a stance leg's abduction joint beyond its range as it leans its legs
         (:attr:`jumpcli.robots.params.RobotParams.stance_abduction_model`), at the knots where the reach is
-        bounded (0 within it, or without the model): the rows ``lean`` of the problem built with ``lean``."""
+        bounded (0 within it, or without the model): the abduction rows among the ``lean`` rows of the problem
+        built with ``lean`` (which also bound the reach from the rolled trunk's hips: those are not read here)."""
         if self.robot.stance_abduction_model is None:
             return 0.0
         R = self._knot_rotations(sol.X)
@@ -859,8 +883,9 @@ def solve_takeoff(spec: MotionSpec, ref: Reference, robot: RobotParams, solver: 
 
 
 def _solve_with(spec: MotionSpec, ref: Reference, robot: RobotParams, solver: str, max_iter: int) -> TrajOptSolution:
-    """One solver's takeoff; solved again with the stance legs' sideways lean bounded
-    (:attr:`jumpcli.robots.params.RobotParams.stance_abduction_model`) when its solution leans a leg so that its
+    """One solver's takeoff; solved again with the trunk's roll against the legs' lean modelled
+    (:attr:`jumpcli.robots.params.RobotParams.stance_abduction_model`: the abduction joints within their ranges,
+    the reach from the hips where the rolled trunk puts them) when its solution leans the legs so that an
     abduction joint would turn beyond its range.
 
     The single rigid body does not see what its push does to the trunk: with the feet planted, the trunk rolls
