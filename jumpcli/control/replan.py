@@ -54,7 +54,9 @@ from jumpcli.plan.motion import MotionSpec
 from jumpcli.plan.planner import Plan, SolverStats, predict_flight, resample_and_riccati
 from jumpcli.plan.reference import Reference
 from jumpcli.plan.srb import rotation_function, rotation_matrices
-from jumpcli.plan.trajopt import TrajOptSolution, is_finite_solution, remaining_problem, solve_remaining
+from jumpcli.plan.trajopt import (TrajOptSolution, abduction_bound_binds, is_finite_solution, remaining_problem,
+                                  solve_remaining)
+from jumpcli.robots.params import RobotParams
 from jumpcli.sim.measure import robot_params
 
 __all__ = [
@@ -480,8 +482,17 @@ def prepare_replanning(plan: Plan, settings: ReplanSettings = ReplanSettings()) 
     period = settings.period_ticks(dt)
     ref = plan.reference
     robot = robot_params(plan.spec.robot)
+    lean = _lean_rows_needed(plan, robot)
     for j in sorted({j for _, j in _replan_ticks(np.asarray(ref.t_knots_s, dtype=float), len(tr.t_s) - 1, period, dt)}):
-        remaining_problem(replan_spec(plan.spec), ref.contacts[j:], ref.euler_seq, robot, max_iter=settings.max_iter)
+        remaining_problem(replan_spec(plan.spec), ref.contacts[j:], ref.euler_seq, robot, max_iter=settings.max_iter,
+                          lean=lean)
+
+
+def _lean_rows_needed(plan: Plan, robot: RobotParams) -> bool:
+    """Whether ``plan``'s replans pose the trunk-roll model's rows: the plan presses on its abduction bound
+    (:func:`jumpcli.plan.trajopt.abduction_bound_binds`; replanned without them, a Go1's lateral jump pushed its
+    abduction joints back into their stops)."""
+    return abduction_bound_binds(plan.X, plan.feet_m, plan.reference.contacts, plan.reference.euler_seq, robot)
 
 
 def replan_summary(replans: list[dict[str, Any]] | None) -> dict[str, Any] | None:
@@ -543,6 +554,7 @@ class ReplanningVBOC:
         self.spec = spec = plan.spec
         self._nlp_spec = replan_spec(spec)
         self.robot = robot_params(spec.robot)
+        self._lean = _lean_rows_needed(plan, self.robot)
         self._base = VBOCController(plan)
         dt = tr.ctrl_dt_s
         self._ctrl_dt_s = dt
@@ -633,7 +645,7 @@ class ReplanningVBOC:
             ref, warm = self._remaining_reference(j, t_knots, state)
             dts = np.diff(t_knots)
             sol = solve_remaining(nlp_spec, ref, self.robot, dts, warm, max_iter=settings.max_iter,
-                                  mass_scale=mass_scale)
+                                  mass_scale=mass_scale, lean=self._lean)
             nlp_ms, iterations = float(sol.solve_time_ms), int(sol.iterations)
             if not sol.success or not is_finite_solution(sol):
                 message = f"{sol.solver}: {sol.status} after {sol.iterations} iterations"

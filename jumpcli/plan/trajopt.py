@@ -179,6 +179,52 @@ def _abduction_rows(feet: list[int], leans: list[Any], robot: RobotParams) -> An
     return ca.vertcat(*rows) if isinstance(mean, ca.SX) else np.array(rows)
 
 
+def _reach_knots(contacts: np.ndarray) -> list[tuple[int, list[tuple[int, int]]]]:
+    """The knots whose leg reach the NLP bounds for the schedule ``contacts`` (K, 4), each with its legs (foot, the
+    interval of its stance phase there): at knot k the feet down in interval k and those whose stance ended with
+    interval k - 1, but at the first knot with a foot down (``k_s``) not those down from t = 0, and at the last knot
+    the feet down in the last interval (:meth:`_Problem._graph`'s ``reach`` calls)."""
+    c = np.asarray(contacts, dtype=bool)
+    K = c.shape[0]
+    k_s = int(np.flatnonzero(c.any(axis=1))[0])
+    out = []
+    for k in range(k_s, K):
+        feet = [(i, k) for i in range(N_FEET) if c[k, i]]
+        if k > 0:
+            feet += [(i, k - 1) for i in range(N_FEET) if c[k - 1, i] and not c[k, i]]
+        if k == k_s:
+            feet = [(i, kk) for i, kk in feet if not c[:kk + 1, i].all()]     # down since t = 0: fixed
+        out.append((k, feet))
+    out.append((K, [(i, K - 1) for i in range(N_FEET) if c[K - 1, i]]))
+    return [(k, feet) for k, feet in out if feet]
+
+
+def abduction_excess_rad(X: np.ndarray, feet_world_m: np.ndarray, contacts: np.ndarray, seq: str,
+                         robot: RobotParams) -> float:
+    """How far (rad) the takeoff of SRB states ``X`` (N, 12) and footholds ``feet_world_m`` (K, 4, 3) on the schedule
+    ``contacts`` (K, 4; Euler sequence ``seq``) turns a stance leg's abduction joint beyond its range as it leans
+    its legs (:attr:`jumpcli.robots.params.RobotParams.stance_abduction_model`), at the knots where the reach is
+    bounded: the largest abduction row of the ``lean`` rows (negative: the least margin; 0 without the model)."""
+    if robot.stance_abduction_model is None:
+        return 0.0
+    R = rotation_matrices(seq, X[:, 3:6])
+    worst = -math.inf
+    for j, feet in _reach_knots(contacts):
+        leans = [_lean((feet_world_m[k, i] - X[j, 0:3]) @ R[j] - robot.hip_pos_body_m[i]) for i, k in feet]
+        worst = max(worst, float(np.max(_abduction_rows([i for i, _ in feet], leans, robot))))
+    return worst if math.isfinite(worst) else 0.0
+
+
+def abduction_bound_binds(X: np.ndarray, feet_world_m: np.ndarray, contacts: np.ndarray, seq: str,
+                          robot: RobotParams) -> bool:
+    """Whether a takeoff (as :func:`abduction_excess_rad` takes it) turns an abduction joint to its range, to within
+    the solver's acceptable level (:data:`ACCEPTABLE_TOL`): a plan made with the trunk-roll model posed, whose
+    replans then pose it too (:func:`remaining_problem`'s ``lean``); a plan well within it (every Mini Cheetah plan)
+    is replanned without it."""
+    return robot.stance_abduction_model is not None and abduction_excess_rad(X, feet_world_m, contacts, seq,
+                                                                             robot) > -ACCEPTABLE_TOL
+
+
 class _Problem:
     """A built NLP for one structure, and the maps from its vector w to named quantities.
 
@@ -482,35 +528,8 @@ class _Problem:
         return nlp, fixed_fn, var_index, kinds
 
     def lean_excess_rad(self, sol: TrajOptSolution) -> float:
-        """How far (rad) ``sol`` turns a stance leg's abduction joint beyond its range as it leans its legs
-        (:attr:`jumpcli.robots.params.RobotParams.stance_abduction_model`), at the knots where the reach is
-        bounded (0 within it, or without the model): the abduction rows among the ``lean`` rows of the problem
-        built with ``lean`` (which also bound the reach from the rolled trunk's hips: those are not read here)."""
-        if self.robot.stance_abduction_model is None:
-            return 0.0
-        R = self._knot_rotations(sol.X)
-        worst = 0.0
-        for j, feet in self._reach_knots():
-            leans = [_lean((sol.feet_world_m[k, i] - sol.X[j, 0:3]) @ R[j] - self.hip_body[i]) for i, k in feet]
-            rows = _abduction_rows([i for i, _ in feet], leans, self.robot)
-            worst = max(worst, float(np.max(rows, initial=0.0)))
-        return worst
-
-    def _reach_knots(self) -> list[tuple[int, list[tuple[int, int]]]]:
-        """The knots whose leg reach the NLP bounds, each with its legs (foot, the interval of its stance phase
-        there): at knot k the feet down in interval k and those whose stance ended with interval k - 1, but at
-        the first knot with a foot down (``k_s``) those down from t = 0, and at the last knot the feet down
-        in the last interval (:meth:`_graph`'s ``reach`` calls)."""
-        c, out = self.contacts, []
-        for k in range(self.k_s, self.K):
-            feet = [(i, k) for i in range(N_FEET) if c[k, i]]
-            if k > 0:
-                feet += [(i, k - 1) for i in range(N_FEET) if c[k - 1, i] and not c[k, i]]
-            if k == self.k_s:
-                feet = [(i, kk) for i, kk in feet if not self.segments[self._seg_of[(kk, i)]].fixed]
-            out.append((k, feet))
-        out.append((self.K, [(i, self.K - 1) for i in range(N_FEET) if c[self.K - 1, i]]))
-        return [(k, feet) for k, feet in out if feet]
+        """:func:`abduction_excess_rad` of ``sol`` (this problem's schedule and Euler sequence)."""
+        return abduction_excess_rad(sol.X, sol.feet_world_m, self.contacts, self.seq, self.robot)
 
     def _reach_bounds_sq(self, ref: Reference, seg_pos: np.ndarray) -> np.ndarray:
         """Squared reach bound of each stance phase: ``l_max^2``, or for a foot already down at t = 0
@@ -920,16 +939,17 @@ def _solved(prob: _Problem, ref: Reference, spec: MotionSpec, solver: str, **kwa
 
 
 def remaining_problem(spec: MotionSpec, contacts: np.ndarray, seq: str, robot: RobotParams, solver: str = "fatrop",
-                      max_iter: int = DEFAULT_MAX_ITER) -> _Problem:
+                      max_iter: int = DEFAULT_MAX_ITER, lean: bool = False) -> _Problem:
     """The built NLP of a takeoff's remaining horizon: the intervals of ``contacts`` (K', 4), each of a length
-    given at solve time (one build serves every replan with that many intervals left; cached)."""
+    given at solve time (one build serves every replan with that many intervals left; cached). ``lean``: with the
+    trunk-roll model's rows (:func:`_solve_with`; for a plan that needed them, :func:`abduction_bound_binds`)."""
     contacts = np.ascontiguousarray(contacts, dtype=bool)
-    return _problem(int(contacts.shape[0]), None, contacts.tobytes(), seq, spec.weights, robot, solver, max_iter)
+    return _problem(int(contacts.shape[0]), None, contacts.tobytes(), seq, spec.weights, robot, solver, max_iter, lean)
 
 
 def solve_remaining(spec: MotionSpec, ref: Reference, robot: RobotParams, dt_s: np.ndarray,
                     warm: TrajOptSolution | None = None, *, pin_footholds: bool = True, solver: str = "fatrop",
-                    max_iter: int = DEFAULT_MAX_ITER, mass_scale: float = 1.0) -> TrajOptSolution:
+                    max_iter: int = DEFAULT_MAX_ITER, mass_scale: float = 1.0, lean: bool = False) -> TrajOptSolution:
     """Optimise what is left of a takeoff: ``ref`` over the intervals of lengths ``dt_s`` (K',), s, from its
     ``x0`` (a measured state), warm-started from ``warm`` (on the same intervals) and, with ``pin_footholds``,
     the footholds of the stances still to come held at ``warm``'s (docs/method.md, "Replanning during takeoff"),
@@ -939,7 +959,7 @@ def solve_remaining(spec: MotionSpec, ref: Reference, robot: RobotParams, dt_s: 
     Warm-started, the joint-torque bounds are posed once, at ``warm``'s poses (the plan in use: near the answer),
     and not posed again at the solution's.
     """
-    prob = remaining_problem(spec, ref.contacts, ref.euler_seq, robot, solver, max_iter)
+    prob = remaining_problem(spec, ref.contacts, ref.euler_seq, robot, solver, max_iter, lean)
     return _solved(prob, ref, spec, solver, dt_s=np.asarray(dt_s, dtype=float), warm=warm,
                    pin_footholds=pin_footholds and warm is not None, torque_passes=1 if warm is not None else TORQUE_PASSES,
                    mass_scale=float(mass_scale))
