@@ -143,6 +143,88 @@ def stance_segments(contacts: np.ndarray) -> tuple[StanceSegment, ...]:
     return tuple(segs)
 
 
+def _lean(e_body: Any) -> Any:
+    """A leg's sideways lean ``atan2(e_y, -e_z)`` (rad, about the body's x) from its hip-to-foot vector ``e_body``
+    (body frame; CasADi or NumPy)."""
+    return ca.atan2(e_body[1], -e_body[2]) if isinstance(e_body, ca.SX) else math.atan2(float(e_body[1]), float(-e_body[2]))
+
+
+def _trunk_roll(feet: list[int], leans: list[Any], robot: RobotParams) -> Any:
+    """The trunk's roll beyond the single rigid body's (rad, about the body's x) as the legs ``feet``, down together at
+    one knot, lean by ``leans``: against their mean lean, by the model's gain
+    (:attr:`jumpcli.robots.params.RobotParams.stance_abduction_model`; mean over those legs)."""
+    gain, _ = robot.stance_abduction_model
+    return -float(np.mean(gain[feet])) * (sum(leans) / len(leans))
+
+
+def _roll_x(angle: Any) -> Any:
+    """The rotation by ``angle`` about x (CasADi for a CasADi angle, else NumPy)."""
+    if isinstance(angle, ca.SX):
+        c, s = ca.cos(angle), ca.sin(angle)
+        return ca.vertcat(ca.horzcat(1, 0, 0), ca.horzcat(0, c, -s), ca.horzcat(0, s, c))
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def _abduction_rows(feet: list[int], leans: list[Any], robot: RobotParams) -> Any:
+    """The rows ``<= 0`` that keep the abduction joints of the legs ``feet`` (down together at one knot, leaning by
+    ``leans``, rad) within their ranges: each turns by ``lean_i + gain_i * mean(leans)``
+    (:attr:`jumpcli.robots.params.RobotParams.stance_abduction_model`). CasADi rows for CasADi leans, else an array."""
+    gain, travel = robot.stance_abduction_model
+    mean = sum(leans) / len(leans)
+    rows = []
+    for i, lean in zip(feet, leans):
+        turn = lean + float(gain[i]) * mean
+        rows += [turn - float(travel[i, 1]), float(travel[i, 0]) - turn]
+    return ca.vertcat(*rows) if isinstance(mean, ca.SX) else np.array(rows)
+
+
+def _reach_knots(contacts: np.ndarray) -> list[tuple[int, list[tuple[int, int]]]]:
+    """The knots whose leg reach the NLP bounds for the schedule ``contacts`` (K, 4), each with its legs (foot, the
+    interval of its stance phase there): at knot k the feet down in interval k and those whose stance ended with
+    interval k - 1, but at the first knot with a foot down (``k_s``) not those down from t = 0, and at the last knot
+    the feet down in the last interval (:meth:`_Problem._graph`'s ``reach`` calls)."""
+    c = np.asarray(contacts, dtype=bool)
+    K = c.shape[0]
+    k_s = int(np.flatnonzero(c.any(axis=1))[0])
+    out = []
+    for k in range(k_s, K):
+        feet = [(i, k) for i in range(N_FEET) if c[k, i]]
+        if k > 0:
+            feet += [(i, k - 1) for i in range(N_FEET) if c[k - 1, i] and not c[k, i]]
+        if k == k_s:
+            feet = [(i, kk) for i, kk in feet if not c[:kk + 1, i].all()]     # down since t = 0: fixed
+        out.append((k, feet))
+    out.append((K, [(i, K - 1) for i in range(N_FEET) if c[K - 1, i]]))
+    return [(k, feet) for k, feet in out if feet]
+
+
+def abduction_excess_rad(X: np.ndarray, feet_world_m: np.ndarray, contacts: np.ndarray, seq: str,
+                         robot: RobotParams) -> float:
+    """How far (rad) the takeoff of SRB states ``X`` (N, 12) and footholds ``feet_world_m`` (K, 4, 3) on the schedule
+    ``contacts`` (K, 4; Euler sequence ``seq``) turns a stance leg's abduction joint beyond its range as it leans
+    its legs (:attr:`jumpcli.robots.params.RobotParams.stance_abduction_model`), at the knots where the reach is
+    bounded: the largest abduction row of the ``lean`` rows (negative: the least margin; 0 without the model)."""
+    if robot.stance_abduction_model is None:
+        return 0.0
+    R = rotation_matrices(seq, X[:, 3:6])
+    worst = -math.inf
+    for j, feet in _reach_knots(contacts):
+        leans = [_lean((feet_world_m[k, i] - X[j, 0:3]) @ R[j] - robot.hip_pos_body_m[i]) for i, k in feet]
+        worst = max(worst, float(np.max(_abduction_rows([i for i, _ in feet], leans, robot))))
+    return worst if math.isfinite(worst) else 0.0
+
+
+def abduction_bound_binds(X: np.ndarray, feet_world_m: np.ndarray, contacts: np.ndarray, seq: str,
+                          robot: RobotParams) -> bool:
+    """Whether a takeoff (as :func:`abduction_excess_rad` takes it) turns an abduction joint to its range, to within
+    the solver's acceptable level (:data:`ACCEPTABLE_TOL`): a plan made with the trunk-roll model posed, whose
+    replans then pose it too (:func:`remaining_problem`'s ``lean``); a plan well within it (every Mini Cheetah plan)
+    is replanned without it."""
+    return robot.stance_abduction_model is not None and abduction_excess_rad(X, feet_world_m, contacts, seq,
+                                                                             robot) > -ACCEPTABLE_TOL
+
+
 class _Problem:
     """A built NLP for one structure, and the maps from its vector w to named quantities.
 
@@ -165,8 +247,11 @@ class _Problem:
     """
 
     def __init__(self, K: int, dt: float | None, contacts_bytes: bytes, seq: str, weights: CostWeights,
-                 robot: RobotParams, solver: str, max_iter: int) -> None:
+                 robot: RobotParams, solver: str, max_iter: int, lean: bool = False) -> None:
         t0 = time.perf_counter()
+        # lean: the trunk's roll against the legs' lean modelled (rows "lean": the abduction joints in range, the
+        # reach from the rolled trunk's hips; see _solve_with).
+        self.lean = lean and robot.stance_abduction_model is not None
         # dt None: each interval's length is a parameter (``dt_s`` of :meth:`solve`), so that one built NLP
         # serves every horizon of this structure (a replan's shrinking horizon, :func:`solve_remaining`).
         contacts = np.frombuffer(contacts_bytes, dtype=bool).reshape(K, N_FEET)
@@ -202,7 +287,7 @@ class _Problem:
 
         # The NLP's expression graph from the user cache if a process built this structure before (the key
         # covers everything it follows from: _nlp_cache_key), else built here and stored.
-        key = _nlp_cache_key(K, dt, contacts_bytes, seq, weights, robot, solver, max_iter)
+        key = _nlp_cache_key(K, dt, contacts_bytes, seq, weights, robot, solver, max_iter, self.lean)
         graph = self._cached_graph(key)
         self.from_cache = graph is not None
         if graph is None:
@@ -332,12 +417,22 @@ class _Problem:
             if not feet_segs:
                 return
             R = rotation_sym(z[3:6], seq)
+            leans = []
             for i, s_idx in feet_segs:
                 # |e - R hip|^2 with e = foot - COM, expanded: |e|^2 - 2 (R hip).e + |hip|^2. The same row; its
                 # Hessian has the attitude only in the cross term (8 % fewer Hessian instructions, ~4 % of a
                 # solver iteration).
                 e = foot_pos(j, s_idx) - z[0:3]
                 add_g(ca.sumsqr(e) - 2.0 * ca.dot(R @ hips[i], e) + hip_sq[i] - seg_reach_sq[s_idx], "reach")
+                if self.lean:
+                    leans.append(_lean(R.T @ e - hips[i]))
+            if self.lean:
+                feet = [i for i, _ in feet_segs]
+                add_g(_abduction_rows(feet, leans, robot), "lean")
+                roll = _trunk_roll(feet, leans, robot)
+                for i, s_idx in feet_segs:
+                    add_g(ca.sumsqr(foot_pos(j, s_idx) - z[0:3] - R @ (_roll_x(roll) @ hips[i])) - seg_reach_sq[s_idx],
+                          "lean")
 
         def step(z: ca.SX, k: int, feet_k: ca.SX, forces_k: ca.SX) -> ca.SX:
             """The SRB state and accumulated rotation at knot k + 1 (:func:`jumpcli.plan.srb.srb_step_sym`)."""
@@ -431,6 +526,10 @@ class _Problem:
         # are evaluated once, in the NLP functions and in their derivatives.
         nlp = ca.Function("nlp", [ca.vertcat(*w), p], [ca.cse(J), ca.cse(ca.vertcat(*g))], ["x", "p"], ["f", "g"])
         return nlp, fixed_fn, var_index, kinds
+
+    def lean_excess_rad(self, sol: TrajOptSolution) -> float:
+        """:func:`abduction_excess_rad` of ``sol`` (this problem's schedule and Euler sequence)."""
+        return abduction_excess_rad(sol.X, sol.feet_world_m, self.contacts, self.seq, self.robot)
 
     def _reach_bounds_sq(self, ref: Reference, seg_pos: np.ndarray) -> np.ndarray:
         """Squared reach bound of each stance phase: ``l_max^2``, or for a foot already down at t = 0
@@ -706,13 +805,13 @@ def _nlp_code() -> tuple[Path, ...]:
 
 
 def _nlp_cache_key(K: int, dt: float | None, contacts_bytes: bytes, seq: str, weights: CostWeights,
-                   robot: RobotParams, solver: str, max_iter: int) -> str:
+                   robot: RobotParams, solver: str, max_iter: int, lean: bool = False) -> str:
     """The user-cache key of the NLP of this structure: every argument of :class:`_Problem` (the robot as its
     exact record, every number it holds), the solver's options, the source of the code that builds it
     (:data:`_NLP_CODE_DIRS`, :data:`_NLP_CODE_FILES`), jumpcli's, CasADi's and NumPy's versions and the
     interpreter (:func:`jumpcli.cache.digest`)."""
     structure = {"K": K, "dt": dt, "contacts": contacts_bytes.hex(), "seq": seq, "weights": dataclasses.asdict(weights),
-                 "robot": params_record(robot), "solver": solver, "max_iter": max_iter,
+                 "robot": params_record(robot), "solver": solver, "max_iter": max_iter, "lean": lean,
                  "options": solver_options(solver, max_iter, remaining=dt is None)}
     return cache.digest(NLP_CACHE_KIND, _nlp_code(),
                         extra=(json.dumps(structure, sort_keys=True), ca.__version__, np.__version__,
@@ -786,8 +885,8 @@ def solver_options(solver: str, max_iter: int, remaining: bool = False) -> dict:
 
 @lru_cache(maxsize=32)
 def _problem(K: int, dt: float | None, contacts_bytes: bytes, seq: str, weights: CostWeights,
-             robot: RobotParams, solver: str, max_iter: int) -> _Problem:
-    return _Problem(K, dt, contacts_bytes, seq, weights, robot, solver, max_iter)
+             robot: RobotParams, solver: str, max_iter: int, lean: bool = False) -> _Problem:
+    return _Problem(K, dt, contacts_bytes, seq, weights, robot, solver, max_iter, lean)
 
 
 def solve_takeoff(spec: MotionSpec, ref: Reference, robot: RobotParams, solver: str = DEFAULT_SOLVER,
@@ -811,9 +910,28 @@ def solve_takeoff(spec: MotionSpec, ref: Reference, robot: RobotParams, solver: 
 
 
 def _solve_with(spec: MotionSpec, ref: Reference, robot: RobotParams, solver: str, max_iter: int) -> TrajOptSolution:
-    prob = _problem(spec.takeoff.intervals, spec.takeoff.dt_s, ref.contacts.astype(bool).tobytes(),
-                    ref.euler_seq, spec.weights, robot, solver, max_iter)
-    return _solved(prob, ref, spec, solver)
+    """One solver's takeoff; solved again with the trunk's roll against the legs' lean modelled
+    (:attr:`jumpcli.robots.params.RobotParams.stance_abduction_model`: the abduction joints within their ranges,
+    the reach from the hips where the rolled trunk puts them) when its solution leans the legs so that an
+    abduction joint would turn beyond its range.
+
+    The single rigid body does not see what its push does to the trunk: with the feet planted, the trunk rolls
+    against the legs' lean (the legs swing about their feet and the whole robot's angular momentum stays the
+    plan's), so a leg's abduction joint turns by a multiple of its lean. A Go1's lateral jump of 0.4 m, leaning
+    its legs 22 deg at liftoff, drove them into their 49 deg stops 20 ms before liftoff; the stops stopped the
+    trunk's roll through the feet and the robot left the ground rolling at 2.4 rad/s and landed on its back.
+    Bounded only when needed, so that a plan within the bound is the same NLP's, bit for bit.
+    """
+    key = (spec.takeoff.intervals, spec.takeoff.dt_s, ref.contacts.astype(bool).tobytes(), ref.euler_seq, spec.weights,
+           robot, solver, max_iter)
+    prob = _problem(*key)
+    first = _solved(prob, ref, spec, solver)
+    if not (first.success and robot.stance_abduction_model is not None and prob.lean_excess_rad(first) > 0.0):
+        return first
+    second = _solved(_problem(*key, lean=True), ref, spec, solver, warm=first)
+    return dataclasses.replace(second, iterations=first.iterations + second.iterations,
+                               solve_time_ms=first.solve_time_ms + second.solve_time_ms,
+                               build_time_ms=first.build_time_ms + second.build_time_ms)
 
 
 def _solved(prob: _Problem, ref: Reference, spec: MotionSpec, solver: str, **kwargs: object) -> TrajOptSolution:
@@ -829,16 +947,17 @@ def _solved(prob: _Problem, ref: Reference, spec: MotionSpec, solver: str, **kwa
 
 
 def remaining_problem(spec: MotionSpec, contacts: np.ndarray, seq: str, robot: RobotParams, solver: str = "fatrop",
-                      max_iter: int = DEFAULT_MAX_ITER) -> _Problem:
+                      max_iter: int = DEFAULT_MAX_ITER, lean: bool = False) -> _Problem:
     """The built NLP of a takeoff's remaining horizon: the intervals of ``contacts`` (K', 4), each of a length
-    given at solve time (one build serves every replan with that many intervals left; cached)."""
+    given at solve time (one build serves every replan with that many intervals left; cached). ``lean``: with the
+    trunk-roll model's rows (:func:`_solve_with`; for a plan that needed them, :func:`abduction_bound_binds`)."""
     contacts = np.ascontiguousarray(contacts, dtype=bool)
-    return _problem(int(contacts.shape[0]), None, contacts.tobytes(), seq, spec.weights, robot, solver, max_iter)
+    return _problem(int(contacts.shape[0]), None, contacts.tobytes(), seq, spec.weights, robot, solver, max_iter, lean)
 
 
 def solve_remaining(spec: MotionSpec, ref: Reference, robot: RobotParams, dt_s: np.ndarray,
                     warm: TrajOptSolution | None = None, *, pin_footholds: bool = True, solver: str = "fatrop",
-                    max_iter: int = DEFAULT_MAX_ITER, mass_scale: float = 1.0) -> TrajOptSolution:
+                    max_iter: int = DEFAULT_MAX_ITER, mass_scale: float = 1.0, lean: bool = False) -> TrajOptSolution:
     """Optimise what is left of a takeoff: ``ref`` over the intervals of lengths ``dt_s`` (K',), s, from its
     ``x0`` (a measured state), warm-started from ``warm`` (on the same intervals) and, with ``pin_footholds``,
     the footholds of the stances still to come held at ``warm``'s (docs/method.md, "Replanning during takeoff"),
@@ -848,7 +967,7 @@ def solve_remaining(spec: MotionSpec, ref: Reference, robot: RobotParams, dt_s: 
     Warm-started, the joint-torque bounds are posed once, at ``warm``'s poses (the plan in use: near the answer),
     and not posed again at the solution's.
     """
-    prob = remaining_problem(spec, ref.contacts, ref.euler_seq, robot, solver, max_iter)
+    prob = remaining_problem(spec, ref.contacts, ref.euler_seq, robot, solver, max_iter, lean)
     return _solved(prob, ref, spec, solver, dt_s=np.asarray(dt_s, dtype=float), warm=warm,
                    pin_footholds=pin_footholds and warm is not None, torque_passes=1 if warm is not None else TORQUE_PASSES,
                    mass_scale=float(mass_scale))

@@ -134,6 +134,10 @@ class RobotParams:
         front_extent_m: how far the robot's collision geoms reach ahead of its COM at the stand pose, m.
         legs: the legs' closed-form kinematics (:class:`jumpcli.robots.kinematics.LegGeometry`; None for
             a hand-made parameter set, which then has no joint-torque statics).
+        abduction_per_lean: (4,) per leg, its abduction joint's turn per radian of sideways lean of its
+            hip-to-foot line in the single rigid body's frame, feet planted and the whole robot not turning,
+            at the stand pose (:func:`jumpcli.sim.measure.abduction_per_lean`; rad/rad, the joint's sense).
+            None for a hand-made parameter set: then no lean bound (:attr:`stance_abduction_model`).
     """
 
     name: str
@@ -161,8 +165,13 @@ class RobotParams:
     trunk_box_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     front_extent_m: float = 0.0
     legs: LegGeometry | None = None
+    abduction_per_lean: np.ndarray | None = None
 
     def __post_init__(self) -> None:
+        if self.abduction_per_lean is not None:
+            arr = np.array(self.abduction_per_lean, dtype=float)
+            arr.setflags(write=False)
+            object.__setattr__(self, "abduction_per_lean", arr)
         for name in ("inertia_body_kgm2", "com_in_trunk_m", "hip_pos_body_m", "foot_pos_stand_body_m",
                      "thigh_length_m", "shank_length_m", "knee_lateral_m", "torque_limit_nm", "joint_range_rad",
                      "stand_joint_pos_rad", "leg_inertia_kgm2", "stand_leg_length_m", "force_bound_n",
@@ -212,6 +221,25 @@ class RobotParams:
         ``sqrt(dy^2 + l1^2 + l2^2 + 2 l1 l2 cos(knee)) + r``."""
         l1, l2, dy = self.thigh_length_m, self.shank_length_m, self.knee_lateral_m
         return np.sqrt(dy * dy + l1 * l1 + l2 * l2 + 2.0 * l1 * l2 * math.cos(knee_flexion_rad)) + self.foot_radius_m
+
+    @property
+    def stance_abduction_model(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """How far a planted leg's abduction joint turns as the planner's single rigid body leans its legs sideways:
+        ``(gain, range)``, each (4,) and (4, 2), with which the joint turns, from its stand angle and in the sense
+        of its leg's lean ``lean_i`` (rad, about the body's x, of its hip-to-foot line), by about
+        ``lean_i + gain_i * mean(lean)`` over the legs down, within ``range`` (its joint range from the stand
+        angle, in that sense). A lean the legs share (a push sideways, the body rolling over its feet) turns the
+        trunk the other way as well (:attr:`abduction_per_lean` = 1 + gain: a Go1's abduction joints turn 2.9
+        times as far as its legs lean at the stand pose, 2.3 times in the static crouch; measured at the stand
+        pose, where the legs are longest and the ratio largest: a push leans its legs furthest at liftoff,
+        near the stand height); leans that cancel (the body turning about its vertical over the feet, front and
+        hind legs leaning opposite ways) do not. None without :attr:`abduction_per_lean`."""
+        ratio = self.abduction_per_lean
+        if ratio is None:
+            return None
+        sense = np.where(ratio < 0.0, -1.0, 1.0)
+        travel = (self.joint_range_rad[0::3] - self.stand_joint_pos_rad[0::3, None]) * sense[:, None]
+        return np.abs(ratio) - 1.0, np.sort(travel, axis=1)
 
     @property
     def leg_reach_max_m(self) -> np.ndarray:
