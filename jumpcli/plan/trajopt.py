@@ -690,12 +690,10 @@ class _Problem:
 _FATROP_STOPPED: int = 1
 # The acceptable level of a whole takeoff's solve (solver_options) and what a stop with that code must meet to count.
 ACCEPTABLE_TOL: float = 1e-3
-# A replan's (a remaining horizon's) fatrop tolerance, its initial barrier parameter (a tenth of the tolerance) and how
-# far inside its bounds a slack may start (a hundredth: the push itself then leaves the warm start within 1 % of the
-# tolerance; below it the iterations stop falling: 6.6-6.9 on the backflip's replans from 1e-5 to 1e-9 at mu_init
-# 1e-3, 7.2 at 1e-4, 8.4 at 1e-3). See solver_options.
+# A replan's (a remaining horizon's) fatrop tolerance and how far inside its bounds a slack may start: a hundredth of
+# the tolerance (the push itself then leaves the warm start within 1 % of it; below it the iterations stop falling:
+# 6.6-6.9 on the backflip's replans from 1e-5 to 1e-9, 7.2 at 1e-4, 8.4 at 1e-3). See solver_options.
 REPLAN_TOL: float = 1e-3
-REPLAN_MU_INIT: float = 0.1 * REPLAN_TOL
 REPLAN_BOUND_PUSH: float = 0.01 * REPLAN_TOL
 
 
@@ -781,19 +779,18 @@ def solver_options(solver: str, max_iter: int, remaining: bool = False) -> dict:
                 # the hips at their floor in the crouch, two legs at full reach at liftoff, knees at their torque
                 # limits, forces at f_max; multipliers up to ~950). fatrop starts every inequality's slack
                 # bound_push (times max(1, |bound|)) inside its bound and its multiplier at 1: at 0.05 each active
-                # row started 0.05 off the warm start (5 % of a torque limit, 5 cm of the floor), and the solve
+                # row started 0.05 off the warm start (5 cm of the floor, 5 % of a torque limit), and the solve
                 # spent 6-8 iterations of short steps (alpha_pr 0.004-0.3) finding its active set again: the
                 # backflip's replans took 11-16 iterations where spin180's, nothing active, took 3. A replan's
-                # slacks start at most REPLAN_BOUND_PUSH inside, and its barrier at REPLAN_MU_INIT: with mu_init at
-                # the tolerance every replan ended with a decrease of mu (its last 2-3 iterations); a small mu_init
-                # with the slacks pushed far inside is a start far off the central path (1e-5 at 0.05: the
-                # backflip's replans at the 50-iteration cap). Mean iterations of the bundled static motions'
-                # replans (vboc-replan rollouts, replan clock none, 89 each): backflip 13.0 -> 5.5, platform_jump
-                # 7.6 -> 4.2, gap_jump 6.9 -> 4.3, barrel_roll 6.2 -> 3.2, forward_jump 4.5 -> 2.7, spin180 3.1 ->
-                # 2.7; against a solve to 1e-9 their forces as far off as before (0.7-1.1 N at most).
+                # slacks start at most REPLAN_BOUND_PUSH inside. Mean iterations of the bundled static motions'
+                # replans (vboc-replan rollouts, replan clock none, one every tick): backflip 13.0 -> 7.0,
+                # platform_jump 7.6 -> 5.2, gap_jump 6.9 -> 5.1, barrel_roll 6.2 -> 4.4, forward_jump 4.5 -> 4.1,
+                # spin180 3.1 -> 3.0; against a solve to 1e-9 their forces as far off as before (0.7 N at most).
+                # mu_init stays 1e-3: at 1e-4 they took another 1-1.5 fewer (the last decrease of mu saved), but
+                # from warm starts further off (replans 8-16 ms apart, as the CPU time charged spaces them) a few
+                # stalled at the iteration cap (13 of 1949 in the robustness sweep, none at 1e-3).
                 "fatrop": {"print_level": 0, "max_iter": max_iter, "tol": REPLAN_TOL if remaining else 1e-4,
-                           "mu_init": REPLAN_MU_INIT if remaining else 1e-3,
-                           "bound_push": REPLAN_BOUND_PUSH if remaining else 0.05,
+                           "mu_init": 1e-3, "bound_push": REPLAN_BOUND_PUSH if remaining else 0.05,
                            **({} if remaining else {"tol_acceptable": ACCEPTABLE_TOL, "acceptable_iter": 15})}}
     raise SolverError(f"solver: unknown NLP solver {solver!r} (available: {', '.join(SOLVERS)})")
 
