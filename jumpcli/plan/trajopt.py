@@ -797,6 +797,11 @@ ACCEPTABLE_TOL: float = 1e-3
 # stop 12 iterations earlier. Every solve that reaches fatrop's tolerance is untouched at 2 or more (at 1, the last
 # iteration of most of them goes: 1 counts a single iterate).
 ACCEPTABLE_ITER: int = 3
+# A replan's (a remaining horizon's) fatrop tolerance and how far inside its bounds a slack may start: a hundredth of
+# the tolerance (the push itself then leaves the warm start within 1 % of it; below it the iterations stop falling:
+# 6.6-6.9 on the backflip's replans from 1e-5 to 1e-9, 7.2 at 1e-4, 8.4 at 1e-3). See solver_options.
+REPLAN_TOL: float = 1e-3
+REPLAN_BOUND_PUSH: float = 0.01 * REPLAN_TOL
 
 
 @lru_cache(maxsize=1)
@@ -877,8 +882,22 @@ def solver_options(solver: str, max_iter: int, remaining: bool = False) -> dict:
                 # ACCEPTABLE_ITER iterations running has converged as far as it will: bound_platform's crawled
                 # there for 60-70 iterations of Hessian regularisation (its dual infeasibility at 1-3e-4, the
                 # objective moving in the 7th digit) before reaching 1e-4.
-                "fatrop": {"print_level": 0, "max_iter": max_iter, "tol": 1e-3 if remaining else 1e-4,
-                           "mu_init": 1e-3, "bound_push": 0.05,
+                # A replan starts at the plan in use, whose active constraints sit on their bounds (the backflip's:
+                # the hips at their floor in the crouch, two legs at full reach at liftoff, knees at their torque
+                # limits, forces at f_max; multipliers up to ~950). fatrop starts every inequality's slack
+                # bound_push (times max(1, |bound|)) inside its bound and its multiplier at 1: at 0.05 each active
+                # row started 0.05 off the warm start (5 cm of the floor, 5 % of a torque limit), and the solve
+                # spent 6-8 iterations of short steps (alpha_pr 0.004-0.3) finding its active set again: the
+                # backflip's replans took 11-16 iterations where spin180's, nothing active, took 3. A replan's
+                # slacks start at most REPLAN_BOUND_PUSH inside. Mean iterations of the bundled static motions'
+                # replans (vboc-replan rollouts, replan clock none, one every tick): backflip 13.0 -> 7.0,
+                # platform_jump 7.6 -> 5.2, gap_jump 6.9 -> 5.1, barrel_roll 6.2 -> 4.4, forward_jump 4.5 -> 4.1,
+                # spin180 3.1 -> 3.0; against a solve to 1e-9 their forces as far off as before (0.7 N at most).
+                # mu_init stays 1e-3: at 1e-4 they took another 1-1.5 fewer (the last decrease of mu saved), but
+                # from warm starts further off (replans 8-16 ms apart, as the CPU time charged spaces them) a few
+                # stalled at the iteration cap (13 of 1949 in the robustness sweep, none at 1e-3).
+                "fatrop": {"print_level": 0, "max_iter": max_iter, "tol": REPLAN_TOL if remaining else 1e-4,
+                           "mu_init": 1e-3, "bound_push": REPLAN_BOUND_PUSH if remaining else 0.05,
                            **({} if remaining else {"tol_acceptable": ACCEPTABLE_TOL, "acceptable_iter": ACCEPTABLE_ITER})}}
     raise SolverError(f"solver: unknown NLP solver {solver!r} (available: {', '.join(SOLVERS)})")
 
