@@ -444,26 +444,26 @@ class _Recorder:
         }
         self.strike_labels: list[str] = []      # "<part> struck <obstacle>", indexed by a["strike"]
         self._contact_snapshots: list[ContactForceSnapshot] = [None] * capacity    # per tick, for forces_measured_n
+        # Per tick the measured state itself (its arrays are frozen copies, made for it) and the phase code:
+        # their rows are written into the arrays all at once in arrays(), not field by field every tick.
+        self._states: list[MeasuredState | None] = [None] * capacity
+        self._phases: list[int] = [0] * capacity
 
     def state(self, sim: Simulation, ms: MeasuredState, phase: int) -> int:
         i = self.n
         if i >= len(self.a["t_s"]):
             raise SimulationError("rollout exceeded its preallocated length")  # pragma: no cover - guard
         a = self.a
-        a["t_s"][i] = ms.time_s
-        a["phase"][i] = phase
-        a["qpos"][i] = sim.data.qpos
-        a["qvel"][i] = sim.data.qvel
+        a["t_s"][i] = ms.time_s             # written now: a running jump's trigger reads the times so far
+        self._phases[i] = phase
+        self._states[i] = ms                # the state's rows (and the contact flags) go in at arrays()
+        d = sim.data
+        a["qpos"][i] = d.qpos
+        a["qvel"][i] = d.qvel
         # The contact forces as MuJoCo's data of the tick, made forces for every tick at once in arrays().
         self._contact_snapshots[i] = sim.contact_force_snapshot()
-        a["foot_contact"][i] = ms.foot_contact
-        a["body_contact"][i] = ms.trunk_contact      # any robot geom but a foot (simulator's name)
-        a["trunk_contact"][i] = ms.trunk_contact and "trunk" in sim.terrain_contact_bodies()
-        a["com_pos_m"][i] = ms.com_pos_world_m
-        a["com_vel_mps"][i] = ms.com_vel_world_mps
-        a["R_world_body"][i] = ms.R_world_body
-        a["omega_body_radps"][i] = ms.omega_body_radps
-        a["feet_m"][i] = ms.foot_pos_world_m
+        if ms.trunk_contact:                # any robot geom but a foot (body_contact, the simulator's name)
+            a["trunk_contact"][i] = "trunk" in sim.terrain_contact_bodies()
         strikes = sim.obstacle_strikes()
         if strikes:
             first = strikes[0]
@@ -501,10 +501,24 @@ class _Recorder:
 
     def arrays(self) -> dict[str, Any]:
         """The per-tick arrays recorded so far, and ``strike_labels``."""
-        self.a["forces_measured_n"][:self.n] = contact_forces_from_snapshots(self._contact_snapshots[:self.n])
-        out: dict[str, Any] = {k: v[:self.n].copy() for k, v in self.a.items()}
+        n = self.n
+        a = self.a
+        a["forces_measured_n"][:n] = contact_forces_from_snapshots(self._contact_snapshots[:n])
+        a["phase"][:n] = self._phases[:n]
+        states = self._states[:n]
+        for key, name in _STATE_ROWS:
+            if n:
+                a[key][:n] = [getattr(ms, name) for ms in states]
+        a["body_contact"][:n] = [ms.trunk_contact for ms in states]
+        out: dict[str, Any] = {k: v[:n].copy() for k, v in a.items()}
         out["strike_labels"] = tuple(self.strike_labels)
         return out
+
+
+# The recorder's arrays filled from each tick's MeasuredState: (array, state field).
+_STATE_ROWS: tuple[tuple[str, str], ...] = (
+    ("foot_contact", "foot_contact"), ("com_pos_m", "com_pos_world_m"), ("com_vel_mps", "com_vel_world_mps"),
+    ("R_world_body", "R_world_body"), ("omega_body_radps", "omega_body_radps"), ("feet_m", "foot_pos_world_m"))
 
 
 @dataclass
