@@ -636,6 +636,19 @@ def test_leg_jacobians_are_the_foot_jacobians_own_leg_blocks() -> None:
             np.testing.assert_array_equal(blocks[k], full[k][:, 3 * k:3 * k + 3])
 
 
+def test_foot_forces_joint_torques_equal_the_leg_jacobians_transposed() -> None:
+    """foot_forces_joint_torques(f) (MuJoCo's mj_applyFT per foot) equals J^T f leg by leg from
+    leg_jacobians_world() (the einsum the landing used) bit for bit, over random poses and forces."""
+    rng = np.random.default_rng(6)
+    sim = Simulation()
+    sim.reset_to_stand()
+    for _ in range(20):
+        sim.step(rng.normal(size=N_JOINTS) * 5.0)
+        f = rng.normal(size=(4, 3)) * 10.0 ** rng.uniform(-2, 3)
+        expected = np.einsum("kij,ki->kj", sim.leg_jacobians_world(), f).reshape(N_JOINTS)
+        np.testing.assert_array_equal(sim.foot_forces_joint_torques(f), expected)
+
+
 def test_contacts_found_again_after_the_model_is_edited_in_place() -> None:
     """The per-tick contact list is not reused across a model edit that moves the constraint rows (joint friction
     switched off: no friction-loss rows before the contacts'): forces still equal the reference loop's."""

@@ -196,6 +196,21 @@ def test_angle_scalar_path_equals_vectorised() -> None:
         np.testing.assert_array_equal(so3.angle(bad), so3.angle(bad[None])[0])
 
 
+def test_log_rows_equals_log() -> None:
+    """log_rows (one matrix as nested floats, the landing's) gives log's very numbers, near 0 and pi and off
+    orthonormal by rounding; None for a non-finite matrix."""
+    rng = np.random.default_rng(16)
+    angles = np.concatenate([rng.uniform(0.0, np.pi, 200), 10.0 ** rng.uniform(-12, -3, 100),
+                             np.pi - 10.0 ** rng.uniform(-15, -2, 100)])
+    R = so3.exp(_random_unit(rng, len(angles)) * angles[:, None])
+    R[::2] += 1e-12 * rng.normal(size=R[::2].shape)
+    for one in R:
+        np.testing.assert_array_equal(np.array(so3.log_rows(one.tolist())), so3.log(one[None])[0])
+    bad = np.eye(3)
+    bad[2, 2] = np.inf
+    assert so3.log_rows(bad.tolist()) is None
+
+
 def test_cross3_equals_numpy_cross() -> None:
     """cross3 (the plain-float cross product of the NLP's force guess and the swing legs) gives np.cross's very
     numbers, over many magnitudes."""

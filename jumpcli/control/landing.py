@@ -108,7 +108,9 @@ class LandingBalance:
         self._basis_rows = self.basis.tolist()
         self._inertia_rows = np.asarray(self.inertia, dtype=float).reshape(3, 3).tolist()
         self._systems: dict[int, np.ndarray] = {}
-        self._zeros = [[0.0] * (4 * n) for n in range(N_FEET + 1)]      # the regulariser rows' right-hand side
+        self._moment_rows: dict[int, np.ndarray] = {}     # per n: the moment rows of _system(n), one flat view
+        # Per n the right-hand side: the wrench (6, written each tick) over the regulariser rows' zeros.
+        self._rhs = [np.zeros(6 + 4 * n) for n in range(N_FEET + 1)]
 
     def _system(self, n: int) -> np.ndarray:
         """The (6 + 4n, 4n) least-squares matrix for n stance feet; its force and regulariser rows are constant."""
@@ -118,6 +120,7 @@ class LandingBalance:
             A[:3] = np.tile(self.basis, n)
             A[6:] = math.sqrt(self.t.landing_force_reg) * np.eye(4 * n)
             self._systems[n] = A
+            self._moment_rows[n] = A[3:6].reshape(-1)        # C-ordered rows 3-5: a view
         return A
 
     def forces(self, ms: MeasuredState, stance: np.ndarray) -> np.ndarray:
@@ -149,9 +152,10 @@ class LandingBalance:
         (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
         yaw = math.atan2(r10, r00)
         c, s = math.cos(yaw), math.sin(yaw)
-        ex, ey, ez = so3.log(np.array([[r00 * c + r10 * s, r10 * c - r00 * s, r20],
-                                       [r01 * c + r11 * s, r11 * c - r01 * s, r21],
-                                       [r02 * c + r12 * s, r12 * c - r02 * s, r22]])).tolist()
+        err_rows = [[r00 * c + r10 * s, r10 * c - r00 * s, r20], [r01 * c + r11 * s, r11 * c - r01 * s, r21],
+                    [r02 * c + r12 * s, r12 * c - r02 * s, r22]]
+        err = so3.log_rows(err_rows)
+        ex, ey, ez = so3.log(np.array(err_rows)).tolist() if err is None else err
         wx, wy, wz = ms.omega_body_radps.tolist()
         kp, kd = t.landing_kp_rot, t.landing_kd_rot
         alx, aly, alz = kp * ex - kd * wx, kp * ey - kd * wy, kp * ez - kd * wz
@@ -179,11 +183,13 @@ class LandingBalance:
                    w * (rz * ex3 - rx * ez3))
             mz += (w * (rx * ey0 - ry * ex0), w * (rx * ey1 - ry * ex1), w * (rx * ey2 - ry * ex2),
                    w * (rx * ey3 - ry * ex3))
-        A[3:6] = (mx, my, mz)
         rhs = [m * ax, m * ay, m * (az + g), tx, ty, tz]
         if not math.isfinite(sum(rhs) + sum(mx) + sum(my) + sum(mz)):  # scipy's check, cheaper
             raise ValueError(f"landing balance: non-finite wrench or lever arms at t = {ms.time_s:.4f} s")
-        lam = nonnegative_least_squares(A, np.array(rhs + self._zeros[n]), 50 * 4 * n).tolist()
+        moments, b = self._moment_rows[n], self._rhs[n]
+        moments[:] = mx + my + mz
+        b[:6] = rhs
+        lam = nonnegative_least_squares(A, b, 50 * 4 * n).tolist()
         # Each foot's force, its pyramid's edges mixed (basis @ lam: the x edges +-mu, the y edges +-mu, all 1 in z).
         mu = ex0                                # the pyramid edges (+-mu, 0, 1), (0, +-mu, 1): basis row 0
         f_max = t.landing_force_max_n
@@ -252,8 +258,8 @@ class LandingPhase:
                 return tau
         f = self.balance.forces(seen, stance)
         self.foot_forces_world_n = f
-        # -J^T f leg by leg (a foot's Jacobian has no other leg's joints), and the legs' own bias torques.
+        # -J^T f, and the legs' own bias torques.
         tau_stance = sim.gravity_coriolis_torques()
-        tau_stance -= np.einsum("kij,ki->kj", sim.leg_jacobians_world(), f).reshape(3 * N_FEET)
+        tau_stance -= sim.foot_forces_joint_torques(f)
         tau_stance -= self.tuning.landing_stance_kd * seen.joint_vel_radps
         return tau_stance if all(down) else np.where(np.repeat(stance, 3), tau_stance, tau)

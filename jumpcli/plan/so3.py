@@ -29,6 +29,7 @@ __all__ = [
     "vee",
     "exp",
     "log",
+    "log_rows",
     "angle",
     "rotation_about_axis",
     "rot_x",
@@ -220,7 +221,11 @@ def log(R: np.ndarray) -> np.ndarray:
 def _vee_angle_single(R: np.ndarray) -> tuple[float, float, float, float, list[list[float]]] | None:
     """``vee(R)`` and :func:`angle` of one (3, 3) matrix in float arithmetic, step by step as the vectorised
     code (the same numbers), with ``R``'s rows as lists; None if ``R`` is not finite (left to numpy)."""
-    rows = R.tolist()
+    return _vee_angle_rows(R.tolist())
+
+
+def _vee_angle_rows(rows: list[list[float]]) -> tuple[float, float, float, float, list[list[float]]] | None:
+    """:func:`_vee_angle_single` of a matrix given as its rows (3 sequences of 3 floats)."""
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rows
     if not math.isfinite(r00 + r01 + r02 + r10 + r11 + r12 + r20 + r21 + r22):
         return None
@@ -238,7 +243,16 @@ def _log_single(R: np.ndarray) -> np.ndarray | None:
     Returns None (the caller then takes the vectorised path) for a non-finite matrix or
     one so far from a rotation that the near-pi axis is undefined.
     """
-    single = _vee_angle_single(R)
+    phi = log_rows(R.tolist())
+    return None if phi is None else np.array(phi)
+
+
+def log_rows(rows: list[list[float]]) -> tuple[float, float, float] | None:
+    """:func:`log` of one rotation matrix given as its rows (3 sequences of 3 plain floats), as plain floats:
+    the same numbers, for a caller working in float arithmetic (no arrays either way). None where
+    :func:`log` takes its vectorised path (a non-finite matrix, or one so far from a rotation that the
+    near-pi axis is undefined): call :func:`log` on the array then."""
+    single = _vee_angle_rows(rows)
     if single is None:
         return None
     sx, sy, sz, theta, ((r00, r01, r02), (r10, r11, r12), (r20, r21, r22)) = single
@@ -259,9 +273,9 @@ def _log_single(R: np.ndarray) -> np.ndarray | None:
             return None
         ax, ay, az = col[0] / norm, col[1] / norm, col[2] / norm
         signed = -theta if ax * sx + ay * sy + az * sz < 0.0 else theta
-        return np.array([signed * ax, signed * ay, signed * az])
+        return signed * ax, signed * ay, signed * az
     factor = 1.0 + theta * theta / 6.0 if theta < _SMALL_ANGLE_RAD else theta / math.sin(theta)
-    return np.array([factor * sx, factor * sy, factor * sz])
+    return factor * sx, factor * sy, factor * sz
 
 
 def rotation_about_axis(axis: np.ndarray, angle_rad: np.ndarray | float) -> np.ndarray:

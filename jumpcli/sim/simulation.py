@@ -280,6 +280,8 @@ class Simulation:
         self._mass_joint_rows = (self._mass_matrix[ids.joint_dof_index] if isinstance(ids.joint_dof_index, slice)
                                  else None)
         self._contact_wrench = np.zeros(6)
+        self._qfrc_feet = np.zeros(nv)                 # foot_forces_joint_torques()'s generalised force
+        self._zero3 = np.zeros(3)
         # Every robot-terrain contact has 3 or more dimensions (normal and two tangents in efc_force):
         # no explicit contact pairs, and condim >= 3 on both sides.
         # Geoms that cannot collide (drawn only: contype and conaffinity 0) do not count.
@@ -648,6 +650,26 @@ class Simulation:
         (the robot file's joints ``3 k .. 3 k + 2``), world frame, m/rad."""
         self._foot_jacobians_full()
         return self._jac[self._leg_jac_index]
+
+    def foot_forces_joint_torques(self, foot_forces_world_n: np.ndarray) -> np.ndarray:
+        """(12,) ``sum_k J_k^T f_k`` on the joints, N m: the generalised force of the forces (4, 3), world, N,
+        acting on the feet at their contact points (:meth:`foot_jacobians_world`'s J; the floating base's
+        entries dropped). ``tau = -J^T f`` makes the legs push the ground with ``-f``.
+
+        MuJoCo's ``mj_applyFT`` per foot (the point's Jacobian and its transpose times the force, in C):
+        the same numbers as ``einsum("kij,ki->kj", leg_jacobians_world(), f)``, a foot's Jacobian having
+        no other leg's joints, without the Jacobians' trip through numpy.
+        """
+        m, d = self.model, self.data
+        self._geom_xpos.take(self._foot_geom, axis=0, out=self._foot_centres)
+        np.subtract(self._foot_centres, self._foot_offset, out=self._points)
+        forces = np.asarray(foot_forces_world_n, dtype=float).reshape(N_FEET, 3)
+        qfrc = self._qfrc_feet
+        qfrc[:] = 0.0
+        zero = self._zero3
+        for force, point, body in zip(forces, self._point_rows, self._foot_body):
+            mujoco.mj_applyFT(m, d, force, zero, point, body, qfrc)
+        return qfrc[self._ids.joint_dof_index].copy()
 
     # ---------------------------------------------------------------- control helpers
 
