@@ -109,29 +109,38 @@ def landing_feet_trunk(ms: MeasuredState, R_td: np.ndarray, robot: RobotParams, 
     ``landing_leg_length_m`` (a straight leg meets the ground stiffly): a foot beyond it is
     raised, and its step shortened, onto that sphere.
     """
-    v = ms.com_vel_world_mps
-    yaw = math.atan2(R_td[1, 0], R_td[0, 0])
-    R_yaw = so3.exp(np.array([0.0, 0.0, yaw]))
-    F = R_yaw @ so3.exp((1.0 - tuning.flight_level_fraction) * so3.log(R_yaw.T @ R_td))
+    (r00, _, _), (r10, _, _), _ = R_td.tolist()
+    R_yaw = so3.exp(np.array([0.0, 0.0, math.atan2(r10, r00)]))
+    keep = 1.0 - tuning.flight_level_fraction
+    # All the tilt taken out (the default), F is the heading alone: exp(0) is I and R_yaw @ I is R_yaw, exactly.
+    F = R_yaw if keep == 0.0 else R_yaw @ so3.exp(keep * so3.log(R_yaw.T @ R_td))
     M = F.T @ R_td                                   # trunk-frame coordinates -> F coordinates
-    hips = robot.hip_pos_body_m @ M.T
-    feet = (robot.foot_pos_stand_body_m * [1.0, 1.0, 0.0]) @ M.T
-    feet[:, 2] = -landing_height
+    hips = (robot.hip_pos_body_m @ M.T).tolist()
+    stand = ((robot.foot_pos_stand_body_m * [1.0, 1.0, 0.0]) @ M.T).tolist()
     capture_s = tuning.landing_capture_gain * math.sqrt(landing_height / GRAVITY_MPS2)
     # The least step that brings the capture point inside the stance's footprint (its box in F's x and y), shrunk
     # by the fraction of friction the landing's forces keep to: its centre of pressure gets the margin its forces have.
-    capture = capture_s * (F.T @ v)[:2]
+    # Per foot in plain floats from here (the arithmetic numpy's elementwise calls did, foot by foot).
+    vx, vy, _ = (F.T @ ms.com_vel_world_mps).tolist()
     margin = tuning.landing_friction_fraction
-    feet[:, :2] += capture - np.clip(capture, margin * feet[:, :2].min(axis=0), margin * feet[:, :2].max(axis=0))
+    step = []
+    for c, axis in ((capture_s * vx, 0), (capture_s * vy, 1)):
+        along = [f[axis] for f in stand]
+        # np.clip's min(max(c, lo), hi)
+        step.append(c - min(max(c, margin * min(along)), margin * max(along)))
+    dx, dy = step
     cap = tuning.landing_leg_length_m
-    rel = feet - hips
-    horiz = np.hypot(rel[:, 0], rel[:, 1])
+    rel = [[fx + dx - hx, fy + dy - hy, -landing_height - hz] for (fx, fy, _), (hx, hy, hz) in zip(stand, hips)]
+    horiz = np.hypot([r[0] for r in rel], [r[1] for r in rel]).tolist()
     horiz_max = math.sqrt(max(cap * cap - landing_height ** 2, 0.0))
-    shrink = np.minimum(1.0, horiz_max / np.maximum(horiz, 1e-9))
-    rel[:, :2] *= shrink[:, None]
-    rel[:, 2] = np.maximum(rel[:, 2], -np.sqrt(np.maximum(cap * cap - np.sum(rel[:, :2] ** 2, axis=1), 0.0)))
-    feet = hips + rel
-    return (feet + [0.0, 0.0, robot.foot_radius_m]) @ M + com_in_trunk_m
+    radius = robot.foot_radius_m
+    feet = []
+    for (rx, ry, rz), h, (hx, hy, hz) in zip(rel, horiz, hips):
+        shrink = min(1.0, horiz_max / max(h, 1e-9))
+        rx, ry = rx * shrink, ry * shrink
+        rz = max(rz, -math.sqrt(max(cap * cap - (rx * rx + ry * ry), 0.0)))
+        feet.append([hx + rx, hy + ry, hz + rz + radius])
+    return np.array(feet) @ M + com_in_trunk_m
 
 
 def flight_pose(sim: Simulation, ms: MeasuredState, omega_c_body: np.ndarray, q_neutral: np.ndarray,
