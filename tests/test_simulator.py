@@ -533,6 +533,28 @@ def test_leg_inverse_kinematics_equals_the_vectorised_formula_and_inverts_forwar
     assert n_exact > 100 and n_inexact > 100
 
 
+@pytest.mark.parametrize("robot", ["mini_cheetah", "go1"])
+def test_leg_forward_kinematics_equals_the_vectorised_formula(robot: str) -> None:
+    """Forward kinematics (plain floats, leg by leg) gives the numpy formula's numbers (canonical angles, the
+    abduction turning (lateral, z) about x): to the ulp (bit for bit where numpy's sin and cos are libm's, as
+    on the machine the benchmarks run on), and agrees with MuJoCo's foot geoms."""
+    sim = Simulation(robot=resolve_robot(robot))
+    legs = sim._legs
+    rng = np.random.default_rng(25)
+    for _ in range(300):
+        q = sim.stand_joint_pos_rad + rng.normal(size=N_JOINTS) * rng.choice([0.05, 0.5, 2.0])
+        c = (q * legs.sign).reshape(4, 3)
+        x = legs.l1 * np.sin(c[:, 1]) + legs.l2 * np.sin(c[:, 1] + c[:, 2])
+        z = -legs.l1 * np.cos(c[:, 1]) - legs.l2 * np.cos(c[:, 1] + c[:, 2])
+        cos0, sin0 = np.cos(c[:, 0]), np.sin(c[:, 0])
+        expected = legs.abad_pos + np.stack([x, legs.lateral * cos0 - z * sin0, legs.lateral * sin0 + z * cos0], axis=1)
+        np.testing.assert_allclose(sim.leg_forward_kinematics_body(q), expected, rtol=0, atol=1e-15)
+    state = sim.reset_to_stand()
+    R, trunk = state.R_world_body, sim.data.xpos[sim.trunk_body_id]
+    centres = (state.foot_pos_world_m + [0.0, 0.0, sim._ids.foot_radius_m] - trunk) @ R
+    np.testing.assert_allclose(sim.leg_forward_kinematics_body(state.joint_pos_rad), centres, atol=1e-9)
+
+
 def test_measured_state_is_read_only_and_independent_of_the_data() -> None:
     """state()'s arrays are read-only copies: stepping on does not change a state taken before."""
     sim = Simulation()

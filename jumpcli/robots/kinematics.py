@@ -50,15 +50,22 @@ class LegGeometry:
         object.__setattr__(self, "_scalar_legs", tuple(legs))
 
     def forward(self, q: np.ndarray) -> np.ndarray:
-        """(4, 3) foot sphere centres in the trunk frame for joint angles ``q`` (12,)."""
-        q = (np.asarray(q, dtype=float).reshape(N_JOINTS) * self.sign).reshape(N_FEET, 3)
-        q0, q1, q2 = q[:, 0], q[:, 1], q[:, 2]
-        x = self.l1 * np.sin(q1) + self.l2 * np.sin(q1 + q2)
-        z = -self.l1 * np.cos(q1) - self.l2 * np.cos(q1 + q2)
-        c, s = np.cos(q0), np.sin(q0)
-        out = np.empty((N_FEET, 3))                 # the columns written in (np.stack costs more than the rest)
-        out[:, 0], out[:, 1], out[:, 2] = x, self.lateral * c - z * s, self.lateral * s + z * c
-        return self.abad_pos + out
+        """(4, 3) foot sphere centres in the trunk frame for joint angles ``q`` (12,).
+
+        Plain float arithmetic, leg by leg (as :meth:`inverse`): per leg, in canonical angles,
+        ``x = l1 sin q1 + l2 sin(q1 + q2)``, ``z = -l1 cos q1 - l2 cos(q1 + q2)``, then the abduction
+        turns (lateral, z) about x; the abduction origin added.
+        """
+        out = []
+        for (ax, ay, az, lat, l1, l2, _, s0, s1, s2, *_rng), (a0, a1, a2) in zip(
+                self._scalar_legs, np.asarray(q, dtype=float).reshape(N_FEET, 3).tolist()):
+            q0, q1, q2 = a0 * s0, a1 * s1, a2 * s2
+            q12 = q1 + q2
+            x = l1 * math.sin(q1) + l2 * math.sin(q12)
+            z = -l1 * math.cos(q1) - l2 * math.cos(q12)
+            c, s = math.cos(q0), math.sin(q0)
+            out.append((ax + x, ay + (lat * c - z * s), az + (lat * s + z * c)))
+        return np.array(out)
 
     def jacobian(self, q: np.ndarray, offset_trunk_m: np.ndarray | None = None) -> np.ndarray:
         """(4, 3, 3) Jacobians in the trunk frame, m/rad: block k maps leg k's three joint velocities (the
