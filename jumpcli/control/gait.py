@@ -670,10 +670,11 @@ class ConvexMPC:
         OSQP meets the constraints only to its tolerance; this removes the residue.
         """
         f = np.array(forces, dtype=float)
-        fz = np.clip(f[..., 2], self.f_min_n, self.f_max_n)
+        # np.clip's formula (minimum of maximum) without its wrapper, which costs twice the arithmetic here.
+        fz = np.minimum(np.maximum(f[..., 2], self.f_min_n), self.f_max_n)
         lim = self.mu * fz
-        f[..., 0] = np.clip(f[..., 0], -lim, lim)
-        f[..., 1] = np.clip(f[..., 1], -lim, lim)
+        f[..., 0] = np.minimum(np.maximum(f[..., 0], -lim), lim)
+        f[..., 1] = np.minimum(np.maximum(f[..., 1], -lim), lim)
         f[..., 2] = fz
         return np.where(np.asarray(stance, dtype=bool)[..., None], f, 0.0)
 
@@ -1030,13 +1031,17 @@ class LocomotionController:
         """
         sim, g = self.sim, self.gait
         bias = sim.gravity_coriolis_torques()
+        all_stance = bool(stance.all())
+        if all_stance and g.torque_mapping != "inverse-dynamics":
+            # Every foot down: bias - J^T f alone, by MuJoCo (the same numbers as the einsum below).
+            return bias - sim.foot_forces_joint_torques(forces)
         # (4, 3, 3): each foot's Jacobian with respect to its own leg's joints, world frame.
         legs = sim.leg_jacobians_world()
         if g.torque_mapping == "inverse-dynamics":
             tau = sim.inverse_dynamics_torques(forces, stance)
         else:
             tau = bias - np.einsum("kij,ki->kj", legs, forces).reshape(N_JOINTS)
-        if stance.all():
+        if all_stance:
             return tau
         qvel = sim.qvel
         trunk = sim.data.xpos[sim.trunk_body_id]

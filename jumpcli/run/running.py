@@ -581,6 +581,9 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
     push_vec = run.runup_push_force_n * np.asarray(run.runup_push_direction)
     push_on = int(round(run.runup_push_start_s / dt))
     push_off = push_on + int(round(run.runup_push_duration_s / dt))
+    has_push = bool(push_vec.any())
+    no_push = np.zeros(3)
+    pushing = True          # whether the trunk force last set may be non-zero (set at the first tick)
 
     attempts: list[PlanAttempt] = []
     pending: PlanAttempt | None = None         # the attempt whose cycle is coming
@@ -669,12 +672,15 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
             v_cmd = speed_ramp(t, gait_start, ru.ramp_s, v_run)
             tau = ctl.command(t, seen, v_cmd)
             a["forces_cmd_n"][i] = ctl.last.forces_world_n
-            f_push = push_vec if (push_vec.any() and push_on <= i < push_off) else np.zeros(3)
+            pushed = has_push and push_on <= i < push_off
+            f_push = push_vec if pushed else no_push
             applied = rec.record_torques(sim, i, tau, f_push)
             if ms.trunk_contact or ms.R_world_body[2, 2] < math.cos(math.radians(60.0)):
                 notes.append(f"fell during the run-up at t = {t:.3f} s")
                 break
-            sim.set_trunk_force(f_push)
+            if pushed or pushing:       # the force held stays until changed: set only when it may change
+                sim.set_trunk_force(f_push)
+                pushing = pushed
             sim.step(applied, clamped=True)
         else:
             notes.append("the run-up reached no takeoff cycle")
@@ -793,6 +799,8 @@ def _resume_gait(spec: MotionSpec, sim: Simulation, rec: Any, ph: Any, geo: RunU
     v_run = spec.initial.speed_mps
     v0: float | None = None
     a = rec.a
+    no_push = np.zeros(3)
+    sim.set_trunk_force(no_push)     # held from here on: no push in the gait after landing
     try:
         while rec.n < end:
             ms = sim.state()
@@ -804,10 +812,9 @@ def _resume_gait(spec: MotionSpec, sim: Simulation, rec: Any, ph: Any, geo: RunU
             v_cmd = min(v0 + (v_run - v0) * s * s * (3.0 - 2.0 * s), robot.top_speed_mps)
             tau = ctl.command(ms.time_s, seen, v_cmd)
             a["forces_cmd_n"][i] = ctl.last.forces_world_n
-            applied = rec.record_torques(sim, i, tau, np.zeros(3))
+            applied = rec.record_torques(sim, i, tau, no_push)
             if ms.trunk_contact and "trunk" in sim.terrain_contact_bodies():
                 return "ok", f"the trunk touched the terrain in the gait after landing at t = {ms.time_s:.3f} s"
-            sim.set_trunk_force(np.zeros(3))
             sim.step(applied, clamped=True)
     except SimulationError as exc:
         rec.n = max(rec.n - 1, 0)
