@@ -421,8 +421,8 @@ def _rot_z(yaw: float) -> np.ndarray:
 
 def euler_zyx(R: np.ndarray) -> np.ndarray:
     """(3,) roll, pitch, yaw of a body-to-world rotation ``R = Rz(yaw) Ry(pitch) Rx(roll)``, rad."""
-    return np.array([math.atan2(R[2, 1], R[2, 2]), -math.asin(min(max(R[2, 0], -1.0), 1.0)),
-                     math.atan2(R[1, 0], R[0, 0])])
+    (r00, _, _), (r10, _, _), (r20, r21, r22) = np.asarray(R, dtype=float).reshape(3, 3).tolist()
+    return np.array([math.atan2(r21, r22), -math.asin(min(max(r20, -1.0), 1.0)), math.atan2(r10, r00)])
 
 
 class ConvexMPC:
