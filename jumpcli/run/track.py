@@ -506,9 +506,8 @@ class _Recorder:
         a["forces_measured_n"][:n] = contact_forces_from_snapshots(self._contact_snapshots[:n])
         a["phase"][:n] = self._phases[:n]
         states = self._states[:n]
-        for key, name in _STATE_ROWS:
-            if n:
-                a[key][:n] = [getattr(ms, name) for ms in states]
+        for key, name in _STATE_ROWS if n else ():      # (numpy cannot take an empty list into (0, 3) rows)
+            a[key][:n] = [getattr(ms, name) for ms in states]
         a["body_contact"][:n] = [ms.trunk_contact for ms in states]
         out: dict[str, Any] = {k: v[:n].copy() for k, v in a.items()}
         out["strike_labels"] = tuple(self.strike_labels)
