@@ -306,6 +306,7 @@ class Simulation:
         # at: several methods read them each tick, and they depend on the configuration alone.
         self._contacts_at: tuple[float, int, int, bytes] | None = None
         self._contacts: list[tuple[int, int, float, int, int, int]] = []
+        self._contact_list = self.data.contact     # MuJoCo's contacts when _contacts was found
 
     def _forward(self) -> None:
         """``mj_forward``, remembering the (qpos, qvel) it was made at for :meth:`step`."""
@@ -569,8 +570,10 @@ class Simulation:
         if at == self._contacts_at:
             return self._contacts
         found = []
+        # MuJoCo's contact list as of now (a view of the data, its length this tick's ncon), kept with the
+        # contacts for the methods that read their frames this tick (each d.contact builds a new one).
+        con = self._contact_list = d.contact
         if d.ncon > 0:
-            con = d.contact
             role = self._ids.contact_role
             for i, ((g1, g2), adr) in enumerate(zip(con.geom.tolist(), con.efc_address.tolist())):
                 if adr < 0:
@@ -617,7 +620,7 @@ class Simulation:
         if not contacts:
             return None
         d = self.data
-        return contacts, d.contact.frame.copy(), d.efc_force.copy()
+        return contacts, self._contact_list.frame.copy(), d.efc_force.copy()
 
     def _foot_jacobians_full(self) -> tuple[np.ndarray, np.ndarray]:
         """(4, 3, nv) translational Jacobians of the foot contact points, world frame, and the points (4, 3).
@@ -807,7 +810,7 @@ class Simulation:
         contacts = self._active_terrain_contacts()
         if not contacts:
             return ()
-        con = self.data.contact
+        con = self._contact_list              # current: _active_terrain_contacts() was just asked
         obstacle = self._obstacle_geom
         found: list[ObstacleStrike] = []
         for i, _, _, _, robot_geom, terrain_geom in contacts:
