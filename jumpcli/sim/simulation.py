@@ -280,6 +280,8 @@ class Simulation:
         self._mass_joint_rows = (self._mass_matrix[ids.joint_dof_index] if isinstance(ids.joint_dof_index, slice)
                                  else None)
         self._contact_wrench = np.zeros(6)
+        self._qfrc_feet = np.zeros(nv)                 # foot_forces_joint_torques()'s generalised force
+        self._zero3 = np.zeros(3)
         # Every robot-terrain contact has 3 or more dimensions (normal and two tangents in efc_force):
         # no explicit contact pairs, and condim >= 3 on both sides.
         # Geoms that cannot collide (drawn only: contype and conaffinity 0) do not count.
@@ -304,6 +306,7 @@ class Simulation:
         # at: several methods read them each tick, and they depend on the configuration alone.
         self._contacts_at: tuple[float, int, int, bytes] | None = None
         self._contacts: list[tuple[int, int, float, int, int, int]] = []
+        self._contact_list = self.data.contact     # MuJoCo's contacts when _contacts was found
 
     def _forward(self) -> None:
         """``mj_forward``, remembering the (qpos, qvel) it was made at for :meth:`step`."""
@@ -567,8 +570,10 @@ class Simulation:
         if at == self._contacts_at:
             return self._contacts
         found = []
+        # MuJoCo's contact list as of now (a view of the data, its length this tick's ncon), kept with the
+        # contacts for the methods that read their frames this tick (each d.contact builds a new one).
+        con = self._contact_list = d.contact
         if d.ncon > 0:
-            con = d.contact
             role = self._ids.contact_role
             for i, ((g1, g2), adr) in enumerate(zip(con.geom.tolist(), con.efc_address.tolist())):
                 if adr < 0:
@@ -615,7 +620,7 @@ class Simulation:
         if not contacts:
             return None
         d = self.data
-        return contacts, d.contact.frame.copy(), d.efc_force.copy()
+        return contacts, self._contact_list.frame.copy(), d.efc_force.copy()
 
     def _foot_jacobians_full(self) -> tuple[np.ndarray, np.ndarray]:
         """(4, 3, nv) translational Jacobians of the foot contact points, world frame, and the points (4, 3).
@@ -648,6 +653,26 @@ class Simulation:
         (the robot file's joints ``3 k .. 3 k + 2``), world frame, m/rad."""
         self._foot_jacobians_full()
         return self._jac[self._leg_jac_index]
+
+    def foot_forces_joint_torques(self, foot_forces_world_n: np.ndarray) -> np.ndarray:
+        """(12,) ``sum_k J_k^T f_k`` on the joints, N m: the generalised force of the forces (4, 3), world, N,
+        acting on the feet at their contact points (:meth:`foot_jacobians_world`'s J; the floating base's
+        entries dropped). ``tau = -J^T f`` makes the legs push the ground with ``-f``.
+
+        MuJoCo's ``mj_applyFT`` per foot (the point's Jacobian and its transpose times the force, in C):
+        the same numbers as ``einsum("kij,ki->kj", leg_jacobians_world(), f)``, a foot's Jacobian having
+        no other leg's joints, without the Jacobians' trip through numpy.
+        """
+        m, d = self.model, self.data
+        self._geom_xpos.take(self._foot_geom, axis=0, out=self._foot_centres)
+        np.subtract(self._foot_centres, self._foot_offset, out=self._points)
+        forces = np.asarray(foot_forces_world_n, dtype=float).reshape(N_FEET, 3)
+        qfrc = self._qfrc_feet
+        qfrc[:] = 0.0
+        zero = self._zero3
+        for force, point, body in zip(forces, self._point_rows, self._foot_body):
+            mujoco.mj_applyFT(m, d, force, zero, point, body, qfrc)
+        return qfrc[self._ids.joint_dof_index].copy()
 
     # ---------------------------------------------------------------- control helpers
 
@@ -785,7 +810,7 @@ class Simulation:
         contacts = self._active_terrain_contacts()
         if not contacts:
             return ()
-        con = self.data.contact
+        con = self._contact_list              # current: _active_terrain_contacts() was just asked
         obstacle = self._obstacle_geom
         found: list[ObstacleStrike] = []
         for i, _, _, _, robot_geom, terrain_geom in contacts:
