@@ -451,6 +451,11 @@ def test_running_rollout_records_the_whole_sequence(full_runs: dict, tmp_path: P
     # The gait ran on after the landing for about run.after_landing.
     gait = np.flatnonzero(ro.phase == PHASE_GAIT)
     assert gait.size * ro.ctrl_dt_s > 0.8
+    # Every tick's clipping at the motor limits is recorded, the gait's too: it commands, the loop clips (as for
+    # every phase), so the commanded torques are the gait's own and the saturation counts see its ticks.
+    clipped = np.count_nonzero(ro.tau_cmd_nm != ro.tau_applied_nm, axis=1)
+    assert np.array_equal(ro.saturated_joints, clipped)
+    assert ro.saturated_joints[np.isin(ro.phase, [PHASE_RUNUP, PHASE_GAIT])].any()
     path = save_rollout(ro, tmp_path / "track-vboc.npz")
     back = load_rollout(path)
     assert back.run == json.loads(json.dumps(run))

@@ -27,8 +27,8 @@ control rate (:data:`jumpcli.constants.CTRL_DT_S`, torques held in between):
   down in z) from its liftoff point to a Raibert touchdown point
   ``hip(t_td) + v T_stance / 2 + k (v - v_cmd)``, tracked by ``J^T`` of a world-frame
   spring-damper (or joint PD on the closed-form IK, :attr:`GaitParams.swing_control`)
-  with the trajectory's velocity as feed-forward. Torques are clamped to the motor limits
-  (:meth:`jumpcli.sim.simulation.Simulation.clamp_torques`). Measured contact
+  with the trajectory's velocity as feed-forward. The caller clips the torques at the motor limits
+  (:meth:`jumpcli.sim.simulation.Simulation.clamp_torques`, as ``sim.step`` does). Measured contact
   switches a late swing foot that touches down to stance and keeps a scheduled stance foot
   that has not touched down yet reaching down (up to a time-out), which keeps MuJoCo's real
   contacts and the clock in step.
@@ -741,8 +741,8 @@ class LocomotionController:
             state comes in through :meth:`command`).
 
     Usage: ``reset(gait_start_s=...)`` then ``command(t, sim.state(), v_cmd)`` every control
-    tick, with ``t`` increasing by :data:`CTRL_DT_S`; apply the (clamped) torques with
-    ``sim.step``. The forward direction is the trunk's heading at the first tick.
+    tick, with ``t`` increasing by :data:`CTRL_DT_S`; apply the torques with ``sim.step`` (which clips
+    them at the motor limits). The forward direction is the trunk's heading at the first tick.
 
     Phase query (for a jump trigger): :meth:`phase` is the clock at any time (scheduled
     stance, time to the next cycle start); ``last.stance`` the feet actually pushing at the
@@ -842,7 +842,9 @@ class LocomotionController:
     # ---- one tick
 
     def command(self, t_s: float, ms: MeasuredState, v_cmd_mps: float) -> np.ndarray:
-        """(12,) joint torques, N m, clamped to the motor limits, for the state ``ms`` at time ``t_s``.
+        """(12,) joint torques, N m, as commanded (not clipped: the caller clips them at the motor limits, as
+        it does every phase's, and so records the clipping), for the state ``ms`` at time ``t_s``;
+        :attr:`last` says how many joints the limits clip.
 
         Args:
             t_s: controller time, s (the gait clock's time base), advancing by :data:`CTRL_DT_S`.
@@ -954,7 +956,7 @@ class LocomotionController:
         targets_arr = np.array(targets)
 
         tau = self._torques(ms, stance_arr, forces, targets_arr, np.array(vel_des), w_world)
-        clamped, n_sat = sim.clamp_torques(tau)
+        n_sat = sim.clamp_torques(tau)[1]
         self._prev_sched = sched
         self._prev_stance = stance
         self._tick += 1
@@ -962,7 +964,7 @@ class LocomotionController:
                              foot_targets_world_m=_frozen(targets_arr), touchdown_world_m=_frozen(touchdown_arr),
                              v_cmd_mps=v_cmd, mpc_solved=bool(solved), mpc_ok=self._mpc_ok,
                              mpc_iterations=self._mpc_iters, saturated_joints=n_sat)
-        return clamped
+        return tau
 
     def _solve_mpc(self, t_s: float, theta: np.ndarray, p: np.ndarray, w_world: np.ndarray, v: np.ndarray,
                    R: np.ndarray, v_ref: tuple[float, float], feet: np.ndarray, stance: np.ndarray,
