@@ -225,6 +225,31 @@ def abduction_bound_binds(X: np.ndarray, feet_world_m: np.ndarray, contacts: np.
                                                                              robot) > -ACCEPTABLE_TOL
 
 
+def _lstsq_gufunc():
+    """``lstsq(A, b)`` -> (x, rank) for stacks A (G, m, n), b (G, m, 1): :func:`numpy.linalg.lstsq` (rcond None) of
+    each matrix, the LAPACK gufunc behind it called once for the stack when this numpy has it where numpy 1.26-2.x
+    keep it (the same gelsd per matrix, so the same result to the bit, without the wrapper's ~20 us a call), else the
+    wrapper matrix by matrix. An SVD that does not converge raises LinAlgError, as the wrapper does."""
+    gufunc = getattr(getattr(np.linalg, "_umath_linalg", None), "lstsq", None)
+
+    def by_matrix(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        out = [np.linalg.lstsq(a, v, rcond=None) for a, v in zip(A, b)]
+        return np.array([o[0] for o in out]).reshape(b.shape[0], A.shape[2], 1), np.array([o[2] for o in out])
+
+    def not_converged(*_: object) -> None:
+        raise np.linalg.LinAlgError("SVD did not converge in Linear Least Squares")
+
+    def stacked(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        with np.errstate(call=not_converged, invalid="call", over="ignore", divide="ignore", under="ignore"):
+            x, _, rank, _ = gufunc(A, b, np.finfo(float).eps * max(A.shape[1:]), signature="ddd->ddid")
+        return x, rank
+
+    return by_matrix if gufunc is None else stacked
+
+
+_lstsq = _lstsq_gufunc()
+
+
 class _Problem:
     """A built NLP for one structure, and the maps from its vector w to named quantities.
 
@@ -332,6 +357,11 @@ class _Problem:
         # Per interval, each foot's stance phase (-1 in swing), for the torque maps' leg poses.
         self._knot_seg = np.array([[self._seg_of.get((k, f), -1) for f in range(N_FEET)] for k in range(self.K)],
                                   dtype=int).reshape(self.K, N_FEET)
+        # The force guess's intervals (those with three or more feet down), grouped by how many: per group the
+        # intervals (G,) and their feet down (G, n), in the feet's order.
+        down = self._knot_seg >= 0
+        self._guess_groups = [(ks, np.array([np.flatnonzero(down[k]) for k in ks], dtype=int).reshape(ks.size, n))
+                              for n in range(3, N_FEET + 1) for ks in [np.flatnonzero(down.sum(axis=1) == n)] if ks.size]
 
     def _cached_graph(self, key: str) -> _Graph | None:
         """The graph stored under ``key`` (:func:`_store_graph`) if there is one and it fits this structure's
@@ -611,32 +641,37 @@ class _Problem:
         f_max, mu = spec.physics.f_max_n, spec.physics.mu
         I = self.inertia
         feet_xyz = self._seg_xyz(seg_pos, foot_xy).T                       # (S, 3) each stance phase's foothold
-        for k in range(self.K):
-            seg = self._knot_seg[k]
-            down = np.flatnonzero(seg >= 0)
-            if down.size < 3:
-                continue
-            x, R = ref.x_ref[k], ref.R_ref[k]
-            w = x[9:12]
-            w_dot = (ref.x_ref[k + 1, 9:12] - w) / dt_s[k]
-            b = np.zeros(6)
-            b[3:] = R @ (I @ w_dot + so3.cross3(w, I @ w))
-            r = (feet_xyz[seg[down]] - x[0:3]).tolist()
-            A = np.zeros((6, 3 * down.size))
-            for j, i in enumerate(down.tolist()):
-                (r0, r1, r2), (f0, f1, f2) = r[j], F[k, i].tolist()
-                A[0:3, 3 * j:3 * j + 3] = np.eye(3)
-                A[3:6, 3 * j:3 * j + 3] = [[0.0, -r2, r1], [r2, 0.0, -r0], [-r1, r0, 0.0]]
-                b[3:] -= (r1 * f2 - r2 * f1, r2 * f0 - r0 * f2, r0 * f1 - r1 * f0)      # so3.cross3(r, F[k, i])
-            # lstsq's rank, at matrix_rank's tolerance (eps max(M, N) relative to the largest singular value).
-            d, _, rank, _ = np.linalg.lstsq(A, b, rcond=None)
-            if rank < 6:
-                continue
-            f = F[k, down] + d.reshape(-1, 3)
-            f[:, 2] = np.minimum(np.maximum(f[:, 2], 0.05 * f_max), 0.95 * f_max)
-            lim = (0.9 * mu * f[:, 2])[:, None]
-            f[:, 0:2] = np.clip(f[:, 0:2], -lim, lim)
-            F[k, down] = f
+        # The intervals with the same number of feet down at once (G of them, n feet: A d = b is (6, 3n) each).
+        for ks, down in self._guess_groups:
+            G, n = down.shape
+            x, R = ref.x_ref[ks], ref.R_ref[ks]
+            w = x[:, 9:12]
+            w_dot = (ref.x_ref[ks + 1, 9:12] - w) / dt_s[ks][:, None]
+            Iw = np.matmul(I, w[:, :, None])[:, :, 0]
+            spin = np.stack([w[:, 1] * Iw[:, 2] - w[:, 2] * Iw[:, 1], w[:, 2] * Iw[:, 0] - w[:, 0] * Iw[:, 2],
+                             w[:, 0] * Iw[:, 1] - w[:, 1] * Iw[:, 0]], axis=-1)          # so3.cross3(w, I w)
+            b = np.zeros((G, 6, 1))
+            b[:, 3:, 0] = np.matmul(R, (np.matmul(I, w_dot[:, :, None])[:, :, 0] + spin)[:, :, None])[:, :, 0]
+            r = feet_xyz[self._knot_seg[ks[:, None], down]] - x[:, None, 0:3]            # (G, n, 3)
+            f_k = F[ks[:, None], down]                                                  # (G, n, 3)
+            A = np.zeros((G, 6, 3 * n))
+            for j in range(n):
+                (r0, r1, r2), (f0, f1, f2) = r[:, j].T, f_k[:, j].T
+                A[:, 0:3, 3 * j:3 * j + 3] = np.eye(3)
+                A[:, 3, 3 * j + 1], A[:, 3, 3 * j + 2] = -r2, r1                         # so3.hat(r)
+                A[:, 4, 3 * j], A[:, 4, 3 * j + 2] = r2, -r0
+                A[:, 5, 3 * j], A[:, 5, 3 * j + 1] = -r1, r0
+                b[:, 3, 0] -= r1 * f2 - r2 * f1                                        # so3.cross3(r, F[k, i])
+                b[:, 4, 0] -= r2 * f0 - r0 * f2
+                b[:, 5, 0] -= r0 * f1 - r1 * f0
+            d, rank = _lstsq(A, b)
+            # Full rank only: two feet (or more in a line) cannot torque about the line through them.
+            full = rank >= 6
+            f = f_k[full] + d[full, :, 0].reshape(-1, n, 3)
+            f[..., 2] = np.minimum(np.maximum(f[..., 2], 0.05 * f_max), 0.95 * f_max)
+            lim = (0.9 * mu * f[..., 2])[..., None]
+            f[..., 0:2] = np.clip(f[..., 0:2], -lim, lim)
+            F[ks[full][:, None], down[full]] = f
         return F
 
     def _converged(self, stats: dict, sol: dict, p: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> bool:
