@@ -3,6 +3,7 @@ explicit keys win, and every choice is recorded where the plan goes."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import re
@@ -194,8 +195,9 @@ def test_a_running_takeoff_gets_the_running_rules(robot) -> None:
     assert own.tracking.vel == 2.0 and own.reference.beta == -0.1
     static = resolve(motion_from_text("name: s\nlanding: {target: [0.3, 0]}"), robot)[0]
     assert static.reference.beta == ReferenceParams().beta and static.tracking == TrackingWeights()
-    # Resolving a resolved motion changes nothing (the trigger re-plans from the nominal plan's motion).
-    again = resolve(chosen, robot)[0]
+    # Resolving a resolved motion changes nothing (the trigger re-plans from the nominal plan's motion): a copy,
+    # so that the rules run again (resolve returns a motion it resolved itself as it is).
+    again = resolve(dataclasses.replace(chosen), robot)[0]
     assert again.tracking == chosen.tracking and again.reference.beta == chosen.reference.beta
 
 
@@ -209,3 +211,18 @@ def test_default_rate_weights_weigh_a_spin_error_as_the_speed_error_is_weighed()
 
     for weights in (CostWeights(), TrackingWeights()):
         assert weights.omega * weights.pos == pytest.approx(weights.vel * weights.rot), type(weights).__name__
+
+
+@pytest.mark.parametrize("name", sorted(bundled_motions()))
+def test_a_resolved_motion_resolves_to_itself(name, robot) -> None:
+    """resolve() hands back a motion it resolved (same robot, same start) as it is, with its choices; the rules
+    run on a copy of it choose exactly that."""
+    from jumpcli.plan.motion import load_motion
+
+    chosen, choices = resolve(load_motion(bundled_motions()[name]), robot)
+    same, same_choices = resolve(chosen, robot)
+    assert same is chosen and same_choices == choices
+    again, again_choices = resolve(dataclasses.replace(chosen), robot)
+    assert again is not chosen and again_choices == choices
+    for section in ("reference", "rotation", "tracking", "weights", "physics", "takeoff"):
+        assert getattr(again, section) == getattr(chosen, section)

@@ -51,6 +51,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import weakref
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
@@ -322,6 +323,29 @@ def _landing_footprint_problem(spec: MotionSpec, robot: RobotParams, land_xy: np
     return None
 
 
+# The motions resolve() returned, by id: (the motion, weakly; the robot and start it was resolved for; its choices).
+# Resolving one of them again for the same robot and start chooses the same (no rule reads what resolve() sets:
+# the push and onset are searched from their own grids, the running rules scale the shared defaults), so it is
+# returned as it is, with its choices (a benchmark or a trigger hands plan_motion a resolved motion).
+_RESOLVED: dict[int, tuple[weakref.ref, RobotParams, Any, tuple[Choice, ...]]] = {}
+
+
+def _resolved_before(spec: MotionSpec, robot: RobotParams, start: Any) -> tuple[Choice, ...] | None:
+    """The choices of ``spec`` if :func:`resolve` returned it for ``robot`` and ``start`` (these very objects)."""
+    entry = _RESOLVED.get(id(spec))
+    if entry is None or entry[0]() is not spec or entry[1] is not robot or entry[2] is not start:
+        return None
+    return entry[3]
+
+
+def _remember(spec: MotionSpec, robot: RobotParams, start: Any,
+              choices: tuple[Choice, ...]) -> tuple[MotionSpec, tuple[Choice, ...]]:
+    """``(spec, choices)``, recorded for :func:`_resolved_before` while ``spec`` lives."""
+    key = id(spec)
+    _RESOLVED[key] = (weakref.ref(spec, lambda _ref: _RESOLVED.pop(key, None)), robot, start, choices)
+    return spec, choices
+
+
 def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[MotionSpec, tuple[Choice, ...]]:
     """``spec`` with the push and the spin's onset chosen by the rules above where the file left them out.
 
@@ -337,6 +361,9 @@ def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[Mo
     """
     from jumpcli.plan.reference import initial_com_height_m
 
+    known = _resolved_before(spec, robot, start)
+    if known is not None:
+        return spec, known
     src = spec.source
     given = spec.given
     choices: list[Choice] = []
@@ -483,7 +510,8 @@ def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[Mo
             new_rot = dataclasses.replace(spec.rotation, onset=onset)
             choices.append(Choice("rotation.onset", float(onset),
                                   "the latest onset whose spin-up needs at most half the stance feet's torque"))
-        return dataclasses.replace(spec, reference=new_ref, rotation=new_rot), tuple(choices)
+        return _remember(dataclasses.replace(spec, reference=new_ref, rotation=new_rot), robot, start,
+                         tuple(choices))
     least = failures[0] if failures else "no push fits"
     most = failures[-1] if failures else "no push fits"
     detail = (f"at the paper's push (reference.gamma {float(gammas[0]):.2f}) {least}"
