@@ -60,6 +60,16 @@ def test_euler_round_trip_matches_scipy(seq):
 
 
 @pytest.mark.parametrize("seq", SEQUENCES)
+def test_euler_from_rotation_of_a_stack_is_matrix_by_matrix(seq: str) -> None:
+    """A stack of rotations (..., 3, 3) gets each one's angles to the bit, near the singularity and at identity too."""
+    theta = np.random.default_rng(5).uniform(-3.0, 3.0, size=(2, 17, 3))
+    theta[0, 0], theta[0, 1, 1], theta[1, 2, 1] = 0.0, np.pi / 2, -np.pi / 2 + 1e-9
+    R = rotation_matrices(seq, theta.reshape(-1, 3)).reshape(2, 17, 3, 3)
+    one_by_one = np.array([[euler_from_rotation(r, seq) for r in rs] for rs in R])
+    assert euler_from_rotation(R, seq).tobytes() == one_by_one.tobytes()
+
+
+@pytest.mark.parametrize("seq", SEQUENCES)
 def test_rotation_matrices_are_rotation_function_row_by_row(seq: str) -> None:
     """The mapped evaluation gives the very numbers of rotation_function called on each row (bit for bit)."""
     theta = np.random.default_rng(4).uniform(-3.0, 3.0, size=(17, 3))

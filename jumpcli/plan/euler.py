@@ -71,10 +71,14 @@ def _solve3(M: ca.SX, rhs: ca.SX) -> ca.SX:
 
 
 def euler_from_rotation(R: np.ndarray, seq: str) -> np.ndarray:
-    """Euler angles (3,) in ``seq`` of a rotation matrix (3, 3); middle angle in [-pi/2, pi/2]."""
+    """Euler angles (..., 3) in ``seq`` of rotation matrices (..., 3, 3); middle angle in [-pi/2, pi/2]. A stack
+    gets each matrix's angles to the bit (the same elementwise operations), in one pass."""
     a, b, c = (_AXIS[ch] for ch in seq)
     s = _parity(seq)
     R = np.asarray(R, dtype=float)
+    if R.ndim > 2:
+        return np.stack([np.arctan2(-s * R[..., b, c], R[..., c, c]), np.arcsin(np.clip(s * R[..., a, c], -1.0, 1.0)),
+                         np.arctan2(-s * R[..., a, b], R[..., a, a])], axis=-1)
     t2 = float(np.arcsin(np.clip(s * R[a, c], -1.0, 1.0)))
     t1 = float(np.arctan2(-s * R[b, c], R[c, c]))
     t3 = float(np.arctan2(-s * R[a, b], R[a, a]))

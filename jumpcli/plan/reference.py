@@ -240,7 +240,7 @@ def build_reference(spec: MotionSpec, robot: RobotParams, start: StartState | No
     theta = alpha * dt * dt * j * np.maximum(j - 1, 0) / 2.0
     seq = sequence_for_axis(axis)
     R_ref = np.array([so3_exp(th * axis) for th in theta])
-    euler = unwrap_euler(np.array([euler_from_rotation(R, seq) for R in R_ref]))
+    euler = unwrap_euler(euler_from_rotation(R_ref, seq))
     w_ref = np.outer(omega, axis)
     x_ref = np.column_stack([p_ref, euler, v_ref, w_ref])
     if start is None:
@@ -265,13 +265,12 @@ def build_reference(spec: MotionSpec, robot: RobotParams, start: StartState | No
     x_foot_max = math.inf
     if spec.obstacle is not None and spec.obstacle.kind != "none":
         x_foot_max = spec.obstacle.near_edge_m - RUN_UP_EDGE_MARGIN_M
-    feet_ref = np.empty((K, N_FEET, 3))
-    for kk in range(K):
-        hips = p_ref[kk][:, None] + R_ref[kk] @ robot.hip_pos_body_m.T
-        for i in range(N_FEET):
-            x_h, y_h = min(float(hips[0, i]), x_foot_max), float(hips[1, i])
-            zg = terrain.height_m(x_h, y_h)
-            feet_ref[kk, i] = (x_h, y_h, zg if math.isfinite(zg) else -1.0)
+    # Every interval's hips at once (K, 3, 4), then the terrain under each, point by point (plain floats).
+    hips_xy = (p_ref[:K, :, None] + R_ref[:K] @ robot.hip_pos_body_m.T)[:, 0:2]
+    x_h, y_h = np.minimum(hips_xy[:, 0], x_foot_max), hips_xy[:, 1]
+    z_h = [terrain.height_m(x, y) for x, y in zip(x_h.ravel().tolist(), y_h.ravel().tolist())]
+    feet_ref = np.stack([x_h, y_h, np.array([z if math.isfinite(z) else -1.0 for z in z_h]).reshape(K, N_FEET)],
+                        axis=-1)
     feet0 = np.empty((N_FEET, 3))
     hips0 = p0[:2] + (R0 @ robot.hip_pos_body_m.T).T[:, :2]
     for i in range(N_FEET):
