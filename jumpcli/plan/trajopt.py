@@ -347,6 +347,11 @@ class _Problem:
                                   for k, i in self.torque_pairs], dtype=int).reshape(-1, 3)
         self._z_w = np.array([np.arange(self.var_index[("z", k)].start, self.var_index[("z", k)].start + STATE_DIM)
                               for k in range(self.k_s + 1, self.K + 1)], dtype=int).reshape(-1, STATE_DIM)
+        # Each free foothold carried in a knot's state (``carried``): where its (x, y) sits in w (M, 2), whose it is (M,).
+        carried = [(self.var_index[("z", k)].start + STATE_DIM + 1 + 2 * c, s_idx)
+                   for k in range(self.k_s + 1, self.K + 1) for c, s_idx in enumerate(self.carried[k])]
+        self._carried_w = np.array([(i, i + 1) for i, _ in carried], dtype=int).reshape(-1, 2)
+        self._carried_seg = np.array([s_idx for _, s_idx in carried], dtype=int)
         src = np.repeat(np.arange(self.K)[:, None], N_FEET, axis=1)
         for i in range(N_FEET):
             down = np.flatnonzero(self.contacts[:, i])
@@ -746,13 +751,13 @@ class _Problem:
         # The rotation about the axis accumulated along the initial guess's states (the reference's, or warm's).
         omega_axis = (ref.x_ref if warm is None else warm.X)[:, 9:12] @ ref.axis_body
         theta_acc = np.concatenate([[0.0], np.cumsum(omega_axis[:-1] * dt_k)])
-        for k in range(self.k_s + 1, N):
-            sl = self.var_index[("z", k)]
-            x_guess = ref.x_ref[k] if warm is None else warm.X[k]
-            guess = np.concatenate([x_guess, [theta_acc[k]], *[foot_guess[s] for s in self.carried[k]]])
-            lo = np.full(sl.stop - sl.start, -np.inf)
-            lo[2] = z_floor
-            lbx[sl], w0[sl] = lo, guess
+        # The free knots' states: the guess's SRB state, its accumulated rotation and the footholds carried; the
+        # height bounded below by the hips' floor.
+        w0[self._z_w] = (ref.x_ref if warm is None else warm.X)[self.k_s + 1:]
+        w0[self._z_w[:, 0] + STATE_DIM] = theta_acc[self.k_s + 1:]
+        if self._carried_seg.size:
+            w0[self._carried_w] = [foot_guess[s] for s in self._carried_seg.tolist()]
+        lbx[self._z_w[:, 2]] = z_floor
         fz_max = spec.physics.f_max_n / self.f_scale
         f_guess = self._force_guess(ref, spec, seg_pos, foot_guess, dt_k) if warm is None else warm.forces_world_n
         w0[self._force_w] = f_guess[self._pair_k, self._pair_i] / self.f_scale
@@ -763,7 +768,8 @@ class _Problem:
                             [ref.angle_total_rad], ref.axis_body, _landing_attitude(ref).reshape(-1, order="F"),
                             self._reach_bounds_sq(ref, seg_pos), [mass_scale], dt_k if self.variable_dt else [],
                             self._torque_maps(*self._torque_pose(ref, warm), self._seg_xyz(seg_pos, foot_guess))])
-        X_fixed = np.asarray(self.fixed_fn(p)).T
+        # With a foot down from the start the only fixed knot is X_0 itself (fixed_fn would copy it).
+        X_fixed = ref.x0[None, :].copy() if self.k_s == 0 else np.asarray(self.fixed_fn(p)).T
         build_ms = self.build_time_ms if self.calls == 0 else 0.0
         self.calls += 1
         if np.any(X_fixed[1:, 2] < z_floor):
