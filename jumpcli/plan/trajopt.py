@@ -327,6 +327,9 @@ class _Problem:
         torque = self.g_kind_arr == "torque"
         self.lbg = np.where(self.g_kind_arr == "dynamics", 0.0, np.where(torque, -1.0, -np.inf))
         self.ubg = np.where(torque, 1.0, 0.0)
+        # The same bounds as CasADi matrices, converted once: CasADi converts a NumPy argument element by element
+        # (~0.12 us each, ~65 us for a takeoff's 541 rows) at every solver call.
+        self._lbg_dm, self._ubg_dm = ca.DM(self.lbg), ca.DM(self.ubg)
         opts = solver_options(solver, max_iter, remaining=dt is None)
         if solver == "fatrop":
             opts["equality"] = [bool(k == "dynamics") for k in kinds]
@@ -783,7 +786,7 @@ class _Problem:
         n_map = 9 * len(self.torque_pairs)
         for attempt in range(torque_passes):
             t0 = time.perf_counter()
-            sol = self.solver(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
+            sol = self.solver(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=self._lbg_dm, ubg=self._ubg_dm)
             solve_ms += (time.perf_counter() - t0) * 1e3
             stats = self.solver.stats()
             converged = self._converged(stats, sol, p, lbx, ubx)
