@@ -225,6 +225,31 @@ def abduction_bound_binds(X: np.ndarray, feet_world_m: np.ndarray, contacts: np.
                                                                              robot) > -ACCEPTABLE_TOL
 
 
+def _lstsq_gufunc():
+    """``lstsq(A, b)`` -> (x, rank) for stacks A (G, m, n), b (G, m, 1): :func:`numpy.linalg.lstsq` (rcond None) of
+    each matrix, the LAPACK gufunc behind it called once for the stack when this numpy has it where numpy 1.26-2.x
+    keep it (the same gelsd per matrix, so the same result to the bit, without the wrapper's ~20 us a call), else the
+    wrapper matrix by matrix. An SVD that does not converge raises LinAlgError, as the wrapper does."""
+    gufunc = getattr(getattr(np.linalg, "_umath_linalg", None), "lstsq", None)
+
+    def by_matrix(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        out = [np.linalg.lstsq(a, v, rcond=None) for a, v in zip(A, b)]
+        return np.array([o[0] for o in out]).reshape(b.shape[0], A.shape[2], 1), np.array([o[2] for o in out])
+
+    def not_converged(*_: object) -> None:
+        raise np.linalg.LinAlgError("SVD did not converge in Linear Least Squares")
+
+    def stacked(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        with np.errstate(call=not_converged, invalid="call", over="ignore", divide="ignore", under="ignore"):
+            x, _, rank, _ = gufunc(A, b, np.finfo(float).eps * max(A.shape[1:]), signature="ddd->ddid")
+        return x, rank
+
+    return by_matrix if gufunc is None else stacked
+
+
+_lstsq = _lstsq_gufunc()
+
+
 class _Problem:
     """A built NLP for one structure, and the maps from its vector w to named quantities.
 
@@ -302,6 +327,9 @@ class _Problem:
         torque = self.g_kind_arr == "torque"
         self.lbg = np.where(self.g_kind_arr == "dynamics", 0.0, np.where(torque, -1.0, -np.inf))
         self.ubg = np.where(torque, 1.0, 0.0)
+        # The same bounds as CasADi matrices, converted once: CasADi converts a NumPy argument element by element
+        # (~0.12 us each, ~65 us for a takeoff's 541 rows) at every solver call.
+        self._lbg_dm, self._ubg_dm = ca.DM(self.lbg), ca.DM(self.ubg)
         opts = solver_options(solver, max_iter, remaining=dt is None)
         if solver == "fatrop":
             opts["equality"] = [bool(k == "dynamics") for k in kinds]
@@ -322,6 +350,11 @@ class _Problem:
                                   for k, i in self.torque_pairs], dtype=int).reshape(-1, 3)
         self._z_w = np.array([np.arange(self.var_index[("z", k)].start, self.var_index[("z", k)].start + STATE_DIM)
                               for k in range(self.k_s + 1, self.K + 1)], dtype=int).reshape(-1, STATE_DIM)
+        # Each free foothold carried in a knot's state (``carried``): where its (x, y) sits in w (M, 2), whose it is (M,).
+        carried = [(self.var_index[("z", k)].start + STATE_DIM + 1 + 2 * c, s_idx)
+                   for k in range(self.k_s + 1, self.K + 1) for c, s_idx in enumerate(self.carried[k])]
+        self._carried_w = np.array([(i, i + 1) for i, _ in carried], dtype=int).reshape(-1, 2)
+        self._carried_seg = np.array([s_idx for _, s_idx in carried], dtype=int)
         src = np.repeat(np.arange(self.K)[:, None], N_FEET, axis=1)
         for i in range(N_FEET):
             down = np.flatnonzero(self.contacts[:, i])
@@ -332,6 +365,11 @@ class _Problem:
         # Per interval, each foot's stance phase (-1 in swing), for the torque maps' leg poses.
         self._knot_seg = np.array([[self._seg_of.get((k, f), -1) for f in range(N_FEET)] for k in range(self.K)],
                                   dtype=int).reshape(self.K, N_FEET)
+        # The force guess's intervals (those with three or more feet down), grouped by how many: per group the
+        # intervals (G,) and their feet down (G, n), in the feet's order.
+        down = self._knot_seg >= 0
+        self._guess_groups = [(ks, np.array([np.flatnonzero(down[k]) for k in ks], dtype=int).reshape(ks.size, n))
+                              for n in range(3, N_FEET + 1) for ks in [np.flatnonzero(down.sum(axis=1) == n)] if ks.size]
 
     def _cached_graph(self, key: str) -> _Graph | None:
         """The graph stored under ``key`` (:func:`_store_graph`) if there is one and it fits this structure's
@@ -611,32 +649,37 @@ class _Problem:
         f_max, mu = spec.physics.f_max_n, spec.physics.mu
         I = self.inertia
         feet_xyz = self._seg_xyz(seg_pos, foot_xy).T                       # (S, 3) each stance phase's foothold
-        for k in range(self.K):
-            seg = self._knot_seg[k]
-            down = np.flatnonzero(seg >= 0)
-            if down.size < 3:
-                continue
-            x, R = ref.x_ref[k], ref.R_ref[k]
-            w = x[9:12]
-            w_dot = (ref.x_ref[k + 1, 9:12] - w) / dt_s[k]
-            b = np.zeros(6)
-            b[3:] = R @ (I @ w_dot + so3.cross3(w, I @ w))
-            r = (feet_xyz[seg[down]] - x[0:3]).tolist()
-            A = np.zeros((6, 3 * down.size))
-            for j, i in enumerate(down.tolist()):
-                (r0, r1, r2), (f0, f1, f2) = r[j], F[k, i].tolist()
-                A[0:3, 3 * j:3 * j + 3] = np.eye(3)
-                A[3:6, 3 * j:3 * j + 3] = [[0.0, -r2, r1], [r2, 0.0, -r0], [-r1, r0, 0.0]]
-                b[3:] -= (r1 * f2 - r2 * f1, r2 * f0 - r0 * f2, r0 * f1 - r1 * f0)      # so3.cross3(r, F[k, i])
-            # lstsq's rank, at matrix_rank's tolerance (eps max(M, N) relative to the largest singular value).
-            d, _, rank, _ = np.linalg.lstsq(A, b, rcond=None)
-            if rank < 6:
-                continue
-            f = F[k, down] + d.reshape(-1, 3)
-            f[:, 2] = np.minimum(np.maximum(f[:, 2], 0.05 * f_max), 0.95 * f_max)
-            lim = (0.9 * mu * f[:, 2])[:, None]
-            f[:, 0:2] = np.clip(f[:, 0:2], -lim, lim)
-            F[k, down] = f
+        # The intervals with the same number of feet down at once (G of them, n feet: A d = b is (6, 3n) each).
+        for ks, down in self._guess_groups:
+            G, n = down.shape
+            x, R = ref.x_ref[ks], ref.R_ref[ks]
+            w = x[:, 9:12]
+            w_dot = (ref.x_ref[ks + 1, 9:12] - w) / dt_s[ks][:, None]
+            Iw = np.matmul(I, w[:, :, None])[:, :, 0]
+            spin = np.stack([w[:, 1] * Iw[:, 2] - w[:, 2] * Iw[:, 1], w[:, 2] * Iw[:, 0] - w[:, 0] * Iw[:, 2],
+                             w[:, 0] * Iw[:, 1] - w[:, 1] * Iw[:, 0]], axis=-1)          # so3.cross3(w, I w)
+            b = np.zeros((G, 6, 1))
+            b[:, 3:, 0] = np.matmul(R, (np.matmul(I, w_dot[:, :, None])[:, :, 0] + spin)[:, :, None])[:, :, 0]
+            r = feet_xyz[self._knot_seg[ks[:, None], down]] - x[:, None, 0:3]            # (G, n, 3)
+            f_k = F[ks[:, None], down]                                                  # (G, n, 3)
+            A = np.zeros((G, 6, 3 * n))
+            for j in range(n):
+                (r0, r1, r2), (f0, f1, f2) = r[:, j].T, f_k[:, j].T
+                A[:, 0:3, 3 * j:3 * j + 3] = np.eye(3)
+                A[:, 3, 3 * j + 1], A[:, 3, 3 * j + 2] = -r2, r1                         # so3.hat(r)
+                A[:, 4, 3 * j], A[:, 4, 3 * j + 2] = r2, -r0
+                A[:, 5, 3 * j], A[:, 5, 3 * j + 1] = -r1, r0
+                b[:, 3, 0] -= r1 * f2 - r2 * f1                                        # so3.cross3(r, F[k, i])
+                b[:, 4, 0] -= r2 * f0 - r0 * f2
+                b[:, 5, 0] -= r0 * f1 - r1 * f0
+            d, rank = _lstsq(A, b)
+            # Full rank only: two feet (or more in a line) cannot torque about the line through them.
+            full = rank >= 6
+            f = f_k[full] + d[full, :, 0].reshape(-1, n, 3)
+            f[..., 2] = np.minimum(np.maximum(f[..., 2], 0.05 * f_max), 0.95 * f_max)
+            lim = (0.9 * mu * f[..., 2])[..., None]
+            f[..., 0:2] = np.clip(f[..., 0:2], -lim, lim)
+            F[ks[full][:, None], down[full]] = f
         return F
 
     def _converged(self, stats: dict, sol: dict, p: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> bool:
@@ -711,13 +754,13 @@ class _Problem:
         # The rotation about the axis accumulated along the initial guess's states (the reference's, or warm's).
         omega_axis = (ref.x_ref if warm is None else warm.X)[:, 9:12] @ ref.axis_body
         theta_acc = np.concatenate([[0.0], np.cumsum(omega_axis[:-1] * dt_k)])
-        for k in range(self.k_s + 1, N):
-            sl = self.var_index[("z", k)]
-            x_guess = ref.x_ref[k] if warm is None else warm.X[k]
-            guess = np.concatenate([x_guess, [theta_acc[k]], *[foot_guess[s] for s in self.carried[k]]])
-            lo = np.full(sl.stop - sl.start, -np.inf)
-            lo[2] = z_floor
-            lbx[sl], w0[sl] = lo, guess
+        # The free knots' states: the guess's SRB state, its accumulated rotation and the footholds carried; the
+        # height bounded below by the hips' floor.
+        w0[self._z_w] = (ref.x_ref if warm is None else warm.X)[self.k_s + 1:]
+        w0[self._z_w[:, 0] + STATE_DIM] = theta_acc[self.k_s + 1:]
+        if self._carried_seg.size:
+            w0[self._carried_w] = [foot_guess[s] for s in self._carried_seg.tolist()]
+        lbx[self._z_w[:, 2]] = z_floor
         fz_max = spec.physics.f_max_n / self.f_scale
         f_guess = self._force_guess(ref, spec, seg_pos, foot_guess, dt_k) if warm is None else warm.forces_world_n
         w0[self._force_w] = f_guess[self._pair_k, self._pair_i] / self.f_scale
@@ -728,7 +771,8 @@ class _Problem:
                             [ref.angle_total_rad], ref.axis_body, _landing_attitude(ref).reshape(-1, order="F"),
                             self._reach_bounds_sq(ref, seg_pos), [mass_scale], dt_k if self.variable_dt else [],
                             self._torque_maps(*self._torque_pose(ref, warm), self._seg_xyz(seg_pos, foot_guess))])
-        X_fixed = np.asarray(self.fixed_fn(p)).T
+        # With a foot down from the start the only fixed knot is X_0 itself (fixed_fn would copy it).
+        X_fixed = ref.x0[None, :].copy() if self.k_s == 0 else np.asarray(self.fixed_fn(p)).T
         build_ms = self.build_time_ms if self.calls == 0 else 0.0
         self.calls += 1
         if np.any(X_fixed[1:, 2] < z_floor):
@@ -742,7 +786,7 @@ class _Problem:
         n_map = 9 * len(self.torque_pairs)
         for attempt in range(torque_passes):
             t0 = time.perf_counter()
-            sol = self.solver(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
+            sol = self.solver(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=self._lbg_dm, ubg=self._ubg_dm)
             solve_ms += (time.perf_counter() - t0) * 1e3
             stats = self.solver.stats()
             converged = self._converged(stats, sol, p, lbx, ubx)
