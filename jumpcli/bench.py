@@ -780,7 +780,9 @@ def _generalisation_markdown(res: dict[str, Any], rows: Sequence[dict[str, Any]]
         lines += ["", "VBOC cases refused or failed:", ""]
         for r in bad:
             why = r.get("error") if r["status"] != "ok" else (r.get("failures") or ["?"])[0]
-            lines.append(f"- `{r['label']}` ({'refused' if r['status'] != 'ok' else 'failed'}): {str(why)[:220]}")
+            # The sweep's path as the repository names it, not this checkout's absolute one.
+            why = str(why).replace(str(Path(__file__).resolve().parent.parent) + os.sep, "")
+            lines.append(f"- `{r['label']}` ({'refused' if r['status'] != 'ok' else 'failed'}): {why[:220]}")
     if res.get("figure"):
         lines += ["", f"![success and landing error per family]({res['figure']})"]
     lines += ["", "Data: `benchmarks/generalisation.json`."]
