@@ -322,9 +322,9 @@ class QPSettings:
     perturbed joint angles, at most 39), and its answers within 1e-6 N (1.2e-4 N on the backflip) of
     OSQP's run to eps 1e-10; ``"auto"`` solves it in closed form when its weight
     ``H`` is a multiple of the identity (the planner's ``R_weight`` always is), else with
-    OSQP (the ``vboc-projection`` controller). With ``H = h I`` the QP splits per foot into the Euclidean
-    projection of the LQR force onto ``U`` (see :func:`_project_onto_U`): exact, no
-    iterations, and the whole ``command()`` about 2.5 times faster than with OSQP (37 vs
+    OSQP (no named controller uses it; ``QPSettings(solver="auto")``). With ``H = h I`` the QP
+    splits per foot into the Euclidean projection of the LQR force onto ``U`` (see
+    :func:`_project_onto_U`): exact, no iterations, and the whole ``command()`` about 2.5 times faster than with OSQP (37 vs
     88 us median in :func:`time_ticks` on the forward jump), but without the legs' torque rows, so
     not the QP itself once the state carries the joint angles. The other fields configure OSQP only,
     but for ``daqp_primal_tol`` (DAQP's).
