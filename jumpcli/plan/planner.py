@@ -539,9 +539,11 @@ def _coarse_far_riccati(spec: MotionSpec, A: np.ndarray, B: np.ndarray, Q_d: np.
     # A coarse step's system: the mean of the linearisations at its ends (second order in the step, where its
     # start's alone is first order), discretised exactly over it.
     Q_c, R_c = _discrete_weights(spec.tracking, float(c * ctrl_dt_s))
-    P_c, S_c, G_c = zoh_riccati(0.5 * (A[nodes] + A[nodes + c]), 0.5 * (B[nodes] + B[nodes + c]), c * ctrl_dt_s,
-                                IDX_FEET.start, Q_c, R_c, P_f, psd_tol=1e-6, checked_QR=True)
-    P_near, S_near, G_near = zoh_riccati(A[:n_near], B[:n_near], ctrl_dt_s, IDX_FEET.start, Q_d, R_d, P_c[0],
-                                         psd_tol=1e-6, checked_QR=True)
-    return (np.concatenate([P_near[:-1], np.repeat(P_c[:-1], c, axis=0), P_c[-1:]]),
-            np.concatenate([S_near, np.repeat(S_c, c, axis=0)]), np.concatenate([G_near, np.repeat(G_c, c, axis=0)]))
+    # One recursion through the near ticks and then the coarse steps (the same steps as the coarse recursion
+    # followed by the near one from its P, set up and checked once).
+    P, S, G = zoh_riccati(A[:n_near], B[:n_near], ctrl_dt_s, IDX_FEET.start, Q_d, R_d, P_f, psd_tol=1e-6,
+                          checked_QR=True, then=(0.5 * (A[nodes] + A[nodes + c]), 0.5 * (B[nodes] + B[nodes + c]),
+                                                 c * ctrl_dt_s, Q_c, R_c))
+    return (np.concatenate([P[:n_near], np.repeat(P[n_near:-1], c, axis=0), P[-1:]]),
+            np.concatenate([S[:n_near], np.repeat(S[n_near:], c, axis=0)]),
+            np.concatenate([G[:n_near], np.repeat(G[n_near:], c, axis=0)]))

@@ -770,8 +770,9 @@ def discrete_riccati(A_d: np.ndarray, B_d: np.ndarray, Q_d: np.ndarray, R_d: np.
 
 
 def zoh_riccati(A: np.ndarray, B: np.ndarray, dt_s: float, moving_rows: int, Q_d: np.ndarray, R_d: np.ndarray,
-                P_f: np.ndarray, psd_tol: float = _DEFAULT_PSD_TOL,
-                checked_QR: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                P_f: np.ndarray, psd_tol: float = _DEFAULT_PSD_TOL, checked_QR: bool = False,
+                then: tuple[np.ndarray, np.ndarray, float, np.ndarray, np.ndarray] | None = None,
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`discrete_riccati` of :func:`zoh_discretize` ``(A, B, dt_s, moving_rows)``: the same ``P``, ``S``,
     ``G`` to the bit, without forming the sampled system's ``A_d`` (K, n, n) and ``B_d`` (K, n, m) apart: the
     recursion's per-step matrix ``[B_d | A_d]`` is written from the exponentials' top rows directly (its
@@ -780,6 +781,11 @@ def zoh_riccati(A: np.ndarray, B: np.ndarray, dt_s: float, moving_rows: int, Q_d
     Args:
         A: (K, n, n), B: (K, n, m): the continuous system per step, zero from row ``moving_rows`` on [1/s].
         dt_s, moving_rows: as :func:`zoh_discretize`'s; the rest as :func:`discrete_riccati`'s.
+        then: ``(A2, B2, dt2_s, Q_d2, R_d2)``, steps that follow these ``K`` (``K2`` of them, their own hold and
+            weights, ``Q_d2`` and ``R_d2`` passed :func:`check_weights`; ``P_f`` at their end): one recursion through
+            both, ``P`` (K + K2 + 1, n, n), ``S`` and ``G`` (K + K2, ...), each step's arithmetic that of the two
+            calls chained (the later one's ``P[0]`` the earlier one's ``P_f``), the checks and set-up once. (Where a
+            Cholesky step fails, both run by LU solves, not the failing stretch alone.)
 
     Raises:
         ValueError: a row from ``moving_rows`` on is not zero; the rest as :func:`discrete_riccati`.
@@ -787,13 +793,22 @@ def zoh_riccati(A: np.ndarray, B: np.ndarray, dt_s: float, moving_rows: int, Q_d
     K, n, m = B.shape
     r = int(moving_rows)
     _validate_weights(Q_d, R_d, P_f, n, m, checked_QR)
-    top = _zoh_top_rows(A, B, dt_s, r, out=_scratch("zoh_rows", (K, r, n + m)))
-    C = _scratch("C", (K, n, m + n))
+    K2 = 0 if then is None else then[1].shape[0]
+    rows = _scratch("zoh_rows", (K + K2, r, n + m))
+    top = _zoh_top_rows(A, B, dt_s, r, out=rows[:K])
+    if then is not None:
+        A2, B2, dt2_s, Q_d2, R_d2 = then
+        if B2.shape[1:] != (n, m) or Q_d2.shape != Q_d.shape or R_d2.shape != R_d.shape:
+            raise ValueError(f"zoh_riccati: then: expected ({n}, {m}) steps and Q, R as the first's; got "
+                             f"{B2.shape[1:]}, {Q_d2.shape}, {R_d2.shape}")
+        _zoh_top_rows(A2, B2, dt2_s, r, out=rows[K:])
+        top = rows
+    C = _scratch("C", (K + K2, n, m + n))
     C[:, :r, :m] = top[:, :, n:]
     C[:, :r, m:] = top[:, :, :n]
     C[:, r:] = 0.0
-    C.reshape(K, n * (m + n))[:, r * (m + n) + m + r::m + n + 1] = 1.0      # the resting rows' identity
-    return _riccati_recursion(C, m, Q_d, R_d, P_f, psd_tol)
+    C.reshape(K + K2, n * (m + n))[:, r * (m + n) + m + r::m + n + 1] = 1.0      # the resting rows' identity
+    return _riccati_recursion(C, m, Q_d, R_d, P_f, psd_tol, later=None if then is None else (K, then[3], then[4]))
 
 
 def _cholesky_lower_gufunc():
@@ -814,14 +829,14 @@ def _cholesky_lower_gufunc():
 _cholesky_lower = _cholesky_lower_gufunc()
 
 
-def _riccati_steps(P: np.ndarray, MM: np.ndarray, C: np.ndarray, Ct: np.ndarray, W: np.ndarray, m: int,
+def _riccati_steps(P: np.ndarray, MM: np.ndarray, C: np.ndarray, Ct: np.ndarray, W: list[np.ndarray], m: int,
                    by_cholesky: bool) -> bool:
     """:func:`_riccati_recursion`'s steps, ``P`` (K+1, n, n) written from ``P[K]`` down and ``MM`` (K, m+n, m+n):
     ``by_cholesky``, ``P_k`` as the Schur complement ``L_22 L_22^T`` of ``M_k``'s Cholesky factor (numpy's product
     of a matrix with its own transpose, a symmetric rank-k update: exactly symmetric; a numpy that did otherwise
     has the stack symmetrised at the end), False (``P`` then not finite) where a factorisation failed; else by LU
     solves, ``A^T P A + Q_d - G_k^T S_k^-1 G_k`` symmetrised, a singular ``S_k`` giving non-finite entries
-    (checked after) rather than raising.
+    (checked after) rather than raising. ``W`` (K,): each step's ``blockdiag(R_d, Q_d)`` (m+n, m+n).
 
     The recursion's cost is numpy's per-call overhead, not arithmetic: every array the loop touches is a view made
     before it, every result written in place."""
@@ -848,7 +863,7 @@ def _riccati_steps(P: np.ndarray, MM: np.ndarray, C: np.ndarray, Ct: np.ndarray,
             matmul(Pn, C_views[k], out=PC)
             Mk = M_views[k]
             matmul(Ct_views[k], PC, out=Mk)
-            add(Mk, W, out=Mk)
+            add(Mk, W[k], out=Mk)
             if by_cholesky:
                 cholesky(MT_views[k], L)      # M_k's transpose: its lower triangle is M_k's upper one
                 Pn = P_views[k]
@@ -869,10 +884,21 @@ def _riccati_steps(P: np.ndarray, MM: np.ndarray, C: np.ndarray, Ct: np.ndarray,
     return True
 
 
+def _step_weight(Q_d: np.ndarray, R_d: np.ndarray) -> np.ndarray:
+    """(m+n, m+n) ``blockdiag(R_d, Q_d)``: a step's weight on ``[u; s]`` (:func:`_riccati_recursion`)."""
+    m, n = R_d.shape[0], Q_d.shape[0]
+    W = np.zeros((m + n, m + n))
+    W[:m, :m] = R_d
+    W[m:, m:] = Q_d
+    return W
+
+
 def _riccati_recursion(C: np.ndarray, m: int, Q_d: np.ndarray, R_d: np.ndarray, P_f: np.ndarray,
-                       psd_tol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                       psd_tol: float, later: tuple[int, np.ndarray, np.ndarray] | None = None,
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`discrete_riccati`'s recursion and checks from ``C`` (K, n, m + n), step k's ``[B_k | A_k]``, the
-    weights already validated.
+    weights already validated; ``later`` ``(K1, Q_d2, R_d2)``: the steps from ``K1`` on weighed by those instead
+    (:func:`zoh_riccati` ``then``).
 
     Step k forms ``M_k = C_k^T P_k+1 C_k + blockdiag(R_d, Q_d)`` (two products and one addition), which holds
     ``S_k``, ``G_k`` and ``A^T P A + Q_d``, into the stack MM. ``P_k`` is its Schur complement: by a Cholesky
@@ -887,9 +913,10 @@ def _riccati_recursion(C: np.ndarray, m: int, Q_d: np.ndarray, R_d: np.ndarray, 
     P[K] = P_f
     Ct = _scratch("Ct", (K, m + n, n))
     np.copyto(Ct, np.swapaxes(C, 1, 2))
-    W = np.zeros((m + n, m + n))
-    W[:m, :m] = R_d
-    W[m:, m:] = Q_d
+    W = [_step_weight(Q_d, R_d)] * K
+    if later is not None:
+        K1, Q_d2, R_d2 = later
+        W[K1:] = [_step_weight(Q_d2, R_d2)] * (K - K1)
     MM = _scratch("MM", (K, m + n, m + n))
     factorised = _riccati_steps(P, MM, C, Ct, W, m, by_cholesky=True)
     if not factorised:
