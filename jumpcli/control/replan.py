@@ -94,8 +94,12 @@ MIN_REPLAN_INTERVALS: int = 4
 # two (a trot's) has its forces at the legs' limits, and trot_gap's replans weighed so landed further off
 # (2.1 % where the motion's weight lands 0.6-1.2 %).
 REPLAN_LANDING_WEIGHT_SCALE: float = 16.0
-# RK4 step of a replan's predicted flight rotation, s.
-_FLIGHT_STEP_S: float = 0.01
+# RK4 step of a replan's predicted flight rotation, s. Nothing in a rollout reads a replan's rotation (the flight
+# and landing read its liftoff, touchdown position and flight time, closed form; a replan records its landing
+# position): it is the plan's record. 20 ms steps put the bundled plans' flights within 0.07 deg of 0.5 ms steps
+# (barrel_roll's attitude at touchdown; the flips', about their principal axis, to 1e-4 deg), 10 ms within 0.02, at
+# half the cost (0.1 ms of a backflip replan).
+_FLIGHT_STEP_S: float = 0.02
 # A replan's Riccati recursion runs tick by tick over this much of its horizon, coarser beyond
 # (jumpcli.plan.planner.resample_and_riccati ``fine_s``): the next replan, started when this one is ready, takes
 # over once it is ready in turn, two replans' charged time after this one's tick (about 20 ms at the median,
@@ -754,7 +758,7 @@ class ReplanningVBOC:
         lin_robot = robot if mass_scale == 1.0 else dataclasses.replace(robot, mass_kg=robot.mass_kg * mass_scale)
         dts = np.diff(t_knots)
         R_knots = rotation_matrices(ref.euler_seq, sol.X[:, 3:6])     # one mapped call (per knot: 0.4 ms a replan)
-        # The flight's rotation in 10 ms RK4 steps (the plan's 2 ms agree to far below a degree; a replan is timed).
+        # The flight's rotation in _FLIGHT_STEP_S RK4 steps (the plan's 2 ms agree to far below a degree; a replan is timed).
         prediction = predict_flight(spec, ref, sol, R_knots, robot, step_s=_FLIGHT_STEP_S, dt_s=dts,
                                     liftoff_time_s=float(t_knots[-1]))
         # Coarse beyond FINE_RICCATI_S (at a fixed rate, two periods if longer: the next replan is due one period
