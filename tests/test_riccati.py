@@ -387,7 +387,7 @@ def test_late_failures_named_at_the_right_step(monkeypatch: pytest.MonkeyPatch, 
 
 # --------------------------------------------------------------------------- the sampled system (discrete)
 
-from jumpcli.plan.riccati import discrete_riccati, expm_batched, expm_top_rows, zoh_discretize  # noqa: E402
+from jumpcli.plan.riccati import discrete_riccati, expm_batched, expm_top_rows, zoh_discretize, zoh_riccati  # noqa: E402
 
 
 def test_expm_batched_matches_scipy() -> None:
@@ -426,6 +426,31 @@ def test_zoh_discretisation_matches_scipy() -> None:
     ref = cont2discrete((A, B, np.eye(A.shape[0]), np.zeros((A.shape[0], B.shape[1]))), CTRL_DT_S, method="zoh")
     np.testing.assert_allclose(A_d[0], ref[0], rtol=1e-12, atol=1e-14)
     np.testing.assert_allclose(B_d[0], ref[1], rtol=1e-12, atol=1e-16)
+
+
+def test_zoh_riccati_then_is_the_two_recursions_chained() -> None:
+    """zoh_riccati with ``then`` (a later stretch with its own hold and weights) gives, to the bit, the later
+    stretch's recursion from P_f followed by the earlier one's from its P_0: P, S, G stacked."""
+    rng = np.random.default_rng(3)
+    n, m, r = 6, 2, 4                      # the rows from r on do not move
+    K1, K2 = 7, 5
+
+    def system(K: int) -> tuple[np.ndarray, np.ndarray]:
+        A, B = np.zeros((K, n, n)), np.zeros((K, n, m))
+        A[:, :r], B[:, :r] = rng.normal(size=(K, r, n)), rng.normal(size=(K, r, m))
+        return A, B
+
+    (A1, B1), (A2, B2) = system(K1), system(K2)
+    L = rng.normal(size=(n, n))
+    Q1, R1 = L @ L.T * 0.01 + 0.01 * np.eye(n), np.diag([0.02, 0.03])
+    Q2, R2 = 3.0 * Q1, 3.0 * R1
+    P_f = L.T @ L
+    P2, S2, G2 = zoh_riccati(A2, B2, 0.03, r, Q2, R2, P_f)
+    P1, S1, G1 = zoh_riccati(A1, B1, 0.01, r, Q1, R1, P2[0])
+    P, S, G = zoh_riccati(A1, B1, 0.01, r, Q1, R1, P_f, then=(A2, B2, 0.03, Q2, R2))
+    assert P.shape == (K1 + K2 + 1, n, n) and S.shape == (K1 + K2, m, m) and G.shape == (K1 + K2, m, n)
+    assert np.array_equal(P, np.concatenate([P1[:-1], P2]))
+    assert np.array_equal(S, np.concatenate([S1, S2])) and np.array_equal(G, np.concatenate([G1, G2]))
 
 
 @pytest.mark.parametrize("seed", [0, 1])
