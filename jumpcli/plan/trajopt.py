@@ -490,6 +490,11 @@ class _Problem:
             J += ca.sum1(ca.DM(Wx) * dx * dx)  # a constant: kept so the objective is the whole cost
         fixed_fn = ca.Function("fixed_knots", [p], [ca.horzcat(*fixed_knots)])
 
+        # The (foot, stance phase) pairs whose reach each knot bounds (_reach_knots, which abduction_excess_rad reads
+        # too): the feet down in interval k and the stances that ended at interval k-1 (bounded at their end knot z_k
+        # too); at the fixed knot z_ks only the footholds that are variables (a foot already down at t = 0 is within
+        # its bound there by construction); at z_K the feet down in the last interval.
+        reach_at = {j: [(i, seg_of[(kk, i)]) for i, kk in feet] for j, feet in _reach_knots(contacts)}
         for k in range(k_s, K):
             down = [i for i in range(N_FEET) if contacts[k, i]]
             starting = [s for s in free if self.segments[s].k_start == k]
@@ -514,10 +519,7 @@ class _Problem:
             for c, s_idx in enumerate(carried[k + 1]):
                 foot_at[(k + 1, s_idx)] = z_next[STATE_DIM + 1 + 2 * c: STATE_DIM + 3 + 2 * c]
             add_g(z_next - z_next_expr, "dynamics")
-            # Stage k's path constraints: friction on u_k, reach at z_k (for the feet down in
-            # interval k, and for the stances that ended at interval k-1: bounded at their end
-            # knot z_k too). At the fixed knot z_ks only the reach of the footholds that are variables
-            # is bounded: a foot already down at t = 0 is within its bound there by construction.
+            # Stage k's path constraints: friction on u_k, reach at z_k (reach_at).
             for j, i in enumerate(down):
                 fv = u[3 * j:3 * j + 3]
                 add_g(ca.vertcat(fv[0] - mu * fv[2], -fv[0] - mu * fv[2],
@@ -525,16 +527,11 @@ class _Problem:
                 n = pair_index[(k, i)]
                 tau = ca.reshape(torque_map[9 * n:9 * n + 9], 3, 3).T @ fv   # joint torque / limit
                 add_g(tau, "torque")
-            at_k = [(i, seg_of[(k, i)]) for i in down]
-            if k > 0:
-                at_k += [(i, seg_of[(k - 1, i)]) for i in range(N_FEET) if contacts[k - 1, i] and not contacts[k, i]]
-            if k == k_s:
-                at_k = [(i, s) for i, s in at_k if not self.segments[s].fixed]
-            reach(z, k, at_k)
+            reach(z, k, reach_at.get(k, []))
             dx = z_next[0:STATE_DIM] - x_ref[:, k + 1]
             J += ca.sum1(ca.DM(Wn if k + 1 == K else Wx) * dx * dx)
             z = z_next
-        reach(z, K, [(i, seg_of[(K - 1, i)]) for i in range(N_FEET) if contacts[K - 1, i]])
+        reach(z, K, reach_at.get(K, []))
         # Beyond the paper: also score where the liftoff state lands. The ballistic
         # flight from z_K is closed-form, so the optimiser may trade liftoff height
         # against speed (the legs' reach rarely allows the reference's height) and
