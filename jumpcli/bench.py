@@ -221,8 +221,9 @@ def write_section(path: Path, key: str, body: str) -> None:
 
 # --------------------------------------------------------------------------- tracking
 
+# Every bundled static motion, flip included (the same jump as backflip, in a file of its own).
 STATIC_MOTIONS: tuple[str, ...] = ("forward_jump", "spin180", "backflip", "barrel_roll", "platform_jump",
-                                   "platform_spin_off", "gap_jump")
+                                   "platform_spin_off", "gap_jump", "flip")
 # The paper's 40-jump study (Fig. 5): mean landing error, % of the jump distance.
 PAPER_STUDY_PCT: dict[str, float] = {"vboc": 11.78, "open-loop": 19.2}
 # The tracking suite's controllers: the paper's VBOC (OSQP), the same QP solved exactly by DAQP, open loop.
@@ -230,8 +231,8 @@ TRACKING_CONTROLLERS: tuple[str, ...] = ("vboc", "vboc-daqp", "open-loop")
 
 
 def run_tracking_bench(output: Path, data_dir: Path, motions: Sequence[str] | None = None) -> list[dict[str, Any]]:
-    """Tick time, rollout speed and landing error of every bundled static motion (or those of ``motions``),
-    each of :data:`TRACKING_CONTROLLERS`.
+    """Tick time, rollout speed and landing error of every bundled static motion (:data:`STATIC_MOTIONS`, or
+    those of ``motions``), each of :data:`TRACKING_CONTROLLERS`; then each one's replanning (:func:`_replan_row`).
 
     Per motion: the controller alone (``time_ticks``, 2000 perturbed states, open loop as the
     baseline), then one MuJoCo rollout per controller whose own tick timer covers state in to
@@ -241,7 +242,8 @@ def run_tracking_bench(output: Path, data_dir: Path, motions: Sequence[str] | No
     from jumpcli.run.track import TrackOptions, make_controller, run_track
 
     robot = mini_cheetah()
-    rows = []
+    rows: list[dict[str, Any]] = []
+    replan_rows: list[dict[str, Any]] = []
     for name in _chosen(STATIC_MOTIONS, motions):
         plan = plan_motion(load_motion(bundled_motions()[name]), robot)
         micro = {c: time_ticks(make_controller(c, plan)) for c in TRACKING_CONTROLLERS}
@@ -257,10 +259,66 @@ def run_tracking_bench(output: Path, data_dir: Path, motions: Sequence[str] | No
                 "real_time_factor": m.real_time_factor, "torque_saturation_ticks": m.torque_saturation_ticks,
                 "qp_failures": m.qp_failures,
             })
+        replan_rows.append(_replan_row(plan, rows[-len(TRACKING_CONTROLLERS) + TRACKING_CONTROLLERS.index("vboc")]))
     meta = _meta()
-    _write_data(data_dir, "tracking", rows, meta)
-    write_section(output, "tracking", _tracking_markdown(rows, meta))
+    _write_data(data_dir, "tracking", rows, meta, {"replanning": replan_rows})
+    write_section(output, "tracking", _tracking_markdown(rows, meta) + _replan_markdown(replan_rows))
     return rows
+
+
+def _replan_row(plan: Any, vboc: dict[str, Any]) -> dict[str, Any]:
+    """One unperturbed ``vboc-replan`` rollout of ``plan`` (its defaults: replans as fast as they get ready,
+    each one's CPU time charged) beside the tracking row ``vboc`` of single-plan VBOC on the same plan:
+    landings, replan counts, rates and times."""
+    from jumpcli.run.rollout import replan_summary_of
+    from jumpcli.run.track import TrackOptions, run_track
+
+    rollout = run_track(plan, TrackOptions(controller="vboc-replan"))
+    m = rollout.metrics
+    summary = replan_summary_of(rollout)
+    return {"motion": vboc["motion"], "success": m.success, "failures": "; ".join(m.failures),
+            "landing_error_pct": m.landing_error_pct, "landing_error_horizontal_m": m.landing_error_horizontal_m,
+            "vboc_success": vboc["success"], "vboc_landing_error_pct": vboc["landing_error_pct"],
+            "vboc_landing_error_horizontal_m": vboc["landing_error_horizontal_m"],
+            "replan_cpu_ms_median": None if summary is None else summary["cpu_ms_median"],
+            **_replan_columns(summary)}
+
+
+def _replan_markdown(rows: list[dict[str, Any]]) -> str:
+    if not rows:
+        return ""
+
+    def err(r: dict[str, Any], prefix: str = "") -> str:
+        pct = r[f"{prefix}landing_error_pct"]
+        return f"{pct:.2f} %" if pct is not None else _f(r[f"{prefix}landing_error_horizontal_m"], ".3f") + " m"
+
+    lines = [
+        "",
+        "### Replanning during takeoff on every bundled static motion (issue 13)",
+        "",
+        "`vboc-replan` with its defaults (each replan starts at the first tick after the one before is ready; "
+        "its CPU time is charged: the new plan takes over only once that time has passed in simulation), one "
+        "unperturbed rollout per motion in this process, beside single-plan `vboc`. *rate*: replans per second "
+        "of takeoff from the first to the last; *accepted*: the accepted ones' share of it; *charged*: the time "
+        "charged per replan, median / 99th percentile. The robustness section below has the same controller "
+        "under perturbations, on 2 worker processes.",
+        "",
+        "| motion | vboc | vboc-replan | replans | rate (Hz) | accepted (Hz) | dropped | failed | "
+        "charged median / p99 (ms) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        ok = "" if r["success"] else f" (failed: {r['failures']})"
+        vok = "" if r["vboc_success"] else " (failed)"
+        lines.append(f"| {r['motion']} | {err(r, 'vboc_')}{vok} | {err(r)}{ok} | {r['replans']} | "
+                     f"{_f(r['replan_rate_hz'], '.0f')} | {_f(r['replan_accepted_rate_hz'], '.0f')} | "
+                     f"{r['replans_dropped']} | {r['replans_failed']} | {_f(r['replan_solve_ms_median'], '.1f')} / "
+                     f"{_f(r['replan_solve_ms_p99'], '.1f')} |")
+    acc = [r["replan_accepted_rate_hz"] for r in rows if r["replan_accepted_rate_hz"] is not None]
+    lines += ["", f"**vboc-replan**: {sum(r['success'] for r in rows)}/{len(rows)} succeed; accepted replans "
+                  f"{_f(min(acc) if acc else None, '.0f')}-{_f(max(acc) if acc else None, '.0f')} Hz "
+                  "(target, issue 13: >= 100 Hz on every bundled static motion, the time charged).", ""]
+    return "\n".join(lines)
 
 
 def _meta() -> dict[str, Any]:
@@ -1043,8 +1101,6 @@ def _robustness_markdown(summary: Sequence[dict[str, Any]], rows: Sequence[dict[
 
 # --------------------------------------------------------------------------- robots
 
-# Every bundled static motion (the flip is the backflip's design-card twin, run too).
-ROBOT_STATIC_MOTIONS: tuple[str, ...] = (*STATIC_MOTIONS, "flip")
 ROBOTS_WORKERS: int = 2
 
 
@@ -1053,7 +1109,7 @@ def _robot_sweeps(folder: Path, robot: Any) -> dict[str, Path]:
     the static motions, the 40-jump study, and each running jump at 1.0 m/s and the robot's top speed."""
     speeds = sorted({1.0, robot.top_speed_mps})
     out: dict[str, Path] = {}
-    (folder / "static.yaml").write_text(f"name: static\nmotions: [{', '.join(ROBOT_STATIC_MOTIONS)}]\n")
+    (folder / "static.yaml").write_text(f"name: static\nmotions: [{', '.join(STATIC_MOTIONS)}]\n")
     out["static"] = folder / "static.yaml"
     out["study"] = Path("paper_study")
     for name in RUNNING_MOTIONS:
@@ -1155,7 +1211,7 @@ def _robots_markdown(rows: list[dict[str, Any]], study: dict[str, Any], meta: di
         head, rule,
     ]
     by = {(r["robot"], r["group"], r["label"], r["controller"]): r for r in rows}
-    for motion in ROBOT_STATIC_MOTIONS:
+    for motion in STATIC_MOTIONS:
         for c in ("vboc", "open-loop"):
             lines.append(f"| {motion} | {c} | " + " | ".join(_robot_cell(by.get((n, "static", motion, c))) for n in names)
                          + " |")

@@ -23,7 +23,7 @@ WIDE = {"COLUMNS": "200"}          # tables at full width: no cell cut
 
 def test_bench_runs_one_motion_into_the_folder_given(tmp_path: Path) -> None:
     """`bench --motion forward_jump` (planning, then tracking, one solve each) writes its sections and data
-    where told, one row for that motion, and nothing else; a motion that is not bundled is exit 2."""
+    where told, one row for that motion (and its replanned rollout), and nothing else; a motion that is not bundled is exit 2."""
     out, data = tmp_path / "B.md", tmp_path / "data"
     for suite in ("planning", "tracking"):
         result = runner.invoke(app, ["bench", "--suite", suite, "--motion", "forward_jump", "--repeats", "1",
@@ -39,6 +39,11 @@ def test_bench_runs_one_motion_into_the_folder_given(tmp_path: Path) -> None:
     # The paper's VBOC (OSQP), the same QP on DAQP (the exact path) and open loop.
     assert {(r["motion"], r["controller"]) for r in tracking} == {("forward_jump", "vboc"), ("forward_jump", "vboc-daqp"),
                                                                   ("forward_jump", "open-loop")}
+    # Beside them, the same motion replanned (vboc-replan, its time charged): its replans counted and timed.
+    (replanned,) = json.loads((data / "tracking.json").read_text())["replanning"]
+    assert replanned["motion"] == "forward_jump" and replanned["success"] is True
+    assert replanned["replans"] >= 2 and replanned["replans_accepted"] >= 1 and replanned["replan_accepted_rate_hz"] > 0
+    assert "### Replanning during takeoff" in text
     bad = runner.invoke(app, ["bench", "--motion", "moonwalk", "-o", str(tmp_path / "C.md")])
     assert bad.exit_code == 2 and "--motion" in bad.stderr and not (tmp_path / "C.md").exists()
 
