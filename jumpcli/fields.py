@@ -62,11 +62,14 @@ class FieldChecker:
             raise self.fail(field_name, f"expected a non-empty string, got {kind(value)}")
         return value.strip()
 
-    def vector(self, value: Any, field_name: str, sizes: tuple[int, ...], unit: str = "") -> tuple[float, ...]:
+    def vector(self, value: Any, field_name: str, sizes: tuple[int, ...], unit: str = "",
+               limit: float | None = None) -> tuple[float, ...]:
+        """A list of one of ``sizes`` numbers, each finite and (``limit``) within [-limit, limit]."""
         if not isinstance(value, (list, tuple)) or len(value) not in sizes:
             want = " or ".join(str(s) for s in sizes)
             raise self.fail(field_name, f"expected a list of {want} numbers{' (' + unit + ')' if unit else ''}, got {kind(value)}")
-        return tuple(self.number(v, f"{field_name}[{i}]", unit=unit) for i, v in enumerate(value))
+        lo = None if limit is None else -limit
+        return tuple(self.number(v, f"{field_name}[{i}]", lo=lo, hi=limit, unit=unit) for i, v in enumerate(value))
 
     def choice(self, value: Any, field_name: str, choices: tuple[str, ...]) -> str:
         if value not in choices:

@@ -77,6 +77,7 @@ BAD = [
     ("wrong type", "name: x\ntakeoff: {dt: '20 ms'}\n", 2, r"takeoff\.dt: expected a number"),
     ("negative dt", "name: x\ntakeoff: {dt: -0.02}\n", 2, r"takeoff\.dt: must be >= 0\.005 s"),
     ("NaN", "name: x\nphysics: {mu: .nan}\n", 2, r"physics\.mu: must be finite"),
+    ("absurd target", "name: x\nlanding: {target: [1.0e+308, 0.0]}\n", 2, r"landing\.target\[0\]: must be <= 40 m"),
     ("bad axis", "name: x\nrotation: {axis: pich, angle_deg: 90}\n", 2, r"rotation\.axis: unknown axis 'pich' \(did you mean 'pitch'\?\)"),
     ("missing name", "landing: {target: [0.3, 0.0]}\n", 2, r"name: missing"),
     ("unreachable target", "name: x\nlanding: {target: [0.2, 0.0, 1.5]}\n", 3, r"landing\.target: touchdown COM height"),

@@ -71,6 +71,10 @@ class Takeoff:
 # The paper's takeoff horizons: 12 intervals of 20 ms from a stand, 16 of 25 ms for a running
 # gait (one gait cycle, continued into the jump).
 _RUNNING_TAKEOFF = Takeoff(knots=17, dt_s=0.025)
+# How far from its start a motion file may put its obstacle or its landing (each coordinate), m: a run-up and a
+# jump on the scale of a room or a yard; farther is a typo (a length in mm), refused with its field's name
+# before any arithmetic overflows on it.
+COURSE_LIMIT_M = 40.0
 
 
 def default_takeoff(gait: str) -> Takeoff:
@@ -455,7 +459,7 @@ def motion_from_dict(data: Any, source: str = "<memory>", text: str = "", robot:
     )
 
     la = ck.mapping(top.get("landing"), "landing", ("target",))
-    tgt = ck.vector(la.get("target", [0.0, 0.0]), "landing.target", (2, 3), "m")
+    tgt = ck.vector(la.get("target", [0.0, 0.0]), "landing.target", (2, 3), "m", limit=COURSE_LIMIT_M)
     landing = Landing(target_xy_m=(tgt[0], tgt[1]), target_dz_m=tgt[2] if len(tgt) == 3 else None)
 
     ro = ck.mapping(top.get("rotation"), "rotation", ("axis", "angle_deg", "onset"))
@@ -539,7 +543,7 @@ def _obstacle(ck: FieldChecker, value: Any) -> Obstacle | None:
                                                                        else f" (known: {', '.join(OBSTACLE_KINDS)})"))
     if "distance" not in ob:
         raise ck.fail("obstacle.distance", "missing: metres from the robot's start to the obstacle's near edge")
-    distance = ck.number(ob["distance"], "obstacle.distance", lo=0.0, lo_open=True, hi=40.0, unit="m")
+    distance = ck.number(ob["distance"], "obstacle.distance", lo=0.0, lo_open=True, hi=COURSE_LIMIT_M, unit="m")
     default_width = _OBSTACLE_DEFAULT_WIDTH_M[kind]
     if kind == "none":
         if ob.get("width", 0.0) != 0.0 or ob.get("height", 0.0) != 0.0:
