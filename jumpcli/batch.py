@@ -48,6 +48,10 @@ from jumpcli.yamlio import dump_yaml, read_yaml
 CONTROLLER_NAMES: tuple[str, ...] = ("vboc", "open-loop", "vboc-replan", "vboc-daqp")
 # The controllers of a sweep that names none: the single-plan ones (vboc-replan solves NLPs during every takeoff).
 DEFAULT_CONTROLLERS: tuple[str, ...] = ("vboc", "open-loop")
+# The most cases one sweep may expand to. A case takes 1-3 s of one core, so 10 000 are hours of a 2-core
+# machine; every case is validated before the first runs (about 2 ms each), so this also keeps a mistyped
+# range (a product of long lists) refused in seconds rather than validated for minutes.
+MAX_SWEEP_CASES = 10_000
 _SWEEP_KEYS = ("name", "description", "base", "motions", "controllers", "vary", "targets", "track", "variants")
 # Keys a sweep may vary: dotted motion-file keys, and the track options.
 _MOTION_VARY_PREFIXES = ("landing.", "rotation.", "initial.", "physics.", "reference.", "takeoff.", "terrain",
@@ -152,7 +156,10 @@ def load_sweep(path: Path, controllers: Sequence[str] | None = None, robot: str 
     def motion_data(arg: Any, where: str) -> tuple[str, dict]:
         ref = ck.string(arg, where)
         cand = here / ref
-        mpath = cand if cand.is_file() else resolve_motion_path(ref)
+        try:
+            mpath = cand if cand.is_file() else resolve_motion_path(ref)
+        except InputError as exc:     # "<ref>: no such motion file ...", said of the sweep's field
+            raise ck.fail(where, str(exc)) from None
         mdata, text = read_yaml(mpath)
         if validate:
             motion_from_text(text, str(mpath))  # validate the base as it is
@@ -205,6 +212,7 @@ def load_sweep(path: Path, controllers: Sequence[str] | None = None, robot: str 
             axes.append(("landing.target", targets))
         motion_axes = [(k, v) for k, v in axes if not k.startswith("track.")]
         track_axes = [(k[len("track."):], v) for k, v in axes if k.startswith("track.")]
+        _check_size(ck, "vary", math.prod(len(v) for _, v in axes), "combinations")   # before building any
         for combo in itertools.product(*[v for _, v in motion_axes]) if motion_axes else [()]:
             mdata = copy.deepcopy(base)
             parts = []
@@ -259,8 +267,17 @@ def load_sweep(path: Path, controllers: Sequence[str] | None = None, robot: str 
             problem = plugin_problem(c, CONTROLLER_NAMES)
             if problem is not None:
                 raise ck.fail("controllers", problem)
-    return Sweep(name=name, source=src, motions=tuple(motions), controllers=tuple(ctrl),
-                 track_variants=tuple(track_variants), variant_names=tuple(variant_names))
+    sweep = Sweep(name=name, source=src, motions=tuple(motions), controllers=tuple(ctrl),
+                  track_variants=tuple(track_variants), variant_names=tuple(variant_names))
+    _check_size(ck, "vary" if "vary" in top or "targets" in top else "motions", sweep.n_cases, "cases")
+    return sweep
+
+
+def _check_size(ck: FieldChecker, field_name: str, n: int, what: str) -> None:
+    """Refuse a sweep of more than :data:`MAX_SWEEP_CASES` cases (``n`` of ``what``) by ``field_name``."""
+    if n > MAX_SWEEP_CASES:
+        raise ck.fail(field_name, f"expands to {n:,} {what}, more than the {MAX_SWEEP_CASES:,} cases a sweep "
+                                  "may have; split the study into several sweep files")
 
 
 def _merged(base: dict, over: dict) -> dict:

@@ -47,7 +47,11 @@ BAD = [
     ("unknown track option", "name: s\nbase: spin180\nvary:\n  track.frction: [1]\n", r"vary\.track\.frction: unknown track option"),
     ("unknown controller", "name: s\nbase: spin180\ncontrollers: [lqr]\n", r"controllers: unknown controller 'lqr'"),
     ("no base", "name: s\n", r"base: give either"),
-    ("bad base", "name: s\nbase: nosuchmotion\n", r"nosuchmotion: no such motion file"),
+    ("bad base", "name: s\nbase: nosuchmotion\n", r"s\.yaml: base: nosuchmotion: no such motion file"),
+    ("bad motion in a list", "name: s\nmotions: [spin180, nosuch]\n", r"s\.yaml: motions\[1\]: nosuch: no such motion"),
+    ("too many combinations", "name: s\nbase: spin180\nvary:\n  physics.mu: [" + ", ".join(["1.0"] * 101)
+     + "]\n  rotation.angle_deg: [" + ", ".join(["90"] * 100) + "]\n",
+     r"vary: expands to 10,100 combinations, more than the 10,000 cases a sweep may have"),
 ]
 
 
