@@ -856,18 +856,20 @@ def _riccati_steps(P: np.ndarray, MM: np.ndarray, C: np.ndarray, Ct: np.ndarray,
         Y = np.empty((n, n))          # G_k^T S_k^-1 G_k
         Pk = np.empty((n, n))
         Pk_T = Pk.T
-    matmul, add, subtract, multiply, cholesky = np.matmul, np.add, np.subtract, np.multiply, _cholesky_lower
+    # np.dot for the 2-D products: the same BLAS call as np.matmul's (the same result to the bit, L22 L22^T by the
+    # same symmetric rank-k update), without the ufunc machinery: ~0.4 us less a product, a tenth of a step.
+    matmul, dot, add, subtract, multiply, cholesky = np.matmul, np.dot, np.add, np.subtract, np.multiply, _cholesky_lower
     Pn = P_views[K]
     with np.errstate(invalid="ignore", over="ignore", divide="ignore", under="ignore"):
         for k in range(K - 1, -1, -1):
-            matmul(Pn, C_views[k], out=PC)
+            dot(Pn, C_views[k], out=PC)
             Mk = M_views[k]
-            matmul(Ct_views[k], PC, out=Mk)
+            dot(Ct_views[k], PC, out=Mk)
             add(Mk, W[k], out=Mk)
             if by_cholesky:
                 cholesky(MT_views[k], L)      # M_k's transpose: its lower triangle is M_k's upper one
                 Pn = P_views[k]
-                matmul(L22, L22_T, out=Pn)
+                dot(L22, L22_T, out=Pn)
             else:
                 _solve(S_views[k], G_views[k], X)
                 matmul(Gt_views[k], X, out=Y)
