@@ -66,10 +66,11 @@ def test_push_rises_until_the_flight_falls_onto_a_platform(robot) -> None:
     assert apex >= z_td + landing_fall_m() - 1e-9
     gamma = {c.key: c.value for c in choices}["reference.gamma"]
     assert gamma > 0.45 and gamma <= gamma_max(spec, robot)
-    # One step less would not: its apex does not fall onto the landing, or its feet clip the box's edge.
+    # One step less would not: its apex does not fall onto the landing, or its feet clip the box's edge (in the
+    # reference's flight, or in the one from the liftoff the legs reach: liftoff_within_reach).
     import dataclasses
 
-    from jumpcli.plan.choices import GAMMA_STEP, flight_clearance_problem
+    from jumpcli.plan.choices import GAMMA_STEP, flight_clearance_problem, liftoff_within_reach
 
     lower = dataclasses.replace(chosen, reference=dataclasses.replace(chosen.reference, gamma=gamma - GAMMA_STEP))
     try:
@@ -79,6 +80,10 @@ def test_push_rises_until_the_flight_falls_onto_a_platform(robot) -> None:
     apex_lower = r.liftoff_pos_m[2] + r.liftoff_vel_mps[2] ** 2 / (2 * GRAVITY_MPS2)
     clips = flight_clearance_problem(lower, robot, r.liftoff_pos_m, r.liftoff_vel_mps, r.flight_time_s,
                                      r.x0[:2], r.target_com_world_m[:2])
+    feet0 = np.array([r.x0[0], r.x0[1], 0.0])                      # the start's ground under the COM
+    reachable = liftoff_within_reach(r.liftoff_pos_m, r.liftoff_vel_mps, r.flight_time_s, feet0, robot,
+                                     r.target_com_world_m[:2], z_td)
+    clips = clips or flight_clearance_problem(lower, robot, *reachable, r.x0[:2], r.target_com_world_m[:2])
     assert apex_lower < z_td + landing_fall_m() or clips is not None
 
 
@@ -139,6 +144,35 @@ def test_motions_beyond_the_robot_are_refused_naming_the_limit(text: str, patter
     with the limit that binds."""
     with pytest.raises(InfeasibleError, match=pattern):
         resolve(motion_from_text(text), robot)
+
+
+def test_a_jump_onto_a_table_takes_the_push_its_reachable_liftoff_clears(robot, monkeypatch) -> None:
+    """platform_jump's reference lifts off beyond the legs' reach (0.11 m above its optimised liftoff): the push its
+    reference flight alone clears left the optimised flight 3 cm short of the table, and it was solved again a step up.
+    Tested also from the liftoff the legs reach, the chosen push's optimised flight clears: one solve."""
+    from jumpcli.plan import planner
+    from jumpcli.plan.choices import liftoff_within_reach, raise_push_for_clearance
+
+    spec = motion_from_text(bundled_motions()["platform_jump"].read_text(), "platform_jump")
+    chosen = resolve(spec, robot)[0]
+    ref = build_reference(chosen, robot)
+    feet0 = np.array([ref.x0[0], ref.x0[1], 0.0])
+    p, v, T = liftoff_within_reach(ref.liftoff_pos_m, ref.liftoff_vel_mps, ref.flight_time_s, feet0, robot,
+                                   ref.target_com_world_m[:2], float(ref.target_com_world_m[2]))
+    hip_z = float(np.mean(robot.hip_pos_body_m[:, 2]))
+    assert math.isclose(float(np.linalg.norm(p + [0.0, 0.0, hip_z] - feet0)), float(np.min(robot.leg_reach_max_m)))
+    assert p[2] < ref.liftoff_pos_m[2] - 0.05
+    np.testing.assert_allclose(p[:2] + v[:2] * T, ref.target_com_world_m[:2])     # it lands on the target
+    solves = []
+    solve = planner.solve_takeoff
+    monkeypatch.setattr(planner, "solve_takeoff", lambda *a, **k: solves.append(1) or solve(*a, **k))
+    plan = plan_motion(chosen, robot)
+    assert len(solves) == 1 and plan.spec.reference.gamma == chosen.reference.gamma
+    assert raise_push_for_clearance(plan, robot) is None
+    # Within reach the liftoff is the reference's own.
+    inside = ref.x0[0:3] + [0.0, 0.0, 0.01]
+    assert liftoff_within_reach(inside, ref.liftoff_vel_mps, 0.3, feet0, robot, ref.target_com_world_m[:2],
+                                float(ref.target_com_world_m[2]))[2] == 0.3
 
 
 def test_a_hurdle_in_the_way_raises_the_push(robot) -> None:
