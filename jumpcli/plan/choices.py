@@ -25,7 +25,8 @@ reference takeoff and flight
 2. **clear the terrain**: no foot (hanging ``com_height_stand`` below the COM under its
    hip, the pose the flight holds) passes through a platform, a hurdle or a gap's far
    side on the way (the box the robot takes off from while rising, and the one it lands
-   on at touchdown, excepted), with :data:`CLEARANCE_M` to spare;
+   on at touchdown, excepted), with :data:`CLEARANCE_M` to spare; from a stand, also from the liftoff
+   the legs reach (:func:`liftoff_within_reach`);
 3. **land a spin the landing can stop**: the liftoff spin about the rotation axis is at
    most ``sqrt(2 alpha theta)``: the rate the feet's largest landing torque (all four
    down, half of them at f_max, :func:`torque_capacity_nm`) stops within
