@@ -138,6 +138,10 @@ class RobotParams:
             hip-to-foot line in the single rigid body's frame, feet planted and the whole robot not turning,
             at the stand pose (:func:`jumpcli.sim.measure.abduction_per_lean`; rad/rad, the joint's sense).
             None for a hand-made parameter set: then no lean bound (:attr:`stance_abduction_model`).
+        abduction_per_roll: (4,) per leg, its abduction joint's turn per radian the whole robot rolls about the
+            body's x over its planted feet, the COM still, at the stand pose
+            (:func:`jumpcli.sim.measure.abduction_per_roll`; rad/rad, the joint's sense). None: the lean bound
+            alone (:attr:`stance_roll_abduction`).
     """
 
     name: str
@@ -166,12 +170,14 @@ class RobotParams:
     front_extent_m: float = 0.0
     legs: LegGeometry | None = None
     abduction_per_lean: np.ndarray | None = None
+    abduction_per_roll: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        if self.abduction_per_lean is not None:
-            arr = np.array(self.abduction_per_lean, dtype=float)
-            arr.setflags(write=False)
-            object.__setattr__(self, "abduction_per_lean", arr)
+        for name in ("abduction_per_lean", "abduction_per_roll"):
+            if getattr(self, name) is not None:
+                arr = np.array(getattr(self, name), dtype=float)
+                arr.setflags(write=False)
+                object.__setattr__(self, name, arr)
         for name in ("inertia_body_kgm2", "com_in_trunk_m", "hip_pos_body_m", "foot_pos_stand_body_m",
                      "thigh_length_m", "shank_length_m", "knee_lateral_m", "torque_limit_nm", "joint_range_rad",
                      "stand_joint_pos_rad", "leg_inertia_kgm2", "stand_leg_length_m", "force_bound_n",
@@ -240,6 +246,32 @@ class RobotParams:
         sense = np.where(ratio < 0.0, -1.0, 1.0)
         travel = (self.joint_range_rad[0::3] - self.stand_joint_pos_rad[0::3, None]) * sense[:, None]
         return np.abs(ratio) - 1.0, np.sort(travel, axis=1)
+
+    @property
+    def stance_roll_abduction(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """How far a planted leg's abduction joint turns as the planner's single rigid body rolls over its feet
+        (about the body's x, by ``roll`` rad from level), beyond what :attr:`stance_abduction_model` makes of the
+        legs' lean: ``(extra, full)``, each (4,), in the sense of that model's leans, with which the joint turns by
+        ``lean_i + gain_i * mean(lean) + extra_i * roll``; ``full_i`` is the whole turn per radian of roll
+        (:attr:`abduction_per_roll`), what a roll the single rigid body does not see (its attitude's lag behind
+        its angular velocity, :func:`jumpcli.plan.trajopt.attitude_lag_rad`) turns the joint by.
+
+        The lean model is measured with the robot not turning; rolled over its feet, the SRB leans each leg by
+        ``d lean_i / d roll`` (its hip-to-foot line turning about the COM: ``-(e_z c_z + e_y c_y) / (e_y^2 + e_z^2)``
+        with ``e`` hip to foot and ``c`` COM to foot at the stand pose, body frame), which that model turns into
+        ``(1 + gain_i)`` times as much, while the trunk carries the robot's angular momentum nearly alone and the
+        joint turns by ``full_i`` (a Go1 3.1 rad per rad of roll, the lean model 2.7: a barrel roll's liftoff at
+        21 deg of roll drove the joints into their 49 deg stops before the feet left). None without both
+        :attr:`abduction_per_lean` and :attr:`abduction_per_roll`."""
+        model = self.stance_abduction_model
+        if model is None or self.abduction_per_roll is None:
+            return None
+        gain, _ = model
+        full = self.abduction_per_roll * np.where(self.abduction_per_lean < 0.0, -1.0, 1.0)
+        e = self.foot_pos_stand_body_m - self.hip_pos_body_m
+        c = self.foot_pos_stand_body_m
+        lean_per_roll = -(e[:, 2] * c[:, 2] + e[:, 1] * c[:, 1]) / (e[:, 1] ** 2 + e[:, 2] ** 2)
+        return full - (1.0 + gain) * lean_per_roll, full
 
     @property
     def leg_reach_max_m(self) -> np.ndarray:

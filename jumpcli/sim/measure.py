@@ -83,22 +83,12 @@ def leg_geometry(model: mujoco.MjModel, ids: RobotIds) -> LegGeometry:
 # --------------------------------------------------------------------------- measuring the robot
 
 
-def abduction_per_lean(model: "mujoco.MjModel", data: "mujoco.MjData", ids: "RobotIds",
-                       contacts_world: np.ndarray, hips_body: np.ndarray) -> np.ndarray:
-    """(4,) per leg, how far its abduction joint turns per radian its leg leans sideways in the single rigid
-    body's frame, with the feet planted and the whole robot not turning, at the pose of ``data`` (signed, the
-    joint's own sense; rad/rad).
-
-    The planner's single rigid body moves its hips with the COM: pushed sideways over planted feet, each leg
-    leans by the angle of its hip-to-foot line about the body's x. The robot's trunk does not stay level meanwhile:
-    the legs (a quarter to a half of the mass) swing with their feet as pivots, and for the whole robot's angular
-    momentum to stay that of the plan (VBOC tracks it) the trunk rolls the other way, so that the abduction joints,
-    between the two, turn by more than the lean. The first-order ratio: a sideways trunk velocity and a roll rate,
-    each leg's joint rates from its foot held (its contact point's Jacobian), the roll rate that leaves the whole
-    robot's angular velocity about x at zero (``I_c^-1 L_c``: the centroidal momentum of
-    :meth:`jumpcli.sim.simulation.Simulation.centroidal_angular_velocity_body`), and each abduction rate over the
-    rate its leg leans at in the SRB (its hip carried by the COM's velocity, the body not turning).
-    """
+def _planted_motion(model: "mujoco.MjModel", data: "mujoco.MjData", ids: "RobotIds", contacts_world: np.ndarray):
+    """The first-order motion of the robot at the pose of ``data`` with every foot held at ``contacts_world``
+    (4, 3): a function of the free joint's velocity ``base_vel`` (6,: world linear, body angular) giving the joint
+    rates (nv,) with the feet held (each contact point's Jacobian), the whole robot's angular velocity about the
+    trunk's x (``I_c^-1 L_c``: the centroidal momentum of
+    :meth:`jumpcli.sim.simulation.Simulation.centroidal_angular_velocity_body`) and the COM's velocity (world)."""
     import mujoco
 
     from jumpcli.sim.ids import composite_inertia_world
@@ -115,8 +105,6 @@ def abduction_per_lean(model: "mujoco.MjModel", data: "mujoco.MjData", ids: "Rob
     work.qpos[:] = data.qpos
 
     def motion(base_vel: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
-        """The joint rates (nv,) with every foot held, the whole robot's angular velocity about the trunk's x
-        and the COM's velocity (world) for the free joint's velocity ``base_vel`` (6,)."""
         qvel = np.zeros(nv)
         qvel[base] = base_vel
         for k in range(N_FEET):
@@ -128,10 +116,38 @@ def abduction_per_lean(model: "mujoco.MjModel", data: "mujoco.MjData", ids: "Rob
         omega_c = np.linalg.solve(composite_inertia_world(model, work, trunk), work.subtree_angmom[trunk])
         return qvel, float(rot[:, 0] @ omega_c), work.subtree_linvel[trunk].copy()
 
+    return motion
+
+
+def _side_and_roll(rot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The free joint's velocities (6,) of the trunk moving along its own y at 1 m/s (world linear velocity) and of
+    its rolling about its own x at 1 rad/s (body angular velocity), for the trunk's rotation ``rot`` (3, 3)."""
     side = np.zeros(6)
-    side[0:3] = rot[:, 1]                   # the trunk moving along its own y (world linear velocity)
+    side[0:3] = rot[:, 1]
     roll = np.zeros(6)
-    roll[3] = 1.0                           # and rolling about its x (body angular velocity)
+    roll[3] = 1.0
+    return side, roll
+
+
+def abduction_per_lean(model: "mujoco.MjModel", data: "mujoco.MjData", ids: "RobotIds",
+                       contacts_world: np.ndarray, hips_body: np.ndarray) -> np.ndarray:
+    """(4,) per leg, how far its abduction joint turns per radian its leg leans sideways in the single rigid
+    body's frame, with the feet planted and the whole robot not turning, at the pose of ``data`` (signed, the
+    joint's own sense; rad/rad).
+
+    The planner's single rigid body moves its hips with the COM: pushed sideways over planted feet, each leg
+    leans by the angle of its hip-to-foot line about the body's x. The robot's trunk does not stay level meanwhile:
+    the legs (a quarter to a half of the mass) swing with their feet as pivots, and for the whole robot's angular
+    momentum to stay that of the plan (VBOC tracks it) the trunk rolls the other way, so that the abduction joints,
+    between the two, turn by more than the lean. The first-order ratio: a sideways trunk velocity and a roll rate,
+    each leg's joint rates from its foot held (:func:`_planted_motion`), the roll rate that leaves the whole
+    robot's angular velocity about x at zero, and each abduction rate over the
+    rate its leg leans at in the SRB (its hip carried by the COM's velocity, the body not turning).
+    """
+    trunk = ids.trunk_body
+    rot = data.xmat[trunk].reshape(3, 3).copy()
+    motion = _planted_motion(model, data, ids, contacts_world)
+    side, roll = _side_and_roll(rot)
     _, w_side, _ = motion(side)
     _, w_roll, _ = motion(roll)
     qvel, _, com_vel = motion(side - (w_side / w_roll) * roll)
@@ -142,6 +158,29 @@ def abduction_per_lean(model: "mujoco.MjModel", data: "mujoco.MjData", ids: "Rob
         lean_rate = (e_dot[1] * -e[2] + e[1] * e_dot[2]) / (e[1] ** 2 + e[2] ** 2)   # d/dt atan2(e_y, -e_z)
         out[k] = qvel[ids.joint_dof_adr[3 * k]] / lean_rate
     return out
+
+
+def abduction_per_roll(model: "mujoco.MjModel", data: "mujoco.MjData", ids: "RobotIds",
+                       contacts_world: np.ndarray) -> np.ndarray:
+    """(4,) per leg, how far its abduction joint turns per radian the whole robot rolls (about the trunk's x, the
+    single rigid body's roll) with the feet planted and the COM still, at the pose of ``data`` (signed, the
+    joint's own sense; rad/rad).
+
+    A barrel roll's takeoff turns the whole robot over its planted feet. Its legs do not turn with it (their feet
+    are held), so the trunk carries the robot's angular momentum nearly alone and rolls by several times the
+    single rigid body's angle (a Go1 3.1 times, its trunk a third of its roll inertia about the COM; a Mini
+    Cheetah 2.1 times), and its abduction joints turn by as much. The first-order ratio: a sideways trunk velocity and a roll
+    rate (:func:`_planted_motion`) that move the COM by nothing along the trunk's y and turn the whole robot at
+    1 rad/s about x, and each abduction joint's rate then.
+    """
+    rot = data.xmat[ids.trunk_body].reshape(3, 3).copy()
+    motion = _planted_motion(model, data, ids, contacts_world)
+    side, roll = _side_and_roll(rot)
+    _, w_side, v_side = motion(side)
+    _, w_roll, v_roll = motion(roll)
+    a, b = np.linalg.solve(np.array([[w_side, w_roll], [v_side @ rot[:, 1], v_roll @ rot[:, 1]]]), [1.0, 0.0])
+    qvel, _, _ = motion(a * side + b * roll)
+    return qvel[ids.joint_dof_adr[0::3]].copy()
 
 
 def measure_robot(robot: RobotDescription | None = None) -> RobotParams:
@@ -271,6 +310,7 @@ def measure_robot(robot: RobotDescription | None = None) -> RobotParams:
         front_extent_m=front if math.isfinite(front) else 0.0,
         legs=legs,
         abduction_per_lean=abduction_per_lean(model, data, ids, contacts_world, hips),
+        abduction_per_roll=abduction_per_roll(model, data, ids, contacts_world),
     )
 
 
