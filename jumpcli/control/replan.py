@@ -496,7 +496,8 @@ def _lean_rows_needed(plan: Plan, robot: RobotParams) -> bool:
     """Whether ``plan``'s replans pose the trunk-roll model's rows: the plan presses on its abduction bound
     (:func:`jumpcli.plan.trajopt.abduction_bound_binds`; replanned without them, a Go1's lateral jump pushed its
     abduction joints back into their stops)."""
-    return abduction_bound_binds(plan.X, plan.feet_m, plan.reference.contacts, plan.reference.euler_seq, robot)
+    return abduction_bound_binds(plan.X, plan.feet_m, plan.reference.contacts, plan.reference.euler_seq, robot,
+                                 np.diff(plan.t_knots_s))
 
 
 def replan_summary(replans: list[dict[str, Any]] | None) -> dict[str, Any] | None:

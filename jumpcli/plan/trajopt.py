@@ -149,12 +149,13 @@ def _lean(e_body: Any) -> Any:
     return ca.atan2(e_body[1], -e_body[2]) if isinstance(e_body, ca.SX) else math.atan2(float(e_body[1]), float(-e_body[2]))
 
 
-def _trunk_roll(feet: list[int], leans: list[Any], robot: RobotParams) -> Any:
+def _trunk_roll(feet: list[int], leans: list[Any], robot: RobotParams, roll: Any = 0.0, lag: Any = 0.0) -> Any:
     """The trunk's roll beyond the single rigid body's (rad, about the body's x) as the legs ``feet``, down together at
-    one knot, lean by ``leans``: against their mean lean, by the model's gain
-    (:attr:`jumpcli.robots.params.RobotParams.stance_abduction_model`; mean over those legs)."""
-    gain, _ = robot.stance_abduction_model
-    return -float(np.mean(gain[feet])) * (sum(leans) / len(leans))
+    one knot, lean by ``leans``, the body rolled by ``roll`` from level and its attitude ``lag`` behind the robot's
+    (:func:`attitude_lag_rad`): each leg's lean less its abduction joint's turn (:func:`_abduction_turns`), mean over
+    those legs: against the legs' mean lean, with the roll."""
+    turns = _abduction_turns(feet, leans, robot, roll, lag)
+    return sum(lean - turn for lean, turn in zip(leans, turns)) / len(leans)
 
 
 def _roll_x(angle: Any) -> Any:
@@ -166,17 +167,47 @@ def _roll_x(angle: Any) -> Any:
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
-def _abduction_rows(feet: list[int], leans: list[Any], robot: RobotParams) -> Any:
-    """The rows ``<= 0`` that keep the abduction joints of the legs ``feet`` (down together at one knot, leaning by
-    ``leans``, rad) within their ranges: each turns by ``lean_i + gain_i * mean(leans)``
-    (:attr:`jumpcli.robots.params.RobotParams.stance_abduction_model`). CasADi rows for CasADi leans, else an array."""
-    gain, travel = robot.stance_abduction_model
+def _abduction_turns(feet: list[int], leans: list[Any], robot: RobotParams, roll: Any = 0.0, lag: Any = 0.0) -> list[Any]:
+    """How far (rad, from the stand angle, in the sense of its leg's lean) the abduction joint of each of the legs
+    ``feet`` turns, down together at one knot, leaning by ``leans`` (rad), the body rolled by ``roll`` (rad, about
+    its x, from level) and its attitude ``lag`` (rad) behind the robot's: ``lean_i + gain_i * mean(leans)``
+    (:attr:`jumpcli.robots.params.RobotParams.stance_abduction_model`) plus ``extra_i * roll + full_i * lag``
+    (:attr:`jumpcli.robots.params.RobotParams.stance_roll_abduction`, when the robot has it)."""
+    gain, _ = robot.stance_abduction_model
     mean = sum(leans) / len(leans)
+    turns = [lean + float(gain[i]) * mean for i, lean in zip(feet, leans)]
+    rolled = robot.stance_roll_abduction
+    if rolled is None:
+        return turns
+    extra, full = rolled
+    return [turn + float(extra[i]) * roll + float(full[i]) * lag for i, turn in zip(feet, turns)]
+
+
+def _abduction_rows(feet: list[int], leans: list[Any], robot: RobotParams, roll: Any = 0.0, lag: Any = 0.0) -> Any:
+    """The rows ``<= 0`` that keep the abduction joints of the legs ``feet`` (down together at one knot, leaning by
+    ``leans``, rad, the body rolled by ``roll`` with its attitude ``lag`` behind) within their ranges
+    (:func:`_abduction_turns`). CasADi rows for CasADi leans, else an array."""
+    _, travel = robot.stance_abduction_model
     rows = []
-    for i, lean in zip(feet, leans):
-        turn = lean + float(gain[i]) * mean
+    for i, turn in zip(feet, _abduction_turns(feet, leans, robot, roll, lag)):
         rows += [turn - float(travel[i, 1]), float(travel[i, 0]) - turn]
-    return ca.vertcat(*rows) if isinstance(mean, ca.SX) else np.array(rows)
+    return ca.vertcat(*rows) if isinstance(sum(leans), ca.SX) else np.array(rows)
+
+
+def _body_roll(R: Any) -> Any:
+    """The body's roll about its own x from level (rad): ``atan2(R_zy, R_zz)`` of its body-to-world rotation ``R``
+    (CasADi or NumPy)."""
+    return ca.atan2(R[2, 1], R[2, 2]) if isinstance(R, ca.SX) else math.atan2(float(R[2, 1]), float(R[2, 2]))
+
+
+def attitude_lag_rad(omega_x_radps: Any, omega0_x_radps: Any, dt_s: Any) -> Any:
+    """How far (rad, about the body's x) the NLP's attitude at a knot trails the robot's: the attitude takes
+    forward-Euler steps (:func:`jumpcli.plan.srb.srb_step_sym`), each turning by its interval's first angular
+    velocity, while the robot turns through every value between (the tracked angular velocity, interpolated), so
+    it is ahead by half of each interval's change: ``dt / 2 (omega_x - omega0_x)`` at a knot of roll rate
+    ``omega_x`` after intervals of ``dt_s`` from one of ``omega0_x`` (rad/s; for intervals of unequal length, the
+    last one's). A barrel roll's liftoff at 11 rad/s is 6 deg further over than its plan's attitude says."""
+    return 0.5 * dt_s * (omega_x_radps - omega0_x_radps)
 
 
 def _reach_knots(contacts: np.ndarray) -> list[tuple[int, list[tuple[int, int]]]]:
@@ -200,29 +231,33 @@ def _reach_knots(contacts: np.ndarray) -> list[tuple[int, list[tuple[int, int]]]
 
 
 def abduction_excess_rad(X: np.ndarray, feet_world_m: np.ndarray, contacts: np.ndarray, seq: str,
-                         robot: RobotParams) -> float:
+                         robot: RobotParams, dt_s: np.ndarray) -> float:
     """How far (rad) the takeoff of SRB states ``X`` (N, 12) and footholds ``feet_world_m`` (K, 4, 3) on the schedule
-    ``contacts`` (K, 4; Euler sequence ``seq``) turns a stance leg's abduction joint beyond its range as it leans
-    its legs (:attr:`jumpcli.robots.params.RobotParams.stance_abduction_model`), at the knots where the reach is
-    bounded: the largest abduction row of the ``lean`` rows (negative: the least margin; 0 without the model)."""
+    ``contacts`` (K, 4; Euler sequence ``seq``; intervals of ``dt_s`` (K,), s) turns a stance leg's abduction joint
+    beyond its range as it leans its legs and rolls over them (:func:`_abduction_turns`), at the knots where the
+    reach is bounded: the largest abduction row of the ``lean`` rows (negative: the least margin; 0 without the
+    model)."""
     if robot.stance_abduction_model is None:
         return 0.0
     R = rotation_matrices(seq, X[:, 3:6])
+    dt_s = np.broadcast_to(np.asarray(dt_s, dtype=float), (contacts.shape[0],))
     worst = -math.inf
     for j, feet in _reach_knots(contacts):
         leans = [_lean((feet_world_m[k, i] - X[j, 0:3]) @ R[j] - robot.hip_pos_body_m[i]) for i, k in feet]
-        worst = max(worst, float(np.max(_abduction_rows([i for i, _ in feet], leans, robot))))
+        lag = attitude_lag_rad(float(X[j, 9]), float(X[0, 9]), float(dt_s[max(j - 1, 0)]))
+        rows = _abduction_rows([i for i, _ in feet], leans, robot, _body_roll(R[j]), lag)
+        worst = max(worst, float(np.max(rows)))
     return worst if math.isfinite(worst) else 0.0
 
 
 def abduction_bound_binds(X: np.ndarray, feet_world_m: np.ndarray, contacts: np.ndarray, seq: str,
-                          robot: RobotParams) -> bool:
+                          robot: RobotParams, dt_s: np.ndarray) -> bool:
     """Whether a takeoff (as :func:`abduction_excess_rad` takes it) turns an abduction joint to its range, to within
     the solver's acceptable level (:data:`ACCEPTABLE_TOL`): a plan made with the trunk-roll model posed, whose
     replans then pose it too (:func:`remaining_problem`'s ``lean``); a plan well within it (every Mini Cheetah plan)
     is replanned without it."""
     return robot.stance_abduction_model is not None and abduction_excess_rad(X, feet_world_m, contacts, seq,
-                                                                             robot) > -ACCEPTABLE_TOL
+                                                                             robot, dt_s) > -ACCEPTABLE_TOL
 
 
 def _lstsq_gufunc():
@@ -466,8 +501,10 @@ class _Problem:
                     leans.append(_lean(R.T @ e - hips[i]))
             if self.lean:
                 feet = [i for i, _ in feet_segs]
-                add_g(_abduction_rows(feet, leans, robot), "lean")
-                roll = _trunk_roll(feet, leans, robot)
+                h = dt if dt_k is None else dt_k[max(j - 1, 0)]
+                body_roll, lag = _body_roll(R), attitude_lag_rad(z[9], x0[9], h)
+                add_g(_abduction_rows(feet, leans, robot, body_roll, lag), "lean")
+                roll = _trunk_roll(feet, leans, robot, body_roll, lag)
                 for i, s_idx in feet_segs:
                     add_g(ca.sumsqr(foot_pos(j, s_idx) - z[0:3] - R @ (_roll_x(roll) @ hips[i])) - seg_reach_sq[s_idx],
                           "lean")
@@ -564,7 +601,7 @@ class _Problem:
 
     def lean_excess_rad(self, sol: TrajOptSolution) -> float:
         """:func:`abduction_excess_rad` of ``sol`` (this problem's schedule and Euler sequence)."""
-        return abduction_excess_rad(sol.X, sol.feet_world_m, self.contacts, self.seq, self.robot)
+        return abduction_excess_rad(sol.X, sol.feet_world_m, self.contacts, self.seq, self.robot, self.dt)
 
     def _reach_bounds_sq(self, ref: Reference, seg_pos: np.ndarray) -> np.ndarray:
         """Squared reach bound of each stance phase: ``l_max^2``, or for a foot already down at t = 0
