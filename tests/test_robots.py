@@ -108,6 +108,29 @@ def test_a_go1_lateral_jump_keeps_its_abduction_joints_within_their_range() -> N
         assert np.all(robot_params(resolve_robot(name)).abduction_per_lean > 1.5), name
 
 
+
+def test_a_go1_barrel_roll_leaves_the_ground_rolling_and_lands_upright() -> None:
+    """The bundled barrel roll on the Go1 lands upright with VBOC. Over its planted feet the robot's roll turns its
+    abduction joints 3.1 times as far as the single rigid body rolls (its trunk carries the roll nearly alone;
+    measured from the MJCF, 2.1 on the Mini Cheetah), and the plan's attitude trails the robot's by half an
+    interval's change of roll rate (forward Euler): a plan that left both out lifted off at 21 deg of roll, its
+    abduction joints in their 49 deg stops with the feet still down, and the robot left the ground at 2.4 of its
+    planned 11 rad/s and landed on its back. Its legs still down after the plan's end are pulled in, not left limp:
+    limp, they stood on the ground while the trunk's spin drove the joints into the stops."""
+    plan = plan_motion(load_motion(bundled_motions()["barrel_roll"], robot=resolve_robot("go1")))
+    rollout = run_track(plan, TrackOptions())
+    m = rollout.metrics
+    assert m.success, m.failures
+    liftoff = int(np.flatnonzero(rollout.phase == 2)[0])
+    sim = Simulation(robot=resolve_robot("go1"))
+    sim.data.qpos[:], sim.data.qvel[:] = rollout.qpos[liftoff], rollout.qvel[liftoff]
+    mujoco.mj_forward(sim.model, sim.data)
+    # The whole robot's roll rate as it leaves the ground: most of the plan's.
+    assert abs(sim.centroidal_angular_velocity_body()[0]) > 0.8 * abs(plan.prediction.liftoff_omega_body_radps[0])
+    go1 = robot_params(resolve_robot("go1"))
+    assert np.all(np.abs(go1.abduction_per_roll) > np.abs(robot_params(resolve_robot("mini_cheetah")).abduction_per_roll))
+    assert np.all(np.abs(go1.abduction_per_roll) > 3.0)
+
 def test_position_servos_become_torque_motors_in_the_scene() -> None:
     """Go1's scene drives every leg joint by one gear-1 motor limited to the servo's force range, its servo damping
     dropped and its keyframe's set points gone; the authored file keeps its servos."""

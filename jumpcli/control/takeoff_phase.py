@@ -26,6 +26,7 @@ from jumpcli.control.takeoff import Controller, ForceCommand
 from jumpcli.control.tuning import TrackTuning
 from jumpcli.plan import so3
 from jumpcli.plan.planner import Plan
+from jumpcli.plan.trajopt import abduction_bound_binds
 from jumpcli.robots.params import RobotParams
 from jumpcli.sim.simulation import MeasuredState, Simulation
 
@@ -252,6 +253,21 @@ class TakeoffPhase:
         k_liftoff_gate = k_liftoff_from + (self.last_k - k_liftoff_from) // 2
         self.gate_from = max(k_liftoff_from - early_ticks, k_liftoff_gate)
         self.swing = TakeoffSwing(plan, tuning, robot.hip_pos_body_m, robot.foot_radius_m)
+        # After the plan's end the joints a leg still down leaves limp: all three, or, after a barrel roll's stance that
+        # takes an abduction joint to its range (abduction_bound_binds), its abduction joint alone, its hip and knee
+        # pulling the foot off the ground. Such a takeoff's trunk spins over its planted feet faster than the robot
+        # turns (jumpcli.robots.params.RobotParams.stance_roll_abduction: a Go1's 3.1 times, 35 rad/s at liftoff), and
+        # left limp the legs stood on the ground 10 ms past the plan's end while the trunk's spin drove their
+        # abduction joints into the stops, and the feet, held by the ground, took 40 % of the robot's roll rate;
+        # pulled in, they are up 4 ms after the plan's end and the stops, reached in flight, only share the roll
+        # between the trunk and the legs. (A sideways push, not turning the robot, is left as it was: its joints
+        # turn with the legs' lean, slowly past the plan's end.)
+        self.limp_down = np.ones(N_JOINTS, dtype=bool)
+        axis = np.abs(np.asarray(plan.reference.axis_body, dtype=float))
+        rolls = plan.reference.angle_total_rad != 0.0 and int(np.argmax(axis)) == 0
+        if rolls and abduction_bound_binds(plan.X, plan.feet_m, plan.reference.contacts, plan.reference.euler_seq,
+                                           robot, np.diff(plan.t_knots_s)):
+            self.limp_down[1::3] = self.limp_down[2::3] = False
         self.kp_swing, self.kd_swing = tuning.gains("swing")
         self.probe_m = np.array([0.0, 0.0, tuning.takeoff_swing_probe_m])
         self.kp_flight, self.kd_flight = tuning.gains("flight")
@@ -340,9 +356,10 @@ class TakeoffPhase:
         else:
             # The plan has lifted off: stop pushing. A leg still down goes limp (only its
             # own weight and inertia compensated) so that the ground neither pushes nor
-            # drags it; a leg that is up pulls its foot in along its line.
+            # drags it (but for its hip and knee after a stance at the abduction range: limp_down);
+            # a leg that is up pulls its foot in along its line.
             pd = sim.joint_pd(self.retraction.targets(tick, seen), self.kp_flight, self.kd_flight)
-            tau = np.where(np.repeat(seen.foot_contact, 3), sim.gravity_coriolis_torques(), pd)
+            tau = np.where(np.repeat(seen.foot_contact, 3) & self.limp_down, sim.gravity_coriolis_torques(), pd)
             self.foot_forces_world_n = _NO_FORCE
         self.last = TakeoffTick._of(cmd, view.R_world_body, tr.R[k])
         return tau
