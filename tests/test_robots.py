@@ -127,9 +127,8 @@ def test_a_go1_barrel_roll_leaves_the_ground_rolling_and_lands_upright() -> None
     mujoco.mj_forward(sim.model, sim.data)
     # The whole robot's roll rate as it leaves the ground: most of the plan's.
     assert abs(sim.centroidal_angular_velocity_body()[0]) > 0.8 * abs(plan.prediction.liftoff_omega_body_radps[0])
-    go1 = robot_params(resolve_robot("go1"))
-    assert np.all(np.abs(go1.abduction_per_roll) > np.abs(robot_params(resolve_robot("mini_cheetah")).abduction_per_roll))
-    assert np.all(np.abs(go1.abduction_per_roll) > 3.0)
+    go1, mc = (robot_params(resolve_robot(name)) for name in ("go1", "mini_cheetah"))
+    assert np.all(np.abs(go1.abduction_per_roll) > 3.0) and np.all(np.abs(mc.abduction_per_roll) < 2.5)
 
 def test_position_servos_become_torque_motors_in_the_scene() -> None:
     """Go1's scene drives every leg joint by one gear-1 motor limited to the servo's force range, its servo damping

@@ -167,7 +167,8 @@ def _roll_x(angle: Any) -> Any:
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
-def _abduction_turns(feet: list[int], leans: list[Any], robot: RobotParams, roll: Any = 0.0, lag: Any = 0.0) -> list[Any]:
+def _abduction_turns(feet: list[int], leans: list[Any], robot: RobotParams, roll: Any = 0.0,
+                     lag: Any = 0.0) -> list[Any]:
     """How far (rad, from the stand angle, in the sense of its leg's lean) the abduction joint of each of the legs
     ``feet`` turns, down together at one knot, leaning by ``leans`` (rad), the body rolled by ``roll`` (rad, about
     its x, from level) and its attitude ``lag`` (rad) behind the robot's: ``lean_i + gain_i * mean(leans)``

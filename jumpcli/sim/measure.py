@@ -168,10 +168,10 @@ def abduction_per_roll(model: "mujoco.MjModel", data: "mujoco.MjData", ids: "Rob
 
     A barrel roll's takeoff turns the whole robot over its planted feet. Its legs do not turn with it (their feet
     are held), so the trunk carries the robot's angular momentum nearly alone and rolls by several times the
-    single rigid body's angle (a Go1 3.1 times, its trunk a third of its roll inertia about the COM; a Mini
-    Cheetah 2.1 times), and its abduction joints turn by as much. The first-order ratio: a sideways trunk velocity and a roll
-    rate (:func:`_planted_motion`) that move the COM by nothing along the trunk's y and turn the whole robot at
-    1 rad/s about x, and each abduction joint's rate then.
+    single rigid body's angle (a Go1 3.1 times, a Mini Cheetah 2.1 times), and its abduction joints turn by
+    as much. The first-order ratio: a sideways trunk velocity and a roll rate (:func:`_planted_motion`) that
+    move the COM by nothing along the trunk's y and turn the whole robot at 1 rad/s about x, and each
+    abduction joint's rate then.
     """
     rot = data.xmat[ids.trunk_body].reshape(3, 3).copy()
     motion = _planted_motion(model, data, ids, contacts_world)
