@@ -130,6 +130,22 @@ def test_a_go1_barrel_roll_leaves_the_ground_rolling_and_lands_upright() -> None
     go1, mc = (robot_params(resolve_robot(name)) for name in ("go1", "mini_cheetah"))
     assert np.all(np.abs(go1.abduction_per_roll) > 3.0) and np.all(np.abs(mc.abduction_per_roll) < 2.5)
 
+def test_a_go1_lateral_jump_beyond_its_abductions_reach_lands_rolled_into_its_step() -> None:
+    """A 0.63 m lateral jump on the Go1 (1.5 m/s sideways at touchdown) lands upright with VBOC. Its capture step is
+    beyond what its abduction joints reach in flight (its legs turn in the world by 0.37 of their joints' turn, the
+    trunk rolling back the rest; measured from the MJCF), so the plan lands the whole robot rolled into the step by
+    the trunk's roll back over the joints' travel; planned level, it touched down with its trunk rolled away from
+    the step and its legs at their stops, and rolled over. The Mini Cheetah's joints reach its steps."""
+    go1, mc = (robot_params(resolve_robot(name)) for name in ("go1", "mini_cheetah"))
+    assert -0.7 < go1.flight_roll_per_abduction < mc.flight_roll_per_abduction < -0.4
+    assert go1.capture_roll_rad(1.0) == 0.0 and go1.capture_roll_rad(1.5) > 0.0 > go1.capture_roll_rad(-1.5)
+    assert go1.capture_roll_rad(1.5) == pytest.approx(-go1.flight_roll_per_abduction * 0.863, rel=1e-3)
+    assert mc.capture_roll_rad(2.0) == 0.0
+    plan = plan_motion(motion_from_text("name: lateral\nrobot: go1\nlanding: {target: [0.13, 0.61]}\n"))
+    m = run_track(plan, TrackOptions()).metrics
+    assert m.success, m.failures
+
+
 def test_position_servos_become_torque_motors_in_the_scene() -> None:
     """Go1's scene drives every leg joint by one gear-1 motor limited to the servo's force range, its servo damping
     dropped and its keyframe's set points gone; the authored file keeps its servos."""

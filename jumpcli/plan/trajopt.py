@@ -803,7 +803,7 @@ class _Problem:
         # CasADi's vec() stacks columns: a (12, N) parameter is the (N, 12) array row by row.
         p = np.concatenate([ref.x0, ref.x_ref.reshape(-1), ref.f_ref_world_n.reshape(-1),
                             seg_pos.reshape(-1, order="F"), [spec.physics.mu], ref.target_com_world_m,
-                            [ref.angle_total_rad], ref.axis_body, _landing_attitude(ref).reshape(-1, order="F"),
+                            [ref.angle_total_rad], ref.axis_body, _landing_attitude(ref, self.robot).reshape(-1, order="F"),
                             self._reach_bounds_sq(ref, seg_pos), [mass_scale], dt_k if self.variable_dt else [],
                             self._torque_maps(*self._torque_pose(ref, warm), self._seg_xyz(seg_pos, foot_guess))])
         # With a foot down from the start the only fixed knot is X_0 itself (fixed_fn would copy it).
@@ -932,12 +932,16 @@ def _graph_from_entry(meta: Any, payload: bytes) -> _Graph:
     return nlp, fixed_fn, var_index, kinds
 
 
-def _landing_attitude(ref: Reference) -> np.ndarray:
+def _landing_attitude(ref: Reference, robot: RobotParams) -> np.ndarray:
     """(3, 3) the trunk attitude a landing asks for: the reference's first attitude turned by the rotation still to
-    turn (the motion's; a replan's, what remains of it), levelled at that heading (a landing is upright)."""
+    turn (the motion's; a replan's, what remains of it), levelled at that heading (a landing is upright), and rolled
+    toward the side it lands moving to where its capture step is beyond the abduction joints' reach in flight
+    (:meth:`jumpcli.robots.params.RobotParams.capture_roll_rad`, of the reference's sideways liftoff velocity)."""
     R_end = np.asarray(ref.R_ref[0], dtype=float) @ so3.rotation_about_axis(np.asarray(ref.axis_body, dtype=float),
                                                                           ref.angle_total_rad)
-    return so3.rot_z(math.atan2(R_end[1, 0], R_end[0, 0]))
+    R_yaw = so3.rot_z(math.atan2(R_end[1, 0], R_end[0, 0]))
+    roll = robot.capture_roll_rad(float((R_yaw.T @ np.asarray(ref.liftoff_vel_mps, dtype=float))[1]))
+    return R_yaw if roll == 0.0 else R_yaw @ so3.rotation_about_axis(np.array([1.0, 0.0, 0.0]), roll)
 
 
 def solver_options(solver: str, max_iter: int, remaining: bool = False) -> dict:

@@ -142,6 +142,10 @@ class RobotParams:
             body's x over its planted feet, the COM still, at the stand pose
             (:func:`jumpcli.sim.measure.abduction_per_roll`; rad/rad, the joint's sense). None: the lean bound
             alone (:attr:`stance_roll_abduction`).
+        flight_roll_per_abduction: how far the trunk rolls per radian the abduction joints turn together in flight,
+            the robot's angular momentum held at zero, at the stand pose
+            (:func:`jumpcli.sim.measure.flight_roll_per_abduction`; rad/rad, negative). None: no landing roll
+            (:meth:`capture_roll_rad`).
     """
 
     name: str
@@ -171,6 +175,7 @@ class RobotParams:
     legs: LegGeometry | None = None
     abduction_per_lean: np.ndarray | None = None
     abduction_per_roll: np.ndarray | None = None
+    flight_roll_per_abduction: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("abduction_per_lean", "abduction_per_roll"):
@@ -272,6 +277,39 @@ class RobotParams:
         c = self.foot_pos_stand_body_m
         lean_per_roll = -(e[:, 2] * c[:, 2] + e[:, 1] * c[:, 1]) / (e[:, 1] ** 2 + e[:, 2] ** 2)
         return full - (1.0 + gain) * lean_per_roll, full
+
+    def capture_roll_rad(self, lateral_speed_mps: float) -> float:
+        """The roll (rad, about the landing heading's x, toward the side it moves to) a landing at
+        ``lateral_speed_mps`` sideways (m/s, along the heading's y) asks of the whole robot at touchdown: 0, or,
+        when the landing's capture step is beyond what its abduction joints reach in flight, the roll its trunk
+        takes back as they swing to their stops (``-flight_roll_per_abduction`` times their travel), so that the
+        trunk, turned back by the swing, arrives level with the legs out.
+
+        The capture step: the legs out to where the linear inverted pendulum's capture point
+        ``|v| sqrt(h / g)`` (``h`` the standing COM height) lies past the stance's footprint (the feet's
+        farthest sideways, at the stand pose), at the angle ``atan(step / h)`` in the world. In the air the legs
+        turn in the world by ``1 + flight_roll_per_abduction`` of their joints' turn (a Go1 0.37: its trunk rolls
+        back the rest), so the step needs its joints turned by that angle over ``1 + flight_roll_per_abduction``;
+        beyond their travel (:attr:`stance_abduction_model`'s, the least of the legs') the joints reach their stops
+        with the trunk rolled back by the whole swing and the legs short of the step. Go1 jumps of 0.58-0.67 m
+        sideways (1.4-1.6 m/s: steps of 22-26 deg, 59-71 deg of abduction for its 49) touched down with their
+        trunks rolled 28-37 deg away from the step and their legs at the stops: of three such jumps in a fresh
+        draw of the generalisation families one rolled over and two landed 15-19 % off; landed rolled 31 deg into
+        the step, the three land 6-13 % off (the 40-jump study's 0.5 m ones 6 % instead of 16 %). None of the
+        Mini Cheetah's landings need it (its joints reach 42 deg of step in flight). Without
+        :attr:`flight_roll_per_abduction`: 0.
+        """
+        model = self.stance_abduction_model
+        k = self.flight_roll_per_abduction
+        if model is None or k is None:
+            return 0.0
+        h = self.com_height_stand_m
+        footprint = float(np.max(np.abs(self.foot_pos_stand_body_m[:, 1])))
+        step = abs(lateral_speed_mps) * math.sqrt(h / GRAVITY_MPS2) - footprint
+        travel = float(np.min(np.abs(model[1])))
+        if step <= 0.0 or math.atan2(step, h) <= travel * (1.0 + k):
+            return 0.0
+        return math.copysign(-k * travel, lateral_speed_mps)
 
     @property
     def leg_reach_max_m(self) -> np.ndarray:

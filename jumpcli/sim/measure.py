@@ -183,6 +183,36 @@ def abduction_per_roll(model: "mujoco.MjModel", data: "mujoco.MjData", ids: "Rob
     return qvel[ids.joint_dof_adr[0::3]].copy()
 
 
+def flight_roll_per_abduction(model: "mujoco.MjModel", data: "mujoco.MjData", ids: "RobotIds",
+                              sense: np.ndarray) -> float:
+    """How far the trunk rolls (about its x, rad) per radian every abduction joint turns, all swinging their
+    feet the same way sideways (``sense`` (4,): each joint's sense of its leg's lean, +1 or -1), with the robot in
+    the air and its angular momentum about its COM held at zero, at the pose of ``data`` (negative: the trunk
+    turns against the legs).
+
+    In flight the legs reach sideways only by turning the trunk the other way: a Go1's trunk rolls back 0.63 rad
+    per radian of abduction (its legs turn 0.37 in the world), a Mini Cheetah's 0.51. The first-order ratio: the
+    joints' rates and the trunk's roll rate for which the whole robot's angular momentum about x is zero.
+    """
+    import mujoco
+
+    trunk, nv = ids.trunk_body, model.nv
+    work = mujoco.MjData(model)
+    work.qpos[:] = data.qpos
+
+    def angmom_x(qvel: np.ndarray) -> float:
+        work.qvel[:] = qvel
+        mujoco.mj_forward(model, work)
+        mujoco.mj_subtreeVel(model, work)
+        return float(data.xmat[trunk].reshape(3, 3)[:, 0] @ work.subtree_angmom[trunk])
+
+    swing = np.zeros(nv)
+    swing[ids.joint_dof_adr[0::3]] = sense
+    roll = np.zeros(nv)
+    roll[ids.root_dof_adr + 3] = 1.0        # the trunk rolling about its own x (body angular velocity)
+    return -angmom_x(swing) / angmom_x(roll)
+
+
 def measure_robot(robot: RobotDescription | None = None) -> RobotParams:
     """What MuJoCo measures on ``robot`` (default: the bundled Mini Cheetah) at its stand keyframe.
 
@@ -283,6 +313,7 @@ def measure_robot(robot: RobotDescription | None = None) -> RobotParams:
         front = max(front, float(((pts - com_world) @ rot_world_trunk)[:, 0].max()))
 
     stand_q = model.key_qpos[ids.stand_key, ids.joint_qpos_adr].copy()
+    per_lean = abduction_per_lean(model, data, ids, contacts_world, hips)
     return RobotParams(
         name=desc.name,
         mjcf_sha256=desc.mjcf_sha256,
@@ -309,8 +340,9 @@ def measure_robot(robot: RobotDescription | None = None) -> RobotParams:
         trunk_box_m=box,  # type: ignore[arg-type]
         front_extent_m=front if math.isfinite(front) else 0.0,
         legs=legs,
-        abduction_per_lean=abduction_per_lean(model, data, ids, contacts_world, hips),
+        abduction_per_lean=per_lean,
         abduction_per_roll=abduction_per_roll(model, data, ids, contacts_world),
+        flight_roll_per_abduction=flight_roll_per_abduction(model, data, ids, np.where(per_lean < 0.0, -1.0, 1.0)),
     )
 
 
