@@ -197,7 +197,7 @@ def _abduction_rows(feet: list[int], leans: list[Any], robot: RobotParams, roll:
 
 def _body_roll(R: Any) -> Any:
     """The body's roll about its own x from level (rad): ``atan2(R_zy, R_zz)`` of its body-to-world rotation ``R``
-    (CasADi or NumPy)."""
+    (CasADi or NumPy; a stance's attitude, within a quarter turn of pitch from level)."""
     return ca.atan2(R[2, 1], R[2, 2]) if isinstance(R, ca.SX) else math.atan2(float(R[2, 1]), float(R[2, 2]))
 
 
@@ -601,7 +601,8 @@ class _Problem:
         return nlp, fixed_fn, var_index, kinds
 
     def lean_excess_rad(self, sol: TrajOptSolution) -> float:
-        """:func:`abduction_excess_rad` of ``sol`` (this problem's schedule and Euler sequence)."""
+        """:func:`abduction_excess_rad` of ``sol`` (this problem's schedule, Euler sequence and intervals: a problem of
+        fixed intervals, as :func:`_solve_with` solves)."""
         return abduction_excess_rad(sol.X, sol.feet_world_m, self.contacts, self.seq, self.robot, self.dt)
 
     def _reach_bounds_sq(self, ref: Reference, seg_pos: np.ndarray) -> np.ndarray:
@@ -803,7 +804,8 @@ class _Problem:
         # CasADi's vec() stacks columns: a (12, N) parameter is the (N, 12) array row by row.
         p = np.concatenate([ref.x0, ref.x_ref.reshape(-1), ref.f_ref_world_n.reshape(-1),
                             seg_pos.reshape(-1, order="F"), [spec.physics.mu], ref.target_com_world_m,
-                            [ref.angle_total_rad], ref.axis_body, _landing_attitude(ref, self.robot).reshape(-1, order="F"),
+                            [ref.angle_total_rad], ref.axis_body,
+                            _landing_attitude(ref, self.robot).reshape(-1, order="F"),
                             self._reach_bounds_sq(ref, seg_pos), [mass_scale], dt_k if self.variable_dt else [],
                             self._torque_maps(*self._torque_pose(ref, warm), self._seg_xyz(seg_pos, foot_guess))])
         # With a foot down from the start the only fixed knot is X_0 itself (fixed_fn would copy it).
