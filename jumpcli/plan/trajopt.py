@@ -73,6 +73,15 @@ OPEN_SIDE_BOUND_M: float = 1000.0
 REACH_SLACK_M: float = 0.005
 # The joint-torque bounds are posed at the reference, then again at the solution while it needs more
 # than this fraction over a limit, at most TORQUE_PASSES solves in all (each warm-started).
+# A re-pose costs about a whole solve (trot_hurdle 16 + 20 iterations, bound_platform 18 + 16, backflip 18 + 14):
+# fatrop restarts its barrier (mu_init) and pushes every slack bound_push inside its bound whatever the warm start,
+# and neither can be changed for one solve: CasADi's fatrop interface (3.7) sets the options given at construction
+# before every solve (FatropInterface::solve) and has no setter for them; the first pass's multipliers passed as
+# lam_x0 / lam_g0 changed no iteration. Started cold (from the reference) instead, trot_hurdle's
+# re-pose took 16, backflip's 17, bound_platform's 16. Nor does a lower first pose make it unneeded: trot_hurdle's
+# reference-posed rows do not bind (its first solution needs 0.88 of the limits there, 1.076 at its own pose, at
+# the first diagonal's last interval, a hind knee); posed at its solution's height alone it needs 0.77, at its
+# solution's x alone (5 cm behind the reference's) 1.37: the COM's lag, not its crouch, loads that knee.
 TORQUE_TOLERANCE: float = 0.02
 TORQUE_PASSES: int = 3
 # The liftoff state must reach the touchdown height: keeps sqrt() in the landing term smooth.
