@@ -531,6 +531,11 @@ def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[Mo
         # optimised flight's near neighbour, which raise_push_for_clearance tests after the solve: a push whose
         # reachable flight fails would be solved twice).
         clear = None if why else flight_clearance_problem(spec, robot, cand.p_lo[g], cand.v_lo[g], T_f, start_xy, land_xy)
+        # From a stand only. A running takeoff's reference also lifts off far above the legs' reach (g014_run_hurdle's
+        # at 0.47 m, its optimised one at 0.26 m, the hips l_max from its last stance's feet), but its optimised liftoff
+        # is not the reachable point towards the reference's: it is further forward, lower and steeper (at push 0.4:
+        # (2.92, 0.26) m at (1.91, 1.92) m/s, that point (2.87, 0.29) m at (2.34, 1.73) m/s); flown from that point
+        # (the feet guessed as the reference does) the hurdle is cleared from 0.425 where the optimised flight needs 0.5.
         if not why and clear is None and fixed_feet:
             clear = flight_clearance_problem(
                 spec, robot, *liftoff_within_reach(cand.p_lo[g], cand.v_lo[g], T_f, feet0, robot, land_xy, z_td),
