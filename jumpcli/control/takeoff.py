@@ -942,7 +942,8 @@ def time_ticks(controller: Controller, n: int = 2000, *, scale: float = 1.0, see
     """Micro-benchmark: time ``n`` calls of ``controller.command`` along its plan.
 
     The states are the plan's samples with seeded Gaussian errors (``scale = 1``: 2 cm,
-    0.1 rad, 0.2 m/s, 1 rad/s, 5 mm per foot, 1 sigma), built before timing; ticks sweep
+    0.1 rad, 0.2 m/s, 1 rad/s, 5 mm per foot, 1 sigma), built before timing, without joint angles (so
+    VBOC's QP has no joint-torque rows here: a rollout's tick forms them from the measured joints); ticks sweep
     the plan in order, as in a rollout, restarting (and resetting) at its end. The
     controller needs a ``tracking`` attribute (both controllers here have one).
     """
