@@ -706,12 +706,24 @@ def zoh_discretize(A: np.ndarray, B: np.ndarray, dt_s: float,
 def _zoh_top_rows(A: np.ndarray, B: np.ndarray, dt_s: float, r: int, out: np.ndarray | None = None) -> np.ndarray:
     """The top ``r`` rows (K, r, n + m) ``[A_d | B_d]`` of :func:`zoh_discretize`'s exponentials, ``A`` (K, n, n)
     and ``B`` (K, n, m) zero from row ``r`` on (ValueError otherwise); written into ``out`` if given."""
-    if A[:, r:].any() or B[:, r:].any():
-        raise ValueError(f"zoh_discretize: moving_rows {r}, but rows from it on are not zero")
-    K, n, m = B.shape
-    top = _scratch("zoh_top", (K, r, n + m))
-    np.concatenate([A[:, :r], B[:, :r]], axis=2, out=top)
-    top *= dt_s
+    return _zoh_top_rows_of(((A, B, dt_s),), r, out)
+
+
+def _zoh_top_rows_of(stretches: tuple[tuple[np.ndarray, np.ndarray, float], ...], r: int,
+                     out: np.ndarray | None = None) -> np.ndarray:
+    """:func:`_zoh_top_rows` of stretches ``(A, B, dt_s)`` one after the other, (sum K, r, n + m): one batch of
+    exponentials (each matrix's arithmetic its own, :func:`_expm_of_top_rows`: the same to the bit as a batch per
+    stretch, at one batch's per-call cost)."""
+    n, m = stretches[0][1].shape[1:]
+    top = _scratch("zoh_top", (sum(B.shape[0] for _, B, _ in stretches), r, n + m))
+    k0 = 0
+    for A, B, dt_s in stretches:
+        if A[:, r:].any() or B[:, r:].any():
+            raise ValueError(f"zoh_discretize: moving_rows {r}, but rows from it on are not zero")
+        part = top[k0:k0 + B.shape[0]]
+        np.concatenate([A[:, :r], B[:, :r]], axis=2, out=part)
+        part *= dt_s
+        k0 += B.shape[0]
     return _expm_of_top_rows(top, out=out)
 
 
@@ -794,15 +806,14 @@ def zoh_riccati(A: np.ndarray, B: np.ndarray, dt_s: float, moving_rows: int, Q_d
     r = int(moving_rows)
     _validate_weights(Q_d, R_d, P_f, n, m, checked_QR)
     K2 = 0 if then is None else then[1].shape[0]
-    rows = _scratch("zoh_rows", (K + K2, r, n + m))
-    top = _zoh_top_rows(A, B, dt_s, r, out=rows[:K])
+    stretches = ((A, B, dt_s),)
     if then is not None:
         A2, B2, dt2_s, Q_d2, R_d2 = then
         if B2.shape[1:] != (n, m) or Q_d2.shape != Q_d.shape or R_d2.shape != R_d.shape:
             raise ValueError(f"zoh_riccati: then: expected ({n}, {m}) steps and Q, R as the first's; got "
                              f"{B2.shape[1:]}, {Q_d2.shape}, {R_d2.shape}")
-        _zoh_top_rows(A2, B2, dt2_s, r, out=rows[K:])
-        top = rows
+        stretches += ((A2, B2, dt2_s),)
+    top = _zoh_top_rows_of(stretches, r, out=_scratch("zoh_rows", (K + K2, r, n + m)))
     C = _scratch("C", (K + K2, n, m + n))
     C[:, :r, :m] = top[:, :, n:]
     C[:, :r, m:] = top[:, :, :n]
@@ -832,9 +843,8 @@ _cholesky_lower = _cholesky_lower_gufunc()
 def _riccati_steps(P: np.ndarray, MM: np.ndarray, C: np.ndarray, Ct: np.ndarray, W: list[np.ndarray], m: int,
                    by_cholesky: bool) -> bool:
     """:func:`_riccati_recursion`'s steps, ``P`` (K+1, n, n) written from ``P[K]`` down and ``MM`` (K, m+n, m+n):
-    ``by_cholesky``, ``P_k`` as the Schur complement ``L_22 L_22^T`` of ``M_k``'s Cholesky factor (numpy's product
-    of a matrix with its own transpose, a symmetric rank-k update: exactly symmetric; a numpy that did otherwise
-    has the stack symmetrised at the end), False (``P`` then not finite) where a factorisation failed; else by LU
+    ``by_cholesky``, ``P_k`` as the Schur complement ``L_22 L_22^T`` of ``M_k``'s Cholesky factor (the stack
+    symmetrised at the end: numpy's product of a view with its transpose is not exactly symmetric), False (``P`` then not finite) where a factorisation failed; else by LU
     solves, ``A^T P A + Q_d - G_k^T S_k^-1 G_k`` symmetrised, a singular ``S_k`` giving non-finite entries
     (checked after) rather than raising. ``W`` (K,): each step's ``blockdiag(R_d, Q_d)`` (m+n, m+n).
 
@@ -879,8 +889,11 @@ def _riccati_steps(P: np.ndarray, MM: np.ndarray, C: np.ndarray, Ct: np.ndarray,
         return True
     if not np.isfinite(P).all():
         return False
-    if not np.array_equal(P, np.swapaxes(P, 1, 2)):
-        P[...] = 0.5 * (P + np.swapaxes(P, 1, 2))
+    # Symmetrised whether or not it is already (numpy's product of a view with its transpose is a general one, not
+    # exactly symmetric): an exactly symmetric entry comes out as it was (0.5 (x + x) = x).
+    P_sum = _scratch("P_sym", P.shape)
+    np.add(P, np.swapaxes(P, 1, 2), out=P_sum)
+    np.multiply(P_sum, 0.5, out=P)
     return True
 
 
