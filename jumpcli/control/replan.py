@@ -487,9 +487,32 @@ def prepare_replanning(plan: Plan, settings: ReplanSettings = ReplanSettings()) 
     ref = plan.reference
     robot = robot_params(plan.spec.robot)
     lean = _lean_rows_needed(plan, robot)
+    nlp_spec = replan_spec(plan.spec)
     for j in sorted({j for _, j in _replan_ticks(np.asarray(ref.t_knots_s, dtype=float), len(tr.t_s) - 1, period, dt)}):
-        remaining_problem(replan_spec(plan.spec), ref.contacts[j:], ref.euler_seq, robot, max_iter=settings.max_iter,
-                          lean=lean)
+        prob = remaining_problem(nlp_spec, ref.contacts[j:], ref.euler_seq, robot, max_iter=settings.max_iter, lean=lean)
+        if prob.calls == 0:
+            _first_solve(plan, nlp_spec, robot, j, settings, lean)
+
+
+def _first_solve(plan: Plan, nlp_spec: MotionSpec, robot: RobotParams, j: int, settings: ReplanSettings,
+                 lean: bool) -> None:
+    """Solve a newly built remaining horizon once, from knot ``j`` of ``plan`` on (its reference's rows, its state
+    there, warm-started from it), the answer unused. Why: a built problem's first solve costs 4 ms more than the
+    next (backflip's 12 intervals: 9.4-10.3 ms against 5.4-6.3 ms, the same solve repeated in one process: the
+    solver's memory set up and first touched), which was charged to the first replan of every horizon length; the
+    replans' results do not depend on it (a solve does not depend on what the process solved before:
+    :meth:`jumpcli.plan.trajopt._Problem.solve`, the bounded variables the same set every time)."""
+    ref0 = plan.reference
+    t_knots = np.asarray(plan.t_knots_s, dtype=float)[j:]
+    ref = dataclasses.replace(
+        ref0, t_knots_s=t_knots.copy(), x_ref=ref0.x_ref[j:].copy(), R_ref=ref0.R_ref[j:].copy(),
+        f_ref_world_n=ref0.f_ref_world_n[j:].copy(), feet_ref_world_m=ref0.feet_ref_world_m[j:].copy(),
+        contacts=np.ascontiguousarray(ref0.contacts[j:]), x0=np.asarray(plan.X[j], dtype=float).copy(),
+        feet0_world_m=np.asarray(plan.feet_m[j], dtype=float).copy())
+    warm = TrajOptSolution(X=plan.X[j:].copy(), forces_world_n=plan.forces_n[j:].copy(), feet_world_m=plan.feet_m[j:].copy(),
+                           status="", success=True, iterations=0, solve_time_ms=0.0, build_time_ms=0.0, objective=0.0,
+                           solver="")
+    solve_remaining(nlp_spec, ref, robot, np.diff(t_knots), warm, max_iter=settings.max_iter, lean=lean)
 
 
 def _lean_rows_needed(plan: Plan, robot: RobotParams) -> bool:
