@@ -296,7 +296,8 @@ def _replan_markdown(rows: list[dict[str, Any]]) -> str:
         "",
         "### Replanning during takeoff on every bundled static motion (issue 13)",
         "",
-        "`vboc-replan` with its defaults (each replan starts at the first tick after the one before is ready; "
+        "`vboc-replan` with its defaults (each replan starts the moment the one before is ready, from the "
+        "state of the last tick by then; "
         "its CPU time is charged: the new plan takes over only once that time has passed in simulation), one "
         "unperturbed rollout per motion in this process, beside single-plan `vboc`. *rate*: replans per second "
         "of takeoff from the first to the last; *accepted*: the accepted ones' share of it; *charged*: the time "

@@ -63,8 +63,8 @@ def test_replans_run_at_the_rate_asked_and_the_jump_lands(runs: dict[str, Rollou
 
 
 def test_by_default_each_replan_starts_once_the_one_before_is_ready(plan: Plan) -> None:
-    """The default rate (0): a replan starts at the first tick after the one before it is done and charged (here a
-    fixed 30 ms), none is dropped for the next being due, and all but one ready after liftoff take over."""
+    """The default rate (0): a replan starts once the one before it is done and charged (here a fixed 30 ms, a
+    whole number of ticks: at the tick it is ready), none is dropped for the next being due, and all but one ready after liftoff take over."""
     assert ReplanSettings().as_fast_as_ready
     r = run_track(plan, TrackOptions(controller="vboc-replan", replan_clock="none", replan_latency_s=0.03))
     times = np.array([x["t_s"] for x in r.replans])
@@ -79,6 +79,25 @@ def test_by_default_each_replan_starts_once_the_one_before_is_ready(plan: Plan) 
     late = [x for x in r.replans if x["status"] == "dropped"]
     assert all("after the plan's liftoff" in x["message"] for x in late) and len(late) <= 1
     assert sum(x["status"] == "accepted" for x in r.replans) >= len(times) - 2
+
+
+def test_the_planner_starts_each_replan_the_moment_it_is_free(plan: Plan) -> None:
+    """As fast as ready, with a charge that is not a whole number of ticks (5 ms at 2 ms ticks): each replan starts
+    when the one before is done, from the state of the last tick by then, and takes over at the first tick after it
+    is ready: the planner is never idle, so the replans come at 1 / 5 ms, not every third tick."""
+    r = run_track(plan, TrackOptions(controller="vboc-replan", replan_clock="none", replan_latency_s=0.005))
+    dt = plan.tracking.ctrl_dt_s
+    recs = [x for x in r.replans if x["status"] == "accepted"]
+    assert len(recs) >= 10
+    for before, after in zip(recs, recs[1:]):
+        assert after["started_s"] == pytest.approx(before["ready_s"])
+        assert after["t_s"] <= after["started_s"] < after["t_s"] + dt - 1e-9      # the last tick by then
+        assert after["ready_s"] == pytest.approx(after["started_s"] + 0.005)
+    used = [x for x in recs if x["used_from_s"] is not None]
+    assert len(used) >= len(recs) - 1
+    for x in used:
+        assert x["ready_s"] - 1e-9 <= x["used_from_s"] < x["ready_s"] + dt - 1e-9    # the first tick after ready
+    assert rollout_summary(r)["replan"]["rate_hz"] == pytest.approx(200.0, rel=0.05)
 
 
 def test_a_replan_not_ready_in_time_is_dropped_and_the_takeoff_is_vbocs(runs: dict[str, Rollout], plan: Plan) -> None:

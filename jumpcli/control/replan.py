@@ -26,7 +26,9 @@ then resamples it at 500 Hz and recomputes the linearisation and Riccati matrice
 :data:`FINE_RICCATI_S`, in coarser steps beyond, where the next replan takes over) and a VBOC on them. All of that (reference, NLP,
 prediction, Riccati, VBOC set-up) is timed with ``time.process_time`` (``clock`` "cpu"; or wall time, or
 nothing) and charged: the new plan is used from the first tick at least ``charged + latency_s`` after the
-replan's tick. The planner works on one replan at a time: at a fixed rate, one that would be ready only
+replan started (its tick, or, as fast as ready, the moment the replan before it was done: the state it
+plans from is then the last tick's by that moment; it is warm-started from that replan's plan, in use or
+not yet). The planner works on one replan at a time: at a fixed rate, one that would be ready only
 after the next one is due is abandoned then, **dropped** (whatever its outcome); one ready only after the
 plan's liftoff time is dropped at any rate; one whose NLP fails (or whose liftoff never comes down to the target's height) in time
 **failed**; either way the plan in use stays. Every replan is recorded (:class:`ReplanRecord`).
@@ -366,7 +368,8 @@ class ReplanSettings:
     Attributes:
         rate_hz: replans per second of takeoff (the first one period after its start); 100 Hz is every
             5th tick at 500 Hz. At most the control rate. 0 (the default): as fast as they come, each
-            replan starting at the first tick after the one before it is ready (done and charged), as a
+            replan starting the moment the one before it is ready (done and charged), from the state of the
+            last tick by then, as a
             receding-horizon controller runs on a robot: the rate is what the computer sustains, which
             a fixed rate above it would only turn into dropped replans.
         latency_s: added to every replan's charged time, s (a fixed delay: communication, a slower computer).
@@ -412,7 +415,9 @@ class ReplanRecord:
             replan was due or after the plan's liftoff time), "failed" (no usable plan: ``message``).
         cpu_ms, wall_ms: its CPU and wall time (reference, NLP, flight prediction, Riccati, VBOC set-up), ms.
         nlp_ms: the NLP solver's own wall time, ms; iterations: its iterations.
-        charged_s: the time charged (``clock``'s plus ``latency_s``), s; ready_s = t_s + charged_s.
+        charged_s: the time charged (``clock``'s plus ``latency_s``), s; ready_s = started_s + charged_s.
+        started_s: when the planner started it, s: ``t_s``, or (as fast as ready) the moment the replan
+            before was done, if that came after ``t_s``'s tick (None in records made before it was: ``t_s``).
         intervals: the NLP's intervals (what was left of the takeoff).
         landing_m: (3,) the new plan's predicted touchdown COM, world, m (None when the NLP gave no plan;
             a dropped replan's is what it would have planned, never used).
@@ -439,6 +444,7 @@ class ReplanRecord:
     used_from_s: float | None = None
     mass_scale: float = 1.0
     mu: float | None = None
+    started_s: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
         """The rollout file's JSON form (:func:`jumpcli.run.rollout.save_rollout`)."""
@@ -448,7 +454,7 @@ class ReplanRecord:
                 "landing_m": None if self.landing_m is None else [float(v) for v in self.landing_m],
                 "com_path_m": None if self.com_path_m is None else np.asarray(self.com_path_m, dtype=float).tolist(),
                 "message": self.message, "used_from_s": self.used_from_s, "mass_scale": self.mass_scale,
-                "mu": self.mu}
+                "mu": self.mu, "started_s": self.started_s}
 
 
 def _first_intervals(grid_s: np.ndarray, ticks: range, ctrl_dt_s: float) -> list[int]:
@@ -609,7 +615,8 @@ class ReplanningVBOC:
         self._base.take_qp()
         self._active = _Active(plan=self.plan, controller=self._base, t0_s=0.0, angle0_rad=0.0,
                                t_knots_s=self._grid_s)
-        self._pending: tuple[int, _Active, float] | None = None     # (record index, plan, ready time)
+        # Accepted replans not yet in use, oldest first: (record index, plan, ready time).
+        self._pending: deque[tuple[int, _Active, float]] = deque()
         self._busy_until_s = 0.0      # as fast as ready: when the last replan was done and charged
         self.replans: list[ReplanRecord] = []
         self._mass.reset()
@@ -631,9 +638,11 @@ class ReplanningVBOC:
                                                    len(a.plan.tracking.t_s) - 1)]
         self._friction.observe(t_s, state.com_vel_world_mps, state.foot_contact, planned_down,
                                self.robot.mass_kg * self._mass_scale)
-        if self._pending is not None and t_s >= self._pending[2] - eps:
-            index, active, _ = self._pending
-            self._pending = None
+        ready = None
+        while self._pending and t_s >= self._pending[0][2] - eps:
+            ready = self._pending.popleft()      # (two ready by the same tick: the newer takes over)
+        if ready is not None:
+            index, active, _ = ready
             self._active = active
             active.controller.take_qp()
             rec = self.replans[index]
@@ -641,7 +650,9 @@ class ReplanningVBOC:
         k = int(math.floor(t_s / self._ctrl_dt_s + 0.5))
         due = k in self._due and abs(t_s - k * self._ctrl_dt_s) < eps
         if due and self.settings.as_fast_as_ready:
-            due = self._pending is None and t_s >= self._busy_until_s - eps
+            # The planner starts the next replan the moment it is free, from the newest state it has seen: this
+            # tick's, if it is free before the next tick (a replan then starts between ticks, not at one).
+            due = self._busy_until_s < t_s + self._ctrl_dt_s - eps
         if due:
             self._replan(k, state)
         a = self._active
@@ -684,10 +695,11 @@ class ReplanningVBOC:
         wall_ms = (time.perf_counter() - w0) * 1e3
         cpu_ms = (time.process_time() - c0) * 1e3
         charged = {"cpu": cpu_ms, "wall": wall_ms, "none": 0.0}[settings.clock] / 1e3 + settings.latency_s
-        ready = t_s + charged
         # One replan at a time: one not done when the next is due is abandoned then (whatever its outcome
         # would have been), and the next starts from the state of its own tick. As fast as ready, the next
-        # starts only once this one is done.
+        # starts once this one is done, from the state of the last tick by then.
+        started = max(t_s, self._busy_until_s) if settings.as_fast_as_ready else t_s
+        ready = started + charged
         self._busy_until_s = ready
         if not self.settings.as_fast_as_ready and ready > t_s + self.period_s + 1e-9:
             status, message = "dropped", f"ready at {ready:.4f} s, after the next replan is due" + (
@@ -701,13 +713,12 @@ class ReplanningVBOC:
         pred = None if new is None else new.plan.prediction
         self.replans.append(ReplanRecord(
             t_s=t_s, status=status, cpu_ms=cpu_ms, wall_ms=wall_ms, nlp_ms=nlp_ms, iterations=iterations,
-            charged_s=charged, ready_s=ready, intervals=len(t_knots) - 1,
+            charged_s=charged, ready_s=ready, started_s=started, intervals=len(t_knots) - 1,
             landing_m=None if pred is None else np.asarray(pred.touchdown_com_pos_m, dtype=float).copy(),
             com_path_m=None if new is None else np.asarray(new.plan.X[:, 0:3], dtype=float).copy(),
             message=message, mass_scale=float(mass_scale), mu=float(mu)))
         if status == "accepted":
-            # A pending replan not yet ready is overtaken (it cannot be: it was ready within its period).
-            self._pending = (len(self.replans) - 1, new, ready)
+            self._pending.append((len(self.replans) - 1, new, ready))
 
     def _remaining_reference(self, j: int, t_knots: np.ndarray,
                              state: TrackingState) -> tuple[Reference, TrajOptSolution]:
@@ -747,10 +758,10 @@ class ReplanningVBOC:
         return ref, warm
 
     def _warm(self, t_knots: np.ndarray, j: int) -> TrajOptSolution:
-        """The plan in use at the knots ``t_knots`` (takeoff clock): states interpolated between its knots,
-        each interval's forces and feet those of its interval holding the new one's middle; the feet of
-        stances still to come where the plan in use put them."""
-        a = self._active
+        """The planner's newest plan (:meth:`_newest`) at the knots ``t_knots`` (takeoff clock): states
+        interpolated between its knots, each interval's forces and feet those of its interval holding the new
+        one's middle; the feet of stances still to come where that plan put them."""
+        a = self._newest()
         tk = a.t_knots_s
         X = a.plan.X
         n = len(tk) - 1
@@ -764,10 +775,15 @@ class ReplanningVBOC:
                                success=True, iterations=0, solve_time_ms=0.0, build_time_ms=0.0, objective=0.0,
                                solver="")
 
+    def _newest(self) -> _Active:
+        """The newest plan the planner has made: the last accepted replan, ready but not yet in use (a replan
+        started the moment the one before was done), else the plan in use."""
+        return self._pending[-1][1] if self._pending else self._active
+
     def _angle_at(self, t_s: float) -> float:
-        """The rotation about the motion's axis the plan in use has turned by ``t_s`` (takeoff clock), rad:
-        its start's plus its forward-Euler steps (as the NLP accumulates it)."""
-        a = self._active
+        """The rotation about the motion's axis the planner's newest plan (:meth:`_newest`) has turned by ``t_s``
+        (takeoff clock), rad: its start's plus its forward-Euler steps (as the NLP accumulates it)."""
+        a = self._newest()
         tk = a.t_knots_s
         rate = a.plan.X[:-1, 9:12] @ self.plan.reference.axis_body
         spans = np.clip(t_s - tk[:-1], 0.0, np.diff(tk))

@@ -122,7 +122,7 @@ class Rollout:
             ``wall_ms``, ``nlp_ms``, ``iterations``, ``charged_s``, ``ready_s``, ``intervals``, ``landing_m``
             (3,) and ``com_path_m`` (intervals + 1, 3) of the new plan or null, ``message``, ``used_from_s``,
             ``mass_scale``: the robot's mass it planned for, a multiple of the model's, ``mu``: the ground's
-            friction it planned for);
+            friction it planned for, ``started_s``: when the planner started it);
             None for a controller that does not replan.
         tracked_plan: the :class:`jumpcli.plan.planner.Plan` the takeoff tracked when it is not the
             plan file's (a running jump plans it during the run), else None. Stored in the file
@@ -427,7 +427,7 @@ _REPLAN_TYPES: dict[str, str] = {"t_s": "float", "status": "str", "cpu_ms": "flo
                                  "nlp_ms": "float", "iterations": "int", "charged_s": "float", "ready_s": "float",
                                  "intervals": "int", "landing_m": "list | None", "com_path_m": "list | None",
                                  "message": "str", "used_from_s": "float | None", "mass_scale": "float",
-                                 "mu": "float | None"}
+                                 "mu": "float | None", "started_s": "float | None"}
 
 
 def _checked_replan(record: Any, where: str) -> dict[str, Any]:
@@ -439,8 +439,9 @@ def _checked_replan(record: Any, where: str) -> dict[str, Any]:
         raise PlanFileError(f"{where}: expected a mapping, got {type(record).__name__}")
     out = {}
     for name, typ in _REPLAN_TYPES.items():
-        if name in ("mass_scale", "mu") and name not in record:
-            # A file written before replans estimated the model: the model's (mu: not recorded).
+        if name in ("mass_scale", "mu", "started_s") and name not in record:
+            # A file written before replans estimated the model, or recorded their start: the model's (mu,
+            # started_s: not recorded).
             out[name] = 1.0 if name == "mass_scale" else None
             continue
         if name not in record:
