@@ -224,6 +224,15 @@ def load_sweep(path: Path, controllers: Sequence[str] | None = None, robot: str 
         if track_axes:
             track_variants = [_track_combo(track_axes, combo, src)
                               for combo in itertools.product(*[v for _, v in track_axes])]
+    # Each motion as written: a motion that is valid for its own robot but not for the one --robot or
+    # vary.robot puts it on (a run-up faster than that robot's top speed) is that case's refusal, its
+    # row's InputError, not the batch's: a suite written for one robot still runs on another.
+    as_written = [copy.deepcopy(mdata) for _, _, mdata in motions]
+    if "base" in top:
+        for mdata in as_written:
+            mdata.pop("robot", None)
+            if "robot" in base:
+                mdata["robot"] = base["robot"]
     if robot is not None:
         from jumpcli.robots.description import resolve_robot
 
@@ -232,8 +241,13 @@ def load_sweep(path: Path, controllers: Sequence[str] | None = None, robot: str 
         for _, _, mdata in motions:
             mdata["robot"] = value
     if validate:
-        for label, msrc, mdata in motions:   # every case's motion, as it will run: refused now, not case by case
-            motion_from_text(dump_yaml(mdata), msrc)
+        for (label, msrc, mdata), own in zip(motions, as_written):   # every case's motion, as it will run: refused now
+            try:
+                motion_from_text(dump_yaml(mdata), msrc)
+            except InputError:
+                if mdata.get("robot") == own.get("robot"):
+                    raise
+                motion_from_text(dump_yaml(own), msrc)   # bad as written: the batch's error
     base_track = ck.mapping(top.get("track"), "track", _TRACK_KEYS)
     track_variants = [_merged(base_track, tv) for tv in track_variants]
 

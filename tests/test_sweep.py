@@ -63,3 +63,26 @@ def test_bad_sweep_is_refused(tmp_path, case, text, pattern):
     with pytest.raises(InputError, match=pattern) as info:
         load_sweep(sweep)
     assert "\n" not in str(info.value)
+
+
+_RUN = ("  - name: {name}\n    gait: trot\n    initial: {{speed: {speed}}}\n    landing: {{target: [1.5, 0.0]}}\n"
+        "    obstacle: {{kind: gap, distance: 3.2, width: 0.17}}\n")
+
+
+def test_a_motion_beyond_the_override_robot_is_its_cases_refusal(tmp_path):
+    """A suite written for the Mini Cheetah runs on the Go1 (`--robot go1`): a run-up within the Mini Cheetah's
+    top speed (1.3 m/s) but past the Go1's (1.25) is that case's InputError row, not the whole batch's error;
+    a motion bad for its own robot still refuses the batch."""
+    from jumpcli.batch import run_case
+
+    sweep = tmp_path / "s.yaml"
+    sweep.write_text("name: s\ncontrollers: [vboc]\nmotions:\n" + _RUN.format(name="fast", speed=1.28)
+                     + _RUN.format(name="ok", speed=1.0))
+    load_sweep(sweep)
+    cases = expand_cases(load_sweep(sweep, robot="go1"))
+    assert [c.label for c in cases] == ["fast", "ok"]
+    row = run_case(cases[0])
+    assert row["status"] == "InputError" and "initial.speed: the trot of go1" in row["error"]
+    sweep.write_text("name: s\ncontrollers: [vboc]\nmotions:\n" + _RUN.format(name="fast", speed=1.35))
+    with pytest.raises(InputError, match=r"motions\[0\]\): initial.speed: the trot of mini_cheetah"):
+        load_sweep(sweep, robot="go1")
