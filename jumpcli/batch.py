@@ -227,8 +227,9 @@ def load_sweep(path: Path, controllers: Sequence[str] | None = None, robot: str 
     # Each motion as written: a motion that is valid for its own robot but not for the one --robot or
     # vary.robot puts it on (a run-up faster than that robot's top speed) is that case's refusal, its
     # row's InputError, not the batch's: a suite written for one robot still runs on another.
-    as_written = [copy.deepcopy(mdata) for _, _, mdata in motions]
-    if "base" in top:
+    varies_robot = "base" in top and "robot" in (top.get("vary") or {})
+    as_written = [copy.deepcopy(mdata) for _, _, mdata in motions] if robot is not None or varies_robot else None
+    if as_written is not None and "base" in top:
         for mdata in as_written:
             mdata.pop("robot", None)
             if "robot" in base:
@@ -241,11 +242,12 @@ def load_sweep(path: Path, controllers: Sequence[str] | None = None, robot: str 
         for _, _, mdata in motions:
             mdata["robot"] = value
     if validate:
-        for (label, msrc, mdata), own in zip(motions, as_written):   # every case's motion, as it will run: refused now
+        for j, (label, msrc, mdata) in enumerate(motions):   # every case's motion, as it will run: refused now
             try:
                 motion_from_text(dump_yaml(mdata), msrc)
             except InputError:
-                if mdata.get("robot") == own.get("robot"):
+                own = None if as_written is None else as_written[j]
+                if own is None or mdata.get("robot") == own.get("robot"):
                     raise
                 motion_from_text(dump_yaml(own), msrc)   # bad as written: the batch's error
     base_track = ck.mapping(top.get("track"), "track", _TRACK_KEYS)
