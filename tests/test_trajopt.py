@@ -262,3 +262,25 @@ def test_a_solve_stopped_by_the_iteration_cap_is_no_success(robot):
                                    kwargs["lbx"], kwargs["ubx"])
     finally:
         prob.solver = built
+
+
+def test_the_lean_bound_sees_the_trunk_turned_ahead_by_its_yaw_lag():
+    """With the feet planted, the trunk of a spin turns ahead of the NLP's attitude by its forward-Euler lag
+    (``attitude_lag_rad`` of the yaw rate) and carries its front and hind hips sideways opposite ways over the feet:
+    the legs' leans, and the abduction rows, are taken in that turned frame (a Go1's 188 deg spin's front legs
+    reached their stops 10 deg beyond what the plan's attitude made of their lean, and the pair lifted off early).
+    At rest the rows are the ones the plan's attitude gives."""
+    from jumpcli.plan.trajopt import abduction_excess_rad
+    from jumpcli.robots.description import resolve_robot
+    from jumpcli.sim.measure import robot_params
+    go1 = robot_params(resolve_robot("go1"))
+    K = 4
+    contacts = np.ones((K, 4), dtype=bool)
+    feet = np.broadcast_to(go1.foot_pos_stand_body_m + [0.0, 0.0, go1.com_height_stand_m], (K, 4, 3)).copy()
+    X = np.zeros((K + 1, 12))
+    X[:, 2] = go1.com_height_stand_m
+    still = abduction_excess_rad(X, feet, contacts, "zyx", go1, np.full(K, 0.02))
+    X[1:, 11] = np.linspace(3.0, 12.0, K)           # spinning up, the attitude not yet turned
+    spinning = abduction_excess_rad(X, feet, contacts, "zyx", go1, np.full(K, 0.02))
+    lag = 0.5 * 0.02 * 12.0
+    assert spinning > still + 0.5 * lag            # the hips carried sideways by the lag lean the legs

@@ -158,6 +158,26 @@ def _lean(e_body: Any) -> Any:
     return ca.atan2(e_body[1], -e_body[2]) if isinstance(e_body, ca.SX) else math.atan2(float(e_body[1]), float(-e_body[2]))
 
 
+def _trunk_lean(e_body: Any, hip_body: np.ndarray, yaw_lag: Any) -> Any:
+    """A leg's sideways lean (:func:`_lean`) in the trunk's frame, which is turned by ``yaw_lag`` (rad, about the
+    body's z: :func:`attitude_lag_rad` of the yaw rate) ahead of the single rigid body's: ``e_body`` the COM-to-foot
+    vector in the body's frame, ``hip_body`` the hip's place (body frame, from the COM; CasADi or NumPy).
+
+    With the feet planted, a trunk turned about its vertical carries its hips sideways over the feet, the front and
+    the hind pair opposite ways (about 0.8 rad of lean per radian of yaw for a Go1's legs, hip x over hip height):
+    a Go1's spin of 188 deg 0.24 m away had its trunk 6 deg of yaw ahead of its plan's attitude 0.04 s before
+    liftoff and its front legs' abduction joints 4-10 deg beyond what the plan's attitude made of their lean, on
+    their way to the stops. Seen in the turned frame, the bound binds earlier in a fast spin: a Go1's 180 deg spin
+    off an 11 cm box, which rolled at 6 rad/s before liftoff and fell after its touchdown, lands 2.5 % off."""
+    sym = isinstance(e_body, ca.SX)
+    c, s = (ca.cos(yaw_lag), ca.sin(yaw_lag)) if sym else (math.cos(float(yaw_lag)), math.sin(float(yaw_lag)))
+    # In the trunk's frame (the body's turned by the lag about z) a body-frame vector is R_z(lag)^T e; the lean
+    # reads only its y and z.
+    y_trunk = c * e_body[1] - s * e_body[0] - hip_body[1]
+    z_trunk = e_body[2] - hip_body[2]
+    return ca.atan2(y_trunk, -z_trunk) if sym else math.atan2(float(y_trunk), float(-z_trunk))
+
+
 def _trunk_roll(feet: list[int], leans: list[Any], robot: RobotParams, roll: Any = 0.0, lag: Any = 0.0) -> Any:
     """The trunk's roll beyond the single rigid body's (rad, about the body's x) as the legs ``feet``, down together at
     one knot, lean by ``leans``, the body rolled by ``roll`` from level and its attitude ``lag`` behind the robot's
@@ -253,8 +273,10 @@ def abduction_excess_rad(X: np.ndarray, feet_world_m: np.ndarray, contacts: np.n
     dt_s = np.broadcast_to(np.asarray(dt_s, dtype=float), (contacts.shape[0],))
     worst = -math.inf
     for j, feet in _reach_knots(contacts):
-        leans = [_lean((feet_world_m[k, i] - X[j, 0:3]) @ R[j] - robot.hip_pos_body_m[i]) for i, k in feet]
-        lag = attitude_lag_rad(float(X[j, 9]), float(X[0, 9]), float(dt_s[max(j - 1, 0)]))
+        h = float(dt_s[max(j - 1, 0)])
+        yaw_lag = attitude_lag_rad(float(X[j, 11]), float(X[0, 11]), h)
+        leans = [_trunk_lean((feet_world_m[k, i] - X[j, 0:3]) @ R[j], robot.hip_pos_body_m[i], yaw_lag) for i, k in feet]
+        lag = attitude_lag_rad(float(X[j, 9]), float(X[0, 9]), h)
         rows = _abduction_rows([i for i, _ in feet], leans, robot, _body_roll(R[j]), lag)
         worst = max(worst, float(np.max(rows)))
     return worst if math.isfinite(worst) else 0.0
@@ -500,6 +522,7 @@ class _Problem:
             if not feet_segs:
                 return
             R = rotation_sym(z[3:6], seq)
+            h = dt if dt_k is None else dt_k[max(j - 1, 0)]
             leans = []
             for i, s_idx in feet_segs:
                 # |e - R hip|^2 with e = foot - COM, expanded: |e|^2 - 2 (R hip).e + |hip|^2. The same row; its
@@ -508,10 +531,9 @@ class _Problem:
                 e = foot_pos(j, s_idx) - z[0:3]
                 add_g(ca.sumsqr(e) - 2.0 * ca.dot(R @ hips[i], e) + hip_sq[i] - seg_reach_sq[s_idx], "reach")
                 if self.lean:
-                    leans.append(_lean(R.T @ e - hips[i]))
+                    leans.append(_trunk_lean(R.T @ e, hips[i], attitude_lag_rad(z[11], x0[11], h)))
             if self.lean:
                 feet = [i for i, _ in feet_segs]
-                h = dt if dt_k is None else dt_k[max(j - 1, 0)]
                 body_roll, lag = _body_roll(R), attitude_lag_rad(z[9], x0[9], h)
                 add_g(_abduction_rows(feet, leans, robot, body_roll, lag), "lean")
                 roll = _trunk_roll(feet, leans, robot, body_roll, lag)
