@@ -9,6 +9,8 @@ plan does not have, and the jump landed 23 % short with its trunk on the terrain
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -126,9 +128,11 @@ def test_feet_chattering_early_in_a_static_push_are_not_the_liftoff(robot: Robot
     """gap_jump (planned for friction 1.5) on ground of 0.5 with VBOC: the feet slip and all four are seen off the
     ground for a tick early in the push. The liftoff is looked for only from halfway through the takeoff (as in a
     running takeoff's last stance), by the phase and by the metrics alike: the push goes on, and the jump is not
-    scored as "touched down where it stood" at 0.06 s."""
+    scored as "touched down where it stood" at 0.06 s. (The feet seen up are taken as up here: left at the ground, a
+    loaded foot seen up pushes on, ``takeoff_contact_gap_m``, and these ones are never all seen up at once.)"""
     plan = plan_motion(load_motion(bundled_motions()["gap_jump"]), robot)
-    r = run_track(plan, TrackOptions(controller="vboc", friction_mu=0.5))
+    r = run_track(plan, TrackOptions(controller="vboc", friction_mu=0.5),
+                  tuning=TrackTuning(takeoff_contact_gap_m=-math.inf))
     k0, n = r.takeoff_start, len(plan.tracking.t_s) - 1
     airborne = np.flatnonzero(~np.asarray(r.foot_contact[k0:k0 + n // 2], dtype=bool).any(axis=1))
     assert airborne.size                                   # the chatter this is about
@@ -136,3 +140,18 @@ def test_feet_chattering_early_in_a_static_push_are_not_the_liftoff(robot: Robot
     assert r.liftoff_after == k0 + n // 2
     assert r.metrics.liftoff_time_s > 0.5 * plan.tracking.t_s[-1]
     assert not any("short of the far edge" in f for f in r.metrics.failures), r.metrics.failures
+
+
+def test_a_loaded_foot_seen_up_at_its_foothold_keeps_pushing() -> None:
+    """The Go1's spin180 with VBOC: pushing hard under the spinning trunk, a pair of feet hovers at zero depth in the
+    soft contact and is seen off the ground 10-20 ms before the plan's liftoff. Taken as lifted, those feet left the
+    QP and swung to their probe targets, and the robot left the ground 0.24 m/s short upward, landing 1.2 cm off in
+    place; still at their footholds and loaded by the plan, they push on (``takeoff_contact_gap_m``), and the liftoff
+    is the plan's."""
+    from jumpcli.robots.description import resolve_robot
+    plan = plan_motion(load_motion(bundled_motions()["spin180"], robot=resolve_robot("go1")))
+    r = run_track(plan, TrackOptions(controller="vboc"))
+    k0, n = r.takeoff_start, len(plan.tracking.t_s) - 1
+    assert (~np.asarray(r.foot_contact[k0:k0 + n - 5], dtype=bool)).any()    # the feet seen up early
+    assert r.metrics.success, r.metrics.failures
+    assert abs(r.metrics.liftoff_velocity_error_mps[2]) < 0.12, r.metrics.liftoff_velocity_error_mps

@@ -270,6 +270,9 @@ class TakeoffPhase:
             self.limp_down[1::3] = self.limp_down[2::3] = False
         self.kp_swing, self.kd_swing = tuning.gains("swing")
         self.probe_m = np.array([0.0, 0.0, tuning.takeoff_swing_probe_m])
+        self.contact_gap_m = tuning.takeoff_contact_gap_m
+        self.share_n = robot.weight_n / N_FEET
+        self.was_down = np.zeros(N_FEET, dtype=bool)   # the feet the last tick took as down (seen or at the ground)
         self.kp_flight, self.kd_flight = tuning.gains("flight")
         self.start_tick = -1
         self.seen_last_down: int | None = None   # the tick the plan's last touchdown was seen (it may lift off)
@@ -281,6 +284,7 @@ class TakeoffPhase:
     def start(self, tick: int) -> None:
         self.start_tick = tick
         self.seen_last_down = None
+        self.was_down = np.zeros(N_FEET, dtype=bool)
         self.last = None
         self.controller.reset()
         self.swing.reset()
@@ -335,9 +339,26 @@ class TakeoffPhase:
             if not down.all():
                 view = dataclasses.replace(view, foot_pos_world_m=np.where(
                     down[:, None], view.foot_pos_world_m, tr.feet_m[k]))
+        seen_down = seen.foot_contact
+        if k < self.last_k and not self.swing.any:
+            # A foot the plan has down, seen up but still at its foothold, keeps pushing. Pushing hard while its legs
+            # twist under a spinning trunk, a foot can hover at zero depth in MuJoCo's soft contact and be seen off
+            # the ground for a tick: taken as lifted, it left the QP and swung to its probe target, torques at the
+            # limits, and never came back. A Go1's 188 deg spin 0.24 m away lost the push of a pair of feet 30-50 ms
+            # before the plan's liftoff, left 0.5 m/s short upward and landed 25 % off; pushing on, 9 %.
+            # Only a foot seen down the tick before (one on its way to its foothold pushes once it touches), and one
+            # the plan presses down with at least its share of the robot's weight: a foot the plan barely loads (the
+            # leading pair of a Go1's 0.5 m sideways jump, 10 N) may well be lifting, and held down its abduction
+            # joint went on into its stop.
+            at_ground = seen.foot_pos_world_m[:, 2] - tr.feet_m[k][:, 2] <= self.contact_gap_m
+            loaded = tr.forces_n[k][:, 2] >= self.share_n
+            seen_down = seen.foot_contact | (tr.contact[k] & self.was_down & at_ground & loaded)
+            self.was_down = seen_down
+            if not np.array_equal(seen_down, view.foot_contact):
+                view = dataclasses.replace(view, foot_contact=seen_down)
         cmd: ForceCommand = self.controller.command(t_plan, view)
         if k < self.last_k:
-            stance = tr.contact[k] & seen.foot_contact
+            stance = tr.contact[k] & seen_down
             tau = self.to_torques(sim, cmd.forces_world_n, stance)
             if stance.all():
                 # Every foot pushes: the commanded forces themselves (the channel copies what it keeps).

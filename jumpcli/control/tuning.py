@@ -83,6 +83,11 @@ class TrackTuning:
         takeoff_swing_height_m, takeoff_swing_probe_m: a foot the plan has in swing during
             takeoff (a running takeoff) clears the ground by this bump on its way to its
             planned foothold, then reaches this far below it until it touches.
+        takeoff_contact_gap_m: a foot the plan has down that is seen off the ground but no higher than
+            this above its planned foothold still pushes (:class:`jumpcli.control.takeoff_phase.TakeoffPhase`):
+            well within the depth MuJoCo's soft contact lets a standing foot sink (a Go1's 1.3 mm at its stand
+            keyframe), so at the ground as far as the contact resolves (0.5 and 2 mm made the same bundled
+            landings; a foot that flickers off is seen 0-0.2 mm up).
         takeoff_swing_kp, takeoff_swing_kd: world x, y, z spring-damper of such a foot, N/m
             and N s/m (the locomotion controller's swing gains).
         takeoff_overrun_s: the takeoff phase gives up this long after the plan's end (the
@@ -137,6 +142,7 @@ class TrackTuning:
     landing_stance_kd: float | None = None
     takeoff_swing_height_m: float | None = None
     takeoff_swing_probe_m: float = 0.02
+    takeoff_contact_gap_m: float = 0.0005
     takeoff_swing_kp: tuple[float, float, float] | None = None
     takeoff_swing_kd: tuple[float, float, float] | None = None
     takeoff_overrun_s: float = 0.06
