@@ -350,12 +350,14 @@ class TakeoffPhase:
             # the plan presses down with at least its share of the robot's weight: a foot the plan barely loads (the
             # leading pair of a Go1's 0.5 m sideways jump, 10 N) may well be lifting, and held down its abduction
             # joint went on into its stop.
-            at_ground = seen.foot_pos_world_m[:, 2] - tr.feet_m[k][:, 2] <= self.contact_gap_m
-            loaded = tr.forces_n[k][:, 2] >= self.share_n
-            seen_down = seen.foot_contact | (tr.contact[k] & self.was_down & at_ground & loaded)
+            # (Every foot the plan has down seen down, the common tick: nothing to add.)
+            if (tr.contact[k] & ~seen_down).any():
+                at_ground = seen.foot_pos_world_m[:, 2] - tr.feet_m[k][:, 2] <= self.contact_gap_m
+                loaded = tr.forces_n[k][:, 2] >= self.share_n
+                seen_down = seen_down | (tr.contact[k] & self.was_down & at_ground & loaded)
+                if not np.array_equal(seen_down, view.foot_contact):
+                    view = dataclasses.replace(view, foot_contact=seen_down)
             self.was_down = seen_down
-            if not np.array_equal(seen_down, view.foot_contact):
-                view = dataclasses.replace(view, foot_contact=seen_down)
         cmd: ForceCommand = self.controller.command(t_plan, view)
         if k < self.last_k:
             stance = tr.contact[k] & seen_down
