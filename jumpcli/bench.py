@@ -247,10 +247,11 @@ def run_tracking_bench(output: Path, data_dir: Path, motions: Sequence[str] | No
     for name in _chosen(STATIC_MOTIONS, motions):
         plan = plan_motion(load_motion(bundled_motions()[name]), robot)
         micro = {c: time_ticks(make_controller(c, plan)) for c in TRACKING_CONTROLLERS}
+        mine: dict[str, dict[str, Any]] = {}          # this motion's rows by controller
         for controller in TRACKING_CONTROLLERS:
             r = run_track(plan, TrackOptions(controller=controller))
             m = r.metrics
-            rows.append({
+            mine[controller] = row = {
                 "motion": name, "controller": controller, "success": m.success, "failures": "; ".join(m.failures),
                 "jump_distance_m": m.jump_distance_m, "landing_error_horizontal_m": m.landing_error_horizontal_m,
                 "landing_error_pct": m.landing_error_pct,
@@ -258,8 +259,9 @@ def run_tracking_bench(output: Path, data_dir: Path, motions: Sequence[str] | No
                 "controller_median_us": micro[controller].median_us, "controller_p99_us": micro[controller].p99_us,
                 "real_time_factor": m.real_time_factor, "torque_saturation_ticks": m.torque_saturation_ticks,
                 "qp_failures": m.qp_failures,
-            })
-        replan_rows.append(_replan_row(plan, rows[-len(TRACKING_CONTROLLERS) + TRACKING_CONTROLLERS.index("vboc")]))
+            }
+            rows.append(row)
+        replan_rows.append(_replan_row(plan, mine["vboc"]))
     meta = _meta()
     _write_data(data_dir, "tracking", rows, meta, {"replanning": replan_rows})
     write_section(output, "tracking", _tracking_markdown(rows, meta) + _replan_markdown(replan_rows))

@@ -638,11 +638,11 @@ class ReplanningVBOC:
                                                    len(a.plan.tracking.t_s) - 1)]
         self._friction.observe(t_s, state.com_vel_world_mps, state.foot_contact, planned_down,
                                self.robot.mass_kg * self._mass_scale)
-        ready = None
+        taking_over = None
         while self._pending and t_s >= self._pending[0][2] - eps:
-            ready = self._pending.popleft()      # (two ready by the same tick: the newer takes over)
-        if ready is not None:
-            index, active, _ = ready
+            taking_over = self._pending.popleft()      # (two ready by the same tick: the newer takes over)
+        if taking_over is not None:
+            index, active, _ = taking_over
             self._active = active
             active.controller.take_qp()
             rec = self.replans[index]

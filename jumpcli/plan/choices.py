@@ -190,11 +190,9 @@ def _candidates(spec: MotionSpec, robot: RobotParams, p0: np.ndarray, v0: np.nda
     apex = z_lo + np.maximum(vz_lo, 0.0) ** 2 / (2.0 * GRAVITY_MPS2)
     s_pos = T * T / 2.0
     dT = np.nan_to_num(flight)
-    # A finite but absurd target (1e308 m) overflows to inf here: the checks downstream refuse it by name.
-    with np.errstate(over="ignore", invalid="ignore"):
-        a_xy = (land_xy[None, :] - p0[None, :2] - v0[None, :2] * (T + dT)[:, None]) / (s_pos + T * dT)[:, None]
-        v_lo = np.column_stack([v0[None, :2] + a_xy * T, vz_lo])
-        p_lo = np.column_stack([p0[None, :2] + v0[None, :2] * T + a_xy * s_pos, z_lo])
+    a_xy = (land_xy[None, :] - p0[None, :2] - v0[None, :2] * (T + dT)[:, None]) / (s_pos + T * dT)[:, None]
+    v_lo = np.column_stack([v0[None, :2] + a_xy * T, vz_lo])
+    p_lo = np.column_stack([p0[None, :2] + v0[None, :2] * T + a_xy * s_pos, z_lo])
     force = np.where(c.any(axis=1), robot.mass_kg * (a_z + GRAVITY_MPS2), 0.0)
     return _Candidates(gamma=gammas, flight_s=flight, apex_m=apex, z_lo_m=z_lo, v_lo=v_lo, p_lo=p_lo, force_n=force)
 
