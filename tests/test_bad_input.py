@@ -139,6 +139,18 @@ def test_description_must_be_text() -> None:
     assert motion_from_text("name: x\ndescription: 42\n").description == "42"
 
 
+@pytest.mark.parametrize("name,pattern", [
+    ("{a: 1}", r"terrain\.platforms\[0\]\.name: expected a non-empty string, got a mapping"),
+    ('"two\\nlines"', r"terrain\.platforms\[0\]\.name: must be one line of printable characters"),
+    ("b" * 65, r"terrain\.platforms\[0\]\.name: too long: 65 characters, at most 64"),
+])
+def test_terrain_names_are_one_short_line(tmp_path: Path, no_work, name: str, pattern: str) -> None:
+    """A terrain item's name is quoted in one-line messages: a mapping, a line break or 65 characters is exit 2."""
+    text = f"name: x\nterrain:\n  platforms:\n  - {{name: {name}, x: [1.5, 2.0], height: 0.1}}\n"
+    _one_line(runner.invoke(app, ["plan", str(_motion(tmp_path, text))]), 2, pattern)
+    assert motion_from_text(text.replace(name, "box_1")).terrain.boxes[0].name == "box_1"
+
+
 # --------------------------------------------------------------------------- output paths
 
 

@@ -623,7 +623,7 @@ def _terrain(ck: FieldChecker, value: Any) -> Terrain:
             x = ck.interval(it["x"], f"{where}.x")
             y = ck.interval(it.get("y", [-2.0, 2.0]), f"{where}.y")
             h = ck.number(it["height"], f"{where}.height", lo=0.0, lo_open=True, hi=2.0, unit="m")
-            nm = str(it.get("name", f"{kind}{j}"))
+            nm = _terrain_name(ck, it, where, f"{kind}{j}")
             boxes.append(TerrainBox(name=nm, kind=kind, min_m=(x[0], y[0], -0.5 if kind == "platform" else 0.0), max_m=(x[1], y[1], h)))
     items = te.get("gaps") or []
     if not isinstance(items, list):
@@ -634,8 +634,25 @@ def _terrain(ck: FieldChecker, value: Any) -> Terrain:
         if "x" not in it:
             raise ck.fail(f"{where}.x", "missing")
         x = ck.interval(it["x"], f"{where}.x")
-        gaps.append(Gap(name=str(it.get("name", f"gap{j}")), x_min_m=x[0], x_max_m=x[1]))
+        gaps.append(Gap(name=_terrain_name(ck, it, where, f"gap{j}"), x_min_m=x[0], x_max_m=x[1]))
     return Terrain(boxes=tuple(boxes), gaps=tuple(gaps))
+
+
+# A terrain item's name is quoted in one-line messages (a failed landing, a refused target): one short line.
+TERRAIN_NAME_MAX_CHARS: int = 64
+
+
+def _terrain_name(ck: FieldChecker, item: dict, where: str, default: str) -> str:
+    """``item``'s ``name`` (or ``default``): a non-empty string of at most :data:`TERRAIN_NAME_MAX_CHARS`
+    printable characters."""
+    if "name" not in item:
+        return default
+    name = ck.string(item["name"], f"{where}.name")
+    if not name.isprintable():
+        raise ck.fail(f"{where}.name", f"must be one line of printable characters, got {name!r}")
+    if len(name) > TERRAIN_NAME_MAX_CHARS:
+        raise ck.fail(f"{where}.name", f"too long: {len(name)} characters, at most {TERRAIN_NAME_MAX_CHARS}")
+    return name
 
 
 # Weights that must be positive, not merely >= 0: tracking.force is VBOC's R, inverted by the
