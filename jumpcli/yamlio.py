@@ -11,8 +11,13 @@ could do harm or be misread:
 * **Depth limit.** The composer recurses per nesting level; 5000 levels of ``[[[...]]]``
   would end in a ``RecursionError``. Nesting deeper than :data:`MAX_DEPTH` is refused.
 * **Duplicate keys** are refused, naming the key and both lines (PyYAML keeps the last).
-* **Floats without a dot.** YAML 1.1 reads ``1e5``, ``1e-4`` and ``-2E3`` as strings;
-  YAML 1.2, and this loader, read them as numbers.
+* **YAML 1.2's scalars.** PyYAML resolves plain scalars by YAML 1.1, which misreads what a
+  motion file holds: ``1e5`` and ``1.5e3`` as strings, a contacts row ``000011111111`` as
+  the octal 19173961, ``1:30`` as 90, ``on``/``off``/``yes``/``no`` as booleans, a date as
+  a timestamp. This loader resolves booleans, integers and floats by YAML 1.2's core schema
+  (``true``/``false``; decimal integers, leading zeros kept decimal, ``0x``/``0o``; floats
+  with an optional dot and exponent, ``.inf``, ``.nan``), with ``_`` allowed between digits
+  as before.
 """
 
 from __future__ import annotations
@@ -34,15 +39,33 @@ MAX_EXPANDED_NODES: int = 50_000
 # The deepest bundled file nests 4 levels (terrain.platforms[].x).
 MAX_DEPTH: int = 64
 
-# Numbers with an exponent and no dot (YAML 1.2's core schema reads them as floats).
-_FLOAT_NO_DOT = re.compile(r"^[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+$")
+# YAML 1.2 core schema (https://yaml.org/spec/1.2.2/#1032-tag-resolution), plus "_" between digits as PyYAML
+# allowed (1_000).
+_BOOL_12 = re.compile(r"^(true|True|TRUE|false|False|FALSE)$")
+_INT_12 = re.compile(r"^([-+]?[0-9][0-9_]*|0o[0-7_]+|0x[0-9a-fA-F_]+)$")
+_FLOAT_12 = re.compile(r"^([-+]?(\.[0-9][0-9_]*|[0-9][0-9_]*(\.[0-9_]*)?)([eE][-+]?[0-9]+)?"
+                       r"|[-+]?\.(inf|Inf|INF)|\.(nan|NaN|NAN))$")
+_RESOLVED_BY_12 = ("tag:yaml.org,2002:bool", "tag:yaml.org,2002:int", "tag:yaml.org,2002:float",
+                   "tag:yaml.org,2002:timestamp")
+
+
+def _resolvers_12() -> dict[str | None, list[tuple[str, re.Pattern]]]:
+    """PyYAML's implicit resolver table with its YAML 1.1 bool, int, float and timestamp rows replaced by
+    YAML 1.2's core schema (a new table: yaml.SafeLoader's stays as it is)."""
+    table = {k: [(tag, rx) for tag, rx in v if tag not in _RESOLVED_BY_12]
+             for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+    for tag, rx, first in (("tag:yaml.org,2002:bool", _BOOL_12, "tTfF"),
+                           ("tag:yaml.org,2002:int", _INT_12, "-+0123456789"),
+                           ("tag:yaml.org,2002:float", _FLOAT_12, "-+.0123456789")):
+        for ch in first:
+            table.setdefault(ch, []).append((tag, rx))
+    return table
 
 
 class _Loader(yaml.SafeLoader):
-    """PyYAML's safe loader with a size budget, a depth limit, no duplicate keys, YAML 1.2 floats."""
+    """PyYAML's safe loader with a size budget, a depth limit, no duplicate keys, YAML 1.2 scalars."""
 
-    # A copy of the class-level table, so that adding a resolver leaves yaml.SafeLoader alone.
-    yaml_implicit_resolvers = {k: list(v) for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+    yaml_implicit_resolvers = _resolvers_12()
 
     def __init__(self, stream: str) -> None:
         super().__init__(stream)
@@ -97,8 +120,15 @@ class _Loader(yaml.SafeLoader):
                 first[key] = key_node.start_mark.line + 1
         return super().construct_mapping(node, deep=deep)
 
+    def construct_yaml_int(self, node: Node) -> int:
+        """YAML 1.2: a leading zero is decimal (PyYAML reads it as octal), ``0o`` is octal, ``0x`` hex."""
+        text = str(self.construct_scalar(node)).replace("_", "")
+        if text.startswith(("0x", "0o")):
+            return int(text[2:], 16 if text[1] == "x" else 8)
+        return int(text, 10)
 
-_Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_NO_DOT, list("-+0123456789"))
+
+_Loader.add_constructor("tag:yaml.org,2002:int", _Loader.construct_yaml_int)
 
 
 def read_yaml(path: Path) -> tuple[Any, str]:

@@ -106,6 +106,24 @@ def test_exponents_without_a_dot_are_numbers() -> None:
     spec = motion_from_text("name: x\nweights: {foot: 1e5, force: 1e-4}\nrotation: {angle_deg: -2E2}\n")
     assert spec.weights.foot == 1e5 and spec.weights.force == 1e-4 and spec.rotation.angle_deg == -200.0
     assert yamlio.parse_yaml("a: '1e5'\nb: 1_000\nc: 12\n", "t") == {"a": "1e5", "b": 1000, "c": 12}
+    # With a dot and an unsigned exponent too (YAML 1.1 read 1.5e3 as text, and the checks then refused it).
+    assert yamlio.parse_yaml("a: 1.5e3\nb: .5e3\nc: 1.e3\nd: -2.5E-3\ne: 1.2.3e4\n", "t") == {
+        "a": 1500.0, "b": 500.0, "c": 1000.0, "d": -0.0025, "e": "1.2.3e4"}
+
+
+def test_scalars_read_as_yaml_1_2() -> None:
+    """YAML 1.1's octal, sexagesimal, yes/no/on/off booleans and timestamps are plain text or decimal here."""
+    got = yamlio.parse_yaml("a: 012\nb: 1:30\nc: on\nd: no\ne: 2026-12-17\nf: 0x1F\ng: 0o17\nh: true\ni: .inf\n", "t")
+    assert got == {"a": 12, "b": "1:30", "c": "on", "d": "no", "e": "2026-12-17", "f": 31, "g": 15, "h": True,
+                   "i": float("inf")}
+
+
+def test_an_unquoted_contacts_row_with_leading_zeros_says_to_quote_it() -> None:
+    """0000 1111 1111 unquoted is the number 11111111: the length error says why."""
+    text = "name: x\ncontacts: {FR: 000011111111, FL: 000011111111, HR: 111111111111, HL: 111111111111}\n"
+    with pytest.raises(InputError, match=r"contacts\.FR: has 8 entries, takeoff has 12 intervals .*quote the row"):
+        motion_from_text(text)
+    assert motion_from_text(text.replace("000011111111", "'000011111111'")).contacts[:4, 0].sum() == 0
 
 
 @pytest.mark.parametrize("name,pattern", [
@@ -130,6 +148,19 @@ def test_a_zero_force_weight_is_refused(tmp_path: Path, no_work) -> None:
     _one_line(runner.invoke(app, ["plan", str(_motion(tmp_path, "name: x\ntracking: {force: 0}\n"))]), 2,
               r"tracking\.force: must be > 0, got 0")
     assert motion_from_text("name: x\ntracking: {pos: 0, final_omega: 0}\n").tracking.pos == 0.0
+
+
+@pytest.mark.parametrize("tracking,pattern", [
+    ("{force: 1e-300}", r"tracking\.force: must be at least 1e-12 x the largest tracking weight \(tracking\.landing_pos = 200\)"),
+    ("{pos: 1e300}", r"tracking\.pos: must be at most 1e\+12 x tracking\.force \(0\.001\), got 1e\+300"),
+])
+def test_tracking_weights_beyond_twelve_decades_of_r_are_refused(tmp_path: Path, no_work, tracking: str,
+                                                                   pattern: str) -> None:
+    """R against the largest tracking weight beyond 1e12 left the Riccati factor indefinite (exit 1, LinAlgError):
+    exit 2 up front; within it any scale plans (the weights are relative)."""
+    _one_line(runner.invoke(app, ["plan", str(_motion(tmp_path, f"name: x\ntracking: {tracking}\n"))]), 2, pattern)
+    assert motion_from_text("name: x\ntracking: {force: 1.0e-9}\n").tracking.force == 1e-9
+    assert motion_from_text("name: x\ntracking: {force: 1.0e300, pos: 1.5e300}\n").tracking.pos == 1.5e300
 
 
 def test_description_must_be_text() -> None:

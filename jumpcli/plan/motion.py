@@ -9,8 +9,10 @@ raw dicts.
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import hashlib
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -516,6 +518,7 @@ def motion_from_dict(data: Any, source: str = "<memory>", text: str = "", robot:
 
     weights = _weights(ck, top.get("weights"), "weights", CostWeights)
     tracking = _weights(ck, top.get("tracking"), "tracking", TrackingWeights)
+    _check_tracking_range(ck, tracking, top.get("tracking") or {})
 
     given = set(top)
     for section, value in top.items():
@@ -597,11 +600,15 @@ def _contact_table(ck: FieldChecker, value: Any, intervals: int, legs: tuple[str
     c = np.zeros((intervals, N_FEET), dtype=bool)
     for i, foot in enumerate(legs):
         row = table[foot]
-        row = str(row) if isinstance(row, (str, int)) and not isinstance(row, bool) else row
+        unquoted = isinstance(row, int) and not isinstance(row, bool)
+        row = str(row) if isinstance(row, str) or unquoted else row
         if not isinstance(row, str) or set(row) - {"0", "1"}:
             raise ck.fail(f"contacts.{foot}", "expected a string of 0 (swing) and 1 (stance), one per takeoff interval")
         if len(row) != intervals:
-            raise ck.fail(f"contacts.{foot}", f"has {len(row)} entries, takeoff has {intervals} intervals (knots - 1)")
+            # Unquoted, a row is a number: YAML keeps no leading zeros (0011 reads as 11).
+            hint = " (quote the row: unquoted, YAML reads it as a number and drops its leading zeros)" if unquoted else ""
+            raise ck.fail(f"contacts.{foot}",
+                          f"has {len(row)} entries, takeoff has {intervals} intervals (knots - 1){hint}")
         c[:, i] = [ch == "1" for ch in row]
     return c
 
@@ -658,6 +665,28 @@ def _terrain_name(ck: FieldChecker, item: dict, where: str, default: str) -> str
 # Weights that must be positive, not merely >= 0: tracking.force is VBOC's R, inverted by the
 # Riccati equation and the QP (R = 0 is singular).
 _POSITIVE_WEIGHTS: dict[str, tuple[str, ...]] = {"tracking": ("force",)}
+
+
+# The Riccati recursion and VBOC's QP factor R + B'PB in double precision (16 digits): with the largest
+# tracking weight more than 1e12 times R (tracking.force) the factor is indefinite to rounding (1e-9 against
+# 1e9 failed on forward_jump, 1e-12 against 1 and 1 against 1e12 plan and track). The weights are relative:
+# only their ratio is bounded.
+TRACKING_WEIGHT_RATIO_MAX: float = 1e12
+
+
+def _check_tracking_range(ck: FieldChecker, tracking: TrackingWeights, given: dict) -> None:
+    """Refuse a ``tracking.force`` below 1/:data:`TRACKING_WEIGHT_RATIO_MAX` of the largest tracking weight,
+    naming the largest weight if the file sets it and not ``force``, else ``tracking.force``."""
+    name = max(tracking.__dataclass_fields__, key=lambda k: getattr(tracking, k))
+    largest = getattr(tracking, name)
+    if largest <= TRACKING_WEIGHT_RATIO_MAX * tracking.force:
+        return
+    decades = f"the Riccati gains hold only within {math.log10(TRACKING_WEIGHT_RATIO_MAX):.0f} decades"
+    if name in given and "force" not in given:
+        raise ck.fail(f"tracking.{name}", f"must be at most {TRACKING_WEIGHT_RATIO_MAX:g} x tracking.force "
+                                          f"({tracking.force:g}), got {largest:g}: {decades}")
+    raise ck.fail("tracking.force", f"must be at least {1 / TRACKING_WEIGHT_RATIO_MAX:g} x the largest tracking "
+                                    f"weight (tracking.{name} = {largest:g}), got {tracking.force:g}: {decades}")
 
 
 def _weights(ck: FieldChecker, value: Any, section: str, cls: type) -> Any:
