@@ -25,6 +25,7 @@ from __future__ import annotations
 import difflib
 import json
 import os
+import sys
 import traceback
 from pathlib import Path
 from typing import Any, Callable, Optional, Sequence
@@ -80,6 +81,36 @@ class _Command(TyperCommand):
 class _Group(TyperGroup):
     def get_params(self, ctx: Any) -> list[Any]:
         return _flags_without_type(super().get_params(ctx))
+
+    def main(self, args: Sequence[str] | None = None, prog_name: str | None = None, complete_var: str | None = None,
+             standalone_mode: bool = True, **extra: Any) -> Any:
+        """As typer's, but a usage error (an unknown option, a value that does not parse, a missing argument) is
+        one line on stderr, ``error: ...``, like every other bad input, with its exit code (2); typer draws a
+        usage box of five lines. With no command at all the help is shown, as before."""
+        if not standalone_mode:
+            return super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        argv = list(sys.argv[1:] if args is None else args)
+        try:
+            rv = super().main(argv, prog_name, complete_var, standalone_mode=False, **extra)
+        except typer.Abort:
+            typer.echo("error: interrupted", err=True)
+            sys.exit(130)
+        except Exception as exc:
+            # The parser's errors: click's ClickException, vendored by typer from 0.2x on (and then also a
+            # TyperException), imported from click before: matched by name to hold for both.
+            if not any(c.__name__ == "ClickException" for c in type(exc).__mro__):
+                raise
+            if type(exc).__name__ == "NoArgsIsHelpError":     # the help is its message (rich: already printed)
+                exc.show()
+                sys.exit(exc.exit_code)
+            ctx = getattr(exc, "ctx", None)
+            msg = f"{exc.format_message()} (see '{ctx.command_path if ctx else 'jumpcli'} --help')"
+            code = int(getattr(exc, "exit_code", 2))
+            typer.echo(f"error: {msg}", err=True)
+            if "--json" in argv:
+                typer.echo(json.dumps({"status": "bad_input", "error": msg, "exit_code": code}))
+            sys.exit(code)
+        sys.exit(rv if isinstance(rv, int) else 0)
 
 
 app = typer.Typer(cls=_Group, add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,

@@ -231,3 +231,12 @@ def test_track_to_an_existing_folder_is_refused_before_simulating(tmp_path: Path
     plan_path = save_plan(bundled_plans["forward_jump"], tmp_path / "runs" / "forward_jump" / "plan.npz")
     (plan_path.parent / "track-vboc.npz").mkdir()
     _one_line(runner.invoke(app, ["track", str(plan_path.parent)]), 2, r"track-vboc\.npz: is a folder")
+
+
+def test_a_noise_below_its_floor_is_refused() -> None:
+    """--noise-com-pos-m 1e-300 squared underflows to 0, which left the COM filter singular (exit 1): refused."""
+    from jumpcli.run.track import NOISE_STD_MIN, TrackOptions
+
+    with pytest.raises(InputError, match=r"noise_com_pos_m: expected 0 \(no noise\) or at least 1e-12"):
+        TrackOptions(noise_com_pos_m=1e-300)
+    assert TrackOptions(noise_com_vel_mps=NOISE_STD_MIN).noise_com_vel_mps == NOISE_STD_MIN

@@ -100,3 +100,19 @@ def test_python_m_jumpcli_is_the_same_command(tmp_path) -> None:
     run = subprocess.run([sys.executable, "-m", "jumpcli", "--help"], capture_output=True, text=True,
                          cwd=tmp_path, timeout=120)
     assert run.returncode == 0 and "Usage: jumpcli " in run.stdout
+
+
+@pytest.mark.parametrize("args,line", [
+    (["track", "--max-iter", "1.5"], "error: Invalid value for '--max-iter': '1.5' is not a valid int range. "
+                                     "(see 'jumpcli track --help')"),
+    (["plan"], "error: Missing argument 'motion'. (see 'jumpcli plan --help')"),
+    (["nosuch"], "error: No such command 'nosuch'. (see 'jumpcli --help')"),
+    (["plan", "x", "--nosuch"], "error: No such option: --nosuch (see 'jumpcli plan --help')"),
+])
+def test_usage_errors_are_one_line_and_exit_2(tmp_path, args: list[str], line: str) -> None:
+    """The parser's own errors (a value that does not parse, a missing argument, an unknown command or option)
+    are one line on stderr like every other bad input, not typer's five-line box; exit 2."""
+    run = subprocess.run([sys.executable, "-m", "jumpcli", *args], capture_output=True, text=True, cwd=tmp_path,
+                         timeout=120)
+    assert run.returncode == 2 and run.stderr.strip() == line, (run.returncode, run.stderr)
+    assert run.stdout == ""

@@ -150,6 +150,12 @@ def _bad(option: str, problem: str, value: Any) -> InputError:
     return InputError(f"track option {option}: {problem}, got {value!r}")
 
 
+# A noise's standard deviation, if not 0, is at least this (in its unit: m, rad, m/s, rad/s): below it the
+# noise is under the rounding of the state it perturbs, and its variance (below 1e-308 from 1e-154 on)
+# underflows to 0, which left the COM filter's innovation covariance singular (--noise-com-pos-m 1e-300).
+NOISE_STD_MIN: float = 1e-12
+
+
 def _number(name: str, value: Any, lo: float, hi: float, *, lo_open: bool = False, unit: str = "") -> float:
     return check_range(name, value, lo, hi, _bad, lo_open=lo_open, unit=unit)
 
@@ -237,7 +243,10 @@ class TrackOptions:
         set_("state_delay_ticks", int(delay))
         for name, hi in (("noise_com_pos_m", 0.1), ("noise_rot_rad", 0.5), ("noise_com_vel_mps", 1.0),
                          ("noise_omega_radps", 5.0), ("noise_foot_pos_m", 0.1)):
-            set_(name, _number(name, getattr(self, name), 0.0, hi))
+            std = _number(name, getattr(self, name), 0.0, hi)
+            if 0.0 < std < NOISE_STD_MIN:
+                raise _bad(name, f"expected 0 (no noise) or at least {NOISE_STD_MIN:g}", std)
+            set_(name, std)
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
             raise _bad("seed", "expected a whole number >= 0", self.seed)
         set_("seed", int(self.seed))
