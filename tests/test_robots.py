@@ -263,6 +263,35 @@ def test_bad_robot_files_are_refused_with_exit_2(tmp_path: Path, edits: dict, dr
     assert not out.exists()
 
 
+@pytest.mark.parametrize("old, new, pattern", [
+    ('<body name="RL_hip" pos="-0.1881 0.04675 0">', '<body name="RL_hip" pos="nan 0.04675 0">',
+     r"mjcf: go1\.xml: pos of body 'RL_hip' is not finite \(\[nan, 0\.04675, 0\.0\]\)"),
+    ('damping="2" armature="0.01"', 'damping="2" armature="-1"',
+     r"mjcf: go1\.xml: armature of joint '\w+' is negative \(\[-1\.0\]\)"),
+    ('diaginertia="0.00478717 0.00460903 0.000709268"', 'diaginertia="0.5 0.00460903 0.000709268"',
+     r"mjcf: MuJoCo could not compile .*go1\.xml: Error: inertia must satisfy A \+ B >= C.*; Element name 'FR_thigh'"),
+], ids=["nan-pos", "negative-armature", "inertia"])
+def test_bad_mjcf_numbers_are_one_line_and_exit_2(tmp_path: Path, old: str, new: str, pattern: str) -> None:
+    """A NaN MuJoCo compiles (printing its own warning), a negative armature it takes and then diverges on, an
+    inertia it refuses over two lines: each is one line on stderr naming the robot file and the element, exit 2,
+    before anything is planned (a subprocess: MuJoCo's own warnings go to the process's stderr)."""
+    import subprocess
+    import sys
+
+    robot = _robot_copy(tmp_path)
+    xml = (tmp_path / "go1.xml").read_text()
+    assert old in xml
+    (tmp_path / "go1.xml").write_text(xml.replace(old, new, 1))
+    out = tmp_path / "plan.npz"
+    run = subprocess.run([sys.executable, "-m", "jumpcli", "plan", "spin180", "--robot", str(robot), "-o", str(out)],
+                         capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    assert run.returncode == 2, run.stderr
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and str(robot) in lines[0], run.stderr
+    assert __import__("re").search(pattern, lines[0]), lines[0]
+    assert not out.exists()
+
+
 def test_a_motion_names_its_robot_relative_to_itself(tmp_path: Path) -> None:
     """``robot:`` in a motion file is a bundled name or a robot file beside it; a bad one is exit 2 naming the key."""
     folder = tmp_path / "mine"

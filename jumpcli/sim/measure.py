@@ -16,7 +16,7 @@ import numpy as np
 
 from jumpcli import cache
 from jumpcli.constants import N_FEET
-from jumpcli.errors import InputError
+from jumpcli.errors import InputError, SimulationError
 from jumpcli.robots.params import RobotParams, params_from_record, params_record
 from jumpcli.robots.description import RobotDescription, default_robot
 from jumpcli.plan.terrain import Terrain
@@ -234,10 +234,16 @@ def measure_robot(robot: RobotDescription | None = None) -> RobotParams:
     import mujoco
 
     from jumpcli.sim.ids import RobotIds, composite_inertia_world, contact_points_world
-    from jumpcli.sim.scene import DEFAULT_FRICTION_MU, build_scene_xml, compile_scene_xml, trunk_collision_box_m
+    from jumpcli.sim.scene import (DEFAULT_FRICTION_MU, build_scene_xml, check_model_numbers, compile_scene_xml,
+                                   one_line, trunk_collision_box_m)
 
     desc = robot or default_robot()
-    model = compile_scene_xml(build_scene_xml(Terrain(), DEFAULT_FRICTION_MU, robot=desc))
+    try:
+        model = compile_scene_xml(build_scene_xml(Terrain(), DEFAULT_FRICTION_MU, robot=desc))
+    except SimulationError as exc:   # on flat ground with no terrain: the robot's MJCF is what MuJoCo refused
+        raise InputError(f"{desc.source}: mjcf: MuJoCo could not compile {desc.mjcf_path}: "
+                         f"{one_line(exc.__cause__ or exc)}") from None
+    check_model_numbers(model, desc)
     ids = RobotIds.resolve(model, desc)
     legs = leg_geometry(model, ids)
     data = mujoco.MjData(model)

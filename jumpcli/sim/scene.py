@@ -5,6 +5,7 @@ from __future__ import annotations
 import html
 import math
 import xml.etree.ElementTree as ET
+from collections import deque
 from dataclasses import dataclass
 
 import mujoco
@@ -119,13 +120,61 @@ def _scaled_numbers(text: str, factor: float) -> str:
     return " ".join(_exact(float(v) * factor) for v in text.split())
 
 
+# MuJoCo's warnings (a NaN in an MJCF, an unstable simulation) go here instead of its own printf to stderr,
+# which would add lines to the one-line errors: a simulation's failure is read from its warning counters
+# (jumpcli.sim.simulation), a bad model from its numbers (check_model_numbers).
+MUJOCO_WARNINGS: deque[str] = deque(maxlen=20)
+mujoco.set_mju_user_warning(MUJOCO_WARNINGS.append)
+
+
+def one_line(exc: BaseException) -> str:
+    """A MuJoCo compiler message (an error, then the element and line) as one line."""
+    return "; ".join(ln.strip() for ln in str(exc).splitlines() if ln.strip())
+
+
 def robot_model(robot: RobotDescription | None = None) -> mujoco.MjModel:
     """The robot's MJCF compiled from its file, as authored (includes and asset files found beside it)."""
     desc = robot or default_robot()
     try:
         return mujoco.MjModel.from_xml_path(str(desc.mjcf_path))
     except ValueError as exc:
-        raise InputError(f"{desc.source}: mjcf: MuJoCo could not compile {desc.mjcf_path}: {exc}") from None
+        raise InputError(f"{desc.source}: mjcf: MuJoCo could not compile {desc.mjcf_path}: {one_line(exc)}") from None
+
+
+# The model's numbers that must be finite, by the kind of element they belong to; those of them that MuJoCo
+# takes negative though the simulation then diverges (a negative armature makes the mass matrix indefinite).
+_FINITE_FIELDS: tuple[tuple[str, mujoco.mjtObj], ...] = (
+    ("body_pos", mujoco.mjtObj.mjOBJ_BODY), ("body_quat", mujoco.mjtObj.mjOBJ_BODY),
+    ("body_ipos", mujoco.mjtObj.mjOBJ_BODY), ("body_iquat", mujoco.mjtObj.mjOBJ_BODY),
+    ("body_mass", mujoco.mjtObj.mjOBJ_BODY), ("body_inertia", mujoco.mjtObj.mjOBJ_BODY),
+    ("geom_size", mujoco.mjtObj.mjOBJ_GEOM), ("geom_pos", mujoco.mjtObj.mjOBJ_GEOM),
+    ("jnt_range", mujoco.mjtObj.mjOBJ_JOINT), ("dof_armature", mujoco.mjtObj.mjOBJ_DOF),
+    ("dof_damping", mujoco.mjtObj.mjOBJ_DOF), ("dof_frictionloss", mujoco.mjtObj.mjOBJ_DOF),
+    ("actuator_forcerange", mujoco.mjtObj.mjOBJ_ACTUATOR), ("actuator_ctrlrange", mujoco.mjtObj.mjOBJ_ACTUATOR),
+    ("actuator_gear", mujoco.mjtObj.mjOBJ_ACTUATOR), ("key_qpos", mujoco.mjtObj.mjOBJ_KEY),
+)
+_NON_NEGATIVE_FIELDS: tuple[str, ...] = ("dof_armature", "dof_damping", "dof_frictionloss")
+
+
+def check_model_numbers(model: mujoco.MjModel, desc: RobotDescription) -> None:
+    """InputError naming the robot file, its MJCF and the first element whose number is not finite, or whose
+    armature, damping or friction loss is negative (MuJoCo compiles both; the simulation then diverges)."""
+    for field_name, obj in _FINITE_FIELDS:
+        values = np.asarray(getattr(model, field_name)).reshape(getattr(model, field_name).shape[0], -1)
+        if values.size == 0:
+            continue
+        bad_row = np.flatnonzero(~np.isfinite(values).all(axis=1))
+        why = "is not finite"
+        if not bad_row.size and field_name in _NON_NEGATIVE_FIELDS:
+            bad_row, why = np.flatnonzero((values < 0).any(axis=1)), "is negative"
+        if bad_row.size:
+            i = int(bad_row[0])
+            owner = i if obj != mujoco.mjtObj.mjOBJ_DOF else int(model.dof_jntid[i])
+            kind = "joint" if obj == mujoco.mjtObj.mjOBJ_DOF else obj.name[6:].lower()
+            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT if obj == mujoco.mjtObj.mjOBJ_DOF else obj,
+                                     owner) or f"#{owner}"
+            raise InputError(f"{desc.source}: mjcf: {desc.mjcf_path.name}: {field_name.split('_', 1)[1]} of {kind} "
+                             f"'{name}' {why} ({values[i].tolist()})")
 
 
 def _swap_servos(root: ET.Element, desc: RobotDescription, authored: mujoco.MjModel) -> None:
@@ -283,7 +332,7 @@ def compile_scene_xml(xml: str) -> mujoco.MjModel:
     try:
         return mujoco.MjModel.from_xml_string(xml)
     except ValueError as exc:
-        raise SimulationError(f"MuJoCo could not compile the scene: {exc}") from exc
+        raise SimulationError(f"MuJoCo could not compile the scene: {one_line(exc)}") from exc
 
 
 def load_scene(terrain: Terrain, friction_mu: float, variant: RobotVariant = NOMINAL_ROBOT, *,
