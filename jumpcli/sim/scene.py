@@ -154,11 +154,18 @@ _FINITE_FIELDS: tuple[tuple[str, mujoco.mjtObj], ...] = (
     ("actuator_gear", mujoco.mjtObj.mjOBJ_ACTUATOR), ("key_qpos", mujoco.mjtObj.mjOBJ_KEY),
 )
 _NON_NEGATIVE_FIELDS: tuple[str, ...] = ("dof_armature", "dof_damping", "dof_frictionloss")
+# Bounds on magnitudes no legged robot comes near (a 100 m limb, a 10 t body): beyond them the robot's
+# measurement overflows (a 1e308 m geom made the leg Jacobians' products inf: exit 1, OverflowError).
+_MAGNITUDE_MAX: dict[str, tuple[float, str]] = {
+    "body_pos": (100.0, "m"), "body_ipos": (100.0, "m"), "geom_size": (100.0, "m"), "geom_pos": (100.0, "m"),
+    "body_mass": (1e4, "kg"), "body_inertia": (1e4, "kg m^2"),
+}
 
 
 def check_model_numbers(model: mujoco.MjModel, desc: RobotDescription) -> None:
-    """InputError naming the robot file, its MJCF and the first element whose number is not finite, or whose
-    armature, damping or friction loss is negative (MuJoCo compiles both; the simulation then diverges)."""
+    """InputError naming the robot file, its MJCF and the first element whose number is not finite, whose
+    armature, damping or friction loss is negative (MuJoCo compiles both; the simulation then diverges), or
+    whose length, mass or inertia is beyond :data:`_MAGNITUDE_MAX`."""
     for field_name, obj in _FINITE_FIELDS:
         values = np.asarray(getattr(model, field_name)).reshape(getattr(model, field_name).shape[0], -1)
         if values.size == 0:
@@ -167,6 +174,9 @@ def check_model_numbers(model: mujoco.MjModel, desc: RobotDescription) -> None:
         why = "is not finite"
         if not bad_row.size and field_name in _NON_NEGATIVE_FIELDS:
             bad_row, why = np.flatnonzero((values < 0).any(axis=1)), "is negative"
+        if not bad_row.size and field_name in _MAGNITUDE_MAX:
+            top, unit = _MAGNITUDE_MAX[field_name]
+            bad_row, why = np.flatnonzero((np.abs(values) > top).any(axis=1)), f"is beyond {top:g} {unit}"
         if bad_row.size:
             i = int(bad_row[0])
             owner = i if obj != mujoco.mjtObj.mjOBJ_DOF else int(model.dof_jntid[i])
