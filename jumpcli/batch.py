@@ -184,7 +184,8 @@ def load_sweep(path: Path, controllers: Sequence[str] | None = None, robot: str 
             motions.append((str(mdata.get("name", Path(msrc).stem)), msrc, mdata))
     else:
         msrc, base = motion_data(top["base"], "base")
-        vary = ck.mapping(top.get("vary"), "vary", tuple(top.get("vary", {}) or {}))
+        raw_vary = top.get("vary")
+        vary = ck.mapping(raw_vary, "vary", tuple(raw_vary) if isinstance(raw_vary, dict) else ())
         axes: list[tuple[str, list]] = []
         for key, values in vary.items():
             if not isinstance(values, list) or not values:
