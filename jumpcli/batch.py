@@ -149,6 +149,7 @@ def load_sweep(path: Path, controllers: Sequence[str] | None = None, robot: str 
     top = ck.mapping(data, "", _SWEEP_KEYS)
     # The name names the results file runs/batch/<name>.jsonl; without one, the file's stem does.
     name = check_name(ck, top["name"], "name") if "name" in top else check_name(ck, path.stem, "name (the file's)")
+    ck.text(top.get("description"), "description")
     if ("base" in top) == ("motions" in top):
         raise ck.fail("base", "give either `base` (a motion to vary) or `motions` (a list of motion files)")
     here = path.parent

@@ -62,6 +62,14 @@ class FieldChecker:
             raise self.fail(field_name, f"expected a non-empty string, got {kind(value)}")
         return value.strip()
 
+    def text(self, value: Any, field_name: str) -> str:
+        """Free text (a description): absent is "", a number is kept as text, anything else is refused."""
+        if value is None:
+            return ""
+        if isinstance(value, (str, int, float)) and not isinstance(value, bool):
+            return str(value)
+        raise self.fail(field_name, f"expected text, got {kind(value)}")
+
     def vector(self, value: Any, field_name: str, sizes: tuple[int, ...], unit: str = "",
                limit: float | None = None) -> tuple[float, ...]:
         """A list of one of ``sizes`` numbers, each finite and (``limit``) within [-limit, limit]."""

@@ -46,6 +46,7 @@ BAD = [
     ("unknown vary key", "name: s\nbase: spin180\nvary:\n  rotaton.angle_deg: [1]\n", r"vary\.rotaton\.angle_deg: unknown key"),
     ("unknown track option", "name: s\nbase: spin180\nvary:\n  track.frction: [1]\n", r"vary\.track\.frction: unknown track option"),
     ("unknown controller", "name: s\nbase: spin180\ncontrollers: [lqr]\n", r"controllers: unknown controller 'lqr'"),
+    ("description not text", "name: s\ndescription: {a: 1}\nbase: spin180\n", r"description: expected text, got a mapping"),
     ("vary not a mapping", "name: s\nbase: spin180\nvary: -1\n", r"vary: expected a mapping, got int -1"),
     ("no base", "name: s\n", r"base: give either"),
     ("bad base", "name: s\nbase: nosuchmotion\n", r"s\.yaml: base: nosuchmotion: no such motion file"),

@@ -424,13 +424,7 @@ def motion_from_dict(data: Any, source: str = "<memory>", text: str = "", robot:
     name = check_name(ck, top["name"], "name")
     desc = _motion_robot(ck, top, robot)
     params = robot_params(desc)
-    description = top.get("description")
-    if description is None:
-        description = ""
-    elif isinstance(description, (str, int, float)) and not isinstance(description, bool):
-        description = str(description)
-    else:
-        raise ck.fail("description", f"expected text, got {_kind(description)}")
+    description = ck.text(top.get("description"), "description")
 
     gait = top.get("gait", "stand")
     if gait not in GAITS:

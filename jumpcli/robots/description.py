@@ -226,9 +226,7 @@ def _load(path: Path) -> RobotDescription:
     if not (all(ch.isalnum() or ch in "-_." for ch in name) and name[0].isalnum() and len(name) <= NAME_MAX):
         raise ck.fail("name", f"use letters, digits, '-', '_' or '.', starting with a letter or digit, "
                               f"at most {NAME_MAX} characters, got {name!r}")
-    description = top.get("description") or ""
-    if not isinstance(description, str):
-        raise ck.fail("description", f"expected text, got {description!r}")
+    description = ck.text(top.get("description"), "description")
     mjcf_rel = ck.string(top.get("mjcf"), "mjcf")
     mjcf = (path.parent / mjcf_rel).resolve()
     if not mjcf.is_file():
