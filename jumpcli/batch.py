@@ -508,7 +508,7 @@ def read_results(path: Path) -> list[dict[str, Any]]:
                     continue                     # a torn last line
                 try:
                     rows.append({k: json.loads(v) if v != "" else None for k, v in raw.items()})
-                except json.JSONDecodeError:
+                except (json.JSONDecodeError, RecursionError):
                     continue
             return rows
     rows = []
@@ -517,7 +517,7 @@ def read_results(path: Path) -> list[dict[str, Any]]:
             continue
         try:
             rows.append(json.loads(line))
-        except json.JSONDecodeError:
+        except (json.JSONDecodeError, RecursionError):    # torn, or nested past the recursion limit: no row
             continue
     return rows
 

@@ -137,7 +137,7 @@ def load_entry(kind: str, key: str) -> Any | None:
         return None
     try:
         record = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+    except (OSError, ValueError, RecursionError):
         return None
     if not isinstance(record, dict) or record.get("key") != key or "value" not in record:
         return None
@@ -166,7 +166,7 @@ def load_blob(kind: str, key: str) -> tuple[Any, bytes] | None:
         data = path.read_bytes()
         end = data.index(b"\n")
         header = json.loads(data[:end].decode("utf-8"))
-    except (OSError, ValueError):
+    except (OSError, ValueError, RecursionError):
         return None
     payload = data[end + 1:]
     if (not isinstance(header, dict) or header.get("key") != key or header.get("size") != len(payload)

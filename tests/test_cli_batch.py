@@ -141,3 +141,10 @@ def test_figure_is_a_png(batch_run, tmp_path: Path) -> None:
     assert fig.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and fig.stat().st_size > 10_000
     result = runner.invoke(app, ["batch", str(sweep), "-o", str(out), "--resume", "--figure", str(tmp_path / "f.svg")])
     assert result.exit_code == 2 and "--figure must end in .png" in result.stderr
+
+
+def test_a_results_line_nested_past_the_recursion_limit_is_no_row(tmp_path: Path) -> None:
+    """A line of 100 000 nested objects is skipped like a torn one (it was exit 1, RecursionError, in compare)."""
+    path = tmp_path / "r.jsonl"
+    path.write_text('{"case_id": "a", "success": true}\n' + '{"a":' * 100_000 + "1" + "}" * 100_000 + "\n")
+    assert read_results(path) == [{"case_id": "a", "success": True}]

@@ -164,6 +164,7 @@ def _plan_edits(arrays: Arrays) -> dict[str, Arrays]:
         "no header": drop("header"),
         "header not JSON": {**a, "header": np.array("{not json")},
         "header a JSON list": {**a, "header": np.array("[1, 2]")},
+        "header nested too deep": {**a, "header": np.array('{"a":' * 100_000 + "1" + "}" * 100_000)},
         "header a 2-D array": {**a, "header": np.array([["{}"]])},
         "header a number array": {**a, "header": np.zeros(3)},
         "motion a number": _with_header(a, lambda h: h.update(motion=3)),

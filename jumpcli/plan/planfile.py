@@ -165,6 +165,8 @@ def json_header(arrays: dict[str, np.ndarray], where: str) -> dict[str, Any]:
         header = json.loads(str(raw))
     except ValueError as exc:
         raise PlanFileError(f"{where}: header: not valid JSON ({exc})") from None
+    except RecursionError:        # nested past Python's recursion limit: no header of ours is
+        raise PlanFileError(f"{where}: header: not a jumpcli header (JSON nested too deep)") from None
     if not isinstance(header, dict):
         raise PlanFileError(f"{where}: header: expected a JSON object, got {type(header).__name__}")
     return header
