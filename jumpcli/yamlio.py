@@ -3,7 +3,7 @@
 The loader is PyYAML's safe loader with four changes, each against a way a small file
 could do harm or be misread:
 
-* **Size budget.** Aliases let a few hundred bytes describe a document of a billion
+* **Size budget.** A file is read only up to :data:`MAX_FILE_BYTES`. Aliases let a few hundred bytes describe a document of a billion
   nodes (the "billion laughs"): PyYAML builds it shared, but anything that walks it
   (``str()``, a dump) expands it. The composer counts every node as if aliases were
   expanded and refuses a document above :data:`MAX_EXPANDED_NODES`; an alias to an
@@ -38,6 +38,10 @@ from jumpcli.errors import InputError
 MAX_EXPANDED_NODES: int = 50_000
 # The deepest bundled file nests 4 levels (terrain.platforms[].x).
 MAX_DEPTH: int = 64
+# The largest bundled file (the generalisation sweep, 61 motions written in place) is 10.6 KB; a sweep's
+# thousands of cases come from its vary lists. 1 MiB reads and composes in about a second; a 60 MB
+# description took 46 s and a list of 3 million numbers 3 minutes before the node budget refused it.
+MAX_FILE_BYTES: int = 1024 * 1024
 
 # YAML 1.2 core schema (https://yaml.org/spec/1.2.2/#1032-tag-resolution), plus "_" between digits as PyYAML
 # allowed (1_000).
@@ -72,6 +76,7 @@ class _Loader(yaml.SafeLoader):
         self._expanded: dict[int, int] = {}   # id(node) -> its node count with aliases expanded
         self._open_anchors: set[str] = set()  # anchors of the nodes being composed (enclosing ones)
         self._depth = 0
+        self._composed = 0                    # nodes composed so far, aliases not expanded
 
     def compose_node(self, parent: Node | None, index: Any) -> Node:
         event = self.peek_event()
@@ -80,6 +85,9 @@ class _Loader(yaml.SafeLoader):
                 raise ComposerError(None, None, f"*{event.anchor} refers to an enclosing node (a recursive "
                                                 f"document)", event.start_mark)
             return super().compose_node(parent, index)
+        self._composed += 1
+        if self._composed > MAX_EXPANDED_NODES:   # counted as they come: a long list is refused before it is built
+            raise ComposerError(None, None, f"has more than {MAX_EXPANDED_NODES} nodes", event.start_mark)
         self._depth += 1
         if self._depth > MAX_DEPTH:
             raise ComposerError(None, None, f"nested deeper than {MAX_DEPTH} levels", event.start_mark)
@@ -138,7 +146,12 @@ def read_yaml(path: Path) -> tuple[Any, str]:
         InputError: the file is missing, unreadable, not UTF-8, or not valid YAML.
     """
     try:
-        text = path.read_text(encoding="utf-8")
+        with path.open("rb") as fh:
+            raw = fh.read(MAX_FILE_BYTES + 1)     # never more: a device or a huge file is refused as fast
+        if len(raw) > MAX_FILE_BYTES:
+            raise InputError(f"{path}: larger than {MAX_FILE_BYTES // 1024} KiB, the most a motion, sweep or robot "
+                             f"file may be")
+        text = raw.decode("utf-8")
     except FileNotFoundError:
         raise InputError(f"{path}: no such file") from None
     except IsADirectoryError:

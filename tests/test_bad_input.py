@@ -79,6 +79,15 @@ def test_an_alias_bomb_is_refused_without_expanding_it(tmp_path: Path, where: st
     assert not (tmp_path / "p.npz").exists()
 
 
+def test_huge_files_and_long_lists_are_refused_in_a_moment(tmp_path: Path, no_work) -> None:
+    """A 2 MiB description is refused by its size before it is read whole (it planned, after 46 s for 60 MB);
+    a list of 60 000 numbers by the node count as it is composed (3 million took 3 minutes)."""
+    big = _motion(tmp_path, "name: x\ndescription: " + "a" * (2 * 1024 * 1024) + "\n")
+    _one_line(runner.invoke(app, ["plan", str(big)]), 2, r"m\.yaml: larger than 1024 KiB, the most a motion")
+    long = _motion(tmp_path, "name: x\nweights: [" + ", ".join(["1"] * 60_000) + "]\n")
+    _one_line(runner.invoke(app, ["plan", str(long)]), 2, r"malformed YAML: has more than 50000 nodes")
+
+
 def test_aliases_within_the_budget_still_work() -> None:
     """An anchor used a few times (a shared terrain box) loads as before."""
     data = yamlio.parse_yaml("a: &box {x: [0, 1], height: 0.1}\nb: [*box, *box]\n", "t.yaml")
