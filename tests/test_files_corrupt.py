@@ -12,6 +12,7 @@ import pytest
 from typer.testing import CliRunner
 
 from jumpcli.cli import app
+from jumpcli.errors import PlanFileError
 from jumpcli.plan.planfile import load_plan, plan_to_arrays, save_plan
 from jumpcli.run.rollout import load_rollout, save_rollout
 
@@ -112,6 +113,19 @@ def test_damaged_bytes_exit_5(tmp_path: Path, good: dict[str, Path], kind: str) 
     with npy.open("wb") as fh:
         np.save(fh, np.zeros(3))
     assert "not an .npz archive" in _assert_refused(_report(npy), npy)
+
+
+@pytest.mark.parametrize("kind", ["plan", "rollout"])
+def test_a_file_unpacking_past_the_budget_is_refused_before_reading(monkeypatch: pytest.MonkeyPatch,
+                                                                     good: dict[str, Path], kind: str) -> None:
+    """The members' declared sizes are summed before any is read: a 2 MB file of zeros unpacking to 1.6 GB took
+    16 s and 1.6 GB before its shape was refused. With the budget below this good file's size it is refused."""
+    from jumpcli.plan import planfile
+
+    monkeypatch.setattr(planfile, "MAX_UNPACKED_BYTES", 2**20)
+    monkeypatch.setattr(np, "load", lambda *a, **k: pytest.fail("read before the size check"))
+    with pytest.raises(PlanFileError, match=r"its arrays unpack to \d+ MiB, more than the 1 MiB"):
+        planfile.peek_header(good[kind])
 
 
 @pytest.mark.parametrize("kind", ["plan", "rollout"])

@@ -130,6 +130,12 @@ def save_plan(plan: Plan, path: Path, planning: dict[str, Any] | None = None) ->
 
 # --------------------------------------------------------------------------- reading and checking
 
+# A plan or rollout file's arrays unpacked: about 2 MB for a static jump, tens of MB for the longest takeoff
+# the motion checks allow; a member past the sum is a decompression bomb (a 2 MB file of zeros that unpacked
+# to 1.6 GB took 16 s before its shape was refused).
+MAX_UNPACKED_BYTES: int = 256 * 2**20
+
+
 def _read_npz(path: Path) -> dict[str, np.ndarray]:
     """Every array of the ``.npz`` at ``path``, read now (numpy reads members lazily: a corrupt
     member would otherwise fail wherever it is first used).
@@ -143,6 +149,16 @@ def _read_npz(path: Path) -> dict[str, np.ndarray]:
         raise PlanFileError(f"{path}: not a jumpcli file (empty)")
     if not zipfile.is_zipfile(path):
         raise PlanFileError(f"{path}: not a jumpcli file (not an .npz archive)")
+    try:
+        # Each member unpacks to at most its declared size (zipfile stops there): the sum bounds the memory
+        # and time a file can take before any array is read (zeros compress a thousandfold).
+        with zipfile.ZipFile(path) as zf:
+            unpacked = sum(info.file_size for info in zf.infolist())
+    except Exception as exc:  # noqa: BLE001 - a damaged central directory
+        raise PlanFileError(f"{path}: corrupt file ({type(exc).__name__}: {exc})") from None
+    if unpacked > MAX_UNPACKED_BYTES:
+        raise PlanFileError(f"{path}: not a jumpcli file (its arrays unpack to {unpacked / 2**20:.0f} MiB, more "
+                            f"than the {MAX_UNPACKED_BYTES // 2**20} MiB a plan or rollout file holds)")
     try:
         with np.load(path, allow_pickle=False) as npz:
             return {name: npz[name] for name in npz.files}
