@@ -124,6 +124,37 @@ def test_the_spin_starts_as_late_as_half_the_feet_torque_allows(robot) -> None:
     assert resolve(own, robot)[0].rotation.onset == 0.2 and "rotation.onset" not in _chosen(own, robot)
 
 
+def test_a_go1_flip_takes_the_latest_onset_within_the_whole_feet_torque(robot) -> None:
+    """On the Go1 no push leaves a flip's spin-up half the stance feet's torque at a liftoff spin its landing
+    stops (its best onset needs 0.65 of it): the flip is planned with the latest onset within all of it, which the
+    capacity allows (it already carries the push), and the choice says so. The Mini Cheetah's flip keeps half."""
+    from jumpcli.robots.description import resolve_robot
+    from jumpcli.sim.measure import robot_params
+
+    text = "name: bf\nrotation: {axis: pitch, angle_deg: -360}"
+    desc = resolve_robot("go1")
+    go1 = robot_params(desc)
+    spec = motion_from_text(text, robot=desc)
+    chosen, choices = resolve(spec, go1)
+    rule = {c.key: c.rule for c in choices}["rotation.onset"]
+    ref = build_reference(chosen, go1)
+    K, dt = chosen.takeoff.intervals, chosen.takeoff.dt_s
+    k0 = int(round(chosen.rotation.onset * K))
+    alpha = (ref.x_ref[-1, 10] - ref.x_ref[k0, 10]) / ((K - k0) * dt)
+    force = np.where(ref.contacts.any(axis=1), ref.f_ref_world_n[..., 2].sum(axis=1), 0.0)
+    cap = torque_capacity_nm(np.array([0.0, 1.0, 0.0]), force[k0:], ref.contacts.sum(axis=1)[k0:], go1,
+                             chosen.physics.f_max_n, chosen.physics.mu)
+    share = go1.inertia_body_kgm2[1, 1] * abs(alpha) / cap.min()
+    assert 0.5 < share <= 1.0 + 1e-9 and "none does at this push" in rule
+    # A later onset would need more than all of it.
+    later = dataclasses.replace(chosen, rotation=dataclasses.replace(chosen.rotation, onset=(k0 + 1) / K))
+    ref_l = build_reference(later, go1)
+    alpha_l = (ref_l.x_ref[-1, 10] - ref_l.x_ref[k0 + 1, 10]) / ((K - k0 - 1) * dt)
+    assert go1.inertia_body_kgm2[1, 1] * abs(alpha_l) > cap[1:].min()
+    mc_rule = {c.key: c.rule for c in resolve(motion_from_text(text), robot)[1]}["rotation.onset"]
+    assert "none does" not in mc_rule
+
+
 def test_explicit_keys_win(robot) -> None:
     """A push given in the file is used as given, and not reported as a choice."""
     spec = motion_from_text("name: p\nlanding: {target: [0.4, 0]}\nreference: {gamma: 0.52}")

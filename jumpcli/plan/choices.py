@@ -42,7 +42,15 @@ constant angular acceleration still needs at most half the torque the stance fee
 give about the axis while they push (:func:`torque_capacity_nm` at the reference's
 vertical force): the less the trunk turns while the feet are down, the less the legs
 lag behind it (with the feet planted the trunk turns ahead of the robot as a whole) and
-the closer the liftoff is to the plan's; half, because the same feet carry the push.
+the closer the liftoff is to the plan's. Half is a margin, kept where some onset leaves
+it: the capacity already carries the reference's push (it shifts that force from one side
+to the other), so where no onset leaves half, the latest onset within the whole capacity
+(:data:`SPIN_TORQUE_FRACTIONS`) is still a spin-up the feet can give at every interval.
+A flip on the Go1 is such a motion: its four feet's bound is 5.4 times its weight (the Mini
+Cheetah's 6.4), so a push's flight is shorter and its spin faster, and only pushes from 0.775
+up lift off at a spin its landing stops; these near f_max by liftoff, where the feet have
+little force left to shift, and their best onset needs 0.65 of the capacity or more (the Mini
+Cheetah's flip 0.40).
 
 No ``gamma`` that meets all four (or a landing spot that leaves the feet on an edge):
 :class:`jumpcli.errors.InfeasibleError`, naming the limit that binds.
@@ -72,8 +80,9 @@ CLEARANCE_M: float = 0.04
 # A landing foot keeps its sphere on the landing patch with this much of the tracker's landing
 # error to spare, m (the bundled motions land within 2-5 cm of their targets).
 LANDING_EDGE_MARGIN_M: float = 0.02
-# Fraction of the stance feet's torque the spin-up may use (the rest carries the push).
-SPIN_TORQUE_FRACTION: float = 0.5
+# Fractions of the stance feet's torque the spin-up may use, tried in turn for each push: half where an onset
+# leaves that margin, else the whole (torque_capacity_nm already carries the push: the half is a margin, not the push).
+SPIN_TORQUE_FRACTIONS: tuple[float, ...] = (0.5, 1.0)
 # The tilt a landing may turn past level while it stops the spin: half the upright criterion.
 LANDING_SPIN_TILT_FRACTION: float = 1.0
 # Flight samples for the clearance check.
@@ -202,6 +211,27 @@ def _rotation_profile(theta_total: float, K: int, dt: float, k0: int, flight_s: 
     n = K - k0
     alpha = theta_total / (dt * dt * n * (n - 1) / 2.0 + n * dt * flight_s)
     return alpha, alpha * n * dt, alpha * dt * dt * n * (n - 1) / 2.0
+
+
+def _latest_onset(theta_total: float, K: int, dt: float, flight_s: float, I_axis: float, cap_from: np.ndarray,
+                  k0_range: Any, onset_fixed: bool) -> tuple[tuple[int, float] | None, float]:
+    """The latest onset in ``k0_range`` (latest first) whose reference spin-up (``I_axis`` kg m^2 times its constant
+    angular acceleration) needs at most the first of :data:`SPIN_TORQUE_FRACTIONS` of the stance feet's least torque
+    from it to liftoff (``cap_from`` (K,), N m) that some onset meets; the first onset if ``onset_fixed``.
+
+    Returns:
+        ((knot, liftoff rate rad/s) or None if no onset is within the whole capacity, the share of the
+        capacity the chosen onset's spin-up needs, or the least share of any onset if none is chosen).
+    """
+    onsets = []                              # (knot, torque needed N m, capacity N m, liftoff rate rad/s)
+    for k0 in k0_range:
+        alpha, w_lo, _ = _rotation_profile(theta_total, K, dt, k0, flight_s)
+        onsets.append((k0, I_axis * abs(alpha), float(cap_from[k0]), w_lo))
+    for fraction in ((math.inf,) if onset_fixed else SPIN_TORQUE_FRACTIONS):
+        for k0, need, cap, w_lo in onsets:
+            if need <= fraction * cap:
+                return (k0, w_lo), need / max(cap, 1e-12)
+    return None, min(need / max(cap, 1e-12) for _, need, cap, _ in onsets)
 
 
 def _footprint_offsets(robot: RobotParams, yaw: float | np.ndarray) -> np.ndarray:
@@ -505,21 +535,17 @@ def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[Mo
                 why.append(f"the COM travels {travel:.2f} m while the feet are down, beyond the legs' "
                            f"{reach_h:.2f} m of horizontal reach")
         onset = spec.rotation.onset
+        share = 0.0                  # the chosen onset's share of the stance feet's torque
         if abs(theta) > 1e-9:
             k0_fixed = min(int(round(spec.rotation.onset * K)), K - 1)
             k0_range = [k0_fixed] if onset_fixed else range(min(int(round(ONSET_MAX * K)), K - 2), -1, -1)
-            chosen = None
             # The least capacity from each interval to liftoff (the capacity is per interval: one evaluation
             # serves every onset tried).
             cap_from = np.minimum.accumulate(torque_capacity_nm(axis, force, n_down, robot, f_max, mu)[::-1])[::-1]
-            for k0 in k0_range:
-                alpha, w_lo, _ = _rotation_profile(theta, K, dt, k0, T_f)
-                if onset_fixed or I_axis * abs(alpha) <= SPIN_TORQUE_FRACTION * float(cap_from[k0]):
-                    chosen = (k0, w_lo)
-                    break
+            chosen, share = _latest_onset(theta, K, dt, T_f, I_axis, cap_from, k0_range, onset_fixed)
             if chosen is None:
-                why.append(f"the stance feet cannot build up the spin (it needs more than "
-                           f"{SPIN_TORQUE_FRACTION:g} of their torque even from the takeoff's start)")
+                why.append(f"the stance feet cannot build up the spin (from its best onset it needs {share:.2f} x "
+                           f"their torque)")
             else:
                 onset = chosen[0] / K
                 if abs(chosen[1]) > spin_max and not gamma_fixed:
@@ -553,7 +579,9 @@ def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[Mo
         if abs(theta) > 1e-9 and not onset_fixed:
             new_rot = dataclasses.replace(spec.rotation, onset=onset)
             choices.append(Choice("rotation.onset", float(onset),
-                                  "the latest onset whose spin-up needs at most half the stance feet's torque"))
+                                  "the latest onset whose spin-up needs at most half the stance feet's torque"
+                                  + ("" if share <= SPIN_TORQUE_FRACTIONS[0] else
+                                     f"; none does at this push: the latest within all of it ({share:.2f})")))
         return _remember(dataclasses.replace(spec, reference=new_ref, rotation=new_rot), robot, start,
                          tuple(choices))
     least = failures[0] if failures else "no push fits"
