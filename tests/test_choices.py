@@ -70,7 +70,7 @@ def test_push_rises_until_the_flight_falls_onto_a_platform(robot) -> None:
     # reference's flight, or in the one from the liftoff the legs reach: liftoff_within_reach).
     import dataclasses
 
-    from jumpcli.plan.choices import GAMMA_STEP, flight_clearance_problem, liftoff_within_reach
+    from jumpcli.plan.choices import GAMMA_STEP, flight_clearance_problem, liftoff_within_reach, stance_footholds_xy_m
 
     lower = dataclasses.replace(chosen, reference=dataclasses.replace(chosen.reference, gamma=gamma - GAMMA_STEP))
     try:
@@ -78,12 +78,13 @@ def test_push_rises_until_the_flight_falls_onto_a_platform(robot) -> None:
     except InfeasibleError:
         return
     apex_lower = r.liftoff_pos_m[2] + r.liftoff_vel_mps[2] ** 2 / (2 * GRAVITY_MPS2)
+    footholds = stance_footholds_xy_m(lower, r.feet0_world_m)
     clips = flight_clearance_problem(lower, robot, r.liftoff_pos_m, r.liftoff_vel_mps, r.flight_time_s,
-                                     r.x0[:2], r.target_com_world_m[:2])
+                                     r.x0[:2], r.target_com_world_m[:2], footholds)
     feet0 = np.array([r.x0[0], r.x0[1], 0.0])                      # the start's ground under the COM
     reachable = liftoff_within_reach(r.liftoff_pos_m, r.liftoff_vel_mps, r.flight_time_s, feet0, robot,
                                      r.target_com_world_m[:2], z_td)
-    clips = clips or flight_clearance_problem(lower, robot, *reachable, r.x0[:2], r.target_com_world_m[:2])
+    clips = clips or flight_clearance_problem(lower, robot, *reachable, r.x0[:2], r.target_com_world_m[:2], footholds)
     assert apex_lower < z_td + landing_fall_m() or clips is not None
 
 
@@ -206,10 +207,33 @@ def test_a_jump_onto_a_table_takes_the_push_its_reachable_liftoff_clears(robot, 
                                 float(ref.target_com_world_m[2]))[2] == 0.3
 
 
+def test_a_climb_counts_the_feet_from_where_they_stood(robot) -> None:
+    """Onto a 14 cm box 9 cm ahead of the front feet: from a stand the feet leave the ground where they stood
+    and swing under the hips as the flight tucks them; counted under the hips from liftoff on, the front feet
+    were over the box's edge at ground height at every push (refused), though the tracked climb clears it."""
+    from jumpcli.plan.choices import flight_clearance_problem, liftoff_within_reach, stance_footholds_xy_m
+
+    spec = motion_from_text("name: up\nlanding: {target: [0.61, 0]}\n"
+                            "terrain: {platforms: [{name: box, x: [0.28, 1.28], y: [-0.6, 0.6], height: 0.14}]}")
+    chosen = resolve(spec, robot)[0]
+    ref = build_reference(chosen, robot)
+    footholds = stance_footholds_xy_m(chosen, ref.feet0_world_m)
+    np.testing.assert_array_equal(footholds, ref.feet0_world_m[:, :2])
+    feet0 = np.array([ref.x0[0], ref.x0[1], 0.0])
+    reachable = liftoff_within_reach(ref.liftoff_pos_m, ref.liftoff_vel_mps, ref.flight_time_s, feet0, robot,
+                                     ref.target_com_world_m[:2], float(ref.target_com_world_m[2]))
+    ends = (ref.x0[:2], ref.target_com_world_m[:2])
+    assert flight_clearance_problem(chosen, robot, *reachable, *ends, footholds) is None
+    assert "too low over platform 'box'" in flight_clearance_problem(chosen, robot, *reachable, *ends)
+    trot = motion_from_text("name: t\ngait: trot\ninitial: {speed: 1.0}\nobstacle: {kind: none, distance: 3.0}\n"
+                            "landing: {target: [1.0, 0]}")
+    assert stance_footholds_xy_m(trot, np.zeros((4, 2))) is None         # a gait's footholds move
+
+
 def test_a_hurdle_in_the_way_raises_the_push(robot) -> None:
     """The same jump with a 10 cm hurdle under its path gets a stronger push than on flat ground, and the
     plan's own flight clears the hurdle (feet tucked over it) with the margin."""
-    from jumpcli.plan.choices import CLEARANCE_M, flight_clearance_problem
+    from jumpcli.plan.choices import CLEARANCE_M, flight_clearance_problem, stance_footholds_xy_m
 
     flat = motion_from_text("name: f\nlanding: {target: [0.7, 0]}")
     hurdle = motion_from_text("name: h\nlanding: {target: [0.7, 0]}\n"
@@ -219,7 +243,8 @@ def test_a_hurdle_in_the_way_raises_the_push(robot) -> None:
     assert plan.spec.reference.gamma > g_flat
     pr = plan.prediction
     assert flight_clearance_problem(plan.spec, robot, pr.liftoff_com_pos_m, pr.liftoff_com_vel_mps, pr.flight_time_s,
-                                    plan.X[0, :2], plan.target_landing_m[:2]) is None
+                                    plan.X[0, :2], plan.target_landing_m[:2],
+                                    stance_footholds_xy_m(plan.spec, plan.reference.feet0_world_m)) is None
     assert CLEARANCE_M > 0
 
 

@@ -23,7 +23,8 @@ reference takeoff and flight
 1. **fall onto the landing**: the apex is at least :func:`landing_fall_m` above the
    touchdown COM height (the legs need that long to take their landing pose);
 2. **clear the terrain**: no foot (hanging ``com_height_stand`` below the COM under its
-   hip, the pose the flight holds) passes through a platform, a hurdle or a gap's far
+   hip, the pose the flight holds; from a stand, swinging there from where it stood as the
+   flight tucks it) passes through a platform, a hurdle or a gap's far
    side on the way (the box the robot takes off from while rising, and the one it lands
    on at touchdown, excepted), with :data:`CLEARANCE_M` to spare; from a stand, also from the liftoff
    the legs reach (:func:`liftoff_within_reach`);
@@ -278,14 +279,30 @@ def _flight_tuck(robot: RobotParams) -> tuple[float, float]:
     return float(tuning.flight_tuck_s), float(tuning.flight_edge_tuck_height_m)
 
 
+def stance_footholds_xy_m(spec: MotionSpec, feet0_xy_m: np.ndarray) -> np.ndarray | None:
+    """Where the feet leave the ground, world xy (4, 2): their start ``feet0_xy_m`` (4, 2) if every foot is down
+    from the takeoff's start until it lifts off for good (a takeoff from a stand: the feet stay where they are);
+    None if a foot is put down again (a running gait's footholds move)."""
+    c = np.asarray(spec.contacts, dtype=bool)
+    if not c[0].all() or (c[1:] & ~c[:-1]).any():
+        return None
+    return np.asarray(feet0_xy_m, dtype=float)[:, :2]
+
+
 def flight_clearance_problem(spec: MotionSpec, robot: RobotParams, p_lo: np.ndarray, v_lo: np.ndarray,
-                             flight_s: float, start_xy: np.ndarray, land_xy: np.ndarray) -> str | None:
+                             flight_s: float, start_xy: np.ndarray, land_xy: np.ndarray,
+                             footholds_xy_m: np.ndarray | None = None) -> str | None:
     """Where the feet of a ballistic flight pass through the terrain, as a phrase; None if they clear it.
 
     The flight from the liftoff COM ``p_lo`` (3,) at ``v_lo`` (3,) m/s for ``flight_s`` s, world
     frame, the feet held under the hips ``com_height_stand`` below the COM (the flight pose),
     turning with the motion's yaw, or pulled in to the flight's tuck over a box higher than
-    the landing spot. Every box the feet pass over must be cleared by
+    the landing spot. With ``footholds_xy_m`` (4, 2), where the feet leave the ground
+    (:func:`stance_footholds_xy_m`), they swing from there to under the hips in the time the
+    flight PD takes to pull a leg in (``TrackTuning.flight_tuck_s``), as the tuck; without, they
+    are under the hips from liftoff on (a foot that left the ground behind its hip, where a stand
+    takeoff's do, would be counted ahead of where it is: over a box edge the robot stood in
+    front of). Every box the feet pass over must be cleared by
     :data:`CLEARANCE_M` (the box grown by the foot's radius and as much again: the legs swing
     a few cm about their pose), but the one the robot takes off from while it rises and the
     one it lands on once all four feet are over it.
@@ -314,6 +331,10 @@ def flight_clearance_problem(spec: MotionSpec, robot: RobotParams, p_lo: np.ndar
     com[:, 2] += -0.5 * GRAVITY_MPS2 * t * t
     rising = v_lo[2] - GRAVITY_MPS2 * t > 0.0
     feet = com[:, None, :2] + _footprint_offsets(robot, yaw_total * t / max(T_f, 1e-9))
+    if footholds_xy_m is not None:
+        swing = np.minimum(t / tuck_s, 1.0)[:, None, None]
+        held = np.asarray(footholds_xy_m, dtype=float)[None, :, :2]
+        feet = held + swing * (feet - held)
     short = np.full((t.size, len(terrain.boxes)), np.nan)       # how far too low the feet pass over a box, m
     for j, b in enumerate(terrain.boxes):
         higher = b.top_z_m > z_land_ground + 0.01
@@ -507,6 +528,8 @@ def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[Mo
     hip_h0 = float(p0[2]) - z_g0 + float(np.mean(robot.hip_pos_body_m[:, 2]))
     reach_h = math.sqrt(max(float(np.min(robot.leg_reach_max_m)) ** 2 - hip_h0 ** 2, 0.0))
     feet0 = np.array([p0[0], p0[1], z_g0])        # from a stand, the feet's point under the COM (the liftoff's reach)
+    # Where the feet leave the ground (build_reference's start feet: under the level hips, or the measured ones).
+    footholds = stance_footholds_xy_m(spec, start.feet_m if start is not None else p0[:2] + robot.hip_pos_body_m[:, :2])
     failures: list[str] = []
     for g in range(len(gammas)):
         gamma = float(gammas[g])
@@ -554,7 +577,8 @@ def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[Mo
         # The reference's flight and, from a stand, the one from the liftoff the legs reach (liftoff_within_reach: the
         # optimised flight's near neighbour, which raise_push_for_clearance tests after the solve: a push whose
         # reachable flight fails would be solved twice).
-        clear = None if why else flight_clearance_problem(spec, robot, cand.p_lo[g], cand.v_lo[g], T_f, start_xy, land_xy)
+        clear = None if why else flight_clearance_problem(spec, robot, cand.p_lo[g], cand.v_lo[g], T_f, start_xy, land_xy,
+                                                          footholds)
         # From a stand only. A running takeoff's reference also lifts off far above the legs' reach (g014_run_hurdle's
         # at 0.47 m, its optimised one at 0.26 m, the hips l_max from its last stance's feet), but its optimised liftoff
         # is not the reachable point towards the reference's: it is further forward, lower and steeper (at push 0.4:
@@ -563,7 +587,7 @@ def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[Mo
         if not why and clear is None and fixed_feet:
             clear = flight_clearance_problem(
                 spec, robot, *liftoff_within_reach(cand.p_lo[g], cand.v_lo[g], T_f, feet0, robot, land_xy, z_td),
-                start_xy, land_xy)
+                start_xy, land_xy, footholds)
         if clear and not gamma_fixed:
             why.append(clear)
         if why and not gamma_fixed:
@@ -626,7 +650,7 @@ def raise_push_for_clearance(plan: Any, robot: RobotParams) -> tuple[MotionSpec,
     start_xy = np.asarray(plan.X[0, :2], dtype=float)
     land_xy = np.asarray(plan.target_landing_m[:2], dtype=float)
     problem = flight_clearance_problem(spec, robot, pr.liftoff_com_pos_m, pr.liftoff_com_vel_mps, pr.flight_time_s,
-                                       start_xy, land_xy)
+                                       start_xy, land_xy, stance_footholds_xy_m(spec, plan.reference.feet0_world_m))
     if problem is None or "reference.gamma" in spec.given:
         return None
     gamma = round(spec.reference.gamma + GAMMA_STEP, 9)
