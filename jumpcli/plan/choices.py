@@ -23,7 +23,8 @@ reference takeoff and flight
 1. **fall onto the landing**: the apex is at least :func:`landing_fall_m` above the
    touchdown COM height (the legs need that long to take their landing pose);
 2. **clear the terrain**: no foot (hanging ``com_height_stand`` below the COM under its
-   hip, the pose the flight holds) passes through a platform, a hurdle or a gap's far
+   hip, the pose the flight holds; from a stand, swinging there from where it stood as the
+   flight tucks it) passes through a platform, a hurdle or a gap's far
    side on the way (the box the robot takes off from while rising, and the one it lands
    on at touchdown, excepted), with :data:`CLEARANCE_M` to spare; from a stand, also from the liftoff
    the legs reach (:func:`liftoff_within_reach`);
@@ -42,7 +43,15 @@ constant angular acceleration still needs at most half the torque the stance fee
 give about the axis while they push (:func:`torque_capacity_nm` at the reference's
 vertical force): the less the trunk turns while the feet are down, the less the legs
 lag behind it (with the feet planted the trunk turns ahead of the robot as a whole) and
-the closer the liftoff is to the plan's; half, because the same feet carry the push.
+the closer the liftoff is to the plan's. Half is a margin, kept where some onset leaves
+it: the capacity already carries the reference's push (it shifts that force from one side
+to the other), so where no onset leaves half, the latest onset within the whole capacity
+(:data:`SPIN_TORQUE_FRACTIONS`) is still a spin-up the feet can give at every interval.
+A flip on the Go1 is such a motion: its four feet's bound is 5.4 times its weight (the Mini
+Cheetah's 6.4), so a push's flight is shorter and its spin faster, and only pushes from 0.775
+up lift off at a spin its landing stops; these near f_max by liftoff, where the feet have
+little force left to shift, and their best onset needs 0.65 of the capacity or more (the Mini
+Cheetah's flip 0.40).
 
 No ``gamma`` that meets all four (or a landing spot that leaves the feet on an edge):
 :class:`jumpcli.errors.InfeasibleError`, naming the limit that binds.
@@ -72,8 +81,9 @@ CLEARANCE_M: float = 0.04
 # A landing foot keeps its sphere on the landing patch with this much of the tracker's landing
 # error to spare, m (the bundled motions land within 2-5 cm of their targets).
 LANDING_EDGE_MARGIN_M: float = 0.02
-# Fraction of the stance feet's torque the spin-up may use (the rest carries the push).
-SPIN_TORQUE_FRACTION: float = 0.5
+# Fractions of the stance feet's torque the spin-up may use, tried in turn for each push: half where an onset
+# leaves that margin, else the whole (torque_capacity_nm already carries the push: the half is a margin, not the push).
+SPIN_TORQUE_FRACTIONS: tuple[float, ...] = (0.5, 1.0)
 # The tilt a landing may turn past level while it stops the spin: half the upright criterion.
 LANDING_SPIN_TILT_FRACTION: float = 1.0
 # Flight samples for the clearance check.
@@ -204,6 +214,27 @@ def _rotation_profile(theta_total: float, K: int, dt: float, k0: int, flight_s: 
     return alpha, alpha * n * dt, alpha * dt * dt * n * (n - 1) / 2.0
 
 
+def _latest_onset(theta_total: float, K: int, dt: float, flight_s: float, I_axis: float, cap_from: np.ndarray,
+                  k0_range: Any, onset_fixed: bool) -> tuple[tuple[int, float] | None, float]:
+    """The latest onset in ``k0_range`` (latest first) whose reference spin-up (``I_axis`` kg m^2 times its constant
+    angular acceleration) needs at most the first of :data:`SPIN_TORQUE_FRACTIONS` of the stance feet's least torque
+    from it to liftoff (``cap_from`` (K,), N m) that some onset meets; the first onset if ``onset_fixed``.
+
+    Returns:
+        ((knot, liftoff rate rad/s) or None if no onset is within the whole capacity, the share of the
+        capacity the chosen onset's spin-up needs, or the least share of any onset if none is chosen).
+    """
+    onsets = []                              # (knot, torque needed N m, capacity N m, liftoff rate rad/s)
+    for k0 in k0_range:
+        alpha, w_lo, _ = _rotation_profile(theta_total, K, dt, k0, flight_s)
+        onsets.append((k0, I_axis * abs(alpha), float(cap_from[k0]), w_lo))
+    for fraction in ((math.inf,) if onset_fixed else SPIN_TORQUE_FRACTIONS):
+        for k0, need, cap, w_lo in onsets:
+            if need <= fraction * cap:
+                return (k0, w_lo), need / max(cap, 1e-12)
+    return None, min(need / max(cap, 1e-12) for _, need, cap, _ in onsets)
+
+
 def _footprint_offsets(robot: RobotParams, yaw: float | np.ndarray) -> np.ndarray:
     """(..., 4, 2) feet under the hips relative to the COM, world xy, for a trunk at ``yaw`` (...,; level)."""
     yaw = np.asarray(yaw, dtype=float)[..., None]
@@ -248,14 +279,30 @@ def _flight_tuck(robot: RobotParams) -> tuple[float, float]:
     return float(tuning.flight_tuck_s), float(tuning.flight_edge_tuck_height_m)
 
 
+def stance_footholds_xy_m(spec: MotionSpec, feet0_xy_m: np.ndarray) -> np.ndarray | None:
+    """Where the feet leave the ground, world xy (4, 2): their start ``feet0_xy_m`` (4, 2) if every foot is down
+    from the takeoff's start until it lifts off for good (a takeoff from a stand: the feet stay where they are);
+    None if a foot is put down again (a running gait's footholds move)."""
+    c = np.asarray(spec.contacts, dtype=bool)
+    if not c[0].all() or (c[1:] & ~c[:-1]).any():
+        return None
+    return np.asarray(feet0_xy_m, dtype=float)[:, :2]
+
+
 def flight_clearance_problem(spec: MotionSpec, robot: RobotParams, p_lo: np.ndarray, v_lo: np.ndarray,
-                             flight_s: float, start_xy: np.ndarray, land_xy: np.ndarray) -> str | None:
+                             flight_s: float, start_xy: np.ndarray, land_xy: np.ndarray,
+                             footholds_xy_m: np.ndarray | None = None) -> str | None:
     """Where the feet of a ballistic flight pass through the terrain, as a phrase; None if they clear it.
 
     The flight from the liftoff COM ``p_lo`` (3,) at ``v_lo`` (3,) m/s for ``flight_s`` s, world
     frame, the feet held under the hips ``com_height_stand`` below the COM (the flight pose),
     turning with the motion's yaw, or pulled in to the flight's tuck over a box higher than
-    the landing spot. Every box the feet pass over must be cleared by
+    the landing spot. With ``footholds_xy_m`` (4, 2), where the feet leave the ground
+    (:func:`stance_footholds_xy_m`), they swing from there to under the hips in the time the
+    flight PD takes to pull a leg in (``TrackTuning.flight_tuck_s``), as the tuck; without, they
+    are under the hips from liftoff on (a foot that left the ground behind its hip, where a stand
+    takeoff's do, would be counted ahead of where it is: over a box edge the robot stood in
+    front of). Every box the feet pass over must be cleared by
     :data:`CLEARANCE_M` (the box grown by the foot's radius and as much again: the legs swing
     a few cm about their pose), but the one the robot takes off from while it rises and the
     one it lands on once all four feet are over it.
@@ -284,6 +331,10 @@ def flight_clearance_problem(spec: MotionSpec, robot: RobotParams, p_lo: np.ndar
     com[:, 2] += -0.5 * GRAVITY_MPS2 * t * t
     rising = v_lo[2] - GRAVITY_MPS2 * t > 0.0
     feet = com[:, None, :2] + _footprint_offsets(robot, yaw_total * t / max(T_f, 1e-9))
+    if footholds_xy_m is not None:
+        swing = np.minimum(t / tuck_s, 1.0)[:, None, None]
+        held = np.asarray(footholds_xy_m, dtype=float)[None, :, :2]
+        feet = held + swing * (feet - held)
     short = np.full((t.size, len(terrain.boxes)), np.nan)       # how far too low the feet pass over a box, m
     for j, b in enumerate(terrain.boxes):
         higher = b.top_z_m > z_land_ground + 0.01
@@ -477,6 +528,8 @@ def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[Mo
     hip_h0 = float(p0[2]) - z_g0 + float(np.mean(robot.hip_pos_body_m[:, 2]))
     reach_h = math.sqrt(max(float(np.min(robot.leg_reach_max_m)) ** 2 - hip_h0 ** 2, 0.0))
     feet0 = np.array([p0[0], p0[1], z_g0])        # from a stand, the feet's point under the COM (the liftoff's reach)
+    # Where the feet leave the ground (build_reference's start feet: under the level hips, or the measured ones).
+    footholds = stance_footholds_xy_m(spec, start.feet_m if start is not None else p0[:2] + robot.hip_pos_body_m[:, :2])
     failures: list[str] = []
     for g in range(len(gammas)):
         gamma = float(gammas[g])
@@ -505,21 +558,17 @@ def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[Mo
                 why.append(f"the COM travels {travel:.2f} m while the feet are down, beyond the legs' "
                            f"{reach_h:.2f} m of horizontal reach")
         onset = spec.rotation.onset
+        share = 0.0                  # the chosen onset's share of the stance feet's torque
         if abs(theta) > 1e-9:
             k0_fixed = min(int(round(spec.rotation.onset * K)), K - 1)
             k0_range = [k0_fixed] if onset_fixed else range(min(int(round(ONSET_MAX * K)), K - 2), -1, -1)
-            chosen = None
             # The least capacity from each interval to liftoff (the capacity is per interval: one evaluation
             # serves every onset tried).
             cap_from = np.minimum.accumulate(torque_capacity_nm(axis, force, n_down, robot, f_max, mu)[::-1])[::-1]
-            for k0 in k0_range:
-                alpha, w_lo, _ = _rotation_profile(theta, K, dt, k0, T_f)
-                if onset_fixed or I_axis * abs(alpha) <= SPIN_TORQUE_FRACTION * float(cap_from[k0]):
-                    chosen = (k0, w_lo)
-                    break
+            chosen, share = _latest_onset(theta, K, dt, T_f, I_axis, cap_from, k0_range, onset_fixed)
             if chosen is None:
-                why.append(f"the stance feet cannot build up the spin (it needs more than "
-                           f"{SPIN_TORQUE_FRACTION:g} of their torque even from the takeoff's start)")
+                why.append(f"the stance feet cannot build up the spin (from its best onset it needs {share:.2f} x "
+                           f"their torque)")
             else:
                 onset = chosen[0] / K
                 if abs(chosen[1]) > spin_max and not gamma_fixed:
@@ -528,7 +577,8 @@ def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[Mo
         # The reference's flight and, from a stand, the one from the liftoff the legs reach (liftoff_within_reach: the
         # optimised flight's near neighbour, which raise_push_for_clearance tests after the solve: a push whose
         # reachable flight fails would be solved twice).
-        clear = None if why else flight_clearance_problem(spec, robot, cand.p_lo[g], cand.v_lo[g], T_f, start_xy, land_xy)
+        clear = None if why else flight_clearance_problem(spec, robot, cand.p_lo[g], cand.v_lo[g], T_f, start_xy, land_xy,
+                                                          footholds)
         # From a stand only. A running takeoff's reference also lifts off far above the legs' reach (g014_run_hurdle's
         # at 0.47 m, its optimised one at 0.26 m, the hips l_max from its last stance's feet), but its optimised liftoff
         # is not the reachable point towards the reference's: it is further forward, lower and steeper (at push 0.4:
@@ -537,7 +587,7 @@ def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[Mo
         if not why and clear is None and fixed_feet:
             clear = flight_clearance_problem(
                 spec, robot, *liftoff_within_reach(cand.p_lo[g], cand.v_lo[g], T_f, feet0, robot, land_xy, z_td),
-                start_xy, land_xy)
+                start_xy, land_xy, footholds)
         if clear and not gamma_fixed:
             why.append(clear)
         if why and not gamma_fixed:
@@ -553,7 +603,9 @@ def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[Mo
         if abs(theta) > 1e-9 and not onset_fixed:
             new_rot = dataclasses.replace(spec.rotation, onset=onset)
             choices.append(Choice("rotation.onset", float(onset),
-                                  "the latest onset whose spin-up needs at most half the stance feet's torque"))
+                                  "the latest onset whose spin-up needs at most half the stance feet's torque"
+                                  + ("" if share <= SPIN_TORQUE_FRACTIONS[0] else
+                                     f"; none does at this push: the latest within all of it ({share:.2f})")))
         return _remember(dataclasses.replace(spec, reference=new_ref, rotation=new_rot), robot, start,
                          tuple(choices))
     least = failures[0] if failures else "no push fits"
@@ -598,7 +650,7 @@ def raise_push_for_clearance(plan: Any, robot: RobotParams) -> tuple[MotionSpec,
     start_xy = np.asarray(plan.X[0, :2], dtype=float)
     land_xy = np.asarray(plan.target_landing_m[:2], dtype=float)
     problem = flight_clearance_problem(spec, robot, pr.liftoff_com_pos_m, pr.liftoff_com_vel_mps, pr.flight_time_s,
-                                       start_xy, land_xy)
+                                       start_xy, land_xy, stance_footholds_xy_m(spec, plan.reference.feet0_world_m))
     if problem is None or "reference.gamma" in spec.given:
         return None
     gamma = round(spec.reference.gamma + GAMMA_STEP, 9)
