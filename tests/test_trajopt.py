@@ -214,7 +214,9 @@ def test_a_solve_stopped_at_the_acceptable_level_is_the_strict_optimum(robot):
     from jumpcli.plan.trajopt import solver_options
 
     prob, spec, ref = _built("bound_platform", robot)
-    accepted = prob.solve(ref, spec)
+    # The footholds the reference guesses, held (foothold_guess given): the knee check would guess them again from
+    # each solution, each stop then solving a problem of its own.
+    accepted = prob.solve(ref, spec, foothold_guess={})
     opts = solver_options("fatrop", prob.solver.stats().get("iter_count", 0) + 300)
     for key in ("tol_acceptable", "acceptable_iter"):
         del opts["fatrop"][key]
@@ -222,7 +224,7 @@ def test_a_solve_stopped_at_the_acceptable_level_is_the_strict_optimum(robot):
     built = prob.solver
     try:
         prob.solver = ca.nlpsol("strict", "fatrop", built.oracle(), opts)
-        strict = prob.solve(ref, spec)
+        strict = prob.solve(ref, spec, foothold_guess={})
     finally:
         prob.solver = built
     assert accepted.success and strict.success and strict.status == "Solve_Succeeded"

@@ -135,6 +135,25 @@ class TrajOptSolution:
     solver: str
 
 
+def knee_clear_offset_m(robot: RobotParams, foot: int, hip_height_m: float) -> float:
+    """How far (m) foot ``foot`` may stand from under its hip, toward the side its knee does not point, with the
+    hip ``hip_height_m`` above the ground under the foot and the knee joint no lower than that ground (inf: any).
+
+    In the leg's plane (thigh ``l1``, shank ``l2`` to the foot sphere's centre, ``r`` above the ground): the knee
+    is at the ground's height when it is ``sqrt(l1^2 - H^2)`` from under the hip on its own side and the shank
+    rises the sphere's radius to the foot centre, the foot ``sqrt(l2^2 - r^2) - sqrt(l1^2 - H^2)`` past the hip on
+    the other side; a foot further out folds the knee lower (a Go1's hind foot 0.18 m ahead of a hip 0.14 m up
+    puts its knee 5 cm under the ground, and the shank strikes it as the leg swings there).
+    """
+    l1 = float(robot.thigh_length_m[foot])
+    l2 = float(robot.shank_length_m[foot])
+    r = float(robot.foot_radius_m)
+    H = float(hip_height_m)
+    if H >= l1:
+        return math.inf
+    return math.sqrt(max(l2 * l2 - r * r, 0.0)) - math.sqrt(l1 * l1 - H * H)
+
+
 def stance_segments(contacts: np.ndarray) -> tuple[StanceSegment, ...]:
     """Split a (K, 4) bool schedule into per-foot stance phases."""
     segs: list[StanceSegment] = []
@@ -776,14 +795,18 @@ class _Problem:
 
     def solve(self, ref: Reference, spec: MotionSpec, dt_s: np.ndarray | None = None,
               warm: TrajOptSolution | None = None, pin_footholds: bool = False,
-              torque_passes: int = TORQUE_PASSES, mass_scale: float = 1.0) -> TrajOptSolution:
+              torque_passes: int = TORQUE_PASSES, mass_scale: float = 1.0,
+              foothold_guess: dict[int, tuple[float, float]] | None = None) -> TrajOptSolution:
         """Solve about ``ref``. ``dt_s`` (K,): the intervals' lengths, s (required by, and only for, a problem
         built with ``dt`` None). ``warm``: start from this solution's states, forces and footholds (on the same
         intervals) instead of the reference's; ``pin_footholds``: hold the footholds of the stances still to come
         at ``warm``'s. ``torque_passes``: at most this many solves, the joint-torque bounds posed again at
         each one's solution while it needs more than they allow (1: posed once, at ``warm``'s poses if given).
         ``mass_scale``: the robot's mass as a multiple of the model's, in the dynamics (the forces' units, the
-        torque and force bounds stay the model's: the legs are the same)."""
+        torque and force bounds stay the model's: the legs are the same). ``foothold_guess``: the guess (x, y) of
+        these free stance phases' footholds (by phase index) instead of the reference's; given (even empty), the
+        solve is final, else a solution that folds a knee below the ground at a touchdown is solved again from
+        itself with those footholds guessed where the knee clears (:meth:`_knee_clear_footholds`)."""
         if not (math.isfinite(mass_scale) and mass_scale > 0.0):
             raise ValueError(f"mass_scale: expected a finite number > 0, got {mass_scale!r}")
         K, N = self.K, self.K + 1
@@ -801,6 +824,8 @@ class _Problem:
             else:
                 mid = (seg.k_start + seg.k_end - 1) // 2
                 fx, fy, _ = ref.feet_ref_world_m[mid, seg.foot]
+                if foothold_guess is not None and s_idx in foothold_guess:
+                    fx, fy = foothold_guess[s_idx]
                 zg, lo, hi = spec.terrain.foothold_region(float(fx), float(fy))
                 seg_pos[:, s_idx] = (fx, fy, zg)
                 sl = self.var_index[("foot", s_idx)]
@@ -889,11 +914,50 @@ class _Problem:
         if self.solver_name == "fatrop":
             status = ("Solve_Succeeded" if stats.get("success", False) else
                       "Solved_To_Acceptable_Level" if converged else f"fatrop return code {status}")
-        return TrajOptSolution(
+        solution = TrajOptSolution(
             X=X, forces_world_n=forces, feet_world_m=feet, status=status,
             success=converged, iterations=iterations,
             solve_time_ms=solve_ms, build_time_ms=build_ms, objective=float(sol["f"]), solver=self.solver_name,
         )
+        if converged and foothold_guess is None and not pin_footholds and self.robot.legs is not None:
+            # A foot guessed under its hip at mid-stance lands well ahead of it at touchdown; with the hip low (a
+            # bound's hind legs at the hips' floor) the knee folds below the ground there and the shank strikes it
+            # as the leg swings in. Such footholds are guessed back where the knee clears and solved again.
+            moved = self._knee_clear_footholds(X, wopt, seg_pos)
+            if moved:
+                again = self.solve(ref, spec, dt_s, warm=solution, torque_passes=torque_passes, mass_scale=mass_scale,
+                                   foothold_guess=moved)
+                if again.success:
+                    return dataclasses.replace(again, iterations=iterations + again.iterations,
+                                               solve_time_ms=solve_ms + again.solve_time_ms, build_time_ms=build_ms)
+        return solution
+
+    def _knee_clear_footholds(self, X: np.ndarray, wopt: np.ndarray,
+                              seg_pos: np.ndarray) -> dict[int, tuple[float, float]]:
+        """The free footholds of a solution (states ``X``, variables ``wopt``) whose knee its touchdown knot folds
+        below the ground, each moved back along the trunk's heading there to :func:`knee_clear_offset_m` from its
+        hip (at the solution's hip height); empty if none."""
+        R_sol = self._knot_rotations(X)
+        moved: dict[int, tuple[float, float]] = {}
+        for s_idx, seg in enumerate(self.segments):
+            if seg.fixed:
+                continue
+            k = seg.k_start
+            R = R_sol[k]
+            hip = X[k, 0:3] + R @ self.hip_body[seg.foot]
+            fx, fy = (float(v) for v in wopt[self.var_index[("foot", s_idx)]])
+            heading = np.array([R[0, 0], R[1, 0]])
+            norm = float(np.hypot(*heading))
+            if norm < 1e-9:
+                continue
+            heading /= norm
+            a_max = knee_clear_offset_m(self.robot, seg.foot, float(hip[2]) - float(seg_pos[2, s_idx]))
+            branch = float(self.robot.legs.knee_branch[seg.foot])
+            ahead = branch * float(heading @ (np.array([fx, fy]) - hip[0:2]))
+            if ahead > a_max:
+                back = branch * (ahead - a_max)
+                moved[s_idx] = (fx - back * float(heading[0]), fy - back * float(heading[1]))
+        return moved
 
 
 # fatrop (1.1.8) answers 1 both for a stop at its acceptable tolerance (tol_acceptable for acceptable_iter iterations)

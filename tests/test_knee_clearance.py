@@ -1,0 +1,61 @@
+"""A foothold the takeoff NLP plans for a leg that touches down keeps that leg's knee above the ground there
+(jumpcli.plan.trajopt.knee_clear_offset_m, and the re-solve in _Problem.solve that uses it)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from jumpcli.plan.motion import bundled_motions, motion_from_text
+from jumpcli.plan.planner import plan_motion
+from jumpcli.plan.trajopt import knee_clear_offset_m
+from jumpcli.robots.description import resolve_robot
+from jumpcli.sim.measure import robot_params
+
+
+def _knee_height_m(l1: float, l2: float, r: float, hip_height_m: float, ahead_m: float) -> float:
+    """The knee joint's height above the ground of a two-link leg in its plane, its hip ``hip_height_m`` up and its
+    foot sphere's centre (radius ``r`` on the ground) ``ahead_m`` ahead, the knee pointing backwards."""
+    dx, dz = ahead_m, r - hip_height_m              # hip to foot centre
+    d = math.hypot(dx, dz)
+    # The thigh turns from the hip-foot line toward the back by the law of cosines' angle.
+    turn = math.acos((l1 * l1 + d * d - l2 * l2) / (2.0 * l1 * d))
+    line = math.atan2(dz, dx)
+    return hip_height_m + l1 * math.sin(line - turn)
+
+
+@pytest.mark.parametrize("name", ["mini_cheetah", "go1"])
+def test_knee_clear_offset_puts_the_knee_on_the_ground(name: str) -> None:
+    """At the offset, the knee joint is at the ground's height; a centimetre further out it is below, one nearer
+    above; a hip as high as the thigh is long clears at any offset."""
+    robot = robot_params(resolve_robot(name))
+    l1, l2, r = float(robot.thigh_length_m[2]), float(robot.shank_length_m[2]), float(robot.foot_radius_m)
+    for hip_height in (0.12, 0.15, 0.18):
+        a = knee_clear_offset_m(robot, 2, hip_height)
+        assert _knee_height_m(l1, l2, r, hip_height, a) == pytest.approx(0.0, abs=1e-9)
+        assert _knee_height_m(l1, l2, r, hip_height, a + 0.01) < 0.0 < _knee_height_m(l1, l2, r, hip_height, a - 0.01)
+    assert knee_clear_offset_m(robot, 2, l1) == math.inf
+
+
+def test_go1_bound_touches_down_with_its_knees_above_the_ground() -> None:
+    """The Go1's bound onto a platform: guessed under the hind hips at mid-stance, the hind feet land 0.18 m ahead
+    of hips 0.14 m up and the knees fold 5 cm under the ground; the plan moves them back where the knees clear."""
+    spec = motion_from_text(bundled_motions()["bound_platform"].read_text() + "robot: go1\n", "bound_platform (go1)")
+    plan = plan_motion(spec)
+    robot = robot_params(spec.robot)
+    tr = plan.tracking
+    contacts = plan.reference.contacts
+    checked = 0
+    for k in range(1, contacts.shape[0]):
+        for i in np.flatnonzero(contacts[k] & ~contacts[k - 1]):
+            j = int(round(plan.t_knots_s[k] / tr.ctrl_dt_s))
+            R = tr.R[j]
+            hip = tr.com_pos_m[j] + R @ robot.hip_pos_body_m[i]
+            foot = plan.feet_m[k, i]
+            heading = R[0:2, 0] / np.linalg.norm(R[0:2, 0])
+            ahead = float(heading @ (foot[0:2] - hip[0:2]))
+            assert ahead <= knee_clear_offset_m(robot, int(i), float(hip[2] - foot[2])) + 1e-3, (k, int(i))
+            checked += 1
+    assert checked == 2
