@@ -362,7 +362,9 @@ def test_time_ticks_reports_finite_timings(plan: Plan) -> None:
 
 
 def test_vboc_error_state_is_the_linearize_one(plan: Plan) -> None:
-    """command()'s error state (precomputed plan part) equals linearize.error_state to the bit."""
+    """command()'s error state (precomputed plan part, compiled: jumpcli.control.kernels.vboc_qp_data) equals
+    linearize.error_state to rounding: the same formula, but the compiled R_d^T R and libm's atan2 round on their
+    own (numpy's 3 x 3 product and its SIMD arctan2 differ from them in the last bit in most and some cases)."""
     tr = plan.tracking
     ctrl = VBOCController(plan)
     rng = np.random.default_rng(8)
@@ -372,11 +374,11 @@ def test_vboc_error_state_is_the_linearize_one(plan: Plan) -> None:
         expected = error_state(st.com_pos_world_m, st.R_world_body, st.com_vel_world_mps, st.omega_body_radps,
                                st.foot_pos_world_m, tr.com_pos_m[k], tr.R[k], tr.com_vel_mps[k],
                                tr.omega_body_radps[k], tr.feet_m[k])
-        np.testing.assert_array_equal(cmd.error_state, expected)
+        np.testing.assert_allclose(cmd.error_state, expected, rtol=1e-13, atol=1e-15)
 
 
 def test_vboc_clipping_equals_numpy_clip(plan_with_swing: Plan) -> None:
-    """The float-arithmetic clip into U equals the np.clip formula to the bit, swing feet zero."""
+    """The compiled clip into U equals the np.clip formula to the bit, swing feet zero."""
     tr = plan_with_swing.tracking
     ctrl = VBOCController(plan_with_swing, settings=OSQP)
     rng = np.random.default_rng(9)
@@ -389,7 +391,7 @@ def test_vboc_clipping_equals_numpy_clip(plan_with_swing: Plan) -> None:
         lim = ctrl.mu * fz
         expected = np.stack([np.clip(f[:, 0], -lim, lim), np.clip(f[:, 1], -lim, lim), fz], axis=-1)
         expected = np.where(stance[:, None], expected, 0.0)
-        np.testing.assert_array_equal(ctrl._clip_to_cone(k, du.tolist(), stance.tolist()), expected)
+        np.testing.assert_array_equal(ctrl._clip(k, du, stance), expected)
 
 
 def test_vboc_extension_calls_equal_the_osqp_wrapper(plan_with_swing: Plan) -> None:

@@ -1,5 +1,5 @@
-"""The landing's balance (jumpcli.control.landing): its NNLS is scipy's, bit for bit, and its float arithmetic
-gives the wrench fit written with numpy (docs/method.md section 5, "Landing")."""
+"""The landing's balance (jumpcli.control.landing): its compiled NNLS gives scipy's answers and its compiled
+arithmetic the wrench fit written with numpy (docs/method.md section 5, "Landing")."""
 
 from __future__ import annotations
 
@@ -7,32 +7,36 @@ import math
 
 import numpy as np
 import pytest
-import scipy
 from scipy.optimize import nnls
 
 from jumpcli.constants import GRAVITY_MPS2, N_FEET
-from jumpcli.control import landing
-from jumpcli.control.landing import LandingBalance, nonnegative_least_squares
+from jumpcli.control import kernels
+from jumpcli.control.landing import LandingBalance
 from jumpcli.control.tuning import TrackTuning
 from jumpcli.plan import so3
 from jumpcli.sim.measure import robot_params
 from jumpcli.sim.simulation import MeasuredState
 
 
-def test_the_nnls_is_scipys_bit_for_bit() -> None:
-    """On landing-shaped problems (6 + 4n rows, 4n columns, a regulariser block) and on random ones, the same x;
-    through the C core on a scipy that has it."""
-    if tuple(int(v) for v in scipy.__version__.split(".")[:2]) >= (1, 16):
-        assert landing._nnls_core is not None
+def test_the_nnls_is_scipys_to_rounding() -> None:
+    """The compiled NNLS (jumpcli.control.kernels.nnls) on landing-shaped problems (6 + 4n rows, 4n columns, a
+    regulariser block) and on random ones, cold and warm started: scipy's x to rounding, the same active set (the same
+    zeros), and that set handed back for the next call."""
     rng = np.random.default_rng(3)
-    for trial in range(200):
+    for trial in range(400):
         n = 1 + trial % N_FEET
         A = rng.normal(size=(6 + 4 * n, 4 * n))
         if trial % 2:
             A[6:] = 0.1 * np.eye(4 * n)
         b = rng.normal(size=6 + 4 * n) * 100.0
-        x = nonnegative_least_squares(A, b, 50 * 4 * n)
-        assert np.array_equal(x, nnls(A, b, maxiter=50 * 4 * n)[0])
+        expected = nnls(A, b, maxiter=50 * 4 * n)[0]
+        # cold; from the answer's own positive set; from a random guess (a start it must drop or complete)
+        for guess in (np.zeros(4 * n, dtype=bool), expected > 0.0, rng.random(4 * n) < 0.5):
+            x, passive = np.empty(4 * n), guess.copy()
+            assert kernels.nnls(A, b, 50 * 4 * n, x, passive) == kernels.OK
+            np.testing.assert_array_equal(x == 0.0, expected == 0.0)
+            np.testing.assert_array_equal(passive, x > 0.0)
+            np.testing.assert_allclose(x, expected, rtol=1e-10, atol=1e-10 * np.abs(expected).max())
 
 
 def _reference_forces(balance: LandingBalance, ms: MeasuredState, stance: np.ndarray) -> np.ndarray:

@@ -95,6 +95,7 @@ OWNERS = {
     "distributed": "jumpcli.cluster",
     "dask": "jumpcli.cluster",
     "daqp": "jumpcli.control.takeoff",
+    "numba": "jumpcli.control.kernels",
 }
 
 

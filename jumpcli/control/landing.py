@@ -12,7 +12,6 @@ import math
 from typing import Callable
 
 import numpy as np
-from scipy.optimize import nnls
 
 from jumpcli.constants import GRAVITY_MPS2, N_FEET
 from jumpcli.control.flight import landing_ground_z_m
@@ -46,39 +45,6 @@ def reach_ground_pose(sim: Simulation, ms: MeasuredState, robot: RobotParams, tu
     return q
 
 
-def _nnls_c_core() -> Callable[[np.ndarray, np.ndarray, int], tuple[np.ndarray, float, int]] | None:
-    """scipy's NNLS (Lawson and Hanson's active set) in its C core, to be called without the public wrapper's
-    argument checks and decorators, which cost as much as the solve on the landing's 22 x 16 problem: the same
-    routine, the same answer bit for bit (tests/test_landing.py). Found by its name in the scipy versions that
-    have it (1.16 on: scipy PR 22524) and taken if it answers a small problem as the public function does;
-    else None (the public function is used)."""
-    try:
-        from scipy.optimize._slsqplib import nnls as core
-        A, b = np.array([[1.0, 0.0], [1.0, 0.0], [0.0, 1.0]]), np.array([2.0, 1.0, -1.0])
-        x, _, _ = core(A, b, 6)
-        return core if np.array_equal(x, nnls(A, b, maxiter=6)[0]) else None
-    except Exception:  # pragma: no cover - another scipy: its private names may differ
-        return None
-
-
-_nnls_core = _nnls_c_core()
-
-
-def nonnegative_least_squares(A: np.ndarray, b: np.ndarray, maxiter: int) -> np.ndarray:
-    """(n,) the x >= 0 minimising ``|A x - b|`` (``A``: (m, n) C-ordered float64, ``b``: (m,), both finite):
-    :func:`scipy.optimize.nnls`'s answer, through its C core where scipy has it.
-
-    Raises:
-        RuntimeError: ``maxiter`` iterations did not converge (as :func:`scipy.optimize.nnls`).
-    """
-    if _nnls_core is None:  # pragma: no cover - scipy < 1.16
-        return nnls(A, b, maxiter=maxiter)[0]
-    x, _, info = _nnls_core(A, b, maxiter)
-    if info == 3:
-        raise RuntimeError("Maximum number of iterations reached.")
-    return x
-
-
 def _pyramid_basis(mu: float) -> np.ndarray:
     """(3, 4) edges of the friction pyramid |f_x| + |f_y| <= mu f_z (columns); non-negative mixes stay inside."""
     return np.array([[mu, -mu, 0.0, 0.0], [0.0, 0.0, mu, -mu], [1.0, 1.0, 1.0, 1.0]])
@@ -105,10 +71,19 @@ class LandingBalance:
         self.com_height = robot.com_height_stand_m
         self.t = tuning
         self.basis = _pyramid_basis(tuning.landing_friction_fraction * mu)
-        self._basis_rows = self.basis.tolist()
-        self._inertia_rows = np.asarray(self.inertia, dtype=float).reshape(3, 3).tolist()
+        self._inertia = np.ascontiguousarray(self.inertia, dtype=float).reshape(3, 3)
+        # The compiled tick (imported here: numba is the tracking path's alone) and its numbers.
+        from jumpcli.control import kernels
+
+        self._kernels = kernels
+        numbers = dict(mass_kg=self.m, gravity_mps2=GRAVITY_MPS2, com_height_m=self.com_height)
+        self._gains = np.array([numbers[name] if name in numbers else getattr(tuning, name)
+                                for name in kernels.LANDING_GAINS], dtype=float)
+        self._no_level_error = np.full(3, np.nan)
+        # Per n the pyramid edges the last fit with n feet down used: the next tick's first guess (the NNLS's
+        # answer is unique; the guess saves its active-set iterations).
+        self._passive = [np.zeros(4 * n, dtype=bool) for n in range(N_FEET + 1)]
         self._systems: dict[int, np.ndarray] = {}
-        self._moment_rows: dict[int, np.ndarray] = {}     # per n: the moment rows of _system(n), one flat view
         # Per n the right-hand side: the wrench (6, written each tick) over the regulariser rows' zeros.
         self._rhs = [np.zeros(6 + 4 * n) for n in range(N_FEET + 1)]
 
@@ -120,88 +95,29 @@ class LandingBalance:
             A[:3] = np.tile(self.basis, n)
             A[6:] = math.sqrt(self.t.landing_force_reg) * np.eye(4 * n)
             self._systems[n] = A
-            self._moment_rows[n] = A[3:6].reshape(-1)        # C-ordered rows 3-5: a view
         return A
 
     def forces(self, ms: MeasuredState, stance: np.ndarray) -> np.ndarray:
         """(4, 3) ground forces on the robot, world frame, N (zero for feet not in stance)."""
-        t = self.t
-        on = stance.tolist()
-        idx = [k for k in range(N_FEET) if on[k]]
-        n = len(idx)
+        n = int(np.count_nonzero(stance))
         if n == 0:
             return np.zeros((N_FEET, 3))
-        # Plain float arithmetic on the 3-vectors and 3 x 3 matrices: each numpy call on them costs more
-        # than its arithmetic. (Only the landing and what follows it read these forces: rounding here moves
-        # no touchdown.)
-        cx, cy, cz = ms.com_pos_world_m.tolist()
-        vx, vy, vz = ms.com_vel_world_mps.tolist()
-        all_feet = ms.foot_pos_world_m.tolist()
-        feet = [all_feet[k] for k in idx]
-        # The feet's centroid as sum / n, summed foot by foot.
-        sx, sy, sz = feet[0]
-        for px, py, pz in feet[1:]:
-            sx, sy, sz = sx + px, sy + py, sz + pz
-        gain_xy = t.landing_kp_xy if n >= 3 else 0.0
-        ax = gain_xy * (sx / n - cx) - t.landing_kd_xy * vx
-        ay = gain_xy * (sy / n - cy) - t.landing_kd_xy * vy
-        z_des = sz / n + self.com_height
-        az = min(t.landing_kp_z * (z_des - cz) - t.landing_kd_z * vz, t.landing_accel_max_mps2)
-        # The trunk levelled at its heading: the rotation error R^T R_des, R_des the yaw of R alone.
-        R = ms.R_world_body.tolist()
-        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
-        yaw = math.atan2(r10, r00)
-        c, s = math.cos(yaw), math.sin(yaw)
-        err_rows = [[r00 * c + r10 * s, r10 * c - r00 * s, r20], [r01 * c + r11 * s, r11 * c - r01 * s, r21],
-                    [r02 * c + r12 * s, r12 * c - r02 * s, r22]]
-        err = so3.log_rows(err_rows)
-        ex, ey, ez = so3.log(np.array(err_rows)).tolist() if err is None else err
-        wx, wy, wz = ms.omega_body_radps.tolist()
-        kp, kd = t.landing_kp_rot, t.landing_kd_rot
-        alx, aly, alz = kp * ex - kd * wx, kp * ey - kd * wy, kp * ez - kd * wz
-        (i00, i01, i02), (i10, i11, i12), (i20, i21, i22) = self._inertia_rows
-        bx, by, bz = (i00 * alx + i01 * aly + i02 * alz, i10 * alx + i11 * aly + i12 * alz,
-                      i20 * alx + i21 * aly + i22 * alz)
-        m, g = self.m, GRAVITY_MPS2
-        w = t.landing_torque_weight
-        tx = w * (r00 * bx + r01 * by + r02 * bz)
-        ty = w * (r10 * bx + r11 * by + r12 * bz)
-        tz = w * (r20 * bx + r21 * by + r22 * bz)
-        # Rows: the force (3), the weighted moment about the COM (3), the regulariser (4n).
-        A = self._system(n)
-        # Moment of each pyramid edge e of foot k, (p_k - c) x e, weighted, foot-major (the four edges written
-        # out: a comprehension per foot and axis cost more than its arithmetic).
-        (ex0, ex1, ex2, ex3), (ey0, ey1, ey2, ey3), (ez0, ez1, ez2, ez3) = self._basis_rows
-        mx: list[float] = []
-        my: list[float] = []
-        mz: list[float] = []
-        for px, py, pz in feet:
-            rx, ry, rz = px - cx, py - cy, pz - cz
-            mx += (w * (ry * ez0 - rz * ey0), w * (ry * ez1 - rz * ey1), w * (ry * ez2 - rz * ey2),
-                   w * (ry * ez3 - rz * ey3))
-            my += (w * (rz * ex0 - rx * ez0), w * (rz * ex1 - rx * ez1), w * (rz * ex2 - rx * ez2),
-                   w * (rz * ex3 - rx * ez3))
-            mz += (w * (rx * ey0 - ry * ex0), w * (rx * ey1 - ry * ex1), w * (rx * ey2 - ry * ex2),
-                   w * (rx * ey3 - ry * ex3))
-        rhs = [m * ax, m * ay, m * (az + g), tx, ty, tz]
-        if not math.isfinite(sum(rhs) + sum(mx) + sum(my) + sum(mz)):  # scipy's check, cheaper
-            raise ValueError(f"landing balance: non-finite wrench or lever arms at t = {ms.time_s:.4f} s")
-        moments, b = self._moment_rows[n], self._rhs[n]
-        moments[:] = mx + my + mz
-        b[:6] = rhs
-        lam = nonnegative_least_squares(A, b, 50 * 4 * n).tolist()
-        # Each foot's force, its pyramid's edges mixed (basis @ lam: the x edges +-mu, the y edges +-mu, all 1 in z).
-        mu = ex0                                # the pyramid edges (+-mu, 0, 1), (0, +-mu, 1): basis row 0
-        f_max = t.landing_force_max_n
-        out = [[0.0, 0.0, 0.0] for _ in range(N_FEET)]
-        for j, k in enumerate(idx):
-            l0, l1, l2, l3 = lam[4 * j:4 * j + 4]
-            fx, fy, fz = mu * l0 - mu * l1, mu * l2 - mu * l3, l0 + l1 + l2 + l3
-            if fz > f_max:                      # the normal force capped, the force scaled along
-                scale = f_max / max(fz, 1e-9)
-                fx, fy, fz = fx * scale, fy * scale, fz * scale
-            out[k] = [fx, fy, fz]
-        return np.array(out)
+        # One compiled call (jumpcli.control.kernels.landing_forces): the PD law, the wrench, the lever arms
+        # into the system's moment rows, the NNLS and the forces. (Only the landing and what follows it read
+        # these forces: rounding here moves no touchdown.)
+        A, b = self._system(n), self._rhs[n]
+        out = np.empty((N_FEET, 3))
+        k = self._kernels
+        args = (ms.com_pos_world_m, ms.com_vel_world_mps, ms.R_world_body, ms.omega_body_radps, ms.foot_pos_world_m,
+                stance, self._inertia, self.basis, self._gains, A, b, 50 * 4 * n, self._passive[n])
+        status = k.landing_forces(*args, self._no_level_error, out)
+        if status == k.NO_LOG:          # a trunk rotation far from one: numpy's log of the levelling error
+            status = k.landing_forces(*args, so3.log(k.level_error_rows(ms.R_world_body)), out)
+        if status == k.OK:
+            return out
+        if status == k.NNLS_MAXITER:
+            raise RuntimeError("landing balance: the NNLS reached its maximum number of iterations")
+        raise ValueError(f"landing balance: non-finite wrench or lever arms at t = {ms.time_s:.4f} s")
 
 
 class LandingPhase:

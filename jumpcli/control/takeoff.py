@@ -547,7 +547,19 @@ class VBOCController:
         robot = robot_params(plan.spec.robot)
         self._legs = robot.legs
         self._foot_radius_m = float(robot.foot_radius_m)
-        self._inv_torque_limit = 1.0 / robot.torque_limit_nm
+        self._inv_torque_limit = np.ascontiguousarray(1.0 / robot.torque_limit_nm, dtype=float)
+        # The compiled tick (imported here: numba is the tracking path's alone, never a plan's or a validation's),
+        # its tables: the legs' per-leg floats (LegGeometry's: abduction origin, lateral, l1, l2, knee branch,
+        # joint signs), stand-ins for the joints of a state without them, R_d^T contiguous, and where the torque
+        # blocks go in the constraint matrix's values (OSQP's; DAQP's dense matrix in _setup_daqp).
+        from jumpcli.control import kernels
+
+        self._kernels = kernels
+        self._legs_table = (np.zeros((N_FEET, 10)) if robot.legs is None
+                            else np.array([leg[:10] for leg in robot.legs._scalar_legs], dtype=float))
+        self._no_legs = (np.zeros(3 * N_FEET), np.eye(3))
+        self._R_d_T_c = np.ascontiguousarray(self._R_d_T)
+        self._A_kernel = (self._A_x, self._A_tau_index)
         self.torque_rows = robot.legs is not None
         self._rho0 = settings.rho
         self._daqp: daqp.Model | None = None
@@ -597,6 +609,7 @@ class VBOCController:
         # The torque blocks' entries in A_dense's flat data, per foot row-major (A_tau_index's order).
         self._A_dense_tau = np.array([(_N_CONE_ROWS + 3 * i + a) * N_CONTROL + 3 * i + b for i in range(N_FEET)
                                       for a in range(TORQUE_ROWS_PER_FOOT) for b in range(3)])
+        self._A_kernel = (self._A_dense.reshape(-1), self._A_dense_tau.reshape(N_FEET, 9))
         self._no_sense = np.zeros(_N_ROWS, dtype=np.int32)
         model = daqp.Model()
         free = np.full(TORQUE_ROWS_PER_FOOT * N_FEET, _OSQP_INFTY)
@@ -689,13 +702,30 @@ class VBOCController:
     def command(self, t_s: float, state: TrackingState) -> ForceCommand:
         """Error state, QP, forces (see the class docstring)."""
         k = _nearest_sample(t_s, self.tracking.ctrl_dt_s, self._last)
-        # TrackingState holds validated float arrays of the right shapes: straight to the unbatched
-        # error state, with the plan's part precomputed (equal to linearize.error_state about sample k).
-        s = _error_state_single(state.com_pos_world_m, state.R_world_body, state.com_vel_world_mps,
-                                state.omega_body_radps, state.foot_pos_world_m, self._offset[k], self._R_d_T[k])
-        # The closed form has no torque rows: no torque maps for it.
-        return self.command_error_state(k, s, self._stance(k, state),
-                                        None if self.closed_form else self._torque_block(state))
+        stance = self._stance(k, state)
+        # The QP's data in one compiled call (jumpcli.control.kernels.vboc_qp_data: the error state about sample k,
+        # q, the row bounds and the torque rows, as command_error_state forms them from the error state). The closed
+        # form takes the error state alone: it has no torque rows.
+        s, q = np.empty(24), np.empty(N_CONTROL)
+        torque_rows = (not self.closed_form and self._legs is not None and state.joint_pos_rad is not None
+                       and state.R_world_trunk is not None)
+        q_joint, R_trunk = (state.joint_pos_rad, state.R_world_trunk) if torque_rows else self._no_legs
+        A_flat, A_index = self._A_kernel
+        status = self._kernels.vboc_qp_data(
+            state.com_pos_world_m, state.R_world_body, state.com_vel_world_mps, state.omega_body_radps,
+            state.foot_pos_world_m, self._offset[k], self._R_d_T_c[k], self._BtP[k], self._f_d[k], stance,
+            self._lu_stance[k], self._lu_swing[k], q_joint, R_trunk, self._legs_table, self._foot_radius_m,
+            self._inv_torque_limit, torque_rows, _OSQP_INFTY, A_flat, A_index, s, q, self._lu)
+        if status == self._kernels.NO_LOG:
+            # An attitude far from a rotation: the error state as numpy's log has it, the QP formed from it.
+            s = _error_state_single(state.com_pos_world_m, state.R_world_body, state.com_vel_world_mps,
+                                    state.omega_body_radps, state.foot_pos_world_m, self._offset[k], self._R_d_T[k])
+            return self.command_error_state(k, s, stance, self._torque_block(state) if torque_rows else None)
+        if self.closed_form:
+            return self.command_error_state(k, s, stance)
+        if status == self._kernels.NONFINITE:
+            return self._fallback(self._f_d[k], stance, s, "nonfinite error state", 0)
+        return self._solve(k, s, stance, q, torque_rows)
 
     def command_error_state(self, k: int, s: np.ndarray, stance: np.ndarray,
                             torque_block: np.ndarray | None = None) -> ForceCommand:
@@ -732,11 +762,18 @@ class VBOCController:
             else:
                 lu_tau[0] = np.where(stance[:, None], -1.0 - Mf, -_OSQP_INFTY)
                 lu_tau[1] = np.where(stance[:, None], 1.0 - Mf, _OSQP_INFTY)
-            if self._daqp is None:
-                A_x = self._A_x
-                A_x[self._A_tau_index] = torque_block.reshape(N_FEET, 9)
+            A_x = self._A_x if self._daqp is None else self._A_dense
+            A_x.reshape(-1)[self._A_kernel[1].reshape(-1)] = torque_block.reshape(-1)
+        return self._solve(k, s, stance, q, A_x is not None)
+
+    def _solve(self, k: int, s: np.ndarray, stance: np.ndarray, q: np.ndarray, torque_rows: bool) -> ForceCommand:
+        """The tick's QP at sample ``k``: its bounds in ``self._lu``, ``q`` (12,), and (``torque_rows``) the
+        torque rows' values in the constraint matrix (OSQP's ``_A_x`` or DAQP's ``_A_dense``); by OSQP, warm
+        started, or by DAQP (:meth:`_solve_daqp`); the answer clipped into ``U``."""
         if self._daqp is not None:
-            return self._solve_daqp(k, s, stance, q, torque_block)
+            return self._solve_daqp(k, s, stance, q, torque_rows)
+        A_x = self._A_x if torque_rows else None
+        f_d, lu = self._f_d[k], self._lu
         solver = self._osqp
         with OsqpOutputToStderr():
             # _P_k < 0: the workspace holds another VBOC's P (take_qp).
@@ -760,11 +797,18 @@ class VBOCController:
                 status, iters = info.status, iters + int(info.iter)
         if status not in _SOLVED_STATUSES:
             return self._fallback(f_d, stance, s, status, iters)
-        f = self._clip_to_cone(k, solver.solution.x.tolist(), stance.tolist())
-        return ForceCommand._solved(f, f_d.copy(), s, status, iters)
+        return ForceCommand._solved(self._clip(k, solver.solution.x, stance), f_d.copy(), s, status, iters)
+
+    def _clip(self, k: int, du: np.ndarray, stance: np.ndarray) -> np.ndarray:
+        """(4, 3) ``f = f_d + du`` (``du`` (12,): the QP's answer) clipped into ``U``: f_z into its band, then
+        |f_x|, |f_y| <= mu f_z; 0 in swing (:func:`jumpcli.control.kernels.vboc_clip`). OSQP meets the constraints only
+        to its tolerance (about ``eps_abs + eps_rel |f|``); this removes that residue so the command is exactly in ``U``."""
+        f = np.empty((N_FEET, 3))
+        self._kernels.vboc_clip(du, self._f_d[k], self._lo_z[k], self._hi_z[k], stance, self.mu, f)
+        return f
 
     def _solve_daqp(self, k: int, s: np.ndarray, stance: np.ndarray, q: np.ndarray,
-                    torque_block: np.ndarray | None) -> ForceCommand:
+                    torque_rows: bool) -> ForceCommand:
         """The tick's QP (its bounds in ``self._lu``) by DAQP, from a cold start; the answer clipped into ``U``
         as OSQP's is (DAQP meets inactive rows to ``daqp_primal_tol``, active ones to rounding)."""
         model = self._daqp
@@ -772,18 +816,14 @@ class VBOCController:
         if k != self._P_k and self._P_varies:
             P = self._P_dense[k]
             self._P_k = k
-        A = None
-        if torque_block is not None:
-            A = self._A_dense
-            A.ravel()[self._A_dense_tau] = torque_block.ravel()
+        A = self._A_dense if torque_rows else None
         lu = self._lu
         model.update(H=P, f=q, A=A, bupper=lu[1], blower=lu[0], sense=self._no_sense)
         x, _, flag, info = model.solve()
         self._qp_x = x
         if flag < 1:
             return self._fallback(self._f_d[k], stance, s, f"daqp exit flag {flag}", int(info["iterations"]))
-        f = self._clip_to_cone(k, x.tolist(), stance.tolist())
-        return ForceCommand._solved(f, self._f_d[k].copy(), s, "solved", int(info["iterations"]))
+        return ForceCommand._solved(self._clip(k, x, stance), self._f_d[k].copy(), s, "solved", int(info["iterations"]))
 
     def _project(self, k: int, du_lqr: np.ndarray, stance: list[bool]) -> np.ndarray:
         """(4, 3) the closed-form answer: ``f_d + du_lqr`` projected onto ``U`` per stance foot, 0 in swing."""
@@ -798,25 +838,6 @@ class VBOCController:
             lo, hi = self._lo_z[k].tolist(), self._hi_z[k].tolist()
             rows = self._rows[k] = (self._f_d[k].tolist(), lo, hi, list(zip(lo, hi)))
         return rows
-
-    def _clip_to_cone(self, k: int, du: list[float], stance: list[bool]) -> np.ndarray:
-        """(4, 3) ``f = f_d + du`` clipped into ``U``: f_z into its band, then |f_x|, |f_y| <= mu f_z; 0 in swing.
-
-        OSQP meets the constraints only to its tolerance (about ``eps_abs + eps_rel |f|``);
-        this removes that residue so the command is exactly in ``U``. Plain float arithmetic
-        on 12 numbers (``min(max(x, lo), hi)`` is ``np.clip`` to the bit, signed zeros included).
-        """
-        mu, (f_d, lo_z, hi_z, _) = self.mu, self._float_rows(k)
-        rows = []
-        for i in range(N_FEET):
-            if not stance[i]:
-                rows.append((0.0, 0.0, 0.0))
-                continue
-            fx, fy, fz = f_d[i]
-            fz = min(max(fz + du[3 * i + 2], lo_z[i]), hi_z[i])
-            lim = mu * fz
-            rows.append((min(max(fx + du[3 * i], -lim), lim), min(max(fy + du[3 * i + 1], -lim), lim), fz))
-        return np.array(rows)
 
     def _fallback(self, f_d: np.ndarray, stance: np.ndarray, s: np.ndarray, status: str, iters: int) -> ForceCommand:
         self.reset()

@@ -48,7 +48,8 @@ from jumpcli.robots.description import RobotDescription, load_robot_file, resolv
 
 SCHEMA_VERSION: int = 1
 PLAN_KIND: str = "jumpcli-plan"
-DEPENDENCIES: tuple[str, ...] = ("casadi", "numpy", "osqp", "daqp", "mujoco", "rerun-sdk", "typer", "rich", "pyyaml")
+DEPENDENCIES: tuple[str, ...] = ("casadi", "numpy", "osqp", "daqp", "numba", "mujoco", "rerun-sdk", "typer", "rich",
+                                 "pyyaml")
 _GROUPS: dict[str, type] = {"reference": Reference, "stats": SolverStats, "prediction": Prediction, "tracking": Tracking}
 _PLAN_ARRAYS: tuple[str, ...] = ("t_knots_s", "X", "forces_n", "feet_m")
 

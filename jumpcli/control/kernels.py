@@ -1,0 +1,453 @@
+"""Compiled per-tick arithmetic of the tracking controllers (numba, issue 12): the one owner of numba.
+
+Each control tick of a rollout ran hundreds of ~1 us numpy and Python-float operations on 3-vectors and
+3 x 3 matrices (the VBOC's error state, its legs' torque maps and QP bounds, the clipping of its answer;
+the landing's balance wrench and its non-negative least squares). Here they are ``@njit(cache=True)``
+kernels, each one call a tick: the arithmetic written out as before, operation by operation, in IEEE
+double precision without ``fastmath`` (the same numbers but where a library routine did its own
+rounding: numpy's 3 x 3 and 12 x 24 products, its SIMD ``arctan2``, SciPy's NNLS; see each kernel).
+The QP solvers (OSQP, DAQP) and MuJoCo stay outside.
+
+Imported on the tracking path only (by the controllers' constructors), never by ``jumpcli plan`` or a
+command's validation: importing numba costs ~0.17 s, loading the compiled kernels from numba's cache
+~0.3 s a process, and compiling them (the first process after an install, or after this file changes)
+a few seconds. numba keeps the machine code next to this file (``__pycache__``) or, where the package
+is not writable (a plain wheel install), in its user cache directory; ``NUMBA_CACHE_DIR`` overrides both.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["LANDING_GAINS", "landing_forces", "level_error_rows", "nnls", "vboc_clip", "vboc_qp_data"]
+
+# Status codes the kernels answer.
+OK = 0
+NONFINITE = 1          # a non-finite input or intermediate: the caller takes its checked path
+NO_LOG = 2             # the rotation's log is undefined here (far from a rotation): the caller's numpy path
+NNLS_MAXITER = 3       # the NNLS did not converge in its iterations
+
+_SMALL_ANGLE_RAD = 1e-4         # jumpcli.plan.so3's
+_NEAR_PI_SWITCH_RAD = 2.0
+
+
+@njit(cache=True)
+def _max(a: float, b: float) -> float:
+    """Python's ``max(a, b)`` (the first unless the second is larger: signed zeros as Python)."""
+    return b if b > a else a
+
+
+@njit(cache=True)
+def _min(a: float, b: float) -> float:
+    """Python's ``min(a, b)``."""
+    return b if b < a else a
+
+
+@njit(cache=True)
+def _log_rows(r00: float, r01: float, r02: float, r10: float, r11: float, r12: float, r20: float, r21: float,
+              r22: float, out: np.ndarray) -> bool:
+    """:func:`jumpcli.plan.so3.log_rows` of the matrix given by its entries, into ``out`` (3,); False where it
+    answers None (a non-finite matrix, or one so far from a rotation that the near-pi axis is undefined).
+    (``math.atan2`` is libm's; so3 takes numpy's, which may be its SIMD one, 1 ulp off in some cases.)"""
+    if not math.isfinite(r00 + r01 + r02 + r10 + r11 + r12 + r20 + r21 + r22):
+        return False
+    sx, sy, sz = 0.5 * (r21 - r12), 0.5 * (r02 - r20), 0.5 * (r10 - r01)
+    theta = math.atan2(math.sqrt(sx * sx + sy * sy + sz * sz), 0.5 * (r00 + r11 + r22 - 1.0))
+    if theta > _NEAR_PI_SWITCH_RAD:
+        cos_t = math.cos(theta)
+        d = 1.0 - cos_t
+        d0, d1, d2 = (r00 - cos_t) / d, (r11 - cos_t) / d, (r22 - cos_t) / d
+        big = _max(_max(d0, d1), d2)
+        if d0 == big:
+            c0, c1, c2 = d0, 0.5 * (r10 + r01) / d, 0.5 * (r20 + r02) / d
+        elif d1 == big:
+            c0, c1, c2 = 0.5 * (r01 + r10) / d, d1, 0.5 * (r21 + r12) / d
+        else:
+            c0, c1, c2 = 0.5 * (r02 + r20) / d, 0.5 * (r12 + r21) / d, d2
+        norm = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+        if not norm > 0.0:
+            return False
+        ax, ay, az = c0 / norm, c1 / norm, c2 / norm
+        signed = -theta if ax * sx + ay * sy + az * sz < 0.0 else theta
+        out[0], out[1], out[2] = signed * ax, signed * ay, signed * az
+        return True
+    factor = 1.0 + theta * theta / 6.0 if theta < _SMALL_ANGLE_RAD else theta / math.sin(theta)
+    out[0], out[1], out[2] = factor * sx, factor * sy, factor * sz
+    return True
+
+
+# ----------------------------------------------------------------------------------------------- VBOC
+
+
+@njit(cache=True)
+def vboc_qp_data(p: np.ndarray, R: np.ndarray, v: np.ndarray, w: np.ndarray, feet: np.ndarray,
+                 offset: np.ndarray, R_d_T: np.ndarray, BtP: np.ndarray, f_d: np.ndarray, stance: np.ndarray,
+                 lu_stance: np.ndarray, lu_swing: np.ndarray, q_joint: np.ndarray, R_trunk: np.ndarray,
+                 legs: np.ndarray, radius: float, inv_torque_limit: np.ndarray, torque_rows: bool, infty: float,
+                 A_flat: np.ndarray, A_index: np.ndarray, s_out: np.ndarray, q_out: np.ndarray,
+                 lu_out: np.ndarray) -> int:
+    """The VBOC's QP data of one tick (:meth:`jumpcli.control.takeoff.VBOCController.command_error_state`).
+
+    Args:
+        p, R, v, w, feet: the tracking state (3,), (3, 3), (3,), (3,), (4, 3) (world; body rates).
+        offset, R_d_T, BtP, f_d: plan sample k's error-state offset (24,), ``R_d^T`` (3, 3), ``B^T P / h``
+            (12, 24) and planned forces (4, 3).
+        stance: (4,) bool, the feet the QP may push with.
+        lu_stance, lu_swing: (2, 4, 7) sample k's cone-row bounds [l; u] in stance and in swing.
+        q_joint, R_trunk: (12,) joint angles and (3, 3) the trunk's rotation (read when ``torque_rows``).
+        legs: (4, 10) per leg the abduction origin (3), lateral offset, l1, l2, knee branch, joint signs (3)
+            (:class:`jumpcli.robots.kinematics.LegGeometry`'s per-leg floats).
+        radius: the feet's sphere radius, m; inv_torque_limit: (12,) 1 / the motors' limits, 1/(N m).
+        torque_rows: whether the QP has the joint-torque rows; infty: the solver's infinity.
+        A_flat, A_index: the constraint matrix's values (flat) and where each foot's torque block's nine
+            entries go in it ((4, 9), row-major): written when ``torque_rows``.
+
+    Writes ``s_out`` (24,) the error state (:func:`jumpcli.plan.linearize.error_state`), ``q_out`` (12,)
+    ``B^T P s / h`` and ``lu_out`` (2, 40) the row bounds (cone rows by stance, then the torque rows
+    ``-1 - M f_d <= M du <= 1 - M f_d`` of the feet in stance, free for the others), with ``M`` the legs'
+    torque maps ``diag(1 / tau_max) J^T R_trunk^T`` at the contact points (:meth:`LegGeometry.torque_maps`).
+
+    Returns:
+        OK; NO_LOG (the attitude error's log undefined: nothing written); NONFINITE (``q`` not finite).
+    """
+    # R_d^T R row by row, then its log: the error state's eta.
+    M = np.empty((3, 3))
+    for i in range(3):
+        a0, a1, a2 = R_d_T[i, 0], R_d_T[i, 1], R_d_T[i, 2]
+        for j in range(3):
+            M[i, j] = a0 * R[0, j] + a1 * R[1, j] + a2 * R[2, j]
+    eta = np.empty(3)
+    if not _log_rows(M[0, 0], M[0, 1], M[0, 2], M[1, 0], M[1, 1], M[1, 2], M[2, 0], M[2, 1], M[2, 2], eta):
+        return NO_LOG
+    for i in range(3):
+        s_out[i] = p[i] - offset[i]
+        s_out[3 + i] = eta[i] - offset[3 + i]
+        s_out[6 + i] = v[i] - offset[6 + i]
+        s_out[9 + i] = w[i] - offset[9 + i]
+    for k in range(4):
+        for i in range(3):
+            s_out[12 + 3 * k + i] = feet[k, i] - offset[12 + 3 * k + i]
+    finite = True
+    for r in range(12):
+        acc = 0.0
+        for c in range(24):
+            acc += BtP[r, c] * s_out[c]
+        q_out[r] = acc
+        finite = finite and math.isfinite(acc)
+    if not finite:
+        return NONFINITE
+    for k in range(4):
+        src = lu_stance if stance[k] else lu_swing
+        for j in range(7):
+            lu_out[0, 7 * k + j] = src[0, k, j]
+            lu_out[1, 7 * k + j] = src[1, k, j]
+    if not torque_rows:
+        for j in range(28, 40):
+            lu_out[0, j] = -infty
+            lu_out[1, j] = infty
+        return OK
+    # The legs' Jacobians at the contact points (LegGeometry._jacobian_rows, d = R^T (0, 0, -r)), then per leg
+    # row j of its torque map: (R @ column j of J) / tau_max.
+    d0, d1, d2 = -radius * R_trunk[2, 0], -radius * R_trunk[2, 1], -radius * R_trunk[2, 2]
+    Mk = np.empty((3, 3))
+    for k in range(4):
+        lat, l1, l2 = legs[k, 3], legs[k, 4], legs[k, 5]
+        s0, s1, s2 = legs[k, 7], legs[k, 8], legs[k, 9]
+        q0, q1, q12 = s0 * q_joint[3 * k], s1 * q_joint[3 * k + 1], s1 * q_joint[3 * k + 1] + s2 * q_joint[3 * k + 2]
+        c0, n0 = math.cos(q0), math.sin(q0)
+        c1, n1, c12, n12 = math.cos(q1), math.sin(q1), math.cos(q12), math.sin(q12)
+        z = -l1 * c1 - l2 * c12
+        dx1, dz1, dx2, dz2 = l1 * c1 + l2 * c12, l1 * n1 + l2 * n12, l2 * c12, l2 * n12
+        yx, yy = -c0 * d2 + n0 * d1, -n0 * d0
+        # columns (x_j, y_j, z_j) of J_k, the joints' signs applied
+        x0, y0, z0 = s0 * 0.0, s0 * (-lat * n0 - z * c0 - d2), s0 * (lat * c0 - z * n0 + d1)
+        x1, y1, z1 = s1 * (dx1 + yx), s1 * (-dz1 * n0 + yy), s1 * (dz1 * c0 + c0 * d0)
+        x2, y2, z2 = s2 * (dx2 + yx), s2 * (-dz2 * n0 + yy), s2 * (dz2 * c0 + c0 * d0)
+        w0, w1, w2 = inv_torque_limit[3 * k], inv_torque_limit[3 * k + 1], inv_torque_limit[3 * k + 2]
+        for i in range(3):
+            ri0, ri1, ri2 = R_trunk[i, 0], R_trunk[i, 1], R_trunk[i, 2]
+            Mk[0, i] = w0 * (ri0 * x0 + ri1 * y0 + ri2 * z0)
+            Mk[1, i] = w1 * (ri0 * x1 + ri1 * y1 + ri2 * z1)
+            Mk[2, i] = w2 * (ri0 * x2 + ri1 * y2 + ri2 * z2)
+        for a in range(3):
+            for b in range(3):
+                A_flat[A_index[k, 3 * a + b]] = Mk[a, b]
+            if stance[k]:
+                mf = Mk[a, 0] * f_d[k, 0] + Mk[a, 1] * f_d[k, 1] + Mk[a, 2] * f_d[k, 2]
+                lu_out[0, 28 + 3 * k + a] = -1.0 - mf
+                lu_out[1, 28 + 3 * k + a] = 1.0 - mf
+            else:
+                lu_out[0, 28 + 3 * k + a] = -infty
+                lu_out[1, 28 + 3 * k + a] = infty
+    return OK
+
+
+@njit(cache=True)
+def vboc_clip(du: np.ndarray, f_d: np.ndarray, lo_z: np.ndarray, hi_z: np.ndarray, stance: np.ndarray, mu: float,
+              out: np.ndarray) -> None:
+    """(4, 3) ``out``: ``f = f_d + du`` (du (12,) from the QP) clipped into ``U`` per stance foot (f_z into
+    ``[lo_z, hi_z]`` (4,), then ``|f_x|, |f_y| <= mu f_z``), zero in swing
+    (:meth:`jumpcli.control.takeoff.VBOCController._clip`)."""
+    for i in range(4):
+        if not stance[i]:
+            out[i, 0] = out[i, 1] = out[i, 2] = 0.0
+            continue
+        fz = _min(_max(f_d[i, 2] + du[3 * i + 2], lo_z[i]), hi_z[i])
+        lim = mu * fz
+        out[i, 0] = _min(_max(f_d[i, 0] + du[3 * i], -lim), lim)
+        out[i, 1] = _min(_max(f_d[i, 1] + du[3 * i + 1], -lim), lim)
+        out[i, 2] = fz
+
+
+# ----------------------------------------------------------------------------------------------- landing
+
+
+@njit(cache=True)
+def _cholesky_solve(G: np.ndarray, rhs: np.ndarray, idx: np.ndarray, n: int, L: np.ndarray, y: np.ndarray,
+                    out: np.ndarray) -> bool:
+    """``out[idx[:n]]`` = the solution of ``G[idx, idx] z = rhs[idx]`` (symmetric positive definite) by
+    Cholesky (``L``, ``y``: scratch); False if a pivot is not positive (not positive definite)."""
+    for i in range(n):
+        for j in range(i + 1):
+            acc = G[idx[i], idx[j]]
+            for m in range(j):
+                acc -= L[i, m] * L[j, m]
+            if i == j:
+                if not acc > 0.0:
+                    return False
+                L[i, i] = math.sqrt(acc)
+            else:
+                L[i, j] = acc / L[j, j]
+    for i in range(n):
+        acc = rhs[idx[i]]
+        for m in range(i):
+            acc -= L[i, m] * y[m]
+        y[i] = acc / L[i, i]
+    for i in range(n - 1, -1, -1):
+        acc = y[i]
+        for m in range(i + 1, n):
+            acc -= L[m, i] * out[idx[m]]
+        out[idx[i]] = acc / L[i, i]
+    return True
+
+
+@njit(cache=True)
+def _passive_solve(AtA: np.ndarray, Atb: np.ndarray, passive: np.ndarray, idx: np.ndarray, L: np.ndarray,
+                   y: np.ndarray, s: np.ndarray) -> int:
+    """``s``: the least squares on the passive set (zero elsewhere); the set's size, or -1 if its system is not
+    positive definite."""
+    npass = 0
+    for j in range(len(s)):
+        s[j] = 0.0
+        if passive[j]:
+            idx[npass] = j
+            npass += 1
+    return npass if _cholesky_solve(AtA, Atb, idx, npass, L, y, s) else -1
+
+
+@njit(cache=True)
+def nnls(A: np.ndarray, b: np.ndarray, maxiter: int, x: np.ndarray, passive: np.ndarray) -> int:
+    """``x`` (n,) >= 0 minimising ``|A x - b|`` (A (m, n) of full column rank, b (m,)): Lawson and Hanson's
+    active set, the passive set's least squares by the normal equations (``A^T A``, Cholesky; well posed for
+    a regularised fit as the landing's), to SciPy's tolerance ``10 max(m, n) eps``.
+
+    ``passive`` (n,) bool: on entry a guess of the answer's positive variables (the last tick's answer's; none:
+    all False), on exit the answer's. A guess whose least squares is positive is the start (the next tick's
+    landing usually needs that one solve and the optimality test), any other is dropped for a cold start.
+    With ``A`` of full column rank the answer is unique: :func:`scipy.optimize.nnls`'s (Householder QR) to
+    rounding, whatever the start.
+
+    Returns:
+        OK, or NNLS_MAXITER after ``maxiter`` inner iterations, or NONFINITE if a passive set's system is not
+        positive definite.
+    """
+    m, n = A.shape
+    AtA = np.empty((n, n))
+    Atb = np.empty(n)
+    for i in range(n):
+        for j in range(i, n):
+            acc = 0.0
+            for r in range(m):
+                acc += A[r, i] * A[r, j]
+            AtA[i, j] = acc
+            AtA[j, i] = acc
+        acc = 0.0
+        for r in range(m):
+            acc += A[r, i] * b[r]
+        Atb[i] = acc
+    tol = 10.0 * max(m, n) * 2.220446049250313e-16
+    idx = np.empty(n, dtype=np.int64)
+    L = np.empty((n, n))
+    y = np.empty(n)
+    s = np.empty(n)
+    w = np.empty(n)
+    for j in range(n):
+        x[j] = 0.0
+    npass = _passive_solve(AtA, Atb, passive, idx, L, y, s)
+    warm = npass > 0
+    for t in range(max(npass, 0)):
+        warm = warm and s[idx[t]] > tol
+    if warm:
+        for j in range(n):
+            x[j] = s[j]
+    else:
+        for j in range(n):
+            passive[j] = False
+    iters = 0
+    while True:
+        for i in range(n):
+            acc = Atb[i]
+            for j in range(n):
+                acc -= AtA[i, j] * x[j]
+            w[i] = acc
+        # the most promising variable not yet passive
+        k = -1
+        best = tol
+        for j in range(n):
+            if not passive[j] and w[j] > best:
+                best = w[j]
+                k = j
+        if k < 0:
+            return OK
+        passive[k] = True
+        while True:
+            npass = _passive_solve(AtA, Atb, passive, idx, L, y, s)
+            if npass < 0:
+                return NONFINITE
+            smin = np.inf
+            for t in range(npass):
+                smin = min(smin, s[idx[t]])
+            if not smin < 0.0:
+                break
+            if iters >= maxiter:
+                return NNLS_MAXITER
+            iters += 1
+            # step from x towards s until the first passive variable reaches zero; drop those at zero
+            alpha = np.inf
+            for t in range(npass):
+                j = idx[t]
+                if s[j] < 0.0:
+                    alpha = min(alpha, x[j] / (x[j] - s[j]))
+            for j in range(n):
+                x[j] += alpha * (s[j] - x[j])
+                if passive[j] and x[j] <= tol:
+                    passive[j] = False
+                    x[j] = 0.0
+        for j in range(n):
+            x[j] = s[j]
+
+
+def level_error_rows(R: np.ndarray) -> np.ndarray:
+    """(3, 3) the trunk's levelling error ``R^T R_yaw`` (``R_yaw`` the heading of ``R`` (3, 3) alone), entry by
+    entry as :func:`landing_forces` forms it: for the numpy log where that kernel's answers NO_LOG."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+    yaw = math.atan2(r10, r00)
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[r00 * c + r10 * s, r10 * c - r00 * s, r20], [r01 * c + r11 * s, r11 * c - r01 * s, r21],
+                     [r02 * c + r12 * s, r12 * c - r02 * s, r22]])
+
+
+# LandingBalance's numbers, in the order of the gains array landing_forces reads.
+LANDING_GAINS: tuple[str, ...] = ("landing_kp_xy", "landing_kd_xy", "landing_kp_z", "landing_kd_z",
+                                  "landing_accel_max_mps2", "landing_kp_rot", "landing_kd_rot",
+                                  "landing_torque_weight", "landing_force_max_n", "mass_kg", "gravity_mps2",
+                                  "com_height_m")
+
+
+@njit(cache=True)
+def landing_forces(com: np.ndarray, vel: np.ndarray, R: np.ndarray, omega: np.ndarray, feet: np.ndarray,
+                   stance: np.ndarray, inertia: np.ndarray, basis: np.ndarray, gains: np.ndarray, A: np.ndarray,
+                   b: np.ndarray, maxiter: int, passive: np.ndarray, level_error: np.ndarray,
+                   out: np.ndarray) -> int:
+    """:class:`jumpcli.control.landing.LandingBalance`'s forces of one tick into ``out`` (4, 3), world, N.
+
+    Args:
+        com, vel, R, omega, feet: the measured state (COM (3,), its velocity (3,), the trunk's rotation (3, 3)
+            and body rate (3,), the foot points (4, 3)); stance: (4,) bool, at least one True.
+        inertia: (3, 3) the nominal body inertia; basis: (3, 4) the friction pyramid's edges (columns).
+        gains: (12,) the numbers named by :data:`LANDING_GAINS`.
+        A, b: the (6 + 4n, 4n) least-squares system of the n stance feet (force rows, regulariser rows
+            filled; the moment rows 3-5 written here) and its right-hand side (6 + 4n,; zeros past 6).
+        maxiter: the NNLS's iterations; passive: (4n,) bool, its guess of the active pyramid edges in and its
+            answer's out (:func:`nnls`: the last tick's with as many feet down).
+        level_error: (3,) the levelling error's log where this answered NO_LOG (the caller's numpy log of
+            :func:`level_error_rows`); NaN in its first entry: worked out here.
+
+    Returns:
+        OK; NONFINITE (the wrench or the lever arms are not finite); NO_LOG (the levelling error's log is
+        undefined: nothing written); NNLS_MAXITER.
+    """
+    kp_xy, kd_xy, kp_z, kd_z, accel_max = gains[0], gains[1], gains[2], gains[3], gains[4]
+    kp, kd, wt, f_max, mass, g, com_height = gains[5], gains[6], gains[7], gains[8], gains[9], gains[10], gains[11]
+    cx, cy, cz = com[0], com[1], com[2]
+    n = 0
+    sx = sy = sz = 0.0
+    for k in range(4):
+        if stance[k]:
+            if n == 0:
+                sx, sy, sz = feet[k, 0], feet[k, 1], feet[k, 2]
+            else:
+                sx, sy, sz = sx + feet[k, 0], sy + feet[k, 1], sz + feet[k, 2]
+            n += 1
+    gain_xy = kp_xy if n >= 3 else 0.0
+    ax = gain_xy * (sx / n - cx) - kd_xy * vel[0]
+    ay = gain_xy * (sy / n - cy) - kd_xy * vel[1]
+    z_des = sz / n + com_height
+    az = _min(kp_z * (z_des - cz) - kd_z * vel[2], accel_max)
+    # The trunk levelled at its heading: the rotation error R^T R_des, R_des the yaw of R alone.
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R[0, 0], R[0, 1], R[0, 2], R[1, 0], R[1, 1], R[1, 2], R[2, 0], \
+        R[2, 1], R[2, 2]
+    yaw = math.atan2(r10, r00)
+    c, s = math.cos(yaw), math.sin(yaw)
+    err = np.empty(3)
+    if not math.isnan(level_error[0]):
+        err[0], err[1], err[2] = level_error[0], level_error[1], level_error[2]
+    elif not _log_rows(r00 * c + r10 * s, r10 * c - r00 * s, r20, r01 * c + r11 * s, r11 * c - r01 * s, r21,
+                       r02 * c + r12 * s, r12 * c - r02 * s, r22, err):
+        return NO_LOG
+    alx, aly, alz = kp * err[0] - kd * omega[0], kp * err[1] - kd * omega[1], kp * err[2] - kd * omega[2]
+    bx = inertia[0, 0] * alx + inertia[0, 1] * aly + inertia[0, 2] * alz
+    by = inertia[1, 0] * alx + inertia[1, 1] * aly + inertia[1, 2] * alz
+    bz = inertia[2, 0] * alx + inertia[2, 1] * aly + inertia[2, 2] * alz
+    b[0], b[1], b[2] = mass * ax, mass * ay, mass * (az + g)
+    b[3] = wt * (r00 * bx + r01 * by + r02 * bz)
+    b[4] = wt * (r10 * bx + r11 * by + r12 * bz)
+    b[5] = wt * (r20 * bx + r21 * by + r22 * bz)
+    total = b[0] + b[1] + b[2] + b[3] + b[4] + b[5]
+    # Moment of each pyramid edge e of foot k, (p_k - c) x e, weighted, foot-major.
+    j = 0
+    for k in range(4):
+        if not stance[k]:
+            continue
+        rx, ry, rz = feet[k, 0] - cx, feet[k, 1] - cy, feet[k, 2] - cz
+        for e in range(4):
+            ex, ey, ez = basis[0, e], basis[1, e], basis[2, e]
+            A[3, 4 * j + e] = wt * (ry * ez - rz * ey)
+            A[4, 4 * j + e] = wt * (rz * ex - rx * ez)
+            A[5, 4 * j + e] = wt * (rx * ey - ry * ex)
+            total += A[3, 4 * j + e] + A[4, 4 * j + e] + A[5, 4 * j + e]
+        j += 1
+    if not math.isfinite(total):
+        return NONFINITE
+    lam = np.empty(4 * n)
+    status = nnls(A, b, maxiter, lam, passive)
+    if status != OK:
+        return status
+    # Each foot's force, its pyramid's edges mixed (the x edges +-mu, the y edges +-mu, all 1 in z).
+    mu = basis[0, 0]
+    j = 0
+    for k in range(4):
+        if not stance[k]:
+            out[k, 0] = out[k, 1] = out[k, 2] = 0.0
+            continue
+        l0, l1, l2, l3 = lam[4 * j], lam[4 * j + 1], lam[4 * j + 2], lam[4 * j + 3]
+        fx, fy, fz = mu * l0 - mu * l1, mu * l2 - mu * l3, l0 + l1 + l2 + l3
+        if fz > f_max:                      # the normal force capped, the force scaled along
+            scale = f_max / _max(fz, 1e-9)
+            fx, fy, fz = fx * scale, fy * scale, fz * scale
+        out[k, 0], out[k, 1], out[k, 2] = fx, fy, fz
+        j += 1
+    return OK
