@@ -145,7 +145,8 @@ def landing_feet_trunk(ms: MeasuredState, R_td: np.ndarray, robot: RobotParams, 
 
 def flight_pose(sim: Simulation, ms: MeasuredState, omega_c_body: np.ndarray, q_neutral: np.ndarray,
                 robot: RobotParams, tuning: TrackTuning, terrain: Terrain, landing_ground_z: float,
-                landing_height: float, flight_time_s: float) -> np.ndarray:
+                landing_height: float, flight_time_s: float,
+                compiled: "_CompiledLandingPose | None" = None) -> np.ndarray:
     """(12,) joint targets in flight: from the neutral pose into the landing pose for the touchdown it sees coming.
 
     The legs leave ``q_neutral`` (the stand pose, the single rigid body the plan's rotation
@@ -158,6 +159,9 @@ def flight_pose(sim: Simulation, ms: MeasuredState, omega_c_body: np.ndarray, q_
     A leg that would strike an edge (:func:`legs_to_clear_edges`: its foot over a hurdle or the
     platform a jump leaves, or low over a gap or the floor before a platform) is pulled in to a leg length
     of ``flight_edge_tuck_height_m``.
+
+    ``compiled``: the blend into the landing pose in one compiled call (:class:`_CompiledLandingPose`, the
+    flight's tick), the same formulas to rounding.
     """
     R = ms.R_world_body
     com = ms.com_pos_world_m
@@ -166,9 +170,12 @@ def flight_pose(sim: Simulation, ms: MeasuredState, omega_c_body: np.ndarray, q_
     # and only a move that is over well before touchdown leaves the ticks after it to re-level the
     # feet for the attitude it caused (a lateral capture step rolls the trunk by tens of degrees).
     s = smoothstep((1.0 - t_td / max(flight_time_s, 1e-3)) / tuning.flight_arrive_fraction)
+    q = None
     if s <= 0.0:
         q = np.array(q_neutral, dtype=float)
-    else:
+    elif compiled is not None:
+        q = compiled(ms, omega_c_body, t_td, s)
+    if q is None:
         R_td = R @ so3.exp(np.asarray(omega_c_body, dtype=float) * t_td)
         q_land, _ = sim.leg_inverse_kinematics_body(landing_feet_trunk(ms, R_td, robot, tuning, landing_height, t_td,
                                                                        com_in_trunk_now(sim, ms, robot)))
@@ -179,6 +186,40 @@ def flight_pose(sim: Simulation, ms: MeasuredState, omega_c_body: np.ndarray, q_
         for k in high:
             q[3 * k:3 * k + 3] = tucked[3 * k:3 * k + 3]
     return q
+
+
+class _CompiledLandingPose:
+    """:func:`flight_pose`'s blend into the landing pose, ``(1 - s) q_neutral + s q_land``, by
+    :func:`jumpcli.control.kernels.flight_landing_pose` (one call a tick instead of ~100 numpy and float
+    operations): for ``flight_level_fraction`` 1 (the legs' frame the touchdown heading, the default; None
+    from :meth:`make` otherwise, the numpy path then)."""
+
+    def __init__(self, sim: Simulation, q_neutral: np.ndarray, robot: RobotParams, tuning: TrackTuning,
+                 landing_height: float) -> None:
+        # Imported here: numba is the tracking path's alone.
+        from jumpcli.control import kernels
+
+        self._kernel, self._ok = kernels.flight_landing_pose, kernels.OK
+        self._q_neutral = np.ascontiguousarray(q_neutral, dtype=float)
+        self._legs = sim.leg_geometry.per_leg_table
+        self._hips = np.ascontiguousarray(robot.hip_pos_body_m, dtype=float)
+        self._stand = np.ascontiguousarray(robot.foot_pos_stand_body_m, dtype=float)
+        values = dict(foot_radius_m=robot.foot_radius_m, landing_height_m=landing_height, gravity_mps2=GRAVITY_MPS2)
+        self._numbers = np.array([values[name] if name in values else getattr(tuning, name)
+                                  for name in kernels.FLIGHT_NUMBERS], dtype=float)
+
+    @classmethod
+    def make(cls, sim: Simulation, q_neutral: np.ndarray, robot: RobotParams, tuning: TrackTuning,
+             landing_height: float) -> "_CompiledLandingPose | None":
+        return cls(sim, q_neutral, robot, tuning, landing_height) if tuning.flight_level_fraction == 1.0 else None
+
+    def __call__(self, ms: MeasuredState, omega_c_body: np.ndarray, t_td: float, s: float) -> np.ndarray | None:
+        """(12,) the blended joint targets; None where the attitude prediction is not finite (the numpy path)."""
+        q = np.empty(12)
+        status = self._kernel(ms.com_pos_world_m, ms.com_vel_world_mps, ms.R_world_body, ms.foot_pos_world_m,
+                              ms.joint_pos_rad, np.asarray(omega_c_body, dtype=float), t_td, s, self._q_neutral,
+                              self._legs, self._hips, self._stand, self._numbers, q)
+        return q if status == self._ok else None
 
 
 def legs_to_clear_edges(ms: MeasuredState, robot: RobotParams, tuning: TrackTuning, terrain: Terrain,
@@ -265,6 +306,7 @@ class FlightPhase:
         self.landing_ground_z = landing_ground_z_m(plan)
         self.landing_height = (plan_com_height_stand_m(plan) if tuning.landing_com_height_m is None
                                else tuning.landing_com_height_m)
+        self._compiled = _CompiledLandingPose.make(sim, q_neutral, robot, tuning, self.landing_height)
         self.start_tick = -1
         self.liftoff_tick: int | None = None
         # The ground forces the torques ask for (jumpcli.control.phase.Phase): none, in the air.
@@ -299,5 +341,5 @@ class FlightPhase:
         else:
             q_air = flight_pose(self.sim, seen, obs.tracking.omega_body_radps, self.q_neutral, self.robot,
                                 self.tuning, self.terrain, self.landing_ground_z, self.landing_height,
-                                self.flight_time_s)
+                                self.flight_time_s, self._compiled)
         return self.sim.joint_pd(q_air, self.kp, self.kd)

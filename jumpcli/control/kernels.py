@@ -22,7 +22,8 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["LANDING_GAINS", "landing_forces", "level_error_rows", "nnls", "vboc_clip", "vboc_qp_data"]
+__all__ = ["FLIGHT_NUMBERS", "LANDING_GAINS", "flight_landing_pose", "landing_forces", "level_error_rows", "nnls", "vboc_clip",
+           "vboc_qp_data"]
 
 # Status codes the kernels answer.
 OK = 0
@@ -98,8 +99,7 @@ def vboc_qp_data(p: np.ndarray, R: np.ndarray, v: np.ndarray, w: np.ndarray, fee
         stance: (4,) bool, the feet the QP may push with.
         lu_stance, lu_swing: (2, 4, 7) sample k's cone-row bounds [l; u] in stance and in swing.
         q_joint, R_trunk: (12,) joint angles and (3, 3) the trunk's rotation (read when ``torque_rows``).
-        legs: (4, 10) per leg the abduction origin (3), lateral offset, l1, l2, knee branch, joint signs (3)
-            (:class:`jumpcli.robots.kinematics.LegGeometry`'s per-leg floats).
+        legs: (4, 16) the legs' floats (:attr:`jumpcli.robots.kinematics.LegGeometry.per_leg_table`).
         radius: the feet's sphere radius, m; inv_torque_limit: (12,) 1 / the motors' limits, 1/(N m).
         torque_rows: whether the QP has the joint-torque rows; infty: the solver's infinity.
         A_flat, A_index: the constraint matrix's values (flat) and where each foot's torque block's nine
@@ -450,4 +450,138 @@ def landing_forces(com: np.ndarray, vel: np.ndarray, R: np.ndarray, omega: np.nd
             fx, fy, fz = fx * scale, fy * scale, fz * scale
         out[k, 0], out[k, 1], out[k, 2] = fx, fy, fz
         j += 1
+    return OK
+
+
+# ----------------------------------------------------------------------------------------------- flight
+
+
+@njit(cache=True)
+def _exp_into(x: float, y: float, z: float, out: np.ndarray) -> bool:
+    """:func:`jumpcli.plan.so3.exp` of the rotation vector (x, y, z) into ``out`` (3, 3), its float arithmetic
+    (``_exp_single``); False if the vector is not finite."""
+    theta2 = x * x + y * y + z * z
+    if not math.isfinite(theta2):
+        return False
+    theta = math.sqrt(theta2)
+    if theta < _SMALL_ANGLE_RAD:
+        a, b = 1.0 - theta2 / 6.0, 0.5 - theta2 / 24.0
+    else:
+        half_sin = math.sin(0.5 * theta)
+        a, b = math.sin(theta) / theta, 2.0 * (half_sin * half_sin) / (theta * theta)
+    xx, yy, zz, xy, xz, yz = x * x, y * y, z * z, x * y, x * z, y * z
+    out[0, 0], out[0, 1], out[0, 2] = 1.0 + b * (-zz - yy), a * -z + b * xy, a * y + b * xz
+    out[1, 0], out[1, 1], out[1, 2] = a * z + b * xy, 1.0 + b * (-zz - xx), a * -x + b * yz
+    out[2, 0], out[2, 1], out[2, 2] = a * -y + b * xz, a * x + b * yz, 1.0 + b * (-yy - xx)
+    return True
+
+
+@njit(cache=True)
+def _leg_inverse(legs: np.ndarray, centres: np.ndarray, out: np.ndarray) -> None:
+    """(12,) ``out``: :meth:`jumpcli.robots.kinematics.LegGeometry.inverse`'s joint angles for the foot centres
+    (4, 3), trunk frame; ``legs`` (4, 16) its :attr:`~jumpcli.robots.kinematics.LegGeometry.per_leg_table`."""
+    for k in range(4):
+        ax, ay, az, d, l1, l2, br = legs[k, 0], legs[k, 1], legs[k, 2], legs[k, 3], legs[k, 4], legs[k, 5], legs[k, 6]
+        px, py, pz = centres[k, 0] - ax, centres[k, 1] - ay, centres[k, 2] - az
+        r2 = py * py + pz * pz
+        z_plane = -math.sqrt(_max(r2 - d * d, 0.0))
+        q0 = (math.atan2(pz, py) - math.atan2(z_plane, d) + math.pi) % (2.0 * math.pi) - math.pi
+        length = math.hypot(px, z_plane)
+        length_ok = _min(_max(length, abs(l1 - l2) + 1e-9), l1 + l2 - 1e-9)
+        cos_knee = (length_ok * length_ok - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+        q2 = br * math.acos(_min(_max(cos_knee, -1.0), 1.0))
+        q1 = math.atan2(px, -z_plane) - math.atan2(l2 * math.sin(q2), l1 + l2 * math.cos(q2))
+        out[3 * k] = legs[k, 7] * _min(_max(q0, legs[k, 10]), legs[k, 11])
+        out[3 * k + 1] = legs[k, 8] * _min(_max(q1, legs[k, 12]), legs[k, 13])
+        out[3 * k + 2] = legs[k, 9] * _min(_max(q2, legs[k, 14]), legs[k, 15])
+
+
+# FlightPhase's numbers, in the order of the array flight_landing_pose reads.
+FLIGHT_NUMBERS: tuple[str, ...] = ("foot_radius_m", "landing_capture_gain", "landing_height_m",
+                                   "landing_friction_fraction", "landing_leg_length_m", "gravity_mps2")
+
+
+@njit(cache=True)
+def flight_landing_pose(com: np.ndarray, vel: np.ndarray, R: np.ndarray, feet: np.ndarray, q_joint: np.ndarray,
+                        omega_c: np.ndarray, t_td: float, s: float, q_neutral: np.ndarray, legs: np.ndarray,
+                        hip_body: np.ndarray, stand_body: np.ndarray, numbers: np.ndarray, out: np.ndarray) -> int:
+    """:func:`jumpcli.control.flight.flight_pose`'s blend, for ``flight_level_fraction`` 1 (the legs' frame the
+    heading alone): ``out`` (12,) = ``(1 - s) q_neutral + s q_land``, ``q_land`` the legs' inverse of
+    :func:`landing_feet_trunk` for the attitude ``R exp(omega_c t_td)`` about :func:`com_in_trunk_now`.
+
+    Args:
+        com, vel, R, feet, q_joint: the measured COM (3,), its velocity (3,), the trunk's rotation (3, 3), the
+            foot points (4, 3; sphere bottoms), the joint angles (12,).
+        omega_c: (3,) the whole robot's angular velocity, body frame; t_td: the time to touchdown, s; s: the
+            blend (0-1].
+        q_neutral: (12,) the neutral pose; legs: (4, 16) the legs' floats (:func:`_leg_inverse`).
+        hip_body, stand_body: (4, 3) the hips and the stand pose's feet (centres) about the COM, body frame.
+        numbers: (6,) the values named by :data:`FLIGHT_NUMBERS` (``landing_leg_length_m`` resolved).
+
+    Returns:
+        OK, or NONFINITE (a non-finite attitude prediction: nothing written; the caller's numpy path).
+    """
+    radius, gain, height, margin, cap, g = numbers[0], numbers[1], numbers[2], numbers[3], numbers[4], numbers[5]
+    E = np.empty((3, 3))
+    if not _exp_into(omega_c[0] * t_td, omega_c[1] * t_td, omega_c[2] * t_td, E):
+        return NONFINITE
+    R_td = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            R_td[i, j] = R[i, 0] * E[0, j] + R[i, 1] * E[1, j] + R[i, 2] * E[2, j]
+    # com_in_trunk_now: the feet's trunk-frame centres (forward kinematics) less their COM-relative positions
+    # rotated into the trunk frame, averaged.
+    com_trunk = np.zeros(3)
+    for k in range(4):
+        ax, ay, az, lat, l1, l2 = legs[k, 0], legs[k, 1], legs[k, 2], legs[k, 3], legs[k, 4], legs[k, 5]
+        q0, q1, q2 = q_joint[3 * k] * legs[k, 7], q_joint[3 * k + 1] * legs[k, 8], q_joint[3 * k + 2] * legs[k, 9]
+        q12 = q1 + q2
+        x = l1 * math.sin(q1) + l2 * math.sin(q12)
+        z = -l1 * math.cos(q1) - l2 * math.cos(q12)
+        c, sn = math.cos(q0), math.sin(q0)
+        fk = (ax + x, ay + (lat * c - z * sn), az + (lat * sn + z * c))
+        rx, ry, rz = feet[k, 0] - com[0], feet[k, 1] - com[1], feet[k, 2] + radius - com[2]
+        for j in range(3):
+            com_trunk[j] += fk[j] - (rx * R[0, j] + ry * R[1, j] + rz * R[2, j])
+    for j in range(3):
+        com_trunk[j] /= 4
+    # landing_feet_trunk: the legs' frame F is the touchdown heading; M = F^T R_td.
+    F = np.empty((3, 3))
+    _exp_into(0.0, 0.0, math.atan2(R_td[1, 0], R_td[0, 0]), F)
+    M = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            M[i, j] = F[0, i] * R_td[0, j] + F[1, i] * R_td[1, j] + F[2, i] * R_td[2, j]
+    hips = np.empty((4, 3))
+    stand = np.empty((4, 3))
+    for k in range(4):
+        for i in range(3):
+            hips[k, i] = hip_body[k, 0] * M[i, 0] + hip_body[k, 1] * M[i, 1] + hip_body[k, 2] * M[i, 2]
+            stand[k, i] = stand_body[k, 0] * M[i, 0] + stand_body[k, 1] * M[i, 1] + (stand_body[k, 2] * 0.0) * M[i, 2]
+    capture_s = gain * math.sqrt(height / g)
+    vx = F[0, 0] * vel[0] + F[1, 0] * vel[1] + F[2, 0] * vel[2]
+    vy = F[0, 1] * vel[0] + F[1, 1] * vel[1] + F[2, 1] * vel[2]
+    steps = np.empty(2)
+    for axis in range(2):
+        c = capture_s * (vx if axis == 0 else vy)
+        lo = hi = stand[0, axis]
+        for k in range(1, 4):
+            lo, hi = _min(lo, stand[k, axis]), _max(hi, stand[k, axis])
+        steps[axis] = c - _min(_max(c, margin * lo), margin * hi)
+    horiz_max = math.sqrt(_max(cap * cap - height ** 2, 0.0))
+    centres = np.empty((4, 3))
+    for k in range(4):
+        rx = stand[k, 0] + steps[0] - hips[k, 0]
+        ry = stand[k, 1] + steps[1] - hips[k, 1]
+        rz = -height - hips[k, 2]
+        shrink = _min(1.0, horiz_max / _max(math.hypot(rx, ry), 1e-9))
+        rx, ry = rx * shrink, ry * shrink
+        rz = _max(rz, -math.sqrt(_max(cap * cap - (rx * rx + ry * ry), 0.0)))
+        px, py, pz = hips[k, 0] + rx, hips[k, 1] + ry, hips[k, 2] + rz + radius
+        for j in range(3):
+            centres[k, j] = px * M[0, j] + py * M[1, j] + pz * M[2, j] + com_trunk[j]
+    q_land = np.empty(12)
+    _leg_inverse(legs, centres, q_land)
+    for j in range(12):
+        out[j] = (1.0 - s) * q_neutral[j] + s * q_land[j]
     return OK

@@ -555,8 +555,7 @@ class VBOCController:
         from jumpcli.control import kernels
 
         self._kernels = kernels
-        self._legs_table = (np.zeros((N_FEET, 10)) if robot.legs is None
-                            else np.array([leg[:10] for leg in robot.legs._scalar_legs], dtype=float))
+        self._legs_table = np.zeros((N_FEET, 16)) if robot.legs is None else robot.legs.per_leg_table
         self._no_legs = (np.zeros(3 * N_FEET), np.eye(3))
         self._R_d_T_c = np.ascontiguousarray(self._R_d_T)
         self._A_kernel = (self._A_x, self._A_tau_index)

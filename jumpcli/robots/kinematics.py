@@ -49,6 +49,13 @@ class LegGeometry:
                          float(self.knee_branch[k]), *self.sign[3 * k:3 * k + 3].tolist(), *rng[0], *rng[1], *rng[2]))
         object.__setattr__(self, "_scalar_legs", tuple(legs))
 
+    @property
+    def per_leg_table(self) -> np.ndarray:
+        """(4, 16) per leg the floats the closed forms read: abduction origin (3), lateral offset, l1, l2, knee
+        branch, the three joints' signs, their canonical (lo, hi) ranges (3 x 2); a new array (the compiled
+        tracking tick's table, :mod:`jumpcli.control.kernels`)."""
+        return np.array(self._scalar_legs, dtype=float)
+
     def forward(self, q: np.ndarray) -> np.ndarray:
         """(4, 3) foot sphere centres in the trunk frame for joint angles ``q`` (12,).
 

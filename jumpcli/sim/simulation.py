@@ -13,6 +13,7 @@ from scipy.linalg.lapack import dgesv as _dgesv
 from jumpcli.constants import CTRL_DT_S, N_FEET, N_JOINTS
 from jumpcli.errors import SimulationError
 from jumpcli.robots.description import RobotDescription, default_robot
+from jumpcli.robots.kinematics import LegGeometry
 from jumpcli.plan.terrain import Gap, Terrain
 from jumpcli.sim.scene import NOMINAL_ROBOT, RobotVariant, ELLIPTIC_CONE, build_scene_xml, compile_scene_xml
 from jumpcli.sim.ids import CONTACT_ROBOT, CONTACT_TERRAIN, RobotIds, all_finite, as_slice, contact_points_world
@@ -425,6 +426,11 @@ class Simulation:
         R = d.xmat[ids.trunk_body].reshape(3, 3) if R_world_body is None else np.asarray(R_world_body, float)
         centres = np.asarray(feet_world_m, dtype=float).reshape(N_FEET, 3) + np.array([0.0, 0.0, ids.foot_radius_m])
         return self._legs.inverse((centres - pos) @ R)
+
+    @property
+    def leg_geometry(self) -> LegGeometry:
+        """The legs' closed-form kinematics of the simulated model (:class:`jumpcli.robots.kinematics.LegGeometry`)."""
+        return self._legs
 
     def leg_inverse_kinematics_body(self, centres_trunk_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Joint angles (12,) putting the foot sphere centres at ``centres_trunk_m`` (4, 3), trunk frame."""
