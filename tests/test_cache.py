@@ -117,7 +117,7 @@ def test_the_folder_follows_xdg_cache_home(tmp_path: Path, monkeypatch: pytest.M
 
 def test_a_warm_jumpcli_plan_imports_no_mujoco(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """With the robot's measurement cached, `jumpcli plan` in a fresh process plans and writes its file
-    without importing mujoco (nor osqp, rerun, matplotlib, dask, scipy, pydantic, nor the batch module)."""
+    without importing mujoco (nor osqp, numba, rerun, matplotlib, dask, scipy, pydantic, nor the batch module)."""
     monkeypatch.setenv(cache.CACHE_DIR_ENV, str(tmp_path / "cache"))
     desc = resolve_robot("mini_cheetah")
     cache.store_entry(measure.CACHE_KIND, measure.cache_key(desc), params_record(measure.robot_params(desc)))
@@ -126,7 +126,7 @@ def test_a_warm_jumpcli_plan_imports_no_mujoco(tmp_path: Path, monkeypatch: pyte
     script = ("import sys\nfrom jumpcli.cli import app\n"
               f"try:\n    app(['plan', 'forward_jump', '-o', {str(out)!r}, '--json'])\nexcept SystemExit as e:\n"
               "    assert not e.code, e.code\n"
-              "heavy = sorted(m for m in ('mujoco', 'osqp', 'rerun', 'matplotlib', 'dask', 'scipy', 'pydantic',\n"
+              "heavy = sorted(m for m in ('mujoco', 'osqp', 'numba', 'rerun', 'matplotlib', 'dask', 'scipy', 'pydantic',\n"
               "                          'jumpcli.batch') if m in sys.modules)\n"
               "print('HEAVY', heavy)\n")
     proc = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=120)

@@ -11,7 +11,7 @@ import pytest
 
 from jumpcli.cli import BLAS_THREAD_VARIABLES
 
-HEAVY = ("numpy", "casadi", "yaml", "pydantic", "mujoco", "scipy", "jumpcli.plan", "jumpcli.batch")
+HEAVY = ("numpy", "casadi", "yaml", "pydantic", "mujoco", "scipy", "numba", "jumpcli.plan", "jumpcli.batch")
 
 
 def _run(script: str, **env: str) -> list[str]:
@@ -54,6 +54,6 @@ def test_jumpcli_motions_loads_no_simulator() -> None:
     """`jumpcli motions` lists the sweeps' case counts without building their cases: no MuJoCo, no tracking
     (the user cache warm: the first run fills it, and a cold cache reads the robots' MJCFs with MuJoCo)."""
     script = ("from jumpcli.cli import app\ntry:\n    app(['motions', '--json'])\nexcept SystemExit as e:\n"
-              "    assert not e.code, e.code\n" + _LOADED.format(heavy=("mujoco", "jumpcli.run.track", "osqp")))
+              "    assert not e.code, e.code\n" + _LOADED.format(heavy=("mujoco", "jumpcli.run.track", "osqp", "numba")))
     _run(script)
     assert _run(script)[-2] == "[]"
