@@ -22,8 +22,8 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["FLIGHT_NUMBERS", "LANDING_GAINS", "flight_landing_pose", "landing_forces", "level_error_rows", "nnls", "vboc_clip",
-           "vboc_qp_data"]
+__all__ = ["FLIGHT_NUMBERS", "LANDING_GAINS", "flight_landing_pose", "landing_forces", "level_error_rows", "nnls",
+           "record_clamped", "vboc_clip", "vboc_qp_data"]
 
 # Status codes the kernels answer.
 OK = 0
@@ -585,3 +585,30 @@ def flight_landing_pose(com: np.ndarray, vel: np.ndarray, R: np.ndarray, feet: n
     for j in range(12):
         out[j] = (1.0 - s) * q_neutral[j] + s * q_land[j]
     return OK
+
+
+# ----------------------------------------------------------------------------------------------- the record
+
+
+@njit(cache=True)
+def record_clamped(tau: np.ndarray, limit: np.ndarray, push: np.ndarray, i: int, push_rows: np.ndarray,
+                   cmd_rows: np.ndarray, applied_rows: np.ndarray, saturated: np.ndarray) -> int:
+    """A rollout's tick ``i`` recorded (:meth:`jumpcli.run.track._Recorder.record_torques`): the push (3,) into
+    ``push_rows[i]``, the commanded torques ``tau`` (12,) into ``cmd_rows[i]``, and them clipped to
+    ``[-limit, limit]`` (12,; :meth:`jumpcli.sim.simulation.Simulation.clamp_torques`' formula, np.clip's) into
+    ``applied_rows[i]``, how many were clipped into ``saturated[i]``. Returns that number, or -1 if a torque is
+    not finite (the row left unwritten past it: the caller raises)."""
+    for j in range(3):
+        push_rows[i, j] = push[j]
+    n = 0
+    for j in range(12):
+        t = tau[j]
+        if not math.isfinite(t):
+            return -1
+        cmd_rows[i, j] = t
+        c = _min(_max(t, -limit[j]), limit[j])
+        applied_rows[i, j] = c
+        if c != t:
+            n += 1
+    saturated[i] = n
+    return n

@@ -453,6 +453,7 @@ class _Recorder:
         # their rows are written into the arrays all at once in arrays(), not field by field every tick.
         self._states: list[MeasuredState | None] = [None] * capacity
         self._phases: list[int] = [0] * capacity
+        self._clamp: Callable[..., int] | None = None      # jumpcli.control.kernels.record_clamped, at the first tick
 
     def state(self, sim: Simulation, ms: MeasuredState, phase: int) -> int:
         i = self.n
@@ -481,14 +482,19 @@ class _Recorder:
         return i
 
     def record_torques(self, sim: Simulation, i: int, tau_cmd_nm: np.ndarray, push_force_n: np.ndarray) -> np.ndarray:
-        """Record tick ``i``'s push and commanded torques; return them clipped to the motor limits (recorded too)."""
+        """Record tick ``i``'s push and commanded torques; return them clipped to the motor limits (recorded too:
+        the returned row is the record's), in one compiled call (:func:`jumpcli.control.kernels.record_clamped`)."""
         a = self.a
-        a["push_force_n"][i] = push_force_n
-        a["tau_cmd_nm"][i] = tau_cmd_nm
-        applied, n_saturated = sim.clamp_torques(tau_cmd_nm)
-        a["tau_applied_nm"][i] = applied
-        a["saturated_joints"][i] = n_saturated
-        return applied
+        tau = np.asarray(tau_cmd_nm, dtype=float).reshape(N_JOINTS)
+        if self._clamp is None:
+            # Imported here: numba is the tracking path's alone.
+            from jumpcli.control.kernels import record_clamped
+
+            self._clamp = record_clamped
+        if self._clamp(tau, sim.torque_limit_nm, np.asarray(push_force_n, dtype=float).reshape(3), i,
+                       a["push_force_n"], a["tau_cmd_nm"], a["tau_applied_nm"], a["saturated_joints"]) < 0:
+            sim.clamp_torques(tau)          # raises the simulator's SimulationError for the non-finite torque
+        return a["tau_applied_nm"][i]
 
     def takeoff(self, i: int, tick: TakeoffTick, ms: MeasuredState, tick_time_us: float) -> None:
         """Record tick ``i``'s force command (the takeoff's), its tick time, and the attitude error of the
