@@ -2,17 +2,19 @@
 
 Each control tick of a rollout ran hundreds of ~1 us numpy and Python-float operations on 3-vectors and
 3 x 3 matrices (the VBOC's error state, its legs' torque maps and QP bounds, the clipping of its answer;
-the landing's balance wrench and its non-negative least squares). Here they are ``@njit(cache=True)``
-kernels, each one call a tick: the arithmetic written out as before, operation by operation, in IEEE
-double precision without ``fastmath`` (the same numbers but where a library routine did its own
-rounding: numpy's 3 x 3 and 12 x 24 products, its SIMD ``arctan2``, SciPy's NNLS; see each kernel).
-The QP solvers (OSQP, DAQP) and MuJoCo stay outside.
+the landing's balance wrench and its non-negative least squares; the flight's landing pose; the record of
+the torques). Here they are ``@njit(cache=True)`` kernels, one call each a tick: the arithmetic written out
+as before, operation by operation, in IEEE double precision without ``fastmath`` (the same numbers but
+where a library routine did its own rounding: numpy's 3 x 3 and 12 x 24 products, its SIMD ``arctan2``,
+SciPy's NNLS; see each kernel). The QP solvers (OSQP, DAQP) and MuJoCo stay outside.
 
-Imported on the tracking path only (by the controllers' constructors), never by ``jumpcli plan`` or a
-command's validation: importing numba costs ~0.17 s, loading the compiled kernels from numba's cache
-~0.3 s a process, and compiling them (the first process after an install, or after this file changes)
-a few seconds. numba keeps the machine code next to this file (``__pycache__``) or, where the package
-is not writable (a plain wheel install), in its user cache directory; ``NUMBA_CACHE_DIR`` overrides both.
+Imported on the tracking path only (by the controllers' and phases' constructors, the recorder's first
+tick), never by ``jumpcli plan``, a command's help or its validation: importing numba costs ~0.17 s and
+loading the compiled kernels from numba's cache ~0.3 s a process (LLVM's set-up, then a few ms a kernel);
+compiling them, the first process after an install (or after this file changes), ~14 s on this 2-core
+machine under load (2026-12-17). numba keeps the machine code next to this file (``__pycache__``) or, where
+the package is not writable, in its user cache directory (``$XDG_CACHE_HOME/numba``); ``NUMBA_CACHE_DIR``
+overrides both.
 """
 
 from __future__ import annotations
