@@ -25,11 +25,14 @@ runner = CliRunner()
 def reads(monkeypatch: pytest.MonkeyPatch) -> Counter:
     """How often each file (resolved path) is read, and ``check_running`` called, from now on."""
     counts: Counter = Counter()
-    read_text, load, check_running = Path.read_text, np.load, running.check_running
+    path_open, load, check_running = Path.open, np.load, running.check_running
 
-    def counted_read_text(self: Path, *args, **kwargs):
-        counts[self.resolve()] += 1
-        return read_text(self, *args, **kwargs)
+    def counted_open(self: Path, mode: str = "r", *args, **kwargs):
+        # Every read of a path (Path.read_text and read_bytes open it too; jumpcli.yamlio reads at most its
+        # size cap through it).
+        if "r" in mode and "+" not in mode:
+            counts[self.resolve()] += 1
+        return path_open(self, mode, *args, **kwargs)
 
     def counted_load(file, *args, **kwargs):
         counts[Path(file).resolve()] += 1
@@ -39,7 +42,7 @@ def reads(monkeypatch: pytest.MonkeyPatch) -> Counter:
         counts["check_running"] += 1
         return check_running(*args, **kwargs)
 
-    monkeypatch.setattr(Path, "read_text", counted_read_text)
+    monkeypatch.setattr(Path, "open", counted_open)
     monkeypatch.setattr(np, "load", counted_load)
     monkeypatch.setattr(running, "check_running", counted_check_running)
     return counts
