@@ -770,6 +770,9 @@ class LocomotionController:
         self._kd = np.tile(kd, N_FEET) if kd.shape == (3,) else kd
         self._kp_cart = np.asarray(gait.swing_kp_cartesian, dtype=float)
         self._kd_cart = np.asarray(gait.swing_kd_cartesian, dtype=float)
+        self._swing_s, self._stance_s = gait.swing_s, gait.stance_s
+        # (12,) bool per stance pattern (4 flags): the joints of the feet in stance.
+        self._stance_joints = {key: _frozen(np.repeat(np.array(key), 3)) for key in _stance_patterns()}
         self.last: TickInfo | None = None
         self.reset()
 
@@ -802,20 +805,24 @@ class LocomotionController:
 
     def phase(self, t_s: float) -> GaitPhase:
         """The gait clock at ``t_s`` (see :class:`GaitPhase`)."""
+        return self._clock(float(t_s))[0]
+
+    def _clock(self, t: float) -> tuple[GaitPhase, list[bool], list[float]]:
+        """:meth:`phase` at ``t``, with its scheduled stance and foot phases also as plain lists (what a tick reads)."""
         g = self.gait
-        t = float(t_s)
         rel = (t - self._gait_start) / g.period_s
         if rel < 0.0:
-            return GaitPhase(t_s=t, walking=False, cycle_index=-1, cycle_phase=0.0,
-                             scheduled_stance=_frozen(np.ones(N_FEET, dtype=bool)),
-                             foot_phase=_frozen(np.zeros(N_FEET)), time_to_next_cycle_s=-rel * g.period_s)
+            return (GaitPhase(t_s=t, walking=False, cycle_index=-1, cycle_phase=0.0,
+                              scheduled_stance=_frozen(np.ones(N_FEET, dtype=bool)),
+                              foot_phase=_frozen(np.zeros(N_FEET)), time_to_next_cycle_s=-rel * g.period_s),
+                    [True] * N_FEET, [0.0] * N_FEET)
         # A hair of slack so that t = start + k T lands in cycle k despite rounding.
         index = int(math.floor(rel + 1e-9))
         ph = min(max(rel - index, 0.0), 1.0 - 1e-12)
         stance, frac = self._foot_schedule(ph)
-        return GaitPhase(t_s=t, walking=True, cycle_index=index, cycle_phase=ph,
-                         scheduled_stance=_frozen(np.array(stance)), foot_phase=_frozen(np.array(frac)),
-                         time_to_next_cycle_s=(1.0 - ph) * g.period_s)
+        return (GaitPhase(t_s=t, walking=True, cycle_index=index, cycle_phase=ph,
+                          scheduled_stance=_frozen(np.array(stance)), foot_phase=_frozen(np.array(frac)),
+                          time_to_next_cycle_s=(1.0 - ph) * g.period_s), stance, frac)
 
     def _foot_schedule(self, cycle_phase: float) -> tuple[list[bool], list[float]]:
         """Per foot: scheduled stance, and the fraction done of its current stance or swing (plain floats)."""
@@ -857,18 +864,21 @@ class LocomotionController:
         v_cmd = _check_speed(v_cmd_mps, self.top_speed_mps, "v_cmd_mps")
         g, sim = self.gait, self.sim
         t = float(t_s)
-        ph = self.phase(t)
+        ph, sched, frac = self._clock(t)
         R = ms.R_world_body
         p = ms.com_pos_world_m
         v = ms.com_vel_world_mps
         w_world = R @ ms.omega_body_radps
         feet = ms.foot_pos_world_m
+        feet_l = feet.tolist()        # rows are only ever replaced, never changed in place: shared below
+        px, py, _ = p.tolist()
+        vx, vy, _ = v.tolist()
         theta = euler_zyx(R)
         if self._yaw_des is None:
             # First tick: the heading and the position now are the reference's origin.
             self._yaw_des = float(theta[2])
-            self._p_des_xy = [float(p[0]), float(p[1])]
-            self._swing_start = feet.tolist()
+            self._p_des_xy = [px, py]
+            self._swing_start = list(feet_l)
             self._heading = (math.cos(self._yaw_des), math.sin(self._yaw_des))
             c, s = self._heading
             self._neutral_world = [(c * x - s * y, s * x + c * y) for x, y in self._neutral_xy]
@@ -876,14 +886,12 @@ class LocomotionController:
         # Reference position: the integrated command, kept within position_error_max_m of the
         # measured one (so a robot held back catches up, but never by a large jump).
         e_max = g.position_error_max_m
-        px, py = float(p[0]), float(p[1])
         self._p_des_xy = [px + min(max(self._p_des_xy[0] + vx_ref * CTRL_DT_S - px, -e_max), e_max),
                           py + min(max(self._p_des_xy[1] + vy_ref * CTRL_DT_S - py, -e_max), e_max)]
 
         # ---- stance or swing per foot: the clock, corrected by the measured contact
-        sched = ph.scheduled_stance.tolist()
-        frac = ph.foot_phase.tolist()
         contact = ms.foot_contact.tolist()
+        walking = ph.walking
         stance = [False] * N_FEET
         late = [False] * N_FEET
         for k in range(N_FEET):
@@ -892,7 +900,7 @@ class LocomotionController:
             elif not sched[k] and self._prev_sched[k]:
                 self._latched[k] = False
             if sched[k]:
-                if (self._latched[k] or contact[k] or not ph.walking
+                if (self._latched[k] or contact[k] or not walking
                         or t - self._stance_start_t[k] >= g.late_touchdown_s):
                     self._latched[k] = True
                     stance[k] = True
@@ -902,13 +910,13 @@ class LocomotionController:
                 self._latched[k] = True      # down before its time: stance for the rest of the swing
                 stance[k] = True
             if self._prev_stance[k] and not stance[k]:
-                self._swing_start[k] = feet[k].tolist()
+                self._swing_start[k] = feet_l[k]
 
         # ---- touchdown point of every foot's current or next swing (Raibert with velocity feedback)
-        swing_s, stance_s = g.swing_s, g.stance_s
+        swing_s, stance_s = self._swing_s, self._stance_s
         lim = g.raibert_max_m
-        rx = min(max(0.5 * stance_s * float(v[0]) + g.raibert_gain_s * (float(v[0]) - vx_ref), -lim), lim)
-        ry = min(max(0.5 * stance_s * float(v[1]) + g.raibert_gain_s * (float(v[1]) - vy_ref), -lim), lim)
+        rx = min(max(0.5 * stance_s * vx + g.raibert_gain_s * (vx - vx_ref), -lim), lim)
+        ry = min(max(0.5 * stance_s * vy + g.raibert_gain_s * (vy - vy_ref), -lim), lim)
         touchdown = []
         for k in range(N_FEET):
             if late[k]:
@@ -927,11 +935,11 @@ class LocomotionController:
         solved = self._tick % g.mpc_every_ticks == 0 or stance != self._prev_stance or self.last is None
         if solved:
             self._solve_mpc(t, theta, p, w_world, v, R, (vx_ref, vy_ref), feet, stance_arr, touchdown_arr)
-        forces = np.where(stance_arr[:, None], self._forces, 0.0)
+        forces = self._forces if all(stance) else np.where(stance_arr[:, None], self._forces, 0.0)
 
         # ---- swing targets: smoothstep in xy, up and down in z, world frame
-        targets = feet.tolist()
-        vel_des = [[0.0, 0.0, 0.0] for _ in range(N_FEET)]
+        targets = list(feet_l)
+        vel_des = [[0.0, 0.0, 0.0]] * N_FEET      # rows replaced, never changed in place
         for k in range(N_FEET):
             if stance[k]:
                 continue
@@ -953,9 +961,9 @@ class LocomotionController:
                 z, vz = top + (z1 - top) * bz, (z1 - top) * dbz * 2.0 / swing_s
             targets[k] = [x0 + (x1 - x0) * b, y0 + (y1 - y0) * b, z]
             vel_des[k] = [(x1 - x0) * db / swing_s, (y1 - y0) * db / swing_s, vz]
-        targets_arr = np.array(targets)
+        targets_arr = feet if all(stance) else np.array(targets)
 
-        tau = self._torques(ms, stance_arr, forces, targets_arr, np.array(vel_des), w_world)
+        tau = self._torques(ms, stance, stance_arr, forces, targets_arr, vel_des, w_world)
         n_sat = sim.clamp_torques(tau)[1]
         self._prev_sched = sched
         self._prev_stance = stance
@@ -1018,10 +1026,11 @@ class LocomotionController:
         self._mpc_iters = sol.iterations
         self.last_solution = sol
 
-    def _torques(self, ms: MeasuredState, stance: np.ndarray, forces: np.ndarray, targets: np.ndarray,
-                 vel_des: np.ndarray, w_world: np.ndarray) -> np.ndarray:
+    def _torques(self, ms: MeasuredState, stance: list[bool], stance_arr: np.ndarray, forces: np.ndarray,
+                 targets: np.ndarray, vel_des: list[list[float]], w_world: np.ndarray) -> np.ndarray:
         """(12,) torques, unclamped: stance legs push with ``-f``, swing legs follow their targets.
 
+        ``stance`` (4 flags) and ``stance_arr`` (its (4,) array) say which feet are down; ``vel_des`` is (4, 3).
         Stance: ``bias - J^T f`` per leg, or whole-body inverse dynamics with the stance
         forces (its swing-leg rows, computed for zero joint acceleration, are replaced below).
         Swing, "cartesian": ``bias + J^T (Kp (p_des - p) + Kd (v_des - v))`` with the foot's
@@ -1033,35 +1042,39 @@ class LocomotionController:
         """
         sim, g = self.sim, self.gait
         bias = sim.gravity_coriolis_torques()
-        all_stance = bool(stance.all())
+        all_stance = all(stance)
         if all_stance and g.torque_mapping != "inverse-dynamics":
             # Every foot down: bias - J^T f alone, by MuJoCo (the same numbers as the einsum below).
             return bias - sim.foot_forces_joint_torques(forces)
         # (4, 3, 3): each foot's Jacobian with respect to its own leg's joints, world frame.
         legs = sim.leg_jacobians_world()
         if g.torque_mapping == "inverse-dynamics":
-            tau = sim.inverse_dynamics_torques(forces, stance)
+            tau = sim.inverse_dynamics_torques(forces, stance_arr)
         else:
             tau = bias - np.einsum("kij,ki->kj", legs, forces).reshape(N_JOINTS)
         if all_stance:
             return tau
-        qvel = sim.qvel
-        trunk = sim.data.xpos[sim.trunk_body_id]
-        v_points = qvel[0:3] + (ms.foot_pos_world_m - trunk) @ _hat(w_world).T    # trunk's velocity at the feet
-        legs_t = np.swapaxes(legs, 1, 2)
-        qd_legs = ms.joint_vel_radps.reshape(N_FEET, 3, 1)
+        feet = ms.foot_pos_world_m
+        # The trunk's velocity at the feet (a view of the free joint's world linear velocity: read, not kept).
+        v_points = sim.data.qvel[0:3] + (feet - sim.data.xpos[sim.trunk_body_id]) @ _hat(w_world).T
+        legs_t = legs.transpose(0, 2, 1)
         if g.swing_control == "cartesian":
             # J^T of a world-frame spring-damper on the foot (its world velocity includes the trunk's).
-            v_feet = v_points + (legs @ qd_legs)[..., 0]
-            force = self._kp_cart * (targets - ms.foot_pos_world_m) + self._kd_cart * (vel_des - v_feet)
+            v_feet = v_points + (legs @ ms.joint_vel_radps.reshape(N_FEET, 3, 1))[..., 0]
+            force = self._kp_cart * (targets - feet) + self._kd_cart * (np.array(vel_des) - v_feet)
             pd = bias + (legs_t @ force[..., None]).reshape(N_JOINTS)
         else:
             q_des, _ = sim.leg_inverse_kinematics(targets)
-            err = (vel_des - v_points)[..., None]
+            err = (np.array(vel_des) - v_points)[..., None]
             jjt = legs @ legs_t + _DLS_DAMPING * np.eye(3)
             qd_des = (legs_t @ np.linalg.solve(jjt, err)).reshape(N_JOINTS)
             pd = bias + self._kp * (q_des - ms.joint_pos_rad) + self._kd * (qd_des - ms.joint_vel_radps)
-        return np.where(np.repeat(stance, 3), tau, pd)
+        return np.where(self._stance_joints[tuple(stance)], tau, pd)
+
+
+def _stance_patterns() -> list[tuple[bool, ...]]:
+    """Every combination of 4 stance flags (16)."""
+    return [tuple(bool(n >> k & 1) for k in range(N_FEET)) for n in range(2 ** N_FEET)]
 
 
 # --------------------------------------------------------------------------- a run
