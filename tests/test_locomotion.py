@@ -16,6 +16,7 @@ from jumpcli.constants import CTRL_DT_S, GRAVITY_MPS2, N_FEET
 from jumpcli.errors import InputError
 from jumpcli.control.gait import (
     GAITS,
+    MPC_SOLVERS,
     ConvexMPC,
     GaitParams,
     GaitRun,
@@ -85,6 +86,7 @@ def test_gait_params_defaults_per_gait() -> None:
     (dict(q_weights=(1.0, 2.0)), "q_weights"),
     (dict(swing_kp=(1.0, -1.0, 1.0)), "swing_kp"),
     (dict(swing_control="magic"), "swing_control"),
+    (dict(mpc_solver="magic"), "mpc_solver"),
     (dict(torque_mapping="psychic"), "torque_mapping"),
 ])
 def test_gait_params_reject_bad_values(kwargs: dict, field: str) -> None:
@@ -166,10 +168,11 @@ def test_phase_clock_per_gait(robot: RobotParams) -> None:
 # --------------------------------------------------------------------------- the QP
 
 
-def _mpc(robot: RobotParams, gait: str = "trot", **kw: float) -> ConvexMPC:
+def _mpc(robot: RobotParams, gait: str = "trot", solver: str = "daqp", **kw: float) -> ConvexMPC:
     g = GaitParams(gait=gait).resolved(robot)
     return ConvexMPC(robot.mass_kg, robot.inertia_body_kgm2, g.mpc_horizon, g.mpc_step_s, g.q_weights,
-                     g.r_weight, kw.get("mu", g.mu), kw.get("f_min_n", g.f_min_n), kw.get("f_max_n", g.f_max_n))
+                     g.r_weight, kw.get("mu", g.mu), kw.get("f_min_n", g.f_min_n), kw.get("f_max_n", g.f_max_n),
+                     solver=solver, eps=kw.get("eps", 1e-4), max_iter=int(kw.get("max_iter", 400)))
 
 
 def _standing_problem(robot: RobotParams, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -188,8 +191,9 @@ def _assert_in_constraints(forces: np.ndarray, stance: np.ndarray, mu: float, f_
     assert np.all(forces[~stance] == 0.0)
 
 
-def test_qp_static_stance_carries_the_weight(robot: RobotParams) -> None:
-    mpc = _mpc(robot)
+@pytest.mark.parametrize("solver", MPC_SOLVERS)
+def test_qp_static_stance_carries_the_weight(robot: RobotParams, solver: str) -> None:
+    mpc = _mpc(robot, solver=solver)
     x0, x_ref, lever = _standing_problem(robot, mpc.N)
     stance = np.ones((mpc.N, N_FEET), dtype=bool)
     sol = mpc.solve(x0, np.eye(3), x_ref, lever, stance)
@@ -203,10 +207,11 @@ def test_qp_static_stance_carries_the_weight(robot: RobotParams) -> None:
     assert np.abs(sol.states[:, 3:6] - x_ref[:, 3:6]).max() < 1e-3
 
 
-def test_qp_respects_friction_normal_bounds_and_swing(robot: RobotParams) -> None:
+@pytest.mark.parametrize("solver", MPC_SOLVERS)
+def test_qp_respects_friction_normal_bounds_and_swing(robot: RobotParams, solver: str) -> None:
     """Large errors and stance patterns of every gait: the answer stays in the pyramid and bounds."""
     rng = np.random.default_rng(3)
-    mpc = _mpc(robot, mu=0.4, f_min_n=5.0, f_max_n=60.0)
+    mpc = _mpc(robot, solver=solver, mu=0.4, f_min_n=5.0, f_max_n=60.0)
     x0_nom, x_ref, lever = _standing_problem(robot, mpc.N)
     patterns = {
         "pronk": np.array([[True] * 4] * 5 + [[False] * 4] * 5),
@@ -223,7 +228,8 @@ def test_qp_respects_friction_normal_bounds_and_swing(robot: RobotParams) -> Non
             _assert_in_constraints(sol.forces_world_n, stance, 0.4, 5.0, 60.0)
 
 
-def test_qp_prediction_matches_the_srb_dynamics(robot: RobotParams) -> None:
+@pytest.mark.parametrize("solver", MPC_SOLVERS)
+def test_qp_prediction_matches_the_srb_dynamics(robot: RobotParams, solver: str) -> None:
     """The QP's predicted states follow from its own forces.
 
     Exactly (to OSQP's tolerance) under the continuous linear model it discretises, the
@@ -235,7 +241,7 @@ def test_qp_prediction_matches_the_srb_dynamics(robot: RobotParams) -> None:
     from jumpcli.plan.srb import srb_function
 
     f = srb_function(robot.mass_kg, robot.inertia_body_kgm2, "zyx")
-    mpc = _mpc(robot)
+    mpc = _mpc(robot, solver=solver)
     x0, x_ref, _ = _standing_problem(robot, mpc.N)
     x0[0:3] = (0.03, -0.02, 0.01)        # roll, pitch, yaw
     x0[6:9] = (0.2, -0.3, 0.1)           # world angular velocity
@@ -289,6 +295,35 @@ def test_qp_prediction_matches_the_srb_dynamics(robot: RobotParams) -> None:
         excursion = np.abs(pred[:, rows] - x0[rows]).max()
         assert np.abs(nonlinear[:, rows] - pred[:, rows]).max() <= 0.2 * excursion + 1e-3, rows
     assert np.abs(pred[:, 6:9] - x0[6:9]).max() > 0.3 and np.abs(pred[:, 0:3] - x0[0:3]).max() > 0.01
+
+
+def test_qp_condensed_daqp_equals_the_sparse_qp(robot: RobotParams) -> None:
+    """DAQP on the condensed QP reaches the sparse QP's optimum: OSQP's to 1e-10 agrees within 1e-3 N and its
+    predicted states within 1e-5 (OSQP's residue), on every gait's stance patterns, large errors and active
+    friction and force bounds (at the default 1e-4 OSQP is off by up to several N)."""
+    rng = np.random.default_rng(5)
+    daqp_mpc = _mpc(robot, solver="daqp", f_min_n=5.0, f_max_n=60.0)
+    tight = _mpc(robot, solver="osqp", f_min_n=5.0, f_max_n=60.0, eps=1e-10, max_iter=100000)
+    x0_nom, x_ref, lever = _standing_problem(robot, daqp_mpc.N)
+    patterns = [np.ones((daqp_mpc.N, N_FEET), dtype=bool),
+                np.array([[True] * 4] * 5 + [[False] * 4] * 5),
+                np.array([[True, True, False, False]] * 5 + [[False, False, True, True]] * 5),
+                np.array([[True, False, False, True]] * 5 + [[False, True, True, False]] * 5),
+                np.zeros((daqp_mpc.N, N_FEET), dtype=bool)]
+    active = 0
+    for stance in patterns:
+        for _ in range(4):
+            x0 = x0_nom + rng.normal(size=12) * np.r_[0.1, 0.1, 0.1, 0.05, 0.05, 0.05, 1, 1, 1, 0.5, 0.5, 0.5]
+            x_ref_k = x_ref.copy()
+            x_ref_k[:, 9] = rng.uniform(0.0, SPEED_MAX_MPS)
+            R = _rotation_zyx(x0[0:3])
+            a, b = daqp_mpc.solve(x0, R, x_ref_k, lever, stance), tight.solve(x0, R, x_ref_k, lever, stance)
+            assert a.ok and b.ok, (a.status, b.status)
+            assert np.abs(a.forces_world_n - b.forces_world_n).max() < 1e-3
+            assert np.abs(a.states - b.states).max() < 1e-5
+            fz = a.forces_world_n[..., 2][stance]
+            active += int(np.sum(np.isclose(fz, 5.0) | np.isclose(fz, 60.0)))
+    assert active > 0          # the bounds were active somewhere: not only unconstrained optima compared
 
 
 def _rotation_zyx(rpy: np.ndarray) -> np.ndarray:

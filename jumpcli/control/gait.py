@@ -17,8 +17,9 @@ control rate (:data:`jumpcli.constants.CTRL_DT_S`, torques held in between):
   small, so the Euler rates are ``Rz(yaw)^T w`` and the inertia is taken at the current
   attitude; lever arms from the feet (current footholds, planned touchdowns) to the
   reference COM. Friction pyramid, normal-force bounds, zero force for feet scheduled in
-  swing. Solved with OSQP every :attr:`GaitParams.mpc_every_ticks` ticks (and at once when
-  a foot's contact state changes), warm-started. A one-step QP cannot balance a bound or
+  swing. Solved every :attr:`GaitParams.mpc_every_ticks` ticks (and at once when a foot's
+  contact state changes): condensed onto the stance feet's forces and solved exactly by DAQP
+  (or, :attr:`GaitParams.mpc_solver`, the sparse QP by OSQP, warm-started). A one-step QP cannot balance a bound or
   a pronk (a front pair alone pitches the trunk, a flight phase must be paid for in the
   stance before it); a horizon of one gait cycle sees both.
 - **Legs**: a stance foot's force ``f`` (ground on robot, world) becomes
@@ -73,7 +74,7 @@ import osqp
 import scipy.sparse as sparse
 
 from jumpcli.constants import CTRL_DT_S, GRAVITY_MPS2, N_FEET, N_JOINTS
-from jumpcli.control.takeoff import OsqpOutputToStderr, osqp_calls
+from jumpcli.control.takeoff import OsqpOutputToStderr, dense_qp_solve, osqp_calls
 from jumpcli.errors import InputError, SimulationError, SolverError, check_range
 from jumpcli.robots.params import RobotParams
 from jumpcli.sim.simulation import MeasuredState, Simulation
@@ -93,11 +94,14 @@ __all__ = [
     "speed_ramp",
     "euler_zyx",
     "SWING_CONTROLS",
+    "MPC_SOLVERS",
 ]
 
 GAITS: tuple[str, ...] = ("pronk", "bound", "trot")
 TORQUE_MAPPINGS: tuple[str, ...] = ("jacobian-transpose", "inverse-dynamics")
 SWING_CONTROLS: tuple[str, ...] = ("cartesian", "joint")
+# How ConvexMPC solves its QP: "daqp" (condensed to the stance forces, dense, exact) or "osqp" (sparse, ADMM).
+MPC_SOLVERS: tuple[str, ...] = ("daqp", "osqp")
 
 # Duty factor of every gait (see "Tuning" in the module docstring).
 _DUTY: float = 0.5
@@ -188,6 +192,8 @@ class GaitParams:
         touchdown_probe_mps: downward speed of a late foot, m/s.
         torque_mapping: "jacobian-transpose" (``bias - J^T f``) or "inverse-dynamics"
             (:meth:`jumpcli.sim.simulation.Simulation.inverse_dynamics_torques`).
+        mpc_solver: how the QP is solved (:class:`ConvexMPC`): "daqp" (exact, condensed onto the
+            stance forces; the default) or "osqp" (the sparse QP by ADMM to ``osqp_eps``).
         osqp_eps: OSQP's absolute and relative tolerance.
         osqp_max_iter: OSQP's iteration cap per solve.
     """
@@ -217,6 +223,7 @@ class GaitParams:
     late_touchdown_s: float = 0.03
     touchdown_probe_mps: float = 0.5
     torque_mapping: str = "jacobian-transpose"
+    mpc_solver: str = "daqp"
     osqp_eps: float = 1e-4
     osqp_max_iter: int = 400
 
@@ -280,6 +287,8 @@ class GaitParams:
         if self.torque_mapping not in TORQUE_MAPPINGS:
             raise _fail("torque_mapping", f"unknown mapping (known: {', '.join(TORQUE_MAPPINGS)})",
                         self.torque_mapping)
+        if self.mpc_solver not in MPC_SOLVERS:
+            raise _fail("mpc_solver", f"unknown solver (known: {', '.join(MPC_SOLVERS)})", self.mpc_solver)
         put("osqp_eps", _check_number("osqp_eps", self.osqp_eps, 0.0, 1.0, lo_open=True))
 
     def resolved(self, robot: RobotParams) -> "GaitParams":
@@ -385,11 +394,11 @@ class MPCSolution:
 
     Attributes:
         forces_world_n: (N, 4, 3) ground forces ON the robot per step and foot, world, N;
-            exactly inside the constraints (OSQP's residue clipped), zero in swing.
+            exactly inside the constraints (the solver's residue clipped), zero in swing.
         states: (N, 12) predicted states x_1..x_N (see :class:`ConvexMPC`).
-        status: OSQP's status string.
-        ok: False when OSQP gave no usable answer (forces are then the static shares).
-        iterations: ADMM iterations.
+        status: "solved" or "daqp exit flag N" (DAQP), OSQP's status string (OSQP).
+        ok: False when the solver gave no usable answer (forces are then the static shares).
+        iterations: DAQP's active-set or OSQP's ADMM iterations.
         solve_us: wall time of the solve, microseconds.
     """
 
@@ -455,12 +464,29 @@ class ConvexMPC:
 
     ``u_ref,k`` is each stance foot's static share ``m g / n_stance,k`` vertically: the
     regulariser then costs nothing for a robot standing still, whose forces sum to its
-    weight. Forces are QP variables in units of ``m g / 4`` (see ``force_scale_n``). The
-    sparsity pattern is fixed, so a solve updates values and bounds only and OSQP
-    warm-starts from the previous solution; it is set up on the first solve (its scaling
-    is then computed from real data). Size at N = 10: 240 variables, 320 rows; measured
-    about 30 ADMM iterations and 0.6 ms a solve (0.2 ms of it OSQP's refactorisation
-    after the matrix update).
+    weight. Forces are QP variables in units of ``m g / 4`` (see ``force_scale_n``).
+
+    Solved two ways (``solver``):
+
+    - ``"daqp"`` (the default): condensed. The dynamics are explicit (``w`` and ``v`` first,
+      then ``Theta`` and ``p`` from them), so ``x_{k+1} = A x_k + B_k u_k + c`` with
+      ``A = I + E`` (``E``: ``Theta <- dt Rz^T w``, ``p <- dt v``; ``E^2 = 0``, so
+      ``A^j = I + j E``). The states are then ``X = X_free + G U`` with ``X_free`` the
+      forces-off response of ``x_0`` and, for the force of step ``j`` on ``x_{k+1}`` (k >= j),
+      ``G = B_j + (k - j) E B_j``: its ``w``, ``v`` rows ``B_j``'s, its ``Theta``, ``p`` rows
+      ``dt (k - j + 1/2)`` times ``Rz^T`` of the ``w`` rows and the ``v`` rows. Only the forces
+      of feet in stance at a step are variables (the others are 0), so the QP is
+      ``min 1/2 U^T H U + f^T U``, ``H = 2 (G^T Q G + r I)``, ``f = 2 G^T Q (X_free - X_ref) - 2 r u_ref``,
+      over ``3 n`` forces for ``n`` stance foot-steps (a trot: about 20, 60 variables) with
+      ``f_z`` bounds and 4 pyramid rows each, solved exactly by DAQP's dual active set
+      (:func:`jumpcli.control.takeoff.dense_qp_solve`) from a cold start: the same optimum as
+      the sparse QP's (to DAQP's rounding), not OSQP's approximation of it.
+    - ``"osqp"``: the sparse form above. The sparsity pattern is fixed, so a solve updates
+      values and bounds only and OSQP warm-starts from the previous solution; it is set up
+      on the first solve (its scaling is then computed from real data). Size at N = 10: 240
+      variables, 320 rows; measured about 30 ADMM iterations and 0.6 ms a solve (0.2 ms of it
+      OSQP's refactorisation after the matrix update). At ``eps`` 1e-4 its first forces were
+      0.6 N (median) and up to 13 N from the exact optimum on a running jump's run-up.
 
     Args:
         mass_kg: robot mass.
@@ -470,12 +496,16 @@ class ConvexMPC:
         q_weights: (12,) diagonal of Q.
         r_weight: r, 1/N^2.
         mu, f_min_n, f_max_n: friction coefficient and normal-force bounds (N).
-        eps, max_iter: OSQP tolerances and iteration cap.
+        eps, max_iter: OSQP tolerances and iteration cap (``solver`` "osqp").
+        solver: "daqp" or "osqp" (:data:`MPC_SOLVERS`).
     """
 
     def __init__(self, mass_kg: float, inertia_body_kgm2: np.ndarray, horizon: int, dt_s: float,
                  q_weights: tuple[float, ...], r_weight: float, mu: float, f_min_n: float, f_max_n: float,
-                 *, eps: float = 1e-4, max_iter: int = 400) -> None:
+                 *, eps: float = 1e-4, max_iter: int = 400, solver: str = "daqp") -> None:
+        if solver not in MPC_SOLVERS:
+            raise InputError(f"ConvexMPC: solver: expected one of {', '.join(MPC_SOLVERS)}, got {solver!r}")
+        self.solver = solver
         self.mass_kg = float(mass_kg)
         self.inertia_body = np.asarray(inertia_body_kgm2, dtype=float).reshape(3, 3)
         self.N = N = int(horizon)
@@ -493,7 +523,8 @@ class ConvexMPC:
         self.force_scale_n = self.mass_kg * GRAVITY_MPS2 / N_FEET
         self._P_diag = np.concatenate([np.tile(2.0 * self.Q, N),
                                        np.full(N * _NU, 2.0 * self.r_weight * self.force_scale_n ** 2)])
-        self._build_pattern()
+        if solver == "osqp":          # the sparse QP's pattern (a few ms to build): only where it is solved
+            self._build_pattern()
         # Constant parts of the bounds: equality right-hand sides after the first step
         # (gravity on v), and the pyramid rows.
         self._l = np.zeros(self.n_con)
@@ -513,6 +544,7 @@ class ConvexMPC:
         self._ext: Any = None         # the calls each solve makes on it (jumpcli.control.takeoff.osqp_calls)
         self._zero_x = np.zeros(self.n_var)
         self._zero_y = np.zeros(self.n_con)
+        self._build_condensed()
 
     # ---- the fixed sparsity pattern
 
@@ -574,6 +606,65 @@ class ConvexMPC:
             raise SolverError("ConvexMPC: duplicate entries in the constraint pattern")
         self._values = v_all
 
+    def _build_condensed(self) -> None:
+        """The condensed form's constant tables (see the class docstring)."""
+        N, dt = self.N, self.dt
+        k = np.arange(N)[:, None]
+        j = np.arange(N)[None, :]
+        # (N, N) [k, j]: the factor of step j's force in x_{k+1}'s Theta and p rows (dt (k - j + 1/2)), and in
+        # its w and v rows (1), for k >= j; 0 before.
+        self._lag_pos = np.where(k >= j, dt * (k - j + 0.5), 0.0)
+        self._lag_vel = np.where(k >= j, 1.0, 0.0)
+        self._steps_1 = np.arange(1.0, N + 1.0)[:, None]         # (N, 1) k + 1
+        # The rows of X (12 N, stacked) the cost weighs, and the square roots of their weights.
+        q_rows = np.tile(self.Q, N)
+        self._weighed_rows = np.flatnonzero(q_rows > 0.0)
+        self._sqrt_q = np.sqrt(q_rows[self._weighed_rows])[:, None]
+        self._v_per_force = dt * self.force_scale_n / self.mass_kg
+        self._g_world = np.array([0.0, 0.0, -GRAVITY_MPS2])
+        self._rows_by_n: dict[int, tuple[np.ndarray, ...]] = {}
+        self._by_pattern: dict[bytes, tuple[Any, ...]] = {}
+
+    def _pattern(self, stance: np.ndarray) -> tuple[Any, ...]:
+        """What the condensed QP takes from a stance pattern (N, 4) alone, made once per pattern: the stance
+        foot-steps (step, foot indices), u_ref (N, 4, 3) and its part of f, the lags of each variable's
+        step (N, 1, 3 n), and G's p and v rows (the rest zero), (N, 12, 3 n)."""
+        key = stance.tobytes()
+        got = self._by_pattern.get(key)
+        if got is None:
+            if len(self._by_pattern) >= 1024:          # a gait repeats a few dozen; anything else: start over
+                self._by_pattern.clear()
+            N, s = self.N, self.force_scale_n
+            steps, feet = np.nonzero(stance)
+            n = len(steps)
+            n_st = np.maximum(stance.sum(axis=1, keepdims=True), 1)
+            u_ref = np.zeros((N, N_FEET, 3))
+            u_ref[..., 2] = np.where(stance, self.mass_kg * GRAVITY_MPS2 / n_st, 0.0)
+            f_ref = (2.0 * self.r_weight * s) * u_ref[steps, feet].ravel()
+            step_c = np.repeat(steps, 3)
+            axis_c = np.tile(np.arange(3), n)
+            cols = np.arange(3 * n)
+            lag_pos, lag_vel = self._lag_pos[:, step_c], self._lag_vel[:, step_c]
+            G0 = np.zeros((N, _NX, 3 * n))
+            G0[:, 3 + axis_c, cols] = self._v_per_force * lag_pos
+            G0[:, 9 + axis_c, cols] = self._v_per_force * lag_vel
+            got = self._by_pattern[key] = (steps, feet, n, _frozen(u_ref), f_ref, lag_pos[:, None, :],
+                                           lag_vel[:, None, :], G0)
+        return got
+
+    def _condensed_rows(self, n: int) -> tuple[np.ndarray, ...]:
+        """For ``n`` stance foot-steps: DAQP's rows (4 n pyramid rows on the 3 n forces), upper and lower bounds
+        (the 3 n variables' first: f_z's bounds, f_x and f_y free; then the rows'), row flags; made once per n."""
+        rows = self._rows_by_n.get(n)
+        if rows is None:
+            mu, free = self.mu, _OSQP_INFTY
+            block = np.array([[1.0, 0.0, -mu], [1.0, 0.0, mu], [0.0, 1.0, -mu], [0.0, 1.0, mu]])
+            A = np.kron(np.eye(n), block)
+            upper = np.concatenate([np.tile([free, free, self._fz_hi], n), np.tile([0.0, free, 0.0, free], n)])
+            lower = np.concatenate([np.tile([-free, -free, self._fz_lo], n), np.tile([-free, 0.0, -free, 0.0], n)])
+            rows = self._rows_by_n[n] = (A, upper, lower, np.zeros(7 * n, dtype=np.int32))
+        return rows
+
     # ---- one solve
 
     def solve(self, x0: np.ndarray, R_world_body: np.ndarray, x_ref: np.ndarray, lever_world_m: np.ndarray,
@@ -598,6 +689,8 @@ class ConvexMPC:
         Rzt = _rot_z(float(x0[2])).T
         R = np.asarray(R_world_body, dtype=float).reshape(3, 3)
         inv_I = np.linalg.inv(R @ self.inertia_body @ R.T)
+        if self.solver == "daqp":
+            return self._solve_condensed(x0, Rzt, inv_I, x_ref, np.asarray(lever_world_m, dtype=float), stance, t0)
         # w rows of B: dt I_w^-1 hat(r_i,k), per step (3, 12).
         Bw = (dt * s) * (inv_I @ _hat(np.asarray(lever_world_m, dtype=float).reshape(N, N_FEET, 3)))
         vals = self._values
@@ -651,6 +744,48 @@ class ConvexMPC:
             states = np.tile(x0, (N, 1))
         return MPCSolution(forces_world_n=forces, states=states, status=status, ok=ok, iterations=iters,
                            solve_us=(time.perf_counter() - t0) * 1e6)
+
+    def _solve_condensed(self, x0: np.ndarray, Rzt: np.ndarray, inv_I: np.ndarray, x_ref: np.ndarray,
+                         lever: np.ndarray, stance: np.ndarray, t0: float) -> MPCSolution:
+        """:meth:`solve` by the condensed QP and DAQP (see the class docstring)."""
+        N, s = self.N, self.force_scale_n
+        steps, feet, n, u_ref, f_ref, lag_pos, lag_vel, G0 = self._pattern(stance)
+        g = self._g_world
+        # The forces-off response X_free (N, 12): w held, v falling, Theta and p integrating them.
+        k1 = self._steps_1 * self.dt
+        x_free = np.empty((N, _NX))
+        x_free[:, 0:3] = x0[0:3] + k1 * (Rzt @ x0[6:9])
+        x_free[:, 3:6] = x0[3:6] + k1 * x0[9:12] + (0.5 * k1 * k1) * g
+        x_free[:, 6:9] = x0[6:9]
+        x_free[:, 9:12] = x0[9:12] + k1 * g
+        if n == 0:
+            return MPCSolution(forces_world_n=np.zeros((N, N_FEET, 3)), states=x_free, status="solved", ok=True,
+                               iterations=0, solve_us=(time.perf_counter() - t0) * 1e6)
+        nv = 3 * n
+        # Per variable (a stance foot-step's axis, 3 n of them): the change of w it makes over its step.
+        bw = ((self.dt * s) * (inv_I @ _hat(lever.reshape(N, N_FEET, 3)[steps, feet]))).transpose(0, 2, 1)
+        bw = bw.reshape(nv, 3).T                      # (3, nv)
+        G = G0.copy()
+        G[:, 0:3, :] = lag_pos * (Rzt @ bw)
+        G[:, 6:9, :] = lag_vel * bw
+        G = G.reshape(N * _NX, nv)
+        Gq = G[self._weighed_rows] * self._sqrt_q
+        H = Gq.T @ Gq
+        H *= 2.0
+        H.ravel()[::nv + 1] += 2.0 * self.r_weight * s * s
+        f = 2.0 * (Gq.T @ ((x_free - x_ref).ravel()[self._weighed_rows] * self._sqrt_q[:, 0]))
+        f -= f_ref
+        A, upper, lower, sense = self._condensed_rows(n)
+        x, flag, iters = dense_qp_solve(H, f, A, upper, lower, sense)
+        if flag < 1 or not bool(np.all(np.isfinite(x))):
+            return MPCSolution(forces_world_n=u_ref.copy(), states=np.tile(x0, (N, 1)),
+                               status=f"daqp exit flag {flag}", ok=False, iterations=iters,
+                               solve_us=(time.perf_counter() - t0) * 1e6)
+        forces = np.zeros((N, N_FEET, 3))
+        forces[steps, feet] = s * x.reshape(n, 3)
+        states = x_free + (G @ x).reshape(N, _NX)
+        return MPCSolution(forces_world_n=self.clip_to_constraints(forces, stance), states=states, status="solved",
+                           ok=True, iterations=iters, solve_us=(time.perf_counter() - t0) * 1e6)
 
     def _setup(self, Ax: np.ndarray, q: np.ndarray) -> None:
         P = sparse.diags(self._P_diag, format="csc")
@@ -759,7 +894,7 @@ class LocomotionController:
         self.top_speed_mps = robot.top_speed_mps
         self.mpc = ConvexMPC(robot.mass_kg, robot.inertia_body_kgm2, gait.mpc_horizon, gait.mpc_step_s,
                              gait.q_weights, gait.r_weight, gait.mu, gait.f_min_n, gait.f_max_n,
-                             eps=gait.osqp_eps, max_iter=gait.osqp_max_iter)
+                             eps=gait.osqp_eps, max_iter=gait.osqp_max_iter, solver=gait.mpc_solver)
         offsets = gait_offsets(gait.gait, robot)
         self._offsets = np.asarray(offsets, dtype=float)
         self._offsets_list = [float(o) for o in offsets]

@@ -71,6 +71,7 @@ __all__ = [
     "ROWS_PER_FOOT",
     "OsqpOutputToStderr",
     "osqp_calls",
+    "dense_qp_solve",
 ]
 
 # Default half-width of the normal-force band around the planned f_z, as a fraction of f_max.
@@ -912,6 +913,17 @@ def osqp_calls(solver: osqp.OSQP) -> object:
     if ext is not None and all(hasattr(ext, name) for name in needed):
         return ext
     return _WrapperCalls(solver)  # pragma: no cover - depends on the installed osqp
+
+
+def dense_qp_solve(H: np.ndarray, f: np.ndarray, A: np.ndarray, upper: np.ndarray, lower: np.ndarray,
+                   sense: np.ndarray) -> tuple[np.ndarray, int, int]:
+    """``min 1/2 x^T H x + f^T x`` subject to ``lower <= [x; A x] <= upper`` (the first ``len(upper) - len(A)``
+    rows bound the first variables), solved exactly by DAQP's dual active set from a cold start, DAQP's
+    default settings: the run-up gait's QP (:class:`jumpcli.control.gait.ConvexMPC`) reaches DAQP here,
+    this module being its one importer. ``sense``: DAQP's (int32) row flags, zeros for plain rows; bounds
+    at +-1e30 are free. Returns (x, DAQP's exit flag: 1 optimal, < 1 no answer; its iterations)."""
+    x, _, flag, info = daqp.solve(H, f, A, upper, lower, sense)
+    return x, int(flag), int(info["iterations"])
 
 
 @dataclass(frozen=True)
