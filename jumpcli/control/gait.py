@@ -374,17 +374,6 @@ class GaitPhase:
         return self.t_s + self.time_to_next_cycle_s
 
 
-def _schedule(phase: np.ndarray, offsets: np.ndarray, duty: float) -> tuple[np.ndarray, np.ndarray]:
-    """Stance flags and the fraction done of the current stance or swing, for cycle phases ``phase`` (...).
-
-    Returns (..., 4) bool and (..., 4) float.
-    """
-    local = np.mod(np.asarray(phase)[..., None] - offsets, 1.0)
-    stance = local < duty
-    frac = np.where(stance, local / duty, (local - duty) / (1.0 - duty))
-    return stance, frac
-
-
 # --------------------------------------------------------------------------- the QP
 
 
@@ -896,7 +885,6 @@ class LocomotionController:
                              gait.q_weights, gait.r_weight, gait.mu, gait.f_min_n, gait.f_max_n,
                              eps=gait.osqp_eps, max_iter=gait.osqp_max_iter, solver=gait.mpc_solver)
         offsets = gait_offsets(gait.gait, robot)
-        self._offsets = np.asarray(offsets, dtype=float)
         self._offsets_list = [float(o) for o in offsets]
         # Neutral footholds: the stand pose's contact points relative to the COM, body xy.
         self._neutral_xy = [(float(x), float(y)) for x, y in np.asarray(robot.foot_pos_stand_body_m)[:, :2]]
@@ -906,6 +894,7 @@ class LocomotionController:
         self._kp_cart = np.asarray(gait.swing_kp_cartesian, dtype=float)
         self._kd_cart = np.asarray(gait.swing_kd_cartesian, dtype=float)
         self._swing_s, self._stance_s = gait.swing_s, gait.stance_s
+        self._mpc_steps_s = np.arange(1, self.mpc.N + 1) * self.mpc.dt      # (N,) the QP's step ends after now
         # (12,) bool per stance pattern (4 flags): the joints of the feet in stance.
         self._stance_joints = {key: _frozen(np.repeat(np.array(key), 3)) for key in _stance_patterns()}
         self.last: TickInfo | None = None
@@ -973,13 +962,14 @@ class LocomotionController:
                 frac.append((local - duty) / (1.0 - duty))
         return stance, frac
 
-    def _horizon_schedule(self, t_s: float) -> np.ndarray:
-        """(N, 4) bool: scheduled stance at the middle of each QP step after ``t_s`` (all feet before the start)."""
-        g = self.gait
-        t_mid = t_s + (np.arange(self.mpc.N) + 0.5) * self.mpc.dt
-        rel = (t_mid - self._gait_start) / g.period_s
-        stance, _ = _schedule(np.mod(rel, 1.0), self._offsets, g.duty)
-        return np.where((rel < 0.0)[:, None], True, stance)
+    def _scheduled_at(self, t_s: float) -> list[bool]:
+        """(4 flags) the clock's scheduled stance at ``t_s`` (all feet before the start), the phase not clamped
+        (:meth:`phase` clamps it below 1): what the QP's schedule reads at the middle of each of its steps."""
+        rel = (t_s - self._gait_start) / self.gait.period_s
+        if rel < 0.0:
+            return [True] * N_FEET
+        ph, duty = rel % 1.0, self.gait.duty
+        return [(ph - off) % 1.0 < duty for off in self._offsets_list]
 
     # ---- one tick
 
@@ -1069,7 +1059,7 @@ class LocomotionController:
         stance_arr = np.array(stance)
         solved = self._tick % g.mpc_every_ticks == 0 or stance != self._prev_stance or self.last is None
         if solved:
-            self._solve_mpc(t, theta, p, w_world, v, R, (vx_ref, vy_ref), feet, stance_arr, touchdown_arr)
+            self._solve_mpc(t, theta, p, w_world, v, R, (vx_ref, vy_ref), feet_l, stance, touchdown)
         forces = self._forces if all(stance) else np.where(stance_arr[:, None], self._forces, 0.0)
 
         # ---- swing targets: smoothstep in xy, up and down in z, world frame
@@ -1110,9 +1100,14 @@ class LocomotionController:
         return tau
 
     def _solve_mpc(self, t_s: float, theta: np.ndarray, p: np.ndarray, w_world: np.ndarray, v: np.ndarray,
-                   R: np.ndarray, v_ref: tuple[float, float], feet: np.ndarray, stance: np.ndarray,
-                   touchdown: np.ndarray) -> None:
-        """Set up the QP of this tick (reference, schedule, lever arms) and keep its first forces."""
+                   R: np.ndarray, v_ref: tuple[float, float], feet: list[list[float]], stance: list[bool],
+                   touchdown: list[tuple[float, float, float]]) -> None:
+        """Set up the QP of this tick (reference, schedule, lever arms) and keep its first forces.
+
+        ``feet`` (4 rows of 3, world, m), ``stance`` (4 flags) and ``touchdown`` (4 rows of 3, world, m) are the
+        tick's, as plain floats: the schedule and lever arms are a few dozen numbers, cheaper one by one than
+        through numpy's per-call cost (the same arithmetic, in the same order).
+        """
         g, mpc = self.gait, self.mpc
         N, dt = mpc.N, mpc.dt
         vx, vy = v_ref
@@ -1120,7 +1115,7 @@ class LocomotionController:
         # Reference: level, initial heading (unwrapped near the yaw now), the integrated
         # position, commanded height above the ground the feet lifted from, commanded velocity.
         yaw_ref = theta[2] + (self._yaw_des - theta[2] + math.pi) % (2.0 * math.pi) - math.pi
-        steps = np.arange(1, N + 1) * dt
+        steps = self._mpc_steps_s
         ground = min(f[2] for f in self._swing_start)
         z_ref = ground + g.body_height_m
         x_ref = np.zeros((N, _NX))
@@ -1130,32 +1125,28 @@ class LocomotionController:
         x_ref[:, 5] = z_ref
         x_ref[:, 9] = vx
         x_ref[:, 10] = vy
-        sched = self._horizon_schedule(t_s)
-        sched[0] = stance
+        # Schedule: the clock's at the middle of each step; the first step's the stance now.
+        sched = [stance] + [self._scheduled_at(t_s + (j + 0.5) * dt) for j in range(1, N)]
         # Lever arms: a foot in stance now stays where it is until the schedule lifts it; its
         # next stance (or a swinging foot's) is at the planned touchdown, any later one a
         # stride further. Measured from the COM the reference predicts at each step's middle.
-        sched_l = sched.tolist()
         stride_x, stride_y = vx * g.period_s, vy * g.period_s
-        lever = np.empty((N, N_FEET, 3))
-        cx = float(p[0]) + vx * (np.arange(N) + 0.5) * dt
-        cy = float(p[1]) + vy * (np.arange(N) + 0.5) * dt
-        foothold = [[None] * N_FEET for _ in range(N)]
+        px, py = float(p[0]), float(p[1])
+        cx = [px + vx * (j + 0.5) * dt for j in range(N)]
+        cy = [py + vy * (j + 0.5) * dt for j in range(N)]
+        lever = [0.0] * (N * N_FEET * 3)              # (N, 4, 3), flat
         for k in range(N_FEET):
-            pos = feet[k].tolist() if stance[k] else touchdown[k].tolist()
+            pos = feet[k] if stance[k] else touchdown[k]
             lifted = not stance[k]
             for j in range(N):
-                if j > 0 and sched_l[j - 1][k] and not sched_l[j][k]:      # a liftoff within the horizon
+                if j > 0 and sched[j - 1][k] and not sched[j][k]:      # a liftoff within the horizon
                     if lifted:
-                        pos = [pos[0] + stride_x, pos[1] + stride_y, pos[2]]
+                        pos = (pos[0] + stride_x, pos[1] + stride_y, pos[2])
                     else:
-                        lifted, pos = True, touchdown[k].tolist()
-                foothold[j][k] = pos
-        lever[:] = foothold
-        lever[..., 0] -= cx[:, None]
-        lever[..., 1] -= cy[:, None]
-        lever[..., 2] -= z_ref
-        sol = mpc.solve(x0, R, x_ref, lever, sched)
+                        lifted, pos = True, touchdown[k]
+                i = 3 * (j * N_FEET + k)
+                lever[i], lever[i + 1], lever[i + 2] = pos[0] - cx[j], pos[1] - cy[j], pos[2] - z_ref
+        sol = mpc.solve(x0, R, x_ref, np.array(lever).reshape(N, N_FEET, 3), np.array(sched))
         self._forces = sol.forces_world_n[0]
         self._mpc_ok = sol.ok
         self._mpc_iters = sol.iterations
