@@ -17,8 +17,9 @@ control rate (:data:`jumpcli.constants.CTRL_DT_S`, torques held in between):
   small, so the Euler rates are ``Rz(yaw)^T w`` and the inertia is taken at the current
   attitude; lever arms from the feet (current footholds, planned touchdowns) to the
   reference COM. Friction pyramid, normal-force bounds, zero force for feet scheduled in
-  swing. Solved with OSQP every :attr:`GaitParams.mpc_every_ticks` ticks (and at once when
-  a foot's contact state changes), warm-started. A one-step QP cannot balance a bound or
+  swing. Solved every :attr:`GaitParams.mpc_every_ticks` ticks (and at once when a foot's
+  contact state changes): condensed onto the stance feet's forces and solved exactly by DAQP
+  (or, :attr:`GaitParams.mpc_solver`, the sparse QP by OSQP, warm-started). A one-step QP cannot balance a bound or
   a pronk (a front pair alone pitches the trunk, a flight phase must be paid for in the
   stance before it); a horizon of one gait cycle sees both.
 - **Legs**: a stance foot's force ``f`` (ground on robot, world) becomes
@@ -73,7 +74,7 @@ import osqp
 import scipy.sparse as sparse
 
 from jumpcli.constants import CTRL_DT_S, GRAVITY_MPS2, N_FEET, N_JOINTS
-from jumpcli.control.takeoff import OsqpOutputToStderr, osqp_calls
+from jumpcli.control.takeoff import OsqpOutputToStderr, dense_qp_solve, osqp_calls
 from jumpcli.errors import InputError, SimulationError, SolverError, check_range
 from jumpcli.robots.params import RobotParams
 from jumpcli.sim.simulation import MeasuredState, Simulation
@@ -93,11 +94,14 @@ __all__ = [
     "speed_ramp",
     "euler_zyx",
     "SWING_CONTROLS",
+    "MPC_SOLVERS",
 ]
 
 GAITS: tuple[str, ...] = ("pronk", "bound", "trot")
 TORQUE_MAPPINGS: tuple[str, ...] = ("jacobian-transpose", "inverse-dynamics")
 SWING_CONTROLS: tuple[str, ...] = ("cartesian", "joint")
+# How ConvexMPC solves its QP: "daqp" (condensed to the stance forces, dense, exact) or "osqp" (sparse, ADMM).
+MPC_SOLVERS: tuple[str, ...] = ("daqp", "osqp")
 
 # Duty factor of every gait (see "Tuning" in the module docstring).
 _DUTY: float = 0.5
@@ -188,6 +192,8 @@ class GaitParams:
         touchdown_probe_mps: downward speed of a late foot, m/s.
         torque_mapping: "jacobian-transpose" (``bias - J^T f``) or "inverse-dynamics"
             (:meth:`jumpcli.sim.simulation.Simulation.inverse_dynamics_torques`).
+        mpc_solver: how the QP is solved (:class:`ConvexMPC`): "daqp" (exact, condensed onto the
+            stance forces; the default) or "osqp" (the sparse QP by ADMM to ``osqp_eps``).
         osqp_eps: OSQP's absolute and relative tolerance.
         osqp_max_iter: OSQP's iteration cap per solve.
     """
@@ -217,6 +223,7 @@ class GaitParams:
     late_touchdown_s: float = 0.03
     touchdown_probe_mps: float = 0.5
     torque_mapping: str = "jacobian-transpose"
+    mpc_solver: str = "daqp"
     osqp_eps: float = 1e-4
     osqp_max_iter: int = 400
 
@@ -280,6 +287,8 @@ class GaitParams:
         if self.torque_mapping not in TORQUE_MAPPINGS:
             raise _fail("torque_mapping", f"unknown mapping (known: {', '.join(TORQUE_MAPPINGS)})",
                         self.torque_mapping)
+        if self.mpc_solver not in MPC_SOLVERS:
+            raise _fail("mpc_solver", f"unknown solver (known: {', '.join(MPC_SOLVERS)})", self.mpc_solver)
         put("osqp_eps", _check_number("osqp_eps", self.osqp_eps, 0.0, 1.0, lo_open=True))
 
     def resolved(self, robot: RobotParams) -> "GaitParams":
@@ -365,17 +374,6 @@ class GaitPhase:
         return self.t_s + self.time_to_next_cycle_s
 
 
-def _schedule(phase: np.ndarray, offsets: np.ndarray, duty: float) -> tuple[np.ndarray, np.ndarray]:
-    """Stance flags and the fraction done of the current stance or swing, for cycle phases ``phase`` (...).
-
-    Returns (..., 4) bool and (..., 4) float.
-    """
-    local = np.mod(np.asarray(phase)[..., None] - offsets, 1.0)
-    stance = local < duty
-    frac = np.where(stance, local / duty, (local - duty) / (1.0 - duty))
-    return stance, frac
-
-
 # --------------------------------------------------------------------------- the QP
 
 
@@ -385,11 +383,11 @@ class MPCSolution:
 
     Attributes:
         forces_world_n: (N, 4, 3) ground forces ON the robot per step and foot, world, N;
-            exactly inside the constraints (OSQP's residue clipped), zero in swing.
+            exactly inside the constraints (the solver's residue clipped), zero in swing.
         states: (N, 12) predicted states x_1..x_N (see :class:`ConvexMPC`).
-        status: OSQP's status string.
-        ok: False when OSQP gave no usable answer (forces are then the static shares).
-        iterations: ADMM iterations.
+        status: "solved" or "daqp exit flag N" (DAQP), OSQP's status string (OSQP).
+        ok: False when the solver gave no usable answer (forces are then the static shares).
+        iterations: DAQP's active-set or OSQP's ADMM iterations.
         solve_us: wall time of the solve, microseconds.
     """
 
@@ -455,12 +453,29 @@ class ConvexMPC:
 
     ``u_ref,k`` is each stance foot's static share ``m g / n_stance,k`` vertically: the
     regulariser then costs nothing for a robot standing still, whose forces sum to its
-    weight. Forces are QP variables in units of ``m g / 4`` (see ``force_scale_n``). The
-    sparsity pattern is fixed, so a solve updates values and bounds only and OSQP
-    warm-starts from the previous solution; it is set up on the first solve (its scaling
-    is then computed from real data). Size at N = 10: 240 variables, 320 rows; measured
-    about 30 ADMM iterations and 0.6 ms a solve (0.2 ms of it OSQP's refactorisation
-    after the matrix update).
+    weight. Forces are QP variables in units of ``m g / 4`` (see ``force_scale_n``).
+
+    Solved two ways (``solver``):
+
+    - ``"daqp"`` (the default): condensed. The dynamics are explicit (``w`` and ``v`` first,
+      then ``Theta`` and ``p`` from them), so ``x_{k+1} = A x_k + B_k u_k + c`` with
+      ``A = I + E`` (``E``: ``Theta <- dt Rz^T w``, ``p <- dt v``; ``E^2 = 0``, so
+      ``A^j = I + j E``). The states are then ``X = X_free + G U`` with ``X_free`` the
+      forces-off response of ``x_0`` and, for the force of step ``j`` on ``x_{k+1}`` (k >= j),
+      ``G = B_j + (k - j) E B_j``: its ``w``, ``v`` rows ``B_j``'s, its ``Theta``, ``p`` rows
+      ``dt (k - j + 1/2)`` times ``Rz^T`` of the ``w`` rows and the ``v`` rows. Only the forces
+      of feet in stance at a step are variables (the others are 0), so the QP is
+      ``min 1/2 U^T H U + f^T U``, ``H = 2 (G^T Q G + r I)``, ``f = 2 G^T Q (X_free - X_ref) - 2 r u_ref``,
+      over ``3 n`` forces for ``n`` stance foot-steps (a trot: about 20, 60 variables) with
+      ``f_z`` bounds and 4 pyramid rows each, solved exactly by DAQP's dual active set
+      (:func:`jumpcli.control.takeoff.dense_qp_solve`) from a cold start: the same optimum as
+      the sparse QP's (to DAQP's rounding), not OSQP's approximation of it.
+    - ``"osqp"``: the sparse form above. The sparsity pattern is fixed, so a solve updates
+      values and bounds only and OSQP warm-starts from the previous solution; it is set up
+      on the first solve (its scaling is then computed from real data). Size at N = 10: 240
+      variables, 320 rows; measured about 30 ADMM iterations and 0.6 ms a solve (0.2 ms of it
+      OSQP's refactorisation after the matrix update). At ``eps`` 1e-4 its first forces were
+      0.6 N (median) and up to 13 N from the exact optimum on a running jump's run-up.
 
     Args:
         mass_kg: robot mass.
@@ -470,12 +485,16 @@ class ConvexMPC:
         q_weights: (12,) diagonal of Q.
         r_weight: r, 1/N^2.
         mu, f_min_n, f_max_n: friction coefficient and normal-force bounds (N).
-        eps, max_iter: OSQP tolerances and iteration cap.
+        eps, max_iter: OSQP tolerances and iteration cap (``solver`` "osqp").
+        solver: "daqp" or "osqp" (:data:`MPC_SOLVERS`).
     """
 
     def __init__(self, mass_kg: float, inertia_body_kgm2: np.ndarray, horizon: int, dt_s: float,
                  q_weights: tuple[float, ...], r_weight: float, mu: float, f_min_n: float, f_max_n: float,
-                 *, eps: float = 1e-4, max_iter: int = 400) -> None:
+                 *, eps: float = 1e-4, max_iter: int = 400, solver: str = "daqp") -> None:
+        if solver not in MPC_SOLVERS:
+            raise InputError(f"ConvexMPC: solver: expected one of {', '.join(MPC_SOLVERS)}, got {solver!r}")
+        self.solver = solver
         self.mass_kg = float(mass_kg)
         self.inertia_body = np.asarray(inertia_body_kgm2, dtype=float).reshape(3, 3)
         self.N = N = int(horizon)
@@ -493,7 +512,8 @@ class ConvexMPC:
         self.force_scale_n = self.mass_kg * GRAVITY_MPS2 / N_FEET
         self._P_diag = np.concatenate([np.tile(2.0 * self.Q, N),
                                        np.full(N * _NU, 2.0 * self.r_weight * self.force_scale_n ** 2)])
-        self._build_pattern()
+        if solver == "osqp":          # the sparse QP's pattern (a few ms to build): only where it is solved
+            self._build_pattern()
         # Constant parts of the bounds: equality right-hand sides after the first step
         # (gravity on v), and the pyramid rows.
         self._l = np.zeros(self.n_con)
@@ -513,6 +533,7 @@ class ConvexMPC:
         self._ext: Any = None         # the calls each solve makes on it (jumpcli.control.takeoff.osqp_calls)
         self._zero_x = np.zeros(self.n_var)
         self._zero_y = np.zeros(self.n_con)
+        self._build_condensed()
 
     # ---- the fixed sparsity pattern
 
@@ -574,6 +595,65 @@ class ConvexMPC:
             raise SolverError("ConvexMPC: duplicate entries in the constraint pattern")
         self._values = v_all
 
+    def _build_condensed(self) -> None:
+        """The condensed form's constant tables (see the class docstring)."""
+        N, dt = self.N, self.dt
+        k = np.arange(N)[:, None]
+        j = np.arange(N)[None, :]
+        # (N, N) [k, j]: the factor of step j's force in x_{k+1}'s Theta and p rows (dt (k - j + 1/2)), and in
+        # its w and v rows (1), for k >= j; 0 before.
+        self._lag_pos = np.where(k >= j, dt * (k - j + 0.5), 0.0)
+        self._lag_vel = np.where(k >= j, 1.0, 0.0)
+        self._steps_1 = np.arange(1.0, N + 1.0)[:, None]         # (N, 1) k + 1
+        # The rows of X (12 N, stacked) the cost weighs, and the square roots of their weights.
+        q_rows = np.tile(self.Q, N)
+        self._weighed_rows = np.flatnonzero(q_rows > 0.0)
+        self._sqrt_q = np.sqrt(q_rows[self._weighed_rows])[:, None]
+        self._v_per_force = dt * self.force_scale_n / self.mass_kg
+        self._g_world = np.array([0.0, 0.0, -GRAVITY_MPS2])
+        self._rows_by_n: dict[int, tuple[np.ndarray, ...]] = {}
+        self._by_pattern: dict[bytes, tuple[Any, ...]] = {}
+
+    def _pattern(self, stance: np.ndarray) -> tuple[Any, ...]:
+        """What the condensed QP takes from a stance pattern (N, 4) alone, made once per pattern: the stance
+        foot-steps (step, foot indices), u_ref (N, 4, 3) and its part of f, the lags of each variable's
+        step (N, 1, 3 n), and G's p and v rows (the rest zero), (N, 12, 3 n)."""
+        key = stance.tobytes()
+        got = self._by_pattern.get(key)
+        if got is None:
+            if len(self._by_pattern) >= 1024:          # a gait repeats a few dozen; anything else: start over
+                self._by_pattern.clear()
+            N, s = self.N, self.force_scale_n
+            steps, feet = np.nonzero(stance)
+            n = len(steps)
+            n_st = np.maximum(stance.sum(axis=1, keepdims=True), 1)
+            u_ref = np.zeros((N, N_FEET, 3))
+            u_ref[..., 2] = np.where(stance, self.mass_kg * GRAVITY_MPS2 / n_st, 0.0)
+            f_ref = (2.0 * self.r_weight * s) * u_ref[steps, feet].ravel()
+            step_c = np.repeat(steps, 3)
+            axis_c = np.tile(np.arange(3), n)
+            cols = np.arange(3 * n)
+            lag_pos, lag_vel = self._lag_pos[:, step_c], self._lag_vel[:, step_c]
+            G0 = np.zeros((N, _NX, 3 * n))
+            G0[:, 3 + axis_c, cols] = self._v_per_force * lag_pos
+            G0[:, 9 + axis_c, cols] = self._v_per_force * lag_vel
+            got = self._by_pattern[key] = (steps, feet, n, _frozen(u_ref), f_ref, lag_pos[:, None, :],
+                                           lag_vel[:, None, :], G0)
+        return got
+
+    def _condensed_rows(self, n: int) -> tuple[np.ndarray, ...]:
+        """For ``n`` stance foot-steps: DAQP's rows (4 n pyramid rows on the 3 n forces), upper and lower bounds
+        (the 3 n variables' first: f_z's bounds, f_x and f_y free; then the rows'), row flags; made once per n."""
+        rows = self._rows_by_n.get(n)
+        if rows is None:
+            mu, free = self.mu, _OSQP_INFTY
+            block = np.array([[1.0, 0.0, -mu], [1.0, 0.0, mu], [0.0, 1.0, -mu], [0.0, 1.0, mu]])
+            A = np.kron(np.eye(n), block)
+            upper = np.concatenate([np.tile([free, free, self._fz_hi], n), np.tile([0.0, free, 0.0, free], n)])
+            lower = np.concatenate([np.tile([-free, -free, self._fz_lo], n), np.tile([-free, 0.0, -free, 0.0], n)])
+            rows = self._rows_by_n[n] = (A, upper, lower, np.zeros(7 * n, dtype=np.int32))
+        return rows
+
     # ---- one solve
 
     def solve(self, x0: np.ndarray, R_world_body: np.ndarray, x_ref: np.ndarray, lever_world_m: np.ndarray,
@@ -598,6 +678,8 @@ class ConvexMPC:
         Rzt = _rot_z(float(x0[2])).T
         R = np.asarray(R_world_body, dtype=float).reshape(3, 3)
         inv_I = np.linalg.inv(R @ self.inertia_body @ R.T)
+        if self.solver == "daqp":
+            return self._solve_condensed(x0, Rzt, inv_I, x_ref, np.asarray(lever_world_m, dtype=float), stance, t0)
         # w rows of B: dt I_w^-1 hat(r_i,k), per step (3, 12).
         Bw = (dt * s) * (inv_I @ _hat(np.asarray(lever_world_m, dtype=float).reshape(N, N_FEET, 3)))
         vals = self._values
@@ -651,6 +733,48 @@ class ConvexMPC:
             states = np.tile(x0, (N, 1))
         return MPCSolution(forces_world_n=forces, states=states, status=status, ok=ok, iterations=iters,
                            solve_us=(time.perf_counter() - t0) * 1e6)
+
+    def _solve_condensed(self, x0: np.ndarray, Rzt: np.ndarray, inv_I: np.ndarray, x_ref: np.ndarray,
+                         lever: np.ndarray, stance: np.ndarray, t0: float) -> MPCSolution:
+        """:meth:`solve` by the condensed QP and DAQP (see the class docstring)."""
+        N, s = self.N, self.force_scale_n
+        steps, feet, n, u_ref, f_ref, lag_pos, lag_vel, G0 = self._pattern(stance)
+        g = self._g_world
+        # The forces-off response X_free (N, 12): w held, v falling, Theta and p integrating them.
+        k1 = self._steps_1 * self.dt
+        x_free = np.empty((N, _NX))
+        x_free[:, 0:3] = x0[0:3] + k1 * (Rzt @ x0[6:9])
+        x_free[:, 3:6] = x0[3:6] + k1 * x0[9:12] + (0.5 * k1 * k1) * g
+        x_free[:, 6:9] = x0[6:9]
+        x_free[:, 9:12] = x0[9:12] + k1 * g
+        if n == 0:
+            return MPCSolution(forces_world_n=np.zeros((N, N_FEET, 3)), states=x_free, status="solved", ok=True,
+                               iterations=0, solve_us=(time.perf_counter() - t0) * 1e6)
+        nv = 3 * n
+        # Per variable (a stance foot-step's axis, 3 n of them): the change of w it makes over its step.
+        bw = ((self.dt * s) * (inv_I @ _hat(lever.reshape(N, N_FEET, 3)[steps, feet]))).transpose(0, 2, 1)
+        bw = bw.reshape(nv, 3).T                      # (3, nv)
+        G = G0.copy()
+        G[:, 0:3, :] = lag_pos * (Rzt @ bw)
+        G[:, 6:9, :] = lag_vel * bw
+        G = G.reshape(N * _NX, nv)
+        Gq = G[self._weighed_rows] * self._sqrt_q
+        H = Gq.T @ Gq
+        H *= 2.0
+        H.ravel()[::nv + 1] += 2.0 * self.r_weight * s * s
+        f = 2.0 * (Gq.T @ ((x_free - x_ref).ravel()[self._weighed_rows] * self._sqrt_q[:, 0]))
+        f -= f_ref
+        A, upper, lower, sense = self._condensed_rows(n)
+        x, flag, iters = dense_qp_solve(H, f, A, upper, lower, sense)
+        if flag < 1 or not bool(np.all(np.isfinite(x))):
+            return MPCSolution(forces_world_n=u_ref.copy(), states=np.tile(x0, (N, 1)),
+                               status=f"daqp exit flag {flag}", ok=False, iterations=iters,
+                               solve_us=(time.perf_counter() - t0) * 1e6)
+        forces = np.zeros((N, N_FEET, 3))
+        forces[steps, feet] = s * x.reshape(n, 3)
+        states = x_free + (G @ x).reshape(N, _NX)
+        return MPCSolution(forces_world_n=self.clip_to_constraints(forces, stance), states=states, status="solved",
+                           ok=True, iterations=iters, solve_us=(time.perf_counter() - t0) * 1e6)
 
     def _setup(self, Ax: np.ndarray, q: np.ndarray) -> None:
         P = sparse.diags(self._P_diag, format="csc")
@@ -759,9 +883,8 @@ class LocomotionController:
         self.top_speed_mps = robot.top_speed_mps
         self.mpc = ConvexMPC(robot.mass_kg, robot.inertia_body_kgm2, gait.mpc_horizon, gait.mpc_step_s,
                              gait.q_weights, gait.r_weight, gait.mu, gait.f_min_n, gait.f_max_n,
-                             eps=gait.osqp_eps, max_iter=gait.osqp_max_iter)
+                             eps=gait.osqp_eps, max_iter=gait.osqp_max_iter, solver=gait.mpc_solver)
         offsets = gait_offsets(gait.gait, robot)
-        self._offsets = np.asarray(offsets, dtype=float)
         self._offsets_list = [float(o) for o in offsets]
         # Neutral footholds: the stand pose's contact points relative to the COM, body xy.
         self._neutral_xy = [(float(x), float(y)) for x, y in np.asarray(robot.foot_pos_stand_body_m)[:, :2]]
@@ -770,6 +893,10 @@ class LocomotionController:
         self._kd = np.tile(kd, N_FEET) if kd.shape == (3,) else kd
         self._kp_cart = np.asarray(gait.swing_kp_cartesian, dtype=float)
         self._kd_cart = np.asarray(gait.swing_kd_cartesian, dtype=float)
+        self._swing_s, self._stance_s = gait.swing_s, gait.stance_s
+        self._mpc_steps_s = np.arange(1, self.mpc.N + 1) * self.mpc.dt      # (N,) the QP's step ends after now
+        # (12,) bool per stance pattern (4 flags): the joints of the feet in stance.
+        self._stance_joints = {key: _frozen(np.repeat(np.array(key), 3)) for key in _stance_patterns()}
         self.last: TickInfo | None = None
         self.reset()
 
@@ -802,20 +929,24 @@ class LocomotionController:
 
     def phase(self, t_s: float) -> GaitPhase:
         """The gait clock at ``t_s`` (see :class:`GaitPhase`)."""
+        return self._clock(float(t_s))[0]
+
+    def _clock(self, t: float) -> tuple[GaitPhase, list[bool], list[float]]:
+        """:meth:`phase` at ``t``, with its scheduled stance and foot phases also as plain lists (what a tick reads)."""
         g = self.gait
-        t = float(t_s)
         rel = (t - self._gait_start) / g.period_s
         if rel < 0.0:
-            return GaitPhase(t_s=t, walking=False, cycle_index=-1, cycle_phase=0.0,
-                             scheduled_stance=_frozen(np.ones(N_FEET, dtype=bool)),
-                             foot_phase=_frozen(np.zeros(N_FEET)), time_to_next_cycle_s=-rel * g.period_s)
+            return (GaitPhase(t_s=t, walking=False, cycle_index=-1, cycle_phase=0.0,
+                              scheduled_stance=_frozen(np.ones(N_FEET, dtype=bool)),
+                              foot_phase=_frozen(np.zeros(N_FEET)), time_to_next_cycle_s=-rel * g.period_s),
+                    [True] * N_FEET, [0.0] * N_FEET)
         # A hair of slack so that t = start + k T lands in cycle k despite rounding.
         index = int(math.floor(rel + 1e-9))
         ph = min(max(rel - index, 0.0), 1.0 - 1e-12)
         stance, frac = self._foot_schedule(ph)
-        return GaitPhase(t_s=t, walking=True, cycle_index=index, cycle_phase=ph,
-                         scheduled_stance=_frozen(np.array(stance)), foot_phase=_frozen(np.array(frac)),
-                         time_to_next_cycle_s=(1.0 - ph) * g.period_s)
+        return (GaitPhase(t_s=t, walking=True, cycle_index=index, cycle_phase=ph,
+                          scheduled_stance=_frozen(np.array(stance)), foot_phase=_frozen(np.array(frac)),
+                          time_to_next_cycle_s=(1.0 - ph) * g.period_s), stance, frac)
 
     def _foot_schedule(self, cycle_phase: float) -> tuple[list[bool], list[float]]:
         """Per foot: scheduled stance, and the fraction done of its current stance or swing (plain floats)."""
@@ -831,13 +962,14 @@ class LocomotionController:
                 frac.append((local - duty) / (1.0 - duty))
         return stance, frac
 
-    def _horizon_schedule(self, t_s: float) -> np.ndarray:
-        """(N, 4) bool: scheduled stance at the middle of each QP step after ``t_s`` (all feet before the start)."""
-        g = self.gait
-        t_mid = t_s + (np.arange(self.mpc.N) + 0.5) * self.mpc.dt
-        rel = (t_mid - self._gait_start) / g.period_s
-        stance, _ = _schedule(np.mod(rel, 1.0), self._offsets, g.duty)
-        return np.where((rel < 0.0)[:, None], True, stance)
+    def _scheduled_at(self, t_s: float) -> list[bool]:
+        """(4 flags) the clock's scheduled stance at ``t_s`` (all feet before the start), the phase not clamped
+        (:meth:`phase` clamps it below 1): what the QP's schedule reads at the middle of each of its steps."""
+        rel = (t_s - self._gait_start) / self.gait.period_s
+        if rel < 0.0:
+            return [True] * N_FEET
+        ph, duty = rel % 1.0, self.gait.duty
+        return [(ph - off) % 1.0 < duty for off in self._offsets_list]
 
     # ---- one tick
 
@@ -857,18 +989,21 @@ class LocomotionController:
         v_cmd = _check_speed(v_cmd_mps, self.top_speed_mps, "v_cmd_mps")
         g, sim = self.gait, self.sim
         t = float(t_s)
-        ph = self.phase(t)
+        ph, sched, frac = self._clock(t)
         R = ms.R_world_body
         p = ms.com_pos_world_m
         v = ms.com_vel_world_mps
         w_world = R @ ms.omega_body_radps
         feet = ms.foot_pos_world_m
+        feet_l = feet.tolist()        # rows are only ever replaced, never changed in place: shared below
+        px, py, _ = p.tolist()
+        vx, vy, _ = v.tolist()
         theta = euler_zyx(R)
         if self._yaw_des is None:
             # First tick: the heading and the position now are the reference's origin.
             self._yaw_des = float(theta[2])
-            self._p_des_xy = [float(p[0]), float(p[1])]
-            self._swing_start = feet.tolist()
+            self._p_des_xy = [px, py]
+            self._swing_start = list(feet_l)
             self._heading = (math.cos(self._yaw_des), math.sin(self._yaw_des))
             c, s = self._heading
             self._neutral_world = [(c * x - s * y, s * x + c * y) for x, y in self._neutral_xy]
@@ -876,14 +1011,12 @@ class LocomotionController:
         # Reference position: the integrated command, kept within position_error_max_m of the
         # measured one (so a robot held back catches up, but never by a large jump).
         e_max = g.position_error_max_m
-        px, py = float(p[0]), float(p[1])
         self._p_des_xy = [px + min(max(self._p_des_xy[0] + vx_ref * CTRL_DT_S - px, -e_max), e_max),
                           py + min(max(self._p_des_xy[1] + vy_ref * CTRL_DT_S - py, -e_max), e_max)]
 
         # ---- stance or swing per foot: the clock, corrected by the measured contact
-        sched = ph.scheduled_stance.tolist()
-        frac = ph.foot_phase.tolist()
         contact = ms.foot_contact.tolist()
+        walking = ph.walking
         stance = [False] * N_FEET
         late = [False] * N_FEET
         for k in range(N_FEET):
@@ -892,7 +1025,7 @@ class LocomotionController:
             elif not sched[k] and self._prev_sched[k]:
                 self._latched[k] = False
             if sched[k]:
-                if (self._latched[k] or contact[k] or not ph.walking
+                if (self._latched[k] or contact[k] or not walking
                         or t - self._stance_start_t[k] >= g.late_touchdown_s):
                     self._latched[k] = True
                     stance[k] = True
@@ -902,13 +1035,13 @@ class LocomotionController:
                 self._latched[k] = True      # down before its time: stance for the rest of the swing
                 stance[k] = True
             if self._prev_stance[k] and not stance[k]:
-                self._swing_start[k] = feet[k].tolist()
+                self._swing_start[k] = feet_l[k]
 
         # ---- touchdown point of every foot's current or next swing (Raibert with velocity feedback)
-        swing_s, stance_s = g.swing_s, g.stance_s
+        swing_s, stance_s = self._swing_s, self._stance_s
         lim = g.raibert_max_m
-        rx = min(max(0.5 * stance_s * float(v[0]) + g.raibert_gain_s * (float(v[0]) - vx_ref), -lim), lim)
-        ry = min(max(0.5 * stance_s * float(v[1]) + g.raibert_gain_s * (float(v[1]) - vy_ref), -lim), lim)
+        rx = min(max(0.5 * stance_s * vx + g.raibert_gain_s * (vx - vx_ref), -lim), lim)
+        ry = min(max(0.5 * stance_s * vy + g.raibert_gain_s * (vy - vy_ref), -lim), lim)
         touchdown = []
         for k in range(N_FEET):
             if late[k]:
@@ -926,12 +1059,12 @@ class LocomotionController:
         stance_arr = np.array(stance)
         solved = self._tick % g.mpc_every_ticks == 0 or stance != self._prev_stance or self.last is None
         if solved:
-            self._solve_mpc(t, theta, p, w_world, v, R, (vx_ref, vy_ref), feet, stance_arr, touchdown_arr)
-        forces = np.where(stance_arr[:, None], self._forces, 0.0)
+            self._solve_mpc(t, theta, p, w_world, v, R, (vx_ref, vy_ref), feet_l, stance, touchdown)
+        forces = self._forces if all(stance) else np.where(stance_arr[:, None], self._forces, 0.0)
 
         # ---- swing targets: smoothstep in xy, up and down in z, world frame
-        targets = feet.tolist()
-        vel_des = [[0.0, 0.0, 0.0] for _ in range(N_FEET)]
+        targets = list(feet_l)
+        vel_des = [[0.0, 0.0, 0.0]] * N_FEET      # rows replaced, never changed in place
         for k in range(N_FEET):
             if stance[k]:
                 continue
@@ -953,9 +1086,9 @@ class LocomotionController:
                 z, vz = top + (z1 - top) * bz, (z1 - top) * dbz * 2.0 / swing_s
             targets[k] = [x0 + (x1 - x0) * b, y0 + (y1 - y0) * b, z]
             vel_des[k] = [(x1 - x0) * db / swing_s, (y1 - y0) * db / swing_s, vz]
-        targets_arr = np.array(targets)
+        targets_arr = feet if all(stance) else np.array(targets)
 
-        tau = self._torques(ms, stance_arr, forces, targets_arr, np.array(vel_des), w_world)
+        tau = self._torques(ms, stance, stance_arr, forces, targets_arr, vel_des, w_world)
         n_sat = sim.clamp_torques(tau)[1]
         self._prev_sched = sched
         self._prev_stance = stance
@@ -967,9 +1100,14 @@ class LocomotionController:
         return tau
 
     def _solve_mpc(self, t_s: float, theta: np.ndarray, p: np.ndarray, w_world: np.ndarray, v: np.ndarray,
-                   R: np.ndarray, v_ref: tuple[float, float], feet: np.ndarray, stance: np.ndarray,
-                   touchdown: np.ndarray) -> None:
-        """Set up the QP of this tick (reference, schedule, lever arms) and keep its first forces."""
+                   R: np.ndarray, v_ref: tuple[float, float], feet: list[list[float]], stance: list[bool],
+                   touchdown: list[tuple[float, float, float]]) -> None:
+        """Set up the QP of this tick (reference, schedule, lever arms) and keep its first forces.
+
+        ``feet`` (4 rows of 3, world, m), ``stance`` (4 flags) and ``touchdown`` (4 rows of 3, world, m) are the
+        tick's, as plain floats: the schedule and lever arms are a few dozen numbers, cheaper one by one than
+        through numpy's per-call cost (the same arithmetic, in the same order).
+        """
         g, mpc = self.gait, self.mpc
         N, dt = mpc.N, mpc.dt
         vx, vy = v_ref
@@ -977,7 +1115,7 @@ class LocomotionController:
         # Reference: level, initial heading (unwrapped near the yaw now), the integrated
         # position, commanded height above the ground the feet lifted from, commanded velocity.
         yaw_ref = theta[2] + (self._yaw_des - theta[2] + math.pi) % (2.0 * math.pi) - math.pi
-        steps = np.arange(1, N + 1) * dt
+        steps = self._mpc_steps_s
         ground = min(f[2] for f in self._swing_start)
         z_ref = ground + g.body_height_m
         x_ref = np.zeros((N, _NX))
@@ -987,41 +1125,38 @@ class LocomotionController:
         x_ref[:, 5] = z_ref
         x_ref[:, 9] = vx
         x_ref[:, 10] = vy
-        sched = self._horizon_schedule(t_s)
-        sched[0] = stance
+        # Schedule: the clock's at the middle of each step; the first step's the stance now.
+        sched = [stance] + [self._scheduled_at(t_s + (j + 0.5) * dt) for j in range(1, N)]
         # Lever arms: a foot in stance now stays where it is until the schedule lifts it; its
         # next stance (or a swinging foot's) is at the planned touchdown, any later one a
         # stride further. Measured from the COM the reference predicts at each step's middle.
-        sched_l = sched.tolist()
         stride_x, stride_y = vx * g.period_s, vy * g.period_s
-        lever = np.empty((N, N_FEET, 3))
-        cx = float(p[0]) + vx * (np.arange(N) + 0.5) * dt
-        cy = float(p[1]) + vy * (np.arange(N) + 0.5) * dt
-        foothold = [[None] * N_FEET for _ in range(N)]
+        px, py = float(p[0]), float(p[1])
+        cx = [px + vx * (j + 0.5) * dt for j in range(N)]
+        cy = [py + vy * (j + 0.5) * dt for j in range(N)]
+        lever = [0.0] * (N * N_FEET * 3)              # (N, 4, 3), flat
         for k in range(N_FEET):
-            pos = feet[k].tolist() if stance[k] else touchdown[k].tolist()
+            pos = feet[k] if stance[k] else touchdown[k]
             lifted = not stance[k]
             for j in range(N):
-                if j > 0 and sched_l[j - 1][k] and not sched_l[j][k]:      # a liftoff within the horizon
+                if j > 0 and sched[j - 1][k] and not sched[j][k]:      # a liftoff within the horizon
                     if lifted:
-                        pos = [pos[0] + stride_x, pos[1] + stride_y, pos[2]]
+                        pos = (pos[0] + stride_x, pos[1] + stride_y, pos[2])
                     else:
-                        lifted, pos = True, touchdown[k].tolist()
-                foothold[j][k] = pos
-        lever[:] = foothold
-        lever[..., 0] -= cx[:, None]
-        lever[..., 1] -= cy[:, None]
-        lever[..., 2] -= z_ref
-        sol = mpc.solve(x0, R, x_ref, lever, sched)
+                        lifted, pos = True, touchdown[k]
+                i = 3 * (j * N_FEET + k)
+                lever[i], lever[i + 1], lever[i + 2] = pos[0] - cx[j], pos[1] - cy[j], pos[2] - z_ref
+        sol = mpc.solve(x0, R, x_ref, np.array(lever).reshape(N, N_FEET, 3), np.array(sched))
         self._forces = sol.forces_world_n[0]
         self._mpc_ok = sol.ok
         self._mpc_iters = sol.iterations
         self.last_solution = sol
 
-    def _torques(self, ms: MeasuredState, stance: np.ndarray, forces: np.ndarray, targets: np.ndarray,
-                 vel_des: np.ndarray, w_world: np.ndarray) -> np.ndarray:
+    def _torques(self, ms: MeasuredState, stance: list[bool], stance_arr: np.ndarray, forces: np.ndarray,
+                 targets: np.ndarray, vel_des: list[list[float]], w_world: np.ndarray) -> np.ndarray:
         """(12,) torques, unclamped: stance legs push with ``-f``, swing legs follow their targets.
 
+        ``stance`` (4 flags) and ``stance_arr`` (its (4,) array) say which feet are down; ``vel_des`` is (4, 3).
         Stance: ``bias - J^T f`` per leg, or whole-body inverse dynamics with the stance
         forces (its swing-leg rows, computed for zero joint acceleration, are replaced below).
         Swing, "cartesian": ``bias + J^T (Kp (p_des - p) + Kd (v_des - v))`` with the foot's
@@ -1033,35 +1168,39 @@ class LocomotionController:
         """
         sim, g = self.sim, self.gait
         bias = sim.gravity_coriolis_torques()
-        all_stance = bool(stance.all())
+        all_stance = all(stance)
         if all_stance and g.torque_mapping != "inverse-dynamics":
             # Every foot down: bias - J^T f alone, by MuJoCo (the same numbers as the einsum below).
             return bias - sim.foot_forces_joint_torques(forces)
         # (4, 3, 3): each foot's Jacobian with respect to its own leg's joints, world frame.
         legs = sim.leg_jacobians_world()
         if g.torque_mapping == "inverse-dynamics":
-            tau = sim.inverse_dynamics_torques(forces, stance)
+            tau = sim.inverse_dynamics_torques(forces, stance_arr)
         else:
             tau = bias - np.einsum("kij,ki->kj", legs, forces).reshape(N_JOINTS)
         if all_stance:
             return tau
-        qvel = sim.qvel
-        trunk = sim.data.xpos[sim.trunk_body_id]
-        v_points = qvel[0:3] + (ms.foot_pos_world_m - trunk) @ _hat(w_world).T    # trunk's velocity at the feet
-        legs_t = np.swapaxes(legs, 1, 2)
-        qd_legs = ms.joint_vel_radps.reshape(N_FEET, 3, 1)
+        feet = ms.foot_pos_world_m
+        # The trunk's velocity at the feet (a view of the free joint's world linear velocity: read, not kept).
+        v_points = sim.data.qvel[0:3] + (feet - sim.data.xpos[sim.trunk_body_id]) @ _hat(w_world).T
+        legs_t = legs.transpose(0, 2, 1)
         if g.swing_control == "cartesian":
             # J^T of a world-frame spring-damper on the foot (its world velocity includes the trunk's).
-            v_feet = v_points + (legs @ qd_legs)[..., 0]
-            force = self._kp_cart * (targets - ms.foot_pos_world_m) + self._kd_cart * (vel_des - v_feet)
+            v_feet = v_points + (legs @ ms.joint_vel_radps.reshape(N_FEET, 3, 1))[..., 0]
+            force = self._kp_cart * (targets - feet) + self._kd_cart * (np.array(vel_des) - v_feet)
             pd = bias + (legs_t @ force[..., None]).reshape(N_JOINTS)
         else:
             q_des, _ = sim.leg_inverse_kinematics(targets)
-            err = (vel_des - v_points)[..., None]
+            err = (np.array(vel_des) - v_points)[..., None]
             jjt = legs @ legs_t + _DLS_DAMPING * np.eye(3)
             qd_des = (legs_t @ np.linalg.solve(jjt, err)).reshape(N_JOINTS)
             pd = bias + self._kp * (q_des - ms.joint_pos_rad) + self._kd * (qd_des - ms.joint_vel_radps)
-        return np.where(np.repeat(stance, 3), tau, pd)
+        return np.where(self._stance_joints[tuple(stance)], tau, pd)
+
+
+def _stance_patterns() -> list[tuple[bool, ...]]:
+    """Every combination of 4 stance flags (16)."""
+    return [tuple(bool(n >> k & 1) for k in range(N_FEET)) for n in range(2 ** N_FEET)]
 
 
 # --------------------------------------------------------------------------- a run
