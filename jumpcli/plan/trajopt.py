@@ -71,22 +71,6 @@ OPEN_SIDE_BOUND_M: float = 1000.0
 # A foot already down at t = 0 with its leg beyond the reach bound (a running state) gets a bound
 # this much above its initial length.
 REACH_SLACK_M: float = 0.005
-# A flipping takeoff's reach bound is short of l_max by how far the pitch lifts a hip up its leg (the body's z) while
-# the trunk turns by FLIP_REACH_INTERVALS intervals' turn at the reference's liftoff pitch rate; a hip the pitch
-# lowers keeps l_max. The tracked trunk runs ahead of the planned attitude (forward-Euler attitude steps lag the
-# spin they integrate by half an interval's turn at liftoff, and the legs, extending in the sagittal plane about
-# their hip and knee joints (the body's y), turn the trunk on in pitch, which the single rigid body leaves out) and
-# lifts the hips the pitch raises early: a leg planned to push at full reach up to liftoff leaves the ground early
-# and the spin comes up short. A Go1 front flip in place (rear hips 0.19 m behind the COM, 7.6 rad/s at liftoff,
-# 20 ms intervals) ran 12.8 deg ahead at the plan's liftoff, 1.5 intervals' turn: its rear feet left 12 ms early
-# at full reach with 78 % of the planned pitch momentum, and fell. The rule: one interval, the most the crouch
-# allows: the plan meets the shorter bound by winding the trunk up the other way in the crouch, and at 1.5 the
-# Mini Cheetah's backflip folded its front legs to 0.106 m, where they do not reach their footholds (at 1: 0.117 m;
-# without the margin 0.139 m). Explicit grid (reference.gamma 0.75-0.95 x rotation.onset 0-0.5), Go1 front flips in
-# place / 0.23 m: 13 / 17 of 35 land without it, 20 / 25 at 1 (27 / 26 at 1.5); Go1 backflips and Mini Cheetah front
-# flips 35 / 35. (About the body's x, a barrel roll's lag is the lean rows' (attitude_lag_rad); a margin there too
-# took a Mini Cheetah roll of the generalisation suite over.)
-FLIP_REACH_INTERVALS: float = 1.0
 # The joint-torque bounds are posed at the reference, then again at the solution while it needs more
 # than this fraction over a limit, at most TORQUE_PASSES solves in all (each warm-started).
 # A re-pose costs about a whole solve (trot_hurdle 16 + 20 iterations, bound_platform 18 + 16, backflip 18 + 14):
@@ -273,16 +257,6 @@ def attitude_lag_rad(omega_x_radps: Any, omega0_x_radps: Any, dt_s: Any) -> Any:
     ``omega_x`` after intervals of ``dt_s`` from one of ``omega0_x`` (rad/s; for intervals of unequal length, the
     last one's). A barrel roll's liftoff at 11 rad/s is 6 deg further over than its plan's attitude says."""
     return 0.5 * dt_s * (omega_x_radps - omega0_x_radps)
-
-
-def flip_reach_turn_rad(ref: Reference) -> float:
-    """The trunk's pitch (rad, about the body's y) by which a flipping takeoff's reach bound lifts the hips
-    (:data:`FLIP_REACH_INTERVALS` intervals, the last of ``ref``'s, at its liftoff pitch rate); 0 for a motion
-    without rotation."""
-    if ref.angle_total_rad == 0.0:
-        return 0.0
-    h = float(ref.t_knots_s[-1] - ref.t_knots_s[-2])
-    return FLIP_REACH_INTERVALS * h * float(ref.x_ref[-1, 10])
 
 
 def _reach_knots(contacts: np.ndarray) -> list[tuple[int, list[tuple[int, int]]]]:
@@ -682,20 +656,14 @@ class _Problem:
         return abduction_excess_rad(sol.X, sol.feet_world_m, self.contacts, self.seq, self.robot, self.dt)
 
     def _reach_bounds_sq(self, ref: Reference, seg_pos: np.ndarray) -> np.ndarray:
-        """Squared reach bound of each stance phase: ``l_max^2`` (in a flipping takeoff less the hip's lift by
-        :func:`flip_reach_turn_rad`, :data:`FLIP_REACH_INTERVALS`), or for a foot already down at t = 0
+        """Squared reach bound of each stance phase: ``l_max^2``, or for a foot already down at t = 0
         a leg already longer than that (a measured running state), its length then plus
         :data:`REACH_SLACK_M`: the initial state is fixed, so a bound it breaks would leave no
         feasible point at all; the leg may not get longer than it starts."""
         out = np.empty(len(self.segments))
         R0 = np.asarray(rotation_function(self.seq)(ref.x0[3:6]))
-        pitch = flip_reach_turn_rad(ref)
         for s_idx, seg in enumerate(self.segments):
             l_sq = self.l_max_sq[seg.foot]
-            # The hip's rise along the body's z (up its leg) as the trunk pitches on: only a hip the pitch lifts.
-            lift = -pitch * float(self.hip_body[seg.foot, 0])
-            if lift > 0.0:
-                l_sq = (math.sqrt(l_sq) - lift) ** 2
             if seg.fixed:
                 d = seg_pos[:, s_idx] - ref.x0[0:3] - R0 @ self.hip_body[seg.foot]
                 l_sq = max(l_sq, (math.sqrt(float(d @ d)) + REACH_SLACK_M) ** 2)
