@@ -235,14 +235,13 @@ def measure_robot(robot: RobotDescription | None = None) -> RobotParams:
 
     from jumpcli.sim.ids import RobotIds, composite_inertia_world, contact_points_world
     from jumpcli.sim.scene import (DEFAULT_FRICTION_MU, build_scene_xml, check_model_numbers, compile_scene_xml,
-                                   one_line, trunk_collision_box_m)
+                                   mjcf_error, trunk_collision_box_m)
 
     desc = robot or default_robot()
     try:
         model = compile_scene_xml(build_scene_xml(Terrain(), DEFAULT_FRICTION_MU, robot=desc))
     except SimulationError as exc:   # on flat ground with no terrain: the robot's MJCF is what MuJoCo refused
-        raise InputError(f"{desc.source}: mjcf: MuJoCo could not compile {desc.mjcf_path}: "
-                         f"{one_line(exc.__cause__ or exc)}") from None
+        raise mjcf_error(desc, exc.__cause__ or exc) from None
     check_model_numbers(model, desc)
     ids = RobotIds.resolve(model, desc)
     legs = leg_geometry(model, ids)

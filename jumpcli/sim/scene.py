@@ -132,13 +132,18 @@ def one_line(exc: BaseException) -> str:
     return "; ".join(ln.strip() for ln in str(exc).splitlines() if ln.strip())
 
 
+def mjcf_error(desc: RobotDescription, exc: BaseException) -> InputError:
+    """The robot file's error for MuJoCo refusing its MJCF with ``exc``: one line naming both."""
+    return InputError(f"{desc.source}: mjcf: MuJoCo could not compile {desc.mjcf_path}: {one_line(exc)}")
+
+
 def robot_model(robot: RobotDescription | None = None) -> mujoco.MjModel:
     """The robot's MJCF compiled from its file, as authored (includes and asset files found beside it)."""
     desc = robot or default_robot()
     try:
         return mujoco.MjModel.from_xml_path(str(desc.mjcf_path))
     except ValueError as exc:
-        raise InputError(f"{desc.source}: mjcf: MuJoCo could not compile {desc.mjcf_path}: {one_line(exc)}") from None
+        raise mjcf_error(desc, exc) from None
 
 
 # The model's numbers that must be finite, by the kind of element they belong to; those of them that MuJoCo
@@ -167,7 +172,8 @@ def check_model_numbers(model: mujoco.MjModel, desc: RobotDescription) -> None:
     armature, damping or friction loss is negative (MuJoCo compiles both; the simulation then diverges), or
     whose length, mass or inertia is beyond :data:`_MAGNITUDE_MAX`."""
     for field_name, obj in _FINITE_FIELDS:
-        values = np.asarray(getattr(model, field_name)).reshape(getattr(model, field_name).shape[0], -1)
+        raw = np.asarray(getattr(model, field_name))
+        values = raw.reshape(raw.shape[0], -1)
         if values.size == 0:
             continue
         bad_row = np.flatnonzero(~np.isfinite(values).all(axis=1))
@@ -179,10 +185,11 @@ def check_model_numbers(model: mujoco.MjModel, desc: RobotDescription) -> None:
             bad_row, why = np.flatnonzero((np.abs(values) > top).any(axis=1)), f"is beyond {top:g} {unit}"
         if bad_row.size:
             i = int(bad_row[0])
-            owner = i if obj != mujoco.mjtObj.mjOBJ_DOF else int(model.dof_jntid[i])
-            kind = "joint" if obj == mujoco.mjtObj.mjOBJ_DOF else obj.name[6:].lower()
-            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT if obj == mujoco.mjtObj.mjOBJ_DOF else obj,
-                                     owner) or f"#{owner}"
+            # A degree of freedom is named by its joint.
+            owner_obj, owner = ((mujoco.mjtObj.mjOBJ_JOINT, int(model.dof_jntid[i])) if obj == mujoco.mjtObj.mjOBJ_DOF
+                                else (obj, i))
+            kind = owner_obj.name[len("mjOBJ_"):].lower()
+            name = mujoco.mj_id2name(model, owner_obj, owner) or f"#{owner}"
             raise InputError(f"{desc.source}: mjcf: {desc.mjcf_path.name}: {field_name.split('_', 1)[1]} of {kind} "
                              f"'{name}' {why} ({values[i].tolist()})")
 
