@@ -158,3 +158,20 @@ def test_a_gait_running_on_is_judged_by_its_cycle_mean_com() -> None:
     assert support_distance_m(last["com_pos_m"][settle, :2], feet) > SUPPORT_MARGIN_M     # past them now
     aside = compute_metrics(**_record(**_running_on(5.0, com_y_m=0.3)))
     assert not aside.success and aside.failure_reason.startswith("COM not above the feet")
+
+
+def test_liftoff_velocity_error_compares_the_two_liftoffs_at_one_instant() -> None:
+    """A robot flying the plan's own ballistic arc that leaves the ground 12 ms after the planned liftoff (or
+    12 ms before) has no liftoff velocity error: gravity's 0.12 m/s over the gap is not the tracker's."""
+    v_plan = np.array([1.0, 0.0, 2.0])
+    t = np.arange(N) * DT
+    for late_ticks in (6, -6):
+        planned = (LIFTOFF - late_ticks) * DT
+        vel = np.tile(v_plan, (N, 1))
+        vel[:, 2] = v_plan[2] - 9.81 * (t - planned)      # the plan's flight, before and after its liftoff
+        m = compute_metrics(**_record(com_vel_mps=vel, planned_liftoff_vel_mps=v_plan,
+                                      planned_liftoff_time_s=planned))
+        assert m.liftoff_time_s == pytest.approx(LIFTOFF * DT)
+        assert np.allclose(m.liftoff_velocity_error_mps, 0.0, atol=1e-9), m.liftoff_velocity_error_mps
+        bare = compute_metrics(**_record(com_vel_mps=vel, planned_liftoff_vel_mps=v_plan))
+        assert bare.liftoff_velocity_error_mps[2] == pytest.approx(-9.81 * late_ticks * DT)

@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from jumpcli.constants import SETTLED_AFTER_S, UPRIGHT_TILT_MAX_DEG
+from jumpcli.constants import GRAVITY_WORLD_MPS2, SETTLED_AFTER_S, UPRIGHT_TILT_MAX_DEG
 
 __all__ = [
     "JUMP_DISTANCE_MIN_M",
@@ -177,7 +177,10 @@ class TrackMetrics:
         landing_error_m: touchdown_com_m - target_landing_m; landing_error_horizontal_m its xy norm.
         jump_distance_m: planned horizontal distance (target - start COM).
         landing_error_pct: 100 * horizontal error / jump distance, None below JUMP_DISTANCE_MIN_M.
-        liftoff_velocity_mps: COM velocity at the liftoff tick; liftoff_velocity_error_mps minus the plan's.
+        liftoff_velocity_mps: COM velocity at the liftoff tick. liftoff_velocity_error_mps: it less the plan's
+            liftoff velocity, the two compared at one instant: the realised one carried by ballistic flight
+            (gravity alone) from the realised liftoff to the planned one, so that a liftoff a few ticks off
+            the plan's is not read as gravity's 9.81 m/s^2 times the gap (m/s, world frame).
         max_orientation_error_deg: largest geodesic angle between the trunk and the plan over takeoff.
         torque_saturation_ticks: takeoff ticks with at least one motor command clipped;
             torque_saturation_ticks_total over the whole run.
@@ -243,7 +246,7 @@ def compute_metrics(*, status: str, ctrl_dt_s: float, takeoff_start: int, foot_c
                     R_world_body: np.ndarray, feet_m: np.ndarray, orientation_error_deg: np.ndarray,
                     saturated_joints: np.ndarray, qp_failed: np.ndarray, tick_time_us: np.ndarray,
                     target_landing_m: np.ndarray, start_com_m: np.ndarray, planned_liftoff_vel_mps: np.ndarray,
-                    wall_time_s: float, liftoff_after: int | None = None,
+                    wall_time_s: float, planned_liftoff_time_s: float | None = None, liftoff_after: int | None = None,
                     support_window_ticks: int = 0, strike: np.ndarray | None = None,
                     strike_pos_m: np.ndarray | None = None, strike_labels: tuple[str, ...] = (),
                     landing_region: dict[str, Any] | None = None, no_jump_reason: str | None = None,
@@ -251,6 +254,8 @@ def compute_metrics(*, status: str, ctrl_dt_s: float, takeoff_start: int, foot_c
     """Score a rollout from its per-tick arrays (n ticks; shapes as in :class:`jumpcli.run.rollout.Rollout`).
 
     ``trunk_contact`` None (a record without it): every non-foot contact counts as the trunk's.
+    ``planned_liftoff_time_s``: the plan's liftoff, s since the start of takeoff, at which the liftoff
+    velocities are compared (None: each at its own liftoff).
     ``liftoff_after``: see :func:`find_events`. ``support_window_ticks`` > 0 (a running jump
     whose gait runs on after landing): the support judged 1 s after touchdown is that of the
     feet down at any tick of the last ``support_window_ticks`` (a gait cycle: a trot or a
@@ -286,6 +291,9 @@ def compute_metrics(*, status: str, ctrl_dt_s: float, takeoff_start: int, foot_c
         liftoff_time = since_takeoff(ev.liftoff)
         liftoff_vel = com_vel_mps[ev.liftoff]
         liftoff_vel_err = liftoff_vel - np.asarray(planned_liftoff_vel_mps, dtype=float)
+        if planned_liftoff_time_s is not None:
+            # Airborne between the two liftoffs (whichever comes first), the COM falls freely.
+            liftoff_vel_err = liftoff_vel_err + GRAVITY_WORLD_MPS2 * (float(planned_liftoff_time_s) - liftoff_time)
     elif no_jump_reason:
         failed.append((end, f"no jump: {no_jump_reason}"))
     else:
