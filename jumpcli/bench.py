@@ -444,16 +444,21 @@ def run_scaling_bench(output: Path, data_dir: Path, repeats: int = 5) -> dict[st
     counts = range(1, (os.cpu_count() or 1) + 1)
     batch_s: dict[int, list[float]] = {w: [] for w in counts}
     ceiling_s: dict[int, list[float]] = {w: [] for w in counts}
+    # The cases' own wall times summed (each row's, planning and tracking, inside its worker): against workers x
+    # wall, what the workers spent outside their cases (start-up, waiting) and whether a case slows beside another.
+    cases_s: dict[int, list[float]] = {w: [] for w in counts}
     task_loops = 0
     for _ in range(SCALING_WORKER_REPEATS):        # alternated, so a slow spell of the machine hits every count
         for w in counts:
             rows, wall = _timed_cases(cases, f"scaling-{w}", workers=w)
             batch_s[w].append(wall)
+            cases_s[w].append(float(sum(r["wall_time_s"] for r in rows)))
             if not task_loops:                     # the ceiling's tasks as long as this batch's median case
                 task_loops = _loops_for(float(np.median([r["wall_time_s"] for r in rows])))
             ceiling_s[w].append(_machine_wall(w, len(cases), task_loops))
     workers_rows = [{"workers": w, "cases": len(cases), "wall_s": float(np.median(batch_s[w])),
-                     "walls_s": batch_s[w], "ceiling_wall_s": float(np.median(ceiling_s[w])),
+                     "walls_s": batch_s[w], "cases_sum_s": float(np.median(cases_s[w])), "cases_sums_s": cases_s[w],
+                     "ceiling_wall_s": float(np.median(ceiling_s[w])),
                      "ceiling_walls_s": ceiling_s[w]} for w in counts]
     result = {"meta": {**_meta(), "motion": SCALING_MOTION, "repeats": repeats, "sweep": SCALING_SWEEP},
               "knots": knots_rows, "duration": duration_rows, "workers": workers_rows}
@@ -521,13 +526,19 @@ def _scaling_markdown(res: dict[str, Any]) -> str:
              "VBOC, planning included)", "",
              f"Median wall time of {SCALING_WORKER_REPEATS} runs per worker count, the counts alternated. The "
              "machine's own ceiling, measured beside it: as many fixed pure-Python CPU tasks as cases, each as long "
-             "as the batch's median case, on the same kind of process pool (start-up included).", "",
-             "| workers | wall (s) | speed-up | ceiling: fixed tasks (s) | ceiling speed-up |", "|---|---|---|---|---|"]
+             "as the batch's median case, on the same kind of process pool (start-up included). *cases* sums the "
+             "cases' own wall times (planning and tracking, each in its worker); *outside* is what each worker "
+             "spent outside its cases, (workers x wall - cases) / workers: start-up, imports, waiting.", "",
+             "| workers | wall (s) | speed-up | cases (s) | outside, per worker (s) | ceiling: fixed tasks (s) "
+             "| ceiling speed-up |", "|---|---|---|---|---|---|---|"]
     c_one = w[0].get("ceiling_wall_s") if w else None
     for r in w:
         ceiling = (f"{r['ceiling_wall_s']:.1f} | {c_one / r['ceiling_wall_s']:.2f}x" if r.get("ceiling_wall_s")
                    else "- | -")
-        lines.append(f"| {r['workers']} | {r['wall_s']:.1f} | {one / r['wall_s']:.2f}x | {ceiling} |")
+        cases = r.get("cases_sum_s")
+        spent = (f"{cases:.1f} | {(r['workers'] * r['wall_s'] - cases) / r['workers']:.2f}" if cases is not None
+                 else "- | -")
+        lines.append(f"| {r['workers']} | {r['wall_s']:.1f} | {one / r['wall_s']:.2f}x | {spent} | {ceiling} |")
     lines += ["", "Data: `benchmarks/scaling.json`.", ""]
     return "\n".join(lines)
 

@@ -19,7 +19,7 @@ def test_a_regridded_takeoff_keeps_its_duration_and_plans() -> None:
 
 def test_the_scaling_section_lists_every_grid_a_refusal_and_the_speed_up() -> None:
     """Every row appears in its table (a grid that could not be planned with its reason), and the workers table gives
-    the speed-up against one worker."""
+    the speed-up against one worker, the cases' own time and each worker's time outside its cases."""
     ok = {"knots": 13, "duration_s": 0.24, "dt_s": 0.02, "solver": "fatrop", "median_ms": 8.0, "iterations": 9,
           "build_ms": 300.0, "converged": True, "ipopt_median_ms": 40.0, "ipopt_iterations": 14,
           "plan_median_ms": 35.0, "error": None}
@@ -27,12 +27,13 @@ def test_the_scaling_section_lists_every_grid_a_refusal_and_the_speed_up() -> No
     res = {"meta": {"date_utc": "today", "machine": "here", "motion": "forward_jump", "repeats": 5,
                     "sweep": "paper_study"},
            "knots": [ok, bad], "duration": [ok],
-           "workers": [{"workers": 1, "cases": 16, "wall_s": 20.0, "ceiling_wall_s": 10.0},
-                       {"workers": 2, "cases": 16, "wall_s": 12.5, "ceiling_wall_s": 5.5}]}
+           "workers": [{"workers": 1, "cases": 16, "wall_s": 20.0, "cases_sum_s": 19.0, "ceiling_wall_s": 10.0},
+                       {"workers": 2, "cases": 16, "wall_s": 12.5, "cases_sum_s": 22.0, "ceiling_wall_s": 5.5}]}
     md = _scaling_markdown(res)
     assert "| 13 | 0.24 | 0.0200 | 8.0 | 9 | 40.0 | 14 | 300 | 35.0 |" in md
     assert "| 33 | 0.24 | 0.0075 | InfeasibleError: no push reaches |" in md
-    assert "| 2 | 12.5 | 1.60x | 5.5 | 1.82x |" in md and "| 1 | 20.0 | 1.00x | 10.0 | 1.00x |" in md
+    assert "| 2 | 12.5 | 1.60x | 22.0 | 1.50 | 5.5 | 1.82x |" in md
+    assert "| 1 | 20.0 | 1.00x | 19.0 | 1.00 | 10.0 | 1.00x |" in md
 
 
 def test_the_machine_ceiling_runs_its_tasks_on_a_batch_pool() -> None:
