@@ -8,10 +8,11 @@ from __future__ import annotations
 
 import dataclasses
 
+import mujoco
 import numpy as np
 import pytest
 
-from jumpcli.control.flight import legs_to_clear_edges
+from jumpcli.control.flight import knees_clear_of_edges, legs_to_clear_edges, predict_touchdown_s
 from jumpcli.control.tuning import TrackTuning
 from jumpcli.plan.terrain import Gap, Terrain, TerrainBox
 from jumpcli.sim.measure import robot_params
@@ -79,3 +80,63 @@ def test_a_leg_over_a_hurdle_is_pulled_in_whatever_its_height(standing) -> None:
     hurdle = TerrainBox("h", "hurdle", (x_front - 0.05, -1.0, 0.0), (x_front + 0.05, 1.0, 0.15))
     high = _moved(ms, 0.0, 0.4)
     assert sorted(legs_to_clear_edges(high, robot, tuning, Terrain(boxes=(hurdle,)), 0.0)) == sorted(front)
+
+
+@pytest.mark.parametrize("robot_name", [None, "go1"])
+def test_the_knees_closed_form_is_mujocos(robot_name) -> None:
+    """The knee centres of the closed-form kinematics are the shank bodies' origins MuJoCo's own forward
+    kinematics puts there (trunk frame), at random joint angles about the stand."""
+    from jumpcli.robots.description import resolve_robot
+
+    sim = Simulation() if robot_name is None else Simulation(robot=resolve_robot(robot_name))
+    ms = sim.reset_to_stand()
+    m, d = sim.model, sim.data
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q = ms.joint_pos_rad + rng.normal(0.0, 0.4, 12)
+        d.qpos[np.asarray(sim._ids.joint_qpos_adr)] = q
+        mujoco.mj_kinematics(m, d)
+        R, p = d.xmat[sim._ids.trunk_body].reshape(3, 3), d.xpos[sim._ids.trunk_body]
+        mj = np.array([(d.xpos[b] - p) @ R for b in sim._ids.foot_body])
+        assert np.allclose(sim.leg_knees_body(q), mj, atol=1e-12)
+
+
+def test_a_hind_knee_coming_down_onto_the_edge_it_left_is_stepped_clear(standing) -> None:
+    """Coming down 0.1 m above the landing height at 1 m/s forward, 2 m/s down, just past a 0.2 m platform's
+    edge: in the stand pose the hind knees (which trail the hind feet) sweep down onto the edge, so the hind
+    feet are stepped forward until the knees, followed densely along the rest of the flight, stay clear of it;
+    the front legs keep their pose. Over flat ground the pose is left as it is."""
+    from jumpcli.constants import GRAVITY_MPS2
+    from jumpcli.control.flight import com_in_trunk_now
+
+    sim, ms, tuning = standing
+    robot = robot_params(sim.robot)
+    q = np.array(sim.stand_joint_pos_rad, dtype=float)
+    falling = dataclasses.replace(_moved(ms, 0.0, 0.1), com_vel_world_mps=np.array([1.0, 0.0, -2.0]))
+    t_td = predict_touchdown_s(falling, 0.1)
+    R = falling.R_world_body
+    trunk_rel_com = -R @ com_in_trunk_now(sim, falling, robot)
+    hind = _hind(ms)
+
+    def lowest_over_the_platform(pose: np.ndarray, edge: float) -> float:
+        """The least height above the platform's top of a hind knee over it, on 200 points of the flight."""
+        lowest = np.inf
+        for t in np.linspace(0.0, t_td, 200):
+            com = falling.com_pos_world_m + falling.com_vel_world_mps * t - [0.0, 0.0, 0.5 * GRAVITY_MPS2 * t * t]
+            for x, _, z in (com + trunk_rel_com + sim.leg_knees_body(pose)[hind] @ R.T).tolist():
+                if x <= edge:
+                    lowest = min(lowest, z - 0.2)
+        return lowest
+
+    knees_now = falling.com_pos_world_m + trunk_rel_com + sim.leg_knees_body(q) @ R.T
+    edge = float(np.max(knees_now[hind, 0])) + 0.03      # the hind knees 3 cm over the platform now
+    platform = TerrainBox("p", "platform", (-2.0, -1.0, 0.0), (edge, 1.0, 0.2))
+    margin = 2.0 * robot.foot_radius_m
+    assert lowest_over_the_platform(q, edge) < 0.0        # the stand pose's knees would come down inside it
+    out = knees_clear_of_edges(sim, falling, np.zeros(3), q, q, 1.0, t_td, robot, Terrain(boxes=(platform,)), 0.0)
+    assert lowest_over_the_platform(out, edge) >= margin - 1e-3
+    for k in range(4):
+        moved = not np.array_equal(out[3 * k:3 * k + 3], q[3 * k:3 * k + 3])
+        assert moved == (k in hind)
+    assert all(sim.leg_forward_kinematics_body(out)[k, 0] > sim.leg_forward_kinematics_body(q)[k, 0] for k in hind)
+    assert np.array_equal(knees_clear_of_edges(sim, falling, np.zeros(3), q, q, 1.0, t_td, robot, Terrain(), 0.0), q)

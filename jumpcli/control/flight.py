@@ -180,6 +180,8 @@ def flight_pose(sim: Simulation, ms: MeasuredState, omega_c_body: np.ndarray, q_
         q_land, _ = sim.leg_inverse_kinematics_body(landing_feet_trunk(ms, R_td, robot, tuning, landing_height, t_td,
                                                                        com_in_trunk_now(sim, ms, robot)))
         q = (1.0 - s) * np.asarray(q_neutral, dtype=float) + s * q_land
+    if s > 0.0:
+        q = knees_clear_of_edges(sim, ms, omega_c_body, q, q_neutral, s, t_td, robot, terrain, landing_ground_z)
     high = legs_to_clear_edges(ms, robot, tuning, terrain, landing_ground_z)
     if high:
         tucked = sim.leg_retracted(q, tuning.flight_edge_tuck_height_m)
@@ -220,6 +222,71 @@ class _CompiledLandingPose:
                               ms.joint_pos_rad, np.asarray(omega_c_body, dtype=float), t_td, s, self._q_neutral,
                               self._legs, self._hips, self._stand, self._numbers, q)
         return q if status == self._ok else None
+
+
+# How far a landing foot may be stepped along the travel to bring its knee clear of an edge, and in what steps, m.
+KNEE_STEP_MAX_M: float = 0.15
+KNEE_STEP_M: float = 0.01
+# Samples of the rest of the flight on which the knees are checked.
+_KNEE_SAMPLES: int = 8
+
+
+def knees_clear_of_edges(sim: Simulation, ms: MeasuredState, omega_c_body: np.ndarray, q: np.ndarray,
+                         q_neutral: np.ndarray, s: float, t_td: float, robot: RobotParams, terrain: Terrain,
+                         landing_ground_z: float) -> np.ndarray:
+    """(12,) ``q`` (the flight's joint targets, ``s`` of the way from ``q_neutral`` into the landing pose) with each
+    leg whose knee would come down onto an edge stepped forward along the travel until it does not.
+
+    The knees point backwards: a hind knee trails its foot by up to a thigh's length, so coming down just
+    past the edge of a platform a jump leaves, the hind feet reach the ground beyond it while their knees
+    sweep down onto the edge. Over the rest of the flight (``t_td`` s: the COM ballistic, the trunk turning
+    at the whole robot's angular velocity ``omega_c_body``, body frame), each knee of the landing pose must
+    stay two foot radii above any ground higher than the landing ground ``landing_ground_z`` (world z, m)
+    it passes over; a leg whose knee does not has its landing foot moved along the COM's horizontal
+    velocity in :data:`KNEE_STEP_M` steps, up to :data:`KNEE_STEP_MAX_M`, and the least step that clears is
+    taken (the largest tried if none does). Only for terrain with such ground; ``q`` itself otherwise.
+    """
+    tol = 0.01
+    if not any(b.top_z_m > landing_ground_z + tol for b in terrain.boxes):
+        return q
+    v = np.asarray(ms.com_vel_world_mps, dtype=float)
+    speed_xy = math.hypot(float(v[0]), float(v[1]))
+    if speed_xy < 1e-6 or t_td <= 0.0:
+        return q
+    q_land = (np.asarray(q, dtype=float) - (1.0 - s) * np.asarray(q_neutral, dtype=float)) / s
+    R = ms.R_world_body
+    com_in_trunk = com_in_trunk_now(sim, ms, robot)
+    t = np.linspace(0.0, t_td, _KNEE_SAMPLES)
+    com = ms.com_pos_world_m + np.outer(t, v)
+    com[:, 2] -= 0.5 * GRAVITY_MPS2 * t * t
+    R_t = [R @ so3.exp(np.asarray(omega_c_body, dtype=float) * float(tk)) for tk in t]
+    margin = 2.0 * robot.foot_radius_m
+
+    def sweeps(knee_trunk: np.ndarray) -> bool:
+        for c, Rk in zip(com.tolist(), R_t):
+            x, y, z = (np.asarray(c) + Rk @ (knee_trunk - com_in_trunk)).tolist()
+            top = terrain.height_m(x, y)
+            if top > landing_ground_z + tol and z < top + margin:
+                return True
+        return False
+
+    knees = sim.leg_knees_body(q_land)
+    feet = sim.leg_forward_kinematics_body(q_land)
+    along_trunk = R.T @ np.array([float(v[0]) / speed_xy, float(v[1]) / speed_xy, 0.0])
+    out = np.array(q, dtype=float)
+    for k in range(N_FEET):
+        if not sweeps(knees[k]):
+            continue
+        steps = int(round(KNEE_STEP_MAX_M / KNEE_STEP_M))
+        for n in range(1, steps + 1):
+            moved = feet.copy()
+            moved[k] += n * KNEE_STEP_M * along_trunk
+            q_try, _ = sim.leg_inverse_kinematics_body(moved)
+            if not sweeps(sim.leg_knees_body(q_try)[k]) or n == steps:
+                leg = slice(3 * k, 3 * k + 3)
+                out[leg] = (1.0 - s) * np.asarray(q_neutral, dtype=float)[leg] + s * q_try[leg]
+                break
+    return out
 
 
 def legs_to_clear_edges(ms: MeasuredState, robot: RobotParams, tuning: TrackTuning, terrain: Terrain,

@@ -74,6 +74,18 @@ class LegGeometry:
             out.append((ax + x, ay + (lat * c - z * s), az + (lat * s + z * c)))
         return np.array(out)
 
+    def knees(self, q: np.ndarray) -> np.ndarray:
+        """(4, 3) knee axis centres in the trunk frame for joint angles ``q`` (12,): :meth:`forward`'s chain
+        without the shank (``x = l1 sin q1``, ``z = -l1 cos q1`` in the leg's plane, then the abduction)."""
+        out = []
+        for (ax, ay, az, lat, l1, _l2, _, s0, s1, _s2, *_rng), (a0, a1, _a2) in zip(
+                self._scalar_legs, np.asarray(q, dtype=float).reshape(N_FEET, 3).tolist()):
+            q0, q1 = a0 * s0, a1 * s1
+            x, z = l1 * math.sin(q1), -l1 * math.cos(q1)
+            c, s = math.cos(q0), math.sin(q0)
+            out.append((ax + x, ay + (lat * c - z * s), az + (lat * s + z * c)))
+        return np.array(out)
+
     def jacobian(self, q: np.ndarray, offset_trunk_m: np.ndarray | None = None) -> np.ndarray:
         """(4, 3, 3) Jacobians in the trunk frame, m/rad: block k maps leg k's three joint velocities (the
         MJCF's angles: abduction, hip, knee) to the velocity, relative to the trunk, of the point of its

@@ -444,6 +444,10 @@ class Simulation:
         """(4, 3) foot sphere centres in the trunk frame for joint angles (12,), closed form."""
         return self._legs.forward(joint_pos_rad)
 
+    def leg_knees_body(self, joint_pos_rad: np.ndarray) -> np.ndarray:
+        """(4, 3) knee axis centres in the trunk frame for joint angles (12,), closed form."""
+        return self._legs.knees(joint_pos_rad)
+
     def set_state(self, qpos: np.ndarray, qvel: np.ndarray, time_s: float = 0.0) -> MeasuredState:
         """Reset MuJoCo's data (warm starts included) and set the generalised state; for replay."""
         m, d = self.model, self.data
