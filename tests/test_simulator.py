@@ -454,6 +454,45 @@ def test_inverse_dynamics_equals_the_least_squares_formulation() -> None:
                                    atol=1e-10)
 
 
+@pytest.mark.parametrize("robot", ["mini_cheetah", "go1"])
+def test_takeoff_inverse_dynamics_kernel_is_bit_identical_to_the_method(robot: str) -> None:
+    """The takeoff's compiled inverse dynamics (MuJoCo's Jacobians and their derivatives, the system and its
+    solve in one kernel) gives inverse_dynamics_torques' torques bit for bit, on random states and stance masks;
+    its Jacobians are mj_jac's and mj_jacDot's (stance feet) bit for bit."""
+    from jumpcli.control.takeoff_phase import TORQUE_MAPPINGS
+
+    sim = Simulation(robot=resolve_robot(robot))
+    m, d = sim.model, sim.data
+    rng = np.random.default_rng(12)
+    mapping = TORQUE_MAPPINGS["inverse-dynamics"]
+    joints = m.dof_jntid[sim._ids.joint_dof_adr]
+    for _ in range(40):
+        # A random pose and velocity near the ground (feet, legs and trunk touching in turn).
+        qpos = m.qpos0.copy()
+        qpos[:3] = [*rng.uniform(-1.5, 1.5, 2), rng.uniform(0.05, 0.4)]
+        axis, angle = rng.normal(size=3), rng.choice([0.0, rng.uniform(0.0, 0.5), rng.uniform(0.0, np.pi)])
+        qpos[3:7] = np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * axis / np.linalg.norm(axis)])
+        qpos[sim._ids.joint_qpos_adr] = rng.uniform(m.jnt_range[joints, 0], m.jnt_range[joints, 1])
+        sim.set_state(qpos, rng.normal(size=m.nv))
+        forces = rng.normal(size=(4, 3)) * [10.0, 10.0, 40.0]
+        stance = rng.uniform(size=4) > 0.3
+        expected = sim.inverse_dynamics_torques(forces, stance)
+        tau = mapping(sim, forces, stance)
+        assert np.array_equal(tau, expected)
+        jac, jac_dot = sim.inverse_dynamics_inputs()[-2:]
+        points = d.geom_xpos[sim._foot_geom] - [0.0, 0.0, sim._ids.foot_radius_m]
+        for k, body in enumerate(sim._foot_body):
+            ref = np.zeros((3, m.nv))
+            mujoco.mj_jac(m, d, ref, None, points[k], body)
+            assert np.array_equal(jac[k], ref)
+            if stance[k]:
+                mujoco.mj_jacDot(m, d, ref, None, points[k], body)
+                assert np.array_equal(jac_dot[k], ref)
+        # Forces on swing feet are ignored, even non-finite ones.
+        forces[~stance] = np.nan
+        assert np.array_equal(mapping(sim, forces, stance), expected)
+
+
 def test_step_reusing_the_forward_pass_is_bit_identical_to_mj_step(params: RobotParams) -> None:
     """step() starts with mj_step2 on its own forward pass: the trajectory equals plain mj_step, bit for bit."""
     sim = Simulation()

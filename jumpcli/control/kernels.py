@@ -614,3 +614,140 @@ def record_clamped(tau: np.ndarray, limit: np.ndarray, push: np.ndarray, i: int,
             n += 1
     saturated[i] = n
     return n
+
+
+# ----------------------------------------------------------------------------------------------- tick3
+
+
+@njit(cache=True)
+def _cross_into(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float, out: np.ndarray) -> None:
+    """MuJoCo's ``mju_cross`` of (a0, a1, a2) and (b0, b1, b2) into ``out`` (3,), its operations in its order."""
+    out[0] = a1 * b2 - a2 * b1
+    out[1] = a2 * b0 - a0 * b2
+    out[2] = a0 * b1 - a1 * b0
+
+
+@njit(cache=True)
+def _foot_jacobians(cdof: np.ndarray, cdof_dot: np.ndarray, cvel: np.ndarray, subtree_com: np.ndarray,
+                    geom_xpos: np.ndarray, foot_radius: float, feet: np.ndarray, dofs: np.ndarray,
+                    stance: np.ndarray, jac: np.ndarray, jac_dot: np.ndarray) -> None:
+    """MuJoCo's ``mj_jac`` (translation) of each foot's contact point (its sphere's centre ``geom_xpos[geom]``
+    less ``foot_radius`` in z) on its body into ``jac[k]`` (3, nv), and for the feet in ``stance`` its
+    ``mj_jacDot`` into ``jac_dot[k]`` (the others' rows left as they are), from the data of the last forward pass:
+    the dofs' motion axes ``cdof`` and their derivatives ``cdof_dot`` (nv, 6), the bodies' velocities ``cvel``
+    (nbody, 6) and subtree COMs (nbody, 3). ``feet`` (4, 3 + L) per foot: its geom, its body, the body's root
+    body, then its dof chain from its last dof to the root (MuJoCo's ``dof_parentid`` walk), padded with -1;
+    ``dofs`` (nv, 2) per dof: 1 for a ball joint's or a free joint's rotation (whose ``cdof_dot`` MuJoCo forms
+    from the body's velocity) else 0, and its body. MuJoCo's own operations in its order (``mj_jac``,
+    ``mj_jacDot``, ``mju_transformSpatial``, ``mju_crossMotion``), so the same numbers bit for bit."""
+    nv = cdof.shape[0]
+    t1 = np.empty(3)
+    t2 = np.empty(3)
+    cd = np.empty(6)
+    for k in range(feet.shape[0]):
+        g, b, root = feet[k, 0], feet[k, 1], feet[k, 2]
+        o0 = geom_xpos[g, 0] - subtree_com[root, 0]           # the contact point: x, y of the centre
+        o1 = geom_xpos[g, 1] - subtree_com[root, 1]
+        o2 = (geom_xpos[g, 2] - foot_radius) - subtree_com[root, 2]
+        for a in range(3):
+            for c in range(nv):
+                jac[k, a, c] = 0.0
+        for n in range(3, feet.shape[1]):
+            i = feet[k, n]
+            if i < 0:
+                break
+            _cross_into(cdof[i, 0], cdof[i, 1], cdof[i, 2], o0, o1, o2, t1)
+            jac[k, 0, i] = cdof[i, 3] + t1[0]
+            jac[k, 1, i] = cdof[i, 4] + t1[1]
+            jac[k, 2, i] = cdof[i, 5] + t1[2]
+        if not stance[k]:
+            continue
+        # The point's velocity (mju_transformSpatial of the body's cvel to the point, no rotation): its linear part.
+        _cross_into(o0, o1, o2, cvel[b, 0], cvel[b, 1], cvel[b, 2], t1)
+        v0, v1, v2 = cvel[b, 3] - t1[0], cvel[b, 4] - t1[1], cvel[b, 5] - t1[2]
+        for a in range(3):
+            for c in range(nv):
+                jac_dot[k, a, c] = 0.0
+        for n in range(3, feet.shape[1]):
+            i = feet[k, n]
+            if i < 0:
+                break
+            for j in range(6):
+                cd[j] = cdof_dot[i, j]
+            if dofs[i, 0]:
+                # mju_crossMotion(cd, cvel[dof's body], cdof[i])
+                w = cvel[dofs[i, 1]]
+                v = cdof[i]
+                cd[0] = -w[2] * v[1] + w[1] * v[2]
+                cd[1] = w[2] * v[0] - w[0] * v[2]
+                cd[2] = -w[1] * v[0] + w[0] * v[1]
+                cd[3] = -w[2] * v[4] + w[1] * v[5]
+                cd[4] = w[2] * v[3] - w[0] * v[5]
+                cd[5] = -w[1] * v[3] + w[0] * v[4]
+                cd[3] += -w[5] * v[1] + w[4] * v[2]
+                cd[4] += w[5] * v[0] - w[3] * v[2]
+                cd[5] += -w[4] * v[0] + w[3] * v[1]
+            _cross_into(cd[0], cd[1], cd[2], o0, o1, o2, t1)
+            _cross_into(cdof[i, 0], cdof[i, 1], cdof[i, 2], v0, v1, v2, t2)
+            jac_dot[k, 0, i] += cd[3] + t1[0] + t2[0]
+            jac_dot[k, 1, i] += cd[4] + t1[1] + t2[1]
+            jac_dot[k, 2, i] += cd[5] + t1[2] + t2[2]
+
+
+@njit(cache=True)
+def inverse_dynamics_tau(M: np.ndarray, cdof: np.ndarray, cdof_dot: np.ndarray, cvel: np.ndarray,
+                         subtree_com: np.ndarray, geom_xpos: np.ndarray, qvel: np.ndarray, qfrc_passive: np.ndarray,
+                         qfrc_bias: np.ndarray, feet: np.ndarray, dofs: np.ndarray, joint_dofs: np.ndarray,
+                         root_dof: int, foot_radius: float, jac: np.ndarray, jac_dot: np.ndarray,
+                         forces: np.ndarray, stance: np.ndarray, tau: np.ndarray) -> int:
+    """:meth:`jumpcli.sim.simulation.Simulation.inverse_dynamics_torques` without desired swing accelerations (0),
+    from MuJoCo's data of the last forward pass (:meth:`~jumpcli.sim.simulation.Simulation.inverse_dynamics_inputs`:
+    the mass matrix ``M`` (nv, nv), the arrays and tables :func:`_foot_jacobians` reads, ``qvel``, ``qfrc_passive``,
+    ``qfrc_bias`` (nv,), the robot file's joints' dofs (12,), the base's first dof, the feet's radius, and scratch
+    for the feet's Jacobians and their derivatives (4, 3, nv) each), the ground forces ``forces`` (4, 3) world, N,
+    on the feet in ``stance`` (4,) bool: the joint torques (12,) N m into ``tau``. The method's operations in its
+    order: the Jacobians as MuJoCo's ``mj_jac``, ``mj_jacDot``; the matrix-vector products by BLAS's ``dgemv``
+    (``np.dot``) and the square solve by LAPACK's ``dgesv`` (``np.linalg.solve``), as its numpy and SciPy calls.
+    Returns OK, or NONFINITE when the solve's answer is not finite (or the system is not square); a singular
+    system raises numpy's ``LinAlgError``. The caller then takes the method (its least squares)."""
+    nv = M.shape[0]
+    n_legs = 3 * feet.shape[0]
+    if nv != 6 + n_legs:
+        return NONFINITE
+    _foot_jacobians(cdof, cdof_dot, cvel, subtree_com, geom_xpos, foot_radius, feet, dofs, stance, jac, jac_dot)
+    jac_rows = jac.reshape(n_legs, nv)
+    f = np.empty(n_legs)
+    for k in range(n_legs // 3):
+        for a in range(3):
+            f[3 * k + a] = forces[k, a] if stance[k] else 0.0
+    rhs_dyn = qfrc_passive - qfrc_bias
+    rhs_dyn += np.dot(f, jac_rows)                            # M qdd - S^T tau, with sum_k J_k^T f_k
+    rows = np.empty((nv, nv))
+    rhs = np.empty(nv)
+    for r in range(6):
+        rhs[r] = rhs_dyn[root_dof + r]
+        for c in range(nv):
+            rows[r, c] = M[root_dof + r, c]
+    legs_rhs = np.dot(jac_dot.reshape(n_legs, nv), qvel)
+    for r in range(n_legs):
+        if stance[r // 3]:                                    # stance: J_k qdd = -dJ_k qd
+            rhs[6 + r] = -legs_rhs[r]
+            for c in range(nv):
+                rows[6 + r, c] = jac_rows[r, c]
+        else:                                                 # swing: the leg's joint accelerations 0
+            rhs[6 + r] = 0.0
+            for c in range(nv):
+                rows[6 + r, c] = 0.0
+            rows[6 + r, joint_dofs[r]] = 1.0
+    qdd = np.linalg.solve(rows, rhs)
+    for c in range(nv):
+        if not math.isfinite(qdd[c]):
+            return NONFINITE
+    Mj = np.empty((n_legs, nv))
+    for r in range(n_legs):
+        for c in range(nv):
+            Mj[r, c] = M[joint_dofs[r], c]
+    t = np.dot(Mj, qdd)
+    for r in range(n_legs):
+        tau[r] = t[r] - rhs_dyn[joint_dofs[r]]
+    return OK

@@ -13,8 +13,10 @@ Over at **liftoff**: the first tick no foot is seen in contact once the liftoff 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
+from types import ModuleType
 from typing import Callable
 
 import numpy as np
@@ -37,8 +39,27 @@ _NO_FORCE.flags.writeable = False
 
 
 def _torques_inverse_dynamics(sim: Simulation, forces_world_n: np.ndarray, stance: np.ndarray) -> np.ndarray:
-    """Whole-body inverse dynamics with the commanded contact forces (legs' own dynamics paid for)."""
-    return sim.inverse_dynamics_torques(forces_world_n, stance)
+    """Whole-body inverse dynamics with the commanded contact forces (legs' own dynamics paid for):
+    :meth:`jumpcli.sim.simulation.Simulation.inverse_dynamics_torques`, its system formed and solved by one
+    compiled call on MuJoCo's inputs (:func:`jumpcli.control.kernels.inverse_dynamics_tau`, the same numbers); the
+    method itself where that has no answer (a singular or non-finite system: its least squares)."""
+    kernels = _kernels()
+    forces = np.asarray(forces_world_n, dtype=float)
+    stance = np.asarray(stance, dtype=bool)
+    tau = np.empty(N_JOINTS)
+    try:
+        status = kernels.inverse_dynamics_tau(*sim.inverse_dynamics_inputs(), forces, stance, tau)
+    except np.linalg.LinAlgError:
+        status = kernels.NONFINITE
+    return tau if status == kernels.OK else sim.inverse_dynamics_torques(forces, stance)
+
+
+@functools.cache
+def _kernels() -> ModuleType:
+    """:mod:`jumpcli.control.kernels`, imported on the first takeoff tick (numba is the tracking path's alone)."""
+    from jumpcli.control import kernels
+
+    return kernels
 
 
 def _torques_jacobian_transpose(sim: Simulation, forces_world_n: np.ndarray, stance: np.ndarray) -> np.ndarray:

@@ -301,6 +301,31 @@ class Simulation:
         self._id_select = np.zeros((N_FEET, 3, nv))
         for k in range(N_FEET):
             self._id_select[k, np.arange(3), ids.joint_dof_adr[3 * k:3 * k + 3]] = 1.0
+        # inverse_dynamics_inputs()' answer. Per foot: its geom, its body, the body's root body, then the dofs moving
+        # it, MuJoCo's chain from the body's last dof to the root (the order mj_jac walks them), padded with -1; per
+        # dof: whether mj_jacDot forms its cdof_dot from its body's velocity (a ball joint or a free joint's
+        # rotation), and its body.
+        chains = []
+        for body in self._foot_body:
+            while body and m.body_dofnum[body] == 0:
+                body = int(m.body_parentid[body])
+            dof, chain = int(m.body_dofadr[body] + m.body_dofnum[body]) - 1, []
+            while dof >= 0:
+                chain.append(dof)
+                dof = int(m.dof_parentid[dof])
+            chains.append(chain)
+        feet = np.full((N_FEET, 3 + max(map(len, chains))), -1, dtype=np.int64)
+        for k, (geom, body, chain) in enumerate(zip(ids.foot_geom, self._foot_body, chains)):
+            feet[k, :3 + len(chain)] = [geom, body, m.body_rootid[body], *chain]
+        joint_type = m.jnt_type[m.dof_jntid]
+        quat = (joint_type == mujoco.mjtJoint.mjJNT_BALL) | (
+            (joint_type == mujoco.mjtJoint.mjJNT_FREE) & (np.arange(nv) >= m.jnt_dofadr[m.dof_jntid] + 3))
+        dofs = np.ascontiguousarray(np.stack([quat, m.dof_bodyid], axis=1), dtype=np.int64)
+        self._id_inputs = (self._mass_matrix, d.cdof, d.cdof_dot, d.cvel, d.subtree_com, d.geom_xpos, self._qvel,
+                           self._qfrc_passive, self._qfrc_bias, feet, dofs,
+                           np.ascontiguousarray(np.arange(nv)[ids.joint_dof_index], dtype=np.int64),
+                           int(ids.root_dof_adr), float(ids.foot_radius_m), np.zeros((N_FEET, 3, nv)),
+                           np.zeros((N_FEET, 3, nv)))
         # qpos, qvel of the last mj_forward this class made (see step()).
         self._forwarded: tuple[bytes, bytes] | None = None
         # The robot-terrain contacts (_active_terrain_contacts) and the (time, ncon, nefc, qpos) they were found
@@ -762,6 +787,17 @@ class Simulation:
             qdd = np.linalg.lstsq(rows, rhs, rcond=None)[0]
         joint_rows = self._mass_joint_rows if self._mass_joint_rows is not None else self._mass_matrix[self._ids.joint_dof_index]
         return joint_rows @ qdd - rhs_dyn[self._ids.joint_dof_index]
+
+    def inverse_dynamics_inputs(self) -> tuple[np.ndarray | int | float, ...]:
+        """What :meth:`inverse_dynamics_torques` reads of MuJoCo's data at the current state, for a caller that forms
+        and solves its system itself (the takeoff's compiled mapping, :func:`jumpcli.control.kernels.inverse_dynamics_tau`,
+        which documents the tuple): the mass matrix (``mj_fullM``, into this object's buffer), views of MuJoCo's
+        ``cdof``, ``cdof_dot``, ``cvel``, ``subtree_com``, ``geom_xpos``, ``qvel``, ``qfrc_passive``, ``qfrc_bias``, the
+        feet's and the dofs' tables for their Jacobians, the joints' dofs (12,), the base's first dof, the feet's radius
+        and scratch for the Jacobians and their derivatives (4, 3, nv) each (overwritten by the next call).
+        Read-only but for the scratch."""
+        mujoco.mj_fullM(self.model, self.data, self._mass_matrix)
+        return self._id_inputs
 
     # ---------------------------------------------------------------- whole-body contact and momentum (tracking)
 
