@@ -36,6 +36,19 @@ __all__ = ["TORQUE_MAPPINGS", "TakeoffPhase", "TakeoffSwing", "TakeoffTick"]
 
 _NO_FORCE = np.zeros((N_FEET, 3))
 _NO_FORCE.flags.writeable = False
+# The (4,) bool foot masks by their bits (foot i: bit i), read-only, and a mask's bits by its bytes: the tick's tests
+# on the feet are int operations (numpy's reductions and logic on 4 bools cost ~1-1.5 us each, several a tick).
+_MASKS: tuple[np.ndarray, ...] = tuple(np.array([(bits >> i) & 1 == 1 for i in range(N_FEET)])
+                                       for bits in range(1 << N_FEET))
+for _mask in _MASKS:
+    _mask.flags.writeable = False
+_BITS: dict[bytes, int] = {mask.tobytes(): bits for bits, mask in enumerate(_MASKS)}
+_ALL_FEET: int = (1 << N_FEET) - 1
+
+
+def _bits(mask: np.ndarray) -> int:
+    """The bits of a (4,) bool foot mask (foot i: bit i)."""
+    return _BITS[np.asarray(mask, dtype=bool).tobytes()]
 
 
 def _torques_inverse_dynamics(sim: Simulation, forces_world_n: np.ndarray, stance: np.ndarray) -> np.ndarray:
@@ -293,7 +306,10 @@ class TakeoffPhase:
         self.probe_m = np.array([0.0, 0.0, tuning.takeoff_swing_probe_m])
         self.contact_gap_m = tuning.takeoff_contact_gap_m
         self.share_n = robot.weight_n / N_FEET
-        self.was_down = np.zeros(N_FEET, dtype=bool)   # the feet the last tick took as down (seen or at the ground)
+        self.was_down = 0          # the feet the last tick took as down (seen or at the ground), as bits (_bits)
+        # Per plan sample, as bits: the feet planned down, and those the plan loads with at least a weight share.
+        self._planned_bits = [_bits(c) for c in np.asarray(tr.contact, dtype=bool)]
+        self._loaded_bits = [_bits(f[:, 2] >= self.share_n) for f in np.asarray(tr.forces_n, dtype=float)]
         self.kp_flight, self.kd_flight = tuning.gains("flight")
         self.start_tick = -1
         self.seen_last_down: int | None = None   # the tick the plan's last touchdown was seen (it may lift off)
@@ -305,7 +321,7 @@ class TakeoffPhase:
     def start(self, tick: int) -> None:
         self.start_tick = tick
         self.seen_last_down = None
-        self.was_down = np.zeros(N_FEET, dtype=bool)
+        self.was_down = 0
         self.last = None
         self.controller.reset()
         self.swing.reset()
@@ -339,7 +355,7 @@ class TakeoffPhase:
         seen = obs.state
         if self.seen_last_down is None and self.liftoff_gate_open(tick, seen.foot_contact):
             self.seen_last_down = tick
-        if not seen.foot_contact.any() and self.seen_last_down is not None:
+        if self.seen_last_down is not None and _bits(seen.foot_contact) == 0:
             return PhaseEnd("liftoff")
         if tick - self.start_tick > self.max_ticks:
             return PhaseEnd("takeoff_overrun_s", note="takeoff: no liftoff by the end of the plan + takeoff_overrun_s")
@@ -360,7 +376,8 @@ class TakeoffPhase:
             if not down.all():
                 view = dataclasses.replace(view, foot_pos_world_m=np.where(
                     down[:, None], view.foot_pos_world_m, tr.feet_m[k]))
-        seen_down = seen.foot_contact
+        seen_down = _bits(seen.foot_contact)
+        planned = self._planned_bits[k]
         if k < self.last_k and not self.swing.any:
             # A foot the plan has down, seen up but still at its foothold, keeps pushing. Pushing hard while its legs
             # twist under a spinning trunk, a foot can hover at zero depth in MuJoCo's soft contact and be seen off
@@ -372,18 +389,18 @@ class TakeoffPhase:
             # leading pair of a Go1's 0.5 m sideways jump, 10 N) may well be lifting, and held down its abduction
             # joint went on into its stop.
             # (Every foot the plan has down seen down, the common tick: nothing to add.)
-            if (tr.contact[k] & ~seen_down).any():
-                at_ground = seen.foot_pos_world_m[:, 2] - tr.feet_m[k][:, 2] <= self.contact_gap_m
-                loaded = tr.forces_n[k][:, 2] >= self.share_n
-                seen_down = seen_down | (tr.contact[k] & self.was_down & at_ground & loaded)
-                if not np.array_equal(seen_down, view.foot_contact):
-                    view = dataclasses.replace(view, foot_contact=seen_down)
+            if planned & ~seen_down:
+                at_ground = _bits(seen.foot_pos_world_m[:, 2] - tr.feet_m[k][:, 2] <= self.contact_gap_m)
+                seen_down |= planned & self.was_down & at_ground & self._loaded_bits[k]
+                if seen_down != _bits(view.foot_contact):
+                    view = dataclasses.replace(view, foot_contact=_MASKS[seen_down])
             self.was_down = seen_down
         cmd: ForceCommand = self.controller.command(t_plan, view)
         if k < self.last_k:
-            stance = tr.contact[k] & seen_down
+            stance_bits = planned & seen_down
+            stance = _MASKS[stance_bits]
             tau = self.to_torques(sim, cmd.forces_world_n, stance)
-            if stance.all():
+            if stance_bits == _ALL_FEET:
                 # Every foot pushes: the commanded forces themselves (the channel copies what it keeps).
                 self.foot_forces_world_n = cmd.forces_world_n
             else:
