@@ -94,10 +94,13 @@ _OSQP_INFTY = float(osqp.constant("OSQP_INFTY"))
 
 
 def _frozen_array(value: object, name: str, shape: tuple[int, ...], dtype: type = float) -> np.ndarray:
-    arr = np.array(value, dtype=dtype)
-    if arr.shape != shape:
-        raise ValueError(f"{name}: expected shape {shape}, got {arr.shape}")
-    arr.setflags(write=False)
+    if type(value) is np.ndarray and value.dtype == dtype and value.shape == shape:
+        arr = value.copy()          # np.array's copy, without its conversion machinery (per tick)
+    else:
+        arr = np.array(value, dtype=dtype)
+        if arr.shape != shape:
+            raise ValueError(f"{name}: expected shape {shape}, got {arr.shape}")
+    arr.flags.writeable = False
     return arr
 
 
@@ -142,6 +145,11 @@ _TRACKING_STATE_ARRAYS: tuple[tuple[str, tuple[int, ...], np.dtype], ...] = (
     ("com_pos_world_m", (3,), _FLOAT), ("R_world_body", (3, 3), _FLOAT), ("com_vel_world_mps", (3,), _FLOAT),
     ("omega_body_radps", (3,), _FLOAT), ("foot_pos_world_m", (N_FEET, 3), _FLOAT),
     ("foot_contact", (N_FEET,), _BOOL))
+
+
+# The float fields TrackingState._of_frozen may copy, and their shapes.
+_FROZEN_SHAPES: dict[str, tuple[int, ...]] = {"R_world_body": (3, 3), "omega_body_radps": (3,), "com_pos_world_m": (3,),
+                                              "com_vel_world_mps": (3,), "foot_pos_world_m": (N_FEET, 3)}
 
 
 @dataclass(frozen=True, eq=False)
@@ -191,10 +199,8 @@ class TrackingState:
         (read-only float or bool arrays of the right shapes owning their data: a MeasuredState's), shared
         and not checked again; those named in ``copied`` (float arrays) are checked and frozen as copies.
         The per-tick path of :func:`jumpcli.run.track.observe`."""
-        shapes = {"R_world_body": (3, 3), "omega_body_radps": (3,), "com_pos_world_m": (3,),
-                  "com_vel_world_mps": (3,), "foot_pos_world_m": (N_FEET, 3)}
         for name in copied:
-            fields[name] = _frozen_array(fields[name], name, shapes[name])
+            fields[name] = _frozen_array(fields[name], name, _FROZEN_SHAPES[name])
         self = object.__new__(cls)
         self.__dict__.update(fields)
         return self

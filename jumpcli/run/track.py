@@ -317,18 +317,10 @@ def observe(measured: MeasuredState, noise: StateNoise | None = None,
     (``noise`` with ``rng``; the rotation noise is ``R exp(n)``; one draw per quantity, the
     same in both views). An estimator would go here.
     """
+    if noise is None or noise.is_zero:
+        return _exact_observation(measured, omega_body_radps, R_world_body)
     omega = measured.omega_body_radps if omega_body_radps is None else np.asarray(omega_body_radps, dtype=float)
     R_seen = measured.R_world_body if R_world_body is None else np.asarray(R_world_body, dtype=float)
-    if noise is None or noise.is_zero:
-        # The measured state's arrays are frozen already; the angular velocity and attitude given are
-        # checked and frozen as copies.
-        given = (("R_world_body",) if R_world_body is not None else ()) + (
-            ("omega_body_radps",) if omega_body_radps is not None else ())
-        return Observation(state=measured, tracking=TrackingState._of_frozen(
-            given, com_pos_world_m=measured.com_pos_world_m, R_world_body=R_seen,
-            com_vel_world_mps=measured.com_vel_world_mps, omega_body_radps=omega,
-            foot_pos_world_m=measured.foot_pos_world_m, foot_contact=measured.foot_contact,
-            joint_pos_rad=measured.joint_pos_rad, R_world_trunk=measured.R_world_body))
     if rng is None:
         raise ValueError("observe: noise needs a random generator")
     com = measured.com_pos_world_m + noise.com_pos_m * rng.normal(size=3)
@@ -343,6 +335,30 @@ def observe(measured: MeasuredState, noise: StateNoise | None = None,
         com_pos_world_m=com, R_world_body=R_seen @ R_noise, com_vel_world_mps=vel, omega_body_radps=omega + d_omega,
         foot_pos_world_m=feet, foot_contact=measured.foot_contact, joint_pos_rad=measured.joint_pos_rad,
         R_world_trunk=R))
+
+
+def _exact_observation(measured: MeasuredState, omega_body_radps: np.ndarray | None,
+                       R_world_body: np.ndarray | None) -> Observation:
+    """:func:`observe` without noise, every control tick: the measured state's arrays (frozen already) shared, the
+    angular velocity and attitude given checked and frozen as copies; the frozen dataclasses built without their
+    ``__init__``'s per-field ``setattr``."""
+    if omega_body_radps is None:
+        given, omega = (("R_world_body",) if R_world_body is not None else ()), measured.omega_body_radps
+    else:
+        given, omega = _GIVEN[R_world_body is not None], omega_body_radps
+    tracking = TrackingState._of_frozen(
+        given, com_pos_world_m=measured.com_pos_world_m,
+        R_world_body=measured.R_world_body if R_world_body is None else R_world_body,
+        com_vel_world_mps=measured.com_vel_world_mps, omega_body_radps=omega,
+        foot_pos_world_m=measured.foot_pos_world_m, foot_contact=measured.foot_contact,
+        joint_pos_rad=measured.joint_pos_rad, R_world_trunk=measured.R_world_body)
+    obs = object.__new__(Observation)
+    obs.__dict__.update(state=measured, tracking=tracking)
+    return obs
+
+
+# The fields observe() copies when the whole robot's angular velocity is given, without / with its attitude.
+_GIVEN: tuple[tuple[str, ...], tuple[str, ...]] = (("omega_body_radps",), ("R_world_body", "omega_body_radps"))
 
 
 class StateChannel:
@@ -375,6 +391,8 @@ class StateChannel:
         self.predictor = predictor
         self._buffer: deque[Observation] = deque(maxlen=self.delay_ticks + 1)
         self._last: tuple[float, Observation] | None = None
+        # Neither noise nor an estimator nor a delay: the observation is the measured state's (the common rollout).
+        self._exact = (noise is None or noise.is_zero) and estimator is None and self.delay_ticks == 0
 
     def commanded(self, foot_forces_world_n: np.ndarray | None) -> None:
         """The ground forces (4, 3), world, N, the torques of this tick ask for (a phase's
@@ -386,8 +404,13 @@ class StateChannel:
 
     def __call__(self, measured: MeasuredState, omega_body_radps: np.ndarray | None = None,
                  R_world_body: np.ndarray | None = None) -> Observation:
-        if self._last is not None and self._last[0] == measured.time_s:
-            return self._last[1]
+        last = self._last
+        if last is not None and last[0] == measured.time_s:
+            return last[1]
+        if self._exact:
+            seen = _exact_observation(measured, omega_body_radps, R_world_body)
+            self._last = (measured.time_s, seen)
+            return seen
         obs = observe(measured, self.noise, self.rng, omega_body_radps, R_world_body)
         if self.estimator is not None:
             # The estimate runs on the sensors' stream as it comes; the delay is that of its output.
