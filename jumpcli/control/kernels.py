@@ -751,3 +751,61 @@ def inverse_dynamics_tau(M: np.ndarray, cdof: np.ndarray, cdof_dot: np.ndarray, 
     for r in range(n_legs):
         tau[r] = t[r] - rhs_dyn[joint_dofs[r]]
     return OK
+
+
+# The VBOC's per-sample table (vboc_sample_table): one row of floats per plan sample, so that a tick passes the
+# table and the sample to one kernel instead of six rows (each argument of a compiled call costs ~0.17 us, each
+# numpy row ~0.2 us). Its columns: [start, stop) of each part.
+_ROW_OFFSET, _ROW_R_D_T, _ROW_BTP, _ROW_F_D = (0, 24), (24, 33), (33, 321), (321, 333)
+_ROW_LU_STANCE, _ROW_LU_SWING, _ROW_LO_Z, _ROW_HI_Z = (333, 389), (389, 445), (445, 449), (449, 453)
+# The VBOC's constants (vboc_constants): the legs' table (4, 16), 1 / the torque limits (12,), the feet's radius,
+# the solver's infinity.
+_CONST_LEGS, _CONST_INV_LIMIT, _CONST_RADIUS, _CONST_INFTY = (0, 64), (64, 76), 76, 77
+
+
+def vboc_sample_table(offset: np.ndarray, R_d_T: np.ndarray, BtP: np.ndarray, f_d: np.ndarray, lu_stance: np.ndarray,
+                      lu_swing: np.ndarray, lo_z: np.ndarray, hi_z: np.ndarray) -> np.ndarray:
+    """(M+1, 453) the VBOC's per-sample tables side by side (:func:`vboc_sample_qp_data`, :func:`vboc_sample_clip`):
+    the error state's plan part (M+1, 24), ``R_d^T`` (M+1, 3, 3), ``B^T P / h`` (M+1, 12, 24), the planned forces
+    (M+1, 4, 3), the cone rows' bounds in stance and in swing (M+1, 2, 4, 7) each, the normal band (M+1, 4) each."""
+    n = len(offset)
+    parts = (offset, R_d_T, BtP, f_d, lu_stance, lu_swing, lo_z, hi_z)
+    table = np.ascontiguousarray(np.concatenate([np.asarray(a, dtype=float).reshape(n, -1) for a in parts], axis=1))
+    assert table.shape[1] == _ROW_HI_Z[1]
+    table.flags.writeable = False
+    return table
+
+
+def vboc_constants(legs: np.ndarray, inv_torque_limit: np.ndarray, radius: float, infty: float) -> np.ndarray:
+    """(78,) the VBOC's constants in one array (:func:`vboc_sample_qp_data`): the legs' per-leg table (4, 16),
+    1 / the motors' limits (12,), the feet's radius [m], the solver's infinity."""
+    out = np.concatenate([np.asarray(legs, dtype=float).reshape(64), np.asarray(inv_torque_limit, dtype=float),
+                          [float(radius), float(infty)]])
+    out.flags.writeable = False
+    return out
+
+
+@njit(cache=True)
+def vboc_sample_qp_data(k: int, table: np.ndarray, consts: np.ndarray, A_index: np.ndarray, p: np.ndarray,
+                        R: np.ndarray, v: np.ndarray, w: np.ndarray, feet: np.ndarray, stance: np.ndarray,
+                        q_joint: np.ndarray, R_trunk: np.ndarray, torque_rows: bool, A_flat: np.ndarray,
+                        s_out: np.ndarray, q_out: np.ndarray, lu_out: np.ndarray) -> int:
+    """:func:`vboc_qp_data` at plan sample ``k`` of the VBOC's :func:`vboc_sample_table` ``table``, with its
+    :func:`vboc_constants` ``consts``: the same arguments otherwise, the same numbers."""
+    row = table[k]
+    return vboc_qp_data(p, R, v, w, feet, row[_ROW_OFFSET[0]:_ROW_OFFSET[1]],
+                        row[_ROW_R_D_T[0]:_ROW_R_D_T[1]].reshape((3, 3)), row[_ROW_BTP[0]:_ROW_BTP[1]].reshape((12, 24)),
+                        row[_ROW_F_D[0]:_ROW_F_D[1]].reshape((4, 3)), stance,
+                        row[_ROW_LU_STANCE[0]:_ROW_LU_STANCE[1]].reshape((2, 4, 7)),
+                        row[_ROW_LU_SWING[0]:_ROW_LU_SWING[1]].reshape((2, 4, 7)), q_joint, R_trunk,
+                        consts[_CONST_LEGS[0]:_CONST_LEGS[1]].reshape((4, 16)), consts[_CONST_RADIUS],
+                        consts[_CONST_INV_LIMIT[0]:_CONST_INV_LIMIT[1]], torque_rows, consts[_CONST_INFTY], A_flat,
+                        A_index, s_out, q_out, lu_out)
+
+
+@njit(cache=True)
+def vboc_sample_clip(k: int, table: np.ndarray, du: np.ndarray, stance: np.ndarray, mu: float, out: np.ndarray) -> None:
+    """:func:`vboc_clip` at plan sample ``k`` of the VBOC's :func:`vboc_sample_table` ``table``: the same numbers."""
+    row = table[k]
+    vboc_clip(du, row[_ROW_F_D[0]:_ROW_F_D[1]].reshape((4, 3)), row[_ROW_LO_Z[0]:_ROW_LO_Z[1]],
+              row[_ROW_HI_Z[0]:_ROW_HI_Z[1]], stance, mu, out)

@@ -72,6 +72,9 @@ __all__ = [
     "OsqpOutputToStderr",
     "osqp_calls",
     "dense_qp_solve",
+    "FOOT_MASKS",
+    "ALL_FEET_BITS",
+    "foot_bits",
 ]
 
 # Default half-width of the normal-force band around the planned f_z, as a fraction of f_max.
@@ -263,6 +266,21 @@ class Controller(Protocol):
     def command(self, t_s: float, state: TrackingState) -> ForceCommand:
         """Ground forces to realise at time ``t_s`` given the measured ``state``."""
         ...
+
+
+# The (4,) bool foot masks by their bits (foot i: bit i), read-only, and a mask's bits by its bytes: a tick's tests
+# on the feet are int operations (numpy's reductions and logic on 4 bools cost ~1-1.5 us each, several a tick).
+FOOT_MASKS: tuple[np.ndarray, ...] = tuple(np.array([(bits >> i) & 1 == 1 for i in range(N_FEET)])
+                                           for bits in range(1 << N_FEET))
+for _mask in FOOT_MASKS:
+    _mask.flags.writeable = False
+_FOOT_BITS: dict[bytes, int] = {mask.tobytes(): bits for bits, mask in enumerate(FOOT_MASKS)}
+ALL_FEET_BITS: int = (1 << N_FEET) - 1
+
+
+def foot_bits(mask: np.ndarray) -> int:
+    """The bits of a (4,) bool foot mask (foot i: bit i; :data:`FOOT_MASKS` the other way)."""
+    return _FOOT_BITS[np.asarray(mask, dtype=bool).tobytes()]
 
 
 def _nearest_sample(t_s: float, ctrl_dt_s: float, last: int) -> int:
@@ -566,6 +584,15 @@ class VBOCController:
         self._no_legs = (np.zeros(3 * N_FEET), np.eye(3))
         self._R_d_T_c = np.ascontiguousarray(self._R_d_T)
         self._A_kernel = (self._A_x, self._A_tau_index)
+        # The tick's compiled calls read sample k's rows from one table and the constants from one array
+        # (kernels.vboc_sample_table, vboc_constants); the planned contacts per sample as foot bits.
+        self._sample_table = kernels.vboc_sample_table(self._offset, self._R_d_T_c, self._BtP, self._f_d,
+                                                       self._lu_stance, self._lu_swing, self._lo_z, self._hi_z)
+        self._consts = kernels.vboc_constants(self._legs_table, self._inv_torque_limit, self._foot_radius_m,
+                                              _OSQP_INFTY)
+        self._contact_bits = [foot_bits(c) for c in self._contact]
+        self._ctrl_dt_s = float(tr.ctrl_dt_s)
+        self._q = np.empty(N_CONTROL)        # the tick's q (OSQP and DAQP copy it in)
         self.torque_rows = robot.legs is not None
         self._rho0 = settings.rho
         self._daqp: daqp.Model | None = None
@@ -696,8 +723,9 @@ class VBOCController:
         return self._stance(k, state)
 
     def _stance(self, k: int, state: TrackingState) -> np.ndarray:
+        """(4,) bool, read-only (a :data:`FOOT_MASKS` entry or a row of the plan's contacts)."""
         if self.use_measured_contact:
-            return self._contact[k] & state.foot_contact
+            return FOOT_MASKS[self._contact_bits[k] & foot_bits(state.foot_contact)]
         return self._contact[k]
 
     def lqr_du(self, t_s: float, s: np.ndarray) -> np.ndarray:
@@ -707,21 +735,20 @@ class VBOCController:
 
     def command(self, t_s: float, state: TrackingState) -> ForceCommand:
         """Error state, QP, forces (see the class docstring)."""
-        k = _nearest_sample(t_s, self.tracking.ctrl_dt_s, self._last)
+        k = min(max(int(math.floor(t_s / self._ctrl_dt_s + 0.5)), 0), self._last)     # _nearest_sample
         stance = self._stance(k, state)
         # The QP's data in one compiled call (jumpcli.control.kernels.vboc_qp_data: the error state about sample k,
         # q, the row bounds and the torque rows, as command_error_state forms them from the error state). The closed
         # form takes the error state alone: it has no torque rows.
-        s, q = np.empty(24), np.empty(N_CONTROL)
+        s, q = np.empty(24), self._q
         torque_rows = (not self.closed_form and self._legs is not None and state.joint_pos_rad is not None
                        and state.R_world_trunk is not None)
         q_joint, R_trunk = (state.joint_pos_rad, state.R_world_trunk) if torque_rows else self._no_legs
         A_flat, A_index = self._A_kernel
-        status = self._kernels.vboc_qp_data(
-            state.com_pos_world_m, state.R_world_body, state.com_vel_world_mps, state.omega_body_radps,
-            state.foot_pos_world_m, self._offset[k], self._R_d_T_c[k], self._BtP[k], self._f_d[k], stance,
-            self._lu_stance[k], self._lu_swing[k], q_joint, R_trunk, self._legs_table, self._foot_radius_m,
-            self._inv_torque_limit, torque_rows, _OSQP_INFTY, A_flat, A_index, s, q, self._lu)
+        status = self._kernels.vboc_sample_qp_data(
+            k, self._sample_table, self._consts, A_index, state.com_pos_world_m, state.R_world_body,
+            state.com_vel_world_mps, state.omega_body_radps, state.foot_pos_world_m, stance, q_joint, R_trunk,
+            torque_rows, A_flat, s, q, self._lu)
         if status == self._kernels.NO_LOG:
             # An attitude far from a rotation: the error state as numpy's log has it, the QP formed from it.
             s = _error_state_single(state.com_pos_world_m, state.R_world_body, state.com_vel_world_mps,
@@ -810,7 +837,7 @@ class VBOCController:
         |f_x|, |f_y| <= mu f_z; 0 in swing (:func:`jumpcli.control.kernels.vboc_clip`). OSQP meets the constraints only
         to its tolerance (about ``eps_abs + eps_rel |f|``); this removes that residue so the command is exactly in ``U``."""
         f = np.empty((N_FEET, 3))
-        self._kernels.vboc_clip(du, self._f_d[k], self._lo_z[k], self._hi_z[k], stance, self.mu, f)
+        self._kernels.vboc_sample_clip(k, self._sample_table, du, stance, self.mu, f)
         return f
 
     def _solve_daqp(self, k: int, s: np.ndarray, stance: np.ndarray, q: np.ndarray,

@@ -24,7 +24,7 @@ import numpy as np
 from jumpcli.constants import N_FEET, N_JOINTS
 from jumpcli.control.flight import LegRetraction
 from jumpcli.control.phase import Observation, PhaseEnd, smoothstep
-from jumpcli.control.takeoff import Controller, ForceCommand
+from jumpcli.control.takeoff import ALL_FEET_BITS, FOOT_MASKS, Controller, ForceCommand, foot_bits
 from jumpcli.control.tuning import TrackTuning
 from jumpcli.plan import so3
 from jumpcli.plan.planner import Plan
@@ -36,21 +36,6 @@ __all__ = ["TORQUE_MAPPINGS", "TakeoffPhase", "TakeoffSwing", "TakeoffTick"]
 
 _NO_FORCE = np.zeros((N_FEET, 3))
 _NO_FORCE.flags.writeable = False
-# The (4,) bool foot masks by their bits (foot i: bit i), read-only, and a mask's bits by its bytes: the tick's tests
-# on the feet are int operations (numpy's reductions and logic on 4 bools cost ~1-1.5 us each, several a tick).
-_MASKS: tuple[np.ndarray, ...] = tuple(np.array([(bits >> i) & 1 == 1 for i in range(N_FEET)])
-                                       for bits in range(1 << N_FEET))
-for _mask in _MASKS:
-    _mask.flags.writeable = False
-_BITS: dict[bytes, int] = {mask.tobytes(): bits for bits, mask in enumerate(_MASKS)}
-_ALL_FEET: int = (1 << N_FEET) - 1
-
-
-def _bits(mask: np.ndarray) -> int:
-    """The bits of a (4,) bool foot mask (foot i: bit i)."""
-    return _BITS[np.asarray(mask, dtype=bool).tobytes()]
-
-
 def _torques_inverse_dynamics(sim: Simulation, forces_world_n: np.ndarray, stance: np.ndarray) -> np.ndarray:
     """Whole-body inverse dynamics with the commanded contact forces (legs' own dynamics paid for):
     :meth:`jumpcli.sim.simulation.Simulation.inverse_dynamics_torques`, its system formed and solved by one
@@ -308,8 +293,8 @@ class TakeoffPhase:
         self.share_n = robot.weight_n / N_FEET
         self.was_down = 0          # the feet the last tick took as down (seen or at the ground), as bits (_bits)
         # Per plan sample, as bits: the feet planned down, and those the plan loads with at least a weight share.
-        self._planned_bits = [_bits(c) for c in np.asarray(tr.contact, dtype=bool)]
-        self._loaded_bits = [_bits(f[:, 2] >= self.share_n) for f in np.asarray(tr.forces_n, dtype=float)]
+        self._planned_bits = [foot_bits(c) for c in np.asarray(tr.contact, dtype=bool)]
+        self._loaded_bits = [foot_bits(f[:, 2] >= self.share_n) for f in np.asarray(tr.forces_n, dtype=float)]
         self.kp_flight, self.kd_flight = tuning.gains("flight")
         self.start_tick = -1
         self.seen_last_down: int | None = None   # the tick the plan's last touchdown was seen (it may lift off)
@@ -355,7 +340,7 @@ class TakeoffPhase:
         seen = obs.state
         if self.seen_last_down is None and self.liftoff_gate_open(tick, seen.foot_contact):
             self.seen_last_down = tick
-        if self.seen_last_down is not None and _bits(seen.foot_contact) == 0:
+        if self.seen_last_down is not None and foot_bits(seen.foot_contact) == 0:
             return PhaseEnd("liftoff")
         if tick - self.start_tick > self.max_ticks:
             return PhaseEnd("takeoff_overrun_s", note="takeoff: no liftoff by the end of the plan + takeoff_overrun_s")
@@ -376,7 +361,7 @@ class TakeoffPhase:
             if not down.all():
                 view = dataclasses.replace(view, foot_pos_world_m=np.where(
                     down[:, None], view.foot_pos_world_m, tr.feet_m[k]))
-        seen_down = _bits(seen.foot_contact)
+        seen_down = foot_bits(seen.foot_contact)
         planned = self._planned_bits[k]
         if k < self.last_k and not self.swing.any:
             # A foot the plan has down, seen up but still at its foothold, keeps pushing. Pushing hard while its legs
@@ -390,17 +375,17 @@ class TakeoffPhase:
             # joint went on into its stop.
             # (Every foot the plan has down seen down, the common tick: nothing to add.)
             if planned & ~seen_down:
-                at_ground = _bits(seen.foot_pos_world_m[:, 2] - tr.feet_m[k][:, 2] <= self.contact_gap_m)
+                at_ground = foot_bits(seen.foot_pos_world_m[:, 2] - tr.feet_m[k][:, 2] <= self.contact_gap_m)
                 seen_down |= planned & self.was_down & at_ground & self._loaded_bits[k]
-                if seen_down != _bits(view.foot_contact):
-                    view = dataclasses.replace(view, foot_contact=_MASKS[seen_down])
+                if seen_down != foot_bits(view.foot_contact):
+                    view = dataclasses.replace(view, foot_contact=FOOT_MASKS[seen_down])
             self.was_down = seen_down
         cmd: ForceCommand = self.controller.command(t_plan, view)
         if k < self.last_k:
             stance_bits = planned & seen_down
-            stance = _MASKS[stance_bits]
+            stance = FOOT_MASKS[stance_bits]
             tau = self.to_torques(sim, cmd.forces_world_n, stance)
-            if stance_bits == _ALL_FEET:
+            if stance_bits == ALL_FEET_BITS:
                 # Every foot pushes: the commanded forces themselves (the channel copies what it keeps).
                 self.foot_forces_world_n = cmd.forces_world_n
             else:
