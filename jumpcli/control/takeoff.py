@@ -365,6 +365,18 @@ class QPSettings:
     nothing measurable but time (+5 us a tick), and osqp 1.1.3 prints "Polishing not
     needed ..." to stdout, ignoring ``verbose=False``, whenever no constraint is active.
     A fixed rho (``adaptive_rho=False``) needed 3-5 times more iterations at p99.
+
+    Every tick changes the torque rows' values in the constraint matrix, and osqp 1.x then undoes its Ruiz
+    scaling, rescales (``scaling`` passes) and refactors its KKT system; it also checks the duality gap at
+    every termination check (``check_dualgap``, new in osqp 1.0), and adapts rho every
+    ``adaptive_rho_interval`` iterations (osqp-python's default 50; 0: osqp's automatic, 4 termination checks,
+    20 iterations here). Measured on the takeoff ticks of five bundled rollouts replayed (forward jump, backflip,
+    spin, flip, barrel roll, 8 times each; 2026-12-17, loaded 2-core machine), those defaults (10 passes, the gap
+    checked, 50) against ``scaling = 3``, ``check_dualgap = False``, ``adaptive_rho_interval = 0``: ``command()``
+    39 -> 30 us median, 31.4 -> 22.2 ADMM iterations a tick on average, at most 350 -> 200; the answers move
+    within the tolerances (at most 0.43 N), the bundled motions' landings by at most 5 um (bitid), the paper
+    study's VBOC mean not at all (1.220648 %, 40/40). Three passes equilibrate these rows (newtons, and torque
+    fractions) as well as ten; the termination tests are osqp 0.6's: the primal and dual residuals.
     """
 
     eps_abs: float = 1e-5
@@ -373,6 +385,9 @@ class QPSettings:
     polishing: bool = False
     check_termination: int = 5
     adaptive_rho: bool = True
+    adaptive_rho_interval: int = 0
+    scaling: int = 3
+    check_dualgap: bool = False
     rho: float = 0.1
     solver: str = "osqp"
     daqp_primal_tol: float = 1e-9
@@ -389,7 +404,8 @@ class QPSettings:
         """Keyword arguments of ``osqp.OSQP.setup``."""
         return dict(eps_abs=self.eps_abs, eps_rel=self.eps_rel, max_iter=self.max_iter, polishing=self.polishing,
                     check_termination=self.check_termination, adaptive_rho=self.adaptive_rho, rho=self.rho,
-                    verbose=False, warm_starting=True)
+                    adaptive_rho_interval=self.adaptive_rho_interval, scaling=self.scaling,
+                    check_dualgap=self.check_dualgap, verbose=False, warm_starting=True)
 
 
 @functools.cache
