@@ -479,7 +479,7 @@ def test_takeoff_inverse_dynamics_kernel_is_bit_identical_to_the_method(robot: s
         expected = sim.inverse_dynamics_torques(forces, stance)
         tau = mapping(sim, forces, stance)
         assert np.array_equal(tau, expected)
-        jac, jac_dot = sim.inverse_dynamics_inputs()[-2:]
+        jac, jac_dot = sim.inverse_dynamics_inputs()[-1]
         points = d.geom_xpos[sim._foot_geom] - [0.0, 0.0, sim._ids.foot_radius_m]
         for k, body in enumerate(sim._foot_body):
             ref = np.zeros((3, m.nv))

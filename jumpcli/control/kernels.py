@@ -695,25 +695,40 @@ def _foot_jacobians(cdof: np.ndarray, cdof_dot: np.ndarray, cvel: np.ndarray, su
 
 
 @njit(cache=True)
-def inverse_dynamics_tau(M: np.ndarray, cdof: np.ndarray, cdof_dot: np.ndarray, cvel: np.ndarray,
+def inverse_dynamics_tau(M_sparse: np.ndarray, cdof: np.ndarray, cdof_dot: np.ndarray, cvel: np.ndarray,
                          subtree_com: np.ndarray, geom_xpos: np.ndarray, qvel: np.ndarray, qfrc_passive: np.ndarray,
-                         qfrc_bias: np.ndarray, feet: np.ndarray, dofs: np.ndarray, joint_dofs: np.ndarray,
-                         root_dof: int, foot_radius: float, jac: np.ndarray, jac_dot: np.ndarray,
+                         qfrc_bias: np.ndarray, layout: np.ndarray, foot_radius: float, scratch: np.ndarray,
                          forces: np.ndarray, stance: np.ndarray, tau: np.ndarray) -> int:
     """:meth:`jumpcli.sim.simulation.Simulation.inverse_dynamics_torques` without desired swing accelerations (0),
     from MuJoCo's data of the last forward pass (:meth:`~jumpcli.sim.simulation.Simulation.inverse_dynamics_inputs`:
-    the mass matrix ``M`` (nv, nv), the arrays and tables :func:`_foot_jacobians` reads, ``qvel``, ``qfrc_passive``,
-    ``qfrc_bias`` (nv,), the robot file's joints' dofs (12,), the base's first dof, the feet's radius, and scratch
-    for the feet's Jacobians and their derivatives (4, 3, nv) each), the ground forces ``forces`` (4, 3) world, N,
-    on the feet in ``stance`` (4,) bool: the joint torques (12,) N m into ``tau``. The method's operations in its
-    order: the Jacobians as MuJoCo's ``mj_jac``, ``mj_jacDot``; the matrix-vector products by BLAS's ``dgemv``
-    (``np.dot``) and the square solve by LAPACK's ``dgesv`` (``np.linalg.solve``), as its numpy and SciPy calls.
-    Returns OK, or NONFINITE when the solve's answer is not finite (or the system is not square); a singular
-    system raises numpy's ``LinAlgError``. The caller then takes the method (its least squares)."""
-    nv = M.shape[0]
-    n_legs = 3 * feet.shape[0]
+    the sparse mass matrix ``M_sparse`` (nnz,), the arrays :func:`_foot_jacobians` reads, ``qvel``,
+    ``qfrc_passive``, ``qfrc_bias`` (nv,); ``layout``, the int table of how to read them (its rows: nv, the feet,
+    the feet rows' width, nnz, the base's first dof; the feet's table (4, width) and the dofs' (nv, 2) of
+    :func:`_foot_jacobians`; the mass matrix's entries' rows and columns (nnz, 2); the joints' dofs (12,)); the
+    feet's radius; scratch (2, 4, 3, nv) for the feet's Jacobians and their derivatives), the ground forces
+    ``forces`` (4, 3) world, N, on the feet in ``stance`` (4,) bool: the joint torques (12,) N m into ``tau``. The
+    method's operations in its order: the dense mass matrix as MuJoCo's ``mj_fullM``, the Jacobians as its
+    ``mj_jac``, ``mj_jacDot``; the matrix-vector products by BLAS's ``dgemv`` (``np.dot``) and the square solve by
+    LAPACK's ``dgesv`` (``np.linalg.solve``), as its numpy and SciPy calls. Returns OK, or NONFINITE when the solve's
+    answer is not finite (or the system is not square); a singular system raises numpy's ``LinAlgError``. The
+    caller then takes the method (its least squares)."""
+    nv, n_feet, width, nnz, root_dof = layout[0], layout[1], layout[2], layout[3], layout[4]
+    n_legs = 3 * n_feet
     if nv != 6 + n_legs:
         return NONFINITE
+    at = 5
+    feet = layout[at:at + n_feet * width].reshape((n_feet, width))
+    at += n_feet * width
+    dofs = layout[at:at + 2 * nv].reshape((nv, 2))
+    at += 2 * nv
+    entries = layout[at:at + 2 * nnz].reshape((nnz, 2))
+    at += 2 * nnz
+    joint_dofs = layout[at:at + n_legs]
+    M = np.zeros((nv, nv))
+    for a in range(nnz):
+        M[entries[a, 0], entries[a, 1]] = M_sparse[a]
+        M[entries[a, 1], entries[a, 0]] = M_sparse[a]
+    jac, jac_dot = scratch[0], scratch[1]
     _foot_jacobians(cdof, cdof_dot, cvel, subtree_com, geom_xpos, foot_radius, feet, dofs, stance, jac, jac_dot)
     jac_rows = jac.reshape(n_legs, nv)
     f = np.empty(n_legs)

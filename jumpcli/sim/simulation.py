@@ -301,10 +301,15 @@ class Simulation:
         self._id_select = np.zeros((N_FEET, 3, nv))
         for k in range(N_FEET):
             self._id_select[k, np.arange(3), ids.joint_dof_adr[3 * k:3 * k + 3]] = 1.0
-        # inverse_dynamics_inputs()' answer. Per foot: its geom, its body, the body's root body, then the dofs moving
-        # it, MuJoCo's chain from the body's last dof to the root (the order mj_jac walks them), padded with -1; per
-        # dof: whether mj_jacDot forms its cdof_dot from its body's velocity (a ball joint or a free joint's
-        # rotation), and its body.
+        # inverse_dynamics_inputs()' answer: MuJoCo's arrays the system is formed from, and one int table of how to
+        # read them (the compiled call's arguments cost ~0.17 us each), its rows:
+        #   0: nv, N_FEET, the feet rows' width, the number of mass-matrix entries, the base's first dof;
+        #   per foot: its geom, its body, the body's root body, then the dofs moving it, MuJoCo's chain from the
+        #     body's last dof to the root (the order mj_jac walks them), padded with -1;
+        #   per dof: whether mj_jacDot forms its cdof_dot from its body's velocity (a ball joint or a free joint's
+        #     rotation), and its body;
+        #   per entry of MuJoCo's sparse mass matrix (data.M, CSR, lower triangle): its row and column;
+        #   the robot file's joints' dofs (12,).
         chains = []
         for body in self._foot_body:
             while body and m.body_dofnum[body] == 0:
@@ -314,18 +319,21 @@ class Simulation:
                 chain.append(dof)
                 dof = int(m.dof_parentid[dof])
             chains.append(chain)
-        feet = np.full((N_FEET, 3 + max(map(len, chains))), -1, dtype=np.int64)
+        width = 3 + max(map(len, chains))
+        feet = np.full((N_FEET, width), -1, dtype=np.int64)
         for k, (geom, body, chain) in enumerate(zip(ids.foot_geom, self._foot_body, chains)):
             feet[k, :3 + len(chain)] = [geom, body, m.body_rootid[body], *chain]
         joint_type = m.jnt_type[m.dof_jntid]
         quat = (joint_type == mujoco.mjtJoint.mjJNT_BALL) | (
             (joint_type == mujoco.mjtJoint.mjJNT_FREE) & (np.arange(nv) >= m.jnt_dofadr[m.dof_jntid] + 3))
-        dofs = np.ascontiguousarray(np.stack([quat, m.dof_bodyid], axis=1), dtype=np.int64)
-        self._id_inputs = (self._mass_matrix, d.cdof, d.cdof_dot, d.cvel, d.subtree_com, d.geom_xpos, self._qvel,
-                           self._qfrc_passive, self._qfrc_bias, feet, dofs,
-                           np.ascontiguousarray(np.arange(nv)[ids.joint_dof_index], dtype=np.int64),
-                           int(ids.root_dof_adr), float(ids.foot_radius_m), np.zeros((N_FEET, 3, nv)),
-                           np.zeros((N_FEET, 3, nv)))
+        rows = np.repeat(np.arange(nv), m.M_rownnz)
+        cols = m.M_colind[np.concatenate([np.arange(a, a + n) for a, n in zip(m.M_rowadr, m.M_rownnz)])]
+        layout = np.concatenate([[nv, N_FEET, width, len(rows), ids.root_dof_adr], feet.ravel(),
+                                 np.stack([quat, m.dof_bodyid], axis=1).ravel(), np.stack([rows, cols], axis=1).ravel(),
+                                 np.arange(nv)[ids.joint_dof_index]]).astype(np.int64)
+        layout.flags.writeable = False
+        self._id_inputs = (d.M, d.cdof, d.cdof_dot, d.cvel, d.subtree_com, d.geom_xpos, self._qvel, self._qfrc_passive,
+                           self._qfrc_bias, layout, float(ids.foot_radius_m), np.zeros((2, N_FEET, 3, nv)))
         # qpos, qvel of the last mj_forward this class made (see step()).
         self._forwarded: tuple[bytes, bytes] | None = None
         # The robot-terrain contacts (_active_terrain_contacts) and the (time, ncon, nefc, qpos) they were found
@@ -788,15 +796,14 @@ class Simulation:
         joint_rows = self._mass_joint_rows if self._mass_joint_rows is not None else self._mass_matrix[self._ids.joint_dof_index]
         return joint_rows @ qdd - rhs_dyn[self._ids.joint_dof_index]
 
-    def inverse_dynamics_inputs(self) -> tuple[np.ndarray | int | float, ...]:
-        """What :meth:`inverse_dynamics_torques` reads of MuJoCo's data at the current state, for a caller that forms
-        and solves its system itself (the takeoff's compiled mapping, :func:`jumpcli.control.kernels.inverse_dynamics_tau`,
-        which documents the tuple): the mass matrix (``mj_fullM``, into this object's buffer), views of MuJoCo's
-        ``cdof``, ``cdof_dot``, ``cvel``, ``subtree_com``, ``geom_xpos``, ``qvel``, ``qfrc_passive``, ``qfrc_bias``, the
-        feet's and the dofs' tables for their Jacobians, the joints' dofs (12,), the base's first dof, the feet's radius
-        and scratch for the Jacobians and their derivatives (4, 3, nv) each (overwritten by the next call).
-        Read-only but for the scratch."""
-        mujoco.mj_fullM(self.model, self.data, self._mass_matrix)
+    def inverse_dynamics_inputs(self) -> tuple[np.ndarray | float, ...]:
+        """What :meth:`inverse_dynamics_torques` reads of MuJoCo's data, for a caller that forms and solves its system
+        itself (the takeoff's compiled mapping, :func:`jumpcli.control.kernels.inverse_dynamics_tau`, which documents
+        the tuple): views of MuJoCo's sparse mass matrix ``M``, ``cdof``, ``cdof_dot``, ``cvel``, ``subtree_com``,
+        ``geom_xpos``, ``qvel``, ``qfrc_passive``, ``qfrc_bias`` (all of the last forward pass: no MuJoCo call), one
+        int table of how to read them (the feet's dof chains, the dofs, the mass matrix's entries, the joints' dofs),
+        the feet's radius and scratch (2, 4, 3, nv) for the feet's Jacobians and their derivatives. Read-only but
+        for the scratch (overwritten by each use)."""
         return self._id_inputs
 
     # ---------------------------------------------------------------- whole-body contact and momentum (tracking)
