@@ -819,10 +819,10 @@ class Simulation:
         :attr:`MeasuredState.omega_body_radps`.
         """
         mujoco.mj_subtreeVel(self.model, self.data)
-        # composite_inertia_world's sum, as one matrix-vector product over the tree's cinert rows;
-        # then the 3 x 3 solve by cofactors and R^T, in float arithmetic (numpy's solve alone
-        # costs more than all of it).
-        xx, yy, zz, xy, xz, yz = (self._ones_tree @ self._cinert_tree)[:6].tolist()
+        # composite_inertia_world's sum, as one matrix-vector product over the tree's cinert rows (ndarray.dot:
+        # the same dgemv as @, without the matmul ufunc's ~1 us of dispatch); then the 3 x 3 solve by cofactors
+        # and R^T, in float arithmetic (numpy's solve alone costs more than all of it).
+        xx, yy, zz, xy, xz, yz = self._ones_tree.dot(self._cinert_tree)[:6].tolist()
         lx, ly, lz = self._angmom.tolist()
         c00, c01, c02 = yy * zz - yz * yz, xz * yz - xy * zz, xy * yz - xz * yy
         c11, c12, c22 = xx * zz - xz * xz, xy * xz - xx * yz, xx * yy - xy * xy
