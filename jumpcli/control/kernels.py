@@ -640,7 +640,6 @@ def _foot_jacobians(cdof: np.ndarray, cdof_dot: np.ndarray, cvel: np.ndarray, su
     ``dofs`` (nv, 2) per dof: 1 for a ball joint's or a free joint's rotation (whose ``cdof_dot`` MuJoCo forms
     from the body's velocity) else 0, and its body. MuJoCo's own operations in its order (``mj_jac``,
     ``mj_jacDot``, ``mju_transformSpatial``, ``mju_crossMotion``), so the same numbers bit for bit."""
-    nv = cdof.shape[0]
     t1 = np.empty(3)
     t2 = np.empty(3)
     cd = np.empty(6)
@@ -649,9 +648,7 @@ def _foot_jacobians(cdof: np.ndarray, cdof_dot: np.ndarray, cvel: np.ndarray, su
         o0 = geom_xpos[g, 0] - subtree_com[root, 0]           # the contact point: x, y of the centre
         o1 = geom_xpos[g, 1] - subtree_com[root, 1]
         o2 = (geom_xpos[g, 2] - foot_radius) - subtree_com[root, 2]
-        for a in range(3):
-            for c in range(nv):
-                jac[k, a, c] = 0.0
+        jac[k, :, :] = 0.0
         for n in range(3, feet.shape[1]):
             i = feet[k, n]
             if i < 0:
@@ -665,9 +662,7 @@ def _foot_jacobians(cdof: np.ndarray, cdof_dot: np.ndarray, cvel: np.ndarray, su
         # The point's velocity (mju_transformSpatial of the body's cvel to the point, no rotation): its linear part.
         _cross_into(o0, o1, o2, cvel[b, 0], cvel[b, 1], cvel[b, 2], t1)
         v0, v1, v2 = cvel[b, 3] - t1[0], cvel[b, 4] - t1[1], cvel[b, 5] - t1[2]
-        for a in range(3):
-            for c in range(nv):
-                jac_dot[k, a, c] = 0.0
+        jac_dot[k, :, :] = 0.0
         for n in range(3, feet.shape[1]):
             i = feet[k, n]
             if i < 0:
