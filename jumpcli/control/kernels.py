@@ -614,3 +614,208 @@ def record_clamped(tau: np.ndarray, limit: np.ndarray, push: np.ndarray, i: int,
             n += 1
     saturated[i] = n
     return n
+
+
+# ----------------------------------------------------------------------------------------------- tick3
+
+
+@njit(cache=True)
+def _cross_into(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float, out: np.ndarray) -> None:
+    """MuJoCo's ``mju_cross`` of (a0, a1, a2) and (b0, b1, b2) into ``out`` (3,), its operations in its order."""
+    out[0] = a1 * b2 - a2 * b1
+    out[1] = a2 * b0 - a0 * b2
+    out[2] = a0 * b1 - a1 * b0
+
+
+@njit(cache=True)
+def _foot_jacobians(cdof: np.ndarray, cdof_dot: np.ndarray, cvel: np.ndarray, subtree_com: np.ndarray,
+                    geom_xpos: np.ndarray, foot_radius: float, feet: np.ndarray, dofs: np.ndarray,
+                    stance: np.ndarray, jac: np.ndarray, jac_dot: np.ndarray) -> None:
+    """MuJoCo's ``mj_jac`` (translation) of each foot's contact point (its sphere's centre ``geom_xpos[geom]``
+    less ``foot_radius`` in z) on its body into ``jac[k]`` (3, nv), and for the feet in ``stance`` its
+    ``mj_jacDot`` into ``jac_dot[k]`` (the others' rows left as they are), from the data of the last forward pass:
+    the dofs' motion axes ``cdof`` and their derivatives ``cdof_dot`` (nv, 6), the bodies' velocities ``cvel``
+    (nbody, 6) and subtree COMs (nbody, 3). ``feet`` (4, 3 + L) per foot: its geom, its body, the body's root
+    body, then its dof chain from its last dof to the root (MuJoCo's ``dof_parentid`` walk), padded with -1;
+    ``dofs`` (nv, 2) per dof: 1 for a ball joint's or a free joint's rotation (whose ``cdof_dot`` MuJoCo forms
+    from the body's velocity) else 0, and its body. MuJoCo's own operations in its order (``mj_jac``,
+    ``mj_jacDot``, ``mju_transformSpatial``, ``mju_crossMotion``), so the same numbers bit for bit."""
+    t1 = np.empty(3)
+    t2 = np.empty(3)
+    cd = np.empty(6)
+    for k in range(feet.shape[0]):
+        g, b, root = feet[k, 0], feet[k, 1], feet[k, 2]
+        o0 = geom_xpos[g, 0] - subtree_com[root, 0]           # the contact point: x, y of the centre
+        o1 = geom_xpos[g, 1] - subtree_com[root, 1]
+        o2 = (geom_xpos[g, 2] - foot_radius) - subtree_com[root, 2]
+        jac[k, :, :] = 0.0
+        for n in range(3, feet.shape[1]):
+            i = feet[k, n]
+            if i < 0:
+                break
+            _cross_into(cdof[i, 0], cdof[i, 1], cdof[i, 2], o0, o1, o2, t1)
+            jac[k, 0, i] = cdof[i, 3] + t1[0]
+            jac[k, 1, i] = cdof[i, 4] + t1[1]
+            jac[k, 2, i] = cdof[i, 5] + t1[2]
+        if not stance[k]:
+            continue
+        # The point's velocity (mju_transformSpatial of the body's cvel to the point, no rotation): its linear part.
+        _cross_into(o0, o1, o2, cvel[b, 0], cvel[b, 1], cvel[b, 2], t1)
+        v0, v1, v2 = cvel[b, 3] - t1[0], cvel[b, 4] - t1[1], cvel[b, 5] - t1[2]
+        jac_dot[k, :, :] = 0.0
+        for n in range(3, feet.shape[1]):
+            i = feet[k, n]
+            if i < 0:
+                break
+            for j in range(6):
+                cd[j] = cdof_dot[i, j]
+            if dofs[i, 0]:
+                # mju_crossMotion(cd, cvel[dof's body], cdof[i])
+                w = cvel[dofs[i, 1]]
+                v = cdof[i]
+                cd[0] = -w[2] * v[1] + w[1] * v[2]
+                cd[1] = w[2] * v[0] - w[0] * v[2]
+                cd[2] = -w[1] * v[0] + w[0] * v[1]
+                cd[3] = -w[2] * v[4] + w[1] * v[5]
+                cd[4] = w[2] * v[3] - w[0] * v[5]
+                cd[5] = -w[1] * v[3] + w[0] * v[4]
+                cd[3] += -w[5] * v[1] + w[4] * v[2]
+                cd[4] += w[5] * v[0] - w[3] * v[2]
+                cd[5] += -w[4] * v[0] + w[3] * v[1]
+            _cross_into(cd[0], cd[1], cd[2], o0, o1, o2, t1)
+            _cross_into(cdof[i, 0], cdof[i, 1], cdof[i, 2], v0, v1, v2, t2)
+            jac_dot[k, 0, i] += cd[3] + t1[0] + t2[0]
+            jac_dot[k, 1, i] += cd[4] + t1[1] + t2[1]
+            jac_dot[k, 2, i] += cd[5] + t1[2] + t2[2]
+
+
+@njit(cache=True)
+def inverse_dynamics_tau(M_sparse: np.ndarray, cdof: np.ndarray, cdof_dot: np.ndarray, cvel: np.ndarray,
+                         subtree_com: np.ndarray, geom_xpos: np.ndarray, qvel: np.ndarray, qfrc_passive: np.ndarray,
+                         qfrc_bias: np.ndarray, layout: np.ndarray, foot_radius: float, scratch: np.ndarray,
+                         forces: np.ndarray, stance: np.ndarray, tau: np.ndarray) -> int:
+    """:meth:`jumpcli.sim.simulation.Simulation.inverse_dynamics_torques` without desired swing accelerations (0),
+    from MuJoCo's data of the last forward pass (:meth:`~jumpcli.sim.simulation.Simulation.inverse_dynamics_inputs`:
+    the sparse mass matrix ``M_sparse`` (nnz,), the arrays :func:`_foot_jacobians` reads, ``qvel``,
+    ``qfrc_passive``, ``qfrc_bias`` (nv,); ``layout``, the int table of how to read them (its rows: nv, the feet,
+    the feet rows' width, nnz, the base's first dof; the feet's table (4, width) and the dofs' (nv, 2) of
+    :func:`_foot_jacobians`; the mass matrix's entries' rows and columns (nnz, 2); the joints' dofs (12,)); the
+    feet's radius; scratch (2, 4, 3, nv) for the feet's Jacobians and their derivatives), the ground forces
+    ``forces`` (4, 3) world, N, on the feet in ``stance`` (4,) bool: the joint torques (12,) N m into ``tau``. The
+    method's operations in its order: the dense mass matrix as MuJoCo's ``mj_fullM``, the Jacobians as its
+    ``mj_jac``, ``mj_jacDot``; the matrix-vector products by BLAS's ``dgemv`` (``np.dot``) and the square solve by
+    LAPACK's ``dgesv`` (``np.linalg.solve``), as its numpy and SciPy calls. Returns OK, or NONFINITE when the solve's
+    answer is not finite (or the system is not square); a singular system raises numpy's ``LinAlgError``. The
+    caller then takes the method (its least squares)."""
+    nv, n_feet, width, nnz, root_dof = layout[0], layout[1], layout[2], layout[3], layout[4]
+    n_legs = 3 * n_feet
+    if nv != 6 + n_legs:
+        return NONFINITE
+    at = 5
+    feet = layout[at:at + n_feet * width].reshape((n_feet, width))
+    at += n_feet * width
+    dofs = layout[at:at + 2 * nv].reshape((nv, 2))
+    at += 2 * nv
+    entries = layout[at:at + 2 * nnz].reshape((nnz, 2))
+    at += 2 * nnz
+    joint_dofs = layout[at:at + n_legs]
+    M = np.zeros((nv, nv))
+    for a in range(nnz):
+        M[entries[a, 0], entries[a, 1]] = M_sparse[a]
+        M[entries[a, 1], entries[a, 0]] = M_sparse[a]
+    jac, jac_dot = scratch[0], scratch[1]
+    _foot_jacobians(cdof, cdof_dot, cvel, subtree_com, geom_xpos, foot_radius, feet, dofs, stance, jac, jac_dot)
+    jac_rows = jac.reshape(n_legs, nv)
+    f = np.empty(n_legs)
+    for k in range(n_legs // 3):
+        for a in range(3):
+            f[3 * k + a] = forces[k, a] if stance[k] else 0.0
+    rhs_dyn = qfrc_passive - qfrc_bias
+    rhs_dyn += np.dot(f, jac_rows)                            # M qdd - S^T tau, with sum_k J_k^T f_k
+    rows = np.empty((nv, nv))
+    rhs = np.empty(nv)
+    for r in range(6):
+        rhs[r] = rhs_dyn[root_dof + r]
+        for c in range(nv):
+            rows[r, c] = M[root_dof + r, c]
+    legs_rhs = np.dot(jac_dot.reshape(n_legs, nv), qvel)
+    for r in range(n_legs):
+        if stance[r // 3]:                                    # stance: J_k qdd = -dJ_k qd
+            rhs[6 + r] = -legs_rhs[r]
+            for c in range(nv):
+                rows[6 + r, c] = jac_rows[r, c]
+        else:                                                 # swing: the leg's joint accelerations 0
+            rhs[6 + r] = 0.0
+            for c in range(nv):
+                rows[6 + r, c] = 0.0
+            rows[6 + r, joint_dofs[r]] = 1.0
+    qdd = np.linalg.solve(rows, rhs)
+    for c in range(nv):
+        if not math.isfinite(qdd[c]):
+            return NONFINITE
+    Mj = np.empty((n_legs, nv))
+    for r in range(n_legs):
+        for c in range(nv):
+            Mj[r, c] = M[joint_dofs[r], c]
+    t = np.dot(Mj, qdd)
+    for r in range(n_legs):
+        tau[r] = t[r] - rhs_dyn[joint_dofs[r]]
+    return OK
+
+
+# The VBOC's per-sample table (vboc_sample_table): one row of floats per plan sample, so that a tick passes the
+# table and the sample to one kernel instead of six rows (each argument of a compiled call costs ~0.17 us, each
+# numpy row ~0.2 us). Its columns: [start, stop) of each part.
+_ROW_OFFSET, _ROW_R_D_T, _ROW_BTP, _ROW_F_D = (0, 24), (24, 33), (33, 321), (321, 333)
+_ROW_LU_STANCE, _ROW_LU_SWING, _ROW_LO_Z, _ROW_HI_Z = (333, 389), (389, 445), (445, 449), (449, 453)
+# The VBOC's constants (vboc_constants): the legs' table (4, 16), 1 / the torque limits (12,), the feet's radius,
+# the solver's infinity.
+_CONST_LEGS, _CONST_INV_LIMIT, _CONST_RADIUS, _CONST_INFTY = (0, 64), (64, 76), 76, 77
+
+
+def vboc_sample_table(offset: np.ndarray, R_d_T: np.ndarray, BtP: np.ndarray, f_d: np.ndarray, lu_stance: np.ndarray,
+                      lu_swing: np.ndarray, lo_z: np.ndarray, hi_z: np.ndarray) -> np.ndarray:
+    """(M+1, 453) the VBOC's per-sample tables side by side (:func:`vboc_sample_qp_data`, :func:`vboc_sample_clip`):
+    the error state's plan part (M+1, 24), ``R_d^T`` (M+1, 3, 3), ``B^T P / h`` (M+1, 12, 24), the planned forces
+    (M+1, 4, 3), the cone rows' bounds in stance and in swing (M+1, 2, 4, 7) each, the normal band (M+1, 4) each."""
+    n = len(offset)
+    parts = (offset, R_d_T, BtP, f_d, lu_stance, lu_swing, lo_z, hi_z)
+    table = np.ascontiguousarray(np.concatenate([np.asarray(a, dtype=float).reshape(n, -1) for a in parts], axis=1))
+    assert table.shape[1] == _ROW_HI_Z[1]
+    table.flags.writeable = False
+    return table
+
+
+def vboc_constants(legs: np.ndarray, inv_torque_limit: np.ndarray, radius: float, infty: float) -> np.ndarray:
+    """(78,) the VBOC's constants in one array (:func:`vboc_sample_qp_data`): the legs' per-leg table (4, 16),
+    1 / the motors' limits (12,), the feet's radius [m], the solver's infinity."""
+    out = np.concatenate([np.asarray(legs, dtype=float).reshape(64), np.asarray(inv_torque_limit, dtype=float),
+                          [float(radius), float(infty)]])
+    out.flags.writeable = False
+    return out
+
+
+@njit(cache=True)
+def vboc_sample_qp_data(k: int, table: np.ndarray, consts: np.ndarray, A_index: np.ndarray, p: np.ndarray,
+                        R: np.ndarray, v: np.ndarray, w: np.ndarray, feet: np.ndarray, stance: np.ndarray,
+                        q_joint: np.ndarray, R_trunk: np.ndarray, torque_rows: bool, A_flat: np.ndarray,
+                        s_out: np.ndarray, q_out: np.ndarray, lu_out: np.ndarray) -> int:
+    """:func:`vboc_qp_data` at plan sample ``k`` of the VBOC's :func:`vboc_sample_table` ``table``, with its
+    :func:`vboc_constants` ``consts``: the same arguments otherwise, the same numbers."""
+    row = table[k]
+    return vboc_qp_data(p, R, v, w, feet, row[_ROW_OFFSET[0]:_ROW_OFFSET[1]],
+                        row[_ROW_R_D_T[0]:_ROW_R_D_T[1]].reshape((3, 3)), row[_ROW_BTP[0]:_ROW_BTP[1]].reshape((12, 24)),
+                        row[_ROW_F_D[0]:_ROW_F_D[1]].reshape((4, 3)), stance,
+                        row[_ROW_LU_STANCE[0]:_ROW_LU_STANCE[1]].reshape((2, 4, 7)),
+                        row[_ROW_LU_SWING[0]:_ROW_LU_SWING[1]].reshape((2, 4, 7)), q_joint, R_trunk,
+                        consts[_CONST_LEGS[0]:_CONST_LEGS[1]].reshape((4, 16)), consts[_CONST_RADIUS],
+                        consts[_CONST_INV_LIMIT[0]:_CONST_INV_LIMIT[1]], torque_rows, consts[_CONST_INFTY], A_flat,
+                        A_index, s_out, q_out, lu_out)
+
+
+@njit(cache=True)
+def vboc_sample_clip(k: int, table: np.ndarray, du: np.ndarray, stance: np.ndarray, mu: float, out: np.ndarray) -> None:
+    """:func:`vboc_clip` at plan sample ``k`` of the VBOC's :func:`vboc_sample_table` ``table``: the same numbers."""
+    row = table[k]
+    vboc_clip(du, row[_ROW_F_D[0]:_ROW_F_D[1]].reshape((4, 3)), row[_ROW_LO_Z[0]:_ROW_LO_Z[1]],
+              row[_ROW_HI_Z[0]:_ROW_HI_Z[1]], stance, mu, out)

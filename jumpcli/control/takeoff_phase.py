@@ -13,8 +13,10 @@ Over at **liftoff**: the first tick no foot is seen in contact once the liftoff 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
+from types import ModuleType
 from typing import Callable
 
 import numpy as np
@@ -22,7 +24,7 @@ import numpy as np
 from jumpcli.constants import N_FEET, N_JOINTS
 from jumpcli.control.flight import LegRetraction
 from jumpcli.control.phase import Observation, PhaseEnd, smoothstep
-from jumpcli.control.takeoff import Controller, ForceCommand
+from jumpcli.control.takeoff import ALL_FEET_BITS, FOOT_MASKS, Controller, ForceCommand, foot_bits
 from jumpcli.control.tuning import TrackTuning
 from jumpcli.plan import so3
 from jumpcli.plan.planner import Plan
@@ -34,11 +36,28 @@ __all__ = ["TORQUE_MAPPINGS", "TakeoffPhase", "TakeoffSwing", "TakeoffTick"]
 
 _NO_FORCE = np.zeros((N_FEET, 3))
 _NO_FORCE.flags.writeable = False
-
-
 def _torques_inverse_dynamics(sim: Simulation, forces_world_n: np.ndarray, stance: np.ndarray) -> np.ndarray:
-    """Whole-body inverse dynamics with the commanded contact forces (legs' own dynamics paid for)."""
-    return sim.inverse_dynamics_torques(forces_world_n, stance)
+    """Whole-body inverse dynamics with the commanded contact forces (legs' own dynamics paid for):
+    :meth:`jumpcli.sim.simulation.Simulation.inverse_dynamics_torques`, its system formed and solved by one
+    compiled call on MuJoCo's inputs (:func:`jumpcli.control.kernels.inverse_dynamics_tau`, the same numbers); the
+    method itself where that has no answer (a singular or non-finite system: its least squares)."""
+    kernels = _kernels()
+    forces = np.asarray(forces_world_n, dtype=float)
+    stance = np.asarray(stance, dtype=bool)
+    tau = np.empty(N_JOINTS)
+    try:
+        status = kernels.inverse_dynamics_tau(*sim.inverse_dynamics_inputs(), forces, stance, tau)
+    except np.linalg.LinAlgError:
+        status = kernels.NONFINITE
+    return tau if status == kernels.OK else sim.inverse_dynamics_torques(forces, stance)
+
+
+@functools.cache
+def _kernels() -> ModuleType:
+    """:mod:`jumpcli.control.kernels`, imported on the first takeoff tick (numba is the tracking path's alone)."""
+    from jumpcli.control import kernels
+
+    return kernels
 
 
 def _torques_jacobian_transpose(sim: Simulation, forces_world_n: np.ndarray, stance: np.ndarray) -> np.ndarray:
@@ -272,7 +291,10 @@ class TakeoffPhase:
         self.probe_m = np.array([0.0, 0.0, tuning.takeoff_swing_probe_m])
         self.contact_gap_m = tuning.takeoff_contact_gap_m
         self.share_n = robot.weight_n / N_FEET
-        self.was_down = np.zeros(N_FEET, dtype=bool)   # the feet the last tick took as down (seen or at the ground)
+        self.was_down = 0          # the feet the last tick took as down (seen or at the ground), as bits (_bits)
+        # Per plan sample, as bits: the feet planned down, and those the plan loads with at least a weight share.
+        self._planned_bits = [foot_bits(c) for c in np.asarray(tr.contact, dtype=bool)]
+        self._loaded_bits = [foot_bits(f[:, 2] >= self.share_n) for f in np.asarray(tr.forces_n, dtype=float)]
         self.kp_flight, self.kd_flight = tuning.gains("flight")
         self.start_tick = -1
         self.seen_last_down: int | None = None   # the tick the plan's last touchdown was seen (it may lift off)
@@ -284,7 +306,7 @@ class TakeoffPhase:
     def start(self, tick: int) -> None:
         self.start_tick = tick
         self.seen_last_down = None
-        self.was_down = np.zeros(N_FEET, dtype=bool)
+        self.was_down = 0
         self.last = None
         self.controller.reset()
         self.swing.reset()
@@ -318,7 +340,7 @@ class TakeoffPhase:
         seen = obs.state
         if self.seen_last_down is None and self.liftoff_gate_open(tick, seen.foot_contact):
             self.seen_last_down = tick
-        if not seen.foot_contact.any() and self.seen_last_down is not None:
+        if self.seen_last_down is not None and foot_bits(seen.foot_contact) == 0:
             return PhaseEnd("liftoff")
         if tick - self.start_tick > self.max_ticks:
             return PhaseEnd("takeoff_overrun_s", note="takeoff: no liftoff by the end of the plan + takeoff_overrun_s")
@@ -339,7 +361,8 @@ class TakeoffPhase:
             if not down.all():
                 view = dataclasses.replace(view, foot_pos_world_m=np.where(
                     down[:, None], view.foot_pos_world_m, tr.feet_m[k]))
-        seen_down = seen.foot_contact
+        seen_down = foot_bits(seen.foot_contact)
+        planned = self._planned_bits[k]
         if k < self.last_k and not self.swing.any:
             # A foot the plan has down, seen up but still at its foothold, keeps pushing. Pushing hard while its legs
             # twist under a spinning trunk, a foot can hover at zero depth in MuJoCo's soft contact and be seen off
@@ -351,18 +374,18 @@ class TakeoffPhase:
             # leading pair of a Go1's 0.5 m sideways jump, 10 N) may well be lifting, and held down its abduction
             # joint went on into its stop.
             # (Every foot the plan has down seen down, the common tick: nothing to add.)
-            if (tr.contact[k] & ~seen_down).any():
-                at_ground = seen.foot_pos_world_m[:, 2] - tr.feet_m[k][:, 2] <= self.contact_gap_m
-                loaded = tr.forces_n[k][:, 2] >= self.share_n
-                seen_down = seen_down | (tr.contact[k] & self.was_down & at_ground & loaded)
-                if not np.array_equal(seen_down, view.foot_contact):
-                    view = dataclasses.replace(view, foot_contact=seen_down)
+            if planned & ~seen_down:
+                at_ground = foot_bits(seen.foot_pos_world_m[:, 2] - tr.feet_m[k][:, 2] <= self.contact_gap_m)
+                seen_down |= planned & self.was_down & at_ground & self._loaded_bits[k]
+                if seen_down != foot_bits(view.foot_contact):
+                    view = dataclasses.replace(view, foot_contact=FOOT_MASKS[seen_down])
             self.was_down = seen_down
         cmd: ForceCommand = self.controller.command(t_plan, view)
         if k < self.last_k:
-            stance = tr.contact[k] & seen_down
+            stance_bits = planned & seen_down
+            stance = FOOT_MASKS[stance_bits]
             tau = self.to_torques(sim, cmd.forces_world_n, stance)
-            if stance.all():
+            if stance_bits == ALL_FEET_BITS:
                 # Every foot pushes: the commanded forces themselves (the channel copies what it keeps).
                 self.foot_forces_world_n = cmd.forces_world_n
             else:

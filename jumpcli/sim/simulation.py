@@ -301,6 +301,39 @@ class Simulation:
         self._id_select = np.zeros((N_FEET, 3, nv))
         for k in range(N_FEET):
             self._id_select[k, np.arange(3), ids.joint_dof_adr[3 * k:3 * k + 3]] = 1.0
+        # inverse_dynamics_inputs()' answer: MuJoCo's arrays the system is formed from, and one int table of how to
+        # read them (the compiled call's arguments cost ~0.17 us each), its rows:
+        #   0: nv, N_FEET, the feet rows' width, the number of mass-matrix entries, the base's first dof;
+        #   per foot: its geom, its body, the body's root body, then the dofs moving it, MuJoCo's chain from the
+        #     body's last dof to the root (the order mj_jac walks them), padded with -1;
+        #   per dof: whether mj_jacDot forms its cdof_dot from its body's velocity (a ball joint or a free joint's
+        #     rotation), and its body;
+        #   per entry of MuJoCo's sparse mass matrix (data.M, CSR, lower triangle): its row and column;
+        #   the robot file's joints' dofs (12,).
+        chains = []
+        for body in self._foot_body:
+            while body and m.body_dofnum[body] == 0:
+                body = int(m.body_parentid[body])
+            dof, chain = int(m.body_dofadr[body] + m.body_dofnum[body]) - 1, []
+            while dof >= 0:
+                chain.append(dof)
+                dof = int(m.dof_parentid[dof])
+            chains.append(chain)
+        width = 3 + max(map(len, chains))
+        feet = np.full((N_FEET, width), -1, dtype=np.int64)
+        for k, (geom, body, chain) in enumerate(zip(ids.foot_geom, self._foot_body, chains)):
+            feet[k, :3 + len(chain)] = [geom, body, m.body_rootid[body], *chain]
+        joint_type = m.jnt_type[m.dof_jntid]
+        quat = (joint_type == mujoco.mjtJoint.mjJNT_BALL) | (
+            (joint_type == mujoco.mjtJoint.mjJNT_FREE) & (np.arange(nv) >= m.jnt_dofadr[m.dof_jntid] + 3))
+        rows = np.repeat(np.arange(nv), m.M_rownnz)
+        cols = m.M_colind[np.concatenate([np.arange(a, a + n) for a, n in zip(m.M_rowadr, m.M_rownnz)])]
+        layout = np.concatenate([[nv, N_FEET, width, len(rows), ids.root_dof_adr], feet.ravel(),
+                                 np.stack([quat, m.dof_bodyid], axis=1).ravel(), np.stack([rows, cols], axis=1).ravel(),
+                                 np.arange(nv)[ids.joint_dof_index]]).astype(np.int64)
+        layout.flags.writeable = False
+        self._id_inputs = (d.M, d.cdof, d.cdof_dot, d.cvel, d.subtree_com, d.geom_xpos, self._qvel, self._qfrc_passive,
+                           self._qfrc_bias, layout, float(ids.foot_radius_m), np.zeros((2, N_FEET, 3, nv)))
         # qpos, qvel of the last mj_forward this class made (see step()).
         self._forwarded: tuple[bytes, bytes] | None = None
         # The robot-terrain contacts (_active_terrain_contacts) and the (time, ncon, nefc, qpos) they were found
@@ -767,6 +800,16 @@ class Simulation:
         joint_rows = self._mass_joint_rows if self._mass_joint_rows is not None else self._mass_matrix[self._ids.joint_dof_index]
         return joint_rows @ qdd - rhs_dyn[self._ids.joint_dof_index]
 
+    def inverse_dynamics_inputs(self) -> tuple[np.ndarray | float, ...]:
+        """What :meth:`inverse_dynamics_torques` reads of MuJoCo's data, for a caller that forms and solves its system
+        itself (the takeoff's compiled mapping, :func:`jumpcli.control.kernels.inverse_dynamics_tau`, which documents
+        the tuple): views of MuJoCo's sparse mass matrix ``M``, ``cdof``, ``cdof_dot``, ``cvel``, ``subtree_com``,
+        ``geom_xpos``, ``qvel``, ``qfrc_passive``, ``qfrc_bias`` (all of the last forward pass: no MuJoCo call), one
+        int table of how to read them (the feet's dof chains, the dofs, the mass matrix's entries, the joints' dofs),
+        the feet's radius and scratch (2, 4, 3, nv) for the feet's Jacobians and their derivatives. Read-only but
+        for the scratch (overwritten by each use)."""
+        return self._id_inputs
+
     # ---------------------------------------------------------------- whole-body contact and momentum (tracking)
 
     def centroidal_angular_velocity_body(self) -> np.ndarray:
@@ -780,10 +823,10 @@ class Simulation:
         :attr:`MeasuredState.omega_body_radps`.
         """
         mujoco.mj_subtreeVel(self.model, self.data)
-        # composite_inertia_world's sum, as one matrix-vector product over the tree's cinert rows;
-        # then the 3 x 3 solve by cofactors and R^T, in float arithmetic (numpy's solve alone
-        # costs more than all of it).
-        xx, yy, zz, xy, xz, yz = (self._ones_tree @ self._cinert_tree)[:6].tolist()
+        # composite_inertia_world's sum, as one matrix-vector product over the tree's cinert rows (ndarray.dot:
+        # the same dgemv as @, without the matmul ufunc's ~1 us of dispatch); then the 3 x 3 solve by cofactors
+        # and R^T, in float arithmetic (numpy's solve alone costs more than all of it).
+        xx, yy, zz, xy, xz, yz = self._ones_tree.dot(self._cinert_tree)[:6].tolist()
         lx, ly, lz = self._angmom.tolist()
         c00, c01, c02 = yy * zz - yz * yz, xz * yz - xy * zz, xy * yz - xz * yy
         c11, c12, c22 = xx * zz - xz * xz, xy * xz - xx * yz, xx * yy - xy * xy
