@@ -469,7 +469,11 @@ class ConvexMPC:
       over ``3 n`` forces for ``n`` stance foot-steps (a trot: about 20, 60 variables) with
       ``f_z`` bounds and 4 pyramid rows each, solved exactly by DAQP's dual active set
       (:func:`jumpcli.control.takeoff.dense_qp_solve`) from a cold start: the same optimum as
-      the sparse QP's (to DAQP's rounding), not OSQP's approximation of it.
+      the sparse QP's (to DAQP's rounding), not OSQP's approximation of it. ``G`` is never formed:
+      each variable's column is a lag of its step times a 3-vector (``Rz^T`` of its ``w`` change, the
+      ``w`` change, ``e_axis`` for ``p`` and ``v``), so ``G^T Q G`` is the lags' (N, N) Gram tables, made
+      once, times 3-vector products (:func:`jumpcli.control.kernels.gait_qp_data`, compiled): the same
+      H and f as the (12 N, 3 n) Gram product, summed in another order (forces 1e-11 N apart).
     - ``"osqp"``: the sparse form above. The sparsity pattern is fixed, so a solve updates
       values and bounds only and OSQP warm-starts from the previous solution; it is set up
       on the first solve (its scaling is then computed from real data). Size at N = 10: 240
@@ -604,20 +608,24 @@ class ConvexMPC:
         # its w and v rows (1), for k >= j; 0 before.
         self._lag_pos = np.where(k >= j, dt * (k - j + 0.5), 0.0)
         self._lag_vel = np.where(k >= j, 1.0, 0.0)
-        self._steps_1 = np.arange(1.0, N + 1.0)[:, None]         # (N, 1) k + 1
-        # The rows of X (12 N, stacked) the cost weighs, and the square roots of their weights.
-        q_rows = np.tile(self.Q, N)
-        self._weighed_rows = np.flatnonzero(q_rows > 0.0)
-        self._sqrt_q = np.sqrt(q_rows[self._weighed_rows])[:, None]
+        # (N, N) [i, j]: sum_k lag[k, i] lag[k, j], the steps' shares of G^T Q G (kernels.gait_qp_data).
+        self._gram_pos = self._lag_pos.T @ self._lag_pos
+        self._gram_vel = self._lag_vel.T @ self._lag_vel
         self._v_per_force = dt * self.force_scale_n / self.mass_kg
-        self._g_world = np.array([0.0, 0.0, -GRAVITY_MPS2])
         self._rows_by_n: dict[int, tuple[np.ndarray, ...]] = {}
         self._by_pattern: dict[bytes, tuple[Any, ...]] = {}
+        from jumpcli.control import kernels
+
+        self._kernels = kernels
+        # The kernels' outputs, written in place each solve (copied out where a solution keeps them).
+        self._x_free = np.empty((N, _NX))
+        self._forces_out = np.empty((N, N_FEET, 3))
+        self._states_out = np.empty((N, _NX))
 
     def _pattern(self, stance: np.ndarray) -> tuple[Any, ...]:
         """What the condensed QP takes from a stance pattern (N, 4) alone, made once per pattern: the stance
-        foot-steps (step, foot indices), u_ref (N, 4, 3) and its part of f, the lags of each variable's
-        step (N, 1, 3 n), and G's p and v rows (the rest zero), (N, 12, 3 n)."""
+        foot-steps (step, foot indices), their number n, u_ref (N, 4, 3) and its part of f, and the kernels'
+        work arrays for n (H, f, per variable w change and its yaw rotation)."""
         key = stance.tobytes()
         got = self._by_pattern.get(key)
         if got is None:
@@ -630,15 +638,9 @@ class ConvexMPC:
             u_ref = np.zeros((N, N_FEET, 3))
             u_ref[..., 2] = np.where(stance, self.mass_kg * GRAVITY_MPS2 / n_st, 0.0)
             f_ref = (2.0 * self.r_weight * s) * u_ref[steps, feet].ravel()
-            step_c = np.repeat(steps, 3)
-            axis_c = np.tile(np.arange(3), n)
-            cols = np.arange(3 * n)
-            lag_pos, lag_vel = self._lag_pos[:, step_c], self._lag_vel[:, step_c]
-            G0 = np.zeros((N, _NX, 3 * n))
-            G0[:, 3 + axis_c, cols] = self._v_per_force * lag_pos
-            G0[:, 9 + axis_c, cols] = self._v_per_force * lag_vel
-            got = self._by_pattern[key] = (steps, feet, n, _frozen(u_ref), f_ref, lag_pos[:, None, :],
-                                           lag_vel[:, None, :], G0)
+            work = (np.empty((3 * n, 3 * n)), np.empty(3 * n), np.empty((3 * n, 3)), np.empty((3 * n, 3)))
+            got = self._by_pattern[key] = (steps.astype(np.int64), feet.astype(np.int64), n, _frozen(u_ref),
+                                           f_ref, work)
         return got
 
     def _condensed_rows(self, n: int) -> tuple[np.ndarray, ...]:
@@ -675,11 +677,12 @@ class ConvexMPC:
         x0 = np.asarray(x0, dtype=float).reshape(_NX)
         x_ref = np.asarray(x_ref, dtype=float).reshape(N, _NX)
         stance = np.asarray(stance, dtype=bool).reshape(N, N_FEET)
-        Rzt = _rot_z(float(x0[2])).T
         R = np.asarray(R_world_body, dtype=float).reshape(3, 3)
-        inv_I = np.linalg.inv(R @ self.inertia_body @ R.T)
         if self.solver == "daqp":
-            return self._solve_condensed(x0, Rzt, inv_I, x_ref, np.asarray(lever_world_m, dtype=float), stance, t0)
+            lever = np.ascontiguousarray(lever_world_m, dtype=float).reshape(N, N_FEET, 3)
+            return self._solve_condensed(x0, R, x_ref, lever, stance, t0)
+        Rzt = _rot_z(float(x0[2])).T
+        inv_I = np.linalg.inv(R @ self.inertia_body @ R.T)
         # w rows of B: dt I_w^-1 hat(r_i,k), per step (3, 12).
         Bw = (dt * s) * (inv_I @ _hat(np.asarray(lever_world_m, dtype=float).reshape(N, N_FEET, 3)))
         vals = self._values
@@ -734,46 +737,34 @@ class ConvexMPC:
         return MPCSolution(forces_world_n=forces, states=states, status=status, ok=ok, iterations=iters,
                            solve_us=(time.perf_counter() - t0) * 1e6)
 
-    def _solve_condensed(self, x0: np.ndarray, Rzt: np.ndarray, inv_I: np.ndarray, x_ref: np.ndarray,
-                         lever: np.ndarray, stance: np.ndarray, t0: float) -> MPCSolution:
-        """:meth:`solve` by the condensed QP and DAQP (see the class docstring)."""
+    def _solve_condensed(self, x0: np.ndarray, R: np.ndarray, x_ref: np.ndarray, lever: np.ndarray,
+                         stance: np.ndarray, t0: float) -> MPCSolution:
+        """:meth:`solve` by the condensed QP and DAQP (see the class docstring): its data and the answer's
+        unpacking are compiled (:func:`jumpcli.control.kernels.gait_qp_data`, :func:`~jumpcli.control.kernels.gait_qp_answer`)."""
         N, s = self.N, self.force_scale_n
-        steps, feet, n, u_ref, f_ref, lag_pos, lag_vel, G0 = self._pattern(stance)
-        g = self._g_world
-        # The forces-off response X_free (N, 12): w held, v falling, Theta and p integrating them.
-        k1 = self._steps_1 * self.dt
-        x_free = np.empty((N, _NX))
-        x_free[:, 0:3] = x0[0:3] + k1 * (Rzt @ x0[6:9])
-        x_free[:, 3:6] = x0[3:6] + k1 * x0[9:12] + (0.5 * k1 * k1) * g
-        x_free[:, 6:9] = x0[6:9]
-        x_free[:, 9:12] = x0[9:12] + k1 * g
+        steps, feet, n, u_ref, f_ref, (H, f, bw, cw) = self._pattern(stance)
+        kn = self._kernels
+        x_free = self._x_free
+        ok = kn.gait_qp_data(x0, R, self.inertia_body, np.ascontiguousarray(x_ref), lever, steps, feet, self.dt,
+                             GRAVITY_MPS2, s, self._v_per_force, self.Q, self.r_weight, self._gram_pos,
+                             self._gram_vel, self._lag_pos, self._lag_vel, f_ref, x_free, bw, cw, H, f)
+        if not ok:
+            return MPCSolution(forces_world_n=u_ref.copy(), states=np.tile(x0, (N, 1)),
+                               status="non-finite QP data", ok=False, iterations=0,
+                               solve_us=(time.perf_counter() - t0) * 1e6)
         if n == 0:
-            return MPCSolution(forces_world_n=np.zeros((N, N_FEET, 3)), states=x_free, status="solved", ok=True,
-                               iterations=0, solve_us=(time.perf_counter() - t0) * 1e6)
-        nv = 3 * n
-        # Per variable (a stance foot-step's axis, 3 n of them): the change of w it makes over its step.
-        bw = ((self.dt * s) * (inv_I @ _hat(lever.reshape(N, N_FEET, 3)[steps, feet]))).transpose(0, 2, 1)
-        bw = bw.reshape(nv, 3).T                      # (3, nv)
-        G = G0.copy()
-        G[:, 0:3, :] = lag_pos * (Rzt @ bw)
-        G[:, 6:9, :] = lag_vel * bw
-        G = G.reshape(N * _NX, nv)
-        Gq = G[self._weighed_rows] * self._sqrt_q
-        H = Gq.T @ Gq
-        H *= 2.0
-        H.ravel()[::nv + 1] += 2.0 * self.r_weight * s * s
-        f = 2.0 * (Gq.T @ ((x_free - x_ref).ravel()[self._weighed_rows] * self._sqrt_q[:, 0]))
-        f -= f_ref
+            return MPCSolution(forces_world_n=np.zeros((N, N_FEET, 3)), states=x_free.copy(), status="solved",
+                               ok=True, iterations=0, solve_us=(time.perf_counter() - t0) * 1e6)
         A, upper, lower, sense = self._condensed_rows(n)
         x, flag, iters = dense_qp_solve(H, f, A, upper, lower, sense)
         if flag < 1 or not bool(np.all(np.isfinite(x))):
             return MPCSolution(forces_world_n=u_ref.copy(), states=np.tile(x0, (N, 1)),
                                status=f"daqp exit flag {flag}", ok=False, iterations=iters,
                                solve_us=(time.perf_counter() - t0) * 1e6)
-        forces = np.zeros((N, N_FEET, 3))
-        forces[steps, feet] = s * x.reshape(n, 3)
-        states = x_free + (G @ x).reshape(N, _NX)
-        return MPCSolution(forces_world_n=self.clip_to_constraints(forces, stance), states=states, status="solved",
+        forces, states = self._forces_out, self._states_out
+        kn.gait_qp_answer(x, steps, feet, s, self._v_per_force, self._lag_pos, self._lag_vel, bw, cw, self.mu,
+                          self.f_min_n, self.f_max_n, x_free, forces, states)
+        return MPCSolution(forces_world_n=forces.copy(), states=states.copy(), status="solved",
                            ok=True, iterations=iters, solve_us=(time.perf_counter() - t0) * 1e6)
 
     def _setup(self, Ax: np.ndarray, q: np.ndarray) -> None:

@@ -24,8 +24,8 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["FLIGHT_NUMBERS", "LANDING_GAINS", "flight_landing_pose", "landing_forces", "level_error_rows", "nnls",
-           "record_clamped", "vboc_clip", "vboc_qp_data"]
+__all__ = ["FLIGHT_NUMBERS", "LANDING_GAINS", "flight_landing_pose", "gait_qp_answer", "gait_qp_data", "landing_forces",
+           "level_error_rows", "nnls", "record_clamped", "vboc_clip", "vboc_qp_data"]
 
 # Status codes the kernels answer.
 OK = 0
@@ -614,3 +614,155 @@ def record_clamped(tau: np.ndarray, limit: np.ndarray, push: np.ndarray, i: int,
             n += 1
     saturated[i] = n
     return n
+
+
+# ----------------------------------------------------------------------------------------------- gaitrtf2
+# The run-up gait's condensed MPC (jumpcli.control.gait.ConvexMPC, solver "daqp"): the QP's data from the
+# structure of G instead of a (12 N, 3 n) matrix and its Gram product (numpy's syrk), and the answer unpacked.
+# The same QP; H and f summed in another order (rounding-level: see ConvexMPC's docstring).
+
+
+@njit(cache=True)
+def gait_qp_data(x0: np.ndarray, R: np.ndarray, inertia_body: np.ndarray, x_ref: np.ndarray, lever: np.ndarray,
+                 steps: np.ndarray, feet: np.ndarray, dt: float, gravity: float, force_scale: float,
+                 v_per_force: float, q: np.ndarray, r_weight: float, sp: np.ndarray, sv: np.ndarray, lag_pos: np.ndarray,
+                 lag_vel: np.ndarray, f_ref: np.ndarray, x_free: np.ndarray, bw: np.ndarray, cw: np.ndarray,
+                 H: np.ndarray, f: np.ndarray) -> bool:
+    """The condensed QP ``min 1/2 U^T H U + f^T U`` of :class:`jumpcli.control.gait.ConvexMPC` (its docstring's
+    notation) for ``n = len(steps)`` stance foot-steps, into ``H`` (3 n, 3 n) and ``f`` (3 n,); the forces-off
+    response into ``x_free`` (N, 12); per variable the change of ``w`` it makes over its step into ``bw`` (3 n, 3)
+    and ``Rz(yaw)^T`` of it into ``cw`` (3 n, 3), for :func:`gait_qp_answer`.
+
+    Inputs: ``x0`` (12,) the state, ``R`` (3, 3) the attitude, ``inertia_body`` (3, 3), ``x_ref`` (N, 12),
+    ``lever`` (N, 4, 3) m; ``gravity`` m/s^2 (down); ``steps``, ``feet`` (n,) each variable triple's step and foot; ``q`` (12,) the state
+    weights; ``sp``, ``sv`` (N, N) the Gram tables of the lags (``sum_k lag[k, i] lag[k, j]``) and ``lag_pos``,
+    ``lag_vel`` (N, N) themselves; ``f_ref`` (3 n,) the regulariser's part of f. G is never formed: a variable's
+    column is ``lag_pos[k, j] Rz^T bw`` (Theta), ``v_per_force lag_pos[k, j] e_axis`` (p), ``lag_vel[k, j] bw`` (w),
+    ``v_per_force lag_vel[k, j] e_axis`` (v) in x_{k+1}'s rows, so ``G^T Q G`` is the lag tables times 3-vector
+    products. False when the world inertia is singular or a result not finite."""
+    N = x_ref.shape[0]
+    n = steps.shape[0]
+    nv = 3 * n
+    # The world inertia R I R^T and its inverse (adjugate over the determinant).
+    M = np.empty((3, 3))
+    T = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            T[i, j] = R[i, 0] * inertia_body[0, j] + R[i, 1] * inertia_body[1, j] + R[i, 2] * inertia_body[2, j]
+    for i in range(3):
+        for j in range(3):
+            M[i, j] = T[i, 0] * R[j, 0] + T[i, 1] * R[j, 1] + T[i, 2] * R[j, 2]
+    det = (M[0, 0] * (M[1, 1] * M[2, 2] - M[1, 2] * M[2, 1]) - M[0, 1] * (M[1, 0] * M[2, 2] - M[1, 2] * M[2, 0])
+           + M[0, 2] * (M[1, 0] * M[2, 1] - M[1, 1] * M[2, 0]))
+    if not (math.isfinite(det) and det != 0.0):
+        return False
+    inv = np.empty((3, 3))
+    inv[0, 0] = (M[1, 1] * M[2, 2] - M[1, 2] * M[2, 1]) / det
+    inv[0, 1] = (M[0, 2] * M[2, 1] - M[0, 1] * M[2, 2]) / det
+    inv[0, 2] = (M[0, 1] * M[1, 2] - M[0, 2] * M[1, 1]) / det
+    inv[1, 0] = (M[1, 2] * M[2, 0] - M[1, 0] * M[2, 2]) / det
+    inv[1, 1] = (M[0, 0] * M[2, 2] - M[0, 2] * M[2, 0]) / det
+    inv[1, 2] = (M[0, 2] * M[1, 0] - M[0, 0] * M[1, 2]) / det
+    inv[2, 0] = (M[1, 0] * M[2, 1] - M[1, 1] * M[2, 0]) / det
+    inv[2, 1] = (M[0, 1] * M[2, 0] - M[0, 0] * M[2, 1]) / det
+    inv[2, 2] = (M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]) / det
+    c, s = math.cos(x0[2]), math.sin(x0[2])
+    # Rz(yaw)^T = [[c, s, 0], [-s, c, 0], [0, 0, 1]].
+    wx, wy, wz = x0[6], x0[7], x0[8]
+    rw0, rw1, rw2 = c * wx + s * wy, -s * wx + c * wy, wz
+    for k in range(N):
+        k1 = (k + 1.0) * dt
+        x_free[k, 0] = x0[0] + k1 * rw0
+        x_free[k, 1] = x0[1] + k1 * rw1
+        x_free[k, 2] = x0[2] + k1 * rw2
+        x_free[k, 3] = x0[3] + k1 * x0[9]
+        x_free[k, 4] = x0[4] + k1 * x0[10]
+        x_free[k, 5] = x0[5] + k1 * x0[11] - (0.5 * k1 * k1) * gravity
+        for i in range(6, 11):
+            x_free[k, i] = x0[i]
+        x_free[k, 11] = x0[11] - k1 * gravity
+    # Per variable: bw = dt s I_w^-1 (r x e_axis), cw = Rz^T bw.
+    ds = dt * force_scale
+    for a in range(n):
+        r0, r1, r2 = lever[steps[a], feet[a], 0], lever[steps[a], feet[a], 1], lever[steps[a], feet[a], 2]
+        for ax in range(3):
+            # r x e_x = (0, r2, -r1); r x e_y = (-r2, 0, r0); r x e_z = (r1, -r0, 0).
+            if ax == 0:
+                h0, h1, h2 = 0.0, r2, -r1
+            elif ax == 1:
+                h0, h1, h2 = -r2, 0.0, r0
+            else:
+                h0, h1, h2 = r1, -r0, 0.0
+            col = 3 * a + ax
+            for i in range(3):
+                bw[col, i] = ds * (inv[i, 0] * h0 + inv[i, 1] * h1 + inv[i, 2] * h2)
+            cw[col, 0] = c * bw[col, 0] + s * bw[col, 1]
+            cw[col, 1] = -s * bw[col, 0] + c * bw[col, 1]
+            cw[col, 2] = bw[col, 2]
+    # H = 2 (G^T Q G + r s^2 I).
+    vv = v_per_force * v_per_force
+    for a in range(nv):
+        ja, axa = steps[a // 3], a % 3
+        for b in range(a, nv):
+            jb, axb = steps[b // 3], b % 3
+            th = q[0] * cw[a, 0] * cw[b, 0] + q[1] * cw[a, 1] * cw[b, 1] + q[2] * cw[a, 2] * cw[b, 2]
+            om = q[6] * bw[a, 0] * bw[b, 0] + q[7] * bw[a, 1] * bw[b, 1] + q[8] * bw[a, 2] * bw[b, 2]
+            if axa == axb:
+                th += vv * q[3 + axa]
+                om += vv * q[9 + axa]
+            h = 2.0 * (sp[ja, jb] * th + sv[ja, jb] * om)
+            if a == b:
+                h += 2.0 * r_weight * force_scale * force_scale
+            H[a, b] = h
+            H[b, a] = h
+    # f = 2 G^T Q (X_free - X_ref) - f_ref: per step j the lag-weighted sums of the weighted errors first.
+    e_pos = np.zeros((N, 6))      # Theta, p rows, with lag_pos
+    e_vel = np.zeros((N, 6))      # w, v rows, with lag_vel
+    for k in range(N):
+        for j in range(k + 1):
+            lp, lv = lag_pos[k, j], lag_vel[k, j]
+            for i in range(6):
+                e_pos[j, i] += lp * (q[i] * (x_free[k, i] - x_ref[k, i]))
+                e_vel[j, i] += lv * (q[6 + i] * (x_free[k, 6 + i] - x_ref[k, 6 + i]))
+    for a in range(nv):
+        j, ax = steps[a // 3], a % 3
+        g = (cw[a, 0] * e_pos[j, 0] + cw[a, 1] * e_pos[j, 1] + cw[a, 2] * e_pos[j, 2]
+             + v_per_force * e_pos[j, 3 + ax]
+             + bw[a, 0] * e_vel[j, 0] + bw[a, 1] * e_vel[j, 1] + bw[a, 2] * e_vel[j, 2]
+             + v_per_force * e_vel[j, 3 + ax])
+        f[a] = 2.0 * g - f_ref[a]
+        if not math.isfinite(f[a]):
+            return False
+    return True
+
+
+@njit(cache=True)
+def gait_qp_answer(x: np.ndarray, steps: np.ndarray, feet: np.ndarray, force_scale: float, v_per_force: float,
+                   lag_pos: np.ndarray, lag_vel: np.ndarray, bw: np.ndarray, cw: np.ndarray, mu: float,
+                   f_min: float, f_max: float, x_free: np.ndarray, forces: np.ndarray, states: np.ndarray) -> None:
+    """DAQP's answer ``x`` (3 n,) of :func:`gait_qp_data`'s QP unpacked: the forces (N, 4, 3), N, into ``forces``
+    (zeros first; then each stance foot's f_z into its bounds and f_x, f_y into the pyramid:
+    :meth:`jumpcli.control.gait.ConvexMPC.clip_to_constraints`' formula), the predicted states
+    ``X_free + G x`` (N, 12) into ``states``."""
+    N = x_free.shape[0]
+    n = steps.shape[0]
+    forces[:] = 0.0
+    for a in range(n):
+        fz = _min(_max(force_scale * x[3 * a + 2], f_min), f_max)
+        lim = mu * fz
+        forces[steps[a], feet[a], 0] = _min(_max(force_scale * x[3 * a], -lim), lim)
+        forces[steps[a], feet[a], 1] = _min(_max(force_scale * x[3 * a + 1], -lim), lim)
+        forces[steps[a], feet[a], 2] = fz
+    for k in range(N):
+        for i in range(12):
+            states[k, i] = x_free[k, i]
+        for a in range(3 * n):
+            j = steps[a // 3]
+            if j > k:
+                continue
+            lp, lv, xa, ax = lag_pos[k, j], lag_vel[k, j], x[a], a % 3
+            for i in range(3):
+                states[k, i] += lp * cw[a, i] * xa
+                states[k, 6 + i] += lv * bw[a, i] * xa
+            states[k, 3 + ax] += v_per_force * lp * xa
+            states[k, 9 + ax] += v_per_force * lv * xa
