@@ -809,12 +809,6 @@ def _frozen(a: np.ndarray) -> np.ndarray:
     return a
 
 
-def _smooth(s: float) -> tuple[float, float]:
-    """Cubic smoothstep b(s) = 3 s^2 - 2 s^3 on [0, 1] and its derivative."""
-    s = min(max(s, 0.0), 1.0)
-    return s * s * (3.0 - 2.0 * s), 6.0 * s * (1.0 - s)
-
-
 @dataclass(frozen=True, eq=False)
 class TickInfo:
     """What the controller did at its last tick (for logging and tests).
@@ -884,6 +878,11 @@ class LocomotionController:
         self._kd = np.tile(kd, N_FEET) if kd.shape == (3,) else kd
         self._kp_cart = np.asarray(gait.swing_kp_cartesian, dtype=float)
         self._kd_cart = np.asarray(gait.swing_kd_cartesian, dtype=float)
+        from jumpcli.control import kernels
+
+        self._kernels = kernels
+        self._compiled_legs = gait.torque_mapping == "jacobian-transpose" and gait.swing_control == "cartesian"
+        self._zero_feet = _frozen(np.zeros((N_FEET, 3)))
         self._swing_s, self._stance_s = gait.swing_s, gait.stance_s
         self._mpc_steps_s = np.arange(1, self.mpc.N + 1) * self.mpc.dt      # (N,) the QP's step ends after now
         # (12,) bool per stance pattern (4 flags): the joints of the feet in stance.
@@ -1053,31 +1052,15 @@ class LocomotionController:
             self._solve_mpc(t, theta, p, w_world, v, R, (vx_ref, vy_ref), feet_l, stance, touchdown)
         forces = self._forces if all(stance) else np.where(stance_arr[:, None], self._forces, 0.0)
 
-        # ---- swing targets: smoothstep in xy, up and down in z, world frame
-        targets = list(feet_l)
-        vel_des = [[0.0, 0.0, 0.0]] * N_FEET      # rows replaced, never changed in place
-        for k in range(N_FEET):
-            if stance[k]:
-                continue
-            x1, y1, z1 = touchdown[k]
-            if late[k]:
-                vz = -g.touchdown_probe_mps
-                targets[k] = [x1, y1, z1 + vz * (t - self._stance_start_t[k])]
-                vel_des[k] = [0.0, 0.0, vz]
-                continue
-            x0, y0, z0 = self._swing_start[k]
-            s = frac[k]
-            b, db = _smooth(s)
-            top = max(z0, z1) + g.swing_height_m
-            if s < 0.5:
-                bz, dbz = _smooth(2.0 * s)
-                z, vz = z0 + (top - z0) * bz, (top - z0) * dbz * 2.0 / swing_s
-            else:
-                bz, dbz = _smooth(2.0 * s - 1.0)
-                z, vz = top + (z1 - top) * bz, (z1 - top) * dbz * 2.0 / swing_s
-            targets[k] = [x0 + (x1 - x0) * b, y0 + (y1 - y0) * b, z]
-            vel_des[k] = [(x1 - x0) * db / swing_s, (y1 - y0) * db / swing_s, vz]
-        targets_arr = feet if all(stance) else np.array(targets)
+        # ---- swing targets: smoothstep in xy, up and down in z, world frame (kernels.gait_swing_targets;
+        # stance feet's rows: where they are, at rest)
+        if all(stance):
+            targets_arr, vel_des = feet, self._zero_feet
+        else:
+            targets_arr, vel_des = feet.copy(), np.zeros((N_FEET, 3))
+            self._kernels.gait_swing_targets(t, stance_arr, np.array(late), np.array(frac), touchdown_arr,
+                                             np.array(self._swing_start), np.array(self._stance_start_t), swing_s,
+                                             g.swing_height_m, g.touchdown_probe_mps, targets_arr, vel_des)
 
         tau = self._torques(ms, stance, stance_arr, forces, targets_arr, vel_des, w_world)
         n_sat = sim.clamp_torques(tau)[1]
@@ -1144,10 +1127,12 @@ class LocomotionController:
         self.last_solution = sol
 
     def _torques(self, ms: MeasuredState, stance: list[bool], stance_arr: np.ndarray, forces: np.ndarray,
-                 targets: np.ndarray, vel_des: list[list[float]], w_world: np.ndarray) -> np.ndarray:
+                 targets: np.ndarray, vel_des: np.ndarray, w_world: np.ndarray) -> np.ndarray:
         """(12,) torques, unclamped: stance legs push with ``-f``, swing legs follow their targets.
 
         ``stance`` (4 flags) and ``stance_arr`` (its (4,) array) say which feet are down; ``vel_des`` is (4, 3).
+        The default mapping and swing control ("jacobian-transpose", "cartesian") with a foot in swing is one
+        compiled call (:func:`jumpcli.control.kernels.gait_leg_torques`, the formulas below written out).
         Stance: ``bias - J^T f`` per leg, or whole-body inverse dynamics with the stance
         forces (its swing-leg rows, computed for zero joint acceleration, are replaced below).
         Swing, "cartesian": ``bias + J^T (Kp (p_des - p) + Kd (v_des - v))`` with the foot's
@@ -1165,6 +1150,13 @@ class LocomotionController:
             return bias - sim.foot_forces_joint_torques(forces)
         # (4, 3, 3): each foot's Jacobian with respect to its own leg's joints, world frame.
         legs = sim.leg_jacobians_world()
+        if self._compiled_legs:
+            tau = np.empty(N_JOINTS)
+            # The trunk's world linear velocity and position: views of MuJoCo's data (read, not kept).
+            self._kernels.gait_leg_torques(bias, legs, forces, stance_arr, ms.foot_pos_world_m, sim.data.qvel[0:3],
+                                           sim.data.xpos[sim.trunk_body_id], w_world, ms.joint_vel_radps, targets,
+                                           vel_des, self._kp_cart, self._kd_cart, tau)
+            return tau
         if g.torque_mapping == "inverse-dynamics":
             tau = sim.inverse_dynamics_torques(forces, stance_arr)
         else:
@@ -1178,11 +1170,11 @@ class LocomotionController:
         if g.swing_control == "cartesian":
             # J^T of a world-frame spring-damper on the foot (its world velocity includes the trunk's).
             v_feet = v_points + (legs @ ms.joint_vel_radps.reshape(N_FEET, 3, 1))[..., 0]
-            force = self._kp_cart * (targets - feet) + self._kd_cart * (np.array(vel_des) - v_feet)
+            force = self._kp_cart * (targets - feet) + self._kd_cart * (vel_des - v_feet)
             pd = bias + (legs_t @ force[..., None]).reshape(N_JOINTS)
         else:
             q_des, _ = sim.leg_inverse_kinematics(targets)
-            err = (np.array(vel_des) - v_points)[..., None]
+            err = (vel_des - v_points)[..., None]
             jjt = legs @ legs_t + _DLS_DAMPING * np.eye(3)
             qd_des = (legs_t @ np.linalg.solve(jjt, err)).reshape(N_JOINTS)
             pd = bias + self._kp * (q_des - ms.joint_pos_rad) + self._kd * (qd_des - ms.joint_vel_radps)

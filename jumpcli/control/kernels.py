@@ -24,8 +24,9 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["FLIGHT_NUMBERS", "LANDING_GAINS", "flight_landing_pose", "gait_qp_answer", "gait_qp_data", "landing_forces",
-           "level_error_rows", "nnls", "record_clamped", "vboc_clip", "vboc_qp_data"]
+__all__ = ["FLIGHT_NUMBERS", "LANDING_GAINS", "flight_landing_pose", "gait_leg_torques", "gait_qp_answer",
+           "gait_qp_data", "gait_swing_targets", "landing_forces", "level_error_rows", "nnls", "record_clamped",
+           "vboc_clip", "vboc_qp_data"]
 
 # Status codes the kernels answer.
 OK = 0
@@ -766,3 +767,80 @@ def gait_qp_answer(x: np.ndarray, steps: np.ndarray, feet: np.ndarray, force_sca
                 states[k, 6 + i] += lv * bw[a, i] * xa
             states[k, 3 + ax] += v_per_force * lp * xa
             states[k, 9 + ax] += v_per_force * lv * xa
+
+
+@njit(cache=True)
+def _smooth_into(s: float, out: np.ndarray) -> None:
+    """The cubic smoothstep ``b(s) = 3 s^2 - 2 s^3`` of ``s`` clamped to [0, 1] and its derivative, into ``out`` (2,)."""
+    s = _min(_max(s, 0.0), 1.0)
+    out[0] = s * s * (3.0 - 2.0 * s)
+    out[1] = 6.0 * s * (1.0 - s)
+
+
+@njit(cache=True)
+def gait_swing_targets(t: float, stance: np.ndarray, late: np.ndarray, frac: np.ndarray, touchdown: np.ndarray,
+                       swing_start: np.ndarray, stance_start_t: np.ndarray, swing_s: float, swing_height: float,
+                       probe_mps: float, targets: np.ndarray, vel_des: np.ndarray) -> None:
+    """The swing feet's targets (4, 3) and target velocities (4, 3), world, of
+    :meth:`jumpcli.control.gait.LocomotionController.command` (its formulas, in its order): a late foot reaches
+    down from its touchdown point at ``probe_mps``; a swinging one moves by a smoothstep in x, y from its liftoff
+    point ``swing_start`` to ``touchdown`` and up to ``swing_height`` above the higher of the two and down in z.
+    Stance feet's rows are left as they are (the caller's measured positions and zeros)."""
+    b = np.empty(2)
+    bz = np.empty(2)
+    for k in range(4):
+        if stance[k]:
+            continue
+        x1, y1, z1 = touchdown[k, 0], touchdown[k, 1], touchdown[k, 2]
+        if late[k]:
+            vz = -probe_mps
+            targets[k, 0], targets[k, 1], targets[k, 2] = x1, y1, z1 + vz * (t - stance_start_t[k])
+            vel_des[k, 0], vel_des[k, 1], vel_des[k, 2] = 0.0, 0.0, vz
+            continue
+        x0, y0, z0 = swing_start[k, 0], swing_start[k, 1], swing_start[k, 2]
+        s = frac[k]
+        _smooth_into(s, b)
+        top = _max(z0, z1) + swing_height
+        if s < 0.5:
+            _smooth_into(2.0 * s, bz)
+            z, vz = z0 + (top - z0) * bz[0], (top - z0) * bz[1] * 2.0 / swing_s
+        else:
+            _smooth_into(2.0 * s - 1.0, bz)
+            z, vz = top + (z1 - top) * bz[0], (z1 - top) * bz[1] * 2.0 / swing_s
+        targets[k, 0], targets[k, 1], targets[k, 2] = x0 + (x1 - x0) * b[0], y0 + (y1 - y0) * b[0], z
+        vel_des[k, 0] = (x1 - x0) * b[1] / swing_s
+        vel_des[k, 1] = (y1 - y0) * b[1] / swing_s
+        vel_des[k, 2] = vz
+
+
+@njit(cache=True)
+def gait_leg_torques(bias: np.ndarray, legs: np.ndarray, forces: np.ndarray, stance: np.ndarray, feet: np.ndarray,
+                     v_trunk: np.ndarray, trunk_pos: np.ndarray, w_world: np.ndarray, qd: np.ndarray,
+                     targets: np.ndarray, vel_des: np.ndarray, kp: np.ndarray, kd: np.ndarray,
+                     tau: np.ndarray) -> None:
+    """(12,) torques into ``tau`` of the gait's legs (:meth:`jumpcli.control.gait.LocomotionController._torques`,
+    "jacobian-transpose" and "cartesian"): a stance leg ``bias - J^T f``, a swing leg ``bias + J^T (kp (p_des - p)
+    + kd (v_des - v))`` with the foot's world velocity ``v_trunk + w x (p - trunk_pos) + J qd``. ``legs`` (4, 3, 3)
+    each foot's Jacobian on its own leg's joints, world; ``forces``, ``feet``, ``targets``, ``vel_des`` (4, 3);
+    ``stance`` (4,) bool; ``kp``, ``kd`` (3,) world x, y, z gains; ``qd`` (12,) joint rates."""
+    wx, wy, wz = w_world[0], w_world[1], w_world[2]
+    for k in range(4):
+        J = legs[k]
+        if stance[k]:
+            for j in range(3):
+                tau[3 * k + j] = bias[3 * k + j] - (J[0, j] * forces[k, 0] + J[1, j] * forces[k, 1]
+                                                    + J[2, j] * forces[k, 2])
+            continue
+        rx, ry, rz = feet[k, 0] - trunk_pos[0], feet[k, 1] - trunk_pos[1], feet[k, 2] - trunk_pos[2]
+        vp0 = v_trunk[0] + (wy * rz - wz * ry)
+        vp1 = v_trunk[1] + (wz * rx - wx * rz)
+        vp2 = v_trunk[2] + (wx * ry - wy * rx)
+        q0, q1, q2 = qd[3 * k], qd[3 * k + 1], qd[3 * k + 2]
+        v0 = vp0 + (J[0, 0] * q0 + J[0, 1] * q1 + J[0, 2] * q2)
+        v1 = vp1 + (J[1, 0] * q0 + J[1, 1] * q1 + J[1, 2] * q2)
+        v2 = vp2 + (J[2, 0] * q0 + J[2, 1] * q1 + J[2, 2] * q2)
+        f0 = kp[0] * (targets[k, 0] - feet[k, 0]) + kd[0] * (vel_des[k, 0] - v0)
+        f1 = kp[1] * (targets[k, 1] - feet[k, 1]) + kd[1] * (vel_des[k, 1] - v1)
+        f2 = kp[2] * (targets[k, 2] - feet[k, 2]) + kd[2] * (vel_des[k, 2] - v2)
+        for j in range(3):
+            tau[3 * k + j] = bias[3 * k + j] + (J[0, j] * f0 + J[1, j] * f1 + J[2, j] * f2)
