@@ -871,6 +871,7 @@ class LocomotionController:
                              eps=gait.osqp_eps, max_iter=gait.osqp_max_iter, solver=gait.mpc_solver)
         offsets = gait_offsets(gait.gait, robot)
         self._offsets_list = [float(o) for o in offsets]
+        self._offsets = np.array(self._offsets_list)
         # Neutral footholds: the stand pose's contact points relative to the COM, body xy.
         self._neutral_xy = [(float(x), float(y)) for x, y in np.asarray(robot.foot_pos_stand_body_m)[:, :2]]
         kp, kd = np.asarray(gait.swing_kp, dtype=float), np.asarray(gait.swing_kd, dtype=float)
@@ -884,7 +885,6 @@ class LocomotionController:
         self._compiled_legs = gait.torque_mapping == "jacobian-transpose" and gait.swing_control == "cartesian"
         self._zero_feet = _frozen(np.zeros((N_FEET, 3)))
         self._swing_s, self._stance_s = gait.swing_s, gait.stance_s
-        self._mpc_steps_s = np.arange(1, self.mpc.N + 1) * self.mpc.dt      # (N,) the QP's step ends after now
         # (12,) bool per stance pattern (4 flags): the joints of the feet in stance.
         self._stance_joints = {key: _frozen(np.repeat(np.array(key), 3)) for key in _stance_patterns()}
         self.last: TickInfo | None = None
@@ -951,15 +951,6 @@ class LocomotionController:
                 stance.append(False)
                 frac.append((local - duty) / (1.0 - duty))
         return stance, frac
-
-    def _scheduled_at(self, t_s: float) -> list[bool]:
-        """(4 flags) the clock's scheduled stance at ``t_s`` (all feet before the start), the phase not clamped
-        (:meth:`phase` clamps it below 1): what the QP's schedule reads at the middle of each of its steps."""
-        rel = (t_s - self._gait_start) / self.gait.period_s
-        if rel < 0.0:
-            return [True] * N_FEET
-        ph, duty = rel % 1.0, self.gait.duty
-        return [(ph - off) % 1.0 < duty for off in self._offsets_list]
 
     # ---- one tick
 
@@ -1049,7 +1040,7 @@ class LocomotionController:
         stance_arr = np.array(stance)
         solved = self._tick % g.mpc_every_ticks == 0 or stance != self._prev_stance or self.last is None
         if solved:
-            self._solve_mpc(t, theta, p, w_world, v, R, (vx_ref, vy_ref), feet_l, stance, touchdown)
+            self._solve_mpc(t, theta, p, w_world, v, R, (vx_ref, vy_ref), feet, stance_arr, touchdown_arr)
         forces = self._forces if all(stance) else np.where(stance_arr[:, None], self._forces, 0.0)
 
         # ---- swing targets: smoothstep in xy, up and down in z, world frame (kernels.gait_swing_targets;
@@ -1074,13 +1065,13 @@ class LocomotionController:
         return tau
 
     def _solve_mpc(self, t_s: float, theta: np.ndarray, p: np.ndarray, w_world: np.ndarray, v: np.ndarray,
-                   R: np.ndarray, v_ref: tuple[float, float], feet: list[list[float]], stance: list[bool],
-                   touchdown: list[tuple[float, float, float]]) -> None:
+                   R: np.ndarray, v_ref: tuple[float, float], feet: np.ndarray, stance: np.ndarray,
+                   touchdown: np.ndarray) -> None:
         """Set up the QP of this tick (reference, schedule, lever arms) and keep its first forces.
 
-        ``feet`` (4 rows of 3, world, m), ``stance`` (4 flags) and ``touchdown`` (4 rows of 3, world, m) are the
-        tick's, as plain floats: the schedule and lever arms are a few dozen numbers, cheaper one by one than
-        through numpy's per-call cost (the same arithmetic, in the same order).
+        ``feet`` (4, 3), world, m, ``stance`` (4,) bool and ``touchdown`` (4, 3), world, m, are the tick's; the
+        reference, schedule and lever arms are one compiled call (:func:`jumpcli.control.kernels.gait_mpc_setup`:
+        the same arithmetic, in the same order).
         """
         g, mpc = self.gait, self.mpc
         N, dt = mpc.N, mpc.dt
@@ -1089,38 +1080,17 @@ class LocomotionController:
         # Reference: level, initial heading (unwrapped near the yaw now), the integrated
         # position, commanded height above the ground the feet lifted from, commanded velocity.
         yaw_ref = theta[2] + (self._yaw_des - theta[2] + math.pi) % (2.0 * math.pi) - math.pi
-        steps = self._mpc_steps_s
         ground = min(f[2] for f in self._swing_start)
         z_ref = ground + g.body_height_m
-        x_ref = np.zeros((N, _NX))
-        x_ref[:, 2] = yaw_ref
-        x_ref[:, 3] = self._p_des_xy[0] + vx * steps
-        x_ref[:, 4] = self._p_des_xy[1] + vy * steps
-        x_ref[:, 5] = z_ref
-        x_ref[:, 9] = vx
-        x_ref[:, 10] = vy
-        # Schedule: the clock's at the middle of each step; the first step's the stance now.
-        sched = [stance] + [self._scheduled_at(t_s + (j + 0.5) * dt) for j in range(1, N)]
-        # Lever arms: a foot in stance now stays where it is until the schedule lifts it; its
-        # next stance (or a swinging foot's) is at the planned touchdown, any later one a
-        # stride further. Measured from the COM the reference predicts at each step's middle.
-        stride_x, stride_y = vx * g.period_s, vy * g.period_s
-        px, py = float(p[0]), float(p[1])
-        cx = [px + vx * (j + 0.5) * dt for j in range(N)]
-        cy = [py + vy * (j + 0.5) * dt for j in range(N)]
-        lever = [0.0] * (N * N_FEET * 3)              # (N, 4, 3), flat
-        for k in range(N_FEET):
-            pos = feet[k] if stance[k] else touchdown[k]
-            lifted = not stance[k]
-            for j in range(N):
-                if j > 0 and sched[j - 1][k] and not sched[j][k]:      # a liftoff within the horizon
-                    if lifted:
-                        pos = (pos[0] + stride_x, pos[1] + stride_y, pos[2])
-                    else:
-                        lifted, pos = True, touchdown[k]
-                i = 3 * (j * N_FEET + k)
-                lever[i], lever[i + 1], lever[i + 2] = pos[0] - cx[j], pos[1] - cy[j], pos[2] - z_ref
-        sol = mpc.solve(x0, R, x_ref, np.array(lever).reshape(N, N_FEET, 3), np.array(sched))
+        # Schedule: the clock's at the middle of each step (the phase not clamped, as :meth:`phase` does
+        # below 1); the first step's the stance now. Lever arms: a foot in stance now stays where it is until
+        # the schedule lifts it; its next stance (or a swinging foot's) is at the planned touchdown, any later
+        # one a stride further. Measured from the COM the reference predicts at each step's middle.
+        x_ref, sched, lever = np.empty((N, _NX)), np.empty((N, N_FEET), dtype=bool), np.empty((N, N_FEET, 3))
+        self._kernels.gait_mpc_setup(t_s, self._gait_start, g.period_s, g.duty, self._offsets, dt, stance,
+                                     feet, touchdown, p, vx, vy, self._p_des_xy[0], self._p_des_xy[1],
+                                     float(yaw_ref), z_ref, x_ref, sched, lever)
+        sol = mpc.solve(x0, R, x_ref, lever, sched)
         self._forces = sol.forces_world_n[0]
         self._mpc_ok = sol.ok
         self._mpc_iters = sol.iterations

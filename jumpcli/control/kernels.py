@@ -24,9 +24,9 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["FLIGHT_NUMBERS", "LANDING_GAINS", "flight_landing_pose", "gait_leg_torques", "gait_qp_answer",
-           "gait_qp_data", "gait_swing_targets", "landing_forces", "level_error_rows", "nnls", "record_clamped",
-           "vboc_clip", "vboc_qp_data"]
+__all__ = ["FLIGHT_NUMBERS", "LANDING_GAINS", "flight_landing_pose", "gait_leg_torques", "gait_mpc_setup",
+           "gait_qp_answer", "gait_qp_data", "gait_swing_targets", "landing_forces", "level_error_rows", "nnls",
+           "record_clamped", "vboc_clip", "vboc_qp_data"]
 
 # Status codes the kernels answer.
 OK = 0
@@ -844,3 +844,55 @@ def gait_leg_torques(bias: np.ndarray, legs: np.ndarray, forces: np.ndarray, sta
         f2 = kp[2] * (targets[k, 2] - feet[k, 2]) + kd[2] * (vel_des[k, 2] - v2)
         for j in range(3):
             tau[3 * k + j] = bias[3 * k + j] + (J[0, j] * f0 + J[1, j] * f1 + J[2, j] * f2)
+
+
+@njit(cache=True)
+def gait_mpc_setup(t: float, gait_start: float, period: float, duty: float, offsets: np.ndarray, dt: float,
+                   stance: np.ndarray, feet: np.ndarray, touchdown: np.ndarray, p: np.ndarray, vx: float, vy: float,
+                   px_des: float, py_des: float, yaw_ref: float, z_ref: float, x_ref: np.ndarray, sched: np.ndarray,
+                   lever: np.ndarray) -> None:
+    """The gait's QP of this tick (:meth:`jumpcli.control.gait.LocomotionController._solve_mpc`, its arithmetic in
+    its order): the reference ``x_ref`` (N, 12; level, heading ``yaw_ref``, the integrated position from
+    ``(px_des, py_des)`` at ``(vx, vy)``, height ``z_ref``), the schedule ``sched`` (N, 4; the stance now, then
+    the clock's at each step's middle) and the lever arms ``lever`` (N, 4, 3) from the COM the reference
+    predicts at each step's middle to the feet (a stance foot where it is until the schedule lifts it, its next
+    stance at ``touchdown``, any later one a stride ``(vx, vy) period`` further)."""
+    N = x_ref.shape[0]
+    for j in range(N):
+        step = (j + 1) * dt
+        for i in range(12):
+            x_ref[j, i] = 0.0
+        x_ref[j, 2] = yaw_ref
+        x_ref[j, 3] = px_des + vx * step
+        x_ref[j, 4] = py_des + vy * step
+        x_ref[j, 5] = z_ref
+        x_ref[j, 9] = vx
+        x_ref[j, 10] = vy
+    for k in range(4):
+        sched[0, k] = stance[k]
+    for j in range(1, N):
+        rel = (t + (j + 0.5) * dt - gait_start) / period
+        if rel < 0.0:
+            for k in range(4):
+                sched[j, k] = True
+        else:
+            ph = rel % 1.0
+            for k in range(4):
+                sched[j, k] = (ph - offsets[k]) % 1.0 < duty
+    stride_x, stride_y = vx * period, vy * period
+    for k in range(4):
+        if stance[k]:
+            q0, q1, q2 = feet[k, 0], feet[k, 1], feet[k, 2]
+        else:
+            q0, q1, q2 = touchdown[k, 0], touchdown[k, 1], touchdown[k, 2]
+        lifted = not stance[k]
+        for j in range(N):
+            if j > 0 and sched[j - 1, k] and not sched[j, k]:      # a liftoff within the horizon
+                if lifted:
+                    q0, q1 = q0 + stride_x, q1 + stride_y
+                else:
+                    lifted = True
+                    q0, q1, q2 = touchdown[k, 0], touchdown[k, 1], touchdown[k, 2]
+            lever[j, k, 0] = q0 - (p[0] + vx * (j + 0.5) * dt)
+            lever[j, k, 1] = q1 - (p[1] + vy * (j + 0.5) * dt)
+            lever[j, k, 2] = q2 - z_ref
