@@ -1049,12 +1049,14 @@ class LocomotionController:
             targets_arr, vel_des = feet, self._zero_feet
         else:
             targets_arr, vel_des = feet.copy(), np.zeros((N_FEET, 3))
-            self._kernels.gait_swing_targets(t, stance_arr, np.array(late), np.array(frac), touchdown_arr,
+            self._kernels.gait_swing_targets(t, stance_arr, np.array(late), ph.foot_phase, touchdown_arr,
                                              np.array(self._swing_start), np.array(self._stance_start_t), swing_s,
                                              g.swing_height_m, g.touchdown_probe_mps, targets_arr, vel_des)
 
         tau = self._torques(ms, stance, stance_arr, forces, targets_arr, vel_des, w_world)
-        n_sat = sim.clamp_torques(tau)[1]
+        n_sat = self._kernels.saturated_joints(tau, sim.torque_limit_nm)     # clamp_torques' count, not its copy
+        if n_sat < 0:
+            sim.clamp_torques(tau)       # raises SimulationError: a non-finite torque
         self._prev_sched = sched
         self._prev_stance = stance
         self._tick += 1

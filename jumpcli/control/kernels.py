@@ -26,7 +26,7 @@ from numba import njit
 
 __all__ = ["FLIGHT_NUMBERS", "LANDING_GAINS", "flight_landing_pose", "gait_leg_torques", "gait_mpc_setup",
            "gait_qp_answer", "gait_qp_data", "gait_swing_targets", "landing_forces", "level_error_rows", "nnls",
-           "record_clamped", "vboc_clip", "vboc_qp_data"]
+           "record_clamped", "saturated_joints", "vboc_clip", "vboc_qp_data"]
 
 # Status codes the kernels answer.
 OK = 0
@@ -896,3 +896,17 @@ def gait_mpc_setup(t: float, gait_start: float, period: float, duty: float, offs
             lever[j, k, 0] = q0 - (p[0] + vx * (j + 0.5) * dt)
             lever[j, k, 1] = q1 - (p[1] + vy * (j + 0.5) * dt)
             lever[j, k, 2] = q2 - z_ref
+
+
+@njit(cache=True)
+def saturated_joints(tau: np.ndarray, limit: np.ndarray) -> int:
+    """How many of the torques ``tau`` (12,) :meth:`jumpcli.sim.simulation.Simulation.clamp_torques` clips to
+    ``[-limit, limit]`` (its formula), or -1 if one is not finite (the caller lets ``clamp_torques`` raise)."""
+    n = 0
+    for j in range(tau.shape[0]):
+        t = tau[j]
+        if not math.isfinite(t):
+            return -1
+        if _min(_max(t, -limit[j]), limit[j]) != t:
+            n += 1
+    return n
