@@ -883,8 +883,8 @@ class LocomotionController:
 
         self._kernels = kernels
         self._compiled_legs = gait.torque_mapping == "jacobian-transpose" and gait.swing_control == "cartesian"
-        self._zero_feet = _frozen(np.zeros((N_FEET, 3)))
-        self._swing_s, self._stance_s = gait.swing_s, gait.stance_s
+        # kernels.gait_feet's constants, by name (GaitParams' fields and properties).
+        self._feet_numbers = np.array([getattr(gait, name) for name in kernels.FEET_NUMBERS], dtype=float)
         # (12,) bool per stance pattern (4 flags): the joints of the feet in stance.
         self._stance_joints = {key: _frozen(np.repeat(np.array(key), 3)) for key in _stance_patterns()}
         self.last: TickInfo | None = None
@@ -901,15 +901,17 @@ class LocomotionController:
             raise InputError(f"gait_start_s: expected a finite number of s, got {gait_start_s!r}")
         self._gait_start = float(gait_start_s)
         self._tick = 0
-        self._latched = [False] * N_FEET              # stance confirmed for the current stance
-        self._prev_sched = [True] * N_FEET
+        # Carried between ticks (kernels.gait_feet updates the first three in place).
+        self._latched = np.zeros(N_FEET, dtype=bool)             # stance confirmed for the current stance
+        self._stance_start_t = np.full(N_FEET, -math.inf)        # when each foot's scheduled stance began, s
+        self._swing_start = np.zeros((N_FEET, 3))                 # liftoff contact points, world, m
+        self._prev_sched = _frozen(np.ones(N_FEET, dtype=bool))
         self._prev_stance = [True] * N_FEET
-        self._stance_start_t = [-math.inf] * N_FEET   # when each foot's scheduled stance began, s
-        self._swing_start: list[list[float]] = []     # (4, 3) liftoff contact points, world, m
+        self._prev_stance_arr = self._prev_sched
         self._p_des_xy: list[float] = []
         self._yaw_des: float | None = None
         self._heading = (1.0, 0.0)
-        self._neutral_world: list[tuple[float, float]] = []
+        self._neutral_world = np.zeros((N_FEET, 2))
         self._forces = np.zeros((N_FEET, 3))
         self._mpc_ok = True
         self._mpc_iters = 0
@@ -919,24 +921,23 @@ class LocomotionController:
 
     def phase(self, t_s: float) -> GaitPhase:
         """The gait clock at ``t_s`` (see :class:`GaitPhase`)."""
-        return self._clock(float(t_s))[0]
+        return self._clock(float(t_s))
 
-    def _clock(self, t: float) -> tuple[GaitPhase, list[bool], list[float]]:
-        """:meth:`phase` at ``t``, with its scheduled stance and foot phases also as plain lists (what a tick reads)."""
+    def _clock(self, t: float) -> GaitPhase:
+        """:meth:`phase` at ``t`` (a float)."""
         g = self.gait
         rel = (t - self._gait_start) / g.period_s
         if rel < 0.0:
-            return (GaitPhase(t_s=t, walking=False, cycle_index=-1, cycle_phase=0.0,
-                              scheduled_stance=_frozen(np.ones(N_FEET, dtype=bool)),
-                              foot_phase=_frozen(np.zeros(N_FEET)), time_to_next_cycle_s=-rel * g.period_s),
-                    [True] * N_FEET, [0.0] * N_FEET)
+            return GaitPhase(t_s=t, walking=False, cycle_index=-1, cycle_phase=0.0,
+                             scheduled_stance=_frozen(np.ones(N_FEET, dtype=bool)),
+                             foot_phase=_frozen(np.zeros(N_FEET)), time_to_next_cycle_s=-rel * g.period_s)
         # A hair of slack so that t = start + k T lands in cycle k despite rounding.
         index = int(math.floor(rel + 1e-9))
         ph = min(max(rel - index, 0.0), 1.0 - 1e-12)
         stance, frac = self._foot_schedule(ph)
-        return (GaitPhase(t_s=t, walking=True, cycle_index=index, cycle_phase=ph,
-                          scheduled_stance=_frozen(np.array(stance)), foot_phase=_frozen(np.array(frac)),
-                          time_to_next_cycle_s=(1.0 - ph) * g.period_s), stance, frac)
+        return GaitPhase(t_s=t, walking=True, cycle_index=index, cycle_phase=ph,
+                         scheduled_stance=_frozen(np.array(stance)), foot_phase=_frozen(np.array(frac)),
+                         time_to_next_cycle_s=(1.0 - ph) * g.period_s)
 
     def _foot_schedule(self, cycle_phase: float) -> tuple[list[bool], list[float]]:
         """Per foot: scheduled stance, and the fraction done of its current stance or swing (plain floats)."""
@@ -970,13 +971,12 @@ class LocomotionController:
         v_cmd = _check_speed(v_cmd_mps, self.top_speed_mps, "v_cmd_mps")
         g, sim = self.gait, self.sim
         t = float(t_s)
-        ph, sched, frac = self._clock(t)
+        ph = self._clock(t)
         R = ms.R_world_body
         p = ms.com_pos_world_m
         v = ms.com_vel_world_mps
         w_world = R @ ms.omega_body_radps
         feet = ms.foot_pos_world_m
-        feet_l = feet.tolist()        # rows are only ever replaced, never changed in place: shared below
         px, py, _ = p.tolist()
         vx, vy, _ = v.tolist()
         theta = euler_zyx(R)
@@ -984,10 +984,10 @@ class LocomotionController:
             # First tick: the heading and the position now are the reference's origin.
             self._yaw_des = float(theta[2])
             self._p_des_xy = [px, py]
-            self._swing_start = list(feet_l)
+            self._swing_start[:] = feet
             self._heading = (math.cos(self._yaw_des), math.sin(self._yaw_des))
             c, s = self._heading
-            self._neutral_world = [(c * x - s * y, s * x + c * y) for x, y in self._neutral_xy]
+            self._neutral_world = np.array([(c * x - s * y, s * x + c * y) for x, y in self._neutral_xy])
         vx_ref, vy_ref = v_cmd * self._heading[0], v_cmd * self._heading[1]    # world, m/s
         # Reference position: the integrated command, kept within position_error_max_m of the
         # measured one (so a robot held back catches up, but never by a large jump).
@@ -995,70 +995,31 @@ class LocomotionController:
         self._p_des_xy = [px + min(max(self._p_des_xy[0] + vx_ref * CTRL_DT_S - px, -e_max), e_max),
                           py + min(max(self._p_des_xy[1] + vy_ref * CTRL_DT_S - py, -e_max), e_max)]
 
-        # ---- stance or swing per foot: the clock, corrected by the measured contact
-        contact = ms.foot_contact.tolist()
-        walking = ph.walking
-        stance = [False] * N_FEET
-        late = [False] * N_FEET
-        for k in range(N_FEET):
-            if sched[k] and not self._prev_sched[k]:
-                self._stance_start_t[k] = t
-            elif not sched[k] and self._prev_sched[k]:
-                self._latched[k] = False
-            if sched[k]:
-                if (self._latched[k] or contact[k] or not walking
-                        or t - self._stance_start_t[k] >= g.late_touchdown_s):
-                    self._latched[k] = True
-                    stance[k] = True
-                else:
-                    late[k] = True           # scheduled down but not down yet: keep reaching
-            elif frac[k] >= g.early_touchdown_fraction and (contact[k] or self._latched[k]):
-                self._latched[k] = True      # down before its time: stance for the rest of the swing
-                stance[k] = True
-            if self._prev_stance[k] and not stance[k]:
-                self._swing_start[k] = feet_l[k]
-
-        # ---- touchdown point of every foot's current or next swing (Raibert with velocity feedback)
-        swing_s, stance_s = self._swing_s, self._stance_s
-        lim = g.raibert_max_m
-        rx = min(max(0.5 * stance_s * vx + g.raibert_gain_s * (vx - vx_ref), -lim), lim)
-        ry = min(max(0.5 * stance_s * vy + g.raibert_gain_s * (vy - vy_ref), -lim), lim)
-        touchdown = []
-        for k in range(N_FEET):
-            if late[k]:
-                t_rem = 0.0
-            elif sched[k]:
-                t_rem = (1.0 - frac[k]) * stance_s + swing_s
-            else:
-                t_rem = (1.0 - frac[k]) * swing_s
-            nx, ny = self._neutral_world[k]
-            # Flat ground: touch down at the height the foot lifted off from.
-            touchdown.append((px + nx + vx_ref * t_rem + rx, py + ny + vy_ref * t_rem + ry, self._swing_start[k][2]))
-        touchdown_arr = np.array(touchdown)
+        # ---- the feet, one compiled call (kernels.gait_feet): stance or swing per foot (the clock, corrected
+        # by the measured contact), the touchdown point of every foot's current or next swing (Raibert with
+        # velocity feedback), the swing targets (smoothstep in xy, up and down in z, world frame)
+        stance_arr, late = np.empty(N_FEET, dtype=bool), np.empty(N_FEET, dtype=bool)
+        touchdown_arr, targets_arr, vel_des = np.empty((N_FEET, 3)), np.empty((N_FEET, 3)), np.empty((N_FEET, 3))
+        self._kernels.gait_feet(np.array([t, px, py, vx, vy, vx_ref, vy_ref]), self._feet_numbers, ph.walking,
+                                ph.scheduled_stance, self._prev_sched, ph.foot_phase, ms.foot_contact,
+                                self._prev_stance_arr, feet, self._neutral_world, self._latched,
+                                self._stance_start_t, self._swing_start, stance_arr, late, touchdown_arr,
+                                targets_arr, vel_des)
+        stance = stance_arr.tolist()
 
         # ---- the QP: every mpc_every_ticks ticks, and at once when a foot's stance state changes
-        stance_arr = np.array(stance)
         solved = self._tick % g.mpc_every_ticks == 0 or stance != self._prev_stance or self.last is None
         if solved:
             self._solve_mpc(t, theta, p, w_world, v, R, (vx_ref, vy_ref), feet, stance_arr, touchdown_arr)
         forces = self._forces if all(stance) else np.where(stance_arr[:, None], self._forces, 0.0)
 
-        # ---- swing targets: smoothstep in xy, up and down in z, world frame (kernels.gait_swing_targets;
-        # stance feet's rows: where they are, at rest)
-        if all(stance):
-            targets_arr, vel_des = feet, self._zero_feet
-        else:
-            targets_arr, vel_des = feet.copy(), np.zeros((N_FEET, 3))
-            self._kernels.gait_swing_targets(t, stance_arr, np.array(late), ph.foot_phase, touchdown_arr,
-                                             np.array(self._swing_start), np.array(self._stance_start_t), swing_s,
-                                             g.swing_height_m, g.touchdown_probe_mps, targets_arr, vel_des)
-
         tau = self._torques(ms, stance, stance_arr, forces, targets_arr, vel_des, w_world)
         n_sat = self._kernels.saturated_joints(tau, sim.torque_limit_nm)     # clamp_torques' count, not its copy
         if n_sat < 0:
             sim.clamp_torques(tau)       # raises SimulationError: a non-finite torque
-        self._prev_sched = sched
+        self._prev_sched = ph.scheduled_stance
         self._prev_stance = stance
+        self._prev_stance_arr = stance_arr
         self._tick += 1
         self.last = TickInfo(phase=ph, stance=_frozen(stance_arr), forces_world_n=_frozen(forces),
                              foot_targets_world_m=_frozen(targets_arr), touchdown_world_m=_frozen(touchdown_arr),
@@ -1082,7 +1043,7 @@ class LocomotionController:
         # Reference: level, initial heading (unwrapped near the yaw now), the integrated
         # position, commanded height above the ground the feet lifted from, commanded velocity.
         yaw_ref = theta[2] + (self._yaw_des - theta[2] + math.pi) % (2.0 * math.pi) - math.pi
-        ground = min(f[2] for f in self._swing_start)
+        ground = float(self._swing_start[:, 2].min())
         z_ref = ground + g.body_height_m
         # Schedule: the clock's at the middle of each step (the phase not clamped, as :meth:`phase` does
         # below 1); the first step's the stance now. Lever arms: a foot in stance now stays where it is until

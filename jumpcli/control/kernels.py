@@ -24,9 +24,9 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["FLIGHT_NUMBERS", "LANDING_GAINS", "flight_landing_pose", "gait_leg_torques", "gait_mpc_setup",
-           "gait_qp_answer", "gait_qp_data", "gait_swing_targets", "landing_forces", "level_error_rows", "nnls",
-           "record_clamped", "saturated_joints", "vboc_clip", "vboc_qp_data"]
+__all__ = ["FEET_NUMBERS", "FEET_TICK", "FLIGHT_NUMBERS", "LANDING_GAINS", "flight_landing_pose", "gait_feet",
+           "gait_leg_torques", "gait_mpc_setup", "gait_qp_answer", "gait_qp_data", "landing_forces", "level_error_rows",
+           "nnls", "record_clamped", "saturated_joints", "vboc_clip", "vboc_qp_data"]
 
 # Status codes the kernels answer.
 OK = 0
@@ -777,30 +777,87 @@ def _smooth_into(s: float, out: np.ndarray) -> None:
     out[1] = 6.0 * s * (1.0 - s)
 
 
+# gait_feet's constants (FEET_NUMBERS, one array per controller) and per-tick numbers (FEET_TICK).
+FEET_NUMBERS: tuple[str, ...] = ("late_touchdown_s", "early_touchdown_fraction", "stance_s", "swing_s",
+                                 "raibert_gain_s", "raibert_max_m", "swing_height_m", "touchdown_probe_mps")
+FEET_TICK: tuple[str, ...] = ("t", "px", "py", "vx", "vy", "vx_ref", "vy_ref")
+
+
 @njit(cache=True)
-def gait_swing_targets(t: float, stance: np.ndarray, late: np.ndarray, frac: np.ndarray, touchdown: np.ndarray,
-                       swing_start: np.ndarray, stance_start_t: np.ndarray, swing_s: float, swing_height: float,
-                       probe_mps: float, targets: np.ndarray, vel_des: np.ndarray) -> None:
-    """The swing feet's targets (4, 3) and target velocities (4, 3), world, of
-    :meth:`jumpcli.control.gait.LocomotionController.command` (its formulas, in its order): a late foot reaches
-    down from its touchdown point at ``probe_mps``; a swinging one moves by a smoothstep in x, y from its liftoff
-    point ``swing_start`` to ``touchdown`` and up to ``swing_height`` above the higher of the two and down in z.
-    Stance feet's rows are left as they are (the caller's measured positions and zeros)."""
+def gait_feet(tick: np.ndarray, numbers: np.ndarray, walking: bool, sched: np.ndarray, prev_sched: np.ndarray,
+              frac: np.ndarray, contact: np.ndarray, prev_stance: np.ndarray, feet: np.ndarray, neutral: np.ndarray,
+              latched: np.ndarray, stance_start_t: np.ndarray, swing_start: np.ndarray, stance: np.ndarray,
+              late: np.ndarray, touchdown: np.ndarray, targets: np.ndarray, vel_des: np.ndarray) -> None:
+    """The feet's part of a gait tick (:meth:`jumpcli.control.gait.LocomotionController.command`, its rules and
+    arithmetic in its order).
+
+    ``tick`` (7,): :data:`FEET_TICK` (time, s; COM x, y, m; velocity x, y and the commanded one, m/s, world);
+    ``numbers`` (8,): :data:`FEET_NUMBERS`. Per foot (4,): the clock's ``sched`` (bool) and ``frac`` (fraction of
+    the stance or swing done) now, ``prev_sched`` and ``prev_stance`` (bool) of the last tick, the measured
+    ``contact`` (bool); ``feet`` (4, 3) the contact points, ``neutral`` (4, 2) the neutral footholds' world
+    offsets from the COM, m. Carried between ticks, updated here: ``latched`` (4,) bool, ``stance_start_t``
+    (4,) s, ``swing_start`` (4, 3) m (each foot's last liftoff point). Out: ``stance``, ``late`` (4,) bool (a
+    scheduled foot not down yet), ``touchdown`` (4, 3) the Raibert touchdown point of each foot's current or next
+    swing (at its liftoff height), ``targets`` and ``vel_des`` (4, 3) the feet's targets and their velocities
+    (a stance foot: where it is, at rest; a late one reaching down at the probe speed; a swinging one a smoothstep
+    in x, y from its liftoff point to its touchdown point and up to the swing height above the higher of the two
+    and down in z).
+    """
+    t, px, py, vx, vy, vx_ref, vy_ref = tick[0], tick[1], tick[2], tick[3], tick[4], tick[5], tick[6]
+    late_s, early, stance_s, swing_s = numbers[0], numbers[1], numbers[2], numbers[3]
+    gain, lim, height, probe = numbers[4], numbers[5], numbers[6], numbers[7]
+    # Stance or swing per foot: the clock, corrected by the measured contact.
+    for k in range(4):
+        if sched[k] and not prev_sched[k]:
+            stance_start_t[k] = t
+        elif not sched[k] and prev_sched[k]:
+            latched[k] = False
+        stance[k] = False
+        late[k] = False
+        if sched[k]:
+            if latched[k] or contact[k] or not walking or t - stance_start_t[k] >= late_s:
+                latched[k] = True
+                stance[k] = True
+            else:
+                late[k] = True
+        elif frac[k] >= early and (contact[k] or latched[k]):
+            latched[k] = True
+            stance[k] = True
+        if prev_stance[k] and not stance[k]:
+            for i in range(3):
+                swing_start[k, i] = feet[k, i]
+    # Touchdown points (Raibert with velocity feedback), flat ground: at the height the foot lifted off from.
+    rx = _min(_max(0.5 * stance_s * vx + gain * (vx - vx_ref), -lim), lim)
+    ry = _min(_max(0.5 * stance_s * vy + gain * (vy - vy_ref), -lim), lim)
+    for k in range(4):
+        if late[k]:
+            t_rem = 0.0
+        elif sched[k]:
+            t_rem = (1.0 - frac[k]) * stance_s + swing_s
+        else:
+            t_rem = (1.0 - frac[k]) * swing_s
+        touchdown[k, 0] = px + neutral[k, 0] + vx_ref * t_rem + rx
+        touchdown[k, 1] = py + neutral[k, 1] + vy_ref * t_rem + ry
+        touchdown[k, 2] = swing_start[k, 2]
+    # Targets.
     b = np.empty(2)
     bz = np.empty(2)
     for k in range(4):
+        for i in range(3):
+            targets[k, i] = feet[k, i]
+            vel_des[k, i] = 0.0
         if stance[k]:
             continue
         x1, y1, z1 = touchdown[k, 0], touchdown[k, 1], touchdown[k, 2]
         if late[k]:
-            vz = -probe_mps
+            vz = -probe
             targets[k, 0], targets[k, 1], targets[k, 2] = x1, y1, z1 + vz * (t - stance_start_t[k])
-            vel_des[k, 0], vel_des[k, 1], vel_des[k, 2] = 0.0, 0.0, vz
+            vel_des[k, 2] = vz
             continue
         x0, y0, z0 = swing_start[k, 0], swing_start[k, 1], swing_start[k, 2]
         s = frac[k]
         _smooth_into(s, b)
-        top = _max(z0, z1) + swing_height
+        top = _max(z0, z1) + height
         if s < 0.5:
             _smooth_into(2.0 * s, bz)
             z, vz = z0 + (top - z0) * bz[0], (top - z0) * bz[1] * 2.0 / swing_s
