@@ -463,3 +463,29 @@ def test_runs_are_repeatable(robot: RobotParams) -> None:
     b = run_gait(Simulation(), "bound", 0.5, 0.8, robot=robot)
     assert a.status == b.status == "ok"
     assert np.array_equal(a.com_pos_m, b.com_pos_m) and np.array_equal(a.stance, b.stance)
+
+
+def test_compiled_leg_torques_equal_the_numpy_formula(robot: RobotParams) -> None:
+    """The default mapping's compiled torques (kernels.gait_leg_torques: stance ``bias - J^T f``, swing ``J^T``
+    of the world spring-damper) equal the numpy formulas of the other path to rounding, on trot ticks with
+    feet in swing and moving."""
+    sim = Simulation()
+    ctl = LocomotionController(robot, GaitParams(gait="trot"), sim)
+    ctl.reset(gait_start_s=0.0)
+    sim.reset_to_stand()
+    checked = 0
+    for i in range(120):
+        ms = sim.state()
+        tau = ctl.command(i * CTRL_DT_S, ms, 0.5)
+        info = ctl.last
+        if not info.stance.all():
+            args = (ms, info.stance.tolist(), info.stance, info.forces_world_n, info.foot_targets_world_m,
+                    np.where(info.stance[:, None], 0.0, np.ones((N_FEET, 3))), ms.R_world_body @ ms.omega_body_radps)
+            compiled = ctl._torques(*args)
+            ctl._compiled_legs = False
+            reference = ctl._torques(*args)
+            ctl._compiled_legs = True
+            assert np.allclose(compiled, reference, rtol=1e-12, atol=1e-9), np.abs(compiled - reference).max()
+            checked += 1
+        sim.step(tau)
+    assert checked > 50
