@@ -740,7 +740,7 @@ class ConvexMPC:
     def _solve_condensed(self, x0: np.ndarray, R: np.ndarray, x_ref: np.ndarray, lever: np.ndarray,
                          stance: np.ndarray, t0: float) -> MPCSolution:
         """:meth:`solve` by the condensed QP and DAQP (see the class docstring): its data and the answer's
-        unpacking are compiled (:func:`jumpcli.control.kernels.gait_qp_data`, :func:`~jumpcli.control.kernels.gait_qp_answer`)."""
+        unpacking compiled (:func:`jumpcli.control.kernels.gait_qp_data`, ``gait_qp_answer``)."""
         N, s = self.N, self.force_scale_n
         steps, feet, n, u_ref, f_ref, (H, f, bw, cw) = self._pattern(stance)
         kn = self._kernels

@@ -626,18 +626,19 @@ def record_clamped(tau: np.ndarray, limit: np.ndarray, push: np.ndarray, i: int,
 @njit(cache=True)
 def gait_qp_data(x0: np.ndarray, R: np.ndarray, inertia_body: np.ndarray, x_ref: np.ndarray, lever: np.ndarray,
                  steps: np.ndarray, feet: np.ndarray, dt: float, gravity: float, force_scale: float,
-                 v_per_force: float, q: np.ndarray, r_weight: float, sp: np.ndarray, sv: np.ndarray, lag_pos: np.ndarray,
-                 lag_vel: np.ndarray, f_ref: np.ndarray, x_free: np.ndarray, bw: np.ndarray, cw: np.ndarray,
-                 H: np.ndarray, f: np.ndarray) -> bool:
+                 v_per_force: float, q: np.ndarray, r_weight: float, sp: np.ndarray, sv: np.ndarray,
+                 lag_pos: np.ndarray, lag_vel: np.ndarray, f_ref: np.ndarray, x_free: np.ndarray, bw: np.ndarray,
+                 cw: np.ndarray, H: np.ndarray, f: np.ndarray) -> bool:
     """The condensed QP ``min 1/2 U^T H U + f^T U`` of :class:`jumpcli.control.gait.ConvexMPC` (its docstring's
     notation) for ``n = len(steps)`` stance foot-steps, into ``H`` (3 n, 3 n) and ``f`` (3 n,); the forces-off
     response into ``x_free`` (N, 12); per variable the change of ``w`` it makes over its step into ``bw`` (3 n, 3)
     and ``Rz(yaw)^T`` of it into ``cw`` (3 n, 3), for :func:`gait_qp_answer`.
 
     Inputs: ``x0`` (12,) the state, ``R`` (3, 3) the attitude, ``inertia_body`` (3, 3), ``x_ref`` (N, 12),
-    ``lever`` (N, 4, 3) m; ``gravity`` m/s^2 (down); ``steps``, ``feet`` (n,) each variable triple's step and foot; ``q`` (12,) the state
-    weights; ``sp``, ``sv`` (N, N) the Gram tables of the lags (``sum_k lag[k, i] lag[k, j]``) and ``lag_pos``,
-    ``lag_vel`` (N, N) themselves; ``f_ref`` (3 n,) the regulariser's part of f. G is never formed: a variable's
+    ``lever`` (N, 4, 3) m; ``gravity`` m/s^2 (down); ``steps``, ``feet`` (n,) each variable triple's step and
+    foot; ``q`` (12,) the state weights; ``sp``, ``sv`` (N, N) the Gram tables of the lags
+    (``sum_k lag[k, i] lag[k, j]``) and ``lag_pos``, ``lag_vel`` (N, N) themselves; ``f_ref`` (3 n,) the
+    regulariser's part of f. G is never formed: a variable's
     column is ``lag_pos[k, j] Rz^T bw`` (Theta), ``v_per_force lag_pos[k, j] e_axis`` (p), ``lag_vel[k, j] bw`` (w),
     ``v_per_force lag_vel[k, j] e_axis`` (v) in x_{k+1}'s rows, so ``G^T Q G`` is the lag tables times 3-vector
     products. False when the world inertia is singular or a result not finite."""
@@ -771,7 +772,7 @@ def gait_qp_answer(x: np.ndarray, steps: np.ndarray, feet: np.ndarray, force_sca
 
 @njit(cache=True)
 def _smooth_into(s: float, out: np.ndarray) -> None:
-    """The cubic smoothstep ``b(s) = 3 s^2 - 2 s^3`` of ``s`` clamped to [0, 1] and its derivative, into ``out`` (2,)."""
+    """The cubic smoothstep ``b(s) = 3 s^2 - 2 s^3`` of ``s`` clamped to [0, 1] and its derivative into ``out``."""
     s = _min(_max(s, 0.0), 1.0)
     out[0] = s * s * (3.0 - 2.0 * s)
     out[1] = 6.0 * s * (1.0 - s)
@@ -819,9 +820,9 @@ def gait_feet(tick: np.ndarray, numbers: np.ndarray, walking: bool, sched: np.nd
                 latched[k] = True
                 stance[k] = True
             else:
-                late[k] = True
+                late[k] = True           # scheduled down but not down yet: keep reaching
         elif frac[k] >= early and (contact[k] or latched[k]):
-            latched[k] = True
+            latched[k] = True            # down before its time: stance for the rest of the swing
             stance[k] = True
         if prev_stance[k] and not stance[k]:
             for i in range(3):
