@@ -469,7 +469,11 @@ class ConvexMPC:
       over ``3 n`` forces for ``n`` stance foot-steps (a trot: about 20, 60 variables) with
       ``f_z`` bounds and 4 pyramid rows each, solved exactly by DAQP's dual active set
       (:func:`jumpcli.control.takeoff.dense_qp_solve`) from a cold start: the same optimum as
-      the sparse QP's (to DAQP's rounding), not OSQP's approximation of it.
+      the sparse QP's (to DAQP's rounding), not OSQP's approximation of it. ``G`` is never formed:
+      each variable's column is a lag of its step times a 3-vector (``Rz^T`` of its ``w`` change, the
+      ``w`` change, ``e_axis`` for ``p`` and ``v``), so ``G^T Q G`` is the lags' (N, N) Gram tables, made
+      once, times 3-vector products (:func:`jumpcli.control.kernels.gait_qp_data`, compiled): the same
+      H and f as the (12 N, 3 n) Gram product, summed in another order (forces 1e-11 N apart).
     - ``"osqp"``: the sparse form above. The sparsity pattern is fixed, so a solve updates
       values and bounds only and OSQP warm-starts from the previous solution; it is set up
       on the first solve (its scaling is then computed from real data). Size at N = 10: 240
@@ -604,20 +608,24 @@ class ConvexMPC:
         # its w and v rows (1), for k >= j; 0 before.
         self._lag_pos = np.where(k >= j, dt * (k - j + 0.5), 0.0)
         self._lag_vel = np.where(k >= j, 1.0, 0.0)
-        self._steps_1 = np.arange(1.0, N + 1.0)[:, None]         # (N, 1) k + 1
-        # The rows of X (12 N, stacked) the cost weighs, and the square roots of their weights.
-        q_rows = np.tile(self.Q, N)
-        self._weighed_rows = np.flatnonzero(q_rows > 0.0)
-        self._sqrt_q = np.sqrt(q_rows[self._weighed_rows])[:, None]
+        # (N, N) [i, j]: sum_k lag[k, i] lag[k, j], the steps' shares of G^T Q G (kernels.gait_qp_data).
+        self._gram_pos = self._lag_pos.T @ self._lag_pos
+        self._gram_vel = self._lag_vel.T @ self._lag_vel
         self._v_per_force = dt * self.force_scale_n / self.mass_kg
-        self._g_world = np.array([0.0, 0.0, -GRAVITY_MPS2])
         self._rows_by_n: dict[int, tuple[np.ndarray, ...]] = {}
         self._by_pattern: dict[bytes, tuple[Any, ...]] = {}
+        from jumpcli.control import kernels
+
+        self._kernels = kernels
+        # The kernels' outputs, written in place each solve (copied out where a solution keeps them).
+        self._x_free = np.empty((N, _NX))
+        self._forces_out = np.empty((N, N_FEET, 3))
+        self._states_out = np.empty((N, _NX))
 
     def _pattern(self, stance: np.ndarray) -> tuple[Any, ...]:
         """What the condensed QP takes from a stance pattern (N, 4) alone, made once per pattern: the stance
-        foot-steps (step, foot indices), u_ref (N, 4, 3) and its part of f, the lags of each variable's
-        step (N, 1, 3 n), and G's p and v rows (the rest zero), (N, 12, 3 n)."""
+        foot-steps (step, foot indices), their number n, u_ref (N, 4, 3) and its part of f, and the kernels'
+        work arrays for n (H, f, per variable w change and its yaw rotation)."""
         key = stance.tobytes()
         got = self._by_pattern.get(key)
         if got is None:
@@ -630,15 +638,9 @@ class ConvexMPC:
             u_ref = np.zeros((N, N_FEET, 3))
             u_ref[..., 2] = np.where(stance, self.mass_kg * GRAVITY_MPS2 / n_st, 0.0)
             f_ref = (2.0 * self.r_weight * s) * u_ref[steps, feet].ravel()
-            step_c = np.repeat(steps, 3)
-            axis_c = np.tile(np.arange(3), n)
-            cols = np.arange(3 * n)
-            lag_pos, lag_vel = self._lag_pos[:, step_c], self._lag_vel[:, step_c]
-            G0 = np.zeros((N, _NX, 3 * n))
-            G0[:, 3 + axis_c, cols] = self._v_per_force * lag_pos
-            G0[:, 9 + axis_c, cols] = self._v_per_force * lag_vel
-            got = self._by_pattern[key] = (steps, feet, n, _frozen(u_ref), f_ref, lag_pos[:, None, :],
-                                           lag_vel[:, None, :], G0)
+            work = (np.empty((3 * n, 3 * n)), np.empty(3 * n), np.empty((3 * n, 3)), np.empty((3 * n, 3)))
+            got = self._by_pattern[key] = (steps.astype(np.int64), feet.astype(np.int64), n, _frozen(u_ref),
+                                           f_ref, work)
         return got
 
     def _condensed_rows(self, n: int) -> tuple[np.ndarray, ...]:
@@ -675,11 +677,12 @@ class ConvexMPC:
         x0 = np.asarray(x0, dtype=float).reshape(_NX)
         x_ref = np.asarray(x_ref, dtype=float).reshape(N, _NX)
         stance = np.asarray(stance, dtype=bool).reshape(N, N_FEET)
-        Rzt = _rot_z(float(x0[2])).T
         R = np.asarray(R_world_body, dtype=float).reshape(3, 3)
-        inv_I = np.linalg.inv(R @ self.inertia_body @ R.T)
         if self.solver == "daqp":
-            return self._solve_condensed(x0, Rzt, inv_I, x_ref, np.asarray(lever_world_m, dtype=float), stance, t0)
+            lever = np.ascontiguousarray(lever_world_m, dtype=float).reshape(N, N_FEET, 3)
+            return self._solve_condensed(x0, R, x_ref, lever, stance, t0)
+        Rzt = _rot_z(float(x0[2])).T
+        inv_I = np.linalg.inv(R @ self.inertia_body @ R.T)
         # w rows of B: dt I_w^-1 hat(r_i,k), per step (3, 12).
         Bw = (dt * s) * (inv_I @ _hat(np.asarray(lever_world_m, dtype=float).reshape(N, N_FEET, 3)))
         vals = self._values
@@ -734,46 +737,34 @@ class ConvexMPC:
         return MPCSolution(forces_world_n=forces, states=states, status=status, ok=ok, iterations=iters,
                            solve_us=(time.perf_counter() - t0) * 1e6)
 
-    def _solve_condensed(self, x0: np.ndarray, Rzt: np.ndarray, inv_I: np.ndarray, x_ref: np.ndarray,
-                         lever: np.ndarray, stance: np.ndarray, t0: float) -> MPCSolution:
-        """:meth:`solve` by the condensed QP and DAQP (see the class docstring)."""
+    def _solve_condensed(self, x0: np.ndarray, R: np.ndarray, x_ref: np.ndarray, lever: np.ndarray,
+                         stance: np.ndarray, t0: float) -> MPCSolution:
+        """:meth:`solve` by the condensed QP and DAQP (see the class docstring): its data and the answer's
+        unpacking compiled (:func:`jumpcli.control.kernels.gait_qp_data`, ``gait_qp_answer``)."""
         N, s = self.N, self.force_scale_n
-        steps, feet, n, u_ref, f_ref, lag_pos, lag_vel, G0 = self._pattern(stance)
-        g = self._g_world
-        # The forces-off response X_free (N, 12): w held, v falling, Theta and p integrating them.
-        k1 = self._steps_1 * self.dt
-        x_free = np.empty((N, _NX))
-        x_free[:, 0:3] = x0[0:3] + k1 * (Rzt @ x0[6:9])
-        x_free[:, 3:6] = x0[3:6] + k1 * x0[9:12] + (0.5 * k1 * k1) * g
-        x_free[:, 6:9] = x0[6:9]
-        x_free[:, 9:12] = x0[9:12] + k1 * g
+        steps, feet, n, u_ref, f_ref, (H, f, bw, cw) = self._pattern(stance)
+        kn = self._kernels
+        x_free = self._x_free
+        ok = kn.gait_qp_data(x0, R, self.inertia_body, np.ascontiguousarray(x_ref), lever, steps, feet, self.dt,
+                             GRAVITY_MPS2, s, self._v_per_force, self.Q, self.r_weight, self._gram_pos,
+                             self._gram_vel, self._lag_pos, self._lag_vel, f_ref, x_free, bw, cw, H, f)
+        if not ok:
+            return MPCSolution(forces_world_n=u_ref.copy(), states=np.tile(x0, (N, 1)),
+                               status="non-finite QP data", ok=False, iterations=0,
+                               solve_us=(time.perf_counter() - t0) * 1e6)
         if n == 0:
-            return MPCSolution(forces_world_n=np.zeros((N, N_FEET, 3)), states=x_free, status="solved", ok=True,
-                               iterations=0, solve_us=(time.perf_counter() - t0) * 1e6)
-        nv = 3 * n
-        # Per variable (a stance foot-step's axis, 3 n of them): the change of w it makes over its step.
-        bw = ((self.dt * s) * (inv_I @ _hat(lever.reshape(N, N_FEET, 3)[steps, feet]))).transpose(0, 2, 1)
-        bw = bw.reshape(nv, 3).T                      # (3, nv)
-        G = G0.copy()
-        G[:, 0:3, :] = lag_pos * (Rzt @ bw)
-        G[:, 6:9, :] = lag_vel * bw
-        G = G.reshape(N * _NX, nv)
-        Gq = G[self._weighed_rows] * self._sqrt_q
-        H = Gq.T @ Gq
-        H *= 2.0
-        H.ravel()[::nv + 1] += 2.0 * self.r_weight * s * s
-        f = 2.0 * (Gq.T @ ((x_free - x_ref).ravel()[self._weighed_rows] * self._sqrt_q[:, 0]))
-        f -= f_ref
+            return MPCSolution(forces_world_n=np.zeros((N, N_FEET, 3)), states=x_free.copy(), status="solved",
+                               ok=True, iterations=0, solve_us=(time.perf_counter() - t0) * 1e6)
         A, upper, lower, sense = self._condensed_rows(n)
         x, flag, iters = dense_qp_solve(H, f, A, upper, lower, sense)
         if flag < 1 or not bool(np.all(np.isfinite(x))):
             return MPCSolution(forces_world_n=u_ref.copy(), states=np.tile(x0, (N, 1)),
                                status=f"daqp exit flag {flag}", ok=False, iterations=iters,
                                solve_us=(time.perf_counter() - t0) * 1e6)
-        forces = np.zeros((N, N_FEET, 3))
-        forces[steps, feet] = s * x.reshape(n, 3)
-        states = x_free + (G @ x).reshape(N, _NX)
-        return MPCSolution(forces_world_n=self.clip_to_constraints(forces, stance), states=states, status="solved",
+        forces, states = self._forces_out, self._states_out
+        kn.gait_qp_answer(x, steps, feet, s, self._v_per_force, self._lag_pos, self._lag_vel, bw, cw, self.mu,
+                          self.f_min_n, self.f_max_n, x_free, forces, states)
+        return MPCSolution(forces_world_n=forces.copy(), states=states.copy(), status="solved",
                            ok=True, iterations=iters, solve_us=(time.perf_counter() - t0) * 1e6)
 
     def _setup(self, Ax: np.ndarray, q: np.ndarray) -> None:
@@ -816,12 +807,6 @@ class ConvexMPC:
 def _frozen(a: np.ndarray) -> np.ndarray:
     a.setflags(write=False)
     return a
-
-
-def _smooth(s: float) -> tuple[float, float]:
-    """Cubic smoothstep b(s) = 3 s^2 - 2 s^3 on [0, 1] and its derivative."""
-    s = min(max(s, 0.0), 1.0)
-    return s * s * (3.0 - 2.0 * s), 6.0 * s * (1.0 - s)
 
 
 @dataclass(frozen=True, eq=False)
@@ -886,6 +871,7 @@ class LocomotionController:
                              eps=gait.osqp_eps, max_iter=gait.osqp_max_iter, solver=gait.mpc_solver)
         offsets = gait_offsets(gait.gait, robot)
         self._offsets_list = [float(o) for o in offsets]
+        self._offsets = np.array(self._offsets_list)
         # Neutral footholds: the stand pose's contact points relative to the COM, body xy.
         self._neutral_xy = [(float(x), float(y)) for x, y in np.asarray(robot.foot_pos_stand_body_m)[:, :2]]
         kp, kd = np.asarray(gait.swing_kp, dtype=float), np.asarray(gait.swing_kd, dtype=float)
@@ -893,8 +879,12 @@ class LocomotionController:
         self._kd = np.tile(kd, N_FEET) if kd.shape == (3,) else kd
         self._kp_cart = np.asarray(gait.swing_kp_cartesian, dtype=float)
         self._kd_cart = np.asarray(gait.swing_kd_cartesian, dtype=float)
-        self._swing_s, self._stance_s = gait.swing_s, gait.stance_s
-        self._mpc_steps_s = np.arange(1, self.mpc.N + 1) * self.mpc.dt      # (N,) the QP's step ends after now
+        from jumpcli.control import kernels
+
+        self._kernels = kernels
+        self._compiled_legs = gait.torque_mapping == "jacobian-transpose" and gait.swing_control == "cartesian"
+        # kernels.gait_feet's constants, by name (GaitParams' fields and properties).
+        self._feet_numbers = np.array([getattr(gait, name) for name in kernels.FEET_NUMBERS], dtype=float)
         # (12,) bool per stance pattern (4 flags): the joints of the feet in stance.
         self._stance_joints = {key: _frozen(np.repeat(np.array(key), 3)) for key in _stance_patterns()}
         self.last: TickInfo | None = None
@@ -911,15 +901,17 @@ class LocomotionController:
             raise InputError(f"gait_start_s: expected a finite number of s, got {gait_start_s!r}")
         self._gait_start = float(gait_start_s)
         self._tick = 0
-        self._latched = [False] * N_FEET              # stance confirmed for the current stance
-        self._prev_sched = [True] * N_FEET
+        # Carried between ticks (kernels.gait_feet updates the first three in place).
+        self._latched = np.zeros(N_FEET, dtype=bool)             # stance confirmed for the current stance
+        self._stance_start_t = np.full(N_FEET, -math.inf)        # when each foot's scheduled stance began, s
+        self._swing_start = np.zeros((N_FEET, 3))                 # liftoff contact points, world, m
+        self._prev_sched = _frozen(np.ones(N_FEET, dtype=bool))
         self._prev_stance = [True] * N_FEET
-        self._stance_start_t = [-math.inf] * N_FEET   # when each foot's scheduled stance began, s
-        self._swing_start: list[list[float]] = []     # (4, 3) liftoff contact points, world, m
+        self._prev_stance_arr = self._prev_sched
         self._p_des_xy: list[float] = []
         self._yaw_des: float | None = None
         self._heading = (1.0, 0.0)
-        self._neutral_world: list[tuple[float, float]] = []
+        self._neutral_world = np.zeros((N_FEET, 2))
         self._forces = np.zeros((N_FEET, 3))
         self._mpc_ok = True
         self._mpc_iters = 0
@@ -929,24 +921,23 @@ class LocomotionController:
 
     def phase(self, t_s: float) -> GaitPhase:
         """The gait clock at ``t_s`` (see :class:`GaitPhase`)."""
-        return self._clock(float(t_s))[0]
+        return self._clock(float(t_s))
 
-    def _clock(self, t: float) -> tuple[GaitPhase, list[bool], list[float]]:
-        """:meth:`phase` at ``t``, with its scheduled stance and foot phases also as plain lists (what a tick reads)."""
+    def _clock(self, t: float) -> GaitPhase:
+        """:meth:`phase` at ``t`` (a float)."""
         g = self.gait
         rel = (t - self._gait_start) / g.period_s
         if rel < 0.0:
-            return (GaitPhase(t_s=t, walking=False, cycle_index=-1, cycle_phase=0.0,
-                              scheduled_stance=_frozen(np.ones(N_FEET, dtype=bool)),
-                              foot_phase=_frozen(np.zeros(N_FEET)), time_to_next_cycle_s=-rel * g.period_s),
-                    [True] * N_FEET, [0.0] * N_FEET)
+            return GaitPhase(t_s=t, walking=False, cycle_index=-1, cycle_phase=0.0,
+                             scheduled_stance=_frozen(np.ones(N_FEET, dtype=bool)),
+                             foot_phase=_frozen(np.zeros(N_FEET)), time_to_next_cycle_s=-rel * g.period_s)
         # A hair of slack so that t = start + k T lands in cycle k despite rounding.
         index = int(math.floor(rel + 1e-9))
         ph = min(max(rel - index, 0.0), 1.0 - 1e-12)
         stance, frac = self._foot_schedule(ph)
-        return (GaitPhase(t_s=t, walking=True, cycle_index=index, cycle_phase=ph,
-                          scheduled_stance=_frozen(np.array(stance)), foot_phase=_frozen(np.array(frac)),
-                          time_to_next_cycle_s=(1.0 - ph) * g.period_s), stance, frac)
+        return GaitPhase(t_s=t, walking=True, cycle_index=index, cycle_phase=ph,
+                         scheduled_stance=_frozen(np.array(stance)), foot_phase=_frozen(np.array(frac)),
+                         time_to_next_cycle_s=(1.0 - ph) * g.period_s)
 
     def _foot_schedule(self, cycle_phase: float) -> tuple[list[bool], list[float]]:
         """Per foot: scheduled stance, and the fraction done of its current stance or swing (plain floats)."""
@@ -961,15 +952,6 @@ class LocomotionController:
                 stance.append(False)
                 frac.append((local - duty) / (1.0 - duty))
         return stance, frac
-
-    def _scheduled_at(self, t_s: float) -> list[bool]:
-        """(4 flags) the clock's scheduled stance at ``t_s`` (all feet before the start), the phase not clamped
-        (:meth:`phase` clamps it below 1): what the QP's schedule reads at the middle of each of its steps."""
-        rel = (t_s - self._gait_start) / self.gait.period_s
-        if rel < 0.0:
-            return [True] * N_FEET
-        ph, duty = rel % 1.0, self.gait.duty
-        return [(ph - off) % 1.0 < duty for off in self._offsets_list]
 
     # ---- one tick
 
@@ -989,13 +971,12 @@ class LocomotionController:
         v_cmd = _check_speed(v_cmd_mps, self.top_speed_mps, "v_cmd_mps")
         g, sim = self.gait, self.sim
         t = float(t_s)
-        ph, sched, frac = self._clock(t)
+        ph = self._clock(t)
         R = ms.R_world_body
         p = ms.com_pos_world_m
         v = ms.com_vel_world_mps
         w_world = R @ ms.omega_body_radps
         feet = ms.foot_pos_world_m
-        feet_l = feet.tolist()        # rows are only ever replaced, never changed in place: shared below
         px, py, _ = p.tolist()
         vx, vy, _ = v.tolist()
         theta = euler_zyx(R)
@@ -1003,10 +984,10 @@ class LocomotionController:
             # First tick: the heading and the position now are the reference's origin.
             self._yaw_des = float(theta[2])
             self._p_des_xy = [px, py]
-            self._swing_start = list(feet_l)
+            self._swing_start[:] = feet
             self._heading = (math.cos(self._yaw_des), math.sin(self._yaw_des))
             c, s = self._heading
-            self._neutral_world = [(c * x - s * y, s * x + c * y) for x, y in self._neutral_xy]
+            self._neutral_world = np.array([(c * x - s * y, s * x + c * y) for x, y in self._neutral_xy])
         vx_ref, vy_ref = v_cmd * self._heading[0], v_cmd * self._heading[1]    # world, m/s
         # Reference position: the integrated command, kept within position_error_max_m of the
         # measured one (so a robot held back catches up, but never by a large jump).
@@ -1014,84 +995,31 @@ class LocomotionController:
         self._p_des_xy = [px + min(max(self._p_des_xy[0] + vx_ref * CTRL_DT_S - px, -e_max), e_max),
                           py + min(max(self._p_des_xy[1] + vy_ref * CTRL_DT_S - py, -e_max), e_max)]
 
-        # ---- stance or swing per foot: the clock, corrected by the measured contact
-        contact = ms.foot_contact.tolist()
-        walking = ph.walking
-        stance = [False] * N_FEET
-        late = [False] * N_FEET
-        for k in range(N_FEET):
-            if sched[k] and not self._prev_sched[k]:
-                self._stance_start_t[k] = t
-            elif not sched[k] and self._prev_sched[k]:
-                self._latched[k] = False
-            if sched[k]:
-                if (self._latched[k] or contact[k] or not walking
-                        or t - self._stance_start_t[k] >= g.late_touchdown_s):
-                    self._latched[k] = True
-                    stance[k] = True
-                else:
-                    late[k] = True           # scheduled down but not down yet: keep reaching
-            elif frac[k] >= g.early_touchdown_fraction and (contact[k] or self._latched[k]):
-                self._latched[k] = True      # down before its time: stance for the rest of the swing
-                stance[k] = True
-            if self._prev_stance[k] and not stance[k]:
-                self._swing_start[k] = feet_l[k]
-
-        # ---- touchdown point of every foot's current or next swing (Raibert with velocity feedback)
-        swing_s, stance_s = self._swing_s, self._stance_s
-        lim = g.raibert_max_m
-        rx = min(max(0.5 * stance_s * vx + g.raibert_gain_s * (vx - vx_ref), -lim), lim)
-        ry = min(max(0.5 * stance_s * vy + g.raibert_gain_s * (vy - vy_ref), -lim), lim)
-        touchdown = []
-        for k in range(N_FEET):
-            if late[k]:
-                t_rem = 0.0
-            elif sched[k]:
-                t_rem = (1.0 - frac[k]) * stance_s + swing_s
-            else:
-                t_rem = (1.0 - frac[k]) * swing_s
-            nx, ny = self._neutral_world[k]
-            # Flat ground: touch down at the height the foot lifted off from.
-            touchdown.append((px + nx + vx_ref * t_rem + rx, py + ny + vy_ref * t_rem + ry, self._swing_start[k][2]))
-        touchdown_arr = np.array(touchdown)
+        # ---- the feet, one compiled call (kernels.gait_feet): stance or swing per foot (the clock, corrected
+        # by the measured contact), the touchdown point of every foot's current or next swing (Raibert with
+        # velocity feedback), the swing targets (smoothstep in xy, up and down in z, world frame)
+        stance_arr, late = np.empty(N_FEET, dtype=bool), np.empty(N_FEET, dtype=bool)
+        touchdown_arr, targets_arr, vel_des = np.empty((N_FEET, 3)), np.empty((N_FEET, 3)), np.empty((N_FEET, 3))
+        self._kernels.gait_feet(np.array([t, px, py, vx, vy, vx_ref, vy_ref]), self._feet_numbers, ph.walking,
+                                ph.scheduled_stance, self._prev_sched, ph.foot_phase, ms.foot_contact,
+                                self._prev_stance_arr, feet, self._neutral_world, self._latched,
+                                self._stance_start_t, self._swing_start, stance_arr, late, touchdown_arr,
+                                targets_arr, vel_des)
+        stance = stance_arr.tolist()
 
         # ---- the QP: every mpc_every_ticks ticks, and at once when a foot's stance state changes
-        stance_arr = np.array(stance)
         solved = self._tick % g.mpc_every_ticks == 0 or stance != self._prev_stance or self.last is None
         if solved:
-            self._solve_mpc(t, theta, p, w_world, v, R, (vx_ref, vy_ref), feet_l, stance, touchdown)
+            self._solve_mpc(t, theta, p, w_world, v, R, (vx_ref, vy_ref), feet, stance_arr, touchdown_arr)
         forces = self._forces if all(stance) else np.where(stance_arr[:, None], self._forces, 0.0)
 
-        # ---- swing targets: smoothstep in xy, up and down in z, world frame
-        targets = list(feet_l)
-        vel_des = [[0.0, 0.0, 0.0]] * N_FEET      # rows replaced, never changed in place
-        for k in range(N_FEET):
-            if stance[k]:
-                continue
-            x1, y1, z1 = touchdown[k]
-            if late[k]:
-                vz = -g.touchdown_probe_mps
-                targets[k] = [x1, y1, z1 + vz * (t - self._stance_start_t[k])]
-                vel_des[k] = [0.0, 0.0, vz]
-                continue
-            x0, y0, z0 = self._swing_start[k]
-            s = frac[k]
-            b, db = _smooth(s)
-            top = max(z0, z1) + g.swing_height_m
-            if s < 0.5:
-                bz, dbz = _smooth(2.0 * s)
-                z, vz = z0 + (top - z0) * bz, (top - z0) * dbz * 2.0 / swing_s
-            else:
-                bz, dbz = _smooth(2.0 * s - 1.0)
-                z, vz = top + (z1 - top) * bz, (z1 - top) * dbz * 2.0 / swing_s
-            targets[k] = [x0 + (x1 - x0) * b, y0 + (y1 - y0) * b, z]
-            vel_des[k] = [(x1 - x0) * db / swing_s, (y1 - y0) * db / swing_s, vz]
-        targets_arr = feet if all(stance) else np.array(targets)
-
         tau = self._torques(ms, stance, stance_arr, forces, targets_arr, vel_des, w_world)
-        n_sat = sim.clamp_torques(tau)[1]
-        self._prev_sched = sched
+        n_sat = self._kernels.saturated_joints(tau, sim.torque_limit_nm)     # clamp_torques' count, not its copy
+        if n_sat < 0:
+            sim.clamp_torques(tau)       # raises SimulationError: a non-finite torque
+        self._prev_sched = ph.scheduled_stance
         self._prev_stance = stance
+        self._prev_stance_arr = stance_arr
         self._tick += 1
         self.last = TickInfo(phase=ph, stance=_frozen(stance_arr), forces_world_n=_frozen(forces),
                              foot_targets_world_m=_frozen(targets_arr), touchdown_world_m=_frozen(touchdown_arr),
@@ -1100,13 +1028,13 @@ class LocomotionController:
         return tau
 
     def _solve_mpc(self, t_s: float, theta: np.ndarray, p: np.ndarray, w_world: np.ndarray, v: np.ndarray,
-                   R: np.ndarray, v_ref: tuple[float, float], feet: list[list[float]], stance: list[bool],
-                   touchdown: list[tuple[float, float, float]]) -> None:
+                   R: np.ndarray, v_ref: tuple[float, float], feet: np.ndarray, stance: np.ndarray,
+                   touchdown: np.ndarray) -> None:
         """Set up the QP of this tick (reference, schedule, lever arms) and keep its first forces.
 
-        ``feet`` (4 rows of 3, world, m), ``stance`` (4 flags) and ``touchdown`` (4 rows of 3, world, m) are the
-        tick's, as plain floats: the schedule and lever arms are a few dozen numbers, cheaper one by one than
-        through numpy's per-call cost (the same arithmetic, in the same order).
+        ``feet`` (4, 3), world, m, ``stance`` (4,) bool and ``touchdown`` (4, 3), world, m, are the tick's; the
+        reference, schedule and lever arms are one compiled call (:func:`jumpcli.control.kernels.gait_mpc_setup`:
+        the same arithmetic, in the same order).
         """
         g, mpc = self.gait, self.mpc
         N, dt = mpc.N, mpc.dt
@@ -1115,48 +1043,29 @@ class LocomotionController:
         # Reference: level, initial heading (unwrapped near the yaw now), the integrated
         # position, commanded height above the ground the feet lifted from, commanded velocity.
         yaw_ref = theta[2] + (self._yaw_des - theta[2] + math.pi) % (2.0 * math.pi) - math.pi
-        steps = self._mpc_steps_s
-        ground = min(f[2] for f in self._swing_start)
+        ground = float(self._swing_start[:, 2].min())
         z_ref = ground + g.body_height_m
-        x_ref = np.zeros((N, _NX))
-        x_ref[:, 2] = yaw_ref
-        x_ref[:, 3] = self._p_des_xy[0] + vx * steps
-        x_ref[:, 4] = self._p_des_xy[1] + vy * steps
-        x_ref[:, 5] = z_ref
-        x_ref[:, 9] = vx
-        x_ref[:, 10] = vy
-        # Schedule: the clock's at the middle of each step; the first step's the stance now.
-        sched = [stance] + [self._scheduled_at(t_s + (j + 0.5) * dt) for j in range(1, N)]
-        # Lever arms: a foot in stance now stays where it is until the schedule lifts it; its
-        # next stance (or a swinging foot's) is at the planned touchdown, any later one a
-        # stride further. Measured from the COM the reference predicts at each step's middle.
-        stride_x, stride_y = vx * g.period_s, vy * g.period_s
-        px, py = float(p[0]), float(p[1])
-        cx = [px + vx * (j + 0.5) * dt for j in range(N)]
-        cy = [py + vy * (j + 0.5) * dt for j in range(N)]
-        lever = [0.0] * (N * N_FEET * 3)              # (N, 4, 3), flat
-        for k in range(N_FEET):
-            pos = feet[k] if stance[k] else touchdown[k]
-            lifted = not stance[k]
-            for j in range(N):
-                if j > 0 and sched[j - 1][k] and not sched[j][k]:      # a liftoff within the horizon
-                    if lifted:
-                        pos = (pos[0] + stride_x, pos[1] + stride_y, pos[2])
-                    else:
-                        lifted, pos = True, touchdown[k]
-                i = 3 * (j * N_FEET + k)
-                lever[i], lever[i + 1], lever[i + 2] = pos[0] - cx[j], pos[1] - cy[j], pos[2] - z_ref
-        sol = mpc.solve(x0, R, x_ref, np.array(lever).reshape(N, N_FEET, 3), np.array(sched))
+        # Schedule: the clock's at the middle of each step (the phase not clamped, as :meth:`phase` does
+        # below 1); the first step's the stance now. Lever arms: a foot in stance now stays where it is until
+        # the schedule lifts it; its next stance (or a swinging foot's) is at the planned touchdown, any later
+        # one a stride further. Measured from the COM the reference predicts at each step's middle.
+        x_ref, sched, lever = np.empty((N, _NX)), np.empty((N, N_FEET), dtype=bool), np.empty((N, N_FEET, 3))
+        self._kernels.gait_mpc_setup(t_s, self._gait_start, g.period_s, g.duty, self._offsets, dt, stance,
+                                     feet, touchdown, p, vx, vy, self._p_des_xy[0], self._p_des_xy[1],
+                                     float(yaw_ref), z_ref, x_ref, sched, lever)
+        sol = mpc.solve(x0, R, x_ref, lever, sched)
         self._forces = sol.forces_world_n[0]
         self._mpc_ok = sol.ok
         self._mpc_iters = sol.iterations
         self.last_solution = sol
 
     def _torques(self, ms: MeasuredState, stance: list[bool], stance_arr: np.ndarray, forces: np.ndarray,
-                 targets: np.ndarray, vel_des: list[list[float]], w_world: np.ndarray) -> np.ndarray:
+                 targets: np.ndarray, vel_des: np.ndarray, w_world: np.ndarray) -> np.ndarray:
         """(12,) torques, unclamped: stance legs push with ``-f``, swing legs follow their targets.
 
         ``stance`` (4 flags) and ``stance_arr`` (its (4,) array) say which feet are down; ``vel_des`` is (4, 3).
+        The default mapping and swing control ("jacobian-transpose", "cartesian") with a foot in swing is one
+        compiled call (:func:`jumpcli.control.kernels.gait_leg_torques`, the formulas below written out).
         Stance: ``bias - J^T f`` per leg, or whole-body inverse dynamics with the stance
         forces (its swing-leg rows, computed for zero joint acceleration, are replaced below).
         Swing, "cartesian": ``bias + J^T (Kp (p_des - p) + Kd (v_des - v))`` with the foot's
@@ -1174,6 +1083,13 @@ class LocomotionController:
             return bias - sim.foot_forces_joint_torques(forces)
         # (4, 3, 3): each foot's Jacobian with respect to its own leg's joints, world frame.
         legs = sim.leg_jacobians_world()
+        if self._compiled_legs:
+            tau = np.empty(N_JOINTS)
+            # The trunk's world linear velocity and position: views of MuJoCo's data (read, not kept).
+            self._kernels.gait_leg_torques(bias, legs, forces, stance_arr, ms.foot_pos_world_m, sim.data.qvel[0:3],
+                                           sim.data.xpos[sim.trunk_body_id], w_world, ms.joint_vel_radps, targets,
+                                           vel_des, self._kp_cart, self._kd_cart, tau)
+            return tau
         if g.torque_mapping == "inverse-dynamics":
             tau = sim.inverse_dynamics_torques(forces, stance_arr)
         else:
@@ -1187,11 +1103,11 @@ class LocomotionController:
         if g.swing_control == "cartesian":
             # J^T of a world-frame spring-damper on the foot (its world velocity includes the trunk's).
             v_feet = v_points + (legs @ ms.joint_vel_radps.reshape(N_FEET, 3, 1))[..., 0]
-            force = self._kp_cart * (targets - feet) + self._kd_cart * (np.array(vel_des) - v_feet)
+            force = self._kp_cart * (targets - feet) + self._kd_cart * (vel_des - v_feet)
             pd = bias + (legs_t @ force[..., None]).reshape(N_JOINTS)
         else:
             q_des, _ = sim.leg_inverse_kinematics(targets)
-            err = (np.array(vel_des) - v_points)[..., None]
+            err = (vel_des - v_points)[..., None]
             jjt = legs @ legs_t + _DLS_DAMPING * np.eye(3)
             qd_des = (legs_t @ np.linalg.solve(jjt, err)).reshape(N_JOINTS)
             pd = bias + self._kp * (q_des - ms.joint_pos_rad) + self._kd * (qd_des - ms.joint_vel_radps)

@@ -24,8 +24,9 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["FLIGHT_NUMBERS", "LANDING_GAINS", "flight_landing_pose", "landing_forces", "level_error_rows", "nnls",
-           "record_clamped", "vboc_clip", "vboc_qp_data"]
+__all__ = ["FEET_NUMBERS", "FEET_TICK", "FLIGHT_NUMBERS", "LANDING_GAINS", "flight_landing_pose", "gait_feet",
+           "gait_leg_torques", "gait_mpc_setup", "gait_qp_answer", "gait_qp_data", "landing_forces", "level_error_rows",
+           "nnls", "record_clamped", "saturated_joints", "vboc_clip", "vboc_qp_data"]
 
 # Status codes the kernels answer.
 OK = 0
@@ -819,3 +820,354 @@ def vboc_sample_clip(k: int, table: np.ndarray, du: np.ndarray, stance: np.ndarr
     row = table[k]
     vboc_clip(du, row[_ROW_F_D[0]:_ROW_F_D[1]].reshape((4, 3)), row[_ROW_LO_Z[0]:_ROW_LO_Z[1]],
               row[_ROW_HI_Z[0]:_ROW_HI_Z[1]], stance, mu, out)
+# ----------------------------------------------------------------------------------------------- gaitrtf2
+# The run-up gait's condensed MPC (jumpcli.control.gait.ConvexMPC, solver "daqp"): the QP's data from the
+# structure of G instead of a (12 N, 3 n) matrix and its Gram product (numpy's syrk), and the answer unpacked.
+# The same QP; H and f summed in another order (rounding-level: see ConvexMPC's docstring).
+
+
+@njit(cache=True)
+def gait_qp_data(x0: np.ndarray, R: np.ndarray, inertia_body: np.ndarray, x_ref: np.ndarray, lever: np.ndarray,
+                 steps: np.ndarray, feet: np.ndarray, dt: float, gravity: float, force_scale: float,
+                 v_per_force: float, q: np.ndarray, r_weight: float, sp: np.ndarray, sv: np.ndarray,
+                 lag_pos: np.ndarray, lag_vel: np.ndarray, f_ref: np.ndarray, x_free: np.ndarray, bw: np.ndarray,
+                 cw: np.ndarray, H: np.ndarray, f: np.ndarray) -> bool:
+    """The condensed QP ``min 1/2 U^T H U + f^T U`` of :class:`jumpcli.control.gait.ConvexMPC` (its docstring's
+    notation) for ``n = len(steps)`` stance foot-steps, into ``H`` (3 n, 3 n) and ``f`` (3 n,); the forces-off
+    response into ``x_free`` (N, 12); per variable the change of ``w`` it makes over its step into ``bw`` (3 n, 3)
+    and ``Rz(yaw)^T`` of it into ``cw`` (3 n, 3), for :func:`gait_qp_answer`.
+
+    Inputs: ``x0`` (12,) the state, ``R`` (3, 3) the attitude, ``inertia_body`` (3, 3), ``x_ref`` (N, 12),
+    ``lever`` (N, 4, 3) m; ``gravity`` m/s^2 (down); ``steps``, ``feet`` (n,) each variable triple's step and
+    foot; ``q`` (12,) the state weights; ``sp``, ``sv`` (N, N) the Gram tables of the lags
+    (``sum_k lag[k, i] lag[k, j]``) and ``lag_pos``, ``lag_vel`` (N, N) themselves; ``f_ref`` (3 n,) the
+    regulariser's part of f. G is never formed: a variable's
+    column is ``lag_pos[k, j] Rz^T bw`` (Theta), ``v_per_force lag_pos[k, j] e_axis`` (p), ``lag_vel[k, j] bw`` (w),
+    ``v_per_force lag_vel[k, j] e_axis`` (v) in x_{k+1}'s rows, so ``G^T Q G`` is the lag tables times 3-vector
+    products. False when the world inertia is singular or a result not finite."""
+    N = x_ref.shape[0]
+    n = steps.shape[0]
+    nv = 3 * n
+    # The world inertia R I R^T and its inverse (adjugate over the determinant).
+    M = np.empty((3, 3))
+    T = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            T[i, j] = R[i, 0] * inertia_body[0, j] + R[i, 1] * inertia_body[1, j] + R[i, 2] * inertia_body[2, j]
+    for i in range(3):
+        for j in range(3):
+            M[i, j] = T[i, 0] * R[j, 0] + T[i, 1] * R[j, 1] + T[i, 2] * R[j, 2]
+    det = (M[0, 0] * (M[1, 1] * M[2, 2] - M[1, 2] * M[2, 1]) - M[0, 1] * (M[1, 0] * M[2, 2] - M[1, 2] * M[2, 0])
+           + M[0, 2] * (M[1, 0] * M[2, 1] - M[1, 1] * M[2, 0]))
+    if not (math.isfinite(det) and det != 0.0):
+        return False
+    inv = np.empty((3, 3))
+    inv[0, 0] = (M[1, 1] * M[2, 2] - M[1, 2] * M[2, 1]) / det
+    inv[0, 1] = (M[0, 2] * M[2, 1] - M[0, 1] * M[2, 2]) / det
+    inv[0, 2] = (M[0, 1] * M[1, 2] - M[0, 2] * M[1, 1]) / det
+    inv[1, 0] = (M[1, 2] * M[2, 0] - M[1, 0] * M[2, 2]) / det
+    inv[1, 1] = (M[0, 0] * M[2, 2] - M[0, 2] * M[2, 0]) / det
+    inv[1, 2] = (M[0, 2] * M[1, 0] - M[0, 0] * M[1, 2]) / det
+    inv[2, 0] = (M[1, 0] * M[2, 1] - M[1, 1] * M[2, 0]) / det
+    inv[2, 1] = (M[0, 1] * M[2, 0] - M[0, 0] * M[2, 1]) / det
+    inv[2, 2] = (M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]) / det
+    c, s = math.cos(x0[2]), math.sin(x0[2])
+    # Rz(yaw)^T = [[c, s, 0], [-s, c, 0], [0, 0, 1]].
+    wx, wy, wz = x0[6], x0[7], x0[8]
+    rw0, rw1, rw2 = c * wx + s * wy, -s * wx + c * wy, wz
+    for k in range(N):
+        k1 = (k + 1.0) * dt
+        x_free[k, 0] = x0[0] + k1 * rw0
+        x_free[k, 1] = x0[1] + k1 * rw1
+        x_free[k, 2] = x0[2] + k1 * rw2
+        x_free[k, 3] = x0[3] + k1 * x0[9]
+        x_free[k, 4] = x0[4] + k1 * x0[10]
+        x_free[k, 5] = x0[5] + k1 * x0[11] - (0.5 * k1 * k1) * gravity
+        for i in range(6, 11):
+            x_free[k, i] = x0[i]
+        x_free[k, 11] = x0[11] - k1 * gravity
+    # Per variable: bw = dt s I_w^-1 (r x e_axis), cw = Rz^T bw.
+    ds = dt * force_scale
+    for a in range(n):
+        r0, r1, r2 = lever[steps[a], feet[a], 0], lever[steps[a], feet[a], 1], lever[steps[a], feet[a], 2]
+        for ax in range(3):
+            # r x e_x = (0, r2, -r1); r x e_y = (-r2, 0, r0); r x e_z = (r1, -r0, 0).
+            if ax == 0:
+                h0, h1, h2 = 0.0, r2, -r1
+            elif ax == 1:
+                h0, h1, h2 = -r2, 0.0, r0
+            else:
+                h0, h1, h2 = r1, -r0, 0.0
+            col = 3 * a + ax
+            for i in range(3):
+                bw[col, i] = ds * (inv[i, 0] * h0 + inv[i, 1] * h1 + inv[i, 2] * h2)
+            cw[col, 0] = c * bw[col, 0] + s * bw[col, 1]
+            cw[col, 1] = -s * bw[col, 0] + c * bw[col, 1]
+            cw[col, 2] = bw[col, 2]
+    # H = 2 (G^T Q G + r s^2 I).
+    vv = v_per_force * v_per_force
+    for a in range(nv):
+        ja, axa = steps[a // 3], a % 3
+        for b in range(a, nv):
+            jb, axb = steps[b // 3], b % 3
+            th = q[0] * cw[a, 0] * cw[b, 0] + q[1] * cw[a, 1] * cw[b, 1] + q[2] * cw[a, 2] * cw[b, 2]
+            om = q[6] * bw[a, 0] * bw[b, 0] + q[7] * bw[a, 1] * bw[b, 1] + q[8] * bw[a, 2] * bw[b, 2]
+            if axa == axb:
+                th += vv * q[3 + axa]
+                om += vv * q[9 + axa]
+            h = 2.0 * (sp[ja, jb] * th + sv[ja, jb] * om)
+            if a == b:
+                h += 2.0 * r_weight * force_scale * force_scale
+            H[a, b] = h
+            H[b, a] = h
+    # f = 2 G^T Q (X_free - X_ref) - f_ref: per step j the lag-weighted sums of the weighted errors first.
+    e_pos = np.zeros((N, 6))      # Theta, p rows, with lag_pos
+    e_vel = np.zeros((N, 6))      # w, v rows, with lag_vel
+    for k in range(N):
+        for j in range(k + 1):
+            lp, lv = lag_pos[k, j], lag_vel[k, j]
+            for i in range(6):
+                e_pos[j, i] += lp * (q[i] * (x_free[k, i] - x_ref[k, i]))
+                e_vel[j, i] += lv * (q[6 + i] * (x_free[k, 6 + i] - x_ref[k, 6 + i]))
+    for a in range(nv):
+        j, ax = steps[a // 3], a % 3
+        g = (cw[a, 0] * e_pos[j, 0] + cw[a, 1] * e_pos[j, 1] + cw[a, 2] * e_pos[j, 2]
+             + v_per_force * e_pos[j, 3 + ax]
+             + bw[a, 0] * e_vel[j, 0] + bw[a, 1] * e_vel[j, 1] + bw[a, 2] * e_vel[j, 2]
+             + v_per_force * e_vel[j, 3 + ax])
+        f[a] = 2.0 * g - f_ref[a]
+        if not math.isfinite(f[a]):
+            return False
+    return True
+
+
+@njit(cache=True)
+def gait_qp_answer(x: np.ndarray, steps: np.ndarray, feet: np.ndarray, force_scale: float, v_per_force: float,
+                   lag_pos: np.ndarray, lag_vel: np.ndarray, bw: np.ndarray, cw: np.ndarray, mu: float,
+                   f_min: float, f_max: float, x_free: np.ndarray, forces: np.ndarray, states: np.ndarray) -> None:
+    """DAQP's answer ``x`` (3 n,) of :func:`gait_qp_data`'s QP unpacked: the forces (N, 4, 3), N, into ``forces``
+    (zeros first; then each stance foot's f_z into its bounds and f_x, f_y into the pyramid:
+    :meth:`jumpcli.control.gait.ConvexMPC.clip_to_constraints`' formula), the predicted states
+    ``X_free + G x`` (N, 12) into ``states``."""
+    N = x_free.shape[0]
+    n = steps.shape[0]
+    forces[:] = 0.0
+    for a in range(n):
+        fz = _min(_max(force_scale * x[3 * a + 2], f_min), f_max)
+        lim = mu * fz
+        forces[steps[a], feet[a], 0] = _min(_max(force_scale * x[3 * a], -lim), lim)
+        forces[steps[a], feet[a], 1] = _min(_max(force_scale * x[3 * a + 1], -lim), lim)
+        forces[steps[a], feet[a], 2] = fz
+    for k in range(N):
+        for i in range(12):
+            states[k, i] = x_free[k, i]
+        for a in range(3 * n):
+            j = steps[a // 3]
+            if j > k:
+                continue
+            lp, lv, xa, ax = lag_pos[k, j], lag_vel[k, j], x[a], a % 3
+            for i in range(3):
+                states[k, i] += lp * cw[a, i] * xa
+                states[k, 6 + i] += lv * bw[a, i] * xa
+            states[k, 3 + ax] += v_per_force * lp * xa
+            states[k, 9 + ax] += v_per_force * lv * xa
+
+
+@njit(cache=True)
+def _smooth_into(s: float, out: np.ndarray) -> None:
+    """The cubic smoothstep ``b(s) = 3 s^2 - 2 s^3`` of ``s`` clamped to [0, 1] and its derivative into ``out``."""
+    s = _min(_max(s, 0.0), 1.0)
+    out[0] = s * s * (3.0 - 2.0 * s)
+    out[1] = 6.0 * s * (1.0 - s)
+
+
+# gait_feet's constants (FEET_NUMBERS, one array per controller) and per-tick numbers (FEET_TICK).
+FEET_NUMBERS: tuple[str, ...] = ("late_touchdown_s", "early_touchdown_fraction", "stance_s", "swing_s",
+                                 "raibert_gain_s", "raibert_max_m", "swing_height_m", "touchdown_probe_mps")
+FEET_TICK: tuple[str, ...] = ("t", "px", "py", "vx", "vy", "vx_ref", "vy_ref")
+
+
+@njit(cache=True)
+def gait_feet(tick: np.ndarray, numbers: np.ndarray, walking: bool, sched: np.ndarray, prev_sched: np.ndarray,
+              frac: np.ndarray, contact: np.ndarray, prev_stance: np.ndarray, feet: np.ndarray, neutral: np.ndarray,
+              latched: np.ndarray, stance_start_t: np.ndarray, swing_start: np.ndarray, stance: np.ndarray,
+              late: np.ndarray, touchdown: np.ndarray, targets: np.ndarray, vel_des: np.ndarray) -> None:
+    """The feet's part of a gait tick (:meth:`jumpcli.control.gait.LocomotionController.command`, its rules and
+    arithmetic in its order).
+
+    ``tick`` (7,): :data:`FEET_TICK` (time, s; COM x, y, m; velocity x, y and the commanded one, m/s, world);
+    ``numbers`` (8,): :data:`FEET_NUMBERS`. Per foot (4,): the clock's ``sched`` (bool) and ``frac`` (fraction of
+    the stance or swing done) now, ``prev_sched`` and ``prev_stance`` (bool) of the last tick, the measured
+    ``contact`` (bool); ``feet`` (4, 3) the contact points, ``neutral`` (4, 2) the neutral footholds' world
+    offsets from the COM, m. Carried between ticks, updated here: ``latched`` (4,) bool, ``stance_start_t``
+    (4,) s, ``swing_start`` (4, 3) m (each foot's last liftoff point). Out: ``stance``, ``late`` (4,) bool (a
+    scheduled foot not down yet), ``touchdown`` (4, 3) the Raibert touchdown point of each foot's current or next
+    swing (at its liftoff height), ``targets`` and ``vel_des`` (4, 3) the feet's targets and their velocities
+    (a stance foot: where it is, at rest; a late one reaching down at the probe speed; a swinging one a smoothstep
+    in x, y from its liftoff point to its touchdown point and up to the swing height above the higher of the two
+    and down in z).
+    """
+    t, px, py, vx, vy, vx_ref, vy_ref = tick[0], tick[1], tick[2], tick[3], tick[4], tick[5], tick[6]
+    late_s, early, stance_s, swing_s = numbers[0], numbers[1], numbers[2], numbers[3]
+    gain, lim, height, probe = numbers[4], numbers[5], numbers[6], numbers[7]
+    # Stance or swing per foot: the clock, corrected by the measured contact.
+    for k in range(4):
+        if sched[k] and not prev_sched[k]:
+            stance_start_t[k] = t
+        elif not sched[k] and prev_sched[k]:
+            latched[k] = False
+        stance[k] = False
+        late[k] = False
+        if sched[k]:
+            if latched[k] or contact[k] or not walking or t - stance_start_t[k] >= late_s:
+                latched[k] = True
+                stance[k] = True
+            else:
+                late[k] = True           # scheduled down but not down yet: keep reaching
+        elif frac[k] >= early and (contact[k] or latched[k]):
+            latched[k] = True            # down before its time: stance for the rest of the swing
+            stance[k] = True
+        if prev_stance[k] and not stance[k]:
+            for i in range(3):
+                swing_start[k, i] = feet[k, i]
+    # Touchdown points (Raibert with velocity feedback), flat ground: at the height the foot lifted off from.
+    rx = _min(_max(0.5 * stance_s * vx + gain * (vx - vx_ref), -lim), lim)
+    ry = _min(_max(0.5 * stance_s * vy + gain * (vy - vy_ref), -lim), lim)
+    for k in range(4):
+        if late[k]:
+            t_rem = 0.0
+        elif sched[k]:
+            t_rem = (1.0 - frac[k]) * stance_s + swing_s
+        else:
+            t_rem = (1.0 - frac[k]) * swing_s
+        touchdown[k, 0] = px + neutral[k, 0] + vx_ref * t_rem + rx
+        touchdown[k, 1] = py + neutral[k, 1] + vy_ref * t_rem + ry
+        touchdown[k, 2] = swing_start[k, 2]
+    # Targets.
+    b = np.empty(2)
+    bz = np.empty(2)
+    for k in range(4):
+        for i in range(3):
+            targets[k, i] = feet[k, i]
+            vel_des[k, i] = 0.0
+        if stance[k]:
+            continue
+        x1, y1, z1 = touchdown[k, 0], touchdown[k, 1], touchdown[k, 2]
+        if late[k]:
+            vz = -probe
+            targets[k, 0], targets[k, 1], targets[k, 2] = x1, y1, z1 + vz * (t - stance_start_t[k])
+            vel_des[k, 2] = vz
+            continue
+        x0, y0, z0 = swing_start[k, 0], swing_start[k, 1], swing_start[k, 2]
+        s = frac[k]
+        _smooth_into(s, b)
+        top = _max(z0, z1) + height
+        if s < 0.5:
+            _smooth_into(2.0 * s, bz)
+            z, vz = z0 + (top - z0) * bz[0], (top - z0) * bz[1] * 2.0 / swing_s
+        else:
+            _smooth_into(2.0 * s - 1.0, bz)
+            z, vz = top + (z1 - top) * bz[0], (z1 - top) * bz[1] * 2.0 / swing_s
+        targets[k, 0], targets[k, 1], targets[k, 2] = x0 + (x1 - x0) * b[0], y0 + (y1 - y0) * b[0], z
+        vel_des[k, 0] = (x1 - x0) * b[1] / swing_s
+        vel_des[k, 1] = (y1 - y0) * b[1] / swing_s
+        vel_des[k, 2] = vz
+
+
+@njit(cache=True)
+def gait_leg_torques(bias: np.ndarray, legs: np.ndarray, forces: np.ndarray, stance: np.ndarray, feet: np.ndarray,
+                     v_trunk: np.ndarray, trunk_pos: np.ndarray, w_world: np.ndarray, qd: np.ndarray,
+                     targets: np.ndarray, vel_des: np.ndarray, kp: np.ndarray, kd: np.ndarray,
+                     tau: np.ndarray) -> None:
+    """(12,) torques into ``tau`` of the gait's legs (:meth:`jumpcli.control.gait.LocomotionController._torques`,
+    "jacobian-transpose" and "cartesian"): a stance leg ``bias - J^T f``, a swing leg ``bias + J^T (kp (p_des - p)
+    + kd (v_des - v))`` with the foot's world velocity ``v_trunk + w x (p - trunk_pos) + J qd``. ``legs`` (4, 3, 3)
+    each foot's Jacobian on its own leg's joints, world; ``forces``, ``feet``, ``targets``, ``vel_des`` (4, 3);
+    ``stance`` (4,) bool; ``kp``, ``kd`` (3,) world x, y, z gains; ``qd`` (12,) joint rates."""
+    wx, wy, wz = w_world[0], w_world[1], w_world[2]
+    for k in range(4):
+        J = legs[k]
+        if stance[k]:
+            for j in range(3):
+                tau[3 * k + j] = bias[3 * k + j] - (J[0, j] * forces[k, 0] + J[1, j] * forces[k, 1]
+                                                    + J[2, j] * forces[k, 2])
+            continue
+        rx, ry, rz = feet[k, 0] - trunk_pos[0], feet[k, 1] - trunk_pos[1], feet[k, 2] - trunk_pos[2]
+        vp0 = v_trunk[0] + (wy * rz - wz * ry)
+        vp1 = v_trunk[1] + (wz * rx - wx * rz)
+        vp2 = v_trunk[2] + (wx * ry - wy * rx)
+        q0, q1, q2 = qd[3 * k], qd[3 * k + 1], qd[3 * k + 2]
+        v0 = vp0 + (J[0, 0] * q0 + J[0, 1] * q1 + J[0, 2] * q2)
+        v1 = vp1 + (J[1, 0] * q0 + J[1, 1] * q1 + J[1, 2] * q2)
+        v2 = vp2 + (J[2, 0] * q0 + J[2, 1] * q1 + J[2, 2] * q2)
+        f0 = kp[0] * (targets[k, 0] - feet[k, 0]) + kd[0] * (vel_des[k, 0] - v0)
+        f1 = kp[1] * (targets[k, 1] - feet[k, 1]) + kd[1] * (vel_des[k, 1] - v1)
+        f2 = kp[2] * (targets[k, 2] - feet[k, 2]) + kd[2] * (vel_des[k, 2] - v2)
+        for j in range(3):
+            tau[3 * k + j] = bias[3 * k + j] + (J[0, j] * f0 + J[1, j] * f1 + J[2, j] * f2)
+
+
+@njit(cache=True)
+def gait_mpc_setup(t: float, gait_start: float, period: float, duty: float, offsets: np.ndarray, dt: float,
+                   stance: np.ndarray, feet: np.ndarray, touchdown: np.ndarray, p: np.ndarray, vx: float, vy: float,
+                   px_des: float, py_des: float, yaw_ref: float, z_ref: float, x_ref: np.ndarray, sched: np.ndarray,
+                   lever: np.ndarray) -> None:
+    """The gait's QP of this tick (:meth:`jumpcli.control.gait.LocomotionController._solve_mpc`, its arithmetic in
+    its order): the reference ``x_ref`` (N, 12; level, heading ``yaw_ref``, the integrated position from
+    ``(px_des, py_des)`` at ``(vx, vy)``, height ``z_ref``), the schedule ``sched`` (N, 4; the stance now, then
+    the clock's at each step's middle) and the lever arms ``lever`` (N, 4, 3) from the COM the reference
+    predicts at each step's middle to the feet (a stance foot where it is until the schedule lifts it, its next
+    stance at ``touchdown``, any later one a stride ``(vx, vy) period`` further)."""
+    N = x_ref.shape[0]
+    for j in range(N):
+        step = (j + 1) * dt
+        for i in range(12):
+            x_ref[j, i] = 0.0
+        x_ref[j, 2] = yaw_ref
+        x_ref[j, 3] = px_des + vx * step
+        x_ref[j, 4] = py_des + vy * step
+        x_ref[j, 5] = z_ref
+        x_ref[j, 9] = vx
+        x_ref[j, 10] = vy
+    for k in range(4):
+        sched[0, k] = stance[k]
+    for j in range(1, N):
+        rel = (t + (j + 0.5) * dt - gait_start) / period
+        if rel < 0.0:
+            for k in range(4):
+                sched[j, k] = True
+        else:
+            ph = rel % 1.0
+            for k in range(4):
+                sched[j, k] = (ph - offsets[k]) % 1.0 < duty
+    stride_x, stride_y = vx * period, vy * period
+    for k in range(4):
+        if stance[k]:
+            q0, q1, q2 = feet[k, 0], feet[k, 1], feet[k, 2]
+        else:
+            q0, q1, q2 = touchdown[k, 0], touchdown[k, 1], touchdown[k, 2]
+        lifted = not stance[k]
+        for j in range(N):
+            if j > 0 and sched[j - 1, k] and not sched[j, k]:      # a liftoff within the horizon
+                if lifted:
+                    q0, q1 = q0 + stride_x, q1 + stride_y
+                else:
+                    lifted = True
+                    q0, q1, q2 = touchdown[k, 0], touchdown[k, 1], touchdown[k, 2]
+            lever[j, k, 0] = q0 - (p[0] + vx * (j + 0.5) * dt)
+            lever[j, k, 1] = q1 - (p[1] + vy * (j + 0.5) * dt)
+            lever[j, k, 2] = q2 - z_ref
+
+
+@njit(cache=True)
+def saturated_joints(tau: np.ndarray, limit: np.ndarray) -> int:
+    """How many of the torques ``tau`` (12,) :meth:`jumpcli.sim.simulation.Simulation.clamp_torques` clips to
+    ``[-limit, limit]`` (its formula), or -1 if one is not finite (the caller lets ``clamp_torques`` raise)."""
+    n = 0
+    for j in range(tau.shape[0]):
+        t = tau[j]
+        if not math.isfinite(t):
+            return -1
+        if _min(_max(t, -limit[j]), limit[j]) != t:
+            n += 1
+    return n
