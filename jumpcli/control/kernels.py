@@ -25,8 +25,9 @@ import numpy as np
 from numba import njit
 
 __all__ = ["FEET_NUMBERS", "FEET_TICK", "FLIGHT_NUMBERS", "LANDING_GAINS", "flight_landing_pose", "gait_feet",
-           "gait_leg_torques", "gait_mpc_setup", "gait_qp_answer", "gait_qp_data", "landing_forces", "level_error_rows",
-           "nnls", "record_clamped", "saturated_joints", "vboc_clip", "vboc_qp_data"]
+           "gait_leg_torques", "gait_mpc_setup", "gait_qp_answer", "gait_qp_data", "inverse_dynamics_tau",
+           "landing_forces", "level_error_rows", "nnls", "record_clamped", "saturated_joints", "vboc_clip",
+           "vboc_constants", "vboc_qp_data", "vboc_sample_clip", "vboc_sample_qp_data", "vboc_sample_table"]
 
 # Status codes the kernels answer.
 OK = 0
