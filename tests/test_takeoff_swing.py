@@ -155,3 +155,55 @@ def test_a_loaded_foot_seen_up_at_its_foothold_keeps_pushing() -> None:
     assert (~np.asarray(r.foot_contact[k0:k0 + n - 5], dtype=bool)).any()    # the feet seen up early
     assert r.metrics.success, r.metrics.failures
     assert abs(r.metrics.liftoff_velocity_error_mps[2]) < 0.12, r.metrics.liftoff_velocity_error_mps
+
+
+class _LegsAsPoints:
+    """The few Simulation reads of ``TakeoffSwing.torques``, for feet that are free points: each foot's Jacobian the
+    identity on its own leg's joints, no bias torques, the trunk at rest. With the swing's stiffness set to 0 and
+    its damping to 1, a swing leg's torques are then its arc's velocity (world, m/s)."""
+
+    def __init__(self) -> None:
+        self.qvel = np.zeros(18)
+        self.trunk_body_id = 0
+        self.data = type("Data", (), {"xpos": np.zeros((1, 3))})()
+
+    def gravity_coriolis_torques(self) -> np.ndarray:
+        return np.zeros(12)
+
+    def foot_jacobians_world(self) -> np.ndarray:
+        jac = np.zeros((N_FEET, 3, 12))
+        for i in range(N_FEET):
+            jac[i][:, 3 * i:3 * i + 3] = np.eye(3)
+        return jac
+
+
+def test_a_swinging_foot_arrives_at_its_foothold_with_no_vertical_speed(plan: Plan, robot: RobotParams) -> None:
+    """The arc of a foot the running takeoff swings and puts down again (the trot's second pair) slows its descent
+    to nothing by the planned touchdown (a half sine all the way down arrived at its fastest, ``pi h / span``: a Go1
+    pronk's feet struck the ground at 2.2-2.5 m/s, an impulse the plan does not have, and left 0.1-0.4 m/s short)."""
+    tuning = TrackTuning().resolved(robot)
+    swing = TakeoffSwing(plan, tuning, robot.hip_pos_body_m, robot.foot_radius_m)
+    swing.kp, swing.kd = np.zeros(3), np.ones(3)
+    tr = plan.tracking
+    c = np.asarray(tr.contact, dtype=bool)
+    sim = _LegsAsPoints()
+    checked = 0
+    for i in range(N_FEET):
+        lands = [k for k in range(1, len(c)) if c[k, i] and not c[k - 1, i]]
+        if not lands:
+            continue
+        k_td = lands[0]
+        k0 = max([k for k in range(1, k_td) if c[k - 1, i] and not c[k, i]], default=0)   # the swing's first sample
+        state = _state(robot, plan, k0, i, 0.0)
+        swing.reset()
+        vz = []
+        for k in range(k0, k_td):
+            tau = swing.torques(sim, state, k, ~c[k], np.zeros(12), np.zeros(12))
+            vz.append(tau[3 * i + 2])
+        vz = np.array(vz)
+        peak_descent = -vz.min()
+        assert peak_descent > 0.0
+        # The last sample before the touchdown: a sine arrived at its peak descent; a smoothstep at a few % of it.
+        assert -vz[-1] < 0.2 * peak_descent, (i, vz[-1], peak_descent)
+        checked += 1
+    assert checked >= 1

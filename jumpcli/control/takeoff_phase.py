@@ -59,7 +59,10 @@ class TakeoffSwing:
 
     A foot planned in swing that the plan puts down again later follows an arc from where
     it lifted (measured at the first tick of its swing) to its planned foothold, arriving at
-    the planned touchdown: smoothstep in x and y, a ``takeoff_swing_height_m`` bump in z.
+    the planned touchdown: smoothstep in x and y, a ``takeoff_swing_height_m`` bump in z (up as a half sine, down
+    from the apex as a smoothstep, so that the arc arrives with no vertical speed: a sine all the way down arrived at
+    ``pi h / span``, 2 m/s on a Go1 pronk's 0.1 s flight, and its feet struck the ground with an impulse the plan
+    does not have: 10 N s where it had 3.5, the crouch cut short, the liftoff 0.1-0.4 m/s short upward).
     A foot planned down but not in contact yet (late) reaches ``takeoff_swing_probe_m``
     below its foothold. Both by a world-frame spring-damper on the foot (``J^T`` of
     ``takeoff_swing_kp``, ``takeoff_swing_kd``, the arc's velocity fed forward) plus the
@@ -157,7 +160,12 @@ class TakeoffSwing:
                 span = max(k_td - k0, 1) * dt
                 s = min((k - k0) * dt / span, 1.0)
                 b, db = smoothstep(s), 6.0 * s * (1.0 - s) / span
-                bump, dbump = math.sin(math.pi * s), math.pi * math.cos(math.pi * s) / span
+                if s < 0.5:
+                    bump, dbump = math.sin(math.pi * s), math.pi * math.cos(math.pi * s) / span
+                else:
+                    # Down from the apex by a smoothstep: the foot arrives with no vertical speed of its own.
+                    u = 2.0 * s - 1.0
+                    bump, dbump = 1.0 - smoothstep(u), -12.0 * u * (1.0 - u) / span
                 target = p0 + (p1 - p0) * b + np.array([0.0, 0.0, t.takeoff_swing_height_m * bump])
                 vel = (p1 - p0) * db + np.array([0.0, 0.0, t.takeoff_swing_height_m * dbump])
                 if s >= 1.0:
