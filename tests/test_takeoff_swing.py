@@ -162,11 +162,6 @@ class _LegsAsPoints:
     identity on its own leg's joints, no bias torques, the trunk at rest. With the swing's stiffness set to 0 and
     its damping to 1, a swing leg's torques are then its arc's velocity (world, m/s)."""
 
-    def __init__(self) -> None:
-        self.qvel = np.zeros(18)
-        self.trunk_body_id = 0
-        self.data = type("Data", (), {"xpos": np.zeros((1, 3))})()
-
     def gravity_coriolis_torques(self) -> np.ndarray:
         return np.zeros(12)
 
@@ -175,6 +170,16 @@ class _LegsAsPoints:
         for i in range(N_FEET):
             jac[i][:, 3 * i:3 * i + 3] = np.eye(3)
         return jac
+
+    def __init__(self, retract_offset_rad: float = 0.3) -> None:
+        self.qvel = np.zeros(18)
+        self.trunk_body_id = 0
+        self.data = type("Data", (), {"xpos": np.zeros((1, 3))})()
+        self.retract_offset_rad = retract_offset_rad
+
+    def leg_retracted(self, q_joint: np.ndarray, length_m: float) -> np.ndarray:
+        """A pulled-in pose ``retract_offset_rad`` away from the one now, in every joint."""
+        return np.asarray(q_joint, dtype=float) + self.retract_offset_rad
 
 
 def test_a_swinging_foot_arrives_at_its_foothold_with_no_vertical_speed(plan: Plan, robot: RobotParams) -> None:
@@ -207,3 +212,31 @@ def test_a_swinging_foot_arrives_at_its_foothold_with_no_vertical_speed(plan: Pl
         assert -vz[-1] < 0.2 * peak_descent, (i, vz[-1], peak_descent)
         checked += 1
     assert checked >= 1
+
+
+def test_a_foot_lifted_for_good_but_still_down_is_neither_dragged_nor_pressed_in(plan: Plan,
+                                                                                  robot: RobotParams) -> None:
+    """A foot the plan lifts for good that the ground still holds is pulled in only by the upward part of its joint
+    PD's foot force: no horizontal force on the ground, none pressing it in. Once up, its leg pulls in under the joint
+    PD as before. (The whole pull while still loaded pushed a Go1 bound's front feet back along the ground for ~40 ms
+    past the plan's lift: up to 3.1 N s of braking, the jump up to 0.37 m/s short forward.)"""
+    import dataclasses
+    tuning = TrackTuning().resolved(robot)
+    swing = TakeoffSwing(plan, tuning, robot.hip_pos_body_m, robot.foot_radius_m)
+    c = np.asarray(plan.tracking.contact, dtype=bool)
+    kp_joint, kd_joint = np.full(12, 2.0), np.ones(12)
+    lifts = _lifts_for_good(plan)
+    assert lifts
+    # The stub's legs are points (identity Jacobians): a leg's torques are its foot's force, and the joint PD's
+    # pull-in is kp times the stub's offset on every joint (upward for +0.3 rad, downward for -0.3).
+    for offset, held in ((0.3, [0.0, 0.0, 0.6]), (-0.3, [0.0, 0.0, 0.0])):
+        sim = _LegsAsPoints(offset)
+        for foot, k in lifts:
+            cols = slice(3 * foot, 3 * foot + 3)
+            up = _state(robot, plan, k, foot, 0.0)
+            down = dataclasses.replace(up, foot_contact=np.eye(N_FEET, dtype=bool)[foot])
+            swing.reset()
+            tau = swing.torques(sim, down, k, ~c[k], kp_joint, kd_joint)[cols]
+            assert tau == pytest.approx(held, abs=1e-12), (offset, tau)
+            tau = swing.torques(sim, up, k + 1, ~c[k + 1], kp_joint, kd_joint)[cols]
+            assert tau == pytest.approx([2.0 * offset] * 3, abs=1e-12), (offset, tau)    # seen up: the whole pull-in

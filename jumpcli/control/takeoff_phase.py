@@ -73,7 +73,11 @@ class TakeoffSwing:
     under the lowest the plan puts its hip for the rest of the takeoff with its foot no lower than
     where it lifted. (A trot's trailing pair lifts as the COM sinks into the last push: a 1.3 m/s trot
     over a 0.75 m gap crouches the hips to 0.15 m, where a leg pulled in to 0.2 m drags its foot and
-    carries up to 48 N the plan does not have.)
+    carries up to 48 N the plan does not have.) While the ground still holds such a foot (seen down), the joint
+    PD's pull-in acts only through the upward part of the foot force it would make: the leg neither drags the foot
+    along the ground nor presses it in. (Pulled in whole from a loaded stance, a Go1 bound's front feet stayed down
+    ~40 ms past the plan's lift and were pushed back along the ground: 0.7-3.1 N s of braking the plan does not
+    have, the liftoff up to 0.37 m/s short forward.)
 
     Args:
         plan: the plan tracked.
@@ -153,8 +157,16 @@ class TakeoffSwing:
                 if k_td < 0:
                     if i not in self._retract:
                         self._retract[i] = sim.leg_retracted(q_joint, self._retract_length_m(ms, k, i, p0))[cols]
-                    tau[cols] = bias[cols] + (kp_joint[cols] * (self._retract[i] - q_joint[cols])
-                                              - kd_joint[cols] * ms.joint_vel_radps[cols])
+                    pd = kp_joint[cols] * (self._retract[i] - q_joint[cols]) - kd_joint[cols] * ms.joint_vel_radps[cols]
+                    if ms.foot_contact[i]:
+                        # Still held by the ground: only the pull's upward part (the horizontal one drags the foot).
+                        J = jac[i][:, cols]
+                        try:
+                            f = np.linalg.solve(J.T, pd)
+                        except np.linalg.LinAlgError:      # a straight leg: the least-squares foot force
+                            f = np.linalg.lstsq(J.T, pd, rcond=None)[0]
+                        pd = J.T @ np.array([0.0, 0.0, max(float(f[2]), 0.0)])
+                    tau[cols] = bias[cols] + pd
                     continue
                 p1 = tr.feet_m[k_td, i]
                 span = max(k_td - k0, 1) * dt
