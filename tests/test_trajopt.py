@@ -286,3 +286,32 @@ def test_the_lean_bound_sees_the_trunk_turned_ahead_by_its_yaw_lag():
     spinning = abduction_excess_rad(X, feet, contacts, "zyx", go1, np.full(K, 0.02))
     lag = 0.5 * 0.02 * 12.0
     assert spinning > still + 0.5 * lag            # the hips carried sideways by the lag lean the legs
+
+
+def test_a_front_flip_keeps_the_hips_its_pitch_lifts_short_of_full_reach():
+    """A Go1 front flip in place: the tracked trunk runs ahead of the plan's attitude (forward Euler's lag and the
+    extending legs' thighs turning against the spin) and lifts the hind hips, so hind legs planned to push at full
+    reach up to liftoff left the ground 12 ms early and the flip fell. At the plan's liftoff the hind legs (hips the
+    pitch lifts) stay short of l_max by the lift of FLIP_REACH_INTERVALS intervals' turn at the reference's liftoff
+    pitch rate; the front legs (hips it lowers) keep l_max. A backflip (its thighs turn with the spin, knees pointing
+    backwards on both robots) and a jump without rotation keep l_max for every leg."""
+    from jumpcli.plan.choices import resolve
+    from jumpcli.plan.motion import motion_from_text
+    from jumpcli.plan.planner import plan_motion
+    from jumpcli.plan.reference import build_reference
+    from jumpcli.plan.srb import rotation_matrices
+    from jumpcli.plan.trajopt import flip_reach_lift_m
+    from jumpcli.robots.description import resolve_robot
+    from jumpcli.sim.measure import robot_params
+    desc = resolve_robot("go1")
+    go1 = robot_params(desc)
+    plan = plan_motion(motion_from_text("name: ff\nrotation: {axis: pitch, angle_deg: 360}", robot=desc), go1)
+    lift = flip_reach_lift_m(plan.reference, go1)
+    hind = go1.hip_pos_body_m[:, 0] < 0.0
+    assert np.all(lift[~hind] == 0.0) and lift[hind].min() > 0.03
+    R = rotation_matrices(plan.reference.euler_seq, plan.X[-1:, 3:6])[0]
+    legs = np.linalg.norm(plan.feet_m[-1] - plan.X[-1, 0:3] - go1.hip_pos_body_m @ R.T, axis=1)
+    assert np.all(legs[hind] <= go1.leg_reach_max_m[hind] - lift[hind] + 1e-4)
+    for text in ("name: bf\nrotation: {axis: pitch, angle_deg: -360}", "name: j\nlanding: {target: [0.3, 0]}"):
+        spec = resolve(motion_from_text(text, robot=desc), go1)[0]
+        assert np.all(flip_reach_lift_m(build_reference(spec, go1), go1) == 0.0)

@@ -71,6 +71,20 @@ OPEN_SIDE_BOUND_M: float = 1000.0
 # A foot already down at t = 0 with its leg beyond the reach bound (a running state) gets a bound
 # this much above its initial length.
 REACH_SLACK_M: float = 0.005
+# A pitch flip whose extending legs' thighs turn against its spin keeps the hips its pitch lifts short of full reach
+# by how far that pitch lifts them up their legs (the body's z) while the trunk turns by FLIP_REACH_INTERVALS
+# intervals' turn at the reference's liftoff pitch rate (flip_reach_lift_m). The tracked trunk runs ahead of the
+# planned attitude: forward-Euler attitude steps lag the spin they integrate by half an interval's turn at liftoff,
+# and as a planted leg extends its thigh turns toward the hip-to-foot line, about the body's y against its knee's
+# flexion (knees pointing backwards: the backflip's sense), and the trunk carries the counter-turn of that, which
+# the single rigid body leaves out. In a front flip the two add: a Go1 front flip in place (hind hips 0.19 m behind
+# the COM, the reference at 7.6 rad/s at liftoff, 20 ms intervals) ran 12.8 deg ahead at the plan's liftoff, 1.5 intervals' turn
+# (its backflip 7.4 deg), and its hind legs, planned at full reach and 170 N up to liftoff, left the ground 12 ms
+# early with 78 % of the planned pitch momentum; it touched down 45-70 deg short of upright and rolled over. The
+# rule: the measured lead, 1.5 intervals. A backflip (the thighs' turn with its spin) keeps l_max: the Go1's and the
+# Mini Cheetah's land without a margin, and one (1.5 intervals on the lifted front legs) winds the crouch up until
+# the Mini Cheetah's front legs fold to 0.106 m, where they do not reach their footholds.
+FLIP_REACH_INTERVALS: float = 1.5
 # The joint-torque bounds are posed at the reference, then again at the solution while it needs more
 # than this fraction over a limit, at most TORQUE_PASSES solves in all (each warm-started).
 # A re-pose costs about a whole solve (trot_hurdle 16 + 20 iterations, bound_platform 18 + 16, backflip 18 + 14):
@@ -257,6 +271,23 @@ def attitude_lag_rad(omega_x_radps: Any, omega0_x_radps: Any, dt_s: Any) -> Any:
     ``omega_x`` after intervals of ``dt_s`` from one of ``omega0_x`` (rad/s; for intervals of unequal length, the
     last one's). A barrel roll's liftoff at 11 rad/s is 6 deg further over than its plan's attitude says."""
     return 0.5 * dt_s * (omega_x_radps - omega0_x_radps)
+
+
+def flip_reach_lift_m(ref: Reference, robot: RobotParams) -> np.ndarray:
+    """(4,) per leg how far (m) its reach bound stays short of ``l_max`` in the takeoff of ``ref``: in a pitch flip
+    (rotation about the body's y) whose extending legs' thighs turn against its spin (the leg's ``knee_branch``
+    the spin's sign: knees pointing backwards in a front flip), a leg whose hip the pitch lifts keeps it short by
+    that lift, ``-x_hip * phi`` with ``phi`` :data:`FLIP_REACH_INTERVALS` intervals' turn (the last of ``ref``'s)
+    at its liftoff pitch rate; every other leg, motion or robot without leg kinematics: 0."""
+    out = np.zeros(N_FEET)
+    axis = np.abs(np.asarray(ref.axis_body, dtype=float))
+    if ref.angle_total_rad == 0.0 or int(np.argmax(axis)) != 1 or robot.legs is None:
+        return out
+    h = float(ref.t_knots_s[-1] - ref.t_knots_s[-2])
+    phi = FLIP_REACH_INTERVALS * h * float(ref.x_ref[-1, 10])
+    against = np.sign(phi) * np.asarray(robot.legs.knee_branch, dtype=float) > 0.0
+    lift = -phi * np.asarray(robot.hip_pos_body_m[:, 0], dtype=float)
+    return np.where(against & (lift > 0.0), lift, 0.0)
 
 
 def _reach_knots(contacts: np.ndarray) -> list[tuple[int, list[tuple[int, int]]]]:
@@ -656,14 +687,18 @@ class _Problem:
         return abduction_excess_rad(sol.X, sol.feet_world_m, self.contacts, self.seq, self.robot, self.dt)
 
     def _reach_bounds_sq(self, ref: Reference, seg_pos: np.ndarray) -> np.ndarray:
-        """Squared reach bound of each stance phase: ``l_max^2``, or for a foot already down at t = 0
+        """Squared reach bound of each stance phase: ``l_max^2`` (a pitch flip's, less :func:`flip_reach_lift_m`),
+        or for a foot already down at t = 0
         a leg already longer than that (a measured running state), its length then plus
         :data:`REACH_SLACK_M`: the initial state is fixed, so a bound it breaks would leave no
         feasible point at all; the leg may not get longer than it starts."""
         out = np.empty(len(self.segments))
         R0 = np.asarray(rotation_function(self.seq)(ref.x0[3:6]))
+        short = flip_reach_lift_m(ref, self.robot)
         for s_idx, seg in enumerate(self.segments):
             l_sq = self.l_max_sq[seg.foot]
+            if short[seg.foot] > 0.0:
+                l_sq = (math.sqrt(l_sq) - float(short[seg.foot])) ** 2
             if seg.fixed:
                 d = seg_pos[:, s_idx] - ref.x0[0:3] - R0 @ self.hip_body[seg.foot]
                 l_sq = max(l_sq, (math.sqrt(float(d @ d)) + REACH_SLACK_M) ** 2)
