@@ -315,3 +315,27 @@ def test_a_front_flip_keeps_the_hips_its_pitch_lifts_short_of_full_reach():
     for text in ("name: bf\nrotation: {axis: pitch, angle_deg: -360}", "name: j\nlanding: {target: [0.3, 0]}"):
         spec = resolve(motion_from_text(text, robot=desc), go1)[0]
         assert np.all(flip_reach_lift_m(build_reference(spec, go1), go1) == 0.0)
+
+
+def test_a_front_flip_spinning_up_faster_than_its_reference_has_its_reach_rows_posed_again_there():
+    """A Go1 front flip in place at reference.gamma 0.95 spins up faster than its reference (8 rad/s at liftoff
+    against 6.1), and its trunk leads by as much more: the reach rows posed at the reference's rate left its hind
+    legs 0.308 m long at liftoff and it fell. Posed again at the first solution's rate, the hind legs stay short of
+    l_max by more than the reference's rate asks, by at least 5 mm."""
+    from jumpcli.plan.motion import motion_from_text
+    from jumpcli.plan.planner import plan_motion
+    from jumpcli.plan.srb import rotation_matrices
+    from jumpcli.plan.trajopt import flip_reach_lift_m
+    from jumpcli.robots.description import resolve_robot
+    from jumpcli.sim.measure import robot_params
+    desc = resolve_robot("go1")
+    go1 = robot_params(desc)
+    text = "name: ff\nrotation: {axis: pitch, angle_deg: 360, onset: 0}\nreference: {gamma: 0.95}"
+    plan = plan_motion(motion_from_text(text, robot=desc), go1)
+    ref = plan.reference
+    assert plan.X[-1, 10] > 1.2 * ref.x_ref[-1, 10] > 0.0
+    hind = go1.hip_pos_body_m[:, 0] < 0.0
+    R = rotation_matrices(ref.euler_seq, plan.X[-1:, 3:6])[0]
+    legs = np.linalg.norm(plan.feet_m[-1] - plan.X[-1, 0:3] - go1.hip_pos_body_m @ R.T, axis=1)
+    posed_at_reference = go1.leg_reach_max_m - flip_reach_lift_m(ref, go1)
+    assert np.all(legs[hind] <= posed_at_reference[hind] - 0.005)

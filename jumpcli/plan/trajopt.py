@@ -84,6 +84,11 @@ REACH_SLACK_M: float = 0.005
 # rule: the measured lead, 1.5 intervals. A backflip (the thighs' turn with its spin) keeps l_max: the Go1's and the
 # Mini Cheetah's land without a margin, and one (1.5 intervals on the lifted front legs) winds the crouch up until
 # the Mini Cheetah's front legs fold to 0.106 m, where they do not reach their footholds.
+# Posed at the reference's liftoff pitch rate, then, like the torque rows (within TORQUE_PASSES solves), once more at
+# the solution's when that is more than TORQUE_TOLERANCE faster: the plan may spin up faster than its reference (a
+# Go1 front flip in place at reference.gamma 0.95: 8.1 rad/s against 6.1), and its trunk leads by as much more.
+# Explicit grid (reference.gamma 0.75-0.95 x rotation.onset 0-0.5), Go1 front flips in place / 0.23 m: 13 / 17 of 35
+# land without the margin, 27 / 26 posed at the reference's rate, 32 / 35 re-posed at the solution's.
 FLIP_REACH_INTERVALS: float = 1.5
 # The joint-torque bounds are posed at the reference, then again at the solution while it needs more
 # than this fraction over a limit, at most TORQUE_PASSES solves in all (each warm-started).
@@ -273,21 +278,25 @@ def attitude_lag_rad(omega_x_radps: Any, omega0_x_radps: Any, dt_s: Any) -> Any:
     return 0.5 * dt_s * (omega_x_radps - omega0_x_radps)
 
 
-def flip_reach_lift_m(ref: Reference, robot: RobotParams) -> np.ndarray:
+def flip_reach_lift_m(ref: Reference, robot: RobotParams, omega_y_radps: float | None = None) -> np.ndarray:
     """(4,) per leg how far (m) its reach bound stays short of ``l_max`` in the takeoff of ``ref``: in a pitch flip
     (rotation about the body's y) whose extending legs' thighs turn against its spin (the leg's ``knee_branch``
     the spin's sign: knees pointing backwards in a front flip), a leg whose hip the pitch lifts keeps it short by
     that lift, ``-x_hip * phi`` with ``phi`` :data:`FLIP_REACH_INTERVALS` intervals' turn (the last of ``ref``'s)
-    at its liftoff pitch rate; every other leg, motion or robot without leg kinematics: 0."""
+    at the liftoff pitch rate ``omega_y_radps`` (rad/s, about the body's y; None: the reference's); every other
+    leg, motion or robot without leg kinematics: 0."""
     out = np.zeros(N_FEET)
-    axis = np.abs(np.asarray(ref.axis_body, dtype=float))
-    if ref.angle_total_rad == 0.0 or int(np.argmax(axis)) != 1 or robot.legs is None:
+    ax, ay, az = (abs(float(a)) for a in ref.axis_body)
+    # (Per replan of a flip too: plain floats, a few microseconds.)
+    if ref.angle_total_rad == 0.0 or not (ay > ax and ay >= az) or robot.legs is None:
         return out
     h = float(ref.t_knots_s[-1] - ref.t_knots_s[-2])
-    phi = FLIP_REACH_INTERVALS * h * float(ref.x_ref[-1, 10])
-    against = np.sign(phi) * np.asarray(robot.legs.knee_branch, dtype=float) > 0.0
-    lift = -phi * np.asarray(robot.hip_pos_body_m[:, 0], dtype=float)
-    return np.where(against & (lift > 0.0), lift, 0.0)
+    phi = FLIP_REACH_INTERVALS * h * float(ref.x_ref[-1, 10] if omega_y_radps is None else omega_y_radps)
+    for i in range(N_FEET):
+        lift = -phi * float(robot.hip_pos_body_m[i, 0])
+        if phi * float(robot.legs.knee_branch[i]) > 0.0 and lift > 0.0:
+            out[i] = lift
+    return out
 
 
 def _reach_knots(contacts: np.ndarray) -> list[tuple[int, list[tuple[int, int]]]]:
@@ -686,19 +695,19 @@ class _Problem:
         fixed intervals, as :func:`_solve_with` solves)."""
         return abduction_excess_rad(sol.X, sol.feet_world_m, self.contacts, self.seq, self.robot, self.dt)
 
-    def _reach_bounds_sq(self, ref: Reference, seg_pos: np.ndarray) -> np.ndarray:
-        """Squared reach bound of each stance phase: ``l_max^2`` (a pitch flip's, less :func:`flip_reach_lift_m`),
+    def _reach_bounds_sq(self, ref: Reference, seg_pos: np.ndarray, short_m: np.ndarray) -> np.ndarray:
+        """Squared reach bound of each stance phase: ``l_max^2`` (less ``short_m`` (4,), m, per leg: a pitch flip's
+        :func:`flip_reach_lift_m`),
         or for a foot already down at t = 0
         a leg already longer than that (a measured running state), its length then plus
         :data:`REACH_SLACK_M`: the initial state is fixed, so a bound it breaks would leave no
         feasible point at all; the leg may not get longer than it starts."""
         out = np.empty(len(self.segments))
         R0 = np.asarray(rotation_function(self.seq)(ref.x0[3:6]))
-        short = flip_reach_lift_m(ref, self.robot)
         for s_idx, seg in enumerate(self.segments):
             l_sq = self.l_max_sq[seg.foot]
-            if short[seg.foot] > 0.0:
-                l_sq = (math.sqrt(l_sq) - float(short[seg.foot])) ** 2
+            if short_m[seg.foot] > 0.0:
+                l_sq = (math.sqrt(l_sq) - float(short_m[seg.foot])) ** 2
             if seg.fixed:
                 d = seg_pos[:, s_idx] - ref.x0[0:3] - R0 @ self.hip_body[seg.foot]
                 l_sq = max(l_sq, (math.sqrt(float(d @ d)) + REACH_SLACK_M) ** 2)
@@ -893,12 +902,16 @@ class _Problem:
         w0[self._force_w] = f_guess[self._pair_k, self._pair_i] / self.f_scale
         lbx[self._force_w[:, 2]], ubx[self._force_w[:, 2]] = 0.0, fz_max
         # CasADi's vec() stacks columns: a (12, N) parameter is the (N, 12) array row by row.
-        p = np.concatenate([ref.x0, ref.x_ref.reshape(-1), ref.f_ref_world_n.reshape(-1),
-                            seg_pos.reshape(-1, order="F"), [spec.physics.mu], ref.target_com_world_m,
-                            [ref.angle_total_rad], ref.axis_body,
-                            _landing_attitude(ref, self.robot).reshape(-1, order="F"),
-                            self._reach_bounds_sq(ref, seg_pos), [mass_scale], dt_k if self.variable_dt else [],
-                            self._torque_maps(*self._torque_pose(ref, warm), self._seg_xyz(seg_pos, foot_guess))])
+        p_head = [ref.x0, ref.x_ref.reshape(-1), ref.f_ref_world_n.reshape(-1), seg_pos.reshape(-1, order="F"),
+                  [spec.physics.mu], ref.target_com_world_m, [ref.angle_total_rad], ref.axis_body,
+                  _landing_attitude(ref, self.robot).reshape(-1, order="F")]
+        reach_p = slice(sum(len(a) for a in p_head), sum(len(a) for a in p_head) + len(self.segments))
+        short_m = flip_reach_lift_m(ref, self.robot)
+        p = np.concatenate(p_head + [self._reach_bounds_sq(ref, seg_pos, short_m), [mass_scale],
+                                     dt_k if self.variable_dt else [],
+                                     self._torque_maps(*self._torque_pose(ref, warm), self._seg_xyz(seg_pos, foot_guess))])
+        # A flip's reach rows are re-posed at most once (FLIP_REACH_INTERVALS), at the solution's liftoff pitch rate.
+        reach_reposable = bool(short_m.any())
         # With a foot down from the start the only fixed knot is X_0 itself (fixed_fn would copy it).
         X_fixed = ref.x0[None, :].copy() if self.k_s == 0 else np.asarray(self.fixed_fn(p)).T
         build_ms = self.build_time_ms if self.calls == 0 else 0.0
@@ -921,6 +934,15 @@ class _Problem:
             iterations += int(stats.get("iter_count", -1))
             wopt = np.asarray(sol["x"]).ravel()
             X = np.concatenate([X_fixed, wopt[self._z_w]])
+            if converged and reach_reposable and attempt + 1 < torque_passes:
+                reach_reposable = False
+                omega_y = float(X[-1, 10])
+                if abs(omega_y) > (1.0 + TORQUE_TOLERANCE) * abs(float(ref.x_ref[-1, 10])):
+                    # Spinning up faster than its reference, the trunk leads by more: pose the rows there, again.
+                    p = p.copy()
+                    p[reach_p] = self._reach_bounds_sq(ref, seg_pos, flip_reach_lift_m(ref, self.robot, omega_y))
+                    w0 = wopt
+                    continue
             if self.robot.legs is None or not n_map or not converged or attempt + 1 == torque_passes:
                 break
             # The torque bounds were posed at the reference; at the solution's own pose (a deeper crouch,
