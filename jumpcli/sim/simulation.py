@@ -68,19 +68,6 @@ class MeasuredState:
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
 
-    @classmethod
-    def _from_fresh_arrays(cls, time_s: float, trunk_contact: bool, **arrays: np.ndarray) -> "MeasuredState":
-        """Build from arrays nothing else references (made for this state): frozen in place, not copied.
-
-        ``arrays`` are the array fields by name, of the right shapes and dtypes. The per-tick
-        path of :meth:`Simulation.state`; :meth:`__post_init__` would copy each once more.
-        """
-        for arr in arrays.values():
-            arr.setflags(write=False)
-        self = object.__new__(cls)
-        self.__dict__.update(arrays, time_s=time_s, trunk_contact=trunk_contact)
-        return self
-
 
 _MEASURED_ARRAYS: tuple[str, ...] = ("com_pos_world_m", "com_vel_world_mps", "R_world_body", "omega_body_radps",
                                      "foot_pos_world_m", "joint_pos_rad", "joint_vel_radps", "foot_contact")
@@ -307,6 +294,13 @@ class Simulation:
         # at: several methods read them each tick, and they depend on the configuration alone.
         self._contacts_at: tuple[float, int, int, bytes] | None = None
         self._contacts: list[tuple[int, int, float, int, int, int]] = []
+        # And what MeasuredState says of them: (bit k set: foot k touches, another robot geom touches).
+        self._contact_flags: tuple[int, bool] = (0, False)
+        # MeasuredState.foot_contact of each set of feet down (its bits): read-only, shared by the states.
+        self._contact_masks = tuple(np.array([bool(bits >> k & 1) for k in range(N_FEET)])
+                                    for bits in range(1 << N_FEET))
+        for mask in self._contact_masks:
+            mask.setflags(write=False)
         self._contact_list = self.data.contact     # MuJoCo's contacts when _contacts was found
 
     def _forward(self) -> None:
@@ -316,10 +310,8 @@ class Simulation:
         self._refresh()
 
     def _refresh(self) -> None:
-        """Gather the rows the per-tick methods read that are no views of MuJoCo's arrays (the foot centres,
-        and the joints of a robot file whose legs run in another order than the MJCF's)."""
-        # ndarray.take: np.take's own operation without its Python-level dispatch (twice a tick).
-        self._geom_xpos.take(self._foot_geom, axis=0, out=self._foot_centres)
+        """Gather the joint rows the per-tick methods read when they are no views of MuJoCo's arrays (a robot
+        file whose legs run in another order than the MJCF's); the foot centres are gathered by their readers."""
         for buffer, source, index in self._gathered:
             source.take(index, out=buffer)
 
@@ -527,7 +519,8 @@ class Simulation:
                                       f"(MuJoCo warnings: {', '.join(warned)})")
         qpos, qvel, qacc = self._qpos, self._qvel, self._qacc
         # Finite when every entry is (squares overflowing, |x| > 1e154, go to the entrywise check).
-        if not math.isfinite(qpos @ qpos + qvel @ qvel + qacc @ qacc) and not (
+        # (ndarray.dot: BLAS's dot product, without the matmul operator's general machinery.)
+        if not math.isfinite(qpos.dot(qpos) + qvel.dot(qvel) + qacc.dot(qacc)) and not (
                 np.isfinite(qpos).all() and np.isfinite(qvel).all() and np.isfinite(qacc).all()):
             raise SimulationError(f"simulation diverged at t = {d.time:.4f} s (NaN state)")
 
@@ -536,27 +529,26 @@ class Simulation:
     def state(self) -> MeasuredState:
         """The measured state now (see :class:`MeasuredState` for frames and units)."""
         mujoco.mj_subtreeVel(self.model, self.data)
-        self._refresh()
-        feet = [False] * N_FEET
-        trunk_contact = False
-        for _, role, _, _, _, _ in self._active_terrain_contacts():
-            if role >= 0:
-                feet[role] = True
-            else:
-                trunk_contact = True
-        return MeasuredState._from_fresh_arrays(
-            time_s=self.data.time,
-            com_pos_world_m=self._com.copy(),
-            com_vel_world_mps=self._com_vel.copy(),
-            R_world_body=self._R_trunk.copy(),
-            # A free joint's angular velocity is expressed in its body's frame.
-            omega_body_radps=self._omega.copy(),
-            foot_pos_world_m=self._foot_centres - self._foot_offset,
-            joint_pos_rad=self._joint_pos.copy(),
-            joint_vel_radps=self._joint_vel.copy(),
-            foot_contact=np.array(feet),
-            trunk_contact=trunk_contact,
-        )
+        if self._gathered:
+            self._refresh()
+        self._active_terrain_contacts()
+        feet_in_contact, trunk_contact = self._contact_flags
+        # The per-tick path of MeasuredState: arrays copied for it alone and frozen in place (its __post_init__
+        # would copy each once more); the contact flags one of the shared frozen masks.
+        com, com_vel = self._com.copy(), self._com_vel.copy()
+        R, omega = self._R_trunk.copy(), self._omega.copy()      # a free joint's angular velocity: body frame
+        joint_pos, joint_vel = self._joint_pos.copy(), self._joint_vel.copy()
+        # ndarray.take: np.take's own operation without its Python-level dispatch.
+        feet = self._geom_xpos.take(self._foot_geom, axis=0)
+        feet -= self._foot_offset                                 # the sphere centres' bottoms
+        for arr in (com, com_vel, R, omega, feet, joint_pos, joint_vel):
+            arr.setflags(write=False)
+        ms = object.__new__(MeasuredState)
+        ms.__dict__.update(time_s=self.data.time, com_pos_world_m=com, com_vel_world_mps=com_vel, R_world_body=R,
+                           omega_body_radps=omega, foot_pos_world_m=feet, joint_pos_rad=joint_pos,
+                           joint_vel_radps=joint_vel, foot_contact=self._contact_masks[feet_in_contact],
+                           trunk_contact=trunk_contact)
+        return ms
 
     def _active_terrain_contacts(self) -> list[tuple[int, int, float, int, int, int]]:
         """(contact index, role, sign, efc address, robot geom, terrain geom) for each robot-terrain contact
@@ -576,6 +568,8 @@ class Simulation:
         if at == self._contacts_at:
             return self._contacts
         found = []
+        feet = 0                    # bit k: foot k touches
+        trunk = False               # another robot geom touches
         # MuJoCo's contact list as of now (a view of the data, its length this tick's ncon), kept with the
         # contacts for the methods that read their frames this tick (each d.contact builds a new one).
         con = self._contact_list = d.contact
@@ -587,9 +581,18 @@ class Simulation:
                 r1, r2 = role[g1], role[g2]
                 if r1 == CONTACT_TERRAIN and r2 >= CONTACT_ROBOT:
                     found.append((i, r2, 1.0, adr, g2, g1))
+                    r = r2
                 elif r2 == CONTACT_TERRAIN and r1 >= CONTACT_ROBOT:
                     found.append((i, r1, -1.0, adr, g1, g2))
+                    r = r1
+                else:
+                    continue
+                if r >= 0:
+                    feet |= 1 << r
+                else:
+                    trunk = True
         self._contacts_at, self._contacts = at, found
+        self._contact_flags = (feet, trunk)
         return found
 
     def contact_forces_world(self) -> np.ndarray:
