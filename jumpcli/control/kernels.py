@@ -24,8 +24,8 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["FLIGHT_NUMBERS", "LANDING_GAINS", "flight_landing_pose", "landing_forces", "level_error_rows", "nnls",
-           "record_clamped", "vboc_clip", "vboc_qp_data"]
+__all__ = ["FLIGHT_NUMBERS", "LANDING_GAINS", "flight_landing_pose", "foot_forces_joint_torques", "landing_forces",
+           "level_error_rows", "nnls", "record_clamped", "vboc_clip", "vboc_qp_data"]
 
 # Status codes the kernels answer.
 OK = 0
@@ -614,3 +614,42 @@ def record_clamped(tau: np.ndarray, limit: np.ndarray, push: np.ndarray, i: int,
             n += 1
     saturated[i] = n
     return n
+
+
+# ----------------------------------------------------------------------------------------------- rtf3
+
+
+@njit(cache=True)
+def foot_forces_joint_torques(cdof: np.ndarray, subtree_com: np.ndarray, geom_xpos: np.ndarray,
+                              foot_geom: np.ndarray, foot_root: np.ndarray, foot_radius_m: float,
+                              leg_dofs: np.ndarray, forces: np.ndarray, out: np.ndarray) -> None:
+    """:meth:`jumpcli.sim.simulation.Simulation.foot_forces_joint_torques` from MuJoCo's data, into ``out`` (12,):
+    per foot k the generalised force ``J_k^T f_k`` of the force ``forces[k]`` (world, N) at its contact point
+    on its leg's joints (3 k .. 3 k + 2), N m. The tables: :meth:`Simulation.foot_jacobian_tables`.
+
+    MuJoCo's arithmetic, operation by operation (``mj_applyFT``: ``mj_jac``'s column ``cdof_lin + cdof_ang x
+    (point - subtree_com[root])``, then ``mju_mulMatTVec``'s sum over the force's non-zero components added to
+    zero): the same numbers. A joint off the foot's chain (``leg_dofs`` -1) has a zero column."""
+    for k in range(4):
+        g = foot_geom[k]
+        r = foot_root[k]
+        # The contact point (the sphere's bottom: its centre less (0, 0, radius)) less the root's subtree COM.
+        ox = (geom_xpos[g, 0] - 0.0) - subtree_com[r, 0]
+        oy = (geom_xpos[g, 1] - 0.0) - subtree_com[r, 1]
+        oz = (geom_xpos[g, 2] - foot_radius_m) - subtree_com[r, 2]
+        f0, f1, f2 = forces[k, 0], forces[k, 1], forces[k, 2]
+        for j in range(3):
+            i = leg_dofs[k, j]
+            res = 0.0
+            if i >= 0:
+                a0, a1, a2 = cdof[i, 0], cdof[i, 1], cdof[i, 2]
+                j0 = cdof[i, 3] + (a1 * oz - a2 * oy)
+                j1 = cdof[i, 4] + (a2 * ox - a0 * oz)
+                j2 = cdof[i, 5] + (a0 * oy - a1 * ox)
+                if f0 != 0.0:
+                    res += j0 * f0
+                if f1 != 0.0:
+                    res += j1 * f1
+                if f2 != 0.0:
+                    res += j2 * f2
+            out[3 * k + j] = 0.0 + res

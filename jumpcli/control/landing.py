@@ -13,7 +13,7 @@ from typing import Callable
 
 import numpy as np
 
-from jumpcli.constants import GRAVITY_MPS2, N_FEET
+from jumpcli.constants import GRAVITY_MPS2, N_FEET, N_JOINTS
 from jumpcli.control.flight import landing_ground_z_m
 from jumpcli.control.phase import Observation, PhaseEnd
 from jumpcli.control.tuning import TrackTuning
@@ -146,6 +146,14 @@ class LandingPhase:
         self.gait_ready = gait_ready
         self.gait_after_ticks = gait_after_ticks
         self.start_tick = -1
+        # -J^T f in one compiled call (jumpcli.control.kernels.foot_forces_joint_torques: MuJoCo's arithmetic of
+        # sim.foot_forces_joint_torques, bit for bit, without four mj_applyFT calls through Python).
+        from jumpcli.control import kernels
+
+        tables = sim.foot_jacobian_tables()
+        self._joint_torques_of = kernels.foot_forces_joint_torques
+        self._jacobian_tables = (tables.cdof, tables.subtree_com, tables.geom_xpos, tables.foot_geom,
+                                 tables.foot_root, tables.foot_radius_m, tables.leg_dofs)
         # The ground forces (4, 3) the last torques ask for (jumpcli.control.phase.Phase): the balance forces.
         self.foot_forces_world_n: np.ndarray | None = None
 
@@ -176,6 +184,8 @@ class LandingPhase:
         self.foot_forces_world_n = f
         # -J^T f, and the legs' own bias torques.
         tau_stance = sim.gravity_coriolis_torques()
-        tau_stance -= sim.foot_forces_joint_torques(f)
+        jtf = np.empty(N_JOINTS)
+        self._joint_torques_of(*self._jacobian_tables, f, jtf)
+        tau_stance -= jtf
         tau_stance -= self.tuning.landing_stance_kd * seen.joint_vel_radps
         return tau_stance if all(down) else np.where(np.repeat(stance, 3), tau_stance, tau)

@@ -121,6 +121,28 @@ def contact_forces_from_snapshots(snapshots: list[ContactForceSnapshot]) -> np.n
     return out
 
 
+@dataclass(frozen=True, eq=False)
+class FootJacobianTables:
+    """:meth:`Simulation.foot_jacobian_tables`: what the feet's Jacobians are made of in MuJoCo's data.
+
+    Attributes:
+        cdof: (nv, 6) views of MuJoCo's ``cdof`` (each dof's motion, angular then linear, about the
+            subtree COMs' frame), ``subtree_com`` (nbody, 3), m, and ``geom_xpos`` (ngeom, 3), m, world.
+        foot_geom: (4,) the foot spheres' geom ids; foot_root: (4,) their bodies' root bodies.
+        foot_radius_m: the foot spheres' radius, m (the contact point is the sphere's bottom).
+        leg_dofs: (4, 3) per foot its leg's joints' dof ids (the robot file's joints 3 k .. 3 k + 2),
+            -1 for one off the foot body's chain (its Jacobian column is zero).
+    """
+
+    cdof: np.ndarray
+    subtree_com: np.ndarray
+    geom_xpos: np.ndarray
+    foot_geom: np.ndarray
+    foot_root: np.ndarray
+    foot_radius_m: float
+    leg_dofs: np.ndarray
+
+
 @dataclass(frozen=True)
 class ObstacleStrike:
     """A robot geom touching an obstacle of the terrain rather than standing on the ground.
@@ -268,6 +290,25 @@ class Simulation:
         self._mass_joint_rows = (self._mass_matrix[ids.joint_dof_index] if isinstance(ids.joint_dof_index, slice)
                                  else None)
         self._contact_wrench = np.zeros(6)
+        # foot_jacobian_tables(): per foot its leg's joint dofs on the foot body's chain of dofs (-1: off it, a
+        # zero Jacobian column), walked as mj_jac walks it (from the nearest body with dofs up dof_parentid).
+        leg_dofs = np.full((N_FEET, 3), -1, dtype=np.int64)
+        for k, body in enumerate(self._foot_body):
+            while body and not m.body_dofnum[body]:
+                body = int(m.body_parentid[body])
+            chain, i = set(), int(m.body_dofadr[body] + m.body_dofnum[body] - 1) if body else -1
+            while i >= 0:
+                chain.add(i)
+                i = int(m.dof_parentid[i])
+            for j in range(3):
+                dof = int(ids.joint_dof_adr[3 * k + j])
+                if dof in chain:
+                    leg_dofs[k, j] = dof
+        self._foot_tables = FootJacobianTables(
+            cdof=d.cdof, subtree_com=d.subtree_com, geom_xpos=d.geom_xpos,
+            foot_geom=np.asarray(ids.foot_geom, dtype=np.int64),
+            foot_root=np.asarray(m.body_rootid[np.asarray(ids.foot_body)], dtype=np.int64),
+            foot_radius_m=float(ids.foot_radius_m), leg_dofs=leg_dofs)
         self._qfrc_feet = np.zeros(nv)                 # foot_forces_joint_torques()'s generalised force
         self._zero3 = np.zeros(3)
         # Every robot-terrain contact has 3 or more dimensions (normal and two tangents in efc_force):
@@ -662,6 +703,12 @@ class Simulation:
         (the robot file's joints ``3 k .. 3 k + 2``), world frame, m/rad."""
         self._foot_jacobians_full()
         return self._jac[self._leg_jac_index]
+
+    def foot_jacobian_tables(self) -> FootJacobianTables:
+        """What :meth:`foot_forces_joint_torques`' arithmetic reads, for a compiled copy of it
+        (:func:`jumpcli.control.kernels.foot_forces_joint_torques`): views of MuJoCo's data, current after
+        every :meth:`step` (MjData's arrays never move), and the model's index tables."""
+        return self._foot_tables
 
     def foot_forces_joint_torques(self, foot_forces_world_n: np.ndarray) -> np.ndarray:
         """(12,) ``sum_k J_k^T f_k`` on the joints, N m: the generalised force of the forces (4, 3), world, N,
