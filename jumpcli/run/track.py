@@ -463,18 +463,21 @@ class _Recorder:
         self._states: list[MeasuredState | None] = [None] * capacity
         self._phases: list[int] = [0] * capacity
         self._clamp: Callable[..., int] | None = None      # jumpcli.control.kernels.record_clamped, at the first tick
+        # The arrays every tick writes, bound once (a dict lookup each is most of a small write's cost).
+        self._capacity = capacity
+        self._t, self._qpos, self._qvel = self.a["t_s"], self.a["qpos"], self.a["qvel"]
+        self._torque_rows = (self.a["push_force_n"], self.a["tau_cmd_nm"], self.a["tau_applied_nm"],
+                             self.a["saturated_joints"])
 
     def state(self, sim: Simulation, ms: MeasuredState, phase: int) -> int:
         i = self.n
-        if i >= len(self.a["t_s"]):
+        if i >= self._capacity:
             raise SimulationError("rollout exceeded its preallocated length")  # pragma: no cover - guard
         a = self.a
-        a["t_s"][i] = ms.time_s             # written now: a running jump's trigger reads the times so far
+        self._t[i] = ms.time_s              # written now: a running jump's trigger reads the times so far
         self._phases[i] = phase
         self._states[i] = ms                # the state's rows (and the contact flags) go in at arrays()
-        d = sim.data
-        a["qpos"][i] = d.qpos
-        a["qvel"][i] = d.qvel
+        sim.copy_generalised_state(self._qpos[i], self._qvel[i])
         # The contact forces as MuJoCo's data of the tick, made forces for every tick at once in arrays().
         self._contact_snapshots[i] = sim.contact_force_snapshot()
         if ms.trunk_contact:                # any robot geom but a foot (body_contact, the simulator's name)
@@ -493,17 +496,16 @@ class _Recorder:
     def record_torques(self, sim: Simulation, i: int, tau_cmd_nm: np.ndarray, push_force_n: np.ndarray) -> np.ndarray:
         """Record tick ``i``'s push and commanded torques; return them clipped to the motor limits (recorded too:
         the returned row is the record's), in one compiled call (:func:`jumpcli.control.kernels.record_clamped`)."""
-        a = self.a
         tau = np.asarray(tau_cmd_nm, dtype=float).reshape(N_JOINTS)
         if self._clamp is None:
             # Imported here: numba is the tracking path's alone.
             from jumpcli.control.kernels import record_clamped
 
             self._clamp = record_clamped
-        if self._clamp(tau, sim.torque_limit_nm, np.asarray(push_force_n, dtype=float).reshape(3), i,
-                       a["push_force_n"], a["tau_cmd_nm"], a["tau_applied_nm"], a["saturated_joints"]) < 0:
+        rows = self._torque_rows
+        if self._clamp(tau, sim.torque_limit_nm, np.asarray(push_force_n, dtype=float).reshape(3), i, *rows) < 0:
             sim.clamp_torques(tau)          # raises the simulator's SimulationError for the non-finite torque
-        return a["tau_applied_nm"][i]
+        return rows[2][i]
 
     def takeoff(self, i: int, tick: TakeoffTick, ms: MeasuredState, tick_time_us: float) -> None:
         """Record tick ``i``'s force command (the takeoff's), its tick time, and the attitude error of the
@@ -631,6 +633,8 @@ def _run_phases(sim: Simulation, phases: Sequence[tuple[int, Phase]], rec: _Reco
     # (its tracking_reads), or, under a state delay, always (the delayed state is carried to now through them).
     reads = TRACKING_READS
     every_tick = channel.delay_ticks > 0
+    # Whether the channel learns the commanded forces (an estimator or a predictor): else they are not asked for.
+    learns_commands = channel.estimator is not None or channel.predictor is not None
     try:
         while True:
             ms = sim.state()
@@ -660,7 +664,8 @@ def _run_phases(sim: Simulation, phases: Sequence[tuple[int, Phase]], rec: _Reco
             rec.state(sim, ms, code)
             t_rec = time.perf_counter()
             tau = phase.torques(i, obs)
-            channel.commanded(getattr(phase, "foot_forces_world_n", None))
+            if learns_commands:
+                channel.commanded(getattr(phase, "foot_forces_world_n", None))
             if code == PHASE_TAKEOFF:
                 # The tick's time: state in (observation, the phase's tests) to torques out, the record's
                 # writing left out (the metrics' definition).

@@ -316,6 +316,9 @@ class Simulation:
         # Geoms that cannot collide (drawn only: contype and conaffinity 0) do not count.
         colliding = (ids.robot_geom | ids.terrain_geom) & ((m.geom_contype != 0) | (m.geom_conaffinity != 0))
         self._contacts_3d = m.npair == 0 and bool(np.all(m.geom_condim[colliding] >= 3))
+        # The model's options, read (the cone) every tick: each model.opt builds a new wrapper (~1 us), this one
+        # reads the model's memory as well, so it sees an option edited in place.
+        self._opt = m.opt
         # Inverse dynamics: the rows of its linear system are the base's 6 equations of motion and
         # 3 per leg (stance: the foot's acceleration is zero; swing: the leg's joint accelerations).
         # Square when nv = 6 + 12 (always for this robot), then solved by LAPACK's dgesv (kept in
@@ -492,6 +495,12 @@ class Simulation:
         """(nq,) copy of the generalised positions (free joint: position, quaternion w x y z; then joints)."""
         return self.data.qpos.copy()
 
+    def copy_generalised_state(self, qpos_out: np.ndarray, qvel_out: np.ndarray) -> None:
+        """Write :attr:`qpos` (nq,) and :attr:`qvel` (nv,) into ``qpos_out`` and ``qvel_out`` (e.g. a record's
+        rows) without the copies in between."""
+        qpos_out[...] = self._qpos
+        qvel_out[...] = self._qvel
+
     @property
     def qvel(self) -> np.ndarray:
         """(nv,) copy of the generalised velocities (free joint: linear world, angular body; then joints)."""
@@ -648,7 +657,7 @@ class Simulation:
             return np.zeros((N_FEET, 3))
         d = self.data
         con = d.contact
-        if not (self._contacts_3d and self.model.opt.cone == ELLIPTIC_CONE):
+        if not (self._contacts_3d and self._opt.cone == ELLIPTIC_CONE):
             forces = np.zeros((N_FEET, 3))
             wrench = self._contact_wrench
             for i, k, sign, _, _, _ in found:
@@ -665,7 +674,7 @@ class Simulation:
         contacts (the shared list, not copied) and copies of MuJoCo's contact frames and constraint forces;
         None without a foot contact; without the elliptic cone and 3-d contacts, the forces themselves."""
         contacts = self._active_terrain_contacts()
-        if not (self._contacts_3d and self.model.opt.cone == ELLIPTIC_CONE):
+        if not (self._contacts_3d and self._opt.cone == ELLIPTIC_CONE):
             return self.contact_forces_world()
         if not contacts:
             return None
