@@ -338,6 +338,17 @@ class Simulation:
         # at: several methods read them each tick, and they depend on the configuration alone.
         self._contacts_at: tuple[float, int, int, bytes] | None = None
         self._contacts: list[tuple[int, int, float, int, int, int]] = []
+        # Per geom pair (geom1, geom2) of a contact, what _active_terrain_contacts makes of it: None (not the
+        # robot on the terrain), else (role, sign, robot geom, terrain geom, the foot's bit in _contact_flags or 0).
+        role = ids.contact_role
+        self._terrain_pairs: list[list[tuple[int, float, int, int, int] | None]] = [[None] * m.ngeom
+                                                                                   for _ in range(m.ngeom)]
+        for g1, r1 in enumerate(role):
+            for g2, r2 in enumerate(role):
+                if r1 == CONTACT_TERRAIN and r2 >= CONTACT_ROBOT:
+                    self._terrain_pairs[g1][g2] = (r2, 1.0, g2, g1, 1 << r2 if r2 >= 0 else 0)
+                elif r2 == CONTACT_TERRAIN and r1 >= CONTACT_ROBOT:
+                    self._terrain_pairs[g1][g2] = (r1, -1.0, g1, g2, 1 << r1 if r1 >= 0 else 0)
         # And what MeasuredState says of them: (bit k set: foot k touches, another robot geom touches).
         self._contact_flags: tuple[int, bool] = (0, False)
         # MeasuredState.foot_contact of each set of feet down (its bits): read-only, shared by the states.
@@ -351,7 +362,8 @@ class Simulation:
         """``mj_forward``, remembering the (qpos, qvel) it was made at for :meth:`step`."""
         mujoco.mj_forward(self.model, self.data)
         self._forwarded = (self._qpos.tobytes(), self._qvel.tobytes())
-        self._refresh()
+        if self._gathered:
+            self._refresh()
 
     def _refresh(self) -> None:
         """Gather the joint rows the per-tick methods read when they are no views of MuJoCo's arrays (a robot
@@ -607,7 +619,8 @@ class Simulation:
         ``role`` is the foot's leg index, or CONTACT_ROBOT for any other robot geom.
         ``sign`` is +1 when the robot geom is the contact's geom2: MuJoCo's contact force,
         rotated to the world frame, is the force geom1 applies on geom2. One pass over
-        plain lists (a handful of contacts: cheaper than numpy's per-call cost), made once per
+        plain lists (a handful of contacts: cheaper than numpy's per-call cost), each contact's geom pair
+        looked up in a table made at construction, made once per
         tick: which contacts the solver holds depends on qpos alone (the scene has no mocap bodies; the
         number of contacts and constraint rows are in the key as well, against a model edited in place),
         and the state, the contact forces, the bodies touching and the strikes all read them every tick.
@@ -624,21 +637,15 @@ class Simulation:
         # contacts for the methods that read their frames this tick (each d.contact builds a new one).
         con = self._contact_list = d.contact
         if d.ncon > 0:
-            role = self._ids.contact_role
+            pairs = self._terrain_pairs
             for i, ((g1, g2), adr) in enumerate(zip(con.geom.tolist(), con.efc_address.tolist())):
-                if adr < 0:
+                pair = pairs[g1][g2]
+                if adr < 0 or pair is None:
                     continue
-                r1, r2 = role[g1], role[g2]
-                if r1 == CONTACT_TERRAIN and r2 >= CONTACT_ROBOT:
-                    found.append((i, r2, 1.0, adr, g2, g1))
-                    r = r2
-                elif r2 == CONTACT_TERRAIN and r1 >= CONTACT_ROBOT:
-                    found.append((i, r1, -1.0, adr, g1, g2))
-                    r = r1
-                else:
-                    continue
-                if r >= 0:
-                    feet |= 1 << r
+                role, sign, robot_geom, terrain_geom, foot_bit = pair
+                found.append((i, role, sign, adr, robot_geom, terrain_geom))
+                if foot_bit:
+                    feet |= foot_bit
                 else:
                     trunk = True
         self._contacts_at, self._contacts = at, found
