@@ -885,18 +885,25 @@ class Simulation:
         con = self._contact_list              # current: _active_terrain_contacts() was just asked
         obstacle = self._obstacle_geom
         found: list[ObstacleStrike] = []
+        normal_z: list[float] | None = None   # the contacts' normals' z, read once when a platform or slab asks
         for i, _, _, _, robot_geom, terrain_geom in contacts:
             what = obstacle.get(terrain_geom)
             if what is None:
                 continue
             kind, name = what
+            if kind in ("platform", "slab"):
+                # Standing on a top (every tick of a platform start or landing) is no strike: its normal is read
+                # alone, and the contact's position only for a strike.
+                if normal_z is None:
+                    normal_z = con.frame[:, 2].tolist()
+                if not abs(normal_z[i]) < self._edge_normal_z_max:
+                    continue
             pos = con.pos[i]
-            on_side = abs(float(con.frame[i][2])) < self._edge_normal_z_max
             if kind == "hurdle":
                 label = f"hurdle '{name}'"
-            elif kind == "platform" and on_side:
+            elif kind == "platform":
                 label = f"the edge of platform '{name}'"
-            elif kind == "slab" and on_side:
+            elif kind == "slab":
                 label = f"the wall of gap {self._gap_name(float(pos[0]), wall=True)}"
             elif kind == "floor":
                 label = f"the floor of gap {self._gap_name(float(pos[0]), wall=False)}"
