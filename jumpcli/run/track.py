@@ -468,6 +468,9 @@ class _Recorder:
         self._t, self._qpos, self._qvel = self.a["t_s"], self.a["qpos"], self.a["qvel"]
         self._torque_rows = (self.a["push_force_n"], self.a["tau_cmd_nm"], self.a["tau_applied_nm"],
                              self.a["saturated_joints"])
+        self._takeoff_rows = tuple(self.a[name] for name in (
+            "tick_time_us", "forces_planned_n", "forces_cmd_n", "error_state", "R_control_world_body", "qp_failed",
+            "qp_iterations", "orientation_error_deg"))
 
     def state(self, sim: Simulation, ms: MeasuredState, phase: int) -> int:
         i = self.n
@@ -510,16 +513,16 @@ class _Recorder:
     def takeoff(self, i: int, tick: TakeoffTick, ms: MeasuredState, tick_time_us: float) -> None:
         """Record tick ``i``'s force command (the takeoff's), its tick time, and the attitude error of the
         simulated trunk ``ms`` from the plan's."""
-        a = self.a
+        times, planned, commanded, error, R_control, failed, iterations, orientation = self._takeoff_rows
         cmd = tick.command
-        a["tick_time_us"][i] = tick_time_us
-        a["forces_planned_n"][i] = cmd.planned_forces_world_n
-        a["forces_cmd_n"][i] = cmd.forces_world_n
-        a["error_state"][i] = cmd.error_state
-        a["R_control_world_body"][i] = tick.R_control_world_body
-        a["qp_failed"][i] = cmd.qp_failed
-        a["qp_iterations"][i] = cmd.qp_iterations
-        a["orientation_error_deg"][i] = math.degrees(float(so3.angle(tick.R_planned_world_body.T @ ms.R_world_body)))
+        times[i] = tick_time_us
+        planned[i] = cmd.planned_forces_world_n
+        commanded[i] = cmd.forces_world_n
+        error[i] = cmd.error_state
+        R_control[i] = tick.R_control_world_body
+        failed[i] = cmd.qp_failed
+        iterations[i] = cmd.qp_iterations
+        orientation[i] = math.degrees(float(so3.angle(tick.R_planned_world_body.T @ ms.R_world_body)))
 
     def arrays(self) -> dict[str, Any]:
         """The per-tick arrays recorded so far, and ``strike_labels``."""
