@@ -68,19 +68,6 @@ class MeasuredState:
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
 
-    @classmethod
-    def _from_fresh_arrays(cls, time_s: float, trunk_contact: bool, **arrays: np.ndarray) -> "MeasuredState":
-        """Build from arrays nothing else references (made for this state): frozen in place, not copied.
-
-        ``arrays`` are the array fields by name, of the right shapes and dtypes. The per-tick
-        path of :meth:`Simulation.state`; :meth:`__post_init__` would copy each once more.
-        """
-        for arr in arrays.values():
-            arr.setflags(write=False)
-        self = object.__new__(cls)
-        self.__dict__.update(arrays, time_s=time_s, trunk_contact=trunk_contact)
-        return self
-
 
 _MEASURED_ARRAYS: tuple[str, ...] = ("com_pos_world_m", "com_vel_world_mps", "R_world_body", "omega_body_radps",
                                      "foot_pos_world_m", "joint_pos_rad", "joint_vel_radps", "foot_contact")
@@ -132,6 +119,28 @@ def contact_forces_from_snapshots(snapshots: list[ContactForceSnapshot]) -> np.n
         # Per axis n_j fn + a_j f1 + b_j f2 (contact_forces_world's order), added per foot in contact order.
         np.add.at(out, (np.asarray(ticks), np.asarray(feet)), axes[:, 0:3] * fn + axes[:, 3:6] * f1 + axes[:, 6:9] * f2)
     return out
+
+
+@dataclass(frozen=True, eq=False)
+class FootJacobianTables:
+    """:meth:`Simulation.foot_jacobian_tables`: what the feet's Jacobians are made of in MuJoCo's data.
+
+    Attributes:
+        cdof: (nv, 6) views of MuJoCo's ``cdof`` (each dof's motion, angular then linear, about the
+            subtree COMs' frame), ``subtree_com`` (nbody, 3), m, and ``geom_xpos`` (ngeom, 3), m, world.
+        foot_geom: (4,) the foot spheres' geom ids; foot_root: (4,) their bodies' root bodies.
+        foot_radius_m: the foot spheres' radius, m (the contact point is the sphere's bottom).
+        leg_dofs: (4, 3) per foot its leg's joints' dof ids (the robot file's joints 3 k .. 3 k + 2),
+            -1 for one off the foot body's chain (its Jacobian column is zero).
+    """
+
+    cdof: np.ndarray
+    subtree_com: np.ndarray
+    geom_xpos: np.ndarray
+    foot_geom: np.ndarray
+    foot_root: np.ndarray
+    foot_radius_m: float
+    leg_dofs: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -281,6 +290,25 @@ class Simulation:
         self._mass_joint_rows = (self._mass_matrix[ids.joint_dof_index] if isinstance(ids.joint_dof_index, slice)
                                  else None)
         self._contact_wrench = np.zeros(6)
+        # foot_jacobian_tables(): per foot its leg's joint dofs on the foot body's chain of dofs (-1: off it, a
+        # zero Jacobian column), walked as mj_jac walks it (from the nearest body with dofs up dof_parentid).
+        leg_dofs = np.full((N_FEET, 3), -1, dtype=np.int64)
+        for k, body in enumerate(self._foot_body):
+            while body and not m.body_dofnum[body]:
+                body = int(m.body_parentid[body])
+            chain, i = set(), int(m.body_dofadr[body] + m.body_dofnum[body] - 1) if body else -1
+            while i >= 0:
+                chain.add(i)
+                i = int(m.dof_parentid[i])
+            for j in range(3):
+                dof = int(ids.joint_dof_adr[3 * k + j])
+                if dof in chain:
+                    leg_dofs[k, j] = dof
+        self._foot_tables = FootJacobianTables(
+            cdof=d.cdof, subtree_com=d.subtree_com, geom_xpos=d.geom_xpos,
+            foot_geom=np.asarray(ids.foot_geom, dtype=np.int64),
+            foot_root=np.asarray(m.body_rootid[np.asarray(ids.foot_body)], dtype=np.int64),
+            foot_radius_m=float(ids.foot_radius_m), leg_dofs=leg_dofs)
         self._qfrc_feet = np.zeros(nv)                 # foot_forces_joint_torques()'s generalised force
         self._zero3 = np.zeros(3)
         # Every robot-terrain contact has 3 or more dimensions (normal and two tangents in efc_force):
@@ -288,6 +316,9 @@ class Simulation:
         # Geoms that cannot collide (drawn only: contype and conaffinity 0) do not count.
         colliding = (ids.robot_geom | ids.terrain_geom) & ((m.geom_contype != 0) | (m.geom_conaffinity != 0))
         self._contacts_3d = m.npair == 0 and bool(np.all(m.geom_condim[colliding] >= 3))
+        # The model's options, read (the cone) every tick: each model.opt builds a new wrapper (~1 us), this one
+        # reads the model's memory as well, so it sees an option edited in place.
+        self._opt = m.opt
         # Inverse dynamics: the rows of its linear system are the base's 6 equations of motion and
         # 3 per leg (stance: the foot's acceleration is zero; swing: the leg's joint accelerations).
         # Square when nv = 6 + 12 (always for this robot), then solved by LAPACK's dgesv (kept in
@@ -340,19 +371,36 @@ class Simulation:
         # at: several methods read them each tick, and they depend on the configuration alone.
         self._contacts_at: tuple[float, int, int, bytes] | None = None
         self._contacts: list[tuple[int, int, float, int, int, int]] = []
+        # Per geom pair (geom1, geom2) of a contact, what _active_terrain_contacts makes of it: None (not the
+        # robot on the terrain), else (role, sign, robot geom, terrain geom, the foot's bit in _contact_flags or 0).
+        role = ids.contact_role
+        self._terrain_pairs: list[list[tuple[int, float, int, int, int] | None]] = [[None] * m.ngeom
+                                                                                   for _ in range(m.ngeom)]
+        for g1, r1 in enumerate(role):
+            for g2, r2 in enumerate(role):
+                if r1 == CONTACT_TERRAIN and r2 >= CONTACT_ROBOT:
+                    self._terrain_pairs[g1][g2] = (r2, 1.0, g2, g1, 1 << r2 if r2 >= 0 else 0)
+                elif r2 == CONTACT_TERRAIN and r1 >= CONTACT_ROBOT:
+                    self._terrain_pairs[g1][g2] = (r1, -1.0, g1, g2, 1 << r1 if r1 >= 0 else 0)
+        # And what MeasuredState says of them: (bit k set: foot k touches, another robot geom touches).
+        self._contact_flags: tuple[int, bool] = (0, False)
+        # MeasuredState.foot_contact of each set of feet down (its bits): read-only, shared by the states.
+        self._contact_masks = tuple(np.array([bool(bits >> k & 1) for k in range(N_FEET)])
+                                    for bits in range(1 << N_FEET))
+        for mask in self._contact_masks:
+            mask.setflags(write=False)
         self._contact_list = self.data.contact     # MuJoCo's contacts when _contacts was found
 
     def _forward(self) -> None:
         """``mj_forward``, remembering the (qpos, qvel) it was made at for :meth:`step`."""
         mujoco.mj_forward(self.model, self.data)
         self._forwarded = (self._qpos.tobytes(), self._qvel.tobytes())
-        self._refresh()
+        if self._gathered:
+            self._refresh()
 
     def _refresh(self) -> None:
-        """Gather the rows the per-tick methods read that are no views of MuJoCo's arrays (the foot centres,
-        and the joints of a robot file whose legs run in another order than the MJCF's)."""
-        # ndarray.take: np.take's own operation without its Python-level dispatch (twice a tick).
-        self._geom_xpos.take(self._foot_geom, axis=0, out=self._foot_centres)
+        """Gather the joint rows the per-tick methods read when they are no views of MuJoCo's arrays (a robot
+        file whose legs run in another order than the MJCF's); the foot centres are gathered by their readers."""
         for buffer, source, index in self._gathered:
             source.take(index, out=buffer)
 
@@ -496,6 +544,12 @@ class Simulation:
         """(nq,) copy of the generalised positions (free joint: position, quaternion w x y z; then joints)."""
         return self.data.qpos.copy()
 
+    def copy_generalised_state(self, qpos_out: np.ndarray, qvel_out: np.ndarray) -> None:
+        """Write :attr:`qpos` (nq,) and :attr:`qvel` (nv,) into ``qpos_out`` and ``qvel_out`` (e.g. a record's
+        rows) without the copies in between."""
+        qpos_out[...] = self._qpos
+        qvel_out[...] = self._qvel
+
     @property
     def qvel(self) -> np.ndarray:
         """(nv,) copy of the generalised velocities (free joint: linear world, angular body; then joints)."""
@@ -564,7 +618,8 @@ class Simulation:
                                       f"(MuJoCo warnings: {', '.join(warned)})")
         qpos, qvel, qacc = self._qpos, self._qvel, self._qacc
         # Finite when every entry is (squares overflowing, |x| > 1e154, go to the entrywise check).
-        if not math.isfinite(qpos @ qpos + qvel @ qvel + qacc @ qacc) and not (
+        # (ndarray.dot: BLAS's dot product, without the matmul operator's general machinery.)
+        if not math.isfinite(qpos.dot(qpos) + qvel.dot(qvel) + qacc.dot(qacc)) and not (
                 np.isfinite(qpos).all() and np.isfinite(qvel).all() and np.isfinite(qacc).all()):
             raise SimulationError(f"simulation diverged at t = {d.time:.4f} s (NaN state)")
 
@@ -573,27 +628,26 @@ class Simulation:
     def state(self) -> MeasuredState:
         """The measured state now (see :class:`MeasuredState` for frames and units)."""
         mujoco.mj_subtreeVel(self.model, self.data)
-        self._refresh()
-        feet = [False] * N_FEET
-        trunk_contact = False
-        for _, role, _, _, _, _ in self._active_terrain_contacts():
-            if role >= 0:
-                feet[role] = True
-            else:
-                trunk_contact = True
-        return MeasuredState._from_fresh_arrays(
-            time_s=self.data.time,
-            com_pos_world_m=self._com.copy(),
-            com_vel_world_mps=self._com_vel.copy(),
-            R_world_body=self._R_trunk.copy(),
-            # A free joint's angular velocity is expressed in its body's frame.
-            omega_body_radps=self._omega.copy(),
-            foot_pos_world_m=self._foot_centres - self._foot_offset,
-            joint_pos_rad=self._joint_pos.copy(),
-            joint_vel_radps=self._joint_vel.copy(),
-            foot_contact=np.array(feet),
-            trunk_contact=trunk_contact,
-        )
+        if self._gathered:
+            self._refresh()
+        self._active_terrain_contacts()
+        feet_in_contact, trunk_contact = self._contact_flags
+        # The per-tick path of MeasuredState: arrays copied for it alone and frozen in place (its __post_init__
+        # would copy each once more); the contact flags one of the shared frozen masks.
+        com, com_vel = self._com.copy(), self._com_vel.copy()
+        R, omega = self._R_trunk.copy(), self._omega.copy()      # a free joint's angular velocity: body frame
+        joint_pos, joint_vel = self._joint_pos.copy(), self._joint_vel.copy()
+        # ndarray.take: np.take's own operation without its Python-level dispatch.
+        feet = self._geom_xpos.take(self._foot_geom, axis=0)
+        feet -= self._foot_offset                                 # the sphere centres' bottoms
+        for arr in (com, com_vel, R, omega, feet, joint_pos, joint_vel):
+            arr.setflags(write=False)
+        ms = object.__new__(MeasuredState)
+        ms.__dict__.update(time_s=self.data.time, com_pos_world_m=com, com_vel_world_mps=com_vel, R_world_body=R,
+                           omega_body_radps=omega, foot_pos_world_m=feet, joint_pos_rad=joint_pos,
+                           joint_vel_radps=joint_vel, foot_contact=self._contact_masks[feet_in_contact],
+                           trunk_contact=trunk_contact)
+        return ms
 
     def _active_terrain_contacts(self) -> list[tuple[int, int, float, int, int, int]]:
         """(contact index, role, sign, efc address, robot geom, terrain geom) for each robot-terrain contact
@@ -602,7 +656,8 @@ class Simulation:
         ``role`` is the foot's leg index, or CONTACT_ROBOT for any other robot geom.
         ``sign`` is +1 when the robot geom is the contact's geom2: MuJoCo's contact force,
         rotated to the world frame, is the force geom1 applies on geom2. One pass over
-        plain lists (a handful of contacts: cheaper than numpy's per-call cost), made once per
+        plain lists (a handful of contacts: cheaper than numpy's per-call cost), each contact's geom pair
+        looked up in a table made at construction, made once per
         tick: which contacts the solver holds depends on qpos alone (the scene has no mocap bodies; the
         number of contacts and constraint rows are in the key as well, against a model edited in place),
         and the state, the contact forces, the bodies touching and the strikes all read them every tick.
@@ -613,20 +668,25 @@ class Simulation:
         if at == self._contacts_at:
             return self._contacts
         found = []
+        feet = 0                    # bit k: foot k touches
+        trunk = False               # another robot geom touches
         # MuJoCo's contact list as of now (a view of the data, its length this tick's ncon), kept with the
         # contacts for the methods that read their frames this tick (each d.contact builds a new one).
         con = self._contact_list = d.contact
         if d.ncon > 0:
-            role = self._ids.contact_role
+            pairs = self._terrain_pairs
             for i, ((g1, g2), adr) in enumerate(zip(con.geom.tolist(), con.efc_address.tolist())):
-                if adr < 0:
+                pair = pairs[g1][g2]
+                if adr < 0 or pair is None:
                     continue
-                r1, r2 = role[g1], role[g2]
-                if r1 == CONTACT_TERRAIN and r2 >= CONTACT_ROBOT:
-                    found.append((i, r2, 1.0, adr, g2, g1))
-                elif r2 == CONTACT_TERRAIN and r1 >= CONTACT_ROBOT:
-                    found.append((i, r1, -1.0, adr, g1, g2))
+                role, sign, robot_geom, terrain_geom, foot_bit = pair
+                found.append((i, role, sign, adr, robot_geom, terrain_geom))
+                if foot_bit:
+                    feet |= foot_bit
+                else:
+                    trunk = True
         self._contacts_at, self._contacts = at, found
+        self._contact_flags = (feet, trunk)
         return found
 
     def contact_forces_world(self) -> np.ndarray:
@@ -641,7 +701,7 @@ class Simulation:
             return np.zeros((N_FEET, 3))
         d = self.data
         con = d.contact
-        if not (self._contacts_3d and self.model.opt.cone == ELLIPTIC_CONE):
+        if not (self._contacts_3d and self._opt.cone == ELLIPTIC_CONE):
             forces = np.zeros((N_FEET, 3))
             wrench = self._contact_wrench
             for i, k, sign, _, _, _ in found:
@@ -658,7 +718,7 @@ class Simulation:
         contacts (the shared list, not copied) and copies of MuJoCo's contact frames and constraint forces;
         None without a foot contact; without the elliptic cone and 3-d contacts, the forces themselves."""
         contacts = self._active_terrain_contacts()
-        if not (self._contacts_3d and self.model.opt.cone == ELLIPTIC_CONE):
+        if not (self._contacts_3d and self._opt.cone == ELLIPTIC_CONE):
             return self.contact_forces_world()
         if not contacts:
             return None
@@ -696,6 +756,12 @@ class Simulation:
         (the robot file's joints ``3 k .. 3 k + 2``), world frame, m/rad."""
         self._foot_jacobians_full()
         return self._jac[self._leg_jac_index]
+
+    def foot_jacobian_tables(self) -> FootJacobianTables:
+        """What :meth:`foot_forces_joint_torques`' arithmetic reads, for a compiled copy of it
+        (:func:`jumpcli.control.kernels.foot_forces_joint_torques`): views of MuJoCo's data, current after
+        every :meth:`step` (MjData's arrays never move), and the model's index tables."""
+        return self._foot_tables
 
     def foot_forces_joint_torques(self, foot_forces_world_n: np.ndarray) -> np.ndarray:
         """(12,) ``sum_k J_k^T f_k`` on the joints, N m: the generalised force of the forces (4, 3), world, N,
@@ -866,18 +932,25 @@ class Simulation:
         con = self._contact_list              # current: _active_terrain_contacts() was just asked
         obstacle = self._obstacle_geom
         found: list[ObstacleStrike] = []
+        normal_z: list[float] | None = None   # the contacts' normals' z, read once when a platform or slab asks
         for i, _, _, _, robot_geom, terrain_geom in contacts:
             what = obstacle.get(terrain_geom)
             if what is None:
                 continue
             kind, name = what
+            if kind in ("platform", "slab"):
+                # Standing on a top (every tick of a platform start or landing) is no strike: its normal is read
+                # alone, and the contact's position only for a strike.
+                if normal_z is None:
+                    normal_z = con.frame[:, 2].tolist()
+                if not abs(normal_z[i]) < self._edge_normal_z_max:
+                    continue
             pos = con.pos[i]
-            on_side = abs(float(con.frame[i][2])) < self._edge_normal_z_max
             if kind == "hurdle":
                 label = f"hurdle '{name}'"
-            elif kind == "platform" and on_side:
+            elif kind == "platform":
                 label = f"the edge of platform '{name}'"
-            elif kind == "slab" and on_side:
+            elif kind == "slab":
                 label = f"the wall of gap {self._gap_name(float(pos[0]), wall=True)}"
             elif kind == "floor":
                 label = f"the floor of gap {self._gap_name(float(pos[0]), wall=False)}"
