@@ -244,8 +244,12 @@ def run_tracking_bench(output: Path, data_dir: Path, motions: Sequence[str] | No
     robot = mini_cheetah()
     rows: list[dict[str, Any]] = []
     replan_rows: list[dict[str, Any]] = []
+    first = True
     for name in _chosen(STATIC_MOTIONS, motions):
         plan = plan_motion(load_motion(bundled_motions()[name]), robot)
+        if first:   # the process's first rollout loads the compiled kernels (a one-off, not a rollout's speed)
+            run_track(plan, TrackOptions(controller=TRACKING_CONTROLLERS[0]))
+            first = False
         micro = {c: time_ticks(make_controller(c, plan)) for c in TRACKING_CONTROLLERS}
         mine: dict[str, dict[str, Any]] = {}          # this motion's rows by controller
         for controller in TRACKING_CONTROLLERS:
@@ -366,8 +370,9 @@ def _tracking_markdown(rows: list[dict[str, Any]], meta: dict[str, Any]) -> str:
         "(the rollout's tick has them, formed from the measured joints). Open loop (interpolating the planned forces) is the baseline in the same "
         "run. *vboc-daqp* is the VBOC with its QP (the same one, torque rows included) solved exactly by DAQP's "
         "dual active set instead of OSQP's ADMM. *RTF*: simulated seconds per wall second of the whole rollout (settle, takeoff, flight, 1.2 s of "
-        "landing), MuJoCo 1 ms steps, one core. Error: horizontal touchdown COM error, % of the planned jump "
-        "distance (m for motions in place).",
+        "landing), MuJoCo 1 ms steps, one core, after one untimed rollout that loads the compiled tracking "
+        "kernels (numba's per-process start-up, paid once by a `jumpcli track` or a batch worker). Error: "
+        "horizontal touchdown COM error, % of the planned jump distance (m for motions in place).",
         "",
         "| motion | controller | success | error | tick median / p99 (us) | controller median / p99 (us) | RTF | saturated ticks |",
         "|---|---|---|---|---|---|---|---|",

@@ -227,8 +227,8 @@ class _CompiledLandingPose:
 # How far a landing foot may be stepped along the travel to bring its knee clear of an edge, and in what steps, m.
 KNEE_STEP_MAX_M: float = 0.15
 KNEE_STEP_M: float = 0.01
-# Samples of the rest of the flight on which the knees are checked.
-_KNEE_SAMPLES: int = 8
+# The instants of the rest of the flight at which the knees are checked, as fractions of it.
+_KNEE_FRACTIONS: np.ndarray = np.linspace(0.0, 1.0, 8)
 
 
 def knees_clear_of_edges(sim: Simulation, ms: MeasuredState, omega_c_body: np.ndarray, q: np.ndarray,
@@ -242,47 +242,50 @@ def knees_clear_of_edges(sim: Simulation, ms: MeasuredState, omega_c_body: np.nd
     sweep down onto the edge. Over the rest of the flight (``t_td`` s: the COM ballistic, the trunk turning
     at the whole robot's angular velocity ``omega_c_body``, body frame), each knee of the landing pose must
     stay two foot radii above any ground higher than the landing ground ``landing_ground_z`` (world z, m)
-    it passes over; a leg whose knee does not has its landing foot moved along the COM's horizontal
-    velocity in :data:`KNEE_STEP_M` steps, up to :data:`KNEE_STEP_MAX_M`, and the least step that clears is
-    taken (the largest tried if none does). Only for terrain with such ground; ``q`` itself otherwise.
+    it passes over (the terrain's boxes: nothing else stands higher); a leg whose knee does not has its
+    landing foot moved along the COM's horizontal velocity in :data:`KNEE_STEP_M` steps, up to
+    :data:`KNEE_STEP_MAX_M`, and the least step that clears is taken (the largest tried if none does).
+    Only for terrain with such ground; ``q`` itself otherwise.
     """
     tol = 0.01
-    if not any(b.top_z_m > landing_ground_z + tol for b in terrain.boxes):
+    higher = [(b.min_m[0], b.max_m[0], b.min_m[1], b.max_m[1], b.top_z_m) for b in terrain.boxes
+              if b.top_z_m > landing_ground_z + tol]
+    if not higher:
         return q
     v = np.asarray(ms.com_vel_world_mps, dtype=float)
     speed_xy = math.hypot(float(v[0]), float(v[1]))
     if speed_xy < 1e-6 or t_td <= 0.0:
         return q
+    # Imported here: numba is the tracking path's alone.
+    from jumpcli.control import kernels
+
     q_land = (np.asarray(q, dtype=float) - (1.0 - s) * np.asarray(q_neutral, dtype=float)) / s
     R = ms.R_world_body
     com_in_trunk = com_in_trunk_now(sim, ms, robot)
-    t = np.linspace(0.0, t_td, _KNEE_SAMPLES)
-    com = ms.com_pos_world_m + np.outer(t, v)
-    com[:, 2] -= 0.5 * GRAVITY_MPS2 * t * t
-    R_t = [R @ so3.exp(np.asarray(omega_c_body, dtype=float) * float(tk)) for tk in t]
+    boxes = np.array(higher, dtype=float)
+    omega = np.ascontiguousarray(omega_c_body, dtype=float)
     margin = 2.0 * robot.foot_radius_m
 
-    def sweeps(knee_trunk: np.ndarray) -> bool:
-        for c, Rk in zip(com.tolist(), R_t):
-            x, y, z = (np.asarray(c) + Rk @ (knee_trunk - com_in_trunk)).tolist()
-            top = terrain.height_m(x, y)
-            if top > landing_ground_z + tol and z < top + margin:
-                return True
-        return False
+    def sweeping(knees_trunk: np.ndarray) -> np.ndarray:
+        """(n_legs,) whether each knee (n_legs, 3), trunk frame, passes too low over higher ground."""
+        hit = np.zeros(len(knees_trunk), dtype=bool)
+        kernels.knees_sweep(ms.com_pos_world_m, v, GRAVITY_MPS2, _KNEE_FRACTIONS, float(t_td), R, omega,
+                            np.ascontiguousarray(knees_trunk, dtype=float), com_in_trunk, boxes, margin, hit)
+        return hit
 
-    knees = sim.leg_knees_body(q_land)
+    low = sweeping(sim.leg_knees_body(q_land))
+    if not low.any():
+        return q
     feet = sim.leg_forward_kinematics_body(q_land)
     along_trunk = R.T @ np.array([float(v[0]) / speed_xy, float(v[1]) / speed_xy, 0.0])
     out = np.array(q, dtype=float)
-    for k in range(N_FEET):
-        if not sweeps(knees[k]):
-            continue
-        steps = int(round(KNEE_STEP_MAX_M / KNEE_STEP_M))
+    steps = int(round(KNEE_STEP_MAX_M / KNEE_STEP_M))
+    for k in np.flatnonzero(low).tolist():
         for n in range(1, steps + 1):
             moved = feet.copy()
             moved[k] += n * KNEE_STEP_M * along_trunk
             q_try, _ = sim.leg_inverse_kinematics_body(moved)
-            if not sweeps(sim.leg_knees_body(q_try)[k]) or n == steps:
+            if n == steps or not sweeping(sim.leg_knees_body(q_try)[k:k + 1])[0]:
                 leg = slice(3 * k, 3 * k + 3)
                 out[leg] = (1.0 - s) * np.asarray(q_neutral, dtype=float)[leg] + s * q_try[leg]
                 break

@@ -26,7 +26,7 @@ from numba import njit
 
 __all__ = ["FEET_NUMBERS", "FEET_TICK", "FLIGHT_NUMBERS", "LANDING_GAINS", "flight_landing_pose",
            "foot_forces_joint_torques", "gait_feet", "gait_leg_torques", "gait_mpc_setup", "gait_qp_answer",
-           "gait_qp_data", "inverse_dynamics_tau", "landing_forces", "level_error_rows", "nnls", "record_clamped",
+           "gait_qp_data", "inverse_dynamics_tau", "knees_sweep", "landing_forces", "level_error_rows", "nnls", "record_clamped",
            "saturated_joints", "vboc_clip", "vboc_constants", "vboc_qp_data", "vboc_sample_clip",
            "vboc_sample_qp_data", "vboc_sample_table"]
 
@@ -1210,3 +1210,49 @@ def foot_forces_joint_torques(cdof: np.ndarray, subtree_com: np.ndarray, geom_xp
                 if f2 != 0.0:
                     res += j2 * f2
             out[3 * k + j] = 0.0 + res
+
+
+# ----------------------------------------------------------------------------------------------- kneeland
+
+
+@njit(cache=True)
+def knees_sweep(com_world_m: np.ndarray, vel_world_mps: np.ndarray, gravity_mps2: float, fractions: np.ndarray,
+                t_td_s: float, R_world_body: np.ndarray, omega_body_radps: np.ndarray, knees_trunk_m: np.ndarray,
+                com_in_trunk_m: np.ndarray, boxes: np.ndarray, margin_m: float, out: np.ndarray) -> None:
+    """:func:`jumpcli.control.flight.knees_clear_of_edges`' test, into ``out`` (n_legs,) bool: whether each knee
+    ``knees_trunk_m`` (n_legs, 3), trunk frame, passes less than ``margin_m`` above one of ``boxes`` (n_boxes, 5:
+    x min, x max, y min, y max, top z; world, m) over the rest of the flight, at the instants ``fractions`` (n,)
+    of ``t_td_s``: the COM from ``com_world_m`` at ``vel_world_mps`` under gravity, the trunk from
+    ``R_world_body`` turning at ``omega_body_radps`` (body frame) about its fixed axis (Rodrigues' formula)."""
+    rate = math.sqrt(omega_body_radps[0] ** 2 + omega_body_radps[1] ** 2 + omega_body_radps[2] ** 2)
+    ux, uy, uz = 0.0, 0.0, 0.0
+    if rate > 1e-9:
+        ux, uy, uz = omega_body_radps[0] / rate, omega_body_radps[1] / rate, omega_body_radps[2] / rate
+    rel = np.empty(3)
+    turned = np.empty(3)
+    for leg in range(knees_trunk_m.shape[0]):
+        out[leg] = False
+        for j in range(3):
+            rel[j] = knees_trunk_m[leg, j] - com_in_trunk_m[j]
+        for n in range(fractions.shape[0]):
+            t = t_td_s * fractions[n]
+            # The knee turned with the trunk: rel + sin(a) u x rel + (1 - cos(a)) u x (u x rel), then into the world.
+            a = rate * t
+            sa, ca = math.sin(a), 1.0 - math.cos(a)
+            cx, cy, cz = uy * rel[2] - uz * rel[1], uz * rel[0] - ux * rel[2], ux * rel[1] - uy * rel[0]
+            ccx, ccy, ccz = uy * cz - uz * cy, uz * cx - ux * cz, ux * cy - uy * cx
+            turned[0] = rel[0] + sa * cx + ca * ccx
+            turned[1] = rel[1] + sa * cy + ca * ccy
+            turned[2] = rel[2] + sa * cz + ca * ccz
+            x = com_world_m[0] + vel_world_mps[0] * t
+            y = com_world_m[1] + vel_world_mps[1] * t
+            z = com_world_m[2] + vel_world_mps[2] * t - 0.5 * gravity_mps2 * t * t
+            for j in range(3):
+                x += R_world_body[0, j] * turned[j]
+                y += R_world_body[1, j] * turned[j]
+                z += R_world_body[2, j] * turned[j]
+            for b in range(boxes.shape[0]):
+                if boxes[b, 0] <= x <= boxes[b, 1] and boxes[b, 2] <= y <= boxes[b, 3] and z < boxes[b, 4] + margin_m:
+                    out[leg] = True
+            if out[leg]:
+                break
