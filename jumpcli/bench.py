@@ -230,6 +230,10 @@ PAPER_STUDY_PCT: dict[str, float] = {"vboc": 11.78, "open-loop": 19.2}
 TRACKING_CONTROLLERS: tuple[str, ...] = ("vboc", "vboc-daqp", "open-loop")
 
 
+# Rollouts per motion and controller in the tracking suite; the row is the one of median real-time factor.
+TRACKING_REPEATS: int = 3
+
+
 def run_tracking_bench(output: Path, data_dir: Path, motions: Sequence[str] | None = None) -> list[dict[str, Any]]:
     """Tick time, rollout speed and landing error of every bundled static motion (:data:`STATIC_MOTIONS`, or
     those of ``motions``), each of :data:`TRACKING_CONTROLLERS`; then each one's replanning (:func:`_replan_row`).
@@ -247,14 +251,17 @@ def run_tracking_bench(output: Path, data_dir: Path, motions: Sequence[str] | No
     first = True
     for name in _chosen(STATIC_MOTIONS, motions):
         plan = plan_motion(load_motion(bundled_motions()[name]), robot)
-        if first:   # the process's first rollout loads the compiled kernels (a one-off, not a rollout's speed)
-            run_track(plan, TrackOptions(controller=TRACKING_CONTROLLERS[0]))
+        if first:   # a process's first rollout per controller loads its compiled kernels (a one-off)
+            for controller in TRACKING_CONTROLLERS:
+                run_track(plan, TrackOptions(controller=controller))
             first = False
         micro = {c: time_ticks(make_controller(c, plan)) for c in TRACKING_CONTROLLERS}
         mine: dict[str, dict[str, Any]] = {}          # this motion's rows by controller
         for controller in TRACKING_CONTROLLERS:
-            r = run_track(plan, TrackOptions(controller=controller))
-            m = r.metrics
+            # Rollouts are deterministic but their speed is not (a shared machine): the one of median RTF.
+            runs = sorted((run_track(plan, TrackOptions(controller=controller)) for _ in range(TRACKING_REPEATS)),
+                          key=lambda run: run.metrics.real_time_factor or 0.0)
+            m = runs[len(runs) // 2].metrics
             mine[controller] = row = {
                 "motion": name, "controller": controller, "success": m.success, "failures": "; ".join(m.failures),
                 "jump_distance_m": m.jump_distance_m, "landing_error_horizontal_m": m.landing_error_horizontal_m,
@@ -370,8 +377,9 @@ def _tracking_markdown(rows: list[dict[str, Any]], meta: dict[str, Any]) -> str:
         "(the rollout's tick has them, formed from the measured joints). Open loop (interpolating the planned forces) is the baseline in the same "
         "run. *vboc-daqp* is the VBOC with its QP (the same one, torque rows included) solved exactly by DAQP's "
         "dual active set instead of OSQP's ADMM. *RTF*: simulated seconds per wall second of the whole rollout (settle, takeoff, flight, 1.2 s of "
-        "landing), MuJoCo 1 ms steps, one core, after one untimed rollout that loads the compiled tracking "
-        "kernels (numba's per-process start-up, paid once by a `jumpcli track` or a batch worker). Error: "
+        "landing), MuJoCo 1 ms steps, one core, after one untimed rollout per controller that loads its compiled "
+        f"kernels (numba's per-process start-up, paid once by a `jumpcli track` or a batch worker); each row is "
+        f"the rollout of median RTF of {TRACKING_REPEATS}. Error: "
         "horizontal touchdown COM error, % of the planned jump distance (m for motions in place).",
         "",
         "| motion | controller | success | error | tick median / p99 (us) | controller median / p99 (us) | RTF | saturated ticks |",
@@ -632,8 +640,13 @@ def run_running_bench(output: Path, data_dir: Path, figure: Path | None = Path("
 
     rows = []
     fig6_rollouts = []
+    first = True
     for name in _chosen(RUNNING_MOTIONS, motions):
         spec = load_motion(bundled_motions()[name])
+        if first:   # a process's first run per controller loads its compiled kernels (a one-off): untimed
+            for controller in ("vboc", "open-loop"):
+                run_running(spec, TrackOptions(controller=controller), run=RunOptions(speed_mps=RUNNING_SPEEDS_MPS[0]))
+            first = False
         for speed in RUNNING_SPEEDS_MPS:
             for controller in ("vboc", "open-loop"):
                 res = run_running(spec, TrackOptions(controller=controller), run=RunOptions(speed_mps=speed))
@@ -739,7 +752,8 @@ def _running_markdown(rows: list[dict[str, Any]], meta: dict[str, Any]) -> str:
         "Each run is the whole sequence in MuJoCo: stand, run-up with our locomotion controller, trigger, "
         "takeoff planned from the measured state (its CPU time charged to the run), flight, landing, 1 s of "
         "gait. *NLP* lists the solve times of the plans the trigger made (17 knots); *trigger* the distance "
-        "from the COM to the obstacle's near edge when the used plan was triggered.",
+        "from the COM to the obstacle's near edge when the used plan was triggered. One untimed run per "
+        "controller goes first (it loads the compiled kernels: numba's per-process start-up).",
         "",
         "| motion | speed (m/s) | controller | jump | success | error | NLP (ms) | trigger (m) | RTF |",
         "|---|---|---|---|---|---|---|---|---|",
