@@ -121,6 +121,18 @@ def contact_forces_from_snapshots(snapshots: list[ContactForceSnapshot]) -> np.n
     return out
 
 
+def _dof_chain(m: mujoco.MjModel, body: int) -> list[int]:
+    """The dofs that move ``body``, in the order ``mj_jac`` walks them: from the last dof of the nearest body
+    with dofs (``body`` or an ancestor) up ``dof_parentid`` to the root; empty for the world."""
+    while body and not m.body_dofnum[body]:
+        body = int(m.body_parentid[body])
+    chain, dof = [], int(m.body_dofadr[body] + m.body_dofnum[body]) - 1 if body else -1
+    while dof >= 0:
+        chain.append(dof)
+        dof = int(m.dof_parentid[dof])
+    return chain
+
+
 @dataclass(frozen=True, eq=False)
 class FootJacobianTables:
     """:meth:`Simulation.foot_jacobian_tables`: what the feet's Jacobians are made of in MuJoCo's data.
@@ -294,12 +306,7 @@ class Simulation:
         # zero Jacobian column), walked as mj_jac walks it (from the nearest body with dofs up dof_parentid).
         leg_dofs = np.full((N_FEET, 3), -1, dtype=np.int64)
         for k, body in enumerate(self._foot_body):
-            while body and not m.body_dofnum[body]:
-                body = int(m.body_parentid[body])
-            chain, i = set(), int(m.body_dofadr[body] + m.body_dofnum[body] - 1) if body else -1
-            while i >= 0:
-                chain.add(i)
-                i = int(m.dof_parentid[i])
+            chain = set(_dof_chain(m, body))
             for j in range(3):
                 dof = int(ids.joint_dof_adr[3 * k + j])
                 if dof in chain:
@@ -341,15 +348,7 @@ class Simulation:
         #     rotation), and its body;
         #   per entry of MuJoCo's sparse mass matrix (data.M, CSR, lower triangle): its row and column;
         #   the robot file's joints' dofs (12,).
-        chains = []
-        for body in self._foot_body:
-            while body and m.body_dofnum[body] == 0:
-                body = int(m.body_parentid[body])
-            dof, chain = int(m.body_dofadr[body] + m.body_dofnum[body]) - 1, []
-            while dof >= 0:
-                chain.append(dof)
-                dof = int(m.dof_parentid[dof])
-            chains.append(chain)
+        chains = [_dof_chain(m, body) for body in self._foot_body]
         width = 3 + max(map(len, chains))
         feet = np.full((N_FEET, width), -1, dtype=np.int64)
         for k, (geom, body, chain) in enumerate(zip(ids.foot_geom, self._foot_body, chains)):
