@@ -57,6 +57,7 @@ from jumpcli.errors import SolverError
 from jumpcli.plan.linearize import N_CONTROL, _error_state_single, _plan_error_offset
 from jumpcli.plan.planner import Plan, Tracking
 from jumpcli.sim.measure import robot_params
+from jumpcli.sim.simulation import FOOT_MASKS, foot_bits
 
 __all__ = [
     "TrackingState",
@@ -72,9 +73,6 @@ __all__ = [
     "OsqpOutputToStderr",
     "osqp_calls",
     "dense_qp_solve",
-    "FOOT_MASKS",
-    "ALL_FEET_BITS",
-    "foot_bits",
 ]
 
 # Default half-width of the normal-force band around the planned f_z, as a fraction of f_max.
@@ -266,21 +264,6 @@ class Controller(Protocol):
     def command(self, t_s: float, state: TrackingState) -> ForceCommand:
         """Ground forces to realise at time ``t_s`` given the measured ``state``."""
         ...
-
-
-# The (4,) bool foot masks by their bits (foot i: bit i), read-only, and a mask's bits by its bytes: a tick's tests
-# on the feet are int operations (numpy's reductions and logic on 4 bools cost ~1-1.5 us each, several a tick).
-FOOT_MASKS: tuple[np.ndarray, ...] = tuple(np.array([(bits >> i) & 1 == 1 for i in range(N_FEET)])
-                                           for bits in range(1 << N_FEET))
-for _mask in FOOT_MASKS:
-    _mask.flags.writeable = False
-_FOOT_BITS: dict[bytes, int] = {mask.tobytes(): bits for bits, mask in enumerate(FOOT_MASKS)}
-ALL_FEET_BITS: int = (1 << N_FEET) - 1
-
-
-def foot_bits(mask: np.ndarray) -> int:
-    """The bits of a (4,) bool foot mask (foot i: bit i; :data:`FOOT_MASKS` the other way)."""
-    return _FOOT_BITS[np.asarray(mask, dtype=bool).tobytes()]
 
 
 def _nearest_sample(t_s: float, ctrl_dt_s: float, last: int) -> int:

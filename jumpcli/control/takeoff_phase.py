@@ -24,13 +24,13 @@ import numpy as np
 from jumpcli.constants import N_FEET, N_JOINTS
 from jumpcli.control.flight import LegRetraction
 from jumpcli.control.phase import Observation, PhaseEnd, smoothstep
-from jumpcli.control.takeoff import ALL_FEET_BITS, FOOT_MASKS, Controller, ForceCommand, foot_bits
+from jumpcli.control.takeoff import Controller, ForceCommand
 from jumpcli.control.tuning import TrackTuning
 from jumpcli.plan import so3
 from jumpcli.plan.planner import Plan
 from jumpcli.plan.trajopt import abduction_bound_binds
 from jumpcli.robots.params import RobotParams
-from jumpcli.sim.simulation import MeasuredState, Simulation
+from jumpcli.sim.simulation import ALL_FEET_BITS, FOOT_MASKS, MeasuredState, Simulation, foot_bits
 
 __all__ = ["TORQUE_MAPPINGS", "TakeoffPhase", "TakeoffSwing", "TakeoffTick"]
 

@@ -34,6 +34,22 @@ EDGE_NORMAL_TILT_MIN_DEG: float = 10.0
 
 
 
+# The (4,) bool foot masks by their bits (foot i: bit i), read-only, and a mask's bits by its bytes: a tick's tests
+# on the feet are int operations (numpy's reductions and logic on 4 bools cost ~1-1.5 us each, several a tick), and
+# MeasuredState.foot_contact is one of them, shared by the states.
+FOOT_MASKS: tuple[np.ndarray, ...] = tuple(np.array([(bits >> i) & 1 == 1 for i in range(N_FEET)])
+                                           for bits in range(1 << N_FEET))
+for _mask in FOOT_MASKS:
+    _mask.flags.writeable = False
+_FOOT_BITS: dict[bytes, int] = {mask.tobytes(): bits for bits, mask in enumerate(FOOT_MASKS)}
+ALL_FEET_BITS: int = (1 << N_FEET) - 1
+
+
+def foot_bits(mask: np.ndarray) -> int:
+    """The bits of a (4,) bool foot mask (foot i: bit i; :data:`FOOT_MASKS` the other way)."""
+    return _FOOT_BITS[np.asarray(mask, dtype=bool).tobytes()]
+
+
 @dataclass(frozen=True, eq=False)
 class MeasuredState:
     """What the robot's sensors would report, world frame unless named otherwise.
@@ -383,11 +399,6 @@ class Simulation:
                     self._terrain_pairs[g1][g2] = (r1, -1.0, g1, g2, 1 << r1 if r1 >= 0 else 0)
         # And what MeasuredState says of them: (bit k set: foot k touches, another robot geom touches).
         self._contact_flags: tuple[int, bool] = (0, False)
-        # MeasuredState.foot_contact of each set of feet down (its bits): read-only, shared by the states.
-        self._contact_masks = tuple(np.array([bool(bits >> k & 1) for k in range(N_FEET)])
-                                    for bits in range(1 << N_FEET))
-        for mask in self._contact_masks:
-            mask.setflags(write=False)
         self._contact_list = self.data.contact     # MuJoCo's contacts when _contacts was found
 
     def _forward(self) -> None:
@@ -644,7 +655,7 @@ class Simulation:
         ms = object.__new__(MeasuredState)
         ms.__dict__.update(time_s=self.data.time, com_pos_world_m=com, com_vel_world_mps=com_vel, R_world_body=R,
                            omega_body_radps=omega, foot_pos_world_m=feet, joint_pos_rad=joint_pos,
-                           joint_vel_radps=joint_vel, foot_contact=self._contact_masks[feet_in_contact],
+                           joint_vel_radps=joint_vel, foot_contact=FOOT_MASKS[feet_in_contact],
                            trunk_contact=trunk_contact)
         return ms
 
