@@ -925,6 +925,8 @@ class _Problem:
                 build_time_ms=build_ms, objective=float("nan"), solver=self.solver_name)
         solve_ms, iterations = 0.0, 0
         n_map = 9 * len(self.torque_pairs)
+        knee_rule = foothold_guess is None and not pin_footholds and self.robot.legs is not None
+        moved: dict[int, tuple[float, float]] = {}
         for attempt in range(torque_passes):
             t0 = time.perf_counter()
             sol = self.solver(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=self._lbg_dm, ubg=self._ubg_dm)
@@ -945,6 +947,12 @@ class _Problem:
                     continue
             if self.robot.legs is None or not n_map or not converged or attempt + 1 == torque_passes:
                 break
+            if knee_rule:
+                # A solution the knee rule solves again is not re-posed first: that solve poses the torque rows at
+                # this solution (with the footholds moved), as a re-pose here would, and then as often as needed.
+                moved = self._knee_clear_footholds(X, wopt, seg_pos)
+                if moved:
+                    break
             # The torque bounds were posed at the reference; at the solution's own pose (a deeper crouch,
             # another attitude) its forces may need more. Pose them there and solve again, warm.
             free_xy = {s: tuple(wopt[self.var_index[("foot", s)]]) for s, seg in enumerate(self.segments) if not seg.fixed}
@@ -976,11 +984,11 @@ class _Problem:
             success=converged, iterations=iterations,
             solve_time_ms=solve_ms, build_time_ms=build_ms, objective=float(sol["f"]), solver=self.solver_name,
         )
-        if converged and foothold_guess is None and not pin_footholds and self.robot.legs is not None:
+        if converged and knee_rule:
             # A foot guessed under its hip at mid-stance lands well ahead of it at touchdown; with the hip low (a
             # bound's hind legs at the hips' floor) the knee folds below the ground there and the shank strikes it
             # as the leg swings in. Such footholds are guessed back where the knee clears and solved again.
-            moved = self._knee_clear_footholds(X, wopt, seg_pos)
+            moved = moved or self._knee_clear_footholds(X, wopt, seg_pos)
             if moved:
                 again = self.solve(ref, spec, dt_s, warm=solution, torque_passes=torque_passes, mass_scale=mass_scale,
                                    foothold_guess=moved)
