@@ -24,6 +24,7 @@ arrays follow the robot file's leg order (``leg_names``), joint arrays its joint
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 
@@ -97,6 +98,14 @@ def payload_box_from_trunk_m(trunk_box_m: tuple[float, float, float]) -> tuple[f
     """Full sides (x, y, z) of a payload's inertia box, m: :data:`PAYLOAD_BOX_FRACTION` of the trunk's
     collision box ``trunk_box_m`` (m)."""
     return tuple(float(f * s) for f, s in zip(PAYLOAD_BOX_FRACTION, trunk_box_m))  # type: ignore[return-value]
+
+
+def _read_only(*arrays: np.ndarray) -> tuple[np.ndarray, ...]:
+    """``arrays`` as a tuple, each made read-only: a derived property computed once per parameter set
+    (:func:`functools.cached_property`) and handed to every caller must not be changed by one of them."""
+    for a in arrays:
+        a.flags.writeable = False
+    return arrays
 
 
 def _round_to(x: float, step: float) -> float:
@@ -233,7 +242,7 @@ class RobotParams:
         l1, l2, dy = self.thigh_length_m, self.shank_length_m, self.knee_lateral_m
         return np.sqrt(dy * dy + l1 * l1 + l2 * l2 + 2.0 * l1 * l2 * math.cos(knee_flexion_rad)) + self.foot_radius_m
 
-    @property
+    @functools.cached_property
     def stance_abduction_model(self) -> tuple[np.ndarray, np.ndarray] | None:
         """How far a planted leg's abduction joint turns as the planner's single rigid body leans its legs sideways:
         ``(gain, range)``, each (4,) and (4, 2), with which the joint turns, from its stand angle and in the sense
@@ -244,15 +253,16 @@ class RobotParams:
         times as far as its legs lean at the stand pose, 2.3 times in the static crouch; measured at the stand
         pose, where the legs are longest and the ratio largest: a push leans its legs furthest at liftoff,
         near the stand height); leans that cancel (the body turning about its vertical over the feet, front and
-        hind legs leaning opposite ways) do not. None without :attr:`abduction_per_lean`."""
+        hind legs leaning opposite ways) do not. None without :attr:`abduction_per_lean`. Formed once per parameter
+        set (read-only arrays): the planner reads it at every knot of each plan's lean check."""
         ratio = self.abduction_per_lean
         if ratio is None:
             return None
         sense = np.where(ratio < 0.0, -1.0, 1.0)
         travel = (self.joint_range_rad[0::3] - self.stand_joint_pos_rad[0::3, None]) * sense[:, None]
-        return np.abs(ratio) - 1.0, np.sort(travel, axis=1)
+        return _read_only(np.abs(ratio) - 1.0, np.sort(travel, axis=1))
 
-    @property
+    @functools.cached_property
     def stance_roll_abduction(self) -> tuple[np.ndarray, np.ndarray] | None:
         """How far a planted leg's abduction joint turns as the planner's single rigid body rolls over its feet
         (about the body's x, by ``roll`` rad from level), beyond what :attr:`stance_abduction_model` makes of the
@@ -267,7 +277,7 @@ class RobotParams:
         ``(1 + gain_i)`` times as much, while the trunk carries the robot's angular momentum nearly alone and the
         joint turns by ``full_i`` (a Go1 3.1 rad per rad of roll, the lean model 2.7: a barrel roll's liftoff at
         21 deg of roll drove the joints into their 49 deg stops before the feet left). None without both
-        :attr:`abduction_per_lean` and :attr:`abduction_per_roll`."""
+        :attr:`abduction_per_lean` and :attr:`abduction_per_roll`. Formed once per parameter set, as that model."""
         model = self.stance_abduction_model
         if model is None or self.abduction_per_roll is None:
             return None
@@ -276,7 +286,7 @@ class RobotParams:
         e = self.foot_pos_stand_body_m - self.hip_pos_body_m
         c = self.foot_pos_stand_body_m
         lean_per_roll = -(e[:, 2] * c[:, 2] + e[:, 1] * c[:, 1]) / (e[:, 1] ** 2 + e[:, 2] ** 2)
-        return full - (1.0 + gain) * lean_per_roll, full
+        return _read_only(full - (1.0 + gain) * lean_per_roll, full)
 
     def capture_roll_rad(self, lateral_speed_mps: float) -> float:
         """The roll (rad, about the landing heading's x, toward the side it moves to) a landing at
