@@ -925,7 +925,9 @@ class _Problem:
                 build_time_ms=build_ms, objective=float("nan"), solver=self.solver_name)
         solve_ms, iterations = 0.0, 0
         n_map = 9 * len(self.torque_pairs)
-        knee_rule = foothold_guess is None and not pin_footholds and self.robot.legs is not None
+        # The knee rule (below) for a first solve whose footholds are free (a takeoff with touchdowns).
+        knee_rule = (foothold_guess is None and not pin_footholds and self.robot.legs is not None
+                     and not all(seg.fixed for seg in self.segments))
         moved: dict[int, tuple[float, float]] = {}
         for attempt in range(torque_passes):
             t0 = time.perf_counter()
@@ -945,14 +947,14 @@ class _Problem:
                     p[reach_p] = self._reach_bounds_sq(ref, seg_pos, flip_reach_lift_m(ref, self.robot, omega_y))
                     w0 = wopt
                     continue
-            if self.robot.legs is None or not n_map or not converged or attempt + 1 == torque_passes:
-                break
-            if knee_rule:
+            if converged and knee_rule:
                 # A solution the knee rule solves again is not re-posed first: that solve poses the torque rows at
                 # this solution (with the footholds moved), as a re-pose here would, and then as often as needed.
                 moved = self._knee_clear_footholds(X, wopt, seg_pos)
                 if moved:
                     break
+            if self.robot.legs is None or not n_map or not converged or attempt + 1 == torque_passes:
+                break
             # The torque bounds were posed at the reference; at the solution's own pose (a deeper crouch,
             # another attitude) its forces may need more. Pose them there and solve again, warm.
             free_xy = {s: tuple(wopt[self.var_index[("foot", s)]]) for s, seg in enumerate(self.segments) if not seg.fixed}
@@ -984,17 +986,16 @@ class _Problem:
             success=converged, iterations=iterations,
             solve_time_ms=solve_ms, build_time_ms=build_ms, objective=float(sol["f"]), solver=self.solver_name,
         )
-        if converged and knee_rule:
+        if converged and moved:
             # A foot guessed under its hip at mid-stance lands well ahead of it at touchdown; with the hip low (a
             # bound's hind legs at the hips' floor) the knee folds below the ground there and the shank strikes it
-            # as the leg swings in. Such footholds are guessed back where the knee clears and solved again.
-            moved = moved or self._knee_clear_footholds(X, wopt, seg_pos)
-            if moved:
-                again = self.solve(ref, spec, dt_s, warm=solution, torque_passes=torque_passes, mass_scale=mass_scale,
-                                   foothold_guess=moved)
-                if again.success:
-                    return dataclasses.replace(again, iterations=iterations + again.iterations,
-                                               solve_time_ms=solve_ms + again.solve_time_ms, build_time_ms=build_ms)
+            # as the leg swings in. Such footholds (``moved``: the last pass's, converged) are guessed back where the
+            # knee clears and solved again.
+            again = self.solve(ref, spec, dt_s, warm=solution, torque_passes=torque_passes, mass_scale=mass_scale,
+                               foothold_guess=moved)
+            if again.success:
+                return dataclasses.replace(again, iterations=iterations + again.iterations,
+                                           solve_time_ms=solve_ms + again.solve_time_ms, build_time_ms=build_ms)
         return solution
 
     def _knee_clear_footholds(self, X: np.ndarray, wopt: np.ndarray,
