@@ -217,16 +217,21 @@ def test_a_solve_stopped_at_the_acceptable_level_is_the_strict_optimum(robot):
     # The footholds the reference guesses, held (foothold_guess given): the knee check would guess them again from
     # each solution, each stop then solving a problem of its own.
     accepted = prob.solve(ref, spec, foothold_guess={})
-    opts = solver_options("fatrop", prob.solver.stats().get("iter_count", 0) + 300)
-    for key in ("tol_acceptable", "acceptable_iter"):
-        del opts["fatrop"][key]
-    opts["equality"] = [bool(k == "dynamics") for k in prob.g_kind_arr]
-    built = prob.solver
+    built = prob.solver, prob.warm_solver
+
+    def strict_solver(warm: bool) -> ca.Function:
+        # The same solver without the acceptable stop (for the re-poses' warm solves too: their own solver).
+        opts = solver_options("fatrop", prob.solver.stats().get("iter_count", 0) + 300, warm=warm)
+        for key in ("tol_acceptable", "acceptable_iter"):
+            del opts["fatrop"][key]
+        opts["equality"] = [bool(k == "dynamics") for k in prob.g_kind_arr]
+        return ca.nlpsol("strict", "fatrop", built[0].oracle(), opts)
+
     try:
-        prob.solver = ca.nlpsol("strict", "fatrop", built.oracle(), opts)
+        prob.solver, prob.warm_solver = strict_solver(False), strict_solver(True)
         strict = prob.solve(ref, spec, foothold_guess={})
     finally:
-        prob.solver = built
+        prob.solver, prob.warm_solver = built
     assert accepted.success and strict.success and strict.status == "Solve_Succeeded"
     assert accepted.iterations < strict.iterations
     assert abs(accepted.objective - strict.objective) <= 1e-5 * abs(strict.objective)

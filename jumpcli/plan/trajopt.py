@@ -95,8 +95,9 @@ FLIP_REACH_INTERVALS: float = 1.5
 # A re-pose costs about a whole solve (trot_hurdle 16 + 20 iterations, bound_platform 18 + 16, backflip 18 + 14):
 # fatrop restarts its barrier (mu_init) and pushes every slack bound_push inside its bound whatever the warm start,
 # and neither can be changed for one solve: CasADi's fatrop interface (3.7) sets the options given at construction
-# before every solve (FatropInterface::solve) and has no setter for them; the first pass's multipliers passed as
-# lam_x0 / lam_g0 changed no iteration. Started cold (from the reference) instead, trot_hurdle's
+# before every solve (FatropInterface::solve) and has no setter for them (a running takeoff re-poses with a
+# second solver, WARM_BOUND_PUSH; a static one, whose process may be a fresh `jumpcli plan`, does not build it);
+# the first pass's multipliers passed as lam_x0 / lam_g0 changed no iteration. Started cold (from the reference) instead, trot_hurdle's
 # re-pose took 16, backflip's 17, bound_platform's 16. Nor does a lower first pose make it unneeded: trot_hurdle's
 # reference-posed rows do not bind (its first solution needs 0.88 of the limits there, 1.076 at its own pose, at
 # the first diagonal's last interval, a hind knee); posed at its solution's height alone it needs 0.77, at its
@@ -460,6 +461,12 @@ class _Problem:
         if solver == "fatrop":
             opts["equality"] = [bool(k == "dynamics") for k in kinds]
         self.solver = ca.nlpsol("takeoff", solver, nlp, opts)
+        # The solver of a solve started from a solution: for a whole takeoff with footholds to choose a second one,
+        # its slacks started WARM_BOUND_PUSH inside their bounds; else the same.
+        self.warm_solver = self.solver
+        if solver == "fatrop" and dt is not None and free:
+            warm_opts = dict(opts, fatrop=solver_options(solver, max_iter, warm=True)["fatrop"])
+            self.warm_solver = ca.nlpsol("takeoff_warm", solver, nlp, warm_opts)
         self.build_time_ms = (time.perf_counter() - t0) * 1e3
         self.calls = 0
 
@@ -931,9 +938,10 @@ class _Problem:
         moved: dict[int, tuple[float, float]] = {}
         for attempt in range(torque_passes):
             t0 = time.perf_counter()
-            sol = self.solver(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=self._lbg_dm, ubg=self._ubg_dm)
+            slv = self.warm_solver if (attempt > 0 or warm is not None) else self.solver
+            sol = slv(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=self._lbg_dm, ubg=self._ubg_dm)
             solve_ms += (time.perf_counter() - t0) * 1e3
-            stats = self.solver.stats()
+            stats = slv.stats()
             converged = self._converged(stats, sol, p, lbx, ubx)
             iterations += int(stats.get("iter_count", -1))
             wopt = np.asarray(sol["x"]).ravel()
@@ -1044,6 +1052,16 @@ ACCEPTABLE_ITER: int = 3
 # 6.6-6.9 on the backflip's replans from 1e-5 to 1e-9, 7.2 at 1e-4, 8.4 at 1e-3). See solver_options.
 REPLAN_TOL: float = 1e-3
 REPLAN_BOUND_PUSH: float = 0.01 * REPLAN_TOL
+# How far inside its bound a slack starts in a whole takeoff's solve started from a solution (a torque or reach
+# re-pose, the knee rule's second solve) when the takeoff has footholds to choose (a running one): the replans'
+# push, for the same reason (at 0.05 every row the solution holds on its bound, the hips' floor, the torque limits
+# the re-pose moved only a little, forces at f_max, starts 5 % off it, and the solve spends its first iterations
+# finding them again). Iterations, first solve + the knee rule's three passes, 0.05 -> 1e-5: bound_platform
+# 18 + 15/17/17 -> 18 + 15/17/10, trot_hurdle 16 + 21/24/26 -> 16 + 23/17/13, trot_hurdle from its 1.3 m/s
+# trigger's state 14 + 21/26/30 -> 14 + 17/15/13, each at the same optimum (objectives within 1e-5). Its own
+# solver (options are fixed at construction: see TORQUE_TOLERANCE), built with the first (~85-130 ms a structure
+# a process); a takeoff without free footholds (every static one) has none and re-poses as before.
+WARM_BOUND_PUSH: float = REPLAN_BOUND_PUSH
 
 
 @lru_cache(maxsize=1)
@@ -1107,9 +1125,10 @@ def _landing_attitude(ref: Reference, robot: RobotParams) -> np.ndarray:
     return R_yaw if roll == 0.0 else R_yaw @ so3.rotation_about_axis(np.array([1.0, 0.0, 0.0]), roll)
 
 
-def solver_options(solver: str, max_iter: int, remaining: bool = False) -> dict:
+def solver_options(solver: str, max_iter: int, remaining: bool = False, warm: bool = False) -> dict:
     """CasADi nlpsol options for ``solver`` with an iteration cap; ``remaining``: for a takeoff's remaining
-    horizon (:func:`remaining_problem`, a replan's)."""
+    horizon (:func:`remaining_problem`, a replan's); ``warm``: for a whole takeoff's solve started from a solution
+    (:data:`WARM_BOUND_PUSH`)."""
     if solver == "ipopt":
         opts = dict(_IPOPT_OPTIONS)
         opts["ipopt.max_iter"] = max_iter
@@ -1143,7 +1162,8 @@ def solver_options(solver: str, max_iter: int, remaining: bool = False) -> dict:
                 # from warm starts further off (replans 8-16 ms apart, as the CPU time charged spaces them) a few
                 # stalled at the iteration cap (13 of 1949 in the robustness sweep, none at 1e-3).
                 "fatrop": {"print_level": 0, "max_iter": max_iter, "tol": REPLAN_TOL if remaining else 1e-4,
-                           "mu_init": 1e-3, "bound_push": REPLAN_BOUND_PUSH if remaining else 0.05,
+                           "mu_init": 1e-3,
+                           "bound_push": REPLAN_BOUND_PUSH if remaining else WARM_BOUND_PUSH if warm else 0.05,
                            **({} if remaining else {"tol_acceptable": ACCEPTABLE_TOL, "acceptable_iter": ACCEPTABLE_ITER})}}
     raise SolverError(f"solver: unknown NLP solver {solver!r} (available: {', '.join(SOLVERS)})")
 
