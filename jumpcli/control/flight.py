@@ -18,7 +18,7 @@ from jumpcli.constants import GRAVITY_MPS2, N_FEET
 from jumpcli.control.phase import Observation, PhaseEnd, smoothstep
 from jumpcli.control.tuning import TrackTuning
 from jumpcli.plan import so3
-from jumpcli.plan.choices import higher_boxes_crossed
+from jumpcli.plan.choices import higher_boxes_crossed, landing_feet_offsets_m, landing_foot_steps_m
 from jumpcli.plan.planner import Plan
 from jumpcli.plan.terrain import Terrain
 from jumpcli.robots.params import RobotParams
@@ -34,6 +34,7 @@ __all__ = [
     "landing_ground_z_m",
     "legs_to_clear_edges",
     "plan_com_height_stand_m",
+    "planned_landing_steps_m",
     "predict_touchdown_s",
 ]
 
@@ -146,7 +147,8 @@ def landing_feet_trunk(ms: MeasuredState, R_td: np.ndarray, robot: RobotParams, 
 def flight_pose(sim: Simulation, ms: MeasuredState, omega_c_body: np.ndarray, q_neutral: np.ndarray,
                 robot: RobotParams, tuning: TrackTuning, terrain: Terrain, landing_ground_z: float,
                 landing_height: float, flight_time_s: float,
-                compiled: "_CompiledLandingPose | None" = None) -> np.ndarray:
+                compiled: "_CompiledLandingPose | None" = None,
+                landing_steps_world_m: np.ndarray | None = None) -> np.ndarray:
     """(12,) joint targets in flight: from the neutral pose into the landing pose for the touchdown it sees coming.
 
     The legs leave ``q_neutral`` (the stand pose, the single rigid body the plan's rotation
@@ -161,7 +163,8 @@ def flight_pose(sim: Simulation, ms: MeasuredState, omega_c_body: np.ndarray, q_
     of ``flight_edge_tuck_height_m``.
 
     ``compiled``: the blend into the landing pose in one compiled call (:class:`_CompiledLandingPose`, the
-    flight's tick), the same formulas to rounding.
+    flight's tick), the same formulas to rounding. ``landing_steps_world_m`` (4, 2): the plan's steps of the landing
+    feet onto the landing patch (:func:`planned_landing_steps_m`; None: none).
     """
     R = ms.R_world_body
     com = ms.com_pos_world_m
@@ -182,6 +185,8 @@ def flight_pose(sim: Simulation, ms: MeasuredState, omega_c_body: np.ndarray, q_
         q = (1.0 - s) * np.asarray(q_neutral, dtype=float) + s * q_land
     if s > 0.0:
         q = knees_clear_of_edges(sim, ms, omega_c_body, q, q_neutral, s, t_td, robot, terrain, landing_ground_z)
+        if landing_steps_world_m is not None:
+            q = landing_feet_stepped(sim, ms, q, q_neutral, s, landing_steps_world_m)
     high = legs_to_clear_edges(ms, robot, tuning, terrain, landing_ground_z)
     if high:
         tucked = sim.leg_retracted(q, tuning.flight_edge_tuck_height_m)
@@ -292,6 +297,36 @@ def knees_clear_of_edges(sim: Simulation, ms: MeasuredState, omega_c_body: np.nd
     return out
 
 
+def planned_landing_steps_m(plan: Plan, robot: RobotParams) -> np.ndarray | None:
+    """(4, 2) the plan's steps of its landing feet onto the landing patch, world xy, m
+    (:func:`jumpcli.plan.choices.landing_foot_steps_m` at the plan's target, from the landing pose for its predicted
+    touchdown velocity, along its travel from the start); None where the landing pose puts every foot on it."""
+    spec, target = plan.spec, plan.reference.target_com_world_m
+    land_xy = np.asarray(target[:2], dtype=float)
+    z_ground = landing_ground_z_m(plan)
+    yaw_td = math.radians(spec.rotation.angle_deg) * float(spec.rotation.axis_body[2])
+    feet = landing_feet_offsets_m(robot, yaw_td, plan.prediction.touchdown_com_vel_mps[:2], float(target[2]) - z_ground)
+    steps = landing_foot_steps_m(spec, robot, land_xy, z_ground, feet, land_xy - np.asarray(plan.X[0, :2], dtype=float))
+    return None if steps is None or not steps.any() else steps
+
+
+def landing_feet_stepped(sim: Simulation, ms: MeasuredState, q: np.ndarray, q_neutral: np.ndarray, s: float,
+                         steps_world_m: np.ndarray) -> np.ndarray:
+    """(12,) ``q`` (the flight's joint targets, ``s`` of the way from ``q_neutral`` into the landing pose) with each
+    landing foot moved by its step ``steps_world_m`` (4, 2), world xy, m (:func:`planned_landing_steps_m`: onto the
+    landing patch, off the edge it would come down on); the legs without a step as they are."""
+    q_land = (np.asarray(q, dtype=float) - (1.0 - s) * np.asarray(q_neutral, dtype=float)) / s
+    feet = sim.leg_forward_kinematics_body(q_land)
+    # World xy steps into the trunk frame (row vectors: v @ R is R^T v).
+    feet += np.column_stack([steps_world_m, np.zeros(N_FEET)]) @ ms.R_world_body
+    q_step, _ = sim.leg_inverse_kinematics_body(feet)
+    out = np.array(q, dtype=float)
+    for k in np.flatnonzero(np.any(steps_world_m != 0.0, axis=1)).tolist():
+        leg = slice(3 * k, 3 * k + 3)
+        out[leg] = (1.0 - s) * np.asarray(q_neutral, dtype=float)[leg] + s * q_step[leg]
+    return out
+
+
 def legs_to_clear_edges(ms: MeasuredState, robot: RobotParams, tuning: TrackTuning, terrain: Terrain,
                         landing_ground_z: float) -> list[int]:
     """The legs (indices) to pull in now so that they clear the terrain's edges on the way to the landing ground.
@@ -377,6 +412,7 @@ class FlightPhase:
         self.landing_height = (plan_com_height_stand_m(plan) if tuning.landing_com_height_m is None
                                else tuning.landing_com_height_m)
         self._compiled = _CompiledLandingPose.make(sim, q_neutral, robot, tuning, self.landing_height)
+        self.landing_steps_world_m = planned_landing_steps_m(plan, robot)
         self.start_tick = -1
         self.liftoff_tick: int | None = None
         # The ground forces the torques ask for (jumpcli.control.phase.Phase): none, in the air.
@@ -411,5 +447,5 @@ class FlightPhase:
         else:
             q_air = flight_pose(self.sim, seen, obs.tracking.omega_body_radps, self.q_neutral, self.robot,
                                 self.tuning, self.terrain, self.landing_ground_z, self.landing_height,
-                                self.flight_time_s, self._compiled)
+                                self.flight_time_s, self._compiled, self.landing_steps_world_m)
         return self.sim.joint_pd(q_air, self.kp, self.kd)

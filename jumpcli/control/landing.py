@@ -14,7 +14,7 @@ from typing import Callable
 import numpy as np
 
 from jumpcli.constants import GRAVITY_MPS2, N_FEET, N_JOINTS
-from jumpcli.control.flight import landing_ground_z_m
+from jumpcli.control.flight import landing_ground_z_m, planned_landing_steps_m
 from jumpcli.control.phase import Observation, PhaseEnd
 from jumpcli.control.tuning import TrackTuning
 from jumpcli.plan import so3
@@ -27,17 +27,22 @@ __all__ = ["LandingBalance", "LandingPhase", "reach_ground_pose"]
 
 
 def reach_ground_pose(sim: Simulation, ms: MeasuredState, robot: RobotParams, tuning: TrackTuning,
-                      terrain: Terrain, landing_ground_z: float) -> np.ndarray:
+                      terrain: Terrain, landing_ground_z: float,
+                      steps_world_m: np.ndarray | None = None) -> np.ndarray:
     """(12,) joint targets after touchdown for the legs not in contact: each foot reaches for the ground.
 
     The target is the world point under the foot's stand position at the trunk's heading
-    (the trunk's pitch and roll taken out), ``landing_reach_depth_m`` below the terrain there
-    (``landing_ground_z`` over a gap), so that the foot comes down and finds support.
+    (the trunk's pitch and roll taken out), moved by its step ``steps_world_m`` (4, 2), world xy (the plan's steps
+    onto the landing patch, :func:`jumpcli.control.flight.planned_landing_steps_m`; None: none),
+    ``landing_reach_depth_m`` below the terrain there (``landing_ground_z`` over a gap), so that the foot comes down
+    and finds support.
     """
     R = ms.R_world_body
     R_yaw = so3.exp(np.array([0.0, 0.0, math.atan2(R[1, 0], R[0, 0])]))
     hips = ms.com_pos_world_m + robot.hip_pos_body_m @ R.T
     feet = hips + ((robot.foot_pos_stand_body_m - robot.hip_pos_body_m) * [1.0, 1.0, 0.0]) @ R_yaw.T
+    if steps_world_m is not None:
+        feet[:, :2] += steps_world_m
     for k in range(N_FEET):
         z = terrain.height_m(float(feet[k, 0]), float(feet[k, 1]))
         feet[k, 2] = (z if math.isfinite(z) else landing_ground_z) - tuning.landing_reach_depth_m
@@ -141,6 +146,7 @@ class LandingPhase:
         self.terrain = plan.spec.terrain
         self.balance = LandingBalance(robot, tuning, plan.spec.physics.mu)
         self.landing_ground_z = landing_ground_z_m(plan)
+        self.landing_steps_world_m = planned_landing_steps_m(plan, robot)
         self.kp, self.kd = tuning.gains("flight")
         self.duration_ticks = duration_ticks
         self.gait_ready = gait_ready
@@ -175,7 +181,8 @@ class LandingPhase:
         # balance wrench.
         down = stance.tolist()
         if not all(down):
-            q_reach = reach_ground_pose(sim, seen, self.robot, self.tuning, self.terrain, self.landing_ground_z)
+            q_reach = reach_ground_pose(sim, seen, self.robot, self.tuning, self.terrain, self.landing_ground_z,
+                                        self.landing_steps_world_m)
             tau = sim.joint_pd(q_reach, self.kp, self.kd)
             if not any(down):
                 self.foot_forces_world_n = np.zeros((N_FEET, 3))

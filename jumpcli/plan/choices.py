@@ -36,7 +36,13 @@ reference takeoff and flight
    horizontal impulse within friction (``mu`` times the vertical one), and, from a stand
    (the feet where they are until liftoff), the COM's travel while they push within the
    legs' horizontal reach from the starting hip height (``sqrt(l_max^2 - h_hip^2)``: the
-   hips rise, never sink, on the way to liftoff).
+   hips rise, never sink, on the way to liftoff);
+5. **land its feet on the landing patch** (terrain only): where the tracker's landing pose puts them
+   (:func:`landing_feet_offsets_m`: the stand feet and the capture step of this push's touchdown
+   velocity), each foot's sphere and :data:`LANDING_EDGE_MARGIN_M` about it on the flat patch of the
+   target; a foot that would not is stepped towards the COM along the travel, by at most
+   ``1 - landing_friction_fraction`` of its distance from it (:func:`landing_foot_steps_m`; the flight and
+   the landing put it there).
 
 The spin's onset: the *latest* onset (at most :data:`ONSET_MAX`) at which the reference's
 constant angular acceleration still needs at most half the torque the stance feet can
@@ -53,7 +59,7 @@ up lift off at a spin its landing stops; these near f_max by liftoff, where the 
 little force left to shift, and their best onset needs 0.65 of the capacity or more (the Mini
 Cheetah's flip 0.40).
 
-No ``gamma`` that meets all four (or a landing spot that leaves the feet on an edge):
+No ``gamma`` that meets all five (or, for a push the file gives, a landing that leaves a foot on an edge):
 :class:`jumpcli.errors.InfeasibleError`, naming the limit that binds.
 """
 
@@ -81,6 +87,8 @@ CLEARANCE_M: float = 0.04
 # A landing foot keeps its sphere on the landing patch with this much of the tracker's landing
 # error to spare, m (the bundled motions land within 2-5 cm of their targets).
 LANDING_EDGE_MARGIN_M: float = 0.02
+# The step a landing foot on an edge is moved onto its patch in (landing_foot_steps_m), m.
+LANDING_STEP_M: float = 0.01
 # Fractions of the stance feet's torque the spin-up may use, tried in turn for each push: half where an onset
 # leaves that margin, else the whole (torque_capacity_nm already carries the push: the half is a margin, not the push).
 SPIN_TORQUE_FRACTIONS: tuple[float, ...] = (0.5, 1.0)
@@ -391,19 +399,104 @@ def liftoff_within_reach(p_lo: np.ndarray, v_lo: np.ndarray, flight_s: float, fe
     return p, np.array([*((np.asarray(land_xy, dtype=float) - p[:2]) / T), v_z]), T
 
 
-def _landing_footprint_problem(spec: MotionSpec, robot: RobotParams, land_xy: np.ndarray, z_ground: float,
-                               yaw: float) -> str | None:
-    """Why the feet cannot all land on the target's flat patch (an edge, a gap), or None."""
-    r = robot.foot_radius_m + LANDING_EDGE_MARGIN_M
-    for k, off in enumerate(_footprint_offsets(robot, yaw)):
-        x, y = float(land_xy[0] + off[0]), float(land_xy[1] + off[1])
-        for dx, dy in ((0.0, 0.0), (r, 0.0), (-r, 0.0), (0.0, r), (0.0, -r)):
-            z = spec.terrain.height_m(x + dx, y + dy)
-            if not (math.isfinite(z) and abs(z - z_ground) < 1e-6):
-                where = "a gap" if not math.isfinite(z) else f"ground {z - z_ground:+.2f} m from the landing spot's"
-                return (f"foot {robot.leg_names[k]} would land at ({x:.2f}, {y:.2f}) m, within {r:.2f} m of {where}: "
-                        f"the feet land {abs(off[0]):.2f} m ahead and behind the COM")
+def _off_patch(spec: MotionSpec, x: float, y: float, z_ground: float, r: float) -> float | None:
+    """The terrain height (nan over a gap) within ``r`` of a foot landing at world ``(x, y)`` that is not the landing
+    patch's ``z_ground``; None if the foot and its ``r`` about it are on the patch."""
+    for dx, dy in ((0.0, 0.0), (r, 0.0), (-r, 0.0), (0.0, r), (0.0, -r)):
+        z = spec.terrain.height_m(x + dx, y + dy)
+        if not (math.isfinite(z) and abs(z - z_ground) < 1e-6):
+            return z
     return None
+
+
+def _landing_footprint_problem(spec: MotionSpec, robot: RobotParams, land_xy: np.ndarray, z_ground: float,
+                               offsets_m: np.ndarray) -> str | None:
+    """Why the feet, ``offsets_m`` (4, 2) from the COM (world xy, :func:`landing_feet_offsets_m`), cannot all land on
+    the target's flat patch (an edge, a gap), or None."""
+    r = robot.foot_radius_m + LANDING_EDGE_MARGIN_M
+    for k, off in enumerate(np.asarray(offsets_m, dtype=float)):
+        x, y = float(land_xy[0] + off[0]), float(land_xy[1] + off[1])
+        z = _off_patch(spec, x, y, z_ground, r)
+        if z is not None:
+            where = "a gap" if not math.isfinite(z) else f"ground {z - z_ground:+.2f} m from the landing spot's"
+            return (f"foot {robot.leg_names[k]} would land at ({x:.2f}, {y:.2f}) m, within {r:.2f} m of {where}: "
+                    f"the feet land {abs(off[0]):.2f} m ahead and behind the COM")
+    return None
+
+
+@lru_cache(maxsize=8)
+def _landing_tuning(robot: RobotParams) -> tuple[float, float, float, float | None]:
+    """TrackTuning's landing_capture_gain, landing_friction_fraction, landing_leg_length_m and landing_com_height_m,
+    resolved for ``robot``."""
+    from jumpcli.control.tuning import TrackTuning
+
+    t = TrackTuning().resolved(robot)
+    return (float(t.landing_capture_gain), float(t.landing_friction_fraction), float(t.landing_leg_length_m),
+            t.landing_com_height_m)
+
+
+def landing_feet_offsets_m(robot: RobotParams, yaw: float, v_td_xy: np.ndarray, landing_height_m: float) -> np.ndarray:
+    """(4, 2) where the feet land about the COM, world xy, m: the tracker's landing pose
+    (:func:`jumpcli.control.flight.landing_feet_trunk`) for a level touchdown at heading ``yaw`` at the horizontal
+    velocity ``v_td_xy`` (2,) m/s, the COM ``landing_height_m`` above the ground (None in the tuning: the plan's).
+
+    The stand feet, stepped by the least that brings the capture point ``landing_capture_gain v sqrt(h / g)`` inside
+    their box shrunk by ``landing_friction_fraction`` (per axis of the heading), each no further from its hip than
+    ``landing_leg_length_m`` reaches at that height. A forward jump's capture step moves every foot forward: the
+    hind feet of a jump onto a box land that much further past its near edge than under their hips.
+    """
+    gain, margin, cap, h_tuned = _landing_tuning(robot)
+    h = float(landing_height_m if h_tuned is None else h_tuned)
+    c, s = math.cos(yaw), math.sin(yaw)
+    v = np.asarray(v_td_xy, dtype=float)
+    v_heading = np.array([c * v[0] + s * v[1], -s * v[0] + c * v[1]])
+    stand, hips = robot.foot_pos_stand_body_m[:, :2], robot.hip_pos_body_m[:, :2]
+    capture = gain * math.sqrt(h / GRAVITY_MPS2) * v_heading
+    step = capture - np.clip(capture, margin * stand.min(axis=0), margin * stand.max(axis=0))
+    rel = stand + step - hips
+    horiz = np.hypot(rel[:, 0], rel[:, 1])
+    horiz_max = math.sqrt(max(cap * cap - h * h, 0.0))
+    feet = hips + rel * np.minimum(1.0, horiz_max / np.maximum(horiz, 1e-9))[:, None]
+    return np.column_stack([c * feet[:, 0] - s * feet[:, 1], s * feet[:, 0] + c * feet[:, 1]])
+
+
+def landing_foot_steps_m(spec: MotionSpec, robot: RobotParams, land_xy: np.ndarray, z_ground: float,
+                         offsets_m: np.ndarray, travel_xy: np.ndarray) -> np.ndarray | None:
+    """(4, 2) how far each landing foot is stepped, world xy, m, for its sphere to come down on the target's flat
+    patch (:func:`_landing_footprint_problem`'s test) when it would not from the landing pose (``offsets_m`` (4, 2)
+    from the COM, world xy: :func:`landing_feet_offsets_m`); None if a foot cannot be.
+
+    A jump onto a box that lands a little past its near edge puts the hind feet (a body's half length behind the
+    COM, less the capture step) on the edge. Such a foot is stepped along the travel (``travel_xy``, world xy: from the
+    start to the landing) towards the COM, by the least multiple of :data:`LANDING_STEP_M` that puts it and
+    :data:`LANDING_EDGE_MARGIN_M` about it on the patch, up to ``1 - landing_friction_fraction`` of its distance from
+    the COM along the travel: the landing keeps its capture point within that fraction of the stand footprint
+    (``TrackTuning.landing_capture_gain``), so a stance shortened no further still holds it. The flight's landing pose
+    and the landing's reach put the foot there (:func:`jumpcli.control.flight.planned_landing_steps_m`). Zero for a
+    foot on the patch (every foot of a landing clear of edges: the pose is unchanged).
+    """
+    r = robot.foot_radius_m + LANDING_EDGE_MARGIN_M
+    steps = np.zeros((N_FEET, 2))
+    travel = np.asarray(travel_xy, dtype=float)
+    n_travel = float(np.hypot(travel[0], travel[1]))
+    keep = _landing_tuning(robot)[1]
+    for k, off in enumerate(np.asarray(offsets_m, dtype=float)):
+        x, y = float(land_xy[0] + off[0]), float(land_xy[1] + off[1])
+        if _off_patch(spec, x, y, z_ground, r) is None:
+            continue
+        if n_travel < 1e-6:
+            return None
+        u = travel / n_travel
+        along = float(off @ u)
+        towards = -math.copysign(1.0, along) * u
+        for n in range(1, int((1.0 - keep) * abs(along) / LANDING_STEP_M + 1e-9) + 1):
+            step = n * LANDING_STEP_M * towards
+            if _off_patch(spec, x + float(step[0]), y + float(step[1]), z_ground, r) is None:
+                steps[k] = step
+                break
+        else:
+            return None
+    return steps
 
 
 # The motions resolve() returned, by id: (the motion, weakly; the robot and start it was resolved for; its choices).
@@ -485,9 +578,6 @@ def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[Mo
         raise InfeasibleError(f"{src}: landing.target: ({dx:g}, {dy:g}) m lands over a gap")
     z_td = p0[2] + spec.landing.target_dz_m if spec.landing.target_dz_m is not None else z_ground + robot.com_height_stand_m
     yaw_td = math.radians(spec.rotation.angle_deg) * float(spec.rotation.axis_body[2])
-    problem = _landing_footprint_problem(spec, robot, land_xy, z_ground, yaw_td)
-    if problem:
-        raise InfeasibleError(f"{src}: landing.target: {problem}; move the target clear of the edge")
 
     # The highest apex any push reaches: every foot down at f_max over the legs' whole stroke, from
     # the start to the COM height at which the hips are a leg's reach above the feet.
@@ -540,6 +630,20 @@ def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[Mo
                        f"{z_td:.2f} m")
             failures.append("; ".join(why))
             continue
+        # The feet land where the tracker's landing pose puts them (its capture step of this flight's touchdown
+        # velocity: from a stand, the liftoff the legs reach), else stepped onto the landing patch from there.
+        footprint = None
+        if terrain.boxes or terrain.gaps:
+            v_td = (liftoff_within_reach(cand.p_lo[g], cand.v_lo[g], T_f, feet0, robot, land_xy, z_td)[1]
+                    if fixed_feet else cand.v_lo[g])
+            landing_feet = landing_feet_offsets_m(robot, yaw_td, v_td[:2], z_td - z_ground)
+            footprint = _landing_footprint_problem(spec, robot, land_xy, z_ground, landing_feet)
+        if footprint and landing_foot_steps_m(spec, robot, land_xy, z_ground, landing_feet, land_xy - p0[:2]) is None:
+            footprint += (f", and stepped towards the COM by up to {1.0 - _landing_tuning(robot)[1]:.1f} of its "
+                          "distance from it the foot is still off the landing patch")
+            if gamma_fixed:
+                raise InfeasibleError(f"{src}: landing.target: {footprint}; move the target clear of the edge")
+            why.append(footprint)
         force = cand.force_n[g]
         fz_foot = np.where(n_down > 0, force / np.maximum(n_down, 1), 0.0)
         if (fz_foot > f_max + 1e-9).any():
