@@ -77,6 +77,7 @@ import numpy as np
 from jumpcli.constants import GRAVITY_MPS2, N_FEET, UPRIGHT_TILT_MAX_DEG
 from jumpcli.errors import InfeasibleError
 from jumpcli.plan.motion import MotionSpec, ReferenceParams, TrackingWeights
+from jumpcli.plan.reference import liftoff_within_reach
 from jumpcli.robots.params import RobotParams
 from jumpcli.plan.terrain import Terrain
 
@@ -366,37 +367,6 @@ def flight_clearance_problem(spec: MotionSpec, robot: RobotParams, p_lo: np.ndar
         b = terrain.boxes[j]
         return f"the feet pass {short[hit[0], j]:.2f} m too low over {b.kind} {b.name!r}"
     return None
-
-
-def liftoff_within_reach(p_lo: np.ndarray, v_lo: np.ndarray, flight_s: float, feet_m: np.ndarray, robot: RobotParams,
-                         land_xy: np.ndarray, z_td: float) -> tuple[np.ndarray, np.ndarray, float]:
-    """A reference liftoff from a stand, COM ``p_lo`` (3,) at ``v_lo`` (3,) m/s with its flight of ``flight_s`` s
-    (world), as the optimised takeoff can fly it: itself if it is within the legs' reach of the feet, else the liftoff
-    on that reach nearest to it in direction, with its flight. Returns the liftoff COM (3,), velocity (3,) m/s and
-    flight time, s.
-
-    ``feet_m`` (3,): the feet's point under the COM at the start (world; the start's xy at its ground). The
-    reference's push is integrated without the legs: from a stand its liftoff can be further from the feet than a
-    leg reaches (platform_jump's 0.11 m higher than its optimised takeoff's). The optimised takeoff's reach rows hold
-    each hip within ``l_max`` (``robot.leg_reach_max_m``, the least) of its foot, and it lifts off on that bound, near
-    the point of it on the line from the feet to the reference's hips (a level trunk: ``robot.hip_pos_body_m``'s mean
-    height above the COM). platform_jump at reference.gamma 0.725 and 0.75, (x, z) m: the reference at (0.104, 0.414)
-    and (0.098, 0.427), that point at (0.077, 0.303) and (0.073, 0.304), the optimised liftoff at (0.086, 0.301) and
-    (0.077, 0.303). The liftoff there keeps the reference's vertical speed and lands on ``land_xy`` (the optimiser
-    holds the landing: faster horizontally, for the shorter flight) at the touchdown COM height ``z_td``."""
-    p_lo, v_lo = np.asarray(p_lo, dtype=float), np.asarray(v_lo, dtype=float)
-    l_max, hip = float(np.min(robot.leg_reach_max_m)), np.array([0.0, 0.0, float(np.mean(robot.hip_pos_body_m[:, 2]))])
-    d = p_lo + hip - np.asarray(feet_m, dtype=float)             # the feet to the (level) hips at the liftoff
-    dist = float(np.linalg.norm(d))
-    if dist <= l_max:
-        return p_lo, v_lo, float(flight_s)
-    p = np.asarray(feet_m, dtype=float) + d * (l_max / dist) - hip
-    v_z = float(v_lo[2])
-    disc = v_z * v_z + 2.0 * GRAVITY_MPS2 * (float(p[2]) - z_td)
-    if disc < 0.0 or v_z + math.sqrt(disc) <= 0.0:
-        return p_lo, v_lo, float(flight_s)
-    T = (v_z + math.sqrt(disc)) / GRAVITY_MPS2
-    return p, np.array([*((np.asarray(land_xy, dtype=float) - p[:2]) / T), v_z]), T
 
 
 def _off_patch(spec: MotionSpec, x: float, y: float, z_ground: float, r: float) -> float | None:

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -163,6 +164,94 @@ def initial_com_height_m(spec: MotionSpec, robot: RobotParams) -> float:
     return robot.com_height_stand_m
 
 
+def liftoff_within_reach(p_lo: np.ndarray, v_lo: np.ndarray, flight_s: float, feet_m: np.ndarray, robot: RobotParams,
+                         land_xy: np.ndarray, z_td: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """A reference liftoff from a stand, COM ``p_lo`` (3,) at ``v_lo`` (3,) m/s with its flight of ``flight_s`` s
+    (world), as the optimised takeoff can fly it: itself if it is within the legs' reach of the feet, else the liftoff
+    on that reach nearest to it in direction, with its flight. Returns the liftoff COM (3,), velocity (3,) m/s and
+    flight time, s.
+
+    ``feet_m`` (3,): the feet's point under the COM at the start (world; the start's xy at its ground). The
+    reference's push is integrated without the legs: from a stand its liftoff can be further from the feet than a
+    leg reaches (platform_jump's 0.11 m higher than its optimised takeoff's). The optimised takeoff's reach rows hold
+    each hip within ``l_max`` (``robot.leg_reach_max_m``, the least) of its foot, and it lifts off on that bound, near
+    the point of it on the line from the feet to the reference's hips (a level trunk: ``robot.hip_pos_body_m``'s mean
+    height above the COM). platform_jump at reference.gamma 0.725 and 0.75, (x, z) m: the reference at (0.104, 0.414)
+    and (0.098, 0.427), that point at (0.077, 0.303) and (0.073, 0.304), the optimised liftoff at (0.086, 0.301) and
+    (0.077, 0.303). The liftoff there keeps the reference's vertical speed and lands on ``land_xy`` (the optimiser
+    holds the landing: faster horizontally, for the shorter flight) at the touchdown COM height ``z_td``."""
+    p_lo, v_lo = np.asarray(p_lo, dtype=float), np.asarray(v_lo, dtype=float)
+    l_max, hip = float(np.min(robot.leg_reach_max_m)), np.array([0.0, 0.0, float(np.mean(robot.hip_pos_body_m[:, 2]))])
+    d = p_lo + hip - np.asarray(feet_m, dtype=float)             # the feet to the (level) hips at the liftoff
+    dist = float(np.linalg.norm(d))
+    if dist <= l_max:
+        return p_lo, v_lo, float(flight_s)
+    p = np.asarray(feet_m, dtype=float) + d * (l_max / dist) - hip
+    v_z = float(v_lo[2])
+    disc = v_z * v_z + 2.0 * GRAVITY_MPS2 * (float(p[2]) - z_td)
+    if disc < 0.0 or v_z + math.sqrt(disc) <= 0.0:
+        return p_lo, v_lo, float(flight_s)
+    T = (v_z + math.sqrt(disc)) / GRAVITY_MPS2
+    return p, np.array([*((np.asarray(land_xy, dtype=float) - p[:2]) / T), v_z]), T
+
+
+# The step a takeoff foothold is set back from an edge in (takeoff_footholds_back_from_edges), m.
+FOOTHOLD_SETBACK_STEP_M: float = 0.001
+
+
+def shank_pitch_rad(robot: RobotParams, leg: int, along_m: float, up_m: float) -> float:
+    """The shank's pitch in the leg's plane, rad (0: the knee straight above the foot's sphere centre; positive: the
+    knee ahead of it), for the hip joint ``along_m`` ahead of and ``up_m`` above that centre in the plane (thigh and
+    shank, ``robot.thigh_length_m`` and ``shank_length_m``, the knee behind the hip-foot line: the robots' knees point
+    backwards); a hip beyond their reach straightens the leg along the hip-foot line."""
+    reach = math.hypot(along_m, up_m)
+    l1, l2 = float(robot.thigh_length_m[leg]), float(robot.shank_length_m[leg])
+    cos_foot = (l2 * l2 + reach * reach - l1 * l1) / (2.0 * l2 * max(reach, 1e-12))
+    return math.atan2(along_m, up_m) - math.acos(min(max(cos_foot, -1.0), 1.0))
+
+
+def takeoff_footholds_back_from_edges(terrain: Any, robot: RobotParams, feet0_m: np.ndarray, hips0_m: np.ndarray,
+                                      hips_lo_m: np.ndarray, heading_xy: np.ndarray) -> np.ndarray:
+    """(4, 3) the start footholds of a takeoff from a stand (``feet0_m`` (4, 3) under the hips, world), each set back
+    from an edge its foot would roll over in the push, by the least :data:`FOOTHOLD_SETBACK_STEP_M` steps that keep it
+    clear.
+
+    A planted foot is a sphere fixed to its shank: while the legs push, the shank turns (from the crouch's hips
+    ``hips0_m`` (4, 3) to the liftoff's ``hips_lo_m`` (4, 3), the hip joints, world: :func:`shank_pitch_rad` in the
+    leg's plane along the heading ``heading_xy``, world xy) and the sphere rolls along the heading by at most its radius times that turn (rolling
+    without slipping; the push's friction on the foot points forward, so a foot that slips slips back). A foot
+    standing within that roll of the edge of the ground it stands on (a box it takes off from, a box's face in front
+    of it) would put its contact onto the rim in the push (a front foot 3 mm inside a box's edge rolled 8 mm onto it
+    at 0.4 of the turn's 17 mm: a strike). Its sphere's centre, rolled that far, must stay over ground of its own
+    height: otherwise the foothold moves back against the roll until it does (by less than the roll).
+    """
+    u = np.asarray(heading_xy, dtype=float)[:2]
+    u = u / max(float(np.hypot(u[0], u[1])), 1e-12)
+    r = robot.foot_radius_m
+    out = np.array(feet0_m, dtype=float)
+    for k in range(N_FEET):
+        centre = out[k] + [0.0, 0.0, r]
+        turn = []
+        for hip in (hips0_m[k], hips_lo_m[k]):
+            d = np.asarray(hip, dtype=float) - centre
+            # The hip from the foot along the heading, and in the leg's plane across it: what is left of the rest
+            # once the knee's lateral offset (perpendicular to the plane) is taken out.
+            across = d[1] * u[0] - d[0] * u[1]
+            up = math.sqrt(max(across * across + d[2] * d[2] - float(robot.knee_lateral_m[k]) ** 2, 1e-12))
+            turn.append(shank_pitch_rad(robot, k, float(d[0] * u[0] + d[1] * u[1]), up))
+        roll = r * (turn[1] - turn[0])
+        z0 = float(out[k, 2])
+        back = 0.0
+        while back < abs(roll):
+            x, y = out[k, :2] + (roll - math.copysign(back, roll)) * u
+            z = terrain.height_m(float(x), float(y))
+            if math.isfinite(z) and abs(z - z0) < 1e-9:
+                break
+            back += FOOTHOLD_SETBACK_STEP_M
+        out[k, :2] -= math.copysign(back, roll) * u
+    return out
+
+
 def build_reference(spec: MotionSpec, robot: RobotParams, start: StartState | None = None) -> Reference:
     """Reference state, forces and feet for ``spec`` (docs/method.md sec. 2), from ``start`` if given.
 
@@ -281,6 +370,13 @@ def build_reference(spec: MotionSpec, robot: RobotParams, start: StartState | No
         if contacts[0, i] and not math.isfinite(zg):
             raise InfeasibleError(f"{src}: terrain: foot {robot.leg_names[i]} starts over a gap at x = {float(x_h):.3f} m")
         feet0[i] = (x_h, y_h, zg if math.isfinite(zg) else 0.0)
+    if start is None and terrain.boxes and contacts[0].all():
+        # From a stand, the footholds clear of the edges the feet would roll over in the push (to the liftoff the legs
+        # reach, the optimised takeoff's near neighbour).
+        p_lo = liftoff_within_reach(p_ref[K], v_ref[K], dT, np.array([p0[0], p0[1], z_ground0]), robot, land_xy,
+                                    z_td)[0]
+        feet0 = takeoff_footholds_back_from_edges(terrain, robot, feet0, p0 + (R0 @ robot.hip_pos_body_m.T).T,
+                                                  p_lo + (R_ref[K] @ robot.hip_pos_body_m.T).T, R0[:2, 0])
 
     return Reference(
         t_knots_s=t, x_ref=x_ref, R_ref=R_ref, f_ref_world_n=f_ref, feet_ref_world_m=feet_ref,
