@@ -600,20 +600,6 @@ def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[Mo
                        f"{z_td:.2f} m")
             failures.append("; ".join(why))
             continue
-        # The feet land where the tracker's landing pose puts them (its capture step of this flight's touchdown
-        # velocity: from a stand, the liftoff the legs reach), else stepped onto the landing patch from there.
-        footprint = None
-        if terrain.boxes or terrain.gaps:
-            v_td = (liftoff_within_reach(cand.p_lo[g], cand.v_lo[g], T_f, feet0, robot, land_xy, z_td)[1]
-                    if fixed_feet else cand.v_lo[g])
-            landing_feet = landing_feet_offsets_m(robot, yaw_td, v_td[:2], z_td - z_ground)
-            footprint = _landing_footprint_problem(spec, robot, land_xy, z_ground, landing_feet)
-        if footprint and landing_foot_steps_m(spec, robot, land_xy, z_ground, landing_feet, land_xy - p0[:2]) is None:
-            footprint += (f", and stepped towards the COM by up to {1.0 - _landing_tuning(robot)[1]:.1f} of its "
-                          "distance from it the foot is still off the landing patch")
-            if gamma_fixed:
-                raise InfeasibleError(f"{src}: landing.target: {footprint}; move the target clear of the edge")
-            why.append(footprint)
         force = cand.force_n[g]
         fz_foot = np.where(n_down > 0, force / np.maximum(n_down, 1), 0.0)
         if (fz_foot > f_max + 1e-9).any():
@@ -664,6 +650,21 @@ def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[Mo
                 start_xy, land_xy, footholds)
         if clear and not gamma_fixed:
             why.append(clear)
+        # The feet land where the tracker's landing pose puts them (its capture step of this flight's touchdown
+        # velocity: from a stand, the liftoff the legs reach), else stepped onto the landing patch from there.
+        # Asked last (of the push that meets the rest: one evaluation, not one per push tried).
+        footprint = None
+        if (not why or gamma_fixed) and (terrain.boxes or terrain.gaps):
+            v_td = (liftoff_within_reach(cand.p_lo[g], cand.v_lo[g], T_f, feet0, robot, land_xy, z_td)[1]
+                    if fixed_feet else cand.v_lo[g])
+            landing_feet = landing_feet_offsets_m(robot, yaw_td, v_td[:2], z_td - z_ground)
+            footprint = _landing_footprint_problem(spec, robot, land_xy, z_ground, landing_feet)
+        if footprint and landing_foot_steps_m(spec, robot, land_xy, z_ground, landing_feet, land_xy - p0[:2]) is None:
+            footprint += (f", and stepped towards the COM by up to {1.0 - _landing_tuning(robot)[1]:.1f} of its "
+                          "distance from it the foot is still off the landing patch")
+            if gamma_fixed:
+                raise InfeasibleError(f"{src}: landing.target: {footprint}; move the target clear of the edge")
+            why.append(footprint)
         if why and not gamma_fixed:
             failures.append("; ".join(why))
             continue

@@ -225,30 +225,33 @@ def takeoff_footholds_back_from_edges(terrain: Any, robot: RobotParams, feet0_m:
     at 0.4 of the turn's 17 mm: a strike). Its sphere's centre, rolled that far, must stay over ground of its own
     height: otherwise the foothold moves back against the roll until it does (by less than the roll).
     """
-    u = np.asarray(heading_xy, dtype=float)[:2]
-    u = u / max(float(np.hypot(u[0], u[1])), 1e-12)
+    hx, hy = (float(v) for v in np.asarray(heading_xy, dtype=float)[:2])
+    n = max(math.hypot(hx, hy), 1e-12)
+    ux, uy = hx / n, hy / n
     r = robot.foot_radius_m
     out = np.array(feet0_m, dtype=float)
-    for k in range(N_FEET):
-        centre = out[k] + [0.0, 0.0, r]
+    # Plain floats from here (a few dozen operations per foot; numpy's per-call cost would be most of them).
+    for k, ((fx, fy, fz), hip0, hip_lo) in enumerate(zip(out.tolist(), np.asarray(hips0_m).tolist(),
+                                                         np.asarray(hips_lo_m).tolist())):
         turn = []
-        for hip in (hips0_m[k], hips_lo_m[k]):
-            d = np.asarray(hip, dtype=float) - centre
-            # The hip from the foot along the heading, and in the leg's plane across it: what is left of the rest
-            # once the knee's lateral offset (perpendicular to the plane) is taken out.
-            across = d[1] * u[0] - d[0] * u[1]
-            up = math.sqrt(max(across * across + d[2] * d[2] - float(robot.knee_lateral_m[k]) ** 2, 1e-12))
-            turn.append(shank_pitch_rad(robot, k, float(d[0] * u[0] + d[1] * u[1]), up))
+        for hx_k, hy_k, hz_k in (hip0, hip_lo):
+            dx, dy, dz = hx_k - fx, hy_k - fy, hz_k - (fz + r)
+            # The hip from the foot's centre along the heading, and in the leg's plane across it: what is left of the
+            # rest once the knee's lateral offset (perpendicular to the plane) is taken out.
+            across = dy * ux - dx * uy
+            up = math.sqrt(max(across * across + dz * dz - float(robot.knee_lateral_m[k]) ** 2, 1e-12))
+            turn.append(shank_pitch_rad(robot, k, dx * ux + dy * uy, up))
         roll = r * (turn[1] - turn[0])
-        z0 = float(out[k, 2])
-        back = 0.0
-        while back < abs(roll):
-            x, y = out[k, :2] + (roll - math.copysign(back, roll)) * u
-            z = terrain.height_m(float(x), float(y))
-            if math.isfinite(z) and abs(z - z0) < 1e-9:
+        steps = 0
+        while steps * FOOTHOLD_SETBACK_STEP_M < abs(roll):
+            along = roll - math.copysign(steps * FOOTHOLD_SETBACK_STEP_M, roll)
+            z = terrain.height_m(fx + along * ux, fy + along * uy)
+            if math.isfinite(z) and abs(z - fz) < 1e-9:
                 break
-            back += FOOTHOLD_SETBACK_STEP_M
-        out[k, :2] -= math.copysign(back, roll) * u
+            steps += 1
+        if steps:
+            back = math.copysign(steps * FOOTHOLD_SETBACK_STEP_M, roll)
+            out[k, 0], out[k, 1] = fx - back * ux, fy - back * uy
     return out
 
 
