@@ -78,3 +78,26 @@ def test_a_foot_on_an_edge_is_stepped_onto_the_patch_by_the_least_step_within_th
     # Landing 0.1 m past the edge, no step within the rule puts the hind feet on the box.
     near = _onto_box(desc, 0.5, 0.1)
     assert landing_foot_steps_m(near, robot, land_xy, 0.2, feet, travel) is None
+
+
+def test_the_flight_steps_the_landing_feet_by_the_plan_steps() -> None:
+    """landing_feet_stepped moves the landing pose's feet (the part of the blend past ``q_neutral``) by their world
+    steps, the trunk level; the legs without a step keep their targets."""
+    from jumpcli.control.flight import landing_feet_stepped
+
+    for name in sorted(bundled_robots()):
+        sim = Simulation(robot=resolve_robot(name))
+        ms = sim.reset_to_stand()
+        reach = float(np.min(robot_params(sim.robot).leg_reach_max_m))
+        q_neutral = sim.leg_retracted(sim.stand_joint_pos_rad, 0.8 * reach)
+        q_land = np.array(sim.stand_joint_pos_rad, dtype=float)
+        s = 0.6
+        q = (1.0 - s) * q_neutral + s * q_land
+        steps = np.array([[0.0, 0.0], [0.0, 0.0], [0.03, 0.0], [0.03, -0.01]])
+        out = landing_feet_stepped(sim, ms, q, q_neutral, s, steps)
+        fk = sim.leg_forward_kinematics_body
+        moved = fk((out - (1.0 - s) * q_neutral) / s) - fk(q_land)
+        world = moved @ ms.R_world_body.T
+        np.testing.assert_allclose(world[:, :2], steps, atol=1e-9)
+        np.testing.assert_allclose(world[:, 2], 0.0, atol=1e-9)
+        np.testing.assert_array_equal(out[:6], q[:6])

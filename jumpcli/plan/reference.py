@@ -218,12 +218,13 @@ def takeoff_footholds_back_from_edges(terrain: Any, robot: RobotParams, feet0_m:
 
     A planted foot is a sphere fixed to its shank: while the legs push, the shank turns (from the crouch's hips
     ``hips0_m`` (4, 3) to the liftoff's ``hips_lo_m`` (4, 3), the hip joints, world: :func:`shank_pitch_rad` in the
-    leg's plane along the heading ``heading_xy``, world xy) and the sphere rolls along the heading by at most its radius times that turn (rolling
-    without slipping; the push's friction on the foot points forward, so a foot that slips slips back). A foot
-    standing within that roll of the edge of the ground it stands on (a box it takes off from, a box's face in front
-    of it) would put its contact onto the rim in the push (a front foot 3 mm inside a box's edge rolled 8 mm onto it
-    at 0.4 of the turn's 17 mm: a strike). Its sphere's centre, rolled that far, must stay over ground of its own
-    height: otherwise the foothold moves back against the roll until it does (by less than the roll).
+    leg's plane along the heading ``heading_xy``, world xy) and the sphere rolls along the heading by at most its
+    radius times that turn (rolling without slipping; the push's friction on the foot points forward, so a foot that
+    slips slips back). A foot standing within that roll of the edge of the ground it stands on (a box it takes off
+    from, a box's face in front of it) would put its contact onto the rim in the push (a Mini Cheetah's front foot
+    3 mm inside a box's edge rolled 8 mm onto it, half the 17 mm its shank's 50 deg turn bounds: a strike). Its
+    sphere's centre, rolled that far, must stay over ground of its own height: otherwise the foothold moves back
+    against the roll until it does (by less than the roll).
     """
     hx, hy = (float(v) for v in np.asarray(heading_xy, dtype=float)[:2])
     n = max(math.hypot(hx, hy), 1e-12)
