@@ -319,25 +319,55 @@ def _reach_knots(contacts: np.ndarray) -> list[tuple[int, list[tuple[int, int]]]
     return [(k, feet) for k, feet in out if feet]
 
 
+@lru_cache(maxsize=64)
+def _reach_pairs(contacts_bytes: bytes, K: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_reach_knots` of the schedule ``contacts_bytes`` ((K, 4) bool) as flat index arrays, one entry per
+    (knot, leg) pair in its order: the knot j, the foot i and its stance interval k there (each (P,)), and each
+    pair's knot as a group number (P,) (0, 1, ... over the knots listed). Cached: a plan's schedule is one of a few."""
+    pairs = [(j, i, k, n) for n, (j, feet) in enumerate(_reach_knots(np.frombuffer(contacts_bytes, dtype=bool)
+                                                                      .reshape(K, N_FEET))) for i, k in feet]
+    j, i, k, n = (np.array(col, dtype=int) for col in (zip(*pairs) if pairs else ((), (), (), ())))
+    for a in (j, i, k, n):
+        a.setflags(write=False)
+    return j, i, k, n
+
+
 def abduction_excess_rad(X: np.ndarray, feet_world_m: np.ndarray, contacts: np.ndarray, seq: str,
                          robot: RobotParams, dt_s: np.ndarray) -> float:
     """How far (rad) the takeoff of SRB states ``X`` (N, 12) and footholds ``feet_world_m`` (K, 4, 3) on the schedule
     ``contacts`` (K, 4; Euler sequence ``seq``; intervals of ``dt_s`` (K,), s) turns a stance leg's abduction joint
     beyond its range as it leans its legs and rolls over them (:func:`_abduction_turns`), at the knots where the
     reach is bounded: the largest abduction row of the ``lean`` rows (negative: the least margin; 0 without the
-    model)."""
-    if robot.stance_abduction_model is None:
+    model).
+
+    Every (knot, leg) pair at once (:func:`_reach_pairs`): the formulas of :func:`_trunk_lean`, :func:`_body_roll`
+    and :func:`_abduction_turns` on arrays, each knot's mean lean summed over its legs in their order. Called on
+    every plan (its answer decides the second solve), where a loop over the knots in plain floats cost ~0.6 ms."""
+    model = robot.stance_abduction_model
+    if model is None:
         return 0.0
+    gain, travel = model
+    contacts = np.ascontiguousarray(contacts, dtype=bool)
+    K = contacts.shape[0]
+    j, i, k, n = _reach_pairs(contacts.tobytes(), K)
     R = rotation_matrices(seq, X[:, 3:6])
-    dt_s = np.broadcast_to(np.asarray(dt_s, dtype=float), (contacts.shape[0],))
-    worst = -math.inf
-    for j, feet in _reach_knots(contacts):
-        h = float(dt_s[max(j - 1, 0)])
-        yaw_lag = attitude_lag_rad(float(X[j, 11]), float(X[0, 11]), h)
-        leans = [_trunk_lean((feet_world_m[k, i] - X[j, 0:3]) @ R[j], robot.hip_pos_body_m[i], yaw_lag) for i, k in feet]
-        lag = attitude_lag_rad(float(X[j, 9]), float(X[0, 9]), h)
-        rows = _abduction_rows([i for i, _ in feet], leans, robot, _body_roll(R[j]), lag)
-        worst = max(worst, float(np.max(rows)))
+    h = np.broadcast_to(np.asarray(dt_s, dtype=float), (K,))[np.maximum(j - 1, 0)]
+    Rj = R[j]
+    # The COM-to-foot vector in the body frame (row vector times R), then the lean in the trunk's frame turned by the
+    # yaw lag (_trunk_lean).
+    e = np.matmul((feet_world_m[k, i] - X[j, 0:3])[:, None, :], Rj)[:, 0, :]
+    yaw_lag = attitude_lag_rad(X[j, 11], X[0, 11], h)
+    c, s = np.cos(yaw_lag), np.sin(yaw_lag)
+    hip = robot.hip_pos_body_m[i]
+    leans = np.arctan2(c * e[:, 1] - s * e[:, 0] - hip[:, 1], -(e[:, 2] - hip[:, 2]))
+    counts = np.bincount(n)
+    turns = leans + gain[i] * (np.bincount(n, weights=leans) / counts)[n]
+    rolled = robot.stance_roll_abduction
+    if rolled is not None:
+        extra, full = rolled
+        roll = np.arctan2(Rj[:, 2, 1], Rj[:, 2, 2])
+        turns = turns + extra[i] * roll + full[i] * attitude_lag_rad(X[j, 9], X[0, 9], h)
+    worst = float(np.max(np.maximum(turns - travel[i, 1], travel[i, 0] - turns), initial=-math.inf))
     return worst if math.isfinite(worst) else 0.0
 
 
