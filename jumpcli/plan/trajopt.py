@@ -964,6 +964,7 @@ class _Problem:
             iterations += int(stats.get("iter_count", -1))
             wopt = np.asarray(sol["x"]).ravel()
             X = np.concatenate([X_fixed, wopt[self._z_w]])
+            R_sol = None        # X's knot rotations, once formed (by the torque check, which the knee check reads)
             if converged and reach_reposable and attempt + 1 < torque_passes:
                 reach_reposable = False
                 omega_y = float(X[-1, 10])
@@ -1010,7 +1011,7 @@ class _Problem:
             # A foot guessed under its hip at mid-stance lands well ahead of it at touchdown; with the hip low (a
             # bound's hind legs at the hips' floor) the knee folds below the ground there and the shank strikes it
             # as the leg swings in. Such footholds are guessed back where the knee clears and solved again.
-            moved = self._knee_clear_footholds(X, wopt, seg_pos)
+            moved = self._knee_clear_footholds(X, wopt, seg_pos, R_sol)
             if moved:
                 again = self.solve(ref, spec, dt_s, warm=solution, torque_passes=torque_passes, mass_scale=mass_scale,
                                    foothold_guess=moved)
@@ -1019,12 +1020,15 @@ class _Problem:
                                                solve_time_ms=solve_ms + again.solve_time_ms, build_time_ms=build_ms)
         return solution
 
-    def _knee_clear_footholds(self, X: np.ndarray, wopt: np.ndarray,
-                              seg_pos: np.ndarray) -> dict[int, tuple[float, float]]:
+    def _knee_clear_footholds(self, X: np.ndarray, wopt: np.ndarray, seg_pos: np.ndarray,
+                              R_sol: np.ndarray | None = None) -> dict[int, tuple[float, float]]:
         """The free footholds of a solution (states ``X``, variables ``wopt``) whose knee its touchdown knot folds
         below the ground, each moved back along the trunk's heading there to :func:`knee_clear_offset_m` from its
-        hip (at the solution's hip height); empty if none."""
-        R_sol = self._knot_rotations(X)
+        hip (at the solution's hip height); empty if none. ``R_sol``: ``X``'s knot rotations if formed already (None:
+        formed here, when a foothold is free: a stand's are not)."""
+        if all(seg.fixed for seg in self.segments):
+            return {}
+        R_sol = self._knot_rotations(X) if R_sol is None else R_sol
         moved: dict[int, tuple[float, float]] = {}
         for s_idx, seg in enumerate(self.segments):
             if seg.fixed:
