@@ -288,6 +288,44 @@ def test_the_lean_bound_sees_the_trunk_turned_ahead_by_its_yaw_lag():
     assert spinning > still + 0.5 * lag            # the hips carried sideways by the lag lean the legs
 
 
+def test_the_abduction_excess_is_the_largest_lean_row_knot_by_knot():
+    """abduction_excess_rad (every knot's legs at once) is the largest of the ``lean`` rows _abduction_rows gives
+    knot by knot on plain floats (_reach_knots' legs, _trunk_lean, _body_roll, attitude_lag_rad), to rounding: a
+    Go1 (which has the trunk-roll model) on a stand's and a bound's schedules, random states, footholds and
+    intervals."""
+    import math
+
+    from jumpcli.plan.srb import rotation_matrices
+    from jumpcli.plan.trajopt import (_abduction_rows, _body_roll, _reach_knots, _trunk_lean, abduction_excess_rad,
+                                      attitude_lag_rad)
+    from jumpcli.robots.description import resolve_robot
+    from jumpcli.sim.measure import robot_params
+    go1 = robot_params(resolve_robot("go1"))
+    rng = np.random.default_rng(3)
+    K = 10
+    bound = np.zeros((K, 4), dtype=bool)
+    bound[:6, 2:] = True
+    bound[3:, :2] = True
+    for contacts in (np.ones((K, 4), dtype=bool), bound):
+        for seq in ("zyx", "yxz", "xyz"):
+            X = np.zeros((K + 1, 12))
+            X[:, 0:3] = [0.0, 0.0, go1.com_height_stand_m] + rng.normal(0.0, 0.03, (K + 1, 3))
+            X[:, 3:6] = rng.normal(0.0, 0.3, (K + 1, 3))
+            X[:, 9:12] = rng.normal(0.0, 4.0, (K + 1, 3))
+            feet = (go1.foot_pos_stand_body_m + rng.normal(0.0, 0.03, (K, 4, 3))) * [1.0, 1.0, 0.0]
+            dt = rng.uniform(0.01, 0.03, K)
+            R = rotation_matrices(seq, X[:, 3:6])
+            want = -math.inf
+            for j, legs in _reach_knots(contacts):
+                h = float(dt[max(j - 1, 0)])
+                yaw_lag = attitude_lag_rad(float(X[j, 11]), float(X[0, 11]), h)
+                leans = [_trunk_lean((feet[k, i] - X[j, 0:3]) @ R[j], go1.hip_pos_body_m[i], yaw_lag) for i, k in legs]
+                rows = _abduction_rows([i for i, _ in legs], leans, go1, _body_roll(R[j]),
+                                       attitude_lag_rad(float(X[j, 9]), float(X[0, 9]), h))
+                want = max(want, float(np.max(rows)))
+            assert abduction_excess_rad(X, feet, contacts, seq, go1, dt) == pytest.approx(want, abs=1e-12)
+
+
 def test_a_front_flip_keeps_the_hips_its_pitch_lifts_short_of_full_reach():
     """A Go1 front flip in place: the tracked trunk runs ahead of the plan's attitude (forward Euler's lag and the
     extending legs' thighs turning against the spin) and lifts the hind hips, so hind legs planned to push at full
