@@ -39,15 +39,13 @@ def test_knee_clear_offset_puts_the_knee_on_the_ground(name: str) -> None:
     assert knee_clear_offset_m(robot, 2, l1) == math.inf
 
 
-def test_go1_bound_touches_down_with_its_knees_above_the_ground() -> None:
-    """The Go1's bound onto a platform: guessed under the hind hips at mid-stance, the hind feet land 0.18 m ahead
-    of hips 0.14 m up and the knees fold 5 cm under the ground; the plan moves them back where the knees clear."""
-    spec = motion_from_text(bundled_motions()["bound_platform"].read_text() + "robot: go1\n", "bound_platform (go1)")
-    plan = plan_motion(spec)
-    robot = robot_params(spec.robot)
+def _touchdown_knee_excess_m(plan) -> list[float]:
+    """Per touchdown of the plan (after t = 0): how far its foot stands past where its knee would be at the ground's
+    height (> 0: the knee folds below it), m."""
+    robot = robot_params(plan.spec.robot)
     tr = plan.tracking
     contacts = plan.reference.contacts
-    checked = 0
+    out = []
     for k in range(1, contacts.shape[0]):
         for i in np.flatnonzero(contacts[k] & ~contacts[k - 1]):
             j = int(round(plan.t_knots_s[k] / tr.ctrl_dt_s))
@@ -56,6 +54,26 @@ def test_go1_bound_touches_down_with_its_knees_above_the_ground() -> None:
             foot = plan.feet_m[k, i]
             heading = R[0:2, 0] / np.linalg.norm(R[0:2, 0])
             ahead = float(heading @ (foot[0:2] - hip[0:2]))
-            assert ahead <= knee_clear_offset_m(robot, int(i), float(hip[2] - foot[2])) + 1e-3, (k, int(i))
-            checked += 1
-    assert checked == 2
+            out.append(ahead - knee_clear_offset_m(robot, int(i), float(hip[2] - foot[2])))
+    return out
+
+
+def test_go1_bound_touches_down_with_its_knees_above_the_ground() -> None:
+    """The Go1's bound onto a platform: guessed under the hind hips at mid-stance, the hind feet land 0.18 m ahead
+    of hips 0.14 m up and the knees fold 5 cm under the ground; the plan moves them back where the knees clear."""
+    spec = motion_from_text(bundled_motions()["bound_platform"].read_text() + "robot: go1\n", "bound_platform (go1)")
+    excess = _touchdown_knee_excess_m(plan_motion(spec))
+    assert len(excess) == 2
+    assert max(excess) <= 1e-3, excess
+
+
+def test_a_solve_again_that_crouches_lower_is_solved_again_until_the_knees_clear() -> None:
+    """A Go1 bound over a 0.39 m gap (generalisation seed 9001, g029): solved again with the hind footholds moved back
+    to where the knees clear at the first solution's hips, the solution crouched lower at the touchdown and left the
+    knees 4.4 cm past that point (the trot of g014 the same: its calves struck the ground through the second pair's
+    touchdown, the trunk rolled 11 deg); solved again from each solution, no further out than its moved footholds,
+    until they clear."""
+    text = ("name: g029_run_gap\nrobot: go1\ngait: bound\ninitial: {speed: 0.6}\n"
+            "obstacle: {kind: gap, distance: 3.2, width: 0.39}\nlanding: {target: [1.43, 0.0]}\n")
+    excess = _touchdown_knee_excess_m(plan_motion(motion_from_text(text, "g029.yaml")))
+    assert excess and max(excess) <= 1e-3, excess

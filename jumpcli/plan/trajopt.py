@@ -63,6 +63,9 @@ DEFAULT_SOLVER: str = "auto"
 DEFAULT_MAX_ITER: int = 300
 # A foothold's bound on a side the terrain leaves open, m (see _Problem.solve).
 OPEN_SIDE_BOUND_M: float = 1000.0
+# At most this many solves again, each from the last, of a takeoff whose knee folds below the ground at a touchdown
+# (_Problem.solve).
+KNEE_CLEAR_PASSES: int = 3
 
 # The SRB model has no lower bound on leg length, so a plan could fold the legs flat to gain
 # stroke. A folded leg (a Mini Cheetah's, knee at its limit, is ~9 cm hip-to-foot) cannot push
@@ -979,21 +982,36 @@ class _Problem:
         if converged and foothold_guess is None and not pin_footholds and self.robot.legs is not None:
             # A foot guessed under its hip at mid-stance lands well ahead of it at touchdown; with the hip low (a
             # bound's hind legs at the hips' floor) the knee folds below the ground there and the shank strikes it
-            # as the leg swings in. Such footholds are guessed back where the knee clears and solved again.
-            moved = self._knee_clear_footholds(X, wopt, seg_pos)
-            if moved:
+            # as the leg swings in. Such footholds are guessed back where the knee clears and solved again. The new
+            # solution may crouch lower at the touchdown and fold the knee again (a Go1 trot's replan over a hurdle:
+            # moved back 5.2 cm, then 4.0 and 2.7 more): solved again from it while a foot stands a foot radius or
+            # more past its clearance, up to KNEE_CLEAR_PASSES solves in all.
+            footholds = {s_idx: wopt[self.var_index[("foot", s_idx)]] for s_idx, seg in enumerate(self.segments)
+                         if not seg.fixed}
+            for n in range(KNEE_CLEAR_PASSES):
+                moved = self._knee_clear_footholds(X, footholds, seg_pos)
+                if not moved or (n > 0 and all(math.dist(xy, footholds[s_idx]) < self.robot.foot_radius_m
+                                               for s_idx, xy in moved.items())):
+                    break
                 again = self.solve(ref, spec, dt_s, warm=solution, torque_passes=torque_passes, mass_scale=mass_scale,
                                    foothold_guess=moved)
-                if again.success:
-                    return dataclasses.replace(again, iterations=iterations + again.iterations,
-                                               solve_time_ms=solve_ms + again.solve_time_ms, build_time_ms=build_ms)
+                if not again.success:
+                    break
+                iterations += again.iterations
+                solve_ms += again.solve_time_ms
+                solution = dataclasses.replace(again, iterations=iterations, solve_time_ms=solve_ms,
+                                               build_time_ms=build_ms)
+                X = again.X
+                footholds = {s_idx: again.feet_world_m[self.segments[s_idx].k_start, self.segments[s_idx].foot, 0:2]
+                             for s_idx in footholds}
         return solution
 
-    def _knee_clear_footholds(self, X: np.ndarray, wopt: np.ndarray,
+    def _knee_clear_footholds(self, X: np.ndarray, footholds: dict[int, np.ndarray],
                               seg_pos: np.ndarray) -> dict[int, tuple[float, float]]:
-        """The free footholds of a solution (states ``X``, variables ``wopt``) whose knee its touchdown knot folds
-        below the ground, each moved back along the trunk's heading there to :func:`knee_clear_offset_m` from its
-        hip (at the solution's hip height); empty if none."""
+        """The free footholds ``footholds`` (stance phase index -> (x, y), world, m) of a solution (states ``X``; the
+        phases' ground heights ``seg_pos[2]``) whose knee its touchdown knot folds below the ground, each moved back
+        along the trunk's heading there to :func:`knee_clear_offset_m` from its hip (at the solution's hip height);
+        empty if none."""
         R_sol = self._knot_rotations(X)
         moved: dict[int, tuple[float, float]] = {}
         for s_idx, seg in enumerate(self.segments):
@@ -1002,7 +1020,7 @@ class _Problem:
             k = seg.k_start
             R = R_sol[k]
             hip = X[k, 0:3] + R @ self.hip_body[seg.foot]
-            fx, fy = (float(v) for v in wopt[self.var_index[("foot", s_idx)]])
+            fx, fy = (float(v) for v in footholds[s_idx])
             heading = np.array([R[0, 0], R[1, 0]])
             norm = float(np.hypot(*heading))
             if norm < 1e-9:
