@@ -27,7 +27,7 @@ from jumpcli.plan.planner import plan_motion
 from jumpcli.plan.choices import resolve
 from jumpcli.plan.reference import StartState, build_reference
 from jumpcli.robots.params import RobotParams
-from jumpcli.sim.measure import mini_cheetah
+from jumpcli.sim.measure import mini_cheetah, robot_params
 from jumpcli.run.rollout import PHASE_GAIT, PHASE_RUNUP, PHASE_TAKEOFF, load_rollout, save_rollout
 from jumpcli.run.running import (
     JUMP_LATE,
@@ -156,6 +156,19 @@ def test_obstacle_too_close_is_refused_before_simulating() -> None:
         check_running(ok, run=RunOptions(speed_mps=1.4))
     with pytest.raises(InputError, match=r"run option speed"):
         RunOptions(speed_mps=-1.0)
+
+
+def test_the_front_kept_off_a_hurdle_before_liftoff_is_not_the_feet() -> None:
+    """The robot's front that a takeoff keeps short of a hurdle is its trunk's and legs' (the front thighs), not the
+    front feet's, which stand ahead of the hips and keep short of the edge by their own footholds: a Go1 trot over
+    a 5 cm hurdle drawn as a user writes it (generalisation seed 2027, g030: 1.34 m to 0.45 m past it) was refused as
+    starting 1.7 cm too close, and lands when run (3.4 %)."""
+    text = ("name: g030_run_hurdle\nrobot: go1\ngait: trot\ninitial: {speed: 1.04}\n"
+            "obstacle: {kind: hurdle, distance: 3.2, height: 0.05}\nlanding: {target: [1.34, 0.0]}\n")
+    spec = motion_from_text(text, "m.yaml")
+    robot = robot_params(spec.robot)
+    assert robot.front_extent_m < float(np.max(robot.foot_pos_stand_body_m[:, 0])) + robot.foot_radius_m   # not a foot
+    check_running(spec)
 
 
 def _pronk_hurdle(dx: float, distance: float = 2.8) -> str:

@@ -131,7 +131,8 @@ class RobotParams:
         force_bound_crouch_n: (4,) the same in the static jump's crouch (the trunk :attr:`crouch_depth_m`
             lower, the feet where they stand).
         trunk_box_m: (3,) full sides of the trunk's collision geoms' bounding box, trunk frame, m.
-        front_extent_m: how far the robot's collision geoms reach ahead of its COM at the stand pose, m.
+        front_extent_m: how far the robot's collision geoms, the feet aside, reach ahead of its COM at the stand pose,
+            m (the front of its trunk and legs: the feet stand ahead of the hips).
         legs: the legs' closed-form kinematics (:class:`jumpcli.robots.kinematics.LegGeometry`; None for
             a hand-made parameter set, which then has no joint-torque statics).
         abduction_per_lean: (4,) per leg, its abduction joint's turn per radian of sideways lean of its

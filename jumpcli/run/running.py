@@ -95,9 +95,9 @@ __all__ = [
 JUMP_ON_TIME: str = "on time"
 JUMP_LATE: str = "late"
 JUMP_REFUSED: str = "refused"
-# The trunk must not reach a hurdle or platform before liftoff: the robot's front (its collision geoms'
-# reach ahead of the COM, RobotParams.front_extent_m: 0.214 m on the Mini Cheetah, its front feet) plus
-# this margin, m (0.26 m in all for the Mini Cheetah).
+# The trunk must not reach a hurdle or platform before liftoff: the robot's front (its collision geoms' reach ahead
+# of the COM but the feet's, RobotParams.front_extent_m: the front thighs, 0.198 m on the Mini Cheetah, 0.196 m on the
+# Go1) plus this margin, m (0.244 m in all for the Mini Cheetah). The feet keep short of the edge by their own rule.
 TRUNK_FRONT_MARGIN_M: float = 0.046
 
 

@@ -309,9 +309,13 @@ def measure_robot(robot: RobotDescription | None = None) -> RobotParams:
 
     # The trunk's collision geoms' bounding box, trunk frame (the payload's box scales from it).
     box = trunk_collision_box_m(model, trunk)
-    # The robot's front at the stand pose: the furthest forward corner of its collision geoms' boxes.
+    # The robot's front at the stand pose: the furthest forward corner of its collision geoms' boxes, the feet's
+    # aside (ahead of the hips at the stand pose, they are the front of both bundled robots; a takeoff keeps its
+    # feet short of an obstacle by their own footholds, jumpcli.run.running).
     front = -np.inf
-    for g in np.flatnonzero(ids.robot_geom & ((model.geom_contype != 0) | (model.geom_conaffinity != 0))):
+    colliding = ids.robot_geom & ((model.geom_contype != 0) | (model.geom_conaffinity != 0))
+    colliding[ids.foot_geom] = False
+    for g in np.flatnonzero(colliding):
         centre, half = model.geom_aabb[g, :3], model.geom_aabb[g, 3:]
         corners = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T * half + centre
         pts = corners @ data.geom_xmat[g].reshape(3, 3).T + data.geom_xpos[g]
