@@ -853,7 +853,8 @@ class _Problem:
         torque and force bounds stay the model's: the legs are the same). ``foothold_guess``: the guess (x, y) of
         these free stance phases' footholds (by phase index) instead of the reference's; given (even empty), the
         solve is final, else a solution that folds a knee below the ground at a touchdown is solved again from
-        itself with those footholds guessed where the knee clears (:meth:`_knee_clear_footholds`)."""
+        itself with those footholds guessed where the knee clears (:meth:`_knee_clear_footholds`), and again from
+        each such solve that still folds one a foot radius or more, up to :data:`KNEE_CLEAR_PASSES` solves."""
         if not (math.isfinite(mass_scale) and mass_scale > 0.0):
             raise ValueError(f"mass_scale: expected a finite number > 0, got {mass_scale!r}")
         K, N = self.K, self.K + 1
