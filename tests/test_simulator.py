@@ -629,6 +629,20 @@ def test_centroidal_angular_velocity_equals_the_composite_inertia_solve() -> Non
         np.testing.assert_allclose(sim.centroidal_angular_velocity_body(), d.qvel[3:6], rtol=1e-10, atol=1e-12)
 
 
+def test_centroidal_angular_velocity_after_state_reads_the_subtree_momenta_state_made() -> None:
+    """Right after state() (the tracking tick's order), after_state=True answers bit for bit what the
+    call making its own mj_subtreeVel does, along a rollout's steps."""
+    sim = Simulation(Terrain())
+    sim.reset_to_stand()
+    rng = np.random.default_rng(3)
+    for _ in range(30):
+        sim.step(rng.normal(scale=5.0, size=N_JOINTS))
+        sim.state()
+        reused = sim.centroidal_angular_velocity_body(after_state=True)
+        sim.data.subtree_angmom[:] = np.nan          # the fresh call makes its own
+        np.testing.assert_array_equal(reused, sim.centroidal_angular_velocity_body())
+
+
 def test_terrain_contact_bodies_names_the_non_foot_bodies_touching() -> None:
     """The bodies named are those of the robot's non-foot geoms in a solver contact with the terrain."""
     sim = Simulation(Terrain(boxes=(TerrainBox("box", "platform", (-1.0, -0.5, 0.0), (-0.2, 0.5, 0.1)),)))

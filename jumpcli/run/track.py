@@ -665,7 +665,7 @@ def _run_phases(sim: Simulation, phases: Sequence[tuple[int, Phase]], rec: _Reco
         while True:
             ms = sim.state()
             t0 = time.perf_counter()
-            omega_c = (sim.centroidal_angular_velocity_body()
+            omega_c = (sim.centroidal_angular_velocity_body(after_state=True)
                        if tuning.centroidal_omega and (every_tick or "omega" in reads) else None)
             obs = channel(ms, omega_c, attitude.advance(omega_c) if every_tick or "attitude" in reads else None)
             i = rec.n

@@ -888,7 +888,7 @@ class Simulation:
 
     # ---------------------------------------------------------------- whole-body contact and momentum (tracking)
 
-    def centroidal_angular_velocity_body(self) -> np.ndarray:
+    def centroidal_angular_velocity_body(self, after_state: bool = False) -> np.ndarray:
         """(3,) the whole robot's average angular velocity in the trunk frame, rad/s: ``R^T I_c^-1 L_c``.
 
         ``L_c`` is the angular momentum of every body about the whole-robot COM and ``I_c``
@@ -897,8 +897,13 @@ class Simulation:
         keeps (with ``L_c``); while the legs move relative to the trunk (feet planted, the
         trunk rolling over them) it differs from the trunk's own rate,
         :attr:`MeasuredState.omega_body_radps`.
+
+        ``after_state``: the caller asks right after :meth:`state`, with the data untouched since, so that MuJoCo's
+        subtree momenta are those ``state()``'s ``mj_subtreeVel`` just made (the tracking loop's tick: the call,
+        ~2 us, made once a tick instead of twice; its outputs are a function of the data alone).
         """
-        mujoco.mj_subtreeVel(self.model, self.data)
+        if not after_state:
+            mujoco.mj_subtreeVel(self.model, self.data)
         # composite_inertia_world's sum, as one matrix-vector product over the tree's cinert rows (ndarray.dot:
         # the same dgemv as @, without the matmul ufunc's ~1 us of dispatch); then the 3 x 3 solve by cofactors
         # and R^T, in float arithmetic (numpy's solve alone costs more than all of it).
