@@ -101,6 +101,30 @@ def test_pushed_forward_jump_still_lands_with_vboc(plans: dict[str, Plan]) -> No
     assert (not ol_m.success) or ol_m.landing_error_horizontal_m > 2.0 * vboc.metrics.landing_error_horizontal_m
 
 
+def test_the_whole_robot_attitude_steps_as_numpy_does() -> None:
+    """_WholeRobotAttitude.advance (its compiled exp of omega dt, then ndarray.dot) is bit for bit
+    R @ so3.exp(omega dt), the numpy it replaced: large, small (the series branch) and zero rates,
+    and a non-finite one (numpy's own path)."""
+    from jumpcli.plan import so3
+    from jumpcli.run.track import _WholeRobotAttitude
+
+    rng = np.random.default_rng(12)
+    dt = 0.002
+    omegas = [rng.normal(scale=s, size=3) for s in (0.01, 1.0, 10.0, 40.0) for _ in range(50)]
+    omegas += [np.zeros(3), np.array([1e-3, 0.0, 0.0]), np.array([np.inf, 0.0, 0.0])]
+    att = _WholeRobotAttitude(dt)
+    R0 = so3.exp(np.array([0.3, -0.2, 1.0]))
+    att.anchor(R0, omegas[0])
+    R, prev = R0.copy(), omegas[0]
+    with np.errstate(invalid="ignore"):                     # the non-finite rate's numpy path
+        for omega in omegas[1:] + [omegas[0]]:
+            R, prev = R @ so3.exp(prev * dt), omega
+            np.testing.assert_array_equal(att.advance(omega), R)
+            if not np.isfinite(R).all():
+                break
+            assert np.array_equal(att.advance(None), R)    # no rate: the estimate held
+
+
 def test_saved_rollout_replays_to_the_same_touchdown(vboc_rollouts: dict[str, Rollout], tmp_path) -> None:
     """Saved, loaded and re-simulated from its torques, a rollout touches down where it did."""
     r = vboc_rollouts["forward_jump"]

@@ -25,7 +25,7 @@ import numpy as np
 from numba import njit
 
 __all__ = ["FEET_NUMBERS", "FEET_TICK", "FLIGHT_NUMBERS", "LANDING_GAINS", "flight_landing_pose",
-           "foot_forces_joint_torques", "gait_feet", "gait_leg_torques", "gait_mpc_setup", "gait_qp_answer",
+           "exp_scaled_into", "foot_forces_joint_torques", "gait_feet", "gait_leg_torques", "gait_mpc_setup", "gait_qp_answer",
            "gait_qp_data", "inverse_dynamics_tau", "knees_sweep", "landing_forces", "level_error_rows", "nnls", "record_clamped",
            "saturated_joints", "vboc_clip", "vboc_constants", "vboc_qp_data", "vboc_sample_clip",
            "vboc_sample_qp_data", "vboc_sample_table"]
@@ -1256,3 +1256,15 @@ def knees_sweep(com_world_m: np.ndarray, vel_world_mps: np.ndarray, gravity_mps2
                     out[leg] = True
             if out[leg]:
                 break
+
+
+# ----------------------------------------------------------------------------------------------- tick4
+
+
+@njit(cache=True)
+def exp_scaled_into(w: np.ndarray, dt: float, out: np.ndarray) -> bool:
+    """:func:`jumpcli.plan.so3.exp` of the rotation vector ``w dt`` (``w`` (3,) times the scalar ``dt``, entry by
+    entry as numpy multiplies them) into ``out`` (3, 3), by :func:`_exp_into` (its float arithmetic): the whole
+    robot's attitude step of a tracking tick (:class:`jumpcli.run.track._WholeRobotAttitude`). False, ``out``
+    untouched, if the vector is not finite."""
+    return _exp_into(w[0] * dt, w[1] * dt, w[2] * dt, out)

@@ -589,9 +589,18 @@ class _WholeRobotAttitude:
     """
 
     def __init__(self, dt_s: float) -> None:
+        # The step's rotation exp(omega dt) by one compiled call into a scratch matrix (so3.exp's float arithmetic:
+        # the same numbers; its numpy-level calls cost ~1.5 us a tick), imported here: numba is the tracking path's.
+        from jumpcli.control.kernels import exp_scaled_into
+
         self.dt_s = dt_s
         self.R_world_body: np.ndarray | None = None
         self._omega_prev = np.zeros(3)
+        self._exp_scaled_into = exp_scaled_into
+        self._step = np.empty((3, 3))
+        # Called once here, so that a process's first call (numba loading the machine code: milliseconds) is not
+        # a takeoff tick's.
+        exp_scaled_into(self._omega_prev, float(dt_s), self._step)
 
     def anchor(self, R_trunk_world_body: np.ndarray, omega_body_radps: np.ndarray | None) -> None:
         """Start at the trunk's attitude with this tick's whole-robot angular velocity (body frame, rad/s)."""
@@ -602,7 +611,12 @@ class _WholeRobotAttitude:
     def advance(self, omega_body_radps: np.ndarray | None) -> np.ndarray | None:
         """(3, 3) the estimate at this tick (one control period on from the last), or None before the anchor."""
         if self.R_world_body is not None and omega_body_radps is not None:
-            self.R_world_body = self.R_world_body @ so3.exp(self._omega_prev * self.dt_s)
+            step = self._step
+            if not self._exp_scaled_into(self._omega_prev, self.dt_s, step):
+                step = so3.exp(self._omega_prev * self.dt_s)        # not finite: numpy's
+            # ndarray.dot: the same dgemm as @ (bit for bit), without the matmul ufunc's dispatch; a new array,
+            # so the scratch step is free again.
+            self.R_world_body = self.R_world_body.dot(step)
             self._omega_prev = omega_body_radps
         return self.R_world_body
 
