@@ -293,6 +293,23 @@ def test_the_lean_bound_sees_the_trunk_turned_ahead_by_its_yaw_lag():
     assert spinning > still + 0.5 * lag            # the hips carried sideways by the lag lean the legs
 
 
+def test_the_lean_rows_keep_a_tenth_of_the_abduction_travel_in_reserve():
+    """The lean rows bound a Go1's modelled abduction turn a tenth of its travel inside the joint's range (the
+    first-order model's turn was 2-4 deg short of the tracked joints' at the liftoff of its spins and rolls with
+    travel, which planned onto the whole range reached the stops): a shared lean that turns the joints 95 % of the
+    way to their stops breaks them, one that turns them 85 % of the way does not."""
+    from jumpcli.plan.trajopt import _abduction_rows, _abduction_turns
+    from jumpcli.robots.description import resolve_robot
+    from jumpcli.sim.measure import robot_params
+    go1 = robot_params(resolve_robot("go1"))
+    _, travel = go1.stance_abduction_model
+    feet = [0, 1, 2, 3]
+    per_lean = np.array(_abduction_turns(feet, [1.0] * 4, go1))          # the turns of a shared lean of 1 rad
+    full = float(np.min(travel[:, 1] / per_lean))                      # the lean that takes the first to its stop
+    assert np.max(_abduction_rows(feet, [0.95 * full] * 4, go1)) > 0.0
+    assert np.max(_abduction_rows(feet, [0.85 * full] * 4, go1)) < 0.0
+
+
 def test_the_abduction_excess_is_the_largest_lean_row_knot_by_knot():
     """abduction_excess_rad (every knot's legs at once) is the largest of the ``lean`` rows _abduction_rows gives
     knot by knot on plain floats (_reach_knots' legs, _trunk_lean, _body_roll, attitude_lag_rad), to rounding: a

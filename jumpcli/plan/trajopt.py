@@ -109,6 +109,9 @@ TORQUE_TOLERANCE: float = 0.02
 TORQUE_PASSES: int = 3
 # The liftoff state must reach the touchdown height: keeps sqrt() in the landing term smooth.
 _MIN_FLIGHT_DISC: float = 0.05
+# The lean rows keep each abduction joint this fraction of its travel (from its stand angle, each way) inside its
+# range: the reserve the first-order model of their turn needs (_abduction_travel_rad).
+ABDUCTION_RESERVE_FRACTION: float = 0.1
 
 # The user-cache kind of a built NLP's expression graph (see _nlp_cache_key).
 NLP_CACHE_KIND: str = "nlp"
@@ -255,11 +258,28 @@ def _abduction_turns(feet: list[int], leans: list[Any], robot: RobotParams, roll
     return [turn + float(extra[i]) * roll + float(full[i]) * lag for i, turn in zip(feet, turns)]
 
 
+def _abduction_travel_rad(robot: RobotParams) -> np.ndarray:
+    """(4, 2) how far (rad, from its stand angle, in the sense of its leg's lean) each abduction joint may turn in a
+    plan's stance: its travel to either end of its range (:attr:`RobotParams.stance_abduction_model`) less
+    :data:`ABDUCTION_RESERVE_FRACTION` of it (a Go1's 49.4 deg each way, 44.5 planned).
+
+    The turn the rows bound is the first-order model's (the lean's and the roll's gains measured at the stand pose),
+    and the joints of the tracked robot go beyond it where the legs lean most, at liftoff: a Go1's yaw spins with
+    travel and its barrel rolls with sideways travel, planned with their joints on the bound, turned them 2-4 deg
+    past it in the push's last interval, into the stops (the stops then carried the trunk's roll through the feet,
+    and of 14 Go1 yaw spins of 90-270 deg with 0.3-0.67 m of travel and barrel rolls with 0.2-0.3 m, 6 fell after
+    touchdown; planned a tenth inside, none, and the 40-jump study's lateral jumps land closer, 1.90 % against
+    2.06 %). A tenth of the travel covers that error with room; a robot whose joints stay well inside their range
+    (every Mini Cheetah plan, 40 deg inside at the most) is planned as it was."""
+    _, travel = robot.stance_abduction_model
+    return travel * (1.0 - ABDUCTION_RESERVE_FRACTION)
+
+
 def _abduction_rows(feet: list[int], leans: list[Any], robot: RobotParams, roll: Any = 0.0, lag: Any = 0.0) -> Any:
     """The rows ``<= 0`` that keep the abduction joints of the legs ``feet`` (down together at one knot, leaning by
-    ``leans``, rad, the body rolled by ``roll`` with its attitude ``lag`` behind) within their ranges
-    (:func:`_abduction_turns`). CasADi rows for CasADi leans, else an array."""
-    _, travel = robot.stance_abduction_model
+    ``leans``, rad, the body rolled by ``roll`` with its attitude ``lag`` behind) within their planned travel
+    (:func:`_abduction_turns`, :func:`_abduction_travel_rad`). CasADi rows for CasADi leans, else an array."""
+    travel = _abduction_travel_rad(robot)
     rows = []
     for i, turn in zip(feet, _abduction_turns(feet, leans, robot, roll, lag)):
         rows += [turn - float(travel[i, 1]), float(travel[i, 0]) - turn]
@@ -350,7 +370,8 @@ def abduction_excess_rad(X: np.ndarray, feet_world_m: np.ndarray, contacts: np.n
     model = robot.stance_abduction_model
     if model is None:
         return 0.0
-    gain, travel = model
+    gain, _ = model
+    travel = _abduction_travel_rad(robot)
     contacts = np.ascontiguousarray(contacts, dtype=bool)
     K = contacts.shape[0]
     j, i, k, n = _reach_pairs(contacts.tobytes(), K)
