@@ -240,3 +240,20 @@ def test_a_foot_lifted_for_good_but_still_down_is_neither_dragged_nor_pressed_in
             assert tau == pytest.approx(held, abs=1e-12), (offset, tau)
             tau = swing.torques(sim, up, k + 1, ~c[k + 1], kp_joint, kd_joint)[cols]
             assert tau == pytest.approx([2.0 * offset] * 3, abs=1e-12), (offset, tau)    # seen up: the whole pull-in
+
+
+def test_a_go1_yaw_spin_whose_abduction_binds_pulls_its_legs_in_at_the_plans_end():
+    """A Go1 spinning 180 deg as it jumps 0.45 m sideways: its trunk turns ahead of the robot over the planted feet,
+    and its plan's front abduction joints end on their bound; left limp past the plan's end, the last feet stood on
+    the ground while the spin drove a joint into its stop, and it fell after touchdown. Its legs still down are pulled
+    in, as a barrel roll's; the same sideways jump without the spin (a push, not turning the robot) leaves them limp."""
+    from jumpcli.control.takeoff_phase import pulls_legs_in
+    from jumpcli.robots.description import resolve_robot
+    from jumpcli.sim.measure import robot_params
+
+    go1 = resolve_robot("go1")
+    params = robot_params(go1)
+    spin = ("name: spin_side\nlanding:\n  target: [0.0, 0.45]\nrotation: {axis: yaw, angle_deg: 180.0}\n")
+    push = "name: side\nlanding:\n  target: [0.0, 0.45]\n"
+    assert pulls_legs_in(plan_motion(motion_from_text(spin, "spin_side.yaml", go1), params), params)
+    assert not pulls_legs_in(plan_motion(motion_from_text(push, "side.yaml", go1), params), params)

@@ -32,7 +32,7 @@ from jumpcli.plan.trajopt import abduction_bound_binds
 from jumpcli.robots.params import RobotParams
 from jumpcli.sim.simulation import ALL_FEET_BITS, FOOT_MASKS, MeasuredState, Simulation, foot_bits
 
-__all__ = ["TORQUE_MAPPINGS", "TakeoffPhase", "TakeoffSwing", "TakeoffTick"]
+__all__ = ["TORQUE_MAPPINGS", "TakeoffPhase", "TakeoffSwing", "TakeoffTick", "pulls_legs_in"]
 
 _NO_FORCE = np.zeros((N_FEET, 3))
 _NO_FORCE.flags.writeable = False
@@ -246,6 +246,17 @@ class TakeoffTick:
         return self
 
 
+def pulls_legs_in(plan: Plan, robot: RobotParams) -> bool:
+    """Whether the legs still down at ``plan``'s end are pulled in (hip and knee; the abduction joint limp) rather
+    than left limp: a takeoff that turns the robot about its x or z (a barrel roll, a yaw spin) and takes an
+    abduction joint to its planned range (:func:`jumpcli.plan.trajopt.abduction_bound_binds`); see
+    :class:`TakeoffPhase`."""
+    axis = np.abs(np.asarray(plan.reference.axis_body, dtype=float))
+    spins = plan.reference.angle_total_rad != 0.0 and int(np.argmax(axis)) in (0, 2)
+    return bool(spins and abduction_bound_binds(plan.X, plan.feet_m, plan.reference.contacts,
+                                                plan.reference.euler_seq, robot, np.diff(plan.t_knots_s)))
+
+
 class TakeoffPhase:
     """Takeoff, from the plan's t = 0 to liftoff (a :class:`jumpcli.control.phase.Phase`; see the module docstring).
 
@@ -306,10 +317,7 @@ class TakeoffPhase:
         # flip, whose pitch does not turn the abduction joints, are left as they were: a push's joints turn with the
         # legs' lean, slowly past the plan's end.)
         self.limp_down = np.ones(N_JOINTS, dtype=bool)
-        axis = np.abs(np.asarray(plan.reference.axis_body, dtype=float))
-        spins = plan.reference.angle_total_rad != 0.0 and int(np.argmax(axis)) in (0, 2)   # about x (roll) or z (yaw)
-        if spins and abduction_bound_binds(plan.X, plan.feet_m, plan.reference.contacts, plan.reference.euler_seq,
-                                           robot, np.diff(plan.t_knots_s)):
+        if pulls_legs_in(plan, robot):
             self.limp_down[1::3] = self.limp_down[2::3] = False
         self.kp_swing, self.kd_swing = tuning.gains("swing")
         self.probe_m = np.array([0.0, 0.0, tuning.takeoff_swing_probe_m])
