@@ -14,7 +14,9 @@ def test_a_regridded_takeoff_keeps_its_duration_and_plans() -> None:
     assert spec.takeoff.knots == 17 and spec.takeoff.duration_s == pytest.approx(0.24, abs=1e-5)
     row = _scaling_row(17, 0.24, repeats=1)
     assert row["error"] is None and row["converged"]
-    assert row["median_ms"] > 0 and row["ipopt_median_ms"] > 0 and row["plan_median_ms"] >= row["median_ms"]
+    # Each a time measured (positive); not compared: separate timings on a shared machine (the plan stage, which
+    # contains a solve, measured 66.2 ms against its solve's 68.2 under load), and tests never assert on time.
+    assert row["median_ms"] > 0 and row["ipopt_median_ms"] > 0 and row["plan_median_ms"] > 0
 
 
 def test_the_scaling_section_lists_every_grid_a_refusal_and_the_speed_up() -> None:
