@@ -68,9 +68,13 @@ RAIBERT_MAX_FRACTION: float = 0.37
 MIN_HIP_HEIGHT_FRACTION: float = 0.37
 MIN_START_HIP_FRACTION: float = 0.25
 GAIT_BODY_HEIGHT_RANGE_FRACTION: tuple[float, float] = (0.45, 0.84)
-# Dynamic similarity on the stand hip height h (Mini Cheetah 0.300 m): the run-up's top speed at
-# Froude number v^2 / (g h) = 0.58 (1.3 m/s), rounded down to SPEED_ROUND_MPS; the gait period
-# 1.43 sqrt(h / g) (0.25 s), rounded to PERIOD_ROUND_S.
+# Dynamic similarity on the stand hip height h (Mini Cheetah 0.300 m, Go1 0.288 m): the run-up's top
+# speed at Froude number v^2 / (g h) = 0.58, rounded down to SPEED_ROUND_MPS (Mini Cheetah 1.3 m/s,
+# Go1 1.25); the gait period 1.43 sqrt(h / g) (0.25 s), rounded to PERIOD_ROUND_S. The top speed is
+# where our run-up gait and running takeoff are verified, not the robots' (the real ones run near
+# 3.5 m/s): over gaps, hurdles and onto platforms from each gait at the generaliser's distance and
+# jump length, the first failure the speed causes is the Go1's pronk over a 0.3 m gap at 1.3 m/s
+# (Froude 0.599; it lands at 1.0-1.25); the rule sits 3 % below it (README, Robots).
 TOP_SPEED_FROUDE: float = 0.58
 SPEED_ROUND_MPS: float = 0.05
 GAIT_PERIOD_SQRT_H_G: float = 1.43
