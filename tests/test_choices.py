@@ -248,6 +248,80 @@ def test_a_hurdle_in_the_way_raises_the_push(robot) -> None:
     assert CLEARANCE_M > 0
 
 
+def _flight_like(plan, dvz_mps: float = 0.0, dx_m: float = 0.0):
+    """What raise_push_for_clearance reads of ``plan``, its liftoff moved ``dx_m`` along x and ``dvz_mps`` slower
+    upwards, the flight to the same touchdown point (moved ``dx_m`` too)."""
+    from types import SimpleNamespace
+
+    pr = plan.prediction
+    p_lo = pr.liftoff_com_pos_m + np.array([dx_m, 0.0, 0.0])
+    v_lo = pr.liftoff_com_vel_mps - np.array([0.0, 0.0, dvz_mps])
+    dz = p_lo[2] - float(plan.target_landing_m[2])
+    flight_s = (v_lo[2] + math.sqrt(v_lo[2] ** 2 + 2.0 * GRAVITY_MPS2 * dz)) / GRAVITY_MPS2
+    v_lo[:2] = (pr.touchdown_com_pos_m[:2] + np.array([dx_m, 0.0]) - p_lo[:2]) / flight_s
+    prediction = dataclasses.replace(pr, liftoff_com_pos_m=p_lo, liftoff_com_vel_mps=v_lo, flight_time_s=flight_s)
+    return SimpleNamespace(spec=plan.spec, reference=plan.reference, X=plan.X, prediction=prediction,
+                           choices=plan.choices, target_landing_m=plan.target_landing_m)
+
+
+def test_the_push_is_raised_by_what_the_measured_shortfall_asks_for(robot) -> None:
+    """A flight short of clearing a hurdle is planned again at the push its shortfall asks for: more push for a
+    larger shortfall, from the reference's lift per push the first time, then from the secant of the measured
+    plans (to the nearest step), a step where it comes down with a foot over the hurdle; a raise that did not lift
+    it, or too many raises, is refused; a push the file gives stands."""
+    from jumpcli.plan.choices import (GAMMA_STEP, PUSH_RAISES_MAX, flight_clearance_shortfall_m,
+                                      raise_push_for_clearance, stance_footholds_xy_m)
+
+    hurdle = motion_from_text("name: h\nlanding: {target: [0.7, 0]}\n"
+                              "terrain: {hurdles: [{x: [0.3, 0.33], y: [-1, 1], height: 0.10}]}")
+    plan = plan_motion(hurdle, robot)
+    g0 = plan.spec.reference.gamma
+    assert raise_push_for_clearance(plan, robot) is None
+
+    def shortfall(flight) -> float:
+        pr = flight.prediction
+        return flight_clearance_shortfall_m(flight.spec, robot, pr.liftoff_com_pos_m, pr.liftoff_com_vel_mps,
+                                            pr.flight_time_s, flight.X[0, :2], flight.target_landing_m[:2],
+                                            stance_footholds_xy_m(flight.spec, flight.reference.feet0_world_m))
+
+    assert shortfall(plan) <= 0.0
+    low, lower = _flight_like(plan, dvz_mps=0.2), _flight_like(plan, dvz_mps=0.4)
+    d = shortfall(low)
+    assert 0.0 < d < shortfall(lower)
+    spec1, choices1, measured = raise_push_for_clearance(low, robot)
+    assert measured == ((g0, d),)
+    g1 = spec1.reference.gamma
+    assert g1 >= g0 + GAMMA_STEP - 1e-9 and {c.key: c.value for c in choices1}["reference.gamma"] == g1
+    assert raise_push_for_clearance(lower, robot)[0].reference.gamma >= g1
+    # The secant: a step below this push the flight was one step's lift shorter (the steps it asks for, rounded).
+    for steps_asked, steps in ((2.4, 2), (2.6, 3)):
+        lift = d / (steps_asked * GAMMA_STEP)
+        before = ((round(g0 - GAMMA_STEP, 9), d + lift * GAMMA_STEP),)
+        assert raise_push_for_clearance(low, robot, before)[0].reference.gamma == pytest.approx(g0 + steps * GAMMA_STEP)
+    with pytest.raises(InfeasibleError, match="did not lift the flight"):
+        raise_push_for_clearance(low, robot, ((round(g0 - GAMMA_STEP, 9), d - 0.001),))
+    many = tuple((round(g0 - (PUSH_RAISES_MAX - i) * GAMMA_STEP, 9), d + (PUSH_RAISES_MAX - i) * 0.03)
+                 for i in range(PUSH_RAISES_MAX))
+    with pytest.raises(InfeasibleError, match=f"after {PUSH_RAISES_MAX} raises"):
+        raise_push_for_clearance(low, robot, many)
+    # Coming down short, the hind feet over a hurdle of 20 cm: a shortfall no push lifts (nan), raised a step, and
+    # the next plan's secant is not taken through it.
+    tall = motion_from_text("name: h\nlanding: {target: [0.7, 0]}\n"
+                            "terrain: {hurdles: [{x: [0.3, 0.33], y: [-1, 1], height: 0.20}]}")
+    short_landing = _flight_like(dataclasses.replace(plan, spec=tall), dx_m=-0.19)
+    assert shortfall(short_landing) > 0.0
+    spec_td, _, measured_td = raise_push_for_clearance(short_landing, robot)
+    g_tall = tall.reference.gamma
+    assert spec_td.reference.gamma == pytest.approx(g_tall + GAMMA_STEP) and math.isnan(measured_td[0][1])
+    assert len(raise_push_for_clearance(low, robot, ((round(g0 - GAMMA_STEP, 9), math.nan),))[2]) == 2
+    with pytest.raises(InfeasibleError, match="at touchdown, after"):
+        raise_push_for_clearance(short_landing, robot, ((g_tall, math.nan),) * PUSH_RAISES_MAX)
+    given = motion_from_text(f"name: h\nlanding: {{target: [0.7, 0]}}\nreference: {{gamma: {g0}}}\n"
+                             "terrain: {hurdles: [{x: [0.3, 0.33], y: [-1, 1], height: 0.10}]}")
+    low_given = _flight_like(dataclasses.replace(plan, spec=dataclasses.replace(plan.spec, given=given.given)), 0.2)
+    assert raise_push_for_clearance(low_given, robot) is None
+
+
 def test_choices_are_recorded_in_the_plan_file_json_and_summary(tmp_path, robot) -> None:
     """The plan file keeps the choices (loading gives the same planned motion), `plan --json` lists them,
     and the printed summary names each one."""

@@ -44,6 +44,12 @@ reference takeoff and flight
    ``1 - landing_friction_fraction`` of its distance from it (:func:`landing_foot_steps_m`; the flight and
    the landing put it there).
 
+After the solve (:func:`raise_push_for_clearance`, from :func:`jumpcli.plan.planner.plan_motion`): the optimised
+flight must clear the terrain too (its liftoff is not the reference's). One that does not is planned again at the
+push its measured shortfall asks for (the shortfall over the flight's loss of it per unit of push: the reference's
+for the first raise, then the secant of the last two plans), at most :data:`PUSH_RAISES_MAX` times; one that
+comes down with a foot over a box at touchdown, or that a raise did not lift, is refused.
+
 The spin's onset: the *latest* onset (at most :data:`ONSET_MAX`) at which the reference's
 constant angular acceleration still needs at most half the torque the stance feet can
 give about the axis while they push (:func:`torque_capacity_nm` at the reference's
@@ -82,6 +88,12 @@ from jumpcli.robots.params import RobotParams
 from jumpcli.plan.terrain import Terrain
 
 GAMMA_STEP: float = 0.025
+# At most this many raises of the push for one motion after its optimised flight is checked (each a whole plan
+# more: raise_push_for_clearance). The running draws that raise clear within one or two, g014_run_hurdle's nominal
+# plan (12 cm short at 0.4) and trot_hurdle's at 0.5 m/s (down on the hurdle at 0.4 and 0.425) within three.
+# trot_hurdle's 1.3 m/s trigger comes down on the hurdle at every push to the strongest (0.4-0.6): refused after
+# four plans, where raising a step at a time took nine (99 solves, 1.3 s of CPU).
+PUSH_RAISES_MAX: int = 3
 ONSET_MAX: float = 0.8
 # Flight clearance over terrain boxes, m (a foot sphere's radius and as much again).
 CLEARANCE_M: float = 0.04
@@ -316,9 +328,42 @@ def flight_clearance_problem(spec: MotionSpec, robot: RobotParams, p_lo: np.ndar
     a few cm about their pose), but the one the robot takes off from while it rises and the
     one it lands on once all four feet are over it.
     """
-    terrain = spec.terrain
-    if not terrain.boxes:
+    if not spec.terrain.boxes:
         return None
+    return _clearance_phrase(spec, _clearance_short_m(spec, robot, p_lo, v_lo, flight_s, start_xy, land_xy,
+                                                      footholds_xy_m))
+
+
+def _clearance_phrase(spec: MotionSpec, short: np.ndarray) -> str | None:
+    """:func:`flight_clearance_problem`'s phrase of the shortfalls ``short`` (:func:`_clearance_short_m`): the
+    first sample at which the feet are too low over a box, and by how much there."""
+    hit = np.flatnonzero((short > 0.0).any(axis=1))
+    if hit.size:
+        j = int(np.flatnonzero(short[hit[0]] > 0.0)[0])
+        b = spec.terrain.boxes[j]
+        return f"the feet pass {short[hit[0], j]:.2f} m too low over {b.kind} {b.name!r}"
+    return None
+
+
+def flight_clearance_shortfall_m(spec: MotionSpec, robot: RobotParams, p_lo: np.ndarray, v_lo: np.ndarray,
+                                 flight_s: float, start_xy: np.ndarray, land_xy: np.ndarray,
+                                 footholds_xy_m: np.ndarray | None = None) -> float:
+    """How far too low the feet of the flight of :func:`flight_clearance_problem` (the same arguments) pass the
+    terrain at worst, m: the most by which they come within :data:`CLEARANCE_M` of a box they pass over
+    (negative: the least margin they keep beyond it; -inf where they pass over no box)."""
+    if not spec.terrain.boxes:
+        return -math.inf
+    short = _clearance_short_m(spec, robot, p_lo, v_lo, flight_s, start_xy, land_xy, footholds_xy_m)
+    return float(np.max(short, initial=-math.inf))
+
+
+def _clearance_short_m(spec: MotionSpec, robot: RobotParams, p_lo: np.ndarray, v_lo: np.ndarray, flight_s: float,
+                       start_xy: np.ndarray, land_xy: np.ndarray, footholds_xy_m: np.ndarray | None) -> np.ndarray:
+    """(samples, boxes) how far below each box's top plus :data:`CLEARANCE_M` the feet are at each sample of the
+    flight of :func:`flight_clearance_problem` (the same arguments) while some foot is over the box (grown by the
+    foot's radius and the clearance), m; -inf where none is, or where the box is the one the robot takes off
+    from while it rises or the one it lands on with all four feet over it."""
+    terrain = spec.terrain
     T_f = float(flight_s)
     p_lo, v_lo = np.asarray(p_lo, dtype=float), np.asarray(v_lo, dtype=float)
     tuck_s, h_tucked_leg = _flight_tuck(robot)
@@ -344,7 +389,7 @@ def flight_clearance_problem(spec: MotionSpec, robot: RobotParams, p_lo: np.ndar
         swing = np.minimum(t / tuck_s, 1.0)[:, None, None]
         held = np.asarray(footholds_xy_m, dtype=float)[None, :, :2]
         feet = held + swing * (feet - held)
-    short = np.full((t.size, len(terrain.boxes)), np.nan)       # how far too low the feet pass over a box, m
+    short = np.full((t.size, len(terrain.boxes)), -math.inf)
     for j, b in enumerate(terrain.boxes):
         higher = b.top_z_m > z_land_ground + 0.01
         # Pulled in over higher ground, in a flight that crosses some, and crossing the edge of the
@@ -355,18 +400,13 @@ def flight_clearance_problem(spec: MotionSpec, robot: RobotParams, p_lo: np.ndar
         over = np.all((feet >= lo) & (feet <= hi), axis=2)
         # Every foot over the box the robot lands on is the landing itself; some of them over
         # it is crossing its edge, which they must clear. The box it takes off from is left while it rises.
-        passes = over.any(axis=1) & (z_feet < b.top_z_m + CLEARANCE_M)
+        passes = over.any(axis=1)
         if j == land_box:
             passes &= ~over.all(axis=1)
         if j == take_off_box:
             passes &= ~rising
         short[passes, j] = (b.top_z_m + CLEARANCE_M - z_feet)[passes]
-    hit = np.flatnonzero(np.isfinite(short).any(axis=1))
-    if hit.size:
-        j = int(np.flatnonzero(np.isfinite(short[hit[0]]))[0])
-        b = terrain.boxes[j]
-        return f"the feet pass {short[hit[0], j]:.2f} m too low over {b.kind} {b.name!r}"
-    return None
+    return short
 
 
 def _off_patch(spec: MotionSpec, x: float, y: float, z_ground: float, r: float) -> float | None:
@@ -713,27 +753,96 @@ def apply_choices(spec: MotionSpec, choices: tuple[Choice, ...]) -> MotionSpec:
     return out
 
 
-def raise_push_for_clearance(plan: Any, robot: RobotParams) -> tuple[MotionSpec, tuple[Choice, ...]] | None:
+def raise_push_for_clearance(plan: Any, robot: RobotParams, measured: tuple[tuple[float, float], ...] = ()
+                             ) -> tuple[MotionSpec, tuple[Choice, ...], tuple[tuple[float, float], ...]] | None:
     """For a plan whose optimised flight does not clear the terrain (:func:`flight_clearance_problem` on its
-    predicted liftoff): the motion with the push one :data:`GAMMA_STEP` up, and the choices updated; None if
-    it clears, or if the file set ``reference.gamma`` (the user's push stands).
+    predicted liftoff): the motion with the push its shortfall asks for, the choices updated, and ``measured``
+    with this plan's (push, shortfall m) added (pass it back with the raised plan); None if it clears, or if the
+    file set ``reference.gamma`` (the user's push stands).
+
+    The rule (each raise is a whole plan, so the push is raised by what the measured shortfall needs, not a step
+    at a time): the optimised flight's worst shortfall (:func:`flight_clearance_shortfall_m`) over its loss per
+    unit of push, in :data:`GAMMA_STEP` steps (at least one, at most to the strongest push f_max allows). The loss
+    per unit of push: after the first plan, the reference flight's (its shortfall at this push and a step up), which
+    lifts faster than the optimised one (by 1.3-2 times on the running draws that raise), rounded up; then the
+    secant of the last two plans, rounded to the nearest step: the shortfall falls faster at each step up
+    (s9001_g046_run_hurdle's from its nominal start, Mini Cheetah: 3.4, 4.2, 4.9, 5.3 cm a step from 0.4), so
+    the secant asks for more than the next step needs (rounded up, it asked for a step past the least push that
+    clears on two of the twelve plans of runs4's and the generalisation suite's running draws that raise,
+    nominal or triggered, either robot; to the nearest, on none, g014_run_hurdle's nominal plan taking a raise
+    more). A flight that comes down with a foot over a box is too low there at the touchdown height whatever the
+    push (its shortfall is recorded as nan): raised a step, since the optimiser's takeoff at a stronger push may
+    come down elsewhere (trot_hurdle's nominal at 0.5 m/s lands 0.21 m short onto the hurdle at 0.4 and 0.425,
+    0.08 m off and clear at 0.45).
 
     Raises:
-        InfeasibleError: the push is already at the force bound's limit.
+        InfeasibleError: the push is already at the force bound's limit; a raise did not lift the flight (its
+            shortfall did not shrink); or :data:`PUSH_RAISES_MAX` raises did not clear it.
     """
     spec, pr = plan.spec, plan.prediction
     start_xy = np.asarray(plan.X[0, :2], dtype=float)
     land_xy = np.asarray(plan.target_landing_m[:2], dtype=float)
-    problem = flight_clearance_problem(spec, robot, pr.liftoff_com_pos_m, pr.liftoff_com_vel_mps, pr.flight_time_s,
-                                       start_xy, land_xy, stance_footholds_xy_m(spec, plan.reference.feet0_world_m))
+    footholds = stance_footholds_xy_m(spec, plan.reference.feet0_world_m)
+    if not spec.terrain.boxes:
+        return None
+    short = _clearance_short_m(spec, robot, pr.liftoff_com_pos_m, pr.liftoff_com_vel_mps, pr.flight_time_s,
+                               start_xy, land_xy, footholds)
+    problem = _clearance_phrase(spec, short)
     if problem is None or "reference.gamma" in spec.given:
         return None
-    gamma = round(spec.reference.gamma + GAMMA_STEP, 9)
-    if gamma > gamma_max(spec, robot) + 1e-9:
-        raise InfeasibleError(f"{spec.source}: landing.target: the optimised takeoff at the strongest push f_max allows "
-                              f"(reference.gamma {spec.reference.gamma:.2f}): {problem}")
-    rule = ("the least push from the paper's 0.45 whose flight (the reference's, then the optimised one) falls onto "
-            "the landing, clears the terrain and lands a spin the landing stops")
+    gamma0 = spec.reference.gamma
+    # Coming down with a foot over a box, the feet are too low at the touchdown height whatever the push: that
+    # shortfall is not one a push lifts (recorded as nan), and the push is raised a step (the optimiser's takeoff
+    # at a stronger push may come down elsewhere).
+    down_on_box = bool(short[-1].max() > 0.0)
+    short_m = math.nan if down_on_box else float(short.max())
+    src = f"{spec.source}: landing.target: the optimised takeoff at reference.gamma {gamma0:.3f}"
+    measured = tuple(measured) + ((float(gamma0), short_m),)
+    if len(measured) > PUSH_RAISES_MAX:
+        b = spec.terrain.boxes[int(np.argmax(short[-1]))]
+        raise InfeasibleError(f"{src}: " + (f"comes down with a foot over {b.kind} {b.name!r}, {short[-1].max():.2f} m "
+                                            "too low at touchdown" if down_on_box else problem)
+                              + f", after {PUSH_RAISES_MAX} raises of the push from {measured[0][0]:.3f}")
+    lift = math.nan                                     # how much less short the flight is per unit of push, m
+    if not down_on_box and len(measured) >= 2 and math.isfinite(measured[-2][1]):
+        (g_a, d_a), (g_b, d_b) = measured[-2:]
+        lift = (d_a - d_b) / (g_b - g_a)
+        if not lift > 0.0:
+            raise InfeasibleError(f"{src}: {problem}; raising the push from {g_a:.3f} did not lift the flight "
+                                  f"(short by {d_a:.3f} m there, {d_b:.3f} m here)")
+    elif not down_on_box:
+        lift = _reference_lift_per_push(spec, robot, plan.reference, start_xy, land_xy, footholds)
+    gamma_top = gamma_max(spec, robot)
+    need = short_m / (lift * GAMMA_STEP) if lift > 0.0 else 1.0           # steps of the push
+    # Rounded up from the reference's lift (it overestimates the optimised flight's), to the nearest step from the
+    # secant's (it underestimates the next step's: the shortfall falls faster at each step).
+    secant = len(measured) >= 2 and math.isfinite(measured[-2][1])
+    steps = max(1, math.floor(need + 0.5) if secant else math.ceil(need - 1e-9))
+    gamma = round(gamma0 + steps * GAMMA_STEP, 9)
+    if gamma > gamma_top + 1e-9:
+        if round(gamma0 + GAMMA_STEP, 9) > gamma_top + 1e-9:
+            raise InfeasibleError(f"{spec.source}: landing.target: the optimised takeoff at the strongest push f_max "
+                                  f"allows (reference.gamma {gamma0:.2f}): {problem}")
+        gamma = round(gamma0 + math.floor((gamma_top + 1e-9 - gamma0) / GAMMA_STEP) * GAMMA_STEP, 9)
+    rule = ("the least push from the paper's 0.45 whose reference flight falls onto the landing, clears the terrain "
+            "and lands a spin the landing stops, raised by what the optimised flight's shortfall over the terrain "
+            "asks for")
     choices = tuple(c for c in plan.choices if c.key != "reference.gamma") + (
         Choice("reference.gamma", float(gamma), rule),)
-    return dataclasses.replace(spec, reference=dataclasses.replace(spec.reference, gamma=gamma)), choices
+    return dataclasses.replace(spec, reference=dataclasses.replace(spec.reference, gamma=gamma)), choices, measured
+
+
+def _reference_lift_per_push(spec: MotionSpec, robot: RobotParams, ref: Any, start_xy: np.ndarray,
+                             land_xy: np.ndarray, footholds: np.ndarray | None) -> float:
+    """How much less short of the terrain (:func:`flight_clearance_shortfall_m`) the reference flight of ``ref``
+    (the motion's push) is per unit of push, m, over one :data:`GAMMA_STEP` up (nan where it passes over no box
+    at either push)."""
+    g0 = spec.reference.gamma
+    cand = _candidates(spec, robot, ref.x0[0:3], ref.x0[6:9], np.asarray(ref.target_com_world_m[:2], dtype=float),
+                       float(ref.target_com_world_m[2]), np.array([g0, g0 + GAMMA_STEP]))
+    d = [flight_clearance_shortfall_m(spec, robot, cand.p_lo[g], cand.v_lo[g], float(cand.flight_s[g]), start_xy,
+                                      land_xy, footholds) if math.isfinite(float(cand.flight_s[g])) else -math.inf
+         for g in range(2)]
+    if not all(math.isfinite(x) for x in d):
+        return math.nan
+    return (d[0] - d[1]) / GAMMA_STEP

@@ -159,6 +159,7 @@ def plan_motion(spec: MotionSpec, robot: RobotParams | None = None, solver: str 
 
     robot = robot or robot_params(spec.robot)
     spec, choices = resolve(spec, robot, start)
+    measured: tuple[tuple[float, float], ...] = ()       # (push, shortfall m) of each plan the raise asked again
     while True:
         ref = build_reference(spec, robot, start)
         sol = solve_takeoff(spec, ref, robot, solver=solver, max_iter=max_iter)
@@ -168,10 +169,10 @@ def plan_motion(spec: MotionSpec, robot: RobotParams | None = None, solver: str 
         # The reference's flight cleared the terrain; the optimised one must too (its liftoff differs). Asked
         # before the tracking matrices are made: a raised push plans again, and only the last plan is tracked.
         raised = raise_push_for_clearance(
-            _Flight(spec=spec, reference=ref, X=sol.X, prediction=prediction, choices=choices), robot)
+            _Flight(spec=spec, reference=ref, X=sol.X, prediction=prediction, choices=choices), robot, measured)
         if raised is None:
             return dataclasses.replace(_tracked(spec, ref, sol, R_knots, prediction, robot, riccati), choices=choices)
-        spec, choices = raised
+        spec, choices, measured = raised
 
 
 @dataclass(frozen=True, eq=False)
