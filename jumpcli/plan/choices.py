@@ -47,8 +47,8 @@ reference takeoff and flight
 After the solve (:func:`raise_push_for_clearance`, from :func:`jumpcli.plan.planner.plan_motion`): the optimised
 flight must clear the terrain too (its liftoff is not the reference's). One that does not is planned again at the
 push its measured shortfall asks for (the shortfall over the flight's loss of it per unit of push: the reference's
-for the first raise, then the secant of the last two plans), at most :data:`PUSH_RAISES_MAX` times; one that
-comes down with a foot over a box at touchdown, or that a raise did not lift, is refused.
+for the first raise, then the secant of the last two plans; a step where it comes down with a foot over a box), at
+most :data:`PUSH_RAISES_MAX` times; one that a raise did not lift is refused.
 
 The spin's onset: the *latest* onset (at most :data:`ONSET_MAX`) at which the reference's
 constant angular acceleration still needs at most half the torque the stance feet can
@@ -89,10 +89,10 @@ from jumpcli.plan.terrain import Terrain
 
 GAMMA_STEP: float = 0.025
 # At most this many raises of the push for one motion after its optimised flight is checked (each a whole plan
-# more: raise_push_for_clearance). The running draws that raise clear within one or two, g014_run_hurdle's nominal
-# plan (12 cm short at 0.4) and trot_hurdle's at 0.5 m/s (down on the hurdle at 0.4 and 0.425) within three.
-# trot_hurdle's 1.3 m/s trigger comes down on the hurdle at every push to the strongest (0.4-0.6): refused after
-# four plans, where raising a step at a time took nine (99 solves, 1.3 s of CPU).
+# more: raise_push_for_clearance). The running draws that raise clear within one or two raises (trot_hurdle's nominal
+# plan at 0.5 m/s, down on the hurdle at 0.4 and 0.425, within two), g014_run_hurdle's nominal plan (12 cm short at
+# 0.4) within three. trot_hurdle's first 1.3 m/s trigger comes down on the hurdle at every push to the strongest
+# (0.4-0.6): refused after four plans (40 solves), where raising a step at a time took nine (99 solves, 1.3 s of CPU).
 PUSH_RAISES_MAX: int = 3
 ONSET_MAX: float = 0.8
 # Flight clearance over terrain boxes, m (a foot sphere's radius and as much again).
