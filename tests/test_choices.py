@@ -269,7 +269,7 @@ def test_the_push_is_raised_by_what_the_measured_shortfall_asks_for(robot) -> No
     larger shortfall, from the reference's lift per push the first time, then from the secant of the measured
     plans (to the nearest step), a step where it comes down with a foot over the hurdle; a raise that did not lift
     it, or too many raises, is refused; a push the file gives stands."""
-    from jumpcli.plan.choices import (GAMMA_STEP, PUSH_RAISES_MAX, flight_clearance_shortfall_m,
+    from jumpcli.plan.choices import (DOWN_ON_BOX_RAISES, GAMMA_STEP, PUSH_RAISES_MAX, flight_clearance_shortfall_m,
                                       raise_push_for_clearance, stance_footholds_xy_m)
 
     hurdle = motion_from_text("name: h\nlanding: {target: [0.7, 0]}\n"
@@ -315,7 +315,7 @@ def test_the_push_is_raised_by_what_the_measured_shortfall_asks_for(robot) -> No
     assert spec_td.reference.gamma == pytest.approx(g_tall + GAMMA_STEP) and math.isnan(measured_td[0][1])
     assert len(raise_push_for_clearance(low, robot, ((round(g0 - GAMMA_STEP, 9), math.nan),))[2]) == 2
     with pytest.raises(InfeasibleError, match="at touchdown, after"):
-        raise_push_for_clearance(short_landing, robot, ((g_tall, math.nan),) * PUSH_RAISES_MAX)
+        raise_push_for_clearance(short_landing, robot, ((g_tall, math.nan),) * DOWN_ON_BOX_RAISES)
     given = motion_from_text(f"name: h\nlanding: {{target: [0.7, 0]}}\nreference: {{gamma: {g0}}}\n"
                              "terrain: {hurdles: [{x: [0.3, 0.33], y: [-1, 1], height: 0.10}]}")
     low_given = _flight_like(dataclasses.replace(plan, spec=dataclasses.replace(plan.spec, given=given.given)), 0.2)

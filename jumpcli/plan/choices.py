@@ -94,6 +94,12 @@ GAMMA_STEP: float = 0.025
 # 0.4) within three. trot_hurdle's first 1.3 m/s trigger comes down on the hurdle at every push to the strongest
 # (0.4-0.6): refused after four plans (40 solves), where raising a step at a time took nine (99 solves, 1.3 s of CPU).
 PUSH_RAISES_MAX: int = 3
+# ... and at most this many of them a step each for a flight that comes down with a foot over a box (no push lifts
+# it there: only the optimiser's takeoff coming down elsewhere clears it). trot_hurdle's nominal plan at 0.5 m/s
+# comes down elsewhere at its second; its first 1.3 m/s trigger at none (refused after three plans, 30 solves: a
+# trigger's planning is charged to its run, and one that takes more than a gait cycle and a plan misses the next
+# cycle too, the last before the hurdle: four plans, 0.6 s of CPU, left the run with no jump).
+DOWN_ON_BOX_RAISES: int = 2
 ONSET_MAX: float = 0.8
 # Flight clearance over terrain boxes, m (a foot sphere's radius and as much again).
 CLEARANCE_M: float = 0.04
@@ -777,7 +783,8 @@ def raise_push_for_clearance(plan: Any, robot: RobotParams, measured: tuple[tupl
 
     Raises:
         InfeasibleError: the push is already at the force bound's limit; a raise did not lift the flight (its
-            shortfall did not shrink); or :data:`PUSH_RAISES_MAX` raises did not clear it.
+            shortfall did not shrink); :data:`PUSH_RAISES_MAX` raises did not clear it, or
+            :data:`DOWN_ON_BOX_RAISES` left it down on a box.
     """
     spec, pr = plan.spec, plan.prediction
     start_xy = np.asarray(plan.X[0, :2], dtype=float)
@@ -798,11 +805,11 @@ def raise_push_for_clearance(plan: Any, robot: RobotParams, measured: tuple[tupl
     short_m = math.nan if down_on_box else float(short.max())
     src = f"{spec.source}: landing.target: the optimised takeoff at reference.gamma {gamma0:.3f}"
     measured = tuple(measured) + ((float(gamma0), short_m),)
-    if len(measured) > PUSH_RAISES_MAX:
+    if len(measured) > PUSH_RAISES_MAX or (down_on_box and sum(math.isnan(d) for _, d in measured) > DOWN_ON_BOX_RAISES):
         b = spec.terrain.boxes[int(np.argmax(short[-1]))]
         raise InfeasibleError(f"{src}: " + (f"comes down with a foot over {b.kind} {b.name!r}, {short[-1].max():.2f} m "
                                             "too low at touchdown" if down_on_box else problem)
-                              + f", after {PUSH_RAISES_MAX} raises of the push from {measured[0][0]:.3f}")
+                              + f", after {len(measured) - 1} raises of the push from {measured[0][0]:.3f}")
     lift = math.nan                                     # how much less short the flight is per unit of push, m
     if not down_on_box and len(measured) >= 2 and math.isfinite(measured[-2][1]):
         (g_a, d_a), (g_b, d_b) = measured[-2:]
