@@ -65,3 +65,15 @@ def test_go1_bound_touches_down_with_its_knees_above_the_ground() -> None:
     excess = _touchdown_knee_excess_m(plan_motion(spec))
     assert len(excess) == 2
     assert max(excess) <= 1e-3, excess
+
+
+def test_a_solve_again_that_crouches_lower_is_solved_again_until_the_knees_clear() -> None:
+    """A Go1 bound over a 0.39 m gap (generalisation seed 9001, g029): solved again with the hind footholds moved back
+    to where the knees clear at the first solution's hips, the solution crouched lower at the touchdown and left the
+    knees 4.4 cm past that point (the trot of g014 the same: its calves struck the ground through the second pair's
+    touchdown, the trunk rolled 11 deg); solved again from each solution, no further out than its moved footholds,
+    until they clear."""
+    text = ("name: g029_run_gap\nrobot: go1\ngait: bound\ninitial: {speed: 0.6}\n"
+            "obstacle: {kind: gap, distance: 3.2, width: 0.39}\nlanding: {target: [1.43, 0.0]}\n")
+    excess = _touchdown_knee_excess_m(plan_motion(motion_from_text(text, "g029.yaml")))
+    assert excess and max(excess) <= 1e-3, excess

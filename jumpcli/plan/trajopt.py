@@ -63,6 +63,9 @@ DEFAULT_SOLVER: str = "auto"
 DEFAULT_MAX_ITER: int = 300
 # A foothold's bound on a side the terrain leaves open, m (see _Problem.solve).
 OPEN_SIDE_BOUND_M: float = 1000.0
+# At most this many solves again, each from the last, of a takeoff whose knee folds below the ground at a touchdown
+# (_Problem.solve).
+KNEE_CLEAR_PASSES: int = 3
 
 # The SRB model has no lower bound on leg length, so a plan could fold the legs flat to gain
 # stroke. A folded leg (a Mini Cheetah's, knee at its limit, is ~9 cm hip-to-foot) cannot push
@@ -908,7 +911,8 @@ class _Problem:
         torque and force bounds stay the model's: the legs are the same). ``foothold_guess``: the guess (x, y) of
         these free stance phases' footholds (by phase index) instead of the reference's; given (even empty), the
         solve is final, else a solution that folds a knee below the ground at a touchdown is solved again from
-        itself with those footholds guessed where the knee clears (:meth:`_knee_clear_footholds`), once."""
+        itself with those footholds guessed where the knee clears (:meth:`_knee_clear_footholds`), and again from
+        each such solve that still folds one a foot radius or more, up to :data:`KNEE_CLEAR_PASSES` solves."""
         if not (math.isfinite(mass_scale) and mass_scale > 0.0):
             raise ValueError(f"mass_scale: expected a finite number > 0, got {mass_scale!r}")
         K, N = self.K, self.K + 1
@@ -1052,15 +1056,28 @@ class _Problem:
             # A foot guessed under its hip at mid-stance lands well ahead of it at touchdown; with the hip low (a
             # bound's hind legs at the hips' floor) the knee folds below the ground there and the shank strikes it
             # as the leg swings in. Such footholds (``moved``: the last pass's, converged) are guessed back where the
-            # knee clears and solved again, once. Solving again from that solution while a foot still stood a foot
-            # radius past its clearance (up to 3 solves) landed gen9001's g014 (a Go1 trot over a hurdle, whose second
-            # solve crouched lower and folded the knee again) but moved the Go1's footholds back at every pass on the
-            # bundled trot over the hurdle at 1.0 m/s, whose takeoff then came down on the hurdle at every push.
-            again = self.solve(ref, spec, dt_s, warm=solution, torque_passes=torque_passes, mass_scale=mass_scale,
-                               foothold_guess=moved)
-            if again.success:
-                return dataclasses.replace(again, iterations=iterations + again.iterations,
-                                           solve_time_ms=solve_ms + again.solve_time_ms, build_time_ms=build_ms)
+            # knee clears and solved again. The new solution may crouch lower at the touchdown and fold the knee again
+            # (a Go1 trot's replan over a hurdle: moved back 5.2 cm, then 4.0 and 2.7 more): solved again from it
+            # while a foot stands a foot radius or more past its clearance, up to KNEE_CLEAR_PASSES solves in all.
+            footholds = {s_idx: wopt[self.var_index[("foot", s_idx)]] for s_idx, seg in enumerate(self.segments)
+                         if not seg.fixed}
+            for n in range(KNEE_CLEAR_PASSES):
+                if n > 0:
+                    moved = self._knee_clear_footholds(X, footholds, seg_pos)
+                    if not moved or all(math.dist(xy, footholds[s_idx]) < self.robot.foot_radius_m
+                                        for s_idx, xy in moved.items()):
+                        break
+                again = self.solve(ref, spec, dt_s, warm=solution, torque_passes=torque_passes, mass_scale=mass_scale,
+                                   foothold_guess=moved)
+                if not again.success:
+                    break
+                iterations += again.iterations
+                solve_ms += again.solve_time_ms
+                solution = dataclasses.replace(again, iterations=iterations, solve_time_ms=solve_ms,
+                                               build_time_ms=build_ms)
+                X = again.X
+                footholds = {s_idx: again.feet_world_m[self.segments[s_idx].k_start, self.segments[s_idx].foot, 0:2]
+                             for s_idx in footholds}
         return solution
 
     def _knee_clear_footholds(self, X: np.ndarray, footholds: dict[int, np.ndarray], seg_pos: np.ndarray,
