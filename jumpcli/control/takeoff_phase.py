@@ -307,13 +307,13 @@ class TakeoffPhase:
         # spin's stance that takes an abduction joint to its range (abduction_bound_binds), its abduction joint alone,
         # its hip and knee pulling the foot off the ground. Such a takeoff's trunk spins over its planted feet faster
         # than the robot turns (jumpcli.robots.params.RobotParams.stance_roll_abduction: a Go1's roll 3.1 times, 35
-        # rad/s at liftoff; its yaw 1.12 times, measured with the feet held and the COM still, the legs' share of it turning the front and hind hips sideways opposite
-        # ways over the feet), and left limp the legs stood on the ground 10 ms past the plan's end while the trunk's
-        # spin drove their abduction joints into the stops, and the feet, held by the ground, took 40 % of the
-        # robot's roll rate (a Go1 spinning 180 deg as it jumps 0.45 m sideways: its last feet 4-18 ms past the plan's
-        # end, a front leg's joint 4 deg into its stop, and it lifted off rolling at 2 rad/s and fell after its
-        # touchdown; pulled in, it lands); pulled in, they are up 4 ms after the plan's end and the stops, reached in
-        # flight, only share the roll between the trunk and the legs. (A sideways push, not turning the robot, and a
+        # rad/s at liftoff; its yaw 1.12 times, measured with the feet held and the COM still, the legs' share of it
+        # turning the front and hind hips sideways opposite ways over the feet), and left limp the legs stood on the
+        # ground 10 ms past the plan's end while the trunk's spin drove their abduction joints into the stops, and
+        # the feet, held by the ground, took 40 % of the robot's roll rate (a Go1 spinning 180 deg as it jumps 0.45 m
+        # sideways: its last feet 4-18 ms past the plan's end, a front leg's joint 4 deg into its stop, and it lifted
+        # off rolling at 2 rad/s and fell after its touchdown). Pulled in, they are up 4 ms after the plan's end (that
+        # Go1 lands) and the stops, reached in flight, only share the roll between the trunk and the legs. (A sideways push, not turning the robot, and a
         # flip, whose pitch does not turn the abduction joints, are left as they were: a push's joints turn with the
         # legs' lean, slowly past the plan's end.)
         self.limp_down = np.ones(N_JOINTS, dtype=bool)

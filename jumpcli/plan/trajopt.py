@@ -1015,8 +1015,9 @@ class _Problem:
                 # A solution the knee rule solves again is not re-posed first: that solve poses the torque rows at
                 # this solution (with the footholds moved), as a re-pose here would, and then as often as needed.
                 R_sol = self._knot_rotations(X)
-                moved = self._knee_clear_footholds(X, {s_idx: wopt[self.var_index[("foot", s_idx)]] for s_idx, seg
-                                                       in enumerate(self.segments) if not seg.fixed}, seg_pos, R_sol)
+                footholds = {s_idx: wopt[self.var_index[("foot", s_idx)]] for s_idx, seg in enumerate(self.segments)
+                             if not seg.fixed}
+                moved = self._knee_clear_footholds(X, footholds, seg_pos, R_sol)
                 if moved:
                     break
             if self.robot.legs is None or not n_map or not converged or attempt + 1 == torque_passes:
@@ -1059,8 +1060,7 @@ class _Problem:
             # knee clears and solved again. The new solution may crouch lower at the touchdown and fold the knee again
             # (a Go1 trot's replan over a hurdle: moved back 5.2 cm, then 4.0 and 2.7 more): solved again from it
             # while a foot stands a foot radius or more past its clearance, up to KNEE_CLEAR_PASSES solves in all.
-            footholds = {s_idx: wopt[self.var_index[("foot", s_idx)]] for s_idx, seg in enumerate(self.segments)
-                         if not seg.fixed}
+            # (``footholds``: the last pass's free footholds, which the knee rule read.)
             for n in range(KNEE_CLEAR_PASSES):
                 if n > 0:
                     moved = self._knee_clear_footholds(X, footholds, seg_pos)
