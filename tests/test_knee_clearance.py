@@ -77,3 +77,31 @@ def test_a_solve_again_that_crouches_lower_is_solved_again_until_the_knees_clear
             "obstacle: {kind: gap, distance: 3.2, width: 0.39}\nlanding: {target: [1.43, 0.0]}\n")
     excess = _touchdown_knee_excess_m(plan_motion(motion_from_text(text, "g029.yaml")))
     assert excess and max(excess) <= 1e-3, excess
+
+
+def _trot_hurdle(speed_mps: float, robot: str | None = None):
+    text = bundled_motions()["trot_hurdle"].read_text().replace("initial: {speed: 1.3}", f"initial: {{speed: {speed_mps}}}")
+    assert f"speed: {speed_mps}" in text
+    return motion_from_text(text + (f"robot: {robot}\n" if robot else ""), f"trot_hurdle at {speed_mps} m/s")
+
+
+def test_a_solve_again_whose_flight_comes_down_lower_over_the_hurdle_is_not_kept() -> None:
+    """The Go1's trot over the bundled hurdle at 1.0 m/s, push 0.4: each solve again moves the footholds back and the
+    liftoff with them, and the flight comes down shorter (clear by 1.2 cm, then 0.6 cm, then 1.2 cm short); with every
+    solve kept it came down on the hurdle at every push. The second is not kept: planned at 0.4, its flight clears."""
+    from jumpcli.plan.choices import takeoff_clearance_shortfall_m
+
+    plan = plan_motion(_trot_hurdle(1.0, "go1"))
+    assert plan.spec.reference.gamma == pytest.approx(0.4)
+    assert takeoff_clearance_shortfall_m(plan.spec, robot_params(plan.spec.robot), plan.reference, plan.X) <= 0.0
+
+
+def test_a_knee_left_folded_by_the_flight_is_planned_at_a_stronger_push() -> None:
+    """The Mini Cheetah's trot over the bundled hurdle at 0.5 m/s: at pushes 0.4 and 0.425 moving the folded knee's
+    footholds back would bring the flight down onto the hurdle; the push is raised a step at a time, to 0.45, where
+    the knee rule moves no foothold and the flight clears."""
+    from jumpcli.plan.choices import takeoff_clearance_shortfall_m
+
+    plan = plan_motion(_trot_hurdle(0.5))
+    assert plan.spec.reference.gamma == pytest.approx(0.45)
+    assert takeoff_clearance_shortfall_m(plan.spec, robot_params(plan.spec.robot), plan.reference, plan.X) <= 0.0

@@ -47,8 +47,10 @@ reference takeoff and flight
 After the solve (:func:`raise_push_for_clearance`, from :func:`jumpcli.plan.planner.plan_motion`): the optimised
 flight must clear the terrain too (its liftoff is not the reference's). One that does not is planned again at the
 push its measured shortfall asks for (the shortfall over the flight's loss of it per unit of push: the reference's
-for the first raise, then the secant of the last two plans; a step where it comes down with a foot over a box), at
-most :data:`PUSH_RAISES_MAX` times; one that a raise did not lift is refused.
+for the first raise, then the secant of the last two plans; a step where it comes down with a foot over a box, or
+where its takeoff still folds a knee below the ground because the knee rule's footholds would bring the flight
+down lower: :func:`jumpcli.plan.trajopt.solve_takeoff`'s ``flight_shortfall``), at most :data:`PUSH_RAISES_MAX`
+times; one that a raise did not lift is refused.
 
 The spin's onset: the *latest* onset (at most :data:`ONSET_MAX`) at which the reference's
 constant angular acceleration still needs at most half the torque the stance feet can
@@ -349,6 +351,20 @@ def _clearance_phrase(spec: MotionSpec, short: np.ndarray) -> str | None:
         b = spec.terrain.boxes[j]
         return f"the feet pass {short[hit[0], j]:.2f} m too low over {b.kind} {b.name!r}"
     return None
+
+
+def takeoff_clearance_shortfall_m(spec: MotionSpec, robot: RobotParams, ref: Any, X: np.ndarray) -> float:
+    """:func:`flight_clearance_shortfall_m` of the ballistic flight from the takeoff states ``X`` (N, 12) about
+    ``ref`` (its liftoff ``X[-1]`` to the touchdown height of ``ref``'s target), as :func:`raise_push_for_clearance`
+    measures a plan's flight, m; inf where the liftoff never comes down to that height."""
+    p_lo, v_lo = np.asarray(X[-1, 0:3], dtype=float), np.asarray(X[-1, 6:9], dtype=float)
+    disc = v_lo[2] ** 2 + 2.0 * GRAVITY_MPS2 * (p_lo[2] - float(ref.target_com_world_m[2]))
+    if not disc >= 0.0:
+        return math.inf
+    flight_s = (v_lo[2] + math.sqrt(disc)) / GRAVITY_MPS2      # as jumpcli.plan.planner.predict_flight's
+    return flight_clearance_shortfall_m(spec, robot, p_lo, v_lo, flight_s, np.asarray(X[0, :2], dtype=float),
+                                        np.asarray(ref.target_com_world_m[:2], dtype=float),
+                                        stance_footholds_xy_m(spec, ref.feet0_world_m))
 
 
 def flight_clearance_shortfall_m(spec: MotionSpec, robot: RobotParams, p_lo: np.ndarray, v_lo: np.ndarray,
@@ -779,12 +795,14 @@ def raise_push_for_clearance(plan: Any, robot: RobotParams, measured: tuple[tupl
     more). A flight that comes down with a foot over a box is too low there at the touchdown height whatever the
     push (its shortfall is recorded as nan): raised a step, since the optimiser's takeoff at a stronger push may
     come down elsewhere (trot_hurdle's nominal at 0.5 m/s lands 0.21 m short onto the hurdle at 0.4 and 0.425,
-    0.08 m off and clear at 0.45).
+    0.08 m off and clear at 0.45). So is a plan whose takeoff still folds a knee below the ground at a touchdown
+    because moving its footholds back would bring the flight down lower over the terrain (``plan.knee_folded``:
+    :attr:`jumpcli.plan.trajopt.TrajOptSolution.knee_folded`), clear or not.
 
     Raises:
         InfeasibleError: the push is already at the force bound's limit; a raise did not lift the flight (its
             shortfall did not shrink); :data:`PUSH_RAISES_MAX` raises did not clear it, or
-            :data:`DOWN_ON_BOX_RAISES` left it down on a box.
+            :data:`DOWN_ON_BOX_RAISES` left it down on a box or its knee folded.
     """
     spec, pr = plan.spec, plan.prediction
     start_xy = np.asarray(plan.X[0, :2], dtype=float)
@@ -795,29 +813,36 @@ def raise_push_for_clearance(plan: Any, robot: RobotParams, measured: tuple[tupl
     short = _clearance_short_m(spec, robot, pr.liftoff_com_pos_m, pr.liftoff_com_vel_mps, pr.flight_time_s,
                                start_xy, land_xy, footholds)
     problem = _clearance_phrase(spec, short)
-    if problem is None or "reference.gamma" in spec.given:
+    folded = bool(getattr(plan, "knee_folded", False))
+    if (problem is None and not folded) or "reference.gamma" in spec.given:
         return None
     gamma0 = spec.reference.gamma
     # Coming down with a foot over a box, the feet are too low at the touchdown height whatever the push: that
     # shortfall is not one a push lifts (recorded as nan), and the push is raised a step (the optimiser's takeoff
-    # at a stronger push may come down elsewhere).
+    # at a stronger push may come down elsewhere). So is a takeoff whose knee still folds below the ground at a
+    # touchdown because moving its footholds back would bring the flight down lower over the terrain
+    # (jumpcli.plan.trajopt's knee rule): the optimiser's takeoff at a stronger push may not fold it (trot_hurdle's
+    # nominal plan at 0.5 m/s folds it at 0.4 and 0.425; at 0.45 the knee rule moves no foothold and the flight clears).
     down_on_box = bool(short[-1].max() > 0.0)
-    short_m = math.nan if down_on_box else float(short.max())
+    a_step = down_on_box or folded
+    short_m = math.nan if a_step else float(short.max())
     src = f"{spec.source}: landing.target: the optimised takeoff at reference.gamma {gamma0:.3f}"
     measured = tuple(measured) + ((float(gamma0), short_m),)
-    if len(measured) > PUSH_RAISES_MAX or (down_on_box and sum(math.isnan(d) for _, d in measured) > DOWN_ON_BOX_RAISES):
+    if len(measured) > PUSH_RAISES_MAX or (a_step and sum(math.isnan(d) for _, d in measured) > DOWN_ON_BOX_RAISES):
         b = spec.terrain.boxes[int(np.argmax(short[-1]))]
-        raise InfeasibleError(f"{src}: " + (f"comes down with a foot over {b.kind} {b.name!r}, {short[-1].max():.2f} m "
-                                            "too low at touchdown" if down_on_box else problem)
-                              + f", after {len(measured) - 1} raises of the push from {measured[0][0]:.3f}")
+        what = (f"comes down with a foot over {b.kind} {b.name!r}, {short[-1].max():.2f} m too low at touchdown"
+                if down_on_box else problem if problem is not None else
+                "folds a knee below the ground at a touchdown (footholds moved back to clear it bring the flight "
+                "down lower over the terrain)")
+        raise InfeasibleError(f"{src}: {what}, after {len(measured) - 1} raises of the push from {measured[0][0]:.3f}")
     lift = math.nan                                     # how much less short the flight is per unit of push, m
-    if not down_on_box and len(measured) >= 2 and math.isfinite(measured[-2][1]):
+    if not a_step and len(measured) >= 2 and math.isfinite(measured[-2][1]):
         (g_a, d_a), (g_b, d_b) = measured[-2:]
         lift = (d_a - d_b) / (g_b - g_a)
         if not lift > 0.0:
             raise InfeasibleError(f"{src}: {problem}; raising the push from {g_a:.3f} did not lift the flight "
                                   f"(short by {d_a:.3f} m there, {d_b:.3f} m here)")
-    elif not down_on_box:
+    elif not a_step:
         lift = _reference_lift_per_push(spec, robot, plan.reference, start_xy, land_xy, footholds)
     gamma_top = gamma_max(spec, robot)
     need = short_m / (lift * GAMMA_STEP) if lift > 0.0 else 1.0           # steps of the push

@@ -155,21 +155,24 @@ def plan_motion(spec: MotionSpec, robot: RobotParams | None = None, solver: str 
     Raises:
         InfeasibleError: the target cannot be reached; SolverError: IPOPT or the Riccati integration failed.
     """
-    from jumpcli.plan.choices import raise_push_for_clearance, resolve
+    from jumpcli.plan.choices import raise_push_for_clearance, resolve, takeoff_clearance_shortfall_m
 
     robot = robot or robot_params(spec.robot)
     spec, choices = resolve(spec, robot, start)
     measured: tuple[tuple[float, float], ...] = ()       # (push, shortfall m) of each plan the raise asked again
     while True:
         ref = build_reference(spec, robot, start)
-        sol = solve_takeoff(spec, ref, robot, solver=solver, max_iter=max_iter)
+        # The knee rule's passes keep the flight's clearance as the raise below measures it (trajopt's FlightShortfall).
+        shortfall = (functools.partial(takeoff_clearance_shortfall_m, spec, robot, ref) if spec.terrain.boxes else None)
+        sol = solve_takeoff(spec, ref, robot, solver=solver, max_iter=max_iter, flight_shortfall=shortfall)
         if not sol.success or not is_finite_solution(sol):
             raise SolverError(f"{spec.source}: takeoff optimisation failed: {sol.solver} returned {sol.status} after {sol.iterations} iterations")
         R_knots, prediction = _predicted(spec, ref, sol, robot)
         # The reference's flight cleared the terrain; the optimised one must too (its liftoff differs). Asked
         # before the tracking matrices are made: a raised push plans again, and only the last plan is tracked.
         raised = raise_push_for_clearance(
-            _Flight(spec=spec, reference=ref, X=sol.X, prediction=prediction, choices=choices), robot, measured)
+            _Flight(spec=spec, reference=ref, X=sol.X, prediction=prediction, choices=choices,
+                    knee_folded=sol.knee_folded), robot, measured)
         if raised is None:
             return dataclasses.replace(_tracked(spec, ref, sol, R_knots, prediction, robot, riccati), choices=choices)
         spec, choices, measured = raised
@@ -184,6 +187,8 @@ class _Flight:
     X: np.ndarray
     prediction: Prediction
     choices: tuple
+    knee_folded: bool = False
+    """The takeoff's :attr:`jumpcli.plan.trajopt.TrajOptSolution.knee_folded`."""
 
     @property
     def target_landing_m(self) -> np.ndarray:

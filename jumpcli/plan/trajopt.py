@@ -32,7 +32,7 @@ import zlib
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import casadi as ca
 import numpy as np
@@ -66,6 +66,11 @@ OPEN_SIDE_BOUND_M: float = 1000.0
 # At most this many solves again, each from the last, of a takeoff whose knee folds below the ground at a touchdown
 # (_Problem.solve).
 KNEE_CLEAR_PASSES: int = 3
+
+# A takeoff's states X (N, 12) -> how far its flight passes too low over the terrain, m (<= 0: it clears; the
+# planner's measure, jumpcli.plan.choices.takeoff_clearance_shortfall_m). A knee pass is kept only if it leaves the
+# flight no further below the clearance than the solve it started from (_Problem.solve).
+FlightShortfall = Callable[[np.ndarray], float]
 
 # The SRB model has no lower bound on leg length, so a plan could fold the legs flat to gain
 # stroke. A folded leg (a Mini Cheetah's, knee at its limit, is ~9 cm hip-to-foot) cannot push
@@ -147,6 +152,8 @@ class TrajOptSolution:
         status: IPOPT's return status; success: whether it converged.
         iterations, solve_time_ms (the solver call alone), build_time_ms (building the
         NLP and solver in this process; 0 when the cached one was reused), objective.
+        knee_folded: the knee rule's first pass was dropped (:meth:`_Problem.solve`: its flight would come down
+            lower over the terrain): a knee folds below the ground at a touchdown, as the first solve planned it.
     """
 
     X: np.ndarray
@@ -159,6 +166,7 @@ class TrajOptSolution:
     build_time_ms: float
     objective: float
     solver: str
+    knee_folded: bool = False
 
 
 def knee_clear_offset_m(robot: RobotParams, foot: int, hip_height_m: float) -> float:
@@ -901,7 +909,8 @@ class _Problem:
     def solve(self, ref: Reference, spec: MotionSpec, dt_s: np.ndarray | None = None,
               warm: TrajOptSolution | None = None, pin_footholds: bool = False,
               torque_passes: int = TORQUE_PASSES, mass_scale: float = 1.0,
-              foothold_guess: dict[int, tuple[float, float]] | None = None) -> TrajOptSolution:
+              foothold_guess: dict[int, tuple[float, float]] | None = None,
+              flight_shortfall: FlightShortfall | None = None) -> TrajOptSolution:
         """Solve about ``ref``. ``dt_s`` (K,): the intervals' lengths, s (required by, and only for, a problem
         built with ``dt`` None). ``warm``: start from this solution's states, forces and footholds (on the same
         intervals) instead of the reference's; ``pin_footholds``: hold the footholds of the stances still to come
@@ -912,7 +921,11 @@ class _Problem:
         these free stance phases' footholds (by phase index) instead of the reference's; given (even empty), the
         solve is final, else a solution that folds a knee below the ground at a touchdown is solved again from
         itself with those footholds guessed where the knee clears (:meth:`_knee_clear_footholds`), and again from
-        each such solve that still folds one a foot radius or more, up to :data:`KNEE_CLEAR_PASSES` solves."""
+        each such solve that still folds one a foot radius or more, up to :data:`KNEE_CLEAR_PASSES` solves.
+        ``flight_shortfall`` (:data:`FlightShortfall`): such a solve is kept only if its flight passes no further
+        below the terrain's clearance than the solve it started from (a shortfall <= 0 counted as 0); the first
+        that does is dropped (its iterations and time counted) and the passes stop there; if that is the first
+        pass, the solution says so (``knee_folded``)."""
         if not (math.isfinite(mass_scale) and mass_scale > 0.0):
             raise ValueError(f"mass_scale: expected a finite number > 0, got {mass_scale!r}")
         K, N = self.K, self.K + 1
@@ -1061,6 +1074,17 @@ class _Problem:
             # (a Go1 trot's replan over a hurdle: moved back 5.2 cm, then 4.0 and 2.7 more): solved again from it
             # while a foot stands a foot radius or more past its clearance, up to KNEE_CLEAR_PASSES solves in all.
             # (``footholds``: the last pass's free footholds, which the knee rule read.)
+            # Each pass moves footholds back, and the liftoff with them (a Go1 trot over the bundled hurdle at 1.0
+            # m/s, push 0.4: 2.68 m, then 2.64 after one pass, 2.58 after three), so the flight from it comes down
+            # shorter, onto the hurdle; raising the push does not lift it off (a stronger push flies higher and
+            # slower: down on the hurdle at every push to the strongest after three passes). So a pass must not
+            # leave the flight lower over the terrain than the solve it started from, below the clearance: the knee
+            # rule gives way to the flight's clearance, and what the push raise then measures is the kept solve. A
+            # first pass dropped leaves the knee folded as first planned (a Go1 trot at 1.25 m/s so tracked struck
+            # the hurdle with a calf); the solution says so and the planner raises the push a step instead
+            # (jumpcli.plan.choices.raise_push_for_clearance). Kept after one pass or more, the bundled trots over
+            # the hurdle land (1.0-1.3 m/s, both robots).
+            short_m = None if flight_shortfall is None else max(0.0, flight_shortfall(X))
             for n in range(KNEE_CLEAR_PASSES):
                 if n > 0:
                     moved = self._knee_clear_footholds(X, footholds, seg_pos)
@@ -1073,6 +1097,13 @@ class _Problem:
                     break
                 iterations += again.iterations
                 solve_ms += again.solve_time_ms
+                if short_m is not None:
+                    again_short_m = max(0.0, flight_shortfall(again.X))
+                    if again_short_m > short_m:
+                        solution = dataclasses.replace(solution, iterations=iterations, solve_time_ms=solve_ms,
+                                                       knee_folded=n == 0)
+                        break
+                    short_m = again_short_m
                 solution = dataclasses.replace(again, iterations=iterations, solve_time_ms=solve_ms,
                                                build_time_ms=build_ms)
                 X = again.X
@@ -1253,26 +1284,28 @@ def _problem(K: int, dt: float | None, contacts_bytes: bytes, seq: str, weights:
 
 
 def solve_takeoff(spec: MotionSpec, ref: Reference, robot: RobotParams, solver: str = DEFAULT_SOLVER,
-                  max_iter: int = DEFAULT_MAX_ITER) -> TrajOptSolution:
+                  max_iter: int = DEFAULT_MAX_ITER, flight_shortfall: FlightShortfall | None = None) -> TrajOptSolution:
     """Optimise the takeoff of ``spec`` about ``ref``; reuses the built NLP for the same structure.
 
     ``solver`` is "fatrop", "ipopt" or "auto" (fatrop, then IPOPT if fatrop does not
-    converge; the times of both attempts are added).
+    converge; the times of both attempts are added). ``flight_shortfall``: the measure the knee rule's passes
+    keep the flight's clearance by (:meth:`_Problem.solve`; None: the passes do not look at the flight).
     """
     if solver not in SOLVERS + ("auto",):
         raise InputError(f"--solver: unknown NLP solver {solver!r} (choose auto, {', '.join(SOLVERS)})")
     if solver == "auto":
-        first = _solve_with(spec, ref, robot, "fatrop", max_iter)
+        first = _solve_with(spec, ref, robot, "fatrop", max_iter, flight_shortfall)
         if first.success:
             return first
-        second = _solve_with(spec, ref, robot, "ipopt", max_iter)
+        second = _solve_with(spec, ref, robot, "ipopt", max_iter, flight_shortfall)
         return dataclasses.replace(second, solver=f"ipopt (after fatrop: {first.status})",
                                    solve_time_ms=first.solve_time_ms + second.solve_time_ms,
                                    build_time_ms=first.build_time_ms + second.build_time_ms)
-    return _solve_with(spec, ref, robot, solver, max_iter)
+    return _solve_with(spec, ref, robot, solver, max_iter, flight_shortfall)
 
 
-def _solve_with(spec: MotionSpec, ref: Reference, robot: RobotParams, solver: str, max_iter: int) -> TrajOptSolution:
+def _solve_with(spec: MotionSpec, ref: Reference, robot: RobotParams, solver: str, max_iter: int,
+                flight_shortfall: FlightShortfall | None = None) -> TrajOptSolution:
     """One solver's takeoff; solved again with the trunk's roll against the legs' lean modelled
     (:attr:`jumpcli.robots.params.RobotParams.stance_abduction_model`: the abduction joints within their ranges,
     the reach from the hips where the rolled trunk puts them) when its solution leans the legs so that an
@@ -1288,10 +1321,10 @@ def _solve_with(spec: MotionSpec, ref: Reference, robot: RobotParams, solver: st
     key = (spec.takeoff.intervals, spec.takeoff.dt_s, ref.contacts.astype(bool).tobytes(), ref.euler_seq, spec.weights,
            robot, solver, max_iter)
     prob = _problem(*key)
-    first = _solved(prob, ref, spec, solver)
+    first = _solved(prob, ref, spec, solver, flight_shortfall=flight_shortfall)
     if not (first.success and robot.stance_abduction_model is not None and prob.lean_excess_rad(first) > 0.0):
         return first
-    second = _solved(_problem(*key, lean=True), ref, spec, solver, warm=first)
+    second = _solved(_problem(*key, lean=True), ref, spec, solver, warm=first, flight_shortfall=flight_shortfall)
     return dataclasses.replace(second, iterations=first.iterations + second.iterations,
                                solve_time_ms=first.solve_time_ms + second.solve_time_ms,
                                build_time_ms=first.build_time_ms + second.build_time_ms)
