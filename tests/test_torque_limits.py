@@ -14,7 +14,7 @@ import pytest
 
 from jumpcli.constants import N_FEET
 from jumpcli.control.takeoff import TrackingState, VBOCController
-from jumpcli.plan import so3
+from jumpcli.plan import so3, trajopt
 from jumpcli.plan.srb import rotation_function
 from jumpcli.plan.motion import bundled_motions, load_motion
 from jumpcli.plan.planner import Plan, plan_motion
@@ -63,11 +63,12 @@ def test_leg_jacobian_equals_mujocos_at_random_poses(name: str) -> None:
             np.testing.assert_allclose(maps[k], Jk.T / robot.torque_limit_nm[3 * k:3 * k + 3, None], atol=1e-12)
 
 
-def _plan_torque_ratio(plan: Plan, robot: RobotParams) -> float:
-    """The plan's worst stance-leg torque fraction, each interval's forces at the robot placed at its start knot."""
+def _plan_joint_ratios(plan: Plan, robot: RobotParams) -> np.ndarray:
+    """(12,) the plan's worst torque fraction per joint over its stance legs, each interval's forces at the robot
+    placed at its start knot (MuJoCo's Jacobians)."""
     sim = Simulation(plan.spec.terrain, plan.spec.physics.mu, robot=plan.spec.robot)
     rotation = rotation_function(plan.reference.euler_seq)
-    worst = 0.0
+    worst = np.zeros(3 * N_FEET)
     for k in range(len(plan.forces_n)):
         x = plan.X[k]
         R = np.asarray(rotation(x[3:6]))
@@ -76,8 +77,35 @@ def _plan_torque_ratio(plan: Plan, robot: RobotParams) -> float:
         for i in np.flatnonzero(~stance):                      # a swing foot: anywhere reachable
             feet[i] = x[0:3] + R @ robot.foot_pos_stand_body_m[i]
         sim.place(x[0:3], R, feet)
-        worst = max(worst, _leg_torque_ratio(sim, robot, plan.forces_n[k], stance))
+        J = sim.foot_jacobians_world()
+        for i in np.flatnonzero(stance):
+            tau = J[i][:, 3 * i:3 * i + 3].T @ plan.forces_n[k, i]
+            j = slice(3 * i, 3 * i + 3)
+            worst[j] = np.maximum(worst[j], np.abs(tau) / robot.torque_limit_nm[j])
     return worst
+
+
+def test_running_takeoff_keeps_the_hip_reserve(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A running takeoff's plan leaves the tracking controller RUNNING_HIP_TORQUE_RESERVE of each hip-pitch joint's
+    limit (MuJoCo's statics at the planned poses, within the re-pose tolerance and 3 % for the poses between
+    knots): the Go1's bound onto the platform, whose hind thighs push at their limit without it; the knees keep
+    their whole limit."""
+    desc = resolve_robot("go1")
+    go1 = robot_params(desc)
+    spec = load_motion(bundled_motions()["bound_platform"], robot=desc)
+    hips = np.arange(1, 3 * N_FEET, 3)
+    share = 1.0 - trajopt.RUNNING_HIP_TORQUE_RESERVE
+    reserved = _plan_joint_ratios(plan_motion(spec, go1), go1)
+    monkeypatch.setattr(trajopt, "_RUNNING_TORQUE_SHARE", np.ones(3 * N_FEET))   # a parameter: no rebuild
+    whole = _plan_joint_ratios(plan_motion(spec, go1), go1)
+    assert reserved[hips].max() <= share * (1.0 + trajopt.TORQUE_TOLERANCE) + 0.03, reserved[hips]
+    assert whole[hips].max() > share * (1.0 + trajopt.TORQUE_TOLERANCE) + 0.03, whole[hips]
+    assert reserved[hips + 1].max() > share * (1.0 + trajopt.TORQUE_TOLERANCE) + 0.03, reserved[hips + 1]
+
+
+def _plan_torque_ratio(plan: Plan, robot: RobotParams) -> float:
+    """The plan's worst stance-leg torque fraction, each interval's forces at the robot placed at its start knot."""
+    return float(_plan_joint_ratios(plan, robot).max())
 
 
 def test_planned_forces_stay_within_the_motors_torque(robot: RobotParams) -> None:

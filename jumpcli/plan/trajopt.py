@@ -107,6 +107,21 @@ FLIP_REACH_INTERVALS: float = 1.5
 # solution's x alone (5 cm behind the reference's) 1.37: the COM's lag, not its crouch, loads that knee.
 TORQUE_TOLERANCE: float = 0.02
 TORQUE_PASSES: int = 3
+# A running takeoff keeps this fraction of each hip-pitch (thigh) joint's torque limit in reserve for the tracking
+# controller; the abduction and knee joints keep their whole limits. In a bound's last stance the hind pair pushes
+# alone, and its thighs carry the push along the run at their limit. The tracked robot needed more there than the
+# plan's statics at its pose: the inverse dynamics (the legs' own inertia) 3-5 % over J^T f, the feedback more,
+# and VBOC's torque rows held the thighs at their limit. On a Go1 bound at 0.6 m/s over a 0.39 m gap the
+# takeoff lost 0.17 m/s up and 0.09 m/s forward and landed 0.22 m short. Measured on the Go1's bounds of a
+# fresh draw (seed 5150, five cases): 10.4 % mean landing error kept the whole limit, 2.4 % with a tenth kept
+# at the thighs (as the abduction range's reserve, ABDUCTION_RESERVE_FRACTION); on three of them 11.2 % against
+# 4.7 % with 5 % kept at every joint.
+# Not at the knees: with a tenth kept there too, the Mini Cheetah's trot over the bundled hurdle (its plan binds
+# at a hind knee) came down on the hurdle. Static takeoffs keep the whole limits: the Mini Cheetah's bundled
+# jumps did not bind there (with the reserve they moved at rounding level only).
+RUNNING_HIP_TORQUE_RESERVE: float = 0.1
+# Per joint (leg-major: abduction, hip, knee), the share of its limit a running takeoff's torque rows allow.
+_RUNNING_TORQUE_SHARE = np.tile([1.0, 1.0 - RUNNING_HIP_TORQUE_RESERVE, 1.0], N_FEET)
 # The liftoff state must reach the touchdown height: keeps sqrt() in the landing term smooth.
 _MIN_FLIGHT_DISC: float = 0.05
 # The lean rows keep each abduction joint this fraction of its travel (from its stand angle, each way) inside its
@@ -775,9 +790,11 @@ class _Problem:
             out[s_idx] = l_sq
         return out
 
-    def _torque_maps(self, com_m: np.ndarray, R_world_body: np.ndarray, seg_xyz: np.ndarray) -> np.ndarray:
+    def _torque_maps(self, com_m: np.ndarray, R_world_body: np.ndarray, seg_xyz: np.ndarray,
+                     running: bool = False) -> np.ndarray:
         """(n_pairs * 9,) per stance foot and interval (``torque_pairs``), the 3 x 3 map from its force (in
-        units of ``f_scale``, world frame) to its leg's joint torques as fractions of their limits, row-major:
+        units of ``f_scale``, world frame) to its leg's joint torques as fractions of their limits (``running``: a
+        running takeoff's, the hip-pitch joints' less :data:`RUNNING_HIP_TORQUE_RESERVE`), row-major:
         ``J^T R^T f_scale / tau_max`` (:meth:`jumpcli.robots.kinematics.LegGeometry.jacobian` at the contact
         point), the leg posed by the COM ``com_m`` (K + 1, 3; world, m) and attitude ``R_world_body``
         (K + 1, 3, 3) at the interval's start and the foothold (``seg_xyz`` (3, S): each stance phase's, m).
@@ -792,6 +809,8 @@ class _Problem:
             return np.zeros(9 * len(self.torque_pairs))
         r = self.robot.foot_radius_m
         scale = self.f_scale / self.robot.torque_limit_nm
+        if running:
+            scale = scale / _RUNNING_TORQUE_SHARE
         lift = np.array([0.0, 0.0, r])
         stand = self.robot.foot_pos_stand_body_m
         knots = self._stance_knots
@@ -971,7 +990,8 @@ class _Problem:
         short_m = flip_reach_lift_m(ref, self.robot)
         p = np.concatenate(p_head + [self._reach_bounds_sq(ref, seg_pos, short_m), [mass_scale],
                                      dt_k if self.variable_dt else [],
-                                     self._torque_maps(*self._torque_pose(ref, warm), self._seg_xyz(seg_pos, foot_guess))])
+                                     self._torque_maps(*self._torque_pose(ref, warm), self._seg_xyz(seg_pos, foot_guess),
+                                                      spec.is_running)])
         # A flip's reach rows are re-posed at most once (FLIP_REACH_INTERVALS), at the solution's liftoff pitch rate.
         reach_reposable = bool(short_m.any())
         # With a foot down from the start the only fixed knot is X_0 itself (fixed_fn would copy it).
@@ -1026,7 +1046,7 @@ class _Problem:
             # another attitude) its forces may need more. Pose them there and solve again, warm.
             free_xy = {s: tuple(wopt[self.var_index[("foot", s)]]) for s, seg in enumerate(self.segments) if not seg.fixed}
             R_sol = self._knot_rotations(X) if R_sol is None else R_sol
-            maps = self._torque_maps(X[:, 0:3], R_sol, self._seg_xyz(seg_pos, free_xy))
+            maps = self._torque_maps(X[:, 0:3], R_sol, self._seg_xyz(seg_pos, free_xy), spec.is_running)
             if self._torque_ratio(maps, wopt) <= 1.0 + TORQUE_TOLERANCE:
                 break
             p = p.copy()
