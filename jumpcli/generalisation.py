@@ -12,7 +12,8 @@ robot:
 - ``platform_on`` / ``platform_off``: onto a box 0.1-0.3 m high, or off one onto the ground;
 - ``gap``: across a gap 0.2-0.5 m wide;
 - ``run_gap``, ``run_hurdle``, ``run_platform``: running jumps out of a pronk, bound or trot at
-  0.5-1.3 m/s over a gap 0.15-0.5 m, a hurdle 0.05-0.15 m, or onto a platform up to 0.16 m.
+  0.5-1.3 m/s (up to a slower robot's top speed, when drawn for it) over a gap 0.15-0.5 m, a hurdle
+  0.05-0.15 m, or onto a platform up to 0.16 m.
 
 :func:`draw_motions` returns the motion mappings (plain data, as a motion file would hold);
 the bundled sweep ``generalisation`` names a seed and a count.
@@ -107,9 +108,13 @@ def _gap(rng: np.random.Generator, i: int) -> dict[str, Any]:
             "terrain": {"gaps": [{"name": "gap", "x": [_r(near), _r(near + w)]}]}}
 
 
-def _running(rng: np.random.Generator, i: int, kind: str) -> dict[str, Any]:
+# The run-up speeds drawn, m/s: up to what a Mini Cheetah user asks, or a slower robot's top speed.
+RUN_SPEED_MPS: tuple[float, float] = (0.5, 1.3)
+
+
+def _running(rng: np.random.Generator, i: int, kind: str, top_speed_mps: float = RUN_SPEED_MPS[1]) -> dict[str, Any]:
     gait = str(rng.choice(["pronk", "bound", "trot"]))
-    speed = _r(rng.uniform(0.5, 1.3))
+    speed = _r(rng.uniform(RUN_SPEED_MPS[0], min(RUN_SPEED_MPS[1], top_speed_mps)))
     obstacle: dict[str, Any] = {"kind": kind, "distance": 3.2}
     if kind == "gap":
         obstacle["width"] = _r(rng.uniform(0.15, 0.5))
@@ -134,36 +139,52 @@ def _running(rng: np.random.Generator, i: int, kind: str) -> dict[str, Any]:
 _DRAW = {
     "jump": _jump, "flip": _flip, "roll": _roll, "platform_on": _platform_on, "platform_off": _platform_off,
     "gap": _gap,
-    "run_gap": lambda rng, i: _running(rng, i, "gap"),
-    "run_hurdle": lambda rng, i: _running(rng, i, "hurdle"),
-    "run_platform": lambda rng, i: _running(rng, i, "platform"),
 }
+_RUNNING = {"run_gap": "gap", "run_hurdle": "hurdle", "run_platform": "platform"}
 
 
 SEED: int = 2026
 COUNT: int = 64
 
 
-def sweep_text(seed: int = SEED, count: int = COUNT) -> str:
+def sweep_text(seed: int = SEED, count: int = COUNT, robot: str | None = None) -> str:
     """The bundled sweep ``generalisation`` (motions/sweeps/generalisation.yaml): the drawn motions written in
-    place, both controllers. ``python -m jumpcli.generalisation`` writes it."""
+    place, both controllers. ``python -m jumpcli.generalisation`` writes it. ``robot`` (a bundled robot's name or
+    a robot file): every motion names it, its running jumps drawn within its top speed (:func:`draw_motions`)."""
     from jumpcli.yamlio import dump_yaml
 
+    motions = draw_motions(seed, count, _top_speed_mps(robot))
+    if robot is not None:
+        motions = [{**m, "robot": robot} for m in motions]
     head = (f"# Written by `python -m jumpcli.generalisation` (seed {seed}, {count} motions): do not edit by hand.\n")
     body = {"name": "generalisation",
             "description": (f"{count} motions drawn with seed {seed} over what a user would write, each with only "
                             "the keys that define it (the defaults choose the rest): static jumps in every "
                             "direction with yaw, flips, barrel rolls, onto and off platforms, across gaps, and "
                             "running jumps from a pronk, bound or trot over gaps, hurdles and onto platforms."),
-            "controllers": ["vboc", "open-loop"], "motions": draw_motions(seed, count)}
+            "controllers": ["vboc", "open-loop"], "motions": motions}
     return head + dump_yaml(body)
 
 
-def draw_motions(seed: int, count: int) -> list[dict[str, Any]]:
-    """``count`` motion mappings drawn with ``seed``: the families in :data:`FAMILIES`' proportions, in turn."""
+def _top_speed_mps(robot: str | None) -> float:
+    """The run-up's top speed of ``robot`` (a bundled robot's name or a robot file; None: no bound), m/s."""
+    if robot is None:
+        return math.inf
+    from jumpcli.robots.description import resolve_robot
+    from jumpcli.sim.measure import robot_params
+
+    return robot_params(resolve_robot(robot)).top_speed_mps
+
+
+def draw_motions(seed: int, count: int, top_speed_mps: float = math.inf) -> list[dict[str, Any]]:
+    """``count`` motion mappings drawn with ``seed``: the families in :data:`FAMILIES`' proportions, in turn. The
+    running jumps' speeds are drawn over :data:`RUN_SPEED_MPS`, up to ``top_speed_mps`` (a robot's top speed: the
+    Go1's 1.25 m/s, where faster draws were refused); the same draws of the generator either way."""
     rng = np.random.default_rng(seed)
     order = [name for name, n in FAMILIES for _ in range(n)]
-    return [_DRAW[order[i % len(order)]](rng, i) for i in range(count)]
+    families = [order[i % len(order)] for i in range(count)]
+    return [_running(rng, i, _RUNNING[fam], top_speed_mps) if fam in _RUNNING else _DRAW[fam](rng, i)
+            for i, fam in enumerate(families)]
 
 
 def generalisation_family(label: str) -> str:

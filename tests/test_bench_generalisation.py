@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from jumpcli.bench import _generalisation_markdown, summarise_generalisation, write_section
-from jumpcli.generalisation import generalisation_family
+from jumpcli.generalisation import draw_motions, generalisation_family, sweep_text
 
 
 def _row(label: str, ctrl: str, status: str = "ok", success: bool = True, pct: float | None = None,
@@ -59,3 +59,15 @@ def test_markdown_section_names_every_family_and_the_bad_cases(tmp_path: Path) -
     write_section(out, "generalisation", text)
     write_section(out, "generalisation", text)  # replaces, does not append twice
     assert out.read_text().count("## Generalisation") == 1
+
+
+def test_draws_for_a_robot_keep_within_its_top_speed() -> None:
+    """Drawn for the Go1 (top speed 1.25 m/s), no running jump asks more of it, and every other draw is the
+    default's; drawn for the Mini Cheetah (1.3 m/s, the range's top), the draws are the bundled sweep's."""
+    default, go1 = draw_motions(5150, 48), draw_motions(5150, 48, top_speed_mps=1.25)
+    speeds = [m["initial"]["speed"] for m in go1 if "initial" in m]
+    assert speeds and max(speeds) <= 1.25 and max(m["initial"]["speed"] for m in default if "initial" in m) > 1.25
+    assert [m for m in go1 if "initial" not in m] == [m for m in default if "initial" not in m]
+    bundled = (Path(__file__).resolve().parent.parent / "jumpcli" / "motions" / "sweeps" / "generalisation.yaml")
+    assert sweep_text() == bundled.read_text()
+    assert sweep_text(robot="mini_cheetah").replace("  robot: mini_cheetah\n", "") == bundled.read_text()
