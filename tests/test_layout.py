@@ -120,10 +120,11 @@ def _stage(module: str) -> int | None:
 
 
 def test_stages_import_only_earlier_stages() -> None:
-    """robots and sim know nothing of plans; planning nothing of control, runs or reports; and so on. Two
-    exceptions, each one module: the simulation builds a motion's terrain (the one plan-stage type below
-    it), and the planner's choices predict what the flight controller will do (its tuck over higher ground)."""
-    allowed = {("jumpcli.sim", "jumpcli.plan.terrain"), ("jumpcli.plan.choices", "jumpcli.control.tuning")}
+    """robots and sim know nothing of plans; planning nothing of control, runs or reports; and so on. One
+    exception, one module: the simulation builds a motion's terrain (the one plan-stage type below it). What the
+    planner predicts of the flight (the landing pose, the tuck) it reads from jumpcli.robots.flight_legs, as the
+    flight does."""
+    allowed = {("jumpcli.sim", "jumpcli.plan.terrain")}
     bad = []
     for m, deps in GRAPH.items():
         sm = _stage(m)
@@ -134,3 +135,11 @@ def test_stages_import_only_earlier_stages() -> None:
             if sd is not None and sd > sm and not any(m.startswith(a) and d == b for a, b in allowed):
                 bad.append((m, d))
     assert sorted(bad) == []
+
+
+def test_plan_imports_nothing_of_control_or_later_stages() -> None:
+    """No module under jumpcli/plan imports control, run or report, late imports included."""
+    later = ("jumpcli.control", "jumpcli.run", "jumpcli.report")
+    bad = sorted((m, d) for m, deps in GRAPH.items() if m.startswith("jumpcli.plan")
+                 for d in deps if d.startswith(later))
+    assert bad == []

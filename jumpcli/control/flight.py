@@ -21,6 +21,7 @@ from jumpcli.plan import so3
 from jumpcli.plan.choices import higher_boxes_crossed, landing_feet_offsets_m, landing_foot_steps_m
 from jumpcli.plan.planner import Plan
 from jumpcli.plan.terrain import Terrain
+from jumpcli.robots.flight_legs import landing_feet_about_com
 from jumpcli.robots.params import RobotParams
 from jumpcli.sim.simulation import MeasuredState, Simulation
 
@@ -100,15 +101,11 @@ def landing_feet_trunk(ms: MeasuredState, R_td: np.ndarray, robot: RobotParams, 
     (:func:`com_in_trunk_now`), the point the feet are placed about.
 
     The feet go in the legs' frame F (the touchdown attitude with ``flight_level_fraction`` of
-    its tilt taken out): under the hips (the stand pose's xy) at ``landing_height`` below the
-    COM along F's -z, shifted by the capture step: the least shift, per axis of F, that brings
-    the capture point ``landing_capture_gain * v_xy * sqrt(h / g)`` of the COM's horizontal
-    velocity at touchdown (the linear inverted pendulum's: where a foot stops the COM over it)
-    inside the box of the feet about the COM shrunk by ``landing_friction_fraction`` (a capture
-    point inside the support polygon is capturable; the margin the landing's forces keep inside
-    friction), each leg no longer than
-    ``landing_leg_length_m`` (a straight leg meets the ground stiffly): a foot beyond it is
-    raised, and its step shortened, onto that sphere.
+    its tilt taken out), where :func:`jumpcli.robots.flight_legs.landing_feet_about_com` puts them
+    with the tuning's ``landing_capture_gain``, ``landing_friction_fraction`` and
+    ``landing_leg_length_m``: under the hips at ``landing_height`` below the COM along F's -z,
+    shifted by the capture step of the COM's horizontal velocity at touchdown, each leg no longer
+    than the landing leg length.
     """
     (r00, _, _), (r10, _, _), _ = R_td.tolist()
     R_yaw = so3.exp(np.array([0.0, 0.0, math.atan2(r10, r00)]))
@@ -118,29 +115,10 @@ def landing_feet_trunk(ms: MeasuredState, R_td: np.ndarray, robot: RobotParams, 
     M = F.T @ R_td                                   # trunk-frame coordinates -> F coordinates
     hips = (robot.hip_pos_body_m @ M.T).tolist()
     stand = ((robot.foot_pos_stand_body_m * [1.0, 1.0, 0.0]) @ M.T).tolist()
-    capture_s = tuning.landing_capture_gain * math.sqrt(landing_height / GRAVITY_MPS2)
-    # The least step that brings the capture point inside the stance's footprint (its box in F's x and y), shrunk
-    # by the fraction of friction the landing's forces keep to: its centre of pressure gets the margin its forces have.
-    # Per foot in plain floats from here (the arithmetic numpy's elementwise calls did, foot by foot).
     vx, vy, _ = (F.T @ ms.com_vel_world_mps).tolist()
-    margin = tuning.landing_friction_fraction
-    step = []
-    for c, axis in ((capture_s * vx, 0), (capture_s * vy, 1)):
-        along = [f[axis] for f in stand]
-        # np.clip's min(max(c, lo), hi)
-        step.append(c - min(max(c, margin * min(along)), margin * max(along)))
-    dx, dy = step
-    cap = tuning.landing_leg_length_m
-    rel = [[fx + dx - hx, fy + dy - hy, -landing_height - hz] for (fx, fy, _), (hx, hy, hz) in zip(stand, hips)]
-    horiz = np.hypot([r[0] for r in rel], [r[1] for r in rel]).tolist()
-    horiz_max = math.sqrt(max(cap * cap - landing_height ** 2, 0.0))
-    radius = robot.foot_radius_m
-    feet = []
-    for (rx, ry, rz), h, (hx, hy, hz) in zip(rel, horiz, hips):
-        shrink = min(1.0, horiz_max / max(h, 1e-9))
-        rx, ry = rx * shrink, ry * shrink
-        rz = max(rz, -math.sqrt(max(cap * cap - (rx * rx + ry * ry), 0.0)))
-        feet.append([hx + rx, hy + ry, hz + rz + radius])
+    # The planner's landing footprint (jumpcli.plan.choices.landing_feet_offsets_m) is this same formula.
+    feet = landing_feet_about_com(hips, stand, vx, vy, landing_height, tuning.landing_leg_length_m,
+                                  robot.foot_radius_m, tuning.landing_capture_gain, tuning.landing_friction_fraction)
     return np.array(feet) @ M + com_in_trunk_m
 
 

@@ -1,6 +1,8 @@
 """The tuning of the rollout's controllers: gains and limits of settling, swing, flight and landing, and the
 phase limits (not user options; recorded in the rollout file). Fields left at None are the robot's,
-set by :meth:`TrackTuning.resolved` from :class:`jumpcli.robots.params.RobotParams`' rules."""
+set by :meth:`TrackTuning.resolved` from :class:`jumpcli.robots.params.RobotParams`' rules. The defaults the
+planner must predict the flight by (its tuck time, the landing pose's capture gain and friction fraction) are
+:mod:`jumpcli.robots.flight_legs`' constants, which the planner reads too."""
 
 from __future__ import annotations
 
@@ -11,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from jumpcli.constants import N_FEET, N_JOINTS, SETTLED_AFTER_S
+from jumpcli.robots.flight_legs import FLIGHT_TUCK_S, LANDING_CAPTURE_GAIN, LANDING_FRICTION_FRACTION
 from jumpcli.robots.params import RobotParams
 
 
@@ -121,10 +124,10 @@ class TrackTuning:
     retract_s: float = 0.06
     flight_edge_tuck_height_m: float | None = None
     flight_edge_lookahead_s: float = 0.08
-    flight_tuck_s: float = 0.1
+    flight_tuck_s: float = FLIGHT_TUCK_S
     flight_level_fraction: float = 1.0
     flight_arrive_fraction: float = 0.5
-    landing_capture_gain: float = 1.0
+    landing_capture_gain: float = LANDING_CAPTURE_GAIN
     landing_com_height_m: float | None = None
     landing_leg_length_m: float | None = None
     landing_reach_depth_m: float = 0.02
@@ -138,7 +141,7 @@ class TrackTuning:
     landing_torque_weight: float = 5.0
     landing_force_reg: float = 1e-3
     landing_force_max_n: float | None = None
-    landing_friction_fraction: float = 0.7
+    landing_friction_fraction: float = LANDING_FRICTION_FRACTION
     landing_stance_kd: float | None = None
     takeoff_swing_height_m: float | None = None
     takeoff_swing_probe_m: float = 0.02

@@ -75,7 +75,6 @@ import dataclasses
 import math
 import weakref
 from dataclasses import dataclass
-from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -84,6 +83,7 @@ from jumpcli.constants import GRAVITY_MPS2, N_FEET, UPRIGHT_TILT_MAX_DEG
 from jumpcli.errors import InfeasibleError
 from jumpcli.plan.motion import MotionSpec, ReferenceParams, TrackingWeights
 from jumpcli.plan.reference import liftoff_within_reach
+from jumpcli.robots.flight_legs import FLIGHT_TUCK_S, LANDING_FRICTION_FRACTION, landing_feet_about_com
 from jumpcli.robots.params import RobotParams
 from jumpcli.plan.terrain import Terrain
 
@@ -296,16 +296,6 @@ def higher_boxes_crossed(terrain: Terrain, liftoff_com_m: np.ndarray, touchdown_
     return tuple(out)
 
 
-@lru_cache(maxsize=8)
-def _flight_tuck(robot: RobotParams) -> tuple[float, float]:
-    """(s, m) how long the flight takes to pull the legs in and the tucked leg's length (TrackTuning's flight_tuck_s
-    and flight_edge_tuck_height_m, resolved for ``robot``)."""
-    from jumpcli.control.tuning import TrackTuning
-
-    tuning = TrackTuning().resolved(robot)
-    return float(tuning.flight_tuck_s), float(tuning.flight_edge_tuck_height_m)
-
-
 def stance_footholds_xy_m(spec: MotionSpec, feet0_xy_m: np.ndarray) -> np.ndarray | None:
     """Where the feet leave the ground, world xy (4, 2): their start ``feet0_xy_m`` (4, 2) if every foot is down
     from the takeoff's start until it lifts off for good (a takeoff from a stand: the feet stay where they are);
@@ -326,7 +316,7 @@ def flight_clearance_problem(spec: MotionSpec, robot: RobotParams, p_lo: np.ndar
     turning with the motion's yaw, or pulled in to the flight's tuck over a box higher than
     the landing spot. With ``footholds_xy_m`` (4, 2), where the feet leave the ground
     (:func:`stance_footholds_xy_m`), they swing from there to under the hips in the time the
-    flight PD takes to pull a leg in (``TrackTuning.flight_tuck_s``), as the tuck; without, they
+    flight PD takes to pull a leg in (:data:`jumpcli.robots.flight_legs.FLIGHT_TUCK_S`), as the tuck; without, they
     are under the hips from liftoff on (a foot that left the ground behind its hip, where a stand
     takeoff's do, would be counted ahead of where it is: over a box edge the robot stood in
     front of). Every box the feet pass over must be cleared by
@@ -372,7 +362,7 @@ def _clearance_short_m(spec: MotionSpec, robot: RobotParams, p_lo: np.ndarray, v
     terrain = spec.terrain
     T_f = float(flight_s)
     p_lo, v_lo = np.asarray(p_lo, dtype=float), np.asarray(v_lo, dtype=float)
-    tuck_s, h_tucked_leg = _flight_tuck(robot)
+    tuck_s, h_tucked_leg = FLIGHT_TUCK_S, robot.tuck_length_m
     h_stand = robot.com_height_stand_m
     # Over ground higher than the landing spot the flight pulls the legs in (TrackTuning.flight_edge_*),
     # within tuck_s of liftoff.
@@ -440,40 +430,24 @@ def _landing_footprint_problem(spec: MotionSpec, robot: RobotParams, land_xy: np
     return None
 
 
-@lru_cache(maxsize=8)
-def _landing_tuning(robot: RobotParams) -> tuple[float, float, float, float | None]:
-    """TrackTuning's landing_capture_gain, landing_friction_fraction, landing_leg_length_m and landing_com_height_m,
-    resolved for ``robot``."""
-    from jumpcli.control.tuning import TrackTuning
-
-    t = TrackTuning().resolved(robot)
-    return (float(t.landing_capture_gain), float(t.landing_friction_fraction), float(t.landing_leg_length_m),
-            t.landing_com_height_m)
-
-
 def landing_feet_offsets_m(robot: RobotParams, yaw: float, v_td_xy: np.ndarray, landing_height_m: float) -> np.ndarray:
     """(4, 2) where the feet land about the COM, world xy, m: the tracker's landing pose
-    (:func:`jumpcli.control.flight.landing_feet_trunk`) for a level touchdown at heading ``yaw`` at the horizontal
-    velocity ``v_td_xy`` (2,) m/s, the COM ``landing_height_m`` above the ground (None in the tuning: the plan's).
+    (:func:`jumpcli.robots.flight_legs.landing_feet_about_com`, as :func:`jumpcli.control.flight.landing_feet_trunk`
+    places them with the default tuning) for a level touchdown at heading ``yaw`` at the horizontal velocity
+    ``v_td_xy`` (2,) m/s, the COM ``landing_height_m`` above the ground.
 
-    The stand feet, stepped by the least that brings the capture point ``landing_capture_gain v sqrt(h / g)`` inside
-    their box shrunk by ``landing_friction_fraction`` (per axis of the heading), each no further from its hip than
-    ``landing_leg_length_m`` reaches at that height. A forward jump's capture step moves every foot forward: the
-    hind feet of a jump onto a box land that much further past its near edge than under their hips.
+    The stand feet, stepped by the least that brings the capture point inside their box shrunk by the landing's
+    friction fraction (per axis of the heading), each no further from its hip than the robot's landing leg length
+    reaches at that height. A forward jump's capture step moves every foot forward: the hind feet of a jump onto a
+    box land that much further past its near edge than under their hips.
     """
-    gain, margin, cap, h_tuned = _landing_tuning(robot)
-    h = float(landing_height_m if h_tuned is None else h_tuned)
     c, s = math.cos(yaw), math.sin(yaw)
     v = np.asarray(v_td_xy, dtype=float)
-    v_heading = np.array([c * v[0] + s * v[1], -s * v[0] + c * v[1]])
-    stand, hips = robot.foot_pos_stand_body_m[:, :2], robot.hip_pos_body_m[:, :2]
-    capture = gain * math.sqrt(h / GRAVITY_MPS2) * v_heading
-    step = capture - np.clip(capture, margin * stand.min(axis=0), margin * stand.max(axis=0))
-    rel = stand + step - hips
-    horiz = np.hypot(rel[:, 0], rel[:, 1])
-    horiz_max = math.sqrt(max(cap * cap - h * h, 0.0))
-    feet = hips + rel * np.minimum(1.0, horiz_max / np.maximum(horiz, 1e-9))[:, None]
-    return np.column_stack([c * feet[:, 0] - s * feet[:, 1], s * feet[:, 0] + c * feet[:, 1]])
+    feet = landing_feet_about_com(robot.hip_pos_body_m.tolist(), robot.foot_pos_stand_body_m.tolist(),
+                                  c * v[0] + s * v[1], -s * v[0] + c * v[1], float(landing_height_m),
+                                  robot.landing_leg_length_m, robot.foot_radius_m)
+    x, y = (np.array([f[axis] for f in feet]) for axis in (0, 1))
+    return np.column_stack([c * x - s * y, s * x + c * y])
 
 
 def landing_foot_steps_m(spec: MotionSpec, robot: RobotParams, land_xy: np.ndarray, z_ground: float,
@@ -495,7 +469,7 @@ def landing_foot_steps_m(spec: MotionSpec, robot: RobotParams, land_xy: np.ndarr
     steps = np.zeros((N_FEET, 2))
     travel = np.asarray(travel_xy, dtype=float)
     n_travel = float(np.hypot(travel[0], travel[1]))
-    keep = _landing_tuning(robot)[1]
+    keep = LANDING_FRICTION_FRACTION
     for k, off in enumerate(np.asarray(offsets_m, dtype=float)):
         x, y = float(land_xy[0] + off[0]), float(land_xy[1] + off[1])
         if _off_patch(spec, x, y, z_ground, r) is None:
@@ -706,7 +680,7 @@ def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[Mo
             landing_feet = landing_feet_offsets_m(robot, yaw_td, v_td[:2], z_td - z_ground)
             footprint = _landing_footprint_problem(spec, robot, land_xy, z_ground, landing_feet)
         if footprint and landing_foot_steps_m(spec, robot, land_xy, z_ground, landing_feet, land_xy - p0[:2]) is None:
-            footprint += (f", and stepped towards the COM by up to {1.0 - _landing_tuning(robot)[1]:.1f} of its "
+            footprint += (f", and stepped towards the COM by up to {1.0 - LANDING_FRICTION_FRACTION:.1f} of its "
                           "distance from it the foot is still off the landing patch")
             if gamma_fixed:
                 raise InfeasibleError(f"{src}: landing.target: {footprint}; move the target clear of the edge")
