@@ -8,7 +8,8 @@ what they run), so results can be streamed to a JSON Lines file as they finish a
 interrupted batch resumes where it stopped.
 
 The runner takes any ``concurrent.futures.Executor``-like object (``submit`` returning
-futures): the default is a process pool on this machine's cores; a Dask
+futures): the default is worker processes on this machine's cores under a per-case time limit
+(:class:`_LocalPool`: a case past it is stopped, its worker killed and replaced); a Dask
 ``distributed.Client`` or a Ray-backed executor works the same way from Python::
 
     from jumpcli.batch import load_sweep, expand_cases, run_batch
@@ -409,14 +410,18 @@ def run_cases(cases: Sequence[Case], keep_dir: str | None = None) -> list[dict[s
     return [run_case(c, keep_dir, plans) for c in cases]
 
 
-def run_case(case: Case, keep_dir: str | None = None, plans: dict[tuple[str, str], Any] | None = None) -> dict[str, Any]:
+def run_case(case: Case, keep_dir: str | None = None, plans: dict[tuple[str, str], Any] | None = None,
+             on_progress: Callable[[str, dict[str, Any]], None] | None = None) -> dict[str, Any]:
     """Plan and track one case; failures are recorded as rows, never raised.
 
     ``keep_dir``: also write the case's plan and rollout into a run folder there
     (:func:`case_folder`: the controllers of one motion share it, as ``jumpcli track`` does), which
     ``jumpcli report`` opens; the row's ``rollout_path`` names the rollout. ``plans``: the plans (or
     the planning errors) of motions planned before in this process, keyed by motion text and source;
-    this case's is added (:func:`run_cases`); None: planned for this case alone.
+    this case's is added (:func:`run_cases`); None: planned for this case alone. ``on_progress(what, fields)``:
+    told ``"started"`` with the row's fields so far (motion, robot, provenance) once the motion is read, then
+    ``"planning"`` and ``"planned"`` about this case's planning of its motion, if it plans it (the local pool's
+    time limit reads them: :class:`_LocalPool`).
     """
     from jumpcli.pipeline import evaluate_motion  # late: workers import only what they run
     from jumpcli.plan.planner import plan_motion
@@ -436,11 +441,17 @@ def run_case(case: Case, keep_dir: str | None = None, plans: dict[tuple[str, str
         run_dir = None if keep_dir is None else Path(keep_dir) / case_folder(case, spec.name)
         plans = {} if plans is None else plans
         key = (case.motion_text, case.motion_source)
+        if on_progress is not None:
+            on_progress("started", {**row, "provenance": provenance})
         if key not in plans:
+            if on_progress is not None:
+                on_progress("planning", {})
             try:
                 plans[key] = plan_motion(spec)
             except JumpError as exc:
                 plans[key] = exc
+            if on_progress is not None:
+                on_progress("planned", {})
         plan = plans[key]
         if isinstance(plan, JumpError):
             raise plan
@@ -631,9 +642,180 @@ def process_pool(workers: int | None = None) -> ProcessPoolExecutor:
                                initargs=(os.getpid(), threading.current_thread() is threading.main_thread()))
 
 
+# The local pool's per-case time limit when none is given, s: about twice the slowest case this project's shared
+# 2-core machine has recorded (156 s wall of 36 823 case rows, under up to seven busy processes; median 0.7 s,
+# 99 % under 14 s), so that a case reaches it only when it is stuck, not under load or the kernels' first compile.
+DEFAULT_CASE_TIMEOUT_S: float = 300.0
+
+
+def check_case_timeout(value: float | None) -> None:
+    """Refuse a NaN, infinite or negative per-case time limit (0 is no limit)."""
+    if value is not None and not (math.isfinite(value) and value >= 0.0):
+        raise InputError(f"--case-timeout: expected a finite number of seconds >= 0 (0: no limit), got {value}")
+
+
+def _pool_worker(conn: Any, parent_pid: int, death_signal: bool, keep_dir: str | None) -> None:
+    """A :class:`_LocalPool` worker process: runs each group of cases it is sent (:func:`run_cases`), sending back
+    each case's progress and row on ``conn``; ends at None or when the pipe closes."""
+    _worker_init(parent_pid, death_signal)
+    while True:
+        try:
+            group = conn.recv()
+        except EOFError:
+            return
+        if group is None:
+            return
+        plans: dict[tuple[str, str], Any] = {}
+        for case in group:
+            row = run_case(case, keep_dir, plans, lambda what, fields: conn.send((what, fields)))
+            conn.send(("row", row))
+
+
+@dataclass(eq=False)
+class _PoolWorker:
+    """One worker process of a :class:`_LocalPool`, and the group of cases it runs."""
+
+    process: Any
+    conn: Any
+    group: list[Case] = field(default_factory=list)
+    done: int = 0                # rows received of the group: its current case is group[done]
+    started_s: float = 0.0       # time.monotonic() when the current case began (its group sent, or its last row in)
+    planning: bool = False       # the current case is planning the group's motion
+    fields: dict[str, Any] = field(default_factory=dict)     # the current case's row so far
+
+    def give(self, group: list[Case]) -> None:
+        self.conn.send(group)
+        self.group, self.done, self.started_s, self.planning, self.fields = group, 0, time.monotonic(), False, {}
+
+    def read(self, emit: Callable[[dict[str, Any]], None]) -> bool:
+        """Take in what the worker sent (rows to ``emit``); False if its pipe broke (the process is gone)."""
+        try:
+            while self.conn.poll():
+                what, payload = self.conn.recv()
+                if what == "row":
+                    emit(payload)
+                    self.done += 1
+                    self.started_s, self.planning, self.fields = time.monotonic(), False, {}
+                elif what == "started":
+                    self.fields = payload
+                else:
+                    self.planning = what == "planning"
+        except (EOFError, OSError):
+            return False
+        return True
+
+    def stop(self) -> None:
+        """Kill the process (SIGKILL: a case stuck in compiled code does not return to Python) and reap it."""
+        self.process.kill()
+        self.process.join()
+        self.conn.close()
+
+
+def _timed_out_row(case: Case, fields: dict[str, Any], error: str, wall_s: float | None) -> dict[str, Any]:
+    """The row of a case the time limit stopped: a failed case, status ``timed_out``."""
+    row = {"case_id": case.case_id, "label": case.label, "controller": case.controller, "variant": case.variant}
+    row.update({k: v for k, v in fields.items() if k not in row})
+    row.update(status="timed_out", error=error, success=False,
+               wall_time_s=None if wall_s is None else round(wall_s, 3))
+    return row
+
+
+class _LocalPool:
+    """``workers`` worker processes (spawn) that run groups of cases (:func:`case_groups`) under a per-case time limit.
+
+    A case still running ``limit_s`` after it began (its group handed to the worker, or the worker's previous row
+    received: a fresh worker's start-up and imports count) is stopped: its worker process is killed (SIGKILL) and a
+    new one started for the cases still to run. The case gets a row, status ``timed_out``, "timed out after N s";
+    the rest of its group runs on a fresh worker, but where the stopped case was planning the motion the group
+    shares: its plan would run as long again, so they get that row too. A worker that dies mid-case loses that
+    case (no row; ``--resume`` runs it again) and the rest of its group runs on a fresh worker.
+    """
+
+    def __init__(self, workers: int | None, keep_dir: str | None, limit_s: float | None,
+                 worker_main: Callable[..., None] | None = None) -> None:
+        from multiprocessing import get_context
+
+        self.worker_main = worker_main or _pool_worker    # what the processes run (a test gives its own)
+        self.n = workers or os.cpu_count() or 1
+        self.keep_dir = keep_dir
+        self.limit_s = limit_s or None
+        self.ctx = get_context("spawn")
+        self.death_signal = threading.current_thread() is threading.main_thread()
+
+    def _start(self) -> _PoolWorker:
+        parent_end, child_end = self.ctx.Pipe()
+        process = self.ctx.Process(target=self.worker_main, name="jumpcli-batch-worker",
+                                   args=(child_end, os.getpid(), self.death_signal, self.keep_dir))
+        process.start()
+        child_end.close()
+        return _PoolWorker(process, parent_end)
+
+    def run(self, groups: Sequence[list[Case]], emit: Callable[[dict[str, Any]], None]) -> list[tuple[Case, str]]:
+        """Run ``groups``, each row to ``emit`` as it comes; returns the lost cases with the reasons."""
+        from collections import deque
+        from multiprocessing.connection import wait
+
+        pending = deque(groups)
+        busy: list[_PoolWorker] = []
+        idle: list[_PoolWorker] = []
+        lost: list[tuple[Case, str]] = []
+        limit = self.limit_s
+        try:
+            while pending or busy:
+                while pending and (idle or len(busy) < self.n):
+                    worker = idle.pop() if idle else None
+                    if worker is not None and not worker.process.is_alive():    # ended between two groups
+                        worker.stop()
+                        worker = None
+                    worker = worker or self._start()
+                    worker.give(pending.popleft())
+                    busy.append(worker)
+                timeout = None if limit is None else max(0.0, min(w.started_s for w in busy) + limit - time.monotonic())
+                wait([w.conn for w in busy] + [w.process.sentinel for w in busy], timeout)
+                for worker in list(busy):
+                    alive = worker.process.is_alive()       # before reading: all a dead one sent is in the pipe
+                    intact = worker.read(emit)
+                    if worker.done == len(worker.group):
+                        busy.remove(worker)
+                        idle.append(worker)
+                        continue
+                    case, rest = worker.group[worker.done], worker.group[worker.done + 1:]
+                    if not (alive and intact):
+                        busy.remove(worker)
+                        worker.stop()
+                        lost.append((case, f"its worker process died (exit code {worker.process.exitcode})"))
+                    elif limit is not None and time.monotonic() - worker.started_s > limit:
+                        busy.remove(worker)
+                        ran_s, planning = time.monotonic() - worker.started_s, worker.planning
+                        worker.stop()
+                        emit(_timed_out_row(case, worker.fields, f"timed out after {limit:g} s (its worker process "
+                                                                 f"was stopped)", ran_s))
+                        if planning:
+                            shared = {k: worker.fields[k] for k in ("motion", "robot") if k in worker.fields}
+                            for other in rest:
+                                emit(_timed_out_row(other, shared, f"timed out after {limit:g} s: planning its "
+                                                                   f"motion, which it shares with its "
+                                                                   f"{case.controller} case, ran past the limit",
+                                                    None))
+                            rest = []
+                    else:
+                        continue
+                    if rest:
+                        pending.appendleft(rest)
+        finally:
+            for worker in idle:
+                with contextlib.suppress(OSError):
+                    worker.conn.send(None)
+            for worker in idle:
+                worker.process.join(timeout=10.0)
+            for worker in busy + idle:
+                worker.stop()
+        return lost
+
+
 def run_batch(cases: Sequence[Case], results_path: Path, *, executor: Executor | None = None,
               workers: int | None = None, resume: bool = False, overwrite: bool = False,
-              keep_rollouts: bool = False,
+              keep_rollouts: bool = False, case_timeout_s: float | None = None,
               on_result: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
     """Run ``cases``, appending one row per finished case to ``results_path`` (``.jsonl`` or ``.csv``).
 
@@ -644,11 +826,21 @@ def run_batch(cases: Sequence[Case], results_path: Path, *, executor: Executor |
     kept in a run folder under :func:`rollouts_dir_for` (the row's ``rollout_path``). Returns every
     row of this batch, previous ones included, in case order.
 
-    A case the executor loses (its worker process died: a broken process pool, Dask's
+    Without ``executor`` the cases run on ``workers`` local processes (default one per core) under a per-case
+    time limit, ``case_timeout_s`` (None: :data:`DEFAULT_CASE_TIMEOUT_S`; 0: none): a case past it is stopped,
+    its worker process killed and replaced, and recorded as failed, status ``timed_out`` (:class:`_LocalPool`).
+    An ``executor`` of yours runs cases where this process cannot stop them: no limit (``case_timeout_s`` other
+    than None or 0 is refused); its own limits apply.
+
+    A case the executor loses (its worker process died: a killed local worker, Dask's
     ``KilledWorker``, a lost connection to the cluster) gets no row, so ``resume`` runs it again;
     the others go on. If any was lost, :class:`jumpcli.errors.LostCasesError` is raised at the
     end, after every other row is written, carrying the rows and the lost cases with the reasons.
     """
+    check_case_timeout(case_timeout_s)
+    if executor is not None and case_timeout_s:
+        raise InputError("--case-timeout: the time limit stops local worker processes; cases on another executor "
+                         "(--scheduler) run where this process cannot stop them")
     check_results_path(results_path, resume, overwrite)
     writer = _ResultsWriter(results_path, overwrite=overwrite)
     own = executor is None
@@ -656,26 +848,31 @@ def run_batch(cases: Sequence[Case], results_path: Path, *, executor: Executor |
         done = {r["case_id"]: r for r in read_results(results_path)} if resume else {}
         todo = [c for c in cases if c.case_id not in done]
         keep_dir = str(rollouts_dir_for(results_path)) if keep_rollouts else None
-        if own:
-            executor = process_pool(workers)
         new: dict[str, dict[str, Any]] = {}
         lost: list[tuple[Case, str]] = []
-        futures: dict[Future, list[Case]] = {executor.submit(run_cases, g, keep_dir): g for g in case_groups(todo)}
-        for fut in as_completed(futures):
-            try:
-                group_rows = fut.result()
-            except Exception as exc:  # noqa: BLE001 - run_case never raises: the executor lost these cases
-                lost.extend((c, f"{type(exc).__name__}: {exc}") for c in futures[fut])
-                continue
-            for row in group_rows:
-                writer.write(row)
-                new[row["case_id"]] = row
-                if on_result:
-                    on_result(row)
+
+        def record(row: dict[str, Any]) -> None:
+            writer.write(row)
+            new[row["case_id"]] = row
+            if on_result:
+                on_result(row)
+
+        if own:
+            limit = DEFAULT_CASE_TIMEOUT_S if case_timeout_s is None else case_timeout_s
+            lost = _LocalPool(workers, keep_dir, limit).run(case_groups(todo), record)
+        else:
+            futures: dict[Future, list[Case]] = {executor.submit(run_cases, g, keep_dir): g
+                                                 for g in case_groups(todo)}
+            for fut in as_completed(futures):
+                try:
+                    group_rows = fut.result()
+                except Exception as exc:  # noqa: BLE001 - run_case never raises: the executor lost these cases
+                    lost.extend((c, f"{type(exc).__name__}: {exc}") for c in futures[fut])
+                    continue
+                for row in group_rows:
+                    record(row)
     finally:
         writer.close()
-        if own and executor is not None:
-            executor.shutdown(wait=True, cancel_futures=True)
     merged = {**done, **new}
     rows = [merged[c.case_id] for c in cases if c.case_id in merged]
     if lost:

@@ -56,6 +56,8 @@ CHARGE_CLOCKS: tuple[str, ...] = ("cpu", "wall", "none")
 RICCATI: tuple[str, ...] = ("discrete", "continuous")
 BENCH_SUITES: tuple[str, ...] = ("planning", "tracking", "study", "running", "robustness", "generalisation", "robots",
                                 "scaling")
+# jumpcli.batch.DEFAULT_CASE_TIMEOUT_S, for the help (a test checks they agree).
+CASE_TIMEOUT_DEFAULT_S: float = 300.0
 
 # The --json error object's status, per error class (the first that matches); anything else is internal.
 _STATUS_OF: tuple[tuple[type, str], ...] = (
@@ -453,6 +455,11 @@ def batch(
     compare_paper: bool = typer.Option(False, "--compare-paper", help="Show the paper's 40-jump figures beside."),
     robot: Optional[str] = typer.Option(None, "--robot", help="Run every case on this robot (a bundled name or a "
                                                               "robot file), over the motions' own `robot`."),
+    case_timeout: Optional[float] = typer.Option(None, "--case-timeout", metavar="SECONDS",
+                                                 help="Stop a case still running after this long (its worker "
+                                                      "process killed and replaced) and record it as failed, "
+                                                      f"'timed out after N s' (default {CASE_TIMEOUT_DEFAULT_S:g}; 0: no "
+                                                      "limit; not with --scheduler)."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON instead of the table."),
     debug: bool = typer.Option(False, "--debug", help=_DEBUG_HELP),
 ) -> None:
@@ -466,6 +473,7 @@ def batch(
 
     def prepare() -> Any:
         batch_mod.check_thresholds(max_error_pct, min_success)
+        batch_mod.check_case_timeout(case_timeout)
         baseline_mod.check_max_regression(max_regression)
         if max_regression is not None and baseline is None:
             raise InputError("--max-regression: compares with a baseline; give --baseline OLD.jsonl")
@@ -475,6 +483,9 @@ def batch(
             check_scheduler_address(scheduler)
             if workers:
                 raise InputError("--workers: with --scheduler the cluster's workers run the cases; give one of them")
+            if case_timeout:
+                raise InputError("--case-timeout: stops local worker processes; with --scheduler the cases run on "
+                                 "the cluster, where this process cannot stop them")
         ctrl = [c.strip() for c in controllers.split(",") if c.strip()] if controllers else None
         for c in ctrl or ():
             _controller("--controllers", c)
@@ -504,7 +515,8 @@ def batch(
         def go(executor: Any, n: int) -> list[dict[str, Any]]:
             with summary.BatchProgress(todo, f"{sw.name}: {todo} cases, {n} workers") as bar:
                 return batch_mod.run_batch(cases, path, executor=executor, workers=n, resume=resume,
-                                           overwrite=overwrite, keep_rollouts=keep_rollouts, on_result=bar)
+                                           overwrite=overwrite, keep_rollouts=keep_rollouts,
+                                           case_timeout_s=case_timeout if executor is None else None, on_result=bar)
 
         try:
             if scheduler is None:
@@ -556,6 +568,9 @@ def batch(
                 typer.echo(f"{what}: {p}", err=True)
     for w in (cmp.warnings if cmp is not None else ()):
         typer.echo(f"warning: {w}", err=True)
+    for r in rows:          # a failed case like any other, named here: what stopped it was the batch's limit
+        if r.get("status") == "timed_out":
+            typer.echo(f"warning: {path}: {r['label']} ({r['controller']}): {r['error']}", err=True)
     for line in short:
         typer.echo(f"error: {sw.source}: {line}", err=True)
     if cmp is not None and cmp.fails:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import signal
+import time
 from pathlib import Path
 
 import numpy as np
@@ -78,3 +79,15 @@ class DiesOnce(PDComController):
             marker.write_text("died once\n")
             os.kill(os.getpid(), signal.SIGKILL)
         return super().command(t_s, state)
+
+
+class Hangs(PDComController):
+    """Never returns from its first tick, deaf to SIGTERM and SIGINT (a worker stuck in a case), after writing its
+    process id as an empty file into the folder named by the environment variable ``JUMPCLI_TEST_HANG_DIR``."""
+
+    def command(self, t_s, state):
+        (Path(os.environ["JUMPCLI_TEST_HANG_DIR"]) / str(os.getpid())).write_text("")
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        while True:
+            time.sleep(3600.0)

@@ -74,6 +74,9 @@ def test_choices_agree_with_their_owners() -> None:
     from jumpcli.bench import SUITES
 
     assert cli.BENCH_SUITES == SUITES
+    from jumpcli.batch import DEFAULT_CASE_TIMEOUT_S
+
+    assert cli.CASE_TIMEOUT_DEFAULT_S == DEFAULT_CASE_TIMEOUT_S
 
 
 def test_mistyped_suite_and_controllers_get_a_did_you_mean(tmp_path, monkeypatch) -> None:
