@@ -105,6 +105,19 @@ FLIP_REACH_INTERVALS: float = 1.5
 # reference-posed rows do not bind (its first solution needs 0.88 of the limits there, 1.076 at its own pose, at
 # the first diagonal's last interval, a hind knee); posed at its solution's height alone it needs 0.77, at its
 # solution's x alone (5 cm behind the reference's) 1.37: the COM's lag, not its crouch, loads that knee.
+# A static takeoff's re-pose on that second solver would gain nothing and cost its build: the backflip's second solve
+# takes 14 iterations at bound_push 1e-5 as at 0.05 (16-129 with mu_init 1e-4 or 1e-5 too), and the solver takes
+# 85-100 ms to build (a fresh `jumpcli plan backflip` takes 0.47 s with one). It is not kept in the user cache
+# either: CasADi serialises it to 7.6 MB, read back in ~240 ms. Nor does a predicted first pose save the re-pose
+# unless it has the answer's COM and attitude both: posed at the backflip's final solution, its first solve is its
+# only one (17 iterations); at that solution's COM (x and z) alone, or its height and attitude, 31-32. Rows to first
+# order in the NLP's COM about the reference's pose (bilinear in the COM and the force) took 27 + 19 + 15. Exact rows
+# (each joint's moment of the foot force, the knee placed from the hip-to-foot distance) solve the backflip once, in
+# 20 iterations, but their Hessian is 6 times as costly to evaluate: 37 ms against 27 for the backflip, 7.8 against
+# 4.8 for spin180 (one run), and building the NLP and its solver takes 0.9-1.0 s against 0.2-0.3 s.
+# Each of these also moves the backflip's optimum (objective 47.65-47.89 against 47.64), as TORQUE_TOLERANCE allows.
+# A COM height guess scaled down to the liftoff within reach keeps the optimum and saves 3 (29), but costs the barrel
+# roll and the platform jump one each.
 TORQUE_TOLERANCE: float = 0.02
 TORQUE_PASSES: int = 3
 # The liftoff state must reach the touchdown height: keeps sqrt() in the landing term smooth.
