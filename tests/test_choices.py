@@ -285,9 +285,14 @@ def test_the_push_is_raised_by_what_the_measured_shortfall_asks_for(robot) -> No
                                             stance_footholds_xy_m(flight.spec, flight.reference.feet0_world_m))
 
     assert shortfall(plan) <= 0.0
-    low, lower = _flight_like(plan, dvz_mps=0.2), _flight_like(plan, dvz_mps=0.4)
+    low = _flight_like(plan, dvz_mps=0.2)
     d = shortfall(low)
-    assert 0.0 < d < shortfall(lower)
+    assert d > 0.0
+    # The shortfall is not monotone in the liftoff's speed (the feet swing in from their footholds over the tuck
+    # time, so which foot crosses the hurdle's edge where moves with the flight's length: 0.2 m/s slower comes
+    # 3.1 mm short, 0.3-0.4 clear it, 0.6 comes 11 mm short): the larger shortfall is the next slower flight, in
+    # steps of 0.1 m/s, that comes further short.
+    lower = next(f for f in (_flight_like(plan, dvz_mps=0.2 + 0.1 * i) for i in range(1, 9)) if shortfall(f) > d)
     spec1, choices1, measured = raise_push_for_clearance(low, robot)
     assert measured == ((g0, d),)
     g1 = spec1.reference.gamma

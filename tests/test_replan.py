@@ -305,9 +305,10 @@ def test_no_replan_over_the_last_interval(runs: dict[str, Rollout], plan: Plan) 
 
 def test_a_replan_plans_for_the_target(bundled_plans: dict[str, Plan]) -> None:
     """A replan weighs the landing miss REPLAN_LANDING_WEIGHT_SCALE times the motion's: from a state on the plan,
-    the gap jump's first replan predicts its touchdown within 2 mm of the target, where the plan made before
-    the jump (the motion's weight) predicts 1.9 cm off."""
-    plan = bundled_plans["gap_jump"]
+    the pronk jump's first replan predicts its touchdown within 2 mm of the target, where the plan made before
+    the jump (the motion's weight) predicts 1.3 cm off. (The gap jump's plan, whose reference lifts off within the
+    legs' reach, predicts its own within 1 mm.)"""
+    plan = bundled_plans["pronk_jump"]
     c = ReplanningVBOC(plan, ReplanSettings(rate_hz=50.0, clock="none"))
     c.reset()
     tr = plan.tracking

@@ -125,13 +125,18 @@ def test_a_foot_a_push_lifts_in_a_static_takeoff_reaches_back_down(robot: RobotP
 
 
 def test_feet_chattering_early_in_a_static_push_are_not_the_liftoff(robot: RobotParams) -> None:
-    """gap_jump (planned for friction 1.5) on ground of 0.5 with VBOC: the feet slip and all four are seen off the
-    ground for a tick early in the push. The liftoff is looked for only from halfway through the takeoff (as in a
-    running takeoff's last stance), by the phase and by the metrics alike: the push goes on, and the jump is not
-    scored as "touched down where it stood" at 0.06 s. (The feet seen up are taken as up here: left at the ground, a
-    loaded foot seen up pushes on, ``takeoff_contact_gap_m``, and these ones are never all seen up at once.)"""
-    plan = plan_motion(load_motion(bundled_motions()["gap_jump"]), robot)
-    r = run_track(plan, TrackOptions(controller="vboc", friction_mu=0.5),
+    """forward_jump (planned for friction 1.5) with VBOC on ground whose friction is just what its planned takeoff
+    needs (its horizontal impulse over its vertical one, the reference's own friction check): the push's peaks slip
+    and all four feet are seen off the ground for a tick early in the push. The liftoff is looked for only from
+    halfway through the takeoff (as in a running takeoff's last stance), by the phase and by the metrics alike: the
+    push goes on, and the jump lands, not scored as touched down where it stood. (The feet seen up are taken as up
+    here: left at the ground, a loaded foot seen up pushes on, ``takeoff_contact_gap_m``, and these ones are never
+    all seen up at once. The gap jump on friction 0.5 showed it until its reference lifted off within the legs'
+    reach: its push now slips only on ground too slippery for the jump.)"""
+    plan = plan_motion(load_motion(bundled_motions()["forward_jump"]), robot)
+    impulse = plan.forces_n.sum(axis=(0, 1))
+    mu = float(np.max(np.abs(impulse[:2])) / impulse[2])
+    r = run_track(plan, TrackOptions(controller="vboc", friction_mu=mu),
                   tuning=TrackTuning(takeoff_contact_gap_m=-math.inf))
     k0, n = r.takeoff_start, len(plan.tracking.t_s) - 1
     airborne = np.flatnonzero(~np.asarray(r.foot_contact[k0:k0 + n // 2], dtype=bool).any(axis=1))
@@ -139,7 +144,7 @@ def test_feet_chattering_early_in_a_static_push_are_not_the_liftoff(robot: Robot
     assert (r.phase[k0 + airborne] == r.phase[k0]).all()   # still the takeoff
     assert r.liftoff_after == k0 + n // 2
     assert r.metrics.liftoff_time_s > 0.5 * plan.tracking.t_s[-1]
-    assert not any("short of the far edge" in f for f in r.metrics.failures), r.metrics.failures
+    assert r.metrics.success, r.metrics.failures
 
 
 def test_a_loaded_foot_seen_up_at_its_foothold_keeps_pushing() -> None:

@@ -86,20 +86,53 @@ def test_riccati_matrices_are_finite_symmetric_psd(name, bundled_plans):
     assert np.all(eig_min >= -1e-6 * np.abs(P).max())
 
 
+# IPOPT's tolerance where it gives the optimum fatrop's stop is compared with (test_fatrop_and_ipopt_agree).
+IPOPT_OPTIMUM_TOL = 1e-8
+
+
 @pytest.mark.parametrize("name", MOTIONS)
-def test_fatrop_and_ipopt_agree(name, robot):
-    """The structure-exploiting solver (fatrop) and IPOPT reach the same optimum on every bundled motion."""
+def test_fatrop_and_ipopt_agree(name, robot, monkeypatch):
+    """The structure-exploiting solver (fatrop) and IPOPT reach the same optimum on every bundled motion: the same
+    liftoff state, and objectives as close as fatrop's stop lets them be. IPOPT is solved to IPOPT_OPTIMUM_TOL, for
+    the optimum itself. fatrop stops (its ``tol`` on unscaled residuals) with each inequality bound's
+    complementarity s_i z_i within ``tol``; near the optimum a point's objective exceeds the optimum's by the sum of
+    those products (the interior point's duality gap), so fatrop's by at most m tol over the m inequality bounds
+    its solve holds. (Not a relative bound: where the reference is nearly flyable the objective is small,
+    platform_jump's 0.15, and fatrop's stop 1.1e-3 above IPOPT's is 0.7 % of it.)"""
+    from jumpcli.plan import trajopt
     from jumpcli.plan.choices import resolve
     from jumpcli.plan.motion import load_motion
     from jumpcli.plan.reference import build_reference
-    from jumpcli.plan.trajopt import solve_takeoff
 
     spec = resolve(load_motion(bundled_motions()[name]), robot)[0]
     ref = build_reference(spec, robot)
-    a = solve_takeoff(spec, ref, robot, solver="fatrop")
-    b = solve_takeoff(spec, ref, robot, solver="ipopt")
+    key = (spec.takeoff.intervals, spec.takeoff.dt_s, ref.contacts.astype(bool).tobytes(), ref.euler_seq,
+           spec.weights, robot, "fatrop", trajopt.DEFAULT_MAX_ITER)
+    prob, bounds = trajopt._problem(*key), []
+    for attr in ("solver", "warm_solver"):
+        def recorded(built=getattr(prob, attr), **kwargs):
+            bounds.append([np.asarray(kwargs[k], dtype=float).ravel() for k in ("lbx", "ubx", "lbg", "ubg")])
+            return built(**kwargs)
+        recorded.stats, recorded.get_function = getattr(prob, attr).stats, getattr(prob, attr).get_function
+        monkeypatch.setattr(prob, attr, recorded)
+    a = trajopt.solve_takeoff(spec, ref, robot, solver="fatrop")
+    monkeypatch.undo()
+
+    def to_optimum(solver, max_iter, remaining=False, warm=False):
+        opts = solver_options(solver, max_iter, remaining, warm)
+        if solver == "ipopt":
+            opts.update({"ipopt.tol": IPOPT_OPTIMUM_TOL, "ipopt.acceptable_tol": IPOPT_OPTIMUM_TOL})
+        return opts
+
+    solver_options = trajopt.solver_options
+    monkeypatch.setattr(trajopt, "solver_options", to_optimum)
+    monkeypatch.setattr(trajopt, "_problem", trajopt._Problem)       # built here, not kept for other tests
+    b = trajopt.solve_takeoff(spec, ref, robot, solver="ipopt")
     assert a.success and b.success, (a.status, b.status)
-    assert abs(a.objective - b.objective) <= 1e-3 * max(1.0, abs(b.objective))
+    m = max(sum(int(np.sum(np.isfinite(lo) & (lo < hi)) + np.sum(np.isfinite(hi) & (lo < hi)))
+                for lo, hi in ((lbx, ubx), (lbg, ubg))) for lbx, ubx, lbg, ubg in bounds)
+    tol = solver_options("fatrop", trajopt.DEFAULT_MAX_ITER)["fatrop"]["tol"]
+    assert abs(a.objective - b.objective) <= m * tol, (a.objective, b.objective, m)
     np.testing.assert_allclose(a.X[-1], b.X[-1], atol=5e-3)
 
 
