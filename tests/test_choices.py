@@ -184,16 +184,19 @@ def test_a_jump_onto_a_table_takes_the_push_its_reachable_liftoff_clears(robot, 
     Tested also from the liftoff the legs reach, the chosen push's optimised flight clears: one solve."""
     from jumpcli.plan import planner
     from jumpcli.plan.choices import liftoff_within_reach, raise_push_for_clearance
+    from jumpcli.plan.reference import vertical_profile
 
     spec = motion_from_text(bundled_motions()["platform_jump"].read_text(), "platform_jump")
     chosen = resolve(spec, robot)[0]
     ref = build_reference(chosen, robot)
     feet0 = np.array([ref.x0[0], ref.x0[1], 0.0])
-    p, v, T = liftoff_within_reach(ref.liftoff_pos_m, ref.liftoff_vel_mps, ref.flight_time_s, feet0, robot,
-                                   ref.target_com_world_m[:2], float(ref.target_com_world_m[2]))
+    # The reference itself lifts off on the legs' reach (build_reference), well below the chosen push's own liftoff.
+    p, v, T = ref.liftoff_pos_m, ref.liftoff_vel_mps, ref.flight_time_s
     hip_z = float(np.mean(robot.hip_pos_body_m[:, 2]))
     assert math.isclose(float(np.linalg.norm(p + [0.0, 0.0, hip_z] - feet0)), float(np.min(robot.leg_reach_max_m)))
-    assert p[2] < ref.liftoff_pos_m[2] - 0.05
+    z_push = vertical_profile(chosen.contacts, chosen.takeoff.dt_s, chosen.reference.beta, chosen.reference.gamma,
+                              chosen.physics.f_max_n, robot.mass_kg, 0.0, float(ref.x0[2]))[2][-1]
+    assert p[2] < z_push - 0.05
     np.testing.assert_allclose(p[:2] + v[:2] * T, ref.target_com_world_m[:2])     # it lands on the target
     solves = []
     solve = planner.solve_takeoff

@@ -21,6 +21,22 @@ flight parabola from the reference liftoff state lands exactly on the target:
     rotation       theta_total = theta_LO + w_LO dT, with constant alpha in takeoff
                    from ``rotation.onset`` x T on (0: the whole takeoff, eq. 16)
 
+Within the legs' reach (ours). The push is integrated without the legs: from a stand its
+liftoff can lie further from the feet than a leg reaches (platform_jump's 0.11 m higher than
+its optimised takeoff's). A motion without a spin then lifts off where
+:func:`liftoff_within_reach` puts it (on the least ``l_max`` of the feet's point under the
+COM, nearest the authored liftoff in direction, at its vertical speed, horizontally as fast
+as the shorter flight needs to land on the target), and its push is re-shaped to end there
+(:func:`_push_to_liftoff`): beta and gamma solved for that liftoff height and vertical speed,
+the horizontal acceleration a ramp ``a0 + a1 t / T`` for its position and speed. The cost then
+tracks a takeoff the legs can fly: its reach rows no longer take the solver's first steps
+short (gap_jump and platform_jump 11 -> 9 iterations) and gap and platform jumps land 5-15 mm
+nearer their targets. A spin keeps the motion's own reference: its liftoff rate is the one
+:mod:`jumpcli.plan.choices` keeps within what the landing stops, for the authored flight, and
+over the shorter one the same angle needs a faster spin (a backflip's 8.16 rad/s would become
+8.43, beyond the 8.21 its landing stops). A re-shaped push that the force checks refuse also
+leaves the motion's own.
+
 Reference forces: f_i = phi_i / Phi * m (a - g). Reference feet: under the hips.
 
 Start state. Without one the takeoff starts at rest (or at ``initial.speed``), level,
@@ -101,7 +117,8 @@ class Reference:
         x0: (12,) initial state; feet0_world_m (4, 3) initial foot positions (on the terrain).
         target_com_world_m: (3,) desired COM position at touchdown.
         flight_time_s: reference flight duration dT.
-        accel_xy_mps2: (2,) constant horizontal reference acceleration during takeoff.
+        accel_xy_mps2: (2,) horizontal reference acceleration during takeoff: constant, or (a liftoff brought
+            within the legs' reach: a ramp) its mean, (v_xy,N - v_xy,0) / T.
         alpha_radps2: constant angular acceleration about ``axis_body`` during takeoff.
         axis_body: (3,) unit rotation axis, body frame; angle_total_rad the total rotation.
     """
@@ -194,6 +211,10 @@ def liftoff_within_reach(p_lo: np.ndarray, v_lo: np.ndarray, flight_s: float, fe
     T = (v_z + math.sqrt(disc)) / GRAVITY_MPS2
     return p, np.array([*((np.asarray(land_xy, dtype=float) - p[:2]) / T), v_z]), T
 
+
+# _push_to_liftoff's Newton solve of the push's (beta, gamma): at most this many steps, to this residual (m/s and m).
+PUSH_NEWTON_ITERATIONS: int = 20
+PUSH_TOL: float = 1e-12
 
 # The step a takeoff foothold is set back from an edge in (takeoff_footholds_back_from_edges), m.
 FOOTHOLD_SETBACK_STEP_M: float = 0.001
@@ -317,6 +338,18 @@ def build_reference(spec: MotionSpec, robot: RobotParams, start: StartState | No
     k = np.arange(K + 1)
     v_xy = v0[:2] + np.outer(k * dt, a_xy)
     p_xy = p0[:2] + np.outer(k * dt, v0[:2]) + np.outer((k * dt) ** 2 / 2.0, a_xy)
+    a_xy_k = np.repeat(a_xy[None, :], K, axis=0)           # (K, 2) per interval
+    if start is None and contacts[0].all() and spec.rotation.angle_deg == 0.0:
+        # From a stand without a spin, a liftoff beyond the legs' reach is brought onto it (liftoff_within_reach)
+        # and the push re-shaped to end there (_push_to_liftoff): the cost then tracks a takeoff the legs can fly
+        # (see the module docstring). A spin keeps its own: over the shorter flight it would need a faster one.
+        p_lo, v_lo, dT_lo = liftoff_within_reach(np.array([*p_xy[K], z[K]]), np.array([*v_xy[K], v_z[K]]), dT,
+                                                 np.array([p0[0], p0[1], z_ground0]), robot, land_xy, z_td)
+        reached = None if dT_lo == dT else _push_to_liftoff(spec, m, p0, v0, p_lo, v_lo)
+        if reached is not None:
+            a_z, v_z, z, a_xy_k, v_xy, p_xy = reached
+            dT = dT_lo
+            a_xy = (v_xy[K] - v_xy[0]) / T
     p_ref = np.column_stack([p_xy, z])
     v_ref = np.column_stack([v_xy, v_z])
 
@@ -346,12 +379,7 @@ def build_reference(spec: MotionSpec, robot: RobotParams, start: StartState | No
         theta0 = euler[0] + (theta0 - euler[0] + math.pi) % (2.0 * math.pi) - math.pi
         x0 = np.concatenate([p0, theta0, v0, start.omega_body_radps])
 
-    # Forces: the net force split evenly over the feet that are down.
-    a_ref = np.column_stack([np.repeat(a_xy[None, :], K, axis=0), a_z])
-    n_down = contacts.sum(axis=1)
-    share = np.where(contacts, 1.0 / np.maximum(n_down, 1)[:, None], 0.0)
-    f_net = m * (a_ref - GRAVITY_WORLD_MPS2[None, :])
-    f_ref = share[:, :, None] * np.where(n_down[:, None] > 0, f_net, 0.0)[:, None, :]
+    f_ref = _reference_forces(contacts, m, a_xy_k, a_z)
     _check_force_feasible(spec, f_ref, contacts)
 
     # A running takeoff keeps its footholds on the run-up's side of the obstacle.
@@ -390,8 +418,80 @@ def build_reference(spec: MotionSpec, robot: RobotParams, start: StartState | No
     )
 
 
+def _reference_forces(contacts: np.ndarray, mass_kg: float, a_xy: np.ndarray, a_z: np.ndarray) -> np.ndarray:
+    """(K, 4, 3) the reference forces, world, N: each interval's net force ``m (a - g)`` (``a_xy`` (K, 2), ``a_z``
+    (K,), m/s^2) split evenly over the feet that are down (``contacts`` (K, 4))."""
+    a_ref = np.column_stack([a_xy, a_z])
+    n_down = contacts.sum(axis=1)
+    share = np.where(contacts, 1.0 / np.maximum(n_down, 1)[:, None], 0.0)
+    f_net = mass_kg * (a_ref - GRAVITY_WORLD_MPS2[None, :])
+    return share[:, :, None] * np.where(n_down[:, None] > 0, f_net, 0.0)[:, None, :]
+
+
+def _push_to_liftoff(spec: MotionSpec, mass_kg: float, p0_m: np.ndarray, v0_mps: np.ndarray, p_lo_m: np.ndarray,
+                     v_lo_mps: np.ndarray) -> tuple[np.ndarray, ...] | None:
+    """The reference push of ``spec``'s takeoff from ``p0_m``, ``v0_mps`` (3,) that ends at the liftoff ``p_lo_m``,
+    ``v_lo_mps`` (3,), world, with the NLP's steps: vertically :func:`vertical_profile`'s form, its ``beta`` and
+    ``gamma`` solved for (Newton's method from the motion's: the profile is piecewise linear in them, its pieces
+    where the push is clipped at -g, so a few steps end on the root); horizontally an acceleration ramp
+    ``a0 + a1 t / T`` per axis (linear in a0, a1: solved directly).
+
+    Returns:
+        a_z (K,), v_z (K+1,), z (K+1,), a_xy (K, 2), v_xy (K+1, 2), p_xy (K+1, 2) (m/s^2, m/s, m), or None where the
+        vertical solve does not converge or the push breaks the force checks (:func:`_force_infeasibility`): the
+        motion's own push then stays.
+    """
+    contacts, dt_s, f_max_n = spec.contacts, spec.takeoff.dt_s, spec.physics.f_max_n
+    beta, gamma = spec.reference.beta, spec.reference.gamma
+    K = contacts.shape[0]
+    T = K * dt_s
+    t = np.arange(K) * dt_s
+    c = contacts.sum(axis=1) * f_max_n / mass_kg
+    # d z_K / d a_j over the intervals (z_K = z_0 + sum_k v_k dt + a_k dt^2 / 2, v_k = v_0 + dt sum_{j<k} a_j).
+    lever = dt_s * dt_s * (K - np.arange(K) - 0.5)
+    theta = np.array([beta, gamma], dtype=float)
+    target = np.array([float(v_lo_mps[2]), float(p_lo_m[2])])
+    for _ in range(PUSH_NEWTON_ITERATIONS):
+        a_z, v_z, z = vertical_profile(contacts, dt_s, float(theta[0]), float(theta[1]), f_max_n, mass_kg,
+                                       float(v0_mps[2]), float(p0_m[2]))
+        miss = np.array([v_z[-1], z[-1]]) - target
+        if np.max(np.abs(miss)) <= PUSH_TOL:
+            break
+        free = contacts.any(axis=1) & (a_z > -GRAVITY_MPS2)
+        da = np.column_stack([c * free, c * free * t / T])              # d a_k / d (beta, gamma)
+        jac = np.vstack([dt_s * da.sum(axis=0), lever @ da])
+        if abs(np.linalg.det(jac)) < 1e-12:
+            return None
+        theta = theta - np.linalg.solve(jac, miss)
+    else:
+        return None
+    # Horizontal: the two ramps' basis responses (v_K, p_K) per unit a0, a1, then each axis solved.
+    ramp = np.column_stack([np.ones(K), t / T])                          # (K, 2)
+    resp = np.vstack([dt_s * ramp.sum(axis=0), lever @ ramp])            # [v_K; p_K] per (a0, a1)
+    rhs = np.vstack([v_lo_mps[:2] - v0_mps[:2], p_lo_m[:2] - p0_m[:2] - v0_mps[:2] * T])      # (2, 2): rows v, p
+    coef = np.linalg.solve(resp, rhs)                                    # (2 coefficients, 2 axes)
+    a_xy = ramp @ coef                                                   # (K, 2)
+    zero = np.zeros((1, 2))
+    v_xy = v0_mps[:2] + np.concatenate([zero, np.cumsum(a_xy * dt_s, axis=0)])
+    p_xy = p0_m[:2] + np.concatenate([zero, np.cumsum(v_xy[:-1] * dt_s + 0.5 * a_xy * dt_s * dt_s, axis=0)])
+    if _force_infeasibility(spec, _reference_forces(contacts, mass_kg, a_xy, a_z)) is not None:
+        return None
+    return a_z, v_z, z, a_xy, v_xy, p_xy
+
+
 def _check_force_feasible(spec: MotionSpec, f_ref: np.ndarray, contacts: np.ndarray) -> None:
-    """The reference push must fit friction and f_max over the takeoff.
+    """The reference push must fit friction and f_max over the takeoff (:func:`_force_infeasibility`).
+
+    Raises:
+        InfeasibleError: it does not (the message names the field).
+    """
+    why = _force_infeasibility(spec, f_ref)
+    if why is not None:
+        raise InfeasibleError(f"{spec.source}: {why}")
+
+
+def _force_infeasibility(spec: MotionSpec, f_ref: np.ndarray) -> str | None:
+    """Why the reference forces ``f_ref`` (K, 4, 3), N, do not fit friction and f_max over the takeoff, or None.
 
     Friction is checked on the takeoff's total impulse (horizontal against mu times
     vertical): the optimiser may shape the push in time, but no shaping beats that.
@@ -400,11 +500,10 @@ def _check_force_feasible(spec: MotionSpec, f_ref: np.ndarray, contacts: np.ndar
     impulse = f_ref.sum(axis=(0, 1)) * spec.takeoff.dt_s
     ratio = float(np.max(np.abs(impulse[:2]))) / max(float(impulse[2]), 1e-9)
     if ratio > mu:
-        raise InfeasibleError(
-            f"{spec.source}: landing.target: needs a horizontal push of {ratio:.2f} x the vertical one over "
-            f"takeoff, beyond physics.mu = {mu:g}; choose a nearer target or raise reference.gamma")
+        return (f"landing.target: needs a horizontal push of {ratio:.2f} x the vertical one over "
+                f"takeoff, beyond physics.mu = {mu:g}; choose a nearer target or raise reference.gamma")
     fz = f_ref[..., 2]
     if (fz > f_max + 1e-9).any():
-        raise InfeasibleError(
-            f"{spec.source}: reference: the vertical push needs {float(fz.max()):.0f} N per foot, beyond "
-            f"physics.f_max = {f_max:g} N; lower reference.gamma")
+        return (f"reference: the vertical push needs {float(fz.max()):.0f} N per foot, beyond "
+                f"physics.f_max = {f_max:g} N; lower reference.gamma")
+    return None
