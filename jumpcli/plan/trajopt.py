@@ -1213,8 +1213,9 @@ def solver_options(solver: str, max_iter: int, remaining: bool = False, warm: bo
         return opts
     if solver == "fatrop":
         return {"structure_detection": "auto", "print_time": False, "debug": False,
-                # tol 1e-4 on fatrop's unscaled residuals lands within 0.1 % (objective) of IPOPT's
-                # optimum on every bundled motion; mu_init 1e-3 suits the good initial guess; a
+                # tol 1e-4 on fatrop's unscaled residuals lands within 0.02 % (objective) of IPOPT's
+                # optimum on every bundled motion whose objective is above 1, 1.1e-3 above it below
+                # (platform_jump's 0.15), its liftoff state within 4e-4; mu_init 1e-3 suits the good initial guess; a
                 # bound_push of 0.05 (start that far inside the force and height bounds) saves an
                 # iteration or two on many motions and running states (none of the bundled needs more).
                 # A replan starts from the plan in use and is replaced by the next one ~10 ms later: at
