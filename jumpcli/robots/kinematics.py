@@ -48,6 +48,13 @@ class LegGeometry:
             legs.append((*self.abad_pos[k].tolist(), float(self.lateral[k]), float(self.l1[k]), float(self.l2[k]),
                          float(self.knee_branch[k]), *self.sign[3 * k:3 * k + 3].tolist(), *rng[0], *rng[1], *rng[2]))
         object.__setattr__(self, "_scalar_legs", tuple(legs))
+        # retract()'s constants, formed once as its formula forms them (the same numbers): the shortest leg it
+        # allows, -l1, l1^2, l2^2, 2 l1 l2, and the canonical ranges' columns.
+        l1, l2 = np.asarray(self.l1, dtype=float), np.asarray(self.l2, dtype=float)
+        object.__setattr__(self, "_retract_consts", (
+            float(np.max(np.abs(l1 - l2))) + 1e-6, -l1, l1 * l1, l2 * l2, 2.0 * l1 * l2,
+            np.ascontiguousarray(self.canonical_range[:, 0], dtype=float),
+            np.ascontiguousarray(self.canonical_range[:, 1], dtype=float)))
 
     @property
     def per_leg_table(self) -> np.ndarray:
@@ -159,16 +166,27 @@ class LegGeometry:
         the line's direction (hip to foot) are kept, so the foot moves straight towards the
         hip: off the ground, without sweeping along it.
         """
-        q = (np.asarray(q, dtype=float).reshape(N_JOINTS) * self.sign).reshape(N_FEET, 3)
+        # The formula's operations with half the numpy calls (the takeoff's plan-end tick calls it once, its code
+        # cold: ~170 us): the sines and cosines of both angles in one call each, the constants formed once,
+        # np.clip's formula (maximum, then minimum) without its dispatch. The same numbers.
+        min_length, neg_l1, l1_sq, l2_sq, two_l1_l2, lo, hi = self._retract_consts
         l1, l2 = self.l1, self.l2
-        x = l1 * np.sin(q[:, 1]) + l2 * np.sin(q[:, 1] + q[:, 2])
-        z = -l1 * np.cos(q[:, 1]) - l2 * np.cos(q[:, 1] + q[:, 2])
-        length = np.minimum(np.hypot(x, z), max(float(length_m), float(np.max(np.abs(l1 - l2))) + 1e-6))
-        q2 = self.knee_branch * np.arccos(np.clip((length ** 2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2), -1.0, 1.0))
-        q1 = np.arctan2(x, -z) - np.arctan2(l2 * np.sin(q2), l1 + l2 * np.cos(q2))
-        out = np.stack([q[:, 0], q1, q2], axis=-1).reshape(N_JOINTS)
-        out = np.clip(out, self.canonical_range[:, 0], self.canonical_range[:, 1])
-        return out * self.sign
+        q = np.asarray(q, dtype=float).reshape(N_JOINTS) * self.sign
+        q1, q2 = q[1::3], q[2::3]
+        angles = np.empty(2 * N_FEET)
+        angles[:N_FEET] = q1
+        np.add(q1, q2, out=angles[N_FEET:])
+        sin, cos = np.sin(angles), np.cos(angles)
+        x = l1 * sin[:N_FEET] + l2 * sin[N_FEET:]
+        z = neg_l1 * cos[:N_FEET] - l2 * cos[N_FEET:]
+        length = np.minimum(np.hypot(x, z), max(float(length_m), min_length))
+        cos_knee = (length * length - l1_sq - l2_sq) / two_l1_l2
+        knee = self.knee_branch * np.arccos(np.minimum(np.maximum(cos_knee, -1.0), 1.0))
+        out = np.empty(N_JOINTS)
+        out[0::3] = q[0::3]
+        out[1::3] = np.arctan2(x, -z) - np.arctan2(l2 * np.sin(knee), l1 + l2 * np.cos(knee))
+        out[2::3] = knee
+        return np.minimum(np.maximum(out, lo), hi) * self.sign
 
     def inverse(self, centres_trunk: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Joint angles (12,) that put the foot sphere centres at ``centres_trunk`` (4, 3), trunk frame.
