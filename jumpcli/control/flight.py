@@ -62,9 +62,15 @@ class LegRetraction:
         """(12,) joint targets, rad (fixed at the first call, at ``tick`` from ``state``'s joint angles)."""
         if self._q is None:
             self.start_tick = tick
-            self._q = (self.sim.leg_retracted(state.joint_pos_rad, self.length_m) if self.tucked is None
-                       else np.asarray(self.tucked, dtype=float))
+            self._q = self.preview(state)
         return self._q
+
+    def preview(self, state: MeasuredState) -> np.ndarray:
+        """(12,) the targets a first :meth:`targets` call would fix from ``state``, rad; the fixed ones, if fixed."""
+        if self._q is not None:
+            return self._q
+        return (self.sim.leg_retracted(state.joint_pos_rad, self.length_m) if self.tucked is None
+                else np.asarray(self.tucked, dtype=float))
 
 
 def predict_touchdown_s(ms: MeasuredState, drop_m: float) -> float:

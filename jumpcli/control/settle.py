@@ -72,5 +72,9 @@ class SettlePhase:
             return PhaseEnd("settle_max_s", note="settle: not still at settle_max_s")
         return None
 
+    def may_end_at(self, tick: int) -> bool:
+        """Whether :meth:`over` may end the phase at ``tick`` (from ``settle_min_s`` on)."""
+        return tick - self.start_tick >= self.min_ticks
+
     def torques(self, tick: int, obs: Observation) -> np.ndarray:
         return self.tau_hold + self.sim.joint_pd(self.q_placed, self.kp, self.kd)

@@ -617,6 +617,8 @@ class VBOCController:
         except (osqp.OSQPException, ValueError) as exc:  # pragma: no cover - defensive
             raise SolverError(f"{plan.spec.source}: VBOC: OSQP setup failed: {exc}") from exc
         self._osqp = osqp_calls(self._solver)
+        # Whether the workspace is as reset() leaves it (no solve since): shared with the VBOCs that share it.
+        self._qp_fresh = [False]
         self.reset()
 
     def _check_shareable(self, other: VBOCController) -> None:
@@ -629,6 +631,7 @@ class VBOCController:
         it). The QPs have one structure (the same friction, settings and torque rows); the values differ, so
         whoever ticks on it after another one did first calls :meth:`take_qp`."""
         self._solver, self._osqp, self._qp_user = other._solver, other._osqp, other._qp_user
+        self._qp_fresh = other._qp_fresh
 
     def _setup_daqp(self, structure: _QPStructure) -> None:
         """The QP's DAQP workspace (``settings.solver = "daqp"``): the same QP as OSQP's (``P``, ``q``, the 40
@@ -654,6 +657,34 @@ class VBOCController:
         self._daqp = model
         self._P_k = 0
         assert n == len(self._P_dense)
+
+    def warm_up(self, state: TrackingState) -> ForceCommand:
+        """The command of a tick at the plan's t = 0 on ``state``, then the controller as it was: its first real
+        tick after the settle phase then runs with its code and data in the caches (measured cold, that tick cost
+        ~300 us, five ordinary ones: the mass matrix's, OSQP's and the kernels' code evicted by 250 settle ticks).
+
+        On OSQP the workspace is put back as :meth:`reset` after its set-up leaves it: ``q = 0`` first (OSQP's
+        cost scaling reads ``q``), then ``P`` (the sample the controller holds) and ``A`` (the set-up's), which
+        OSQP scales afresh and refactors, the set-up's row bounds (their types), then the reset (``rho``, the zero
+        warm start). Only the workspace's own user warms it; a shared one (a replan's) is left alone, and the
+        answer is then the planned forces. DAQP and the closed form carry nothing between ticks.
+        """
+        tr = self.tracking
+        if self._daqp is None and not self.closed_form and (self._qp_user[0] is not self or self._P_k < 0):
+            return ForceCommand._solved(self._f_d[0].copy(), self._f_d[0].copy(), np.zeros(24), "none")
+        cmd = self.command(float(tr.t_s[0]), state)
+        if self._daqp is None and not self.closed_form:
+            free = np.full(TORQUE_ROWS_PER_FOOT * N_FEET, _OSQP_INFTY)
+            l0 = np.concatenate([self._lu_stance[0, 0].ravel(), -free])
+            u0 = np.concatenate([self._lu_stance[0, 1].ravel(), free])
+            solver = self._osqp
+            with OsqpOutputToStderr():
+                solver.update_data_vec(self._x0, l0, u0)
+                solver.update_data_mat(self._P_x[self._P_k], None, self._A_qp.data, None)
+                solver.update_data_vec(self._x0, l0, u0)
+            self._qp_fresh[0] = False
+            self.reset()
+        return cmd
 
     def take_qp(self) -> None:
         """Make this VBOC the user of its (possibly shared, :meth:`_share_qp`) OSQP workspace and :meth:`reset`
@@ -709,12 +740,16 @@ class VBOCController:
         """Warm start from zero (du = 0, no active constraint) and OSQP's initial rho on the next tick.
 
         After a reset the same tick sequence gives bit-identical commands. (DAQP starts every tick cold.)
+        Nothing to do when no solve ran on the workspace since the last reset: the takeoff's start resets
+        the controller its construction reset, and OSQP's update_rho refactors its KKT system (with the
+        warm start, 40-60 us of the takeoff's first tick, its caches cold after the settle phase).
         """
-        if self._daqp is not None:
+        if self._daqp is not None or self._qp_fresh[0]:
             return
         with OsqpOutputToStderr():
             self._osqp.update_rho(self._rho0)
             self._osqp.warm_start(self._x0, self._y0)
+        self._qp_fresh[0] = True
 
     def stance(self, t_s: float, state: TrackingState) -> np.ndarray:
         """(4,) bool: the feet the QP may push with at ``t_s``."""
@@ -807,6 +842,7 @@ class VBOCController:
         A_x = self._A_x if torque_rows else None
         f_d, lu = self._f_d[k], self._lu
         solver = self._osqp
+        self._qp_fresh[0] = False
         with OsqpOutputToStderr():
             # _P_k < 0: the workspace holds another VBOC's P (take_qp).
             P_new = k != self._P_k and (self._P_varies or self._P_k < 0)
@@ -824,6 +860,7 @@ class VBOCController:
                 # A warm start far from the new answer (with rho adapted to the old one) can stall
                 # ADMM near the pyramid's apex; one cold retry solves those.
                 self.reset()
+                self._qp_fresh[0] = False
                 solver.solve()
                 info = solver.info
                 status, iters = info.status, iters + int(info.iter)

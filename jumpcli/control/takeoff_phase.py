@@ -335,6 +335,16 @@ class TakeoffPhase:
         # feet pushing; none once the plan has lifted off (the legs down go limp).
         self.foot_forces_world_n: np.ndarray | None = None
 
+    def prepare(self, obs: Observation) -> None:
+        """Warm the first tick's path on the state seen ``obs``, changing nothing (the loop calls it in the
+        settle ticks after which the takeoff may start): the force controller's :meth:`warm_up` if it has one
+        (:meth:`jumpcli.control.takeoff.VBOCController.warm_up`) and the torque mapping of its answer, dropped."""
+        warm_up = getattr(self.controller, "warm_up", None)
+        if warm_up is None:
+            return
+        cmd = warm_up(obs.tracking)
+        self.to_torques(self.sim, cmd.forces_world_n, FOOT_MASKS[self._planned_bits[0] & foot_bits(obs.state.foot_contact)])
+
     def start(self, tick: int) -> None:
         self.start_tick = tick
         self.seen_last_down = None
@@ -432,12 +442,24 @@ class TakeoffPhase:
                     pd = sim.gravity_coriolis_torques() + sim.joint_pd(q_swing, self.kp_swing, self.kd_swing)
                 tau = np.where(swing, pd, tau)
         else:
-            # The plan has lifted off: stop pushing. A leg still down goes limp (only its
-            # own weight and inertia compensated) so that the ground neither pushes nor
-            # drags it (but for its hip and knee after a stance at the abduction range: limp_down);
-            # a leg that is up pulls its foot in along its line.
-            pd = sim.joint_pd(self.retraction.targets(tick, seen), self.kp_flight, self.kd_flight)
-            tau = np.where(np.repeat(seen.foot_contact, 3) & self.limp_down, sim.gravity_coriolis_torques(), pd)
+            tau = self._plan_end_torques(seen, self.retraction.targets(tick, seen))
             self.foot_forces_world_n = _NO_FORCE
         self.last = TakeoffTick._of(cmd, view.R_world_body, tr.R[k])
         return tau
+
+    def _plan_end_torques(self, seen: MeasuredState, targets_rad: np.ndarray) -> np.ndarray:
+        """(12,) the torques once the plan has lifted off, the legs' targets ``targets_rad`` (12,) (the retraction's).
+
+        Stop pushing. A leg still down goes limp (only its own weight and inertia compensated) so that the
+        ground neither pushes nor drags it (but for its hip and knee after a stance at the abduction range:
+        limp_down); a leg that is up pulls its foot in along its line."""
+        pd = self.sim.joint_pd(targets_rad, self.kp_flight, self.kd_flight)
+        return np.where(np.repeat(seen.foot_contact, 3) & self.limp_down, self.sim.gravity_coriolis_torques(), pd)
+
+    def after_tick(self, tick: int, obs: Observation) -> None:
+        """Called by the loop after each takeoff tick's torques, untimed: before the plan's last sample, whose tick
+        fixes the legs' retraction (:class:`jumpcli.control.flight.LegRetraction`), that tick's path runs once on
+        this tick's state, its answer dropped, so that its code is in the caches (cold, the retraction's numpy
+        calls cost that tick ~150 us more than an ordinary one)."""
+        if tick - self.start_tick == self.last_k - 1:
+            self._plan_end_torques(obs.state, self.retraction.preview(obs.state))

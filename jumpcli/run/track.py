@@ -657,10 +657,13 @@ def _run_phases(sim: Simulation, phases: Sequence[tuple[int, Phase]], rec: _Reco
     pushing = True          # whether the trunk force last set may be non-zero (set at the first tick)
 
     def begin(index: int, i: int, ms: MeasuredState, omega_c: np.ndarray | None) -> tuple[int, Phase]:
-        nonlocal reads
+        nonlocal reads, prepare_next
         code, phase = phases[index]
         phase.start(i)
         reads = getattr(phase, "tracking_reads", TRACKING_READS)
+        # A phase that says when it may end (the settle's may_end_at) before one that can warm its first tick.
+        prepare_next = (getattr(phases[index + 1][1], "prepare", None)
+                        if index + 1 < len(phases) and hasattr(phase, "may_end_at") else None)
         if code == PHASE_TAKEOFF:
             ph.takeoff_start = i
             attitude.anchor(ms.R_world_body, omega_c)
@@ -669,6 +672,7 @@ def _run_phases(sim: Simulation, phases: Sequence[tuple[int, Phase]], rec: _Reco
         return code, phase
 
     k = -1                  # the current phase: phases[k]
+    prepare_next: Callable[[Observation], None] | None = None   # the next phase's prepare, called by begin()
     # The whole robot's angular velocity and attitude of the tick: those the phase current at its start reads
     # (its tracking_reads), or, under a state delay, always (the delayed state is carried to now through them).
     reads = TRACKING_READS
@@ -704,12 +708,16 @@ def _run_phases(sim: Simulation, phases: Sequence[tuple[int, Phase]], rec: _Reco
             rec.state(sim, ms, code)
             t_rec = time.perf_counter()
             tau = phase.torques(i, obs)
+            if prepare_next is not None and phase.may_end_at(i + 1):
+                # The next tick may start the next phase: its first tick's code and data warmed now, untimed.
+                prepare_next(obs)
             if learns_commands:
                 channel.commanded(getattr(phase, "foot_forces_world_n", None))
             if code == PHASE_TAKEOFF:
                 # The tick's time: state in (observation, the phase's tests) to torques out, the record's
                 # writing left out (the metrics' definition).
                 rec.takeoff(i, takeoff.last, ms, (time.perf_counter() - t_rec + t_seen - t0) * 1e6)
+                takeoff.after_tick(i, obs)
             # ---- the push (a disturbance) and the step
             pushed = has_push and ph.takeoff_start >= 0 and push_on <= i - ph.takeoff_start < push_off
             f_push = push if pushed else no_push
