@@ -351,6 +351,7 @@ def _random_contact_states(sim: Simulation, rng: np.random.Generator, n: int):
 
 def _reference_contacts(sim: Simulation) -> tuple[np.ndarray, bool, np.ndarray]:
     """Foot flags, trunk flag and foot forces the way the loop over d.contact computed them."""
+    sim.complete_forward()          # the constraint forces, which step() makes only when asked
     m, d = sim.model, sim.data
     foot_geoms = [m.geom(f"{leg}_foot").id for leg in FEET]
     robot = m.body_rootid[m.geom_bodyid] == m.body("trunk").id
@@ -494,7 +495,9 @@ def test_takeoff_inverse_dynamics_kernel_is_bit_identical_to_the_method(robot: s
 
 
 def test_step_reusing_the_forward_pass_is_bit_identical_to_mj_step(params: RobotParams) -> None:
-    """step() starts with mj_step2 on its own forward pass: the trajectory equals plain mj_step, bit for bit."""
+    """step() starts with mj_step2 on its own forward pass and ends with mj_step1, the constraint forces made when
+    asked for: the trajectory equals plain mj_step, bit for bit, whether the forces are asked for (even ticks with a
+    foot down) or not (the others), and the forces asked for are mj_forward's."""
     sim = Simulation()
     sim.reset_to_stand()
     m = sim.model
@@ -514,7 +517,9 @@ def test_step_reusing_the_forward_pass_is_bit_identical_to_mj_step(params: Robot
             mujoco.mj_step(m, d)
         mujoco.mj_forward(m, d)
         assert np.array_equal(sim.data.qpos, d.qpos) and np.array_equal(sim.data.qvel, d.qvel), k
-        assert np.array_equal(sim.data.efc_force, d.efc_force), k
+        if k % 2 == 0 and sim.state().foot_contact.any():
+            sim.contact_forces_world()                    # the acceleration stage step() left out, made now
+            assert np.array_equal(sim.data.efc_force, d.efc_force), k
         in_contact += sim.state().foot_contact.any()
     assert in_contact > 200                               # the contact solver was part of it
 

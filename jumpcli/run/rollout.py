@@ -134,7 +134,8 @@ class Rollout:
         tau_cmd_nm (n, 12): torques asked for; tau_applied_nm (n, 12): after clipping to the
             motor limits; saturated_joints (n,): how many were clipped.
         forces_planned_n, forces_cmd_n (n, 4, 3): the plan's and the controller's (QP) forces,
-            zero outside takeoff; forces_measured_n (n, 4, 3): MuJoCo's contact forces.
+            zero outside takeoff; forces_measured_n (n, 4, 3): MuJoCo's contact forces of the tick's first physics
+            step (the tick's torques applied at its state).
         foot_contact (n, 4), body_contact (n,): terrain contact of the feet / of any other robot geom
             (trunk, thighs, shanks); trunk_contact (n,): of the trunk itself.
         com_pos_m, com_vel_mps (n, 3): whole-robot COM; R_world_body (n, 3, 3) trunk rotation;

@@ -681,7 +681,8 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
             if pushed or pushing:       # the force held stays until changed: set only when it may change
                 sim.set_trunk_force(f_push)
                 pushing = pushed
-            sim.step(applied, clamped=True)
+            sim.step(applied, clamped=True, contact_snapshot=True)
+            rec.stepped(sim)
         else:
             notes.append("the run-up reached no takeoff cycle")
     except SimulationError as exc:
@@ -815,7 +816,8 @@ def _resume_gait(spec: MotionSpec, sim: Simulation, rec: Any, ph: Any, geo: RunU
             applied = rec.record_torques(sim, i, tau, no_push)
             if ms.trunk_contact and "trunk" in sim.terrain_contact_bodies():
                 return "ok", f"the trunk touched the terrain in the gait after landing at t = {ms.time_s:.3f} s"
-            sim.step(applied, clamped=True)
+            sim.step(applied, clamped=True, contact_snapshot=True)
+            rec.stepped(sim)
     except SimulationError as exc:
         rec.n = max(rec.n - 1, 0)
         return "diverged", str(exc)

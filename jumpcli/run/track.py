@@ -504,8 +504,6 @@ class _Recorder:
         self._phases[i] = phase
         self._states[i] = ms                # the state's rows (and the contact flags) go in at arrays()
         sim.copy_generalised_state(self._qpos[i], self._qvel[i])
-        # The contact forces as MuJoCo's data of the tick, made forces for every tick at once in arrays().
-        self._contact_snapshots[i] = sim.contact_force_snapshot()
         if ms.trunk_contact:                # any robot geom but a foot (body_contact, the simulator's name)
             a["trunk_contact"][i] = "trunk" in sim.terrain_contact_bodies()
         strikes = sim.obstacle_strikes()
@@ -518,6 +516,12 @@ class _Recorder:
             a["strike_pos_m"][i] = first.pos_world_m
         self.n += 1
         return i
+
+    def stepped(self, sim: Simulation) -> None:
+        """After the step of the last tick recorded (``sim.step(..., contact_snapshot=True)``): its contact forces,
+        the ones its torques made in its first physics step, as MuJoCo's data (made forces for every tick at once in
+        :meth:`arrays`). A tick without a step after it (the last of a run-up cut short) records none."""
+        self._contact_snapshots[self.n - 1] = sim.step_contact_snapshot()
 
     def record_torques(self, sim: Simulation, i: int, tau_cmd_nm: np.ndarray, push_force_n: np.ndarray) -> np.ndarray:
         """Record tick ``i``'s push and commanded torques; return them clipped to the motor limits (recorded too:
@@ -725,7 +729,8 @@ def _run_phases(sim: Simulation, phases: Sequence[tuple[int, Phase]], rec: _Reco
             if pushed or pushing:       # the force held stays until changed: set only when it may change
                 sim.set_trunk_force(f_push)
                 pushing = pushed
-            sim.step(applied, clamped=True)
+            sim.step(applied, clamped=True, contact_snapshot=True)
+            rec.stepped(sim)
     except ControllerError as exc:  # a plugin controller raised or answered nonsense: the rollout ends here
         rec.n = max(rec.n - 1, 0)   # the tick it failed in did not complete
         return "controller_failed", str(exc)

@@ -206,7 +206,9 @@ class Simulation:
     quantity (kinematics, contacts, contact forces) matches the current state.
 
     The per-tick methods read and write ``data`` through views made at construction (its
-    arrays never move): keep ``data`` the object created here.
+    arrays never move): keep ``data`` the object created here. After :meth:`step` MuJoCo's
+    acceleration-stage arrays (``qacc``, ``efc_force``, ...) are made only once a contact force is
+    asked for (:meth:`contact_forces_world`, :meth:`contact_force_snapshot`, :meth:`complete_forward`).
     """
 
     def __init__(self, terrain: Terrain | None = None, friction_mu: float = DEFAULT_FRICTION_MU,
@@ -380,8 +382,12 @@ class Simulation:
         layout.flags.writeable = False
         self._id_inputs = (d.M, d.cdof, d.cdof_dot, d.cvel, d.subtree_com, d.geom_xpos, self._qvel, self._qfrc_passive,
                            self._qfrc_bias, layout, float(ids.foot_radius_m), np.zeros((2, N_FEET, 3, nv)))
-        # qpos, qvel of the last mj_forward this class made (see step()).
+        # qpos, qvel of the last forward pass this class made (see step()), and whether that pass went through the
+        # acceleration stage (the constraint forces; step() ends with the position and velocity stages alone).
         self._forwarded: tuple[bytes, bytes] | None = None
+        self._accelerated = False
+        # The contact forces of the last step()'s first physics step, when asked for (step_contact_snapshot).
+        self._step_snapshot: ContactForceSnapshot = None
         # The robot-terrain contacts (_active_terrain_contacts) and the (time, ncon, nefc, qpos) they were found
         # at: several methods read them each tick, and they depend on the configuration alone.
         self._contacts_at: tuple[float, int, int, bytes] | None = None
@@ -405,8 +411,25 @@ class Simulation:
         """``mj_forward``, remembering the (qpos, qvel) it was made at for :meth:`step`."""
         mujoco.mj_forward(self.model, self.data)
         self._forwarded = (self._qpos.tobytes(), self._qvel.tobytes())
+        self._accelerated = True
         if self._gathered:
             self._refresh()
+
+    def complete_forward(self) -> None:
+        """Make MuJoCo's data what ``mj_forward`` leaves, for a reader of ``data``'s acceleration-stage arrays
+        (``qacc``, ``efc_force``): after :meth:`step` they are made only when a contact force is asked for."""
+        self._accelerate()
+
+    def _accelerate(self) -> None:
+        """The acceleration stage of the forward pass (actuation, smooth acceleration, constraint forces) when
+        :meth:`step`'s ``mj_step1`` left it out: what ``mj_forward`` would have added, the same numbers (it reads
+        the state, the controls and the warm start, and writes none of them)."""
+        if not self._accelerated:
+            m, d = self.model, self.data
+            mujoco.mj_fwdActuation(m, d)
+            mujoco.mj_fwdAcceleration(m, d)
+            mujoco.mj_fwdConstraint(m, d)
+            self._accelerated = True
 
     def _refresh(self) -> None:
         """Gather the joint rows the per-tick methods read when they are no views of MuJoCo's arrays (a robot
@@ -585,20 +608,28 @@ class Simulation:
         clipped = np.minimum(np.maximum(tau, self._neg_torque_limit), self.torque_limit_nm)  # np.clip's formula
         return clipped, int(np.count_nonzero(clipped != tau))
 
-    def step(self, torques_nm: np.ndarray, n_substeps: int | None = None, *, clamped: bool = False) -> int:
+    def step(self, torques_nm: np.ndarray, n_substeps: int | None = None, *, clamped: bool = False,
+             contact_snapshot: bool = False) -> int:
         """Hold (12,) joint torques, N m, for ``n_substeps`` physics steps (default: one control period).
 
         Torques beyond the motor limits are clipped. Returns the number of clipped joints.
         ``clamped``: the torques are :meth:`clamp_torques`'s answer already (a loop that records
         them clipped): applied as they are, and 0 returned.
-        Afterwards the data is forwarded (``mj_forward``) at the new state, so kinematics,
-        contacts and contact forces describe it (``mj_step`` alone leaves them one physics
-        step behind).
+        Afterwards the data is forwarded at the new state, so kinematics, contacts and contact
+        forces describe it (``mj_step`` alone leaves them one physics step behind): by
+        ``mj_step1`` (the position and velocity stages), the acceleration stage (the contact
+        forces) made only when :meth:`contact_forces_world` or :meth:`contact_force_snapshot` asks,
+        with the torques of this step: the next step's ``mj_step2`` makes it anew with its own
+        torques, so a tick that reads no contact force skips one constraint solve (~40 % of an
+        ``mj_forward``). ``mj_step1`` then ``mj_step2`` is MuJoCo's own split of ``mj_step``.
 
         The first physics step reuses that forward pass when qpos and qvel are still the
         ones it was made at: ``mj_step2`` (actuation, constraint solve with the new torques
         and pushes, integration) instead of ``mj_step``, bit-identical to it. Edit the model
         between steps only with a ``mujoco.mj_forward`` after the edit.
+
+        ``contact_snapshot``: keep the contact forces of this step's first physics step, the ones the
+        torques given make at the state the step starts from (:meth:`step_contact_snapshot`).
 
         Raises:
             SimulationError: the torques are not finite or the simulation diverged.
@@ -610,14 +641,38 @@ class Simulation:
         else:
             d.ctrl[self._ids.actuator_index] = clipped
         n = self.n_substeps if n_substeps is None else n_substeps
+        self._step_snapshot = None
         if n > 0 and self._forwarded == (self._qpos.tobytes(), self._qvel.tobytes()):
+            # The state's contacts (the pass was made at it; asked before the step moves the time and qpos).
+            contacts = self._active_terrain_contacts() if contact_snapshot else None
             mujoco.mj_step2(m, d)
             n -= 1
+            if contacts:
+                self._step_snapshot = self._snapshot_of(contacts)
+        elif n > 0 and contact_snapshot:
+            mujoco.mj_step(m, d)
+            n -= 1
+            # mj_step's collision was made at the state the step started from: its contacts, read afresh (and
+            # forgotten: the cache's key is the state after the step).
+            self._contacts_at = None
+            contacts = self._active_terrain_contacts()
+            self._step_snapshot = self._snapshot_of(contacts) if contacts else None
+            self._contacts_at = None
         for _ in range(n):
             mujoco.mj_step(m, d)
-        self._forward()
+        mujoco.mj_step1(m, d)
+        self._forwarded = (self._qpos.tobytes(), self._qvel.tobytes())
+        self._accelerated = False
+        if self._gathered:
+            self._refresh()
         self._check_divergence()
         return n_saturated
+
+    def step_contact_snapshot(self) -> ContactForceSnapshot:
+        """The last :meth:`step`'s ``contact_snapshot``: :meth:`contact_force_snapshot` of its first physics step (the
+        contacts of the state it started from, the forces its torques made there); None without a foot contact or
+        when not asked for."""
+        return self._step_snapshot
 
     def _check_divergence(self) -> None:
         d = self.data
@@ -706,21 +761,28 @@ class Simulation:
         with the elliptic cone, the contact's constraint forces ``efc_force`` in its frame,
         normal then the two tangents), rotated to the world frame.
         """
-        found = [c for c in self._active_terrain_contacts() if c[1] >= 0]
-        if not found:
+        contacts = self._active_terrain_contacts()
+        if not any(c[1] >= 0 for c in contacts):
             return np.zeros((N_FEET, 3))
-        d = self.data
-        con = d.contact
+        self._accelerate()
+        return self._forces_of(contacts)
+
+    def _forces_of(self, contacts: list[tuple[int, int, float, int, int, int]]) -> np.ndarray:
+        """:meth:`contact_forces_world` of ``contacts`` (:meth:`_active_terrain_contacts`' list) from the data's
+        constraint forces as they are."""
         if not (self._contacts_3d and self._opt.cone == ELLIPTIC_CONE):
+            d = self.data
+            con = d.contact
             forces = np.zeros((N_FEET, 3))
             wrench = self._contact_wrench
-            for i, k, sign, _, _, _ in found:
-                mujoco.mj_contactForce(self.model, d, i, wrench)
-                forces[k] += sign * con.frame[i].reshape(3, 3).T @ wrench[:3]
+            for i, k, sign, _, _, _ in contacts:
+                if k >= 0:
+                    mujoco.mj_contactForce(self.model, d, i, wrench)
+                    forces[k] += sign * con.frame[i].reshape(3, 3).T @ wrench[:3]
             return forces
         # Elliptic cone: mj_contactForce is efc_force[adr:adr + 3]; the rollout's recording reads the same
         # arithmetic for many ticks at once (contact_forces_from_snapshots), this tick's alone here.
-        return contact_forces_from_snapshots([self.contact_force_snapshot()])[0]
+        return contact_forces_from_snapshots([self._snapshot_of(contacts)])[0]
 
     def contact_force_snapshot(self) -> ContactForceSnapshot:
         """What :meth:`contact_forces_world` reads now, kept to be turned into forces later, many ticks at
@@ -732,8 +794,15 @@ class Simulation:
             return self.contact_forces_world()
         if not contacts:
             return None
-        d = self.data
-        return contacts, self._contact_list.frame.copy(), d.efc_force.copy()
+        self._accelerate()
+        return self._snapshot_of(contacts)
+
+    def _snapshot_of(self, contacts: list[tuple[int, int, float, int, int, int]]) -> ContactForceSnapshot:
+        """:meth:`contact_force_snapshot`'s answer for ``contacts`` (:meth:`_active_terrain_contacts`' list, not
+        empty) from the data's contact frames and constraint forces as they are."""
+        if not (self._contacts_3d and self._opt.cone == ELLIPTIC_CONE):
+            return self._forces_of(contacts)
+        return contacts, self._contact_list.frame.copy(), self.data.efc_force.copy()
 
     def _foot_jacobians_full(self) -> tuple[np.ndarray, np.ndarray]:
         """(4, 3, nv) translational Jacobians of the foot contact points, world frame, and the points (4, 3).
