@@ -329,9 +329,11 @@ def legs_to_clear_edges(ms: MeasuredState, robot: RobotParams, tuning: TrackTuni
     vx, vy = lookahead * float(ms.com_vel_world_mps[0]), lookahead * float(ms.com_vel_world_mps[1])
     low_z = landing_ground_z + 2.0 * robot.foot_radius_m
     legs = []
+    # Flat ground without gaps is 0 m high everywhere (Terrain.height_m's answer, without its 8 calls a tick).
+    flat = not terrain.boxes and not terrain.gaps
     for k, (x, y, z) in enumerate(ms.foot_pos_world_m.tolist()):
-        now = terrain.height_m(x, y)
-        ahead = terrain.height_m(x + vx, y + vy)
+        now = 0.0 if flat else terrain.height_m(x, y)
+        ahead = 0.0 if flat else terrain.height_m(x + vx, y + vy)
         if max(now, ahead) > landing_ground_z + tol or (min(now, ahead) < landing_ground_z - tol and z < low_z):
             legs.append(k)
     return legs
