@@ -26,7 +26,7 @@ from numba import njit
 
 __all__ = ["FEET_NUMBERS", "FEET_TICK", "FLIGHT_NUMBERS", "LANDING_GAINS", "flight_landing_pose",
            "exp_scaled_into", "foot_forces_joint_torques", "gait_feet", "gait_leg_torques", "gait_mpc_setup", "gait_qp_answer",
-           "gait_qp_data", "inverse_dynamics_tau", "knees_sweep", "landing_forces", "level_error_rows", "nnls", "record_clamped",
+           "gait_qp_data", "inverse_dynamics_tau", "knees_sweep", "landing_forces", "landing_stance_torques", "level_error_rows", "nnls", "record_clamped",
            "saturated_joints", "vboc_clip", "vboc_constants", "vboc_qp_data", "vboc_sample_clip",
            "vboc_sample_qp_data", "vboc_sample_table"]
 
@@ -1268,3 +1268,28 @@ def exp_scaled_into(w: np.ndarray, dt: float, out: np.ndarray) -> bool:
     robot's attitude step of a tracking tick (:class:`jumpcli.run.track._WholeRobotAttitude`). False, ``out``
     untouched, if the vector is not finite."""
     return _exp_into(w[0] * dt, w[1] * dt, w[2] * dt, out)
+
+
+# ----------------------------------------------------------------------------------------------- rtf5
+
+
+@njit(cache=True)
+def landing_stance_torques(com: np.ndarray, vel: np.ndarray, R: np.ndarray, omega: np.ndarray, feet: np.ndarray,
+                           stance: np.ndarray, inertia: np.ndarray, basis: np.ndarray, gains: np.ndarray,
+                           A: np.ndarray, b: np.ndarray, maxiter: int, passive: np.ndarray, level_error: np.ndarray,
+                           forces: np.ndarray, tables: tuple, bias: np.ndarray, qd: np.ndarray, kd: float,
+                           jtf: np.ndarray, tau: np.ndarray) -> int:
+    """The landing's stance torques of one tick (:meth:`jumpcli.control.landing.LandingPhase.torques`) in one call:
+    :func:`landing_forces` into ``forces`` (4, 3), then ``tau`` (12,) ``= (bias - J^T f) - kd qd``, N m, with
+    :func:`foot_forces_joint_torques`' ``J^T f`` (into ``jtf`` (12,); ``tables`` its seven tables, in its order),
+    ``bias`` the joints' gravity and Coriolis torques, ``qd`` their velocities and ``kd`` the stance damping:
+    numpy's operations of before, in its order. Answers :func:`landing_forces`' status; ``tau`` written only on OK."""
+    status = landing_forces(com, vel, R, omega, feet, stance, inertia, basis, gains, A, b, maxiter, passive,
+                            level_error, forces)
+    if status != OK:
+        return status
+    cdof, subtree_com, geom_xpos, foot_geom, foot_root, foot_radius_m, leg_dofs = tables
+    foot_forces_joint_torques(cdof, subtree_com, geom_xpos, foot_geom, foot_root, foot_radius_m, leg_dofs, forces, jtf)
+    for j in range(12):
+        tau[j] = (bias[j] - jtf[j]) - kd * qd[j]
+    return OK

@@ -160,6 +160,9 @@ class LandingPhase:
         self._joint_torques_of = kernels.foot_forces_joint_torques
         self._jacobian_tables = (tables.cdof, tables.subtree_com, tables.geom_xpos, tables.foot_geom,
                                  tables.foot_root, tables.foot_radius_m, tables.leg_dofs)
+        self._stance_torques, self._ok = kernels.landing_stance_torques, kernels.OK
+        self._joint_bias = sim.joint_bias_view()
+        self._jtf = np.empty(N_JOINTS)
         # The ground forces (4, 3) the last torques ask for (jumpcli.control.phase.Phase): the balance forces.
         self.foot_forces_world_n: np.ndarray | None = None
 
@@ -187,12 +190,24 @@ class LandingPhase:
             if not any(down):
                 self.foot_forces_world_n = np.zeros((N_FEET, 3))
                 return tau
-        f = self.balance.forces(seen, stance)
+        # The balance forces, -J^T f, the legs' own bias torques and the damping in one compiled call
+        # (jumpcli.control.kernels.landing_stance_torques); where the balance's kernel does not answer (a log or a
+        # failure it leaves to numpy or to an error), its own path.
+        b = self.balance
+        n = int(np.count_nonzero(stance))
+        f = np.empty((N_FEET, 3))
+        tau_stance = np.empty(N_JOINTS)
+        status = self._stance_torques(seen.com_pos_world_m, seen.com_vel_world_mps, seen.R_world_body,
+                                      seen.omega_body_radps, seen.foot_pos_world_m, stance, b._inertia, b.basis,
+                                      b._gains, b._system(n), b._rhs[n], 50 * 4 * n, b._passive[n], b._no_level_error,
+                                      f, self._jacobian_tables, self._joint_bias, seen.joint_vel_radps,
+                                      self.tuning.landing_stance_kd, self._jtf, tau_stance)
+        if status != self._ok:
+            f = b.forces(seen, stance)
+            tau_stance = sim.gravity_coriolis_torques()
+            jtf = np.empty(N_JOINTS)
+            self._joint_torques_of(*self._jacobian_tables, f, jtf)
+            tau_stance -= jtf
+            tau_stance -= self.tuning.landing_stance_kd * seen.joint_vel_radps
         self.foot_forces_world_n = f
-        # -J^T f, and the legs' own bias torques.
-        tau_stance = sim.gravity_coriolis_torques()
-        jtf = np.empty(N_JOINTS)
-        self._joint_torques_of(*self._jacobian_tables, f, jtf)
-        tau_stance -= jtf
-        tau_stance -= self.tuning.landing_stance_kd * seen.joint_vel_radps
         return tau_stance if all(down) else np.where(np.repeat(stance, 3), tau_stance, tau)

@@ -885,6 +885,13 @@ class Simulation:
         """
         return self._joint_bias.copy()
 
+    def joint_bias_view(self) -> np.ndarray:
+        """(12,) :meth:`gravity_coriolis_torques` as a read-only view, current after every :meth:`step` (MuJoCo's
+        ``qfrc_bias`` rows of the joints, or the buffer gathered from them): for a compiled caller."""
+        view = self._joint_bias.view()
+        view.flags.writeable = False
+        return view
+
     def inverse_dynamics_torques(self, foot_forces_world_n: np.ndarray, contact_mask: np.ndarray,
                                  qdd_joints_des_radps2: np.ndarray | None = None) -> np.ndarray:
         """(12,) joint torques, N m, that make the ground push with the given forces, legs' dynamics included.
