@@ -606,7 +606,9 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
                 pending = None
             phase = PHASE_SETTLE if t < gait_start - 0.5 * dt else PHASE_RUNUP
             rec.state(sim, ms, phase)
-            obs = channel(ms, sim.centroidal_angular_velocity_body() if tuning.centroidal_omega else None)
+            # The data untouched since state() (the record reads it only): its subtree momenta are current.
+            obs = channel(ms, sim.centroidal_angular_velocity_body(after_state=True) if tuning.centroidal_omega
+                          else None)
             seen, view = obs.state, obs.tracking
             seen_rec["com_pos_m"][i], seen_rec["com_vel_mps"][i] = view.com_pos_world_m, view.com_vel_world_mps
             seen_rec["R_world_body"][i], seen_rec["omega_body_radps"][i] = view.R_world_body, view.omega_body_radps
@@ -806,7 +808,8 @@ def _resume_gait(spec: MotionSpec, sim: Simulation, rec: Any, ph: Any, geo: RunU
         while rec.n < end:
             ms = sim.state()
             i = rec.state(sim, ms, PHASE_GAIT)
-            seen = channel(ms, sim.centroidal_angular_velocity_body() if tuning.centroidal_omega else None).state
+            seen = channel(ms, sim.centroidal_angular_velocity_body(after_state=True) if tuning.centroidal_omega
+                           else None).state
             if v0 is None:               # the ramp starts from the forward speed the robot sees
                 v0 = min(max(float(seen.com_vel_world_mps[0]), 0.0), v_run)
             s = min(max((ms.time_s - t_start) / _RESUME_RAMP_S, 0.0), 1.0)
