@@ -606,7 +606,9 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
                 pending = None
             phase = PHASE_SETTLE if t < gait_start - 0.5 * dt else PHASE_RUNUP
             rec.state(sim, ms, phase)
-            obs = channel(ms, sim.centroidal_angular_velocity_body() if tuning.centroidal_omega else None)
+            # The data untouched since state() (the record reads it only): its subtree momenta are current.
+            obs = channel(ms, sim.centroidal_angular_velocity_body(after_state=True) if tuning.centroidal_omega
+                          else None)
             seen, view = obs.state, obs.tracking
             seen_rec["com_pos_m"][i], seen_rec["com_vel_mps"][i] = view.com_pos_world_m, view.com_vel_world_mps
             seen_rec["R_world_body"][i], seen_rec["omega_body_radps"][i] = view.R_world_body, view.omega_body_radps
@@ -681,7 +683,8 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
             if pushed or pushing:       # the force held stays until changed: set only when it may change
                 sim.set_trunk_force(f_push)
                 pushing = pushed
-            sim.step(applied, clamped=True)
+            sim.step(applied, clamped=True, contact_snapshot=True)
+            rec.stepped(sim)
         else:
             notes.append("the run-up reached no takeoff cycle")
     except SimulationError as exc:
@@ -805,7 +808,8 @@ def _resume_gait(spec: MotionSpec, sim: Simulation, rec: Any, ph: Any, geo: RunU
         while rec.n < end:
             ms = sim.state()
             i = rec.state(sim, ms, PHASE_GAIT)
-            seen = channel(ms, sim.centroidal_angular_velocity_body() if tuning.centroidal_omega else None).state
+            seen = channel(ms, sim.centroidal_angular_velocity_body(after_state=True) if tuning.centroidal_omega
+                           else None).state
             if v0 is None:               # the ramp starts from the forward speed the robot sees
                 v0 = min(max(float(seen.com_vel_world_mps[0]), 0.0), v_run)
             s = min(max((ms.time_s - t_start) / _RESUME_RAMP_S, 0.0), 1.0)
@@ -815,7 +819,8 @@ def _resume_gait(spec: MotionSpec, sim: Simulation, rec: Any, ph: Any, geo: RunU
             applied = rec.record_torques(sim, i, tau, no_push)
             if ms.trunk_contact and "trunk" in sim.terrain_contact_bodies():
                 return "ok", f"the trunk touched the terrain in the gait after landing at t = {ms.time_s:.3f} s"
-            sim.step(applied, clamped=True)
+            sim.step(applied, clamped=True, contact_snapshot=True)
+            rec.stepped(sim)
     except SimulationError as exc:
         rec.n = max(rec.n - 1, 0)
         return "diverged", str(exc)
