@@ -942,7 +942,7 @@ class _Problem:
               warm: TrajOptSolution | None = None, pin_footholds: bool = False,
               torque_passes: int = TORQUE_PASSES, mass_scale: float = 1.0,
               foothold_guess: dict[int, tuple[float, float]] | None = None,
-              flight_shortfall: FlightShortfall | None = None) -> TrajOptSolution:
+              flight_shortfall: FlightShortfall | None = None, give_way_m: float | None = None) -> TrajOptSolution:
         """Solve about ``ref``. ``dt_s`` (K,): the intervals' lengths, s (required by, and only for, a problem
         built with ``dt`` None). ``warm``: start from this solution's states, forces and footholds (on the same
         intervals) instead of the reference's; ``pin_footholds``: hold the footholds of the stances still to come
@@ -957,7 +957,10 @@ class _Problem:
         ``flight_shortfall`` (:data:`FlightShortfall`): such a solve is kept only if its flight passes no further
         below the terrain's clearance than the solve it started from (a shortfall <= 0 counted as 0); the first
         that does is dropped (its iterations and time counted) and the passes stop there; if that is the first
-        pass, the solution says so (``knee_folded``)."""
+        pass, the solution says so (``knee_folded``). ``give_way_m`` (with ``flight_shortfall``; a knee pass's: the
+        shortfall of the solve it started from, m): a first solution whose flight passes further below the clearance
+        than that is returned as it is, its torque rows not posed again (the pass gives way to the flight's clearance
+        and is dropped)."""
         if not (math.isfinite(mass_scale) and mass_scale > 0.0):
             raise ValueError(f"mass_scale: expected a finite number > 0, got {mass_scale!r}")
         K, N = self.K, self.K + 1
@@ -1048,6 +1051,9 @@ class _Problem:
             wopt = np.asarray(sol["x"]).ravel()
             X = np.concatenate([X_fixed, wopt[self._z_w]])
             R_sol = None        # X's knot rotations, once formed (by the knee check, which the torque check reads)
+            if (converged and attempt == 0 and give_way_m is not None and flight_shortfall is not None
+                    and max(0.0, flight_shortfall(X)) > give_way_m):
+                break
             if converged and reach_reposable and attempt + 1 < torque_passes:
                 reach_reposable = False
                 omega_y = float(X[-1, 10])
@@ -1124,8 +1130,13 @@ class _Problem:
                     if not moved or all(math.dist(xy, footholds[s_idx]) < self.robot.foot_radius_m
                                         for s_idx, xy in moved.items()):
                         break
+                # A pass whose first solve already comes down lower than the solve it started from is dropped then,
+                # before its torque rows are posed again (1-2 solves). Of 33 recorded running plans (both robots'
+                # bundled running jumps at 1.0 m/s and top speed, nominal and trigger starts) 4 dropped a pass after
+                # its re-poses, and each of them came down lower on its first solve already: solves 90 -> 82,
+                # iterations 1203 -> 1094, every plan the same to the bit.
                 again = self.solve(ref, spec, dt_s, warm=solution, torque_passes=torque_passes, mass_scale=mass_scale,
-                                   foothold_guess=moved)
+                                   foothold_guess=moved, flight_shortfall=flight_shortfall, give_way_m=short_m)
                 if not again.success:
                     break
                 iterations += again.iterations
