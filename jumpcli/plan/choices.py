@@ -598,6 +598,16 @@ def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[Mo
                 f"{src}: landing.target: touchdown COM height {z_td:.3f} m is above the highest apex the legs can "
                 f"push to, {apex_max:.3f} m (every foot at physics.f_max = {spec.physics.f_max_n:g} N over the "
                 f"{stroke:.2f} m stroke from the start to full reach); lower the target")
+    # The flight's landing pose holds no foot further than the landing leg length below its hip: a touchdown
+    # height above that is one the feet never reach (h_hop_up's dz 0.4 m landed 28 % off, the feet down
+    # 0.3 m lower and 6 cm further on).
+    td_reach = robot.landing_leg_length_m - float(np.mean(robot.hip_pos_body_m[:, 2]))
+    if z_td - z_ground > td_reach + 1e-9:
+        raise InfeasibleError(
+            f"{src}: landing.target: touchdown COM height {z_td - z_ground:.3f} m above the ground there (dz from the "
+            f"start's {float(p0[2]) - z_g0:.3f} m) is more than the feet reach down, {td_reach:.3f} m (the landing pose "
+            f"holds each foot at most the robot's {robot.landing_leg_length_m:.3f} m landing leg length below its "
+            "hip); lower the target's dz")
     gamma_fixed = "reference.gamma" in given
     f_max, mu = spec.physics.f_max_n, spec.physics.mu
     n_down = spec.contacts.sum(axis=1)
