@@ -732,8 +732,29 @@ def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[Mo
     least = failures[0] if failures else "no push fits"
     most = failures[-1] if failures else "no push fits"
     detail = (f"at the paper's push (reference.gamma {float(gammas[0]):.2f}) {least}"
-              + (f"; at the strongest f_max allows ({float(gammas[-1]):.2f}) {most}" if len(failures) > 1 else ""))
-    raise InfeasibleError(f"{src}: landing.target: no push within the robot's limits does this motion: {detail}")
+              + (f"; at the strongest physics.f_max allows (reference.gamma {float(gammas[-1]):.2f}) {most}"
+                 if len(failures) > 1 else ""))
+    raise InfeasibleError(f"{src}: landing.target: no push within the robot's limits does this motion: {detail}"
+                          + _near_edge_note(spec, robot, footholds, most))
+
+
+def _near_edge_note(spec: MotionSpec, robot: RobotParams, footholds_xy_m: np.ndarray | None, failure: str) -> str:
+    """For a refusal whose strongest push's ``failure`` is a box the feet pass too low over, with that box's near edge
+    ahead of the feet at the start (``footholds_xy_m`` (4, 2), world; None: a running takeoff): how far ahead, and
+    what works; else "". A box that close is met by the feet right after liftoff, before they rise over it (a Go1
+    onto a 0.19 m box 0.04 m ahead of its front feet, forced to pushes of 0.8 and 0.95: a front foot struck its edge
+    20 ms after liftoff both times; 0.09 m ahead, a 0.2 m box lands)."""
+    if footholds_xy_m is None:
+        return ""
+    front_x = float(np.max(np.asarray(footholds_xy_m)[:, 0])) + robot.foot_radius_m
+    for j, b in enumerate(spec.terrain.boxes):
+        if f"too low over {b.kind} {b.name!r}" in failure and b.min_m[0] > front_x:
+            # The file's boxes come first, platforms then hurdles, each in its list's order (motion.py's terrain).
+            field = f"terrain.{b.kind}s[{sum(bb.kind == b.kind for bb in spec.terrain.boxes[:j])}]"
+            return (f" (its near edge, x = {b.min_m[0]:g} m, is {b.min_m[0] - front_x:.2f} m ahead of the front feet "
+                    f"at the start: they meet it before they can rise over it; try {field} and the target further "
+                    "ahead)")
+    return ""
 
 
 def apply_choices(spec: MotionSpec, choices: tuple[Choice, ...]) -> MotionSpec:
