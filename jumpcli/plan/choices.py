@@ -598,6 +598,16 @@ def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[Mo
                 f"{src}: landing.target: touchdown COM height {z_td:.3f} m is above the highest apex the legs can "
                 f"push to, {apex_max:.3f} m (every foot at physics.f_max = {spec.physics.f_max_n:g} N over the "
                 f"{stroke:.2f} m stroke from the start to full reach); lower the target")
+    # The flight's landing pose holds no foot further than the landing leg length below its hip: a touchdown
+    # height above that is one the feet never reach (h_hop_up's dz 0.4 m landed 28 % off, the feet down
+    # 0.3 m lower and 6 cm further on).
+    td_reach = robot.landing_leg_length_m - float(np.mean(robot.hip_pos_body_m[:, 2]))
+    if z_td - z_ground > td_reach + 1e-9:
+        raise InfeasibleError(
+            f"{src}: landing.target: touchdown COM height {z_td - z_ground:.3f} m above the ground there (dz from the "
+            f"start's {float(p0[2]) - z_g0:.3f} m) is more than the feet reach down, {td_reach:.3f} m (the landing pose "
+            f"holds each foot at most the robot's {robot.landing_leg_length_m:.3f} m landing leg length below its "
+            "hip); lower the target's dz")
     gamma_fixed = "reference.gamma" in given
     f_max, mu = spec.physics.f_max_n, spec.physics.mu
     n_down = spec.contacts.sum(axis=1)
@@ -722,8 +732,29 @@ def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[Mo
     least = failures[0] if failures else "no push fits"
     most = failures[-1] if failures else "no push fits"
     detail = (f"at the paper's push (reference.gamma {float(gammas[0]):.2f}) {least}"
-              + (f"; at the strongest f_max allows ({float(gammas[-1]):.2f}) {most}" if len(failures) > 1 else ""))
-    raise InfeasibleError(f"{src}: landing.target: no push within the robot's limits does this motion: {detail}")
+              + (f"; at the strongest physics.f_max allows (reference.gamma {float(gammas[-1]):.2f}) {most}"
+                 if len(failures) > 1 else ""))
+    raise InfeasibleError(f"{src}: landing.target: no push within the robot's limits does this motion: {detail}"
+                          + _near_edge_note(spec, robot, footholds, most))
+
+
+def _near_edge_note(spec: MotionSpec, robot: RobotParams, footholds_xy_m: np.ndarray | None, failure: str) -> str:
+    """For a refusal whose strongest push's ``failure`` is a box the feet pass too low over, with that box's near edge
+    ahead of the feet at the start (``footholds_xy_m`` (4, 2), world; None: a running takeoff): how far ahead, and
+    what works; else "". A box that close is met by the feet right after liftoff, before they rise over it (a Go1
+    onto a 0.19 m box 0.04 m ahead of its front feet, forced to pushes of 0.8 and 0.95: a front foot struck its edge
+    20 ms after liftoff both times; 0.09 m ahead, a 0.2 m box lands)."""
+    if footholds_xy_m is None:
+        return ""
+    front_x = float(np.max(np.asarray(footholds_xy_m)[:, 0])) + robot.foot_radius_m
+    for j, b in enumerate(spec.terrain.boxes):
+        if f"too low over {b.kind} {b.name!r}" in failure and b.min_m[0] > front_x:
+            # The file's boxes come first, platforms then hurdles, each in its list's order (motion.py's terrain).
+            field = f"terrain.{b.kind}s[{sum(bb.kind == b.kind for bb in spec.terrain.boxes[:j])}]"
+            return (f" (its near edge, x = {b.min_m[0]:g} m, is {b.min_m[0] - front_x:.2f} m ahead of the front feet "
+                    f"at the start: they meet it before they can rise over it; try {field} and the target further "
+                    "ahead)")
+    return ""
 
 
 def apply_choices(spec: MotionSpec, choices: tuple[Choice, ...]) -> MotionSpec:
