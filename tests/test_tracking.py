@@ -125,6 +125,42 @@ def test_the_whole_robot_attitude_steps_as_numpy_does() -> None:
             assert np.array_equal(att.advance(None), R)    # no rate: the estimate held
 
 
+def test_the_compiled_tick_answers_the_whole_robot_rate_and_attitude_bit_for_bit() -> None:
+    """_WholeRobotAttitude.tick (one compiled call on the simulation's centroidal_inputs) answers what
+    centroidal_angular_velocity_body and advance do, bit for bit, along random steps of a simulation; before
+    the anchor and without advance it answers no attitude; its arrays are read-only."""
+    from jumpcli.constants import N_JOINTS
+    from jumpcli.plan.terrain import Terrain
+    from jumpcli.run.track import _WholeRobotAttitude
+    from jumpcli.sim.simulation import Simulation
+
+    sim = Simulation(Terrain())
+    sim.reset_to_stand()
+    dt = 0.002
+    compiled, reference = _WholeRobotAttitude(dt), _WholeRobotAttitude(dt)
+    inputs = sim.centroidal_inputs()
+    rng = np.random.default_rng(31)
+    for j in range(60):
+        sim.step(rng.normal(scale=8.0, size=N_JOINTS))
+        ms = sim.state()
+        omega, R = compiled.tick(inputs, advance=j % 7 != 3)
+        expected = sim.centroidal_angular_velocity_body(after_state=True)
+        np.testing.assert_array_equal(omega, expected)
+        assert not omega.flags.writeable
+        if j < 5:
+            assert R is None
+            continue
+        if j == 5:
+            compiled.anchor(ms.R_world_body, omega)
+            reference.anchor(ms.R_world_body, expected)
+            continue
+        if j % 7 == 3:
+            assert R is None                      # not asked: nothing stepped (nor is the loop's advance called)
+            continue
+        np.testing.assert_array_equal(R, reference.advance(expected))
+        assert not R.flags.writeable
+
+
 def test_saved_rollout_replays_to_the_same_touchdown(vboc_rollouts: dict[str, Rollout], tmp_path) -> None:
     """Saved, loaded and re-simulated from its torques, a rollout touches down where it did."""
     r = vboc_rollouts["forward_jump"]

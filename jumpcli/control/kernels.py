@@ -1268,3 +1268,53 @@ def exp_scaled_into(w: np.ndarray, dt: float, out: np.ndarray) -> bool:
     robot's attitude step of a tracking tick (:class:`jumpcli.run.track._WholeRobotAttitude`). False, ``out``
     untouched, if the vector is not finite."""
     return _exp_into(w[0] * dt, w[1] * dt, w[2] * dt, out)
+
+
+# ----------------------------------------------------------------------------------------------- tick6
+
+
+@njit(cache=True)
+def _centroidal_omega(ones_tree: np.ndarray, cinert_tree: np.ndarray, angmom: np.ndarray,
+                      R_trunk: np.ndarray) -> np.ndarray:
+    """:meth:`jumpcli.sim.simulation.Simulation.centroidal_angular_velocity_body`'s arithmetic in its order: the
+    composite inertia as BLAS's ``dgemv`` of ``ones_tree`` (nb,) and ``cinert_tree`` (nb, 10) (``np.dot``, as
+    numpy's), its 3 x 3 solve of the angular momentum ``angmom`` (3,) by cofactors, then ``R_trunk^T`` (3, 3)."""
+    c = np.dot(ones_tree, cinert_tree)
+    xx, yy, zz, xy, xz, yz = c[0], c[1], c[2], c[3], c[4], c[5]
+    lx, ly, lz = angmom[0], angmom[1], angmom[2]
+    c00, c01, c02 = yy * zz - yz * yz, xz * yz - xy * zz, xy * yz - xz * yy
+    c11, c12, c22 = xx * zz - xz * xz, xy * xz - xx * yz, xx * yy - xy * xy
+    det = xx * c00 + xy * c01 + xz * c02
+    wx = (c00 * lx + c01 * ly + c02 * lz) / det
+    wy = (c01 * lx + c11 * ly + c12 * lz) / det
+    wz = (c02 * lx + c12 * ly + c22 * lz) / det
+    out = np.empty(3)
+    out[0] = R_trunk[0, 0] * wx + R_trunk[1, 0] * wy + R_trunk[2, 0] * wz
+    out[1] = R_trunk[0, 1] * wx + R_trunk[1, 1] * wy + R_trunk[2, 1] * wz
+    out[2] = R_trunk[0, 2] * wx + R_trunk[1, 2] * wy + R_trunk[2, 2] * wz
+    return out
+
+
+@njit(cache=True)
+def centroidal_omega(ones_tree: np.ndarray, cinert_tree: np.ndarray, angmom: np.ndarray,
+                     R_trunk: np.ndarray) -> np.ndarray:
+    """(3,) the whole robot's angular velocity, trunk frame, rad/s, from MuJoCo's data after ``mj_subtreeVel``
+    (:meth:`jumpcli.sim.simulation.Simulation.centroidal_inputs`: the robot's bodies' ``cinert`` rows, ones,
+    the trunk's subtree angular momentum and rotation), by :func:`_centroidal_omega`: a new array."""
+    return _centroidal_omega(ones_tree, cinert_tree, angmom, R_trunk)
+
+
+@njit(cache=True)
+def centroidal_omega_attitude(ones_tree: np.ndarray, cinert_tree: np.ndarray, angmom: np.ndarray,
+                              R_trunk: np.ndarray, R_prev: np.ndarray, omega_prev: np.ndarray,
+                              dt: float) -> tuple[np.ndarray, np.ndarray, bool]:
+    """A tracking tick's whole-robot angular velocity and attitude in one call: :func:`centroidal_omega`, and the
+    attitude ``R_prev`` (3, 3) stepped by the last tick's angular velocity ``omega_prev`` (3,) over ``dt`` s,
+    ``R_prev exp(omega_prev dt)`` (:func:`exp_scaled_into`'s arithmetic, then BLAS's ``dgemm`` by ``np.dot``, as
+    numpy's ``ndarray.dot``). Returns (omega (3,), R (3, 3), True), new arrays; (omega, scratch, False) when the
+    step's vector is not finite (the caller takes numpy's ``so3.exp``)."""
+    omega = _centroidal_omega(ones_tree, cinert_tree, angmom, R_trunk)
+    step = np.empty((3, 3))
+    if not _exp_into(omega_prev[0] * dt, omega_prev[1] * dt, omega_prev[2] * dt, step):
+        return omega, step, False
+    return omega, np.dot(R_prev, step), True

@@ -338,14 +338,17 @@ def observe(measured: MeasuredState, noise: StateNoise | None = None,
 
 
 def _exact_observation(measured: MeasuredState, omega_body_radps: np.ndarray | None,
-                       R_world_body: np.ndarray | None) -> Observation:
+                       R_world_body: np.ndarray | None, frozen: bool = False) -> Observation:
     """:func:`observe` without noise, every control tick: the measured state's arrays (frozen already) shared, the
-    angular velocity and attitude given checked and frozen as copies; the frozen dataclasses built without their
-    ``__init__``'s per-field ``setattr``."""
+    angular velocity and attitude given checked and frozen as copies (``frozen``: shared, as the tracking loop's
+    tick makes them: read-only float arrays of their shapes, made for this tick); the frozen dataclasses built
+    without their ``__init__``'s per-field ``setattr``."""
     if omega_body_radps is None:
         given, omega = (("R_world_body",) if R_world_body is not None else ()), measured.omega_body_radps
     else:
         given, omega = _GIVEN[R_world_body is not None], omega_body_radps
+    if frozen:
+        given = ()
     tracking = TrackingState._of_frozen(
         given, com_pos_world_m=measured.com_pos_world_m,
         R_world_body=measured.R_world_body if R_world_body is None else R_world_body,
@@ -403,12 +406,15 @@ class StateChannel:
             self.predictor.command(foot_forces_world_n)
 
     def __call__(self, measured: MeasuredState, omega_body_radps: np.ndarray | None = None,
-                 R_world_body: np.ndarray | None = None) -> Observation:
+                 R_world_body: np.ndarray | None = None, frozen: bool = False) -> Observation:
+        """The observation of ``measured`` (see the class docstring), with the whole robot's angular velocity
+        (3,) and attitude (3, 3) if given; ``frozen``: they are read-only arrays made for this tick, shared
+        rather than copied."""
         last = self._last
         if last is not None and last[0] == measured.time_s:
             return last[1]
         if self._exact:
-            seen = _exact_observation(measured, omega_body_radps, R_world_body)
+            seen = _exact_observation(measured, omega_body_radps, R_world_body, frozen)
             self._last = (measured.time_s, seen)
             return seen
         obs = observe(measured, self.noise, self.rng, omega_body_radps, R_world_body)
@@ -591,16 +597,49 @@ class _WholeRobotAttitude:
     def __init__(self, dt_s: float) -> None:
         # The step's rotation exp(omega dt) by one compiled call into a scratch matrix (so3.exp's float arithmetic:
         # the same numbers; its numpy-level calls cost ~1.5 us a tick), imported here: numba is the tracking path's.
-        from jumpcli.control.kernels import exp_scaled_into
+        from jumpcli.control.kernels import centroidal_omega, centroidal_omega_attitude, exp_scaled_into
 
         self.dt_s = dt_s
         self.R_world_body: np.ndarray | None = None
         self._omega_prev = np.zeros(3)
         self._exp_scaled_into = exp_scaled_into
+        self._omega = centroidal_omega
+        self._omega_attitude = centroidal_omega_attitude
         self._step = np.empty((3, 3))
         # Called once here, so that a process's first call (numba loading the machine code: milliseconds) is not
         # a takeoff tick's.
         exp_scaled_into(self._omega_prev, float(dt_s), self._step)
+        self._warmed = False
+
+    def warm(self, inputs: tuple[np.ndarray, ...]) -> None:
+        """Call the tick's kernels once on a simulation's :meth:`Simulation.centroidal_inputs`, the answers dropped
+        (a process's first call loads their machine code: milliseconds, not a takeoff tick's)."""
+        if not self._warmed:
+            frozen = np.eye(3)
+            frozen.flags.writeable = False
+            omega = self._omega(*inputs)
+            omega.flags.writeable = False
+            self._omega_attitude(*inputs, frozen, omega, self.dt_s)
+            self._warmed = True
+
+    def tick(self, inputs: tuple[np.ndarray, ...], advance: bool) -> tuple[np.ndarray, np.ndarray | None]:
+        """This tick's whole-robot angular velocity (3,) body frame, rad/s (from ``inputs``, a simulation's
+        :meth:`Simulation.centroidal_inputs` right after its ``state()``: its
+        :meth:`~Simulation.centroidal_angular_velocity_body`, the same numbers), and, if ``advance``, the
+        attitude :meth:`advance` makes of it (None before the anchor; else None): one compiled call
+        (:func:`jumpcli.control.kernels.centroidal_omega_attitude`), both read-only arrays made for this tick."""
+        R_prev = self.R_world_body
+        if advance and R_prev is not None:
+            omega, R, finite = self._omega_attitude(*inputs, R_prev, self._omega_prev, self.dt_s)
+            if not finite:
+                R = R_prev.dot(so3.exp(self._omega_prev * self.dt_s))     # not finite: numpy's
+            omega.flags.writeable = False
+            R.flags.writeable = False
+            self.R_world_body, self._omega_prev = R, omega
+            return omega, R
+        omega = self._omega(*inputs)
+        omega.flags.writeable = False
+        return omega, R_prev if advance else None
 
     def anchor(self, R_trunk_world_body: np.ndarray, omega_body_radps: np.ndarray | None) -> None:
         """Start at the trunk's attitude with this tick's whole-robot angular velocity (body frame, rad/s)."""
@@ -649,6 +688,9 @@ def _run_phases(sim: Simulation, phases: Sequence[tuple[int, Phase]], rec: _Reco
     takeoff = next((p for code, p in phases if code == PHASE_TAKEOFF), None)
     assert isinstance(takeoff, TakeoffPhase)
     attitude = _WholeRobotAttitude(dt_s)
+    centroidal_inputs = sim.centroidal_inputs()
+    if tuning.centroidal_omega:
+        attitude.warm(centroidal_inputs)
     push = options.push_vector_n
     has_push = bool(push.any())
     push_on = int(round(options.push_start_s / dt_s))
@@ -683,9 +725,14 @@ def _run_phases(sim: Simulation, phases: Sequence[tuple[int, Phase]], rec: _Reco
         while True:
             ms = sim.state()
             t0 = time.perf_counter()
-            omega_c = (sim.centroidal_angular_velocity_body(after_state=True)
-                       if tuning.centroidal_omega and (every_tick or "omega" in reads) else None)
-            obs = channel(ms, omega_c, attitude.advance(omega_c) if every_tick or "attitude" in reads else None)
+            if tuning.centroidal_omega and (every_tick or "omega" in reads):
+                # The whole robot's angular velocity (centroidal_angular_velocity_body's numbers) and attitude in
+                # one compiled call, shared by the observation (~5 us a tick less than three numpy-level steps).
+                omega_c, R_seen = attitude.tick(centroidal_inputs, every_tick or "attitude" in reads)
+                obs = channel(ms, omega_c, R_seen, True)
+            else:
+                omega_c = None
+                obs = channel(ms, None, attitude.advance(None) if every_tick or "attitude" in reads else None)
             i = rec.n
             if k < 0:
                 k = 0

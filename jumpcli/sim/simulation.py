@@ -281,6 +281,7 @@ class Simulation:
         tree = as_slice(np.flatnonzero(m.body_rootid == trunk), "robot's bodies")
         self._cinert_tree = d.cinert[tree]
         self._ones_tree = np.ones(tree.stop - tree.start)
+        self._centroidal_inputs = (self._ones_tree, self._cinert_tree, self._angmom, self._R_trunk)
         self._geom_body_name = tuple(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, int(b)) or f"body{int(b)}"
                                      for b in m.geom_bodyid)
         # obstacle_strikes(): per robot geom its part's name, per terrain geom that can be struck its
@@ -918,6 +919,13 @@ class Simulation:
         (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = self._R_trunk.tolist()
         return np.array([r00 * wx + r10 * wy + r20 * wz, r01 * wx + r11 * wy + r21 * wz,
                          r02 * wx + r12 * wy + r22 * wz])
+
+    def centroidal_inputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """What :meth:`centroidal_angular_velocity_body` reads of MuJoCo's data, for a caller that forms it itself
+        (the tracking loop's compiled tick, :func:`jumpcli.control.kernels.centroidal_omega_attitude`): views of
+        ones over the robot's bodies (nb,), their ``cinert`` rows (nb, 10), the trunk's subtree angular momentum
+        (3,) and its rotation (3, 3), current right after :meth:`state` (its ``mj_subtreeVel``). Read-only."""
+        return self._centroidal_inputs
 
     def terrain_contact_bodies(self) -> tuple[str, ...]:
         """Names of the robot bodies touching the terrain now through a geom other than a foot (sorted, unique).
