@@ -736,6 +736,13 @@ def _run_phases(sim: Simulation, phases: Sequence[tuple[int, Phase]], rec: _Reco
             i = rec.n
             if k < 0:
                 k = 0
+                first_prepare = getattr(phases[0][1], "prepare", None)
+                if first_prepare is not None:
+                    # A first phase that can warm its first tick (track_from's takeoff, a running jump's: no settle
+                    # before it to do it in) is warmed on this tick's state as run_track's is, untimed.
+                    t_warm = time.perf_counter()
+                    first_prepare(obs)
+                    t0 += time.perf_counter() - t_warm
                 code, phase = begin(k, i, ms, omega_c)
             # ---- the phase of this tick: the current one until it is over (its own test, on the state as the
             # controllers see it), then the next one, from this tick, asked in turn
