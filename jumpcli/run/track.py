@@ -609,25 +609,24 @@ class _WholeRobotAttitude:
         # Called once here, so that a process's first call (numba loading the machine code: milliseconds) is not
         # a takeoff tick's.
         exp_scaled_into(self._omega_prev, float(dt_s), self._step)
-        self._warmed = False
 
     def warm(self, inputs: tuple[np.ndarray, ...]) -> None:
-        """Call the tick's kernels once on a simulation's :meth:`Simulation.centroidal_inputs`, the answers dropped
-        (a process's first call loads their machine code: milliseconds, not a takeoff tick's)."""
-        if not self._warmed:
-            frozen = np.eye(3)
-            frozen.flags.writeable = False
-            omega = self._omega(*inputs)
-            omega.flags.writeable = False
-            self._omega_attitude(*inputs, frozen, omega, self.dt_s)
-            self._warmed = True
+        """Call :meth:`tick`'s kernels once on a simulation's :meth:`Simulation.centroidal_inputs` (after a forward
+        pass), on read-only arrays as the tick passes them, the answers dropped: a process's first call loads their
+        machine code (milliseconds), which is then no takeoff tick's."""
+        frozen = np.eye(3)
+        frozen.flags.writeable = False
+        omega = self._omega(*inputs)
+        omega.flags.writeable = False
+        self._omega_attitude(*inputs, frozen, omega, self.dt_s)
 
     def tick(self, inputs: tuple[np.ndarray, ...], advance: bool) -> tuple[np.ndarray, np.ndarray | None]:
         """This tick's whole-robot angular velocity (3,) body frame, rad/s (from ``inputs``, a simulation's
         :meth:`Simulation.centroidal_inputs` right after its ``state()``: its
         :meth:`~Simulation.centroidal_angular_velocity_body`, the same numbers), and, if ``advance``, the
-        attitude :meth:`advance` makes of it (None before the anchor; else None): one compiled call
-        (:func:`jumpcli.control.kernels.centroidal_omega_attitude`), both read-only arrays made for this tick."""
+        attitude stepped as :meth:`advance` steps it (None before the anchor), without ``advance`` None: one
+        compiled call (:func:`jumpcli.control.kernels.centroidal_omega_attitude`), read-only arrays made for
+        this tick."""
         R_prev = self.R_world_body
         if advance and R_prev is not None:
             omega, R, finite = self._omega_attitude(*inputs, R_prev, self._omega_prev, self.dt_s)
