@@ -643,7 +643,10 @@ class _WholeRobotAttitude:
     def anchor(self, R_trunk_world_body: np.ndarray, omega_body_radps: np.ndarray | None) -> None:
         """Start at the trunk's attitude with this tick's whole-robot angular velocity (body frame, rad/s)."""
         if omega_body_radps is not None:
+            # Read-only, as every later estimate is: tick()'s kernel then has one signature (numba compiles one
+            # per array type: a writeable copy here made the anchor's next tick load a second one).
             self.R_world_body = R_trunk_world_body.copy()
+            self.R_world_body.flags.writeable = False
             self._omega_prev = omega_body_radps
 
     def advance(self, omega_body_radps: np.ndarray | None) -> np.ndarray | None:
