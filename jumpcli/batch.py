@@ -33,10 +33,7 @@ import time
 from concurrent.futures import Executor, Future, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Iterable, Sequence
-
-if TYPE_CHECKING:
-    from concurrent.futures import ProcessPoolExecutor
+from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 
@@ -631,17 +628,6 @@ def _worker_init(parent_pid: int, death_signal: bool) -> None:
 _WATCHDOG_PERIOD_S: float = 1.0
 
 
-def process_pool(workers: int | None = None) -> ProcessPoolExecutor:
-    """A pool of ``workers`` processes (default one per core) that end with this process."""
-    # Imported here: multiprocessing is no part of the commands that import this module for its sweeps alone.
-    from concurrent.futures import ProcessPoolExecutor
-    from multiprocessing import get_context
-
-    return ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1, mp_context=get_context("spawn"),
-                               initializer=_worker_init,
-                               initargs=(os.getpid(), threading.current_thread() is threading.main_thread()))
-
-
 # The local pool's per-case time limit when none is given, s: about twice the slowest case this project's shared
 # 2-core machine has recorded (156 s wall of 36 823 case rows, under up to seven busy processes; median 0.7 s,
 # 99 % under 14 s), so that a case reaches it only when it is stuck, not under load or the kernels' first compile.
@@ -654,10 +640,13 @@ def check_case_timeout(value: float | None) -> None:
         raise InputError(f"--case-timeout: expected a finite number of seconds >= 0 (0: no limit), got {value}")
 
 
-def _pool_worker(conn: Any, parent_pid: int, death_signal: bool, keep_dir: str | None) -> None:
-    """A :class:`_LocalPool` worker process: runs each group of cases it is sent (:func:`run_cases`), sending back
-    each case's progress and row on ``conn``; ends at None or when the pipe closes."""
+def _pool_worker(conn: Any, parent_pid: int, death_signal: bool, keep_dir: str | None,
+                 run: Callable[..., dict[str, Any]] | None = None) -> None:
+    """A :class:`_LocalPool` worker process: runs each group of cases it is sent (``run``, default :func:`run_case`,
+    with one plan cache per group as :func:`run_cases`), sending back each case's progress and row on ``conn``; ends
+    at None or when the pipe closes."""
     _worker_init(parent_pid, death_signal)
+    run = run or run_case
     while True:
         try:
             group = conn.recv()
@@ -667,7 +656,7 @@ def _pool_worker(conn: Any, parent_pid: int, death_signal: bool, keep_dir: str |
             return
         plans: dict[tuple[str, str], Any] = {}
         for case in group:
-            row = run_case(case, keep_dir, plans, lambda what, fields: conn.send((what, fields)))
+            row = run(case, keep_dir, plans, lambda what, fields: conn.send((what, fields)))
             conn.send(("row", row))
 
 
@@ -720,6 +709,30 @@ def _timed_out_row(case: Case, fields: dict[str, Any], error: str, wall_s: float
     return row
 
 
+def cpu_task(loops: int) -> int:
+    """A fixed amount of pure-Python CPU work (no I/O, no shared state, no imports): the machine's own scaling."""
+    acc = 0
+    for i in range(loops):
+        acc = (acc + i * i) % 1_000_003
+    return acc
+
+
+def ceiling_case(case: Case, keep_dir: str | None, plans: dict | None,
+                 on_progress: Callable[[str, dict[str, Any]], None] | None = None, *, loops: int) -> dict[str, Any]:
+    """A stand-in for :func:`run_case` (``run_batch(case_runner=partial(ceiling_case, loops=n))``): ``loops`` of
+    :func:`cpu_task` in place of planning and tracking, and a row as small as the case's own keys. Run through
+    the batch's pool and results file, it is what the machine and this machinery allow a batch of equal cases
+    that load nothing beyond this module (``jumpcli bench --suite scaling``)."""
+    t0 = time.perf_counter()
+    row: dict[str, Any] = {"case_id": case.case_id, "label": case.label, "controller": case.controller,
+                           "variant": case.variant}
+    if on_progress is not None:
+        on_progress("started", dict(row))
+    cpu_task(loops)
+    row.update(status="ok", success=True, wall_time_s=round(time.perf_counter() - t0, 3))
+    return row
+
+
 class _LocalPool:
     """``workers`` worker processes (spawn) that run groups of cases (:func:`case_groups`) under a per-case time limit.
 
@@ -732,10 +745,12 @@ class _LocalPool:
     """
 
     def __init__(self, workers: int | None, keep_dir: str | None, limit_s: float | None,
-                 worker_main: Callable[..., None] | None = None) -> None:
+                 worker_main: Callable[..., None] | None = None,
+                 case_runner: Callable[..., dict[str, Any]] | None = None) -> None:
         from multiprocessing import get_context
 
         self.worker_main = worker_main or _pool_worker    # what the processes run (a test gives its own)
+        self.case_runner = case_runner                    # what _pool_worker runs per case, if not run_case
         self.n = workers or os.cpu_count() or 1
         self.keep_dir = keep_dir
         self.limit_s = limit_s or None
@@ -745,7 +760,8 @@ class _LocalPool:
     def _start(self) -> _PoolWorker:
         parent_end, child_end = self.ctx.Pipe()
         process = self.ctx.Process(target=self.worker_main, name="jumpcli-batch-worker",
-                                   args=(child_end, os.getpid(), self.death_signal, self.keep_dir))
+                                   args=(child_end, os.getpid(), self.death_signal, self.keep_dir),
+                                   kwargs={} if self.case_runner is None else {"run": self.case_runner})
         process.start()
         child_end.close()
         return _PoolWorker(process, parent_end)
@@ -760,8 +776,11 @@ class _LocalPool:
         idle: list[_PoolWorker] = []
         lost: list[tuple[Case, str]] = []
         limit = self.limit_s
+        # Rows are written (each fsynced, about 5 ms here) after the idle workers have their next groups: a worker
+        # never waits on the results file.
+        arrived: list[dict[str, Any]] = []
         try:
-            while pending or busy:
+            while True:
                 while pending and (idle or len(busy) < self.n):
                     worker = idle.pop() if idle else None
                     if worker is not None and not worker.process.is_alive():    # ended between two groups
@@ -770,11 +789,16 @@ class _LocalPool:
                     worker = worker or self._start()
                     worker.give(pending.popleft())
                     busy.append(worker)
+                for row in arrived:
+                    emit(row)
+                arrived.clear()
+                if not busy:
+                    break
                 timeout = None if limit is None else max(0.0, min(w.started_s for w in busy) + limit - time.monotonic())
                 wait([w.conn for w in busy] + [w.process.sentinel for w in busy], timeout)
                 for worker in list(busy):
                     alive = worker.process.is_alive()       # before reading: all a dead one sent is in the pipe
-                    intact = worker.read(emit)
+                    intact = worker.read(arrived.append)
                     if worker.done == len(worker.group):
                         busy.remove(worker)
                         idle.append(worker)
@@ -788,15 +812,15 @@ class _LocalPool:
                         busy.remove(worker)
                         ran_s, planning = time.monotonic() - worker.started_s, worker.planning
                         worker.stop()
-                        emit(_timed_out_row(case, worker.fields, f"timed out after {limit:g} s (its worker process "
-                                                                 f"was stopped)", ran_s))
+                        arrived.append(_timed_out_row(case, worker.fields, f"timed out after {limit:g} s (its worker "
+                                                                           f"process was stopped)", ran_s))
                         if planning:
                             shared = {k: worker.fields[k] for k in ("motion", "robot") if k in worker.fields}
                             for other in rest:
-                                emit(_timed_out_row(other, shared, f"timed out after {limit:g} s: planning its "
-                                                                   f"motion, which it shares with its "
-                                                                   f"{case.controller} case, ran past the limit",
-                                                    None))
+                                arrived.append(_timed_out_row(other, shared, f"timed out after {limit:g} s: planning "
+                                                                             f"its motion, which it shares with its "
+                                                                             f"{case.controller} case, ran past the "
+                                                                             f"limit", None))
                             rest = []
                     else:
                         continue
@@ -816,7 +840,8 @@ class _LocalPool:
 def run_batch(cases: Sequence[Case], results_path: Path, *, executor: Executor | None = None,
               workers: int | None = None, resume: bool = False, overwrite: bool = False,
               keep_rollouts: bool = False, case_timeout_s: float | None = None,
-              on_result: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
+              on_result: Callable[[dict[str, Any]], None] | None = None,
+              case_runner: Callable[..., dict[str, Any]] | None = None) -> list[dict[str, Any]]:
     """Run ``cases``, appending one row per finished case to ``results_path`` (``.jsonl`` or ``.csv``).
 
     The results file is locked while the batch runs: a second batch on it is refused. With
@@ -836,11 +861,17 @@ def run_batch(cases: Sequence[Case], results_path: Path, *, executor: Executor |
     ``KilledWorker``, a lost connection to the cluster) gets no row, so ``resume`` runs it again;
     the others go on. If any was lost, :class:`jumpcli.errors.LostCasesError` is raised at the
     end, after every other row is written, carrying the rows and the lost cases with the reasons.
+
+    ``case_runner``: what each local worker runs per case in place of :func:`run_case` (same arguments, a row
+    back; a module-level function or a ``functools.partial`` of one, since it is sent to spawned workers). The
+    bench's machine ceiling (:func:`ceiling_case`) runs fixed CPU work through this same pool and results file.
     """
     check_case_timeout(case_timeout_s)
     if executor is not None and case_timeout_s:
         raise InputError("--case-timeout: the time limit stops local worker processes; cases on another executor "
                          "(--scheduler) run where this process cannot stop them")
+    if executor is not None and case_runner is not None:
+        raise ValueError("case_runner replaces what the local pool's workers run; an executor runs run_cases")
     check_results_path(results_path, resume, overwrite)
     writer = _ResultsWriter(results_path, overwrite=overwrite)
     own = executor is None
@@ -859,7 +890,7 @@ def run_batch(cases: Sequence[Case], results_path: Path, *, executor: Executor |
 
         if own:
             limit = DEFAULT_CASE_TIMEOUT_S if case_timeout_s is None else case_timeout_s
-            lost = _LocalPool(workers, keep_dir, limit).run(case_groups(todo), record)
+            lost = _LocalPool(workers, keep_dir, limit, case_runner=case_runner).run(case_groups(todo), record)
         else:
             futures: dict[Future, list[Case]] = {executor.submit(run_cases, g, keep_dir): g
                                                  for g in case_groups(todo)}

@@ -468,7 +468,7 @@ def run_scaling_bench(output: Path, data_dir: Path, repeats: int = 5) -> dict[st
             cases_s[w].append(float(sum(r["wall_time_s"] for r in rows)))
             if not task_loops:                     # the ceiling's tasks as long as this batch's median case
                 task_loops = _loops_for(float(np.median([r["wall_time_s"] for r in rows])))
-            ceiling_s[w].append(_machine_wall(w, len(cases), task_loops))
+            ceiling_s[w].append(_machine_wall(w, cases, task_loops)[1])
     workers_rows = [{"workers": w, "cases": len(cases), "wall_s": float(np.median(batch_s[w])),
                      "walls_s": batch_s[w], "cases_sum_s": float(np.median(cases_s[w])), "cases_sums_s": cases_s[w],
                      "ceiling_wall_s": float(np.median(ceiling_s[w])),
@@ -480,32 +480,26 @@ def run_scaling_bench(output: Path, data_dir: Path, repeats: int = 5) -> dict[st
     return result
 
 
-def _cpu_task(loops: int) -> int:
-    """A fixed amount of pure-Python CPU work (no I/O, no shared state): the machine's own scaling ceiling."""
-    acc = 0
-    for i in range(loops):
-        acc = (acc + i * i) % 1_000_003
-    return acc
-
-
 def _loops_for(seconds: float) -> int:
-    """Loops of :func:`_cpu_task` that take about ``seconds`` of CPU on this machine, now."""
+    """Loops of :func:`jumpcli.batch.cpu_task` that take about ``seconds`` of CPU on this machine, now."""
+    from jumpcli.batch import cpu_task
+
     probe = 200_000
     t0 = time.process_time()
-    _cpu_task(probe)
+    cpu_task(probe)
     rate = probe / max(time.process_time() - t0, 1e-6)
     return max(1, int(rate * seconds))
 
 
-def _machine_wall(workers: int, tasks: int, loops: int) -> float:
-    """Wall time, s, of ``tasks`` :func:`_cpu_task` calls on a fresh batch pool of ``workers`` (its start-up
-    and shut-down included, as a batch's are)."""
-    from jumpcli.batch import process_pool
+def _machine_wall(workers: int, cases: Sequence[Any], loops: int) -> tuple[list[dict[str, Any]], float]:
+    """The machine's ceiling for ``cases``: the batch runner on ``workers`` processes, the same pool, groups and
+    results file, each case replaced by ``loops`` of fixed CPU work (:func:`jumpcli.batch.ceiling_case`); its rows
+    and wall time, s (the pool's start-up and shut-down included, as a batch's are)."""
+    from functools import partial
 
-    t0 = time.perf_counter()
-    with process_pool(workers) as pool:
-        list(pool.map(_cpu_task, [loops] * tasks))
-    return time.perf_counter() - t0
+    from jumpcli.batch import ceiling_case
+
+    return _timed_cases(cases, f"ceiling-{workers}", workers, case_runner=partial(ceiling_case, loops=loops))
 
 
 def _scaling_markdown(res: dict[str, Any]) -> str:
@@ -538,8 +532,10 @@ def _scaling_markdown(res: dict[str, Any]) -> str:
              f"### A batch against its workers (the first {w[0]['cases'] if w else 0} cases of `{meta['sweep']}`, "
              "VBOC, planning included)", "",
              f"Median wall time of {SCALING_WORKER_REPEATS} runs per worker count, the counts alternated. The "
-             "machine's own ceiling, measured beside it: as many fixed pure-Python CPU tasks as cases, each as long "
-             "as the batch's median case, on the same kind of process pool (start-up included). *cases* sums the "
+             "machine's own ceiling, measured beside it with the same machinery: the batch runner on the same cases, "
+             "pool, groups and results file, each case's work replaced by fixed pure-Python CPU work as long as the "
+             "batch's median case (`jumpcli.batch.ceiling_case`; its workers load `jumpcli.batch` alone, so the gap "
+             "is the cases' own start-up in each worker, their spread and their contention). *cases* sums the "
              "cases' own wall times (planning and tracking, each in its worker); *outside* is what each worker "
              "spent outside its cases, (workers x wall - cases) / workers: start-up, imports, waiting.", "",
              "| workers | wall (s) | speed-up | cases (s) | outside, per worker (s) | ceiling: fixed tasks (s) "
@@ -695,16 +691,18 @@ def _timed_sweep(name: str, workers: int | None = None) -> tuple[list[dict[str, 
     return _timed_cases(expand_cases(load_sweep(Path(name))), name, workers)
 
 
-def _timed_cases(cases: Sequence[Any], name: str, workers: int | None = None) -> tuple[list[dict[str, Any]], float]:
+def _timed_cases(cases: Sequence[Any], name: str, workers: int | None = None,
+                 case_runner: Callable[..., dict[str, Any]] | None = None) -> tuple[list[dict[str, Any]], float]:
     """Run ``cases`` (:class:`jumpcli.batch.Case`) through the batch runner on ``workers`` processes, into a
-    fresh results file ``name``.jsonl in a temporary folder; the rows (in case order) and the wall time, s."""
+    fresh results file ``name``.jsonl in a temporary folder; the rows (in case order) and the wall time, s.
+    ``case_runner``: what the workers run per case, if not the case itself (:func:`run_batch`)."""
     import tempfile
 
     from jumpcli.batch import run_batch
 
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        rows = run_batch(cases, Path(tmp) / f"{name}.jsonl", workers=workers)
+        rows = run_batch(cases, Path(tmp) / f"{name}.jsonl", workers=workers, case_runner=case_runner)
         return rows, time.perf_counter() - t0
 
 

@@ -38,10 +38,17 @@ def test_the_scaling_section_lists_every_grid_a_refusal_and_the_speed_up() -> No
     assert "| 1 | 20.0 | 1.00x | 19.0 | 1.00 | 10.0 | 1.00x |" in md
 
 
-def test_the_machine_ceiling_runs_its_tasks_on_a_batch_pool() -> None:
-    """The ceiling's task is deterministic work, and the pool runs every task (its wall time is positive)."""
-    from jumpcli.bench import _cpu_task, _loops_for, _machine_wall
+def test_the_machine_ceiling_runs_its_tasks_through_the_batch_pool() -> None:
+    """The ceiling's task is deterministic work, and the batch runner's own pool runs it for every case of the sweep,
+    one row per case in case order (its wall time is positive)."""
+    from pathlib import Path
 
-    assert _cpu_task(1000) == sum(i * i for i in range(1000)) % 1_000_003
+    from jumpcli.batch import cpu_task, expand_cases, load_sweep
+    from jumpcli.bench import _loops_for, _machine_wall
+
+    assert cpu_task(1000) == sum(i * i for i in range(1000)) % 1_000_003
     assert _loops_for(0.01) >= 1
-    assert _machine_wall(2, 3, 1000) > 0.0
+    cases = expand_cases(load_sweep(Path("smoke")))
+    rows, wall = _machine_wall(2, cases, 1000)
+    assert [r["case_id"] for r in rows] == [c.case_id for c in cases]
+    assert {r["status"] for r in rows} == {"ok"} and wall > 0.0
