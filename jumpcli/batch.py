@@ -647,6 +647,7 @@ def _pool_worker(conn: Any, parent_pid: int, death_signal: bool, keep_dir: str |
     at None or when the pipe closes."""
     _worker_init(parent_pid, death_signal)
     run = run or run_case
+    plans: dict[tuple[str, str], Any] = {}
     while True:
         try:
             group = conn.recv()
@@ -654,7 +655,8 @@ def _pool_worker(conn: Any, parent_pid: int, death_signal: bool, keep_dir: str |
             return
         if group is None:
             return
-        plans: dict[tuple[str, str], Any] = {}
+        if group and (group[0].motion_text, group[0].motion_source) not in plans:
+            plans = {}          # one motion's plan kept: the rest of a split group (_LocalPool.run) reuses it
         for case in group:
             row = run(case, keep_dir, plans, lambda what, fields: conn.send((what, fields)))
             conn.send(("row", row))
@@ -742,6 +744,11 @@ class _LocalPool:
     the rest of its group runs on a fresh worker, but where the stopped case was planning the motion the group
     shares: its plan would run as long again, so they get that row too. A worker that dies mid-case loses that
     case (no row; ``--resume`` runs it again) and the rest of its group runs on a fresh worker.
+
+    Groups go out in order, whole, while there are at least as many as workers; after that each is handed out one
+    case at a time, the rest of it queued as a group of its own, so that the batch's tail spreads over the workers
+    (a case taken by another worker than the one that planned its motion plans it again: the same plan). Such a
+    rest runs on its own under the limit, also when the first case was stopped planning.
     """
 
     def __init__(self, workers: int | None, keep_dir: str | None, limit_s: float | None,
@@ -787,7 +794,14 @@ class _LocalPool:
                         worker.stop()
                         worker = None
                     worker = worker or self._start()
-                    worker.give(pending.popleft())
+                    group = pending.popleft()
+                    if len(group) > 1 and len(pending) + 1 < self.n:
+                        # Fewer groups left than workers: the rest of this one goes back as a group of its own, for
+                        # whichever worker frees first (this one keeps its plan; another plans the motion again, the
+                        # same plan), so that no worker idles while another still has a case to start.
+                        pending.appendleft(group[1:])
+                        group = group[:1]
+                    worker.give(group)
                     busy.append(worker)
                 for row in arrived:
                     emit(row)
