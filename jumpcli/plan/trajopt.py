@@ -1123,7 +1123,7 @@ class _Problem:
             # the hurdle with a calf); the solution says so and the planner raises the push a step instead
             # (jumpcli.plan.choices.raise_push_for_clearance). Kept after one pass or more, the bundled trots over
             # the hurdle land (1.0-1.3 m/s, both robots).
-            short_m = None if flight_shortfall is None else max(0.0, flight_shortfall(X))
+            below_m = None if flight_shortfall is None else max(0.0, flight_shortfall(X))
             for n in range(KNEE_CLEAR_PASSES):
                 if n > 0:
                     moved = self._knee_clear_footholds(X, footholds, seg_pos)
@@ -1136,18 +1136,18 @@ class _Problem:
                 # its re-poses, and each of them came down lower on its first solve already: solves 90 -> 82,
                 # iterations 1203 -> 1094, every plan the same to the bit.
                 again = self.solve(ref, spec, dt_s, warm=solution, torque_passes=torque_passes, mass_scale=mass_scale,
-                                   foothold_guess=moved, flight_shortfall=flight_shortfall, give_way_m=short_m)
+                                   foothold_guess=moved, flight_shortfall=flight_shortfall, give_way_m=below_m)
                 if not again.success:
                     break
                 iterations += again.iterations
                 solve_ms += again.solve_time_ms
-                if short_m is not None:
-                    again_short_m = max(0.0, flight_shortfall(again.X))
-                    if again_short_m > short_m:
+                if below_m is not None:
+                    again_below_m = max(0.0, flight_shortfall(again.X))
+                    if again_below_m > below_m:
                         solution = dataclasses.replace(solution, iterations=iterations, solve_time_ms=solve_ms,
                                                        knee_folded=n == 0)
                         break
-                    short_m = again_short_m
+                    below_m = again_below_m
                 solution = dataclasses.replace(again, iterations=iterations, solve_time_ms=solve_ms,
                                                build_time_ms=build_ms)
                 X = again.X
