@@ -169,6 +169,8 @@ def test_explicit_keys_win(robot) -> None:
     ("name: high\nlanding: {target: [0.2, 0.0, 1.5]}", r"above the highest apex the legs can push to"),
     ("name: hop\nlanding: {target: [0.2, 0.0, 0.4]}", r"landing\.target: touchdown COM height 0\.610 m above the "
                                                      r"ground there .* is more than the feet reach down, 0\.319 m"),
+    ("name: sink\nlanding: {target: [0.3, 0.0, -0.25]}", r"landing\.target: touchdown COM height -0\.0[0-9]+ m above the "
+                                                      r"ground there .* is not above half the trunk's height, 0\.050 m"),
     ("name: edge\nlanding: {target: [0.5, 0]}\nterrain: {platforms: [{x: [0.35, 1.3], y: [-1, 1], height: 0.25}]}",
      r"foot H[RL] would land at .* within .* m of ground"),
     ("name: gapland\nlanding: {target: [0.6, 0]}\nterrain: {gaps: [{x: [0.3, 0.5]}]}", r"foot H[RL] would land .* gap"),

@@ -608,6 +608,15 @@ def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[Mo
             f"start's {float(p0[2]) - z_g0:.3f} m) is more than the feet reach down, {td_reach:.3f} m (the landing pose "
             f"holds each foot at most the robot's {robot.landing_leg_length_m:.3f} m landing leg length below its "
             "hip); lower the target's dz")
+    # Nor below half the trunk's height: there the trunk's collision box reaches the ground before any foot lands
+    # (a dz of -0.25 m from a Mini Cheetah's crouch asked for a touchdown 4 cm below the ground, and the flight's
+    # landing pose, which needs a COM above the ground, failed with a math domain error).
+    td_floor = 0.5 * float(robot.trunk_box_m[2])
+    if z_td - z_ground <= td_floor:
+        raise InfeasibleError(
+            f"{src}: landing.target: touchdown COM height {z_td - z_ground:.3f} m above the ground there (dz from the "
+            f"start's {float(p0[2]) - z_g0:.3f} m) is not above half the trunk's height, {td_floor:.3f} m (the trunk "
+            "would reach the ground before the feet); raise the target's dz")
     gamma_fixed = "reference.gamma" in given
     f_max, mu = spec.physics.f_max_n, spec.physics.mu
     n_down = spec.contacts.sum(axis=1)
