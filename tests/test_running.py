@@ -113,7 +113,11 @@ BAD_RUNNING = [
     ("unknown obstacle", "obstacle: {kind: wall, distance: 2.8}", r"obstacle\.kind: unknown obstacle 'wall'"),
     ("gap without width", "obstacle: {kind: gap, distance: 2.8}", r"obstacle\.width: missing"),
     ("hurdle without height", "obstacle: {kind: hurdle, distance: 2.8}", r"obstacle\.height: missing"),
-    ("run without obstacle", "obstacle: null\nrun: {ramp: 1.0}", r"run: only a running jump"),
+    ("run from a stand", "obstacle: null\ngait: stand\nrun: {ramp: 1.0}", r"run: only a running jump"),
+    ("open ground with terrain", "obstacle: null\nterrain: {gaps: [{x: [0.5, 0.7]}]}",
+     r"terrain: a trot at 1 m/s with no obstacle section is a running jump over open ground"),
+    ("open ground without a length", "obstacle: null\nlanding: {target: [0.0, 0.2]}",
+     r"landing\.target: a trot at 1 m/s with no obstacle section is a running jump over open ground; it needs its length"),
 ]
 
 
@@ -135,6 +139,33 @@ def test_bad_running_motion_is_one_input_error(change: str, pattern: str) -> Non
         spec = motion_from_text(_trot_gap_text(change), "m.yaml")
         check_running(spec)
     assert "\n" not in str(exc.value)
+
+
+def test_a_running_gait_at_a_speed_without_obstacle_runs_up_on_open_ground() -> None:
+    """No obstacle section, a running gait and a speed: a running jump over open ground (the simulator
+    cannot start a static jump moving). Its mark is at the touchdown of the first takeoff the run-up
+    allows, and bounds nothing; another run-up speed moves it with the run-up."""
+    spec = motion_from_text(_trot_gap_text("obstacle: null\nlanding: {target: [0.4, 0.0]}"), "m.yaml")
+    assert spec.is_running and spec.obstacle.open_ground and spec.obstacle.kind == "none"
+    robot = mini_cheetah()
+    P = robot.gait_period_s
+    earliest = 1.0 * spec.run.ramp_s / 2.0 + 1.0 * (spec.run.steady_cycles * P + P + P)
+    assert spec.nominal_start_xy_m[0] == pytest.approx(math.ceil(earliest * 100.0 - 1e-6) / 100.0)
+    assert spec.landing_xy_world_m[0] == pytest.approx(spec.nominal_start_xy_m[0] + 0.4)
+    assert spec.terrain.boxes == () and spec.terrain.gaps == ()
+    # A 0.4 m jump, which a mark on flat ground refuses for its feet, fits: nothing is ahead of them.
+    geo = check_running(spec, robot)
+    assert geo.nominal_start_x_m == pytest.approx(geo.earliest_start_x_m, abs=0.01)
+    marked = motion_from_text(_trot_gap_text(f"obstacle: {{kind: none, distance: {spec.obstacle.distance_m}}}\n"
+                                             f"landing: {{target: [0.4, 0.0]}}"), "m.yaml")
+    with pytest.raises(InputError, match=r"too close to the obstacle for its feet"):
+        check_running(marked, robot)
+    fast = check_running(spec, robot, RunOptions(speed_mps=robot.top_speed_mps))
+    assert fast.nominal_start_x_m == pytest.approx(fast.earliest_start_x_m, abs=0.01)
+    assert fast.landing_x_m > geo.landing_x_m
+    # A stand, or a running gait at no speed or with a contact table, is still a static jump.
+    for change in ("gait: stand", "initial: {speed: 0.0}"):
+        assert not motion_from_text(_trot_gap_text("obstacle: null\n" + change), "m.yaml").is_running
 
 
 def test_obstacle_too_close_is_refused_before_simulating() -> None:
@@ -430,6 +461,17 @@ def test_trot_jump_clears_the_gap_with_vboc(full_runs: dict) -> None:
     # Success needs it: the landing surface starts at the gap's far edge, and nothing struck the gap's walls.
     assert r.rollout.landing_region["lo_m"][0] == pytest.approx(ob.far_edge_m)
     assert m.landing_surface_miss_m == 0.0 and m.obstacle_strikes == ()
+
+
+def test_a_trot_on_open_ground_jumps_on_time_and_lands(fixed_planning: RunOptions) -> None:
+    """The README's minimal running jump: a trot at 1 m/s and a 0.8 m jump, no obstacle section."""
+    spec = motion_from_text("name: og\ngait: trot\ninitial: {speed: 1.0}\nlanding: {target: [0.8, 0.0]}\n", "og.yaml")
+    r = run_running(spec, TrackOptions(controller="vboc"), run=fixed_planning)
+    m = r.rollout.metrics
+    print(f"open-ground trot: {m.landing_error_pct:.2f} % of {m.jump_distance_m:.3f} m")
+    assert r.jump == JUMP_ON_TIME
+    assert m.success, m.failures
+    assert m.landing_error_pct < 5.0
 
 
 def test_bound_jump_lands_on_the_platform_with_vboc(full_runs: dict) -> None:

@@ -127,6 +127,9 @@ class Obstacle:
     along x (a gap's width, a hurdle's thickness, a platform's length; 0 for "none",
     a mark on flat ground); ``height_m`` a hurdle's or platform's height (0 otherwise).
     The COM lands ``land_past_m`` past the far edge (a platform: past its near edge).
+    ``open_ground``: not from the file but placed by :func:`open_ground_mark` for a running
+    jump over open ground (a running gait and ``initial.speed``, no ``obstacle`` section): a
+    mark at the touchdown, which bounds neither the run-up nor the takeoff's feet.
     """
 
     kind: str
@@ -134,6 +137,7 @@ class Obstacle:
     width_m: float
     height_m: float
     land_past_m: float
+    open_ground: bool = False
 
     @property
     def near_edge_m(self) -> float:
@@ -183,6 +187,14 @@ class RunUp:
     plan_lead_s: float | None = None
     plan_latency_s: float = 0.0
     after_landing_s: float = 1.0
+
+    def earliest_start_x_m(self, speed_mps: float, period_s: float) -> float:
+        """The farthest world x (m) the COM can have reached when the first takeoff cycle this run-up
+        allows starts, at ``speed_mps`` with a gait cycle of ``period_s``: the ramp's distance (a
+        smoothstep averages half the speed), the steady cycles, then the planning lead and up to a
+        cycle until the next takeoff phase."""
+        lead_s = period_s if self.plan_lead_s is None else self.plan_lead_s
+        return speed_mps * self.ramp_s / 2.0 + speed_mps * (self.steady_cycles * period_s + lead_s + period_s)
 
 
 @dataclass(frozen=True)
@@ -476,9 +488,18 @@ def motion_from_dict(data: Any, source: str = "<memory>", text: str = "", robot:
 
     terrain = _terrain(ck, top.get("terrain"))
     obstacle = _obstacle(ck, top.get("obstacle"))
-    if obstacle is None:
+    # A running gait at a speed with no obstacle is a running jump over open ground: the robot
+    # cannot start a static jump moving, and the simulator starts a static jump at rest.
+    open_ground = (obstacle is None and gait in RUNNING_GAITS and initial.speed_mps != 0.0
+                   and "contacts" not in top)
+    if open_ground and (terrain.boxes or terrain.gaps):
+        raise ck.fail("terrain", f"a {gait} at {initial.speed_mps:g} m/s with no obstacle section is a running "
+                                 f"jump over open ground; put what it jumps in an obstacle section (or leave "
+                                 f"initial.speed out for a jump from a stand)")
+    if obstacle is None and not open_ground:
         if "run" in top:
-            raise ck.fail("run", "only a running jump (one with an obstacle section) has a run-up")
+            raise ck.fail("run", "only a running jump (one with an obstacle section, or a running gait at a "
+                                 "speed) has a run-up")
         run = RunUp()
     else:
         if gait not in RUNNING_GAITS:
@@ -491,9 +512,13 @@ def motion_from_dict(data: Any, source: str = "<memory>", text: str = "", robot:
             raise ck.fail("initial.speed", f"the {gait} of {params.name} runs at more than 0 and at most "
                                            f"{top_speed:g} m/s, got {speed:g} m/s")
         if "target" not in la or landing.target_xy_m[0] <= 0.0:
-            raise ck.fail("landing.target", "a running jump needs its length: the COM's forward displacement "
+            what = (f"a {gait} at {speed:g} m/s with no obstacle section is a running jump over open ground; it"
+                    if obstacle is None else "a running jump")
+            raise ck.fail("landing.target", f"{what} needs its length: the COM's forward displacement "
                                             "[dx, dy] from the start of takeoff to touchdown, dx > 0")
         run = _run_up(ck, top.get("run"))
+        if obstacle is None:
+            obstacle = open_ground_mark(speed, run, params.gait_period_s, landing.target_xy_m[0])
         boxes, gaps = obstacle.terrain_parts()
         terrain = Terrain(boxes=terrain.boxes + boxes, gaps=terrain.gaps + gaps)
 
@@ -525,6 +550,18 @@ def motion_from_dict(data: Any, source: str = "<memory>", text: str = "", robot:
         sha256=hashlib.sha256(text.encode("utf-8")).hexdigest() if text else "", obstacle=obstacle, run=run,
         given=frozenset(given), robot=desc,
     )
+
+
+def open_ground_mark(speed_mps: float, run: RunUp, period_s: float, jump_dx_m: float) -> Obstacle:
+    """The mark of a running jump over open ground (see :class:`Obstacle`), world x, m.
+
+    The nominal takeoff starts where the run-up first allows (:meth:`RunUp.earliest_start_x_m`,
+    rounded up to the centimetre) and the mark is at its touchdown, ``jump_dx_m`` further on: the
+    jump comes as soon as the run-up is steady, as a running jump marked there would.
+    """
+    start_x_m = math.ceil(run.earliest_start_x_m(speed_mps, period_s) * 100.0 - 1e-6) / 100.0
+    return Obstacle(kind="none", distance_m=round(start_x_m + jump_dx_m, 9), width_m=0.0, height_m=0.0,
+                    land_past_m=0.0, open_ground=True)
 
 
 def _obstacle(ck: FieldChecker, value: Any) -> Obstacle | None:

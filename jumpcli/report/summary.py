@@ -160,7 +160,9 @@ def print_track(out: dict[str, Any]) -> None:
         # A running jump: what the trigger did (planned from the measured run-up, time charged).
         dist = run.get("trigger_distance_m")
         t.add_row("running jump", f"{run.get('gait')} at {run.get('speed_mps')} m/s, jump {out.get('jump')}"
-                  + (f", triggered {dist:.2f} m before the obstacle" if dist is not None else "")
+                  + (f", triggered {dist:.2f} m before the "
+                     f"{'touchdown mark' if (run.get('obstacle') or {}).get('open_ground') else 'obstacle'}"
+                     if dist is not None else "")
                   + (f", planning charged {run['planning_ms']:.0f} ms" if run.get("planning_ms") is not None else ""))
     t.add_row("liftoff / touchdown", f"{_fmt(out['liftoff_time'], '.3f')} s / {_fmt(out['touchdown_time'], '.3f')} s")
     t.add_row("touchdown COM", f"{_fmt(out['touchdown_com'])} m")

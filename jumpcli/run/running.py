@@ -70,7 +70,7 @@ import numpy as np
 from jumpcli.constants import CHARGE_CLOCKS, CTRL_DT_S, N_FEET
 from jumpcli.errors import InfeasibleError, InputError, SimulationError, SolverError
 from jumpcli.control.gait import GaitParams, LocomotionController, speed_ramp
-from jumpcli.plan.motion import MotionSpec
+from jumpcli.plan.motion import MotionSpec, open_ground_mark
 from jumpcli.plan.planner import Plan, plan_motion
 from jumpcli.plan.reference import RUN_UP_EDGE_MARGIN_M, StartState, build_reference
 from jumpcli.robots.params import RobotParams
@@ -156,9 +156,15 @@ class RunOptions:
 
 
 def _with_speed(spec: MotionSpec, speed_mps: float | None) -> MotionSpec:
+    """``spec`` run up at ``speed_mps`` (None: its own speed); a mark on open ground moves with the run-up."""
     if speed_mps is None or speed_mps == spec.initial.speed_mps:
         return spec
-    return dataclasses.replace(spec, initial=dataclasses.replace(spec.initial, speed_mps=float(speed_mps)))
+    out = dataclasses.replace(spec, initial=dataclasses.replace(spec.initial, speed_mps=float(speed_mps)))
+    if spec.obstacle is not None and spec.obstacle.open_ground:
+        period_s = robot_params(spec.robot).gait_period_s
+        out = dataclasses.replace(out, obstacle=open_ground_mark(float(speed_mps), spec.run, period_s,
+                                                                  spec.landing.target_xy_m[0]))
+    return out
 
 
 # --------------------------------------------------------------------------- geometry of the trigger
@@ -184,6 +190,8 @@ def jump_reach_m(spec: MotionSpec, speed_mps: float, flight_time_s: float,
 def _edge_x_m(spec: MotionSpec) -> float:
     """The x every stance foot of the takeoff must stay short of (world, m)."""
     assert spec.obstacle is not None
+    if spec.obstacle.open_ground:
+        return math.inf
     return spec.obstacle.near_edge_m - RUN_UP_EDGE_MARGIN_M
 
 
@@ -234,9 +242,7 @@ def check_running(spec: MotionSpec, robot: RobotParams | None = None, run: RunOp
     assert ob is not None
     x_land = ob.landing_x_m
     x_nominal = spec.nominal_start_xy_m[0]
-    # Earliest takeoff start: the ramp's distance (a smoothstep averages half the speed), the
-    # steady cycles, then the planning lead and up to a cycle until the next takeoff phase.
-    x_earliest = v * ru.ramp_s / 2.0 + v * (ru.steady_cycles * P + lead + P)
+    x_earliest = ru.earliest_start_x_m(v, P)
     x_latest, flight_time = _latest_start_x_m(spec, robot)
     too_close = x_nominal > x_latest + 1e-9
     if too_close or x_earliest > x_nominal + 1e-9:
@@ -254,13 +260,15 @@ def _latest_start_x_m(spec: MotionSpec, robot: RobotParams) -> tuple[float, floa
     ahead of the COM) must not reach the box before liftoff: crouched mid-takeoff it is lower than a
     hurdle. Both depend on the jump's length (the reference's travel during takeoff).
     """
+    from jumpcli.plan.choices import resolve
+
     ob = spec.obstacle
     assert ob is not None
     x_nominal = spec.nominal_start_xy_m[0]
     # The reference the plan will have: the push and onset chosen by rule where the file is silent.
-    from jumpcli.plan.choices import resolve
-
     ref = build_reference(resolve(spec, robot)[0], robot)
+    if ob.open_ground:
+        return math.inf, float(ref.flight_time_s)
     first = [(k, i) for i in range(N_FEET) for k in range(spec.takeoff.intervals) if ref.contacts[k, i]]
     k0 = min(k for k, _ in first)
     ahead = max(float(ref.feet0_world_m[i, 0]) - x_nominal if k0 == 0 else
