@@ -354,13 +354,14 @@ def _f(v: Any, spec: str) -> str:
     return "-" if v is None else format(v, spec)
 
 
-def _optional_figure(figure: Path | None, draw: Callable[[Path], None]) -> Path | None:
-    """``draw(figure)`` unless ``figure`` is None; the path, or None if it could not be drawn
-    (the figures are optional: matplotlib is an extra)."""
+def _optional_figure(output: Path, figure: Path | None, draw: Callable[[Path], None]) -> Path | None:
+    """Draw ``figure`` (a path relative to the report ``output``'s folder, as the report links it) unless
+    it is None; the path, or None if it could not be drawn (the figures are optional: matplotlib is an
+    extra). A report written elsewhere (``-o``) keeps its figures beside it, not in the checkout's docs/."""
     if figure is None:
         return None
     try:
-        draw(figure)
+        draw(output.parent / figure)
     except Exception:  # noqa: BLE001 - the figure is optional (matplotlib extra)
         return None
     return figure
@@ -572,7 +573,7 @@ def run_study_bench(output: Path, data_dir: Path, workers: int | None = None,
 
         plot_landing_study(rows, path, title="40-jump study: landing error per desired landing position")
 
-    figure = _optional_figure(figure, draw_study)
+    figure = _optional_figure(output, figure, draw_study)
     result = {"meta": {**_meta(), "workers": workers or os.cpu_count(), "cases": len(rows)},
               "wall_s": wall, "vboc_better": better, "pairs": len(both), "short": short,
               "summary": [s.__dict__ for s in agg], "figure": None if figure is None else str(figure)}
@@ -675,7 +676,7 @@ def run_running_bench(output: Path, data_dir: Path, figure: Path | None = Path("
 
         plot_takeoff_comparison(takeoff_comparison(fig6_rollouts), path)
 
-    figure = _optional_figure(figure if fig6_rollouts else None, draw_fig6)
+    figure = _optional_figure(output, figure if fig6_rollouts else None, draw_fig6)
     fig6 = "" if figure is None else (
         f"\n### Fig. 6: {FIG6_MOTION[0]} at {FIG6_MOTION[1]:g} m/s, reference vs VBOC vs open loop over the takeoff\n\n"
         f"![takeoff tracking of the trot jump over the gap]({figure})\n")
@@ -823,7 +824,7 @@ def run_generalisation_bench(output: Path, data_dir: Path, workers: int | None =
 
         plot_generalisation(rows, summary, path)
 
-    figure = _optional_figure(figure, draw)
+    figure = _optional_figure(output, figure, draw)
     result = {"meta": {**_meta(), "workers": workers or os.cpu_count(), "cases": len(rows)}, "wall_s": wall,
               "summary": summary, "figure": None if figure is None else str(figure)}
     write_text_atomic(data_dir / "generalisation.json",
@@ -1026,7 +1027,7 @@ def run_robustness_bench(output: Path, data_dir: Path, *, workers: int = ROBUSTN
 
         plot_robustness(summary, path)
 
-    figure = _optional_figure(figure, draw)
+    figure = _optional_figure(output, figure, draw)
     common, changes = _variant_changes(cases)
     meta = {**_meta(), "sweep": f"motions/sweeps/{ROBUSTNESS_SWEEP}.yaml", "workers": workers, "cases": len(rows),
             "wall_s": wall, "motions": list(dict.fromkeys(r["motion"] for r in rows if r["motion"])),

@@ -224,3 +224,15 @@ def test_robustness_bench_writes_its_data_section_and_figure(tmp_path: Path) -> 
     assert "| mass_x1.15 | vboc | 1 |" in section and "| none | vboc | 1 |" in section
     assert f"({figure})" in section
     assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_bench_figures_are_drawn_beside_the_report(tmp_path: Path) -> None:
+    """A bench figure's default path is relative to the report: `-o elsewhere/B.md` draws it in elsewhere/docs/
+    (so the report's link works), not in the checkout's docs/."""
+    from jumpcli.bench import _optional_figure
+
+    drawn: list[Path] = []
+    out = tmp_path / "elsewhere" / "B.md"
+    link = _optional_figure(out, Path("docs/robustness.png"), drawn.append)
+    assert link == Path("docs/robustness.png") and drawn == [tmp_path / "elsewhere" / "docs" / "robustness.png"]
+    assert _optional_figure(out, None, drawn.append) is None and len(drawn) == 1
