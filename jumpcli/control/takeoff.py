@@ -222,7 +222,7 @@ class ForceCommand:
     Attributes:
         forces_world_n: (4, 3) ground forces ON the robot to realise, world frame [N]; zero for
             feet not in stance.
-        planned_forces_world_n: (4, 3) the plan's forces at this tick, world frame [N].
+        planned_forces_world_n: (4, 3) the plan's forces at this tick, world frame [N] (the VBOC's: a read-only view).
         qp_status: OSQP's status string ("solved", "maximum iterations reached", ...; "solved" for the
             VBOC's closed form; on DAQP "solved" or "daqp exit flag N"), or "none" for a controller without a
             QP, or "nonfinite error state".
@@ -538,6 +538,8 @@ class VBOCController:
         self._P_varies = not bool(np.all(self._P_x == self._P_x[0]))
         self._P_k = 0
         self._f_d = np.ascontiguousarray(np.where(tr.contact[:, :, None], tr.forces_n, 0.0))  # (M+1, 4, 3)
+        # Read-only: a tick's command hands out its row as the planned forces, a view, not a copy.
+        self._f_d.flags.writeable = False
         self._contact = np.ascontiguousarray(tr.contact, dtype=bool)
         (self._l_stance, self._u_stance, self._l_swing, self._u_swing,
          self._lo_z, self._hi_z) = self._bounds_table()
@@ -770,7 +772,9 @@ class VBOCController:
     def command(self, t_s: float, state: TrackingState) -> ForceCommand:
         """Error state, QP, forces (see the class docstring)."""
         k = min(max(int(math.floor(t_s / self._ctrl_dt_s + 0.5)), 0), self._last)     # _nearest_sample
-        stance = self._stance(k, state)
+        # _stance, inline (per tick)
+        stance = (FOOT_MASKS[self._contact_bits[k] & foot_bits(state.foot_contact)] if self.use_measured_contact
+                  else self._contact[k])
         # The QP's data in one compiled call (jumpcli.control.kernels.vboc_qp_data: the error state about sample k,
         # q, the row bounds and the torque rows, as command_error_state forms them from the error state). The closed
         # form takes the error state alone: it has no torque rows.
@@ -843,7 +847,9 @@ class VBOCController:
         f_d, lu = self._f_d[k], self._lu
         solver = self._osqp
         self._qp_fresh[0] = False
-        with OsqpOutputToStderr():
+        # OsqpOutputToStderr's redirect written out: its object and two calls cost ~1 us of a rollout's tick.
+        stdout, sys.stdout = sys.stdout, _STDERR_SINK
+        try:
             # _P_k < 0: the workspace holds another VBOC's P (take_qp).
             P_new = k != self._P_k and (self._P_varies or self._P_k < 0)
             if P_new or A_x is not None:
@@ -864,9 +870,11 @@ class VBOCController:
                 solver.solve()
                 info = solver.info
                 status, iters = info.status, iters + int(info.iter)
+        finally:
+            sys.stdout = stdout
         if status not in _SOLVED_STATUSES:
             return self._fallback(f_d, stance, s, status, iters)
-        return ForceCommand._solved(self._clip(k, solver.solution.x, stance), f_d.copy(), s, status, iters)
+        return ForceCommand._solved(self._clip(k, solver.solution.x, stance), f_d, s, status, iters)
 
     def _clip(self, k: int, du: np.ndarray, stance: np.ndarray) -> np.ndarray:
         """(4, 3) ``f = f_d + du`` (``du`` (12,): the QP's answer) clipped into ``U``: f_z into its band, then
@@ -892,7 +900,7 @@ class VBOCController:
         self._qp_x = x
         if flag < 1:
             return self._fallback(self._f_d[k], stance, s, f"daqp exit flag {flag}", int(info["iterations"]))
-        return ForceCommand._solved(self._clip(k, x, stance), self._f_d[k].copy(), s, "solved", int(info["iterations"]))
+        return ForceCommand._solved(self._clip(k, x, stance), self._f_d[k], s, "solved", int(info["iterations"]))
 
     def _project(self, k: int, du_lqr: np.ndarray, stance: list[bool]) -> np.ndarray:
         """(4, 3) the closed-form answer: ``f_d + du_lqr`` projected onto ``U`` per stance foot, 0 in swing."""
