@@ -563,6 +563,7 @@ class VBOCController:
         # The tick's row bounds [l; u] (2, 40), rewritten every tick (OSQP copies them in): views of the
         # cone rows per foot (2, 4, 7) and of the torque rows (2, 4, 3).
         self._lu = np.empty((2, _N_ROWS))
+        self._l, self._u = self._lu      # its rows, made once (the solvers read them every tick)
         self._lu_cone = self._lu[:, :_N_CONE_ROWS].reshape(2, N_FEET, ROWS_PER_FOOT)
         self._lu_tau = self._lu[:, _N_CONE_ROWS:].reshape(2, N_FEET, TORQUE_ROWS_PER_FOOT)
 
@@ -595,6 +596,10 @@ class VBOCController:
         self._ctrl_dt_s = float(tr.ctrl_dt_s)
         self._q = np.empty(N_CONTROL)        # the tick's q (OSQP and DAQP copy it in)
         self.torque_rows = robot.legs is not None
+        # Whether a state with the joint angles gets the torque rows (the closed form has none), and the tick's
+        # compiled calls, looked up once (per tick).
+        self._torque_rows_possible = not self.closed_form and robot.legs is not None
+        self._qp_data_kernel, self._clip_kernel = kernels.vboc_sample_qp_data, kernels.vboc_sample_clip
         self._rho0 = settings.rho
         self._daqp: daqp.Model | None = None
         if share_qp_with is not None:
@@ -779,11 +784,12 @@ class VBOCController:
         # q, the row bounds and the torque rows, as command_error_state forms them from the error state). The closed
         # form takes the error state alone: it has no torque rows.
         s, q = np.empty(24), self._q
-        torque_rows = (not self.closed_form and self._legs is not None and state.joint_pos_rad is not None
-                       and state.R_world_trunk is not None)
-        q_joint, R_trunk = (state.joint_pos_rad, state.R_world_trunk) if torque_rows else self._no_legs
+        q_joint, R_trunk = state.joint_pos_rad, state.R_world_trunk
+        torque_rows = self._torque_rows_possible and q_joint is not None and R_trunk is not None
+        if not torque_rows:
+            q_joint, R_trunk = self._no_legs
         A_flat, A_index = self._A_kernel
-        status = self._kernels.vboc_sample_qp_data(
+        status = self._qp_data_kernel(
             k, self._sample_table, self._consts, A_index, state.com_pos_world_m, state.R_world_body,
             state.com_vel_world_mps, state.omega_body_radps, state.foot_pos_world_m, stance, q_joint, R_trunk,
             torque_rows, A_flat, s, q, self._lu)
@@ -796,6 +802,8 @@ class VBOCController:
             return self.command_error_state(k, s, stance)
         if status == self._kernels.NONFINITE:
             return self._fallback(self._f_d[k], stance, s, "nonfinite error state", 0)
+        if self._daqp is not None:
+            return self._solve_daqp(k, s, stance, q, torque_rows)
         return self._solve(k, s, stance, q, torque_rows)
 
     def command_error_state(self, k: int, s: np.ndarray, stance: np.ndarray,
@@ -844,7 +852,7 @@ class VBOCController:
         if self._daqp is not None:
             return self._solve_daqp(k, s, stance, q, torque_rows)
         A_x = self._A_x if torque_rows else None
-        f_d, lu = self._f_d[k], self._lu
+        f_d = self._f_d[k]
         solver = self._osqp
         self._qp_fresh[0] = False
         # OsqpOutputToStderr's redirect written out: its object and two calls cost ~1 us of a rollout's tick.
@@ -858,7 +866,7 @@ class VBOCController:
                     P_x = self._P_x[k]
                     self._P_k = k
                 solver.update_data_mat(P_x, None, A_x, None)
-            solver.update_data_vec(q, lu[0], lu[1])
+            solver.update_data_vec(q, self._l, self._u)
             solver.solve()
             info = solver.info
             status, iters = info.status, int(info.iter)
@@ -874,14 +882,16 @@ class VBOCController:
             sys.stdout = stdout
         if status not in _SOLVED_STATUSES:
             return self._fallback(f_d, stance, s, status, iters)
-        return ForceCommand._solved(self._clip(k, solver.solution.x, stance), f_d, s, status, iters)
+        f = np.empty((N_FEET, 3))     # _clip, inline (per tick)
+        self._clip_kernel(k, self._sample_table, solver.solution.x, stance, self.mu, f)
+        return ForceCommand._solved(f, f_d, s, status, iters)
 
     def _clip(self, k: int, du: np.ndarray, stance: np.ndarray) -> np.ndarray:
         """(4, 3) ``f = f_d + du`` (``du`` (12,): the QP's answer) clipped into ``U``: f_z into its band, then
         |f_x|, |f_y| <= mu f_z; 0 in swing (:func:`jumpcli.control.kernels.vboc_clip`). OSQP meets the constraints only
         to its tolerance (about ``eps_abs + eps_rel |f|``); this removes that residue so the command is exactly in ``U``."""
         f = np.empty((N_FEET, 3))
-        self._kernels.vboc_sample_clip(k, self._sample_table, du, stance, self.mu, f)
+        self._clip_kernel(k, self._sample_table, du, stance, self.mu, f)
         return f
 
     def _solve_daqp(self, k: int, s: np.ndarray, stance: np.ndarray, q: np.ndarray,
@@ -894,8 +904,7 @@ class VBOCController:
             P = self._P_dense[k]
             self._P_k = k
         A = self._A_dense if torque_rows else None
-        lu = self._lu
-        model.update(H=P, f=q, A=A, bupper=lu[1], blower=lu[0], sense=self._no_sense)
+        model.update(H=P, f=q, A=A, bupper=self._u, blower=self._l, sense=self._no_sense)
         x, _, flag, info = model.solve()
         self._qp_x = x
         if flag < 1:
