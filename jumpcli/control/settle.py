@@ -6,6 +6,8 @@ robot is still, whatever the controllers see.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from jumpcli.constants import GRAVITY_MPS2, N_FEET
@@ -64,8 +66,11 @@ class SettlePhase:
             return None
         ms = self.sim.state()
         t = self.tuning
-        still = (np.linalg.norm(ms.com_vel_world_mps) < t.still_speed_mps
-                 and np.linalg.norm(ms.omega_body_radps) < t.still_omega_radps)
+        # np.linalg.norm's own arithmetic for a float vector (sqrt of x.dot(x): the same numbers) without its
+        # Python-level checks, ~20 us a call with cold caches: the test that ends the settle runs in the takeoff's
+        # first tick, whose time it is part of.
+        vel, omega = ms.com_vel_world_mps, ms.omega_body_radps
+        still = (math.sqrt(vel.dot(vel)) < t.still_speed_mps and math.sqrt(omega.dot(omega)) < t.still_omega_radps)
         if still:
             return PhaseEnd("still")
         if n >= self.max_ticks:

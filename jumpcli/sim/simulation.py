@@ -393,6 +393,10 @@ class Simulation:
         # at: several methods read them each tick, and they depend on the configuration alone.
         self._contacts_at: tuple[float, int, int, bytes] | None = None
         self._contacts: list[tuple[int, int, float, int, int, int]] = []
+        # The last state() made and the (time, ncon, nefc, qpos, qvel) it was made at: asked again at the same
+        # state (the settle's stillness test, after the tracking loop's read of the tick), it is the same one.
+        self._state_at: tuple[float, int, int, bytes, bytes] | None = None
+        self._state_made: MeasuredState | None = None
         # Per geom pair (geom1, geom2) of a contact, what _active_terrain_contacts makes of it: None (not the
         # robot on the terrain), else (role, sign, robot geom, terrain geom, the foot's bit in _contact_flags or 0).
         role = ids.contact_role
@@ -692,7 +696,16 @@ class Simulation:
     # ---------------------------------------------------------------- measurements
 
     def state(self) -> MeasuredState:
-        """The measured state now (see :class:`MeasuredState` for frames and units)."""
+        """The measured state now (see :class:`MeasuredState` for frames and units).
+
+        Asked again at the same time, configuration and velocities (and contact count), the one made then: it is a
+        function of them (frozen, shared safely), and a tick that ends the settle phase read it twice (~10 us of the
+        takeoff's first tick). As :meth:`step` says: edit the model only with a ``mujoco.mj_forward`` after the
+        edit, and at another state than the last one read (or step first)."""
+        d = self.data
+        at = (d.time, d.ncon, d.nefc, self._qpos.tobytes(), self._qvel.tobytes())
+        if at == self._state_at:
+            return self._state_made
         mujoco.mj_subtreeVel(self.model, self.data)
         if self._gathered:
             self._refresh()
@@ -713,6 +726,7 @@ class Simulation:
                            omega_body_radps=omega, foot_pos_world_m=feet, joint_pos_rad=joint_pos,
                            joint_vel_radps=joint_vel, foot_contact=FOOT_MASKS[feet_in_contact],
                            trunk_contact=trunk_contact)
+        self._state_at, self._state_made = at, ms
         return ms
 
     def _active_terrain_contacts(self) -> list[tuple[int, int, float, int, int, int]]:
