@@ -29,6 +29,9 @@ def equilibrium_forces(state: MeasuredState, weight_n: float) -> np.ndarray:
     return forces
 
 
+_STILL = PhaseEnd("still")     # the settle's usual end (made once: the test runs in the takeoff's first tick)
+
+
 class SettlePhase:
     """Hold the plan's initial pose until the robot is still (a :class:`jumpcli.control.phase.Phase`).
 
@@ -72,7 +75,7 @@ class SettlePhase:
         vel, omega = ms.com_vel_world_mps, ms.omega_body_radps
         still = (math.sqrt(vel.dot(vel)) < t.still_speed_mps and math.sqrt(omega.dot(omega)) < t.still_omega_radps)
         if still:
-            return PhaseEnd("still")
+            return _STILL
         if n >= self.max_ticks:
             return PhaseEnd("settle_max_s", note="settle: not still at settle_max_s")
         return None

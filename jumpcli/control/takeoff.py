@@ -909,7 +909,9 @@ class VBOCController:
         self._qp_x = x
         if flag < 1:
             return self._fallback(self._f_d[k], stance, s, f"daqp exit flag {flag}", int(info["iterations"]))
-        return ForceCommand._solved(self._clip(k, x, stance), self._f_d[k], s, "solved", int(info["iterations"]))
+        f = np.empty((N_FEET, 3))     # _clip, inline (per tick)
+        self._clip_kernel(k, self._sample_table, x, stance, self.mu, f)
+        return ForceCommand._solved(f, self._f_d[k], s, "solved", int(info["iterations"]))
 
     def _project(self, k: int, du_lqr: np.ndarray, stance: list[bool]) -> np.ndarray:
         """(4, 3) the closed-form answer: ``f_d + du_lqr`` projected onto ``U`` per stance foot, 0 in swing."""
