@@ -42,12 +42,17 @@ FOOT_MASKS: tuple[np.ndarray, ...] = tuple(np.array([(bits >> i) & 1 == 1 for i 
 for _mask in FOOT_MASKS:
     _mask.flags.writeable = False
 _FOOT_BITS: dict[bytes, int] = {mask.tobytes(): bits for bits, mask in enumerate(FOOT_MASKS)}
+# The masks themselves by identity (they live as long as the module, so no other object takes their ids): a
+# state's contact flags are one of them, and the lookup by id costs ~0.25 us where the bytes' costs ~0.65 us
+# (two or three a takeoff tick).
+_FOOT_BITS_BY_ID: dict[int, int] = {id(mask): bits for bits, mask in enumerate(FOOT_MASKS)}
 ALL_FEET_BITS: int = (1 << N_FEET) - 1
 
 
 def foot_bits(mask: np.ndarray) -> int:
     """The bits of a (4,) bool foot mask (foot i: bit i; :data:`FOOT_MASKS` the other way)."""
-    return _FOOT_BITS[np.asarray(mask, dtype=bool).tobytes()]
+    bits = _FOOT_BITS_BY_ID.get(id(mask))
+    return bits if bits is not None else _FOOT_BITS[np.asarray(mask, dtype=bool).tobytes()]
 
 
 @dataclass(frozen=True, eq=False)
