@@ -6,6 +6,8 @@ robot is still, whatever the controllers see.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from jumpcli.constants import GRAVITY_MPS2, N_FEET
@@ -25,6 +27,9 @@ def equilibrium_forces(state: MeasuredState, weight_n: float) -> np.ndarray:
     forces = np.zeros((N_FEET, 3))
     forces[:, 2] = fz
     return forces
+
+
+_STILL = PhaseEnd("still")     # the settle's usual end (made once: the test runs in the takeoff's first tick)
 
 
 class SettlePhase:
@@ -64,10 +69,13 @@ class SettlePhase:
             return None
         ms = self.sim.state()
         t = self.tuning
-        still = (np.linalg.norm(ms.com_vel_world_mps) < t.still_speed_mps
-                 and np.linalg.norm(ms.omega_body_radps) < t.still_omega_radps)
+        # np.linalg.norm's own arithmetic for a float vector (sqrt of x.dot(x): the same numbers) without its
+        # Python-level checks, ~20 us a call with cold caches: the test that ends the settle runs in the takeoff's
+        # first tick, whose time it is part of.
+        vel, omega = ms.com_vel_world_mps, ms.omega_body_radps
+        still = (math.sqrt(vel.dot(vel)) < t.still_speed_mps and math.sqrt(omega.dot(omega)) < t.still_omega_radps)
         if still:
-            return PhaseEnd("still")
+            return _STILL
         if n >= self.max_ticks:
             return PhaseEnd("settle_max_s", note="settle: not still at settle_max_s")
         return None
