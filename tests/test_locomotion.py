@@ -466,9 +466,11 @@ def test_runs_are_repeatable(robot: RobotParams) -> None:
 
 
 def test_compiled_leg_torques_equal_the_numpy_formula(robot: RobotParams) -> None:
-    """The default mapping's compiled torques (kernels.gait_leg_torques: stance ``bias - J^T f``, swing ``J^T``
-    of the world spring-damper) equal the numpy formulas of the other path to rounding, on trot ticks with
-    feet in swing and moving."""
+    """The default mapping's compiled torques (kernels.gait_tick_torques: each leg's Jacobian from MuJoCo's data,
+    stance ``bias - J^T f``, swing ``J^T`` of the world spring-damper) equal the numpy formulas of the other path
+    to rounding, on trot ticks with feet in swing and moving; the forces of the feet in swing are zeroed."""
+    from jumpcli.control import kernels
+
     sim = Simulation()
     ctl = LocomotionController(robot, GaitParams(gait="trot"), sim)
     ctl.reset(gait_start_s=0.0)
@@ -479,13 +481,60 @@ def test_compiled_leg_torques_equal_the_numpy_formula(robot: RobotParams) -> Non
         tau = ctl.command(i * CTRL_DT_S, ms, 0.5)
         info = ctl.last
         if not info.stance.all():
-            args = (ms, info.stance.tolist(), info.stance, info.forces_world_n, info.foot_targets_world_m,
-                    np.where(info.stance[:, None], 0.0, np.ones((N_FEET, 3))), ms.R_world_body @ ms.omega_body_radps)
-            compiled = ctl._torques(*args)
-            ctl._compiled_legs = False
-            reference = ctl._torques(*args)
-            ctl._compiled_legs = True
+            vel_des = np.where(info.stance[:, None], 0.0, np.ones((N_FEET, 3)))
+            w_world = ms.R_world_body @ ms.omega_body_radps
+            reference = ctl._torques(ms, info.stance.tolist(), info.stance, info.forces_world_n,
+                                     info.foot_targets_world_m, vel_des, w_world)
+            compiled, forces = np.empty(12), np.empty((N_FEET, 3))
+            v_trunk, trunk_pos = sim.trunk_motion_views()
+            n_sat = kernels.gait_tick_torques(ctl._leg_tables, sim.joint_bias_view(), ctl._forces, info.stance,
+                                              ms.foot_pos_world_m, v_trunk, trunk_pos, w_world, ms.joint_vel_radps,
+                                              info.foot_targets_world_m, vel_des, ctl._kp_cart, ctl._kd_cart,
+                                              sim.torque_limit_nm, forces, compiled)
             assert np.allclose(compiled, reference, rtol=1e-12, atol=1e-9), np.abs(compiled - reference).max()
+            np.testing.assert_array_equal(forces, info.forces_world_n)
+            assert n_sat == sim.clamp_torques(compiled)[1]
             checked += 1
         sim.step(tau)
     assert checked > 50
+
+
+@pytest.mark.parametrize("robot_name", ["mini_cheetah", "go1"])
+def test_the_compiled_leg_jacobians_and_stance_torques_are_mujocos_bit_for_bit(robot_name: str) -> None:
+    """The gait's compiled legs (kernels.gait_tick_torques) use MuJoCo's numbers exactly: each leg's Jacobian is
+    Simulation.leg_jacobians_world's (mj_jac), and with every foot down the torques are ``bias`` less
+    Simulation.foot_forces_joint_torques (mj_applyFT), on random configurations and forces with zero and large
+    components."""
+    from jumpcli.control import kernels
+    from jumpcli.robots.description import bundled_robots, load_robot_file
+
+    sim = Simulation(robot=load_robot_file(bundled_robots()[robot_name]))
+    sim.reset_to_stand()
+    t = sim.foot_jacobian_tables()
+    tables = (t.cdof, t.subtree_com, t.geom_xpos, t.foot_geom, t.foot_root, t.foot_radius_m, t.leg_dofs)
+    v_trunk, trunk_pos = sim.trunk_motion_views()
+    rng = np.random.default_rng(17)
+    q0 = sim.qpos
+    J = np.empty((3, 3))
+    tau, forces_out = np.empty(12), np.empty((N_FEET, 3))
+    for _ in range(200):
+        qpos = q0.copy()
+        qpos[:3] += rng.normal(size=3) * 0.1
+        quat = rng.normal(size=4)
+        qpos[3:7] = quat / np.linalg.norm(quat)
+        qpos[7:] += rng.normal(size=12) * 0.5
+        sim.set_state(qpos, rng.normal(size=sim.model.nv))
+        legs = sim.leg_jacobians_world()
+        for k in range(N_FEET):
+            kernels._leg_jacobian_into(*tables, k, J)
+            np.testing.assert_array_equal(J, legs[k])
+        np.testing.assert_array_equal(v_trunk, sim.qvel[:3])
+        np.testing.assert_array_equal(trunk_pos, sim.data.xpos[sim.trunk_body_id])
+        forces = rng.normal(size=(N_FEET, 3)) * rng.choice([0.0, 1.0, 30.0, 1e3], size=(N_FEET, 3))
+        bias = sim.gravity_coriolis_torques()
+        zeros = np.zeros((N_FEET, 3))
+        kernels.gait_tick_torques(tables, sim.joint_bias_view(), forces, np.ones(N_FEET, dtype=bool), zeros, v_trunk,
+                                  trunk_pos, np.zeros(3), np.zeros(12), zeros, zeros, np.ones(3), np.ones(3),
+                                  sim.torque_limit_nm, forces_out, tau)
+        np.testing.assert_array_equal(tau, bias - sim.foot_forces_joint_torques(forces))
+        np.testing.assert_array_equal(forces_out, forces)

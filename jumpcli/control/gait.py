@@ -885,6 +885,17 @@ class LocomotionController:
         self._compiled_legs = gait.torque_mapping == "jacobian-transpose" and gait.swing_control == "cartesian"
         # kernels.gait_feet's constants, by name (GaitParams' fields and properties).
         self._feet_numbers = np.array([getattr(gait, name) for name in kernels.FEET_NUMBERS], dtype=float)
+        # What kernels.gait_tick_torques reads of the simulation: views of MuJoCo's data, current after every step
+        # (the feet's Jacobian tables, the joints' bias torques, the trunk's world linear velocity and position).
+        tables = sim.foot_jacobian_tables()
+        self._leg_tables = (tables.cdof, tables.subtree_com, tables.geom_xpos, tables.foot_geom, tables.foot_root,
+                            tables.foot_radius_m, tables.leg_dofs)
+        self._joint_bias = sim.joint_bias_view()
+        self._trunk_vel, self._trunk_pos = sim.trunk_motion_views()
+        # Scratch of kernels.gait_tick_feet that no tick keeps (its kept outputs are new arrays each tick).
+        self._phase_out, self._theta, self._late, self._vel_des = (np.empty(4), np.empty(3),
+                                                                   np.empty(N_FEET, dtype=bool), np.empty((N_FEET, 3)))
+        self._v_ref = np.empty(2)
         # (12,) bool per stance pattern (4 flags): the joints of the feet in stance.
         self._stance_joints = {key: _frozen(np.repeat(np.array(key), 3)) for key in _stance_patterns()}
         self.last: TickInfo | None = None
@@ -901,14 +912,16 @@ class LocomotionController:
             raise InputError(f"gait_start_s: expected a finite number of s, got {gait_start_s!r}")
         self._gait_start = float(gait_start_s)
         self._tick = 0
-        # Carried between ticks (kernels.gait_feet updates the first three in place).
+        # Carried between ticks (kernels.gait_tick_feet updates the first four and the reference position in place).
+        self._prev_sched = np.ones(N_FEET, dtype=bool)           # the clock's stance of the last tick
         self._latched = np.zeros(N_FEET, dtype=bool)             # stance confirmed for the current stance
         self._stance_start_t = np.full(N_FEET, -math.inf)        # when each foot's scheduled stance began, s
         self._swing_start = np.zeros((N_FEET, 3))                 # liftoff contact points, world, m
-        self._prev_sched = _frozen(np.ones(N_FEET, dtype=bool))
-        self._prev_stance = [True] * N_FEET
-        self._prev_stance_arr = self._prev_sched
-        self._p_des_xy: list[float] = []
+        self._carried = (self._prev_sched, self._latched, self._stance_start_t, self._swing_start)
+        self._prev_stance_arr = _frozen(np.ones(N_FEET, dtype=bool))
+        self._p_des = np.zeros(2)                                  # the reference position x, y, world, m
+        # The clock's numbers for kernels.gait_tick_feet: the gait's start, s, period, s, duty.
+        self._clock_numbers = np.array([self._gait_start, self.gait.period_s, self.gait.duty])
         self._yaw_des: float | None = None
         self._heading = (1.0, 0.0)
         self._neutral_world = np.zeros((N_FEET, 2))
@@ -969,62 +982,68 @@ class LocomotionController:
             InputError: ``v_cmd_mps`` out of range.
         """
         v_cmd = _check_speed(v_cmd_mps, self.top_speed_mps, "v_cmd_mps")
-        g, sim = self.gait, self.sim
+        g, sim, kn = self.gait, self.sim, self._kernels
         t = float(t_s)
-        ph = self._clock(t)
         R = ms.R_world_body
         p = ms.com_pos_world_m
         v = ms.com_vel_world_mps
         w_world = R @ ms.omega_body_radps
         feet = ms.foot_pos_world_m
-        px, py, _ = p.tolist()
-        vx, vy, _ = v.tolist()
-        theta = euler_zyx(R)
         if self._yaw_des is None:
             # First tick: the heading and the position now are the reference's origin.
-            self._yaw_des = float(theta[2])
-            self._p_des_xy = [px, py]
+            self._yaw_des = float(euler_zyx(R)[2])
+            self._p_des[:] = p[:2]
             self._swing_start[:] = feet
             self._heading = (math.cos(self._yaw_des), math.sin(self._yaw_des))
             c, s = self._heading
             self._neutral_world = np.array([(c * x - s * y, s * x + c * y) for x, y in self._neutral_xy])
         vx_ref, vy_ref = v_cmd * self._heading[0], v_cmd * self._heading[1]    # world, m/s
-        # Reference position: the integrated command, kept within position_error_max_m of the
-        # measured one (so a robot held back catches up, but never by a large jump).
-        e_max = g.position_error_max_m
-        self._p_des_xy = [px + min(max(self._p_des_xy[0] + vx_ref * CTRL_DT_S - px, -e_max), e_max),
-                          py + min(max(self._p_des_xy[1] + vy_ref * CTRL_DT_S - py, -e_max), e_max)]
+        v_ref = self._v_ref
+        v_ref[0], v_ref[1] = vx_ref, vy_ref
 
-        # ---- the feet, one compiled call (kernels.gait_feet): stance or swing per foot (the clock, corrected
+        # ---- one compiled call (kernels.gait_tick_feet): the clock; the attitude's roll, pitch, yaw; the reference
+        # position (the integrated command, kept within position_error_max_m of the measured one, so that a robot
+        # held back catches up, but never by a large jump); the feet: stance or swing per foot (the clock, corrected
         # by the measured contact), the touchdown point of every foot's current or next swing (Raibert with
         # velocity feedback), the swing targets (smoothstep in xy, up and down in z, world frame)
-        stance_arr, late = np.empty(N_FEET, dtype=bool), np.empty(N_FEET, dtype=bool)
-        touchdown_arr, targets_arr, vel_des = np.empty((N_FEET, 3)), np.empty((N_FEET, 3)), np.empty((N_FEET, 3))
-        self._kernels.gait_feet(np.array([t, px, py, vx, vy, vx_ref, vy_ref]), self._feet_numbers, ph.walking,
-                                ph.scheduled_stance, self._prev_sched, ph.foot_phase, ms.foot_contact,
-                                self._prev_stance_arr, feet, self._neutral_world, self._latched,
-                                self._stance_start_t, self._swing_start, stance_arr, late, touchdown_arr,
-                                targets_arr, vel_des)
-        stance = stance_arr.tolist()
+        sched, frac = np.empty(N_FEET, dtype=bool), np.empty(N_FEET)
+        stance_arr, touchdown_arr, targets_arr = np.empty(N_FEET, dtype=bool), np.empty((N_FEET, 3)), np.empty((N_FEET, 3))
+        theta, vel_des, phase_out = self._theta, self._vel_des, self._phase_out
+        changed = kn.gait_tick_feet(t, self._clock_numbers, self._offsets, R, p, v, v_ref, g.position_error_max_m,
+                                    CTRL_DT_S, self._p_des, self._feet_numbers, ms.foot_contact, self._prev_stance_arr,
+                                    feet, self._neutral_world, self._carried, sched, frac, phase_out, theta,
+                                    stance_arr, self._late, touchdown_arr, targets_arr, vel_des)
+        walking, index, cycle_phase, to_next = phase_out.tolist()
+        ph = object.__new__(GaitPhase)       # the frozen dataclass without its __init__'s per-field setattr
+        ph.__dict__.update(t_s=t, walking=walking == 1.0, cycle_index=int(index), cycle_phase=cycle_phase,
+                           scheduled_stance=_frozen(sched), foot_phase=_frozen(frac), time_to_next_cycle_s=to_next)
 
         # ---- the QP: every mpc_every_ticks ticks, and at once when a foot's stance state changes
-        solved = self._tick % g.mpc_every_ticks == 0 or stance != self._prev_stance or self.last is None
+        solved = self._tick % g.mpc_every_ticks == 0 or changed or self.last is None
         if solved:
             self._solve_mpc(t, theta, p, w_world, v, R, (vx_ref, vy_ref), feet, stance_arr, touchdown_arr)
-        forces = self._forces if all(stance) else np.where(stance_arr[:, None], self._forces, 0.0)
-
-        tau = self._torques(ms, stance, stance_arr, forces, targets_arr, vel_des, w_world)
-        n_sat = self._kernels.saturated_joints(tau, sim.torque_limit_nm)     # clamp_torques' count, not its copy
+        if g.torque_mapping == "jacobian-transpose" and (self._compiled_legs or stance_arr.all()):
+            # The legs in one compiled call: their Jacobians from MuJoCo's data, the forces, the torques, the count
+            # of those the limits clip (clamp_torques' count, not its copy).
+            forces, tau = np.empty((N_FEET, 3)), np.empty(N_JOINTS)
+            n_sat = kn.gait_tick_torques(self._leg_tables, self._joint_bias, self._forces, stance_arr, feet,
+                                         self._trunk_vel, self._trunk_pos, w_world, ms.joint_vel_radps, targets_arr,
+                                         vel_des, self._kp_cart, self._kd_cart, sim.torque_limit_nm, forces, tau)
+        else:
+            stance = stance_arr.tolist()
+            forces = self._forces if all(stance) else np.where(stance_arr[:, None], self._forces, 0.0)
+            tau = self._torques(ms, stance, stance_arr, forces, targets_arr, vel_des, w_world)
+            n_sat = kn.saturated_joints(tau, sim.torque_limit_nm)
         if n_sat < 0:
             sim.clamp_torques(tau)       # raises SimulationError: a non-finite torque
-        self._prev_sched = ph.scheduled_stance
-        self._prev_stance = stance
-        self._prev_stance_arr = stance_arr
+        self._prev_stance_arr = _frozen(stance_arr)
         self._tick += 1
-        self.last = TickInfo(phase=ph, stance=_frozen(stance_arr), forces_world_n=_frozen(forces),
+        info = object.__new__(TickInfo)
+        info.__dict__.update(phase=ph, stance=self._prev_stance_arr, forces_world_n=_frozen(forces),
                              foot_targets_world_m=_frozen(targets_arr), touchdown_world_m=_frozen(touchdown_arr),
                              v_cmd_mps=v_cmd, mpc_solved=bool(solved), mpc_ok=self._mpc_ok,
                              mpc_iterations=self._mpc_iters, saturated_joints=n_sat)
+        self.last = info
         return tau
 
     def _solve_mpc(self, t_s: float, theta: np.ndarray, p: np.ndarray, w_world: np.ndarray, v: np.ndarray,
@@ -1051,7 +1070,7 @@ class LocomotionController:
         # one a stride further. Measured from the COM the reference predicts at each step's middle.
         x_ref, sched, lever = np.empty((N, _NX)), np.empty((N, N_FEET), dtype=bool), np.empty((N, N_FEET, 3))
         self._kernels.gait_mpc_setup(t_s, self._gait_start, g.period_s, g.duty, self._offsets, dt, stance,
-                                     feet, touchdown, p, vx, vy, self._p_des_xy[0], self._p_des_xy[1],
+                                     feet, touchdown, p, vx, vy, self._p_des[0], self._p_des[1],
                                      float(yaw_ref), z_ref, x_ref, sched, lever)
         sol = mpc.solve(x0, R, x_ref, lever, sched)
         self._forces = sol.forces_world_n[0]
@@ -1064,8 +1083,9 @@ class LocomotionController:
         """(12,) torques, unclamped: stance legs push with ``-f``, swing legs follow their targets.
 
         ``stance`` (4 flags) and ``stance_arr`` (its (4,) array) say which feet are down; ``vel_des`` is (4, 3).
-        The default mapping and swing control ("jacobian-transpose", "cartesian") with a foot in swing is one
-        compiled call (:func:`jumpcli.control.kernels.gait_leg_torques`, the formulas below written out).
+        :meth:`command` takes the default mapping and swing control ("jacobian-transpose", "cartesian"), and
+        "jacobian-transpose" with every foot down, to one compiled call instead
+        (:func:`jumpcli.control.kernels.gait_tick_torques`, the formulas below written out).
         Stance: ``bias - J^T f`` per leg, or whole-body inverse dynamics with the stance
         forces (its swing-leg rows, computed for zero joint acceleration, are replaced below).
         Swing, "cartesian": ``bias + J^T (Kp (p_des - p) + Kd (v_des - v))`` with the foot's
@@ -1078,18 +1098,8 @@ class LocomotionController:
         sim, g = self.sim, self.gait
         bias = sim.gravity_coriolis_torques()
         all_stance = all(stance)
-        if all_stance and g.torque_mapping != "inverse-dynamics":
-            # Every foot down: bias - J^T f alone, by MuJoCo (the same numbers as the einsum below).
-            return bias - sim.foot_forces_joint_torques(forces)
         # (4, 3, 3): each foot's Jacobian with respect to its own leg's joints, world frame.
         legs = sim.leg_jacobians_world()
-        if self._compiled_legs:
-            tau = np.empty(N_JOINTS)
-            # The trunk's world linear velocity and position: views of MuJoCo's data (read, not kept).
-            self._kernels.gait_leg_torques(bias, legs, forces, stance_arr, ms.foot_pos_world_m, sim.data.qvel[0:3],
-                                           sim.data.xpos[sim.trunk_body_id], w_world, ms.joint_vel_radps, targets,
-                                           vel_des, self._kp_cart, self._kd_cart, tau)
-            return tau
         if g.torque_mapping == "inverse-dynamics":
             tau = sim.inverse_dynamics_torques(forces, stance_arr)
         else:

@@ -26,7 +26,7 @@ from numba import njit
 
 __all__ = ["FEET_NUMBERS", "FEET_TICK", "FLIGHT_NUMBERS", "LANDING_GAINS", "flight_landing_pose",
            "centroidal_omega", "centroidal_omega_attitude", "exp_scaled_into", "foot_forces_joint_torques", "gait_feet", "gait_leg_torques", "gait_mpc_setup", "gait_qp_answer",
-           "gait_qp_data", "inverse_dynamics_tau", "knees_sweep", "landing_forces", "landing_stance_torques", "level_error_rows", "nnls", "record_clamped",
+           "gait_qp_data", "gait_tick_feet", "gait_tick_torques", "inverse_dynamics_tau", "knees_sweep", "landing_forces", "landing_stance_torques", "level_error_rows", "nnls", "record_clamped",
            "saturated_joints", "vboc_clip", "vboc_constants", "vboc_qp_data", "vboc_sample_clip",
            "vboc_sample_qp_data", "vboc_sample_table"]
 
@@ -1343,3 +1343,113 @@ def centroidal_omega_attitude(ones_tree: np.ndarray, cinert_tree: np.ndarray, an
     if not _exp_into(omega_prev[0] * dt, omega_prev[1] * dt, omega_prev[2] * dt, step):
         return omega, step, False
     return omega, np.dot(R_prev, step), True
+
+
+# ----------------------------------------------------------------------------------------------- runrtf
+
+
+@njit(cache=True)
+def _leg_jacobian_into(cdof: np.ndarray, subtree_com: np.ndarray, geom_xpos: np.ndarray, foot_geom: np.ndarray,
+                       foot_root: np.ndarray, foot_radius_m: float, leg_dofs: np.ndarray, k: int,
+                       J: np.ndarray) -> None:
+    """Foot ``k``'s block of :meth:`jumpcli.sim.simulation.Simulation.leg_jacobians_world` into ``J`` (3, 3):
+    MuJoCo's ``mj_jac`` (translation) of its contact point on its own leg's joints, from the tables of
+    :meth:`Simulation.foot_jacobian_tables` (a column ``cdof_lin + cdof_ang x (point - subtree_com[root])``,
+    ``mju_cross`` then the sum, its operations in its order; 0 for a joint off the foot's chain)."""
+    g = foot_geom[k]
+    r = foot_root[k]
+    # The contact point (the sphere's centre less (0, 0, radius), as the simulator forms it) less the root's COM.
+    ox = (geom_xpos[g, 0] - 0.0) - subtree_com[r, 0]
+    oy = (geom_xpos[g, 1] - 0.0) - subtree_com[r, 1]
+    oz = (geom_xpos[g, 2] - foot_radius_m) - subtree_com[r, 2]
+    for j in range(3):
+        i = leg_dofs[k, j]
+        if i < 0:
+            J[0, j] = 0.0
+            J[1, j] = 0.0
+            J[2, j] = 0.0
+            continue
+        a0, a1, a2 = cdof[i, 0], cdof[i, 1], cdof[i, 2]
+        J[0, j] = cdof[i, 3] + (a1 * oz - a2 * oy)
+        J[1, j] = cdof[i, 4] + (a2 * ox - a0 * oz)
+        J[2, j] = cdof[i, 5] + (a0 * oy - a1 * ox)
+
+
+@njit(cache=True)
+def gait_tick_torques(tables: tuple, bias: np.ndarray, forces: np.ndarray, stance: np.ndarray, feet: np.ndarray,
+                      v_trunk: np.ndarray, trunk_pos: np.ndarray, w_world: np.ndarray, qd: np.ndarray,
+                      targets: np.ndarray, vel_des: np.ndarray, kp: np.ndarray, kd: np.ndarray, limit: np.ndarray,
+                      forces_out: np.ndarray, tau: np.ndarray) -> int:
+    """The gait's legs of one tick in one call (:meth:`jumpcli.control.gait.LocomotionController._torques`,
+    "jacobian-transpose" with "cartesian" swing, or every foot down): each foot's Jacobian on its own leg
+    (:func:`_leg_jacobian_into`, ``tables`` :meth:`jumpcli.sim.simulation.Simulation.foot_jacobian_tables`' seven
+    in :func:`foot_forces_joint_torques`' order), the MPC's ``forces`` (4, 3) kept for the feet in ``stance`` (4,)
+    and 0 for the others into ``forces_out`` (4, 3), then :func:`gait_leg_torques`' formulas into ``tau`` (12,).
+    Every foot down, ``bias - J^T f`` is ``mj_applyFT``'s ``J^T f`` to the same numbers (its skipped zero force
+    components add a signed zero to a sum). Returns :func:`saturated_joints` of ``tau`` against ``limit``."""
+    cdof, subtree_com, geom_xpos, foot_geom, foot_root, foot_radius_m, leg_dofs = tables
+    legs = np.empty((4, 3, 3))
+    for k in range(4):
+        _leg_jacobian_into(cdof, subtree_com, geom_xpos, foot_geom, foot_root, foot_radius_m, leg_dofs, k, legs[k])
+        for i in range(3):
+            forces_out[k, i] = forces[k, i] if stance[k] else 0.0
+    gait_leg_torques(bias, legs, forces_out, stance, feet, v_trunk, trunk_pos, w_world, qd, targets, vel_des, kp,
+                     kd, tau)
+    return saturated_joints(tau, limit)
+
+
+@njit(cache=True)
+def gait_tick_feet(t: float, clock: np.ndarray, offsets: np.ndarray, R: np.ndarray, p: np.ndarray, v: np.ndarray,
+                   v_ref: np.ndarray, e_max: float, dt: float, p_des: np.ndarray, numbers: np.ndarray,
+                   contact: np.ndarray, prev_stance: np.ndarray, feet: np.ndarray, neutral: np.ndarray,
+                   carried: tuple, sched: np.ndarray, frac: np.ndarray, phase_out: np.ndarray, theta: np.ndarray,
+                   stance: np.ndarray, late: np.ndarray, touchdown: np.ndarray, targets: np.ndarray,
+                   vel_des: np.ndarray) -> bool:
+    """The gait tick up to its QP (:meth:`jumpcli.control.gait.LocomotionController.command`, its rules and
+    arithmetic in its order) in one call: the clock at ``t`` (``clock`` (3,): the gait's start, s, period, s,
+    duty; ``offsets`` (4,)) into ``sched`` (4,) bool, ``frac`` (4,) and ``phase_out`` (4,): walking (1 or 0),
+    the cycle index, the cycle phase and the time to the next cycle, s (:meth:`LocomotionController._clock`);
+    roll, pitch, yaw of ``R`` (3, 3) into ``theta`` (3,) (:func:`jumpcli.control.gait.euler_zyx`); the reference
+    position ``p_des`` (2,), m, moved on by ``v_ref`` (2,) m/s over ``dt`` s within ``e_max`` m of the COM ``p``
+    (3,) in place; then :func:`gait_feet` (``numbers`` its :data:`FEET_NUMBERS`; ``carried`` its ``prev_sched``,
+    ``latched``, ``stance_start_t``, ``swing_start``, updated in place, ``prev_sched`` set to ``sched``). Returns
+    whether a foot's stance differs from ``prev_stance`` (4,) bool."""
+    gait_start, period, duty = clock[0], clock[1], clock[2]
+    rel = (t - gait_start) / period
+    walking = not rel < 0.0
+    if not walking:
+        for k in range(4):
+            sched[k] = True
+            frac[k] = 0.0
+        phase_out[0], phase_out[1], phase_out[2], phase_out[3] = 0.0, -1.0, 0.0, -rel * period
+    else:
+        # A hair of slack so that t = start + k T lands in cycle k despite rounding.
+        index = math.floor(rel + 1e-9)
+        ph = _min(_max(rel - index, 0.0), 1.0 - 1e-12)
+        for k in range(4):
+            local = (ph - offsets[k]) % 1.0
+            if local < duty:
+                sched[k] = True
+                frac[k] = local / duty
+            else:
+                sched[k] = False
+                frac[k] = (local - duty) / (1.0 - duty)
+        phase_out[0], phase_out[1], phase_out[2], phase_out[3] = 1.0, index, ph, (1.0 - ph) * period
+    theta[0] = math.atan2(R[2, 1], R[2, 2])
+    theta[1] = -math.asin(_min(_max(R[2, 0], -1.0), 1.0))
+    theta[2] = math.atan2(R[1, 0], R[0, 0])
+    px, py, vx, vy = p[0], p[1], v[0], v[1]
+    vx_ref, vy_ref = v_ref[0], v_ref[1]
+    p_des[0] = px + _min(_max(p_des[0] + vx_ref * dt - px, -e_max), e_max)
+    p_des[1] = py + _min(_max(p_des[1] + vy_ref * dt - py, -e_max), e_max)
+    prev_sched, latched, stance_start_t, swing_start = carried
+    tick = np.empty(7)
+    tick[0], tick[1], tick[2], tick[3], tick[4], tick[5], tick[6] = t, px, py, vx, vy, vx_ref, vy_ref
+    gait_feet(tick, numbers, walking, sched, prev_sched, frac, contact, prev_stance, feet, neutral, latched,
+              stance_start_t, swing_start, stance, late, touchdown, targets, vel_des)
+    changed = False
+    for k in range(4):
+        prev_sched[k] = sched[k]
+        if stance[k] != prev_stance[k]:
+            changed = True
+    return changed
