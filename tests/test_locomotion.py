@@ -528,7 +528,7 @@ def test_the_compiled_leg_jacobians_and_stance_torques_are_mujocos_bit_for_bit(r
         for k in range(N_FEET):
             kernels._leg_jacobian_into(*tables, k, J)
             np.testing.assert_array_equal(J, legs[k])
-        np.testing.assert_array_equal(v_trunk, sim.qvel[:3])
+        np.testing.assert_array_equal(v_trunk, sim.qvel[:6])
         np.testing.assert_array_equal(trunk_pos, sim.data.xpos[sim.trunk_body_id])
         forces = rng.normal(size=(N_FEET, 3)) * rng.choice([0.0, 1.0, 30.0, 1e3], size=(N_FEET, 3))
         bias = sim.gravity_coriolis_torques()

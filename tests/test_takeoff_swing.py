@@ -22,7 +22,7 @@ from jumpcli.plan.planner import Plan, plan_motion
 from jumpcli.robots.params import RobotParams
 from jumpcli.run.running import RunOptions, run_running
 from jumpcli.run.track import TrackOptions, run_track
-from jumpcli.sim.simulation import MeasuredState
+from jumpcli.sim.simulation import FootJacobianTables, MeasuredState
 
 
 def _wide_fast_trot():
@@ -169,6 +169,21 @@ class _LegsAsPoints:
 
     def gravity_coriolis_torques(self) -> np.ndarray:
         return np.zeros(12)
+
+    def joint_bias_view(self) -> np.ndarray:
+        return np.zeros(12)
+
+    def trunk_motion_views(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.qvel[:6], self.data.xpos[0]
+
+    def foot_jacobian_tables(self) -> FootJacobianTables:
+        """Every leg's joints move its foot along world x, y, z: the dofs' motions (cdof) unit linear axes."""
+        cdof = np.zeros((18, 6))
+        for j in range(12):
+            cdof[6 + j, 3 + j % 3] = 1.0
+        return FootJacobianTables(cdof=cdof, subtree_com=np.zeros((1, 3)), geom_xpos=np.zeros((N_FEET, 3)),
+                                  foot_geom=np.arange(N_FEET), foot_root=np.zeros(N_FEET, dtype=np.int64),
+                                  foot_radius_m=0.0, leg_dofs=np.arange(6, 18).reshape(N_FEET, 3))
 
     def foot_jacobians_world(self) -> np.ndarray:
         jac = np.zeros((N_FEET, 3, 12))

@@ -886,7 +886,8 @@ class LocomotionController:
         # kernels.gait_feet's constants, by name (GaitParams' fields and properties).
         self._feet_numbers = np.array([getattr(gait, name) for name in kernels.FEET_NUMBERS], dtype=float)
         # What kernels.gait_tick_torques reads of the simulation: views of MuJoCo's data, current after every step
-        # (the feet's Jacobian tables, the joints' bias torques, the trunk's world linear velocity and position).
+        # (the feet's Jacobian tables, the joints' bias torques, the free joint's velocities (the first three the
+        # trunk's world linear velocity) and the trunk's position).
         tables = sim.foot_jacobian_tables()
         self._leg_tables = (tables.cdof, tables.subtree_com, tables.geom_xpos, tables.foot_geom, tables.foot_root,
                             tables.foot_radius_m, tables.leg_dofs)

@@ -26,7 +26,7 @@ from numba import njit
 
 __all__ = ["FEET_NUMBERS", "FEET_TICK", "FLIGHT_NUMBERS", "LANDING_GAINS", "flight_landing_pose",
            "centroidal_omega", "centroidal_omega_attitude", "exp_scaled_into", "foot_forces_joint_torques", "gait_feet", "gait_leg_torques", "gait_mpc_setup", "gait_qp_answer",
-           "gait_qp_data", "gait_tick_feet", "gait_tick_torques", "inverse_dynamics_tau", "knees_sweep", "landing_forces", "landing_stance_torques", "level_error_rows", "nnls", "record_clamped",
+           "gait_qp_data", "gait_tick_feet", "gait_tick_torques", "inverse_dynamics_tau", "takeoff_swing_torques", "knees_sweep", "landing_forces", "landing_stance_torques", "level_error_rows", "nnls", "record_clamped",
            "saturated_joints", "vboc_clip", "vboc_constants", "vboc_qp_data", "vboc_sample_clip",
            "vboc_sample_qp_data", "vboc_sample_table"]
 
@@ -1453,3 +1453,108 @@ def gait_tick_feet(t: float, clock: np.ndarray, offsets: np.ndarray, R: np.ndarr
         if stance[k] != prev_stance[k]:
             changed = True
     return changed
+
+
+@njit(cache=True)
+def _smoothstep(s: float) -> float:
+    """:func:`jumpcli.control.phase.smoothstep`: ``3 s^2 - 2 s^3`` of ``s`` clipped to [0, 1]."""
+    s = _min(_max(s, 0.0), 1.0)
+    return s * s * (3.0 - 2.0 * s)
+
+
+@njit(cache=True)
+def takeoff_swing_torques(k: int, swing: np.ndarray, contact_plan: np.ndarray, next_td: np.ndarray,
+                          feet_plan: np.ndarray, dt: float, numbers: np.ndarray, start_k: np.ndarray,
+                          start_p: np.ndarray, retract: np.ndarray, has_retract: np.ndarray, tables: tuple,
+                          bias: np.ndarray, feet: np.ndarray, foot_contact: np.ndarray, R: np.ndarray,
+                          qvel: np.ndarray, trunk_pos: np.ndarray, q: np.ndarray, qd: np.ndarray,
+                          kp: np.ndarray, kd: np.ndarray, kp_joint: np.ndarray, kd_joint: np.ndarray,
+                          tau: np.ndarray) -> int:
+    """:meth:`jumpcli.control.takeoff_phase.TakeoffSwing.torques` at plan sample ``k`` in one call, its rules and
+    arithmetic in its order (its 3 x 3 products by BLAS's ``dgemv`` through ``np.dot``, as numpy's ``@``), for
+    the legs in ``swing`` (4,) bool; ``tau`` (12,) is 0 for the others.
+
+    The plan's ``contact_plan`` (M, 4) bool, ``next_td`` (M, 4) (each swing's next touchdown sample, -1: none),
+    ``feet_plan`` (M, 4, 3) footholds, m; ``numbers`` (3,): the swing's height, m, and probe depth, m, ``dt`` s.
+    Carried, updated here: ``start_k`` (4,) the sample each foot's swing started (-1: none) and ``start_p``
+    (4, 3) where, m. ``retract`` (12,) the joint targets of the legs pulled in for good (for the feet with
+    ``has_retract``). ``tables``: :meth:`jumpcli.sim.simulation.Simulation.foot_jacobian_tables`' seven; ``bias``
+    (12,) the joints' gravity and Coriolis torques; ``feet`` (4, 3) the feet seen, m, ``foot_contact`` (4,) seen;
+    ``R`` (3, 3) the trunk seen; ``qvel`` (nv,) the free joint's velocities first; ``trunk_pos`` (3,) m; ``q``,
+    ``qd`` (12,) the joints'. ``kp``, ``kd`` (3,): the swing's Cartesian gains (world x, y, z); ``kp_joint``,
+    ``kd_joint`` (12,) the joint PD of a leg pulled in.
+
+    Returns the feet left to the caller, as bits: a leg pulling in for good whose joint targets are not in
+    ``retract`` yet, or whose foot the ground still holds (its foot force's upward part, by a 3 x 3 solve)."""
+    cdof, subtree_com, geom_xpos, foot_geom, foot_root, foot_radius_m, leg_dofs = tables
+    height, probe = numbers[0], numbers[1]
+    for j in range(12):
+        tau[j] = 0.0
+    w_body = np.empty(3)
+    for a in range(3):
+        w_body[a] = qvel[3 + a]
+    w = np.dot(R, w_body)
+    J = np.empty((3, 3))
+    target = np.empty(3)
+    vel = np.empty(3)
+    force = np.empty(3)
+    qd_leg = np.empty(3)
+    left = 0
+    for i in range(4):
+        if not swing[i]:
+            continue
+        if contact_plan[k, i]:
+            # Planned down, not in contact yet: reach for the foothold.
+            target[0], target[1], target[2] = (feet_plan[k, i, 0] - 0.0, feet_plan[k, i, 1] - 0.0,
+                                               feet_plan[k, i, 2] - probe)
+            vel[0], vel[1], vel[2] = 0.0, 0.0, 0.0
+        else:
+            k_td = next_td[k, i]
+            if start_k[i] < 0 or start_k[i] > k:
+                start_k[i] = k
+                for a in range(3):
+                    start_p[i, a] = feet[i, a]
+            k0 = start_k[i]
+            if k_td < 0:
+                if not has_retract[i] or foot_contact[i]:
+                    left |= 1 << i
+                    continue
+                for a in range(3):
+                    c = 3 * i + a
+                    pd = kp_joint[c] * (retract[c] - q[c]) - kd_joint[c] * qd[c]
+                    tau[c] = bias[c] + pd
+                continue
+            span = max(k_td - k0, 1) * dt
+            s = _min((k - k0) * dt / span, 1.0)
+            b, db = _smoothstep(s), 6.0 * s * (1.0 - s) / span
+            if s < 0.5:
+                bump, dbump = math.sin(math.pi * s), math.pi * math.cos(math.pi * s) / span
+            else:
+                # Down from the apex by a smoothstep: the foot arrives with no vertical speed of its own.
+                u = 2.0 * s - 1.0
+                bump, dbump = 1.0 - _smoothstep(u), -12.0 * u * (1.0 - u) / span
+            if s >= 1.0:
+                target[0], target[1], target[2] = (feet_plan[k_td, i, 0] - 0.0, feet_plan[k_td, i, 1] - 0.0,
+                                                   feet_plan[k_td, i, 2] - probe)
+                vel[0], vel[1], vel[2] = 0.0, 0.0, 0.0
+            else:
+                for a in range(3):
+                    p0, p1 = start_p[i, a], feet_plan[k_td, i, a]
+                    target[a] = p0 + (p1 - p0) * b + (height * bump if a == 2 else 0.0)
+                    vel[a] = (p1 - p0) * db + (height * dbump if a == 2 else 0.0)
+        _leg_jacobian_into(cdof, subtree_com, geom_xpos, foot_geom, foot_root, foot_radius_m, leg_dofs, i, J)
+        for a in range(3):
+            qd_leg[a] = qd[3 * i + a]
+        Jqd = np.dot(J, qd_leg)
+        rx, ry, rz = feet[i, 0] - trunk_pos[0], feet[i, 1] - trunk_pos[1], feet[i, 2] - trunk_pos[2]
+        # The foot's world velocity: the trunk's at the foot (so3.cross3's arithmetic) and the leg's own.
+        v0 = (qvel[0] + (w[1] * rz - w[2] * ry)) + Jqd[0]
+        v1 = (qvel[1] + (w[2] * rx - w[0] * rz)) + Jqd[1]
+        v2 = (qvel[2] + (w[0] * ry - w[1] * rx)) + Jqd[2]
+        force[0] = kp[0] * (target[0] - feet[i, 0]) + kd[0] * (vel[0] - v0)
+        force[1] = kp[1] * (target[1] - feet[i, 1]) + kd[1] * (vel[1] - v1)
+        force[2] = kp[2] * (target[2] - feet[i, 2]) + kd[2] * (vel[2] - v2)
+        JTf = np.dot(J.T, force)
+        for a in range(3):
+            tau[3 * i + a] = bias[3 * i + a] + JTf[a]
+    return left

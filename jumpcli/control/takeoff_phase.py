@@ -23,10 +23,9 @@ import numpy as np
 
 from jumpcli.constants import N_FEET, N_JOINTS
 from jumpcli.control.flight import LegRetraction
-from jumpcli.control.phase import Observation, PhaseEnd, smoothstep
-from jumpcli.control.takeoff import Controller, ForceCommand
+from jumpcli.control.phase import Observation, PhaseEnd
+from jumpcli.control.takeoff import Controller, ForceCommand, TrackingState
 from jumpcli.control.tuning import TrackTuning
-from jumpcli.plan import so3
 from jumpcli.plan.planner import Plan
 from jumpcli.plan.trajopt import abduction_bound_binds
 from jumpcli.robots.params import RobotParams
@@ -128,12 +127,21 @@ class TakeoffSwing:
         self.next_td = nxt
         self.kp = np.asarray(tuning.takeoff_swing_kp, dtype=float)
         self.kd = np.asarray(tuning.takeoff_swing_kd, dtype=float)
-        self._start: dict[int, tuple[int, np.ndarray]] = {}     # foot -> (lift sample, lift point)
-        self._retract: dict[int, np.ndarray] = {}
+        # What the compiled tick (kernels.takeoff_swing_torques) reads of the plan and the tuning.
+        self._plan_tables = (np.ascontiguousarray(c), np.ascontiguousarray(nxt),
+                             np.ascontiguousarray(tr.feet_m, dtype=float))
+        self._numbers = np.array([tuning.takeoff_swing_height_m, tuning.takeoff_swing_probe_m])
+        # Carried between ticks: per foot the sample its swing started (-1: none) and its lift point, world, m;
+        # the joint targets (12,) of the legs pulled in for good, and which legs have theirs.
+        self._start_k = np.full(N_FEET, -1, dtype=np.int64)
+        self._start_p = np.zeros((N_FEET, 3))
+        self._retract_q = np.zeros(N_JOINTS)
+        self._has_retract = np.zeros(N_FEET, dtype=bool)
+        self._sim_inputs: tuple | None = None      # (sim, what the compiled tick reads of it), at the first tick
 
     def reset(self) -> None:
-        self._start.clear()
-        self._retract.clear()
+        self._start_k[:] = -1
+        self._has_retract[:] = False
 
     def _retract_length_m(self, ms: MeasuredState, k: int, i: int, lift_point_m: np.ndarray) -> float:
         """The hip-to-foot-centre length foot ``i``, lifting for good at sample ``k`` from ``lift_point_m``
@@ -150,64 +158,53 @@ class TakeoffSwing:
 
     def torques(self, sim: Simulation, ms: MeasuredState, k: int, swing: np.ndarray, kp_joint: np.ndarray,
                 kd_joint: np.ndarray) -> np.ndarray:
-        """(12,) torques for the legs in ``swing`` (4,) at plan sample ``k`` (the other legs' entries are 0)."""
-        t = self.tuning
-        tr = self.tr
-        dt = tr.ctrl_dt_s
-        bias = sim.gravity_coriolis_torques()
-        tau = np.zeros(N_JOINTS)
-        jac = sim.foot_jacobians_world()
-        qvel = sim.qvel
-        R = ms.R_world_body
-        w_world = R @ qvel[3:6]
-        trunk = sim.data.xpos[sim.trunk_body_id]
-        q_joint = ms.joint_pos_rad
-        for i in np.flatnonzero(swing):
-            cols = slice(3 * i, 3 * i + 3)
-            if tr.contact[k, i]:
-                # Planned down, not in contact yet: reach for the foothold.
-                target = tr.feet_m[k, i] - [0.0, 0.0, t.takeoff_swing_probe_m]
-                vel = np.zeros(3)
-            else:
-                k_td = int(self.next_td[k, i])
-                if i not in self._start or self._start[i][0] > k:
-                    self._start[i] = (k, ms.foot_pos_world_m[i].copy())
-                k0, p0 = self._start[i]
-                if k_td < 0:
-                    if i not in self._retract:
-                        self._retract[i] = sim.leg_retracted(q_joint, self._retract_length_m(ms, k, i, p0))[cols]
-                    pd = kp_joint[cols] * (self._retract[i] - q_joint[cols]) - kd_joint[cols] * ms.joint_vel_radps[cols]
-                    if ms.foot_contact[i]:
-                        # Still held by the ground: only the pull's upward part (the horizontal one drags the foot).
-                        J = jac[i][:, cols]
-                        try:
-                            f = np.linalg.solve(J.T, pd)
-                        except np.linalg.LinAlgError:      # a straight leg: the least-squares foot force
-                            f = np.linalg.lstsq(J.T, pd, rcond=None)[0]
-                        pd = J.T @ np.array([0.0, 0.0, max(float(f[2]), 0.0)])
-                    tau[cols] = bias[cols] + pd
-                    continue
-                p1 = tr.feet_m[k_td, i]
-                span = max(k_td - k0, 1) * dt
-                s = min((k - k0) * dt / span, 1.0)
-                b, db = smoothstep(s), 6.0 * s * (1.0 - s) / span
-                if s < 0.5:
-                    bump, dbump = math.sin(math.pi * s), math.pi * math.cos(math.pi * s) / span
-                else:
-                    # Down from the apex by a smoothstep: the foot arrives with no vertical speed of its own.
-                    u = 2.0 * s - 1.0
-                    bump, dbump = 1.0 - smoothstep(u), -12.0 * u * (1.0 - u) / span
-                target = p0 + (p1 - p0) * b + np.array([0.0, 0.0, t.takeoff_swing_height_m * bump])
-                vel = (p1 - p0) * db + np.array([0.0, 0.0, t.takeoff_swing_height_m * dbump])
-                if s >= 1.0:
-                    target = p1 - [0.0, 0.0, t.takeoff_swing_probe_m]
-                    vel = np.zeros(3)
-            J = jac[i][:, cols]
-            p = ms.foot_pos_world_m[i]
-            v_foot = qvel[0:3] + so3.cross3(w_world, p - trunk) + J @ ms.joint_vel_radps[cols]
-            force = self.kp * (target - p) + self.kd * (vel - v_foot)
-            tau[cols] = bias[cols] + J.T @ force
+        """(12,) torques for the legs in ``swing`` (4,) at plan sample ``k`` (the other legs' entries are 0).
+
+        One compiled call (:func:`jumpcli.control.kernels.takeoff_swing_torques`: the class docstring's rules,
+        the arithmetic of numpy's of before in its order) but for a leg pulling in for good on its first tick (its
+        joint targets are made then) or while the ground still holds its foot: those by :meth:`_retract_torques`."""
+        kn = _kernels()
+        inputs = self._sim_inputs
+        if inputs is None or inputs[0] is not sim:
+            t = sim.foot_jacobian_tables()
+            qvel, trunk = sim.trunk_motion_views()
+            inputs = self._sim_inputs = (sim, (t.cdof, t.subtree_com, t.geom_xpos, t.foot_geom, t.foot_root,
+                                               t.foot_radius_m, t.leg_dofs), sim.joint_bias_view(), qvel, trunk)
+        _, tables, bias, qvel, trunk = inputs
+        contact, next_td, feet_m = self._plan_tables
+        tau = np.empty(N_JOINTS)
+        left = kn.takeoff_swing_torques(k, swing, contact, next_td, feet_m, self.tr.ctrl_dt_s, self._numbers,
+                                        self._start_k, self._start_p, self._retract_q, self._has_retract, tables,
+                                        bias, ms.foot_pos_world_m, ms.foot_contact, ms.R_world_body, qvel, trunk,
+                                        ms.joint_pos_rad, ms.joint_vel_radps, self.kp, self.kd, kp_joint, kd_joint, tau)
+        if left:
+            for i in range(N_FEET):
+                if left >> i & 1:
+                    self._retract_torques(sim, ms, k, i, kp_joint, kd_joint, tau)
         return tau
+
+    def _retract_torques(self, sim: Simulation, ms: MeasuredState, k: int, i: int, kp_joint: np.ndarray,
+                         kd_joint: np.ndarray, tau: np.ndarray) -> None:
+        """Leg ``i``'s torques into ``tau`` (12,) as it pulls in for good (the plan does not put its foot down again;
+        its swing started at the carried sample, :attr:`_start_k`): its joint targets made on the first such tick
+        (:meth:`_retract_length_m`), joint PD towards them; while the ground still holds the foot, only the
+        upward part of the foot force that PD would make (the horizontal one drags the foot)."""
+        cols = slice(3 * i, 3 * i + 3)
+        q_joint = ms.joint_pos_rad
+        if not self._has_retract[i]:
+            length = self._retract_length_m(ms, k, i, self._start_p[i])
+            self._retract_q[cols] = sim.leg_retracted(q_joint, length)[cols]
+            self._has_retract[i] = True
+        pd = kp_joint[cols] * (self._retract_q[cols] - q_joint[cols]) - kd_joint[cols] * ms.joint_vel_radps[cols]
+        if ms.foot_contact[i]:
+            # Still held by the ground: only the pull's upward part (the horizontal one drags the foot).
+            J = sim.foot_jacobians_world()[i][:, cols]
+            try:
+                f = np.linalg.solve(J.T, pd)
+            except np.linalg.LinAlgError:      # a straight leg: the least-squares foot force
+                f = np.linalg.lstsq(J.T, pd, rcond=None)[0]
+            pd = J.T @ np.array([0.0, 0.0, max(float(f[2]), 0.0)])
+        tau[cols] = sim.gravity_coriolis_torques()[cols] + pd
 
 
 # A running takeoff's last stance group may touch down this much before its planned time.
@@ -401,8 +398,10 @@ class TakeoffPhase:
             # error it cannot act on.
             down = tr.contact[k] & view.foot_contact
             if not down.all():
-                view = dataclasses.replace(view, foot_pos_world_m=np.where(
-                    down[:, None], view.foot_pos_world_m, tr.feet_m[k]))
+                # dataclasses.replace's state (that field checked and frozen as a copy), without its per-field
+                # __init__ and checks of the fields shared (~15 us a tick).
+                view = TrackingState._of_frozen(("foot_pos_world_m",), **{**view.__dict__, "foot_pos_world_m": np.where(
+                    down[:, None], view.foot_pos_world_m, tr.feet_m[k])})
         seen_down = foot_bits(seen.foot_contact)
         planned = self._planned_bits[k]
         if k < self.last_k and not self.swing.any:

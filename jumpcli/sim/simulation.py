@@ -336,9 +336,9 @@ class Simulation:
             foot_root=np.asarray(m.body_rootid[np.asarray(ids.foot_body)], dtype=np.int64),
             foot_radius_m=float(ids.foot_radius_m), leg_dofs=leg_dofs)
         self._qfrc_feet = np.zeros(nv)                 # foot_forces_joint_torques()'s generalised force
-        self._trunk_vel_view = d.qvel[ids.root_dof_adr:ids.root_dof_adr + 3]     # trunk_motion_views()
+        self._trunk_qvel_view = d.qvel[ids.root_dof_adr:ids.root_dof_adr + 6]     # trunk_motion_views()
         self._trunk_pos_view = d.xpos[trunk]
-        for view in (self._trunk_vel_view, self._trunk_pos_view):
+        for view in (self._trunk_qvel_view, self._trunk_pos_view):
             view.flags.writeable = False
         self._zero3 = np.zeros(3)
         # Every robot-terrain contact has 3 or more dimensions (normal and two tangents in efc_force):
@@ -848,10 +848,11 @@ class Simulation:
         return self._foot_tables
 
     def trunk_motion_views(self) -> tuple[np.ndarray, np.ndarray]:
-        """(3,) the trunk's world linear velocity (the free joint's, m/s) and (3,) its origin's world position, m
-        (``data.xpos`` of the trunk): read-only views of MuJoCo's data, current after every :meth:`step`, for a
-        compiled caller that forms the feet's velocities itself."""
-        return self._trunk_vel_view, self._trunk_pos_view
+        """(6,) the free joint's velocities (the trunk's world linear velocity, m/s, then its body-frame angular
+        velocity, rad/s: :attr:`qvel`'s first six) and (3,) the trunk origin's world position, m (``data.xpos``):
+        read-only views of MuJoCo's data, current after every :meth:`step`, for a compiled caller that forms the
+        feet's velocities itself."""
+        return self._trunk_qvel_view, self._trunk_pos_view
 
     def foot_forces_joint_torques(self, foot_forces_world_n: np.ndarray) -> np.ndarray:
         """(12,) ``sum_k J_k^T f_k`` on the joints, N m: the generalised force of the forces (4, 3), world, N,
