@@ -757,15 +757,18 @@ class ConvexMPC:
                                ok=True, iterations=0, solve_us=(time.perf_counter() - t0) * 1e6)
         A, upper, lower, sense = self._condensed_rows(n)
         x, flag, iters = dense_qp_solve(H, f, A, upper, lower, sense)
-        if flag < 1 or not bool(np.all(np.isfinite(x))):
+        # All finite (a finite sum of squares says so at once; else each entry is looked at: it may overflow).
+        if flag < 1 or not (math.isfinite(x.dot(x)) or bool(np.isfinite(x).all())):
             return MPCSolution(forces_world_n=u_ref.copy(), states=np.tile(x0, (N, 1)),
                                status=f"daqp exit flag {flag}", ok=False, iterations=iters,
                                solve_us=(time.perf_counter() - t0) * 1e6)
         forces, states = self._forces_out, self._states_out
         kn.gait_qp_answer(x, steps, feet, s, self._v_per_force, self._lag_pos, self._lag_vel, bw, cw, self.mu,
                           self.f_min_n, self.f_max_n, x_free, forces, states)
-        return MPCSolution(forces_world_n=forces.copy(), states=states.copy(), status="solved",
-                           ok=True, iterations=iters, solve_us=(time.perf_counter() - t0) * 1e6)
+        sol = object.__new__(MPCSolution)      # the frozen dataclass without its __init__'s per-field setattr
+        sol.__dict__.update(forces_world_n=forces.copy(), states=states.copy(), status="solved", ok=True,
+                            iterations=iters, solve_us=(time.perf_counter() - t0) * 1e6)
+        return sol
 
     def _setup(self, Ax: np.ndarray, q: np.ndarray) -> None:
         P = sparse.diags(self._P_diag, format="csc")
@@ -897,6 +900,10 @@ class LocomotionController:
         self._phase_out, self._theta, self._late, self._vel_des = (np.empty(4), np.empty(3),
                                                                    np.empty(N_FEET, dtype=bool), np.empty((N_FEET, 3)))
         self._v_ref = np.empty(2)
+        # And its QP's set-up (state, reference, schedule, lever arms): scratch, read by the solve alone.
+        N = self.mpc.N
+        self._qp_inputs = (np.empty(_NX), np.empty((N, _NX)), np.empty((N, N_FEET), dtype=bool),
+                           np.empty((N, N_FEET, 3)))
         # (12,) bool per stance pattern (4 flags): the joints of the feet in stance.
         self._stance_joints = {key: _frozen(np.repeat(np.array(key), 3)) for key in _stance_patterns()}
         self.last: TickInfo | None = None
@@ -921,8 +928,10 @@ class LocomotionController:
         self._carried = (self._prev_sched, self._latched, self._stance_start_t, self._swing_start)
         self._prev_stance_arr = _frozen(np.ones(N_FEET, dtype=bool))
         self._p_des = np.zeros(2)                                  # the reference position x, y, world, m
-        # The clock's numbers for kernels.gait_tick_feet: the gait's start, s, period, s, duty.
+        # The clock's numbers for kernels.gait_tick_feet: the gait's start, s, period, s, duty; and its QP's: the
+        # initial heading, rad (set at the first tick), the commanded body height, m, the QP's step, s.
         self._clock_numbers = np.array([self._gait_start, self.gait.period_s, self.gait.duty])
+        self._mpc_numbers = np.array([0.0, self.gait.body_height_m, self.mpc.dt])
         self._yaw_des: float | None = None
         self._heading = (1.0, 0.0)
         self._neutral_world = np.zeros((N_FEET, 2))
@@ -993,6 +1002,7 @@ class LocomotionController:
         if self._yaw_des is None:
             # First tick: the heading and the position now are the reference's origin.
             self._yaw_des = float(euler_zyx(R)[2])
+            self._mpc_numbers[0] = self._yaw_des
             self._p_des[:] = p[:2]
             self._swing_start[:] = feet
             self._heading = (math.cos(self._yaw_des), math.sin(self._yaw_des))
@@ -1006,23 +1016,38 @@ class LocomotionController:
         # position (the integrated command, kept within position_error_max_m of the measured one, so that a robot
         # held back catches up, but never by a large jump); the feet: stance or swing per foot (the clock, corrected
         # by the measured contact), the touchdown point of every foot's current or next swing (Raibert with
-        # velocity feedback), the swing targets (smoothstep in xy, up and down in z, world frame)
+        # velocity feedback), the swing targets (smoothstep in xy, up and down in z, world frame); and, every
+        # mpc_every_ticks ticks and at once when a foot's stance state changes, the QP's set-up. Its reference:
+        # level, the initial heading (unwrapped near the yaw now), the integrated position, the commanded height
+        # above the ground the feet lifted from, the commanded velocity. Its schedule: the clock's at the middle of
+        # each step (the phase not clamped, as phase() does below 1), the first step's the stance now. Its lever
+        # arms: a foot in stance now stays where it is until the schedule lifts it; its next stance (or a swinging
+        # foot's) is at the planned touchdown, any later one a stride further; measured from the COM the reference
+        # predicts at each step's middle.
         sched, frac = np.empty(N_FEET, dtype=bool), np.empty(N_FEET)
         stance_arr, touchdown_arr, targets_arr = np.empty(N_FEET, dtype=bool), np.empty((N_FEET, 3)), np.empty((N_FEET, 3))
         theta, vel_des, phase_out = self._theta, self._vel_des, self._phase_out
-        changed = kn.gait_tick_feet(t, self._clock_numbers, self._offsets, R, p, v, v_ref, g.position_error_max_m,
-                                    CTRL_DT_S, self._p_des, self._feet_numbers, ms.foot_contact, self._prev_stance_arr,
-                                    feet, self._neutral_world, self._carried, sched, frac, phase_out, theta,
-                                    stance_arr, self._late, touchdown_arr, targets_arr, vel_des)
+        x0, x_ref, mpc_sched, lever = self._qp_inputs
+        due = self._tick % g.mpc_every_ticks == 0 or self.last is None
+        solved = kn.gait_tick_feet(t, self._clock_numbers, self._offsets, R, p, v, w_world, v_ref,
+                                   g.position_error_max_m, CTRL_DT_S, self._p_des, self._feet_numbers, ms.foot_contact,
+                                   self._prev_stance_arr, feet, self._neutral_world, self._carried, sched, frac,
+                                   phase_out, theta, stance_arr, self._late, touchdown_arr, targets_arr, vel_des, due,
+                                   self._mpc_numbers, x0, x_ref, mpc_sched, lever)
         walking, index, cycle_phase, to_next = phase_out.tolist()
         ph = object.__new__(GaitPhase)       # the frozen dataclass without its __init__'s per-field setattr
         ph.__dict__.update(t_s=t, walking=walking == 1.0, cycle_index=int(index), cycle_phase=cycle_phase,
                            scheduled_stance=_frozen(sched), foot_phase=_frozen(frac), time_to_next_cycle_s=to_next)
-
-        # ---- the QP: every mpc_every_ticks ticks, and at once when a foot's stance state changes
-        solved = self._tick % g.mpc_every_ticks == 0 or changed or self.last is None
         if solved:
-            self._solve_mpc(t, theta, p, w_world, v, R, (vx_ref, vy_ref), feet, stance_arr, touchdown_arr)
+            # The QP of this tick; its first forces are kept until the next. (Its inputs are the arrays solve()'s
+            # conversions make: the condensed QP's solve is called on them as they are.)
+            mpc = self.mpc
+            sol = (mpc._solve_condensed(x0, R, x_ref, lever, mpc_sched, time.perf_counter()) if mpc.solver == "daqp"
+                   else mpc.solve(x0, R, x_ref, lever, mpc_sched))
+            self._forces = sol.forces_world_n[0]
+            self._mpc_ok = sol.ok
+            self._mpc_iters = sol.iterations
+            self.last_solution = sol
         if g.torque_mapping == "jacobian-transpose" and (self._compiled_legs or stance_arr.all()):
             # The legs in one compiled call: their Jacobians from MuJoCo's data, the forces, the torques, the count
             # of those the limits clip (clamp_torques' count, not its copy).
@@ -1046,38 +1071,6 @@ class LocomotionController:
                              mpc_iterations=self._mpc_iters, saturated_joints=n_sat)
         self.last = info
         return tau
-
-    def _solve_mpc(self, t_s: float, theta: np.ndarray, p: np.ndarray, w_world: np.ndarray, v: np.ndarray,
-                   R: np.ndarray, v_ref: tuple[float, float], feet: np.ndarray, stance: np.ndarray,
-                   touchdown: np.ndarray) -> None:
-        """Set up the QP of this tick (reference, schedule, lever arms) and keep its first forces.
-
-        ``feet`` (4, 3), world, m, ``stance`` (4,) bool and ``touchdown`` (4, 3), world, m, are the tick's; the
-        reference, schedule and lever arms are one compiled call (:func:`jumpcli.control.kernels.gait_mpc_setup`:
-        the same arithmetic, in the same order).
-        """
-        g, mpc = self.gait, self.mpc
-        N, dt = mpc.N, mpc.dt
-        vx, vy = v_ref
-        x0 = np.concatenate([theta, p, w_world, v])
-        # Reference: level, initial heading (unwrapped near the yaw now), the integrated
-        # position, commanded height above the ground the feet lifted from, commanded velocity.
-        yaw_ref = theta[2] + (self._yaw_des - theta[2] + math.pi) % (2.0 * math.pi) - math.pi
-        ground = float(self._swing_start[:, 2].min())
-        z_ref = ground + g.body_height_m
-        # Schedule: the clock's at the middle of each step (the phase not clamped, as :meth:`phase` does
-        # below 1); the first step's the stance now. Lever arms: a foot in stance now stays where it is until
-        # the schedule lifts it; its next stance (or a swinging foot's) is at the planned touchdown, any later
-        # one a stride further. Measured from the COM the reference predicts at each step's middle.
-        x_ref, sched, lever = np.empty((N, _NX)), np.empty((N, N_FEET), dtype=bool), np.empty((N, N_FEET, 3))
-        self._kernels.gait_mpc_setup(t_s, self._gait_start, g.period_s, g.duty, self._offsets, dt, stance,
-                                     feet, touchdown, p, vx, vy, self._p_des[0], self._p_des[1],
-                                     float(yaw_ref), z_ref, x_ref, sched, lever)
-        sol = mpc.solve(x0, R, x_ref, lever, sched)
-        self._forces = sol.forces_world_n[0]
-        self._mpc_ok = sol.ok
-        self._mpc_iters = sol.iterations
-        self.last_solution = sol
 
     def _torques(self, ms: MeasuredState, stance: list[bool], stance_arr: np.ndarray, forces: np.ndarray,
                  targets: np.ndarray, vel_des: np.ndarray, w_world: np.ndarray) -> np.ndarray:

@@ -1114,9 +1114,9 @@ def gait_mpc_setup(t: float, gait_start: float, period: float, duty: float, offs
                    stance: np.ndarray, feet: np.ndarray, touchdown: np.ndarray, p: np.ndarray, vx: float, vy: float,
                    px_des: float, py_des: float, yaw_ref: float, z_ref: float, x_ref: np.ndarray, sched: np.ndarray,
                    lever: np.ndarray) -> None:
-    """The gait's QP of this tick (:meth:`jumpcli.control.gait.LocomotionController._solve_mpc`, its arithmetic in
-    its order): the reference ``x_ref`` (N, 12; level, heading ``yaw_ref``, the integrated position from
-    ``(px_des, py_des)`` at ``(vx, vy)``, height ``z_ref``), the schedule ``sched`` (N, 4; the stance now, then
+    """The gait's QP of this tick (:func:`gait_tick_feet` calls it; its arithmetic in its order): the reference
+    ``x_ref`` (N, 12; level, heading ``yaw_ref``, the integrated position from ``(px_des, py_des)`` at
+    ``(vx, vy)``, height ``z_ref``), the schedule ``sched`` (N, 4; the stance now, then
     the clock's at each step's middle) and the lever arms ``lever`` (N, 4, 3) from the COM the reference
     predicts at each step's middle to the feet (a stance foot where it is until the schedule lifts it, its next
     stance at ``touchdown``, any later one a stride ``(vx, vy) period`` further)."""
@@ -1400,20 +1400,25 @@ def gait_tick_torques(tables: tuple, bias: np.ndarray, forces: np.ndarray, stanc
 
 @njit(cache=True)
 def gait_tick_feet(t: float, clock: np.ndarray, offsets: np.ndarray, R: np.ndarray, p: np.ndarray, v: np.ndarray,
-                   v_ref: np.ndarray, e_max: float, dt: float, p_des: np.ndarray, numbers: np.ndarray,
-                   contact: np.ndarray, prev_stance: np.ndarray, feet: np.ndarray, neutral: np.ndarray,
-                   carried: tuple, sched: np.ndarray, frac: np.ndarray, phase_out: np.ndarray, theta: np.ndarray,
-                   stance: np.ndarray, late: np.ndarray, touchdown: np.ndarray, targets: np.ndarray,
-                   vel_des: np.ndarray) -> bool:
-    """The gait tick up to its QP (:meth:`jumpcli.control.gait.LocomotionController.command`, its rules and
-    arithmetic in its order) in one call: the clock at ``t`` (``clock`` (3,): the gait's start, s, period, s,
-    duty; ``offsets`` (4,)) into ``sched`` (4,) bool, ``frac`` (4,) and ``phase_out`` (4,): walking (1 or 0),
-    the cycle index, the cycle phase and the time to the next cycle, s (:meth:`LocomotionController._clock`);
+                   w_world: np.ndarray, v_ref: np.ndarray, e_max: float, dt: float, p_des: np.ndarray,
+                   numbers: np.ndarray, contact: np.ndarray, prev_stance: np.ndarray, feet: np.ndarray,
+                   neutral: np.ndarray, carried: tuple, sched: np.ndarray, frac: np.ndarray, phase_out: np.ndarray,
+                   theta: np.ndarray, stance: np.ndarray, late: np.ndarray, touchdown: np.ndarray,
+                   targets: np.ndarray, vel_des: np.ndarray, due: bool, mpc: np.ndarray, x0: np.ndarray,
+                   x_ref: np.ndarray, mpc_sched: np.ndarray, lever: np.ndarray) -> bool:
+    """The gait tick up to its QP (:meth:`jumpcli.control.gait.LocomotionController.command` and its QP's set-up,
+    once ``_solve_mpc``, their rules and arithmetic in their order) in one call: the clock at ``t`` (``clock`` (3,): the gait's start,
+    s, period, s, duty; ``offsets`` (4,)) into ``sched`` (4,) bool, ``frac`` (4,) and ``phase_out`` (4,): walking
+    (1 or 0), the cycle index, the cycle phase and the time to the next cycle, s (:meth:`LocomotionController._clock`);
     roll, pitch, yaw of ``R`` (3, 3) into ``theta`` (3,) (:func:`jumpcli.control.gait.euler_zyx`); the reference
     position ``p_des`` (2,), m, moved on by ``v_ref`` (2,) m/s over ``dt`` s within ``e_max`` m of the COM ``p``
     (3,) in place; then :func:`gait_feet` (``numbers`` its :data:`FEET_NUMBERS`; ``carried`` its ``prev_sched``,
-    ``latched``, ``stance_start_t``, ``swing_start``, updated in place, ``prev_sched`` set to ``sched``). Returns
-    whether a foot's stance differs from ``prev_stance`` (4,) bool."""
+    ``latched``, ``stance_start_t``, ``swing_start``, updated in place, ``prev_sched`` set to ``sched``).
+
+    The QP is due when ``due`` (its period) or a foot's stance differs from ``prev_stance`` (4,) bool; then its
+    state ``x0`` (12,) (``theta``, ``p``, ``w_world`` (3,), ``v`` (3,)) and :func:`gait_mpc_setup` into ``x_ref``,
+    ``mpc_sched``, ``lever``, with ``mpc`` (3,): the initial heading (yaw), rad, unwrapped near the yaw now, the
+    commanded body height over the lowest liftoff point, m, and the QP's step, s. Returns whether it is due."""
     gait_start, period, duty = clock[0], clock[1], clock[2]
     rel = (t - gait_start) / period
     walking = not rel < 0.0
@@ -1447,12 +1452,24 @@ def gait_tick_feet(t: float, clock: np.ndarray, offsets: np.ndarray, R: np.ndarr
     tick[0], tick[1], tick[2], tick[3], tick[4], tick[5], tick[6] = t, px, py, vx, vy, vx_ref, vy_ref
     gait_feet(tick, numbers, walking, sched, prev_sched, frac, contact, prev_stance, feet, neutral, latched,
               stance_start_t, swing_start, stance, late, touchdown, targets, vel_des)
-    changed = False
+    solve = due
     for k in range(4):
         prev_sched[k] = sched[k]
         if stance[k] != prev_stance[k]:
-            changed = True
-    return changed
+            solve = True
+    if not solve:
+        return False
+    for i in range(3):
+        x0[i], x0[3 + i], x0[6 + i], x0[9 + i] = theta[i], p[i], w_world[i], v[i]
+    yaw_ref = theta[2] + (mpc[0] - theta[2] + math.pi) % (2.0 * math.pi) - math.pi
+    ground = swing_start[0, 2]           # the lowest liftoff point (numpy's min: a NaN wins)
+    for k in range(1, 4):
+        z = swing_start[k, 2]
+        if math.isnan(z) or z < ground:
+            ground = z
+    gait_mpc_setup(t, gait_start, period, duty, offsets, mpc[2], stance, feet, touchdown, p, vx_ref, vy_ref,
+                   p_des[0], p_des[1], yaw_ref, ground + mpc[1], x_ref, mpc_sched, lever)
+    return True
 
 
 @njit(cache=True)

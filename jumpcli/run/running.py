@@ -595,6 +595,11 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
     notes: list[str] = []
     wall0 = time.perf_counter()
     n_max_runup = int(round(runup_max_s / dt))
+    # The arrays each tick writes, bound once (a dict lookup each is much of a small write's cost).
+    seen_com, seen_vel, seen_R, seen_omega, seen_feet, seen_contact = (seen_rec[name] for name in (
+        "com_pos_m", "com_vel_mps", "R_world_body", "omega_body_radps", "feet_m", "foot_contact"))
+    forces_cmd = a["forces_cmd_n"]
+    cos_fall = math.cos(math.radians(60.0))
     try:
         for i in range(n_max_runup):
             ms = sim.state()
@@ -610,9 +615,9 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
             obs = channel(ms, sim.centroidal_angular_velocity_body(after_state=True) if tuning.centroidal_omega
                           else None)
             seen, view = obs.state, obs.tracking
-            seen_rec["com_pos_m"][i], seen_rec["com_vel_mps"][i] = view.com_pos_world_m, view.com_vel_world_mps
-            seen_rec["R_world_body"][i], seen_rec["omega_body_radps"][i] = view.R_world_body, view.omega_body_radps
-            seen_rec["feet_m"][i], seen_rec["foot_contact"][i] = view.foot_pos_world_m, view.foot_contact
+            seen_com[i], seen_vel[i] = view.com_pos_world_m, view.com_vel_world_mps
+            seen_R[i], seen_omega[i] = view.R_world_body, view.omega_body_radps
+            seen_feet[i], seen_contact[i] = view.foot_pos_world_m, view.foot_contact
             # ---- the trigger: at plan_lead before each takeoff cycle, once the gait is steady
             if pending is None and i >= n_period and t >= t0 + geo.steady_from_s - 0.5 * dt and t >= busy_until:
                 j = int(math.floor((t - gait_start) / P - phi + 1e-6)) + 1     # the next takeoff cycle
@@ -673,11 +678,11 @@ def run_running(spec: MotionSpec, options: Any = None, *, run: RunOptions = RunO
             # ---- the gait
             v_cmd = speed_ramp(t, gait_start, ru.ramp_s, v_run)
             tau = ctl.command(t, seen, v_cmd)
-            a["forces_cmd_n"][i] = ctl.last.forces_world_n
+            forces_cmd[i] = ctl.last.forces_world_n
             pushed = has_push and push_on <= i < push_off
             f_push = push_vec if pushed else no_push
             applied = rec.record_torques(sim, i, tau, f_push)
-            if ms.trunk_contact or ms.R_world_body[2, 2] < math.cos(math.radians(60.0)):
+            if ms.trunk_contact or ms.R_world_body[2, 2] < cos_fall:
                 notes.append(f"fell during the run-up at t = {t:.3f} s")
                 break
             if pushed or pushing:       # the force held stays until changed: set only when it may change
@@ -801,7 +806,7 @@ def _resume_gait(spec: MotionSpec, sim: Simulation, rec: Any, ph: Any, geo: RunU
     ctl.reset(gait_start_s=t_start)
     v_run = spec.initial.speed_mps
     v0: float | None = None
-    a = rec.a
+    forces_cmd = rec.a["forces_cmd_n"]
     no_push = np.zeros(3)
     sim.set_trunk_force(no_push)     # held from here on: no push in the gait after landing
     try:
@@ -815,7 +820,7 @@ def _resume_gait(spec: MotionSpec, sim: Simulation, rec: Any, ph: Any, geo: RunU
             s = min(max((ms.time_s - t_start) / _RESUME_RAMP_S, 0.0), 1.0)
             v_cmd = min(v0 + (v_run - v0) * s * s * (3.0 - 2.0 * s), robot.top_speed_mps)
             tau = ctl.command(ms.time_s, seen, v_cmd)
-            a["forces_cmd_n"][i] = ctl.last.forces_world_n
+            forces_cmd[i] = ctl.last.forces_world_n
             applied = rec.record_torques(sim, i, tau, no_push)
             if ms.trunk_contact and "trunk" in sim.terrain_contact_bodies():
                 return "ok", f"the trunk touched the terrain in the gait after landing at t = {ms.time_s:.3f} s"
