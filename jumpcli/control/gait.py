@@ -645,15 +645,23 @@ class ConvexMPC:
 
     def _condensed_rows(self, n: int) -> tuple[np.ndarray, ...]:
         """For ``n`` stance foot-steps: DAQP's rows (4 n pyramid rows on the 3 n forces), upper and lower bounds
-        (the 3 n variables' first: f_z's bounds, f_x and f_y free; then the rows'), row flags; made once per n."""
+        (the 3 n variables' first: f_z's bounds, f_x and f_y free; then the rows'), row flags; made once per n
+        and shared by every QP of the same friction and force bounds in the process (:data:`_CONDENSED_ROWS`)."""
         rows = self._rows_by_n.get(n)
         if rows is None:
-            mu, free = self.mu, _OSQP_INFTY
-            block = np.array([[1.0, 0.0, -mu], [1.0, 0.0, mu], [0.0, 1.0, -mu], [0.0, 1.0, mu]])
-            A = np.kron(np.eye(n), block)
-            upper = np.concatenate([np.tile([free, free, self._fz_hi], n), np.tile([0.0, free, 0.0, free], n)])
-            lower = np.concatenate([np.tile([-free, -free, self._fz_lo], n), np.tile([-free, 0.0, -free, 0.0], n)])
-            rows = self._rows_by_n[n] = (A, upper, lower, np.zeros(7 * n, dtype=np.int32))
+            key = (n, self.mu, self._fz_lo, self._fz_hi)
+            rows = _CONDENSED_ROWS.get(key)
+            if rows is None:
+                if len(_CONDENSED_ROWS) >= 4096:          # a few dozen per robot and gait; anything else: start over
+                    _CONDENSED_ROWS.clear()
+                mu, free = self.mu, _OSQP_INFTY
+                block = np.array([[1.0, 0.0, -mu], [1.0, 0.0, mu], [0.0, 1.0, -mu], [0.0, 1.0, mu]])
+                A = np.kron(np.eye(n), block)
+                upper = np.concatenate([np.tile([free, free, self._fz_hi], n), np.tile([0.0, free, 0.0, free], n)])
+                lower = np.concatenate([np.tile([-free, -free, self._fz_lo], n),
+                                        np.tile([-free, 0.0, -free, 0.0], n)])
+                rows = _CONDENSED_ROWS[key] = (A, upper, lower, np.zeros(7 * n, dtype=np.int32))
+            self._rows_by_n[n] = rows
         return rows
 
     # ---- one solve
@@ -805,6 +813,13 @@ class ConvexMPC:
 
 
 # --------------------------------------------------------------------------- the controller
+
+
+# ConvexMPC._condensed_rows' tables by (stance foot-steps, mu, f_z bounds in force units): constant, made once per
+# process (np.kron of a 240 x 180 block matrix and the bounds took ~0.4 ms each, some 16 per controller, and a running
+# jump makes two controllers). Writable, as DAQP's wrapper takes only writable buffers; it writes none of them (a
+# bound's run checked each array before and after all 220 solves).
+_CONDENSED_ROWS: dict[tuple[int, float, float, float], tuple[np.ndarray, ...]] = {}
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
