@@ -7,8 +7,9 @@ import os
 import shutil
 import tempfile
 from pathlib import Path
-from typing import Iterator
+from typing import TYPE_CHECKING, Callable, Iterator
 
+import numpy as np
 import pytest
 
 from jumpcli.plan.motion import bundled_motions, load_motion
@@ -17,6 +18,9 @@ from jumpcli.robots.params import RobotParams
 from jumpcli.sim.measure import mini_cheetah
 from jumpcli.run.running import RunOptions, RunResult, run_running
 from jumpcli.run.track import TrackOptions
+
+if TYPE_CHECKING:
+    from jumpcli.sim.simulation import Simulation
 
 _SESSION_CACHE: list[str] = []
 
@@ -61,6 +65,31 @@ def trot_gap_runs() -> dict[str, RunResult]:
     planning charged a fixed latency."""
     spec = load_motion(bundled_motions()["trot_gap"])
     return {c: run_running(spec, TrackOptions(controller=c), run=FIXED_PLANNING) for c in ("vboc", "open-loop")}
+
+
+@pytest.fixture(scope="session")
+def random_robot_states() -> Callable[[str, int, int], Iterator[Simulation]]:
+    """``states(robot_name, seed, n)``: a bundled robot's simulation put in ``n`` random states in turn (the trunk
+    moved ~0.1 m from the stand and turned any way, the joints ~0.5 rad off it, random velocities), yielded each time;
+    ``states.rng`` the generator drawing them, for the caller's own draws in between."""
+    from jumpcli.robots.description import bundled_robots, load_robot_file
+    from jumpcli.sim.simulation import Simulation
+
+    def states(robot_name: str, seed: int, n: int) -> Iterator[Simulation]:
+        sim = Simulation(robot=load_robot_file(bundled_robots()[robot_name]))
+        sim.reset_to_stand()
+        rng = states.rng = np.random.default_rng(seed)
+        q0 = sim.qpos
+        for _ in range(n):
+            qpos = q0.copy()
+            qpos[:3] += rng.normal(size=3) * 0.1
+            quat = rng.normal(size=4)
+            qpos[3:7] = quat / np.linalg.norm(quat)
+            qpos[7:] += rng.normal(size=12) * 0.5
+            sim.set_state(qpos, rng.normal(size=sim.model.nv))
+            yield sim
+
+    return states
 
 
 EXAMPLE_CONTROLLER_DIR = Path(__file__).resolve().parents[1] / "examples" / "pd_com_controller"

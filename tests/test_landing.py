@@ -95,25 +95,14 @@ def test_the_balance_forces_are_the_numpy_formulations(seed: int) -> None:
 
 
 @pytest.mark.parametrize("robot_name", ["mini_cheetah", "go1"])
-def test_the_compiled_foot_torques_are_mujocos_bit_for_bit(robot_name: str) -> None:
+def test_the_compiled_foot_torques_are_mujocos_bit_for_bit(robot_name: str, random_robot_states) -> None:
     """kernels.foot_forces_joint_torques (the landing's -J^T f) equals Simulation.foot_forces_joint_torques
     (MuJoCo's mj_applyFT) exactly, on random configurations and forces with zero and large components."""
-    from jumpcli.robots.description import bundled_robots, load_robot_file
-    from jumpcli.sim.simulation import Simulation
-
-    sim = Simulation(robot=load_robot_file(bundled_robots()[robot_name]))
-    sim.reset_to_stand()
-    tables = sim.foot_jacobian_tables()
-    rng = np.random.default_rng(31)
-    q0 = sim.qpos
     out = np.empty(12)
-    for _ in range(300):
-        qpos = q0.copy()
-        qpos[:3] += rng.normal(size=3) * 0.1
-        quat = rng.normal(size=4)
-        qpos[3:7] = quat / np.linalg.norm(quat)
-        qpos[7:] += rng.normal(size=12) * 0.5
-        sim.set_state(qpos, rng.normal(size=sim.model.nv))
+    states = random_robot_states
+    for sim in states(robot_name, 31, 300):
+        tables = sim.foot_jacobian_tables()
+        rng = states.rng
         forces = rng.normal(size=(N_FEET, 3)) * rng.choice([0.0, 1.0, 30.0, 1e3], size=(N_FEET, 3))
         kernels.foot_forces_joint_torques(tables.cdof, tables.subtree_com, tables.geom_xpos, tables.foot_geom,
                                           tables.foot_root, tables.foot_radius_m, tables.leg_dofs, forces, out)

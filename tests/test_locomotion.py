@@ -500,30 +500,22 @@ def test_compiled_leg_torques_equal_the_numpy_formula(robot: RobotParams) -> Non
 
 
 @pytest.mark.parametrize("robot_name", ["mini_cheetah", "go1"])
-def test_the_compiled_leg_jacobians_and_stance_torques_are_mujocos_bit_for_bit(robot_name: str) -> None:
+def test_the_compiled_leg_jacobians_and_stance_torques_are_mujocos_bit_for_bit(robot_name: str,
+                                                                             random_robot_states) -> None:
     """The gait's compiled legs (kernels.gait_tick_torques) use MuJoCo's numbers exactly: each leg's Jacobian is
     Simulation.leg_jacobians_world's (mj_jac), and with every foot down the torques are ``bias`` less
     Simulation.foot_forces_joint_torques (mj_applyFT), on random configurations and forces with zero and large
     components."""
     from jumpcli.control import kernels
-    from jumpcli.robots.description import bundled_robots, load_robot_file
 
-    sim = Simulation(robot=load_robot_file(bundled_robots()[robot_name]))
-    sim.reset_to_stand()
-    t = sim.foot_jacobian_tables()
-    tables = (t.cdof, t.subtree_com, t.geom_xpos, t.foot_geom, t.foot_root, t.foot_radius_m, t.leg_dofs)
-    v_trunk, trunk_pos = sim.trunk_motion_views()
-    rng = np.random.default_rng(17)
-    q0 = sim.qpos
     J = np.empty((3, 3))
     tau, forces_out = np.empty(12), np.empty((N_FEET, 3))
-    for _ in range(200):
-        qpos = q0.copy()
-        qpos[:3] += rng.normal(size=3) * 0.1
-        quat = rng.normal(size=4)
-        qpos[3:7] = quat / np.linalg.norm(quat)
-        qpos[7:] += rng.normal(size=12) * 0.5
-        sim.set_state(qpos, rng.normal(size=sim.model.nv))
+    states = random_robot_states
+    for sim in states(robot_name, 17, 200):
+        t = sim.foot_jacobian_tables()
+        tables = (t.cdof, t.subtree_com, t.geom_xpos, t.foot_geom, t.foot_root, t.foot_radius_m, t.leg_dofs)
+        v_trunk, trunk_pos = sim.trunk_motion_views()
+        rng = states.rng
         legs = sim.leg_jacobians_world()
         for k in range(N_FEET):
             kernels._leg_jacobian_into(*tables, k, J)
