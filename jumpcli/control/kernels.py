@@ -26,7 +26,7 @@ from numba import njit
 
 __all__ = ["FEET_NUMBERS", "FEET_TICK", "FLIGHT_NUMBERS", "LANDING_GAINS", "flight_landing_pose",
            "centroidal_omega", "centroidal_omega_attitude", "exp_scaled_into", "foot_forces_joint_torques", "gait_feet", "gait_leg_torques", "gait_mpc_setup", "gait_qp_answer",
-           "gait_qp_data", "inverse_dynamics_tau", "knees_sweep", "landing_forces", "landing_stance_torques", "level_error_rows", "nnls", "record_clamped",
+           "gait_qp_data", "gait_tick_feet", "gait_tick_torques", "inverse_dynamics_tau", "takeoff_swing_torques", "knees_sweep", "landing_forces", "landing_stance_torques", "level_error_rows", "nnls", "record_clamped",
            "saturated_joints", "vboc_clip", "vboc_constants", "vboc_qp_data", "vboc_sample_clip",
            "vboc_sample_qp_data", "vboc_sample_table"]
 
@@ -1114,9 +1114,9 @@ def gait_mpc_setup(t: float, gait_start: float, period: float, duty: float, offs
                    stance: np.ndarray, feet: np.ndarray, touchdown: np.ndarray, p: np.ndarray, vx: float, vy: float,
                    px_des: float, py_des: float, yaw_ref: float, z_ref: float, x_ref: np.ndarray, sched: np.ndarray,
                    lever: np.ndarray) -> None:
-    """The gait's QP of this tick (:meth:`jumpcli.control.gait.LocomotionController._solve_mpc`, its arithmetic in
-    its order): the reference ``x_ref`` (N, 12; level, heading ``yaw_ref``, the integrated position from
-    ``(px_des, py_des)`` at ``(vx, vy)``, height ``z_ref``), the schedule ``sched`` (N, 4; the stance now, then
+    """The gait's QP of this tick (:func:`gait_tick_feet` calls it; its arithmetic in its order): the reference
+    ``x_ref`` (N, 12; level, heading ``yaw_ref``, the integrated position from ``(px_des, py_des)`` at
+    ``(vx, vy)``, height ``z_ref``), the schedule ``sched`` (N, 4; the stance now, then
     the clock's at each step's middle) and the lever arms ``lever`` (N, 4, 3) from the COM the reference
     predicts at each step's middle to the feet (a stance foot where it is until the schedule lifts it, its next
     stance at ``touchdown``, any later one a stride ``(vx, vy) period`` further)."""
@@ -1343,3 +1343,235 @@ def centroidal_omega_attitude(ones_tree: np.ndarray, cinert_tree: np.ndarray, an
     if not _exp_into(omega_prev[0] * dt, omega_prev[1] * dt, omega_prev[2] * dt, step):
         return omega, step, False
     return omega, np.dot(R_prev, step), True
+
+
+# ----------------------------------------------------------------------------------------------- runrtf
+
+
+@njit(cache=True)
+def _leg_jacobian_into(cdof: np.ndarray, subtree_com: np.ndarray, geom_xpos: np.ndarray, foot_geom: np.ndarray,
+                       foot_root: np.ndarray, foot_radius_m: float, leg_dofs: np.ndarray, k: int,
+                       J: np.ndarray) -> None:
+    """Foot ``k``'s block of :meth:`jumpcli.sim.simulation.Simulation.leg_jacobians_world` into ``J`` (3, 3):
+    MuJoCo's ``mj_jac`` (translation) of its contact point on its own leg's joints, from the tables of
+    :meth:`Simulation.foot_jacobian_tables` (a column ``cdof_lin + cdof_ang x (point - subtree_com[root])``,
+    ``mju_cross`` then the sum, its operations in its order; 0 for a joint off the foot's chain)."""
+    g = foot_geom[k]
+    r = foot_root[k]
+    # The contact point (the sphere's centre less (0, 0, radius), as the simulator forms it) less the root's COM.
+    ox = (geom_xpos[g, 0] - 0.0) - subtree_com[r, 0]
+    oy = (geom_xpos[g, 1] - 0.0) - subtree_com[r, 1]
+    oz = (geom_xpos[g, 2] - foot_radius_m) - subtree_com[r, 2]
+    for j in range(3):
+        i = leg_dofs[k, j]
+        if i < 0:
+            J[0, j] = 0.0
+            J[1, j] = 0.0
+            J[2, j] = 0.0
+            continue
+        a0, a1, a2 = cdof[i, 0], cdof[i, 1], cdof[i, 2]
+        J[0, j] = cdof[i, 3] + (a1 * oz - a2 * oy)
+        J[1, j] = cdof[i, 4] + (a2 * ox - a0 * oz)
+        J[2, j] = cdof[i, 5] + (a0 * oy - a1 * ox)
+
+
+@njit(cache=True)
+def gait_tick_torques(tables: tuple, bias: np.ndarray, forces: np.ndarray, stance: np.ndarray, feet: np.ndarray,
+                      v_trunk: np.ndarray, trunk_pos: np.ndarray, w_world: np.ndarray, qd: np.ndarray,
+                      targets: np.ndarray, vel_des: np.ndarray, kp: np.ndarray, kd: np.ndarray, limit: np.ndarray,
+                      forces_out: np.ndarray, tau: np.ndarray) -> int:
+    """The gait's legs of one tick in one call (:meth:`jumpcli.control.gait.LocomotionController._torques`,
+    "jacobian-transpose" with "cartesian" swing, or every foot down): each foot's Jacobian on its own leg
+    (:func:`_leg_jacobian_into`, ``tables`` :meth:`jumpcli.sim.simulation.Simulation.foot_jacobian_tables`' seven
+    in :func:`foot_forces_joint_torques`' order), the MPC's ``forces`` (4, 3) kept for the feet in ``stance`` (4,)
+    and 0 for the others into ``forces_out`` (4, 3), then :func:`gait_leg_torques`' formulas into ``tau`` (12,).
+    Every foot down, ``bias - J^T f`` is ``mj_applyFT``'s ``J^T f`` to the same numbers (its skipped zero force
+    components add a signed zero to a sum). Returns :func:`saturated_joints` of ``tau`` against ``limit``."""
+    cdof, subtree_com, geom_xpos, foot_geom, foot_root, foot_radius_m, leg_dofs = tables
+    legs = np.empty((4, 3, 3))
+    for k in range(4):
+        _leg_jacobian_into(cdof, subtree_com, geom_xpos, foot_geom, foot_root, foot_radius_m, leg_dofs, k, legs[k])
+        for i in range(3):
+            forces_out[k, i] = forces[k, i] if stance[k] else 0.0
+    gait_leg_torques(bias, legs, forces_out, stance, feet, v_trunk, trunk_pos, w_world, qd, targets, vel_des, kp,
+                     kd, tau)
+    return saturated_joints(tau, limit)
+
+
+@njit(cache=True)
+def gait_tick_feet(t: float, clock: np.ndarray, offsets: np.ndarray, R: np.ndarray, p: np.ndarray, v: np.ndarray,
+                   w_world: np.ndarray, v_ref: np.ndarray, e_max: float, dt: float, p_des: np.ndarray,
+                   numbers: np.ndarray, contact: np.ndarray, prev_stance: np.ndarray, feet: np.ndarray,
+                   neutral: np.ndarray, carried: tuple, sched: np.ndarray, frac: np.ndarray, phase_out: np.ndarray,
+                   theta: np.ndarray, stance: np.ndarray, late: np.ndarray, touchdown: np.ndarray,
+                   targets: np.ndarray, vel_des: np.ndarray, due: bool, mpc: np.ndarray, x0: np.ndarray,
+                   x_ref: np.ndarray, mpc_sched: np.ndarray, lever: np.ndarray) -> bool:
+    """The gait tick up to its QP (:meth:`jumpcli.control.gait.LocomotionController.command` and its QP's set-up,
+    once ``_solve_mpc``, their rules and arithmetic in their order) in one call: the clock at ``t`` (``clock`` (3,): the gait's start,
+    s, period, s, duty; ``offsets`` (4,)) into ``sched`` (4,) bool, ``frac`` (4,) and ``phase_out`` (4,): walking
+    (1 or 0), the cycle index, the cycle phase and the time to the next cycle, s (:meth:`LocomotionController._clock`);
+    roll, pitch, yaw of ``R`` (3, 3) into ``theta`` (3,) (:func:`jumpcli.control.gait.euler_zyx`); the reference
+    position ``p_des`` (2,), m, moved on by ``v_ref`` (2,) m/s over ``dt`` s within ``e_max`` m of the COM ``p``
+    (3,) in place; then :func:`gait_feet` (``numbers`` its :data:`FEET_NUMBERS`; ``carried`` its ``prev_sched``,
+    ``latched``, ``stance_start_t``, ``swing_start``, updated in place, ``prev_sched`` set to ``sched``).
+
+    The QP is due when ``due`` (its period) or a foot's stance differs from ``prev_stance`` (4,) bool; then its
+    state ``x0`` (12,) (``theta``, ``p``, ``w_world`` (3,), ``v`` (3,)) and :func:`gait_mpc_setup` into ``x_ref``,
+    ``mpc_sched``, ``lever``, with ``mpc`` (3,): the initial heading (yaw), rad, unwrapped near the yaw now, the
+    commanded body height over the lowest liftoff point, m, and the QP's step, s. Returns whether it is due."""
+    gait_start, period, duty = clock[0], clock[1], clock[2]
+    rel = (t - gait_start) / period
+    walking = not rel < 0.0
+    if not walking:
+        for k in range(4):
+            sched[k] = True
+            frac[k] = 0.0
+        phase_out[0], phase_out[1], phase_out[2], phase_out[3] = 0.0, -1.0, 0.0, -rel * period
+    else:
+        # A hair of slack so that t = start + k T lands in cycle k despite rounding.
+        index = math.floor(rel + 1e-9)
+        ph = _min(_max(rel - index, 0.0), 1.0 - 1e-12)
+        for k in range(4):
+            local = (ph - offsets[k]) % 1.0
+            if local < duty:
+                sched[k] = True
+                frac[k] = local / duty
+            else:
+                sched[k] = False
+                frac[k] = (local - duty) / (1.0 - duty)
+        phase_out[0], phase_out[1], phase_out[2], phase_out[3] = 1.0, index, ph, (1.0 - ph) * period
+    theta[0] = math.atan2(R[2, 1], R[2, 2])
+    theta[1] = -math.asin(_min(_max(R[2, 0], -1.0), 1.0))
+    theta[2] = math.atan2(R[1, 0], R[0, 0])
+    px, py, vx, vy = p[0], p[1], v[0], v[1]
+    vx_ref, vy_ref = v_ref[0], v_ref[1]
+    p_des[0] = px + _min(_max(p_des[0] + vx_ref * dt - px, -e_max), e_max)
+    p_des[1] = py + _min(_max(p_des[1] + vy_ref * dt - py, -e_max), e_max)
+    prev_sched, latched, stance_start_t, swing_start = carried
+    tick = np.empty(7)
+    tick[0], tick[1], tick[2], tick[3], tick[4], tick[5], tick[6] = t, px, py, vx, vy, vx_ref, vy_ref
+    gait_feet(tick, numbers, walking, sched, prev_sched, frac, contact, prev_stance, feet, neutral, latched,
+              stance_start_t, swing_start, stance, late, touchdown, targets, vel_des)
+    solve = due
+    for k in range(4):
+        prev_sched[k] = sched[k]
+        if stance[k] != prev_stance[k]:
+            solve = True
+    if not solve:
+        return False
+    for i in range(3):
+        x0[i], x0[3 + i], x0[6 + i], x0[9 + i] = theta[i], p[i], w_world[i], v[i]
+    yaw_ref = theta[2] + (mpc[0] - theta[2] + math.pi) % (2.0 * math.pi) - math.pi
+    ground = swing_start[0, 2]           # the lowest liftoff point (numpy's min: a NaN wins)
+    for k in range(1, 4):
+        z = swing_start[k, 2]
+        if math.isnan(z) or z < ground:
+            ground = z
+    gait_mpc_setup(t, gait_start, period, duty, offsets, mpc[2], stance, feet, touchdown, p, vx_ref, vy_ref,
+                   p_des[0], p_des[1], yaw_ref, ground + mpc[1], x_ref, mpc_sched, lever)
+    return True
+
+
+@njit(cache=True)
+def _smoothstep(s: float) -> float:
+    """:func:`jumpcli.control.phase.smoothstep`: ``3 s^2 - 2 s^3`` of ``s`` clipped to [0, 1]."""
+    s = _min(_max(s, 0.0), 1.0)
+    return s * s * (3.0 - 2.0 * s)
+
+
+@njit(cache=True)
+def takeoff_swing_torques(k: int, swing: np.ndarray, contact_plan: np.ndarray, next_td: np.ndarray,
+                          feet_plan: np.ndarray, dt: float, numbers: np.ndarray, start_k: np.ndarray,
+                          start_p: np.ndarray, retract: np.ndarray, has_retract: np.ndarray, tables: tuple,
+                          bias: np.ndarray, feet: np.ndarray, foot_contact: np.ndarray, R: np.ndarray,
+                          qvel: np.ndarray, trunk_pos: np.ndarray, q: np.ndarray, qd: np.ndarray,
+                          kp: np.ndarray, kd: np.ndarray, kp_joint: np.ndarray, kd_joint: np.ndarray,
+                          tau: np.ndarray) -> int:
+    """:meth:`jumpcli.control.takeoff_phase.TakeoffSwing.torques` at plan sample ``k`` in one call, its rules and
+    arithmetic in its order (its 3 x 3 products by BLAS's ``dgemv`` through ``np.dot``, as numpy's ``@``), for
+    the legs in ``swing`` (4,) bool; ``tau`` (12,) is 0 for the others.
+
+    The plan's ``contact_plan`` (M, 4) bool, ``next_td`` (M, 4) (each swing's next touchdown sample, -1: none),
+    ``feet_plan`` (M, 4, 3) footholds, m; ``numbers`` (3,): the swing's height, m, and probe depth, m, ``dt`` s.
+    Carried, updated here: ``start_k`` (4,) the sample each foot's swing started (-1: none) and ``start_p``
+    (4, 3) where, m. ``retract`` (12,) the joint targets of the legs pulled in for good (for the feet with
+    ``has_retract``). ``tables``: :meth:`jumpcli.sim.simulation.Simulation.foot_jacobian_tables`' seven; ``bias``
+    (12,) the joints' gravity and Coriolis torques; ``feet`` (4, 3) the feet seen, m, ``foot_contact`` (4,) seen;
+    ``R`` (3, 3) the trunk seen; ``qvel`` (nv,) the free joint's velocities first; ``trunk_pos`` (3,) m; ``q``,
+    ``qd`` (12,) the joints'. ``kp``, ``kd`` (3,): the swing's Cartesian gains (world x, y, z); ``kp_joint``,
+    ``kd_joint`` (12,) the joint PD of a leg pulled in.
+
+    Returns the feet left to the caller, as bits: a leg pulling in for good whose joint targets are not in
+    ``retract`` yet, or whose foot the ground still holds (its foot force's upward part, by a 3 x 3 solve)."""
+    cdof, subtree_com, geom_xpos, foot_geom, foot_root, foot_radius_m, leg_dofs = tables
+    height, probe = numbers[0], numbers[1]
+    for j in range(12):
+        tau[j] = 0.0
+    w_body = np.empty(3)
+    for a in range(3):
+        w_body[a] = qvel[3 + a]
+    w = np.dot(R, w_body)
+    J = np.empty((3, 3))
+    target = np.empty(3)
+    vel = np.empty(3)
+    force = np.empty(3)
+    qd_leg = np.empty(3)
+    left = 0
+    for i in range(4):
+        if not swing[i]:
+            continue
+        if contact_plan[k, i]:
+            # Planned down, not in contact yet: reach for the foothold.
+            target[0], target[1], target[2] = (feet_plan[k, i, 0] - 0.0, feet_plan[k, i, 1] - 0.0,
+                                               feet_plan[k, i, 2] - probe)
+            vel[0], vel[1], vel[2] = 0.0, 0.0, 0.0
+        else:
+            k_td = next_td[k, i]
+            if start_k[i] < 0 or start_k[i] > k:
+                start_k[i] = k
+                for a in range(3):
+                    start_p[i, a] = feet[i, a]
+            k0 = start_k[i]
+            if k_td < 0:
+                if not has_retract[i] or foot_contact[i]:
+                    left |= 1 << i
+                    continue
+                for a in range(3):
+                    c = 3 * i + a
+                    pd = kp_joint[c] * (retract[c] - q[c]) - kd_joint[c] * qd[c]
+                    tau[c] = bias[c] + pd
+                continue
+            span = max(k_td - k0, 1) * dt
+            s = _min((k - k0) * dt / span, 1.0)
+            b, db = _smoothstep(s), 6.0 * s * (1.0 - s) / span
+            if s < 0.5:
+                bump, dbump = math.sin(math.pi * s), math.pi * math.cos(math.pi * s) / span
+            else:
+                # Down from the apex by a smoothstep: the foot arrives with no vertical speed of its own.
+                u = 2.0 * s - 1.0
+                bump, dbump = 1.0 - _smoothstep(u), -12.0 * u * (1.0 - u) / span
+            if s >= 1.0:
+                target[0], target[1], target[2] = (feet_plan[k_td, i, 0] - 0.0, feet_plan[k_td, i, 1] - 0.0,
+                                                   feet_plan[k_td, i, 2] - probe)
+                vel[0], vel[1], vel[2] = 0.0, 0.0, 0.0
+            else:
+                for a in range(3):
+                    p0, p1 = start_p[i, a], feet_plan[k_td, i, a]
+                    target[a] = p0 + (p1 - p0) * b + (height * bump if a == 2 else 0.0)
+                    vel[a] = (p1 - p0) * db + (height * dbump if a == 2 else 0.0)
+        _leg_jacobian_into(cdof, subtree_com, geom_xpos, foot_geom, foot_root, foot_radius_m, leg_dofs, i, J)
+        for a in range(3):
+            qd_leg[a] = qd[3 * i + a]
+        Jqd = np.dot(J, qd_leg)
+        rx, ry, rz = feet[i, 0] - trunk_pos[0], feet[i, 1] - trunk_pos[1], feet[i, 2] - trunk_pos[2]
+        # The foot's world velocity: the trunk's at the foot (so3.cross3's arithmetic) and the leg's own.
+        v0 = (qvel[0] + (w[1] * rz - w[2] * ry)) + Jqd[0]
+        v1 = (qvel[1] + (w[2] * rx - w[0] * rz)) + Jqd[1]
+        v2 = (qvel[2] + (w[0] * ry - w[1] * rx)) + Jqd[2]
+        force[0] = kp[0] * (target[0] - feet[i, 0]) + kd[0] * (vel[0] - v0)
+        force[1] = kp[1] * (target[1] - feet[i, 1]) + kd[1] * (vel[1] - v1)
+        force[2] = kp[2] * (target[2] - feet[i, 2]) + kd[2] * (vel[2] - v2)
+        JTf = np.dot(J.T, force)
+        for a in range(3):
+            tau[3 * i + a] = bias[3 * i + a] + JTf[a]
+    return left
