@@ -207,7 +207,7 @@ def _predicted(spec: MotionSpec, ref: Reference, sol: TrajOptSolution,
     """The knots' rotations (N, 3, 3) and the predicted flight, checked to reach the target."""
     R_knots = rotation_matrices(ref.euler_seq, sol.X[:, 3:6])
     prediction = predict_flight(spec, ref, sol, R_knots, robot)
-    _check_reaches_target(spec, ref, prediction)
+    _check_reaches_target(spec, ref, prediction, robot)
     return R_knots, prediction
 
 
@@ -314,7 +314,7 @@ def _exp3(x: float, y: float, z: float) -> list[list[float]]:
             [-a * y + b * x * z, a * x + b * y * z, 1.0 - b * (x * x + y * y)]]
 
 
-def _check_reaches_target(spec: MotionSpec, ref: Reference, pred: Prediction) -> None:
+def _check_reaches_target(spec: MotionSpec, ref: Reference, pred: Prediction, robot: RobotParams) -> None:
     target = ref.target_com_world_m
     miss = float(np.linalg.norm(pred.touchdown_com_pos_m[:2] - target[:2]))
     dist = float(np.linalg.norm(target[:2] - ref.x0[:2]))
@@ -327,7 +327,25 @@ def _check_reaches_target(spec: MotionSpec, ref: Reference, pred: Prediction) ->
     if rot_miss > ROTATION_MISS_TOL_DEG:
         raise InfeasibleError(
             f"{spec.source}: rotation.angle_deg: the best takeoff rotates {pred.rotation_deg:.0f} deg of the "
-            f"{spec.rotation.angle_deg:.0f} deg asked for")
+            f"{spec.rotation.angle_deg:.0f} deg asked for{_off_principal_note(ref.axis_body, robot)}")
+
+
+# An axis further than this from every principal axis of the robot's inertia is named in a rotation's refusal.
+PRINCIPAL_AXIS_TOL_DEG: float = 10.0
+
+
+def _off_principal_note(axis_body: np.ndarray, robot: RobotParams) -> str:
+    """Why a turn about ``axis_body`` (3,) unit, body frame, may not come out: "" if it is within
+    :data:`PRINCIPAL_AXIS_TOL_DEG` of a principal axis of ``robot``'s inertia, else a clause saying how far it is.
+    In a torque-free flight only a spin about a principal axis keeps its axis (any other precesses: a Mini Cheetah
+    turn of 360 deg about body [1, 1, 0] came out at 189 deg)."""
+    _, vectors = np.linalg.eigh(np.asarray(robot.inertia_body_kgm2, dtype=float))
+    a = np.asarray(axis_body, dtype=float)
+    off_deg = math.degrees(math.acos(min(1.0, float(np.max(np.abs(vectors.T @ a))))))
+    if off_deg <= PRINCIPAL_AXIS_TOL_DEG:
+        return ""
+    return (f" (rotation.axis is {off_deg:.0f} deg from the nearest principal axis of the robot's inertia; a body in "
+            "flight spins about a fixed axis only about a principal one: turn about roll, pitch or yaw)")
 
 
 def tracking_weights(w: TrackingWeights) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
