@@ -164,8 +164,8 @@ def flight_pose(sim: Simulation, ms: MeasuredState, omega_c_body: np.ndarray, q_
     q = None
     if s <= 0.0:
         q = np.array(q_neutral, dtype=float)
-    elif compiled is not None and level is None:
-        q = compiled(ms, omega_c_body, t_td, s)
+    elif compiled is not None:
+        q = compiled(ms, omega_c_body, t_td, s, 1.0 - (tuning.flight_level_fraction if level is None else level))
     if q is None:
         R_td = R @ so3.exp(np.asarray(omega_c_body, dtype=float) * t_td)
         q_land, _ = sim.leg_inverse_kinematics_body(landing_feet_trunk(ms, R_td, robot, tuning, landing_height, t_td,
@@ -198,8 +198,7 @@ def level_fraction(omega_c_body: np.ndarray, t_td: float, tuning: TrackTuning) -
 class _CompiledLandingPose:
     """:func:`flight_pose`'s blend into the landing pose, ``(1 - s) q_neutral + s q_land``, by
     :func:`jumpcli.control.kernels.flight_landing_pose` (one call a tick instead of ~100 numpy and float
-    operations): for ``flight_level_fraction`` 1 (the legs' frame the touchdown heading, the default; None
-    from :meth:`make` otherwise, the numpy path then)."""
+    operations; 11 us a flight tick against 78 for a flip's numpy path, where the legs keep part of the tilt)."""
 
     def __init__(self, sim: Simulation, q_neutral: np.ndarray, robot: RobotParams, tuning: TrackTuning,
                  landing_height: float) -> None:
@@ -218,13 +217,15 @@ class _CompiledLandingPose:
     @classmethod
     def make(cls, sim: Simulation, q_neutral: np.ndarray, robot: RobotParams, tuning: TrackTuning,
              landing_height: float) -> "_CompiledLandingPose | None":
-        return cls(sim, q_neutral, robot, tuning, landing_height) if tuning.flight_level_fraction == 1.0 else None
+        return cls(sim, q_neutral, robot, tuning, landing_height)
 
-    def __call__(self, ms: MeasuredState, omega_c_body: np.ndarray, t_td: float, s: float) -> np.ndarray | None:
-        """(12,) the blended joint targets; None where the attitude prediction is not finite (the numpy path)."""
+    def __call__(self, ms: MeasuredState, omega_c_body: np.ndarray, t_td: float, s: float,
+                 keep: float = 0.0) -> np.ndarray | None:
+        """(12,) the blended joint targets, the legs' frame keeping ``keep`` (0-1) of the touchdown tilt; None where
+        the attitude prediction is not finite (the numpy path)."""
         q = np.empty(12)
         status = self._kernel(ms.com_pos_world_m, ms.com_vel_world_mps, ms.R_world_body, ms.foot_pos_world_m,
-                              ms.joint_pos_rad, np.asarray(omega_c_body, dtype=float), t_td, s, self._q_neutral,
+                              ms.joint_pos_rad, np.asarray(omega_c_body, dtype=float), t_td, s, keep, self._q_neutral,
                               self._legs, self._hips, self._stand, self._numbers, q)
         return q if status == self._ok else None
 
