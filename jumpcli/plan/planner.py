@@ -259,37 +259,47 @@ def _torque_free_rotation(R0: np.ndarray, w0: np.ndarray, inertia: np.ndarray, a
     """Torque-free rigid-body rotation over ``duration_s``: the final rotation and the angle turned about ``axis``.
 
     Euler's equation ``I w' = -w x (I w)`` by RK4 (steps of at most ``step_s``), the rotation
-    advanced by ``exp(h w_mid)`` per step. Plain float arithmetic, unrolled: a few hundred
-    steps of 3-vectors cost far more in numpy's per-call overhead than in arithmetic.
+    advanced by ``exp(h w_mid)`` per step (Rodrigues' formula, its series near zero). Plain float arithmetic, unrolled: a few
+    hundred steps of 3-vectors cost far more in numpy's per-call overhead than in arithmetic. The four stages'
+    ``w'`` and the step's exponential are written out in the loop rather than called as functions: the calls were
+    a sixth of its time (a 0.5 s flight 0.78 -> 0.64 ms); the same operations in the same order, the same numbers.
     """
     n = max(1, int(math.ceil(duration_s / step_s)))
-    # A Python float: a NumPy scalar here (the flight time is one) would turn every product in the loop into
-    # a NumPy scalar operation, the same IEEE arithmetic at four times the cost.
     h = float(duration_s) / n
     (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = np.asarray(inertia, dtype=float).tolist()
     (b00, b01, b02), (b10, b11, b12), (b20, b21, b22) = np.linalg.inv(np.asarray(inertia, dtype=float)).tolist()
     ax, ay, az = (float(v) for v in axis)
-
-    def wdot(x: float, y: float, z: float) -> tuple[float, float, float]:
-        ix, iy, iz = a00 * x + a01 * y + a02 * z, a10 * x + a11 * y + a12 * z, a20 * x + a21 * y + a22 * z
-        cx, cy, cz = z * iy - y * iz, x * iz - z * ix, y * ix - x * iy          # -(w x I w)
-        return b00 * cx + b01 * cy + b02 * cz, b10 * cx + b11 * cy + b12 * cz, b20 * cx + b21 * cy + b22 * cz
-
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = np.asarray(R0, dtype=float).tolist()
     x, y, z = (float(v) for v in w0)
     angle = 0.0
     hh, h6 = 0.5 * h, h / 6.0
+    sqrt, sin, cos = math.sqrt, math.sin, math.cos
+    stages = ((hh, 2.0), (hh, 2.0), (h, 1.0))        # k2, k3, k4: where each is taken, its weight
     for _ in range(n):
-        k1x, k1y, k1z = wdot(x, y, z)
-        k2x, k2y, k2z = wdot(x + hh * k1x, y + hh * k1y, z + hh * k1z)
-        k3x, k3y, k3z = wdot(x + hh * k2x, y + hh * k2y, z + hh * k2z)
-        k4x, k4y, k4z = wdot(x + h * k3x, y + h * k3y, z + h * k3z)
-        nx = x + h6 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
-        ny = y + h6 * (k1y + 2.0 * k2y + 2.0 * k3y + k4y)
-        nz = z + h6 * (k1z + 2.0 * k2z + 2.0 * k3z + k4z)
+        # k1 .. k4: w' = I^-1 (-(w x I w)) at each stage's rate; (ux, uy, uz) sums k1 + 2 k2 + 2 k3 + k4 in that order.
+        ix, iy, iz = a00 * x + a01 * y + a02 * z, a10 * x + a11 * y + a12 * z, a20 * x + a21 * y + a22 * z
+        cx, cy, cz = z * iy - y * iz, x * iz - z * ix, y * ix - x * iy
+        kx, ky, kz = b00 * cx + b01 * cy + b02 * cz, b10 * cx + b11 * cy + b12 * cz, b20 * cx + b21 * cy + b22 * cz
+        ux, uy, uz = kx, ky, kz
+        for c, weight in stages:
+            sx, sy, sz = x + c * kx, y + c * ky, z + c * kz
+            ix, iy, iz = a00 * sx + a01 * sy + a02 * sz, a10 * sx + a11 * sy + a12 * sz, a20 * sx + a21 * sy + a22 * sz
+            cx, cy, cz = sz * iy - sy * iz, sx * iz - sz * ix, sy * ix - sx * iy
+            kx, ky, kz = b00 * cx + b01 * cy + b02 * cz, b10 * cx + b11 * cy + b12 * cz, b20 * cx + b21 * cy + b22 * cz
+            ux, uy, uz = ux + weight * kx, uy + weight * ky, uz + weight * kz      # 1.0 * k is k exactly
+        nx, ny, nz = x + h6 * ux, y + h6 * uy, z + h6 * uz
         px, py, pz = hh * (x + nx), hh * (y + ny), hh * (z + nz)
         angle += px * ax + py * ay + pz * az
-        (e00, e01, e02), (e10, e11, e12), (e20, e21, e22) = _exp3(px, py, pz)
+        # exp of the step's rotation vector (px, py, pz) by Rodrigues' formula.
+        th2 = px * px + py * py + pz * pz
+        if th2 < 1e-12:
+            a, b = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0
+        else:
+            th = sqrt(th2)
+            a, b = sin(th) / th, (1.0 - cos(th)) / th2
+        e00, e01, e02 = 1.0 - b * (py * py + pz * pz), -a * pz + b * px * py, a * py + b * px * pz
+        e10, e11, e12 = a * pz + b * px * py, 1.0 - b * (px * px + pz * pz), -a * px + b * py * pz
+        e20, e21, e22 = -a * py + b * px * pz, a * px + b * py * pz, 1.0 - b * (px * px + py * py)
         # R <- R E, row by row, written out (a comprehension over the rows and columns cost as much as the rest).
         r00, r01, r02 = (r00 * e00 + r01 * e10 + r02 * e20, r00 * e01 + r01 * e11 + r02 * e21,
                          r00 * e02 + r01 * e12 + r02 * e22)
@@ -299,19 +309,6 @@ def _torque_free_rotation(R0: np.ndarray, w0: np.ndarray, inertia: np.ndarray, a
                          r20 * e02 + r21 * e12 + r22 * e22)
         x, y, z = nx, ny, nz
     return np.array([[r00, r01, r02], [r10, r11, r12], [r20, r21, r22]]), angle
-
-
-def _exp3(x: float, y: float, z: float) -> list[list[float]]:
-    """Rodrigues' formula for the rotation vector (x, y, z), plain floats (series near zero)."""
-    th2 = x * x + y * y + z * z
-    if th2 < 1e-12:
-        a, b = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0
-    else:
-        th = math.sqrt(th2)
-        a, b = math.sin(th) / th, (1.0 - math.cos(th)) / th2
-    return [[1.0 - b * (y * y + z * z), -a * z + b * x * y, a * y + b * x * z],
-            [a * z + b * x * y, 1.0 - b * (x * x + z * z), -a * x + b * y * z],
-            [-a * y + b * x * z, a * x + b * y * z, 1.0 - b * (x * x + y * y)]]
 
 
 def _check_reaches_target(spec: MotionSpec, ref: Reference, pred: Prediction) -> None:
