@@ -947,8 +947,11 @@ def _riccati_recursion(C: np.ndarray, m: int, Q_d: np.ndarray, R_d: np.ndarray, 
     # S_k is symmetric but for the products' rounding: kept as its symmetric part, exactly symmetric (the QP's
     # Hessian; its users test that in one comparison).
     S = 0.5 * (S + np.swapaxes(S, 1, 2))
-    if K:
-        np.linalg.cholesky(S)     # LinAlgError unless every S_k is positive definite (one batched factorisation)
+    if K and not factorised:
+        # LinAlgError unless every S_k is positive definite (one batched factorisation). After the Cholesky steps it
+        # is known already: S_k is M_k's leading block, so M_k's factorisation factorised it (its L_11), and the
+        # symmetric part differs from that triangle by the products' rounding only (S_k >= R_d: far from singular).
+        np.linalg.cholesky(S)
     # A P_k formed as L_22 L_22^T is positive semidefinite but for the product's rounding (about n eps |P_k|), far
     # within any tolerance the PSD check's Cholesky certificate admits (it decides P_f alone then).
     psd_certified = factorised and psd_tol >= _CHOLESKY_CERTIFICATE_MARGIN * n ** 3 * np.finfo(float).eps
