@@ -42,10 +42,10 @@ DEFAULT_RICCATI: str = "discrete"
 # ticks at a time: 10 ms, the spacing of replans at the 100 Hz they aim at.
 COARSE_RICCATI_TICKS: int = 5
 # RK4 step of the predicted flight's torque-free rotation (predict_flight), s: the largest whole number of control
-# ticks that keeps every bundled motion's predicted touchdown attitude within 0.005 deg of 0.5 ms steps. The
-# attitude's error grows as the step squared (the rotation advances by the step's midpoint rate): barrel_roll's,
-# the worst, is 0.0006 deg at 2 ms, 0.0025 at 4 ms, 0.0039 at 5 ms, 0.015 at 10 ms; the angle turned about the
-# motion's axis stays within 1e-5 deg. No rollout reads the rotation (the flight and landing read the liftoff, the
+# ticks that keeps every bundled static and running motion's predicted touchdown attitude, on both bundled robots,
+# within 0.005 deg of 0.5 ms steps. The attitude's error grows as the step squared (the rotation advances by the
+# step's midpoint rate): barrel_roll's, the worst, is 0.0006 deg at 2 ms, 0.0025 at 4 ms, 0.0039 at 5 ms, 0.015 at
+# 10 ms (the Go1's 0.0007, 0.0029, 0.0045, 0.018); the angle turned about the motion's axis stays within 2e-5 deg. No rollout reads the rotation (the flight and landing read the liftoff, the
 # touchdown position and the flight time, closed form): it is the plan's record and the 20 deg rotation check. Half
 # the 2 ms steps' cost: 0.3-0.5 ms of a static plan (platform_jump's 0.59 s flight, the flips' 0.69 s).
 FLIGHT_ROTATION_STEP_S: float = 4e-3
