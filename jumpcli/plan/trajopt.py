@@ -125,6 +125,15 @@ FLIP_REACH_INTERVALS: float = 1.5
 # roll and the platform jump one each.
 TORQUE_TOLERANCE: float = 0.02
 TORQUE_PASSES: int = 3
+# The force guess's floor on each f_z, a fraction of f_max (_Problem._force_guess). A forward jump's reference
+# pitches the trunk with its front feet's push nearly off: the least change of the even split asks for f_z below
+# zero there, and a floor that holds it up misses that pitch (at 5 %, platform_jump's and gap_jump's first intervals
+# broke the pitch rate's dynamics by 0.24 and 0.45 rad/s; their solves' first iterations went to finding it). The
+# rule: of 5, 3, 2, 1.5 and 1 %, the lowest that costs the paper study's 40 forward jumps no iteration (mean 7.65
+# at 5, 3 and 2 %; 7.70 at 1.5 %, 7.83 at 1 % and at fatrop's bound push, 1.1 N). At 2 %:
+# platform_jump 9 -> 8 iterations, gap_jump 9 -> 8, the other bundled static motions the same; the generalisation
+# suite's 64 plans 21.59 -> 21.44 (mean).
+FORCE_GUESS_FLOOR: float = 0.02
 # A running takeoff keeps this fraction of each hip-pitch (thigh) joint's torque limit in reserve for the tracking
 # controller; the abduction and knee joints keep their whole limits. In a bound's last stance the hind pair pushes
 # alone, and its thighs carry the push along the run at their limit. The tracked robot needed more there than the
@@ -907,7 +916,7 @@ class _Problem:
             # Full rank only: two feet (or more in a line) cannot torque about the line through them.
             full = rank >= 6
             f = f_k[full] + d[full, :, 0].reshape(-1, n, 3)
-            f[..., 2] = np.minimum(np.maximum(f[..., 2], 0.05 * f_max), 0.95 * f_max)
+            f[..., 2] = np.minimum(np.maximum(f[..., 2], FORCE_GUESS_FLOOR * f_max), 0.95 * f_max)
             lim = (0.9 * mu * f[..., 2])[..., None]
             f[..., 0:2] = np.clip(f[..., 0:2], -lim, lim)
             F[ks[full][:, None], down[full]] = f
