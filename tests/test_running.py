@@ -168,6 +168,23 @@ def test_a_running_gait_at_a_speed_without_obstacle_runs_up_on_open_ground() -> 
         assert not motion_from_text(_trot_gap_text("obstacle: null\n" + change), "m.yaml").is_running
 
 
+def test_a_platform_without_width_holds_the_landing_and_the_gait_after_it() -> None:
+    """The default platform: land_past, the robot's front and twice its top speed over the gait after touchdown
+    (a Go1 bound at 1.23 m/s ran off the far end of the old 1.6 m default 0.72 s after touchdown)."""
+    for robot_name in ("mini_cheetah", "go1"):
+        for after in (None, 3.0):
+            run = "" if after is None else f"\nrun: {{after_landing: {after}}}"
+            spec = motion_from_text(_trot_gap_text(f"robot: {robot_name}\nobstacle: {{kind: platform, distance: 2.8, "
+                                                   f"height: 0.1}}{run}"), "m.yaml")
+            robot = robot_params(spec.robot)
+            travel = 2.0 * robot.top_speed_mps * max(after or 1.0, 1.0)
+            width = spec.obstacle.width_m
+            assert 0.3 + robot.front_extent_m + travel <= width < 0.3 + robot.front_extent_m + travel + 0.1
+    given = motion_from_text(_trot_gap_text("obstacle: {kind: platform, distance: 2.8, height: 0.1, width: 1.2}"),
+                             "m.yaml")
+    assert given.obstacle.width_m == pytest.approx(1.2)
+
+
 def test_obstacle_too_close_is_refused_before_simulating() -> None:
     """An obstacle nearer than the run-up to speed plus a planned takeoff: InputError naming the distance."""
     spec = motion_from_text(_trot_gap_text("obstacle: {kind: gap, distance: 1.2, width: 0.25}"), "m.yaml")

@@ -20,7 +20,7 @@ from typing import Any, Callable
 import numpy as np
 
 from jumpcli.bundled import bundled_motions_dir
-from jumpcli.constants import N_FEET
+from jumpcli.constants import N_FEET, SETTLED_AFTER_S
 from jumpcli.errors import InputError
 from jumpcli.fields import FieldChecker, kind as _kind
 from jumpcli.robots.description import RobotDescription, default_robot, resolve_robot
@@ -32,7 +32,12 @@ RUNNING_GAITS: tuple[str, ...] = ("pronk", "bound", "trot")
 OBSTACLE_KINDS: tuple[str, ...] = ("gap", "hurdle", "platform", "none")
 # Per obstacle kind: default x extent (m) and how far past the obstacle the COM lands (m): past the
 # far edge of a gap, a hurdle or a mark ("none"), past the near edge of a platform (landing on it).
-_OBSTACLE_DEFAULT_WIDTH_M: dict[str, float | None] = {"gap": None, "hurdle": 0.04, "platform": 1.6, "none": 0.0}
+_OBSTACLE_DEFAULT_WIDTH_M: dict[str, float | None] = {"gap": None, "hurdle": 0.04, "platform": None, "none": 0.0}
+# A platform the file leaves without a width holds the landing and the gait after it
+# (:func:`platform_default_width_m`): the COM touches down faster than the run-up (a Go1 bound at
+# 1.23 m/s covered 1.03 m in the first 0.72 s after touchdown, 1.16x its run speed, and ran off a
+# 1.6 m platform's far end); twice the robot's top speed bounds it with margin.
+_PLATFORM_SPEED_FACTOR: float = 2.0
 _OBSTACLE_DEFAULT_LAND_PAST_M: dict[str, float] = {"gap": 0.30, "hurdle": 0.45, "platform": 0.30, "none": 0.30}
 # Lateral half-extent of generated hurdles and platforms, m.
 _OBSTACLE_HALF_SPAN_M: float = 1.0
@@ -487,7 +492,8 @@ def motion_from_dict(data: Any, source: str = "<memory>", text: str = "", robot:
                         onset=ck.number(ro.get("onset", 0.0), "rotation.onset", lo=0.0, hi=0.8))
 
     terrain = _terrain(ck, top.get("terrain"))
-    obstacle = _obstacle(ck, top.get("obstacle"))
+    run_given = _run_up(ck, top.get("run"))
+    obstacle = _obstacle(ck, top.get("obstacle"), platform_default_width_m(params, run_given))
     # A running gait at a speed with no obstacle is a running jump over open ground: the robot
     # cannot start a static jump moving, and the simulator starts a static jump at rest.
     open_ground = (obstacle is None and gait in RUNNING_GAITS and initial.speed_mps != 0.0
@@ -516,7 +522,7 @@ def motion_from_dict(data: Any, source: str = "<memory>", text: str = "", robot:
                     if obstacle is None else "a running jump")
             raise ck.fail("landing.target", f"{what} needs its length: the COM's forward displacement "
                                             "[dx, dy] from the start of takeoff to touchdown, dx > 0")
-        run = _run_up(ck, top.get("run"))
+        run = run_given
         if obstacle is None:
             obstacle = open_ground_mark(speed, run, params.gait_period_s, landing.target_xy_m[0])
         boxes, gaps = obstacle.terrain_parts()
@@ -564,7 +570,17 @@ def open_ground_mark(speed_mps: float, run: RunUp, period_s: float, jump_dx_m: f
                     land_past_m=0.0, open_ground=True)
 
 
-def _obstacle(ck: FieldChecker, value: Any) -> Obstacle | None:
+def platform_default_width_m(robot: Any, run: RunUp) -> float:
+    """The length (m, along x, to 0.1 m up) of a platform the motion file gives no width: the landing
+    past its near edge (``land_past``'s default), the robot's front ahead of its COM, and the gait's
+    travel after touchdown (:func:`jumpcli.run.running._resume_gait`: ``run.after_landing``, at least
+    until success is judged) at :data:`_PLATFORM_SPEED_FACTOR` times the robot's top speed."""
+    travel_m = _PLATFORM_SPEED_FACTOR * robot.top_speed_mps * max(run.after_landing_s, SETTLED_AFTER_S)
+    width_m = _OBSTACLE_DEFAULT_LAND_PAST_M["platform"] + robot.front_extent_m + travel_m
+    return math.ceil(width_m * 10.0 - 1e-6) / 10.0
+
+
+def _obstacle(ck: FieldChecker, value: Any, platform_width_m: float) -> Obstacle | None:
     if value is None:
         return None
     ob = ck.mapping(value, "obstacle", ("kind", "distance", "width", "height", "land_past"))
@@ -578,7 +594,7 @@ def _obstacle(ck: FieldChecker, value: Any) -> Obstacle | None:
     if "distance" not in ob:
         raise ck.fail("obstacle.distance", "missing: metres from the robot's start to the obstacle's near edge")
     distance = ck.number(ob["distance"], "obstacle.distance", lo=0.0, lo_open=True, hi=COURSE_LIMIT_M, unit="m")
-    default_width = _OBSTACLE_DEFAULT_WIDTH_M[kind]
+    default_width = platform_width_m if kind == "platform" else _OBSTACLE_DEFAULT_WIDTH_M[kind]
     if kind == "none":
         if ob.get("width", 0.0) != 0.0 or ob.get("height", 0.0) != 0.0:
             raise ck.fail("obstacle", "kind none is a mark on flat ground: it has no width or height")
@@ -586,7 +602,9 @@ def _obstacle(ck: FieldChecker, value: Any) -> Obstacle | None:
     else:
         if "width" not in ob and default_width is None:
             raise ck.fail("obstacle.width", f"missing: the {kind}'s extent along the run, m")
-        width = ck.number(ob.get("width", default_width), "obstacle.width", lo=0.0, lo_open=True, hi=5.0, unit="m")
+        # The 5 m bound is a typo guard on the file's number; a platform's default may be longer.
+        width = (ck.number(ob["width"], "obstacle.width", lo=0.0, lo_open=True, hi=5.0, unit="m") if "width" in ob
+                 else float(default_width))
         if kind == "gap":
             if "height" in ob:
                 raise ck.fail("obstacle.height", "a gap has no height")
