@@ -177,6 +177,9 @@ def test_explicit_keys_win(robot) -> None:
     ("name: near\nlanding: {target: [0.55, 0]}\nterrain: {platforms: [{x: [0.25, 1.25], y: [-1, 1], height: 0.29}]}",
      r"strongest physics\.f_max allows \(reference\.gamma .*too low over platform 'platform0' \(its near edge, "
      r"x = 0\.25 m, is 0\.03 m ahead of the front feet at the start.* try terrain\.platforms\[0\] and the target"),
+    # The strongest push fails on the spin alone: the turn is the key to change.
+    ("name: roll\nlanding: {target: [0.3, 0]}\nrotation: {axis: roll, angle_deg: 1080}",
+     r"rotation\.angle_deg: no push within the robot's limits does this motion: .*strongest .*cannot build up the spin"),
 ])
 def test_motions_beyond_the_robot_are_refused_naming_the_limit(text: str, pattern: str, robot) -> None:
     """A motion no push can do, or whose feet would land on an edge or in a gap, is refused up front (exit 3)

@@ -743,7 +743,10 @@ def resolve(spec: MotionSpec, robot: RobotParams, start: Any = None) -> tuple[Mo
     detail = (f"at the paper's push (reference.gamma {float(gammas[0]):.2f}) {least}"
               + (f"; at the strongest physics.f_max allows (reference.gamma {float(gammas[-1]):.2f}) {most}"
                  if len(failures) > 1 else ""))
-    raise InfeasibleError(f"{src}: landing.target: no push within the robot's limits does this motion: {detail}"
+    # When the strongest push fails on the spin alone, the turn is what to change.
+    field = ("rotation.angle_deg" if failures and all("spin" in why for why in most.split("; "))
+             else "landing.target")
+    raise InfeasibleError(f"{src}: {field}: no push within the robot's limits does this motion: {detail}"
                           + _near_edge_note(spec, robot, footholds, most))
 
 

@@ -324,15 +324,17 @@ def _check_reaches_target(spec: MotionSpec, ref: Reference, pred: Prediction, ro
     miss = float(np.linalg.norm(pred.touchdown_com_pos_m[:2] - target[:2]))
     dist = float(np.linalg.norm(target[:2] - ref.x0[:2]))
     tol = max(LANDING_MISS_TOL_M, LANDING_MISS_TOL_FRACTION * dist)
+    rot_miss = abs(pred.rotation_deg - spec.rotation.angle_deg)
+    # A turn the takeoff cannot give usually costs the landing too: the rotation is named first then.
+    if rot_miss > ROTATION_MISS_TOL_DEG:
+        raise InfeasibleError(
+            f"{spec.source}: rotation.angle_deg: the best takeoff rotates {pred.rotation_deg:.0f} deg of the "
+            f"{spec.rotation.angle_deg:.0f} deg asked for{_off_principal_note(ref.axis_body, robot)}"
+            + (f"; it lands {miss:.2f} m from landing.target" if miss > tol else ""))
     if miss > tol:
         raise InfeasibleError(
             f"{spec.source}: landing.target: the best takeoff within f_max, friction and leg reach lands at "
             f"({pred.touchdown_com_pos_m[0]:.2f}, {pred.touchdown_com_pos_m[1]:.2f}) m, {miss:.2f} m from the target")
-    rot_miss = abs(pred.rotation_deg - spec.rotation.angle_deg)
-    if rot_miss > ROTATION_MISS_TOL_DEG:
-        raise InfeasibleError(
-            f"{spec.source}: rotation.angle_deg: the best takeoff rotates {pred.rotation_deg:.0f} deg of the "
-            f"{spec.rotation.angle_deg:.0f} deg asked for{_off_principal_note(ref.axis_body, robot)}")
 
 
 # An axis further than this from every principal axis of the robot's inertia is named in a rotation's refusal.
