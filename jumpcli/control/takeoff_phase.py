@@ -78,9 +78,11 @@ class TakeoffSwing:
     A foot planned in swing that the plan puts down again later follows an arc from where
     it lifted (measured at the first tick of its swing) to its planned foothold, arriving at
     the planned touchdown: smoothstep in x and y, a ``takeoff_swing_height_m`` bump in z (up as a half sine, down
-    from the apex as a smoothstep, so that the arc arrives with no vertical speed: a sine all the way down arrived at
-    ``pi h / span``, 2 m/s on a Go1 pronk's 0.1 s flight, and its feet struck the ground with an impulse the plan
-    does not have: 10 N s where it had 3.5, the crouch cut short, the liftoff 0.1-0.4 m/s short upward).
+    from the apex as a smoothstep, so that the arc itself arrives with no vertical speed: a sine all the way down arrived
+    at ``pi h / span``, 2 m/s on a Go1 pronk's 0.1 s flight, and its feet struck the ground with an impulse the plan
+    does not have: 10 N s where it had 3.5, the crouch cut short, the liftoff 0.1-0.4 m/s short upward). The tracked
+    foot lags the arc and still comes down moving: on Go1 pronks run at 0.8-1.2 m/s over wide gaps the feet
+    struck 2-3 ticks early.
     A foot planned down but not in contact yet (late) reaches ``takeoff_swing_probe_m``
     below its foothold. Both by a world-frame spring-damper on the foot (``J^T`` of
     ``takeoff_swing_kp``, ``takeoff_swing_kd``, the arc's velocity fed forward) plus the
