@@ -77,3 +77,42 @@ def test_friction_limit_is_infeasible(robot):
     """A target needing more horizontal push than mu allows is refused, naming the field."""
     with pytest.raises(InfeasibleError, match="physics.mu"):
         build_reference(motion_from_text("name: far\nlanding: {target: [2.5, 0.0]}\nphysics: {mu: 0.3}"), robot)
+
+
+def test_a_pronk_lifts_off_within_reach_of_its_last_stance(robot):
+    """A running takeoff from all four feet (the bundled pronk) lifts off on the least l_max of its last stance's
+    reference footholds (their mean to the level hips' mean), which its push alone would overshoot; it flies the
+    push's own flight time onto the target, and its footholds stay put over that stance."""
+    from jumpcli.plan.reference import vertical_profile
+
+    spec = resolve(load_motion(bundled_motions()["pronk_jump"]), robot)[0]
+    ref = build_reference(spec, robot)
+    K = spec.takeoff.intervals
+    k_td = int(np.flatnonzero(spec.contacts.all(axis=1))[0])         # the four feet's touchdown
+    feet = ref.feet_ref_world_m[k_td:]
+    np.testing.assert_array_equal(feet, np.broadcast_to(feet[0], feet.shape))
+    hips_mean = ref.liftoff_pos_m + robot.hip_pos_body_m.mean(axis=0)
+    l_max = float(np.min(robot.leg_reach_max_m))
+    assert math.isclose(float(np.linalg.norm(hips_mean - feet[0].mean(axis=0))), l_max, rel_tol=1e-9)
+    z_push = vertical_profile(spec.contacts, spec.takeoff.dt_s, spec.reference.beta, spec.reference.gamma,
+                              spec.physics.f_max_n, robot.mass_kg, 0.0, float(ref.x0[2]))[2][K]
+    assert z_push > ref.liftoff_pos_m[2] + 0.05
+    # The push's own flight time: from the authored push's liftoff to the touchdown height.
+    v_push = vertical_profile(spec.contacts, spec.takeoff.dt_s, spec.reference.beta, spec.reference.gamma,
+                              spec.physics.f_max_n, robot.mass_kg, 0.0, float(ref.x0[2]))[1][K]
+    z_td = float(ref.target_com_world_m[2])
+    flight = (v_push + math.sqrt(v_push**2 + 2 * G * (z_push - z_td))) / G
+    assert math.isclose(ref.flight_time_s, flight, rel_tol=1e-6)
+
+
+@pytest.mark.parametrize("name", ["trot_gap", "bound_platform"])
+def test_a_two_foot_running_liftoff_keeps_its_own_push(name, robot):
+    """A running takeoff lifting off from two feet keeps the motion's own push: brought within their reach the
+    trot's tracked landing overshot its plan (see the module docstring)."""
+    from jumpcli.plan.reference import vertical_profile
+
+    spec = resolve(load_motion(bundled_motions()[name]), robot)[0]
+    ref = build_reference(spec, robot)
+    z = vertical_profile(spec.contacts, spec.takeoff.dt_s, spec.reference.beta, spec.reference.gamma,
+                         spec.physics.f_max_n, robot.mass_kg, 0.0, float(ref.x0[2]))[2]
+    np.testing.assert_allclose(ref.x_ref[:, 2], z, atol=1e-12)

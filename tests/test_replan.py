@@ -305,9 +305,8 @@ def test_no_replan_over_the_last_interval(runs: dict[str, Rollout], plan: Plan) 
 
 def test_a_replan_plans_for_the_target(bundled_plans: dict[str, Plan]) -> None:
     """A replan weighs the landing miss REPLAN_LANDING_WEIGHT_SCALE times the motion's: from a state on the plan,
-    the pronk jump's first replan predicts its touchdown within 2 mm of the target, where the plan made before
-    the jump (the motion's weight) predicts 1.3 cm off. (The gap jump's plan, whose reference lifts off within the
-    legs' reach, predicts its own within 1 mm.)"""
+    the pronk jump's first replan predicts its touchdown within 2 mm of the target and nearer than the plan made
+    before the jump (the motion's weight; its reference lifts off within the legs' reach), 3.6 mm off."""
     plan = bundled_plans["pronk_jump"]
     c = ReplanningVBOC(plan, ReplanSettings(rate_hz=50.0, clock="none"))
     c.reset()
@@ -319,7 +318,7 @@ def test_a_replan_plans_for_the_target(bundled_plans: dict[str, Plan]) -> None:
     target = plan.reference.target_com_world_m[:2]
     miss = lambda p: float(np.linalg.norm(np.asarray(p)[:2] - target))  # noqa: E731
     assert c.replans[0].status == "accepted"
-    assert miss(c.replans[0].landing_m) < 0.002 < 0.01 < miss(plan.prediction.touchdown_com_pos_m)
+    assert miss(c.replans[0].landing_m) < min(0.002, miss(plan.prediction.touchdown_com_pos_m))
 
 
 def test_a_takeoff_ending_on_two_feet_replans_at_the_motions_landing_weight(bundled_plans: dict[str, Plan]) -> None:

@@ -186,10 +186,10 @@ def _refusal(text: str) -> str:
 
 
 def test_the_geometry_refusal_advice_works_the_first_time() -> None:
-    """A pronk over a hurdle too close for a 1.0 m jump, a 1.2 m one whose run-up is too short, and an
+    """A pronk over a hurdle too close for a 0.9 m jump, a 1.2 m one whose run-up is too short, and an
     obstacle no length fits: each refusal's advice, followed as written, is accepted (and the window it
     gives is tight to the centimetre)."""
-    msg = _refusal(_pronk_hurdle(1.0))
+    msg = _refusal(_pronk_hurdle(0.9))
     lo, hi = (float(v) for v in re.search(r"a jump of (\d\.\d\d) to (\d\.\d\d) m fits", msg).groups())
     for dx in (lo, hi):
         check_running(motion_from_text(_pronk_hurdle(dx)))
@@ -200,7 +200,7 @@ def test_the_geometry_refusal_advice_works_the_first_time() -> None:
     need = float(re.search(r"at least (\d\.\d\d) m ahead", msg).group(1))
     check_running(motion_from_text(_pronk_hurdle(1.2, need)))
     assert f"a jump of {lo:.2f} to {hi:.2f} m fits" in msg          # or a length that fits
-    msg = _refusal(_pronk_hurdle(1.0, 2.2))
+    msg = _refusal(_pronk_hurdle(0.9, 2.2))
     dx, need = (float(v) for v in re.search(
         r"lengthen the jump to landing.target \[(\d\.\d\d), 0\] and put the obstacle at least (\d\.\d\d) m", msg).groups())
     check_running(motion_from_text(_pronk_hurdle(dx, need)))
@@ -209,7 +209,7 @@ def test_the_geometry_refusal_advice_works_the_first_time() -> None:
 def test_plan_refuses_what_track_refuses(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """`jumpcli plan` checks a running jump's geometry as `track` does: the same line, exit 2, nothing written."""
     monkeypatch.chdir(tmp_path)
-    (tmp_path / "m.yaml").write_text(_pronk_hurdle(1.0))
+    (tmp_path / "m.yaml").write_text(_pronk_hurdle(0.9))
     lines = []
     for command in ("plan", "track"):
         result = runner.invoke(app, [command, "m.yaml"])

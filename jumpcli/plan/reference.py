@@ -37,7 +37,29 @@ over the shorter one the same angle needs a faster spin (a backflip's 8.16 rad/s
 8.43, beyond the 8.21 its landing stops). A re-shaped push that the force checks refuse also
 leaves the motion's own.
 
-Reference forces: f_i = phi_i / Phi * m (a - g). Reference feet: under the hips.
+A running takeoff that lifts off from all four feet (a pronk's) does the same about the footholds
+of its last stance (:func:`_running_liftoff_within_reach`): those the NLP is given, the level hips'
+(x, y) at the middle of each foot's stance under the motion's own push. Its liftoff is pulled onto
+the least ``l_max`` from their mean towards the hips' mean and flies the motion's own flight time to
+the target (the flight its push was chosen for), and they stay that stance's reference footholds.
+The push alone lifts off up to 0.22 m beyond that reach (the bundled pronk from its trigger state
+on the Mini Cheetah: 0.51 m high against 0.30). With it, the nominal plans of runs4's 21 pronks come
+down 0-6 mm from their targets instead of 14-32 mm short, in fewer iterations (means, Mini Cheetah
+12.3 -> 8.7, Go1 13.2 -> 12.2), and the tracked jumps land nearer (VBOC, mean landing error: Mini
+Cheetah 2.28 -> 0.32 %, Go1 3.91 -> 2.16 %, every one landing; three Go1 pronks onto platforms land
+2-4 cm shorter than before while their plans come down on the target).
+
+A liftoff from two feet (trot, bound) keeps the motion's own push. Brought within those feet's reach
+(the same rule), the trots' plans came down on their targets too, but the tracked trots landed 6-9 cm
+beyond them (trot_gap 0.8 -> 4.8 %: from the motion's own push its plan comes down 6 cm short and the
+tracked jump near the target); the trots over the hurdle, their footholds moved back by the knee rule
+(:mod:`jumpcli.plan.trajopt`), came down on the hurdle on the Go1; and the torque re-poses stayed: the
+trot's first solution needed 1.25 of a hind knee's limit with the reference within 1-5 cm of it at
+every knot, and a bound's trunk pitches 0.26-0.40 rad nose-up by liftoff, which a level reference
+leaves out.
+
+Reference forces: f_i = phi_i / Phi * m (a - g). Reference feet: under the hips (a last stance whose
+liftoff was brought within its reach: the footholds it was brought within reach of).
 
 Start state. Without one the takeoff starts at rest (or at ``initial.speed``), level,
 at the motion's nominal start with the feet under the hips. A running jump plans from a
@@ -111,7 +133,8 @@ class Reference:
         x_ref: (N, 12) reference SRB state [p world m, Theta rad (``euler_seq``), v world m/s, w body rad/s].
         R_ref: (N, 3, 3) reference body-to-world rotations.
         f_ref_world_n: (K, 4, 3) reference ground forces per interval, world, N.
-        feet_ref_world_m: (K, 4, 3) reference foot positions (under the hips), world, m.
+        feet_ref_world_m: (K, 4, 3) reference foot positions (under the hips, or a pronk's last stance's footholds
+            its liftoff is within reach of), world, m.
         contacts: (K, 4) bool stance schedule per interval.
         euler_seq: Euler sequence of the planner's orientation coordinates.
         x0: (12,) initial state; feet0_world_m (4, 3) initial foot positions (on the terrain).
@@ -339,6 +362,7 @@ def build_reference(spec: MotionSpec, robot: RobotParams, start: StartState | No
     v_xy = v0[:2] + np.outer(k * dt, a_xy)
     p_xy = p0[:2] + np.outer(k * dt, v0[:2]) + np.outer((k * dt) ** 2 / 2.0, a_xy)
     a_xy_k = np.repeat(a_xy[None, :], K, axis=0)           # (K, 2) per interval
+    last_feet = None        # a last stance's footholds (4, 3) and first knots (4,), its liftoff brought within reach
     if start is None and contacts[0].all() and spec.rotation.angle_deg == 0.0:
         # From a stand without a spin, a liftoff beyond the legs' reach is brought onto it (liftoff_within_reach)
         # and the push re-shaped to end there (_push_to_liftoff): the cost then tracks a takeoff the legs can fly
@@ -349,6 +373,14 @@ def build_reference(spec: MotionSpec, robot: RobotParams, start: StartState | No
         if reached is not None:
             a_z, v_z, z, a_xy_k, v_xy, p_xy = reached
             dT = dT_lo
+            a_xy = (v_xy[K] - v_xy[0]) / T
+    elif spec.is_running and contacts[-1].all() and spec.rotation.angle_deg == 0.0:
+        # A running takeoff that lifts off from all four feet (a pronk's) likewise, about the footholds of its last
+        # stance (_running_liftoff_within_reach); they become that stance's reference footholds below.
+        reached_run = _running_liftoff_within_reach(spec, robot, p0, v0, np.array([*p_xy[K], z[K]]), dT, land_xy,
+                                                    z_td)
+        if reached_run is not None:
+            (a_z, v_z, z, a_xy_k, v_xy, p_xy), last_feet = reached_run
             a_xy = (v_xy[K] - v_xy[0]) / T
     p_ref = np.column_stack([p_xy, z])
     v_ref = np.column_stack([v_xy, v_z])
@@ -392,6 +424,9 @@ def build_reference(spec: MotionSpec, robot: RobotParams, start: StartState | No
     z_h = [terrain.height_m(x, y) for x, y in zip(x_h.ravel().tolist(), y_h.ravel().tolist())]
     feet_ref = np.stack([x_h, y_h, np.array([z if math.isfinite(z) else -1.0 for z in z_h]).reshape(K, N_FEET)],
                         axis=-1)
+    if last_feet is not None:
+        for i, (foot, k_i) in enumerate(zip(*last_feet)):
+            feet_ref[k_i:, i] = (min(float(foot[0]), x_foot_max), float(foot[1]), float(foot[2]))
     feet0 = np.empty((N_FEET, 3))
     hips0 = p0[:2] + (R0 @ robot.hip_pos_body_m.T).T[:, :2]
     for i in range(N_FEET):
@@ -416,6 +451,50 @@ def build_reference(spec: MotionSpec, robot: RobotParams, start: StartState | No
         target_com_world_m=np.array([land_xy[0], land_xy[1], z_td]), flight_time_s=dT,
         accel_xy_mps2=a_xy, alpha_radps2=alpha, axis_body=axis, angle_total_rad=theta_total,
     )
+
+
+def _running_liftoff_within_reach(spec: MotionSpec, robot: RobotParams, p0_m: np.ndarray, v0_mps: np.ndarray,
+                                  p_lo_m: np.ndarray, flight_s: float, land_xy: np.ndarray,
+                                  z_td: float) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, np.ndarray]] | None:
+    """The push of a running takeoff that lifts off from all four feet, re-shaped (:func:`_push_to_liftoff`) to lift
+    off within the legs' reach of its last stance's footholds; None where its own liftoff is within reach already, a
+    foothold is over a gap or the re-shaped push breaks the force checks (the motion's own push then stays).
+
+    ``p0_m``, ``v0_mps`` (3,): the takeoff's start (world, m, m/s); ``p_lo_m`` (3,) and ``flight_s`` (s): the
+    motion's own reference liftoff and flight to ``land_xy`` (2,) at the touchdown COM height ``z_td``. The footholds
+    are the ones the NLP is given for the motion's own reference (:mod:`jumpcli.plan.trajopt`'s guess): the level
+    hips' (x, y) at the middle of each foot's last stance, on the ground there. The liftoff is pulled onto the least
+    ``l_max`` from their mean, along the line from it to the hips' mean (:func:`liftoff_within_reach`'s rule), and
+    flies the motion's own flight time to the target.
+
+    Returns:
+        The re-shaped push (:func:`_push_to_liftoff`'s arrays) and the last stance's footholds (4, 3), m, with the
+        knot each foot's last stance starts at (4,).
+    """
+    contacts, K, dt = spec.contacts, spec.contacts.shape[0], spec.takeoff.dt_s
+    T = K * dt
+    # Each foot's last stance starts after its last swing interval (at 0 if it never swings).
+    k_start = np.array([0 if contacts[:, i].all() else K - int(np.argmin(contacts[::-1, i])) for i in range(N_FEET)])
+    mid = (k_start + K - 1) // 2
+    hip = robot.hip_pos_body_m
+    # The motion's own push (constant a_xy, as build_reference's) at each foot's mid-stance, the foot under its hip.
+    a_own = (land_xy - p0_m[:2] - v0_mps[:2] * (T + flight_s)) / (T * T / 2.0 + T * flight_s)
+    feet_xy = p0_m[:2] + np.outer(mid * dt, v0_mps[:2]) + np.outer((mid * dt) ** 2 / 2.0, a_own) + hip[:, :2]
+    z_feet = np.array([spec.terrain.height_m(x, y) for x, y in feet_xy.tolist()])
+    if not np.all(np.isfinite(z_feet)):
+        return None
+    feet = np.column_stack([feet_xy, z_feet])
+    point, hip_mean = feet.mean(axis=0), hip.mean(axis=0)
+    d = np.asarray(p_lo_m, dtype=float) + hip_mean - point
+    dist = float(np.linalg.norm(d))
+    l_max = float(np.min(robot.leg_reach_max_m))
+    if dist <= l_max:
+        return None
+    p_lo = point + d * (l_max / dist) - hip_mean
+    v_lo = np.array([*((land_xy - p_lo[:2]) / flight_s),
+                     (z_td - float(p_lo[2]) + 0.5 * GRAVITY_MPS2 * flight_s * flight_s) / flight_s])
+    out = _push_to_liftoff(spec, robot.mass_kg, p0_m, v0_mps, p_lo, v_lo)
+    return None if out is None else (out, (feet, k_start))
 
 
 def _reference_forces(contacts: np.ndarray, mass_kg: float, a_xy: np.ndarray, a_z: np.ndarray) -> np.ndarray:
