@@ -82,14 +82,14 @@ def test_friction_limit_is_infeasible(robot):
 def test_a_pronk_lifts_off_within_reach_of_its_last_stance(robot):
     """A running takeoff from all four feet (the bundled pronk) lifts off on the least l_max of its last stance's
     reference footholds (their mean to the level hips' mean), which its push alone would overshoot; it flies the
-    push's own flight time onto the target, and its footholds stay put over that stance."""
+    push's own flight time onto the target, and its footholds stay put from mid-stance (the NLP's guess) on."""
     from jumpcli.plan.reference import vertical_profile
 
     spec = resolve(load_motion(bundled_motions()["pronk_jump"]), robot)[0]
     ref = build_reference(spec, robot)
     K = spec.takeoff.intervals
     k_td = int(np.flatnonzero(spec.contacts.all(axis=1))[0])         # the four feet's touchdown
-    feet = ref.feet_ref_world_m[k_td:]
+    feet = ref.feet_ref_world_m[(k_td + K - 1) // 2:]
     np.testing.assert_array_equal(feet, np.broadcast_to(feet[0], feet.shape))
     hips_mean = ref.liftoff_pos_m + robot.hip_pos_body_m.mean(axis=0)
     l_max = float(np.min(robot.leg_reach_max_m))

@@ -41,7 +41,8 @@ A running takeoff that lifts off from all four feet (a pronk's) does the same ab
 of its last stance (:func:`_running_liftoff_within_reach`): those the NLP is given, the level hips'
 (x, y) at the middle of each foot's stance under the motion's own push. Its liftoff is pulled onto
 the least ``l_max`` from their mean towards the hips' mean and flies the motion's own flight time to
-the target (the flight its push was chosen for), and they stay that stance's reference footholds.
+the target (the flight its push was chosen for); they are that stance's reference footholds from
+its middle on (the NLP's guess reads that knot's; the touchdown's stays under the hips).
 The push alone lifts off up to 0.22 m beyond that reach (the bundled pronk from its trigger state
 on the Mini Cheetah: 0.51 m high against 0.30). With it, the nominal plans of runs4's 21 pronks come
 down 0-6 mm from their targets instead of 14-32 mm short, in fewer iterations (means, Mini Cheetah
@@ -425,8 +426,11 @@ def build_reference(spec: MotionSpec, robot: RobotParams, start: StartState | No
     feet_ref = np.stack([x_h, y_h, np.array([z if math.isfinite(z) else -1.0 for z in z_h]).reshape(K, N_FEET)],
                         axis=-1)
     if last_feet is not None:
+        # From the middle of each foot's last stance on (the NLP's foothold guess reads that knot's): the foothold
+        # its liftoff was brought within reach of. Before it, under the hips: the touchdown's is what the run-up
+        # geometry keeps short of the obstacle (jumpcli.run.running), as for every other stance.
         for i, (foot, k_i) in enumerate(zip(*last_feet)):
-            feet_ref[k_i:, i] = (min(float(foot[0]), x_foot_max), float(foot[1]), float(foot[2]))
+            feet_ref[(k_i + K - 1) // 2:, i] = (min(float(foot[0]), x_foot_max), float(foot[1]), float(foot[2]))
     feet0 = np.empty((N_FEET, 3))
     hips0 = p0[:2] + (R0 @ robot.hip_pos_body_m.T).T[:, :2]
     for i in range(N_FEET):
