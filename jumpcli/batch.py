@@ -599,27 +599,45 @@ class _ResultsWriter:
         self.fh.close()
 
 
-def _worker_init(parent_pid: int, death_signal: bool) -> None:
-    """Make a pool worker end with the batch that started it, even when that one is killed (kill -9).
+def die_with_parent() -> None:
+    """Have the kernel SIGKILL this process when its parent dies (Linux's ``PR_SET_PDEATHSIG``; nothing elsewhere).
 
-    On Linux the kernel sends SIGKILL when the parent dies (``PR_SET_PDEATHSIG``; ``death_signal``
-    only when the pool was started from the main thread, since the signal follows the thread that
-    forked); everywhere, a daemon thread checks once a second that the parent is still there.
-    """
-    if death_signal and sys.platform.startswith("linux"):
+    The signal follows the parent's thread that started this process: armed only where that is the parent's main
+    thread, which lives as long as the parent does."""
+    if sys.platform.startswith("linux"):
         import ctypes
         import signal
 
         pr_set_pdeathsig = 1
         with contextlib.suppress(OSError, AttributeError):
             ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, int(signal.SIGKILL), 0, 0, 0)
-    if os.getppid() != parent_pid:        # the parent died before the signal was armed
+
+
+def _worker_init(parent_pid: int, death_signal: bool) -> None:
+    """Make a pool worker end with the batch that started it, even when that one is killed (kill -9).
+
+    On Linux the kernel sends SIGKILL when the parent dies (:func:`die_with_parent`; ``death_signal`` only when the
+    process that forked it did so from its main thread: the pool's, under "spawn"; the fork server's always, which
+    itself ends with the batch); everywhere, a daemon thread checks once a second that the batch is still there
+    (multiprocessing's sentinel of the parent process, the batch under "spawn" and "forkserver" alike; ``parent_pid``
+    where there is none).
+    """
+    from multiprocessing import parent_process
+
+    if death_signal:
+        die_with_parent()
+    parent = parent_process()
+
+    def gone() -> bool:
+        return not parent.is_alive() if parent is not None else os.getppid() != parent_pid
+
+    if gone():        # the batch died before the signal was armed
         os._exit(1)
 
     def watch() -> None:
         while True:
             time.sleep(_WATCHDOG_PERIOD_S)
-            if os.getppid() != parent_pid:
+            if gone():
                 os._exit(1)
 
     threading.Thread(target=watch, name="jumpcli-parent-watchdog", daemon=True).start()
@@ -660,6 +678,10 @@ def _pool_worker(conn: Any, parent_pid: int, death_signal: bool, keep_dir: str |
         for case in group:
             row = run(case, keep_dir, plans, lambda what, fields: conn.send((what, fields)))
             conn.send(("row", row))
+
+
+class _ForkServerFailed(Exception):
+    """The fork server could not start a worker: the pool spawns its workers from then on."""
 
 
 @dataclass(eq=False)
@@ -735,11 +757,83 @@ def ceiling_case(case: Case, keep_dir: str | None, plans: dict | None,
     return row
 
 
+# ------------------------------------------------------------------------------ how the pool starts its workers
+
+# What the fork server imports before it forks a worker: the main module (as "spawn" would in every worker) and the
+# warm-up (jumpcli/batch_warmup.py: what every worker would load and do at the start of its first case).
+_FORK_SERVER_PRELOAD: tuple[str, ...] = ("__main__", "jumpcli.batch_warmup")
+# How long a forked worker may take to answer that it runs this process's jumpcli, s (it imports nothing: ms).
+_HELLO_TIMEOUT_S: float = 60.0
+# This process's fork server: started (by jumpcli, from the main thread), and why it is not used (None: it is).
+_fork_server: dict[str, Any] = {"started": False, "failed": None}
+
+
+def _jumpcli_file() -> str:
+    import jumpcli
+
+    return str(Path(jumpcli.__file__).resolve())
+
+
+def _fork_context() -> Any:
+    """multiprocessing's "forkserver" context, its server started with jumpcli's warm-up, or None: start workers
+    with "spawn".
+
+    Linux only: on macOS forking a process that has loaded the system's frameworks (numpy's Accelerate) is unsafe,
+    which is why Python spawns there by default; Windows has no fork. The server is started once per process, from
+    the main thread (its death signal follows the thread that started it), and kept for the process's later
+    batches; where it cannot be (a batch's first pool in another thread) or has failed, workers are spawned.
+    """
+    import multiprocessing
+
+    if (_fork_server["failed"] is not None or not sys.platform.startswith("linux")
+            or "forkserver" not in multiprocessing.get_all_start_methods()):
+        return None
+    ctx = multiprocessing.get_context("forkserver")
+    if not _fork_server["started"]:
+        if threading.current_thread() is not threading.main_thread():
+            return None
+        from multiprocessing import forkserver
+
+        ctx.set_forkserver_preload(list(_FORK_SERVER_PRELOAD))
+        forkserver.ensure_running()      # returns at once: the server imports and warms up beside this process
+        _fork_server["started"] = True
+    return ctx
+
+
+def start_workers() -> None:
+    """Start the fork server the local pool forks its workers from (Linux; elsewhere nothing), so that its imports
+    and warm-up (about 1.3 s) run while this process still reads and checks its sweep, before the batch."""
+    _fork_context()
+
+
+def _worker_process(main: Callable[..., None], conn: Any, parent_pid: int, death_signal: bool, keep_dir: str | None,
+                    *, env: dict[str, str], hello: str | None, **kwargs: Any) -> None:
+    """What a :class:`_LocalPool` process runs: the batch's environment as it is now (a forked worker's process was
+    made when the fork server started), then, when forked (``hello``: the parent's jumpcli), the answer that it runs
+    the same jumpcli (the server imported it from its own path; "no" ends it), then ``main``."""
+    if os.environ != env:
+        os.environ.clear()
+        os.environ.update(env)
+    if hello is not None:
+        same = _jumpcli_file() == hello
+        conn.send(("hello", same))
+        if not same:
+            return
+    main(conn, parent_pid, death_signal, keep_dir, **kwargs)
+
+
 class _LocalPool:
-    """``workers`` worker processes (spawn) that run groups of cases (:func:`case_groups`) under a per-case time limit.
+    """``workers`` worker processes that run groups of cases (:func:`case_groups`) under a per-case time limit.
+
+    On Linux each worker is forked from a fork server (multiprocessing's "forkserver", :func:`_fork_context`) that
+    has imported and warmed up what a case needs (``jumpcli/batch_warmup.py``) once per process: a worker starts in
+    milliseconds, its first case as fast as its tenth. Elsewhere, or when the server fails, workers are spawned
+    (multiprocessing's "spawn": each imports and warms up on its own, ~1.1 s in its first case). Either way a
+    worker gets the batch's environment as it is at the batch.
 
     A case still running ``limit_s`` after it began (its group handed to the worker, or the worker's previous row
-    received: a fresh worker's start-up and imports count) is stopped: its worker process is killed (SIGKILL) and a
+    received: a spawned worker's start-up and imports count; the fork server's warm-up, before the first worker is
+    forked, does not) is stopped: its worker process is killed (SIGKILL) and a
     new one started for the cases still to run. The case gets a row, status ``timed_out``, "timed out after N s";
     the rest of its group runs on a fresh worker, but where the stopped case was planning the motion the group
     shares: its plan would run as long again, so they get that row too. A worker that dies mid-case loses that
@@ -754,24 +848,55 @@ class _LocalPool:
     def __init__(self, workers: int | None, keep_dir: str | None, limit_s: float | None,
                  worker_main: Callable[..., None] | None = None,
                  case_runner: Callable[..., dict[str, Any]] | None = None) -> None:
-        from multiprocessing import get_context
-
         self.worker_main = worker_main or _pool_worker    # what the processes run (a test gives its own)
         self.case_runner = case_runner                    # what _pool_worker runs per case, if not run_case
         self.n = workers or os.cpu_count() or 1
         self.keep_dir = keep_dir
         self.limit_s = limit_s or None
-        self.ctx = get_context("spawn")
+        self.fork_ctx = _fork_context()
         self.death_signal = threading.current_thread() is threading.main_thread()
 
     def _start(self) -> _PoolWorker:
-        parent_end, child_end = self.ctx.Pipe()
-        process = self.ctx.Process(target=self.worker_main, name="jumpcli-batch-worker",
-                                   args=(child_end, os.getpid(), self.death_signal, self.keep_dir),
-                                   kwargs={} if self.case_runner is None else {"run": self.case_runner})
-        process.start()
-        child_end.close()
-        return _PoolWorker(process, parent_end)
+        """A new worker: forked from the warm fork server, else (none, or it failed: then for the rest of this
+        process) spawned."""
+        if self.fork_ctx is not None:
+            try:
+                return self._launch(self.fork_ctx, True)
+            except _ForkServerFailed as exc:
+                _fork_server["failed"] = str(exc)
+                self.fork_ctx = None
+        from multiprocessing import get_context
+
+        return self._launch(get_context("spawn"), False)
+
+    def _launch(self, ctx: Any, forked: bool) -> _PoolWorker:
+        parent_end, child_end = ctx.Pipe()
+        kwargs = {"env": dict(os.environ), "hello": _jumpcli_file() if forked else None}
+        if self.case_runner is not None:
+            kwargs["run"] = self.case_runner
+        # A forked worker's parent is the fork server's main thread: its death signal holds (the server ends with
+        # this process).
+        process = ctx.Process(target=_worker_process, name="jumpcli-batch-worker", kwargs=kwargs,
+                              args=(self.worker_main, child_end, os.getpid(), forked or self.death_signal,
+                                    self.keep_dir))
+        try:
+            process.start()
+        except (OSError, EOFError) as exc:      # the server died (its warm-up's limit, a thread) or cannot be reached
+            parent_end.close()
+            raise _ForkServerFailed(f"the fork server did not fork a worker ({type(exc).__name__}: {exc})") from None
+        finally:
+            child_end.close()
+        worker = _PoolWorker(process, parent_end)
+        if forked:
+            answer = None
+            with contextlib.suppress(EOFError, OSError):
+                answer = parent_end.recv() if parent_end.poll(_HELLO_TIMEOUT_S) else None
+            if answer != ("hello", True):
+                worker.stop()
+                raise _ForkServerFailed("a forked worker did not run this process's jumpcli (the fork server "
+                                        "imported another from its path)" if answer == ("hello", False) else
+                                        f"a forked worker did not answer within {_HELLO_TIMEOUT_S:g} s")
+        return worker
 
     def run(self, groups: Sequence[list[Case]], emit: Callable[[dict[str, Any]], None]) -> list[tuple[Case, str]]:
         """Run ``groups``, each row to ``emit`` as it comes; returns the lost cases with the reasons."""

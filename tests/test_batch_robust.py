@@ -170,9 +170,27 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
+def _descendants(pid: int) -> list[int]:
+    """The process ids below ``pid``: its children, theirs, and so on."""
+    out, todo = [], [pid]
+    while todo:
+        kids = _children(todo.pop())
+        out += kids
+        todo += kids
+    return out
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace")
+    except OSError:
+        return ""
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_kill_9_of_a_batch_ends_its_workers(tmp_path: Path) -> None:
-    """SIGKILL of `jumpcli batch` leaves no process behind: the workers end with it (and then the resource tracker)."""
+    """SIGKILL of `jumpcli batch` leaves no process behind: the workers end with it, and so do the fork server they
+    were forked from and multiprocessing's resource tracker."""
     sweep = _sweep(tmp_path, "name: k\nbase: forward_jump\ncontrollers: [vboc, open-loop]\nvary:\n"
                              "  landing.target: [[0.2, 0.0], [0.3, 0.0], [0.4, 0.0]]\n")
     cli = Path(sys.executable).with_name("jumpcli")
@@ -182,25 +200,67 @@ def test_kill_9_of_a_batch_ends_its_workers(tmp_path: Path) -> None:
         workers: list[int] = []
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and proc.poll() is None:
-            workers = [p for p in _children(proc.pid)
-                       if "spawn_main" in Path(f"/proc/{p}/cmdline").read_bytes().decode(errors="replace")]
+            # Spawned workers are the batch's children; forked ones, the fork server's (their command line its).
+            servers = [p for p in _children(proc.pid) if "multiprocessing.forkserver" in _cmdline(p)]
+            workers = [p for p in _children(proc.pid) if "spawn_main" in _cmdline(p)] + [
+                w for s in servers for w in _children(s)]
             if len(workers) == 2:
                 break
             time.sleep(0.2)
         assert len(workers) == 2, "the batch did not start its two workers"
         time.sleep(1.0)                    # let them start work (their initializer has run)
-        children = _children(proc.pid)     # the workers and multiprocessing's resource tracker
+        below = _descendants(proc.pid)     # the workers, the fork server and multiprocessing's resource tracker
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait()
         deadline = time.monotonic() + 15
-        while time.monotonic() < deadline and any(_alive(p) for p in children):
+        while time.monotonic() < deadline and any(_alive(p) for p in below):
             time.sleep(0.2)
-        assert not [p for p in children if _alive(p)], "processes outlived their batch"
+        assert not [p for p in below if _alive(p)], "processes outlived their batch"
     finally:
         if proc.poll() is None:
             proc.kill()
         for pid in [p for p in workers if _alive(p)]:     # a failed run must not leave them to others
             os.kill(pid, signal.SIGKILL)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="forks on Linux only")
+def test_workers_fork_warm_from_a_single_threaded_server(plugin_path: Path, tmp_path: Path,
+                                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    """On Linux the pool's workers are forked from its fork server, which has one thread and has loaded what a case
+    needs (the libraries, a compiled kernel) before it forks; a worker sees the batch's environment as it is at the
+    batch, not as it was when the server started."""
+    import pool_workers
+
+    from jumpcli import batch
+
+    batch.start_workers()
+    monkeypatch.setenv("JUMPCLI_TEST_FORK_ENV", "now")      # after the server started
+    cases = expand_cases(load_sweep(Path("smoke")))
+    rows = run_batch(cases, tmp_path / "r.jsonl", workers=2, case_runner=pool_workers.where_it_ran)
+    assert batch._fork_server["failed"] is None
+    assert len(rows) == len(cases)
+    for row in rows:
+        assert row["parent_pid"] != os.getpid() and row["parent_threads"] == 1
+        assert row["loaded"] == ["casadi", "mujoco", "numba", "osqp", "scipy"] and row["kernel_compiled"]
+        assert row["env"] == "now"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="forks on Linux only")
+def test_a_forked_worker_of_another_jumpcli_makes_the_pool_spawn(plugin_path: Path, tmp_path: Path,
+                                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    """A forked worker that does not run the batch's own jumpcli (the fork server imported another, from its path)
+    is stopped before it takes a case; the pool spawns its workers from then on, and the batch is whole."""
+    import pool_workers
+
+    from jumpcli import batch
+
+    monkeypatch.setitem(batch._fork_server, "failed", None)
+    monkeypatch.setattr(batch, "_jumpcli_file", lambda: "/elsewhere/jumpcli/__init__.py")
+    cases = expand_cases(load_sweep(Path("smoke")))
+    rows = run_batch(cases, tmp_path / "r.jsonl", workers=1, case_runner=pool_workers.where_it_ran)
+    assert "another" in batch._fork_server["failed"]
+    assert [r["case_id"] for r in rows] == [c.case_id for c in cases]
+    assert all(r["parent_pid"] == os.getpid() for r in rows)          # spawned: this process's children
 
 
 # A pool whose workers have only the watchdog (no PR_SET_PDEATHSIG, as on macOS), then its parent killed.
