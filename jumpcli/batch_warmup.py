@@ -4,9 +4,10 @@ forks the first worker: it does there what every worker would otherwise do at th
 A worker started afresh (multiprocessing's "spawn") spent about 1.1 s in its first case beyond an ordinary one: the
 imports of SciPy, OSQP, MuJoCo and CasADi, numba's cached kernels loaded on their first call (0.36 s, most of it
 numba's typing registries), the first NLP built from its cached graph (0.09 s). Here one bundled case (the Mini
-Cheetah's forward jump, planned once, tracked with VBOC and open loop) runs through :func:`jumpcli.batch.run_cases`;
-every worker forked from this process afterwards has all of it in memory (copy on write) and starts its first case
-as warm as its tenth. A case's result does not depend on the cases its process ran before (a worker runs many in
+Cheetah's forward jump with VBOC) runs through :func:`jumpcli.batch.run_cases`; every worker forked from this process
+afterwards has all of it in memory (copy on write) and starts its first case as warm as its tenth. What other
+paths load beyond it (DAQP for ``vboc-daqp``, the run-up gait's kernels of a running jump) each worker still loads
+in its first case of them. A case's result does not depend on the cases its process ran before (a worker runs many in
 turn, and a batch's rows are the same on any number of workers), so neither does it on this one.
 
 Rules the fork server keeps, each checked here:
@@ -29,9 +30,10 @@ import signal
 
 # BLAS thread counts a user may set (the CLI's rule, jumpcli.cli.BLAS_THREAD_VARIABLES); without one, one thread.
 _BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "GOTO_NUM_THREADS", "OMP_NUM_THREADS")
-# The bundled motion and the controllers of the warm-up case.
+# The bundled motion and the controllers of the warm-up case (open loop's first case after VBOC's loads no module and
+# no kernel more: measured).
 WARM_UP_MOTION = "forward_jump"
-WARM_UP_CONTROLLERS = ("vboc", "open-loop")
+WARM_UP_CONTROLLERS = ("vboc",)
 
 
 def _threads() -> int:
@@ -70,12 +72,6 @@ def _serve() -> None:
     signal.alarm(0)
     if os.getppid() != parent or _threads() != 1:      # the batch is gone, or forking would be unsafe
         os._exit(1)
-    import gc
-
-    # The warm-up's objects moved out of the collector's reach: a worker's collections then neither scan them nor
-    # write to their pages (each would become a copy of its own).
-    gc.collect()
-    gc.freeze()
 
 
 _serve()

@@ -473,11 +473,49 @@ def run_scaling_bench(output: Path, data_dir: Path, repeats: int = 5) -> dict[st
                      "walls_s": batch_s[w], "cases_sum_s": float(np.median(cases_s[w])), "cases_sums_s": cases_s[w],
                      "ceiling_wall_s": float(np.median(ceiling_s[w])),
                      "ceiling_walls_s": ceiling_s[w]} for w in counts]
-    result = {"meta": {**_meta(), "motion": SCALING_MOTION, "repeats": repeats, "sweep": SCALING_SWEEP},
-              "knots": knots_rows, "duration": duration_rows, "workers": workers_rows}
+    fresh = [_fresh_first_batch(cases[0]) for _ in range(SCALING_WORKER_REPEATS)]
+    result = {"meta": {**_meta(), "motion": SCALING_MOTION, "repeats": repeats, "sweep": SCALING_SWEEP,
+                       "worker_start": _worker_start()},
+              "knots": knots_rows, "duration": duration_rows, "workers": workers_rows,
+              "fresh_first_batch": {"wall_s": float(np.median([f["wall_s"] for f in fresh])),
+                                    "case_s": float(np.median([f["case_s"] for f in fresh])), "runs": fresh}}
     write_text_atomic(data_dir / "scaling.json", json.dumps(result, indent=2, default=str) + "\n")
     write_section(output, "scaling", _scaling_markdown(result))
     return result
+
+
+# A one-case batch in a fresh Python process: its wall time and its case's own, s, as JSON on stdout.
+_FRESH_FIRST_BATCH = """
+import json, pickle, sys, tempfile, time
+from pathlib import Path
+from jumpcli.batch import run_batch
+case = pickle.loads(sys.stdin.buffer.read())
+with tempfile.TemporaryDirectory() as tmp:
+    t0 = time.perf_counter()
+    (row,) = run_batch([case], Path(tmp) / "one.jsonl", workers=1)
+    print(json.dumps({"wall_s": time.perf_counter() - t0, "case_s": row["wall_time_s"]}))
+"""
+
+
+def _fresh_first_batch(case: Any) -> dict[str, float]:
+    """What the first batch of a fresh process costs: ``case`` alone on one worker, in a new Python process (from
+    the pool's start to its row, the workers' start-up included: the fork server's imports and warm-up, or a
+    spawned worker's); its wall time and its case's own, s."""
+    import pickle
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", _FRESH_FIRST_BATCH], input=pickle.dumps(case), check=True,
+                         capture_output=True).stdout
+    return json.loads(out.decode().splitlines()[-1])
+
+
+def _worker_start() -> str:
+    """How this process's batch pool starts its workers (:func:`jumpcli.batch._fork_context`)."""
+    from jumpcli import batch
+
+    failed = batch._fork_server["failed"]
+    return f"spawn ({failed})" if failed else "forkserver" if batch._fork_server["started"] else "spawn"
 
 
 def _loops_for(seconds: float) -> int:
@@ -531,13 +569,16 @@ def _scaling_markdown(res: dict[str, Any]) -> str:
              *grid_table(res["duration"]), "",
              f"### A batch against its workers (the first {w[0]['cases'] if w else 0} cases of `{meta['sweep']}`, "
              "VBOC, planning included)", "",
-             f"Median wall time of {SCALING_WORKER_REPEATS} runs per worker count, the counts alternated. The "
-             "machine's own ceiling, measured beside it with the same machinery: the batch runner on the same cases, "
-             "pool, groups and results file, each case's work replaced by fixed pure-Python CPU work as long as the "
-             "batch's median case (`jumpcli.batch.ceiling_case`; its workers load `jumpcli.batch` alone, so the gap "
-             "is the cases' own start-up in each worker, their spread and their contention). *cases* sums the "
-             "cases' own wall times (planning and tracking, each in its worker); *outside* is what each worker "
-             "spent outside its cases, (workers x wall - cases) / workers: start-up, imports, waiting.", "",
+             f"Median wall time of {SCALING_WORKER_REPEATS} runs per worker count, the counts alternated, in one "
+             f"process; its workers started by {meta.get('worker_start', 'spawn')} (a worker forked from the "
+             "batch's fork server, which imported and warmed up once per process, or spawned, each importing and "
+             "warming up in its first case: `jumpcli/batch_warmup.py`). The machine's own ceiling, measured beside "
+             "it with the same machinery: the batch runner on the same cases, pool, groups and results file, each "
+             "case's work replaced by fixed pure-Python CPU work as long as the batch's median case "
+             "(`jumpcli.batch.ceiling_case`: the gap is the cases' own start-up in each worker, their spread and "
+             "their contention). *cases* sums the cases' own wall times (planning and tracking, each in its "
+             "worker); *outside* is what each worker spent outside its cases, (workers x wall - cases) / workers: "
+             "start-up, imports, waiting.", "",
              "| workers | wall (s) | speed-up | cases (s) | outside, per worker (s) | ceiling: fixed tasks (s) "
              "| ceiling speed-up |", "|---|---|---|---|---|---|---|"]
     c_one = w[0].get("ceiling_wall_s") if w else None
@@ -548,6 +589,14 @@ def _scaling_markdown(res: dict[str, Any]) -> str:
         spent = (f"{cases:.1f} | {(r['workers'] * r['wall_s'] - cases) / r['workers']:.2f}" if cases is not None
                  else "- | -")
         lines.append(f"| {r['workers']} | {r['wall_s']:.1f} | {one / r['wall_s']:.2f}x | {spent} | {ceiling} |")
+    fresh = res.get("fresh_first_batch")
+    if fresh:
+        rest = ("the fork server's start-up and warm-up, paid once per process: the batches above, after this "
+                "process's first, fork their workers warm" if meta.get("worker_start") == "forkserver" else
+                "the spawned worker's start-up, which each batch above pays too")
+        lines += ["", f"A fresh process's first batch (the first of these cases alone, one worker, a new Python "
+                      f"process; median of {len(fresh['runs'])}): {fresh['wall_s']:.2f} s from the pool's start to "
+                      f"its row, the case's own {fresh['case_s']:.2f} s of it; the rest is {rest}."]
     lines += ["", "Data: `benchmarks/scaling.json`.", ""]
     return "\n".join(lines)
 

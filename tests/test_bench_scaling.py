@@ -52,3 +52,32 @@ def test_the_machine_ceiling_runs_its_tasks_through_the_batch_pool() -> None:
     rows, wall = _machine_wall(2, cases, 1000)
     assert [r["case_id"] for r in rows] == [c.case_id for c in cases]
     assert {r["status"] for r in rows} == {"ok"} and wall > 0.0
+
+
+def test_the_scaling_section_says_how_workers_start_and_what_a_fresh_batch_costs() -> None:
+    """The workers' start method is named, and a fresh process's first batch is its wall time, the case's own share
+    and what the rest is (the fork server's start-up once per process, or a spawned worker's in every batch)."""
+    res = {"meta": {"date_utc": "today", "machine": "here", "motion": "forward_jump", "repeats": 5,
+                    "sweep": "paper_study", "worker_start": "forkserver"},
+           "knots": [], "duration": [],
+           "workers": [{"workers": 1, "cases": 16, "wall_s": 2.0, "cases_sum_s": 1.9, "ceiling_wall_s": 2.0}],
+           "fresh_first_batch": {"wall_s": 1.5, "case_s": 0.2, "runs": [{}, {}, {}]}}
+    md = " ".join(_scaling_markdown(res).split())
+    assert "its workers started by forkserver" in md
+    assert "median of 3): 1.50 s from the pool's start to its row, the case's own 0.20 s of it; the rest is the " \
+           "fork server's start-up and warm-up, paid once per process" in md
+    res["meta"]["worker_start"] = "spawn"
+    assert "the rest is the spawned worker's start-up, which each batch above pays too" in " ".join(
+        _scaling_markdown(res).split())
+
+
+def test_a_fresh_first_batch_is_timed_in_a_new_process() -> None:
+    """The smoke sweep's VBOC case alone in a new Python process: its batch's wall time covers the case's own."""
+    from pathlib import Path
+
+    from jumpcli.batch import expand_cases, load_sweep
+    from jumpcli.bench import _fresh_first_batch
+
+    (case,) = [c for c in expand_cases(load_sweep(Path("smoke"))) if c.controller == "vboc"]
+    fresh = _fresh_first_batch(case)
+    assert fresh["wall_s"] >= fresh["case_s"] >= 0.0
