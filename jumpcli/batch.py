@@ -602,8 +602,8 @@ class _ResultsWriter:
 def die_with_parent() -> None:
     """Have the kernel SIGKILL this process when its parent dies (Linux's ``PR_SET_PDEATHSIG``; nothing elsewhere).
 
-    The signal follows the parent's thread that started this process: armed only where that is the parent's main
-    thread, which lives as long as the parent does."""
+    The signal follows the parent's thread that started this process: callers arm it only where that is the
+    parent's main thread, which lives as long as the parent does."""
     if sys.platform.startswith("linux"):
         import ctypes
         import signal
@@ -883,6 +883,8 @@ class _LocalPool:
             process.start()
         except (OSError, EOFError) as exc:      # the server died (its warm-up's limit, a thread) or cannot be reached
             parent_end.close()
+            if not forked:
+                raise
             raise _ForkServerFailed(f"the fork server did not fork a worker ({type(exc).__name__}: {exc})") from None
         finally:
             child_end.close()

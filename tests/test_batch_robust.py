@@ -263,6 +263,36 @@ def test_a_forked_worker_of_another_jumpcli_makes_the_pool_spawn(plugin_path: Pa
     assert all(r["parent_pid"] == os.getpid() for r in rows)          # spawned: this process's children
 
 
+def test_a_fork_server_that_dies_makes_the_pool_spawn(plugin_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A fork server that cannot fork (it died: its warm-up's time limit, a thread after it) is not a lost case: the
+    pool spawns the worker instead, and its later workers too."""
+    import multiprocessing
+
+    import pool_workers
+
+    from jumpcli import batch
+
+    class DeadServer:
+        """multiprocessing's forkserver context, but its server gone: a start ends at EOF, as the real one's does."""
+
+        Pipe = staticmethod(multiprocessing.Pipe)
+
+        class Process(multiprocessing.Process):
+            def start(self) -> None:
+                raise EOFError("unexpected EOF")
+
+    monkeypatch.setitem(batch._fork_server, "failed", None)
+    pool = batch._LocalPool(1, None, 60.0, case_runner=pool_workers.where_it_ran)
+    pool.fork_ctx = DeadServer()
+    (group,) = batch.case_groups(expand_cases(load_sweep(Path("smoke"))))
+    rows: list[dict] = []
+    assert pool.run([group], rows.append) == []
+    assert [r["case_id"] for r in rows] == [c.case_id for c in group]
+    assert all(r["parent_pid"] == os.getpid() for r in rows)          # spawned: this process's children
+    assert batch._fork_server["failed"].startswith("the fork server did not fork a worker (EOFError")
+    assert pool.fork_ctx is None
+
+
 # A pool whose workers have only the watchdog (no PR_SET_PDEATHSIG, as on macOS), then its parent killed.
 _WATCHDOG_ONLY = """
 import os, signal, sys, time
