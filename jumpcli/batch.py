@@ -802,7 +802,7 @@ def _fork_context() -> Any:
 
 def start_workers() -> None:
     """Start the fork server the local pool forks its workers from (Linux; elsewhere nothing), so that its imports
-    and warm-up (about 1.3 s) run while this process still reads and checks its sweep, before the batch."""
+    and warm-up (about 1.6 s of CPU) run while this process still reads and checks its sweep, before the batch."""
     _fork_context()
 
 

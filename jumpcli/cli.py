@@ -490,8 +490,8 @@ def batch(
         for c in ctrl or ():
             _controller("--controllers", c)
         if scheduler is None:
-            # The local pool's fork server imports and warms up (about 1.3 s) while this process reads and checks
-            # the sweep (0.5 s for the paper's study); it ends with this process if the sweep is refused.
+            # The local pool's fork server imports and warms up (about 1.6 s of CPU) while this process reads and
+            # checks the sweep (0.5 s for the paper's study); it ends with this process if the sweep is refused.
             batch_mod.start_workers()
         sw = batch_mod.load_sweep(sweep, ctrl, robot=robot)
         path = output or Path("runs") / "batch" / f"{sw.name}.jsonl"
