@@ -810,12 +810,15 @@ def _worker_process(main: Callable[..., None], conn: Any, parent_pid: int, death
                     *, env: dict[str, str], hello: str | None, **kwargs: Any) -> None:
     """What a :class:`_LocalPool` process runs: the batch's environment as it is now (a forked worker's process was
     made when the fork server started), then, when forked (``hello``: the parent's jumpcli), the answer that it runs
-    the same jumpcli (the server imported it from its own path; "no" ends it), then ``main``."""
+    the same jumpcli, warmed up ("no" ends it), then ``main``."""
     if os.environ != env:
         os.environ.clear()
         os.environ.update(env)
     if hello is not None:
-        same = _jumpcli_file() == hello
+        # The server imported its jumpcli, and the warm-up (which arms its death signal), from its own path: the
+        # worker has the warm-up's module only if that import worked, and runs the batch's code only if it is the
+        # same jumpcli.
+        same = _jumpcli_file() == hello and _FORK_SERVER_PRELOAD[-1] in sys.modules
         conn.send(("hello", same))
         if not same:
             return
@@ -895,8 +898,9 @@ class _LocalPool:
                 answer = parent_end.recv() if parent_end.poll(_HELLO_TIMEOUT_S) else None
             if answer != ("hello", True):
                 worker.stop()
-                raise _ForkServerFailed("a forked worker did not run this process's jumpcli (the fork server "
-                                        "imported another from its path)" if answer == ("hello", False) else
+                raise _ForkServerFailed("a forked worker did not run this process's jumpcli, warmed up (the fork "
+                                        "server imported another from its path, or not the warm-up)"
+                                        if answer == ("hello", False) else
                                         f"a forked worker did not answer within {_HELLO_TIMEOUT_S:g} s")
         return worker
 
