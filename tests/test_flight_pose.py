@@ -16,15 +16,12 @@ from jumpcli.sim.measure import robot_params
 from jumpcli.sim.simulation import MeasuredState, Simulation
 
 
-@pytest.mark.parametrize("level", [1.0, 0.5])
 @pytest.mark.parametrize("name", sorted(bundled_robots()))
-def test_the_compiled_landing_pose_is_the_numpy_one(name: str, level: float) -> None:
-    # level 1 (the default): the legs' frame the heading, but where more than a quarter turn is left (the kernel's
-    # kept tilt, jumpcli.control.flight.level_fraction); 0.5: half the tilt kept everywhere.
+def test_the_compiled_landing_pose_is_the_numpy_one(name: str) -> None:
     desc = resolve_robot(name)
     robot, sim = robot_params(desc), Simulation(robot=desc)
     stand = sim.reset_to_stand()
-    tuning = TrackTuning(flight_level_fraction=level).resolved(robot)
+    tuning = TrackTuning().resolved(robot)
     height = robot.com_height_stand_m
     q_neutral = np.array(sim.stand_joint_pos_rad, dtype=float)
     compiled = _CompiledLandingPose.make(sim, q_neutral, robot, tuning, height)

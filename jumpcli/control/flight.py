@@ -34,7 +34,6 @@ __all__ = [
     "landing_feet_trunk",
     "landing_ground_z_m",
     "legs_to_clear_edges",
-    "level_fraction",
     "plan_com_height_stand_m",
     "planned_landing_steps_m",
     "predict_touchdown_s",
@@ -101,23 +100,22 @@ def com_in_trunk_now(sim: Simulation, ms: MeasuredState, robot: RobotParams) -> 
 
 
 def landing_feet_trunk(ms: MeasuredState, R_td: np.ndarray, robot: RobotParams, tuning: TrackTuning,
-                       landing_height: float, t_td: float, com_in_trunk_m: np.ndarray,
-                       level_fraction: float | None = None) -> np.ndarray:
+                       landing_height: float, t_td: float, com_in_trunk_m: np.ndarray) -> np.ndarray:
     """(4, 3) foot sphere centres in the trunk frame for a touchdown with the trunk at ``R_td``.
 
     ``com_in_trunk_m`` (3,): where the whole robot's COM is in the trunk frame now
     (:func:`com_in_trunk_now`), the point the feet are placed about.
 
-    The feet go in the legs' frame F (the touchdown attitude with ``level_fraction`` of its tilt
-    taken out; None: the tuning's ``flight_level_fraction``), where
-    :func:`jumpcli.robots.flight_legs.landing_feet_about_com` puts them with the tuning's ``landing_capture_gain``, ``landing_friction_fraction`` and
+    The feet go in the legs' frame F (the touchdown attitude with ``flight_level_fraction`` of
+    its tilt taken out), where :func:`jumpcli.robots.flight_legs.landing_feet_about_com` puts them
+    with the tuning's ``landing_capture_gain``, ``landing_friction_fraction`` and
     ``landing_leg_length_m``: under the hips at ``landing_height`` below the COM along F's -z,
     shifted by the capture step of the COM's horizontal velocity at touchdown, each leg no longer
     than the landing leg length.
     """
     (r00, _, _), (r10, _, _), _ = R_td.tolist()
     R_yaw = so3.exp(np.array([0.0, 0.0, math.atan2(r10, r00)]))
-    keep = 1.0 - (tuning.flight_level_fraction if level_fraction is None else level_fraction)
+    keep = 1.0 - tuning.flight_level_fraction
     # All the tilt taken out (the default), F is the heading alone: exp(0) is I and R_yaw @ I is R_yaw, exactly.
     F = R_yaw if keep == 0.0 else R_yaw @ so3.exp(keep * so3.log(R_yaw.T @ R_td))
     M = F.T @ R_td                                   # trunk-frame coordinates -> F coordinates
@@ -143,8 +141,7 @@ def flight_pose(sim: Simulation, ms: MeasuredState, omega_c_body: np.ndarray, q_
     attitude predicted at touchdown (ballistic COM down to ``landing_height`` over
     ``landing_ground_z``; the trunk turning rigidly at the whole robot's angular velocity
     ``omega_c_body`` until then), arriving once ``flight_arrive_fraction`` of the planned
-    flight ``flight_time_s`` (s) has passed and holding it, re-levelled every tick, from then on
-    (levelled the less, the more the trunk has left to turn: :func:`level_fraction`).
+    flight ``flight_time_s`` (s) has passed and holding it, re-levelled every tick, from then on.
     A leg that would strike an edge (:func:`legs_to_clear_edges`: its foot over a hurdle or the
     platform a jump leaves, or low over a gap or the floor before a platform) is pulled in to a leg length
     of ``flight_edge_tuck_height_m``.
@@ -160,16 +157,15 @@ def flight_pose(sim: Simulation, ms: MeasuredState, omega_c_body: np.ndarray, q_
     # and only a move that is over well before touchdown leaves the ticks after it to re-level the
     # feet for the attitude it caused (a lateral capture step rolls the trunk by tens of degrees).
     s = smoothstep((1.0 - t_td / max(flight_time_s, 1e-3)) / tuning.flight_arrive_fraction)
-    level = level_fraction(omega_c_body, t_td, tuning)
     q = None
     if s <= 0.0:
         q = np.array(q_neutral, dtype=float)
     elif compiled is not None:
-        q = compiled(ms, omega_c_body, t_td, s, 1.0 - (tuning.flight_level_fraction if level is None else level))
+        q = compiled(ms, omega_c_body, t_td, s)
     if q is None:
         R_td = R @ so3.exp(np.asarray(omega_c_body, dtype=float) * t_td)
         q_land, _ = sim.leg_inverse_kinematics_body(landing_feet_trunk(ms, R_td, robot, tuning, landing_height, t_td,
-                                                                       com_in_trunk_now(sim, ms, robot), level))
+                                                                       com_in_trunk_now(sim, ms, robot)))
         q = (1.0 - s) * np.asarray(q_neutral, dtype=float) + s * q_land
     if s > 0.0:
         q = knees_clear_of_edges(sim, ms, omega_c_body, q, q_neutral, s, t_td, robot, terrain, landing_ground_z)
@@ -183,22 +179,11 @@ def flight_pose(sim: Simulation, ms: MeasuredState, omega_c_body: np.ndarray, q_
     return q
 
 
-def level_fraction(omega_c_body: np.ndarray, t_td: float, tuning: TrackTuning) -> float | None:
-    """How much of the predicted touchdown tilt the landing legs take out now: ``flight_level_fraction`` scaled by
-    ``flight_level_turn_rad`` over the turn left before touchdown (``|omega_c_body| t_td``, rad; ``omega_c_body``
-    (3,) the whole robot's angular velocity, rad/s, ``t_td`` s); None (the whole ``flight_level_fraction``) while
-    that turn is within ``flight_level_turn_rad``, as in every jump that does not turn."""
-    (wx, wy, wz) = np.asarray(omega_c_body, dtype=float).tolist()
-    turn_left = math.sqrt(wx * wx + wy * wy + wz * wz) * t_td
-    if not turn_left > tuning.flight_level_turn_rad:
-        return None
-    return tuning.flight_level_fraction * tuning.flight_level_turn_rad / turn_left
-
-
 class _CompiledLandingPose:
     """:func:`flight_pose`'s blend into the landing pose, ``(1 - s) q_neutral + s q_land``, by
     :func:`jumpcli.control.kernels.flight_landing_pose` (one call a tick instead of ~100 numpy and float
-    operations; 11 us a flight tick against 78 for a flip's numpy path, where the legs keep part of the tilt)."""
+    operations): for ``flight_level_fraction`` 1 (the legs' frame the touchdown heading, the default; None
+    from :meth:`make` otherwise, the numpy path then)."""
 
     def __init__(self, sim: Simulation, q_neutral: np.ndarray, robot: RobotParams, tuning: TrackTuning,
                  landing_height: float) -> None:
@@ -217,15 +202,13 @@ class _CompiledLandingPose:
     @classmethod
     def make(cls, sim: Simulation, q_neutral: np.ndarray, robot: RobotParams, tuning: TrackTuning,
              landing_height: float) -> "_CompiledLandingPose | None":
-        return cls(sim, q_neutral, robot, tuning, landing_height)
+        return cls(sim, q_neutral, robot, tuning, landing_height) if tuning.flight_level_fraction == 1.0 else None
 
-    def __call__(self, ms: MeasuredState, omega_c_body: np.ndarray, t_td: float, s: float,
-                 keep: float = 0.0) -> np.ndarray | None:
-        """(12,) the blended joint targets, the legs' frame keeping ``keep`` (0-1) of the touchdown tilt; None where
-        the attitude prediction is not finite (the numpy path)."""
+    def __call__(self, ms: MeasuredState, omega_c_body: np.ndarray, t_td: float, s: float) -> np.ndarray | None:
+        """(12,) the blended joint targets; None where the attitude prediction is not finite (the numpy path)."""
         q = np.empty(12)
         status = self._kernel(ms.com_pos_world_m, ms.com_vel_world_mps, ms.R_world_body, ms.foot_pos_world_m,
-                              ms.joint_pos_rad, np.asarray(omega_c_body, dtype=float), t_td, s, keep, self._q_neutral,
+                              ms.joint_pos_rad, np.asarray(omega_c_body, dtype=float), t_td, s, self._q_neutral,
                               self._legs, self._hips, self._stand, self._numbers, q)
         return q if status == self._ok else None
 

@@ -508,19 +508,17 @@ FLIGHT_NUMBERS: tuple[str, ...] = ("foot_radius_m", "landing_capture_gain", "lan
 
 @njit(cache=True)
 def flight_landing_pose(com: np.ndarray, vel: np.ndarray, R: np.ndarray, feet: np.ndarray, q_joint: np.ndarray,
-                        omega_c: np.ndarray, t_td: float, s: float, keep: float, q_neutral: np.ndarray,
-                        legs: np.ndarray, hip_body: np.ndarray, stand_body: np.ndarray, numbers: np.ndarray,
-                        out: np.ndarray) -> int:
-    """:func:`jumpcli.control.flight.flight_pose`'s blend: ``out`` (12,) = ``(1 - s) q_neutral + s q_land``,
-    ``q_land`` the legs' inverse of :func:`landing_feet_trunk` for the attitude ``R exp(omega_c t_td)`` about
-    :func:`com_in_trunk_now`, the legs' frame the heading with ``keep`` (0-1) of the tilt left in (0: the heading
-    alone, ``flight_level_fraction`` 1; else :func:`_keep_tilt_into`).
+                        omega_c: np.ndarray, t_td: float, s: float, q_neutral: np.ndarray, legs: np.ndarray,
+                        hip_body: np.ndarray, stand_body: np.ndarray, numbers: np.ndarray, out: np.ndarray) -> int:
+    """:func:`jumpcli.control.flight.flight_pose`'s blend, for ``flight_level_fraction`` 1 (the legs' frame the
+    heading alone): ``out`` (12,) = ``(1 - s) q_neutral + s q_land``, ``q_land`` the legs' inverse of
+    :func:`landing_feet_trunk` for the attitude ``R exp(omega_c t_td)`` about :func:`com_in_trunk_now`.
 
     Args:
         com, vel, R, feet, q_joint: the measured COM (3,), its velocity (3,), the trunk's rotation (3, 3), the
             foot points (4, 3; sphere bottoms), the joint angles (12,).
         omega_c: (3,) the whole robot's angular velocity, body frame; t_td: the time to touchdown, s; s: the
-            blend (0-1]; keep: the share of the touchdown tilt the legs' frame keeps (1 - the level fraction).
+            blend (0-1].
         q_neutral: (12,) the neutral pose; legs: (4, 16) the legs' floats (:func:`_leg_inverse`).
         hip_body, stand_body: (4, 3) the hips and the stand pose's feet (centres) about the COM, body frame.
         numbers: (6,) the values named by :data:`FLIGHT_NUMBERS` (``landing_leg_length_m`` resolved).
@@ -555,8 +553,6 @@ def flight_landing_pose(com: np.ndarray, vel: np.ndarray, R: np.ndarray, feet: n
     # landing_feet_trunk: the legs' frame F is the touchdown heading; M = F^T R_td.
     F = np.empty((3, 3))
     _exp_into(0.0, 0.0, math.atan2(R_td[1, 0], R_td[0, 0]), F)
-    if keep != 0.0 and not _keep_tilt_into(F, R_td, keep):
-        return NONFINITE
     M = np.empty((3, 3))
     for i in range(3):
         for j in range(3):
@@ -1579,60 +1575,3 @@ def takeoff_swing_torques(k: int, swing: np.ndarray, contact_plan: np.ndarray, n
         for a in range(3):
             tau[3 * i + a] = bias[3 * i + a] + JTf[a]
     return left
-
-
-# ----------------------------------------------------------------------------------------------- genprobe
-
-
-@njit(cache=True)
-def _keep_tilt_into(F: np.ndarray, R_td: np.ndarray, keep: float) -> bool:
-    """``F`` (3, 3), the heading of ``R_td`` (3, 3), turned in place to ``F exp(keep log(F^T R_td))``: the legs'
-    frame of :func:`jumpcli.control.flight.landing_feet_trunk` keeping ``keep`` of the touchdown tilt. The log as
-    :func:`jumpcli.plan.so3.log_rows` (its near-pi axis from the symmetric part); False where that has no answer
-    (a non-finite matrix, or an undefined near-pi axis: nothing written, the caller's numpy path)."""
-    T = np.empty((3, 3))
-    for i in range(3):
-        for j in range(3):
-            T[i, j] = F[0, i] * R_td[0, j] + F[1, i] * R_td[1, j] + F[2, i] * R_td[2, j]
-    total = 0.0
-    for i in range(3):
-        for j in range(3):
-            total += T[i, j]
-    if not math.isfinite(total):
-        return False
-    sx, sy, sz = 0.5 * (T[2, 1] - T[1, 2]), 0.5 * (T[0, 2] - T[2, 0]), 0.5 * (T[1, 0] - T[0, 1])
-    theta = math.atan2(math.sqrt(sx * sx + sy * sy + sz * sz), 0.5 * (T[0, 0] + T[1, 1] + T[2, 2] - 1.0))
-    if theta > _NEAR_PI_SWITCH_RAD:
-        d = 1.0 - math.cos(theta)
-        cos_t = math.cos(theta)
-        diag = ((T[0, 0] - cos_t) / d, (T[1, 1] - cos_t) / d, (T[2, 2] - cos_t) / d)
-        k = 0
-        if diag[1] > diag[k]:
-            k = 1
-        if diag[2] > diag[k]:
-            k = 2
-        if k == 0:
-            c0, c1, c2 = diag[0], 0.5 * (T[1, 0] + T[0, 1]) / d, 0.5 * (T[2, 0] + T[0, 2]) / d
-        elif k == 1:
-            c0, c1, c2 = 0.5 * (T[0, 1] + T[1, 0]) / d, diag[1], 0.5 * (T[2, 1] + T[1, 2]) / d
-        else:
-            c0, c1, c2 = 0.5 * (T[0, 2] + T[2, 0]) / d, 0.5 * (T[1, 2] + T[2, 1]) / d, diag[2]
-        norm = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
-        if not norm > 0.0:
-            return False
-        signed = -theta if c0 * sx + c1 * sy + c2 * sz < 0.0 else theta
-        x, y, z = signed * c0 / norm, signed * c1 / norm, signed * c2 / norm
-    else:
-        factor = 1.0 + theta * theta / 6.0 if theta < _SMALL_ANGLE_RAD else theta / math.sin(theta)
-        x, y, z = factor * sx, factor * sy, factor * sz
-    E = np.empty((3, 3))
-    if not _exp_into(keep * x, keep * y, keep * z, E):
-        return False
-    for i in range(3):
-        f0, f1, f2 = F[i, 0], F[i, 1], F[i, 2]
-        for j in range(3):
-            T[i, j] = f0 * E[0, j] + f1 * E[1, j] + f2 * E[2, j]
-    for i in range(3):
-        for j in range(3):
-            F[i, j] = T[i, j]
-    return True

@@ -7,7 +7,6 @@ planner must predict the flight by (its tuck time, the landing pose's capture ga
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -53,16 +52,6 @@ class TrackTuning:
         flight_level_fraction: how much of the predicted touchdown tilt the landing legs take
             out (0: legs perpendicular to the trunk, 1: along world vertical, where they
             support the robot; the trunk's reaction to the swing is left to the landing).
-        flight_level_turn_rad: while the trunk has more than this left to turn before the
-            predicted touchdown (``|omega| t_td``), the legs take out only this over that share of
-            ``flight_level_fraction``. The predicted tilt's error grows with the turn left, and
-            levelling against it is a positive feedback: legs swung against an over-rotation
-            turn the trunk further the same way (and against an under-rotation, less). Scaled
-            down so, the swing never answers more than the error a quarter turn's prediction
-            carries. Measured: levelled all the way, a Mini Cheetah 720 deg barrel roll on a
-            0.3 m jump turned half a turn too far and landed on its back (from half a turn left,
-            too); from a quarter turn it lands (2 cm off), and 29 single-turn flips, rolls and
-            spins on both robots land as before, within 2 mm.
         landing_capture_gain: the capture point of the COM's horizontal velocity at the landing
             height is this times ``v sqrt(h / g)`` (where a foot stops a linear inverted pendulum
             over it); the landing feet step from their stand spots by the least that brings it
@@ -137,7 +126,6 @@ class TrackTuning:
     flight_edge_lookahead_s: float = 0.08
     flight_tuck_s: float = FLIGHT_TUCK_S
     flight_level_fraction: float = 1.0
-    flight_level_turn_rad: float = 0.5 * math.pi
     flight_arrive_fraction: float = 0.5
     landing_capture_gain: float = LANDING_CAPTURE_GAIN
     landing_com_height_m: float | None = None
