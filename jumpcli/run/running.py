@@ -260,15 +260,13 @@ def _latest_start_x_m(spec: MotionSpec, robot: RobotParams) -> tuple[float, floa
     ahead of the COM) must not reach the box before liftoff: crouched mid-takeoff it is lower than a
     hurdle. Both depend on the jump's length (the reference's travel during takeoff).
     """
-    from jumpcli.plan.choices import resolve
-
     ob = spec.obstacle
     assert ob is not None
     x_nominal = spec.nominal_start_xy_m[0]
     # The reference the plan will have: the push and onset chosen by rule where the file is silent.
+    from jumpcli.plan.choices import resolve
+
     ref = build_reference(resolve(spec, robot)[0], robot)
-    if ob.open_ground:
-        return math.inf, float(ref.flight_time_s)
     first = [(k, i) for i in range(N_FEET) for k in range(spec.takeoff.intervals) if ref.contacts[k, i]]
     k0 = min(k for k, _ in first)
     ahead = max(float(ref.feet0_world_m[i, 0]) - x_nominal if k0 == 0 else
