@@ -674,11 +674,16 @@ class VBOCController:
         cost scaling reads ``q``), then ``P`` (the sample the controller holds) and ``A`` (the set-up's), which
         OSQP scales afresh and refactors, the set-up's row bounds (their types), then the reset (``rho``, the zero
         warm start). Only the workspace's own user warms it; a shared one (a replan's) is left alone, and the
-        answer is then the planned forces. DAQP and the closed form carry nothing between ticks.
+        answer is then the planned forces. DAQP and the closed form carry nothing between ticks; DAQP's warm tick
+        writes its H anew (the same matrix), so that the path of a tick at a new sample is warm as well.
         """
         tr = self.tracking
         if self._daqp is None and not self.closed_form and (self._qp_user[0] is not self or self._P_k < 0):
             return ForceCommand._solved(self._f_d[0].copy(), self._f_d[0].copy(), np.zeros(24), "none")
+        if self._daqp is not None:
+            # The warm tick writes DAQP its H as a tick at a new sample does (the set-up's, the same numbers again):
+            # the takeoff's second tick is the first to, and cold, that cost it ~10 us more than an ordinary one.
+            self._P_k = -1
         cmd = self.command(float(tr.t_s[0]), state)
         if self._daqp is None and not self.closed_form:
             free = np.full(TORQUE_ROWS_PER_FOOT * N_FEET, _OSQP_INFTY)

@@ -769,8 +769,12 @@ def _run_phases(sim: Simulation, phases: Sequence[tuple[int, Phase]], rec: _Reco
             t_rec = time.perf_counter()
             tau = phase.torques(i, obs)
             if prepare_next is not None and phase.may_end_at(i + 1):
-                # The next tick may start the next phase: its first tick's code and data warmed now, untimed.
+                # The next tick may start the next phase: its first tick's code and data warmed now, untimed; and
+                # the whole robot's angular velocity and attitude kernels of its first two ticks (cold after the
+                # settle's ticks, which read neither, the takeoff's second tick cost ~12 us more).
                 prepare_next(obs)
+                if tuning.centroidal_omega:
+                    attitude.warm(centroidal_inputs)
             if learns_commands:
                 channel.commanded(getattr(phase, "foot_forces_world_n", None))
             if code == PHASE_TAKEOFF:
