@@ -26,7 +26,7 @@ from numba import njit
 
 __all__ = ["FEET_NUMBERS", "FEET_TICK", "FLIGHT_NUMBERS", "LANDING_GAINS", "flight_landing_pose",
            "centroidal_omega", "centroidal_omega_attitude", "exp_scaled_into", "foot_forces_joint_torques", "gait_feet", "gait_leg_torques", "gait_mpc_setup", "gait_qp_answer",
-           "gait_qp_data", "gait_tick_feet", "gait_tick_torques", "inverse_dynamics_tau", "takeoff_swing_torques", "knees_sweep", "landing_forces", "landing_stance_torques", "level_error_rows", "nnls", "record_clamped",
+           "gait_qp_data", "gait_tick_feet", "gait_tick_torques", "eliminate_into", "inverse_dynamics_tau_by_legs", "takeoff_swing_torques", "knees_sweep", "landing_forces", "landing_stance_torques", "level_error_rows", "nnls", "record_clamped",
            "saturated_joints", "vboc_clip", "vboc_constants", "vboc_qp_data", "vboc_sample_clip",
            "vboc_sample_qp_data", "vboc_sample_table"]
 
@@ -690,80 +690,6 @@ def _foot_jacobians(cdof: np.ndarray, cdof_dot: np.ndarray, cvel: np.ndarray, su
             jac_dot[k, 0, i] += cd[3] + t1[0] + t2[0]
             jac_dot[k, 1, i] += cd[4] + t1[1] + t2[1]
             jac_dot[k, 2, i] += cd[5] + t1[2] + t2[2]
-
-
-@njit(cache=True)
-def inverse_dynamics_tau(M_sparse: np.ndarray, cdof: np.ndarray, cdof_dot: np.ndarray, cvel: np.ndarray,
-                         subtree_com: np.ndarray, geom_xpos: np.ndarray, qvel: np.ndarray, qfrc_passive: np.ndarray,
-                         qfrc_bias: np.ndarray, layout: np.ndarray, foot_radius: float, scratch: np.ndarray,
-                         forces: np.ndarray, stance: np.ndarray, tau: np.ndarray) -> int:
-    """:meth:`jumpcli.sim.simulation.Simulation.inverse_dynamics_torques` without desired swing accelerations (0),
-    from MuJoCo's data of the last forward pass (:meth:`~jumpcli.sim.simulation.Simulation.inverse_dynamics_inputs`:
-    the sparse mass matrix ``M_sparse`` (nnz,), the arrays :func:`_foot_jacobians` reads, ``qvel``,
-    ``qfrc_passive``, ``qfrc_bias`` (nv,); ``layout``, the int table of how to read them (its rows: nv, the feet,
-    the feet rows' width, nnz, the base's first dof; the feet's table (4, width) and the dofs' (nv, 2) of
-    :func:`_foot_jacobians`; the mass matrix's entries' rows and columns (nnz, 2); the joints' dofs (12,)); the
-    feet's radius; scratch (2, 4, 3, nv) for the feet's Jacobians and their derivatives), the ground forces
-    ``forces`` (4, 3) world, N, on the feet in ``stance`` (4,) bool: the joint torques (12,) N m into ``tau``. The
-    method's operations in its order: the dense mass matrix as MuJoCo's ``mj_fullM``, the Jacobians as its
-    ``mj_jac``, ``mj_jacDot``; the matrix-vector products by BLAS's ``dgemv`` (``np.dot``) and the square solve by
-    LAPACK's ``dgesv`` (``np.linalg.solve``), as its numpy and SciPy calls. Returns OK, or NONFINITE when the solve's
-    answer is not finite (or the system is not square); a singular system raises numpy's ``LinAlgError``. The
-    caller then takes the method (its least squares)."""
-    nv, n_feet, width, nnz, root_dof = layout[0], layout[1], layout[2], layout[3], layout[4]
-    n_legs = 3 * n_feet
-    if nv != 6 + n_legs:
-        return NONFINITE
-    at = 5
-    feet = layout[at:at + n_feet * width].reshape((n_feet, width))
-    at += n_feet * width
-    dofs = layout[at:at + 2 * nv].reshape((nv, 2))
-    at += 2 * nv
-    entries = layout[at:at + 2 * nnz].reshape((nnz, 2))
-    at += 2 * nnz
-    joint_dofs = layout[at:at + n_legs]
-    M = np.zeros((nv, nv))
-    for a in range(nnz):
-        M[entries[a, 0], entries[a, 1]] = M_sparse[a]
-        M[entries[a, 1], entries[a, 0]] = M_sparse[a]
-    jac, jac_dot = scratch[0], scratch[1]
-    _foot_jacobians(cdof, cdof_dot, cvel, subtree_com, geom_xpos, foot_radius, feet, dofs, stance, jac, jac_dot)
-    jac_rows = jac.reshape(n_legs, nv)
-    f = np.empty(n_legs)
-    for k in range(n_legs // 3):
-        for a in range(3):
-            f[3 * k + a] = forces[k, a] if stance[k] else 0.0
-    rhs_dyn = qfrc_passive - qfrc_bias
-    rhs_dyn += np.dot(f, jac_rows)                            # M qdd - S^T tau, with sum_k J_k^T f_k
-    rows = np.empty((nv, nv))
-    rhs = np.empty(nv)
-    for r in range(6):
-        rhs[r] = rhs_dyn[root_dof + r]
-        for c in range(nv):
-            rows[r, c] = M[root_dof + r, c]
-    legs_rhs = np.dot(jac_dot.reshape(n_legs, nv), qvel)
-    for r in range(n_legs):
-        if stance[r // 3]:                                    # stance: J_k qdd = -dJ_k qd
-            rhs[6 + r] = -legs_rhs[r]
-            for c in range(nv):
-                rows[6 + r, c] = jac_rows[r, c]
-        else:                                                 # swing: the leg's joint accelerations 0
-            rhs[6 + r] = 0.0
-            for c in range(nv):
-                rows[6 + r, c] = 0.0
-            rows[6 + r, joint_dofs[r]] = 1.0
-    qdd = np.linalg.solve(rows, rhs)
-    for c in range(nv):
-        if not math.isfinite(qdd[c]):
-            return NONFINITE
-    Mj = np.empty((n_legs, nv))
-    for r in range(n_legs):
-        for c in range(nv):
-            Mj[r, c] = M[joint_dofs[r], c]
-    t = np.dot(Mj, qdd)
-    for r in range(n_legs):
-        tau[r] = t[r] - rhs_dyn[joint_dofs[r]]
-    return OK
 
 
 # The VBOC's per-sample table (vboc_sample_table): one row of floats per plan sample, so that a tick passes the
@@ -1575,3 +1501,139 @@ def takeoff_swing_torques(k: int, swing: np.ndarray, contact_plan: np.ndarray, n
         for a in range(3):
             tau[3 * i + a] = bias[3 * i + a] + JTf[a]
     return left
+# ----------------------------------------------------------------------------------------------- tick9
+
+
+@njit(cache=True)
+def eliminate_into(A: np.ndarray, n: int, m: int) -> bool:
+    """:func:`jumpcli.sim.simulation._eliminate`'s arithmetic in its order on ``A`` (n, n + m), in place: the n x n
+    system by Gaussian elimination with partial pivoting, its m right-hand sides' answers into the last m columns;
+    False when a pivot is 0."""
+    for c in range(n):
+        p = c
+        best = abs(A[c, c])
+        for r in range(c + 1, n):
+            v = abs(A[r, c])
+            if v > best:
+                best, p = v, r
+        if best == 0.0:
+            return False
+        if p != c:
+            for j in range(n + m):
+                A[c, j], A[p, j] = A[p, j], A[c, j]
+        inv = 1.0 / A[c, c]
+        for r in range(c + 1, n):
+            fct = A[r, c] * inv
+            if fct != 0.0:
+                for j in range(c + 1, n + m):
+                    A[r, j] -= fct * A[c, j]
+    for j in range(n, n + m):
+        for r in range(n - 1, -1, -1):
+            s = A[r, j]
+            for c in range(r + 1, n):
+                s -= A[r, c] * A[c, j]
+            A[r, j] = s / A[r, r]
+    return True
+
+
+@njit(cache=True)
+def inverse_dynamics_tau_by_legs(M_sparse: np.ndarray, cdof: np.ndarray, cdof_dot: np.ndarray, cvel: np.ndarray,
+                                 subtree_com: np.ndarray, geom_xpos: np.ndarray, qvel: np.ndarray,
+                                 qfrc_passive: np.ndarray, qfrc_bias: np.ndarray, layout: np.ndarray,
+                                 foot_radius: float, scratch: np.ndarray, forces: np.ndarray, stance: np.ndarray,
+                                 tau: np.ndarray) -> int:
+    """:meth:`jumpcli.sim.simulation.Simulation.inverse_dynamics_torques` without desired swing accelerations (0),
+    solved by its legs (:meth:`~jumpcli.sim.simulation.Simulation._inverse_dynamics_by_legs`' operations in its
+    order: the same numbers), from MuJoCo's data of the last forward pass
+    (:meth:`~jumpcli.sim.simulation.Simulation.inverse_dynamics_inputs`: the sparse mass matrix ``M_sparse``
+    (nnz,), the arrays :func:`_foot_jacobians` reads, ``qvel``, ``qfrc_passive``, ``qfrc_bias`` (nv,); ``layout``,
+    the int table of how to read them (its rows: nv, the feet, the feet rows' width, nnz, the base's first dof; the
+    feet's table (4, width) and the dofs' (nv, 2) of :func:`_foot_jacobians`; the mass matrix's entries' rows and
+    columns (nnz, 2); the joints' dofs (12,)); the feet's radius; scratch (2, 4, 3, nv) for the feet's Jacobians
+    and their derivatives), the ground forces ``forces`` (4, 3) world, N, on the feet in ``stance`` (4,) bool: the
+    joint torques (12,) N m into ``tau``. Each stance leg's 3 x 3 block and then the base's 6 x 6 system by
+    :func:`eliminate_into`: ~4 us a takeoff tick less than the whole 18 x 18 system by LAPACK's LU. Returns OK, or
+    NONFINITE when a block is singular, the torques are not finite, or the robot is not a floating base with a
+    leg of 3 joints per foot (a foot's dof chain not the base's and its own leg's); the caller then takes the method."""
+    nv, n_feet, width, nnz, root_dof = layout[0], layout[1], layout[2], layout[3], layout[4]
+    n_legs = 3 * n_feet
+    if nv != 6 + n_legs:
+        return NONFINITE
+    at = 5
+    feet = layout[at:at + n_feet * width].reshape((n_feet, width))
+    at += n_feet * width
+    dofs = layout[at:at + 2 * nv].reshape((nv, 2))
+    at += 2 * nv
+    entries = layout[at:at + 2 * nnz].reshape((nnz, 2))
+    at += 2 * nnz
+    joint_dofs = layout[at:at + n_legs]
+    for k in range(n_feet):
+        for n in range(3, width):
+            i = feet[k, n]
+            if i >= 0 and not (root_dof <= i < root_dof + 6 or i == joint_dofs[3 * k] or i == joint_dofs[3 * k + 1]
+                               or i == joint_dofs[3 * k + 2]):
+                return NONFINITE
+    M = np.zeros((nv, nv))
+    for a in range(nnz):
+        M[entries[a, 0], entries[a, 1]] = M_sparse[a]
+        M[entries[a, 1], entries[a, 0]] = M_sparse[a]
+    jac, jac_dot = scratch[0], scratch[1]
+    _foot_jacobians(cdof, cdof_dot, cvel, subtree_com, geom_xpos, foot_radius, feet, dofs, stance, jac, jac_dot)
+    rhs_dyn = np.empty(nv)                             # M qdd - S^T tau, with sum_k J_k^T f_k
+    for c in range(nv):
+        s = qfrc_passive[c] - qfrc_bias[c]
+        for k in range(n_feet):
+            if stance[k]:
+                for a in range(3):
+                    s += forces[k, a] * jac[k, a, c]
+        rhs_dyn[c] = s
+    S = np.empty((6, 7))
+    for i in range(6):
+        for j in range(6):
+            S[i, j] = M[root_dof + i, root_dof + j]
+        S[i, 6] = rhs_dyn[root_dof + i]
+    X = np.empty((n_feet, 3, 10))
+    for k in range(n_feet):
+        if not stance[k]:
+            continue
+        Xk = X[k]
+        # [J_kk | -dJ_k qd | J_kb] solved for [g_k | G_k].
+        for a in range(3):
+            s = 0.0
+            for c in range(nv):
+                s += jac_dot[k, a, c] * qvel[c]
+            for b in range(3):
+                Xk[a, b] = jac[k, a, joint_dofs[3 * k + b]]
+            Xk[a, 3] = -s
+            for j in range(6):
+                Xk[a, 4 + j] = jac[k, a, root_dof + j]
+        if not eliminate_into(Xk, 3, 7):
+            return NONFINITE
+        for i in range(6):
+            for b in range(3):
+                m_ib = M[root_dof + i, joint_dofs[3 * k + b]]
+                S[i, 6] -= m_ib * Xk[b, 3]
+                for j in range(6):
+                    S[i, j] -= m_ib * Xk[b, 4 + j]
+    if not eliminate_into(S, 6, 1):
+        return NONFINITE
+    qdd = np.zeros(nv)
+    for j in range(6):
+        qdd[root_dof + j] = S[j, 6]
+    for k in range(n_feet):
+        if stance[k]:
+            for b in range(3):
+                s = X[k, b, 3]
+                for j in range(6):
+                    s -= X[k, b, 4 + j] * S[j, 6]
+                qdd[joint_dofs[3 * k + b]] = s
+    for r in range(n_legs):
+        d = joint_dofs[r]
+        s = 0.0
+        for c in range(nv):
+            s += M[d, c] * qdd[c]
+        tau[r] = s - rhs_dyn[d]
+    for r in range(n_legs):
+        if not math.isfinite(tau[r]):
+            return NONFINITE
+    return OK

@@ -37,17 +37,15 @@ _NO_FORCE = np.zeros((N_FEET, 3))
 _NO_FORCE.flags.writeable = False
 def _torques_inverse_dynamics(sim: Simulation, forces_world_n: np.ndarray, stance: np.ndarray) -> np.ndarray:
     """Whole-body inverse dynamics with the commanded contact forces (legs' own dynamics paid for):
-    :meth:`jumpcli.sim.simulation.Simulation.inverse_dynamics_torques`, its system formed and solved by one
-    compiled call on MuJoCo's inputs (:func:`jumpcli.control.kernels.inverse_dynamics_tau`, the same numbers); the
-    method itself where that has no answer (a singular or non-finite system: its least squares)."""
+    :meth:`jumpcli.sim.simulation.Simulation.inverse_dynamics_torques`, its system formed and solved by its legs in
+    one compiled call on MuJoCo's inputs (:func:`jumpcli.control.kernels.inverse_dynamics_tau_by_legs`, the same
+    numbers); the method itself where that has no answer (a singular block or a non-finite system: its whole system,
+    by LU or least squares)."""
     kernels = _kernels()
     forces = np.asarray(forces_world_n, dtype=float)
     stance = np.asarray(stance, dtype=bool)
     tau = np.empty(N_JOINTS)
-    try:
-        status = kernels.inverse_dynamics_tau(*sim.inverse_dynamics_inputs(), forces, stance, tau)
-    except np.linalg.LinAlgError:
-        status = kernels.NONFINITE
+    status = kernels.inverse_dynamics_tau_by_legs(*sim.inverse_dynamics_inputs(), forces, stance, tau)
     return tau if status == kernels.OK else sim.inverse_dynamics_torques(forces, stance)
 
 

@@ -49,6 +49,38 @@ _FOOT_BITS_BY_ID: dict[int, int] = {id(mask): bits for bits, mask in enumerate(F
 ALL_FEET_BITS: int = (1 << N_FEET) - 1
 
 
+def _eliminate(A: list[list[float]], n: int, m: int) -> bool:
+    """Solve in place the n x n system of ``A`` (n rows of n + m floats: the matrix, then m right-hand sides) by
+    Gaussian elimination with partial pivoting (the first largest pivot), the answers into its last m columns;
+    False when a pivot is 0 (singular). The arithmetic of :func:`jumpcli.control.kernels.eliminate_into`."""
+    for c in range(n):
+        p, best = c, abs(A[c][c])
+        for r in range(c + 1, n):
+            v = abs(A[r][c])
+            if v > best:
+                best, p = v, r
+        if best == 0.0:
+            return False
+        if p != c:
+            A[c], A[p] = A[p], A[c]
+        Ac = A[c]
+        inv = 1.0 / Ac[c]
+        for r in range(c + 1, n):
+            Ar = A[r]
+            fct = Ar[c] * inv
+            if fct != 0.0:
+                for j in range(c + 1, n + m):
+                    Ar[j] -= fct * Ac[j]
+    for j in range(n, n + m):
+        for r in range(n - 1, -1, -1):
+            Ar = A[r]
+            s = Ar[j]
+            for c in range(r + 1, n):
+                s -= Ar[c] * A[c][j]
+            Ar[j] = s / Ar[r]
+    return True
+
+
 def foot_bits(mask: np.ndarray) -> int:
     """The bits of a (4,) bool foot mask (foot i: bit i; :data:`FOOT_MASKS` the other way)."""
     bits = _FOOT_BITS_BY_ID.get(id(mask))
@@ -390,6 +422,12 @@ class Simulation:
                                  np.stack([quat, m.dof_bodyid], axis=1).ravel(), np.stack([rows, cols], axis=1).ravel(),
                                  np.arange(nv)[ids.joint_dof_index]]).astype(np.int64)
         layout.flags.writeable = False
+        # The system by its legs (_inverse_dynamics_by_legs): each foot's dof chain is the base's 6 dofs and its own
+        # leg's 3 joints (a floating base with a leg per foot: every robot jumpcli knows), 6 + 12 dofs.
+        self._joint_dof_list = [int(v) for v in np.arange(nv)[ids.joint_dof_index]]
+        base = set(range(ids.root_dof_adr, ids.root_dof_adr + 6))
+        self._id_by_legs = nv == 6 + N_JOINTS and all(
+            set(chain) <= base | set(self._joint_dof_list[3 * k:3 * k + 3]) for k, chain in enumerate(chains))
         self._id_inputs = (d.M, d.cdof, d.cdof_dot, d.cvel, d.subtree_com, d.geom_xpos, self._qvel, self._qfrc_passive,
                            self._qfrc_bias, layout, float(ids.foot_radius_m), np.zeros((2, N_FEET, 3, nv)))
         # qpos, qvel of the last forward pass this class made (see step()), and whether that pass went through the
@@ -935,9 +973,11 @@ class Simulation:
         friction is not included; torques are not clamped.
 
         The accelerations solve a square system (the base's 6 unactuated rows of the equations
-        of motion, 3 rows per leg: its stance constraint or its swing accelerations) by LU;
-        were it singular (a stance leg fully straight, which the knee's range prevents),
-        by least squares. Then ``tau = (M qdd + h - passive - sum_k J_k^T f_k)`` on the joints.
+        of motion, 3 rows per leg: its stance constraint or its swing accelerations), by its legs
+        (:meth:`_inverse_dynamics_by_legs`: each stance leg's 3 x 3 block, then the base's 6 x 6 system);
+        where that has no answer (a singular block: a stance leg fully straight, which the knee's range
+        prevents) or the robot is not a base with a leg per foot, the whole system by LU, or, singular, by
+        least squares. Then ``tau = (M qdd + h - passive - sum_k J_k^T f_k)`` on the joints.
 
         Args:
             foot_forces_world_n: (4, 3) planned forces of the ground on each foot, world, N.
@@ -945,12 +985,102 @@ class Simulation:
             qdd_joints_des_radps2: (12,) desired joint accelerations, rad/s^2, used for swing legs only.
         """
         m, d = self.model, self.data
-        forces = np.asarray(foot_forces_world_n, dtype=float).reshape(3 * N_FEET)
+        forces = np.asarray(foot_forces_world_n, dtype=float).reshape(N_FEET, 3)
         stance = np.asarray(contact_mask, dtype=bool).reshape(N_FEET).tolist()
         qdd_des = (None if qdd_joints_des_radps2 is None
                    else np.asarray(qdd_joints_des_radps2, dtype=float).reshape(N_JOINTS))
         mujoco.mj_fullM(m, d, self._mass_matrix)
         self._foot_jacobians_full()
+        for k in range(N_FEET):
+            if stance[k]:
+                mujoco.mj_jacDot(m, d, self._jac_dot_blocks[k], None, self._point_rows[k], self._foot_body[k])
+        if self._id_by_legs:
+            tau = self._inverse_dynamics_by_legs(forces.tolist(), stance,
+                                                 None if qdd_des is None else qdd_des.tolist())
+            if tau is not None:
+                return tau
+        return self._inverse_dynamics_stacked(forces.reshape(3 * N_FEET), stance, qdd_des)
+
+    def _inverse_dynamics_by_legs(self, forces: list, stance: list[bool],
+                                  qdd_des: list[float] | None) -> np.ndarray | None:
+        """:meth:`inverse_dynamics_torques`' system solved by its legs, from the mass matrix, the feet's Jacobians
+        and (stance feet) their derivatives made: a stance leg's joint accelerations are ``qdd_k = g_k - G_k qdd_b``
+        (its 3 x 3 block ``J_kk`` solved for ``-dJ_k qd`` and the base block ``J_kb``), a swing leg's its desired ones;
+        put into the base's 6 rows, they leave a 6 x 6 system for the base's ``qdd_b``. Gaussian elimination with
+        partial pivoting (:func:`_eliminate`) on Python floats, the same operations in the same order as the
+        takeoff's compiled copy (:func:`jumpcli.control.kernels.inverse_dynamics_tau_by_legs`: bit for bit). None when a
+        block is singular or the torques are not finite. Its 18 x 18 LU cost the takeoff's tick ~4 us more."""
+        nv = len(self._qvel)
+        M = self._mass_matrix.tolist()
+        jac, jac_dot = self._jac.tolist(), self._jac_dot.tolist()
+        qvel, passive, bias = self._qvel.tolist(), self._qfrc_passive.tolist(), self._qfrc_bias.tolist()
+        b0 = self._ids.root_dof_adr
+        dofs = self._joint_dof_list
+        rhs_dyn = []                                   # M qdd - S^T tau, with sum_k J_k^T f_k
+        for c in range(nv):
+            s = passive[c] - bias[c]
+            for k in range(N_FEET):
+                if stance[k]:
+                    for a in range(3):
+                        s += forces[k][a] * jac[k][a][c]
+            rhs_dyn.append(s)
+        S = [[M[b0 + i][b0 + j] for j in range(6)] + [rhs_dyn[b0 + i]] for i in range(6)]
+        X: list = [None] * N_FEET
+        for k in range(N_FEET):
+            dk = dofs[3 * k:3 * k + 3]
+            if stance[k]:
+                # [J_kk | -dJ_k qd | J_kb] solved for [g_k | G_k].
+                Xk = []
+                for a in range(3):
+                    s = 0.0
+                    for c in range(nv):
+                        s += jac_dot[k][a][c] * qvel[c]
+                    ja = jac[k][a]
+                    Xk.append([ja[dk[0]], ja[dk[1]], ja[dk[2]], -s] + [ja[b0 + j] for j in range(6)])
+                if not _eliminate(Xk, 3, 7):
+                    return None
+                X[k] = Xk
+                for i in range(6):
+                    Mi, Si = M[b0 + i], S[i]
+                    for b in range(3):
+                        m_ib = Mi[dk[b]]
+                        Si[6] -= m_ib * Xk[b][3]
+                        for j in range(6):
+                            Si[j] -= m_ib * Xk[b][4 + j]
+            elif qdd_des is not None:
+                for i in range(6):
+                    Mi, Si = M[b0 + i], S[i]
+                    for b in range(3):
+                        Si[6] -= Mi[dk[b]] * qdd_des[3 * k + b]
+        if not _eliminate(S, 6, 1):
+            return None
+        qdd = [0.0] * nv
+        for j in range(6):
+            qdd[b0 + j] = S[j][6]
+        for k in range(N_FEET):
+            for b in range(3):
+                if stance[k]:
+                    s = X[k][b][3]
+                    for j in range(6):
+                        s -= X[k][b][4 + j] * S[j][6]
+                    qdd[dofs[3 * k + b]] = s
+                elif qdd_des is not None:
+                    qdd[dofs[3 * k + b]] = qdd_des[3 * k + b]
+        tau = []
+        for r in range(N_JOINTS):
+            Md = M[dofs[r]]
+            s = 0.0
+            for c in range(nv):
+                s += Md[c] * qdd[c]
+            tau.append(s - rhs_dyn[dofs[r]])
+        out = np.array(tau)
+        return out if all_finite(out) else None
+
+    def _inverse_dynamics_stacked(self, forces: np.ndarray, stance: list[bool],
+                                  qdd_des: np.ndarray | None) -> np.ndarray:
+        """:meth:`inverse_dynamics_torques`' system stacked whole (the base's rows, then 3 per leg) and solved by
+        LAPACK's LU (``dgesv``), or by least squares where that has no answer; the mass matrix, the feet's Jacobians
+        and their derivatives (stance feet) made. ``forces`` (12,)."""
         if not all(stance):
             forces = forces.copy()
             for k in range(N_FEET):
@@ -963,9 +1093,6 @@ class Simulation:
         self._id_matrix_base[...] = self._mass_base_rows          # unactuated rows: no torque
         self._id_rhs_base[...] = rhs_dyn[self._root_dofs]
         self._id_matrix_legs[...] = self._jac_rows                # stance: J_k qdd = -dJ_k qd
-        for k in range(N_FEET):
-            if stance[k]:
-                mujoco.mj_jacDot(m, d, self._jac_dot_blocks[k], None, self._point_rows[k], self._foot_body[k])
         np.negative(self._jac_dot_rows @ self._qvel, out=self._id_rhs_legs)
         for k in range(N_FEET):
             if not stance[k]:                                     # swing: qdd_leg = qdd_des
@@ -985,12 +1112,12 @@ class Simulation:
 
     def inverse_dynamics_inputs(self) -> tuple[np.ndarray | float, ...]:
         """What :meth:`inverse_dynamics_torques` reads of MuJoCo's data, for a caller that forms and solves its system
-        itself (the takeoff's compiled mapping, :func:`jumpcli.control.kernels.inverse_dynamics_tau`, which documents
-        the tuple): views of MuJoCo's sparse mass matrix ``M``, ``cdof``, ``cdof_dot``, ``cvel``, ``subtree_com``,
-        ``geom_xpos``, ``qvel``, ``qfrc_passive``, ``qfrc_bias`` (all of the last forward pass: no MuJoCo call), one
-        int table of how to read them (the feet's dof chains, the dofs, the mass matrix's entries, the joints' dofs),
-        the feet's radius and scratch (2, 4, 3, nv) for the feet's Jacobians and their derivatives. Read-only but
-        for the scratch (overwritten by each use)."""
+        itself (the takeoff's compiled mapping, :func:`jumpcli.control.kernels.inverse_dynamics_tau_by_legs`, which
+        documents the tuple): views of MuJoCo's sparse mass matrix ``M``, ``cdof``, ``cdof_dot``, ``cvel``,
+        ``subtree_com``, ``geom_xpos``, ``qvel``, ``qfrc_passive``, ``qfrc_bias`` (all of the last forward pass: no
+        MuJoCo call), one int table of how to read them (the feet's dof chains, the dofs, the mass matrix's entries,
+        the joints' dofs), the feet's radius and scratch (2, 4, 3, nv) for the feet's Jacobians and their
+        derivatives. Read-only but for the scratch (overwritten by each use)."""
         return self._id_inputs
 
     # ---------------------------------------------------------------- whole-body contact and momentum (tracking)
