@@ -37,6 +37,8 @@ __all__ = [
     "plan_com_height_stand_m",
     "planned_landing_steps_m",
     "predict_touchdown_s",
+    "torque_free_turn_rate_body",
+    "turns_torque_free",
 ]
 
 
@@ -82,6 +84,56 @@ def predict_touchdown_s(ms: MeasuredState, drop_m: float) -> float:
     if disc < 0.0:
         return 0.0
     return max((vz + math.sqrt(disc)) / GRAVITY_MPS2, 0.0)
+
+
+# The torque-free flight's integration: steps of at most this much turn, rad (classical Runge-Kutta's error per step
+# is of the order of its fifth power: about 1e-8 rad of attitude over a 720-degree roll's flight).
+TORQUE_FREE_STEP_RAD: float = 0.05
+
+
+def torque_free_turn_rate_body(omega_c_body: np.ndarray, t_s: float, inertia_body_kgm2: np.ndarray) -> np.ndarray:
+    """(3,) the constant body rate, rad/s, that turns the trunk in ``t_s`` as the plan's single rigid body (inertia
+    ``inertia_body_kgm2`` (3, 3), body frame) turns in a torque-free flight from the whole robot's angular velocity
+    ``omega_c_body`` (3,), body frame: ``R exp(rate t_s)`` is its attitude then. ``omega_c_body`` itself for
+    ``t_s <= 0`` or where the integration is not finite.
+
+    In the air the body keeps its angular momentum, not its angular velocity: spinning off a principal axis its
+    rate turns round (a yaw spin that left with some roll and pitch wobbles; a flip's pitch axis, the intermediate
+    one, tumbles), and a turn at the rate of now over the rest of the flight mispredicts the touchdown attitude by
+    what that rate will do, which the landing legs then swing to level (:func:`jumpcli.control.kernels.
+    torque_free_turn_rate`: Euler's equations and the attitude integrated together)."""
+    # Copies: one signature of the kernel (numba types a read-only array apart, and loads each from its cache).
+    omega = np.array(omega_c_body, dtype=float)
+    if not t_s > 0.0:
+        return omega
+    # Imported here: numba is the tracking path's alone.
+    from jumpcli.control import kernels
+
+    rate = np.empty(3)
+    status = kernels.torque_free_turn_rate(omega, float(t_s), np.array(inertia_body_kgm2, dtype=float),
+                                           TORQUE_FREE_STEP_RAD, rate)
+    return rate if status == kernels.OK else omega
+
+
+def turns_torque_free(plan: Plan, robot: RobotParams) -> bool:
+    """Whether the flight predicts the touchdown attitude by the torque-free body
+    (:func:`torque_free_turn_rate_body`, the robot's ``inertia_body_kgm2``) rather than by a turn at the rate of now:
+    for a plan that turns about the smallest or the largest principal axis of that inertia (a barrel roll, a spin).
+
+    About those two a spin is stable, and the torque-free body's prediction follows the wobble a liftoff's error
+    leaves: held, the rate of now tipped the predicted touchdown of a Go1's 333-degree spin by up to 95 degrees,
+    and a Mini Cheetah's 720-degree roll over-rotated by 158 degrees as the legs swung to level for it. About the
+    intermediate axis (a flip's pitch axis) the spin is unstable: the prediction multiplies the error of the rate
+    seen by up to ``exp(4.8 T)`` over the flight's time ``T`` (under observation noise of 0.05 rad/s the bundled
+    backflip and flip fell in all twelve noise cases). A plan that does not turn keeps the rate of now too: its
+    rate is small and both predictions agree.
+    """
+    ref = plan.reference
+    if ref.angle_total_rad == 0.0:
+        return False
+    moments, axes = np.linalg.eigh(np.asarray(robot.inertia_body_kgm2, dtype=float))
+    nearest = int(np.argmax(np.abs(axes.T @ np.asarray(ref.axis_body, dtype=float))))
+    return nearest != 1
 
 
 def com_in_trunk_now(sim: Simulation, ms: MeasuredState, robot: RobotParams) -> np.ndarray:
@@ -132,7 +184,8 @@ def flight_pose(sim: Simulation, ms: MeasuredState, omega_c_body: np.ndarray, q_
                 robot: RobotParams, tuning: TrackTuning, terrain: Terrain, landing_ground_z: float,
                 landing_height: float, flight_time_s: float,
                 compiled: "_CompiledLandingPose | None" = None,
-                landing_steps_world_m: np.ndarray | None = None) -> np.ndarray:
+                landing_steps_world_m: np.ndarray | None = None,
+                torque_free_inertia_kgm2: np.ndarray | None = None) -> np.ndarray:
     """(12,) joint targets in flight: from the neutral pose into the landing pose for the touchdown it sees coming.
 
     The legs leave ``q_neutral`` (the stand pose, the single rigid body the plan's rotation
@@ -140,7 +193,9 @@ def flight_pose(sim: Simulation, ms: MeasuredState, omega_c_body: np.ndarray, q_
     blend, smoothly in joint space, into the landing pose (:func:`landing_feet_trunk`) for the
     attitude predicted at touchdown (ballistic COM down to ``landing_height`` over
     ``landing_ground_z``; the trunk turning rigidly at the whole robot's angular velocity
-    ``omega_c_body`` until then), arriving once ``flight_arrive_fraction`` of the planned
+    ``omega_c_body`` until then, or, given ``torque_free_inertia_kgm2`` (3, 3), as the single rigid
+    body of that inertia turns in a torque-free flight from it, :func:`torque_free_turn_rate_body`:
+    :func:`turns_torque_free`), arriving once ``flight_arrive_fraction`` of the planned
     flight ``flight_time_s`` (s) has passed and holding it, re-levelled every tick, from then on.
     A leg that would strike an edge (:func:`legs_to_clear_edges`: its foot over a hurdle or the
     platform a jump leaves, or low over a gap or the floor before a platform) is pulled in to a leg length
@@ -160,10 +215,13 @@ def flight_pose(sim: Simulation, ms: MeasuredState, omega_c_body: np.ndarray, q_
     q = None
     if s <= 0.0:
         q = np.array(q_neutral, dtype=float)
-    elif compiled is not None:
-        q = compiled(ms, omega_c_body, t_td, s)
+    else:
+        omega_td = (np.asarray(omega_c_body, dtype=float) if torque_free_inertia_kgm2 is None
+                    else torque_free_turn_rate_body(omega_c_body, t_td, torque_free_inertia_kgm2))
+        if compiled is not None:
+            q = compiled(ms, omega_td, t_td, s)
     if q is None:
-        R_td = R @ so3.exp(np.asarray(omega_c_body, dtype=float) * t_td)
+        R_td = R @ so3.exp(omega_td * t_td)
         q_land, _ = sim.leg_inverse_kinematics_body(landing_feet_trunk(ms, R_td, robot, tuning, landing_height, t_td,
                                                                        com_in_trunk_now(sim, ms, robot)))
         q = (1.0 - s) * np.asarray(q_neutral, dtype=float) + s * q_land
@@ -399,6 +457,7 @@ class FlightPhase:
                                else tuning.landing_com_height_m)
         self._compiled = _CompiledLandingPose.make(sim, q_neutral, robot, tuning, self.landing_height)
         self.landing_steps_world_m = planned_landing_steps_m(plan, robot)
+        self.torque_free_inertia_kgm2 = robot.inertia_body_kgm2 if turns_torque_free(plan, robot) else None
         self.start_tick = -1
         self.liftoff_tick: int | None = None
         # The ground forces the torques ask for (jumpcli.control.phase.Phase): none, in the air.
@@ -433,5 +492,6 @@ class FlightPhase:
         else:
             q_air = flight_pose(self.sim, seen, obs.tracking.omega_body_radps, self.q_neutral, self.robot,
                                 self.tuning, self.terrain, self.landing_ground_z, self.landing_height,
-                                self.flight_time_s, self._compiled, self.landing_steps_world_m)
+                                self.flight_time_s, self._compiled, self.landing_steps_world_m,
+                                self.torque_free_inertia_kgm2)
         return self.sim.joint_pd(q_air, self.kp, self.kd)

@@ -25,7 +25,7 @@ import numpy as np
 from numba import njit
 
 __all__ = ["FEET_NUMBERS", "FEET_TICK", "FLIGHT_NUMBERS", "LANDING_GAINS", "flight_landing_pose",
-           "centroidal_omega", "centroidal_omega_attitude", "exp_scaled_into", "foot_forces_joint_torques", "gait_feet", "gait_leg_torques", "gait_mpc_setup", "gait_qp_answer",
+           "centroidal_omega", "centroidal_omega_attitude", "torque_free_turn_rate", "exp_scaled_into", "foot_forces_joint_torques", "gait_feet", "gait_leg_torques", "gait_mpc_setup", "gait_qp_answer",
            "gait_qp_data", "gait_tick_feet", "gait_tick_torques", "inverse_dynamics_tau", "takeoff_swing_torques", "knees_sweep", "landing_forces", "landing_stance_torques", "level_error_rows", "nnls", "record_clamped",
            "saturated_joints", "vboc_clip", "vboc_constants", "vboc_qp_data", "vboc_sample_clip",
            "vboc_sample_qp_data", "vboc_sample_table"]
@@ -1575,3 +1575,73 @@ def takeoff_swing_torques(k: int, swing: np.ndarray, contact_plan: np.ndarray, n
         for a in range(3):
             tau[3 * i + a] = bias[3 * i + a] + JTf[a]
     return left
+
+
+# ----------------------------------------------------------------------------------------------- gen5
+
+
+@njit(cache=True)
+def _torque_free_rates(q0: float, q1: float, q2: float, q3: float, l0: float, l1: float, l2: float,
+                       inv: tuple) -> tuple:
+    """The torque-free body's rates: the quaternion's ``q' = q (0, w) / 2`` and the body-frame angular momentum's
+    ``L' = L x w``, with ``w = inv L`` (``inv``: the inverse inertia's 9 entries, row-major, body frame)."""
+    w0 = inv[0] * l0 + inv[1] * l1 + inv[2] * l2
+    w1 = inv[3] * l0 + inv[4] * l1 + inv[5] * l2
+    w2 = inv[6] * l0 + inv[7] * l1 + inv[8] * l2
+    return (0.5 * (-q1 * w0 - q2 * w1 - q3 * w2), 0.5 * (q0 * w0 + q2 * w2 - q3 * w1),
+            0.5 * (q0 * w1 + q3 * w0 - q1 * w2), 0.5 * (q0 * w2 + q1 * w1 - q2 * w0),
+            l1 * w2 - l2 * w1, l2 * w0 - l0 * w2, l0 * w1 - l1 * w0)
+
+
+@njit(cache=True)
+def torque_free_turn_rate(omega: np.ndarray, t_s: float, inertia: np.ndarray, max_step_rad: float,
+                          out: np.ndarray) -> int:
+    """The constant body rate, rad/s, into ``out`` (3,), that turns a rigid body as its torque-free flight turns it
+    in ``t_s`` (s > 0) from the body rate ``omega`` (3,) (:func:`jumpcli.control.flight.torque_free_turn_rate_body`).
+
+    ``inertia`` (3, 3): the body's inertia, body frame (symmetric, positive definite). Classical Runge-Kutta on the
+    attitude's quaternion and the body-frame angular momentum ``L = inertia omega`` together, in steps of at most
+    ``max_step_rad`` of turn (``|omega| h``); the quaternion's turn (angle in [0, pi]) over ``t_s``. OK, or NONFINITE
+    (the caller keeps ``omega``)."""
+    a, b, c = inertia[0, 0], inertia[0, 1], inertia[0, 2]
+    d, e, f = inertia[1, 1], inertia[1, 2], inertia[2, 2]
+    # The inverse by cofactors (symmetric).
+    c00, c01, c02 = d * f - e * e, c * e - b * f, b * e - c * d
+    c11, c12, c22 = a * f - c * c, b * c - a * e, a * d - b * b
+    det = a * c00 + b * c01 + c * c02
+    inv = (c00 / det, c01 / det, c02 / det, c01 / det, c11 / det, c12 / det, c02 / det, c12 / det, c22 / det)
+    l0 = a * omega[0] + b * omega[1] + c * omega[2]
+    l1 = b * omega[0] + d * omega[1] + e * omega[2]
+    l2 = c * omega[0] + e * omega[1] + f * omega[2]
+    speed = math.sqrt(omega[0] * omega[0] + omega[1] * omega[1] + omega[2] * omega[2])
+    if not (math.isfinite(speed + l0 + l1 + l2 + t_s + inv[0] + inv[4] + inv[8]) and t_s > 0.0):
+        return NONFINITE
+    n = max(int(math.ceil(speed * t_s / max_step_rad)), 1)
+    h = t_s / n
+    q0, q1, q2, q3 = 1.0, 0.0, 0.0, 0.0
+    for _ in range(n):
+        a0, a1, a2, a3, a4, a5, a6 = _torque_free_rates(q0, q1, q2, q3, l0, l1, l2, inv)
+        g = 0.5 * h
+        b0, b1, b2, b3, b4, b5, b6 = _torque_free_rates(q0 + g * a0, q1 + g * a1, q2 + g * a2, q3 + g * a3,
+                                                        l0 + g * a4, l1 + g * a5, l2 + g * a6, inv)
+        c0, c1, c2, c3, c4, c5, c6 = _torque_free_rates(q0 + g * b0, q1 + g * b1, q2 + g * b2, q3 + g * b3,
+                                                        l0 + g * b4, l1 + g * b5, l2 + g * b6, inv)
+        d0, d1, d2, d3, d4, d5, d6 = _torque_free_rates(q0 + h * c0, q1 + h * c1, q2 + h * c2, q3 + h * c3,
+                                                        l0 + h * c4, l1 + h * c5, l2 + h * c6, inv)
+        s6 = h / 6.0
+        q0 += s6 * (a0 + 2.0 * b0 + 2.0 * c0 + d0)
+        q1 += s6 * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
+        q2 += s6 * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
+        q3 += s6 * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
+        l0 += s6 * (a4 + 2.0 * b4 + 2.0 * c4 + d4)
+        l1 += s6 * (a5 + 2.0 * b5 + 2.0 * c5 + d5)
+        l2 += s6 * (a6 + 2.0 * b6 + 2.0 * c6 + d6)
+    # The quaternion's rotation vector with its angle in [0, pi] (q and -q are the same turn).
+    sign = -1.0 if q0 < 0.0 else 1.0
+    w, vx, vy, vz = sign * q0, sign * q1, sign * q2, sign * q3
+    norm_v = math.sqrt(vx * vx + vy * vy + vz * vz)
+    if not math.isfinite(norm_v + w):
+        return NONFINITE
+    scale = 2.0 * math.atan2(norm_v, w) / norm_v if norm_v > 1e-12 else 2.0 / math.sqrt(w * w + norm_v * norm_v)
+    out[0], out[1], out[2] = scale * vx / t_s, scale * vy / t_s, scale * vz / t_s
+    return OK
