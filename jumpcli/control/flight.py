@@ -86,8 +86,8 @@ def predict_touchdown_s(ms: MeasuredState, drop_m: float) -> float:
     return max((vz + math.sqrt(disc)) / GRAVITY_MPS2, 0.0)
 
 
-# The torque-free flight's integration: steps of at most this much turn, rad (classical Runge-Kutta's error per step
-# is of the order of its fifth power: about 1e-8 rad of attitude over a 720-degree roll's flight).
+# The torque-free flight's integration: steps of at most this much turn, rad (classical Runge-Kutta's error, measured
+# on a spin about a principal axis: about 3e-9 rad of attitude per radian of turn).
 TORQUE_FREE_STEP_RAD: float = 0.05
 
 
@@ -131,7 +131,8 @@ def turns_torque_free(plan: Plan, robot: RobotParams) -> bool:
     ref = plan.reference
     if ref.angle_total_rad == 0.0:
         return False
-    moments, axes = np.linalg.eigh(np.asarray(robot.inertia_body_kgm2, dtype=float))
+    # The principal axes in ascending order of their moments: the middle one is the intermediate axis.
+    _, axes = np.linalg.eigh(np.asarray(robot.inertia_body_kgm2, dtype=float))
     nearest = int(np.argmax(np.abs(axes.T @ np.asarray(ref.axis_body, dtype=float))))
     return nearest != 1
 
