@@ -362,7 +362,8 @@ def test_choices_are_recorded_in_the_plan_file_json_and_summary(tmp_path, robot)
 
 def test_a_running_takeoff_gets_the_running_rules(robot) -> None:
     """A running jump: half the static sink (beta -0.05), a push from 0.4 up, three times the static tracking
-    weights on position, velocity and spin; explicit keys still win, and static jumps keep the paper's."""
+    weights on position and velocity, the spin's static weight kept (omega / rot = vel / pos still holds);
+    explicit keys still win, and static jumps keep the paper's."""
     from jumpcli.plan.motion import ReferenceParams, TrackingWeights
 
     text = ("name: r\ngait: trot\ninitial: {speed: 1.0}\nobstacle: {kind: gap, distance: 2.8, width: 0.25}\n"
@@ -371,8 +372,11 @@ def test_a_running_takeoff_gets_the_running_rules(robot) -> None:
     keys = {c.key: c.value for c in choices}
     assert chosen.reference.beta == keys["reference.beta"] == -0.05
     assert chosen.reference.gamma >= 0.4
-    for name in ("pos", "vel", "omega"):
+    for name in ("pos", "vel"):
         assert getattr(chosen.tracking, name) == pytest.approx(3.0 * getattr(TrackingWeights(), name))
+    assert "tracking.omega" not in keys
+    w = chosen.tracking
+    assert w.omega == TrackingWeights().omega and w.omega / w.rot == pytest.approx(w.vel / w.pos)
     own = resolve(motion_from_text(text + "tracking: {vel: 2.0}\nreference: {beta: -0.1}\n"), robot)[0]
     assert own.tracking.vel == 2.0 and own.reference.beta == -0.1
     static = resolve(motion_from_text("name: s\nlanding: {target: [0.3, 0]}"), robot)[0]

@@ -135,7 +135,10 @@ class Choice:
 RUNNING_BETA: float = -0.05
 RUNNING_GAMMA_MIN: float = 0.4
 # ... and it starts from the measured run-up, off the nominal plan: the tracker three times as stiff on the
-# COM's position, velocity and the whole robot's spin.
+# COM's position and velocity. The spin keeps the weights' rule omega / rot = vel / pos (TrackingWeights), which
+# the scale leaves at the static omega. At three times it (3) a bound's hind pair, taking over a trunk pitched ~2 deg
+# nose-up from the front stance, traded forward and upward speed for the pitch rate: runs4's bounds lifted off
+# 0.16 (Mini Cheetah) and 0.12 m/s (Go1) fast forward; at 1, 0.12 and 0.08 m/s.
 RUNNING_TRACKING_SCALE: float = 3.0
 
 
@@ -149,7 +152,7 @@ def _running_rules(spec: MotionSpec) -> tuple[MotionSpec, list[Choice]]:
                               "the static crouch's sink (the paper's -0.1)"))
     scaled = {}
     defaults = TrackingWeights()
-    for name in ("pos", "vel", "omega"):
+    for name in ("pos", "vel"):
         if f"tracking.{name}" not in spec.given:
             # From the shared default, not the spec's value: resolving a resolved motion changes nothing.
             scaled[name] = RUNNING_TRACKING_SCALE * getattr(defaults, name)

@@ -261,8 +261,8 @@ class TrackingWeights:
     its pitch rate and landed 0.22 m short of the platform). The default discrete
     Riccati recursion is exact for any of them; the continuous one (``--riccati
     continuous``) goes stiff as ``final_omega`` grows against ``force`` (0.02 needs about 5
-    RK4 substeps, 1 about 190). Running jumps scale ``pos``, ``vel`` and ``omega`` by rule
-    (jumpcli.plan.choices).
+    RK4 substeps, 1 about 190). Running jumps scale ``pos`` and ``vel`` by rule (jumpcli.plan.choices);
+    ``omega`` keeps the ratio rule, so its static value.
     """
 
     pos: float = 10.0
