@@ -433,8 +433,10 @@ def test_vboc_never_writes_to_stdout(plan: Plan, capfd: pytest.CaptureFixture[st
     if not printed.strip():
         pytest.skip("this osqp prints nothing on a polished solve: nothing to redirect")
     tr = plan.tracking
-    # Polishing on a tick with no active constraint makes OSQP print (osqp 1.1.3: "Polishing not needed").
-    for settings in (QPSettings(polishing=True, solver="osqp"), QPSettings(max_iter=1, solver="osqp"), OSQP,
+    # Polishing on a tick with no active constraint makes OSQP print (osqp 1.1.3: "Polishing not needed"); such a
+    # tick reaches OSQP only without the unconstrained answer first.
+    for settings in (QPSettings(polishing=True, solver="osqp", unconstrained_first=False),
+                     QPSettings(max_iter=1, solver="osqp"), OSQP,
                      QPSettings()):
         ctrl = VBOCController(plan, settings=settings, normal_band_n=math.inf)
         rng = np.random.default_rng(11)

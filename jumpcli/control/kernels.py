@@ -27,7 +27,8 @@ from numba import njit
 __all__ = ["FEET_NUMBERS", "FEET_TICK", "FLIGHT_NUMBERS", "LANDING_GAINS", "flight_landing_pose",
            "centroidal_omega", "centroidal_omega_attitude", "exp_scaled_into", "foot_forces_joint_torques", "gait_feet", "gait_leg_torques", "gait_mpc_setup", "gait_qp_answer",
            "gait_qp_data", "gait_tick_feet", "gait_tick_torques", "inverse_dynamics_tau", "takeoff_swing_torques", "knees_sweep", "landing_forces", "landing_stance_torques", "level_error_rows", "nnls", "record_clamped",
-           "saturated_joints", "vboc_clip", "vboc_constants", "vboc_qp_data", "vboc_sample_clip",
+           "saturated_joints", "vboc_clip", "vboc_constants", "vboc_qp_data", "vboc_row_scale_constants",
+           "vboc_row_scale_table", "vboc_sample_clip", "vboc_scaled_qp_data",
            "vboc_sample_qp_data", "vboc_sample_table"]
 
 # Status codes the kernels answer.
@@ -1575,3 +1576,134 @@ def takeoff_swing_torques(k: int, swing: np.ndarray, contact_plan: np.ndarray, n
         for a in range(3):
             tau[3 * i + a] = bias[3 * i + a] + JTf[a]
     return left
+
+
+# ----------------------------------------------------------------------------------------------- tick8
+
+# The answer is the unconstrained minimiser, which meets every row (vboc_scaled_qp_data): no solver needed.
+UNCONSTRAINED = 4
+
+# The OSQP VBOC's per-sample table (vboc_row_scale_table): vboc_sample_table's columns, then the cone rows' scales
+# (4, 7), the feet's diagonal blocks of P^-1 (4, 3, 3) and P itself (12, 12). Its constants
+# (vboc_row_scale_constants): vboc_constants', then the constraint matrix's set-up values, each one's row and column
+# (as floats).
+_ROW_CONE_SCALE, _ROW_P_INV_BLOCKS, _ROW_P = (453, 481), (481, 517), (517, 661)
+_CONST_A_VALUES = 78
+
+
+def vboc_row_scale_table(sample_table: np.ndarray, cone_scale: np.ndarray, P_inv_blocks: np.ndarray,
+                         P: np.ndarray) -> np.ndarray:
+    """(M+1, 661) :func:`vboc_sample_table`'s table with, per sample, the cone rows' scales (M+1, 4, 7), the feet's
+    diagonal blocks of ``P^-1`` (M+1, 4, 3, 3) scaled as the rows are, and ``P`` (M+1, 12, 12) after it
+    (:func:`vboc_scaled_qp_data`)."""
+    n = len(sample_table)
+    table = np.ascontiguousarray(np.concatenate([sample_table, np.asarray(cone_scale, dtype=float).reshape(n, 28),
+                                                 np.asarray(P_inv_blocks, dtype=float).reshape(n, 36),
+                                                 np.asarray(P, dtype=float).reshape(n, 144)], axis=1))
+    assert table.shape[1] == _ROW_P[1]
+    table.flags.writeable = False
+    return table
+
+
+def vboc_row_scale_constants(consts: np.ndarray, A_values: np.ndarray, A_rows: np.ndarray,
+                             A_cols: np.ndarray) -> np.ndarray:
+    """:func:`vboc_constants`' array with the constraint matrix's set-up values (nnz,), their rows and their columns
+    (nnz,) each after it (:func:`vboc_scaled_qp_data`)."""
+    assert len(consts) == _CONST_A_VALUES and len(A_values) == len(A_rows) == len(A_cols)
+    out = np.concatenate([consts, np.asarray(A_values, dtype=float), np.asarray(A_rows, dtype=float),
+                          np.asarray(A_cols, dtype=float)])
+    out.flags.writeable = False
+    return out
+
+
+@njit(cache=True)
+def _unconstrained_answer(row: np.ndarray, consts: np.ndarray, A_flat: np.ndarray, stance: np.ndarray,
+                          torque_rows: bool, q: np.ndarray, lu: np.ndarray, x_out: np.ndarray) -> bool:
+    """Whether the QP's unconstrained minimiser meets every row: ``x_out`` (12,) minimises ``1/2 x^T P x + q^T x``
+    with each swing foot's ``x`` at its equality rows' value (``-f_d``), the stance feet's by a Cholesky solve of
+    their block of ``P``; then ``l <= A x <= u`` on the unscaled rows (the cone rows' set-up values, the torque rows'
+    values in ``A_flat`` when ``torque_rows``), exactly, no tolerance: True makes ``x_out`` the QP's answer."""
+    free = np.empty(12, dtype=np.int64)
+    n = 0
+    for i in range(4):
+        if stance[i]:
+            for a in range(3):
+                free[n] = 3 * i + a
+                n += 1
+        else:
+            for a in range(3):
+                x_out[3 * i + a] = lu[0, 7 * i + 4 + a]            # the swing rows' l = u = -f_d
+    # P_ss x_s = -(q_s + P_sw x_w) (landing's _cholesky_solve)
+    P = row[_ROW_P[0]:_ROW_P[1]].reshape((12, 12))
+    rhs = np.empty(12)
+    for r in range(12):
+        acc = -q[r]
+        for c in range(12):
+            if not stance[c // 3]:
+                acc -= P[r, c] * x_out[c]
+        rhs[r] = acc
+    if not _cholesky_solve(P, rhs, free, n, np.empty((12, 12)), np.empty(12), x_out):
+        return False
+    nnz = A_flat.shape[0]
+    Ax = np.zeros(40)
+    for e in range(nnz):
+        r = int(consts[_CONST_A_VALUES + nnz + e])
+        c = int(consts[_CONST_A_VALUES + 2 * nnz + e])
+        if r < 28:
+            Ax[r] += consts[_CONST_A_VALUES + e] * x_out[c]
+        elif torque_rows:
+            Ax[r] += A_flat[e] * x_out[c]
+    for r in range(40):
+        if not (lu[0, r] <= Ax[r] <= lu[1, r]):
+            return False
+    return True
+
+
+@njit(cache=True)
+def vboc_scaled_qp_data(k: int, table: np.ndarray, consts: np.ndarray, A_index: np.ndarray, p: np.ndarray,
+                        R: np.ndarray, v: np.ndarray, w: np.ndarray, feet: np.ndarray, stance: np.ndarray,
+                        q_joint: np.ndarray, R_trunk: np.ndarray, torque_rows: bool, A_flat: np.ndarray,
+                        s_out: np.ndarray, q_out: np.ndarray, lu_out: np.ndarray, shortcut: bool,
+                        x_out: np.ndarray) -> int:
+    """:func:`vboc_sample_qp_data` on :func:`vboc_row_scale_table`'s ``table`` and :func:`vboc_row_scale_constants`'
+    ``consts``; then (``shortcut``) UNCONSTRAINED, with the answer in ``x_out`` (12,), when the unconstrained
+    minimiser meets every row (:func:`_unconstrained_answer`); else every row of the QP scaled by ``e_r = (a_r^T P^-1 a_r)^-1/2`` (``a_r``
+    the row on the foot's three forces, ``P^-1`` that foot's block, the table's scaled blocks and cone scales): its
+    values in ``A_flat`` (the cone rows' from their set-up values, the torque rows' in place) and its finite bounds
+    in ``lu_out``. A torque row that is zero or not finite keeps ``e = 1``; free torque rows (``torque_rows`` False)
+    are left as they are. Otherwise the same returns."""
+    status = vboc_sample_qp_data(k, table, consts, A_index, p, R, v, w, feet, stance, q_joint, R_trunk, torque_rows,
+                                 A_flat, s_out, q_out, lu_out)
+    if status != OK:
+        return status
+    row = table[k]
+    if shortcut and _unconstrained_answer(row, consts, A_flat, stance, torque_rows, q_out, lu_out, x_out):
+        return UNCONSTRAINED
+    infty = consts[_CONST_INFTY]
+    nnz = A_flat.shape[0]
+    e = np.ones(40)
+    for r in range(28):
+        e[r] = row[_ROW_CONE_SCALE[0] + r]
+    if torque_rows:
+        for i in range(4):
+            o = _ROW_P_INV_BLOCKS[0] + 9 * i
+            for a in range(3):
+                n0, n1, n2 = A_index[i, 3 * a], A_index[i, 3 * a + 1], A_index[i, 3 * a + 2]
+                m0, m1, m2 = A_flat[n0], A_flat[n1], A_flat[n2]
+                c = (m0 * (row[o] * m0 + row[o + 1] * m1 + row[o + 2] * m2)
+                     + m1 * (row[o + 3] * m0 + row[o + 4] * m1 + row[o + 5] * m2)
+                     + m2 * (row[o + 6] * m0 + row[o + 7] * m1 + row[o + 8] * m2))
+                if c > 0.0 and math.isfinite(c):
+                    scale = 1.0 / math.sqrt(c)
+                    e[28 + 3 * i + a] = scale
+                    A_flat[n0], A_flat[n1], A_flat[n2] = m0 * scale, m1 * scale, m2 * scale
+    for n in range(nnz):
+        r = int(consts[_CONST_A_VALUES + nnz + n])
+        if r < 28:
+            A_flat[n] = consts[_CONST_A_VALUES + n] * e[r]
+    for r in range(40):
+        for j in range(2):
+            x = lu_out[j, r]
+            if -infty < x < infty:
+                lu_out[j, r] = x * e[r]
+    return OK

@@ -31,9 +31,10 @@ its torque rows splits per foot into the Euclidean projection of the LQR force o
 computed in closed form (exact for that QP, no iterations), else OSQP.
 
 OSQP and DAQP are imported here and nowhere else. The QP is built once per controller with a
-constant sparsity pattern (12 variables, 7 rows per foot); each tick only ``q``, ``l``,
-``u`` change, and the solver warm-starts from the previous tick's primal-dual solution
-(with one cold retry if that fails, see :class:`VBOCController`). Nothing OSQP prints
+constant sparsity pattern (12 variables, 7 rows per foot, 3 torque rows per foot); each tick its values
+change (``P`` with the sample, the rows scaled by the tick on OSQP, see :class:`QPSettings`), and the solver
+warm-starts from the previous tick's primal-dual solution (with one cold retry if that fails, see
+:class:`VBOCController`); on OSQP a tick whose unconstrained minimiser meets every row is answered by it. Nothing OSQP prints
 reaches stdout (the CLI's JSON channel): it goes to stderr.
 """
 
@@ -228,7 +229,8 @@ class ForceCommand:
             QP, or "nonfinite error state".
         qp_failed: True when the QP gave no usable answer and the planned forces were used.
         qp_iterations: ADMM iterations of this tick's solve, a cold retry included (DAQP's active-set
-            iterations on DAQP; 0 without a QP and for the VBOC's closed-form solve).
+            iterations on DAQP; 1 for a tick answered by its unconstrained minimiser, one active-set iteration
+            as DAQP counts it; 0 without a QP and for the VBOC's closed-form solve).
         error_state: (24,) ``s`` about the plan sample (:func:`jumpcli.plan.linearize.error_state`).
     """
 
@@ -360,6 +362,32 @@ class QPSettings:
     within the tolerances (at most 0.43 N), the bundled motions' landings by at most 5 um (bitid), the paper
     study's VBOC mean not at all (1.220648 %, 40/40). Three passes equilibrate these rows (newtons, and torque
     fractions) as well as ten; the termination tests are osqp 0.6's: the primal and dual residuals.
+
+    ``row_scaling`` (default): instead of OSQP's Ruiz passes (``scaling = 0``), the tick scales each row ``a`` of
+    the constraint matrix and its bounds by ``(a^T P^-1 a)^-1/2``, the rule that gives the dual problem ADMM iterates
+    on (its Hessian ``A P^-1 A^T``) a unit diagonal. The QP and its answer are the same; the rows' scales are the
+    plan sample's for the cone rows (a table) and the tick's for the torque rows (from its legs' Jacobians). Why:
+    every tick changed the matrices, and osqp then undid and redid its Ruiz scaling, 2.2 of the update's 4.6 us
+    (replayed ticks, osqp 1.1.3); and Ruiz equilibrates the matrices' entries, not the dual's curvature, which at
+    the flips' last sample is what ADMM needs: there ``P`` has a condition number of 4.7e4 (the landing tilt
+    weight in ``P_f`` seen through ``B``: a stiff direction over ``R dt``) and the ticks held on it after the plan's
+    end took 170-200 iterations. Replayed on the takeoff ticks of the eight bundled static motions (2026-12-18),
+    against Ruiz's 3 passes: ADMM iterations a tick 31.3 -> 26.4 on the flips (99th percentile 198 -> 138),
+    12.7-17.5 against 12.9-18.3 on the others, answers within the tolerances (as close to DAQP's exact ones). OSQP
+    then tests the primal residual in the scaled rows, a row's tolerance ``eps / e`` in its own units: so all rows
+    are scaled by one factor more, the sample's smallest cone-row scale made 1, and no row in newtons is held to
+    less than ``eps``; the relative tolerance is divided by ``sqrt(1 + mu^2)``, the spread of the cone rows' scales
+    (``P = I``), as OSQP measures it against the largest scaled row.
+
+    ``unconstrained_first`` (default, with ``row_scaling``): a tick first forms the QP's unconstrained minimiser (the
+    swing feet's forces at zero, the stance feet's by a Cholesky solve of their block of ``P``) and, if it meets
+    every row exactly (no tolerance), answers with it: that is the QP's solution (the KKT conditions with all
+    multipliers zero), to rounding where OSQP's is to its tolerance; OSQP's next solve starts from it (``x``, and
+    ``y = 0``). Measured in rollouts of the eight bundled static motions (2026-12-18): 64-100 % of the takeoff
+    ticks (the spin: all), which had cost OSQP's matrix update, vector update and 10-15 iterations, ~19 us of the
+    tick; the landings moved by at most 5 um (bitid), the paper study's VBOC mean not at all (1.220584 %, 40/40).
+    It also keeps OSQP's rho: a solve with no active row had adapted it to its floor (1e-6), and the next tick with
+    one then took 35-40 iterations to bring it back.
     """
 
     eps_abs: float = 1e-5
@@ -369,11 +397,13 @@ class QPSettings:
     check_termination: int = 5
     adaptive_rho: bool = True
     adaptive_rho_interval: int = 0
-    scaling: int = 3
+    scaling: int = 0
     check_dualgap: bool = False
     rho: float = 0.1
     solver: str = "osqp"
     daqp_primal_tol: float = 1e-9
+    row_scaling: bool = True
+    unconstrained_first: bool = True
 
     def __post_init__(self) -> None:
         if self.solver not in _QP_SOLVERS:
@@ -468,7 +498,8 @@ class VBOCController:
     re-clip the bounds, cache the data for derivatives and copy the info into a namespace).
 
     Warm start: OSQP starts each tick from the previous tick's primal-dual solution and
-    rho. If that solve fails (status other than solved / solved inaccurate), it is retried
+    rho (or, after a tick answered by its unconstrained minimiser, :class:`QPSettings` ``unconstrained_first``, from
+    that answer with zero multipliers). If that solve fails (status other than solved / solved inaccurate), it is retried
     once cold (x = y = 0, initial rho): rare ticks with a large error near the friction
     pyramid's apex stall from a distant warm start but solve cold. If the retry fails too,
     or the error state is not finite, the tick falls back to the planned forces (zero for
@@ -595,11 +626,22 @@ class VBOCController:
         self._contact_bits = [foot_bits(c) for c in self._contact]
         self._ctrl_dt_s = float(tr.ctrl_dt_s)
         self._q = np.empty(N_CONTROL)        # the tick's q (OSQP and DAQP copy it in)
+        # The unconstrained answer of the tick (QPSettings.unconstrained_first), and the last one that was the tick's
+        # answer, to start OSQP's next solve from (pending: no solve since).
+        self._x_free = np.empty(N_CONTROL)
+        self._warm_x = np.empty(N_CONTROL)
+        self._warm_pending = False
         self.torque_rows = robot.legs is not None
         # Whether a state with the joint angles gets the torque rows (the closed form has none), and the tick's
         # compiled calls, looked up once (per tick).
         self._torque_rows_possible = not self.closed_form and robot.legs is not None
         self._qp_data_kernel, self._clip_kernel = kernels.vboc_sample_qp_data, kernels.vboc_sample_clip
+        # OSQP's rows scaled by the tick (QPSettings.row_scaling): the kernel that also scales them, its tables.
+        self._row_scaled = settings.row_scaling and settings.solver != "daqp" and not self.closed_form
+        self._unconstrained_first = settings.unconstrained_first
+        if self._row_scaled:
+            self._sample_table, self._consts = self._row_scale_tables(structure)
+            self._qp_data_kernel = kernels.vboc_scaled_qp_data
         self._rho0 = settings.rho
         self._daqp: daqp.Model | None = None
         if share_qp_with is not None:
@@ -618,15 +660,47 @@ class VBOCController:
         try:
             free = np.full(TORQUE_ROWS_PER_FOOT * N_FEET, _OSQP_INFTY)
             with OsqpOutputToStderr():
-                self._solver.setup(P_qp, np.zeros(N_CONTROL), self._A_qp,
+                # A copy of A: osqp's wrapper keeps the matrix it is set up with and, updated through it
+                # (_WrapperCalls), sets its values to the tick's array, which the cached structure must not share.
+                self._solver.setup(P_qp, np.zeros(N_CONTROL), self._A_qp.copy(),
                                    np.concatenate([self._lu_stance[0, 0].ravel(), -free]),
-                                   np.concatenate([self._lu_stance[0, 1].ravel(), free]), **settings.osqp_kwargs())
+                                   np.concatenate([self._lu_stance[0, 1].ravel(), free]), **self._osqp_kwargs())
         except (osqp.OSQPException, ValueError) as exc:  # pragma: no cover - defensive
             raise SolverError(f"{plan.spec.source}: VBOC: OSQP setup failed: {exc}") from exc
         self._osqp = osqp_calls(self._solver)
         # Whether the workspace is as reset() leaves it (no solve since): shared with the VBOCs that share it.
         self._qp_fresh = [False]
         self.reset()
+
+    def _osqp_kwargs(self) -> dict:
+        """OSQP's set-up settings: :meth:`QPSettings.osqp_kwargs`, with row scaling its relative tolerance divided by
+        ``sqrt(1 + mu^2)``: OSQP measures it against the largest scaled row, and a pyramid row's scale is that much
+        below a box row's (``P = I``), so each row in newtons keeps its relative tolerance too."""
+        kwargs = self.settings.osqp_kwargs()
+        if self._row_scaled:
+            kwargs["eps_rel"] = self.settings.eps_rel / math.sqrt(1.0 + self.mu * self.mu)
+        return kwargs
+
+    def _row_scale_tables(self, structure: _QPStructure) -> tuple[np.ndarray, np.ndarray]:
+        """The tick's tables for OSQP's row scaling (:func:`jumpcli.control.kernels.vboc_scaled_qp_data`): per sample
+        the cone rows' scales ``(a^T P_k^-1 a)^-1/2`` (M+1, 4, 7) and the feet's diagonal blocks of ``P_k^-1``
+        (M+1, 4, 3, 3) (each row acts on one foot's forces), after the sample table; the constraint matrix's set-up
+        values and their rows after the constants."""
+        P_inv = np.linalg.inv(self.H / self._h_scale[:, None, None])                     # (M+1, 12, 12)
+        blocks = np.stack([P_inv[:, 3 * i:3 * i + 3, 3 * i:3 * i + 3] for i in range(N_FEET)], axis=1)
+        cone = self._constraint_matrix(self.mu)[:ROWS_PER_FOOT, :3]                       # (7, 3), every foot's
+        cone_scale = 1.0 / np.sqrt(np.einsum("rj,nijl,rl->nir", cone, blocks, cone))
+        # Every row by a common factor more, the sample's smallest cone-row scale made 1: OSQP tests the scaled rows,
+        # and so each row in newtons keeps a primal tolerance within eps (the torque rows' scales follow from blocks).
+        smallest = cone_scale.min(axis=(1, 2))
+        cone_scale = cone_scale / smallest[:, None, None]
+        blocks = blocks * (smallest * smallest)[:, None, None, None]
+        table = self._kernels.vboc_row_scale_table(self._sample_table, cone_scale, blocks,
+                                                   self.H / self._h_scale[:, None, None])
+        A = structure.A_qp
+        cols = np.repeat(np.arange(N_CONTROL), np.diff(A.indptr))
+        consts = self._kernels.vboc_row_scale_constants(self._consts, A.data, A.indices, cols)
+        return table, consts
 
     def _check_shareable(self, other: VBOCController) -> None:
         if (other.mu != self.mu or other.settings != self.settings or other.torque_rows != self.torque_rows
@@ -751,6 +825,7 @@ class VBOCController:
         the controller its construction reset, and OSQP's update_rho refactors its KKT system (with the
         warm start, 40-60 us of the takeoff's first tick, its caches cold after the settle phase).
         """
+        self._warm_pending = False
         if self._daqp is not None or self._qp_fresh[0]:
             return
         with OsqpOutputToStderr():
@@ -789,10 +864,25 @@ class VBOCController:
         if not torque_rows:
             q_joint, R_trunk = self._no_legs
         A_flat, A_index = self._A_kernel
-        status = self._qp_data_kernel(
-            k, self._sample_table, self._consts, A_index, state.com_pos_world_m, state.R_world_body,
-            state.com_vel_world_mps, state.omega_body_radps, state.foot_pos_world_m, stance, q_joint, R_trunk,
-            torque_rows, A_flat, s, q, self._lu)
+        if self._row_scaled:
+            # jumpcli.control.kernels.vboc_scaled_qp_data: the same data, then the unconstrained answer if it meets
+            # every row, else the rows scaled.
+            status = self._qp_data_kernel(
+                k, self._sample_table, self._consts, A_index, state.com_pos_world_m, state.R_world_body,
+                state.com_vel_world_mps, state.omega_body_radps, state.foot_pos_world_m, stance, q_joint, R_trunk,
+                torque_rows, A_flat, s, q, self._lu, self._unconstrained_first, self._x_free)
+            if status == self._kernels.UNCONSTRAINED:
+                # The QP's answer with no row active (KKT, zero multipliers), exact: OSQP's next solve starts there.
+                self._warm_x, self._x_free = self._x_free, self._warm_x       # (buffers swapped: no copy)
+                self._warm_pending = True
+                f = np.empty((N_FEET, 3))
+                self._clip_kernel(k, self._sample_table, self._warm_x, stance, self.mu, f)
+                return ForceCommand._solved(f, self._f_d[k], s, "solved", 1)
+        else:
+            status = self._qp_data_kernel(
+                k, self._sample_table, self._consts, A_index, state.com_pos_world_m, state.R_world_body,
+                state.com_vel_world_mps, state.omega_body_radps, state.foot_pos_world_m, stance, q_joint, R_trunk,
+                torque_rows, A_flat, s, q, self._lu)
         if status == self._kernels.NO_LOG:
             # An attitude far from a rotation: the error state as numpy's log has it, the QP formed from it.
             s = _error_state_single(state.com_pos_world_m, state.R_world_body, state.com_vel_world_mps,
@@ -828,6 +918,9 @@ class VBOCController:
         else:
             np.copyto(lu_cone, np.where(stance[:, None], self._lu_stance[k], self._lu_swing[k]))
         A_x = None
+        if self._row_scaled:
+            # This tick's QP unscaled (numpy's path): the cone rows' set-up values over the last tick's scaled ones.
+            np.copyto(self._A_x, self._A_qp.data)
         if torque_block is None:
             lu_tau[0], lu_tau[1] = -_OSQP_INFTY, _OSQP_INFTY
         else:
@@ -851,7 +944,8 @@ class VBOCController:
         started, or by DAQP (:meth:`_solve_daqp`); the answer clipped into ``U``."""
         if self._daqp is not None:
             return self._solve_daqp(k, s, stance, q, torque_rows)
-        A_x = self._A_x if torque_rows else None
+        # Row-scaled, every row's values change with the sample.
+        A_x = self._A_x if torque_rows or self._row_scaled else None
         f_d = self._f_d[k]
         solver = self._osqp
         self._qp_fresh[0] = False
@@ -867,6 +961,9 @@ class VBOCController:
                     self._P_k = k
                 solver.update_data_mat(P_x, None, A_x, None)
             solver.update_data_vec(q, self._l, self._u)
+            if self._warm_pending:
+                solver.warm_start(self._warm_x, self._y0)
+                self._warm_pending = False
             solver.solve()
             info = solver.info
             status, iters = info.status, int(info.iter)
