@@ -27,7 +27,7 @@ from numba import njit
 __all__ = ["FEET_NUMBERS", "FEET_TICK", "FLIGHT_NUMBERS", "LANDING_GAINS", "flight_landing_pose",
            "centroidal_omega", "centroidal_omega_attitude", "exp_scaled_into", "foot_forces_joint_torques", "gait_feet", "gait_leg_torques", "gait_mpc_setup", "gait_qp_answer",
            "gait_qp_data", "gait_tick_feet", "gait_tick_torques", "inverse_dynamics_tau", "takeoff_swing_torques", "knees_sweep", "landing_forces", "landing_stance_torques", "level_error_rows", "nnls", "record_clamped",
-           "saturated_joints", "vboc_clip", "vboc_constants", "vboc_qp_data", "vboc_row_scale_constants",
+           "saturated_joints", "vboc_clip", "vboc_constants", "vboc_qp_data", "vboc_row_scale_part",
            "vboc_row_scale_table", "vboc_sample_clip", "vboc_scaled_qp_data",
            "vboc_sample_qp_data", "vboc_sample_table"]
 
@@ -1583,37 +1583,91 @@ def takeoff_swing_torques(k: int, swing: np.ndarray, contact_plan: np.ndarray, n
 # The answer is the unconstrained minimiser, which meets every row (vboc_scaled_qp_data): no solver needed.
 UNCONSTRAINED = 4
 
-# The OSQP VBOC's per-sample table (vboc_row_scale_table): vboc_sample_table's columns, then the cone rows' scales
-# (4, 7), the feet's diagonal blocks of P^-1 (4, 3, 3) and P itself (12, 12). Its constants
-# (vboc_row_scale_constants): vboc_constants', then the constraint matrix's set-up values, each one's row and column
-# (as floats).
-_ROW_CONE_SCALE, _ROW_P_INV_BLOCKS, _ROW_P = (453, 481), (481, 517), (517, 661)
+# The OSQP VBOC's per-sample table (vboc_row_scale_table): vboc_sample_table's columns, then P (12, 12), then the
+# rows' scales, filled on the sample's first scaled tick (_row_scales_into: the cone rows' (4, 7), the feet's diagonal
+# blocks of P^-1 (4, 3, 3), a mark). Its constants: vboc_constants', then vboc_row_scale_part's (the constraint
+# matrix's set-up values, each one's row and column as floats, the friction coefficient).
+_ROW_P, _ROW_SCALES = (453, 597), (597, 662)
 _CONST_A_VALUES = 78
 
 
-def vboc_row_scale_table(sample_table: np.ndarray, cone_scale: np.ndarray, P_inv_blocks: np.ndarray,
-                         P: np.ndarray) -> np.ndarray:
-    """(M+1, 661) :func:`vboc_sample_table`'s table with, per sample, the cone rows' scales (M+1, 4, 7), the feet's
-    diagonal blocks of ``P^-1`` (M+1, 4, 3, 3) scaled as the rows are, and ``P`` (M+1, 12, 12) after it
-    (:func:`vboc_scaled_qp_data`)."""
+def vboc_row_scale_table(sample_table: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """(M+1, 662) :func:`vboc_sample_table`'s table with, per sample, ``P`` (M+1, 12, 12) and room for the rows'
+    scales (zeros: not yet there) after it (:func:`vboc_scaled_qp_data`, which fills them: the table is writable)."""
     n = len(sample_table)
-    table = np.ascontiguousarray(np.concatenate([sample_table, np.asarray(cone_scale, dtype=float).reshape(n, 28),
-                                                 np.asarray(P_inv_blocks, dtype=float).reshape(n, 36),
-                                                 np.asarray(P, dtype=float).reshape(n, 144)], axis=1))
-    assert table.shape[1] == _ROW_P[1]
-    table.flags.writeable = False
+    table = np.ascontiguousarray(np.concatenate([sample_table, np.asarray(P, dtype=float).reshape(n, 144),
+                                                 np.zeros((n, _ROW_SCALES[1] - _ROW_SCALES[0]))], axis=1))
+    assert table.shape[1] == _ROW_SCALES[1]
     return table
 
 
-def vboc_row_scale_constants(consts: np.ndarray, A_values: np.ndarray, A_rows: np.ndarray,
-                             A_cols: np.ndarray) -> np.ndarray:
-    """:func:`vboc_constants`' array with the constraint matrix's set-up values (nnz,), their rows and their columns
-    (nnz,) each after it (:func:`vboc_scaled_qp_data`)."""
-    assert len(consts) == _CONST_A_VALUES and len(A_values) == len(A_rows) == len(A_cols)
-    out = np.concatenate([consts, np.asarray(A_values, dtype=float), np.asarray(A_rows, dtype=float),
-                          np.asarray(A_cols, dtype=float)])
+def vboc_row_scale_part(A_values: np.ndarray, A_rows: np.ndarray, A_cols: np.ndarray, mu: float) -> np.ndarray:
+    """What :func:`vboc_scaled_qp_data` reads after :func:`vboc_constants`' array in its constants: the constraint
+    matrix's set-up values (nnz,), their rows and their columns (nnz,) each (as floats), and the friction
+    coefficient."""
+    assert len(A_values) == len(A_rows) == len(A_cols)
+    out = np.concatenate([np.asarray(A_values, dtype=float), np.asarray(A_rows, dtype=float),
+                          np.asarray(A_cols, dtype=float), [float(mu)]])
     out.flags.writeable = False
     return out
+
+
+@njit(cache=True)
+def _row_scales_into(P: np.ndarray, mu: float, out: np.ndarray) -> bool:
+    """One sample's row scales into ``out`` (65,): the cone rows' scales ``(a^T P^-1 a)^-1/2`` (4, 7) and the feet's
+    diagonal blocks of ``P^-1`` (4, 3, 3) (each cone row acts on one foot's forces: (1, 0, -mu), (1, 0, mu),
+    (0, 1, -mu), (0, 1, mu), then the three axes), both as the rows are scaled: the smallest cone scale made 1, the
+    blocks times its square (so the torque rows' scales follow); then 1.0, the mark that they are there. ``P``
+    (12, 12) positive definite: ``P^-1``'s blocks by Cholesky, each column solved down to its foot's rows. False
+    (nothing marked) if a pivot is not positive."""
+    L = np.zeros((12, 12))
+    for r in range(12):
+        for c in range(r + 1):
+            acc = P[r, c]
+            for j in range(c):
+                acc -= L[r, j] * L[c, j]
+            if r == c:
+                if not acc > 0.0:
+                    return False
+                L[r, r] = math.sqrt(acc)
+            else:
+                L[r, c] = acc / L[c, c]
+    col = np.empty(12)
+    o = 28
+    for c in range(12):
+        # column c of P^-1 in its foot's rows only: L y = e_c (y zero above c), then L^T x = y down to the foot
+        i = c // 3
+        for r in range(c):
+            col[r] = 0.0
+        for r in range(c, 12):
+            acc = 1.0 if r == c else 0.0
+            for j in range(c, r):
+                acc -= L[r, j] * col[j]
+            col[r] = acc / L[r, r]
+        for r in range(11, 3 * i - 1, -1):
+            acc = col[r]
+            for j in range(r + 1, 12):
+                acc -= L[j, r] * col[j]
+            col[r] = acc / L[r, r]
+        for a in range(3):
+            out[o + 9 * i + 3 * a + c - 3 * i] = col[3 * i + a]
+    rows = np.array([[1.0, 0.0, -mu], [1.0, 0.0, mu], [0.0, 1.0, -mu], [0.0, 1.0, mu],
+                     [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    smallest = np.inf
+    for i in range(4):
+        for r in range(7):
+            acc = 0.0
+            for a in range(3):
+                for b in range(3):
+                    acc += rows[r, a] * out[o + 9 * i + 3 * a + b] * rows[r, b]
+            out[7 * i + r] = 1.0 / math.sqrt(acc)
+            smallest = _min(smallest, out[7 * i + r])
+    for r in range(28):
+        out[r] /= smallest
+    for n in range(36):
+        out[o + n] *= smallest * smallest
+    out[64] = 1.0
+    return True
 
 
 @njit(cache=True)
@@ -1665,8 +1719,8 @@ def vboc_scaled_qp_data(k: int, table: np.ndarray, consts: np.ndarray, A_index: 
                         q_joint: np.ndarray, R_trunk: np.ndarray, torque_rows: bool, A_flat: np.ndarray,
                         s_out: np.ndarray, q_out: np.ndarray, lu_out: np.ndarray, shortcut: bool,
                         x_out: np.ndarray) -> int:
-    """:func:`vboc_sample_qp_data` on :func:`vboc_row_scale_table`'s ``table`` and :func:`vboc_row_scale_constants`'
-    ``consts``; then (``shortcut``) UNCONSTRAINED, with the answer in ``x_out`` (12,), when the unconstrained
+    """:func:`vboc_sample_qp_data` on :func:`vboc_row_scale_table`'s ``table`` and ``consts`` (:func:`vboc_constants`'
+    then :func:`vboc_row_scale_part`'s); then (``shortcut``) UNCONSTRAINED, with the answer in ``x_out`` (12,), when the unconstrained
     minimiser meets every row (:func:`_unconstrained_answer`); else every row of the QP scaled by ``e_r = (a_r^T P^-1 a_r)^-1/2`` (``a_r``
     the row on the foot's three forces, ``P^-1`` that foot's block, the table's scaled blocks and cone scales): its
     values in ``A_flat`` (the cone rows' from their set-up values, the torque rows' in place) and its finite bounds
@@ -1681,12 +1735,17 @@ def vboc_scaled_qp_data(k: int, table: np.ndarray, consts: np.ndarray, A_index: 
         return UNCONSTRAINED
     infty = consts[_CONST_INFTY]
     nnz = A_flat.shape[0]
+    scales = row[_ROW_SCALES[0]:_ROW_SCALES[1]]
+    # (P not positive definite, which the controller's set-up rules out: the rows unscaled, e = 1.)
+    scaled = scales[64] == 1.0 or _row_scales_into(row[_ROW_P[0]:_ROW_P[1]].reshape((12, 12)),
+                                                   consts[_CONST_A_VALUES + 3 * nnz], scales)
     e = np.ones(40)
-    for r in range(28):
-        e[r] = row[_ROW_CONE_SCALE[0] + r]
-    if torque_rows:
+    if scaled:
+        for r in range(28):
+            e[r] = scales[r]
+    if torque_rows and scaled:
         for i in range(4):
-            o = _ROW_P_INV_BLOCKS[0] + 9 * i
+            o = _ROW_SCALES[0] + 28 + 9 * i
             for a in range(3):
                 n0, n1, n2 = A_index[i, 3 * a], A_index[i, 3 * a + 1], A_index[i, 3 * a + 2]
                 m0, m1, m2 = A_flat[n0], A_flat[n1], A_flat[n2]

@@ -462,6 +462,16 @@ def _qp_structure(mu: float) -> _QPStructure:
     return _QPStructure(P_rows=P_rows, P_cols=P_cols, P_pattern=P_pattern, A_qp=A_qp, A_tau_index=A_tau_index)
 
 
+@functools.lru_cache(maxsize=8)
+def _row_scale_matrix_part(mu: float) -> np.ndarray:
+    """:func:`jumpcli.control.kernels.vboc_row_scale_part` for friction ``mu`` (the constraint matrix's set-up values,
+    their rows and columns, ``mu``), made once per friction."""
+    from jumpcli.control import kernels
+
+    A = _qp_structure(mu).A_qp
+    return kernels.vboc_row_scale_part(A.data, A.indices, np.repeat(np.arange(N_CONTROL), np.diff(A.indptr)), mu)
+
+
 class VBOCController:
     """Variational-based optimal control (docs/method.md section 5): the LQR law projected on ``U(f_d)``.
 
@@ -640,7 +650,7 @@ class VBOCController:
         self._row_scaled = settings.row_scaling and settings.solver != "daqp" and not self.closed_form
         self._unconstrained_first = settings.unconstrained_first
         if self._row_scaled:
-            self._sample_table, self._consts = self._row_scale_tables(structure)
+            self._sample_table, self._consts = self._row_scale_tables()
             self._qp_data_kernel = kernels.vboc_scaled_qp_data
         self._rho0 = settings.rho
         self._daqp: daqp.Model | None = None
@@ -681,26 +691,14 @@ class VBOCController:
             kwargs["eps_rel"] = self.settings.eps_rel / math.sqrt(1.0 + self.mu * self.mu)
         return kwargs
 
-    def _row_scale_tables(self, structure: _QPStructure) -> tuple[np.ndarray, np.ndarray]:
-        """The tick's tables for OSQP's row scaling (:func:`jumpcli.control.kernels.vboc_scaled_qp_data`): per sample
-        the cone rows' scales ``(a^T P_k^-1 a)^-1/2`` (M+1, 4, 7) and the feet's diagonal blocks of ``P_k^-1``
-        (M+1, 4, 3, 3) (each row acts on one foot's forces), after the sample table; the constraint matrix's set-up
-        values and their rows after the constants."""
-        P_inv = np.linalg.inv(self.H / self._h_scale[:, None, None])                     # (M+1, 12, 12)
-        blocks = np.stack([P_inv[:, 3 * i:3 * i + 3, 3 * i:3 * i + 3] for i in range(N_FEET)], axis=1)
-        cone = self._constraint_matrix(self.mu)[:ROWS_PER_FOOT, :3]                       # (7, 3), every foot's
-        cone_scale = 1.0 / np.sqrt(np.einsum("rj,nijl,rl->nir", cone, blocks, cone))
-        # Every row by a common factor more, the sample's smallest cone-row scale made 1: OSQP tests the scaled rows,
-        # and so each row in newtons keeps a primal tolerance within eps (the torque rows' scales follow from blocks).
-        smallest = cone_scale.min(axis=(1, 2))
-        cone_scale = cone_scale / smallest[:, None, None]
-        blocks = blocks * (smallest * smallest)[:, None, None, None]
-        table = self._kernels.vboc_row_scale_table(self._sample_table, cone_scale, blocks,
-                                                   self.H / self._h_scale[:, None, None])
-        A = structure.A_qp
-        cols = np.repeat(np.arange(N_CONTROL), np.diff(A.indptr))
-        consts = self._kernels.vboc_row_scale_constants(self._consts, A.data, A.indices, cols)
-        return table, consts
+    def _row_scale_tables(self) -> tuple[np.ndarray, np.ndarray]:
+        """The tick's tables for the unconstrained answer and OSQP's row scaling
+        (:func:`jumpcli.control.kernels.vboc_scaled_qp_data`): ``P_k`` per sample after the sample table, and room
+        for the rows' scales, which a sample's first scaled tick computes (a replan's VBOC ticks on a few of its
+        samples: computing them all up front cost 0.2-0.4 ms of each); the constraint matrix's set-up values, their
+        rows and columns and the friction after the constants."""
+        table = self._kernels.vboc_row_scale_table(self._sample_table, self.H / self._h_scale[:, None, None])
+        return table, np.concatenate([self._consts, _row_scale_matrix_part(self.mu)])
 
     def _check_shareable(self, other: VBOCController) -> None:
         if (other.mu != self.mu or other.settings != self.settings or other.torque_rows != self.torque_rows
