@@ -212,10 +212,8 @@ def vboc_clip(du: np.ndarray, f_d: np.ndarray, lo_z: np.ndarray, hi_z: np.ndarra
 
 
 @njit(cache=True)
-def _cholesky_solve(G: np.ndarray, rhs: np.ndarray, idx: np.ndarray, n: int, L: np.ndarray, y: np.ndarray,
-                    out: np.ndarray) -> bool:
-    """``out[idx[:n]]`` = the solution of ``G[idx, idx] z = rhs[idx]`` (symmetric positive definite) by
-    Cholesky (``L``, ``y``: scratch); False if a pivot is not positive (not positive definite)."""
+def _cholesky_factor(G: np.ndarray, idx: np.ndarray, n: int, L: np.ndarray) -> bool:
+    """``L[:n, :n]``: the Cholesky factor of ``G[idx[:n], idx[:n]]``; False if a pivot is not positive."""
     for i in range(n):
         for j in range(i + 1):
             acc = G[idx[i], idx[j]]
@@ -227,6 +225,16 @@ def _cholesky_solve(G: np.ndarray, rhs: np.ndarray, idx: np.ndarray, n: int, L: 
                 L[i, i] = math.sqrt(acc)
             else:
                 L[i, j] = acc / L[j, j]
+    return True
+
+
+@njit(cache=True)
+def _cholesky_solve(G: np.ndarray, rhs: np.ndarray, idx: np.ndarray, n: int, L: np.ndarray, y: np.ndarray,
+                    out: np.ndarray) -> bool:
+    """``out[idx[:n]]`` = the solution of ``G[idx, idx] z = rhs[idx]`` (symmetric positive definite) by
+    Cholesky (``L``, ``y``: scratch); False if a pivot is not positive (not positive definite)."""
+    if not _cholesky_factor(G, idx, n, L):
+        return False
     for i in range(n):
         acc = rhs[idx[i]]
         for m in range(i):
@@ -1621,17 +1629,8 @@ def _row_scales_into(P: np.ndarray, mu: float, out: np.ndarray) -> bool:
     (12, 12) positive definite: ``P^-1``'s blocks by Cholesky, each column solved down to its foot's rows. False
     (nothing marked) if a pivot is not positive."""
     L = np.zeros((12, 12))
-    for r in range(12):
-        for c in range(r + 1):
-            acc = P[r, c]
-            for j in range(c):
-                acc -= L[r, j] * L[c, j]
-            if r == c:
-                if not acc > 0.0:
-                    return False
-                L[r, r] = math.sqrt(acc)
-            else:
-                L[r, c] = acc / L[c, c]
+    if not _cholesky_factor(P, np.arange(12), 12, L):
+        return False
     col = np.empty(12)
     o = 28
     for c in range(12):
