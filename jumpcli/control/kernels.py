@@ -27,7 +27,8 @@ from numba import njit
 __all__ = ["FEET_NUMBERS", "FEET_TICK", "FLIGHT_NUMBERS", "LANDING_GAINS", "flight_landing_pose",
            "centroidal_omega", "centroidal_omega_attitude", "torque_free_turn_rate", "exp_scaled_into", "foot_forces_joint_torques", "gait_feet", "gait_leg_torques", "gait_mpc_setup", "gait_qp_answer",
            "gait_qp_data", "gait_tick_feet", "gait_tick_torques", "eliminate_into", "inverse_dynamics_tau_by_legs", "takeoff_swing_torques", "knees_sweep", "landing_forces", "landing_stance_torques", "level_error_rows", "nnls", "record_clamped",
-           "saturated_joints", "vboc_clip", "vboc_constants", "vboc_qp_data", "vboc_sample_clip",
+           "saturated_joints", "vboc_clip", "vboc_constants", "vboc_qp_data", "vboc_row_scale_part",
+           "vboc_row_scale_table", "vboc_sample_clip", "vboc_scaled_qp_data",
            "vboc_sample_qp_data", "vboc_sample_table"]
 
 # Status codes the kernels answer.
@@ -211,10 +212,8 @@ def vboc_clip(du: np.ndarray, f_d: np.ndarray, lo_z: np.ndarray, hi_z: np.ndarra
 
 
 @njit(cache=True)
-def _cholesky_solve(G: np.ndarray, rhs: np.ndarray, idx: np.ndarray, n: int, L: np.ndarray, y: np.ndarray,
-                    out: np.ndarray) -> bool:
-    """``out[idx[:n]]`` = the solution of ``G[idx, idx] z = rhs[idx]`` (symmetric positive definite) by
-    Cholesky (``L``, ``y``: scratch); False if a pivot is not positive (not positive definite)."""
+def _cholesky_factor(G: np.ndarray, idx: np.ndarray, n: int, L: np.ndarray) -> bool:
+    """``L[:n, :n]``: the Cholesky factor of ``G[idx[:n], idx[:n]]``; False if a pivot is not positive."""
     for i in range(n):
         for j in range(i + 1):
             acc = G[idx[i], idx[j]]
@@ -226,6 +225,16 @@ def _cholesky_solve(G: np.ndarray, rhs: np.ndarray, idx: np.ndarray, n: int, L: 
                 L[i, i] = math.sqrt(acc)
             else:
                 L[i, j] = acc / L[j, j]
+    return True
+
+
+@njit(cache=True)
+def _cholesky_solve(G: np.ndarray, rhs: np.ndarray, idx: np.ndarray, n: int, L: np.ndarray, y: np.ndarray,
+                    out: np.ndarray) -> bool:
+    """``out[idx[:n]]`` = the solution of ``G[idx, idx] z = rhs[idx]`` (symmetric positive definite) by
+    Cholesky (``L``, ``y``: scratch); False if a pivot is not positive (not positive definite)."""
+    if not _cholesky_factor(G, idx, n, L):
+        return False
     for i in range(n):
         acc = rhs[idx[i]]
         for m in range(i):
@@ -1706,4 +1715,185 @@ def torque_free_turn_rate(omega: np.ndarray, t_s: float, inertia: np.ndarray, ma
         return NONFINITE
     scale = 2.0 * math.atan2(norm_v, w) / norm_v if norm_v > 1e-12 else 2.0 / math.sqrt(w * w + norm_v * norm_v)
     out[0], out[1], out[2] = scale * vx / t_s, scale * vy / t_s, scale * vz / t_s
+    return OK
+
+
+# ----------------------------------------------------------------------------------------------- tick8
+
+# The answer is the unconstrained minimiser, which meets every row (vboc_scaled_qp_data): no solver needed.
+UNCONSTRAINED = 4
+
+# The OSQP VBOC's per-sample table (vboc_row_scale_table): vboc_sample_table's columns, then P (12, 12), then the
+# rows' scales, filled on the sample's first scaled tick (_row_scales_into: the cone rows' (4, 7), the feet's diagonal
+# blocks of P^-1 (4, 3, 3), a mark). Its constants: vboc_constants', then vboc_row_scale_part's (the constraint
+# matrix's set-up values, each one's row and column as floats, the friction coefficient).
+_ROW_P, _ROW_SCALES = (453, 597), (597, 662)
+_CONST_A_VALUES = 78
+
+
+def vboc_row_scale_table(sample_table: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """(M+1, 662) :func:`vboc_sample_table`'s table with, per sample, ``P`` (M+1, 12, 12) and room for the rows'
+    scales (zeros: not yet there) after it (:func:`vboc_scaled_qp_data`, which fills them: the table is writable)."""
+    n = len(sample_table)
+    table = np.ascontiguousarray(np.concatenate([sample_table, np.asarray(P, dtype=float).reshape(n, 144),
+                                                 np.zeros((n, _ROW_SCALES[1] - _ROW_SCALES[0]))], axis=1))
+    assert table.shape[1] == _ROW_SCALES[1]
+    return table
+
+
+def vboc_row_scale_part(A_values: np.ndarray, A_rows: np.ndarray, A_cols: np.ndarray, mu: float) -> np.ndarray:
+    """What :func:`vboc_scaled_qp_data` reads after :func:`vboc_constants`' array in its constants: the constraint
+    matrix's set-up values (nnz,), their rows and their columns (nnz,) each (as floats), and the friction
+    coefficient."""
+    assert len(A_values) == len(A_rows) == len(A_cols)
+    out = np.concatenate([np.asarray(A_values, dtype=float), np.asarray(A_rows, dtype=float),
+                          np.asarray(A_cols, dtype=float), [float(mu)]])
+    out.flags.writeable = False
+    return out
+
+
+@njit(cache=True)
+def _row_scales_into(P: np.ndarray, mu: float, out: np.ndarray) -> bool:
+    """One sample's row scales into ``out`` (65,): the cone rows' scales ``(a^T P^-1 a)^-1/2`` (4, 7) and the feet's
+    diagonal blocks of ``P^-1`` (4, 3, 3) (each cone row acts on one foot's forces: (1, 0, -mu), (1, 0, mu),
+    (0, 1, -mu), (0, 1, mu), then the three axes), both as the rows are scaled: the smallest cone scale made 1, the
+    blocks times its square (so the torque rows' scales follow); then 1.0, the mark that they are there. ``P``
+    (12, 12) positive definite: ``P^-1``'s blocks by Cholesky, each column solved down to its foot's rows. False
+    (nothing marked) if a pivot is not positive."""
+    L = np.zeros((12, 12))
+    if not _cholesky_factor(P, np.arange(12), 12, L):
+        return False
+    col = np.empty(12)
+    o = 28
+    for c in range(12):
+        # column c of P^-1 in its foot's rows only: L y = e_c (y zero above c), then L^T x = y down to the foot
+        i = c // 3
+        for r in range(c):
+            col[r] = 0.0
+        for r in range(c, 12):
+            acc = 1.0 if r == c else 0.0
+            for j in range(c, r):
+                acc -= L[r, j] * col[j]
+            col[r] = acc / L[r, r]
+        for r in range(11, 3 * i - 1, -1):
+            acc = col[r]
+            for j in range(r + 1, 12):
+                acc -= L[j, r] * col[j]
+            col[r] = acc / L[r, r]
+        for a in range(3):
+            out[o + 9 * i + 3 * a + c - 3 * i] = col[3 * i + a]
+    rows = np.array([[1.0, 0.0, -mu], [1.0, 0.0, mu], [0.0, 1.0, -mu], [0.0, 1.0, mu],
+                     [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    smallest = np.inf
+    for i in range(4):
+        for r in range(7):
+            acc = 0.0
+            for a in range(3):
+                for b in range(3):
+                    acc += rows[r, a] * out[o + 9 * i + 3 * a + b] * rows[r, b]
+            out[7 * i + r] = 1.0 / math.sqrt(acc)
+            smallest = _min(smallest, out[7 * i + r])
+    for r in range(28):
+        out[r] /= smallest
+    for n in range(36):
+        out[o + n] *= smallest * smallest
+    out[64] = 1.0
+    return True
+
+
+@njit(cache=True)
+def _unconstrained_answer(row: np.ndarray, consts: np.ndarray, A_flat: np.ndarray, stance: np.ndarray,
+                          torque_rows: bool, q: np.ndarray, lu: np.ndarray, x_out: np.ndarray) -> bool:
+    """Whether the QP's unconstrained minimiser meets every row: ``x_out`` (12,) minimises ``1/2 x^T P x + q^T x``
+    with each swing foot's ``x`` at its equality rows' value (``-f_d``), the stance feet's by a Cholesky solve of
+    their block of ``P``; then ``l <= A x <= u`` on the unscaled rows (the cone rows' set-up values, the torque rows'
+    values in ``A_flat`` when ``torque_rows``), exactly, no tolerance: True makes ``x_out`` the QP's answer."""
+    free = np.empty(12, dtype=np.int64)
+    n = 0
+    for i in range(4):
+        if stance[i]:
+            for a in range(3):
+                free[n] = 3 * i + a
+                n += 1
+        else:
+            for a in range(3):
+                x_out[3 * i + a] = lu[0, 7 * i + 4 + a]            # the swing rows' l = u = -f_d
+    # P_ss x_s = -(q_s + P_sw x_w) (landing's _cholesky_solve)
+    P = row[_ROW_P[0]:_ROW_P[1]].reshape((12, 12))
+    rhs = np.empty(12)
+    for r in range(12):
+        acc = -q[r]
+        for c in range(12):
+            if not stance[c // 3]:
+                acc -= P[r, c] * x_out[c]
+        rhs[r] = acc
+    if not _cholesky_solve(P, rhs, free, n, np.empty((12, 12)), np.empty(12), x_out):
+        return False
+    nnz = A_flat.shape[0]
+    Ax = np.zeros(40)
+    for e in range(nnz):
+        r = int(consts[_CONST_A_VALUES + nnz + e])
+        c = int(consts[_CONST_A_VALUES + 2 * nnz + e])
+        if r < 28:
+            Ax[r] += consts[_CONST_A_VALUES + e] * x_out[c]
+        elif torque_rows:
+            Ax[r] += A_flat[e] * x_out[c]
+    for r in range(40):
+        if not (lu[0, r] <= Ax[r] <= lu[1, r]):
+            return False
+    return True
+
+
+@njit(cache=True)
+def vboc_scaled_qp_data(k: int, table: np.ndarray, consts: np.ndarray, A_index: np.ndarray, p: np.ndarray,
+                        R: np.ndarray, v: np.ndarray, w: np.ndarray, feet: np.ndarray, stance: np.ndarray,
+                        q_joint: np.ndarray, R_trunk: np.ndarray, torque_rows: bool, A_flat: np.ndarray,
+                        s_out: np.ndarray, q_out: np.ndarray, lu_out: np.ndarray, shortcut: bool,
+                        x_out: np.ndarray) -> int:
+    """:func:`vboc_sample_qp_data` on :func:`vboc_row_scale_table`'s ``table`` and ``consts`` (:func:`vboc_constants`'
+    then :func:`vboc_row_scale_part`'s); then (``shortcut``) UNCONSTRAINED, with the answer in ``x_out`` (12,), when the unconstrained
+    minimiser meets every row (:func:`_unconstrained_answer`); else every row of the QP scaled by ``e_r = (a_r^T P^-1 a_r)^-1/2`` (``a_r``
+    the row on the foot's three forces, ``P^-1`` that foot's block, the table's scaled blocks and cone scales): its
+    values in ``A_flat`` (the cone rows' from their set-up values, the torque rows' in place) and its finite bounds
+    in ``lu_out``. A torque row that is zero or not finite keeps ``e = 1``; free torque rows (``torque_rows`` False)
+    are left as they are. Otherwise the same returns."""
+    status = vboc_sample_qp_data(k, table, consts, A_index, p, R, v, w, feet, stance, q_joint, R_trunk, torque_rows,
+                                 A_flat, s_out, q_out, lu_out)
+    if status != OK:
+        return status
+    row = table[k]
+    if shortcut and _unconstrained_answer(row, consts, A_flat, stance, torque_rows, q_out, lu_out, x_out):
+        return UNCONSTRAINED
+    infty = consts[_CONST_INFTY]
+    nnz = A_flat.shape[0]
+    scales = row[_ROW_SCALES[0]:_ROW_SCALES[1]]
+    # (P not positive definite, which the controller's set-up rules out: the rows unscaled, e = 1.)
+    scaled = scales[64] == 1.0 or _row_scales_into(row[_ROW_P[0]:_ROW_P[1]].reshape((12, 12)),
+                                                   consts[_CONST_A_VALUES + 3 * nnz], scales)
+    e = np.ones(40)
+    if scaled:
+        for r in range(28):
+            e[r] = scales[r]
+    if torque_rows and scaled:
+        for i in range(4):
+            o = _ROW_SCALES[0] + 28 + 9 * i
+            for a in range(3):
+                n0, n1, n2 = A_index[i, 3 * a], A_index[i, 3 * a + 1], A_index[i, 3 * a + 2]
+                m0, m1, m2 = A_flat[n0], A_flat[n1], A_flat[n2]
+                c = (m0 * (row[o] * m0 + row[o + 1] * m1 + row[o + 2] * m2)
+                     + m1 * (row[o + 3] * m0 + row[o + 4] * m1 + row[o + 5] * m2)
+                     + m2 * (row[o + 6] * m0 + row[o + 7] * m1 + row[o + 8] * m2))
+                if c > 0.0 and math.isfinite(c):
+                    scale = 1.0 / math.sqrt(c)
+                    e[28 + 3 * i + a] = scale
+                    A_flat[n0], A_flat[n1], A_flat[n2] = m0 * scale, m1 * scale, m2 * scale
+    for n in range(nnz):
+        r = int(consts[_CONST_A_VALUES + nnz + n])
+        if r < 28:
+            A_flat[n] = consts[_CONST_A_VALUES + n] * e[r]
+    for r in range(40):
+        for j in range(2):
+            x = lu_out[j, r]
+            if -infty < x < infty:
+                lu_out[j, r] = x * e[r]
     return OK
