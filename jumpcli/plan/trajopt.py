@@ -1049,10 +1049,19 @@ class _Problem:
         knee_rule = (foothold_guess is None and not pin_footholds and self.robot.legs is not None
                      and not all(seg.fixed for seg in self.segments))
         moved: dict[int, tuple[float, float]] = {}
+        # CasADi reads a NumPy argument element by element through its flat iterator (about 840 machine instructions
+        # an element under callgrind), a list of floats in about 550 with the list made: x0 and p go as lists, the
+        # bounds as matrices converted once for every pass, and a pass started from the last one's solution starts
+        # from its own matrix. The same numbers.
+        x0_arg: Any = w0
+        bounds_dm: tuple[ca.DM, ca.DM] | None = None
         for attempt in range(torque_passes):
             t0 = time.perf_counter()
             slv = self.warm_solver if (attempt > 0 or warm is not None) else self.solver
-            sol = slv(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=self._lbg_dm, ubg=self._ubg_dm)
+            if bounds_dm is None:
+                bounds_dm = ca.DM(lbx.tolist()), ca.DM(ubx.tolist())
+            sol = slv(x0=x0_arg.tolist() if isinstance(x0_arg, np.ndarray) else x0_arg, p=p.tolist(),
+                      lbx=bounds_dm[0], ubx=bounds_dm[1], lbg=self._lbg_dm, ubg=self._ubg_dm)
             solve_ms += (time.perf_counter() - t0) * 1e3
             stats = slv.stats()
             converged = self._converged(stats, sol, p, lbx, ubx)
@@ -1070,7 +1079,7 @@ class _Problem:
                     # Spinning up faster than its reference, the trunk leads by more: pose the rows there, again.
                     p = p.copy()
                     p[reach_p] = self._reach_bounds_sq(ref, seg_pos, flip_reach_lift_m(ref, self.robot, omega_y))
-                    w0 = wopt
+                    x0_arg = sol["x"]
                     continue
             if converged and knee_rule:
                 # A solution the knee rule solves again is not re-posed first: that solve poses the torque rows at
@@ -1092,7 +1101,7 @@ class _Problem:
                 break
             p = p.copy()
             p[len(p) - n_map:] = maps
-            w0 = wopt
+            x0_arg = sol["x"]
         forces = np.zeros((K, N_FEET, 3))
         forces[self._pair_k, self._pair_i] = self.f_scale * wopt[self._force_w]
         feet = ref.feet_ref_world_m.copy()
