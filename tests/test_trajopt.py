@@ -298,8 +298,9 @@ def test_a_solve_stopped_by_the_iteration_cap_is_no_success(robot):
         assert not sol.success and sol.status == "fatrop return code 1"
         # Nor within the cap: the point itself is read (its KKT conditions are far from met).
         kwargs, out = calls[-1]
-        assert not prob._converged({"success": False, "return_status": 1, "iter_count": 1}, out, kwargs["p"],
-                                   kwargs["lbx"], kwargs["ubx"])
+        # (solve hands the solver p as a list and the bounds as matrices: read back as arrays, as solve keeps them.)
+        p, lbx, ubx = (np.asarray(kwargs[k], dtype=float).ravel() for k in ("p", "lbx", "ubx"))
+        assert not prob._converged({"success": False, "return_status": 1, "iter_count": 1}, out, p, lbx, ubx)
     finally:
         prob.solver = built
 
