@@ -164,6 +164,27 @@ def test_stages_carry_a_foothold_only_while_its_stance_needs_it(robot):
     assert prob.k_s == 4 and ("z", 4) not in prob.var_index and ("z", 5) in prob.var_index
 
 
+def test_a_pitch_flip_starts_from_heights_within_reach(robot):
+    """A static pitch flip's first guess lifts off at the height its legs reach (its reference lifts off above it),
+    from the measured start, scaled from the reference's rise; its feet at that liftoff are at full reach at most.
+    A barrel roll's reference, above its reach too, and a forward jump's keep the reference's heights."""
+    prob, spec, ref = _built("backflip", robot)
+    z = prob._flip_height_guess(ref)
+    z_reach = prob._reach_height_m(ref)
+    assert z is not None and ref.x_ref[-1, 2] > z_reach
+    assert z[0] == ref.x0[2] and z[-1] == pytest.approx(z_reach, abs=1e-12)
+    hips = np.array([ref.x_ref[-1, 0], ref.x_ref[-1, 1], z[-1]]) + robot.hip_pos_body_m   # heading 0
+    assert np.allclose(ref.R_ref[0], np.eye(3))
+    reach = np.linalg.norm(ref.feet0_world_m - hips, axis=1)
+    assert np.max(reach - robot.leg_reach_max_m) == pytest.approx(0.0, abs=1e-9)
+    moved = np.abs(ref.x_ref[:, 2] - ref.x0[2]) > 1e-6
+    rise = (z[moved] - ref.x0[2]) / (ref.x_ref[moved, 2] - ref.x0[2])
+    assert np.allclose(rise, rise[-1])
+    for name in ("barrel_roll", "forward_jump"):
+        prob, spec, ref = _built(name, robot)
+        assert prob._flip_height_guess(ref) is None
+
+
 @pytest.mark.parametrize("name", ["spin180", "pronk_jump"])
 def test_force_guess_gives_the_reference_wrench(name, robot):
     """The initial forces keep the reference's net force and add the torque its rotation needs."""

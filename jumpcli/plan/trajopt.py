@@ -121,8 +121,8 @@ FLIP_REACH_INTERVALS: float = 1.5
 # 20 iterations, but their Hessian is 6 times as costly to evaluate: 37 ms against 27 for the backflip, 7.8 against
 # 4.8 for spin180 (one run), and building the NLP and its solver takes 0.9-1.0 s against 0.2-0.3 s.
 # Each of these also moves the backflip's optimum (objective 47.65-47.89 against 47.64), as TORQUE_TOLERANCE allows.
-# A COM height guess scaled down to the liftoff within reach keeps the optimum and saves 3 (29), but costs the barrel
-# roll and the platform jump one each.
+# A COM height guess scaled down to the liftoff within reach keeps the optimum and saves 3 (29); it costs a barrel roll
+# one, so only a pitch flip's first solve starts from it (_Problem._flip_height_guess).
 TORQUE_TOLERANCE: float = 0.02
 TORQUE_PASSES: int = 3
 # The force guess's floor on each f_z, a fraction of f_max (_Problem._force_guess). A forward jump's reference
@@ -875,6 +875,39 @@ class _Problem:
         tau = maps.reshape(-1, 3, 3) @ w[self._force_w][:, :, None]
         return float(np.max(np.abs(tau), initial=0.0))
 
+    def _flip_height_guess(self, ref: Reference) -> np.ndarray | None:
+        """The COM heights (N,), m, the first solve of a static pitch flip starts from: the reference's, scaled about
+        its first knot's so that its liftoff is at the height within the legs' reach (:meth:`_reach_height_m`), when
+        the reference lifts off above it; None (the reference's own) for every other takeoff.
+
+        A pitch flip's reference rises to a liftoff above what the legs reach (the bundled backflip's 0.40 m against
+        0.31 m), and its answer crouches and lifts off lower (0.25 m); the torque rows, posed at the reference, are
+        then exceeded at the answer's crouched push (knees 3-8 % over) and posed again. Started from heights within
+        reach, the first solve finds that answer in fewer iterations, and the re-pose's start is that solve's answer as
+        before. Measured: the bundled backflip and flip 32 -> 29 iterations; the 36 pitch flips of a 72-motion Mini
+        Cheetah sweep of flips and rolls 1-4 each (1614 -> 1515 in all), their touchdowns within 2e-7 m. Not for rolls
+        or yaw turns: a barrel roll's reference also lifts off above its reach (0.33 m against 0.31), and so started
+        it took 10 iterations instead of 9."""
+        ax, ay, az = (abs(float(a)) for a in ref.axis_body)
+        if (ref.angle_total_rad == 0.0 or not (ay > ax and ay >= az) or self.k_s != 0
+                or not all(seg.fixed for seg in self.segments)):
+            return None
+        z0, z_end = float(ref.x0[2]), float(ref.x_ref[-1, 2])
+        z_reach = self._reach_height_m(ref)
+        if not z_end > z_reach > z0:
+            return None
+        return z0 + (z_reach - z0) / (z_end - z0) * (ref.x_ref[:, 2] - z0)
+
+    def _reach_height_m(self, ref: Reference) -> float:
+        """The highest COM (m, world z) over the reference's liftoff (x, y) at which every foot, where it stands at
+        t = 0, is within its leg's reach ``l_max`` of its hip, the trunk upright at the reference's first heading."""
+        feet = ref.feet0_world_m
+        R0 = np.asarray(ref.R_ref[0], dtype=float)
+        hips_xy = self.hip_body[:, 0:2] @ so3.rot_z(math.atan2(R0[1, 0], R0[0, 0]))[0:2, 0:2].T
+        dxy = feet[:, 0:2] - (ref.x_ref[-1, 0:2] + hips_xy)
+        l_sq = np.asarray(self.l_max_sq)
+        return float(np.min(feet[:, 2] + np.sqrt(np.maximum(l_sq - np.sum(dxy * dxy, axis=1), 0.0)) - self.hip_body[:, 2]))
+
     def _force_guess(self, ref: Reference, spec: MotionSpec, seg_pos: np.ndarray,
                      foot_xy: dict[int, tuple[float, float]], dt_s: np.ndarray | None = None) -> np.ndarray:
         """The forces' initial guess (K, 4, 3), N: the reference's, each interval's spread over its feet
@@ -1013,6 +1046,10 @@ class _Problem:
         # height bounded below by the hips' floor.
         w0[self._z_w] = (ref.x_ref if warm is None else warm.X)[self.k_s + 1:]
         w0[self._z_w[:, 0] + STATE_DIM] = theta_acc[self.k_s + 1:]
+        if warm is None:
+            z_guess = self._flip_height_guess(ref)
+            if z_guess is not None:
+                w0[self._z_w[:, 2]] = z_guess[self.k_s + 1:]
         if self._carried_seg.size:
             w0[self._carried_w] = [foot_guess[s] for s in self._carried_seg.tolist()]
         lbx[self._z_w[:, 2]] = z_floor
