@@ -906,7 +906,8 @@ class _Problem:
         hips_xy = self.hip_body[:, 0:2] @ so3.rot_z(math.atan2(R0[1, 0], R0[0, 0]))[0:2, 0:2].T
         dxy = feet[:, 0:2] - (ref.x_ref[-1, 0:2] + hips_xy)
         l_sq = np.asarray(self.l_max_sq)
-        return float(np.min(feet[:, 2] + np.sqrt(np.maximum(l_sq - np.sum(dxy * dxy, axis=1), 0.0)) - self.hip_body[:, 2]))
+        hip_up_m = np.sqrt(np.maximum(l_sq - np.sum(dxy * dxy, axis=1), 0.0))      # each hip's height over its foot
+        return float(np.min(feet[:, 2] + hip_up_m - self.hip_body[:, 2]))
 
     def _force_guess(self, ref: Reference, spec: MotionSpec, seg_pos: np.ndarray,
                      foot_xy: dict[int, tuple[float, float]], dt_s: np.ndarray | None = None) -> np.ndarray:
@@ -1370,6 +1371,16 @@ def solver_options(solver: str, max_iter: int, remaining: bool = False, warm: bo
                 # mu_init stays 1e-3: at 1e-4 they took another 1-1.5 fewer (the last decrease of mu saved), but
                 # from warm starts further off (replans 8-16 ms apart, as the CPU time charged spaces them) a few
                 # stalled at the iteration cap (13 of 1949 in the robustness sweep, none at 1e-3).
+                # Tried on the bundled static motions' whole-takeoff solves (iterations, spin180 / platform_spin_off /
+                # gap / forward / platform / barrel / backflip: 4/7/8/8/8/9/32): linsol_it_ref off leaves the same
+                # iterates and the same work (iterative refinement stops at its first residual, 1e-12-1e-14, and
+                # its check stays); mu_init 1e-4 4/6/8/6/8/9/42, 3e-4 .../7/8/9/36, 3e-3 more everywhere;
+                # barrier_tol_factor 3 or 100, kappa_sigma 1e3, mu_superlinear_decrease_power 1.3: more; tau_min,
+                # theta_min/max_fact, gamma_theta, eta_phi, delta, s_theta, lam_max, max_soc 0, bound_frac 0.05,
+                # bound_push 0.01 or 0.1: the same iterations within one (every step but a flip's takes alpha 1).
+                # Where a solve's time goes (callgrind, forward_jump): fatrop's Riccati 44 % (a dense syrk of each
+                # stage's 37 inequality columns 28 %), CasADi's function evaluation 22 %, its projection of the
+                # Jacobian and Hessian into fatrop's blocks 10 %; the torque rows alone cost 16 % of it.
                 "fatrop": {"print_level": 0, "max_iter": max_iter, "tol": REPLAN_TOL if remaining else 1e-4,
                            "mu_init": 1e-3,
                            "bound_push": REPLAN_BOUND_PUSH if remaining else WARM_BOUND_PUSH if warm else 0.05,
