@@ -121,8 +121,8 @@ FLIP_REACH_INTERVALS: float = 1.5
 # 20 iterations, but their Hessian is 6 times as costly to evaluate: 37 ms against 27 for the backflip, 7.8 against
 # 4.8 for spin180 (one run), and building the NLP and its solver takes 0.9-1.0 s against 0.2-0.3 s.
 # Each of these also moves the backflip's optimum (objective 47.65-47.89 against 47.64), as TORQUE_TOLERANCE allows.
-# A COM height guess scaled down to the liftoff within reach keeps the optimum and saves 3 (29), but costs the barrel
-# roll and the platform jump one each.
+# A COM height guess scaled down to the liftoff within reach keeps the optimum and saves 3 (29); it costs a barrel roll
+# one, so only a pitch flip's first solve starts from it (_Problem._flip_height_guess).
 TORQUE_TOLERANCE: float = 0.02
 TORQUE_PASSES: int = 3
 # The force guess's floor on each f_z, a fraction of f_max (_Problem._force_guess). A forward jump's reference
@@ -875,6 +875,40 @@ class _Problem:
         tau = maps.reshape(-1, 3, 3) @ w[self._force_w][:, :, None]
         return float(np.max(np.abs(tau), initial=0.0))
 
+    def _flip_height_guess(self, ref: Reference) -> np.ndarray | None:
+        """The COM heights (N,), m, the first solve of a static pitch flip starts from: the reference's, scaled about
+        its first knot's so that its liftoff is at the height within the legs' reach (:meth:`_reach_height_m`), when
+        the reference lifts off above it; None (the reference's own) for every other takeoff.
+
+        A pitch flip's reference rises to a liftoff above what the legs reach (the bundled backflip's 0.40 m against
+        0.31 m), and its answer crouches and lifts off lower (0.25 m); the torque rows, posed at the reference, are
+        then exceeded at the answer's crouched push (knees 3-8 % over) and posed again. Started from heights within
+        reach, the first solve finds that answer in fewer iterations, and the re-pose's start is that solve's answer as
+        before. Measured: the bundled backflip and flip 32 -> 29 iterations; the 36 pitch flips of a 72-motion Mini
+        Cheetah sweep of flips and rolls 1-4 each (1614 -> 1515 in all), their touchdowns within 2e-7 m. Not for rolls
+        or yaw turns: a barrel roll's reference also lifts off above its reach (0.33 m against 0.31), and so started
+        it took 10 iterations instead of 9."""
+        ax, ay, az = (abs(float(a)) for a in ref.axis_body)
+        if (ref.angle_total_rad == 0.0 or not (ay > ax and ay >= az) or self.k_s != 0
+                or not all(seg.fixed for seg in self.segments)):
+            return None
+        z0, z_end = float(ref.x0[2]), float(ref.x_ref[-1, 2])
+        z_reach = self._reach_height_m(ref)
+        if not z_end > z_reach > z0:
+            return None
+        return z0 + (z_reach - z0) / (z_end - z0) * (ref.x_ref[:, 2] - z0)
+
+    def _reach_height_m(self, ref: Reference) -> float:
+        """The highest COM (m, world z) over the reference's liftoff (x, y) at which every foot, where it stands at
+        t = 0, is within its leg's reach ``l_max`` of its hip, the trunk upright at the reference's first heading."""
+        feet = ref.feet0_world_m
+        R0 = np.asarray(ref.R_ref[0], dtype=float)
+        hips_xy = self.hip_body[:, 0:2] @ so3.rot_z(math.atan2(R0[1, 0], R0[0, 0]))[0:2, 0:2].T
+        dxy = feet[:, 0:2] - (ref.x_ref[-1, 0:2] + hips_xy)
+        l_sq = np.asarray(self.l_max_sq)
+        hip_up_m = np.sqrt(np.maximum(l_sq - np.sum(dxy * dxy, axis=1), 0.0))      # each hip's height over its foot
+        return float(np.min(feet[:, 2] + hip_up_m - self.hip_body[:, 2]))
+
     def _force_guess(self, ref: Reference, spec: MotionSpec, seg_pos: np.ndarray,
                      foot_xy: dict[int, tuple[float, float]], dt_s: np.ndarray | None = None) -> np.ndarray:
         """The forces' initial guess (K, 4, 3), N: the reference's, each interval's spread over its feet
@@ -1013,6 +1047,10 @@ class _Problem:
         # height bounded below by the hips' floor.
         w0[self._z_w] = (ref.x_ref if warm is None else warm.X)[self.k_s + 1:]
         w0[self._z_w[:, 0] + STATE_DIM] = theta_acc[self.k_s + 1:]
+        if warm is None:
+            z_guess = self._flip_height_guess(ref)
+            if z_guess is not None:
+                w0[self._z_w[:, 2]] = z_guess[self.k_s + 1:]
         if self._carried_seg.size:
             w0[self._carried_w] = [foot_guess[s] for s in self._carried_seg.tolist()]
         lbx[self._z_w[:, 2]] = z_floor
@@ -1049,10 +1087,19 @@ class _Problem:
         knee_rule = (foothold_guess is None and not pin_footholds and self.robot.legs is not None
                      and not all(seg.fixed for seg in self.segments))
         moved: dict[int, tuple[float, float]] = {}
+        # CasADi reads a NumPy argument element by element through its flat iterator (about 840 machine instructions
+        # an element under callgrind), a list of floats in about 550 with the list made: x0 and p go as lists, the
+        # bounds as matrices converted once for every pass, and a pass started from the last one's solution starts
+        # from its own matrix. The same numbers.
+        x0_arg: Any = w0
+        bounds_dm: tuple[ca.DM, ca.DM] | None = None
         for attempt in range(torque_passes):
             t0 = time.perf_counter()
             slv = self.warm_solver if (attempt > 0 or warm is not None) else self.solver
-            sol = slv(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=self._lbg_dm, ubg=self._ubg_dm)
+            if bounds_dm is None:
+                bounds_dm = ca.DM(lbx.tolist()), ca.DM(ubx.tolist())
+            sol = slv(x0=x0_arg.tolist() if isinstance(x0_arg, np.ndarray) else x0_arg, p=p.tolist(),
+                      lbx=bounds_dm[0], ubx=bounds_dm[1], lbg=self._lbg_dm, ubg=self._ubg_dm)
             solve_ms += (time.perf_counter() - t0) * 1e3
             stats = slv.stats()
             converged = self._converged(stats, sol, p, lbx, ubx)
@@ -1070,7 +1117,7 @@ class _Problem:
                     # Spinning up faster than its reference, the trunk leads by more: pose the rows there, again.
                     p = p.copy()
                     p[reach_p] = self._reach_bounds_sq(ref, seg_pos, flip_reach_lift_m(ref, self.robot, omega_y))
-                    w0 = wopt
+                    x0_arg = sol["x"]
                     continue
             if converged and knee_rule:
                 # A solution the knee rule solves again is not re-posed first: that solve poses the torque rows at
@@ -1092,7 +1139,7 @@ class _Problem:
                 break
             p = p.copy()
             p[len(p) - n_map:] = maps
-            w0 = wopt
+            x0_arg = sol["x"]
         forces = np.zeros((K, N_FEET, 3))
         forces[self._pair_k, self._pair_i] = self.f_scale * wopt[self._force_w]
         feet = ref.feet_ref_world_m.copy()
@@ -1324,6 +1371,16 @@ def solver_options(solver: str, max_iter: int, remaining: bool = False, warm: bo
                 # mu_init stays 1e-3: at 1e-4 they took another 1-1.5 fewer (the last decrease of mu saved), but
                 # from warm starts further off (replans 8-16 ms apart, as the CPU time charged spaces them) a few
                 # stalled at the iteration cap (13 of 1949 in the robustness sweep, none at 1e-3).
+                # Tried on the bundled static motions' whole-takeoff solves (iterations, spin180 / platform_spin_off /
+                # gap / forward / platform / barrel / backflip: 4/7/8/8/8/9/32): linsol_it_ref off leaves the same
+                # iterates and the same work (iterative refinement stops at its first residual, 1e-12-1e-14, and
+                # its check stays); mu_init 1e-4 4/6/8/6/8/9/42, 3e-4 .../7/8/9/36, 3e-3 more everywhere;
+                # barrier_tol_factor 3 or 100, kappa_sigma 1e3, mu_superlinear_decrease_power 1.3: more; tau_min,
+                # theta_min/max_fact, gamma_theta, eta_phi, delta, s_theta, lam_max, max_soc 0, bound_frac 0.05,
+                # bound_push 0.01 or 0.1: the same iterations within one (every step but a flip's takes alpha 1).
+                # Where a solve's time goes (callgrind, forward_jump): fatrop's Riccati 44 % (a dense syrk of each
+                # stage's 37 inequality columns 28 %), CasADi's function evaluation 22 %, its projection of the
+                # Jacobian and Hessian into fatrop's blocks 10 %; the torque rows alone cost 16 % of it.
                 "fatrop": {"print_level": 0, "max_iter": max_iter, "tol": REPLAN_TOL if remaining else 1e-4,
                            "mu_init": 1e-3,
                            "bound_push": REPLAN_BOUND_PUSH if remaining else WARM_BOUND_PUSH if warm else 0.05,
