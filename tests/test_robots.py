@@ -188,6 +188,28 @@ def test_leg_kinematics_follow_each_robots_joint_signs(robot: str) -> None:
 
 
 @pytest.mark.parametrize("robot", ROBOTS)
+def test_joint_inertia_is_the_mass_matrix_diagonal(robot: str) -> None:
+    """Each leg joint's measured reflected inertia is at least its rotor's armature, the hips' the legs' reflected
+    inertia (both the stand pose's joint-space mass-matrix diagonal), and a knee's is the same at any other pose
+    (only the shank and the rotor turn about it)."""
+    params = robot_params(resolve_robot(robot))
+    desc = resolve_robot(robot)
+    model = mujoco.MjModel.from_xml_path(str(desc.mjcf_path))
+    adr = [model.jnt_dofadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n)] for n in desc.joint_names]
+    assert params.joint_inertia_kgm2.shape == (12,)
+    assert np.all(params.joint_inertia_kgm2 >= model.dof_armature[adr])
+    np.testing.assert_array_equal(params.joint_inertia_kgm2[1::3], params.leg_inertia_kgm2)
+    data = mujoco.MjData(model)
+    lo, hi = params.joint_range_rad[:, 0], params.joint_range_rad[:, 1]
+    joints = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in desc.joint_names]
+    data.qpos[model.jnt_qposadr[joints]] = lo + (hi - lo) * np.random.default_rng(2).uniform(0.1, 0.9, 12)
+    mujoco.mj_forward(model, data)
+    full = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, data, full)
+    np.testing.assert_allclose(full[adr[2::3], adr[2::3]], params.joint_inertia_kgm2[2::3], rtol=1e-9)
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
 def test_stance_torque_maps_equal_the_per_pose_maps(robot: str) -> None:
     """The torque maps of many poses at once (the takeoff NLP's bounds) are torque_maps(inverse(...)) pose by pose,
     bit for bit, at random leg targets about the stand pose and random attitudes."""

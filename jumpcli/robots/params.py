@@ -160,6 +160,11 @@ class RobotParams:
             the robot's angular momentum held at zero, at the stand pose
             (:func:`jumpcli.sim.measure.flight_roll_per_abduction`; rad/rad, negative). None: no landing roll
             (:meth:`capture_roll_rad`).
+        joint_inertia_kgm2: (12,) each leg joint's reflected inertia at the stand pose, trunk held: the
+            joint-space mass matrix's diagonal (the links beyond the joint about its axis and the rotor's armature;
+            kg m^2). A static takeoff's torque rows keep each joint's inertial torque at the posed motion in
+            reserve (:meth:`jumpcli.plan.trajopt._Problem._torque_maps`). None for a hand-made parameter set: no
+            reserve.
     """
 
     name: str
@@ -190,9 +195,10 @@ class RobotParams:
     abduction_per_lean: np.ndarray | None = None
     abduction_per_roll: np.ndarray | None = None
     flight_roll_per_abduction: float | None = None
+    joint_inertia_kgm2: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        for name in ("abduction_per_lean", "abduction_per_roll"):
+        for name in ("abduction_per_lean", "abduction_per_roll", "joint_inertia_kgm2"):
             if getattr(self, name) is not None:
                 arr = np.array(getattr(self, name), dtype=float)
                 arr.setflags(write=False)

@@ -221,7 +221,8 @@ def measure_robot(robot: RobotDescription | None = None) -> RobotParams:
     (hip = the hip joint's anchor; contact points the feet's sphere bottoms); body-frame vectors
     relative to the whole robot's COM, in trunk axes; link lengths from the leg structure of
     :class:`LegGeometry`; torque limits from the motors; each leg's reflected inertia about its
-    hip axis (the joint-space mass matrix's hip entry, trunk held); each leg's vertical force bound,
+    hip axis (the joint-space mass matrix's hip entry, trunk held) and each leg joint's about its own axis (the
+    matrix's diagonal there); each leg's vertical force bound,
     ``min_j tau_max,j / |(J^T e_z)_j|`` over its joints, at the stand pose and in the static jump's
     crouch (the trunk lowered by :data:`jumpcli.robots.params.CROUCH_FRACTION` of the leg, the feet where they
     stand); the trunk's collision box and the robot's reach ahead of its COM. The rules of
@@ -277,6 +278,7 @@ def measure_robot(robot: RobotDescription | None = None) -> RobotParams:
     full_m = np.zeros((model.nv, model.nv))
     mujoco.mj_fullM(model, data, full_m)
     leg_inertia = full_m[ids.joint_dof_adr[1::3], ids.joint_dof_adr[1::3]]
+    joint_inertia = full_m[ids.joint_dof_adr, ids.joint_dof_adr]
     jac = np.zeros((3, model.nv))
 
     def force_bound(d: mujoco.MjData, contacts: np.ndarray) -> list[float]:
@@ -343,6 +345,7 @@ def measure_robot(robot: RobotDescription | None = None) -> RobotParams:
         joint_range_rad=model.jnt_range[ids.joint].copy(),
         stand_joint_pos_rad=stand_q,
         leg_inertia_kgm2=leg_inertia,
+        joint_inertia_kgm2=joint_inertia,
         stand_leg_length_m=np.linalg.norm(contacts_world - data.xanchor[ids.hip_joint], axis=1),
         force_bound_n=np.array(bound_stand),
         force_bound_crouch_n=np.array(bound_crouch),
