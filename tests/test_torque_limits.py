@@ -103,6 +103,65 @@ def test_running_takeoff_keeps_the_hip_reserve(monkeypatch: pytest.MonkeyPatch) 
     assert reserved[hips + 1].max() > share * (1.0 + trajopt.TORQUE_TOLERANCE) + 0.03, reserved[hips + 1]
 
 
+def _plan_inertial_ratios(plan: Plan, robot: RobotParams) -> np.ndarray:
+    """(12,) the plan's worst ``(|J^T f| + |I_j qdd_j|) / tau_max`` per joint over its stance legs: the statics at
+    each interval's start knot (MuJoCo's Jacobians, the robot placed there) plus the joint's inertia (MuJoCo's
+    mass-matrix diagonal at the stand keyframe) times its angle's second difference over the placed knots, at
+    the knots inside a stance (the feet on the same footholds at the knots either side)."""
+    sim = Simulation(plan.spec.terrain, plan.spec.physics.mu, robot=plan.spec.robot)
+    inertia = _joint_inertia(sim.model, plan.spec.robot)
+    rotation = rotation_function(plan.reference.euler_seq)
+    K, dt = len(plan.forces_n), float(plan.spec.takeoff.dt_s)
+    stance = np.abs(plan.forces_n).sum(axis=2) > 0.0                         # (K, 4)
+    q, tau = np.zeros((K + 1, 3 * N_FEET)), np.zeros((K, 3 * N_FEET))
+    for k in range(K + 1):
+        x = plan.X[k]
+        R = np.asarray(rotation(x[3:6]))
+        feet = plan.feet_m[min(k, K - 1)].copy()
+        for i in range(N_FEET):
+            if not (stance[min(k, K - 1), i] or (k > 0 and stance[k - 1, i])):
+                feet[i] = x[0:3] + R @ robot.foot_pos_stand_body_m[i]        # a swing foot: anywhere reachable
+            elif k == K or (k > 0 and stance[k - 1, i] and not stance[k, i]):
+                feet[i] = plan.feet_m[k - 1, i]                              # its stance ends here: still on it
+        _, q[k] = sim.place(x[0:3], R, feet)
+        if k < K:
+            J = sim.foot_jacobians_world()
+            for i in np.flatnonzero(stance[k]):
+                tau[k, 3 * i:3 * i + 3] = J[i][:, 3 * i:3 * i + 3].T @ plan.forces_n[k, i]
+    worst = np.zeros(3 * N_FEET)
+    for k in range(1, K):
+        qdd = (q[k + 1] - 2.0 * q[k] + q[k - 1]) / dt ** 2
+        for i in np.flatnonzero(stance[k - 1] & stance[k] & (stance[k + 1] if k + 1 < K else stance[k])):
+            j = slice(3 * i, 3 * i + 3)
+            worst[j] = np.maximum(worst[j], (np.abs(tau[k, j]) + np.abs(inertia[j] * qdd[j])) / robot.torque_limit_nm[j])
+    return worst
+
+
+def _joint_inertia(model: mujoco.MjModel, desc) -> np.ndarray:
+    """(12,) the leg joints' entries of the joint-space mass matrix's diagonal at the robot's stand keyframe."""
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, desc.stand_keyframe))
+    mujoco.mj_forward(model, data)
+    full = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, data, full)
+    adr = [model.jnt_dofadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n)] for n in desc.joint_names]
+    return full[adr, adr]
+
+
+def test_static_takeoff_keeps_each_joints_inertial_torque(robot: RobotParams) -> None:
+    """A static takeoff's plan leaves each joint its inertial torque: the backflip's stance legs need at most their
+    limits for the planned forces' statics and their joints' reflected inertia times their acceleration
+    (independently: MuJoCo's Jacobians and mass matrix, the robot placed at the plan's knots), within the re-pose
+    tolerance and 5 % for the legs' mass the SRB leaves out; planned without the reserve (no joint inertia)
+    the knees need more."""
+    spec = load_motion(bundled_motions()["backflip"])
+    knees = np.arange(2, 3 * N_FEET, 3)
+    kept = _plan_inertial_ratios(plan_motion(spec, robot), robot)
+    whole = _plan_inertial_ratios(plan_motion(spec, dataclasses.replace(robot, joint_inertia_kgm2=None)), robot)
+    assert kept.max() <= 1.0 + trajopt.TORQUE_TOLERANCE + 0.05, kept
+    assert whole[knees].max() > kept[knees].max() + 0.05, (whole, kept)
+
+
 def _plan_torque_ratio(plan: Plan, robot: RobotParams) -> float:
     """The plan's worst stance-leg torque fraction, each interval's forces at the robot placed at its start knot."""
     return float(_plan_joint_ratios(plan, robot).max())

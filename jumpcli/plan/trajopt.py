@@ -144,9 +144,22 @@ FORCE_GUESS_FLOOR: float = 0.02
 # at the thighs (as the abduction range's reserve, ABDUCTION_RESERVE_FRACTION); on three of them 11.2 % against
 # 4.7 % with 5 % kept at every joint.
 # Not at the knees: with a tenth kept there too, the Mini Cheetah's trot over the bundled hurdle (its plan binds
-# at a hind knee) came down on the hurdle. Static takeoffs keep the whole limits: the Mini Cheetah's bundled
-# jumps did not bind there (with the reserve they moved at rounding level only).
+# at a hind knee) came down on the hurdle. Static takeoffs keep their joints' inertial torque instead
+# (MAX_INERTIAL_RESERVE).
 RUNNING_HIP_TORQUE_RESERVE: float = 0.1
+# A static takeoff's torque rows keep each joint's inertial torque at the posed motion in reserve
+# (_Problem._joint_reserve: its reflected inertia, measured, times its acceleration between the posed knots), posed
+# as the rows are: at the reference, then at the solution while it needs more than TORQUE_TOLERANCE over a limit.
+# The rows hold J^T f; the tracking controller's inverse dynamics asks the legs' own dynamics on top, mostly the
+# knee's reflected inertia times its acceleration where a push ends, and the motors' clip cut it: an A1-class
+# robot's backflip (knees of 33.5 N m, planned at 33.3 by J^T f) was asked 38-44 N m, 51 takeoff ticks
+# saturated, lifted off 0.18 m/s slow and did not land upright; with the reserve it lifts off 0.055 m/s slow
+# (14 ticks) and lands. The Mini Cheetah's bundled backflip planned 1.126 of its front knees' limits counting
+# their inertial torque (MuJoCo's statics and mass matrix at the plan's knots), 1.012 with the reserve.
+# Its cost: the backflip's plan takes three solves, not two (32 -> 47 iterations).
+# At most this fraction of a limit: a guard that keeps every row feasible whatever the posed motion; the most
+# measured is 0.27 (the A1's backflip, knees, at a solution).
+MAX_INERTIAL_RESERVE: float = 0.5
 # Per joint (leg-major: abduction, hip, knee), the share of its limit a running takeoff's torque rows allow.
 _RUNNING_TORQUE_SHARE = np.tile([1.0, 1.0 - RUNNING_HIP_TORQUE_RESERVE, 1.0], N_FEET)
 # The liftoff state must reach the touchdown height: keeps sqrt() in the landing term smooth.
@@ -597,6 +610,12 @@ class _Problem:
         # Per interval, each foot's stance phase (-1 in swing), for the torque maps' leg poses.
         self._knot_seg = np.array([[self._seg_of.get((k, f), -1) for f in range(N_FEET)] for k in range(self.K)],
                                   dtype=int).reshape(self.K, N_FEET)
+        # Per knot (K + 1), each foot's stance phase there: its interval's, or the one that ends at the knot (its
+        # foot still on the foothold); -1 in swing. The legs' motion the inertial reserve reads (_joint_reserve).
+        self._knot_seg_ext = np.full((self.K + 1, N_FEET), -1, dtype=int)
+        self._knot_seg_ext[:self.K] = self._knot_seg
+        for s_idx, seg in enumerate(self.segments):
+            self._knot_seg_ext[seg.k_end, seg.foot] = s_idx
         # The force guess's intervals (those with three or more feet down), grouped by how many: per group the
         # intervals (G,) and their feet down (G, n), in the feet's order.
         down = self._knot_seg >= 0
@@ -821,10 +840,12 @@ class _Problem:
         return out
 
     def _torque_maps(self, com_m: np.ndarray, R_world_body: np.ndarray, seg_xyz: np.ndarray,
-                     running: bool = False) -> np.ndarray:
+                     running: bool = False, dt_s: np.ndarray | None = None) -> np.ndarray:
         """(n_pairs * 9,) per stance foot and interval (``torque_pairs``), the 3 x 3 map from its force (in
         units of ``f_scale``, world frame) to its leg's joint torques as fractions of their limits (``running``: a
-        running takeoff's, the hip-pitch joints' less :data:`RUNNING_HIP_TORQUE_RESERVE`), row-major:
+        running takeoff's, the hip-pitch joints' less :data:`RUNNING_HIP_TORQUE_RESERVE`; a static one's, the
+        intervals ``dt_s`` (K,; s) given and the joints' inertia measured, each joint's less its inertial torque at
+        the posed motion, :meth:`_joint_reserve`, at most :data:`MAX_INERTIAL_RESERVE` of it), row-major:
         ``J^T R^T f_scale / tau_max`` (:meth:`jumpcli.robots.kinematics.LegGeometry.jacobian` at the contact
         point), the leg posed by the COM ``com_m`` (K + 1, 3; world, m) and attitude ``R_world_body``
         (K + 1, 3, 3) at the interval's start and the foothold (``seg_xyz`` (3, S): each stance phase's, m).
@@ -841,16 +862,73 @@ class _Problem:
         scale = self.f_scale / self.robot.torque_limit_nm
         if running:
             scale = scale / _RUNNING_TORQUE_SHARE
-        lift = np.array([0.0, 0.0, r])
-        stand = self.robot.foot_pos_stand_body_m
         knots = self._stance_knots
-        p, R, seg = com_m[knots][:, None, :], R_world_body[knots], self._knot_seg[knots]
-        # A foot in swing at its stand pose (any reachable point: each leg's inverse and map are its own, and
-        # a swing leg's are not read).
-        feet = np.where((seg >= 0)[..., None], seg_xyz.T[seg], p + stand @ R.transpose(0, 2, 1))
         maps = np.zeros((self.K, N_FEET, 3, 3))
-        maps[knots] = legs.stance_torque_maps((feet + lift - p) @ R + self.robot.com_in_trunk_m, R, r, scale)
+        maps[knots] = legs.stance_torque_maps(self._leg_centres_trunk(com_m, R_world_body, seg_xyz, knots,
+                                                                      self._knot_seg[knots]),
+                                              R_world_body[knots], r, scale)
+        if not running and dt_s is not None and self.robot.joint_inertia_kgm2 is not None:
+            # Each joint's limit less its inertial torque there (_joint_reserve): its rows scaled up by as much.
+            tau_max = self.robot.torque_limit_nm.reshape(N_FEET, 3)
+            reserve = self._joint_reserve(com_m, R_world_body, seg_xyz, dt_s)[knots]
+            maps[knots] *= (tau_max / np.maximum(tau_max - reserve, (1.0 - MAX_INERTIAL_RESERVE) * tau_max))[..., None]
         return maps[self._pair_k, self._pair_i].reshape(-1)
+
+    def _leg_centres_trunk(self, com_m: np.ndarray, R_world_body: np.ndarray, seg_xyz: np.ndarray,
+                           knots: np.ndarray, seg: np.ndarray) -> np.ndarray:
+        """(n, 4, 3) the foot sphere centres in the trunk frame at ``knots`` (n,): each leg's on the foothold of its
+        stance phase ``seg`` (n, 4), a leg in swing (-1) at its stand pose (any reachable point: each leg's
+        inverse and map are its own, and a swing leg's are not read); the COM ``com_m`` (N, 3; world, m), attitude
+        ``R_world_body`` (N, 3, 3) and footholds ``seg_xyz`` (3, S) as :meth:`_torque_maps` takes them."""
+        lift = np.array([0.0, 0.0, self.robot.foot_radius_m])
+        p, R = com_m[knots][:, None, :], R_world_body[knots]
+        feet = np.where((seg >= 0)[..., None], seg_xyz.T[seg],
+                        p + self.robot.foot_pos_stand_body_m @ R.transpose(0, 2, 1))
+        return (feet + lift - p) @ R + self.robot.com_in_trunk_m
+
+    def _joint_reserve(self, com_m: np.ndarray, R_world_body: np.ndarray, seg_xyz: np.ndarray,
+                       dt_s: np.ndarray) -> np.ndarray:
+        """(K, 4, 3) per interval, leg and joint the torque its own inertia needs at the posed motion, N m (0 in
+        swing): ``|I_j qdd_j|``, ``I_j`` the joint's reflected inertia (``joint_inertia_kgm2``) and ``qdd_j`` its
+        angle's second difference over the knots (intervals ``dt_s`` (K,), s) with the legs posed by the COM,
+        attitude and footholds as :meth:`_torque_maps` takes them; an interval whose stance starts at its knot
+        takes the next knot's (a touchdown's joint rates are not posed), a stance of one interval none.
+
+        The torque rows hold ``J^T f`` only; the tracking controller's inverse dynamics adds the legs' own
+        dynamics to it, and at a static push's end, where the knees extend fastest, that is mostly the knee's
+        reflected inertia times its acceleration (an A1-class robot's backflip: 3-15 N m over ``J^T f`` at the
+        knees of 33.5, clipped there, the liftoff 0.18 m/s short)."""
+        legs = self.robot.legs
+        seg = self._knot_seg_ext
+        N = self.K + 1
+        centres = self._leg_centres_trunk(com_m, R_world_body, seg_xyz, np.arange(N), seg)
+        q = np.array([legs.inverse(c)[0] for c in centres]).reshape(N, N_FEET, 3)
+        h = np.asarray(dt_s, dtype=float)
+        rate = (q[1:] - q[:-1]) / h[:, None, None]                                     # (K, 4, 3) per interval
+        qdd = np.zeros((N, N_FEET, 3))
+        qdd[1:-1] = 2.0 * (rate[1:] - rate[:-1]) / (h[1:] + h[:-1])[:, None, None]
+        # Interior knots of a stance only (both neighbours on the same foothold), and only where the three legs are
+        # within the reach bound: a reference's legs run past it at its push's end (the bundled backflip's front
+        # knees 1.24, 0.36, 0.30 rad at its last three knots, 0.47 of their limit held in reserve there), where no
+        # solution's legs go. A solution's legs end their push on the bound, within its solver's tolerance: counted
+        # within up to REACH_SLACK_M over it (at the bound itself the backflip's front legs were within for fatrop's
+        # first solution and not for IPOPT's, whose final solutions then differed by 2.9 in objective).
+        feet_body = (centres - self.robot.com_in_trunk_m - [0.0, 0.0, self.robot.foot_radius_m] @ R_world_body[:, None]
+                     - self.hip_body)
+        within = np.sum(feet_body ** 2, axis=-1) <= (np.sqrt(self.l_max_sq) + REACH_SLACK_M) ** 2
+        inner = np.zeros((N, N_FEET), dtype=bool)
+        inner[1:-1] = ((seg[1:-1] >= 0) & (seg[:-2] == seg[1:-1]) & (seg[2:] == seg[1:-1])
+                       & within[:-2] & within[1:-1] & within[2:])
+        qdd[~inner] = 0.0
+        # A stance's first interval (touchdown or t = 0) takes the second's.
+        first = np.zeros((self.K, N_FEET), dtype=bool)
+        first[0] = self._knot_seg[0] >= 0
+        first[1:] = (self._knot_seg[1:] >= 0) & (self._knot_seg[1:] != self._knot_seg[:-1])
+        out = np.abs(qdd[:self.K] * self.robot.joint_inertia_kgm2.reshape(N_FEET, 3))
+        ks, fs = np.nonzero(first)
+        nxt = np.minimum(ks + 1, self.K - 1)
+        out[ks, fs] = np.where(inner[nxt, fs][:, None], out[nxt, fs], 0.0)
+        return out
 
     def _torque_pose(self, ref: Reference, warm: TrajOptSolution | None) -> tuple[np.ndarray, np.ndarray]:
         """The COM (N, 3) and attitude (N, 3, 3) the torque bounds are first posed at: the reference's, or the
@@ -1029,7 +1107,7 @@ class _Problem:
         p = np.concatenate(p_head + [self._reach_bounds_sq(ref, seg_pos, short_m), [mass_scale],
                                      dt_k if self.variable_dt else [],
                                      self._torque_maps(*self._torque_pose(ref, warm), self._seg_xyz(seg_pos, foot_guess),
-                                                      spec.is_running)])
+                                                      spec.is_running, dt_k)])
         # A flip's reach rows are re-posed at most once (FLIP_REACH_INTERVALS), at the solution's liftoff pitch rate.
         reach_reposable = bool(short_m.any())
         # With a foot down from the start the only fixed knot is X_0 itself (fixed_fn would copy it).
@@ -1087,7 +1165,7 @@ class _Problem:
             # another attitude) its forces may need more. Pose them there and solve again, warm.
             free_xy = {s: tuple(wopt[self.var_index[("foot", s)]]) for s, seg in enumerate(self.segments) if not seg.fixed}
             R_sol = self._knot_rotations(X) if R_sol is None else R_sol
-            maps = self._torque_maps(X[:, 0:3], R_sol, self._seg_xyz(seg_pos, free_xy), spec.is_running)
+            maps = self._torque_maps(X[:, 0:3], R_sol, self._seg_xyz(seg_pos, free_xy), spec.is_running, dt_k)
             if self._torque_ratio(maps, wopt) <= 1.0 + TORQUE_TOLERANCE:
                 break
             p = p.copy()
