@@ -149,16 +149,20 @@ FORCE_GUESS_FLOOR: float = 0.02
 RUNNING_HIP_TORQUE_RESERVE: float = 0.1
 # A static takeoff's torque rows keep each joint's inertial torque at the posed motion in reserve
 # (_Problem._joint_reserve: its reflected inertia, measured, times its acceleration between the posed knots), posed
-# as the rows are: at the reference, then at the solution while it needs more than TORQUE_TOLERANCE over a limit.
+# at the reference, then at the first solution, and held there while the rows' statics are posed again (at the
+# solution while it needs more than TORQUE_TOLERANCE over a limit). The legs' acceleration changes little after the
+# first solution (the Mini Cheetah's backflip: 0.125 and 0.122 of its front knees' limit at its first and second),
+# but each re-posed reserve moved the solution again and asked for a third solve (its plan 32 -> 47 iterations,
+# 33 held). The Go1's backflip still takes a third (31 -> 66: its first solution moves 1.30 of a knee's limit
+# from the reference's pose, its second still needs 1.10 at its own), its barrel roll 34 -> 54.
 # The rows hold J^T f; the tracking controller's inverse dynamics asks the legs' own dynamics on top, mostly the
 # knee's reflected inertia times its acceleration where a push ends, and the motors' clip cut it: an A1-class
 # robot's backflip (knees of 33.5 N m, planned at 33.3 by J^T f) was asked 38-44 N m, 51 takeoff ticks
-# saturated, lifted off 0.18 m/s slow and did not land upright; with the reserve it lifts off 0.055 m/s slow
-# (14 ticks) and lands. The Mini Cheetah's bundled backflip planned 1.126 of its front knees' limits counting
-# their inertial torque (MuJoCo's statics and mass matrix at the plan's knots), 1.012 with the reserve.
-# Its cost: the backflip's plan takes three solves, not two (32 -> 47 iterations).
+# saturated, lifted off 0.18 m/s slow and did not land upright; with the reserve it lifts off 0.057 m/s slow
+# (17 ticks) and lands. The Mini Cheetah's bundled backflip planned 1.126 of its front knees' limits counting
+# their inertial torque (MuJoCo's statics and mass matrix at the plan's knots), 1.027 with the reserve.
 # At most this fraction of a limit: a guard that keeps every row feasible whatever the posed motion; the most
-# measured is 0.27 (the A1's backflip, knees, at a solution).
+# seen (the bundled static motions on both bundled robots, the A1's backflip) is 0.27, the A1's knees.
 MAX_INERTIAL_RESERVE: float = 0.5
 # Per joint (leg-major: abduction, hip, knee), the share of its limit a running takeoff's torque rows allow.
 _RUNNING_TORQUE_SHARE = np.tile([1.0, 1.0 - RUNNING_HIP_TORQUE_RESERVE, 1.0], N_FEET)
@@ -840,12 +844,12 @@ class _Problem:
         return out
 
     def _torque_maps(self, com_m: np.ndarray, R_world_body: np.ndarray, seg_xyz: np.ndarray,
-                     running: bool = False, dt_s: np.ndarray | None = None) -> np.ndarray:
+                     running: bool = False, reserve_nm: np.ndarray | None = None) -> np.ndarray:
         """(n_pairs * 9,) per stance foot and interval (``torque_pairs``), the 3 x 3 map from its force (in
         units of ``f_scale``, world frame) to its leg's joint torques as fractions of their limits (``running``: a
-        running takeoff's, the hip-pitch joints' less :data:`RUNNING_HIP_TORQUE_RESERVE`; a static one's, the
-        intervals ``dt_s`` (K,; s) given and the joints' inertia measured, each joint's less its inertial torque at
-        the posed motion, :meth:`_joint_reserve`, at most :data:`MAX_INERTIAL_RESERVE` of it), row-major:
+        running takeoff's, the hip-pitch joints' less :data:`RUNNING_HIP_TORQUE_RESERVE`; ``reserve_nm`` (K, 4, 3)
+        given, a static one's :meth:`_posed_reserve`: each joint's less that, N m, at most
+        :data:`MAX_INERTIAL_RESERVE` of it), row-major:
         ``J^T R^T f_scale / tau_max`` (:meth:`jumpcli.robots.kinematics.LegGeometry.jacobian` at the contact
         point), the leg posed by the COM ``com_m`` (K + 1, 3; world, m) and attitude ``R_world_body``
         (K + 1, 3, 3) at the interval's start and the foothold (``seg_xyz`` (3, S): each stance phase's, m).
@@ -867,12 +871,21 @@ class _Problem:
         maps[knots] = legs.stance_torque_maps(self._leg_centres_trunk(com_m, R_world_body, seg_xyz, knots,
                                                                       self._knot_seg[knots]),
                                               R_world_body[knots], r, scale)
-        if not running and dt_s is not None and self.robot.joint_inertia_kgm2 is not None:
+        if reserve_nm is not None:
             # Each joint's limit less its inertial torque there (_joint_reserve): its rows scaled up by as much.
             tau_max = self.robot.torque_limit_nm.reshape(N_FEET, 3)
-            reserve = self._joint_reserve(com_m, R_world_body, seg_xyz, dt_s)[knots]
+            reserve = reserve_nm[knots]
             maps[knots] *= (tau_max / np.maximum(tau_max - reserve, (1.0 - MAX_INERTIAL_RESERVE) * tau_max))[..., None]
         return maps[self._pair_k, self._pair_i].reshape(-1)
+
+    def _posed_reserve(self, com_m: np.ndarray, R_world_body: np.ndarray, seg_xyz: np.ndarray, running: bool,
+                       dt_s: np.ndarray) -> np.ndarray | None:
+        """(K, 4, 3) :meth:`_joint_reserve` for a static takeoff's torque rows, N m; None for a running takeoff's
+        (its thighs keep RUNNING_HIP_TORQUE_RESERVE instead), or a robot without leg kinematics or measured joint
+        inertia."""
+        if running or self.robot.legs is None or self.robot.joint_inertia_kgm2 is None:
+            return None
+        return self._joint_reserve(com_m, R_world_body, seg_xyz, dt_s)
 
     def _leg_centres_trunk(self, com_m: np.ndarray, R_world_body: np.ndarray, seg_xyz: np.ndarray,
                            knots: np.ndarray, seg: np.ndarray) -> np.ndarray:
@@ -1104,10 +1117,11 @@ class _Problem:
                   _landing_attitude(ref, self.robot).reshape(-1, order="F")]
         reach_p = slice(sum(len(a) for a in p_head), sum(len(a) for a in p_head) + len(self.segments))
         short_m = flip_reach_lift_m(ref, self.robot)
+        pose, seg_xyz = self._torque_pose(ref, warm), self._seg_xyz(seg_pos, foot_guess)
+        reserve = self._posed_reserve(*pose, seg_xyz, spec.is_running, dt_k)
         p = np.concatenate(p_head + [self._reach_bounds_sq(ref, seg_pos, short_m), [mass_scale],
                                      dt_k if self.variable_dt else [],
-                                     self._torque_maps(*self._torque_pose(ref, warm), self._seg_xyz(seg_pos, foot_guess),
-                                                      spec.is_running, dt_k)])
+                                     self._torque_maps(*pose, seg_xyz, spec.is_running, reserve)])
         # A flip's reach rows are re-posed at most once (FLIP_REACH_INTERVALS), at the solution's liftoff pitch rate.
         reach_reposable = bool(short_m.any())
         # With a foot down from the start the only fixed knot is X_0 itself (fixed_fn would copy it).
@@ -1127,6 +1141,7 @@ class _Problem:
         knee_rule = (foothold_guess is None and not pin_footholds and self.robot.legs is not None
                      and not all(seg.fixed for seg in self.segments))
         moved: dict[int, tuple[float, float]] = {}
+        reserve_held = False
         for attempt in range(torque_passes):
             t0 = time.perf_counter()
             slv = self.warm_solver if (attempt > 0 or warm is not None) else self.solver
@@ -1165,7 +1180,10 @@ class _Problem:
             # another attitude) its forces may need more. Pose them there and solve again, warm.
             free_xy = {s: tuple(wopt[self.var_index[("foot", s)]]) for s, seg in enumerate(self.segments) if not seg.fixed}
             R_sol = self._knot_rotations(X) if R_sol is None else R_sol
-            maps = self._torque_maps(X[:, 0:3], R_sol, self._seg_xyz(seg_pos, free_xy), spec.is_running, dt_k)
+            seg_xyz = self._seg_xyz(seg_pos, free_xy)
+            if not reserve_held:       # the reserve posed at the first solution, then held (MAX_INERTIAL_RESERVE)
+                reserve, reserve_held = self._posed_reserve(X[:, 0:3], R_sol, seg_xyz, spec.is_running, dt_k), True
+            maps = self._torque_maps(X[:, 0:3], R_sol, seg_xyz, spec.is_running, reserve)
             if self._torque_ratio(maps, wopt) <= 1.0 + TORQUE_TOLERANCE:
                 break
             p = p.copy()
