@@ -67,7 +67,7 @@ import math
 import time
 import dataclasses
 from dataclasses import dataclass, fields
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 import osqp
@@ -96,6 +96,15 @@ __all__ = [
     "SWING_CONTROLS",
     "MPC_SOLVERS",
 ]
+
+
+def _inverse_dynamics_map() -> Callable[[Simulation, np.ndarray, np.ndarray], np.ndarray]:
+    """The takeoff's inverse-dynamics force-to-torque map (one compiled call giving the numbers of
+    :meth:`Simulation.inverse_dynamics_torques`, which is plain Python), imported when a gait first asks for it."""
+    from jumpcli.control.takeoff_phase import TORQUE_MAPPINGS
+
+    return TORQUE_MAPPINGS["inverse-dynamics"]
+
 
 GAITS: tuple[str, ...] = ("pronk", "bound", "trot")
 TORQUE_MAPPINGS: tuple[str, ...] = ("jacobian-transpose", "inverse-dynamics")
@@ -1110,7 +1119,7 @@ class LocomotionController:
         # (4, 3, 3): each foot's Jacobian with respect to its own leg's joints, world frame.
         legs = sim.leg_jacobians_world()
         if g.torque_mapping == "inverse-dynamics":
-            tau = sim.inverse_dynamics_torques(forces, stance_arr)
+            tau = _inverse_dynamics_map()(sim, forces, stance_arr)
         else:
             tau = bias - np.einsum("kij,ki->kj", legs, forces).reshape(N_JOINTS)
         if all_stance:
