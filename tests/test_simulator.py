@@ -460,6 +460,7 @@ def test_takeoff_inverse_dynamics_kernel_is_bit_identical_to_the_method(robot: s
     """The takeoff's compiled inverse dynamics (MuJoCo's Jacobians and their derivatives, the system and its
     solve in one kernel) gives inverse_dynamics_torques' torques bit for bit, on random states and stance masks;
     its Jacobians are mj_jac's and mj_jacDot's (stance feet) bit for bit."""
+    from jumpcli.control import kernels
     from jumpcli.control.takeoff_phase import TORQUE_MAPPINGS
 
     sim = Simulation(robot=resolve_robot(robot))
@@ -480,6 +481,12 @@ def test_takeoff_inverse_dynamics_kernel_is_bit_identical_to_the_method(robot: s
         expected = sim.inverse_dynamics_torques(forces, stance)
         tau = mapping(sim, forces, stance)
         assert np.array_equal(tau, expected)
+        # The kernel itself answers (the mapping falls back to the method when it does not: equal, and slow).
+        direct = np.empty(12)
+        status = kernels.inverse_dynamics_tau_by_legs(*sim.inverse_dynamics_inputs(), np.asarray(forces, dtype=float),
+                                                      np.asarray(stance, dtype=bool), direct)
+        assert status == kernels.OK
+        assert np.array_equal(direct, expected)
         jac, jac_dot = sim.inverse_dynamics_inputs()[-1]
         points = d.geom_xpos[sim._foot_geom] - [0.0, 0.0, sim._ids.foot_radius_m]
         for k, body in enumerate(sim._foot_body):

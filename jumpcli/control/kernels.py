@@ -1645,7 +1645,7 @@ def inverse_dynamics_tau_by_legs(M_sparse: np.ndarray, cdof: np.ndarray, cdof_do
     for r in range(n_legs):
         if not math.isfinite(tau[r]):
             return NONFINITE
-
+    return OK
 
 
 # ----------------------------------------------------------------------------------------------- gen5
