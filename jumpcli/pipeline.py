@@ -21,7 +21,7 @@ from jumpcli.atomic import check_writable
 from jumpcli.plan.planfile import PLAN_KIND, check_plan_path, load_plan, plan_from_arrays, read_header, save_plan
 from jumpcli.plan.planner import DEFAULT_RICCATI, Plan, plan_motion
 from jumpcli.robots.description import RobotDescription, resolve_robot
-from jumpcli.plan.trajopt import DEFAULT_MAX_ITER, DEFAULT_SOLVER
+from jumpcli.plan.trajopt import DEFAULT_MAX_ITER, DEFAULT_SOLVER, planning_code_sha256
 
 __all__ = [
     "PlanResult",
@@ -60,8 +60,9 @@ def default_plan_path(motion_name: str) -> Path:
 
 def planning_options(solver: str = DEFAULT_SOLVER, max_iter: int = DEFAULT_MAX_ITER,
                      riccati: str = DEFAULT_RICCATI) -> dict[str, Any]:
-    """The options a plan is planned with, as the plan file's header records them (``planning``)."""
-    return {"solver": solver, "max_iter": int(max_iter), "riccati": riccati}
+    """The options a plan is planned with, as the plan file's header records them (``planning``), and the planning
+    code's SHA-256 (``code``: :func:`jumpcli.plan.trajopt.planning_code_sha256`)."""
+    return {"solver": solver, "max_iter": int(max_iter), "riccati": riccati, "code": planning_code_sha256()}
 
 
 def robot_option(robot: str | None) -> RobotDescription | None:
@@ -94,10 +95,10 @@ def _plan_spec(spec: MotionSpec, output: Path | None, solver: str, max_iter: int
 def stale_reason(path: Path, spec: MotionSpec, solver: str | None = None, max_iter: int | None = None) -> str | None:
     """Why the plan file at ``path`` is not an up-to-date plan of ``spec``, or None if it is.
 
-    Up to date: written by this jumpcli version from the same motion text for the same robot (its
-    name and its MJCF's hash), with the planning options asked for (``solver``, ``max_iter``; None:
-    whichever it was planned with). What is compared is the header's ``jumpcli_version``,
-    ``motion.text``, ``robot`` and ``planning``.
+    Up to date: written by this jumpcli version and planning code (the source's SHA-256) from the same
+    motion text for the same robot (its name and its MJCF's hash), with the planning options asked for
+    (``solver``, ``max_iter``; None: whichever it was planned with). What is compared is the header's
+    ``jumpcli_version``, ``motion.text``, ``robot`` and ``planning`` (its ``code`` too).
     """
     try:
         header, _ = read_header(path)
@@ -126,6 +127,8 @@ def _header_stale_reason(header: dict[str, Any], spec: MotionSpec, solver: str |
     planning = header.get("planning")
     if not isinstance(planning, dict):
         return "its header records no planning options"
+    if planning.get("code") != planning_code_sha256():
+        return "planned by other planning code than this jumpcli's (its jumpcli/plan or jumpcli/robots source differs)"
     for key, asked in (("solver", solver), ("max_iter", max_iter)):
         if asked is not None and planning.get(key) != asked:
             return f"planned with --{key.replace('_', '-')} {planning.get(key)}, asked for {asked}"

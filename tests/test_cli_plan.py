@@ -126,7 +126,10 @@ def test_plan_with_each_solver(tmp_path, solver):
     assert data["solver"] == solver and data["solver_status"] == "Solve_Succeeded"
     assert abs(data["predicted_landing"][0] - 0.3) < 0.03
     header, _ = read_header(out)
-    assert header["planning"] == {"solver": solver, "max_iter": 300, "riccati": "discrete"}
+    from jumpcli.plan.trajopt import planning_code_sha256
+
+    assert header["planning"] == {"solver": solver, "max_iter": 300, "riccati": "discrete",
+                                  "code": planning_code_sha256()}
     assert header["stats"]["solver"] == solver
 
 

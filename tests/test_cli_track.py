@@ -167,7 +167,10 @@ def test_track_reuses_a_plan_made_on_purpose_and_replans_when_asked(tmp_path: Pa
     assert result.stderr.strip() == ("note: runs/spin180/plan.npz planned again "
                                      "(planned with --solver ipopt, asked for fatrop)")
     header, _ = read_header(tmp_path / "runs/spin180/plan.npz")
-    assert header["planning"] == {"solver": "fatrop", "max_iter": 300, "riccati": "discrete"}
+    from jumpcli.plan.trajopt import planning_code_sha256
+
+    assert header["planning"] == {"solver": "fatrop", "max_iter": 300, "riccati": "discrete",
+                                  "code": planning_code_sha256()}
     assert header["stats"]["solver"] == "fatrop"
 
     replanned = _plan_bytes(tmp_path)
@@ -180,8 +183,9 @@ def test_track_reuses_a_plan_made_on_purpose_and_replans_when_asked(tmp_path: Pa
 def test_stale_reason_compares_text_options_and_version(tmp_path: Path, bundled_plans: dict,
                                                         monkeypatch: pytest.MonkeyPatch) -> None:
     """A plan file is up to date only for the same motion text, the planning options asked for and this
-    jumpcli version; each difference is named."""
+    jumpcli version and planning code; each difference is named."""
     import jumpcli
+    import jumpcli.pipeline as pipeline
     from jumpcli.plan.motion import motion_from_text
     from jumpcli.pipeline import planning_options, stale_reason
     from jumpcli.plan.planfile import save_plan
@@ -199,6 +203,12 @@ def test_stale_reason_compares_text_options_and_version(tmp_path: Path, bundled_
     monkeypatch.setattr(jumpcli, "__version__", "9.9.9")
     assert stale_reason(path, spec) == f"written by jumpcli {written_by}, this is 9.9.9"
     monkeypatch.undo()
+    # The same version with its planning source edited (a checkout, a reinstall): the plan is stale.
+    monkeypatch.setattr(pipeline, "planning_code_sha256", lambda: "0" * 64)
+    assert stale_reason(path, spec) == ("planned by other planning code than this jumpcli's (its jumpcli/plan or "
+                                        "jumpcli/robots source differs)")
+    monkeypatch.undo()
+    assert stale_reason(path, spec) is None
     bare = save_plan(plan, tmp_path / "bare.npz")
     assert stale_reason(bare, spec) == "its header records no planning options"
     (tmp_path / "junk.npz").write_bytes(b"junk")

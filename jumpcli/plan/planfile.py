@@ -7,7 +7,8 @@ Layout (schema version :data:`SCHEMA_VERSION`, documented in the README):
   ``created_utc``, ``motion`` (name, source, sha256 and the motion file's full text),
   ``robot`` (the robot planned for: its name, robot file, MJCF and the MJCF's SHA-256, trunk, legs;
   :meth:`jumpcli.robots.description.RobotDescription.record`),
-  ``planning`` (the options it was planned with: ``solver`` as asked, ``max_iter``)
+  ``planning`` (the options it was planned with: ``solver`` as asked, ``max_iter``, ``riccati``; ``code``, the
+  planning source's SHA-256)
   and the scalar fields of each group (``reference``, ``stats``, ``prediction``,
   ``tracking``).
 * one array per array field, named ``<group>.<field>`` (groups: ``plan``,

@@ -1374,6 +1374,15 @@ def _nlp_code() -> tuple[Path, ...]:
     return tuple(sorted(f for d in _NLP_CODE_DIRS for f in d.rglob("*.py"))) + _NLP_CODE_FILES
 
 
+@lru_cache(maxsize=1)
+def planning_code_sha256() -> str:
+    """SHA-256 of the source a plan follows from (:data:`_NLP_CODE_DIRS`, :data:`_NLP_CODE_FILES`: what the built
+    NLP's cache key hashes) and jumpcli's version, once per process: a plan file records it
+    (:func:`jumpcli.pipeline.planning_options`) and `track` plans again where it differs, an edited or
+    reinstalled planning code at the same version included."""
+    return cache.digest("plan-code", _nlp_code())
+
+
 def _nlp_cache_key(K: int, dt: float | None, contacts_bytes: bytes, seq: str, weights: CostWeights,
                    robot: RobotParams, solver: str, max_iter: int, lean: bool = False) -> str:
     """The user-cache key of the NLP of this structure: every argument of :class:`_Problem` (the robot as its
